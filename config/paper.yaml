@@ -1,0 +1,87 @@
+# The single source of truth for parameters, in ROS 2 `ros__parameters` form.
+# Read by the nodes (--ros-args --params-file config/paper.yaml) and by the
+# in-process simulator (rfnn_control.params.load_config). Defaults are the
+# values of Park & Han (2011); every [choose] of MODEL.md is documented in
+# docs/model.md.
+
+# Shared by every node: the arm's geometry and the sample period.
+/**:
+  ros__parameters:
+    L1: 1.0                 # m, Table 1
+    L2: 0.8                 # m, Table 1
+    dt: 0.001               # s, 1 kHz loop
+
+plant_node:
+  ros__parameters:
+    case: "I"               # I | II | III_i | III_ii (config/cases.yaml)
+    m1: 3.5                 # kg, Table 1
+    m2: 0.75                # kg, Table 1
+    g: 9.806                # m/s^2, Table 1
+    q0: [-0.1403, 2.3549]   # rad, Section 5.1
+    qdot0: [0.0, 0.0]       # rad/s
+    # Joint friction, Table 2 (joint 1, joint 2)
+    friction_model: "elasto_plastic_constant_alpha"  # lugre | elasto_plastic | elasto_plastic_constant_alpha
+    sigma0: [775.0, 523.0]  # Nm/rad
+    sigma1: [20.8, 12.0]    # Nm s/rad
+    sigma2: [32.0, 5.0]     # Nm s/rad
+    Ts: [25.1, 24.0]        # Nm, stiction
+    Tc: [20.7, 17.6]        # Nm, Coulomb
+    qdot_s: [0.13, 0.08]    # rad/s, Stribeck velocity
+    a: [0.3, 0.5]           # constant adhesion value (constant-alpha model)
+    z_ba_ratio: [0.5, 0.5]  # breakaway z_ba as a fraction of Tc/sigma0 (full adhesion map)
+    # Actuator deadzone, Table 2: only joint 1 has one
+    deadzone_plus: [60.5, 0.0]   # Nm
+    deadzone_minus: [55.7, 0.0]  # Nm
+    # Integrator: fixed-step RK4 with this many substeps per 1 ms step
+    substeps: 2
+    # Run mode (ROS suite): lockstep waits for the command of each step
+    lockstep: true
+    real_time_factor: 0.0   # 0 = as fast as possible, 1.0 = wall clock
+    command_timeout: 5.0    # s (wall) a lockstep plant waits before failing
+    watchdog_timeout: 0.05  # s (wall) without commands before the safe command
+    safe_command: [0.0, 0.0]  # Nm applied by the watchdog
+
+controller_node:
+  ros__parameters:
+    controller: "RFNN_WDFO"  # PD | RFNN | RFNN_WFO | RFNN_WDO | RFNN_WDFO
+    seed: 1                  # RFNN random initialisation
+    Lambda1: [500.0, 500.0]  # Section 5.1
+    Lambda2: [500.0, 500.0]  # [choose] not given in the paper
+    # Explicit backstepping feedback: diagonal inertia-order gains (no model).
+    M_bar: [3.9, 0.48]       # kg m^2 [choose]
+    # Robust term (45): u_r = -(r^2+1)/(2 r^2) y2
+    r: [0.5, 0.5]
+    # RFNN (33)-(37): 4 inputs, 5 membership functions, 5 rules, 2 outputs
+    eta: 0.5                 # eta_o = eta_f = eta_m = eta_s = eta_ij = eta_i
+    wf_limit: 0.05           # |w_f| bound: the linear weights adapt a feedback gain, so they are projected
+    input_scale: [1.0e-3, 1.0e-2, 1.0e-3, 1.0e-2]   # rad, rad/s: y1_1, dy1_1, y1_2, dy1_2
+    output_scale: [100.0, 20.0]   # Nm per unit network output
+    y2_scale: [1.0e-3, 1.0e-3]    # rad/s: learning error normalisation
+    # Friction observer (24)-(26), (47)-(50); Stribeck curve assumed known.
+    Ts_n: [25.1, 24.0]
+    Tc_n: [20.7, 17.6]
+    qdot_s_n: [0.13, 0.08]
+    sigma0_hat0: [620.0, 418.4]   # 0.8 x Table 2
+    sigma3_hat0: [12896.0, 5020.8]  # 0.8 x sigma0*sigma1
+    sigma4_hat0: [42.24, 13.6]    # 0.8 x (sigma1+sigma2)
+    a_hat0: [0.24, 0.4]           # 0.8 x a
+    eta_sigma0: 1.0e+7
+    eta_sigma3: 1.0e+9
+    eta_sigma4: 1.0e+5
+    eta_a: 1.0e-2
+    # Deadzone width estimator (46)
+    J_deadzone: 1.0e+5
+    d_hat0: [0.0, 0.0]
+    d_max: [200.0, 200.0]
+    precomp_smoothing: 0.0   # Nm; 0 = the paper's switch at u = 0
+
+trajectory_node:
+  ros__parameters:
+    reference: "circle"      # circle | line
+    circle_center: [0.5, 0.5]  # m, (103)
+    circle_radius: 0.01        # m
+    circle_omega: 1.45         # rad/s
+    line_start: [0.51, 0.5]    # m
+    line_end: [0.51, 0.52]     # m
+    line_period: 4.0           # s, one back-and-forth
+    horizon: 100               # points (1 ms apart) per published trajectory

@@ -1,0 +1,114 @@
+"""Controllers behind one interface: state and reference in, commanded torque out.
+
+Backstepping (15)-(23) with y1 = q_d − q and y2 = q̇ − Λ1 y1 − q̇_d, and the law
+
+    u = u_bs + u_rfnn + û_f + u_r,        τd = precompensate(u, d̂±)     (32), (40), (28)
+
+u_bs = M̄ (q̈_d + Λ1 ẏ1 − Λ2 y2 + y1) is the backstepping feedback of (19) with
+a constant diagonal inertia M̄ in place of M(q) (no model: docs/model.md says
+why it stays explicit); the RFNN learns the rest of u_w (20) online;
+û_f = T̂_f (26); u_r = −(r²+1)/(2r²) y2 (45, sign for our y2).
+
+``PD`` is the backstepping feedback alone; the four RFNN variants differ by
+which estimators run (the paper's RFNN, RFNN_WFO, RFNN_WDO, RFNN_WDFO).
+"""
+from __future__ import annotations
+
+import math
+
+from .deadzone import precompensate
+from .estimators import DeadzoneEstimator, FrictionObserver
+from .rfnn import RFNN
+
+SIGNALS = ("y1", "y2", "u_bs", "u_rfnn", "u_f", "u_r", "u", "tau_d",
+           "sigma0_hat", "sigma3_hat", "sigma4_hat", "a_hat", "z_hat", "Tf_hat",
+           "d_plus_hat", "d_minus_hat")
+SIGNAL_NAMES = tuple(f"{s}_{i}" for s in SIGNALS for i in (1, 2))
+
+VARIANTS = {  # name: (rfnn, friction observer, deadzone estimator)
+    "PD": (False, False, False),
+    "RFNN": (True, False, False),
+    "RFNN_WFO": (True, True, False),
+    "RFNN_WDO": (True, False, True),
+    "RFNN_WDFO": (True, True, True),
+}
+
+
+class BacksteppingController:
+    """PD or backstepping + RFNN with optional friction and deadzone estimators."""
+
+    def __init__(self, params: dict):
+        p = params
+        self.name = p["controller"]
+        self.use_rfnn, self.use_fo, self.use_do = VARIANTS[self.name]
+        self.dt = p["dt"]
+        self.Lambda1, self.Lambda2, self.M_bar = p["Lambda1"], p["Lambda2"], p["M_bar"]
+        self.k_r = [(r * r + 1.0) / (2.0 * r * r) for r in p["r"]]
+        self.input_scale, self.output_scale = p["input_scale"], p["output_scale"]
+        self.y2_scale = p["y2_scale"]
+        self.rfnn = RFNN(p["seed"], p["eta"], p["wf_limit"])
+        self.observers = [FrictionObserver(p["Ts_n"][i], p["Tc_n"][i], p["qdot_s_n"][i],
+                                           p["sigma0_hat0"][i], p["sigma3_hat0"][i],
+                                           p["sigma4_hat0"][i], p["a_hat0"][i],
+                                           p["eta_sigma0"], p["eta_sigma3"],
+                                           p["eta_sigma4"], p["eta_a"]) for i in range(2)]
+        self.deadzones = [DeadzoneEstimator(p["J_deadzone"], p["d_hat0"][i], p["d_hat0"][i],
+                                            p["d_max"][i]) for i in range(2)]
+        self.smoothing = p["precomp_smoothing"]
+        self._signals = (0.0,) * len(SIGNAL_NAMES)
+
+    def update(self, q, qd, ref):
+        """Command τd for measured (q, q̇) and a reference sample; learns one step."""
+        L1, L2, Mb = self.Lambda1, self.Lambda2, self.M_bar
+        y1 = (ref.q[0] - q[0], ref.q[1] - q[1])
+        y1d = (ref.qd[0] - qd[0], ref.qd[1] - qd[1])
+        y2 = (qd[0] - L1[0] * y1[0] - ref.qd[0], qd[1] - L1[1] * y1[1] - ref.qd[1])
+        u_bs = tuple(Mb[i] * ((ref.qdd[i] if self.use_rfnn else 0.0)
+                              + L1[i] * y1d[i] - L2[i] * y2[i] + y1[i]) for i in range(2))
+        u_rfnn = (0.0, 0.0)
+        if self.use_rfnn:
+            s = self.input_scale
+            # tanh squashing keeps the inputs in (-1, 1), where the membership
+            # functions live and the input recurrence (33) is contracting
+            out = self.rfnn.forward((math.tanh(y1[0] / s[0]), math.tanh(y1d[0] / s[1]),
+                                     math.tanh(y1[1] / s[2]), math.tanh(y1d[1] / s[3])))
+            u_rfnn = (self.output_scale[0] * out[0], self.output_scale[1] * out[1])
+        u_f = tuple(ob.estimate(qd[i]) if self.use_fo else 0.0
+                    for i, ob in enumerate(self.observers))
+        u_r = (-self.k_r[0] * y2[0], -self.k_r[1] * y2[1]) if self.use_rfnn else (0.0, 0.0)
+        u = tuple(u_bs[i] + u_rfnn[i] + u_f[i] + u_r[i] for i in range(2))
+        dz = self.deadzones
+        tau_d = tuple(precompensate(u[i], dz[i].d_plus_hat, dz[i].d_minus_hat, self.smoothing)
+                      if self.use_do else u[i] for i in range(2))
+        self._record(y1, y2, u_bs, u_rfnn, u_f, u_r, u, tau_d)
+        self._learn(qd, y2, u)
+        return tau_d
+
+    def _learn(self, qd, y2, u):
+        dt = self.dt
+        if self.use_rfnn:
+            self.rfnn.learn((y2[0] / self.y2_scale[0], y2[1] / self.y2_scale[1]), dt)
+        if self.use_fo:
+            for i, ob in enumerate(self.observers):
+                ob.update(qd[i], y2[i], dt)
+        if self.use_do:
+            for i, d in enumerate(self.deadzones):
+                d.update(u[i], y2[i], dt)
+
+    def _record(self, y1, y2, u_bs, u_rfnn, u_f, u_r, u, tau_d):
+        ob, dz = self.observers, self.deadzones
+        self._signals = (
+            *y1, *y2, *u_bs, *u_rfnn, *u_f, *u_r, *u, *tau_d,
+            ob[0].sigma0_hat, ob[1].sigma0_hat, ob[0].sigma3_hat, ob[1].sigma3_hat,
+            ob[0].sigma4_hat, ob[1].sigma4_hat, ob[0].a_hat, ob[1].a_hat,
+            ob[0].z_hat, ob[1].z_hat, ob[0].Tf_hat, ob[1].Tf_hat,
+            dz[0].d_plus_hat, dz[1].d_plus_hat, dz[0].d_minus_hat, dz[1].d_minus_hat)
+
+    def signals(self):
+        """Internal signals of the last update, in SIGNAL_NAMES order (estimates
+        before that step's learning, i.e. the ones the command used)."""
+        return self._signals
+
+
+def make_controller(params: dict) -> BacksteppingController:
+    return BacksteppingController(params)

@@ -1,0 +1,101 @@
+"""Joint friction: LuGre (3)-(5) and elasto-plastic (6)-(9), MODEL.md §2.
+
+The bristle state z obeys ż = q̇ − α(z, q̇) σ0 h(q̇) z and the torque is
+T_f = σ0 z + σ1 ż + σ2 q̇. LuGre is α ≡ 1; the constant-α variant uses the
+table's a; the full elasto-plastic model uses Dupont's adhesion map (7)-(8).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+LUGRE = "lugre"
+ELASTO_PLASTIC = "elasto_plastic"
+CONSTANT_ALPHA = "elasto_plastic_constant_alpha"
+
+
+@dataclass
+class JointFriction:
+    """One joint's friction parameters (Table 2)."""
+    sigma0: float
+    sigma1: float
+    sigma2: float
+    Ts: float
+    Tc: float
+    qdot_s: float
+    a: float = 1.0
+    z_ba_ratio: float = 0.5
+    model: str = CONSTANT_ALPHA
+
+    @property
+    def z_ba(self) -> float:
+        """Breakaway displacement, below the smallest |z_ss| = Tc/σ0."""
+        return self.z_ba_ratio * self.Tc / self.sigma0
+
+
+def stribeck(Ts: float, Tc: float, qdot_s: float, v: float) -> float:
+    """g(q̇) = Tc + (Ts − Tc) exp(−(q̇/q̇s)²)."""
+    r = v / qdot_s
+    return Tc + (Ts - Tc) * math.exp(-r * r)
+
+
+def adhesion_map(z: float, v: float, z_ss_abs: float, z_ba: float) -> float:
+    """α(z, q̇) of (7)-(8): 0 when elastic or unloading, 1 at |z_ss|, smooth between."""
+    if v == 0.0 or (z > 0.0) != (v > 0.0):
+        return 0.0
+    x = abs(z)
+    if x <= z_ba:
+        return 0.0
+    if x >= z_ss_abs:
+        return 1.0
+    return 0.5 * (1.0 + math.sin(math.pi * (x - 0.5 * (z_ss_abs + z_ba)) / (z_ss_abs - z_ba)))
+
+
+def alpha(f: JointFriction, z: float, v: float, g: float) -> float:
+    """The adhesion value the selected model uses."""
+    if f.model == CONSTANT_ALPHA:
+        return f.a
+    if f.model == LUGRE:
+        return 1.0
+    return adhesion_map(z, v, g / f.sigma0, f.z_ba)
+
+
+def zdot_and_torque(f: JointFriction, z: float, v: float):
+    """(ż, T_f) for bristle state z at joint speed v, equations (4)-(6)."""
+    g = stribeck(f.Ts, f.Tc, f.qdot_s, v)
+    zdot = v - alpha(f, z, v, g) * f.sigma0 * abs(v) / g * z
+    return zdot, f.sigma0 * z + f.sigma1 * zdot + f.sigma2 * v
+
+
+def steady_state_torque(f: JointFriction, v: float) -> float:
+    """Sliding friction at constant speed: sgn(v) g(v) + σ2 v (ż = 0, α = 1 at |z_ss|)."""
+    return math.copysign(stribeck(f.Ts, f.Tc, f.qdot_s, v), v) + f.sigma2 * v
+
+
+def simulate_block(f: JointFriction, inertia: float, torque, duration: float,
+                   dt: float = 1e-4):
+    """A single inertia with friction driven by ``torque(t)``; RK4, fixed step.
+
+    Returns (t, x, T_applied, T_f) lists: the drift experiment of Fig. 1.
+    """
+    x = v = z = 0.0
+    ts, xs, us, fs = [], [], [], []
+
+    def rhs(t, x, v, z):
+        zd, tf = zdot_and_torque(f, z, v)
+        return v, (torque(t) - tf) / inertia, zd
+
+    n = int(round(duration / dt))
+    for k in range(n + 1):
+        t = k * dt
+        if k % 10 == 0:
+            ts.append(t), xs.append(x), us.append(torque(t))
+            fs.append(zdot_and_torque(f, z, v)[1])
+        k1 = rhs(t, x, v, z)
+        k2 = rhs(t + dt / 2, x + dt / 2 * k1[0], v + dt / 2 * k1[1], z + dt / 2 * k1[2])
+        k3 = rhs(t + dt / 2, x + dt / 2 * k2[0], v + dt / 2 * k2[1], z + dt / 2 * k2[2])
+        k4 = rhs(t + dt, x + dt * k3[0], v + dt * k3[1], z + dt * k3[2])
+        x += dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        v += dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        z += dt / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
+    return ts, xs, us, fs

@@ -1,0 +1,35 @@
+"""ament_python package; also a plain pip-installable distribution.
+
+ROS packages (rclpy, message packages) are deliberately not in install_requires:
+in a ROS 2 install they come from the distribution (package.xml), here from the
+ros-jazzy-* wheels in requirements.txt.
+"""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "rfnn_control"
+NODES = ["plant_node", "controller_node", "trajectory_node", "recorder_node"]
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+    ],
+    install_requires=["setuptools", "numpy", "pyyaml", "matplotlib", "tqdm", "mcap",
+                      "mcap-ros2-support"],
+    zip_safe=True,
+    maintainer="rfnn_control developers",
+    maintainer_email="dev@rfnn.local",
+    description="Backstepping + RFNN control of a two-link arm with friction and deadzone",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [f"{n} = {PACKAGE}.nodes.{n}:main" for n in NODES]
+        + ["rfnn = rfnn_control.cli:main"],
+    },
+)
