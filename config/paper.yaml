@@ -69,6 +69,11 @@ controller_node:
     eta_sigma3: 1.0e+9
     eta_sigma4: 1.0e+5
     eta_a: 1.0e-2
+    estimate_bounds: [0.2, 5.0]   # projection of sigma_hat: [low, high] x initial value
+    # y2: the measurable Lyapunov-derived laws (default). oracle: the printed
+    # T~f-driven laws with the plant's true friction, in-process only (Fig. 7e-h).
+    friction_adaptation: "y2"
+    oracle_gain: 1.0e-3           # rad/s per Nm: scales T~f to y2's units in oracle mode
     # Deadzone width estimator (46)
     J_deadzone: 1.0e+5
     d_hat0: [0.0, 0.0]

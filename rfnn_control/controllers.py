@@ -51,14 +51,20 @@ class BacksteppingController:
                                            p["sigma0_hat0"][i], p["sigma3_hat0"][i],
                                            p["sigma4_hat0"][i], p["a_hat0"][i],
                                            p["eta_sigma0"], p["eta_sigma3"],
-                                           p["eta_sigma4"], p["eta_a"]) for i in range(2)]
+                                           p["eta_sigma4"], p["eta_a"],
+                                           p["estimate_bounds"]) for i in range(2)]
         self.deadzones = [DeadzoneEstimator(p["J_deadzone"], p["d_hat0"][i], p["d_hat0"][i],
                                             p["d_max"][i]) for i in range(2)]
         self.smoothing = p["precomp_smoothing"]
+        self.oracle = p["friction_adaptation"] == "oracle"
+        self.oracle_gain = p["oracle_gain"]
         self._signals = (0.0,) * len(SIGNAL_NAMES)
 
-    def update(self, q, qd, ref):
-        """Command τd for measured (q, q̇) and a reference sample; learns one step."""
+    def update(self, q, qd, ref, Tf_true=None):
+        """Command τd for measured (q, q̇) and a reference sample; learns one step.
+
+        ``Tf_true`` (the plant's friction, simulation only) is used when
+        ``friction_adaptation`` is "oracle": the printed laws driven by T̃_f."""
         L1, L2, Mb = self.Lambda1, self.Lambda2, self.M_bar
         y1 = (ref.q[0] - q[0], ref.q[1] - q[1])
         y1d = (ref.qd[0] - qd[0], ref.qd[1] - qd[1])
@@ -81,16 +87,24 @@ class BacksteppingController:
         tau_d = tuple(precompensate(u[i], dz[i].d_plus_hat, dz[i].d_minus_hat, self.smoothing)
                       if self.use_do else u[i] for i in range(2))
         self._record(y1, y2, u_bs, u_rfnn, u_f, u_r, u, tau_d)
-        self._learn(qd, y2, u)
+        self._learn(qd, y2, u, Tf_true)
         return tau_d
 
-    def _learn(self, qd, y2, u):
+    def _learn(self, qd, y2, u, Tf_true):
         dt = self.dt
         if self.use_rfnn:
             self.rfnn.learn((y2[0] / self.y2_scale[0], y2[1] / self.y2_scale[1]), dt)
         if self.use_fo:
+            if self.oracle:
+                if Tf_true is None:
+                    raise ValueError("friction_adaptation 'oracle' needs the true friction "
+                                     "torque (simulation only)")
+                drive = [-self.oracle_gain * (Tf_true[i] - ob.Tf_hat)
+                         for i, ob in enumerate(self.observers)]
+            else:
+                drive = y2
             for i, ob in enumerate(self.observers):
-                ob.update(qd[i], y2[i], dt)
+                ob.update(qd[i], drive[i], dt)
         if self.use_do:
             for i, d in enumerate(self.deadzones):
                 d.update(u[i], y2[i], dt)

@@ -64,8 +64,8 @@ def simulate(case: str = "I", controller: str = "RFNN_WDFO", duration: float = 5
     for k in range(n + 1):
         s = plant.state
         r = ref.sample(k * dt)
-        tau_d = ctrl.update((s.q1, s.q2), (s.v1, s.v2), r)
         tf = plant.friction_torque()
+        tau_d = ctrl.update((s.q1, s.q2), (s.v1, s.v2), r, tf)
         tl = plant.load_torque()
         if k < n:
             try:
