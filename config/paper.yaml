@@ -20,7 +20,7 @@ plant_node:
     q0: [-0.1403, 2.3549]   # rad, Section 5.1
     qdot0: [0.0, 0.0]       # rad/s
     # Joint friction, Table 2 (joint 1, joint 2)
-    friction_model: "elasto_plastic_constant_alpha"  # lugre | elasto_plastic | elasto_plastic_constant_alpha
+    friction_model: "elasto_plastic_constant_alpha"  # lugre | elasto_plastic | elasto_plastic_constant_alpha | none
     sigma0: [775.0, 523.0]  # Nm/rad
     sigma1: [20.8, 12.0]    # Nm s/rad
     sigma2: [32.0, 5.0]     # Nm s/rad

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 LUGRE = "lugre"
 ELASTO_PLASTIC = "elasto_plastic"
 CONSTANT_ALPHA = "elasto_plastic_constant_alpha"
+NONE = "none"   # frictionless joint (tests, studies)
 
 
 @dataclass
@@ -62,6 +63,8 @@ def alpha(f: JointFriction, z: float, v: float, g: float) -> float:
 
 def zdot_and_torque(f: JointFriction, z: float, v: float):
     """(ż, T_f) for bristle state z at joint speed v, equations (4)-(6)."""
+    if f.model == NONE:
+        return 0.0, 0.0
     g = stribeck(f.Ts, f.Tc, f.qdot_s, v)
     zdot = v - alpha(f, z, v, g) * f.sigma0 * abs(v) / g * z
     return zdot, f.sigma0 * z + f.sigma1 * zdot + f.sigma2 * v

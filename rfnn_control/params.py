@@ -16,7 +16,7 @@ import yaml
 
 NODES = ("plant_node", "controller_node", "trajectory_node")
 CONTROLLERS = ("PD", "RFNN", "RFNN_WFO", "RFNN_WDO", "RFNN_WDFO")
-FRICTION_MODELS = ("lugre", "elasto_plastic", "elasto_plastic_constant_alpha")
+FRICTION_MODELS = ("lugre", "elasto_plastic", "elasto_plastic_constant_alpha", "none")
 REFERENCES = ("circle", "line")
 
 

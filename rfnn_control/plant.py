@@ -98,6 +98,9 @@ class ArmPlant:
                    a.m2 * a.g * a.L2)
 
     def _friction_rhs(self, f, z, v):
+        """(ż, T_f) of one joint; the same arithmetic as friction.zdot_and_torque."""
+        if f.model == fr.NONE:
+            return 0.0, 0.0
         r = v / f.qdot_s
         g = f.Tc + (f.Ts - f.Tc) * math.exp(-r * r)
         if f.model == fr.CONSTANT_ALPHA:
@@ -110,37 +113,42 @@ class ArmPlant:
         return zd, f.sigma0 * z + f.sigma1 * zd + f.sigma2 * v
 
     def _rhs(self, t, q1, q2, v1, v2, z1, z2, tau1, tau2):
+        """ẋ for x = (q1, q2, v1, v2, z1, z2) under joint torques τ (after the deadzone)."""
         m11c, mll, m22, g1c, g2c = self._c
-        c2, s2 = math.cos(q2), math.sin(q2)
+        c2 = math.cos(q2)
         m11 = m11c + 2.0 * mll * c2
         m12 = m22 + mll * c2
-        hs = mll * s2
+        hs = mll * math.sin(q2)
         g12 = g2c * math.cos(q1 + q2)
-        zd1, tf1 = self._friction_rhs(self.friction[0], z1, v1)
-        zd2, tf2 = self._friction_rhs(self.friction[1], z2, v2)
+        fric = self._friction_rhs
+        zd1, tf1 = fric(self.friction[0], z1, v1)
+        zd2, tf2 = fric(self.friction[1], z2, v2)
         tl1, tl2 = self._step_load
-        for j, amp, w in self._loads:
-            if j == 0:
-                tl1 += amp * math.sin(w * t)
-            else:
-                tl2 += amp * math.sin(w * t)
+        if self._loads:
+            for j, amp, w in self._loads:
+                if j == 0:
+                    tl1 += amp * math.sin(w * t)
+                else:
+                    tl2 += amp * math.sin(w * t)
         b1 = tau1 + hs * (v2 * v2 + 2.0 * v1 * v2) - g1c * math.cos(q1) - g12 - tf1 - tl1
         b2 = tau2 - hs * v1 * v1 - g12 - tf2 - tl2
         det = m11 * m22 - m12 * m12
         return v1, v2, (m22 * b1 - m12 * b2) / det, (m11 * b2 - m12 * b1) / det, zd1, zd2
 
     def _substep(self, t, x, tau1, tau2):
-        h = self.h
-        f = self._rhs
-        k1 = f(t, *x, tau1, tau2)
-        x2 = [xi + 0.5 * h * ki for xi, ki in zip(x, k1)]
-        k2 = f(t + 0.5 * h, *x2, tau1, tau2)
-        x3 = [xi + 0.5 * h * ki for xi, ki in zip(x, k2)]
-        k3 = f(t + 0.5 * h, *x3, tau1, tau2)
-        x4 = [xi + h * ki for xi, ki in zip(x, k3)]
-        k4 = f(t + h, *x4, tau1, tau2)
-        return [xi + h / 6.0 * (a + 2.0 * b + 2.0 * c + d)
-                for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
+        """One classical RK4 substep of length h."""
+        h, hh, f = self.h, 0.5 * self.h, self._rhs
+        q1, q2, v1, v2, z1, z2 = x
+        a = f(t, q1, q2, v1, v2, z1, z2, tau1, tau2)
+        b = f(t + hh, q1 + hh * a[0], q2 + hh * a[1], v1 + hh * a[2], v2 + hh * a[3],
+              z1 + hh * a[4], z2 + hh * a[5], tau1, tau2)
+        c = f(t + hh, q1 + hh * b[0], q2 + hh * b[1], v1 + hh * b[2], v2 + hh * b[3],
+              z1 + hh * b[4], z2 + hh * b[5], tau1, tau2)
+        d = f(t + h, q1 + h * c[0], q2 + h * c[1], v1 + h * c[2], v2 + h * c[3],
+              z1 + h * c[4], z2 + h * c[5], tau1, tau2)
+        h6 = h / 6.0
+        return [xi + h6 * (ai + 2.0 * bi + 2.0 * ci + di)
+                for xi, ai, bi, ci, di in zip(x, a, b, c, d)]
 
     def step(self, tau_d, tau_d_prev=None, switch_substep: int = 0):
         """Advance one sample period under commanded torques ``tau_d``.
