@@ -1,0 +1,99 @@
+"""Friction models (MODEL.md §2) and the deadzone with its pre-compensator (§3)."""
+import math
+
+import pytest
+
+from rfnn_control import friction as fr
+from rfnn_control.deadzone import deadzone, precompensate
+
+
+def joint(model, **kw):
+    p = dict(sigma0=775.0, sigma1=20.8, sigma2=32.0, Ts=25.1, Tc=20.7, qdot_s=0.13, a=0.3,
+             z_ba_ratio=0.5, model=model)
+    p.update(kw)
+    return fr.JointFriction(**p)
+
+
+def steady_torque_at(f, v, dt=1e-4):
+    """Integrate ż at constant speed v until steady (20 time constants); return T_f."""
+    z = 0.0
+    alpha = f.a if f.model == fr.CONSTANT_ALPHA else 1.0
+    rate = alpha * f.sigma0 * abs(v) / fr.stribeck(f.Ts, f.Tc, f.qdot_s, v)
+    for _ in range(int(20.0 / rate / dt)):
+        zd, _ = fr.zdot_and_torque(f, z, v)
+        z += dt * zd
+    return fr.zdot_and_torque(f, z, v)[1]
+
+
+@pytest.mark.parametrize("model", [fr.LUGRE, fr.ELASTO_PLASTIC])
+@pytest.mark.parametrize("v", [-0.5, -0.13, 0.05, 0.13, 0.3, 1.0])
+def test_steady_sliding_friction_is_the_stribeck_curve(model, v):
+    f = joint(model)
+    assert steady_torque_at(f, v) == pytest.approx(fr.steady_state_torque(f, v), rel=1e-6)
+    assert abs(steady_torque_at(f, v) - f.sigma2 * v) <= f.Ts + 1e-9
+
+
+def test_constant_alpha_steady_friction_is_the_stribeck_level_over_a():
+    """A documented consequence of the constant-α plant (docs/model.md): in
+    steady sliding ż = 0 gives z = g/(a σ0), so T_f = g/a + σ2 v."""
+    f = joint(fr.CONSTANT_ALPHA)
+    v = 0.2
+    g = fr.stribeck(f.Ts, f.Tc, f.qdot_s, v)
+    assert steady_torque_at(f, v) == pytest.approx(g / f.a + f.sigma2 * v, rel=1e-6)
+
+
+def test_stribeck_curve_runs_from_stiction_to_coulomb():
+    assert fr.stribeck(25.1, 20.7, 0.13, 0.0) == 25.1
+    assert fr.stribeck(25.1, 20.7, 0.13, 10.0) == pytest.approx(20.7)
+
+
+def test_adhesion_map_is_continuous_and_piecewise():
+    zss, zba = 0.03, 0.01
+    assert fr.adhesion_map(0.005, 1.0, zss, zba) == 0.0      # elastic
+    assert fr.adhesion_map(-0.02, 1.0, zss, zba) == 0.0      # unloading: sgn z ≠ sgn v
+    assert fr.adhesion_map(0.04, 1.0, zss, zba) == 1.0       # plastic
+    eps = 1e-9
+    assert fr.adhesion_map(zba + eps, 1.0, zss, zba) == pytest.approx(0.0, abs=1e-6)
+    assert fr.adhesion_map(zss - eps, 1.0, zss, zba) == pytest.approx(1.0, abs=1e-6)
+    assert fr.adhesion_map(-0.02, -1.0, zss, zba) == pytest.approx(0.5)
+
+
+def drift_after(model, seconds=10.0):
+    """Fig. 1: a small bias plus oscillation, below breakaway; net displacement."""
+    f = joint(model)
+    torque = lambda t: 3.0 + 5.0 * math.sin(2.0 * math.pi * t)   # |T| < σ0 z_ba = 10.35 Nm
+    ts, xs, _, _ = fr.simulate_block(f, 1.0, torque, seconds)
+    per_cycle = [xs[i] for i, t in enumerate(ts) if abs(t - round(t)) < 1e-9]
+    return per_cycle
+
+
+def test_lugre_drifts_under_a_small_oscillating_load_and_elasto_plastic_does_not():
+    lugre = drift_after(fr.LUGRE)
+    ep = drift_after(fr.ELASTO_PLASTIC)
+    # LuGre: displacement keeps growing cycle after cycle (plastic creep)
+    lugre_steps = [b - a for a, b in zip(lugre[2:], lugre[3:])]
+    assert min(lugre_steps) > 1e-6
+    # elasto-plastic: after the first cycle it returns to the same place
+    ep_steps = [abs(b - a) for a, b in zip(ep[2:], ep[3:])]
+    assert max(ep_steps) < 1e-9
+    assert lugre[-1] - lugre[2] > 1000 * (abs(ep[-1] - ep[2]) + 1e-12)
+
+
+@pytest.mark.parametrize("u", [-300.0, -55.7, -1.0, -1e-6, 1e-6, 0.3, 60.5, 500.0])
+def test_deadzone_after_exact_precompensator_is_identity(u):
+    tau = deadzone(precompensate(u, 60.5, 55.7), 60.5, 55.7)
+    assert tau == pytest.approx(u, abs=1e-12)
+
+
+def test_deadzone_zeroes_small_commands_and_shifts_large_ones():
+    assert deadzone(30.0, 60.5, 55.7) == 0.0
+    assert deadzone(-55.7, 60.5, 55.7) == 0.0
+    assert deadzone(100.0, 60.5, 55.7) == pytest.approx(39.5)
+    assert deadzone(-100.0, 60.5, 55.7) == pytest.approx(-44.3)
+
+
+def test_smoothed_precompensator_is_continuous_at_zero():
+    a = precompensate(-1e-9, 60.0, 50.0, smoothing=1.0)
+    b = precompensate(1e-9, 60.0, 50.0, smoothing=1.0)
+    assert abs(a - b) < 1e-6
+    assert precompensate(2.0, 60.0, 50.0, smoothing=1.0) == 62.0
