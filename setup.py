@@ -20,7 +20,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
     ],
-    install_requires=["setuptools", "numpy", "pyyaml", "matplotlib", "tqdm", "mcap",
+    install_requires=["setuptools", "numpy", "numba", "pyyaml", "matplotlib", "tqdm", "mcap",
                       "mcap-ros2-support"],
     zip_safe=True,
     maintainer="rfnn_control developers",

@@ -66,12 +66,14 @@ class BacksteppingController:
         ``Tf_true`` (the plant's friction, simulation only) is used when
         ``friction_adaptation`` is "oracle": the printed laws driven by T̃_f."""
         L1, L2, Mb = self.Lambda1, self.Lambda2, self.M_bar
-        y1 = (ref.q[0] - q[0], ref.q[1] - q[1])
-        y1d = (ref.qd[0] - qd[0], ref.qd[1] - qd[1])
-        y2 = (qd[0] - L1[0] * y1[0] - ref.qd[0], qd[1] - L1[1] * y1[1] - ref.qd[1])
-        u_bs = tuple(Mb[i] * ((ref.qdd[i] if self.use_rfnn else 0.0)
-                              + L1[i] * y1d[i] - L2[i] * y2[i] + y1[i]) for i in range(2))
-        u_rfnn = (0.0, 0.0)
+        rq, rqd, rqdd = ref.q, ref.qd, ref.qdd
+        y1 = (rq[0] - q[0], rq[1] - q[1])                                     # (15)
+        y1d = (rqd[0] - qd[0], rqd[1] - qd[1])
+        y2 = (qd[0] - L1[0] * y1[0] - rqd[0], qd[1] - L1[1] * y1[1] - rqd[1])  # (17)
+        ff = (rqdd[0], rqdd[1]) if self.use_rfnn else (0.0, 0.0)
+        u_bs = (Mb[0] * (ff[0] + L1[0] * y1d[0] - L2[0] * y2[0] + y1[0]),      # (19)
+                Mb[1] * (ff[1] + L1[1] * y1d[1] - L2[1] * y2[1] + y1[1]))
+        u_rfnn = u_f = u_r = (0.0, 0.0)
         if self.use_rfnn:
             s = self.input_scale
             # tanh squashing keeps the inputs in (-1, 1), where the membership
@@ -79,13 +81,16 @@ class BacksteppingController:
             out = self.rfnn.forward((math.tanh(y1[0] / s[0]), math.tanh(y1d[0] / s[1]),
                                      math.tanh(y1[1] / s[2]), math.tanh(y1d[1] / s[3])))
             u_rfnn = (self.output_scale[0] * out[0], self.output_scale[1] * out[1])
-        u_f = tuple(ob.estimate(qd[i]) if self.use_fo else 0.0
-                    for i, ob in enumerate(self.observers))
-        u_r = (-self.k_r[0] * y2[0], -self.k_r[1] * y2[1]) if self.use_rfnn else (0.0, 0.0)
-        u = tuple(u_bs[i] + u_rfnn[i] + u_f[i] + u_r[i] for i in range(2))
-        dz = self.deadzones
-        tau_d = tuple(precompensate(u[i], dz[i].d_plus_hat, dz[i].d_minus_hat, self.smoothing)
-                      if self.use_do else u[i] for i in range(2))
+            u_r = (-self.k_r[0] * y2[0], -self.k_r[1] * y2[1])                # (45)
+        if self.use_fo:
+            u_f = (self.observers[0].estimate(qd[0]), self.observers[1].estimate(qd[1]))  # (26)
+        u = (u_bs[0] + u_rfnn[0] + u_f[0] + u_r[0], u_bs[1] + u_rfnn[1] + u_f[1] + u_r[1])
+        if self.use_do:                                                        # (28)
+            d1, d2 = self.deadzones
+            tau_d = (precompensate(u[0], d1.d_plus_hat, d1.d_minus_hat, self.smoothing),
+                     precompensate(u[1], d2.d_plus_hat, d2.d_minus_hat, self.smoothing))
+        else:
+            tau_d = u
         self._record(y1, y2, u_bs, u_rfnn, u_f, u_r, u, tau_d)
         self._learn(qd, y2, u, Tf_true)
         return tau_d

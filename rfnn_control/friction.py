@@ -3,16 +3,23 @@
 The bristle state z obeys ż = q̇ − α(z, q̇) σ0 h(q̇) z and the torque is
 T_f = σ0 z + σ1 ż + σ2 q̇. LuGre is α ≡ 1; the constant-α variant uses the
 table's a; the full elasto-plastic model uses Dupont's adhesion map (7)-(8).
+
+The formulas are numba-compiled scalar functions: the plant's integrator calls
+them 8 times per 1 ms step, and tests and figures call the same code.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
+from numba import njit
+
 LUGRE = "lugre"
 ELASTO_PLASTIC = "elasto_plastic"
 CONSTANT_ALPHA = "elasto_plastic_constant_alpha"
 NONE = "none"   # frictionless joint (tests, studies)
+MODEL_CODES = {NONE: 0, LUGRE: 1, CONSTANT_ALPHA: 2, ELASTO_PLASTIC: 3}
+N_PARAMS = 9    # packed layout of JointFriction.packed()
 
 
 @dataclass
@@ -33,14 +40,21 @@ class JointFriction:
         """Breakaway displacement, below the smallest |z_ss| = Tc/σ0."""
         return self.z_ba_ratio * self.Tc / self.sigma0
 
+    def packed(self):
+        """(σ0, σ1, σ2, Ts, Tc, q̇s, a, z_ba, model code) for the compiled code."""
+        return (self.sigma0, self.sigma1, self.sigma2, self.Ts, self.Tc, self.qdot_s,
+                self.a, self.z_ba, float(MODEL_CODES[self.model]))
 
-def stribeck(Ts: float, Tc: float, qdot_s: float, v: float) -> float:
+
+@njit(cache=True)
+def stribeck(Ts, Tc, qdot_s, v):
     """g(q̇) = Tc + (Ts − Tc) exp(−(q̇/q̇s)²)."""
     r = v / qdot_s
     return Tc + (Ts - Tc) * math.exp(-r * r)
 
 
-def adhesion_map(z: float, v: float, z_ss_abs: float, z_ba: float) -> float:
+@njit(cache=True)
+def adhesion_map(z, v, z_ss_abs, z_ba):
     """α(z, q̇) of (7)-(8): 0 when elastic or unloading, 1 at |z_ss|, smooth between."""
     if v == 0.0 or (z > 0.0) != (v > 0.0):
         return 0.0
@@ -52,22 +66,27 @@ def adhesion_map(z: float, v: float, z_ss_abs: float, z_ba: float) -> float:
     return 0.5 * (1.0 + math.sin(math.pi * (x - 0.5 * (z_ss_abs + z_ba)) / (z_ss_abs - z_ba)))
 
 
-def alpha(f: JointFriction, z: float, v: float, g: float) -> float:
-    """The adhesion value the selected model uses."""
-    if f.model == CONSTANT_ALPHA:
-        return f.a
-    if f.model == LUGRE:
-        return 1.0
-    return adhesion_map(z, v, g / f.sigma0, f.z_ba)
+@njit(cache=True)
+def zdot_torque_packed(p, z, v):
+    """(ż, T_f) for packed parameters p (JointFriction.packed), equations (4)-(6)."""
+    model = p[8]
+    if model == 0.0:
+        return 0.0, 0.0
+    sigma0 = p[0]
+    g = stribeck(p[3], p[4], p[5], v)
+    if model == 2.0:
+        al = p[6]
+    elif model == 1.0:
+        al = 1.0
+    else:
+        al = adhesion_map(z, v, g / sigma0, p[7])
+    zd = v - al * sigma0 * abs(v) / g * z
+    return zd, sigma0 * z + p[1] * zd + p[2] * v
 
 
 def zdot_and_torque(f: JointFriction, z: float, v: float):
-    """(ż, T_f) for bristle state z at joint speed v, equations (4)-(6)."""
-    if f.model == NONE:
-        return 0.0, 0.0
-    g = stribeck(f.Ts, f.Tc, f.qdot_s, v)
-    zdot = v - alpha(f, z, v, g) * f.sigma0 * abs(v) / g * z
-    return zdot, f.sigma0 * z + f.sigma1 * zdot + f.sigma2 * v
+    """(ż, T_f) for bristle state z at joint speed v."""
+    return zdot_torque_packed(f.packed(), z, v)
 
 
 def steady_state_torque(f: JointFriction, v: float) -> float:
@@ -79,25 +98,26 @@ def simulate_block(f: JointFriction, inertia: float, torque, duration: float,
                    dt: float = 1e-4):
     """A single inertia with friction driven by ``torque(t)``; RK4, fixed step.
 
-    Returns (t, x, T_applied, T_f) lists: the drift experiment of Fig. 1.
+    Returns (t, x, T_applied, T_f) lists sampled every 10 steps: the drift
+    experiment of Fig. 1.
     """
+    p = f.packed()
     x = v = z = 0.0
     ts, xs, us, fs = [], [], [], []
 
-    def rhs(t, x, v, z):
-        zd, tf = zdot_and_torque(f, z, v)
+    def rhs(t, v, z):
+        zd, tf = zdot_torque_packed(p, z, v)
         return v, (torque(t) - tf) / inertia, zd
 
-    n = int(round(duration / dt))
-    for k in range(n + 1):
+    for k in range(int(round(duration / dt)) + 1):
         t = k * dt
         if k % 10 == 0:
             ts.append(t), xs.append(x), us.append(torque(t))
-            fs.append(zdot_and_torque(f, z, v)[1])
-        k1 = rhs(t, x, v, z)
-        k2 = rhs(t + dt / 2, x + dt / 2 * k1[0], v + dt / 2 * k1[1], z + dt / 2 * k1[2])
-        k3 = rhs(t + dt / 2, x + dt / 2 * k2[0], v + dt / 2 * k2[1], z + dt / 2 * k2[2])
-        k4 = rhs(t + dt, x + dt * k3[0], v + dt * k3[1], z + dt * k3[2])
+            fs.append(zdot_torque_packed(p, z, v)[1])
+        k1 = rhs(t, v, z)
+        k2 = rhs(t + dt / 2, v + dt / 2 * k1[1], z + dt / 2 * k1[2])
+        k3 = rhs(t + dt / 2, v + dt / 2 * k2[1], z + dt / 2 * k2[2])
+        k4 = rhs(t + dt, v + dt * k3[1], z + dt * k3[2])
         x += dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
         v += dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
         z += dt / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])

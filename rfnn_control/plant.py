@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+from numba import njit
+
 from . import friction as fr
 from .deadzone import deadzone
 from .dynamics import ArmParameters
@@ -47,6 +50,9 @@ class ArmPlant:
         self.dt = p["dt"]
         self.substeps = int(p["substeps"])
         self.h = self.dt / self.substeps
+        self._taus = np.zeros((self.substeps, 2))   # joint torque per substep
+        self._x = np.zeros(6)
+        self._load_buf = np.zeros(2)
         self.arm = ArmParameters(p["m1"], p["m2"], p["L1"], p["L2"], p["g"])
         self.friction = [fr.JointFriction(p["sigma0"][i], p["sigma1"][i], p["sigma2"][i],
                                           p["Ts"][i], p["Tc"][i], p["qdot_s"][i], p["a"][i],
@@ -89,66 +95,15 @@ class ArmPlant:
 
     # -- integration ----------------------------------------------------------
     def _bind(self):
-        """Cache the constants of the right-hand side (re-run after a mass change)."""
+        """Pack the constants of the right-hand side (re-run after a mass change)."""
         a = self.arm
-        self._c = ((a.m1 + a.m2) * a.L1 * a.L1 + a.m2 * a.L2 * a.L2,  # M11 constant part
-                   a.m2 * a.L1 * a.L2,                                  # m2 L1 L2
-                   a.m2 * a.L2 * a.L2,                                  # M22
-                   (a.m1 + a.m2) * a.g * a.L1,
-                   a.m2 * a.g * a.L2)
-
-    def _friction_rhs(self, f, z, v):
-        """(ż, T_f) of one joint; the same arithmetic as friction.zdot_and_torque."""
-        if f.model == fr.NONE:
-            return 0.0, 0.0
-        r = v / f.qdot_s
-        g = f.Tc + (f.Ts - f.Tc) * math.exp(-r * r)
-        if f.model == fr.CONSTANT_ALPHA:
-            al = f.a
-        elif f.model == fr.LUGRE:
-            al = 1.0
-        else:
-            al = fr.adhesion_map(z, v, g / f.sigma0, f.z_ba)
-        zd = v - al * f.sigma0 * abs(v) / g * z
-        return zd, f.sigma0 * z + f.sigma1 * zd + f.sigma2 * v
-
-    def _rhs(self, t, q1, q2, v1, v2, z1, z2, tau1, tau2):
-        """ẋ for x = (q1, q2, v1, v2, z1, z2) under joint torques τ (after the deadzone)."""
-        m11c, mll, m22, g1c, g2c = self._c
-        c2 = math.cos(q2)
-        m11 = m11c + 2.0 * mll * c2
-        m12 = m22 + mll * c2
-        hs = mll * math.sin(q2)
-        g12 = g2c * math.cos(q1 + q2)
-        fric = self._friction_rhs
-        zd1, tf1 = fric(self.friction[0], z1, v1)
-        zd2, tf2 = fric(self.friction[1], z2, v2)
-        tl1, tl2 = self._step_load
-        if self._loads:
-            for j, amp, w in self._loads:
-                if j == 0:
-                    tl1 += amp * math.sin(w * t)
-                else:
-                    tl2 += amp * math.sin(w * t)
-        b1 = tau1 + hs * (v2 * v2 + 2.0 * v1 * v2) - g1c * math.cos(q1) - g12 - tf1 - tl1
-        b2 = tau2 - hs * v1 * v1 - g12 - tf2 - tl2
-        det = m11 * m22 - m12 * m12
-        return v1, v2, (m22 * b1 - m12 * b2) / det, (m11 * b2 - m12 * b1) / det, zd1, zd2
-
-    def _substep(self, t, x, tau1, tau2):
-        """One classical RK4 substep of length h."""
-        h, hh, f = self.h, 0.5 * self.h, self._rhs
-        q1, q2, v1, v2, z1, z2 = x
-        a = f(t, q1, q2, v1, v2, z1, z2, tau1, tau2)
-        b = f(t + hh, q1 + hh * a[0], q2 + hh * a[1], v1 + hh * a[2], v2 + hh * a[3],
-              z1 + hh * a[4], z2 + hh * a[5], tau1, tau2)
-        c = f(t + hh, q1 + hh * b[0], q2 + hh * b[1], v1 + hh * b[2], v2 + hh * b[3],
-              z1 + hh * b[4], z2 + hh * b[5], tau1, tau2)
-        d = f(t + h, q1 + h * c[0], q2 + h * c[1], v1 + h * c[2], v2 + h * c[3],
-              z1 + h * c[4], z2 + h * c[5], tau1, tau2)
-        h6 = h / 6.0
-        return [xi + h6 * (ai + 2.0 * bi + 2.0 * ci + di)
-                for xi, ai, bi, ci, di in zip(x, a, b, c, d)]
+        self._c = np.array([(a.m1 + a.m2) * a.L1 * a.L1 + a.m2 * a.L2 * a.L2,  # M11 constant part
+                            a.m2 * a.L1 * a.L2,                                  # m2 L1 L2
+                            a.m2 * a.L2 * a.L2,                                  # M22
+                            (a.m1 + a.m2) * a.g * a.L1,
+                            a.m2 * a.g * a.L2])
+        self._fp = np.array([f.packed() for f in self.friction])
+        self._loads_arr = np.array(self._loads, dtype=float).reshape(-1, 3)
 
     def step(self, tau_d, tau_d_prev=None, switch_substep: int = 0):
         """Advance one sample period under commanded torques ``tau_d``.
@@ -159,28 +114,33 @@ class ArmPlant:
         """
         s = self.state
         self._apply_events(s.k)
-        taus = []
-        for j in range(self.substeps):
-            cmd = tau_d_prev if (tau_d_prev is not None and j < switch_substep) else tau_d
-            taus.append((deadzone(cmd[0], self.d_plus[0], self.d_minus[0]),
-                         deadzone(cmd[1], self.d_plus[1], self.d_minus[1])))
-        x = [s.q1, s.q2, s.v1, s.v2, s.z1, s.z2]
-        t0 = s.k * self.dt
-        for j, (t1, t2) in enumerate(taus):
-            x = self._substep(t0 + j * self.h, x, t1, t2)
-        if not all(math.isfinite(v) for v in x):
-            raise FloatingPointError(f"plant state became non-finite at step {s.k}: {x}")
-        self.applied = (sum(t[0] for t in taus) / self.substeps,
-                        sum(t[1] for t in taus) / self.substeps)
-        self.state = PlantState(s.k + 1, *x)
+        dp, dm, n = self.d_plus, self.d_minus, self.substeps
+        t1, t2 = deadzone(tau_d[0], dp[0], dm[0]), deadzone(tau_d[1], dp[1], dm[1])
+        taus = self._taus
+        taus[:, 0], taus[:, 1] = t1, t2
+        n_prev = min(max(int(switch_substep), 0), n) if tau_d_prev is not None else 0
+        if n_prev:
+            taus[:n_prev, 0] = deadzone(tau_d_prev[0], dp[0], dm[0])
+            taus[:n_prev, 1] = deadzone(tau_d_prev[1], dp[1], dm[1])
+        x = self._x
+        x[:] = (s.q1, s.q2, s.v1, s.v2, s.z1, s.z2)
+        self._load_buf[:] = self._step_load
+        rk4_steps(x, taus, s.k * self.dt, self.h, self._c, self._fp, self._loads_arr,
+                  self._load_buf)
+        q1, q2, v1, v2, z1, z2 = x.tolist()
+        if not math.isfinite(q1 + q2 + v1 + v2 + z1 + z2):
+            raise FloatingPointError(f"plant state became non-finite at step {s.k}: {x.tolist()}")
+        self.applied = ((t1, t2) if not n_prev else
+                        (float(taus[:, 0].mean()), float(taus[:, 1].mean())))
+        self.state = PlantState(s.k + 1, q1, q2, v1, v2, z1, z2)
         return self.state
 
     # -- outputs --------------------------------------------------------------
     def friction_torque(self):
         """True T_f per joint at the current state (for logging and tests)."""
         s = self.state
-        return (self._friction_rhs(self.friction[0], s.z1, s.v1)[1],
-                self._friction_rhs(self.friction[1], s.z2, s.v2)[1])
+        return (fr.zdot_torque_packed(self._fp[0], s.z1, s.v1)[1],
+                fr.zdot_torque_packed(self._fp[1], s.z2, s.v2)[1])
 
     def load_torque(self):
         """T_L per joint at the current time (step-constant part + sinusoids)."""
@@ -189,3 +149,60 @@ class ArmPlant:
         for j, amp, w in self._loads:
             tl[j] += amp * math.sin(w * t)
         return tuple(tl)
+
+
+@njit(cache=True)
+def _rhs(t, q1, q2, v1, v2, z1, z2, tau1, tau2, c, fp, loads, step_load, out):
+    """ẋ for x = (q1, q2, v1, v2, z1, z2) under joint torques τ (after the deadzone), (1)."""
+    c2 = math.cos(q2)
+    m11 = c[0] + 2.0 * c[1] * c2
+    m12 = c[2] + c[1] * c2
+    m22 = c[2]
+    hs = c[1] * math.sin(q2)
+    g12 = c[4] * math.cos(q1 + q2)
+    zd1, tf1 = fr.zdot_torque_packed(fp[0], z1, v1)
+    zd2, tf2 = fr.zdot_torque_packed(fp[1], z2, v2)
+    tl1 = step_load[0]
+    tl2 = step_load[1]
+    for r in range(loads.shape[0]):
+        w = loads[r, 1] * math.sin(loads[r, 2] * t)
+        if loads[r, 0] == 0.0:
+            tl1 += w
+        else:
+            tl2 += w
+    b1 = tau1 + hs * (v2 * v2 + 2.0 * v1 * v2) - c[3] * math.cos(q1) - g12 - tf1 - tl1
+    b2 = tau2 - hs * v1 * v1 - g12 - tf2 - tl2
+    det = m11 * m22 - m12 * m12
+    out[0] = v1
+    out[1] = v2
+    out[2] = (m22 * b1 - m12 * b2) / det
+    out[3] = (m11 * b2 - m12 * b1) / det
+    out[4] = zd1
+    out[5] = zd2
+
+
+@njit(cache=True)
+def rk4_steps(x, taus, t0, h, c, fp, loads, step_load):
+    """Classical RK4 over len(taus) substeps of length h, τ constant in each; x in place."""
+    k1 = np.empty(6)
+    k2 = np.empty(6)
+    k3 = np.empty(6)
+    k4 = np.empty(6)
+    y = np.empty(6)
+    hh = 0.5 * h
+    for j in range(taus.shape[0]):
+        t = t0 + j * h
+        a1 = taus[j, 0]
+        a2 = taus[j, 1]
+        _rhs(t, x[0], x[1], x[2], x[3], x[4], x[5], a1, a2, c, fp, loads, step_load, k1)
+        for i in range(6):
+            y[i] = x[i] + hh * k1[i]
+        _rhs(t + hh, y[0], y[1], y[2], y[3], y[4], y[5], a1, a2, c, fp, loads, step_load, k2)
+        for i in range(6):
+            y[i] = x[i] + hh * k2[i]
+        _rhs(t + hh, y[0], y[1], y[2], y[3], y[4], y[5], a1, a2, c, fp, loads, step_load, k3)
+        for i in range(6):
+            y[i] = x[i] + h * k3[i]
+        _rhs(t + h, y[0], y[1], y[2], y[3], y[4], y[5], a1, a2, c, fp, loads, step_load, k4)
+        for i in range(6):
+            x[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])

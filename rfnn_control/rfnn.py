@@ -11,21 +11,21 @@ The recurrent gradients use the previous outputs as constants (the usual
 truncated real-time recurrent learning of RFNN papers), as (72)-(73) print.
 
 Rule k takes the k-th membership of every input, so ∂Θ_k/∂O2_ik · O2_ik = Θ_k
-and each membership's gradient needs only its own rule's Θ. The 20 memberships
-are kept in flat lists indexed n = i·N_MF + j: pure Python, because on vectors
-this small numpy's per-call overhead costs more than the arithmetic.
+and each membership's gradient needs only its own rule's Θ. Forward pass and
+learning step are numba-compiled loops over the 4×5 memberships: they run at
+1 kHz, where interpreted Python or numpy on arrays this small cost ~50 µs.
 """
 from __future__ import annotations
 
 import math
 import random
 
+import numpy as np
+from numba import njit
+
 N_IN, N_MF, N_OUT = 4, 5, 2
-N_M = N_IN * N_MF
 RECURRENT_LIMIT = 0.9   # |w_i|, |w_ij| below 1 keep the recurrences contracting
 S_MIN = 0.05            # widths stay positive
-_INPUT = [n // N_MF for n in range(N_M)]   # input i of membership n
-_RULE = [n % N_MF for n in range(N_M)]     # rule j of membership n
 
 
 class RFNN:
@@ -36,65 +36,94 @@ class RFNN:
         self.eta = eta
         self.wf_limit = wf_limit
         centres = [-1.0 + 2.0 * j / (N_MF - 1) for j in range(N_MF)]
-        self.m = [centres[_RULE[n]] + rng.uniform(-0.1, 0.1) for n in range(N_M)]
-        self.s = [rng.uniform(0.8, 1.2) for _ in range(N_M)]
-        self.w_ij = [rng.uniform(-0.1, 0.1) for _ in range(N_M)]
-        self.w_i = [rng.uniform(-0.1, 0.1) for _ in range(N_IN)]
+        self.m = np.array([[c + rng.uniform(-0.1, 0.1) for c in centres] for _ in range(N_IN)])
+        self.s = np.array([[rng.uniform(0.8, 1.2) for _ in range(N_MF)] for _ in range(N_IN)])
+        self.w_ij = np.array([[rng.uniform(-0.1, 0.1) for _ in range(N_MF)] for _ in range(N_IN)])
+        self.w_i = np.array([rng.uniform(-0.1, 0.1) for _ in range(N_IN)])
         # small output weights: the network starts near zero output, so the
         # first steps are the backstepping feedback's alone
-        self.w_ko = [[rng.uniform(-0.01, 0.01) for _ in range(N_MF)] for _ in range(N_OUT)]
-        self.w_f = [[0.0] * N_IN for _ in range(N_OUT)]
-        self.o1_prev = [0.0] * N_IN
-        self.o2_prev = [0.0] * N_M
-        self._x = self._o1 = [0.0] * N_IN
-        self._net = self._o2 = [0.0] * N_M
-        self._theta = [0.0] * N_MF
+        self.w_ko = np.array([[rng.uniform(-0.01, 0.01) for _ in range(N_MF)] for _ in range(N_OUT)])
+        self.w_f = np.zeros((N_OUT, N_IN))
+        self.o1_prev = np.zeros(N_IN)
+        self.o2_prev = np.zeros((N_IN, N_MF))
+        # work buffers of the last forward pass
+        self._x = np.zeros(N_IN)
+        self._o1 = np.zeros(N_IN)
+        self._net = np.zeros((N_IN, N_MF))
+        self._o2 = np.zeros((N_IN, N_MF))
+        self._theta = np.zeros(N_MF)
+        self._out = np.zeros(N_OUT)
+        self._e = np.zeros(N_OUT)
 
     def forward(self, x):
         """Network output (O_1, O_2) for input x; keeps what learning needs."""
-        o1 = [xi * (1.0 + wi * pi) for xi, wi, pi in zip(x, self.w_i, self.o1_prev)]
-        net = [o1[i] + w * p for i, w, p in zip(_INPUT, self.w_ij, self.o2_prev)]
-        exp = math.exp
-        o2 = [exp(-((n - m) / s) ** 2) for n, m, s in zip(net, self.m, self.s)]
-        theta = [o2[j] * o2[j + N_MF] * o2[j + 2 * N_MF] * o2[j + 3 * N_MF] for j in range(N_MF)]
-        self._x, self._o1, self._net, self._o2, self._theta = x, o1, net, o2, theta
-        return tuple(sum(w * t for w, t in zip(wk, theta)) + sum(w * xi for w, xi in zip(wf, x))
-                     for wk, wf in zip(self.w_ko, self.w_f))
+        self._x[:] = x
+        _forward(self._x, self.w_i, self.o1_prev, self.w_ij, self.o2_prev, self.m, self.s,
+                 self.w_ko, self.w_f, self._o1, self._net, self._o2, self._theta, self._out)
+        return float(self._out[0]), float(self._out[1])
 
     def learn(self, e, dt: float):
         """One gradient step ṗ = −η e_o ∂O_o/∂p over dt, then advance the recurrences."""
-        k = self.eta * dt
-        x, theta = self._x, self._theta
-        e1, e2 = e
-        wk1, wk2 = self.w_ko
-        # ∂V/∂Θ_j · Θ_j, before the output weights change
-        g_rule = [(e1 * a + e2 * b) * t for a, b, t in zip(wk1, wk2, theta)]
-        self.w_ko = [[w - k * eo * t for w, t in zip(wk, theta)]                    # (43)
-                     for wk, eo in zip(self.w_ko, e)]
-        lim = self.wf_limit
-        self.w_f = [[min(lim, max(-lim, w - k * eo * xi)) for w, xi in zip(wf, x)]  # (44), projected
-                    for wf, eo in zip(self.w_f, e)]
-        L = RECURRENT_LIMIT
-        gd = [k * g_rule[j] * -2.0 * (n - m) / (s * s)        # η dt ∂V/∂net_n
-              for j, n, m, s in zip(_RULE, self._net, self.m, self.s)]
-        diff = [n - m for n, m in zip(self._net, self.m)]
-        self.m = [m + a for m, a in zip(self.m, gd)]                              # (70)
-        self.s = [max(S_MIN, s + a * d / s) for s, a, d in zip(self.s, gd, diff)]   # (71)
-        self.w_ij = [min(L, max(-L, w - a * p))                                   # (72)
-                     for w, a, p in zip(self.w_ij, gd, self.o2_prev)]
-        dO1 = [sum(gd[i * N_MF:(i + 1) * N_MF]) for i in range(N_IN)]
-        self.w_i = [min(L, max(-L, w - d * xi * p))                               # (73)
-                    for w, d, xi, p in zip(self.w_i, dO1, x, self.o1_prev)]
-        self.o1_prev = self._o1
-        self.o2_prev = self._o2
+        self._e[:] = e
+        _learn(self._e, self.eta * dt, self.wf_limit, self._x, self._o1, self._net, self._o2,
+               self._theta, self.w_i, self.o1_prev, self.w_ij, self.o2_prev, self.m, self.s,
+               self.w_ko, self.w_f)
 
     def parameter_vector(self):
         """All learnt parameters, flat (for tests and checksums)."""
-        out = list(self.w_i) + self.m + self.s + self.w_ij
-        for row in self.w_ko + self.w_f:
-            out.extend(row)
-        return out
+        return np.concatenate([a.ravel() for a in
+                               (self.w_i, self.m, self.s, self.w_ij, self.w_ko, self.w_f)])
 
 
-def _clip(v, limit):
-    return limit if v > limit else (-limit if v < -limit else v)
+@njit(cache=True)
+def _forward(x, w_i, o1p, w_ij, o2p, m, s, w_ko, w_f, o1, net, o2, theta, out):
+    for j in range(N_MF):
+        theta[j] = 1.0
+    for i in range(N_IN):
+        o1[i] = x[i] * (1.0 + w_i[i] * o1p[i])                        # (33)
+        for j in range(N_MF):
+            n = o1[i] + w_ij[i, j] * o2p[i, j]
+            d = (n - m[i, j]) / s[i, j]
+            v = math.exp(-d * d)                                        # (34)
+            net[i, j] = n
+            o2[i, j] = v
+            theta[j] *= v                                               # (35)
+    for o in range(N_OUT):
+        acc = 0.0
+        for j in range(N_MF):
+            acc += w_ko[o, j] * theta[j]
+        for i in range(N_IN):
+            acc += w_f[o, i] * x[i]
+        out[o] = acc                                                    # (36)
+
+
+@njit(cache=True)
+def _learn(e, k, wf_limit, x, o1, net, o2, theta, w_i, o1p, w_ij, o2p, m, s, w_ko, w_f):
+    L = RECURRENT_LIMIT
+    g_rule = np.empty(N_MF)
+    for j in range(N_MF):          # η dt ∂V/∂Θ_j · Θ_j, before the output weights change
+        acc = 0.0
+        for o in range(N_OUT):
+            acc += e[o] * w_ko[o, j]
+        g_rule[j] = k * acc * theta[j]
+    for o in range(N_OUT):
+        for j in range(N_MF):
+            w_ko[o, j] -= k * e[o] * theta[j]                           # (43)
+        for i in range(N_IN):
+            w = w_f[o, i] - k * e[o] * x[i]                             # (44), projected
+            w_f[o, i] = min(wf_limit, max(-wf_limit, w))
+    for i in range(N_IN):
+        d_o1 = 0.0
+        for j in range(N_MF):
+            sn = s[i, j]
+            diff = net[i, j] - m[i, j]
+            gd = g_rule[j] * -2.0 * diff / (sn * sn)                    # η dt ∂V/∂net_ij
+            d_o1 += gd
+            m[i, j] += gd                                               # (70)
+            s[i, j] = max(S_MIN, sn + gd * diff / sn)                   # (71)
+            w_ij[i, j] = min(L, max(-L, w_ij[i, j] - gd * o2p[i, j]))   # (72)
+        w_i[i] = min(L, max(-L, w_i[i] - d_o1 * x[i] * o1p[i]))         # (73)
+    for i in range(N_IN):          # advance the recurrences
+        o1p[i] = o1[i]
+        for j in range(N_MF):
+            o2p[i, j] = o2[i, j]

@@ -1,0 +1,99 @@
+"""``rfnn bench``: benchmarks that print figures (never timed assertions).
+
+``rfnn bench core``: how many times faster than real time one Case I RFNN_WDFO
+run goes in-process, and the CPU time per plant step and per controller step.
+Timings are CPU time (time.process_time), best of ``--repeat`` runs, so other
+load on the machine inflates them less than wall time would.
+"""
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+
+from .params import load_config
+from .simulation import build, simulate
+
+
+def _best(fn, repeat):
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.process_time()
+        fn()
+        best = min(best, time.process_time() - t0)
+    return best
+
+
+def bench_core(duration=5.0, repeat=3) -> dict:
+    """Speed of the in-process core on a Case I RFNN_WDFO run."""
+    cfg = load_config(overrides={"controller_node": {"controller": "RFNN_WDFO"}})
+    dt = cfg["plant_node"]["dt"]
+    result = {}
+    whole = _best(lambda: result.setdefault("r", simulate("I", "RFNN_WDFO", duration)), repeat)
+    r = result["r"]
+    n = len(r.t)
+    taus = list(zip(r["tau_d_1"], r["tau_d_2"]))
+    states = list(zip(zip(r["q_1"], r["q_2"]), zip(r["qd_1"], r["qd_2"])))
+    _, _, ref = build(cfg, "I")
+    refs = [ref.sample(k * dt) for k in range(n)]
+
+    def plant_only():
+        plant, _, _ = build(cfg, "I")
+        for k in range(n - 1):
+            plant.step(taus[k])
+
+    def controller_only():   # replays the run's states: the same work as in the loop
+        _, ctrl, _ = build(cfg, "I")
+        for (q, qd), rs in zip(states, refs):
+            ctrl.update(q, qd, rs)
+
+    def reference_only():
+        for k in range(n):
+            ref.sample(k * dt)
+
+    t_plant = _best(plant_only, repeat) / (n - 1)
+    t_ctrl = _best(controller_only, repeat) / n
+    t_ref = _best(reference_only, repeat) / n
+    return {
+        "case": "I", "controller": "RFNN_WDFO", "simulated_s": duration,
+        "cpu_s": whole, "times_real_time": duration / whole,
+        "us_per_step": 1e6 * whole / n, "us_per_plant_step": 1e6 * t_plant,
+        "us_per_controller_step": 1e6 * t_ctrl, "us_per_reference_sample": 1e6 * t_ref,
+        "plant_substeps": cfg["plant_node"]["substeps"],
+    }
+
+
+def machine() -> dict:
+    return {"cores": os.cpu_count(), "python": platform.python_version(),
+            "machine": platform.machine(), "load_average": os.getloadavg()}
+
+
+def print_core(res: dict):
+    print(f"core: Case I RFNN_WDFO, {res['simulated_s']:g} s simulated in {res['cpu_s']:.2f} s CPU "
+          f"= {res['times_real_time']:.1f}x real time (target >= 20x)")
+    print(f"  per 1 ms step: {res['us_per_step']:.1f} us total; plant {res['us_per_plant_step']:.1f} us "
+          f"({res['plant_substeps']} RK4 substeps), controller {res['us_per_controller_step']:.1f} us, "
+          f"reference {res['us_per_reference_sample']:.1f} us")
+
+
+def add_arguments(name, p):
+    p.add_argument("what", nargs="?", default="core", choices=["core"],
+                   help="which benchmark (default core)")
+    p.add_argument("--duration", type=float, default=5.0, help="simulated seconds (core)")
+    p.add_argument("--repeat", type=int, default=3, help="best of N (core)")
+    p.add_argument("--json", type=str, default=None, help="also write the figures to this file")
+
+
+def run(name, args) -> int:
+    out = {"machine": machine()}
+    m = out["machine"]
+    print(f"machine: {m['cores']} cores, Python {m['python']}, load average "
+          f"{m['load_average'][0]:.2f} (other load slows every figure below)")
+    if args.what == "core":
+        out["core"] = bench_core(args.duration, args.repeat)
+        print_core(out["core"])
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as f:
+            json.dump(out, f, indent=2)
+    return 0
