@@ -371,8 +371,9 @@ def diagnostics_summary(diags) -> dict | None:
 
 
 # -- analyze ------------------------------------------------------------------------
-def analyze_recording(rec, out_dir, *, transient=DEFAULT_TRANSIENT, case=None, check_sim=False) -> dict:
-    """Write metrics.json, report.md and the figures for one Recording; return the metrics."""
+def analyze_recording(rec, out_dir, *, transient=DEFAULT_TRANSIENT, case=None, check_sim=False,
+                      draw=True) -> dict:
+    """Write metrics.json, report.md and (``draw``) the figures for one Recording; return the metrics."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     data = recording_data(rec)
@@ -421,7 +422,7 @@ def analyze_recording(rec, out_dir, *, transient=DEFAULT_TRANSIENT, case=None, c
         metrics["check_sim"] = check_against_sim(rec, metrics, transient, tp, L1, L2, controller)
 
     figs = {}
-    if n:
+    if n and draw:
         title = f"{controller or 'controller ?'}, Case {case_name or '?'} — {Path(rec.path).name}"
         figs["fig7"] = figures.fig7(data, out_dir / "fig7.png", L1=L1, L2=L2, true_params=tp,
                                     events=events, title=title).name
@@ -771,6 +772,8 @@ def add_arguments(name: str, parser) -> None:
     if name == "analyze":
         parser.add_argument("--check-sim", action="store_true",
                             help="also re-run the recorded case in-process and compare the numbers")
+        parser.add_argument("--no-figures", action="store_true",
+                            help="metrics and report only (faster)")
 
 
 def _say(msg):
@@ -802,8 +805,11 @@ def _explain(rec, cmd):
         if js_like:
             _say(f"rfnn {cmd}: {p}: JointState topics in the bag: {', '.join(js_like)}")
         return
+    used = set(TOPICS) | set(rec.remap.values())
     for t, why in rec.missing.items():
-        _say(f"rfnn {cmd}: {p}: missing topic {t} — lost: {why}")
+        alt = [x for x, ty in sorted(rec.topic_types.items()) if ty == TOPICS[t] and x not in used]
+        hint = f" (the bag has {TOPICS[t]} on {', '.join(alt)}: remapped? try --remap {t}:={alt[0]})" if alt else ""
+        _say(f"rfnn {cmd}: {p}: missing topic {t} — lost: {why}{hint}")
 
 
 def run(name: str, args) -> int:
@@ -821,7 +827,7 @@ def run(name: str, args) -> int:
             _say(f"rfnn analyze: {args.bag}: empty: the bag holds no messages; nothing to analyse")
             return 1
         m = analyze_recording(rec, args.out, transient=args.transient, case=args.case,
-                              check_sim=args.check_sim)
+                              check_sim=args.check_sim, draw=not args.no_figures)
         out = Path(args.out)
         analysis_done = [c for c in m["computed"]]
         if len(rec.missing) < len(TOPICS):

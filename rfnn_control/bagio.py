@@ -267,8 +267,7 @@ def _walk(buf, pos: int, take, in_chunk: bool = False):
             if op == _OP_CHUNK and not in_chunk:
                 take("cut")                    # tells the caller where the cut-off chunk starts
                 got = _salvage_chunk(buf[body_start:n], take)
-                partial += got > 0
-                lost += got == 0
+                partial = 1 if got > 0 else -1   # -1: cut-off chunk with nothing decodable
             return pos, False, n - pos, partial, lost
         body = buf[body_start:body_end]
         if op == _OP_FOOTER and not in_chunk:
@@ -340,10 +339,14 @@ def _read_sequential(path: Path) -> RawBag:
         notes.append(f"{path.name}: stopped at a damaged record ({exc})")
     status = "complete" if footer else "truncated"
     if not footer:
-        if partial:
+        if partial > 0:
             what = (f"the chunk being written when the file ended (its last {tail} bytes are in the file) "
                     f"was cut off: its {len(msgs) - cut_at[0]} complete messages were kept, the rest "
                     "of it is lost")
+        elif partial < 0:
+            what = (f"the chunk being written when the file ended was cut off after {tail} bytes and "
+                    "nothing in it could be decoded (a compressed block is only readable whole): "
+                    "its messages are lost")
         elif tail:
             what = f"the last {tail} bytes (a record cut off while being written) are lost"
         else:
@@ -390,6 +393,7 @@ class Recording:
     timing: dict                    # per-topic stamps and log times (ns, int64 arrays)
     diagnostics: list               # [(log_time_ns, {status name: {key: value}})]
     parameters: dict                # {node: {param: value}} from /parameter_events
+    remap: dict = field(default_factory=dict)   # contract topic -> topic read in the bag
 
     @property
     def t(self):
@@ -448,7 +452,8 @@ def read_bag(path, remap: dict | None = None) -> Recording:
     rec = _assemble(decoded, dt, notes)
     data, k, timing, diags = rec
     return Recording(str(path), raw.status, raw.reader, notes, dict(raw.topic_types), counts,
-                     missing, meta, dt, k, data, timing, diags, parameters)
+                     missing, meta, dt, k, data, timing, diags, parameters,
+                     {a: b for a, b in names.items() if a != b})
 
 
 def _parse_metadata(custom: dict, notes: list) -> dict:

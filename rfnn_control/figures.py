@@ -218,7 +218,9 @@ def fig7(data: dict, path, *, L1: float = 1.0, L2: float = 0.8, true_params: dic
         ax.set_title(f"({letter}) " + ax.get_title(), fontsize=10)
     if title:
         fig.suptitle(title, fontsize=13)
-    fig.tight_layout(rect=(0, 0, 1, 0.98) if title else None)
+    # fixed spacing: tight_layout would double the (text-bound) drawing time
+    fig.subplots_adjust(left=0.06, right=0.985, bottom=0.04, top=0.95 if title else 0.97,
+                        hspace=0.32, wspace=0.28)
     return _save(fig, path)
 
 
