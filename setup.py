@@ -21,7 +21,7 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
     ],
     install_requires=["setuptools", "numpy", "numba", "pyyaml", "matplotlib", "tqdm", "mcap",
-                      "mcap-ros2-support"],
+                      "mcap-ros2-support", "rosbags"],
     zip_safe=True,
     maintainer="rfnn_control developers",
     maintainer_email="dev@rfnn.local",
