@@ -453,9 +453,10 @@ def check_against_sim(rec, metrics, transient, tp, L1, L2, controller) -> dict:
             and case and controller and duration):
         return {"done": False, "why": "the bag lacks the config, case, controller or duration to re-run it"}
     try:
-        from .params import validate
-        config = {node: validate(node, params) for node, params in config.items()
-                  if node in ("plant_node", "controller_node", "trajectory_node")}
+        from .params import SCHEMAS, validate
+        # only the parameters the nodes declare from the schema (a recorder may add use_sim_time …)
+        config = {node: validate(node, {k: v for k, v in config[node].items() if k in SCHEMAS[node]})
+                  for node in ("plant_node", "controller_node", "trajectory_node")}
         res = simulate(case, controller, float(duration), config=config)
     except Exception as exc:   # noqa: BLE001
         return {"done": False, "why": f"in-process run failed: {exc}"}
