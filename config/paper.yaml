@@ -13,6 +13,7 @@
 
 plant_node:
   ros__parameters:
+    task: "free"            # free | constrained (config/constrained.yaml sets it)
     case: "I"               # I | II | III_i | III_ii (config/cases.yaml)
     m1: 3.5                 # kg, Table 1
     m2: 0.75                # kg, Table 1
@@ -34,6 +35,17 @@ plant_node:
     deadzone_minus: [55.7, 0.0]  # Nm
     # Integrator: fixed-step RK4 with this many substeps per 1 ms step
     substeps: 2
+    # Constrained task (Section 5.2): end effector on the line y = line_height,
+    # free coordinate s = x along the line (m); contact friction, Table 4
+    line_height: 1.0        # m, constraint L1 sin q1 + L2 sin(q1+q2) = 1 (106)
+    s0: 0.45                # m, initial position along the line
+    contact_sigma0: 12797.0 # N/m
+    contact_sigma1: 74.6    # N s/m
+    contact_sigma2: 18.0    # N s/m
+    contact_Fs: 4.2         # N
+    contact_Fc: 3.6         # N
+    contact_vs: 0.005       # m/s
+    contact_a: 0.8
     # Run mode (ROS suite): lockstep waits for the command of each step
     lockstep: true
     real_time_factor: 0.0   # 0 = as fast as possible, 1.0 = wall clock
@@ -43,6 +55,7 @@ plant_node:
 
 controller_node:
   ros__parameters:
+    task: "free"
     controller: "RFNN_WDFO"  # PD | RFNN | RFNN_WFO | RFNN_WDO | RFNN_WDFO
     seed: 1                  # RFNN random initialisation
     Lambda1: [500.0, 500.0]  # Section 5.1
@@ -79,6 +92,25 @@ controller_node:
     d_hat0: [0.0, 0.0]
     d_max: [200.0, 200.0]
     precomp_smoothing: 0.0   # Nm; 0 = the paper's switch at u = 0
+    # Constrained task: free coordinate s (m), Section 5.2
+    c_Lambda1: 250.0
+    c_Lambda2: 10.0            # [garbled] in the paper; docs/model.md
+    c_M_bar: 2.12              # kg, the reduced inertia J1^T M J1 at s0 [choose]
+    c_r: 0.5
+    c_input_scale: [1.0e-3, 1.0e-2]   # m, m/s
+    c_output_scale: 20.0       # N per unit network output
+    c_y2_scale: 1.0e-2         # m/s
+    c_Fs_n: 4.2
+    c_Fc_n: 3.6
+    c_vs_n: 0.005
+    c_sigma0_hat0: 10237.6     # 0.8 x Table 4
+    c_sigma3_hat0: 763723.0    # 0.8 x sigma0*sigma1
+    c_sigma4_hat0: 74.08       # 0.8 x (sigma1+sigma2)
+    c_a_hat0: 0.64
+    c_eta_sigma0: 1.0e+7
+    c_eta_sigma3: 1.0e+9
+    c_eta_sigma4: 1.0e+5
+    c_eta_a: 1.0e-2
 
 trajectory_node:
   ros__parameters:
@@ -89,4 +121,5 @@ trajectory_node:
     line_start: [0.51, 0.5]    # m
     line_end: [0.51, 0.52]     # m
     line_period: 4.0           # s, one back-and-forth
+    line_phase: 0.0            # rad: p = start + (end-start)(1 - cos(2 pi t/period + phase))/2
     horizon: 100               # points (1 ms apart) per published trajectory

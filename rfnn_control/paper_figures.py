@@ -71,6 +71,68 @@ def fig1_drift(path, seconds: float = 10.0) -> Path:
     return path
 
 
+def constrained_data(result) -> dict:
+    """A constrained run in the joint-suffixed names of the figure panels."""
+    d = result.signals
+    return {"t": result.t, "q_1": d["s"], "qref_1": d["sref"],
+            "sigma0_hat_1": d["sigma0_hat"], "sigma3_hat_1": d["sigma3_hat"],
+            "sigma4_hat_1": d["sigma4_hat"], "a_hat_1": d["a_hat"],
+            "z_1": d["z"], "z_hat_1": d["z_hat"], "Tf_1": d["Ff"], "Tf_hat_1": d["Ff_hat"],
+            "d_plus_hat_1": d["d_plus_hat_1"], "u_1": d["u_1"], "tau_1": d["tau_1"]}
+
+
+def fig12(result, path) -> Path:
+    """Fig. 12 (a-i): the constrained RFNN_WDFO run."""
+    p = load_config()["plant_node"]
+    s0, s1, s2 = p["contact_sigma0"], p["contact_sigma1"], p["contact_sigma2"]
+    data = constrained_data(result)
+    fig = Figure(figsize=(15, 13))
+    ax = fig.subplots(3, 3).ravel()
+    ax[0].plot(data["t"], data["qref_1"], "k--", label="$s_d$")
+    ax[0].plot(data["t"], data["q_1"], color="tab:blue", label="$s$")
+    ax[0].set(title="position tracking along the line", xlabel="t (s)", ylabel="m")
+    ax[0].legend()
+    ax[0].grid(alpha=0.3)
+    for a, base, label, true, unit in (
+            (ax[1], "sigma0_hat", r"$\hat\sigma_0$", s0, "N/m"),
+            (ax[2], "sigma3_hat", r"$\hat\sigma_3$", s0 * s1, None),
+            (ax[3], "sigma4_hat", r"$\hat\sigma_4$", s1 + s2, "N s/m"),
+            (ax[4], "a_hat", r"$\hat a$", p["contact_a"], None)):
+        figures.panel_estimate(a, data, base, label, (true, None), unit=unit)
+    figures.panel_true_vs_hat(ax[5], data, "z", "z_hat", r"$\bar z$", unit="m")
+    figures.panel_true_vs_hat(ax[6], data, "Tf", "Tf_hat", "$F_f$", unit="N")
+    figures.panel_estimate(ax[7], data, "d_plus_hat", r"$\hat d^+$",
+                           (p["deadzone_plus"][0], None), unit="Nm")
+    figures.panel_u_vs_tau(ax[8], data, 1)
+    for a, letter in zip(ax, "abcdefghi"):
+        a.set_title(f"({letter}) " + a.get_title(), fontsize=10)
+    fig.suptitle("Fig. 12: constrained RFNN_WDFO (end effector on y = 1 m)", fontsize=13)
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    path = Path(path)
+    fig.savefig(path, dpi=100)
+    return path
+
+
+def fig13(runs: dict, path) -> Path:
+    """Fig. 13: tracking error of the free coordinate and u1 for PD, RFNN, RFNN_WDFO."""
+    fig = Figure(figsize=(10, 7))
+    ax = fig.subplots(2, 1, sharex=True)
+    for i, (name, r) in enumerate(runs.items()):
+        color = figures.COLORS[i % len(figures.COLORS)]
+        ax[0].plot(r.t, r["y1"], color=color, linewidth=1.0, label=name)
+        ax[1].plot(r.t, r["u_1"], color=color, linewidth=1.0, label=name)
+    ax[0].set(title="(a) position-tracking error $s_d - s$", ylabel="m")
+    ax[1].set(title="(b) joint-1 control $u_1$", ylabel="Nm", xlabel="t (s)")
+    for a in ax:
+        a.legend()
+        a.grid(alpha=0.3)
+    fig.suptitle("Fig. 13: constrained PD, RFNN and RFNN_WDFO")
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=100)
+    return path
+
+
 def write_all(out: Path, kept: dict, duration: float) -> list[str]:
     """Write every figure the kept runs allow; returns the file names."""
     out = Path(out)
@@ -115,4 +177,12 @@ def write_all(out: Path, kept: dict, duration: float) -> list[str]:
                             unit="Nm", events=events,
                             title=f"Fig. 10: robust control input, Case {case.replace('_', ' ')}")
         written += [f"{name}_errors.png", f"{name}_ur.png"]
+    if ("constrained", "RFNN_WDFO") in kept:
+        fig12(kept[("constrained", "RFNN_WDFO")], out / "fig12.png")
+        written.append("fig12.png")
+    runs = {c: kept[("constrained", c)] for c in ("PD", "RFNN", "RFNN_WDFO")
+            if ("constrained", c) in kept}
+    if runs:
+        fig13(runs, out / "fig13.png")
+        written.append("fig13.png")
     return written

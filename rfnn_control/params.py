@@ -57,6 +57,7 @@ _COMMON = {"L1": _pos(), "L2": _pos(), "dt": Spec("float", 0, 0.0, 0.1, True)}
 SCHEMAS = {
     "plant_node": {
         **_COMMON,
+        "task": Spec("str", choices=("free", "constrained")),
         "case": Spec("str", choices=("I", "II", "III_i", "III_ii")),
         "m1": _pos(), "m2": _pos(), "g": _nonneg(),
         "q0": Spec("floats", 2, -2 * math.pi, 2 * math.pi),
@@ -68,6 +69,11 @@ SCHEMAS = {
         "z_ba_ratio": Spec("floats", 2, 0.0, 1.0),
         "deadzone_plus": _nonneg(2), "deadzone_minus": _nonneg(2),
         "substeps": Spec("int", 0, 1, 1000),
+        # constrained task (Section 5.2, Table 4)
+        "line_height": _pos(), "s0": Spec("float", 0, -10.0, 10.0),
+        "contact_sigma0": _pos(), "contact_sigma1": _nonneg(), "contact_sigma2": _nonneg(),
+        "contact_Fs": _pos(), "contact_Fc": _pos(), "contact_vs": _pos(),
+        "contact_a": Spec("float", 0, 0.0, 1.0),
         "lockstep": Spec("bool"),
         "real_time_factor": Spec("float", 0, 0.0, 100.0),
         "command_timeout": _pos(),
@@ -76,6 +82,7 @@ SCHEMAS = {
     },
     "controller_node": {
         **_COMMON,
+        "task": Spec("str", choices=("free", "constrained")),
         "controller": Spec("str", choices=CONTROLLERS),
         "seed": Spec("int", 0, 0, 2**31 - 1),
         "Lambda1": _pos(2), "Lambda2": _pos(2), "M_bar": _nonneg(2),
@@ -91,6 +98,14 @@ SCHEMAS = {
         "oracle_gain": _nonneg(),
         "J_deadzone": _nonneg(), "d_hat0": _nonneg(2), "d_max": _nonneg(2),
         "precomp_smoothing": _nonneg(),
+        # constrained task: gains and estimators of the free coordinate s (m)
+        "c_Lambda1": _pos(), "c_Lambda2": _pos(), "c_M_bar": _nonneg(), "c_r": _pos(),
+        "c_input_scale": _pos(2), "c_output_scale": _nonneg(), "c_y2_scale": _pos(),
+        "c_Fs_n": _pos(), "c_Fc_n": _pos(), "c_vs_n": _pos(),
+        "c_sigma0_hat0": _pos(), "c_sigma3_hat0": _pos(), "c_sigma4_hat0": _pos(),
+        "c_a_hat0": Spec("float", 0, 0.0, 1.0),
+        "c_eta_sigma0": _nonneg(), "c_eta_sigma3": _nonneg(), "c_eta_sigma4": _nonneg(),
+        "c_eta_a": _nonneg(),
     },
     "trajectory_node": {
         **_COMMON,
@@ -101,6 +116,7 @@ SCHEMAS = {
         "line_start": Spec("floats", 2, -10.0, 10.0),
         "line_end": Spec("floats", 2, -10.0, 10.0),
         "line_period": _pos(),
+        "line_phase": Spec("float", 0, -2 * math.pi, 2 * math.pi),
         "horizon": Spec("int", 0, 1, 100000),
     },
 }
@@ -159,6 +175,10 @@ def validate(node: str, params: dict) -> dict:
         raise ParameterError(f"{node}: missing parameter(s) {missing}")
     out = {name: check(node, name, params[name]) for name in schema}
     if node == "plant_node":
+        if out["contact_Fc"] > out["contact_Fs"]:
+            raise ParameterError(
+                f"plant_node: parameter 'contact_Fc' = {out['contact_Fc']} is invalid: "
+                f"Coulomb level must not exceed stiction 'contact_Fs' = {out['contact_Fs']}")
         for i in range(2):
             if out["Tc"][i] > out["Ts"][i]:
                 raise ParameterError(
@@ -185,22 +205,33 @@ def load_yaml(path) -> dict:
 
 
 def load_config(path=None, overrides: dict | None = None) -> dict:
-    """Return ``{node: {param: value}}`` from a ros__parameters file, validated.
+    """Return ``{node: {param: value}}`` from ros__parameters files, validated.
 
-    ``/**`` entries apply to every node, as in ROS 2. ``overrides`` is
-    ``{node: {param: value}}`` applied on top (as ``--ros-args -p`` would).
+    ``path`` is one file or a list applied in order (later files override, as
+    repeated ``--params-file`` do); the default is config/paper.yaml. ``/**``
+    entries apply to every node, as in ROS 2. ``overrides`` is
+    ``{node: {param: value}}`` applied last (as ``--ros-args -p`` would).
     """
-    path = Path(path) if path else default_config_dir() / "paper.yaml"
-    raw = load_yaml(path)
-    shared = (raw.get("/**") or {}).get("ros__parameters", {})
+    paths = [default_config_dir() / "paper.yaml"] if path is None else (
+        [Path(p) for p in path] if isinstance(path, (list, tuple)) else [Path(path)])
+    raw_files = [load_yaml(p) for p in paths]
     config = {}
     for node in NODES:
-        # shared entries apply where the node has such a parameter
-        params = {k: v for k, v in shared.items() if k in SCHEMAS[node]}
-        params.update((raw.get(node) or {}).get("ros__parameters", {}))
+        params = {}
+        for raw in raw_files:
+            # shared entries apply where the node has such a parameter
+            shared = (raw.get("/**") or {}).get("ros__parameters", {})
+            params.update({k: v for k, v in shared.items() if k in SCHEMAS[node]})
+            params.update((raw.get(node) or {}).get("ros__parameters", {}))
         params.update((overrides or {}).get(node, {}))
         config[node] = validate(node, params)
     return config
+
+
+def task_config_files(task: str) -> list:
+    """The parameter files of a task: paper.yaml, plus constrained.yaml on top."""
+    base = default_config_dir()
+    return [base / "paper.yaml"] + ([base / "constrained.yaml"] if task == "constrained" else [])
 
 
 def load_cases(path=None) -> dict:

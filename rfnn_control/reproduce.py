@@ -13,10 +13,11 @@ from pathlib import Path
 import numpy as np
 
 from .params import default_config_dir, load_cases, load_config
-from .simulation import rms, simulate
+from .simulation import rms, simulate, simulate_constrained
 
 CASES = ("I", "II", "III_i", "III_ii")
 RFNN_CONTROLLERS = ("RFNN", "RFNN_WFO", "RFNN_WDO", "RFNN_WDFO")
+CONSTRAINED_CONTROLLERS = ("PD", "RFNN", "RFNN_WDFO")   # Fig. 13
 PAPER_TABLE3 = {  # Table 3, Case I: RMS joint tracking error (rad)
     "RFNN": [3.0e-3, 2.62e-4], "RFNN_WFO": [2.8e-3, 8.97e-6],
     "RFNN_WDO": [3.72e-4, 2.62e-4], "RFNN_WDFO": [1.73e-4, 2.93e-6],
@@ -36,19 +37,36 @@ def summarize(result) -> dict:
     }
 
 
+def summarize_constrained(result) -> dict:
+    """The same fields as summarize (joint errors in rad) plus the free coordinate's, in m."""
+    out = summarize(result)
+    y1 = result["y1"]
+    finite = bool(np.all(np.isfinite(y1)))
+    out["rms_m"] = rms(y1) if finite else None
+    out["max_abs_m"] = float(np.max(np.abs(y1))) if finite else None
+    out["max_constraint_residual_m"] = float(np.max(np.abs(result["constraint_residual"])))
+    return out
+
+
 def _run_one(job):
     case, controller, duration, overrides = job
+    if case == "constrained":
+        r = simulate_constrained(controller, duration, overrides=overrides)
+        return case, controller, summarize_constrained(r), r
     r = simulate(case, controller, duration, overrides=overrides)
     return case, controller, summarize(r), r
 
 
 def run_matrix(cases=CASES, controllers=RFNN_CONTROLLERS, duration=DEFAULT_DURATION,
-               overrides=None, workers=None, progress=True, keep=None):
-    """Run every (case, controller) pair on ``workers`` processes.
+               overrides=None, workers=None, progress=True, keep=None, constrained=()):
+    """Run every (case, controller) pair, and the constrained task for the
+    controllers in ``constrained``, on ``workers`` processes.
 
     Returns ({case: {controller: summary}}, {(case, controller): SimResult} for
-    the pairs in ``keep``)."""
+    the pairs in ``keep``); the constrained runs are under case "constrained"."""
     jobs = [(c, k, duration, overrides) for c in cases for k in controllers]
+    jobs += [("constrained", k, duration, overrides) for k in constrained]
+    cases = tuple(cases) + (("constrained",) if constrained else ())
     workers = workers or min(len(jobs), os.cpu_count() or 1)
     results, kept = {c: {} for c in cases}, {}
     bar = _progress(len(jobs), progress)
@@ -109,6 +127,13 @@ def targets_report(results: dict) -> list[str]:
         r = results[case]["RFNN_WDFO"]["rms_rad"]
         out.append(f"RFNN_WDFO Case {case}: {r[0]:.3g}, {r[1]:.3g} rad "
                    f"({r[0] / wdfo[0]:.2g}x, {r[1] / wdfo[1]:.2g}x Case I)")
+    c = results.get("constrained")
+    if c and all(k in c for k in CONSTRAINED_CONTROLLERS):
+        e = {k: c[k]["rms_m"] for k in CONSTRAINED_CONTROLLERS}
+        ok = e["RFNN_WDFO"] < e["RFNN"] and e["RFNN_WDFO"] < e["PD"]
+        out.append("constrained: RFNN_WDFO below PD and RFNN (Fig. 13): "
+                   + ("holds" if ok else "does NOT hold") + " ("
+                   + ", ".join(f"{k} {v:.3g} m" for k, v in e.items()) + ")")
     return out
 
 
@@ -133,6 +158,8 @@ def add_arguments(name, p):
     p.add_argument("--cases", nargs="+", default=list(CASES), choices=CASES)
     p.add_argument("--controllers", nargs="+", default=list(RFNN_CONTROLLERS),
                    choices=RFNN_CONTROLLERS)
+    p.add_argument("--no-constrained", action="store_true",
+                   help="skip the constrained task (Section 5.2)")
     p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -142,10 +169,12 @@ def run(name, args) -> int:
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     results, kept = run_matrix(args.cases, args.controllers, args.duration,
-                               workers=args.workers, progress=not args.no_progress)
+                               workers=args.workers, progress=not args.no_progress,
+                               constrained=() if args.no_constrained else CONSTRAINED_CONTROLLERS)
     doc = {"cases": results, "paper_table3": {"case": "I", "rms_rad": PAPER_TABLE3},
            "settings": settings_record(args.duration, None)}
     complete = set(args.cases) == set(CASES) and set(args.controllers) == set(RFNN_CONTROLLERS)
+    complete = complete and not args.no_constrained
     if complete:
         doc["targets"] = targets_report(results)
         (out / "table3.md").write_text(table3_markdown(results["I"]))

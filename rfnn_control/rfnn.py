@@ -29,38 +29,40 @@ S_MIN = 0.05            # widths stay positive
 
 
 class RFNN:
-    """The paper's 4-5-5-2 RFNN. Inputs are expected normalised to about ±1."""
+    """The paper's 4-5-5-2 RFNN (2-5-5-1 for the constrained arm's one free coordinate).
+    Inputs are expected normalised to about ±1."""
 
-    def __init__(self, seed: int, eta: float = 0.5, wf_limit: float = 0.05):
+    def __init__(self, seed: int, eta: float = 0.5, wf_limit: float = 0.05,
+                 n_in: int = N_IN, n_out: int = N_OUT):
         rng = random.Random(seed)
         self.eta = eta
         self.wf_limit = wf_limit
         centres = [-1.0 + 2.0 * j / (N_MF - 1) for j in range(N_MF)]
-        self.m = np.array([[c + rng.uniform(-0.1, 0.1) for c in centres] for _ in range(N_IN)])
-        self.s = np.array([[rng.uniform(0.8, 1.2) for _ in range(N_MF)] for _ in range(N_IN)])
-        self.w_ij = np.array([[rng.uniform(-0.1, 0.1) for _ in range(N_MF)] for _ in range(N_IN)])
-        self.w_i = np.array([rng.uniform(-0.1, 0.1) for _ in range(N_IN)])
+        self.m = np.array([[c + rng.uniform(-0.1, 0.1) for c in centres] for _ in range(n_in)])
+        self.s = np.array([[rng.uniform(0.8, 1.2) for _ in range(N_MF)] for _ in range(n_in)])
+        self.w_ij = np.array([[rng.uniform(-0.1, 0.1) for _ in range(N_MF)] for _ in range(n_in)])
+        self.w_i = np.array([rng.uniform(-0.1, 0.1) for _ in range(n_in)])
         # small output weights: the network starts near zero output, so the
         # first steps are the backstepping feedback's alone
-        self.w_ko = np.array([[rng.uniform(-0.01, 0.01) for _ in range(N_MF)] for _ in range(N_OUT)])
-        self.w_f = np.zeros((N_OUT, N_IN))
-        self.o1_prev = np.zeros(N_IN)
-        self.o2_prev = np.zeros((N_IN, N_MF))
+        self.w_ko = np.array([[rng.uniform(-0.01, 0.01) for _ in range(N_MF)] for _ in range(n_out)])
+        self.w_f = np.zeros((n_out, n_in))
+        self.o1_prev = np.zeros(n_in)
+        self.o2_prev = np.zeros((n_in, N_MF))
         # work buffers of the last forward pass
-        self._x = np.zeros(N_IN)
-        self._o1 = np.zeros(N_IN)
-        self._net = np.zeros((N_IN, N_MF))
-        self._o2 = np.zeros((N_IN, N_MF))
+        self._x = np.zeros(n_in)
+        self._o1 = np.zeros(n_in)
+        self._net = np.zeros((n_in, N_MF))
+        self._o2 = np.zeros((n_in, N_MF))
         self._theta = np.zeros(N_MF)
-        self._out = np.zeros(N_OUT)
-        self._e = np.zeros(N_OUT)
+        self._out = np.zeros(n_out)
+        self._e = np.zeros(n_out)
 
     def forward(self, x):
-        """Network output (O_1, O_2) for input x; keeps what learning needs."""
+        """Network outputs (O_1, ..., O_n_out) for input x; keeps what learning needs."""
         self._x[:] = x
         _forward(self._x, self.w_i, self.o1_prev, self.w_ij, self.o2_prev, self.m, self.s,
                  self.w_ko, self.w_f, self._o1, self._net, self._o2, self._theta, self._out)
-        return float(self._out[0]), float(self._out[1])
+        return tuple(self._out.tolist())
 
     def learn(self, e, dt: float):
         """One gradient step ṗ = −η e_o ∂O_o/∂p over dt, then advance the recurrences."""
@@ -77,9 +79,10 @@ class RFNN:
 
 @njit(cache=True)
 def _forward(x, w_i, o1p, w_ij, o2p, m, s, w_ko, w_f, o1, net, o2, theta, out):
+    n_in, n_out = m.shape[0], w_ko.shape[0]
     for j in range(N_MF):
         theta[j] = 1.0
-    for i in range(N_IN):
+    for i in range(n_in):
         o1[i] = x[i] * (1.0 + w_i[i] * o1p[i])                        # (33)
         for j in range(N_MF):
             n = o1[i] + w_ij[i, j] * o2p[i, j]
@@ -88,11 +91,11 @@ def _forward(x, w_i, o1p, w_ij, o2p, m, s, w_ko, w_f, o1, net, o2, theta, out):
             net[i, j] = n
             o2[i, j] = v
             theta[j] *= v                                               # (35)
-    for o in range(N_OUT):
+    for o in range(n_out):
         acc = 0.0
         for j in range(N_MF):
             acc += w_ko[o, j] * theta[j]
-        for i in range(N_IN):
+        for i in range(n_in):
             acc += w_f[o, i] * x[i]
         out[o] = acc                                                    # (36)
 
@@ -100,19 +103,20 @@ def _forward(x, w_i, o1p, w_ij, o2p, m, s, w_ko, w_f, o1, net, o2, theta, out):
 @njit(cache=True)
 def _learn(e, k, wf_limit, x, o1, net, o2, theta, w_i, o1p, w_ij, o2p, m, s, w_ko, w_f):
     L = RECURRENT_LIMIT
+    n_in, n_out = m.shape[0], w_ko.shape[0]
     g_rule = np.empty(N_MF)
     for j in range(N_MF):          # η dt ∂V/∂Θ_j · Θ_j, before the output weights change
         acc = 0.0
-        for o in range(N_OUT):
+        for o in range(n_out):
             acc += e[o] * w_ko[o, j]
         g_rule[j] = k * acc * theta[j]
-    for o in range(N_OUT):
+    for o in range(n_out):
         for j in range(N_MF):
             w_ko[o, j] -= k * e[o] * theta[j]                           # (43)
-        for i in range(N_IN):
+        for i in range(n_in):
             w = w_f[o, i] - k * e[o] * x[i]                             # (44), projected
             w_f[o, i] = min(wf_limit, max(-wf_limit, w))
-    for i in range(N_IN):
+    for i in range(n_in):
         d_o1 = 0.0
         for j in range(N_MF):
             sn = s[i, j]
@@ -123,7 +127,7 @@ def _learn(e, k, wf_limit, x, o1, net, o2, theta, w_i, o1p, w_ij, o2p, m, s, w_k
             s[i, j] = max(S_MIN, sn + gd * diff / sn)                   # (71)
             w_ij[i, j] = min(L, max(-L, w_ij[i, j] - gd * o2p[i, j]))   # (72)
         w_i[i] = min(L, max(-L, w_i[i] - d_o1 * x[i] * o1p[i]))         # (73)
-    for i in range(N_IN):          # advance the recurrences
+    for i in range(n_in):          # advance the recurrences
         o1p[i] = o1[i]
         for j in range(N_MF):
             o2p[i, j] = o2[i, j]

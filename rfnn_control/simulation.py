@@ -87,5 +87,50 @@ def simulate(case: str = "I", controller: str = "RFNN_WDFO", duration: float = 5
                      diverged or not np.all(np.isfinite(data)))
 
 
+def simulate_constrained(controller: str = "RFNN_WDFO", duration: float = 5.0,
+                         overrides: dict | None = None, progress=None,
+                         divergence_limit: float = 0.5) -> SimResult:
+    """The constrained task (Section 5.2): config/paper.yaml + config/constrained.yaml."""
+    from .constrained import SIGNALS as C_SIGNALS, ConstrainedController, ConstrainedPlant
+    from .controllers import VARIANTS
+    from .params import task_config_files
+    ov = {k: dict(v) for k, v in (overrides or {}).items()}
+    ov.setdefault("controller_node", {})["controller"] = controller
+    config = load_config(task_config_files("constrained"), overrides=ov)
+    plant = ConstrainedPlant(config["plant_node"])
+    ctrl = ConstrainedController(config["controller_node"], plant.line, VARIANTS)
+    ref = make_reference(config["trajectory_node"])
+    dt = config["plant_node"]["dt"]
+    n = int(round(duration / dt))
+    rows, diverged = [], False
+    for k in range(n + 1):
+        q1, q2, v1, v2 = plant.joint_state()
+        r = ref.sample(k * dt)
+        ff = plant.contact_force()
+        residual = plant.line.residual(q1, q2)
+        s_true, v_true, z_true = plant.s, plant.v, plant.z
+        tau_d = ctrl.update((q1, q2), (v1, v2), r)
+        if k < n:
+            try:
+                plant.step(tau_d)
+            except (FloatingPointError, ValueError):   # non-finite, or pushed off the workspace
+                diverged = True
+        rows.append((q1, q2, v1, v2, s_true, v_true, z_true, ff, residual, *plant.applied,
+                     *r.q, *r.qd, *r.xy, *ctrl.signals()))
+        if diverged or abs(ctrl.signals()[4]) > divergence_limit:
+            diverged = True
+            break
+        if progress is not None and k % 100 == 0:
+            progress(k, n)
+    names = ("q_1", "q_2", "qd_1", "qd_2", "s_true", "sd_true", "z", "Ff", "constraint_residual",
+             "tau_1", "tau_2", "qref_1", "qref_2", "qdref_1", "qdref_2", "xref", "yref") + C_SIGNALS
+    data = np.asarray(rows, dtype=float)
+    signals = {name: data[:, i] for i, name in enumerate(names)}
+    settings = {"task": "constrained", "controller": controller, "duration": duration,
+                "config": config}
+    return SimResult(np.arange(len(rows)) * dt, signals, settings,
+                     diverged or not np.all(np.isfinite(data)))
+
+
 def rms(x) -> float:
     return float(math.sqrt(np.mean(np.square(x))))

@@ -2,7 +2,7 @@
 
 Circle (103)-(104): x_d = x_c + R cos ωt, y_d = y_c + R sin ωt. Line: the
 end-effector goes back and forth between two points, p(t) = p0 + (p1 − p0) s(t)
-with s(t) = (1 − cos(2πt/T))/2, so it starts at p0 at rest. Both map to joints
+with s(t) = (1 − cos(2πt/T + φ))/2; with φ = 0 it starts at p0 at rest. Both map to joints
 through the inverse kinematics (104); q̇_d = J⁻¹ ṗ and q̈_d = J⁻¹ (p̈ − J̇ q̇_d).
 """
 from __future__ import annotations
@@ -63,15 +63,16 @@ class CircleReference:
 class LineReference:
     """Back and forth along the segment p0–p1, one round trip per ``period``."""
 
-    def __init__(self, L1, L2, start=(0.51, 0.5), end=(0.51, 0.52), period=4.0):
+    def __init__(self, L1, L2, start=(0.51, 0.5), end=(0.51, 0.52), period=4.0, phase=0.0):
         self.L1, self.L2 = L1, L2
-        self.start, self.end, self.period = tuple(start), tuple(end), period
+        self.start, self.end, self.period, self.phase = tuple(start), tuple(end), period, phase
         for p in (start, end):
             inverse_kinematics(L1, L2, *p)
 
     def sample(self, t: float) -> ReferenceSample:
         w = 2.0 * math.pi / self.period
-        s, sd, sdd = 0.5 * (1.0 - math.cos(w * t)), 0.5 * w * math.sin(w * t), 0.5 * w * w * math.cos(w * t)
+        a = w * t + self.phase
+        s, sd, sdd = 0.5 * (1.0 - math.cos(a)), 0.5 * w * math.sin(a), 0.5 * w * w * math.cos(a)
         dx, dy = self.end[0] - self.start[0], self.end[1] - self.start[1]
         p = (self.start[0] + dx * s, self.start[1] + dy * s)
         return _joint_space(self.L1, self.L2, p, (dx * sd, dy * sd), (dx * sdd, dy * sdd))
@@ -83,4 +84,4 @@ def make_reference(params: dict):
         return CircleReference(params["L1"], params["L2"], params["circle_center"],
                                params["circle_radius"], params["circle_omega"])
     return LineReference(params["L1"], params["L2"], params["line_start"],
-                         params["line_end"], params["line_period"])
+                         params["line_end"], params["line_period"], params["line_phase"])

@@ -22,7 +22,12 @@ def reproduced(tmp_path_factory):
 def test_results_json_has_every_case_and_controller(reproduced):
     out, _ = reproduced
     doc = json.loads((out / "results.json").read_text())
-    assert set(doc["cases"]) == {"I", "II", "III_i", "III_ii"}
+    assert set(doc["cases"]) == {"I", "II", "III_i", "III_ii", "constrained"}
+    constrained = doc["cases"].pop("constrained")
+    assert set(constrained) == {"PD", "RFNN", "RFNN_WDFO"}
+    for summary in constrained.values():
+        assert len(summary["rms_rad"]) == 2 and summary["rms_m"] > 0
+        assert summary["max_constraint_residual_m"] < 1e-12
     for case in doc["cases"].values():
         assert set(case) == {"RFNN", "RFNN_WFO", "RFNN_WDO", "RFNN_WDFO"}
         for summary in case.values():
@@ -50,7 +55,8 @@ def test_table3_and_figures_are_written(reproduced):
     table = (out / "table3.md").read_text()
     assert "RFNN_WDFO" in table and "0.000173" in table and "2.93e-06" in table
     for name in ("fig1_drift.png", "fig7.png", "fig7_oracle.png", "fig8_errors.png",
-                 "fig8_u_tau.png", "fig9.png", "fig10_iii_i_errors.png", "fig10_iii_ii_ur.png"):
+                 "fig8_u_tau.png", "fig9.png", "fig10_iii_i_errors.png", "fig10_iii_ii_ur.png",
+                 "fig12.png", "fig13.png"):
         data = (out / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
     assert "RFNN_WDFO Case I link 1" in stdout
