@@ -142,7 +142,15 @@ def open_raw(path) -> RawBag:
                     return raw
             except Exception as exc:   # noqa: BLE001
                 notes.append(f"rosbags could not open {files[0].name} ({exc})")
-        return _merge([_read_sequential(f) for f in files], path, notes)
+        raw = _merge([_read_sequential(f) for f in files], path, notes)
+        if has_meta:   # metadata.yaml was readable even if its storage was not
+            try:
+                info = yaml.safe_load((path / "metadata.yaml").read_text()) or {}
+                raw.custom = {**_metadata_from_record("rosbag2", {"serialized_metadata": yaml.safe_dump(info)}),
+                              **raw.custom}
+            except Exception:   # noqa: BLE001
+                pass
+        return raw
     if path.stat().st_size == 0:
         raise BagError(f"{path}: the file is empty (0 bytes)")
     if path.suffix not in (".mcap", ".db3"):

@@ -177,3 +177,16 @@ def test_read_bag_raises_a_clear_error_for_a_non_bag(tmp_path):
     shutil.copy(p, tmp_path / "x.txt")
     with pytest.raises(BagError, match="not a rosbag2 directory"):
         read_bag(tmp_path / "x.txt")
+
+
+def test_metadata_yaml_present_but_the_mcap_truncated(tmp_path):
+    d = tmp_path / "b"
+    shutil.copytree(bag(), d)
+    m = mcap_of(d)
+    data = m.read_bytes()
+    m.write_bytes(data[: len(data) // 2])
+    rec = read_bag(d)
+    assert rec.status == "truncated"
+    assert any("rosbags could not open the bag" in n for n in rec.notes)
+    assert rec.metadata["controller"] == "RFNN_WDFO"      # still from metadata.yaml
+    assert_prefix_of_the_full_run(rec)
