@@ -52,6 +52,7 @@ plant_node:
     command_timeout: 5.0    # s (wall) a lockstep plant waits before failing
     watchdog_timeout: 0.05  # s (wall) without commands before the safe command
     safe_command: [0.0, 0.0]  # Nm applied by the watchdog
+    effort_limit: 10000.0   # Nm: commands beyond it are rejected as absurd
 
 controller_node:
   ros__parameters:

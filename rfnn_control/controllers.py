@@ -20,6 +20,8 @@ from .deadzone import precompensate
 from .estimators import DeadzoneEstimator, FrictionObserver
 from .rfnn import RFNN
 
+STATE_LIMIT = 1e4   # rad, rad/s, rad/s²: beyond this a state or reference is a fault
+
 SIGNALS = ("y1", "y2", "u_bs", "u_rfnn", "u_f", "u_r", "u", "tau_d",
            "sigma0_hat", "sigma3_hat", "sigma4_hat", "a_hat", "z_hat", "Tf_hat",
            "d_plus_hat", "d_minus_hat")
@@ -67,6 +69,13 @@ class BacksteppingController:
         ``friction_adaptation`` is "oracle": the printed laws driven by T̃_f."""
         L1, L2, Mb = self.Lambda1, self.Lambda2, self.M_bar
         rq, rqd, rqdd = ref.q, ref.qd, ref.qdd
+        # reject before anything learns: a NaN must never enter the estimators
+        if not all(-STATE_LIMIT < v < STATE_LIMIT for v in (q[0], q[1], qd[0], qd[1])):
+            raise ValueError(f"controller: non-finite or absurd state q={tuple(q)}, "
+                             f"qdot={tuple(qd)} (|value| must stay below {STATE_LIMIT:g})")
+        if not all(-STATE_LIMIT < v < STATE_LIMIT for v in (*rq, *rqd, *rqdd)):
+            raise ValueError(f"controller: non-finite or absurd reference {tuple(rq)}, "
+                             f"{tuple(rqd)}, {tuple(rqdd)}")
         y1 = (rq[0] - q[0], rq[1] - q[1])                                     # (15)
         y1d = (rqd[0] - qd[0], rqd[1] - qd[1])
         y2 = (qd[0] - L1[0] * y1[0] - rqd[0], qd[1] - L1[1] * y1[1] - rqd[1])  # (17)

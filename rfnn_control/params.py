@@ -79,6 +79,7 @@ SCHEMAS = {
         "command_timeout": _pos(),
         "watchdog_timeout": _pos(),
         "safe_command": Spec("floats", 2, -1e4, 1e4),
+        "effort_limit": Spec("float", 0, 0.0, 1e6, True),
     },
     "controller_node": {
         **_COMMON,

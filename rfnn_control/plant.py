@@ -28,6 +28,23 @@ class PlantState:
         return (self.k, self.q1, self.q2, self.v1, self.v2, self.z1, self.z2)
 
 
+def command_fault(values, n: int = 2, limit: float = math.inf):
+    """Why a torque command cannot be applied, or None: wrong length, a non-finite
+    entry, or a magnitude over ``limit`` (the actuator's effort limit)."""
+    try:
+        values = [float(v) for v in values]
+    except (TypeError, ValueError):
+        return f"not a list of numbers: {values!r}"
+    if len(values) != n:
+        return f"{len(values)} values, expected {n}"
+    for i, v in enumerate(values):
+        if not math.isfinite(v):
+            return f"entry {i} is {v}"
+        if abs(v) > limit:
+            return f"entry {i} = {v:g} exceeds the effort limit {limit:g}"
+    return None
+
+
 def apply_case(params: dict, case: dict) -> dict:
     """Plant parameters with the case's ``scale`` entries applied (Case II)."""
     out = dict(params)
@@ -66,6 +83,8 @@ class ArmPlant:
         q0, v0 = p["q0"], p["qdot0"]
         self.state = PlantState(0, q0[0], q0[1], v0[0], v0[1], 0.0, 0.0)
         self.applied = (0.0, 0.0)     # torque after the deadzone, mean over the last step
+        self.effort_limit = p["effort_limit"]
+        self._events_applied_through = -1
         self._bind()
 
     # -- events ---------------------------------------------------------------
@@ -112,8 +131,14 @@ class ArmPlant:
         command that arrived late, realtime mode); lockstep passes neither.
         Returns the new state.
         """
+        for cmd in (tau_d,) if tau_d_prev is None else (tau_d, tau_d_prev):
+            fault = command_fault(cmd, 2, self.effort_limit)
+            if fault:
+                raise ValueError(f"plant: torque command rejected ({fault})")
         s = self.state
-        self._apply_events(s.k)
+        if self._events_applied_through < s.k:     # once per step, even if a step is retried
+            self._apply_events(s.k)
+            self._events_applied_through = s.k
         dp, dm, n = self.d_plus, self.d_minus, self.substeps
         t1, t2 = deadzone(tau_d[0], dp[0], dm[0]), deadzone(tau_d[1], dp[1], dm[1])
         taus = self._taus
