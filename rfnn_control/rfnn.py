@@ -46,30 +46,28 @@ class RFNN:
         # first steps are the backstepping feedback's alone
         self.w_ko = np.array([[rng.uniform(-0.01, 0.01) for _ in range(N_MF)] for _ in range(n_out)])
         self.w_f = np.zeros((n_out, n_in))
-        self.o1_prev = np.zeros(n_in)
-        self.o2_prev = np.zeros((n_in, N_MF))
-        # work buffers of the last forward pass
-        self._x = np.zeros(n_in)
-        self._o1 = np.zeros(n_in)
-        self._net = np.zeros((n_in, N_MF))
-        self._o2 = np.zeros((n_in, N_MF))
-        self._theta = np.zeros(N_MF)
-        self._out = np.zeros(n_out)
-        self._e = np.zeros(n_out)
+        self.n_in, self.n_out = n_in, n_out
+        # Everything lives in one buffer, the attributes being views of it, so the
+        # compiled kernels take a single array (numba's per-argument call cost
+        # dominated the 1 kHz step when they took fifteen).
+        init = [self.w_i, self.m, self.s, self.w_ij, self.w_ko, self.w_f]
+        self._buf = np.zeros(_buffer_size(n_in, n_out))
+        (self.w_i, self.m, self.s, self.w_ij, self.w_ko, self.w_f, self.o1_prev, self.o2_prev,
+         self._x, self._o1, self._net, self._o2, self._theta, self._out,
+         self._e) = _views(self._buf, n_in, n_out)
+        for view, value in zip((self.w_i, self.m, self.s, self.w_ij, self.w_ko, self.w_f), init):
+            view[...] = value
 
     def forward(self, x):
         """Network outputs (O_1, ..., O_n_out) for input x; keeps what learning needs."""
         self._x[:] = x
-        _forward(self._x, self.w_i, self.o1_prev, self.w_ij, self.o2_prev, self.m, self.s,
-                 self.w_ko, self.w_f, self._o1, self._net, self._o2, self._theta, self._out)
+        _forward(self._buf, self.n_in, self.n_out)
         return tuple(self._out.tolist())
 
     def learn(self, e, dt: float):
         """One gradient step ṗ = −η e_o ∂O_o/∂p over dt, then advance the recurrences."""
         self._e[:] = e
-        _learn(self._e, self.eta * dt, self.wf_limit, self._x, self._o1, self._net, self._o2,
-               self._theta, self.w_i, self.o1_prev, self.w_ij, self.o2_prev, self.m, self.s,
-               self.w_ko, self.w_f)
+        _learn(self._buf, self.n_in, self.n_out, self.eta * dt, self.wf_limit)
 
     def parameter_vector(self):
         """All learnt parameters, flat (for tests and checksums)."""
@@ -77,8 +75,41 @@ class RFNN:
                                (self.w_i, self.m, self.s, self.w_ij, self.w_ko, self.w_f)])
 
 
+def _buffer_size(n_in, n_out):
+    return (n_in + 3 * n_in * N_MF + n_out * N_MF + n_out * n_in          # parameters
+            + n_in + n_in * N_MF                                          # recurrences
+            + 2 * n_in + 2 * n_in * N_MF + N_MF + 2 * n_out)              # work buffers
+
+
 @njit(cache=True)
-def _forward(x, w_i, o1p, w_ij, o2p, m, s, w_ko, w_f, o1, net, o2, theta, out):
+def _views(buf, n_in, n_out):
+    """Split the buffer into (w_i, m, s, w_ij, w_ko, w_f, o1_prev, o2_prev,
+    x, o1, net, o2, theta, out, e)."""
+    shapes = ((n_in, 1), (n_in, N_MF), (n_in, N_MF), (n_in, N_MF), (n_out, N_MF),
+              (n_out, n_in), (n_in, 1), (n_in, N_MF), (n_in, 1), (n_in, 1), (n_in, N_MF),
+              (n_in, N_MF), (N_MF, 1), (n_out, 1), (n_out, 1))
+    offs = np.zeros(len(shapes) + 1, dtype=np.int64)
+    for i in range(len(shapes)):
+        offs[i + 1] = offs[i] + shapes[i][0] * shapes[i][1]
+    v = [buf[offs[i]:offs[i + 1]].reshape(shapes[i]) for i in range(len(shapes))]
+    return (v[0][:, 0], v[1], v[2], v[3], v[4], v[5], v[6][:, 0], v[7], v[8][:, 0],
+            v[9][:, 0], v[10], v[11], v[12][:, 0], v[13][:, 0], v[14][:, 0])
+
+
+@njit(cache=True)
+def _forward(buf, n_in, n_out):
+    w_i, m, s, w_ij, w_ko, w_f, o1p, o2p, x, o1, net, o2, theta, out, _ = _views(buf, n_in, n_out)
+    _forward_pass(x, w_i, o1p, w_ij, o2p, m, s, w_ko, w_f, o1, net, o2, theta, out)
+
+
+@njit(cache=True)
+def _learn(buf, n_in, n_out, k, wf_limit):
+    w_i, m, s, w_ij, w_ko, w_f, o1p, o2p, x, o1, net, o2, theta, _, e = _views(buf, n_in, n_out)
+    _learn_step(e, k, wf_limit, x, o1, net, o2, theta, w_i, o1p, w_ij, o2p, m, s, w_ko, w_f)
+
+
+@njit(cache=True)
+def _forward_pass(x, w_i, o1p, w_ij, o2p, m, s, w_ko, w_f, o1, net, o2, theta, out):
     n_in, n_out = m.shape[0], w_ko.shape[0]
     for j in range(N_MF):
         theta[j] = 1.0
@@ -101,7 +132,7 @@ def _forward(x, w_i, o1p, w_ij, o2p, m, s, w_ko, w_f, o1, net, o2, theta, out):
 
 
 @njit(cache=True)
-def _learn(e, k, wf_limit, x, o1, net, o2, theta, w_i, o1p, w_ij, o2p, m, s, w_ko, w_f):
+def _learn_step(e, k, wf_limit, x, o1, net, o2, theta, w_i, o1p, w_ij, o2p, m, s, w_ko, w_f):
     L = RECURRENT_LIMIT
     n_in, n_out = m.shape[0], w_ko.shape[0]
     g_rule = np.empty(N_MF)
