@@ -64,6 +64,28 @@ def bench_core(duration=5.0, repeat=3) -> dict:
     }
 
 
+def bench_batch(duration=5.0, workers=(1, 2)) -> dict:
+    """The reproduction's 16 runs (4 controllers x 4 cases) on 1 and on all cores (wall time)."""
+    from .reproduce import run_matrix
+    out = {"runs": 16, "simulated_s_each": duration}
+    for w in workers:
+        t0 = time.perf_counter()
+        run_matrix(duration=duration, workers=w, progress=False, keep=set())
+        wall = time.perf_counter() - t0
+        out[f"wall_s_{w}_workers"] = wall
+        out[f"times_real_time_{w}_workers"] = 16 * duration / wall
+    if len(workers) > 1:
+        out["speedup"] = out[f"wall_s_{workers[0]}_workers"] / out[f"wall_s_{workers[-1]}_workers"]
+    return out
+
+
+def print_batch(res: dict):
+    line = ", ".join(f"{k.split('_')[2]} worker(s) {v:.1f} s" for k, v in res.items()
+                     if k.startswith("wall_s_"))
+    print(f"batch: {res['runs']} runs x {res['simulated_s_each']:g} s: {line}"
+          + (f"; speed-up {res['speedup']:.2f}x on {os.cpu_count()} cores" if "speedup" in res else ""))
+
+
 def machine() -> dict:
     return {"cores": os.cpu_count(), "python": platform.python_version(),
             "machine": platform.machine(), "load_average": os.getloadavg()}
@@ -78,8 +100,9 @@ def print_core(res: dict):
 
 
 def add_arguments(name, p):
-    p.add_argument("what", nargs="?", default="core", choices=["core"],
-                   help="which benchmark (default core)")
+    p.add_argument("what", nargs="?", default="core", choices=["core", "batch"],
+                   help="core: one run's speed and per-step costs; batch: the 16 reproduction "
+                        "runs on 1 and on all cores (default core)")
     p.add_argument("--duration", type=float, default=5.0, help="simulated seconds (core)")
     p.add_argument("--repeat", type=int, default=3, help="best of N (core)")
     p.add_argument("--json", type=str, default=None, help="also write the figures to this file")
@@ -93,6 +116,9 @@ def run(name, args) -> int:
     if args.what == "core":
         out["core"] = bench_core(args.duration, args.repeat)
         print_core(out["core"])
+    if args.what == "batch":
+        out["batch"] = bench_batch(args.duration, (1, os.cpu_count() or 1))
+        print_batch(out["batch"])
     if args.json:
         with open(args.json, "w", encoding="utf-8") as f:
             json.dump(out, f, indent=2)

@@ -69,6 +69,11 @@ def run_matrix(cases=CASES, controllers=RFNN_CONTROLLERS, duration=DEFAULT_DURAT
     cases = tuple(cases) + (("constrained",) if constrained else ())
     workers = workers or min(len(jobs), os.cpu_count() or 1)
     results, kept = {c: {} for c in cases}, {}
+    # load the compiled kernels once here: forked workers inherit them instead of
+    # each loading numba's cache (about a second apiece)
+    simulate("I", "RFNN_WDFO", 0.002)
+    if constrained:
+        simulate_constrained("RFNN_WDFO", 0.002)
     bar = _progress(len(jobs), progress)
     with ProcessPoolExecutor(max_workers=workers) as pool:
         for case, ctrl, summary, r in pool.map(_run_one, jobs):
