@@ -140,6 +140,16 @@ class ConstrainedPlant:
         self.applied = (w * old[0] + (1 - w) * new[0], w * old[1] + (1 - w) * new[1])
         self.k, self.s, self.v, self.z = self.k + 1, s, v, z
 
+    true_signal_names = ("s_true", "sd_true", "z", "Ff", "constraint_residual")
+
+    def true_signals(self):
+        """Free coordinate s, ṡ, contact bristle z̄, friction F_f, constraint residual."""
+        q1, q2 = self.line.joints(self.s)
+        return self.s, self.v, self.z, self.contact_force(), self.line.residual(q1, q2)
+
+    def friction_torque(self):
+        return None          # no joint friction; the oracle laws are for the free arm
+
     def joint_state(self):
         """(q1, q2, q̇1, q̇2) of the current free-coordinate state."""
         q1, q2 = self.line.joints(self.s)
@@ -180,8 +190,13 @@ class ConstrainedController:
         self.smoothing = p["precomp_smoothing"]
         self._signals = (0.0,) * len(SIGNALS)
 
-    def update(self, q, qd, ref):
+    signal_names = SIGNALS
+
+    def update(self, q, qd, ref, Tf_true=None):
         """Joint commands τd for measured joint (q, q̇) and a joint-space line reference."""
+        if not all(-1e4 < v < 1e4 for v in (*q, *qd, *ref.q, *ref.qd, *ref.qdd)):
+            raise ValueError(f"controller: non-finite or absurd state {tuple(q)}, {tuple(qd)} "
+                             f"or reference")
         line = self.line
         j1, j2 = line.J1(q[0], q[1])
         s = forward_kinematics(line.L1, line.L2, q[0], q[1])[0]

@@ -39,6 +39,8 @@ VARIANTS = {  # name: (rfnn, friction observer, deadzone estimator)
 class BacksteppingController:
     """PD or backstepping + RFNN with optional friction and deadzone estimators."""
 
+    signal_names = SIGNAL_NAMES
+
     def __init__(self, params: dict):
         p = params
         self.name = p["controller"]

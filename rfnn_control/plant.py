@@ -160,7 +160,24 @@ class ArmPlant:
         self.state = PlantState(s.k + 1, q1, q2, v1, v2, z1, z2)
         return self.state
 
-    # -- outputs --------------------------------------------------------------
+    # -- outputs (the interface both plants share) --------------------------------
+    true_signal_names = ("z_1", "z_2", "Tf_1", "Tf_2", "TL_1", "TL_2")
+
+    @property
+    def k(self) -> int:
+        """Steps taken; the state is at t = k dt."""
+        return self.state.k
+
+    def joint_state(self):
+        """(q1, q2, q̇1, q̇2) now."""
+        s = self.state
+        return s.q1, s.q2, s.v1, s.v2
+
+    def true_signals(self):
+        """What a real arm would not tell: z, T_f and T_L per joint (true_signal_names)."""
+        s = self.state
+        return (s.z1, s.z2, *self.friction_torque(), *self.load_torque())
+
     def friction_torque(self):
         """True T_f per joint at the current state (for logging and tests)."""
         s = self.state
