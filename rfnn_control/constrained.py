@@ -191,6 +191,7 @@ class ConstrainedController:
         self._signals = (0.0,) * len(SIGNALS)
 
     signal_names = SIGNALS
+    needs_true_friction = False
 
     def update(self, q, qd, ref, Tf_true=None):
         """Joint commands τd for measured joint (q, q̇) and a joint-space line reference."""

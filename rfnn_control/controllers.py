@@ -61,6 +61,7 @@ class BacksteppingController:
                                             p["d_max"][i]) for i in range(2)]
         self.smoothing = p["precomp_smoothing"]
         self.oracle = p["friction_adaptation"] == "oracle"
+        self.needs_true_friction = self.oracle and self.use_fo   # simulation only
         self.oracle_gain = p["oracle_gain"]
         self._signals = (0.0,) * len(SIGNAL_NAMES)
 
@@ -72,10 +73,13 @@ class BacksteppingController:
         L1, L2, Mb = self.Lambda1, self.Lambda2, self.M_bar
         rq, rqd, rqdd = ref.q, ref.qd, ref.qdd
         # reject before anything learns: a NaN must never enter the estimators
-        if not all(-STATE_LIMIT < v < STATE_LIMIT for v in (q[0], q[1], qd[0], qd[1])):
+        # (chained comparisons: NaN fails them, and they cost far less than all())
+        L = STATE_LIMIT
+        if not (-L < q[0] < L and -L < q[1] < L and -L < qd[0] < L and -L < qd[1] < L):
             raise ValueError(f"controller: non-finite or absurd state q={tuple(q)}, "
-                             f"qdot={tuple(qd)} (|value| must stay below {STATE_LIMIT:g})")
-        if not all(-STATE_LIMIT < v < STATE_LIMIT for v in (*rq, *rqd, *rqdd)):
+                             f"qdot={tuple(qd)} (|value| must stay below {L:g})")
+        if not (-L < rq[0] < L and -L < rq[1] < L and -L < rqd[0] < L and -L < rqd[1] < L
+                and -L < rqdd[0] < L and -L < rqdd[1] < L):
             raise ValueError(f"controller: non-finite or absurd reference {tuple(rq)}, "
                              f"{tuple(rqd)}, {tuple(rqdd)}")
         y1 = (rq[0] - q[0], rq[1] - q[1])                                     # (15)

@@ -131,10 +131,11 @@ class ArmPlant:
         command that arrived late, realtime mode); lockstep passes neither.
         Returns the new state.
         """
+        lim = self.effort_limit
         for cmd in (tau_d,) if tau_d_prev is None else (tau_d, tau_d_prev):
-            fault = command_fault(cmd, 2, self.effort_limit)
-            if fault:
-                raise ValueError(f"plant: torque command rejected ({fault})")
+            # fast path first (NaN fails the comparisons); the full check names the fault
+            if len(cmd) != 2 or not (-lim <= cmd[0] <= lim and -lim <= cmd[1] <= lim):
+                raise ValueError(f"plant: torque command rejected ({command_fault(cmd, 2, lim)})")
         s = self.state
         if self._events_applied_through < s.k:     # once per step, even if a step is retried
             self._apply_events(s.k)

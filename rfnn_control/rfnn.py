@@ -51,23 +51,24 @@ class RFNN:
         # compiled kernels take a single array (numba's per-argument call cost
         # dominated the 1 kHz step when they took fifteen).
         init = [self.w_i, self.m, self.s, self.w_ij, self.w_ko, self.w_f]
-        self._buf = np.zeros(_buffer_size(n_in, n_out))
+        self._offs = _offsets(n_in, n_out)
+        self._buf = np.zeros(self._offs[-1])
         (self.w_i, self.m, self.s, self.w_ij, self.w_ko, self.w_f, self.o1_prev, self.o2_prev,
          self._x, self._o1, self._net, self._o2, self._theta, self._out,
-         self._e) = _views(self._buf, n_in, n_out)
+         self._e) = _views(self._buf, self._offs, n_in, n_out)
         for view, value in zip((self.w_i, self.m, self.s, self.w_ij, self.w_ko, self.w_f), init):
             view[...] = value
 
     def forward(self, x):
         """Network outputs (O_1, ..., O_n_out) for input x; keeps what learning needs."""
         self._x[:] = x
-        _forward(self._buf, self.n_in, self.n_out)
+        _forward(self._buf, self._offs, self.n_in, self.n_out)
         return tuple(self._out.tolist())
 
     def learn(self, e, dt: float):
         """One gradient step ṗ = −η e_o ∂O_o/∂p over dt, then advance the recurrences."""
         self._e[:] = e
-        _learn(self._buf, self.n_in, self.n_out, self.eta * dt, self.wf_limit)
+        _learn(self._buf, self._offs, self.n_in, self.n_out, self.eta * dt, self.wf_limit)
 
     def parameter_vector(self):
         """All learnt parameters, flat (for tests and checksums)."""
@@ -75,36 +76,39 @@ class RFNN:
                                (self.w_i, self.m, self.s, self.w_ij, self.w_ko, self.w_f)])
 
 
-def _buffer_size(n_in, n_out):
-    return (n_in + 3 * n_in * N_MF + n_out * N_MF + n_out * n_in          # parameters
-            + n_in + n_in * N_MF                                          # recurrences
-            + 2 * n_in + 2 * n_in * N_MF + N_MF + 2 * n_out)              # work buffers
+def _offsets(n_in, n_out):
+    """Start of each block in the buffer, in _views' order, and the total size."""
+    sizes = (n_in, n_in * N_MF, n_in * N_MF, n_in * N_MF, n_out * N_MF, n_out * n_in,  # parameters
+             n_in, n_in * N_MF,                                                     # recurrences
+             n_in, n_in, n_in * N_MF, n_in * N_MF, N_MF, n_out, n_out)              # work
+    offs = [0]
+    for size in sizes:
+        offs.append(offs[-1] + size)
+    return tuple(offs)
 
 
 @njit(cache=True)
-def _views(buf, n_in, n_out):
-    """Split the buffer into (w_i, m, s, w_ij, w_ko, w_f, o1_prev, o2_prev,
-    x, o1, net, o2, theta, out, e)."""
-    shapes = ((n_in, 1), (n_in, N_MF), (n_in, N_MF), (n_in, N_MF), (n_out, N_MF),
-              (n_out, n_in), (n_in, 1), (n_in, N_MF), (n_in, 1), (n_in, 1), (n_in, N_MF),
-              (n_in, N_MF), (N_MF, 1), (n_out, 1), (n_out, 1))
-    offs = np.zeros(len(shapes) + 1, dtype=np.int64)
-    for i in range(len(shapes)):
-        offs[i + 1] = offs[i] + shapes[i][0] * shapes[i][1]
-    v = [buf[offs[i]:offs[i + 1]].reshape(shapes[i]) for i in range(len(shapes))]
-    return (v[0][:, 0], v[1], v[2], v[3], v[4], v[5], v[6][:, 0], v[7], v[8][:, 0],
-            v[9][:, 0], v[10], v[11], v[12][:, 0], v[13][:, 0], v[14][:, 0])
+def _views(buf, o, n_in, n_out):
+    """(w_i, m, s, w_ij, w_ko, w_f, o1_prev, o2_prev, x, o1, net, o2, theta, out, e)
+    as views of the buffer; no allocation."""
+    grid = (n_in, N_MF)
+    return (buf[o[0]:o[1]], buf[o[1]:o[2]].reshape(grid), buf[o[2]:o[3]].reshape(grid),
+            buf[o[3]:o[4]].reshape(grid), buf[o[4]:o[5]].reshape((n_out, N_MF)),
+            buf[o[5]:o[6]].reshape((n_out, n_in)), buf[o[6]:o[7]], buf[o[7]:o[8]].reshape(grid),
+            buf[o[8]:o[9]], buf[o[9]:o[10]], buf[o[10]:o[11]].reshape(grid),
+            buf[o[11]:o[12]].reshape(grid), buf[o[12]:o[13]], buf[o[13]:o[14]],
+            buf[o[14]:o[15]])
 
 
 @njit(cache=True)
-def _forward(buf, n_in, n_out):
-    w_i, m, s, w_ij, w_ko, w_f, o1p, o2p, x, o1, net, o2, theta, out, _ = _views(buf, n_in, n_out)
+def _forward(buf, offs, n_in, n_out):
+    w_i, m, s, w_ij, w_ko, w_f, o1p, o2p, x, o1, net, o2, theta, out, _ = _views(buf, offs, n_in, n_out)
     _forward_pass(x, w_i, o1p, w_ij, o2p, m, s, w_ko, w_f, o1, net, o2, theta, out)
 
 
 @njit(cache=True)
-def _learn(buf, n_in, n_out, k, wf_limit):
-    w_i, m, s, w_ij, w_ko, w_f, o1p, o2p, x, o1, net, o2, theta, _, e = _views(buf, n_in, n_out)
+def _learn(buf, offs, n_in, n_out, k, wf_limit):
+    w_i, m, s, w_ij, w_ko, w_f, o1p, o2p, x, o1, net, o2, theta, _, e = _views(buf, offs, n_in, n_out)
     _learn_step(e, k, wf_limit, x, o1, net, o2, theta, w_i, o1p, w_ij, o2p, m, s, w_ko, w_f)
 
 

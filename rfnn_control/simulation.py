@@ -70,7 +70,8 @@ def run(config: dict, duration: float, case: str = "I", progress=None,
         q1, q2, v1, v2 = plant.joint_state()
         r = ref.sample(k * dt)
         true = plant.true_signals()
-        tau_d = ctrl.update((q1, q2), (v1, v2), r, plant.friction_torque())
+        tau_d = ctrl.update((q1, q2), (v1, v2), r,
+                            plant.friction_torque() if ctrl.needs_true_friction else None)
         if k < n:
             try:
                 plant.step(tau_d)

@@ -1,0 +1,333 @@
+"""ROS glue shared by the nodes: parameters, stamps, QoS, the lean spin loop, main().
+
+Nothing here knows physics or control; the nodes call the core
+(ArmPlant.step, BacksteppingController.update, reference.sample).
+"""
+from __future__ import annotations
+
+import argparse
+import array
+import ctypes
+import math
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerGuardCondition
+
+from .. import params as P
+
+JOINT_NAMES = ("joint1", "joint2")
+TRUE_SIGNAL_NAMES = ("z_1", "z_2", "Tf_1", "Tf_2", "TL_1", "TL_2")
+
+# topics (defaults; remap with --ros-args -r)
+CLOCK = "/clock"
+JOINT_STATES = "/joint_states"
+COMMANDS = "/effort_controller/commands"
+TRAJECTORY = "/reference/joint_trajectory"
+POINT = "/reference/point"
+SIGNALS = "/rfnn_controller/signals"
+DIAGNOSTICS = "/plant/diagnostics"
+TRUE_SIGNALS = "/plant/true_signals"
+
+# -- QoS (docs/interfaces.md) -------------------------------------------------
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+DIAG_QOS = CLOCK_QOS
+
+
+def reference_qos(depth: int) -> QoSProfile:
+    """Reference topics are published ahead of time and latched (transient
+    local), so a subscriber that joins before the plant starts gets them all."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+# -- time: step index <-> stamp -----------------------------------------------
+def step_ns(dt: float) -> int:
+    """The sample period in integer nanoseconds (1 ms -> 1_000_000)."""
+    return int(round(dt * 1e9))
+
+
+def set_stamp(stamp, k: int, dt_ns: int) -> None:
+    """Write t_k = k * dt into a builtin_interfaces/Time in place."""
+    sec, nsec = divmod(k * dt_ns, 1_000_000_000)
+    stamp.sec = sec
+    stamp.nanosec = nsec
+
+
+def stamp_ns(stamp) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def step_of(stamp, dt_ns: int) -> int:
+    """k = round(stamp_ns / dt_ns): every consumer recovers the step this way."""
+    return int(round(stamp_ns(stamp) / dt_ns))
+
+
+def finite(values) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+def darray(n: int):
+    """A float64 array for a message field, filled in place each step."""
+    return array.array("d", bytes(8 * n))
+
+
+# -- configuration ------------------------------------------------------------
+def config_dir() -> Path:
+    """config/ of the source tree, $RFNN_CONFIG_DIR, the ament index, or the
+    share/ folder of the prefix this package is installed in (colcon)."""
+    try:
+        return P.default_config_dir()
+    except FileNotFoundError:
+        pass
+    candidates = []
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+        if prefix:
+            candidates.append(Path(prefix) / "share" / "rfnn_control" / "config")
+    here = Path(__file__).resolve()
+    # <prefix>/lib/pythonX.Y/site-packages/rfnn_control/nodes/common.py
+    if len(here.parents) > 5:
+        candidates.append(here.parents[5] / "share" / "rfnn_control" / "config")
+    for c in candidates:
+        if (c / "paper.yaml").is_file():
+            return c
+    raise FileNotFoundError("cannot find rfnn_control's config/paper.yaml; set RFNN_CONFIG_DIR")
+
+
+def _plain(value):
+    """rclpy parameter values to plain Python (arrays to lists)."""
+    if isinstance(value, (array.array, tuple)):
+        return list(value)
+    return value
+
+
+def declare_parameters(node, node_name: str, live: tuple = (), on_change=None) -> dict:
+    """Declare exactly SCHEMAS[node_name] with config/paper.yaml's values as
+    defaults (overridden by --params-file / -p), validate them, and keep
+    validating on every later change.
+
+    Raises ParameterError (its message names parameter and value) at start-up.
+    Later changes: a bad value is rejected with that message; a good value is
+    accepted only for the names in ``live`` (the rest are read once, at
+    start-up, to build the plant / controller / reference) and then passed to
+    ``on_change(validated_params)``.
+    """
+    defaults = P.load_config(config_dir() / "paper.yaml")[node_name]
+    schema = P.SCHEMAS[node_name]
+    desc = ParameterDescriptor(dynamic_typing=True)
+    for name in schema:
+        node.declare_parameter(name, defaults[name], desc)
+    values = {name: _plain(node.get_parameter(name).value) for name in schema}
+    current = P.validate(node_name, values)
+    state = {"params": current}
+
+    def callback(changes):
+        new = dict(state["params"])
+        touched = []
+        for p in changes:
+            if p.name in schema:
+                new[p.name] = _plain(p.value)
+                touched.append(p.name)
+        if not touched:
+            return SetParametersResult(successful=True)
+        try:
+            validated = P.validate(node_name, new)
+        except P.ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        fixed = [n for n in touched if n not in live and validated[n] != state["params"][n]]
+        if fixed:
+            return SetParametersResult(
+                successful=False,
+                reason=f"{node_name}: parameter(s) {fixed} are read at start-up; restart the node "
+                       f"to change them (changeable while running: {list(live) or 'none'})")
+        state["params"] = validated
+        if on_change is not None:
+            on_change(validated)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(callback)
+    return current
+
+
+# -- waiting for the graph ----------------------------------------------------
+def parse_wait_spec(items) -> dict:
+    """['/joint_states=2', ...] -> {'/joint_states': 2}."""
+    out = {}
+    for item in items or ():
+        topic, _, n = item.partition("=")
+        if not topic or not n.isdigit():
+            raise ValueError(f"--wait-for expects TOPIC=N, got {item!r}")
+        out[topic] = int(n)
+    return out
+
+
+def subscriptions_seen(node, topic: str, own_publishers: dict) -> int:
+    """Subscriptions on ``topic`` other than this node's own: matched ones for
+    a topic this node publishes, else as the graph reports them."""
+    if topic in own_publishers:
+        return own_publishers[topic].get_subscription_count()
+    me = (node.get_name(), node.get_namespace())
+    return sum(1 for i in node.get_subscriptions_info_by_topic(topic)
+               if (i.node_name, i.node_namespace) != me)
+
+
+# -- the spin loop ------------------------------------------------------------
+class LeanLoop:
+    """A single-threaded spin loop for one node with one reusable wait set.
+
+    rclpy's SingleThreadedExecutor rebuilds its wait set and walks every
+    entity of the node on each callback (~1 ms per message here); this loop
+    waits on the hot subscriptions only, takes every ready message and calls
+    its callback directly (~0.1 ms per message), wakes at the node's
+    deadlines, runs periodic jobs, and hands everything else (parameter
+    services, graph) to a standard executor a few times a second.
+    """
+
+    def __init__(self, node, housekeeping_period: float = 0.05):
+        self.node = node
+        self.context = node.context
+        self._sigint = SignalHandlerGuardCondition(self.context)
+        self._subs = []            # [handle, msg_type, raw, callback, with_info]
+        self._wait_set = None
+        self._periodic = []        # [period, next_due, fn]
+        self._executor = SingleThreadedExecutor(context=self.context)
+        self._executor.add_node(node)
+        self.every(housekeeping_period, self._housekeeping)
+        self.deadline = None       # monotonic time the node wants to be woken at
+        self.on_wake = None        # called after every wake-up
+        self.running = True
+        self.exit_code = 0
+
+    def add_subscription(self, sub, with_info: bool = False):
+        self._subs.append([sub.handle, sub.msg_type, sub.raw, sub.callback, with_info])
+        self._wait_set = None
+
+    def every(self, period: float, fn):
+        self._periodic.append([period, time.monotonic() + period, fn])
+
+    def stop(self, code: int = 0):
+        self.running = False
+        self.exit_code = code or self.exit_code
+
+    def _housekeeping(self):
+        try:
+            self._executor.spin_once(timeout_sec=0)
+        except ExternalShutdownException:
+            self.running = False
+
+    def _build(self):
+        self._wait_set = _rclpy.WaitSet(len(self._subs), 1, 0, 0, 0, 0, self.context.handle)
+        self._ready_map = {s[0].pointer: s for s in self._subs}
+
+    def spin_once(self, timeout: float):
+        if self._wait_set is None:
+            self._build()
+        ws = self._wait_set
+        ws.clear_entities()
+        for s in self._subs:
+            ws.add_subscription(s[0])
+        ws.add_guard_condition(self._sigint.handle)
+        ws.wait(max(0, int(timeout * 1e9)))
+        if not self.context.ok():
+            self.running = False
+            return
+        for ptr in ws.get_ready_entities("subscription"):
+            handle, msg_type, raw, cb, with_info = self._ready_map[ptr]
+            while True:
+                taken = handle.take_message(msg_type, raw)
+                if taken is None:
+                    break
+                if with_info:
+                    cb(taken[0], taken[1])
+                else:
+                    cb(taken[0])
+
+    def spin(self):
+        while self.running and self.context.ok():
+            now = time.monotonic()
+            due = min(p[1] for p in self._periodic)
+            if self.deadline is not None and self.deadline < due:
+                due = self.deadline
+            self.spin_once(due - now)
+            if not self.running:
+                break
+            now = time.monotonic()
+            for p in self._periodic:
+                if now >= p[1]:
+                    p[1] = max(p[1] + p[0], now)
+                    p[2]()
+            if self.on_wake is not None:
+                self.on_wake()
+        return self.exit_code
+
+
+def precise_timers():
+    """Ask Linux for 1 µs timer slack (default 50 µs) so 1 kHz deadlines hold."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(29, 1000, 0, 0, 0)   # PR_SET_TIMERSLACK
+    except (OSError, AttributeError):
+        pass
+
+
+# -- main() -------------------------------------------------------------------
+def _sigterm(signum, frame):
+    raise KeyboardInterrupt
+
+
+def run_node(node_factory, name: str, argv=None, add_arguments=None) -> int:
+    """Init rclpy, build the node, spin it, shut down cleanly on SIGINT/SIGTERM.
+
+    Arguments outside ``--ros-args`` are the node's own options (parsed by
+    ``add_arguments``); a bad parameter ends the start-up with its message
+    and exit code 2.
+    """
+    argv = list(sys.argv if argv is None else argv)
+    signal.signal(signal.SIGTERM, _sigterm)   # rclpy chains its handler to this one
+    rclpy.init(args=argv)
+    parser = argparse.ArgumentParser(prog=name)
+    if add_arguments is not None:
+        add_arguments(parser)
+    opts = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    node = None
+    code = 0
+    try:
+        node = node_factory(opts)
+        code = node.loop.spin()
+    except P.ParameterError as exc:
+        print(f"{name}: invalid parameter: {exc}", file=sys.stderr, flush=True)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except StartupError as exc:
+        print(f"{name}: {exc}", file=sys.stderr, flush=True)
+        code = 2
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if node is not None:
+            try:
+                node.close()
+            except Exception as exc:   # noqa: BLE001 - report, keep shutting down
+                print(f"{name}: error while closing: {exc!r}", file=sys.stderr, flush=True)
+                code = code or 1
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+class StartupError(RuntimeError):
+    """A node cannot start (bad option, missing file); the message says why."""

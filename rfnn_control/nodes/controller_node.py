@@ -1,0 +1,163 @@
+"""controller_node: PD or backstepping + RFNN (parameter ``controller``) on
+/joint_states and /reference/joint_trajectory; publishes one command on
+/effort_controller/commands and one /rfnn_controller/signals per state.
+
+The command for state k is computed only once both the state k and the
+reference point for t_k are here, so transport timing never changes a run.
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
+
+from ..controllers import SIGNAL_NAMES, make_controller
+from ..trajectories import ReferenceSample
+from . import common as C
+
+NO_XY = (math.nan, math.nan)   # the controller does not use the Cartesian point
+
+
+class ControllerNode(Node):
+    def __init__(self, opts=None, **node_kwargs):
+        super().__init__("controller_node", **node_kwargs)
+        cfg = C.declare_parameters(self, "controller_node")
+        self.cfg = cfg
+        self.ctrl = make_controller(cfg)
+        self.dt_ns = C.step_ns(cfg["dt"])
+        self.pub_cmd = self.create_publisher(Float64MultiArray, C.COMMANDS, C.STATE_QOS)
+        self.pub_sig = self.create_publisher(JointState, C.SIGNALS, C.STATE_QOS)
+        self.sub_js = self.create_subscription(JointState, C.JOINT_STATES, self._on_state,
+                                               C.STATE_QOS)
+        self.sub_ref = self.create_subscription(JointTrajectory, C.TRAJECTORY, self._on_reference,
+                                                C.reference_qos(10))
+        self._cmd = Float64MultiArray()
+        self._cmd.data = C.darray(2)
+        self._sig = JointState()
+        self._sig.name = list(SIGNAL_NAMES)
+        self._sig.position = C.darray(len(SIGNAL_NAMES))
+        self.refs = {}        # k -> ReferenceSample
+        self.pending = []     # states waiting for their reference: (k, q, qd, stamp)
+        self.last_k = -1      # last state a command was computed for
+        self.n_commands = 0
+        self.n_bad_states = 0
+        self.n_bad_refs = 0
+        self.loop = C.LeanLoop(self)
+        self.loop.add_subscription(self.sub_js)
+        self.loop.add_subscription(self.sub_ref)
+        self.loop.every(1.0, self._check_stall)
+        self.get_logger().info(f"controller {cfg['controller']}, seed {cfg['seed']}")
+
+    # -- input checks -------------------------------------------------------------
+    def _bad_state(self, why):
+        self.n_bad_states += 1
+        self.get_logger().error(f"{C.JOINT_STATES}: ignored a state: {why}",
+                                throttle_duration_sec=1.0)
+
+    def _on_state(self, msg):
+        names = msg.name
+        pos, vel = msg.position, msg.velocity
+        if len(pos) != 2 or len(vel) != 2:
+            return self._bad_state(f"{len(pos)} positions and {len(vel)} velocities (expected 2)")
+        if len(names) != 2 or names[0] != "joint1" or names[1] != "joint2":
+            if sorted(names) != ["joint1", "joint2"]:
+                return self._bad_state(f"joint names {list(names)} (expected {list(C.JOINT_NAMES)})")
+            i1, i2 = names.index("joint1"), names.index("joint2")
+            q, qd = (pos[i1], pos[i2]), (vel[i1], vel[i2])
+        else:
+            q, qd = (pos[0], pos[1]), (vel[0], vel[1])
+        if not (C.finite(q) and C.finite(qd)):
+            return self._bad_state(f"non-finite values q={list(q)}, qdot={list(qd)}")
+        k = C.step_of(msg.header.stamp, self.dt_ns)
+        last = self.pending[-1][0] if self.pending else self.last_k
+        if k <= last:
+            return self._bad_state(f"stamp t={k * self.dt_ns * 1e-9:.3f} s (k={k}) is not after "
+                                   f"the last state k={last} (restarted plant? restart the controller)")
+        self.pending.append((k, q, qd, msg.header.stamp))
+        self._process()
+
+    def _on_reference(self, msg):
+        names = list(msg.joint_names)
+        if names == ["joint1", "joint2"]:
+            order = (0, 1)
+        elif sorted(names) == ["joint1", "joint2"]:
+            order = (names.index("joint1"), names.index("joint2"))
+        else:
+            self.n_bad_refs += 1
+            self.get_logger().error(f"{C.TRAJECTORY}: ignored a trajectory for joints {names} "
+                                    f"(expected {list(C.JOINT_NAMES)})", throttle_duration_sec=1.0)
+            return
+        k0 = C.step_of(msg.header.stamp, self.dt_ns)
+        samples = {}
+        a, b = order
+        for i, p in enumerate(msg.points):
+            q, qd, qdd = p.positions, p.velocities, p.accelerations
+            tfs = p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec
+            if len(q) != 2 or len(qd) != 2 or len(qdd) != 2 or tfs != i * self.dt_ns:
+                why = (f"point {i}: {len(q)}/{len(qd)}/{len(qdd)} positions/velocities/"
+                       f"accelerations (expected 2 each), time_from_start {tfs} ns "
+                       f"(expected {i * self.dt_ns})")
+                break
+            s = ReferenceSample((q[a], q[b]), (qd[a], qd[b]), (qdd[a], qdd[b]), NO_XY)
+            if not (C.finite(s.q) and C.finite(s.qd) and C.finite(s.qdd)):
+                why = f"point {i} is not finite"
+                break
+            samples[k0 + i] = s
+        else:
+            self.refs.update(samples)
+            self._process()
+            return
+        self.n_bad_refs += 1
+        self.get_logger().error(f"{C.TRAJECTORY}: ignored a trajectory stamped "
+                                f"k={k0}: {why}", throttle_duration_sec=1.0)
+
+    # -- the step -------------------------------------------------------------------
+    def _process(self):
+        refs = self.refs
+        while self.pending:
+            k, q, qd, stamp = self.pending[0]
+            ref = refs.pop(k, None)
+            if ref is None:
+                return
+            del self.pending[0]
+            tau = self.ctrl.update(q, qd, ref)
+            data = self._cmd.data
+            data[0], data[1] = tau
+            self.pub_cmd.publish(self._cmd)
+            self._sig.header.stamp = stamp
+            sig = self._sig.position
+            for i, v in enumerate(self.ctrl.signals()):
+                sig[i] = v
+            self.pub_sig.publish(self._sig)
+            self.last_k = k
+            self.n_commands += 1
+            # drop references older than the last state (a restarted stream)
+            if refs and len(refs) > 4096:
+                for old in [r for r in refs if r <= k]:
+                    del refs[old]
+
+    def _check_stall(self):
+        if self.pending and self.refs:
+            k = self.pending[0][0]
+            first = min(self.refs)
+            if first > k:
+                self.get_logger().error(
+                    f"no reference for state k={k} (t={k * self.dt_ns * 1e-9:.3f} s): the "
+                    f"buffered references start at k={first}; was {C.TRAJECTORY} lost?",
+                    throttle_duration_sec=5.0)
+
+    def close(self):
+        self.pub_cmd.wait_for_all_acked(timeout_sec=2.0)
+        self.pub_sig.wait_for_all_acked(timeout_sec=2.0)
+
+
+def main(argv=None):
+    sys.exit(C.run_node(ControllerNode, "controller_node", argv))
+
+
+if __name__ == "__main__":
+    main()

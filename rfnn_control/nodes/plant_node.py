@@ -1,0 +1,396 @@
+"""plant_node: the simulator. Owns time; publishes /clock, /joint_states and
+/plant/true_signals once per 1 ms step and integrates the arm under the
+commands of /effort_controller/commands (docs/nodes.md).
+
+Lockstep: state k is published, then the plant waits for exactly one command
+and integrates [t_k, t_{k+1}] under it, as ``simulation.simulate`` does.
+Free-running: steps on the wall clock; the freshest command applies from the
+first substep that starts after it arrived.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from .. import params as P
+from ..plant import ArmPlant
+from . import common as C
+
+LIVE = ("real_time_factor", "command_timeout", "watchdog_timeout", "safe_command")
+
+
+def add_arguments(parser):
+    parser.add_argument("--duration", type=float, default=None,
+                        help="simulated seconds to run, then exit (default: until stopped)")
+    parser.add_argument("--wait-for", action="append", default=None, metavar="TOPIC=N",
+                        help="before step 0 wait until TOPIC has N subscriptions besides "
+                             "this node's (repeatable); default in lockstep: "
+                             f"{C.JOINT_STATES}=1")
+    parser.add_argument("--settle", type=float, default=0.2,
+                        help="wall seconds to wait after the graph is complete (default 0.2)")
+    parser.add_argument("--progress", action="store_true",
+                        help="print 'PROGRESS k n rate' lines on stdout (for rfnn sim)")
+
+
+class PlantNode(Node):
+    def __init__(self, opts=None, **node_kwargs):
+        super().__init__("plant_node", **node_kwargs)
+        self.opts = opts
+        cfg = C.declare_parameters(self, "plant_node", LIVE, self._on_params)
+        self.cfg = cfg
+        cases = P.load_cases(C.config_dir() / "cases.yaml")
+        self.plant = ArmPlant(cfg, cases[cfg["case"]])
+        self.dt = cfg["dt"]
+        self.dt_ns = C.step_ns(self.dt)
+        self.lockstep = cfg["lockstep"]
+        self._on_params(cfg)
+
+        duration = getattr(opts, "duration", None)
+        self.n_end = None if duration is None else int(round(duration / self.dt))
+        wait = C.parse_wait_spec(getattr(opts, "wait_for", None))
+        if getattr(opts, "wait_for", None) is None and self.lockstep:
+            wait = {C.JOINT_STATES: 1}
+        self.wait_spec = wait
+        self.settle = getattr(opts, "settle", 0.2)
+        self.progress = getattr(opts, "progress", False)
+
+        self.pub_clock = self.create_publisher(Clock, C.CLOCK, C.CLOCK_QOS)
+        self.pub_js = self.create_publisher(JointState, C.JOINT_STATES, C.STATE_QOS)
+        self.pub_true = self.create_publisher(JointState, C.TRUE_SIGNALS, C.STATE_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, C.DIAGNOSTICS, C.DIAG_QOS)
+        self.sub_cmd = self.create_subscription(Float64MultiArray, C.COMMANDS, self._on_command,
+                                                C.STATE_QOS)
+        self._own = {C.CLOCK: self.pub_clock, C.JOINT_STATES: self.pub_js,
+                     C.TRUE_SIGNALS: self.pub_true, C.DIAGNOSTICS: self.pub_diag}
+
+        # messages reused every step; their arrays are filled in place
+        self._clock = Clock()
+        self._js = JointState()
+        self._js.name = list(C.JOINT_NAMES)
+        self._js.position, self._js.velocity, self._js.effort = C.darray(2), C.darray(2), C.darray(2)
+        self._true = JointState()
+        self._true.name = list(C.TRUE_SIGNAL_NAMES)
+        self._true.position = C.darray(6)
+
+        # run state
+        self.started = False
+        self.finished = False
+        self.k = -1                    # last published state
+        self.t_start = None            # monotonic time of step 0
+        self.pub_time = deque(maxlen=4096)   # (k, wall ns) of published states
+        self.n_commands = 0            # valid commands received (the j-th answers state j)
+        self.n_bad = 0
+        self.n_unexpected = 0
+        self.n_overruns = 0
+        self.cmd_for_k = None          # lockstep: the command answering state k
+        self.pending_publish = False   # lockstep + pacing: state computed, not yet due
+        self.tau = tuple(cfg["safe_command"])   # free-running: command in force
+        self.arrivals = []             # free-running: (arrival wall ns, tau) this step
+        self.last_cmd_mono = None
+        self.watchdog_tripped = False
+        self.latencies = []            # wall seconds, since the last diagnostics
+        self.latency_all = [0, 0.0, 0.0]   # count, sum, max
+        self._gate_since = None
+        self._last_progress = 0.0
+
+        self.loop = C.LeanLoop(self)
+        self.loop.add_subscription(self.sub_cmd, with_info=True)
+        self.loop.every(0.02, self._check)
+        self.loop.every(1.0, self._diagnostics)
+        self.loop.on_wake = self._on_wake
+        if self.rtf > 0:
+            C.precise_timers()
+        mode = "lockstep" if self.lockstep else "free-running"
+        self.get_logger().info(
+            f"case {cfg['case']}, {mode}, real_time_factor {self.rtf:g}"
+            + (f", {self.n_end} steps" if self.n_end is not None else "")
+            + (f"; waiting for {self.wait_spec}" if self.wait_spec else ""))
+
+    # -- parameters -----------------------------------------------------------
+    def _on_params(self, cfg):
+        self.rtf = cfg["real_time_factor"]
+        self.command_timeout = cfg["command_timeout"]
+        self.watchdog_timeout = cfg["watchdog_timeout"]
+        self.safe_command = tuple(cfg["safe_command"])
+        self.period = self.dt / self.rtf if self.rtf > 0 else 0.0
+        if getattr(self, "started", False) and self.rtf > 0:
+            # re-anchor the deadlines at the current step
+            self.t_start = time.monotonic() - self.k * self.period
+
+    # -- start gate -----------------------------------------------------------
+    def graph_ready(self) -> bool:
+        for topic, n in self.wait_spec.items():
+            if C.subscriptions_seen(self, topic, self._own) < n:
+                return False
+        if self.lockstep and self.sub_cmd.get_publisher_count() < 1:
+            return False
+        return True
+
+    def start(self):
+        """Publish state 0; from here the plant runs."""
+        self.started = True
+        self.t_start = time.monotonic()
+        self.last_cmd_mono = self.t_start
+        self._publish_state()
+        if not self.lockstep:
+            self.loop.deadline = self._deadline(1)
+
+    def _deadline(self, k):
+        return self.t_start + k * self.period
+
+    def _check(self):
+        now = time.monotonic()
+        if not self.started:
+            if self.graph_ready():
+                if self._gate_since is None:
+                    self._gate_since = now
+                if now - self._gate_since >= self.settle:
+                    self.start()
+            else:
+                self._gate_since = None
+            return
+        if self.finished:
+            return
+        if self.lockstep and self.cmd_for_k is None and not self.pending_publish:
+            waited = now - self._last_pub_mono
+            if waited > self.command_timeout:
+                self.get_logger().error(
+                    f"lockstep: no command on {C.COMMANDS} for state k={self.k} "
+                    f"(t={self.k * self.dt:.3f} s) within command_timeout={self.command_timeout:g} s; "
+                    f"is controller_node running and does it receive {C.TRAJECTORY}?")
+                self.loop.stop(1)
+        if not self.lockstep and self.last_cmd_mono is not None:
+            silent = now - self.last_cmd_mono
+            if silent > self.watchdog_timeout and not self.watchdog_tripped:
+                self.watchdog_tripped = True
+                self.tau = self.safe_command
+                self.get_logger().warning(
+                    f"watchdog: no command for {silent * 1e3:.0f} ms (> watchdog_timeout "
+                    f"{self.watchdog_timeout * 1e3:.0f} ms) at k={self.k}; applying "
+                    f"safe_command {list(self.safe_command)}")
+        if self.progress and now - self._last_progress > 0.25:
+            self._last_progress = now
+            self._print_progress(now)
+
+    def _print_progress(self, now):
+        rate = self.k * self.dt / max(now - self.t_start, 1e-9)
+        print(f"PROGRESS {self.k} {self.n_end if self.n_end is not None else -1} {rate:.3f}",
+              flush=True)
+
+    # -- commands -------------------------------------------------------------
+    def _on_command(self, msg, info):
+        arrival_ns = info.get("received_timestamp") or time.time_ns()
+        data = msg.data
+        if len(data) != 2:
+            self.n_bad += 1
+            self.get_logger().error(
+                f"{C.COMMANDS}: ignored a command with {len(data)} values (expected 2: "
+                f"[{', '.join(C.JOINT_NAMES)}])", throttle_duration_sec=1.0)
+            return
+        tau = (data[0], data[1])
+        if not (math.isfinite(tau[0]) and math.isfinite(tau[1])):
+            self.n_bad += 1
+            self.get_logger().error(f"{C.COMMANDS}: ignored a non-finite command {list(tau)}",
+                                    throttle_duration_sec=1.0)
+            return
+        if not self.started or self.finished:
+            self.n_unexpected += 1
+            return
+        j = self.n_commands          # this command answers state j
+        self.n_commands += 1
+        self._latency(j, arrival_ns)
+        self.last_cmd_mono = time.monotonic()
+        if self.lockstep:
+            if self.cmd_for_k is not None or self.pending_publish or j != self.k:
+                self.n_unexpected += 1
+                self.n_commands -= 1
+                self.get_logger().warning(
+                    f"{C.COMMANDS}: unexpected extra command while waiting for state "
+                    f"k={self.k}'s; ignored (is a second controller running?)",
+                    throttle_duration_sec=1.0)
+                return
+            self.cmd_for_k = tau
+            self._advance_lockstep()
+        else:
+            if self.watchdog_tripped:
+                self.watchdog_tripped = False
+                self.get_logger().info(f"watchdog: commands resumed at k={self.k}")
+            self.arrivals.append((arrival_ns, tau))
+
+    def _latency(self, j, arrival_ns):
+        for k, t in reversed(self.pub_time):
+            if k == j:
+                lat = (arrival_ns - t) * 1e-9
+                self.latencies.append(lat)
+                a = self.latency_all
+                a[0] += 1
+                a[1] += lat
+                a[2] = max(a[2], lat)
+                return
+            if k < j:
+                return
+
+    # -- stepping -------------------------------------------------------------
+    def _advance_lockstep(self):
+        if self.n_end is not None and self.k >= self.n_end:
+            self._finish()
+            return
+        self.plant.step(self.cmd_for_k)
+        self.cmd_for_k = None
+        if self.rtf > 0 and time.monotonic() < self._deadline(self.k + 1):
+            self.pending_publish = True
+            self.loop.deadline = self._deadline(self.k + 1)
+        else:
+            self._publish_state()
+
+    def _on_wake(self):
+        if not self.started or self.finished:
+            return
+        now = time.monotonic()
+        if self.lockstep:
+            if self.pending_publish and now >= self.loop.deadline:
+                self.pending_publish = False
+                self.loop.deadline = None
+                self._publish_state()
+            return
+        if self.rtf > 0 and now < self.loop.deadline:
+            return
+        self._step_free(now)
+
+    def _step_free(self, now):
+        """Integrate [t_k, t_{k+1}] under the commands that arrived meanwhile."""
+        if self.n_end is not None and self.k >= self.n_end:
+            self._finish()
+            return
+        subs = self.plant.substeps
+        prev = self.tau
+        if not self.arrivals:
+            self.plant.step(prev)
+        elif self.rtf == 0:
+            self.tau = self.arrivals[-1][1]
+            self.plant.step(self.tau)
+        else:
+            # the command in force on substep j is the freshest that arrived
+            # before substep j started (causal: never before its arrival)
+            t0 = self._step_wall_ns
+            h = self.period / subs * 1e9
+            first = []
+            for j in range(subs):
+                start = t0 + j * h
+                cmd = prev
+                for a, tau in self.arrivals:
+                    if a <= start:
+                        cmd = tau
+                first.append(cmd)
+            last = first[-1]
+            switch = next(j for j in range(subs) if first[j] is last)
+            if first[0] is last:
+                self.plant.step(last)
+            elif last is prev:
+                self.plant.step(first[0])
+            else:
+                self.plant.step(last, first[0], switch)
+            # a command that arrived after the last substep began applies next step
+            self.tau = self.arrivals[-1][1]
+        self.arrivals = []
+        if self.watchdog_tripped:
+            self.tau = self.safe_command
+        if self.rtf > 0 and now - self._deadline(self.k + 1) > self.period:
+            self.n_overruns += 1
+        self._publish_state()
+        self.loop.deadline = self._deadline(self.k + 1) if self.rtf > 0 else time.monotonic()
+
+    def _publish_state(self):
+        s = self.plant.state
+        k = s.k
+        self.k = k
+        st = self._js.header.stamp
+        C.set_stamp(st, k, self.dt_ns)
+        self._clock.clock.sec, self._clock.clock.nanosec = st.sec, st.nanosec
+        pos, vel, eff = self._js.position, self._js.velocity, self._js.effort
+        pos[0], pos[1], vel[0], vel[1] = s.q1, s.q2, s.v1, s.v2
+        eff[0], eff[1] = self.plant.applied
+        tf = self.plant.friction_torque()
+        tl = self.plant.load_torque()
+        tp = self._true.position
+        tp[0], tp[1], tp[2], tp[3], tp[4], tp[5] = s.z1, s.z2, tf[0], tf[1], tl[0], tl[1]
+        self._true.header.stamp = st
+        self.pub_clock.publish(self._clock)
+        now_ns = time.time_ns()
+        self._step_wall_ns = now_ns if self.rtf == 0 else (
+            now_ns - int((time.monotonic() - self._deadline(k)) * 1e9))
+        self.pub_time.append((k, now_ns))
+        self.pub_js.publish(self._js)
+        self.pub_true.publish(self._true)
+        self._last_pub_mono = time.monotonic()
+
+    def _finish(self):
+        self.finished = True
+        self.loop.deadline = None
+        if self.progress:
+            self._print_progress(time.monotonic())
+        self._diagnostics()
+        wall = time.monotonic() - self.t_start
+        self.get_logger().info(
+            f"done: {self.k} steps ({self.k * self.dt:g} s simulated) in {wall:.2f} s wall, "
+            f"{self.k * self.dt / max(wall, 1e-9):.2f} sim s per wall s")
+        self.loop.stop(0)
+
+    # -- diagnostics ----------------------------------------------------------
+    def _diagnostics(self):
+        lat = self.latencies
+        self.latencies = []
+        st = DiagnosticStatus()
+        st.name = "plant_node: loop"
+        st.hardware_id = "rfnn_arm_sim"
+        if self.watchdog_tripped:
+            st.level, st.message = DiagnosticStatus.WARN, "watchdog tripped: safe command"
+        elif not self.started:
+            st.level, st.message = DiagnosticStatus.OK, "waiting for the graph"
+        else:
+            st.level, st.message = DiagnosticStatus.OK, "running" if not self.finished else "done"
+        a = self.latency_all
+        vals = {
+            "mode": "lockstep" if self.lockstep else "free-running",
+            "real_time_factor": f"{self.rtf:g}",
+            "step": str(self.k),
+            "sim_time": f"{max(self.k, 0) * self.dt:.3f}",
+            "commands": str(self.n_commands),
+            "bad_commands": str(self.n_bad),
+            "unexpected_commands": str(self.n_unexpected),
+            "watchdog": "tripped" if self.watchdog_tripped else "ok",
+            "overruns": str(self.n_overruns),
+            "latency_mean_us": f"{(sum(lat) / len(lat) * 1e6) if lat else float('nan'):.1f}",
+            "latency_max_us": f"{(max(lat) * 1e6) if lat else float('nan'):.1f}",
+            "latency_min_us": f"{(min(lat) * 1e6) if lat else float('nan'):.1f}",
+            "latency_run_mean_us": f"{(a[1] / a[0] * 1e6) if a[0] else float('nan'):.1f}",
+            "latency_run_max_us": f"{a[2] * 1e6:.1f}",
+        }
+        if self.started:
+            wall = time.monotonic() - self.t_start
+            vals["sim_s_per_wall_s"] = f"{max(self.k, 0) * self.dt / max(wall, 1e-9):.3f}"
+        st.values = [KeyValue(key=k, value=v) for k, v in vals.items()]
+        msg = DiagnosticArray()
+        C.set_stamp(msg.header.stamp, max(self.k, 0), self.dt_ns)
+        msg.status = [st]
+        self.pub_diag.publish(msg)
+
+    def close(self):
+        for pub in (self.pub_clock, self.pub_js, self.pub_true, self.pub_diag):
+            pub.wait_for_all_acked(timeout_sec=2.0)
+
+
+def main(argv=None):
+    import sys
+    sys.exit(C.run_node(PlantNode, "plant_node", argv, add_arguments))
+
+
+if __name__ == "__main__":
+    main()
