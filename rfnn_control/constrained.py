@@ -180,9 +180,9 @@ class ConstrainedController:
         self.input_scale, self.output_scale = p["c_input_scale"], p["c_output_scale"]
         self.y2_scale = p["c_y2_scale"]
         self.rfnn = RFNN(p["seed"], p["eta"], p["wf_limit"], n_in=2, n_out=1)
-        self.observer = FrictionObserver(p["c_Fs_n"], p["c_Fc_n"], p["c_vs_n"],
-                                         p["c_sigma0_hat0"], p["c_sigma3_hat0"],
-                                         p["c_sigma4_hat0"], p["c_a_hat0"],
+        self.observer = FrictionObserver([p["c_Fs_n"]], [p["c_Fc_n"]], [p["c_vs_n"]],
+                                         [p["c_sigma0_hat0"]], [p["c_sigma3_hat0"]],
+                                         [p["c_sigma4_hat0"]], [p["c_a_hat0"]],
                                          p["c_eta_sigma0"], p["c_eta_sigma3"],
                                          p["c_eta_sigma4"], p["c_eta_a"], p["estimate_bounds"])
         self.deadzones = [DeadzoneEstimator(p["J_deadzone"], p["d_hat0"][i], p["d_hat0"][i],
@@ -215,7 +215,7 @@ class ConstrainedController:
                 (math.tanh(y1 / sc[0]), math.tanh(y1d / sc[1])))[0]
             u_r = -self.k_r * y2
         if self.use_fo:
-            u_f = self.observer.estimate(sd)
+            u_f = self.observer.estimate((sd,))[0]
         u = u_bs + u_rfnn + u_f + u_r
         n2 = j1 * j1 + j2 * j2
         tau = (j1 * u / n2, j2 * u / n2)
@@ -226,14 +226,14 @@ class ConstrainedController:
         else:
             tau_d = tau
         ob, dz = self.observer, self.deadzones
+        z, s0, s3, s4, a_hat, _, ff_hat = ob.state[0].tolist()
         self._signals = (s, sd, s_ref, sd_ref, y1, y2, u_bs, u_rfnn, u_f, u_r, u, *tau, *tau_d,
-                         ob.sigma0_hat, ob.sigma3_hat, ob.sigma4_hat, ob.a_hat, ob.z_hat,
-                         ob.Tf_hat, dz[0].d_plus_hat, dz[0].d_minus_hat,
+                         s0, s3, s4, a_hat, z, ff_hat, dz[0].d_plus_hat, dz[0].d_minus_hat,
                          dz[1].d_plus_hat, dz[1].d_minus_hat)
         if self.use_rfnn:
             self.rfnn.learn((y2 / self.y2_scale,), self.dt)
         if self.use_fo:
-            ob.update(sd, y2, self.dt)
+            ob.update((y2,), self.dt)
         if self.use_do:
             for i, (d, ji) in enumerate(zip(dz, (j1, j2))):
                 d.update(tau[i], y2 * ji, self.dt)

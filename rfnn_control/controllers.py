@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 
 from .deadzone import precompensate
-from .estimators import DeadzoneEstimator, FrictionObserver
+from .estimators import TF, DeadzoneEstimator, FrictionObserver
 from .rfnn import RFNN
 
 STATE_LIMIT = 1e4   # rad, rad/s, rad/s²: beyond this a state or reference is a fault
@@ -51,12 +51,10 @@ class BacksteppingController:
         self.input_scale, self.output_scale = p["input_scale"], p["output_scale"]
         self.y2_scale = p["y2_scale"]
         self.rfnn = RFNN(p["seed"], p["eta"], p["wf_limit"])
-        self.observers = [FrictionObserver(p["Ts_n"][i], p["Tc_n"][i], p["qdot_s_n"][i],
-                                           p["sigma0_hat0"][i], p["sigma3_hat0"][i],
-                                           p["sigma4_hat0"][i], p["a_hat0"][i],
-                                           p["eta_sigma0"], p["eta_sigma3"],
-                                           p["eta_sigma4"], p["eta_a"],
-                                           p["estimate_bounds"]) for i in range(2)]
+        self.observer = FrictionObserver(p["Ts_n"], p["Tc_n"], p["qdot_s_n"], p["sigma0_hat0"],
+                                         p["sigma3_hat0"], p["sigma4_hat0"], p["a_hat0"],
+                                         p["eta_sigma0"], p["eta_sigma3"], p["eta_sigma4"],
+                                         p["eta_a"], p["estimate_bounds"])
         self.deadzones = [DeadzoneEstimator(p["J_deadzone"], p["d_hat0"][i], p["d_hat0"][i],
                                             p["d_max"][i]) for i in range(2)]
         self.smoothing = p["precomp_smoothing"]
@@ -98,7 +96,7 @@ class BacksteppingController:
             u_rfnn = (self.output_scale[0] * out[0], self.output_scale[1] * out[1])
             u_r = (-self.k_r[0] * y2[0], -self.k_r[1] * y2[1])                # (45)
         if self.use_fo:
-            u_f = (self.observers[0].estimate(qd[0]), self.observers[1].estimate(qd[1]))  # (26)
+            u_f = self.observer.estimate(qd)                                  # (26)
         u = (u_bs[0] + u_rfnn[0] + u_f[0] + u_r[0], u_bs[1] + u_rfnn[1] + u_f[1] + u_r[1])
         if self.use_do:                                                        # (28)
             d1, d2 = self.deadzones
@@ -119,23 +117,22 @@ class BacksteppingController:
                 if Tf_true is None:
                     raise ValueError("friction_adaptation 'oracle' needs the true friction "
                                      "torque (simulation only)")
-                drive = [-self.oracle_gain * (Tf_true[i] - ob.Tf_hat)
-                         for i, ob in enumerate(self.observers)]
+                tf_hat = self.observer.column(TF)
+                drive = (-self.oracle_gain * (Tf_true[0] - tf_hat[0]),
+                         -self.oracle_gain * (Tf_true[1] - tf_hat[1]))
             else:
                 drive = y2
-            for i, ob in enumerate(self.observers):
-                ob.update(qd[i], drive[i], dt)
+            self.observer.update(drive, dt)
         if self.use_do:
             for i, d in enumerate(self.deadzones):
                 d.update(u[i], y2[i], dt)
 
     def _record(self, y1, y2, u_bs, u_rfnn, u_f, u_r, u, tau_d):
-        ob, dz = self.observers, self.deadzones
+        (z1, a01, a31, a41, a1, _, tf1), (z2, a02, a32, a42, a2, _, tf2) = self.observer.state.tolist()
+        dz = self.deadzones
         self._signals = (
             *y1, *y2, *u_bs, *u_rfnn, *u_f, *u_r, *u, *tau_d,
-            ob[0].sigma0_hat, ob[1].sigma0_hat, ob[0].sigma3_hat, ob[1].sigma3_hat,
-            ob[0].sigma4_hat, ob[1].sigma4_hat, ob[0].a_hat, ob[1].a_hat,
-            ob[0].z_hat, ob[1].z_hat, ob[0].Tf_hat, ob[1].Tf_hat,
+            a01, a02, a31, a32, a41, a42, a1, a2, z1, z2, tf1, tf2,
             dz[0].d_plus_hat, dz[1].d_plus_hat, dz[0].d_minus_hat, dz[1].d_minus_hat)
 
     def signals(self):

@@ -17,56 +17,90 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+from numba import njit
+
 from .friction import stribeck
 
 
+# columns of FrictionObserver.state and .params
+Z, S0, S3, S4, A, H, TF = range(7)
+TS, TC, QS, ETA0, ETA3, ETA4, ETAA, LO0, HI0, LO3, HI3, LO4, HI4 = range(13)
+
+
 class FrictionObserver:
-    """One joint's elasto-plastic friction observer (24)-(26) and laws (47)-(50)."""
+    """Elasto-plastic friction observers (24)-(26) with the laws (47)-(50), one row per joint.
+
+    ``state[i]`` = (ẑ, σ̂0, σ̂3, σ̂4, â, h(q̇), T̂_f) of joint i; ``params[i]`` = the
+    nominal Stribeck curve (Ts, Tc, q̇s), the rates (η0, η3, η4, η_a) and the
+    projection box of σ̂0, σ̂3, σ̂4: [lo, hi] × the initial value (physical range,
+    strictly positive), which keeps a large transient from winding them up. The
+    arithmetic is compiled (it ran at 10 µs a step as Python).
+    """
 
     def __init__(self, Ts_n, Tc_n, qdot_s_n, sigma0_hat, sigma3_hat, sigma4_hat, a_hat,
                  eta0, eta3, eta4, eta_a, bounds=(0.2, 5.0)):
-        self.Ts_n, self.Tc_n, self.qdot_s_n = Ts_n, Tc_n, qdot_s_n
-        self.sigma0_hat, self.sigma3_hat, self.sigma4_hat = sigma0_hat, sigma3_hat, sigma4_hat
-        self.a_hat = a_hat
-        # projection box: σ̂ within [lo, hi] × its initial value (physical range,
-        # strictly positive); keeps a large transient from winding them up
         lo, hi = bounds
-        self._box = [(lo * v, hi * v) for v in (sigma0_hat, sigma3_hat, sigma4_hat)]
-        self.eta0, self.eta3, self.eta4, self.eta_a = eta0, eta3, eta4, eta_a
-        self.z_hat = 0.0
-        self.Tf_hat = 0.0
+        n = len(Ts_n)
+        self.state = np.array([[0.0, sigma0_hat[i], sigma3_hat[i], sigma4_hat[i], a_hat[i], 0.0, 0.0]
+                               for i in range(n)])
+        self.params = np.array([[Ts_n[i], Tc_n[i], qdot_s_n[i], eta0, eta3, eta4, eta_a,
+                                 lo * sigma0_hat[i], hi * sigma0_hat[i], lo * sigma3_hat[i],
+                                 hi * sigma3_hat[i], lo * sigma4_hat[i], hi * sigma4_hat[i]]
+                                for i in range(n)])
+        self._qd = np.zeros(n)
+        self._drive = np.zeros(n)
 
-    def estimate(self, qd: float) -> float:
-        """T̂_f = σ̂0 ẑ − â σ̂3 h(q̇) ẑ + σ̂4 q̇ (26), from the current estimates."""
-        self._h = abs(qd) / stribeck(self.Ts_n, self.Tc_n, self.qdot_s_n, qd)
-        self.Tf_hat = (self.sigma0_hat * self.z_hat
-                       - self.a_hat * self.sigma3_hat * self._h * self.z_hat
-                       + self.sigma4_hat * qd)
-        return self.Tf_hat
+    def estimate(self, qd):
+        """T̂_f per joint = σ̂0 ẑ − â σ̂3 h(q̇) ẑ + σ̂4 q̇ (26), from the current estimates."""
+        self._qd[:] = qd
+        _estimate(self.state, self.params, self._qd)
+        return tuple(self.state[:, TF].tolist())
 
-    def update(self, qd: float, y2: float, dt: float):
-        """Advance ẑ (24) and the parameter estimates over dt (after estimate()).
+    def update(self, drive, dt: float):
+        """Advance ẑ (24) and the estimates over dt (after estimate(), same q̇).
 
-        ``y2`` is the driving signal: the second backstepping error, or the
+        ``drive`` per joint is the second backstepping error y2, or the
         simulation-only oracle −κ T̃_f (module docstring)."""
-        h, z = self._h, self.z_hat
-        s0 = self.sigma0_hat - dt * self.eta0 * y2 * z                       # (47)
-        s3 = self.sigma3_hat + dt * self.eta3 * y2 * self.a_hat * h * z      # (48)
-        s4 = self.sigma4_hat - dt * self.eta4 * y2 * qd                      # (49)
-        a = self.a_hat + dt * self.eta_a * y2 * self.sigma3_hat * h * z      # (50)
+        self._drive[:] = drive
+        _update(self.state, self.params, self._qd, self._drive, dt)
+
+    def column(self, c):
+        return tuple(self.state[:, c].tolist())
+
+    @property
+    def z_hat(self):
+        return self.column(Z)
+
+
+@njit(cache=True)
+def _estimate(st, pr, qd):
+    for i in range(st.shape[0]):
+        h = abs(qd[i]) / stribeck(pr[i, TS], pr[i, TC], pr[i, QS], qd[i])
+        st[i, H] = h
+        st[i, TF] = st[i, S0] * st[i, Z] - st[i, A] * st[i, S3] * h * st[i, Z] + st[i, S4] * qd[i]
+
+
+@njit(cache=True)
+def _update(st, pr, qd, y2, dt):
+    for i in range(st.shape[0]):
+        h, z, v, e = st[i, H], st[i, Z], qd[i], y2[i]
+        s0 = st[i, S0] - dt * pr[i, ETA0] * e * z                       # (47)
+        s3 = st[i, S3] + dt * pr[i, ETA3] * e * st[i, A] * h * z        # (48)
+        s4 = st[i, S4] - dt * pr[i, ETA4] * e * v                       # (49)
+        a = st[i, A] + dt * pr[i, ETAA] * e * st[i, S3] * h * z         # (50)
         # (24) is linear in ẑ over the step: integrate it exactly (stable at any
         # speed, unlike Euler once â σ̂0 h dt > 2)
-        rho = self.a_hat * self.sigma0_hat * h
+        rho = st[i, A] * st[i, S0] * h
         if rho * dt > 1e-12:
             decay = math.exp(-rho * dt)
-            self.z_hat = z * decay + qd * (1.0 - decay) / rho
+            st[i, Z] = z * decay + v * (1.0 - decay) / rho
         else:
-            self.z_hat = z + dt * qd
-        (l0, h0), (l3, h3), (l4, h4) = self._box
-        self.sigma0_hat = min(h0, max(l0, s0))
-        self.sigma3_hat = min(h3, max(l3, s3))
-        self.sigma4_hat = min(h4, max(l4, s4))
-        self.a_hat = min(1.0, max(0.0, a))
+            st[i, Z] = z + dt * v
+        st[i, S0] = min(pr[i, HI0], max(pr[i, LO0], s0))
+        st[i, S3] = min(pr[i, HI3], max(pr[i, LO3], s3))
+        st[i, S4] = min(pr[i, HI4], max(pr[i, LO4], s4))
+        st[i, A] = min(1.0, max(0.0, a))
 
 
 class DeadzoneEstimator:

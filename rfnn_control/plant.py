@@ -67,9 +67,7 @@ class ArmPlant:
         self.dt = p["dt"]
         self.substeps = int(p["substeps"])
         self.h = self.dt / self.substeps
-        self._taus = np.zeros((self.substeps, 2))   # joint torque per substep
         self._x = np.zeros(6)
-        self._load_buf = np.zeros(2)
         self.arm = ArmParameters(p["m1"], p["m2"], p["L1"], p["L2"], p["g"])
         self.friction = [fr.JointFriction(p["sigma0"][i], p["sigma1"][i], p["sigma2"][i],
                                           p["Ts"][i], p["Tc"][i], p["qdot_s"][i], p["a"][i],
@@ -142,22 +140,18 @@ class ArmPlant:
             self._events_applied_through = s.k
         dp, dm, n = self.d_plus, self.d_minus, self.substeps
         t1, t2 = deadzone(tau_d[0], dp[0], dm[0]), deadzone(tau_d[1], dp[1], dm[1])
-        taus = self._taus
-        taus[:, 0], taus[:, 1] = t1, t2
         n_prev = min(max(int(switch_substep), 0), n) if tau_d_prev is not None else 0
-        if n_prev:
-            taus[:n_prev, 0] = deadzone(tau_d_prev[0], dp[0], dm[0])
-            taus[:n_prev, 1] = deadzone(tau_d_prev[1], dp[1], dm[1])
+        p1, p2 = ((deadzone(tau_d_prev[0], dp[0], dm[0]), deadzone(tau_d_prev[1], dp[1], dm[1]))
+                  if n_prev else (t1, t2))
         x = self._x
         x[:] = (s.q1, s.q2, s.v1, s.v2, s.z1, s.z2)
-        self._load_buf[:] = self._step_load
-        rk4_steps(x, taus, s.k * self.dt, self.h, self._c, self._fp, self._loads_arr,
-                  self._load_buf)
+        rk4_steps(x, n, n_prev, t1, t2, p1, p2, s.k * self.dt, self.h, self._c, self._fp,
+                  self._loads_arr, self._step_load[0], self._step_load[1])
         q1, q2, v1, v2, z1, z2 = x.tolist()
         if not math.isfinite(q1 + q2 + v1 + v2 + z1 + z2):
             raise FloatingPointError(f"plant state became non-finite at step {s.k}: {x.tolist()}")
-        self.applied = ((t1, t2) if not n_prev else
-                        (float(taus[:, 0].mean()), float(taus[:, 1].mean())))
+        w = n_prev / n
+        self.applied = (t1, t2) if not n_prev else (w * p1 + (1.0 - w) * t1, w * p2 + (1.0 - w) * t2)
         self.state = PlantState(s.k + 1, q1, q2, v1, v2, z1, z2)
         return self.state
 
@@ -182,11 +176,12 @@ class ArmPlant:
     def friction_torque(self):
         """True T_f per joint at the current state (for logging and tests)."""
         s = self.state
-        return (fr.zdot_torque_packed(self._fp[0], s.z1, s.v1)[1],
-                fr.zdot_torque_packed(self._fp[1], s.z2, s.v2)[1])
+        return _friction_torques(self._fp, s.z1, s.v1, s.z2, s.v2)
 
     def load_torque(self):
         """T_L per joint at the current time (step-constant part + sinusoids)."""
+        if not self._loads:
+            return tuple(self._step_load)
         t = self.state.k * self.dt
         tl = list(self._step_load)
         for j, amp, w in self._loads:
@@ -195,7 +190,12 @@ class ArmPlant:
 
 
 @njit(cache=True)
-def _rhs(t, q1, q2, v1, v2, z1, z2, tau1, tau2, c, fp, loads, step_load, out):
+def _friction_torques(fp, z1, v1, z2, v2):
+    return fr.zdot_torque_packed(fp[0], z1, v1)[1], fr.zdot_torque_packed(fp[1], z2, v2)[1]
+
+
+@njit(cache=True)
+def _rhs(t, q1, q2, v1, v2, z1, z2, tau1, tau2, c, fp, loads, tl1, tl2, out):
     """ẋ for x = (q1, q2, v1, v2, z1, z2) under joint torques τ (after the deadzone), (1)."""
     c2 = math.cos(q2)
     m11 = c[0] + 2.0 * c[1] * c2
@@ -205,8 +205,6 @@ def _rhs(t, q1, q2, v1, v2, z1, z2, tau1, tau2, c, fp, loads, step_load, out):
     g12 = c[4] * math.cos(q1 + q2)
     zd1, tf1 = fr.zdot_torque_packed(fp[0], z1, v1)
     zd2, tf2 = fr.zdot_torque_packed(fp[1], z2, v2)
-    tl1 = step_load[0]
-    tl2 = step_load[1]
     for r in range(loads.shape[0]):
         w = loads[r, 1] * math.sin(loads[r, 2] * t)
         if loads[r, 0] == 0.0:
@@ -225,27 +223,28 @@ def _rhs(t, q1, q2, v1, v2, z1, z2, tau1, tau2, c, fp, loads, step_load, out):
 
 
 @njit(cache=True)
-def rk4_steps(x, taus, t0, h, c, fp, loads, step_load):
-    """Classical RK4 over len(taus) substeps of length h, τ constant in each; x in place."""
+def rk4_steps(x, n_sub, n_old, new1, new2, old1, old2, t0, h, c, fp, loads, tl1, tl2):
+    """Classical RK4 over n_sub substeps of length h; joint torques (old1, old2) over
+    the first n_old substeps, (new1, new2) after, step load (tl1, tl2); x in place."""
     k1 = np.empty(6)
     k2 = np.empty(6)
     k3 = np.empty(6)
     k4 = np.empty(6)
     y = np.empty(6)
     hh = 0.5 * h
-    for j in range(taus.shape[0]):
+    for j in range(n_sub):
         t = t0 + j * h
-        a1 = taus[j, 0]
-        a2 = taus[j, 1]
-        _rhs(t, x[0], x[1], x[2], x[3], x[4], x[5], a1, a2, c, fp, loads, step_load, k1)
+        a1 = old1 if j < n_old else new1
+        a2 = old2 if j < n_old else new2
+        _rhs(t, x[0], x[1], x[2], x[3], x[4], x[5], a1, a2, c, fp, loads, tl1, tl2, k1)
         for i in range(6):
             y[i] = x[i] + hh * k1[i]
-        _rhs(t + hh, y[0], y[1], y[2], y[3], y[4], y[5], a1, a2, c, fp, loads, step_load, k2)
+        _rhs(t + hh, y[0], y[1], y[2], y[3], y[4], y[5], a1, a2, c, fp, loads, tl1, tl2, k2)
         for i in range(6):
             y[i] = x[i] + hh * k2[i]
-        _rhs(t + hh, y[0], y[1], y[2], y[3], y[4], y[5], a1, a2, c, fp, loads, step_load, k3)
+        _rhs(t + hh, y[0], y[1], y[2], y[3], y[4], y[5], a1, a2, c, fp, loads, tl1, tl2, k3)
         for i in range(6):
             y[i] = x[i] + h * k3[i]
-        _rhs(t + h, y[0], y[1], y[2], y[3], y[4], y[5], a1, a2, c, fp, loads, step_load, k4)
+        _rhs(t + h, y[0], y[1], y[2], y[3], y[4], y[5], a1, a2, c, fp, loads, tl1, tl2, k4)
         for i in range(6):
             x[i] = x[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])

@@ -91,4 +91,4 @@ def test_controller_rejects_non_finite_states_without_learning_them(config, q):
         with pytest.raises(ValueError, match="non-finite or absurd"):
             ctrl.update(q[:2], q[2:], ref)
         assert (ctrl.rfnn.parameter_vector() == w_before).all()
-        assert all(math.isfinite(ob.z_hat) for ob in ctrl.observers)
+        assert all(math.isfinite(z) for z in ctrl.observer.z_hat)
