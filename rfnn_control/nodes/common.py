@@ -17,6 +17,7 @@ from pathlib import Path
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -45,6 +46,7 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
 DIAG_QOS = CLOCK_QOS
+ACK_TIMEOUT = Duration(seconds=2.0)   # how long close() waits for subscribers to acknowledge
 
 
 def reference_qos(depth: int) -> QoSProfile:
@@ -200,7 +202,7 @@ class LeanLoop:
     def __init__(self, node, housekeeping_period: float = 0.05):
         self.node = node
         self.context = node.context
-        self._sigint = SignalHandlerGuardCondition(self.context)
+        self._sigint = SignalHandlerGuardCondition(self.context)   # wakes the wait on signals
         self._subs = []            # [handle, msg_type, raw, callback, with_info]
         self._wait_set = None
         self._periodic = []        # [period, next_due, fn]
@@ -284,20 +286,36 @@ def precise_timers():
 
 
 # -- main() -------------------------------------------------------------------
-def _sigterm(signum, frame):
-    raise KeyboardInterrupt
+_LOOPS = []          # loops to stop on SIGINT/SIGTERM
+_SIGNALS = [0]
+
+
+def _on_signal(signum, frame):
+    """First SIGINT/SIGTERM: stop the loops (they return within one wait,
+    <= 50 ms) and let the node finalise with the context still up; a second
+    one interrupts whatever runs."""
+    _SIGNALS[0] += 1
+    if _SIGNALS[0] > 1 or not _LOOPS:
+        raise KeyboardInterrupt
+    for loop in _LOOPS:
+        loop.running = False
 
 
 def run_node(node_factory, name: str, argv=None, add_arguments=None) -> int:
     """Init rclpy, build the node, spin it, shut down cleanly on SIGINT/SIGTERM.
 
     Arguments outside ``--ros-args`` are the node's own options (parsed by
-    ``add_arguments``); a bad parameter ends the start-up with its message
-    and exit code 2.
+    ``add_arguments``); a bad parameter or option ends the start-up with its
+    message and exit code 2.
     """
+    from rclpy.signals import SignalHandlerOptions
+
     argv = list(sys.argv if argv is None else argv)
-    signal.signal(signal.SIGTERM, _sigterm)   # rclpy chains its handler to this one
-    rclpy.init(args=argv)
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
+    # rclpy's own handlers would shut the context down at once, losing what
+    # is still queued (the recorder's tail); ours stop the loop instead
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     parser = argparse.ArgumentParser(prog=name)
     if add_arguments is not None:
         add_arguments(parser)
@@ -306,21 +324,22 @@ def run_node(node_factory, name: str, argv=None, add_arguments=None) -> int:
     code = 0
     try:
         node = node_factory(opts)
+        _LOOPS.append(node.loop)
         code = node.loop.spin()
     except P.ParameterError as exc:
         print(f"{name}: invalid parameter: {exc}", file=sys.stderr, flush=True)
         code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
     except StartupError as exc:
         print(f"{name}: {exc}", file=sys.stderr, flush=True)
         code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
     finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if node is not None:
             try:
                 node.close()
+            except KeyboardInterrupt:
+                pass
             except Exception as exc:   # noqa: BLE001 - report, keep shutting down
                 print(f"{name}: error while closing: {exc!r}", file=sys.stderr, flush=True)
                 code = code or 1

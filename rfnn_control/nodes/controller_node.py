@@ -15,7 +15,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
-from ..controllers import SIGNAL_NAMES, make_controller
+from ..controllers import make_controller
 from ..trajectories import ReferenceSample
 from . import common as C
 
@@ -27,7 +27,13 @@ class ControllerNode(Node):
         super().__init__("controller_node", **node_kwargs)
         cfg = C.declare_parameters(self, "controller_node")
         self.cfg = cfg
+        if cfg["task"] != "free":
+            raise C.StartupError(f"task {cfg['task']!r}: the node suite runs the free arm only; "
+                                 "use `rfnn reproduce` for the constrained task")
         self.ctrl = make_controller(cfg)
+        if self.ctrl.needs_true_friction:
+            raise C.StartupError("friction_adaptation 'oracle' needs the plant's true friction, "
+                                 "which only the in-process simulator has; use 'y2'")
         self.dt_ns = C.step_ns(cfg["dt"])
         self.pub_cmd = self.create_publisher(Float64MultiArray, C.COMMANDS, C.STATE_QOS)
         self.pub_sig = self.create_publisher(JointState, C.SIGNALS, C.STATE_QOS)
@@ -38,8 +44,8 @@ class ControllerNode(Node):
         self._cmd = Float64MultiArray()
         self._cmd.data = C.darray(2)
         self._sig = JointState()
-        self._sig.name = list(SIGNAL_NAMES)
-        self._sig.position = C.darray(len(SIGNAL_NAMES))
+        self._sig.name = list(self.ctrl.signal_names)
+        self._sig.position = C.darray(len(self.ctrl.signal_names))
         self.refs = {}        # k -> ReferenceSample
         self.pending = []     # states waiting for their reference: (k, q, qd, stamp)
         self.last_k = -1      # last state a command was computed for
@@ -151,8 +157,8 @@ class ControllerNode(Node):
                     throttle_duration_sec=5.0)
 
     def close(self):
-        self.pub_cmd.wait_for_all_acked(timeout_sec=2.0)
-        self.pub_sig.wait_for_all_acked(timeout_sec=2.0)
+        self.pub_cmd.wait_for_all_acked(C.ACK_TIMEOUT)
+        self.pub_sig.wait_for_all_acked(C.ACK_TIMEOUT)
 
 
 def main(argv=None):

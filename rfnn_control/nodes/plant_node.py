@@ -20,7 +20,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from .. import params as P
-from ..plant import ArmPlant
+from ..plant import ArmPlant, command_fault
 from . import common as C
 
 LIVE = ("real_time_factor", "command_timeout", "watchdog_timeout", "safe_command")
@@ -45,8 +45,12 @@ class PlantNode(Node):
         self.opts = opts
         cfg = C.declare_parameters(self, "plant_node", LIVE, self._on_params)
         self.cfg = cfg
+        if cfg["task"] != "free":
+            raise C.StartupError(f"task {cfg['task']!r}: the node suite runs the free arm only; "
+                                 "use `rfnn reproduce` for the constrained task")
         cases = P.load_cases(C.config_dir() / "cases.yaml")
         self.plant = ArmPlant(cfg, cases[cfg["case"]])
+        self.effort_limit = self.plant.effort_limit
         self.dt = cfg["dt"]
         self.dt_ns = C.step_ns(self.dt)
         self.lockstep = cfg["lockstep"]
@@ -76,7 +80,7 @@ class PlantNode(Node):
         self._js.name = list(C.JOINT_NAMES)
         self._js.position, self._js.velocity, self._js.effort = C.darray(2), C.darray(2), C.darray(2)
         self._true = JointState()
-        self._true.name = list(C.TRUE_SIGNAL_NAMES)
+        self._true.name = list(self.plant.true_signal_names)
         self._true.position = C.darray(6)
 
         # run state
@@ -188,18 +192,16 @@ class PlantNode(Node):
     def _on_command(self, msg, info):
         arrival_ns = info.get("received_timestamp") or time.time_ns()
         data = msg.data
-        if len(data) != 2:
+        lim = self.effort_limit
+        # fast path (NaN fails the comparisons); command_fault names the fault
+        if len(data) != 2 or not (-lim <= data[0] <= lim and -lim <= data[1] <= lim):
             self.n_bad += 1
             self.get_logger().error(
-                f"{C.COMMANDS}: ignored a command with {len(data)} values (expected 2: "
-                f"[{', '.join(C.JOINT_NAMES)}])", throttle_duration_sec=1.0)
+                f"{C.COMMANDS}: ignored a command: {command_fault(list(data), 2, lim)} "
+                f"(expected [{', '.join(C.JOINT_NAMES)}] in Nm, |tau| <= effort_limit)",
+                throttle_duration_sec=1.0)
             return
         tau = (data[0], data[1])
-        if not (math.isfinite(tau[0]) and math.isfinite(tau[1])):
-            self.n_bad += 1
-            self.get_logger().error(f"{C.COMMANDS}: ignored a non-finite command {list(tau)}",
-                                    throttle_duration_sec=1.0)
-            return
         if not self.started or self.finished:
             self.n_unexpected += 1
             return
@@ -242,13 +244,27 @@ class PlantNode(Node):
         if self.n_end is not None and self.k >= self.n_end:
             self._finish()
             return
-        self.plant.step(self.cmd_for_k)
+        if not self._step(self.cmd_for_k):
+            return
         self.cmd_for_k = None
         if self.rtf > 0 and time.monotonic() < self._deadline(self.k + 1):
             self.pending_publish = True
             self.loop.deadline = self._deadline(self.k + 1)
         else:
             self._publish_state()
+
+    def _step(self, tau, tau_prev=None, switch=0) -> bool:
+        try:
+            if tau_prev is None:
+                self.plant.step(tau)
+            else:
+                self.plant.step(tau, tau_prev, switch)
+            return True
+        except (FloatingPointError, ValueError) as exc:
+            self.get_logger().error(f"plant stopped at step k={self.k}: {exc}")
+            self.finished = True
+            self.loop.stop(1)
+            return False
 
     def _on_wake(self):
         if not self.started or self.finished:
@@ -272,10 +288,10 @@ class PlantNode(Node):
         subs = self.plant.substeps
         prev = self.tau
         if not self.arrivals:
-            self.plant.step(prev)
+            ok = self._step(prev)
         elif self.rtf == 0:
             self.tau = self.arrivals[-1][1]
-            self.plant.step(self.tau)
+            ok = self._step(self.tau)
         else:
             # the command in force on substep j is the freshest that arrived
             # before substep j started (causal: never before its arrival)
@@ -292,14 +308,14 @@ class PlantNode(Node):
             last = first[-1]
             switch = next(j for j in range(subs) if first[j] is last)
             if first[0] is last:
-                self.plant.step(last)
-            elif last is prev:
-                self.plant.step(first[0])
+                ok = self._step(last)
             else:
-                self.plant.step(last, first[0], switch)
+                ok = self._step(last, first[0], switch)
             # a command that arrived after the last substep began applies next step
             self.tau = self.arrivals[-1][1]
         self.arrivals = []
+        if not ok:
+            return
         if self.watchdog_tripped:
             self.tau = self.safe_command
         if self.rtf > 0 and now - self._deadline(self.k + 1) > self.period:
@@ -308,19 +324,17 @@ class PlantNode(Node):
         self.loop.deadline = self._deadline(self.k + 1) if self.rtf > 0 else time.monotonic()
 
     def _publish_state(self):
-        s = self.plant.state
-        k = s.k
+        plant = self.plant
+        k = plant.state.k
         self.k = k
         st = self._js.header.stamp
         C.set_stamp(st, k, self.dt_ns)
         self._clock.clock.sec, self._clock.clock.nanosec = st.sec, st.nanosec
         pos, vel, eff = self._js.position, self._js.velocity, self._js.effort
-        pos[0], pos[1], vel[0], vel[1] = s.q1, s.q2, s.v1, s.v2
-        eff[0], eff[1] = self.plant.applied
-        tf = self.plant.friction_torque()
-        tl = self.plant.load_torque()
+        pos[0], pos[1], vel[0], vel[1] = plant.joint_state()
+        eff[0], eff[1] = plant.applied
         tp = self._true.position
-        tp[0], tp[1], tp[2], tp[3], tp[4], tp[5] = s.z1, s.z2, tf[0], tf[1], tl[0], tl[1]
+        tp[0], tp[1], tp[2], tp[3], tp[4], tp[5] = plant.true_signals()
         self._true.header.stamp = st
         self.pub_clock.publish(self._clock)
         now_ns = time.time_ns()
@@ -384,7 +398,7 @@ class PlantNode(Node):
 
     def close(self):
         for pub in (self.pub_clock, self.pub_js, self.pub_true, self.pub_diag):
-            pub.wait_for_all_acked(timeout_sec=2.0)
+            pub.wait_for_all_acked(C.ACK_TIMEOUT)
 
 
 def main(argv=None):

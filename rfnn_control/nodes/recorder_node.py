@@ -1,0 +1,179 @@
+"""recorder_node: every topic of the graph into a rosbag2-style directory.
+
+``DIR/metadata.yaml`` (rosbag2 format 9, storage ``mcap``) and
+``DIR/<name>_0.mcap`` with ``ros2msg`` schemas and ``cdr`` messages. Messages
+are taken serialized (``raw=True``) and written as they came off the wire,
+never deserialised. Topics are discovered by polling the graph, so topics
+that appear later are recorded from then on. The file is chunked and flushed
+as it grows (a SIGKILL leaves a readable prefix, which rfnn_control.bagio
+reads sequentially); SIGINT/SIGTERM finalise it.
+"""
+from __future__ import annotations
+
+import importlib
+import re
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+
+from mcap.writer import CompressionType, Writer
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from . import bag_writer as bag
+from . import common as C
+
+DEPTH = 1000
+
+
+def add_arguments(parser):
+    parser.add_argument("-o", "--output", default=None,
+                        help="recording directory (default rosbag2_YYYY_MM_DD-HH_MM_SS); "
+                             "must not exist")
+    parser.add_argument("--exclude", default=None,
+                        help="regular expression of topics not to record")
+    parser.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd",
+                        help="mcap chunk compression (default zstd)")
+    parser.add_argument("--chunk-size", type=int, default=512 * 1024,
+                        help="bytes per mcap chunk (default 512 KiB)")
+    parser.add_argument("--discovery-period", type=float, default=0.1,
+                        help="seconds between graph polls for new topics (default 0.1)")
+
+
+def _import_type(type_name: str):
+    pkg, ns, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{ns}"), name)
+
+
+class RecorderNode(Node):
+    def __init__(self, opts=None, **node_kwargs):
+        super().__init__("recorder_node", **node_kwargs)
+        out = getattr(opts, "output", None) or datetime.now().strftime(
+            "rosbag2_%Y_%m_%d-%H_%M_%S")
+        self.dir = Path(out)
+        if self.dir.exists() and any(self.dir.iterdir()):
+            raise C.StartupError(f"output directory {self.dir} exists and is not empty")
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.file_name = f"{self.dir.name}_0.mcap"
+        self._file = open(self.dir / self.file_name, "wb")
+        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}[getattr(opts, "compression", "zstd")]
+        self.writer = Writer(self._file, chunk_size=getattr(opts, "chunk_size", 512 * 1024),
+                             compression=comp)
+        self.writer.start(profile="ros2", library="rfnn_control recorder_node")
+        excl = getattr(opts, "exclude", None)
+        self.exclude = re.compile(excl) if excl else None
+        self.topics = {}      # name -> dict(type, qos, type_hash, count, channel)
+        self.schemas = {}     # type -> schema id
+        self.skipped = set()
+        self.t_first = None
+        self.t_last = None
+        self.closed = False
+        self.loop = C.LeanLoop(self)
+        self.loop.every(getattr(opts, "discovery_period", 0.1), self.discover)
+        self.loop.every(0.5, self._flush)
+        self.loop.every(2.0, self._write_metadata)
+        self._write_metadata()
+        self.discover()
+        self.get_logger().info(f"recording to {self.dir}")
+
+    # -- discovery --------------------------------------------------------------
+    def discover(self):
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self.topics or topic in self.skipped:
+                continue
+            if self.exclude is not None and self.exclude.search(topic):
+                self.skipped.add(topic)
+                continue
+            pubs = self.get_publishers_info_by_topic(topic)
+            if not pubs:
+                continue    # only subscribers so far: nothing to record yet
+            self._subscribe(topic, types[0], pubs)
+
+    def _subscribe(self, topic, type_name, pubs):
+        try:
+            msg_type = _import_type(type_name)
+            if type_name not in self.schemas:
+                self.schemas[type_name] = self.writer.register_schema(
+                    type_name, "ros2msg", bag.message_definition(type_name).encode())
+        except (ImportError, AttributeError, ValueError, OSError) as exc:
+            self.get_logger().error(f"cannot record {topic} ({type_name}): {exc}")
+            self.skipped.add(topic)
+            return
+        # as rosbag2 does: match what the publishers offer
+        reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
+        latched = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in pubs)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
+                         reliability=ReliabilityPolicy.RELIABLE if reliable
+                         else ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                         else DurabilityPolicy.VOLATILE)
+        offered = [bag.qos_profile_dict(
+            "reliable" if p.qos_profile.reliability == ReliabilityPolicy.RELIABLE else "best_effort",
+            "transient_local" if p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+            else "volatile", p.qos_profile.depth) for p in pubs]
+        type_hash = str(getattr(pubs[0], "topic_type_hash", "") or "")
+        channel = self.writer.register_channel(
+            topic, "cdr", self.schemas[type_name],
+            {"offered_qos_profiles": bag.qos_yaml(offered), "topic_type_hash": type_hash})
+        entry = {"name": topic, "type": type_name, "qos": offered, "type_hash": type_hash,
+                 "count": 0, "channel": channel}
+        self.topics[topic] = entry
+        writer = self.writer
+
+        def on_message(data, info, entry=entry, add=writer.add_message):
+            t = info.get("received_timestamp") or time.time_ns()
+            add(entry["channel"], t, data, info.get("source_timestamp") or t, entry["count"])
+            entry["count"] += 1
+            if self.t_first is None:
+                self.t_first = t
+            self.t_last = t
+
+        sub = self.create_subscription(msg_type, topic, on_message, qos, raw=True)
+        self.loop.add_subscription(sub, with_info=True)
+        self.get_logger().info(f"recording {topic} [{type_name}]")
+
+    # -- output ------------------------------------------------------------------
+    def counts(self) -> dict:
+        return {t: e["count"] for t, e in self.topics.items()}
+
+    def _flush(self):
+        if not self.closed:
+            self._file.flush()
+
+    def _write_metadata(self):
+        t0 = self.t_first or time.time_ns()
+        dur = (self.t_last - self.t_first) if self.t_first is not None else 0
+        bag.write_metadata(self.dir, self.file_name, list(self.topics.values()), t0, dur)
+
+    def drain(self, seconds: float = 0.2):
+        """Take what is still queued (after the publishers stopped)."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.loop.spin_once(0.02)
+
+    def close(self):
+        if self.closed:
+            return
+        try:
+            self.drain(0.1)
+        except Exception:   # noqa: BLE001 - the context may be shut down already
+            pass
+        self.closed = True
+        self.writer.finish()
+        self._file.close()
+        self._write_metadata()
+        total = sum(self.counts().values())
+        print(f"recorder_node: wrote {total} messages on {len(self.topics)} topics to {self.dir}",
+              file=sys.stderr, flush=True)
+        for t, n in sorted(self.counts().items()):
+            print(f"recorder_node:   {t}: {n}", file=sys.stderr, flush=True)
+
+
+def main(argv=None):
+    sys.exit(C.run_node(RecorderNode, "recorder_node", argv, add_arguments))
+
+
+if __name__ == "__main__":
+    main()

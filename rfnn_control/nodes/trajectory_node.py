@@ -1,0 +1,97 @@
+"""trajectory_node: the circle or line reference, published ahead of the plant.
+
+Chunks of ``horizon`` points 1 ms apart (trajectory_msgs/JointTrajectory with
+q_d, q̇_d, q̈_d = reference.sample(k * dt) exactly) plus one
+geometry_msgs/PointStamped per point; it keeps at least two chunks ahead of
+/clock and never more than three.
+"""
+from __future__ import annotations
+
+import sys
+
+from builtin_interfaces.msg import Duration
+from geometry_msgs.msg import PointStamped
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from ..trajectories import make_reference
+from . import common as C
+
+CHUNKS_AHEAD = 2
+
+
+class TrajectoryNode(Node):
+    def __init__(self, opts=None, **node_kwargs):
+        super().__init__("trajectory_node", **node_kwargs)
+        cfg = C.declare_parameters(self, "trajectory_node")
+        self.cfg = cfg
+        self.ref = make_reference(cfg)
+        self.dt = cfg["dt"]
+        self.dt_ns = C.step_ns(self.dt)
+        self.horizon = cfg["horizon"]
+        # latched: a subscriber that joins before the plant starts gets every
+        # chunk published so far (at most CHUNKS_AHEAD + 1 before t = 0)
+        n_ahead = CHUNKS_AHEAD + 1
+        self.pub_traj = self.create_publisher(JointTrajectory, C.TRAJECTORY, C.reference_qos(10))
+        self.pub_point = self.create_publisher(PointStamped, C.POINT,
+                                               C.reference_qos(max(1000, n_ahead * self.horizon)))
+        self.sub_clock = self.create_subscription(Clock, C.CLOCK, self._on_clock, C.CLOCK_QOS)
+        self.next_k = 0       # first step not yet published
+        self.clock_k = 0
+        self.n_chunks = 0
+        self._point = PointStamped()
+        self._point.header.frame_id = "world"
+        self.loop = C.LeanLoop(self)
+        self.loop.add_subscription(self.sub_clock)
+        self._fill()
+        self.get_logger().info(f"reference {cfg['reference']}, {self.horizon} points per chunk")
+
+    def _on_clock(self, msg):
+        k = C.step_of(msg.clock, self.dt_ns)
+        if k < self.clock_k:
+            self.get_logger().warning(f"/clock went back from k={self.clock_k} to k={k}")
+        self.clock_k = k
+        if self.next_k <= k + CHUNKS_AHEAD * self.horizon - 1:
+            self._fill()
+
+    def _fill(self):
+        while self.next_k <= self.clock_k + CHUNKS_AHEAD * self.horizon - 1:
+            self.publish_chunk(self.next_k)
+            self.next_k += self.horizon
+
+    def publish_chunk(self, k0: int):
+        dt, dt_ns, H = self.dt, self.dt_ns, self.horizon
+        msg = JointTrajectory()
+        C.set_stamp(msg.header.stamp, k0, dt_ns)
+        msg.joint_names = list(C.JOINT_NAMES)
+        points = []
+        pt = self._point
+        for i in range(H):
+            k = k0 + i
+            s = self.ref.sample(k * dt)
+            p = JointTrajectoryPoint()
+            p.positions = s.q
+            p.velocities = s.qd
+            p.accelerations = s.qdd
+            sec, nsec = divmod(i * dt_ns, 1_000_000_000)
+            p.time_from_start = Duration(sec=sec, nanosec=nsec)
+            points.append(p)
+            C.set_stamp(pt.header.stamp, k, dt_ns)
+            pt.point.x, pt.point.y = s.xy
+            self.pub_point.publish(pt)
+        msg.points = points
+        self.pub_traj.publish(msg)
+        self.n_chunks += 1
+
+    def close(self):
+        self.pub_traj.wait_for_all_acked(C.ACK_TIMEOUT)
+        self.pub_point.wait_for_all_acked(C.ACK_TIMEOUT)
+
+
+def main(argv=None):
+    sys.exit(C.run_node(TrajectoryNode, "trajectory_node", argv))
+
+
+if __name__ == "__main__":
+    main()
