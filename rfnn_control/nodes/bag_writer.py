@@ -96,7 +96,7 @@ def qos_yaml(profiles) -> str:
 
 
 def write_metadata(directory, file_name: str, topics: list, starting_ns: int, duration_ns: int,
-                   ros_distro: str = "jazzy"):
+                   ros_distro: str = "jazzy", custom: dict | None = None):
     """metadata.yaml of a one-file mcap recording (rosbag2 format version 9).
 
     ``topics``: dicts with name, type, qos (list of profile dicts),
@@ -123,7 +123,7 @@ def write_metadata(directory, file_name: str, topics: list, starting_ns: int, du
                    "starting_time": {"nanoseconds_since_epoch": int(starting_ns)},
                    "duration": {"nanoseconds": int(duration_ns)},
                    "message_count": total}],
-        "custom_data": {"recorder": "rfnn_control recorder_node"},
+        "custom_data": dict(custom or {}),
         "ros_distro": ros_distro,
     }
     path = Path(directory) / "metadata.yaml"

@@ -17,6 +17,7 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+import yaml
 from mcap.writer import CompressionType, Writer
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -37,6 +38,9 @@ def add_arguments(parser):
                         help="mcap chunk compression (default zstd)")
     parser.add_argument("--chunk-size", type=int, default=512 * 1024,
                         help="bytes per mcap chunk (default 512 KiB)")
+    parser.add_argument("--metadata-file", default=None,
+                        help="YAML mapping of run metadata (strings) stored as custom_data "
+                             "'rfnn_control.<key>' and as the MCAP metadata record 'rfnn_control'")
     parser.add_argument("--discovery-period", type=float, default=0.1,
                         help="seconds between graph polls for new topics (default 0.1)")
 
@@ -52,8 +56,8 @@ class RecorderNode(Node):
         out = getattr(opts, "output", None) or datetime.now().strftime(
             "rosbag2_%Y_%m_%d-%H_%M_%S")
         self.dir = Path(out)
-        if self.dir.exists() and any(self.dir.iterdir()):
-            raise C.StartupError(f"output directory {self.dir} exists and is not empty")
+        if (self.dir / "metadata.yaml").exists() or list(self.dir.glob("*.mcap")):
+            raise C.StartupError(f"{self.dir} already holds a recording")
         self.dir.mkdir(parents=True, exist_ok=True)
         self.file_name = f"{self.dir.name}_0.mcap"
         self._file = open(self.dir / self.file_name, "wb")
@@ -62,6 +66,16 @@ class RecorderNode(Node):
         self.writer = Writer(self._file, chunk_size=getattr(opts, "chunk_size", 512 * 1024),
                              compression=comp)
         self.writer.start(profile="ros2", library="rfnn_control recorder_node")
+        self.custom = {"recorder": "rfnn_control recorder_node"}
+        meta_file = getattr(opts, "metadata_file", None)
+        if meta_file:
+            try:
+                meta = {str(k): str(v) for k, v in (yaml.safe_load(
+                    Path(meta_file).read_text(encoding="utf-8")) or {}).items()}
+            except (OSError, yaml.YAMLError, AttributeError) as exc:
+                raise C.StartupError(f"--metadata-file {meta_file}: {exc}") from None
+            self.writer.add_metadata("rfnn_control", meta)
+            self.custom.update({f"rfnn_control.{k}": v for k, v in meta.items()})
         excl = getattr(opts, "exclude", None)
         self.exclude = re.compile(excl) if excl else None
         self.topics = {}      # name -> dict(type, qos, type_hash, count, channel)
@@ -145,7 +159,8 @@ class RecorderNode(Node):
     def _write_metadata(self):
         t0 = self.t_first or time.time_ns()
         dur = (self.t_last - self.t_first) if self.t_first is not None else 0
-        bag.write_metadata(self.dir, self.file_name, list(self.topics.values()), t0, dur)
+        bag.write_metadata(self.dir, self.file_name, list(self.topics.values()), t0, dur,
+                           custom=self.custom)
 
     def drain(self, seconds: float = 0.2):
         """Take what is still queued (after the publishers stopped)."""

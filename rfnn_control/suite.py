@@ -1,0 +1,324 @@
+"""``rfnn sim``: the four nodes as separate OS processes, recorded to a bag.
+
+Starts recorder_node, controller_node, trajectory_node and plant_node with
+their own ROS_DOMAIN_ID and localhost-only discovery (both overridable); the
+plant holds step 0 until every topic has its subscribers (controller,
+trajectory node, recorder); runs the simulated duration; stops the nodes with
+SIGINT (the recorder last, so it gets every message); prints a summary
+computed from the bag. Exits non-zero with the failing node's log tail if a
+node fails.
+"""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import yaml
+
+from . import params as P
+
+NODES = ("recorder_node", "controller_node", "trajectory_node", "plant_node")
+
+# what the plant waits for before step 0: subscriptions on each topic besides its own
+GRAPH = {
+    "/joint_states": 2,                  # controller, recorder
+    "/clock": 2,                         # trajectory node, recorder
+    "/plant/true_signals": 1,            # recorder
+    "/plant/diagnostics": 1,             # recorder
+    "/effort_controller/commands": 1,    # recorder (the plant's own is not counted)
+    "/rfnn_controller/signals": 1,       # recorder
+    "/reference/joint_trajectory": 2,    # controller, recorder
+    "/reference/point": 1,               # recorder
+}
+
+
+def add_arguments(name, parser):
+    parser.add_argument("--case", default="I", choices=("I", "II", "III_i", "III_ii"))
+    parser.add_argument("--controller", default="RFNN_WDFO", choices=P.CONTROLLERS)
+    parser.add_argument("--reference", default="circle", choices=P.REFERENCES)
+    parser.add_argument("--duration", type=float, default=5.0, help="simulated seconds (default 5)")
+    parser.add_argument("--out", default=None,
+                        help="recording directory (default runs/sim-<case>-<controller>-<time>)")
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--lockstep", dest="lockstep", action="store_true", default=True,
+                      help="the plant waits for each step's command: deterministic (default)")
+    mode.add_argument("--free-running", dest="lockstep", action="store_false",
+                      help="the plant applies the freshest command on the wall clock")
+    parser.add_argument("--real-time-factor", type=float, default=None,
+                        help="1.0 = wall clock, 0 = as fast as possible "
+                             "(default: 0 lockstep, 1.0 free-running)")
+    parser.add_argument("--domain-id", type=int, default=None,
+                        help="ROS_DOMAIN_ID for the nodes (default: derived from the pid)")
+    parser.add_argument("--no-localhost-only", action="store_true",
+                        help="discover over the subnet instead of localhost only")
+    parser.add_argument("--params-file", default=None,
+                        help="a ros__parameters YAML applied on top of config/paper.yaml")
+    parser.add_argument("--startup-timeout", type=float, default=60.0,
+                        help="wall seconds for the nodes to find each other (default 60)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+class SuiteError(RuntimeError):
+    pass
+
+
+def default_domain_id() -> int:
+    """1..100, from the pid: concurrent runs rarely share a domain."""
+    return 1 + os.getpid() % 100
+
+
+def environment(domain_id: int, localhost_only: bool = True) -> dict:
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST" if localhost_only else "SUBNET"
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def node_command(node: str, ros_params: dict, params_file=None, extra=()) -> list:
+    cmd = [sys.executable, "-m", f"rfnn_control.nodes.{node}", *extra, "--ros-args"]
+    if params_file:
+        cmd += ["--params-file", str(params_file)]
+    for k, v in ros_params.items():
+        cmd += ["-p", f"{k}:={_ros_value(v)}"]
+    return cmd
+
+
+def _ros_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+class Suite:
+    """The four node processes of one run."""
+
+    def __init__(self, out: Path, overrides: dict, duration: float, env: dict,
+                 params_file=None, metadata=None):
+        self.out = Path(out)
+        self.logs = self.out / "logs"
+        self.overrides = overrides
+        self.duration = duration
+        self.env = env
+        self.params_file = params_file
+        self.metadata = metadata or {}
+        self.procs = {}
+        self.files = {}
+        self.progress = (0, int(round(duration / 1e-3)), 0.0)
+        self.started_at = None
+
+    def start(self):
+        self.logs.mkdir(parents=True, exist_ok=True)
+        meta_file = self.logs / "run_metadata.yaml"
+        meta_file.write_text(yaml.safe_dump(self.metadata, sort_keys=False), encoding="utf-8")
+        self._spawn("recorder_node", ["-o", str(self.out), "--metadata-file", str(meta_file)], {})
+        self._spawn("controller_node", [], self.overrides.get("controller_node", {}))
+        self._spawn("trajectory_node", [], self.overrides.get("trajectory_node", {}))
+        wait = [a for t, n in GRAPH.items() for a in ("--wait-for", f"{t}={n}")]
+        self._spawn("plant_node", ["--duration", repr(self.duration), "--progress", *wait],
+                    self.overrides.get("plant_node", {}), stdout=subprocess.PIPE)
+        self.started_at = time.monotonic()
+        threading.Thread(target=self._read_progress, daemon=True).start()
+
+    def _spawn(self, node, extra, ros_params, stdout=None):
+        log = open(self.logs / f"{node}.log", "w", encoding="utf-8")
+        self.files[node] = log
+        cmd = node_command(node, ros_params, self.params_file, extra)
+        self.procs[node] = subprocess.Popen(
+            cmd, env=self.env, stdout=stdout if stdout is not None else log, stderr=log,
+            stdin=subprocess.DEVNULL, text=True, start_new_session=True)
+
+    def _read_progress(self):
+        proc = self.procs["plant_node"]
+        for line in proc.stdout:
+            if line.startswith("PROGRESS "):
+                _, k, n, rate = line.split()
+                self.progress = (int(k), int(n), float(rate))
+            else:
+                self.files["plant_node"].write(line)
+
+    def failed(self):
+        """(node, returncode) of a node that ended on its own, plant aside."""
+        for node, p in self.procs.items():
+            rc = p.poll()
+            if rc is not None and (node != "plant_node" or rc != 0):
+                return node, rc
+        return None
+
+    def stop(self, node, timeout=10.0):
+        p = self.procs.get(node)
+        if p is None or p.poll() is not None:
+            return p.returncode if p is not None else None
+        p.send_signal(signal.SIGINT)
+        try:
+            return p.wait(timeout)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            return p.wait()
+
+    def stop_all(self):
+        """Plant, controller and trajectory node first, the recorder last."""
+        codes = {}
+        for node in ("plant_node", "controller_node", "trajectory_node"):
+            codes[node] = self.stop(node)
+        codes["recorder_node"] = self.stop("recorder_node", timeout=30.0)
+        for f in self.files.values():
+            f.flush()
+        return codes
+
+    def log_tail(self, node, n=15) -> str:
+        self.files[node].flush()
+        lines = (self.logs / f"{node}.log").read_text(encoding="utf-8", errors="replace")
+        return "\n".join("    " + ln for ln in lines.splitlines()[-n:])
+
+
+def run(name, args) -> int:
+    lockstep = args.lockstep
+    rtf = args.real_time_factor if args.real_time_factor is not None else (0.0 if lockstep else 1.0)
+    overrides = {"plant_node": {"case": args.case, "lockstep": lockstep,
+                                "real_time_factor": float(rtf)},
+                 "controller_node": {"controller": args.controller},
+                 "trajectory_node": {"reference": args.reference}}
+    try:
+        files = [P.default_config_dir() / "paper.yaml"]
+        if args.params_file:
+            files.append(Path(args.params_file))
+        config = P.load_config(files, overrides)
+        cases = P.load_cases()
+    except (P.ParameterError, OSError, yaml.YAMLError) as exc:
+        print(f"rfnn sim: {exc}", file=sys.stderr)
+        return 2
+    if not args.duration > 0 or not math.isfinite(args.duration):
+        print(f"rfnn sim: --duration must be a positive number of seconds, got {args.duration}",
+              file=sys.stderr)
+        return 2
+    out = Path(args.out or time.strftime(
+        f"runs/sim-{args.case}-{args.controller}-%Y%m%d-%H%M%S"))
+    if (out / "metadata.yaml").exists() or list(out.glob("*.mcap")):
+        print(f"rfnn sim: {out} already holds a recording; choose another --out", file=sys.stderr)
+        return 2
+    domain = args.domain_id if args.domain_id is not None else default_domain_id()
+    env = environment(domain, not args.no_localhost_only)
+    mode = "lockstep" if lockstep else "free-running"
+    metadata = {"case": args.case, "controller": args.controller, "mode": mode,
+                "real_time_factor": f"{rtf:g}", "reference": args.reference,
+                "duration": f"{args.duration:g}", "config": yaml.safe_dump(config),
+                "case_definition": yaml.safe_dump(cases[args.case])}
+    print(f"rfnn sim: case {args.case}, {args.controller}, {args.reference}, {args.duration:g} s, "
+          f"{mode}, real-time factor {rtf:g}; ROS_DOMAIN_ID={domain}, discovery "
+          f"{env['ROS_AUTOMATIC_DISCOVERY_RANGE']}; recording to {out}", file=sys.stderr)
+
+    suite = Suite(out, overrides, args.duration, env, args.params_file, metadata)
+    t_wall = time.monotonic()
+    error = None
+    interrupted = False
+    try:
+        suite.start()
+        error = _monitor(suite, args)
+    except KeyboardInterrupt:
+        interrupted = True
+        error = "interrupted"
+    finally:
+        codes = suite.stop_all()
+    wall = time.monotonic() - t_wall
+    if not interrupted and error is None:
+        bad = {n: c for n, c in codes.items() if c not in (0, None)}
+        if bad:
+            node = next(iter(bad))
+            error = f"{node} exited with code {bad[node]}"
+    if error and not interrupted:
+        node = error.split()[0] if error.split()[0] in NODES else None
+        print(f"rfnn sim: failed: {error}", file=sys.stderr)
+        for n in ([node] if node else NODES):
+            print(f"  {n} log ({suite.logs / (n + '.log')}):\n{suite.log_tail(n)}", file=sys.stderr)
+        return 1
+    try:
+        print(summary(out, wall, args.duration), flush=True)
+    except Exception as exc:   # noqa: BLE001 - the run happened; say why no summary
+        print(f"rfnn sim: recorded to {out}, but it cannot be summarised: {exc}", file=sys.stderr)
+        return 1
+    return 130 if interrupted else 0
+
+
+def _monitor(suite: Suite, args):
+    """Wait for the plant to finish; a message if something fails."""
+    bar = None
+    if not args.quiet and sys.stderr.isatty():
+        try:
+            from tqdm import tqdm
+            bar = tqdm(total=suite.progress[1], unit="step", file=sys.stderr, leave=False)
+        except ImportError:
+            bar = None
+    last_print = 0.0
+    try:
+        while True:
+            time.sleep(0.1)
+            bad = suite.failed()
+            if bad is not None:
+                node, rc = bad
+                return f"{node} exited early with code {rc}"
+            k, n, rate = suite.progress
+            now = time.monotonic()
+            if k == 0 and now - suite.started_at > args.startup_timeout and \
+                    suite.procs["plant_node"].poll() is None:
+                return ("plant_node: the nodes did not find each other within "
+                        f"{args.startup_timeout:g} s (plant_node waits for {GRAPH}); "
+                        "see the logs")
+            if bar is not None:
+                bar.n = k
+                bar.set_postfix_str(f"{rate:.2f} sim s/wall s")
+                bar.refresh()
+            elif not args.quiet and now - last_print > 2.0 and k > 0:
+                last_print = now
+                print(f"rfnn sim: t = {k * 1e-3:.2f} / {n * 1e-3:.2f} s, "
+                      f"{rate:.2f} sim s per wall s", file=sys.stderr, flush=True)
+            if suite.procs["plant_node"].poll() is not None:
+                return None
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def summary(out: Path, wall: float, duration: float) -> str:
+    """RMS tracking error per joint and messages per topic, from the bag."""
+    import numpy as np
+
+    from .bagio import read_bag
+
+    rec = read_bag(out)
+    lines = [f"recording: {out} ({rec.status}; read with {rec.reader})"]
+    d = rec.data
+    if rec.has("q_1", "qref_1", "q_2", "qref_2"):
+        for j in (1, 2):
+            e = d[f"qref_{j}"] - d[f"q_{j}"]
+            e = e[np.isfinite(e)]
+            lines.append(f"  RMS tracking error joint {j}: {math.sqrt(float(np.mean(e * e))):.3e} rad"
+                         f"  (max |e| {float(np.max(np.abs(e))):.3e} rad)")
+    else:
+        lines.append("  tracking error: not computable (missing " + ", ".join(rec.missing) + ")")
+    n_js = rec.counts.get("/joint_states", 0)
+    lines.append(f"  {duration:g} s simulated in {wall:.1f} s wall (with start-up and shut-down); "
+                 f"{n_js} /joint_states")
+    if rec.diagnostics:
+        last = rec.diagnostics[-1][1]
+        st = next(iter(last.values()), {})
+        if "latency_run_mean_us" in st:
+            lines.append(f"  plant: {st.get('sim_s_per_wall_s', '?')} sim s per wall s, command "
+                         f"latency mean {st['latency_run_mean_us']} us, max "
+                         f"{st.get('latency_run_max_us', '?')} us")
+    lines.append("  messages per topic:")
+    for topic in sorted(rec.counts):
+        lines.append(f"    {topic:32s} {rec.counts[topic]}")
+    for note in rec.notes:
+        lines.append(f"  note: {note}")
+    return "\n".join(lines)
