@@ -88,7 +88,8 @@ def node_command(node: str, ros_params: dict, params_file=None, extra=()) -> lis
     if params_file:
         cmd += ["--params-file", str(params_file)]
     for k, v in ros_params.items():
-        cmd += ["-p", f"{k}:={_ros_value(v)}"]
+        # node-qualified: a node's own entries in a params file beat plain -p ones
+        cmd += ["-p", f"{node}:{k}:={_ros_value(v)}"]
     return cmd
 
 

@@ -206,8 +206,7 @@ class LeanLoop:
         self._subs = []            # [handle, msg_type, raw, callback, with_info]
         self._wait_set = None
         self._periodic = []        # [period, next_due, fn]
-        self._executor = SingleThreadedExecutor(context=self.context)
-        self._executor.add_node(node)
+        self._executor = None      # made on first use: tests may spin the node elsewhere
         self.every(housekeeping_period, self._housekeeping)
         self.deadline = None       # monotonic time the node wants to be woken at
         self.on_wake = None        # called after every wake-up
@@ -226,6 +225,9 @@ class LeanLoop:
         self.exit_code = code or self.exit_code
 
     def _housekeeping(self):
+        if self._executor is None:
+            self._executor = SingleThreadedExecutor(context=self.context)
+            self._executor.add_node(self.node)
         try:
             self._executor.spin_once(timeout_sec=0)
         except ExternalShutdownException:

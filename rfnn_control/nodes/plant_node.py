@@ -75,7 +75,7 @@ class PlantNode(Node):
                      C.TRUE_SIGNALS: self.pub_true, C.DIAGNOSTICS: self.pub_diag}
 
         # messages reused every step; their arrays are filled in place
-        self._clock = Clock()
+        self._clock_msg = Clock()
         self._js = JointState()
         self._js.name = list(C.JOINT_NAMES)
         self._js.position, self._js.velocity, self._js.effort = C.darray(2), C.darray(2), C.darray(2)
@@ -329,14 +329,14 @@ class PlantNode(Node):
         self.k = k
         st = self._js.header.stamp
         C.set_stamp(st, k, self.dt_ns)
-        self._clock.clock.sec, self._clock.clock.nanosec = st.sec, st.nanosec
+        self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = st.sec, st.nanosec
         pos, vel, eff = self._js.position, self._js.velocity, self._js.effort
         pos[0], pos[1], vel[0], vel[1] = plant.joint_state()
         eff[0], eff[1] = plant.applied
         tp = self._true.position
         tp[0], tp[1], tp[2], tp[3], tp[4], tp[5] = plant.true_signals()
         self._true.header.stamp = st
-        self.pub_clock.publish(self._clock)
+        self.pub_clock.publish(self._clock_msg)
         now_ns = time.time_ns()
         self._step_wall_ns = now_ns if self.rtf == 0 else (
             now_ns - int((time.monotonic() - self._deadline(k)) * 1e9))

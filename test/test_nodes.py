@@ -1,0 +1,224 @@
+"""The nodes in one process on one executor: closed loop, message contents,
+bit-exactness against the in-process simulator, bad inputs, parameters."""
+from __future__ import annotations
+
+import math
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
+from geometry_msgs.msg import PointStamped  # noqa: E402
+
+from rfnn_control import params as P  # noqa: E402
+from rfnn_control.controllers import SIGNAL_NAMES, make_controller  # noqa: E402
+from rfnn_control.nodes import common as C  # noqa: E402
+from rfnn_control.nodes.controller_node import ControllerNode  # noqa: E402
+from rfnn_control.nodes.plant_node import PlantNode  # noqa: E402
+from rfnn_control.nodes.trajectory_node import TrajectoryNode  # noqa: E402
+from rfnn_control.simulation import simulate  # noqa: E402
+from rfnn_control.trajectories import make_reference  # noqa: E402
+
+STEPS = 300
+
+
+@pytest.fixture(scope="module")
+def ros():
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+class Probe:
+    """A test node that records what the suite publishes."""
+
+    def __init__(self, ros_node_name="probe"):
+        self.node = rclpy.create_node(ros_node_name)
+        self.got = {}
+        for topic, mtype, qos in ((C.JOINT_STATES, JointState, C.STATE_QOS),
+                                  (C.COMMANDS, Float64MultiArray, C.STATE_QOS),
+                                  (C.SIGNALS, JointState, C.STATE_QOS),
+                                  (C.TRUE_SIGNALS, JointState, C.STATE_QOS),
+                                  (C.CLOCK, Clock, C.CLOCK_QOS),
+                                  (C.TRAJECTORY, JointTrajectory, C.reference_qos(10)),
+                                  (C.POINT, PointStamped, C.reference_qos(1000))):
+            self.got[topic] = []
+            self.node.create_subscription(mtype, topic, self.got[topic].append, qos)
+
+
+def spin_until(executor, cond, timeout=30.0, plants=()):
+    end = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > end:
+            raise TimeoutError("condition not reached")
+        executor.spin_once(timeout_sec=0.01)
+        for p in plants:
+            p._check()     # the plant's start gate and timeouts (its loop's periodic job)
+
+
+def plant_opts(duration, wait=None):
+    return SimpleNamespace(duration=duration, wait_for=wait, settle=0.1, progress=False)
+
+
+def destroy(executor, *nodes):
+    for n in nodes:
+        executor.remove_node(n)
+        n.destroy_node()
+
+
+def test_lockstep_closed_loop_matches_simulate(ros):
+    probe = Probe()
+    plant = PlantNode(plant_opts(STEPS * 1e-3, [f"{C.JOINT_STATES}=2"]))
+    ctrl = ControllerNode()
+    traj = TrajectoryNode()
+    ex = SingleThreadedExecutor()
+    for n in (probe.node, plant, ctrl, traj):
+        ex.add_node(n)
+    got = probe.got
+    spin_until(ex, lambda: plant.finished and len(got[C.JOINT_STATES]) == STEPS + 1
+               and len(got[C.SIGNALS]) == STEPS + 1, plants=[plant])
+    destroy(ex, probe.node, plant, ctrl, traj)
+
+    # one state, one clock, one true-signal message and one command per step
+    js = got[C.JOINT_STATES]
+    assert [C.step_of(m.header.stamp, 1_000_000) for m in js] == list(range(STEPS + 1))
+    assert [C.stamp_ns(m.clock) for m in got[C.CLOCK]] == [k * 1_000_000 for k in range(STEPS + 1)]
+    assert len(got[C.COMMANDS]) == STEPS + 1 and len(got[C.TRUE_SIGNALS]) == STEPS + 1
+    assert all(list(m.name) == ["joint1", "joint2"] for m in js)
+    assert list(js[0].effort) == [0.0, 0.0]
+    assert list(got[C.TRUE_SIGNALS][0].name) == ["z_1", "z_2", "Tf_1", "Tf_2", "TL_1", "TL_2"]
+
+    # bit for bit the in-process simulator
+    ref = simulate("I", "RFNN_WDFO", STEPS * 1e-3)
+    q = np.array([list(m.position) for m in js])
+    qd = np.array([list(m.velocity) for m in js])
+    assert np.array_equal(q[:, 0], ref["q_1"]) and np.array_equal(q[:, 1], ref["q_2"])
+    assert np.array_equal(qd[:, 0], ref["qd_1"]) and np.array_equal(qd[:, 1], ref["qd_2"])
+    # effort at k = the torque over the step ending at t_k (SimResult's tau at k-1)
+    eff = np.array([list(m.effort) for m in js])
+    assert np.array_equal(eff[1:, 0], ref["tau_1"][:-1])
+    cmd = np.array([list(m.data) for m in got[C.COMMANDS]])
+    assert np.array_equal(cmd[:, 0], ref["tau_d_1"]) and np.array_equal(cmd[:, 1], ref["tau_d_2"])
+
+    # the controller's signals, stamped with the state they answer
+    sig = got[C.SIGNALS]
+    assert all(list(m.name) == list(SIGNAL_NAMES) for m in sig)
+    assert [C.step_of(m.header.stamp, 1_000_000) for m in sig] == list(range(STEPS + 1))
+    i = SIGNAL_NAMES.index("y1_1")
+    assert np.array_equal(np.array([m.position[i] for m in sig]), ref["y1_1"])
+
+    # the closed loop tracks
+    e1 = ref["qref_1"] - q[:, 0]
+    assert np.sqrt(np.mean(e1 ** 2)) < 1e-3 and np.all(np.isfinite(q))
+
+    # the reference carries reference.sample(k dt) exactly, chunked, with its points
+    sample = make_reference(P.load_config()["trajectory_node"]).sample
+    chunks = got[C.TRAJECTORY]
+    assert chunks and all(len(c.points) == 100 for c in chunks)
+    k0 = C.step_of(chunks[1].header.stamp, 1_000_000)
+    assert k0 == 100
+    for i, p in enumerate(chunks[1].points[:5]):
+        s = sample((k0 + i) * 1e-3)
+        assert tuple(p.positions) == s.q and tuple(p.velocities) == s.qd
+        assert tuple(p.accelerations) == s.qdd
+        assert p.time_from_start.nanosec == i * 1_000_000
+    pts = {C.step_of(m.header.stamp, 1_000_000): m for m in got[C.POINT]}
+    assert (pts[150].point.x, pts[150].point.y) == sample(0.150).xy
+    # ahead of the plant, but bounded: at most 3 chunks past the last step
+    assert traj.next_k <= STEPS + 3 * 100
+
+
+def test_bad_commands_are_ignored(ros):
+    plant = PlantNode(plant_opts(None, []))
+    tester = rclpy.create_node("bad_commander")
+    pub = tester.create_publisher(Float64MultiArray, C.COMMANDS, C.STATE_QOS)
+    ex = SingleThreadedExecutor()
+    for n in (plant, tester):
+        ex.add_node(n)
+    spin_until(ex, lambda: plant.started, plants=[plant])
+    for data in ([1.0], [1.0, 2.0, 3.0], [math.nan, 0.0], [0.0, math.inf], [-math.inf, 1.0],
+                 [2e9, 0.0]):
+        pub.publish(Float64MultiArray(data=data))
+    spin_until(ex, lambda: plant.n_bad == 6)
+    assert plant.k == 0 and plant.cmd_for_k is None    # nothing was integrated
+    pub.publish(Float64MultiArray(data=[1.0, -1.0]))
+    spin_until(ex, lambda: plant.k == 1)
+    s = plant.plant.state
+    assert all(math.isfinite(v) for v in (s.q1, s.q2, s.v1, s.v2, s.z1, s.z2))
+    destroy(ex, plant, tester)
+
+
+def _state(k, names, pos, vel):
+    m = JointState(name=names, position=pos, velocity=vel)
+    C.set_stamp(m.header.stamp, k, 1_000_000)
+    return m
+
+
+def test_bad_states_are_ignored_and_permutations_reordered(ros):
+    ctrl = ControllerNode()
+    tester = rclpy.create_node("bad_states")
+    pub_js = tester.create_publisher(JointState, C.JOINT_STATES, C.STATE_QOS)
+    pub_ref = tester.create_publisher(JointTrajectory, C.TRAJECTORY, C.reference_qos(10))
+    cmds = []
+    tester.create_subscription(Float64MultiArray, C.COMMANDS, cmds.append, C.STATE_QOS)
+    ex = SingleThreadedExecutor()
+    for n in (ctrl, tester):
+        ex.add_node(n)
+    spin_until(ex, lambda: pub_js.get_subscription_count() >= 1
+               and pub_ref.get_subscription_count() >= 1 and ctrl.pub_cmd.get_subscription_count() >= 1)
+    sample = make_reference(P.load_config()["trajectory_node"]).sample
+    tr = JointTrajectory(joint_names=["joint1", "joint2"])
+    for i in range(3):
+        s = sample(i * 1e-3)
+        p = JointTrajectoryPoint(positions=s.q, velocities=s.qd, accelerations=s.qdd)
+        p.time_from_start.nanosec = i * 1_000_000
+        tr.points.append(p)
+    pub_ref.publish(tr)
+    bad = [_state(0, ["joint1", "joint3"], [0.1, 2.3], [0.0, 0.0]),
+           _state(0, ["joint1", "joint2"], [math.nan, 2.3], [0.0, 0.0]),
+           _state(0, ["joint1", "joint2"], [0.1], [0.0]),
+           _state(0, ["joint1", "joint2"], [0.1, 2.3], [math.inf, 0.0])]
+    for m in bad:
+        pub_js.publish(m)
+    spin_until(ex, lambda: ctrl.n_bad_states == 4)
+    assert ctrl.n_commands == 0
+    # names permuted: reordered by name; the command equals the core's
+    pub_js.publish(_state(0, ["joint2", "joint1"], [2.3549, -0.1403], [0.5, 0.25]))
+    spin_until(ex, lambda: len(cmds) == 1)
+    core = make_controller(P.load_config()["controller_node"])
+    expected = core.update((-0.1403, 2.3549), (0.25, 0.5), sample(0.0))
+    assert tuple(cmds[0].data) == tuple(expected)
+    # an old stamp is refused, not integrated into the controller's learning
+    pub_js.publish(_state(0, ["joint1", "joint2"], [0.1, 2.3], [0.0, 0.0]))
+    spin_until(ex, lambda: ctrl.n_bad_states == 5)
+    destroy(ex, ctrl, tester)
+
+
+def test_parameters_validated_at_startup_and_on_change(ros):
+    with pytest.raises(P.ParameterError, match="case"):
+        PlantNode(plant_opts(None, []), parameter_overrides=[Parameter("case", value="IV")])
+    with pytest.raises(P.ParameterError, match="Lambda1"):
+        ControllerNode(parameter_overrides=[Parameter("Lambda1", value=[500.0])])
+    # -p style overrides of another type are coerced (ints for floats)
+    traj = TrajectoryNode(parameter_overrides=[Parameter("circle_radius", value=0.02),
+                                                Parameter("horizon", value=50)])
+    assert traj.cfg["circle_radius"] == 0.02 and traj.horizon == 50
+    traj.destroy_node()
+    plant = PlantNode(plant_opts(None, []), parameter_overrides=[Parameter("real_time_factor", value=1)])
+    assert plant.rtf == 1.0
+    res = plant.set_parameters([Parameter("real_time_factor", value=-1.0)])[0]
+    assert not res.successful and "real_time_factor" in res.reason
+    res = plant.set_parameters([Parameter("watchdog_timeout", value=0.1)])[0]
+    assert res.successful and plant.watchdog_timeout == 0.1
+    res = plant.set_parameters([Parameter("m1", value=4.0)])[0]
+    assert not res.successful and "start-up" in res.reason
+    plant.destroy_node()
