@@ -58,7 +58,8 @@ def add_arguments(name, parser):
     parser.add_argument("--no-localhost-only", action="store_true",
                         help="discover over the subnet instead of localhost only")
     parser.add_argument("--params-file", default=None,
-                        help="a ros__parameters YAML applied on top of config/paper.yaml")
+                        help="a ros__parameters YAML applied on top of config/paper.yaml "
+                             "(and config/realtime.yaml when free-running)")
     parser.add_argument("--startup-timeout", type=float, default=60.0,
                         help="wall seconds for the nodes to find each other (default 60)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -83,10 +84,11 @@ def environment(domain_id: int, localhost_only: bool = True) -> dict:
     return env
 
 
-def node_command(node: str, ros_params: dict, params_file=None, extra=()) -> list:
+def node_command(node: str, ros_params: dict, params_files=(), extra=()) -> list:
+    """The node's own defaults are config/paper.yaml's; ``params_files`` go on top."""
     cmd = [sys.executable, "-m", f"rfnn_control.nodes.{node}", *extra, "--ros-args"]
-    if params_file:
-        cmd += ["--params-file", str(params_file)]
+    for f in params_files:
+        cmd += ["--params-file", str(f)]
     for k, v in ros_params.items():
         # node-qualified: a node's own entries in a params file beat plain -p ones
         cmd += ["-p", f"{node}:{k}:={_ros_value(v)}"]
@@ -105,13 +107,13 @@ class Suite:
     """The four node processes of one run."""
 
     def __init__(self, out: Path, overrides: dict, duration: float, env: dict,
-                 params_file=None, metadata=None):
+                 params_files=(), metadata=None):
         self.out = Path(out)
         self.logs = self.out / "logs"
         self.overrides = overrides
         self.duration = duration
         self.env = env
-        self.params_file = params_file
+        self.params_files = list(params_files)
         self.metadata = metadata or {}
         self.procs = {}
         self.files = {}
@@ -134,7 +136,7 @@ class Suite:
     def _spawn(self, node, extra, ros_params, stdout=None):
         log = open(self.logs / f"{node}.log", "w", encoding="utf-8")
         self.files[node] = log
-        cmd = node_command(node, ros_params, self.params_file, extra)
+        cmd = node_command(node, ros_params, self.params_files, extra)
         self.procs[node] = subprocess.Popen(
             cmd, env=self.env, stdout=stdout if stdout is not None else log, stderr=log,
             stdin=subprocess.DEVNULL, text=True, start_new_session=True)
@@ -192,6 +194,8 @@ def run(name, args) -> int:
                  "trajectory_node": {"reference": args.reference}}
     try:
         files = [P.default_config_dir() / "paper.yaml"]
+        if not lockstep:     # gains that tolerate the transport's latency
+            files.append(P.default_config_dir() / "realtime.yaml")
         if args.params_file:
             files.append(Path(args.params_file))
         config = P.load_config(files, overrides)
@@ -219,7 +223,7 @@ def run(name, args) -> int:
           f"{mode}, real-time factor {rtf:g}; ROS_DOMAIN_ID={domain}, discovery "
           f"{env['ROS_AUTOMATIC_DISCOVERY_RANGE']}; recording to {out}", file=sys.stderr)
 
-    suite = Suite(out, overrides, args.duration, env, args.params_file, metadata)
+    suite = Suite(out, overrides, args.duration, env, files[1:], metadata)
     t_wall = time.monotonic()
     error = None
     interrupted = False

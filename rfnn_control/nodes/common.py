@@ -11,6 +11,7 @@ import ctypes
 import math
 import os
 import signal
+import struct
 import sys
 import time
 from pathlib import Path
@@ -39,14 +40,26 @@ DIAGNOSTICS = "/plant/diagnostics"
 TRUE_SIGNALS = "/plant/true_signals"
 
 # -- QoS (docs/interfaces.md) -------------------------------------------------
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+# depth 1000 = 1 s at 1 kHz: a reliable KEEP_LAST writer drops what a slow
+# reader has not acknowledged within its depth, so this is the slack a
+# subscriber (the recorder) has before losing a message
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
-DIAG_QOS = CLOCK_QOS
+DIAG_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
 ACK_TIMEOUT = Duration(seconds=2.0)   # how long close() waits for subscribers to acknowledge
+
+
+def latest_qos() -> QoSProfile:
+    """Only the newest sample matters (matches a reliable publisher too)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
 
 
 def reference_qos(depth: int) -> QoSProfile:
@@ -77,6 +90,17 @@ def stamp_ns(stamp) -> int:
 def step_of(stamp, dt_ns: int) -> int:
     """k = round(stamp_ns / dt_ns): every consumer recovers the step this way."""
     return int(round(stamp_ns(stamp) / dt_ns))
+
+
+def header_stamp_ns(cdr: bytes) -> int:
+    """The header stamp of a serialized stamped message (CDR: 4-byte
+    encapsulation header, then int32 sec, uint32 nanosec), without
+    deserialising it."""
+    sec, nsec = _STAMP.unpack_from(cdr, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+_STAMP = struct.Struct("<iI")
 
 
 def finite(values) -> bool:
@@ -165,6 +189,32 @@ def declare_parameters(node, node_name: str, live: tuple = (), on_change=None) -
     return current
 
 
+# -- logging -------------------------------------------------------------------
+class Throttle:
+    """Rate-limited logging per key. rclpy's ``throttle_duration_sec`` walks
+    the caller's frames with ``inspect`` on every call, throttled or not
+    (~1 ms each): at 1 kHz that alone stalls a node, so the check comes first
+    here and the logger is called at most once per ``period`` per key."""
+
+    def __init__(self, logger, period: float = 1.0):
+        self.logger, self.period = logger, period
+        self._last = {}
+        self._suppressed = {}
+
+    def __call__(self, level: str, key: str, message):
+        now = time.monotonic()
+        last = self._last.get(key)
+        if last is not None and now - last < self.period:
+            self._suppressed[key] = self._suppressed.get(key, 0) + 1
+            return
+        self._last[key] = now
+        n = self._suppressed.pop(key, 0)
+        text = message() if callable(message) else message
+        if n:
+            text += f" ({n} more like this in the last {now - last:.1f} s)"
+        getattr(self.logger, level)(text)
+
+
 # -- waiting for the graph ----------------------------------------------------
 def parse_wait_spec(items) -> dict:
     """['/joint_states=2', ...] -> {'/joint_states': 2}."""
@@ -199,8 +249,9 @@ class LeanLoop:
     services, graph) to a standard executor a few times a second.
     """
 
-    def __init__(self, node, housekeeping_period: float = 0.05):
+    def __init__(self, node, housekeeping_period: float = 0.05, batch: float = 0.0):
         self.node = node
+        self.batch = batch         # > 0: sleep this long between waits, take in batches
         self.context = node.context
         self._sigint = SignalHandlerGuardCondition(self.context)   # wakes the wait on signals
         self._subs = []            # [handle, msg_type, raw, callback, with_info]
@@ -266,6 +317,8 @@ class LeanLoop:
             due = min(p[1] for p in self._periodic)
             if self.deadline is not None and self.deadline < due:
                 due = self.deadline
+            if self.batch > 0:
+                time.sleep(self.batch)
             self.spin_once(due - now)
             if not self.running:
                 break

@@ -25,6 +25,7 @@ NO_XY = (math.nan, math.nan)   # the controller does not use the Cartesian point
 class ControllerNode(Node):
     def __init__(self, opts=None, **node_kwargs):
         super().__init__("controller_node", **node_kwargs)
+        self.throttle = C.Throttle(self.get_logger())
         cfg = C.declare_parameters(self, "controller_node")
         self.cfg = cfg
         if cfg["task"] != "free":
@@ -34,6 +35,9 @@ class ControllerNode(Node):
         if self.ctrl.needs_true_friction:
             raise C.StartupError("friction_adaptation 'oracle' needs the plant's true friction, "
                                  "which only the in-process simulator has; use 'y2'")
+        # compile (numba) and load the core now, not at the first state
+        make_controller(cfg).update((-0.14, 2.35), (0.0, 0.0),
+                                    ReferenceSample((-0.14, 2.35), (0.0, 0.0), (0.0, 0.0), NO_XY))
         self.dt_ns = C.step_ns(cfg["dt"])
         self.pub_cmd = self.create_publisher(Float64MultiArray, C.COMMANDS, C.STATE_QOS)
         self.pub_sig = self.create_publisher(JointState, C.SIGNALS, C.STATE_QOS)
@@ -61,8 +65,7 @@ class ControllerNode(Node):
     # -- input checks -------------------------------------------------------------
     def _bad_state(self, why):
         self.n_bad_states += 1
-        self.get_logger().error(f"{C.JOINT_STATES}: ignored a state: {why}",
-                                throttle_duration_sec=1.0)
+        self.throttle("error", "state", f"{C.JOINT_STATES}: ignored a state: {why}")
 
     def _on_state(self, msg):
         names = msg.name
@@ -94,8 +97,8 @@ class ControllerNode(Node):
             order = (names.index("joint1"), names.index("joint2"))
         else:
             self.n_bad_refs += 1
-            self.get_logger().error(f"{C.TRAJECTORY}: ignored a trajectory for joints {names} "
-                                    f"(expected {list(C.JOINT_NAMES)})", throttle_duration_sec=1.0)
+            self.throttle("error", "ref", f"{C.TRAJECTORY}: ignored a trajectory for joints "
+                          f"{names} (expected {list(C.JOINT_NAMES)})")
             return
         k0 = C.step_of(msg.header.stamp, self.dt_ns)
         samples = {}
@@ -118,8 +121,7 @@ class ControllerNode(Node):
             self._process()
             return
         self.n_bad_refs += 1
-        self.get_logger().error(f"{C.TRAJECTORY}: ignored a trajectory stamped "
-                                f"k={k0}: {why}", throttle_duration_sec=1.0)
+        self.throttle("error", "ref", f"{C.TRAJECTORY}: ignored a trajectory stamped k={k0}: {why}")
 
     # -- the step -------------------------------------------------------------------
     def _process(self):
@@ -130,7 +132,13 @@ class ControllerNode(Node):
             if ref is None:
                 return
             del self.pending[0]
-            tau = self.ctrl.update(q, qd, ref)
+            try:
+                tau = self.ctrl.update(q, qd, ref)
+            except (ValueError, FloatingPointError) as exc:
+                self.n_bad_states += 1
+                self.last_k = k
+                self.throttle("error", "update", f"no command for state k={k}: {exc}")
+                continue
             data = self._cmd.data
             data[0], data[1] = tau
             self.pub_cmd.publish(self._cmd)
@@ -151,10 +159,10 @@ class ControllerNode(Node):
             k = self.pending[0][0]
             first = min(self.refs)
             if first > k:
-                self.get_logger().error(
+                self.throttle(
+                    "error", "stall",
                     f"no reference for state k={k} (t={k * self.dt_ns * 1e-9:.3f} s): the "
-                    f"buffered references start at k={first}; was {C.TRAJECTORY} lost?",
-                    throttle_duration_sec=5.0)
+                    f"buffered references start at k={first}; was {C.TRAJECTORY} lost?")
 
     def close(self):
         self.pub_cmd.wait_for_all_acked(C.ACK_TIMEOUT)

@@ -43,6 +43,7 @@ class PlantNode(Node):
     def __init__(self, opts=None, **node_kwargs):
         super().__init__("plant_node", **node_kwargs)
         self.opts = opts
+        self.throttle = C.Throttle(self.get_logger())
         cfg = C.declare_parameters(self, "plant_node", LIVE, self._on_params)
         self.cfg = cfg
         if cfg["task"] != "free":
@@ -51,6 +52,10 @@ class PlantNode(Node):
         cases = P.load_cases(C.config_dir() / "cases.yaml")
         self.plant = ArmPlant(cfg, cases[cfg["case"]])
         self.effort_limit = self.plant.effort_limit
+        # compile (numba) and load the core now, not at step 0: a throwaway copy
+        warm = ArmPlant(cfg, cases[cfg["case"]])
+        warm.step(tuple(cfg["safe_command"]))
+        warm.true_signals()
         self.dt = cfg["dt"]
         self.dt_ns = C.step_ns(self.dt)
         self.lockstep = cfg["lockstep"]
@@ -94,6 +99,7 @@ class PlantNode(Node):
         self.n_unexpected = 0
         self.n_overruns = 0
         self.cmd_for_k = None          # lockstep: the command answering state k
+        self.priming = False           # free-running: waiting for the first command
         self.pending_publish = False   # lockstep + pacing: state computed, not yet due
         self.tau = tuple(cfg["safe_command"])   # free-running: command in force
         self.arrivals = []             # free-running: (arrival wall ns, tau) this step
@@ -142,9 +148,10 @@ class PlantNode(Node):
         self.started = True
         self.t_start = time.monotonic()
         self.last_cmd_mono = self.t_start
+        # free-running: state 0 is held until its command arrives (a drive is
+        # enabled once its controller answers), then the wall clock runs
+        self.priming = not self.lockstep
         self._publish_state()
-        if not self.lockstep:
-            self.loop.deadline = self._deadline(1)
 
     def _deadline(self, k):
         return self.t_start + k * self.period
@@ -170,7 +177,7 @@ class PlantNode(Node):
                     f"(t={self.k * self.dt:.3f} s) within command_timeout={self.command_timeout:g} s; "
                     f"is controller_node running and does it receive {C.TRAJECTORY}?")
                 self.loop.stop(1)
-        if not self.lockstep and self.last_cmd_mono is not None:
+        if not self.lockstep and not self.priming and self.last_cmd_mono is not None:
             silent = now - self.last_cmd_mono
             if silent > self.watchdog_timeout and not self.watchdog_tripped:
                 self.watchdog_tripped = True
@@ -196,16 +203,18 @@ class PlantNode(Node):
         # fast path (NaN fails the comparisons); command_fault names the fault
         if len(data) != 2 or not (-lim <= data[0] <= lim and -lim <= data[1] <= lim):
             self.n_bad += 1
-            self.get_logger().error(
+            self.throttle("error", "command", lambda: (
                 f"{C.COMMANDS}: ignored a command: {command_fault(list(data), 2, lim)} "
-                f"(expected [{', '.join(C.JOINT_NAMES)}] in Nm, |tau| <= effort_limit)",
-                throttle_duration_sec=1.0)
+                f"(expected [{', '.join(C.JOINT_NAMES)}] in Nm, |tau| <= effort_limit)"))
             return
         tau = (data[0], data[1])
         if not self.started or self.finished:
             self.n_unexpected += 1
             return
-        j = self.n_commands          # this command answers state j
+        # the contract: one command per state, in order, so the j-th command
+        # answers state j (a command carries no stamp; the controller's
+        # stamped /rfnn_controller/signals confirm this in a recording)
+        j = self.n_commands
         self.n_commands += 1
         self._latency(j, arrival_ns)
         self.last_cmd_mono = time.monotonic()
@@ -213,13 +222,20 @@ class PlantNode(Node):
             if self.cmd_for_k is not None or self.pending_publish or j != self.k:
                 self.n_unexpected += 1
                 self.n_commands -= 1
-                self.get_logger().warning(
-                    f"{C.COMMANDS}: unexpected extra command while waiting for state "
-                    f"k={self.k}'s; ignored (is a second controller running?)",
-                    throttle_duration_sec=1.0)
+                self.throttle("warning", "extra",
+                              f"{C.COMMANDS}: unexpected extra command while waiting for state "
+                              f"k={self.k}'s; ignored (is a second controller running?)")
                 return
             self.cmd_for_k = tau
             self._advance_lockstep()
+        elif self.priming:
+            self.priming = False
+            now = time.monotonic()
+            self.t_start = now                 # t_0 on the wall clock: now
+            self._step_wall_ns = time.time_ns()
+            self.last_cmd_mono = now
+            self.tau = tau                     # in force from substep 0 of step 0
+            self.loop.deadline = self._deadline(1) if self.rtf > 0 else now
         else:
             if self.watchdog_tripped:
                 self.watchdog_tripped = False
@@ -227,9 +243,12 @@ class PlantNode(Node):
             self.arrivals.append((arrival_ns, tau))
 
     def _latency(self, j, arrival_ns):
+        """Answer to state j arrived at ``arrival_ns`` (wall, ns)."""
         for k, t in reversed(self.pub_time):
             if k == j:
                 lat = (arrival_ns - t) * 1e-9
+                if not 0.0 <= lat < 10.0:
+                    return
                 self.latencies.append(lat)
                 a = self.latency_all
                 a[0] += 1
@@ -267,7 +286,7 @@ class PlantNode(Node):
             return False
 
     def _on_wake(self):
-        if not self.started or self.finished:
+        if not self.started or self.finished or self.priming:
             return
         now = time.monotonic()
         if self.lockstep:
@@ -354,7 +373,10 @@ class PlantNode(Node):
         wall = time.monotonic() - self.t_start
         self.get_logger().info(
             f"done: {self.k} steps ({self.k * self.dt:g} s simulated) in {wall:.2f} s wall, "
-            f"{self.k * self.dt / max(wall, 1e-9):.2f} sim s per wall s")
+            f"{self.k * self.dt / max(wall, 1e-9):.2f} sim s per wall s; {self.n_overruns} steps "
+            f"over 1 period late; command latency mean "
+            f"{self.latency_all[1] / max(self.latency_all[0], 1) * 1e6:.0f} us, max "
+            f"{self.latency_all[2] * 1e6:.0f} us")
         self.loop.stop(0)
 
     # -- diagnostics ----------------------------------------------------------

@@ -41,6 +41,8 @@ def add_arguments(parser):
     parser.add_argument("--metadata-file", default=None,
                         help="YAML mapping of run metadata (strings) stored as custom_data "
                              "'rfnn_control.<key>' and as the MCAP metadata record 'rfnn_control'")
+    parser.add_argument("--batch", type=float, default=0.004,
+                        help="seconds to let messages queue between takes (default 0.004)")
     parser.add_argument("--discovery-period", type=float, default=0.1,
                         help="seconds between graph polls for new topics (default 0.1)")
 
@@ -84,7 +86,9 @@ class RecorderNode(Node):
         self.t_first = None
         self.t_last = None
         self.closed = False
-        self.loop = C.LeanLoop(self)
+        # a recorder need not react at once: waking every few ms and taking all
+        # that queued (depth 1000) costs far less CPU than a wake per message
+        self.loop = C.LeanLoop(self, batch=getattr(opts, "batch", 0.004))
         self.loop.every(getattr(opts, "discovery_period", 0.1), self.discover)
         self.loop.every(0.5, self._flush)
         self.loop.every(2.0, self._write_metadata)

@@ -36,16 +36,31 @@ class TrajectoryNode(Node):
         self.pub_traj = self.create_publisher(JointTrajectory, C.TRAJECTORY, C.reference_qos(10))
         self.pub_point = self.create_publisher(PointStamped, C.POINT,
                                                C.reference_qos(max(1000, n_ahead * self.horizon)))
-        self.sub_clock = self.create_subscription(Clock, C.CLOCK, self._on_clock, C.CLOCK_QOS)
+        # /clock comes at 1 kHz but the node needs it only to stay ahead: keep
+        # the newest sample (best effort, depth 1) and look at it every 5 ms
+        # instead of waking for each one
+        self.sub_clock = self.create_subscription(Clock, C.CLOCK, self._on_clock,
+                                                  C.latest_qos())
         self.next_k = 0       # first step not yet published
         self.clock_k = 0
         self.n_chunks = 0
         self._point = PointStamped()
         self._point.header.frame_id = "world"
         self.loop = C.LeanLoop(self)
-        self.loop.add_subscription(self.sub_clock)
+        self.loop.every(0.005, self._poll_clock)
         self._fill()
         self.get_logger().info(f"reference {cfg['reference']}, {self.horizon} points per chunk")
+
+    def _poll_clock(self):
+        latest = None
+        handle = self.sub_clock.handle
+        while True:
+            taken = handle.take_message(Clock, False)
+            if taken is None:
+                break
+            latest = taken[0]
+        if latest is not None:
+            self._on_clock(latest)
 
     def _on_clock(self, msg):
         k = C.step_of(msg.clock, self.dt_ns)
