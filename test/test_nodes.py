@@ -222,3 +222,43 @@ def test_parameters_validated_at_startup_and_on_change(ros):
     res = plant.set_parameters([Parameter("m1", value=4.0)])[0]
     assert not res.successful and "start-up" in res.reason
     plant.destroy_node()
+
+
+def test_free_running_applies_commands_from_their_arrival_substep(ros):
+    """The command in force on a substep is the freshest that arrived before the
+    substep began; the plant's step gets (new, previous, switch)."""
+    plant = PlantNode(plant_opts(None, []), parameter_overrides=[
+        Parameter("lockstep", value=False), Parameter("real_time_factor", value=1.0)])
+    calls = []
+    real_step = plant.plant.step
+    plant.plant.step = lambda *a: (calls.append(a), real_step(*a))[1]
+    plant.start()
+    assert plant.priming                       # state 0 held until its command
+    plant._on_command(Float64MultiArray(data=[1.0, 2.0]), {"received_timestamp": 0})
+    assert not plant.priming and plant.tau == (1.0, 2.0)
+    t0 = plant._step_wall_ns
+    h = plant.period / plant.plant.substeps * 1e9       # 0.5 ms
+    # no new command: the one in force applies over the whole step
+    plant._step_free(time.monotonic())
+    assert calls[-1] == ((1.0, 2.0),)
+    # a command 0.3 ms into the step acts from substep 1 on
+    t0 = plant._step_wall_ns
+    plant.arrivals = [(t0 + int(0.6 * h), (3.0, 4.0))]
+    plant._step_free(time.monotonic())
+    assert calls[-1] == ((3.0, 4.0), (1.0, 2.0), 1)
+    # one that arrives after the last substep began acts from the next step
+    t0 = plant._step_wall_ns
+    plant.arrivals = [(t0 + int(1.5 * h), (5.0, 6.0))]
+    plant._step_free(time.monotonic())
+    assert calls[-1] == ((3.0, 4.0),)
+    plant._step_free(time.monotonic())
+    assert calls[-1] == ((5.0, 6.0),)
+    # the watchdog: silence longer than watchdog_timeout -> safe_command
+    plant.last_cmd_mono = time.monotonic() - 10 * plant.watchdog_timeout
+    plant._check()
+    assert plant.watchdog_tripped and plant.tau == plant.safe_command
+    plant._step_free(time.monotonic())
+    assert calls[-1] == (tuple(plant.safe_command),)
+    plant._on_command(Float64MultiArray(data=[7.0, 8.0]), {"received_timestamp": 0})
+    assert not plant.watchdog_tripped
+    plant.destroy_node()

@@ -138,3 +138,66 @@ def test_colcon_build_installs_runnable_nodes(tmp_path):
     code_file, config = probe.stdout.split()
     assert code_file.startswith(str(site)), probe.stdout + probe.stderr
     assert Path(config).is_dir()
+
+
+def test_recorder_records_late_topics_and_survives_sigkill(tmp_path):
+    """Raw recording of a topic that appears after the recorder started; a
+    SIGKILL leaves an MCAP whose complete prefix the project's reader reads."""
+    import signal
+    import time
+
+    import rclpy
+    from std_msgs.msg import String
+
+    from rfnn_control import bagio
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(int(_domain()) + 1))
+    out = tmp_path / "bag"
+    rec = subprocess.Popen([sys.executable, "-m", "rfnn_control.nodes.recorder_node", "-o",
+                            str(out), "--chunk-size", "4096"], env=env,
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    ctx = rclpy.Context()
+    os.environ["ROS_DOMAIN_ID"], saved = env["ROS_DOMAIN_ID"], os.environ["ROS_DOMAIN_ID"]
+    try:
+        rclpy.init(context=ctx)
+        node = rclpy.create_node("late_talker", context=ctx)
+        time.sleep(1.0)
+        pub = node.create_publisher(String, "/late_topic", 10)
+        end = time.monotonic() + 20
+        while pub.get_subscription_count() < 1:
+            assert time.monotonic() < end, "the recorder never subscribed"
+            time.sleep(0.05)
+        time.sleep(0.2)
+        for i in range(400):
+            pub.publish(String(data=f"message {i} " + "x" * 50))
+            time.sleep(0.001)
+        time.sleep(1.0)                         # flushed at least once
+        rec.send_signal(signal.SIGKILL)
+        rec.wait(10)
+        node.destroy_node()
+    finally:
+        os.environ["ROS_DOMAIN_ID"] = saved
+        rclpy.try_shutdown(context=ctx)
+    raw = bagio.open_raw(out)
+    got = [data for topic, mtype, t, data in raw.messages if topic == "/late_topic"]
+    assert raw.status == "truncated" and len(got) > 100
+    ts = bagio.typestore()
+    texts = [ts.deserialize_cdr(d, "std_msgs/msg/String").data for d in got]
+    assert texts == [f"message {i} " + "x" * 50 for i in range(len(texts))]
+
+
+def test_rfnn_sim_reports_a_failing_node(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("controller_node:\n  ros__parameters:\n    friction_adaptation: oracle\n")
+    proc = subprocess.run(
+        [str(BIN / "rfnn"), "sim", "--duration", "0.2", "--out", str(tmp_path / "run"), "--quiet",
+         "--domain-id", _domain(), "--params-file", str(bad)],
+        capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1
+    assert "controller_node exited early with code 2" in proc.stderr
+    assert "oracle" in proc.stderr
+    proc = subprocess.run([str(BIN / "rfnn"), "sim", "--duration", "0.2", "--quiet",
+                           "--out", str(tmp_path / "run2"), "--case", "I",
+                           "--params-file", str(tmp_path / "missing.yaml")],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "missing.yaml" in proc.stderr

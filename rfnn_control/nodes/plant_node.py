@@ -266,11 +266,15 @@ class PlantNode(Node):
         if not self._step(self.cmd_for_k):
             return
         self.cmd_for_k = None
-        if self.rtf > 0 and time.monotonic() < self._deadline(self.k + 1):
-            self.pending_publish = True
-            self.loop.deadline = self._deadline(self.k + 1)
-        else:
-            self._publish_state()
+        if self.rtf > 0:
+            now, due = time.monotonic(), self._deadline(self.k + 1)
+            if now < due:
+                self.pending_publish = True
+                self.loop.deadline = due
+                return
+            if now - due > self.period:
+                self.n_overruns += 1
+        self._publish_state()
 
     def _step(self, tau, tau_prev=None, switch=0) -> bool:
         try:
