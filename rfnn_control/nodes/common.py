@@ -11,7 +11,6 @@ import ctypes
 import math
 import os
 import signal
-import struct
 import sys
 import time
 from pathlib import Path
@@ -27,7 +26,6 @@ from rclpy.signals import SignalHandlerGuardCondition
 from .. import params as P
 
 JOINT_NAMES = ("joint1", "joint2")
-TRUE_SIGNAL_NAMES = ("z_1", "z_2", "Tf_1", "Tf_2", "TL_1", "TL_2")
 
 # topics (defaults; remap with --ros-args -r)
 CLOCK = "/clock"
@@ -90,17 +88,6 @@ def stamp_ns(stamp) -> int:
 def step_of(stamp, dt_ns: int) -> int:
     """k = round(stamp_ns / dt_ns): every consumer recovers the step this way."""
     return int(round(stamp_ns(stamp) / dt_ns))
-
-
-def header_stamp_ns(cdr: bytes) -> int:
-    """The header stamp of a serialized stamped message (CDR: 4-byte
-    encapsulation header, then int32 sec, uint32 nanosec), without
-    deserialising it."""
-    sec, nsec = _STAMP.unpack_from(cdr, 4)
-    return sec * 1_000_000_000 + nsec
-
-
-_STAMP = struct.Struct("<iI")
 
 
 def finite(values) -> bool:

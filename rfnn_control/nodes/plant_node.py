@@ -9,7 +9,6 @@ first substep that starts after it arrived.
 """
 from __future__ import annotations
 
-import math
 import time
 from collections import deque
 
