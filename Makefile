@@ -16,6 +16,7 @@ $(STAMP): requirements.txt setup.py
 
 demo: $(STAMP)
 	$(VENV)/bin/rfnn reproduce --out $(OUT)/reproduce
+	rm -rf $(OUT)/sim && $(VENV)/bin/rfnn sim --duration 5 --out $(OUT)/sim
 
 test: $(STAMP)
 	$(PY) -m pytest -q test
