@@ -188,6 +188,11 @@ class Suite:
 def run(name, args) -> int:
     lockstep = args.lockstep
     rtf = args.real_time_factor if args.real_time_factor is not None else (0.0 if lockstep else 1.0)
+    if not lockstep and rtf == 0:
+        print("rfnn sim: --free-running with --real-time-factor 0 lets the plant step without "
+              "waiting for anyone: commands would arrive hundreds of steps late. Use --lockstep "
+              "for as-fast-as-possible runs, or a factor > 0.", file=sys.stderr)
+        return 2
     overrides = {"plant_node": {"case": args.case, "lockstep": lockstep,
                                 "real_time_factor": float(rtf)},
                  "controller_node": {"controller": args.controller},

@@ -201,3 +201,25 @@ def test_rfnn_sim_reports_a_failing_node(tmp_path):
                            "--params-file", str(tmp_path / "missing.yaml")],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "missing.yaml" in proc.stderr
+
+
+def test_rfnn_sim_free_running_keeps_1khz(tmp_path):
+    """Realtime: 1000 ± 1 /joint_states per simulated second, sim time tracks
+    wall time (the recorder's receive times span the simulated time)."""
+    out = tmp_path / "rt"
+    proc = subprocess.run(
+        [str(BIN / "rfnn"), "sim", "--free-running", "--duration", "1.0", "--out", str(out),
+         "--quiet", "--domain-id", _domain()], capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    stamps, logt = [], []
+    with Reader(out) as reader:
+        conns = [c for c in reader.connections if c.topic == "/joint_states"]
+        store = get_typestore(Stores.ROS2_JAZZY)
+        for c, t, raw in reader.messages(connections=conns):
+            m = store.deserialize_cdr(raw, c.msgtype)
+            stamps.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
+            logt.append(t)
+    assert abs(len(stamps) - 1001) <= 1
+    assert stamps == sorted(stamps) and stamps[-1] == 1_000_000_000
+    wall = (logt[-1] - logt[0]) * 1e-9
+    assert 0.95 < wall < 1.10, wall

@@ -116,6 +116,10 @@ class PlantNode(Node):
         self.loop.on_wake = self._on_wake
         if self.rtf > 0:
             C.precise_timers()
+        elif not self.lockstep:
+            self.get_logger().warning(
+                "free-running at real_time_factor 0: the plant steps as fast as it can and "
+                "does not wait for commands; a controller cannot keep up (use lockstep)")
         mode = "lockstep" if self.lockstep else "free-running"
         self.get_logger().info(
             f"case {cfg['case']}, {mode}, real_time_factor {self.rtf:g}"
