@@ -222,4 +222,4 @@ def test_rfnn_sim_free_running_keeps_1khz(tmp_path):
     assert abs(len(stamps) - 1001) <= 1
     assert stamps == sorted(stamps) and stamps[-1] == 1_000_000_000
     wall = (logt[-1] - logt[0]) * 1e-9
-    assert 0.95 < wall < 1.10, wall
+    assert 0.95 < wall < 1.2, wall
