@@ -332,3 +332,39 @@ def summary(out: Path, wall: float, duration: float) -> str:
     for note in rec.notes:
         lines.append(f"  note: {note}")
     return "\n".join(lines)
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def measure(out, duration: float = 6.0, window=(1000, 4000), lockstep: bool = True,
+            domain_id: int | None = None) -> dict:
+    """Speed of the four-process loop (Linux): simulated s per wall s and CPU
+    µs per step of each node over the steps ``window`` of a run recorded to
+    ``out`` (case I, RFNN_WDFO, paper parameters; free-running at factor 1)."""
+    files = [] if lockstep else [P.default_config_dir() / "realtime.yaml"]
+    ov = {"plant_node": {"case": "I", "lockstep": lockstep,
+                         "real_time_factor": 0.0 if lockstep else 1.0}}
+    suite = Suite(Path(out), ov, duration,
+                  environment(domain_id if domain_id is not None else default_domain_id()),
+                  files, {"case": "I", "controller": "RFNN_WDFO"})
+    suite.start()
+    try:
+        def at(k):
+            end = time.monotonic() + 120
+            while suite.progress[0] < k:
+                if suite.failed() or time.monotonic() > end:
+                    raise SuiteError(f"the run stopped before step {k}")
+                time.sleep(0.005)
+            return (suite.progress[0], time.monotonic(),
+                    {n: _cpu_seconds(p.pid) for n, p in suite.procs.items()})
+        k0, t0, c0 = at(window[0])
+        k1, t1, c1 = at(window[1])
+        suite.procs["plant_node"].wait(120)
+    finally:
+        suite.stop_all()
+    n = k1 - k0
+    return {"steps": n, "sim_s_per_wall_s": n * 1e-3 / (t1 - t0),
+            "cpu_us_per_step": {node: (c1[node] - c0[node]) / n * 1e6 for node in c0}}
