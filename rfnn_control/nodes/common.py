@@ -11,6 +11,7 @@ import ctypes
 import math
 import os
 import signal
+import struct
 import sys
 import time
 from pathlib import Path
@@ -88,6 +89,17 @@ def stamp_ns(stamp) -> int:
 def step_of(stamp, dt_ns: int) -> int:
     """k = round(stamp_ns / dt_ns): every consumer recovers the step this way."""
     return int(round(stamp_ns(stamp) / dt_ns))
+
+
+def cdr_stamp_ns(cdr: bytes) -> int:
+    """The header stamp of a serialized stamped message, without deserialising
+    it (CDR: 2-byte encapsulation kind, 2 bytes options, then int32 sec and
+    uint32 nanosec)."""
+    sec, nsec = (_STAMP_LE if cdr[1] & 1 else _STAMP_BE).unpack_from(cdr, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+_STAMP_LE, _STAMP_BE = struct.Struct("<iI"), struct.Struct(">iI")
 
 
 def finite(values) -> bool:

@@ -56,6 +56,7 @@ class ControllerNode(Node):
         self.n_commands = 0
         self.n_bad_states = 0
         self.n_bad_refs = 0
+        self.n_skipped = 0
         self.loop = C.LeanLoop(self)
         self.loop.add_subscription(self.sub_js)
         self.loop.add_subscription(self.sub_ref)
@@ -127,6 +128,8 @@ class ControllerNode(Node):
     def _process(self):
         refs = self.refs
         while self.pending:
+            if len(self.pending) > 1:
+                self._skip_stale()
             k, q, qd, stamp = self.pending[0]
             ref = refs.pop(k, None)
             if ref is None:
@@ -153,6 +156,22 @@ class ControllerNode(Node):
             if refs and len(refs) > 4096:
                 for old in [r for r in refs if r <= k]:
                     del refs[old]
+
+    def _skip_stale(self):
+        """Behind a free-running plant: answer only the newest state whose
+        reference is here. Never happens in lockstep, where one state at a
+        time is outstanding."""
+        pending, refs = self.pending, self.refs
+        for i in range(len(pending) - 1, 0, -1):
+            if pending[i][0] in refs:
+                for k, *_ in pending[:i]:
+                    refs.pop(k, None)
+                self.n_skipped += i
+                del pending[:i]
+                self.throttle("warning", "skip",
+                              f"behind the plant: skipped {i} stale state(s), answering "
+                              f"k={pending[0][0]} ({self.n_skipped} skipped so far)")
+                return
 
     def _check_stall(self):
         if self.pending and self.refs:

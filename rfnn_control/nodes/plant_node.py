@@ -9,6 +9,7 @@ first substep that starts after it arrived.
 """
 from __future__ import annotations
 
+import struct
 import time
 from collections import deque
 
@@ -75,6 +76,13 @@ class PlantNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, C.DIAGNOSTICS, C.DIAG_QOS)
         self.sub_cmd = self.create_subscription(Float64MultiArray, C.COMMANDS, self._on_command,
                                                 C.STATE_QOS)
+        if not self.lockstep:
+            # free-running: a lagging controller answers only its newest state,
+            # so the command count no longer pairs commands with states; the
+            # stamped /rfnn_controller/signals (sent right after each command)
+            # do. Their stamp is read from the raw bytes, nothing is deserialised.
+            self.sub_sig = self.create_subscription(JointState, C.SIGNALS, self._on_signals,
+                                                    C.STATE_QOS, raw=True)
         self._own = {C.CLOCK: self.pub_clock, C.JOINT_STATES: self.pub_js,
                      C.TRUE_SIGNALS: self.pub_true, C.DIAGNOSTICS: self.pub_diag}
 
@@ -111,6 +119,8 @@ class PlantNode(Node):
 
         self.loop = C.LeanLoop(self)
         self.loop.add_subscription(self.sub_cmd, with_info=True)
+        if not self.lockstep:
+            self.loop.add_subscription(self.sub_sig, with_info=True)
         self.loop.every(0.02, self._check)
         self.loop.every(1.0, self._diagnostics)
         self.loop.on_wake = self._on_wake
@@ -219,7 +229,8 @@ class PlantNode(Node):
         # stamped /rfnn_controller/signals confirm this in a recording)
         j = self.n_commands
         self.n_commands += 1
-        self._latency(j, arrival_ns)
+        if self.lockstep:
+            self._latency(j, arrival_ns)
         self.last_cmd_mono = time.monotonic()
         if self.lockstep:
             if self.cmd_for_k is not None or self.pending_publish or j != self.k:
@@ -244,6 +255,14 @@ class PlantNode(Node):
                 self.watchdog_tripped = False
                 self.get_logger().info(f"watchdog: commands resumed at k={self.k}")
             self.arrivals.append((arrival_ns, tau))
+
+    def _on_signals(self, data, info):
+        if self.started:
+            try:
+                k = round(C.cdr_stamp_ns(data) / self.dt_ns)
+            except (IndexError, ValueError, struct.error):
+                return
+            self._latency(k, info.get("received_timestamp") or time.time_ns())
 
     def _latency(self, j, arrival_ns):
         """Answer to state j arrived at ``arrival_ns`` (wall, ns)."""
