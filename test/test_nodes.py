@@ -262,3 +262,22 @@ def test_free_running_applies_commands_from_their_arrival_substep(ros):
     plant._on_command(Float64MultiArray(data=[7.0, 8.0]), {"received_timestamp": 0})
     assert not plant.watchdog_tripped
     plant.destroy_node()
+
+
+def test_controller_behind_a_free_running_plant_answers_the_newest_state(ros):
+    ctrl = ControllerNode()
+    sample = make_reference(P.load_config()["trajectory_node"]).sample
+    for k in range(3):
+        ctrl._on_state(_state(k, ["joint1", "joint2"], [-0.14, 2.35], [0.0, 0.0]))
+    assert ctrl.n_commands == 0 and len(ctrl.pending) == 3     # no reference yet
+    tr = JointTrajectory(joint_names=["joint1", "joint2"])
+    for i in range(5):
+        s = sample(i * 1e-3)
+        p = JointTrajectoryPoint(positions=s.q, velocities=s.qd, accelerations=s.qdd)
+        p.time_from_start.nanosec = i * 1_000_000
+        tr.points.append(p)
+    ctrl._on_reference(tr)
+    assert ctrl.n_commands == 1 and ctrl.n_skipped == 2 and ctrl.last_k == 2
+    ctrl._on_state(_state(3, ["joint1", "joint2"], [-0.14, 2.35], [0.0, 0.0]))
+    assert ctrl.n_commands == 2 and ctrl.n_skipped == 2      # one at a time: none skipped
+    ctrl.destroy_node()
