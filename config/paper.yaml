@@ -10,6 +10,7 @@
     L1: 1.0                 # m, Table 1
     L2: 0.8                 # m, Table 1
     dt: 0.001               # s, 1 kHz loop
+    line_height: 1.0        # m, constrained task: L1 sin q1 + L2 sin(q1+q2) = 1 (106)
 
 plant_node:
   ros__parameters:
@@ -37,7 +38,6 @@ plant_node:
     substeps: 2
     # Constrained task (Section 5.2): end effector on the line y = line_height,
     # free coordinate s = x along the line (m); contact friction, Table 4
-    line_height: 1.0        # m, constraint L1 sin q1 + L2 sin(q1+q2) = 1 (106)
     s0: 0.45                # m, initial position along the line
     contact_sigma0: 12797.0 # N/m
     contact_sigma1: 74.6    # N s/m

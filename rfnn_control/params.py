@@ -52,7 +52,8 @@ def _nonneg(n=0):
     return Spec("floats", n, 0.0) if n else Spec("float", 0, 0.0)
 
 
-_COMMON = {"L1": _pos(), "L2": _pos(), "dt": Spec("float", 0, 0.0, 0.1, True)}
+_COMMON = {"L1": _pos(), "L2": _pos(), "dt": Spec("float", 0, 0.0, 0.1, True),
+           "line_height": _pos()}
 
 SCHEMAS = {
     "plant_node": {
@@ -70,7 +71,7 @@ SCHEMAS = {
         "deadzone_plus": _nonneg(2), "deadzone_minus": _nonneg(2),
         "substeps": Spec("int", 0, 1, 1000),
         # constrained task (Section 5.2, Table 4)
-        "line_height": _pos(), "s0": Spec("float", 0, -10.0, 10.0),
+        "s0": Spec("float", 0, -10.0, 10.0),
         "contact_sigma0": _pos(), "contact_sigma1": _nonneg(), "contact_sigma2": _nonneg(),
         "contact_Fs": _pos(), "contact_Fc": _pos(), "contact_vs": _pos(),
         "contact_a": Spec("float", 0, 0.0, 1.0),

@@ -36,20 +36,37 @@ class SimResult:
         return np.stack([self["qref_1"] - self["q_1"], self["qref_2"] - self["q_2"]], axis=1)
 
 
-def build(config: dict, case_name: str = "I", cases: dict | None = None):
-    """Plant, controller and reference for a validated config: the free arm in a
-    case, or the constrained arm when ``plant_node.task`` is "constrained"."""
-    reference = make_reference(config["trajectory_node"])
-    if config["plant_node"]["task"] == "constrained":
-        from .constrained import ConstrainedController, ConstrainedPlant
-        from .controllers import VARIANTS
-        plant = ConstrainedPlant(config["plant_node"])
-        return plant, ConstrainedController(config["controller_node"], plant.line, VARIANTS), reference
+def make_plant(plant_params: dict, cases: dict | None = None):
+    """The plant a ``plant_node`` parameter set describes: the free arm in its
+    ``case``, or the constrained arm when ``task`` is "constrained"."""
+    if plant_params["task"] == "constrained":
+        from .constrained import ConstrainedPlant
+        return ConstrainedPlant(plant_params)
     cases = cases if cases is not None else load_cases()
-    if case_name not in cases:
-        raise ValueError(f"unknown case {case_name!r}; known: {sorted(cases)}")
-    plant = ArmPlant(config["plant_node"], cases[case_name])
-    return plant, make_controller(config["controller_node"]), reference
+    case = plant_params["case"]
+    if case not in cases:
+        raise ValueError(f"unknown case {case!r}; known: {sorted(cases)}")
+    return ArmPlant(plant_params, cases[case])
+
+
+def make_task_controller(controller_params: dict):
+    """The controller a ``controller_node`` parameter set describes, for its task."""
+    if controller_params["task"] == "constrained":
+        from .constrained import ConstrainedController, LineConstraint
+        from .controllers import VARIANTS
+        p = controller_params
+        return ConstrainedController(p, LineConstraint(p["L1"], p["L2"], p["line_height"]), VARIANTS)
+    return make_controller(controller_params)
+
+
+def build(config: dict, case_name: str | None = None, cases: dict | None = None):
+    """Plant, controller and reference for a validated config (case_name, if
+    given, overrides plant_node.case)."""
+    plant_params = dict(config["plant_node"])
+    if case_name is not None:
+        plant_params["case"] = case_name
+    return (make_plant(plant_params, cases), make_task_controller(config["controller_node"]),
+            make_reference(config["trajectory_node"]))
 
 
 def run(config: dict, duration: float, case: str = "I", progress=None,

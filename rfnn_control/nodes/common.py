@@ -37,6 +37,7 @@ POINT = "/reference/point"
 SIGNALS = "/rfnn_controller/signals"
 DIAGNOSTICS = "/plant/diagnostics"
 TRUE_SIGNALS = "/plant/true_signals"
+FREE_COORDINATE = "/plant/free_coordinate"   # constrained task: s, ṡ, F_f
 
 # -- QoS (docs/interfaces.md) -------------------------------------------------
 # depth 1000 = 1 s at 1 kHz: a reliable KEEP_LAST writer drops what a slow

@@ -15,7 +15,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
-from ..controllers import make_controller
+from ..simulation import make_task_controller
 from ..trajectories import ReferenceSample
 from . import common as C
 
@@ -28,15 +28,12 @@ class ControllerNode(Node):
         self.throttle = C.Throttle(self.get_logger())
         cfg = C.declare_parameters(self, "controller_node")
         self.cfg = cfg
-        if cfg["task"] != "free":
-            raise C.StartupError(f"task {cfg['task']!r}: the node suite runs the free arm only; "
-                                 "use `rfnn reproduce` for the constrained task")
-        self.ctrl = make_controller(cfg)
+        self.ctrl = make_task_controller(cfg)   # free arm or constrained arm (task)
         if self.ctrl.needs_true_friction:
             raise C.StartupError("friction_adaptation 'oracle' needs the plant's true friction, "
                                  "which only the in-process simulator has; use 'y2'")
         # compile (numba) and load the core now, not at the first state
-        make_controller(cfg).update((-0.14, 2.35), (0.0, 0.0),
+        make_task_controller(cfg).update((-0.14, 2.35), (0.0, 0.0),
                                     ReferenceSample((-0.14, 2.35), (0.0, 0.0), (0.0, 0.0), NO_XY))
         self.dt_ns = C.step_ns(cfg["dt"])
         self.pub_cmd = self.create_publisher(Float64MultiArray, C.COMMANDS, C.STATE_QOS)

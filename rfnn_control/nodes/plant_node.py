@@ -20,7 +20,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from .. import params as P
-from ..plant import ArmPlant, command_fault
+from ..plant import command_fault
+from ..simulation import make_plant
 from . import common as C
 
 LIVE = ("real_time_factor", "command_timeout", "watchdog_timeout", "safe_command")
@@ -46,14 +47,11 @@ class PlantNode(Node):
         self.throttle = C.Throttle(self.get_logger())
         cfg = C.declare_parameters(self, "plant_node", LIVE, self._on_params)
         self.cfg = cfg
-        if cfg["task"] != "free":
-            raise C.StartupError(f"task {cfg['task']!r}: the node suite runs the free arm only; "
-                                 "use `rfnn reproduce` for the constrained task")
         cases = P.load_cases(C.config_dir() / "cases.yaml")
-        self.plant = ArmPlant(cfg, cases[cfg["case"]])
-        self.effort_limit = self.plant.effort_limit
+        self.plant = make_plant(cfg, cases)      # the free arm, or the constrained one (task)
+        self.effort_limit = cfg["effort_limit"]
         # compile (numba) and load the core now, not at step 0: a throwaway copy
-        warm = ArmPlant(cfg, cases[cfg["case"]])
+        warm = make_plant(cfg, cases)
         warm.step(tuple(cfg["safe_command"]))
         warm.true_signals()
         self.dt = cfg["dt"]
@@ -93,7 +91,16 @@ class PlantNode(Node):
         self._js.position, self._js.velocity, self._js.effort = C.darray(2), C.darray(2), C.darray(2)
         self._true = JointState()
         self._true.name = list(self.plant.true_signal_names)
-        self._true.position = C.darray(6)
+        self._true.position = C.darray(len(self.plant.true_signal_names))
+        # constrained task: the free coordinate, readable on its own (docs/nodes.md)
+        self.pub_free = None
+        if cfg["task"] == "constrained":
+            self.pub_free = self.create_publisher(JointState, C.FREE_COORDINATE, C.STATE_QOS)
+            self._own[C.FREE_COORDINATE] = self.pub_free
+            self._free = JointState()
+            self._free.name = ["line_x"]
+            self._free.position, self._free.velocity, self._free.effort = (
+                C.darray(1), C.darray(1), C.darray(1))
 
         # run state
         self.started = False
@@ -370,7 +377,7 @@ class PlantNode(Node):
 
     def _publish_state(self):
         plant = self.plant
-        k = plant.state.k
+        k = plant.k
         self.k = k
         st = self._js.header.stamp
         C.set_stamp(st, k, self.dt_ns)
@@ -378,9 +385,16 @@ class PlantNode(Node):
         pos, vel, eff = self._js.position, self._js.velocity, self._js.effort
         pos[0], pos[1], vel[0], vel[1] = plant.joint_state()
         eff[0], eff[1] = plant.applied
+        true = plant.true_signals()
         tp = self._true.position
-        tp[0], tp[1], tp[2], tp[3], tp[4], tp[5] = plant.true_signals()
+        for i, v in enumerate(true):
+            tp[i] = v
         self._true.header.stamp = st
+        if self.pub_free is not None:     # s, ṡ and the contact friction F_f
+            self._free.header.stamp = st
+            self._free.position[0], self._free.velocity[0], self._free.effort[0] = (
+                true[0], true[1], true[3])
+            self.pub_free.publish(self._free)
         self.pub_clock.publish(self._clock_msg)
         now_ns = time.time_ns()
         self._step_wall_ns = now_ns if self.rtf == 0 else (
@@ -445,7 +459,9 @@ class PlantNode(Node):
         self.pub_diag.publish(msg)
 
     def close(self):
-        for pub in (self.pub_clock, self.pub_js, self.pub_true, self.pub_diag):
+        for pub in (self.pub_clock, self.pub_js, self.pub_true, self.pub_diag, self.pub_free):
+            if pub is None:
+                continue
             pub.wait_for_all_acked(C.ACK_TIMEOUT)
 
 

@@ -1,0 +1,70 @@
+"""The constrained task through the nodes (in one process): same executables,
+parameters from config/constrained.yaml, bit-exact against the in-process run."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+from rfnn_control import params as P  # noqa: E402
+from rfnn_control.nodes import common as C  # noqa: E402
+from rfnn_control.nodes.controller_node import ControllerNode  # noqa: E402
+from rfnn_control.nodes.plant_node import PlantNode  # noqa: E402
+from rfnn_control.nodes.trajectory_node import TrajectoryNode  # noqa: E402
+from rfnn_control.simulation import simulate_constrained  # noqa: E402
+from test_nodes import Probe, destroy, plant_opts, spin_until  # noqa: E402
+
+STEPS = 300
+
+
+@pytest.fixture(scope="module")
+def ros():
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+def overrides(node):
+    """config/constrained.yaml's entries for one node, as parameter overrides."""
+    raw = P.load_yaml(P.default_config_dir() / "constrained.yaml")
+    return [Parameter(k, value=v) for k, v in raw[node]["ros__parameters"].items()]
+
+
+def test_constrained_lockstep_through_the_nodes_equals_the_in_process_run(ros):
+    probe = Probe("probe_constrained")
+    free = []
+    probe.node.create_subscription(JointState, C.FREE_COORDINATE, free.append, C.STATE_QOS)
+    plant = PlantNode(plant_opts(STEPS * 1e-3, [f"{C.JOINT_STATES}=2"]),
+                      parameter_overrides=overrides("plant_node"))
+    ctrl = ControllerNode(parameter_overrides=overrides("controller_node"))
+    traj = TrajectoryNode(parameter_overrides=overrides("trajectory_node"))
+    ex = SingleThreadedExecutor()
+    for n in (probe.node, plant, ctrl, traj):
+        ex.add_node(n)
+    got = probe.got
+    spin_until(ex, lambda: plant.finished and len(got[C.SIGNALS]) == STEPS + 1
+               and len(free) == STEPS + 1, plants=[plant])
+    destroy(ex, probe.node, plant, ctrl, traj)
+
+    ref = simulate_constrained("RFNN_WDFO", STEPS * 1e-3)
+    js = got[C.JOINT_STATES]
+    q = np.array([list(m.position) for m in js])
+    assert np.array_equal(q[:, 0], ref["q_1"]) and np.array_equal(q[:, 1], ref["q_2"])
+    cmd = np.array([list(m.data) for m in got[C.COMMANDS]])
+    assert np.array_equal(cmd[:, 0], ref["tau_d_1"]) and np.array_equal(cmd[:, 1], ref["tau_d_2"])
+    # the free coordinate: s along the line, ṡ, and the contact friction
+    assert all(list(m.name) == ["line_x"] for m in free)
+    s = np.array([m.position[0] for m in free])
+    assert np.array_equal(s, ref["s_true"])
+    assert np.array_equal(np.array([m.effort[0] for m in free]), ref["Ff"])
+    true_names = list(got[C.TRUE_SIGNALS][0].name)
+    assert true_names == ["s_true", "sd_true", "z", "Ff", "constraint_residual"]
+    sig = got[C.SIGNALS]
+    y1 = np.array([m.position[list(m.name).index("y1")] for m in sig])
+    assert np.array_equal(y1, ref["y1"])
+    assert np.max(np.abs(y1)) < 5e-3          # it tracks the line reference
