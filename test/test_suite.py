@@ -221,5 +221,7 @@ def test_rfnn_sim_free_running_keeps_1khz(tmp_path):
             logt.append(t)
     assert abs(len(stamps) - 1001) <= 1
     assert stamps == sorted(stamps) and stamps[-1] == 1_000_000_000
-    wall = (logt[-1] - logt[0]) * 1e-9
-    assert 0.95 < wall < 1.2, wall
+    # from state 1 on (state 0 is held until its command arrives): deadlines are
+    # absolute, so the run ends on time even after late steps
+    wall = (logt[-1] - logt[1]) * 1e-9
+    assert 0.95 < wall < 1.15, wall
