@@ -39,6 +39,9 @@ GRAPH = {
 
 
 def add_arguments(name, parser):
+    parser.add_argument("--task", default="free", choices=("free", "constrained"),
+                        help="free arm (default) or the constrained arm of Section 5.2 "
+                             "(adds config/constrained.yaml: end effector on a line)")
     parser.add_argument("--case", default="I", choices=("I", "II", "III_i", "III_ii"))
     parser.add_argument("--controller", default="RFNN_WDFO", choices=P.CONTROLLERS)
     parser.add_argument("--reference", default="circle", choices=P.REFERENCES)
@@ -197,8 +200,10 @@ def run(name, args) -> int:
                                 "real_time_factor": float(rtf)},
                  "controller_node": {"controller": args.controller},
                  "trajectory_node": {"reference": args.reference}}
+    if args.task == "constrained":   # the line reference of config/constrained.yaml
+        overrides["trajectory_node"].pop("reference")
     try:
-        files = [P.default_config_dir() / "paper.yaml"]
+        files = P.task_config_files(args.task)
         if not lockstep:     # gains that tolerate the transport's latency
             files.append(P.default_config_dir() / "realtime.yaml")
         if args.params_file:
@@ -220,7 +225,7 @@ def run(name, args) -> int:
     domain = args.domain_id if args.domain_id is not None else default_domain_id()
     env = environment(domain, not args.no_localhost_only)
     mode = "lockstep" if lockstep else "free-running"
-    metadata = {"case": args.case, "controller": args.controller, "mode": mode,
+    metadata = {"task": args.task, "case": args.case, "controller": args.controller, "mode": mode,
                 "real_time_factor": f"{rtf:g}", "reference": args.reference,
                 "duration": f"{args.duration:g}", "config": yaml.safe_dump(config),
                 "case_definition": yaml.safe_dump(cases[args.case])}

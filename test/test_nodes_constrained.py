@@ -68,3 +68,35 @@ def test_constrained_lockstep_through_the_nodes_equals_the_in_process_run(ros):
     y1 = np.array([m.position[list(m.name).index("y1")] for m in sig])
     assert np.array_equal(y1, ref["y1"])
     assert np.max(np.abs(y1)) < 5e-3          # it tracks the line reference
+
+
+def test_rfnn_sim_task_constrained_records_the_free_coordinate(tmp_path):
+    """`rfnn sim --task constrained` through four processes: the bag, read with
+    rosbags, holds the free coordinate every step and equals the in-process run."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    out = tmp_path / "constrained"
+    domain = str(int(os.environ.get("ROS_DOMAIN_ID", "110")) + 3)
+    proc = subprocess.run(
+        [str(Path(sys.executable).parent / "rfnn"), "sim", "--task", "constrained",
+         "--controller", "RFNN_WDFO", "--duration", "0.3", "--out", str(out), "--quiet",
+         "--domain-id", domain], capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    store = get_typestore(Stores.ROS2_JAZZY)
+    free, js = [], []
+    with Reader(out) as reader:
+        for c, _, raw in reader.messages():
+            if c.topic == C.FREE_COORDINATE:
+                free.append(store.deserialize_cdr(raw, c.msgtype))
+            elif c.topic == C.JOINT_STATES:
+                js.append(store.deserialize_cdr(raw, c.msgtype))
+    assert len(free) == len(js) == 301
+    ref = simulate_constrained("RFNN_WDFO", 0.3)
+    assert np.array_equal(np.array([m.position[0] for m in free]), ref["s_true"])
+    assert np.array_equal(np.array([m.position[0] for m in js]), ref["q_1"])
