@@ -24,6 +24,22 @@ from ..plant import command_fault
 from ..simulation import make_plant
 from . import common as C
 
+LAT_BIN_US, LAT_BINS = 10, 5000    # latency histogram: 10 µs bins up to 50 ms (last = more)
+
+
+def _hist_percentile(hist, q):
+    """The q-quantile (upper bin edge, µs) of a latency histogram; nan if empty."""
+    total = sum(hist)
+    if not total:
+        return float("nan")
+    need, acc = q * total, 0
+    for i, n in enumerate(hist):
+        acc += n
+        if acc >= need:
+            return (i + 1) * LAT_BIN_US
+    return LAT_BINS * LAT_BIN_US
+
+
 LIVE = ("real_time_factor", "command_timeout", "watchdog_timeout", "safe_command")
 
 
@@ -112,6 +128,9 @@ class PlantNode(Node):
         self.n_bad = 0
         self.n_unexpected = 0
         self.n_overruns = 0
+        self.n_stale = 0               # free-running: steps applying a command > 1 step old
+        self._steps_without_command = 0
+        self.latency_hist = [0] * LAT_BINS   # run-wide, LAT_BIN_US wide bins (percentiles)
         self.cmd_for_k = None          # lockstep: the command answering state k
         self.priming = False           # free-running: waiting for the first command
         self.pending_publish = False   # lockstep + pacing: state computed, not yet due
@@ -283,6 +302,7 @@ class PlantNode(Node):
                 a[0] += 1
                 a[1] += lat
                 a[2] = max(a[2], lat)
+                self.latency_hist[min(int(lat * 1e6) // LAT_BIN_US, LAT_BINS - 1)] += 1
                 return
             if k < j:
                 return
@@ -339,6 +359,11 @@ class PlantNode(Node):
             return
         subs = self.plant.substeps
         prev = self.tau
+        # a step with no new command applies the previous one; two in a row
+        # means the command in force answers a state more than one step old
+        self._steps_without_command = 0 if self.arrivals else self._steps_without_command + 1
+        if self._steps_without_command >= 2:
+            self.n_stale += 1
         if not self.arrivals:
             ok = self._step(prev)
         elif self.rtf == 0:
@@ -443,6 +468,9 @@ class PlantNode(Node):
             "unexpected_commands": str(self.n_unexpected),
             "watchdog": "tripped" if self.watchdog_tripped else "ok",
             "overruns": str(self.n_overruns),
+            "stale_steps": str(self.n_stale),
+            "latency_run_p50_us": f"{_hist_percentile(self.latency_hist, 0.50):.0f}",
+            "latency_run_p99_us": f"{_hist_percentile(self.latency_hist, 0.99):.0f}",
             "latency_mean_us": f"{(sum(lat) / len(lat) * 1e6) if lat else float('nan'):.1f}",
             "latency_max_us": f"{(max(lat) * 1e6) if lat else float('nan'):.1f}",
             "latency_min_us": f"{(min(lat) * 1e6) if lat else float('nan'):.1f}",
