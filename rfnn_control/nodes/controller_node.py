@@ -137,7 +137,8 @@ class ControllerNode(Node):
             except (ValueError, FloatingPointError) as exc:
                 self.n_bad_states += 1
                 self.last_k = k
-                self.throttle("error", "update", f"no command for state k={k}: {exc}")
+                self.throttle("error", "update", f"{C.JOINT_STATES}: ignored state k={k}, no command "
+                                                 f"sent: {exc}")
                 continue
             data = self._cmd.data
             data[0], data[1] = tau

@@ -24,6 +24,7 @@ CHUNKS_AHEAD = 2
 class TrajectoryNode(Node):
     def __init__(self, opts=None, **node_kwargs):
         super().__init__("trajectory_node", **node_kwargs)
+        self.throttle = C.Throttle(self.get_logger())
         cfg = C.declare_parameters(self, "trajectory_node")
         self.cfg = cfg
         self.ref = make_reference(cfg)
@@ -64,9 +65,23 @@ class TrajectoryNode(Node):
 
     def _on_clock(self, msg):
         k = C.step_of(msg.clock, self.dt_ns)
+        if k < 0:
+            self.throttle("error", "clock", f"{C.CLOCK}: ignored a negative time "
+                          f"{msg.clock.sec} s {msg.clock.nanosec} ns (k={k})")
+            return
         if k < self.clock_k:
-            self.get_logger().warning(f"/clock went back from k={self.clock_k} to k={k}")
+            self.throttle("warning", "back", f"{C.CLOCK}: time went back from k={self.clock_k} "
+                          f"to k={k}; chunks already published are not repeated")
         self.clock_k = k
+        lag = k - self.next_k
+        if lag > 0:
+            # the clock is past everything published: this node was restarted
+            # mid-run (or /clock jumped); publish from the chunk holding k on,
+            # not every chunk since t = 0
+            skip_to = (k // self.horizon) * self.horizon
+            self.throttle("warning", "jump", f"{C.CLOCK}: k={k} is past the published "
+                          f"reference (next chunk k={self.next_k}); resuming at chunk k={skip_to}")
+            self.next_k = skip_to
         if self.next_k <= k + CHUNKS_AHEAD * self.horizon - 1:
             self._fill()
 
