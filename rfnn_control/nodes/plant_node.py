@@ -40,6 +40,7 @@ def _hist_percentile(hist, q):
     return LAT_BINS * LAT_BIN_US
 
 
+REPUBLISH_AFTER = 0.2   # s (wall) of waiting before a new subscriber gets state k again
 LIVE = ("real_time_factor", "command_timeout", "watchdog_timeout", "safe_command")
 
 
@@ -142,6 +143,9 @@ class PlantNode(Node):
         self.latency_all = [0, 0.0, 0.0]   # count, sum, max
         self._gate_since = None
         self._last_progress = 0.0
+        self._subs_k = None            # lockstep: state the subscriber count was sampled for
+        self._min_subs = 0
+        self.n_republished = 0
 
         self.loop = C.LeanLoop(self)
         self.loop.add_subscription(self.sub_cmd, with_info=True)
@@ -210,6 +214,8 @@ class PlantNode(Node):
             return
         if self.lockstep and self.cmd_for_k is None and not self.pending_publish:
             waited = now - self._last_pub_mono
+            self._maybe_republish(waited)
+            waited = now - self._last_pub_mono
             if waited > self.command_timeout:
                 self.get_logger().error(
                     f"lockstep: no command on {C.COMMANDS} for state k={self.k} "
@@ -228,6 +234,28 @@ class PlantNode(Node):
         if self.progress and now - self._last_progress > 0.25:
             self._last_progress = now
             self._print_progress(now)
+
+    def _maybe_republish(self, waited):
+        """Lockstep: a controller restarted while the plant waits never saw
+        state k (/joint_states is volatile). When a subscriber joins while the
+        plant has waited over REPUBLISH_AFTER for state k's command, publish
+        state k again (same stamp; a controller that already answered it
+        ignores it as old). The subscriber count is sampled here, every 20 ms,
+        not per step."""
+        n = self.pub_js.get_subscription_count()
+        if self._subs_k != self.k:
+            self._subs_k, self._min_subs = self.k, n
+            return
+        if n < self._min_subs:
+            self._min_subs = n
+        elif n > self._min_subs and waited > REPUBLISH_AFTER:
+            self.n_republished += 1
+            self.get_logger().warning(
+                f"lockstep: a new subscriber on {C.JOINT_STATES} while waiting {waited:.1f} s for "
+                f"state k={self.k}'s command on {C.COMMANDS}; republishing state k={self.k} "
+                f"(a restarted controller?)")
+            self._min_subs = n
+            self._publish_state()
 
     def _print_progress(self, now):
         rate = self.k * self.dt / max(now - self.t_start, 1e-9)
@@ -468,6 +496,7 @@ class PlantNode(Node):
             "unexpected_commands": str(self.n_unexpected),
             "watchdog": "tripped" if self.watchdog_tripped else "ok",
             "overruns": str(self.n_overruns),
+            "republished_states": str(self.n_republished),
             "stale_steps": str(self.n_stale),
             "latency_run_p50_us": f"{_hist_percentile(self.latency_hist, 0.50):.0f}",
             "latency_run_p99_us": f"{_hist_percentile(self.latency_hist, 0.99):.0f}",
