@@ -95,14 +95,32 @@ def qos_yaml(profiles) -> str:
     return yaml.safe_dump(list(profiles), sort_keys=False)
 
 
+def read_previous_segments(directory) -> dict | None:
+    """The rosbag2_bagfile_information of a recording already in ``directory``
+    (a recorder restarted into it appends a segment), or None."""
+    path = Path(directory) / "metadata.yaml"
+    try:
+        info = (yaml.safe_load(path.read_text(encoding="utf-8")) or {}).get(
+            "rosbag2_bagfile_information")
+    except (OSError, yaml.YAMLError, AttributeError):
+        return None
+    return info if isinstance(info, dict) else None
+
+
 def write_metadata(directory, file_name: str, topics: list, starting_ns: int, duration_ns: int,
-                   ros_distro: str = "jazzy", custom: dict | None = None):
-    """metadata.yaml of a one-file mcap recording (rosbag2 format version 9).
+                   ros_distro: str = "jazzy", custom: dict | None = None,
+                   previous: dict | None = None):
+    """metadata.yaml of an mcap recording (rosbag2 format version 9).
 
     ``topics``: dicts with name, type, qos (list of profile dicts),
-    type_hash, count.
+    type_hash, count, of the file being written. ``previous``: the metadata of
+    the segments recorded before into the same directory (a restarted
+    recorder), whose files and counts are kept ahead of this one's.
     """
     total = sum(t["count"] for t in topics)
+    if previous:
+        return _write_appended(directory, file_name, topics, starting_ns, duration_ns,
+                               ros_distro, custom, previous, total)
     info = {
         "version": 9,
         "storage_identifier": "mcap",
@@ -124,6 +142,50 @@ def write_metadata(directory, file_name: str, topics: list, starting_ns: int, du
                    "duration": {"nanoseconds": int(duration_ns)},
                    "message_count": total}],
         "custom_data": dict(custom or {}),
+        "ros_distro": ros_distro,
+    }
+    path = Path(directory) / "metadata.yaml"
+    tmp = path.with_suffix(".yaml.tmp")
+    tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False),
+                   encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def _write_appended(directory, file_name, topics, starting_ns, duration_ns, ros_distro, custom,
+                    previous, total):
+    files = [f for f in previous.get("files") or [] if f.get("path") != file_name]
+    files.append({"path": file_name,
+                  "starting_time": {"nanoseconds_since_epoch": int(starting_ns)},
+                  "duration": {"nanoseconds": int(duration_ns)},
+                  "message_count": total})
+    counts, meta = {}, {}
+    for e in previous.get("topics_with_message_count") or []:
+        tm = e.get("topic_metadata") or {}
+        if tm.get("name"):
+            meta[tm["name"]] = tm
+            counts[tm["name"]] = counts.get(tm["name"], 0) + int(e.get("message_count") or 0)
+    for t in topics:
+        meta.setdefault(t["name"], {"name": t["name"], "type": t["type"],
+                                    "serialization_format": "cdr",
+                                    "offered_qos_profiles": t["qos"],
+                                    "type_description_hash": t.get("type_hash", "")})
+        counts[t["name"]] = counts.get(t["name"], 0) + t["count"]
+    starts = [f["starting_time"]["nanoseconds_since_epoch"] for f in files]
+    ends = [f["starting_time"]["nanoseconds_since_epoch"] + f["duration"]["nanoseconds"]
+            for f in files]
+    info = {
+        "version": 9,
+        "storage_identifier": "mcap",
+        "duration": {"nanoseconds": int(max(ends) - min(starts))},
+        "starting_time": {"nanoseconds_since_epoch": int(min(starts))},
+        "message_count": sum(f["message_count"] for f in files),
+        "topics_with_message_count": [{"topic_metadata": meta[n], "message_count": counts[n]}
+                                      for n in meta],
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": [f["path"] for f in files],
+        "files": files,
+        "custom_data": {**(previous.get("custom_data") or {}), **(custom or {})},
         "ros_distro": ros_distro,
     }
     path = Path(directory) / "metadata.yaml"

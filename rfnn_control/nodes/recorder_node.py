@@ -58,16 +58,38 @@ class RecorderNode(Node):
         out = getattr(opts, "output", None) or datetime.now().strftime(
             "rosbag2_%Y_%m_%d-%H_%M_%S")
         self.dir = Path(out)
-        if (self.dir / "metadata.yaml").exists() or list(self.dir.glob("*.mcap")):
-            raise C.StartupError(f"{self.dir} already holds a recording")
-        self.dir.mkdir(parents=True, exist_ok=True)
-        self.file_name = f"{self.dir.name}_0.mcap"
-        self._file = open(self.dir / self.file_name, "wb")
+        # restarted into a directory that holds a recording: append a segment
+        # <name>_<n+1>.mcap (listed after the others in metadata.yaml), never
+        # overwrite what is there
+        self.previous = None
+        segment = 0
+        existing = sorted(self.dir.glob("*.mcap")) if self.dir.is_dir() else []
+        if existing or (self.dir / "metadata.yaml").exists():
+            self.previous = bag.read_previous_segments(self.dir) or {
+                "files": [{"path": p.name, "starting_time": {"nanoseconds_since_epoch": 0},
+                           "duration": {"nanoseconds": 0}, "message_count": 0}
+                          for p in existing]}
+            used = [int(m.group(1)) for p in existing
+                    if (m := re.fullmatch(re.escape(self.dir.name) + r"_(\d+)\.mcap", p.name))]
+            segment = max(used, default=len(existing) - 1) + 1
+        self.segment = segment
+        self.file_name = f"{self.dir.name}_{segment}.mcap"
+        try:
+            self.dir.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.dir / self.file_name, "xb")
+        except OSError as exc:
+            raise C.StartupError(f"cannot record to {self.dir / self.file_name}: "
+                                 f"{exc.strerror or exc} (errno {exc.errno})") from None
+        self.failed = None    # the OSError of a failing write: recording stopped
+        self.n_lost = 0
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                 "none": CompressionType.NONE}[getattr(opts, "compression", "zstd")]
         self.writer = Writer(self._file, chunk_size=getattr(opts, "chunk_size", 512 * 1024),
                              compression=comp)
-        self.writer.start(profile="ros2", library="rfnn_control recorder_node")
+        try:
+            self.writer.start(profile="ros2", library="rfnn_control recorder_node")
+        except OSError as exc:
+            raise C.StartupError(f"cannot write {self.dir / self.file_name}: {exc}") from None
         self.custom = {"recorder": "rfnn_control recorder_node"}
         meta_file = getattr(opts, "metadata_file", None)
         if meta_file:
@@ -94,7 +116,10 @@ class RecorderNode(Node):
         self.loop.every(2.0, self._write_metadata)
         self._write_metadata()
         self.discover()
-        self.get_logger().info(f"recording to {self.dir}")
+        self._running = True
+        self.get_logger().info(f"recording to {self.dir}"
+                               + (f" (segment {self.segment}: the directory held a recording)"
+                                  if self.segment else ""))
 
     # -- discovery --------------------------------------------------------------
     def discover(self):
@@ -141,8 +166,15 @@ class RecorderNode(Node):
         writer = self.writer
 
         def on_message(data, info, entry=entry, add=writer.add_message):
+            if self.failed is not None:
+                self.n_lost += 1
+                return
             t = info.get("received_timestamp") or time.time_ns()
-            add(entry["channel"], t, data, info.get("source_timestamp") or t, entry["count"])
+            try:
+                add(entry["channel"], t, data, info.get("source_timestamp") or t, entry["count"])
+            except OSError as exc:
+                self._write_failed(exc, f"a {entry['name']} message")
+                return
             entry["count"] += 1
             if self.t_first is None:
                 self.t_first = t
@@ -156,15 +188,40 @@ class RecorderNode(Node):
     def counts(self) -> dict:
         return {t: e["count"] for t, e in self.topics.items()}
 
+    def _write_failed(self, exc, what):
+        """A write failed (disk full, I/O error): say so at once, loudly, and
+        stop: the messages from here on are not recorded, and the chunk being
+        written when it failed is lost."""
+        if self.failed is not None:
+            return
+        self.failed = exc
+        n = sum(self.counts().values())
+        self.get_logger().error(
+            f"recording to {self.dir / self.file_name} FAILED writing {what}: "
+            f"{exc.strerror or exc} (errno {exc.errno}); {n} messages were accepted, the "
+            f"unwritten chunk is lost and nothing more is recorded; stopping (exit code 1)")
+        self.loop.stop(1)
+
     def _flush(self):
-        if not self.closed:
-            self._file.flush()
+        if not self.closed and self.failed is None:
+            try:
+                self._file.flush()
+            except OSError as exc:
+                self._write_failed(exc, "buffered data")
 
     def _write_metadata(self):
         t0 = self.t_first or time.time_ns()
         dur = (self.t_last - self.t_first) if self.t_first is not None else 0
-        bag.write_metadata(self.dir, self.file_name, list(self.topics.values()), t0, dur,
-                           custom=self.custom)
+        try:
+            bag.write_metadata(self.dir, self.file_name, list(self.topics.values()), t0, dur,
+                               custom=self.custom, previous=self.previous)
+        except OSError as exc:
+            if self.failed is not None:
+                return
+            if getattr(self, "_running", False):
+                self._write_failed(exc, "metadata.yaml")
+            else:
+                raise C.StartupError(f"cannot write {self.dir / 'metadata.yaml'}: {exc}") from None
 
     def drain(self, seconds: float = 0.2):
         """Take what is still queued (after the publishers stopped)."""
@@ -180,9 +237,21 @@ class RecorderNode(Node):
         except Exception:   # noqa: BLE001 - the context may be shut down already
             pass
         self.closed = True
-        self.writer.finish()
-        self._file.close()
+        try:
+            self.writer.finish()
+            self._file.close()
+        except OSError as exc:
+            if self.failed is None:
+                self._write_failed(exc, "the end of the file (summary, footer)")
+            try:
+                self._file.close()
+            except OSError:
+                pass
         self._write_metadata()
+        if self.failed is not None:
+            print(f"recorder_node: the recording in {self.dir} is incomplete: {self.failed}; "
+                  f"{self.n_lost} messages arrived after the failure and were not recorded",
+                  file=sys.stderr, flush=True)
         total = sum(self.counts().values())
         print(f"recorder_node: wrote {total} messages on {len(self.topics)} topics to {self.dir}",
               file=sys.stderr, flush=True)
