@@ -11,6 +11,7 @@ import json
 import os
 import platform
 import time
+from pathlib import Path
 
 from .params import load_config
 from .simulation import build, simulate
@@ -99,10 +100,69 @@ def print_core(res: dict):
           f"reference {res['us_per_reference_sample']:.1f} us")
 
 
+def bench_suite_runs(out_dir: Path, realtime_s: float, lockstep_s: float) -> dict:
+    """Realtime and lockstep runs of the four processes, figures from bags and /proc."""
+    from . import bench_suite as B
+    from .suite import default_domain_id
+    res = {}
+    for mode, dur, lockstep in (("realtime", realtime_s, False), ("lockstep", lockstep_s, True)):
+        out = out_dir / mode
+        print(f"{mode}: running the suite for {dur:g} simulated s ...", flush=True)
+        run = B.run_monitored(out, dur, lockstep, default_domain_id())
+        fig = B.bag_figures(out)
+        fig["processes"] = B.process_figures(run["samples"])
+        fig["exit_codes"] = run["exit_codes"]
+        if lockstep:
+            fig["equals_in_process"] = B.lockstep_equals_in_process(out, dur)
+        res[mode] = fig
+    return res
+
+
+def _pct(d, key):
+    v = d.get(key) or {}
+    return f"{v.get('median', float('nan')):.0f} / {v.get('p99', float('nan')):.0f}"
+
+
+def print_suite(res: dict):
+    rt, ls = res["realtime"], res["lockstep"]
+    lat = rt["plant_latency_us"]
+    rows = [
+        ("realtime /joint_states rate (target 1000 Hz ± 0.1 %)", f"{rt['rate_hz']:.2f} Hz"),
+        ("realtime period jitter |Δt − 1 ms|, median / p99 (target p99 < 250 µs)",
+         _pct(rt, "period_jitter_us") + " µs (at the recorder)"),
+        ("realtime command latency p50 / p99 (target p99 < 1 ms)",
+         f"{lat.get('p50')} / {lat.get('p99')} µs (plant-measured; mean {lat.get('mean')}, max {lat.get('max')})"),
+        ("realtime steps applying a command > 1 step old (target < 0.1 %)",
+         f"{100 * rt['stale_fraction']:.3f} %" if rt.get("stale_fraction") is not None else "n/a"),
+        ("realtime tracking RMS joint 1 / 2 (realtime gains)",
+         "{:.2e} / {:.2e} rad".format(*rt["tracking_rms_rad"])),
+        ("lockstep sim s per wall s (target >= 1, aim 2)", f"{ls['sim_s_per_wall_s']:.2f}"),
+        ("lockstep equals in-process, to the bit", str(ls.get("equals_in_process"))),
+        ("recorder: messages lost (realtime / lockstep)", f"{rt['messages_lost']} / {ls['messages_lost']}"),
+        ("recorder: bytes per simulated s", f"{rt['bytes_per_sim_s'] / 1e6:.2f} MB"),
+    ]
+    for node, f in rt["processes"].items():
+        rows.append((f"realtime {node}: CPU share, peak RSS, RSS growth",
+                     f"{100 * f['cpu_share']:.0f} %, {f['peak_rss_mb']:.0f} MB, "
+                     f"{f['rss_growth_mb']:+.1f} MB"))
+    width = max(len(r[0]) for r in rows)
+    for name, value in rows:
+        print(f"  {name:<{width}}  {value}")
+
+
 def add_arguments(name, p):
-    p.add_argument("what", nargs="?", default="core", choices=["core", "batch"],
-                   help="core: one run's speed and per-step costs; batch: the 16 reproduction "
-                        "runs on 1 and on all cores (default core)")
+    p.add_argument("what", nargs="?", default="all", choices=["all", "core", "batch", "suite"],
+                   help="all (default): suite, core and batch; core: one in-process run's "
+                        "speed and per-step costs; batch: the 16 reproduction runs on 1 and "
+                        "on all cores; suite: the four processes, realtime and lockstep")
+    p.add_argument("--realtime-duration", type=float, default=60.0,
+                   help="simulated (= wall) seconds of the realtime run (default 60)")
+    p.add_argument("--lockstep-duration", type=float, default=6.0,
+                   help="simulated seconds of the lockstep run (default 6)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="where the benchmark's bags go (default: a fresh runs/bench-*)")
+    p.add_argument("--soak", type=float, default=None, metavar="MINUTES",
+                   help="instead: the realtime suite for MINUTES, watching rate, memory, crashes")
     p.add_argument("--duration", type=float, default=5.0, help="simulated seconds (core)")
     p.add_argument("--repeat", type=int, default=3, help="best of N (core)")
     p.add_argument("--json", type=str, default=None, help="also write the figures to this file")
@@ -113,13 +173,22 @@ def run(name, args) -> int:
     m = out["machine"]
     print(f"machine: {m['cores']} cores, Python {m['python']}, load average "
           f"{m['load_average'][0]:.2f} (other load slows every figure below)")
-    if args.what == "core":
+    if args.soak is not None:
+        from .soak import soak
+        bags = args.out or Path(time.strftime("runs/soak-%Y%m%d-%H%M%S"))
+        out["soak"] = soak(args.soak, bags)
+        args.what = "none"
+    if args.what in ("all", "suite"):
+        bags = args.out or Path(time.strftime("runs/bench-%Y%m%d-%H%M%S"))
+        out["suite"] = bench_suite_runs(bags, args.realtime_duration, args.lockstep_duration)
+        print_suite(out["suite"])
+    if args.what in ("all", "core"):
         out["core"] = bench_core(args.duration, args.repeat)
         print_core(out["core"])
-    if args.what == "batch":
+    if args.what in ("all", "batch"):
         out["batch"] = bench_batch(args.duration, (1, os.cpu_count() or 1))
         print_batch(out["batch"])
     if args.json:
         with open(args.json, "w", encoding="utf-8") as f:
-            json.dump(out, f, indent=2)
+            json.dump(out, f, indent=2, default=str)
     return 0

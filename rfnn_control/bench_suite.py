@@ -1,0 +1,140 @@
+"""Process-level benchmarks of the node suite (issue 5): the realtime loop, lockstep
+throughput, the recorder, and each process's CPU share and memory.
+
+Everything is measured from what a user has after a run: the bag (read with the
+analysis reader) and /proc samples of the node processes taken while it ran.
+Figures are printed, never asserted.
+"""
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import params as P
+from .suite import Suite, environment
+
+NODES = ("plant_node", "controller_node", "trajectory_node", "recorder_node")
+PER_STEP_TOPICS = ("/joint_states", "/clock", "/plant/true_signals",
+                   "/rfnn_controller/signals", "/effort_controller/commands")
+
+
+def proc_sample(pid: int):
+    """(CPU seconds, RSS kB, peak RSS kB) of a live process, from /proc."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    cpu = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    rss = hwm = 0
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            rss = int(line.split()[1])
+        elif line.startswith("VmHWM:"):
+            hwm = int(line.split()[1])
+    return cpu, rss, hwm
+
+
+def run_monitored(out, duration: float, lockstep: bool, domain_id: int,
+                  sample_every: float = 0.5, timeout: float | None = None) -> dict:
+    """Run the four nodes (case I, RFNN_WDFO) and sample every process meanwhile."""
+    files = [] if lockstep else [P.default_config_dir() / "realtime.yaml"]
+    ov = {"plant_node": {"case": "I", "lockstep": lockstep,
+                         "real_time_factor": 0.0 if lockstep else 1.0}}
+    suite = Suite(Path(out), ov, duration, environment(domain_id), files,
+                  {"case": "I", "controller": "RFNN_WDFO",
+                   "mode": "lockstep" if lockstep else "free-running"})
+    samples = {n: [] for n in NODES}
+    timeout = timeout or 120.0 + 5.0 * duration
+    suite.start()
+    t0 = time.monotonic()
+    t_run = None
+    try:
+        while suite.procs["plant_node"].poll() is None:
+            if suite.failed():
+                raise RuntimeError(f"a node failed: {suite.failed()}")
+            if time.monotonic() - t0 > timeout:
+                raise RuntimeError(f"the run did not finish within {timeout:.0f} s")
+            if t_run is None and suite.progress[0] > 0:
+                t_run = time.monotonic()
+            now = time.monotonic()
+            for n, p in suite.procs.items():
+                try:
+                    samples[n].append((now, suite.progress[0], *proc_sample(p.pid)))
+                except (OSError, IndexError):
+                    pass
+            time.sleep(sample_every)
+    finally:
+        codes = suite.stop_all()
+    return {"samples": samples, "exit_codes": codes, "wall_s": time.monotonic() - t0}
+
+
+def process_figures(samples: dict) -> dict:
+    """Per node: CPU share while stepping, peak RSS, RSS growth between the first
+    and the last third of the run (a leak shows as steady growth)."""
+    out = {}
+    for node, rows in samples.items():
+        rows = [r for r in rows if r[1] > 0]            # while the plant was stepping
+        if len(rows) < 6:
+            continue
+        t, k, cpu, rss, hwm = (np.array(c, dtype=float) for c in zip(*rows))
+        third = len(rows) // 3
+        out[node] = {
+            "cpu_share": float((cpu[-1] - cpu[0]) / (t[-1] - t[0])),
+            "cpu_us_per_step": float((cpu[-1] - cpu[0]) / max(k[-1] - k[0], 1) * 1e6),
+            "peak_rss_mb": float(hwm.max() / 1024),
+            "rss_first_third_mb": float(np.median(rss[:third]) / 1024),
+            "rss_last_third_mb": float(np.median(rss[-third:]) / 1024),
+        }
+        out[node]["rss_growth_mb"] = out[node]["rss_last_third_mb"] - out[node]["rss_first_third_mb"]
+    return out
+
+
+def _dist(x) -> dict:
+    x = np.asarray(x, dtype=float)
+    return {"median": float(np.median(x)), "p99": float(np.percentile(x, 99)),
+            "max": float(np.max(x))} if x.size else {}
+
+
+def bag_figures(out) -> dict:
+    """Rate, jitter, latency, staleness, loss and size, from the recording alone."""
+    from .analysis import compute_metrics, recording_data
+    from .bagio import read_bag
+    rec = read_bag(out)
+    js = rec.timing["/joint_states"]
+    log = np.asarray(js["log_ns"], dtype=float)
+    period = np.diff(log) / 1e3                           # µs between receptions
+    n_states = len(js["k"])
+    wall = (log[-1] - log[0]) / 1e9
+    diag = rec.diagnostics[-1][1] if rec.diagnostics else {}
+    loop = next(iter(diag.values()), {}) if diag else {}
+    steps = int(js["k"].max())
+    counts = {t: rec.counts.get(t, 0) for t in PER_STEP_TOPICS}
+    size = sum(f.stat().st_size for f in Path(out).glob("*.mcap"))
+    tracking = compute_metrics(recording_data(rec), transient=0.5)["tracking"]
+    return {
+        "status": rec.status,
+        "steps": steps,
+        "rate_hz": (n_states - 1) / wall if wall > 0 else None,
+        "sim_s_per_wall_s": steps * rec.dt / wall if wall > 0 else None,
+        "period_jitter_us": _dist(np.abs(period - 1e3)),
+        "plant_latency_us": {k: loop.get(f"latency_run_{k}_us") for k in ("p50", "p99", "mean", "max")},
+        "stale_fraction": (int(loop["stale_steps"]) / max(steps, 1)) if "stale_steps" in loop else None,
+        "overruns": loop.get("overruns"),
+        "messages_expected_per_topic": steps + 1,
+        "messages_recorded": counts,
+        "messages_lost": sum(max(steps + 1 - c, 0) for c in counts.values()),
+        "bytes_per_sim_s": size / max(steps * rec.dt, 1e-9),
+        "tracking_rms_rad": [tracking[j]["rms"] for j in ("joint1", "joint2")],
+        "tracking_rms_after_0.5s_rad": [tracking[j]["rms_after_transient"] for j in ("joint1", "joint2")],
+    }
+
+
+def lockstep_equals_in_process(out, duration: float) -> bool:
+    """Whether the bag's joint states are the in-process simulator's, to the bit."""
+    from .bagio import read_bag
+    from .simulation import simulate
+    rec = read_bag(out)
+    ref = simulate("I", "RFNN_WDFO", duration)
+    n = min(len(ref.t), len(rec.data["q_1"]))
+    return bool(n == len(ref.t) and all(np.array_equal(rec.data[k][:n], ref[k][:n])
+                                        for k in ("q_1", "q_2", "qd_1", "qd_2")))
