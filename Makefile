@@ -14,12 +14,20 @@ $(STAMP): requirements.txt setup.py
 	$(PY) -m pip install --quiet --no-deps -e .
 	touch $(STAMP)
 
+# The main job: the four nodes as processes (lockstep, Case I, RFNN_WDFO, 5 s) recorded
+# to MCAP, the report from that bag alone, then the paper's reproduction in-process.
 demo: $(STAMP)
+	rm -rf $(OUT)/sim $(OUT)/report
+	$(VENV)/bin/rfnn sim --duration 5 --out $(OUT)/sim
+	$(VENV)/bin/rfnn analyze $(OUT)/sim --out $(OUT)/report
 	$(VENV)/bin/rfnn reproduce --out $(OUT)/reproduce
-	rm -rf $(OUT)/sim && $(VENV)/bin/rfnn sim --duration 5 --out $(OUT)/sim
+	@echo
+	@echo "demo: recording  $(OUT)/sim  (rosbag2 / MCAP)"
+	@echo "      report     $(OUT)/report/report.md"
+	@echo "      paper      $(OUT)/reproduce/table3.md and figures"
 
 test: $(STAMP)
-	$(PY) -m pytest -q test
+	$(PY) -m pytest -q --timeout=300 test
 
 reproduce: $(STAMP)
 	$(VENV)/bin/rfnn reproduce --out runs/reproduce
