@@ -402,6 +402,7 @@ class Recording:
     diagnostics: list               # [(log_time_ns, {status name: {key: value}})]
     parameters: dict                # {node: {param: value}} from /parameter_events
     remap: dict = field(default_factory=dict)   # contract topic -> topic read in the bag
+    gaps: list = field(default_factory=list)    # [(topic, kind, t1, t2, text)]: see find_gaps
 
     @property
     def t(self):
@@ -459,9 +460,68 @@ def read_bag(path, remap: dict | None = None) -> Recording:
     dt = _dt_from(meta, parameters)
     rec = _assemble(decoded, dt, notes)
     data, k, timing, diags = rec
+    gaps = find_gaps(decoded, dt, names)
+    notes.extend(g[4] for g in gaps)
     return Recording(str(path), raw.status, raw.reader, notes, dict(raw.topic_types), counts,
                      missing, meta, dt, k, data, timing, diags, parameters,
-                     {a: b for a, b in names.items() if a != b})
+                     {a: b for a, b in names.items() if a != b}, gaps)
+
+
+# a per-step topic silent this long (receive time) has a gap: a node was
+# stopped, stalled or restarted; in a healthy run messages come every ms
+# (free-running) or as fast as the loop goes (lockstep)
+GAP_WALL_S = 0.5
+GAP_STEPS = 20     # stamp holes longer than this are reported one by one
+GAP_STAMPED = (JOINT_STATES, SIGNALS, TRUE_SIGNALS)
+GAP_WALL = (JOINT_STATES, COMMANDS, SIGNALS)
+
+
+def find_gaps(decoded: dict, dt: float, names: dict | None = None) -> list:
+    """Where a recording has holes, as (topic, kind, t1, t2, text):
+
+    - kind "stamps": a stamped per-step topic skips steps (sim time t1 to t2,
+      the last stamp before and the first after the hole): a free-running
+      plant went on while the controller was away, or the plant was;
+    - kind "receive": a per-step topic received nothing for more than
+      GAP_WALL_S of wall time (t1, t2 in s since the bag's first message):
+      in lockstep a restarted controller shows only this way, the plant
+      waited and no step is missing.
+    """
+    names = names or {}
+    out = []
+    step = dt * 1e9
+    first = min((lt for items in decoded.values() for lt, _ in items), default=0)
+    for key in GAP_STAMPED:
+        items = decoded.get(key) or []
+        ks = sorted({int(round(stamp_ns(m.header.stamp) / step)) for _, m in items})
+        topic = names.get(key, key)
+        short = [0, 0]
+        for a, b in zip(ks, ks[1:]):
+            if b - a > GAP_STEPS:
+                t1, t2 = a * dt, b * dt
+                out.append((topic, "stamps", t1, t2,
+                            f"{topic}: gap from t={t1:.3f} s to t={t2:.3f} s "
+                            f"({b - a - 1} steps missing)"))
+            elif b - a > 1:          # a lagging controller skipping stale states
+                short[0] += 1
+                short[1] += b - a - 1
+        if short[0]:
+            out.append((topic, "short", math.nan, math.nan,
+                        f"{topic}: {short[0]} short gap(s) of at most {GAP_STEPS - 1} steps, "
+                        f"{short[1]} steps missing in all"))
+    for key in GAP_WALL:
+        items = decoded.get(key) or []
+        lts = sorted(lt for lt, _ in items)
+        topic = names.get(key, key)
+        for i in range(1, len(lts)):
+            d = (lts[i] - lts[i - 1]) * 1e-9
+            if d > GAP_WALL_S:
+                t1, t2 = (lts[i - 1] - first) * 1e-9, (lts[i] - first) * 1e-9
+                out.append((topic, "receive", t1, t2,
+                            f"{topic}: gap from {t1:.3f} s to {t2:.3f} s after the first "
+                            f"message (receive time; {d:.2f} s without a message, after "
+                            f"message {i} of {len(lts)})"))
+    return out
 
 
 def _parse_metadata(custom: dict, notes: list) -> dict:

@@ -469,3 +469,18 @@ def test_recorder_unwritable_directory_is_a_startup_error(ros, tmp_path):
         assert str(ro / "bag") in str(exc.value) and "Permission denied" in str(exc.value)
     finally:
         ro.chmod(0o700)
+
+
+def test_find_gaps_reports_stamp_and_receive_gaps():
+    def js(k, lt):
+        m = SimpleNamespace(header=SimpleNamespace(stamp=SimpleNamespace(sec=0, nanosec=k * 10**6)))
+        return (lt, m)
+    ks = list(range(0, 100)) + list(range(150, 200)) + [202, 203]
+    decoded = {bagio.JOINT_STATES: [js(k, k * 10**6 + (3 * 10**9 if k >= 150 else 0)) for k in ks],
+               bagio.COMMANDS: [(k * 10**6, None) for k in range(10)]}
+    gaps = bagio.find_gaps(decoded, 1e-3)
+    texts = [g[4] for g in gaps]
+    assert "/joint_states: gap from t=0.099 s to t=0.150 s (50 steps missing)" in texts
+    assert any("1 short gap(s)" in t and "2 steps missing" in t for t in texts)
+    recv = [g for g in gaps if g[1] == "receive"]
+    assert len(recv) == 1 and recv[0][0] == "/joint_states" and recv[0][3] - recv[0][2] > 3.0

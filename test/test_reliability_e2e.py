@@ -1,0 +1,131 @@
+"""Reliability end to end (issue 6): the suite as processes, a controller
+SIGKILLed and restarted mid-run, the recorder SIGKILLed at the end; and the
+recorder stopped with SIGTERM."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rclpy")
+pytest.importorskip("rosbags")
+
+from rfnn_control import bagio, suite as S  # noqa: E402
+from rfnn_control.cli import main  # noqa: E402
+
+DURATION = 0.6     # simulated s; lockstep paced at the wall clock
+
+
+def _domain(offset):
+    return int(os.environ.get("ROS_DOMAIN_ID", "110")) % 100 + 120 + offset
+
+
+def _kill(p):
+    if p is not None and p.poll() is None:
+        p.kill()
+        p.wait(10)
+
+
+def _wait(cond, timeout, what):
+    end = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > end:
+            raise TimeoutError(what)
+        time.sleep(0.02)
+
+
+def test_controller_killed_and_restarted_mid_run(tmp_path, capsys):
+    out = tmp_path / "run"
+    ov = {"plant_node": {"case": "I", "lockstep": True, "real_time_factor": 1.0,
+                         "command_timeout": 30.0}}
+    suite = S.Suite(out, ov, DURATION, S.environment(_domain(0)), [], {"case": "I"})
+    # small chunks: the SIGKILLed recorder at the end loses at most the last 16 KiB
+    spawn = suite._spawn
+    suite._spawn = lambda node, extra, rp, stdout=None: spawn(
+        node, extra + (["--chunk-size", "16384"] if node == "recorder_node" else []), rp, stdout)
+    new_ctrl = None
+    try:
+        suite.start()
+        _wait(lambda: suite.progress[0] >= 150 or suite.failed(), 90, "the run never reached k=150")
+        assert suite.failed() is None
+        suite.procs["controller_node"].send_signal(signal.SIGKILL)
+        suite.procs["controller_node"].wait(10)
+        time.sleep(0.4)                                # progress is printed every 0.25 s
+        k_kill = suite.progress[0]
+        time.sleep(0.6)
+        assert suite.progress[0] == k_kill             # lockstep: the plant waits
+        log = open(suite.logs / "controller_node.restart.log", "w", encoding="utf-8")
+        new_ctrl = subprocess.Popen(S.node_command("controller_node", {}), env=suite.env,
+                                    stdout=log, stderr=log, stdin=subprocess.DEVNULL,
+                                    start_new_session=True)
+        suite.procs["controller_node"] = new_ctrl
+        _wait(lambda: suite.procs["plant_node"].poll() is not None, 90, "the plant never finished")
+        assert suite.procs["plant_node"].returncode == 0, suite.log_tail("plant_node")
+        time.sleep(1.0)                                # the recorder flushes twice a second
+        suite.procs["recorder_node"].send_signal(signal.SIGKILL)
+        suite.procs["recorder_node"].wait(10)
+    finally:
+        for p in suite.procs.values():
+            _kill(p)
+        suite.stop_all()
+    plant_log = (suite.logs / "plant_node.log").read_text()
+    assert "republishing state" in plant_log, plant_log[-2000:]
+
+    rec = bagio.read_bag(out)
+    assert rec.status == "truncated"                  # the recorder was SIGKILLed
+    ks = sorted({int(round(bagio.stamp_ns(m.header.stamp) / 1e6))
+                 for m in _decoded(out, "/joint_states")})
+    assert ks == list(range(len(ks))) and ks[-1] > k_kill + 100   # the run went on, no step lost
+    sig = _decoded(out, "/rfnn_controller/signals")
+    sk = sorted({int(round(bagio.stamp_ns(m.header.stamp) / 1e6)) for m in sig})
+    assert sk[-1] > k_kill + 100
+    # the bag marks the gap: receive time, as the lockstep plant waited
+    gaps = [g for g in rec.gaps if g[1] == "receive" and g[0] == "/joint_states"]
+    assert gaps and gaps[0][3] - gaps[0][2] > 1.0, rec.gaps
+    assert any("gap from" in n for n in rec.notes)
+    rc = main(["analyze", str(out), "--out", str(tmp_path / "a"), "--no-figures"])
+    err = capsys.readouterr().err
+    assert rc == 0 and "truncated" in err and "gap from" in err, err[-3000:]
+
+
+def _decoded(out, topic):
+    raw = bagio.open_raw(out)
+    ts = bagio.typestore()
+    return [ts.deserialize_cdr(d, t) for tp, t, _, d in raw.messages if tp == topic]
+
+
+def test_recorder_sigterm_leaves_a_complete_bag(tmp_path):
+    from rosbags.rosbag2 import Reader
+
+    env = S.environment(_domain(1))
+    out = tmp_path / "bag"
+    rec = subprocess.Popen([sys.executable, "-m", "rfnn_control.nodes.recorder_node", "-o",
+                            str(out)], env=env, stdout=subprocess.PIPE,
+                           stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        _wait(lambda: (out / "metadata.yaml").exists(), 30, "the recorder never started")
+        time.sleep(0.5)                                # records its own /rosout
+        rec.send_signal(signal.SIGTERM)
+        text = rec.communicate(timeout=20)[0]
+    finally:
+        _kill(rec)
+    assert rec.returncode == 0, text
+    assert "wrote" in text
+    with Reader(out) as reader:                        # summary and footer: complete
+        assert reader.message_count == sum(1 for _ in reader.messages())
+    assert bagio.open_raw(out).status in ("complete", "empty")
+
+
+def test_recorder_unwritable_output_exits_nonzero_with_path_and_error(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    proc = subprocess.run([sys.executable, "-m", "rfnn_control.nodes.recorder_node", "-o",
+                           str(blocker / "bag")], env=S.environment(_domain(2)),
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert str(blocker / "bag") in proc.stderr and "Not a directory" in proc.stderr
