@@ -112,6 +112,7 @@ def bench_suite_runs(out_dir: Path, realtime_s: float, lockstep_s: float) -> dic
         fig = B.bag_figures(out)
         fig["processes"] = B.process_figures(run["samples"])
         fig["exit_codes"] = run["exit_codes"]
+        fig["failure"] = run["failure"]
         if lockstep:
             fig["equals_in_process"] = B.lockstep_equals_in_process(out, dur)
         res[mode] = fig
@@ -135,12 +136,16 @@ def print_suite(res: dict):
         ("realtime steps applying a command > 1 step old (target < 0.1 %)",
          f"{100 * rt['stale_fraction']:.3f} %" if rt.get("stale_fraction") is not None else "n/a"),
         ("realtime tracking RMS joint 1 / 2 (realtime gains)",
-         "{:.2e} / {:.2e} rad".format(*rt["tracking_rms_rad"])),
+         "{:.2e} / {:.2e} rad".format(*rt["tracking_rms_rad"])
+         + ("" if rt.get("stable") else "  — the loop DIVERGED (|q_d - q| > 0.05 rad)")),
         ("lockstep sim s per wall s (target >= 1, aim 2)", f"{ls['sim_s_per_wall_s']:.2f}"),
         ("lockstep equals in-process, to the bit", str(ls.get("equals_in_process"))),
         ("recorder: messages lost (realtime / lockstep)", f"{rt['messages_lost']} / {ls['messages_lost']}"),
         ("recorder: bytes per simulated s", f"{rt['bytes_per_sim_s'] / 1e6:.2f} MB"),
     ]
+    for mode in ("realtime", "lockstep"):
+        if res[mode].get("failure"):
+            rows.append((f"{mode} run ended early", res[mode]["failure"].replace("\n", " ")[:160]))
     for node, f in rt["processes"].items():
         rows.append((f"realtime {node}: CPU share, peak RSS, RSS growth",
                      f"{100 * f['cpu_share']:.0f} %, {f['peak_rss_mb']:.0f} MB, "

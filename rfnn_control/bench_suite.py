@@ -17,8 +17,10 @@ from . import params as P
 from .suite import Suite, environment
 
 NODES = ("plant_node", "controller_node", "trajectory_node", "recorder_node")
-PER_STEP_TOPICS = ("/joint_states", "/clock", "/plant/true_signals",
-                   "/rfnn_controller/signals", "/effort_controller/commands")
+# the plant publishes each of these exactly once per step: what the bag lacks of
+# steps + 1 the recorder lost (the controller's topics can legitimately skip states)
+PLANT_TOPICS = ("/joint_states", "/clock", "/plant/true_signals")
+CONTROLLER_TOPICS = ("/rfnn_controller/signals", "/effort_controller/commands")
 
 
 def proc_sample(pid: int):
@@ -48,12 +50,15 @@ def run_monitored(out, duration: float, lockstep: bool, domain_id: int,
     suite.start()
     t0 = time.monotonic()
     t_run = None
+    failure = None
     try:
         while suite.procs["plant_node"].poll() is None:
             if suite.failed():
-                raise RuntimeError(f"a node failed: {suite.failed()}")
+                failure = f"{suite.failed()[0]} exited with code {suite.failed()[1]}"
+                break
             if time.monotonic() - t0 > timeout:
-                raise RuntimeError(f"the run did not finish within {timeout:.0f} s")
+                failure = f"the run did not finish within {timeout:.0f} s"
+                break
             if t_run is None and suite.progress[0] > 0:
                 t_run = time.monotonic()
             now = time.monotonic()
@@ -65,7 +70,10 @@ def run_monitored(out, duration: float, lockstep: bool, domain_id: int,
             time.sleep(sample_every)
     finally:
         codes = suite.stop_all()
-    return {"samples": samples, "exit_codes": codes, "wall_s": time.monotonic() - t0}
+    if failure is None and codes.get("plant_node"):
+        failure = f"plant_node exited with code {codes['plant_node']}: " + suite.log_tail("plant_node", 2)
+    return {"samples": samples, "exit_codes": codes, "wall_s": time.monotonic() - t0,
+            "failure": failure}
 
 
 def process_figures(samples: dict) -> dict:
@@ -108,7 +116,7 @@ def bag_figures(out) -> dict:
     diag = rec.diagnostics[-1][1] if rec.diagnostics else {}
     loop = next(iter(diag.values()), {}) if diag else {}
     steps = int(js["k"].max())
-    counts = {t: rec.counts.get(t, 0) for t in PER_STEP_TOPICS}
+    counts = {t: rec.counts.get(t, 0) for t in PLANT_TOPICS + CONTROLLER_TOPICS}
     size = sum(f.stat().st_size for f in Path(out).glob("*.mcap"))
     tracking = compute_metrics(recording_data(rec), transient=0.5)["tracking"]
     return {
@@ -122,10 +130,11 @@ def bag_figures(out) -> dict:
         "overruns": loop.get("overruns"),
         "messages_expected_per_topic": steps + 1,
         "messages_recorded": counts,
-        "messages_lost": sum(max(steps + 1 - c, 0) for c in counts.values()),
+        "messages_lost": sum(max(steps + 1 - counts[t], 0) for t in PLANT_TOPICS),
         "bytes_per_sim_s": size / max(steps * rec.dt, 1e-9),
         "tracking_rms_rad": [tracking[j]["rms"] for j in ("joint1", "joint2")],
         "tracking_rms_after_0.5s_rad": [tracking[j]["rms_after_transient"] for j in ("joint1", "joint2")],
+        "stable": bool(max(tracking[j]["max_abs"] for j in ("joint1", "joint2")) < 0.05),
     }
 
 
