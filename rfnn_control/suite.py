@@ -89,7 +89,10 @@ def environment(domain_id: int, localhost_only: bool = True) -> dict:
 
 def node_command(node: str, ros_params: dict, params_files=(), extra=()) -> list:
     """The node's own defaults are config/paper.yaml's; ``params_files`` go on top."""
-    cmd = [sys.executable, "-m", f"rfnn_control.nodes.{node}", *extra, "--ros-args"]
+    # every node on sim time: their ROS clocks (log stamps, any ROS timer) follow the
+    # plant's /clock; the loops themselves run on message stamps and wall deadlines
+    cmd = [sys.executable, "-m", f"rfnn_control.nodes.{node}", *extra, "--ros-args",
+           "-p", "use_sim_time:=true"]
     for f in params_files:
         cmd += ["--params-file", str(f)]
     for k, v in ros_params.items():
