@@ -513,7 +513,9 @@ def find_gaps(decoded: dict, dt: float, names: dict | None = None) -> list:
         items = decoded.get(key) or []
         lts = sorted(lt for lt, _ in items)
         topic = names.get(key, key)
-        for i in range(1, len(lts)):
+        # free-running, state 0 is held until its command arrives: the first
+        # interval of /joint_states is the start-up, not a gap
+        for i in range(2 if key == JOINT_STATES else 1, len(lts)):
             d = (lts[i] - lts[i - 1]) * 1e-9
             if d > GAP_WALL_S:
                 t1, t2 = (lts[i - 1] - first) * 1e-9, (lts[i] - first) * 1e-9

@@ -475,7 +475,7 @@ def test_find_gaps_reports_stamp_and_receive_gaps():
     def js(k, lt):
         m = SimpleNamespace(header=SimpleNamespace(stamp=SimpleNamespace(sec=0, nanosec=k * 10**6)))
         return (lt, m)
-    ks = list(range(0, 100)) + list(range(150, 200)) + [202, 203]
+    ks = [0] + list(range(1, 100)) + list(range(150, 200)) + [202, 203]
     decoded = {bagio.JOINT_STATES: [js(k, k * 10**6 + (3 * 10**9 if k >= 150 else 0)) for k in ks],
                bagio.COMMANDS: [(k * 10**6, None) for k in range(10)]}
     gaps = bagio.find_gaps(decoded, 1e-3)

@@ -1,0 +1,185 @@
+"""Soak: the realtime suite (free-running, real-time factor 1.0) for minutes,
+with each node process's memory and CPU sampled from /proc (Linux).
+
+``soak(minutes, out_dir)`` returns (and, with ``verbose``, prints) crashes,
+the /joint_states rate per minute of the run (from the bag's receive times),
+RSS growth per node (mean of the first third of the samples against the last
+third), CPU per node, and the tracking error. A figure, not a test: nothing
+is asserted here (``rfnn bench --soak`` prints it).
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+from pathlib import Path
+
+from . import params as P
+from . import suite as S
+
+
+def _proc_sample(pid: int):
+    """(RSS in kB, user+system CPU seconds) of a live process, or None."""
+    try:
+        rss = None
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                rss = int(line.split()[1])
+                break
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        cpu = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
+    return rss, cpu
+
+
+def _thirds(values):
+    n = len(values)
+    if n < 3:
+        return (values[0], values[-1]) if values else (math.nan, math.nan)
+    a = values[: n // 3]
+    b = values[n - n // 3:]
+    return sum(a) / len(a), sum(b) / len(b)
+
+
+def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | None = None,
+         case: str = "I", controller: str = "RFNN_WDFO", verbose: bool = True) -> dict:
+    """Run the free-running suite at real-time factor 1.0 for ``minutes``
+    (simulated = wall), recording to ``out_dir``; sample every node's RSS and
+    CPU every ``sample_period`` s. Returns a dict of the figures."""
+    import numpy as np
+
+    from .bagio import read_bag
+
+    out = Path(out_dir)
+    duration = float(minutes) * 60.0
+    files = [P.default_config_dir() / "realtime.yaml"]
+    ov = {"plant_node": {"case": case, "lockstep": False, "real_time_factor": 1.0},
+          "controller_node": {"controller": controller}}
+    domain = domain_id if domain_id is not None else S.default_domain_id()
+    suite = S.Suite(out, ov, duration, S.environment(domain), files,
+                    {"case": case, "controller": controller, "mode": "free-running",
+                     "real_time_factor": "1", "duration": f"{duration:g}", "soak": "true"})
+    samples = {}          # node -> [(wall s since start, rss kB, cpu s)]
+    crashes = []
+    t0 = time.monotonic()
+    suite.start()
+    try:
+        deadline = t0 + duration + 180.0      # start-up, shut-down: bounded
+        next_sample = t0
+        while True:
+            now = time.monotonic()
+            bad = suite.failed()
+            if bad is not None:
+                crashes.append({"node": bad[0], "returncode": bad[1],
+                                "at_s": round(now - t0, 1), "log": suite.log_tail(bad[0], 10)})
+                break
+            if suite.procs["plant_node"].poll() is not None:
+                break
+            if now > deadline:
+                crashes.append({"node": "plant_node", "returncode": None,
+                                "at_s": round(now - t0, 1), "log": "did not finish in time"})
+                break
+            # sampled from the first step on: start-up (imports, compiling) is not growth
+            if now >= next_sample and suite.progress[0] > 0:
+                next_sample = now + sample_period
+                for node, p in suite.procs.items():
+                    s = _proc_sample(p.pid)
+                    if s is not None:
+                        samples.setdefault(node, []).append((now - t0, *s))
+            time.sleep(0.1)
+    finally:
+        codes = suite.stop_all()
+    wall = time.monotonic() - t0
+    for node, rc in codes.items():
+        if rc not in (0, None) and not any(c["node"] == node for c in crashes):
+            crashes.append({"node": node, "returncode": rc, "at_s": "exit", "log": ""})
+
+    per_node = {}
+    for node, ss in samples.items():
+        rss = [s[1] for s in ss]
+        first, last = _thirds(rss)
+        dt = ss[-1][0] - ss[0][0] if len(ss) > 1 else math.nan
+        per_node[node] = {
+            "samples": len(ss),
+            "rss_kb_first_third": round(first),
+            "rss_kb_last_third": round(last),
+            "rss_growth_kb": round(last - first),
+            "rss_growth_pct": round(100.0 * (last - first) / first, 2) if first else math.nan,
+            "rss_kb_max": max(rss),
+            "cpu_pct": round(100.0 * (ss[-1][2] - ss[0][2]) / dt, 1) if dt and dt > 0 else math.nan,
+        }
+
+    result = {"minutes": minutes, "wall_s": round(wall, 1), "out": str(out), "crashes": crashes,
+              "nodes": per_node}
+    try:
+        rec = read_bag(out)
+    except Exception as exc:   # noqa: BLE001 - report what could not be read
+        result["bag_error"] = str(exc)
+        rec = None
+    if rec is not None:
+        result["bag_status"] = rec.status
+        tm = rec.timing.get("/joint_states")
+        if tm is not None and len(tm["log_ns"]):
+            lt = np.sort(tm["log_ns"]) - tm["log_ns"].min()
+            n_min = max(1, int(math.ceil(lt[-1] / 60e9)))
+            counts = np.bincount((lt // 60_000_000_000).astype(int), minlength=n_min)
+            spans = [min(60.0, lt[-1] * 1e-9 - 60.0 * i) for i in range(len(counts))]
+            result["joint_states_hz_per_minute"] = [round(float(c) / float(s), 1) if s > 1 else None
+                                                    for c, s in zip(counts, spans)]
+            result["joint_states"] = int(len(lt))
+            result["joint_states_expected"] = int(round(duration / 1e-3)) + 1
+        d = rec.data
+        track = {}
+        for j in (1, 2):
+            if f"q_{j}" in d and f"qref_{j}" in d:
+                e = d[f"qref_{j}"] - d[f"q_{j}"]
+                e = e[np.isfinite(e)]
+                if len(e):
+                    track[f"joint{j}"] = {"rms": float(np.sqrt(np.mean(e * e))),
+                                          "max_abs": float(np.max(np.abs(e)))}
+        result["tracking"] = track
+        if rec.diagnostics:
+            st = next(iter(rec.diagnostics[-1][1].values()), {})
+            result["plant_diagnostics"] = {k: st[k] for k in (
+                "sim_s_per_wall_s", "overruns", "latency_run_mean_us", "latency_run_max_us",
+                "bad_commands", "watchdog") if k in st}
+        result["gaps"] = [g[4] for g in rec.gaps]
+    if verbose:
+        print(format_soak(result), flush=True)
+    return result
+
+
+def _last_error(log: str) -> str:
+    lines = [ln.strip() for ln in log.splitlines() if "ERROR" in ln or "error" in ln]
+    return (lines[-1] if lines else (log.strip().splitlines() or [""])[-1])[:300]
+
+
+def format_soak(r: dict) -> str:
+    lines = [f"soak: {r['minutes']:g} min free-running at factor 1.0, {r['wall_s']} s wall, "
+             f"bag {r.get('bag_status', '?')} ({r['out']})",
+             f"  crashes: {len(r['crashes'])}" + "".join(
+                 f"\n    {c['node']} exit {c['returncode']} at {c['at_s']} s: "
+                 + _last_error(c.get("log", "")) for c in r["crashes"])]
+    if "joint_states_hz_per_minute" in r:
+        lines.append(f"  /joint_states: {r['joint_states']} of {r['joint_states_expected']}; Hz per "
+                     f"minute (receive time): {r['joint_states_hz_per_minute']}")
+    for node, v in sorted(r["nodes"].items()):
+        lines.append(f"  {node:16s} RSS {v['rss_kb_first_third']} -> {v['rss_kb_last_third']} kB "
+                     f"(first vs last third, {v['rss_growth_kb']:+d} kB, {v['rss_growth_pct']:+.2f} %), "
+                     f"max {v['rss_kb_max']} kB, CPU {v['cpu_pct']} %, {v['samples']} samples")
+    for j, t in (r.get("tracking") or {}).items():
+        lines.append(f"  tracking {j}: RMS {t['rms']:.3e} rad, max |e| {t['max_abs']:.3e} rad")
+    if r.get("plant_diagnostics"):
+        lines.append(f"  plant: {r['plant_diagnostics']}")
+    for g in r.get("gaps") or []:
+        lines.append(f"  gap: {g}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":    # python -m rfnn_control.soak MINUTES OUT_DIR
+    import json
+    import sys
+
+    res = soak(float(sys.argv[1]), sys.argv[2])
+    print(json.dumps(res, default=str, indent=1))
