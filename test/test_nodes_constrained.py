@@ -10,23 +10,13 @@ rclpy = pytest.importorskip("rclpy")
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
+# the node-test harness: rclpy per module, a probe, spinning with the plant's gate
+from test_nodes import (ControllerNode, P, PlantNode, Probe, TrajectoryNode,  # noqa: E402,F401
+                        C, destroy, plant_opts, ros, spin_until)
 
-from rfnn_control import params as P  # noqa: E402
-from rfnn_control.nodes import common as C  # noqa: E402
-from rfnn_control.nodes.controller_node import ControllerNode  # noqa: E402
-from rfnn_control.nodes.plant_node import PlantNode  # noqa: E402
-from rfnn_control.nodes.trajectory_node import TrajectoryNode  # noqa: E402
 from rfnn_control.simulation import simulate_constrained  # noqa: E402
-from test_nodes import Probe, destroy, plant_opts, spin_until  # noqa: E402
 
 STEPS = 300
-
-
-@pytest.fixture(scope="module")
-def ros():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
 
 
 def overrides(node):
