@@ -484,3 +484,16 @@ def test_find_gaps_reports_stamp_and_receive_gaps():
     assert any("1 short gap(s)" in t and "2 steps missing" in t for t in texts)
     recv = [g for g in gaps if g[1] == "receive"]
     assert len(recv) == 1 and recv[0][0] == "/joint_states" and recv[0][3] - recv[0][2] > 3.0
+
+
+@pytest.mark.parametrize("opt,value", [("chunk_size", 0), ("batch", -0.1),
+                                       ("discovery_period", 0.0), ("batch", math.nan)])
+def test_recorder_options_validated_at_startup(ros, tmp_path, opt, value):
+    opts = dict(output=str(tmp_path / "bag"), compression="zstd", chunk_size=4096,
+                metadata_file=None, exclude=None, batch=0.0, discovery_period=1.0)
+    opts[opt] = value
+    with pytest.raises(C.StartupError) as exc:
+        RecorderNode(SimpleNamespace(**opts))
+    assert f"--{opt.replace('_', '-')}" in str(exc.value) and repr(value) in str(exc.value)
+    assert "out of range" in str(exc.value)
+    assert not (tmp_path / "bag").exists()      # nothing was created

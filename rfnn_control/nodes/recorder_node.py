@@ -47,6 +47,24 @@ def add_arguments(parser):
                         help="seconds between graph polls for new topics (default 0.1)")
 
 
+# the recorder's options (it has no ROS parameters): name -> (lowest, highest, open below)
+OPTION_RANGES = {"chunk_size": (1024, 1 << 30, False), "batch": (0.0, 1.0, False),
+                 "discovery_period": (0.0, 60.0, True)}
+
+
+def _check_options(opts):
+    """Like the other nodes' parameters: a bad value stops the start-up with
+    the option, the value and the allowed range."""
+    for name, (lo, hi, open_lo) in OPTION_RANGES.items():
+        v = getattr(opts, name, None)
+        if v is None:
+            continue
+        ok = isinstance(v, (int, float)) and v == v and (v > lo if open_lo else v >= lo) and v <= hi
+        if not ok:
+            raise C.StartupError(f"option --{name.replace('_', '-')} = {v!r} is out of range "
+                                 f"{'(' if open_lo else '['}{lo:g}, {hi:g}]")
+
+
 def _import_type(type_name: str):
     pkg, ns, name = type_name.split("/")
     return getattr(importlib.import_module(f"{pkg}.{ns}"), name)
@@ -55,6 +73,7 @@ def _import_type(type_name: str):
 class RecorderNode(Node):
     def __init__(self, opts=None, **node_kwargs):
         super().__init__("recorder_node", **node_kwargs)
+        _check_options(opts)
         out = getattr(opts, "output", None) or datetime.now().strftime(
             "rosbag2_%Y_%m_%d-%H_%M_%S")
         self.dir = Path(out)
