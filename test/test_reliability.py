@@ -375,6 +375,7 @@ def test_parameters_rejected_on_change_with_name_value_and_range(ros, node_cls, 
     before = node.get_parameter(name).value
     res = node.set_parameters([Parameter(name, value=bad)])[0]
     assert not res.successful and f"'{expect}'" in res.reason, res.reason
+    assert "allowed:" in res.reason                      # the range
     assert str(bad if not isinstance(bad, list) else bad[1]).replace("1000000000.0", "1e+09") \
         in res.reason or repr(bad) in res.reason or str(bad) in res.reason, res.reason
     assert node.get_parameter(name).value == before
@@ -392,6 +393,7 @@ def test_every_schema_parameter_has_a_range_in_its_message():
                 with pytest.raises(P.ParameterError) as exc:
                     P.check(node, name, [math.nan] if spec.kind == "floats" else math.nan)
                 assert f"'{name}'" in str(exc.value) and "nan" in str(exc.value).lower()
+                assert "allowed:" in str(exc.value)
 
 
 # -- 3/4. recorder: restart into the same directory, failing writes, bad output dir --
