@@ -172,8 +172,10 @@ def format_soak(r: dict) -> str:
         lines.append(f"  tracking {j}: RMS {t['rms']:.3e} rad, max |e| {t['max_abs']:.3e} rad")
     if r.get("plant_diagnostics"):
         lines.append(f"  plant: {r['plant_diagnostics']}")
-    for g in r.get("gaps") or []:
-        lines.append(f"  gap: {g}")
+    gaps = r.get("gaps") or []
+    if gaps:
+        lines.append(f"  gaps: {len(gaps)} (bagio notes), the first ones:")
+        lines += [f"    {g}" for g in gaps[:5]]
     return "\n".join(lines)
 
 

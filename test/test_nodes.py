@@ -197,9 +197,15 @@ def test_bad_states_are_ignored_and_permutations_reordered(ros):
     core = make_controller(P.load_config()["controller_node"])
     expected = core.update((-0.1403, 2.3549), (0.25, 0.5), sample(0.0))
     assert tuple(cmds[0].data) == tuple(expected)
-    # an old stamp is refused, not integrated into the controller's learning
+    # an old stamp is refused, not integrated into the controller's learning;
+    # the same stamp again (a waiting lockstep plant republishes) is ignored quietly
+    pub_js.publish(_state(1, ["joint1", "joint2"], [-0.1403, 2.3549], [0.25, 0.5]))
+    spin_until(ex, lambda: len(cmds) == 2)
     pub_js.publish(_state(0, ["joint1", "joint2"], [0.1, 2.3], [0.0, 0.0]))
     spin_until(ex, lambda: ctrl.n_bad_states == 5)
+    pub_js.publish(_state(1, ["joint1", "joint2"], [0.1, 2.3], [0.0, 0.0]))
+    spin_until(ex, lambda: ctrl.n_duplicates == 1)
+    assert ctrl.n_bad_states == 5 and len(cmds) == 2
     destroy(ex, ctrl, tester)
 
 

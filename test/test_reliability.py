@@ -182,6 +182,10 @@ def test_fuzz_controller_state_handler(controller, nm, pos, vel, dk):
         # accepted: exactly two distinct joints, finite, not absurd, a new stamp
         assert sorted(nm) == ["joint1", "joint2"] and len(pos) == len(vel) == 2
         assert all(math.isfinite(v) and abs(v) < 1e6 for v in pos + vel)
+    elif ctrl.n_bad_states == bad:
+        # the state it already answered, again (a plant republishing): ignored quietly
+        assert k == ctrl.last_k and ctrl.n_duplicates > 0 and not log.errors()
+        assert any("received again" in t for _, t in log.lines)
     else:
         assert ctrl.n_bad_states == bad + 1
         errs = log.errors()
@@ -499,3 +503,13 @@ def test_recorder_options_validated_at_startup(ros, tmp_path, opt, value):
     assert f"--{opt.replace('_', '-')}" in str(exc.value) and repr(value) in str(exc.value)
     assert "out of range" in str(exc.value)
     assert not (tmp_path / "bag").exists()      # nothing was created
+
+
+def test_throttle_logs_several_severities_with_the_real_logger(ros):
+    """rclpy refuses two severities from one call site; a node that logged a
+    warning through Throttle and then an error used to raise ValueError."""
+    node = rclpy.create_node("throttle_levels")
+    th = C.Throttle(node.get_logger())
+    for level in ("warning", "error", "info", "error", "warning"):
+        th(level, level + str(time.monotonic()), f"{level} message")
+    node.destroy_node()

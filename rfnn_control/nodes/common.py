@@ -212,7 +212,35 @@ class Throttle:
         text = message() if callable(message) else message
         if n:
             text += f" ({n} more like this in the last {now - last:.1f} s)"
-        getattr(self.logger, level)(text)
+        _EMIT[level](self.logger, text)
+
+
+# one call site per severity: rclpy's logger remembers the severity of each
+# call site (file, line) and raises "Logger severity cannot be changed between
+# calls" if one line logs at two levels, so Throttle must not call
+# getattr(logger, level) from a single line
+def _debug(logger, text):
+    logger.debug(text)
+
+
+def _info(logger, text):
+    logger.info(text)
+
+
+def _warning(logger, text):
+    logger.warning(text)
+
+
+def _error(logger, text):
+    logger.error(text)
+
+
+def _fatal(logger, text):
+    logger.fatal(text)
+
+
+_EMIT = {"debug": _debug, "info": _info, "warning": _warning, "warn": _warning,
+         "error": _error, "fatal": _fatal}
 
 
 # -- waiting for the graph ----------------------------------------------------

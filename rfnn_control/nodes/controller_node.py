@@ -54,6 +54,7 @@ class ControllerNode(Node):
         self.n_bad_states = 0
         self.n_bad_refs = 0
         self.n_skipped = 0
+        self.n_duplicates = 0
         self.loop = C.LeanLoop(self)
         self.loop.add_subscription(self.sub_js)
         self.loop.add_subscription(self.sub_ref)
@@ -81,7 +82,14 @@ class ControllerNode(Node):
             return self._bad_state(f"non-finite values q={list(q)}, qdot={list(qd)}")
         k = C.step_of(msg.header.stamp, self.dt_ns)
         last = self.pending[-1][0] if self.pending else self.last_k
-        if k <= last:
+        if k == last:
+            # the same state again: a lockstep plant republishes the state it
+            # waits for when a node joins (a restarted controller or trajectory node)
+            self.n_duplicates += 1
+            self.throttle("info", "dup", f"{C.JOINT_STATES}: state k={k} received again "
+                          f"(republished by a waiting plant?): ignored")
+            return
+        if k < last:
             return self._bad_state(f"stamp t={k * self.dt_ns * 1e-9:.3f} s (k={k}) is not after "
                                    f"the last state k={last} (restarted plant? restart the controller)")
         self.pending.append((k, q, qd, msg.header.stamp))

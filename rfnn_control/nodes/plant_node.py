@@ -144,7 +144,7 @@ class PlantNode(Node):
         self._gate_since = None
         self._last_progress = 0.0
         self._subs_k = None            # lockstep: state the subscriber count was sampled for
-        self._min_subs = 0
+        self._min_subs = (0, 0)
         self.n_republished = 0
 
         self.loop = C.LeanLoop(self)
@@ -236,24 +236,27 @@ class PlantNode(Node):
             self._print_progress(now)
 
     def _maybe_republish(self, waited):
-        """Lockstep: a controller restarted while the plant waits never saw
-        state k (/joint_states is volatile). When a subscriber joins while the
-        plant has waited over REPUBLISH_AFTER for state k's command, publish
-        state k again (same stamp; a controller that already answered it
-        ignores it as old). The subscriber count is sampled here, every 20 ms,
-        not per step."""
-        n = self.pub_js.get_subscription_count()
+        """Lockstep: a node restarted while the plant waits never saw state k
+        (/joint_states and /clock are volatile): a restarted controller lacks
+        the state to answer, a restarted trajectory node the clock to publish
+        the reference for. When a subscriber joins /joint_states or /clock
+        while the plant has waited over REPUBLISH_AFTER for state k's
+        command, publish state k (and its /clock) again, same stamp; a
+        controller that already has it ignores the duplicate. The counts are
+        sampled here, every 20 ms, not per step."""
+        n = (self.pub_js.get_subscription_count(), self.pub_clock.get_subscription_count())
         if self._subs_k != self.k:
             self._subs_k, self._min_subs = self.k, n
             return
-        if n < self._min_subs:
-            self._min_subs = n
-        elif n > self._min_subs and waited > REPUBLISH_AFTER:
+        joined = [t for t, now_, low in zip((C.JOINT_STATES, C.CLOCK), n, self._min_subs)
+                  if now_ > low]
+        self._min_subs = tuple(min(a, b) for a, b in zip(n, self._min_subs))
+        if joined and waited > REPUBLISH_AFTER:
             self.n_republished += 1
             self.get_logger().warning(
-                f"lockstep: a new subscriber on {C.JOINT_STATES} while waiting {waited:.1f} s for "
-                f"state k={self.k}'s command on {C.COMMANDS}; republishing state k={self.k} "
-                f"(a restarted controller?)")
+                f"lockstep: a new subscriber on {', '.join(joined)} while waiting {waited:.1f} s "
+                f"for state k={self.k}'s command on {C.COMMANDS}; republishing state k={self.k} "
+                f"(a restarted controller or trajectory node?)")
             self._min_subs = n
             self._publish_state()
 
