@@ -1,6 +1,6 @@
-"""Reliability end to end (issue 6): the suite as processes, a controller
-SIGKILLed and restarted mid-run, the recorder SIGKILLed at the end; and the
-recorder stopped with SIGTERM."""
+"""Reliability end to end (issue 6): the suite as processes, the controller
+and then the trajectory node SIGKILLed and restarted mid-run, the recorder
+SIGKILLed at the end; and the recorder stopped with SIGTERM."""
 from __future__ import annotations
 
 import os
@@ -18,7 +18,7 @@ pytest.importorskip("rosbags")
 from rfnn_control import bagio, suite as S  # noqa: E402
 from rfnn_control.cli import main  # noqa: E402
 
-DURATION = 0.6     # simulated s; lockstep paced at the wall clock
+DURATION = 0.9     # simulated s; lockstep paced at the wall clock
 
 
 def _domain(offset):
@@ -58,12 +58,22 @@ def test_controller_killed_and_restarted_mid_run(tmp_path, capsys):
         time.sleep(0.4)                                # progress is printed every 0.25 s
         k_kill = suite.progress[0]
         time.sleep(0.6)
-        assert suite.progress[0] == k_kill             # lockstep: the plant waits
+        # lockstep: the plant waits (the progress lines may lag a little)
+        assert suite.progress[0] <= k_kill + 20
         log = open(suite.logs / "controller_node.restart.log", "w", encoding="utf-8")
         new_ctrl = subprocess.Popen(S.node_command("controller_node", {}), env=suite.env,
                                     stdout=log, stderr=log, stdin=subprocess.DEVNULL,
                                     start_new_session=True)
         suite.procs["controller_node"] = new_ctrl
+        # then the trajectory node: killed, restarted, it resumes at the clock's chunk
+        _wait(lambda: suite.progress[0] >= k_kill + 150 or suite.failed(), 90,
+              "the run did not resume after the controller's restart")
+        suite.procs["trajectory_node"].send_signal(signal.SIGKILL)
+        suite.procs["trajectory_node"].wait(10)
+        log2 = open(suite.logs / "trajectory_node.restart.log", "w", encoding="utf-8")
+        suite.procs["trajectory_node"] = subprocess.Popen(
+            S.node_command("trajectory_node", {}), env=suite.env, stdout=log2, stderr=log2,
+            stdin=subprocess.DEVNULL, start_new_session=True)
         _wait(lambda: suite.procs["plant_node"].poll() is not None, 90, "the plant never finished")
         assert suite.procs["plant_node"].returncode == 0, suite.log_tail("plant_node")
         time.sleep(1.0)                                # the recorder flushes twice a second
@@ -74,16 +84,18 @@ def test_controller_killed_and_restarted_mid_run(tmp_path, capsys):
             _kill(p)
         suite.stop_all()
     plant_log = (suite.logs / "plant_node.log").read_text()
+    traj_log = (suite.logs / "trajectory_node.restart.log").read_text()
+    assert "resuming at chunk" in traj_log, traj_log[-2000:]
     assert "republishing state" in plant_log, plant_log[-2000:]
 
     rec = bagio.read_bag(out)
     assert rec.status == "truncated"                  # the recorder was SIGKILLed
     ks = sorted({int(round(bagio.stamp_ns(m.header.stamp) / 1e6))
                  for m in _decoded(out, "/joint_states")})
-    assert ks == list(range(len(ks))) and ks[-1] > k_kill + 100   # the run went on, no step lost
+    assert ks == list(range(len(ks))) and ks[-1] > k_kill + 250   # the run went on, no step lost
     sig = _decoded(out, "/rfnn_controller/signals")
     sk = sorted({int(round(bagio.stamp_ns(m.header.stamp) / 1e6)) for m in sig})
-    assert sk[-1] > k_kill + 100
+    assert sk[-1] > k_kill + 250
     # the bag marks the gap: receive time, as the lockstep plant waited
     gaps = [g for g in rec.gaps if g[1] == "receive" and g[0] == "/joint_states"]
     assert gaps and gaps[0][3] - gaps[0][2] > 1.0, rec.gaps

@@ -41,6 +41,7 @@ def _hist_percentile(hist, q):
 
 
 REPUBLISH_AFTER = 0.2   # s (wall) of waiting before a new subscriber gets state k again
+REPUBLISH_REPEAT = 5    # ... and again every 2 * REPUBLISH_AFTER, this many times at most
 LIVE = ("real_time_factor", "command_timeout", "watchdog_timeout", "safe_command")
 
 
@@ -145,6 +146,7 @@ class PlantNode(Node):
         self._last_progress = 0.0
         self._subs_k = None            # lockstep: state the subscriber count was sampled for
         self._min_subs = (0, 0)
+        self._repeat_until = None
         self.n_republished = 0
 
         self.loop = C.LeanLoop(self)
@@ -190,6 +192,7 @@ class PlantNode(Node):
         """Publish state 0; from here the plant runs."""
         self.started = True
         self.t_start = time.monotonic()
+        self.t_wall0 = self.t_start    # for the wall-time figures (t_start may be re-anchored)
         self.last_cmd_mono = self.t_start
         # free-running: state 0 is held until its command arrives (a drive is
         # enabled once its controller answers), then the wall clock runs
@@ -246,22 +249,33 @@ class PlantNode(Node):
         sampled here, every 20 ms, not per step."""
         n = (self.pub_js.get_subscription_count(), self.pub_clock.get_subscription_count())
         if self._subs_k != self.k:
-            self._subs_k, self._min_subs = self.k, n
+            self._subs_k, self._min_subs, self._repeat_until = self.k, n, None
             return
         joined = [t for t, now_, low in zip((C.JOINT_STATES, C.CLOCK), n, self._min_subs)
                   if now_ > low]
         self._min_subs = tuple(min(a, b) for a, b in zip(n, self._min_subs))
+        now = time.monotonic()
         if joined and waited > REPUBLISH_AFTER:
-            self.n_republished += 1
             self.get_logger().warning(
                 f"lockstep: a new subscriber on {', '.join(joined)} while waiting {waited:.1f} s "
                 f"for state k={self.k}'s command on {C.COMMANDS}; republishing state k={self.k} "
                 f"(a restarted controller or trajectory node?)")
             self._min_subs = n
-            self._publish_state()
+            # the new reader may not have matched this writer yet (discovery is
+            # per side): say it again a few times while the command is missing
+            self._repeat_until = now + REPUBLISH_REPEAT * REPUBLISH_AFTER * 2
+        elif not (self._repeat_until is not None and now < self._repeat_until
+                  and waited > REPUBLISH_AFTER * 2):
+            return
+        self.n_republished += 1
+        if self.rtf > 0:
+            # paced: resume at the wall clock from here instead of racing
+            # through the steps the pause made late
+            self.t_start = time.monotonic() - self.k * self.period
+        self._publish_state()
 
     def _print_progress(self, now):
-        rate = self.k * self.dt / max(now - self.t_start, 1e-9)
+        rate = self.k * self.dt / max(now - self.t_wall0, 1e-9)
         print(f"PROGRESS {self.k} {self.n_end if self.n_end is not None else -1} {rate:.3f}",
               flush=True)
 
@@ -303,6 +317,7 @@ class PlantNode(Node):
             self.priming = False
             now = time.monotonic()
             self.t_start = now                 # t_0 on the wall clock: now
+            self.t_wall0 = now
             self._step_wall_ns = time.time_ns()
             self.last_cmd_mono = now
             self.tau = tau                     # in force from substep 0 of step 0
@@ -466,7 +481,7 @@ class PlantNode(Node):
         if self.progress:
             self._print_progress(time.monotonic())
         self._diagnostics()
-        wall = time.monotonic() - self.t_start
+        wall = time.monotonic() - self.t_wall0
         self.get_logger().info(
             f"done: {self.k} steps ({self.k * self.dt:g} s simulated) in {wall:.2f} s wall, "
             f"{self.k * self.dt / max(wall, 1e-9):.2f} sim s per wall s; {self.n_overruns} steps "
@@ -510,7 +525,7 @@ class PlantNode(Node):
             "latency_run_max_us": f"{a[2] * 1e6:.1f}",
         }
         if self.started:
-            wall = time.monotonic() - self.t_start
+            wall = time.monotonic() - self.t_wall0
             vals["sim_s_per_wall_s"] = f"{max(self.k, 0) * self.dt / max(wall, 1e-9):.3f}"
         st.values = [KeyValue(key=k, value=v) for k, v in vals.items()]
         msg = DiagnosticArray()
