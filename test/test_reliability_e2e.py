@@ -141,3 +141,44 @@ def test_recorder_unwritable_output_exits_nonzero_with_path_and_error(tmp_path):
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert str(blocker / "bag") in proc.stderr and "Not a directory" in proc.stderr
+
+
+def test_recorder_killed_and_restarted_appends_a_segment_and_the_bag_marks_the_gap(tmp_path):
+    out = tmp_path / "run"
+    # paced at 0.15 of the wall clock: 1 s simulated = 6.7 s, so the run
+    # outlasts the recorder's restart (~4 s with discovery)
+    ov = {"plant_node": {"case": "I", "lockstep": True, "real_time_factor": 0.15}}
+    suite = S.Suite(out, ov, 1.0, S.environment(_domain(3)), [], {"case": "I"})
+    spawn = suite._spawn
+    suite._spawn = lambda node, extra, rp, stdout=None: spawn(
+        node, extra + (["--chunk-size", "16384"] if node == "recorder_node" else []), rp, stdout)
+    try:
+        suite.start()
+        _wait(lambda: suite.progress[0] >= 100 or suite.failed(), 90, "the run never reached k=100")
+        assert suite.failed() is None
+        time.sleep(0.6)                                 # flushed
+        suite.procs["recorder_node"].send_signal(signal.SIGKILL)
+        suite.procs["recorder_node"].wait(10)
+        k_kill = suite.progress[0]
+        log = open(suite.logs / "recorder_node.restart.log", "w", encoding="utf-8")
+        suite.procs["recorder_node"] = subprocess.Popen(
+            S.node_command("recorder_node", {}, (), ["-o", str(out)]), env=suite.env,
+            stdout=log, stderr=log, stdin=subprocess.DEVNULL, start_new_session=True)
+        _wait(lambda: suite.procs["plant_node"].poll() is not None, 90, "the plant never finished")
+        assert suite.procs["plant_node"].returncode == 0
+        codes = suite.stop_all()                        # SIGINT: the new segment is complete
+        assert codes["recorder_node"] == 0, (suite.logs / "recorder_node.restart.log").read_text()
+    finally:
+        for p in suite.procs.values():
+            _kill(p)
+    assert sorted(p.name for p in out.glob("*.mcap")) == ["run_0.mcap", "run_1.mcap"]
+    rec = bagio.read_bag(out)
+    assert rec.status == "truncated"                   # segment 0 was cut by the SIGKILL
+    ks = sorted({int(round(bagio.stamp_ns(m.header.stamp) / 1e6))
+                 for m in _decoded(out, "/joint_states")})
+    assert ks[0] == 0 and ks[-1] == 1000               # both segments read, to the end
+    stamp_gaps = [g for g in rec.gaps if g[0] == "/joint_states" and g[1] == "stamps"]
+    assert len(stamp_gaps) == 1, rec.gaps
+    t1, t2 = stamp_gaps[0][2:4]
+    assert 0.2 < t1 < k_kill * 1e-3 + 0.1 and t2 > t1 + 0.1
+    assert "gap from" in stamp_gaps[0][4]
