@@ -230,7 +230,7 @@ def test_fuzz_controller_reference_handler(controller, nm, pts, sec, nsec):
     ctrl.last_k = -1
 
 
-@FUZZ
+@settings(FUZZ, max_examples=40)      # a node per example: fewer
 @given(sec=st.integers(-2**31, 2**31 - 1), nsec=st.integers(0, 2**32 - 1))
 def test_fuzz_trajectory_clock_handler(ros, sec, nsec):
     """Any /clock (negative, far future): bounded work, never a flood of chunks."""
