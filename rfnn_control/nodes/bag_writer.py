@@ -144,11 +144,7 @@ def write_metadata(directory, file_name: str, topics: list, starting_ns: int, du
         "custom_data": dict(custom or {}),
         "ros_distro": ros_distro,
     }
-    path = Path(directory) / "metadata.yaml"
-    tmp = path.with_suffix(".yaml.tmp")
-    tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False),
-                   encoding="utf-8")
-    os.replace(tmp, path)
+    _write_metadata(directory, info)
 
 
 def _write_appended(directory, file_name, topics, starting_ns, duration_ns, ros_distro, custom,
@@ -188,6 +184,11 @@ def _write_appended(directory, file_name, topics, starting_ns, duration_ns, ros_
         "custom_data": {**(previous.get("custom_data") or {}), **(custom or {})},
         "ros_distro": ros_distro,
     }
+    _write_metadata(directory, info)
+
+
+def _write_metadata(directory, info: dict):
+    """metadata.yaml written whole or not at all (a temporary file, then a rename)."""
     path = Path(directory) / "metadata.yaml"
     tmp = path.with_suffix(".yaml.tmp")
     tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False),
