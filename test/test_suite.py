@@ -207,8 +207,15 @@ def test_rfnn_sim_free_running_keeps_1khz(tmp_path):
     """Realtime: 1000 ± 1 /joint_states per simulated second, sim time tracks
     wall time (the recorder's receive times span the simulated time)."""
     out = tmp_path / "rt"
+    # this test is about the clock, not the control: PD at Λ = 50 rides out the
+    # stalls of a shared 2-core host that make the learning controllers diverge
+    # in free-running (docs/performance.md), which would end the run early
+    gains = tmp_path / "gains.yaml"
+    gains.write_text("controller_node:\n  ros__parameters:\n"
+                     "    Lambda1: [50.0, 50.0]\n    Lambda2: [50.0, 50.0]\n")
     proc = subprocess.run(
-        [str(BIN / "rfnn"), "sim", "--free-running", "--duration", "1.0", "--out", str(out),
+        [str(BIN / "rfnn"), "sim", "--free-running", "--controller", "PD", "--params-file",
+         str(gains), "--duration", "1.0", "--out", str(out),
          "--quiet", "--domain-id", _domain()], capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stderr[-3000:]
     stamps, logt = [], []
