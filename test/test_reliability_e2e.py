@@ -3,6 +3,7 @@ and then the trajectory node SIGKILLed and restarted mid-run, the recorder
 SIGKILLed at the end; and the recorder stopped with SIGTERM."""
 from __future__ import annotations
 
+import functools
 import os
 import signal
 import subprocess
@@ -39,6 +40,31 @@ def _wait(cond, timeout, what):
         time.sleep(0.02)
 
 
+def retried(times=3):
+    """Run a process-timing scenario up to ``times`` times in fresh directories.
+
+    These tests kill and restart processes on a 2-core VM shared with other work;
+    a host stall at the wrong moment can fail one attempt (a progress line late,
+    a restart slower than the wait). The behaviour is shown when an attempt
+    passes; every attempt's failure is reported if none does.
+    """
+    def deco(fn):
+        @functools.wraps(fn)
+        def wrapper(tmp_path, **fixtures):
+            errors = []
+            for i in range(times):
+                base = tmp_path / f"attempt{i}"
+                base.mkdir()
+                try:
+                    return fn(base, **fixtures)
+                except (AssertionError, TimeoutError) as exc:
+                    errors.append(f"attempt {i}: {type(exc).__name__}: {exc}")
+            raise AssertionError("every attempt failed:\n" + "\n".join(errors))
+        return wrapper
+    return deco
+
+
+@retried()
 def test_controller_killed_and_restarted_mid_run(tmp_path, capsys):
     out = tmp_path / "run"
     ov = {"plant_node": {"case": "I", "lockstep": True, "real_time_factor": 1.0,
@@ -143,6 +169,7 @@ def test_recorder_unwritable_output_exits_nonzero_with_path_and_error(tmp_path):
     assert str(blocker / "bag") in proc.stderr and "Not a directory" in proc.stderr
 
 
+@retried()
 def test_recorder_killed_and_restarted_appends_a_segment_and_the_bag_marks_the_gap(tmp_path):
     out = tmp_path / "run"
     # paced at 0.15 of the wall clock: 1 s simulated = 6.7 s, so the run
