@@ -255,6 +255,11 @@ def parse_wait_spec(items) -> dict:
     return out
 
 
+def subscriptions_in_graph(node, topic: str) -> int:
+    """Every subscription on ``topic`` the graph reports, this node's included."""
+    return len(node.get_subscriptions_info_by_topic(topic))
+
+
 def subscriptions_seen(node, topic: str, own_publishers: dict) -> int:
     """Subscriptions on ``topic`` other than this node's own: matched ones for
     a topic this node publishes, else as the graph reports them."""

@@ -40,6 +40,7 @@ def _hist_percentile(hist, q):
     return LAT_BINS * LAT_BIN_US
 
 
+MATCH_GRACE = 3.0       # s (wall) the start waits for every discovered reader to match
 REPUBLISH_AFTER = 0.2   # s (wall) of waiting before a new subscriber gets state k again
 REPUBLISH_REPEAT = 5    # ... and again every 2 * REPUBLISH_AFTER, this many times at most
 LIVE = ("real_time_factor", "command_timeout", "watchdog_timeout", "safe_command")
@@ -143,6 +144,8 @@ class PlantNode(Node):
         self.latencies = []            # wall seconds, since the last diagnostics
         self.latency_all = [0, 0.0, 0.0]   # count, sum, max
         self._gate_since = None
+        self._spec_since = None        # when the wait spec was first met
+        self._warned_unmatched = False
         self._last_progress = 0.0
         self._subs_k = None            # lockstep: state the subscriber count was sampled for
         self._min_subs = (0, 0)
@@ -180,12 +183,31 @@ class PlantNode(Node):
             self.t_start = time.monotonic() - self.k * self.period
 
     # -- start gate -----------------------------------------------------------
-    def graph_ready(self) -> bool:
+    def graph_ready(self, now: float) -> bool:
         for topic, n in self.wait_spec.items():
             if C.subscriptions_seen(self, topic, self._own) < n:
+                self._spec_since = None
                 return False
         if self.lockstep and self.sub_cmd.get_publisher_count() < 1:
+            self._spec_since = None
             return False
+        if self._spec_since is None:
+            self._spec_since = now
+        unmatched = [t for t, pub in self._own.items()
+                     if pub.get_subscription_count() < C.subscriptions_in_graph(self, t)]
+        if unmatched and now - self._spec_since < MATCH_GRACE:
+            # every subscription the graph already shows should be matched
+            # too: one that matches after state 0 (e.g. the use_sim_time
+            # /clock reader of a node already counted) looks like a restarted
+            # node and makes a lockstep plant republish state 0. A reader
+            # that can never match (incompatible QoS) delays the start by
+            # MATCH_GRACE only.
+            return False
+        if unmatched and not self._warned_unmatched:
+            self._warned_unmatched = True
+            self.get_logger().warning(
+                f"starting with unmatched subscriptions on {', '.join(unmatched)} after "
+                f"{MATCH_GRACE:g} s (incompatible QoS?)")
         return True
 
     def start(self):
@@ -205,7 +227,7 @@ class PlantNode(Node):
     def _check(self):
         now = time.monotonic()
         if not self.started:
-            if self.graph_ready():
+            if self.graph_ready(now):
                 if self._gate_since is None:
                     self._gate_since = now
                 if now - self._gate_since >= self.settle:
