@@ -50,7 +50,9 @@ plant_node:
     lockstep: true
     real_time_factor: 0.0   # 0 = as fast as possible, 1.0 = wall clock
     command_timeout: 5.0    # s (wall) a lockstep plant waits before failing
-    watchdog_timeout: 0.05  # s (wall) without commands before the safe command
+    watchdog_timeout: 0.05  # s (wall) without commands before the safe command (reported)
+    hold_timeout: 0.003     # s (wall) free-running: a command applies at most this long
+                            # after it arrived, then the safe command (rfnn_control/transport.py)
     safe_command: [0.0, 0.0]  # Nm applied by the watchdog
     effort_limit: 10000.0   # Nm: commands beyond it are rejected as absurd
 

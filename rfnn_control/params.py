@@ -79,6 +79,7 @@ SCHEMAS = {
         "real_time_factor": Spec("float", 0, 0.0, 100.0),
         "command_timeout": _pos(),
         "watchdog_timeout": _pos(),
+        "hold_timeout": _pos(),
         "safe_command": Spec("floats", 2, -1e4, 1e4),
         "effort_limit": Spec("float", 0, 0.0, 1e6, True),
     },

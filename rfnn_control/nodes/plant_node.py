@@ -22,6 +22,7 @@ from std_msgs.msg import Float64MultiArray
 from .. import params as P
 from ..plant import command_fault
 from ..simulation import make_plant
+from ..transport import step_arguments, substep_commands
 from . import common as C
 
 LAT_BIN_US, LAT_BINS = 10, 5000    # latency histogram: 10 µs bins up to 50 ms (last = more)
@@ -151,6 +152,8 @@ class PlantNode(Node):
         self._min_subs = (0, 0)
         self._repeat_until = None
         self.n_republished = 0
+        self.n_safe_steps = 0          # free-running: steps the hold limit gave the safe command
+        self._prev_arrival_ns = None
 
         self.loop = C.LeanLoop(self)
         self.loop.add_subscription(self.sub_cmd, with_info=True)
@@ -176,6 +179,7 @@ class PlantNode(Node):
         self.rtf = cfg["real_time_factor"]
         self.command_timeout = cfg["command_timeout"]
         self.watchdog_timeout = cfg["watchdog_timeout"]
+        self.hold_timeout = cfg["hold_timeout"]
         self.safe_command = tuple(cfg["safe_command"])
         self.period = self.dt / self.rtf if self.rtf > 0 else 0.0
         if getattr(self, "started", False) and self.rtf > 0:
@@ -343,6 +347,7 @@ class PlantNode(Node):
             self._step_wall_ns = time.time_ns()
             self.last_cmd_mono = now
             self.tau = tau                     # in force from substep 0 of step 0
+            self._prev_arrival_ns = self._step_wall_ns
             self.loop.deadline = self._deadline(1) if self.rtf > 0 else now
         else:
             if self.watchdog_tripped:
@@ -432,32 +437,20 @@ class PlantNode(Node):
         self._steps_without_command = 0 if self.arrivals else self._steps_without_command + 1
         if self._steps_without_command >= 2:
             self.n_stale += 1
-        if not self.arrivals:
-            ok = self._step(prev)
-        elif self.rtf == 0:
-            self.tau = self.arrivals[-1][1]
+        if self.rtf == 0:
+            if self.arrivals:
+                self.tau = self.arrivals[-1][1]
             ok = self._step(self.tau)
         else:
-            # the command in force on substep j is the freshest that arrived
-            # before substep j started (causal: never before its arrival)
-            t0 = self._step_wall_ns
-            h = self.period / subs * 1e9
-            first = []
-            for j in range(subs):
-                start = t0 + j * h
-                cmd = prev
-                for a, tau in self.arrivals:
-                    if a <= start:
-                        cmd = tau
-                first.append(cmd)
-            last = first[-1]
-            switch = next(j for j in range(subs) if first[j] is last)
-            if first[0] is last:
-                ok = self._step(last)
-            else:
-                ok = self._step(last, first[0], switch)
-            # a command that arrived after the last substep began applies next step
-            self.tau = self.arrivals[-1][1]
+            # per substep: the freshest command that arrived before it began,
+            # or the safe command once that one is older than hold_timeout
+            # (transport.substep_commands, the rule run_transport studies)
+            cmds, n_safe, self.tau, self._prev_arrival_ns = substep_commands(
+                self._step_wall_ns, self.period / subs * 1e9, subs, self.arrivals, prev,
+                self._prev_arrival_ns, self.hold_timeout * 1e9, self.safe_command)
+            if n_safe:
+                self.n_safe_steps += 1
+            ok = self._step(*step_arguments(cmds))
         self.arrivals = []
         if not ok:
             return
@@ -537,6 +530,7 @@ class PlantNode(Node):
             "watchdog": "tripped" if self.watchdog_tripped else "ok",
             "overruns": str(self.n_overruns),
             "republished_states": str(self.n_republished),
+            "safe_command_steps": str(self.n_safe_steps),
             "stale_steps": str(self.n_stale),
             "latency_run_p50_us": f"{_hist_percentile(self.latency_hist, 0.50):.0f}",
             "latency_run_p99_us": f"{_hist_percentile(self.latency_hist, 0.99):.0f}",
