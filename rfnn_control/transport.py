@@ -76,7 +76,9 @@ def run_transport(config: dict, duration: float, latency, stalls=(), hold_timeou
     published in [t_start, t_start + length) except the newest, which it
     answers at the stall's end plus that step's latency (a stalled process
     wakes and takes its newest message). Returns a SimResult with the state,
-    reference and applied torque per step, and ``settings["safe_steps"]``, the
+    reference and applied torque per step, the controller's signals of the
+    command computed from state k (NaN where the stall skipped it), and
+    ``settings["safe_steps"]``, the
     number of steps that applied the safe command at some substep.
     """
     case = case if case is not None else config["plant_node"]["case"]
@@ -95,12 +97,16 @@ def run_transport(config: dict, duration: float, latency, stalls=(), hold_timeou
     prev, prev_arrival = safe, None
     newest_state = -1
     rows, diverged, safe_steps = [], False, 0
+    nan_signals = (math.nan,) * len(ctrl.signal_names)
     for k in range(n + 1):
         q1, q2, v1, v2 = plant.joint_state()
         r = ref.sample(k * dt)
         if math.isfinite(answer_at[k]):
             pending.append((answer_at[k], k, ctrl.update((q1, q2), (v1, v2), r)))
             pending.sort()
+            sig = ctrl.signals()
+        else:
+            sig = nan_signals
         arrivals = []
         while pending and pending[0][0] < (k + 1) * dt:
             a, j, tau = pending.pop(0)
@@ -115,16 +121,17 @@ def run_transport(config: dict, duration: float, latency, stalls=(), hold_timeou
                 plant.step(*step_arguments(cmds))
             except (FloatingPointError, ValueError):
                 diverged = True
-        rows.append((q1, q2, v1, v2, *plant.applied, *r.q))
+        rows.append((q1, q2, v1, v2, *plant.applied, *r.q, *sig))
         if diverged or abs(r.q[0] - q1) > divergence_limit or abs(r.q[1] - q2) > divergence_limit:
             diverged = True
             break
     data = np.asarray(rows, dtype=float)
-    names = ("q_1", "q_2", "qd_1", "qd_2", "tau_1", "tau_2", "qref_1", "qref_2")
+    names = ("q_1", "q_2", "qd_1", "qd_2", "tau_1", "tau_2", "qref_1", "qref_2",
+             *ctrl.signal_names)
     settings = {"case": case, "controller": config["controller_node"]["controller"],
                 "duration": duration, "hold_timeout": hold_timeout, "safe_steps": safe_steps}
     return SimResult(np.arange(len(rows)) * dt, {nm: data[:, i] for i, nm in enumerate(names)},
-                     settings, diverged or not np.all(np.isfinite(data)))
+                     settings, diverged or not np.all(np.isfinite(data[:, :8])))
 
 
 def host_latency(n: int, seed: int = 1, base=(0.2e-3, 0.9e-3), late=0.08, late_max=5e-3):

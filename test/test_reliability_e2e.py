@@ -209,3 +209,47 @@ def test_recorder_killed_and_restarted_appends_a_segment_and_the_bag_marks_the_g
     t1, t2 = stamp_gaps[0][2:4]
     assert 0.2 < t1 < k_kill * 1e-3 + 0.1 and t2 > t1 + 0.1
     assert "gap from" in stamp_gaps[0][4]
+
+
+def test_free_running_loop_rides_out_a_stalled_controller(tmp_path):
+    """Realtime (config/realtime.yaml, RFNN_WDFO): the controller process is
+    frozen (SIGSTOP) for 0.3 s mid-run, as a loaded host does. The plant keeps
+    its clock, applies the safe command once the last command is older than
+    hold_timeout, and the loop recovers when the controller wakes. (Host stalls
+    during the run only add to the frozen time; the in-process study of the
+    same rule, test_transport.py, covers stalls up to 0.4 s.)"""
+    from rfnn_control import params as P
+    out = tmp_path / "run"
+    duration = 3.0
+    suite = S.Suite(out, {"plant_node": {"case": "I"}}, duration, S.environment(_domain(4)),
+                    [P.default_config_dir() / "realtime.yaml"], {"case": "I"})
+    try:
+        suite.start()
+        _wait(lambda: suite.progress[0] >= 1000 or suite.failed(), 90, "the run never reached t=1 s")
+        assert suite.failed() is None
+        ctrl = suite.procs["controller_node"]
+        os.killpg(ctrl.pid, signal.SIGSTOP)
+        time.sleep(0.3)
+        os.killpg(ctrl.pid, signal.SIGCONT)
+        _wait(lambda: suite.procs["plant_node"].poll() is not None, 60, "the plant never finished")
+        assert suite.procs["plant_node"].returncode == 0, suite.log_tail("plant_node")
+        suite.stop_all()
+    finally:
+        for p in suite.procs.values():
+            _kill(p)
+        suite.stop_all()
+    rec = bagio.read_bag(out)
+    js = _decoded(out, "/joint_states")
+    ks = [int(round(bagio.stamp_ns(m.header.stamp) / 1e6)) for m in js]
+    assert ks == list(range(int(duration * 1000) + 1))     # the clock never stopped
+    # the plant bridged the stall with the safe command and said so
+    diag = _decoded(out, "/plant/diagnostics")
+    safe = max(int(kv.value) for d in diag for s in d.status for kv in s.values
+               if kv.key == "safe_command_steps")
+    assert safe >= 250, safe
+    assert "watchdog: no command" in (suite.logs / "plant_node.log").read_text()
+    # and the loop recovered: tracking over the last 0.5 s, 1.2 s after the stall
+    from rfnn_control.analysis import compute_metrics, recording_data
+    tracking = compute_metrics(recording_data(rec), transient=2.5)["tracking"]
+    after = [tracking[f"joint{j}"]["rms_after_transient"] for j in (1, 2)]
+    assert max(after) < 5e-3, after

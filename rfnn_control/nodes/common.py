@@ -294,6 +294,8 @@ class LeanLoop:
         self.every(housekeeping_period, self._housekeeping)
         self.deadline = None       # monotonic time the node wants to be woken at
         self.on_wake = None        # called after every wake-up
+        self.on_taken = None       # called once after a wake-up that took messages
+        self.taking = False        # True while the callbacks of one wake-up's messages run
         self.running = True
         self.exit_code = 0
 
@@ -333,16 +335,24 @@ class LeanLoop:
         if not self.context.ok():
             self.running = False
             return
-        for ptr in ws.get_ready_entities("subscription"):
-            handle, msg_type, raw, cb, with_info = self._ready_map[ptr]
-            while True:
-                taken = handle.take_message(msg_type, raw)
-                if taken is None:
-                    break
-                if with_info:
-                    cb(taken[0], taken[1])
-                else:
-                    cb(taken[0])
+        n = 0
+        self.taking = True
+        try:
+            for ptr in ws.get_ready_entities("subscription"):
+                handle, msg_type, raw, cb, with_info = self._ready_map[ptr]
+                while True:
+                    taken = handle.take_message(msg_type, raw)
+                    if taken is None:
+                        break
+                    n += 1
+                    if with_info:
+                        cb(taken[0], taken[1])
+                    else:
+                        cb(taken[0])
+        finally:
+            self.taking = False
+        if n and self.on_taken is not None:
+            self.on_taken()
 
     def spin(self):
         while self.running and self.context.ok():

@@ -58,6 +58,13 @@ class ControllerNode(Node):
         self.loop = C.LeanLoop(self)
         self.loop.add_subscription(self.sub_js)
         self.loop.add_subscription(self.sub_ref)
+        # spinning: buffer every message that is ready, then answer once (a
+        # direct call answers at once). A controller woken from a stall (host
+        # load, SIGSTOP) finds hundreds of queued states; answering each in
+        # turn would send the plant a burst of commands for states up to the
+        # stall's length old, which the free-running loop cannot survive. It
+        # answers the newest only.
+        self.loop.on_taken = self._process
         self.loop.every(1.0, self._check_stall)
         self.get_logger().info(f"controller {cfg['controller']}, seed {cfg['seed']}")
 
@@ -93,7 +100,8 @@ class ControllerNode(Node):
             return self._bad_state(f"stamp t={k * self.dt_ns * 1e-9:.3f} s (k={k}) is not after "
                                    f"the last state k={last} (restarted plant? restart the controller)")
         self.pending.append((k, q, qd, msg.header.stamp))
-        self._process()
+        if not self.loop.taking:
+            self._process()
 
     def _on_reference(self, msg):
         names = list(msg.joint_names)
@@ -124,7 +132,8 @@ class ControllerNode(Node):
             samples[k0 + i] = s
         else:
             self.refs.update(samples)
-            self._process()
+            if not self.loop.taking:
+                self._process()
             return
         self.n_bad_refs += 1
         self.throttle("error", "ref", f"{C.TRAJECTORY}: ignored a trajectory stamped k={k0}: {why}")
