@@ -94,6 +94,15 @@ controller_node:
     J_deadzone: 1.0e+5
     d_hat0: [0.0, 0.0]
     d_max: [200.0, 200.0]
+    # which width learns: "command" = the sign of the controller's previous
+    # command (lockstep); "effort" = the sign of the measured joint torque of
+    # the last step (/joint_states effort), right whatever the transport delay
+    deadzone_selector: "command"
+    # After a gap of more than learning_max_gap steps between answered states
+    # (a stalled controller behind a free-running plant; never in lockstep)
+    # the RFNN and the deadzone widths pause for learning_pause states.
+    learning_max_gap: 5
+    learning_pause: 100
     precomp_smoothing: 0.0   # Nm; 0 = the paper's switch at u = 0
     # Constrained task: free coordinate s (m), Section 5.2
     c_Lambda1: 250.0

@@ -188,13 +188,15 @@ class ConstrainedController:
         self.deadzones = [DeadzoneEstimator(p["J_deadzone"], p["d_hat0"][i], p["d_hat0"][i],
                                             p["d_max"][i]) for i in range(2)]
         self.smoothing = p["precomp_smoothing"]
+        self.effort_selector = p["deadzone_selector"] == "effort"
         self._signals = (0.0,) * len(SIGNALS)
 
     signal_names = SIGNALS
     needs_true_friction = False
 
-    def update(self, q, qd, ref, Tf_true=None):
-        """Joint commands τd for measured joint (q, q̇) and a joint-space line reference."""
+    def update(self, q, qd, ref, Tf_true=None, effort=None, learn=True):
+        """Joint commands τd for measured joint (q, q̇) and a joint-space line
+        reference; ``effort`` as in BacksteppingController.update."""
         if not all(-1e4 < v < 1e4 for v in (*q, *qd, *ref.q, *ref.qd, *ref.qdd)):
             raise ValueError(f"controller: non-finite or absurd state {tuple(q)}, {tuple(qd)} "
                              f"or reference")
@@ -230,13 +232,14 @@ class ConstrainedController:
         self._signals = (s, sd, s_ref, sd_ref, y1, y2, u_bs, u_rfnn, u_f, u_r, u, *tau, *tau_d,
                          s0, s3, s4, a_hat, z, ff_hat, dz[0].d_plus_hat, dz[0].d_minus_hat,
                          dz[1].d_plus_hat, dz[1].d_minus_hat)
-        if self.use_rfnn:
+        if self.use_rfnn and learn:
             self.rfnn.learn((y2 / self.y2_scale,), self.dt)
         if self.use_fo:
             ob.update((y2,), self.dt)
         if self.use_do:
             for i, (d, ji) in enumerate(zip(dz, (j1, j2))):
-                d.update(tau[i], y2 * ji, self.dt)
+                d.update(tau[i], y2 * ji, self.dt if learn else 0.0,
+                         effort[i] if effort is not None and self.effort_selector else None)
         return tau_d
 
     def signals(self):

@@ -58,16 +58,21 @@ class BacksteppingController:
         self.deadzones = [DeadzoneEstimator(p["J_deadzone"], p["d_hat0"][i], p["d_hat0"][i],
                                             p["d_max"][i]) for i in range(2)]
         self.smoothing = p["precomp_smoothing"]
+        self.effort_selector = p["deadzone_selector"] == "effort"
         self.oracle = p["friction_adaptation"] == "oracle"
         self.needs_true_friction = self.oracle and self.use_fo   # simulation only
         self.oracle_gain = p["oracle_gain"]
         self._signals = (0.0,) * len(SIGNAL_NAMES)
 
-    def update(self, q, qd, ref, Tf_true=None):
+    def update(self, q, qd, ref, Tf_true=None, effort=None, learn=True):
         """Command τd for measured (q, q̇) and a reference sample; learns one step.
 
         ``Tf_true`` (the plant's friction, simulation only) is used when
-        ``friction_adaptation`` is "oracle": the printed laws driven by T̃_f."""
+        ``friction_adaptation`` is "oracle": the printed laws driven by T̃_f.
+        ``effort`` (the measured joint torques over the last step) selects the
+        deadzone width to learn when ``deadzone_selector`` is "effort".
+        ``learn`` False: the RFNN and the deadzone widths do not adapt on this
+        step (the friction observer still runs); see transport.LearningGate."""
         L1, L2, Mb = self.Lambda1, self.Lambda2, self.M_bar
         rq, rqd, rqdd = ref.q, ref.qd, ref.qdd
         # reject before anything learns: a NaN must never enter the estimators
@@ -105,12 +110,12 @@ class BacksteppingController:
         else:
             tau_d = u
         self._record(y1, y2, u_bs, u_rfnn, u_f, u_r, u, tau_d)
-        self._learn(qd, y2, u, Tf_true)
+        self._learn(qd, y2, u, Tf_true, effort if self.effort_selector else None, learn)
         return tau_d
 
-    def _learn(self, qd, y2, u, Tf_true):
+    def _learn(self, qd, y2, u, Tf_true, effort=None, learn=True):
         dt = self.dt
-        if self.use_rfnn:
+        if self.use_rfnn and learn:
             self.rfnn.learn((y2[0] / self.y2_scale[0], y2[1] / self.y2_scale[1]), dt)
         if self.use_fo:
             if self.oracle:
@@ -125,7 +130,7 @@ class BacksteppingController:
             self.observer.update(drive, dt)
         if self.use_do:
             for i, d in enumerate(self.deadzones):
-                d.update(u[i], y2[i], dt)
+                d.update(u[i], y2[i], dt if learn else 0.0, None if effort is None else effort[i])
 
     def _record(self, y1, y2, u_bs, u_rfnn, u_f, u_r, u, tau_d):
         (z1, a01, a31, a41, a1, _, tf1), (z2, a02, a32, a42, a2, _, tf2) = self.observer.state.tolist()

@@ -116,14 +116,21 @@ class DeadzoneEstimator:
         self.d_plus_hat, self.d_minus_hat = d_plus_hat, d_minus_hat
         self._xi = None   # which width the command of the previous step used
 
-    def update(self, u: float, y2: float, dt: float):
+    def update(self, u: float, y2: float, dt: float, applied: float | None = None):
         """Credit y2 to the width that shaped the command which produced it.
 
         In a sampled loop y2(t_k) is the effect of τd(t_{k-1}); pairing it with
         the selector ξ of u(t_k) instead would correlate the two through the
         feedback itself (u ≈ −K y2) and pump both widths up (docs/model.md).
+        Across a transport the command in force over the last step is not
+        known to be τd(t_{k-1}); ``applied``, the measured joint torque over
+        that step (JointState effort), has the sign of the command in force
+        whenever it is not zero (the deadzone keeps the sign), so it selects
+        the width instead; zero (inside the deadzone) falls back to ξ(t_{k-1}).
         """
         xi = self._xi
+        if applied is not None and applied != 0.0:
+            xi = applied > 0.0
         if xi is True:
             self.d_plus_hat = min(self.d_max, max(0.0, self.d_plus_hat - dt * self.J * y2))
         elif xi is False:

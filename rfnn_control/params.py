@@ -100,6 +100,9 @@ SCHEMAS = {
         "friction_adaptation": Spec("str", choices=("y2", "oracle")),
         "oracle_gain": _nonneg(),
         "J_deadzone": _nonneg(), "d_hat0": _nonneg(2), "d_max": _nonneg(2),
+        "deadzone_selector": Spec("str", choices=("command", "effort")),
+        "learning_max_gap": Spec("int", 0, 1, 10**6),
+        "learning_pause": Spec("int", 0, 0, 10**6),
         "precomp_smoothing": _nonneg(),
         # constrained task: gains and estimators of the free coordinate s (m)
         "c_Lambda1": _pos(), "c_Lambda2": _pos(), "c_M_bar": _nonneg(), "c_r": _pos(),

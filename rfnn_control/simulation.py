@@ -88,7 +88,8 @@ def run(config: dict, duration: float, case: str = "I", progress=None,
         r = ref.sample(k * dt)
         true = plant.true_signals()
         tau_d = ctrl.update((q1, q2), (v1, v2), r,
-                            plant.friction_torque() if ctrl.needs_true_friction else None)
+                            plant.friction_torque() if ctrl.needs_true_friction else None,
+                            plant.applied)
         if k < n:
             try:
                 plant.step(tau_d)

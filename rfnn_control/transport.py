@@ -67,8 +67,36 @@ def step_arguments(cmds):
     return last, cmds[0], switch
 
 
+class LearningGate:
+    """Pauses the learning laws after the controller skipped states.
+
+    A controller that skipped states (it was stalled) sees a tracking error
+    the transport made, not the model: the arm coasted under the safe
+    command. Learning from it pumps the adaptive terms (most visibly the
+    deadzone widths). After a gap of more than ``max_gap`` steps between two
+    answered states the RFNN and the deadzone widths do not adapt for
+    ``pause_steps`` answered states; in lockstep there are no gaps.
+    """
+
+    def __init__(self, max_gap: int, pause_steps: int):
+        self.max_gap, self.pause_steps = max_gap, pause_steps
+        self.last_k, self.paused_until = None, -1
+        self.n_paused = 0
+
+    def learn(self, k: int) -> bool:
+        """Whether the update for state k may learn."""
+        if self.last_k is not None and k - self.last_k > self.max_gap:
+            self.paused_until = k + self.pause_steps
+        self.last_k = k
+        if k < self.paused_until:
+            self.n_paused += 1
+            return False
+        return True
+
+
 def run_transport(config: dict, duration: float, latency, stalls=(), hold_timeout=0.003,
-                  safe=(0.0, 0.0), case: str | None = None, divergence_limit: float = 1.0):
+                  safe=(0.0, 0.0), case: str | None = None, divergence_limit: float = 1.0,
+                  pause_learning: bool = True):
     """Close the loop through a free-running plant's command path, in-process.
 
     ``latency[k]`` (s) is when the command for state k arrives after t_k;
@@ -79,7 +107,9 @@ def run_transport(config: dict, duration: float, latency, stalls=(), hold_timeou
     reference and applied torque per step, the controller's signals of the
     command computed from state k (NaN where the stall skipped it), and
     ``settings["safe_steps"]``, the
-    number of steps that applied the safe command at some substep.
+    number of steps that applied the safe command at some substep. The
+    controller learns through the LearningGate of its parameters, as the node
+    does (``pause_learning`` False: it learns from every answered state).
     """
     case = case if case is not None else config["plant_node"]["case"]
     plant, ctrl, ref = build(config, case)
@@ -92,6 +122,8 @@ def run_transport(config: dict, duration: float, latency, stalls=(), hold_timeou
         if k1 > k0:
             answer_at[k0:k1 - 1] = np.inf                    # never answered
             answer_at[k1 - 1] = t0 + length + latency[k1 - 1]  # the newest, late
+    p = config["controller_node"]
+    gate = LearningGate(p["learning_max_gap"], p["learning_pause"]) if pause_learning else None
     h = dt / plant.substeps
     pending = []                        # (arrival, state index, tau), sorted by arrival
     prev, prev_arrival = safe, None
@@ -102,7 +134,8 @@ def run_transport(config: dict, duration: float, latency, stalls=(), hold_timeou
         q1, q2, v1, v2 = plant.joint_state()
         r = ref.sample(k * dt)
         if math.isfinite(answer_at[k]):
-            pending.append((answer_at[k], k, ctrl.update((q1, q2), (v1, v2), r)))
+            pending.append((answer_at[k], k, ctrl.update((q1, q2), (v1, v2), r, None, plant.applied,
+                                                         gate is None or gate.learn(k))))
             pending.sort()
             sig = ctrl.signals()
         else:

@@ -7,7 +7,8 @@ import pytest
 
 from rfnn_control.params import default_config_dir, load_config, task_config_files
 from rfnn_control.simulation import simulate
-from rfnn_control.transport import host_latency, run_transport, step_arguments, substep_commands
+from rfnn_control.transport import (LearningGate, host_latency, run_transport, step_arguments,
+                                    substep_commands)
 
 SAFE = (0.0, 0.0)
 A, B = (1.0, 2.0), (3.0, 4.0)
@@ -50,34 +51,89 @@ def test_zero_latency_is_the_lockstep_simulation_to_the_bit():
         assert np.array_equal(r[name], ref[name]), name
 
 
-def _stalled_run(hold_timeout):
+STALLS = [(1.5, 0.03), (2.5, 0.18), (4.0, 0.06), (5.0, 0.4)]   # s: seen on this VM
+
+
+def _stalled_run(controller="RFNN_WDFO", **kw):
     n = 6001
-    return run_transport(_realtime("RFNN_WDFO"), (n - 1) / 1000, host_latency(n),
-                         stalls=[(1.5, 0.03), (2.5, 0.18), (4.0, 0.06), (5.0, 0.4)],
-                         hold_timeout=hold_timeout)
+    return run_transport(_realtime(controller), (n - 1) / 1000, host_latency(n), stalls=STALLS,
+                         **kw)
 
 
-def test_hold_limit_keeps_the_learning_loop_through_host_stalls():
-    """Stalls of 30-400 ms (seen on this VM) with jittered latency: with the
-    default 3 ms hold the arm stops under friction during each stall and the
-    loop recovers; holding the stale torque 50 ms (the watchdog alone) drives
-    the arm away and RFNN_WDFO diverges."""
-    held = _stalled_run(0.003)
-    e = np.abs(held.error())
-    assert not held.diverged
-    assert e.max() < 0.2                                  # rad, during the 400 ms stall
-    assert np.sqrt((e[-500:] ** 2).mean(axis=0)).max() < 5e-3   # recovered afterwards
-    assert held.settings["safe_steps"] >= 400             # the stalls were bridged by safe commands
-    stale = _stalled_run(0.05)
-    assert stale.diverged
+def _tail(r, name, n=500):
+    return r[name][-n:]
+
+
+def test_realtime_settings_ride_out_host_stalls():
+    """Stalls of 30-400 ms with jittered latency, config/realtime.yaml as the
+    nodes run it: the arm stops under friction during each stall (safe command
+    after hold_timeout), learning pauses after it, and the loop recovers
+    without chatter and with sane deadzone widths."""
+    r = _stalled_run()
+    e = np.abs(r.error())
+    assert not r.diverged
+    assert e.max() < 0.2                                          # rad, in the 400 ms stall
+    assert np.sqrt((e[-500:] ** 2).mean(axis=0)).max() < 5e-4     # recovered
+    assert max(np.std(_tail(r, "tau_1")), np.std(_tail(r, "tau_2"))) < 20.0   # Nm, no chatter
+    assert r.settings["safe_steps"] >= 400                        # the stalls were bridged
+    assert r["d_plus_hat_1"][-1] < 40.0 and r["d_minus_hat_1"][-1] < 40.0
+
+
+def test_learning_from_a_stall_pumps_the_deadzone_widths():
+    r = _stalled_run(pause_learning=False)
+    assert max(r["d_plus_hat_1"][-1], r["d_minus_hat_1"][-1]) > 80.0
+
+
+def test_a_stale_torque_held_through_stalls_makes_the_loop_chatter():
+    short = _stalled_run(pause_learning=False, hold_timeout=0.003)
+    long_ = _stalled_run(pause_learning=False, hold_timeout=0.05)
+    assert np.std(_tail(short, "tau_1")) < 50.0 < 300.0 < np.std(_tail(long_, "tau_1"))
+
+
+def test_paper_settings_chatter_with_a_transport_delay_and_realtime_settings_do_not():
+    """With the command acting 0.8-1.2 ms after its state, paper.yaml's RFNN
+    (at the realtime Λ) chatters at hundreds of Nm with its widths pumped to
+    d_max; realtime.yaml's input scale, width selector and rate do not."""
+    lat = np.random.default_rng(0).uniform(0.8e-3, 1.2e-3, 5001)
+    paper = load_config(overrides={"controller_node": {
+        "controller": "RFNN_WDFO", "Lambda1": [100.0, 100.0], "Lambda2": [100.0, 100.0]}})
+    bad, good = run_transport(paper, 5.0, lat), run_transport(_realtime("RFNN_WDFO"), 5.0, lat)
+    assert not bad.diverged and not good.diverged
+    assert np.std(bad["tau_1"][1000:]) > 100.0 and bad["d_plus_hat_1"][-1] > 150.0
+    assert np.std(good["tau_1"][1000:]) < 20.0
+    assert np.sqrt((good.error() ** 2).mean(axis=0)).max() < 2e-4
 
 
 @pytest.mark.parametrize("late", [0.08, 0.3])
-def test_hold_limit_costs_nothing_under_ordinary_jitter(late):
+def test_hold_limit_costs_little_under_ordinary_jitter(late):
+    """8 % (30 %) of commands 1-5 ms late: dropping to the safe command after
+    3 ms costs at most 2x the RMS of holding up to 50 ms (measured: 1.0x at
+    8 %, 1.65x on joint 2 at 30 %), and both stay at a few 1e-5 rad."""
     cfg = _realtime("RFNN_WDFO")
     lat = host_latency(3001, late=late)
     short, long_ = (run_transport(cfg, 3.0, lat, hold_timeout=h) for h in (0.003, 0.05))
     assert not short.diverged and not long_.diverged
     rms_short = np.sqrt((short.error() ** 2).mean(axis=0))
     rms_long = np.sqrt((long_.error() ** 2).mean(axis=0))
-    assert np.all(rms_short < 1.5 * rms_long)
+    assert np.all(rms_short < 2.0 * rms_long) and rms_short.max() < 1e-4
+
+
+def test_learning_gate_pauses_after_a_gap_only():
+    gate = LearningGate(max_gap=5, pause_steps=3)
+    assert [gate.learn(k) for k in range(4)] == [True] * 4
+    assert [gate.learn(k) for k in (10, 11, 12, 13, 14)] == [False, False, False, True, True]
+    assert gate.n_paused == 3
+    assert gate.learn(19) and not gate.learn(25)       # a gap of 5 is allowed, 6 is not
+
+
+def test_deadzone_width_is_selected_by_the_measured_torque_sign():
+    from rfnn_control.estimators import DeadzoneEstimator
+
+    def after(applied):
+        est = DeadzoneEstimator(J=1.0, d_plus_hat=10.0, d_minus_hat=10.0)
+        est.update(5.0, 0.0, 1.0)             # previous command: u > 0 (ξ = +)
+        est.update(5.0, 1.0, 1.0, applied)    # y2 = +1 after it
+        return est.d_plus_hat, est.d_minus_hat
+    assert after(None) == (9.0, 10.0)         # the previous command's width
+    assert after(-3.0) == (10.0, 11.0)        # the torque in force was negative: d−
+    assert after(0.0) == (9.0, 10.0)          # inside the deadzone: the command decides

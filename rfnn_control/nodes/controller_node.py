@@ -17,6 +17,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..simulation import make_task_controller
 from ..trajectories import ReferenceSample
+from ..transport import LearningGate
 from . import common as C
 
 NO_XY = (math.nan, math.nan)   # the controller does not use the Cartesian point
@@ -47,6 +48,7 @@ class ControllerNode(Node):
         self._sig = JointState()
         self._sig.name = list(self.ctrl.signal_names)
         self._sig.position = C.darray(len(self.ctrl.signal_names))
+        self.gate = LearningGate(cfg["learning_max_gap"], cfg["learning_pause"])
         self.refs = {}        # k -> ReferenceSample
         self.pending = []     # states waiting for their reference: (k, q, qd, stamp)
         self.last_k = -1      # last state a command was computed for
@@ -82,11 +84,15 @@ class ControllerNode(Node):
             if sorted(names) != ["joint1", "joint2"]:
                 return self._bad_state(f"joint names {list(names)} (expected {list(C.JOINT_NAMES)})")
             i1, i2 = names.index("joint1"), names.index("joint2")
-            q, qd = (pos[i1], pos[i2]), (vel[i1], vel[i2])
         else:
-            q, qd = (pos[0], pos[1]), (vel[0], vel[1])
+            i1, i2 = 0, 1
+        q, qd = (pos[i1], pos[i2]), (vel[i1], vel[i2])
         if not (C.finite(q) and C.finite(qd)):
             return self._bad_state(f"non-finite values q={list(q)}, qdot={list(qd)}")
+        eff = msg.effort
+        # the measured joint torques, if the state carries them (optional in
+        # JointState; used by deadzone_selector "effort" only)
+        effort = (eff[i1], eff[i2]) if len(eff) == 2 and C.finite((eff[0], eff[1])) else None
         k = C.step_of(msg.header.stamp, self.dt_ns)
         last = self.pending[-1][0] if self.pending else self.last_k
         if k == last:
@@ -99,7 +105,7 @@ class ControllerNode(Node):
         if k < last:
             return self._bad_state(f"stamp t={k * self.dt_ns * 1e-9:.3f} s (k={k}) is not after "
                                    f"the last state k={last} (restarted plant? restart the controller)")
-        self.pending.append((k, q, qd, msg.header.stamp))
+        self.pending.append((k, q, qd, msg.header.stamp, effort))
         if not self.loop.taking:
             self._process()
 
@@ -144,13 +150,13 @@ class ControllerNode(Node):
         while self.pending:
             if len(self.pending) > 1:
                 self._skip_stale()
-            k, q, qd, stamp = self.pending[0]
+            k, q, qd, stamp, effort = self.pending[0]
             ref = refs.pop(k, None)
             if ref is None:
                 return
             del self.pending[0]
             try:
-                tau = self.ctrl.update(q, qd, ref)
+                tau = self.ctrl.update(q, qd, ref, None, effort, self.gate.learn(k))
             except (ValueError, FloatingPointError) as exc:
                 self.n_bad_states += 1
                 self.last_k = k
