@@ -175,3 +175,30 @@ def host_latency(n: int, seed: int = 1, base=(0.2e-3, 0.9e-3), late=0.08, late_m
     is_late = rng.random(n) < late
     lat[is_late] = rng.uniform(1e-3, late_max, size=int(is_late.sum()))
     return lat
+
+
+def recorded_latency(bag, delivery: float = 0.1e-3, dt: float = 1e-3):
+    """Per-state latency (s) of a free-running recording, to replay it here.
+
+    For state k: the recorder's receive time of the controller's signals
+    stamped k (sent right after the command for state k) minus that of state
+    k, plus ``delivery`` for the command's own path to the plant; ``inf``
+    where the controller skipped the state. ``run_transport(config, T,
+    recorded_latency(bag))`` then replays the run's timing with any settings.
+    """
+    from . import bagio
+    raw = bagio.open_raw(bag)
+    ts = bagio.typestore()
+    got = {"/joint_states": {}, "/rfnn_controller/signals": {}}
+    for topic, msgtype, log_time, data in raw.messages:
+        if topic in got:
+            m = ts.deserialize_cdr(data, msgtype)
+            got[topic][int(round(bagio.stamp_ns(m.header.stamp) * 1e-9 / dt))] = log_time
+    states, signals = got["/joint_states"], got["/rfnn_controller/signals"]
+    if not states:
+        raise ValueError(f"{bag}: no /joint_states recorded")
+    lat = np.full(max(states) + 1, np.inf)
+    for k, t in signals.items():
+        if k in states:
+            lat[k] = max((t - states[k]) * 1e-9, 0.0) + delivery
+    return lat

@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("rclpy")
@@ -253,3 +254,8 @@ def test_free_running_loop_rides_out_a_stalled_controller(tmp_path):
     tracking = compute_metrics(recording_data(rec), transient=2.5)["tracking"]
     after = [tracking[f"joint{j}"]["rms_after_transient"] for j in (1, 2)]
     assert max(after) < 5e-3, after
+    # the recording's timing replays in-process: the stall shows as skipped states
+    from rfnn_control.transport import recorded_latency
+    lat = recorded_latency(out)
+    assert len(lat) == len(ks) and (~np.isfinite(lat[1000:1500])).sum() >= 200
+    assert np.median(lat[np.isfinite(lat)]) < 0.01
