@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -173,7 +174,17 @@ def add_arguments(name, p):
     p.add_argument("--json", type=str, default=None, help="also write the figures to this file")
 
 
+def _holds_recordings(path: Path) -> bool:
+    return path.exists() and (any(path.rglob("metadata.yaml")) or any(path.rglob("*.mcap")))
+
+
 def run(name, args) -> int:
+    if args.out is not None and _holds_recordings(Path(args.out)):
+        # a recorder appends a segment to an existing bag (a restarted recorder
+        # resumes its run), so old messages would enter every figure
+        print(f"rfnn bench: {args.out} already holds recordings; choose another --out",
+              file=sys.stderr)
+        return 2
     out = {"machine": machine()}
     m = out["machine"]
     print(f"machine: {m['cores']} cores, Python {m['python']}, load average "

@@ -235,3 +235,11 @@ def test_rfnn_sim_free_running_keeps_1khz(tmp_path):
     # ~0.3 s here); how closely it keeps time is a benchmark figure, not a test
     # assertion (a shared host's stalls would make a tight bound flaky)
     assert 0.9 < wall < 5.0, wall
+
+
+def test_rfnn_bench_refuses_an_output_directory_that_holds_recordings(tmp_path, capsys):
+    from rfnn_control.cli import main
+    (tmp_path / "realtime").mkdir()
+    (tmp_path / "realtime" / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    assert main(["bench", "core", "--out", str(tmp_path)]) == 2
+    assert str(tmp_path) in capsys.readouterr().err
