@@ -18,6 +18,7 @@ from builtin_interfaces.msg import Time  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.serialization import deserialize_message  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
@@ -139,7 +140,9 @@ def test_plant_rejects_commands_over_effort_limit_at_the_handler(ros):
 def controller(ros):
     ctrl = ControllerNode()
     sent = []
-    ctrl.pub_cmd.publish = lambda m: sent.append(tuple(m.data))
+    # the node publishes serialized bytes (common.CdrTemplate)
+    ctrl.pub_cmd.publish = lambda m: sent.append(
+        tuple(deserialize_message(m, Float64MultiArray).data))
     ctrl.pub_sig.publish = lambda m: None
     ctrl.sent = sent
     yield ctrl
@@ -350,7 +353,8 @@ def test_lockstep_republishes_the_waiting_state_to_a_restarted_controller(ros):
     capture(plant)
     sent = []
     real = plant.pub_js.publish
-    plant.pub_js.publish = lambda m: (sent.append(C.step_of(m.header.stamp, plant.dt_ns)), real(m))
+    plant.pub_js.publish = lambda m: (  # serialized bytes (common.CdrTemplate)
+        sent.append(round(C.cdr_stamp_ns(m) / plant.dt_ns)), real(m))
     counts = iter([1, 1, 0, 1, 1, 1])
     plant.pub_js.get_subscription_count = lambda: next(counts)
     plant.start()

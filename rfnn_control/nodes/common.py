@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import array
+import contextlib
 import ctypes
 import math
 import os
@@ -105,6 +106,103 @@ _STAMP_LE, _STAMP_BE = struct.Struct("<iI"), struct.Struct(">iI")
 
 def finite(values) -> bool:
     return all(math.isfinite(v) for v in values)
+
+
+@contextlib.contextmanager
+def _quiet_stderr():
+    """Silence file descriptor 2 (C libraries' prints) for a moment."""
+    saved, null = os.dup(2), os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(null)
+
+
+class CdrTemplate:
+    """A message of fixed layout kept as its serialized CDR bytes.
+
+    The hot loop patches the stamp and the float64 values in place and
+    publishes the bytes: rclpy publishes ``bytes`` as a serialized message
+    (~7 µs here) instead of converting a Python message (~17-22 µs for a
+    JointState). The layout comes from serializing ``msg`` once with sentinel
+    values, so the bytes are rclpy's own serialization of the same message.
+    ``stamp`` names the builtin_interfaces/Time field ("header.stamp" or
+    "clock", None for an unstamped message); ``arrays`` the float64 array
+    fields, in the order ``set`` takes their values.
+    """
+
+    def __init__(self, msg, arrays=(), stamp="header.stamp"):
+        from rclpy.serialization import serialize_message
+        if stamp is not None:
+            t = msg
+            for part in stamp.split("."):
+                t = getattr(t, part)
+            t.sec, t.nanosec = 0x5A5A5A5A, 0x3C3C3C3C
+        n_values, sentinels = 0, []
+        for name in arrays:
+            a = getattr(msg, name)
+            for i in range(len(a)):
+                a[i] = 1e299 * (1.0 + (n_values + 1) / 4096.0)
+                sentinels.append(a[i])
+                n_values += 1
+        cdr = self._exact(serialize_message(msg), type(msg))
+        order = "<" if cdr[1] & 1 else ">"
+        self.buf = bytearray(cdr)
+        self._stamp = struct.Struct(order + "iI")
+        self._stamp_at = (None if stamp is None
+                          else self._find(cdr, self._stamp.pack(0x5A5A5A5A, 0x3C3C3C3C)))
+        at = [self._find(cdr, struct.pack(order + "d", v)) for v in sentinels]
+        # the values of one array are contiguous: pack runs of consecutive offsets at once
+        self._runs = []
+        i = 0
+        while i < len(at):
+            j = i
+            while j + 1 < len(at) and at[j + 1] == at[j] + 8:
+                j += 1
+            self._runs.append((at[i], i, j + 1, struct.Struct(f"{order}{j + 1 - i}d")))
+            i = j + 1
+        self.n_values = n_values
+
+    @staticmethod
+    def _exact(cdr: bytes, msg_type) -> bytes:
+        """``serialize_message`` in these wheels may return a few bytes of
+        uninitialised memory after the message (seen: 108 bytes for a
+        100-byte JointState), which strict readers (rosbags) reject. The real
+        end is the shortest prefix that still deserialises."""
+        from rclpy.serialization import deserialize_message
+
+        def complete(n):
+            try:
+                deserialize_message(cdr[:n], msg_type)
+                return True
+            except Exception:       # truncated: the deserialiser ran out of bytes
+                return False
+        with _quiet_stderr():       # the C deserialiser prints each failure
+            if not complete(len(cdr)):
+                raise ValueError(f"CdrTemplate: {msg_type.__name__} does not deserialise")
+            n = len(cdr)
+            while n > 4 and complete(n - 1):
+                n -= 1
+        return cdr[:n]
+
+    @staticmethod
+    def _find(cdr: bytes, pattern: bytes) -> int:
+        at = cdr.find(pattern)
+        if at < 0 or cdr.find(pattern, at + 1) >= 0:
+            raise ValueError("CdrTemplate: a sentinel is missing or repeated in the CDR")
+        return at
+
+    def set(self, sec: int, nanosec: int, values=()) -> bytes:
+        """The message's bytes with this stamp and these float64 values."""
+        buf = self.buf
+        if self._stamp_at is not None:
+            self._stamp.pack_into(buf, self._stamp_at, sec, nanosec)
+        for at, i, j, packer in self._runs:
+            packer.pack_into(buf, at, *values[i:j])
+        return bytes(buf)
 
 
 def darray(n: int):

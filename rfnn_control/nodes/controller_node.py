@@ -48,6 +48,9 @@ class ControllerNode(Node):
         self._sig = JointState()
         self._sig.name = list(self.ctrl.signal_names)
         self._sig.position = C.darray(len(self.ctrl.signal_names))
+        # published as patched CDR bytes (common.CdrTemplate)
+        self._cmd_cdr = C.CdrTemplate(self._cmd, ("data",), None)
+        self._sig_cdr = C.CdrTemplate(self._sig, ("position",))
         self.gate = LearningGate(cfg["learning_max_gap"], cfg["learning_pause"])
         self.refs = {}        # k -> ReferenceSample
         self.pending = []     # states waiting for their reference: (k, q, qd, stamp)
@@ -163,14 +166,8 @@ class ControllerNode(Node):
                 self.throttle("error", "update", f"{C.JOINT_STATES}: ignored state k={k}, no command "
                                                  f"sent: {exc}")
                 continue
-            data = self._cmd.data
-            data[0], data[1] = tau
-            self.pub_cmd.publish(self._cmd)
-            self._sig.header.stamp = stamp
-            sig = self._sig.position
-            for i, v in enumerate(self.ctrl.signals()):
-                sig[i] = v
-            self.pub_sig.publish(self._sig)
+            self.pub_cmd.publish(self._cmd_cdr.set(0, 0, tau))
+            self.pub_sig.publish(self._sig_cdr.set(stamp.sec, stamp.nanosec, self.ctrl.signals()))
             self.last_k = k
             self.n_commands += 1
             # drop references older than the last state (a restarted stream)

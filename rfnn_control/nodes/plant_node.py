@@ -121,6 +121,11 @@ class PlantNode(Node):
             self._free.name = ["line_x"]
             self._free.position, self._free.velocity, self._free.effort = (
                 C.darray(1), C.darray(1), C.darray(1))
+            self._free_cdr = C.CdrTemplate(self._free, ("position", "velocity", "effort"))
+        # what is published each step: the messages above as patched CDR bytes
+        self._clock_cdr = C.CdrTemplate(self._clock_msg, (), "clock")
+        self._js_cdr = C.CdrTemplate(self._js, ("position", "velocity", "effort"))
+        self._true_cdr = C.CdrTemplate(self._true, ("position",))
 
         # run state
         self.started = False
@@ -465,29 +470,19 @@ class PlantNode(Node):
         plant = self.plant
         k = plant.k
         self.k = k
-        st = self._js.header.stamp
-        C.set_stamp(st, k, self.dt_ns)
-        self._clock_msg.clock.sec, self._clock_msg.clock.nanosec = st.sec, st.nanosec
-        pos, vel, eff = self._js.position, self._js.velocity, self._js.effort
-        pos[0], pos[1], vel[0], vel[1] = plant.joint_state()
-        eff[0], eff[1] = plant.applied
+        sec, nsec = divmod(k * self.dt_ns, 1_000_000_000)
+        q1, q2, v1, v2 = plant.joint_state()
+        e1, e2 = plant.applied
         true = plant.true_signals()
-        tp = self._true.position
-        for i, v in enumerate(true):
-            tp[i] = v
-        self._true.header.stamp = st
         if self.pub_free is not None:     # s, ṡ and the contact friction F_f
-            self._free.header.stamp = st
-            self._free.position[0], self._free.velocity[0], self._free.effort[0] = (
-                true[0], true[1], true[3])
-            self.pub_free.publish(self._free)
-        self.pub_clock.publish(self._clock_msg)
+            self.pub_free.publish(self._free_cdr.set(sec, nsec, (true[0], true[1], true[3])))
+        self.pub_clock.publish(self._clock_cdr.set(sec, nsec))
         now_ns = time.time_ns()
         self._step_wall_ns = now_ns if self.rtf == 0 else (
             now_ns - int((time.monotonic() - self._deadline(k)) * 1e9))
         self.pub_time.append((k, now_ns))
-        self.pub_js.publish(self._js)
-        self.pub_true.publish(self._true)
+        self.pub_js.publish(self._js_cdr.set(sec, nsec, (q1, q2, v1, v2, e1, e2)))
+        self.pub_true.publish(self._true_cdr.set(sec, nsec, true))
         self._last_pub_mono = time.monotonic()
 
     def _finish(self):
