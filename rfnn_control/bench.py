@@ -101,19 +101,24 @@ def print_core(res: dict):
           f"reference {res['us_per_reference_sample']:.1f} us")
 
 
-def bench_suite_runs(out_dir: Path, realtime_s: float, lockstep_s: float) -> dict:
-    """Realtime and lockstep runs of the four processes, figures from bags and /proc."""
+def bench_suite_runs(out_dir: Path, realtime_s: float, lockstep_s: float,
+                     realtime_priority: int | None = None) -> dict:
+    """Realtime and lockstep runs of the four processes, figures from bags and /proc.
+    ``realtime_priority`` of the plant and controller in both runs (None:
+    rfnn sim's default, 50)."""
     from . import bench_suite as B
-    from .suite import default_domain_id
+    from .suite import DEFAULT_RT_PRIORITY, default_domain_id
     res = {}
     for mode, dur, lockstep in (("realtime", realtime_s, False), ("lockstep", lockstep_s, True)):
         out = out_dir / mode
         print(f"{mode}: running the suite for {dur:g} simulated s ...", flush=True)
-        run = B.run_monitored(out, dur, lockstep, default_domain_id())
+        prio = DEFAULT_RT_PRIORITY if realtime_priority is None else realtime_priority
+        run = B.run_monitored(out, dur, lockstep, default_domain_id(), realtime_priority=prio)
         fig = B.bag_figures(out)
         fig["processes"] = B.process_figures(run["samples"])
         fig["exit_codes"] = run["exit_codes"]
         fig["failure"] = run["failure"]
+        fig["realtime_priority"] = prio
         if lockstep:
             fig["equals_in_process"] = B.lockstep_equals_in_process(out, dur)
         res[mode] = fig
@@ -131,7 +136,10 @@ def print_suite(res: dict):
     rows = [
         ("realtime /joint_states rate (target 1000 Hz ± 0.1 %)", f"{rt['rate_hz']:.2f} Hz"),
         ("realtime period jitter |Δt − 1 ms|, median / p99 (target p99 < 250 µs)",
-         _pct(rt, "period_jitter_us") + " µs (at the recorder)"),
+         "{} / {} µs (plant, at publication); {} µs at the recorder".format(
+             (rt.get("plant_period_jitter_us") or {}).get("p50"),
+             (rt.get("plant_period_jitter_us") or {}).get("p99"), _pct(rt, "period_jitter_us"))),
+        ("SCHED_FIFO priority of plant and controller", str(rt.get("realtime_priority"))),
         ("realtime command latency p50 / p99 (target p99 < 1 ms)",
          f"{lat.get('p50')} / {lat.get('p99')} µs (plant-measured; mean {lat.get('mean')}, max {lat.get('max')})"),
         ("realtime steps applying a command > 1 step old (target < 0.1 %)",
@@ -171,6 +179,9 @@ def add_arguments(name, p):
                    help="instead: the realtime suite for MINUTES, watching rate, memory, crashes")
     p.add_argument("--duration", type=float, default=5.0, help="simulated seconds (core)")
     p.add_argument("--repeat", type=int, default=3, help="best of N (core)")
+    p.add_argument("--realtime-priority", type=int, default=None, metavar="N",
+                   help="SCHED_FIFO priority of the suite's plant and controller "
+                        "(default 50 as rfnn sim; 0 = the normal scheduler)")
     p.add_argument("--json", type=str, default=None, help="also write the figures to this file")
 
 
@@ -196,7 +207,8 @@ def run(name, args) -> int:
         args.what = "none"
     if args.what in ("all", "suite"):
         bags = args.out or Path(time.strftime("runs/bench-%Y%m%d-%H%M%S"))
-        out["suite"] = bench_suite_runs(bags, args.realtime_duration, args.lockstep_duration)
+        out["suite"] = bench_suite_runs(bags, args.realtime_duration, args.lockstep_duration,
+                                        args.realtime_priority)
         print_suite(out["suite"])
     if args.what in ("all", "core"):
         out["core"] = bench_core(args.duration, args.repeat)

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from . import params as P
-from .suite import Suite, environment
+from .suite import DEFAULT_RT_PRIORITY, Suite, environment
 
 NODES = ("plant_node", "controller_node", "trajectory_node", "recorder_node")
 # the plant publishes each of these exactly once per step: what the bag lacks of
@@ -37,14 +37,20 @@ def proc_sample(pid: int):
 
 
 def run_monitored(out, duration: float, lockstep: bool, domain_id: int,
-                  sample_every: float = 0.5, timeout: float | None = None) -> dict:
-    """Run the four nodes (case I, RFNN_WDFO) and sample every process meanwhile."""
+                  sample_every: float = 0.5, timeout: float | None = None,
+                  realtime_priority: int | None = None) -> dict:
+    """Run the four nodes (case I, RFNN_WDFO) and sample every process meanwhile.
+    ``realtime_priority`` None: as ``rfnn sim`` (50)."""
+    if realtime_priority is None:
+        realtime_priority = DEFAULT_RT_PRIORITY
     files = [] if lockstep else [P.default_config_dir() / "realtime.yaml"]
     ov = {"plant_node": {"case": "I", "lockstep": lockstep,
                          "real_time_factor": 0.0 if lockstep else 1.0}}
     suite = Suite(Path(out), ov, duration, environment(domain_id), files,
                   {"case": "I", "controller": "RFNN_WDFO",
-                   "mode": "lockstep" if lockstep else "free-running"})
+                   "mode": "lockstep" if lockstep else "free-running",
+                   "realtime_priority": str(realtime_priority)},
+                  realtime_priority=realtime_priority)
     samples = {n: [] for n in NODES}
     timeout = timeout or 120.0 + 5.0 * duration
     suite.start()
@@ -126,6 +132,7 @@ def bag_figures(out) -> dict:
         "sim_s_per_wall_s": steps * rec.dt / wall if wall > 0 else None,
         "period_jitter_us": _dist(np.abs(period - 1e3)),
         "plant_latency_us": {k: loop.get(f"latency_run_{k}_us") for k in ("p50", "p99", "mean", "max")},
+        "plant_period_jitter_us": {k: loop.get(f"period_jitter_{k}_us") for k in ("p50", "p99")},
         "stale_fraction": (int(loop["stale_steps"]) / max(steps, 1)) if "stale_steps" in loop else None,
         "overruns": loop.get("overruns"),
         "messages_expected_per_topic": steps + 1,

@@ -59,7 +59,9 @@ def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | N
     domain = domain_id if domain_id is not None else S.default_domain_id()
     suite = S.Suite(out, ov, duration, S.environment(domain), files,
                     {"case": case, "controller": controller, "mode": "free-running",
-                     "real_time_factor": "1", "duration": f"{duration:g}", "soak": "true"})
+                     "real_time_factor": "1", "duration": f"{duration:g}", "soak": "true",
+                     "realtime_priority": str(S.DEFAULT_RT_PRIORITY)},
+                    realtime_priority=S.DEFAULT_RT_PRIORITY)
     samples = {}          # node -> [(wall s since start, rss kB, cpu s)]
     crashes = []
     t0 = time.monotonic()

@@ -66,6 +66,13 @@ def add_arguments(name, parser):
     parser.add_argument("--startup-timeout", type=float, default=60.0,
                         help="wall seconds for the nodes to find each other (default 60)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--realtime-priority", type=int, default=None, metavar="N",
+                        help="SCHED_FIFO priority of the plant and the controller, 1-99, 0 = off "
+                             "(default 50; without the permission the nodes warn and run "
+                             "normally)")
+
+
+DEFAULT_RT_PRIORITY = 50     # SCHED_FIFO of plant and controller (ros2_control's default 50)
 
 
 class SuiteError(RuntimeError):
@@ -113,13 +120,16 @@ class Suite:
     """The four node processes of one run."""
 
     def __init__(self, out: Path, overrides: dict, duration: float, env: dict,
-                 params_files=(), metadata=None):
+                 params_files=(), metadata=None, realtime_priority: int = 0):
         self.out = Path(out)
         self.logs = self.out / "logs"
         self.overrides = overrides
         self.duration = duration
         self.env = env
         self.params_files = list(params_files)
+        # SCHED_FIFO for the plant and the controller (the 1 kHz loop); the
+        # recorder and the trajectory node batch their work and stay normal
+        self.rt = ["--realtime-priority", str(realtime_priority)] if realtime_priority else []
         self.metadata = metadata or {}
         self.procs = {}
         self.files = {}
@@ -131,10 +141,10 @@ class Suite:
         meta_file = self.logs / "run_metadata.yaml"
         meta_file.write_text(yaml.safe_dump(self.metadata, sort_keys=False), encoding="utf-8")
         self._spawn("recorder_node", ["-o", str(self.out), "--metadata-file", str(meta_file)], {})
-        self._spawn("controller_node", [], self.overrides.get("controller_node", {}))
+        self._spawn("controller_node", self.rt, self.overrides.get("controller_node", {}))
         self._spawn("trajectory_node", [], self.overrides.get("trajectory_node", {}))
         wait = [a for t, n in GRAPH.items() for a in ("--wait-for", f"{t}={n}")]
-        self._spawn("plant_node", ["--duration", repr(self.duration), "--progress", *wait],
+        self._spawn("plant_node", ["--duration", repr(self.duration), "--progress", *wait, *self.rt],
                     self.overrides.get("plant_node", {}), stdout=subprocess.PIPE)
         self.started_at = time.monotonic()
         threading.Thread(target=self._read_progress, daemon=True).start()
@@ -236,7 +246,12 @@ def run(name, args) -> int:
           f"{mode}, real-time factor {rtf:g}; ROS_DOMAIN_ID={domain}, discovery "
           f"{env['ROS_AUTOMATIC_DISCOVERY_RANGE']}; recording to {out}", file=sys.stderr)
 
-    suite = Suite(out, overrides, args.duration, env, files[1:], metadata)
+    prio = DEFAULT_RT_PRIORITY if args.realtime_priority is None else args.realtime_priority
+    if not 0 <= prio <= 99:
+        print(f"rfnn sim: --realtime-priority must be 0..99, got {prio}", file=sys.stderr)
+        return 2
+    metadata["realtime_priority"] = str(prio)
+    suite = Suite(out, overrides, args.duration, env, files[1:], metadata, realtime_priority=prio)
     t_wall = time.monotonic()
     error = None
     interrupted = False

@@ -517,3 +517,28 @@ def test_throttle_logs_several_severities_with_the_real_logger(ros):
     for level in ("warning", "error", "info", "error", "warning"):
         th(level, level + str(time.monotonic()), f"{level} message")
     node.destroy_node()
+
+
+def test_realtime_priority_is_applied_or_refused_with_a_message():
+    """--realtime-priority: SCHED_FIFO for the node and the threads it starts
+    (checked on a thread started afterwards), or a warning and the normal
+    scheduler where the permission is missing; out-of-range values stop it."""
+    import subprocess
+    import sys
+    code = ("import os, threading, sys\n"
+            "from rfnn_control.nodes.common import set_realtime_priority\n"
+            "ok = set_realtime_priority(10, 'probe')\n"
+            "pol = []\n"
+            "t = threading.Thread(target=lambda: pol.append(os.sched_getscheduler(0)))\n"
+            "t.start(); t.join()\n"
+            "print(ok, pol[0] == os.SCHED_FIFO, os.sched_getparam(0).sched_priority)\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    ok, fifo, prio = proc.stdout.split()
+    if ok == "True":
+        assert fifo == "True" and prio == "10"
+    else:
+        assert fifo == "False" and "cannot run at SCHED_FIFO priority 10" in proc.stderr
+    bad = subprocess.run([sys.executable, "-c", code.replace("(10,", "(120,")],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode != 0 and "must be 1..99" in bad.stderr

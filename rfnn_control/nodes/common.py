@@ -497,6 +497,26 @@ def _on_signal(signum, frame):
         loop.running = False
 
 
+def set_realtime_priority(priority: int, name: str) -> bool:
+    """SCHED_FIFO at ``priority`` for this thread and the threads it creates
+    later, as ros2_control's controller manager does for its loop. Without
+    the permission (no CAP_SYS_NICE / rtprio limit) the node says so and runs
+    on the normal scheduler."""
+    if not priority:
+        return False
+    if not 1 <= priority <= 99:
+        raise SystemExit(f"{name}: --realtime-priority must be 1..99 (or 0 = off), "
+                         f"got {priority}")
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError, AttributeError) as exc:
+        print(f"{name}: cannot run at SCHED_FIFO priority {priority} ({exc}); using the normal "
+              "scheduler (grant CAP_SYS_NICE or an rtprio limit in /etc/security/limits.conf)",
+              file=sys.stderr, flush=True)
+        return False
+    return True
+
+
 def run_node(node_factory, name: str, argv=None, add_arguments=None) -> int:
     """Init rclpy, build the node, spin it, shut down cleanly on SIGINT/SIGTERM.
 
@@ -509,10 +529,16 @@ def run_node(node_factory, name: str, argv=None, add_arguments=None) -> int:
     argv = list(sys.argv if argv is None else argv)
     signal.signal(signal.SIGINT, _on_signal)
     signal.signal(signal.SIGTERM, _on_signal)
+    parser = argparse.ArgumentParser(prog=name)
+    parser.add_argument("--realtime-priority", type=int, default=0, metavar="N",
+                        help="run every thread of the node (its DDS threads too) under "
+                             "SCHED_FIFO priority N (1-99; 0 = the normal scheduler)")
+    early, _ = parser.parse_known_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    # before rclpy.init: the middleware's threads, created there, inherit it
+    set_realtime_priority(early.realtime_priority, name)
     # rclpy's own handlers would shut the context down at once, losing what
     # is still queued (the recorder's tail); ours stop the loop instead
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    parser = argparse.ArgumentParser(prog=name)
     if add_arguments is not None:
         add_arguments(parser)
     opts = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])

@@ -140,6 +140,8 @@ class PlantNode(Node):
         self.n_stale = 0               # free-running: steps applying a command > 1 step old
         self._steps_without_command = 0
         self.latency_hist = [0] * LAT_BINS   # run-wide, LAT_BIN_US wide bins (percentiles)
+        self.jitter_hist = [0] * LAT_BINS    # paced runs: |Δt − period| between state publications
+        self._last_pub_ns = None
         self.cmd_for_k = None          # lockstep: the command answering state k
         self.priming = False           # free-running: waiting for the first command
         self.pending_publish = False   # lockstep + pacing: state computed, not yet due
@@ -478,6 +480,13 @@ class PlantNode(Node):
             self.pub_free.publish(self._free_cdr.set(sec, nsec, (true[0], true[1], true[3])))
         self.pub_clock.publish(self._clock_cdr.set(sec, nsec))
         now_ns = time.time_ns()
+        if self.rtf > 0 and not self.lockstep:
+            # the period as the plant keeps it, at the source (a subscriber's
+            # receive times add its own scheduling to it)
+            if self._last_pub_ns is not None and k > 0:
+                dev = abs((now_ns - self._last_pub_ns) * 1e-3 - self.period * 1e6)
+                self.jitter_hist[min(int(dev) // LAT_BIN_US, LAT_BINS - 1)] += 1
+            self._last_pub_ns = now_ns
         self._step_wall_ns = now_ns if self.rtf == 0 else (
             now_ns - int((time.monotonic() - self._deadline(k)) * 1e9))
         self.pub_time.append((k, now_ns))
@@ -527,6 +536,8 @@ class PlantNode(Node):
             "republished_states": str(self.n_republished),
             "safe_command_steps": str(self.n_safe_steps),
             "stale_steps": str(self.n_stale),
+            "period_jitter_p50_us": f"{_hist_percentile(self.jitter_hist, 0.50):.0f}",
+            "period_jitter_p99_us": f"{_hist_percentile(self.jitter_hist, 0.99):.0f}",
             "latency_run_p50_us": f"{_hist_percentile(self.latency_hist, 0.50):.0f}",
             "latency_run_p99_us": f"{_hist_percentile(self.latency_hist, 0.99):.0f}",
             "latency_mean_us": f"{(sum(lat) / len(lat) * 1e6) if lat else float('nan'):.1f}",
