@@ -44,7 +44,7 @@ def _hist_percentile(hist, q):
 MATCH_GRACE = 3.0       # s (wall) the start waits for every discovered reader to match
 REPUBLISH_AFTER = 0.2   # s (wall) of waiting before a new subscriber gets state k again
 REPUBLISH_REPEAT = 5    # ... and again every 2 * REPUBLISH_AFTER, this many times at most
-LIVE = ("real_time_factor", "command_timeout", "watchdog_timeout", "safe_command")
+LIVE = ("real_time_factor", "command_timeout", "watchdog_timeout", "hold_timeout", "safe_command")
 
 
 def add_arguments(parser):
