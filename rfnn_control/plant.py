@@ -37,9 +37,12 @@ def command_fault(values, n: int = 2, limit: float = math.inf):
         return f"not a list of numbers: {values!r}"
     if len(values) != n:
         return f"{len(values)} values, expected {n}"
+    # a non-finite entry first, wherever it is: it says the sender is broken,
+    # which matters more than a magnitude over the limit beside it
     for i, v in enumerate(values):
         if not math.isfinite(v):
             return f"entry {i} is {v}"
+    for i, v in enumerate(values):
         if abs(v) > limit:
             return f"entry {i} = {v:g} exceeds the effort limit {limit:g}"
     return None

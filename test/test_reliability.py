@@ -9,7 +9,7 @@ import time
 from types import SimpleNamespace
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 rclpy = pytest.importorskip("rclpy")
@@ -96,6 +96,7 @@ def lockstep_plant(ros):
 
 @FUZZ
 @given(data=st.lists(any_float, max_size=5))
+@example(data=[10001.0, math.inf])     # over the limit and non-finite: the non-finite is named
 def test_fuzz_plant_command_handler(lockstep_plant, data):
     plant = lockstep_plant
     log = capture(plant)
