@@ -29,6 +29,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from . import cdr
+
 # -- the topic contract (docs/interfaces.md) ---------------------------------
 CLOCK = "/clock"
 JOINT_STATES = "/joint_states"
@@ -441,12 +443,21 @@ def read_bag(path, remap: dict | None = None) -> Recording:
     for topic, msgtype, expected in sorted(wrong_type):
         notes.append(f"{topic} has type {msgtype}, the contract says {expected}: ignored")
 
+    raw.messages = []          # the bytes live on in per_topic only until decoded
     decoded = {}
-    for key, items in per_topic.items():
+    for key in list(per_topic):
+        items = per_topic.pop(key)
         mtype = TOPICS.get(key) or OPTIONAL_TOPICS.get(key)
         out, bad = [], 0
+        fast = mtype in cdr.DECODERS
         for logt, data in items:
             try:
+                if fast:
+                    try:
+                        out.append((logt, cdr.decode(data, mtype)))
+                        continue
+                    except ValueError:
+                        pass        # not exactly the layout: rosbags decides
                 out.append((logt, ts.deserialize_cdr(data, mtype)))
             except Exception:   # noqa: BLE001 - a damaged message: count it
                 bad += 1
@@ -583,6 +594,37 @@ def _named(msg):
     return dict(zip(list(msg.name), pos))
 
 
+def _put_named(items, data: dict, kmin: int, n: int) -> None:
+    """Columns from JointStates used as named-value vectors, [(k, log, msg)]
+    sorted by (k, log): per run of messages with the same names, one array
+    assignment per name; of messages with the same k the last received wins."""
+    i = 0
+    while i < len(items):
+        names = list(items[i][2].name)
+        j = i
+        while j < len(items) and (items[j][2].name is items[i][2].name
+                                  or list(items[j][2].name) == names):
+            j += 1
+        run = items[i:j]
+        ks = np.array([x[0] for x in run], dtype=np.int64)
+        last = np.append(ks[1:] != ks[:-1], True)           # the last of each k
+        rows = [r for r, keep in zip(run, last) if keep]
+        idx = ks[last] - kmin
+        inside = (idx >= 0) & (idx < n)
+        width = len(names)
+        vals = np.full((len(rows), width), np.nan)
+        for r, (_, _, m) in enumerate(rows):
+            pos = m.position
+            w = min(len(pos), width)
+            vals[r, :w] = pos[:w]
+        if inside.any():
+            for c, name in enumerate(names):
+                if name not in data:
+                    data[name] = np.full(n, np.nan)
+                data[name][idx[inside]] = vals[inside, c]
+        i = j
+
+
 def _assemble(decoded: dict, dt: float, notes: list):
     step_ns = dt * 1e9
     kof = lambda ns: int(round(ns / step_ns))   # noqa: E731
@@ -655,12 +697,8 @@ def _assemble(decoded: dict, dt: float, notes: list):
     for kk, _, m in pts:
         put("xref", kk, float(m.point.x))
         put("yref", kk, float(m.point.y))
-    for kk, _, m in sig:
-        for name, v in _named(m).items():
-            put(name, kk, float(v))
-    for kk, _, m in tru:
-        for name, v in _named(m).items():
-            put(name, kk, float(v))
+    for source in (sig, tru):
+        _put_named(source, data, kmin, n)
 
     # commands carry no stamp: find the step each one answers
     cmds = decoded.get(COMMANDS, [])

@@ -1,0 +1,202 @@
+"""Fast CDR decoding of the suite's high-rate message types (no ROS imports).
+
+The analysis reads every message of a recording; rosbags' generic
+deserialiser costs ~30 µs per JointState here, which made a 10-minute bag
+take minutes and gigabytes. These decoders parse the few fixed types the
+suite records at 1 kHz (JointState, Float64MultiArray, Clock, PointStamped)
+with ``struct`` into slotted objects with the same attribute names (float64
+sequences as ``array('d')`` instead of numpy arrays). A message they cannot
+parse exactly (another encoding, a size that does not match, a damaged
+string) raises ValueError; ``bagio`` then hands it to rosbags, which decides.
+"""
+from __future__ import annotations
+
+import struct
+import sys
+from array import array
+
+_NATIVE_LE = sys.byteorder == "little"
+_LE = {c: struct.Struct("<" + c) for c in ("i", "I", "d")}
+_BE = {c: struct.Struct(">" + c) for c in ("i", "I", "d")}
+
+
+class Time:
+    __slots__ = ("sec", "nanosec")
+
+    def __init__(self, sec, nanosec):
+        self.sec, self.nanosec = sec, nanosec
+
+
+class Header:
+    __slots__ = ("stamp", "frame_id")
+
+    def __init__(self, stamp, frame_id):
+        self.stamp, self.frame_id = stamp, frame_id
+
+
+class JointState:
+    __slots__ = ("header", "name", "position", "velocity", "effort")
+
+
+class Float64MultiArray:
+    __slots__ = ("layout_dim", "data_offset", "data")
+
+
+class Clock:
+    __slots__ = ("clock",)
+
+
+class Point:
+    __slots__ = ("x", "y", "z")
+
+
+class PointStamped:
+    __slots__ = ("header", "point")
+
+
+class _Reader:
+    """Sequential CDR (XCDR1, plain) reader; alignment is relative to the
+    payload after the 4-byte encapsulation header."""
+
+    __slots__ = ("b", "p", "s", "end")
+
+    def __init__(self, data: bytes):
+        if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
+            raise ValueError("not plain CDR")
+        self.b, self.p, self.end = data, 4, len(data)
+        self.s = _LE if data[1] == 1 else _BE
+
+    def _align(self, n):
+        r = (self.p - 4) % n
+        if r:
+            self.p += n - r
+
+    def u32(self):
+        self._align(4)
+        v = self.s["I"].unpack_from(self.b, self.p)[0]
+        self.p += 4
+        return v
+
+    def i32(self):
+        self._align(4)
+        v = self.s["i"].unpack_from(self.b, self.p)[0]
+        self.p += 4
+        return v
+
+    def f64(self):
+        self._align(8)
+        v = self.s["d"].unpack_from(self.b, self.p)[0]
+        self.p += 8
+        return v
+
+    def string(self):
+        n = self.u32()
+        if n < 1 or self.p + n > self.end or self.b[self.p + n - 1] != 0:
+            raise ValueError("bad string")
+        v = self.b[self.p:self.p + n - 1].decode("utf-8")
+        self.p += n
+        return v
+
+    def strings(self):
+        n = self.u32()
+        if n > self.end:
+            raise ValueError("bad sequence length")
+        return [self.string() for _ in range(n)]
+
+    def f64s(self):
+        """A float64 sequence as array('d'): 8 bytes a value (a tuple of
+        floats takes 32), which is what keeps a long recording in memory."""
+        n = self.u32()
+        if not n:
+            return array("d")
+        self._align(8)
+        if self.p + 8 * n > self.end:
+            raise ValueError("bad sequence length")
+        v = array("d", self.b[self.p:self.p + 8 * n])
+        if (self.s is _LE) != _NATIVE_LE:
+            v.byteswap()
+        self.p += 8 * n
+        return v
+
+    def time(self):
+        return Time(self.i32(), self.u32())
+
+    def header(self):
+        return Header(self.time(), self.string())
+
+    def done(self):
+        # rosbags' rule: the payload ends within the final 4-byte alignment
+        if not self.end - 3 <= self.p <= self.end:
+            raise ValueError("CDR size mismatch")
+
+
+# the names of a topic's JointStates are the same in every message: the last
+# name block (its bytes, from the same alignment) is reused instead of parsed
+_NAMES = {}
+
+
+def joint_state(data: bytes) -> JointState:
+    r = _Reader(data)
+    m = JointState()
+    m.header = r.header()
+    start, phase = r.p, (r.p - 4) % 4
+    block = _NAMES.get(phase)
+    if block is not None and data.startswith(block[0], start):
+        m.name, r.p = block[1], start + len(block[0])
+    else:
+        m.name = r.strings()
+        _NAMES[phase] = (data[start:r.p], m.name)
+    m.position, m.velocity, m.effort = r.f64s(), r.f64s(), r.f64s()
+    r.done()
+    return m
+
+
+def float64_multi_array(data: bytes) -> Float64MultiArray:
+    r = _Reader(data)
+    m = Float64MultiArray()
+    dims = []
+    for _ in range(r.u32()):
+        dims.append((r.string(), r.u32(), r.u32()))
+        if len(dims) > r.end:
+            raise ValueError("bad sequence length")
+    m.layout_dim, m.data_offset, m.data = dims, r.u32(), r.f64s()
+    r.done()
+    return m
+
+
+def clock(data: bytes) -> Clock:
+    r = _Reader(data)
+    m = Clock()
+    m.clock = r.time()
+    r.done()
+    return m
+
+
+def point_stamped(data: bytes) -> PointStamped:
+    r = _Reader(data)
+    m = PointStamped()
+    m.header = r.header()
+    p = Point()
+    p.x, p.y, p.z = r.f64(), r.f64(), r.f64()
+    m.point = p
+    r.done()
+    return m
+
+
+DECODERS = {
+    "sensor_msgs/msg/JointState": joint_state,
+    "std_msgs/msg/Float64MultiArray": float64_multi_array,
+    "rosgraph_msgs/msg/Clock": clock,
+    "geometry_msgs/msg/PointStamped": point_stamped,
+}
+
+
+def decode(data: bytes, msgtype: str):
+    """The message, or ValueError (also for a type without a fast decoder)."""
+    fn = DECODERS.get(msgtype)
+    if fn is None:
+        raise ValueError(f"no fast decoder for {msgtype}")
+    try:
+        return fn(data)
+    except (struct.error, UnicodeDecodeError, IndexError) as exc:
+        raise ValueError(str(exc)) from exc
