@@ -420,6 +420,27 @@ def _remap_topics(remap: dict | None):
     return {t: remap.get(t, t) for t in list(TOPICS) + list(OPTIONAL_TOPICS)}
 
 
+def _fast_agrees(items, mtype: str, ts, n: int = 5) -> bool:
+    """rosbags (the maintained reader) stays the authority on what a message
+    says: the fast decoder is used for a topic only if it reads the topic's
+    first ``n`` decodable messages exactly as rosbags does."""
+    checked = 0
+    for _, data in items[:50]:
+        try:
+            ref = ts.deserialize_cdr(data, mtype)
+        except Exception:   # noqa: BLE001 - a damaged message; counted later
+            continue
+        try:
+            if not cdr.agrees(cdr.decode(data, mtype), ref, mtype):
+                return False
+        except ValueError:
+            return False
+        checked += 1
+        if checked >= n:
+            break
+    return True
+
+
 def read_bag(path, remap: dict | None = None) -> Recording:
     """Read a recording of the suite. Raises BagError when nothing is readable."""
     raw = open_raw(path)
@@ -449,7 +470,10 @@ def read_bag(path, remap: dict | None = None) -> Recording:
         items = per_topic.pop(key)
         mtype = TOPICS.get(key) or OPTIONAL_TOPICS.get(key)
         out, bad = [], 0
-        fast = mtype in cdr.DECODERS
+        fast = mtype in cdr.DECODERS and _fast_agrees(items, mtype, ts)
+        if mtype in cdr.DECODERS and not fast:
+            notes.append(f"{names[key]}: the fast decoder disagreed with rosbags on the first "
+                         "messages; decoded with rosbags")
         for logt, data in items:
             try:
                 if fast:

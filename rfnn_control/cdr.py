@@ -200,3 +200,30 @@ def decode(data: bytes, msgtype: str):
         return fn(data)
     except (struct.error, UnicodeDecodeError, IndexError) as exc:
         raise ValueError(str(exc)) from exc
+
+
+def _eq(a, b) -> bool:
+    """Float sequences equal bit for bit, NaN included."""
+    a, b = list(a), list(b)
+    return len(a) == len(b) and all(x == y or (x != x and y != y) for x, y in zip(a, b))
+
+
+def agrees(fast, ref, msgtype: str) -> bool:
+    """Whether a fast-decoded message carries what the reference decoder's
+    (rosbags') does, in the fields the analysis reads."""
+    if msgtype == "sensor_msgs/msg/JointState":
+        return ((fast.header.stamp.sec, fast.header.stamp.nanosec)
+                == (ref.header.stamp.sec, ref.header.stamp.nanosec)
+                and list(fast.name) == list(ref.name)
+                and all(_eq(getattr(fast, f), getattr(ref, f))
+                        for f in ("position", "velocity", "effort")))
+    if msgtype == "std_msgs/msg/Float64MultiArray":
+        return _eq(fast.data, ref.data)
+    if msgtype == "rosgraph_msgs/msg/Clock":
+        return (fast.clock.sec, fast.clock.nanosec) == (ref.clock.sec, ref.clock.nanosec)
+    if msgtype == "geometry_msgs/msg/PointStamped":
+        return ((fast.header.stamp.sec, fast.header.stamp.nanosec)
+                == (ref.header.stamp.sec, ref.header.stamp.nanosec)
+                and _eq((fast.point.x, fast.point.y, fast.point.z),
+                        (ref.point.x, ref.point.y, ref.point.z)))
+    return False

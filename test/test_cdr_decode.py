@@ -84,3 +84,23 @@ def test_not_plain_cdr_is_refused():
         cdr.decode(b"\x00\x01", "rosgraph_msgs/msg/Clock")
     with pytest.raises(ValueError):
         cdr.decode(b"\x00\x01\x00\x00", "std_msgs/msg/String")     # no fast decoder
+
+
+def test_a_topic_the_fast_decoder_misreads_is_decoded_with_rosbags(monkeypatch, tmp_path):
+    """rosbags stays the authority: if the fast decoder disagrees with it on a
+    topic's first messages, the whole topic is decoded by rosbags."""
+    from rfnn_control import bagio
+    from rfnn_control.simulation import simulate
+    bag = tmp_path / "bag"
+    bagio.write_bag(simulate("I", "PD", 0.05), bag)
+    honest = bagio.read_bag(bag)
+    real = cdr.joint_state
+
+    def wrong(data):
+        m = real(data)
+        m.position = type(m.position)("d", [v + 1.0 for v in m.position])
+        return m
+    monkeypatch.setitem(cdr.DECODERS, "sensor_msgs/msg/JointState", wrong)
+    rec = bagio.read_bag(bag)
+    assert any("fast decoder disagreed" in n for n in rec.notes)
+    assert np.array_equal(rec.data["q_1"], honest.data["q_1"])
