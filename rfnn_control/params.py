@@ -80,6 +80,7 @@ SCHEMAS = {
         "command_timeout": _pos(),
         "watchdog_timeout": _pos(),
         "hold_timeout": _pos(),
+        "max_catch_up": Spec("float", 0, 1.0, 100.0),
         "safe_command": Spec("floats", 2, -1e4, 1e4),
         "effort_limit": Spec("float", 0, 0.0, 1e6, True),
     },

@@ -212,26 +212,21 @@ def test_recorder_killed_and_restarted_appends_a_segment_and_the_bag_marks_the_g
     assert "gap from" in stamp_gaps[0][4]
 
 
-def test_free_running_loop_rides_out_a_stalled_controller(tmp_path):
-    """Realtime (config/realtime.yaml, RFNN_WDFO): the controller process is
-    frozen (SIGSTOP) for 0.3 s mid-run, as a loaded host does. The plant keeps
-    its clock, applies the safe command once the last command is older than
-    hold_timeout, and the loop recovers when the controller wakes. (Host stalls
-    during the run only add to the frozen time; the in-process study of the
-    same rule, test_transport.py, covers stalls up to 0.4 s.)"""
+def _freeze_mid_run(out, node, seconds, domain_offset, duration=3.0):
+    """A free-running run (config/realtime.yaml, RFNN_WDFO) with ``node``'s
+    process frozen (SIGSTOP) for ``seconds`` at t ≈ 1 s; returns the suite."""
     from rfnn_control import params as P
-    out = tmp_path / "run"
-    duration = 3.0
-    suite = S.Suite(out, {"plant_node": {"case": "I"}}, duration, S.environment(_domain(4)),
+    suite = S.Suite(out, {"plant_node": {"case": "I"}}, duration,
+                    S.environment(_domain(domain_offset)),
                     [P.default_config_dir() / "realtime.yaml"], {"case": "I"})
     try:
         suite.start()
         _wait(lambda: suite.progress[0] >= 1000 or suite.failed(), 90, "the run never reached t=1 s")
         assert suite.failed() is None
-        ctrl = suite.procs["controller_node"]
-        os.killpg(ctrl.pid, signal.SIGSTOP)
-        time.sleep(0.3)
-        os.killpg(ctrl.pid, signal.SIGCONT)
+        proc = suite.procs[node]
+        os.killpg(proc.pid, signal.SIGSTOP)
+        time.sleep(seconds)
+        os.killpg(proc.pid, signal.SIGCONT)
         _wait(lambda: suite.procs["plant_node"].poll() is not None, 60, "the plant never finished")
         assert suite.procs["plant_node"].returncode == 0, suite.log_tail("plant_node")
         suite.stop_all()
@@ -239,6 +234,40 @@ def test_free_running_loop_rides_out_a_stalled_controller(tmp_path):
         for p in suite.procs.values():
             _kill(p)
         suite.stop_all()
+    return suite
+
+
+def _tracking_after(rec, t):
+    from rfnn_control.analysis import compute_metrics, recording_data
+    tracking = compute_metrics(recording_data(rec), transient=t)["tracking"]
+    return ([tracking[f"joint{j}"]["rms_after_transient"] for j in (1, 2)],
+            [tracking[f"joint{j}"]["max_abs"] for j in (1, 2)])
+
+
+def test_free_running_plant_stalled_catches_up_without_opening_the_loop(tmp_path):
+    """The plant itself frozen for 0.3 s: it is behind the wall clock when it
+    wakes and catches up at most max_catch_up (2x) real time, so the
+    controller keeps answering. (Racing through the 300 late steps at once
+    handed the controller a burst of states and diverged in 1 run of 2.)"""
+    out = tmp_path / "run"
+    _freeze_mid_run(out, "plant_node", 0.3, 5)
+    rec = bagio.read_bag(out)
+    ks = [int(round(bagio.stamp_ns(m.header.stamp) / 1e6)) for m in _decoded(out, "/joint_states")]
+    assert ks == list(range(3001))
+    after, peak = _tracking_after(rec, 2.5)
+    assert max(peak) < 0.2 and max(after) < 5e-4, (peak, after)
+
+
+def test_free_running_loop_rides_out_a_stalled_controller(tmp_path):
+    """Realtime (config/realtime.yaml, RFNN_WDFO): the controller process is
+    frozen (SIGSTOP) for 0.3 s mid-run, as a loaded host does. The plant keeps
+    its clock, applies the safe command once the last command is older than
+    hold_timeout, and the loop recovers when the controller wakes. (Host stalls
+    during the run only add to the frozen time; the in-process study of the
+    same rule, test_transport.py, covers stalls up to 0.4 s.)"""
+    out = tmp_path / "run"
+    duration = 3.0
+    suite = _freeze_mid_run(out, "controller_node", 0.3, 4, duration)
     rec = bagio.read_bag(out)
     js = _decoded(out, "/joint_states")
     ks = [int(round(bagio.stamp_ns(m.header.stamp) / 1e6)) for m in js]
@@ -247,15 +276,17 @@ def test_free_running_loop_rides_out_a_stalled_controller(tmp_path):
     diag = _decoded(out, "/plant/diagnostics")
     safe = max(int(kv.value) for d in diag for s in d.status for kv in s.values
                if kv.key == "safe_command_steps")
-    assert safe >= 250, safe
+    assert safe >= 150, safe          # ~300 steps when the plant kept time, see below
     assert "watchdog: no command" in (suite.logs / "plant_node.log").read_text()
     # and the loop recovered: tracking over the last 0.5 s, 1.2 s after the stall
-    from rfnn_control.analysis import compute_metrics, recording_data
-    tracking = compute_metrics(recording_data(rec), transient=2.5)["tracking"]
-    after = [tracking[f"joint{j}"]["rms_after_transient"] for j in (1, 2)]
+    after, _ = _tracking_after(rec, 2.5)
     assert max(after) < 5e-3, after
     # the recording's timing replays in-process: the stall shows as skipped states
     from rfnn_control.transport import recorded_latency
     lat = recorded_latency(out)
-    assert len(lat) == len(ks) and (~np.isfinite(lat[1000:1500])).sum() >= 200
+    skipped = np.flatnonzero(~np.isfinite(lat))
+    runs = np.split(skipped, np.flatnonzero(np.diff(skipped) > 1) + 1) if skipped.size else []
+    # the 0.3 s freeze: 300 unanswered states if the plant kept time, fewer if
+    # the host slowed the plant too (it catches up afterwards)
+    assert len(lat) == len(ks) and max(len(r) for r in runs) >= 150
     assert np.median(lat[np.isfinite(lat)]) < 0.01

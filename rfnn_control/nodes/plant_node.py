@@ -44,7 +44,8 @@ def _hist_percentile(hist, q):
 MATCH_GRACE = 3.0       # s (wall) the start waits for every discovered reader to match
 REPUBLISH_AFTER = 0.2   # s (wall) of waiting before a new subscriber gets state k again
 REPUBLISH_REPEAT = 5    # ... and again every 2 * REPUBLISH_AFTER, this many times at most
-LIVE = ("real_time_factor", "command_timeout", "watchdog_timeout", "hold_timeout", "safe_command")
+LIVE = ("real_time_factor", "command_timeout", "watchdog_timeout", "hold_timeout", "max_catch_up",
+        "safe_command")
 
 
 def add_arguments(parser):
@@ -187,6 +188,7 @@ class PlantNode(Node):
         self.command_timeout = cfg["command_timeout"]
         self.watchdog_timeout = cfg["watchdog_timeout"]
         self.hold_timeout = cfg["hold_timeout"]
+        self.max_catch_up = cfg["max_catch_up"]
         self.safe_command = tuple(cfg["safe_command"])
         self.period = self.dt / self.rtf if self.rtf > 0 else 0.0
         if getattr(self, "started", False) and self.rtf > 0:
@@ -466,7 +468,15 @@ class PlantNode(Node):
         if self.rtf > 0 and now - self._deadline(self.k + 1) > self.period:
             self.n_overruns += 1
         self._publish_state()
-        self.loop.deadline = self._deadline(self.k + 1) if self.rtf > 0 else time.monotonic()
+        if self.rtf > 0:
+            # behind the wall clock (the plant was stalled): catch up, but at
+            # most max_catch_up x real time; racing through the backlog would
+            # hand the controller hundreds of states in a burst and open the
+            # loop (a 0.3 s plant stall diverged 1 run in 2 that way)
+            self.loop.deadline = max(self._deadline(self.k + 1),
+                                     time.monotonic() + self.period / self.max_catch_up)
+        else:
+            self.loop.deadline = time.monotonic()
 
     def _publish_state(self):
         plant = self.plant
@@ -487,8 +497,11 @@ class PlantNode(Node):
                 dev = abs((now_ns - self._last_pub_ns) * 1e-3 - self.period * 1e6)
                 self.jitter_hist[min(int(dev) // LAT_BIN_US, LAT_BINS - 1)] += 1
             self._last_pub_ns = now_ns
-        self._step_wall_ns = now_ns if self.rtf == 0 else (
-            now_ns - int((time.monotonic() - self._deadline(k)) * 1e9))
+        # step k's interval starts, for the command path, when state k went
+        # out: a command cannot answer it earlier, and a plant that is behind
+        # the wall clock (stalled, catching up) measures command ages in real
+        # time, so the hold limit still ends a stale command after hold_timeout
+        self._step_wall_ns = now_ns
         self.pub_time.append((k, now_ns))
         self.pub_js.publish(self._js_cdr.set(sec, nsec, (q1, q2, v1, v2, e1, e2)))
         self.pub_true.publish(self._true_cdr.set(sec, nsec, true))
