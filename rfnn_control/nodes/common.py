@@ -9,6 +9,7 @@ import argparse
 import array
 import contextlib
 import ctypes
+import gc
 import math
 import os
 import signal
@@ -546,6 +547,12 @@ def run_node(node_factory, name: str, argv=None, add_arguments=None) -> int:
     code = 0
     try:
         node = node_factory(opts)
+        # everything built so far (rclpy, numba, numpy, the core) lives for the
+        # whole run: move it out of the collector's reach, so a full cyclic
+        # collection scans only what the loop allocates (in the 10-minute soak
+        # the controller missed ~50 states every ~41 s: full collections)
+        gc.collect()
+        gc.freeze()
         _LOOPS.append(node.loop)
         code = node.loop.spin()
     except P.ParameterError as exc:
