@@ -29,7 +29,7 @@ setup(
     license="Apache-2.0",
     tests_require=["pytest"],
     entry_points={
-        "console_scripts": [f"{n} = {PACKAGE}.nodes.{n}:main" for n in NODES]
-        + ["rfnn = rfnn_control.cli:main"],
+        "console_scripts": [f"{n} = {PACKAGE}.ros.{n}:main" for n in NODES]
+        + ["rfnn = rfnn_control.tools.cli:main"],
     },
 )

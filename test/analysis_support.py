@@ -7,8 +7,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from rfnn_control.bagio import open_raw, typestore, write_bag
-from rfnn_control.simulation import simulate
+from rfnn_control.bag.reader import open_raw, typestore, write_bag
+from rfnn_control.core.simulation import simulate
 
 _ROOT = Path(tempfile.mkdtemp(prefix="rfnn_analysis_tests_"))
 atexit.register(shutil.rmtree, _ROOT, ignore_errors=True)

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from analysis_support import bag, mcap_of, rewrite_mcap, run
-from rfnn_control import analysis, figures
-from rfnn_control.bagio import TOPICS, open_raw, read_bag, typestore
-from rfnn_control.cli import main
-from rfnn_control.controllers import SIGNAL_NAMES
-from rfnn_control.simulation import rms
+from rfnn_control.analysis import figures, report as analysis
+from rfnn_control.bag.reader import TOPICS, open_raw, read_bag, typestore
+from rfnn_control.tools.cli import main
+from rfnn_control.core.controllers import SIGNAL_NAMES
+from rfnn_control.core.simulation import rms
 
 
 def test_bag_arrays_are_the_in_process_signals_bit_for_bit():
@@ -134,7 +134,7 @@ def test_case_given_on_the_command_line_when_the_bag_does_not_record_it(tmp_path
 
 
 def test_true_values_from_parameter_events(tmp_path):
-    from rfnn_control.bagio import write_bag
+    from rfnn_control.bag.reader import write_bag
     ts = typestore()
     T = ts.types
     config = run().settings["config"]["plant_node"]

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from analysis_support import bag, mcap_of, rewrite_mcap, run
-from rfnn_control import analysis
-from rfnn_control.bagio import BagError, read_bag, typestore
-from rfnn_control.cli import main
-from rfnn_control.simulation import rms
+from rfnn_control.analysis import report as analysis
+from rfnn_control.bag.reader import BagError, read_bag, typestore
+from rfnn_control.tools.cli import main
+from rfnn_control.core.simulation import rms
 
 
 def analyze(capsys, path, out, *extra, figures=False):
@@ -148,7 +148,7 @@ def test_remapped_topics(tmp_path, capsys):
 
 
 def test_a_contract_topic_with_the_wrong_type_is_ignored_with_a_message(tmp_path):
-    from rfnn_control.bagio import write_bag
+    from rfnn_control.bag.reader import write_bag
     ts = typestore()
     S = ts.types["std_msgs/msg/String"]
     path = write_bag(run(), tmp_path / "wt", topics=("/joint_states", "/reference/joint_trajectory"),

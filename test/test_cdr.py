@@ -13,8 +13,8 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
-from rfnn_control.controllers import SIGNAL_NAMES  # noqa: E402
-from rfnn_control.nodes.common import CdrTemplate, darray  # noqa: E402
+from rfnn_control.core.controllers import SIGNAL_NAMES  # noqa: E402
+from rfnn_control.ros.common import CdrTemplate, darray  # noqa: E402
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rfnn_control import cdr
+from rfnn_control.bag import cdr
 
 rosbags = pytest.importorskip("rosbags")
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
@@ -89,8 +89,8 @@ def test_not_plain_cdr_is_refused():
 def test_a_topic_the_fast_decoder_misreads_is_decoded_with_rosbags(monkeypatch, tmp_path):
     """rosbags stays the authority: if the fast decoder disagrees with it on a
     topic's first messages, the whole topic is decoded by rosbags."""
-    from rfnn_control import bagio
-    from rfnn_control.simulation import simulate
+    from rfnn_control.bag import reader as bagio
+    from rfnn_control.core.simulation import simulate
     bag = tmp_path / "bag"
     bagio.write_bag(simulate("I", "PD", 0.05), bag)
     honest = bagio.read_bag(bag)

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from rfnn_control.controllers import BacksteppingController
-from rfnn_control.params import ParameterError, load_cases, load_config
-from rfnn_control.plant import ArmPlant
-from rfnn_control.simulation import rms, simulate
+from rfnn_control.core.controllers import BacksteppingController
+from rfnn_control.core.params import ParameterError, load_cases, load_config
+from rfnn_control.core.plant import ArmPlant
+from rfnn_control.core.simulation import rms, simulate
 
 TRUE = {"sigma0": [775.0, 523.0], "sigma4": [52.8, 17.0]}
 
@@ -68,7 +68,7 @@ def _run_with(params_update, duration=1.0, case="I", controller="RFNN_WDFO"):
     cp = dict(cfg["controller_node"], **params_update)
     plant = ArmPlant(cfg["plant_node"], load_cases()[case])
     ctrl = BacksteppingController(cp)
-    from rfnn_control.trajectories import make_reference
+    from rfnn_control.core.trajectories import make_reference
     ref = make_reference(cfg["trajectory_node"])
     worst = 0.0
     for k in range(int(duration / 1e-3)):

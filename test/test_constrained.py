@@ -4,11 +4,11 @@ import math
 import numpy as np
 import pytest
 
-from rfnn_control import friction as fr
-from rfnn_control.constrained import ConstrainedPlant, LineConstraint, contact_friction
-from rfnn_control.dynamics import ArmParameters, forward_kinematics, jacobian
-from rfnn_control.params import load_config, task_config_files
-from rfnn_control.simulation import rms, simulate_constrained
+from rfnn_control.core import friction as fr
+from rfnn_control.core.constrained import ConstrainedPlant, LineConstraint, contact_friction
+from rfnn_control.core.dynamics import ArmParameters, forward_kinematics, jacobian
+from rfnn_control.core.params import load_config, task_config_files
+from rfnn_control.core.simulation import rms, simulate_constrained
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +53,7 @@ def test_reduced_dynamics_match_the_constrained_lagrangian():
     plant = ConstrainedPlant(p)
     plant.v = 0.3
     tau = (40.0, -12.0)
-    from rfnn_control.dynamics import coriolis, gravity, mass_matrix
+    from rfnn_control.core.dynamics import coriolis, gravity, mass_matrix
     arm, line = plant.arm, plant.line
     s_dot, s_ddot, _ = plant._rhs(plant.s, plant.v, plant.z, *tau)
     q1, q2, v1, v2 = plant.joint_state()

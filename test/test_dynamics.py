@@ -5,12 +5,12 @@ import random
 import numpy as np
 import pytest
 
-from rfnn_control.dynamics import (ArmParameters, UnreachableError, forward_kinematics,
+from rfnn_control.core.dynamics import (ArmParameters, UnreachableError, forward_kinematics,
                                    inverse_kinematics, kinetic_energy, mass_matrix,
                                    potential_energy)
-from rfnn_control.params import load_config
-from rfnn_control.plant import ArmPlant
-from rfnn_control.trajectories import CircleReference, LineReference
+from rfnn_control.core.params import load_config
+from rfnn_control.core.plant import ArmPlant
+from rfnn_control.core.trajectories import CircleReference, LineReference
 
 ARM = ArmParameters()
 

@@ -3,8 +3,8 @@ import math
 
 import pytest
 
-from rfnn_control import friction as fr
-from rfnn_control.deadzone import deadzone, precompensate
+from rfnn_control.core import friction as fr
+from rfnn_control.core.deadzone import deadzone, precompensate
 
 
 def joint(model, **kw):

@@ -5,12 +5,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from rfnn_control.controllers import BacksteppingController
-from rfnn_control.deadzone import deadzone, precompensate
-from rfnn_control.dynamics import UnreachableError, forward_kinematics, inverse_kinematics
-from rfnn_control.params import SCHEMAS, ParameterError, check, load_cases, load_config
-from rfnn_control.plant import ArmPlant, command_fault
-from rfnn_control.trajectories import ReferenceSample
+from rfnn_control.core.controllers import BacksteppingController
+from rfnn_control.core.deadzone import deadzone, precompensate
+from rfnn_control.core.dynamics import UnreachableError, forward_kinematics, inverse_kinematics
+from rfnn_control.core.params import SCHEMAS, ParameterError, check, load_cases, load_config
+from rfnn_control.core.plant import ArmPlant, command_fault
+from rfnn_control.core.trajectories import ReferenceSample
 
 FAST = settings(max_examples=150, deadline=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture])

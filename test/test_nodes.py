@@ -19,14 +19,14 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 from geometry_msgs.msg import PointStamped  # noqa: E402
 
-from rfnn_control import params as P  # noqa: E402
-from rfnn_control.controllers import SIGNAL_NAMES, make_controller  # noqa: E402
-from rfnn_control.nodes import common as C  # noqa: E402
-from rfnn_control.nodes.controller_node import ControllerNode  # noqa: E402
-from rfnn_control.nodes.plant_node import PlantNode  # noqa: E402
-from rfnn_control.nodes.trajectory_node import TrajectoryNode  # noqa: E402
-from rfnn_control.simulation import simulate  # noqa: E402
-from rfnn_control.trajectories import make_reference  # noqa: E402
+from rfnn_control.core import params as P  # noqa: E402
+from rfnn_control.core.controllers import SIGNAL_NAMES, make_controller  # noqa: E402
+from rfnn_control.ros import common as C  # noqa: E402
+from rfnn_control.ros.controller_node import ControllerNode  # noqa: E402
+from rfnn_control.ros.plant_node import PlantNode  # noqa: E402
+from rfnn_control.ros.trajectory_node import TrajectoryNode  # noqa: E402
+from rfnn_control.core.simulation import simulate  # noqa: E402
+from rfnn_control.core.trajectories import make_reference  # noqa: E402
 
 STEPS = 300
 

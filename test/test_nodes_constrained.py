@@ -14,7 +14,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from test_nodes import (ControllerNode, P, PlantNode, Probe, TrajectoryNode,  # noqa: E402,F401
                         C, destroy, plant_opts, ros, spin_until)
 
-from rfnn_control.simulation import simulate_constrained  # noqa: E402
+from rfnn_control.core.simulation import simulate_constrained  # noqa: E402
 
 STEPS = 300
 

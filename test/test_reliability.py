@@ -24,14 +24,14 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
-from rfnn_control import bagio  # noqa: E402
-from rfnn_control import params as P  # noqa: E402
-from rfnn_control.nodes import common as C  # noqa: E402
-from rfnn_control.nodes.controller_node import ControllerNode  # noqa: E402
-from rfnn_control.nodes.plant_node import PlantNode  # noqa: E402
-from rfnn_control.nodes.recorder_node import RecorderNode  # noqa: E402
-from rfnn_control.nodes.trajectory_node import TrajectoryNode  # noqa: E402
-from rfnn_control.trajectories import make_reference  # noqa: E402
+from rfnn_control.bag import reader as bagio  # noqa: E402
+from rfnn_control.core import params as P  # noqa: E402
+from rfnn_control.ros import common as C  # noqa: E402
+from rfnn_control.ros.controller_node import ControllerNode  # noqa: E402
+from rfnn_control.ros.plant_node import PlantNode  # noqa: E402
+from rfnn_control.ros.recorder_node import RecorderNode  # noqa: E402
+from rfnn_control.ros.trajectory_node import TrajectoryNode  # noqa: E402
+from rfnn_control.core.trajectories import make_reference  # noqa: E402
 
 FUZZ = settings(max_examples=120, deadline=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture,
@@ -527,7 +527,7 @@ def test_realtime_priority_is_applied_or_refused_with_a_message():
     import subprocess
     import sys
     code = ("import os, threading, sys\n"
-            "from rfnn_control.nodes.common import set_realtime_priority\n"
+            "from rfnn_control.ros.common import set_realtime_priority\n"
             "ok = set_realtime_priority(10, 'probe')\n"
             "pol = []\n"
             "t = threading.Thread(target=lambda: pol.append(os.sched_getscheduler(0)))\n"

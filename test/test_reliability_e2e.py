@@ -17,8 +17,9 @@ import pytest
 pytest.importorskip("rclpy")
 pytest.importorskip("rosbags")
 
-from rfnn_control import bagio, suite as S  # noqa: E402
-from rfnn_control.cli import main  # noqa: E402
+from rfnn_control.bag import reader as bagio
+from rfnn_control.tools import suite as S  # noqa: E402
+from rfnn_control.tools.cli import main  # noqa: E402
 
 DURATION = 0.9     # simulated s; lockstep paced at the wall clock
 
@@ -143,7 +144,7 @@ def test_recorder_sigterm_leaves_a_complete_bag(tmp_path):
 
     env = S.environment(_domain(1))
     out = tmp_path / "bag"
-    rec = subprocess.Popen([sys.executable, "-m", "rfnn_control.nodes.recorder_node", "-o",
+    rec = subprocess.Popen([sys.executable, "-m", "rfnn_control.ros.recorder_node", "-o",
                             str(out)], env=env, stdout=subprocess.PIPE,
                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
@@ -163,7 +164,7 @@ def test_recorder_sigterm_leaves_a_complete_bag(tmp_path):
 def test_recorder_unwritable_output_exits_nonzero_with_path_and_error(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    proc = subprocess.run([sys.executable, "-m", "rfnn_control.nodes.recorder_node", "-o",
+    proc = subprocess.run([sys.executable, "-m", "rfnn_control.ros.recorder_node", "-o",
                            str(blocker / "bag")], env=S.environment(_domain(2)),
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
@@ -215,7 +216,7 @@ def test_recorder_killed_and_restarted_appends_a_segment_and_the_bag_marks_the_g
 def _freeze_mid_run(out, node, seconds, domain_offset, duration=3.0):
     """A free-running run (config/realtime.yaml, RFNN_WDFO) with ``node``'s
     process frozen (SIGSTOP) for ``seconds`` at t ≈ 1 s; returns the suite."""
-    from rfnn_control import params as P
+    from rfnn_control.core import params as P
     suite = S.Suite(out, {"plant_node": {"case": "I"}}, duration,
                     S.environment(_domain(domain_offset)),
                     [P.default_config_dir() / "realtime.yaml"], {"case": "I"})
@@ -238,7 +239,7 @@ def _freeze_mid_run(out, node, seconds, domain_offset, duration=3.0):
 
 
 def _tracking_after(rec, t):
-    from rfnn_control.analysis import compute_metrics, recording_data
+    from rfnn_control.analysis.report import compute_metrics, recording_data
     tracking = compute_metrics(recording_data(rec), transient=t)["tracking"]
     return ([tracking[f"joint{j}"]["rms_after_transient"] for j in (1, 2)],
             [tracking[f"joint{j}"]["max_abs"] for j in (1, 2)])
@@ -282,7 +283,7 @@ def test_free_running_loop_rides_out_a_stalled_controller(tmp_path):
     after, _ = _tracking_after(rec, 2.5)
     assert max(after) < 5e-3, after
     # the recording's timing replays in-process: the stall shows as skipped states
-    from rfnn_control.transport import recorded_latency
+    from rfnn_control.tools.transport import recorded_latency
     lat = recorded_latency(out)
     skipped = np.flatnonzero(~np.isfinite(lat))
     runs = np.split(skipped, np.flatnonzero(np.diff(skipped) > 1) + 1) if skipped.size else []

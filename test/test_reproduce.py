@@ -6,13 +6,13 @@ import sys
 import numpy as np
 import pytest
 
-from rfnn_control.simulation import rms, simulate
+from rfnn_control.core.simulation import rms, simulate
 
 
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
-    proc = subprocess.run([sys.executable, "-m", "rfnn_control.cli", "reproduce", "--out", str(out),
+    proc = subprocess.run([sys.executable, "-m", "rfnn_control.tools.cli", "reproduce", "--out", str(out),
                            "--duration", "0.4", "--no-progress"],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
@@ -64,6 +64,6 @@ def test_table3_and_figures_are_written(reproduced):
 
 def test_help_is_available_for_every_subcommand():
     for sub in ("reproduce", "bench"):
-        proc = subprocess.run([sys.executable, "-m", "rfnn_control.cli", sub, "--help"],
+        proc = subprocess.run([sys.executable, "-m", "rfnn_control.tools.cli", sub, "--help"],
                               capture_output=True, text=True, timeout=60)
         assert proc.returncode == 0 and "usage" in proc.stdout

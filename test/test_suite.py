@@ -17,7 +17,7 @@ rosbags = pytest.importorskip("rosbags")
 from rosbags.rosbag2 import Reader  # noqa: E402
 from rosbags.typesys import Stores, get_typestore, get_types_from_msg  # noqa: E402
 
-from rfnn_control.simulation import simulate  # noqa: E402
+from rfnn_control.core.simulation import simulate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
@@ -132,7 +132,7 @@ def test_colcon_build_installs_runnable_nodes(tmp_path):
     assert run.returncode == 2 and "--no-such-option" in run.stderr, run.stderr
     boot = ("import sys; sys.meta_path = [f for f in sys.meta_path "
             "if 'editable' not in getattr(f, '__module__', '')]; "
-            "import rfnn_control.nodes.common as c; print(c.__file__); print(c.config_dir())")
+            "import rfnn_control.ros.common as c; print(c.__file__); print(c.config_dir())")
     probe = subprocess.run([sys.executable, "-c", boot], env=env, cwd=tmp_path,
                            capture_output=True, text=True, timeout=60)
     code_file, config = probe.stdout.split()
@@ -149,11 +149,11 @@ def test_recorder_records_late_topics_and_survives_sigkill(tmp_path):
     import rclpy
     from std_msgs.msg import String
 
-    from rfnn_control import bagio
+    from rfnn_control.bag import reader as bagio
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(int(_domain()) + 1))
     out = tmp_path / "bag"
-    rec = subprocess.Popen([sys.executable, "-m", "rfnn_control.nodes.recorder_node", "-o",
+    rec = subprocess.Popen([sys.executable, "-m", "rfnn_control.ros.recorder_node", "-o",
                             str(out), "--chunk-size", "4096"], env=env,
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     ctx = rclpy.Context()
@@ -238,7 +238,7 @@ def test_rfnn_sim_free_running_keeps_1khz(tmp_path):
 
 
 def test_rfnn_bench_refuses_an_output_directory_that_holds_recordings(tmp_path, capsys):
-    from rfnn_control.cli import main
+    from rfnn_control.tools.cli import main
     (tmp_path / "realtime").mkdir()
     (tmp_path / "realtime" / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
     assert main(["bench", "core", "--out", str(tmp_path)]) == 2

@@ -1,13 +1,13 @@
-"""The free-running plant's command rule (rfnn_control.transport) and the
+"""The free-running plant's command rule (rfnn_control.tools.transport) and the
 closed loop through it, in-process: late commands, stalls and the hold limit."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from rfnn_control.params import default_config_dir, load_config, task_config_files
-from rfnn_control.simulation import simulate
-from rfnn_control.transport import (LearningGate, host_latency, run_transport, step_arguments,
+from rfnn_control.core.params import default_config_dir, load_config, task_config_files
+from rfnn_control.core.simulation import simulate
+from rfnn_control.tools.transport import (LearningGate, host_latency, run_transport, step_arguments,
                                     substep_commands)
 
 SAFE = (0.0, 0.0)
@@ -125,7 +125,7 @@ def test_learning_gate_pauses_after_a_gap_only():
 
 
 def test_deadzone_width_is_selected_by_the_measured_torque_sign():
-    from rfnn_control.estimators import DeadzoneEstimator
+    from rfnn_control.core.estimators import DeadzoneEstimator
 
     def after(applied):
         est = DeadzoneEstimator(J=1.0, d_plus_hat=10.0, d_minus_hat=10.0)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 
+from ..interfaces import CONSTRAINED_SIGNAL_NAMES, CONSTRAINED_TRUE_SIGNAL_NAMES
 from . import friction as fr
 from .deadzone import deadzone, precompensate
 from .dynamics import (ArmParameters, coriolis, forward_kinematics, gravity,
@@ -25,9 +26,7 @@ from .dynamics import (ArmParameters, coriolis, forward_kinematics, gravity,
 from .estimators import DeadzoneEstimator, FrictionObserver
 from .rfnn import RFNN
 
-SIGNALS = ("s", "sd", "sref", "sdref", "y1", "y2", "u_bs", "u_rfnn", "u_f", "u_r", "u",
-           "u_1", "u_2", "tau_d_1", "tau_d_2", "sigma0_hat", "sigma3_hat", "sigma4_hat", "a_hat",
-           "z_hat", "Ff_hat", "d_plus_hat_1", "d_minus_hat_1", "d_plus_hat_2", "d_minus_hat_2")
+SIGNALS = CONSTRAINED_SIGNAL_NAMES
 
 
 class LineConstraint:
@@ -140,7 +139,7 @@ class ConstrainedPlant:
         self.applied = (w * old[0] + (1 - w) * new[0], w * old[1] + (1 - w) * new[1])
         self.k, self.s, self.v, self.z = self.k + 1, s, v, z
 
-    true_signal_names = ("s_true", "sd_true", "z", "Ff", "constraint_residual")
+    true_signal_names = CONSTRAINED_TRUE_SIGNAL_NAMES
 
     def true_signals(self):
         """Free coordinate s, ṡ, contact bristle z̄, friction F_f, constraint residual."""

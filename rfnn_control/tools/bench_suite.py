@@ -13,14 +13,14 @@ from pathlib import Path
 
 import numpy as np
 
-from . import params as P
+from .. import interfaces as I
+from ..core import params as P
 from .suite import DEFAULT_RT_PRIORITY, Suite, environment
 
 NODES = ("plant_node", "controller_node", "trajectory_node", "recorder_node")
 # the plant publishes each of these exactly once per step: what the bag lacks of
 # steps + 1 the recorder lost (the controller's topics can legitimately skip states)
-PLANT_TOPICS = ("/joint_states", "/clock", "/plant/true_signals")
-CONTROLLER_TOPICS = ("/rfnn_controller/signals", "/effort_controller/commands")
+PLANT_TOPICS, CONTROLLER_TOPICS = I.PLANT_TOPICS, I.CONTROLLER_TOPICS
 
 
 def proc_sample(pid: int):
@@ -111,10 +111,10 @@ def _dist(x) -> dict:
 
 def bag_figures(out) -> dict:
     """Rate, jitter, latency, staleness, loss and size, from the recording alone."""
-    from .analysis import compute_metrics, recording_data
-    from .bagio import read_bag
+    from ..analysis.report import compute_metrics, recording_data
+    from ..bag.reader import read_bag
     rec = read_bag(out)
-    js = rec.timing["/joint_states"]
+    js = rec.timing[I.JOINT_STATES]
     log = np.asarray(js["log_ns"], dtype=float)
     period = np.diff(log) / 1e3                           # µs between receptions
     n_states = len(js["k"])
@@ -147,8 +147,8 @@ def bag_figures(out) -> dict:
 
 def lockstep_equals_in_process(out, duration: float) -> bool:
     """Whether the bag's joint states are the in-process simulator's, to the bit."""
-    from .bagio import read_bag
-    from .simulation import simulate
+    from ..bag.reader import read_bag
+    from ..core.simulation import simulate
     rec = read_bag(out)
     ref = simulate("I", "RFNN_WDFO", duration)
     n = min(len(ref.t), len(rec.data["q_1"]))

@@ -15,7 +15,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ..trajectories import make_reference
+from ..core.trajectories import make_reference
 from . import common as C
 
 CHUNKS_AHEAD = 2

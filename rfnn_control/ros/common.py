@@ -26,83 +26,39 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerGuardCondition
 
-from .. import params as P
+from ..core import params as P
 
-JOINT_NAMES = ("joint1", "joint2")
+from ..interfaces import (CLOCK, COMMANDS, DIAGNOSTICS, FREE_COORDINATE, JOINT_NAMES,  # noqa: F401
+                          JOINT_STATES, POINT, SIGNALS, TRAJECTORY, TRUE_SIGNALS, cdr_stamp_ns,
+                          set_stamp, stamp_ns, step_ns, step_of)
+from .. import interfaces as I
 
-# topics (defaults; remap with --ros-args -r)
-CLOCK = "/clock"
-JOINT_STATES = "/joint_states"
-COMMANDS = "/effort_controller/commands"
-TRAJECTORY = "/reference/joint_trajectory"
-POINT = "/reference/point"
-SIGNALS = "/rfnn_controller/signals"
-DIAGNOSTICS = "/plant/diagnostics"
-TRUE_SIGNALS = "/plant/true_signals"
-FREE_COORDINATE = "/plant/free_coordinate"   # constrained task: s, ṡ, F_f
 
-# -- QoS (docs/interfaces.md) -------------------------------------------------
-# depth 1000 = 1 s at 1 kHz: a reliable KEEP_LAST writer drops what a slow
-# reader has not acknowledged within its depth, so this is the slack a
-# subscriber (the recorder) has before losing a message
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-DIAG_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+def to_profile(spec: I.Qos) -> QoSProfile:
+    """The rclpy QoSProfile of a contract Qos."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=spec.depth,
+                      reliability=(ReliabilityPolicy.RELIABLE if spec.reliability == "reliable"
+                                   else ReliabilityPolicy.BEST_EFFORT),
+                      durability=(DurabilityPolicy.TRANSIENT_LOCAL
+                                  if spec.durability == "transient_local"
+                                  else DurabilityPolicy.VOLATILE))
+
+
+STATE_QOS = to_profile(I.PER_STEP_QOS)
+CLOCK_QOS = to_profile(I.QOS[CLOCK])
+DIAG_QOS = to_profile(I.DIAGNOSTICS_QOS)
 ACK_TIMEOUT = Duration(seconds=2.0)   # how long close() waits for subscribers to acknowledge
 
 
 def latest_qos() -> QoSProfile:
     """Only the newest sample matters (matches a reliable publisher too)."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                      reliability=ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.VOLATILE)
+    return to_profile(I.LATEST_QOS)
 
 
 def reference_qos(depth: int) -> QoSProfile:
     """Reference topics are published ahead of time and latched (transient
     local), so a subscriber that joins before the plant starts gets them all."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-# -- time: step index <-> stamp -----------------------------------------------
-def step_ns(dt: float) -> int:
-    """The sample period in integer nanoseconds (1 ms -> 1_000_000)."""
-    return int(round(dt * 1e9))
-
-
-def set_stamp(stamp, k: int, dt_ns: int) -> None:
-    """Write t_k = k * dt into a builtin_interfaces/Time in place."""
-    sec, nsec = divmod(k * dt_ns, 1_000_000_000)
-    stamp.sec = sec
-    stamp.nanosec = nsec
-
-
-def stamp_ns(stamp) -> int:
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
-def step_of(stamp, dt_ns: int) -> int:
-    """k = round(stamp_ns / dt_ns): every consumer recovers the step this way."""
-    return int(round(stamp_ns(stamp) / dt_ns))
-
-
-def cdr_stamp_ns(cdr: bytes) -> int:
-    """The header stamp of a serialized stamped message, without deserialising
-    it (CDR: 2-byte encapsulation kind, 2 bytes options, then int32 sec and
-    uint32 nanosec)."""
-    sec, nsec = (_STAMP_LE if cdr[1] & 1 else _STAMP_BE).unpack_from(cdr, 4)
-    return sec * 1_000_000_000 + nsec
-
-
-_STAMP_LE, _STAMP_BE = struct.Struct("<iI"), struct.Struct(">iI")
+    return to_profile(I.reference_qos(depth))
 
 
 def finite(values) -> bool:
@@ -224,7 +180,7 @@ def config_dir() -> Path:
         if prefix:
             candidates.append(Path(prefix) / "share" / "rfnn_control" / "config")
     here = Path(__file__).resolve()
-    # <prefix>/lib/pythonX.Y/site-packages/rfnn_control/nodes/common.py
+    # <prefix>/lib/pythonX.Y/site-packages/rfnn_control/ros/common.py
     if len(here.parents) > 5:
         candidates.append(here.parents[5] / "share" / "rfnn_control" / "config")
     for c in candidates:

@@ -5,7 +5,7 @@
 are taken serialized (``raw=True``) and written as they came off the wire,
 never deserialised. Topics are discovered by polling the graph, so topics
 that appear later are recorded from then on. The file is chunked and flushed
-as it grows (a SIGKILL leaves a readable prefix, which rfnn_control.bagio
+as it grows (a SIGKILL leaves a readable prefix, which rfnn_control.bag.reader
 reads sequentially); SIGINT/SIGTERM finalise it.
 """
 from __future__ import annotations
@@ -22,7 +22,7 @@ from mcap.writer import CompressionType, Writer
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from . import bag_writer as bag
+from ..bag import writer as bag
 from . import common as C
 
 DEPTH = 1000

@@ -1,7 +1,7 @@
 """The recorder's rosbag2 pieces that need no ROS: the ``ros2msg`` schema
 text exactly as rosbag2 builds it, offered-QoS YAML, and metadata.yaml.
 
-Reading recordings is rfnn_control.bagio's (rosbags, and a sequential mcap
+Reading recordings is rfnn_control.bag.reader's (rosbags, and a sequential mcap
 path for a recording cut off by SIGKILL).
 """
 from __future__ import annotations

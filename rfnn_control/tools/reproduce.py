@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .params import default_config_dir, load_cases, load_config
-from .simulation import rms, simulate, simulate_constrained
+from ..core.params import default_config_dir, load_cases, load_config
+from ..core.simulation import rms, simulate, simulate_constrained
 
 CASES = ("I", "II", "III_i", "III_ii")
 RFNN_CONTROLLERS = ("RFNN", "RFNN_WFO", "RFNN_WDO", "RFNN_WDFO")
@@ -152,7 +152,7 @@ def settings_record(duration, overrides) -> dict:
 
 def write_figures(out: Path, kept: dict, duration: float) -> list[str]:
     """Fig. 1, 7, 8, 9, 10 as PNG; returns the file names written."""
-    from . import paper_figures
+    from ..analysis import paper_figures
     return paper_figures.write_all(out, kept, duration)
 
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from . import figures
-from .bagio import (COMMANDS, DIAGNOSTICS, JOINT_STATES, REF_POINT, REF_TRAJECTORY, SIGNALS,
+from ..bag.reader import (COMMANDS, DIAGNOSTICS, JOINT_STATES, REF_POINT, REF_TRAJECTORY, SIGNALS,
                     TOPICS, TRUE_SIGNALS, BagError, json_default, read_bag)
 
 DEFAULT_TRANSIENT = 0.5    # s
@@ -92,7 +92,7 @@ def run_config(rec) -> tuple:
 
 def run_case(rec, override=None):
     """(case name, case definition, source) — the recorded one, else ``--case``."""
-    from .params import load_cases
+    from ..core.params import load_cases
     name = override or rec.metadata.get("case")
     cfg, _ = run_config(rec)
     if not name:
@@ -130,7 +130,7 @@ def true_parameters(config: dict, case_definition) -> tuple:
     if not all(k in plant for k in need):
         why = "unknown: the bag holds no plant parameters (no recorded config, no /parameter_events)"
         return {b: None for b, _, _ in ESTIMATED_PARAMETERS}, {b: why for b, _, _ in ESTIMATED_PARAMETERS}
-    from .plant import apply_case
+    from ..core.plant import apply_case
     p = dict(plant)
     try:
         p = apply_case(p, case_definition or {})
@@ -241,7 +241,7 @@ def compute_metrics(data: dict, *, transient: float = DEFAULT_TRANSIENT, true_pa
         not_computed["control effort"] = "needs /effort_controller/commands or /joint_states effort"
     out["effort"] = effort
 
-    from .controllers import VARIANTS
+    from ..core.controllers import VARIANTS
     variant = VARIANTS.get(controller) if controller else None
     tp = true_params or {}
     estimates = {}
@@ -445,7 +445,7 @@ def _or_nan(a, n):
 
 def check_against_sim(rec, metrics, transient, tp, L1, L2, controller) -> dict:
     """Re-run the recorded case in-process and compare the numbers (lockstep bags)."""
-    from .simulation import simulate
+    from ..core.simulation import simulate
     config, _ = run_config(rec)
     case = rec.metadata.get("case") or (config.get("plant_node") or {}).get("case")
     duration = rec.metadata.get("duration") or (float(rec.k[-1] * rec.dt) if len(rec.k) else None)
@@ -453,7 +453,7 @@ def check_against_sim(rec, metrics, transient, tp, L1, L2, controller) -> dict:
             and case and controller and duration):
         return {"done": False, "why": "the bag lacks the config, case, controller or duration to re-run it"}
     try:
-        from .params import SCHEMAS, validate
+        from ..core.params import SCHEMAS, validate
         # only the parameters the nodes declare from the schema (a recorder may add use_sim_time …)
         config = {node: validate(node, {k: v for k, v in config[node].items() if k in SCHEMAS[node]})
                   for node in ("plant_node", "controller_node", "trajectory_node")}

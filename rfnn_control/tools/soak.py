@@ -14,7 +14,8 @@ import os
 import time
 from pathlib import Path
 
-from . import params as P
+from .. import interfaces as I
+from ..core import params as P
 from . import suite as S
 
 
@@ -49,7 +50,7 @@ def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | N
     CPU every ``sample_period`` s. Returns a dict of the figures."""
     import numpy as np
 
-    from .bagio import read_bag
+    from ..bag.reader import read_bag
 
     out = Path(out_dir)
     duration = float(minutes) * 60.0
@@ -121,7 +122,7 @@ def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | N
         rec = None
     if rec is not None:
         result["bag_status"] = rec.status
-        tm = rec.timing.get("/joint_states")
+        tm = rec.timing.get(I.JOINT_STATES)
         if tm is not None and len(tm["log_ns"]):
             lt = np.sort(tm["log_ns"]) - tm["log_ns"].min()
             n_min = max(1, int(math.ceil(lt[-1] / 60e9)))
@@ -181,7 +182,7 @@ def format_soak(r: dict) -> str:
     return "\n".join(lines)
 
 
-if __name__ == "__main__":    # python -m rfnn_control.soak MINUTES OUT_DIR
+if __name__ == "__main__":    # python -m rfnn_control.tools.soak MINUTES OUT_DIR
     import json
     import sys
 

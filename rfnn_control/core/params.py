@@ -198,7 +198,7 @@ def default_config_dir() -> Path:
     """Where config/*.yaml lives: $RFNN_CONFIG_DIR, the source tree, or share/."""
     env = os.environ.get("RFNN_CONFIG_DIR")
     candidates = [Path(env)] if env else []
-    candidates += [Path(__file__).resolve().parent.parent / "config",
+    candidates += [Path(__file__).resolve().parents[2] / "config",
                    Path(sys.prefix) / "share" / "rfnn_control" / "config"]
     for c in candidates:
         if (c / "paper.yaml").is_file():

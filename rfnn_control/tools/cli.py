@@ -11,11 +11,11 @@ import importlib
 import sys
 
 COMMANDS = {
-    "reproduce": ("rfnn_control.reproduce", "run the paper's cases in-process: results.json, Table 3, figures"),
-    "sim": ("rfnn_control.suite", "run plant, controller, trajectory and recorder as ROS 2 processes"),
-    "analyze": ("rfnn_control.analysis", "metrics, figures and a report from one recording"),
-    "compare": ("rfnn_control.analysis", "Table 3 and overlaid errors from several recordings"),
-    "bench": ("rfnn_control.bench", "benchmarks: core speed, the suite's loop, the recorder"),
+    "reproduce": ("rfnn_control.tools.reproduce", "run the paper's cases in-process: results.json, Table 3, figures"),
+    "sim": ("rfnn_control.tools.suite", "run plant, controller, trajectory and recorder as ROS 2 processes"),
+    "analyze": ("rfnn_control.analysis.report", "metrics, figures and a report from one recording"),
+    "compare": ("rfnn_control.analysis.report", "Table 3 and overlaid errors from several recordings"),
+    "bench": ("rfnn_control.tools.bench", "benchmarks: core speed, the suite's loop, the recorder"),
 }
 
 

@@ -19,10 +19,10 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from .. import params as P
-from ..plant import command_fault
-from ..simulation import make_plant
-from ..transport import step_arguments, substep_commands
+from ..core import params as P
+from ..core.plant import command_fault
+from ..core.simulation import make_plant
+from ..core.command_path import step_arguments, substep_commands
 from . import common as C
 
 LAT_BIN_US, LAT_BINS = 10, 5000    # latency histogram: 10 µs bins up to 50 ms (last = more)

@@ -12,6 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..interfaces import TRUE_SIGNAL_NAMES
 from . import friction as fr
 from .deadzone import deadzone
 from .dynamics import ArmParameters
@@ -159,7 +160,7 @@ class ArmPlant:
         return self.state
 
     # -- outputs (the interface both plants share) --------------------------------
-    true_signal_names = ("z_1", "z_2", "Tf_1", "Tf_2", "TL_1", "TL_2")
+    true_signal_names = TRUE_SIGNAL_NAMES
 
     @property
     def k(self) -> int:

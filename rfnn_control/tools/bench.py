@@ -14,8 +14,8 @@ import sys
 import time
 from pathlib import Path
 
-from .params import load_config
-from .simulation import build, simulate
+from ..core.params import load_config
+from ..core.simulation import build, simulate
 
 
 def _best(fn, repeat):

@@ -16,16 +16,15 @@ from __future__ import annotations
 
 import math
 
+from ..interfaces import CONTROLLER_SIGNALS, SIGNAL_NAMES
 from .deadzone import precompensate
 from .estimators import TF, DeadzoneEstimator, FrictionObserver
 from .rfnn import RFNN
 
 STATE_LIMIT = 1e4   # rad, rad/s, rad/s²: beyond this a state or reference is a fault
 
-SIGNALS = ("y1", "y2", "u_bs", "u_rfnn", "u_f", "u_r", "u", "tau_d",
-           "sigma0_hat", "sigma3_hat", "sigma4_hat", "a_hat", "z_hat", "Tf_hat",
-           "d_plus_hat", "d_minus_hat")
-SIGNAL_NAMES = tuple(f"{s}_{i}" for s in SIGNALS for i in (1, 2))
+# the signal table (names, units) is the contract's
+SIGNALS, SIGNAL_NAMES = CONTROLLER_SIGNALS, SIGNAL_NAMES
 
 VARIANTS = {  # name: (rfnn, friction observer, deadzone estimator)
     "PD": (False, False, False),

@@ -4,7 +4,7 @@ Every function takes a ``data`` dict of signal name -> 1-D array in the naming
 of :class:`rfnn_control.simulation.SimResult` (``t``, ``q_1``, ``qref_1``,
 ``y1_1``, ``sigma0_hat_1``, ``z_1``, ``z_hat_1``, ``Tf_1``, ``Tf_hat_1``,
 ``d_plus_hat_1``, ``u_1``, ``tau_1``, ``xref``, ``yref`` ...), so a bag
-(:func:`rfnn_control.analysis.recording_data`) and an in-process run
+(:func:`rfnn_control.analysis.report.recording_data`) and an in-process run
 (``SimResult.signals`` plus ``t``) draw the same panels. A signal that is
 absent or all-NaN leaves its panel with a "not recorded" note instead of
 failing. Figures are drawn on :class:`matplotlib.figure.Figure` objects (the

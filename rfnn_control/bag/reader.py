@@ -31,28 +31,11 @@ import yaml
 
 from . import cdr
 
-# -- the topic contract (docs/interfaces.md) ---------------------------------
-CLOCK = "/clock"
-JOINT_STATES = "/joint_states"
-COMMANDS = "/effort_controller/commands"
-REF_TRAJECTORY = "/reference/joint_trajectory"
-REF_POINT = "/reference/point"
-SIGNALS = "/rfnn_controller/signals"
-DIAGNOSTICS = "/plant/diagnostics"
-TRUE_SIGNALS = "/plant/true_signals"
-PARAMETER_EVENTS = "/parameter_events"
-
-TOPICS = {
-    CLOCK: "rosgraph_msgs/msg/Clock",
-    JOINT_STATES: "sensor_msgs/msg/JointState",
-    COMMANDS: "std_msgs/msg/Float64MultiArray",
-    REF_TRAJECTORY: "trajectory_msgs/msg/JointTrajectory",
-    REF_POINT: "geometry_msgs/msg/PointStamped",
-    SIGNALS: "sensor_msgs/msg/JointState",
-    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
-    TRUE_SIGNALS: "sensor_msgs/msg/JointState",
-}
-OPTIONAL_TOPICS = {PARAMETER_EVENTS: "rcl_interfaces/msg/ParameterEvent"}
+# the topic contract lives in rfnn_control.interfaces
+from ..interfaces import (CLOCK, COMMANDS, DEFAULT_DT, DIAGNOSTICS, JOINT_NAMES,  # noqa: E402,F401
+                          JOINT_STATES, OPTIONAL_TOPICS, PARAMETER_EVENTS, SIGNAL_NAMES, SIGNALS,
+                          TOPICS, TRUE_SIGNAL_NAMES, TRUE_SIGNALS, stamp_ns as _stamp_ns)
+from ..interfaces import POINT as REF_POINT, TRAJECTORY as REF_TRAJECTORY  # noqa: E402
 
 # What each topic gives the analysis (for "missing topic" messages).
 PROVIDES = {
@@ -66,9 +49,6 @@ PROVIDES = {
     TRUE_SIGNALS: "the true z, T_f and T_L the estimates are judged against",
 }
 
-JOINT_NAMES = ("joint1", "joint2")
-TRUE_SIGNAL_NAMES = ("z_1", "z_2", "Tf_1", "Tf_2", "TL_1", "TL_2")
-DEFAULT_DT = 1e-3
 
 # Run metadata the recorder may store (see docs/analysis.md): as rosbag2
 # ``custom_data`` entries "rfnn_control.<key>" (metadata.yaml, and inside the
@@ -92,7 +72,9 @@ def typestore():
 
 
 def stamp_ns(stamp) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+    """Return a decoded stamp as integer nanoseconds (numpy fields made ints)."""
+    return _stamp_ns(stamp) if isinstance(stamp.sec, int) else (
+        int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec))
 
 
 # -- raw access ---------------------------------------------------------------
@@ -872,7 +854,6 @@ def write_bag(result, path, *, topics=None, metadata: bool = True, horizon: int 
     publication within a step, in µs), as a lockstep recording would have them.
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
-    from .controllers import SIGNAL_NAMES
 
     ts = typestore()
     mk = _msg_factory(ts)
@@ -896,7 +877,7 @@ def write_bag(result, path, *, topics=None, metadata: bool = True, horizon: int 
             if config:
                 w.set_custom_data(METADATA_PREFIX + "config", yaml.safe_dump(config, sort_keys=False))
             try:
-                from .params import load_cases
+                from ..core.params import load_cases
                 case_def = load_cases().get(settings.get("case"))
                 if case_def is not None:
                     w.set_custom_data(METADATA_PREFIX + "case_definition", yaml.safe_dump(case_def))

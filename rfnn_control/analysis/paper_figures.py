@@ -11,10 +11,10 @@ from pathlib import Path
 from matplotlib.figure import Figure
 
 from . import figures
-from . import friction as fr
-from .params import load_cases, load_config
-from .plant import apply_case
-from .simulation import simulate
+from ..core import friction as fr
+from ..core.params import load_cases, load_config
+from ..core.plant import apply_case
+from ..core.simulation import simulate
 
 
 def run_data(result) -> dict:

@@ -15,9 +15,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
-from ..simulation import make_task_controller
-from ..trajectories import ReferenceSample
-from ..transport import LearningGate
+from ..core.simulation import make_task_controller
+from ..core.trajectories import ReferenceSample
+from ..core.command_path import LearningGate
 from . import common as C
 
 NO_XY = (math.nan, math.nan)   # the controller does not use the Cartesian point

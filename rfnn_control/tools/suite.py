@@ -21,20 +21,21 @@ from pathlib import Path
 
 import yaml
 
-from . import params as P
+from .. import interfaces as I
+from ..core import params as P
 
 NODES = ("recorder_node", "controller_node", "trajectory_node", "plant_node")
 
 # what the plant waits for before step 0: subscriptions on each topic besides its own
 GRAPH = {
-    "/joint_states": 2,                  # controller, recorder
-    "/clock": 2,                         # trajectory node, recorder
-    "/plant/true_signals": 1,            # recorder
-    "/plant/diagnostics": 1,             # recorder
-    "/effort_controller/commands": 1,    # recorder (the plant's own is not counted)
-    "/rfnn_controller/signals": 1,       # recorder
-    "/reference/joint_trajectory": 2,    # controller, recorder
-    "/reference/point": 1,               # recorder
+    I.JOINT_STATES: 2,       # controller, recorder
+    I.CLOCK: 2,              # trajectory node, recorder
+    I.TRUE_SIGNALS: 1,       # recorder
+    I.DIAGNOSTICS: 1,        # recorder
+    I.COMMANDS: 1,           # recorder (the plant's own is not counted)
+    I.SIGNALS: 1,            # recorder
+    I.TRAJECTORY: 2,         # controller, recorder
+    I.POINT: 1,              # recorder
 }
 
 
@@ -98,7 +99,7 @@ def node_command(node: str, ros_params: dict, params_files=(), extra=()) -> list
     """The node's own defaults are config/paper.yaml's; ``params_files`` go on top."""
     # every node on sim time: their ROS clocks (log stamps, any ROS timer) follow the
     # plant's /clock; the loops themselves run on message stamps and wall deadlines
-    cmd = [sys.executable, "-m", f"rfnn_control.nodes.{node}", *extra, "--ros-args",
+    cmd = [sys.executable, "-m", f"rfnn_control.ros.{node}", *extra, "--ros-args",
            "-p", "use_sim_time:=true"]
     for f in params_files:
         cmd += ["--params-file", str(f)]
@@ -326,7 +327,7 @@ def summary(out: Path, wall: float, duration: float) -> str:
     """RMS tracking error per joint and messages per topic, from the bag."""
     import numpy as np
 
-    from .bagio import read_bag
+    from ..bag.reader import read_bag
 
     rec = read_bag(out)
     lines = [f"recording: {out} ({rec.status}; read with {rec.reader})"]
@@ -339,7 +340,7 @@ def summary(out: Path, wall: float, duration: float) -> str:
                          f"  (max |e| {float(np.max(np.abs(e))):.3e} rad)")
     else:
         lines.append("  tracking error: not computable (missing " + ", ".join(rec.missing) + ")")
-    n_js = rec.counts.get("/joint_states", 0)
+    n_js = rec.counts.get(I.JOINT_STATES, 0)
     lines.append(f"  {duration:g} s simulated in {wall:.1f} s wall (with start-up and shut-down); "
                  f"{n_js} /joint_states")
     if rec.diagnostics:

@@ -1,0 +1,158 @@
+"""The interface contract of the node suite: the only place its names are spelled.
+
+Topic names and types, their QoS (as plain data; ``rfnn_control.ros.qos``
+turns it into rclpy profiles), joint names, the signal tables with their
+units, and the step <-> stamp rule. Pure Python with no imports from this
+package or from ROS, so every layer may import it: the core (signal names),
+the bag reader and writer, the analysis, the nodes and the tools.
+docs/interfaces.md is the prose version of this module.
+"""
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+JOINT_NAMES = ('joint1', 'joint2')
+JOINT_UNITS = {'position': 'rad', 'velocity': 'rad/s', 'effort': 'N m'}
+DEFAULT_DT = 1e-3     # s: the sample period of config/paper.yaml
+
+
+@dataclass(frozen=True)
+class Qos:
+    """A QoS profile as data: reliability, durability and KEEP_LAST depth."""
+
+    reliability: str      # 'reliable' | 'best_effort'
+    durability: str       # 'volatile' | 'transient_local'
+    depth: int
+
+
+# depth 1000 = 1 s at 1 kHz: a reliable KEEP_LAST writer drops what a slow
+# reader has not acknowledged within its depth, so this is a subscriber's slack
+PER_STEP_QOS = Qos('reliable', 'volatile', 1000)
+DIAGNOSTICS_QOS = Qos('reliable', 'volatile', 10)
+LATEST_QOS = Qos('best_effort', 'volatile', 1)
+LATCHED_QOS = Qos('reliable', 'transient_local', 1)
+
+
+def reference_qos(depth: int) -> Qos:
+    """Qos of the reference topics: published ahead of time and latched."""
+    return Qos('reliable', 'transient_local', depth)
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One topic of the suite: default name, ROS type, publisher, content."""
+
+    name: str
+    type: str
+    publisher: str
+    content: str
+
+
+CLOCK = '/clock'
+JOINT_STATES = '/joint_states'
+COMMANDS = '/effort_controller/commands'
+TRAJECTORY = '/reference/joint_trajectory'
+POINT = '/reference/point'
+SIGNALS = '/rfnn_controller/signals'
+DIAGNOSTICS = '/plant/diagnostics'
+TRUE_SIGNALS = '/plant/true_signals'
+FREE_COORDINATE = '/plant/free_coordinate'
+PARAMETER_EVENTS = '/parameter_events'
+
+SUITE_TOPICS = (
+    Topic(CLOCK, 'rosgraph_msgs/msg/Clock', 'plant_node', 'the sim clock t_k'),
+    Topic(JOINT_STATES, 'sensor_msgs/msg/JointState', 'plant_node',
+          'q, q̇ and the applied torque of the step that ended at t_k'),
+    Topic(COMMANDS, 'std_msgs/msg/Float64MultiArray', 'controller_node',
+          'commanded torque τd [joint1, joint2] (N m), one per state'),
+    Topic(TRAJECTORY, 'trajectory_msgs/msg/JointTrajectory', 'trajectory_node',
+          'q_d, q̇_d, q̈_d in chunks of horizon points, 1 ms apart'),
+    Topic(POINT, 'geometry_msgs/msg/PointStamped', 'trajectory_node',
+          'the Cartesian reference (x_d, y_d, 0) in m'),
+    Topic(SIGNALS, 'sensor_msgs/msg/JointState', 'controller_node',
+          "the controller's internal signals, stamped with the state's t_k"),
+    Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', 'plant_node',
+          'mode, step, watchdog, command latency statistics (1 Hz wall)'),
+    Topic(TRUE_SIGNALS, 'sensor_msgs/msg/JointState', 'plant_node',
+          'the true z, T_f and T_L the estimates are judged against'),
+)
+# every topic a recording of the free task carries: name -> type
+TOPICS = {t.name: t.type for t in SUITE_TOPICS}
+OPTIONAL_TOPICS = {PARAMETER_EVENTS: 'rcl_interfaces/msg/ParameterEvent',
+                   FREE_COORDINATE: 'sensor_msgs/msg/JointState'}
+QOS = {CLOCK: PER_STEP_QOS, JOINT_STATES: PER_STEP_QOS, COMMANDS: PER_STEP_QOS,
+       SIGNALS: PER_STEP_QOS, TRUE_SIGNALS: PER_STEP_QOS, FREE_COORDINATE: PER_STEP_QOS,
+       DIAGNOSTICS: DIAGNOSTICS_QOS}
+PLANT_TOPICS = (JOINT_STATES, CLOCK, TRUE_SIGNALS)
+CONTROLLER_TOPICS = (SIGNALS, COMMANDS)
+
+# -- signal tables: name -> unit -----------------------------------------------
+CONTROLLER_SIGNAL_UNITS = {
+    'y1': 'rad', 'y2': 'rad/s', 'u_bs': 'N m', 'u_rfnn': 'N m', 'u_f': 'N m',
+    'u_r': 'N m', 'u': 'N m', 'tau_d': 'N m', 'sigma0_hat': 'N m/rad',
+    'sigma3_hat': 'N m/rad', 'sigma4_hat': 'N m s/rad', 'a_hat': '1', 'z_hat': 'rad',
+    'Tf_hat': 'N m', 'd_plus_hat': 'N m', 'd_minus_hat': 'N m',
+}
+CONTROLLER_SIGNALS = tuple(CONTROLLER_SIGNAL_UNITS)
+# /rfnn_controller/signals of the free task: every signal per joint
+SIGNAL_NAMES = tuple(f'{s}_{i}' for s in CONTROLLER_SIGNALS for i in (1, 2))
+
+TRUE_SIGNAL_UNITS = {'z_1': 'rad', 'z_2': 'rad', 'Tf_1': 'N m', 'Tf_2': 'N m',
+                     'TL_1': 'N m', 'TL_2': 'N m'}
+TRUE_SIGNAL_NAMES = tuple(TRUE_SIGNAL_UNITS)
+
+# constrained task (Section 5.2): the free coordinate s along the line, in m
+CONSTRAINED_SIGNAL_UNITS = {
+    's': 'm', 'sd': 'm/s', 'sref': 'm', 'sdref': 'm/s', 'y1': 'm', 'y2': 'm/s',
+    'u_bs': 'N', 'u_rfnn': 'N', 'u_f': 'N', 'u_r': 'N', 'u': 'N', 'u_1': 'N m',
+    'u_2': 'N m', 'tau_d_1': 'N m', 'tau_d_2': 'N m', 'sigma0_hat': 'N/m',
+    'sigma3_hat': 'N/m', 'sigma4_hat': 'N s/m', 'a_hat': '1', 'z_hat': 'm', 'Ff_hat': 'N',
+    'd_plus_hat_1': 'N m', 'd_minus_hat_1': 'N m', 'd_plus_hat_2': 'N m',
+    'd_minus_hat_2': 'N m',
+}
+CONSTRAINED_SIGNAL_NAMES = tuple(CONSTRAINED_SIGNAL_UNITS)
+CONSTRAINED_TRUE_SIGNAL_UNITS = {'s_true': 'm', 'sd_true': 'm/s', 'z': 'm', 'Ff': 'N',
+                                 'constraint_residual': 'm'}
+CONSTRAINED_TRUE_SIGNAL_NAMES = tuple(CONSTRAINED_TRUE_SIGNAL_UNITS)
+FREE_COORDINATE_NAME = 'line_x'
+
+# -- time: step index <-> stamp ------------------------------------------------
+
+
+def step_ns(dt: float) -> int:
+    """Return the sample period in integer nanoseconds (1 ms -> 1_000_000)."""
+    return int(round(dt * 1e9))
+
+
+def stamp_of(k: int, dt_ns: int) -> tuple:
+    """Return (sec, nanosec) of t_k = k * dt."""
+    return divmod(k * dt_ns, 1_000_000_000)
+
+
+def set_stamp(stamp, k: int, dt_ns: int) -> None:
+    """Write t_k = k * dt into a builtin_interfaces/Time in place."""
+    stamp.sec, stamp.nanosec = stamp_of(k, dt_ns)
+
+
+def stamp_ns(stamp) -> int:
+    """Return a builtin_interfaces/Time as integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def step_of(stamp, dt_ns: int) -> int:
+    """Return k = round(stamp_ns / dt_ns): every consumer recovers the step this way."""
+    return int(round(stamp_ns(stamp) / dt_ns))
+
+
+_STAMP_LE, _STAMP_BE = struct.Struct('<iI'), struct.Struct('>iI')
+
+
+def cdr_stamp_ns(cdr: bytes) -> int:
+    """Return the header stamp of a serialized stamped message, not deserialising it.
+
+    CDR: 2 bytes encapsulation kind, 2 bytes options, then int32 sec and
+    uint32 nanosec.
+    """
+    sec, nsec = (_STAMP_LE if cdr[1] & 1 else _STAMP_BE).unpack_from(cdr, 4)
+    return sec * 1_000_000_000 + nsec
