@@ -1,4 +1,5 @@
-"""ament_python package; also a plain pip-installable distribution.
+"""
+ament_python package; also a plain pip-installable distribution.
 
 ROS packages (rclpy, message packages) are deliberately not in install_requires:
 in a ROS 2 install they come from the distribution (package.xml), here from the
@@ -8,28 +9,28 @@ from glob import glob
 
 from setuptools import find_packages, setup
 
-PACKAGE = "rfnn_control"
-NODES = ["plant_node", "controller_node", "trajectory_node", "recorder_node"]
+PACKAGE = 'rfnn_control'
+NODES = ['plant_node', 'controller_node', 'trajectory_node', 'recorder_node']
 
 setup(
     name=PACKAGE,
-    version="0.1.0",
-    packages=find_packages(exclude=["test"]),
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
     data_files=[
-        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
-        (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}/config', glob('config/*.yaml')),
     ],
-    install_requires=["setuptools", "numpy", "numba", "pyyaml", "matplotlib", "tqdm", "mcap",
-                      "mcap-ros2-support", "rosbags"],
+    install_requires=['setuptools', 'numpy', 'numba', 'pyyaml', 'matplotlib', 'tqdm', 'mcap',
+                      'mcap-ros2-support', 'rosbags'],
     zip_safe=True,
-    maintainer="rfnn_control developers",
-    maintainer_email="dev@rfnn.local",
-    description="Backstepping + RFNN control of a two-link arm with friction and deadzone",
-    license="Apache-2.0",
-    tests_require=["pytest"],
+    maintainer='rfnn_control developers',
+    maintainer_email='dev@rfnn.local',
+    description='Backstepping + RFNN control of a two-link arm with friction and deadzone',
+    license='Apache-2.0',
+    tests_require=['pytest'],
     entry_points={
-        "console_scripts": [f"{n} = {PACKAGE}.ros.{n}:main" for n in NODES]
-        + ["rfnn = rfnn_control.tools.cli:main"],
+        'console_scripts': [f'{n} = {PACKAGE}.ros.{n}:main' for n in NODES]
+        + ['rfnn = rfnn_control.tools.cli:main'],
     },
 )

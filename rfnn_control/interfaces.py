@@ -1,4 +1,5 @@
-"""The interface contract of the node suite: the only place its names are spelled.
+"""
+The interface contract of the node suite: the only place its names are spelled.
 
 Topic names and types, their QoS (as plain data; ``rfnn_control.ros.qos``
 turns it into rclpy profiles), joint names, the signal tables with their
@@ -9,8 +10,8 @@ docs/interfaces.md is the prose version of this module.
 """
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass
+import struct
 
 JOINT_NAMES = ('joint1', 'joint2')
 JOINT_UNITS = {'position': 'rad', 'velocity': 'rad/s', 'effort': 'N m'}
@@ -149,7 +150,8 @@ _STAMP_LE, _STAMP_BE = struct.Struct('<iI'), struct.Struct('>iI')
 
 
 def cdr_stamp_ns(cdr: bytes) -> int:
-    """Return the header stamp of a serialized stamped message, not deserialising it.
+    """
+    Return the header stamp of a serialized stamped message, not deserialising it.
 
     CDR: 2 bytes encapsulation kind, 2 bytes options, then int32 sec and
     uint32 nanosec.

@@ -2,23 +2,22 @@
 import json
 import shutil
 
+from analysis_support import bag, mcap_of, rewrite_mcap, run
 import numpy as np
 import pytest
-
-from analysis_support import bag, mcap_of, rewrite_mcap, run
 from rfnn_control.analysis import report as analysis
 from rfnn_control.bag.reader import BagError, read_bag, typestore
-from rfnn_control.tools.cli import main
 from rfnn_control.core.simulation import rms
+from rfnn_control.tools.cli import main
 
 
 def analyze(capsys, path, out, *extra, figures=False):
-    rc = main(["analyze", str(path), "--out", str(out), *extra, *([] if figures else ["--no-figures"])])
+    rc = main(['analyze', str(path), '--out', str(out), *extra, *([] if figures else ['--no-figures'])])
     cap = capsys.readouterr()
     return rc, cap.out, cap.err
 
 
-def assert_prefix_of_the_full_run(rec, names=("q_1", "q_2", "qref_1", "y1_1", "z_hat_1", "Tf_1")):
+def assert_prefix_of_the_full_run(rec, names=('q_1', 'q_2', 'qref_1', 'y1_1', 'z_hat_1', 'Tf_1')):
     res = run()
     n = len(rec.k)
     assert 0 < n < len(res.t) and rec.k[0] == 0
@@ -30,163 +29,163 @@ def assert_prefix_of_the_full_run(rec, names=("q_1", "q_2", "qref_1", "y1_1", "z
 
 
 def test_recorder_killed_no_metadata_yaml_and_the_mcap_cut_in_the_middle(tmp_path, capsys):
-    killed = tmp_path / "killed"
+    killed = tmp_path / 'killed'
     killed.mkdir()
     data = mcap_of(bag()).read_bytes()
-    (killed / "killed_0.mcap").write_bytes(data[: len(data) // 2])
+    (killed / 'killed_0.mcap').write_bytes(data[: len(data) // 2])
     rec = read_bag(killed)
-    assert rec.status == "truncated"
-    assert any("no metadata.yaml" in n for n in rec.notes)
-    assert any("truncated" in n and "messages recovered" in n for n in rec.notes)
+    assert rec.status == 'truncated'
+    assert any('no metadata.yaml' in n for n in rec.notes)
+    assert any('truncated' in n and 'messages recovered' in n for n in rec.notes)
     assert_prefix_of_the_full_run(rec)
-    rc, out, err = analyze(capsys, killed, tmp_path / "a", figures=True)
+    rc, out, err = analyze(capsys, killed, tmp_path / 'a', figures=True)
     assert rc == 0
-    assert "truncated" in err and "no metadata.yaml" in err
-    m = json.loads((tmp_path / "a" / "metrics.json").read_text())
-    assert m["status"] == "truncated" and m["tracking"]["joint1"]["rms"] > 0
-    assert "truncated" in (tmp_path / "a" / "report.md").read_text()
+    assert 'truncated' in err and 'no metadata.yaml' in err
+    m = json.loads((tmp_path / 'a' / 'metrics.json').read_text())
+    assert m['status'] == 'truncated' and m['tracking']['joint1']['rms'] > 0
+    assert 'truncated' in (tmp_path / 'a' / 'report.md').read_text()
 
 
-@pytest.mark.parametrize("compression", ["", "zstd", "lz4"])
+@pytest.mark.parametrize('compression', ['', 'zstd', 'lz4'])
 def test_truncated_bare_mcap_keeps_the_complete_chunks(tmp_path, capsys, compression):
     """An MCAP writer's chunks (as a recorder built on mcap would write): every complete
     chunk is read; of the chunk cut in the middle, what its compression lets us decode."""
-    full = rewrite_mcap(bag(), tmp_path / "full.mcap", chunk_size=32 * 1024, compression=compression,
-                        metadata={"case": "I", "controller": "RFNN_WDFO"})
-    assert read_bag(full).status == "complete"
+    full = rewrite_mcap(bag(), tmp_path / 'full.mcap', chunk_size=32 * 1024, compression=compression,
+                        metadata={'case': 'I', 'controller': 'RFNN_WDFO'})
+    assert read_bag(full).status == 'complete'
     data = full.read_bytes()
-    cut = tmp_path / "cut.mcap"
+    cut = tmp_path / 'cut.mcap'
     cut.write_bytes(data[: int(len(data) * 0.6)])
     rec = read_bag(cut)
-    assert rec.status == "truncated"
-    cut_chunk = [n for n in rec.notes if "the chunk being written" in n]
+    assert rec.status == 'truncated'
+    cut_chunk = [n for n in rec.notes if 'the chunk being written' in n]
     assert cut_chunk
-    if compression == "":
-        assert "complete messages were kept" in cut_chunk[0]
-    assert rec.metadata["controller"] == "RFNN_WDFO"      # a metadata record written first survives
+    if compression == '':
+        assert 'complete messages were kept' in cut_chunk[0]
+    assert rec.metadata['controller'] == 'RFNN_WDFO'      # a metadata record written first survives
     assert_prefix_of_the_full_run(rec)
-    rc, out, err = analyze(capsys, cut, tmp_path / "a")
-    assert rc == 0 and "truncated" in err
+    rc, out, err = analyze(capsys, cut, tmp_path / 'a')
+    assert rc == 0 and 'truncated' in err
 
 
 def test_a_file_cut_before_any_message_says_so_and_fails(tmp_path, capsys):
-    cut = tmp_path / "cut.mcap"
+    cut = tmp_path / 'cut.mcap'
     cut.write_bytes(mcap_of(bag()).read_bytes()[:200])
-    rc, out, err = analyze(capsys, cut, tmp_path / "a")
+    rc, out, err = analyze(capsys, cut, tmp_path / 'a')
     assert rc == 1
-    assert "truncated" in err and "0 messages recovered" in err
-    assert "nothing could be computed" in err
+    assert 'truncated' in err and '0 messages recovered' in err
+    assert 'nothing could be computed' in err
 
 
 def test_empty_inputs(tmp_path, capsys):
-    empty = tmp_path / "empty.mcap"
-    empty.write_bytes(b"")
-    rc, _, err = analyze(capsys, empty, tmp_path / "a")
-    assert rc == 1 and "empty (0 bytes)" in err
-    d = tmp_path / "dir"
+    empty = tmp_path / 'empty.mcap'
+    empty.write_bytes(b'')
+    rc, _, err = analyze(capsys, empty, tmp_path / 'a')
+    assert rc == 1 and 'empty (0 bytes)' in err
+    d = tmp_path / 'dir'
     d.mkdir()
-    rc, _, err = analyze(capsys, d, tmp_path / "a")
-    assert rc == 1 and "no .mcap file" in err
-    rc, _, err = analyze(capsys, tmp_path / "nope", tmp_path / "a")
-    assert rc == 1 and "no such file" in err
+    rc, _, err = analyze(capsys, d, tmp_path / 'a')
+    assert rc == 1 and 'no .mcap file' in err
+    rc, _, err = analyze(capsys, tmp_path / 'nope', tmp_path / 'a')
+    assert rc == 1 and 'no such file' in err
     # a bag the recorder closed without ever receiving a message
     from rosbags.rosbag2 import StoragePlugin, Writer
-    with Writer(tmp_path / "nomsg", version=9, storage_plugin=StoragePlugin.MCAP) as w:
-        w.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=typestore())
-    rc, _, err = analyze(capsys, tmp_path / "nomsg", tmp_path / "a")
-    assert rc == 1 and "empty" in err and "no messages" in err
+    with Writer(tmp_path / 'nomsg', version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        w.add_connection('/joint_states', 'sensor_msgs/msg/JointState', typestore=typestore())
+    rc, _, err = analyze(capsys, tmp_path / 'nomsg', tmp_path / 'a')
+    assert rc == 1 and 'empty' in err and 'no messages' in err
 
 
 def test_a_bag_from_another_program(tmp_path, capsys):
     from rosbags.rosbag2 import StoragePlugin, Writer
     ts = typestore()
-    S = ts.types["std_msgs/msg/String"]
-    with Writer(tmp_path / "other", version=9, storage_plugin=StoragePlugin.MCAP) as w:
-        c = w.add_connection("/chatter", "std_msgs/msg/String", typestore=ts)
+    S = ts.types['std_msgs/msg/String']
+    with Writer(tmp_path / 'other', version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c = w.add_connection('/chatter', 'std_msgs/msg/String', typestore=ts)
         for i in range(5):
-            w.write(c, i * 1000, ts.serialize_cdr(S(data=f"hello {i}"), "std_msgs/msg/String"))
-    rc, _, err = analyze(capsys, tmp_path / "other", tmp_path / "a")
+            w.write(c, i * 1000, ts.serialize_cdr(S(data=f'hello {i}'), 'std_msgs/msg/String'))
+    rc, _, err = analyze(capsys, tmp_path / 'other', tmp_path / 'a')
     assert rc == 1
-    assert "none of the suite's topics" in err and "/chatter (std_msgs/msg/String)" in err
-    m = json.loads((tmp_path / "a" / "metrics.json").read_text())
-    assert m["timing"]["messages_per_topic"] == {"/chatter": 5}
+    assert "none of the suite's topics" in err and '/chatter (std_msgs/msg/String)' in err
+    m = json.loads((tmp_path / 'a' / 'metrics.json').read_text())
+    assert m['timing']['messages_per_topic'] == {'/chatter': 5}
 
 
 def test_missing_topics_are_named_and_the_rest_is_computed(tmp_path, capsys):
-    path = bag(topics=("/joint_states", "/effort_controller/commands", "/reference/joint_trajectory"))
-    rc, out, err = analyze(capsys, path, tmp_path / "a")
+    path = bag(topics=('/joint_states', '/effort_controller/commands', '/reference/joint_trajectory'))
+    rc, out, err = analyze(capsys, path, tmp_path / 'a')
     assert rc == 0
-    for t in ("/plant/true_signals", "/rfnn_controller/signals", "/reference/point", "/plant/diagnostics"):
-        assert f"missing topic {t}" in err
-    m = json.loads((tmp_path / "a" / "metrics.json").read_text())
-    assert set(m["missing_topics"]) == {"/clock", "/reference/point", "/rfnn_controller/signals",
-                                        "/plant/diagnostics", "/plant/true_signals"}
-    assert "estimates" in m["not_computed"] and "Cartesian error" in m["not_computed"]
-    assert m["tracking"]["joint1"]["rms"] == rms(run().error()[:, 0])
-    assert m["effort"]["commanded"]["joint2"]["rms"] == rms(run()["tau_d_2"])
-    report = (tmp_path / "a" / "report.md").read_text()
-    assert "missing topic `/plant/true_signals`" in report
+    for t in ('/plant/true_signals', '/rfnn_controller/signals', '/reference/point', '/plant/diagnostics'):
+        assert f'missing topic {t}' in err
+    m = json.loads((tmp_path / 'a' / 'metrics.json').read_text())
+    assert set(m['missing_topics']) == {'/clock', '/reference/point', '/rfnn_controller/signals',
+                                        '/plant/diagnostics', '/plant/true_signals'}
+    assert 'estimates' in m['not_computed'] and 'Cartesian error' in m['not_computed']
+    assert m['tracking']['joint1']['rms'] == rms(run().error()[:, 0])
+    assert m['effort']['commanded']['joint2']['rms'] == rms(run()['tau_d_2'])
+    report = (tmp_path / 'a' / 'report.md').read_text()
+    assert 'missing topic `/plant/true_signals`' in report
 
 
 def test_without_joint_states_the_error_comes_from_the_controller_signals(tmp_path):
-    rec = read_bag(bag(topics=("/rfnn_controller/signals",)))
+    rec = read_bag(bag(topics=('/rfnn_controller/signals',)))
     m = analysis.compute_metrics(analysis.recording_data(rec))
-    assert "controller's signals" in m["tracking"]["source"]
-    assert m["tracking"]["joint2"]["rms"] == rms(run().error()[:, 1])
-    assert "/joint_states" in rec.missing
+    assert "controller's signals" in m['tracking']['source']
+    assert m['tracking']['joint2']['rms'] == rms(run().error()[:, 1])
+    assert '/joint_states' in rec.missing
 
 
 def test_remapped_topics(tmp_path, capsys):
-    src = rewrite_mcap(bag(), tmp_path / "arm.mcap", rename={"/joint_states": "/arm/joint_states"})
-    rc, _, err = analyze(capsys, src, tmp_path / "a")
-    assert rc == 0 and "missing topic /joint_states" in err
-    assert "--remap /joint_states:=/arm/joint_states" in err
-    rc, _, err = analyze(capsys, src, tmp_path / "b", "--remap", "/joint_states:=/arm/joint_states")
-    assert rc == 0 and "missing topic" not in err
-    m = json.loads((tmp_path / "b" / "metrics.json").read_text())
-    assert m["tracking"]["joint1"]["rms"] == rms(run().error()[:, 0])
+    src = rewrite_mcap(bag(), tmp_path / 'arm.mcap', rename={'/joint_states': '/arm/joint_states'})
+    rc, _, err = analyze(capsys, src, tmp_path / 'a')
+    assert rc == 0 and 'missing topic /joint_states' in err
+    assert '--remap /joint_states:=/arm/joint_states' in err
+    rc, _, err = analyze(capsys, src, tmp_path / 'b', '--remap', '/joint_states:=/arm/joint_states')
+    assert rc == 0 and 'missing topic' not in err
+    m = json.loads((tmp_path / 'b' / 'metrics.json').read_text())
+    assert m['tracking']['joint1']['rms'] == rms(run().error()[:, 0])
 
 
 def test_a_contract_topic_with_the_wrong_type_is_ignored_with_a_message(tmp_path):
     from rfnn_control.bag.reader import write_bag
     ts = typestore()
-    S = ts.types["std_msgs/msg/String"]
-    path = write_bag(run(), tmp_path / "wt", topics=("/joint_states", "/reference/joint_trajectory"),
-                     extra_topics={"/plant/true_signals": [(0, "std_msgs/msg/String", S(data="x"))]})
+    S = ts.types['std_msgs/msg/String']
+    path = write_bag(run(), tmp_path / 'wt', topics=('/joint_states', '/reference/joint_trajectory'),
+                     extra_topics={'/plant/true_signals': [(0, 'std_msgs/msg/String', S(data='x'))]})
     rec = read_bag(path)
-    assert any("/plant/true_signals has type std_msgs/msg/String" in n for n in rec.notes)
-    assert "/plant/true_signals" in rec.missing
+    assert any('/plant/true_signals has type std_msgs/msg/String' in n for n in rec.notes)
+    assert '/plant/true_signals' in rec.missing
 
 
 def test_compare_skips_unreadable_bags_with_a_message(tmp_path, capsys):
-    empty = tmp_path / "e.mcap"
-    empty.write_bytes(b"")
-    rc = main(["compare", str(bag()), str(empty), "--out", str(tmp_path / "c")])
+    empty = tmp_path / 'e.mcap'
+    empty.write_bytes(b'')
+    rc = main(['compare', str(bag()), str(empty), '--out', str(tmp_path / 'c')])
     err = capsys.readouterr().err
-    assert rc == 0 and "empty" in err
-    res = json.loads((tmp_path / "c" / "compare.json").read_text())
-    assert len(res["table3"]) == 1
-    assert main(["compare", str(empty), "--out", str(tmp_path / "d")]) == 1
+    assert rc == 0 and 'empty' in err
+    res = json.loads((tmp_path / 'c' / 'compare.json').read_text())
+    assert len(res['table3']) == 1
+    assert main(['compare', str(empty), '--out', str(tmp_path / 'd')]) == 1
 
 
 def test_read_bag_raises_a_clear_error_for_a_non_bag(tmp_path):
-    p = tmp_path / "x.mcap"
-    p.write_bytes(b"this is not an mcap file at all")
-    with pytest.raises(BagError, match="not an MCAP file"):
+    p = tmp_path / 'x.mcap'
+    p.write_bytes(b'this is not an mcap file at all')
+    with pytest.raises(BagError, match='not an MCAP file'):
         read_bag(p)
-    shutil.copy(p, tmp_path / "x.txt")
-    with pytest.raises(BagError, match="not a rosbag2 directory"):
-        read_bag(tmp_path / "x.txt")
+    shutil.copy(p, tmp_path / 'x.txt')
+    with pytest.raises(BagError, match='not a rosbag2 directory'):
+        read_bag(tmp_path / 'x.txt')
 
 
 def test_metadata_yaml_present_but_the_mcap_truncated(tmp_path):
-    d = tmp_path / "b"
+    d = tmp_path / 'b'
     shutil.copytree(bag(), d)
     m = mcap_of(d)
     data = m.read_bytes()
     m.write_bytes(data[: len(data) // 2])
     rec = read_bag(d)
-    assert rec.status == "truncated"
-    assert any("rosbags could not open the bag" in n for n in rec.notes)
-    assert rec.metadata["controller"] == "RFNN_WDFO"      # still from metadata.yaml
+    assert rec.status == 'truncated'
+    assert any('rosbags could not open the bag' in n for n in rec.notes)
+    assert rec.metadata['controller'] == 'RFNN_WDFO'      # still from metadata.yaml
     assert_prefix_of_the_full_run(rec)

@@ -1,18 +1,17 @@
 """Closed-loop behaviour of the controllers and their estimators (MODEL.md §4-6)."""
 import numpy as np
 import pytest
-
 from rfnn_control.core.controllers import BacksteppingController
-from rfnn_control.core.params import ParameterError, load_cases, load_config
+from rfnn_control.core.params import load_cases, load_config, ParameterError
 from rfnn_control.core.plant import ArmPlant
 from rfnn_control.core.simulation import rms, simulate
 
-TRUE = {"sigma0": [775.0, 523.0], "sigma4": [52.8, 17.0]}
+TRUE = {'sigma0': [775.0, 523.0], 'sigma4': [52.8, 17.0]}
 
 
-@pytest.mark.parametrize("controller", ["PD", "RFNN", "RFNN_WFO", "RFNN_WDO", "RFNN_WDFO"])
+@pytest.mark.parametrize('controller', ['PD', 'RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO'])
 def test_each_controller_keeps_case_I_bounded_and_tracking(controller):
-    r = simulate("I", controller, duration=1.0)
+    r = simulate('I', controller, duration=1.0)
     e = r.error()
     assert not r.diverged
     assert np.max(np.abs(e)) < 2e-4            # never far from the circle
@@ -20,56 +19,56 @@ def test_each_controller_keeps_case_I_bounded_and_tracking(controller):
 
 
 def test_learning_controllers_beat_the_pd_baseline():
-    pd = rms(simulate("I", "PD", 1.0).error()[200:, 0])
-    for c in ("RFNN", "RFNN_WDFO"):
-        assert rms(simulate("I", c, 1.0).error()[200:, 0]) < pd / 3
+    pd = rms(simulate('I', 'PD', 1.0).error()[200:, 0])
+    for c in ('RFNN', 'RFNN_WDFO'):
+        assert rms(simulate('I', c, 1.0).error()[200:, 0]) < pd / 3
 
 
 def test_runs_are_bit_identical_with_the_same_seed_and_differ_with_another():
-    a = simulate("I", "RFNN_WDFO", 0.3)
-    b = simulate("I", "RFNN_WDFO", 0.3)
-    c = simulate("I", "RFNN_WDFO", 0.3, overrides={"controller_node": {"seed": 7}})
+    a = simulate('I', 'RFNN_WDFO', 0.3)
+    b = simulate('I', 'RFNN_WDFO', 0.3)
+    c = simulate('I', 'RFNN_WDFO', 0.3, overrides={'controller_node': {'seed': 7}})
     for name in a.signals:
         assert np.array_equal(a[name], b[name]), name
-    assert not np.array_equal(a["u_rfnn_1"], c["u_rfnn_1"])
+    assert not np.array_equal(a['u_rfnn_1'], c['u_rfnn_1'])
 
 
 def test_deadzone_estimate_moves_from_zero_toward_the_true_width():
-    r = simulate("I", "RFNN_WDO", 1.0)
-    d = r["d_plus_hat_1"]
+    r = simulate('I', 'RFNN_WDO', 1.0)
+    d = r['d_plus_hat_1']
     assert d[0] == 0.0
     # true d1+ = 60.5 Nm (Table 2). u1 never changes sign on the circle, so the
     # width and the RFNN's bias share one constant offset (docs/model.md): the
     # estimate approaches the width without being pinned to it
     assert abs(d[-1] - 60.5) < 0.33 * 60.5
-    assert np.max(np.abs(r["d_plus_hat_2"])) < 10.0   # joint 2 has no deadzone
+    assert np.max(np.abs(r['d_plus_hat_2'])) < 10.0   # joint 2 has no deadzone
 
 
 def test_friction_observer_state_follows_the_true_bristle_state():
-    r = simulate("I", "RFNN_WFO", 1.0)
+    r = simulate('I', 'RFNN_WFO', 1.0)
     for i in (1, 2):
-        z, zh = r[f"z_{i}"], r[f"z_hat_{i}"]
+        z, zh = r[f'z_{i}'], r[f'z_hat_{i}']
         assert np.max(np.abs(zh - z)) < 0.2 * np.max(np.abs(z))
 
 
-@pytest.mark.parametrize("name,index", [("sigma0", 0), ("sigma0", 1), ("sigma4", 0), ("sigma4", 1)])
+@pytest.mark.parametrize('name,index', [('sigma0', 0), ('sigma0', 1), ('sigma4', 0), ('sigma4', 1)])
 def test_friction_estimates_move_toward_their_true_values_with_the_printed_laws(name, index):
     """The printed T~f-driven laws (oracle, simulation only) identify σ0 and σ4."""
-    r = simulate("I", "RFNN_WDFO", 3.0,
-                 overrides={"controller_node": {"friction_adaptation": "oracle"}})
-    est = r[f"{name}_hat_{index + 1}"]
+    r = simulate('I', 'RFNN_WDFO', 3.0,
+                 overrides={'controller_node': {'friction_adaptation': 'oracle'}})
+    est = r[f'{name}_hat_{index + 1}']
     truth = TRUE[name][index]
     assert abs(est[-1] - truth) < 0.8 * abs(est[0] - truth)
 
 
-def _run_with(params_update, duration=1.0, case="I", controller="RFNN_WDFO"):
+def _run_with(params_update, duration=1.0, case='I', controller='RFNN_WDFO'):
     """Run with controller parameters that validation would refuse (wrong signs)."""
-    cfg = load_config(overrides={"controller_node": {"controller": controller}})
-    cp = dict(cfg["controller_node"], **params_update)
-    plant = ArmPlant(cfg["plant_node"], load_cases()[case])
+    cfg = load_config(overrides={'controller_node': {'controller': controller}})
+    cp = dict(cfg['controller_node'], **params_update)
+    plant = ArmPlant(cfg['plant_node'], load_cases()[case])
     ctrl = BacksteppingController(cp)
     from rfnn_control.core.trajectories import make_reference
-    ref = make_reference(cfg["trajectory_node"])
+    ref = make_reference(cfg['trajectory_node'])
     worst = 0.0
     for k in range(int(duration / 1e-3)):
         s, r = plant.state, ref.sample(k * 1e-3)
@@ -80,31 +79,31 @@ def _run_with(params_update, duration=1.0, case="I", controller="RFNN_WDFO"):
         try:
             plant.step(tau)
         except FloatingPointError:
-            return float("inf")
+            return float('inf')
     return worst
 
 
-@pytest.mark.parametrize("law,wrong", [
-    ("RFNN learning (43)-(44), (70)-(73)", {"eta": -0.5}),
-    ("deadzone width (46)", {"J_deadzone": -1.0e5}),
-    ("backstepping feedback (19)", {"Lambda2": [-500.0, -500.0]}),
+@pytest.mark.parametrize('law,wrong', [
+    ('RFNN learning (43)-(44), (70)-(73)', {'eta': -0.5}),
+    ('deadzone width (46)', {'J_deadzone': -1.0e5}),
+    ('backstepping feedback (19)', {'Lambda2': [-500.0, -500.0]}),
 ])
 def test_a_law_with_the_wrong_sign_makes_the_loop_fail(law, wrong):
     right = _run_with({})
     bad = _run_with(wrong)
     assert right < 1e-4
     # 10x: projection (d̂ in [0, d_max]) keeps a wrong deadzone law bounded
-    assert bad > 10 * right, f"{law}: flipping its sign did not hurt ({bad:.2e} vs {right:.2e})"
+    assert bad > 10 * right, f'{law}: flipping its sign did not hurt ({bad:.2e} vs {right:.2e})'
 
 
 def test_case_data_are_applied_to_the_plant():
     cfg = load_config()
     cases = load_cases()
-    p2 = ArmPlant(cfg["plant_node"], cases["II"])
+    p2 = ArmPlant(cfg['plant_node'], cases['II'])
     assert p2.friction[0].sigma0 == pytest.approx(1.5 * 775.0)
     assert p2.d_plus == [pytest.approx(1.5 * 60.5), 0.0]
     assert p2.d_minus[0] == 55.7
-    p3 = ArmPlant(cfg["plant_node"], cases["III_i"])
+    p3 = ArmPlant(cfg['plant_node'], cases['III_i'])
     for _ in range(1000):          # steps k = 0..999 cover [0, 1) s
         p3.step((0.0, 0.0))
     v_before = p3.state.v2
@@ -117,12 +116,12 @@ def test_case_data_are_applied_to_the_plant():
 
 def test_bad_parameters_are_refused_naming_parameter_and_value():
     with pytest.raises(ParameterError, match=r"'sigma0'.*-1"):
-        load_config(overrides={"plant_node": {"sigma0": [-1.0, 523.0]}})
+        load_config(overrides={'plant_node': {'sigma0': [-1.0, 523.0]}})
     with pytest.raises(ParameterError, match=r"'a'.*1\.5"):
-        load_config(overrides={"plant_node": {"a": [1.5, 0.5]}})
+        load_config(overrides={'plant_node': {'a': [1.5, 0.5]}})
     with pytest.raises(ParameterError, match=r"'controller'.*'FOO'"):
-        load_config(overrides={"controller_node": {"controller": "FOO"}})
+        load_config(overrides={'controller_node': {'controller': 'FOO'}})
     with pytest.raises(ParameterError, match=r"'Lambda1'.*length 3"):
-        load_config(overrides={"controller_node": {"Lambda1": [1.0, 2.0, 3.0]}})
-    with pytest.raises(ParameterError, match="unknown parameter"):
-        load_config(overrides={"plant_node": {"sigma_zero": 1.0}})
+        load_config(overrides={'controller_node': {'Lambda1': [1.0, 2.0, 3.0]}})
+    with pytest.raises(ParameterError, match='unknown parameter'):
+        load_config(overrides={'plant_node': {'sigma_zero': 1.0}})

@@ -3,53 +3,52 @@ import math
 
 import numpy as np
 import pytest
-
 from rfnn_control.core import friction as fr
-from rfnn_control.core.constrained import ConstrainedPlant, LineConstraint, contact_friction
+from rfnn_control.core.constrained import ConstrainedPlant, contact_friction, LineConstraint
 from rfnn_control.core.dynamics import ArmParameters, forward_kinematics, jacobian
 from rfnn_control.core.params import load_config, task_config_files
 from rfnn_control.core.simulation import rms, simulate_constrained
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def runs():
-    return {c: simulate_constrained(c, 2.0) for c in ("PD", "RFNN", "RFNN_WDFO")}
+    return {c: simulate_constrained(c, 2.0) for c in ('PD', 'RFNN', 'RFNN_WDFO')}
 
 
 def test_constraint_residual_stays_at_rounding_level(runs):
     for r in runs.values():
-        assert np.max(np.abs(r["constraint_residual"])) < 1e-12
-        x = [forward_kinematics(1.0, 0.8, a, b)[0] for a, b in zip(r["q_1"], r["q_2"])]
-        assert np.allclose(x, r["s_true"], atol=1e-12)   # s is the end effector's x
+        assert np.max(np.abs(r['constraint_residual'])) < 1e-12
+        x = [forward_kinematics(1.0, 0.8, a, b)[0] for a, b in zip(r['q_1'], r['q_2'])]
+        assert np.allclose(x, r['s_true'], atol=1e-12)   # s is the end effector's x
 
 
 def test_joint_velocities_keep_the_end_effector_on_the_line(runs):
-    r = runs["RFNN_WDFO"]
+    r = runs['RFNN_WDFO']
     for k in range(0, len(r.t), 97):
-        (a, b), (c, d) = jacobian(1.0, 0.8, r["q_1"][k], r["q_2"][k])
-        vx = a * r["qd_1"][k] + b * r["qd_2"][k]
-        vy = c * r["qd_1"][k] + d * r["qd_2"][k]
-        assert abs(vy) < 1e-12 and vx == pytest.approx(r["sd_true"][k], abs=1e-12)
+        (a, b), (c, d) = jacobian(1.0, 0.8, r['q_1'][k], r['q_2'][k])
+        vx = a * r['qd_1'][k] + b * r['qd_2'][k]
+        vy = c * r['qd_1'][k] + d * r['qd_2'][k]
+        assert abs(vy) < 1e-12 and vx == pytest.approx(r['sd_true'][k], abs=1e-12)
 
 
 def test_contact_friction_obeys_its_model(runs):
-    p = load_config(task_config_files("constrained"))["plant_node"]
+    p = load_config(task_config_files('constrained'))['plant_node']
     f = contact_friction(p)
-    r = runs["RFNN_WDFO"]
+    r = runs['RFNN_WDFO']
     for k in range(0, len(r.t), 53):
-        assert r["Ff"][k] == fr.zdot_and_torque(f, r["z"][k], r["sd_true"][k])[1]
+        assert r['Ff'][k] == fr.zdot_and_torque(f, r['z'][k], r['sd_true'][k])[1]
     # sliding along the line at 0.5 m/s: the constant-alpha steady level g/a + σ2 v
     z, v = 0.0, 0.5
     for _ in range(20000):
         z += 1e-5 * fr.zdot_and_torque(f, z, v)[0]
-    g = fr.stribeck(p["contact_Fs"], p["contact_Fc"], p["contact_vs"], v)
-    assert fr.zdot_and_torque(f, z, v)[1] == pytest.approx(g / p["contact_a"] + 18.0 * v, rel=1e-6)
+    g = fr.stribeck(p['contact_Fs'], p['contact_Fc'], p['contact_vs'], v)
+    assert fr.zdot_and_torque(f, z, v)[1] == pytest.approx(g / p['contact_a'] + 18.0 * v, rel=1e-6)
 
 
 def test_reduced_dynamics_match_the_constrained_lagrangian():
     """q̈ = J1 s̈ + b from the reduced model satisfies M q̈ + C q̇ + G + Jᵀ(F_f, λ) = τ
     for some normal force λ: the joint-space residual has no tangential part."""
-    p = load_config(task_config_files("constrained"))["plant_node"]
+    p = load_config(task_config_files('constrained'))['plant_node']
     plant = ConstrainedPlant(p)
     plant.v = 0.3
     tau = (40.0, -12.0)
@@ -76,16 +75,16 @@ def test_reduced_dynamics_match_the_constrained_lagrangian():
 
 
 def test_rfnn_wdfo_tracks_better_than_pd_which_tracks_better_than_nothing(runs):
-    nothing = simulate_constrained("PD", 2.0, overrides={"controller_node": {"c_M_bar": 0.0}})
-    e = {name: rms(r["y1"]) for name, r in runs.items()}
-    e_none = rms(nothing["y1"][: len(runs["PD"].t)]) if not nothing.diverged else math.inf
-    assert nothing.diverged or e_none > 2 * e["PD"]
-    assert e["PD"] > 5 * e["RFNN_WDFO"]
-    assert e["RFNN"] > e["RFNN_WDFO"]
+    nothing = simulate_constrained('PD', 2.0, overrides={'controller_node': {'c_M_bar': 0.0}})
+    e = {name: rms(r['y1']) for name, r in runs.items()}
+    e_none = rms(nothing['y1'][: len(runs['PD'].t)]) if not nothing.diverged else math.inf
+    assert nothing.diverged or e_none > 2 * e['PD']
+    assert e['PD'] > 5 * e['RFNN_WDFO']
+    assert e['RFNN'] > e['RFNN_WDFO']
     assert not any(r.diverged for r in runs.values())
 
 
 def test_start_off_the_workspace_is_refused():
-    p = dict(load_config(task_config_files("constrained"))["plant_node"], s0=2.0)
-    with pytest.raises(ValueError, match="out of reach"):
+    p = dict(load_config(task_config_files('constrained'))['plant_node'], s0=2.0)
+    with pytest.raises(ValueError, match='out of reach'):
         ConstrainedPlant(p)

@@ -4,10 +4,9 @@ import random
 
 import numpy as np
 import pytest
-
-from rfnn_control.core.dynamics import (ArmParameters, UnreachableError, forward_kinematics,
-                                   inverse_kinematics, kinetic_energy, mass_matrix,
-                                   potential_energy)
+from rfnn_control.core.dynamics import (ArmParameters, forward_kinematics, inverse_kinematics,
+                                        kinetic_energy, mass_matrix, potential_energy,
+                                        UnreachableError)
 from rfnn_control.core.params import load_config
 from rfnn_control.core.plant import ArmPlant
 from rfnn_control.core.trajectories import CircleReference, LineReference
@@ -24,8 +23,8 @@ def test_mass_matrix_symmetric_positive_definite_over_the_workspace():
 
 
 def _frictionless_plant(g, q0=(-0.1403, 2.3549), qd0=(4.0, -6.0), substeps=2):
-    p = dict(load_config()["plant_node"])
-    p.update(friction_model="none", g=g, q0=list(q0), qdot0=list(qd0), substeps=substeps,
+    p = dict(load_config()['plant_node'])
+    p.update(friction_model='none', g=g, q0=list(q0), qdot0=list(qd0), substeps=substeps,
              deadzone_plus=[0.0, 0.0], deadzone_minus=[0.0, 0.0])
     return ArmPlant(p)
 
@@ -35,7 +34,7 @@ def _energy(plant):
     return kinetic_energy(plant.arm, (s.q1, s.q2), (s.v1, s.v2)) + potential_energy(plant.arm, (s.q1, s.q2))
 
 
-@pytest.mark.parametrize("g", [0.0, 9.806])
+@pytest.mark.parametrize('g', [0.0, 9.806])
 def test_energy_is_conserved_without_friction_and_input(g):
     """With friction off and no input the arm is conservative: E changes only by
     integrator error (RK4, 0.5 ms substeps), and the error shrinks with the step."""
@@ -70,14 +69,14 @@ def test_inverse_kinematics_inverts_forward_kinematics_on_the_circle():
 
 
 def test_paper_initial_condition_lies_on_the_circle():
-    q0 = load_config()["plant_node"]["q0"]
+    q0 = load_config()['plant_node']['q0']
     x, y = forward_kinematics(1.0, 0.8, *q0)
     # the printed q(0) has 4 decimals: it is the circle's first point to ~1e-4 m
     assert math.hypot(x - 0.51, y - 0.50) < 1e-4
     assert inverse_kinematics(1.0, 0.8, 0.51, 0.50) == pytest.approx(q0, abs=1e-4)
 
 
-@pytest.mark.parametrize("ref", [CircleReference(1.0, 0.8), LineReference(1.0, 0.8)])
+@pytest.mark.parametrize('ref', [CircleReference(1.0, 0.8), LineReference(1.0, 0.8)])
 def test_reference_derivatives_match_finite_differences(ref):
     h = 1e-5
     for t in (0.0, 0.7, 2.3):
@@ -94,7 +93,7 @@ def test_circle_joint_speeds_stay_far_below_the_stribeck_velocity():
 
 
 def test_unreachable_point_is_refused_with_the_point_named():
-    with pytest.raises(UnreachableError, match=r"2\.5"):
+    with pytest.raises(UnreachableError, match=r'2\.5'):
         inverse_kinematics(1.0, 0.8, 2.5, 0.0)
     with pytest.raises(UnreachableError):
         CircleReference(1.0, 0.8, center=(1.75, 0.0), radius=0.1)

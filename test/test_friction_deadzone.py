@@ -2,7 +2,6 @@
 import math
 
 import pytest
-
 from rfnn_control.core import friction as fr
 from rfnn_control.core.deadzone import deadzone, precompensate
 
@@ -25,8 +24,8 @@ def steady_torque_at(f, v, dt=1e-4):
     return fr.zdot_and_torque(f, z, v)[1]
 
 
-@pytest.mark.parametrize("model", [fr.LUGRE, fr.ELASTO_PLASTIC])
-@pytest.mark.parametrize("v", [-0.5, -0.13, 0.05, 0.13, 0.3, 1.0])
+@pytest.mark.parametrize('model', [fr.LUGRE, fr.ELASTO_PLASTIC])
+@pytest.mark.parametrize('v', [-0.5, -0.13, 0.05, 0.13, 0.3, 1.0])
 def test_steady_sliding_friction_is_the_stribeck_curve(model, v):
     f = joint(model)
     assert steady_torque_at(f, v) == pytest.approx(fr.steady_state_torque(f, v), rel=1e-6)
@@ -79,7 +78,7 @@ def test_lugre_drifts_under_a_small_oscillating_load_and_elasto_plastic_does_not
     assert lugre[-1] - lugre[2] > 1000 * (abs(ep[-1] - ep[2]) + 1e-12)
 
 
-@pytest.mark.parametrize("u", [-300.0, -55.7, -1.0, -1e-6, 1e-6, 0.3, 60.5, 500.0])
+@pytest.mark.parametrize('u', [-300.0, -55.7, -1.0, -1e-6, 1e-6, 0.3, 60.5, 500.0])
 def test_deadzone_after_exact_precompensator_is_identity(u):
     tau = deadzone(precompensate(u, 60.5, 55.7), 60.5, 55.7)
     assert tau == pytest.approx(u, abs=1e-12)

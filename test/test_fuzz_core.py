@@ -1,14 +1,13 @@
 """Property-based tests of the core's public functions (hypothesis)."""
 import math
 
-import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
-
+import pytest
 from rfnn_control.core.controllers import BacksteppingController
 from rfnn_control.core.deadzone import deadzone, precompensate
-from rfnn_control.core.dynamics import UnreachableError, forward_kinematics, inverse_kinematics
-from rfnn_control.core.params import SCHEMAS, ParameterError, check, load_cases, load_config
+from rfnn_control.core.dynamics import forward_kinematics, inverse_kinematics, UnreachableError
+from rfnn_control.core.params import check, load_cases, load_config, ParameterError, SCHEMAS
 from rfnn_control.core.plant import ArmPlant, command_fault
 from rfnn_control.core.trajectories import ReferenceSample
 
@@ -47,13 +46,13 @@ def test_inverse_kinematics_round_trips_or_refuses(x, y):
     try:
         q = inverse_kinematics(1.0, 0.8, x, y)
     except UnreachableError as exc:
-        assert "out of reach" in str(exc)
+        assert 'out of reach' in str(exc)
         return
     px, py = forward_kinematics(1.0, 0.8, *q)
     assert px == pytest.approx(x, abs=1e-6) and py == pytest.approx(y, abs=1e-6)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def config():
     return load_config()
 
@@ -61,11 +60,11 @@ def config():
 @FAST
 @given(cmd=st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=0, max_size=3))
 def test_plant_never_integrates_a_bad_command(config, cmd):
-    plant = ArmPlant(config["plant_node"], load_cases()["I"])
+    plant = ArmPlant(config['plant_node'], load_cases()['I'])
     before = plant.state.as_tuple()
     fault = command_fault(cmd, 2, plant.effort_limit)
     if fault:
-        with pytest.raises(ValueError, match="rejected"):
+        with pytest.raises(ValueError, match='rejected'):
             plant.step(cmd)
         assert plant.state.as_tuple() == before
     else:
@@ -81,14 +80,14 @@ def test_plant_never_integrates_a_bad_command(config, cmd):
 @given(q=st.lists(st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-1e4, 1e4)),
                  min_size=4, max_size=4))
 def test_controller_rejects_non_finite_states_without_learning_them(config, q):
-    ctrl = BacksteppingController(config["controller_node"])
+    ctrl = BacksteppingController(config['controller_node'])
     ref = ReferenceSample((-0.14, 2.35), (0.01, 0.01), (0.0, 0.0), (0.51, 0.5))
     w_before = ctrl.rfnn.parameter_vector().copy()
     if all(abs(v) < 1e4 for v in q):       # includes NaN: comparisons are False
         tau = ctrl.update(q[:2], q[2:], ref)
         assert all(math.isfinite(t) for t in tau)
     else:
-        with pytest.raises(ValueError, match="non-finite or absurd"):
+        with pytest.raises(ValueError, match='non-finite or absurd'):
             ctrl.update(q[:2], q[2:], ref)
         assert (ctrl.rfnn.parameter_vector() == w_before).all()
         assert all(math.isfinite(z) for z in ctrl.observer.z_hat)

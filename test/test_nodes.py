@@ -9,29 +9,28 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-rclpy = pytest.importorskip("rclpy")
+rclpy = pytest.importorskip('rclpy')
 
+from geometry_msgs.msg import PointStamped  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64MultiArray  # noqa: E402
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
-from geometry_msgs.msg import PointStamped  # noqa: E402
-
 from rfnn_control.core import params as P  # noqa: E402
-from rfnn_control.core.controllers import SIGNAL_NAMES, make_controller  # noqa: E402
+from rfnn_control.core.controllers import make_controller, SIGNAL_NAMES  # noqa: E402
+from rfnn_control.core.simulation import simulate  # noqa: E402
+from rfnn_control.core.trajectories import make_reference  # noqa: E402
 from rfnn_control.ros import common as C  # noqa: E402
 from rfnn_control.ros.controller_node import ControllerNode  # noqa: E402
 from rfnn_control.ros.plant_node import PlantNode  # noqa: E402
 from rfnn_control.ros.trajectory_node import TrajectoryNode  # noqa: E402
-from rfnn_control.core.simulation import simulate  # noqa: E402
-from rfnn_control.core.trajectories import make_reference  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 STEPS = 300
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def ros():
     rclpy.init()
     yield
@@ -41,7 +40,7 @@ def ros():
 class Probe:
     """A test node that records what the suite publishes."""
 
-    def __init__(self, ros_node_name="probe"):
+    def __init__(self, ros_node_name='probe'):
         self.node = rclpy.create_node(ros_node_name)
         self.got = {}
         for topic, mtype, qos in ((C.JOINT_STATES, JointState, C.STATE_QOS),
@@ -59,7 +58,7 @@ def spin_until(executor, cond, timeout=30.0, plants=()):
     end = time.monotonic() + timeout
     while not cond():
         if time.monotonic() > end:
-            raise TimeoutError("condition not reached")
+            raise TimeoutError('condition not reached')
         executor.spin_once(timeout_sec=0.01)
         for p in plants:
             p._check()     # the plant's start gate and timeouts (its loop's periodic job)
@@ -77,7 +76,7 @@ def destroy(executor, *nodes):
 
 def test_lockstep_closed_loop_matches_simulate(ros):
     probe = Probe()
-    plant = PlantNode(plant_opts(STEPS * 1e-3, [f"{C.JOINT_STATES}=2"]))
+    plant = PlantNode(plant_opts(STEPS * 1e-3, [f'{C.JOINT_STATES}=2']))
     ctrl = ControllerNode()
     traj = TrajectoryNode()
     ex = SingleThreadedExecutor()
@@ -93,35 +92,35 @@ def test_lockstep_closed_loop_matches_simulate(ros):
     assert [C.step_of(m.header.stamp, 1_000_000) for m in js] == list(range(STEPS + 1))
     assert [C.stamp_ns(m.clock) for m in got[C.CLOCK]] == [k * 1_000_000 for k in range(STEPS + 1)]
     assert len(got[C.COMMANDS]) == STEPS + 1 and len(got[C.TRUE_SIGNALS]) == STEPS + 1
-    assert all(list(m.name) == ["joint1", "joint2"] for m in js)
+    assert all(list(m.name) == ['joint1', 'joint2'] for m in js)
     assert list(js[0].effort) == [0.0, 0.0]
-    assert list(got[C.TRUE_SIGNALS][0].name) == ["z_1", "z_2", "Tf_1", "Tf_2", "TL_1", "TL_2"]
+    assert list(got[C.TRUE_SIGNALS][0].name) == ['z_1', 'z_2', 'Tf_1', 'Tf_2', 'TL_1', 'TL_2']
 
     # bit for bit the in-process simulator
-    ref = simulate("I", "RFNN_WDFO", STEPS * 1e-3)
+    ref = simulate('I', 'RFNN_WDFO', STEPS * 1e-3)
     q = np.array([list(m.position) for m in js])
     qd = np.array([list(m.velocity) for m in js])
-    assert np.array_equal(q[:, 0], ref["q_1"]) and np.array_equal(q[:, 1], ref["q_2"])
-    assert np.array_equal(qd[:, 0], ref["qd_1"]) and np.array_equal(qd[:, 1], ref["qd_2"])
+    assert np.array_equal(q[:, 0], ref['q_1']) and np.array_equal(q[:, 1], ref['q_2'])
+    assert np.array_equal(qd[:, 0], ref['qd_1']) and np.array_equal(qd[:, 1], ref['qd_2'])
     # effort at k = the torque over the step ending at t_k (SimResult's tau at k-1)
     eff = np.array([list(m.effort) for m in js])
-    assert np.array_equal(eff[1:, 0], ref["tau_1"][:-1])
+    assert np.array_equal(eff[1:, 0], ref['tau_1'][:-1])
     cmd = np.array([list(m.data) for m in got[C.COMMANDS]])
-    assert np.array_equal(cmd[:, 0], ref["tau_d_1"]) and np.array_equal(cmd[:, 1], ref["tau_d_2"])
+    assert np.array_equal(cmd[:, 0], ref['tau_d_1']) and np.array_equal(cmd[:, 1], ref['tau_d_2'])
 
     # the controller's signals, stamped with the state they answer
     sig = got[C.SIGNALS]
     assert all(list(m.name) == list(SIGNAL_NAMES) for m in sig)
     assert [C.step_of(m.header.stamp, 1_000_000) for m in sig] == list(range(STEPS + 1))
-    i = SIGNAL_NAMES.index("y1_1")
-    assert np.array_equal(np.array([m.position[i] for m in sig]), ref["y1_1"])
+    i = SIGNAL_NAMES.index('y1_1')
+    assert np.array_equal(np.array([m.position[i] for m in sig]), ref['y1_1'])
 
     # the closed loop tracks
-    e1 = ref["qref_1"] - q[:, 0]
+    e1 = ref['qref_1'] - q[:, 0]
     assert np.sqrt(np.mean(e1 ** 2)) < 1e-3 and np.all(np.isfinite(q))
 
     # the reference carries reference.sample(k dt) exactly, chunked, with its points
-    sample = make_reference(P.load_config()["trajectory_node"]).sample
+    sample = make_reference(P.load_config()['trajectory_node']).sample
     chunks = got[C.TRAJECTORY]
     assert chunks and all(len(c.points) == 100 for c in chunks)
     k0 = C.step_of(chunks[1].header.stamp, 1_000_000)
@@ -139,7 +138,7 @@ def test_lockstep_closed_loop_matches_simulate(ros):
 
 def test_bad_commands_are_ignored(ros):
     plant = PlantNode(plant_opts(None, []))
-    tester = rclpy.create_node("bad_commander")
+    tester = rclpy.create_node('bad_commander')
     pub = tester.create_publisher(Float64MultiArray, C.COMMANDS, C.STATE_QOS)
     ex = SingleThreadedExecutor()
     for n in (plant, tester):
@@ -165,7 +164,7 @@ def _state(k, names, pos, vel):
 
 def test_bad_states_are_ignored_and_permutations_reordered(ros):
     ctrl = ControllerNode()
-    tester = rclpy.create_node("bad_states")
+    tester = rclpy.create_node('bad_states')
     pub_js = tester.create_publisher(JointState, C.JOINT_STATES, C.STATE_QOS)
     pub_ref = tester.create_publisher(JointTrajectory, C.TRAJECTORY, C.reference_qos(10))
     cmds = []
@@ -175,58 +174,58 @@ def test_bad_states_are_ignored_and_permutations_reordered(ros):
         ex.add_node(n)
     spin_until(ex, lambda: pub_js.get_subscription_count() >= 1
                and pub_ref.get_subscription_count() >= 1 and ctrl.pub_cmd.get_subscription_count() >= 1)
-    sample = make_reference(P.load_config()["trajectory_node"]).sample
-    tr = JointTrajectory(joint_names=["joint1", "joint2"])
+    sample = make_reference(P.load_config()['trajectory_node']).sample
+    tr = JointTrajectory(joint_names=['joint1', 'joint2'])
     for i in range(3):
         s = sample(i * 1e-3)
         p = JointTrajectoryPoint(positions=s.q, velocities=s.qd, accelerations=s.qdd)
         p.time_from_start.nanosec = i * 1_000_000
         tr.points.append(p)
     pub_ref.publish(tr)
-    bad = [_state(0, ["joint1", "joint3"], [0.1, 2.3], [0.0, 0.0]),
-           _state(0, ["joint1", "joint2"], [math.nan, 2.3], [0.0, 0.0]),
-           _state(0, ["joint1", "joint2"], [0.1], [0.0]),
-           _state(0, ["joint1", "joint2"], [0.1, 2.3], [math.inf, 0.0])]
+    bad = [_state(0, ['joint1', 'joint3'], [0.1, 2.3], [0.0, 0.0]),
+           _state(0, ['joint1', 'joint2'], [math.nan, 2.3], [0.0, 0.0]),
+           _state(0, ['joint1', 'joint2'], [0.1], [0.0]),
+           _state(0, ['joint1', 'joint2'], [0.1, 2.3], [math.inf, 0.0])]
     for m in bad:
         pub_js.publish(m)
     spin_until(ex, lambda: ctrl.n_bad_states == 4)
     assert ctrl.n_commands == 0
     # names permuted: reordered by name; the command equals the core's
-    pub_js.publish(_state(0, ["joint2", "joint1"], [2.3549, -0.1403], [0.5, 0.25]))
+    pub_js.publish(_state(0, ['joint2', 'joint1'], [2.3549, -0.1403], [0.5, 0.25]))
     spin_until(ex, lambda: len(cmds) == 1)
-    core = make_controller(P.load_config()["controller_node"])
+    core = make_controller(P.load_config()['controller_node'])
     expected = core.update((-0.1403, 2.3549), (0.25, 0.5), sample(0.0))
     assert tuple(cmds[0].data) == tuple(expected)
     # an old stamp is refused, not integrated into the controller's learning;
     # the same stamp again (a waiting lockstep plant republishes) is ignored quietly
-    pub_js.publish(_state(1, ["joint1", "joint2"], [-0.1403, 2.3549], [0.25, 0.5]))
+    pub_js.publish(_state(1, ['joint1', 'joint2'], [-0.1403, 2.3549], [0.25, 0.5]))
     spin_until(ex, lambda: len(cmds) == 2)
-    pub_js.publish(_state(0, ["joint1", "joint2"], [0.1, 2.3], [0.0, 0.0]))
+    pub_js.publish(_state(0, ['joint1', 'joint2'], [0.1, 2.3], [0.0, 0.0]))
     spin_until(ex, lambda: ctrl.n_bad_states == 5)
-    pub_js.publish(_state(1, ["joint1", "joint2"], [0.1, 2.3], [0.0, 0.0]))
+    pub_js.publish(_state(1, ['joint1', 'joint2'], [0.1, 2.3], [0.0, 0.0]))
     spin_until(ex, lambda: ctrl.n_duplicates == 1)
     assert ctrl.n_bad_states == 5 and len(cmds) == 2
     destroy(ex, ctrl, tester)
 
 
 def test_parameters_validated_at_startup_and_on_change(ros):
-    with pytest.raises(P.ParameterError, match="case"):
-        PlantNode(plant_opts(None, []), parameter_overrides=[Parameter("case", value="IV")])
-    with pytest.raises(P.ParameterError, match="Lambda1"):
-        ControllerNode(parameter_overrides=[Parameter("Lambda1", value=[500.0])])
+    with pytest.raises(P.ParameterError, match='case'):
+        PlantNode(plant_opts(None, []), parameter_overrides=[Parameter('case', value='IV')])
+    with pytest.raises(P.ParameterError, match='Lambda1'):
+        ControllerNode(parameter_overrides=[Parameter('Lambda1', value=[500.0])])
     # -p style overrides of another type are coerced (ints for floats)
-    traj = TrajectoryNode(parameter_overrides=[Parameter("circle_radius", value=0.02),
-                                                Parameter("horizon", value=50)])
-    assert traj.cfg["circle_radius"] == 0.02 and traj.horizon == 50
+    traj = TrajectoryNode(parameter_overrides=[Parameter('circle_radius', value=0.02),
+                                                Parameter('horizon', value=50)])
+    assert traj.cfg['circle_radius'] == 0.02 and traj.horizon == 50
     traj.destroy_node()
-    plant = PlantNode(plant_opts(None, []), parameter_overrides=[Parameter("real_time_factor", value=1)])
+    plant = PlantNode(plant_opts(None, []), parameter_overrides=[Parameter('real_time_factor', value=1)])
     assert plant.rtf == 1.0
-    res = plant.set_parameters([Parameter("real_time_factor", value=-1.0)])[0]
-    assert not res.successful and "real_time_factor" in res.reason
-    res = plant.set_parameters([Parameter("watchdog_timeout", value=0.1)])[0]
+    res = plant.set_parameters([Parameter('real_time_factor', value=-1.0)])[0]
+    assert not res.successful and 'real_time_factor' in res.reason
+    res = plant.set_parameters([Parameter('watchdog_timeout', value=0.1)])[0]
     assert res.successful and plant.watchdog_timeout == 0.1
-    res = plant.set_parameters([Parameter("m1", value=4.0)])[0]
-    assert not res.successful and "start-up" in res.reason
+    res = plant.set_parameters([Parameter('m1', value=4.0)])[0]
+    assert not res.successful and 'start-up' in res.reason
     plant.destroy_node()
 
 
@@ -234,13 +233,13 @@ def test_free_running_applies_commands_from_their_arrival_substep(ros):
     """The command in force on a substep is the freshest that arrived before the
     substep began; the plant's step gets (new, previous, switch)."""
     plant = PlantNode(plant_opts(None, []), parameter_overrides=[
-        Parameter("lockstep", value=False), Parameter("real_time_factor", value=1.0)])
+        Parameter('lockstep', value=False), Parameter('real_time_factor', value=1.0)])
     calls = []
     real_step = plant.plant.step
     plant.plant.step = lambda *a: (calls.append(a), real_step(*a))[1]
     plant.start()
     assert plant.priming                       # state 0 held until its command
-    plant._on_command(Float64MultiArray(data=[1.0, 2.0]), {"received_timestamp": 0})
+    plant._on_command(Float64MultiArray(data=[1.0, 2.0]), {'received_timestamp': 0})
     assert not plant.priming and plant.tau == (1.0, 2.0)
     t0 = plant._step_wall_ns
     h = plant.period / plant.plant.substeps * 1e9       # 0.5 ms
@@ -265,18 +264,18 @@ def test_free_running_applies_commands_from_their_arrival_substep(ros):
     assert plant.watchdog_tripped and plant.tau == plant.safe_command
     plant._step_free(time.monotonic())
     assert calls[-1] == (tuple(plant.safe_command),)
-    plant._on_command(Float64MultiArray(data=[7.0, 8.0]), {"received_timestamp": 0})
+    plant._on_command(Float64MultiArray(data=[7.0, 8.0]), {'received_timestamp': 0})
     assert not plant.watchdog_tripped
     plant.destroy_node()
 
 
 def test_controller_behind_a_free_running_plant_answers_the_newest_state(ros):
     ctrl = ControllerNode()
-    sample = make_reference(P.load_config()["trajectory_node"]).sample
+    sample = make_reference(P.load_config()['trajectory_node']).sample
     for k in range(3):
-        ctrl._on_state(_state(k, ["joint1", "joint2"], [-0.14, 2.35], [0.0, 0.0]))
+        ctrl._on_state(_state(k, ['joint1', 'joint2'], [-0.14, 2.35], [0.0, 0.0]))
     assert ctrl.n_commands == 0 and len(ctrl.pending) == 3     # no reference yet
-    tr = JointTrajectory(joint_names=["joint1", "joint2"])
+    tr = JointTrajectory(joint_names=['joint1', 'joint2'])
     for i in range(5):
         s = sample(i * 1e-3)
         p = JointTrajectoryPoint(positions=s.q, velocities=s.qd, accelerations=s.qdd)
@@ -284,6 +283,6 @@ def test_controller_behind_a_free_running_plant_answers_the_newest_state(ros):
         tr.points.append(p)
     ctrl._on_reference(tr)
     assert ctrl.n_commands == 1 and ctrl.n_skipped == 2 and ctrl.last_k == 2
-    ctrl._on_state(_state(3, ["joint1", "joint2"], [-0.14, 2.35], [0.0, 0.0]))
+    ctrl._on_state(_state(3, ['joint1', 'joint2'], [-0.14, 2.35], [0.0, 0.0]))
     assert ctrl.n_commands == 2 and ctrl.n_skipped == 2      # one at a time: none skipped
     ctrl.destroy_node()

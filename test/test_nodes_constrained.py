@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-rclpy = pytest.importorskip("rclpy")
+rclpy = pytest.importorskip('rclpy')
 
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
@@ -21,18 +21,18 @@ STEPS = 300
 
 def overrides(node):
     """config/constrained.yaml's entries for one node, as parameter overrides."""
-    raw = P.load_yaml(P.default_config_dir() / "constrained.yaml")
-    return [Parameter(k, value=v) for k, v in raw[node]["ros__parameters"].items()]
+    raw = P.load_yaml(P.default_config_dir() / 'constrained.yaml')
+    return [Parameter(k, value=v) for k, v in raw[node]['ros__parameters'].items()]
 
 
 def test_constrained_lockstep_through_the_nodes_equals_the_in_process_run(ros):
-    probe = Probe("probe_constrained")
+    probe = Probe('probe_constrained')
     free = []
     probe.node.create_subscription(JointState, C.FREE_COORDINATE, free.append, C.STATE_QOS)
-    plant = PlantNode(plant_opts(STEPS * 1e-3, [f"{C.JOINT_STATES}=2"]),
-                      parameter_overrides=overrides("plant_node"))
-    ctrl = ControllerNode(parameter_overrides=overrides("controller_node"))
-    traj = TrajectoryNode(parameter_overrides=overrides("trajectory_node"))
+    plant = PlantNode(plant_opts(STEPS * 1e-3, [f'{C.JOINT_STATES}=2']),
+                      parameter_overrides=overrides('plant_node'))
+    ctrl = ControllerNode(parameter_overrides=overrides('controller_node'))
+    traj = TrajectoryNode(parameter_overrides=overrides('trajectory_node'))
     ex = SingleThreadedExecutor()
     for n in (probe.node, plant, ctrl, traj):
         ex.add_node(n)
@@ -41,22 +41,22 @@ def test_constrained_lockstep_through_the_nodes_equals_the_in_process_run(ros):
                and len(free) == STEPS + 1, plants=[plant])
     destroy(ex, probe.node, plant, ctrl, traj)
 
-    ref = simulate_constrained("RFNN_WDFO", STEPS * 1e-3)
+    ref = simulate_constrained('RFNN_WDFO', STEPS * 1e-3)
     js = got[C.JOINT_STATES]
     q = np.array([list(m.position) for m in js])
-    assert np.array_equal(q[:, 0], ref["q_1"]) and np.array_equal(q[:, 1], ref["q_2"])
+    assert np.array_equal(q[:, 0], ref['q_1']) and np.array_equal(q[:, 1], ref['q_2'])
     cmd = np.array([list(m.data) for m in got[C.COMMANDS]])
-    assert np.array_equal(cmd[:, 0], ref["tau_d_1"]) and np.array_equal(cmd[:, 1], ref["tau_d_2"])
+    assert np.array_equal(cmd[:, 0], ref['tau_d_1']) and np.array_equal(cmd[:, 1], ref['tau_d_2'])
     # the free coordinate: s along the line, ṡ, and the contact friction
-    assert all(list(m.name) == ["line_x"] for m in free)
+    assert all(list(m.name) == ['line_x'] for m in free)
     s = np.array([m.position[0] for m in free])
-    assert np.array_equal(s, ref["s_true"])
-    assert np.array_equal(np.array([m.effort[0] for m in free]), ref["Ff"])
+    assert np.array_equal(s, ref['s_true'])
+    assert np.array_equal(np.array([m.effort[0] for m in free]), ref['Ff'])
     true_names = list(got[C.TRUE_SIGNALS][0].name)
-    assert true_names == ["s_true", "sd_true", "z", "Ff", "constraint_residual"]
+    assert true_names == ['s_true', 'sd_true', 'z', 'Ff', 'constraint_residual']
     sig = got[C.SIGNALS]
-    y1 = np.array([m.position[list(m.name).index("y1")] for m in sig])
-    assert np.array_equal(y1, ref["y1"])
+    y1 = np.array([m.position[list(m.name).index('y1')] for m in sig])
+    assert np.array_equal(y1, ref['y1'])
     assert np.max(np.abs(y1)) < 5e-3          # it tracks the line reference
 
 
@@ -71,12 +71,12 @@ def test_rfnn_sim_task_constrained_records_the_free_coordinate(tmp_path):
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
 
-    out = tmp_path / "constrained"
-    domain = str(int(os.environ.get("ROS_DOMAIN_ID", "110")) + 3)
+    out = tmp_path / 'constrained'
+    domain = str(int(os.environ.get('ROS_DOMAIN_ID', '110')) + 3)
     proc = subprocess.run(
-        [str(Path(sys.executable).parent / "rfnn"), "sim", "--task", "constrained",
-         "--controller", "RFNN_WDFO", "--duration", "0.3", "--out", str(out), "--quiet",
-         "--domain-id", domain], capture_output=True, text=True, timeout=180)
+        [str(Path(sys.executable).parent / 'rfnn'), 'sim', '--task', 'constrained',
+         '--controller', 'RFNN_WDFO', '--duration', '0.3', '--out', str(out), '--quiet',
+         '--domain-id', domain], capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stderr[-3000:]
     store = get_typestore(Stores.ROS2_JAZZY)
     free, js = [], []
@@ -87,6 +87,6 @@ def test_rfnn_sim_task_constrained_records_the_free_coordinate(tmp_path):
             elif c.topic == C.JOINT_STATES:
                 js.append(store.deserialize_cdr(raw, c.msgtype))
     assert len(free) == len(js) == 301
-    ref = simulate_constrained("RFNN_WDFO", 0.3)
-    assert np.array_equal(np.array([m.position[0] for m in free]), ref["s_true"])
-    assert np.array_equal(np.array([m.position[0] for m in js]), ref["q_1"])
+    ref = simulate_constrained('RFNN_WDFO', 0.3)
+    assert np.array_equal(np.array([m.position[0] for m in free]), ref['s_true'])
+    assert np.array_equal(np.array([m.position[0] for m in js]), ref['q_1'])

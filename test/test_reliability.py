@@ -8,30 +8,29 @@ import math
 import time
 from types import SimpleNamespace
 
-import pytest
-from hypothesis import HealthCheck, example, given, settings
+from hypothesis import example, given, HealthCheck, settings
 from hypothesis import strategies as st
+import pytest
 
-rclpy = pytest.importorskip("rclpy")
+rclpy = pytest.importorskip('rclpy')
 
 from builtin_interfaces.msg import Time  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64MultiArray  # noqa: E402
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
-
 from rfnn_control.bag import reader as bagio  # noqa: E402
 from rfnn_control.core import params as P  # noqa: E402
+from rfnn_control.core.trajectories import make_reference  # noqa: E402
 from rfnn_control.ros import common as C  # noqa: E402
 from rfnn_control.ros.controller_node import ControllerNode  # noqa: E402
 from rfnn_control.ros.plant_node import PlantNode  # noqa: E402
 from rfnn_control.ros.recorder_node import RecorderNode  # noqa: E402
 from rfnn_control.ros.trajectory_node import TrajectoryNode  # noqa: E402
-from rfnn_control.core.trajectories import make_reference  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 FUZZ = settings(max_examples=120, deadline=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture,
@@ -40,10 +39,10 @@ FUZZ = settings(max_examples=120, deadline=None,
 # floats of every kind: NaN, ±Inf, subnormal, absurd magnitudes, ordinary values
 any_float = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
                       st.floats(-1e5, 1e5), st.sampled_from([0.0, -0.0, 1e300, -1e300, 2e4]))
-names = st.lists(st.sampled_from(["joint1", "joint2", "joint3", "", "JOINT1"]), max_size=4)
+names = st.lists(st.sampled_from(['joint1', 'joint2', 'joint3', '', 'JOINT1']), max_size=4)
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def ros():
     rclpy.init()
     yield
@@ -60,17 +59,17 @@ class Log:
         return lambda text, *a, **k: self.lines.append((level, text))
 
     def __getattr__(self, level):
-        if level in ("debug", "info", "warning", "warn", "error", "fatal"):
+        if level in ('debug', 'info', 'warning', 'warn', 'error', 'fatal'):
             return self._log(level)
         raise AttributeError(level)
 
     def errors(self):
-        return [t for lv, t in self.lines if lv == "error"]
+        return [t for lv, t in self.lines if lv == 'error']
 
 
 def capture(node) -> Log:
     log = Log()
-    if hasattr(node, "throttle"):
+    if hasattr(node, 'throttle'):
         node.throttle.logger = log
     node.get_logger = lambda: log
     return log
@@ -86,7 +85,7 @@ def plant_state_finite(plant):
 
 
 # -- 1. bad messages ---------------------------------------------------------------
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def lockstep_plant(ros):
     plant = PlantNode(plant_opts())
     plant.start()
@@ -106,7 +105,7 @@ def test_fuzz_plant_command_handler(lockstep_plant, data):
     lim = plant.effort_limit
     ok = len(data) == 2 and all(math.isfinite(v) and abs(v) <= lim for v in data)
     for _ in range(3):      # a burst: logged once
-        plant._on_command(Float64MultiArray(data=data), {"received_timestamp": time.time_ns()})
+        plant._on_command(Float64MultiArray(data=data), {'received_timestamp': time.time_ns()})
         if ok:
             break
     assert plant_state_finite(plant) and not plant.finished
@@ -116,28 +115,28 @@ def test_fuzz_plant_command_handler(lockstep_plant, data):
         assert plant.k == k and plant.n_bad == n_bad + 3
         errs = log.errors()
         assert len(errs) == 1, errs                       # rate-limited
-        assert errs[0].startswith(C.COMMANDS + ": ignored a command:")
+        assert errs[0].startswith(C.COMMANDS + ': ignored a command:')
         if len(data) != 2:
-            assert f"{len(data)} values, expected 2" in errs[0]
+            assert f'{len(data)} values, expected 2' in errs[0]
         elif not all(math.isfinite(v) for v in data):
-            assert "entry" in errs[0] and ("nan" in errs[0] or "inf" in errs[0])
+            assert 'entry' in errs[0] and ('nan' in errs[0] or 'inf' in errs[0])
         else:
-            assert "exceeds the effort limit" in errs[0]   # rejected at the handler
+            assert 'exceeds the effort limit' in errs[0]   # rejected at the handler
 
 
 def test_plant_rejects_commands_over_effort_limit_at_the_handler(ros):
-    plant = PlantNode(plant_opts(), parameter_overrides=[Parameter("effort_limit", value=50.0)])
+    plant = PlantNode(plant_opts(), parameter_overrides=[Parameter('effort_limit', value=50.0)])
     log = capture(plant)
     plant.start()
     plant._on_command(Float64MultiArray(data=[50.5, 0.0]), {})
     assert plant.k == 0 and plant.n_bad == 1 and not plant.finished
-    assert "entry 0 = 50.5 exceeds the effort limit 50" in log.errors()[0]
+    assert 'entry 0 = 50.5 exceeds the effort limit 50' in log.errors()[0]
     plant._on_command(Float64MultiArray(data=[50.0, -50.0]), {})
     assert plant.k == 1 and plant_state_finite(plant)
     plant.destroy_node()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope='module')
 def controller(ros):
     ctrl = ControllerNode()
     sent = []
@@ -151,8 +150,8 @@ def controller(ros):
 
 
 def _reference_msg(k0, n, tamper=None):
-    sample = make_reference(P.load_config()["trajectory_node"]).sample
-    tr = JointTrajectory(joint_names=["joint1", "joint2"])
+    sample = make_reference(P.load_config()['trajectory_node']).sample
+    tr = JointTrajectory(joint_names=['joint1', 'joint2'])
     C.set_stamp(tr.header.stamp, k0, 1_000_000)
     for i in range(n):
         s = sample((k0 + i) * 1e-3)
@@ -184,16 +183,16 @@ def test_fuzz_controller_state_handler(controller, nm, pos, vel, dk):
     assert _controller_finite(ctrl)
     if len(ctrl.sent) == sent + 1:
         # accepted: exactly two distinct joints, finite, not absurd, a new stamp
-        assert sorted(nm) == ["joint1", "joint2"] and len(pos) == len(vel) == 2
+        assert sorted(nm) == ['joint1', 'joint2'] and len(pos) == len(vel) == 2
         assert all(math.isfinite(v) and abs(v) < 1e6 for v in pos + vel)
     elif ctrl.n_bad_states == bad:
         # the state it already answered, again (a plant republishing): ignored quietly
         assert k == ctrl.last_k and ctrl.n_duplicates > 0 and not log.errors()
-        assert any("received again" in t for _, t in log.lines)
+        assert any('received again' in t for _, t in log.lines)
     else:
         assert ctrl.n_bad_states == bad + 1
         errs = log.errors()
-        assert len(errs) == 1 and errs[0].startswith(C.JOINT_STATES + ": ignored")
+        assert len(errs) == 1 and errs[0].startswith(C.JOINT_STATES + ': ignored')
     ctrl.pending.clear()
 
 
@@ -218,12 +217,12 @@ def test_fuzz_controller_reference_handler(controller, nm, pts, sec, nsec):
     ctrl._on_reference(tr)
     if ctrl.n_bad_refs == bad + 1:
         errs = log.errors()
-        assert len(errs) == 1 and errs[0].startswith(C.TRAJECTORY + ": ignored")
+        assert len(errs) == 1 and errs[0].startswith(C.TRAJECTORY + ': ignored')
         assert len(ctrl.refs) == n_refs
     # whatever was stored, a state meeting it never lets a NaN in
     for k in list(ctrl.refs)[-2:]:
         ctrl.last_k = k - 1
-        msg = JointState(name=["joint1", "joint2"], position=[-0.14, 2.35], velocity=[0.0, 0.0])
+        msg = JointState(name=['joint1', 'joint2'], position=[-0.14, 2.35], velocity=[0.0, 0.0])
         C.set_stamp(msg.header.stamp, k, 1_000_000)
         ctrl._on_state(msg)
     assert _controller_finite(ctrl)
@@ -254,11 +253,11 @@ def test_fuzz_trajectory_clock_handler(ros, sec, nsec):
 def _fake_pubs(reliable=True):
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE if reliable
                      else ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
-    return [SimpleNamespace(qos_profile=qos, topic_type_hash="")]
+    return [SimpleNamespace(qos_profile=qos, topic_type_hash='')]
 
 
 def _recorder(out, **kw):
-    opts = SimpleNamespace(output=str(out), compression="zstd", chunk_size=4096,
+    opts = SimpleNamespace(output=str(out), compression='zstd', chunk_size=4096,
                            metadata_file=None, exclude=None, batch=0.0, discovery_period=60.0,
                            **kw)
     rec = RecorderNode(opts)
@@ -268,35 +267,35 @@ def _recorder(out, **kw):
 def test_fuzz_recorder_takes_garbled_cdr(ros, tmp_path):
     """Raw bytes that are no valid CDR (or empty) are stored as they came;
     the analysis counts what it cannot decode instead of failing."""
-    rec = _recorder(tmp_path / "bag")
-    rec._subscribe(C.JOINT_STATES, "sensor_msgs/msg/JointState", _fake_pubs())
+    rec = _recorder(tmp_path / 'bag')
+    rec._subscribe(C.JOINT_STATES, 'sensor_msgs/msg/JointState', _fake_pubs())
     cb = rec.loop._subs[-1][3]
     blobs = []
 
     @settings(max_examples=200, deadline=None)
     @given(st.binary(max_size=300))
     def feed(blob):
-        cb(blob, {"received_timestamp": 1_000 + len(blobs)})
+        cb(blob, {'received_timestamp': 1_000 + len(blobs)})
         blobs.append(blob)
 
     feed()
     rec.close()
     rec.destroy_node()
-    raw = bagio.open_raw(tmp_path / "bag")
-    assert raw.status in ("complete", "empty")
+    raw = bagio.open_raw(tmp_path / 'bag')
+    assert raw.status in ('complete', 'empty')
     assert [d for t, _, _, d in raw.messages if t == C.JOINT_STATES] == blobs
     try:
-        rec_ = bagio.read_bag(tmp_path / "bag")
+        rec_ = bagio.read_bag(tmp_path / 'bag')
     except bagio.BagError:
         return
-    assert any("could not be decoded" in n for n in rec_.notes) or not blobs
+    assert any('could not be decoded' in n for n in rec_.notes) or not blobs
 
 
 # -- 2. commands stop arriving ------------------------------------------------------
 def test_watchdog_trips_reports_and_resumes(ros):
     plant = PlantNode(plant_opts(), parameter_overrides=[
-        Parameter("lockstep", value=False), Parameter("real_time_factor", value=1.0),
-        Parameter("watchdog_timeout", value=0.02), Parameter("safe_command", value=[0.5, -0.5])])
+        Parameter('lockstep', value=False), Parameter('real_time_factor', value=1.0),
+        Parameter('watchdog_timeout', value=0.02), Parameter('safe_command', value=[0.5, -0.5])])
     log = capture(plant)
     diags = []
     plant.pub_diag.publish = diags.append
@@ -304,37 +303,37 @@ def test_watchdog_trips_reports_and_resumes(ros):
     real_step = plant.plant.step
     plant.plant.step = lambda *a: (calls.append(a[0]), real_step(*a))[1]
     plant.start()
-    plant._on_command(Float64MultiArray(data=[1.0, 2.0]), {"received_timestamp": time.time_ns()})
+    plant._on_command(Float64MultiArray(data=[1.0, 2.0]), {'received_timestamp': time.time_ns()})
     plant._step_free(time.monotonic())
     plant._check()
     assert not plant.watchdog_tripped
     time.sleep(0.05)                              # silence > watchdog_timeout
     plant._check()
     assert plant.watchdog_tripped and plant.tau == (0.5, -0.5)
-    assert any("watchdog: no command" in t and "safe_command [0.5, -0.5]" in t
+    assert any('watchdog: no command' in t and 'safe_command [0.5, -0.5]' in t
                for _, t in log.lines)
     plant._step_free(time.monotonic())
     assert calls[-1] == (0.5, -0.5)                     # the safe command was applied
     plant._diagnostics()
     st_ = diags[-1].status[0]
     vals = {kv.key: kv.value for kv in st_.values}
-    assert st_.level == DiagnosticStatus.WARN and "watchdog tripped" in st_.message and vals["watchdog"] == "tripped"
+    assert st_.level == DiagnosticStatus.WARN and 'watchdog tripped' in st_.message and vals['watchdog'] == 'tripped'
     # commands return: the plant resumes with them
-    plant._on_command(Float64MultiArray(data=[3.0, 4.0]), {"received_timestamp": time.time_ns()})
+    plant._on_command(Float64MultiArray(data=[3.0, 4.0]), {'received_timestamp': time.time_ns()})
     assert not plant.watchdog_tripped
-    assert any("commands resumed" in t for _, t in log.lines)
+    assert any('commands resumed' in t for _, t in log.lines)
     plant._step_free(time.monotonic())
     plant._step_free(time.monotonic())
     assert calls[-1] == (3.0, 4.0)
     plant._diagnostics()
-    assert {kv.key: kv.value for kv in diags[-1].status[0].values}["watchdog"] == "ok"
+    assert {kv.key: kv.value for kv in diags[-1].status[0].values}['watchdog'] == 'ok'
     assert diags[-1].status[0].level == DiagnosticStatus.OK
     assert isinstance(diags[-1], DiagnosticArray)
     plant.destroy_node()
 
 
 def test_lockstep_timeout_fails_naming_the_topic(ros):
-    plant = PlantNode(plant_opts(), parameter_overrides=[Parameter("command_timeout", value=0.05)])
+    plant = PlantNode(plant_opts(), parameter_overrides=[Parameter('command_timeout', value=0.05)])
     log = capture(plant)
     plant.start()
     plant._check()
@@ -343,14 +342,14 @@ def test_lockstep_timeout_fails_naming_the_topic(ros):
     plant._check()
     assert not plant.loop.running and plant.loop.exit_code == 1
     err = log.errors()[0]
-    assert C.COMMANDS in err and "k=0" in err and "command_timeout=0.05" in err
+    assert C.COMMANDS in err and 'k=0' in err and 'command_timeout=0.05' in err
     plant.destroy_node()
 
 
 def test_lockstep_republishes_the_waiting_state_to_a_restarted_controller(ros):
     """A controller that joins while the plant waits gets the state it must
     answer (the old one died with it): once, after a wait, never per check."""
-    plant = PlantNode(plant_opts(), parameter_overrides=[Parameter("command_timeout", value=10.0)])
+    plant = PlantNode(plant_opts(), parameter_overrides=[Parameter('command_timeout', value=10.0)])
     capture(plant)
     sent = []
     real = plant.pub_js.publish
@@ -371,21 +370,21 @@ def test_lockstep_republishes_the_waiting_state_to_a_restarted_controller(ros):
 
 
 # -- 5. parameters on change, every node -------------------------------------------
-@pytest.mark.parametrize("node_cls,name,bad,expect", [
-    (PlantNode, "watchdog_timeout", -1.0, "watchdog_timeout"),
-    (PlantNode, "safe_command", [0.0, 1e9], "safe_command"),
-    (ControllerNode, "Lambda1", [-5.0, 5.0], "Lambda1"),
-    (ControllerNode, "seed", "x", "seed"),
-    (TrajectoryNode, "horizon", 0, "horizon"),
-    (TrajectoryNode, "circle_radius", -0.1, "circle_radius"),
+@pytest.mark.parametrize('node_cls,name,bad,expect', [
+    (PlantNode, 'watchdog_timeout', -1.0, 'watchdog_timeout'),
+    (PlantNode, 'safe_command', [0.0, 1e9], 'safe_command'),
+    (ControllerNode, 'Lambda1', [-5.0, 5.0], 'Lambda1'),
+    (ControllerNode, 'seed', 'x', 'seed'),
+    (TrajectoryNode, 'horizon', 0, 'horizon'),
+    (TrajectoryNode, 'circle_radius', -0.1, 'circle_radius'),
 ])
 def test_parameters_rejected_on_change_with_name_value_and_range(ros, node_cls, name, bad, expect):
     node = node_cls(plant_opts()) if node_cls is PlantNode else node_cls()
     before = node.get_parameter(name).value
     res = node.set_parameters([Parameter(name, value=bad)])[0]
     assert not res.successful and f"'{expect}'" in res.reason, res.reason
-    assert "allowed:" in res.reason                      # the range
-    assert str(bad if not isinstance(bad, list) else bad[1]).replace("1000000000.0", "1e+09") \
+    assert 'allowed:' in res.reason                      # the range
+    assert str(bad if not isinstance(bad, list) else bad[1]).replace('1000000000.0', '1e+09') \
         in res.reason or repr(bad) in res.reason or str(bad) in res.reason, res.reason
     assert node.get_parameter(name).value == before
     # a valid value of a parameter read at start-up: refused with the reason
@@ -398,39 +397,39 @@ def test_parameters_rejected_on_change_with_name_value_and_range(ros, node_cls, 
 def test_every_schema_parameter_has_a_range_in_its_message():
     for node, schema in P.SCHEMAS.items():
         for name, spec in schema.items():
-            if getattr(spec, "kind", None) in ("float", "floats", "int"):
+            if getattr(spec, 'kind', None) in ('float', 'floats', 'int'):
                 with pytest.raises(P.ParameterError) as exc:
-                    P.check(node, name, [math.nan] if spec.kind == "floats" else math.nan)
-                assert f"'{name}'" in str(exc.value) and "nan" in str(exc.value).lower()
-                assert "allowed:" in str(exc.value)
+                    P.check(node, name, [math.nan] if spec.kind == 'floats' else math.nan)
+                assert f"'{name}'" in str(exc.value) and 'nan' in str(exc.value).lower()
+                assert 'allowed:' in str(exc.value)
 
 
 # -- 3/4. recorder: restart into the same directory, failing writes, bad output dir --
 def test_recorder_restarted_into_the_same_directory_writes_a_new_segment(ros, tmp_path):
-    out = tmp_path / "bag"
+    out = tmp_path / 'bag'
     for seg in range(2):
         rec = _recorder(out)
-        assert rec.file_name == f"bag_{seg}.mcap"
-        rec._subscribe("/x", "std_msgs/msg/Float64MultiArray", _fake_pubs())
+        assert rec.file_name == f'bag_{seg}.mcap'
+        rec._subscribe('/x', 'std_msgs/msg/Float64MultiArray', _fake_pubs())
         cb = rec.loop._subs[-1][3]
         for i in range(3):
             cb(bagio.typestore().serialize_cdr(
-                bagio.typestore().types["std_msgs/msg/Float64MultiArray"](
-                    layout=bagio.typestore().types["std_msgs/msg/MultiArrayLayout"](
-                        dim=[], data_offset=0), data=__import__("numpy").array([seg, i], float)),
-                "std_msgs/msg/Float64MultiArray"), {"received_timestamp": (seg * 10 + i) * 10**9})
+                bagio.typestore().types['std_msgs/msg/Float64MultiArray'](
+                    layout=bagio.typestore().types['std_msgs/msg/MultiArrayLayout'](
+                        dim=[], data_offset=0), data=__import__('numpy').array([seg, i], float)),
+                'std_msgs/msg/Float64MultiArray'), {'received_timestamp': (seg * 10 + i) * 10**9})
         rec.close()
         rec.destroy_node()
-    assert (out / "bag_0.mcap").stat().st_size > 0 and (out / "bag_1.mcap").stat().st_size > 0
+    assert (out / 'bag_0.mcap').stat().st_size > 0 and (out / 'bag_1.mcap').stat().st_size > 0
     raw = bagio.open_raw(out)
-    xs = [d for t, _, _, d in raw.messages if t == "/x"]
-    assert raw.status == "complete" and len(xs) == 6
+    xs = [d for t, _, _, d in raw.messages if t == '/x']
+    assert raw.status == 'complete' and len(xs) == 6
     import yaml
-    info = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert info["relative_file_paths"] == ["bag_0.mcap", "bag_1.mcap"]
-    counts = {e["topic_metadata"]["name"]: e["message_count"]
-              for e in info["topics_with_message_count"]}
-    assert counts["/x"] == 6
+    info = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert info['relative_file_paths'] == ['bag_0.mcap', 'bag_1.mcap']
+    counts = {e['topic_metadata']['name']: e['message_count']
+              for e in info['topics_with_message_count']}
+    assert counts['/x'] == 6
 
 
 class FailingFile:
@@ -438,46 +437,46 @@ class FailingFile:
         self._f = f
 
     def write(self, b):
-        raise OSError(errno.ENOSPC, "No space left on device")
+        raise OSError(errno.ENOSPC, 'No space left on device')
 
     def __getattr__(self, name):
         return getattr(self._f, name)
 
 
 def test_recorder_failing_write_is_reported_not_silent(ros, tmp_path):
-    rec = _recorder(tmp_path / "bag")
+    rec = _recorder(tmp_path / 'bag')
     log = capture(rec)
-    rec._subscribe("/x", "std_msgs/msg/String", _fake_pubs())
+    rec._subscribe('/x', 'std_msgs/msg/String', _fake_pubs())
     cb = rec.loop._subs[-1][3]
-    stream_attr = "_Writer__stream"
+    stream_attr = '_Writer__stream'
     setattr(rec.writer, stream_attr, FailingFile(getattr(rec.writer, stream_attr)))
     for i in range(200):           # > chunk size: the chunk is written and fails
-        cb(b"\x00\x01\x00\x00" + b"y" * 64, {"received_timestamp": i})
+        cb(b'\x00\x01\x00\x00' + b'y' * 64, {'received_timestamp': i})
         if not rec.loop.running:
             break
     assert not rec.loop.running and rec.loop.exit_code == 1
     err = log.errors()[0]
-    assert "No space left on device" in err and str(tmp_path / "bag") in err
-    assert "messages" in err
+    assert 'No space left on device' in err and str(tmp_path / 'bag') in err
+    assert 'messages' in err
     rec.close()
     rec.destroy_node()
 
 
 def test_recorder_unwritable_directory_is_a_startup_error(ros, tmp_path):
-    blocker = tmp_path / "a_file"
-    blocker.write_text("not a directory")
+    blocker = tmp_path / 'a_file'
+    blocker.write_text('not a directory')
     with pytest.raises(C.StartupError) as exc:
-        _recorder(blocker / "bag")
-    assert str(blocker / "bag") in str(exc.value) and "errno" in str(exc.value)
-    ro = tmp_path / "ro"
+        _recorder(blocker / 'bag')
+    assert str(blocker / 'bag') in str(exc.value) and 'errno' in str(exc.value)
+    ro = tmp_path / 'ro'
     ro.mkdir()
     ro.chmod(0o500)
     try:
-        if (ro / "probe").exists() or __import__("os").access(ro, __import__("os").W_OK):
-            pytest.skip("running as root: permissions are not enforced")
+        if (ro / 'probe').exists() or __import__('os').access(ro, __import__('os').W_OK):
+            pytest.skip('running as root: permissions are not enforced')
         with pytest.raises(C.StartupError) as exc:
-            _recorder(ro / "bag")
-        assert str(ro / "bag") in str(exc.value) and "Permission denied" in str(exc.value)
+            _recorder(ro / 'bag')
+        assert str(ro / 'bag') in str(exc.value) and 'Permission denied' in str(exc.value)
     finally:
         ro.chmod(0o700)
 
@@ -491,32 +490,32 @@ def test_find_gaps_reports_stamp_and_receive_gaps():
                bagio.COMMANDS: [(k * 10**6, None) for k in range(10)]}
     gaps = bagio.find_gaps(decoded, 1e-3)
     texts = [g[4] for g in gaps]
-    assert "/joint_states: gap from t=0.099 s to t=0.150 s (50 steps missing)" in texts
-    assert any("1 short gap(s)" in t and "2 steps missing" in t for t in texts)
-    recv = [g for g in gaps if g[1] == "receive"]
-    assert len(recv) == 1 and recv[0][0] == "/joint_states" and recv[0][3] - recv[0][2] > 3.0
+    assert '/joint_states: gap from t=0.099 s to t=0.150 s (50 steps missing)' in texts
+    assert any('1 short gap(s)' in t and '2 steps missing' in t for t in texts)
+    recv = [g for g in gaps if g[1] == 'receive']
+    assert len(recv) == 1 and recv[0][0] == '/joint_states' and recv[0][3] - recv[0][2] > 3.0
 
 
-@pytest.mark.parametrize("opt,value", [("chunk_size", 0), ("batch", -0.1),
-                                       ("discovery_period", 0.0), ("batch", math.nan)])
+@pytest.mark.parametrize('opt,value', [('chunk_size', 0), ('batch', -0.1),
+                                       ('discovery_period', 0.0), ('batch', math.nan)])
 def test_recorder_options_validated_at_startup(ros, tmp_path, opt, value):
-    opts = dict(output=str(tmp_path / "bag"), compression="zstd", chunk_size=4096,
+    opts = dict(output=str(tmp_path / 'bag'), compression='zstd', chunk_size=4096,
                 metadata_file=None, exclude=None, batch=0.0, discovery_period=1.0)
     opts[opt] = value
     with pytest.raises(C.StartupError) as exc:
         RecorderNode(SimpleNamespace(**opts))
     assert f"--{opt.replace('_', '-')}" in str(exc.value) and repr(value) in str(exc.value)
-    assert "out of range" in str(exc.value)
-    assert not (tmp_path / "bag").exists()      # nothing was created
+    assert 'out of range' in str(exc.value)
+    assert not (tmp_path / 'bag').exists()      # nothing was created
 
 
 def test_throttle_logs_several_severities_with_the_real_logger(ros):
     """rclpy refuses two severities from one call site; a node that logged a
     warning through Throttle and then an error used to raise ValueError."""
-    node = rclpy.create_node("throttle_levels")
+    node = rclpy.create_node('throttle_levels')
     th = C.Throttle(node.get_logger())
-    for level in ("warning", "error", "info", "error", "warning"):
-        th(level, level + str(time.monotonic()), f"{level} message")
+    for level in ('warning', 'error', 'info', 'error', 'warning'):
+        th(level, level + str(time.monotonic()), f'{level} message')
     node.destroy_node()
 
 
@@ -526,20 +525,20 @@ def test_realtime_priority_is_applied_or_refused_with_a_message():
     scheduler where the permission is missing; out-of-range values stop it."""
     import subprocess
     import sys
-    code = ("import os, threading, sys\n"
-            "from rfnn_control.ros.common import set_realtime_priority\n"
+    code = ('import os, threading, sys\n'
+            'from rfnn_control.ros.common import set_realtime_priority\n'
             "ok = set_realtime_priority(10, 'probe')\n"
-            "pol = []\n"
-            "t = threading.Thread(target=lambda: pol.append(os.sched_getscheduler(0)))\n"
-            "t.start(); t.join()\n"
-            "print(ok, pol[0] == os.SCHED_FIFO, os.sched_getparam(0).sched_priority)\n")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+            'pol = []\n'
+            't = threading.Thread(target=lambda: pol.append(os.sched_getscheduler(0)))\n'
+            't.start(); t.join()\n'
+            'print(ok, pol[0] == os.SCHED_FIFO, os.sched_getparam(0).sched_priority)\n')
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     ok, fifo, prio = proc.stdout.split()
-    if ok == "True":
-        assert fifo == "True" and prio == "10"
+    if ok == 'True':
+        assert fifo == 'True' and prio == '10'
     else:
-        assert fifo == "False" and "cannot run at SCHED_FIFO priority 10" in proc.stderr
-    bad = subprocess.run([sys.executable, "-c", code.replace("(10,", "(120,")],
+        assert fifo == 'False' and 'cannot run at SCHED_FIFO priority 10' in proc.stderr
+    bad = subprocess.run([sys.executable, '-c', code.replace('(10,', '(120,')],
                          capture_output=True, text=True, timeout=60)
-    assert bad.returncode != 0 and "must be 1..99" in bad.stderr
+    assert bad.returncode != 0 and 'must be 1..99' in bad.stderr

@@ -5,17 +5,17 @@ from __future__ import annotations
 
 import functools
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-pytest.importorskip("rclpy")
-pytest.importorskip("rosbags")
+pytest.importorskip('rclpy')
+pytest.importorskip('rosbags')
 
 from rfnn_control.bag import reader as bagio
 from rfnn_control.tools import suite as S  # noqa: E402
@@ -25,7 +25,7 @@ DURATION = 0.9     # simulated s; lockstep paced at the wall clock
 
 
 def _domain(offset):
-    return int(os.environ.get("ROS_DOMAIN_ID", "110")) % 100 + 120 + offset
+    return int(os.environ.get('ROS_DOMAIN_ID', '110')) % 100 + 120 + offset
 
 
 def _kill(p):
@@ -43,7 +43,8 @@ def _wait(cond, timeout, what):
 
 
 def retried(times=3):
-    """Run a process-timing scenario up to ``times`` times in fresh directories.
+    """
+    Run a process-timing scenario up to ``times`` times in fresh directories.
 
     These tests kill and restart processes on a 2-core VM shared with other work;
     a host stall at the wrong moment can fail one attempt (a progress line late,
@@ -55,82 +56,82 @@ def retried(times=3):
         def wrapper(tmp_path, **fixtures):
             errors = []
             for i in range(times):
-                base = tmp_path / f"attempt{i}"
+                base = tmp_path / f'attempt{i}'
                 base.mkdir()
                 try:
                     return fn(base, **fixtures)
                 except (AssertionError, TimeoutError) as exc:
-                    errors.append(f"attempt {i}: {type(exc).__name__}: {exc}")
-            raise AssertionError("every attempt failed:\n" + "\n".join(errors))
+                    errors.append(f'attempt {i}: {type(exc).__name__}: {exc}')
+            raise AssertionError('every attempt failed:\n' + '\n'.join(errors))
         return wrapper
     return deco
 
 
 @retried()
 def test_controller_killed_and_restarted_mid_run(tmp_path, capsys):
-    out = tmp_path / "run"
-    ov = {"plant_node": {"case": "I", "lockstep": True, "real_time_factor": 1.0,
-                         "command_timeout": 30.0}}
-    suite = S.Suite(out, ov, DURATION, S.environment(_domain(0)), [], {"case": "I"})
+    out = tmp_path / 'run'
+    ov = {'plant_node': {'case': 'I', 'lockstep': True, 'real_time_factor': 1.0,
+                         'command_timeout': 30.0}}
+    suite = S.Suite(out, ov, DURATION, S.environment(_domain(0)), [], {'case': 'I'})
     # small chunks: the SIGKILLed recorder at the end loses at most the last 16 KiB
     spawn = suite._spawn
     suite._spawn = lambda node, extra, rp, stdout=None: spawn(
-        node, extra + (["--chunk-size", "16384"] if node == "recorder_node" else []), rp, stdout)
+        node, extra + (['--chunk-size', '16384'] if node == 'recorder_node' else []), rp, stdout)
     new_ctrl = None
     try:
         suite.start()
-        _wait(lambda: suite.progress[0] >= 150 or suite.failed(), 90, "the run never reached k=150")
+        _wait(lambda: suite.progress[0] >= 150 or suite.failed(), 90, 'the run never reached k=150')
         assert suite.failed() is None
-        suite.procs["controller_node"].send_signal(signal.SIGKILL)
-        suite.procs["controller_node"].wait(10)
+        suite.procs['controller_node'].send_signal(signal.SIGKILL)
+        suite.procs['controller_node'].wait(10)
         time.sleep(0.4)                                # progress is printed every 0.25 s
         k_kill = suite.progress[0]
         time.sleep(0.6)
         # lockstep: the plant waits (the progress lines may lag a little)
         assert suite.progress[0] <= k_kill + 20
-        log = open(suite.logs / "controller_node.restart.log", "w", encoding="utf-8")
-        new_ctrl = subprocess.Popen(S.node_command("controller_node", {}), env=suite.env,
+        log = open(suite.logs / 'controller_node.restart.log', 'w', encoding='utf-8')
+        new_ctrl = subprocess.Popen(S.node_command('controller_node', {}), env=suite.env,
                                     stdout=log, stderr=log, stdin=subprocess.DEVNULL,
                                     start_new_session=True)
-        suite.procs["controller_node"] = new_ctrl
+        suite.procs['controller_node'] = new_ctrl
         # then the trajectory node: killed, restarted, it resumes at the clock's chunk
         _wait(lambda: suite.progress[0] >= k_kill + 150 or suite.failed(), 90,
               "the run did not resume after the controller's restart")
-        suite.procs["trajectory_node"].send_signal(signal.SIGKILL)
-        suite.procs["trajectory_node"].wait(10)
-        log2 = open(suite.logs / "trajectory_node.restart.log", "w", encoding="utf-8")
-        suite.procs["trajectory_node"] = subprocess.Popen(
-            S.node_command("trajectory_node", {}), env=suite.env, stdout=log2, stderr=log2,
+        suite.procs['trajectory_node'].send_signal(signal.SIGKILL)
+        suite.procs['trajectory_node'].wait(10)
+        log2 = open(suite.logs / 'trajectory_node.restart.log', 'w', encoding='utf-8')
+        suite.procs['trajectory_node'] = subprocess.Popen(
+            S.node_command('trajectory_node', {}), env=suite.env, stdout=log2, stderr=log2,
             stdin=subprocess.DEVNULL, start_new_session=True)
-        _wait(lambda: suite.procs["plant_node"].poll() is not None, 90, "the plant never finished")
-        assert suite.procs["plant_node"].returncode == 0, suite.log_tail("plant_node")
+        _wait(lambda: suite.procs['plant_node'].poll() is not None, 90, 'the plant never finished')
+        assert suite.procs['plant_node'].returncode == 0, suite.log_tail('plant_node')
         time.sleep(1.0)                                # the recorder flushes twice a second
-        suite.procs["recorder_node"].send_signal(signal.SIGKILL)
-        suite.procs["recorder_node"].wait(10)
+        suite.procs['recorder_node'].send_signal(signal.SIGKILL)
+        suite.procs['recorder_node'].wait(10)
     finally:
         for p in suite.procs.values():
             _kill(p)
         suite.stop_all()
-    plant_log = (suite.logs / "plant_node.log").read_text()
-    traj_log = (suite.logs / "trajectory_node.restart.log").read_text()
-    assert "resuming at chunk" in traj_log, traj_log[-2000:]
-    assert "republishing state" in plant_log, plant_log[-2000:]
+    plant_log = (suite.logs / 'plant_node.log').read_text()
+    traj_log = (suite.logs / 'trajectory_node.restart.log').read_text()
+    assert 'resuming at chunk' in traj_log, traj_log[-2000:]
+    assert 'republishing state' in plant_log, plant_log[-2000:]
 
     rec = bagio.read_bag(out)
-    assert rec.status == "truncated"                  # the recorder was SIGKILLed
+    assert rec.status == 'truncated'                  # the recorder was SIGKILLed
     ks = sorted({int(round(bagio.stamp_ns(m.header.stamp) / 1e6))
-                 for m in _decoded(out, "/joint_states")})
+                 for m in _decoded(out, '/joint_states')})
     assert ks == list(range(len(ks))) and ks[-1] > k_kill + 250   # the run went on, no step lost
-    sig = _decoded(out, "/rfnn_controller/signals")
+    sig = _decoded(out, '/rfnn_controller/signals')
     sk = sorted({int(round(bagio.stamp_ns(m.header.stamp) / 1e6)) for m in sig})
     assert sk[-1] > k_kill + 250
     # the bag marks the gap: receive time, as the lockstep plant waited
-    gaps = [g for g in rec.gaps if g[1] == "receive" and g[0] == "/joint_states"]
+    gaps = [g for g in rec.gaps if g[1] == 'receive' and g[0] == '/joint_states']
     assert gaps and gaps[0][3] - gaps[0][2] > 1.0, rec.gaps
-    assert any("gap from" in n for n in rec.notes)
-    rc = main(["analyze", str(out), "--out", str(tmp_path / "a"), "--no-figures"])
+    assert any('gap from' in n for n in rec.notes)
+    rc = main(['analyze', str(out), '--out', str(tmp_path / 'a'), '--no-figures'])
     err = capsys.readouterr().err
-    assert rc == 0 and "truncated" in err and "gap from" in err, err[-3000:]
+    assert rc == 0 and 'truncated' in err and 'gap from' in err, err[-3000:]
 
 
 def _decoded(out, topic):
@@ -143,93 +144,93 @@ def test_recorder_sigterm_leaves_a_complete_bag(tmp_path):
     from rosbags.rosbag2 import Reader
 
     env = S.environment(_domain(1))
-    out = tmp_path / "bag"
-    rec = subprocess.Popen([sys.executable, "-m", "rfnn_control.ros.recorder_node", "-o",
+    out = tmp_path / 'bag'
+    rec = subprocess.Popen([sys.executable, '-m', 'rfnn_control.ros.recorder_node', '-o',
                             str(out)], env=env, stdout=subprocess.PIPE,
                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
     try:
-        _wait(lambda: (out / "metadata.yaml").exists(), 30, "the recorder never started")
+        _wait(lambda: (out / 'metadata.yaml').exists(), 30, 'the recorder never started')
         time.sleep(0.5)                                # records its own /rosout
         rec.send_signal(signal.SIGTERM)
         text = rec.communicate(timeout=20)[0]
     finally:
         _kill(rec)
     assert rec.returncode == 0, text
-    assert "wrote" in text
+    assert 'wrote' in text
     with Reader(out) as reader:                        # summary and footer: complete
         assert reader.message_count == sum(1 for _ in reader.messages())
-    assert bagio.open_raw(out).status in ("complete", "empty")
+    assert bagio.open_raw(out).status in ('complete', 'empty')
 
 
 def test_recorder_unwritable_output_exits_nonzero_with_path_and_error(tmp_path):
-    blocker = tmp_path / "file"
-    blocker.write_text("x")
-    proc = subprocess.run([sys.executable, "-m", "rfnn_control.ros.recorder_node", "-o",
-                           str(blocker / "bag")], env=S.environment(_domain(2)),
+    blocker = tmp_path / 'file'
+    blocker.write_text('x')
+    proc = subprocess.run([sys.executable, '-m', 'rfnn_control.ros.recorder_node', '-o',
+                           str(blocker / 'bag')], env=S.environment(_domain(2)),
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
-    assert str(blocker / "bag") in proc.stderr and "Not a directory" in proc.stderr
+    assert str(blocker / 'bag') in proc.stderr and 'Not a directory' in proc.stderr
 
 
 @retried()
 def test_recorder_killed_and_restarted_appends_a_segment_and_the_bag_marks_the_gap(tmp_path):
-    out = tmp_path / "run"
+    out = tmp_path / 'run'
     # paced at 0.15 of the wall clock: 1 s simulated = 6.7 s, so the run
     # outlasts the recorder's restart (~4 s with discovery)
-    ov = {"plant_node": {"case": "I", "lockstep": True, "real_time_factor": 0.15}}
-    suite = S.Suite(out, ov, 1.0, S.environment(_domain(3)), [], {"case": "I"})
+    ov = {'plant_node': {'case': 'I', 'lockstep': True, 'real_time_factor': 0.15}}
+    suite = S.Suite(out, ov, 1.0, S.environment(_domain(3)), [], {'case': 'I'})
     spawn = suite._spawn
     suite._spawn = lambda node, extra, rp, stdout=None: spawn(
-        node, extra + (["--chunk-size", "16384"] if node == "recorder_node" else []), rp, stdout)
+        node, extra + (['--chunk-size', '16384'] if node == 'recorder_node' else []), rp, stdout)
     try:
         suite.start()
-        _wait(lambda: suite.progress[0] >= 100 or suite.failed(), 90, "the run never reached k=100")
+        _wait(lambda: suite.progress[0] >= 100 or suite.failed(), 90, 'the run never reached k=100')
         assert suite.failed() is None
         time.sleep(0.6)                                 # flushed
-        suite.procs["recorder_node"].send_signal(signal.SIGKILL)
-        suite.procs["recorder_node"].wait(10)
+        suite.procs['recorder_node'].send_signal(signal.SIGKILL)
+        suite.procs['recorder_node'].wait(10)
         k_kill = suite.progress[0]
-        log = open(suite.logs / "recorder_node.restart.log", "w", encoding="utf-8")
-        suite.procs["recorder_node"] = subprocess.Popen(
-            S.node_command("recorder_node", {}, (), ["-o", str(out)]), env=suite.env,
+        log = open(suite.logs / 'recorder_node.restart.log', 'w', encoding='utf-8')
+        suite.procs['recorder_node'] = subprocess.Popen(
+            S.node_command('recorder_node', {}, (), ['-o', str(out)]), env=suite.env,
             stdout=log, stderr=log, stdin=subprocess.DEVNULL, start_new_session=True)
-        _wait(lambda: suite.procs["plant_node"].poll() is not None, 90, "the plant never finished")
-        assert suite.procs["plant_node"].returncode == 0
+        _wait(lambda: suite.procs['plant_node'].poll() is not None, 90, 'the plant never finished')
+        assert suite.procs['plant_node'].returncode == 0
         codes = suite.stop_all()                        # SIGINT: the new segment is complete
-        assert codes["recorder_node"] == 0, (suite.logs / "recorder_node.restart.log").read_text()
+        assert codes['recorder_node'] == 0, (suite.logs / 'recorder_node.restart.log').read_text()
     finally:
         for p in suite.procs.values():
             _kill(p)
-    assert sorted(p.name for p in out.glob("*.mcap")) == ["run_0.mcap", "run_1.mcap"]
+    assert sorted(p.name for p in out.glob('*.mcap')) == ['run_0.mcap', 'run_1.mcap']
     rec = bagio.read_bag(out)
-    assert rec.status == "truncated"                   # segment 0 was cut by the SIGKILL
+    assert rec.status == 'truncated'                   # segment 0 was cut by the SIGKILL
     ks = sorted({int(round(bagio.stamp_ns(m.header.stamp) / 1e6))
-                 for m in _decoded(out, "/joint_states")})
+                 for m in _decoded(out, '/joint_states')})
     assert ks[0] == 0 and ks[-1] == 1000               # both segments read, to the end
-    stamp_gaps = [g for g in rec.gaps if g[0] == "/joint_states" and g[1] == "stamps"]
+    stamp_gaps = [g for g in rec.gaps if g[0] == '/joint_states' and g[1] == 'stamps']
     assert len(stamp_gaps) == 1, rec.gaps
     t1, t2 = stamp_gaps[0][2:4]
     assert 0.2 < t1 < k_kill * 1e-3 + 0.1 and t2 > t1 + 0.1
-    assert "gap from" in stamp_gaps[0][4]
+    assert 'gap from' in stamp_gaps[0][4]
 
 
 def _freeze_mid_run(out, node, seconds, domain_offset, duration=3.0):
     """A free-running run (config/realtime.yaml, RFNN_WDFO) with ``node``'s
     process frozen (SIGSTOP) for ``seconds`` at t ≈ 1 s; returns the suite."""
     from rfnn_control.core import params as P
-    suite = S.Suite(out, {"plant_node": {"case": "I"}}, duration,
+    suite = S.Suite(out, {'plant_node': {'case': 'I'}}, duration,
                     S.environment(_domain(domain_offset)),
-                    [P.default_config_dir() / "realtime.yaml"], {"case": "I"})
+                    [P.default_config_dir() / 'realtime.yaml'], {'case': 'I'})
     try:
         suite.start()
-        _wait(lambda: suite.progress[0] >= 1000 or suite.failed(), 90, "the run never reached t=1 s")
+        _wait(lambda: suite.progress[0] >= 1000 or suite.failed(), 90, 'the run never reached t=1 s')
         assert suite.failed() is None
         proc = suite.procs[node]
         os.killpg(proc.pid, signal.SIGSTOP)
         time.sleep(seconds)
         os.killpg(proc.pid, signal.SIGCONT)
-        _wait(lambda: suite.procs["plant_node"].poll() is not None, 60, "the plant never finished")
-        assert suite.procs["plant_node"].returncode == 0, suite.log_tail("plant_node")
+        _wait(lambda: suite.procs['plant_node'].poll() is not None, 60, 'the plant never finished')
+        assert suite.procs['plant_node'].returncode == 0, suite.log_tail('plant_node')
         suite.stop_all()
     finally:
         for p in suite.procs.values():
@@ -240,9 +241,9 @@ def _freeze_mid_run(out, node, seconds, domain_offset, duration=3.0):
 
 def _tracking_after(rec, t):
     from rfnn_control.analysis.report import compute_metrics, recording_data
-    tracking = compute_metrics(recording_data(rec), transient=t)["tracking"]
-    return ([tracking[f"joint{j}"]["rms_after_transient"] for j in (1, 2)],
-            [tracking[f"joint{j}"]["max_abs"] for j in (1, 2)])
+    tracking = compute_metrics(recording_data(rec), transient=t)['tracking']
+    return ([tracking[f'joint{j}']['rms_after_transient'] for j in (1, 2)],
+            [tracking[f'joint{j}']['max_abs'] for j in (1, 2)])
 
 
 def test_free_running_plant_stalled_catches_up_without_opening_the_loop(tmp_path):
@@ -250,10 +251,10 @@ def test_free_running_plant_stalled_catches_up_without_opening_the_loop(tmp_path
     wakes and catches up at most max_catch_up (2x) real time, so the
     controller keeps answering. (Racing through the 300 late steps at once
     handed the controller a burst of states and diverged in 1 run of 2.)"""
-    out = tmp_path / "run"
-    _freeze_mid_run(out, "plant_node", 0.3, 5)
+    out = tmp_path / 'run'
+    _freeze_mid_run(out, 'plant_node', 0.3, 5)
     rec = bagio.read_bag(out)
-    ks = [int(round(bagio.stamp_ns(m.header.stamp) / 1e6)) for m in _decoded(out, "/joint_states")]
+    ks = [int(round(bagio.stamp_ns(m.header.stamp) / 1e6)) for m in _decoded(out, '/joint_states')]
     assert ks == list(range(3001))
     after, peak = _tracking_after(rec, 2.5)
     assert max(peak) < 0.2 and max(after) < 5e-4, (peak, after)
@@ -266,19 +267,19 @@ def test_free_running_loop_rides_out_a_stalled_controller(tmp_path):
     hold_timeout, and the loop recovers when the controller wakes. (Host stalls
     during the run only add to the frozen time; the in-process study of the
     same rule, test_transport.py, covers stalls up to 0.4 s.)"""
-    out = tmp_path / "run"
+    out = tmp_path / 'run'
     duration = 3.0
-    suite = _freeze_mid_run(out, "controller_node", 0.3, 4, duration)
+    suite = _freeze_mid_run(out, 'controller_node', 0.3, 4, duration)
     rec = bagio.read_bag(out)
-    js = _decoded(out, "/joint_states")
+    js = _decoded(out, '/joint_states')
     ks = [int(round(bagio.stamp_ns(m.header.stamp) / 1e6)) for m in js]
     assert ks == list(range(int(duration * 1000) + 1))     # the clock never stopped
     # the plant bridged the stall with the safe command and said so
-    diag = _decoded(out, "/plant/diagnostics")
+    diag = _decoded(out, '/plant/diagnostics')
     safe = max(int(kv.value) for d in diag for s in d.status for kv in s.values
-               if kv.key == "safe_command_steps")
+               if kv.key == 'safe_command_steps')
     assert safe >= 150, safe          # ~300 steps when the plant kept time, see below
-    assert "watchdog: no command" in (suite.logs / "plant_node.log").read_text()
+    assert 'watchdog: no command' in (suite.logs / 'plant_node.log').read_text()
     # and the loop recovered: tracking over the last 0.5 s, 1.2 s after the stall
     after, _ = _tracking_after(rec, 2.5)
     assert max(after) < 5e-3, after

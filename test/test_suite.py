@@ -3,51 +3,50 @@ a colcon build of the package whose installed executables start."""
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-pytest.importorskip("rclpy")
-rosbags = pytest.importorskip("rosbags")
-
-from rosbags.rosbag2 import Reader  # noqa: E402
-from rosbags.typesys import Stores, get_typestore, get_types_from_msg  # noqa: E402
+pytest.importorskip('rclpy')
+rosbags = pytest.importorskip('rosbags')
 
 from rfnn_control.core.simulation import simulate  # noqa: E402
+from rosbags.rosbag2 import Reader  # noqa: E402
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
 STEPS = 300
 
 CONTRACT = {
-    "/clock": "rosgraph_msgs/msg/Clock",
-    "/joint_states": "sensor_msgs/msg/JointState",
-    "/effort_controller/commands": "std_msgs/msg/Float64MultiArray",
-    "/reference/joint_trajectory": "trajectory_msgs/msg/JointTrajectory",
-    "/reference/point": "geometry_msgs/msg/PointStamped",
-    "/rfnn_controller/signals": "sensor_msgs/msg/JointState",
-    "/plant/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-    "/plant/true_signals": "sensor_msgs/msg/JointState",
+    '/clock': 'rosgraph_msgs/msg/Clock',
+    '/joint_states': 'sensor_msgs/msg/JointState',
+    '/effort_controller/commands': 'std_msgs/msg/Float64MultiArray',
+    '/reference/joint_trajectory': 'trajectory_msgs/msg/JointTrajectory',
+    '/reference/point': 'geometry_msgs/msg/PointStamped',
+    '/rfnn_controller/signals': 'sensor_msgs/msg/JointState',
+    '/plant/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+    '/plant/true_signals': 'sensor_msgs/msg/JointState',
 }
 
 
 def _domain():
-    return str(int(os.environ.get("ROS_DOMAIN_ID", "110")) + 1)
+    return str(int(os.environ.get('ROS_DOMAIN_ID', '110')) + 1)
 
 
 def test_rfnn_sim_end_to_end(tmp_path):
-    out = tmp_path / "run"
+    out = tmp_path / 'run'
     proc = subprocess.run(
-        [str(BIN / "rfnn"), "sim", "--case", "I", "--controller", "RFNN_WDFO", "--reference",
-         "circle", "--duration", str(STEPS / 1000), "--out", str(out), "--quiet",
-         "--domain-id", _domain(), "--startup-timeout", "60"],
+        [str(BIN / 'rfnn'), 'sim', '--case', 'I', '--controller', 'RFNN_WDFO', '--reference',
+         'circle', '--duration', str(STEPS / 1000), '--out', str(out), '--quiet',
+         '--domain-id', _domain(), '--startup-timeout', '60'],
         capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "RMS tracking error joint 1" in proc.stdout
+    assert 'RMS tracking error joint 1' in proc.stdout
 
     store = get_typestore(Stores.ROS2_JAZZY)
     msgs = {}
@@ -57,83 +56,83 @@ def test_rfnn_sim_end_to_end(tmp_path):
             assert types.get(topic) == mtype, (topic, types.get(topic))
         for c in reader.connections:
             # the recorded schema is a complete ros2msg definition rosbags can parse
-            assert c.msgdef.data and get_types_from_msg(c.msgdef.data.split("\n" + "=" * 80)[0],
+            assert c.msgdef.data and get_types_from_msg(c.msgdef.data.split('\n' + '=' * 80)[0],
                                                         c.msgtype)
         for c, t, raw in reader.messages():
             msgs.setdefault(c.topic, []).append(store.deserialize_cdr(raw, c.msgtype))
     # one message per step on every per-step topic, with consecutive stamps
-    for topic in ("/joint_states", "/plant/true_signals", "/rfnn_controller/signals"):
+    for topic in ('/joint_states', '/plant/true_signals', '/rfnn_controller/signals'):
         ks = [round((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) / 1e6)
               for m in msgs[topic]]
         assert ks == list(range(STEPS + 1)), topic
-    assert len(msgs["/clock"]) == STEPS + 1
-    assert len(msgs["/effort_controller/commands"]) == STEPS + 1
-    n_points = len(msgs["/reference/point"])
-    assert n_points == 100 * len(msgs["/reference/joint_trajectory"]) >= STEPS + 1
+    assert len(msgs['/clock']) == STEPS + 1
+    assert len(msgs['/effort_controller/commands']) == STEPS + 1
+    n_points = len(msgs['/reference/point'])
+    assert n_points == 100 * len(msgs['/reference/joint_trajectory']) >= STEPS + 1
 
     # a lockstep run through four processes is the in-process simulator, to the bit
-    ref = simulate("I", "RFNN_WDFO", STEPS / 1000)
-    q = np.array([m.position for m in msgs["/joint_states"]])
-    qd = np.array([m.velocity for m in msgs["/joint_states"]])
-    assert np.array_equal(q[:, 0], ref["q_1"]) and np.array_equal(q[:, 1], ref["q_2"])
-    assert np.array_equal(qd[:, 0], ref["qd_1"]) and np.array_equal(qd[:, 1], ref["qd_2"])
+    ref = simulate('I', 'RFNN_WDFO', STEPS / 1000)
+    q = np.array([m.position for m in msgs['/joint_states']])
+    qd = np.array([m.velocity for m in msgs['/joint_states']])
+    assert np.array_equal(q[:, 0], ref['q_1']) and np.array_equal(q[:, 1], ref['q_2'])
+    assert np.array_equal(qd[:, 0], ref['qd_1']) and np.array_equal(qd[:, 1], ref['qd_2'])
 
 
 def _copy_source(dst: Path):
     dst.mkdir(parents=True)
-    for name in ("setup.py", "setup.cfg", "package.xml"):
+    for name in ('setup.py', 'setup.cfg', 'package.xml'):
         shutil.copy2(ROOT / name, dst / name)
-    for name in ("resource", "config", "rfnn_control"):
+    for name in ('resource', 'config', 'rfnn_control'):
         shutil.copytree(ROOT / name, dst / name,
-                        ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+                        ignore=shutil.ignore_patterns('__pycache__', '*.pyc'))
 
 
 def test_colcon_build_installs_runnable_nodes(tmp_path):
-    colcon = BIN / "colcon"
+    colcon = BIN / 'colcon'
     if not colcon.exists():
-        pytest.skip("colcon is not installed")
-    _copy_source(tmp_path / "src" / "rfnn_control")
+        pytest.skip('colcon is not installed')
+    _copy_source(tmp_path / 'src' / 'rfnn_control')
     env = dict(os.environ)
-    env["PATH"] = f"{BIN}{os.pathsep}{env.get('PATH', '')}"
-    proc = subprocess.run([str(colcon), "build", "--event-handlers", "console_direct-"],
+    env['PATH'] = f"{BIN}{os.pathsep}{env.get('PATH', '')}"
+    proc = subprocess.run([str(colcon), 'build', '--event-handlers', 'console_direct-'],
                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
-    inst = tmp_path / "install" / "rfnn_control"
-    for node in ("plant_node", "controller_node", "trajectory_node", "recorder_node"):
-        assert (inst / "lib" / "rfnn_control" / node).is_file(), node
-    assert (inst / "share" / "rfnn_control" / "package.xml").is_file()
-    assert (inst / "share" / "rfnn_control" / "config" / "paper.yaml").is_file()
-    assert (inst / "share" / "ament_index" / "resource_index" / "packages" / "rfnn_control").is_file()
+    inst = tmp_path / 'install' / 'rfnn_control'
+    for node in ('plant_node', 'controller_node', 'trajectory_node', 'recorder_node'):
+        assert (inst / 'lib' / 'rfnn_control' / node).is_file(), node
+    assert (inst / 'share' / 'rfnn_control' / 'package.xml').is_file()
+    assert (inst / 'share' / 'rfnn_control' / 'config' / 'paper.yaml').is_file()
+    assert (inst / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'rfnn_control').is_file()
 
     # the installed executables start (and stop at a bad parameter, naming it).
     # The venv's editable install of the source tree would shadow the installed
     # copy, so its finder is dropped: this runs the colcon-installed code.
-    site = next(inst.glob("lib/python*/site-packages"))
-    env["PYTHONPATH"] = f"{site}{os.pathsep}{env.get('PYTHONPATH', '')}"
-    env["AMENT_PREFIX_PATH"] = str(inst)
-    env["ROS_DOMAIN_ID"] = _domain()
+    site = next(inst.glob('lib/python*/site-packages'))
+    env['PYTHONPATH'] = f"{site}{os.pathsep}{env.get('PYTHONPATH', '')}"
+    env['AMENT_PREFIX_PATH'] = str(inst)
+    env['ROS_DOMAIN_ID'] = _domain()
 
     def run_installed(node, *args):
-        script = inst / "lib" / "rfnn_control" / node
-        boot = ("import sys, runpy; sys.meta_path = [f for f in sys.meta_path "
+        script = inst / 'lib' / 'rfnn_control' / node
+        boot = ('import sys, runpy; sys.meta_path = [f for f in sys.meta_path '
                 "if 'editable' not in getattr(f, '__module__', '')]; "
                 "sys.argv = sys.argv[1:]; runpy.run_path(sys.argv[0], run_name='__main__')")
-        return subprocess.run([sys.executable, "-c", boot, str(script), *args], env=env,
+        return subprocess.run([sys.executable, '-c', boot, str(script), *args], env=env,
                               cwd=tmp_path, capture_output=True, text=True, timeout=60)
 
-    cfg = inst / "share" / "rfnn_control" / "config" / "paper.yaml"
-    run = run_installed("plant_node", "--ros-args", "--params-file", str(cfg),
-                        "-p", "plant_node:case:=IV")
+    cfg = inst / 'share' / 'rfnn_control' / 'config' / 'paper.yaml'
+    run = run_installed('plant_node', '--ros-args', '--params-file', str(cfg),
+                        '-p', 'plant_node:case:=IV')
     assert run.returncode == 2, run.stderr
-    assert "'case'" in run.stderr and "IV" in run.stderr
-    run = run_installed("controller_node", "--ros-args", "-p", "Lambda1:=[1.0]")
+    assert "'case'" in run.stderr and 'IV' in run.stderr
+    run = run_installed('controller_node', '--ros-args', '-p', 'Lambda1:=[1.0]')
     assert run.returncode == 2 and "'Lambda1'" in run.stderr, run.stderr
-    run = run_installed("recorder_node", "--no-such-option")
-    assert run.returncode == 2 and "--no-such-option" in run.stderr, run.stderr
-    boot = ("import sys; sys.meta_path = [f for f in sys.meta_path "
+    run = run_installed('recorder_node', '--no-such-option')
+    assert run.returncode == 2 and '--no-such-option' in run.stderr, run.stderr
+    boot = ('import sys; sys.meta_path = [f for f in sys.meta_path '
             "if 'editable' not in getattr(f, '__module__', '')]; "
-            "import rfnn_control.ros.common as c; print(c.__file__); print(c.config_dir())")
-    probe = subprocess.run([sys.executable, "-c", boot], env=env, cwd=tmp_path,
+            'import rfnn_control.ros.common as c; print(c.__file__); print(c.config_dir())')
+    probe = subprocess.run([sys.executable, '-c', boot], env=env, cwd=tmp_path,
                            capture_output=True, text=True, timeout=60)
     code_file, config = probe.stdout.split()
     assert code_file.startswith(str(site)), probe.stdout + probe.stderr
@@ -152,75 +151,75 @@ def test_recorder_records_late_topics_and_survives_sigkill(tmp_path):
     from rfnn_control.bag import reader as bagio
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(int(_domain()) + 1))
-    out = tmp_path / "bag"
-    rec = subprocess.Popen([sys.executable, "-m", "rfnn_control.ros.recorder_node", "-o",
-                            str(out), "--chunk-size", "4096"], env=env,
+    out = tmp_path / 'bag'
+    rec = subprocess.Popen([sys.executable, '-m', 'rfnn_control.ros.recorder_node', '-o',
+                            str(out), '--chunk-size', '4096'], env=env,
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     ctx = rclpy.Context()
-    os.environ["ROS_DOMAIN_ID"], saved = env["ROS_DOMAIN_ID"], os.environ["ROS_DOMAIN_ID"]
+    os.environ['ROS_DOMAIN_ID'], saved = env['ROS_DOMAIN_ID'], os.environ['ROS_DOMAIN_ID']
     try:
         rclpy.init(context=ctx)
-        node = rclpy.create_node("late_talker", context=ctx)
+        node = rclpy.create_node('late_talker', context=ctx)
         time.sleep(1.0)
-        pub = node.create_publisher(String, "/late_topic", 10)
+        pub = node.create_publisher(String, '/late_topic', 10)
         end = time.monotonic() + 20
         while pub.get_subscription_count() < 1:
-            assert time.monotonic() < end, "the recorder never subscribed"
+            assert time.monotonic() < end, 'the recorder never subscribed'
             time.sleep(0.05)
         time.sleep(0.2)
         for i in range(400):
-            pub.publish(String(data=f"message {i} " + "x" * 50))
+            pub.publish(String(data=f'message {i} ' + 'x' * 50))
             time.sleep(0.001)
         time.sleep(1.0)                         # flushed at least once
         rec.send_signal(signal.SIGKILL)
         rec.wait(10)
         node.destroy_node()
     finally:
-        os.environ["ROS_DOMAIN_ID"] = saved
+        os.environ['ROS_DOMAIN_ID'] = saved
         rclpy.try_shutdown(context=ctx)
     raw = bagio.open_raw(out)
-    got = [data for topic, mtype, t, data in raw.messages if topic == "/late_topic"]
-    assert raw.status == "truncated" and len(got) > 100
+    got = [data for topic, mtype, t, data in raw.messages if topic == '/late_topic']
+    assert raw.status == 'truncated' and len(got) > 100
     ts = bagio.typestore()
-    texts = [ts.deserialize_cdr(d, "std_msgs/msg/String").data for d in got]
-    assert texts == [f"message {i} " + "x" * 50 for i in range(len(texts))]
+    texts = [ts.deserialize_cdr(d, 'std_msgs/msg/String').data for d in got]
+    assert texts == [f'message {i} ' + 'x' * 50 for i in range(len(texts))]
 
 
 def test_rfnn_sim_reports_a_failing_node(tmp_path):
-    bad = tmp_path / "bad.yaml"
-    bad.write_text("controller_node:\n  ros__parameters:\n    friction_adaptation: oracle\n")
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('controller_node:\n  ros__parameters:\n    friction_adaptation: oracle\n')
     proc = subprocess.run(
-        [str(BIN / "rfnn"), "sim", "--duration", "0.2", "--out", str(tmp_path / "run"), "--quiet",
-         "--domain-id", _domain(), "--params-file", str(bad)],
+        [str(BIN / 'rfnn'), 'sim', '--duration', '0.2', '--out', str(tmp_path / 'run'), '--quiet',
+         '--domain-id', _domain(), '--params-file', str(bad)],
         capture_output=True, text=True, timeout=120)
     assert proc.returncode == 1
-    assert "controller_node exited early with code 2" in proc.stderr
-    assert "oracle" in proc.stderr
-    proc = subprocess.run([str(BIN / "rfnn"), "sim", "--duration", "0.2", "--quiet",
-                           "--out", str(tmp_path / "run2"), "--case", "I",
-                           "--params-file", str(tmp_path / "missing.yaml")],
+    assert 'controller_node exited early with code 2' in proc.stderr
+    assert 'oracle' in proc.stderr
+    proc = subprocess.run([str(BIN / 'rfnn'), 'sim', '--duration', '0.2', '--quiet',
+                           '--out', str(tmp_path / 'run2'), '--case', 'I',
+                           '--params-file', str(tmp_path / 'missing.yaml')],
                           capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2 and "missing.yaml" in proc.stderr
+    assert proc.returncode == 2 and 'missing.yaml' in proc.stderr
 
 
 def test_rfnn_sim_free_running_keeps_1khz(tmp_path):
     """Realtime: 1000 ± 1 /joint_states per simulated second, sim time tracks
     wall time (the recorder's receive times span the simulated time)."""
-    out = tmp_path / "rt"
+    out = tmp_path / 'rt'
     # this test is about the clock, not the control: PD at Λ = 50 rides out the
     # stalls of a shared 2-core host that make the learning controllers diverge
     # in free-running (docs/performance.md), which would end the run early
-    gains = tmp_path / "gains.yaml"
-    gains.write_text("controller_node:\n  ros__parameters:\n"
-                     "    Lambda1: [50.0, 50.0]\n    Lambda2: [50.0, 50.0]\n")
+    gains = tmp_path / 'gains.yaml'
+    gains.write_text('controller_node:\n  ros__parameters:\n'
+                     '    Lambda1: [50.0, 50.0]\n    Lambda2: [50.0, 50.0]\n')
     proc = subprocess.run(
-        [str(BIN / "rfnn"), "sim", "--free-running", "--controller", "PD", "--params-file",
-         str(gains), "--duration", "1.0", "--out", str(out),
-         "--quiet", "--domain-id", _domain()], capture_output=True, text=True, timeout=180)
+        [str(BIN / 'rfnn'), 'sim', '--free-running', '--controller', 'PD', '--params-file',
+         str(gains), '--duration', '1.0', '--out', str(out),
+         '--quiet', '--domain-id', _domain()], capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stderr[-3000:]
     stamps, logt = [], []
     with Reader(out) as reader:
-        conns = [c for c in reader.connections if c.topic == "/joint_states"]
+        conns = [c for c in reader.connections if c.topic == '/joint_states']
         store = get_typestore(Stores.ROS2_JAZZY)
         for c, t, raw in reader.messages(connections=conns):
             m = store.deserialize_cdr(raw, c.msgtype)
@@ -239,7 +238,7 @@ def test_rfnn_sim_free_running_keeps_1khz(tmp_path):
 
 def test_rfnn_bench_refuses_an_output_directory_that_holds_recordings(tmp_path, capsys):
     from rfnn_control.tools.cli import main
-    (tmp_path / "realtime").mkdir()
-    (tmp_path / "realtime" / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
-    assert main(["bench", "core", "--out", str(tmp_path)]) == 2
+    (tmp_path / 'realtime').mkdir()
+    (tmp_path / 'realtime' / 'metadata.yaml').write_text('rosbag2_bagfile_information: {}\n')
+    assert main(['bench', 'core', '--out', str(tmp_path)]) == 2
     assert str(tmp_path) in capsys.readouterr().err

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from rfnn_control.core.params import default_config_dir, load_config, task_config_files
 from rfnn_control.core.simulation import simulate
-from rfnn_control.tools.transport import (LearningGate, host_latency, run_transport, step_arguments,
-                                    substep_commands)
+from rfnn_control.tools.transport import (host_latency, LearningGate, run_transport,
+                                          step_arguments, substep_commands)
 
 SAFE = (0.0, 0.0)
 A, B = (1.0, 2.0), (3.0, 4.0)
@@ -38,23 +37,23 @@ def test_hold_limit_gives_the_safe_command_until_a_command_arrives():
 
 
 def _realtime(controller):
-    return load_config(task_config_files("free") + [default_config_dir() / "realtime.yaml"],
-                       overrides={"controller_node": {"controller": controller}})
+    return load_config(task_config_files('free') + [default_config_dir() / 'realtime.yaml'],
+                       overrides={'controller_node': {'controller': controller}})
 
 
 def test_zero_latency_is_the_lockstep_simulation_to_the_bit():
-    cfg = load_config(overrides={"controller_node": {"controller": "RFNN_WDFO"}})
+    cfg = load_config(overrides={'controller_node': {'controller': 'RFNN_WDFO'}})
     r = run_transport(cfg, 0.5, 0.0)
-    ref = simulate("I", "RFNN_WDFO", 0.5)
-    assert not r.diverged and r.settings["safe_steps"] == 0
-    for name in ("q_1", "q_2", "qd_1", "qd_2"):
+    ref = simulate('I', 'RFNN_WDFO', 0.5)
+    assert not r.diverged and r.settings['safe_steps'] == 0
+    for name in ('q_1', 'q_2', 'qd_1', 'qd_2'):
         assert np.array_equal(r[name], ref[name]), name
 
 
 STALLS = [(1.5, 0.03), (2.5, 0.18), (4.0, 0.06), (5.0, 0.4)]   # s: seen on this VM
 
 
-def _stalled_run(controller="RFNN_WDFO", **kw):
+def _stalled_run(controller='RFNN_WDFO', **kw):
     n = 6001
     return run_transport(_realtime(controller), (n - 1) / 1000, host_latency(n), stalls=STALLS,
                          **kw)
@@ -74,18 +73,18 @@ def test_realtime_settings_ride_out_host_stalls():
     assert not r.diverged
     assert e.max() < 0.2                                          # rad, in the 400 ms stall
     assert np.sqrt((e[-500:] ** 2).mean(axis=0)).max() < 5e-4     # recovered
-    assert max(np.std(_tail(r, "tau_1")), np.std(_tail(r, "tau_2"))) < 20.0   # Nm, no chatter
-    assert r.settings["safe_steps"] >= 400                        # the stalls were bridged
+    assert max(np.std(_tail(r, 'tau_1')), np.std(_tail(r, 'tau_2'))) < 20.0   # Nm, no chatter
+    assert r.settings['safe_steps'] >= 400                        # the stalls were bridged
     # widths: d+ of joint 1 near its true 60.5 Nm (gravity keeps u > 0 there, so
     # d− is never excited); joint 2 has no deadzone
-    assert 40.0 < r["d_plus_hat_1"][-1] < 80.0
-    assert max(r["d_plus_hat_2"][-1], r["d_minus_hat_2"][-1]) < 20.0
+    assert 40.0 < r['d_plus_hat_1'][-1] < 80.0
+    assert max(r['d_plus_hat_2'][-1], r['d_minus_hat_2'][-1]) < 20.0
 
 
 def test_learning_from_a_stall_pumps_the_deadzone_widths_and_the_loop_chatters():
     r = _stalled_run(pause_learning=False)
-    assert r["d_plus_hat_1"][-1] > 100.0                          # true 60.5
-    assert np.std(_tail(r, "tau_1")) > 30.0                       # Nm; < 20 with the pause
+    assert r['d_plus_hat_1'][-1] > 100.0                          # true 60.5
+    assert np.std(_tail(r, 'tau_1')) > 30.0                       # Nm; < 20 with the pause
 
 
 def test_paper_settings_chatter_with_a_transport_delay_and_realtime_settings_do_not():
@@ -93,21 +92,21 @@ def test_paper_settings_chatter_with_a_transport_delay_and_realtime_settings_do_
     (at the realtime Λ) chatters at hundreds of Nm with its widths pumped to
     d_max; realtime.yaml's input scale, width selector and rate do not."""
     lat = np.random.default_rng(0).uniform(0.8e-3, 1.2e-3, 5001)
-    paper = load_config(overrides={"controller_node": {
-        "controller": "RFNN_WDFO", "Lambda1": [100.0, 100.0], "Lambda2": [100.0, 100.0]}})
-    bad, good = run_transport(paper, 5.0, lat), run_transport(_realtime("RFNN_WDFO"), 5.0, lat)
+    paper = load_config(overrides={'controller_node': {
+        'controller': 'RFNN_WDFO', 'Lambda1': [100.0, 100.0], 'Lambda2': [100.0, 100.0]}})
+    bad, good = run_transport(paper, 5.0, lat), run_transport(_realtime('RFNN_WDFO'), 5.0, lat)
     assert not bad.diverged and not good.diverged
-    assert np.std(bad["tau_1"][1000:]) > 100.0 and bad["d_plus_hat_1"][-1] > 150.0
-    assert np.std(good["tau_1"][1000:]) < 20.0
+    assert np.std(bad['tau_1'][1000:]) > 100.0 and bad['d_plus_hat_1'][-1] > 150.0
+    assert np.std(good['tau_1'][1000:]) < 20.0
     assert np.sqrt((good.error() ** 2).mean(axis=0)).max() < 2e-4
 
 
-@pytest.mark.parametrize("late", [0.08, 0.3])
+@pytest.mark.parametrize('late', [0.08, 0.3])
 def test_hold_limit_costs_little_under_ordinary_jitter(late):
     """8 % (30 %) of commands 1-5 ms late: dropping to the safe command after
     3 ms costs at most 2x the RMS of holding up to 50 ms (measured: 1.0x, and
     1.2x on joint 2 at 30 %)."""
-    cfg = _realtime("RFNN_WDFO")
+    cfg = _realtime('RFNN_WDFO')
     lat = host_latency(3001, late=late)
     short, long_ = (run_transport(cfg, 3.0, lat, hold_timeout=h) for h in (0.003, 0.05))
     assert not short.diverged and not long_.diverged

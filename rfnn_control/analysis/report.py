@@ -1,4 +1,5 @@
-"""``rfnn analyze`` and ``rfnn compare``: metrics, the paper's figures and a report from bags alone.
+"""
+``rfnn analyze`` and ``rfnn compare``: metrics, the paper's figures and a report from bags alone.
 
 ``rfnn analyze BAG --out DIR`` writes DIR/metrics.json and DIR/report.md (with
 PNG figures: Fig. 7 a-l, the Cartesian path, the errors). ``rfnn compare
@@ -13,29 +14,29 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from pathlib import Path
+import sys
 
 import numpy as np
 
 from . import figures
-from ..bag.reader import (COMMANDS, DIAGNOSTICS, JOINT_STATES, REF_POINT, REF_TRAJECTORY, SIGNALS,
-                    TOPICS, TRUE_SIGNALS, BagError, json_default, read_bag)
+from ..bag.reader import (BagError, COMMANDS, DIAGNOSTICS, JOINT_STATES, json_default, read_bag,
+                          REF_POINT, REF_TRAJECTORY, SIGNALS, TOPICS, TRUE_SIGNALS)
 
 DEFAULT_TRANSIENT = 0.5    # s
 PAPER_TABLE3 = {           # MODEL.md, Table 3: RMS tracking error (rad), Case I
-    "RFNN": (3.0e-3, 2.62e-4), "RFNN_WFO": (2.8e-3, 8.97e-6),
-    "RFNN_WDO": (3.72e-4, 2.62e-4), "RFNN_WDFO": (1.73e-4, 2.93e-6),
+    'RFNN': (3.0e-3, 2.62e-4), 'RFNN_WFO': (2.8e-3, 8.97e-6),
+    'RFNN_WDO': (3.72e-4, 2.62e-4), 'RFNN_WDFO': (1.73e-4, 2.93e-6),
 }
 ESTIMATED_PARAMETERS = (   # (signal base, label, how the true value follows from the plant's parameters)
-    ("sigma0_hat", "σ̂0", "sigma0"),
-    ("sigma3_hat", "σ̂3", "sigma0 · sigma1"),
-    ("sigma4_hat", "σ̂4", "sigma1 + sigma2"),
-    ("a_hat", "â", "a"),
-    ("d_plus_hat", "d̂+", "deadzone_plus"),
-    ("d_minus_hat", "d̂−", "deadzone_minus"),
+    ('sigma0_hat', 'σ̂0', 'sigma0'),
+    ('sigma3_hat', 'σ̂3', 'sigma0 · sigma1'),
+    ('sigma4_hat', 'σ̂4', 'sigma1 + sigma2'),
+    ('a_hat', 'â', 'a'),
+    ('d_plus_hat', 'd̂+', 'deadzone_plus'),
+    ('d_minus_hat', 'd̂−', 'deadzone_minus'),
 )
-ESTIMATED_STATES = (("z_hat", "z", "ẑ"), ("Tf_hat", "Tf", "T̂f"))
+ESTIMATED_STATES = (('z_hat', 'z', 'ẑ'), ('Tf_hat', 'Tf', 'T̂f'))
 
 
 def rms(x) -> float:
@@ -53,54 +54,55 @@ def _f(x):
 
 # -- data from either source -------------------------------------------------------
 def sim_data(result) -> dict:
-    """An in-process SimResult as the ``data`` dict a bag gives.
+    """
+    An in-process SimResult as the ``data`` dict a bag gives.
 
     The only difference from ``result.signals``: ``tau_i`` of the last row is
     set to NaN, because no step was applied after the last state (the bag
     cannot know it either), and ``cmd_i`` (the published command) is τd.
     """
-    data = {"t": np.asarray(result.t, dtype=float)}
+    data = {'t': np.asarray(result.t, dtype=float)}
     data.update({k: np.asarray(v, dtype=float) for k, v in result.signals.items()})
     for j in (1, 2):
-        tau = data[f"tau_{j}"].copy()
+        tau = data[f'tau_{j}'].copy()
         if tau.size:
             tau[-1] = np.nan
-        data[f"tau_{j}"] = tau
-        data[f"cmd_{j}"] = data[f"tau_d_{j}"]
+        data[f'tau_{j}'] = tau
+        data[f'cmd_{j}'] = data[f'tau_d_{j}']
     return data
 
 
 def recording_data(rec) -> dict:
     """A Recording's arrays (without the reader's private entries)."""
-    return {k: v for k, v in rec.data.items() if not k.startswith("_")}
+    return {k: v for k, v in rec.data.items() if not k.startswith('_')}
 
 
 # -- what the bag says about the run ----------------------------------------------------
 def run_config(rec) -> tuple:
     """(config {node: params}, where it came from): recorded metadata, /parameter_events."""
     config, sources = {}, []
-    for node, params in (rec.metadata.get("config") or {}).items():
+    for node, params in (rec.metadata.get('config') or {}).items():
         config.setdefault(node, {}).update(params or {})
     if config:
-        sources.append("recorded config (bag metadata)")
+        sources.append('recorded config (bag metadata)')
     if rec.parameters:
         for node, params in rec.parameters.items():
             config.setdefault(node, {}).update(params)
-        sources.append("/parameter_events")
-    return config, " + ".join(sources)
+        sources.append('/parameter_events')
+    return config, ' + '.join(sources)
 
 
 def run_case(rec, override=None):
     """(case name, case definition, source) — the recorded one, else ``--case``."""
     from ..core.params import load_cases
-    name = override or rec.metadata.get("case")
+    name = override or rec.metadata.get('case')
     cfg, _ = run_config(rec)
     if not name:
-        name = (cfg.get("plant_node") or {}).get("case")
+        name = (cfg.get('plant_node') or {}).get('case')
     if not name:
-        return None, None, "unknown (no metadata; pass --case)"
-    src = "--case" if override else "recorded metadata"
-    definition = rec.metadata.get("case_definition") if not override else None
+        return None, None, 'unknown (no metadata; pass --case)'
+    src = '--case' if override else 'recorded metadata'
+    definition = rec.metadata.get('case_definition') if not override else None
     if definition is None:
         try:
             definition = load_cases().get(name)
@@ -113,22 +115,22 @@ def run_case(rec, override=None):
 def case_events(definition) -> list:
     """[(t, label)] of a case's step-aligned events (Case III(i): impulse, mass change)."""
     out = []
-    for e in (definition or {}).get("events") or []:
-        if e.get("type") == "impulse":
-            out.append((float(e["t"]), f"impulse T_L{e.get('joint', '')} = {e.get('torque', '?')} Nm"))
-        elif e.get("type") == "mass_scale":
-            out.append((float(e["t"]), f"{e.get('mass', 'm')} × {e.get('factor', '?')}"))
+    for e in (definition or {}).get('events') or []:
+        if e.get('type') == 'impulse':
+            out.append((float(e['t']), f"impulse T_L{e.get('joint', '')} = {e.get('torque', '?')} Nm"))
+        elif e.get('type') == 'mass_scale':
+            out.append((float(e['t']), f"{e.get('mass', 'm')} × {e.get('factor', '?')}"))
         else:
-            out.append((float(e.get("t", 0.0)), str(e.get("type"))))
+            out.append((float(e.get('t', 0.0)), str(e.get('type'))))
     return out
 
 
 def true_parameters(config: dict, case_definition) -> tuple:
     """({signal base: (v1, v2) or None}, {base: reason if unknown}) from the plant's parameters."""
-    plant = (config or {}).get("plant_node") or {}
-    need = ("sigma0", "sigma1", "sigma2", "a", "deadzone_plus", "deadzone_minus")
+    plant = (config or {}).get('plant_node') or {}
+    need = ('sigma0', 'sigma1', 'sigma2', 'a', 'deadzone_plus', 'deadzone_minus')
     if not all(k in plant for k in need):
-        why = "unknown: the bag holds no plant parameters (no recorded config, no /parameter_events)"
+        why = 'unknown: the bag holds no plant parameters (no recorded config, no /parameter_events)'
         return {b: None for b, _, _ in ESTIMATED_PARAMETERS}, {b: why for b, _, _ in ESTIMATED_PARAMETERS}
     from ..core.plant import apply_case
     p = dict(plant)
@@ -136,26 +138,26 @@ def true_parameters(config: dict, case_definition) -> tuple:
         p = apply_case(p, case_definition or {})
     except Exception:   # noqa: BLE001 - a partial parameter set: use it unscaled
         pass
-    s0, s1, s2 = (np.asarray(p[k], dtype=float) for k in ("sigma0", "sigma1", "sigma2"))
-    out = {"sigma0_hat": tuple(s0), "sigma3_hat": tuple(s0 * s1), "sigma4_hat": tuple(s1 + s2),
-           "a_hat": tuple(float(x) for x in p["a"]), "d_plus_hat": tuple(map(float, p["deadzone_plus"])),
-           "d_minus_hat": tuple(map(float, p["deadzone_minus"]))}
+    s0, s1, s2 = (np.asarray(p[k], dtype=float) for k in ('sigma0', 'sigma1', 'sigma2'))
+    out = {'sigma0_hat': tuple(s0), 'sigma3_hat': tuple(s0 * s1), 'sigma4_hat': tuple(s1 + s2),
+           'a_hat': tuple(float(x) for x in p['a']), 'd_plus_hat': tuple(map(float, p['deadzone_plus'])),
+           'd_minus_hat': tuple(map(float, p['deadzone_minus']))}
     unknown = {}
-    model = p.get("friction_model", "elasto_plastic_constant_alpha")
-    if model == "lugre":
-        out["a_hat"] = (1.0, 1.0)
-    elif model == "elasto_plastic":
-        out["a_hat"] = None
-        unknown["a_hat"] = "unknown: the plant's α follows the adhesion map (friction_model elasto_plastic)"
+    model = p.get('friction_model', 'elasto_plastic_constant_alpha')
+    if model == 'lugre':
+        out['a_hat'] = (1.0, 1.0)
+    elif model == 'elasto_plastic':
+        out['a_hat'] = None
+        unknown['a_hat'] = "unknown: the plant's α follows the adhesion map (friction_model elasto_plastic)"
     return out, unknown
 
 
 def _geometry(config):
-    for node in ("plant_node", "trajectory_node", "controller_node"):
+    for node in ('plant_node', 'trajectory_node', 'controller_node'):
         p = (config or {}).get(node) or {}
-        if "L1" in p and "L2" in p:
-            return float(p["L1"]), float(p["L2"]), f"config ({node})"
-    return 1.0, 0.8, "assumed (Table 1: L1 = 1 m, L2 = 0.8 m; not in the bag)"
+        if 'L1' in p and 'L2' in p:
+            return float(p['L1']), float(p['L2']), f'config ({node})'
+    return 1.0, 0.8, 'assumed (Table 1: L1 = 1 m, L2 = 0.8 m; not in the bag)'
 
 
 # -- metrics ----------------------------------------------------------------------
@@ -169,17 +171,18 @@ def _stats(x, mask):
 
 def compute_metrics(data: dict, *, transient: float = DEFAULT_TRANSIENT, true_params: dict | None = None,
                     L1: float = 1.0, L2: float = 0.8, controller: str | None = None) -> dict:
-    """Tracking, effort and estimate metrics of one run from a ``data`` dict.
+    """
+    Tracking, effort and estimate metrics of one run from a ``data`` dict.
 
     RMS and max are over every step where the signal exists (the whole run) and
     over the steps with t ≥ ``transient``. Returns {"tracking", "effort",
     "estimates", "computed", "not_computed"}.
     """
-    t = np.asarray(data["t"], dtype=float)
+    t = np.asarray(data['t'], dtype=float)
     after = t >= transient - 1e-9
     whole = np.ones_like(t, dtype=bool)
     computed, not_computed = [], {}
-    out = {"transient_s": transient}
+    out = {'transient_s': transient}
 
     tracking = {}
     src = None
@@ -188,58 +191,58 @@ def compute_metrics(data: dict, *, transient: float = DEFAULT_TRANSIENT, true_pa
         if e is None:
             continue
         if src is None:
-            src = ("q_d − q (reference trajectory and joint states)"
-                   if figures._get(data, f"q_{j}") is not None and figures._get(data, f"qref_{j}") is not None
+            src = ('q_d − q (reference trajectory and joint states)'
+                   if figures._get(data, f'q_{j}') is not None and figures._get(data, f'qref_{j}') is not None
                    else "y1 of the controller's signals (no q or no q_d recorded)")
         r, m = _stats(e, whole)
         ra, ma = _stats(e, after)
         n = int(np.isfinite(e).sum())
-        tracking[f"joint{j}"] = {"rms": _f(r), "max_abs": _f(m), "rms_after_transient": _f(ra),
-                                 "max_abs_after_transient": _f(ma), "samples": n,
-                                 "final": _f(e[np.isfinite(e)][-1]) if n else None}
+        tracking[f'joint{j}'] = {'rms': _f(r), 'max_abs': _f(m), 'rms_after_transient': _f(ra),
+                                 'max_abs_after_transient': _f(ma), 'samples': n,
+                                 'final': _f(e[np.isfinite(e)][-1]) if n else None}
     if tracking:
-        tracking["source"] = src
-        computed.append("tracking error")
-        q1, q2, xr, yr = (figures._get(data, n) for n in ("q_1", "q_2", "xref", "yref"))
+        tracking['source'] = src
+        computed.append('tracking error')
+        q1, q2, xr, yr = (figures._get(data, n) for n in ('q_1', 'q_2', 'xref', 'yref'))
         if all(a is not None for a in (q1, q2, xr, yr)):
             x, y = figures.forward_kinematics(L1, L2, q1, q2)
             ce = np.hypot(xr - x, yr - y)
             r, m = _stats(ce, whole)
             ra, ma = _stats(ce, after)
-            tracking["cartesian"] = {"rms_m": _f(r), "max_m": _f(m), "rms_after_transient_m": _f(ra),
-                                     "max_after_transient_m": _f(ma), "L1": L1, "L2": L2}
-            computed.append("Cartesian error")
+            tracking['cartesian'] = {'rms_m': _f(r), 'max_m': _f(m), 'rms_after_transient_m': _f(ra),
+                                     'max_after_transient_m': _f(ma), 'L1': L1, 'L2': L2}
+            computed.append('Cartesian error')
         else:
-            not_computed["Cartesian error"] = "needs q (/joint_states) and (x_d, y_d) (/reference/point)"
+            not_computed['Cartesian error'] = 'needs q (/joint_states) and (x_d, y_d) (/reference/point)'
     else:
-        not_computed["tracking error"] = ("needs q (/joint_states) and q_d (/reference/joint_trajectory), "
-                                          "or y1 (/rfnn_controller/signals)")
-    out["tracking"] = tracking
+        not_computed['tracking error'] = ('needs q (/joint_states) and q_d (/reference/joint_trajectory), '
+                                          'or y1 (/rfnn_controller/signals)')
+    out['tracking'] = tracking
 
     effort = {}
-    for kind, base, what in (("commanded", "cmd", "τd sent on /effort_controller/commands"),
-                             ("commanded", "tau_d", "τd from the controller's signals"),
-                             ("applied", "tau", "τ after the deadzone (/joint_states effort)"),
-                             ("controller_u", "u", "u before the deadzone precompensation (signals)")):
+    for kind, base, what in (('commanded', 'cmd', 'τd sent on /effort_controller/commands'),
+                             ('commanded', 'tau_d', "τd from the controller's signals"),
+                             ('applied', 'tau', 'τ after the deadzone (/joint_states effort)'),
+                             ('controller_u', 'u', 'u before the deadzone precompensation (signals)')):
         if kind in effort:
             continue
         entry = {}
         for j in (1, 2):
-            v = figures._get(data, f"{base}_{j}")
+            v = figures._get(data, f'{base}_{j}')
             if v is None:
                 continue
             r, p = _stats(v, whole)
             ra, pa = _stats(v, after)
-            entry[f"joint{j}"] = {"rms": _f(r), "peak": _f(p), "rms_after_transient": _f(ra),
-                                  "peak_after_transient": _f(pa)}
+            entry[f'joint{j}'] = {'rms': _f(r), 'peak': _f(p), 'rms_after_transient': _f(ra),
+                                  'peak_after_transient': _f(pa)}
         if entry:
-            entry["source"] = what
+            entry['source'] = what
             effort[kind] = entry
     if effort:
-        computed.append("control effort")
+        computed.append('control effort')
     else:
-        not_computed["control effort"] = "needs /effort_controller/commands or /joint_states effort"
-    out["effort"] = effort
+        not_computed['control effort'] = 'needs /effort_controller/commands or /joint_states effort'
+    out['effort'] = effort
 
     from ..core.controllers import VARIANTS
     variant = VARIANTS.get(controller) if controller else None
@@ -247,47 +250,47 @@ def compute_metrics(data: dict, *, transient: float = DEFAULT_TRANSIENT, true_pa
     estimates = {}
     for base, label, _ in ESTIMATED_PARAMETERS:
         for j in (1, 2):
-            v = figures._get(data, f"{base}_{j}")
+            v = figures._get(data, f'{base}_{j}')
             if v is None:
                 continue
             fin = v[np.isfinite(v)]
             tv = (tp.get(base) or (None, None))[j - 1]
-            e = {"initial": _f(fin[0]), "final": _f(fin[-1]), "mean": _f(np.mean(fin)),
-                 "mean_after_transient": _f(np.mean(v[after & np.isfinite(v)])) if (after & np.isfinite(v)).any() else None,
-                 "true": _f(tv) if tv is not None else "unknown"}
+            e = {'initial': _f(fin[0]), 'final': _f(fin[-1]), 'mean': _f(np.mean(fin)),
+                 'mean_after_transient': _f(np.mean(v[after & np.isfinite(v)])) if (after & np.isfinite(v)).any() else None,
+                 'true': _f(tv) if tv is not None else 'unknown'}
             if tv is not None and tv != 0:
-                e["final_relative_error"] = _f((fin[-1] - tv) / tv)
+                e['final_relative_error'] = _f((fin[-1] - tv) / tv)
             if variant is not None:
-                adapted = variant[2] if base.startswith("d_") else variant[1]
+                adapted = variant[2] if base.startswith('d_') else variant[1]
                 if not adapted:
-                    e["note"] = f"not adapted by {controller} (held at its initial value)"
-            estimates[f"{base}_{j}"] = e
+                    e['note'] = f'not adapted by {controller} (held at its initial value)'
+            estimates[f'{base}_{j}'] = e
     for hat, true, label in ESTIMATED_STATES:
         for j in (1, 2):
-            h = figures._get(data, f"{hat}_{j}")
+            h = figures._get(data, f'{hat}_{j}')
             if h is None:
                 continue
             fin = h[np.isfinite(h)]
-            e = {"final": _f(fin[-1]), "mean": _f(np.mean(fin))}
-            tv = figures._get(data, f"{true}_{j}")
+            e = {'final': _f(fin[-1]), 'mean': _f(np.mean(fin))}
+            tv = figures._get(data, f'{true}_{j}')
             if tv is not None:
                 both = np.isfinite(h) & np.isfinite(tv)
                 tfin = tv[both]
                 d = h - tv
                 r, m = _stats(d, both)
                 ra, _ = _stats(d, both & after)
-                e.update({"true_final": _f(tfin[-1]) if tfin.size else None,
-                          "true_mean": _f(np.mean(tfin)) if tfin.size else None,
-                          "rms_error": _f(r), "max_abs_error": _f(m), "rms_error_after_transient": _f(ra)})
+                e.update({'true_final': _f(tfin[-1]) if tfin.size else None,
+                          'true_mean': _f(np.mean(tfin)) if tfin.size else None,
+                          'rms_error': _f(r), 'max_abs_error': _f(m), 'rms_error_after_transient': _f(ra)})
             else:
-                e["true"] = "unknown (/plant/true_signals not recorded)"
-            estimates[f"{hat}_{j}"] = e
+                e['true'] = 'unknown (/plant/true_signals not recorded)'
+            estimates[f'{hat}_{j}'] = e
     if estimates:
-        computed.append("estimates")
+        computed.append('estimates')
     else:
-        not_computed["estimates"] = "needs /rfnn_controller/signals"
-    out["estimates"] = estimates
-    out["computed"], out["not_computed"] = computed, not_computed
+        not_computed['estimates'] = 'needs /rfnn_controller/signals'
+    out['estimates'] = estimates
+    out['computed'], out['not_computed'] = computed, not_computed
     return out
 
 
@@ -295,58 +298,58 @@ def _dist(x):
     x = np.asarray(x, dtype=float)
     if x.size == 0:
         return None
-    return {"mean": _f(np.mean(x)), "std": _f(np.std(x)), "min": _f(np.min(x)),
-            "p50": _f(np.percentile(x, 50)), "p99": _f(np.percentile(x, 99)), "max": _f(np.max(x))}
+    return {'mean': _f(np.mean(x)), 'std': _f(np.std(x)), 'min': _f(np.min(x)),
+            'p50': _f(np.percentile(x, 50)), 'p99': _f(np.percentile(x, 99)), 'max': _f(np.max(x))}
 
 
 def timing_metrics(rec) -> dict:
     """Rates, stamp regularity, latencies and message counts of a Recording."""
     dt_ns = rec.dt * 1e9
-    out = {"dt_s": rec.dt, "messages_per_topic": dict(sorted(rec.counts.items()))}
+    out = {'dt_s': rec.dt, 'messages_per_topic': dict(sorted(rec.counts.items()))}
     js = rec.timing.get(JOINT_STATES)
-    if js is not None and len(js["k"]):
-        k, st, lg = js["k"], js["stamp_ns"], js["log_ns"]
+    if js is not None and len(js['k']):
+        k, st, lg = js['k'], js['stamp_ns'], js['log_ns']
         uk = np.unique(k)
         span = int(k.max() - k.min() + 1)
         d_stamp = np.diff(np.sort(st))
         d_log = np.diff(lg)
         entry = {
-            "count": int(len(k)), "first_step": int(k.min()), "last_step": int(k.max()),
-            "sim_duration_s": _f((k.max() - k.min()) * rec.dt),
-            "missing_steps": int(span - len(uk)), "duplicate_stamps": int(len(k) - len(uk)),
-            "stamps_off_grid": int(np.sum(np.abs(st - np.round(st / dt_ns) * dt_ns) > 0.5)),
-            "rate_sim_hz": _f(1e9 / np.mean(d_stamp)) if d_stamp.size else None,
-            "stamp_jitter_ns": ({"std": _f(np.std(d_stamp - dt_ns)),
-                                 "max_abs": _f(np.max(np.abs(d_stamp - dt_ns)))} if d_stamp.size else None),
+            'count': int(len(k)), 'first_step': int(k.min()), 'last_step': int(k.max()),
+            'sim_duration_s': _f((k.max() - k.min()) * rec.dt),
+            'missing_steps': int(span - len(uk)), 'duplicate_stamps': int(len(k) - len(uk)),
+            'stamps_off_grid': int(np.sum(np.abs(st - np.round(st / dt_ns) * dt_ns) > 0.5)),
+            'rate_sim_hz': _f(1e9 / np.mean(d_stamp)) if d_stamp.size else None,
+            'stamp_jitter_ns': ({'std': _f(np.std(d_stamp - dt_ns)),
+                                 'max_abs': _f(np.max(np.abs(d_stamp - dt_ns)))} if d_stamp.size else None),
         }
         if d_log.size and lg[-1] > lg[0]:
             wall = (lg[-1] - lg[0]) / 1e9
-            entry["rate_wall_hz"] = _f((len(lg) - 1) / wall)
-            entry["receive_interval_us"] = _dist(d_log / 1e3)
-            entry["real_time_factor"] = _f((st.max() - st.min()) / 1e9 / wall)
-        out["joint_states"] = entry
+            entry['rate_wall_hz'] = _f((len(lg) - 1) / wall)
+            entry['receive_interval_us'] = _dist(d_log / 1e3)
+            entry['real_time_factor'] = _f((st.max() - st.min()) / 1e9 / wall)
+        out['joint_states'] = entry
     cm = rec.timing.get(COMMANDS)
     if cm is not None:
-        entry = {"count": int(len(cm["log_ns"]))}
-        if js is not None and "k" in cm:
-            state_log = dict(zip(js["k"].tolist(), js["log_ns"].tolist()))
-            pairs = [(lt, state_log[k]) for lt, k in zip(cm["log_ns"].tolist(), cm["k"].tolist())
+        entry = {'count': int(len(cm['log_ns']))}
+        if js is not None and 'k' in cm:
+            state_log = dict(zip(js['k'].tolist(), js['log_ns'].tolist()))
+            pairs = [(lt, state_log[k]) for lt, k in zip(cm['log_ns'].tolist(), cm['k'].tolist())
                      if k in state_log]
             if pairs:
                 lat = np.array([a - b for a, b in pairs], dtype=float) / 1e3
-                entry["recorder_observed_latency_us"] = _dist(lat)
-                entry["recorder_observed_latency_note"] = (
-                    "arrival at the recorder of the command for step k minus that of state k "
+                entry['recorder_observed_latency_us'] = _dist(lat)
+                entry['recorder_observed_latency_note'] = (
+                    'arrival at the recorder of the command for step k minus that of state k '
                     "(both delivered by DDS to the recorder; the plant's own measurement is "
-                    "under plant_diagnostics)")
-        out["commands"] = entry
-    for topic, key in ((SIGNALS, "signals"), (TRUE_SIGNALS, "true_signals"), (REF_POINT, "reference_point")):
+                    'under plant_diagnostics)')
+        out['commands'] = entry
+    for topic, key in ((SIGNALS, 'signals'), (TRUE_SIGNALS, 'true_signals'), (REF_POINT, 'reference_point')):
         tm = rec.timing.get(topic)
         if tm is not None:
-            k = tm["k"]
-            out[key] = {"count": int(len(k)), "first_step": int(k.min()), "last_step": int(k.max()),
-                        "missing_steps": int(k.max() - k.min() + 1 - len(np.unique(k)))}
-    out["plant_diagnostics"] = diagnostics_summary(rec.diagnostics)
+            k = tm['k']
+            out[key] = {'count': int(len(k)), 'first_step': int(k.min()), 'last_step': int(k.max()),
+                        'missing_steps': int(k.max() - k.min() + 1 - len(np.unique(k)))}
+    out['plant_diagnostics'] = diagnostics_summary(rec.diagnostics)
     return out
 
 
@@ -359,15 +362,15 @@ def diagnostics_summary(diags) -> dict | None:
     for _, d in diags:
         for name, values in d.items():
             for key, value in values.items():
-                if "latency" in key.lower():
+                if 'latency' in key.lower():
                     try:
-                        series.setdefault(f"{name}/{key}", []).append(float(value))
+                        series.setdefault(f'{name}/{key}', []).append(float(value))
                     except ValueError:
                         pass
-    latency = {k: {"last": _f(v[-1]), "max": _f(max(v)), "mean": _f(float(np.mean(v)))}
+    latency = {k: {'last': _f(v[-1]), 'max': _f(max(v)), 'mean': _f(float(np.mean(v)))}
                for k, v in series.items()}
-    return {"count": len(diags), "last_status": last,
-            "command_latency": latency or "not reported (lockstep, or no latency keys)"}
+    return {'count': len(diags), 'last_status': last,
+            'command_latency': latency or 'not reported (lockstep, or no latency keys)'}
 
 
 # -- analyze ------------------------------------------------------------------------
@@ -380,62 +383,62 @@ def analyze_recording(rec, out_dir, *, transient=DEFAULT_TRANSIENT, case=None, c
     config, config_src = run_config(rec)
     L1, L2, geom_src = _geometry(config)
     case_name, case_def, case_src = run_case(rec, case)
-    controller = rec.metadata.get("controller") or (config.get("controller_node") or {}).get("controller")
+    controller = rec.metadata.get('controller') or (config.get('controller_node') or {}).get('controller')
     tp, unknown = true_parameters(config, case_def)
     m = compute_metrics(data, transient=transient, true_params=tp, L1=L1, L2=L2, controller=controller)
     for key, why in unknown.items():
         for j in (1, 2):
-            if f"{key}_{j}" in m["estimates"]:
-                m["estimates"][f"{key}_{j}"]["true"] = why
+            if f'{key}_{j}' in m['estimates']:
+                m['estimates'][f'{key}_{j}']['true'] = why
     timing = timing_metrics(rec)
-    if timing.get("joint_states") or timing.get("commands"):
-        m["computed"].append("timing")
+    if timing.get('joint_states') or timing.get('commands'):
+        m['computed'].append('timing')
     n = len(rec.k)
     events = case_events(case_def)
     if n:
         t0, t1 = rec.k[0] * rec.dt, rec.k[-1] * rec.dt
         for t, what in events:
             if not t0 <= t <= t1:
-                rec.notes.append(f"case event at t = {t:g} s ({what}) is outside the recording "
-                                 f"({t0:g}…{t1:g} s)")
+                rec.notes.append(f'case event at t = {t:g} s ({what}) is outside the recording '
+                                 f'({t0:g}…{t1:g} s)')
         events = [(t, w) for t, w in events if t0 <= t <= t1]
     metrics = {
-        "bag": rec.path, "status": rec.status, "reader": rec.reader,
-        "run": {"controller": controller or "unknown", "case": case_name or "unknown",
-                "case_source": case_src, "mode": rec.metadata.get("mode", "unknown"),
-                "config_source": config_src or "none in the bag",
-                "steps": n, "first_step": int(rec.k[0]) if n else None,
-                "last_step": int(rec.k[-1]) if n else None,
-                "duration_s": _f(rec.k[-1] * rec.dt) if n else None, "dt_s": rec.dt,
-                "geometry": {"L1": L1, "L2": L2, "source": geom_src},
-                "events": [{"t": t, "what": w} for t, w in events]},
-        "notes": list(rec.notes),
-        "missing_topics": {t: f"lost: {why}" for t, why in rec.missing.items()},
-        **{k: m[k] for k in ("transient_s", "tracking", "effort", "estimates")},
-        "timing": timing,
-        "computed": m["computed"], "not_computed": m["not_computed"],
+        'bag': rec.path, 'status': rec.status, 'reader': rec.reader,
+        'run': {'controller': controller or 'unknown', 'case': case_name or 'unknown',
+                'case_source': case_src, 'mode': rec.metadata.get('mode', 'unknown'),
+                'config_source': config_src or 'none in the bag',
+                'steps': n, 'first_step': int(rec.k[0]) if n else None,
+                'last_step': int(rec.k[-1]) if n else None,
+                'duration_s': _f(rec.k[-1] * rec.dt) if n else None, 'dt_s': rec.dt,
+                'geometry': {'L1': L1, 'L2': L2, 'source': geom_src},
+                'events': [{'t': t, 'what': w} for t, w in events]},
+        'notes': list(rec.notes),
+        'missing_topics': {t: f'lost: {why}' for t, why in rec.missing.items()},
+        **{k: m[k] for k in ('transient_s', 'tracking', 'effort', 'estimates')},
+        'timing': timing,
+        'computed': m['computed'], 'not_computed': m['not_computed'],
     }
     if n and transient >= rec.k[-1] * rec.dt:
-        metrics["notes"].append(f"the run ({rec.k[-1] * rec.dt:g} s) is not longer than the "
-                                f"transient ({transient:g} s): no after-transient numbers")
+        metrics['notes'].append(f'the run ({rec.k[-1] * rec.dt:g} s) is not longer than the '
+                                f'transient ({transient:g} s): no after-transient numbers')
     if check_sim:
-        metrics["check_sim"] = check_against_sim(rec, metrics, transient, tp, L1, L2, controller)
+        metrics['check_sim'] = check_against_sim(rec, metrics, transient, tp, L1, L2, controller)
 
     figs = {}
     if n and draw:
         title = f"{controller or 'controller ?'}, Case {case_name or '?'} — {Path(rec.path).name}"
-        figs["fig7"] = figures.fig7(data, out_dir / "fig7.png", L1=L1, L2=L2, true_params=tp,
+        figs['fig7'] = figures.fig7(data, out_dir / 'fig7.png', L1=L1, L2=L2, true_params=tp,
                                     events=events, title=title).name
-        figs["cartesian"] = figures.fig_cartesian(data, out_dir / "cartesian.png", L1=L1, L2=L2,
-                                                  title=f"Cartesian path — {title}").name
+        figs['cartesian'] = figures.fig_cartesian(data, out_dir / 'cartesian.png', L1=L1, L2=L2,
+                                                  title=f'Cartesian path — {title}').name
         err = np.stack([_or_nan(figures.tracking_error(data, j), n) for j in (1, 2)], axis=1)
-        figs["errors"] = figures.fig_errors_overlay({controller or "run": (data["t"], err)},
-                                                    out_dir / "errors.png", events=events,
-                                                    title=f"Position-tracking errors — {title}").name
-    metrics["figures"] = figs
-    with open(out_dir / "metrics.json", "w", encoding="utf-8") as f:
+        figs['errors'] = figures.fig_errors_overlay({controller or 'run': (data['t'], err)},
+                                                    out_dir / 'errors.png', events=events,
+                                                    title=f'Position-tracking errors — {title}').name
+    metrics['figures'] = figs
+    with open(out_dir / 'metrics.json', 'w', encoding='utf-8') as f:
         json.dump(metrics, f, indent=2, default=json_default, allow_nan=False)
-    (out_dir / "report.md").write_text(render_report(metrics), encoding="utf-8")
+    (out_dir / 'report.md').write_text(render_report(metrics), encoding='utf-8')
     return metrics
 
 
@@ -447,44 +450,44 @@ def check_against_sim(rec, metrics, transient, tp, L1, L2, controller) -> dict:
     """Re-run the recorded case in-process and compare the numbers (lockstep bags)."""
     from ..core.simulation import simulate
     config, _ = run_config(rec)
-    case = rec.metadata.get("case") or (config.get("plant_node") or {}).get("case")
-    duration = rec.metadata.get("duration") or (float(rec.k[-1] * rec.dt) if len(rec.k) else None)
-    if not (config.get("plant_node") and config.get("controller_node") and config.get("trajectory_node")
+    case = rec.metadata.get('case') or (config.get('plant_node') or {}).get('case')
+    duration = rec.metadata.get('duration') or (float(rec.k[-1] * rec.dt) if len(rec.k) else None)
+    if not (config.get('plant_node') and config.get('controller_node') and config.get('trajectory_node')
             and case and controller and duration):
-        return {"done": False, "why": "the bag lacks the config, case, controller or duration to re-run it"}
+        return {'done': False, 'why': 'the bag lacks the config, case, controller or duration to re-run it'}
     try:
         from ..core.params import SCHEMAS, validate
         # only the parameters the nodes declare from the schema (a recorder may add use_sim_time …)
         config = {node: validate(node, {k: v for k, v in config[node].items() if k in SCHEMAS[node]})
-                  for node in ("plant_node", "controller_node", "trajectory_node")}
+                  for node in ('plant_node', 'controller_node', 'trajectory_node')}
         res = simulate(case, controller, float(duration), config=config)
     except Exception as exc:   # noqa: BLE001
-        return {"done": False, "why": f"in-process run failed: {exc}"}
+        return {'done': False, 'why': f'in-process run failed: {exc}'}
     sm = compute_metrics(sim_data(res), transient=transient, true_params=tp, L1=L1, L2=L2,
                          controller=controller)
     diffs = {}
-    for j in ("joint1", "joint2"):
-        for key in ("rms", "max_abs", "rms_after_transient", "max_abs_after_transient"):
-            a = (metrics["tracking"].get(j) or {}).get(key)
-            b = (sm["tracking"].get(j) or {}).get(key)
+    for j in ('joint1', 'joint2'):
+        for key in ('rms', 'max_abs', 'rms_after_transient', 'max_abs_after_transient'):
+            a = (metrics['tracking'].get(j) or {}).get(key)
+            b = (sm['tracking'].get(j) or {}).get(key)
             if a is not None and b is not None:
-                diffs[f"{j}.{key}"] = {"bag": a, "in_process": b, "abs_diff": abs(a - b)}
-    worst = max((d["abs_diff"] for d in diffs.values()), default=None)
-    return {"done": True, "steps_in_process": len(res.t), "steps_in_bag": len(rec.k),
-            "tracking": diffs, "max_abs_diff": worst, "identical": worst == 0.0}
+                diffs[f'{j}.{key}'] = {'bag': a, 'in_process': b, 'abs_diff': abs(a - b)}
+    worst = max((d['abs_diff'] for d in diffs.values()), default=None)
+    return {'done': True, 'steps_in_process': len(res.t), 'steps_in_bag': len(rec.k),
+            'tracking': diffs, 'max_abs_diff': worst, 'identical': worst == 0.0}
 
 
-def _fmt(x, spec=".4g"):
+def _fmt(x, spec='.4g'):
     if x is None:
-        return "—"
+        return '—'
     if isinstance(x, str):
         return x
     return format(x, spec)
 
 
 def render_report(m: dict) -> str:
-    run = m["run"]
-    L = [f"# Recording analysis: {Path(m['bag']).name}", "",
+    run = m['run']
+    L = [f"# Recording analysis: {Path(m['bag']).name}", '',
          f"- bag: `{m['bag']}` — **{m['status']}**, read with {m['reader']}",
          f"- controller: **{run['controller']}**, case: **{run['case']}** ({run['case_source']}), "
          f"mode: {run['mode']}",
@@ -492,120 +495,120 @@ def render_report(m: dict) -> str:
          f"duration {_fmt(run['duration_s'])} s, dt = {run['dt_s']:g} s; parameters: {run['config_source']}",
          f"- geometry for the Cartesian path: L1 = {run['geometry']['L1']:g} m, "
          f"L2 = {run['geometry']['L2']:g} m ({run['geometry']['source']})"]
-    if run["events"]:
-        L.append("- disturbance instants (marked in the figures): "
-                 + "; ".join(f"t = {e['t']:g} s: {e['what']}" for e in run["events"]))
-    L.append("")
-    if m["notes"] or m["missing_topics"] or m["not_computed"]:
-        L += ["## Problems found", ""]
-        L += [f"- {n}" for n in m["notes"]]
-        L += [f"- missing topic `{t}` — {why}" for t, why in m["missing_topics"].items()]
-        L += [f"- not computed: {k} ({why})" for k, why in m["not_computed"].items()]
-        L.append("")
-    L += [f"Computed: {', '.join(m['computed']) or 'nothing'}.", ""]
+    if run['events']:
+        L.append('- disturbance instants (marked in the figures): '
+                 + '; '.join(f"t = {e['t']:g} s: {e['what']}" for e in run['events']))
+    L.append('')
+    if m['notes'] or m['missing_topics'] or m['not_computed']:
+        L += ['## Problems found', '']
+        L += [f'- {n}' for n in m['notes']]
+        L += [f'- missing topic `{t}` — {why}' for t, why in m['missing_topics'].items()]
+        L += [f'- not computed: {k} ({why})' for k, why in m['not_computed'].items()]
+        L.append('')
+    L += [f"Computed: {', '.join(m['computed']) or 'nothing'}.", '']
 
-    tr = m["tracking"]
+    tr = m['tracking']
     if tr:
-        L += ["## Tracking error", "", f"Source: {tr.get('source')}. After-transient = t ≥ {m['transient_s']:g} s.", "",
-              "| joint | RMS (rad) | max \\|e\\| (rad) | RMS after transient | max after transient | final |",
-              "|---|---|---|---|---|---|"]
-        for j in ("joint1", "joint2"):
+        L += ['## Tracking error', '', f"Source: {tr.get('source')}. After-transient = t ≥ {m['transient_s']:g} s.", '',
+              '| joint | RMS (rad) | max \\|e\\| (rad) | RMS after transient | max after transient | final |',
+              '|---|---|---|---|---|---|']
+        for j in ('joint1', 'joint2'):
             if j in tr:
                 e = tr[j]
                 L.append(f"| {j} | {_fmt(e['rms'])} | {_fmt(e['max_abs'])} | {_fmt(e['rms_after_transient'])} "
                          f"| {_fmt(e['max_abs_after_transient'])} | {_fmt(e['final'])} |")
-        if "cartesian" in tr:
-            c = tr["cartesian"]
+        if 'cartesian' in tr:
+            c = tr['cartesian']
             L.append(f"| end effector ‖(x_d, y_d) − h(q)‖ (m) | {_fmt(c['rms_m'])} | {_fmt(c['max_m'])} "
                      f"| {_fmt(c['rms_after_transient_m'])} | {_fmt(c['max_after_transient_m'])} | |")
-        L.append("")
-    if m["effort"]:
-        L += ["## Control effort", "", "| signal | joint | RMS (Nm) | peak \\|·\\| (Nm) | RMS after transient | peak after transient |",
-              "|---|---|---|---|---|---|"]
-        for kind, e in m["effort"].items():
-            for j in ("joint1", "joint2"):
+        L.append('')
+    if m['effort']:
+        L += ['## Control effort', '', '| signal | joint | RMS (Nm) | peak \\|·\\| (Nm) | RMS after transient | peak after transient |',
+              '|---|---|---|---|---|---|']
+        for kind, e in m['effort'].items():
+            for j in ('joint1', 'joint2'):
                 if j in e:
                     v = e[j]
                     L.append(f"| {e['source']} | {j} | {_fmt(v['rms'])} | {_fmt(v['peak'])} "
                              f"| {_fmt(v['rms_after_transient'])} | {_fmt(v['peak_after_transient'])} |")
-        L.append("")
-    est = m["estimates"]
+        L.append('')
+    est = m['estimates']
     if est:
-        L += ["## Estimates", "", "| estimate | initial | final | mean | mean after transient | true | note |",
-              "|---|---|---|---|---|---|---|"]
+        L += ['## Estimates', '', '| estimate | initial | final | mean | mean after transient | true | note |',
+              '|---|---|---|---|---|---|---|']
         for name, e in est.items():
-            if "initial" in e:
+            if 'initial' in e:
                 L.append(f"| {name} | {_fmt(e['initial'])} | {_fmt(e['final'])} | {_fmt(e['mean'])} "
                          f"| {_fmt(e['mean_after_transient'])} | {_fmt(e['true'])} | {e.get('note', '')} |")
-        states = [(n, e) for n, e in est.items() if "initial" not in e]
+        states = [(n, e) for n, e in est.items() if 'initial' not in e]
         if states:
-            L += ["", "| estimate | final | mean | true final | true mean | RMS error | max error | RMS error after transient |",
-                  "|---|---|---|---|---|---|---|---|"]
+            L += ['', '| estimate | final | mean | true final | true mean | RMS error | max error | RMS error after transient |',
+                  '|---|---|---|---|---|---|---|---|']
             for name, e in states:
-                if "rms_error" in e:
+                if 'rms_error' in e:
                     L.append(f"| {name} | {_fmt(e['final'])} | {_fmt(e['mean'])} | {_fmt(e['true_final'])} "
                              f"| {_fmt(e['true_mean'])} | {_fmt(e['rms_error'])} | {_fmt(e['max_abs_error'])} "
                              f"| {_fmt(e['rms_error_after_transient'])} |")
                 else:
                     L.append(f"| {name} | {_fmt(e['final'])} | {_fmt(e['mean'])} | {e['true']} | | | | |")
-        L.append("")
-    tm = m["timing"]
-    L += ["## Timing", ""]
-    js = tm.get("joint_states")
+        L.append('')
+    tm = m['timing']
+    L += ['## Timing', '']
+    js = tm.get('joint_states')
     if js:
         L.append(f"- `/joint_states`: {js['count']} messages, steps {js['first_step']}…{js['last_step']}, "
                  f"missing steps {js['missing_steps']}, duplicate stamps {js['duplicate_stamps']}, "
                  f"off-grid stamps {js['stamps_off_grid']}; sim rate {_fmt(js['rate_sim_hz'])} Hz, "
                  f"stamp jitter (std of Δstamp − dt) {_fmt((js['stamp_jitter_ns'] or {}).get('std'))} ns")
-        if "rate_wall_hz" in js:
-            ri = js["receive_interval_us"]
+        if 'rate_wall_hz' in js:
+            ri = js['receive_interval_us']
             L.append(f"- received at {_fmt(js['rate_wall_hz'])} Hz wall (real-time factor "
                      f"{_fmt(js['real_time_factor'])}); receive interval mean {_fmt(ri['mean'])} µs, "
                      f"std {_fmt(ri['std'])} µs, p99 {_fmt(ri['p99'])} µs, max {_fmt(ri['max'])} µs")
-    cm = tm.get("commands")
+    cm = tm.get('commands')
     if cm:
         L.append(f"- `/effort_controller/commands`: {cm['count']} messages")
-        lat = cm.get("recorder_observed_latency_us")
+        lat = cm.get('recorder_observed_latency_us')
         if lat:
             L.append(f"  - recorder-observed command latency: mean {_fmt(lat['mean'])} µs, p99 {_fmt(lat['p99'])} µs, "
                      f"max {_fmt(lat['max'])} µs")
-    pd_ = tm.get("plant_diagnostics")
+    pd_ = tm.get('plant_diagnostics')
     if pd_:
         L.append(f"- `/plant/diagnostics`: {pd_['count']} messages; plant-measured command latency: "
-                 + (json.dumps(pd_["command_latency"]) if isinstance(pd_["command_latency"], dict)
-                    else pd_["command_latency"]))
-        for name, values in pd_["last_status"].items():
-            L.append(f"  - last status `{name}`: " + ", ".join(f"{k} = {v}" for k, v in values.items()))
+                 + (json.dumps(pd_['command_latency']) if isinstance(pd_['command_latency'], dict)
+                    else pd_['command_latency']))
+        for name, values in pd_['last_status'].items():
+            L.append(f'  - last status `{name}`: ' + ', '.join(f'{k} = {v}' for k, v in values.items()))
     else:
-        L.append("- plant-measured command latency: unknown (no /plant/diagnostics)")
-    L += ["", "Messages per topic:", "", "| topic | messages |", "|---|---|"]
-    L += [f"| `{t}` | {c} |" for t, c in tm["messages_per_topic"].items()]
-    L.append("")
-    cs = m.get("check_sim")
+        L.append('- plant-measured command latency: unknown (no /plant/diagnostics)')
+    L += ['', 'Messages per topic:', '', '| topic | messages |', '|---|---|']
+    L += [f'| `{t}` | {c} |' for t, c in tm['messages_per_topic'].items()]
+    L.append('')
+    cs = m.get('check_sim')
     if cs:
-        L += ["## Check against the in-process simulator", ""]
-        if cs.get("done"):
+        L += ['## Check against the in-process simulator', '']
+        if cs.get('done'):
             L.append(f"Re-ran the recorded case in-process ({cs['steps_in_process']} steps; bag: "
                      f"{cs['steps_in_bag']}): largest difference of the tracking numbers "
                      f"{_fmt(cs['max_abs_diff'])} rad ({'identical' if cs['identical'] else 'not identical'}).")
         else:
             L.append(f"Not done: {cs['why']}.")
-        L.append("")
-    figs = m.get("figures") or {}
+        L.append('')
+    figs = m.get('figures') or {}
     if figs:
-        L += ["## Figures", ""]
-        if "fig7" in figs:
-            L += ["Fig. 7 panels (a)–(l) for the controller that ran: (a, b) joint tracking, (c) errors, "
-                  "(d) Cartesian path against the reference, (e–h) σ̂0, σ̂3, σ̂4, â with the true values dashed "
-                  "where known, (i) z vs ẑ, (j) T_f vs T̂_f, (k) d̂1+, (l) u1 vs τ1."
-                  + (" Dotted vertical lines: the disturbance instants." if run["events"] else ""), "",
-                  f"![Fig. 7]({figs['fig7']})", ""]
-        if "cartesian" in figs:
-            L += ["Cartesian path of the end effector h(q) against the reference circle:", "",
-                  f"![Cartesian path]({figs['cartesian']})", ""]
-        if "errors" in figs:
-            L += ["Tracking errors:", "", f"![errors]({figs['errors']})", ""]
-    return "\n".join(L)
+        L += ['## Figures', '']
+        if 'fig7' in figs:
+            L += ['Fig. 7 panels (a)–(l) for the controller that ran: (a, b) joint tracking, (c) errors, '
+                  '(d) Cartesian path against the reference, (e–h) σ̂0, σ̂3, σ̂4, â with the true values dashed '
+                  'where known, (i) z vs ẑ, (j) T_f vs T̂_f, (k) d̂1+, (l) u1 vs τ1.'
+                  + (' Dotted vertical lines: the disturbance instants.' if run['events'] else ''), '',
+                  f"![Fig. 7]({figs['fig7']})", '']
+        if 'cartesian' in figs:
+            L += ['Cartesian path of the end effector h(q) against the reference circle:', '',
+                  f"![Cartesian path]({figs['cartesian']})", '']
+        if 'errors' in figs:
+            L += ['Tracking errors:', '', f"![errors]({figs['errors']})", '']
+    return '\n'.join(L)
 
 
 # -- compare -----------------------------------------------------------------------
@@ -615,9 +618,9 @@ def table3(rows: list) -> list:
     out = []
     for r in rows:
         e = dict(r)
-        for j in ("link1", "link2"):
-            b, v = base.get(f"rms_{j}"), r.get(f"rms_{j}")
-            e[f"reduction_{j}_percent"] = (100.0 * v / b) if (b and v is not None) else None
+        for j in ('link1', 'link2'):
+            b, v = base.get(f'rms_{j}'), r.get(f'rms_{j}')
+            e[f'reduction_{j}_percent'] = (100.0 * v / b) if (b and v is not None) else None
         out.append(e)
     return out
 
@@ -625,26 +628,26 @@ def table3(rows: list) -> list:
 def _labels(recs, given):
     if given:
         if len(given) != len(recs):
-            raise ValueError(f"{len(given)} labels for {len(recs)} bags")
+            raise ValueError(f'{len(given)} labels for {len(recs)} bags')
         return list(given)
-    ctrl = [r.metadata.get("controller") for r in recs]
-    case = [r.metadata.get("case") for r in recs]
+    ctrl = [r.metadata.get('controller') for r in recs]
+    case = [r.metadata.get('case') for r in recs]
     out = []
     for r, c, k in zip(recs, ctrl, case):
         if c and k:
             if len(set(case)) == 1:
                 out.append(c)
             elif len(set(ctrl)) == 1:
-                out.append(f"Case {k}")
+                out.append(f'Case {k}')
             else:
-                out.append(f"{c}, Case {k}")
+                out.append(f'{c}, Case {k}')
         else:
             out.append(Path(r.path).name)
     seen = {}
     for i, l in enumerate(out):
         seen[l] = seen.get(l, 0) + 1
         if seen[l] > 1:
-            out[i] = f"{l} ({seen[l]})"
+            out[i] = f'{l} ({seen[l]})'
     return out
 
 
@@ -662,119 +665,119 @@ def compare_recordings(recs: list, out_dir, *, labels=None, transient=DEFAULT_TR
             if ev not in events:
                 events.append(ev)
         m = compute_metrics(data, transient=transient, L1=L1, L2=L2)
-        tr = m["tracking"]
-        rows.append({"label": label, "bag": rec.path, "status": rec.status,
-                     "controller": rec.metadata.get("controller", "unknown"), "case": case_name or "unknown",
-                     "rms_link1": (tr.get("joint1") or {}).get("rms"), "rms_link2": (tr.get("joint2") or {}).get("rms"),
-                     "max_link1": (tr.get("joint1") or {}).get("max_abs"), "max_link2": (tr.get("joint2") or {}).get("max_abs"),
-                     "rms_after_transient_link1": (tr.get("joint1") or {}).get("rms_after_transient"),
-                     "rms_after_transient_link2": (tr.get("joint2") or {}).get("rms_after_transient"),
-                     "max_after_transient_link1": (tr.get("joint1") or {}).get("max_abs_after_transient"),
-                     "max_after_transient_link2": (tr.get("joint2") or {}).get("max_abs_after_transient"),
-                     "notes": list(rec.notes) + [f"missing {t}" for t in rec.missing]})
-        n = len(data["t"])
+        tr = m['tracking']
+        rows.append({'label': label, 'bag': rec.path, 'status': rec.status,
+                     'controller': rec.metadata.get('controller', 'unknown'), 'case': case_name or 'unknown',
+                     'rms_link1': (tr.get('joint1') or {}).get('rms'), 'rms_link2': (tr.get('joint2') or {}).get('rms'),
+                     'max_link1': (tr.get('joint1') or {}).get('max_abs'), 'max_link2': (tr.get('joint2') or {}).get('max_abs'),
+                     'rms_after_transient_link1': (tr.get('joint1') or {}).get('rms_after_transient'),
+                     'rms_after_transient_link2': (tr.get('joint2') or {}).get('rms_after_transient'),
+                     'max_after_transient_link1': (tr.get('joint1') or {}).get('max_abs_after_transient'),
+                     'max_after_transient_link2': (tr.get('joint2') or {}).get('max_abs_after_transient'),
+                     'notes': list(rec.notes) + [f'missing {t}' for t in rec.missing]})
+        n = len(data['t'])
         if n:
             e = [figures.tracking_error(data, j) for j in (1, 2)]
             if any(x is not None for x in e):
-                err_runs[label] = (data["t"], np.stack([_or_nan(x, n) for x in e], axis=1))
-            if figures._get(data, "u_1") is not None or figures._get(data, "tau_1") is not None:
-                utau[label] = (data["t"], _or_nan(figures._get(data, "u_1"), n), _or_nan(figures._get(data, "tau_1"), n))
-            if figures._get(data, "u_r_1") is not None:
-                ur[label] = (data["t"], np.stack([_or_nan(figures._get(data, f"u_r_{j}"), n) for j in (1, 2)], axis=1))
+                err_runs[label] = (data['t'], np.stack([_or_nan(x, n) for x in e], axis=1))
+            if figures._get(data, 'u_1') is not None or figures._get(data, 'tau_1') is not None:
+                utau[label] = (data['t'], _or_nan(figures._get(data, 'u_1'), n), _or_nan(figures._get(data, 'tau_1'), n))
+            if figures._get(data, 'u_r_1') is not None:
+                ur[label] = (data['t'], np.stack([_or_nan(figures._get(data, f'u_r_{j}'), n) for j in (1, 2)], axis=1))
     table = table3(rows)
     if err_runs:
         t_end = max(float(np.nanmax(t)) for t, _ in err_runs.values())
         events = [(t, w) for t, w in events if t <= t_end]
     figs = {}
     if err_runs:
-        figs["errors"] = figures.fig_errors_overlay(err_runs, out_dir / "errors.png", events=events).name
+        figs['errors'] = figures.fig_errors_overlay(err_runs, out_dir / 'errors.png', events=events).name
     if utau:
-        figs["u1_tau1"] = figures.fig_u_vs_tau(utau, out_dir / "u1_tau1.png", joint=1,
-                                               title="$u_1$ and $\\tau_1$ per run (Fig. 8c-d)").name
+        figs['u1_tau1'] = figures.fig_u_vs_tau(utau, out_dir / 'u1_tau1.png', joint=1,
+                                               title='$u_1$ and $\\tau_1$ per run (Fig. 8c-d)').name
     if ur:
-        figs["u_r"] = figures.fig_overlay(ur, out_dir / "u_r.png", ylabels=("(e) $u_{r1}$", "(f) $u_{r2}$"),
-                                          unit="Nm", title="Robust terms (Fig. 10e-f)", events=events).name
-    result = {"transient_s": transient, "table3": table, "figures": figs,
-              "events": [{"t": t, "what": w} for t, w in events]}
-    if all(r["case"] in ("I", "unknown") for r in rows) and any(r["controller"] in PAPER_TABLE3 for r in rows):
-        result["paper_table3"] = {c: {"rms_link1": v[0], "rms_link2": v[1]} for c, v in PAPER_TABLE3.items()}
-    with open(out_dir / "compare.json", "w", encoding="utf-8") as f:
+        figs['u_r'] = figures.fig_overlay(ur, out_dir / 'u_r.png', ylabels=('(e) $u_{r1}$', '(f) $u_{r2}$'),
+                                          unit='Nm', title='Robust terms (Fig. 10e-f)', events=events).name
+    result = {'transient_s': transient, 'table3': table, 'figures': figs,
+              'events': [{'t': t, 'what': w} for t, w in events]}
+    if all(r['case'] in ('I', 'unknown') for r in rows) and any(r['controller'] in PAPER_TABLE3 for r in rows):
+        result['paper_table3'] = {c: {'rms_link1': v[0], 'rms_link2': v[1]} for c, v in PAPER_TABLE3.items()}
+    with open(out_dir / 'compare.json', 'w', encoding='utf-8') as f:
         json.dump(result, f, indent=2, default=json_default, allow_nan=False)
-    (out_dir / "compare.md").write_text(render_compare(result), encoding="utf-8")
+    (out_dir / 'compare.md').write_text(render_compare(result), encoding='utf-8')
     return result
 
 
 def render_compare(res: dict) -> str:
-    t = res["table3"]
-    L = ["# Comparison of recordings", "",
+    t = res['table3']
+    L = ['# Comparison of recordings', '',
          "RMS joint-tracking error over the whole run (Table 3's form); reduction rate = "
-         f"100 · RMS / RMS of the first run ({t[0]['label'] if t else '—'}).", "",
-         "| run | controller | case | link 1 (rad) | reduction, % | link 2 (rad) | reduction, % | bag |",
-         "|---|---|---|---|---|---|---|---|"]
+         f"100 · RMS / RMS of the first run ({t[0]['label'] if t else '—'}).", '',
+         '| run | controller | case | link 1 (rad) | reduction, % | link 2 (rad) | reduction, % | bag |',
+         '|---|---|---|---|---|---|---|---|']
     for r in t:
         L.append(f"| {r['label']} | {r['controller']} | {r['case']} | {_fmt(r['rms_link1'], '.3g')} "
                  f"| {_fmt(r['reduction_link1_percent'], '.0f')} | {_fmt(r['rms_link2'], '.3g')} "
                  f"| {_fmt(r['reduction_link2_percent'], '.0f')} | `{r['bag']}` ({r['status']}) |")
-    L += ["", "Maximum |error| over the whole run, and RMS and maximum after the transient "
-          f"(t ≥ {res['transient_s']:g} s), in rad:", "",
-          "| run | link 1 max | link 2 max | link 1 RMS after | link 2 RMS after | link 1 max after | link 2 max after |",
-          "|---|---|---|---|---|---|---|"]
+    L += ['', 'Maximum |error| over the whole run, and RMS and maximum after the transient '
+          f"(t ≥ {res['transient_s']:g} s), in rad:", '',
+          '| run | link 1 max | link 2 max | link 1 RMS after | link 2 RMS after | link 1 max after | link 2 max after |',
+          '|---|---|---|---|---|---|---|']
     for r in t:
         L.append(f"| {r['label']} | {_fmt(r['max_link1'], '.3g')} | {_fmt(r['max_link2'], '.3g')} "
                  f"| {_fmt(r['rms_after_transient_link1'], '.3g')} | {_fmt(r['rms_after_transient_link2'], '.3g')} "
                  f"| {_fmt(r['max_after_transient_link1'], '.3g')} | {_fmt(r['max_after_transient_link2'], '.3g')} |")
-    problems = [(r["label"], n) for r in t for n in r["notes"]]
+    problems = [(r['label'], n) for r in t for n in r['notes']]
     if problems:
-        L += ["", "Problems:", ""] + [f"- {l}: {n}" for l, n in problems]
-    if "paper_table3" in res:
-        L += ["", "The paper's Table 3 (Case I), for reference:", "",
-              "| controller | link 1 (rad) | reduction, % | link 2 (rad) | reduction, % |", "|---|---|---|---|---|"]
-        b1, b2 = PAPER_TABLE3["RFNN"]
+        L += ['', 'Problems:', ''] + [f'- {l}: {n}' for l, n in problems]
+    if 'paper_table3' in res:
+        L += ['', "The paper's Table 3 (Case I), for reference:", '',
+              '| controller | link 1 (rad) | reduction, % | link 2 (rad) | reduction, % |', '|---|---|---|---|---|']
+        b1, b2 = PAPER_TABLE3['RFNN']
         for c, (v1, v2) in PAPER_TABLE3.items():
-            L.append(f"| {c} | {v1:.3g} | {100 * v1 / b1:.0f} | {v2:.3g} | {100 * v2 / b2:.0f} |")
-    figs = res["figures"]
+            L.append(f'| {c} | {v1:.3g} | {100 * v1 / b1:.0f} | {v2:.3g} | {100 * v2 / b2:.0f} |')
+    figs = res['figures']
     if figs:
-        L += ["", "## Figures", ""]
-        if "errors" in figs:
-            L += ["Overlaid position-tracking errors (Fig. 8a-b for the four controllers; Figs. 9-10 for the cases)"
-                  + ("; dotted lines: disturbance instants" if res["events"] else "") + ":", "",
-                  f"![errors]({figs['errors']})", ""]
-        if "u1_tau1" in figs:
-            L += ["u1 and τ1 of each run (Fig. 8c-d):", "", f"![u1 and tau1]({figs['u1_tau1']})", ""]
-        if "u_r" in figs:
-            L += ["Robust terms u_r (Fig. 10e-f):", "", f"![u_r]({figs['u_r']})", ""]
-    return "\n".join(L) + "\n"
+        L += ['', '## Figures', '']
+        if 'errors' in figs:
+            L += ['Overlaid position-tracking errors (Fig. 8a-b for the four controllers; Figs. 9-10 for the cases)'
+                  + ('; dotted lines: disturbance instants' if res['events'] else '') + ':', '',
+                  f"![errors]({figs['errors']})", '']
+        if 'u1_tau1' in figs:
+            L += ['u1 and τ1 of each run (Fig. 8c-d):', '', f"![u1 and tau1]({figs['u1_tau1']})", '']
+        if 'u_r' in figs:
+            L += ['Robust terms u_r (Fig. 10e-f):', '', f"![u_r]({figs['u_r']})", '']
+    return '\n'.join(L) + '\n'
 
 
 # -- command line ----------------------------------------------------------------------
 def _parse_remap(items):
     out = {}
     for it in items or ():
-        if ":=" not in it:
-            raise ValueError(f"--remap {it!r}: expected CONTRACT_TOPIC:=BAG_TOPIC")
-        a, b = it.split(":=", 1)
-        out["/" + a.strip("/")] = "/" + b.strip("/")
+        if ':=' not in it:
+            raise ValueError(f'--remap {it!r}: expected CONTRACT_TOPIC:=BAG_TOPIC')
+        a, b = it.split(':=', 1)
+        out['/' + a.strip('/')] = '/' + b.strip('/')
     return out
 
 
 def add_arguments(name: str, parser) -> None:
-    if name == "analyze":
-        parser.add_argument("bag", help="rosbag2 directory (metadata.yaml + .mcap) or a bare .mcap file")
+    if name == 'analyze':
+        parser.add_argument('bag', help='rosbag2 directory (metadata.yaml + .mcap) or a bare .mcap file')
     else:
-        parser.add_argument("bags", nargs="+", help="recordings to compare; the first is the reference")
-        parser.add_argument("--labels", nargs="+", help="one label per bag (default: from the recorded metadata)")
-    parser.add_argument("--out", required=True, help="output directory")
-    parser.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT,
-                        help=f"seconds excluded from the after-transient numbers (default {DEFAULT_TRANSIENT})")
-    parser.add_argument("--case", choices=("I", "II", "III_i", "III_ii"),
+        parser.add_argument('bags', nargs='+', help='recordings to compare; the first is the reference')
+        parser.add_argument('--labels', nargs='+', help='one label per bag (default: from the recorded metadata)')
+    parser.add_argument('--out', required=True, help='output directory')
+    parser.add_argument('--transient', type=float, default=DEFAULT_TRANSIENT,
+                        help=f'seconds excluded from the after-transient numbers (default {DEFAULT_TRANSIENT})')
+    parser.add_argument('--case', choices=('I', 'II', 'III_i', 'III_ii'),
                         help="the case, when the bag does not record it (marks Case III's instants)")
-    parser.add_argument("--remap", nargs="+", metavar="TOPIC:=BAG_TOPIC",
-                        help="topics recorded under other names, e.g. /joint_states:=/arm/joint_states")
-    if name == "analyze":
-        parser.add_argument("--check-sim", action="store_true",
-                            help="also re-run the recorded case in-process and compare the numbers")
-        parser.add_argument("--no-figures", action="store_true",
-                            help="metrics and report only (faster)")
+    parser.add_argument('--remap', nargs='+', metavar='TOPIC:=BAG_TOPIC',
+                        help='topics recorded under other names, e.g. /joint_states:=/arm/joint_states')
+    if name == 'analyze':
+        parser.add_argument('--check-sim', action='store_true',
+                            help='also re-run the recorded case in-process and compare the numbers')
+        parser.add_argument('--no-figures', action='store_true',
+                            help='metrics and report only (faster)')
 
 
 def _say(msg):
@@ -785,23 +788,23 @@ def _load(path, remap, cmd):
     try:
         return read_bag(path, remap=remap)
     except BagError as exc:
-        _say(f"rfnn {cmd}: {exc}")
+        _say(f'rfnn {cmd}: {exc}')
         return None
 
 
 def _explain(rec, cmd):
     """Tell the user, on stderr, what the bag lacks and what that costs."""
     p = rec.path
-    if rec.status != "complete":
-        _say(f"rfnn {cmd}: {p}: {rec.status}")
+    if rec.status != 'complete':
+        _say(f'rfnn {cmd}: {p}: {rec.status}')
     for n in rec.notes:
-        _say(f"rfnn {cmd}: {p}: {n}")
+        _say(f'rfnn {cmd}: {p}: {n}')
     present = [t for t in TOPICS if t not in rec.missing]
     if not present:
-        other = ", ".join(f"{t} ({ty})" for t, ty in sorted(rec.topic_types.items())) or "no topics"
+        other = ', '.join(f'{t} ({ty})' for t, ty in sorted(rec.topic_types.items())) or 'no topics'
         _say(f"rfnn {cmd}: {p}: none of the suite's topics ({', '.join(TOPICS)}) is in this bag; "
-             f"it holds {other}. Not a recording of the rfnn_control suite? If its topics were "
-             "remapped, pass --remap /joint_states:=/your/joint_states etc.")
+             f'it holds {other}. Not a recording of the rfnn_control suite? If its topics were '
+             'remapped, pass --remap /joint_states:=/your/joint_states etc.')
         js_like = [t for t, ty in rec.topic_types.items() if ty == TOPICS[JOINT_STATES]]
         if js_like:
             _say(f"rfnn {cmd}: {p}: JointState topics in the bag: {', '.join(js_like)}")
@@ -809,47 +812,47 @@ def _explain(rec, cmd):
     used = set(TOPICS) | set(rec.remap.values())
     for t, why in rec.missing.items():
         alt = [x for x, ty in sorted(rec.topic_types.items()) if ty == TOPICS[t] and x not in used]
-        hint = f" (the bag has {TOPICS[t]} on {', '.join(alt)}: remapped? try --remap {t}:={alt[0]})" if alt else ""
-        _say(f"rfnn {cmd}: {p}: missing topic {t} — lost: {why}{hint}")
+        hint = f" (the bag has {TOPICS[t]} on {', '.join(alt)}: remapped? try --remap {t}:={alt[0]})" if alt else ''
+        _say(f'rfnn {cmd}: {p}: missing topic {t} — lost: {why}{hint}')
 
 
 def run(name: str, args) -> int:
     try:
         remap = _parse_remap(args.remap)
     except ValueError as exc:
-        _say(f"rfnn {name}: {exc}")
+        _say(f'rfnn {name}: {exc}')
         return 2
-    if name == "analyze":
+    if name == 'analyze':
         rec = _load(args.bag, remap, name)
         if rec is None:
             return 1
         _explain(rec, name)
-        if rec.status == "empty":
-            _say(f"rfnn analyze: {args.bag}: empty: the bag holds no messages; nothing to analyse")
+        if rec.status == 'empty':
+            _say(f'rfnn analyze: {args.bag}: empty: the bag holds no messages; nothing to analyse')
             return 1
         m = analyze_recording(rec, args.out, transient=args.transient, case=args.case,
                               check_sim=args.check_sim, draw=not args.no_figures)
         out = Path(args.out)
-        analysis_done = [c for c in m["computed"]]
+        analysis_done = [c for c in m['computed']]
         if len(rec.missing) < len(TOPICS):
-            for what, why in m["not_computed"].items():
-                _say(f"rfnn analyze: not computed: {what}: {why}")
+            for what, why in m['not_computed'].items():
+                _say(f'rfnn analyze: not computed: {what}: {why}')
         if not analysis_done:
-            _say(f"rfnn analyze: nothing could be computed from {args.bag}; "
+            _say(f'rfnn analyze: nothing could be computed from {args.bag}; '
                  f"message counts are in {out / 'metrics.json'}")
             return 1
         print(f"report: {out / 'report.md'}")
         print(f"metrics: {out / 'metrics.json'}")
-        tr = m["tracking"]
-        for j in ("joint1", "joint2"):
+        tr = m['tracking']
+        for j in ('joint1', 'joint2'):
             if j in tr:
                 print(f"  {j}: RMS error {_fmt(tr[j]['rms'])} rad, max {_fmt(tr[j]['max_abs'])} rad")
-        cs = m.get("check_sim")
+        cs = m.get('check_sim')
         if cs:
-            print("  in-process check: " + (f"max difference {_fmt(cs['max_abs_diff'])}" if cs.get("done") else cs["why"]))
+            print('  in-process check: ' + (f"max difference {_fmt(cs['max_abs_diff'])}" if cs.get('done') else cs['why']))
         return 0
     if args.labels and len(args.labels) != len(args.bags):
-        _say(f"rfnn compare: {len(args.labels)} labels for {len(args.bags)} bags")
+        _say(f'rfnn compare: {len(args.labels)} labels for {len(args.bags)} bags')
         return 2
     recs, labels = [], []
     for i, b in enumerate(args.bags):
@@ -857,22 +860,22 @@ def run(name: str, args) -> int:
         if rec is None:
             continue
         _explain(rec, name)
-        if rec.status == "empty":
-            _say(f"rfnn compare: {b}: empty: skipped")
+        if rec.status == 'empty':
+            _say(f'rfnn compare: {b}: empty: skipped')
             continue
         recs.append(rec)
         if args.labels:
             labels.append(args.labels[i])
     if not recs:
-        _say("rfnn compare: no readable recording")
+        _say('rfnn compare: no readable recording')
         return 1
     res = compare_recordings(recs, args.out, labels=labels or None, transient=args.transient, case=args.case)
-    if all(r["rms_link1"] is None and r["rms_link2"] is None for r in res["table3"]):
-        _say("rfnn compare: no tracking error could be computed from any bag")
+    if all(r['rms_link1'] is None and r['rms_link2'] is None for r in res['table3']):
+        _say('rfnn compare: no tracking error could be computed from any bag')
         return 1
     out = Path(args.out)
     print(f"table: {out / 'compare.md'}")
-    for r in res["table3"]:
+    for r in res['table3']:
         print(f"  {r['label']}: link1 {_fmt(r['rms_link1'], '.3g')} rad ({_fmt(r['reduction_link1_percent'], '.0f')} %), "
               f"link2 {_fmt(r['rms_link2'], '.3g')} rad ({_fmt(r['reduction_link2_percent'], '.0f')} %)")
     return 0

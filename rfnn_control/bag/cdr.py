@@ -1,4 +1,5 @@
-"""Fast CDR decoding of the suite's high-rate message types (no ROS imports).
+"""
+Fast CDR decoding of the suite's high-rate message types (no ROS imports).
 
 The analysis reads every message of a recording; rosbags' generic
 deserialiser costs ~30 µs per JointState here, which made a 10-minute bag
@@ -11,58 +12,58 @@ string) raises ValueError; ``bagio`` then hands it to rosbags, which decides.
 """
 from __future__ import annotations
 
+from array import array
 import struct
 import sys
-from array import array
 
-_NATIVE_LE = sys.byteorder == "little"
-_LE = {c: struct.Struct("<" + c) for c in ("i", "I", "d")}
-_BE = {c: struct.Struct(">" + c) for c in ("i", "I", "d")}
+_NATIVE_LE = sys.byteorder == 'little'
+_LE = {c: struct.Struct('<' + c) for c in ('i', 'I', 'd')}
+_BE = {c: struct.Struct('>' + c) for c in ('i', 'I', 'd')}
 
 
 class Time:
-    __slots__ = ("sec", "nanosec")
+    __slots__ = ('sec', 'nanosec')
 
     def __init__(self, sec, nanosec):
         self.sec, self.nanosec = sec, nanosec
 
 
 class Header:
-    __slots__ = ("stamp", "frame_id")
+    __slots__ = ('stamp', 'frame_id')
 
     def __init__(self, stamp, frame_id):
         self.stamp, self.frame_id = stamp, frame_id
 
 
 class JointState:
-    __slots__ = ("header", "name", "position", "velocity", "effort")
+    __slots__ = ('header', 'name', 'position', 'velocity', 'effort')
 
 
 class Float64MultiArray:
-    __slots__ = ("layout_dim", "data_offset", "data")
+    __slots__ = ('layout_dim', 'data_offset', 'data')
 
 
 class Clock:
-    __slots__ = ("clock",)
+    __slots__ = ('clock',)
 
 
 class Point:
-    __slots__ = ("x", "y", "z")
+    __slots__ = ('x', 'y', 'z')
 
 
 class PointStamped:
-    __slots__ = ("header", "point")
+    __slots__ = ('header', 'point')
 
 
 class _Reader:
     """Sequential CDR (XCDR1, plain) reader; alignment is relative to the
     payload after the 4-byte encapsulation header."""
 
-    __slots__ = ("b", "p", "s", "end")
+    __slots__ = ('b', 'p', 's', 'end')
 
     def __init__(self, data: bytes):
         if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
-            raise ValueError("not plain CDR")
+            raise ValueError('not plain CDR')
         self.b, self.p, self.end = data, 4, len(data)
         self.s = _LE if data[1] == 1 else _BE
 
@@ -73,34 +74,34 @@ class _Reader:
 
     def u32(self):
         self._align(4)
-        v = self.s["I"].unpack_from(self.b, self.p)[0]
+        v = self.s['I'].unpack_from(self.b, self.p)[0]
         self.p += 4
         return v
 
     def i32(self):
         self._align(4)
-        v = self.s["i"].unpack_from(self.b, self.p)[0]
+        v = self.s['i'].unpack_from(self.b, self.p)[0]
         self.p += 4
         return v
 
     def f64(self):
         self._align(8)
-        v = self.s["d"].unpack_from(self.b, self.p)[0]
+        v = self.s['d'].unpack_from(self.b, self.p)[0]
         self.p += 8
         return v
 
     def string(self):
         n = self.u32()
         if n < 1 or self.p + n > self.end or self.b[self.p + n - 1] != 0:
-            raise ValueError("bad string")
-        v = self.b[self.p:self.p + n - 1].decode("utf-8")
+            raise ValueError('bad string')
+        v = self.b[self.p:self.p + n - 1].decode('utf-8')
         self.p += n
         return v
 
     def strings(self):
         n = self.u32()
         if n > self.end:
-            raise ValueError("bad sequence length")
+            raise ValueError('bad sequence length')
         return [self.string() for _ in range(n)]
 
     def f64s(self):
@@ -108,11 +109,11 @@ class _Reader:
         floats takes 32), which is what keeps a long recording in memory."""
         n = self.u32()
         if not n:
-            return array("d")
+            return array('d')
         self._align(8)
         if self.p + 8 * n > self.end:
-            raise ValueError("bad sequence length")
-        v = array("d", self.b[self.p:self.p + 8 * n])
+            raise ValueError('bad sequence length')
+        v = array('d', self.b[self.p:self.p + 8 * n])
         if (self.s is _LE) != _NATIVE_LE:
             v.byteswap()
         self.p += 8 * n
@@ -127,7 +128,7 @@ class _Reader:
     def done(self):
         # rosbags' rule: the payload ends within the final 4-byte alignment
         if not self.end - 3 <= self.p <= self.end:
-            raise ValueError("CDR size mismatch")
+            raise ValueError('CDR size mismatch')
 
 
 # the names of a topic's JointStates are the same in every message: the last
@@ -158,7 +159,7 @@ def float64_multi_array(data: bytes) -> Float64MultiArray:
     for _ in range(r.u32()):
         dims.append((r.string(), r.u32(), r.u32()))
         if len(dims) > r.end:
-            raise ValueError("bad sequence length")
+            raise ValueError('bad sequence length')
     m.layout_dim, m.data_offset, m.data = dims, r.u32(), r.f64s()
     r.done()
     return m
@@ -184,10 +185,10 @@ def point_stamped(data: bytes) -> PointStamped:
 
 
 DECODERS = {
-    "sensor_msgs/msg/JointState": joint_state,
-    "std_msgs/msg/Float64MultiArray": float64_multi_array,
-    "rosgraph_msgs/msg/Clock": clock,
-    "geometry_msgs/msg/PointStamped": point_stamped,
+    'sensor_msgs/msg/JointState': joint_state,
+    'std_msgs/msg/Float64MultiArray': float64_multi_array,
+    'rosgraph_msgs/msg/Clock': clock,
+    'geometry_msgs/msg/PointStamped': point_stamped,
 }
 
 
@@ -195,7 +196,7 @@ def decode(data: bytes, msgtype: str):
     """The message, or ValueError (also for a type without a fast decoder)."""
     fn = DECODERS.get(msgtype)
     if fn is None:
-        raise ValueError(f"no fast decoder for {msgtype}")
+        raise ValueError(f'no fast decoder for {msgtype}')
     try:
         return fn(data)
     except (struct.error, UnicodeDecodeError, IndexError) as exc:
@@ -211,17 +212,17 @@ def _eq(a, b) -> bool:
 def agrees(fast, ref, msgtype: str) -> bool:
     """Whether a fast-decoded message carries what the reference decoder's
     (rosbags') does, in the fields the analysis reads."""
-    if msgtype == "sensor_msgs/msg/JointState":
+    if msgtype == 'sensor_msgs/msg/JointState':
         return ((fast.header.stamp.sec, fast.header.stamp.nanosec)
                 == (ref.header.stamp.sec, ref.header.stamp.nanosec)
                 and list(fast.name) == list(ref.name)
                 and all(_eq(getattr(fast, f), getattr(ref, f))
-                        for f in ("position", "velocity", "effort")))
-    if msgtype == "std_msgs/msg/Float64MultiArray":
+                        for f in ('position', 'velocity', 'effort')))
+    if msgtype == 'std_msgs/msg/Float64MultiArray':
         return _eq(fast.data, ref.data)
-    if msgtype == "rosgraph_msgs/msg/Clock":
+    if msgtype == 'rosgraph_msgs/msg/Clock':
         return (fast.clock.sec, fast.clock.nanosec) == (ref.clock.sec, ref.clock.nanosec)
-    if msgtype == "geometry_msgs/msg/PointStamped":
+    if msgtype == 'geometry_msgs/msg/PointStamped':
         return ((fast.header.stamp.sec, fast.header.stamp.nanosec)
                 == (ref.header.stamp.sec, ref.header.stamp.nanosec)
                 and _eq((fast.point.x, fast.point.y, fast.point.z),

@@ -1,4 +1,5 @@
-"""Recordings of the node suite: read a rosbag2/MCAP bag into arrays, write one from a SimResult.
+"""
+Recordings of the node suite: read a rosbag2/MCAP bag into arrays, write one from a SimResult.
 
 Reading uses a maintained library: ``rosbags`` (its ``rosbag2.Reader`` and the
 ROS 2 Jazzy typestore) for complete bags. A bag whose recorder was killed
@@ -39,14 +40,14 @@ from ..interfaces import POINT as REF_POINT, TRAJECTORY as REF_TRAJECTORY  # noq
 
 # What each topic gives the analysis (for "missing topic" messages).
 PROVIDES = {
-    CLOCK: "the sim clock (message count only)",
-    JOINT_STATES: "q, q̇, applied torque τ: tracking error, applied effort, Cartesian path, timing",
-    COMMANDS: "commanded torque τd: commanded effort",
+    CLOCK: 'the sim clock (message count only)',
+    JOINT_STATES: 'q, q̇, applied torque τ: tracking error, applied effort, Cartesian path, timing',
+    COMMANDS: 'commanded torque τd: commanded effort',
     REF_TRAJECTORY: "q_d, q̇_d, q̈_d: tracking error from the plant's state",
-    REF_POINT: "the Cartesian reference (x_d, y_d)",
+    REF_POINT: 'the Cartesian reference (x_d, y_d)',
     SIGNALS: "the controller's internal signals: estimates σ̂0 σ̂3 σ̂4 â ẑ T̂f d̂±, u, u_r",
-    DIAGNOSTICS: "the plant-measured command latency, mode and watchdog",
-    TRUE_SIGNALS: "the true z, T_f and T_L the estimates are judged against",
+    DIAGNOSTICS: 'the plant-measured command latency, mode and watchdog',
+    TRUE_SIGNALS: 'the true z, T_f and T_L the estimates are judged against',
 }
 
 
@@ -55,9 +56,9 @@ PROVIDES = {
 # MCAP's "rosbag2" metadata record), or as an MCAP metadata record named
 # "rfnn_control" with these keys. Values are strings; config and
 # case_definition are YAML.
-METADATA_RECORD = "rfnn_control"
-METADATA_PREFIX = "rfnn_control."
-METADATA_KEYS = ("case", "controller", "mode", "duration", "config", "case_definition")
+METADATA_RECORD = 'rfnn_control'
+METADATA_PREFIX = 'rfnn_control.'
+METADATA_KEYS = ('case', 'controller', 'mode', 'duration', 'config', 'case_definition')
 
 
 class BagError(Exception):
@@ -81,6 +82,7 @@ def stamp_ns(stamp) -> int:
 @dataclass
 class RawBag:
     """Every message of a bag as (topic, msgtype, log time ns, CDR bytes), in log-time order."""
+
     path: Path
     status: str                      # "complete" | "truncated" | "empty"
     reader: str                      # which library read it
@@ -91,7 +93,7 @@ class RawBag:
 
 
 def _mcap_files(path: Path) -> list:
-    return sorted(p for p in path.iterdir() if p.suffix == ".mcap")
+    return sorted(p for p in path.iterdir() if p.suffix == '.mcap')
 
 
 def open_raw(path) -> RawBag:
@@ -99,23 +101,23 @@ def open_raw(path) -> RawBag:
     sequential read for a truncated MCAP. Raises BagError if nothing is readable."""
     path = Path(path)
     if not path.exists():
-        raise BagError(f"{path}: no such file or directory")
+        raise BagError(f'{path}: no such file or directory')
     notes = []
     if path.is_dir():
         files = _mcap_files(path)
-        has_meta = (path / "metadata.yaml").is_file()
+        has_meta = (path / 'metadata.yaml').is_file()
         if has_meta:
             try:
                 return _read_rosbags(path)
             except Exception as exc:   # noqa: BLE001 - any reader failure: try salvaging
-                notes.append(f"rosbags could not open the bag ({exc})")
+                notes.append(f'rosbags could not open the bag ({exc})')
         else:
-            notes.append("no metadata.yaml (the recorder did not close the bag: killed?)")
+            notes.append('no metadata.yaml (the recorder did not close the bag: killed?)')
         if not files:
             others = sorted(p.name for p in path.iterdir())
-            raise BagError(f"{path}: no .mcap file in the directory"
-                           + (f" (it holds {', '.join(others[:10])})" if others else " (it is empty)")
-                           + ("; " + "; ".join(notes) if notes else ""))
+            raise BagError(f'{path}: no .mcap file in the directory'
+                           + (f" (it holds {', '.join(others[:10])})" if others else ' (it is empty)')
+                           + ('; ' + '; '.join(notes) if notes else ''))
         if not has_meta:
             # an MCAP that was closed properly (recorder killed after closing it)
             # is still complete: try the library first
@@ -125,43 +127,43 @@ def open_raw(path) -> RawBag:
                     raw.notes[:0] = notes
                     return raw
             except Exception as exc:   # noqa: BLE001
-                notes.append(f"rosbags could not open {files[0].name} ({exc})")
+                notes.append(f'rosbags could not open {files[0].name} ({exc})')
         raw = _merge([_read_sequential(f) for f in files], path, notes)
         if has_meta:   # metadata.yaml was readable even if its storage was not
             try:
-                info = yaml.safe_load((path / "metadata.yaml").read_text()) or {}
-                raw.custom = {**_metadata_from_record("rosbag2", {"serialized_metadata": yaml.safe_dump(info)}),
+                info = yaml.safe_load((path / 'metadata.yaml').read_text()) or {}
+                raw.custom = {**_metadata_from_record('rosbag2', {'serialized_metadata': yaml.safe_dump(info)}),
                               **raw.custom}
             except Exception:   # noqa: BLE001
                 pass
         return raw
     if path.stat().st_size == 0:
-        raise BagError(f"{path}: the file is empty (0 bytes)")
-    if path.suffix not in (".mcap", ".db3"):
-        raise BagError(f"{path}: not a rosbag2 directory or an .mcap/.db3 file")
+        raise BagError(f'{path}: the file is empty (0 bytes)')
+    if path.suffix not in ('.mcap', '.db3'):
+        raise BagError(f'{path}: not a rosbag2 directory or an .mcap/.db3 file')
     try:
         return _read_rosbags(path)
     except Exception as exc:   # noqa: BLE001
-        if path.suffix != ".mcap":
-            raise BagError(f"{path}: cannot read: {exc}") from exc
-        notes.append(f"rosbags could not open the file ({exc})")
+        if path.suffix != '.mcap':
+            raise BagError(f'{path}: cannot read: {exc}') from exc
+        notes.append(f'rosbags could not open the file ({exc})')
     return _merge([_read_sequential(path)], path, notes)
 
 
 def _merge(parts: list, path: Path, notes: list) -> RawBag:
     msgs, types, custom = [], {}, {}
-    status = "complete"
+    status = 'complete'
     for p in parts:
         msgs.extend(p.messages)
         types.update(p.topic_types)
         custom.update(p.custom)
         notes.extend(p.notes)
-        if p.status == "truncated":
-            status = "truncated"
+        if p.status == 'truncated':
+            status = 'truncated'
     msgs.sort(key=lambda m: m[2])
     if not msgs:
-        status = "empty" if status == "complete" else status
-    return RawBag(path, status, parts[0].reader if parts else "mcap", msgs, types, custom, notes)
+        status = 'empty' if status == 'complete' else status
+    return RawBag(path, status, parts[0].reader if parts else 'mcap', msgs, types, custom, notes)
 
 
 def _read_rosbags(path: Path) -> RawBag:
@@ -170,17 +172,17 @@ def _read_rosbags(path: Path) -> RawBag:
         types = {c.topic: c.msgtype for c in reader.connections}
         msgs = [(c.topic, c.msgtype, t, bytes(d)) for c, t, d in reader.messages()]
         custom = {}
-        meta = getattr(reader.storage, "metadata", None)
-        for k, v in ((getattr(meta, "custom", None) or {}).items()):
+        meta = getattr(reader.storage, 'metadata', None)
+        for k, v in ((getattr(meta, 'custom', None) or {}).items()):
             if str(k).startswith(METADATA_PREFIX):
                 custom[k[len(METADATA_PREFIX):]] = v
-    mcaps = [path] if path.suffix == ".mcap" else (_mcap_files(path) if path.is_dir() else [])
+    mcaps = [path] if path.suffix == '.mcap' else (_mcap_files(path) if path.is_dir() else [])
     for f in mcaps:   # metadata records inside the MCAP (indexed: cheap)
         try:
             custom = {**_mcap_metadata(f), **custom}
         except Exception:   # noqa: BLE001 - metadata is optional
             pass
-    status = "complete" if msgs else "empty"
+    status = 'complete' if msgs else 'empty'
     return RawBag(path, status, f"rosbags {_version('rosbags')} rosbag2.Reader", msgs, types, custom)
 
 
@@ -189,13 +191,13 @@ def _version(dist):
     try:
         return version(dist)
     except Exception:   # noqa: BLE001
-        return "?"
+        return '?'
 
 
 def _mcap_metadata(path: Path) -> dict:
     from mcap.reader import make_reader
     out = {}
-    with open(path, "rb") as f:
+    with open(path, 'rb') as f:
         for m in make_reader(f).iter_metadata():
             out.update(_metadata_from_record(m.name, m.metadata))
     return out
@@ -204,11 +206,11 @@ def _mcap_metadata(path: Path) -> dict:
 def _metadata_from_record(name: str, meta: dict) -> dict:
     if name == METADATA_RECORD:
         return dict(meta)
-    if name == "rosbag2" and "serialized_metadata" in meta:
+    if name == 'rosbag2' and 'serialized_metadata' in meta:
         try:
-            info = yaml.safe_load(meta["serialized_metadata"]) or {}
-            info = info.get("rosbag2_bagfile_information", info)
-            custom = info.get("custom_data") or {}
+            info = yaml.safe_load(meta['serialized_metadata']) or {}
+            info = info.get('rosbag2_bagfile_information', info)
+            custom = info.get('custom_data') or {}
             return {k[len(METADATA_PREFIX):]: v for k, v in custom.items()
                     if str(k).startswith(METADATA_PREFIX)}
         except Exception:   # noqa: BLE001
@@ -218,27 +220,28 @@ def _metadata_from_record(name: str, meta: dict) -> dict:
 
 def _decompress(data: bytes, compression: str, partial: bool = False) -> bytes:
     """A chunk's records; ``partial``: as much as a cut-off compressed stream yields."""
-    if compression == "":
+    if compression == '':
         return bytes(data)
-    if compression == "zstd":
+    if compression == 'zstd':
         try:
             import zstandard
             return zstandard.ZstdDecompressor().decompressobj().decompress(bytes(data))
         except ImportError:
             from backports import zstd
             return zstd.ZstdDecompressor().decompress(bytes(data))
-    if compression == "lz4":
+    if compression == 'lz4':
         import lz4.frame
         return lz4.frame.LZ4FrameDecompressor().decompress(bytes(data))
-    raise ValueError(f"unsupported chunk compression {compression!r}")
+    raise ValueError(f'unsupported chunk compression {compression!r}')
 
 
-_MAGIC = b"\x89MCAP0\r\n"
+_MAGIC = b'\x89MCAP0\r\n'
 _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA = 0x02, 0x03, 0x04, 0x05, 0x06, 0x0C
 
 
 def _walk(buf, pos: int, take, in_chunk: bool = False):
-    """Parse MCAP records from ``buf[pos:]`` with the mcap library's record classes.
+    """
+    Parse MCAP records from ``buf[pos:]`` with the mcap library's record classes.
 
     Returns (end position, footer seen, incomplete tail bytes, chunks salvaged
     partially, chunks lost). An incomplete record at the end (a file cut while
@@ -253,11 +256,11 @@ def _walk(buf, pos: int, take, in_chunk: bool = False):
     partial = lost = 0
     while pos + 9 <= n:
         op = buf[pos]
-        (length,) = struct.unpack_from("<Q", buf, pos + 1)
+        (length,) = struct.unpack_from('<Q', buf, pos + 1)
         body_start, body_end = pos + 9, pos + 9 + length
         if body_end > n:                       # cut off inside this record
             if op == _OP_CHUNK and not in_chunk:
-                take("cut")                    # tells the caller where the cut-off chunk starts
+                take('cut')                    # tells the caller where the cut-off chunk starts
                 got = _salvage_chunk(buf[body_start:n], take)
                 partial = 1 if got > 0 else -1   # -1: cut-off chunk with nothing decodable
             return pos, False, n - pos, partial, lost
@@ -283,11 +286,11 @@ def _salvage_chunk(body, take) -> int:
     """Complete records of a chunk whose end is missing; returns how many bytes decoded."""
     if len(body) < 28 + 4:
         return 0
-    (clen,) = struct.unpack_from("<I", body, 28)
+    (clen,) = struct.unpack_from('<I', body, 28)
     head = 32 + clen + 8
     if len(body) < head:
         return 0
-    compression = bytes(body[32:32 + clen]).decode(errors="replace")
+    compression = bytes(body[32:32 + clen]).decode(errors='replace')
     try:
         inner = _decompress(body[head:], compression, partial=True)
     except Exception:   # noqa: BLE001
@@ -303,7 +306,7 @@ def _read_sequential(path: Path) -> RawBag:
     schemas, channels, msgs, custom, notes = {}, {}, [], {}, []
     size = path.stat().st_size
     if size == 0:
-        return RawBag(path, "empty", "mcap", [], {}, {}, [f"{path.name} is empty (0 bytes)"])
+        return RawBag(path, 'empty', 'mcap', [], {}, {}, [f'{path.name} is empty (0 bytes)'])
 
     cut_at = []
 
@@ -321,36 +324,36 @@ def _read_sequential(path: Path) -> RawBag:
 
     buf = path.read_bytes()
     if not buf.startswith(_MAGIC):
-        raise BagError(f"{path}: not an MCAP file (no MCAP magic at the start)")
+        raise BagError(f'{path}: not an MCAP file (no MCAP magic at the start)')
     try:
         pos, footer, tail, partial, lost = _walk(buf, len(_MAGIC), take)
     except Exception as exc:   # noqa: BLE001 - damaged beyond the record framing
         if not msgs:
-            raise BagError(f"{path}: not a readable MCAP file ({exc})") from exc
+            raise BagError(f'{path}: not a readable MCAP file ({exc})') from exc
         footer, tail, partial, lost = False, 0, 0, 0
-        notes.append(f"{path.name}: stopped at a damaged record ({exc})")
-    status = "complete" if footer else "truncated"
+        notes.append(f'{path.name}: stopped at a damaged record ({exc})')
+    status = 'complete' if footer else 'truncated'
     if not footer:
         if partial > 0:
-            what = (f"the chunk being written when the file ended (its last {tail} bytes are in the file) "
-                    f"was cut off: its {len(msgs) - cut_at[0]} complete messages were kept, the rest "
-                    "of it is lost")
+            what = (f'the chunk being written when the file ended (its last {tail} bytes are in the file) '
+                    f'was cut off: its {len(msgs) - cut_at[0]} complete messages were kept, the rest '
+                    'of it is lost')
         elif partial < 0:
-            what = (f"the chunk being written when the file ended was cut off after {tail} bytes and "
-                    "nothing in it could be decoded (a compressed block is only readable whole): "
-                    "its messages are lost")
+            what = (f'the chunk being written when the file ended was cut off after {tail} bytes and '
+                    'nothing in it could be decoded (a compressed block is only readable whole): '
+                    'its messages are lost')
         elif tail:
-            what = f"the last {tail} bytes (a record cut off while being written) are lost"
+            what = f'the last {tail} bytes (a record cut off while being written) are lost'
         else:
-            what = "the file ends after a complete record (nothing cut in the middle)"
-        notes.append(f"{path.name}: truncated (no summary, no footer; {size} bytes): read sequentially, "
-                     f"{len(msgs)} messages recovered; {what}")
+            what = 'the file ends after a complete record (nothing cut in the middle)'
+        notes.append(f'{path.name}: truncated (no summary, no footer; {size} bytes): read sequentially, '
+                     f'{len(msgs)} messages recovered; {what}')
     if lost:
-        notes.append(f"{path.name}: {lost} chunk(s) could not be decoded and were skipped")
+        notes.append(f'{path.name}: {lost} chunk(s) could not be decoded and were skipped')
     types, out = {}, []
     for cid, ch in channels.items():
         sch = schemas.get(ch.schema_id)
-        types[ch.topic] = sch.name if sch else "?"
+        types[ch.topic] = sch.name if sch else '?'
     orphans = 0
     for cid, t, data in msgs:
         ch = channels.get(cid)
@@ -359,11 +362,11 @@ def _read_sequential(path: Path) -> RawBag:
             continue
         out.append((ch.topic, types[ch.topic], t, data))
     if orphans:
-        notes.append(f"{path.name}: {orphans} messages on channels never declared: skipped")
+        notes.append(f'{path.name}: {orphans} messages on channels never declared: skipped')
     out.sort(key=lambda m: m[2])
-    if not out and status == "complete":
-        status = "empty"
-    return RawBag(path, status, "mcap records read sequentially + rosbags typestore",
+    if not out and status == 'complete':
+        status = 'empty'
+    return RawBag(path, status, 'mcap records read sequentially + rosbags typestore',
                   out, types, custom, notes)
 
 
@@ -371,6 +374,7 @@ def _read_sequential(path: Path) -> RawBag:
 @dataclass
 class Recording:
     """A bag as arrays on the step grid, with what was found and what was not."""
+
     path: str
     status: str                     # complete | truncated | empty
     reader: str
@@ -390,7 +394,7 @@ class Recording:
 
     @property
     def t(self):
-        return self.data["t"]
+        return self.data['t']
 
     def has(self, *names) -> bool:
         return all(n in self.data and np.isfinite(self.data[n]).any() for n in names)
@@ -444,7 +448,7 @@ def read_bag(path, remap: dict | None = None) -> Recording:
             continue
         per_topic.setdefault(key, []).append((logt, data))
     for topic, msgtype, expected in sorted(wrong_type):
-        notes.append(f"{topic} has type {msgtype}, the contract says {expected}: ignored")
+        notes.append(f'{topic} has type {msgtype}, the contract says {expected}: ignored')
 
     raw.messages = []          # the bytes live on in per_topic only until decoded
     decoded = {}
@@ -454,8 +458,8 @@ def read_bag(path, remap: dict | None = None) -> Recording:
         out, bad = [], 0
         fast = mtype in cdr.DECODERS and _fast_agrees(items, mtype, ts)
         if mtype in cdr.DECODERS and not fast:
-            notes.append(f"{names[key]}: the fast decoder disagreed with rosbags on the first "
-                         "messages; decoded with rosbags")
+            notes.append(f'{names[key]}: the fast decoder disagreed with rosbags on the first '
+                         'messages; decoded with rosbags')
         for logt, data in items:
             try:
                 if fast:
@@ -468,7 +472,7 @@ def read_bag(path, remap: dict | None = None) -> Recording:
             except Exception:   # noqa: BLE001 - a damaged message: count it
                 bad += 1
         if bad:
-            notes.append(f"{names[key]}: {bad} message(s) could not be decoded")
+            notes.append(f'{names[key]}: {bad} message(s) could not be decoded')
         decoded[key] = out
 
     missing = {t: PROVIDES[t] for t in TOPICS if not decoded.get(t)}
@@ -494,7 +498,8 @@ GAP_WALL = (JOINT_STATES, COMMANDS, SIGNALS)
 
 
 def find_gaps(decoded: dict, dt: float, names: dict | None = None) -> list:
-    """Where a recording has holes, as (topic, kind, t1, t2, text):
+    """
+    Where a recording has holes, as (topic, kind, t1, t2, text).
 
     - kind "stamps": a stamped per-step topic skips steps (sim time t1 to t2,
       the last stamp before and the first after the hole): a free-running
@@ -516,16 +521,16 @@ def find_gaps(decoded: dict, dt: float, names: dict | None = None) -> list:
         for a, b in zip(ks, ks[1:]):
             if b - a > GAP_STEPS:
                 t1, t2 = a * dt, b * dt
-                out.append((topic, "stamps", t1, t2,
-                            f"{topic}: gap from t={t1:.3f} s to t={t2:.3f} s "
-                            f"({b - a - 1} steps missing)"))
+                out.append((topic, 'stamps', t1, t2,
+                            f'{topic}: gap from t={t1:.3f} s to t={t2:.3f} s '
+                            f'({b - a - 1} steps missing)'))
             elif b - a > 1:          # a lagging controller skipping stale states
                 short[0] += 1
                 short[1] += b - a - 1
         if short[0]:
-            out.append((topic, "short", math.nan, math.nan,
-                        f"{topic}: {short[0]} short gap(s) of at most {GAP_STEPS - 1} steps, "
-                        f"{short[1]} steps missing in all"))
+            out.append((topic, 'short', math.nan, math.nan,
+                        f'{topic}: {short[0]} short gap(s) of at most {GAP_STEPS - 1} steps, '
+                        f'{short[1]} steps missing in all'))
     for key in GAP_WALL:
         items = decoded.get(key) or []
         lts = sorted(lt for lt, _ in items)
@@ -536,22 +541,22 @@ def find_gaps(decoded: dict, dt: float, names: dict | None = None) -> list:
             d = (lts[i] - lts[i - 1]) * 1e-9
             if d > GAP_WALL_S:
                 t1, t2 = (lts[i - 1] - first) * 1e-9, (lts[i] - first) * 1e-9
-                out.append((topic, "receive", t1, t2,
-                            f"{topic}: gap from {t1:.3f} s to {t2:.3f} s after the first "
-                            f"message (receive time; {d:.2f} s without a message, after "
-                            f"message {i} of {len(lts)})"))
+                out.append((topic, 'receive', t1, t2,
+                            f'{topic}: gap from {t1:.3f} s to {t2:.3f} s after the first '
+                            f'message (receive time; {d:.2f} s without a message, after '
+                            f'message {i} of {len(lts)})'))
     return out
 
 
 def _parse_metadata(custom: dict, notes: list) -> dict:
     meta = {}
     for key, value in custom.items():
-        if key in ("config", "case_definition"):
+        if key in ('config', 'case_definition'):
             try:
                 meta[key] = yaml.safe_load(value) if isinstance(value, str) else value
             except yaml.YAMLError as exc:
-                notes.append(f"recorded {key} is not valid YAML ({exc}): ignored")
-        elif key == "duration":
+                notes.append(f'recorded {key} is not valid YAML ({exc}): ignored')
+        elif key == 'duration':
             try:
                 meta[key] = float(value)
             except (TypeError, ValueError):
@@ -561,15 +566,15 @@ def _parse_metadata(custom: dict, notes: list) -> dict:
     return meta
 
 
-_PARAM_FIELDS = {1: "bool_value", 2: "integer_value", 3: "double_value", 4: "string_value",
-                 5: "byte_array_value", 6: "bool_array_value", 7: "integer_array_value",
-                 8: "double_array_value", 9: "string_array_value"}
+_PARAM_FIELDS = {1: 'bool_value', 2: 'integer_value', 3: 'double_value', 4: 'string_value',
+                 5: 'byte_array_value', 6: 'bool_array_value', 7: 'integer_array_value',
+                 8: 'double_array_value', 9: 'string_array_value'}
 
 
 def _parse_parameter_events(items) -> dict:
     params = {}
     for _, ev in items:
-        node = str(ev.node).strip("/").split("/")[-1]
+        node = str(ev.node).strip('/').split('/')[-1]
         for p in list(ev.new_parameters) + list(ev.changed_parameters):
             f = _PARAM_FIELDS.get(int(p.value.type))
             if f is None:
@@ -584,9 +589,9 @@ def _parse_parameter_events(items) -> dict:
 
 
 def _dt_from(meta: dict, parameters: dict) -> float:
-    for src in ((meta.get("config") or {}).get("plant_node") or {}, parameters.get("plant_node") or {}):
+    for src in ((meta.get('config') or {}).get('plant_node') or {}, parameters.get('plant_node') or {}):
         try:
-            dt = float(src["dt"])
+            dt = float(src['dt'])
             if dt > 0:
                 return dt
         except (KeyError, TypeError, ValueError):
@@ -663,7 +668,7 @@ def _assemble(decoded: dict, dt: float, notes: list):
         kmin, kmax = (min(ks), max(ks)) if ks else (0, -1)
     k = np.arange(kmin, kmax + 1, dtype=np.int64)
     n = len(k)
-    data = {"t": k * dt}
+    data = {'t': k * dt}
 
     def col():
         return np.full(n, np.nan)
@@ -680,29 +685,29 @@ def _assemble(decoded: dict, dt: float, notes: list):
         jn = list(first.name)
         order = [jn.index(j) for j in JOINT_NAMES] if all(j in jn for j in JOINT_NAMES) else [0, 1]
         if not all(j in jn for j in JOINT_NAMES):
-            notes.append(f"{JOINT_STATES} joint names are {jn}, not {list(JOINT_NAMES)}: "
-                         "taking them in order")
-        for name in ("q_1", "q_2", "qd_1", "qd_2", "tau_1", "tau_2"):
+            notes.append(f'{JOINT_STATES} joint names are {jn}, not {list(JOINT_NAMES)}: '
+                         'taking them in order')
+        for name in ('q_1', 'q_2', 'qd_1', 'qd_2', 'tau_1', 'tau_2'):
             data[name] = col()
         for kk, _, m in js:
             i = kk - kmin
             pos, vel, eff = (np.asarray(a, dtype=float) for a in (m.position, m.velocity, m.effort))
             for j, o in enumerate(order):
                 if o < len(pos):
-                    data[f"q_{j + 1}"][i] = pos[o]
+                    data[f'q_{j + 1}'][i] = pos[o]
                 if o < len(vel):
-                    data[f"qd_{j + 1}"][i] = vel[o]
+                    data[f'qd_{j + 1}'][i] = vel[o]
                 # effort at k: torque over [t_{k-1}, t_k]  ->  row k-1 (SimResult convention)
                 if o < len(eff) and i >= 1:
-                    data[f"tau_{j + 1}"][i - 1] = eff[o]
+                    data[f'tau_{j + 1}'][i - 1] = eff[o]
     for kk, _, p, order in traj:
         for j, o in enumerate(order):
-            for arr, nm in ((p.positions, "qref"), (p.velocities, "qdref"), (p.accelerations, "qddref")):
+            for arr, nm in ((p.positions, 'qref'), (p.velocities, 'qdref'), (p.accelerations, 'qddref')):
                 if o < len(arr):
-                    put(f"{nm}_{j + 1}", kk, float(arr[o]))
+                    put(f'{nm}_{j + 1}', kk, float(arr[o]))
     for kk, _, m in pts:
-        put("xref", kk, float(m.point.x))
-        put("yref", kk, float(m.point.y))
+        put('xref', kk, float(m.point.x))
+        put('yref', kk, float(m.point.y))
     for source in (sig, tru):
         _put_named(source, data, kmin, n)
 
@@ -710,52 +715,53 @@ def _assemble(decoded: dict, dt: float, notes: list):
     cmds = decoded.get(COMMANDS, [])
     ks_cmd = []
     if cmds:
-        data["cmd_1"], data["cmd_2"] = col(), col()
+        data['cmd_1'], data['cmd_2'] = col(), col()
         ks_cmd, how = _match_commands(cmds, js, sig, kmin)
-        data["_cmd_matching"] = how
+        data['_cmd_matching'] = how
         unmatched = sum(kk is None for kk in ks_cmd)
         if unmatched:
-            notes.append(f"{COMMANDS}: {unmatched} of {len(cmds)} commands could not be assigned to a step")
+            notes.append(f'{COMMANDS}: {unmatched} of {len(cmds)} commands could not be assigned to a step')
         if js and len(cmds) != len(js):
-            notes.append(f"{COMMANDS}: {len(cmds)} commands for {len(js)} states; matched {how}")
+            notes.append(f'{COMMANDS}: {len(cmds)} commands for {len(js)} states; matched {how}')
         for kk, (_, m) in zip(ks_cmd, cmds):
             if kk is None:
                 continue
             d = np.asarray(m.data, dtype=float)
             if len(d) >= 2:
-                put("cmd_1", kk, d[0])
-                put("cmd_2", kk, d[1])
-        if "tau_d_1" in data:
-            both = np.isfinite(data["cmd_1"]) & np.isfinite(data["tau_d_1"])
-            mism = int(np.sum(both & ((data["cmd_1"] != data["tau_d_1"]) | (data["cmd_2"] != data["tau_d_2"]))))
+                put('cmd_1', kk, d[0])
+                put('cmd_2', kk, d[1])
+        if 'tau_d_1' in data:
+            both = np.isfinite(data['cmd_1']) & np.isfinite(data['tau_d_1'])
+            mism = int(np.sum(both & ((data['cmd_1'] != data['tau_d_1']) | (data['cmd_2'] != data['tau_d_2']))))
             if mism:
                 notes.append(f"{COMMANDS}: {mism} command(s) differ from the controller's own "
-                             "tau_d signal at the matched step")
+                             'tau_d signal at the matched step')
 
     timing = {}
     for key, items in ((JOINT_STATES, js), (SIGNALS, sig), (TRUE_SIGNALS, tru), (REF_POINT, pts)):
         if items:
-            timing[key] = {"stamp_ns": np.array([stamp_ns(m.header.stamp) for _, _, m in items], dtype=np.int64),
-                           "k": np.array([x[0] for x in items], dtype=np.int64),
-                           "log_ns": np.array([x[1] for x in items], dtype=np.int64)}
+            timing[key] = {'stamp_ns': np.array([stamp_ns(m.header.stamp) for _, _, m in items], dtype=np.int64),
+                           'k': np.array([x[0] for x in items], dtype=np.int64),
+                           'log_ns': np.array([x[1] for x in items], dtype=np.int64)}
     if cmds:
-        timing[COMMANDS] = {"log_ns": np.array([lt for lt, _ in cmds], dtype=np.int64),
-                            "k": np.array([-1 if kk is None else kk for kk in ks_cmd], dtype=np.int64)}
+        timing[COMMANDS] = {'log_ns': np.array([lt for lt, _ in cmds], dtype=np.int64),
+                            'k': np.array([-1 if kk is None else kk for kk in ks_cmd], dtype=np.int64)}
     if clock:
-        timing[CLOCK] = {"k": np.array(clock, dtype=np.int64)}
+        timing[CLOCK] = {'k': np.array(clock, dtype=np.int64)}
 
     diags = []
     for lt, m in decoded.get(DIAGNOSTICS, []):
         d = {}
         for s in m.status:
-            d[str(s.name)] = {"level": int(s.level), "message": str(s.message),
+            d[str(s.name)] = {'level': int(s.level), 'message': str(s.message),
                               **{str(kv.key): str(kv.value) for kv in s.values}}
         diags.append((lt, d))
     return data, k, timing, diags
 
 
 def _match_commands(cmds, js, sig, kmin):
-    """The step k each command answers, and how that was decided.
+    """
+    The step k each command answers, and how that was decided.
 
     With the controller's signals (stamped, holding the τd it sent) each
     command is matched to the next signal with the same τd, exactly, in any
@@ -767,13 +773,13 @@ def _match_commands(cmds, js, sig, kmin):
     if sig:
         sk = [x[0] for x in sig]
         sv = [_named(x[2]) for x in sig]
-        if all("tau_d_1" in v and "tau_d_2" in v for v in sv[:1]):
+        if all('tau_d_1' in v and 'tau_d_2' in v for v in sv[:1]):
             out, p = [], 0
             for d in values:
                 found = None
                 for i in range(p, min(p + 1000, len(sk))):
                     v = sv[i]
-                    if len(d) >= 2 and v.get("tau_d_1") == d[0] and v.get("tau_d_2") == d[1]:
+                    if len(d) >= 2 and v.get('tau_d_1') == d[0] and v.get('tau_d_2') == d[1]:
                         found = i
                         break
                 if found is None:
@@ -785,43 +791,43 @@ def _match_commands(cmds, js, sig, kmin):
                 return out, "by the τd of the controller's stamped signals"
     if js and len(cmds) <= len(js):
         by_arrival = sorted(js, key=lambda x: x[1])
-        return [by_arrival[i][0] for i in range(len(cmds))], "in order, one per /joint_states message"
+        return [by_arrival[i][0] for i in range(len(cmds))], 'in order, one per /joint_states message'
     if js:
         lts = np.array([x[1] for x in sorted(js, key=lambda x: x[1])])
         ks = [x[0] for x in sorted(js, key=lambda x: x[1])]
-        idx = np.searchsorted(lts, [lt for lt, _ in cmds], side="right") - 1
-        return [ks[i] if i >= 0 else None for i in idx], "by arrival time (more commands than states)"
-    return list(range(kmin, kmin + len(cmds))), "in order from the first step (no /joint_states)"
+        idx = np.searchsorted(lts, [lt for lt, _ in cmds], side='right') - 1
+        return [ks[i] if i >= 0 else None for i in idx], 'by arrival time (more commands than states)'
+    return list(range(kmin, kmin + len(cmds))), 'in order from the first step (no /joint_states)'
 
 
 # -- writing (tests, and comparing a run with a recording) -------------------------
 def _msg_factory(ts):
     T = ts.types
-    Time, Duration = T["builtin_interfaces/msg/Time"], T["builtin_interfaces/msg/Duration"]
-    Header = T["std_msgs/msg/Header"]
+    Time, Duration = T['builtin_interfaces/msg/Time'], T['builtin_interfaces/msg/Duration']
+    Header = T['std_msgs/msg/Header']
 
     def time(ns):
         return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
 
     def header(ns):
-        return Header(stamp=time(ns), frame_id="")
+        return Header(stamp=time(ns), frame_id='')
 
     def joint_state(ns, names, pos, vel=(), eff=()):
-        return T["sensor_msgs/msg/JointState"](
+        return T['sensor_msgs/msg/JointState'](
             header=header(ns), name=list(names), position=np.asarray(pos, dtype=np.float64),
             velocity=np.asarray(vel, dtype=np.float64), effort=np.asarray(eff, dtype=np.float64))
 
     def command(values):
-        return T["std_msgs/msg/Float64MultiArray"](
-            layout=T["std_msgs/msg/MultiArrayLayout"](dim=[], data_offset=0),
+        return T['std_msgs/msg/Float64MultiArray'](
+            layout=T['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
             data=np.asarray(values, dtype=np.float64))
 
     def clock(ns):
-        return T["rosgraph_msgs/msg/Clock"](clock=time(ns))
+        return T['rosgraph_msgs/msg/Clock'](clock=time(ns))
 
     def trajectory(ns, points):
-        P = T["trajectory_msgs/msg/JointTrajectoryPoint"]
-        return T["trajectory_msgs/msg/JointTrajectory"](
+        P = T['trajectory_msgs/msg/JointTrajectoryPoint']
+        return T['trajectory_msgs/msg/JointTrajectory'](
             header=header(ns), joint_names=list(JOINT_NAMES),
             points=[P(positions=np.asarray(p, dtype=np.float64), velocities=np.asarray(v, dtype=np.float64),
                       accelerations=np.asarray(a, dtype=np.float64), effort=np.zeros(0),
@@ -829,13 +835,13 @@ def _msg_factory(ts):
                     for off, p, v, a in points])
 
     def point(ns, x, y):
-        return T["geometry_msgs/msg/PointStamped"](
-            header=header(ns), point=T["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0))
+        return T['geometry_msgs/msg/PointStamped'](
+            header=header(ns), point=T['geometry_msgs/msg/Point'](x=float(x), y=float(y), z=0.0))
 
-    def diagnostics(ns, name, values, level=0, message="OK"):
-        KV, St = T["diagnostic_msgs/msg/KeyValue"], T["diagnostic_msgs/msg/DiagnosticStatus"]
-        return T["diagnostic_msgs/msg/DiagnosticArray"](
-            header=header(ns), status=[St(level=level, name=name, message=message, hardware_id="sim",
+    def diagnostics(ns, name, values, level=0, message='OK'):
+        KV, St = T['diagnostic_msgs/msg/KeyValue'], T['diagnostic_msgs/msg/DiagnosticStatus']
+        return T['diagnostic_msgs/msg/DiagnosticArray'](
+            header=header(ns), status=[St(level=level, name=name, message=message, hardware_id='sim',
                                           values=[KV(key=k, value=str(v)) for k, v in values.items()])])
 
     return dict(joint_state=joint_state, command=command, clock=clock, trajectory=trajectory,
@@ -844,7 +850,8 @@ def _msg_factory(ts):
 
 def write_bag(result, path, *, topics=None, metadata: bool = True, horizon: int | None = None,
               extra_topics: dict | None = None) -> Path:
-    """Write an in-process SimResult as the suite would record it (docs/interfaces.md).
+    """
+    Write an in-process SimResult as the suite would record it (docs/interfaces.md).
 
     ``path`` is a new rosbag2 directory (metadata.yaml + <name>.mcap, written by
     rosbags' Writer). ``topics`` limits which contract topics are written (tests
@@ -858,29 +865,29 @@ def write_bag(result, path, *, topics=None, metadata: bool = True, horizon: int 
     ts = typestore()
     mk = _msg_factory(ts)
     s = result.signals
-    settings = getattr(result, "settings", {}) or {}
-    config = settings.get("config") or {}
-    dt = float((config.get("plant_node") or {}).get("dt", DEFAULT_DT))
-    horizon = int(horizon or (config.get("trajectory_node") or {}).get("horizon", 100))
+    settings = getattr(result, 'settings', {}) or {}
+    config = settings.get('config') or {}
+    dt = float((config.get('plant_node') or {}).get('dt', DEFAULT_DT))
+    horizon = int(horizon or (config.get('trajectory_node') or {}).get('horizon', 100))
     topics = set(TOPICS if topics is None else topics)
     n = len(result.t)
     step = int(round(dt * 1e9))
     path = Path(path)
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         if metadata:
-            for key in ("case", "controller"):
+            for key in ('case', 'controller'):
                 if key in settings:
                     w.set_custom_data(METADATA_PREFIX + key, str(settings[key]))
-            w.set_custom_data(METADATA_PREFIX + "mode", "lockstep")
-            if "duration" in settings:
-                w.set_custom_data(METADATA_PREFIX + "duration", repr(float(settings["duration"])))
+            w.set_custom_data(METADATA_PREFIX + 'mode', 'lockstep')
+            if 'duration' in settings:
+                w.set_custom_data(METADATA_PREFIX + 'duration', repr(float(settings['duration'])))
             if config:
-                w.set_custom_data(METADATA_PREFIX + "config", yaml.safe_dump(config, sort_keys=False))
+                w.set_custom_data(METADATA_PREFIX + 'config', yaml.safe_dump(config, sort_keys=False))
             try:
                 from ..core.params import load_cases
-                case_def = load_cases().get(settings.get("case"))
+                case_def = load_cases().get(settings.get('case'))
                 if case_def is not None:
-                    w.set_custom_data(METADATA_PREFIX + "case_definition", yaml.safe_dump(case_def))
+                    w.set_custom_data(METADATA_PREFIX + 'case_definition', yaml.safe_dump(case_def))
             except Exception:   # noqa: BLE001 - optional
                 pass
         conns = {t: w.add_connection(t, TOPICS[t], typestore=ts) for t in TOPICS if t in topics}
@@ -900,22 +907,22 @@ def write_bag(result, path, *, topics=None, metadata: bool = True, horizon: int 
                 # the trajectory node publishes ahead of time: the next horizon now
                 pts = []
                 for i in range(k, min(k + horizon, n)):
-                    pts.append(((i - k) * step, (s["qref_1"][i], s["qref_2"][i]),
-                                (s["qdref_1"][i], s["qdref_2"][i]), (s["qddref_1"][i], s["qddref_2"][i])))
-                put(REF_TRAJECTORY, ns, mk["trajectory"](ns, pts))
+                    pts.append(((i - k) * step, (s['qref_1'][i], s['qref_2'][i]),
+                                (s['qdref_1'][i], s['qdref_2'][i]), (s['qddref_1'][i], s['qddref_2'][i])))
+                put(REF_TRAJECTORY, ns, mk['trajectory'](ns, pts))
                 for i in range(k, min(k + horizon, n)):
-                    put(REF_POINT, ns + 1, mk["point"](i * step, s["xref"][i], s["yref"][i]))
-            put(CLOCK, ns + 2000, mk["clock"](ns))
+                    put(REF_POINT, ns + 1, mk['point'](i * step, s['xref'][i], s['yref'][i]))
+            put(CLOCK, ns + 2000, mk['clock'](ns))
             # effort at k = torque over the step that ended at t_k = row k-1 of SimResult
-            eff = (0.0, 0.0) if k == 0 else (s["tau_1"][k - 1], s["tau_2"][k - 1])
-            put(JOINT_STATES, ns + 3000, mk["joint_state"](ns, JOINT_NAMES, (s["q_1"][k], s["q_2"][k]),
-                                                           (s["qd_1"][k], s["qd_2"][k]), eff))
-            put(TRUE_SIGNALS, ns + 4000, mk["joint_state"](ns, TRUE_SIGNAL_NAMES, [c[k] for c in true_cols]))
-            put(COMMANDS, ns + 5000, mk["command"]((s["tau_d_1"][k], s["tau_d_2"][k])))
-            put(SIGNALS, ns + 6000, mk["joint_state"](ns, SIGNAL_NAMES, [c[k] for c in sig_cols]))
+            eff = (0.0, 0.0) if k == 0 else (s['tau_1'][k - 1], s['tau_2'][k - 1])
+            put(JOINT_STATES, ns + 3000, mk['joint_state'](ns, JOINT_NAMES, (s['q_1'][k], s['q_2'][k]),
+                                                           (s['qd_1'][k], s['qd_2'][k]), eff))
+            put(TRUE_SIGNALS, ns + 4000, mk['joint_state'](ns, TRUE_SIGNAL_NAMES, [c[k] for c in true_cols]))
+            put(COMMANDS, ns + 5000, mk['command']((s['tau_d_1'][k], s['tau_d_2'][k])))
+            put(SIGNALS, ns + 6000, mk['joint_state'](ns, SIGNAL_NAMES, [c[k] for c in sig_cols]))
             if k % int(round(1.0 / dt)) == 0:
-                put(DIAGNOSTICS, ns + 7000, mk["diagnostics"](ns, "plant_node", {
-                    "mode": "lockstep", "watchdog": "ok", "step": k, "source": "write_bag (in-process)"}))
+                put(DIAGNOSTICS, ns + 7000, mk['diagnostics'](ns, 'plant_node', {
+                    'mode': 'lockstep', 'watchdog': 'ok', 'step': k, 'source': 'write_bag (in-process)'}))
         for topic, items in (extra_topics or {}).items():
             for ns, mtype, msg in items:
                 w.write(extra[topic], ns, ts.serialize_cdr(msg, mtype))
@@ -933,5 +940,5 @@ def json_default(o):
     raise TypeError(type(o))
 
 
-__all__ = ["BagError", "Recording", "RawBag", "TOPICS", "open_raw", "read_bag", "write_bag",
-           "typestore", "json_default"]
+__all__ = ['BagError', 'Recording', 'RawBag', 'TOPICS', 'open_raw', 'read_bag', 'write_bag',
+           'typestore', 'json_default']

@@ -1,4 +1,5 @@
-"""The command path of a free-running plant: the rules the plant and controller nodes apply.
+"""
+The command path of a free-running plant: the rules the plant and controller nodes apply.
 
 ``substep_commands`` is the rule the plant node applies on every free-running
 step (which command is in force on each substep, and the hold limit);
@@ -12,7 +13,8 @@ from __future__ import annotations
 
 def substep_commands(step_start, substep_len, substeps, arrivals, prev, prev_arrival,
                      hold_timeout, safe):
-    """Command in force on each substep of one plant step.
+    """
+    Command in force on each substep of one plant step.
 
     ``arrivals`` = [(arrival time, tau)] of the commands that arrived since the
     previous step, in arrival order; ``prev`` arrived at ``prev_arrival``.
@@ -53,7 +55,8 @@ def step_arguments(cmds):
 
 
 class LearningGate:
-    """Pauses the learning laws after the controller skipped states.
+    """
+    Pauses the learning laws after the controller skipped states.
 
     A controller that skipped states (it was stalled) sees a tracking error
     the transport made, not the model: the arm coasted under the safe

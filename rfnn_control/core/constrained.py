@@ -18,13 +18,13 @@ from __future__ import annotations
 
 import math
 
-from ..interfaces import CONSTRAINED_SIGNAL_NAMES, CONSTRAINED_TRUE_SIGNAL_NAMES
 from . import friction as fr
 from .deadzone import deadzone, precompensate
-from .dynamics import (ArmParameters, coriolis, forward_kinematics, gravity,
-                       inverse_kinematics, jacobian, mass_matrix)
+from .dynamics import (ArmParameters, coriolis, forward_kinematics, gravity, inverse_kinematics,
+                       jacobian, mass_matrix)
 from .estimators import DeadzoneEstimator, FrictionObserver
 from .rfnn import RFNN
+from ..interfaces import CONSTRAINED_SIGNAL_NAMES, CONSTRAINED_TRUE_SIGNAL_NAMES
 
 SIGNALS = CONSTRAINED_SIGNAL_NAMES
 
@@ -79,8 +79,8 @@ class LineConstraint:
 
 def contact_friction(p: dict) -> fr.JointFriction:
     """Table 4's contact friction (N, m, s) as a 1-D elasto-plastic element."""
-    return fr.JointFriction(p["contact_sigma0"], p["contact_sigma1"], p["contact_sigma2"],
-                            p["contact_Fs"], p["contact_Fc"], p["contact_vs"], p["contact_a"],
+    return fr.JointFriction(p['contact_sigma0'], p['contact_sigma1'], p['contact_sigma2'],
+                            p['contact_Fs'], p['contact_Fc'], p['contact_vs'], p['contact_a'],
                             0.5, fr.CONSTANT_ALPHA)
 
 
@@ -89,14 +89,14 @@ class ConstrainedPlant:
 
     def __init__(self, params: dict):
         p = params
-        self.dt, self.substeps = p["dt"], int(p["substeps"])
+        self.dt, self.substeps = p['dt'], int(p['substeps'])
         self.h = self.dt / self.substeps
-        self.arm = ArmParameters(p["m1"], p["m2"], p["L1"], p["L2"], p["g"])
-        self.line = LineConstraint(p["L1"], p["L2"], p["line_height"])
+        self.arm = ArmParameters(p['m1'], p['m2'], p['L1'], p['L2'], p['g'])
+        self.line = LineConstraint(p['L1'], p['L2'], p['line_height'])
         self.contact = contact_friction(p)
         self._fp = self.contact.packed()
-        self.d_plus, self.d_minus = list(p["deadzone_plus"]), list(p["deadzone_minus"])
-        self.k, self.s, self.v, self.z = 0, p["s0"], 0.0, 0.0
+        self.d_plus, self.d_minus = list(p['deadzone_plus']), list(p['deadzone_minus'])
+        self.k, self.s, self.v, self.z = 0, p['s0'], 0.0, 0.0
         self.line.joints(self.s)   # raises if the start is off the workspace
         self.applied = (0.0, 0.0)
 
@@ -134,7 +134,7 @@ class ConstrainedPlant:
             v += h / 6.0 * (a[1] + 2.0 * b[1] + 2.0 * c[1] + d[1])
             z += h / 6.0 * (a[2] + 2.0 * b[2] + 2.0 * c[2] + d[2])
         if not math.isfinite(s + v + z):
-            raise FloatingPointError(f"constrained plant became non-finite at step {self.k}")
+            raise FloatingPointError(f'constrained plant became non-finite at step {self.k}')
         w = n_prev / self.substeps
         self.applied = (w * old[0] + (1 - w) * new[0], w * old[1] + (1 - w) * new[1])
         self.k, self.s, self.v, self.z = self.k + 1, s, v, z
@@ -161,7 +161,8 @@ class ConstrainedPlant:
 
 
 class ConstrainedController:
-    """PD, RFNN, RFNN_WFO, RFNN_WDO or RFNN_WDFO on the free coordinate s, (91)-(100).
+    """
+    PD, RFNN, RFNN_WFO, RFNN_WDO or RFNN_WDFO on the free coordinate s, (91)-(100).
 
     u = u_bs + u_rfnn + F̂_f + u_r in newtons along the line, then the minimum-norm
     joint torques τ = J1 u / |J1|² (so J1ᵀ τ = u) and the per-joint deadzone
@@ -171,23 +172,23 @@ class ConstrainedController:
 
     def __init__(self, params: dict, line: LineConstraint, variants):
         p = params
-        self.name = p["controller"]
+        self.name = p['controller']
         self.use_rfnn, self.use_fo, self.use_do = variants[self.name]
-        self.line, self.dt = line, p["dt"]
-        self.Lambda1, self.Lambda2 = p["c_Lambda1"], p["c_Lambda2"]
-        self.M_bar, self.k_r = p["c_M_bar"], (p["c_r"] ** 2 + 1.0) / (2.0 * p["c_r"] ** 2)
-        self.input_scale, self.output_scale = p["c_input_scale"], p["c_output_scale"]
-        self.y2_scale = p["c_y2_scale"]
-        self.rfnn = RFNN(p["seed"], p["eta"], p["wf_limit"], n_in=2, n_out=1)
-        self.observer = FrictionObserver([p["c_Fs_n"]], [p["c_Fc_n"]], [p["c_vs_n"]],
-                                         [p["c_sigma0_hat0"]], [p["c_sigma3_hat0"]],
-                                         [p["c_sigma4_hat0"]], [p["c_a_hat0"]],
-                                         p["c_eta_sigma0"], p["c_eta_sigma3"],
-                                         p["c_eta_sigma4"], p["c_eta_a"], p["estimate_bounds"])
-        self.deadzones = [DeadzoneEstimator(p["J_deadzone"], p["d_hat0"][i], p["d_hat0"][i],
-                                            p["d_max"][i]) for i in range(2)]
-        self.smoothing = p["precomp_smoothing"]
-        self.effort_selector = p["deadzone_selector"] == "effort"
+        self.line, self.dt = line, p['dt']
+        self.Lambda1, self.Lambda2 = p['c_Lambda1'], p['c_Lambda2']
+        self.M_bar, self.k_r = p['c_M_bar'], (p['c_r'] ** 2 + 1.0) / (2.0 * p['c_r'] ** 2)
+        self.input_scale, self.output_scale = p['c_input_scale'], p['c_output_scale']
+        self.y2_scale = p['c_y2_scale']
+        self.rfnn = RFNN(p['seed'], p['eta'], p['wf_limit'], n_in=2, n_out=1)
+        self.observer = FrictionObserver([p['c_Fs_n']], [p['c_Fc_n']], [p['c_vs_n']],
+                                         [p['c_sigma0_hat0']], [p['c_sigma3_hat0']],
+                                         [p['c_sigma4_hat0']], [p['c_a_hat0']],
+                                         p['c_eta_sigma0'], p['c_eta_sigma3'],
+                                         p['c_eta_sigma4'], p['c_eta_a'], p['estimate_bounds'])
+        self.deadzones = [DeadzoneEstimator(p['J_deadzone'], p['d_hat0'][i], p['d_hat0'][i],
+                                            p['d_max'][i]) for i in range(2)]
+        self.smoothing = p['precomp_smoothing']
+        self.effort_selector = p['deadzone_selector'] == 'effort'
         self._signals = (0.0,) * len(SIGNALS)
 
     signal_names = SIGNALS
@@ -197,8 +198,8 @@ class ConstrainedController:
         """Joint commands τd for measured joint (q, q̇) and a joint-space line
         reference; ``effort`` as in BacksteppingController.update."""
         if not all(-1e4 < v < 1e4 for v in (*q, *qd, *ref.q, *ref.qd, *ref.qdd)):
-            raise ValueError(f"controller: non-finite or absurd state {tuple(q)}, {tuple(qd)} "
-                             f"or reference")
+            raise ValueError(f'controller: non-finite or absurd state {tuple(q)}, {tuple(qd)} '
+                             f'or reference')
         line = self.line
         j1, j2 = line.J1(q[0], q[1])
         s = forward_kinematics(line.L1, line.L2, q[0], q[1])[0]

@@ -1,4 +1,5 @@
-"""Controllers behind one interface: state and reference in, commanded torque out.
+"""
+Controllers behind one interface: state and reference in, commanded torque out.
 
 Backstepping (15)-(23) with y1 = q_d − q and y2 = q̇ − Λ1 y1 − q̇_d, and the law
 
@@ -16,10 +17,10 @@ from __future__ import annotations
 
 import math
 
-from ..interfaces import CONTROLLER_SIGNALS, SIGNAL_NAMES
 from .deadzone import precompensate
-from .estimators import TF, DeadzoneEstimator, FrictionObserver
+from .estimators import DeadzoneEstimator, FrictionObserver, TF
 from .rfnn import RFNN
+from ..interfaces import CONTROLLER_SIGNALS, SIGNAL_NAMES
 
 STATE_LIMIT = 1e4   # rad, rad/s, rad/s²: beyond this a state or reference is a fault
 
@@ -27,11 +28,11 @@ STATE_LIMIT = 1e4   # rad, rad/s, rad/s²: beyond this a state or reference is a
 SIGNALS, SIGNAL_NAMES = CONTROLLER_SIGNALS, SIGNAL_NAMES
 
 VARIANTS = {  # name: (rfnn, friction observer, deadzone estimator)
-    "PD": (False, False, False),
-    "RFNN": (True, False, False),
-    "RFNN_WFO": (True, True, False),
-    "RFNN_WDO": (True, False, True),
-    "RFNN_WDFO": (True, True, True),
+    'PD': (False, False, False),
+    'RFNN': (True, False, False),
+    'RFNN_WFO': (True, True, False),
+    'RFNN_WDO': (True, False, True),
+    'RFNN_WDFO': (True, True, True),
 }
 
 
@@ -42,48 +43,50 @@ class BacksteppingController:
 
     def __init__(self, params: dict):
         p = params
-        self.name = p["controller"]
+        self.name = p['controller']
         self.use_rfnn, self.use_fo, self.use_do = VARIANTS[self.name]
-        self.dt = p["dt"]
-        self.Lambda1, self.Lambda2, self.M_bar = p["Lambda1"], p["Lambda2"], p["M_bar"]
-        self.k_r = [(r * r + 1.0) / (2.0 * r * r) for r in p["r"]]
-        self.input_scale, self.output_scale = p["input_scale"], p["output_scale"]
-        self.y2_scale = p["y2_scale"]
-        self.rfnn = RFNN(p["seed"], p["eta"], p["wf_limit"])
-        self.observer = FrictionObserver(p["Ts_n"], p["Tc_n"], p["qdot_s_n"], p["sigma0_hat0"],
-                                         p["sigma3_hat0"], p["sigma4_hat0"], p["a_hat0"],
-                                         p["eta_sigma0"], p["eta_sigma3"], p["eta_sigma4"],
-                                         p["eta_a"], p["estimate_bounds"])
-        self.deadzones = [DeadzoneEstimator(p["J_deadzone"], p["d_hat0"][i], p["d_hat0"][i],
-                                            p["d_max"][i]) for i in range(2)]
-        self.smoothing = p["precomp_smoothing"]
-        self.effort_selector = p["deadzone_selector"] == "effort"
-        self.oracle = p["friction_adaptation"] == "oracle"
+        self.dt = p['dt']
+        self.Lambda1, self.Lambda2, self.M_bar = p['Lambda1'], p['Lambda2'], p['M_bar']
+        self.k_r = [(r * r + 1.0) / (2.0 * r * r) for r in p['r']]
+        self.input_scale, self.output_scale = p['input_scale'], p['output_scale']
+        self.y2_scale = p['y2_scale']
+        self.rfnn = RFNN(p['seed'], p['eta'], p['wf_limit'])
+        self.observer = FrictionObserver(p['Ts_n'], p['Tc_n'], p['qdot_s_n'], p['sigma0_hat0'],
+                                         p['sigma3_hat0'], p['sigma4_hat0'], p['a_hat0'],
+                                         p['eta_sigma0'], p['eta_sigma3'], p['eta_sigma4'],
+                                         p['eta_a'], p['estimate_bounds'])
+        self.deadzones = [DeadzoneEstimator(p['J_deadzone'], p['d_hat0'][i], p['d_hat0'][i],
+                                            p['d_max'][i]) for i in range(2)]
+        self.smoothing = p['precomp_smoothing']
+        self.effort_selector = p['deadzone_selector'] == 'effort'
+        self.oracle = p['friction_adaptation'] == 'oracle'
         self.needs_true_friction = self.oracle and self.use_fo   # simulation only
-        self.oracle_gain = p["oracle_gain"]
+        self.oracle_gain = p['oracle_gain']
         self._signals = (0.0,) * len(SIGNAL_NAMES)
 
     def update(self, q, qd, ref, Tf_true=None, effort=None, learn=True):
-        """Command τd for measured (q, q̇) and a reference sample; learns one step.
+        """
+        Command τd for measured (q, q̇) and a reference sample; learns one step.
 
         ``Tf_true`` (the plant's friction, simulation only) is used when
         ``friction_adaptation`` is "oracle": the printed laws driven by T̃_f.
         ``effort`` (the measured joint torques over the last step) selects the
         deadzone width to learn when ``deadzone_selector`` is "effort".
         ``learn`` False: the RFNN and the deadzone widths do not adapt on this
-        step (the friction observer still runs); see transport.LearningGate."""
+        step (the friction observer still runs); see transport.LearningGate.
+        """
         L1, L2, Mb = self.Lambda1, self.Lambda2, self.M_bar
         rq, rqd, rqdd = ref.q, ref.qd, ref.qdd
         # reject before anything learns: a NaN must never enter the estimators
         # (chained comparisons: NaN fails them, and they cost far less than all())
         L = STATE_LIMIT
         if not (-L < q[0] < L and -L < q[1] < L and -L < qd[0] < L and -L < qd[1] < L):
-            raise ValueError(f"controller: non-finite or absurd state q={tuple(q)}, "
-                             f"qdot={tuple(qd)} (|value| must stay below {L:g})")
+            raise ValueError(f'controller: non-finite or absurd state q={tuple(q)}, '
+                             f'qdot={tuple(qd)} (|value| must stay below {L:g})')
         if not (-L < rq[0] < L and -L < rq[1] < L and -L < rqd[0] < L and -L < rqd[1] < L
                 and -L < rqdd[0] < L and -L < rqdd[1] < L):
-            raise ValueError(f"controller: non-finite or absurd reference {tuple(rq)}, "
-                             f"{tuple(rqd)}, {tuple(rqdd)}")
+            raise ValueError(f'controller: non-finite or absurd reference {tuple(rq)}, '
+                             f'{tuple(rqd)}, {tuple(rqdd)}')
         y1 = (rq[0] - q[0], rq[1] - q[1])                                     # (15)
         y1d = (rqd[0] - qd[0], rqd[1] - qd[1])
         y2 = (qd[0] - L1[0] * y1[0] - rqd[0], qd[1] - L1[1] * y1[1] - rqd[1])  # (17)
@@ -120,7 +123,7 @@ class BacksteppingController:
             if self.oracle:
                 if Tf_true is None:
                     raise ValueError("friction_adaptation 'oracle' needs the true friction "
-                                     "torque (simulation only)")
+                                     'torque (simulation only)')
                 tf_hat = self.observer.column(TF)
                 drive = (-self.oracle_gain * (Tf_true[0] - tf_hat[0]),
                          -self.oracle_gain * (Tf_true[1] - tf_hat[1]))

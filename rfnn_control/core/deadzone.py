@@ -13,7 +13,8 @@ def deadzone(tau_d: float, d_plus: float, d_minus: float) -> float:
 
 def precompensate(u: float, d_plus_hat: float, d_minus_hat: float,
                   smoothing: float = 0.0) -> float:
-    """τd = u + d̂+ for u > 0, u − d̂− for u < 0 (28, with d̂− taken ≥ 0).
+    """
+    τd = u + d̂+ for u > 0, u − d̂− for u < 0 (28, with d̂− taken ≥ 0).
 
     The printed switch at u = 0 jumps by d̂+ + d̂−. With ``smoothing`` > 0 the
     offset is blended linearly over |u| < smoothing, which leaves a small

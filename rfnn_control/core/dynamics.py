@@ -1,4 +1,5 @@
-"""Two-link direct-drive arm in the vertical plane, point masses at the link ends.
+"""
+Two-link direct-drive arm in the vertical plane, point masses at the link ends.
 
 MODEL.md §1, equations (1), (93); kinematics (102)-(104) in the standard
 convention x = L1 cos q1 + L2 cos(q1+q2) that the paper's own q(0) satisfies.
@@ -7,13 +8,14 @@ numpy's per-call overhead dominates.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 
 @dataclass
 class ArmParameters:
     """Table 1: link masses (kg), lengths (m), gravity (m/s^2)."""
+
     m1: float = 3.5
     m2: float = 0.75
     L1: float = 1.0
@@ -75,8 +77,8 @@ def inverse_kinematics(L1: float, L2: float, x: float, y: float):
     c = (x * x + y * y - L1 * L1 - L2 * L2) / (2.0 * L1 * L2)
     if not -1.0 <= c <= 1.0 or not math.isfinite(c):
         raise UnreachableError(
-            f"point ({x!r}, {y!r}) m is out of reach of links L1={L1}, L2={L2} "
-            f"(|p| must lie in [{abs(L1 - L2)}, {L1 + L2}] m)")
+            f'point ({x!r}, {y!r}) m is out of reach of links L1={L1}, L2={L2} '
+            f'(|p| must lie in [{abs(L1 - L2)}, {L1 + L2}] m)')
     q2 = math.atan2(math.sqrt(1.0 - c * c), c)
     q1 = math.atan2(y, x) - math.atan2(L2 * math.sin(q2), L1 + L2 * math.cos(q2))
     return q1, q2

@@ -1,4 +1,5 @@
-"""Friction-state observer with parameter estimators, and the deadzone-width estimator.
+"""
+Friction-state observer with parameter estimators, and the deadzone-width estimator.
 
 Sign convention (ours, derived in docs/model.md): y2 = q̇ − Λ1 y1 − q̇_d, so
 y2 > 0 means the joint runs ahead of the reference and needs less torque. With
@@ -17,8 +18,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
+import numpy as np
 
 from .friction import stribeck
 
@@ -29,7 +30,8 @@ TS, TC, QS, ETA0, ETA3, ETA4, ETAA, LO0, HI0, LO3, HI3, LO4, HI4 = range(13)
 
 
 class FrictionObserver:
-    """Elasto-plastic friction observers (24)-(26) with the laws (47)-(50), one row per joint.
+    """
+    Elasto-plastic friction observers (24)-(26) with the laws (47)-(50), one row per joint.
 
     ``state[i]`` = (ẑ, σ̂0, σ̂3, σ̂4, â, h(q̇), T̂_f) of joint i; ``params[i]`` = the
     nominal Stribeck curve (Ts, Tc, q̇s), the rates (η0, η3, η4, η_a) and the
@@ -58,10 +60,12 @@ class FrictionObserver:
         return tuple(self.state[:, TF].tolist())
 
     def update(self, drive, dt: float):
-        """Advance ẑ (24) and the estimates over dt (after estimate(), same q̇).
+        """
+        Advance ẑ (24) and the estimates over dt (after estimate(), same q̇).
 
         ``drive`` per joint is the second backstepping error y2, or the
-        simulation-only oracle −κ T̃_f (module docstring)."""
+        simulation-only oracle −κ T̃_f (module docstring).
+        """
         self._drive[:] = drive
         _update(self.state, self.params, self._qd, self._drive, dt)
 
@@ -104,7 +108,8 @@ def _update(st, pr, qd, y2, dt):
 
 
 class DeadzoneEstimator:
-    """One joint's deadzone widths (46): d̂+ learns while u ≥ 0, d̂− while u < 0.
+    """
+    One joint's deadzone widths (46): d̂+ learns while u ≥ 0, d̂− while u < 0.
 
     Under-compensating d+ makes the joint lag (y2 < 0) while u > 0, so
     d̂̇+ = −J y2; under-compensating d− makes it lead (y2 > 0) while u < 0, so
@@ -117,7 +122,8 @@ class DeadzoneEstimator:
         self._xi = None   # which width the command of the previous step used
 
     def update(self, u: float, y2: float, dt: float, applied: float | None = None):
-        """Credit y2 to the width that shaped the command which produced it.
+        """
+        Credit y2 to the width that shaped the command which produced it.
 
         In a sampled loop y2(t_k) is the effect of τd(t_{k-1}); pairing it with
         the selector ξ of u(t_k) instead would correlate the two through the

@@ -1,4 +1,5 @@
-"""Joint friction: LuGre (3)-(5) and elasto-plastic (6)-(9), MODEL.md §2.
+"""
+Joint friction: LuGre (3)-(5) and elasto-plastic (6)-(9), MODEL.md §2.
 
 The bristle state z obeys ż = q̇ − α(z, q̇) σ0 h(q̇) z and the torque is
 T_f = σ0 z + σ1 ż + σ2 q̇. LuGre is α ≡ 1; the constant-α variant uses the
@@ -9,15 +10,15 @@ them 8 times per 1 ms step, and tests and figures call the same code.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 from numba import njit
 
-LUGRE = "lugre"
-ELASTO_PLASTIC = "elasto_plastic"
-CONSTANT_ALPHA = "elasto_plastic_constant_alpha"
-NONE = "none"   # frictionless joint (tests, studies)
+LUGRE = 'lugre'
+ELASTO_PLASTIC = 'elasto_plastic'
+CONSTANT_ALPHA = 'elasto_plastic_constant_alpha'
+NONE = 'none'   # frictionless joint (tests, studies)
 MODEL_CODES = {NONE: 0, LUGRE: 1, CONSTANT_ALPHA: 2, ELASTO_PLASTIC: 3}
 N_PARAMS = 9    # packed layout of JointFriction.packed()
 
@@ -25,6 +26,7 @@ N_PARAMS = 9    # packed layout of JointFriction.packed()
 @dataclass
 class JointFriction:
     """One joint's friction parameters (Table 2)."""
+
     sigma0: float
     sigma1: float
     sigma2: float
@@ -96,7 +98,8 @@ def steady_state_torque(f: JointFriction, v: float) -> float:
 
 def simulate_block(f: JointFriction, inertia: float, torque, duration: float,
                    dt: float = 1e-4):
-    """A single inertia with friction driven by ``torque(t)``; RK4, fixed step.
+    """
+    A single inertia with friction driven by ``torque(t)``; RK4, fixed step.
 
     Returns (t, x, T_applied, T_f) lists sampled every 10 steps: the drift
     experiment of Fig. 1.

@@ -9,18 +9,19 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit
+import numpy as np
 
-from ..interfaces import TRUE_SIGNAL_NAMES
 from . import friction as fr
 from .deadzone import deadzone
 from .dynamics import ArmParameters
+from ..interfaces import TRUE_SIGNAL_NAMES
 
 
 class PlantState:
     """(q, q̇, z) per joint plus the step index k (t = k · dt)."""
-    __slots__ = ("k", "q1", "q2", "v1", "v2", "z1", "z2")
+
+    __slots__ = ('k', 'q1', 'q2', 'v1', 'v2', 'z1', 'z2')
 
     def __init__(self, k, q1, q2, v1, v2, z1, z2):
         self.k, self.q1, self.q2, self.v1, self.v2, self.z1, self.z2 = k, q1, q2, v1, v2, z1, z2
@@ -35,29 +36,29 @@ def command_fault(values, n: int = 2, limit: float = math.inf):
     try:
         values = [float(v) for v in values]
     except (TypeError, ValueError):
-        return f"not a list of numbers: {values!r}"
+        return f'not a list of numbers: {values!r}'
     if len(values) != n:
-        return f"{len(values)} values, expected {n}"
+        return f'{len(values)} values, expected {n}'
     # a non-finite entry first, wherever it is: it says the sender is broken,
     # which matters more than a magnitude over the limit beside it
     for i, v in enumerate(values):
         if not math.isfinite(v):
-            return f"entry {i} is {v}"
+            return f'entry {i} is {v}'
     for i, v in enumerate(values):
         if abs(v) > limit:
-            return f"entry {i} = {v:g} exceeds the effort limit {limit:g}"
+            return f'entry {i} = {v:g} exceeds the effort limit {limit:g}'
     return None
 
 
 def apply_case(params: dict, case: dict) -> dict:
     """Plant parameters with the case's ``scale`` entries applied (Case II)."""
     out = dict(params)
-    for name, factor in (case.get("scale") or {}).items():
+    for name, factor in (case.get('scale') or {}).items():
         if name not in out:
             raise ValueError(f"case scale names unknown plant parameter '{name}'")
         factors = factor if isinstance(factor, list) else [factor] * len(out[name])
         out[name] = [v * f for v, f in zip(out[name], factors)]
-    out["a"] = [min(a, 1.0) for a in out["a"]]   # α is a fraction by definition
+    out['a'] = [min(a, 1.0) for a in out['a']]   # α is a fraction by definition
     return out
 
 
@@ -68,24 +69,24 @@ class ArmPlant:
         case = case or {}
         p = apply_case(params, case)
         self.params = p
-        self.dt = p["dt"]
-        self.substeps = int(p["substeps"])
+        self.dt = p['dt']
+        self.substeps = int(p['substeps'])
         self.h = self.dt / self.substeps
         self._x = np.zeros(6)
-        self.arm = ArmParameters(p["m1"], p["m2"], p["L1"], p["L2"], p["g"])
-        self.friction = [fr.JointFriction(p["sigma0"][i], p["sigma1"][i], p["sigma2"][i],
-                                          p["Ts"][i], p["Tc"][i], p["qdot_s"][i], p["a"][i],
-                                          p["z_ba_ratio"][i], p["friction_model"])
+        self.arm = ArmParameters(p['m1'], p['m2'], p['L1'], p['L2'], p['g'])
+        self.friction = [fr.JointFriction(p['sigma0'][i], p['sigma1'][i], p['sigma2'][i],
+                                          p['Ts'][i], p['Tc'][i], p['qdot_s'][i], p['a'][i],
+                                          p['z_ba_ratio'][i], p['friction_model'])
                          for i in range(2)]
-        self.d_plus, self.d_minus = list(p["deadzone_plus"]), list(p["deadzone_minus"])
-        self._events = self._compile_events(case.get("events") or [])
-        self._loads = [(int(l["joint"]) - 1, float(l["amplitude"]), float(l["omega"]))
-                       for l in case.get("loads") or []]
+        self.d_plus, self.d_minus = list(p['deadzone_plus']), list(p['deadzone_minus'])
+        self._events = self._compile_events(case.get('events') or [])
+        self._loads = [(int(l['joint']) - 1, float(l['amplitude']), float(l['omega']))
+                       for l in case.get('loads') or []]
         self._step_load = [0.0, 0.0]
-        q0, v0 = p["q0"], p["qdot0"]
+        q0, v0 = p['q0'], p['qdot0']
         self.state = PlantState(0, q0[0], q0[1], v0[0], v0[1], 0.0, 0.0)
         self.applied = (0.0, 0.0)     # torque after the deadzone, mean over the last step
-        self.effort_limit = p["effort_limit"]
+        self.effort_limit = p['effort_limit']
         self._events_applied_through = -1
         self._bind()
 
@@ -94,21 +95,21 @@ class ArmPlant:
         """Map step index → actions; events are step-aligned by construction."""
         table = {}
         for e in events:
-            k0 = int(round(float(e["t"]) / self.dt))
-            if e["type"] == "impulse":
-                n = max(1, int(round(float(e.get("duration", self.dt)) / self.dt)))
-                j = int(e["joint"]) - 1
-                table.setdefault(k0, []).append(("load", j, float(e["torque"])))
-                table.setdefault(k0 + n, []).append(("load", j, -float(e["torque"])))
-            elif e["type"] == "mass_scale":
-                table.setdefault(k0, []).append(("mass", e["mass"], float(e["factor"])))
+            k0 = int(round(float(e['t']) / self.dt))
+            if e['type'] == 'impulse':
+                n = max(1, int(round(float(e.get('duration', self.dt)) / self.dt)))
+                j = int(e['joint']) - 1
+                table.setdefault(k0, []).append(('load', j, float(e['torque'])))
+                table.setdefault(k0 + n, []).append(('load', j, -float(e['torque'])))
+            elif e['type'] == 'mass_scale':
+                table.setdefault(k0, []).append(('mass', e['mass'], float(e['factor'])))
             else:
                 raise ValueError(f"unknown case event type {e['type']!r}")
         return table
 
     def _apply_events(self, k):
         for kind, a, b in self._events.get(k, ()):
-            if kind == "load":
+            if kind == 'load':
                 self._step_load[a] += b
             else:
                 setattr(self.arm, a, getattr(self.arm, a) * b)
@@ -127,7 +128,8 @@ class ArmPlant:
         self._loads_arr = np.array(self._loads, dtype=float).reshape(-1, 3)
 
     def step(self, tau_d, tau_d_prev=None, switch_substep: int = 0):
-        """Advance one sample period under commanded torques ``tau_d``.
+        """
+        Advance one sample period under commanded torques ``tau_d``.
 
         ``tau_d_prev`` applies over the first ``switch_substep`` substeps (a
         command that arrived late, realtime mode); lockstep passes neither.
@@ -137,7 +139,7 @@ class ArmPlant:
         for cmd in (tau_d,) if tau_d_prev is None else (tau_d, tau_d_prev):
             # fast path first (NaN fails the comparisons); the full check names the fault
             if len(cmd) != 2 or not (-lim <= cmd[0] <= lim and -lim <= cmd[1] <= lim):
-                raise ValueError(f"plant: torque command rejected ({command_fault(cmd, 2, lim)})")
+                raise ValueError(f'plant: torque command rejected ({command_fault(cmd, 2, lim)})')
         s = self.state
         if self._events_applied_through < s.k:     # once per step, even if a step is retried
             self._apply_events(s.k)
@@ -153,7 +155,7 @@ class ArmPlant:
                   self._loads_arr, self._step_load[0], self._step_load[1])
         q1, q2, v1, v2, z1, z2 = x.tolist()
         if not math.isfinite(q1 + q2 + v1 + v2 + z1 + z2):
-            raise FloatingPointError(f"plant state became non-finite at step {s.k}: {x.tolist()}")
+            raise FloatingPointError(f'plant state became non-finite at step {s.k}: {x.tolist()}')
         w = n_prev / n
         self.applied = (t1, t2) if not n_prev else (w * p1 + (1.0 - w) * t1, w * p2 + (1.0 - w) * t2)
         self.state = PlantState(s.k + 1, q1, q2, v1, v2, z1, z2)

@@ -1,4 +1,5 @@
-"""Four-layer recurrent fuzzy neural network (33)-(37) with online learning (60)-(73).
+"""
+Four-layer recurrent fuzzy neural network (33)-(37) with online learning (60)-(73).
 
 Layer 1 (input, recurrent)       O1_i = x_i (1 + w_i O1_i(t−T))           (33) [choose]
 Layer 2 (membership, recurrent)  O2_ij = exp(−(O1_i + w_ij O2_ij(t−T) − m_ij)² / s_ij²)  (34)
@@ -20,8 +21,8 @@ from __future__ import annotations
 import math
 import random
 
-import numpy as np
 from numba import njit
+import numpy as np
 
 N_IN, N_MF, N_OUT = 4, 5, 2
 RECURRENT_LIMIT = 0.9   # |w_i|, |w_ij| below 1 keep the recurrences contracting
@@ -29,8 +30,11 @@ S_MIN = 0.05            # widths stay positive
 
 
 class RFNN:
-    """The paper's 4-5-5-2 RFNN (2-5-5-1 for the constrained arm's one free coordinate).
-    Inputs are expected normalised to about ±1."""
+    """
+    The paper's 4-5-5-2 RFNN (2-5-5-1 for the constrained arm's one free coordinate).
+
+    Inputs are expected normalised to about ±1.
+    """
 
     def __init__(self, seed: int, eta: float = 0.5, wf_limit: float = 0.05,
                  n_in: int = N_IN, n_out: int = N_OUT):

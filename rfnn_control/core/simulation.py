@@ -1,28 +1,30 @@
-"""In-process simulator: plant and controller stepped in lockstep at 1 kHz.
+"""
+In-process simulator: plant and controller stepped in lockstep at 1 kHz.
 
 The command computed from the state at t_k acts over [t_k, t_{k+1}] (no delay),
 exactly as the ROS suite's lockstep mode does across processes.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 
-from .controllers import SIGNAL_NAMES, make_controller
+from .controllers import make_controller, SIGNAL_NAMES
 from .params import load_cases, load_config
 from .plant import ArmPlant
 from .trajectories import make_reference
 
-STATE_NAMES = ("q_1", "q_2", "qd_1", "qd_2")
-APPLIED_NAMES = ("tau_1", "tau_2")
-REF_NAMES = ("qref_1", "qref_2", "qdref_1", "qdref_2", "qddref_1", "qddref_2", "xref", "yref")
+STATE_NAMES = ('q_1', 'q_2', 'qd_1', 'qd_2')
+APPLIED_NAMES = ('tau_1', 'tau_2')
+REF_NAMES = ('qref_1', 'qref_2', 'qdref_1', 'qdref_2', 'qddref_1', 'qddref_2', 'xref', 'yref')
 
 
 @dataclass
 class SimResult:
     """Every signal of a run, one row per step k (t = k dt), as numpy arrays."""
+
     t: np.ndarray
     signals: dict
     settings: dict = field(default_factory=dict)
@@ -33,45 +35,46 @@ class SimResult:
 
     def error(self):
         """Tracking error y1 = q_d − q per joint, shape (N, 2)."""
-        return np.stack([self["qref_1"] - self["q_1"], self["qref_2"] - self["q_2"]], axis=1)
+        return np.stack([self['qref_1'] - self['q_1'], self['qref_2'] - self['q_2']], axis=1)
 
 
 def make_plant(plant_params: dict, cases: dict | None = None):
     """The plant a ``plant_node`` parameter set describes: the free arm in its
     ``case``, or the constrained arm when ``task`` is "constrained"."""
-    if plant_params["task"] == "constrained":
+    if plant_params['task'] == 'constrained':
         from .constrained import ConstrainedPlant
         return ConstrainedPlant(plant_params)
     cases = cases if cases is not None else load_cases()
-    case = plant_params["case"]
+    case = plant_params['case']
     if case not in cases:
-        raise ValueError(f"unknown case {case!r}; known: {sorted(cases)}")
+        raise ValueError(f'unknown case {case!r}; known: {sorted(cases)}')
     return ArmPlant(plant_params, cases[case])
 
 
 def make_task_controller(controller_params: dict):
     """The controller a ``controller_node`` parameter set describes, for its task."""
-    if controller_params["task"] == "constrained":
+    if controller_params['task'] == 'constrained':
         from .constrained import ConstrainedController, LineConstraint
         from .controllers import VARIANTS
         p = controller_params
-        return ConstrainedController(p, LineConstraint(p["L1"], p["L2"], p["line_height"]), VARIANTS)
+        return ConstrainedController(p, LineConstraint(p['L1'], p['L2'], p['line_height']), VARIANTS)
     return make_controller(controller_params)
 
 
 def build(config: dict, case_name: str | None = None, cases: dict | None = None):
     """Plant, controller and reference for a validated config (case_name, if
     given, overrides plant_node.case)."""
-    plant_params = dict(config["plant_node"])
+    plant_params = dict(config['plant_node'])
     if case_name is not None:
-        plant_params["case"] = case_name
-    return (make_plant(plant_params, cases), make_task_controller(config["controller_node"]),
-            make_reference(config["trajectory_node"]))
+        plant_params['case'] = case_name
+    return (make_plant(plant_params, cases), make_task_controller(config['controller_node']),
+            make_reference(config['trajectory_node']))
 
 
-def run(config: dict, duration: float, case: str = "I", progress=None,
+def run(config: dict, duration: float, case: str = 'I', progress=None,
         divergence_limit: float = 1.0) -> SimResult:
-    """Step plant and controller in lockstep for ``duration`` s and log every signal.
+    """
+    Step plant and controller in lockstep for ``duration`` s and log every signal.
 
     Row k holds the state at t_k, the plant's true signals at t_k, the reference
     sample at t_k, the controller's signals of the command it computed from them,
@@ -80,7 +83,7 @@ def run(config: dict, duration: float, case: str = "I", progress=None,
     rad or the plant cannot go on (non-finite state, pushed off its workspace).
     """
     plant, ctrl, ref = build(config, case)
-    dt = config["plant_node"]["dt"]
+    dt = config['plant_node']['dt']
     n = int(round(duration / dt))
     rows, diverged = [], False
     for k in range(n + 1):
@@ -104,32 +107,32 @@ def run(config: dict, duration: float, case: str = "I", progress=None,
             progress(k, n)
     data = np.asarray(rows, dtype=float)
     names = STATE_NAMES + APPLIED_NAMES + plant.true_signal_names + REF_NAMES + ctrl.signal_names
-    settings = {"task": config["plant_node"]["task"], "case": case,
-                "controller": config["controller_node"]["controller"], "duration": duration,
-                "config": config}
+    settings = {'task': config['plant_node']['task'], 'case': case,
+                'controller': config['controller_node']['controller'], 'duration': duration,
+                'config': config}
     return SimResult(np.arange(len(rows)) * dt, {nm: data[:, i] for i, nm in enumerate(names)},
                      settings, diverged or not np.all(np.isfinite(data)))
 
 
-def simulate(case: str = "I", controller: str = "RFNN_WDFO", duration: float = 5.0,
+def simulate(case: str = 'I', controller: str = 'RFNN_WDFO', duration: float = 5.0,
              config: dict | None = None, overrides: dict | None = None,
              progress=None, divergence_limit: float = 1.0) -> SimResult:
     """Run one case of the free arm with one controller; ``overrides`` =
     {node: {param: value}} on top of config/paper.yaml."""
     ov = {k: dict(v) for k, v in (overrides or {}).items()}
-    ov.setdefault("controller_node", {})["controller"] = controller
-    ov.setdefault("plant_node", {})["case"] = case
+    ov.setdefault('controller_node', {})['controller'] = controller
+    ov.setdefault('plant_node', {})['case'] = case
     config = load_config(overrides=ov) if config is None else config
     return run(config, duration, case, progress, divergence_limit)
 
 
-def simulate_constrained(controller: str = "RFNN_WDFO", duration: float = 5.0,
+def simulate_constrained(controller: str = 'RFNN_WDFO', duration: float = 5.0,
                          overrides: dict | None = None, progress=None) -> SimResult:
     """The constrained task (Section 5.2): config/paper.yaml + config/constrained.yaml."""
     from .params import task_config_files
     ov = {k: dict(v) for k, v in (overrides or {}).items()}
-    ov.setdefault("controller_node", {})["controller"] = controller
-    return run(load_config(task_config_files("constrained"), overrides=ov), duration,
+    ov.setdefault('controller_node', {})['controller'] = controller
+    return run(load_config(task_config_files('constrained'), overrides=ov), duration,
                progress=progress)
 
 

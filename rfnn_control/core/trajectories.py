@@ -1,4 +1,5 @@
-"""Joint-space references from Cartesian paths, with analytic derivatives.
+"""
+Joint-space references from Cartesian paths, with analytic derivatives.
 
 Circle (103)-(104): x_d = x_c + R cos ωt, y_d = y_c + R sin ωt. Line: the
 end-effector goes back and forth between two points, p(t) = p0 + (p1 − p0) s(t)
@@ -10,11 +11,12 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from .dynamics import UnreachableError, inverse_kinematics, jacobian
+from .dynamics import inverse_kinematics, jacobian, UnreachableError
 
 
 class ReferenceSample(NamedTuple):
     """q_d, q̇_d, q̈_d per joint and the Cartesian point (x, y)."""
+
     q: tuple
     qd: tuple
     qdd: tuple
@@ -26,7 +28,7 @@ def _joint_space(L1, L2, p, pd, pdd) -> ReferenceSample:
     (j11, j12), (j21, j22) = jacobian(L1, L2, q1, q2)
     det = j11 * j22 - j12 * j21
     if abs(det) < 1e-9:
-        raise UnreachableError(f"point {p} m is at a kinematic singularity (det J = {det:g})")
+        raise UnreachableError(f'point {p} m is at a kinematic singularity (det J = {det:g})')
     v1 = (j22 * pd[0] - j12 * pd[1]) / det
     v2 = (-j21 * pd[0] + j11 * pd[1]) / det
     # J̇ q̇ from the second derivative of the forward kinematics
@@ -80,8 +82,8 @@ class LineReference:
 
 def make_reference(params: dict):
     """Build the reference a ``trajectory_node`` parameter set describes."""
-    if params["reference"] == "circle":
-        return CircleReference(params["L1"], params["L2"], params["circle_center"],
-                               params["circle_radius"], params["circle_omega"])
-    return LineReference(params["L1"], params["L2"], params["line_start"],
-                         params["line_end"], params["line_period"], params["line_phase"])
+    if params['reference'] == 'circle':
+        return CircleReference(params['L1'], params['L2'], params['circle_center'],
+                               params['circle_radius'], params['circle_omega'])
+    return LineReference(params['L1'], params['L2'], params['line_start'],
+                         params['line_end'], params['line_period'], params['line_phase'])

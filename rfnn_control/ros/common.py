@@ -1,4 +1,5 @@
-"""ROS glue shared by the nodes: parameters, stamps, QoS, the lean spin loop, main().
+"""
+ROS glue shared by the nodes: parameters, stamps, QoS, the lean spin loop, main().
 
 Nothing here knows physics or control; the nodes call the core
 (ArmPlant.step, BacksteppingController.update, reference.sample).
@@ -12,35 +13,34 @@ import ctypes
 import gc
 import math
 import os
+from pathlib import Path
 import signal
 import struct
 import sys
 import time
-from pathlib import Path
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerGuardCondition
 
-from ..core import params as P
-
-from ..interfaces import (CLOCK, COMMANDS, DIAGNOSTICS, FREE_COORDINATE, JOINT_NAMES,  # noqa: F401
-                          JOINT_STATES, POINT, SIGNALS, TRAJECTORY, TRUE_SIGNALS, cdr_stamp_ns,
-                          set_stamp, stamp_ns, step_ns, step_of)
 from .. import interfaces as I
+from ..core import params as P
+from ..interfaces import (cdr_stamp_ns, CLOCK, COMMANDS, DIAGNOSTICS, FREE_COORDINATE, JOINT_NAMES,
+                          JOINT_STATES, POINT, set_stamp, SIGNALS, stamp_ns, step_ns, step_of,
+                          TRAJECTORY, TRUE_SIGNALS)
 
 
 def to_profile(spec: I.Qos) -> QoSProfile:
     """The rclpy QoSProfile of a contract Qos."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=spec.depth,
-                      reliability=(ReliabilityPolicy.RELIABLE if spec.reliability == "reliable"
+                      reliability=(ReliabilityPolicy.RELIABLE if spec.reliability == 'reliable'
                                    else ReliabilityPolicy.BEST_EFFORT),
                       durability=(DurabilityPolicy.TRANSIENT_LOCAL
-                                  if spec.durability == "transient_local"
+                                  if spec.durability == 'transient_local'
                                   else DurabilityPolicy.VOLATILE))
 
 
@@ -79,7 +79,8 @@ def _quiet_stderr():
 
 
 class CdrTemplate:
-    """A message of fixed layout kept as its serialized CDR bytes.
+    """
+    A message of fixed layout kept as its serialized CDR bytes.
 
     The hot loop patches the stamp and the float64 values in place and
     publishes the bytes: rclpy publishes ``bytes`` as a serialized message
@@ -91,11 +92,11 @@ class CdrTemplate:
     fields, in the order ``set`` takes their values.
     """
 
-    def __init__(self, msg, arrays=(), stamp="header.stamp"):
+    def __init__(self, msg, arrays=(), stamp='header.stamp'):
         from rclpy.serialization import serialize_message
         if stamp is not None:
             t = msg
-            for part in stamp.split("."):
+            for part in stamp.split('.'):
                 t = getattr(t, part)
             t.sec, t.nanosec = 0x5A5A5A5A, 0x3C3C3C3C
         n_values, sentinels = 0, []
@@ -106,12 +107,12 @@ class CdrTemplate:
                 sentinels.append(a[i])
                 n_values += 1
         cdr = self._exact(serialize_message(msg), type(msg))
-        order = "<" if cdr[1] & 1 else ">"
+        order = '<' if cdr[1] & 1 else '>'
         self.buf = bytearray(cdr)
-        self._stamp = struct.Struct(order + "iI")
+        self._stamp = struct.Struct(order + 'iI')
         self._stamp_at = (None if stamp is None
                           else self._find(cdr, self._stamp.pack(0x5A5A5A5A, 0x3C3C3C3C)))
-        at = [self._find(cdr, struct.pack(order + "d", v)) for v in sentinels]
+        at = [self._find(cdr, struct.pack(order + 'd', v)) for v in sentinels]
         # the values of one array are contiguous: pack runs of consecutive offsets at once
         self._runs = []
         i = 0
@@ -119,7 +120,7 @@ class CdrTemplate:
             j = i
             while j + 1 < len(at) and at[j + 1] == at[j] + 8:
                 j += 1
-            self._runs.append((at[i], i, j + 1, struct.Struct(f"{order}{j + 1 - i}d")))
+            self._runs.append((at[i], i, j + 1, struct.Struct(f'{order}{j + 1 - i}d')))
             i = j + 1
         self.n_values = n_values
 
@@ -139,7 +140,7 @@ class CdrTemplate:
                 return False
         with _quiet_stderr():       # the C deserialiser prints each failure
             if not complete(len(cdr)):
-                raise ValueError(f"CdrTemplate: {msg_type.__name__} does not deserialise")
+                raise ValueError(f'CdrTemplate: {msg_type.__name__} does not deserialise')
             n = len(cdr)
             while n > 4 and complete(n - 1):
                 n -= 1
@@ -149,7 +150,7 @@ class CdrTemplate:
     def _find(cdr: bytes, pattern: bytes) -> int:
         at = cdr.find(pattern)
         if at < 0 or cdr.find(pattern, at + 1) >= 0:
-            raise ValueError("CdrTemplate: a sentinel is missing or repeated in the CDR")
+            raise ValueError('CdrTemplate: a sentinel is missing or repeated in the CDR')
         return at
 
     def set(self, sec: int, nanosec: int, values=()) -> bytes:
@@ -164,7 +165,7 @@ class CdrTemplate:
 
 def darray(n: int):
     """A float64 array for a message field, filled in place each step."""
-    return array.array("d", bytes(8 * n))
+    return array.array('d', bytes(8 * n))
 
 
 # -- configuration ------------------------------------------------------------
@@ -176,15 +177,15 @@ def config_dir() -> Path:
     except FileNotFoundError:
         pass
     candidates = []
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
         if prefix:
-            candidates.append(Path(prefix) / "share" / "rfnn_control" / "config")
+            candidates.append(Path(prefix) / 'share' / 'rfnn_control' / 'config')
     here = Path(__file__).resolve()
     # <prefix>/lib/pythonX.Y/site-packages/rfnn_control/ros/common.py
     if len(here.parents) > 5:
-        candidates.append(here.parents[5] / "share" / "rfnn_control" / "config")
+        candidates.append(here.parents[5] / 'share' / 'rfnn_control' / 'config')
     for c in candidates:
-        if (c / "paper.yaml").is_file():
+        if (c / 'paper.yaml').is_file():
             return c
     raise FileNotFoundError("cannot find rfnn_control's config/paper.yaml; set RFNN_CONFIG_DIR")
 
@@ -207,17 +208,17 @@ def declare_parameters(node, node_name: str, live: tuple = (), on_change=None) -
     start-up, to build the plant / controller / reference) and then passed to
     ``on_change(validated_params)``.
     """
-    defaults = P.load_config(config_dir() / "paper.yaml")[node_name]
+    defaults = P.load_config(config_dir() / 'paper.yaml')[node_name]
     schema = P.SCHEMAS[node_name]
     desc = ParameterDescriptor(dynamic_typing=True)
     for name in schema:
         node.declare_parameter(name, defaults[name], desc)
     values = {name: _plain(node.get_parameter(name).value) for name in schema}
     current = P.validate(node_name, values)
-    state = {"params": current}
+    state = {'params': current}
 
     def callback(changes):
-        new = dict(state["params"])
+        new = dict(state['params'])
         touched = []
         for p in changes:
             if p.name in schema:
@@ -229,13 +230,13 @@ def declare_parameters(node, node_name: str, live: tuple = (), on_change=None) -
             validated = P.validate(node_name, new)
         except P.ParameterError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        fixed = [n for n in touched if n not in live and validated[n] != state["params"][n]]
+        fixed = [n for n in touched if n not in live and validated[n] != state['params'][n]]
         if fixed:
             return SetParametersResult(
                 successful=False,
-                reason=f"{node_name}: parameter(s) {fixed} are read at start-up; restart the node "
+                reason=f'{node_name}: parameter(s) {fixed} are read at start-up; restart the node '
                        f"to change them (changeable while running: {list(live) or 'none'})")
-        state["params"] = validated
+        state['params'] = validated
         if on_change is not None:
             on_change(validated)
         return SetParametersResult(successful=True)
@@ -246,10 +247,13 @@ def declare_parameters(node, node_name: str, live: tuple = (), on_change=None) -
 
 # -- logging -------------------------------------------------------------------
 class Throttle:
-    """Rate-limited logging per key. rclpy's ``throttle_duration_sec`` walks
-    the caller's frames with ``inspect`` on every call, throttled or not
-    (~1 ms each): at 1 kHz that alone stalls a node, so the check comes first
-    here and the logger is called at most once per ``period`` per key."""
+    """
+    Rate-limited logging per key.
+
+    rclpy's ``throttle_duration_sec`` walks the caller's frames with ``inspect`` on every call,
+    throttled or not (~1 ms each): at 1 kHz that alone stalls a node, so the check comes first here
+    and the logger is called at most once per ``period`` per key.
+    """
 
     def __init__(self, logger, period: float = 1.0):
         self.logger, self.period = logger, period
@@ -266,7 +270,7 @@ class Throttle:
         n = self._suppressed.pop(key, 0)
         text = message() if callable(message) else message
         if n:
-            text += f" ({n} more like this in the last {now - last:.1f} s)"
+            text += f' ({n} more like this in the last {now - last:.1f} s)'
         _EMIT[level](self.logger, text)
 
 
@@ -294,8 +298,8 @@ def _fatal(logger, text):
     logger.fatal(text)
 
 
-_EMIT = {"debug": _debug, "info": _info, "warning": _warning, "warn": _warning,
-         "error": _error, "fatal": _fatal}
+_EMIT = {'debug': _debug, 'info': _info, 'warning': _warning, 'warn': _warning,
+         'error': _error, 'fatal': _fatal}
 
 
 # -- waiting for the graph ----------------------------------------------------
@@ -303,9 +307,9 @@ def parse_wait_spec(items) -> dict:
     """['/joint_states=2', ...] -> {'/joint_states': 2}."""
     out = {}
     for item in items or ():
-        topic, _, n = item.partition("=")
+        topic, _, n = item.partition('=')
         if not topic or not n.isdigit():
-            raise ValueError(f"--wait-for expects TOPIC=N, got {item!r}")
+            raise ValueError(f'--wait-for expects TOPIC=N, got {item!r}')
         out[topic] = int(n)
     return out
 
@@ -327,7 +331,8 @@ def subscriptions_seen(node, topic: str, own_publishers: dict) -> int:
 
 # -- the spin loop ------------------------------------------------------------
 class LeanLoop:
-    """A single-threaded spin loop for one node with one reusable wait set.
+    """
+    A single-threaded spin loop for one node with one reusable wait set.
 
     rclpy's SingleThreadedExecutor rebuilds its wait set and walks every
     entity of the node on each callback (~1 ms per message here); this loop
@@ -393,7 +398,7 @@ class LeanLoop:
         n = 0
         self.taking = True
         try:
-            for ptr in ws.get_ready_entities("subscription"):
+            for ptr in ws.get_ready_entities('subscription'):
                 handle, msg_type, raw, cb, with_info = self._ready_map[ptr]
                 while True:
                     taken = handle.take_message(msg_type, raw)
@@ -462,20 +467,21 @@ def set_realtime_priority(priority: int, name: str) -> bool:
     if not priority:
         return False
     if not 1 <= priority <= 99:
-        raise SystemExit(f"{name}: --realtime-priority must be 1..99 (or 0 = off), "
-                         f"got {priority}")
+        raise SystemExit(f'{name}: --realtime-priority must be 1..99 (or 0 = off), '
+                         f'got {priority}')
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except (PermissionError, OSError, AttributeError) as exc:
-        print(f"{name}: cannot run at SCHED_FIFO priority {priority} ({exc}); using the normal "
-              "scheduler (grant CAP_SYS_NICE or an rtprio limit in /etc/security/limits.conf)",
+        print(f'{name}: cannot run at SCHED_FIFO priority {priority} ({exc}); using the normal '
+              'scheduler (grant CAP_SYS_NICE or an rtprio limit in /etc/security/limits.conf)',
               file=sys.stderr, flush=True)
         return False
     return True
 
 
 def run_node(node_factory, name: str, argv=None, add_arguments=None) -> int:
-    """Init rclpy, build the node, spin it, shut down cleanly on SIGINT/SIGTERM.
+    """
+    Init rclpy, build the node, spin it, shut down cleanly on SIGINT/SIGTERM.
 
     Arguments outside ``--ros-args`` are the node's own options (parsed by
     ``add_arguments``); a bad parameter or option ends the start-up with its
@@ -487,9 +493,9 @@ def run_node(node_factory, name: str, argv=None, add_arguments=None) -> int:
     signal.signal(signal.SIGINT, _on_signal)
     signal.signal(signal.SIGTERM, _on_signal)
     parser = argparse.ArgumentParser(prog=name)
-    parser.add_argument("--realtime-priority", type=int, default=0, metavar="N",
-                        help="run every thread of the node (its DDS threads too) under "
-                             "SCHED_FIFO priority N (1-99; 0 = the normal scheduler)")
+    parser.add_argument('--realtime-priority', type=int, default=0, metavar='N',
+                        help='run every thread of the node (its DDS threads too) under '
+                             'SCHED_FIFO priority N (1-99; 0 = the normal scheduler)')
     early, _ = parser.parse_known_args(rclpy.utilities.remove_ros_args(argv)[1:])
     # before rclpy.init: the middleware's threads, created there, inherit it
     set_realtime_priority(early.realtime_priority, name)
@@ -512,10 +518,10 @@ def run_node(node_factory, name: str, argv=None, add_arguments=None) -> int:
         _LOOPS.append(node.loop)
         code = node.loop.spin()
     except P.ParameterError as exc:
-        print(f"{name}: invalid parameter: {exc}", file=sys.stderr, flush=True)
+        print(f'{name}: invalid parameter: {exc}', file=sys.stderr, flush=True)
         code = 2
     except StartupError as exc:
-        print(f"{name}: {exc}", file=sys.stderr, flush=True)
+        print(f'{name}: {exc}', file=sys.stderr, flush=True)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -526,7 +532,7 @@ def run_node(node_factory, name: str, argv=None, add_arguments=None) -> int:
             except KeyboardInterrupt:
                 pass
             except Exception as exc:   # noqa: BLE001 - report, keep shutting down
-                print(f"{name}: error while closing: {exc!r}", file=sys.stderr, flush=True)
+                print(f'{name}: error while closing: {exc!r}', file=sys.stderr, flush=True)
                 code = code or 1
             node.destroy_node()
         rclpy.try_shutdown()

@@ -1,6 +1,8 @@
-"""plant_node: the simulator. Owns time; publishes /clock, /joint_states and
-/plant/true_signals once per 1 ms step and integrates the arm under the
-commands of /effort_controller/commands (docs/nodes.md).
+"""
+plant_node: the simulator.
+
+Owns time; publishes /clock, /joint_states and /plant/true_signals once per 1 ms step and
+integrates the arm under the commands of /effort_controller/commands (docs/nodes.md).
 
 Lockstep: state k is published, then the plant waits for exactly one command
 and integrates [t_k, t_{k+1}] under it, as ``simulation.simulate`` does.
@@ -9,9 +11,9 @@ first substep that starts after it arrived.
 """
 from __future__ import annotations
 
+from collections import deque
 import struct
 import time
-from collections import deque
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -19,11 +21,11 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from . import common as C
 from ..core import params as P
+from ..core.command_path import step_arguments, substep_commands
 from ..core.plant import command_fault
 from ..core.simulation import make_plant
-from ..core.command_path import step_arguments, substep_commands
-from . import common as C
 
 LAT_BIN_US, LAT_BINS = 10, 5000    # latency histogram: 10 µs bins up to 50 ms (last = more)
 
@@ -32,7 +34,7 @@ def _hist_percentile(hist, q):
     """The q-quantile (upper bin edge, µs) of a latency histogram; nan if empty."""
     total = sum(hist)
     if not total:
-        return float("nan")
+        return float('nan')
     need, acc = q * total, 0
     for i, n in enumerate(hist):
         acc += n
@@ -44,50 +46,50 @@ def _hist_percentile(hist, q):
 MATCH_GRACE = 3.0       # s (wall) the start waits for every discovered reader to match
 REPUBLISH_AFTER = 0.2   # s (wall) of waiting before a new subscriber gets state k again
 REPUBLISH_REPEAT = 5    # ... and again every 2 * REPUBLISH_AFTER, this many times at most
-LIVE = ("real_time_factor", "command_timeout", "watchdog_timeout", "hold_timeout", "max_catch_up",
-        "safe_command")
+LIVE = ('real_time_factor', 'command_timeout', 'watchdog_timeout', 'hold_timeout', 'max_catch_up',
+        'safe_command')
 
 
 def add_arguments(parser):
-    parser.add_argument("--duration", type=float, default=None,
-                        help="simulated seconds to run, then exit (default: until stopped)")
-    parser.add_argument("--wait-for", action="append", default=None, metavar="TOPIC=N",
-                        help="before step 0 wait until TOPIC has N subscriptions besides "
+    parser.add_argument('--duration', type=float, default=None,
+                        help='simulated seconds to run, then exit (default: until stopped)')
+    parser.add_argument('--wait-for', action='append', default=None, metavar='TOPIC=N',
+                        help='before step 0 wait until TOPIC has N subscriptions besides '
                              "this node's (repeatable); default in lockstep: "
-                             f"{C.JOINT_STATES}=1")
-    parser.add_argument("--settle", type=float, default=0.2,
-                        help="wall seconds to wait after the graph is complete (default 0.2)")
-    parser.add_argument("--progress", action="store_true",
+                             f'{C.JOINT_STATES}=1')
+    parser.add_argument('--settle', type=float, default=0.2,
+                        help='wall seconds to wait after the graph is complete (default 0.2)')
+    parser.add_argument('--progress', action='store_true',
                         help="print 'PROGRESS k n rate' lines on stdout (for rfnn sim)")
 
 
 class PlantNode(Node):
     def __init__(self, opts=None, **node_kwargs):
-        super().__init__("plant_node", **node_kwargs)
+        super().__init__('plant_node', **node_kwargs)
         self.opts = opts
         self.throttle = C.Throttle(self.get_logger())
-        cfg = C.declare_parameters(self, "plant_node", LIVE, self._on_params)
+        cfg = C.declare_parameters(self, 'plant_node', LIVE, self._on_params)
         self.cfg = cfg
-        cases = P.load_cases(C.config_dir() / "cases.yaml")
+        cases = P.load_cases(C.config_dir() / 'cases.yaml')
         self.plant = make_plant(cfg, cases)      # the free arm, or the constrained one (task)
-        self.effort_limit = cfg["effort_limit"]
+        self.effort_limit = cfg['effort_limit']
         # compile (numba) and load the core now, not at step 0: a throwaway copy
         warm = make_plant(cfg, cases)
-        warm.step(tuple(cfg["safe_command"]))
+        warm.step(tuple(cfg['safe_command']))
         warm.true_signals()
-        self.dt = cfg["dt"]
+        self.dt = cfg['dt']
         self.dt_ns = C.step_ns(self.dt)
-        self.lockstep = cfg["lockstep"]
+        self.lockstep = cfg['lockstep']
         self._on_params(cfg)
 
-        duration = getattr(opts, "duration", None)
+        duration = getattr(opts, 'duration', None)
         self.n_end = None if duration is None else int(round(duration / self.dt))
-        wait = C.parse_wait_spec(getattr(opts, "wait_for", None))
-        if getattr(opts, "wait_for", None) is None and self.lockstep:
+        wait = C.parse_wait_spec(getattr(opts, 'wait_for', None))
+        if getattr(opts, 'wait_for', None) is None and self.lockstep:
             wait = {C.JOINT_STATES: 1}
         self.wait_spec = wait
-        self.settle = getattr(opts, "settle", 0.2)
-        self.progress = getattr(opts, "progress", False)
+        self.settle = getattr(opts, 'settle', 0.2)
+        self.progress = getattr(opts, 'progress', False)
 
         self.pub_clock = self.create_publisher(Clock, C.CLOCK, C.CLOCK_QOS)
         self.pub_js = self.create_publisher(JointState, C.JOINT_STATES, C.STATE_QOS)
@@ -115,18 +117,18 @@ class PlantNode(Node):
         self._true.position = C.darray(len(self.plant.true_signal_names))
         # constrained task: the free coordinate, readable on its own (docs/nodes.md)
         self.pub_free = None
-        if cfg["task"] == "constrained":
+        if cfg['task'] == 'constrained':
             self.pub_free = self.create_publisher(JointState, C.FREE_COORDINATE, C.STATE_QOS)
             self._own[C.FREE_COORDINATE] = self.pub_free
             self._free = JointState()
-            self._free.name = ["line_x"]
+            self._free.name = ['line_x']
             self._free.position, self._free.velocity, self._free.effort = (
                 C.darray(1), C.darray(1), C.darray(1))
-            self._free_cdr = C.CdrTemplate(self._free, ("position", "velocity", "effort"))
+            self._free_cdr = C.CdrTemplate(self._free, ('position', 'velocity', 'effort'))
         # what is published each step: the messages above as patched CDR bytes
-        self._clock_cdr = C.CdrTemplate(self._clock_msg, (), "clock")
-        self._js_cdr = C.CdrTemplate(self._js, ("position", "velocity", "effort"))
-        self._true_cdr = C.CdrTemplate(self._true, ("position",))
+        self._clock_cdr = C.CdrTemplate(self._clock_msg, (), 'clock')
+        self._js_cdr = C.CdrTemplate(self._js, ('position', 'velocity', 'effort'))
+        self._true_cdr = C.CdrTemplate(self._true, ('position',))
 
         # run state
         self.started = False
@@ -146,7 +148,7 @@ class PlantNode(Node):
         self.cmd_for_k = None          # lockstep: the command answering state k
         self.priming = False           # free-running: waiting for the first command
         self.pending_publish = False   # lockstep + pacing: state computed, not yet due
-        self.tau = tuple(cfg["safe_command"])   # free-running: command in force
+        self.tau = tuple(cfg['safe_command'])   # free-running: command in force
         self.arrivals = []             # free-running: (arrival wall ns, tau) this step
         self.last_cmd_mono = None
         self.watchdog_tripped = False
@@ -174,24 +176,24 @@ class PlantNode(Node):
             C.precise_timers()
         elif not self.lockstep:
             self.get_logger().warning(
-                "free-running at real_time_factor 0: the plant steps as fast as it can and "
-                "does not wait for commands; a controller cannot keep up (use lockstep)")
-        mode = "lockstep" if self.lockstep else "free-running"
+                'free-running at real_time_factor 0: the plant steps as fast as it can and '
+                'does not wait for commands; a controller cannot keep up (use lockstep)')
+        mode = 'lockstep' if self.lockstep else 'free-running'
         self.get_logger().info(
             f"case {cfg['case']}, {mode}, real_time_factor {self.rtf:g}"
-            + (f", {self.n_end} steps" if self.n_end is not None else "")
-            + (f"; waiting for {self.wait_spec}" if self.wait_spec else ""))
+            + (f', {self.n_end} steps' if self.n_end is not None else '')
+            + (f'; waiting for {self.wait_spec}' if self.wait_spec else ''))
 
     # -- parameters -----------------------------------------------------------
     def _on_params(self, cfg):
-        self.rtf = cfg["real_time_factor"]
-        self.command_timeout = cfg["command_timeout"]
-        self.watchdog_timeout = cfg["watchdog_timeout"]
-        self.hold_timeout = cfg["hold_timeout"]
-        self.max_catch_up = cfg["max_catch_up"]
-        self.safe_command = tuple(cfg["safe_command"])
+        self.rtf = cfg['real_time_factor']
+        self.command_timeout = cfg['command_timeout']
+        self.watchdog_timeout = cfg['watchdog_timeout']
+        self.hold_timeout = cfg['hold_timeout']
+        self.max_catch_up = cfg['max_catch_up']
+        self.safe_command = tuple(cfg['safe_command'])
         self.period = self.dt / self.rtf if self.rtf > 0 else 0.0
-        if getattr(self, "started", False) and self.rtf > 0:
+        if getattr(self, 'started', False) and self.rtf > 0:
             # re-anchor the deadlines at the current step
             self.t_start = time.monotonic() - self.k * self.period
 
@@ -220,7 +222,7 @@ class PlantNode(Node):
             self._warned_unmatched = True
             self.get_logger().warning(
                 f"starting with unmatched subscriptions on {', '.join(unmatched)} after "
-                f"{MATCH_GRACE:g} s (incompatible QoS?)")
+                f'{MATCH_GRACE:g} s (incompatible QoS?)')
         return True
 
     def start(self):
@@ -256,9 +258,9 @@ class PlantNode(Node):
             waited = now - self._last_pub_mono
             if waited > self.command_timeout:
                 self.get_logger().error(
-                    f"lockstep: no command on {C.COMMANDS} for state k={self.k} "
-                    f"(t={self.k * self.dt:.3f} s) within command_timeout={self.command_timeout:g} s; "
-                    f"is controller_node running and does it receive {C.TRAJECTORY}?")
+                    f'lockstep: no command on {C.COMMANDS} for state k={self.k} '
+                    f'(t={self.k * self.dt:.3f} s) within command_timeout={self.command_timeout:g} s; '
+                    f'is controller_node running and does it receive {C.TRAJECTORY}?')
                 self.loop.stop(1)
         if not self.lockstep and not self.priming and self.last_cmd_mono is not None:
             silent = now - self.last_cmd_mono
@@ -266,9 +268,9 @@ class PlantNode(Node):
                 self.watchdog_tripped = True
                 self.tau = self.safe_command
                 self.get_logger().warning(
-                    f"watchdog: no command for {silent * 1e3:.0f} ms (> watchdog_timeout "
-                    f"{self.watchdog_timeout * 1e3:.0f} ms) at k={self.k}; applying "
-                    f"safe_command {list(self.safe_command)}")
+                    f'watchdog: no command for {silent * 1e3:.0f} ms (> watchdog_timeout '
+                    f'{self.watchdog_timeout * 1e3:.0f} ms) at k={self.k}; applying '
+                    f'safe_command {list(self.safe_command)}')
         if self.progress and now - self._last_progress > 0.25:
             self._last_progress = now
             self._print_progress(now)
@@ -294,7 +296,7 @@ class PlantNode(Node):
             self.get_logger().warning(
                 f"lockstep: a new subscriber on {', '.join(joined)} while waiting {waited:.1f} s "
                 f"for state k={self.k}'s command on {C.COMMANDS}; republishing state k={self.k} "
-                f"(a restarted controller or trajectory node?)")
+                f'(a restarted controller or trajectory node?)')
             self._min_subs = n
             # the new reader may not have matched this writer yet (discovery is
             # per side): say it again a few times while the command is missing
@@ -311,19 +313,19 @@ class PlantNode(Node):
 
     def _print_progress(self, now):
         rate = self.k * self.dt / max(now - self.t_wall0, 1e-9)
-        print(f"PROGRESS {self.k} {self.n_end if self.n_end is not None else -1} {rate:.3f}",
+        print(f'PROGRESS {self.k} {self.n_end if self.n_end is not None else -1} {rate:.3f}',
               flush=True)
 
     # -- commands -------------------------------------------------------------
     def _on_command(self, msg, info):
-        arrival_ns = info.get("received_timestamp") or time.time_ns()
+        arrival_ns = info.get('received_timestamp') or time.time_ns()
         data = msg.data
         lim = self.effort_limit
         # fast path (NaN fails the comparisons); command_fault names the fault
         if len(data) != 2 or not (-lim <= data[0] <= lim and -lim <= data[1] <= lim):
             self.n_bad += 1
-            self.throttle("error", "command", lambda: (
-                f"{C.COMMANDS}: ignored a command: {command_fault(list(data), 2, lim)} "
+            self.throttle('error', 'command', lambda: (
+                f'{C.COMMANDS}: ignored a command: {command_fault(list(data), 2, lim)} '
                 f"(expected [{', '.join(C.JOINT_NAMES)}] in Nm, |tau| <= effort_limit)"))
             return
         tau = (data[0], data[1])
@@ -342,8 +344,8 @@ class PlantNode(Node):
             if self.cmd_for_k is not None or self.pending_publish or j != self.k:
                 self.n_unexpected += 1
                 self.n_commands -= 1
-                self.throttle("warning", "extra",
-                              f"{C.COMMANDS}: unexpected extra command while waiting for state "
+                self.throttle('warning', 'extra',
+                              f'{C.COMMANDS}: unexpected extra command while waiting for state '
                               f"k={self.k}'s; ignored (is a second controller running?)")
                 return
             self.cmd_for_k = tau
@@ -361,7 +363,7 @@ class PlantNode(Node):
         else:
             if self.watchdog_tripped:
                 self.watchdog_tripped = False
-                self.get_logger().info(f"watchdog: commands resumed at k={self.k}")
+                self.get_logger().info(f'watchdog: commands resumed at k={self.k}')
             self.arrivals.append((arrival_ns, tau))
 
     def _on_signals(self, data, info):
@@ -370,7 +372,7 @@ class PlantNode(Node):
                 k = round(C.cdr_stamp_ns(data) / self.dt_ns)
             except (IndexError, ValueError, struct.error):
                 return
-            self._latency(k, info.get("received_timestamp") or time.time_ns())
+            self._latency(k, info.get('received_timestamp') or time.time_ns())
 
     def _latency(self, j, arrival_ns):
         """Answer to state j arrived at ``arrival_ns`` (wall, ns)."""
@@ -415,7 +417,7 @@ class PlantNode(Node):
                 self.plant.step(tau, tau_prev, switch)
             return True
         except (FloatingPointError, ValueError) as exc:
-            self.get_logger().error(f"plant stopped at step k={self.k}: {exc}")
+            self.get_logger().error(f'plant stopped at step k={self.k}: {exc}')
             self.finished = True
             self.loop.stop(1)
             return False
@@ -515,11 +517,11 @@ class PlantNode(Node):
         self._diagnostics()
         wall = time.monotonic() - self.t_wall0
         self.get_logger().info(
-            f"done: {self.k} steps ({self.k * self.dt:g} s simulated) in {wall:.2f} s wall, "
-            f"{self.k * self.dt / max(wall, 1e-9):.2f} sim s per wall s; {self.n_overruns} steps "
-            f"over 1 period late; command latency mean "
-            f"{self.latency_all[1] / max(self.latency_all[0], 1) * 1e6:.0f} us, max "
-            f"{self.latency_all[2] * 1e6:.0f} us")
+            f'done: {self.k} steps ({self.k * self.dt:g} s simulated) in {wall:.2f} s wall, '
+            f'{self.k * self.dt / max(wall, 1e-9):.2f} sim s per wall s; {self.n_overruns} steps '
+            f'over 1 period late; command latency mean '
+            f'{self.latency_all[1] / max(self.latency_all[0], 1) * 1e6:.0f} us, max '
+            f'{self.latency_all[2] * 1e6:.0f} us')
         self.loop.stop(0)
 
     # -- diagnostics ----------------------------------------------------------
@@ -527,41 +529,41 @@ class PlantNode(Node):
         lat = self.latencies
         self.latencies = []
         st = DiagnosticStatus()
-        st.name = "plant_node: loop"
-        st.hardware_id = "rfnn_arm_sim"
+        st.name = 'plant_node: loop'
+        st.hardware_id = 'rfnn_arm_sim'
         if self.watchdog_tripped:
-            st.level, st.message = DiagnosticStatus.WARN, "watchdog tripped: safe command"
+            st.level, st.message = DiagnosticStatus.WARN, 'watchdog tripped: safe command'
         elif not self.started:
-            st.level, st.message = DiagnosticStatus.OK, "waiting for the graph"
+            st.level, st.message = DiagnosticStatus.OK, 'waiting for the graph'
         else:
-            st.level, st.message = DiagnosticStatus.OK, "running" if not self.finished else "done"
+            st.level, st.message = DiagnosticStatus.OK, 'running' if not self.finished else 'done'
         a = self.latency_all
         vals = {
-            "mode": "lockstep" if self.lockstep else "free-running",
-            "real_time_factor": f"{self.rtf:g}",
-            "step": str(self.k),
-            "sim_time": f"{max(self.k, 0) * self.dt:.3f}",
-            "commands": str(self.n_commands),
-            "bad_commands": str(self.n_bad),
-            "unexpected_commands": str(self.n_unexpected),
-            "watchdog": "tripped" if self.watchdog_tripped else "ok",
-            "overruns": str(self.n_overruns),
-            "republished_states": str(self.n_republished),
-            "safe_command_steps": str(self.n_safe_steps),
-            "stale_steps": str(self.n_stale),
-            "period_jitter_p50_us": f"{_hist_percentile(self.jitter_hist, 0.50):.0f}",
-            "period_jitter_p99_us": f"{_hist_percentile(self.jitter_hist, 0.99):.0f}",
-            "latency_run_p50_us": f"{_hist_percentile(self.latency_hist, 0.50):.0f}",
-            "latency_run_p99_us": f"{_hist_percentile(self.latency_hist, 0.99):.0f}",
-            "latency_mean_us": f"{(sum(lat) / len(lat) * 1e6) if lat else float('nan'):.1f}",
-            "latency_max_us": f"{(max(lat) * 1e6) if lat else float('nan'):.1f}",
-            "latency_min_us": f"{(min(lat) * 1e6) if lat else float('nan'):.1f}",
-            "latency_run_mean_us": f"{(a[1] / a[0] * 1e6) if a[0] else float('nan'):.1f}",
-            "latency_run_max_us": f"{a[2] * 1e6:.1f}",
+            'mode': 'lockstep' if self.lockstep else 'free-running',
+            'real_time_factor': f'{self.rtf:g}',
+            'step': str(self.k),
+            'sim_time': f'{max(self.k, 0) * self.dt:.3f}',
+            'commands': str(self.n_commands),
+            'bad_commands': str(self.n_bad),
+            'unexpected_commands': str(self.n_unexpected),
+            'watchdog': 'tripped' if self.watchdog_tripped else 'ok',
+            'overruns': str(self.n_overruns),
+            'republished_states': str(self.n_republished),
+            'safe_command_steps': str(self.n_safe_steps),
+            'stale_steps': str(self.n_stale),
+            'period_jitter_p50_us': f'{_hist_percentile(self.jitter_hist, 0.50):.0f}',
+            'period_jitter_p99_us': f'{_hist_percentile(self.jitter_hist, 0.99):.0f}',
+            'latency_run_p50_us': f'{_hist_percentile(self.latency_hist, 0.50):.0f}',
+            'latency_run_p99_us': f'{_hist_percentile(self.latency_hist, 0.99):.0f}',
+            'latency_mean_us': f"{(sum(lat) / len(lat) * 1e6) if lat else float('nan'):.1f}",
+            'latency_max_us': f"{(max(lat) * 1e6) if lat else float('nan'):.1f}",
+            'latency_min_us': f"{(min(lat) * 1e6) if lat else float('nan'):.1f}",
+            'latency_run_mean_us': f"{(a[1] / a[0] * 1e6) if a[0] else float('nan'):.1f}",
+            'latency_run_max_us': f'{a[2] * 1e6:.1f}',
         }
         if self.started:
             wall = time.monotonic() - self.t_wall0
-            vals["sim_s_per_wall_s"] = f"{max(self.k, 0) * self.dt / max(wall, 1e-9):.3f}"
+            vals['sim_s_per_wall_s'] = f'{max(self.k, 0) * self.dt / max(wall, 1e-9):.3f}'
         st.values = [KeyValue(key=k, value=v) for k, v in vals.items()]
         msg = DiagnosticArray()
         C.set_stamp(msg.header.stamp, max(self.k, 0), self.dt_ns)
@@ -577,8 +579,8 @@ class PlantNode(Node):
 
 def main(argv=None):
     import sys
-    sys.exit(C.run_node(PlantNode, "plant_node", argv, add_arguments))
+    sys.exit(C.run_node(PlantNode, 'plant_node', argv, add_arguments))
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     main()

@@ -1,4 +1,5 @@
-"""trajectory_node: the circle or line reference, published ahead of the plant.
+"""
+trajectory_node: the circle or line reference, published ahead of the plant.
 
 Chunks of ``horizon`` points 1 ms apart (trajectory_msgs/JointTrajectory with
 q_d, q̇_d, q̈_d = reference.sample(k * dt) exactly) plus one
@@ -15,22 +16,22 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ..core.trajectories import make_reference
 from . import common as C
+from ..core.trajectories import make_reference
 
 CHUNKS_AHEAD = 2
 
 
 class TrajectoryNode(Node):
     def __init__(self, opts=None, **node_kwargs):
-        super().__init__("trajectory_node", **node_kwargs)
+        super().__init__('trajectory_node', **node_kwargs)
         self.throttle = C.Throttle(self.get_logger())
-        cfg = C.declare_parameters(self, "trajectory_node")
+        cfg = C.declare_parameters(self, 'trajectory_node')
         self.cfg = cfg
         self.ref = make_reference(cfg)
-        self.dt = cfg["dt"]
+        self.dt = cfg['dt']
         self.dt_ns = C.step_ns(self.dt)
-        self.horizon = cfg["horizon"]
+        self.horizon = cfg['horizon']
         # latched: a subscriber that joins before the plant starts gets every
         # chunk published so far (at most CHUNKS_AHEAD + 1 before t = 0)
         n_ahead = CHUNKS_AHEAD + 1
@@ -46,7 +47,7 @@ class TrajectoryNode(Node):
         self.clock_k = 0
         self.n_chunks = 0
         self._point = PointStamped()
-        self._point.header.frame_id = "world"
+        self._point.header.frame_id = 'world'
         self.loop = C.LeanLoop(self)
         self.loop.every(0.005, self._poll_clock)
         self._fill()
@@ -66,12 +67,12 @@ class TrajectoryNode(Node):
     def _on_clock(self, msg):
         k = C.step_of(msg.clock, self.dt_ns)
         if k < 0:
-            self.throttle("error", "clock", f"{C.CLOCK}: ignored a negative time "
-                          f"{msg.clock.sec} s {msg.clock.nanosec} ns (k={k})")
+            self.throttle('error', 'clock', f'{C.CLOCK}: ignored a negative time '
+                          f'{msg.clock.sec} s {msg.clock.nanosec} ns (k={k})')
             return
         if k < self.clock_k:
-            self.throttle("warning", "back", f"{C.CLOCK}: time went back from k={self.clock_k} "
-                          f"to k={k}; chunks already published are not repeated")
+            self.throttle('warning', 'back', f'{C.CLOCK}: time went back from k={self.clock_k} '
+                          f'to k={k}; chunks already published are not repeated')
         self.clock_k = k
         lag = k - self.next_k
         if lag > 0:
@@ -79,8 +80,8 @@ class TrajectoryNode(Node):
             # mid-run (or /clock jumped); publish from the chunk holding k on,
             # not every chunk since t = 0
             skip_to = (k // self.horizon) * self.horizon
-            self.throttle("warning", "jump", f"{C.CLOCK}: k={k} is past the published "
-                          f"reference (next chunk k={self.next_k}); resuming at chunk k={skip_to}")
+            self.throttle('warning', 'jump', f'{C.CLOCK}: k={k} is past the published '
+                          f'reference (next chunk k={self.next_k}); resuming at chunk k={skip_to}')
             self.next_k = skip_to
         if self.next_k <= k + CHUNKS_AHEAD * self.horizon - 1:
             self._fill()
@@ -120,8 +121,8 @@ class TrajectoryNode(Node):
 
 
 def main(argv=None):
-    sys.exit(C.run_node(TrajectoryNode, "trajectory_node", argv))
+    sys.exit(C.run_node(TrajectoryNode, 'trajectory_node', argv))
 
 
-if __name__ == "__main__":
+if __name__ == '__main__':
     main()

@@ -1,4 +1,5 @@
-"""``rfnn bench``: benchmarks that print figures (never timed assertions).
+"""
+``rfnn bench``: benchmarks that print figures (never timed assertions).
 
 ``rfnn bench core``: how many times faster than real time one Case I RFNN_WDFO
 run goes in-process, and the CPU time per plant step and per controller step.
@@ -9,17 +10,17 @@ from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
 import platform
 import sys
 import time
-from pathlib import Path
 
 from ..core.params import load_config
 from ..core.simulation import build, simulate
 
 
 def _best(fn, repeat):
-    best = float("inf")
+    best = float('inf')
     for _ in range(repeat):
         t0 = time.process_time()
         fn()
@@ -29,24 +30,24 @@ def _best(fn, repeat):
 
 def bench_core(duration=5.0, repeat=3) -> dict:
     """Speed of the in-process core on a Case I RFNN_WDFO run."""
-    cfg = load_config(overrides={"controller_node": {"controller": "RFNN_WDFO"}})
-    dt = cfg["plant_node"]["dt"]
+    cfg = load_config(overrides={'controller_node': {'controller': 'RFNN_WDFO'}})
+    dt = cfg['plant_node']['dt']
     result = {}
-    whole = _best(lambda: result.setdefault("r", simulate("I", "RFNN_WDFO", duration)), repeat)
-    r = result["r"]
+    whole = _best(lambda: result.setdefault('r', simulate('I', 'RFNN_WDFO', duration)), repeat)
+    r = result['r']
     n = len(r.t)
-    taus = list(zip(r["tau_d_1"], r["tau_d_2"]))
-    states = list(zip(zip(r["q_1"], r["q_2"]), zip(r["qd_1"], r["qd_2"])))
-    _, _, ref = build(cfg, "I")
+    taus = list(zip(r['tau_d_1'], r['tau_d_2']))
+    states = list(zip(zip(r['q_1'], r['q_2']), zip(r['qd_1'], r['qd_2'])))
+    _, _, ref = build(cfg, 'I')
     refs = [ref.sample(k * dt) for k in range(n)]
 
     def plant_only():
-        plant, _, _ = build(cfg, "I")
+        plant, _, _ = build(cfg, 'I')
         for k in range(n - 1):
             plant.step(taus[k])
 
     def controller_only():   # replays the run's states: the same work as in the loop
-        _, ctrl, _ = build(cfg, "I")
+        _, ctrl, _ = build(cfg, 'I')
         for (q, qd), rs in zip(states, refs):
             ctrl.update(q, qd, rs)
 
@@ -58,39 +59,39 @@ def bench_core(duration=5.0, repeat=3) -> dict:
     t_ctrl = _best(controller_only, repeat) / n
     t_ref = _best(reference_only, repeat) / n
     return {
-        "case": "I", "controller": "RFNN_WDFO", "simulated_s": duration,
-        "cpu_s": whole, "times_real_time": duration / whole,
-        "us_per_step": 1e6 * whole / n, "us_per_plant_step": 1e6 * t_plant,
-        "us_per_controller_step": 1e6 * t_ctrl, "us_per_reference_sample": 1e6 * t_ref,
-        "plant_substeps": cfg["plant_node"]["substeps"],
+        'case': 'I', 'controller': 'RFNN_WDFO', 'simulated_s': duration,
+        'cpu_s': whole, 'times_real_time': duration / whole,
+        'us_per_step': 1e6 * whole / n, 'us_per_plant_step': 1e6 * t_plant,
+        'us_per_controller_step': 1e6 * t_ctrl, 'us_per_reference_sample': 1e6 * t_ref,
+        'plant_substeps': cfg['plant_node']['substeps'],
     }
 
 
 def bench_batch(duration=5.0, workers=(1, 2)) -> dict:
     """The reproduction's 16 runs (4 controllers x 4 cases) on 1 and on all cores (wall time)."""
     from .reproduce import run_matrix
-    out = {"runs": 16, "simulated_s_each": duration}
+    out = {'runs': 16, 'simulated_s_each': duration}
     for w in workers:
         t0 = time.perf_counter()
         run_matrix(duration=duration, workers=w, progress=False, keep=set())
         wall = time.perf_counter() - t0
-        out[f"wall_s_{w}_workers"] = wall
-        out[f"times_real_time_{w}_workers"] = 16 * duration / wall
+        out[f'wall_s_{w}_workers'] = wall
+        out[f'times_real_time_{w}_workers'] = 16 * duration / wall
     if len(workers) > 1:
-        out["speedup"] = out[f"wall_s_{workers[0]}_workers"] / out[f"wall_s_{workers[-1]}_workers"]
+        out['speedup'] = out[f'wall_s_{workers[0]}_workers'] / out[f'wall_s_{workers[-1]}_workers']
     return out
 
 
 def print_batch(res: dict):
-    line = ", ".join(f"{k.split('_')[2]} worker(s) {v:.1f} s" for k, v in res.items()
-                     if k.startswith("wall_s_"))
+    line = ', '.join(f"{k.split('_')[2]} worker(s) {v:.1f} s" for k, v in res.items()
+                     if k.startswith('wall_s_'))
     print(f"batch: {res['runs']} runs x {res['simulated_s_each']:g} s: {line}"
-          + (f"; speed-up {res['speedup']:.2f}x on {os.cpu_count()} cores" if "speedup" in res else ""))
+          + (f"; speed-up {res['speedup']:.2f}x on {os.cpu_count()} cores" if 'speedup' in res else ''))
 
 
 def machine() -> dict:
-    return {"cores": os.cpu_count(), "python": platform.python_version(),
-            "machine": platform.machine(), "load_average": os.getloadavg()}
+    return {'cores': os.cpu_count(), 'python': platform.python_version(),
+            'machine': platform.machine(), 'load_average': os.getloadavg()}
 
 
 def print_core(res: dict):
@@ -103,24 +104,26 @@ def print_core(res: dict):
 
 def bench_suite_runs(out_dir: Path, realtime_s: float, lockstep_s: float,
                      realtime_priority: int | None = None) -> dict:
-    """Realtime and lockstep runs of the four processes, figures from bags and /proc.
-    ``realtime_priority`` of the plant and controller in both runs (None:
-    rfnn sim's default, 50)."""
+    """
+    Realtime and lockstep runs of the four processes, figures from bags and /proc.
+
+    ``realtime_priority`` of the plant and controller in both runs (None: rfnn sim's default, 50).
+    """
     from . import bench_suite as B
     from .suite import DEFAULT_RT_PRIORITY, default_domain_id
     res = {}
-    for mode, dur, lockstep in (("realtime", realtime_s, False), ("lockstep", lockstep_s, True)):
+    for mode, dur, lockstep in (('realtime', realtime_s, False), ('lockstep', lockstep_s, True)):
         out = out_dir / mode
-        print(f"{mode}: running the suite for {dur:g} simulated s ...", flush=True)
+        print(f'{mode}: running the suite for {dur:g} simulated s ...', flush=True)
         prio = DEFAULT_RT_PRIORITY if realtime_priority is None else realtime_priority
         run = B.run_monitored(out, dur, lockstep, default_domain_id(), realtime_priority=prio)
         fig = B.bag_figures(out)
-        fig["processes"] = B.process_figures(run["samples"])
-        fig["exit_codes"] = run["exit_codes"]
-        fig["failure"] = run["failure"]
-        fig["realtime_priority"] = prio
+        fig['processes'] = B.process_figures(run['samples'])
+        fig['exit_codes'] = run['exit_codes']
+        fig['failure'] = run['failure']
+        fig['realtime_priority'] = prio
         if lockstep:
-            fig["equals_in_process"] = B.lockstep_equals_in_process(out, dur)
+            fig['equals_in_process'] = B.lockstep_equals_in_process(out, dur)
         res[mode] = fig
     return res
 
@@ -131,92 +134,92 @@ def _pct(d, key):
 
 
 def print_suite(res: dict):
-    rt, ls = res["realtime"], res["lockstep"]
-    lat = rt["plant_latency_us"]
+    rt, ls = res['realtime'], res['lockstep']
+    lat = rt['plant_latency_us']
     rows = [
-        ("realtime /joint_states rate (target 1000 Hz ± 0.1 %)", f"{rt['rate_hz']:.2f} Hz"),
-        ("realtime period jitter |Δt − 1 ms|, median / p99 (target p99 < 250 µs)",
-         "{} / {} µs (plant, at publication); {} µs at the recorder".format(
-             (rt.get("plant_period_jitter_us") or {}).get("p50"),
-             (rt.get("plant_period_jitter_us") or {}).get("p99"), _pct(rt, "period_jitter_us"))),
-        ("SCHED_FIFO priority of plant and controller", str(rt.get("realtime_priority"))),
-        ("realtime command latency p50 / p99 (target p99 < 1 ms)",
+        ('realtime /joint_states rate (target 1000 Hz ± 0.1 %)', f"{rt['rate_hz']:.2f} Hz"),
+        ('realtime period jitter |Δt − 1 ms|, median / p99 (target p99 < 250 µs)',
+         '{} / {} µs (plant, at publication); {} µs at the recorder'.format(
+             (rt.get('plant_period_jitter_us') or {}).get('p50'),
+             (rt.get('plant_period_jitter_us') or {}).get('p99'), _pct(rt, 'period_jitter_us'))),
+        ('SCHED_FIFO priority of plant and controller', str(rt.get('realtime_priority'))),
+        ('realtime command latency p50 / p99 (target p99 < 1 ms)',
          f"{lat.get('p50')} / {lat.get('p99')} µs (plant-measured; mean {lat.get('mean')}, max {lat.get('max')})"),
-        ("realtime steps applying a command > 1 step old (target < 0.1 %)",
-         f"{100 * rt['stale_fraction']:.3f} %" if rt.get("stale_fraction") is not None else "n/a"),
-        ("realtime tracking RMS joint 1 / 2 (realtime gains)",
-         "{:.2e} / {:.2e} rad".format(*rt["tracking_rms_rad"])
-         + ("" if rt.get("stable") else "  — the loop DIVERGED (|q_d - q| > 0.05 rad)")),
-        ("lockstep sim s per wall s (target >= 1, aim 2)", f"{ls['sim_s_per_wall_s']:.2f}"),
-        ("lockstep equals in-process, to the bit", str(ls.get("equals_in_process"))),
-        ("recorder: messages lost (realtime / lockstep)", f"{rt['messages_lost']} / {ls['messages_lost']}"),
-        ("recorder: bytes per simulated s", f"{rt['bytes_per_sim_s'] / 1e6:.2f} MB"),
+        ('realtime steps applying a command > 1 step old (target < 0.1 %)',
+         f"{100 * rt['stale_fraction']:.3f} %" if rt.get('stale_fraction') is not None else 'n/a'),
+        ('realtime tracking RMS joint 1 / 2 (realtime gains)',
+         '{:.2e} / {:.2e} rad'.format(*rt['tracking_rms_rad'])
+         + ('' if rt.get('stable') else '  — the loop DIVERGED (|q_d - q| > 0.05 rad)')),
+        ('lockstep sim s per wall s (target >= 1, aim 2)', f"{ls['sim_s_per_wall_s']:.2f}"),
+        ('lockstep equals in-process, to the bit', str(ls.get('equals_in_process'))),
+        ('recorder: messages lost (realtime / lockstep)', f"{rt['messages_lost']} / {ls['messages_lost']}"),
+        ('recorder: bytes per simulated s', f"{rt['bytes_per_sim_s'] / 1e6:.2f} MB"),
     ]
-    for mode in ("realtime", "lockstep"):
-        if res[mode].get("failure"):
-            rows.append((f"{mode} run ended early", res[mode]["failure"].replace("\n", " ")[:160]))
-    for node, f in rt["processes"].items():
-        rows.append((f"realtime {node}: CPU share, peak RSS, RSS growth",
+    for mode in ('realtime', 'lockstep'):
+        if res[mode].get('failure'):
+            rows.append((f'{mode} run ended early', res[mode]['failure'].replace('\n', ' ')[:160]))
+    for node, f in rt['processes'].items():
+        rows.append((f'realtime {node}: CPU share, peak RSS, RSS growth',
                      f"{100 * f['cpu_share']:.0f} %, {f['peak_rss_mb']:.0f} MB, "
                      f"{f['rss_growth_mb']:+.1f} MB"))
     width = max(len(r[0]) for r in rows)
     for name, value in rows:
-        print(f"  {name:<{width}}  {value}")
+        print(f'  {name:<{width}}  {value}')
 
 
 def add_arguments(name, p):
-    p.add_argument("what", nargs="?", default="all", choices=["all", "core", "batch", "suite"],
+    p.add_argument('what', nargs='?', default='all', choices=['all', 'core', 'batch', 'suite'],
                    help="all (default): suite, core and batch; core: one in-process run's "
-                        "speed and per-step costs; batch: the 16 reproduction runs on 1 and "
-                        "on all cores; suite: the four processes, realtime and lockstep")
-    p.add_argument("--realtime-duration", type=float, default=60.0,
-                   help="simulated (= wall) seconds of the realtime run (default 60)")
-    p.add_argument("--lockstep-duration", type=float, default=6.0,
-                   help="simulated seconds of the lockstep run (default 6)")
-    p.add_argument("--out", type=Path, default=None,
+                        'speed and per-step costs; batch: the 16 reproduction runs on 1 and '
+                        'on all cores; suite: the four processes, realtime and lockstep')
+    p.add_argument('--realtime-duration', type=float, default=60.0,
+                   help='simulated (= wall) seconds of the realtime run (default 60)')
+    p.add_argument('--lockstep-duration', type=float, default=6.0,
+                   help='simulated seconds of the lockstep run (default 6)')
+    p.add_argument('--out', type=Path, default=None,
                    help="where the benchmark's bags go (default: a fresh runs/bench-*)")
-    p.add_argument("--soak", type=float, default=None, metavar="MINUTES",
-                   help="instead: the realtime suite for MINUTES, watching rate, memory, crashes")
-    p.add_argument("--duration", type=float, default=5.0, help="simulated seconds (core)")
-    p.add_argument("--repeat", type=int, default=3, help="best of N (core)")
-    p.add_argument("--realtime-priority", type=int, default=None, metavar="N",
+    p.add_argument('--soak', type=float, default=None, metavar='MINUTES',
+                   help='instead: the realtime suite for MINUTES, watching rate, memory, crashes')
+    p.add_argument('--duration', type=float, default=5.0, help='simulated seconds (core)')
+    p.add_argument('--repeat', type=int, default=3, help='best of N (core)')
+    p.add_argument('--realtime-priority', type=int, default=None, metavar='N',
                    help="SCHED_FIFO priority of the suite's plant and controller "
-                        "(default 50 as rfnn sim; 0 = the normal scheduler)")
-    p.add_argument("--json", type=str, default=None, help="also write the figures to this file")
+                        '(default 50 as rfnn sim; 0 = the normal scheduler)')
+    p.add_argument('--json', type=str, default=None, help='also write the figures to this file')
 
 
 def _holds_recordings(path: Path) -> bool:
-    return path.exists() and (any(path.rglob("metadata.yaml")) or any(path.rglob("*.mcap")))
+    return path.exists() and (any(path.rglob('metadata.yaml')) or any(path.rglob('*.mcap')))
 
 
 def run(name, args) -> int:
     if args.out is not None and _holds_recordings(Path(args.out)):
         # a recorder appends a segment to an existing bag (a restarted recorder
         # resumes its run), so old messages would enter every figure
-        print(f"rfnn bench: {args.out} already holds recordings; choose another --out",
+        print(f'rfnn bench: {args.out} already holds recordings; choose another --out',
               file=sys.stderr)
         return 2
-    out = {"machine": machine()}
-    m = out["machine"]
+    out = {'machine': machine()}
+    m = out['machine']
     print(f"machine: {m['cores']} cores, Python {m['python']}, load average "
           f"{m['load_average'][0]:.2f} (other load slows every figure below)")
     if args.soak is not None:
         from .soak import soak
-        bags = args.out or Path(time.strftime("runs/soak-%Y%m%d-%H%M%S"))
-        out["soak"] = soak(args.soak, bags)
-        args.what = "none"
-    if args.what in ("all", "suite"):
-        bags = args.out or Path(time.strftime("runs/bench-%Y%m%d-%H%M%S"))
-        out["suite"] = bench_suite_runs(bags, args.realtime_duration, args.lockstep_duration,
+        bags = args.out or Path(time.strftime('runs/soak-%Y%m%d-%H%M%S'))
+        out['soak'] = soak(args.soak, bags)
+        args.what = 'none'
+    if args.what in ('all', 'suite'):
+        bags = args.out or Path(time.strftime('runs/bench-%Y%m%d-%H%M%S'))
+        out['suite'] = bench_suite_runs(bags, args.realtime_duration, args.lockstep_duration,
                                         args.realtime_priority)
-        print_suite(out["suite"])
-    if args.what in ("all", "core"):
-        out["core"] = bench_core(args.duration, args.repeat)
-        print_core(out["core"])
-    if args.what in ("all", "batch"):
-        out["batch"] = bench_batch(args.duration, (1, os.cpu_count() or 1))
-        print_batch(out["batch"])
+        print_suite(out['suite'])
+    if args.what in ('all', 'core'):
+        out['core'] = bench_core(args.duration, args.repeat)
+        print_core(out['core'])
+    if args.what in ('all', 'batch'):
+        out['batch'] = bench_batch(args.duration, (1, os.cpu_count() or 1))
+        print_batch(out['batch'])
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as f:
+        with open(args.json, 'w', encoding='utf-8') as f:
             json.dump(out, f, indent=2, default=str)
     return 0

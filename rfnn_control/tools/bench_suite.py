@@ -8,16 +8,16 @@ Figures are printed, never asserted.
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
+import time
 
 import numpy as np
 
+from .suite import DEFAULT_RT_PRIORITY, environment, Suite
 from .. import interfaces as I
 from ..core import params as P
-from .suite import DEFAULT_RT_PRIORITY, Suite, environment
 
-NODES = ("plant_node", "controller_node", "trajectory_node", "recorder_node")
+NODES = ('plant_node', 'controller_node', 'trajectory_node', 'recorder_node')
 # the plant publishes each of these exactly once per step: what the bag lacks of
 # steps + 1 the recorder lost (the controller's topics can legitimately skip states)
 PLANT_TOPICS, CONTROLLER_TOPICS = I.PLANT_TOPICS, I.CONTROLLER_TOPICS
@@ -25,13 +25,13 @@ PLANT_TOPICS, CONTROLLER_TOPICS = I.PLANT_TOPICS, I.CONTROLLER_TOPICS
 
 def proc_sample(pid: int):
     """(CPU seconds, RSS kB, peak RSS kB) of a live process, from /proc."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    cpu = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    cpu = (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
     rss = hwm = 0
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
             rss = int(line.split()[1])
-        elif line.startswith("VmHWM:"):
+        elif line.startswith('VmHWM:'):
             hwm = int(line.split()[1])
     return cpu, rss, hwm
 
@@ -39,17 +39,20 @@ def proc_sample(pid: int):
 def run_monitored(out, duration: float, lockstep: bool, domain_id: int,
                   sample_every: float = 0.5, timeout: float | None = None,
                   realtime_priority: int | None = None) -> dict:
-    """Run the four nodes (case I, RFNN_WDFO) and sample every process meanwhile.
-    ``realtime_priority`` None: as ``rfnn sim`` (50)."""
+    """
+    Run the four nodes (case I, RFNN_WDFO) and sample every process meanwhile.
+
+    ``realtime_priority`` None: as ``rfnn sim`` (50).
+    """
     if realtime_priority is None:
         realtime_priority = DEFAULT_RT_PRIORITY
-    files = [] if lockstep else [P.default_config_dir() / "realtime.yaml"]
-    ov = {"plant_node": {"case": "I", "lockstep": lockstep,
-                         "real_time_factor": 0.0 if lockstep else 1.0}}
+    files = [] if lockstep else [P.default_config_dir() / 'realtime.yaml']
+    ov = {'plant_node': {'case': 'I', 'lockstep': lockstep,
+                         'real_time_factor': 0.0 if lockstep else 1.0}}
     suite = Suite(Path(out), ov, duration, environment(domain_id), files,
-                  {"case": "I", "controller": "RFNN_WDFO",
-                   "mode": "lockstep" if lockstep else "free-running",
-                   "realtime_priority": str(realtime_priority)},
+                  {'case': 'I', 'controller': 'RFNN_WDFO',
+                   'mode': 'lockstep' if lockstep else 'free-running',
+                   'realtime_priority': str(realtime_priority)},
                   realtime_priority=realtime_priority)
     samples = {n: [] for n in NODES}
     timeout = timeout or 120.0 + 5.0 * duration
@@ -58,12 +61,12 @@ def run_monitored(out, duration: float, lockstep: bool, domain_id: int,
     t_run = None
     failure = None
     try:
-        while suite.procs["plant_node"].poll() is None:
+        while suite.procs['plant_node'].poll() is None:
             if suite.failed():
-                failure = f"{suite.failed()[0]} exited with code {suite.failed()[1]}"
+                failure = f'{suite.failed()[0]} exited with code {suite.failed()[1]}'
                 break
             if time.monotonic() - t0 > timeout:
-                failure = f"the run did not finish within {timeout:.0f} s"
+                failure = f'the run did not finish within {timeout:.0f} s'
                 break
             if t_run is None and suite.progress[0] > 0:
                 t_run = time.monotonic()
@@ -76,10 +79,10 @@ def run_monitored(out, duration: float, lockstep: bool, domain_id: int,
             time.sleep(sample_every)
     finally:
         codes = suite.stop_all()
-    if failure is None and codes.get("plant_node"):
-        failure = f"plant_node exited with code {codes['plant_node']}: " + suite.log_tail("plant_node", 2)
-    return {"samples": samples, "exit_codes": codes, "wall_s": time.monotonic() - t0,
-            "failure": failure}
+    if failure is None and codes.get('plant_node'):
+        failure = f"plant_node exited with code {codes['plant_node']}: " + suite.log_tail('plant_node', 2)
+    return {'samples': samples, 'exit_codes': codes, 'wall_s': time.monotonic() - t0,
+            'failure': failure}
 
 
 def process_figures(samples: dict) -> dict:
@@ -93,20 +96,20 @@ def process_figures(samples: dict) -> dict:
         t, k, cpu, rss, hwm = (np.array(c, dtype=float) for c in zip(*rows))
         third = len(rows) // 3
         out[node] = {
-            "cpu_share": float((cpu[-1] - cpu[0]) / (t[-1] - t[0])),
-            "cpu_us_per_step": float((cpu[-1] - cpu[0]) / max(k[-1] - k[0], 1) * 1e6),
-            "peak_rss_mb": float(hwm.max() / 1024),
-            "rss_first_third_mb": float(np.median(rss[:third]) / 1024),
-            "rss_last_third_mb": float(np.median(rss[-third:]) / 1024),
+            'cpu_share': float((cpu[-1] - cpu[0]) / (t[-1] - t[0])),
+            'cpu_us_per_step': float((cpu[-1] - cpu[0]) / max(k[-1] - k[0], 1) * 1e6),
+            'peak_rss_mb': float(hwm.max() / 1024),
+            'rss_first_third_mb': float(np.median(rss[:third]) / 1024),
+            'rss_last_third_mb': float(np.median(rss[-third:]) / 1024),
         }
-        out[node]["rss_growth_mb"] = out[node]["rss_last_third_mb"] - out[node]["rss_first_third_mb"]
+        out[node]['rss_growth_mb'] = out[node]['rss_last_third_mb'] - out[node]['rss_first_third_mb']
     return out
 
 
 def _dist(x) -> dict:
     x = np.asarray(x, dtype=float)
-    return {"median": float(np.median(x)), "p99": float(np.percentile(x, 99)),
-            "max": float(np.max(x))} if x.size else {}
+    return {'median': float(np.median(x)), 'p99': float(np.percentile(x, 99)),
+            'max': float(np.max(x))} if x.size else {}
 
 
 def bag_figures(out) -> dict:
@@ -115,33 +118,33 @@ def bag_figures(out) -> dict:
     from ..bag.reader import read_bag
     rec = read_bag(out)
     js = rec.timing[I.JOINT_STATES]
-    log = np.asarray(js["log_ns"], dtype=float)
+    log = np.asarray(js['log_ns'], dtype=float)
     period = np.diff(log) / 1e3                           # µs between receptions
-    n_states = len(js["k"])
+    n_states = len(js['k'])
     wall = (log[-1] - log[0]) / 1e9
     diag = rec.diagnostics[-1][1] if rec.diagnostics else {}
     loop = next(iter(diag.values()), {}) if diag else {}
-    steps = int(js["k"].max())
+    steps = int(js['k'].max())
     counts = {t: rec.counts.get(t, 0) for t in PLANT_TOPICS + CONTROLLER_TOPICS}
-    size = sum(f.stat().st_size for f in Path(out).glob("*.mcap"))
-    tracking = compute_metrics(recording_data(rec), transient=0.5)["tracking"]
+    size = sum(f.stat().st_size for f in Path(out).glob('*.mcap'))
+    tracking = compute_metrics(recording_data(rec), transient=0.5)['tracking']
     return {
-        "status": rec.status,
-        "steps": steps,
-        "rate_hz": (n_states - 1) / wall if wall > 0 else None,
-        "sim_s_per_wall_s": steps * rec.dt / wall if wall > 0 else None,
-        "period_jitter_us": _dist(np.abs(period - 1e3)),
-        "plant_latency_us": {k: loop.get(f"latency_run_{k}_us") for k in ("p50", "p99", "mean", "max")},
-        "plant_period_jitter_us": {k: loop.get(f"period_jitter_{k}_us") for k in ("p50", "p99")},
-        "stale_fraction": (int(loop["stale_steps"]) / max(steps, 1)) if "stale_steps" in loop else None,
-        "overruns": loop.get("overruns"),
-        "messages_expected_per_topic": steps + 1,
-        "messages_recorded": counts,
-        "messages_lost": sum(max(steps + 1 - counts[t], 0) for t in PLANT_TOPICS),
-        "bytes_per_sim_s": size / max(steps * rec.dt, 1e-9),
-        "tracking_rms_rad": [tracking[j]["rms"] for j in ("joint1", "joint2")],
-        "tracking_rms_after_0.5s_rad": [tracking[j]["rms_after_transient"] for j in ("joint1", "joint2")],
-        "stable": bool(max(tracking[j]["max_abs"] for j in ("joint1", "joint2")) < 0.05),
+        'status': rec.status,
+        'steps': steps,
+        'rate_hz': (n_states - 1) / wall if wall > 0 else None,
+        'sim_s_per_wall_s': steps * rec.dt / wall if wall > 0 else None,
+        'period_jitter_us': _dist(np.abs(period - 1e3)),
+        'plant_latency_us': {k: loop.get(f'latency_run_{k}_us') for k in ('p50', 'p99', 'mean', 'max')},
+        'plant_period_jitter_us': {k: loop.get(f'period_jitter_{k}_us') for k in ('p50', 'p99')},
+        'stale_fraction': (int(loop['stale_steps']) / max(steps, 1)) if 'stale_steps' in loop else None,
+        'overruns': loop.get('overruns'),
+        'messages_expected_per_topic': steps + 1,
+        'messages_recorded': counts,
+        'messages_lost': sum(max(steps + 1 - counts[t], 0) for t in PLANT_TOPICS),
+        'bytes_per_sim_s': size / max(steps * rec.dt, 1e-9),
+        'tracking_rms_rad': [tracking[j]['rms'] for j in ('joint1', 'joint2')],
+        'tracking_rms_after_0.5s_rad': [tracking[j]['rms_after_transient'] for j in ('joint1', 'joint2')],
+        'stable': bool(max(tracking[j]['max_abs'] for j in ('joint1', 'joint2')) < 0.05),
     }
 
 
@@ -150,7 +153,7 @@ def lockstep_equals_in_process(out, duration: float) -> bool:
     from ..bag.reader import read_bag
     from ..core.simulation import simulate
     rec = read_bag(out)
-    ref = simulate("I", "RFNN_WDFO", duration)
-    n = min(len(ref.t), len(rec.data["q_1"]))
+    ref = simulate('I', 'RFNN_WDFO', duration)
+    n = min(len(ref.t), len(rec.data['q_1']))
     return bool(n == len(ref.t) and all(np.array_equal(rec.data[k][:n], ref[k][:n])
-                                        for k in ("q_1", "q_2", "qd_1", "qd_2")))
+                                        for k in ('q_1', 'q_2', 'qd_1', 'qd_2')))

@@ -11,24 +11,24 @@ from __future__ import annotations
 
 import math
 import os
-import time
 from pathlib import Path
+import time
 
+from . import suite as S
 from .. import interfaces as I
 from ..core import params as P
-from . import suite as S
 
 
 def _proc_sample(pid: int):
     """(RSS in kB, user+system CPU seconds) of a live process, or None."""
     try:
         rss = None
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
+        for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+            if line.startswith('VmRSS:'):
                 rss = int(line.split()[1])
                 break
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        cpu = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+        cpu = (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
     except (OSError, ValueError, IndexError):
         return None
     return rss, cpu
@@ -44,7 +44,7 @@ def _thirds(values):
 
 
 def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | None = None,
-         case: str = "I", controller: str = "RFNN_WDFO", verbose: bool = True) -> dict:
+         case: str = 'I', controller: str = 'RFNN_WDFO', verbose: bool = True) -> dict:
     """Run the free-running suite at real-time factor 1.0 for ``minutes``
     (simulated = wall), recording to ``out_dir``; sample every node's RSS and
     CPU every ``sample_period`` s. Returns a dict of the figures."""
@@ -54,14 +54,14 @@ def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | N
 
     out = Path(out_dir)
     duration = float(minutes) * 60.0
-    files = [P.default_config_dir() / "realtime.yaml"]
-    ov = {"plant_node": {"case": case, "lockstep": False, "real_time_factor": 1.0},
-          "controller_node": {"controller": controller}}
+    files = [P.default_config_dir() / 'realtime.yaml']
+    ov = {'plant_node': {'case': case, 'lockstep': False, 'real_time_factor': 1.0},
+          'controller_node': {'controller': controller}}
     domain = domain_id if domain_id is not None else S.default_domain_id()
     suite = S.Suite(out, ov, duration, S.environment(domain), files,
-                    {"case": case, "controller": controller, "mode": "free-running",
-                     "real_time_factor": "1", "duration": f"{duration:g}", "soak": "true",
-                     "realtime_priority": str(S.DEFAULT_RT_PRIORITY)},
+                    {'case': case, 'controller': controller, 'mode': 'free-running',
+                     'real_time_factor': '1', 'duration': f'{duration:g}', 'soak': 'true',
+                     'realtime_priority': str(S.DEFAULT_RT_PRIORITY)},
                     realtime_priority=S.DEFAULT_RT_PRIORITY)
     samples = {}          # node -> [(wall s since start, rss kB, cpu s)]
     crashes = []
@@ -74,14 +74,14 @@ def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | N
             now = time.monotonic()
             bad = suite.failed()
             if bad is not None:
-                crashes.append({"node": bad[0], "returncode": bad[1],
-                                "at_s": round(now - t0, 1), "log": suite.log_tail(bad[0], 10)})
+                crashes.append({'node': bad[0], 'returncode': bad[1],
+                                'at_s': round(now - t0, 1), 'log': suite.log_tail(bad[0], 10)})
                 break
-            if suite.procs["plant_node"].poll() is not None:
+            if suite.procs['plant_node'].poll() is not None:
                 break
             if now > deadline:
-                crashes.append({"node": "plant_node", "returncode": None,
-                                "at_s": round(now - t0, 1), "log": "did not finish in time"})
+                crashes.append({'node': 'plant_node', 'returncode': None,
+                                'at_s': round(now - t0, 1), 'log': 'did not finish in time'})
                 break
             # sampled from the first step on: start-up (imports, compiling) is not growth
             if now >= next_sample and suite.progress[0] > 0:
@@ -95,8 +95,8 @@ def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | N
         codes = suite.stop_all()
     wall = time.monotonic() - t0
     for node, rc in codes.items():
-        if rc not in (0, None) and not any(c["node"] == node for c in crashes):
-            crashes.append({"node": node, "returncode": rc, "at_s": "exit", "log": ""})
+        if rc not in (0, None) and not any(c['node'] == node for c in crashes):
+            crashes.append({'node': node, 'returncode': rc, 'at_s': 'exit', 'log': ''})
 
     per_node = {}
     for node, ss in samples.items():
@@ -104,85 +104,85 @@ def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | N
         first, last = _thirds(rss)
         dt = ss[-1][0] - ss[0][0] if len(ss) > 1 else math.nan
         per_node[node] = {
-            "samples": len(ss),
-            "rss_kb_first_third": round(first),
-            "rss_kb_last_third": round(last),
-            "rss_growth_kb": round(last - first),
-            "rss_growth_pct": round(100.0 * (last - first) / first, 2) if first else math.nan,
-            "rss_kb_max": max(rss),
-            "cpu_pct": round(100.0 * (ss[-1][2] - ss[0][2]) / dt, 1) if dt and dt > 0 else math.nan,
+            'samples': len(ss),
+            'rss_kb_first_third': round(first),
+            'rss_kb_last_third': round(last),
+            'rss_growth_kb': round(last - first),
+            'rss_growth_pct': round(100.0 * (last - first) / first, 2) if first else math.nan,
+            'rss_kb_max': max(rss),
+            'cpu_pct': round(100.0 * (ss[-1][2] - ss[0][2]) / dt, 1) if dt and dt > 0 else math.nan,
         }
 
-    result = {"minutes": minutes, "wall_s": round(wall, 1), "out": str(out), "crashes": crashes,
-              "nodes": per_node}
+    result = {'minutes': minutes, 'wall_s': round(wall, 1), 'out': str(out), 'crashes': crashes,
+              'nodes': per_node}
     try:
         rec = read_bag(out)
     except Exception as exc:   # noqa: BLE001 - report what could not be read
-        result["bag_error"] = str(exc)
+        result['bag_error'] = str(exc)
         rec = None
     if rec is not None:
-        result["bag_status"] = rec.status
+        result['bag_status'] = rec.status
         tm = rec.timing.get(I.JOINT_STATES)
-        if tm is not None and len(tm["log_ns"]):
-            lt = np.sort(tm["log_ns"]) - tm["log_ns"].min()
+        if tm is not None and len(tm['log_ns']):
+            lt = np.sort(tm['log_ns']) - tm['log_ns'].min()
             n_min = max(1, int(math.ceil(lt[-1] / 60e9)))
             counts = np.bincount((lt // 60_000_000_000).astype(int), minlength=n_min)
             spans = [min(60.0, lt[-1] * 1e-9 - 60.0 * i) for i in range(len(counts))]
-            result["joint_states_hz_per_minute"] = [round(float(c) / float(s), 1) if s > 1 else None
+            result['joint_states_hz_per_minute'] = [round(float(c) / float(s), 1) if s > 1 else None
                                                     for c, s in zip(counts, spans)]
-            result["joint_states"] = int(len(lt))
-            result["joint_states_expected"] = int(round(duration / 1e-3)) + 1
+            result['joint_states'] = int(len(lt))
+            result['joint_states_expected'] = int(round(duration / 1e-3)) + 1
         d = rec.data
         track = {}
         for j in (1, 2):
-            if f"q_{j}" in d and f"qref_{j}" in d:
-                e = d[f"qref_{j}"] - d[f"q_{j}"]
+            if f'q_{j}' in d and f'qref_{j}' in d:
+                e = d[f'qref_{j}'] - d[f'q_{j}']
                 e = e[np.isfinite(e)]
                 if len(e):
-                    track[f"joint{j}"] = {"rms": float(np.sqrt(np.mean(e * e))),
-                                          "max_abs": float(np.max(np.abs(e)))}
-        result["tracking"] = track
+                    track[f'joint{j}'] = {'rms': float(np.sqrt(np.mean(e * e))),
+                                          'max_abs': float(np.max(np.abs(e)))}
+        result['tracking'] = track
         if rec.diagnostics:
             st = next(iter(rec.diagnostics[-1][1].values()), {})
-            result["plant_diagnostics"] = {k: st[k] for k in (
-                "sim_s_per_wall_s", "overruns", "latency_run_mean_us", "latency_run_max_us",
-                "bad_commands", "watchdog") if k in st}
-        result["gaps"] = [g[4] for g in rec.gaps]
+            result['plant_diagnostics'] = {k: st[k] for k in (
+                'sim_s_per_wall_s', 'overruns', 'latency_run_mean_us', 'latency_run_max_us',
+                'bad_commands', 'watchdog') if k in st}
+        result['gaps'] = [g[4] for g in rec.gaps]
     if verbose:
         print(format_soak(result), flush=True)
     return result
 
 
 def _last_error(log: str) -> str:
-    lines = [ln.strip() for ln in log.splitlines() if "ERROR" in ln or "error" in ln]
-    return (lines[-1] if lines else (log.strip().splitlines() or [""])[-1])[:300]
+    lines = [ln.strip() for ln in log.splitlines() if 'ERROR' in ln or 'error' in ln]
+    return (lines[-1] if lines else (log.strip().splitlines() or [''])[-1])[:300]
 
 
 def format_soak(r: dict) -> str:
     lines = [f"soak: {r['minutes']:g} min free-running at factor 1.0, {r['wall_s']} s wall, "
              f"bag {r.get('bag_status', '?')} ({r['out']})",
-             f"  crashes: {len(r['crashes'])}" + "".join(
+             f"  crashes: {len(r['crashes'])}" + ''.join(
                  f"\n    {c['node']} exit {c['returncode']} at {c['at_s']} s: "
-                 + _last_error(c.get("log", "")) for c in r["crashes"])]
-    if "joint_states_hz_per_minute" in r:
+                 + _last_error(c.get('log', '')) for c in r['crashes'])]
+    if 'joint_states_hz_per_minute' in r:
         lines.append(f"  /joint_states: {r['joint_states']} of {r['joint_states_expected']}; Hz per "
                      f"minute (receive time): {r['joint_states_hz_per_minute']}")
-    for node, v in sorted(r["nodes"].items()):
+    for node, v in sorted(r['nodes'].items()):
         lines.append(f"  {node:16s} RSS {v['rss_kb_first_third']} -> {v['rss_kb_last_third']} kB "
                      f"(first vs last third, {v['rss_growth_kb']:+d} kB, {v['rss_growth_pct']:+.2f} %), "
                      f"max {v['rss_kb_max']} kB, CPU {v['cpu_pct']} %, {v['samples']} samples")
-    for j, t in (r.get("tracking") or {}).items():
+    for j, t in (r.get('tracking') or {}).items():
         lines.append(f"  tracking {j}: RMS {t['rms']:.3e} rad, max |e| {t['max_abs']:.3e} rad")
-    if r.get("plant_diagnostics"):
+    if r.get('plant_diagnostics'):
         lines.append(f"  plant: {r['plant_diagnostics']}")
-    gaps = r.get("gaps") or []
+    gaps = r.get('gaps') or []
     if gaps:
-        lines.append(f"  gaps: {len(gaps)} (bagio notes), the first ones:")
-        lines += [f"    {g}" for g in gaps[:5]]
-    return "\n".join(lines)
+        lines.append(f'  gaps: {len(gaps)} (bagio notes), the first ones:')
+        lines += [f'    {g}' for g in gaps[:5]]
+    return '\n'.join(lines)
 
 
-if __name__ == "__main__":    # python -m rfnn_control.tools.soak MINUTES OUT_DIR
+if __name__ == '__main__':    # python -m rfnn_control.tools.soak MINUTES OUT_DIR
     import json
     import sys
 

@@ -1,4 +1,5 @@
-"""``rfnn sim``: the four nodes as separate OS processes, recorded to a bag.
+"""
+``rfnn sim``: the four nodes as separate OS processes, recorded to a bag.
 
 Starts recorder_node, controller_node, trajectory_node and plant_node with
 their own ROS_DOMAIN_ID and localhost-only discovery (both overridable); the
@@ -12,19 +13,19 @@ from __future__ import annotations
 
 import math
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import yaml
 
 from .. import interfaces as I
 from ..core import params as P
 
-NODES = ("recorder_node", "controller_node", "trajectory_node", "plant_node")
+NODES = ('recorder_node', 'controller_node', 'trajectory_node', 'plant_node')
 
 # what the plant waits for before step 0: subscriptions on each topic besides its own
 GRAPH = {
@@ -40,37 +41,37 @@ GRAPH = {
 
 
 def add_arguments(name, parser):
-    parser.add_argument("--task", default="free", choices=("free", "constrained"),
-                        help="free arm (default) or the constrained arm of Section 5.2 "
-                             "(adds config/constrained.yaml: end effector on a line)")
-    parser.add_argument("--case", default="I", choices=("I", "II", "III_i", "III_ii"))
-    parser.add_argument("--controller", default="RFNN_WDFO", choices=P.CONTROLLERS)
-    parser.add_argument("--reference", default="circle", choices=P.REFERENCES)
-    parser.add_argument("--duration", type=float, default=5.0, help="simulated seconds (default 5)")
-    parser.add_argument("--out", default=None,
-                        help="recording directory (default runs/sim-<case>-<controller>-<time>)")
+    parser.add_argument('--task', default='free', choices=('free', 'constrained'),
+                        help='free arm (default) or the constrained arm of Section 5.2 '
+                             '(adds config/constrained.yaml: end effector on a line)')
+    parser.add_argument('--case', default='I', choices=('I', 'II', 'III_i', 'III_ii'))
+    parser.add_argument('--controller', default='RFNN_WDFO', choices=P.CONTROLLERS)
+    parser.add_argument('--reference', default='circle', choices=P.REFERENCES)
+    parser.add_argument('--duration', type=float, default=5.0, help='simulated seconds (default 5)')
+    parser.add_argument('--out', default=None,
+                        help='recording directory (default runs/sim-<case>-<controller>-<time>)')
     mode = parser.add_mutually_exclusive_group()
-    mode.add_argument("--lockstep", dest="lockstep", action="store_true", default=True,
+    mode.add_argument('--lockstep', dest='lockstep', action='store_true', default=True,
                       help="the plant waits for each step's command: deterministic (default)")
-    mode.add_argument("--free-running", dest="lockstep", action="store_false",
-                      help="the plant applies the freshest command on the wall clock")
-    parser.add_argument("--real-time-factor", type=float, default=None,
-                        help="1.0 = wall clock, 0 = as fast as possible "
-                             "(default: 0 lockstep, 1.0 free-running)")
-    parser.add_argument("--domain-id", type=int, default=None,
-                        help="ROS_DOMAIN_ID for the nodes (default: derived from the pid)")
-    parser.add_argument("--no-localhost-only", action="store_true",
-                        help="discover over the subnet instead of localhost only")
-    parser.add_argument("--params-file", default=None,
-                        help="a ros__parameters YAML applied on top of config/paper.yaml "
-                             "(and config/realtime.yaml when free-running)")
-    parser.add_argument("--startup-timeout", type=float, default=60.0,
-                        help="wall seconds for the nodes to find each other (default 60)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.add_argument("--realtime-priority", type=int, default=None, metavar="N",
-                        help="SCHED_FIFO priority of the plant and the controller, 1-99, 0 = off "
-                             "(default 50; without the permission the nodes warn and run "
-                             "normally)")
+    mode.add_argument('--free-running', dest='lockstep', action='store_false',
+                      help='the plant applies the freshest command on the wall clock')
+    parser.add_argument('--real-time-factor', type=float, default=None,
+                        help='1.0 = wall clock, 0 = as fast as possible '
+                             '(default: 0 lockstep, 1.0 free-running)')
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help='ROS_DOMAIN_ID for the nodes (default: derived from the pid)')
+    parser.add_argument('--no-localhost-only', action='store_true',
+                        help='discover over the subnet instead of localhost only')
+    parser.add_argument('--params-file', default=None,
+                        help='a ros__parameters YAML applied on top of config/paper.yaml '
+                             '(and config/realtime.yaml when free-running)')
+    parser.add_argument('--startup-timeout', type=float, default=60.0,
+                        help='wall seconds for the nodes to find each other (default 60)')
+    parser.add_argument('--quiet', action='store_true', help='no progress bar')
+    parser.add_argument('--realtime-priority', type=int, default=None, metavar='N',
+                        help='SCHED_FIFO priority of the plant and the controller, 1-99, 0 = off '
+                             '(default 50; without the permission the nodes warn and run '
+                             'normally)')
 
 
 DEFAULT_RT_PRIORITY = 50     # SCHED_FIFO of plant and controller (ros2_control's default 50)
@@ -87,11 +88,11 @@ def default_domain_id() -> int:
 
 def environment(domain_id: int, localhost_only: bool = True) -> dict:
     env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain_id)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST" if localhost_only else "SUBNET"
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
-    env["PYTHONUNBUFFERED"] = "1"
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST' if localhost_only else 'SUBNET'
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
+    env['PYTHONUNBUFFERED'] = '1'
     return env
 
 
@@ -99,19 +100,19 @@ def node_command(node: str, ros_params: dict, params_files=(), extra=()) -> list
     """The node's own defaults are config/paper.yaml's; ``params_files`` go on top."""
     # every node on sim time: their ROS clocks (log stamps, any ROS timer) follow the
     # plant's /clock; the loops themselves run on message stamps and wall deadlines
-    cmd = [sys.executable, "-m", f"rfnn_control.ros.{node}", *extra, "--ros-args",
-           "-p", "use_sim_time:=true"]
+    cmd = [sys.executable, '-m', f'rfnn_control.ros.{node}', *extra, '--ros-args',
+           '-p', 'use_sim_time:=true']
     for f in params_files:
-        cmd += ["--params-file", str(f)]
+        cmd += ['--params-file', str(f)]
     for k, v in ros_params.items():
         # node-qualified: a node's own entries in a params file beat plain -p ones
-        cmd += ["-p", f"{node}:{k}:={_ros_value(v)}"]
+        cmd += ['-p', f'{node}:{k}:={_ros_value(v)}']
     return cmd
 
 
 def _ros_value(v) -> str:
     if isinstance(v, bool):
-        return "true" if v else "false"
+        return 'true' if v else 'false'
     if isinstance(v, float):
         return repr(v)
     return str(v)
@@ -123,14 +124,14 @@ class Suite:
     def __init__(self, out: Path, overrides: dict, duration: float, env: dict,
                  params_files=(), metadata=None, realtime_priority: int = 0):
         self.out = Path(out)
-        self.logs = self.out / "logs"
+        self.logs = self.out / 'logs'
         self.overrides = overrides
         self.duration = duration
         self.env = env
         self.params_files = list(params_files)
         # SCHED_FIFO for the plant and the controller (the 1 kHz loop); the
         # recorder and the trajectory node batch their work and stay normal
-        self.rt = ["--realtime-priority", str(realtime_priority)] if realtime_priority else []
+        self.rt = ['--realtime-priority', str(realtime_priority)] if realtime_priority else []
         self.metadata = metadata or {}
         self.procs = {}
         self.files = {}
@@ -139,19 +140,19 @@ class Suite:
 
     def start(self):
         self.logs.mkdir(parents=True, exist_ok=True)
-        meta_file = self.logs / "run_metadata.yaml"
-        meta_file.write_text(yaml.safe_dump(self.metadata, sort_keys=False), encoding="utf-8")
-        self._spawn("recorder_node", ["-o", str(self.out), "--metadata-file", str(meta_file)], {})
-        self._spawn("controller_node", self.rt, self.overrides.get("controller_node", {}))
-        self._spawn("trajectory_node", [], self.overrides.get("trajectory_node", {}))
-        wait = [a for t, n in GRAPH.items() for a in ("--wait-for", f"{t}={n}")]
-        self._spawn("plant_node", ["--duration", repr(self.duration), "--progress", *wait, *self.rt],
-                    self.overrides.get("plant_node", {}), stdout=subprocess.PIPE)
+        meta_file = self.logs / 'run_metadata.yaml'
+        meta_file.write_text(yaml.safe_dump(self.metadata, sort_keys=False), encoding='utf-8')
+        self._spawn('recorder_node', ['-o', str(self.out), '--metadata-file', str(meta_file)], {})
+        self._spawn('controller_node', self.rt, self.overrides.get('controller_node', {}))
+        self._spawn('trajectory_node', [], self.overrides.get('trajectory_node', {}))
+        wait = [a for t, n in GRAPH.items() for a in ('--wait-for', f'{t}={n}')]
+        self._spawn('plant_node', ['--duration', repr(self.duration), '--progress', *wait, *self.rt],
+                    self.overrides.get('plant_node', {}), stdout=subprocess.PIPE)
         self.started_at = time.monotonic()
         threading.Thread(target=self._read_progress, daemon=True).start()
 
     def _spawn(self, node, extra, ros_params, stdout=None):
-        log = open(self.logs / f"{node}.log", "w", encoding="utf-8")
+        log = open(self.logs / f'{node}.log', 'w', encoding='utf-8')
         self.files[node] = log
         cmd = node_command(node, ros_params, self.params_files, extra)
         self.procs[node] = subprocess.Popen(
@@ -159,19 +160,19 @@ class Suite:
             stdin=subprocess.DEVNULL, text=True, start_new_session=True)
 
     def _read_progress(self):
-        proc = self.procs["plant_node"]
+        proc = self.procs['plant_node']
         for line in proc.stdout:
-            if line.startswith("PROGRESS "):
+            if line.startswith('PROGRESS '):
                 _, k, n, rate = line.split()
                 self.progress = (int(k), int(n), float(rate))
             else:
-                self.files["plant_node"].write(line)
+                self.files['plant_node'].write(line)
 
     def failed(self):
         """(node, returncode) of a node that ended on its own, plant aside."""
         for node, p in self.procs.items():
             rc = p.poll()
-            if rc is not None and (node != "plant_node" or rc != 0):
+            if rc is not None and (node != 'plant_node' or rc != 0):
                 return node, rc
         return None
 
@@ -189,69 +190,69 @@ class Suite:
     def stop_all(self):
         """Plant, controller and trajectory node first, the recorder last."""
         codes = {}
-        for node in ("plant_node", "controller_node", "trajectory_node"):
+        for node in ('plant_node', 'controller_node', 'trajectory_node'):
             codes[node] = self.stop(node)
-        codes["recorder_node"] = self.stop("recorder_node", timeout=30.0)
+        codes['recorder_node'] = self.stop('recorder_node', timeout=30.0)
         for f in self.files.values():
             f.flush()
         return codes
 
     def log_tail(self, node, n=15) -> str:
         self.files[node].flush()
-        lines = (self.logs / f"{node}.log").read_text(encoding="utf-8", errors="replace")
-        return "\n".join("    " + ln for ln in lines.splitlines()[-n:])
+        lines = (self.logs / f'{node}.log').read_text(encoding='utf-8', errors='replace')
+        return '\n'.join('    ' + ln for ln in lines.splitlines()[-n:])
 
 
 def run(name, args) -> int:
     lockstep = args.lockstep
     rtf = args.real_time_factor if args.real_time_factor is not None else (0.0 if lockstep else 1.0)
     if not lockstep and rtf == 0:
-        print("rfnn sim: --free-running with --real-time-factor 0 lets the plant step without "
-              "waiting for anyone: commands would arrive hundreds of steps late. Use --lockstep "
-              "for as-fast-as-possible runs, or a factor > 0.", file=sys.stderr)
+        print('rfnn sim: --free-running with --real-time-factor 0 lets the plant step without '
+              'waiting for anyone: commands would arrive hundreds of steps late. Use --lockstep '
+              'for as-fast-as-possible runs, or a factor > 0.', file=sys.stderr)
         return 2
-    overrides = {"plant_node": {"case": args.case, "lockstep": lockstep,
-                                "real_time_factor": float(rtf)},
-                 "controller_node": {"controller": args.controller},
-                 "trajectory_node": {"reference": args.reference}}
-    if args.task == "constrained":   # the line reference of config/constrained.yaml
-        overrides["trajectory_node"].pop("reference")
+    overrides = {'plant_node': {'case': args.case, 'lockstep': lockstep,
+                                'real_time_factor': float(rtf)},
+                 'controller_node': {'controller': args.controller},
+                 'trajectory_node': {'reference': args.reference}}
+    if args.task == 'constrained':   # the line reference of config/constrained.yaml
+        overrides['trajectory_node'].pop('reference')
     try:
         files = P.task_config_files(args.task)
         if not lockstep:     # gains that tolerate the transport's latency
-            files.append(P.default_config_dir() / "realtime.yaml")
+            files.append(P.default_config_dir() / 'realtime.yaml')
         if args.params_file:
             files.append(Path(args.params_file))
         config = P.load_config(files, overrides)
         cases = P.load_cases()
     except (P.ParameterError, OSError, yaml.YAMLError) as exc:
-        print(f"rfnn sim: {exc}", file=sys.stderr)
+        print(f'rfnn sim: {exc}', file=sys.stderr)
         return 2
     if not args.duration > 0 or not math.isfinite(args.duration):
-        print(f"rfnn sim: --duration must be a positive number of seconds, got {args.duration}",
+        print(f'rfnn sim: --duration must be a positive number of seconds, got {args.duration}',
               file=sys.stderr)
         return 2
     out = Path(args.out or time.strftime(
-        f"runs/sim-{args.case}-{args.controller}-%Y%m%d-%H%M%S"))
-    if (out / "metadata.yaml").exists() or list(out.glob("*.mcap")):
-        print(f"rfnn sim: {out} already holds a recording; choose another --out", file=sys.stderr)
+        f'runs/sim-{args.case}-{args.controller}-%Y%m%d-%H%M%S'))
+    if (out / 'metadata.yaml').exists() or list(out.glob('*.mcap')):
+        print(f'rfnn sim: {out} already holds a recording; choose another --out', file=sys.stderr)
         return 2
     domain = args.domain_id if args.domain_id is not None else default_domain_id()
     env = environment(domain, not args.no_localhost_only)
-    mode = "lockstep" if lockstep else "free-running"
-    metadata = {"task": args.task, "case": args.case, "controller": args.controller, "mode": mode,
-                "real_time_factor": f"{rtf:g}", "reference": args.reference,
-                "duration": f"{args.duration:g}", "config": yaml.safe_dump(config),
-                "case_definition": yaml.safe_dump(cases[args.case])}
-    print(f"rfnn sim: case {args.case}, {args.controller}, {args.reference}, {args.duration:g} s, "
-          f"{mode}, real-time factor {rtf:g}; ROS_DOMAIN_ID={domain}, discovery "
+    mode = 'lockstep' if lockstep else 'free-running'
+    metadata = {'task': args.task, 'case': args.case, 'controller': args.controller, 'mode': mode,
+                'real_time_factor': f'{rtf:g}', 'reference': args.reference,
+                'duration': f'{args.duration:g}', 'config': yaml.safe_dump(config),
+                'case_definition': yaml.safe_dump(cases[args.case])}
+    print(f'rfnn sim: case {args.case}, {args.controller}, {args.reference}, {args.duration:g} s, '
+          f'{mode}, real-time factor {rtf:g}; ROS_DOMAIN_ID={domain}, discovery '
           f"{env['ROS_AUTOMATIC_DISCOVERY_RANGE']}; recording to {out}", file=sys.stderr)
 
     prio = DEFAULT_RT_PRIORITY if args.realtime_priority is None else args.realtime_priority
     if not 0 <= prio <= 99:
-        print(f"rfnn sim: --realtime-priority must be 0..99, got {prio}", file=sys.stderr)
+        print(f'rfnn sim: --realtime-priority must be 0..99, got {prio}', file=sys.stderr)
         return 2
-    metadata["realtime_priority"] = str(prio)
+    metadata['realtime_priority'] = str(prio)
     suite = Suite(out, overrides, args.duration, env, files[1:], metadata, realtime_priority=prio)
     t_wall = time.monotonic()
     error = None
@@ -261,7 +262,7 @@ def run(name, args) -> int:
         error = _monitor(suite, args)
     except KeyboardInterrupt:
         interrupted = True
-        error = "interrupted"
+        error = 'interrupted'
     finally:
         codes = suite.stop_all()
     wall = time.monotonic() - t_wall
@@ -269,17 +270,17 @@ def run(name, args) -> int:
         bad = {n: c for n, c in codes.items() if c not in (0, None)}
         if bad:
             node = next(iter(bad))
-            error = f"{node} exited with code {bad[node]}"
+            error = f'{node} exited with code {bad[node]}'
     if error and not interrupted:
         node = error.split()[0] if error.split()[0] in NODES else None
-        print(f"rfnn sim: failed: {error}", file=sys.stderr)
+        print(f'rfnn sim: failed: {error}', file=sys.stderr)
         for n in ([node] if node else NODES):
             print(f"  {n} log ({suite.logs / (n + '.log')}):\n{suite.log_tail(n)}", file=sys.stderr)
         return 1
     try:
         print(summary(out, wall, args.duration), flush=True)
     except Exception as exc:   # noqa: BLE001 - the run happened; say why no summary
-        print(f"rfnn sim: recorded to {out}, but it cannot be summarised: {exc}", file=sys.stderr)
+        print(f'rfnn sim: recorded to {out}, but it cannot be summarised: {exc}', file=sys.stderr)
         return 1
     return 130 if interrupted else 0
 
@@ -290,7 +291,7 @@ def _monitor(suite: Suite, args):
     if not args.quiet and sys.stderr.isatty():
         try:
             from tqdm import tqdm
-            bar = tqdm(total=suite.progress[1], unit="step", file=sys.stderr, leave=False)
+            bar = tqdm(total=suite.progress[1], unit='step', file=sys.stderr, leave=False)
         except ImportError:
             bar = None
     last_print = 0.0
@@ -300,23 +301,23 @@ def _monitor(suite: Suite, args):
             bad = suite.failed()
             if bad is not None:
                 node, rc = bad
-                return f"{node} exited early with code {rc}"
+                return f'{node} exited early with code {rc}'
             k, n, rate = suite.progress
             now = time.monotonic()
             if k == 0 and now - suite.started_at > args.startup_timeout and \
-                    suite.procs["plant_node"].poll() is None:
-                return ("plant_node: the nodes did not find each other within "
-                        f"{args.startup_timeout:g} s (plant_node waits for {GRAPH}); "
-                        "see the logs")
+                    suite.procs['plant_node'].poll() is None:
+                return ('plant_node: the nodes did not find each other within '
+                        f'{args.startup_timeout:g} s (plant_node waits for {GRAPH}); '
+                        'see the logs')
             if bar is not None:
                 bar.n = k
-                bar.set_postfix_str(f"{rate:.2f} sim s/wall s")
+                bar.set_postfix_str(f'{rate:.2f} sim s/wall s')
                 bar.refresh()
             elif not args.quiet and now - last_print > 2.0 and k > 0:
                 last_print = now
-                print(f"rfnn sim: t = {k * 1e-3:.2f} / {n * 1e-3:.2f} s, "
-                      f"{rate:.2f} sim s per wall s", file=sys.stderr, flush=True)
-            if suite.procs["plant_node"].poll() is not None:
+                print(f'rfnn sim: t = {k * 1e-3:.2f} / {n * 1e-3:.2f} s, '
+                      f'{rate:.2f} sim s per wall s', file=sys.stderr, flush=True)
+            if suite.procs['plant_node'].poll() is not None:
                 return None
     finally:
         if bar is not None:
@@ -330,37 +331,37 @@ def summary(out: Path, wall: float, duration: float) -> str:
     from ..bag.reader import read_bag
 
     rec = read_bag(out)
-    lines = [f"recording: {out} ({rec.status}; read with {rec.reader})"]
+    lines = [f'recording: {out} ({rec.status}; read with {rec.reader})']
     d = rec.data
-    if rec.has("q_1", "qref_1", "q_2", "qref_2"):
+    if rec.has('q_1', 'qref_1', 'q_2', 'qref_2'):
         for j in (1, 2):
-            e = d[f"qref_{j}"] - d[f"q_{j}"]
+            e = d[f'qref_{j}'] - d[f'q_{j}']
             e = e[np.isfinite(e)]
-            lines.append(f"  RMS tracking error joint {j}: {math.sqrt(float(np.mean(e * e))):.3e} rad"
-                         f"  (max |e| {float(np.max(np.abs(e))):.3e} rad)")
+            lines.append(f'  RMS tracking error joint {j}: {math.sqrt(float(np.mean(e * e))):.3e} rad'
+                         f'  (max |e| {float(np.max(np.abs(e))):.3e} rad)')
     else:
-        lines.append("  tracking error: not computable (missing " + ", ".join(rec.missing) + ")")
+        lines.append('  tracking error: not computable (missing ' + ', '.join(rec.missing) + ')')
     n_js = rec.counts.get(I.JOINT_STATES, 0)
-    lines.append(f"  {duration:g} s simulated in {wall:.1f} s wall (with start-up and shut-down); "
-                 f"{n_js} /joint_states")
+    lines.append(f'  {duration:g} s simulated in {wall:.1f} s wall (with start-up and shut-down); '
+                 f'{n_js} /joint_states')
     if rec.diagnostics:
         last = rec.diagnostics[-1][1]
         st = next(iter(last.values()), {})
-        if "latency_run_mean_us" in st:
+        if 'latency_run_mean_us' in st:
             lines.append(f"  plant: {st.get('sim_s_per_wall_s', '?')} sim s per wall s, command "
                          f"latency mean {st['latency_run_mean_us']} us, max "
                          f"{st.get('latency_run_max_us', '?')} us")
-    lines.append("  messages per topic:")
+    lines.append('  messages per topic:')
     for topic in sorted(rec.counts):
-        lines.append(f"    {topic:32s} {rec.counts[topic]}")
+        lines.append(f'    {topic:32s} {rec.counts[topic]}')
     for note in rec.notes:
-        lines.append(f"  note: {note}")
-    return "\n".join(lines)
+        lines.append(f'  note: {note}')
+    return '\n'.join(lines)
 
 
 def _cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def measure(out, duration: float = 6.0, window=(1000, 4000), lockstep: bool = True,
@@ -368,27 +369,27 @@ def measure(out, duration: float = 6.0, window=(1000, 4000), lockstep: bool = Tr
     """Speed of the four-process loop (Linux): simulated s per wall s and CPU
     µs per step of each node over the steps ``window`` of a run recorded to
     ``out`` (case I, RFNN_WDFO, paper parameters; free-running at factor 1)."""
-    files = [] if lockstep else [P.default_config_dir() / "realtime.yaml"]
-    ov = {"plant_node": {"case": "I", "lockstep": lockstep,
-                         "real_time_factor": 0.0 if lockstep else 1.0}}
+    files = [] if lockstep else [P.default_config_dir() / 'realtime.yaml']
+    ov = {'plant_node': {'case': 'I', 'lockstep': lockstep,
+                         'real_time_factor': 0.0 if lockstep else 1.0}}
     suite = Suite(Path(out), ov, duration,
                   environment(domain_id if domain_id is not None else default_domain_id()),
-                  files, {"case": "I", "controller": "RFNN_WDFO"})
+                  files, {'case': 'I', 'controller': 'RFNN_WDFO'})
     suite.start()
     try:
         def at(k):
             end = time.monotonic() + 120
             while suite.progress[0] < k:
                 if suite.failed() or time.monotonic() > end:
-                    raise SuiteError(f"the run stopped before step {k}")
+                    raise SuiteError(f'the run stopped before step {k}')
                 time.sleep(0.005)
             return (suite.progress[0], time.monotonic(),
                     {n: _cpu_seconds(p.pid) for n, p in suite.procs.items()})
         k0, t0, c0 = at(window[0])
         k1, t1, c1 = at(window[1])
-        suite.procs["plant_node"].wait(120)
+        suite.procs['plant_node'].wait(120)
     finally:
         suite.stop_all()
     n = k1 - k0
-    return {"steps": n, "sim_s_per_wall_s": n * 1e-3 / (t1 - t0),
-            "cpu_us_per_step": {node: (c1[node] - c0[node]) / n * 1e6 for node in c0}}
+    return {'steps': n, 'sim_s_per_wall_s': n * 1e-3 / (t1 - t0),
+            'cpu_us_per_step': {node: (c1[node] - c0[node]) / n * 1e6 for node in c0}}

@@ -1,4 +1,5 @@
-"""The command path of a free-running plant, and an in-process emulation of it.
+"""
+The command path of a free-running plant, and an in-process emulation of it.
 
 A free-running plant (realtime mode) steps on the wall clock and applies the
 freshest command it has; commands arrive a fraction of a step late, sometimes
@@ -24,13 +25,14 @@ import numpy as np
 
 from .. import interfaces as I
 from ..core.command_path import LearningGate, step_arguments, substep_commands
-from ..core.simulation import SimResult, build
+from ..core.simulation import build, SimResult
 
 
 def run_transport(config: dict, duration: float, latency, stalls=(), hold_timeout=0.003,
                   safe=(0.0, 0.0), case: str | None = None, divergence_limit: float = 1.0,
                   pause_learning: bool = True):
-    """Close the loop through a free-running plant's command path, in-process.
+    """
+    Close the loop through a free-running plant's command path, in-process.
 
     ``latency[k]`` (s) is when the command for state k arrives after t_k;
     ``stalls`` = [(t_start, length)] (s): the controller answers no state
@@ -44,9 +46,9 @@ def run_transport(config: dict, duration: float, latency, stalls=(), hold_timeou
     controller learns through the LearningGate of its parameters, as the node
     does (``pause_learning`` False: it learns from every answered state).
     """
-    case = case if case is not None else config["plant_node"]["case"]
+    case = case if case is not None else config['plant_node']['case']
     plant, ctrl, ref = build(config, case)
-    dt = config["plant_node"]["dt"]
+    dt = config['plant_node']['dt']
     n = int(round(duration / dt))
     latency = np.broadcast_to(np.asarray(latency, dtype=float), (n + 1,))
     answer_at = np.arange(n + 1) * dt + latency
@@ -55,8 +57,8 @@ def run_transport(config: dict, duration: float, latency, stalls=(), hold_timeou
         if k1 > k0:
             answer_at[k0:k1 - 1] = np.inf                    # never answered
             answer_at[k1 - 1] = t0 + length + latency[k1 - 1]  # the newest, late
-    p = config["controller_node"]
-    gate = LearningGate(p["learning_max_gap"], p["learning_pause"]) if pause_learning else None
+    p = config['controller_node']
+    gate = LearningGate(p['learning_max_gap'], p['learning_pause']) if pause_learning else None
     h = dt / plant.substeps
     pending = []                        # (arrival, state index, tau), sorted by arrival
     prev, prev_arrival = safe, None
@@ -92,10 +94,10 @@ def run_transport(config: dict, duration: float, latency, stalls=(), hold_timeou
             diverged = True
             break
     data = np.asarray(rows, dtype=float)
-    names = ("q_1", "q_2", "qd_1", "qd_2", "tau_1", "tau_2", "qref_1", "qref_2",
+    names = ('q_1', 'q_2', 'qd_1', 'qd_2', 'tau_1', 'tau_2', 'qref_1', 'qref_2',
              *ctrl.signal_names)
-    settings = {"case": case, "controller": config["controller_node"]["controller"],
-                "duration": duration, "hold_timeout": hold_timeout, "safe_steps": safe_steps}
+    settings = {'case': case, 'controller': config['controller_node']['controller'],
+                'duration': duration, 'hold_timeout': hold_timeout, 'safe_steps': safe_steps}
     return SimResult(np.arange(len(rows)) * dt, {nm: data[:, i] for i, nm in enumerate(names)},
                      settings, diverged or not np.all(np.isfinite(data[:, :8])))
 
@@ -111,7 +113,8 @@ def host_latency(n: int, seed: int = 1, base=(0.2e-3, 0.9e-3), late=0.08, late_m
 
 
 def recorded_latency(bag, delivery: float = 0.1e-3, dt: float = 1e-3):
-    """Per-state latency (s) of a free-running recording, to replay it here.
+    """
+    Per-state latency (s) of a free-running recording, to replay it here.
 
     For state k: the recorder's receive time of the controller's signals
     stamped k (sent right after the command for state k) minus that of state
@@ -129,7 +132,7 @@ def recorded_latency(bag, delivery: float = 0.1e-3, dt: float = 1e-3):
             got[topic][int(round(bagio.stamp_ns(m.header.stamp) * 1e-9 / dt))] = log_time
     states, signals = got[I.JOINT_STATES], got[I.SIGNALS]
     if not states:
-        raise ValueError(f"{bag}: no /joint_states recorded")
+        raise ValueError(f'{bag}: no /joint_states recorded')
     lat = np.full(max(states) + 1, np.inf)
     for k, t in signals.items():
         if k in states:
