@@ -16,6 +16,7 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from . import common as C
+from .parameters import declare_parameters
 from ..core.command_path import LearningGate
 from ..core.simulation import make_task_controller
 from ..core.trajectories import ReferenceSample
@@ -27,7 +28,7 @@ class ControllerNode(Node):
     def __init__(self, opts=None, **node_kwargs):
         super().__init__('controller_node', **node_kwargs)
         self.throttle = C.Throttle(self.get_logger())
-        cfg = C.declare_parameters(self, 'controller_node')
+        cfg = declare_parameters(self, 'controller_node')
         self.cfg = cfg
         self.ctrl = make_task_controller(cfg)   # free arm or constrained arm (task)
         if self.ctrl.needs_true_friction:

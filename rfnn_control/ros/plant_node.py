@@ -22,6 +22,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from . import common as C
+from .parameters import config_dir, declare_parameters
 from ..core import params as P
 from ..core.command_path import step_arguments, substep_commands
 from ..core.plant import command_fault
@@ -68,9 +69,9 @@ class PlantNode(Node):
         super().__init__('plant_node', **node_kwargs)
         self.opts = opts
         self.throttle = C.Throttle(self.get_logger())
-        cfg = C.declare_parameters(self, 'plant_node', LIVE, self._on_params)
+        cfg = declare_parameters(self, 'plant_node', LIVE, self._on_params)
         self.cfg = cfg
-        cases = P.load_cases(C.config_dir() / 'cases.yaml')
+        cases = P.load_cases(config_dir() / 'cases.yaml')
         self.plant = make_plant(cfg, cases)      # the free arm, or the constrained one (task)
         self.effort_limit = cfg['effort_limit']
         # compile (numba) and load the core now, not at step 0: a throwaway copy

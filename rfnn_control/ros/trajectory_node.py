@@ -17,6 +17,7 @@ from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from . import common as C
+from .parameters import declare_parameters
 from ..core.trajectories import make_reference
 
 CHUNKS_AHEAD = 2
@@ -26,7 +27,7 @@ class TrajectoryNode(Node):
     def __init__(self, opts=None, **node_kwargs):
         super().__init__('trajectory_node', **node_kwargs)
         self.throttle = C.Throttle(self.get_logger())
-        cfg = C.declare_parameters(self, 'trajectory_node')
+        cfg = declare_parameters(self, 'trajectory_node')
         self.cfg = cfg
         self.ref = make_reference(cfg)
         self.dt = cfg['dt']
