@@ -60,6 +60,22 @@ DIAGNOSTICS = '/plant/diagnostics'
 TRUE_SIGNALS = '/plant/true_signals'
 FREE_COORDINATE = '/plant/free_coordinate'
 PARAMETER_EVENTS = '/parameter_events'
+# the robot model and its transforms (docs/visualization.md)
+ROBOT_DESCRIPTION = '/robot_description'
+TF = '/tf'
+TF_STATIC = '/tf_static'
+REFERENCE_PATH = '/reference/path'
+VISUALIZATION_TOPICS = {ROBOT_DESCRIPTION: 'std_msgs/msg/String',
+                        TF: 'tf2_msgs/msg/TFMessage',
+                        TF_STATIC: 'tf2_msgs/msg/TFMessage',
+                        REFERENCE_PATH: 'visualization_msgs/msg/Marker'}
+# robot_state_publisher's QoS: the model and the static transforms are latched
+VISUALIZATION_QOS = {ROBOT_DESCRIPTION: Qos('reliable', 'transient_local', 1),
+                     TF: Qos('reliable', 'volatile', 100),
+                     TF_STATIC: Qos('reliable', 'transient_local', 1),
+                     REFERENCE_PATH: Qos('reliable', 'transient_local', 1)}
+# frames of urdf/rfnn_arm.urdf, base to tool (joint1 moves link1, joint2 link2)
+FRAMES = ('base_link', 'link1', 'link2', 'tool0')
 
 SUITE_TOPICS = (
     Topic(CLOCK, 'rosgraph_msgs/msg/Clock', 'plant_node', 'the sim clock t_k'),
