@@ -4,14 +4,34 @@ Parameters: one YAML file in ROS 2 ``ros__parameters`` form, validated once.
 The nodes declare exactly the parameters listed in :data:`SCHEMAS` (with the
 file's values as defaults) and the in-process simulator reads the same file
 through :func:`load_config`, so both run on the same numbers.
+
+The schema format (modelled on ros2_controllers' ``*_parameters.yaml``:
+type, default, description, validation, read_only). ``SCHEMAS[node][name]``
+is a :class:`Spec`: its kind (``float``, ``int``, ``bool``, ``str`` or
+``floats`` of a fixed ``length``), its range or choices, its ``unit``, a
+one-sentence ``description`` in the paper's terms (equation numbers as printed
+in the paper) and ``read_only``. The default value is not in the schema: it is
+config/paper.yaml's (the single source of the numbers). To add a parameter,
+build its range with a helper and attach the rest with :meth:`Spec.doc`::
+
+    'my_gain': _pos(2).doc('1/s', 'Gain k of (12), per joint.'),
+    'my_limit': _in(0.0, 5.0).doc('s', 'What it bounds.', live=True),
+
+then give it a value in config/paper.yaml and regenerate docs/parameters.md
+(``rfnn params --out docs/parameters.md``). ``live=True`` makes it changeable
+while the node runs (``read_only`` false); everything else is read once, at
+start-up, and declared read-only. A rule between parameters of one node is a
+:class:`CrossCheck` in :data:`CROSS_CHECKS`; :func:`validate` applies it and
+its text appears in the docs and in the ROS descriptor.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 import os
 from pathlib import Path
 import sys
+from typing import Callable
 
 import yaml
 
@@ -19,120 +39,445 @@ NODES = ('plant_node', 'controller_node', 'trajectory_node')
 CONTROLLERS = ('PD', 'RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO')
 FRICTION_MODELS = ('lugre', 'elasto_plastic', 'elasto_plastic_constant_alpha', 'none')
 REFERENCES = ('circle', 'line')
+TASKS = ('free', 'constrained')
 
 
 class ParameterError(ValueError):
     """A parameter has a bad value; the message names it, the value and the range."""
 
 
+def _num(x: float) -> str:
+    return 'inf' if x == math.inf else '-inf' if x == -math.inf else f'{x:g}'
+
+
 @dataclass(frozen=True)
 class Spec:
-    """What one parameter may hold: a kind, a length for arrays, a range."""
+    """
+    What one parameter may hold, what it means and when it may change.
 
-    kind: str                 # "float", "int", "bool", "str", "floats"
-    length: int = 0           # for "floats": required length
+    ``kind`` is "float", "int", "bool", "str" or "floats" (a list of
+    ``length`` numbers, each in the range); ``low``/``high`` bound numbers
+    (``low_open``: the value must be > low); ``choices`` lists a string's
+    allowed values; ``read_only`` is False only for parameters a running node
+    applies (``live``).
+    """
+
+    kind: str
+    length: int = 0
     low: float = -math.inf
     high: float = math.inf
-    low_open: bool = False    # True: value must be > low
+    low_open: bool = False
     choices: tuple = ()
+    unit: str = ''
+    description: str = ''
+    read_only: bool = True
+
+    def doc(self, unit: str, description: str, live: bool = False) -> Spec:
+        """
+        Return this spec with its unit, description and liveness.
+
+        Parameters
+        ----------
+        unit : str
+            SI unit of the value ('' for a dimensionless one or a string).
+        description : str
+            What the parameter is, in the paper's terms.
+        live : bool
+            True if a running node applies a change (not read-only).
+
+        Returns
+        -------
+        Spec
+            A copy carrying the documentation.
+
+        """
+        return replace(self, unit=unit, description=description, read_only=not live)
+
+    def range_text(self) -> str:
+        """
+        Return the allowed values in interval notation, e.g. '(0, inf)'.
+
+        Returns
+        -------
+        str
+            '' for a bool, the choices for a str, the interval for numbers.
+
+        """
+        if self.choices:
+            return ' | '.join(self.choices)
+        if self.kind in ('bool', 'str'):
+            return ''
+        lo = '(' if self.low_open or self.low == -math.inf else '['
+        hi = ')' if self.high == math.inf else ']'
+        fmt = _num if self.kind != 'int' else (lambda x: str(int(x)))
+        return f'{lo}{fmt(self.low)}, {fmt(self.high)}{hi}'
+
+    def type_text(self) -> str:
+        """
+        Return the type as ROS 2 names it, e.g. 'double_array[2]'.
+
+        Returns
+        -------
+        str
+            'double', 'integer', 'bool', 'string' or 'double_array[n]'.
+
+        """
+        if self.kind == 'floats':
+            return f'double_array[{self.length}]'
+        return {'float': 'double', 'int': 'integer', 'bool': 'bool', 'str': 'string'}[self.kind]
 
     def describe(self) -> str:
+        """
+        Return the allowed values in words, as error messages quote them.
+
+        Returns
+        -------
+        str
+            e.g. 'one of I, II', 'a float in (0, inf)', '2 numbers, each in [0, 1]'.
+
+        """
         if self.choices:
             return 'one of ' + ', '.join(self.choices)
-        lo = '(' if self.low_open else '['
-        rng = f'{lo}{self.low:g}, {self.high:g}]'
+        if self.kind == 'bool':
+            return 'true or false'
         if self.kind == 'floats':
-            return f'{self.length} numbers, each in {rng}'
-        return f'a {self.kind} in {rng}'
+            return f'{self.length} numbers, each in {self.range_text()}'
+        article = 'an integer' if self.kind == 'int' else 'a float'
+        return f'{article} in {self.range_text()}'
 
 
-def _pos(n=0):
-    return Spec('floats', n, 0.0, math.inf, True) if n else Spec('float', 0, 0.0, math.inf, True)
+def _in(low: float, high: float, n: int = 0, kind: str = 'float') -> Spec:
+    return Spec('floats' if n else kind, n, low, high)
 
 
-def _nonneg(n=0):
-    return Spec('floats', n, 0.0) if n else Spec('float', 0, 0.0)
+def _pos(n: int = 0) -> Spec:
+    return Spec('floats' if n else 'float', n, 0.0, math.inf, True)
 
 
-_COMMON = {'L1': _pos(), 'L2': _pos(), 'dt': Spec('float', 0, 0.0, 0.1, True),
-           'line_height': _pos()}
+def _nonneg(n: int = 0) -> Spec:
+    return Spec('floats' if n else 'float', n, 0.0)
 
-SCHEMAS = {
-    'plant_node': {
-        **_COMMON,
-        'task': Spec('str', choices=('free', 'constrained')),
-        'case': Spec('str', choices=('I', 'II', 'III_i', 'III_ii')),
-        'm1': _pos(), 'm2': _pos(), 'g': _nonneg(),
-        'q0': Spec('floats', 2, -2 * math.pi, 2 * math.pi),
-        'qdot0': Spec('floats', 2, -100.0, 100.0),
-        'friction_model': Spec('str', choices=FRICTION_MODELS),
-        'sigma0': _pos(2), 'sigma1': _nonneg(2), 'sigma2': _nonneg(2),
-        'Ts': _pos(2), 'Tc': _pos(2), 'qdot_s': _pos(2),
-        'a': Spec('floats', 2, 0.0, 1.0),
-        'z_ba_ratio': Spec('floats', 2, 0.0, 1.0),
-        'deadzone_plus': _nonneg(2), 'deadzone_minus': _nonneg(2),
-        'substeps': Spec('int', 0, 1, 1000),
-        # constrained task (Section 5.2, Table 4)
-        's0': Spec('float', 0, -10.0, 10.0),
-        'contact_sigma0': _pos(), 'contact_sigma1': _nonneg(), 'contact_sigma2': _nonneg(),
-        'contact_Fs': _pos(), 'contact_Fc': _pos(), 'contact_vs': _pos(),
-        'contact_a': Spec('float', 0, 0.0, 1.0),
-        'lockstep': Spec('bool'),
-        'real_time_factor': Spec('float', 0, 0.0, 100.0),
-        'command_timeout': _pos(),
-        'watchdog_timeout': _pos(),
-        'hold_timeout': _pos(),
-        'max_catch_up': Spec('float', 0, 1.0, 100.0),
-        'safe_command': Spec('floats', 2, -1e4, 1e4),
-        'effort_limit': Spec('float', 0, 0.0, 1e6, True),
-    },
-    'controller_node': {
-        **_COMMON,
-        'task': Spec('str', choices=('free', 'constrained')),
-        'controller': Spec('str', choices=CONTROLLERS),
-        'seed': Spec('int', 0, 0, 2**31 - 1),
-        'Lambda1': _pos(2), 'Lambda2': _pos(2), 'M_bar': _nonneg(2),
-        'r': _pos(2),
-        'eta': Spec('float', 0, 0.0, 1e3),
-        'wf_limit': _nonneg(), 'input_scale': _pos(4), 'output_scale': _nonneg(2), 'y2_scale': _pos(2),
-        'Ts_n': _pos(2), 'Tc_n': _pos(2), 'qdot_s_n': _pos(2),
-        'sigma0_hat0': _pos(2), 'sigma3_hat0': _pos(2), 'sigma4_hat0': _pos(2),
-        'a_hat0': Spec('floats', 2, 0.0, 1.0),
-        'eta_sigma0': _nonneg(), 'eta_sigma3': _nonneg(), 'eta_sigma4': _nonneg(),
-        'eta_a': _nonneg(), 'estimate_bounds': _pos(2),
-        'friction_adaptation': Spec('str', choices=('y2', 'oracle')),
-        'oracle_gain': _nonneg(),
-        'J_deadzone': _nonneg(), 'd_hat0': _nonneg(2), 'd_max': _nonneg(2),
-        'deadzone_selector': Spec('str', choices=('command', 'effort')),
-        'learning_max_gap': Spec('int', 0, 1, 10**6),
-        'learning_pause': Spec('int', 0, 0, 10**6),
-        'precomp_smoothing': _nonneg(),
-        # constrained task: gains and estimators of the free coordinate s (m)
-        'c_Lambda1': _pos(), 'c_Lambda2': _pos(), 'c_M_bar': _nonneg(), 'c_r': _pos(),
-        'c_input_scale': _pos(2), 'c_output_scale': _nonneg(), 'c_y2_scale': _pos(),
-        'c_Fs_n': _pos(), 'c_Fc_n': _pos(), 'c_vs_n': _pos(),
-        'c_sigma0_hat0': _pos(), 'c_sigma3_hat0': _pos(), 'c_sigma4_hat0': _pos(),
-        'c_a_hat0': Spec('float', 0, 0.0, 1.0),
-        'c_eta_sigma0': _nonneg(), 'c_eta_sigma3': _nonneg(), 'c_eta_sigma4': _nonneg(),
-        'c_eta_a': _nonneg(),
-    },
-    'trajectory_node': {
-        **_COMMON,
-        'reference': Spec('str', choices=REFERENCES),
-        'circle_center': Spec('floats', 2, -10.0, 10.0),
-        'circle_radius': _pos(),
-        'circle_omega': _nonneg(),
-        'line_start': Spec('floats', 2, -10.0, 10.0),
-        'line_end': Spec('floats', 2, -10.0, 10.0),
-        'line_period': _pos(),
-        'line_phase': Spec('float', 0, -2 * math.pi, 2 * math.pi),
-        'horizon': Spec('int', 0, 1, 100000),
-    },
+
+def _int(low: int, high: int) -> Spec:
+    return Spec('int', 0, low, high)
+
+
+def _choice(*choices: str) -> Spec:
+    return Spec('str', choices=choices)
+
+
+BOOL = Spec('bool')
+
+
+_TASK = _choice(*TASKS).doc(
+    '', 'Which robot: the free arm (Section 5.1) or the end effector constrained to a line '
+        '(Section 5.2); config/constrained.yaml sets constrained.')
+
+# shared by every node (the /** entries of config/paper.yaml)
+_COMMON = {
+    'L1': _pos().doc('m', 'Length of link 1 (93); Table 1.'),
+    'L2': _pos().doc('m', 'Length of link 2 (93); Table 1.'),
+    'dt': Spec('float', 0, 0.0, 0.1, True).doc(
+        's', 'Sample period: one step of the plant, the controller and the reference '
+             '(1 kHz loop).'),
+    'line_height': _pos().doc(
+        'm', 'Constrained task: height of the line the end effector slides on, '
+             'L1 sin q1 + L2 sin(q1 + q2) = line_height (106).'),
 }
+
+_PLANT = {
+    **_COMMON,
+    'task': _TASK,
+    'case': _choice('I', 'II', 'III_i', 'III_ii').doc(
+        '', 'Simulation case of Section 5.1 (config/cases.yaml): I nominal; II friction and '
+            'd1+ 1.5x nominal; III_i impulse and 20x mass on link 2; III_ii T_L2 = 10 sin 2.5t.'),
+    'm1': _pos().doc('kg', 'Mass of link 1, a point mass at its end (93); Table 1.'),
+    'm2': _pos().doc('kg', 'Mass of link 2, a point mass at its end (93); Table 1.'),
+    'g': _nonneg().doc('m/s^2', 'Gravitational acceleration in G(q) (93); Table 1.'),
+    'q0': _in(-2 * math.pi, 2 * math.pi, 2).doc(
+        'rad', "Initial joint angles q(0) (Section 5.1): the circle's first point by (104)."),
+    'qdot0': _in(-100.0, 100.0, 2).doc('rad/s', 'Initial joint velocities dq/dt(0).'),
+    'friction_model': _choice(*FRICTION_MODELS).doc(
+        '', 'Joint friction of the plant: LuGre (3)-(5), elasto-plastic with the adhesion map '
+            '(6)-(9), elasto-plastic with constant alpha = a (docs/model.md), or none.'),
+    'sigma0': _pos(2).doc('Nm/rad', 'Bristle stiffness sigma0 per joint (5); Table 2.'),
+    'sigma1': _nonneg(2).doc('Nm s/rad', 'Bristle damping sigma1 per joint (5); Table 2.'),
+    'sigma2': _nonneg(2).doc('Nm s/rad', 'Viscous friction sigma2 per joint (5); Table 2.'),
+    'Ts': _pos(2).doc('Nm', 'Stiction torque Ts per joint, Stribeck curve g (3); Table 2.'),
+    'Tc': _pos(2).doc('Nm', 'Coulomb torque Tc per joint, Stribeck curve g (3); Table 2.'),
+    'qdot_s': _pos(2).doc('rad/s', 'Stribeck velocity per joint (3); Table 2.'),
+    'a': _in(0.0, 1.0, 2).doc(
+        '', 'Adhesion value a per joint: the constant alpha of the constant-alpha model '
+            '(6); Table 2.'),
+    'z_ba_ratio': _in(0.0, 1.0, 2).doc(
+        '', 'Breakaway displacement z_ba as a fraction of Tc/sigma0 per joint (adhesion map '
+            '(7)-(8) only).'),
+    'deadzone_plus': _nonneg(2).doc(
+        'Nm', 'Actuator deadzone width d+ per joint (12)-(14); Table 2 (joint 1 only).'),
+    'deadzone_minus': _nonneg(2).doc(
+        'Nm', 'Actuator deadzone width d- per joint (12)-(14); Table 2 (joint 1 only).'),
+    'substeps': _int(1, 1000).doc(
+        '', 'Fixed-step RK4 substeps per sample period dt; the torque is constant over each.'),
+    # constrained task (Section 5.2, Table 4)
+    's0': _in(-10.0, 10.0).doc(
+        'm', 'Constrained task: initial position s(0) of the end effector along the line.'),
+    'contact_sigma0': _pos().doc(
+        'N/m', 'Constrained task: contact bristle stiffness sigma0; Table 4.'),
+    'contact_sigma1': _nonneg().doc(
+        'N s/m', 'Constrained task: contact bristle damping sigma1; Table 4.'),
+    'contact_sigma2': _nonneg().doc(
+        'N s/m', 'Constrained task: contact viscous friction sigma2; Table 4.'),
+    'contact_Fs': _pos().doc(
+        'N', 'Constrained task: contact stiction force Fs (normal force folded in); Table 4.'),
+    'contact_Fc': _pos().doc(
+        'N', 'Constrained task: contact Coulomb force Fc (normal force folded in); Table 4.'),
+    'contact_vs': _pos().doc('m/s', 'Constrained task: contact Stribeck velocity; Table 4.'),
+    'contact_a': _in(0.0, 1.0).doc(
+        '', 'Constrained task: constant adhesion value a of the contact; Table 4.'),
+    # run mode (ROS suite; docs/nodes.md)
+    'lockstep': BOOL.doc(
+        '', 'true: publish state k, wait for its one command, integrate [t_k, t_k+1] (equals '
+            'the in-process run); false: free-running on the wall clock.'),
+    'real_time_factor': _in(0.0, 100.0).doc(
+        '', 'Pace against the wall clock: 1.0 = real time, 0 = as fast as possible.',
+        live=True),
+    'command_timeout': _pos().doc(
+        's', 'Lockstep: wall seconds the plant waits for the command of a step before it '
+             'fails (exit 1).', live=True),
+    'watchdog_timeout': _pos().doc(
+        's', 'Wall seconds without a command before the plant reports it and applies '
+             'safe_command (clears when commands resume).', live=True),
+    'hold_timeout': _pos().doc(
+        's', 'Free-running: a command applies at most this long (wall) after it arrived, '
+             'then safe_command until the next one.', live=True),
+    'max_catch_up': _in(1.0, 100.0).doc(
+        '', 'Free-running, behind the wall clock: step at most this many times real time '
+            'until caught up (1 = never faster: the lag is dropped).', live=True),
+    'safe_command': _in(-1e4, 1e4, 2).doc(
+        'Nm', 'Joint torques the plant applies when no valid command is in force (watchdog, '
+              'hold_timeout).', live=True),
+    'effort_limit': Spec('float', 0, 0.0, 1e6, True).doc(
+        'Nm', 'Commands with some |tau_i| beyond it are rejected as absurd (logged, counted, '
+              'never integrated).'),
+}
+
+_CONTROLLER = {
+    **_COMMON,
+    'task': _TASK,
+    'controller': _choice(*CONTROLLERS).doc(
+        '', 'Controller of Section 5.1: PD (explicit feedback only), RFNN, with friction '
+            'observer (WFO), deadzone estimator (WDO) or both (WDFO).'),
+    'seed': _int(0, 2**31 - 1).doc(
+        '', 'Seed of the RFNN random initialisation (Python random.Random).'),
+    'Lambda1': _pos(2).doc(
+        '1/s', 'Backstepping gain Lambda1 per joint, a1 = -Lambda1 y1 - dq_d/dt (16); '
+               'Section 5.1.'),
+    'Lambda2': _pos(2).doc(
+        '1/s', 'Backstepping gain Lambda2 per joint (19)-(23); not given in the paper '
+               '[choose].'),
+    'M_bar': _nonneg(2).doc(
+        'kg m^2', 'Diagonal inertia-order gains of the explicit backstepping feedback '
+                  'M_bar (ddq_d + Lambda1 dy1 - Lambda2 y2 + y1) (19) [choose].'),
+    'r': _pos(2).doc('', 'Robust term gain per joint: u_r = -(r^2 + 1)/(2 r^2) y2 (45).'),
+    'eta': _in(0.0, 1e3).doc(
+        '', 'RFNN learning rate eta_o = eta_f = eta_m = eta_s = eta_ij = eta_i of (43), (44), '
+            '(70)-(73); Section 5.1.'),
+    'wf_limit': _nonneg().doc(
+        '', 'Projection bound |w_f| <= wf_limit of the RFNN linear weights (36), (44).'),
+    'input_scale': _pos(4).doc(
+        'rad, rad/s, rad, rad/s', 'Scales of the RFNN inputs y1_1, dy1_1, y1_2, dy1_2 (33): '
+                                  'each is divided by its scale and squashed with tanh.'),
+    'output_scale': _nonneg(2).doc('Nm', 'Torque per unit RFNN output (36), per joint.'),
+    'y2_scale': _pos(2).doc(
+        'rad/s', 'Normalisation of the RFNN learning error e = y2 / y2_scale (60), per joint.'),
+    'Ts_n': _pos(2).doc(
+        'Nm', "Stiction torque of the friction observer's Stribeck curve (24)-(26), per "
+              'joint.'),
+    'Tc_n': _pos(2).doc(
+        'Nm', "Coulomb torque of the friction observer's Stribeck curve (24)-(26), per joint."),
+    'qdot_s_n': _pos(2).doc(
+        'rad/s', 'Stribeck velocity of the friction observer (24)-(26), per joint.'),
+    'sigma0_hat0': _pos(2).doc(
+        'Nm/rad', 'Initial estimate of sigma0 in the friction observer (26), per joint.'),
+    'sigma3_hat0': _pos(2).doc(
+        'Nm^2 s/rad^2', 'Initial estimate of sigma3 = sigma0 sigma1 (10), (26), per joint.'),
+    'sigma4_hat0': _pos(2).doc(
+        'Nm s/rad', 'Initial estimate of sigma4 = sigma1 + sigma2 (10), (26), per joint.'),
+    'a_hat0': _in(0.0, 1.0, 2).doc(
+        '', 'Initial estimate of the adhesion value a (26), per joint.'),
+    'eta_sigma0': _nonneg().doc('', 'Adaptation gain of sigma0_hat (47), y2-driven form.'),
+    'eta_sigma3': _nonneg().doc('', 'Adaptation gain of sigma3_hat (48), y2-driven form.'),
+    'eta_sigma4': _nonneg().doc('', 'Adaptation gain of sigma4_hat (49), y2-driven form.'),
+    'eta_a': _nonneg().doc('', 'Adaptation gain of a_hat (50), y2-driven form.'),
+    'estimate_bounds': _pos(2).doc(
+        '', 'Projection of each sigma_hat onto [low, high] x its initial value.'),
+    'friction_adaptation': _choice('y2', 'oracle').doc(
+        '', 'y2: the measurable Lyapunov-derived laws; oracle: the printed T~f-driven '
+            '(47)-(50) with the true friction, in-process only (Fig. 7e-h).'),
+    'oracle_gain': _nonneg().doc(
+        'rad/s/Nm', 'Oracle mode only: scales T~f to the units of y2.'),
+    'J_deadzone': _nonneg().doc('', 'Adaptation gain J of the deadzone width estimator (46).'),
+    'd_hat0': _nonneg(2).doc(
+        'Nm', 'Initial deadzone width estimates d+_hat = d-_hat (46), per joint.'),
+    'd_max': _nonneg(2).doc(
+        'Nm', 'Projection bound of the deadzone width estimates [0, d_max] (46), per joint.'),
+    'deadzone_selector': _choice('command', 'effort').doc(
+        '', 'Which width (46) learns: the sign of the previous command (lockstep) or of the '
+            'measured joint torque of the last step (/joint_states effort).'),
+    'learning_max_gap': _int(1, 10**6).doc(
+        'steps', 'A gap of more than this many states between answered states pauses '
+                 'learning (never in lockstep).'),
+    'learning_pause': _int(0, 10**6).doc(
+        'steps', 'States the RFNN and the deadzone widths pause for after such a gap.'),
+    'precomp_smoothing': _nonneg().doc(
+        'Nm', 'Blend the pre-compensator (28) offset linearly over |u| < this; 0 = the '
+              "paper's switch at u = 0."),
+    # constrained task: gains and estimators of the free coordinate s (Section 5.2)
+    'c_Lambda1': _pos().doc('1/s', 'Constrained task: backstepping gain Lambda1 on s (16).'),
+    'c_Lambda2': _pos().doc(
+        '1/s', 'Constrained task: backstepping gain Lambda2 on s (19); garbled in the paper.'),
+    'c_M_bar': _nonneg().doc(
+        'kg', 'Constrained task: feedback gain, the reduced inertia J1^T M J1 at s0 '
+              '[choose].'),
+    'c_r': _pos().doc('', 'Constrained task: robust term gain r on s (45).'),
+    'c_input_scale': _pos(2).doc(
+        'm, m/s', 'Constrained task: scales of the RFNN inputs y1, dy1 (33).'),
+    'c_output_scale': _nonneg().doc(
+        'N', 'Constrained task: force per unit RFNN output (36).'),
+    'c_y2_scale': _pos().doc(
+        'm/s', 'Constrained task: normalisation of the RFNN learning error (60).'),
+    'c_Fs_n': _pos().doc(
+        'N', "Constrained task: stiction force of the observer's Stribeck curve."),
+    'c_Fc_n': _pos().doc(
+        'N', "Constrained task: Coulomb force of the observer's Stribeck curve."),
+    'c_vs_n': _pos().doc(
+        'm/s', 'Constrained task: Stribeck velocity of the friction observer.'),
+    'c_sigma0_hat0': _pos().doc('N/m', 'Constrained task: initial estimate of sigma0 (26).'),
+    'c_sigma3_hat0': _pos().doc(
+        'N^2 s/m^2', 'Constrained task: initial estimate of sigma3 = sigma0 sigma1 (26).'),
+    'c_sigma4_hat0': _pos().doc(
+        'N s/m', 'Constrained task: initial estimate of sigma4 = sigma1 + sigma2 (26).'),
+    'c_a_hat0': _in(0.0, 1.0).doc(
+        '', 'Constrained task: initial estimate of the adhesion value a (26).'),
+    'c_eta_sigma0': _nonneg().doc('', 'Constrained task: adaptation gain of sigma0_hat (47).'),
+    'c_eta_sigma3': _nonneg().doc('', 'Constrained task: adaptation gain of sigma3_hat (48).'),
+    'c_eta_sigma4': _nonneg().doc('', 'Constrained task: adaptation gain of sigma4_hat (49).'),
+    'c_eta_a': _nonneg().doc('', 'Constrained task: adaptation gain of a_hat (50).'),
+}
+
+_TRAJECTORY = {
+    **_COMMON,
+    'reference': _choice(*REFERENCES).doc(
+        '', 'Reference path of the end effector: the circle (103) or the line (Section 5.2).'),
+    'circle_center': _in(-10.0, 10.0, 2).doc(
+        'm', 'Centre (x_c, y_c) of the reference circle (103).'),
+    'circle_radius': _pos().doc('m', 'Radius R of the reference circle (103).'),
+    'circle_omega': _nonneg().doc('rad/s', 'Angular speed omega of the reference circle (103).'),
+    'line_start': _in(-10.0, 10.0, 2).doc('m', 'Start (x, y) of the line reference.'),
+    'line_end': _in(-10.0, 10.0, 2).doc('m', 'End (x, y) of the line reference.'),
+    'line_period': _pos().doc('s', 'Period of one back-and-forth along the line.'),
+    'line_phase': _in(-2 * math.pi, 2 * math.pi).doc(
+        'rad', 'Phase: p = start + (end - start)(1 - cos(2 pi t/period + phase))/2.'),
+    'horizon': _int(1, 100000).doc(
+        'points', 'Points (dt apart) per published trajectory message.'),
+}
+
+SCHEMAS = {'plant_node': _PLANT, 'controller_node': _CONTROLLER, 'trajectory_node': _TRAJECTORY}
+
+
+def live_parameters(node: str) -> tuple:
+    """
+    Return the names a running ``node`` applies when changed (not read-only).
+
+    Parameters
+    ----------
+    node : str
+        One of :data:`NODES`.
+
+    Returns
+    -------
+    tuple of str
+        In schema order; empty for a node whose parameters are all start-up only.
+
+    """
+    return tuple(name for name, spec in SCHEMAS[node].items() if not spec.read_only)
+
+
+@dataclass(frozen=True)
+class CrossCheck:
+    """
+    A rule between parameters of one node, checked after each is in range.
+
+    ``names[0]`` is the parameter the message blames; ``rule`` says the rule in
+    words (docs and ROS descriptors quote it); ``holds(params)`` is True when
+    the validated ``params`` satisfy it.
+    """
+
+    node: str
+    names: tuple
+    rule: str
+    holds: Callable[[dict], bool]
+
+
+def _within_limit(p: dict) -> bool:
+    return all(abs(v) <= p['effort_limit'] for v in p['safe_command'])
+
+
+CROSS_CHECKS = (
+    CrossCheck('plant_node', ('safe_command', 'effort_limit'),
+               'each |safe_command_i| <= effort_limit', _within_limit),
+    CrossCheck('plant_node', ('Tc', 'Ts'), 'Coulomb level Tc_i <= stiction Ts_i',
+               lambda p: all(c <= s for c, s in zip(p['Tc'], p['Ts']))),
+    CrossCheck('plant_node', ('contact_Fc', 'contact_Fs'),
+               'Coulomb level contact_Fc <= stiction contact_Fs',
+               lambda p: p['contact_Fc'] <= p['contact_Fs']),
+)
+
+
+def cross_checks(node: str, name: str | None = None) -> tuple:
+    """
+    Return the cross-parameter rules of ``node`` (those involving ``name``).
+
+    Parameters
+    ----------
+    node : str
+        One of :data:`NODES`.
+    name : str, optional
+        Keep only the rules that involve this parameter.
+
+    Returns
+    -------
+    tuple of CrossCheck
+
+    """
+    return tuple(c for c in CROSS_CHECKS
+                 if c.node == node and (name is None or name in c.names))
 
 
 def check(node: str, name: str, value):
-    """Return ``value`` coerced to the spec's kind, or raise ParameterError."""
+    """
+    Return ``value`` coerced to the spec's kind, or raise ParameterError.
+
+    Parameters
+    ----------
+    node : str
+        One of :data:`NODES`.
+    name : str
+        A parameter of ``SCHEMAS[node]``.
+    value : object
+        The value as YAML or rclpy gives it (an int is accepted for a float).
+
+    Returns
+    -------
+    float, int, bool, str or list of float
+        The value in the spec's kind.
+
+    Raises
+    ------
+    ParameterError
+        Naming the node, the parameter, the value and what is allowed.
+
+    """
     spec = SCHEMAS[node][name]
 
     def bad(why):
@@ -174,7 +519,28 @@ def _check_number(v, spec, bad):
 
 
 def validate(node: str, params: dict) -> dict:
-    """Validate every parameter of ``node``; unknown names are an error too."""
+    """
+    Validate every parameter of ``node``, then the rules between them.
+
+    Parameters
+    ----------
+    node : str
+        One of :data:`NODES`.
+    params : dict
+        ``{name: value}`` holding exactly the names of ``SCHEMAS[node]``.
+
+    Returns
+    -------
+    dict
+        ``{name: value}`` with every value coerced by :func:`check`.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown or missing name, a value out of its range, or a broken
+        :data:`CROSS_CHECKS` rule (the message names both parameters and values).
+
+    """
     schema = SCHEMAS[node]
     unknown = sorted(set(params) - set(schema))
     if unknown:
@@ -183,21 +549,25 @@ def validate(node: str, params: dict) -> dict:
     if missing:
         raise ParameterError(f'{node}: missing parameter(s) {missing}')
     out = {name: check(node, name, params[name]) for name in schema}
-    if node == 'plant_node':
-        if out['contact_Fc'] > out['contact_Fs']:
+    for rule in cross_checks(node):
+        if not rule.holds(out):
+            first, other = rule.names[0], rule.names[1]
             raise ParameterError(
-                f"plant_node: parameter 'contact_Fc' = {out['contact_Fc']} is invalid: "
-                f"Coulomb level must not exceed stiction 'contact_Fs' = {out['contact_Fs']}")
-        for i in range(2):
-            if out['Tc'][i] > out['Ts'][i]:
-                raise ParameterError(
-                    f"plant_node: parameter 'Tc' = {out['Tc']} is invalid: "
-                    f"Coulomb level must not exceed stiction 'Ts' = {out['Ts']}")
+                f"{node}: parameter '{first}' = {out[first]!r} is invalid with "
+                f"'{other}' = {out[other]!r}: must satisfy {rule.rule}")
     return out
 
 
 def default_config_dir() -> Path:
-    """Where config/*.yaml lives: $RFNN_CONFIG_DIR, the source tree, or share/."""
+    """
+    Return where config/*.yaml lives: $RFNN_CONFIG_DIR, the source tree, or share/.
+
+    Returns
+    -------
+    pathlib.Path
+        The first of these folders that holds paper.yaml.
+
+    """
     env = os.environ.get('RFNN_CONFIG_DIR')
     candidates = [Path(env)] if env else []
     candidates += [Path(__file__).resolve().parents[2] / 'config',
@@ -209,6 +579,19 @@ def default_config_dir() -> Path:
 
 
 def load_yaml(path) -> dict:
+    """
+    Return the mapping of one YAML file ({} for an empty file).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file.
+
+    Returns
+    -------
+    dict
+
+    """
     with open(path, encoding='utf-8') as f:
         return yaml.safe_load(f) or {}
 
@@ -217,10 +600,21 @@ def load_config(path=None, overrides: dict | None = None) -> dict:
     """
     Return ``{node: {param: value}}`` from ros__parameters files, validated.
 
-    ``path`` is one file or a list applied in order (later files override, as
-    repeated ``--params-file`` do); the default is config/paper.yaml. ``/**``
-    entries apply to every node, as in ROS 2. ``overrides`` is
-    ``{node: {param: value}}`` applied last (as ``--ros-args -p`` would).
+    ``/**`` entries apply to every node that has such a parameter, as in ROS 2.
+
+    Parameters
+    ----------
+    path : str, pathlib.Path or list, optional
+        One file or a list applied in order (later files override, as repeated
+        ``--params-file`` do); the default is config/paper.yaml.
+    overrides : dict, optional
+        ``{node: {param: value}}`` applied last (as ``--ros-args -p`` would).
+
+    Returns
+    -------
+    dict
+        For each of :data:`NODES`, the result of :func:`validate`.
+
     """
     paths = [default_config_dir() / 'paper.yaml'] if path is None else (
         [Path(p) for p in path] if isinstance(path, (list, tuple)) else [Path(path)])
@@ -239,12 +633,37 @@ def load_config(path=None, overrides: dict | None = None) -> dict:
 
 
 def task_config_files(task: str) -> list:
-    """The parameter files of a task: paper.yaml, plus constrained.yaml on top."""
+    """
+    Return the parameter files of a task: paper.yaml, plus constrained.yaml on top.
+
+    Parameters
+    ----------
+    task : str
+        'free' or 'constrained'.
+
+    Returns
+    -------
+    list of pathlib.Path
+
+    """
     base = default_config_dir()
     return [base / 'paper.yaml'] + ([base / 'constrained.yaml'] if task == 'constrained' else [])
 
 
 def load_cases(path=None) -> dict:
-    """The simulation cases of Section 5.1, as data (config/cases.yaml)."""
+    """
+    Return the simulation cases of Section 5.1, as data (config/cases.yaml).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path, optional
+        Another cases file.
+
+    Returns
+    -------
+    dict
+        ``{case: {...}}``.
+
+    """
     path = Path(path) if path else default_config_dir() / 'cases.yaml'
     return load_yaml(path)['cases']
