@@ -1,5 +1,10 @@
-"""common.CdrTemplate: the nodes publish patched CDR bytes; an independent
-reader (rosbags) must decode exactly the message a Python message would give."""
+"""
+CdrTemplate: the nodes publish patched CDR bytes.
+
+An independent reader (rosbags, strict on size) must decode exactly the
+message a Python message would give, and building a template must leave the
+process's standard error alone.
+"""
 from __future__ import annotations
 
 import pytest
@@ -7,18 +12,19 @@ import pytest
 pytest.importorskip('rclpy')
 rosbags = pytest.importorskip('rosbags')
 
-from rclpy.serialization import deserialize_message  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from rfnn_control.core.controllers import SIGNAL_NAMES  # noqa: E402
-from rfnn_control.ros.common import CdrTemplate, darray  # noqa: E402
+from rfnn_control.ros.serialization import cdr_size, CdrTemplate, darray  # noqa: E402
 from rosbags.typesys import get_typestore, Stores  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64MultiArray  # noqa: E402
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String  # noqa: E402
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 
 
-@pytest.mark.parametrize('names', [['joint1', 'joint2'], list(SIGNAL_NAMES), ['sig0', 'sig1', 'sig2']])
+@pytest.mark.parametrize('names', [['joint1', 'joint2'], list(SIGNAL_NAMES),
+                                   ['sig0', 'sig1', 'sig2']])
 def test_joint_state_bytes_decode_to_the_patched_values(names):
     m = JointState(name=names)
     n = len(names)
@@ -49,3 +55,49 @@ def test_clock_and_command_bytes():
     t = CdrTemplate(cmd, ('data',), None)
     got = STORE.deserialize_cdr(t.set(0, 0, (108.0, -2.9)), 'std_msgs/msg/Float64MultiArray')
     assert list(got.data) == [108.0, -2.9] and list(got.layout.dim) == []
+
+
+def _layouts():
+    """Messages of several layouts: padding after strings, nested sequences, empty ones."""
+    out = []
+    for names in (['joint1', 'joint2'], list(SIGNAL_NAMES), ['a', 'bb', 'ccc'], [], ['x' * 5]):
+        m = JointState(name=names)
+        m.position = darray(len(names))
+        m.header.frame_id = 'w' * len(names)
+        out.append(('sensor_msgs/msg/JointState', m))
+    f = Float64MultiArray()
+    f.data = darray(3)
+    f.layout.dim = [MultiArrayDimension(label='abc', size=3, stride=3)]
+    out += [('std_msgs/msg/Float64MultiArray', f), ('rosgraph_msgs/msg/Clock', Clock()),
+            ('std_msgs/msg/String', String(data='hello')), ('std_msgs/msg/String', String())]
+    return out
+
+
+@pytest.mark.parametrize('typename,msg', _layouts())
+def test_cdr_size_is_the_length_a_strict_reader_accepts(typename, msg):
+    raw = serialize_message(msg)
+    n = cdr_size(msg)
+    assert n <= len(raw)
+    STORE.deserialize_cdr(raw[:n], typename)            # rosbags: exactly this long
+    with pytest.raises(Exception):
+        STORE.deserialize_cdr(raw[:n] + bytes(4), typename)
+
+
+def test_building_a_template_leaves_stderr_alone(monkeypatch):
+    """
+    Build templates without redirecting file descriptor 2.
+
+    The old template silenced fd 2 for the whole process while it probed
+    lengths: another thread's error messages were lost meanwhile.
+    """
+    import os
+    touched = []
+    real_dup2 = os.dup2
+    monkeypatch.setattr(os, 'dup2', lambda a, b, *r: (touched.append(b), real_dup2(a, b, *r))[1])
+    m = JointState(name=list(SIGNAL_NAMES))
+    m.position = darray(len(SIGNAL_NAMES))
+    CdrTemplate(m, ('position',))
+    cmd = Float64MultiArray()
+    cmd.data = darray(2)
+    CdrTemplate(cmd, ('data',), None)
+    assert 2 not in touched

@@ -1,0 +1,251 @@
+"""
+Start-up and shut-down of a node process: ``run_node`` and what it needs.
+
+``run_node`` parses the node's own options, applies ``--realtime-priority``
+before ``rclpy.init`` (so the middleware's threads inherit it), builds the
+node, brings a managed node to active with ``--autostart``, spins it, and on
+SIGINT/SIGTERM lets it finalise with the context still up. A bad parameter or
+option ends the start-up with its message and exit code 2.
+"""
+from __future__ import annotations
+
+import argparse
+import ctypes
+import gc
+import os
+import signal
+import sys
+
+import rclpy
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException
+from rclpy.lifecycle import TransitionCallbackReturn
+
+from ..core import params as P
+
+ACK_TIMEOUT = Duration(seconds=2.0)   # how long close() waits for subscribers to acknowledge
+
+
+class StartupError(RuntimeError):
+    """A node cannot start (bad option, missing file); the message says why."""
+
+
+def precise_timers():
+    """Ask Linux for 1 µs timer slack (default 50 µs) so 1 kHz deadlines hold."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(29, 1000, 0, 0, 0)   # PR_SET_TIMERSLACK
+    except (OSError, AttributeError):
+        pass
+
+
+def set_realtime_priority(priority: int, name: str) -> bool:
+    """
+    Run this thread, and the threads it creates later, under SCHED_FIFO.
+
+    As ros2_control's controller manager does for its loop. Without the
+    permission (no CAP_SYS_NICE / rtprio limit) the node says so and runs on
+    the normal scheduler.
+
+    Parameters
+    ----------
+    priority : int
+        1..99; 0 = leave the scheduler alone.
+    name : str
+        The node, for the messages.
+
+    Returns
+    -------
+    bool
+        True if SCHED_FIFO is in force.
+
+    Raises
+    ------
+    SystemExit
+        ``priority`` outside 0..99.
+
+    """
+    if not priority:
+        return False
+    if not 1 <= priority <= 99:
+        raise SystemExit(f'{name}: --realtime-priority must be 1..99 (or 0 = off), '
+                         f'got {priority}')
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError, AttributeError) as exc:
+        print(f'{name}: cannot run at SCHED_FIFO priority {priority} ({exc}); using the normal '
+              'scheduler (grant CAP_SYS_NICE or an rtprio limit in /etc/security/limits.conf)',
+              file=sys.stderr, flush=True)
+        return False
+    return True
+
+
+class ShutdownSignals:
+    """
+    SIGINT/SIGTERM handling of one ``run_node`` call.
+
+    The first signal calls every registered stop function (the spin returns
+    within one wait and the node finalises with the context still up); a
+    second one raises KeyboardInterrupt into whatever runs. Each instance
+    counts its own signals and restores the previous handlers on exit, so a
+    second ``run_node`` in the same process starts from zero.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.count = 0
+        self._stops = []
+        self._previous = {}
+
+    def add(self, stop):
+        """Call ``stop()`` on the first signal."""
+        self._stops.append(stop)
+
+    def _on_signal(self, signum, frame):
+        self.count += 1
+        if self.count > 1 or not self._stops:
+            raise KeyboardInterrupt
+        for stop in self._stops:
+            stop()
+
+    def __enter__(self):
+        for s in self.SIGNALS:
+            self._previous[s] = signal.signal(s, self._on_signal)
+        return self
+
+    def __exit__(self, *exc):
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
+        self._previous.clear()
+        return False
+
+
+def _parser(name: str, managed: bool) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=name)
+    parser.add_argument('--realtime-priority', type=int, default=0, metavar='N',
+                        help='run every thread of the node (its DDS threads too) under '
+                             'SCHED_FIFO priority N (1-99; 0 = the normal scheduler)')
+    if managed:
+        parser.add_argument('--autostart', action='store_true',
+                            help='configure and activate the node at start-up (default: it '
+                                 'stays unconfigured until ~/change_state is called, e.g. by '
+                                 'rfnn sim or `ros2 lifecycle set`)')
+    return parser
+
+
+def autostart(node, name: str) -> None:
+    """
+    Take a managed node from unconfigured to active.
+
+    Parameters
+    ----------
+    node : rclpy.lifecycle.Node
+        Its transition callbacks keep the reason of a failure in
+        ``node.transition_error``.
+    name : str
+        The node, for the message.
+
+    Raises
+    ------
+    StartupError
+        A transition failed; the message says which and why.
+
+    """
+    for transition, trigger in (('configure', node.trigger_configure),
+                                ('activate', node.trigger_activate)):
+        if trigger() != TransitionCallbackReturn.SUCCESS:
+            why = getattr(node, 'transition_error', None) or 'see the log'
+            raise StartupError(f'--autostart: {transition} failed: {why}')
+
+
+def _spin(node) -> int:
+    return node.loop.spin()
+
+
+def _stop(node) -> None:
+    node.loop.running = False
+
+
+def run_node(node_factory, name: str, argv=None, add_arguments=None, managed=False) -> int:
+    """
+    Init rclpy, build the node, spin it, shut down cleanly on SIGINT/SIGTERM.
+
+    Parameters
+    ----------
+    node_factory : callable
+        ``node_factory(opts)`` builds the node from the parsed options.
+    name : str
+        The executable, for messages.
+    argv : list of str, optional
+        Defaults to ``sys.argv``. Arguments outside ``--ros-args`` are the
+        node's own options.
+    add_arguments : callable, optional
+        ``add_arguments(parser)`` adds the node's options.
+    managed : bool
+        A lifecycle node: adds ``--autostart`` (configure and activate at
+        start-up; without it the node waits unconfigured for ~/change_state).
+
+    Returns
+    -------
+    int
+        The exit code: 0, 1 (the node stopped on an error), 2 (start-up error).
+
+    """
+    from rclpy.signals import SignalHandlerOptions
+
+    argv = list(sys.argv if argv is None else argv)
+    with ShutdownSignals() as signals:
+        parser = _parser(name, managed)
+        early, _ = parser.parse_known_args(rclpy.utilities.remove_ros_args(argv)[1:])
+        # before rclpy.init: the middleware's threads, created there, inherit it
+        set_realtime_priority(early.realtime_priority, name)
+        # rclpy's own handlers would shut the context down at once, losing what
+        # is still queued (the recorder's tail); ours stop the spin instead
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            return _run(node_factory, name, argv, parser, add_arguments, managed, signals)
+        finally:
+            rclpy.try_shutdown()
+
+
+def _run(node_factory, name, argv, parser, add_arguments, managed, signals) -> int:
+    if add_arguments is not None:
+        add_arguments(parser)
+    opts = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    node = None
+    code = 0
+    try:
+        node = node_factory(opts)
+        if managed and opts.autostart:
+            autostart(node, name)
+        # everything built so far (rclpy, numba, numpy, the core) lives for the
+        # whole run: out of the collector's reach, a full collection scans only
+        # what the loop allocates (docs/performance.md: the soak's missed states)
+        gc.collect()
+        gc.freeze()
+        signals.add(lambda: _stop(node))
+        code = _spin(node)
+    except P.ParameterError as exc:
+        print(f'{name}: invalid parameter: {exc}', file=sys.stderr, flush=True)
+        code = 2
+    except StartupError as exc:
+        print(f'{name}: {exc}', file=sys.stderr, flush=True)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            code = _close(node, name, code)
+    return code
+
+
+def _close(node, name: str, code: int) -> int:
+    try:
+        node.close()
+    except KeyboardInterrupt:
+        pass
+    except Exception as exc:   # noqa: BLE001 - report, keep shutting down
+        print(f'{name}: error while closing: {exc!r}', file=sys.stderr, flush=True)
+        code = code or 1
+    node.destroy_node()
+    return code

@@ -1,0 +1,211 @@
+"""
+Serialized messages: the CDR templates the nodes publish every step.
+
+A node that publishes a message of fixed layout 1000 times a second keeps it as
+its serialized CDR bytes and patches the stamp and the float64 values in place
+(``CdrTemplate``); ``darray`` makes the float64 arrays filled in place, and
+``cdr_size`` is the exact length of a message's CDR, computed from its layout.
+"""
+from __future__ import annotations
+
+import array
+import math
+import struct
+
+from rclpy.serialization import deserialize_message, serialize_message
+from rosidl_parser import definition as D
+
+# bytes of each primitive in CDR (its alignment too)
+_PRIMITIVE_SIZE = {
+    'boolean': 1, 'octet': 1, 'char': 1, 'uint8': 1, 'int8': 1,
+    'int16': 2, 'uint16': 2, 'wchar': 2,
+    'int32': 4, 'uint32': 4, 'float': 4,
+    'int64': 8, 'uint64': 8, 'double': 8,
+}
+_ENCAPSULATION = 4     # CDR header: representation id and options
+
+
+def finite(values) -> bool:
+    """
+    Tell whether every value of a message field is finite.
+
+    Parameters
+    ----------
+    values : iterable of float
+        The field's values.
+
+    Returns
+    -------
+    bool
+        False if any value is NaN or infinite.
+
+    """
+    return all(math.isfinite(v) for v in values)
+
+
+def darray(n: int):
+    """
+    Return a float64 array for a message field, filled in place each step.
+
+    Parameters
+    ----------
+    n : int
+        Number of values.
+
+    Returns
+    -------
+    array.array
+        ``n`` zeros of type 'd'.
+
+    """
+    return array.array('d', bytes(8 * n))
+
+
+def _align(offset: int, size: int) -> int:
+    return (offset + size - 1) // size * size
+
+
+def _size_of(value, slot, offset: int) -> int:
+    """Return the payload offset after ``value`` of type ``slot`` starting at ``offset``."""
+    if isinstance(slot, D.BasicType):
+        size = _PRIMITIVE_SIZE[slot.typename]
+        return _align(offset, size) + size
+    if isinstance(slot, D.AbstractString):
+        if isinstance(slot, D.AbstractWString):
+            raise NotImplementedError('cdr_size: wide strings are not supported')
+        n = len(value.encode('utf-8') if isinstance(value, str) else value)
+        return _align(offset, 4) + 4 + n + 1          # length, characters, NUL
+    if isinstance(slot, D.NamespacedType):
+        for name, sub in zip(value.__slots__, value.SLOT_TYPES):
+            offset = _size_of(getattr(value, name), sub, offset)
+        return offset
+    if isinstance(slot, D.AbstractNestedType):
+        if isinstance(slot, D.AbstractSequence):
+            offset = _align(offset, 4) + 4             # the element count
+        inner = slot.value_type
+        if isinstance(inner, D.BasicType) and len(value):
+            size = _PRIMITIVE_SIZE[inner.typename]
+            return _align(offset, size) + size * len(value)
+        for item in value:
+            offset = _size_of(item, inner, offset)
+        return offset
+    raise NotImplementedError(f'cdr_size: field type {type(slot).__name__}')
+
+
+def cdr_size(msg) -> int:
+    """
+    Return the exact length in bytes of ``msg`` serialized as CDR.
+
+    Walks the message's layout with CDR's alignment rules (each primitive
+    aligned to its size relative to the payload, strings and sequences led by
+    a uint32 length), so no deserialiser has to be asked.
+
+    Parameters
+    ----------
+    msg : ROS 2 message instance
+        The message, with its arrays and strings at their final lengths.
+
+    Returns
+    -------
+    int
+        Encapsulation header plus payload, without trailing padding.
+
+    """
+    offset = 0
+    for name, slot in zip(msg.__slots__, msg.SLOT_TYPES):
+        offset = _size_of(getattr(msg, name), slot, offset)
+    return _ENCAPSULATION + offset
+
+
+class CdrTemplate:
+    """
+    A message of fixed layout kept as its serialized CDR bytes.
+
+    The hot loop patches the stamp and the float64 values in place and
+    publishes the bytes: rclpy publishes ``bytes`` as a serialized message
+    instead of converting a Python message (docs/nodes.md, Performance). The
+    layout comes from serializing ``msg`` once with sentinel values, so the
+    bytes are rclpy's own serialization of the same message. ``stamp`` names
+    the builtin_interfaces/Time field ('header.stamp' or 'clock', None for an
+    unstamped message); ``arrays`` the float64 array fields, in the order
+    ``set`` takes their values.
+    """
+
+    def __init__(self, msg, arrays=(), stamp='header.stamp'):
+        if stamp is not None:
+            t = msg
+            for part in stamp.split('.'):
+                t = getattr(t, part)
+            t.sec, t.nanosec = 0x5A5A5A5A, 0x3C3C3C3C
+        n_values, sentinels = 0, []
+        for name in arrays:
+            a = getattr(msg, name)
+            for i in range(len(a)):
+                a[i] = 1e299 * (1.0 + (n_values + 1) / 4096.0)
+                sentinels.append(a[i])
+                n_values += 1
+        cdr = self._exact(serialize_message(msg), msg)
+        order = '<' if cdr[1] & 1 else '>'
+        self.buf = bytearray(cdr)
+        self._stamp = struct.Struct(order + 'iI')
+        self._stamp_at = (None if stamp is None
+                          else self._find(cdr, self._stamp.pack(0x5A5A5A5A, 0x3C3C3C3C)))
+        at = [self._find(cdr, struct.pack(order + 'd', v)) for v in sentinels]
+        # the values of one array are contiguous: pack runs of consecutive offsets at once
+        self._runs = []
+        i = 0
+        while i < len(at):
+            j = i
+            while j + 1 < len(at) and at[j + 1] == at[j] + 8:
+                j += 1
+            self._runs.append((at[i], i, j + 1, struct.Struct(f'{order}{j + 1 - i}d')))
+            i = j + 1
+        self.n_values = n_values
+
+    @staticmethod
+    def _exact(cdr: bytes, msg) -> bytes:
+        """
+        Cut ``serialize_message``'s output to the message's exact length.
+
+        These wheels may return a few bytes of uninitialised memory after the
+        message (seen: 108 bytes for a 100-byte JointState), which strict
+        readers (rosbags) reject. The length comes from the layout
+        (``cdr_size``); one deserialisation checks it.
+        """
+        n = cdr_size(msg)
+        if n > len(cdr):
+            raise ValueError(f'CdrTemplate: {type(msg).__name__} serialised to {len(cdr)} '
+                             f'bytes, shorter than its layout ({n})')
+        deserialize_message(cdr[:n], type(msg))
+        return cdr[:n]
+
+    @staticmethod
+    def _find(cdr: bytes, pattern: bytes) -> int:
+        at = cdr.find(pattern)
+        if at < 0 or cdr.find(pattern, at + 1) >= 0:
+            raise ValueError('CdrTemplate: a sentinel is missing or repeated in the CDR')
+        return at
+
+    def set(self, sec: int, nanosec: int, values=()) -> bytes:  # noqa: A003
+        """
+        Return the message's bytes with this stamp and these float64 values.
+
+        Parameters
+        ----------
+        sec, nanosec : int
+            The stamp (ignored for an unstamped message).
+        values : sequence of float
+            ``n_values`` values, the arrays' in the order given at construction.
+
+        Returns
+        -------
+        bytes
+            The serialized message.
+
+        """
+        buf = self.buf
+        if self._stamp_at is not None:
+            self._stamp.pack_into(buf, self._stamp_at, sec, nanosec)
+        for at, i, j, packer in self._runs:
+            packer.pack_into(buf, at, *values[i:j])
+        return bytes(buf)
