@@ -88,3 +88,19 @@ def test_start_off_the_workspace_is_refused():
     p = dict(load_config(task_config_files('constrained'))['plant_node'], s0=2.0)
     with pytest.raises(ValueError, match='out of reach'):
         ConstrainedPlant(p)
+
+
+@pytest.mark.parametrize('tau, fault', [((2e4, 0.0), 'exceeds the effort limit'),
+                                        ((0.0, float('nan')), 'entry 1 is nan'),
+                                        ((1.0, 2.0, 3.0), '3 values, expected 2')])
+def test_absurd_torques_are_rejected_as_the_free_arm_rejects_them(tau, fault):
+    p = load_config(task_config_files('constrained'))['plant_node']
+    plant = ConstrainedPlant(p)
+    before = (plant.k, plant.s, plant.v, plant.z)
+    with pytest.raises(ValueError, match=f'torque command rejected .*{fault}'):
+        plant.step(tau)
+    with pytest.raises(ValueError, match=fault):
+        plant.step((0.0, 0.0), tau, 1)     # a late command's predecessor too
+    assert (plant.k, plant.s, plant.v, plant.z) == before
+    plant.step((p['effort_limit'], -p['effort_limit']))   # the limit itself is allowed
+    assert plant.k == 1

@@ -14,16 +14,35 @@ from __future__ import annotations
 def substep_commands(step_start, substep_len, substeps, arrivals, prev, prev_arrival,
                      hold_timeout, safe):
     """
-    Command in force on each substep of one plant step.
+    Return the command in force on each substep of one free-running plant step.
 
-    ``arrivals`` = [(arrival time, tau)] of the commands that arrived since the
-    previous step, in arrival order; ``prev`` arrived at ``prev_arrival``.
     Substep j (starting at ``step_start + j * substep_len``) gets the freshest
     command that arrived before it started (causal: never before its arrival),
     or ``safe`` when that command is older than ``hold_timeout`` (or there
-    never was one, ``prev_arrival`` None). Times in any one unit.
-    Returns (per-substep commands, how many of them are the safe command,
-    the freshest command, its arrival time).
+    never was one). Times in any one unit.
+
+    Parameters
+    ----------
+    step_start, substep_len : float
+        Start of the step and length of one substep.
+    substeps : int
+        RK4 substeps per step.
+    arrivals : list of (float, tuple)
+        (arrival time, τd) of the commands that arrived since the previous
+        step, in arrival order.
+    prev, prev_arrival : tuple or None, float or None
+        The freshest earlier command and its arrival time (None: never one).
+    hold_timeout : float
+        Oldest command age that is still applied.
+    safe : tuple
+        The safe command applied instead of a stale one.
+
+    Returns
+    -------
+    tuple
+        (per-substep commands, how many of them are ``safe``, the freshest
+        command, its arrival time).
+
     """
     cmds, n_safe = [], 0
     for j in range(substeps):
@@ -42,9 +61,23 @@ def substep_commands(step_start, substep_len, substeps, arrivals, prev, prev_arr
 
 
 def step_arguments(cmds):
-    """(tau, tau_prev, switch) for ``ArmPlant.step`` from per-substep commands:
-    the last command is in force from the first substep it holds; exact for a
-    sequence [a, .., a, b, .., b] (any one step with two substeps)."""
+    """
+    Return ``ArmPlant.step``'s arguments for per-substep commands.
+
+    The last command is in force from the first substep it holds; exact for a
+    sequence [a, .., a, b, .., b] (any one step with two substeps).
+
+    Parameters
+    ----------
+    cmds : list of tuple
+        The command of each substep (``substep_commands``' first result).
+
+    Returns
+    -------
+    tuple
+        (tau_d, tau_d_prev or None, switch_substep).
+
+    """
     last = cmds[-1]
     if all(c == last for c in cmds):
         return last, None, 0
@@ -72,7 +105,20 @@ class LearningGate:
         self.n_paused = 0
 
     def learn(self, k: int) -> bool:
-        """Whether the update for state k may learn."""
+        """
+        Say whether the controller's update for state k may learn.
+
+        Parameters
+        ----------
+        k : int
+            Step index of the state being answered.
+
+        Returns
+        -------
+        bool
+            False within ``pause_steps`` answered states after a gap.
+
+        """
         if self.last_k is not None and k - self.last_k > self.max_gap:
             self.paused_until = k + self.pause_steps
         self.last_k = k

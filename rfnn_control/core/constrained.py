@@ -1,6 +1,8 @@
-"""Constrained arm (Section 4, 5.2; MODEL.md §7): the end effector slides along the
-straight line y = line_height with elasto-plastic contact friction, deadzone on the
-joints, no joint friction.
+"""
+Constrained arm (Section 4, 5.2; MODEL.md §7): the end effector slides along a line.
+
+The line is y = line_height, with elasto-plastic contact friction, deadzone on
+the joints, no joint friction.
 
 Free coordinate [choose]: s, the end effector's x position along the line (m), so the
 printed reference "q1d = 0.2 sin 2.5t (m)" and "q1(0) = 0.45 m" are both in metres:
@@ -23,6 +25,7 @@ from .deadzone import deadzone, precompensate
 from .dynamics import (ArmParameters, coriolis, forward_kinematics, gravity, inverse_kinematics,
                        jacobian, mass_matrix)
 from .estimators import DeadzoneEstimator, FrictionObserver
+from .plant import check_commands
 from .rfnn import RFNN
 from ..interfaces import CONSTRAINED_SIGNAL_NAMES, CONSTRAINED_TRUE_SIGNAL_NAMES
 
@@ -36,6 +39,7 @@ class LineConstraint:
         self.L1, self.L2, self.height = L1, L2, height
 
     def joints(self, s: float):
+        """Return (q1, q2) with the end effector at x = s on the line, (104)."""
         return inverse_kinematics(self.L1, self.L2, s, self.height)
 
     def residual(self, q1: float, q2: float) -> float:
@@ -56,20 +60,21 @@ class LineConstraint:
                 -L1 * math.sin(q1) * v1 * v1 - L2 * math.sin(q1 + q2) * w * w)
 
     def joint_acceleration_bias(self, q1, q2, v1, v2):
-        """b with q̈ = J1 s̈ + b: b = −J⁻¹ J̇ q̇ (from J q̈ + J̇ q̇ = (s̈, 0))."""
+        """Return b with q̈ = J1 s̈ + b: b = −J⁻¹ J̇ q̇ (from J q̈ + J̇ q̇ = (s̈, 0))."""
         (a, bb), (c, d) = jacobian(self.L1, self.L2, q1, q2)
         det = a * d - bb * c
         jx, jy = self.jdot_qdot(q1, q2, v1, v2)
         return -(d * jx - bb * jy) / det, -(-c * jx + a * jy) / det
 
     def reduced_inertia(self, arm: ArmParameters, s: float) -> float:
+        """Return M̄(s) = J1ᵀ M J1 of (89) (kg)."""
         q1, q2 = self.joints(s)
         j1, j2 = self.J1(q1, q2)
         m11, m12, m22 = mass_matrix(arm, q2)
         return m11 * j1 * j1 + 2.0 * m12 * j1 * j2 + m22 * j2 * j2
 
     def reference(self, ref):
-        """(s_d, ṡ_d, s̈_d) from a joint-space reference sample on the line."""
+        """Return (s_d, ṡ_d, s̈_d) from a joint-space reference sample on the line."""
         q1, q2 = ref.q
         (a, b), _ = jacobian(self.L1, self.L2, q1, q2)
         jx, _ = self.jdot_qdot(q1, q2, *ref.qd)
@@ -78,7 +83,20 @@ class LineConstraint:
 
 
 def contact_friction(p: dict) -> fr.JointFriction:
-    """Table 4's contact friction (N, m, s) as a 1-D elasto-plastic element."""
+    """
+    Return Table 4's contact friction (N, m, s) as a 1-D elasto-plastic element.
+
+    Parameters
+    ----------
+    p : dict
+        Validated ``plant_node`` parameters of the constrained task.
+
+    Returns
+    -------
+    friction.JointFriction
+        The constant-α element, normal force folded into Fs and Fc (87)-(88).
+
+    """
     return fr.JointFriction(p['contact_sigma0'], p['contact_sigma1'], p['contact_sigma2'],
                             p['contact_Fs'], p['contact_Fc'], p['contact_vs'], p['contact_a'],
                             0.5, fr.CONSTANT_ALPHA)
@@ -99,6 +117,7 @@ class ConstrainedPlant:
         self.k, self.s, self.v, self.z = 0, p['s0'], 0.0, 0.0
         self.line.joints(self.s)   # raises if the start is off the workspace
         self.applied = (0.0, 0.0)
+        self.effort_limit = p['effort_limit']
 
     def _rhs(self, s, v, z, tau1, tau2):
         arm, line = self.arm, self.line
@@ -115,7 +134,29 @@ class ConstrainedPlant:
         return v, (j1 * tau1 + j2 * tau2 - bias - ff) / mred, zd
 
     def step(self, tau_d, tau_d_prev=None, switch_substep: int = 0):
-        """Advance one sample period; same calling convention as ArmPlant.step."""
+        """
+        Advance (89) over one sample period; same calling convention as ArmPlant.step.
+
+        Parameters
+        ----------
+        tau_d : sequence of float
+            Commanded joint torques τd (Nm) before the deadzone.
+        tau_d_prev : sequence of float, optional
+            The previous command, in force over the first ``switch_substep``
+            substeps.
+        switch_substep : int, optional
+            Substep from which ``tau_d`` is in force.
+
+        Raises
+        ------
+        ValueError
+            If a command fails ``plant.command_fault`` against ``effort_limit``
+            (the rule ``ArmPlant.step`` applies).
+        FloatingPointError
+            If the state becomes non-finite.
+
+        """
+        check_commands(tau_d, tau_d_prev, self.effort_limit)
         h, hh = self.h, 0.5 * self.h
         dp, dm = self.d_plus, self.d_minus
         new = (deadzone(tau_d[0], dp[0], dm[0]), deadzone(tau_d[1], dp[1], dm[1]))
@@ -142,21 +183,22 @@ class ConstrainedPlant:
     true_signal_names = CONSTRAINED_TRUE_SIGNAL_NAMES
 
     def true_signals(self):
-        """Free coordinate s, ṡ, contact bristle z̄, friction F_f, constraint residual."""
+        """Return s, ṡ, contact bristle z̄, friction F_f and the constraint residual."""
         q1, q2 = self.line.joints(self.s)
         return self.s, self.v, self.z, self.contact_force(), self.line.residual(q1, q2)
 
     def friction_torque(self):
-        return None          # no joint friction; the oracle laws are for the free arm
+        """Return None: no joint friction; the oracle laws are for the free arm."""
+        return None
 
     def joint_state(self):
-        """(q1, q2, q̇1, q̇2) of the current free-coordinate state."""
+        """Return (q1, q2, q̇1, q̇2) of the current free-coordinate state."""
         q1, q2 = self.line.joints(self.s)
         j1, j2 = self.line.J1(q1, q2)
         return q1, q2, j1 * self.v, j2 * self.v
 
     def contact_force(self) -> float:
-        """True tangential friction F_f (N)."""
+        """Return the true tangential friction F_f (N)."""
         return fr.zdot_torque_packed(self._fp, self.z, self.v)[1]
 
 
@@ -195,8 +237,29 @@ class ConstrainedController:
     needs_true_friction = False
 
     def update(self, q, qd, ref, Tf_true=None, effort=None, learn=True):
-        """Joint commands τd for measured joint (q, q̇) and a joint-space line
-        reference; ``effort`` as in BacksteppingController.update."""
+        """
+        Return the joint commands τd of (91)-(100) for a measured state; learn one step.
+
+        Parameters
+        ----------
+        q, qd : sequence of float
+            Measured joint angles (rad) and speeds (rad/s).
+        ref : trajectories.ReferenceSample
+            Joint-space reference on the line.
+        Tf_true : ignored
+            Kept for the interface of ``BacksteppingController.update``.
+        effort : sequence of float, optional
+            Measured joint torques over the last step, as in
+            ``BacksteppingController.update``.
+        learn : bool, optional
+            False: the RFNN and the deadzone widths do not adapt this step.
+
+        Returns
+        -------
+        tuple of float
+            Commanded joint torques τd (Nm).
+
+        """
         if not all(-1e4 < v < 1e4 for v in (*q, *qd, *ref.q, *ref.qd, *ref.qdd)):
             raise ValueError(f'controller: non-finite or absurd state {tuple(q)}, {tuple(qd)} '
                              f'or reference')
@@ -243,4 +306,5 @@ class ConstrainedController:
         return tau_d
 
     def signals(self):
+        """Return the last update's signals, in ``signal_names`` order."""
         return self._signals

@@ -24,8 +24,7 @@ from ..interfaces import CONTROLLER_SIGNALS, SIGNAL_NAMES
 
 STATE_LIMIT = 1e4   # rad, rad/s, rad/s²: beyond this a state or reference is a fault
 
-# the signal table (names, units) is the contract's
-SIGNALS, SIGNAL_NAMES = CONTROLLER_SIGNALS, SIGNAL_NAMES
+SIGNALS = CONTROLLER_SIGNALS   # the signal table (names, units) is the contract's
 
 VARIANTS = {  # name: (rfnn, friction observer, deadzone estimator)
     'PD': (False, False, False),
@@ -66,14 +65,34 @@ class BacksteppingController:
 
     def update(self, q, qd, ref, Tf_true=None, effort=None, learn=True):
         """
-        Command τd for measured (q, q̇) and a reference sample; learns one step.
+        Return the command τd of (32), (40), (28) for a measured state; learn one step.
 
-        ``Tf_true`` (the plant's friction, simulation only) is used when
-        ``friction_adaptation`` is "oracle": the printed laws driven by T̃_f.
-        ``effort`` (the measured joint torques over the last step) selects the
-        deadzone width to learn when ``deadzone_selector`` is "effort".
-        ``learn`` False: the RFNN and the deadzone widths do not adapt on this
-        step (the friction observer still runs); see transport.LearningGate.
+        Parameters
+        ----------
+        q, qd : sequence of float
+            Measured joint angles q (rad) and speeds q̇ (rad/s) at t_k.
+        ref : trajectories.ReferenceSample
+            The reference q_d, q̇_d, q̈_d at t_k.
+        Tf_true : sequence of float, optional
+            The plant's true friction T_f (simulation only), used when
+            ``friction_adaptation`` is "oracle": the printed laws driven by T̃_f.
+        effort : sequence of float, optional
+            The measured joint torques over the last step; they select the
+            deadzone width to learn when ``deadzone_selector`` is "effort".
+        learn : bool, optional
+            False: the RFNN and the deadzone widths do not adapt on this step
+            (the friction observer still runs); see command_path.LearningGate.
+
+        Returns
+        -------
+        tuple of float
+            Commanded torques τd per joint (Nm), to act over [t_k, t_k+1].
+
+        Raises
+        ------
+        ValueError
+            If the state or reference is non-finite or beyond ``STATE_LIMIT``.
+
         """
         L1, L2, Mb = self.Lambda1, self.Lambda2, self.M_bar
         rq, rqd, rqdd = ref.q, ref.qd, ref.qdd
@@ -135,7 +154,8 @@ class BacksteppingController:
                 d.update(u[i], y2[i], dt if learn else 0.0, None if effort is None else effort[i])
 
     def _record(self, y1, y2, u_bs, u_rfnn, u_f, u_r, u, tau_d):
-        (z1, a01, a31, a41, a1, _, tf1), (z2, a02, a32, a42, a2, _, tf2) = self.observer.state.tolist()
+        ((z1, a01, a31, a41, a1, _, tf1),
+         (z2, a02, a32, a42, a2, _, tf2)) = self.observer.state.tolist()
         dz = self.deadzones
         self._signals = (
             *y1, *y2, *u_bs, *u_rfnn, *u_f, *u_r, *u, *tau_d,
@@ -143,10 +163,28 @@ class BacksteppingController:
             dz[0].d_plus_hat, dz[1].d_plus_hat, dz[0].d_minus_hat, dz[1].d_minus_hat)
 
     def signals(self):
-        """Internal signals of the last update, in SIGNAL_NAMES order (estimates
-        before that step's learning, i.e. the ones the command used)."""
+        """
+        Return the internal signals of the last update, in SIGNAL_NAMES order.
+
+        The estimates are those before that step's learning, i.e. the ones
+        the command used.
+        """
         return self._signals
 
 
 def make_controller(params: dict) -> BacksteppingController:
+    """
+    Build the free arm's controller a ``controller_node`` parameter set describes.
+
+    Parameters
+    ----------
+    params : dict
+        Validated ``controller_node`` parameters (config/paper.yaml).
+
+    Returns
+    -------
+    BacksteppingController
+        PD or one of the four RFNN variants (``VARIANTS``).
+
+    """
     return BacksteppingController(params)

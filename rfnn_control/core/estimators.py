@@ -37,15 +37,15 @@ class FrictionObserver:
     nominal Stribeck curve (Ts, Tc, q̇s), the rates (η0, η3, η4, η_a) and the
     projection box of σ̂0, σ̂3, σ̂4: [lo, hi] × the initial value (physical range,
     strictly positive), which keeps a large transient from winding them up. The
-    arithmetic is compiled (it ran at 10 µs a step as Python).
+    arithmetic is compiled because it runs at 1 kHz (docs/performance.md).
     """
 
     def __init__(self, Ts_n, Tc_n, qdot_s_n, sigma0_hat, sigma3_hat, sigma4_hat, a_hat,
                  eta0, eta3, eta4, eta_a, bounds=(0.2, 5.0)):
         lo, hi = bounds
         n = len(Ts_n)
-        self.state = np.array([[0.0, sigma0_hat[i], sigma3_hat[i], sigma4_hat[i], a_hat[i], 0.0, 0.0]
-                               for i in range(n)])
+        self.state = np.array([[0.0, sigma0_hat[i], sigma3_hat[i], sigma4_hat[i], a_hat[i],
+                                0.0, 0.0] for i in range(n)])
         self.params = np.array([[Ts_n[i], Tc_n[i], qdot_s_n[i], eta0, eta3, eta4, eta_a,
                                  lo * sigma0_hat[i], hi * sigma0_hat[i], lo * sigma3_hat[i],
                                  hi * sigma3_hat[i], lo * sigma4_hat[i], hi * sigma4_hat[i]]
@@ -54,26 +54,47 @@ class FrictionObserver:
         self._drive = np.zeros(n)
 
     def estimate(self, qd):
-        """T̂_f per joint = σ̂0 ẑ − â σ̂3 h(q̇) ẑ + σ̂4 q̇ (26), from the current estimates."""
+        """
+        Return T̂_f = σ̂0 ẑ − â σ̂3 h(q̇) ẑ + σ̂4 q̇ of (26) per joint.
+
+        Parameters
+        ----------
+        qd : sequence of float
+            Measured joint speeds q̇ (rad/s); kept for the next ``update``.
+
+        Returns
+        -------
+        tuple of float
+            The friction estimate T̂_f per joint (Nm), from the current estimates.
+
+        """
         self._qd[:] = qd
         _estimate(self.state, self.params, self._qd)
         return tuple(self.state[:, TF].tolist())
 
     def update(self, drive, dt: float):
         """
-        Advance ẑ (24) and the estimates over dt (after estimate(), same q̇).
+        Advance ẑ of (24) and the estimates (47)-(50) over dt, after ``estimate``.
 
-        ``drive`` per joint is the second backstepping error y2, or the
-        simulation-only oracle −κ T̃_f (module docstring).
+        Parameters
+        ----------
+        drive : sequence of float
+            Per joint, the second backstepping error y2 (17), or the
+            simulation-only oracle −κ T̃_f (module docstring).
+        dt : float
+            Sample period (s).
+
         """
         self._drive[:] = drive
         _update(self.state, self.params, self._qd, self._drive, dt)
 
     def column(self, c):
+        """Return column ``c`` of ``state`` (Z, S0, S3, S4, A, H, TF) per joint."""
         return tuple(self.state[:, c].tolist())
 
     @property
     def z_hat(self):
+        """Return the observed bristle states ẑ per joint."""
         return self.column(Z)
 
 
@@ -123,7 +144,7 @@ class DeadzoneEstimator:
 
     def update(self, u: float, y2: float, dt: float, applied: float | None = None):
         """
-        Credit y2 to the width that shaped the command which produced it.
+        Credit y2 to the width that shaped the command which produced it (46).
 
         In a sampled loop y2(t_k) is the effect of τd(t_{k-1}); pairing it with
         the selector ξ of u(t_k) instead would correlate the two through the
@@ -133,6 +154,18 @@ class DeadzoneEstimator:
         that step (JointState effort), has the sign of the command in force
         whenever it is not zero (the deadzone keeps the sign), so it selects
         the width instead; zero (inside the deadzone) falls back to ξ(t_{k-1}).
+
+        Parameters
+        ----------
+        u : float
+            This step's control law output u (Nm); sets ξ for the next step.
+        y2 : float
+            Second backstepping error y2 (17).
+        dt : float
+            Sample period (s); 0 freezes the widths.
+        applied : float, optional
+            Measured joint torque over the last step (Nm), or None.
+
         """
         xi = self._xi
         if applied is not None and applied != 0.0:

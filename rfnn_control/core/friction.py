@@ -50,14 +50,50 @@ class JointFriction:
 
 @njit(cache=True)
 def stribeck(Ts, Tc, qdot_s, v):
-    """g(q̇) = Tc + (Ts − Tc) exp(−(q̇/q̇s)²)."""
+    """
+    Return the Stribeck curve g(q̇) = Tc + (Ts − Tc) exp(−(q̇/q̇s)²) of (3).
+
+    Parameters
+    ----------
+    Ts, Tc : float
+        Stiction and Coulomb levels (Nm, Table 2).
+    qdot_s : float
+        Stribeck speed q̇s (rad/s).
+    v : float
+        Joint speed q̇ (rad/s).
+
+    Returns
+    -------
+    float
+        g(q̇) in Nm.
+
+    """
     r = v / qdot_s
     return Tc + (Ts - Tc) * math.exp(-r * r)
 
 
 @njit(cache=True)
 def adhesion_map(z, v, z_ss_abs, z_ba):
-    """α(z, q̇) of (7)-(8): 0 when elastic or unloading, 1 at |z_ss|, smooth between."""
+    """
+    Return the elasto-plastic adhesion map α(z, q̇) of (7)-(8).
+
+    Parameters
+    ----------
+    z : float
+        Bristle deflection z (rad).
+    v : float
+        Joint speed q̇ (rad/s).
+    z_ss_abs : float
+        Steady-state deflection |z_ss(q̇)| = g(q̇)/σ0 of (9) (rad).
+    z_ba : float
+        Breakaway displacement, 0 < z_ba < |z_ss| (rad).
+
+    Returns
+    -------
+    float
+        α in [0, 1]: 0 when elastic or unloading, 1 at |z_ss|, smooth between.
+
+    """
     if v == 0.0 or (z > 0.0) != (v > 0.0):
         return 0.0
     x = abs(z)
@@ -70,7 +106,24 @@ def adhesion_map(z, v, z_ss_abs, z_ba):
 
 @njit(cache=True)
 def zdot_torque_packed(p, z, v):
-    """(ż, T_f) for packed parameters p (JointFriction.packed), equations (4)-(6)."""
+    """
+    Return the bristle rate ż of (4)/(6) and the friction torque T_f of (5).
+
+    Parameters
+    ----------
+    p : sequence of float
+        Packed parameters, the layout of ``JointFriction.packed``.
+    z : float
+        Bristle deflection z (rad).
+    v : float
+        Joint speed q̇ (rad/s).
+
+    Returns
+    -------
+    tuple of float
+        (ż in rad/s, T_f in Nm); (0, 0) for the frictionless model.
+
+    """
     model = p[8]
     if model == 0.0:
         return 0.0, 0.0
@@ -87,22 +140,72 @@ def zdot_torque_packed(p, z, v):
 
 
 def zdot_and_torque(f: JointFriction, z: float, v: float):
-    """(ż, T_f) for bristle state z at joint speed v."""
+    """
+    Return ż of (4)/(6) and T_f of (5) for one joint's friction parameters.
+
+    Parameters
+    ----------
+    f : JointFriction
+        The joint's friction parameters and model.
+    z : float
+        Bristle deflection z (rad).
+    v : float
+        Joint speed q̇ (rad/s).
+
+    Returns
+    -------
+    tuple of float
+        (ż in rad/s, T_f in Nm).
+
+    """
     return zdot_torque_packed(f.packed(), z, v)
 
 
 def steady_state_torque(f: JointFriction, v: float) -> float:
-    """Sliding friction at constant speed: sgn(v) g(v) + σ2 v (ż = 0, α = 1 at |z_ss|)."""
+    """
+    Return the sliding friction at constant speed, sgn(q̇) g(q̇) + σ2 q̇ (ż = 0 in (9)).
+
+    Parameters
+    ----------
+    f : JointFriction
+        The joint's friction parameters.
+    v : float
+        Constant joint speed q̇ (rad/s).
+
+    Returns
+    -------
+    float
+        Steady-state friction torque (Nm), α = 1 at |z_ss|.
+
+    """
     return math.copysign(stribeck(f.Ts, f.Tc, f.qdot_s, v), v) + f.sigma2 * v
 
 
 def simulate_block(f: JointFriction, inertia: float, torque, duration: float,
                    dt: float = 1e-4):
     """
-    A single inertia with friction driven by ``torque(t)``; RK4, fixed step.
+    Simulate a single inertia with friction under ``torque(t)``: Fig. 1's drift experiment.
 
-    Returns (t, x, T_applied, T_f) lists sampled every 10 steps: the drift
-    experiment of Fig. 1.
+    Fixed-step RK4 of x' = v, I v' = T(t) − T_f, ż of (4)/(6).
+
+    Parameters
+    ----------
+    f : JointFriction
+        Friction parameters and model of the block.
+    inertia : float
+        Inertia I (kg m^2).
+    torque : callable
+        Applied torque T(t) (Nm) as a function of time (s).
+    duration : float
+        Simulated time (s).
+    dt : float, optional
+        Integration step (s).
+
+    Returns
+    -------
+    tuple of list
+        (t, x, T_applied, T_f), sampled every 10 steps.
+
     """
     p = f.packed()
     x = v = z = 0.0

@@ -1,9 +1,10 @@
-"""The plant: arm dynamics (1) with joint friction, actuator deadzone and the
-case's disturbances, advanced in 1 ms steps by fixed-step RK4 substeps.
+"""
+The plant: arm dynamics (1) with friction, deadzone and the case's disturbances.
 
-A system in the Drake sense: input the commanded torque τd over a step, state
-(q, q̇, z), outputs the state and the torque that reached the joints. The
-integrator is fixed-step and scalar, so a run is reproducible to the last bit.
+Advanced in 1 ms steps by fixed-step RK4 substeps. A system in the Drake
+sense: input the commanded torque τd over a step, state (q, q̇, z), outputs
+the state and the torque that reached the joints. The integrator is
+fixed-step and scalar, so a run is reproducible to the last bit.
 """
 from __future__ import annotations
 
@@ -27,12 +28,30 @@ class PlantState:
         self.k, self.q1, self.q2, self.v1, self.v2, self.z1, self.z2 = k, q1, q2, v1, v2, z1, z2
 
     def as_tuple(self):
+        """Return (k, q1, q2, q̇1, q̇2, z1, z2)."""
         return (self.k, self.q1, self.q2, self.v1, self.v2, self.z1, self.z2)
 
 
 def command_fault(values, n: int = 2, limit: float = math.inf):
-    """Why a torque command cannot be applied, or None: wrong length, a non-finite
-    entry, or a magnitude over ``limit`` (the actuator's effort limit)."""
+    """
+    Say why a torque command τd cannot be applied, or return None.
+
+    Parameters
+    ----------
+    values : sequence
+        The commanded torques τd (Nm), one per joint.
+    n : int, optional
+        Expected number of joints.
+    limit : float, optional
+        The actuator's effort limit (Nm); larger magnitudes are faults.
+
+    Returns
+    -------
+    str or None
+        The first fault found (not numbers, wrong length, a non-finite entry,
+        a magnitude over ``limit``), or None for an applicable command.
+
+    """
     try:
         values = [float(v) for v in values]
     except (TypeError, ValueError):
@@ -50,8 +69,54 @@ def command_fault(values, n: int = 2, limit: float = math.inf):
     return None
 
 
+def check_commands(tau_d, tau_d_prev, limit: float):
+    """
+    Reject a step's commands that ``command_fault`` would fault, before any state changes.
+
+    Parameters
+    ----------
+    tau_d : sequence of float
+        The step's commanded torques τd (Nm).
+    tau_d_prev : sequence of float or None
+        The previous command the step also applies, if any.
+    limit : float
+        The actuator's effort limit (Nm).
+
+    Raises
+    ------
+    ValueError
+        Naming the fault, if either command has not 2 finite entries within ``limit``.
+
+    """
+    for cmd in (tau_d,) if tau_d_prev is None else (tau_d, tau_d_prev):
+        # fast path first (NaN fails the comparisons); the full check names the fault
+        if len(cmd) != 2 or not (-limit <= cmd[0] <= limit and -limit <= cmd[1] <= limit):
+            raise ValueError(
+                f'plant: torque command rejected ({command_fault(cmd, 2, limit)})')
+
+
 def apply_case(params: dict, case: dict) -> dict:
-    """Plant parameters with the case's ``scale`` entries applied (Case II)."""
+    """
+    Return plant parameters with the case's ``scale`` entries applied (Case II).
+
+    Parameters
+    ----------
+    params : dict
+        Validated ``plant_node`` parameters.
+    case : dict
+        One entry of config/cases.yaml (``scale``, ``events``, ``loads``).
+
+    Returns
+    -------
+    dict
+        A copy of ``params`` with scaled entries, α clipped to at most 1.
+
+    Raises
+    ------
+    ValueError
+        If ``scale`` names a parameter the plant does not have.
+
+    """
     out = dict(params)
     for name, factor in (case.get('scale') or {}).items():
         if name not in out:
@@ -80,8 +145,8 @@ class ArmPlant:
                          for i in range(2)]
         self.d_plus, self.d_minus = list(p['deadzone_plus']), list(p['deadzone_minus'])
         self._events = self._compile_events(case.get('events') or [])
-        self._loads = [(int(l['joint']) - 1, float(l['amplitude']), float(l['omega']))
-                       for l in case.get('loads') or []]
+        self._loads = [(int(ld['joint']) - 1, float(ld['amplitude']), float(ld['omega']))
+                       for ld in case.get('loads') or []]
         self._step_load = [0.0, 0.0]
         q0, v0 = p['q0'], p['qdot0']
         self.state = PlantState(0, q0[0], q0[1], v0[0], v0[1], 0.0, 0.0)
@@ -129,17 +194,33 @@ class ArmPlant:
 
     def step(self, tau_d, tau_d_prev=None, switch_substep: int = 0):
         """
-        Advance one sample period under commanded torques ``tau_d``.
+        Advance (1) over one sample period [t_k, t_k+1] under commanded torques.
 
-        ``tau_d_prev`` applies over the first ``switch_substep`` substeps (a
-        command that arrived late, realtime mode); lockstep passes neither.
-        Returns the new state.
+        Parameters
+        ----------
+        tau_d : sequence of float
+            Commanded torques τd (Nm) before the deadzone (12)-(14).
+        tau_d_prev : sequence of float, optional
+            The previous command, in force over the first ``switch_substep``
+            substeps (a command that arrived late, free-running mode);
+            lockstep passes neither.
+        switch_substep : int, optional
+            Substep from which ``tau_d`` is in force.
+
+        Returns
+        -------
+        PlantState
+            The state at t_k+1.
+
+        Raises
+        ------
+        ValueError
+            If a command fails ``command_fault`` against ``effort_limit``.
+        FloatingPointError
+            If the state becomes non-finite.
+
         """
-        lim = self.effort_limit
-        for cmd in (tau_d,) if tau_d_prev is None else (tau_d, tau_d_prev):
-            # fast path first (NaN fails the comparisons); the full check names the fault
-            if len(cmd) != 2 or not (-lim <= cmd[0] <= lim and -lim <= cmd[1] <= lim):
-                raise ValueError(f'plant: torque command rejected ({command_fault(cmd, 2, lim)})')
+        check_commands(tau_d, tau_d_prev, self.effort_limit)
         s = self.state
         if self._events_applied_through < s.k:     # once per step, even if a step is retried
             self._apply_events(s.k)
@@ -157,7 +238,8 @@ class ArmPlant:
         if not math.isfinite(q1 + q2 + v1 + v2 + z1 + z2):
             raise FloatingPointError(f'plant state became non-finite at step {s.k}: {x.tolist()}')
         w = n_prev / n
-        self.applied = (t1, t2) if not n_prev else (w * p1 + (1.0 - w) * t1, w * p2 + (1.0 - w) * t2)
+        self.applied = ((t1, t2) if not n_prev
+                        else (w * p1 + (1.0 - w) * t1, w * p2 + (1.0 - w) * t2))
         self.state = PlantState(s.k + 1, q1, q2, v1, v2, z1, z2)
         return self.state
 
@@ -166,26 +248,26 @@ class ArmPlant:
 
     @property
     def k(self) -> int:
-        """Steps taken; the state is at t = k dt."""
+        """Return the steps taken; the state is at t = k dt."""
         return self.state.k
 
     def joint_state(self):
-        """(q1, q2, q̇1, q̇2) now."""
+        """Return (q1, q2, q̇1, q̇2) now."""
         s = self.state
         return s.q1, s.q2, s.v1, s.v2
 
     def true_signals(self):
-        """What a real arm would not tell: z, T_f and T_L per joint (true_signal_names)."""
+        """Return what a real arm would not tell: z, T_f, T_L per joint (true_signal_names)."""
         s = self.state
         return (s.z1, s.z2, *self.friction_torque(), *self.load_torque())
 
     def friction_torque(self):
-        """True T_f per joint at the current state (for logging and tests)."""
+        """Return the true T_f (5) per joint at the current state (logging, tests, oracle)."""
         s = self.state
         return _friction_torques(self._fp, s.z1, s.v1, s.z2, s.v2)
 
     def load_torque(self):
-        """T_L per joint at the current time (step-constant part + sinusoids)."""
+        """Return T_L of (1) per joint now (step-constant part + sinusoids)."""
         if not self._loads:
             return tuple(self._step_load)
         t = self.state.k * self.dt
@@ -230,8 +312,30 @@ def _rhs(t, q1, q2, v1, v2, z1, z2, tau1, tau2, c, fp, loads, tl1, tl2, out):
 
 @njit(cache=True)
 def rk4_steps(x, n_sub, n_old, new1, new2, old1, old2, t0, h, c, fp, loads, tl1, tl2):
-    """Classical RK4 over n_sub substeps of length h; joint torques (old1, old2) over
-    the first n_old substeps, (new1, new2) after, step load (tl1, tl2); x in place."""
+    """
+    Integrate (1) by classical RK4 over ``n_sub`` substeps of length h, x in place.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        State (q1, q2, q̇1, q̇2, z1, z2), overwritten with the result.
+    n_sub, n_old : int
+        Substeps in all, and how many of the first ones use the old torques.
+    new1, new2, old1, old2 : float
+        Joint torques after the deadzone (Nm): new, and old for the first n_old.
+    t0, h : float
+        Start time and substep length (s).
+    c, fp, loads : numpy.ndarray
+        Packed arm constants, friction parameters, sinusoidal loads.
+    tl1, tl2 : float
+        Step-constant load torques T_L (Nm).
+
+    Returns
+    -------
+    None
+        The result is in ``x``.
+
+    """
     k1 = np.empty(6)
     k2 = np.empty(6)
     k3 = np.empty(6)

@@ -13,8 +13,8 @@ truncated real-time recurrent learning of RFNN papers), as (72)-(73) print.
 
 Rule k takes the k-th membership of every input, so ∂Θ_k/∂O2_ik · O2_ik = Θ_k
 and each membership's gradient needs only its own rule's Θ. Forward pass and
-learning step are numba-compiled loops over the 4×5 memberships: they run at
-1 kHz, where interpreted Python or numpy on arrays this small cost ~50 µs.
+learning step are numba-compiled loops over the 4×5 memberships, because they
+run at 1 kHz (docs/performance.md has the measurements).
 """
 from __future__ import annotations
 
@@ -48,12 +48,11 @@ class RFNN:
         self.w_i = np.array([rng.uniform(-0.1, 0.1) for _ in range(n_in)])
         # small output weights: the network starts near zero output, so the
         # first steps are the backstepping feedback's alone
-        self.w_ko = np.array([[rng.uniform(-0.01, 0.01) for _ in range(N_MF)] for _ in range(n_out)])
+        self.w_ko = np.array([[rng.uniform(-0.01, 0.01) for _ in range(N_MF)]
+                              for _ in range(n_out)])
         self.w_f = np.zeros((n_out, n_in))
         self.n_in, self.n_out = n_in, n_out
-        # Everything lives in one buffer, the attributes being views of it, so the
-        # compiled kernels take a single array (numba's per-argument call cost
-        # dominated the 1 kHz step when they took fifteen).
+        # one buffer, attributes as its views: numba's per-argument call cost (docs/performance.md)
         init = [self.w_i, self.m, self.s, self.w_ij, self.w_ko, self.w_f]
         self._offs = _offsets(n_in, n_out)
         self._buf = np.zeros(self._offs[-1])
@@ -64,18 +63,44 @@ class RFNN:
             view[...] = value
 
     def forward(self, x):
-        """Network outputs (O_1, ..., O_n_out) for input x; keeps what learning needs."""
+        """
+        Return the network outputs (36) for input x, keeping what learning needs.
+
+        Parameters
+        ----------
+        x : sequence of float
+            The n_in inputs u_I, normalised to about ±1.
+
+        Returns
+        -------
+        tuple of float
+            (O_1^IV, ..., O_n_out^IV).
+
+        """
         self._x[:] = x
         _forward(self._buf, self._offs, self.n_in, self.n_out)
         return tuple(self._out.tolist())
 
     def learn(self, e, dt: float):
-        """One gradient step ṗ = −η e_o ∂O_o/∂p over dt, then advance the recurrences."""
+        """
+        Take one gradient step (43), (44), (70)-(73), then advance the recurrences.
+
+        Every parameter p moves as ṗ = −η e_o ∂O_o/∂p over dt, about the last
+        ``forward``.
+
+        Parameters
+        ----------
+        e : sequence of float
+            ∂V2/∂O_o per output (60): the normalised second error y2.
+        dt : float
+            Sample period (s).
+
+        """
         self._e[:] = e
         _learn(self._buf, self._offs, self.n_in, self.n_out, self.eta * dt, self.wf_limit)
 
     def parameter_vector(self):
-        """All learnt parameters, flat (for tests and checksums)."""
+        """Return all learnt parameters, flat (for tests and checksums)."""
         return np.concatenate([a.ravel() for a in
                                (self.w_i, self.m, self.s, self.w_ij, self.w_ko, self.w_f)])
 
@@ -93,8 +118,12 @@ def _offsets(n_in, n_out):
 
 @njit(cache=True)
 def _views(buf, o, n_in, n_out):
-    """(w_i, m, s, w_ij, w_ko, w_f, o1_prev, o2_prev, x, o1, net, o2, theta, out, e)
-    as views of the buffer; no allocation."""
+    """
+    Return the blocks of the buffer as views; no allocation.
+
+    In order: w_i, m, s, w_ij, w_ko, w_f, o1_prev, o2_prev, x, o1, net, o2,
+    theta, out, e.
+    """
     grid = (n_in, N_MF)
     return (buf[o[0]:o[1]], buf[o[1]:o[2]].reshape(grid), buf[o[2]:o[3]].reshape(grid),
             buf[o[3]:o[4]].reshape(grid), buf[o[4]:o[5]].reshape((n_out, N_MF)),
@@ -106,13 +135,15 @@ def _views(buf, o, n_in, n_out):
 
 @njit(cache=True)
 def _forward(buf, offs, n_in, n_out):
-    w_i, m, s, w_ij, w_ko, w_f, o1p, o2p, x, o1, net, o2, theta, out, _ = _views(buf, offs, n_in, n_out)
+    (w_i, m, s, w_ij, w_ko, w_f, o1p, o2p, x, o1, net, o2, theta, out,
+     _) = _views(buf, offs, n_in, n_out)
     _forward_pass(x, w_i, o1p, w_ij, o2p, m, s, w_ko, w_f, o1, net, o2, theta, out)
 
 
 @njit(cache=True)
 def _learn(buf, offs, n_in, n_out, k, wf_limit):
-    w_i, m, s, w_ij, w_ko, w_f, o1p, o2p, x, o1, net, o2, theta, _, e = _views(buf, offs, n_in, n_out)
+    (w_i, m, s, w_ij, w_ko, w_f, o1p, o2p, x, o1, net, o2, theta, _,
+     e) = _views(buf, offs, n_in, n_out)
     _learn_step(e, k, wf_limit, x, o1, net, o2, theta, w_i, o1p, w_ij, o2p, m, s, w_ko, w_f)
 
 

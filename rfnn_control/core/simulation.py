@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from .controllers import make_controller, SIGNAL_NAMES
+from .controllers import make_controller
 from .params import load_cases, load_config
 from .plant import ArmPlant
 from .trajectories import make_reference
@@ -39,8 +39,28 @@ class SimResult:
 
 
 def make_plant(plant_params: dict, cases: dict | None = None):
-    """The plant a ``plant_node`` parameter set describes: the free arm in its
-    ``case``, or the constrained arm when ``task`` is "constrained"."""
+    """
+    Build the plant a ``plant_node`` parameter set describes.
+
+    Parameters
+    ----------
+    plant_params : dict
+        Validated ``plant_node`` parameters.
+    cases : dict, optional
+        The cases (config/cases.yaml, loaded when None).
+
+    Returns
+    -------
+    plant.ArmPlant or constrained.ConstrainedPlant
+        The free arm in its ``case``, or the constrained arm when ``task`` is
+        "constrained".
+
+    Raises
+    ------
+    ValueError
+        If ``case`` is not one of ``cases``.
+
+    """
     if plant_params['task'] == 'constrained':
         from .constrained import ConstrainedPlant
         return ConstrainedPlant(plant_params)
@@ -52,18 +72,48 @@ def make_plant(plant_params: dict, cases: dict | None = None):
 
 
 def make_task_controller(controller_params: dict):
-    """The controller a ``controller_node`` parameter set describes, for its task."""
+    """
+    Build the controller a ``controller_node`` parameter set describes, for its task.
+
+    Parameters
+    ----------
+    controller_params : dict
+        Validated ``controller_node`` parameters.
+
+    Returns
+    -------
+    controllers.BacksteppingController or constrained.ConstrainedController
+        The controller for the free arm or for the constrained task.
+
+    """
     if controller_params['task'] == 'constrained':
         from .constrained import ConstrainedController, LineConstraint
         from .controllers import VARIANTS
         p = controller_params
-        return ConstrainedController(p, LineConstraint(p['L1'], p['L2'], p['line_height']), VARIANTS)
+        line = LineConstraint(p['L1'], p['L2'], p['line_height'])
+        return ConstrainedController(p, line, VARIANTS)
     return make_controller(controller_params)
 
 
 def build(config: dict, case_name: str | None = None, cases: dict | None = None):
-    """Plant, controller and reference for a validated config (case_name, if
-    given, overrides plant_node.case)."""
+    """
+    Build the plant, controller and reference of a validated config.
+
+    Parameters
+    ----------
+    config : dict
+        {node: {param: value}} as ``params.load_config`` returns it.
+    case_name : str, optional
+        Overrides ``plant_node.case``.
+    cases : dict, optional
+        The cases (config/cases.yaml, loaded when None).
+
+    Returns
+    -------
+    tuple
+        (plant, controller, reference).
+
+    """
     plant_params = dict(config['plant_node'])
     if case_name is not None:
         plant_params['case'] = case_name
@@ -81,6 +131,25 @@ def run(config: dict, duration: float, case: str = 'I', progress=None,
     and the torque that command produced over [t_k, t_{k+1}] after the deadzone.
     A run stops early (``diverged``) when |q_d − q| exceeds ``divergence_limit``
     rad or the plant cannot go on (non-finite state, pushed off its workspace).
+
+    Parameters
+    ----------
+    config : dict
+        Validated config, {node: {param: value}}.
+    duration : float
+        Simulated time (s); ``plant_node.dt`` sets the step.
+    case : str, optional
+        Case name (config/cases.yaml).
+    progress : callable, optional
+        Called as progress(k, n) every 100 steps.
+    divergence_limit : float, optional
+        Tracking error (rad) at which the run stops.
+
+    Returns
+    -------
+    SimResult
+        One row per step k, every signal by name.
+
     """
     plant, ctrl, ref = build(config, case)
     dt = config['plant_node']['dt']
@@ -117,8 +186,32 @@ def run(config: dict, duration: float, case: str = 'I', progress=None,
 def simulate(case: str = 'I', controller: str = 'RFNN_WDFO', duration: float = 5.0,
              config: dict | None = None, overrides: dict | None = None,
              progress=None, divergence_limit: float = 1.0) -> SimResult:
-    """Run one case of the free arm with one controller; ``overrides`` =
-    {node: {param: value}} on top of config/paper.yaml."""
+    """
+    Run one case of the free arm with one controller, in lockstep.
+
+    Parameters
+    ----------
+    case : str, optional
+        Case name (I, II, III_i, ... of config/cases.yaml).
+    controller : str, optional
+        PD, RFNN, RFNN_WFO, RFNN_WDO or RFNN_WDFO.
+    duration : float, optional
+        Simulated time (s).
+    config : dict, optional
+        A validated config to use instead of config/paper.yaml + ``overrides``.
+    overrides : dict, optional
+        {node: {param: value}} on top of config/paper.yaml.
+    progress : callable, optional
+        Called as progress(k, n) every 100 steps.
+    divergence_limit : float, optional
+        Tracking error (rad) at which the run stops.
+
+    Returns
+    -------
+    SimResult
+        Every signal of the run.
+
+    """
     ov = {k: dict(v) for k, v in (overrides or {}).items()}
     ov.setdefault('controller_node', {})['controller'] = controller
     ov.setdefault('plant_node', {})['case'] = case
@@ -128,7 +221,26 @@ def simulate(case: str = 'I', controller: str = 'RFNN_WDFO', duration: float = 5
 
 def simulate_constrained(controller: str = 'RFNN_WDFO', duration: float = 5.0,
                          overrides: dict | None = None, progress=None) -> SimResult:
-    """The constrained task (Section 5.2): config/paper.yaml + config/constrained.yaml."""
+    """
+    Run the constrained task (Section 5.2): config/paper.yaml + config/constrained.yaml.
+
+    Parameters
+    ----------
+    controller : str, optional
+        PD, RFNN, RFNN_WFO, RFNN_WDO or RFNN_WDFO.
+    duration : float, optional
+        Simulated time (s).
+    overrides : dict, optional
+        {node: {param: value}} on top of the two files.
+    progress : callable, optional
+        Called as progress(k, n) every 100 steps.
+
+    Returns
+    -------
+    SimResult
+        Every signal of the run.
+
+    """
     from .params import task_config_files
     ov = {k: dict(v) for k, v in (overrides or {}).items()}
     ov.setdefault('controller_node', {})['controller'] = controller
@@ -137,4 +249,18 @@ def simulate_constrained(controller: str = 'RFNN_WDFO', duration: float = 5.0,
 
 
 def rms(x) -> float:
+    """
+    Return the root mean square of ``x`` (Table 3's measure).
+
+    Parameters
+    ----------
+    x : array_like
+        Samples, e.g. one joint's tracking error y1.
+
+    Returns
+    -------
+    float
+        sqrt(mean(x²)).
+
+    """
     return float(math.sqrt(np.mean(np.square(x))))

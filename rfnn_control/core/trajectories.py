@@ -54,6 +54,20 @@ class CircleReference:
             inverse_kinematics(L1, L2, *p)   # raises with the bad point if out of reach
 
     def sample(self, t: float) -> ReferenceSample:
+        """
+        Return the reference at time t: (103) mapped to joints by (104).
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+
+        Returns
+        -------
+        ReferenceSample
+            q_d, q̇_d, q̈_d per joint and the Cartesian point.
+
+        """
         R, w = self.radius, self.omega
         c, s = math.cos(w * t), math.sin(w * t)
         p = (self.center[0] + R * c, self.center[1] + R * s)
@@ -72,6 +86,20 @@ class LineReference:
             inverse_kinematics(L1, L2, *p)
 
     def sample(self, t: float) -> ReferenceSample:
+        """
+        Return the reference at time t, mapped to joints by (104).
+
+        Parameters
+        ----------
+        t : float
+            Time (s).
+
+        Returns
+        -------
+        ReferenceSample
+            q_d, q̇_d, q̈_d per joint and the Cartesian point.
+
+        """
         w = 2.0 * math.pi / self.period
         a = w * t + self.phase
         s, sd, sdd = 0.5 * (1.0 - math.cos(a)), 0.5 * w * math.sin(a), 0.5 * w * w * math.cos(a)
@@ -81,7 +109,21 @@ class LineReference:
 
 
 def make_reference(params: dict):
-    """Build the reference a ``trajectory_node`` parameter set describes."""
+    """
+    Build the reference a ``trajectory_node`` parameter set describes.
+
+    Parameters
+    ----------
+    params : dict
+        Validated ``trajectory_node`` parameters (config/paper.yaml): the
+        ``reference`` kind, the link lengths and the path's parameters.
+
+    Returns
+    -------
+    CircleReference or LineReference
+        An object whose ``sample(t)`` returns a ``ReferenceSample``.
+
+    """
     if params['reference'] == 'circle':
         return CircleReference(params['L1'], params['L2'], params['circle_center'],
                                params['circle_radius'], params['circle_omega'])
