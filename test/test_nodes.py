@@ -225,7 +225,7 @@ def test_parameters_validated_at_startup_and_on_change(ros):
     res = plant.set_parameters([Parameter('watchdog_timeout', value=0.1)])[0]
     assert res.successful and plant.watchdog_timeout == 0.1
     res = plant.set_parameters([Parameter('m1', value=4.0)])[0]
-    assert not res.successful and 'start-up' in res.reason
+    assert not res.successful and 'read-only' in res.reason     # start-up only (schema)
     plant.destroy_node()
 
 

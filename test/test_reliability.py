@@ -371,12 +371,8 @@ def test_lockstep_republishes_the_waiting_state_to_a_restarted_controller(ros):
 
 # -- 5. parameters on change, every node -------------------------------------------
 @pytest.mark.parametrize('node_cls,name,bad,expect', [
-    (PlantNode, 'watchdog_timeout', -1.0, 'watchdog_timeout'),
+    (PlantNode, 'hold_timeout', 0.0, 'hold_timeout'),       # on the open bound: the schema's check
     (PlantNode, 'safe_command', [0.0, 1e9], 'safe_command'),
-    (ControllerNode, 'Lambda1', [-5.0, 5.0], 'Lambda1'),
-    (ControllerNode, 'seed', 'x', 'seed'),
-    (TrajectoryNode, 'horizon', 0, 'horizon'),
-    (TrajectoryNode, 'circle_radius', -0.1, 'circle_radius'),
 ])
 def test_parameters_rejected_on_change_with_name_value_and_range(ros, node_cls, name, bad, expect):
     node = node_cls(plant_opts()) if node_cls is PlantNode else node_cls()
@@ -387,11 +383,8 @@ def test_parameters_rejected_on_change_with_name_value_and_range(ros, node_cls, 
     assert str(bad if not isinstance(bad, list) else bad[1]).replace('1000000000.0', '1e+09') \
         in res.reason or repr(bad) in res.reason or str(bad) in res.reason, res.reason
     assert node.get_parameter(name).value == before
-    # a valid value of a parameter read at start-up: refused with the reason
-    if node_cls is not PlantNode:
-        res = node.set_parameters([Parameter(name, value=before)])[0]
-        assert res.successful        # unchanged value: nothing to refuse
     node.destroy_node()
+    # read-only and rclpy-range refusals of every node: test/test_parameters.py
 
 
 def test_every_schema_parameter_has_a_range_in_its_message():
