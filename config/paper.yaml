@@ -57,11 +57,20 @@ plant_node:
                             # time until caught up (1 = never faster: the lag is dropped)
     safe_command: [0.0, 0.0]  # Nm applied by the watchdog
     effort_limit: 10000.0   # Nm: commands beyond it are rejected as absurd
+    # Beyond the paper: conditions of a real arm (docs/model.md), all off here;
+    # config/realistic.yaml switches a preset on
+    encoder_counts_per_rev: 0     # 0 = ideal position; else quantized to 2 pi/counts
+    velocity_estimate: "true"     # true | difference | filtered
+    velocity_filter_hz: 200.0     # Hz, filtered only; below Nyquist 1/(2 dt)
+    position_noise_std: 0.0       # rad, white noise on the measured angles
+    noise_seed: 1
+    command_delay_steps: 0        # the command from state k acts from step k + d
+    actuator_lag_s: 0.0           # s, first-order lag before the deadzone
 
 controller_node:
   ros__parameters:
     task: "free"
-    controller: "RFNN_WDFO"  # PD | RFNN | RFNN_WFO | RFNN_WDO | RFNN_WDFO
+    controller: "RFNN_WDFO"  # PD | RFNN | RFNN_WFO | RFNN_WDO | RFNN_WDFO | CT_LuGre | PID_FF | IDEAL
     seed: 1                  # RFNN random initialisation
     Lambda1: [500.0, 500.0]  # Section 5.1
     Lambda2: [500.0, 500.0]  # [choose] not given in the paper
@@ -125,6 +134,21 @@ controller_node:
     c_eta_sigma3: 1.0e+9
     c_eta_sigma4: 1.0e+5
     c_eta_a: 1.0e-2
+    # Beyond the paper: the baselines' nominal model (docs/model.md). Here the
+    # Table 1-2 values (exact in Case I); perturb these, not the plant's, for a
+    # controller that knows its arm imperfectly.
+    m1_n: 3.5
+    m2_n: 0.75
+    g_n: 9.806
+    sigma0_n: [775.0, 523.0]   # CT_LuGre observer, Table 2 (Ts_n, Tc_n, qdot_s_n above)
+    sigma1_n: [20.8, 12.0]
+    sigma2_n: [32.0, 5.0]
+    a_n: [0.3, 0.5]            # the plant's constant alpha; 1 = pure LuGre
+    lugre_k: [1.0, 1.0]        # observer gain k (y2 in rad/s drives dz_hat/dt in rad/s)
+    deadzone_plus_n: [60.5, 0.0]   # Nm, deadzone inverse of CT_LuGre and PID_FF
+    deadzone_minus_n: [55.7, 0.0]
+    pid_omega: [500.0, 500.0]      # rad/s: triple pole at -Lambda1, the backstepping bandwidth
+    pid_integral_limit: [200.0, 200.0]  # Nm, anti-windup clamp
 
 trajectory_node:
   ros__parameters:

@@ -37,6 +37,8 @@ import yaml
 
 NODES = ('plant_node', 'controller_node', 'trajectory_node')
 CONTROLLERS = ('PD', 'RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO')
+BASELINES = ('CT_LuGre', 'PID_FF', 'IDEAL')   # beyond the paper (core/baselines.py)
+VELOCITY_ESTIMATES = ('true', 'difference', 'filtered')
 FRICTION_MODELS = ('lugre', 'elasto_plastic', 'elasto_plastic_constant_alpha', 'none')
 REFERENCES = ('circle', 'line')
 TASKS = ('free', 'constrained')
@@ -259,14 +261,34 @@ _PLANT = {
     'effort_limit': Spec('float', 0, 0.0, 1e6, True).doc(
         'Nm', 'Commands with some |tau_i| beyond it are rejected as absurd (logged, counted, '
               'never integrated).'),
+    # beyond the paper: the conditions of a real arm (core/conditions.py), off by default
+    'encoder_counts_per_rev': _int(0, 2**40).doc(
+        'counts', 'Encoder resolution: measured angles are quantized to 2 pi/counts '
+                  '(0 = ideal).'),
+    'velocity_estimate': _choice(*VELOCITY_ESTIMATES).doc(
+        '', 'Velocity on /joint_states: true, difference (backward difference of the '
+            'measured angles) or filtered (that difference through a first-order low-pass).'),
+    'velocity_filter_hz': _pos().doc(
+        'Hz', 'Corner frequency of the filtered velocity estimate; below Nyquist 1/(2 dt).'),
+    'position_noise_std': _nonneg().doc(
+        'rad', 'Standard deviation of the white noise on each measured angle (seeded).'),
+    'noise_seed': _int(0, 2**31 - 1).doc(
+        '', 'Seed of the measurement noise (Python random.Random).'),
+    'command_delay_steps': _int(0, 1000).doc(
+        'steps', 'The command computed from state k acts from step k + d (lockstep and '
+                 'in-process; safe_command before the first).'),
+    'actuator_lag_s': _nonneg().doc(
+        's', 'Time constant of a first-order lag from the commanded to the produced torque, '
+             'before the deadzone (0 = none).'),
 }
 
 _CONTROLLER = {
     **_COMMON,
     'task': _TASK,
-    'controller': _choice(*CONTROLLERS).doc(
+    'controller': _choice(*CONTROLLERS, *BASELINES).doc(
         '', 'Controller of Section 5.1: PD (explicit feedback only), RFNN, with friction '
-            'observer (WFO), deadzone estimator (WDO) or both (WDFO).'),
+            'observer (WFO), deadzone estimator (WDO) or both (WDFO); beyond the paper: '
+            'CT_LuGre, PID_FF, IDEAL (in-process only), docs/model.md.'),
     'seed': _int(0, 2**31 - 1).doc(
         '', 'Seed of the RFNN random initialisation (Python random.Random).'),
     'Lambda1': _pos(2).doc(
@@ -363,6 +385,30 @@ _CONTROLLER = {
     'c_eta_sigma3': _nonneg().doc('', 'Constrained task: adaptation gain of sigma3_hat (48).'),
     'c_eta_sigma4': _nonneg().doc('', 'Constrained task: adaptation gain of sigma4_hat (49).'),
     'c_eta_a': _nonneg().doc('', 'Constrained task: adaptation gain of a_hat (50).'),
+    # beyond the paper: the nominal model of the baselines CT_LuGre and PID_FF
+    'm1_n': _pos().doc('kg', 'Baselines: nominal mass of link 1 in M, C, G (93).'),
+    'm2_n': _pos().doc('kg', 'Baselines: nominal mass of link 2 in M, C, G (93).'),
+    'g_n': _nonneg().doc('m/s^2', 'Baselines: nominal gravitational acceleration in G (93).'),
+    'sigma0_n': _pos(2).doc(
+        'Nm/rad', 'CT_LuGre: nominal bristle stiffness sigma0 of the LuGre observer (5).'),
+    'sigma1_n': _nonneg(2).doc(
+        'Nm s/rad', 'CT_LuGre: nominal bristle damping sigma1 of the LuGre observer (5).'),
+    'sigma2_n': _nonneg(2).doc(
+        'Nm s/rad', 'CT_LuGre: nominal viscous friction sigma2 of the LuGre observer (5).'),
+    'a_n': _in(0.0, 1.0, 2).doc(
+        '', 'CT_LuGre: nominal adhesion value alpha of the observer (6); 1 = pure LuGre.'),
+    'lugre_k': _nonneg(2).doc(
+        '', 'CT_LuGre: observer gain k, dz_hat/dt = dq/dt - a sigma0 h z_hat - k y2 '
+            '(Canudas de Wit et al. 1995).'),
+    'deadzone_plus_n': _nonneg(2).doc(
+        'Nm', 'CT_LuGre, PID_FF: nominal deadzone width d+ of the inverse (28).'),
+    'deadzone_minus_n': _nonneg(2).doc(
+        'Nm', 'CT_LuGre, PID_FF: nominal deadzone width d- of the inverse (28).'),
+    'pid_omega': _pos(2).doc(
+        'rad/s', 'PID_FF: closed-loop pole omega per joint, J (s + omega)^3 on the nominal '
+                 'inertia J = M_ii(q_d).'),
+    'pid_integral_limit': _nonneg(2).doc(
+        'Nm', 'PID_FF: anti-windup clamp of the integral torque |K_i int y1| per joint.'),
 }
 
 _TRAJECTORY = {
@@ -431,6 +477,9 @@ CROSS_CHECKS = (
     CrossCheck('plant_node', ('contact_Fc', 'contact_Fs'),
                'Coulomb level contact_Fc <= stiction contact_Fs',
                lambda p: p['contact_Fc'] <= p['contact_Fs']),
+    CrossCheck('plant_node', ('velocity_filter_hz', 'dt'),
+               'velocity_filter_hz < the Nyquist frequency 1/(2 dt)',
+               lambda p: p['velocity_filter_hz'] < 0.5 / p['dt']),
 )
 
 
