@@ -1,0 +1,336 @@
+"""
+``rfnn export BAG --out DIR``: a recording that Foxglove and RViz show as a moving arm.
+
+The output is a new rosbag2/MCAP directory with every message of BAG copied
+byte for byte, plus what a viewer needs (docs/visualization.md):
+
+- ``/robot_description`` (std_msgs/String, latched): the URDF;
+- ``/tf_static``: the URDF's fixed joints (link2 -> tool0);
+- ``/tf`` (tf2_msgs/TFMessage): one message per ``/joint_states`` message,
+  stamped as it is, with the moving joints' transforms computed from the URDF;
+- ``/reference/path`` (visualization_msgs/Marker, LINE_STRIP in base_link):
+  the circle or line of the recorded trajectory_node parameters.
+
+The URDF is ``--urdf FILE``, else the bag's own ``/robot_description``, else
+the one generated from the bag's recorded config, else from
+config/paper.yaml. The directory is written under a temporary name beside
+DIR and renamed when complete: a failed export leaves nothing behind.
+"""
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+import shutil
+import sys
+import tempfile
+
+import numpy as np
+import yaml
+
+from .reader import BagError, METADATA_PREFIX, open_raw, typestore
+from ..core.params import load_config, ParameterError
+from ..core.trajectories import make_reference
+from ..core.urdf import (compose, joint_transform, moving_joints, parse_chain, urdf_from_config,
+                         UrdfError)
+from ..interfaces import (FRAMES, JOINT_STATES, POINT, REFERENCE_PATH, ROBOT_DESCRIPTION, TF,
+                          TF_STATIC, VISUALIZATION_QOS, VISUALIZATION_TOPICS)
+
+PATH_POINTS = 200          # points of the reference circle's LINE_STRIP
+
+
+class ExportError(Exception):
+    """A user error: the message names the file, topic or value at fault."""
+
+
+def _rosbags_qos(spec):
+    """Return an interfaces.Qos as the offered QoS rosbags writes to metadata.yaml."""
+    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                    QosReliability, QosTime)
+    inf = QosTime(sec=9223372036, nsec=854775807)
+    return Qos(QosHistory.KEEP_LAST, spec.depth, QosReliability[spec.reliability.upper()],
+               QosDurability[spec.durability.upper()], inf, inf, QosLiveliness.AUTOMATIC, inf,
+               False)
+
+
+def _recorded_config(raw, notes: list):
+    """Return the bag's recorded config, validated, or None (with a note why)."""
+    text = raw.custom.get('config')
+    if not text:
+        notes.append('the bag records no config (custom_data rfnn_control.config)')
+        return None
+    try:
+        recorded = yaml.safe_load(text) if isinstance(text, str) else text
+        overrides = {n: dict(recorded.get(n) or {}) for n in ('plant_node', 'trajectory_node',
+                                                              'controller_node')}
+        return load_config(overrides=overrides)
+    except (yaml.YAMLError, ParameterError, AttributeError, TypeError) as exc:
+        notes.append(f'the recorded config is not usable ({exc})')
+        return None
+
+
+def _choose_urdf(raw, urdf_path, config, notes: list) -> tuple:
+    """Return (URDF text, where it came from)."""
+    if urdf_path is not None:
+        try:
+            return Path(urdf_path).read_text(encoding='utf-8'), str(urdf_path)
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ExportError(f'--urdf {urdf_path}: cannot read it ({exc})') from None
+    descriptions = [m for m in raw.messages if m[0] == ROBOT_DESCRIPTION]
+    if descriptions:
+        msg = typestore().deserialize_cdr(descriptions[-1][3], descriptions[-1][1])
+        return msg.data, f"the bag's {ROBOT_DESCRIPTION}"
+    if config is not None:
+        return urdf_from_config(config), 'generated from the recorded config'
+    return urdf_from_config(load_config()), 'generated from config/paper.yaml'
+
+
+def _reference_points(raw, config, notes: list) -> list:
+    """Return the reference path [(x, y)] in the paper's plane (m)."""
+    if config is not None:
+        p = config['trajectory_node']
+        if p['reference'] == 'line':
+            return [tuple(p['line_start']), tuple(p['line_end'])]
+        ref, w = make_reference(p), p['circle_omega']
+        # one turn of (103), sampled from the same reference the trajectory node uses
+        span = 2 * math.pi / w if w > 0 else 0.0
+        return [tuple(ref.sample(span * i / (PATH_POINTS - 1)).xy) for i in range(PATH_POINTS)]
+    ts = typestore()
+    points = [ts.deserialize_cdr(d, t).point for topic, t, _, d in raw.messages if topic == POINT]
+    if points:
+        notes.append(f'reference path: the recorded {POINT} points')
+    return [(float(p.x), float(p.y)) for p in points]
+
+
+class _Messages:
+    """The message constructors of the Jazzy typestore this export writes."""
+
+    def __init__(self):
+        self.ts = typestore()
+        T = self.ts.types
+        self.T = T
+
+    def time(self, ns: int):
+        sec, nsec = divmod(ns, 1_000_000_000)
+        return self.T['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec)
+
+    def header(self, ns: int, frame: str):
+        return self.T['std_msgs/msg/Header'](stamp=self.time(ns), frame_id=frame)
+
+    def tf(self, ns: int, items) -> bytes:
+        """Return a serialized TFMessage of [(parent, child, (translation, quaternion))]."""
+        T = self.T
+        msgs = []
+        for parent, child, (t, r) in items:
+            msgs.append(T['geometry_msgs/msg/TransformStamped'](
+                header=self.header(ns, parent), child_frame_id=child,
+                transform=T['geometry_msgs/msg/Transform'](
+                    translation=T['geometry_msgs/msg/Vector3'](x=t[0], y=t[1], z=t[2]),
+                    rotation=T['geometry_msgs/msg/Quaternion'](x=r[0], y=r[1], z=r[2], w=r[3]))))
+        return self.ts.serialize_cdr(T['tf2_msgs/msg/TFMessage'](transforms=msgs),
+                                     'tf2_msgs/msg/TFMessage')
+
+    def string(self, text: str) -> bytes:
+        return self.ts.serialize_cdr(self.T['std_msgs/msg/String'](data=text),
+                                     'std_msgs/msg/String')
+
+    def path_marker(self, ns: int, points) -> bytes:
+        """Return the reference path as a LINE_STRIP in base_link (paper y = base_link z)."""
+        T = self.T
+        M = T['visualization_msgs/msg/Marker']
+        pose = T['geometry_msgs/msg/Pose'](
+            position=T['geometry_msgs/msg/Point'](x=0.0, y=0.0, z=0.0),
+            orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0))
+        marker = M(
+            header=self.header(ns, FRAMES[0]), ns='reference', id=0, type=M.LINE_STRIP,
+            action=M.ADD, pose=pose, scale=T['geometry_msgs/msg/Vector3'](x=0.001, y=0.0, z=0.0),
+            color=T['std_msgs/msg/ColorRGBA'](r=0.1, g=0.7, b=0.2, a=1.0),
+            lifetime=T['builtin_interfaces/msg/Duration'](sec=0, nanosec=0), frame_locked=False,
+            points=[T['geometry_msgs/msg/Point'](x=float(x), y=0.0, z=float(y))
+                    for x, y in points],
+            colors=[], texture_resource='', texture=T['sensor_msgs/msg/CompressedImage'](
+                header=self.header(0, ''), format='', data=np.zeros(0, dtype=np.uint8)),
+            uv_coordinates=[], text='', mesh_resource='',
+            mesh_file=T['visualization_msgs/msg/MeshFile'](
+                filename='', data=np.zeros(0, dtype=np.uint8)),
+            mesh_use_embedded_materials=False)
+        return self.ts.serialize_cdr(marker, 'visualization_msgs/msg/Marker')
+
+
+def _joint_positions(ts, raw, moving: list, urdf_from: str) -> list:
+    """Return [(stamp ns, {joint: q}) or None] per /joint_states message, checking names."""
+    states = [(t, d, ty) for topic, ty, t, d in raw.messages if topic == JOINT_STATES]
+    if not states:
+        topics = ', '.join(sorted(raw.topic_types)) or 'none'
+        raise ExportError(f'{raw.path}: no {JOINT_STATES} messages, so nothing moves the arm '
+                          f'(the bag has: {topics})')
+    out = []
+    for log, data, mtype in states:
+        m = ts.deserialize_cdr(data, mtype)
+        names = list(m.name)
+        if not out and not set(moving) <= set(names):
+            raise ExportError(
+                f'the URDF ({urdf_from}) has joints {moving} but {JOINT_STATES} in {raw.path} '
+                f'names {names}: not the robot of this recording (pass --urdf with matching '
+                'joint names)')
+        pos = np.asarray(m.position, dtype=float)
+        if len(pos) != len(names) or not set(moving) <= set(names):
+            out.append(None)        # a malformed state: no transform for it
+            continue
+        stamp = int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
+        out.append((stamp, {n: float(pos[names.index(n)]) for n in moving}))
+    return out
+
+
+def export_bag(src, out, urdf=None) -> dict:
+    """
+    Write a copy of a recording with the robot model, its transforms and the reference path.
+
+    Parameters
+    ----------
+    src : str or Path
+        A rosbag2 directory or .mcap file (bag.reader.open_raw reads it).
+    out : str or Path
+        The new rosbag2 directory (must not exist).
+    urdf : str or Path, optional
+        A URDF file to use instead of the bag's own or the generated one.
+
+    Returns
+    -------
+    dict
+        ``out``, ``urdf_from``, message ``counts`` per added topic, ``notes``.
+
+    Raises
+    ------
+    ExportError
+        For a user error: unreadable bag, no /joint_states, a URDF that cannot
+        be read or whose joints are not the recording's, ``out`` exists.
+
+    """
+    out = Path(out)
+    if out.exists():
+        raise ExportError(f'--out {out}: already exists; give a new directory')
+    try:
+        raw = open_raw(src)
+    except BagError as exc:
+        raise ExportError(str(exc)) from None
+    notes = list(raw.notes)
+    config = _recorded_config(raw, notes)
+    text, urdf_from = _choose_urdf(raw, urdf, config, notes)
+    try:
+        chain = parse_chain(text)
+    except UrdfError as exc:
+        raise ExportError(f'URDF ({urdf_from}): {exc}') from None
+    moving = moving_joints(chain)
+    ts = typestore()
+    states = _joint_positions(ts, raw, moving, urdf_from)
+    path = _reference_points(raw, config, notes)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f'.{out.name}.', suffix='.partial', dir=out.parent))
+    try:
+        counts = _write(tmp / out.name, raw, chain, moving, states, text, path)
+        os.rename(tmp / out.name, out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return {'out': str(out), 'urdf_from': urdf_from, 'counts': counts, 'notes': notes,
+            'status': raw.status}
+
+
+def _write(dst: Path, raw, chain, moving, states, urdf: str, path) -> dict:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    mk = _Messages()
+    ts = mk.ts
+    t0 = raw.messages[0][2]
+    fixed = [(j.parent, j.child, joint_transform(j)) for j in chain if j.kind == 'fixed']
+    moving_specs = [j for j in chain if j.kind != 'fixed']
+    counts = {TF: 0}
+    with Writer(dst, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        for key, value in raw.custom.items():
+            w.set_custom_data(METADATA_PREFIX + key, str(value))
+        w.set_custom_data(METADATA_PREFIX + 'exported_from', str(raw.path))
+        conns = {}
+        for topic, mtype in raw.topic_types.items():
+            if topic == ROBOT_DESCRIPTION or topic in VISUALIZATION_TOPICS:
+                continue                        # replaced by this export's own
+            if mtype not in ts.types:
+                raise ExportError(f'{raw.path}: topic {topic} has type {mtype}, unknown to the '
+                                  'ROS 2 Jazzy type store: cannot copy it')
+            conns[topic] = w.add_connection(topic, mtype, typestore=ts)
+        added = {t: w.add_connection(t, ty, typestore=ts,
+                                     offered_qos_profiles=[_rosbags_qos(VISUALIZATION_QOS[t])])
+                 for t, ty in VISUALIZATION_TOPICS.items()}
+        w.write(added[ROBOT_DESCRIPTION], t0, mk.string(urdf))
+        w.write(added[TF_STATIC], t0, mk.tf(t0, fixed))
+        counts.update({ROBOT_DESCRIPTION: 1, TF_STATIC: 1})
+        if path:
+            w.write(added[REFERENCE_PATH], t0, mk.path_marker(t0, path))
+            counts[REFERENCE_PATH] = 1
+        state_of = iter(states)       # one entry per /joint_states message, in order
+        for topic, _, log, data in raw.messages:
+            if topic in conns:
+                w.write(conns[topic], log, data)
+            state = next(state_of) if topic == JOINT_STATES else None
+            if state is not None:
+                stamp, q = state
+                w.write(added[TF], log, mk.tf(stamp, [
+                    (j.parent, j.child, joint_transform(j, q[j.name])) for j in moving_specs]))
+                counts[TF] += 1
+    return counts
+
+
+def tool_position(tf_messages, static, tip: str = FRAMES[-1]):
+    """
+    Return the position of ``tip`` in the root frame, composed from decoded TFMessages.
+
+    Parameters
+    ----------
+    tf_messages : iterable
+        Decoded tf2_msgs/TFMessage of one instant (dynamic transforms).
+    static : iterable
+        Decoded tf2_msgs/TFMessage of /tf_static.
+    tip : str
+        The child frame to reach.
+
+    Returns
+    -------
+    tuple of float
+        (x, y, z) in m.
+
+    """
+    edges = {}
+    for msg in list(static) + list(tf_messages):
+        for t in msg.transforms:
+            tr, r = t.transform.translation, t.transform.rotation
+            edges[t.child_frame_id] = (t.header.frame_id, ((tr.x, tr.y, tr.z),
+                                                           (r.x, r.y, r.z, r.w)))
+    path = []
+    while tip in edges:
+        tip, tf = edges[tip]
+        path.append(tf)
+    return compose(path[::-1])[0]
+
+
+def add_arguments(name: str, parser) -> None:
+    parser.add_argument('bag', help='rosbag2 directory (metadata.yaml + .mcap) or a bare .mcap')
+    parser.add_argument('--out', required=True, help='the new rosbag2 directory (must not exist)')
+    parser.add_argument('--urdf', default=None,
+                        help="a URDF to use (default: the bag's /robot_description, else one "
+                             'generated from the recorded config or config/paper.yaml)')
+
+
+def run(name: str, args) -> int:
+    try:
+        summary = export_bag(args.bag, args.out, urdf=args.urdf)
+    except ExportError as exc:
+        print(f'rfnn export: {exc}', file=sys.stderr)
+        return 2
+    for n in summary['notes']:
+        print(f'rfnn export: note: {n}', file=sys.stderr)
+    c = summary['counts']
+    print(f"exported: {summary['out']}  (URDF {summary['urdf_from']}; {c[TF]} /tf messages"
+          + ('' if REFERENCE_PATH in c else '; no reference path') + ')')
+    return 0
+
+
+__all__ = ['ExportError', 'export_bag', 'tool_position']
