@@ -61,6 +61,11 @@ class LeanLoop:
         self._subs.append([sub.handle, sub.msg_type, sub.raw, sub.callback, with_info])
         self._wait_set = None
 
+    def remove_subscription(self, sub):
+        """Forget a subscription (before the node destroys it)."""
+        self._subs = [s for s in self._subs if s[0] is not sub.handle]
+        self._wait_set = None
+
     def every(self, period: float, fn):
         self._periodic.append([period, time.monotonic() + period, fn])
 
