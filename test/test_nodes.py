@@ -13,12 +13,14 @@ rclpy = pytest.importorskip('rclpy')
 
 from geometry_msgs.msg import PointStamped  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rfnn_control import interfaces as ifc  # noqa: E402
 from rfnn_control.core import params as P  # noqa: E402
 from rfnn_control.core.controllers import make_controller, SIGNAL_NAMES  # noqa: E402
 from rfnn_control.core.simulation import simulate  # noqa: E402
 from rfnn_control.core.trajectories import make_reference  # noqa: E402
-from rfnn_control.ros import common as C  # noqa: E402
+from rfnn_control.ros import qos  # noqa: E402
 from rfnn_control.ros.controller_node import ControllerNode  # noqa: E402
 from rfnn_control.ros.plant_node import PlantNode  # noqa: E402
 from rfnn_control.ros.trajectory_node import TrajectoryNode  # noqa: E402
@@ -43,15 +45,23 @@ class Probe:
     def __init__(self, ros_node_name='probe'):
         self.node = rclpy.create_node(ros_node_name)
         self.got = {}
-        for topic, mtype, qos in ((C.JOINT_STATES, JointState, C.STATE_QOS),
-                                  (C.COMMANDS, Float64MultiArray, C.STATE_QOS),
-                                  (C.SIGNALS, JointState, C.STATE_QOS),
-                                  (C.TRUE_SIGNALS, JointState, C.STATE_QOS),
-                                  (C.CLOCK, Clock, C.CLOCK_QOS),
-                                  (C.TRAJECTORY, JointTrajectory, C.reference_qos(10)),
-                                  (C.POINT, PointStamped, C.reference_qos(1000))):
+        for topic, mtype, profile in ((ifc.JOINT_STATES, JointState, qos.STATE_QOS),
+                                      (ifc.COMMANDS, Float64MultiArray, qos.STATE_QOS),
+                                      (ifc.SIGNALS, JointState, qos.STATE_QOS),
+                                      (ifc.TRUE_SIGNALS, JointState, qos.STATE_QOS),
+                                      (ifc.CLOCK, Clock, qos.CLOCK_QOS),
+                                      (ifc.TRAJECTORY, JointTrajectory, qos.reference_qos(10)),
+                                      (ifc.POINT, PointStamped, qos.reference_qos(1000))):
             self.got[topic] = []
-            self.node.create_subscription(mtype, topic, self.got[topic].append, qos)
+            self.node.create_subscription(mtype, topic, self.got[topic].append, profile)
+
+
+def active(node):
+    """Configure and activate a managed node, as rfnn sim does through its services."""
+    if hasattr(node, 'trigger_configure'):
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS, node.transition_error
+        assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+    return node
 
 
 def spin_until(executor, cond, timeout=30.0, plants=()):
@@ -76,25 +86,27 @@ def destroy(executor, *nodes):
 
 def test_lockstep_closed_loop_matches_simulate(ros):
     probe = Probe()
-    plant = PlantNode(plant_opts(STEPS * 1e-3, [f'{C.JOINT_STATES}=2']))
-    ctrl = ControllerNode()
+    plant = PlantNode(plant_opts(STEPS * 1e-3, [f'{ifc.JOINT_STATES}=2']))
+    ctrl = active(ControllerNode())
     traj = TrajectoryNode()
     ex = SingleThreadedExecutor()
     for n in (probe.node, plant, ctrl, traj):
         ex.add_node(n)
     got = probe.got
-    spin_until(ex, lambda: plant.finished and len(got[C.JOINT_STATES]) == STEPS + 1
-               and len(got[C.SIGNALS]) == STEPS + 1, plants=[plant])
+    spin_until(ex, lambda: plant.finished and len(got[ifc.JOINT_STATES]) == STEPS + 1
+               and len(got[ifc.SIGNALS]) == STEPS + 1, plants=[plant])
     destroy(ex, probe.node, plant, ctrl, traj)
 
     # one state, one clock, one true-signal message and one command per step
-    js = got[C.JOINT_STATES]
-    assert [C.step_of(m.header.stamp, 1_000_000) for m in js] == list(range(STEPS + 1))
-    assert [C.stamp_ns(m.clock) for m in got[C.CLOCK]] == [k * 1_000_000 for k in range(STEPS + 1)]
-    assert len(got[C.COMMANDS]) == STEPS + 1 and len(got[C.TRUE_SIGNALS]) == STEPS + 1
+    js = got[ifc.JOINT_STATES]
+    assert [ifc.step_of(m.header.stamp, 1_000_000) for m in js] == list(range(STEPS + 1))
+    assert [ifc.stamp_ns(m.clock) for m in got[ifc.CLOCK]] == [k * 1_000_000 for k in range(STEPS + 1)]
+    assert len(got[ifc.COMMANDS]) == STEPS + 1 and len(got[ifc.TRUE_SIGNALS]) == STEPS + 1
     assert all(list(m.name) == ['joint1', 'joint2'] for m in js)
     assert list(js[0].effort) == [0.0, 0.0]
-    assert list(got[C.TRUE_SIGNALS][0].name) == ['z_1', 'z_2', 'Tf_1', 'Tf_2', 'TL_1', 'TL_2']
+    true_names = list(got[ifc.TRUE_SIGNALS][0].name)
+    assert true_names == list(ifc.TRUE_SIGNAL_NAMES)
+    assert true_names[:6] == ['z_1', 'z_2', 'Tf_1', 'Tf_2', 'TL_1', 'TL_2']
 
     # bit for bit the in-process simulator
     ref = simulate('I', 'RFNN_WDFO', STEPS * 1e-3)
@@ -105,13 +117,13 @@ def test_lockstep_closed_loop_matches_simulate(ros):
     # effort at k = the torque over the step ending at t_k (SimResult's tau at k-1)
     eff = np.array([list(m.effort) for m in js])
     assert np.array_equal(eff[1:, 0], ref['tau_1'][:-1])
-    cmd = np.array([list(m.data) for m in got[C.COMMANDS]])
+    cmd = np.array([list(m.data) for m in got[ifc.COMMANDS]])
     assert np.array_equal(cmd[:, 0], ref['tau_d_1']) and np.array_equal(cmd[:, 1], ref['tau_d_2'])
 
     # the controller's signals, stamped with the state they answer
-    sig = got[C.SIGNALS]
+    sig = got[ifc.SIGNALS]
     assert all(list(m.name) == list(SIGNAL_NAMES) for m in sig)
-    assert [C.step_of(m.header.stamp, 1_000_000) for m in sig] == list(range(STEPS + 1))
+    assert [ifc.step_of(m.header.stamp, 1_000_000) for m in sig] == list(range(STEPS + 1))
     i = SIGNAL_NAMES.index('y1_1')
     assert np.array_equal(np.array([m.position[i] for m in sig]), ref['y1_1'])
 
@@ -121,16 +133,16 @@ def test_lockstep_closed_loop_matches_simulate(ros):
 
     # the reference carries reference.sample(k dt) exactly, chunked, with its points
     sample = make_reference(P.load_config()['trajectory_node']).sample
-    chunks = got[C.TRAJECTORY]
+    chunks = got[ifc.TRAJECTORY]
     assert chunks and all(len(c.points) == 100 for c in chunks)
-    k0 = C.step_of(chunks[1].header.stamp, 1_000_000)
+    k0 = ifc.step_of(chunks[1].header.stamp, 1_000_000)
     assert k0 == 100
     for i, p in enumerate(chunks[1].points[:5]):
         s = sample((k0 + i) * 1e-3)
         assert tuple(p.positions) == s.q and tuple(p.velocities) == s.qd
         assert tuple(p.accelerations) == s.qdd
         assert p.time_from_start.nanosec == i * 1_000_000
-    pts = {C.step_of(m.header.stamp, 1_000_000): m for m in got[C.POINT]}
+    pts = {ifc.step_of(m.header.stamp, 1_000_000): m for m in got[ifc.POINT]}
     assert (pts[150].point.x, pts[150].point.y) == sample(0.150).xy
     # ahead of the plant, but bounded: at most 3 chunks past the last step
     assert traj.next_k <= STEPS + 3 * 100
@@ -139,7 +151,7 @@ def test_lockstep_closed_loop_matches_simulate(ros):
 def test_bad_commands_are_ignored(ros):
     plant = PlantNode(plant_opts(None, []))
     tester = rclpy.create_node('bad_commander')
-    pub = tester.create_publisher(Float64MultiArray, C.COMMANDS, C.STATE_QOS)
+    pub = tester.create_publisher(Float64MultiArray, ifc.COMMANDS, qos.STATE_QOS)
     ex = SingleThreadedExecutor()
     for n in (plant, tester):
         ex.add_node(n)
@@ -158,17 +170,17 @@ def test_bad_commands_are_ignored(ros):
 
 def _state(k, names, pos, vel):
     m = JointState(name=names, position=pos, velocity=vel)
-    C.set_stamp(m.header.stamp, k, 1_000_000)
+    ifc.set_stamp(m.header.stamp, k, 1_000_000)
     return m
 
 
 def test_bad_states_are_ignored_and_permutations_reordered(ros):
-    ctrl = ControllerNode()
+    ctrl = active(ControllerNode())
     tester = rclpy.create_node('bad_states')
-    pub_js = tester.create_publisher(JointState, C.JOINT_STATES, C.STATE_QOS)
-    pub_ref = tester.create_publisher(JointTrajectory, C.TRAJECTORY, C.reference_qos(10))
+    pub_js = tester.create_publisher(JointState, ifc.JOINT_STATES, qos.STATE_QOS)
+    pub_ref = tester.create_publisher(JointTrajectory, ifc.TRAJECTORY, qos.reference_qos(10))
     cmds = []
-    tester.create_subscription(Float64MultiArray, C.COMMANDS, cmds.append, C.STATE_QOS)
+    tester.create_subscription(Float64MultiArray, ifc.COMMANDS, cmds.append, qos.STATE_QOS)
     ex = SingleThreadedExecutor()
     for n in (ctrl, tester):
         ex.add_node(n)
@@ -270,7 +282,7 @@ def test_free_running_applies_commands_from_their_arrival_substep(ros):
 
 
 def test_controller_behind_a_free_running_plant_answers_the_newest_state(ros):
-    ctrl = ControllerNode()
+    ctrl = active(ControllerNode())
     sample = make_reference(P.load_config()['trajectory_node']).sample
     for k in range(3):
         ctrl._on_state(_state(k, ['joint1', 'joint2'], [-0.14, 2.35], [0.0, 0.0]))

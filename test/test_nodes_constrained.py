@@ -11,8 +11,8 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 # the node-test harness: rclpy per module, a probe, spinning with the plant's gate
-from test_nodes import (ControllerNode, P, PlantNode, Probe, TrajectoryNode,  # noqa: E402,F401
-                        C, destroy, plant_opts, ros, spin_until)
+from test_nodes import (active, ControllerNode, destroy, ifc, P, plant_opts,  # noqa: E402,F401
+                        PlantNode, Probe, qos, ros, spin_until, TrajectoryNode)
 
 from rfnn_control.core.simulation import simulate_constrained  # noqa: E402
 
@@ -28,33 +28,33 @@ def overrides(node):
 def test_constrained_lockstep_through_the_nodes_equals_the_in_process_run(ros):
     probe = Probe('probe_constrained')
     free = []
-    probe.node.create_subscription(JointState, C.FREE_COORDINATE, free.append, C.STATE_QOS)
-    plant = PlantNode(plant_opts(STEPS * 1e-3, [f'{C.JOINT_STATES}=2']),
+    probe.node.create_subscription(JointState, ifc.FREE_COORDINATE, free.append, qos.STATE_QOS)
+    plant = PlantNode(plant_opts(STEPS * 1e-3, [f'{ifc.JOINT_STATES}=2']),
                       parameter_overrides=overrides('plant_node'))
-    ctrl = ControllerNode(parameter_overrides=overrides('controller_node'))
+    ctrl = active(ControllerNode(parameter_overrides=overrides('controller_node')))
     traj = TrajectoryNode(parameter_overrides=overrides('trajectory_node'))
     ex = SingleThreadedExecutor()
     for n in (probe.node, plant, ctrl, traj):
         ex.add_node(n)
     got = probe.got
-    spin_until(ex, lambda: plant.finished and len(got[C.SIGNALS]) == STEPS + 1
+    spin_until(ex, lambda: plant.finished and len(got[ifc.SIGNALS]) == STEPS + 1
                and len(free) == STEPS + 1, plants=[plant])
     destroy(ex, probe.node, plant, ctrl, traj)
 
     ref = simulate_constrained('RFNN_WDFO', STEPS * 1e-3)
-    js = got[C.JOINT_STATES]
+    js = got[ifc.JOINT_STATES]
     q = np.array([list(m.position) for m in js])
     assert np.array_equal(q[:, 0], ref['q_1']) and np.array_equal(q[:, 1], ref['q_2'])
-    cmd = np.array([list(m.data) for m in got[C.COMMANDS]])
+    cmd = np.array([list(m.data) for m in got[ifc.COMMANDS]])
     assert np.array_equal(cmd[:, 0], ref['tau_d_1']) and np.array_equal(cmd[:, 1], ref['tau_d_2'])
     # the free coordinate: s along the line, ṡ, and the contact friction
     assert all(list(m.name) == ['line_x'] for m in free)
     s = np.array([m.position[0] for m in free])
     assert np.array_equal(s, ref['s_true'])
     assert np.array_equal(np.array([m.effort[0] for m in free]), ref['Ff'])
-    true_names = list(got[C.TRUE_SIGNALS][0].name)
+    true_names = list(got[ifc.TRUE_SIGNALS][0].name)
     assert true_names == ['s_true', 'sd_true', 'z', 'Ff', 'constraint_residual']
-    sig = got[C.SIGNALS]
+    sig = got[ifc.SIGNALS]
     y1 = np.array([m.position[list(m.name).index('y1')] for m in sig])
     assert np.array_equal(y1, ref['y1'])
     assert np.max(np.abs(y1)) < 5e-3          # it tracks the line reference
@@ -82,9 +82,9 @@ def test_rfnn_sim_task_constrained_records_the_free_coordinate(tmp_path):
     free, js = [], []
     with Reader(out) as reader:
         for c, _, raw in reader.messages():
-            if c.topic == C.FREE_COORDINATE:
+            if c.topic == ifc.FREE_COORDINATE:
                 free.append(store.deserialize_cdr(raw, c.msgtype))
-            elif c.topic == C.JOINT_STATES:
+            elif c.topic == ifc.JOINT_STATES:
                 js.append(store.deserialize_cdr(raw, c.msgtype))
     assert len(free) == len(js) == 301
     ref = simulate_constrained('RFNN_WDFO', 0.3)

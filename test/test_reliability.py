@@ -19,10 +19,12 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
+from rfnn_control import interfaces as ifc  # noqa: E402
 from rfnn_control.bag import reader as bagio  # noqa: E402
 from rfnn_control.core import params as P  # noqa: E402
 from rfnn_control.core.trajectories import make_reference  # noqa: E402
-from rfnn_control.ros import common as C  # noqa: E402
+from rfnn_control.ros.runtime import StartupError  # noqa: E402
+from rfnn_control.ros.throttle import Throttle  # noqa: E402
 from rfnn_control.ros.controller_node import ControllerNode  # noqa: E402
 from rfnn_control.ros.plant_node import PlantNode  # noqa: E402
 from rfnn_control.ros.recorder_node import RecorderNode  # noqa: E402
@@ -115,7 +117,7 @@ def test_fuzz_plant_command_handler(lockstep_plant, data):
         assert plant.k == k and plant.n_bad == n_bad + 3
         errs = log.errors()
         assert len(errs) == 1, errs                       # rate-limited
-        assert errs[0].startswith(C.COMMANDS + ': ignored a command:')
+        assert errs[0].startswith(ifc.COMMANDS + ': ignored a command:')
         if len(data) != 2:
             assert f'{len(data)} values, expected 2' in errs[0]
         elif not all(math.isfinite(v) for v in data):
@@ -139,8 +141,10 @@ def test_plant_rejects_commands_over_effort_limit_at_the_handler(ros):
 @pytest.fixture(scope='module')
 def controller(ros):
     ctrl = ControllerNode()
+    ctrl.trigger_configure()
+    ctrl.trigger_activate()
     sent = []
-    # the node publishes serialized bytes (common.CdrTemplate)
+    # the node publishes serialized bytes (serialization.CdrTemplate)
     ctrl.pub_cmd.publish = lambda m: sent.append(
         tuple(deserialize_message(m, Float64MultiArray).data))
     ctrl.pub_sig.publish = lambda m: None
@@ -152,7 +156,7 @@ def controller(ros):
 def _reference_msg(k0, n, tamper=None):
     sample = make_reference(P.load_config()['trajectory_node']).sample
     tr = JointTrajectory(joint_names=['joint1', 'joint2'])
-    C.set_stamp(tr.header.stamp, k0, 1_000_000)
+    ifc.set_stamp(tr.header.stamp, k0, 1_000_000)
     for i in range(n):
         s = sample((k0 + i) * 1e-3)
         p = JointTrajectoryPoint(positions=s.q, velocities=s.qd, accelerations=s.qdd)
@@ -178,7 +182,7 @@ def test_fuzz_controller_state_handler(controller, nm, pos, vel, dk):
     ctrl._on_reference(_reference_msg(k, 1))
     bad, sent = ctrl.n_bad_states, len(ctrl.sent)
     msg = JointState(name=nm, position=pos, velocity=vel)
-    C.set_stamp(msg.header.stamp, k, 1_000_000)
+    ifc.set_stamp(msg.header.stamp, k, 1_000_000)
     ctrl._on_state(msg)
     assert _controller_finite(ctrl)
     if len(ctrl.sent) == sent + 1:
@@ -192,7 +196,7 @@ def test_fuzz_controller_state_handler(controller, nm, pos, vel, dk):
     else:
         assert ctrl.n_bad_states == bad + 1
         errs = log.errors()
-        assert len(errs) == 1 and errs[0].startswith(C.JOINT_STATES + ': ignored')
+        assert len(errs) == 1 and errs[0].startswith(ifc.JOINT_STATES + ': ignored')
     ctrl.pending.clear()
 
 
@@ -217,17 +221,17 @@ def test_fuzz_controller_reference_handler(controller, nm, pts, sec, nsec):
     ctrl._on_reference(tr)
     if ctrl.n_bad_refs == bad + 1:
         errs = log.errors()
-        assert len(errs) == 1 and errs[0].startswith(C.TRAJECTORY + ': ignored')
+        assert len(errs) == 1 and errs[0].startswith(ifc.TRAJECTORY + ': ignored')
         assert len(ctrl.refs) == n_refs
     # whatever was stored, a state meeting it never lets a NaN in
     for k in list(ctrl.refs)[-2:]:
         ctrl.last_k = k - 1
         msg = JointState(name=['joint1', 'joint2'], position=[-0.14, 2.35], velocity=[0.0, 0.0])
-        C.set_stamp(msg.header.stamp, k, 1_000_000)
+        ifc.set_stamp(msg.header.stamp, k, 1_000_000)
         ctrl._on_state(msg)
     assert _controller_finite(ctrl)
     for e in log.errors():
-        assert e.startswith((C.TRAJECTORY, C.JOINT_STATES)), e
+        assert e.startswith((ifc.TRAJECTORY, ifc.JOINT_STATES)), e
     ctrl.refs.clear()
     ctrl.pending.clear()
     ctrl.last_k = -1
@@ -240,10 +244,10 @@ def test_fuzz_trajectory_clock_handler(ros, sec, nsec):
     traj = TrajectoryNode()
     capture(traj)
     published = []
-    traj.pub_traj.publish = lambda m: published.append(C.step_of(m.header.stamp, traj.dt_ns))
+    traj.pub_traj.publish = lambda m: published.append(ifc.step_of(m.header.stamp, traj.dt_ns))
     traj.pub_point.publish = lambda m: None
     traj._on_clock(Clock(clock=Time(sec=sec, nanosec=nsec)))
-    k = C.step_of(Time(sec=sec, nanosec=nsec), traj.dt_ns)
+    k = ifc.step_of(Time(sec=sec, nanosec=nsec), traj.dt_ns)
     assert len(published) <= 3
     if k >= 0:
         assert traj.next_k > k + traj.horizon   # ahead of the clock
@@ -268,7 +272,7 @@ def test_fuzz_recorder_takes_garbled_cdr(ros, tmp_path):
     """Raw bytes that are no valid CDR (or empty) are stored as they came;
     the analysis counts what it cannot decode instead of failing."""
     rec = _recorder(tmp_path / 'bag')
-    rec._subscribe(C.JOINT_STATES, 'sensor_msgs/msg/JointState', _fake_pubs())
+    rec._subscribe(ifc.JOINT_STATES, 'sensor_msgs/msg/JointState', _fake_pubs())
     cb = rec.loop._subs[-1][3]
     blobs = []
 
@@ -283,7 +287,7 @@ def test_fuzz_recorder_takes_garbled_cdr(ros, tmp_path):
     rec.destroy_node()
     raw = bagio.open_raw(tmp_path / 'bag')
     assert raw.status in ('complete', 'empty')
-    assert [d for t, _, _, d in raw.messages if t == C.JOINT_STATES] == blobs
+    assert [d for t, _, _, d in raw.messages if t == ifc.JOINT_STATES] == blobs
     try:
         rec_ = bagio.read_bag(tmp_path / 'bag')
     except bagio.BagError:
@@ -342,7 +346,7 @@ def test_lockstep_timeout_fails_naming_the_topic(ros):
     plant._check()
     assert not plant.loop.running and plant.loop.exit_code == 1
     err = log.errors()[0]
-    assert C.COMMANDS in err and 'k=0' in err and 'command_timeout=0.05' in err
+    assert ifc.COMMANDS in err and 'k=0' in err and 'command_timeout=0.05' in err
     plant.destroy_node()
 
 
@@ -353,8 +357,8 @@ def test_lockstep_republishes_the_waiting_state_to_a_restarted_controller(ros):
     capture(plant)
     sent = []
     real = plant.pub_js.publish
-    plant.pub_js.publish = lambda m: (  # serialized bytes (common.CdrTemplate)
-        sent.append(round(C.cdr_stamp_ns(m) / plant.dt_ns)), real(m))
+    plant.pub_js.publish = lambda m: (  # serialized bytes (serialization.CdrTemplate)
+        sent.append(round(ifc.cdr_stamp_ns(m) / plant.dt_ns)), real(m))
     counts = iter([1, 1, 0, 1, 1, 1])
     plant.pub_js.get_subscription_count = lambda: next(counts)
     plant.start()
@@ -458,7 +462,7 @@ def test_recorder_failing_write_is_reported_not_silent(ros, tmp_path):
 def test_recorder_unwritable_directory_is_a_startup_error(ros, tmp_path):
     blocker = tmp_path / 'a_file'
     blocker.write_text('not a directory')
-    with pytest.raises(C.StartupError) as exc:
+    with pytest.raises(StartupError) as exc:
         _recorder(blocker / 'bag')
     assert str(blocker / 'bag') in str(exc.value) and 'errno' in str(exc.value)
     ro = tmp_path / 'ro'
@@ -467,7 +471,7 @@ def test_recorder_unwritable_directory_is_a_startup_error(ros, tmp_path):
     try:
         if (ro / 'probe').exists() or __import__('os').access(ro, __import__('os').W_OK):
             pytest.skip('running as root: permissions are not enforced')
-        with pytest.raises(C.StartupError) as exc:
+        with pytest.raises(StartupError) as exc:
             _recorder(ro / 'bag')
         assert str(ro / 'bag') in str(exc.value) and 'Permission denied' in str(exc.value)
     finally:
@@ -495,7 +499,7 @@ def test_recorder_options_validated_at_startup(ros, tmp_path, opt, value):
     opts = dict(output=str(tmp_path / 'bag'), compression='zstd', chunk_size=4096,
                 metadata_file=None, exclude=None, batch=0.0, discovery_period=1.0)
     opts[opt] = value
-    with pytest.raises(C.StartupError) as exc:
+    with pytest.raises(StartupError) as exc:
         RecorderNode(SimpleNamespace(**opts))
     assert f"--{opt.replace('_', '-')}" in str(exc.value) and repr(value) in str(exc.value)
     assert 'out of range' in str(exc.value)
@@ -506,7 +510,7 @@ def test_throttle_logs_several_severities_with_the_real_logger(ros):
     """rclpy refuses two severities from one call site; a node that logged a
     warning through Throttle and then an error used to raise ValueError."""
     node = rclpy.create_node('throttle_levels')
-    th = C.Throttle(node.get_logger())
+    th = Throttle(node.get_logger())
     for level in ('warning', 'error', 'info', 'error', 'warning'):
         th(level, level + str(time.monotonic()), f'{level} message')
     node.destroy_node()
@@ -519,7 +523,7 @@ def test_realtime_priority_is_applied_or_refused_with_a_message():
     import subprocess
     import sys
     code = ('import os, threading, sys\n'
-            'from rfnn_control.ros.common import set_realtime_priority\n'
+            'from rfnn_control.ros.runtime import set_realtime_priority\n'
             "ok = set_realtime_priority(10, 'probe')\n"
             'pol = []\n'
             't = threading.Thread(target=lambda: pol.append(os.sched_getscheduler(0)))\n'

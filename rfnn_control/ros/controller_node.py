@@ -21,7 +21,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
-from . import common
+from .executor import NodeLoop
 from .graph import publishers_seen
 from .parameters import declare_parameters
 from .qos import reference_qos, STATE_QOS
@@ -89,7 +89,7 @@ class ControllerNode(LifecycleNode):
         self.pub_cmd = self.pub_sig = None
         self.sub_js = self.sub_ref = None
         self.active = False
-        self.loop = common.LeanLoop(self)
+        self.loop = NodeLoop(self)
         # spinning: buffer every message that is ready, then answer once (a
         # direct call answers at once). A controller woken from a stall finds
         # hundreds of queued states; it answers the newest only (docs/nodes.md)

@@ -23,7 +23,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 import yaml
 
-from . import common as C
+from .executor import NodeLoop
+from .runtime import run_node, StartupError
 from ..bag import writer as bag
 
 DEPTH = 1000
@@ -54,16 +55,20 @@ OPTION_RANGES = {'chunk_size': (1024, 1 << 30, False), 'batch': (0.0, 1.0, False
 
 
 def _check_options(opts):
-    """Like the other nodes' parameters: a bad value stops the start-up with
-    the option, the value and the allowed range."""
+    """
+    Check the options' ranges, as the other nodes' parameters are checked.
+
+    A bad value stops the start-up with the option, the value and the range.
+    """
     for name, (lo, hi, open_lo) in OPTION_RANGES.items():
         v = getattr(opts, name, None)
         if v is None:
             continue
-        ok = isinstance(v, (int, float)) and v == v and (v > lo if open_lo else v >= lo) and v <= hi
+        ok = (isinstance(v, (int, float)) and v == v
+              and (v > lo if open_lo else v >= lo) and v <= hi)
         if not ok:
-            raise C.StartupError(f"option --{name.replace('_', '-')} = {v!r} is out of range "
-                                 f"{'(' if open_lo else '['}{lo:g}, {hi:g}]")
+            raise StartupError(f"option --{name.replace('_', '-')} = {v!r} is out of range "
+                               f"{'(' if open_lo else '['}{lo:g}, {hi:g}]")
 
 
 def _import_type(type_name: str):
@@ -72,6 +77,8 @@ def _import_type(type_name: str):
 
 
 class RecorderNode(Node):
+    """Every topic of the graph, raw, into a rosbag2 directory (options: ``add_arguments``)."""
+
     def __init__(self, opts=None, **node_kwargs):
         super().__init__('recorder_node', **node_kwargs)
         _check_options(opts)
@@ -98,8 +105,8 @@ class RecorderNode(Node):
             self.dir.mkdir(parents=True, exist_ok=True)
             self._file = open(self.dir / self.file_name, 'xb')
         except OSError as exc:
-            raise C.StartupError(f'cannot record to {self.dir / self.file_name}: '
-                                 f'{exc.strerror or exc} (errno {exc.errno})') from None
+            raise StartupError(f'cannot record to {self.dir / self.file_name}: '
+                               f'{exc.strerror or exc} (errno {exc.errno})') from None
         self.failed = None    # the OSError of a failing write: recording stopped
         self.n_lost = 0
         comp = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
@@ -109,7 +116,7 @@ class RecorderNode(Node):
         try:
             self.writer.start(profile='ros2', library='rfnn_control recorder_node')
         except OSError as exc:
-            raise C.StartupError(f'cannot write {self.dir / self.file_name}: {exc}') from None
+            raise StartupError(f'cannot write {self.dir / self.file_name}: {exc}') from None
         self.custom = {'recorder': 'rfnn_control recorder_node'}
         meta_file = getattr(opts, 'metadata_file', None)
         if meta_file:
@@ -117,7 +124,7 @@ class RecorderNode(Node):
                 meta = {str(k): str(v) for k, v in (yaml.safe_load(
                     Path(meta_file).read_text(encoding='utf-8')) or {}).items()}
             except (OSError, yaml.YAMLError, AttributeError) as exc:
-                raise C.StartupError(f'--metadata-file {meta_file}: {exc}') from None
+                raise StartupError(f'--metadata-file {meta_file}: {exc}') from None
             self.writer.add_metadata('rfnn_control', meta)
             self.custom.update({f'rfnn_control.{k}': v for k, v in meta.items()})
         excl = getattr(opts, 'exclude', None)
@@ -130,7 +137,7 @@ class RecorderNode(Node):
         self.closed = False
         # a recorder need not react at once: waking every few ms and taking all
         # that queued (depth 1000) costs far less CPU than a wake per message
-        self.loop = C.LeanLoop(self, batch=getattr(opts, 'batch', 0.004))
+        self.loop = NodeLoop(self, batch=getattr(opts, 'batch', 0.004))
         self.loop.every(getattr(opts, 'discovery_period', 0.1), self.discover)
         self.loop.every(0.5, self._flush)
         self.loop.every(2.0, self._write_metadata)
@@ -173,7 +180,8 @@ class RecorderNode(Node):
                          durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
                          else DurabilityPolicy.VOLATILE)
         offered = [bag.qos_profile_dict(
-            'reliable' if p.qos_profile.reliability == ReliabilityPolicy.RELIABLE else 'best_effort',
+            ('reliable' if p.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+             else 'best_effort'),
             'transient_local' if p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
             else 'volatile', p.qos_profile.depth) for p in pubs]
         type_hash = str(getattr(pubs[0], 'topic_type_hash', '') or '')
@@ -209,9 +217,12 @@ class RecorderNode(Node):
         return {t: e['count'] for t, e in self.topics.items()}
 
     def _write_failed(self, exc, what):
-        """A write failed (disk full, I/O error): say so at once, loudly, and
-        stop: the messages from here on are not recorded, and the chunk being
-        written when it failed is lost."""
+        """
+        Report a failed write (disk full, I/O error) at once, loudly, and stop.
+
+        The messages from here on are not recorded, and the chunk being
+        written when it failed is lost.
+        """
         if self.failed is not None:
             return
         self.failed = exc
@@ -241,7 +252,7 @@ class RecorderNode(Node):
             if getattr(self, '_running', False):
                 self._write_failed(exc, 'metadata.yaml')
             else:
-                raise C.StartupError(f"cannot write {self.dir / 'metadata.yaml'}: {exc}") from None
+                raise StartupError(f"cannot write {self.dir / 'metadata.yaml'}: {exc}") from None
 
     def drain(self, seconds: float = 0.2):
         """Take what is still queued (after the publishers stopped)."""
@@ -280,7 +291,7 @@ class RecorderNode(Node):
 
 
 def main(argv=None):
-    sys.exit(C.run_node(RecorderNode, 'recorder_node', argv, add_arguments))
+    sys.exit(run_node(RecorderNode, 'recorder_node', argv, add_arguments))
 
 
 if __name__ == '__main__':

@@ -16,40 +16,46 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from . import common as C
+from .executor import NodeLoop
 from .parameters import declare_parameters
+from .qos import latest_qos, reference_qos
+from .runtime import ACK_TIMEOUT, run_node
+from .throttle import Throttle
 from ..core.trajectories import make_reference
+from ..interfaces import CLOCK, JOINT_NAMES, POINT, set_stamp, step_ns, step_of, TRAJECTORY
 
 CHUNKS_AHEAD = 2
 
 
 class TrajectoryNode(Node):
+    """The reference, published in chunks ahead of /clock."""
+
     def __init__(self, opts=None, **node_kwargs):
         super().__init__('trajectory_node', **node_kwargs)
-        self.throttle = C.Throttle(self.get_logger())
+        self.throttle = Throttle(self.get_logger())
         cfg = declare_parameters(self, 'trajectory_node')
         self.cfg = cfg
         self.ref = make_reference(cfg)
         self.dt = cfg['dt']
-        self.dt_ns = C.step_ns(self.dt)
+        self.dt_ns = step_ns(self.dt)
         self.horizon = cfg['horizon']
         # latched: a subscriber that joins before the plant starts gets every
         # chunk published so far (at most CHUNKS_AHEAD + 1 before t = 0)
         n_ahead = CHUNKS_AHEAD + 1
-        self.pub_traj = self.create_publisher(JointTrajectory, C.TRAJECTORY, C.reference_qos(10))
-        self.pub_point = self.create_publisher(PointStamped, C.POINT,
-                                               C.reference_qos(max(1000, n_ahead * self.horizon)))
+        self.pub_traj = self.create_publisher(JointTrajectory, TRAJECTORY, reference_qos(10))
+        self.pub_point = self.create_publisher(PointStamped, POINT,
+                                               reference_qos(max(1000, n_ahead * self.horizon)))
         # /clock comes at 1 kHz but the node needs it only to stay ahead: keep
         # the newest sample (best effort, depth 1) and look at it every 5 ms
         # instead of waking for each one
-        self.sub_clock = self.create_subscription(Clock, C.CLOCK, self._on_clock,
-                                                  C.latest_qos())
+        self.sub_clock = self.create_subscription(Clock, CLOCK, self._on_clock,
+                                                  latest_qos())
         self.next_k = 0       # first step not yet published
         self.clock_k = 0
         self.n_chunks = 0
         self._point = PointStamped()
         self._point.header.frame_id = 'world'
-        self.loop = C.LeanLoop(self)
+        self.loop = NodeLoop(self)
         self.loop.every(0.005, self._poll_clock)
         self._fill()
         self.get_logger().info(f"reference {cfg['reference']}, {self.horizon} points per chunk")
@@ -66,13 +72,13 @@ class TrajectoryNode(Node):
             self._on_clock(latest)
 
     def _on_clock(self, msg):
-        k = C.step_of(msg.clock, self.dt_ns)
+        k = step_of(msg.clock, self.dt_ns)
         if k < 0:
-            self.throttle('error', 'clock', f'{C.CLOCK}: ignored a negative time '
+            self.throttle('error', 'clock', f'{CLOCK}: ignored a negative time '
                           f'{msg.clock.sec} s {msg.clock.nanosec} ns (k={k})')
             return
         if k < self.clock_k:
-            self.throttle('warning', 'back', f'{C.CLOCK}: time went back from k={self.clock_k} '
+            self.throttle('warning', 'back', f'{CLOCK}: time went back from k={self.clock_k} '
                           f'to k={k}; chunks already published are not repeated')
         self.clock_k = k
         lag = k - self.next_k
@@ -81,7 +87,7 @@ class TrajectoryNode(Node):
             # mid-run (or /clock jumped); publish from the chunk holding k on,
             # not every chunk since t = 0
             skip_to = (k // self.horizon) * self.horizon
-            self.throttle('warning', 'jump', f'{C.CLOCK}: k={k} is past the published '
+            self.throttle('warning', 'jump', f'{CLOCK}: k={k} is past the published '
                           f'reference (next chunk k={self.next_k}); resuming at chunk k={skip_to}')
             self.next_k = skip_to
         if self.next_k <= k + CHUNKS_AHEAD * self.horizon - 1:
@@ -95,8 +101,8 @@ class TrajectoryNode(Node):
     def publish_chunk(self, k0: int):
         dt, dt_ns, H = self.dt, self.dt_ns, self.horizon
         msg = JointTrajectory()
-        C.set_stamp(msg.header.stamp, k0, dt_ns)
-        msg.joint_names = list(C.JOINT_NAMES)
+        set_stamp(msg.header.stamp, k0, dt_ns)
+        msg.joint_names = list(JOINT_NAMES)
         points = []
         pt = self._point
         for i in range(H):
@@ -109,7 +115,7 @@ class TrajectoryNode(Node):
             sec, nsec = divmod(i * dt_ns, 1_000_000_000)
             p.time_from_start = Duration(sec=sec, nanosec=nsec)
             points.append(p)
-            C.set_stamp(pt.header.stamp, k, dt_ns)
+            set_stamp(pt.header.stamp, k, dt_ns)
             pt.point.x, pt.point.y = s.xy
             self.pub_point.publish(pt)
         msg.points = points
@@ -117,12 +123,12 @@ class TrajectoryNode(Node):
         self.n_chunks += 1
 
     def close(self):
-        self.pub_traj.wait_for_all_acked(C.ACK_TIMEOUT)
-        self.pub_point.wait_for_all_acked(C.ACK_TIMEOUT)
+        self.pub_traj.wait_for_all_acked(ACK_TIMEOUT)
+        self.pub_point.wait_for_all_acked(ACK_TIMEOUT)
 
 
 def main(argv=None):
-    sys.exit(C.run_node(TrajectoryNode, 'trajectory_node', argv))
+    sys.exit(run_node(TrajectoryNode, 'trajectory_node', argv))
 
 
 if __name__ == '__main__':
