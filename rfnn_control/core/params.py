@@ -106,7 +106,7 @@ class Spec:
 
         """
         if self.choices:
-            return ' | '.join(self.choices)
+            return ', '.join(self.choices)
         if self.kind in ('bool', 'str'):
             return ''
         lo = '(' if self.low_open or self.low == -math.inf else '['
