@@ -1,8 +1,9 @@
 # The single source of truth for parameters, in ROS 2 `ros__parameters` form.
 # Read by the nodes (--ros-args --params-file config/paper.yaml) and by the
-# in-process simulator (rfnn_control.params.load_config). Defaults are the
+# in-process simulator (rfnn_control.core.params.load_config). Defaults are the
 # values of Park & Han (2011); every [choose] of MODEL.md is documented in
-# docs/model.md.
+# docs/model.md. What each parameter means, its unit and range: docs/parameters.md
+# (generated from rfnn_control/core/params.py by `rfnn params`).
 
 # Shared by every node: the arm's geometry and the sample period.
 /**:
