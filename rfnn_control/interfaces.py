@@ -116,7 +116,11 @@ CONTROLLER_SIGNALS = tuple(CONTROLLER_SIGNAL_UNITS)
 SIGNAL_NAMES = tuple(f'{s}_{i}' for s in CONTROLLER_SIGNALS for i in (1, 2))
 
 TRUE_SIGNAL_UNITS = {'z_1': 'rad', 'z_2': 'rad', 'Tf_1': 'N m', 'Tf_2': 'N m',
-                     'TL_1': 'N m', 'TL_2': 'N m'}
+                     'TL_1': 'N m', 'TL_2': 'N m',
+                     # the true state: /joint_states carries the measured one when
+                     # the plant's sensor conditions are on (core/conditions.py)
+                     'q_true_1': 'rad', 'q_true_2': 'rad',
+                     'qd_true_1': 'rad/s', 'qd_true_2': 'rad/s'}
 TRUE_SIGNAL_NAMES = tuple(TRUE_SIGNAL_UNITS)
 
 # constrained task (Section 5.2): the free coordinate s along the line, in m

@@ -55,7 +55,8 @@ def test_truncated_bare_mcap_keeps_the_complete_chunks(tmp_path, capsys, compres
     assert read_bag(full).status == 'complete'
     data = full.read_bytes()
     cut = tmp_path / 'cut.mcap'
-    cut.write_bytes(data[: int(len(data) * 0.6)])
+    # 61 %: inside a chunk (60 % fell between two records once /plant/true_signals grew)
+    cut.write_bytes(data[: int(len(data) * 0.61)])
     rec = read_bag(cut)
     assert rec.status == 'truncated'
     cut_chunk = [n for n in rec.notes if 'the chunk being written' in n]

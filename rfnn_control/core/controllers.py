@@ -183,8 +183,12 @@ def make_controller(params: dict) -> BacksteppingController:
 
     Returns
     -------
-    BacksteppingController
-        PD or one of the four RFNN variants (``VARIANTS``).
+    BacksteppingController or baselines controller
+        PD or one of the four RFNN variants (``VARIANTS``), or a baseline
+        beyond the paper (``baselines.BASELINES``: CT_LuGre, PID_FF, IDEAL).
 
     """
+    from .baselines import BASELINES, make_baseline   # baselines import this module
+    if params['controller'] in BASELINES:
+        return make_baseline(params)
     return BacksteppingController(params)

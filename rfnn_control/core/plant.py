@@ -14,6 +14,7 @@ from numba import njit
 import numpy as np
 
 from . import friction as fr
+from .conditions import ActuatorLag, CommandDelay, JointSensor
 from .deadzone import deadzone
 from .dynamics import ArmParameters
 from ..interfaces import TRUE_SIGNAL_NAMES
@@ -154,6 +155,22 @@ class ArmPlant:
         self.effort_limit = p['effort_limit']
         self._events_applied_through = -1
         self._bind()
+        self._init_conditions(p)
+
+    def _init_conditions(self, p):
+        """Sensor, command delay and actuator lag (core/conditions.py), off by default."""
+        safe = tuple(p.get('safe_command', (0.0, 0.0)))
+        self.sensor = JointSensor(p.get('encoder_counts_per_rev', 0),
+                                  p.get('velocity_estimate', 'true'),
+                                  p.get('velocity_filter_hz', 1.0),
+                                  p.get('position_noise_std', 0.0), p.get('noise_seed', 1),
+                                  self.dt, p['qdot0'])
+        self.delay = CommandDelay(p.get('command_delay_steps', 0), (safe, None, 0))
+        self.lag = ActuatorLag(p.get('actuator_lag_s', 0.0), safe)
+        # None: the controller sees the true state (the paper's runs, bit for bit)
+        self._measured = None
+        self._measured = None if self.sensor.ideal else self.sensor.measure(
+            *self.joint_state())
 
     # -- events ---------------------------------------------------------------
     def _compile_events(self, events):
@@ -221,10 +238,14 @@ class ArmPlant:
 
         """
         check_commands(tau_d, tau_d_prev, self.effort_limit)
+        if self.delay.steps:      # the command from state k acts from step k + d
+            tau_d, tau_d_prev, switch_substep = self.delay.step(
+                (tuple(tau_d), None if tau_d_prev is None else tuple(tau_d_prev),
+                 switch_substep))
+        if self.lag.T:
+            return self._step_lagged(tau_d, tau_d_prev, switch_substep)
         s = self.state
-        if self._events_applied_through < s.k:     # once per step, even if a step is retried
-            self._apply_events(s.k)
-            self._events_applied_through = s.k
+        self._events_once(s)
         dp, dm, n = self.d_plus, self.d_minus, self.substeps
         t1, t2 = deadzone(tau_d[0], dp[0], dm[0]), deadzone(tau_d[1], dp[1], dm[1])
         n_prev = min(max(int(switch_substep), 0), n) if tau_d_prev is not None else 0
@@ -234,13 +255,43 @@ class ArmPlant:
         x[:] = (s.q1, s.q2, s.v1, s.v2, s.z1, s.z2)
         rk4_steps(x, n, n_prev, t1, t2, p1, p2, s.k * self.dt, self.h, self._c, self._fp,
                   self._loads_arr, self._step_load[0], self._step_load[1])
-        q1, q2, v1, v2, z1, z2 = x.tolist()
-        if not math.isfinite(q1 + q2 + v1 + v2 + z1 + z2):
-            raise FloatingPointError(f'plant state became non-finite at step {s.k}: {x.tolist()}')
         w = n_prev / n
         self.applied = ((t1, t2) if not n_prev
                         else (w * p1 + (1.0 - w) * t1, w * p2 + (1.0 - w) * t2))
+        self._advance(s, x)
+        return self.state
+
+    def _events_once(self, s):
+        if self._events_applied_through < s.k:     # once per step, even if a step is retried
+            self._apply_events(s.k)
+            self._events_applied_through = s.k
+
+    def _advance(self, s, x):
+        """Take the integrated x as the state at t_k+1 and measure it."""
+        q1, q2, v1, v2, z1, z2 = x.tolist()
+        if not math.isfinite(q1 + q2 + v1 + v2 + z1 + z2):
+            raise FloatingPointError(f'plant state became non-finite at step {s.k}: {x.tolist()}')
         self.state = PlantState(s.k + 1, q1, q2, v1, v2, z1, z2)
+        if self._measured is not None:
+            self._measured = self.sensor.measure(q1, q2, v1, v2)
+
+    def _step_lagged(self, tau_d, tau_d_prev, switch_substep):
+        """Step with the actuator lag: the lag's mean output over each substep, then (12)."""
+        s = self.state
+        self._events_once(s)
+        dp, dm, n, h = self.d_plus, self.d_minus, self.substeps, self.h
+        n_prev = min(max(int(switch_substep), 0), n) if tau_d_prev is not None else 0
+        x = self._x
+        x[:] = (s.q1, s.q2, s.v1, s.v2, s.z1, s.z2)
+        a1 = a2 = 0.0
+        for j in range(n):
+            m = self.lag.advance(tau_d_prev if j < n_prev else tau_d, h)
+            t1, t2 = deadzone(m[0], dp[0], dm[0]), deadzone(m[1], dp[1], dm[1])
+            rk4_steps(x, 1, 0, t1, t2, t1, t2, s.k * self.dt + j * h, h, self._c, self._fp,
+                      self._loads_arr, self._step_load[0], self._step_load[1])
+            a1, a2 = a1 + t1 / n, a2 + t2 / n
+        self.applied = (a1, a2)
+        self._advance(s, x)
         return self.state
 
     # -- outputs (the interface both plants share) --------------------------------
@@ -252,14 +303,17 @@ class ArmPlant:
         return self.state.k
 
     def joint_state(self):
-        """Return (q1, q2, q̇1, q̇2) now."""
+        """Return (q1, q2, q̇1, q̇2) as measured now (the true state without conditions)."""
+        if self._measured is not None:
+            return self._measured
         s = self.state
         return s.q1, s.q2, s.v1, s.v2
 
     def true_signals(self):
-        """Return what a real arm would not tell: z, T_f, T_L per joint (true_signal_names)."""
+        """Return what a real arm would not tell: z, T_f, T_L, true q, q̇ (true_signal_names)."""
         s = self.state
-        return (s.z1, s.z2, *self.friction_torque(), *self.load_torque())
+        return (s.z1, s.z2, *self.friction_torque(), *self.load_torque(),
+                s.q1, s.q2, s.v1, s.v2)
 
     def friction_torque(self):
         """Return the true T_f (5) per joint at the current state (logging, tests, oracle)."""

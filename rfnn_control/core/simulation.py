@@ -18,6 +18,10 @@ from .trajectories import make_reference
 
 STATE_NAMES = ('q_1', 'q_2', 'qd_1', 'qd_2')
 APPLIED_NAMES = ('tau_1', 'tau_2')
+# the real-arm conditions at their off values (core/conditions.py)
+FREE_ARM_CONDITIONS = {'encoder_counts_per_rev': 0, 'velocity_estimate': 'true',
+                       'position_noise_std': 0.0, 'command_delay_steps': 0,
+                       'actuator_lag_s': 0.0}
 REF_NAMES = ('qref_1', 'qref_2', 'qdref_1', 'qdref_2', 'qddref_1', 'qddref_2', 'xref', 'yref')
 
 
@@ -34,8 +38,11 @@ class SimResult:
         return self.signals[name]
 
     def error(self):
-        """Tracking error y1 = q_d − q per joint, shape (N, 2)."""
-        return np.stack([self['qref_1'] - self['q_1'], self['qref_2'] - self['q_2']], axis=1)
+        """Tracking error y1 = q_d − q of the true q per joint, shape (N, 2)."""
+        # q_1 is what the controller measured; the sensor conditions make it differ
+        q = 'q_true_{}' if 'q_true_1' in self.signals else 'q_{}'
+        return np.stack([self['qref_1'] - self[q.format(1)], self['qref_2'] - self[q.format(2)]],
+                        axis=1)
 
 
 def make_plant(plant_params: dict, cases: dict | None = None):
@@ -63,6 +70,11 @@ def make_plant(plant_params: dict, cases: dict | None = None):
     """
     if plant_params['task'] == 'constrained':
         from .constrained import ConstrainedPlant
+        for name, off in FREE_ARM_CONDITIONS.items():
+            if plant_params.get(name, off) != off:
+                raise ValueError(f"plant_node: parameter '{name}' = {plant_params[name]!r}: "
+                                 'the real-arm conditions apply to the free arm only '
+                                 f'(task constrained needs {off!r})')
         return ConstrainedPlant(plant_params)
     cases = cases if cases is not None else load_cases()
     case = plant_params['case']
@@ -87,6 +99,11 @@ def make_task_controller(controller_params: dict):
 
     """
     if controller_params['task'] == 'constrained':
+        from .baselines import BASELINES
+        if controller_params['controller'] in BASELINES:
+            raise ValueError(f"controller_node: parameter 'controller' = "
+                             f"{controller_params['controller']!r}: the baselines run on the "
+                             'free arm only (task constrained: PD or an RFNN variant)')
         from .constrained import ConstrainedController, LineConstraint
         from .controllers import VARIANTS
         p = controller_params
@@ -117,8 +134,10 @@ def build(config: dict, case_name: str | None = None, cases: dict | None = None)
     plant_params = dict(config['plant_node'])
     if case_name is not None:
         plant_params['case'] = case_name
-    return (make_plant(plant_params, cases), make_task_controller(config['controller_node']),
-            make_reference(config['trajectory_node']))
+    plant, ctrl = make_plant(plant_params, cases), make_task_controller(config['controller_node'])
+    if hasattr(ctrl, 'bind_plant'):       # IDEAL: the plant's true model, in-process only
+        ctrl.bind_plant(plant)
+    return plant, ctrl, make_reference(config['trajectory_node'])
 
 
 def run(config: dict, duration: float, case: str = 'I', progress=None,
