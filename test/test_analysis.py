@@ -197,3 +197,14 @@ def test_figures_take_in_process_data_and_tolerate_missing_signals(tmp_path):
     assert figures.fig7({'t': res.t, 'q_1': res['q_1'], 'q_2': res['q_2']}, tmp_path / 'b.png').is_file()
     assert figures.fig_errors_overlay({'x': (res.t, res.error())}, tmp_path / 'c.png').is_file()
     assert figures.fig_u_vs_tau({'x': (res.t, res['u_1'], res['tau_1'])}, tmp_path / 'd.png').is_file()
+
+
+def test_a_time_axis_comes_from_the_data_s_own_sample_period():
+    from matplotlib.figure import Figure
+    n, dt = 51, 2e-3
+    q = np.linspace(0.0, 1.0, n)
+    ax = Figure().subplots()
+    figures.panel_tracking(ax, {'dt': dt, 'q_1': q, 'qref_1': q + 1e-3}, 1)
+    assert all(line.get_xdata()[-1] == pytest.approx((n - 1) * dt) for line in ax.get_lines())
+    with pytest.raises(ValueError, match="neither a time axis 't' nor a sample period 'dt'"):
+        figures.panel_tracking(Figure().subplots(), {'q_1': q, 'qref_1': q}, 1)

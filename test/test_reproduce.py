@@ -66,3 +66,34 @@ def test_help_is_available_for_every_subcommand():
         proc = subprocess.run([sys.executable, '-m', 'rfnn_control.tools.cli', sub, '--help'],
                               capture_output=True, text=True, timeout=60)
         assert proc.returncode == 0 and 'usage' in proc.stdout
+
+
+def strict_json(text):
+    def refuse(name):
+        raise AssertionError(f'{name} is not JSON')
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_a_diverged_run_is_written_as_strict_json_with_null(tmp_path):
+    from rfnn_control.tools import reproduce as R
+    diverged = simulate('I', 'RFNN_WDFO', 0.2, divergence_limit=1e-12)   # stops at once
+    summary = R.summarize(diverged)
+    assert summary['diverged'] is True
+    summary['max_abs_rad'][1] = float('nan')         # what a run that blew up leaves
+    summary['rms_rad'] = [np.float64('inf'), None]
+    doc = {'cases': {'I': {'RFNN_WDFO': summary}}, 'settings': {'hold': float('inf'),
+                                                                 'k': np.int64(3)}}
+    back = strict_json(R.write_results(tmp_path / 'results.json', doc).read_text())
+    case = back['cases']['I']['RFNN_WDFO']
+    assert case['rms_rad'] == [None, None] and case['max_abs_rad'][1] is None
+    assert back['settings'] == {'hold': None, 'k': 3}
+
+
+def test_targets_and_table3_word_a_diverged_run_instead_of_failing():
+    from rfnn_control.tools import reproduce as R
+    ok = {'rms_rad': [1e-4, 1e-6]}
+    results = {c: {k: dict(ok) for k in R.RFNN_CONTROLLERS} for c in R.CASES}
+    results['I']['RFNN_WDFO'] = {'rms_rad': [None, None]}
+    lines = R.targets_report(results)
+    assert any('RFNN_WDFO Case I link 1: nan rad' in line for line in lines)
+    assert '| RFNN_WDFO | nan |' in R.table3_markdown(results['I'])

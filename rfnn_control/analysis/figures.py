@@ -35,11 +35,16 @@ def _get(data: dict, name: str):
 
 
 def _time(data: dict):
+    """Return the time axis: ``t``, else k · ``dt`` (the recording's or config's period)."""
     t = data.get('t')
     if t is not None:
         return np.asarray(t, dtype=float)
-    n = next((len(v) for v in data.values() if hasattr(v, '__len__')), 0)
-    return np.arange(n) * 1e-3
+    dt = data.get('dt')
+    if dt is None:
+        raise ValueError("figures: the data has neither a time axis 't' nor a sample period "
+                         "'dt' (s)")
+    n = next((len(v) for k, v in data.items() if k != 'dt' and hasattr(v, '__len__')), 0)
+    return np.arange(n) * float(dt)
 
 
 def tracking_error(data: dict, joint: int):

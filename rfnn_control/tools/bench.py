@@ -68,7 +68,7 @@ def bench_core(duration=5.0, repeat=3) -> dict:
 
 
 def bench_batch(duration=5.0, workers=(1, 2)) -> dict:
-    """The reproduction's 16 runs (4 controllers x 4 cases) on 1 and on all cores (wall time)."""
+    """Time the reproduction's 16 runs (4 controllers x 4 cases) on 1 and all cores (wall)."""
     from .reproduce import run_matrix
     out = {'runs': 16, 'simulated_s_each': duration}
     for w in workers:
@@ -85,8 +85,9 @@ def bench_batch(duration=5.0, workers=(1, 2)) -> dict:
 def print_batch(res: dict):
     line = ', '.join(f"{k.split('_')[2]} worker(s) {v:.1f} s" for k, v in res.items()
                      if k.startswith('wall_s_'))
-    print(f"batch: {res['runs']} runs x {res['simulated_s_each']:g} s: {line}"
-          + (f"; speed-up {res['speedup']:.2f}x on {os.cpu_count()} cores" if 'speedup' in res else ''))
+    speedup = (f"; speed-up {res['speedup']:.2f}x on {os.cpu_count()} cores"
+               if 'speedup' in res else '')
+    print(f"batch: {res['runs']} runs x {res['simulated_s_each']:g} s: {line}" + speedup)
 
 
 def machine() -> dict:
@@ -95,10 +96,11 @@ def machine() -> dict:
 
 
 def print_core(res: dict):
-    print(f"core: Case I RFNN_WDFO, {res['simulated_s']:g} s simulated in {res['cpu_s']:.2f} s CPU "
-          f"= {res['times_real_time']:.1f}x real time (target >= 20x)")
-    print(f"  per 1 ms step: {res['us_per_step']:.1f} us total; plant {res['us_per_plant_step']:.1f} us "
-          f"({res['plant_substeps']} RK4 substeps), controller {res['us_per_controller_step']:.1f} us, "
+    print(f"core: Case I RFNN_WDFO, {res['simulated_s']:g} s simulated in "
+          f"{res['cpu_s']:.2f} s CPU = {res['times_real_time']:.1f}x real time (target >= 20x)")
+    print(f"  per 1 ms step: {res['us_per_step']:.1f} us total; "
+          f"plant {res['us_per_plant_step']:.1f} us ({res['plant_substeps']} RK4 substeps), "
+          f"controller {res['us_per_controller_step']:.1f} us, "
           f"reference {res['us_per_reference_sample']:.1f} us")
 
 
@@ -144,7 +146,8 @@ def print_suite(res: dict):
              (rt.get('plant_period_jitter_us') or {}).get('p99'), _pct(rt, 'period_jitter_us'))),
         ('SCHED_FIFO priority of plant and controller', str(rt.get('realtime_priority'))),
         ('realtime command latency p50 / p99 (target p99 < 1 ms)',
-         f"{lat.get('p50')} / {lat.get('p99')} µs (plant-measured; mean {lat.get('mean')}, max {lat.get('max')})"),
+         f"{lat.get('p50')} / {lat.get('p99')} µs "
+         f"(plant-measured; mean {lat.get('mean')}, max {lat.get('max')})"),
         ('realtime steps applying a command > 1 step old (target < 0.1 %)',
          f"{100 * rt['stale_fraction']:.3f} %" if rt.get('stale_fraction') is not None else 'n/a'),
         ('realtime tracking RMS joint 1 / 2 (realtime gains)',
@@ -152,7 +155,8 @@ def print_suite(res: dict):
          + ('' if rt.get('stable') else '  — the loop DIVERGED (|q_d - q| > 0.05 rad)')),
         ('lockstep sim s per wall s (target >= 1, aim 2)', f"{ls['sim_s_per_wall_s']:.2f}"),
         ('lockstep equals in-process, to the bit', str(ls.get('equals_in_process'))),
-        ('recorder: messages lost (realtime / lockstep)', f"{rt['messages_lost']} / {ls['messages_lost']}"),
+        ('recorder: messages lost (realtime / lockstep)',
+         f"{rt['messages_lost']} / {ls['messages_lost']}"),
         ('recorder: bytes per simulated s', f"{rt['bytes_per_sim_s'] / 1e6:.2f} MB"),
     ]
     for mode in ('realtime', 'lockstep'):

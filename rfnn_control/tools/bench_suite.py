@@ -1,5 +1,8 @@
-"""Process-level benchmarks of the node suite (issue 5): the realtime loop, lockstep
-throughput, the recorder, and each process's CPU share and memory.
+"""
+Process-level benchmarks of the node suite (issue 5).
+
+The realtime loop, lockstep throughput, the recorder, and each process's CPU
+share and memory.
 
 Everything is measured from what a user has after a run: the bag (read with the
 analysis reader) and /proc samples of the node processes taken while it ran.
@@ -14,13 +17,13 @@ import time
 import numpy as np
 
 from .suite import DEFAULT_RT_PRIORITY, environment, Suite
-from .. import interfaces as I
+from .. import interfaces
 from ..core import params as P
 
 NODES = ('plant_node', 'controller_node', 'trajectory_node', 'recorder_node')
 # the plant publishes each of these exactly once per step: what the bag lacks of
 # steps + 1 the recorder lost (the controller's topics can legitimately skip states)
-PLANT_TOPICS, CONTROLLER_TOPICS = I.PLANT_TOPICS, I.CONTROLLER_TOPICS
+PLANT_TOPICS, CONTROLLER_TOPICS = interfaces.PLANT_TOPICS, interfaces.CONTROLLER_TOPICS
 
 
 def proc_sample(pid: int):
@@ -80,14 +83,19 @@ def run_monitored(out, duration: float, lockstep: bool, domain_id: int,
     finally:
         codes = suite.stop_all()
     if failure is None and codes.get('plant_node'):
-        failure = f"plant_node exited with code {codes['plant_node']}: " + suite.log_tail('plant_node', 2)
+        failure = (f"plant_node exited with code {codes['plant_node']}: "
+                   + suite.log_tail('plant_node', 2))
     return {'samples': samples, 'exit_codes': codes, 'wall_s': time.monotonic() - t0,
             'failure': failure}
 
 
 def process_figures(samples: dict) -> dict:
-    """Per node: CPU share while stepping, peak RSS, RSS growth between the first
-    and the last third of the run (a leak shows as steady growth)."""
+    """
+    Return per node: CPU share while stepping, peak RSS, RSS growth.
+
+    The growth is between the first and the last third of the run (a leak
+    shows as steady growth).
+    """
     out = {}
     for node, rows in samples.items():
         rows = [r for r in rows if r[1] > 0]            # while the plant was stepping
@@ -102,7 +110,8 @@ def process_figures(samples: dict) -> dict:
             'rss_first_third_mb': float(np.median(rss[:third]) / 1024),
             'rss_last_third_mb': float(np.median(rss[-third:]) / 1024),
         }
-        out[node]['rss_growth_mb'] = out[node]['rss_last_third_mb'] - out[node]['rss_first_third_mb']
+        fig = out[node]
+        fig['rss_growth_mb'] = fig['rss_last_third_mb'] - fig['rss_first_third_mb']
     return out
 
 
@@ -117,7 +126,7 @@ def bag_figures(out) -> dict:
     from ..analysis.report import compute_metrics, recording_data
     from ..bag.reader import read_bag
     rec = read_bag(out)
-    js = rec.timing[I.JOINT_STATES]
+    js = rec.timing[interfaces.JOINT_STATES]
     log = np.asarray(js['log_ns'], dtype=float)
     period = np.diff(log) / 1e3                           # µs between receptions
     n_states = len(js['k'])
@@ -134,16 +143,19 @@ def bag_figures(out) -> dict:
         'rate_hz': (n_states - 1) / wall if wall > 0 else None,
         'sim_s_per_wall_s': steps * rec.dt / wall if wall > 0 else None,
         'period_jitter_us': _dist(np.abs(period - 1e3)),
-        'plant_latency_us': {k: loop.get(f'latency_run_{k}_us') for k in ('p50', 'p99', 'mean', 'max')},
+        'plant_latency_us': {k: loop.get(f'latency_run_{k}_us')
+                             for k in ('p50', 'p99', 'mean', 'max')},
         'plant_period_jitter_us': {k: loop.get(f'period_jitter_{k}_us') for k in ('p50', 'p99')},
-        'stale_fraction': (int(loop['stale_steps']) / max(steps, 1)) if 'stale_steps' in loop else None,
+        'stale_fraction': ((int(loop['stale_steps']) / max(steps, 1))
+                           if 'stale_steps' in loop else None),
         'overruns': loop.get('overruns'),
         'messages_expected_per_topic': steps + 1,
         'messages_recorded': counts,
         'messages_lost': sum(max(steps + 1 - counts[t], 0) for t in PLANT_TOPICS),
         'bytes_per_sim_s': size / max(steps * rec.dt, 1e-9),
         'tracking_rms_rad': [tracking[j]['rms'] for j in ('joint1', 'joint2')],
-        'tracking_rms_after_0.5s_rad': [tracking[j]['rms_after_transient'] for j in ('joint1', 'joint2')],
+        'tracking_rms_after_0.5s_rad': [tracking[j]['rms_after_transient']
+                                        for j in ('joint1', 'joint2')],
         'stable': bool(max(tracking[j]['max_abs'] for j in ('joint1', 'joint2')) < 0.05),
     }
 

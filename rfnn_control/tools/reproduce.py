@@ -1,5 +1,11 @@
-"""``rfnn reproduce``: the paper's Cases I, II, III(i), III(ii) for the four RFNN
-controllers, in-process, with results.json, Table 3 and the paper's figures."""
+"""
+``rfnn reproduce``: the paper's cases in-process, with results.json, Table 3 and figures.
+
+Cases I, II, III(i), III(ii) for the four RFNN controllers, and the constrained
+task (Section 5.2) for PD, RFNN and RFNN_WDFO. results.json is strict JSON: a
+value that is not a finite number (a diverged run) is written as null, as the
+analysis writes it.
+"""
 from __future__ import annotations
 
 from concurrent.futures import ProcessPoolExecutor
@@ -26,7 +32,20 @@ DEFAULT_DURATION = 5.0
 
 
 def summarize(result) -> dict:
-    """RMS and max |y1| per link, and whether the run diverged."""
+    """
+    Summarize one free-arm run: RMS and max |y1| per link, and whether it diverged.
+
+    Parameters
+    ----------
+    result : core.simulation.SimResult
+        The run.
+
+    Returns
+    -------
+    dict
+        ``rms_rad``, ``max_abs_rad`` (None where not finite), ``diverged``, ``steps``.
+
+    """
     e = result.error()
     finite = bool(np.all(np.isfinite(e)))
     return {
@@ -38,14 +57,103 @@ def summarize(result) -> dict:
 
 
 def summarize_constrained(result) -> dict:
-    """The same fields as summarize (joint errors in rad) plus the free coordinate's, in m."""
+    """
+    Summarize a constrained run: ``summarize``'s fields plus the free coordinate's, in m.
+
+    Parameters
+    ----------
+    result : core.simulation.SimResult
+        The constrained run.
+
+    Returns
+    -------
+    dict
+        ``summarize``'s fields, ``rms_m``, ``max_abs_m`` and
+        ``max_constraint_residual_m`` (None where not finite).
+
+    """
     out = summarize(result)
     y1 = result['y1']
     finite = bool(np.all(np.isfinite(y1)))
     out['rms_m'] = rms(y1) if finite else None
     out['max_abs_m'] = float(np.max(np.abs(y1))) if finite else None
-    out['max_constraint_residual_m'] = float(np.max(np.abs(result['constraint_residual'])))
+    out['max_constraint_residual_m'] = finite_or_none(
+        np.max(np.abs(result['constraint_residual'])))
     return out
+
+
+def finite_or_none(x):
+    """
+    Return ``x`` as a float, or None when it is not a finite number (JSON's null).
+
+    Parameters
+    ----------
+    x : float or numpy.floating or None
+        A number.
+
+    Returns
+    -------
+    float or None
+        ``float(x)`` if finite, else None.
+
+    """
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def json_safe(obj):
+    """
+    Return ``obj`` with every non-finite float replaced by None, numpy scalars unwrapped.
+
+    Parameters
+    ----------
+    obj : object
+        Nested dicts, lists, tuples, numbers, numpy scalars and arrays, paths.
+
+    Returns
+    -------
+    object
+        The same structure, serializable by ``json.dumps(..., allow_nan=False)``.
+
+    """
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (float, np.floating)):
+        return finite_or_none(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def write_results(path: Path, doc: dict) -> Path:
+    """
+    Write ``doc`` as strict JSON (non-finite numbers as null) to ``path``.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The results.json to write.
+    doc : dict
+        The results document.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    """
+    path.write_text(json.dumps(json_safe(doc), indent=2, allow_nan=False))
+    return path
 
 
 def _run_one(job):
@@ -59,11 +167,32 @@ def _run_one(job):
 
 def run_matrix(cases=CASES, controllers=RFNN_CONTROLLERS, duration=DEFAULT_DURATION,
                overrides=None, workers=None, progress=True, keep=None, constrained=()):
-    """Run every (case, controller) pair, and the constrained task for the
-    controllers in ``constrained``, on ``workers`` processes.
+    """
+    Run every (case, controller) pair, and the constrained task, on ``workers`` processes.
 
-    Returns ({case: {controller: summary}}, {(case, controller): SimResult} for
-    the pairs in ``keep``); the constrained runs are under case "constrained"."""
+    Parameters
+    ----------
+    cases, controllers : sequence of str
+        The free arm's cases and controllers to run, every pair.
+    duration : float
+        Simulated seconds per run.
+    overrides : dict, optional
+        {node: {param: value}} on top of the config files.
+    workers : int, optional
+        Processes (default: one per job, at most the cores).
+    progress : bool
+        Show a progress bar on stderr.
+    keep : collection of (str, str), optional
+        The (case, controller) pairs whose SimResult to return (None: all).
+    constrained : sequence of str
+        Controllers to run on the constrained task (case "constrained").
+
+    Returns
+    -------
+    tuple
+        ({case: {controller: summary}}, {(case, controller): SimResult}).
+
+    """
     jobs = [(c, k, duration, overrides) for c in cases for k in controllers]
     jobs += [('constrained', k, duration, overrides) for k in constrained]
     cases = tuple(cases) + (('constrained',) if constrained else ())
@@ -104,37 +233,59 @@ def table3_markdown(case_i: dict) -> str:
         ours, paper = case_i[name]['rms_rad'], PAPER_TABLE3[name]
         cells = [name]
         for i in range(2):
-            cells += [f'{ours[i]:.3g}', f'{paper[i]:.3g}',
-                      f'{100 * ours[i] / base[i]:.0f} %', f'{100 * paper[i] / pbase[i]:.0f} %']
+            mine = math.nan if ours[i] is None else ours[i]
+            cells += [f'{mine:.3g}', f'{paper[i]:.3g}',
+                      f'{100 * _ratio(ours[i], base[i]):.0f} %',
+                      f'{100 * paper[i] / pbase[i]:.0f} %']
         lines.append('| ' + ' | '.join(cells) + ' |')
     lines += ['', 'Reduction = RMS / RMS of RFNN. Settings in results.json.']
     return '\n'.join(lines) + '\n'
 
 
+def _ratio(a, b):
+    """Return a / b, or NaN when either is missing (a diverged run) or b is 0."""
+    return a / b if a is not None and b else math.nan
+
+
 def targets_report(results: dict) -> list[str]:
-    """The issue's targets, checked and worded (reported, never asserted)."""
+    """
+    Check the issue's targets and word them (reported, never asserted).
+
+    Parameters
+    ----------
+    results : dict
+        {case: {controller: summary}} of a complete ``run_matrix``.
+
+    Returns
+    -------
+    list of str
+        One line per target; a diverged run's numbers read "nan".
+
+    """
     c1 = results['I']
     out = []
-    wdfo = c1['RFNN_WDFO']['rms_rad']
+    wdfo = [math.nan if v is None else v for v in c1['RFNN_WDFO']['rms_rad']]
     for i, paper in enumerate(PAPER_TABLE3['RFNN_WDFO']):
         ok = wdfo[i] <= paper
         out.append(f'RFNN_WDFO Case I link {i + 1}: {wdfo[i]:.3g} rad vs paper {paper:.3g} '
                    f"({'met' if ok else 'NOT met'}; ratio {wdfo[i] / paper:.2g})")
-    l1 = [c1[n]['rms_rad'][0] for n in RFNN_CONTROLLERS]
+    l1 = [math.nan if v is None else v for v in (c1[n]['rms_rad'][0] for n in RFNN_CONTROLLERS)]
     order = all(a > b for a, b in zip(l1, l1[1:]))
     out.append('link 1 ordering RFNN > RFNN_WFO > RFNN_WDO > RFNN_WDFO: '
-               + ('holds' if order else 'does NOT hold') + ' (' + ', '.join(f'{v:.3g}' for v in l1) + ')')
+               + ('holds' if order else 'does NOT hold')
+               + ' (' + ', '.join(f'{v:.3g}' for v in l1) + ')')
     for fo, base in (('RFNN_WFO', 'RFNN'), ('RFNN_WDFO', 'RFNN_WDO')):
-        ratio = c1[base]['rms_rad'][1] / c1[fo]['rms_rad'][1]
+        ratio = _ratio(c1[base]['rms_rad'][1], c1[fo]['rms_rad'][1])
         out.append(f'link 2 friction observer {base} -> {fo}: error reduced {ratio:.3g}x '
                    f"({'over' if ratio > 10 else 'NOT over'} an order of magnitude)")
     for case in CASES[1:]:
-        r = results[case]['RFNN_WDFO']['rms_rad']
+        r = [math.nan if v is None else v for v in results[case]['RFNN_WDFO']['rms_rad']]
         out.append(f'RFNN_WDFO Case {case}: {r[0]:.3g}, {r[1]:.3g} rad '
-                   f'({r[0] / wdfo[0]:.2g}x, {r[1] / wdfo[1]:.2g}x Case I)')
+                   f'({_ratio(r[0], wdfo[0]):.2g}x, {_ratio(r[1], wdfo[1]):.2g}x Case I)')
     c = results.get('constrained')
     if c and all(k in c for k in CONSTRAINED_CONTROLLERS):
-        e = {k: c[k]['rms_m'] for k in CONSTRAINED_CONTROLLERS}
+        e = {k: math.nan if c[k]['rms_m'] is None else c[k]['rms_m']
+             for k in CONSTRAINED_CONTROLLERS}
         ok = e['RFNN_WDFO'] < e['RFNN'] and e['RFNN_WDFO'] < e['PD']
         out.append('constrained: RFNN_WDFO below PD and RFNN (Fig. 13): '
                    + ('holds' if ok else 'does NOT hold') + ' ('
@@ -143,6 +294,22 @@ def targets_report(results: dict) -> list[str]:
 
 
 def settings_record(duration, overrides) -> dict:
+    """
+    Return what a run of the matrix used: the config, the cases, seed and versions.
+
+    Parameters
+    ----------
+    duration : float
+        Simulated seconds per run.
+    overrides : dict or None
+        {node: {param: value}} on top of config/paper.yaml.
+
+    Returns
+    -------
+    dict
+        The ``settings`` entry of results.json.
+
+    """
     cfg = load_config(overrides=overrides)
     return {'duration_s': duration, 'config': cfg, 'cases': load_cases(),
             'config_file': str(default_config_dir() / 'paper.yaml'),
@@ -151,12 +318,30 @@ def settings_record(duration, overrides) -> dict:
 
 
 def write_figures(out: Path, kept: dict, duration: float) -> list[str]:
-    """Fig. 1, 7, 8, 9, 10 as PNG; returns the file names written."""
+    """
+    Write Fig. 1, 7, 8, 9, 10 as PNG.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        Output directory.
+    kept : dict
+        {(case, controller): SimResult} from ``run_matrix``.
+    duration : float
+        Simulated seconds per run.
+
+    Returns
+    -------
+    list of str
+        The file names written.
+
+    """
     from ..analysis import paper_figures
     return paper_figures.write_all(out, kept, duration)
 
 
 def add_arguments(name, p):
+    """Add ``rfnn reproduce``'s arguments to parser ``p``."""
     p.add_argument('--out', required=True, type=Path, help='output directory')
     p.add_argument('--duration', type=float, default=DEFAULT_DURATION,
                    help=f'simulated seconds per run (default {DEFAULT_DURATION})')
@@ -171,6 +356,7 @@ def add_arguments(name, p):
 
 
 def run(name, args) -> int:
+    """Run ``rfnn reproduce`` with parsed ``args``; return the exit code."""
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     results, kept = run_matrix(args.cases, args.controllers, args.duration,
@@ -183,7 +369,7 @@ def run(name, args) -> int:
     if complete:
         doc['targets'] = targets_report(results)
         (out / 'table3.md').write_text(table3_markdown(results['I']))
-    (out / 'results.json').write_text(json.dumps(doc, indent=2, default=_json_default))
+    write_results(out / 'results.json', doc)
     figures = [] if args.no_figures else write_figures(out, kept, args.duration)
     print(f"wrote {out / 'results.json'}" + (f", {out / 'table3.md'}" if complete else ''))
     for f in figures:
@@ -191,11 +377,3 @@ def run(name, args) -> int:
     for line in doc.get('targets', []):
         print('  ' + line)
     return 0
-
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(type(o))

@@ -1,5 +1,7 @@
-"""Soak: the realtime suite (free-running, real-time factor 1.0) for minutes,
-with each node process's memory and CPU sampled from /proc (Linux).
+"""
+Soak: the realtime suite (free-running, real-time factor 1.0) for minutes.
+
+Each node process's memory and CPU are sampled from /proc (Linux).
 
 ``soak(minutes, out_dir)`` returns (and, with ``verbose``, prints) crashes,
 the /joint_states rate per minute of the run (from the bag's receive times),
@@ -15,7 +17,7 @@ from pathlib import Path
 import time
 
 from . import suite as S
-from .. import interfaces as I
+from .. import interfaces
 from ..core import params as P
 
 
@@ -45,9 +47,31 @@ def _thirds(values):
 
 def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | None = None,
          case: str = 'I', controller: str = 'RFNN_WDFO', verbose: bool = True) -> dict:
-    """Run the free-running suite at real-time factor 1.0 for ``minutes``
-    (simulated = wall), recording to ``out_dir``; sample every node's RSS and
-    CPU every ``sample_period`` s. Returns a dict of the figures."""
+    """
+    Run the free-running suite at real-time factor 1.0 and sample its processes.
+
+    Parameters
+    ----------
+    minutes : float
+        Wall (= simulated) time to run.
+    out_dir : path-like
+        Where the recording goes.
+    sample_period : float, optional
+        Seconds between samples of every node's RSS and CPU.
+    domain_id : int, optional
+        ROS_DOMAIN_ID (default: a free one).
+    case, controller : str, optional
+        The case and the controller to run.
+    verbose : bool, optional
+        Print the figures as well.
+
+    Returns
+    -------
+    dict
+        The figures: crashes, /joint_states rate per minute, RSS and CPU per
+        node, tracking error.
+
+    """
     import numpy as np
 
     from ..bag.reader import read_bag
@@ -108,9 +132,11 @@ def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | N
             'rss_kb_first_third': round(first),
             'rss_kb_last_third': round(last),
             'rss_growth_kb': round(last - first),
-            'rss_growth_pct': round(100.0 * (last - first) / first, 2) if first else math.nan,
+            'rss_growth_pct': (round(100.0 * (last - first) / first, 2) if first
+                               else math.nan),
             'rss_kb_max': max(rss),
-            'cpu_pct': round(100.0 * (ss[-1][2] - ss[0][2]) / dt, 1) if dt and dt > 0 else math.nan,
+            'cpu_pct': (round(100.0 * (ss[-1][2] - ss[0][2]) / dt, 1) if dt and dt > 0
+                        else math.nan),
         }
 
     result = {'minutes': minutes, 'wall_s': round(wall, 1), 'out': str(out), 'crashes': crashes,
@@ -122,14 +148,14 @@ def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | N
         rec = None
     if rec is not None:
         result['bag_status'] = rec.status
-        tm = rec.timing.get(I.JOINT_STATES)
+        tm = rec.timing.get(interfaces.JOINT_STATES)
         if tm is not None and len(tm['log_ns']):
             lt = np.sort(tm['log_ns']) - tm['log_ns'].min()
             n_min = max(1, int(math.ceil(lt[-1] / 60e9)))
             counts = np.bincount((lt // 60_000_000_000).astype(int), minlength=n_min)
             spans = [min(60.0, lt[-1] * 1e-9 - 60.0 * i) for i in range(len(counts))]
-            result['joint_states_hz_per_minute'] = [round(float(c) / float(s), 1) if s > 1 else None
-                                                    for c, s in zip(counts, spans)]
+            result['joint_states_hz_per_minute'] = [
+                round(float(c) / float(s), 1) if s > 1 else None for c, s in zip(counts, spans)]
             result['joint_states'] = int(len(lt))
             result['joint_states_expected'] = int(round(duration / 1e-3)) + 1
         d = rec.data
@@ -165,11 +191,12 @@ def format_soak(r: dict) -> str:
                  f"\n    {c['node']} exit {c['returncode']} at {c['at_s']} s: "
                  + _last_error(c.get('log', '')) for c in r['crashes'])]
     if 'joint_states_hz_per_minute' in r:
-        lines.append(f"  /joint_states: {r['joint_states']} of {r['joint_states_expected']}; Hz per "
-                     f"minute (receive time): {r['joint_states_hz_per_minute']}")
+        lines.append(f"  /joint_states: {r['joint_states']} of {r['joint_states_expected']}; "
+                     f"Hz per minute (receive time): {r['joint_states_hz_per_minute']}")
     for node, v in sorted(r['nodes'].items()):
         lines.append(f"  {node:16s} RSS {v['rss_kb_first_third']} -> {v['rss_kb_last_third']} kB "
-                     f"(first vs last third, {v['rss_growth_kb']:+d} kB, {v['rss_growth_pct']:+.2f} %), "
+                     f"(first vs last third, {v['rss_growth_kb']:+d} kB, "
+                     f"{v['rss_growth_pct']:+.2f} %), "
                      f"max {v['rss_kb_max']} kB, CPU {v['cpu_pct']} %, {v['samples']} samples")
     for j, t in (r.get('tracking') or {}).items():
         lines.append(f"  tracking {j}: RMS {t['rms']:.3e} rad, max |e| {t['max_abs']:.3e} rad")

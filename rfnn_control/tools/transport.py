@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 
-from .. import interfaces as I
+from .. import interfaces
 from ..core.command_path import LearningGate, step_arguments, substep_commands
 from ..core.simulation import build, SimResult
 
@@ -69,8 +69,9 @@ def run_transport(config: dict, duration: float, latency, stalls=(), hold_timeou
         q1, q2, v1, v2 = plant.joint_state()
         r = ref.sample(k * dt)
         if math.isfinite(answer_at[k]):
-            pending.append((answer_at[k], k, ctrl.update((q1, q2), (v1, v2), r, None, plant.applied,
-                                                         gate is None or gate.learn(k))))
+            learn = gate is None or gate.learn(k)
+            pending.append((answer_at[k], k,
+                            ctrl.update((q1, q2), (v1, v2), r, None, plant.applied, learn)))
             pending.sort()
             sig = ctrl.signals()
         else:
@@ -103,8 +104,11 @@ def run_transport(config: dict, duration: float, latency, stalls=(), hold_timeou
 
 
 def host_latency(n: int, seed: int = 1, base=(0.2e-3, 0.9e-3), late=0.08, late_max=5e-3):
-    """A latency sequence like the one measured across processes on this VM:
-    mostly ``base`` (uniform, s), a fraction ``late`` of commands 1-5 ms late."""
+    """
+    Return a latency sequence like the one measured across processes on this VM.
+
+    Mostly ``base`` (uniform, s), a fraction ``late`` of commands 1-5 ms late.
+    """
     rng = np.random.default_rng(seed)
     lat = rng.uniform(*base, size=n)
     is_late = rng.random(n) < late
@@ -125,12 +129,12 @@ def recorded_latency(bag, delivery: float = 0.1e-3, dt: float = 1e-3):
     from ..bag import reader as bagio
     raw = bagio.open_raw(bag)
     ts = bagio.typestore()
-    got = {I.JOINT_STATES: {}, I.SIGNALS: {}}
+    got = {interfaces.JOINT_STATES: {}, interfaces.SIGNALS: {}}
     for topic, msgtype, log_time, data in raw.messages:
         if topic in got:
             m = ts.deserialize_cdr(data, msgtype)
             got[topic][int(round(bagio.stamp_ns(m.header.stamp) * 1e-9 / dt))] = log_time
-    states, signals = got[I.JOINT_STATES], got[I.SIGNALS]
+    states, signals = got[interfaces.JOINT_STATES], got[interfaces.SIGNALS]
     if not states:
         raise ValueError(f'{bag}: no /joint_states recorded')
     lat = np.full(max(states) + 1, np.inf)
