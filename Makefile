@@ -17,13 +17,16 @@ $(STAMP): requirements.txt setup.py
 # The main job: the four nodes as processes (lockstep, Case I, RFNN_WDFO, 5 s) recorded
 # to MCAP, the report from that bag alone, then the paper's reproduction in-process.
 demo: $(STAMP)
-	rm -rf $(OUT)/sim $(OUT)/report
+	rm -rf $(OUT)/sim $(OUT)/report $(OUT)/foxglove
 	$(VENV)/bin/rfnn sim --duration 5 --out $(OUT)/sim
 	$(VENV)/bin/rfnn analyze $(OUT)/sim --out $(OUT)/report
+	$(VENV)/bin/rfnn export $(OUT)/sim --out $(OUT)/foxglove
+	$(VENV)/bin/rfnn animate $(OUT)/sim --out $(OUT)/arm.gif --speed 1 --fps 12
 	$(VENV)/bin/rfnn reproduce --out $(OUT)/reproduce
 	@echo
 	@echo "demo: recording  $(OUT)/sim  (rosbag2 / MCAP)"
 	@echo "      report     $(OUT)/report/report.md"
+	@echo "      arm        $(OUT)/arm.gif; Foxglove/RViz bag $(OUT)/foxglove"
 	@echo "      paper      $(OUT)/reproduce/table3.md and figures"
 
 test: $(STAMP)
