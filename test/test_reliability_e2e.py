@@ -90,7 +90,8 @@ def test_controller_killed_and_restarted_mid_run(tmp_path, capsys):
         # lockstep: the plant waits (the progress lines may lag a little)
         assert suite.progress[0] <= k_kill + 20
         log = open(suite.logs / 'controller_node.restart.log', 'w', encoding='utf-8')
-        new_ctrl = subprocess.Popen(S.node_command('controller_node', {}), env=suite.env,
+        new_ctrl = subprocess.Popen(S.node_command('controller_node', {}, (), ['--autostart']),
+                                    env=suite.env,
                                     stdout=log, stderr=log, stdin=subprocess.DEVNULL,
                                     start_new_session=True)
         suite.procs['controller_node'] = new_ctrl

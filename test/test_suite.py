@@ -131,7 +131,7 @@ def test_colcon_build_installs_runnable_nodes(tmp_path):
     assert run.returncode == 2 and '--no-such-option' in run.stderr, run.stderr
     boot = ('import sys; sys.meta_path = [f for f in sys.meta_path '
             "if 'editable' not in getattr(f, '__module__', '')]; "
-            'import rfnn_control.ros.common as c; print(c.__file__); print(c.config_dir())')
+            'import rfnn_control.ros.parameters as c; print(c.__file__); print(c.config_dir())')
     probe = subprocess.run([sys.executable, '-c', boot], env=env, cwd=tmp_path,
                            capture_output=True, text=True, timeout=60)
     code_file, config = probe.stdout.split()
@@ -192,9 +192,10 @@ def test_rfnn_sim_reports_a_failing_node(tmp_path):
         [str(BIN / 'rfnn'), 'sim', '--duration', '0.2', '--out', str(tmp_path / 'run'), '--quiet',
          '--domain-id', _domain(), '--params-file', str(bad)],
         capture_output=True, text=True, timeout=120)
+    # the managed controller refuses to configure; rfnn sim says so with its log
     assert proc.returncode == 1
-    assert 'controller_node exited early with code 2' in proc.stderr
-    assert 'oracle' in proc.stderr
+    assert 'controller_node refused to configure' in proc.stderr, proc.stderr[-3000:]
+    assert "configure failed: friction_adaptation 'oracle'" in proc.stderr
     proc = subprocess.run([str(BIN / 'rfnn'), 'sim', '--duration', '0.2', '--quiet',
                            '--out', str(tmp_path / 'run2'), '--case', 'I',
                            '--params-file', str(tmp_path / 'missing.yaml')],

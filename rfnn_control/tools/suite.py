@@ -2,12 +2,14 @@
 ``rfnn sim``: the four nodes as separate OS processes, recorded to a bag.
 
 Starts recorder_node, controller_node, trajectory_node and plant_node with
-their own ROS_DOMAIN_ID and localhost-only discovery (both overridable); the
-plant holds step 0 until every topic has its subscribers (controller,
-trajectory node, recorder); runs the simulated duration; stops the nodes with
-SIGINT (the recorder last, so it gets every message); prints a summary
-computed from the bag. Exits non-zero with the failing node's log tail if a
-node fails.
+their own ROS_DOMAIN_ID and localhost-only discovery (both overridable); takes
+the managed nodes through their lifecycle services (configure them all, then
+activate the controller, then the plant); the plant holds step 0 until every
+topic has its subscribers (controller, trajectory node, recorder); runs the
+simulated duration; deactivates and cleans up the managed nodes, then stops
+every node with SIGINT (the recorder last, so it gets every message); prints a
+summary computed from the bag. Exits non-zero with the failing node's log tail
+if a node fails or refuses a transition.
 """
 from __future__ import annotations
 
@@ -22,21 +24,25 @@ import time
 
 import yaml
 
-from .. import interfaces as I
+from .. import interfaces as ifc
 from ..core import params as P
 
 NODES = ('recorder_node', 'controller_node', 'trajectory_node', 'plant_node')
+# managed (lifecycle) nodes: configured in this order, activated in ACTIVATE order
+MANAGED = ('controller_node',)
+ACTIVATE = ('controller_node', 'plant_node')
+TRANSITION_TIMEOUT = 60.0    # s (wall): configure compiles and warms the core up
 
 # what the plant waits for before step 0: subscriptions on each topic besides its own
 GRAPH = {
-    I.JOINT_STATES: 2,       # controller, recorder
-    I.CLOCK: 2,              # trajectory node, recorder
-    I.TRUE_SIGNALS: 1,       # recorder
-    I.DIAGNOSTICS: 1,        # recorder
-    I.COMMANDS: 1,           # recorder (the plant's own is not counted)
-    I.SIGNALS: 1,            # recorder
-    I.TRAJECTORY: 2,         # controller, recorder
-    I.POINT: 1,              # recorder
+    ifc.JOINT_STATES: 2,       # controller, recorder
+    ifc.CLOCK: 2,              # trajectory node, recorder
+    ifc.TRUE_SIGNALS: 1,       # recorder
+    ifc.DIAGNOSTICS: 1,        # recorder
+    ifc.COMMANDS: 1,           # recorder (the plant's own is not counted)
+    ifc.SIGNALS: 1,            # recorder
+    ifc.TRAJECTORY: 2,         # controller, recorder
+    ifc.POINT: 1,              # recorder
 }
 
 
@@ -47,7 +53,8 @@ def add_arguments(name, parser):
     parser.add_argument('--case', default='I', choices=('I', 'II', 'III_i', 'III_ii'))
     parser.add_argument('--controller', default='RFNN_WDFO', choices=P.CONTROLLERS)
     parser.add_argument('--reference', default='circle', choices=P.REFERENCES)
-    parser.add_argument('--duration', type=float, default=5.0, help='simulated seconds (default 5)')
+    parser.add_argument('--duration', type=float, default=5.0,
+                        help='simulated seconds (default 5)')
     parser.add_argument('--out', default=None,
                         help='recording directory (default runs/sim-<case>-<controller>-<time>)')
     mode = parser.add_mutually_exclusive_group()
@@ -78,7 +85,7 @@ DEFAULT_RT_PRIORITY = 50     # SCHED_FIFO of plant and controller (ros2_control'
 
 
 class SuiteError(RuntimeError):
-    pass
+    """A run cannot go on; the message starts with the node at fault."""
 
 
 def default_domain_id() -> int:
@@ -97,7 +104,7 @@ def environment(domain_id: int, localhost_only: bool = True) -> dict:
 
 
 def node_command(node: str, ros_params: dict, params_files=(), extra=()) -> list:
-    """The node's own defaults are config/paper.yaml's; ``params_files`` go on top."""
+    """Return one node's command line: config/paper.yaml's defaults, ``params_files`` on top."""
     # every node on sim time: their ROS clocks (log stamps, any ROS timer) follow the
     # plant's /clock; the loops themselves run on message stamps and wall deadlines
     cmd = [sys.executable, '-m', f'rfnn_control.ros.{node}', *extra, '--ros-args',
@@ -122,7 +129,8 @@ class Suite:
     """The four node processes of one run."""
 
     def __init__(self, out: Path, overrides: dict, duration: float, env: dict,
-                 params_files=(), metadata=None, realtime_priority: int = 0):
+                 params_files=(), metadata=None, realtime_priority: int = 0,
+                 dt: float = ifc.DEFAULT_DT, startup_timeout: float = TRANSITION_TIMEOUT):
         self.out = Path(out)
         self.logs = self.out / 'logs'
         self.overrides = overrides
@@ -135,8 +143,12 @@ class Suite:
         self.metadata = metadata or {}
         self.procs = {}
         self.files = {}
-        self.progress = (0, int(round(duration / 1e-3)), 0.0)
+        self.dt = dt
+        self.progress = (0, int(round(duration / dt)), 0.0)
         self.started_at = None
+        self.startup_timeout = startup_timeout
+        self.lifecycle = None      # LifecycleDriver of the managed nodes
+        self.active = []           # managed nodes activated, in order
 
     def start(self):
         self.logs.mkdir(parents=True, exist_ok=True)
@@ -146,10 +158,54 @@ class Suite:
         self._spawn('controller_node', self.rt, self.overrides.get('controller_node', {}))
         self._spawn('trajectory_node', [], self.overrides.get('trajectory_node', {}))
         wait = [a for t, n in GRAPH.items() for a in ('--wait-for', f'{t}={n}')]
-        self._spawn('plant_node', ['--duration', repr(self.duration), '--progress', *wait, *self.rt],
+        self._spawn('plant_node',
+                    ['--duration', repr(self.duration), '--progress', *wait, *self.rt],
                     self.overrides.get('plant_node', {}), stdout=subprocess.PIPE)
         self.started_at = time.monotonic()
         threading.Thread(target=self._read_progress, daemon=True).start()
+        self.bring_up()
+
+    def bring_up(self):
+        """Configure every managed node, then activate the controller, then the plant."""
+        from ..ros.lifecycle_client import LifecycleDriver, LifecycleError
+
+        self.lifecycle = LifecycleDriver(int(self.env['ROS_DOMAIN_ID']), self.env)
+        try:
+            for node in MANAGED:
+                self._transition(node, 'configure')
+            for node in (n for n in ACTIVATE if n in MANAGED):
+                self._transition(node, 'activate')
+                self.active.append(node)
+        except LifecycleError as exc:
+            bad = self.failed()
+            if bad is not None:
+                raise SuiteError(f'{bad[0]} exited early with code {bad[1]}') from None
+            raise SuiteError(str(exc)) from None
+
+    def _transition(self, node, transition):
+        if not self.lifecycle.change_state(node, transition, self.startup_timeout):
+            raise SuiteError(f'{node} refused to {transition} (lifecycle transition failed; '
+                             'its log says why)')
+
+    def bring_down(self):
+        """Deactivate the active managed nodes (plant first) and clean them up."""
+        if self.lifecycle is None:
+            return
+        from ..ros.lifecycle_client import LifecycleError
+
+        try:
+            for node in reversed(self.active):
+                if self.procs[node].poll() is None:
+                    self.lifecycle.change_state(node, 'deactivate', 5.0)
+            for node in MANAGED:
+                if self.procs[node].poll() is None:
+                    self.lifecycle.change_state(node, 'cleanup', 5.0)
+        except LifecycleError:
+            pass          # a node that died or hangs: SIGINT follows
+        finally:
+            self.active.clear()
+            self.lifecycle.close()
+            self.lifecycle = None
 
     def _spawn(self, node, extra, ros_params, stdout=None):
         log = open(self.logs / f'{node}.log', 'w', encoding='utf-8')
@@ -188,7 +244,8 @@ class Suite:
             return p.wait()
 
     def stop_all(self):
-        """Plant, controller and trajectory node first, the recorder last."""
+        """Bring the managed nodes down; SIGINT plant, controller, trajectory node, recorder."""
+        self.bring_down()
         codes = {}
         for node in ('plant_node', 'controller_node', 'trajectory_node'):
             codes[node] = self.stop(node)
@@ -205,7 +262,8 @@ class Suite:
 
 def run(name, args) -> int:
     lockstep = args.lockstep
-    rtf = args.real_time_factor if args.real_time_factor is not None else (0.0 if lockstep else 1.0)
+    rtf = (args.real_time_factor if args.real_time_factor is not None
+           else (0.0 if lockstep else 1.0))
     if not lockstep and rtf == 0:
         print('rfnn sim: --free-running with --real-time-factor 0 lets the plant step without '
               'waiting for anyone: commands would arrive hundreds of steps late. Use --lockstep '
@@ -253,13 +311,16 @@ def run(name, args) -> int:
         print(f'rfnn sim: --realtime-priority must be 0..99, got {prio}', file=sys.stderr)
         return 2
     metadata['realtime_priority'] = str(prio)
-    suite = Suite(out, overrides, args.duration, env, files[1:], metadata, realtime_priority=prio)
+    suite = Suite(out, overrides, args.duration, env, files[1:], metadata, realtime_priority=prio,
+                  dt=config['plant_node']['dt'], startup_timeout=args.startup_timeout)
     t_wall = time.monotonic()
     error = None
     interrupted = False
     try:
         suite.start()
         error = _monitor(suite, args)
+    except SuiteError as exc:
+        error = str(exc)
     except KeyboardInterrupt:
         interrupted = True
         error = 'interrupted'
@@ -275,7 +336,8 @@ def run(name, args) -> int:
         node = error.split()[0] if error.split()[0] in NODES else None
         print(f'rfnn sim: failed: {error}', file=sys.stderr)
         for n in ([node] if node else NODES):
-            print(f"  {n} log ({suite.logs / (n + '.log')}):\n{suite.log_tail(n)}", file=sys.stderr)
+            print(f"  {n} log ({suite.logs / (n + '.log')}):\n{suite.log_tail(n)}",
+                  file=sys.stderr)
         return 1
     try:
         print(summary(out, wall, args.duration), flush=True)
@@ -315,7 +377,7 @@ def _monitor(suite: Suite, args):
                 bar.refresh()
             elif not args.quiet and now - last_print > 2.0 and k > 0:
                 last_print = now
-                print(f'rfnn sim: t = {k * 1e-3:.2f} / {n * 1e-3:.2f} s, '
+                print(f'rfnn sim: t = {k * suite.dt:.2f} / {n * suite.dt:.2f} s, '
                       f'{rate:.2f} sim s per wall s', file=sys.stderr, flush=True)
             if suite.procs['plant_node'].poll() is not None:
                 return None
@@ -337,11 +399,12 @@ def summary(out: Path, wall: float, duration: float) -> str:
         for j in (1, 2):
             e = d[f'qref_{j}'] - d[f'q_{j}']
             e = e[np.isfinite(e)]
-            lines.append(f'  RMS tracking error joint {j}: {math.sqrt(float(np.mean(e * e))):.3e} rad'
+            rms = math.sqrt(float(np.mean(e * e)))
+            lines.append(f'  RMS tracking error joint {j}: {rms:.3e} rad'
                          f'  (max |e| {float(np.max(np.abs(e))):.3e} rad)')
     else:
         lines.append('  tracking error: not computable (missing ' + ', '.join(rec.missing) + ')')
-    n_js = rec.counts.get(I.JOINT_STATES, 0)
+    n_js = rec.counts.get(ifc.JOINT_STATES, 0)
     lines.append(f'  {duration:g} s simulated in {wall:.1f} s wall (with start-up and shut-down); '
                  f'{n_js} /joint_states')
     if rec.diagnostics:
@@ -357,39 +420,3 @@ def summary(out: Path, wall: float, duration: float) -> str:
     for note in rec.notes:
         lines.append(f'  note: {note}')
     return '\n'.join(lines)
-
-
-def _cpu_seconds(pid: int) -> float:
-    fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-
-
-def measure(out, duration: float = 6.0, window=(1000, 4000), lockstep: bool = True,
-            domain_id: int | None = None) -> dict:
-    """Speed of the four-process loop (Linux): simulated s per wall s and CPU
-    µs per step of each node over the steps ``window`` of a run recorded to
-    ``out`` (case I, RFNN_WDFO, paper parameters; free-running at factor 1)."""
-    files = [] if lockstep else [P.default_config_dir() / 'realtime.yaml']
-    ov = {'plant_node': {'case': 'I', 'lockstep': lockstep,
-                         'real_time_factor': 0.0 if lockstep else 1.0}}
-    suite = Suite(Path(out), ov, duration,
-                  environment(domain_id if domain_id is not None else default_domain_id()),
-                  files, {'case': 'I', 'controller': 'RFNN_WDFO'})
-    suite.start()
-    try:
-        def at(k):
-            end = time.monotonic() + 120
-            while suite.progress[0] < k:
-                if suite.failed() or time.monotonic() > end:
-                    raise SuiteError(f'the run stopped before step {k}')
-                time.sleep(0.005)
-            return (suite.progress[0], time.monotonic(),
-                    {n: _cpu_seconds(p.pid) for n, p in suite.procs.items()})
-        k0, t0, c0 = at(window[0])
-        k1, t1, c1 = at(window[1])
-        suite.procs['plant_node'].wait(120)
-    finally:
-        suite.stop_all()
-    n = k1 - k0
-    return {'steps': n, 'sim_s_per_wall_s': n * 1e-3 / (t1 - t0),
-            'cpu_us_per_step': {node: (c1[node] - c0[node]) / n * 1e6 for node in c0}}
