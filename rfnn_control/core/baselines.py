@@ -236,7 +236,8 @@ class PIDFFController(_Baseline):
             J, w = inertia[i], self.omega[i]
             ki = J * w ** 3
             fb = s * (3.0 * J * w * w * y1[i] + 3.0 * J * w * y1d[i])
-            u_int.append(s * ki * self.integral[i])
+            lim = self.i_limit[i]
+            u_int.append(s * min(max(ki * self.integral[i], -lim), lim))
             u_model.append(ff[i] + g[i] + fb)
             u.append(u_model[i] + u_int[i])
             bound = self.i_limit[i] / ki
