@@ -27,6 +27,8 @@ COMMANDS = {
                'copy a recording with the robot model and transforms for Foxglove/RViz'),
     'animate': ('rfnn_control.tools.animate',
                 'a GIF or MP4 of the arm moving, from a recording'),
+    'study': ('rfnn_control.tools.study',
+              'thousands of in-process runs on Dask: runs.parquet, study.json, report.md'),
     'params': ('rfnn_control.tools.paramdoc',
                'the parameter tables of docs/parameters.md, generated from the schema'),
 }

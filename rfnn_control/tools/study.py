@@ -1,0 +1,498 @@
+"""
+``rfnn study SPEC.yaml --out DIR``: thousands of runs on Dask, one row each.
+
+Without ``--scheduler`` the command starts a ``LocalCluster`` of ``--workers``
+processes (one thread each) and stops it at the end; with ``--scheduler
+tcp://HOST:PORT`` it uses that cluster, whose workers need only this package
+installed. Runs go out in batches; each finished batch is appended to
+DIR/journal.jsonl (flushed and synced) by this process, so an interrupted
+study (Ctrl-C, a lost scheduler) leaves every finished run on disk, and the
+tables are rewritten from the journal on the way out. A run's key hashes its
+complete resolved configuration: rerunning into the same DIR (or
+``--resume``) runs only the keys the journal lacks. docs/studies.md.
+"""
+from __future__ import annotations
+
+import collections
+import csv
+import json
+import math
+import os
+from pathlib import Path
+import platform
+import sys
+import time
+
+from .study_spec import load_spec, resolve, resolve_config, run_key, SpecError
+
+METRICS = ('rms_1', 'rms_2', 'max_abs_1', 'max_abs_2', 'rms_after_1', 'rms_after_2',
+           'max_abs_after_1', 'max_abs_after_2', 'rms_effort_1', 'rms_effort_2')
+TAIL = ('diverged', 'status', 'error', 'wall_s', 'key')
+DEPENDENCIES = ('numpy', 'numba', 'yaml', 'dask', 'distributed', 'pyarrow', 'matplotlib', 'tqdm')
+_DEFAULTS = {}
+
+
+# -- one run, on a worker ---------------------------------------------------------
+
+def run_one(run: dict, duration: float, divergence_limit: float) -> dict:
+    """
+    Run one study run and return its row (a run that raises is a row too).
+
+    Parameters
+    ----------
+    run : dict
+        An entry of ``Plan.runs``.
+    duration : float
+        Simulated seconds.
+    divergence_limit : float
+        |q_d − q| (rad) that ends a run as diverged.
+
+    Returns
+    -------
+    dict
+        The row: case, controller, path columns, draw, seed, the metrics,
+        diverged, status ('ok', 'diverged' or 'error'), error, wall_s, key.
+
+    """
+    from ..core import fast
+    from ..core.simulation import run as run_logged
+    t0 = time.perf_counter()
+    row = {'case': run['case'], 'controller': run['controller'], **run['columns']}
+    if run.get('variant') is not None:
+        row['variant'] = run['variant']
+    row.update(draw=run['draw'], seed=run['seed'])
+    m, status, error = dict.fromkeys(METRICS, math.nan), 'error', ''
+    try:
+        defaults = _defaults()
+        config = resolve_config(run['overrides'], defaults)
+        if run_key(config, run['case'], duration, divergence_limit) != run['key']:
+            raise ValueError('this worker resolves the run to another configuration '
+                             '(a different rfnn_control or config/paper.yaml?)')
+        if fast.unsupported(config, defaults) is None:
+            m = fast.run_metrics(config, duration, run['case'], divergence_limit)
+        else:
+            m = fast.metrics_of(run_logged(config, duration, run['case'],
+                                           divergence_limit=divergence_limit))
+        status = 'diverged' if m['diverged'] else 'ok'
+    except (ArithmeticError, LookupError, RuntimeError, TypeError, ValueError) as exc:
+        error = f'{type(exc).__name__}: {exc}'
+    row.update({k: float(m[k]) for k in METRICS})
+    row.update(diverged=bool(m.get('diverged', False)), status=status, error=error,
+               wall_s=time.perf_counter() - t0, key=run['key'])
+    return row
+
+
+def _defaults():
+    if 'config' not in _DEFAULTS:   # config/paper.yaml once per process
+        from ..core.params import load_config
+        _DEFAULTS['config'] = load_config()
+    return _DEFAULTS['config']
+
+
+def run_batch(runs: list, duration: float, divergence_limit: float) -> list:
+    """
+    Run a batch of runs (one Dask task) and return their rows, each with ``worker``.
+
+    Parameters
+    ----------
+    runs : list of dict
+        Entries of ``Plan.runs``.
+    duration, divergence_limit : float
+        As :func:`run_one`.
+
+    Returns
+    -------
+    list of dict
+        One row per run, in order.
+
+    """
+    try:
+        from distributed import get_worker
+        worker = get_worker().address
+    except ValueError:            # called outside a worker (tests, benchmarks)
+        worker = f'local-{os.getpid()}'
+    rows = [run_one(r, duration, divergence_limit) for r in runs]
+    for r in rows:
+        r['worker'] = worker
+    return rows
+
+
+# -- the journal and the tables ------------------------------------------------------
+
+def read_journal(path: Path) -> dict:
+    """
+    Return the journal's rows by key (the first row of a key wins).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        DIR/journal.jsonl; a torn last line (a crash mid-write) is ignored.
+
+    Returns
+    -------
+    dict
+        key -> row.
+
+    """
+    rows = {}
+    if not path.exists():
+        return rows
+    with open(path, encoding='utf-8') as f:
+        for line in f:
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            rows.setdefault(row.get('key'), row)
+    return rows
+
+
+def append_journal(f, rows):
+    """Append rows to the open journal and push them to disk before going on."""
+    for r in rows:
+        f.write(json.dumps(r) + '\n')
+    f.flush()
+    os.fsync(f.fileno())
+
+
+def columns_of(plan) -> list:
+    """Return the table's columns in order."""
+    return (['case', 'controller'] + plan.path_columns + (['variant'] if plan.has_variants else [])
+            + ['draw', 'seed'] + list(METRICS) + list(TAIL))
+
+
+def table_rows(plan, journal: dict) -> list:
+    """Return the rows of the plan's runs that the journal holds, in plan order."""
+    cols = columns_of(plan)
+    return [{c: journal[r['key']].get(c) for c in cols} for r in plan.runs if r['key'] in journal]
+
+
+def write_tables(plan, rows: list, out: Path):
+    """
+    Write runs.parquet and runs.csv (atomically: a reader never sees half a table).
+
+    Parameters
+    ----------
+    plan : Plan
+        The study.
+    rows : list of dict
+        ``table_rows``.
+    out : pathlib.Path
+        The study directory.
+
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    cols = columns_of(plan)
+    data = {c: [r[c] for r in rows] for c in cols}
+    fields = []
+    for c in cols:
+        kind = _arrow_type(c, data[c], plan)
+        fields.append(pa.field(c, kind))
+    table = pa.table({c: pa.array(data[c], type=f.type) for c, f in zip(cols, fields)})
+    tmp = out / 'runs.parquet.tmp'
+    pq.write_table(table, tmp)
+    os.replace(tmp, out / 'runs.parquet')
+    tmp = out / 'runs.csv.tmp'
+    with open(tmp, 'w', newline='', encoding='utf-8') as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for r in rows:
+            w.writerow([json.dumps(r[c]) if isinstance(r[c], list) else r[c] for c in cols])
+    os.replace(tmp, out / 'runs.csv')
+
+
+def _arrow_type(col, values, plan):
+    import pyarrow as pa
+    if col in METRICS or col == 'wall_s':
+        return pa.float64()
+    if col in ('draw', 'seed'):
+        return pa.int64()
+    if col == 'diverged':
+        return pa.bool_()
+    if col in plan.path_columns:
+        sample = next((v for v in values if v is not None), None)
+        if isinstance(sample, list):
+            return pa.list_(pa.float64())
+        if isinstance(sample, bool):
+            return pa.bool_()
+        if isinstance(sample, int):
+            return pa.int64()
+        if isinstance(sample, float):
+            return pa.float64()
+    return pa.string()
+
+
+# -- the study ------------------------------------------------------------------
+
+def versions() -> dict:
+    """Return the versions of the package, Python and the dependencies a run uses."""
+    from importlib import metadata
+    out = {'python': platform.python_version(), 'platform': platform.platform()}
+    for name in ('rfnn_control',) + DEPENDENCIES:
+        try:
+            out[name] = metadata.version('pyyaml' if name == 'yaml' else name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def connect(scheduler: str | None, workers: int):
+    """
+    Return (client, cluster or None): a LocalCluster's client, or one attached to ``scheduler``.
+
+    Parameters
+    ----------
+    scheduler : str or None
+        ``tcp://HOST:PORT`` of a running scheduler, or None for a LocalCluster.
+    workers : int
+        LocalCluster worker processes (one thread each).
+
+    Returns
+    -------
+    tuple
+        (distributed.Client, distributed.LocalCluster or None).
+
+    """
+    import logging
+    from distributed import Client, LocalCluster
+    if scheduler:
+        return Client(scheduler, timeout='20s'), None
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def execute(plan, out: Path, client, batch: int | None = None, progress: bool = True) -> dict:
+    """
+    Run the plan's missing runs on ``client``'s cluster, journalling each finished batch.
+
+    Parameters
+    ----------
+    plan : Plan
+        The resolved study.
+    out : pathlib.Path
+        The study directory (journal.jsonl, runs.*, study.json, report.md).
+    client : distributed.Client
+        The cluster to run on.
+    batch : int, optional
+        Runs per task (default: enough tasks for ~8 per worker, at most 50 runs each).
+    progress : bool, optional
+        Show a progress bar with rate and ETA.
+
+    Returns
+    -------
+    dict
+        Counts and timings: runs, already_done, ran, lost, interrupted, wall_s.
+
+    """
+    from distributed import as_completed
+    from tqdm import tqdm
+    jpath = out / 'journal.jsonl'
+    done = read_journal(jpath)
+    todo = [r for r in plan.runs if r['key'] not in done]
+    n_workers = max(1, len(client.scheduler_info().get('workers', {})))
+    size = batch or max(1, min(50, len(todo) // (8 * n_workers) or 1))
+    batches = [todo[i:i + size] for i in range(0, len(todo), size)]
+    info = {'runs': len(plan.runs), 'already_done': len(plan.runs) - len(todo), 'ran': 0,
+            'lost': 0, 'interrupted': None, 'batch': size, 'workers_seen': n_workers}
+    t0 = time.perf_counter()
+    slim = [[{k: v for k, v in r.items() if k != 'index'} for r in b] for b in batches]
+    futures = [client.submit(run_batch, b, plan.duration, plan.divergence_limit,
+                             key=f'rfnn-study-{plan.name}-{b[0]["key"]}-{len(b)}', pure=False)
+               for b in slim]
+    sizes = {f.key: len(b) for f, b in zip(futures, slim)}
+    bar = tqdm(total=len(todo), unit='run', disable=not progress or None, smoothing=0.05,
+               dynamic_ncols=True)
+    try:
+        with open(jpath, 'a', encoding='utf-8') as journal:
+            for fut in as_completed(futures):
+                if fut.status != 'finished':      # killed too often, cancelled: runs stay missing
+                    info['lost'] += sizes[fut.key]
+                    continue
+                rows = fut.result()
+                append_journal(journal, rows)
+                info['ran'] += len(rows)
+                bar.update(len(rows))
+                fut.release()
+    except KeyboardInterrupt:
+        info['interrupted'] = 'Ctrl-C'
+    except (OSError, TimeoutError) as exc:
+        info['interrupted'] = f'lost the scheduler ({type(exc).__name__}: {exc})'
+    finally:
+        bar.close()
+        if info['interrupted']:
+            for fut in futures:
+                fut.cancel()
+    info['wall_s'] = time.perf_counter() - t0
+    return info
+
+
+def finish(plan, out: Path, info: dict, spec_path, engine: str) -> list:
+    """
+    Write runs.parquet, runs.csv, study.json and report.md from the journal.
+
+    Parameters
+    ----------
+    plan : Plan
+        The study.
+    out : pathlib.Path
+        The study directory.
+    info : dict
+        ``execute``'s counts.
+    spec_path : str
+        Where the spec came from.
+    engine : str
+        The cluster used (for study.json).
+
+    Returns
+    -------
+    list of dict
+        The table's rows.
+
+    """
+    journal = read_journal(out / 'journal.jsonl')
+    rows = table_rows(plan, journal)
+    write_tables(plan, rows, out)
+    keys = {r['key'] for r in plan.runs}
+    workers = collections.Counter(journal[k].get('worker') for k in keys if k in journal)
+    status = collections.Counter(r['status'] for r in rows)
+    meta = {'name': plan.name, 'spec_file': str(spec_path), 'spec': plan.spec,
+            'resolved': plan.ranges, 'columns': columns_of(plan), 'engine': engine,
+            'versions': versions(), 'runs': len(plan.runs), 'rows': len(rows),
+            'complete': len(rows) == len(plan.runs), 'status_counts': dict(status),
+            'per_worker_runs': dict(workers), 'this_invocation': info,
+            'simulated_s': plan.duration * len(rows),
+            'run_cpu_s': sum(r['wall_s'] for r in rows)}
+    tmp = out / 'study.json.tmp'
+    tmp.write_text(json.dumps(meta, indent=2, default=str), encoding='utf-8')
+    os.replace(tmp, out / 'study.json')
+    from .study_report import write_report
+    write_report(plan, rows, out, meta)
+    return rows
+
+
+def add_arguments(name, p):
+    """Add ``rfnn study``'s arguments to its parser."""
+    p.add_argument('spec', help='the study spec (YAML), e.g. config/studies/paper-claims.yaml; '
+                                'a bare name picks a built-in study')
+    p.add_argument('--out', type=Path, required=True,
+                   help='study directory: runs.parquet, runs.csv, study.json, report.md')
+    p.add_argument('--scheduler', default=None, metavar='ADDRESS',
+                   help='tcp://HOST:PORT of a running Dask scheduler (default: a LocalCluster)')
+    p.add_argument('--workers', type=int, default=os.cpu_count() or 1, metavar='N',
+                   help='LocalCluster worker processes, one thread each (default: the cores)')
+    p.add_argument('--resume', action='store_true',
+                   help='continue the study in --out (rerunning into it does the same; '
+                        '--resume also insists that there is one)')
+    p.add_argument('--batch', type=int, default=None, metavar='RUNS',
+                   help='runs per Dask task (default: automatic)')
+    p.add_argument('--no-progress', action='store_true', help='no progress bar')
+
+
+def spec_file(arg: str) -> Path:
+    """Return the spec's path: a file, or the name of a built-in study in config/studies/."""
+    p = Path(arg)
+    if p.is_file() or p.suffix:
+        return p
+    from ..core.params import default_config_dir
+    return default_config_dir() / 'studies' / f'{arg}.yaml'
+
+
+def run(name, args) -> int:
+    """Run ``rfnn study``; exit 2 for a bad spec or directory, 1 if runs are missing."""
+    def fail(msg):
+        print(f'rfnn study: {msg}', file=sys.stderr)
+        return 2
+
+    if args.workers < 1:
+        return fail(f'--workers {args.workers}: must be at least 1')
+    if args.batch is not None and args.batch < 1:
+        return fail(f'--batch {args.batch}: must be at least 1')
+    path = spec_file(args.spec)
+    try:
+        plan = resolve(load_spec(path))
+    except SpecError as exc:
+        return fail(str(exc))
+    out = Path(args.out)
+    problem = _check_out(out, plan, args.resume)
+    if problem:
+        return fail(problem)
+    out.mkdir(parents=True, exist_ok=True)
+    lock = _lock(out)
+    if lock is None:
+        return fail(f'{out} is in use by another rfnn study (remove {out}/.lock if it is not)')
+    try:
+        return _run_locked(plan, out, args, path)
+    finally:
+        os.unlink(lock)
+
+
+def _run_locked(plan, out, args, path) -> int:
+    print(f'study {plan.name}: {len(plan.runs)} runs x {plan.duration:g} s', flush=True)
+    try:
+        client, cluster = connect(args.scheduler, args.workers)
+    except (OSError, TimeoutError) as exc:
+        print(f'rfnn study: cannot reach the scheduler {args.scheduler}: {exc}', file=sys.stderr)
+        return 2
+    engine = args.scheduler or f'LocalCluster({args.workers} workers x 1 thread)'
+    try:
+        info = execute(plan, out, client, args.batch, not args.no_progress)
+    finally:
+        _close(client, cluster)
+    rows = finish(plan, out, info, path, engine)
+    n_bad = sum(r['status'] != 'ok' for r in rows)
+    print(f'{len(rows)} of {len(plan.runs)} runs in {out} ({info["ran"]} ran now in '
+          f'{info["wall_s"]:.1f} s, {info["already_done"]} were done; {n_bad} diverged or '
+          f'failed); report: {out / "report.md"}')
+    if info['interrupted'] or len(rows) < len(plan.runs):
+        print(f'rfnn study: incomplete ({info["interrupted"] or "runs lost"}); '
+              f'rerun the same command (or add --resume) to run the rest', file=sys.stderr)
+        return 130 if info['interrupted'] == 'Ctrl-C' else 1
+    return 0
+
+
+def _close(client, cluster):
+    try:
+        client.close(timeout=10)
+    except (OSError, TimeoutError):
+        pass
+    if cluster is not None:
+        cluster.close(timeout=20)
+
+
+def _check_out(out: Path, plan, resume: bool):
+    if out.exists() and not out.is_dir():
+        return f'--out {out}: not a directory'
+    meta = out / 'study.json'
+    if resume and not (out / 'journal.jsonl').exists():
+        return f'--resume: {out} holds no study to resume'
+    if meta.exists():
+        try:
+            other = json.loads(meta.read_text(encoding='utf-8')).get('name')
+        except json.JSONDecodeError:
+            other = None
+        if other and other != plan.name:
+            return f'--out {out} holds study {other!r}, not {plan.name!r}; choose another --out'
+    elif out.is_dir() and any(out.iterdir()) and not (out / 'journal.jsonl').exists():
+        return f'--out {out} is not empty and holds no study; choose another --out'
+    return None
+
+
+def _lock(out: Path):
+    lock = out / '.lock'
+    try:
+        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        try:
+            pid = int(lock.read_text() or 0)
+            os.kill(pid, 0)
+            return None
+        except (ValueError, ProcessLookupError):    # a stale lock of a dead study
+            os.unlink(lock)
+            return _lock(out)
+        except PermissionError:
+            return None
+    os.write(fd, str(os.getpid()).encode())
+    os.close(fd)
+    return lock
