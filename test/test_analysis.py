@@ -208,3 +208,21 @@ def test_a_time_axis_comes_from_the_data_s_own_sample_period():
     assert all(line.get_xdata()[-1] == pytest.approx((n - 1) * dt) for line in ax.get_lines())
     with pytest.raises(ValueError, match="neither a time axis 't' nor a sample period 'dt'"):
         figures.panel_tracking(Figure().subplots(), {'q_1': q, 'qref_1': q}, 1)
+
+
+@pytest.mark.parametrize('model', ['lugre', 'elasto_plastic_constant_alpha'])
+def test_in_process_figures_and_bag_reports_draw_the_same_true_values(tmp_path, model):
+    from rfnn_control.analysis import paper_figures
+    from rfnn_control.bag.reader import write_bag
+    from rfnn_control.core.simulation import simulate
+    res = simulate('II', 'RFNN_WDFO', 0.01, overrides={'plant_node': {'friction_model': model}})
+    in_process = paper_figures.run_true_parameters(res)
+    rec = read_bag(write_bag(res, tmp_path / 'bag'))
+    _, definition, _ = analysis.run_case(rec)
+    assert in_process == analysis.true_parameters(analysis.run_config(rec)[0], definition)[0]
+    p = res.settings['config']['plant_node']
+    assert in_process['d_minus_hat'] == tuple(p['deadzone_minus'])
+    assert in_process['sigma0_hat'] == tuple(1.5 * s for s in p['sigma0'])     # Case II
+    # LuGre's α is 1 whatever the table says; the constant-α plant uses 1.5 a (Case II)
+    expected_a = (1.0, 1.0) if model == 'lugre' else tuple(min(1.5 * a, 1.0) for a in p['a'])
+    assert in_process['a_hat'] == expected_a

@@ -1,10 +1,10 @@
 """
-The paper's figures from in-process runs: Fig.
+The paper's figures from in-process runs: Figs. 1 (drift), 7, 8, 9, 10, 12, 13.
 
-1 (drift), 7, 8, 9, 10.
-
-Panels are drawn by :mod:`rfnn_control.figures`, the same functions that draw a
-recording's report, so a bag and an in-process run look alike.
+Panels are drawn by :mod:`rfnn_control.analysis.figures`, the same functions
+that draw a recording's report, and the true values and case events come from
+:mod:`rfnn_control.analysis.metrics` as a bag report's do, so a bag and an
+in-process run look alike.
 """
 from __future__ import annotations
 
@@ -14,9 +14,9 @@ from pathlib import Path
 from matplotlib.figure import Figure
 
 from . import figures
+from . import metrics
 from ..core import friction as fr
 from ..core.params import load_cases, load_config
-from ..core.plant import apply_case
 from ..core.simulation import simulate
 
 
@@ -25,23 +25,30 @@ def run_data(result) -> dict:
     return {**result.signals, 't': result.t}
 
 
-def true_parameters(case: str) -> dict:
-    """True σ0, σ3 = σ0σ1, σ4 = σ1 + σ2, a, d+ of a case (for dashed lines)."""
-    p = apply_case(load_config()['plant_node'], load_cases()[case])
-    s0, s1, s2 = p['sigma0'], p['sigma1'], p['sigma2']
-    return {'sigma0_hat': tuple(s0), 'sigma3_hat': tuple(a * b for a, b in zip(s0, s1)),
-            'sigma4_hat': tuple(a + b for a, b in zip(s1, s2)), 'a_hat': tuple(p['a']),
-            'd_plus_hat': tuple(p['deadzone_plus'])}
+def run_true_parameters(result) -> dict:
+    """
+    Return the true values of the estimated parameters of an in-process run.
+
+    The one source bag reports use too, ``metrics.true_parameters``, on the
+    run's own config and case.
+
+    Parameters
+    ----------
+    result : core.simulation.SimResult
+        A run of the free arm.
+
+    Returns
+    -------
+    dict
+        {signal base: (joint 1, joint 2) or None}, for the dashed lines.
+    """
+    case = result.settings['case']
+    return metrics.true_parameters(result.settings['config'], load_cases()[case])[0]
 
 
 def case_events(case: str) -> list:
-    """(t, label) of a case's step events, for marking Case III figures."""
-    out = []
-    for e in load_cases()[case].get('events') or []:
-        label = (f"impulse {e['torque']:g} Nm on link {e['joint']}" if e['type'] == 'impulse'
-                 else f"{e['mass']} x {e['factor']:g}")
-        out.append((float(e['t']), label))
-    return out
+    """Return [(t, label)] of a case's step events (``metrics.case_events``)."""
+    return metrics.case_events(load_cases()[case])
 
 
 def fig1_drift(path, seconds: float = 10.0) -> Path:
@@ -143,13 +150,13 @@ def write_all(out: Path, kept: dict, duration: float) -> list[str]:
     l1, l2 = load_config()['plant_node']['L1'], load_config()['plant_node']['L2']
     if ('I', 'RFNN_WDFO') in kept:
         figures.fig7(run_data(kept[('I', 'RFNN_WDFO')]), out / 'fig7.png', L1=l1, L2=l2,
-                     true_params=true_parameters('I'),
+                     true_params=run_true_parameters(kept[('I', 'RFNN_WDFO')]),
                      title='Fig. 7: RFNN_WDFO, Case I (measurable y2-driven laws)')
         written.append('fig7.png')
         oracle = simulate('I', 'RFNN_WDFO', duration,
                           overrides={'controller_node': {'friction_adaptation': 'oracle'}})
         figures.fig7(run_data(oracle), out / 'fig7_oracle.png', L1=l1, L2=l2,
-                     true_params=true_parameters('I'),
+                     true_params=run_true_parameters(oracle),
                      title='Fig. 7 with the printed T~f-driven friction laws (simulation-only oracle)')
         written.append('fig7_oracle.png')
     controllers = [c for c in ('RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO') if ('I', c) in kept]
@@ -163,7 +170,7 @@ def write_all(out: Path, kept: dict, duration: float) -> list[str]:
         written += ['fig8_errors.png', 'fig8_u_tau.png']
     if ('II', 'RFNN_WDFO') in kept:
         figures.fig7(run_data(kept[('II', 'RFNN_WDFO')]), out / 'fig9.png', L1=l1, L2=l2,
-                     true_params=true_parameters('II'),
+                     true_params=run_true_parameters(kept[('II', 'RFNN_WDFO')]),
                      title='Fig. 9: RFNN_WDFO, Case II (friction and d1+ at 1.5 x nominal)')
         written.append('fig9.png')
     for case, name in (('III_i', 'fig10_iii_i'), ('III_ii', 'fig10_iii_ii')):

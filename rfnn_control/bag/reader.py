@@ -218,8 +218,8 @@ def _metadata_from_record(name: str, meta: dict) -> dict:
     return {}
 
 
-def _decompress(data: bytes, compression: str, partial: bool = False) -> bytes:
-    """A chunk's records; ``partial``: as much as a cut-off compressed stream yields."""
+def _decompress(data: bytes, compression: str) -> bytes:
+    """Return a chunk's records; of a cut-off chunk, as much as the stream decoders yield."""
     if compression == '':
         return bytes(data)
     if compression == 'zstd':
@@ -292,7 +292,7 @@ def _salvage_chunk(body, take) -> int:
         return 0
     compression = bytes(body[32:32 + clen]).decode(errors='replace')
     try:
-        inner = _decompress(body[head:], compression, partial=True)
+        inner = _decompress(body[head:], compression)
     except Exception:   # noqa: BLE001
         return 0
     _walk(inner, 0, take, in_chunk=True)

@@ -1,0 +1,368 @@
+"""
+Metrics of one run from its ``data`` dict: tracking, estimates, timing, diagnostics.
+
+The functions take the same ``data`` dicts as :mod:`rfnn_control.analysis.figures`
+(signal name -> 1-D array), from a bag (:func:`recording_data`) or an
+in-process run (:func:`sim_data`), so the numbers of ``rfnn analyze`` for a bag
+equal those of :func:`compute_metrics` on the run that wrote it. The true
+values of the estimated parameters come from one function,
+:func:`true_parameters`, for bag reports and in-process figures alike.
+docs/analysis.md says what each number means.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import figures
+from ..bag.reader import COMMANDS, JOINT_STATES, REF_POINT, SIGNALS, TRUE_SIGNALS
+
+DEFAULT_TRANSIENT = 0.5    # s
+PAPER_TABLE3 = {           # MODEL.md, Table 3: RMS tracking error (rad), Case I
+    'RFNN': (3.0e-3, 2.62e-4), 'RFNN_WFO': (2.8e-3, 8.97e-6),
+    'RFNN_WDO': (3.72e-4, 2.62e-4), 'RFNN_WDFO': (1.73e-4, 2.93e-6),
+}
+ESTIMATED_PARAMETERS = (   # (signal base, label, how the true value follows from the plant's parameters)
+    ('sigma0_hat', 'σ̂0', 'sigma0'),
+    ('sigma3_hat', 'σ̂3', 'sigma0 · sigma1'),
+    ('sigma4_hat', 'σ̂4', 'sigma1 + sigma2'),
+    ('a_hat', 'â', 'a'),
+    ('d_plus_hat', 'd̂+', 'deadzone_plus'),
+    ('d_minus_hat', 'd̂−', 'deadzone_minus'),
+)
+ESTIMATED_STATES = (('z_hat', 'z', 'ẑ'), ('Tf_hat', 'Tf', 'T̂f'))
+
+
+def rms(x) -> float:
+    """Root mean square, computed as rfnn_control.simulation.rms does."""
+    return float(math.sqrt(np.mean(np.square(x))))
+
+
+def _f(x):
+    """A JSON-able float (None for NaN/inf)."""
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+# -- data from either source -------------------------------------------------------
+def sim_data(result) -> dict:
+    """
+    An in-process SimResult as the ``data`` dict a bag gives.
+
+    The only difference from ``result.signals``: ``tau_i`` of the last row is
+    set to NaN, because no step was applied after the last state (the bag
+    cannot know it either), and ``cmd_i`` (the published command) is τd.
+    """
+    data = {'t': np.asarray(result.t, dtype=float)}
+    data.update({k: np.asarray(v, dtype=float) for k, v in result.signals.items()})
+    for j in (1, 2):
+        tau = data[f'tau_{j}'].copy()
+        if tau.size:
+            tau[-1] = np.nan
+        data[f'tau_{j}'] = tau
+        data[f'cmd_{j}'] = data[f'tau_d_{j}']
+    return data
+
+
+def recording_data(rec) -> dict:
+    """A Recording's arrays (without the reader's private entries)."""
+    return {k: v for k, v in rec.data.items() if not k.startswith('_')}
+
+
+# -- what the bag says about the run ----------------------------------------------------
+def run_config(rec) -> tuple:
+    """(config {node: params}, where it came from): recorded metadata, /parameter_events."""
+    config, sources = {}, []
+    for node, params in (rec.metadata.get('config') or {}).items():
+        config.setdefault(node, {}).update(params or {})
+    if config:
+        sources.append('recorded config (bag metadata)')
+    if rec.parameters:
+        for node, params in rec.parameters.items():
+            config.setdefault(node, {}).update(params)
+        sources.append('/parameter_events')
+    return config, ' + '.join(sources)
+
+
+def run_case(rec, override=None):
+    """(case name, case definition, source) — the recorded one, else ``--case``."""
+    from ..core.params import load_cases
+    name = override or rec.metadata.get('case')
+    cfg, _ = run_config(rec)
+    if not name:
+        name = (cfg.get('plant_node') or {}).get('case')
+    if not name:
+        return None, None, 'unknown (no metadata; pass --case)'
+    src = '--case' if override else 'recorded metadata'
+    definition = rec.metadata.get('case_definition') if not override else None
+    if definition is None:
+        try:
+            definition = load_cases().get(name)
+            src += "; definition from the package's config/cases.yaml"
+        except Exception:   # noqa: BLE001
+            definition = None
+    return name, definition, src
+
+
+def case_events(definition) -> list:
+    """[(t, label)] of a case's step-aligned events (Case III(i): impulse, mass change)."""
+    out = []
+    for e in (definition or {}).get('events') or []:
+        if e.get('type') == 'impulse':
+            out.append((float(e['t']), f"impulse T_L{e.get('joint', '')} = {e.get('torque', '?')} Nm"))
+        elif e.get('type') == 'mass_scale':
+            out.append((float(e['t']), f"{e.get('mass', 'm')} × {e.get('factor', '?')}"))
+        else:
+            out.append((float(e.get('t', 0.0)), str(e.get('type'))))
+    return out
+
+
+def true_parameters(config: dict, case_definition) -> tuple:
+    """({signal base: (v1, v2) or None}, {base: reason if unknown}) from the plant's parameters."""
+    plant = (config or {}).get('plant_node') or {}
+    need = ('sigma0', 'sigma1', 'sigma2', 'a', 'deadzone_plus', 'deadzone_minus')
+    if not all(k in plant for k in need):
+        why = 'unknown: the bag holds no plant parameters (no recorded config, no /parameter_events)'
+        return {b: None for b, _, _ in ESTIMATED_PARAMETERS}, {b: why for b, _, _ in ESTIMATED_PARAMETERS}
+    from ..core.plant import apply_case
+    p = dict(plant)
+    try:
+        p = apply_case(p, case_definition or {})
+    except Exception:   # noqa: BLE001 - a partial parameter set: use it unscaled
+        pass
+    s0, s1, s2 = (np.asarray(p[k], dtype=float) for k in ('sigma0', 'sigma1', 'sigma2'))
+    out = {'sigma0_hat': tuple(s0), 'sigma3_hat': tuple(s0 * s1), 'sigma4_hat': tuple(s1 + s2),
+           'a_hat': tuple(float(x) for x in p['a']), 'd_plus_hat': tuple(map(float, p['deadzone_plus'])),
+           'd_minus_hat': tuple(map(float, p['deadzone_minus']))}
+    unknown = {}
+    model = p.get('friction_model', 'elasto_plastic_constant_alpha')
+    if model == 'lugre':
+        out['a_hat'] = (1.0, 1.0)
+    elif model == 'elasto_plastic':
+        out['a_hat'] = None
+        unknown['a_hat'] = "unknown: the plant's α follows the adhesion map (friction_model elasto_plastic)"
+    return out, unknown
+
+
+def _geometry(config):
+    for node in ('plant_node', 'trajectory_node', 'controller_node'):
+        p = (config or {}).get(node) or {}
+        if 'L1' in p and 'L2' in p:
+            return float(p['L1']), float(p['L2']), f'config ({node})'
+    return 1.0, 0.8, 'assumed (Table 1: L1 = 1 m, L2 = 0.8 m; not in the bag)'
+
+
+# -- metrics ----------------------------------------------------------------------
+def _stats(x, mask):
+    x = np.asarray(x, dtype=float)
+    v = x[mask & np.isfinite(x)]
+    if v.size == 0:
+        return None, None
+    return rms(v), float(np.max(np.abs(v)))
+
+
+def compute_metrics(data: dict, *, transient: float = DEFAULT_TRANSIENT, true_params: dict | None = None,
+                    L1: float = 1.0, L2: float = 0.8, controller: str | None = None) -> dict:
+    """
+    Tracking, effort and estimate metrics of one run from a ``data`` dict.
+
+    RMS and max are over every step where the signal exists (the whole run) and
+    over the steps with t ≥ ``transient``. Returns {"tracking", "effort",
+    "estimates", "computed", "not_computed"}.
+    """
+    t = np.asarray(data['t'], dtype=float)
+    after = t >= transient - 1e-9
+    whole = np.ones_like(t, dtype=bool)
+    computed, not_computed = [], {}
+    out = {'transient_s': transient}
+
+    tracking = {}
+    src = None
+    for j in (1, 2):
+        e = figures.tracking_error(data, j)
+        if e is None:
+            continue
+        if src is None:
+            src = ('q_d − q (reference trajectory and joint states)'
+                   if figures._get(data, f'q_{j}') is not None and figures._get(data, f'qref_{j}') is not None
+                   else "y1 of the controller's signals (no q or no q_d recorded)")
+        r, m = _stats(e, whole)
+        ra, ma = _stats(e, after)
+        n = int(np.isfinite(e).sum())
+        tracking[f'joint{j}'] = {'rms': _f(r), 'max_abs': _f(m), 'rms_after_transient': _f(ra),
+                                 'max_abs_after_transient': _f(ma), 'samples': n,
+                                 'final': _f(e[np.isfinite(e)][-1]) if n else None}
+    if tracking:
+        tracking['source'] = src
+        computed.append('tracking error')
+        q1, q2, xr, yr = (figures._get(data, n) for n in ('q_1', 'q_2', 'xref', 'yref'))
+        if all(a is not None for a in (q1, q2, xr, yr)):
+            x, y = figures.forward_kinematics(L1, L2, q1, q2)
+            ce = np.hypot(xr - x, yr - y)
+            r, m = _stats(ce, whole)
+            ra, ma = _stats(ce, after)
+            tracking['cartesian'] = {'rms_m': _f(r), 'max_m': _f(m), 'rms_after_transient_m': _f(ra),
+                                     'max_after_transient_m': _f(ma), 'L1': L1, 'L2': L2}
+            computed.append('Cartesian error')
+        else:
+            not_computed['Cartesian error'] = 'needs q (/joint_states) and (x_d, y_d) (/reference/point)'
+    else:
+        not_computed['tracking error'] = ('needs q (/joint_states) and q_d (/reference/joint_trajectory), '
+                                          'or y1 (/rfnn_controller/signals)')
+    out['tracking'] = tracking
+
+    effort = {}
+    for kind, base, what in (('commanded', 'cmd', 'τd sent on /effort_controller/commands'),
+                             ('commanded', 'tau_d', "τd from the controller's signals"),
+                             ('applied', 'tau', 'τ after the deadzone (/joint_states effort)'),
+                             ('controller_u', 'u', 'u before the deadzone precompensation (signals)')):
+        if kind in effort:
+            continue
+        entry = {}
+        for j in (1, 2):
+            v = figures._get(data, f'{base}_{j}')
+            if v is None:
+                continue
+            r, p = _stats(v, whole)
+            ra, pa = _stats(v, after)
+            entry[f'joint{j}'] = {'rms': _f(r), 'peak': _f(p), 'rms_after_transient': _f(ra),
+                                  'peak_after_transient': _f(pa)}
+        if entry:
+            entry['source'] = what
+            effort[kind] = entry
+    if effort:
+        computed.append('control effort')
+    else:
+        not_computed['control effort'] = 'needs /effort_controller/commands or /joint_states effort'
+    out['effort'] = effort
+
+    from ..core.controllers import VARIANTS
+    variant = VARIANTS.get(controller) if controller else None
+    tp = true_params or {}
+    estimates = {}
+    for base, label, _ in ESTIMATED_PARAMETERS:
+        for j in (1, 2):
+            v = figures._get(data, f'{base}_{j}')
+            if v is None:
+                continue
+            fin = v[np.isfinite(v)]
+            tv = (tp.get(base) or (None, None))[j - 1]
+            e = {'initial': _f(fin[0]), 'final': _f(fin[-1]), 'mean': _f(np.mean(fin)),
+                 'mean_after_transient': _f(np.mean(v[after & np.isfinite(v)])) if (after & np.isfinite(v)).any() else None,
+                 'true': _f(tv) if tv is not None else 'unknown'}
+            if tv is not None and tv != 0:
+                e['final_relative_error'] = _f((fin[-1] - tv) / tv)
+            if variant is not None:
+                adapted = variant[2] if base.startswith('d_') else variant[1]
+                if not adapted:
+                    e['note'] = f'not adapted by {controller} (held at its initial value)'
+            estimates[f'{base}_{j}'] = e
+    for hat, true, label in ESTIMATED_STATES:
+        for j in (1, 2):
+            h = figures._get(data, f'{hat}_{j}')
+            if h is None:
+                continue
+            fin = h[np.isfinite(h)]
+            e = {'final': _f(fin[-1]), 'mean': _f(np.mean(fin))}
+            tv = figures._get(data, f'{true}_{j}')
+            if tv is not None:
+                both = np.isfinite(h) & np.isfinite(tv)
+                tfin = tv[both]
+                d = h - tv
+                r, m = _stats(d, both)
+                ra, _ = _stats(d, both & after)
+                e.update({'true_final': _f(tfin[-1]) if tfin.size else None,
+                          'true_mean': _f(np.mean(tfin)) if tfin.size else None,
+                          'rms_error': _f(r), 'max_abs_error': _f(m), 'rms_error_after_transient': _f(ra)})
+            else:
+                e['true'] = 'unknown (/plant/true_signals not recorded)'
+            estimates[f'{hat}_{j}'] = e
+    if estimates:
+        computed.append('estimates')
+    else:
+        not_computed['estimates'] = 'needs /rfnn_controller/signals'
+    out['estimates'] = estimates
+    out['computed'], out['not_computed'] = computed, not_computed
+    return out
+
+
+def _dist(x):
+    x = np.asarray(x, dtype=float)
+    if x.size == 0:
+        return None
+    return {'mean': _f(np.mean(x)), 'std': _f(np.std(x)), 'min': _f(np.min(x)),
+            'p50': _f(np.percentile(x, 50)), 'p99': _f(np.percentile(x, 99)), 'max': _f(np.max(x))}
+
+
+def timing_metrics(rec) -> dict:
+    """Rates, stamp regularity, latencies and message counts of a Recording."""
+    dt_ns = rec.dt * 1e9
+    out = {'dt_s': rec.dt, 'messages_per_topic': dict(sorted(rec.counts.items()))}
+    js = rec.timing.get(JOINT_STATES)
+    if js is not None and len(js['k']):
+        k, st, lg = js['k'], js['stamp_ns'], js['log_ns']
+        uk = np.unique(k)
+        span = int(k.max() - k.min() + 1)
+        d_stamp = np.diff(np.sort(st))
+        d_log = np.diff(lg)
+        entry = {
+            'count': int(len(k)), 'first_step': int(k.min()), 'last_step': int(k.max()),
+            'sim_duration_s': _f((k.max() - k.min()) * rec.dt),
+            'missing_steps': int(span - len(uk)), 'duplicate_stamps': int(len(k) - len(uk)),
+            'stamps_off_grid': int(np.sum(np.abs(st - np.round(st / dt_ns) * dt_ns) > 0.5)),
+            'rate_sim_hz': _f(1e9 / np.mean(d_stamp)) if d_stamp.size else None,
+            'stamp_jitter_ns': ({'std': _f(np.std(d_stamp - dt_ns)),
+                                 'max_abs': _f(np.max(np.abs(d_stamp - dt_ns)))} if d_stamp.size else None),
+        }
+        if d_log.size and lg[-1] > lg[0]:
+            wall = (lg[-1] - lg[0]) / 1e9
+            entry['rate_wall_hz'] = _f((len(lg) - 1) / wall)
+            entry['receive_interval_us'] = _dist(d_log / 1e3)
+            entry['real_time_factor'] = _f((st.max() - st.min()) / 1e9 / wall)
+        out['joint_states'] = entry
+    cm = rec.timing.get(COMMANDS)
+    if cm is not None:
+        entry = {'count': int(len(cm['log_ns']))}
+        if js is not None and 'k' in cm:
+            state_log = dict(zip(js['k'].tolist(), js['log_ns'].tolist()))
+            pairs = [(lt, state_log[k]) for lt, k in zip(cm['log_ns'].tolist(), cm['k'].tolist())
+                     if k in state_log]
+            if pairs:
+                lat = np.array([a - b for a, b in pairs], dtype=float) / 1e3
+                entry['recorder_observed_latency_us'] = _dist(lat)
+                entry['recorder_observed_latency_note'] = (
+                    'arrival at the recorder of the command for step k minus that of state k '
+                    "(both delivered by DDS to the recorder; the plant's own measurement is "
+                    'under plant_diagnostics)')
+        out['commands'] = entry
+    for topic, key in ((SIGNALS, 'signals'), (TRUE_SIGNALS, 'true_signals'), (REF_POINT, 'reference_point')):
+        tm = rec.timing.get(topic)
+        if tm is not None:
+            k = tm['k']
+            out[key] = {'count': int(len(k)), 'first_step': int(k.min()), 'last_step': int(k.max()),
+                        'missing_steps': int(k.max() - k.min() + 1 - len(np.unique(k)))}
+    out['plant_diagnostics'] = diagnostics_summary(rec.diagnostics)
+    return out
+
+
+def diagnostics_summary(diags) -> dict | None:
+    """The plant's own report: the last status, and every numeric latency key over time."""
+    if not diags:
+        return None
+    last = diags[-1][1]
+    series = {}
+    for _, d in diags:
+        for name, values in d.items():
+            for key, value in values.items():
+                if 'latency' in key.lower():
+                    try:
+                        series.setdefault(f'{name}/{key}', []).append(float(value))
+                    except ValueError:
+                        pass
+    latency = {k: {'last': _f(v[-1]), 'max': _f(max(v)), 'mean': _f(float(np.mean(v)))}
+               for k, v in series.items()}
+    return {'count': len(diags), 'last_status': last,
+            'command_latency': latency or 'not reported (lockstep, or no latency keys)'}
