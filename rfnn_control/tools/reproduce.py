@@ -5,6 +5,12 @@ Cases I, II, III(i), III(ii) for the four RFNN controllers, and the constrained
 task (Section 5.2) for PD, RFNN and RFNN_WDFO. results.json is strict JSON: a
 value that is not a finite number (a diverged run) is written as null, as the
 analysis writes it.
+
+Beyond the paper (``beyond_paper`` in results.json, beyond_paper.md): Case I
+for PD, the four RFNN variants and the baselines CT_LuGre, PID_FF, IDEAL under
+the paper's ideal conditions, under config/realistic.yaml (2^20-count encoder,
+filtered differenced velocity, one step of command delay) and under that preset
+with the gains lowered (config/realistic_retuned.yaml).
 """
 from __future__ import annotations
 
@@ -18,8 +24,8 @@ import sys
 
 import numpy as np
 
-from ..core.params import default_config_dir, load_cases, load_config
-from ..core.simulation import rms, simulate, simulate_constrained
+from ..core.params import BASELINES, default_config_dir, load_cases, load_config
+from ..core.simulation import rms, run as run_config, simulate, simulate_constrained
 
 CASES = ('I', 'II', 'III_i', 'III_ii')
 RFNN_CONTROLLERS = ('RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO')
@@ -29,6 +35,14 @@ PAPER_TABLE3 = {  # Table 3, Case I: RMS joint tracking error (rad)
     'RFNN_WDO': [3.72e-4, 2.62e-4], 'RFNN_WDFO': [1.73e-4, 2.93e-6],
 }
 DEFAULT_DURATION = 5.0
+BEYOND_CONTROLLERS = ('PD',) + RFNN_CONTROLLERS + BASELINES
+BEYOND_CONDITIONS = {   # name: parameter files loaded on top of config/paper.yaml
+    'paper': (),
+    'realistic': ('realistic.yaml',),
+    'realistic_retuned': ('realistic.yaml', 'realistic_retuned.yaml'),
+}
+BEYOND_TITLES = {'paper': "paper's conditions", 'realistic': 'config/realistic.yaml',
+                 'realistic_retuned': 'realistic, gains lowered'}
 
 
 def summarize(result) -> dict:
@@ -215,6 +229,147 @@ def run_matrix(cases=CASES, controllers=RFNN_CONTROLLERS, duration=DEFAULT_DURAT
     return results, kept
 
 
+def beyond_config(conditions: str, controller: str) -> dict:
+    """
+    Return the validated Case I configuration of one beyond-the-paper run.
+
+    Parameters
+    ----------
+    conditions : str
+        A key of :data:`BEYOND_CONDITIONS`.
+    controller : str
+        One of :data:`BEYOND_CONTROLLERS`.
+
+    Returns
+    -------
+    dict
+        {node: {param: value}}: config/paper.yaml, the preset's files, the controller.
+
+    """
+    base = default_config_dir()
+    files = [base / 'paper.yaml'] + [base / f for f in BEYOND_CONDITIONS[conditions]]
+    return load_config(files, overrides={'controller_node': {'controller': controller},
+                                         'plant_node': {'case': 'I'}})
+
+
+def _run_beyond(job):
+    conditions, controller, duration = job
+    try:
+        summary = summarize(run_config(beyond_config(conditions, controller), duration, 'I'))
+    except (ValueError, FloatingPointError) as exc:    # a controller that gave up: a row
+        summary = {'rms_rad': [None, None], 'max_abs_rad': [None, None], 'diverged': True,
+                   'steps': 0, 'error': str(exc)}
+    summary['in_paper'] = False
+    return conditions, controller, summary
+
+
+def run_beyond(duration=DEFAULT_DURATION, workers=None, progress=True) -> dict:
+    """
+    Run Case I for every beyond-the-paper controller under every condition preset.
+
+    Parameters
+    ----------
+    duration : float
+        Simulated seconds per run.
+    workers : int, optional
+        Processes (default: all cores).
+    progress : bool
+        Show a progress bar on stderr.
+
+    Returns
+    -------
+    dict
+        {conditions: {controller: summary}}: ``summarize``'s fields plus
+        ``in_paper`` False (and ``error`` for a run that raised).
+
+    """
+    jobs = [(c, k, duration) for c in BEYOND_CONDITIONS for k in BEYOND_CONTROLLERS]
+    out = {c: {} for c in BEYOND_CONDITIONS}
+    bar = _progress(len(jobs), progress)
+    with ProcessPoolExecutor(max_workers=workers or min(len(jobs), os.cpu_count() or 1)) as pool:
+        for conditions, ctrl, summary in pool.map(_run_beyond, jobs):
+            out[conditions][ctrl] = summary
+            bar.update(1)
+    bar.close()
+    return out
+
+
+def _cell(summary: dict, i: int, dt: float) -> str:
+    if summary['diverged']:
+        steps = summary['steps']
+        return f'diverged at {steps * dt:.3f} s' if steps else 'diverged (run raised)'
+    return f"{summary['rms_rad'][i]:.3g}"
+
+
+def beyond_markdown(beyond: dict, dt: float = 1e-3) -> str:
+    """
+    Return the beyond-the-paper table: Case I RMS per link, per controller and preset.
+
+    Parameters
+    ----------
+    beyond : dict
+        ``run_beyond``'s result.
+    dt : float
+        Sample period (s), to say when a run diverged.
+
+    Returns
+    -------
+    str
+        Markdown, under a heading that says it is not in the paper.
+
+    """
+    sets = list(beyond)
+    head = ' | '.join(f'{BEYOND_TITLES.get(c, c)} link {i}' for c in sets for i in (1, 2))
+    lines = ['# Beyond the paper (not in Park & Han 2011): Case I RMS tracking error (rad)', '',
+             'Baselines CT_LuGre, PID_FF, IDEAL and the real-arm presets are ours '
+             '(docs/model.md, "Beyond the paper"). realistic = config/realistic.yaml: '
+             '2^20-count encoder, differenced velocity through a 200 Hz low-pass, one step '
+             'of command delay; gains lowered = config/realistic_retuned.yaml on top.', '',
+             f'| controller | {head} |', '|---' * (1 + 2 * len(sets)) + '|']
+    for ctrl in BEYOND_CONTROLLERS:
+        cells = [_cell(beyond[c][ctrl], i, dt) for c in sets for i in range(2)
+                 if ctrl in beyond[c]]
+        lines.append(f'| {ctrl} | ' + ' | '.join(cells) + ' |')
+    lines += ['', 'Each row: the same controller and parameters as `rfnn sim` would run; '
+              'RMS of q_d minus the true q over the whole run.']
+    return '\n'.join(lines) + '\n'
+
+
+def beyond_winners(beyond: dict) -> list:
+    """
+    Say which controller has the lowest RMS on each link under each preset.
+
+    Parameters
+    ----------
+    beyond : dict
+        ``run_beyond``'s result.
+
+    Returns
+    -------
+    list of str
+        One line per preset (IDEAL, the lower bound, left out of the ranking).
+
+    """
+    out = []
+    for conditions, rows in beyond.items():
+        words = []
+        for i in range(2):
+            ok = {k: v['rms_rad'][i] for k, v in rows.items()
+                  if k != 'IDEAL' and not v['diverged'] and v['rms_rad'][i] is not None}
+            if not ok:
+                words.append(f'link {i + 1}: every controller diverged')
+                continue
+            ranked = sorted(ok, key=ok.get)
+            best = ranked[0]
+            nxt = (f', {ok[ranked[1]] / ok[best]:.3g}x below {ranked[1]}'
+                   if len(ranked) > 1 else '')
+            words.append(f'link {i + 1}: {best} {ok[best]:.3g} rad{nxt}')
+        n_div = sum(v['diverged'] for v in rows.values())
+        out.append(f'beyond the paper, {BEYOND_TITLES.get(conditions, conditions)}: '
+                   + '; '.join(words) + f' ({n_div} of {len(rows)} diverged)')
+    return out
+
+
 def _progress(total, enabled):
     from tqdm import tqdm
     return tqdm(total=total, desc='reproduce', unit='run', disable=not enabled,
@@ -350,6 +505,8 @@ def add_arguments(name, p):
                    choices=RFNN_CONTROLLERS)
     p.add_argument('--no-constrained', action='store_true',
                    help='skip the constrained task (Section 5.2)')
+    p.add_argument('--no-beyond', action='store_true',
+                   help='skip the beyond-the-paper table (baselines, realistic conditions)')
     p.add_argument('--workers', type=int, default=None, help='processes (default: all cores)')
     p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
@@ -369,11 +526,21 @@ def run(name, args) -> int:
     if complete:
         doc['targets'] = targets_report(results)
         (out / 'table3.md').write_text(table3_markdown(results['I']))
+    if not args.no_beyond:
+        doc['beyond_paper'] = run_beyond(args.duration, args.workers, not args.no_progress)
+        doc['settings']['beyond_paper'] = {'case': 'I', 'conditions': {
+            c: [str(default_config_dir() / f) for f in files]
+            for c, files in BEYOND_CONDITIONS.items()}}
+        (out / 'beyond_paper.md').write_text(
+            beyond_markdown(doc['beyond_paper'], doc['settings']['config']['plant_node']['dt']))
     write_results(out / 'results.json', doc)
     figures = [] if args.no_figures else write_figures(out, kept, args.duration)
-    print(f"wrote {out / 'results.json'}" + (f", {out / 'table3.md'}" if complete else ''))
+    print(f"wrote {out / 'results.json'}" + (f", {out / 'table3.md'}" if complete else '')
+          + ('' if args.no_beyond else f", {out / 'beyond_paper.md'}"))
     for f in figures:
         print(f'wrote {out / f}')
     for line in doc.get('targets', []):
+        print('  ' + line)
+    for line in [] if args.no_beyond else beyond_winners(doc['beyond_paper']):
         print('  ' + line)
     return 0
