@@ -51,7 +51,10 @@ def add_arguments(name, parser):
                         help='free arm (default) or the constrained arm of Section 5.2 '
                              '(adds config/constrained.yaml: end effector on a line)')
     parser.add_argument('--case', default='I', choices=('I', 'II', 'III_i', 'III_ii'))
-    parser.add_argument('--controller', default='RFNN_WDFO', choices=P.CONTROLLERS)
+    parser.add_argument('--controller', default='RFNN_WDFO',
+                        choices=P.CONTROLLERS + tuple(b for b in P.BASELINES if b != 'IDEAL'),
+                        help="the paper's controllers or the baselines CT_LuGre, PID_FF "
+                             '(IDEAL needs the true plant: in-process only, rfnn reproduce)')
     parser.add_argument('--reference', default='circle', choices=P.REFERENCES)
     parser.add_argument('--duration', type=float, default=5.0,
                         help='simulated seconds (default 5)')
