@@ -147,6 +147,16 @@ def read_journal(path: Path) -> dict:
     return rows
 
 
+def _repair(path: Path):
+    """Cut a torn last line (a crash mid-write) so that appends start on a fresh line."""
+    if not path.exists():
+        return
+    data = path.read_bytes()
+    if data and not data.endswith(b'\n'):
+        with open(path, 'r+b') as f:
+            f.truncate(data.rfind(b'\n') + 1)
+
+
 def append_journal(f, rows):
     """Append rows to the open journal and push them to disk before going on."""
     for r in rows:
@@ -289,6 +299,7 @@ def execute(plan, out: Path, client, batch: int | None = None, progress: bool = 
     from distributed import as_completed
     from tqdm import tqdm
     jpath = out / 'journal.jsonl'
+    _repair(jpath)
     done = read_journal(jpath)
     todo = [r for r in plan.runs if r['key'] not in done]
     n_workers = max(1, len(client.scheduler_info().get('workers', {})))

@@ -1,0 +1,290 @@
+"""
+``rfnn study``: a small study on a LocalCluster and on an external Dask cluster.
+
+The external cluster is a ``dask scheduler`` and two ``dask worker`` processes
+on 127.0.0.1; one worker is killed mid-study and the study is interrupted
+(SIGINT), then resumed. The tables must be complete, without duplicates and
+equal to the LocalCluster's to the bit; rows must equal direct simulate()
+calls; the compiled metrics-only loop must equal the logged path.
+"""
+import json
+import os
+from pathlib import Path
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from rfnn_control.core import fast
+from rfnn_control.core.params import load_config
+from rfnn_control.core.simulation import simulate
+from rfnn_control.tools.cli import main
+from rfnn_control.tools.study import METRICS, read_journal
+
+ROOT = Path(__file__).resolve().parent.parent
+VENV_BIN = Path(sys.executable).parent
+SPEC = """
+name: small
+duration: {duration}
+cases: [I]
+controllers: [RFNN_WDFO, PID_FF]
+grid:
+  controller_node.Lambda1: [[300.0, 300.0], [500.0, 500.0]]
+monte_carlo:
+  n: {n}
+  seed: 7
+  parameters:
+    plant_node.sigma0: {{uniform: [0.7, 1.3], relative: true}}
+    plant_node.deadzone_plus: {{normal: [1.0, 0.2], relative: true, truncate: [0.5, 1.5]}}
+    plant_node.m2: {{uniform: [0.0, 1.0], add: true}}
+seeds: [1, 2]
+report:
+  - {{kind: ecdf, metric: rms_2}}
+  - {{kind: win_rate, metric: rms_2}}
+  - {{kind: divergence}}
+  - {{kind: sweep, x: controller_node.Lambda1, metric: rms_1}}
+"""
+COLUMNS = ['case', 'controller', 'controller_node.Lambda1', 'plant_node.sigma0',
+           'plant_node.deadzone_plus', 'plant_node.m2', 'draw', 'seed', *METRICS,
+           'diverged', 'status', 'error', 'wall_s', 'key']
+
+
+def _spec(tmp_path, duration=0.2, n=3):
+    p = tmp_path / 'small.yaml'
+    p.write_text(SPEC.format(duration=duration, n=n), encoding='utf-8')
+    return p
+
+
+def _table(out):
+    t = pq.read_table(out / 'runs.parquet')
+    return t.column_names, t.to_pylist()
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def _overrides(row):
+    ov = {}
+    for c in COLUMNS:
+        if '.' in c:
+            node, name = c.split('.')
+            ov.setdefault(node, {})[name] = row[c]
+    ov.setdefault('controller_node', {})['seed'] = row['seed']
+    return ov
+
+
+@pytest.fixture(scope='module')
+def local_study(tmp_path_factory):
+    """Run the small study (2 s runs) on a 2-worker LocalCluster, once for the module."""
+    tmp = tmp_path_factory.mktemp('local')
+    spec, out = _spec(tmp, duration=2.0, n=4), tmp / 'out'
+    rc = main(['study', str(spec), '--out', str(out), '--workers', '2', '--no-progress'])
+    assert rc == 0
+    return spec, out
+
+
+def test_local_cluster_table(local_study):
+    spec, out = local_study
+    cols, rows = _table(out)
+    assert cols == COLUMNS
+    assert len(rows) == 1 * 2 * 2 * 4 * 2
+    assert len({r['key'] for r in rows}) == len(rows)
+    assert all(r['status'] == 'ok' and r['error'] == '' for r in rows), rows
+    meta = json.loads((out / 'study.json').read_text())
+    assert meta['complete'] and sum(meta['per_worker_runs'].values()) == len(rows)
+    assert len(meta['per_worker_runs']) == 2
+    assert meta['versions']['dask'] and meta['resolved']['monte_carlo']['plant_node.sigma0']
+    report = (out / 'report.md').read_text()
+    assert 'ECDF' in report and 'win rate' in report and '.png' in report
+    for line in report.splitlines():
+        if line.startswith('!['):
+            assert (out / line.split('(')[-1].rstrip(')')).is_file()
+    # paired draws: both controllers and both grid points see the same plant
+    by_draw = {}
+    for r in rows:
+        by_draw.setdefault(r['draw'], set()).add(json.dumps(r['plant_node.sigma0']))
+    assert all(len(v) == 1 for v in by_draw.values()) and len(by_draw) == 4
+    # relative draws are stored multiplied out, additive ones added
+    defaults = load_config()
+    assert all(0.7 * d <= v <= 1.3 * d for r in rows
+               for v, d in zip(r['plant_node.sigma0'], defaults['plant_node']['sigma0']))
+    assert all(0.75 <= r['plant_node.m2'] <= 1.75 for r in rows)
+    csv_lines = (out / 'runs.csv').read_text().splitlines()
+    assert csv_lines[0].split(',') == COLUMNS and len(csv_lines) == len(rows) + 1
+
+
+def test_rows_equal_direct_simulate(local_study):
+    _, out = local_study
+    _, rows = _table(out)
+    for r in rows[::5]:      # both controllers (compiled and logged path), several draws
+        m = fast.metrics_of(simulate(r['case'], r['controller'], 2.0, overrides=_overrides(r)))
+        for k in METRICS:
+            assert r[k] == m[k] or (np.isnan(r[k]) and np.isnan(m[k])), (k, r, m)
+        assert r['diverged'] == m['diverged']
+
+
+def test_resume_runs_nothing_twice(local_study, tmp_path):
+    spec, out = local_study
+    copy = tmp_path / 'out'
+    copy.mkdir()
+    lines = (out / 'journal.jsonl').read_text().splitlines()
+    # an interrupted study: 5 runs missing and a torn last line
+    (copy / 'journal.jsonl').write_text('\n'.join(lines[:-5]) + '\n' + lines[-5][:30])
+    assert main(['study', str(spec), '--out', str(copy), '--resume', '--workers', '2',
+                 '--no-progress']) == 0
+    journal = (copy / 'journal.jsonl').read_text().splitlines()
+    keys = [json.loads(x)['key'] for x in journal]
+    assert len(keys) == len(lines) and len(set(keys)) == len(keys)
+    assert main(['study', str(spec), '--out', str(copy), '--workers', '1',
+                 '--no-progress']) == 0
+    assert (copy / 'journal.jsonl').read_text().splitlines() == journal   # nothing ran
+    _, a = _table(copy)
+    _, b = _table(out)
+    assert [{k: r[k] for k in METRICS + ('key',)} for r in a] == \
+        [{k: r[k] for k in METRICS + ('key',)} for r in b]
+
+
+def test_scheduler_killed_worker_interrupt_resume(local_study, tmp_path):
+    spec, local_out = local_study
+    port = _free_port()
+    address = f'tcp://127.0.0.1:{port}'
+    env = {**os.environ, 'PYTHONPATH': str(ROOT)}
+    procs = []
+
+    def start(*cmd):
+        procs.append(subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.DEVNULL))
+        return procs[-1]
+
+    try:
+        start(str(VENV_BIN / 'dask'), 'scheduler', '--host', '127.0.0.1', '--port', str(port),
+              '--no-dashboard')
+        workers = [start(str(VENV_BIN / 'dask'), 'worker', address, '--nthreads', '1',
+                         '--no-nanny', '--no-dashboard', '--host', '127.0.0.1')
+                   for _ in range(2)]
+        out = tmp_path / 'out'
+        cmd = [sys.executable, '-m', 'rfnn_control.tools.cli', 'study', str(spec), '--out',
+               str(out), '--scheduler', address, '--batch', '1', '--no-progress']
+        _wait_workers(address, 2)
+        study = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                                 stderr=subprocess.PIPE, text=True)
+        procs.append(study)
+        journal = out / 'journal.jsonl'
+        _wait_lines(journal, 2, study)
+        workers[0].kill()                         # a worker dies mid-study
+        _wait_lines(journal, 10, study)
+        study.send_signal(signal.SIGINT)          # then Ctrl-C
+        _, err = study.communicate(timeout=60)
+        assert study.returncode == 130, err
+        assert 'incomplete' in err
+        cols, rows = _table(out)
+        done = read_journal(journal)
+        assert cols == COLUMNS and 10 <= len(rows) < 32
+        assert {r['key'] for r in rows} == set(done) and len(done) == len(rows)
+        # resume on the surviving worker: runs only what is missing
+        cmd.append('--resume')
+        res = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+        assert res.returncode == 0, res.stderr
+        keys = [json.loads(x)['key'] for x in journal.read_text().splitlines()]
+        assert len(keys) == len(set(keys)) == 32
+        _, rows = _table(out)
+        _, local = _table(local_out)
+        assert [{k: r[k] for k in METRICS + ('key', 'status')} for r in rows] == \
+            [{k: r[k] for k in METRICS + ('key', 'status')} for r in local]
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.kill()
+            p.wait(timeout=30)
+
+
+def _wait_workers(address, n, timeout=60):
+    from distributed import Client
+    with Client(address, timeout='30s') as c:
+        c.wait_for_workers(n, timeout=timeout)
+
+
+def _wait_lines(path, n, proc, timeout=90):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if path.exists() and path.read_text().count('\n') >= n:
+            return
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.005)
+    raise AssertionError(f'{path}: fewer than {n} runs after {timeout} s')
+
+
+@pytest.mark.parametrize('mutate, words', [
+    (lambda s: s.replace('controller_node.Lambda1:', 'controller_node.Lambda9:'),
+     ['controller_node.Lambda9', "no parameter 'Lambda9'"]),
+    (lambda s: s.replace('[[300.0, 300.0], [500.0, 500.0]]', '[[300.0, -5.0]]'),
+     ['controller_node.Lambda1', '-5.0']),
+    (lambda s: s.replace(', truncate: [0.5, 1.5]', ''),
+     ['plant_node.deadzone_plus', 'normal [1.0, 0.2]', 'unbounded']),
+    (lambda s: s.replace('uniform: [0.7, 1.3]', 'uniform: [-0.5, 1.3]'),
+     ['plant_node.sigma0', '-387.5']),
+    (lambda s: s.replace('PID_FF', 'NOPE'), ['controllers', 'NOPE']),
+    (lambda s: s.replace('seeds:', 'sedes:'), ['unknown key', 'sedes']),
+])
+def test_bad_specs_refused_before_any_run(tmp_path, capsys, mutate, words):
+    p = tmp_path / 'bad.yaml'
+    p.write_text(mutate(SPEC.format(duration=0.2, n=3)), encoding='utf-8')
+    assert main(['study', str(p), '--out', str(tmp_path / 'out'), '--no-progress']) == 2
+    err = capsys.readouterr().err
+    assert all(w in err for w in words), err
+    assert 'Traceback' not in err and not (tmp_path / 'out').exists()
+
+
+def test_cross_field_rule_refused(tmp_path, capsys):
+    spec = SPEC.format(duration=0.2, n=3).replace(
+        'plant_node.m2: {uniform: [0.0, 1.0], add: true}',
+        'plant_node.Ts: {uniform: [0.5, 0.6], relative: true}')
+    p = tmp_path / 'bad.yaml'
+    p.write_text(spec, encoding='utf-8')
+    assert main(['study', str(p), '--out', str(tmp_path / 'out'), '--no-progress']) == 2
+    err = capsys.readouterr().err
+    assert "'Tc'" in err and 'Ts' in err and 'draw 0' in err, err
+
+
+@pytest.mark.parametrize('case', ['I', 'II', 'III_i', 'III_ii'])
+def test_compiled_loop_equals_logged_path(case):
+    variants = [{}, {'controller_node': {'friction_adaptation': 'oracle'}},
+                {'controller_node': {'deadzone_selector': 'effort', 'precomp_smoothing': 2.0}},
+                {'trajectory_node': {'reference': 'line'}, 'plant_node': {'substeps': 3}}]
+    for controller in ('PD', 'RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO'):
+        for extra in variants if controller == 'RFNN_WDFO' else variants[:1]:
+            ov = {k: dict(v) for k, v in extra.items()}
+            ov.setdefault('controller_node', {})['controller'] = controller
+            ov.setdefault('plant_node', {})['case'] = case
+            cfg = load_config(overrides=ov)
+            assert fast.unsupported(cfg, load_config()) is None
+            a = fast.run_metrics(cfg, 1.2, case)
+            b = fast.metrics_of(simulate(case, controller, 1.2, overrides=ov))
+            assert a == b or all(a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]) for k in a), \
+                (controller, extra, a, b)
+
+
+def test_compiled_loop_diverges_as_logged():
+    ov = {'controller_node': {'controller': 'RFNN_WDFO', 'Lambda1': [5000.0, 5000.0],
+                              'Lambda2': [5000.0, 5000.0]}}
+    cfg = load_config(overrides=ov)
+    a = fast.run_metrics(cfg, 1.0)
+    b = fast.metrics_of(simulate('I', 'RFNN_WDFO', 1.0, overrides=ov))
+    assert a['diverged'] and b['diverged'] and a['steps'] == b['steps'] < 1001
+    assert all(a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]) for k in a)
+
+
+def test_unsupported_goes_the_logged_way():
+    d = load_config()
+    cfg = load_config(overrides={'plant_node': {'command_delay_steps': 2}})
+    assert 'command_delay_steps' in fast.unsupported(cfg, d)
+    cfg = load_config(overrides={'controller_node': {'controller': 'CT_LuGre'}})
+    assert 'CT_LuGre' in fast.unsupported(cfg, d)
