@@ -8,9 +8,8 @@ Skipped with the reason where namespaces do not work (not root, no ip).
 """
 import os
 
-import pytest
-
 from netns_support import dds_env, probe_topics, skip_unless_netns, start_probe
+import pytest
 from rfnn_control import interfaces as ifc
 from rfnn_control.tools import netns
 
