@@ -86,7 +86,7 @@ def destroy(executor, *nodes):
 
 def test_lockstep_closed_loop_matches_simulate(ros):
     probe = Probe()
-    plant = PlantNode(plant_opts(STEPS * 1e-3, [f'{ifc.JOINT_STATES}=2']))
+    plant = active(PlantNode(plant_opts(STEPS * 1e-3, [f'{ifc.JOINT_STATES}=2'])))
     ctrl = active(ControllerNode())
     traj = TrajectoryNode()
     ex = SingleThreadedExecutor()
@@ -149,7 +149,7 @@ def test_lockstep_closed_loop_matches_simulate(ros):
 
 
 def test_bad_commands_are_ignored(ros):
-    plant = PlantNode(plant_opts(None, []))
+    plant = active(PlantNode(plant_opts(None, [])))
     tester = rclpy.create_node('bad_commander')
     pub = tester.create_publisher(Float64MultiArray, ifc.COMMANDS, qos.STATE_QOS)
     ex = SingleThreadedExecutor()
@@ -159,8 +159,8 @@ def test_bad_commands_are_ignored(ros):
     for data in ([1.0], [1.0, 2.0, 3.0], [math.nan, 0.0], [0.0, math.inf], [-math.inf, 1.0],
                  [2e9, 0.0]):
         pub.publish(Float64MultiArray(data=data))
-    spin_until(ex, lambda: plant.n_bad == 6)
-    assert plant.k == 0 and plant.cmd_for_k is None    # nothing was integrated
+    spin_until(ex, lambda: plant.stats.bad == 6)
+    assert plant.k == 0 and plant.stepper.cmd_for_k is None    # nothing was integrated
     pub.publish(Float64MultiArray(data=[1.0, -1.0]))
     spin_until(ex, lambda: plant.k == 1)
     s = plant.plant.state
@@ -230,12 +230,13 @@ def test_parameters_validated_at_startup_and_on_change(ros):
                                                 Parameter('horizon', value=50)])
     assert traj.cfg['circle_radius'] == 0.02 and traj.horizon == 50
     traj.destroy_node()
-    plant = PlantNode(plant_opts(None, []), parameter_overrides=[Parameter('real_time_factor', value=1)])
-    assert plant.rtf == 1.0
+    plant = active(PlantNode(plant_opts(None, []),
+                             parameter_overrides=[Parameter('real_time_factor', value=1)]))
+    assert plant.timing.rtf == 1.0
     res = plant.set_parameters([Parameter('real_time_factor', value=-1.0)])[0]
     assert not res.successful and 'real_time_factor' in res.reason
     res = plant.set_parameters([Parameter('watchdog_timeout', value=0.1)])[0]
-    assert res.successful and plant.watchdog_timeout == 0.1
+    assert res.successful and plant.timing.watchdog_timeout == 0.1
     res = plant.set_parameters([Parameter('m1', value=4.0)])[0]
     assert not res.successful and 'read-only' in res.reason     # start-up only (schema)
     plant.destroy_node()
@@ -244,40 +245,41 @@ def test_parameters_validated_at_startup_and_on_change(ros):
 def test_free_running_applies_commands_from_their_arrival_substep(ros):
     """The command in force on a substep is the freshest that arrived before the
     substep began; the plant's step gets (new, previous, switch)."""
-    plant = PlantNode(plant_opts(None, []), parameter_overrides=[
-        Parameter('lockstep', value=False), Parameter('real_time_factor', value=1.0)])
+    plant = active(PlantNode(plant_opts(None, []), parameter_overrides=[
+        Parameter('lockstep', value=False), Parameter('real_time_factor', value=1.0)]))
+    st = plant.stepper
     calls = []
     real_step = plant.plant.step
     plant.plant.step = lambda *a: (calls.append(a), real_step(*a))[1]
     plant.start()
-    assert plant.priming                       # state 0 held until its command
+    assert st.priming                       # state 0 held until its command
     plant._on_command(Float64MultiArray(data=[1.0, 2.0]), {'received_timestamp': 0})
-    assert not plant.priming and plant.tau == (1.0, 2.0)
-    t0 = plant._step_wall_ns
-    h = plant.period / plant.plant.substeps * 1e9       # 0.5 ms
+    assert not st.priming and st.tau == (1.0, 2.0)
+    t0 = st.step_wall_ns
+    h = plant.timing.period / plant.plant.substeps * 1e9       # 0.5 ms
     # no new command: the one in force applies over the whole step
-    plant._step_free(time.monotonic())
+    st.step(time.monotonic())
     assert calls[-1] == ((1.0, 2.0),)
     # a command 0.3 ms into the step acts from substep 1 on
-    t0 = plant._step_wall_ns
-    plant.arrivals = [(t0 + int(0.6 * h), (3.0, 4.0))]
-    plant._step_free(time.monotonic())
+    t0 = st.step_wall_ns
+    st.arrivals = [(t0 + int(0.6 * h), (3.0, 4.0))]
+    st.step(time.monotonic())
     assert calls[-1] == ((3.0, 4.0), (1.0, 2.0), 1)
     # one that arrives after the last substep began acts from the next step
-    t0 = plant._step_wall_ns
-    plant.arrivals = [(t0 + int(1.5 * h), (5.0, 6.0))]
-    plant._step_free(time.monotonic())
+    t0 = st.step_wall_ns
+    st.arrivals = [(t0 + int(1.5 * h), (5.0, 6.0))]
+    st.step(time.monotonic())
     assert calls[-1] == ((3.0, 4.0),)
-    plant._step_free(time.monotonic())
+    st.step(time.monotonic())
     assert calls[-1] == ((5.0, 6.0),)
     # the watchdog: silence longer than watchdog_timeout -> safe_command
-    plant.last_cmd_mono = time.monotonic() - 10 * plant.watchdog_timeout
+    st.last_cmd_mono = time.monotonic() - 10 * plant.timing.watchdog_timeout
     plant._check()
-    assert plant.watchdog_tripped and plant.tau == plant.safe_command
-    plant._step_free(time.monotonic())
-    assert calls[-1] == (tuple(plant.safe_command),)
+    assert st.watchdog_tripped and st.tau == plant.timing.safe_command
+    st.step(time.monotonic())
+    assert calls[-1] == (tuple(plant.timing.safe_command),)
     plant._on_command(Float64MultiArray(data=[7.0, 8.0]), {'received_timestamp': 0})
-    assert not plant.watchdog_tripped
+    assert not st.watchdog_tripped
     plant.destroy_node()
 
 

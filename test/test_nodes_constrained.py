@@ -29,8 +29,8 @@ def test_constrained_lockstep_through_the_nodes_equals_the_in_process_run(ros):
     probe = Probe('probe_constrained')
     free = []
     probe.node.create_subscription(JointState, ifc.FREE_COORDINATE, free.append, qos.STATE_QOS)
-    plant = PlantNode(plant_opts(STEPS * 1e-3, [f'{ifc.JOINT_STATES}=2']),
-                      parameter_overrides=overrides('plant_node'))
+    plant = active(PlantNode(plant_opts(STEPS * 1e-3, [f'{ifc.JOINT_STATES}=2']),
+                             parameter_overrides=overrides('plant_node')))
     ctrl = active(ControllerNode(parameter_overrides=overrides('controller_node')))
     traj = TrajectoryNode(parameter_overrides=overrides('trajectory_node'))
     ex = SingleThreadedExecutor()

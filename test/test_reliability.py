@@ -32,6 +32,7 @@ from rfnn_control.ros.trajectory_node import TrajectoryNode  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
+from test_nodes import active  # noqa: E402  (configure + activate a managed node)
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 FUZZ = settings(max_examples=120, deadline=None,
@@ -89,7 +90,7 @@ def plant_state_finite(plant):
 # -- 1. bad messages ---------------------------------------------------------------
 @pytest.fixture(scope='module')
 def lockstep_plant(ros):
-    plant = PlantNode(plant_opts())
+    plant = active(PlantNode(plant_opts()))
     plant.start()
     yield plant
     plant.destroy_node()
@@ -103,7 +104,7 @@ def test_fuzz_plant_command_handler(lockstep_plant, data):
     log = capture(plant)
     plant.throttle._last.clear()
     plant.throttle._suppressed.clear()
-    k, n_bad = plant.k, plant.n_bad
+    k, n_bad = plant.k, plant.stats.bad
     lim = plant.effort_limit
     ok = len(data) == 2 and all(math.isfinite(v) and abs(v) <= lim for v in data)
     for _ in range(3):      # a burst: logged once
@@ -112,9 +113,9 @@ def test_fuzz_plant_command_handler(lockstep_plant, data):
             break
     assert plant_state_finite(plant) and not plant.finished
     if ok:
-        assert plant.k == k + 1 and plant.n_bad == n_bad and plant.cmd_for_k is None
+        assert plant.k == k + 1 and plant.stats.bad == n_bad and plant.stepper.cmd_for_k is None
     else:
-        assert plant.k == k and plant.n_bad == n_bad + 3
+        assert plant.k == k and plant.stats.bad == n_bad + 3
         errs = log.errors()
         assert len(errs) == 1, errs                       # rate-limited
         assert errs[0].startswith(ifc.COMMANDS + ': ignored a command:')
@@ -127,11 +128,12 @@ def test_fuzz_plant_command_handler(lockstep_plant, data):
 
 
 def test_plant_rejects_commands_over_effort_limit_at_the_handler(ros):
-    plant = PlantNode(plant_opts(), parameter_overrides=[Parameter('effort_limit', value=50.0)])
+    plant = active(PlantNode(plant_opts(),
+                             parameter_overrides=[Parameter('effort_limit', value=50.0)]))
     log = capture(plant)
     plant.start()
     plant._on_command(Float64MultiArray(data=[50.5, 0.0]), {})
-    assert plant.k == 0 and plant.n_bad == 1 and not plant.finished
+    assert plant.k == 0 and plant.stats.bad == 1 and not plant.finished
     assert 'entry 0 = 50.5 exceeds the effort limit 50' in log.errors()[0]
     plant._on_command(Float64MultiArray(data=[50.0, -50.0]), {})
     assert plant.k == 1 and plant_state_finite(plant)
@@ -297,9 +299,9 @@ def test_fuzz_recorder_takes_garbled_cdr(ros, tmp_path):
 
 # -- 2. commands stop arriving ------------------------------------------------------
 def test_watchdog_trips_reports_and_resumes(ros):
-    plant = PlantNode(plant_opts(), parameter_overrides=[
+    plant = active(PlantNode(plant_opts(), parameter_overrides=[
         Parameter('lockstep', value=False), Parameter('real_time_factor', value=1.0),
-        Parameter('watchdog_timeout', value=0.02), Parameter('safe_command', value=[0.5, -0.5])])
+        Parameter('watchdog_timeout', value=0.02), Parameter('safe_command', value=[0.5, -0.5])]))
     log = capture(plant)
     diags = []
     plant.pub_diag.publish = diags.append
@@ -308,15 +310,15 @@ def test_watchdog_trips_reports_and_resumes(ros):
     plant.plant.step = lambda *a: (calls.append(a[0]), real_step(*a))[1]
     plant.start()
     plant._on_command(Float64MultiArray(data=[1.0, 2.0]), {'received_timestamp': time.time_ns()})
-    plant._step_free(time.monotonic())
+    plant.stepper.step(time.monotonic())
     plant._check()
-    assert not plant.watchdog_tripped
+    assert not plant.stepper.watchdog_tripped
     time.sleep(0.05)                              # silence > watchdog_timeout
     plant._check()
-    assert plant.watchdog_tripped and plant.tau == (0.5, -0.5)
+    assert plant.stepper.watchdog_tripped and plant.stepper.tau == (0.5, -0.5)
     assert any('watchdog: no command' in t and 'safe_command [0.5, -0.5]' in t
                for _, t in log.lines)
-    plant._step_free(time.monotonic())
+    plant.stepper.step(time.monotonic())
     assert calls[-1] == (0.5, -0.5)                     # the safe command was applied
     plant._diagnostics()
     st_ = diags[-1].status[0]
@@ -324,10 +326,10 @@ def test_watchdog_trips_reports_and_resumes(ros):
     assert st_.level == DiagnosticStatus.WARN and 'watchdog tripped' in st_.message and vals['watchdog'] == 'tripped'
     # commands return: the plant resumes with them
     plant._on_command(Float64MultiArray(data=[3.0, 4.0]), {'received_timestamp': time.time_ns()})
-    assert not plant.watchdog_tripped
+    assert not plant.stepper.watchdog_tripped
     assert any('commands resumed' in t for _, t in log.lines)
-    plant._step_free(time.monotonic())
-    plant._step_free(time.monotonic())
+    plant.stepper.step(time.monotonic())
+    plant.stepper.step(time.monotonic())
     assert calls[-1] == (3.0, 4.0)
     plant._diagnostics()
     assert {kv.key: kv.value for kv in diags[-1].status[0].values}['watchdog'] == 'ok'
@@ -337,7 +339,8 @@ def test_watchdog_trips_reports_and_resumes(ros):
 
 
 def test_lockstep_timeout_fails_naming_the_topic(ros):
-    plant = PlantNode(plant_opts(), parameter_overrides=[Parameter('command_timeout', value=0.05)])
+    plant = active(PlantNode(plant_opts(),
+                             parameter_overrides=[Parameter('command_timeout', value=0.05)]))
     log = capture(plant)
     plant.start()
     plant._check()
@@ -353,21 +356,22 @@ def test_lockstep_timeout_fails_naming_the_topic(ros):
 def test_lockstep_republishes_the_waiting_state_to_a_restarted_controller(ros):
     """A controller that joins while the plant waits gets the state it must
     answer (the old one died with it): once, after a wait, never per check."""
-    plant = PlantNode(plant_opts(), parameter_overrides=[Parameter('command_timeout', value=10.0)])
+    plant = active(PlantNode(plant_opts(),
+                             parameter_overrides=[Parameter('command_timeout', value=10.0)]))
     capture(plant)
     sent = []
-    real = plant.pub_js.publish
-    plant.pub_js.publish = lambda m: (  # serialized bytes (serialization.CdrTemplate)
+    real = plant.pubs[ifc.JOINT_STATES].publish
+    plant.pubs[ifc.JOINT_STATES].publish = lambda m: (  # serialized bytes (serialization.CdrTemplate)
         sent.append(round(ifc.cdr_stamp_ns(m) / plant.dt_ns)), real(m))
     counts = iter([1, 1, 0, 1, 1, 1])
-    plant.pub_js.get_subscription_count = lambda: next(counts)
+    plant.pubs[ifc.JOINT_STATES].get_subscription_count = lambda: next(counts)
     plant.start()
     plant._on_command(Float64MultiArray(data=[0.0, 0.0]), {})
     assert sent == [0, 1]
-    plant._last_pub_mono -= 1.0                 # waiting for k=1 for a while
+    plant.stepper.last_pub_mono -= 1.0                 # waiting for k=1 for a while
     for _ in range(4):
         plant._check()
-    assert sent == [0, 1, 1] and plant.n_republished == 1
+    assert sent == [0, 1, 1] and plant.stats.republished == 1
     plant._on_command(Float64MultiArray(data=[0.0, 0.0]), {})
     assert sent[-1] == 2
     plant.destroy_node()
