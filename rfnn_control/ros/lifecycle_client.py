@@ -40,15 +40,19 @@ class LifecycleClient:
     Parameters
     ----------
     node : rclpy.node.Node
-        The client's own node; it is spun by a private executor while waiting.
+        The client's own node; spun while waiting for an answer by the
+        executor it is in already, else by a private one (a node belongs to
+        one executor at a time).
 
     """
 
     def __init__(self, node):
         self.node = node
         self._clients = {}
-        self._executor = SingleThreadedExecutor(context=node.context)
-        self._executor.add_node(node)
+        self._own_executor = node.executor is None
+        if self._own_executor:
+            SingleThreadedExecutor(context=node.context).add_node(node)
+        self._executor = node.executor
 
     def _client(self, target: str, srv_type, name: str):
         key = (target, name)
@@ -148,7 +152,8 @@ class LifecycleClient:
         for client in self._clients.values():
             self.node.destroy_client(client)
         self._clients.clear()
-        self._executor.shutdown(timeout_sec=0)
+        if self._own_executor:
+            self._executor.shutdown(timeout_sec=0)
 
 
 class LifecycleDriver(LifecycleClient):
