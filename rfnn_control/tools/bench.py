@@ -172,10 +172,12 @@ def print_suite(res: dict):
 
 
 def add_arguments(name, p):
-    p.add_argument('what', nargs='?', default='all', choices=['all', 'core', 'batch', 'suite'],
+    p.add_argument('what', nargs='?', default='all', choices=['all', 'core', 'batch', 'suite',
+                                                             'study'],
                    help="all (default): suite, core and batch; core: one in-process run's "
                         'speed and per-step costs; batch: the 16 reproduction runs on 1 and '
-                        'on all cores; suite: the four processes, realtime and lockstep')
+                        'on all cores; suite: the four processes, realtime and lockstep; '
+                        'study: the metrics-only study path and the Dask engine')
     p.add_argument('--realtime-duration', type=float, default=60.0,
                    help='simulated (= wall) seconds of the realtime run (default 60)')
     p.add_argument('--lockstep-duration', type=float, default=6.0,
@@ -223,6 +225,10 @@ def run(name, args) -> int:
     if args.what in ('all', 'batch'):
         out['batch'] = bench_batch(args.duration, (1, os.cpu_count() or 1))
         print_batch(out['batch'])
+    if args.what in ('all', 'study'):
+        from .study_bench import bench_study, print_study
+        out['study'] = bench_study(args.duration, args.repeat)
+        print_study(out['study'])
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as f:
             json.dump(out, f, indent=2, default=str)

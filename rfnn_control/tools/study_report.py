@@ -55,6 +55,10 @@ def write_report(plan, rows: list, out: Path, meta: dict):
     (out / 'report.md').write_text('\n'.join(lines) + '\n', encoding='utf-8')
 
 
+def _tick(v):
+    return f'{v:.3g}' if isinstance(v, float) else str(v)
+
+
 def _fmt(x):
     return '—' if x is None or (isinstance(x, float) and math.isnan(x)) else f'{x:.3g}'
 
@@ -134,10 +138,13 @@ def _ratio_heatmap(plan, rows, out, s, tag):
                 key = (axis_value(plan, r, x, {**s, 'as_factor': s.get('x_factor')}),
                        axis_value(plan, r, y, {**s, 'as_factor': s.get('y_factor')}))
                 cells[key][r['controller']].append(_metric(r, metric))
+        diverged = np.zeros_like(grid, dtype=bool)
         for (cx, cy), c in cells.items():
             a, b = _median(c[num]), _median(c[den])
-            if c[num] and c[den]:
-                grid[ys.index(cy), xs.index(cx)] = a / b if b > 0 else math.nan
+            i, j = ys.index(cy), xs.index(cx)
+            if c[num] and c[den] and 0 < a < math.inf and 0 < b < math.inf:
+                grid[i, j] = a / b
+            diverged[i, j] = not (a < math.inf and b < math.inf)
         fig, ax = plt.subplots(figsize=(6.4, 4.8))
         finite = np.where(np.isfinite(grid), grid, np.nan)
         im = ax.imshow(np.log10(finite), origin='lower', aspect='auto', cmap='viridis')
@@ -145,7 +152,8 @@ def _ratio_heatmap(plan, rows, out, s, tag):
         ax.set_yticks(range(len(ys)), [f'{v:.3g}' for v in ys])
         for i in range(len(ys)):
             for j in range(len(xs)):
-                ax.text(j, i, _fmt(grid[i, j]), ha='center', va='center', fontsize=7,
+                ax.text(j, i, 'div' if diverged[i, j] else _fmt(grid[i, j]), ha='center',
+                        va='center', fontsize=7,
                         color='w' if not grid[i, j] >= thr else 'k')
         if np.nanmax(finite, initial=-np.inf) >= thr > np.nanmin(finite, initial=np.inf):
             ax.contour(np.log10(finite), levels=[math.log10(thr)], colors='r')
@@ -157,13 +165,14 @@ def _ratio_heatmap(plan, rows, out, s, tag):
         fig.tight_layout()
         fig.savefig(out / name, dpi=110)
         plt.close(fig)
-        passed = int(np.sum(grid >= thr))
+        passed = int(np.sum(np.nan_to_num(grid) >= thr))
         best = np.nanmax(grid) if np.any(np.isfinite(grid)) else math.nan
         lines += [f'![{title}, case {case[0]}]({name})', '',
                   f'Case {case[0]}: the ratio passes {thr:g} in {passed} of {grid.size} cells; '
                   f'largest {_fmt(best)}, at the paper defaults '
                   f'{_fmt(_at_default(grid, xs, ys, s))}.', '']
-        lines += _grid_table(grid, xs, ys, s.get('x_label', x), s.get('y_label', y))
+        lines += _grid_table(grid, xs, ys, s.get('x_label', x), s.get('y_label', y), diverged)
+        lines += ['(div: the median run of one of the two controllers diverged.)', '']
     return lines
 
 
@@ -174,11 +183,12 @@ def _at_default(grid, xs, ys, s):
     return math.nan
 
 
-def _grid_table(grid, xs, ys, xl, yl):
+def _grid_table(grid, xs, ys, xl, yl, diverged):
     out = [f'| {yl} \\ {xl} | ' + ' | '.join(f'{v:.3g}' for v in xs) + ' |',
            '|' + ' --- |' * (len(xs) + 1)]
     for i, yv in enumerate(ys):
-        out.append(f'| {yv:.3g} | ' + ' | '.join(_fmt(grid[i, j]) for j in range(len(xs))) + ' |')
+        out.append(f'| {yv:.3g} | ' + ' | '.join('div' if diverged[i, j] else _fmt(grid[i, j])
+                                                 for j in range(len(xs))) + ' |')
     return out + ['']
 
 
@@ -278,7 +288,7 @@ def _sweep(plan, rows, out, s, tag):
             pts = collections.defaultdict(list)
             for r in cr:
                 pts[axis_value(plan, r, x, s)].append(_metric(r, metric))
-            xs = sorted(pts)
+            xs = sorted(pts, key=_order)
             med = [_median([v for v in pts[p] if math.isfinite(v)]) for p in xs]
             table[ctrl[0]] = dict(zip(xs, med))
             ax.plot(xs, med, marker='o', label=ctrl[0])
@@ -293,14 +303,18 @@ def _sweep(plan, rows, out, s, tag):
         fig.tight_layout()
         fig.savefig(out / name, dpi=110)
         plt.close(fig)
-        xs_all = sorted({p for t in table.values() for p in t})
+        xs_all = sorted({p for t in table.values() for p in t}, key=_order)
         lines += [f'![{label}]({name})', '', f'{label}: median {metric} (diverged runs left out):',
-                  '', '| controller | ' + ' | '.join(f'{p:.3g}' for p in xs_all) + ' |',
+                  '', '| controller | ' + ' | '.join(_tick(p) for p in xs_all) + ' |',
                   '|' + ' --- |' * (len(xs_all) + 1)]
         for c, t in table.items():
             lines.append(f'| {c} | ' + ' | '.join(_fmt(t.get(p)) for p in xs_all) + ' |')
         lines.append('')
     return lines
+
+
+def _order(v):
+    return (0, v, '') if isinstance(v, (int, float)) else (1, 0, str(v))
 
 
 SECTIONS = {'ratio_heatmap': _ratio_heatmap, 'ecdf': _ecdf, 'win_rate': _win_rate,

@@ -25,7 +25,8 @@ import yaml
 from ..core.params import (check, load_cases, load_config, NODES, ParameterError, SCHEMAS,
                            validate)
 
-TOP_KEYS = ('name', 'description', 'duration', 'cases', 'controllers', 'grid', 'variants',
+TOP_KEYS = ('name', 'description', 'duration', 'cases', 'controllers', 'grid', 'one_at_a_time',
+            'variants',
             'monte_carlo', 'seeds', 'set', 'divergence_limit', 'report')
 DISTRIBUTIONS = ('uniform', 'normal', 'loguniform', 'integers', 'choice')
 REPORT_KINDS = ('ratio_heatmap', 'ecdf', 'win_rate', 'divergence', 'sweep')
@@ -202,18 +203,21 @@ def resolve(spec: dict, defaults: dict | None = None) -> Plan:
         raise SpecError(f"study spec: 'seeds' = {seeds!r} repeats an entry")
     fixed = {p: check_value(p, v, 'set') for p, v in _mapping(spec.get('set'), 'set').items()}
     grid = {p: _grid_values(p, v, defaults) for p, v in _mapping(spec.get('grid'), 'grid').items()}
+    oat = {p: _grid_values(p, v, defaults, 'one_at_a_time')
+           for p, v in _mapping(spec.get('one_at_a_time'), 'one_at_a_time').items()}
     variants = _variants(spec.get('variants'), defaults)
     _check_report(spec.get('report'))
     mc = spec.get('monte_carlo')
     draws, mc_ranges = _draws(mc, defaults) if mc is not None else ([{}], {})
-    _no_overlap(fixed, grid, variants, mc_ranges)
+    _no_overlap(fixed, {**grid, **oat}, variants, mc_ranges)
     plan = Plan(name, duration, limit, spec, has_variants=bool(variants))
     vpaths = sorted({p for v in variants.values() for p in v})
-    plan.path_columns = list(grid) + vpaths + list(mc_ranges)
+    plan.path_columns = list(grid) + list(oat) + vpaths + list(mc_ranges)
     plan.ranges = {'cases': cases, 'controllers': controllers, 'seeds': seeds, 'set': fixed,
-                   'grid': grid, 'variants': variants, 'monte_carlo': mc_ranges,
+                   'grid': grid, 'one_at_a_time': oat, 'variants': variants, 'monte_carlo': mc_ranges,
                    'draws': len(draws) if mc is not None else 0}
-    _expand(plan, defaults, cases, controllers, seeds, fixed, grid, variants, draws, mc)
+    _expand(plan, defaults, cases, controllers, seeds, fixed, _points(grid, oat, defaults),
+            variants, draws, mc)
     return plan
 
 
@@ -264,9 +268,24 @@ def _choices(v, key, known):
     return list(v)
 
 
-def _grid_values(path, v, defaults):
+def _points(grid, oat, defaults):
+    """Return the grid's full factorial, each point with one one-at-a-time path varied."""
+    base = {p: _default(defaults, p) for p in oat}
+    singles = [base] + [{**base, p: v} for p, vs in oat.items() for v in vs if v != base[p]]
+    out, seen = [], set()
+    for g in itertools.product(*grid.values()):
+        for one in singles:
+            point = {**dict(zip(grid, g)), **one}
+            tag = json.dumps(point, sort_keys=True)
+            if tag not in seen:
+                seen.add(tag)
+                out.append(point)
+    return out
+
+
+def _grid_values(path, v, defaults, key='grid'):
     """Resolve a grid axis: a list of values, or {relative: [...]} / {add: [...]}."""
-    where = f'grid {path}'
+    where = f'{key} {path}'
     if isinstance(v, dict):
         if len(v) != 1 or next(iter(v)) not in ('relative', 'add'):
             raise SpecError(f'{where}: expected a list of values or {{relative: [factors]}} '
@@ -454,16 +473,14 @@ def _value(path, raw, default, opts, shape):
     return _scaled(default, vals if shape else vals[0], mode)
 
 
-def _expand(plan, defaults, cases, controllers, seeds, fixed, grid, variants, draws, mc):
+def _expand(plan, defaults, cases, controllers, seeds, fixed, points, variants, draws, mc):
     """Expand the cross product, checked run by run through params.validate (cross-field rules)."""
     vnames = list(variants) or [None]
-    gpaths = list(grid)
     seen = set()
     for case, point, vname, (d, draw), ctrl, seed in itertools.product(
-            cases, itertools.product(*grid.values()), vnames, enumerate(draws), controllers,
-            seeds):
+            cases, points, vnames, enumerate(draws), controllers, seeds):
         vpaths = variants.get(vname, {})
-        columns = dict(zip(gpaths, point))
+        columns = dict(point)
         for p in plan.path_columns:
             if p not in columns and p not in draw:
                 columns[p] = vpaths[p] if p in vpaths else _default(defaults, p)

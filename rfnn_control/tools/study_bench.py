@@ -1,0 +1,160 @@
+"""
+``rfnn bench study``: speed of the study path, and what Dask costs on top.
+
+Per core: one Case I RFNN_WDFO run through the logged path (``simulate``)
+and through the compiled metrics-only loop (core/fast.py), in times real
+time (CPU time, best of ``repeat``), and the largest difference between
+the two paths' metrics over every paper variant and case. Engine: the
+same study (``runs`` Monte Carlo draws of RFNN_WDFO) on a LocalCluster of
+1 and of 2 workers, simulated seconds per wall second of ``execute`` alone
+(cluster start-up excluded), against 2x the bare single-core rate.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+import tempfile
+import time
+
+from ..core import fast
+from ..core.params import load_config
+from ..core.simulation import simulate
+
+CASES = ('I', 'II', 'III_i', 'III_ii')
+VARIANTS = ('PD', 'RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO')
+
+
+def _best(fn, repeat):
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.process_time()
+        fn()
+        best = min(best, time.process_time() - t0)
+    return best
+
+
+def max_difference(duration: float) -> dict:
+    """
+    Return the largest |metric difference| between the compiled and the logged path.
+
+    Parameters
+    ----------
+    duration : float
+        Simulated seconds per run (every variant x case).
+
+    Returns
+    -------
+    dict
+        max_abs_difference (0.0 when every metric is equal to the bit), runs
+        compared and how many were bit-equal.
+
+    """
+    worst, equal, n = 0.0, 0, 0
+    for case in CASES:
+        for ctrl in VARIANTS:
+            cfg = load_config(overrides={'controller_node': {'controller': ctrl},
+                                         'plant_node': {'case': case}})
+            a = fast.run_metrics(cfg, duration, case)
+            b = fast.metrics_of(simulate(case, ctrl, duration))
+            diffs = [abs(a[k] - b[k]) for k in a if isinstance(a[k], float)
+                     and not (math.isnan(a[k]) and math.isnan(b[k]))]
+            worst = max([worst] + diffs)
+            equal += all(d == 0.0 for d in diffs) and a['diverged'] == b['diverged']
+            n += 1
+    return {'max_abs_difference': worst, 'runs_compared': n, 'bit_equal': equal,
+            'duration_s': duration}
+
+
+def _spec(runs, duration):
+    return {'name': 'bench-study', 'duration': duration, 'cases': ['I'],
+            'controllers': ['RFNN_WDFO'],
+            'monte_carlo': {'n': runs, 'seed': 1, 'parameters': {
+                'plant_node.sigma0': {'uniform': [0.9, 1.1], 'relative': True}}}}
+
+
+def engine_rate(workers: int, runs: int, duration: float) -> dict:
+    """
+    Return the study throughput on a LocalCluster of ``workers`` workers.
+
+    Parameters
+    ----------
+    workers : int
+        Worker processes (one thread each).
+    runs, duration : int, float
+        Runs of the study and simulated seconds each.
+
+    Returns
+    -------
+    dict
+        wall_s of the runs and sim_s_per_wall_s.
+
+    """
+    from .study import connect, execute
+    from .study_spec import resolve
+    plan = resolve(_spec(runs, duration))
+    client, cluster = connect(None, workers)
+    try:
+        client.run(_warm)          # compile/load the loop on every worker first
+        with tempfile.TemporaryDirectory() as d:
+            info = execute(plan, Path(d), client, progress=False)
+    finally:
+        client.close()
+        cluster.close()
+    return {'workers': workers, 'runs': info['ran'], 'wall_s': info['wall_s'],
+            'sim_s_per_wall_s': info['ran'] * duration / info['wall_s']}
+
+
+def _warm():
+    fast.run_metrics(load_config(), 0.01)
+
+
+def bench_study(duration: float = 5.0, repeat: int = 3, runs: int = 200) -> dict:
+    """
+    Measure the study path: per core, its equality to the logged path, and the engine.
+
+    Parameters
+    ----------
+    duration : float, optional
+        Simulated seconds per run.
+    repeat : int, optional
+        Best of N (per-core figures).
+    runs : int, optional
+        Runs of the engine study.
+
+    Returns
+    -------
+    dict
+        The figures ``print_study`` prints.
+
+    """
+    cfg = load_config(overrides={'controller_node': {'controller': 'RFNN_WDFO'}})
+    fast.run_metrics(cfg, 0.01)
+    logged = _best(lambda: simulate('I', 'RFNN_WDFO', duration), repeat)
+    compiled = _best(lambda: fast.run_metrics(cfg, duration), repeat)
+    out = {'duration_s': duration, 'logged_times_real_time': duration / logged,
+           'metrics_only_times_real_time': duration / compiled,
+           'speedup_over_logged': logged / compiled,
+           'equality': max_difference(min(duration, 2.0))}
+    one, two = engine_rate(1, runs, duration), engine_rate(2, runs, duration)
+    bare = duration / compiled
+    out['engine'] = {'one_worker': one, 'two_workers': two, 'bare_single_core_rate': bare,
+                     'two_workers_vs_2x_bare': two['sim_s_per_wall_s'] / (2 * bare),
+                     'one_to_two_workers': two['sim_s_per_wall_s'] / one['sim_s_per_wall_s']}
+    return out
+
+
+def print_study(res: dict):
+    """Print ``bench_study``'s figures."""
+    e, q = res['engine'], res['equality']
+    print(f"study: Case I RFNN_WDFO, {res['duration_s']:g} s per run: logged path "
+          f"{res['logged_times_real_time']:.0f}x real time, metrics-only compiled loop "
+          f"{res['metrics_only_times_real_time']:.0f}x per core (target >= 200x), "
+          f"{res['speedup_over_logged']:.1f}x faster")
+    print(f"  equal to the logged path: {q['bit_equal']} of {q['runs_compared']} runs "
+          f"(every variant x case, {q['duration_s']:g} s) to the bit; largest metric "
+          f"difference {q['max_abs_difference']:.3g}")
+    print(f"  engine: {e['one_worker']['runs']} runs; 1 worker "
+          f"{e['one_worker']['sim_s_per_wall_s']:.0f}, 2 workers "
+          f"{e['two_workers']['sim_s_per_wall_s']:.0f} sim s per wall s; 2 workers / "
+          f"(2 x bare {e['bare_single_core_rate']:.0f}) = {e['two_workers_vs_2x_bare']:.2f} "
+          f"(target >= 0.9); 1 -> 2 workers {e['one_to_two_workers']:.2f}x (target >= 1.8)")
