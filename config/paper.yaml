@@ -56,7 +56,11 @@ plant_node:
                             # after it arrived, then the safe command (rfnn_control/transport.py)
     max_catch_up: 2.0       # free-running, behind the wall clock: steps at most this x real
                             # time until caught up (1 = never faster: the lag is dropped)
-    safe_command: [0.0, 0.0]  # Nm applied by the watchdog
+    safe_command: [0.0, 0.0]  # Nm applied by the watchdog (watchdog_action torque)
+    watchdog_action: "hold"   # torque | hold | brake: free-running stop reaction (core/drive.py)
+    hold_kp: [20000.0, 5000.0]  # Nm/rad, drive-level position hold
+    hold_kd: [400.0, 60.0]      # Nm s/rad
+    brake_torque: [100.0, 40.0] # Nm, holding torque of the joint brakes
     effort_limit: 10000.0   # Nm: commands beyond it are rejected as absurd
     # Beyond the paper: conditions of a real arm (docs/model.md), all off here;
     # config/realistic.yaml switches a preset on

@@ -42,6 +42,7 @@ VELOCITY_ESTIMATES = ('true', 'difference', 'filtered')
 FRICTION_MODELS = ('lugre', 'elasto_plastic', 'elasto_plastic_constant_alpha', 'none')
 REFERENCES = ('circle', 'line')
 TASKS = ('free', 'constrained')
+WATCHDOG_ACTIONS = ('torque', 'hold', 'brake')   # core/drive.py
 
 
 class ParameterError(ValueError):
@@ -258,6 +259,18 @@ _PLANT = {
     'safe_command': _in(-1e4, 1e4, 2).doc(
         'Nm', 'Joint torques the plant applies when no valid command is in force (watchdog, '
               'hold_timeout).', live=True),
+    'watchdog_action': _choice(*WATCHDOG_ACTIONS).doc(
+        '', 'Free-running stop reaction once the watchdog trips (core/drive.py): torque '
+            '(safe_command), hold (drive-level position hold at the tripped position, '
+            'hold_kp/hold_kd) or brake (joints locked up to brake_torque).'),
+    'hold_kp': _nonneg(2).doc(
+        'Nm/rad', 'Stiffness of the drive-level position hold per joint (watchdog_action '
+                  'hold): tau_d = hold_kp (q* - q) - hold_kd dq/dt.'),
+    'hold_kd': _nonneg(2).doc(
+        'Nm s/rad', 'Damping of the drive-level position hold per joint.'),
+    'brake_torque': _nonneg(2).doc(
+        'Nm', 'Holding torque of each joint brake (watchdog_action brake); beyond it the '
+              'brake slips.'),
     'effort_limit': Spec('float', 0, 0.0, 1e6, True).doc(
         'Nm', 'Commands with some |tau_i| beyond it are rejected as absurd (logged, counted, '
               'never integrated).'),
