@@ -53,19 +53,6 @@ def add_arguments(parser):
                         help="print 'PROGRESS k n rate' lines on stdout (for rfnn sim)")
 
 
-class _Changeable:
-    """Parameter names changeable now: all while unconfigured, then LIVE only."""
-
-    def __init__(self):
-        self.configured = False
-
-    def __contains__(self, name):
-        return not self.configured or name in LIVE
-
-    def __iter__(self):
-        return iter(LIVE)
-
-
 class _Graph:
     """The start gate's view of the graph, through the node's queries."""
 
@@ -100,8 +87,7 @@ class PlantNode(LifecycleNode):
         super().__init__('plant_node', **node_kwargs)
         self.opts = opts
         self.throttle = C.Throttle(self.get_logger())
-        self._changeable = _Changeable()
-        self.cfg = declare_parameters(self, 'plant_node', self._changeable, self._on_params)
+        self.cfg = declare_parameters(self, 'plant_node', LIVE, self._on_params)
         self.transition_error = None   # why the last transition failed (run_node's autostart)
         self.active = False
         self.stepper = self.stats = self.gate = self.timing = None
@@ -158,7 +144,6 @@ class PlantNode(LifecycleNode):
         except (P.ParameterError, ValueError, OSError, KeyError) as exc:
             self._destroy_entities()
             return self._fail('configure', exc)
-        self._changeable.configured = True
         return super().on_configure(state)
 
     def on_activate(self, state) -> TransitionCallbackReturn:
@@ -189,7 +174,6 @@ class PlantNode(LifecycleNode):
     def on_cleanup(self, state) -> TransitionCallbackReturn:
         """Drop the core plant, the publishers and the collaborators."""
         self._destroy_entities()
-        self._changeable.configured = False
         return super().on_cleanup(state)
 
     def on_shutdown(self, state) -> TransitionCallbackReturn:
@@ -338,7 +322,10 @@ class PlantNode(LifecycleNode):
         if not st.started or st.finished:
             self.stats.unexpected += 1
             return
-        st.on_command((data[0], data[1]), arrival_ns)
+        if st.lockstep:
+            st.on_command((data[0], data[1]), arrival_ns, info.get('publication_sequence_number'))
+        else:
+            st.on_command((data[0], data[1]), arrival_ns)
 
     def _on_signals(self, data, info):
         st = self.stepper
@@ -349,7 +336,7 @@ class PlantNode(LifecycleNode):
         except (IndexError, ValueError, struct.error):
             return
         if st.lockstep:
-            st.on_signals(k)
+            st.on_signals(k, info.get('publication_sequence_number'))
         else:       # a lagging controller skips states: its stamps say which it answered
             self.stats.answered(k, info.get('received_timestamp') or time.time_ns())
 

@@ -192,9 +192,12 @@ class LockstepStepper(Stepper):
     controller's stamped ``/rfnn_controller/signals`` have been seen a
     command answers state k only together with signals stamped k (the
     controller publishes them right after the command; whichever of the two
-    arrives second completes the pair, the newest command counts). A command
-    whose signals carry another stamp, or one that arrives while the state is
-    already answered, is ignored and counted as unexpected. Before any signals
+    arrives second completes the pair). The pair is the command with the
+    signals' publication sequence number (the controller's two writers count
+    together; an intruder's count differs), else the newest. A command whose
+    signals carry another stamp, one left over when a pair completes, or one
+    that arrives while the state is already answered, is ignored and counted
+    as unexpected. Before any signals
     (a foreign controller that sends none) the j-th command answers state j.
 
     """
@@ -206,15 +209,15 @@ class LockstepStepper(Stepper):
         self.cmd_for_k = None          # the command answering state k, not yet integrated
         self.pending_publish = False   # paced: state computed, not yet due
         self.paired = False            # signals seen: pair commands with their stamps
-        self._cmd = None               # (tau, arrival ns): newest command not yet paired
-        self._signal_k = None          # signals stamped k arrived before their command
+        self._cmds = []                # [(tau, arrival ns, sequence number)] not yet paired
+        self._signal = None            # (k, sequence number): signals before their command
         self._subs_k = None            # state the subscriber count was sampled for
         self._min_subs = (0, 0)
         self._repeat_until = None
 
     # -- commands ---------------------------------------------------------------------
-    def on_command(self, tau, arrival_ns: int):
-        """Take a valid command that arrived at ``arrival_ns`` (wall)."""
+    def on_command(self, tau, arrival_ns: int, seq=None):
+        """Take a valid command that arrived at ``arrival_ns`` (wall), sequence ``seq``."""
         if self.cmd_for_k is not None or self.pending_publish:
             return self._extra()
         if not self.paired:
@@ -222,25 +225,32 @@ class LockstepStepper(Stepper):
             if self.stats.commands + self.safe_steps_taken != self.k:
                 return self._extra()
             return self._accept(tau, arrival_ns)
-        if self._cmd is not None:
-            self._extra()                  # two commands for one state: the newest counts
-        self._cmd = (tau, arrival_ns)
-        if self._signal_k == self.k:
-            self._accept(*self._cmd)
+        if self._signal is not None and self._signal[0] == self.k:
+            if _same(seq, self._signal[1]):
+                return self._accept(tau, arrival_ns)
+            return self._extra()
+        self._cmds.append((tau, arrival_ns, seq))
 
-    def on_signals(self, k: int):
-        """Take the controller's signals stamped k (they pair with a command)."""
+    def on_signals(self, k: int, seq=None):
+        """Take the controller's signals stamped k, sequence ``seq`` (they pair a command)."""
         self.paired = True
         if self.cmd_for_k is not None or self.pending_publish:
             return
         if k != self.k:
-            if self._cmd is not None and k < self.k:
-                self._cmd = None           # that command answered an earlier state
-                self._extra()
+            if k < self.k:                 # a command of this count answered an earlier state
+                late = [c for c in self._cmds if _same(c[2], seq)][-1:]
+                self._cmds = [c for c in self._cmds if c not in late]
+                for _ in late:
+                    self._extra()
             return
-        self._signal_k = k
-        if self._cmd is not None:
-            self._accept(*self._cmd)
+        match = [c for c in self._cmds if _same(c[2], seq)]
+        if not match:
+            self._signal = (k, seq)
+            return
+        tau, arrival_ns, _ = match[-1]
+        for _ in range(len(self._cmds) - 1):
+            self._extra()                  # left over: not this state's answer
+        self._accept(tau, arrival_ns)
 
     def _extra(self):
         self.stats.unexpected += 1
@@ -249,7 +259,7 @@ class LockstepStepper(Stepper):
                            'ignored (is a second controller running?)')
 
     def _accept(self, tau, arrival_ns):
-        self._cmd = self._signal_k = None
+        self._cmds, self._signal = [], None
         self.stats.commands += 1
         self.stats.answered(self.k, arrival_ns)
         self.last_cmd_mono = time.monotonic()
@@ -258,7 +268,7 @@ class LockstepStepper(Stepper):
             self.advance()
 
     def _drop_commands(self):
-        self._cmd = self._signal_k = None
+        self._cmds, self._signal = [], None
         if self.pending_publish:           # a computed state goes out before the safe step
             self.pending_publish = False
             self.publish()
@@ -351,6 +361,11 @@ class LockstepStepper(Stepper):
             # through the steps the pause made late
             self.t_start = time.monotonic() - self.k * self.timing.period
         self.publish()
+
+
+def _same(a, b) -> bool:
+    """Whether two publication sequence numbers may pair (unknown pairs with anything)."""
+    return a is None or b is None or a == b
 
 
 class FreeRunningStepper(Stepper):

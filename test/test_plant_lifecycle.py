@@ -1,0 +1,155 @@
+"""The managed plant from a separate client node (~/change_state, ~/get_state), and live checks."""
+from __future__ import annotations
+
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402,I100
+from lifecycle_msgs.msg import Transition  # noqa: E402
+from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rfnn_control import interfaces as ifc  # noqa: E402
+from rfnn_control.core.simulation import simulate  # noqa: E402
+from rfnn_control.ros import qos  # noqa: E402
+from rfnn_control.ros.plant_node import PlantNode  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import Float64MultiArray  # noqa: E402
+from test_nodes import active, ControllerNode, Probe, TrajectoryNode  # noqa: E402
+
+
+@pytest.fixture(scope='module')
+def ros():
+    rclpy.init()
+    yield
+    rclpy.try_shutdown()
+
+
+def opts():
+    return SimpleNamespace(duration=None, wait_for=[], settle=0.0, progress=False)
+
+
+class Operator:
+    """A separate node driving the plant through its lifecycle services."""
+
+    def __init__(self, executor):
+        self.node = rclpy.create_node('lifecycle_operator')
+        self.ex = executor
+        executor.add_node(self.node)
+        self.change = self.node.create_client(ChangeState, '/plant_node/change_state')
+        self.get = self.node.create_client(GetState, '/plant_node/get_state')
+        self.states, self.diags = [], []
+        self.node.create_subscription(JointState, ifc.JOINT_STATES, self.states.append,
+                                      qos.STATE_QOS)
+        self.node.create_subscription(DiagnosticArray, ifc.DIAGNOSTICS, self.diags.append,
+                                      qos.DIAG_QOS)
+        self.commands = self.node.create_publisher(Float64MultiArray, ifc.COMMANDS,
+                                                   qos.STATE_QOS)
+
+    def spin_until(self, cond, timeout=20.0):
+        end = time.monotonic() + timeout
+        while not cond():
+            assert time.monotonic() < end, 'condition not reached'
+            self.ex.spin_once(0.01)
+
+    def call(self, client, request):
+        self.spin_until(client.service_is_ready)
+        future = client.call_async(request)
+        self.spin_until(future.done)
+        return future.result()
+
+    def state(self) -> str:
+        return self.call(self.get, GetState.Request()).current_state.label
+
+    def transition(self, tid) -> bool:
+        return self.call(self.change, ChangeState.Request(transition=Transition(id=tid))).success
+
+
+def test_lifecycle_through_the_services(ros):
+    plant = PlantNode(opts(), parameter_overrides=[Parameter('safe_command', value=[0.5, -0.5])])
+    ex = SingleThreadedExecutor()
+    ex.add_node(plant)
+    op = Operator(ex)
+    assert op.state() == 'unconfigured' and plant.plant is None
+    assert op.transition(Transition.TRANSITION_CONFIGURE) and op.state() == 'inactive'
+    assert plant.plant is not None and not plant.started and op.states == []
+    assert op.transition(Transition.TRANSITION_ACTIVATE) and op.state() == 'active'
+    op.spin_until(lambda: plant.started and len(op.states) == 1)   # the gate, then step 0
+    calls = []
+    real = plant.plant.step
+    plant.plant.step = lambda *a: (calls.append(a), real(*a))[1]
+    for k in range(3):            # a foreign controller (no signals): the j-th answers state j
+        op.commands.publish(Float64MultiArray(data=[1.0, 2.0]))
+        op.spin_until(lambda: len(op.states) == k + 2)
+    assert calls == [((1.0, 2.0),)] * 3
+    # deactivate: one step under the safe command, published, then nothing more
+    assert op.transition(Transition.TRANSITION_DEACTIVATE) and op.state() == 'inactive'
+    assert calls[-1] == ((0.5, -0.5),)
+    op.spin_until(lambda: len(op.states) == 5)
+    assert ifc.step_of(op.states[-1].header.stamp, 1_000_000) == 4
+    op.spin_until(lambda: any('safe_command [0.5, -0.5] applied at k=4' in d.status[0].message
+                              for d in op.diags))
+    op.commands.publish(Float64MultiArray(data=[3.0, 3.0]))   # held while inactive
+    t_end = time.monotonic() + 0.3
+    op.spin_until(lambda: time.monotonic() > t_end)
+    assert len(op.states) == 5 and len(calls) == 4
+    # activate again: the answer that came meanwhile is integrated
+    assert op.transition(Transition.TRANSITION_ACTIVATE)
+    op.spin_until(lambda: len(op.states) == 6)
+    assert calls[-1] == ((3.0, 3.0),)
+    assert op.transition(Transition.TRANSITION_DEACTIVATE)
+    assert op.transition(Transition.TRANSITION_CLEANUP) and op.state() == 'unconfigured'
+    assert plant.plant is None and plant.pubs == {}
+    # configure again: a new run from step 0
+    assert op.transition(Transition.TRANSITION_CONFIGURE) and plant.plant.k == 0
+    assert op.transition(Transition.TRANSITION_INACTIVE_SHUTDOWN)
+    assert op.state() == 'finalized' and not plant.loop.running and plant.loop.exit_code == 0
+    ex.remove_node(plant)
+    plant.destroy_node()
+    op.node.destroy_node()
+
+
+def test_live_safe_command_beyond_effort_limit_is_refused(ros):
+    plant = active(PlantNode(opts(), parameter_overrides=[Parameter('effort_limit', value=50.0)]))
+    res = plant.set_parameters([Parameter('safe_command', value=[0.0, 60.0])])[0]
+    assert not res.successful and 'safe_command' in res.reason and 'effort_limit' in res.reason
+    assert plant.timing.safe_command == (0.0, 0.0)
+    assert plant.set_parameters([Parameter('safe_command', value=[0.0, 50.0])])[0].successful
+    assert plant.timing.safe_command == (0.0, 50.0)
+    plant.destroy_node()
+
+
+def test_extra_command_in_lockstep_is_not_taken_as_the_next_states_answer(ros):
+    """Issue 10.6: a closed loop with an extra command injected after state 50 stays bit-equal."""
+    steps = 120
+    probe = Probe('probe_extra')
+    intruder = probe.node.create_publisher(Float64MultiArray, ifc.COMMANDS, qos.STATE_QOS)
+
+    def inject(msg):
+        if ifc.step_of(msg.header.stamp, 1_000_000) == 50:
+            intruder.publish(Float64MultiArray(data=[7.0, -7.0]))
+    probe.node.create_subscription(JointState, ifc.JOINT_STATES, inject, qos.STATE_QOS)
+    plant = active(PlantNode(SimpleNamespace(duration=steps * 1e-3, settle=0.1, progress=False,
+                                             wait_for=[f'{ifc.JOINT_STATES}=3'])))
+    ctrl = active(ControllerNode())
+    traj = TrajectoryNode()
+    ex = SingleThreadedExecutor()
+    for n in (probe.node, plant, ctrl, traj):
+        ex.add_node(n)
+    end = time.monotonic() + 60
+    while not (plant.finished and len(probe.got[ifc.JOINT_STATES]) == steps + 1):
+        assert time.monotonic() < end
+        ex.spin_once(0.01)
+        plant._check()
+    assert plant.stats.unexpected == 1
+    ref = simulate('I', 'RFNN_WDFO', steps * 1e-3)
+    q = np.array([list(m.position) for m in probe.got[ifc.JOINT_STATES]])
+    assert np.array_equal(q[:, 0], ref['q_1']) and np.array_equal(q[:, 1], ref['q_2'])
+    for n in (probe.node, plant, ctrl, traj):
+        ex.remove_node(n)
+        n.destroy_node()

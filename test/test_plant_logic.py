@@ -1,0 +1,215 @@
+"""The plant node's collaborators without a ROS graph: gate, statistics, steppers."""
+from __future__ import annotations
+
+import math
+import time
+
+from rfnn_control.core import params as P
+from rfnn_control.core.simulation import make_plant
+from rfnn_control.ros.plant.gate import MATCH_GRACE, StartGate
+from rfnn_control.ros.plant.stats import hist_percentile, LAT_BIN_US, LoopStats
+from rfnn_control.ros.plant.stepping import FreeRunningStepper, LockstepStepper, Timing
+
+
+class Log:
+    """A logger and throttle standing in for the node's."""
+
+    def __init__(self):
+        self.lines = []
+
+    def __getattr__(self, level):
+        return lambda text: self.lines.append((level, text))
+
+
+class Port:
+    """The node's side of a stepper: records publications, deadlines, stops."""
+
+    def __init__(self):
+        self.stepper = None
+        self.published, self.deadlines, self.stops, self.done = [], [], [], 0
+        self.log = Log()
+
+    def publish_state(self):
+        plant = self.stepper.plant
+        self.published.append((plant.k, plant.joint_state(), plant.applied))
+        return time.time_ns()
+
+    def wake_at(self, when):
+        self.deadlines.append(when)
+
+    def finished_run(self):
+        self.done += 1
+
+    def stop(self, code):
+        self.stops.append(code)
+
+    def logger(self):
+        return self.log
+
+    def throttle(self, level, key, text):
+        self.log.lines.append((level, text))
+
+    def timed_out(self, waited):
+        self.stops.append(1)
+
+    def republishing(self, joined, waited):
+        self.log.lines.append(('warning', f'republishing {joined}'))
+
+
+def cfg(**over):
+    c = dict(P.load_config()['plant_node'])
+    c.update(over)
+    return P.validate('plant_node', c)
+
+
+def stepper(kind, n_end=None, **over):
+    c = cfg(**over)
+    port = Port()
+    plant = make_plant(c, P.load_cases())
+    st = kind(plant, c['dt'], n_end, Timing.from_params(c), LoopStats(), port)
+    port.stepper = st
+    return st, port
+
+
+def reference_run(taus, **over):
+    """Return the core plant's state after ``taus``, stepped directly (the expected)."""
+    plant = make_plant(cfg(**over), P.load_cases())
+    for tau in taus:
+        plant.step(tau)
+    return plant.joint_state()
+
+
+# -- the start gate -----------------------------------------------------------------------
+class Graph:
+    """The graph as the start gate asks it."""
+
+    def __init__(self):
+        self.subs, self.cmd_pubs, self.unmatched_topics = {}, 0, []
+
+    def seen(self, topic):
+        return self.subs.get(topic, 0)
+
+    def command_publishers(self):
+        return self.cmd_pubs
+
+    def unmatched(self):
+        return list(self.unmatched_topics)
+
+
+def test_start_gate_waits_for_spec_command_publisher_match_and_settle():
+    g, warnings = Graph(), []
+    gate = StartGate({'/joint_states': 2}, 0.2, True, g, warnings.append)
+    assert not gate.passes(0.0)
+    g.subs['/joint_states'] = 2
+    assert not gate.passes(0.1)              # lockstep: no command publisher yet
+    g.cmd_pubs = 1
+    g.unmatched_topics = ['/clock']
+    assert not gate.passes(0.2)              # a reader the graph shows has not matched
+    assert gate.passes(0.2 + MATCH_GRACE) is False   # grace over: ready, settling starts
+    assert gate.passes(0.5 + MATCH_GRACE) and len(warnings) == 1 and '/clock' in warnings[0]
+    g.subs['/joint_states'] = 1              # a reader leaves: settle starts again
+    assert not gate.passes(10.0)
+    g.subs['/joint_states'] = 2
+    g.unmatched_topics = []
+    assert not gate.passes(10.1) and gate.passes(10.3)
+
+
+# -- statistics ---------------------------------------------------------------------------
+def test_loop_stats_latency_jitter_and_values():
+    s = LoopStats()
+    t0 = 1_000_000_000
+    for k in range(4):
+        s.published(k, t0 + k * 1_100_000, period=1e-3)   # 1.1 ms apart: 100 µs jitter
+    s.answered(2, t0 + 2 * 1_100_000 + 250_000)          # 250 µs after state 2
+    s.answered(7, t0)                                     # a state never published: ignored
+    v = s.values()
+    assert v['latency_mean_us'] == '250.0' and v['latency_run_max_us'] == '250.0'
+    assert v['latency_run_p50_us'] == f'{260:.0f}'       # the 250-260 µs bin's upper edge
+    assert v['period_jitter_p50_us'] == f'{100 + LAT_BIN_US:.0f}'
+    assert s.values()['latency_mean_us'] == 'nan'         # the window restarts
+    assert math.isnan(hist_percentile([0] * 10, 0.5))
+
+
+# -- lockstep -------------------------------------------------------------------------------
+def test_lockstep_integrates_each_states_answer_like_the_core():
+    st, port = stepper(LockstepStepper, n_end=3)
+    st.start()
+    taus = [(1.0, -1.0), (2.0, 0.5), (0.0, 3.0)]
+    for tau in taus:
+        st.on_command(tau, time.time_ns())
+    assert [p[0] for p in port.published] == [0, 1, 2, 3]
+    assert port.published[-1][1] == reference_run(taus)
+    st.on_command((9.0, 9.0), time.time_ns())     # past the end
+    assert port.done == 1 and st.finished
+
+
+def test_lockstep_extra_command_after_the_next_state_is_not_its_answer():
+    """Issue 10.6: an extra command arriving after state k+1 went out was taken as k+1's answer."""
+    st, port = stepper(LockstepStepper)
+    st.start()
+    st.on_command((1.0, 1.0), time.time_ns())      # state 0's answer (before any signals)
+    st.on_signals(0)                               # its signals: commands are paired from now
+    assert st.k == 1 and st.paired
+    st.on_command((5.0, 5.0), time.time_ns())      # extra (a second controller's, for state 0)
+    st.on_signals(0)                               # ... and its stamp says so
+    assert st.k == 1 and st.stats.unexpected == 1
+    st.on_command((6.0, 6.0), time.time_ns())      # extra with no signals at all
+    st.on_command((2.0, 2.0), time.time_ns())      # the controller's answer to state 1
+    st.on_signals(1)
+    assert st.k == 2 and st.stats.unexpected == 2 and st.stats.commands == 2
+    assert port.published[-1][1] == reference_run([(1.0, 1.0), (2.0, 2.0)])
+    # signals first, command second: the pair completes on the command
+    st.on_signals(2)
+    st.on_command((3.0, 3.0), time.time_ns())
+    assert st.k == 3
+    assert port.published[-1][1] == reference_run([(1.0, 1.0), (2.0, 2.0), (3.0, 3.0)])
+
+
+def test_lockstep_pause_applies_the_safe_command_and_resume_takes_the_answer():
+    st, port = stepper(LockstepStepper, safe_command=[0.5, -0.5])
+    calls = []
+    real = st.plant.step
+    st.plant.step = lambda *a: (calls.append(a), real(*a))[1]
+    st.start()
+    st.on_command((1.0, 1.0), time.time_ns())
+    assert st.pause() and calls[-1] == ((0.5, -0.5),) and st.k == 2
+    st.on_command((2.0, 2.0), time.time_ns())      # the answer to state 2, while paused
+    assert st.k == 2 and st.cmd_for_k == (2.0, 2.0)
+    st.resume()
+    assert st.k == 3 and calls[-1] == ((2.0, 2.0),)
+    st.on_command((3.0, 3.0), time.time_ns())      # the count rule skips the safe step
+    assert st.k == 4 and st.stats.unexpected == 0
+
+
+def test_lockstep_timeout_and_republish():
+    st, port = stepper(LockstepStepper, command_timeout=0.05)
+    st.start()
+    counts = iter([(1, 1), (1, 1), (2, 1)])
+    st.last_pub_mono -= 0.3                        # waiting for a while
+    for _ in range(3):
+        st.check(time.monotonic(), lambda: next(counts))
+    assert st.stats.republished == 1 and [p[0] for p in port.published] == [0, 0]
+    assert port.stops == [1, 1]     # over command_timeout: stop (the republish restarts the wait)
+
+
+# -- free-running ---------------------------------------------------------------------------
+def test_free_running_primes_steps_on_the_hold_rule_and_trips_the_watchdog():
+    st, port = stepper(FreeRunningStepper, lockstep=False, real_time_factor=1.0,
+                       watchdog_timeout=0.02, safe_command=[0.5, -0.5])
+    st.start()
+    assert st.priming and port.deadlines == []
+    st.on_command((1.0, 2.0), time.time_ns())
+    assert not st.priming and st.tau == (1.0, 2.0) and port.deadlines[-1] == st.due(1)
+    st.on_wake(st.deadline - 1e-3)                 # not due yet
+    assert st.k == 0
+    st.step(time.monotonic())
+    assert st.k == 1 and port.published[-1][1] == reference_run([(1.0, 2.0)])
+    st.last_cmd_mono -= 1.0
+    st.check(time.monotonic())
+    assert st.watchdog_tripped and st.tau == (0.5, -0.5)
+    st.on_command((3.0, 4.0), time.time_ns())
+    assert not st.watchdog_tripped and st.arrivals
+    assert st.pause() and st.arrivals == [] and st.tau == (0.5, -0.5)
+    st.on_command((7.0, 8.0), time.time_ns())      # answered while paused
+    st.resume()
+    assert not st.priming and st.tau == (7.0, 8.0)
