@@ -85,16 +85,33 @@ def _choose_urdf(raw, urdf_path, config, notes: list) -> tuple:
     return urdf_from_config(load_config()), 'generated from config/paper.yaml'
 
 
+def reference_path(p: dict) -> list:
+    """
+    Return the path a trajectory_node parameter set describes, as points in the plane.
+
+    Parameters
+    ----------
+    p : dict
+        Validated ``trajectory_node`` parameters.
+
+    Returns
+    -------
+    list of tuple
+        [(x, y)] in m: one turn of the circle (103), or the line's two ends.
+
+    """
+    if p['reference'] == 'line':
+        return [tuple(p['line_start']), tuple(p['line_end'])]
+    ref, w = make_reference(p), p['circle_omega']
+    # one turn of (103), sampled from the same reference the trajectory node uses
+    span = 2 * math.pi / w if w > 0 else 0.0
+    return [tuple(ref.sample(span * i / (PATH_POINTS - 1)).xy) for i in range(PATH_POINTS)]
+
+
 def _reference_points(raw, config, notes: list) -> list:
     """Return the reference path [(x, y)] in the paper's plane (m)."""
     if config is not None:
-        p = config['trajectory_node']
-        if p['reference'] == 'line':
-            return [tuple(p['line_start']), tuple(p['line_end'])]
-        ref, w = make_reference(p), p['circle_omega']
-        # one turn of (103), sampled from the same reference the trajectory node uses
-        span = 2 * math.pi / w if w > 0 else 0.0
-        return [tuple(ref.sample(span * i / (PATH_POINTS - 1)).xy) for i in range(PATH_POINTS)]
+        return reference_path(config['trajectory_node'])
     ts = typestore()
     points = [ts.deserialize_cdr(d, t).point for topic, t, _, d in raw.messages if topic == POINT]
     if points:
@@ -102,7 +119,7 @@ def _reference_points(raw, config, notes: list) -> list:
     return [(float(p.x), float(p.y)) for p in points]
 
 
-class _Messages:
+class Messages:
     """The message constructors of the Jazzy typestore this export writes."""
 
     def __init__(self):
@@ -127,12 +144,12 @@ class _Messages:
                 transform=T['geometry_msgs/msg/Transform'](
                     translation=T['geometry_msgs/msg/Vector3'](x=t[0], y=t[1], z=t[2]),
                     rotation=T['geometry_msgs/msg/Quaternion'](x=r[0], y=r[1], z=r[2], w=r[3]))))
-        return self.ts.serialize_cdr(T['tf2_msgs/msg/TFMessage'](transforms=msgs),
-                                     'tf2_msgs/msg/TFMessage')
+        return bytes(self.ts.serialize_cdr(T['tf2_msgs/msg/TFMessage'](transforms=msgs),
+                                           'tf2_msgs/msg/TFMessage'))
 
     def string(self, text: str) -> bytes:
-        return self.ts.serialize_cdr(self.T['std_msgs/msg/String'](data=text),
-                                     'std_msgs/msg/String')
+        return bytes(self.ts.serialize_cdr(self.T['std_msgs/msg/String'](data=text),
+                                           'std_msgs/msg/String'))
 
     def path_marker(self, ns: int, points) -> bytes:
         """Return the reference path as a LINE_STRIP in base_link (paper y = base_link z)."""
@@ -154,7 +171,7 @@ class _Messages:
             mesh_file=T['visualization_msgs/msg/MeshFile'](
                 filename='', data=np.zeros(0, dtype=np.uint8)),
             mesh_use_embedded_materials=False)
-        return self.ts.serialize_cdr(marker, 'visualization_msgs/msg/Marker')
+        return bytes(self.ts.serialize_cdr(marker, 'visualization_msgs/msg/Marker'))
 
 
 def _joint_positions(ts, raw, moving: list, urdf_from: str) -> list:
@@ -239,7 +256,7 @@ def export_bag(src, out, urdf=None) -> dict:
 def _write(dst: Path, raw, chain, moving, states, urdf: str, path) -> dict:
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    mk = _Messages()
+    mk = Messages()
     ts = mk.ts
     t0 = raw.messages[0][2]
     fixed = [(j.parent, j.child, joint_transform(j)) for j in chain if j.kind == 'fixed']
@@ -333,4 +350,4 @@ def run(name: str, args) -> int:
     return 0
 
 
-__all__ = ['ExportError', 'export_bag', 'tool_position']
+__all__ = ['ExportError', 'export_bag', 'Messages', 'reference_path', 'tool_position']
