@@ -26,7 +26,7 @@ COLORS = ('tab:blue', 'tab:red', 'tab:green', 'tab:orange', 'tab:purple', 'tab:b
 
 
 def _get(data: dict, name: str):
-    """The array for ``name`` if it holds any finite value, else None."""
+    """Return the array for ``name`` if it holds any finite value, else None."""
     a = data.get(name)
     if a is None:
         return None
@@ -107,7 +107,8 @@ def panel_errors(ax, data, events=()):
     for j in (1, 2):
         e = tracking_error(data, j)
         if e is not None:
-            ax.plot(t, e, color=COLORS[j - 1], linewidth=1.0, label=f'$y_{{1,{j}}} = q_{{d{j}}} - q_{j}$')
+            ax.plot(t, e, color=COLORS[j - 1], linewidth=1.0,
+                    label=f'$y_{{1,{j}}} = q_{{d{j}}} - q_{j}$')
             drawn = True
     if not drawn:
         _missing(ax, 'q, qref (or y1)')
@@ -155,7 +156,7 @@ def panel_estimate(ax, data, base: str, label: str, true=None, events=(), unit=N
 
 
 def panel_true_vs_hat(ax, data, true_base: str, hat_base: str, label: str, events=(), unit=None):
-    """true ``true_base``_j against the estimate ``hat_base``_j (z vs ẑ, T_f vs T̂_f)."""
+    """Draw the true ``true_base``_j against the estimate ``hat_base``_j (z vs ẑ, T_f vs T̂_f)."""
     t = _time(data)
     drawn = False
     for j in (1, 2):
@@ -164,7 +165,8 @@ def panel_true_vs_hat(ax, data, true_base: str, hat_base: str, label: str, event
             ax.plot(t, v, color=COLORS[j - 1], linewidth=1.2, label=f'{label}$_{j}$')
             drawn = True
         if h is not None:
-            ax.plot(t, h, '--', color=COLORS[j + 1], linewidth=1.0, label=f'estimate {label}$_{j}$')
+            ax.plot(t, h, '--', color=COLORS[j + 1], linewidth=1.0,
+                    label=f'estimate {label}$_{j}$')
             drawn = True
     if not drawn:
         _missing(ax, f'{true_base}, {hat_base}')
@@ -182,7 +184,8 @@ def panel_u_vs_tau(ax, data, joint: int = 1, events=(), label_prefix=''):
     if u is not None:
         ax.plot(t, u, color=COLORS[0], linewidth=1.0, label=f'{label_prefix}$u_{joint}$')
     if tau is not None:
-        ax.plot(t, tau, '--', color=COLORS[1], linewidth=1.0, label=f'{label_prefix}$\\tau_{joint}$')
+        ax.plot(t, tau, '--', color=COLORS[1], linewidth=1.0,
+                label=f'{label_prefix}$\\tau_{joint}$')
     if u is None and tau is None:
         _missing(ax, f'u_{joint}, tau_{joint}')
     _events(ax, events)
@@ -216,9 +219,11 @@ def fig7(data: dict, path, *, L1: float = 1.0, L2: float = 0.8, true_params: dic
     panel_tracking(axes[1], data, 2, events)
     panel_errors(axes[2], data, events)
     panel_cartesian(axes[3], data, L1, L2)
-    panel_estimate(axes[4], data, 'sigma0_hat', r'$\hat\sigma_0$', tp.get('sigma0_hat'), events, 'Nm/rad')
+    panel_estimate(axes[4], data, 'sigma0_hat', r'$\hat\sigma_0$', tp.get('sigma0_hat'), events,
+                   'Nm/rad')
     panel_estimate(axes[5], data, 'sigma3_hat', r'$\hat\sigma_3$', tp.get('sigma3_hat'), events)
-    panel_estimate(axes[6], data, 'sigma4_hat', r'$\hat\sigma_4$', tp.get('sigma4_hat'), events, 'Nm s/rad')
+    panel_estimate(axes[6], data, 'sigma4_hat', r'$\hat\sigma_4$', tp.get('sigma4_hat'), events,
+                   'Nm s/rad')
     panel_estimate(axes[7], data, 'a_hat', r'$\hat a$', tp.get('a_hat'), events)
     panel_true_vs_hat(axes[8], data, 'z', 'z_hat', '$z$', events, 'rad')
     panel_true_vs_hat(axes[9], data, 'Tf', 'Tf_hat', '$T_f$', events, 'Nm')

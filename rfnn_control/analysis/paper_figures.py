@@ -21,7 +21,7 @@ from ..core.simulation import simulate
 
 
 def run_data(result) -> dict:
-    """A SimResult as the name -> array dict the figure functions take."""
+    """Return a SimResult as the name -> array dict the figure functions take."""
     return {**result.signals, 't': result.t}
 
 
@@ -41,6 +41,7 @@ def run_true_parameters(result) -> dict:
     -------
     dict
         {signal base: (joint 1, joint 2) or None}, for the dashed lines.
+
     """
     case = result.settings['case']
     return metrics.true_parameters(result.settings['config'], load_cases()[case])[0]
@@ -52,10 +53,13 @@ def case_events(case: str) -> list:
 
 
 def fig1_drift(path, seconds: float = 10.0) -> Path:
-    """Fig. 1: a small bias plus oscillation below breakaway; LuGre creeps, elasto-plastic does not."""
-    base = dict(sigma0=775.0, sigma1=20.8, sigma2=32.0, Ts=25.1, Tc=20.7, qdot_s=0.13,
-                a=0.3, z_ba_ratio=0.5)
-    torque = lambda t: 3.0 + 5.0 * math.sin(2.0 * math.pi * t)
+    """Draw Fig. 1: bias + oscillation below breakaway; LuGre creeps, elasto-plastic does not."""
+    base = {'sigma0': 775.0, 'sigma1': 20.8, 'sigma2': 32.0, 'Ts': 25.1, 'Tc': 20.7,
+            'qdot_s': 0.13, 'a': 0.3, 'z_ba_ratio': 0.5}
+
+    def torque(t):
+        return 3.0 + 5.0 * math.sin(2.0 * math.pi * t)
+
     runs = {name: fr.simulate_block(fr.JointFriction(**base, model=model), 1.0, torque, seconds)
             for name, model in (('LuGre', fr.LUGRE), ('elasto-plastic', fr.ELASTO_PLASTIC))}
     fig = Figure(figsize=(12, 8))
@@ -82,7 +86,7 @@ def fig1_drift(path, seconds: float = 10.0) -> Path:
 
 
 def constrained_data(result) -> dict:
-    """A constrained run in the joint-suffixed names of the figure panels."""
+    """Return a constrained run in the joint-suffixed names of the figure panels."""
     d = result.signals
     return {'t': result.t, 'q_1': d['s'], 'qref_1': d['sref'],
             'sigma0_hat_1': d['sigma0_hat'], 'sigma3_hat_1': d['sigma3_hat'],
@@ -157,14 +161,16 @@ def write_all(out: Path, kept: dict, duration: float) -> list[str]:
                           overrides={'controller_node': {'friction_adaptation': 'oracle'}})
         figures.fig7(run_data(oracle), out / 'fig7_oracle.png', L1=l1, L2=l2,
                      true_params=run_true_parameters(oracle),
-                     title='Fig. 7 with the printed T~f-driven friction laws (simulation-only oracle)')
+                     title='Fig. 7 with the printed T~f-driven friction laws '
+                           '(simulation-only oracle)')
         written.append('fig7_oracle.png')
     controllers = [c for c in ('RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO') if ('I', c) in kept]
     if controllers:
         errs = {c: (kept[('I', c)].t, kept[('I', c)].error()) for c in controllers}
         figures.fig_errors_overlay(errs, out / 'fig8_errors.png',
                                    title='Fig. 8: tracking errors of the four controllers, Case I')
-        us = {c: (kept[('I', c)].t, kept[('I', c)]['u_1'], kept[('I', c)]['tau_1']) for c in controllers}
+        us = {c: (kept[('I', c)].t, kept[('I', c)]['u_1'], kept[('I', c)]['tau_1'])
+              for c in controllers}
         figures.fig_u_vs_tau(us, out / 'fig8_u_tau.png', joint=1,
                              title='Fig. 8: u1 against τ1 (after the deadzone), Case I')
         written += ['fig8_errors.png', 'fig8_u_tau.png']
@@ -180,7 +186,8 @@ def write_all(out: Path, kept: dict, duration: float) -> list[str]:
         events = case_events(case)
         figures.fig_errors_overlay({c: (r.t, r.error()) for c, r in runs.items()},
                                    out / f'{name}_errors.png', events=events,
-                                   title=f"Fig. 10: tracking errors, Case {case.replace('_', ' ')}")
+                                   title='Fig. 10: tracking errors, Case '
+                                         f"{case.replace('_', ' ')}")
         figures.fig_overlay({c: (r.t, [[a, b] for a, b in zip(r['u_r_1'], r['u_r_2'])])
                              for c, r in runs.items()}, out / f'{name}_ur.png',
                             ylabels=('robust term u_r, joint 1', 'robust term u_r, joint 2'),
