@@ -7,8 +7,8 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rcl_interfaces.srv import GetParameters  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rfnn_control.ros import executor as X  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
