@@ -20,6 +20,8 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', glob('config/*.yaml')),
+        (f'share/{PACKAGE}/urdf', glob('urdf/*.urdf')),
+        (f'share/{PACKAGE}/foxglove', glob('foxglove/*.json')),
     ],
     install_requires=['setuptools', 'numpy', 'numba', 'pyyaml', 'matplotlib', 'tqdm', 'mcap',
                       'mcap-ros2-support', 'rosbags'],
@@ -31,6 +33,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [f'{n} = {PACKAGE}.ros.{n}:main' for n in NODES]
-        + ['rfnn = rfnn_control.tools.cli:main'],
+        + ['rfnn = rfnn_control.tools.cli:main',
+           'foxglove_node = rfnn_control.ros.foxglove_node:main'],
     },
 )

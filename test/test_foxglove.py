@@ -166,3 +166,17 @@ def test_remote_bind_refused_as_a_user_runs_it():
                         '0.0.0.0'], capture_output=True, text=True, timeout=60,
                        cwd=Path(__file__).parent)
     assert r.returncode == 2 and '--allow-remote' in r.stderr and 'Traceback' not in r.stderr
+
+
+def test_layout_file_is_generated_and_names_real_topics():
+    import re
+    from rfnn_control.interfaces import SIGNAL_NAMES, SIGNALS, TOPICS, VISUALIZATION_TOPICS
+    from rfnn_control.tools.foxglove_layout import LAYOUT_FILE, layout_json
+    text = LAYOUT_FILE.read_text(encoding='utf-8')
+    assert text == layout_json(), 'foxglove/rfnn_arm.json is stale: regenerate it'
+    layout = json.loads(text)
+    assert layout['content']['items'][0]['content']['panelType'] == 'ThreeDee'
+    known = {**TOPICS, **VISUALIZATION_TOPICS}
+    for path in re.findall(r'"(/[a-z_/]+)[".]', text):
+        assert path in known, path
+    assert f'{SIGNALS}.position[{SIGNAL_NAMES.index("y1_2")}]' in text
