@@ -180,3 +180,36 @@ def test_layout_file_is_generated_and_names_real_topics():
     for path in re.findall(r'"(/[a-z_/]+)[".]', text):
         assert path in known, path
     assert f'{SIGNALS}.position[{SIGNAL_NAMES.index("y1_2")}]' in text
+
+
+def test_plant_publishes_robot_description_latched():
+    """A subscriber that joins after configure still gets the URDF (transient local)."""
+    from types import SimpleNamespace
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.lifecycle import TransitionCallbackReturn
+    from rfnn_control.interfaces import VISUALIZATION_QOS
+    from rfnn_control.ros.plant_node import PlantNode
+    from rfnn_control.ros.qos import to_profile
+    from std_msgs.msg import String
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=random.randint(120, 160))
+    try:
+        plant = PlantNode(SimpleNamespace(duration=None, wait_for=[], settle=0.1, progress=False),
+                          context=ctx)
+        assert plant.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        late = rclpy.create_node('late_viewer', context=ctx)
+        got = []
+        late.create_subscription(String, ROBOT_DESCRIPTION, got.append,
+                                 to_profile(VISUALIZATION_QOS[ROBOT_DESCRIPTION]))
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(late)
+        end = time.monotonic() + 30
+        while not got and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+        assert got and got[0].data == urdf_from_config(load_config())
+        ex.shutdown()
+        late.destroy_node()
+        plant.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)

@@ -23,7 +23,7 @@ from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import TransitionCallbackReturn
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
 from . import common as C
 from .executor import NodeLoop
@@ -31,9 +31,12 @@ from .parameters import config_dir, declare_parameters
 from .plant.gate import StartGate
 from .plant.stats import LoopStats
 from .plant.stepping import FreeRunningStepper, LockstepStepper, Timing
+from .qos import to_profile
 from ..core import params as P
 from ..core.plant import command_fault
 from ..core.simulation import make_plant
+from ..core.urdf import urdf_from_config
+from ..interfaces import ROBOT_DESCRIPTION, VISUALIZATION_QOS
 
 LIVE = ('real_time_factor', 'command_timeout', 'watchdog_timeout', 'hold_timeout', 'max_catch_up',
         'safe_command')
@@ -230,6 +233,10 @@ class PlantNode(LifecycleNode):
                      C.TRUE_SIGNALS: lc(JointState, C.TRUE_SIGNALS, C.STATE_QOS)}
         self.pub_diag = self.create_publisher(DiagnosticArray, C.DIAGNOSTICS, C.DIAG_QOS)
         self.pubs[C.DIAGNOSTICS] = self.pub_diag
+        # the robot model, latched and sent once, as robot_state_publisher does
+        self.pub_robot = self.create_publisher(String, ROBOT_DESCRIPTION,
+                                               to_profile(VISUALIZATION_QOS[ROBOT_DESCRIPTION]))
+        self.pub_robot.publish(String(data=urdf_from_config({'plant_node': cfg})))
         self.sub_cmd = self.create_subscription(Float64MultiArray, C.COMMANDS, self._on_command,
                                                 C.STATE_QOS)
         # the controller's stamped signals (sent right after each command) pair
@@ -264,6 +271,9 @@ class PlantNode(LifecycleNode):
                 self.destroy_publisher(pub)
             else:
                 self.destroy_lifecycle_publisher(pub)
+        if getattr(self, 'pub_robot', None) is not None:
+            self.destroy_publisher(self.pub_robot)
+        self.pub_robot = None
         self.pubs, self.sub_cmd, self.sub_sig, self.pub_diag = {}, None, None, None
         self._templates = {}
         self.stepper = self.stats = self.gate = self.timing = None
@@ -408,7 +418,7 @@ class PlantNode(LifecycleNode):
     def _status(self):
         st = self.stepper
         if st.watchdog_tripped:
-            return DiagnosticStatus.WARN, 'watchdog tripped: safe command'
+            return DiagnosticStatus.WARN, f'watchdog tripped: {st.reaction.describe()}'
         if st.paused:
             if st.safe_steps_taken:
                 return (DiagnosticStatus.WARN, f'inactive: safe_command '
