@@ -120,6 +120,7 @@ controller_node:
     learning_max_gap: 5
     learning_pause: 100
     precomp_smoothing: 0.0   # Nm; 0 = the paper's switch at u = 0
+    delay_compensation: 0.0  # s; free-running: predict over this command age (0 = off)
     # Constrained task: free coordinate s (m), Section 5.2
     c_Lambda1: 250.0
     c_Lambda2: 10.0            # [garbled] in the paper; docs/model.md

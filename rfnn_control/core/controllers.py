@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 
 from .deadzone import precompensate
+from .delay_compensation import StatePredictor
 from .estimators import DeadzoneEstimator, FrictionObserver, TF
 from .rfnn import RFNN
 from ..interfaces import CONTROLLER_SIGNALS, SIGNAL_NAMES
@@ -57,6 +58,9 @@ class BacksteppingController:
         self.deadzones = [DeadzoneEstimator(p['J_deadzone'], p['d_hat0'][i], p['d_hat0'][i],
                                             p['d_max'][i]) for i in range(2)]
         self.smoothing = p['precomp_smoothing']
+        # free-running: evaluate the law at the state when the command will act
+        self.predictor = (StatePredictor(p['dt'], p['delay_compensation'], p['M_bar'])
+                          if p['delay_compensation'] > 0 else None)
         self.effort_selector = p['deadzone_selector'] == 'effort'
         self.oracle = p['friction_adaptation'] == 'oracle'
         self.needs_true_friction = self.oracle and self.use_fo   # simulation only
@@ -106,6 +110,9 @@ class BacksteppingController:
                 and -L < rqdd[0] < L and -L < rqdd[1] < L):
             raise ValueError(f'controller: non-finite or absurd reference {tuple(rq)}, '
                              f'{tuple(rqd)}, {tuple(rqdd)}')
+        if self.predictor is not None:
+            q, qd, ref = self.predictor.predict(q, qd, ref)
+            rq, rqd, rqdd = ref.q, ref.qd, ref.qdd
         y1 = (rq[0] - q[0], rq[1] - q[1])                                     # (15)
         y1d = (rqd[0] - qd[0], rqd[1] - qd[1])
         y2 = (qd[0] - L1[0] * y1[0] - rqd[0], qd[1] - L1[1] * y1[1] - rqd[1])  # (17)
@@ -131,6 +138,8 @@ class BacksteppingController:
         else:
             tau_d = u
         self._record(y1, y2, u_bs, u_rfnn, u_f, u_r, u, tau_d)
+        if self.predictor is not None:
+            self.predictor.record(u_bs)
         self._learn(qd, y2, u, Tf_true, effort if self.effort_selector else None, learn)
         return tau_d
 

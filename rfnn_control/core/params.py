@@ -364,6 +364,9 @@ _CONTROLLER = {
                  'learning (never in lockstep).'),
     'learning_pause': _int(0, 10**6).doc(
         'steps', 'States the RFNN and the deadzone widths pause for after such a gap.'),
+    'delay_compensation': _in(0.0, 0.01).doc(
+        's', 'Free-running only: predict the state over this command age with the commands '
+             'in flight (core/delay_compensation.py); 0 = off, as the paper.'),
     'precomp_smoothing': _nonneg().doc(
         'Nm', 'Blend the pre-compensator (28) offset linearly over |u| < this; 0 = the '
               "paper's switch at u = 0."),

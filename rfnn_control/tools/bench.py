@@ -172,12 +172,18 @@ def print_suite(res: dict):
 
 
 def add_arguments(name, p):
-    p.add_argument('what', nargs='?', default='all', choices=['all', 'core', 'batch', 'suite',
-                                                             'study'],
+    p.add_argument('what', nargs='?', default='all',
+                   choices=['all', 'core', 'batch', 'suite', 'study', 'floor'],
                    help="all (default): suite, core and batch; core: one in-process run's "
                         'speed and per-step costs; batch: the 16 reproduction runs on 1 and '
                         'on all cores; suite: the four processes, realtime and lockstep; '
-                        'study: the metrics-only study path and the Dask engine')
+                        'study: the metrics-only study path and the Dask engine; floor: '
+                        "rclpy's and Fast DDS's own ping-pong and paced 1 kHz publisher "
+                        '(also run first by suite, whose figures it divides)')
+    p.add_argument('--floor-round-trips', type=int, default=5000,
+                   help='measured ping-pong round trips of the floor (default 5000)')
+    p.add_argument('--floor-steps', type=int, default=5000,
+                   help="measured periods of the floor's paced 1 kHz publisher (default 5000)")
     p.add_argument('--realtime-duration', type=float, default=60.0,
                    help='simulated (= wall) seconds of the realtime run (default 60)')
     p.add_argument('--lockstep-duration', type=float, default=6.0,
@@ -214,11 +220,25 @@ def run(name, args) -> int:
         bags = args.out or Path(time.strftime('runs/soak-%Y%m%d-%H%M%S'))
         out['soak'] = soak(args.soak, bags)
         args.what = 'none'
+    if args.what in ('all', 'suite', 'floor'):
+        from . import bench_floor as F
+        from .suite import DEFAULT_RT_PRIORITY
+        prio = DEFAULT_RT_PRIORITY if args.realtime_priority is None else args.realtime_priority
+        try:
+            out['floor'] = F.measure_floor(args.floor_round_trips, args.floor_steps,
+                                           priority=prio)
+        except F.FloorError as exc:
+            print(f'rfnn bench: {exc}', file=sys.stderr)
+            return 2
+        F.print_floor(out['floor'])
     if args.what in ('all', 'suite'):
         bags = args.out or Path(time.strftime('runs/bench-%Y%m%d-%H%M%S'))
         out['suite'] = bench_suite_runs(bags, args.realtime_duration, args.lockstep_duration,
                                         args.realtime_priority)
         print_suite(out['suite'])
+        out['suite']['ratios_to_floor'] = F.suite_ratios(out['floor'], out['suite'])
+        print('ratios to the floor measured in this run:')
+        F.print_ratios(out['suite']['ratios_to_floor'])
     if args.what in ('all', 'core'):
         out['core'] = bench_core(args.duration, args.repeat)
         print_core(out['core'])

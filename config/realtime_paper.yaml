@@ -1,0 +1,38 @@
+# Free-running at the paper's gains (Lambda1 = Lambda2 = 500, paper.yaml's
+# learning rates) with command-delay compensation: rfnn sim --free-running
+# --params-file config/realtime_paper.yaml (with ros2 run: --params-file
+# config/paper.yaml --params-file config/realtime_paper.yaml).
+#
+# The command for state k acts on the plant 0.3-2 ms after t_k; without
+# compensation Lambda = 500 chatters at half a step of extra delay and diverges
+# at one (MODEL.md section 4). Chosen in the in-process emulation
+# (rfnn_control/tools/transport.py); the numbers and where the line is:
+# docs/performance.md, "Holding the paper's gains free-running".
+# config/realtime.yaml stays the conservative preset (Lambda = 100) for a
+# loaded host whose command latency leaves the range below.
+plant_node:
+  ros__parameters:
+    lockstep: false
+    real_time_factor: 1.0
+    hold_timeout: 0.003     # a stale torque held through a stall drives the arm away
+
+controller_node:
+  ros__parameters:
+    # paper.yaml's gains and learning rates, restated: rfnn sim --free-running
+    # applies realtime.yaml (Lambda = 100, slower learning) before this file
+    Lambda1: [500.0, 500.0]
+    Lambda2: [500.0, 500.0]
+    y2_scale: [1.0e-3, 1.0e-3]
+    J_deadzone: 1.0e+5
+    # the law acts on the state predicted 1 ms ahead (core/delay_compensation.py):
+    # commands arriving 0.5-1 ms after the state apply from the next 0.5 ms
+    # substep, i.e. ~1 ms after t_k; stable for latencies 0.2-1 ms with a few
+    # late ones (the host mix), not for 1-2 ms throughout (use 0.0015 there)
+    delay_compensation: 0.001
+    # the RFNN's velocity inputs saturate (tanh) at 0.01 rad/s in paper.yaml:
+    # behind any delay the network then acts as a relay; 0.1 rad/s (0.01 rad
+    # on the positions) scales the memberships to the inputs (not a gain)
+    input_scale: [1.0e-2, 0.1, 1.0e-2, 0.1]
+    # the deadzone width to learn is chosen by the measured joint torque's
+    # sign: the command in force is not the previous one across a transport
+    deadzone_selector: "effort"

@@ -1,0 +1,195 @@
+"""
+Command-delay compensation: predict the state over the command's age.
+
+Free-running, the command computed from the state at t_k reaches the plant
+δ = 0.3-2 ms later and acts over [t_k + δ, t_k+1 + δ] instead of
+[t_k, t_k+1]; at the paper's gains (Λ1 = Λ2 = 500) half a step of extra delay
+already makes the loop chatter and one step diverges (MODEL.md section 4).
+:class:`StatePredictor` removes the delay from the loop as a Smith predictor
+does: the backstepping law is evaluated at the state the arm will have when
+the command starts to act, predicted from the measured state at t_k through
+the commands still in flight. The model of the prediction is the controller's
+own: the backstepping feedback u_bs (19) asks for the acceleration
+u_bs / M̄ (the RFNN, û_f and u_r cancel the rest of the dynamics), so over
+the segment of [t_k, t_k + δ] in which the command from state k - m acts the
+arm is predicted to accelerate at u_bs,k-m / M̄. The reference is advanced
+over δ with its own derivatives. ``age`` 0 turns the predictor off; with the
+predictor on and a plant without transport delay (lockstep) the law would
+act early, so it is a free-running setting only (config/realtime_paper.yaml).
+
+docs/performance.md ("Holding the paper's gains free-running") has the
+measurements in ``rfnn_control.tools.transport``'s emulation that chose it.
+"""
+from __future__ import annotations
+
+import math
+
+from .trajectories import ReferenceSample
+
+
+def flight_segments(age: float, dt: float, start: float, end: float):
+    """
+    Return which earlier command acts over which part of [t_k + start, t_k + end].
+
+    The command from state j acts over [t_j + age, t_j+1 + age]; the one from
+    state k - m therefore over [age - m T, age - (m - 1) T] relative to t_k.
+
+    Parameters
+    ----------
+    age : float
+        Command age δ (s), >= 0.
+    dt : float
+        Sample period T (s), > 0.
+    start, end : float
+        The interval, relative to t_k (s), start <= end <= age.
+
+    Returns
+    -------
+    list of (int, float)
+        (m, overlap length in s), oldest command first; the lengths sum to
+        ``end - start``.
+
+    """
+    out = []
+    m = int(math.floor((age - start) / dt - 1e-9)) + 1
+    while m >= 1:
+        length = min(end, age - (m - 1) * dt) - max(start, age - m * dt)
+        if length > 1e-12:
+            out.append((m, length))
+        m -= 1
+    return out
+
+
+class StatePredictor:
+    """
+    Predict the joint state over the command age from the commands in flight.
+
+    The commanded acceleration u_bs / M̄ of each command in flight is
+    corrected by the disturbance seen over the last step: the measured mean
+    acceleration (q̇_k - q̇_k-1) / T minus the commanded one over the same
+    step (what the RFNN, û_f and u_r left uncancelled, the model error of M̄).
+
+    Parameters
+    ----------
+    dt : float
+        Sample period T (s).
+    age : float
+        Command age δ (s): from the state's stamp t_k until the command from
+        it starts to act on the plant.
+    M_bar : sequence of float
+        The diagonal inertia M̄ of the backstepping feedback (19), per joint.
+
+    """
+
+    def __init__(self, dt: float, age: float, M_bar, beta: float = 0.1):
+        if not (dt > 0 and age >= 0):
+            raise ValueError(f'StatePredictor: need dt > 0 and age >= 0, got dt={dt}, '
+                             f'age={age}')
+        self.dt, self.age = dt, age
+        self.inv_M = tuple(1.0 / m if m > 0 else 0.0 for m in M_bar)
+        self.ahead = flight_segments(age, dt, 0.0, age)      # [t_k, t_k + δ]
+        self.last_step = flight_segments(age, dt, -dt, 0.0)  # [t_k-1, t_k]
+        depth = max(m for m, _ in self.ahead + self.last_step)
+        self.accel = [(0.0, 0.0)] * depth      # u_bs / M̄ of state k - m at [depth - m]
+        self.prev_qd = None
+        self.beta, self.d = beta, (0.0, 0.0)
+
+    def _commanded(self, m):
+        return self.accel[len(self.accel) - m]
+
+    def disturbance(self, qd):
+        """
+        Return the acceleration the commands did not explain over the last step.
+
+        Parameters
+        ----------
+        qd : sequence of float
+            Measured q̇ (rad/s) at t_k.
+
+        Returns
+        -------
+        tuple of float
+            (q̇_k - q̇_k-1) / T minus the mean commanded acceleration (rad/s²);
+            zero at the first state.
+
+        """
+        if self.prev_qd is None:
+            return 0.0, 0.0
+        c1 = c2 = 0.0
+        for m, h in self.last_step:
+            a = self._commanded(m)
+            c1 += a[0] * h
+            c2 += a[1] * h
+        dt = self.dt
+        return ((qd[0] - self.prev_qd[0] - c1) / dt, (qd[1] - self.prev_qd[1] - c2) / dt)
+
+    def predict(self, q, qd, ref):
+        """
+        Return the state and reference at t_k + δ for the law to act on.
+
+        Parameters
+        ----------
+        q, qd : sequence of float
+            Measured q (rad), q̇ (rad/s) at t_k.
+        ref : trajectories.ReferenceSample
+            The reference at t_k.
+
+        Returns
+        -------
+        tuple
+            (q̂, q̇̂, reference) at t_k + δ.
+
+        """
+        m1, m2 = self.disturbance(qd)
+        b = self.beta
+        d1, d2 = self.d[0] + b * (m1 - self.d[0]), self.d[1] + b * (m2 - self.d[1])
+        self.d = (d1, d2)
+        self.prev_qd = (qd[0], qd[1])
+        q1, q2 = q[0], q[1]
+        v1, v2 = qd[0], qd[1]
+        for m, h in self.ahead:
+            a = self._commanded(m)
+            a1, a2 = a[0] + d1, a[1] + d2
+            q1 += v1 * h + 0.5 * a1 * h * h
+            q2 += v2 * h + 0.5 * a2 * h * h
+            v1 += a1 * h
+            v2 += a2 * h
+        return (q1, q2), (v1, v2), advance(ref, self.age)
+
+    def record(self, u_bs):
+        """
+        Remember the acceleration the newest command asks for, u_bs / M̄ (19).
+
+        Parameters
+        ----------
+        u_bs : sequence of float
+            The backstepping feedback of the command just computed (Nm).
+
+        """
+        self.accel.pop(0)
+        self.accel.append((u_bs[0] * self.inv_M[0], u_bs[1] * self.inv_M[1]))
+
+
+def advance(ref: ReferenceSample, h: float) -> ReferenceSample:
+    """
+    Return the reference h seconds later, from its own derivatives.
+
+    Parameters
+    ----------
+    ref : trajectories.ReferenceSample
+        The reference q_d, q̇_d, q̈_d at t.
+    h : float
+        How far ahead (s).
+
+    Returns
+    -------
+    trajectories.ReferenceSample
+        q_d + q̇_d h + q̈_d h² / 2, q̇_d + q̈_d h, q̈_d (the same Cartesian point).
+
+    """
+    if h == 0:
+        return ref
+    q, qd, qdd = ref.q, ref.qd, ref.qdd
+    return ReferenceSample(
+        (q[0] + qd[0] * h + 0.5 * qdd[0] * h * h, q[1] + qd[1] * h + 0.5 * qdd[1] * h * h),
+        (qd[0] + qdd[0] * h, qd[1] + qdd[1] * h), qdd, ref.xy)

@@ -1,0 +1,94 @@
+"""
+Command-delay compensation (core/delay_compensation.py) in the transport emulation.
+
+At the paper's gains (Lambda = 500) one step of command delay diverges (MODEL.md
+section 4); predicting the state over the command age keeps the loop stable.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rfnn_control.core.delay_compensation import advance, flight_segments, StatePredictor
+from rfnn_control.core.params import default_config_dir, load_config, ParameterError
+from rfnn_control.core.simulation import simulate
+from rfnn_control.core.trajectories import ReferenceSample
+from rfnn_control.tools.transport import host_latency, run_transport
+
+DT = 1e-3
+
+
+def _preset(age):
+    """config/realtime_paper.yaml (paper gains) with this command age."""
+    cfg = load_config([default_config_dir() / 'paper.yaml',
+                       default_config_dir() / 'realtime_paper.yaml'],
+                      overrides={'controller_node': {'delay_compensation': age}})
+    assert cfg['controller_node']['Lambda1'] == [500.0, 500.0]
+    return cfg
+
+
+def _rms(r):
+    return [float(np.sqrt(np.mean((r[f'qref_{j}'] - r[f'q_{j}']) ** 2))) for j in (1, 2)]
+
+
+@pytest.mark.parametrize('age', [0.3e-3, 1e-3, 1.5e-3, 2e-3])
+def test_flight_segments_cover_the_age_and_the_last_step(age):
+    ahead = flight_segments(age, DT, 0.0, age)
+    assert sum(h for _, h in ahead) == pytest.approx(age)
+    assert [m for m, _ in ahead] == sorted({m for m, _ in ahead}, reverse=True)
+    last = flight_segments(age, DT, -DT, 0.0)
+    assert sum(h for _, h in last) == pytest.approx(DT)
+    # the command from state k - m acts over [age - m T, age - (m - 1) T]
+    assert ahead[-1][0] == 1 and all(m >= 1 for m, _ in last)
+
+
+def test_prediction_is_exact_for_the_commanded_acceleration():
+    p = StatePredictor(DT, 1.5e-3, (2.0, 0.5), beta=0.0)
+    p.record((2.0 * 3.0, 0.5 * -4.0))          # accelerations 3 and -4 rad/s² in flight
+    p.record((2.0 * 3.0, 0.5 * -4.0))
+    ref = ReferenceSample((0.1, 0.2), (0.0, 0.0), (0.0, 0.0), (0.5, 0.5))
+    q, qd, _ = p.predict((1.0, 2.0), (0.5, -0.5), ref)
+    h = 1.5e-3
+    assert q == pytest.approx((1.0 + 0.5 * h + 1.5 * h * h, 2.0 - 0.5 * h - 2.0 * h * h))
+    assert qd == pytest.approx((0.5 + 3.0 * h, -0.5 - 4.0 * h))
+
+
+def test_reference_advances_by_its_own_derivatives():
+    ref = ReferenceSample((1.0, 2.0), (0.1, -0.2), (3.0, 4.0), (0.5, 0.5))
+    r = advance(ref, 2e-3)
+    assert r.q == pytest.approx((1.0 + 0.1 * 2e-3 + 1.5 * 4e-6, 2.0 - 0.2 * 2e-3 + 2.0 * 4e-6))
+    assert r.qd == pytest.approx((0.1 + 6e-3, -0.2 + 8e-3)) and r.qdd == ref.qdd
+    assert advance(ref, 0.0) is ref
+
+
+def test_off_by_default_and_paper_runs_unchanged():
+    cfg = load_config()
+    assert cfg['controller_node']['delay_compensation'] == 0.0
+    r = run_transport(load_config(overrides={'controller_node': {'delay_compensation': 0.0}}),
+                      0.3, 0.0)
+    ref = simulate('I', 'RFNN_WDFO', 0.3)
+    for name in ('q_1', 'q_2', 'qd_1', 'qd_2'):
+        assert np.array_equal(r[name], ref[name]), name
+
+
+def test_negative_age_refused_with_its_name():
+    with pytest.raises(ParameterError, match='delay_compensation'):
+        load_config(overrides={'controller_node': {'delay_compensation': -1e-3}})
+
+
+@pytest.mark.parametrize('latency, age', [(1e-3, 1e-3), (1.7e-3, 2e-3), ('host', 1e-3)])
+def test_lambda_500_stable_with_latency_only_when_compensated(latency, age):
+    n = 2001
+    lat = host_latency(n) if latency == 'host' else latency
+    lockstep = _rms(run_transport(_preset(0.0), 2.0, 0.0))
+    plain = run_transport(_preset(0.0), 2.0, lat)
+    assert plain.diverged                      # the uncompensated law at Lambda = 500
+    comp = run_transport(_preset(age), 2.0, lat)
+    assert not comp.diverged and len(comp.t) == n
+    rms = _rms(comp)
+    assert rms[0] < 2.5 * lockstep[0] and max(rms) < 5e-5      # lockstep: ~5e-6 / 1e-6 rad
+    assert np.std(comp['tau_2']) < 20 and np.std(comp['tau_1']) < 20    # no chatter (Nm)
+
+
+def test_overestimated_age_is_not_harmless():
+    # the predictor is a free-running setting: in lockstep (no delay) it acts early
+    assert run_transport(_preset(1e-3), 0.5, 0.0).diverged
