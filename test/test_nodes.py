@@ -246,7 +246,8 @@ def test_free_running_applies_commands_from_their_arrival_substep(ros):
     """The command in force on a substep is the freshest that arrived before the
     substep began; the plant's step gets (new, previous, switch)."""
     plant = active(PlantNode(plant_opts(None, []), parameter_overrides=[
-        Parameter('lockstep', value=False), Parameter('real_time_factor', value=1.0)]))
+        Parameter('lockstep', value=False), Parameter('real_time_factor', value=1.0),
+        Parameter('watchdog_action', value='torque')]))
     st = plant.stepper
     calls = []
     real_step = plant.plant.step

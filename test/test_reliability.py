@@ -301,7 +301,8 @@ def test_fuzz_recorder_takes_garbled_cdr(ros, tmp_path):
 def test_watchdog_trips_reports_and_resumes(ros):
     plant = active(PlantNode(plant_opts(), parameter_overrides=[
         Parameter('lockstep', value=False), Parameter('real_time_factor', value=1.0),
-        Parameter('watchdog_timeout', value=0.02), Parameter('safe_command', value=[0.5, -0.5])]))
+        Parameter('watchdog_timeout', value=0.02), Parameter('safe_command', value=[0.5, -0.5]),
+        Parameter('watchdog_action', value='torque')]))
     log = capture(plant)
     diags = []
     plant.pub_diag.publish = diags.append

@@ -148,6 +148,23 @@ class StopReaction:
         q1, q2, _, _ = plant.joint_state()
         self.q_hold = (q1, q2)
 
+    def describe(self) -> str:
+        """
+        Return what the reaction applies, for the watchdog's log line.
+
+        Returns
+        -------
+        str
+            E.g. 'safe_command [0.0, 0.0]' or 'a position hold at q = [...] rad'.
+
+        """
+        if self.action == 'torque':
+            return f'safe_command {list(self.safe_command)}'
+        if self.action == 'brake':
+            return f'the joint brakes (brake_torque {list(self.brake_torque)} Nm)'
+        q = [round(v, 4) for v in self.q_hold] if self.q_hold is not None else '?'
+        return f'a position hold at q = {q} rad (hold_kp {list(self.kp)} Nm/rad)'
+
     def command(self, plant):
         """
         Return the command for the plant's next step under this reaction.

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import time
 
 from ...core.command_path import step_arguments, substep_commands
+from ...core.drive import StopReaction
 
 REPUBLISH_AFTER = 0.2   # s (wall) of waiting before a new subscriber gets state k again
 REPUBLISH_REPEAT = 5    # ... and again every 2 * REPUBLISH_AFTER, this many times at most
@@ -387,6 +388,8 @@ class FreeRunningStepper(Stepper):
         self._watchdog = False
         self._steps_without_command = 0
         self._held = None
+        # watchdog_action (core/drive.py); the constrained plant has no params: torque
+        self.reaction = StopReaction.from_params(getattr(self.plant, 'params', {}))
 
     @property
     def watchdog_tripped(self) -> bool:
@@ -445,7 +448,9 @@ class FreeRunningStepper(Stepper):
         self._steps_without_command = 0 if self.arrivals else self._steps_without_command + 1
         if self._steps_without_command >= 2:
             self.stats.stale += 1
-        if t.rtf == 0:
+        if self._watchdog:     # the stop reaction until a command comes (on_command clears)
+            ok = self.integrate(self.reaction.command(self.plant))
+        elif t.rtf == 0:
             if self.arrivals:
                 self.tau = self.arrivals[-1][1]
             ok = self.integrate(self.tau)
@@ -483,10 +488,12 @@ class FreeRunningStepper(Stepper):
         if silent > self.timing.watchdog_timeout and not self._watchdog:
             self._watchdog = True
             self.tau = self.timing.safe_command
+            self.reaction.safe_command = self.timing.safe_command     # live
+            self.reaction.engage(self.plant)
             self.port.logger().warning(
                 f'watchdog: no command for {silent * 1e3:.0f} ms (> watchdog_timeout '
                 f'{self.timing.watchdog_timeout * 1e3:.0f} ms) at k={self.k}; applying '
-                f'safe_command {list(self.timing.safe_command)}')
+                f'{self.reaction.describe()}')
 
     def _drop_commands(self):
         self.arrivals, self._held = [], None

@@ -1,0 +1,83 @@
+"""
+The free-running plant's stepper applies the watchdog_action once the watchdog trips.
+
+Without ROS: the stepper with a recording stand-in for the node (as in
+test_plant_logic.py); the plant's step function is watched.
+"""
+import time
+
+import pytest
+
+from rfnn_control.core import params as P
+from rfnn_control.core.drive import hold_command
+from rfnn_control.core.simulation import make_plant
+from rfnn_control.ros.plant.stats import LoopStats
+from rfnn_control.ros.plant.stepping import FreeRunningStepper, Timing
+
+
+class Port:
+    """The node's side of a stepper: publications and log lines only."""
+
+    def __init__(self):
+        self.lines = []
+
+    def publish_state(self):
+        return time.time_ns()
+
+    def wake_at(self, when):
+        pass
+
+    def logger(self):
+        return self
+
+    def warning(self, text):
+        self.lines.append(text)
+
+    info = warning
+
+
+def tripped_stepper(action, **over):
+    """Return a free-running stepper past one command and tripped, and its step calls."""
+    c = dict(P.load_config()['plant_node'], lockstep=False, real_time_factor=1.0,
+             watchdog_action=action, **over)
+    c = P.validate('plant_node', c)
+    port = Port()
+    plant = make_plant(c, P.load_cases())
+    calls = []
+    real_step = plant.step
+    plant.step = lambda *a: (calls.append(a), real_step(*a))[1]
+    st = FreeRunningStepper(plant, c['dt'], None, Timing.from_params(c), LoopStats(), port)
+    st.start()
+    st.on_command((0.0, 0.0), time.time_ns())
+    st.step(time.monotonic())
+    st.last_cmd_mono -= 1.0
+    st.check(time.monotonic())
+    assert st.watchdog_tripped
+    return st, port, calls, c
+
+
+def test_hold_is_applied_at_the_tripped_position_and_logged():
+    st, port, calls, c = tripped_stepper('hold')
+    q_trip = st.plant.joint_state()[:2]
+    assert any('a position hold at q = ' in t for t in port.lines), port.lines
+    for _ in range(5):
+        q1, q2, v1, v2 = st.plant.joint_state()
+        st.step(time.monotonic())
+        expect = hold_command(q_trip, (q1, q2), (v1, v2), c['hold_kp'], c['hold_kd'],
+                              c['effort_limit'])
+        assert calls[-1] == (expect,)
+    st.on_command((1.0, 2.0), time.time_ns())      # commands return: the hold ends
+    assert not st.watchdog_tripped
+
+
+@pytest.mark.parametrize('action', ['torque', 'brake'])
+def test_torque_applies_safe_command_brake_stops_the_joints(action):
+    st, port, calls, c = tripped_stepper(action, safe_command=[0.5, -0.5])
+    for _ in range(20):
+        st.step(time.monotonic())
+    if action == 'torque':
+        assert calls[-1] == ((0.5, -0.5),)
+        assert any('safe_command [0.5, -0.5]' in t for t in port.lines)
+    else:
+        assert max(abs(v) for v in st.plant.joint_state()[2:]) < 1e-6
+        assert any('joint brakes' in t for t in port.lines)
