@@ -45,7 +45,7 @@ class Topic:
     """One topic of the suite: default name, ROS type, publisher, content."""
 
     name: str
-    type: str
+    msg_type: str
     publisher: str
     content: str
 
@@ -95,7 +95,7 @@ SUITE_TOPICS = (
           'the true z, T_f and T_L the estimates are judged against'),
 )
 # every topic a recording of the free task carries: name -> type
-TOPICS = {t.name: t.type for t in SUITE_TOPICS}
+TOPICS = {t.name: t.msg_type for t in SUITE_TOPICS}
 OPTIONAL_TOPICS = {PARAMETER_EVENTS: 'rcl_interfaces/msg/ParameterEvent',
                    FREE_COORDINATE: 'sensor_msgs/msg/JointState'}
 QOS = {CLOCK: PER_STEP_QOS, JOINT_STATES: PER_STEP_QOS, COMMANDS: PER_STEP_QOS,
