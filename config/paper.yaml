@@ -120,7 +120,9 @@ controller_node:
     learning_max_gap: 5
     learning_pause: 100
     precomp_smoothing: 0.0   # Nm; 0 = the paper's switch at u = 0
-    delay_compensation: 0.0  # s; free-running: predict over this command age (0 = off)
+    # beyond the paper, free-running: predict the state over the command's age
+    delay_compensation: "off"   # off | fixed | identified (core/delay_compensation.py)
+    command_age: 0.002          # s: the fixed age, or the largest identified one
     # Constrained task: free coordinate s (m), Section 5.2
     c_Lambda1: 250.0
     c_Lambda2: 10.0            # [garbled] in the paper; docs/model.md

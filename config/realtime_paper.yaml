@@ -24,11 +24,11 @@ controller_node:
     Lambda2: [500.0, 500.0]
     y2_scale: [1.0e-3, 1.0e-3]
     J_deadzone: 1.0e+5
-    # the law acts on the state predicted 1 ms ahead (core/delay_compensation.py):
-    # commands arriving 0.5-1 ms after the state apply from the next 0.5 ms
-    # substep, i.e. ~1 ms after t_k; stable for latencies 0.2-1 ms with a few
-    # late ones (the host mix), not for 1-2 ms throughout (use 0.0015 there)
-    delay_compensation: 0.001
+    # the law acts on the state predicted over the command's age, identified
+    # online among 0, 0.5, .. 2 ms (core/delay_compensation.py): a fixed age
+    # holds only within about +-0.5 ms of the true one
+    delay_compensation: "identified"
+    command_age: 0.002
     # the RFNN's velocity inputs saturate (tanh) at 0.01 rad/s in paper.yaml:
     # behind any delay the network then acts as a relay; 0.1 rad/s (0.01 rad
     # on the positions) scales the memberships to the inputs (not a gain)

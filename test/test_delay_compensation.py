@@ -8,20 +8,24 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from rfnn_control.core.delay_compensation import advance, flight_segments, StatePredictor
+from rfnn_control.core.delay_compensation import (advance, flight_segments,
+                                                  IdentifiedPredictor, StatePredictor)
 from rfnn_control.core.params import default_config_dir, load_config, ParameterError
+from rfnn_control.core import simulation
 from rfnn_control.core.simulation import simulate
 from rfnn_control.core.trajectories import ReferenceSample
+from rfnn_control.tools import transport
 from rfnn_control.tools.transport import host_latency, run_transport
 
 DT = 1e-3
 
 
-def _preset(age):
-    """config/realtime_paper.yaml (paper gains) with this command age."""
+def _preset(mode='identified', age=2e-3):
+    """config/realtime_paper.yaml (paper gains) with this compensation."""
     cfg = load_config([default_config_dir() / 'paper.yaml',
                        default_config_dir() / 'realtime_paper.yaml'],
-                      overrides={'controller_node': {'delay_compensation': age}})
+                      overrides={'controller_node': {'delay_compensation': mode,
+                                                     'command_age': age}})
     assert cfg['controller_node']['Lambda1'] == [500.0, 500.0]
     return cfg
 
@@ -62,33 +66,61 @@ def test_reference_advances_by_its_own_derivatives():
 
 def test_off_by_default_and_paper_runs_unchanged():
     cfg = load_config()
-    assert cfg['controller_node']['delay_compensation'] == 0.0
-    r = run_transport(load_config(overrides={'controller_node': {'delay_compensation': 0.0}}),
-                      0.3, 0.0)
+    assert cfg['controller_node']['delay_compensation'] == 'off'
+    r = run_transport(cfg, 0.3, 0.0)
     ref = simulate('I', 'RFNN_WDFO', 0.3)
     for name in ('q_1', 'q_2', 'qd_1', 'qd_2'):
         assert np.array_equal(r[name], ref[name]), name
 
 
-def test_negative_age_refused_with_its_name():
+def test_bad_settings_refused_with_their_names():
+    with pytest.raises(ParameterError, match='command_age'):
+        load_config(overrides={'controller_node': {'command_age': -1e-3}})
     with pytest.raises(ParameterError, match='delay_compensation'):
-        load_config(overrides={'controller_node': {'delay_compensation': -1e-3}})
+        load_config(overrides={'controller_node': {'delay_compensation': 'smith'}})
 
 
-@pytest.mark.parametrize('latency, age', [(1e-3, 1e-3), (1.7e-3, 2e-3), ('host', 1e-3)])
-def test_lambda_500_stable_with_latency_only_when_compensated(latency, age):
+def _uniform(low, high, n=2001):
+    return np.random.default_rng(3).uniform(low, high, n)
+
+
+@pytest.mark.parametrize('latency, mode, age', [
+    (1e-3, 'fixed', 1e-3), (1.7e-3, 'fixed', 2e-3), ('host', 'fixed', 1e-3),
+    (1e-3, 'identified', 2e-3), (1.7e-3, 'identified', 2e-3), ('host', 'identified', 2e-3),
+    ('1-2 ms', 'identified', 2e-3)])
+def test_lambda_500_stable_with_latency_only_when_compensated(latency, mode, age):
     n = 2001
-    lat = host_latency(n) if latency == 'host' else latency
-    lockstep = _rms(run_transport(_preset(0.0), 2.0, 0.0))
-    plain = run_transport(_preset(0.0), 2.0, lat)
+    lat = {'host': host_latency(n), '1-2 ms': _uniform(1e-3, 2e-3)}.get(latency, latency)
+    lockstep = _rms(run_transport(_preset('off'), 2.0, 0.0))
+    plain = run_transport(_preset('off'), 2.0, lat)
     assert plain.diverged                      # the uncompensated law at Lambda = 500
-    comp = run_transport(_preset(age), 2.0, lat)
+    comp = run_transport(_preset(mode, age), 2.0, lat)
     assert not comp.diverged and len(comp.t) == n
     rms = _rms(comp)
     assert rms[0] < 2.5 * lockstep[0] and max(rms) < 5e-5      # lockstep: ~5e-6 / 1e-6 rad
     assert np.std(comp['tau_2']) < 20 and np.std(comp['tau_1']) < 20    # no chatter (Nm)
 
 
-def test_overestimated_age_is_not_harmless():
-    # the predictor is a free-running setting: in lockstep (no delay) it acts early
-    assert run_transport(_preset(1e-3), 0.5, 0.0).diverged
+def test_a_fixed_age_one_step_off_diverges_and_identification_finds_it(monkeypatch):
+    # a fixed age 1 ms too long (lockstep: no delay) or too short both diverge
+    assert run_transport(_preset('fixed', 1e-3), 0.5, 0.0).diverged
+    assert run_transport(_preset('fixed', 0.5e-3), 1.0, _uniform(1e-3, 2e-3, 1001)).diverged
+    # identified: the chosen candidate is the plant's effective age (arrival rounded
+    # up to the next of its two substeps)
+    built = []
+
+    def build(*args, **kw):
+        parts = simulation.build(*args, **kw)
+        built.append(parts[1])
+        return parts
+
+    monkeypatch.setattr(transport, 'build', build)
+    for lat, want in ((0.0, 0.0), (1e-3, 1e-3), (1.7e-3, 2e-3)):
+        r = transport.run_transport(_preset(), 1.0, lat)
+        assert not r.diverged
+        assert built[-1].predictor.age == pytest.approx(want), lat
+
+
+def test_identified_candidates():
+    p = IdentifiedPredictor(DT, 2e-3, (3.9, 0.48))
+    assert p.ages == pytest.approx((0.0, 0.5e-3, 1e-3, 1.5e-3, 2e-3))

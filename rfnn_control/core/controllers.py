@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 
 from .deadzone import precompensate
-from .delay_compensation import StatePredictor
+from .delay_compensation import make_predictor
 from .estimators import DeadzoneEstimator, FrictionObserver, TF
 from .rfnn import RFNN
 from ..interfaces import CONTROLLER_SIGNALS, SIGNAL_NAMES
@@ -59,8 +59,7 @@ class BacksteppingController:
                                             p['d_max'][i]) for i in range(2)]
         self.smoothing = p['precomp_smoothing']
         # free-running: evaluate the law at the state when the command will act
-        self.predictor = (StatePredictor(p['dt'], p['delay_compensation'], p['M_bar'])
-                          if p['delay_compensation'] > 0 else None)
+        self.predictor = make_predictor(p)
         self.effort_selector = p['deadzone_selector'] == 'effort'
         self.oracle = p['friction_adaptation'] == 'oracle'
         self.needs_true_friction = self.oracle and self.use_fo   # simulation only

@@ -140,11 +140,48 @@ class StatePredictor:
             (q̂, q̇̂, reference) at t_k + δ.
 
         """
-        m1, m2 = self.disturbance(qd)
+        self.observe(qd)
+        return self.extrapolate(q, qd, ref)
+
+    def observe(self, qd):
+        """
+        Take the state's velocity: update the filtered disturbance.
+
+        Parameters
+        ----------
+        qd : sequence of float
+            Measured q̇ (rad/s) at t_k.
+
+        Returns
+        -------
+        tuple of float
+            This step's unfiltered disturbance (:meth:`disturbance`).
+
+        """
+        m = self.disturbance(qd)
         b = self.beta
-        d1, d2 = self.d[0] + b * (m1 - self.d[0]), self.d[1] + b * (m2 - self.d[1])
-        self.d = (d1, d2)
+        self.d = (self.d[0] + b * (m[0] - self.d[0]), self.d[1] + b * (m[1] - self.d[1]))
         self.prev_qd = (qd[0], qd[1])
+        return m
+
+    def extrapolate(self, q, qd, ref):
+        """
+        Return (q̂, q̇̂, reference) at t_k + δ with the disturbance already observed.
+
+        Parameters
+        ----------
+        q, qd : sequence of float
+            Measured q (rad), q̇ (rad/s) at t_k.
+        ref : trajectories.ReferenceSample
+            The reference at t_k.
+
+        Returns
+        -------
+        tuple
+            (q̂, q̇̂, reference) at t_k + δ.
+
+        """
+        d1, d2 = self.d
         q1, q2 = q[0], q[1]
         v1, v2 = qd[0], qd[1]
         for m, h in self.ahead:
@@ -168,6 +205,114 @@ class StatePredictor:
         """
         self.accel.pop(0)
         self.accel.append((u_bs[0] * self.inv_M[0], u_bs[1] * self.inv_M[1]))
+
+
+class IdentifiedPredictor:
+    """
+    A StatePredictor whose command age is identified online among candidates.
+
+    The command in force changes where the plant received it, so each
+    candidate age δ_c explains the measured velocity change of the last step
+    with different commands. For every candidate the disturbance (measured
+    minus commanded acceleration, :meth:`StatePredictor.disturbance`) is
+    formed each step; the slow part of it (gravity, friction) is common to
+    all candidates, so the right one has the smallest step-to-step change.
+    Its torque-weighted square, averaged over ~``window`` steps, is each
+    candidate's score; the prediction uses the candidate of lowest score.
+
+    Parameters
+    ----------
+    dt : float
+        Sample period T (s).
+    max_age : float
+        Largest candidate age (s); candidates 0, T/2, T, ... up to it (a plant
+        with two RK4 substeps per step applies a command from the next half
+        step).
+    M_bar : sequence of float
+        The diagonal inertia M̄ of (19), per joint.
+    window : float
+        Steps the scores average over (exponential).
+
+    """
+
+    def __init__(self, dt: float, max_age: float, M_bar, window: float = 50.0):
+        n = int(math.floor(max_age / (dt / 2) + 1e-9))
+        self.ages = tuple(i * dt / 2 for i in range(n + 1))
+        self.predictors = [StatePredictor(dt, a, M_bar) for a in self.ages]
+        self.weight = (M_bar[0] * M_bar[0], M_bar[1] * M_bar[1])
+        self.keep = 1.0 - 1.0 / window
+        self.scores = [0.0] * len(self.ages)
+        self.prev = [None] * len(self.ages)
+        self.choice = len(self.ages) // 2
+        self.age = self.ages[self.choice]
+
+    def predict(self, q, qd, ref):
+        """
+        Score every candidate on the last step; predict with the best one.
+
+        Parameters
+        ----------
+        q, qd : sequence of float
+            Measured q (rad), q̇ (rad/s) at t_k.
+        ref : trajectories.ReferenceSample
+            The reference at t_k.
+
+        Returns
+        -------
+        tuple
+            (q̂, q̇̂, reference) at t_k + δ of the chosen candidate.
+
+        """
+        w1, w2, keep = self.weight[0], self.weight[1], self.keep
+        for i, p in enumerate(self.predictors):
+            d = p.observe(qd)
+            prev = self.prev[i]
+            if prev is not None:
+                e1, e2 = d[0] - prev[0], d[1] - prev[1]
+                self.scores[i] = keep * self.scores[i] + (1.0 - keep) * (
+                    w1 * e1 * e1 + w2 * e2 * e2)
+            self.prev[i] = d
+        if self.prev[0] is not None and any(self.scores):
+            self.choice = min(range(len(self.scores)), key=self.scores.__getitem__)
+            self.age = self.ages[self.choice]
+        return self.predictors[self.choice].extrapolate(q, qd, ref)
+
+    def record(self, u_bs):
+        """
+        Remember the newest command's u_bs / M̄ in every candidate.
+
+        Parameters
+        ----------
+        u_bs : sequence of float
+            The backstepping feedback of the command just computed (Nm).
+
+        """
+        for p in self.predictors:
+            p.record(u_bs)
+
+
+def make_predictor(params: dict):
+    """
+    Return the predictor a ``controller_node`` parameter set asks for, or None.
+
+    Parameters
+    ----------
+    params : dict
+        Validated parameters: ``dt``, ``M_bar``, ``delay_compensation``
+        ('off', 'fixed' or 'identified') and ``command_age`` (s).
+
+    Returns
+    -------
+    StatePredictor, IdentifiedPredictor or None
+        None when ``delay_compensation`` is 'off' (the paper's law, unchanged).
+
+    """
+    mode = params['delay_compensation']
+    if mode == 'off':
+        return None
+    if mode == 'fixed':
+        return StatePredictor(params['dt'], params['command_age'], params['M_bar'])
+    return IdentifiedPredictor(params['dt'], params['command_age'], params['M_bar'])
 
 
 def advance(ref: ReferenceSample, h: float) -> ReferenceSample:

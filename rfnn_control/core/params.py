@@ -364,9 +364,13 @@ _CONTROLLER = {
                  'learning (never in lockstep).'),
     'learning_pause': _int(0, 10**6).doc(
         'steps', 'States the RFNN and the deadzone widths pause for after such a gap.'),
-    'delay_compensation': _in(0.0, 0.01).doc(
-        's', 'Free-running only: predict the state over this command age with the commands '
-             'in flight (core/delay_compensation.py); 0 = off, as the paper.'),
+    'delay_compensation': _choice('off', 'fixed', 'identified').doc(
+        '', 'Free-running only: evaluate the law at the state predicted over the command '
+            'age (core/delay_compensation.py): fixed = command_age, identified = chosen '
+            'online among 0, T/2, .. command_age; off = the paper.'),
+    'command_age': _in(0.0, 0.01).doc(
+        's', 'The command age of fixed delay compensation, the largest candidate of '
+             'identified.'),
     'precomp_smoothing': _nonneg().doc(
         'Nm', 'Blend the pre-compensator (28) offset linearly over |u| < this; 0 = the '
               "paper's switch at u = 0."),
