@@ -162,7 +162,7 @@ def metrics_of(result) -> dict:
 
 
 def run_metrics(config: dict, duration: float, case: str = 'I',
-                divergence_limit: float = 1.0) -> dict:
+                divergence_limit: float = 1.0, cases: dict | None = None) -> dict:
     """
     Run ``config`` as ``simulation.run`` does and return only its metrics.
 
@@ -176,6 +176,8 @@ def run_metrics(config: dict, duration: float, case: str = 'I',
         The case of config/cases.yaml.
     divergence_limit : float, optional
         |q_d − q| (rad) beyond which the run stops as diverged.
+    cases : dict, optional
+        config/cases.yaml's cases, if already loaded (it is read otherwise).
 
     Returns
     -------
@@ -189,7 +191,7 @@ def run_metrics(config: dict, duration: float, case: str = 'I',
         an unreachable reference point.
 
     """
-    plant, ctrl, ref = build(config, case)
+    plant, ctrl, ref = build(config, case, cases)
     if type(plant) is not ArmPlant or type(ctrl) is not BacksteppingController:
         raise ValueError('run_metrics: the compiled loop runs only the free arm '
                          'with the backstepping controllers')

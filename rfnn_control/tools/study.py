@@ -63,13 +63,13 @@ def run_one(run: dict, duration: float, divergence_limit: float) -> dict:
     row.update(draw=run['draw'], seed=run['seed'])
     m, status, error = dict.fromkeys(METRICS, math.nan), 'error', ''
     try:
-        defaults = _defaults()
+        defaults, cases = _defaults()
         config = resolve_config(run['overrides'], defaults)
-        if run_key(config, run['case'], duration, divergence_limit) != run['key']:
+        if run_key(config, run['case'], duration, divergence_limit, cases) != run['key']:
             raise ValueError('this worker resolves the run to another configuration '
                              '(a different rfnn_control or config/paper.yaml?)')
         if fast.unsupported(config, defaults) is None:
-            m = fast.run_metrics(config, duration, run['case'], divergence_limit)
+            m = fast.run_metrics(config, duration, run['case'], divergence_limit, cases)
         else:
             m = fast.metrics_of(run_logged(config, duration, run['case'],
                                            divergence_limit=divergence_limit))
@@ -83,10 +83,10 @@ def run_one(run: dict, duration: float, divergence_limit: float) -> dict:
 
 
 def _defaults():
-    if 'config' not in _DEFAULTS:   # config/paper.yaml once per process
-        from ..core.params import load_config
-        _DEFAULTS['config'] = load_config()
-    return _DEFAULTS['config']
+    if 'config' not in _DEFAULTS:   # config/paper.yaml and cases.yaml once per process
+        from ..core.params import load_cases, load_config
+        _DEFAULTS.update(config=load_config(), cases=load_cases())
+    return _DEFAULTS['config'], _DEFAULTS['cases']
 
 
 def run_batch(runs: list, duration: float, divergence_limit: float) -> list:
@@ -269,7 +269,7 @@ def connect(scheduler: str | None, workers: int):
     if scheduler:
         return Client(scheduler, timeout='20s'), None
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+                           dashboard_address=':0', silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
 

@@ -194,7 +194,8 @@ def resolve(spec: dict, defaults: dict | None = None) -> Plan:
         raise SpecError(f"study spec: 'name' = {name!r} must be a word (no spaces or slashes)")
     duration = _positive(spec.get('duration'), 'duration')
     limit = _positive(spec.get('divergence_limit', 1.0), 'divergence_limit')
-    cases = _choices(spec.get('cases', ['I']), 'cases', sorted(load_cases()))
+    case_defs = load_cases()
+    cases = _choices(spec.get('cases', ['I']), 'cases', sorted(case_defs))
     controllers = _choices(spec.get('controllers'), 'controllers',
                            list(SCHEMAS['controller_node']['controller'].choices))
     seeds = [_checked_seed(s) for s in
@@ -217,7 +218,7 @@ def resolve(spec: dict, defaults: dict | None = None) -> Plan:
                    'grid': grid, 'one_at_a_time': oat, 'variants': variants, 'monte_carlo': mc_ranges,
                    'draws': len(draws) if mc is not None else 0}
     _expand(plan, defaults, cases, controllers, seeds, fixed, _points(grid, oat, defaults),
-            variants, draws, mc)
+            variants, draws, mc, case_defs)
     return plan
 
 
@@ -473,7 +474,8 @@ def _value(path, raw, default, opts, shape):
     return _scaled(default, vals if shape else vals[0], mode)
 
 
-def _expand(plan, defaults, cases, controllers, seeds, fixed, points, variants, draws, mc):
+def _expand(plan, defaults, cases, controllers, seeds, fixed, points, variants, draws, mc,
+            case_defs):
     """Expand the cross product, checked run by run through params.validate (cross-field rules)."""
     vnames = list(variants) or [None]
     seen = set()
@@ -493,7 +495,7 @@ def _expand(plan, defaults, cases, controllers, seeds, fixed, points, variants, 
         overrides.setdefault('plant_node', {})['case'] = case
         label = f'run (case {case}, controller {ctrl}, draw {d if mc else "-"}, seed {seed})'
         config = resolve_config(overrides, defaults, label)
-        key = run_key(config, case, plan.duration, plan.divergence_limit)
+        key = run_key(config, case, plan.duration, plan.divergence_limit, case_defs)
         if key in seen:
             raise SpecError(f'study spec: {label} repeats another run exactly')
         seen.add(key)
@@ -528,7 +530,8 @@ def resolve_config(overrides: dict, defaults: dict, label: str = 'run') -> dict:
         raise SpecError(f'{label} is refused: {exc}') from None
 
 
-def run_key(config: dict, case: str, duration: float, divergence_limit: float) -> str:
+def run_key(config: dict, case: str, duration: float, divergence_limit: float,
+            cases: dict | None = None) -> str:
     """
     Return the key of a run: a hash of its complete resolved configuration.
 
@@ -540,6 +543,8 @@ def run_key(config: dict, case: str, duration: float, divergence_limit: float) -
         The case.
     duration, divergence_limit : float
         Simulated seconds and the divergence threshold (rad).
+    cases : dict, optional
+        config/cases.yaml's cases (read when None): the case's definition is hashed too.
 
     Returns
     -------
@@ -547,6 +552,8 @@ def run_key(config: dict, case: str, duration: float, divergence_limit: float) -
         16 hex digits of the SHA-256 of the canonical JSON.
 
     """
-    blob = json.dumps({'config': config, 'case': case, 'duration': duration,
-                       'divergence_limit': divergence_limit}, sort_keys=True)
+    cases = load_cases() if cases is None else cases
+    blob = json.dumps({'config': config, 'case': case, 'case_definition': cases.get(case),
+                       'duration': duration, 'divergence_limit': divergence_limit},
+                      sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
