@@ -50,9 +50,10 @@ class LifecycleClient:
         self.node = node
         self._clients = {}
         self._own_executor = node.executor is None
+        # held here: a node refers to its executor weakly
+        self._executor = node.executor or SingleThreadedExecutor(context=node.context)
         if self._own_executor:
-            SingleThreadedExecutor(context=node.context).add_node(node)
-        self._executor = node.executor
+            self._executor.add_node(node)
 
     def _client(self, target: str, srv_type, name: str):
         key = (target, name)

@@ -29,7 +29,7 @@ from ..core import params as P
 
 NODES = ('recorder_node', 'controller_node', 'trajectory_node', 'plant_node')
 # managed (lifecycle) nodes: configured in this order, activated in ACTIVATE order
-MANAGED = ('controller_node',)
+MANAGED = ('controller_node', 'plant_node')
 ACTIVATE = ('controller_node', 'plant_node')
 TRANSITION_TIMEOUT = 60.0    # s (wall): configure compiles and warms the core up
 
