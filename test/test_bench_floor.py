@@ -64,4 +64,15 @@ def test_distribution_and_ratios():
 
 
 def test_child_usage_error_exit_2():
-    assert F.main(['--role', 'nonsense', '1', '0', '0', '0.001']) == 2
+    assert F.main(['--role', 'nonsense', '1', '0', '0', '0.001', '0']) == 2
+    assert F.main(['--role', 'ping']) == 2
+
+
+def test_profile_variants_run_with_a_listener_and_clock_readers():
+    res = F.measure_floor(round_trips=20, pace_steps=10, warmup=5, priority=0, listeners=1,
+                          clock=True)
+    assert res['listeners'] == 1 and res['clock'] and res['ping_pong']['round_trips'] == 20
+    with pytest.raises(F.FloorError, match='listeners'):
+        F.measure_floor(round_trips=20, pace_steps=10, listeners=-1)
+    with pytest.raises(F.FloorError, match='repeat'):
+        F.profile_floor(20, 0)

@@ -184,6 +184,10 @@ def add_arguments(name, p):
                    help='measured ping-pong round trips of the floor (default 5000)')
     p.add_argument('--floor-steps', type=int, default=5000,
                    help="measured periods of the floor's paced 1 kHz publisher (default 5000)")
+    p.add_argument('--floor-profile', type=int, default=0, metavar='ROUNDS',
+                   help='floor only: also ROUNDS alternations of the ping-pong with a '
+                        'recorder-like listener and/or /clock to use_sim_time readers (what '
+                        "the suite's extra traffic costs; docs/performance.md)")
     p.add_argument('--realtime-duration', type=float, default=60.0,
                    help='simulated (= wall) seconds of the realtime run (default 60)')
     p.add_argument('--lockstep-duration', type=float, default=6.0,
@@ -231,6 +235,11 @@ def run(name, args) -> int:
             print(f'rfnn bench: {exc}', file=sys.stderr)
             return 2
         F.print_floor(out['floor'])
+        if args.floor_profile:
+            out['floor_profile'] = F.profile_floor(args.floor_round_trips, args.floor_profile,
+                                                   prio)
+            print("floor profile: the ping-pong with the suite's extra traffic (medians)")
+            F.print_profile(out['floor_profile'])
     if args.what in ('all', 'suite'):
         bags = args.out or Path(time.strftime('runs/bench-%Y%m%d-%H%M%S'))
         out['suite'] = bench_suite_runs(bags, args.realtime_duration, args.lockstep_duration,

@@ -31,7 +31,7 @@ import numpy as np
 
 from .. import interfaces
 
-ROLES = ('ping', 'echo', 'pacer')
+ROLES = ('ping', 'echo', 'pacer', 'listener')
 START_TIMEOUT = 30.0    # s for discovery and the first answered round trip
 RESEND_AFTER = 0.5      # s: a ping unanswered this long (before discovery) is sent again
 
@@ -123,14 +123,31 @@ def _start(role: str, priority: int):
     return rclpy
 
 
-def _node(rclpy, role):
+def _node(rclpy, role, sim_time=False, batch=0.0):
+    """Create a node with its NodeLoop; ``sim_time``: a /clock reader like the suite's."""
+    from rclpy.parameter import Parameter
+
     from ..ros.executor import NodeLoop
-    node = rclpy.create_node(f'floor_{role}')
-    node.loop = NodeLoop(node)
+    node = rclpy.create_node(f'floor_{role}', parameter_overrides=[
+        Parameter('use_sim_time', Parameter.Type.BOOL, bool(sim_time))])
+    node.loop = NodeLoop(node, batch=batch)
     return node
 
 
-def _role_ping(n: int, warmup: int, priority: int) -> dict:
+def _clock_publisher(node, clock):
+    """Publish /clock before each state as the plant does (None: no clock)."""
+    if not clock:
+        return None
+    from rosgraph_msgs.msg import Clock
+
+    from ..ros.qos import CLOCK_QOS
+    from ..ros.serialization import CdrTemplate
+    pub = node.create_publisher(Clock, interfaces.CLOCK, CLOCK_QOS)
+    template = CdrTemplate(Clock(), (), 'clock')
+    return lambda k: pub.publish(template.set(k // 1000, (k % 1000) * 1000000))
+
+
+def _role_ping(n: int, warmup: int, priority: int, clock: bool = False) -> dict:
     """Send a state, wait for the command back, n + warmup times; figures of the last n."""
     import gc
     from sensor_msgs.msg import JointState
@@ -138,7 +155,8 @@ def _role_ping(n: int, warmup: int, priority: int) -> dict:
 
     from ..ros.qos import STATE_QOS
     rclpy = _start('ping', priority)
-    node = _node(rclpy, 'ping')
+    node = _node(rclpy, 'ping', clock)
+    tick = _clock_publisher(node, clock)
     state, _ = _templates()
     got = []
     pub = node.create_publisher(JointState, interfaces.JOINT_STATES, STATE_QOS)
@@ -152,6 +170,8 @@ def _role_ping(n: int, warmup: int, priority: int) -> dict:
     while k < n + warmup:
         got.clear()
         t0 = time.perf_counter()
+        if tick is not None:
+            tick(k)
         pub.publish(state.set(k // 1000, (k % 1000) * 1000000, (k, 0.0, 0.0, 0.0, 0.0, 0.0)))
         while not got and time.perf_counter() - t0 < RESEND_AFTER:
             node.loop.spin_once(RESEND_AFTER)
@@ -172,15 +192,25 @@ def _role_ping(n: int, warmup: int, priority: int) -> dict:
             'round_trip_us': distribution_us(rtt)}
 
 
-def _role_echo(priority: int) -> dict:
-    """Answer every state with a command, until SIGTERM."""
+def _until_sigterm(node):
     import gc
+    running = [True]
+    signal.signal(signal.SIGTERM, lambda *a: running.__setitem__(0, False))
+    node.loop.spin_once(0.0)                   # builds the node's RealtimeExecutor
+    executor = node.loop.executor
+    gc.freeze()
+    while running[0]:
+        executor.spin_once(0.1)                # hot messages; /clock in its housekeeping
+
+
+def _role_echo(priority: int, clock: bool = False) -> dict:
+    """Answer every state with a command, until SIGTERM."""
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
     from ..ros.qos import STATE_QOS
     rclpy = _start('echo', priority)
-    node = _node(rclpy, 'echo')
+    node = _node(rclpy, 'echo', clock)
     _, command = _templates()
     pub = node.create_publisher(Float64MultiArray, interfaces.COMMANDS, STATE_QOS)
     answered = [0]
@@ -192,14 +222,36 @@ def _role_echo(priority: int) -> dict:
     sub = node.create_subscription(JointState, interfaces.JOINT_STATES, answer, STATE_QOS,
                                    raw=True)
     node.loop.add_subscription(sub)
-    running = [True]
-    signal.signal(signal.SIGTERM, lambda *a: running.__setitem__(0, False))
-    gc.freeze()
-    while running[0]:
-        node.loop.spin_once(0.1)
+    _until_sigterm(node)
     node.destroy_node()
     rclpy.shutdown()
     return {'answered': answered[0]}
+
+
+def _role_listener(clock: bool = False) -> dict:
+    """Take every per-step message as the recorder does (raw, batched 4 ms), until SIGTERM."""
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from ..ros.qos import STATE_QOS
+    rclpy = _start('listener', 0)
+    node = _node(rclpy, 'listener', clock, batch=0.004)
+    taken = [0]
+
+    def take(raw):
+        taken[0] += 1
+
+    topics = [(JointState, interfaces.JOINT_STATES), (Float64MultiArray, interfaces.COMMANDS)]
+    if clock:
+        topics.append((Clock, interfaces.CLOCK))
+    for msg_type, topic in topics:
+        node.loop.add_subscription(node.create_subscription(msg_type, topic, take, STATE_QOS,
+                                                            raw=True))
+    _until_sigterm(node)
+    node.destroy_node()
+    rclpy.shutdown()
+    return {'taken': taken[0]}
 
 
 def _role_pacer(n: int, warmup: int, priority: int, period: float) -> dict:
@@ -271,7 +323,7 @@ def _result(proc: subprocess.Popen, role: str, timeout: float) -> dict:
 
 def measure_floor(round_trips: int = 5000, pace_steps: int = 5000, warmup: int = 200,
                   priority: int = 50, domain_id: int | None = None,
-                  period: float = 1e-3) -> dict:
+                  period: float = 1e-3, listeners: int = 0, clock: bool = False) -> dict:
     """
     Measure the ping-pong and the paced publisher, one after the other.
 
@@ -291,6 +343,12 @@ def measure_floor(round_trips: int = 5000, pace_steps: int = 5000, warmup: int =
         ``rfnn sim``).
     period : float
         The paced publisher's period (s).
+    listeners : int
+        Profiling the suite's overheads: this many recorder-like processes
+        also take every message of the ping-pong (0: the bare floor).
+    clock : bool
+        Profiling: the ping side also publishes /clock per round trip and
+        every process reads it as a use_sim_time node (False: the bare floor).
 
     Returns
     -------
@@ -307,22 +365,29 @@ def measure_floor(round_trips: int = 5000, pace_steps: int = 5000, warmup: int =
 
     """
     check_options(round_trips, pace_steps, warmup, priority, period)
+    if not isinstance(listeners, int) or listeners < 0:
+        raise FloorError(f'floor: listeners must be an integer >= 0, got {listeners!r}')
     from .suite import default_domain_id, environment
     env = environment(default_domain_id() if domain_id is None else domain_id)
-    echo = _child('echo', env, 0, 0, priority, period)
+    flag = int(bool(clock))
+    helpers = [_child('echo', env, 0, 0, priority, period, flag)]
+    helpers += [_child('listener', env, 0, 0, 0, period, flag) for _ in range(listeners)]
     try:
-        ping = _child('ping', env, round_trips, warmup, priority, period)
+        ping = _child('ping', env, round_trips, warmup, priority, period, flag)
         pp = _result(ping, 'ping', START_TIMEOUT + 60 + round_trips * 0.01)
     finally:
-        echo.send_signal(signal.SIGTERM)
-        try:
-            echo.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            echo.kill()
-            echo.communicate()
-    pacer = _child('pacer', env, pace_steps, warmup, priority, period)
+        for proc in helpers:
+            proc.send_signal(signal.SIGTERM)
+        for proc in helpers:
+            try:
+                proc.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.communicate()
+    pacer = _child('pacer', env, pace_steps, warmup, priority, period, 0)
     pace = _result(pacer, 'pacer', START_TIMEOUT + 30 + (pace_steps + warmup) * period * 3)
-    return {'priority': priority, 'warmup': warmup, 'ping_pong': pp, 'pacer': pace}
+    return {'priority': priority, 'warmup': warmup, 'listeners': listeners,
+            'clock': bool(clock), 'ping_pong': pp, 'pacer': pace}
 
 
 def print_floor(res: dict):
@@ -336,6 +401,56 @@ def print_floor(res: dict):
     print(f"floor: paced {1 / pa['period_s']:.0f} Hz publisher, {pa['steps']} periods, "
           f"{pa['rate_hz']:.2f} Hz; period jitter p50 / p99 / max "
           f"{jit['p50']:.0f} / {jit['p99']:.0f} / {jit['max']:.0f} µs")
+
+
+PROFILE = (('bare ping-pong', 0, False), ('+ a recorder-like listener', 1, False),
+           ('+ /clock to use_sim_time readers', 0, True), ('+ both', 1, True))
+
+
+def profile_floor(round_trips: int = 3000, repeat: int = 3, priority: int = 50) -> list:
+    """
+    Measure what the suite's extra traffic costs the ping-pong, alternating variants.
+
+    Parameters
+    ----------
+    round_trips : int
+        Round trips per measurement.
+    repeat : int
+        Rounds of the four variants (alternated, so load changes hit all alike).
+    priority : int
+        SCHED_FIFO priority of ping and echo.
+
+    Returns
+    -------
+    list of dict
+        Per variant: name, round trips per second and round-trip p50 of each
+        round, and their medians.
+
+    """
+    if not isinstance(repeat, int) or repeat < 1:
+        raise FloorError(f'floor: repeat must be an integer >= 1, got {repeat!r}')
+    rows = [{'variant': name, 'listeners': n, 'clock': c, 'round_trips_per_s': [],
+             'round_trip_p50_us': []} for name, n, c in PROFILE]
+    for _ in range(repeat):
+        for row in rows:
+            pp = measure_floor(round_trips, 10, 100, priority, listeners=row['listeners'],
+                               clock=row['clock'])['ping_pong']
+            row['round_trips_per_s'].append(pp['round_trips_per_s'])
+            row['round_trip_p50_us'].append(pp['round_trip_us']['p50'])
+    for row in rows:
+        row['median_round_trips_per_s'] = float(np.median(row['round_trips_per_s']))
+        row['median_round_trip_p50_us'] = float(np.median(row['round_trip_p50_us']))
+    return rows
+
+
+def print_profile(rows: list):
+    """Print :func:`profile_floor`'s table."""
+    base = rows[0]['median_round_trips_per_s']
+    for row in rows:
+        rate = row['median_round_trips_per_s']
+        print(f"  {row['variant']:<34} {rate:6.0f} round trips/s ({rate / base:.2f} of bare), "
+              f"p50 {row['median_round_trip_p50_us']:.0f} µs; rounds: "
+              + ', '.join(f'{v:.0f}' for v in row['round_trips_per_s']))
 
 
 def _ratio(num, den):
@@ -387,18 +502,20 @@ def print_ratios(ratios: dict):
 
 
 def main(argv=None) -> int:
-    """Run one child role (``--role ping|echo|pacer N WARMUP PRIORITY PERIOD``)."""
+    """Run one child role (``--role ROLE N WARMUP PRIORITY PERIOD CLOCK``)."""
     args = sys.argv[1:] if argv is None else argv
-    if len(args) != 6 or args[0] != '--role' or args[1] not in ROLES:
-        print('usage: python -m rfnn_control.tools.bench_floor --role ping|echo|pacer '
-              'N WARMUP PRIORITY PERIOD', file=sys.stderr)
+    if len(args) != 7 or args[0] != '--role' or args[1] not in ROLES:
+        print('usage: python -m rfnn_control.tools.bench_floor --role '
+              f"{'|'.join(ROLES)} N WARMUP PRIORITY PERIOD CLOCK", file=sys.stderr)
         return 2
-    role, n, warmup, priority, period = args[1], int(args[2]), int(args[3]), int(args[4]), \
-        float(args[5])
+    role, n, warmup, priority = args[1], int(args[2]), int(args[3]), int(args[4])
+    period, clock = float(args[5]), bool(int(args[6]))
     if role == 'ping':
-        res = _role_ping(n, warmup, priority)
+        res = _role_ping(n, warmup, priority, clock)
     elif role == 'echo':
-        res = _role_echo(priority)
+        res = _role_echo(priority, clock)
+    elif role == 'listener':
+        res = _role_listener(clock)
     else:
         res = _role_pacer(n, warmup, priority, period)
     print(json.dumps(res), flush=True)
