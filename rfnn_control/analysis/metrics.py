@@ -147,6 +147,91 @@ def true_parameters(config: dict, case_definition) -> tuple:
     return out, unknown
 
 
+# the plant's real-arm conditions (core/conditions.py, docs/model.md) and their "off" value
+CONDITIONS_OFF = {'encoder_counts_per_rev': 0, 'velocity_estimate': 'true',
+                  'position_noise_std': 0.0, 'command_delay_steps': 0, 'actuator_lag_s': 0.0}
+IDEAL_CONDITIONS = 'ideal sensor, no delay'
+SENSOR_CONDITIONS = ('encoder_counts_per_rev', 'velocity_estimate', 'position_noise_std')
+
+
+def _is_off(name, value) -> bool:
+    if name == 'velocity_estimate':
+        return value is True or str(value).lower() == 'true'
+    try:
+        return float(value) == 0.0
+    except (TypeError, ValueError):
+        return False
+
+
+def _describe_condition(name, p, dt) -> str:
+    """One condition in words, e.g. 'encoder 4096 counts/rev (1.53e-03 rad)'."""
+    v = p[name]
+    try:
+        if name == 'encoder_counts_per_rev':
+            return f'encoder {int(v)} counts/rev ({2 * math.pi / int(v):.3g} rad resolution)'
+        if name == 'velocity_estimate':
+            if str(v) == 'filtered':
+                hz = float(p.get('velocity_filter_hz', math.nan))
+                return f'velocity: backward difference through a {hz:g} Hz first-order low-pass'
+            if str(v) == 'difference':
+                return 'velocity: backward difference of the measured angles'
+        if name == 'position_noise_std':
+            return f"position noise σ = {float(v):g} rad (seed {p.get('noise_seed', '?')})"
+        if name == 'command_delay_steps':
+            return f'command delay {int(v)} step(s) ({int(v) * dt * 1e3:g} ms)'
+        if name == 'actuator_lag_s':
+            return f'actuator lag T = {float(v) * 1e3:g} ms'
+    except (TypeError, ValueError, ZeroDivisionError):
+        pass
+    return f'{name} = {v!r}'
+
+
+def run_conditions(config: dict, source: str = '', dt: float = 1e-3) -> dict:
+    """
+    Return the real-arm conditions in force in a run, from its recorded config.
+
+    Parameters
+    ----------
+    config : dict
+        {node: {param: value}} as :func:`run_config` returns it.
+    source : str, optional
+        Where ``config`` came from ('' when the bag holds none).
+    dt : float, optional
+        Sample period (s), to state a command delay in ms.
+
+    Returns
+    -------
+    dict
+        ``summary``: one line, "ideal sensor, no delay", the conditions in
+        force in words, or "unknown ..." without a recorded plant config;
+        ``ideal`` (None when unknown); ``ideal_sensor``: /joint_states carries
+        the true position and velocity (None when unknown); ``in_force``
+        {param: value} of the conditions that are on, with their qualifiers
+        (``velocity_filter_hz``, ``noise_seed``); ``not_recorded``: condition
+        parameters the config lacks (taken at their default, off); ``source``.
+
+    """
+    plant = (config or {}).get('plant_node') or {}
+    if not plant:
+        return {'summary': 'unknown (the bag holds no plant config: no recorded config, '
+                           'no /parameter_events)',
+                'ideal': None, 'ideal_sensor': None, 'in_force': {},
+                'not_recorded': list(CONDITIONS_OFF), 'source': source or 'none in the bag'}
+    on = [k for k in CONDITIONS_OFF if k in plant and not _is_off(k, plant[k])]
+    in_force = {k: plant[k] for k in on}
+    if 'velocity_estimate' in on and str(plant['velocity_estimate']) == 'filtered':
+        in_force['velocity_filter_hz'] = plant.get('velocity_filter_hz')
+    if 'position_noise_std' in on:
+        in_force['noise_seed'] = plant.get('noise_seed')
+    missing = [k for k in CONDITIONS_OFF if k not in plant]
+    summary = '; '.join(_describe_condition(k, plant, dt) for k in on) or IDEAL_CONDITIONS
+    if missing:
+        summary += f" ({', '.join(missing)} not recorded: taken as off, the default)"
+    return {'summary': summary, 'ideal': not on,
+            'ideal_sensor': not any(k in on for k in SENSOR_CONDITIONS),
+            'in_force': in_force, 'not_recorded': missing, 'source': source}
+
+
 def _geometry(config):
     for node in ('plant_node', 'trajectory_node', 'controller_node'):
         p = (config or {}).get(node) or {}
@@ -156,6 +241,53 @@ def _geometry(config):
 
 
 # -- metrics ----------------------------------------------------------------------
+TRACKING_SOURCES = {
+    'true': 'q_d − q of the true state (reference trajectory and q_true on /plant/true_signals)',
+    'measured': 'q_d − q (reference trajectory and the measured position on /joint_states)',
+    'y1': "y1 of the controller's signals (no q or no q_d recorded)",
+}
+
+
+def tracking_error(data: dict, joint: int):
+    """
+    Return the tracking error y1 = q_d − q (eq. 14) of one joint and where q came from.
+
+    With the plant's sensor conditions on, /joint_states carries the measured
+    position; the true one is ``q_true_i`` of /plant/true_signals, which
+    :meth:`rfnn_control.core.simulation.SimResult.error` uses too.
+
+    Parameters
+    ----------
+    data : dict
+        Signal name -> array (:func:`recording_data` or :func:`sim_data`).
+    joint : int
+        1 or 2.
+
+    Returns
+    -------
+    tuple
+        (error array or None, one of the keys of ``TRACKING_SOURCES`` or None).
+
+    """
+    qr = figures._get(data, f'qref_{joint}')
+    for name, kind in ((f'q_true_{joint}', 'true'), (f'q_{joint}', 'measured')):
+        q = figures._get(data, name)
+        if q is not None and qr is not None:
+            return qr - q, kind
+    y1 = figures._get(data, f'y1_{joint}')
+    return (y1, 'y1') if y1 is not None else (None, None)
+
+
+def true_state_data(data: dict) -> dict:
+    """Return ``data`` with q_i, qd_i replaced by the true state where it is recorded."""
+    out = dict(data)
+    for j in (1, 2):
+        for meas, true in ((f'q_{j}', f'q_true_{j}'), (f'qd_{j}', f'qd_true_{j}')):
+            if figures._get(data, true) is not None:
+                out[meas] = data[true]
+    return out
+
+
 def _stats(x, mask):
     x = np.asarray(x, dtype=float)
     v = x[mask & np.isfinite(x)]
@@ -179,16 +311,18 @@ def compute_metrics(data: dict, *, transient: float = DEFAULT_TRANSIENT, true_pa
     computed, not_computed = [], {}
     out = {'transient_s': transient}
 
-    tracking = {}
-    src = None
+    tracking, kinds, measured = {}, [], {}
     for j in (1, 2):
-        e = figures.tracking_error(data, j)
+        e, kind = tracking_error(data, j)
         if e is None:
             continue
-        if src is None:
-            src = ('q_d − q (reference trajectory and joint states)'
-                   if figures._get(data, f'q_{j}') is not None and figures._get(data, f'qref_{j}') is not None
-                   else "y1 of the controller's signals (no q or no q_d recorded)")
+        if kind not in kinds:
+            kinds.append(kind)
+        q, qr = figures._get(data, f'q_{j}'), figures._get(data, f'qref_{j}')
+        if kind == 'true' and q is not None:
+            # what the controller saw: differs from the true error under sensor conditions
+            mr, mm = _stats(qr - q, whole)
+            measured[f'joint{j}'] = {'rms': _f(mr), 'max_abs': _f(mm)}
         r, m = _stats(e, whole)
         ra, ma = _stats(e, after)
         n = int(np.isfinite(e).sum())
@@ -196,9 +330,16 @@ def compute_metrics(data: dict, *, transient: float = DEFAULT_TRANSIENT, true_pa
                                  'max_abs_after_transient': _f(ma), 'samples': n,
                                  'final': _f(e[np.isfinite(e)][-1]) if n else None}
     if tracking:
-        tracking['source'] = src
+        tracking['source'] = '; '.join(TRACKING_SOURCES[k] for k in kinds)
+        tracking['true_state'] = kinds == ['true']
+        if measured:
+            tracking['measured'] = measured
+        if 'measured' in kinds:
+            tracking['note'] = ('/plant/true_signals holds no q_true: the error is of the measured '
+                                'position on /joint_states, the true one only with an ideal sensor')
         computed.append('tracking error')
-        q1, q2, xr, yr = (figures._get(data, n) for n in ('q_1', 'q_2', 'xref', 'yref'))
+        q1, q2, xr, yr = (figures._get(true_state_data(data), n)
+                          for n in ('q_1', 'q_2', 'xref', 'yref'))
         if all(a is not None for a in (q1, q2, xr, yr)):
             x, y = figures.forward_kinematics(L1, L2, q1, q2)
             ce = np.hypot(xr - x, yr - y)

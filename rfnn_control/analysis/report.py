@@ -20,14 +20,15 @@ import numpy as np
 
 from . import figures
 from .metrics import (_f, _geometry, case_events, compute_metrics, DEFAULT_TRANSIENT,
-                      PAPER_TABLE3, recording_data, run_case, run_config, sim_data,
-                      timing_metrics, true_parameters)
+                      PAPER_TABLE3, recording_data, run_case, run_conditions, run_config,
+                      sim_data, timing_metrics, tracking_error, true_parameters,
+                      true_state_data)
 from ..bag.reader import BagError, JOINT_STATES, json_default, read_bag, TOPICS
 
 # re-exported: callers of the former single module use report.<name>
 __all__ = ['analyze_recording', 'case_events', 'compare_recordings', 'compute_metrics',
-           'recording_data', 'render_compare', 'render_report', 'run', 'sim_data', 'table3',
-           'timing_metrics', 'true_parameters']
+           'recording_data', 'render_compare', 'render_report', 'run', 'run_conditions',
+           'sim_data', 'table3', 'timing_metrics', 'true_parameters']
 
 
 # -- analyze ------------------------------------------------------------------------
@@ -47,6 +48,12 @@ def analyze_recording(rec, out_dir, *, transient=DEFAULT_TRANSIENT, case=None, c
         for j in (1, 2):
             if f'{key}_{j}' in m['estimates']:
                 m['estimates'][f'{key}_{j}']['true'] = why
+    conditions = run_conditions(config, config_src, rec.dt)
+    if m['tracking'] and not m['tracking']['true_state'] and conditions['ideal_sensor'] is not True:
+        rec.notes.append('the tracking error is of the measured position (/joint_states): '
+                         '/plant/true_signals holds no q_true, and the sensor conditions are '
+                         + ('unknown' if conditions['ideal_sensor'] is None
+                            else f"on ({conditions['summary']})"))
     timing = timing_metrics(rec)
     if timing.get('joint_states') or timing.get('commands'):
         m['computed'].append('timing')
@@ -64,6 +71,7 @@ def analyze_recording(rec, out_dir, *, transient=DEFAULT_TRANSIENT, case=None, c
         'run': {'controller': controller or 'unknown', 'case': case_name or 'unknown',
                 'case_source': case_src, 'mode': rec.metadata.get('mode', 'unknown'),
                 'config_source': config_src or 'none in the bag',
+                'conditions': conditions,
                 'steps': n, 'first_step': int(rec.k[0]) if n else None,
                 'last_step': int(rec.k[-1]) if n else None,
                 'duration_s': _f(rec.k[-1] * rec.dt) if n else None, 'dt_s': rec.dt,
@@ -83,12 +91,13 @@ def analyze_recording(rec, out_dir, *, transient=DEFAULT_TRANSIENT, case=None, c
 
     figs = {}
     if n and draw:
+        data = true_state_data(data)   # the arm's true motion where it is recorded
         title = f"{controller or 'controller ?'}, Case {case_name or '?'} — {Path(rec.path).name}"
         figs['fig7'] = figures.fig7(data, out_dir / 'fig7.png', L1=L1, L2=L2, true_params=tp,
                                     events=events, title=title).name
         figs['cartesian'] = figures.fig_cartesian(data, out_dir / 'cartesian.png', L1=L1, L2=L2,
                                                   title=f'Cartesian path — {title}').name
-        err = np.stack([_or_nan(figures.tracking_error(data, j), n) for j in (1, 2)], axis=1)
+        err = np.stack([_or_nan(tracking_error(data, j)[0], n) for j in (1, 2)], axis=1)
         figs['errors'] = figures.fig_errors_overlay({controller or 'run': (data['t'], err)},
                                                     out_dir / 'errors.png', events=events,
                                                     title=f'Position-tracking errors — {title}').name
@@ -148,6 +157,8 @@ def render_report(m: dict) -> str:
          f"- bag: `{m['bag']}` — **{m['status']}**, read with {m['reader']}",
          f"- controller: **{run['controller']}**, case: **{run['case']}** ({run['case_source']}), "
          f"mode: {run['mode']}",
+         f"- conditions: **{run['conditions']['summary']}** "
+         f"({run['conditions']['source'] or 'none in the bag'})",
          f"- steps: {run['steps']} (k = {run['first_step']} … {run['last_step']}), "
          f"duration {_fmt(run['duration_s'])} s, dt = {run['dt_s']:g} s; parameters: {run['config_source']}",
          f"- geometry for the Cartesian path: L1 = {run['geometry']['L1']:g} m, "
@@ -166,7 +177,9 @@ def render_report(m: dict) -> str:
 
     tr = m['tracking']
     if tr:
-        L += ['## Tracking error', '', f"Source: {tr.get('source')}. After-transient = t ≥ {m['transient_s']:g} s.", '',
+        L += ['## Tracking error', '',
+              f"Source: {tr.get('source')}. After-transient = t ≥ {m['transient_s']:g} s."
+              + (f" Note: {tr['note']}." if tr.get('note') else ''), '',
               '| joint | RMS (rad) | max \\|e\\| (rad) | RMS after transient | max after transient | final |',
               '|---|---|---|---|---|---|']
         for j in ('joint1', 'joint2'):
@@ -174,6 +187,9 @@ def render_report(m: dict) -> str:
                 e = tr[j]
                 L.append(f"| {j} | {_fmt(e['rms'])} | {_fmt(e['max_abs'])} | {_fmt(e['rms_after_transient'])} "
                          f"| {_fmt(e['max_abs_after_transient'])} | {_fmt(e['final'])} |")
+        for j, e in (tr.get('measured') or {}).items():
+            L.append(f"| {j}, measured q (what the controller saw) | {_fmt(e['rms'])} "
+                     f"| {_fmt(e['max_abs'])} | | | |")
         if 'cartesian' in tr:
             c = tr['cartesian']
             L.append(f"| end effector ‖(x_d, y_d) − h(q)‖ (m) | {_fmt(c['rms_m'])} | {_fmt(c['max_m'])} "
@@ -315,7 +331,7 @@ def compare_recordings(recs: list, out_dir, *, labels=None, transient=DEFAULT_TR
     rows, err_runs, utau, ur, events = [], {}, {}, {}, []
     for rec, label in zip(recs, labels):
         data = recording_data(rec)
-        config, _ = run_config(rec)
+        config, config_src = run_config(rec)
         L1, L2, _ = _geometry(config)
         case_name, case_def, _ = run_case(rec, case)
         for ev in case_events(case_def):
@@ -325,6 +341,7 @@ def compare_recordings(recs: list, out_dir, *, labels=None, transient=DEFAULT_TR
         tr = m['tracking']
         rows.append({'label': label, 'bag': rec.path, 'status': rec.status,
                      'controller': rec.metadata.get('controller', 'unknown'), 'case': case_name or 'unknown',
+                     'conditions': run_conditions(config, config_src, rec.dt)['summary'],
                      'rms_link1': (tr.get('joint1') or {}).get('rms'), 'rms_link2': (tr.get('joint2') or {}).get('rms'),
                      'max_link1': (tr.get('joint1') or {}).get('max_abs'), 'max_link2': (tr.get('joint2') or {}).get('max_abs'),
                      'rms_after_transient_link1': (tr.get('joint1') or {}).get('rms_after_transient'),
@@ -334,7 +351,7 @@ def compare_recordings(recs: list, out_dir, *, labels=None, transient=DEFAULT_TR
                      'notes': list(rec.notes) + [f'missing {t}' for t in rec.missing]})
         n = len(data['t'])
         if n:
-            e = [figures.tracking_error(data, j) for j in (1, 2)]
+            e = [tracking_error(data, j)[0] for j in (1, 2)]
             if any(x is not None for x in e):
                 err_runs[label] = (data['t'], np.stack([_or_nan(x, n) for x in e], axis=1))
             if figures._get(data, 'u_1') is not None or figures._get(data, 'tau_1') is not None:
@@ -383,6 +400,8 @@ def render_compare(res: dict) -> str:
         L.append(f"| {r['label']} | {_fmt(r['max_link1'], '.3g')} | {_fmt(r['max_link2'], '.3g')} "
                  f"| {_fmt(r['rms_after_transient_link1'], '.3g')} | {_fmt(r['rms_after_transient_link2'], '.3g')} "
                  f"| {_fmt(r['max_after_transient_link1'], '.3g')} | {_fmt(r['max_after_transient_link2'], '.3g')} |")
+    L += ['', 'Conditions in force per run (the recorded plant config):', '']
+    L += [f"- {r['label']}: {r['conditions']}" for r in t]
     problems = [(r['label'], n) for r in t for n in r['notes']]
     if problems:
         L += ['', 'Problems:', ''] + [f'- {l}: {n}' for l, n in problems]
