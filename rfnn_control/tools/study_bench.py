@@ -7,7 +7,8 @@ time (CPU time, best of ``repeat``), and the largest difference between
 the two paths' metrics over every paper variant and case. Engine: the
 same study (``runs`` Monte Carlo draws of RFNN_WDFO) on a LocalCluster of
 1 and of 2 workers, simulated seconds per wall second of ``execute`` alone
-(cluster start-up excluded), against 2x the bare single-core rate.
+(cluster start-up excluded), against 2x the bare single-core rate: the same
+runs called serially in this process, wall time.
 """
 from __future__ import annotations
 
@@ -104,6 +105,29 @@ def engine_rate(workers: int, runs: int, duration: float) -> dict:
             'sim_s_per_wall_s': info['ran'] * duration / info['wall_s']}
 
 
+def bare_rate(runs: int, duration: float) -> float:
+    """
+    Return the engine study's rate run serially in this process, without Dask (wall time).
+
+    Parameters
+    ----------
+    runs, duration : int, float
+        As :func:`engine_rate`.
+
+    Returns
+    -------
+    float
+        Simulated seconds per wall second on one core.
+
+    """
+    from .study import run_batch
+    from .study_spec import resolve
+    plan = resolve(_spec(runs, duration))
+    t0 = time.perf_counter()
+    run_batch(plan.runs, duration, plan.divergence_limit)
+    return runs * duration / (time.perf_counter() - t0)
+
+
 def _warm():
     fast.run_metrics(load_config(), 0.01)
 
@@ -136,7 +160,7 @@ def bench_study(duration: float = 5.0, repeat: int = 3, runs: int = 200) -> dict
            'speedup_over_logged': logged / compiled,
            'equality': max_difference(min(duration, 2.0))}
     one, two = engine_rate(1, runs, duration), engine_rate(2, runs, duration)
-    bare = duration / compiled
+    bare = bare_rate(runs, duration)
     out['engine'] = {'one_worker': one, 'two_workers': two, 'bare_single_core_rate': bare,
                      'two_workers_vs_2x_bare': two['sim_s_per_wall_s'] / (2 * bare),
                      'one_to_two_workers': two['sim_s_per_wall_s'] / one['sim_s_per_wall_s']}
