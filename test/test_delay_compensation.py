@@ -124,3 +124,11 @@ def test_a_fixed_age_one_step_off_diverges_and_identification_finds_it(monkeypat
 def test_identified_candidates():
     p = IdentifiedPredictor(DT, 2e-3, (3.9, 0.48))
     assert p.ages == pytest.approx((0.0, 0.5e-3, 1e-3, 1.5e-3, 2e-3))
+
+
+def test_compensated_loop_rides_out_a_short_stall():
+    # the first state after a gap resets the commands in flight (LearningGate pauses)
+    r = run_transport(_preset(), 3.0, host_latency(3001), stalls=[(1.5, 0.01)])
+    assert not r.diverged
+    err = np.abs(r['qref_1'] - r['q_1'])
+    assert err[1600:].max() < 0.1 * err[1500:1520].max() + 1e-4   # back to tracking

@@ -60,6 +60,7 @@ class BacksteppingController:
         self.smoothing = p['precomp_smoothing']
         # free-running: evaluate the law at the state when the command will act
         self.predictor = make_predictor(p)
+        self._learning = True
         self.effort_selector = p['deadzone_selector'] == 'effort'
         self.oracle = p['friction_adaptation'] == 'oracle'
         self.needs_true_friction = self.oracle and self.use_fo   # simulation only
@@ -110,6 +111,9 @@ class BacksteppingController:
             raise ValueError(f'controller: non-finite or absurd reference {tuple(rq)}, '
                              f'{tuple(rqd)}, {tuple(rqdd)}')
         if self.predictor is not None:
+            if not learn and self._learning:     # the first state after a transport gap
+                self.predictor.reset()
+            self._learning = learn
             q, qd, ref = self.predictor.predict(q, qd, ref)
             rq, rqd, rqdd = ref.q, ref.qd, ref.qdd
         y1 = (rq[0] - q[0], rq[1] - q[1])                                     # (15)

@@ -97,6 +97,11 @@ class StatePredictor:
     def _commanded(self, m):
         return self.accel[len(self.accel) - m]
 
+    def reset(self):
+        """Forget the commands in flight and the last step (after a transport gap)."""
+        self.accel = [(0.0, 0.0)] * len(self.accel)
+        self.prev_qd, self.d = None, (0.0, 0.0)
+
     def disturbance(self, qd):
         """
         Return the acceleration the commands did not explain over the last step.
@@ -276,6 +281,12 @@ class IdentifiedPredictor:
             self.choice = min(range(len(self.scores)), key=self.scores.__getitem__)
             self.age = self.ages[self.choice]
         return self.predictors[self.choice].extrapolate(q, qd, ref)
+
+    def reset(self):
+        """Forget every candidate's commands in flight and last step; keep the scores."""
+        for p in self.predictors:
+            p.reset()
+        self.prev = [None] * len(self.ages)
 
     def record(self, u_bs):
         """
