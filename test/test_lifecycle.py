@@ -132,6 +132,9 @@ def test_controller_transitions_from_a_foreign_client(client_node):
         assert len(cmds) == 1
         assert lc.change_state('controller_node', 'cleanup')
         assert lc.get_state('controller_node') == 'unconfigured'
+        # not a transition from unconfigured: refused without a call (rclpy's node would die)
+        assert not lc.change_state('controller_node', 'deactivate')
+        assert proc.poll() is None
         assert lc.change_state('controller_node', 'shutdown')
         assert lc.get_state('controller_node') == 'finalized'
     finally:

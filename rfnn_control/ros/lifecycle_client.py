@@ -23,6 +23,12 @@ TRANSITIONS = {'configure': Transition.TRANSITION_CONFIGURE,
                'activate': Transition.TRANSITION_ACTIVATE,
                'deactivate': Transition.TRANSITION_DEACTIVATE,
                'shutdown': Transition.TRANSITION_UNCONFIGURED_SHUTDOWN}
+# the primary state each transition leaves from: rclpy's lifecycle node raises
+# out of its change_state service (the node dies) for a transition not
+# registered from its current state, so the client checks first, as
+# `ros2 lifecycle set` does
+VALID_FROM = {'configure': 'unconfigured', 'cleanup': 'inactive', 'activate': 'inactive',
+              'deactivate': 'active'}
 # shutdown has one transition id per primary state it leaves from
 SHUTDOWN_FROM = {'unconfigured': Transition.TRANSITION_UNCONFIGURED_SHUTDOWN,
                  'inactive': Transition.TRANSITION_INACTIVE_SHUTDOWN,
@@ -134,14 +140,20 @@ class LifecycleClient:
         Returns
         -------
         bool
-            False if the node refused (its log says why).
+            False if the node refused (its log says why) or the transition
+            does not start from the node's current state (nothing is sent).
 
         """
         if transition not in TRANSITIONS:
             raise ValueError(f'unknown transition {transition!r}; one of {list(TRANSITIONS)}')
         tid = TRANSITIONS[transition]
+        current = self.get_state(target, timeout)
         if transition == 'shutdown':
-            tid = SHUTDOWN_FROM.get(self.get_state(target, timeout), tid)
+            if current not in SHUTDOWN_FROM:
+                return False
+            tid = SHUTDOWN_FROM[current]
+        elif VALID_FROM[transition] != current:
+            return False
         req = ChangeState.Request()
         req.transition.id = tid
         res = self._call(self._client(target, ChangeState, 'change_state'), req, timeout,
