@@ -42,6 +42,8 @@ def test_cli_refuses_nonsense_with_exit_2(capsys):
     assert 'round trips must be an integer >= 10, got -3' in capsys.readouterr().err
     assert main(['bench', 'floor', '--realtime-priority', '120']) == 2
     assert 'got 120' in capsys.readouterr().err
+    assert main(['bench', 'suite', '--realtime-params', 'no/such.yaml']) == 2
+    assert 'no/such.yaml: no such file' in capsys.readouterr().err
 
 
 def test_distribution_and_ratios():

@@ -105,11 +105,12 @@ def print_core(res: dict):
 
 
 def bench_suite_runs(out_dir: Path, realtime_s: float, lockstep_s: float,
-                     realtime_priority: int | None = None) -> dict:
+                     realtime_priority: int | None = None, params_file=None) -> dict:
     """
     Realtime and lockstep runs of the four processes, figures from bags and /proc.
 
     ``realtime_priority`` of the plant and controller in both runs (None: rfnn sim's default, 50).
+    ``params_file``: both runs with it instead of config/realtime.yaml (bench_suite.run_monitored).
     """
     from . import bench_suite as B
     from .suite import DEFAULT_RT_PRIORITY, default_domain_id
@@ -118,13 +119,15 @@ def bench_suite_runs(out_dir: Path, realtime_s: float, lockstep_s: float,
         out = out_dir / mode
         print(f'{mode}: running the suite for {dur:g} simulated s ...', flush=True)
         prio = DEFAULT_RT_PRIORITY if realtime_priority is None else realtime_priority
-        run = B.run_monitored(out, dur, lockstep, default_domain_id(), realtime_priority=prio)
+        run = B.run_monitored(out, dur, lockstep, default_domain_id(), realtime_priority=prio,
+                              params_file=params_file)
         fig = B.bag_figures(out)
         fig['processes'] = B.process_figures(run['samples'])
         fig['exit_codes'] = run['exit_codes']
         fig['failure'] = run['failure']
         fig['realtime_priority'] = prio
-        if lockstep:
+        fig['params_file'] = None if params_file is None else str(params_file)
+        if lockstep and params_file is None:
             fig['equals_in_process'] = B.lockstep_equals_in_process(out, dur)
         res[mode] = fig
     return res
@@ -153,6 +156,13 @@ def print_suite(res: dict):
         ('realtime tracking RMS joint 1 / 2 (realtime gains)',
          '{:.2e} / {:.2e} rad'.format(*rt['tracking_rms_rad'])
          + ('' if rt.get('stable') else '  — the loop DIVERGED (|q_d - q| > 0.05 rad)')),
+        ('lockstep tracking RMS joint 1 / 2 (same parameters)',
+         '{:.2e} / {:.2e} rad'.format(*ls['tracking_rms_rad'])),
+        ('realtime / lockstep tracking RMS, joint 1 / 2 (target <= 2)',
+         '{:.2f} / {:.2f}'.format(*(a / b if b else float('nan') for a, b in
+                                    zip(rt['tracking_rms_rad'], ls['tracking_rms_rad'])))),
+        ('parameters on top of paper.yaml', rt.get('params_file') or 'config/realtime.yaml '
+         '(realtime; lockstep: paper.yaml)'),
         ('lockstep sim s per wall s (target >= 1, aim 2)', f"{ls['sim_s_per_wall_s']:.2f}"),
         ('lockstep equals in-process, to the bit', str(ls.get('equals_in_process'))),
         ('recorder: messages lost (realtime / lockstep)',
@@ -201,6 +211,10 @@ def add_arguments(name, p):
     p.add_argument('--realtime-priority', type=int, default=None, metavar='N',
                    help="SCHED_FIFO priority of the suite's plant and controller "
                         '(default 50 as rfnn sim; 0 = the normal scheduler)')
+    p.add_argument('--realtime-params', type=Path, default=None, metavar='FILE',
+                   help='suite: both runs with FILE on top of paper.yaml instead of '
+                        'config/realtime.yaml, lockstep with delay_compensation off (e.g. '
+                        "config/realtime_paper.yaml: the paper's gains free-running)")
     p.add_argument('--json', type=str, default=None, help='also write the figures to this file')
 
 
@@ -213,6 +227,10 @@ def run(name, args) -> int:
         # a recorder appends a segment to an existing bag (a restarted recorder
         # resumes its run), so old messages would enter every figure
         print(f'rfnn bench: {args.out} already holds recordings; choose another --out',
+              file=sys.stderr)
+        return 2
+    if args.realtime_params is not None and not Path(args.realtime_params).is_file():
+        print(f'rfnn bench: --realtime-params {args.realtime_params}: no such file',
               file=sys.stderr)
         return 2
     out = {'machine': machine()}
@@ -243,7 +261,7 @@ def run(name, args) -> int:
     if args.what in ('all', 'suite'):
         bags = args.out or Path(time.strftime('runs/bench-%Y%m%d-%H%M%S'))
         out['suite'] = bench_suite_runs(bags, args.realtime_duration, args.lockstep_duration,
-                                        args.realtime_priority)
+                                        args.realtime_priority, args.realtime_params)
         print_suite(out['suite'])
         out['suite']['ratios_to_floor'] = F.suite_ratios(out['floor'], out['suite'])
         print('ratios to the floor measured in this run:')

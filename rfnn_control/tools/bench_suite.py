@@ -41,17 +41,23 @@ def proc_sample(pid: int):
 
 def run_monitored(out, duration: float, lockstep: bool, domain_id: int,
                   sample_every: float = 0.5, timeout: float | None = None,
-                  realtime_priority: int | None = None) -> dict:
+                  realtime_priority: int | None = None, params_file=None) -> dict:
     """
     Run the four nodes (case I, RFNN_WDFO) and sample every process meanwhile.
 
-    ``realtime_priority`` None: as ``rfnn sim`` (50).
+    ``realtime_priority`` None: as ``rfnn sim`` (50). ``params_file``: on top
+    of paper.yaml instead of realtime.yaml, in both modes (lockstep with its
+    delay compensation off: no transport delay to compensate).
     """
     if realtime_priority is None:
         realtime_priority = DEFAULT_RT_PRIORITY
     files = [] if lockstep else [P.default_config_dir() / 'realtime.yaml']
     ov = {'plant_node': {'case': 'I', 'lockstep': lockstep,
                          'real_time_factor': 0.0 if lockstep else 1.0}}
+    if params_file is not None:
+        files = [Path(params_file)]
+        if lockstep:
+            ov['controller_node'] = {'delay_compensation': 'off'}
     suite = Suite(Path(out), ov, duration, environment(domain_id), files,
                   {'case': 'I', 'controller': 'RFNN_WDFO',
                    'mode': 'lockstep' if lockstep else 'free-running',
