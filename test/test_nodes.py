@@ -1,5 +1,9 @@
-"""The nodes in one process on one executor: closed loop, message contents,
-bit-exactness against the in-process simulator, bad inputs, parameters."""
+"""
+The nodes in one process on one executor.
+
+The nodes in one process on one executor: closed loop, message contents,
+bit-exactness against the in-process simulator, bad inputs, parameters.
+"""
 from __future__ import annotations
 
 import math
@@ -11,7 +15,7 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
-from geometry_msgs.msg import PointStamped  # noqa: E402
+from geometry_msgs.msg import PointStamped  # noqa: E402,I100
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
@@ -100,7 +104,8 @@ def test_lockstep_closed_loop_matches_simulate(ros):
     # one state, one clock, one true-signal message and one command per step
     js = got[ifc.JOINT_STATES]
     assert [ifc.step_of(m.header.stamp, 1_000_000) for m in js] == list(range(STEPS + 1))
-    assert [ifc.stamp_ns(m.clock) for m in got[ifc.CLOCK]] == [k * 1_000_000 for k in range(STEPS + 1)]
+    assert [ifc.stamp_ns(m.clock) for m in got[ifc.CLOCK]] == \
+        [k * 1_000_000 for k in range(STEPS + 1)]
     assert len(got[ifc.COMMANDS]) == STEPS + 1 and len(got[ifc.TRUE_SIGNALS]) == STEPS + 1
     assert all(list(m.name) == ['joint1', 'joint2'] for m in js)
     assert list(js[0].effort) == [0.0, 0.0]
@@ -185,7 +190,8 @@ def test_bad_states_are_ignored_and_permutations_reordered(ros):
     for n in (ctrl, tester):
         ex.add_node(n)
     spin_until(ex, lambda: pub_js.get_subscription_count() >= 1
-               and pub_ref.get_subscription_count() >= 1 and ctrl.pub_cmd.get_subscription_count() >= 1)
+               and pub_ref.get_subscription_count() >= 1
+               and ctrl.pub_cmd.get_subscription_count() >= 1)
     sample = make_reference(P.load_config()['trajectory_node']).sample
     tr = JointTrajectory(joint_names=['joint1', 'joint2'])
     for i in range(3):
@@ -227,7 +233,7 @@ def test_parameters_validated_at_startup_and_on_change(ros):
         ControllerNode(parameter_overrides=[Parameter('Lambda1', value=[500.0])])
     # -p style overrides of another type are coerced (ints for floats)
     traj = TrajectoryNode(parameter_overrides=[Parameter('circle_radius', value=0.02),
-                                                Parameter('horizon', value=50)])
+                                               Parameter('horizon', value=50)])
     assert traj.cfg['circle_radius'] == 0.02 and traj.horizon == 50
     traj.destroy_node()
     plant = active(PlantNode(plant_opts(None, []),
@@ -243,8 +249,12 @@ def test_parameters_validated_at_startup_and_on_change(ros):
 
 
 def test_free_running_applies_commands_from_their_arrival_substep(ros):
-    """The command in force on a substep is the freshest that arrived before the
-    substep began; the plant's step gets (new, previous, switch)."""
+    """
+    Check that free running applies commands from their arrival substep.
+
+    The command in force on a substep is the freshest that arrived before the
+    substep began; the plant's step gets (new, previous, switch).
+    """
     plant = active(PlantNode(plant_opts(None, []), parameter_overrides=[
         Parameter('lockstep', value=False), Parameter('real_time_factor', value=1.0),
         Parameter('watchdog_action', value='torque')]))

@@ -1,5 +1,9 @@
-"""The constrained task through the nodes (in one process): same executables,
-parameters from config/constrained.yaml, bit-exact against the in-process run."""
+"""
+The constrained task through the nodes, in one process and as rfnn sim.
+
+The constrained task through the nodes (in one process): same executables,
+parameters from config/constrained.yaml, bit-exact against the in-process run.
+"""
 from __future__ import annotations
 
 import numpy as np
@@ -14,7 +18,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from test_nodes import (active, ControllerNode, destroy, ifc, P, plant_opts,  # noqa: E402,F401
                         PlantNode, Probe, qos, ros, spin_until, TrajectoryNode)
 
-from rfnn_control.core.simulation import simulate_constrained  # noqa: E402
+from rfnn_control.core.simulation import simulate_constrained  # noqa: E402,I100
 
 STEPS = 300
 
@@ -25,7 +29,7 @@ def overrides(node):
     return [Parameter(k, value=v) for k, v in raw[node]['ros__parameters'].items()]
 
 
-def test_constrained_lockstep_through_the_nodes_equals_the_in_process_run(ros):
+def test_constrained_lockstep_through_the_nodes_equals_the_in_process_run(ros):  # noqa: F811
     probe = Probe('probe_constrained')
     free = []
     probe.node.create_subscription(JointState, ifc.FREE_COORDINATE, free.append, qos.STATE_QOS)
@@ -61,8 +65,12 @@ def test_constrained_lockstep_through_the_nodes_equals_the_in_process_run(ros):
 
 
 def test_rfnn_sim_task_constrained_records_the_free_coordinate(tmp_path):
-    """`rfnn sim --task constrained` through four processes: the bag, read with
-    rosbags, holds the free coordinate every step and equals the in-process run."""
+    """
+    Check that rfnn sim task constrained records the free coordinate.
+
+    `rfnn sim --task constrained` through four processes: the bag, read with
+    rosbags, holds the free coordinate every step and equals the in-process run.
+    """
     import os
     import subprocess
     import sys

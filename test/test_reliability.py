@@ -1,6 +1,10 @@
-"""Reliability (issue 6), in one process: every message handler fuzzed with
+"""
+Reliability (issue 6) in one process.
+
+Reliability (issue 6), in one process: every message handler fuzzed with
 hypothesis, the plant's watchdog and lockstep timeout, parameters on change,
-the recorder's restart segments and failing writes."""
+the recorder's restart segments and failing writes.
+"""
 from __future__ import annotations
 
 import errno
@@ -14,7 +18,7 @@ import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
-from builtin_interfaces.msg import Time  # noqa: E402
+from builtin_interfaces.msg import Time  # noqa: E402,I100
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -25,7 +29,7 @@ from rfnn_control.core import params as P  # noqa: E402
 from rfnn_control.core.trajectories import make_reference  # noqa: E402
 from rfnn_control.ros.runtime import StartupError  # noqa: E402
 from rfnn_control.ros.throttle import Throttle  # noqa: E402
-from rfnn_control.ros.controller_node import ControllerNode  # noqa: E402
+from rfnn_control.ros.controller_node import ControllerNode  # noqa: E402,I100
 from rfnn_control.ros.plant_node import PlantNode  # noqa: E402
 from rfnn_control.ros.recorder_node import RecorderNode  # noqa: E402
 from rfnn_control.ros.trajectory_node import TrajectoryNode  # noqa: E402
@@ -271,8 +275,12 @@ def _recorder(out, **kw):
 
 
 def test_fuzz_recorder_takes_garbled_cdr(ros, tmp_path):
-    """Raw bytes that are no valid CDR (or empty) are stored as they came;
-    the analysis counts what it cannot decode instead of failing."""
+    """
+    Check that fuzz recorder takes garbled cdr.
+
+    Raw bytes that are no valid CDR (or empty) are stored as they came;
+    the analysis counts what it cannot decode instead of failing.
+    """
     rec = _recorder(tmp_path / 'bag')
     rec._subscribe(ifc.JOINT_STATES, 'sensor_msgs/msg/JointState', _fake_pubs())
     cb = rec.loop._subs[-1][3]
@@ -324,7 +332,8 @@ def test_watchdog_trips_reports_and_resumes(ros):
     plant._diagnostics()
     st_ = diags[-1].status[0]
     vals = {kv.key: kv.value for kv in st_.values}
-    assert st_.level == DiagnosticStatus.WARN and 'watchdog tripped' in st_.message and vals['watchdog'] == 'tripped'
+    assert st_.level == DiagnosticStatus.WARN and 'watchdog tripped' in st_.message
+    assert vals['watchdog'] == 'tripped'
     # commands return: the plant resumes with them
     plant._on_command(Float64MultiArray(data=[3.0, 4.0]), {'received_timestamp': time.time_ns()})
     assert not plant.stepper.watchdog_tripped
@@ -355,14 +364,19 @@ def test_lockstep_timeout_fails_naming_the_topic(ros):
 
 
 def test_lockstep_republishes_the_waiting_state_to_a_restarted_controller(ros):
-    """A controller that joins while the plant waits gets the state it must
-    answer (the old one died with it): once, after a wait, never per check."""
+    """
+    Check that lockstep republishes the waiting state to a restarted controller.
+
+    A controller that joins while the plant waits gets the state it must
+    answer (the old one died with it): once, after a wait, never per check.
+    """
     plant = active(PlantNode(plant_opts(),
                              parameter_overrides=[Parameter('command_timeout', value=10.0)]))
     capture(plant)
     sent = []
     real = plant.pubs[ifc.JOINT_STATES].publish
-    plant.pubs[ifc.JOINT_STATES].publish = lambda m: (  # serialized bytes (serialization.CdrTemplate)
+    # serialized bytes (serialization.CdrTemplate)
+    plant.pubs[ifc.JOINT_STATES].publish = lambda m: (
         sent.append(round(ifc.cdr_stamp_ns(m) / plant.dt_ns)), real(m))
     counts = iter([1, 1, 0, 1, 1, 1])
     plant.pubs[ifc.JOINT_STATES].get_subscription_count = lambda: next(counts)
@@ -435,6 +449,8 @@ def test_recorder_restarted_into_the_same_directory_writes_a_new_segment(ros, tm
 
 
 class FailingFile:
+    """A file whose writes fail as a full disk does."""
+
     def __init__(self, f):
         self._f = f
 
@@ -485,7 +501,8 @@ def test_recorder_unwritable_directory_is_a_startup_error(ros, tmp_path):
 
 def test_find_gaps_reports_stamp_and_receive_gaps():
     def js(k, lt):
-        m = SimpleNamespace(header=SimpleNamespace(stamp=SimpleNamespace(sec=0, nanosec=k * 10**6)))
+        stamp = SimpleNamespace(sec=0, nanosec=k * 10**6)
+        m = SimpleNamespace(header=SimpleNamespace(stamp=stamp))
         return (lt, m)
     ks = [0] + list(range(1, 100)) + list(range(150, 200)) + [202, 203]
     decoded = {bagio.JOINT_STATES: [js(k, k * 10**6 + (3 * 10**9 if k >= 150 else 0)) for k in ks],
@@ -501,7 +518,7 @@ def test_find_gaps_reports_stamp_and_receive_gaps():
 @pytest.mark.parametrize('opt,value', [('chunk_size', 0), ('batch', -0.1),
                                        ('discovery_period', 0.0), ('batch', math.nan)])
 def test_recorder_options_validated_at_startup(ros, tmp_path, opt, value):
-    opts = dict(output=str(tmp_path / 'bag'), compression='zstd', chunk_size=4096,
+    opts = dict(output=str(tmp_path / 'bag'), compression='zstd', chunk_size=4096,  # noqa: C408
                 metadata_file=None, exclude=None, batch=0.0, discovery_period=1.0)
     opts[opt] = value
     with pytest.raises(StartupError) as exc:
@@ -512,8 +529,12 @@ def test_recorder_options_validated_at_startup(ros, tmp_path, opt, value):
 
 
 def test_throttle_logs_several_severities_with_the_real_logger(ros):
-    """rclpy refuses two severities from one call site; a node that logged a
-    warning through Throttle and then an error used to raise ValueError."""
+    """
+    Check that throttle logs several severities with the real logger.
+
+    rclpy refuses two severities from one call site; a node that logged a
+    warning through Throttle and then an error used to raise ValueError.
+    """
     node = rclpy.create_node('throttle_levels')
     th = Throttle(node.get_logger())
     for level in ('warning', 'error', 'info', 'error', 'warning'):
@@ -522,9 +543,13 @@ def test_throttle_logs_several_severities_with_the_real_logger(ros):
 
 
 def test_realtime_priority_is_applied_or_refused_with_a_message():
-    """--realtime-priority: SCHED_FIFO for the node and the threads it starts
+    """
+    Check that realtime priority is applied or refused with a message.
+
+    --realtime-priority: SCHED_FIFO for the node and the threads it starts
     (checked on a thread started afterwards), or a warning and the normal
-    scheduler where the permission is missing; out-of-range values stop it."""
+    scheduler where the permission is missing; out-of-range values stop it.
+    """
     import subprocess
     import sys
     code = ('import os, threading, sys\n'

@@ -1,11 +1,14 @@
-"""Reliability end to end (issue 6): the suite as processes, the controller
+"""
+Reliability end to end (issue 6): the suite as processes.
+
+Reliability end to end (issue 6): the suite as processes, the controller
 and then the trajectory node SIGKILLed and restarted mid-run, the recorder
-SIGKILLed at the end; and the recorder stopped with SIGTERM."""
+SIGKILLed at the end; and the recorder stopped with SIGTERM.
+"""
 from __future__ import annotations
 
 import functools
 import os
-from pathlib import Path
 import signal
 import subprocess
 import sys
@@ -17,7 +20,7 @@ import pytest
 pytest.importorskip('rclpy')
 pytest.importorskip('rosbags')
 
-from rfnn_control.bag import reader as bagio
+from rfnn_control.bag import reader as bagio  # noqa: E402
 from rfnn_control.tools import suite as S  # noqa: E402
 from rfnn_control.tools.cli import main  # noqa: E402
 
@@ -80,7 +83,8 @@ def test_controller_killed_and_restarted_mid_run(tmp_path, capsys):
     new_ctrl = None
     try:
         suite.start()
-        _wait(lambda: suite.progress[0] >= 150 or suite.failed(), 90, 'the run never reached k=150')
+        _wait(lambda: suite.progress[0] >= 150 or suite.failed(), 90,
+              'the run never reached k=150')
         assert suite.failed() is None
         suite.procs['controller_node'].send_signal(signal.SIGKILL)
         suite.procs['controller_node'].wait(10)
@@ -185,7 +189,8 @@ def test_recorder_killed_and_restarted_appends_a_segment_and_the_bag_marks_the_g
         node, extra + (['--chunk-size', '16384'] if node == 'recorder_node' else []), rp, stdout)
     try:
         suite.start()
-        _wait(lambda: suite.progress[0] >= 100 or suite.failed(), 90, 'the run never reached k=100')
+        _wait(lambda: suite.progress[0] >= 100 or suite.failed(), 90,
+              'the run never reached k=100')
         assert suite.failed() is None
         time.sleep(0.6)                                 # flushed
         suite.procs['recorder_node'].send_signal(signal.SIGKILL)
@@ -216,15 +221,20 @@ def test_recorder_killed_and_restarted_appends_a_segment_and_the_bag_marks_the_g
 
 
 def _freeze_mid_run(out, node, seconds, domain_offset, duration=3.0):
-    """A free-running run (config/realtime.yaml, RFNN_WDFO) with ``node``'s
-    process frozen (SIGSTOP) for ``seconds`` at t ≈ 1 s; returns the suite."""
+    """
+    Run freeze mid run.
+
+    A free-running run (config/realtime.yaml, RFNN_WDFO) with ``node``'s
+    process frozen (SIGSTOP) for ``seconds`` at t ≈ 1 s; returns the suite.
+    """
     from rfnn_control.core import params as P
     suite = S.Suite(out, {'plant_node': {'case': 'I'}}, duration,
                     S.environment(_domain(domain_offset)),
                     [P.default_config_dir() / 'realtime.yaml'], {'case': 'I'})
     try:
         suite.start()
-        _wait(lambda: suite.progress[0] >= 1000 or suite.failed(), 90, 'the run never reached t=1 s')
+        _wait(lambda: suite.progress[0] >= 1000 or suite.failed(), 90,
+              'the run never reached t=1 s')
         assert suite.failed() is None
         proc = suite.procs[node]
         os.killpg(proc.pid, signal.SIGSTOP)
@@ -248,10 +258,14 @@ def _tracking_after(rec, t):
 
 
 def test_free_running_plant_stalled_catches_up_without_opening_the_loop(tmp_path):
-    """The plant itself frozen for 0.3 s: it is behind the wall clock when it
+    """
+    Check that free running plant stalled catches up without opening the loop.
+
+    The plant itself frozen for 0.3 s: it is behind the wall clock when it
     wakes and catches up at most max_catch_up (2x) real time, so the
     controller keeps answering. (Racing through the 300 late steps at once
-    handed the controller a burst of states and diverged in 1 run of 2.)"""
+    handed the controller a burst of states and diverged in 1 run of 2.)
+    """
     out = tmp_path / 'run'
     _freeze_mid_run(out, 'plant_node', 0.3, 5)
     rec = bagio.read_bag(out)
@@ -262,12 +276,16 @@ def test_free_running_plant_stalled_catches_up_without_opening_the_loop(tmp_path
 
 
 def test_free_running_loop_rides_out_a_stalled_controller(tmp_path):
-    """Realtime (config/realtime.yaml, RFNN_WDFO): the controller process is
+    """
+    Check that free running loop rides out a stalled controller.
+
+    Realtime (config/realtime.yaml, RFNN_WDFO): the controller process is
     frozen (SIGSTOP) for 0.3 s mid-run, as a loaded host does. The plant keeps
     its clock, applies the safe command once the last command is older than
     hold_timeout, and the loop recovers when the controller wakes. (Host stalls
     during the run only add to the frozen time; the in-process study of the
-    same rule, test_transport.py, covers stalls up to 0.4 s.)"""
+    same rule, test_transport.py, covers stalls up to 0.4 s.)
+    """
     out = tmp_path / 'run'
     duration = 3.0
     suite = _freeze_mid_run(out, 'controller_node', 0.3, 4, duration)

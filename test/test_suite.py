@@ -1,5 +1,9 @@
-"""End to end: `rfnn sim` as four processes, the bag opened with rosbags; and
-a colcon build of the package whose installed executables start."""
+"""
+End to end: rfnn sim as four processes, and a colcon build.
+
+End to end: `rfnn sim` as four processes, the bag opened with rosbags; and
+a colcon build of the package whose installed executables start.
+"""
 from __future__ import annotations
 
 import os
@@ -102,7 +106,8 @@ def test_colcon_build_installs_runnable_nodes(tmp_path):
         assert (inst / 'lib' / 'rfnn_control' / node).is_file(), node
     assert (inst / 'share' / 'rfnn_control' / 'package.xml').is_file()
     assert (inst / 'share' / 'rfnn_control' / 'config' / 'paper.yaml').is_file()
-    assert (inst / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'rfnn_control').is_file()
+    index = inst / 'share' / 'ament_index' / 'resource_index' / 'packages'
+    assert (index / 'rfnn_control').is_file()
 
     # the installed executables start (and stop at a bad parameter, naming it).
     # The venv's editable install of the source tree would shadow the installed
@@ -140,8 +145,12 @@ def test_colcon_build_installs_runnable_nodes(tmp_path):
 
 
 def test_recorder_records_late_topics_and_survives_sigkill(tmp_path):
-    """Raw recording of a topic that appears after the recorder started; a
-    SIGKILL leaves an MCAP whose complete prefix the project's reader reads."""
+    """
+    Check that recorder records late topics and survives sigkill.
+
+    Raw recording of a topic that appears after the recorder started; a
+    SIGKILL leaves an MCAP whose complete prefix the project's reader reads.
+    """
     import signal
     import time
 
@@ -204,8 +213,12 @@ def test_rfnn_sim_reports_a_failing_node(tmp_path):
 
 
 def test_rfnn_sim_free_running_keeps_1khz(tmp_path):
-    """Realtime: 1000 ± 1 /joint_states per simulated second, sim time tracks
-    wall time (the recorder's receive times span the simulated time)."""
+    """
+    Check that rfnn sim free running keeps 1khz.
+
+    Realtime: 1000 ± 1 /joint_states per simulated second, sim time tracks
+    wall time (the recorder's receive times span the simulated time).
+    """
     out = tmp_path / 'rt'
     # this test is about the clock, not the control: PD at Λ = 50 rides out the
     # stalls of a shared 2-core host that make the learning controllers diverge
