@@ -314,4 +314,5 @@ def from_args(args):
     reason = netns.unavailable(need_iptables=args.packet_loss > 0)
     if reason:
         raise ValueError(f'--split-hosts cannot run here: {reason}')
+    netns.remove_stale('rfnn')      # what a killed run (SIGKILL: no atexit) left
     return SplitHosts(args.static_peers, cuts, args.packet_loss)

@@ -24,6 +24,7 @@ import time
 
 import yaml
 
+from . import split_hosts
 from .. import interfaces as ifc
 from ..core import params as P
 
@@ -82,6 +83,7 @@ def add_arguments(name, parser):
                         help='SCHED_FIFO priority of the plant and the controller, 1-99, 0 = off '
                              '(default 50; without the permission the nodes warn and run '
                              'normally)')
+    split_hosts.add_arguments(parser)
 
 
 DEFAULT_RT_PRIORITY = 50     # SCHED_FIFO of plant and controller (ros2_control's default 50)
@@ -152,6 +154,7 @@ class Suite:
         self.startup_timeout = startup_timeout
         self.lifecycle = None      # LifecycleDriver of the managed nodes
         self.active = []           # managed nodes activated, in order
+        self.hosts = None          # split_hosts.SplitHosts: the nodes on two hosts
 
     def start(self):
         self.logs.mkdir(parents=True, exist_ok=True)
@@ -166,13 +169,17 @@ class Suite:
                     self.overrides.get('plant_node', {}), stdout=subprocess.PIPE)
         self.started_at = time.monotonic()
         threading.Thread(target=self._read_progress, daemon=True).start()
+        if self.hosts is not None:
+            self.hosts.start_faults(self)
         self.bring_up()
 
     def bring_up(self):
         """Configure every managed node, then activate the controller, then the plant."""
         from ..ros.lifecycle_client import LifecycleDriver, LifecycleError
 
-        self.lifecycle = LifecycleDriver(int(self.env['ROS_DOMAIN_ID']), self.env)
+        env = self.env if self.hosts is None else self.hosts.env(split_hosts.DRIVER_HOST,
+                                                                 self.env)
+        self.lifecycle = LifecycleDriver(int(self.env['ROS_DOMAIN_ID']), env)
         try:
             for node in MANAGED:
                 self._transition(node, 'configure')
@@ -213,9 +220,11 @@ class Suite:
     def _spawn(self, node, extra, ros_params, stdout=None):
         log = open(self.logs / f'{node}.log', 'w', encoding='utf-8')
         self.files[node] = log
-        cmd = node_command(node, ros_params, self.params_files, extra)
+        cmd, env = node_command(node, ros_params, self.params_files, extra), self.env
+        if self.hosts is not None:
+            cmd, env = self.hosts.command(node, cmd), self.hosts.node_env(node, env)
         self.procs[node] = subprocess.Popen(
-            cmd, env=self.env, stdout=stdout if stdout is not None else log, stderr=log,
+            cmd, env=env, stdout=stdout if stdout is not None else log, stderr=log,
             stdin=subprocess.DEVNULL, text=True, start_new_session=True)
 
     def _read_progress(self):
@@ -255,6 +264,8 @@ class Suite:
         codes['recorder_node'] = self.stop('recorder_node', timeout=30.0)
         for f in self.files.values():
             f.flush()
+        if self.hosts is not None:
+            self.hosts.close(self)
         return codes
 
     def log_tail(self, node, n=15) -> str:
@@ -314,8 +325,17 @@ def run(name, args) -> int:
         print(f'rfnn sim: --realtime-priority must be 0..99, got {prio}', file=sys.stderr)
         return 2
     metadata['realtime_priority'] = str(prio)
+    try:
+        hosts = split_hosts.from_args(args)
+    except (ValueError, OSError) as exc:
+        print(f'rfnn sim: {exc}', file=sys.stderr)
+        return 2
     suite = Suite(out, overrides, args.duration, env, files[1:], metadata, realtime_priority=prio,
                   dt=config['plant_node']['dt'], startup_timeout=args.startup_timeout)
+    if hosts is not None:
+        print(f'rfnn sim: two hosts: {hosts.describe()}', file=sys.stderr)
+        suite.hosts = hosts
+        hosts.enter()
     t_wall = time.monotonic()
     error = None
     interrupted = False

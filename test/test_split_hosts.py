@@ -1,0 +1,97 @@
+"""
+``rfnn sim --split-hosts``: the suite over two network namespaces (issue 15).
+
+Plant and recorder in host A, controller and trajectory node in host B, one
+veth pair between them. Lockstep across the hosts is the in-process run to
+the bit, also through a link cut (the plant waits for the cable) and under
+packet loss (reliable QoS repairs it). Skipped with the reason where
+namespaces (or, for the loss, iptables) do not work here.
+"""
+import os
+from pathlib import Path
+import re
+import subprocess
+import sys
+
+from netns_support import skip_unless_netns
+import numpy as np
+import pytest
+from rfnn_control.bag.reader import read_bag
+from rfnn_control.core.simulation import simulate
+from rfnn_control.tools import netns
+import yaml
+
+pytest.importorskip('rclpy')
+RFNN = str(Path(sys.executable).parent / 'rfnn')
+
+
+def sim(out, *extra, timeout=240):
+    """Run rfnn sim --split-hosts; return the finished process."""
+    domain = str(int(os.environ.get('ROS_DOMAIN_ID', '110')) + 2)
+    return subprocess.run([RFNN, 'sim', '--split-hosts', '--out', str(out), '--quiet',
+                           '--domain-id', domain, '--startup-timeout', '90', *extra],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def assert_equals_in_process(out, duration):
+    rec = read_bag(out)
+    ref = simulate('I', 'RFNN_WDFO', duration)
+    for name in ('q_1', 'q_2', 'qd_1', 'qd_2'):
+        assert np.array_equal(rec.data[name], ref[name]), name
+    return rec
+
+
+def no_namespace_left():
+    """Whether every rfnn<pid>a/b namespace belongs to a process still running."""
+    for name in os.listdir(netns.NETNS_DIR):
+        m = re.fullmatch(r'rfnn(\d+)[ab]', name)
+        if m and not Path(f'/proc/{m.group(1)}').exists():
+            return False
+    return True
+
+
+def test_options_need_split_hosts_and_a_cut_is_at_colon_length(tmp_path):
+    for extra, msg in ((['--cut-link', '1:0.3'], 'need --split-hosts'),
+                       (['--split-hosts', '--cut-link', 'soon'],
+                        "AT:LENGTH in seconds, got 'soon'"),
+                       (['--split-hosts', '--packet-loss', '1.5'], 'in [0, 1), got 1.5')):
+        p = subprocess.run([RFNN, 'sim', '--out', str(tmp_path / 'x'), *extra],
+                           capture_output=True, text=True, timeout=60)
+        assert p.returncode == 2 and msg in p.stderr, p.stderr
+
+
+def test_lockstep_across_two_hosts_equals_the_in_process_run(tmp_path):
+    skip_unless_netns()
+    p = sim(tmp_path / 'run', '--duration', '0.4')
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert 'two hosts: host A' in p.stderr and 'SUBNET multicast' in p.stderr
+    assert_equals_in_process(tmp_path / 'run', 0.4)
+    assert no_namespace_left()
+
+
+def test_lockstep_waits_through_a_link_cut_and_the_bag_equals_the_uninterrupted_run(tmp_path):
+    skip_unless_netns()
+    p = sim(tmp_path / 'run', '--duration', '1.5', '--cut-link', '0.3:0.3')
+    assert p.returncode == 0, p.stderr[-3000:]
+    faults = yaml.safe_load((tmp_path / 'run' / 'logs' / 'link_faults.yaml').read_text())
+    cut = faults['link_cuts'][0]
+    assert 0 < cut['plant_step_at_cut'] < 1500 and cut['down_wall_s'] >= 0.3
+    rec = assert_equals_in_process(tmp_path / 'run', 1.5)
+    # the plant waited for the cable: a command took about as long as the cut
+    st = next(iter(rec.diagnostics[-1][1].values()))
+    assert float(st['latency_run_max_us']) > 0.25e6, st
+    assert no_namespace_left()
+
+
+def test_static_peers_and_packet_loss_into_host_b_still_equal_the_in_process_run(tmp_path):
+    skip_unless_netns()
+    reason = netns.unavailable(need_iptables=True)
+    if reason:
+        pytest.skip(f'packet loss needs iptables: {reason}')
+    p = sim(tmp_path / 'run', '--duration', '0.5', '--static-peers', '--packet-loss', '0.05')
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert 'ROS_STATIC_PEERS (unicast)' in p.stderr and '5% packet loss' in p.stderr
+    faults = yaml.safe_load((tmp_path / 'run' / 'logs' / 'link_faults.yaml').read_text())
+    assert faults['packets_dropped'] > 0
+    assert_equals_in_process(tmp_path / 'run', 0.5)
+    assert no_namespace_left()
