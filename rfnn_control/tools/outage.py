@@ -132,10 +132,50 @@ def table(config: dict, t_loss: float = 1.0, length: float = 3.0) -> str:
             '|---|---|---|---|---|']
     for action in WATCHDOG_ACTIONS:
         r = command_loss(config, action, t_loss, length)
-        f = '{:.2f} / {:.2f}'.format
+        f = '{:.3g} / {:.3g}'.format
         rows.append(f"| {action} | {f(*r['excursion'] * 1e3)} | {f(*r['after_trip'] * 1e3)} | "
                     f"{f(*r['max_error_after'] * 1e3)} | {f(*r['final_error'] * 1e3)} |")
     return '\n'.join(rows)
+
+
+def plot(config: dict, path, t_loss: float = 1.0, length: float = 3.0):
+    """
+    Save q − q(t_loss) per joint under each action over the loss, as an image.
+
+    Parameters
+    ----------
+    config : dict
+        A validated config.
+    path : str or pathlib.Path
+        The image file (PNG by its suffix).
+    t_loss, length : float
+        Start and length of the loss (s).
+
+    """
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    dt = config['plant_node']['dt']
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2), sharex=True)
+    k0 = int(round(t_loss / dt))
+    for action in WATCHDOG_ACTIONS:
+        q = command_loss(config, action, t_loss, length, after=0.5)['q']
+        t = np.arange(len(q)) * dt - t_loss
+        for j, ax in enumerate(axes):
+            ax.plot(t[k0 - 200:], (q[k0 - 200:, j] - q[k0, j]) * 1e3, label=action)
+    for j, ax in enumerate(axes):
+        ax.axvspan(0.0, length, color='0.9', zorder=0)
+        ax.set_title(f'joint {j + 1}')
+        ax.set_xlabel('time since the last command (s)')
+        ax.set_ylabel('q - q(loss) (mrad)')
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(title='watchdog_action')
+    fig.suptitle(f'{length:g} s without commands (shaded), watchdog trips after '
+                 f"{config['plant_node']['watchdog_timeout'] * 1e3:g} ms")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def main(argv=None) -> int:
@@ -156,8 +196,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     ap.add_argument('--t-loss', type=float, default=1.0, help='start of the loss (s)')
     ap.add_argument('--length', type=float, default=3.0, help='length of the loss (s)')
+    ap.add_argument('--plot', default=None, metavar='PNG', help='also save the figure here')
     args = ap.parse_args(argv)
-    print(table(free_running_config(), args.t_loss, args.length))
+    cfg = free_running_config()
+    print(table(cfg, args.t_loss, args.length))
+    if args.plot:
+        plot(cfg, args.plot, args.t_loss, args.length)
     return 0
 
 
