@@ -23,7 +23,8 @@ PAPER_TABLE3 = {           # MODEL.md, Table 3: RMS tracking error (rad), Case I
     'RFNN': (3.0e-3, 2.62e-4), 'RFNN_WFO': (2.8e-3, 8.97e-6),
     'RFNN_WDO': (3.72e-4, 2.62e-4), 'RFNN_WDFO': (1.73e-4, 2.93e-6),
 }
-ESTIMATED_PARAMETERS = (   # (signal base, label, how the true value follows from the plant's parameters)
+# (signal base, label, how the true value follows from the plant's parameters)
+ESTIMATED_PARAMETERS = (
     ('sigma0_hat', 'σ̂0', 'sigma0'),
     ('sigma3_hat', 'σ̂3', 'sigma0 · sigma1'),
     ('sigma4_hat', 'σ̂4', 'sigma1 + sigma2'),
@@ -40,7 +41,7 @@ def rms(x) -> float:
 
 
 def _f(x):
-    """A JSON-able float (None for NaN/inf)."""
+    """Return ``x`` as a JSON-able float (None for NaN/inf)."""
     if x is None:
         return None
     x = float(x)
@@ -50,11 +51,22 @@ def _f(x):
 # -- data from either source -------------------------------------------------------
 def sim_data(result) -> dict:
     """
-    An in-process SimResult as the ``data`` dict a bag gives.
+    Return an in-process SimResult as the ``data`` dict a bag gives.
 
     The only difference from ``result.signals``: ``tau_i`` of the last row is
     set to NaN, because no step was applied after the last state (the bag
     cannot know it either), and ``cmd_i`` (the published command) is τd.
+
+    Parameters
+    ----------
+    result : rfnn_control.core.simulation.SimResult
+        The run.
+
+    Returns
+    -------
+    dict
+        Signal name -> float array, plus ``t``.
+
     """
     data = {'t': np.asarray(result.t, dtype=float)}
     data.update({k: np.asarray(v, dtype=float) for k, v in result.signals.items()})
@@ -68,13 +80,27 @@ def sim_data(result) -> dict:
 
 
 def recording_data(rec) -> dict:
-    """A Recording's arrays (without the reader's private entries)."""
+    """Return a Recording's arrays (without the reader's private entries)."""
     return {k: v for k, v in rec.data.items() if not k.startswith('_')}
 
 
 # -- what the bag says about the run ----------------------------------------------------
 def run_config(rec) -> tuple:
-    """(config {node: params}, where it came from): recorded metadata, /parameter_events."""
+    """
+    Return the run's parameters as the bag records them, and where they came from.
+
+    Parameters
+    ----------
+    rec : rfnn_control.bag.reader.Recording
+        The bag.
+
+    Returns
+    -------
+    tuple
+        ({node: {param: value}}, source): the recorded config (bag metadata),
+        updated by /parameter_events; source '' when the bag holds neither.
+
+    """
     config, sources = {}, []
     for node, params in (rec.metadata.get('config') or {}).items():
         config.setdefault(node, {}).update(params or {})
@@ -88,7 +114,7 @@ def run_config(rec) -> tuple:
 
 
 def run_case(rec, override=None):
-    """(case name, case definition, source) — the recorded one, else ``--case``."""
+    """Return (case name, case definition, source): the recorded one, else ``--case``."""
     from ..core.params import load_cases
     name = override or rec.metadata.get('case')
     cfg, _ = run_config(rec)
@@ -108,11 +134,12 @@ def run_case(rec, override=None):
 
 
 def case_events(definition) -> list:
-    """[(t, label)] of a case's step-aligned events (Case III(i): impulse, mass change)."""
+    """Return [(t, label)] of a case's step-aligned events (Case III(i): impulse, mass change)."""
     out = []
     for e in (definition or {}).get('events') or []:
         if e.get('type') == 'impulse':
-            out.append((float(e['t']), f"impulse T_L{e.get('joint', '')} = {e.get('torque', '?')} Nm"))
+            out.append((float(e['t']),
+                        f"impulse T_L{e.get('joint', '')} = {e.get('torque', '?')} Nm"))
         elif e.get('type') == 'mass_scale':
             out.append((float(e['t']), f"{e.get('mass', 'm')} × {e.get('factor', '?')}"))
         else:
@@ -121,12 +148,29 @@ def case_events(definition) -> list:
 
 
 def true_parameters(config: dict, case_definition) -> tuple:
-    """({signal base: (v1, v2) or None}, {base: reason if unknown}) from the plant's parameters."""
+    """
+    Return the true values of the estimated parameters, from the plant's parameters.
+
+    Parameters
+    ----------
+    config : dict
+        {node: {param: value}} (:func:`run_config`).
+    case_definition : dict or None
+        The case's entry of config/cases.yaml (Case II scales the friction).
+
+    Returns
+    -------
+    tuple
+        ({signal base: (v1, v2) or None}, {signal base: why it is unknown}).
+
+    """
     plant = (config or {}).get('plant_node') or {}
     need = ('sigma0', 'sigma1', 'sigma2', 'a', 'deadzone_plus', 'deadzone_minus')
     if not all(k in plant for k in need):
-        why = 'unknown: the bag holds no plant parameters (no recorded config, no /parameter_events)'
-        return {b: None for b, _, _ in ESTIMATED_PARAMETERS}, {b: why for b, _, _ in ESTIMATED_PARAMETERS}
+        why = ('unknown: the bag holds no plant parameters (no recorded config, '
+               'no /parameter_events)')
+        return ({b: None for b, _, _ in ESTIMATED_PARAMETERS},
+                {b: why for b, _, _ in ESTIMATED_PARAMETERS})
     from ..core.plant import apply_case
     p = dict(plant)
     try:
@@ -135,7 +179,8 @@ def true_parameters(config: dict, case_definition) -> tuple:
         pass
     s0, s1, s2 = (np.asarray(p[k], dtype=float) for k in ('sigma0', 'sigma1', 'sigma2'))
     out = {'sigma0_hat': tuple(s0), 'sigma3_hat': tuple(s0 * s1), 'sigma4_hat': tuple(s1 + s2),
-           'a_hat': tuple(float(x) for x in p['a']), 'd_plus_hat': tuple(map(float, p['deadzone_plus'])),
+           'a_hat': tuple(float(x) for x in p['a']),
+           'd_plus_hat': tuple(map(float, p['deadzone_plus'])),
            'd_minus_hat': tuple(map(float, p['deadzone_minus']))}
     unknown = {}
     model = p.get('friction_model', 'elasto_plastic_constant_alpha')
@@ -143,7 +188,8 @@ def true_parameters(config: dict, case_definition) -> tuple:
         out['a_hat'] = (1.0, 1.0)
     elif model == 'elasto_plastic':
         out['a_hat'] = None
-        unknown['a_hat'] = "unknown: the plant's α follows the adhesion map (friction_model elasto_plastic)"
+        unknown['a_hat'] = ("unknown: the plant's α follows the adhesion map "
+                            '(friction_model elasto_plastic)')
     return out, unknown
 
 
@@ -296,21 +342,49 @@ def _stats(x, mask):
     return rms(v), float(np.max(np.abs(v)))
 
 
-def compute_metrics(data: dict, *, transient: float = DEFAULT_TRANSIENT, true_params: dict | None = None,
-                    L1: float = 1.0, L2: float = 0.8, controller: str | None = None) -> dict:
+def compute_metrics(data: dict, *, transient: float = DEFAULT_TRANSIENT,
+                    true_params: dict | None = None, L1: float = 1.0, L2: float = 0.8,
+                    controller: str | None = None) -> dict:
     """
-    Tracking, effort and estimate metrics of one run from a ``data`` dict.
+    Return the tracking, effort and estimate metrics of one run from a ``data`` dict.
 
     RMS and max are over every step where the signal exists (the whole run) and
-    over the steps with t ≥ ``transient``. Returns {"tracking", "effort",
-    "estimates", "computed", "not_computed"}.
+    over the steps with t ≥ ``transient``.
+
+    Parameters
+    ----------
+    data : dict
+        Signal name -> array (:func:`recording_data` or :func:`sim_data`).
+    transient : float, optional
+        Seconds excluded from the after-transient numbers.
+    true_params : dict, optional
+        True values of the estimated parameters (:func:`true_parameters`).
+    L1, L2 : float, optional
+        Link lengths (m) of the Cartesian error.
+    controller : str, optional
+        The controller that ran (marks the estimates it does not adapt).
+
+    Returns
+    -------
+    dict
+        {"transient_s", "tracking", "effort", "estimates", "computed",
+        "not_computed"} (docs/analysis.md).
+
     """
     t = np.asarray(data['t'], dtype=float)
-    after = t >= transient - 1e-9
-    whole = np.ones_like(t, dtype=bool)
+    masks = (np.ones_like(t, dtype=bool), t >= transient - 1e-9)   # whole run, after transient
     computed, not_computed = [], {}
     out = {'transient_s': transient}
+    out['tracking'] = _tracking_metrics(data, masks, L1, L2, computed, not_computed)
+    out['effort'] = _effort_metrics(data, masks, computed, not_computed)
+    out['estimates'] = _estimate_metrics(data, masks, true_params or {}, controller,
+                                         computed, not_computed)
+    out['computed'], out['not_computed'] = computed, not_computed
+    return out
 
+
+def _tracking_metrics(data, masks, L1, L2, computed, not_computed) -> dict:
+    whole, after = masks
     tracking, kinds, measured = {}, [], {}
     for j in (1, 2):
         e, kind = tracking_error(data, j)
@@ -329,37 +403,47 @@ def compute_metrics(data: dict, *, transient: float = DEFAULT_TRANSIENT, true_pa
         tracking[f'joint{j}'] = {'rms': _f(r), 'max_abs': _f(m), 'rms_after_transient': _f(ra),
                                  'max_abs_after_transient': _f(ma), 'samples': n,
                                  'final': _f(e[np.isfinite(e)][-1]) if n else None}
-    if tracking:
-        tracking['source'] = '; '.join(TRACKING_SOURCES[k] for k in kinds)
-        tracking['true_state'] = kinds == ['true']
-        if measured:
-            tracking['measured'] = measured
-        if 'measured' in kinds:
-            tracking['note'] = ('/plant/true_signals holds no q_true: the error is of the measured '
-                                'position on /joint_states, the true one only with an ideal sensor')
-        computed.append('tracking error')
-        q1, q2, xr, yr = (figures._get(true_state_data(data), n)
-                          for n in ('q_1', 'q_2', 'xref', 'yref'))
-        if all(a is not None for a in (q1, q2, xr, yr)):
-            x, y = figures.forward_kinematics(L1, L2, q1, q2)
-            ce = np.hypot(xr - x, yr - y)
-            r, m = _stats(ce, whole)
-            ra, ma = _stats(ce, after)
-            tracking['cartesian'] = {'rms_m': _f(r), 'max_m': _f(m), 'rms_after_transient_m': _f(ra),
-                                     'max_after_transient_m': _f(ma), 'L1': L1, 'L2': L2}
-            computed.append('Cartesian error')
-        else:
-            not_computed['Cartesian error'] = 'needs q (/joint_states) and (x_d, y_d) (/reference/point)'
-    else:
-        not_computed['tracking error'] = ('needs q (/joint_states) and q_d (/reference/joint_trajectory), '
+    if not tracking:
+        not_computed['tracking error'] = ('needs q (/joint_states) and q_d '
+                                          '(/reference/joint_trajectory), '
                                           'or y1 (/rfnn_controller/signals)')
-    out['tracking'] = tracking
+        return tracking
+    tracking['source'] = '; '.join(TRACKING_SOURCES[k] for k in kinds)
+    tracking['true_state'] = kinds == ['true']
+    if measured:
+        tracking['measured'] = measured
+    if 'measured' in kinds:
+        tracking['note'] = ('/plant/true_signals holds no q_true: the error is of the measured '
+                            'position on /joint_states, the true one only with an ideal sensor')
+    computed.append('tracking error')
+    q1, q2, xr, yr = (figures._get(true_state_data(data), n)
+                      for n in ('q_1', 'q_2', 'xref', 'yref'))
+    if all(a is not None for a in (q1, q2, xr, yr)):
+        x, y = figures.forward_kinematics(L1, L2, q1, q2)
+        ce = np.hypot(xr - x, yr - y)
+        r, m = _stats(ce, whole)
+        ra, ma = _stats(ce, after)
+        tracking['cartesian'] = {'rms_m': _f(r), 'max_m': _f(m), 'rms_after_transient_m': _f(ra),
+                                 'max_after_transient_m': _f(ma), 'L1': L1, 'L2': L2}
+        computed.append('Cartesian error')
+    else:
+        not_computed['Cartesian error'] = ('needs q (/joint_states) and (x_d, y_d) '
+                                           '(/reference/point)')
+    return tracking
 
+
+EFFORT_SIGNALS = (   # (kind, signal base, what it is); the first found of a kind is used
+    ('commanded', 'cmd', 'τd sent on /effort_controller/commands'),
+    ('commanded', 'tau_d', "τd from the controller's signals"),
+    ('applied', 'tau', 'τ after the deadzone (/joint_states effort)'),
+    ('controller_u', 'u', 'u before the deadzone precompensation (signals)'),
+)
+
+
+def _effort_metrics(data, masks, computed, not_computed) -> dict:
+    whole, after = masks
     effort = {}
-    for kind, base, what in (('commanded', 'cmd', 'τd sent on /effort_controller/commands'),
-                             ('commanded', 'tau_d', "τd from the controller's signals"),
-                             ('applied', 'tau', 'τ after the deadzone (/joint_states effort)'),
-                             ('controller_u', 'u', 'u before the deadzone precompensation (signals)')):
+    for kind, base, what in EFFORT_SIGNALS:
         if kind in effort:
             continue
         entry = {}
@@ -377,57 +461,67 @@ def compute_metrics(data: dict, *, transient: float = DEFAULT_TRANSIENT, true_pa
     if effort:
         computed.append('control effort')
     else:
-        not_computed['control effort'] = 'needs /effort_controller/commands or /joint_states effort'
-    out['effort'] = effort
+        not_computed['control effort'] = ('needs /effort_controller/commands or /joint_states '
+                                          'effort')
+    return effort
 
+
+def _estimate_metrics(data, masks, tp, controller, computed, not_computed) -> dict:
     from ..core.controllers import VARIANTS
     variant = VARIANTS.get(controller) if controller else None
-    tp = true_params or {}
     estimates = {}
-    for base, label, _ in ESTIMATED_PARAMETERS:
+    for base, _, _ in ESTIMATED_PARAMETERS:
         for j in (1, 2):
             v = figures._get(data, f'{base}_{j}')
             if v is None:
                 continue
-            fin = v[np.isfinite(v)]
-            tv = (tp.get(base) or (None, None))[j - 1]
-            e = {'initial': _f(fin[0]), 'final': _f(fin[-1]), 'mean': _f(np.mean(fin)),
-                 'mean_after_transient': _f(np.mean(v[after & np.isfinite(v)])) if (after & np.isfinite(v)).any() else None,
-                 'true': _f(tv) if tv is not None else 'unknown'}
-            if tv is not None and tv != 0:
-                e['final_relative_error'] = _f((fin[-1] - tv) / tv)
+            e = _parameter_estimate(v, masks[1], (tp.get(base) or (None, None))[j - 1])
             if variant is not None:
                 adapted = variant[2] if base.startswith('d_') else variant[1]
                 if not adapted:
                     e['note'] = f'not adapted by {controller} (held at its initial value)'
             estimates[f'{base}_{j}'] = e
-    for hat, true, label in ESTIMATED_STATES:
+    for hat, true, _ in ESTIMATED_STATES:
         for j in (1, 2):
             h = figures._get(data, f'{hat}_{j}')
-            if h is None:
-                continue
-            fin = h[np.isfinite(h)]
-            e = {'final': _f(fin[-1]), 'mean': _f(np.mean(fin))}
-            tv = figures._get(data, f'{true}_{j}')
-            if tv is not None:
-                both = np.isfinite(h) & np.isfinite(tv)
-                tfin = tv[both]
-                d = h - tv
-                r, m = _stats(d, both)
-                ra, _ = _stats(d, both & after)
-                e.update({'true_final': _f(tfin[-1]) if tfin.size else None,
-                          'true_mean': _f(np.mean(tfin)) if tfin.size else None,
-                          'rms_error': _f(r), 'max_abs_error': _f(m), 'rms_error_after_transient': _f(ra)})
-            else:
-                e['true'] = 'unknown (/plant/true_signals not recorded)'
-            estimates[f'{hat}_{j}'] = e
+            if h is not None:
+                estimates[f'{hat}_{j}'] = _state_estimate(h, figures._get(data, f'{true}_{j}'),
+                                                          masks[1])
     if estimates:
         computed.append('estimates')
     else:
         not_computed['estimates'] = 'needs /rfnn_controller/signals'
-    out['estimates'] = estimates
-    out['computed'], out['not_computed'] = computed, not_computed
-    return out
+    return estimates
+
+
+def _parameter_estimate(v, after, tv) -> dict:
+    """Return initial, final and mean of an estimated parameter; ``tv`` is its true value."""
+    fin = v[np.isfinite(v)]
+    late = after & np.isfinite(v)
+    e = {'initial': _f(fin[0]), 'final': _f(fin[-1]), 'mean': _f(np.mean(fin)),
+         'mean_after_transient': _f(np.mean(v[late])) if late.any() else None,
+         'true': _f(tv) if tv is not None else 'unknown'}
+    if tv is not None and tv != 0:
+        e['final_relative_error'] = _f((fin[-1] - tv) / tv)
+    return e
+
+
+def _state_estimate(h, tv, after) -> dict:
+    """Return final and mean of an estimated state (ẑ, T̂f), and its error against ``tv``."""
+    fin = h[np.isfinite(h)]
+    e = {'final': _f(fin[-1]), 'mean': _f(np.mean(fin))}
+    if tv is None:
+        e['true'] = 'unknown (/plant/true_signals not recorded)'
+        return e
+    both = np.isfinite(h) & np.isfinite(tv)
+    tfin = tv[both]
+    d = h - tv
+    r, m = _stats(d, both)
+    ra, _ = _stats(d, both & after)
+    e.update({'true_final': _f(tfin[-1]) if tfin.size else None,
+              'true_mean': _f(np.mean(tfin)) if tfin.size else None,
+              'rms_error': _f(r), 'max_abs_error': _f(m), 'rms_error_after_transient': _f(ra)})
+    return e
 
 
 def _dist(x):
@@ -439,7 +533,22 @@ def _dist(x):
 
 
 def timing_metrics(rec) -> dict:
-    """Rates, stamp regularity, latencies and message counts of a Recording."""
+    """
+    Return the rates, stamp regularity, latencies and message counts of a Recording.
+
+    Parameters
+    ----------
+    rec : rfnn_control.bag.reader.Recording
+        The bag.
+
+    Returns
+    -------
+    dict
+        ``dt_s``, ``messages_per_topic`` and, where recorded, ``joint_states``,
+        ``commands``, ``signals``, ``true_signals``, ``reference_point`` and
+        ``plant_diagnostics`` (docs/analysis.md).
+
+    """
     dt_ns = rec.dt * 1e9
     out = {'dt_s': rec.dt, 'messages_per_topic': dict(sorted(rec.counts.items()))}
     js = rec.timing.get(JOINT_STATES)
@@ -456,7 +565,8 @@ def timing_metrics(rec) -> dict:
             'stamps_off_grid': int(np.sum(np.abs(st - np.round(st / dt_ns) * dt_ns) > 0.5)),
             'rate_sim_hz': _f(1e9 / np.mean(d_stamp)) if d_stamp.size else None,
             'stamp_jitter_ns': ({'std': _f(np.std(d_stamp - dt_ns)),
-                                 'max_abs': _f(np.max(np.abs(d_stamp - dt_ns)))} if d_stamp.size else None),
+                                 'max_abs': _f(np.max(np.abs(d_stamp - dt_ns)))}
+                                if d_stamp.size else None),
         }
         if d_log.size and lg[-1] > lg[0]:
             wall = (lg[-1] - lg[0]) / 1e9
@@ -479,18 +589,20 @@ def timing_metrics(rec) -> dict:
                     "(both delivered by DDS to the recorder; the plant's own measurement is "
                     'under plant_diagnostics)')
         out['commands'] = entry
-    for topic, key in ((SIGNALS, 'signals'), (TRUE_SIGNALS, 'true_signals'), (REF_POINT, 'reference_point')):
+    for topic, key in ((SIGNALS, 'signals'), (TRUE_SIGNALS, 'true_signals'),
+                       (REF_POINT, 'reference_point')):
         tm = rec.timing.get(topic)
         if tm is not None:
             k = tm['k']
-            out[key] = {'count': int(len(k)), 'first_step': int(k.min()), 'last_step': int(k.max()),
+            out[key] = {'count': int(len(k)), 'first_step': int(k.min()),
+                        'last_step': int(k.max()),
                         'missing_steps': int(k.max() - k.min() + 1 - len(np.unique(k)))}
     out['plant_diagnostics'] = diagnostics_summary(rec.diagnostics)
     return out
 
 
 def diagnostics_summary(diags) -> dict | None:
-    """The plant's own report: the last status, and every numeric latency key over time."""
+    """Return the plant's own report: the last status, and every numeric latency key over time."""
     if not diags:
         return None
     last = diags[-1][1]
