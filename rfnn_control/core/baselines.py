@@ -119,14 +119,9 @@ class CTLuGreController(_Baseline):
 
     def _observer(self, qd, y2):
         """Return (β_i, dẑ_i/dt, F̂_i) per joint: the observer of Canudas de Wit et al. (1995)."""
-        out = []
-        for i in range(2):
-            v = qd[i]
-            beta = self.a[i] * self.sigma0[i] * abs(v) / stribeck(*self.stribeck[i], v)
-            zdot = v - beta * self.z_hat[i] - self.feedback_sign * self.k[i] * y2[i]
-            out.append((beta, zdot, self.sigma0[i] * self.z_hat[i] + self.sigma1[i] * zdot
-                        + self.sigma2[i] * v))
-        return out
+        return [lugre_observer(qd[i], self.z_hat[i], y2[i], self.a[i], self.sigma0[i],
+                               self.sigma1[i], self.sigma2[i], *self.stribeck[i], self.k[i],
+                               self.feedback_sign) for i in range(2)]
 
     def update(self, q, qd, ref, Tf_true=None, effort=None, learn=True):
         """
@@ -169,6 +164,34 @@ class CTLuGreController(_Baseline):
             self.z_hat[i] = _linear_step(self.z_hat[i], beta, zdot + beta * self.z_hat[i],
                                          self.dt)
         return tau_d
+
+
+def lugre_observer(v, z_hat, y2, a, sigma0, sigma1, sigma2, Ts, Tc, qdot_s, k, sign):
+    """
+    Return one joint's observer terms (β, dẑ/dt, F̂) of Canudas de Wit et al. (1995).
+
+    A plain function so that core/fast.py compiles the same source.
+
+    Parameters
+    ----------
+    v, z_hat, y2 : float
+        Joint speed q̇ (rad/s), observer state ẑ (rad), error y2 of (17) (rad/s).
+    a, sigma0, sigma1, sigma2, Ts, Tc, qdot_s : float
+        The nominal friction of the joint (Table 2's meanings).
+    k : float
+        Observer gain ``lugre_k``.
+    sign : float
+        The feedback sign (1; −1 only in the tests).
+
+    Returns
+    -------
+    tuple of float
+        (β = a σ0 |q̇|/g(q̇), dẑ/dt = q̇ − β ẑ − k y2, F̂ = σ0 ẑ + σ1 dẑ/dt + σ2 q̇).
+
+    """
+    beta = a * sigma0 * abs(v) / stribeck(Ts, Tc, qdot_s, v)
+    zdot = v - beta * z_hat - sign * k * y2
+    return beta, zdot, sigma0 * z_hat + sigma1 * zdot + sigma2 * v
 
 
 def _linear_step(z, beta, drive, dt):

@@ -21,12 +21,16 @@ use the logged path (:func:`metrics_of` on ``simulate``'s result).
 """
 from __future__ import annotations
 
+from collections import namedtuple
 import math
 
 from numba import njit
 import numpy as np
 
 from . import deadzone as dz
+from . import dynamics
+from .baselines import (_linear_step, _matvec, BASELINES, CTLuGreController, IdealController,
+                        lugre_observer, PIDFFController)
 from .controllers import BacksteppingController, VARIANTS
 from .estimators import _estimate as _estimate_fo, _update as _update_fo, TF
 from .plant import _friction_torques, ArmPlant, rk4_steps
@@ -52,7 +56,10 @@ KNOWN = {
         'Tc_n', 'qdot_s_n', 'sigma0_hat0', 'sigma3_hat0', 'sigma4_hat0', 'a_hat0',
         'eta_sigma0', 'eta_sigma3', 'eta_sigma4', 'eta_a', 'estimate_bounds',
         'friction_adaptation', 'oracle_gain', 'J_deadzone', 'd_hat0', 'd_max',
-        'deadzone_selector', 'learning_max_gap', 'learning_pause', 'precomp_smoothing'},
+        'deadzone_selector', 'learning_max_gap', 'learning_pause', 'precomp_smoothing',
+        # the baselines' (core/baselines.py)
+        'm1_n', 'm2_n', 'g_n', 'sigma0_n', 'sigma1_n', 'sigma2_n', 'a_n', 'lugre_k',
+        'deadzone_plus_n', 'deadzone_minus_n', 'pid_omega', 'pid_integral_limit'},
     'trajectory_node': {
         'L1', 'L2', 'dt', 'line_height', 'reference', 'circle_center', 'circle_radius',
         'circle_omega', 'line_start', 'line_end', 'line_period', 'line_phase', 'horizon'},
@@ -69,6 +76,16 @@ STATE_LIMIT = 1e4   # controllers.STATE_LIMIT, restated for the compiled loop
 
 _deadzone = njit(cache=True)(dz.deadzone)
 _precompensate = njit(cache=True)(dz.precompensate)
+# the baselines' kernels, compiled from the core's source; the model is a namedtuple
+# with ArmParameters' fields, so dynamics.mass_matrix & co. compile unchanged
+_Arm = namedtuple('_Arm', ('m1', 'm2', 'L1', 'L2', 'g'))
+_mass_matrix = njit(cache=True)(dynamics.mass_matrix)
+_coriolis = njit(cache=True)(dynamics.coriolis)
+_gravity = njit(cache=True)(dynamics.gravity)
+_matvec_nb = njit(cache=True)(_matvec)
+_lugre_observer = njit(cache=True)(lugre_observer)
+_linear_step_nb = njit(cache=True)(_linear_step)
+BASELINE_KINDS = {CTLuGreController: 0, PIDFFController: 1, IdealController: 2}
 
 
 def unsupported(config: dict, defaults: dict) -> str | None:
@@ -90,7 +107,7 @@ def unsupported(config: dict, defaults: dict) -> str | None:
     """
     if config['plant_node']['task'] != 'free':
         return 'the constrained task'
-    if config['controller_node']['controller'] not in VARIANTS:
+    if config['controller_node']['controller'] not in (*VARIANTS, *BASELINES):
         return f"controller {config['controller_node']['controller']!r}"
     for node, params in config.items():
         for name, value in params.items():
@@ -192,14 +209,20 @@ def run_metrics(config: dict, duration: float, case: str = 'I',
 
     """
     plant, ctrl, ref = build(config, case, cases)
-    if type(plant) is not ArmPlant or type(ctrl) is not BacksteppingController:
+    if type(plant) is not ArmPlant or not (type(ctrl) is BacksteppingController
+                                           or type(ctrl) in BASELINE_KINDS):
         raise ValueError('run_metrics: the compiled loop runs only the free arm '
-                         'with the backstepping controllers')
+                         'with the backstepping controllers and the baselines')
     dt = config['plant_node']['dt']
     n = int(round(duration / dt))
     hist = np.empty((4, n + 1))
-    rows, diverged, code = _loop(n, dt, divergence_limit, _plant_args(plant),
-                                 *_controller_args(ctrl), _reference_args(ref), hist)
+    if type(ctrl) is BacksteppingController:
+        rows, diverged, code = _loop(n, dt, divergence_limit, _plant_args(plant),
+                                     *_controller_args(ctrl), _reference_args(ref), hist)
+    else:
+        rows, diverged, code = _baseline_loop(n, dt, divergence_limit, _plant_args(plant),
+                                              *_baseline_args(ctrl), _reference_args(ref),
+                                              hist)
     if code:
         raise ValueError(ERRORS[code])
     h = hist[:, :rows]
@@ -236,6 +259,30 @@ def _controller_args(c: BacksteppingController):
     r = c.rfnn
     return (g, flags, r._buf.copy(), np.array(r._offs, dtype=np.int64), r.n_in, r.n_out,
             c.observer.state.copy(), c.observer.params.copy())
+
+
+def _baseline_args(c):
+    """
+    Pack a baseline: (kind, gains, nominal model (m1, m2, L1, L2, g)).
+
+    gains: Λ1 (0, 1), Λ2 (2, 3), feedback sign (4), the controller's dt (5), nominal
+    widths d+ (6, 7), d− (8, 9); CT_LuGre then per joint i (10 + 9 i ...): a, σ0, σ1,
+    σ2, Ts, Tc, q̇s, k, 0; PID_FF: ω (10, 11), ω**3 (12, 13, as Python rounds it),
+    integral limit (14, 15).
+    """
+    kind = BASELINE_KINDS[type(c)]
+    g = [*c.Lambda1, *c.Lambda2, c.feedback_sign, c.dt]
+    g += [*c.d_plus, *c.d_minus] if kind != 2 else [0.0] * 4
+    model = (0.0,) * 5
+    if kind != 2:
+        m = c.model
+        model = (m.m1, m.m2, m.L1, m.L2, m.g)
+    if kind == 0:
+        for i in range(2):
+            g += [c.a[i], c.sigma0[i], c.sigma1[i], c.sigma2[i], *c.stribeck[i], c.k[i], 0.0]
+    elif kind == 1:
+        g += [*c.omega, c.omega[0] ** 3, c.omega[1] ** 3, *c.i_limit]
+    return kind, np.array(g, dtype=float), np.array(model, dtype=float)
 
 
 def _reference_args(ref):
@@ -330,7 +377,7 @@ def _deadzone_learn(u, y2, dt, applied, use_applied, J, d_max, widths, xi, i):
 @njit(cache=True)
 def _loop(n, dt, limit, plant, g, flags, buf, offs, n_in, n_out, ost, opr, rp, hist):
     """simulation.run without the log: returns (rows, diverged, error code)."""
-    x0, arm, c, fp, loads, ev, dzw, n_sub, h, lim, step_load = plant
+    x0, fp = plant[0], plant[3]
     use_rfnn, use_fo, use_do, oracle, eff_sel = (flags[0] == 1, flags[1] == 1, flags[2] == 1,
                                                  flags[3] == 1, flags[4] == 1)
     x = x0.copy()
@@ -342,7 +389,7 @@ def _loop(n, dt, limit, plant, g, flags, buf, offs, n_in, n_out, ost, opr, rp, h
     xi = np.array([-1, -1])
     (w_i, m, s_mf, w_ij, w_ko, w_f, o1p, o2p, xin, o1, net, o2, theta, out,
      e) = _views(buf, offs, n_in, n_out)
-    app1 = app2 = 0.0
+    app = np.zeros(2)
     diverged = False
     L = STATE_LIMIT
     for k in range(n + 1):
@@ -394,24 +441,133 @@ def _loop(n, dt, limit, plant, g, flags, buf, offs, n_in, n_out, ost, opr, rp, h
                 drive[0], drive[1] = y2a, y2b
             _update_fo(ost, opr, qd, drive, dt)
         if use_do:
-            _deadzone_learn(ua, y2a, dt, app1, eff_sel, g[20], g[22], widths, xi, 0)
-            _deadzone_learn(ub, y2b, dt, app2, eff_sel, g[21], g[23], widths, xi, 1)
+            _deadzone_learn(ua, y2a, dt, app[0], eff_sel, g[20], g[22], widths, xi, 0)
+            _deadzone_learn(ub, y2b, dt, app[1], eff_sel, g[21], g[23], widths, xi, 1)
         # -- ArmPlant.step -----------------------------------------------------------
         if k < n:
-            if not (-lim <= ta <= lim and -lim <= tb <= lim):
-                diverged = True
-            else:
-                _apply_events(k, ev, arm, c, step_load)
-                t1, t2 = _deadzone(ta, dzw[0], dzw[2]), _deadzone(tb, dzw[1], dzw[3])
-                xs[:] = x
-                rk4_steps(xs, n_sub, 0, t1, t2, t1, t2, k * dt, h, c, fp, loads,
-                          step_load[0], step_load[1])
-                if not math.isfinite(xs[0] + xs[1] + xs[2] + xs[3] + xs[4] + xs[5]):
-                    diverged = True
-                else:
-                    x[:] = xs
-                    app1, app2 = t1, t2
-        hist[0, k], hist[1, k], hist[2, k], hist[3, k] = y1a, y1b, app1, app2
+            diverged = not _plant_step(k, dt, ta, tb, x, xs, plant, app)
+        hist[0, k], hist[1, k], hist[2, k], hist[3, k] = y1a, y1b, app[0], app[1]
+        if diverged or abs(y1a) > limit or abs(y1b) > limit:
+            return k + 1, True, 0
+    return n + 1, diverged, 0
+
+
+@njit(cache=True)
+def _plant_step(k, dt, ta, tb, x, xs, plant, applied):
+    """ArmPlant.step of step k in lockstep; False where it raises (the run diverged)."""
+    _, arm, c, fp, loads, ev, dzw, n_sub, h, lim, step_load = plant
+    if not (-lim <= ta <= lim and -lim <= tb <= lim):       # plant.check_commands
+        return False
+    _apply_events(k, ev, arm, c, step_load)
+    t1, t2 = _deadzone(ta, dzw[0], dzw[2]), _deadzone(tb, dzw[1], dzw[3])
+    xs[:] = x
+    rk4_steps(xs, n_sub, 0, t1, t2, t1, t2, k * dt, h, c, fp, loads, step_load[0],
+              step_load[1])
+    applied[0], applied[1] = t1, t2     # ArmPlant.step sets applied before the finite check
+    if not math.isfinite(xs[0] + xs[1] + xs[2] + xs[3] + xs[4] + xs[5]):
+        return False
+    x[:] = xs
+    return True
+
+
+@njit(cache=True)
+def _pymin(a, b):
+    """Python's min(a, b), NaN and signed zeros included."""
+    return b if b < a else a
+
+
+@njit(cache=True)
+def _pymax(a, b):
+    """Python's max(a, b), NaN and signed zeros included."""
+    return b if b > a else a
+
+
+@njit(cache=True)
+def _pid_ff(g, model, r, y1a, y1b, y1da, y1db, integral, out):
+    """PIDFFController.update's command into out (τd per joint); integral advanced."""
+    s, dt = g[4], g[5]
+    m = _mass_matrix(model, r[1])
+    gr = _gravity(model, r[0], r[1])
+    ff = _matvec_nb(m, (r[4], r[5]))
+    for i in range(2):
+        J, w, lim = (m[0], m[2])[i], g[10 + i], g[14 + i]
+        y1, y1d = (y1a, y1b)[i], (y1da, y1db)[i]
+        ki = J * g[12 + i]
+        fb = s * (3.0 * J * w * w * y1 + 3.0 * J * w * y1d)
+        u_int = s * _pymin(_pymax(ki * integral[i], -lim), lim)
+        u = ff[i] + gr[i] + fb + u_int
+        bound = lim / ki
+        integral[i] = _pymin(_pymax(integral[i] + y1 * dt, -bound), bound)
+        out[i] = _precompensate(u, g[6 + i], g[8 + i], 0.0)
+
+
+@njit(cache=True)
+def _ct_lugre(g, model, q1, q2, v1, v2, va, vb, y2a, y2b, z_hat, out):
+    """CTLuGreController.update's command into out; the observer state z_hat advanced."""
+    m = _mass_matrix(model, q2)
+    cc = _coriolis(model, q2, v1, v2)
+    gr = _gravity(model, q1, q2)
+    mv = _matvec_nb(m, (va, vb))
+    for i in range(2):
+        o = 10 + 9 * i
+        v, y2 = (v1, v2)[i], (y2a, y2b)[i]
+        beta, zdot, f = _lugre_observer(v, z_hat[i], y2, g[o], g[o + 1], g[o + 2], g[o + 3],
+                                        g[o + 4], g[o + 5], g[o + 6], g[o + 7], g[4])
+        u = mv[i] + cc[i] + gr[i] + f
+        out[i] = _precompensate(u, g[6 + i], g[8 + i], 0.0)
+        z_hat[i] = _linear_step_nb(z_hat[i], beta, zdot + beta * z_hat[i], g[5])
+
+
+@njit(cache=True)
+def _ideal(model, fp, x, va, vb, dzw, out):
+    """IdealController.update's command into out: the true model, T_f and widths."""
+    q1, q2, v1, v2 = x[0], x[1], x[2], x[3]
+    m = _mass_matrix(model, q2)
+    cc = _coriolis(model, q2, v1, v2)
+    gr = _gravity(model, q1, q2)
+    mv = _matvec_nb(m, (va, vb))
+    tf = _friction_torques(fp, x[4], v1, x[5], v2)
+    for i in range(2):
+        u = mv[i] + cc[i] + gr[i] + tf[i]
+        out[i] = _precompensate(u, dzw[i], dzw[2 + i], 0.0)
+
+
+@njit(cache=True)
+def _baseline_loop(n, dt, limit, plant, kind, g, nominal, rp, hist):
+    """simulation.run of a baseline without the log: returns (rows, diverged, error code)."""
+    x = plant[0].copy()
+    arm, fp, dzw = plant[1], plant[3], plant[6]
+    xs, r, tau, app = np.empty(6), np.empty(6), np.empty(2), np.zeros(2)
+    z_hat, integral = np.zeros(2), np.zeros(2)
+    model = _Arm(nominal[0], nominal[1], nominal[2], nominal[3], nominal[4])
+    s, L = g[4], STATE_LIMIT
+    diverged = False
+    for k in range(n + 1):
+        q1, q2, v1, v2 = x[0], x[1], x[2], x[3]
+        code = _reference(rp, k * dt, r)
+        if code:
+            return k, diverged, code
+        # -- baselines._check, _errors (15), (17) and _stabilising (19) ---------------
+        if not (-L < q1 < L and -L < q2 < L and -L < v1 < L and -L < v2 < L):
+            return k, diverged, 1
+        if not (-L < r[0] < L and -L < r[1] < L and -L < r[2] < L and -L < r[3] < L
+                and -L < r[4] < L and -L < r[5] < L):
+            return k, diverged, 2
+        y1a, y1b = r[0] - q1, r[1] - q2
+        y1da, y1db = r[2] - v1, r[3] - v2
+        y2a, y2b = v1 - g[0] * y1a - r[2], v2 - g[1] * y1b - r[3]
+        va = r[4] + s * (g[0] * y1da - g[2] * y2a + y1a)
+        vb = r[5] + s * (g[1] * y1db - g[3] * y2b + y1b)
+        if kind == 0:
+            _ct_lugre(g, model, q1, q2, v1, v2, va, vb, y2a, y2b, z_hat, tau)
+        elif kind == 1:
+            _pid_ff(g, model, r, y1a, y1b, y1da, y1db, integral, tau)
+        else:       # the plant's arm after the events of the steps before this one
+            true = _Arm(arm[0], arm[1], arm[2], arm[3], arm[4])
+            _ideal(true, fp, x, va, vb, dzw, tau)
+        if k < n:
+            diverged = not _plant_step(k, dt, tau[0], tau[1], x, xs, plant, app)
+        hist[0, k], hist[1, k], hist[2, k], hist[3, k] = y1a, y1b, app[0], app[1]
         if diverged or abs(y1a) > limit or abs(y1b) > limit:
             return k + 1, True, 0
     return n + 1, diverged, 0

@@ -1,0 +1,80 @@
+"""
+The compiled metrics-only loop (core/fast.py) runs the baselines as the logged path does.
+
+Every baseline (CT_LuGre, PID_FF, IDEAL) in every case, with default and with
+changed nominal models, gains, clamps, plants and references: the metrics of
+``fast.run_metrics`` must equal those of ``simulate()`` to the bit, and so
+must the step at which a diverging run stops. The paper variants' equality is
+in test_study.py.
+"""
+import pytest
+
+from rfnn_control.core import fast
+from rfnn_control.core.baselines import BASELINES
+from rfnn_control.core.params import load_config
+from rfnn_control.core.simulation import simulate
+
+DURATION = 3.2      # s: past Case III_i's impulse (1 s) and its m2 x 20 (3 s)
+VARIANTS = {
+    'paper.yaml': {},
+    # wrong nominal model and friction, a faster observer, other nominal widths
+    'nominal': {'controller_node': {'m1_n': 3.0, 'm2_n': 1.0, 'g_n': 9.7,
+                                    'sigma0_n': [600.0, 400.0], 'sigma1_n': [0.8, 0.5],
+                                    'a_n': [0.5, 0.7], 'lugre_k': [50.0, 20.0],
+                                    'deadzone_plus_n': [8.0, 2.0],
+                                    'deadzone_minus_n': [5.0, 1.0],
+                                    'Lambda1': [300.0, 400.0], 'Lambda2': [450.0, 350.0]}},
+    # the integral clamp engaged all the time, other bandwidths
+    'clamp': {'controller_node': {'pid_integral_limit': [0.5, 0.2],
+                                  'pid_omega': [300.0, 200.0]}},
+    # a robustness draw: another plant (IDEAL must follow it), line reference, 3 substeps
+    'plant': {'plant_node': {'sigma0': [900.0, 400.0], 'Ts': [30.0, 20.0], 'm2': 1.5,
+                             'deadzone_plus': [12.0, 1.0], 'deadzone_minus': [3.0, 6.0],
+                             'substeps': 3},
+              'trajectory_node': {'reference': 'line'}},
+}
+
+
+def _equal(a, b):
+    return all(a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]) for k in a)
+
+
+def _overrides(controller, case, extra):
+    ov = {k: dict(v) for k, v in extra.items()}
+    ov.setdefault('controller_node', {})['controller'] = controller
+    ov.setdefault('plant_node', {})['case'] = case
+    return ov
+
+
+@pytest.mark.parametrize('case', ['I', 'II', 'III_i', 'III_ii'])
+@pytest.mark.parametrize('controller', BASELINES)
+def test_compiled_baseline_equals_logged_path(controller, case):
+    for name, extra in VARIANTS.items():
+        ov = _overrides(controller, case, extra)
+        cfg = load_config(overrides=ov)
+        assert fast.unsupported(cfg, load_config()) is None
+        a = fast.run_metrics(cfg, DURATION, case)
+        b = fast.metrics_of(simulate(case, controller, DURATION, overrides=ov))
+        assert a['steps'] == b['steps'] and (a['steps'] == 3201 or name != 'paper.yaml')
+        assert _equal(a, b), (controller, case, name, a, b)
+
+
+@pytest.mark.parametrize('controller, gains', [
+    ('PID_FF', {'pid_omega': [3000.0, 3000.0]}),
+    ('CT_LuGre', {'Lambda1': [5000.0, 5000.0], 'Lambda2': [5000.0, 5000.0]}),
+    ('IDEAL', {'Lambda1': [5000.0, 5000.0], 'Lambda2': [5000.0, 5000.0]}),
+])
+def test_compiled_baseline_diverges_as_logged(controller, gains):
+    ov = {'controller_node': {'controller': controller, **gains}}
+    a = fast.run_metrics(load_config(overrides=ov), 1.0)
+    b = fast.metrics_of(simulate('I', controller, 1.0, overrides=ov))
+    assert a['diverged'] and b['diverged'] and a['steps'] == b['steps'] < 1001
+    assert _equal(a, b), (a, b)
+
+
+def test_baselines_track_in_the_compiled_loop():
+    # the loop is not trivially equal: the three baselines differ, and track Case I
+    rms = {c: fast.run_metrics(load_config(overrides={'controller_node': {'controller': c}}),
+                               2.0)['rms_after_1'] for c in BASELINES}
+    assert len(set(rms.values())) == 3 and all(0.0 < v < 1e-4 for v in rms.values()), rms
+    assert rms['IDEAL'] < rms['CT_LuGre']
