@@ -181,15 +181,16 @@ def _role_ping(n: int, warmup: int, priority: int, clock: bool = False) -> dict:
                                    f'{RESEND_AFTER} s')
             continue
         if k == warmup:
-            t_first = t0
+            t_first, cpu_first = t0, time.process_time()
         if k >= warmup:
             rtt.append(got[0] - t0)
         k += 1
     wall = time.perf_counter() - t_first
+    cpu = time.process_time() - cpu_first
     node.destroy_node()
     rclpy.shutdown()
     return {'round_trips': n, 'wall_s': wall, 'round_trips_per_s': n / wall,
-            'round_trip_us': distribution_us(rtt)}
+            'round_trip_us': distribution_us(rtt), 'cpu_us_per_round_trip': 1e6 * cpu / n}
 
 
 def _until_sigterm(node):
@@ -203,7 +204,7 @@ def _until_sigterm(node):
         executor.spin_once(0.1)                # hot messages; /clock in its housekeeping
 
 
-def _role_echo(priority: int, clock: bool = False) -> dict:
+def _role_echo(priority: int, warmup: int = 0, clock: bool = False) -> dict:
     """Answer every state with a command, until SIGTERM."""
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
@@ -213,11 +214,12 @@ def _role_echo(priority: int, clock: bool = False) -> dict:
     node = _node(rclpy, 'echo', clock)
     _, command = _templates()
     pub = node.create_publisher(Float64MultiArray, interfaces.COMMANDS, STATE_QOS)
-    answered = [0]
+    answered, cpu = [0], [0.0, 0.0]      # CPU s at the first measured and the last answer
 
     def answer(raw):
         pub.publish(command.set(0, 0, (1.0, 2.0)))
         answered[0] += 1
+        cpu[0 if answered[0] <= warmup + 1 else 1] = time.process_time()
 
     sub = node.create_subscription(JointState, interfaces.JOINT_STATES, answer, STATE_QOS,
                                    raw=True)
@@ -225,7 +227,9 @@ def _role_echo(priority: int, clock: bool = False) -> dict:
     _until_sigterm(node)
     node.destroy_node()
     rclpy.shutdown()
-    return {'answered': answered[0]}
+    measured = answered[0] - warmup - 1
+    return {'answered': answered[0],
+            'cpu_us_per_round_trip': 1e6 * (cpu[1] - cpu[0]) / measured if measured > 0 else None}
 
 
 def _role_listener(clock: bool = False) -> dict:
@@ -370,7 +374,8 @@ def measure_floor(round_trips: int = 5000, pace_steps: int = 5000, warmup: int =
     from .suite import default_domain_id, environment
     env = environment(default_domain_id() if domain_id is None else domain_id)
     flag = int(bool(clock))
-    helpers = [_child('echo', env, 0, 0, priority, period, flag)]
+    echo = _child('echo', env, 0, warmup, priority, period, flag)
+    helpers = [echo]
     helpers += [_child('listener', env, 0, 0, 0, period, flag) for _ in range(listeners)]
     try:
         ping = _child('ping', env, round_trips, warmup, priority, period, flag)
@@ -378,12 +383,13 @@ def measure_floor(round_trips: int = 5000, pace_steps: int = 5000, warmup: int =
     finally:
         for proc in helpers:
             proc.send_signal(signal.SIGTERM)
-        for proc in helpers:
-            try:
-                proc.communicate(timeout=10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.communicate()
+    pp['echo_cpu_us_per_round_trip'] = _result(echo, 'echo', 10).get('cpu_us_per_round_trip')
+    for proc in helpers[1:]:
+        try:
+            proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.communicate()
     pacer = _child('pacer', env, pace_steps, warmup, priority, period, 0)
     pace = _result(pacer, 'pacer', START_TIMEOUT + 30 + (pace_steps + warmup) * period * 3)
     return {'priority': priority, 'warmup': warmup, 'listeners': listeners,
@@ -397,7 +403,9 @@ def print_floor(res: dict):
     prio = res['priority'] or 'normal scheduler'
     print(f"floor (SCHED_FIFO {prio}): ping-pong {pp['round_trips']} round trips, "
           f"{pp['round_trips_per_s']:.0f} per s; round trip p50 / p99 / max "
-          f"{rt['p50']:.0f} / {rt['p99']:.0f} / {rt['max']:.0f} µs")
+          f"{rt['p50']:.0f} / {rt['p99']:.0f} / {rt['max']:.0f} µs; CPU per round trip "
+          f"{pp['cpu_us_per_round_trip']:.0f} µs (state side), "
+          f"{pp.get('echo_cpu_us_per_round_trip') or float('nan'):.0f} µs (command side)")
     print(f"floor: paced {1 / pa['period_s']:.0f} Hz publisher, {pa['steps']} periods, "
           f"{pa['rate_hz']:.2f} Hz; period jitter p50 / p99 / max "
           f"{jit['p50']:.0f} / {jit['p99']:.0f} / {jit['max']:.0f} µs")
@@ -513,7 +521,7 @@ def main(argv=None) -> int:
     if role == 'ping':
         res = _role_ping(n, warmup, priority, clock)
     elif role == 'echo':
-        res = _role_echo(priority, clock)
+        res = _role_echo(priority, warmup, clock)
     elif role == 'listener':
         res = _role_listener(clock)
     else:
