@@ -95,3 +95,27 @@ def test_static_peers_and_packet_loss_into_host_b_still_equal_the_in_process_run
     assert faults['packets_dropped'] > 0
     assert_equals_in_process(tmp_path / 'run', 0.5)
     assert no_namespace_left()
+
+
+def test_free_running_rides_out_a_link_cut_in_a_position_hold(tmp_path):
+    """The cable is pulled for 1 s: the plant's watchdog holds the arm where it
+    tripped, controller and plant find each other again and the run ends tracking."""
+    skip_unless_netns()
+    p = sim(tmp_path / 'run', '--free-running', '--duration', '5', '--cut-link', '1.5:1.0')
+    assert p.returncode == 0, p.stderr[-3000:]
+    log = (tmp_path / 'run' / 'logs' / 'plant_node.log').read_text()
+    trips = [(int(a), int(b)) for a, b in re.findall(
+        r'watchdog: no command .*? at k=(\d+); applying a position hold.*?\n'
+        r'.*?commands resumed at k=(\d+)', log)]
+    a, b = max(trips, key=lambda t: t[1] - t[0])
+    assert b - a > 800, trips                    # the cut, not a scheduling hiccup
+    rec = read_bag(tmp_path / 'run')
+    d = rec.data
+    assert np.all(np.isfinite(d['q_1'])) and len(d['q_1']) == 5001   # the clock kept going
+    held = np.abs(d['q_1'][a:b + 1] - d['q_1'][a])
+    assert np.max(held) < 0.015, 'hold: droop of a few mrad, zero torque falls ~90 mrad'
+    last = d['t'] > d['t'][-1] - 1.0
+    for j in (1, 2):
+        assert np.max(np.abs(d[f'qref_{j}'][last] - d[f'q_{j}'][last])) < 5e-3
+    assert any('gap from' in n and '/rfnn_controller/signals' in n for n in rec.notes)
+    assert no_namespace_left()
