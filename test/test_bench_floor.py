@@ -52,8 +52,9 @@ def test_distribution_and_ratios():
     assert F.distribution_us([]) == {}
     floor = {'ping_pong': {'round_trips_per_s': 2000.0, 'round_trip_us': {'p99': 800.0}},
              'pacer': {'period_jitter_us': {'p99': 100.0}}}
-    suite = {'realtime': {'plant_latency_us': {'p99': 1200.0},
-                          'plant_period_jitter_us': {'p99': 150.0}},
+    # the plant's diagnostics carry strings
+    suite = {'realtime': {'plant_latency_us': {'p99': '1200'},
+                          'plant_period_jitter_us': {'p99': '150.0'}},
              'lockstep': {'sim_s_per_wall_s': 1.6}}
     r = F.suite_ratios(floor, suite)
     assert r['command_latency_p99']['ratio'] == pytest.approx(1.5)

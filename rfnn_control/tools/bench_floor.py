@@ -461,7 +461,16 @@ def print_profile(rows: list):
               + ', '.join(f'{v:.0f}' for v in row['round_trips_per_s']))
 
 
+def _number(x):
+    """Return x as a float (diagnostics carry strings), None if it is not one."""
+    try:
+        return None if x is None else float(x)
+    except (TypeError, ValueError):
+        return None
+
+
 def _ratio(num, den):
+    num, den = _number(num), _number(den)
     return None if num is None or not den else num / den
 
 
@@ -493,7 +502,7 @@ def suite_ratios(floor: dict, suite: dict) -> dict:
         'period_jitter_p99': (jit_p99, pa['period_jitter_us']['p99'], '<= 1.2'),
         'lockstep_steps_per_s': (steps_per_s, pp['round_trips_per_s'], '>= 0.8'),
     }
-    return {k: {'value': v, 'floor': f, 'ratio': _ratio(v, f), 'target': t}
+    return {k: {'value': _number(v), 'floor': f, 'ratio': _ratio(v, f), 'target': t}
             for k, (v, f, t) in rows.items()}
 
 
