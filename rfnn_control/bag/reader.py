@@ -20,12 +20,12 @@ shifts it by one step (and :func:`write_bag` shifts it back).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import functools
 import io
 import math
-import struct
-from dataclasses import dataclass, field
 from pathlib import Path
+import struct
 
 import numpy as np
 import yaml
@@ -35,13 +35,14 @@ from . import cdr
 # the topic contract lives in rfnn_control.interfaces
 from ..interfaces import (CLOCK, COMMANDS, DEFAULT_DT, DIAGNOSTICS, JOINT_NAMES,  # noqa: E402,F401
                           JOINT_STATES, OPTIONAL_TOPICS, PARAMETER_EVENTS, SIGNAL_NAMES, SIGNALS,
-                          TOPICS, TRUE_SIGNAL_NAMES, TRUE_SIGNALS, stamp_ns as _stamp_ns)
+                          stamp_ns as _stamp_ns, TOPICS, TRUE_SIGNAL_NAMES, TRUE_SIGNALS)
 from ..interfaces import POINT as REF_POINT, TRAJECTORY as REF_TRAJECTORY  # noqa: E402
 
 # What each topic gives the analysis (for "missing topic" messages).
 PROVIDES = {
     CLOCK: 'the sim clock (message count only)',
-    JOINT_STATES: 'q, q̇, applied torque τ: tracking error, applied effort, Cartesian path, timing',
+    JOINT_STATES: ('q, q̇, applied torque τ: tracking error, applied effort, Cartesian path, '
+                   'timing'),
     COMMANDS: 'commanded torque τd: commanded effort',
     REF_TRAJECTORY: "q_d, q̇_d, q̈_d: tracking error from the plant's state",
     REF_POINT: 'the Cartesian reference (x_d, y_d)',
@@ -67,7 +68,7 @@ class BagError(Exception):
 
 @functools.lru_cache(maxsize=1)
 def typestore():
-    """The ROS 2 Jazzy typestore of rosbags (message classes, CDR codec)."""
+    """Return the ROS 2 Jazzy typestore of rosbags (message classes, CDR codec)."""
     from rosbags.typesys import Stores, get_typestore
     return get_typestore(Stores.ROS2_JAZZY)
 
@@ -97,8 +98,27 @@ def _mcap_files(path: Path) -> list:
 
 
 def open_raw(path) -> RawBag:
-    """Read every message of a rosbag2 directory or a bare .mcap; fall back to a
-    sequential read for a truncated MCAP. Raises BagError if nothing is readable."""
+    """
+    Read every message of a rosbag2 directory or a bare .mcap.
+
+    A truncated MCAP (recorder killed) is read sequentially instead.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The bag directory or file.
+
+    Returns
+    -------
+    RawBag
+        Every message, the topics' types, the rfnn_control metadata found.
+
+    Raises
+    ------
+    BagError
+        If nothing is readable; the message says why.
+
+    """
     path = Path(path)
     if not path.exists():
         raise BagError(f'{path}: no such file or directory')
@@ -116,7 +136,8 @@ def open_raw(path) -> RawBag:
         if not files:
             others = sorted(p.name for p in path.iterdir())
             raise BagError(f'{path}: no .mcap file in the directory'
-                           + (f" (it holds {', '.join(others[:10])})" if others else ' (it is empty)')
+                           + (f" (it holds {', '.join(others[:10])})" if others
+                              else ' (it is empty)')
                            + ('; ' + '; '.join(notes) if notes else ''))
         if not has_meta:
             # an MCAP that was closed properly (recorder killed after closing it)
@@ -132,8 +153,9 @@ def open_raw(path) -> RawBag:
         if has_meta:   # metadata.yaml was readable even if its storage was not
             try:
                 info = yaml.safe_load((path / 'metadata.yaml').read_text()) or {}
-                raw.custom = {**_metadata_from_record('rosbag2', {'serialized_metadata': yaml.safe_dump(info)}),
-                              **raw.custom}
+                found = _metadata_from_record('rosbag2',
+                                              {'serialized_metadata': yaml.safe_dump(info)})
+                raw.custom = {**found, **raw.custom}
             except Exception:   # noqa: BLE001
                 pass
         return raw
@@ -183,7 +205,8 @@ def _read_rosbags(path: Path) -> RawBag:
         except Exception:   # noqa: BLE001 - metadata is optional
             pass
     status = 'complete' if msgs else 'empty'
-    return RawBag(path, status, f"rosbags {_version('rosbags')} rosbag2.Reader", msgs, types, custom)
+    return RawBag(path, status, f"rosbags {_version('rosbags')} rosbag2.Reader", msgs, types,
+                  custom)
 
 
 def _version(dist):
@@ -236,7 +259,8 @@ def _decompress(data: bytes, compression: str) -> bytes:
 
 
 _MAGIC = b'\x89MCAP0\r\n'
-_OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK, _OP_METADATA = 0x02, 0x03, 0x04, 0x05, 0x06, 0x0C
+_OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL = 0x02, 0x03, 0x04
+_OP_MESSAGE, _OP_CHUNK, _OP_METADATA = 0x05, 0x06, 0x0C
 
 
 def _walk(buf, pos: int, take, in_chunk: bool = False):
@@ -335,19 +359,19 @@ def _read_sequential(path: Path) -> RawBag:
     status = 'complete' if footer else 'truncated'
     if not footer:
         if partial > 0:
-            what = (f'the chunk being written when the file ended (its last {tail} bytes are in the file) '
-                    f'was cut off: its {len(msgs) - cut_at[0]} complete messages were kept, the rest '
-                    'of it is lost')
+            what = (f'the chunk being written when the file ended (its last {tail} bytes are '
+                    f'in the file) was cut off: its {len(msgs) - cut_at[0]} complete messages '
+                    'were kept, the rest of it is lost')
         elif partial < 0:
-            what = (f'the chunk being written when the file ended was cut off after {tail} bytes and '
-                    'nothing in it could be decoded (a compressed block is only readable whole): '
-                    'its messages are lost')
+            what = (f'the chunk being written when the file ended was cut off after {tail} '
+                    'bytes and nothing in it could be decoded (a compressed block is only '
+                    'readable whole): its messages are lost')
         elif tail:
             what = f'the last {tail} bytes (a record cut off while being written) are lost'
         else:
             what = 'the file ends after a complete record (nothing cut in the middle)'
-        notes.append(f'{path.name}: truncated (no summary, no footer; {size} bytes): read sequentially, '
-                     f'{len(msgs)} messages recovered; {what}')
+        notes.append(f'{path.name}: truncated (no summary, no footer; {size} bytes): read '
+                     f'sequentially, {len(msgs)} messages recovered; {what}')
     if lost:
         notes.append(f'{path.name}: {lost} chunk(s) could not be decoded and were skipped')
     types, out = {}, []
@@ -401,15 +425,19 @@ class Recording:
 
 
 def _remap_topics(remap: dict | None):
-    """contract topic -> topic in the bag (``remap`` = {contract name: bag name})."""
+    """Return {contract topic: topic in the bag} (``remap`` = {contract name: bag name})."""
     remap = dict(remap or {})
     return {t: remap.get(t, t) for t in list(TOPICS) + list(OPTIONAL_TOPICS)}
 
 
 def _fast_agrees(items, mtype: str, ts, n: int = 5) -> bool:
-    """rosbags (the maintained reader) stays the authority on what a message
+    """
+    Return whether the fast decoder reads a topic's first messages as rosbags does.
+
+    rosbags (the maintained reader) stays the authority on what a message
     says: the fast decoder is used for a topic only if it reads the topic's
-    first ``n`` decodable messages exactly as rosbags does."""
+    first ``n`` decodable messages exactly as rosbags does.
+    """
     checked = 0
     for _, data in items[:50]:
         try:
@@ -428,7 +456,28 @@ def _fast_agrees(items, mtype: str, ts, n: int = 5) -> bool:
 
 
 def read_bag(path, remap: dict | None = None) -> Recording:
-    """Read a recording of the suite. Raises BagError when nothing is readable."""
+    """
+    Read a recording of the suite into arrays on the step grid.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        A rosbag2 directory or a bare .mcap (.db3) file.
+    remap : dict, optional
+        {contract topic: topic in the bag} for topics recorded under other names.
+
+    Returns
+    -------
+    Recording
+        The signals named as in SimResult, the timing, the diagnostics, the
+        recorded metadata and parameters, and what is missing or damaged.
+
+    Raises
+    ------
+    BagError
+        When nothing is readable; the message names the path and why.
+
+    """
     raw = open_raw(path)
     ts = typestore()
     names = _remap_topics(remap)
@@ -589,7 +638,8 @@ def _parse_parameter_events(items) -> dict:
 
 
 def _dt_from(meta: dict, parameters: dict) -> float:
-    for src in ((meta.get('config') or {}).get('plant_node') or {}, parameters.get('plant_node') or {}):
+    for src in ((meta.get('config') or {}).get('plant_node') or {},
+                parameters.get('plant_node') or {}):
         try:
             dt = float(src['dt'])
             if dt > 0:
@@ -606,9 +656,13 @@ def _named(msg):
 
 
 def _put_named(items, data: dict, kmin: int, n: int) -> None:
-    """Columns from JointStates used as named-value vectors, [(k, log, msg)]
-    sorted by (k, log): per run of messages with the same names, one array
-    assignment per name; of messages with the same k the last received wins."""
+    """
+    Put columns from JointStates used as named-value vectors into ``data``.
+
+    ``items`` = [(k, log, msg)] sorted by (k, log): per run of messages with
+    the same names, one array assignment per name; of messages with the same
+    k the last received wins.
+    """
     i = 0
     while i < len(items):
         names = list(items[i][2].name)
@@ -653,7 +707,8 @@ def _assemble(decoded: dict, dt: float, notes: list):
         jn = list(m.joint_names)
         order = [jn.index(j) for j in JOINT_NAMES] if all(j in jn for j in JOINT_NAMES) else [0, 1]
         for p in m.points:
-            k = k0 + kof(int(p.time_from_start.sec) * 1_000_000_000 + int(p.time_from_start.nanosec))
+            offset = p.time_from_start
+            k = k0 + kof(int(offset.sec) * 1_000_000_000 + int(offset.nanosec))
             traj.append((k, lt, p, order))
     traj.sort(key=lambda x: (x[0], x[1]))
     clock = sorted(kof(stamp_ns(m.clock)) for _, m in decoded.get(CLOCK, []))
@@ -691,7 +746,8 @@ def _assemble(decoded: dict, dt: float, notes: list):
             data[name] = col()
         for kk, _, m in js:
             i = kk - kmin
-            pos, vel, eff = (np.asarray(a, dtype=float) for a in (m.position, m.velocity, m.effort))
+            pos, vel, eff = (np.asarray(a, dtype=float)
+                             for a in (m.position, m.velocity, m.effort))
             for j, o in enumerate(order):
                 if o < len(pos):
                     data[f'q_{j + 1}'][i] = pos[o]
@@ -702,7 +758,8 @@ def _assemble(decoded: dict, dt: float, notes: list):
                     data[f'tau_{j + 1}'][i - 1] = eff[o]
     for kk, _, p, order in traj:
         for j, o in enumerate(order):
-            for arr, nm in ((p.positions, 'qref'), (p.velocities, 'qdref'), (p.accelerations, 'qddref')):
+            for arr, nm in ((p.positions, 'qref'), (p.velocities, 'qdref'),
+                            (p.accelerations, 'qddref')):
                 if o < len(arr):
                     put(f'{nm}_{j + 1}', kk, float(arr[o]))
     for kk, _, m in pts:
@@ -720,7 +777,8 @@ def _assemble(decoded: dict, dt: float, notes: list):
         data['_cmd_matching'] = how
         unmatched = sum(kk is None for kk in ks_cmd)
         if unmatched:
-            notes.append(f'{COMMANDS}: {unmatched} of {len(cmds)} commands could not be assigned to a step')
+            notes.append(f'{COMMANDS}: {unmatched} of {len(cmds)} commands could not be '
+                         'assigned to a step')
         if js and len(cmds) != len(js):
             notes.append(f'{COMMANDS}: {len(cmds)} commands for {len(js)} states; matched {how}')
         for kk, (_, m) in zip(ks_cmd, cmds):
@@ -732,7 +790,8 @@ def _assemble(decoded: dict, dt: float, notes: list):
                 put('cmd_2', kk, d[1])
         if 'tau_d_1' in data:
             both = np.isfinite(data['cmd_1']) & np.isfinite(data['tau_d_1'])
-            mism = int(np.sum(both & ((data['cmd_1'] != data['tau_d_1']) | (data['cmd_2'] != data['tau_d_2']))))
+            differ = (data['cmd_1'] != data['tau_d_1']) | (data['cmd_2'] != data['tau_d_2'])
+            mism = int(np.sum(both & differ))
             if mism:
                 notes.append(f"{COMMANDS}: {mism} command(s) differ from the controller's own "
                              'tau_d signal at the matched step')
@@ -740,12 +799,14 @@ def _assemble(decoded: dict, dt: float, notes: list):
     timing = {}
     for key, items in ((JOINT_STATES, js), (SIGNALS, sig), (TRUE_SIGNALS, tru), (REF_POINT, pts)):
         if items:
-            timing[key] = {'stamp_ns': np.array([stamp_ns(m.header.stamp) for _, _, m in items], dtype=np.int64),
+            stamps = [stamp_ns(m.header.stamp) for _, _, m in items]
+            timing[key] = {'stamp_ns': np.array(stamps, dtype=np.int64),
                            'k': np.array([x[0] for x in items], dtype=np.int64),
                            'log_ns': np.array([x[1] for x in items], dtype=np.int64)}
     if cmds:
         timing[COMMANDS] = {'log_ns': np.array([lt for lt, _ in cmds], dtype=np.int64),
-                            'k': np.array([-1 if kk is None else kk for kk in ks_cmd], dtype=np.int64)}
+                            'k': np.array([-1 if kk is None else kk for kk in ks_cmd],
+                                          dtype=np.int64)}
     if clock:
         timing[CLOCK] = {'k': np.array(clock, dtype=np.int64)}
 
@@ -761,7 +822,7 @@ def _assemble(decoded: dict, dt: float, notes: list):
 
 def _match_commands(cmds, js, sig, kmin):
     """
-    The step k each command answers, and how that was decided.
+    Return the step k each command answers, and how that was decided.
 
     With the controller's signals (stamped, holding the τd it sent) each
     command is matched to the next signal with the same τd, exactly, in any
@@ -791,12 +852,14 @@ def _match_commands(cmds, js, sig, kmin):
                 return out, "by the τd of the controller's stamped signals"
     if js and len(cmds) <= len(js):
         by_arrival = sorted(js, key=lambda x: x[1])
-        return [by_arrival[i][0] for i in range(len(cmds))], 'in order, one per /joint_states message'
+        return ([by_arrival[i][0] for i in range(len(cmds))],
+                'in order, one per /joint_states message')
     if js:
         lts = np.array([x[1] for x in sorted(js, key=lambda x: x[1])])
         ks = [x[0] for x in sorted(js, key=lambda x: x[1])]
         idx = np.searchsorted(lts, [lt for lt, _ in cmds], side='right') - 1
-        return [ks[i] if i >= 0 else None for i in idx], 'by arrival time (more commands than states)'
+        return ([ks[i] if i >= 0 else None for i in idx],
+                'by arrival time (more commands than states)')
     return list(range(kmin, kmin + len(cmds))), 'in order from the first step (no /joint_states)'
 
 
@@ -829,9 +892,11 @@ def _msg_factory(ts):
         P = T['trajectory_msgs/msg/JointTrajectoryPoint']
         return T['trajectory_msgs/msg/JointTrajectory'](
             header=header(ns), joint_names=list(JOINT_NAMES),
-            points=[P(positions=np.asarray(p, dtype=np.float64), velocities=np.asarray(v, dtype=np.float64),
+            points=[P(positions=np.asarray(p, dtype=np.float64),
+                      velocities=np.asarray(v, dtype=np.float64),
                       accelerations=np.asarray(a, dtype=np.float64), effort=np.zeros(0),
-                      time_from_start=Duration(sec=int(off // 1_000_000_000), nanosec=int(off % 1_000_000_000)))
+                      time_from_start=Duration(sec=int(off // 1_000_000_000),
+                                               nanosec=int(off % 1_000_000_000)))
                     for off, p, v, a in points])
 
     def point(ns, x, y):
@@ -841,11 +906,12 @@ def _msg_factory(ts):
     def diagnostics(ns, name, values, level=0, message='OK'):
         KV, St = T['diagnostic_msgs/msg/KeyValue'], T['diagnostic_msgs/msg/DiagnosticStatus']
         return T['diagnostic_msgs/msg/DiagnosticArray'](
-            header=header(ns), status=[St(level=level, name=name, message=message, hardware_id='sim',
-                                          values=[KV(key=k, value=str(v)) for k, v in values.items()])])
+            header=header(ns),
+            status=[St(level=level, name=name, message=message, hardware_id='sim',
+                       values=[KV(key=k, value=str(v)) for k, v in values.items()])])
 
-    return dict(joint_state=joint_state, command=command, clock=clock, trajectory=trajectory,
-                point=point, diagnostics=diagnostics)
+    return {'joint_state': joint_state, 'command': command, 'clock': clock,
+            'trajectory': trajectory, 'point': point, 'diagnostics': diagnostics}
 
 
 def write_bag(result, path, *, topics=None, metadata: bool = True, horizon: int | None = None,
@@ -882,12 +948,14 @@ def write_bag(result, path, *, topics=None, metadata: bool = True, horizon: int 
             if 'duration' in settings:
                 w.set_custom_data(METADATA_PREFIX + 'duration', repr(float(settings['duration'])))
             if config:
-                w.set_custom_data(METADATA_PREFIX + 'config', yaml.safe_dump(config, sort_keys=False))
+                w.set_custom_data(METADATA_PREFIX + 'config',
+                                  yaml.safe_dump(config, sort_keys=False))
             try:
                 from ..core.params import load_cases
                 case_def = load_cases().get(settings.get('case'))
                 if case_def is not None:
-                    w.set_custom_data(METADATA_PREFIX + 'case_definition', yaml.safe_dump(case_def))
+                    w.set_custom_data(METADATA_PREFIX + 'case_definition',
+                                      yaml.safe_dump(case_def))
             except Exception:   # noqa: BLE001 - optional
                 pass
         conns = {t: w.add_connection(t, TOPICS[t], typestore=ts) for t in TOPICS if t in topics}
@@ -908,21 +976,25 @@ def write_bag(result, path, *, topics=None, metadata: bool = True, horizon: int 
                 pts = []
                 for i in range(k, min(k + horizon, n)):
                     pts.append(((i - k) * step, (s['qref_1'][i], s['qref_2'][i]),
-                                (s['qdref_1'][i], s['qdref_2'][i]), (s['qddref_1'][i], s['qddref_2'][i])))
+                                (s['qdref_1'][i], s['qdref_2'][i]),
+                                (s['qddref_1'][i], s['qddref_2'][i])))
                 put(REF_TRAJECTORY, ns, mk['trajectory'](ns, pts))
                 for i in range(k, min(k + horizon, n)):
                     put(REF_POINT, ns + 1, mk['point'](i * step, s['xref'][i], s['yref'][i]))
             put(CLOCK, ns + 2000, mk['clock'](ns))
             # effort at k = torque over the step that ended at t_k = row k-1 of SimResult
             eff = (0.0, 0.0) if k == 0 else (s['tau_1'][k - 1], s['tau_2'][k - 1])
-            put(JOINT_STATES, ns + 3000, mk['joint_state'](ns, JOINT_NAMES, (s['q_1'][k], s['q_2'][k]),
-                                                           (s['qd_1'][k], s['qd_2'][k]), eff))
-            put(TRUE_SIGNALS, ns + 4000, mk['joint_state'](ns, TRUE_SIGNAL_NAMES, [c[k] for c in true_cols]))
+            put(JOINT_STATES, ns + 3000,
+                mk['joint_state'](ns, JOINT_NAMES, (s['q_1'][k], s['q_2'][k]),
+                                  (s['qd_1'][k], s['qd_2'][k]), eff))
+            put(TRUE_SIGNALS, ns + 4000,
+                mk['joint_state'](ns, TRUE_SIGNAL_NAMES, [c[k] for c in true_cols]))
             put(COMMANDS, ns + 5000, mk['command']((s['tau_d_1'][k], s['tau_d_2'][k])))
             put(SIGNALS, ns + 6000, mk['joint_state'](ns, SIGNAL_NAMES, [c[k] for c in sig_cols]))
             if k % int(round(1.0 / dt)) == 0:
                 put(DIAGNOSTICS, ns + 7000, mk['diagnostics'](ns, 'plant_node', {
-                    'mode': 'lockstep', 'watchdog': 'ok', 'step': k, 'source': 'write_bag (in-process)'}))
+                    'mode': 'lockstep', 'watchdog': 'ok', 'step': k,
+                    'source': 'write_bag (in-process)'}))
         for topic, items in (extra_topics or {}).items():
             for ns, mtype, msg in items:
                 w.write(extra[topic], ns, ts.serialize_cdr(msg, mtype))
