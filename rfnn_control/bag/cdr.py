@@ -56,8 +56,11 @@ class PointStamped:
 
 
 class _Reader:
-    """Sequential CDR (XCDR1, plain) reader; alignment is relative to the
-    payload after the 4-byte encapsulation header."""
+    """
+    Sequential CDR (XCDR1, plain) reader.
+
+    Alignment is relative to the payload after the 4-byte encapsulation header.
+    """
 
     __slots__ = ('b', 'p', 's', 'end')
 
@@ -105,8 +108,12 @@ class _Reader:
         return [self.string() for _ in range(n)]
 
     def f64s(self):
-        """A float64 sequence as array('d'): 8 bytes a value (a tuple of
-        floats takes 32), which is what keeps a long recording in memory."""
+        """
+        Read a float64 sequence as array('d').
+
+        8 bytes a value (a tuple of floats takes 32): what keeps a long
+        recording in memory.
+        """
         n = self.u32()
         if not n:
             return array('d')
@@ -193,7 +200,28 @@ DECODERS = {
 
 
 def decode(data: bytes, msgtype: str):
-    """The message, or ValueError (also for a type without a fast decoder)."""
+    """
+    Decode one CDR message of a type the fast decoder knows.
+
+    Parameters
+    ----------
+    data : bytes
+        The serialized message (with its encapsulation header).
+    msgtype : str
+        ROS type name, e.g. ``sensor_msgs/msg/JointState``.
+
+    Returns
+    -------
+    object
+        The message, with the fields the analysis reads.
+
+    Raises
+    ------
+    ValueError
+        For bytes that are not exactly that layout, or a type without a fast
+        decoder.
+
+    """
     fn = DECODERS.get(msgtype)
     if fn is None:
         raise ValueError(f'no fast decoder for {msgtype}')
@@ -210,8 +238,26 @@ def _eq(a, b) -> bool:
 
 
 def agrees(fast, ref, msgtype: str) -> bool:
-    """Whether a fast-decoded message carries what the reference decoder's
-    (rosbags') does, in the fields the analysis reads."""
+    """
+    Return whether a fast-decoded message carries what the reference decoder's does.
+
+    Compared in the fields the analysis reads; the reference is rosbags'.
+
+    Parameters
+    ----------
+    fast : object
+        The message from :func:`decode`.
+    ref : object
+        The same bytes decoded by rosbags.
+    msgtype : str
+        ROS type name.
+
+    Returns
+    -------
+    bool
+        True if every field the analysis reads is equal (floats bit for bit).
+
+    """
     if msgtype == 'sensor_msgs/msg/JointState':
         return ((fast.header.stamp.sec, fast.header.stamp.nanosec)
                 == (ref.header.stamp.sec, ref.header.stamp.nanosec)

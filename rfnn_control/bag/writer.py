@@ -1,5 +1,8 @@
-"""The recorder's rosbag2 pieces that need no ROS: the ``ros2msg`` schema
-text exactly as rosbag2 builds it, offered-QoS YAML, and metadata.yaml.
+"""
+The recorder's rosbag2 pieces that need no ROS.
+
+The ``ros2msg`` schema text exactly as rosbag2 builds it, offered-QoS YAML,
+and metadata.yaml.
 
 Reading recordings is rfnn_control.bag.reader's (rosbags, and a sequential mcap
 path for a recording cut off by SIGKILL).
@@ -20,8 +23,23 @@ _PRIMITIVES = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'i
 
 
 def share_dirs(package: str):
-    """Where a ROS package's share/ folder may be: the ament index, then the
-    Python prefix (the ros-jazzy-* wheels install share/ there)."""
+    """
+    Return where a ROS package's share/ folder may be.
+
+    The ament index first, then the Python prefix (the ros-jazzy-* wheels
+    install share/ there).
+
+    Parameters
+    ----------
+    package : str
+        The ROS package name.
+
+    Returns
+    -------
+    list of pathlib.Path
+        Candidate share/<package> directories, in search order.
+
+    """
     out = []
     for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
         if prefix:
@@ -57,11 +75,22 @@ def _dependencies(text: str, package: str):
 
 def message_definition(type_name: str) -> str:
     """
-    The complete ``ros2msg`` definition of ``type_name`` (e.g.
+    Return the complete ``ros2msg`` definition of a message type.
 
-    ``sensor_msgs/msg/JointState``): the .msg texts of the type and every type it uses,
-    concatenated as rosbag2 does (each dependency once, depth first, after a line of 80 '=' and
+    The .msg texts of the type and every type it uses, concatenated as rosbag2
+    does (each dependency once, depth first, after a line of 80 '=' and
     ``MSG: pkg/Name``).
+
+    Parameters
+    ----------
+    type_name : str
+        E.g. ``sensor_msgs/msg/JointState``.
+
+    Returns
+    -------
+    str
+        The schema text of the MCAP channel.
+
     """
     seen = set()
     cache = {}
@@ -99,8 +128,22 @@ def qos_yaml(profiles) -> str:
 
 
 def read_previous_segments(directory) -> dict | None:
-    """The rosbag2_bagfile_information of a recording already in ``directory``
-    (a recorder restarted into it appends a segment), or None."""
+    """
+    Return the rosbag2_bagfile_information of a recording already in ``directory``.
+
+    A recorder restarted into it appends a segment.
+
+    Parameters
+    ----------
+    directory : str or pathlib.Path
+        The recording directory.
+
+    Returns
+    -------
+    dict or None
+        The parsed information of its metadata.yaml, None if there is none.
+
+    """
     path = Path(directory) / 'metadata.yaml'
     try:
         info = (yaml.safe_load(path.read_text(encoding='utf-8')) or {}).get(
