@@ -121,7 +121,7 @@ controller_node:
     learning_pause: 100
     precomp_smoothing: 0.0   # Nm; 0 = the paper's switch at u = 0
     # beyond the paper, free-running: predict the state over the command's age
-    delay_compensation: "off"   # off | fixed | identified (core/delay_compensation.py)
+    delay_compensation: "none"  # none | fixed | identified (core/delay_compensation.py)
     command_age: 0.002          # s: the fixed age, or the largest identified one
     # Constrained task: free coordinate s (m), Section 5.2
     c_Lambda1: 250.0

@@ -66,7 +66,7 @@ def test_reference_advances_by_its_own_derivatives():
 
 def test_off_by_default_and_paper_runs_unchanged():
     cfg = load_config()
-    assert cfg['controller_node']['delay_compensation'] == 'off'
+    assert cfg['controller_node']['delay_compensation'] == 'none'
     r = run_transport(cfg, 0.3, 0.0)
     ref = simulate('I', 'RFNN_WDFO', 0.3)
     for name in ('q_1', 'q_2', 'qd_1', 'qd_2'):
@@ -91,8 +91,8 @@ def _uniform(low, high, n=2001):
 def test_lambda_500_stable_with_latency_only_when_compensated(latency, mode, age):
     n = 2001
     lat = {'host': host_latency(n), '1-2 ms': _uniform(1e-3, 2e-3)}.get(latency, latency)
-    lockstep = _rms(run_transport(_preset('off'), 2.0, 0.0))
-    plain = run_transport(_preset('off'), 2.0, lat)
+    lockstep = _rms(run_transport(_preset('none'), 2.0, 0.0))
+    plain = run_transport(_preset('none'), 2.0, lat)
     assert plain.diverged                      # the uncompensated law at Lambda = 500
     comp = run_transport(_preset(mode, age), 2.0, lat)
     assert not comp.diverged and len(comp.t) == n

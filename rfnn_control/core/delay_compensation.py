@@ -310,16 +310,16 @@ def make_predictor(params: dict):
     ----------
     params : dict
         Validated parameters: ``dt``, ``M_bar``, ``delay_compensation``
-        ('off', 'fixed' or 'identified') and ``command_age`` (s).
+        ('none', 'fixed' or 'identified') and ``command_age`` (s).
 
     Returns
     -------
     StatePredictor, IdentifiedPredictor or None
-        None when ``delay_compensation`` is 'off' (the paper's law, unchanged).
+        None when ``delay_compensation`` is 'none' (the paper's law, unchanged).
 
     """
     mode = params['delay_compensation']
-    if mode == 'off':
+    if mode == 'none':
         return None
     if mode == 'fixed':
         return StatePredictor(params['dt'], params['command_age'], params['M_bar'])

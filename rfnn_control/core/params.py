@@ -364,10 +364,10 @@ _CONTROLLER = {
                  'learning (never in lockstep).'),
     'learning_pause': _int(0, 10**6).doc(
         'steps', 'States the RFNN and the deadzone widths pause for after such a gap.'),
-    'delay_compensation': _choice('off', 'fixed', 'identified').doc(
+    'delay_compensation': _choice('none', 'fixed', 'identified').doc(
         '', 'Free-running only: evaluate the law at the state predicted over the command '
             'age (core/delay_compensation.py): fixed = command_age, identified = chosen '
-            'online among 0, T/2, .. command_age; off = the paper.'),
+            'online among 0, T/2, .. command_age; none = the paper.'),
     'command_age': _in(0.0, 0.01).doc(
         's', 'The command age of fixed delay compensation, the largest candidate of '
              'identified.'),

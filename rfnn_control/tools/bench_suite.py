@@ -57,7 +57,7 @@ def run_monitored(out, duration: float, lockstep: bool, domain_id: int,
     if params_file is not None:
         files = [Path(params_file)]
         if lockstep:
-            ov['controller_node'] = {'delay_compensation': 'off'}
+            ov['controller_node'] = {'delay_compensation': 'none'}
     suite = Suite(Path(out), ov, duration, environment(domain_id), files,
                   {'case': 'I', 'controller': 'RFNN_WDFO',
                    'mode': 'lockstep' if lockstep else 'free-running',
