@@ -98,8 +98,11 @@ def test_static_peers_and_packet_loss_into_host_b_still_equal_the_in_process_run
 
 
 def test_free_running_rides_out_a_link_cut_in_a_position_hold(tmp_path):
-    """The cable is pulled for 1 s: the plant's watchdog holds the arm where it
-    tripped, controller and plant find each other again and the run ends tracking."""
+    """
+    Pull the cable for 1 s: the watchdog's position hold keeps the arm where it tripped.
+
+    Controller and plant find each other again and the run ends tracking.
+    """
     skip_unless_netns()
     p = sim(tmp_path / 'run', '--free-running', '--duration', '5', '--cut-link', '1.5:1.0')
     assert p.returncode == 0, p.stderr[-3000:]
