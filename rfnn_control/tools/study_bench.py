@@ -3,8 +3,9 @@
 
 Per core: one Case I RFNN_WDFO run through the logged path (``simulate``)
 and through the compiled metrics-only loop (core/fast.py), in times real
-time (CPU time, best of ``repeat``), and the largest difference between
-the two paths' metrics over every paper variant and case. Engine: the
+time (CPU time, best of ``repeat``), the compiled loop's rate for every
+controller (the paper variants and the baselines), and the largest
+difference between the two paths' metrics over every controller and case. Engine: the
 same study (``runs`` Monte Carlo draws of RFNN_WDFO) on a LocalCluster of
 1 and of 2 workers, simulated seconds per wall second of ``execute`` alone
 (cluster start-up excluded), against 2x the bare single-core rate: the same
@@ -18,11 +19,13 @@ import tempfile
 import time
 
 from ..core import fast
+from ..core.baselines import BASELINES
 from ..core.params import load_config
 from ..core.simulation import simulate
 
 CASES = ('I', 'II', 'III_i', 'III_ii')
 VARIANTS = ('PD', 'RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO')
+CONTROLLERS = VARIANTS + BASELINES
 
 
 def _best(fn, repeat):
@@ -41,7 +44,7 @@ def max_difference(duration: float) -> dict:
     Parameters
     ----------
     duration : float
-        Simulated seconds per run (every variant x case).
+        Simulated seconds per run (every controller x case).
 
     Returns
     -------
@@ -52,7 +55,7 @@ def max_difference(duration: float) -> dict:
     """
     worst, equal, n = 0.0, 0, 0
     for case in CASES:
-        for ctrl in VARIANTS:
+        for ctrl in CONTROLLERS:
             cfg = load_config(overrides={'controller_node': {'controller': ctrl},
                                          'plant_node': {'case': case}})
             a = fast.run_metrics(cfg, duration, case)
@@ -64,6 +67,31 @@ def max_difference(duration: float) -> dict:
             n += 1
     return {'max_abs_difference': worst, 'runs_compared': n, 'bit_equal': equal,
             'duration_s': duration}
+
+
+def controller_rates(duration: float, repeat: int) -> dict:
+    """
+    Return the compiled loop's rate per controller, Case I.
+
+    Parameters
+    ----------
+    duration : float
+        Simulated seconds per run.
+    repeat : int
+        Best of N (CPU time).
+
+    Returns
+    -------
+    dict
+        controller -> times real time per core.
+
+    """
+    out = {}
+    for ctrl in CONTROLLERS:
+        cfg = load_config(overrides={'controller_node': {'controller': ctrl}})
+        fast.run_metrics(cfg, 0.01)         # compiled (or loaded from the cache) first
+        out[ctrl] = duration / _best(lambda: fast.run_metrics(cfg, duration), repeat)
+    return out
 
 
 def _spec(runs, duration):
@@ -158,6 +186,7 @@ def bench_study(duration: float = 5.0, repeat: int = 3, runs: int = 200) -> dict
     out = {'duration_s': duration, 'logged_times_real_time': duration / logged,
            'metrics_only_times_real_time': duration / compiled,
            'speedup_over_logged': logged / compiled,
+           'per_controller_times_real_time': controller_rates(duration, repeat),
            'equality': max_difference(min(duration, 2.0))}
     one, two = engine_rate(1, runs, duration), engine_rate(2, runs, duration)
     bare = bare_rate(runs, duration)
@@ -169,13 +198,15 @@ def bench_study(duration: float = 5.0, repeat: int = 3, runs: int = 200) -> dict
 
 def print_study(res: dict):
     """Print ``bench_study``'s figures."""
-    e, q = res['engine'], res['equality']
+    e, q, per = res['engine'], res['equality'], res['per_controller_times_real_time']
     print(f"study: Case I RFNN_WDFO, {res['duration_s']:g} s per run: logged path "
           f"{res['logged_times_real_time']:.0f}x real time, metrics-only compiled loop "
           f"{res['metrics_only_times_real_time']:.0f}x per core (target >= 200x), "
           f"{res['speedup_over_logged']:.1f}x faster")
+    print('  compiled loop per controller (x real time per core): '
+          + ', '.join(f'{c} {v:.0f}' for c, v in per.items()))
     print(f"  equal to the logged path: {q['bit_equal']} of {q['runs_compared']} runs "
-          f"(every variant x case, {q['duration_s']:g} s) to the bit; largest metric "
+          f"(every controller x case, {q['duration_s']:g} s) to the bit; largest metric "
           f"difference {q['max_abs_difference']:.3g}")
     print(f"  engine: {e['one_worker']['runs']} runs; 1 worker "
           f"{e['one_worker']['sim_s_per_wall_s']:.0f}, 2 workers "
