@@ -36,3 +36,7 @@ controller_node:
     # the deadzone width to learn is chosen by the measured joint torque's
     # sign: the command in force is not the previous one across a transport
     deadzone_selector: "effort"
+    # joint 2's actuator has no deadzone (Table 2): its width estimate is held
+    # at 0; learnt behind a delay it drifts to ~5 Nm and the pre-compensator
+    # (28) becomes a relay that sustains a 93 Hz, 5 urad limit cycle on joint 2
+    d_max: [200.0, 0.0]

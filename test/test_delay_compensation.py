@@ -97,7 +97,8 @@ def test_lambda_500_stable_with_latency_only_when_compensated(latency, mode, age
     comp = run_transport(_preset(mode, age), 2.0, lat)
     assert not comp.diverged and len(comp.t) == n
     rms = _rms(comp)
-    assert rms[0] < 2.5 * lockstep[0] and max(rms) < 5e-5      # lockstep: ~5e-6 / 1e-6 rad
+    # within 2.5x of lockstep with the same parameters on both joints (measured 1.5-2.4x)
+    assert rms[0] < 2.5 * lockstep[0] and rms[1] < 2.5 * lockstep[1], (rms, lockstep)
     assert np.std(comp['tau_2']) < 20 and np.std(comp['tau_1']) < 20    # no chatter (Nm)
 
 
