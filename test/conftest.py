@@ -1,5 +1,9 @@
-"""Test-wide settings: every pytest process gets its own ROS 2 domain and
-localhost-only discovery, so node tests never talk to other runs."""
+"""
+Test-wide settings.
+
+Every pytest process gets its own ROS 2 domain and localhost-only discovery,
+so node tests never talk to other runs.
+"""
 import os
 
 os.environ['ROS_DOMAIN_ID'] = str(110 + os.getpid() % 100)

@@ -39,7 +39,7 @@ def test_report_names_the_conditions_and_the_error_is_of_the_true_state(tmp_path
     m, md = _analyze(write_bag(res, tmp_path / 'bag'), tmp_path / 'out')
     cond = m['run']['conditions']
     assert cond['ideal'] is False and cond['ideal_sensor'] is False
-    assert cond['in_force'] == {k: v for k, v in CONDITIONS.items()}
+    assert cond['in_force'] == CONDITIONS
     assert cond['not_recorded'] == []
     for words in ('encoder 65536 counts/rev', '150 Hz first-order low-pass',
                   'position noise σ = 1e-06 rad (seed 7)'):

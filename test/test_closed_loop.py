@@ -51,7 +51,8 @@ def test_friction_observer_state_follows_the_true_bristle_state():
         assert np.max(np.abs(zh - z)) < 0.2 * np.max(np.abs(z))
 
 
-@pytest.mark.parametrize('name,index', [('sigma0', 0), ('sigma0', 1), ('sigma4', 0), ('sigma4', 1)])
+@pytest.mark.parametrize('name,index',
+                         [('sigma0', 0), ('sigma0', 1), ('sigma4', 0), ('sigma4', 1)])
 def test_friction_estimates_move_toward_their_true_values_with_the_printed_laws(name, index):
     """The printed T~f-driven laws (oracle, simulation only) identify σ0 and σ4."""
     r = simulate('I', 'RFNN_WDFO', 3.0,

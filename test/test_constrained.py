@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 from rfnn_control.core import friction as fr
-from rfnn_control.core.constrained import ConstrainedPlant, contact_friction, LineConstraint
-from rfnn_control.core.dynamics import ArmParameters, forward_kinematics, jacobian
+from rfnn_control.core.constrained import ConstrainedPlant, contact_friction
+from rfnn_control.core.dynamics import forward_kinematics, jacobian
 from rfnn_control.core.params import load_config, task_config_files
 from rfnn_control.core.simulation import rms, simulate_constrained
 
@@ -46,8 +46,12 @@ def test_contact_friction_obeys_its_model(runs):
 
 
 def test_reduced_dynamics_match_the_constrained_lagrangian():
-    """q̈ = J1 s̈ + b from the reduced model satisfies M q̈ + C q̇ + G + Jᵀ(F_f, λ) = τ
-    for some normal force λ: the joint-space residual has no tangential part."""
+    """
+    Check q̈ = J1 s̈ + b of the reduced model against the constrained Lagrangian.
+
+    It satisfies M q̈ + C q̇ + G + Jᵀ(F_f, λ) = τ for some normal force λ: the
+    joint-space residual has no tangential part.
+    """
     p = load_config(task_config_files('constrained'))['plant_node']
     plant = ConstrainedPlant(p)
     plant.v = 0.3

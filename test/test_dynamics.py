@@ -31,13 +31,18 @@ def _frictionless_plant(g, q0=(-0.1403, 2.3549), qd0=(4.0, -6.0), substeps=2):
 
 def _energy(plant):
     s = plant.state
-    return kinetic_energy(plant.arm, (s.q1, s.q2), (s.v1, s.v2)) + potential_energy(plant.arm, (s.q1, s.q2))
+    return (kinetic_energy(plant.arm, (s.q1, s.q2), (s.v1, s.v2))
+            + potential_energy(plant.arm, (s.q1, s.q2)))
 
 
 @pytest.mark.parametrize('g', [0.0, 9.806])
 def test_energy_is_conserved_without_friction_and_input(g):
-    """With friction off and no input the arm is conservative: E changes only by
-    integrator error (RK4, 0.5 ms substeps), and the error shrinks with the step."""
+    """
+    With friction off and no input the arm is conservative.
+
+    E changes only by integrator error (RK4, 0.5 ms substeps), and the error
+    shrinks with the step.
+    """
     drifts = []
     for substeps in (1, 4):
         plant = _frictionless_plant(g, substeps=substeps)

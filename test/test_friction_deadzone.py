@@ -7,8 +7,8 @@ from rfnn_control.core.deadzone import deadzone, precompensate
 
 
 def joint(model, **kw):
-    p = dict(sigma0=775.0, sigma1=20.8, sigma2=32.0, Ts=25.1, Tc=20.7, qdot_s=0.13, a=0.3,
-             z_ba_ratio=0.5, model=model)
+    p = {'sigma0': 775.0, 'sigma1': 20.8, 'sigma2': 32.0, 'Ts': 25.1, 'Tc': 20.7,
+         'qdot_s': 0.13, 'a': 0.3, 'z_ba_ratio': 0.5, 'model': model}
     p.update(kw)
     return fr.JointFriction(**p)
 
@@ -33,8 +33,11 @@ def test_steady_sliding_friction_is_the_stribeck_curve(model, v):
 
 
 def test_constant_alpha_steady_friction_is_the_stribeck_level_over_a():
-    """A documented consequence of the constant-α plant (docs/model.md): in
-    steady sliding ż = 0 gives z = g/(a σ0), so T_f = g/a + σ2 v."""
+    """
+    Check a documented consequence of the constant-α plant (docs/model.md).
+
+    In steady sliding ż = 0 gives z = g/(a σ0), so T_f = g/a + σ2 v.
+    """
     f = joint(fr.CONSTANT_ALPHA)
     v = 0.2
     g = fr.stribeck(f.Ts, f.Tc, f.qdot_s, v)
@@ -60,7 +63,10 @@ def test_adhesion_map_is_continuous_and_piecewise():
 def drift_after(model, seconds=10.0):
     """Fig. 1: a small bias plus oscillation, below breakaway; net displacement."""
     f = joint(model)
-    torque = lambda t: 3.0 + 5.0 * math.sin(2.0 * math.pi * t)   # |T| < σ0 z_ba = 10.35 Nm
+
+    def torque(t):   # |T| < σ0 z_ba = 10.35 Nm
+        return 3.0 + 5.0 * math.sin(2.0 * math.pi * t)
+
     ts, xs, _, _ = fr.simulate_block(f, 1.0, torque, seconds)
     per_cycle = [xs[i] for i, t in enumerate(ts) if abs(t - round(t)) < 1e-9]
     return per_cycle

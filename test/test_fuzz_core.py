@@ -77,8 +77,9 @@ def test_plant_never_integrates_a_bad_command(config, cmd):
 
 
 @FAST
-@given(q=st.lists(st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-1e4, 1e4)),
-                 min_size=4, max_size=4))
+@given(q=st.lists(st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                            st.floats(-1e4, 1e4)),
+                  min_size=4, max_size=4))
 def test_controller_rejects_non_finite_states_without_learning_them(config, q):
     ctrl = BacksteppingController(config['controller_node'])
     ref = ReferenceSample((-0.14, 2.35), (0.01, 0.01), (0.0, 0.0), (0.51, 0.5))

@@ -11,8 +11,8 @@ from rfnn_control.core.simulation import rms, simulate
 @pytest.fixture(scope='module')
 def reproduced(tmp_path_factory):
     out = tmp_path_factory.mktemp('reproduce')
-    proc = subprocess.run([sys.executable, '-m', 'rfnn_control.tools.cli', 'reproduce', '--out', str(out),
-                           '--duration', '0.4', '--no-progress'],
+    proc = subprocess.run([sys.executable, '-m', 'rfnn_control.tools.cli', 'reproduce',
+                           '--out', str(out), '--duration', '0.4', '--no-progress'],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     return out, proc.stdout
@@ -45,8 +45,8 @@ def test_results_equal_an_in_process_run(reproduced):
     r = simulate('II', 'RFNN_WFO', 0.4)
     e = r.error()
     assert doc['cases']['II']['RFNN_WFO']['rms_rad'] == [rms(e[:, 0]), rms(e[:, 1])]
-    assert doc['cases']['II']['RFNN_WFO']['max_abs_rad'] == [float(np.max(np.abs(e[:, i])))
-                                                           for i in range(2)]
+    assert doc['cases']['II']['RFNN_WFO']['max_abs_rad'] == [
+        float(np.max(np.abs(e[:, i]))) for i in range(2)]
 
 
 def test_table3_and_figures_are_written(reproduced):
@@ -81,8 +81,8 @@ def test_a_diverged_run_is_written_as_strict_json_with_null(tmp_path):
     assert summary['diverged'] is True
     summary['max_abs_rad'][1] = float('nan')         # what a run that blew up leaves
     summary['rms_rad'] = [np.float64('inf'), None]
-    doc = {'cases': {'I': {'RFNN_WDFO': summary}}, 'settings': {'hold': float('inf'),
-                                                                 'k': np.int64(3)}}
+    doc = {'cases': {'I': {'RFNN_WDFO': summary}},
+           'settings': {'hold': float('inf'), 'k': np.int64(3)}}
     back = strict_json(R.write_results(tmp_path / 'results.json', doc).read_text())
     case = back['cases']['I']['RFNN_WDFO']
     assert case['rms_rad'] == [None, None] and case['max_abs_rad'][1] is None
