@@ -126,12 +126,18 @@ def test_live_safe_command_beyond_effort_limit_is_refused(ros):
 
 def test_extra_command_in_lockstep_is_not_taken_as_the_next_states_answer(ros):
     """Issue 10.6: a closed loop with an extra command injected after state 50 stays bit-equal."""
-    steps = 120
+    steps = 300
     probe = Probe('probe_extra')
     intruder = probe.node.create_publisher(Float64MultiArray, ifc.COMMANDS, qos.STATE_QOS)
 
+    injected = []
+
     def inject(msg):
-        if ifc.step_of(msg.header.stamp, 1_000_000) == 50:
+        # once the plant and the probe have matched the intruder (discovery may
+        # lag the start under load), inject one extra command after a state from k = 50 on
+        k = ifc.step_of(msg.header.stamp, 1_000_000)
+        if k >= 50 and not injected and intruder.get_subscription_count() >= 2:
+            injected.append(k)
             intruder.publish(Float64MultiArray(data=[7.0, -7.0]))
     probe.node.create_subscription(JointState, ifc.JOINT_STATES, inject, qos.STATE_QOS)
     plant = active(PlantNode(SimpleNamespace(duration=steps * 1e-3, settle=0.1, progress=False,
@@ -146,7 +152,7 @@ def test_extra_command_in_lockstep_is_not_taken_as_the_next_states_answer(ros):
         assert time.monotonic() < end
         ex.spin_once(0.01)
         plant._check()
-    assert plant.stats.unexpected == 1
+    assert injected and plant.stats.unexpected == 1
     ref = simulate('I', 'RFNN_WDFO', steps * 1e-3)
     q = np.array([list(m.position) for m in probe.got[ifc.JOINT_STATES]])
     assert np.array_equal(q[:, 0], ref['q_1']) and np.array_equal(q[:, 1], ref['q_2'])

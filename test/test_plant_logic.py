@@ -163,6 +163,14 @@ def test_lockstep_extra_command_after_the_next_state_is_not_its_answer():
     st.on_command((3.0, 3.0), time.time_ns())
     assert st.k == 3
     assert port.published[-1][1] == reference_run([(1.0, 1.0), (2.0, 2.0), (3.0, 3.0)])
+    # an intruder's command (another writer's sequence number) before the signals, the
+    # controller's after them: the intruder's is counted, the controller's answers
+    st.on_command((7.0, -7.0), time.time_ns(), seq=1)
+    st.on_signals(3, seq=51)
+    st.on_command((4.0, 4.0), time.time_ns(), seq=51)
+    assert st.k == 4 and st.stats.unexpected == 3
+    assert port.published[-1][1] == reference_run(
+        [(1.0, 1.0), (2.0, 2.0), (3.0, 3.0), (4.0, 4.0)])
 
 
 def test_lockstep_pause_applies_the_safe_command_and_resume_takes_the_answer():

@@ -25,13 +25,16 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
-from . import common as C
+from . import graph, qos, runtime
 from .executor import NodeLoop
 from .parameters import config_dir, declare_parameters
 from .plant.gate import StartGate
 from .plant.stats import LoopStats
 from .plant.stepping import FreeRunningStepper, LockstepStepper, Timing
 from .qos import to_profile
+from .serialization import CdrTemplate, darray
+from .throttle import Throttle
+from .. import interfaces as ifc
 from ..core import params as P
 from ..core.plant import command_fault
 from ..core.simulation import make_plant
@@ -49,7 +52,7 @@ def add_arguments(parser):
     parser.add_argument('--wait-for', action='append', default=None, metavar='TOPIC=N',
                         help='before step 0 wait until TOPIC has N subscriptions besides '
                              "this node's (repeatable); default in lockstep: "
-                             f'{C.JOINT_STATES}=1')
+                             f'{ifc.JOINT_STATES}=1')
     parser.add_argument('--settle', type=float, default=0.2,
                         help='wall seconds to wait after the graph is complete (default 0.2)')
     parser.add_argument('--progress', action='store_true',
@@ -63,14 +66,14 @@ class _Graph:
         self.node = node
 
     def seen(self, topic):
-        return C.subscriptions_seen(self.node, topic, self.node.pubs)
+        return graph.subscriptions_seen(self.node, topic, self.node.pubs)
 
     def command_publishers(self):
         return self.node.sub_cmd.get_publisher_count()
 
     def unmatched(self):
         return [t for t, pub in self.node.pubs.items()
-                if pub.get_subscription_count() < C.subscriptions_in_graph(self.node, t)]
+                if pub.get_subscription_count() < graph.subscriptions_in_graph(self.node, t)]
 
 
 class PlantNode(LifecycleNode):
@@ -89,7 +92,7 @@ class PlantNode(LifecycleNode):
     def __init__(self, opts=None, **node_kwargs):
         super().__init__('plant_node', **node_kwargs)
         self.opts = opts
-        self.throttle = C.Throttle(self.get_logger())
+        self.throttle = Throttle(self.get_logger())
         self.cfg = declare_parameters(self, 'plant_node', LIVE, self._on_params)
         self.transition_error = None   # why the last transition failed (run_node's autostart)
         self.active = False
@@ -196,14 +199,14 @@ class PlantNode(LifecycleNode):
         warm.step(tuple(cfg['safe_command']))
         warm.true_signals()
         self.effort_limit = cfg['effort_limit']
-        self.dt, self.dt_ns = cfg['dt'], C.step_ns(cfg['dt'])
+        self.dt, self.dt_ns = cfg['dt'], ifc.step_ns(cfg['dt'])
         lockstep = cfg['lockstep']
         opts = self.opts
         duration = getattr(opts, 'duration', None)
         n_end = None if duration is None else int(round(duration / self.dt))
-        wait = C.parse_wait_spec(getattr(opts, 'wait_for', None))
+        wait = graph.parse_wait_spec(getattr(opts, 'wait_for', None))
         if getattr(opts, 'wait_for', None) is None and lockstep:
-            wait = {C.JOINT_STATES: 1}
+            wait = {ifc.JOINT_STATES: 1}
         self.progress = getattr(opts, 'progress', False)
         self._make_entities(cfg, plant)
         self.timing = Timing.from_params(cfg)
@@ -213,7 +216,7 @@ class PlantNode(LifecycleNode):
         self.gate = StartGate(wait, getattr(opts, 'settle', 0.2), lockstep, _Graph(self),
                               self.get_logger().warning)
         if self.timing.rtf > 0:
-            C.precise_timers()
+            runtime.precise_timers()
         elif not lockstep:
             self.get_logger().warning(
                 'free-running at real_time_factor 0: the plant steps as fast as it can and '
@@ -228,38 +231,38 @@ class PlantNode(LifecycleNode):
         # lifecycle publishers cost ~0.3 µs more per publish (docs/nodes.md); diagnostics is
         # a plain publisher so an inactive plant still says why it does not step
         lc = self.create_lifecycle_publisher
-        self.pubs = {C.CLOCK: lc(Clock, C.CLOCK, C.CLOCK_QOS),
-                     C.JOINT_STATES: lc(JointState, C.JOINT_STATES, C.STATE_QOS),
-                     C.TRUE_SIGNALS: lc(JointState, C.TRUE_SIGNALS, C.STATE_QOS)}
-        self.pub_diag = self.create_publisher(DiagnosticArray, C.DIAGNOSTICS, C.DIAG_QOS)
-        self.pubs[C.DIAGNOSTICS] = self.pub_diag
+        self.pubs = {ifc.CLOCK: lc(Clock, ifc.CLOCK, qos.CLOCK_QOS),
+                     ifc.JOINT_STATES: lc(JointState, ifc.JOINT_STATES, qos.STATE_QOS),
+                     ifc.TRUE_SIGNALS: lc(JointState, ifc.TRUE_SIGNALS, qos.STATE_QOS)}
+        self.pub_diag = self.create_publisher(DiagnosticArray, ifc.DIAGNOSTICS, qos.DIAG_QOS)
+        self.pubs[ifc.DIAGNOSTICS] = self.pub_diag
         # the robot model, latched and sent once, as robot_state_publisher does
         self.pub_robot = self.create_publisher(String, ROBOT_DESCRIPTION,
                                                to_profile(VISUALIZATION_QOS[ROBOT_DESCRIPTION]))
         self.pub_robot.publish(String(data=urdf_from_config({'plant_node': cfg})))
-        self.sub_cmd = self.create_subscription(Float64MultiArray, C.COMMANDS, self._on_command,
-                                                C.STATE_QOS)
+        self.sub_cmd = self.create_subscription(Float64MultiArray, ifc.COMMANDS, self._on_command,
+                                                qos.STATE_QOS)
         # the controller's stamped signals (sent right after each command) pair
         # commands with states; their stamp is read from the raw bytes
-        self.sub_sig = self.create_subscription(JointState, C.SIGNALS, self._on_signals,
-                                                C.STATE_QOS, raw=True)
+        self.sub_sig = self.create_subscription(JointState, ifc.SIGNALS, self._on_signals,
+                                                qos.STATE_QOS, raw=True)
         self.loop.add_subscription(self.sub_cmd, with_info=True)
         self.loop.add_subscription(self.sub_sig, with_info=True)
         t = self._templates
         clock = Clock()
-        js = JointState(name=list(C.JOINT_NAMES))
-        js.position, js.velocity, js.effort = C.darray(2), C.darray(2), C.darray(2)
+        js = JointState(name=list(ifc.JOINT_NAMES))
+        js.position, js.velocity, js.effort = darray(2), darray(2), darray(2)
         true = JointState(name=list(plant.true_signal_names))
-        true.position = C.darray(len(plant.true_signal_names))
-        t[C.CLOCK] = C.CdrTemplate(clock, (), 'clock')
-        t[C.JOINT_STATES] = C.CdrTemplate(js, ('position', 'velocity', 'effort'))
-        t[C.TRUE_SIGNALS] = C.CdrTemplate(true, ('position',))
+        true.position = darray(len(plant.true_signal_names))
+        t[ifc.CLOCK] = CdrTemplate(clock, (), 'clock')
+        t[ifc.JOINT_STATES] = CdrTemplate(js, ('position', 'velocity', 'effort'))
+        t[ifc.TRUE_SIGNALS] = CdrTemplate(true, ('position',))
         if cfg['task'] == 'constrained':
             # the free coordinate, readable on its own (docs/nodes.md)
-            self.pubs[C.FREE_COORDINATE] = lc(JointState, C.FREE_COORDINATE, C.STATE_QOS)
+            self.pubs[ifc.FREE_COORDINATE] = lc(JointState, ifc.FREE_COORDINATE, qos.STATE_QOS)
             free = JointState(name=['line_x'])
-            free.position, free.velocity, free.effort = C.darray(1), C.darray(1), C.darray(1)
-            t[C.FREE_COORDINATE] = C.CdrTemplate(free, ('position', 'velocity', 'effort'))
+            free.position, free.velocity, free.effort = darray(1), darray(1), darray(1)
+            t[ifc.FREE_COORDINATE] = CdrTemplate(free, ('position', 'velocity', 'effort'))
 
     def _destroy_entities(self):
         for sub in (self.sub_cmd, self.sub_sig):
@@ -267,7 +270,7 @@ class PlantNode(LifecycleNode):
                 self.loop.remove_subscription(sub)
                 self.destroy_subscription(sub)
         for topic, pub in self.pubs.items():
-            if topic == C.DIAGNOSTICS:
+            if topic == ifc.DIAGNOSTICS:
                 self.destroy_publisher(pub)
             else:
                 self.destroy_lifecycle_publisher(pub)
@@ -300,8 +303,8 @@ class PlantNode(LifecycleNode):
             self._print_progress(now)
 
     def _subscriber_counts(self):
-        return (self.pubs[C.JOINT_STATES].get_subscription_count(),
-                self.pubs[C.CLOCK].get_subscription_count())
+        return (self.pubs[ifc.JOINT_STATES].get_subscription_count(),
+                self.pubs[ifc.CLOCK].get_subscription_count())
 
     def _on_wake(self):
         st = self.stepper
@@ -325,8 +328,8 @@ class PlantNode(LifecycleNode):
         if len(data) != 2 or not (-lim <= data[0] <= lim and -lim <= data[1] <= lim):
             self.stats.bad += 1
             self.throttle('error', 'command', lambda: (
-                f'{C.COMMANDS}: ignored a command: {command_fault(list(data), 2, lim)} '
-                f"(expected [{', '.join(C.JOINT_NAMES)}] in Nm, |tau| <= effort_limit)"))
+                f'{ifc.COMMANDS}: ignored a command: {command_fault(list(data), 2, lim)} '
+                f"(expected [{', '.join(ifc.JOINT_NAMES)}] in Nm, |tau| <= effort_limit)"))
             return
         st = self.stepper
         if not st.started or st.finished:
@@ -342,7 +345,7 @@ class PlantNode(LifecycleNode):
         if not st.started:
             return
         try:
-            k = round(C.cdr_stamp_ns(data) / self.dt_ns)
+            k = round(ifc.cdr_stamp_ns(data) / self.dt_ns)
         except (IndexError, ValueError, struct.error):
             return
         if st.lockstep:
@@ -359,13 +362,14 @@ class PlantNode(LifecycleNode):
         e1, e2 = plant.applied
         true = plant.true_signals()
         pubs, t = self.pubs, self._templates
-        if C.FREE_COORDINATE in pubs:     # s, ṡ and the contact friction F_f
-            pubs[C.FREE_COORDINATE].publish(
-                t[C.FREE_COORDINATE].set(sec, nsec, (true[0], true[1], true[3])))
-        pubs[C.CLOCK].publish(t[C.CLOCK].set(sec, nsec))
+        if ifc.FREE_COORDINATE in pubs:     # s, ṡ and the contact friction F_f
+            pubs[ifc.FREE_COORDINATE].publish(
+                t[ifc.FREE_COORDINATE].set(sec, nsec, (true[0], true[1], true[3])))
+        pubs[ifc.CLOCK].publish(t[ifc.CLOCK].set(sec, nsec))
         now_ns = time.time_ns()
-        pubs[C.JOINT_STATES].publish(t[C.JOINT_STATES].set(sec, nsec, (q1, q2, v1, v2, e1, e2)))
-        pubs[C.TRUE_SIGNALS].publish(t[C.TRUE_SIGNALS].set(sec, nsec, true))
+        js = t[ifc.JOINT_STATES].set(sec, nsec, (q1, q2, v1, v2, e1, e2))
+        pubs[ifc.JOINT_STATES].publish(js)
+        pubs[ifc.TRUE_SIGNALS].publish(t[ifc.TRUE_SIGNALS].set(sec, nsec, true))
         return now_ns
 
     def wake_at(self, when):
@@ -384,19 +388,19 @@ class PlantNode(LifecycleNode):
         """Lockstep: no answer within command_timeout; exit 1 naming what to check."""
         st = self.stepper
         self.get_logger().error(
-            f'lockstep: no command on {C.COMMANDS} for state k={st.k} '
+            f'lockstep: no command on {ifc.COMMANDS} for state k={st.k} '
             f'(t={st.k * self.dt:.3f} s) within '
             f'command_timeout={self.timing.command_timeout:g} s; '
-            f'is controller_node running and does it receive {C.TRAJECTORY}?')
+            f'is controller_node running and does it receive {ifc.TRAJECTORY}?')
         self.loop.stop(1)
 
     def republishing(self, joined, waited: float):
         """Lockstep: say that state k goes out again to a node that joined."""
-        topics = ', '.join((C.JOINT_STATES, C.CLOCK)[i] for i in joined)
+        topics = ', '.join((ifc.JOINT_STATES, ifc.CLOCK)[i] for i in joined)
         k = self.stepper.k
         self.get_logger().warning(
             f'lockstep: a new subscriber on {topics} while waiting {waited:.1f} s for state '
-            f"k={k}'s command on {C.COMMANDS}; republishing state k={k} "
+            f"k={k}'s command on {ifc.COMMANDS}; republishing state k={k} "
             '(a restarted controller or trajectory node?)')
 
     def finished_run(self):
@@ -449,19 +453,19 @@ class PlantNode(LifecycleNode):
             vals['sim_s_per_wall_s'] = f'{max(st.k, 0) * self.dt / max(wall, 1e-9):.3f}'
         status.values = [KeyValue(key=k, value=v) for k, v in vals.items()]
         msg = DiagnosticArray()
-        C.set_stamp(msg.header.stamp, max(st.k, 0), self.dt_ns)
+        ifc.set_stamp(msg.header.stamp, max(st.k, 0), self.dt_ns)
         msg.status = [status]
         self.pub_diag.publish(msg)
 
     def close(self):
         """Wait (bounded) until every subscriber acknowledged what was published."""
         for pub in self.pubs.values():
-            pub.wait_for_all_acked(C.ACK_TIMEOUT)
+            pub.wait_for_all_acked(runtime.ACK_TIMEOUT)
 
 
 def main(argv=None):
     """Run the plant node (``--autostart``: configure and activate at once)."""
-    sys.exit(C.run_node(PlantNode, 'plant_node', argv, add_arguments, managed=True))
+    sys.exit(runtime.run_node(PlantNode, 'plant_node', argv, add_arguments, managed=True))
 
 
 if __name__ == '__main__':

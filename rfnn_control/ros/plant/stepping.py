@@ -228,6 +228,8 @@ class LockstepStepper(Stepper):
             return self._accept(tau, arrival_ns)
         if self._signal is not None and self._signal[0] == self.k:
             if _same(seq, self._signal[1]):
+                for _ in self._cmds:
+                    self._extra()          # left over: not this state's answer
                 return self._accept(tau, arrival_ns)
             return self._extra()
         self._cmds.append((tau, arrival_ns, seq))
@@ -412,7 +414,8 @@ class FreeRunningStepper(Stepper):
             return self._run_from(tau)
         if self._watchdog:
             self._watchdog = False
-            self.port.logger().info(f'watchdog: commands resumed at k={self.k}')
+            self.port.logger().info(f'watchdog: commands resumed at k={self.k}'
+                                    + self._outage_end())
         self.arrivals.append((arrival_ns, tau))
 
     def _run_from(self, tau):
@@ -468,6 +471,7 @@ class FreeRunningStepper(Stepper):
             return
         if self._watchdog:
             self.tau = t.safe_command
+            self._outage_moved()
         if t.rtf > 0 and now - self.due(self.k + 1) > t.period:
             self.stats.overruns += 1
         self.publish()
@@ -490,10 +494,25 @@ class FreeRunningStepper(Stepper):
             self.tau = self.timing.safe_command
             self.reaction.safe_command = self.timing.safe_command     # live
             self.reaction.engage(self.plant)
+            self._outage = [self.k, self.last_cmd_mono, 0.0]   # tripped at, silent since, moved
             self.port.logger().warning(
                 f'watchdog: no command for {silent * 1e3:.0f} ms (> watchdog_timeout '
                 f'{self.timing.watchdog_timeout * 1e3:.0f} ms) at k={self.k}; applying '
                 f'{self.reaction.describe()}')
+
+    def _outage_moved(self):
+        """Track how far the arm moved from where the watchdog tripped (rad)."""
+        q, q0 = self.plant.joint_state(), self.reaction.q_hold
+        self._outage[2] = max(self._outage[2], abs(q[0] - q0[0]), abs(q[1] - q0[1]))
+
+    def _outage_end(self) -> str:
+        """Count the outage that ends now; return what the log says of it."""
+        k0, since, moved = self._outage
+        text = (f'; {time.monotonic() - since:.3f} s without commands (tripped at k={k0}), '
+                f'the arm moved at most {moved * 1e3:.2f} mrad from there')
+        self.stats.watchdog_trips += 1
+        self.stats.last_outage = text[2:]
+        return text
 
     def _drop_commands(self):
         self.arrivals, self._held = [], None
