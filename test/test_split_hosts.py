@@ -121,4 +121,6 @@ def test_free_running_rides_out_a_link_cut_in_a_position_hold(tmp_path):
     for j in (1, 2):
         assert np.max(np.abs(d[f'qref_{j}'][last] - d[f'q_{j}'][last])) < 5e-3
     assert any('gap from' in n and '/rfnn_controller/signals' in n for n in rec.notes)
+    st = next(iter(rec.diagnostics[-1][1].values()))
+    assert int(st['watchdog_trips']) >= 1 and 'mrad' in st['last_outage'], st
     assert no_namespace_left()

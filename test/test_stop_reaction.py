@@ -60,14 +60,23 @@ def test_hold_is_applied_at_the_tripped_position_and_logged():
     st, port, calls, c = tripped_stepper('hold')
     q_trip = st.plant.joint_state()[:2]
     assert any('a position hold at q = ' in t for t in port.lines), port.lines
+    k_trip, moved = st.k, 0.0
     for _ in range(5):
         q1, q2, v1, v2 = st.plant.joint_state()
+        moved = max(moved, abs(q1 - q_trip[0]), abs(q2 - q_trip[1]))
         st.step(time.monotonic())
         expect = hold_command(q_trip, (q1, q2), (v1, v2), c['hold_kp'], c['hold_kd'],
                               c['effort_limit'])
         assert calls[-1] == (expect,)
+    q1, q2 = st.plant.joint_state()[:2]
+    moved = max(moved, abs(q1 - q_trip[0]), abs(q2 - q_trip[1]))
     st.on_command((1.0, 2.0), time.time_ns())      # commands return: the hold ends
     assert not st.watchdog_tripped
+    # the outage is reported: when, how long, how far the arm moved
+    assert st.stats.watchdog_trips == 1 and st.stats.values()['watchdog_trips'] == '1'
+    assert f'tripped at k={k_trip}' in st.stats.last_outage
+    assert f'at most {moved * 1e3:.2f} mrad' in st.stats.last_outage
+    assert any('commands resumed' in t and 's without commands' in t for t in port.lines)
 
 
 @pytest.mark.parametrize('action', ['torque', 'brake'])

@@ -58,6 +58,8 @@ class LoopStats:
         self.unexpected = 0       # valid commands that answer no awaited state
         self.overruns = 0         # steps over one period late
         self.stale = 0            # free-running: steps applying a command > 1 step old
+        self.watchdog_trips = 0   # free-running: outages the watchdog bridged (ended)
+        self.last_outage = 'none'  # ... the last one: how long, from which step, how far
         self.republished = 0      # lockstep: states published again to a joining node
         self.safe_steps = 0       # free-running: steps the hold limit gave the safe command
         self.pub_time = deque(maxlen=4096)    # (k, wall ns) of published states
@@ -142,6 +144,8 @@ class LoopStats:
             'republished_states': str(self.republished),
             'safe_command_steps': str(self.safe_steps),
             'stale_steps': str(self.stale),
+            'watchdog_trips': str(self.watchdog_trips),
+            'last_outage': self.last_outage,
             'period_jitter_p50_us': f'{hist_percentile(self.jitter_hist, 0.50):.0f}',
             'period_jitter_p99_us': f'{hist_percentile(self.jitter_hist, 0.99):.0f}',
             'latency_run_p50_us': f'{hist_percentile(self.latency_hist, 0.50):.0f}',
