@@ -21,7 +21,7 @@ def run(case='I', controller='RFNN_WDFO', duration=0.4):
 
 @functools.lru_cache(maxsize=None)
 def bag(case='I', controller='RFNN_WDFO', duration=0.4, **kw) -> Path:
-    """A rosbag2 directory written from the cached run (do not modify it: copy)."""
+    """Return a rosbag2 directory written from the cached run (do not modify it: copy)."""
     name = f'{case}_{controller}_{duration}' + ''.join(f'_{k}' for k in sorted(kw))
     path = _ROOT / name
     if path.exists():
@@ -36,8 +36,12 @@ def mcap_of(bag_dir: Path) -> Path:
 
 def rewrite_mcap(src, dst, *, chunk_size=64 * 1024, compression='zstd', rename=None,
                  metadata=None) -> Path:
-    """The same messages written again by the mcap library's own Writer (as a recorder
-    built on mcap/mcap_ros2 would: zstd chunks), optionally with topics renamed."""
+    """
+    Write the same messages again with the mcap library's own Writer.
+
+    As a recorder built on mcap/mcap_ros2 would (zstd chunks), optionally with
+    topics renamed.
+    """
     from mcap.writer import CompressionType, Writer
     raw = open_raw(src)
     ts = typestore()
@@ -51,7 +55,8 @@ def rewrite_mcap(src, dst, *, chunk_size=64 * 1024, compression='zstd', rename=N
             w.add_metadata('rfnn_control', metadata)
         channels = {}
         for topic, mtype in raw.topic_types.items():
-            sid = w.register_schema(mtype, 'ros2msg', ts.generate_msgdef(mtype, ros_version=2)[0].encode())
+            msgdef = ts.generate_msgdef(mtype, ros_version=2)[0]
+            sid = w.register_schema(mtype, 'ros2msg', msgdef.encode())
             channels[topic] = w.register_channel(rename.get(topic, topic), 'cdr', sid)
         for topic, _, t, data in raw.messages:
             w.add_message(channels[topic], t, data, t)

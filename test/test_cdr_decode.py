@@ -1,6 +1,10 @@
-"""rfnn_control.cdr: the fast decoders the analysis uses for the 1 kHz topics
-agree with rosbags (an independent implementation) on every message rosbags
-writes, and refuse what is not exactly such a message."""
+"""
+The fast CDR decoders (rfnn_control.bag.cdr) against rosbags.
+
+The fast decoders the analysis uses for the 1 kHz topics agree with rosbags
+(an independent implementation) on every message rosbags writes, and refuse
+what is not exactly such a message.
+"""
 from __future__ import annotations
 
 from hypothesis import given, settings
@@ -20,8 +24,8 @@ stamps = st.tuples(st.integers(-2**31, 2**31 - 1), st.integers(0, 2**32 - 1))
 
 
 def _header(stamp, frame):
-    return T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](sec=stamp[0], nanosec=stamp[1]),
-                                    frame_id=frame)
+    time = T['builtin_interfaces/msg/Time'](sec=stamp[0], nanosec=stamp[1])
+    return T['std_msgs/msg/Header'](stamp=time, frame_id=frame)
 
 
 def _same(a, b):
@@ -65,8 +69,8 @@ def test_commands_clock_and_point_match_rosbags(data, labels, stamp, xyz):
     got = cdr.float64_multi_array(raw)
     assert _same(got.data, data) and got.data_offset == 3
     assert got.layout_dim == [(lb, i, 2 * i) for i, lb in enumerate(labels)]
-    c = T['rosgraph_msgs/msg/Clock'](clock=T['builtin_interfaces/msg/Time'](sec=stamp[0],
-                                                                           nanosec=stamp[1]))
+    c = T['rosgraph_msgs/msg/Clock'](clock=T['builtin_interfaces/msg/Time'](
+        sec=stamp[0], nanosec=stamp[1]))
     got = cdr.clock(bytes(TS.serialize_cdr(c, 'rosgraph_msgs/msg/Clock')))
     assert (got.clock.sec, got.clock.nanosec) == stamp
     p = T['geometry_msgs/msg/PointStamped'](header=_header(stamp, 'world'),
@@ -86,8 +90,12 @@ def test_not_plain_cdr_is_refused():
 
 
 def test_a_topic_the_fast_decoder_misreads_is_decoded_with_rosbags(monkeypatch, tmp_path):
-    """rosbags stays the authority: if the fast decoder disagrees with it on a
-    topic's first messages, the whole topic is decoded by rosbags."""
+    """
+    Check that rosbags stays the authority.
+
+    If the fast decoder disagrees with it on a topic's first messages, the
+    whole topic is decoded by rosbags.
+    """
     from rfnn_control.bag import reader as bagio
     from rfnn_control.core.simulation import simulate
     bag = tmp_path / 'bag'

@@ -1,5 +1,9 @@
-"""The free-running plant's command rule (rfnn_control.tools.transport) and the
-closed loop through it, in-process: late commands, stalls and the hold limit."""
+"""
+The free-running plant's command rule (rfnn_control.tools.transport), in-process.
+
+The rule and the closed loop through it: late commands, stalls and the hold
+limit.
+"""
 from __future__ import annotations
 
 import numpy as np
@@ -64,10 +68,13 @@ def _tail(r, name, n=500):
 
 
 def test_realtime_settings_ride_out_host_stalls():
-    """Stalls of 30-400 ms with jittered latency, config/realtime.yaml as the
-    nodes run it: the arm stops under friction during each stall (safe command
-    after hold_timeout), learning pauses after it, and the loop recovers
-    without chatter and with sane deadzone widths."""
+    """
+    Ride out stalls of 30-400 ms with jittered latency, config/realtime.yaml as the nodes run it.
+
+    The arm stops under friction during each stall (safe command after
+    hold_timeout), learning pauses after it, and the loop recovers without
+    chatter and with sane deadzone widths.
+    """
     r = _stalled_run()
     e = np.abs(r.error())
     assert not r.diverged
@@ -88,9 +95,13 @@ def test_learning_from_a_stall_pumps_the_deadzone_widths_and_the_loop_chatters()
 
 
 def test_paper_settings_chatter_with_a_transport_delay_and_realtime_settings_do_not():
-    """With the command acting 0.8-1.2 ms after its state, paper.yaml's RFNN
-    (at the realtime Λ) chatters at hundreds of Nm with its widths pumped to
-    d_max; realtime.yaml's input scale, width selector and rate do not."""
+    """
+    Delay the command 0.8-1.2 ms after its state: paper.yaml chatters, realtime.yaml does not.
+
+    paper.yaml's RFNN (at the realtime Λ) chatters at hundreds of Nm with its
+    widths pumped to d_max; realtime.yaml's input scale, width selector and
+    rate do not.
+    """
     lat = np.random.default_rng(0).uniform(0.8e-3, 1.2e-3, 5001)
     paper = load_config(overrides={'controller_node': {
         'controller': 'RFNN_WDFO', 'Lambda1': [100.0, 100.0], 'Lambda2': [100.0, 100.0]}})
@@ -103,9 +114,12 @@ def test_paper_settings_chatter_with_a_transport_delay_and_realtime_settings_do_
 
 @pytest.mark.parametrize('late', [0.08, 0.3])
 def test_hold_limit_costs_little_under_ordinary_jitter(late):
-    """8 % (30 %) of commands 1-5 ms late: dropping to the safe command after
-    3 ms costs at most 2x the RMS of holding up to 50 ms (measured: 1.0x, and
-    1.2x on joint 2 at 30 %)."""
+    """
+    Make 8 % (30 %) of commands 1-5 ms late.
+
+    Dropping to the safe command after 3 ms costs at most 2x the RMS of
+    holding up to 50 ms (measured: 1.0x, and 1.2x on joint 2 at 30 %).
+    """
     cfg = _realtime('RFNN_WDFO')
     lat = host_latency(3001, late=late)
     short, long_ = (run_transport(cfg, 3.0, lat, hold_timeout=h) for h in (0.003, 0.05))
