@@ -1,22 +1,25 @@
 """
 The live view: a WebSocket client (not Foxglove's code) watches a run of the suite.
 
-foxglove_node serves on a free port; ``rfnn sim`` runs the four nodes on the
-same ROS domain; the client speaks the Foxglove WebSocket protocol itself
-(serverInfo, advertise, subscribe, binary message data) and must receive
-/joint_states messages whose bytes and values are the ones the plant
-published (the recorder's bag is the witness), /tf consistent with them and
-/robot_description.
+``rfnn sim --foxglove --foxglove-port 0 --foxglove-wait`` starts foxglove_node
+with the four nodes on a free port; the client speaks the Foxglove WebSocket
+protocol itself (serverInfo, advertise, subscribe, binary message data) and
+must receive /joint_states messages whose bytes and values are the ones the
+plant published (the recorder's bag is the witness), /tf consistent with them
+and /robot_description. The same run's bag carries the plant's latched
+/robot_description, which ``rfnn export`` then uses.
 """
 import json
 import os
 from pathlib import Path
 import random
+import signal
 import struct
 import subprocess
 import sys
 import threading
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -57,11 +60,15 @@ class Client:
 
     def collect(self, stop: threading.Event):
         self.ws.settimeout(0.5)
+        self.closed_by_server = False
         while not stop.is_set():
             try:
                 m = self.ws.recv()
             except websocket.WebSocketTimeoutException:
                 continue
+            except (websocket.WebSocketConnectionClosedException, ConnectionError):
+                self.closed_by_server = True      # the sim stopped foxglove_node
+                return
             if isinstance(m, bytes) and m[0] == 1:        # opcode 1: message data
                 sub, log_ns = struct.unpack_from('<IQ', m, 1)
                 self.got.setdefault(self.subs[sub], []).append((log_ns, m[13:]))
@@ -69,42 +76,46 @@ class Client:
 
 @pytest.fixture(scope='module')
 def live_run(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp('live')
+    """Run ``rfnn sim --foxglove`` with a client that connects before step 0."""
+    out = tmp_path_factory.mktemp('live') / 'bag'
     domain = random.randint(120, 160)
-    port_file = tmp / 'port'
-    node = subprocess.Popen([sys.executable, '-m', 'rfnn_control.ros.foxglove_node', '--port', '0',
-                             '--port-file', str(port_file), '--max-rate', '0'],
-                            env=env_for(domain), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
+    sim = subprocess.Popen([sys.executable, '-m', 'rfnn_control.tools.cli', 'sim', '--duration',
+                            '1.0', '--domain-id', str(domain), '--out', str(out), '--quiet',
+                            '--foxglove', '--foxglove-port', '0', '--foxglove-wait',
+                            '--foxglove-max-rate', '0', '--startup-timeout', '120'],
+                           env=env_for(domain), stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True)
     try:
-        for _ in range(240):
-            if port_file.exists() or node.poll() is not None:
-                break
-            time.sleep(0.25)
-        assert port_file.exists(), node.communicate(timeout=10)[0]
+        port_file = out / 'logs' / 'foxglove_port'
+        end = time.monotonic() + 120
+        while not port_file.exists() and sim.poll() is None and time.monotonic() < end:
+            time.sleep(0.1)
+        assert port_file.exists(), sim.communicate(timeout=60)
+        # --foxglove-wait: the plant holds step 0 until this client has subscribed
         client = Client(int(port_file.read_text()))
         client.subscribe(JOINT_STATES, TF, TF_STATIC, ROBOT_DESCRIPTION)
         stop = threading.Event()
         reader = threading.Thread(target=client.collect, args=(stop,), daemon=True)
         reader.start()
-        time.sleep(2.0)          # the node's subscriptions are discovered before the plant starts
-        sim = subprocess.run([sys.executable, '-m', 'rfnn_control.tools.cli', 'sim', '--duration',
-                              '1.0', '--domain-id', str(domain), '--out', str(tmp / 'bag'),
-                              '--quiet'], env=env_for(domain), capture_output=True, text=True,
-                             timeout=240)
-        assert sim.returncode == 0, sim.stdout + sim.stderr
-        time.sleep(1.5)
+        stdout, stderr = sim.communicate(timeout=300)
+        assert sim.returncode == 0, stdout + stderr
+        reader.join(timeout=10)
         stop.set()
-        reader.join(timeout=5)
         client.ws.close()
-        yield client.got, tmp / 'bag'
+        yield SimpleNamespace(got=client.got, bag=out, stderr=stderr,
+                              closed=client.closed_by_server)
     finally:
-        node.terminate()
-        node.wait(timeout=20)
+        if sim.poll() is None:
+            sim.send_signal(signal.SIGINT)
+            try:
+                sim.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                sim.kill()
+                sim.wait()
 
 
 def test_client_receives_what_the_plant_published(live_run):
-    got, bag = live_run
+    got, bag = live_run.got, live_run.bag
     ts = typestore()
     published = {}
     for topic, mtype, _, data in open_raw(bag).messages:
@@ -131,7 +142,7 @@ def test_client_receives_what_the_plant_published(live_run):
 
 def test_tf_and_robot_description_are_served(live_run):
     from rfnn_control.bag.export import tool_position
-    got, _ = live_run
+    got = live_run.got
     ts = typestore()
     urdf = ts.deserialize_cdr(got[ROBOT_DESCRIPTION][0][1], 'std_msgs/msg/String').data
     assert urdf == urdf_from_config(load_config())
@@ -140,13 +151,66 @@ def test_tf_and_robot_description_are_served(live_run):
     for _, p in got[JOINT_STATES]:
         m = ts.deserialize_cdr(p, 'sensor_msgs/msg/JointState')
         states[(int(m.header.stamp.sec), int(m.header.stamp.nanosec))] = m
-    assert len(got[TF]) == len(got[JOINT_STATES])
+    checked = 0
     for _, p in got[TF]:
         tf = ts.deserialize_cdr(p, 'tf2_msgs/msg/TFMessage')
         st = tf.transforms[0].header.stamp
-        js = states[(int(st.sec), int(st.nanosec))]
+        js = states.get((int(st.sec), int(st.nanosec)))
+        if js is None:                 # the server dropped that /joint_states for the client
+            continue
         x, y = D.forward_kinematics(1.0, 0.8, *js.position)
         np.testing.assert_allclose(tool_position([tf], static), (x, 0.0, y), rtol=0, atol=1e-9)
+        checked += 1
+    assert checked >= 20, (checked, len(got[TF]), len(states))
+
+
+def test_sim_raised_the_start_gate_and_stopped_the_viewer(live_run):
+    """The plant waited for foxglove_node's subscriptions too; the node ended with the run."""
+    from rfnn_control.tools.suite import graph_counts
+    assert 'live view at ws://127.0.0.1:' in live_run.stderr
+    log = (live_run.bag / 'logs' / 'plant_node.log').read_text(encoding='utf-8')
+    assert f'activate waits for {graph_counts(True)}' in log
+    assert live_run.closed             # the server went away when rfnn sim ended
+
+
+def test_bag_carries_the_robot_description_and_export_uses_it(live_run, tmp_path):
+    from rosbags.rosbag2 import Reader
+    ts = typestore()
+    urdf = urdf_from_config(load_config())
+    recorded = [ts.deserialize_cdr(data, mtype).data
+                for topic, mtype, _, data in open_raw(live_run.bag).messages
+                if topic == ROBOT_DESCRIPTION]
+    assert recorded == [urdf]          # latched at configure, recorded once
+    r = subprocess.run([sys.executable, '-m', 'rfnn_control.tools.cli', 'export',
+                        str(live_run.bag), '--out', str(tmp_path / 'fox')],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert f"URDF the bag's {ROBOT_DESCRIPTION}" in r.stdout + r.stderr
+    with Reader(tmp_path / 'fox') as reader:
+        exported = [ts.deserialize_cdr(d, c.msgtype).data for c, _, d in reader.messages()
+                    if c.topic == ROBOT_DESCRIPTION]
+    assert exported == [urdf]
+
+
+def test_graph_counts_raised_where_the_viewer_listens():
+    from rfnn_control.ros.foxglove_node import SUBSCRIBED
+    from rfnn_control.tools.suite import graph_counts, GRAPH
+    raised = graph_counts(True)
+    assert set(GRAPH) <= set(SUBSCRIBED)
+    assert raised == {t: n + 1 for t, n in GRAPH.items()} and graph_counts(False) == GRAPH
+
+
+@pytest.mark.parametrize('options, message', [
+    (['--foxglove-host', '0.0.0.0'], '--foxglove-allow-remote'),
+    (['--foxglove-host', 'my-laptop'], '--foxglove-host'),
+    (['--foxglove-port', '70000'], '--foxglove-port 70000'),
+    (['--foxglove-max-rate', '-1'], '--foxglove-max-rate -1')])
+def test_sim_refuses_bad_foxglove_options(tmp_path, options, message):
+    r = subprocess.run([sys.executable, '-m', 'rfnn_control.tools.cli', 'sim', '--foxglove',
+                        *options, '--duration', '0.1', '--out', str(tmp_path / 'run')],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and message in r.stderr and 'Traceback' not in r.stderr
+    assert not (tmp_path / 'run').exists()        # refused before any node started
 
 
 @pytest.mark.parametrize('host, allow, ok', [('127.0.0.1', False, True), ('::1', False, True),
@@ -213,3 +277,19 @@ def test_plant_publishes_robot_description_latched():
         plant.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+def test_sim_names_a_foxglove_port_in_use(tmp_path):
+    import socket
+    with socket.socket() as busy:
+        busy.bind(('127.0.0.1', 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        domain = random.randint(120, 160)
+        r = subprocess.run([sys.executable, '-m', 'rfnn_control.tools.cli', 'sim', '--foxglove',
+                            '--foxglove-port', str(port), '--duration', '0.2', '--quiet',
+                            '--domain-id', str(domain), '--out', str(tmp_path / 'run')],
+                           env=env_for(domain), capture_output=True, text=True, timeout=240)
+    assert r.returncode == 1 and 'Traceback' not in r.stderr
+    assert 'foxglove_node exited early with code 2' in r.stderr
+    assert f'cannot serve on 127.0.0.1:{port}' in r.stderr

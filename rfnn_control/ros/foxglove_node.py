@@ -34,6 +34,8 @@ DEFAULT_HOST, DEFAULT_PORT = '127.0.0.1', 8765
 DEFAULT_MAX_RATE = 100.0      # Hz per topic: a screen needs no 1 kHz
 LATCHED = (ROBOT_DESCRIPTION, TF_STATIC, REFERENCE_PATH)
 STAMPED = tuple(t for t in TOPICS if t not in (CLOCK, COMMANDS))   # types with a Header first
+# the ROS topics the node subscribes to (rfnn sim raises the plant's start gate by one on each)
+SUBSCRIBED = tuple(TOPICS)
 
 
 class StartupError(Exception):
@@ -55,6 +57,10 @@ def parse_args(argv=None):
                         'the URDF and the reference path come from it')
     p.add_argument('--port-file', default=None,
                    help='write the port actually bound to this file once serving')
+    p.add_argument('--wait-for-client', action='store_true',
+                   help='subscribe to the ROS topics only once a client has subscribed to a '
+                        "channel (a plant that waits for this node's subscriptions then holds "
+                        'step 0 until a viewer is there)')
     return p.parse_args(argv)
 
 
@@ -81,6 +87,7 @@ def _listener(bridge):
     class Listener(ServerListener):
 
         def on_subscribe(self, client, channel):
+            bridge.client_subscribed.set()
             if channel.topic in LATCHED:
                 bridge.resend_latched(channel.topic)
 
@@ -110,6 +117,7 @@ class FoxgloveBridge:
                         TF_STATIC: self.mk.tf(0, fixed),
                         REFERENCE_PATH: self.mk.path_marker(0, path)}
         self.lock = threading.Lock()
+        self.client_subscribed = threading.Event()    # set from the server's thread
         self.server = foxglove.start_server(name='rfnn_control', host=host, port=port,
                                             capabilities=[Capability.Time],
                                             server_listener=_listener(self))
@@ -179,9 +187,11 @@ def run(argv=None) -> int:
             f.write(str(port))
         os.replace(args.port_file + '.tmp', args.port_file)
     print(f'foxglove_node: serving ws://{args.host}:{port} (open it in Foxglove: '
-          'Open connection > Foxglove WebSocket)', flush=True)
+          'Open connection > Foxglove WebSocket)'
+          + ('; the ROS topics are subscribed once a client subscribes' if args.wait_for_client
+             else ''), flush=True)
     try:
-        return _spin(bridge)
+        return _spin(bridge, args.wait_for_client)
     finally:
         bridge.stop()
 
@@ -191,7 +201,7 @@ def _base_files():
     return [default_config_dir() / 'paper.yaml']
 
 
-def _spin(bridge) -> int:
+def _spin(bridge, wait_for_client: bool = False) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
@@ -202,10 +212,22 @@ def _spin(bridge) -> int:
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                      reliability=ReliabilityPolicy.BEST_EFFORT,
                      durability=DurabilityPolicy.VOLATILE)
-    for topic, type_name in TOPICS.items():
-        def forward(data, t=topic):
-            bridge.forward(t, data, time.monotonic_ns())
-        node.create_subscription(_msg_class(type_name), topic, forward, qos, raw=True)
+
+    def subscribe():
+        for topic in SUBSCRIBED:
+            def forward(data, t=topic):
+                bridge.forward(t, data, time.monotonic_ns())
+            node.create_subscription(_msg_class(TOPICS[topic]), topic, forward, qos, raw=True)
+
+    if wait_for_client:    # subscribe in the executor's thread once a client is there
+        def poll():
+            if bridge.client_subscribed.is_set():
+                waiting.cancel()
+                subscribe()
+                node.get_logger().info('a client subscribed: subscribing to the ROS topics')
+        waiting = node.create_timer(0.05, poll)
+    else:
+        subscribe()
     node.create_timer(1.0, bridge.resend_latched)
     try:
         rclpy.spin(node)

@@ -9,7 +9,9 @@ topic has its subscribers (controller, trajectory node, recorder); runs the
 simulated duration; deactivates and cleans up the managed nodes, then stops
 every node with SIGINT (the recorder last, so it gets every message); prints a
 summary computed from the bag. Exits non-zero with the failing node's log tail
-if a node fails or refuses a transition.
+if a node fails or refuses a transition. ``--foxglove`` adds foxglove_node
+(the live view, docs/visualization.md), and the plant waits for its
+subscriptions too.
 """
 from __future__ import annotations
 
@@ -45,6 +47,30 @@ GRAPH = {
     ifc.TRAJECTORY: 2,         # controller, recorder
     ifc.POINT: 1,              # recorder
 }
+FOXGLOVE = 'foxglove_node'     # the live view, with --foxglove
+
+
+def graph_counts(foxglove: bool = False) -> dict:
+    """
+    Return what the plant waits for: :data:`GRAPH`, one more where foxglove_node listens.
+
+    Parameters
+    ----------
+    foxglove : bool
+        foxglove_node runs with the suite (``--foxglove``).
+
+    Returns
+    -------
+    dict
+        Topic -> subscriptions besides the plant's own.
+
+    """
+    if not foxglove:
+        return dict(GRAPH)
+    from ..ros.foxglove_node import SUBSCRIBED
+
+    # raised, not merely met: else the plant could start before the recorder joined
+    return {t: n + (t in SUBSCRIBED) for t, n in GRAPH.items()}
 
 
 def add_arguments(name, parser):
@@ -84,6 +110,28 @@ def add_arguments(name, parser):
                              '(default 50; without the permission the nodes warn and run '
                              'normally)')
     split_hosts.add_arguments(parser)
+    _add_foxglove_arguments(parser)
+
+
+def _add_foxglove_arguments(parser):
+    from ..ros import foxglove_node as fg
+
+    g = parser.add_argument_group('live view (foxglove_node, docs/visualization.md)')
+    g.add_argument('--foxglove', action='store_true',
+                   help='serve the run over the Foxglove WebSocket protocol while it happens')
+    g.add_argument('--foxglove-host', default=fg.DEFAULT_HOST,
+                   help=f'address to listen on (default {fg.DEFAULT_HOST}; a non-loopback '
+                        'address needs --foxglove-allow-remote)')
+    g.add_argument('--foxglove-port', type=int, default=fg.DEFAULT_PORT,
+                   help=f'TCP port (default {fg.DEFAULT_PORT}; 0 = any free port)')
+    g.add_argument('--foxglove-allow-remote', action='store_true',
+                   help='allow a --foxglove-host that is not a loopback address (unencrypted)')
+    g.add_argument('--foxglove-max-rate', type=float, default=fg.DEFAULT_MAX_RATE,
+                   help='messages per second per topic to the viewer (default '
+                        f'{fg.DEFAULT_MAX_RATE:g}; 0 = all)')
+    g.add_argument('--foxglove-wait', action='store_true',
+                   help='the plant holds step 0 until a Foxglove client has subscribed '
+                        '(bounded by --startup-timeout)')
 
 
 DEFAULT_RT_PRIORITY = 50     # SCHED_FIFO of plant and controller (ros2_control's default 50)
@@ -155,15 +203,19 @@ class Suite:
         self.lifecycle = None      # LifecycleDriver of the managed nodes
         self.active = []           # managed nodes activated, in order
         self.hosts = None          # split_hosts.SplitHosts: the nodes on two hosts
+        self.foxglove = None       # foxglove_node's options (list), with --foxglove
+        self.foxglove_url = None   # ws://host:port once it serves
 
     def start(self):
         self.logs.mkdir(parents=True, exist_ok=True)
         meta_file = self.logs / 'run_metadata.yaml'
         meta_file.write_text(yaml.safe_dump(self.metadata, sort_keys=False), encoding='utf-8')
+        if self.foxglove is not None:
+            self._spawn_foxglove()
         self._spawn('recorder_node', ['-o', str(self.out), '--metadata-file', str(meta_file)], {})
         self._spawn('controller_node', self.rt, self.overrides.get('controller_node', {}))
         self._spawn('trajectory_node', [], self.overrides.get('trajectory_node', {}))
-        wait = [a for t, n in GRAPH.items() for a in ('--wait-for', f'{t}={n}')]
+        wait = [a for t, n in self.wait_spec().items() for a in ('--wait-for', f'{t}={n}')]
         self._spawn('plant_node',
                     ['--duration', repr(self.duration), '--progress', *wait, *self.rt],
                     self.overrides.get('plant_node', {}), stdout=subprocess.PIPE)
@@ -172,6 +224,34 @@ class Suite:
         if self.hosts is not None:
             self.hosts.start_faults(self)
         self.bring_up()
+
+    def wait_spec(self) -> dict:
+        """Return the plant's ``--wait-for`` counts (:func:`graph_counts`)."""
+        return graph_counts(self.foxglove is not None)
+
+    def _spawn_foxglove(self):
+        # the node reads its config (URDF, reference path) from files, not --ros-args
+        over = self.logs / 'foxglove_params.yaml'
+        over.write_text(yaml.safe_dump({n: {'ros__parameters': p}
+                                        for n, p in self.overrides.items()}), encoding='utf-8')
+        files = [a for f in (*self.params_files, over) for a in ('--params-file', str(f))]
+        log = open(self.logs / f'{FOXGLOVE}.log', 'w', encoding='utf-8')
+        self.files[FOXGLOVE] = log
+        self.procs[FOXGLOVE] = subprocess.Popen(
+            [sys.executable, '-m', f'rfnn_control.ros.{FOXGLOVE}', *self.foxglove, *files,
+             '--port-file', str(self.logs / 'foxglove_port')],
+            env=self.env, stdout=log, stderr=log, stdin=subprocess.DEVNULL, text=True,
+            start_new_session=True)
+
+    def serving(self):
+        """Return foxglove_node's ws:// address the first time its port file is seen."""
+        port_file = self.logs / 'foxglove_port'
+        if self.foxglove_url is None and self.foxglove is not None and port_file.exists():
+            host = self.foxglove[self.foxglove.index('--host') + 1]
+            host = f'[{host}]' if ':' in host else host
+            self.foxglove_url = f"ws://{host}:{port_file.read_text(encoding='utf-8')}"
+            return self.foxglove_url
+        return None
 
     def bring_up(self):
         """Configure every managed node, then activate the controller, then the plant."""
@@ -259,8 +339,9 @@ class Suite:
         """Bring the managed nodes down; SIGINT plant, controller, trajectory node, recorder."""
         self.bring_down()
         codes = {}
-        for node in ('plant_node', 'controller_node', 'trajectory_node'):
-            codes[node] = self.stop(node)
+        for node in ('plant_node', 'controller_node', 'trajectory_node', FOXGLOVE):
+            if node in self.procs:
+                codes[node] = self.stop(node)
         codes['recorder_node'] = self.stop('recorder_node', timeout=30.0)
         for f in self.files.values():
             f.flush()
@@ -327,11 +408,13 @@ def run(name, args) -> int:
     metadata['realtime_priority'] = str(prio)
     try:
         hosts = split_hosts.from_args(args)
+        foxglove = foxglove_options(args)
     except (ValueError, OSError) as exc:
         print(f'rfnn sim: {exc}', file=sys.stderr)
         return 2
     suite = Suite(out, overrides, args.duration, env, files[1:], metadata, realtime_priority=prio,
                   dt=config['plant_node']['dt'], startup_timeout=args.startup_timeout)
+    suite.foxglove = foxglove
     if hosts is not None:
         print(f'rfnn sim: two hosts: {hosts.describe()}', file=sys.stderr)
         suite.hosts = hosts
@@ -356,9 +439,9 @@ def run(name, args) -> int:
             node = next(iter(bad))
             error = f'{node} exited with code {bad[node]}'
     if error and not interrupted:
-        node = error.split()[0] if error.split()[0] in NODES else None
+        node = error.split()[0] if error.split()[0] in suite.procs else None
         print(f'rfnn sim: failed: {error}', file=sys.stderr)
-        for n in ([node] if node else NODES):
+        for n in ([node] if node else suite.procs):
             print(f"  {n} log ({suite.logs / (n + '.log')}):\n{suite.log_tail(n)}",
                   file=sys.stderr)
         return 1
@@ -368,6 +451,49 @@ def run(name, args) -> int:
         print(f'rfnn sim: recorded to {out}, but it cannot be summarised: {exc}', file=sys.stderr)
         return 1
     return 130 if interrupted else 0
+
+
+def foxglove_options(args):
+    """
+    Return foxglove_node's command-line options for ``--foxglove``, or None without it.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``rfnn sim``'s options.
+
+    Returns
+    -------
+    list of str or None
+        ``--host``, ``--port``, ``--max-rate`` (and ``--allow-remote``,
+        ``--wait-for-client`` when asked for).
+
+    Raises
+    ------
+    ValueError
+        A bad --foxglove-* value (the message names it), or --split-hosts.
+
+    """
+    if not args.foxglove:
+        return None
+    from ..ros.foxglove_node import check_host, StartupError
+
+    if getattr(args, 'split_hosts', False):
+        raise ValueError('--foxglove with --split-hosts: the hosts are network namespaces, '
+                         "a viewer on this machine's loopback cannot reach them")
+    try:
+        check_host(args.foxglove_host, args.foxglove_allow_remote)
+    except StartupError as exc:
+        raise ValueError(str(exc).replace('--host', '--foxglove-host', 1)
+                         .replace('--allow-remote', '--foxglove-allow-remote')) from None
+    if not 0 <= args.foxglove_port <= 65535:
+        raise ValueError(f'--foxglove-port {args.foxglove_port}: must be in [0, 65535]')
+    if not args.foxglove_max_rate >= 0 or not math.isfinite(args.foxglove_max_rate):
+        raise ValueError(f'--foxglove-max-rate {args.foxglove_max_rate}: must be >= 0')
+    return ['--host', args.foxglove_host, '--port', str(args.foxglove_port), '--max-rate',
+            repr(float(args.foxglove_max_rate)),
+            *(['--allow-remote'] if args.foxglove_allow_remote else []),
+            *(['--wait-for-client'] if args.foxglove_wait else [])]
 
 
 def _monitor(suite: Suite, args):
@@ -389,11 +515,18 @@ def _monitor(suite: Suite, args):
                 return f'{node} exited early with code {rc}'
             k, n, rate = suite.progress
             now = time.monotonic()
+            url = suite.serving()
+            if url is not None:
+                print(f'rfnn sim: live view at {url} (Foxglove: Open connection > Foxglove '
+                      'WebSocket)' + ('; the plant waits for a client' if args.foxglove_wait
+                                      else ''), file=sys.stderr, flush=True)
             if k == 0 and now - suite.started_at > args.startup_timeout and \
                     suite.procs['plant_node'].poll() is None:
-                return ('plant_node: the nodes did not find each other within '
-                        f'{args.startup_timeout:g} s (plant_node waits for {GRAPH}); '
-                        'see the logs')
+                waits = getattr(args, 'foxglove_wait', False)
+                viewer = ' or no Foxglove client subscribed' if waits else ''
+                return (f'plant_node: the nodes did not find each other{viewer} within '
+                        f'{args.startup_timeout:g} s (plant_node waits for '
+                        f'{suite.wait_spec()}); see the logs')
             if bar is not None:
                 bar.n = k
                 bar.set_postfix_str(f'{rate:.2f} sim s/wall s')
