@@ -72,3 +72,13 @@ def test_network_cleans_up_and_names_are_unique():
         net.set_link(link, False)
         net.set_link(link, True)
     assert a not in os.listdir(netns.NETNS_DIR) and b not in os.listdir(netns.NETNS_DIR)
+
+
+def test_unavailable_says_why(monkeypatch):
+    monkeypatch.setattr(os, 'geteuid', lambda: 1000)
+    assert 'need root (running as uid 1000)' in netns.unavailable()
+    monkeypatch.setattr(os, 'geteuid', lambda: 0)
+    monkeypatch.setattr(netns.shutil, 'which', lambda name: None if name == 'iptables' else '/x')
+    assert 'iptables is not installed' in netns.unavailable(need_iptables=True)
+    monkeypatch.setattr(netns.shutil, 'which', lambda name: None)
+    assert 'ip command (iproute2) is not installed' in netns.unavailable()

@@ -24,6 +24,7 @@ written to ``<out>/logs/link_faults.yaml``.
 """
 from __future__ import annotations
 
+import atexit
 import os
 import tempfile
 import threading
@@ -102,6 +103,7 @@ class SplitHosts:
         fd, self.profile = tempfile.mkstemp(prefix='rfnn_split_hosts_', suffix='.xml')
         with os.fdopen(fd, 'w', encoding='utf-8') as f:
             f.write(WRITER_PROFILE)
+        atexit.register(self._remove_profile)     # also if the run never gets to close()
         try:
             self.ns = {h: self.net.add_host(h) for h in 'ab'}
             self.link = self.net.connect(self.ns['a'], self.ns['b'])
@@ -110,7 +112,7 @@ class SplitHosts:
                 self.net.set_loss(self.ns['b'], self.link.ifname[1], packet_loss)
         except BaseException:
             self.net.close()
-            os.unlink(self.profile)
+            self._remove_profile()
             raise
 
     def describe(self) -> str:
@@ -251,6 +253,9 @@ class SplitHosts:
             self._restore.__exit__(None, None, None)
             self._restore = None
         self.net.close()
+        self._remove_profile()
+
+    def _remove_profile(self):
         if os.path.exists(self.profile):
             os.unlink(self.profile)
 
