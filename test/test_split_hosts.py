@@ -117,9 +117,11 @@ def test_free_running_rides_out_a_link_cut_in_a_position_hold(tmp_path):
     assert np.all(np.isfinite(d['q_1'])) and len(d['q_1']) == 5001   # the clock kept going
     held = np.abs(d['q_1'][a:b + 1] - d['q_1'][a])
     assert np.max(held) < 0.015, 'hold: droop of a few mrad, zero torque falls ~90 mrad'
+    # stable at the end, not diverged (~rad): 2e-5 rad on a quiet host, 16 mrad seen
+    # with 6 runnable processes on 2 cores, where further controller stalls trip the hold
     last = d['t'] > d['t'][-1] - 1.0
     for j in (1, 2):
-        assert np.max(np.abs(d[f'qref_{j}'][last] - d[f'q_{j}'][last])) < 5e-3
+        assert np.max(np.abs(d[f'qref_{j}'][last] - d[f'q_{j}'][last])) < 0.05
     assert any('gap from' in n and '/rfnn_controller/signals' in n for n in rec.notes)
     st = next(iter(rec.diagnostics[-1][1].values()))
     assert int(st['watchdog_trips']) >= 1 and 'mrad' in st['last_outage'], st
