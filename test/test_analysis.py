@@ -1,4 +1,8 @@
-"""rfnn analyze / compare on bags written from in-process runs: the same numbers, two readers agree."""
+"""
+Check rfnn analyze / compare on bags written from in-process runs.
+
+The same numbers as in-process, and two independent readers agree.
+"""
 import json
 import re
 
@@ -17,8 +21,8 @@ def test_bag_arrays_are_the_in_process_signals_bit_for_bit():
     assert rec.status == 'complete' and not rec.missing and not rec.notes
     assert np.array_equal(rec.k, np.arange(len(res.t)))
     assert np.array_equal(rec.t, res.t)
-    for name in ('q_1', 'q_2', 'qd_1', 'qd_2', 'qref_1', 'qref_2', 'qdref_2', 'qddref_1', 'xref', 'yref',
-                 'z_1', 'z_2', 'Tf_1', 'Tf_2', 'TL_2', *SIGNAL_NAMES):
+    for name in ('q_1', 'q_2', 'qd_1', 'qd_2', 'qref_1', 'qref_2', 'qdref_2', 'qddref_1',
+                 'xref', 'yref', 'z_1', 'z_2', 'Tf_1', 'Tf_2', 'TL_2', *SIGNAL_NAMES):
         assert np.array_equal(rec.data[name], res[name]), name
     # /joint_states effort at k is the torque over step k-1 -> k: shifted back onto row k-1
     for j in (1, 2):
@@ -30,8 +34,9 @@ def test_bag_arrays_are_the_in_process_signals_bit_for_bit():
 
 def test_metrics_from_the_bag_equal_the_in_process_numbers_exactly():
     res, rec = run(), read_bag(bag())
-    kw = dict(transient=0.1, true_params=analysis.true_parameters(res.settings['config'], {})[0],
-              controller='RFNN_WDFO')
+    kw = {'transient': 0.1,
+          'true_params': analysis.true_parameters(res.settings['config'], {})[0],
+          'controller': 'RFNN_WDFO'}
     from_bag = analysis.compute_metrics(analysis.recording_data(rec), **kw)
     in_process = analysis.compute_metrics(analysis.sim_data(res), **kw)
     assert from_bag == in_process
@@ -41,7 +46,8 @@ def test_metrics_from_the_bag_equal_the_in_process_numbers_exactly():
         assert m['rms'] == rms(e[:, j - 1])
         assert m['max_abs'] == float(np.max(np.abs(e[:, j - 1])))
         assert m['rms_after_transient'] == rms(e[100:, j - 1])
-    assert from_bag['effort']['commanded']['joint1']['peak'] == float(np.max(np.abs(res['tau_d_1'])))
+    peak = float(np.max(np.abs(res['tau_d_1'])))
+    assert from_bag['effort']['commanded']['joint1']['peak'] == peak
     assert from_bag['effort']['applied']['joint1']['rms'] == rms(res['tau_1'][:-1])
     assert from_bag['estimates']['sigma0_hat_1']['true'] == 775.0
     assert from_bag['estimates']['d_plus_hat_1']['true'] == 60.5
@@ -49,7 +55,7 @@ def test_metrics_from_the_bag_equal_the_in_process_numbers_exactly():
 
 
 def _plain(x):
-    """rosbags dataclasses and mcap_ros2 namespaces as comparable plain values."""
+    """Return rosbags dataclasses and mcap_ros2 namespaces as comparable plain values."""
     if isinstance(x, (str, bytes, bool, int, float)) or x is None:
         return x
     if isinstance(x, np.ndarray):
@@ -61,22 +67,25 @@ def _plain(x):
     fields = getattr(x, '__dataclass_fields__', None)
     names = list(fields) if fields else list(getattr(x, '__slots__', None) or vars(x))
     return {n: _plain(getattr(x, n)) for n in names
-            if not n.startswith('_') and not n.isupper()}   # skip rosbags' constants (OK, WARN ...)
+            # skip rosbags' constants (OK, WARN ...)
+            if not n.startswith('_') and not n.isupper()}
 
 
 @pytest.mark.parametrize('which', ['rosbags_writer', 'mcap_writer'])
 def test_an_independent_reader_sees_the_same_messages(tmp_path, which):
-    """mcap + mcap_ros2 (their own CDR decoder) against rosbags' reader and typestore."""
+    """Compare mcap + mcap_ros2 (their own CDR decoder) with rosbags' reader and typestore."""
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
-    path = mcap_of(bag()) if which == 'rosbags_writer' else rewrite_mcap(bag(), tmp_path / 'b.mcap')
+    path = (mcap_of(bag()) if which == 'rosbags_writer'
+            else rewrite_mcap(bag(), tmp_path / 'b.mcap'))
     raw = open_raw(path)
     ts = typestore()
     ours = [(t, lt, _plain(ts.deserialize_cdr(d, ty))) for t, ty, lt, d in raw.messages]
     with open(path, 'rb') as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])
-        theirs = [(c.topic, m.log_time, _plain(dec)) for _, c, m, dec in reader.iter_decoded_messages()]
+        theirs = [(c.topic, m.log_time, _plain(dec))
+                  for _, c, m, dec in reader.iter_decoded_messages()]
     assert len(ours) == len(theirs) > 0
     key = lambda x: (x[1], x[0])   # noqa: E731 - same log time on one topic never happens here
     ours.sort(key=key)
@@ -92,7 +101,8 @@ def test_an_independent_reader_sees_the_same_messages(tmp_path, which):
 
 def test_analyze_cli_writes_metrics_and_a_report_with_existing_figures(tmp_path, capsys):
     out = tmp_path / 'out'
-    assert main(['analyze', str(bag()), '--out', str(out), '--transient', '0.1', '--check-sim']) == 0
+    assert main(['analyze', str(bag()), '--out', str(out), '--transient', '0.1',
+                 '--check-sim']) == 0
     printed = capsys.readouterr().out
     assert str(out / 'report.md') in printed
     m = json.loads((out / 'metrics.json').read_text(), parse_constant=lambda c: pytest.fail(c))
@@ -117,7 +127,8 @@ def test_case_iii_instants_come_from_the_recording_and_are_marked(tmp_path):
     out = tmp_path / 'out'
     assert main(['analyze', str(bag('III_i', 'RFNN_WDFO', 1.05)), '--out', str(out)]) == 0
     m = json.loads((out / 'metrics.json').read_text())
-    assert [e['t'] for e in m['run']['events']] == [1.0]          # the impulse; 3 s is past the end
+    # the impulse; 3 s is past the end
+    assert [e['t'] for e in m['run']['events']] == [1.0]
     assert any('t = 3 s' in n and 'outside the recording' in n for n in m['notes'])
     report = (out / 'report.md').read_text()
     assert 'disturbance instants' in report and 'impulse' in report
@@ -128,7 +139,8 @@ def test_case_given_on_the_command_line_when_the_bag_does_not_record_it(tmp_path
     assert rec.metadata == {}
     m = analysis.analyze_recording(rec, tmp_path / 'a', case='III_i', draw=False)
     assert m['run']['case'] == 'III_i' and '--case' in m['run']['case_source']
-    assert m['estimates']['sigma0_hat_1']['true'].startswith('unknown')   # no parameters in the bag
+    # no parameters in the bag
+    assert m['estimates']['sigma0_hat_1']['true'].startswith('unknown')
     assert m['run']['geometry']['source'].startswith('assumed')
 
 
@@ -139,15 +151,18 @@ def test_true_values_from_parameter_events(tmp_path):
     config = run().settings['config']['plant_node']
     params = []
     for name in ('sigma0', 'sigma1', 'sigma2', 'a', 'deadzone_plus', 'deadzone_minus'):
-        params.append(T['rcl_interfaces/msg/Parameter'](name=name, value=T['rcl_interfaces/msg/ParameterValue'](
+        value = T['rcl_interfaces/msg/ParameterValue'](
             type=8, bool_value=False, integer_value=0, double_value=0.0, string_value='',
-            byte_array_value=np.zeros(0, np.uint8), bool_array_value=np.zeros(0, bool), integer_array_value=np.zeros(0, np.int64),
-            double_array_value=np.array(config[name], dtype=float), string_array_value=[])))
+            byte_array_value=np.zeros(0, np.uint8), bool_array_value=np.zeros(0, bool),
+            integer_array_value=np.zeros(0, np.int64),
+            double_array_value=np.array(config[name], dtype=float), string_array_value=[])
+        params.append(T['rcl_interfaces/msg/Parameter'](name=name, value=value))
     ev = T['rcl_interfaces/msg/ParameterEvent'](
         stamp=T['builtin_interfaces/msg/Time'](sec=0, nanosec=0), node='/plant_node',
         new_parameters=params, changed_parameters=[], deleted_parameters=[])
     path = write_bag(run(), tmp_path / 'pe', metadata=False,
-                     extra_topics={'/parameter_events': [(0, 'rcl_interfaces/msg/ParameterEvent', ev)]})
+                     extra_topics={'/parameter_events': [
+                         (0, 'rcl_interfaces/msg/ParameterEvent', ev)]})
     rec = read_bag(path)
     assert rec.parameters['plant_node']['sigma0'] == [775.0, 523.0]
     m = analysis.analyze_recording(rec, tmp_path / 'a', draw=False)
@@ -156,10 +171,13 @@ def test_true_values_from_parameter_events(tmp_path):
 
 
 def test_table3_reduction_rates_are_relative_to_the_first_run():
-    rows = [{'rms_link1': 3.0e-3, 'rms_link2': 2.62e-4}, {'rms_link1': 2.8e-3, 'rms_link2': 8.97e-6},
-            {'rms_link1': 3.72e-4, 'rms_link2': 2.62e-4}, {'rms_link1': 1.73e-4, 'rms_link2': 2.93e-6}]
+    rows = [{'rms_link1': 3.0e-3, 'rms_link2': 2.62e-4},
+            {'rms_link1': 2.8e-3, 'rms_link2': 8.97e-6},
+            {'rms_link1': 3.72e-4, 'rms_link2': 2.62e-4},
+            {'rms_link1': 1.73e-4, 'rms_link2': 2.93e-6}]
     t = analysis.table3(rows)
-    assert [round(r['reduction_link1_percent']) for r in t] == [100, 93, 12, 6]    # the paper's row
+    # the paper's row
+    assert [round(r['reduction_link1_percent']) for r in t] == [100, 93, 12, 6]
     assert [round(r['reduction_link2_percent']) for r in t] == [100, 3, 100, 1]
 
 
@@ -194,9 +212,11 @@ def test_figures_take_in_process_data_and_tolerate_missing_signals(tmp_path):
     res = run()
     assert figures.fig7({**res.signals, 't': res.t}, tmp_path / 'a.png').stat().st_size > 10_000
     # only the state: every other panel says "not recorded" instead of failing
-    assert figures.fig7({'t': res.t, 'q_1': res['q_1'], 'q_2': res['q_2']}, tmp_path / 'b.png').is_file()
+    assert figures.fig7({'t': res.t, 'q_1': res['q_1'], 'q_2': res['q_2']},
+                        tmp_path / 'b.png').is_file()
     assert figures.fig_errors_overlay({'x': (res.t, res.error())}, tmp_path / 'c.png').is_file()
-    assert figures.fig_u_vs_tau({'x': (res.t, res['u_1'], res['tau_1'])}, tmp_path / 'd.png').is_file()
+    assert figures.fig_u_vs_tau({'x': (res.t, res['u_1'], res['tau_1'])},
+                                tmp_path / 'd.png').is_file()
 
 
 def test_a_time_axis_comes_from_the_data_s_own_sample_period():

@@ -1,4 +1,8 @@
-"""Bags that are truncated, empty, foreign or missing topics: clear messages, and what can be computed."""
+"""
+Bags that are truncated, empty, foreign or missing topics.
+
+Each gives clear messages, and what can be computed is.
+"""
 import json
 import shutil
 
@@ -12,7 +16,8 @@ from rfnn_control.tools.cli import main
 
 
 def analyze(capsys, path, out, *extra, figures=False):
-    rc = main(['analyze', str(path), '--out', str(out), *extra, *([] if figures else ['--no-figures'])])
+    rc = main(['analyze', str(path), '--out', str(out), *extra,
+               *([] if figures else ['--no-figures'])])
     cap = capsys.readouterr()
     return rc, cap.out, cap.err
 
@@ -48,9 +53,14 @@ def test_recorder_killed_no_metadata_yaml_and_the_mcap_cut_in_the_middle(tmp_pat
 
 @pytest.mark.parametrize('compression', ['', 'zstd', 'lz4'])
 def test_truncated_bare_mcap_keeps_the_complete_chunks(tmp_path, capsys, compression):
-    """An MCAP writer's chunks (as a recorder built on mcap would write): every complete
-    chunk is read; of the chunk cut in the middle, what its compression lets us decode."""
-    full = rewrite_mcap(bag(), tmp_path / 'full.mcap', chunk_size=32 * 1024, compression=compression,
+    """
+    Cut an MCAP writer's chunks (as a recorder built on mcap would write them).
+
+    Every complete chunk is read; of the chunk cut in the middle, what its
+    compression lets us decode.
+    """
+    full = rewrite_mcap(bag(), tmp_path / 'full.mcap', chunk_size=32 * 1024,
+                        compression=compression,
                         metadata={'case': 'I', 'controller': 'RFNN_WDFO'})
     assert read_bag(full).status == 'complete'
     data = full.read_bytes()
@@ -63,7 +73,8 @@ def test_truncated_bare_mcap_keeps_the_complete_chunks(tmp_path, capsys, compres
     assert cut_chunk
     if compression == '':
         assert 'complete messages were kept' in cut_chunk[0]
-    assert rec.metadata['controller'] == 'RFNN_WDFO'      # a metadata record written first survives
+    # a metadata record written first survives
+    assert rec.metadata['controller'] == 'RFNN_WDFO'
     assert_prefix_of_the_full_run(rec)
     rc, out, err = analyze(capsys, cut, tmp_path / 'a')
     assert rc == 0 and 'truncated' in err
@@ -113,10 +124,12 @@ def test_a_bag_from_another_program(tmp_path, capsys):
 
 
 def test_missing_topics_are_named_and_the_rest_is_computed(tmp_path, capsys):
-    path = bag(topics=('/joint_states', '/effort_controller/commands', '/reference/joint_trajectory'))
+    path = bag(topics=('/joint_states', '/effort_controller/commands',
+                       '/reference/joint_trajectory'))
     rc, out, err = analyze(capsys, path, tmp_path / 'a')
     assert rc == 0
-    for t in ('/plant/true_signals', '/rfnn_controller/signals', '/reference/point', '/plant/diagnostics'):
+    for t in ('/plant/true_signals', '/rfnn_controller/signals', '/reference/point',
+              '/plant/diagnostics'):
         assert f'missing topic {t}' in err
     m = json.loads((tmp_path / 'a' / 'metrics.json').read_text())
     assert set(m['missing_topics']) == {'/clock', '/reference/point', '/rfnn_controller/signals',
@@ -141,7 +154,8 @@ def test_remapped_topics(tmp_path, capsys):
     rc, _, err = analyze(capsys, src, tmp_path / 'a')
     assert rc == 0 and 'missing topic /joint_states' in err
     assert '--remap /joint_states:=/arm/joint_states' in err
-    rc, _, err = analyze(capsys, src, tmp_path / 'b', '--remap', '/joint_states:=/arm/joint_states')
+    rc, _, err = analyze(capsys, src, tmp_path / 'b', '--remap',
+                         '/joint_states:=/arm/joint_states')
     assert rc == 0 and 'missing topic' not in err
     m = json.loads((tmp_path / 'b' / 'metrics.json').read_text())
     assert m['tracking']['joint1']['rms'] == rms(run().error()[:, 0])
@@ -151,8 +165,10 @@ def test_a_contract_topic_with_the_wrong_type_is_ignored_with_a_message(tmp_path
     from rfnn_control.bag.reader import write_bag
     ts = typestore()
     S = ts.types['std_msgs/msg/String']
-    path = write_bag(run(), tmp_path / 'wt', topics=('/joint_states', '/reference/joint_trajectory'),
-                     extra_topics={'/plant/true_signals': [(0, 'std_msgs/msg/String', S(data='x'))]})
+    path = write_bag(run(), tmp_path / 'wt',
+                     topics=('/joint_states', '/reference/joint_trajectory'),
+                     extra_topics={'/plant/true_signals': [
+                         (0, 'std_msgs/msg/String', S(data='x'))]})
     rec = read_bag(path)
     assert any('/plant/true_signals has type std_msgs/msg/String' in n for n in rec.notes)
     assert '/plant/true_signals' in rec.missing
