@@ -31,7 +31,7 @@ def test_a_brief_floor_reports_every_field():
     ({'round_trips': 2.5}, 'round trips'), ({'priority': 100}, 'realtime-priority'),
     ({'priority': -1}, 'realtime-priority'), ({'period': 0.0}, 'period')])
 def test_nonsense_is_refused_naming_the_option(kw, word):
-    args = dict(round_trips=100, pace_steps=100, warmup=0, priority=0)
+    args = {'round_trips': 100, 'pace_steps': 100, 'warmup': 0, 'priority': 0}
     args.update(kw)
     with pytest.raises(F.FloorError, match=word):
         F.measure_floor(**args)

@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from rfnn_control.core import simulation
 from rfnn_control.core.delay_compensation import (advance, flight_segments,
                                                   IdentifiedPredictor, StatePredictor)
 from rfnn_control.core.params import default_config_dir, load_config, ParameterError
-from rfnn_control.core import simulation
 from rfnn_control.core.simulation import simulate
 from rfnn_control.core.trajectories import ReferenceSample
 from rfnn_control.tools import transport
