@@ -1,11 +1,12 @@
 """
-The compiled metrics-only loop (core/fast.py) runs the baselines as the logged path does.
+The compiled metrics-only loop (core/fast.py) runs the baselines and conditions as logged.
 
 Every baseline (CT_LuGre, PID_FF, IDEAL) in every case, with default and with
 changed nominal models, gains, clamps, plants and references: the metrics of
 ``fast.run_metrics`` must equal those of ``simulate()`` to the bit, and so
-must the step at which a diverging run stops. The paper variants' equality is
-in test_study.py.
+must the step at which a diverging run stops. Every controller under each
+real-arm condition (encoder, velocity estimate, noise, command delay, actuator
+lag, all at once) likewise. The paper variants' equality is in test_study.py.
 """
 import pytest
 
@@ -78,3 +79,50 @@ def test_baselines_track_in_the_compiled_loop():
                                2.0)['rms_after_1'] for c in BASELINES}
     assert len(set(rms.values())) == 3 and all(0.0 < v < 1e-4 for v in rms.values()), rms
     assert rms['IDEAL'] < rms['CT_LuGre']
+
+
+CONDITIONS = {
+    'encoder': {'encoder_counts_per_rev': 4096},
+    'difference': {'velocity_estimate': 'difference'},
+    'filtered': {'velocity_estimate': 'filtered', 'velocity_filter_hz': 200.0},
+    'noise': {'position_noise_std': 1e-5, 'noise_seed': 3},
+    'delay': {'command_delay_steps': 2},
+    'lag': {'actuator_lag_s': 0.002},
+    'all': {'encoder_counts_per_rev': 65536, 'velocity_estimate': 'filtered',
+            'position_noise_std': 1e-6, 'command_delay_steps': 1, 'actuator_lag_s': 0.001,
+            'substeps': 3},
+}
+
+
+@pytest.mark.parametrize('condition', CONDITIONS)
+@pytest.mark.parametrize('controller', ('PD', 'RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO')
+                         + BASELINES)
+def test_compiled_conditions_equal_logged_path(controller, condition):
+    # the realtime gains (Λ = 100), which survive a delay; Case III_i: impulse at 1 s
+    ov = {'plant_node': dict(CONDITIONS[condition], case='III_i'),
+          'controller_node': {'controller': controller, 'Lambda1': [100.0, 100.0],
+                              'Lambda2': [100.0, 100.0]}}
+    if controller == 'RFNN_WDFO':
+        ov['controller_node']['friction_adaptation'] = 'oracle'   # T_f of the true state
+    cfg = load_config(overrides=ov)
+    assert fast.unsupported(cfg, load_config()) is None
+    a = fast.run_metrics(cfg, 1.2, 'III_i')
+    b = fast.metrics_of(simulate('III_i', controller, 1.2, overrides=ov))
+    assert a['steps'] == b['steps'] and _equal(a, b), (a, b)
+
+
+def test_compiled_delay_diverges_as_logged_at_the_paper_gains():
+    ov = {'plant_node': {'command_delay_steps': 1}, 'controller_node': {'controller': 'RFNN'}}
+    a = fast.run_metrics(load_config(overrides=ov), 1.0)
+    b = fast.metrics_of(simulate('I', 'RFNN', 1.0, overrides=ov))
+    assert a['diverged'] and a['steps'] == b['steps'] < 1001 and _equal(a, b), (a, b)
+
+
+def test_error_metrics_are_of_the_true_angles():
+    # a coarse encoder: the measured error is quantized, the metric is of the true q
+    ov = {'plant_node': {'encoder_counts_per_rev': 4096},
+          'controller_node': {'controller': 'PID_FF'}}
+    a = fast.run_metrics(load_config(overrides=ov), 1.0)
+    res = simulate('I', 'PID_FF', 1.0, overrides=ov)
+    measured = (res['qref_1'] - res['q_1']) ** 2
+    assert a['rms_1'] == fast.metrics_of(res)['rms_1'] != measured.mean() ** 0.5

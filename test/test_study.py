@@ -284,9 +284,8 @@ def test_compiled_loop_diverges_as_logged():
 
 def test_unsupported_goes_the_logged_way():
     d = load_config()
-    cfg = load_config(overrides={'plant_node': {'command_delay_steps': 2}})
-    assert 'command_delay_steps' in fast.unsupported(cfg, d)
-    cfg = load_config(overrides={'plant_node': {'actuator_lag_s': 0.002}})
-    assert 'actuator_lag_s' in fast.unsupported(cfg, d)
-    cfg = load_config(overrides={'controller_node': {'controller': 'CT_LuGre'}})
-    assert fast.unsupported(cfg, d) is None      # the baselines are compiled (test_fast.py)
+    cfg = load_config(overrides={'controller_node': {'delay_compensation': 'fixed'}})
+    assert 'delay_compensation' in fast.unsupported(cfg, d)
+    cfg = load_config(overrides={'plant_node': {'command_delay_steps': 2},
+                                 'controller_node': {'controller': 'CT_LuGre'}})
+    assert fast.unsupported(cfg, d) is None   # baselines and conditions compiled: test_fast.py

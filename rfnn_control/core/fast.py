@@ -23,10 +23,12 @@ from __future__ import annotations
 
 from collections import namedtuple
 import math
+import random
 
 from numba import njit
 import numpy as np
 
+from . import conditions
 from . import deadzone as dz
 from . import dynamics
 from .baselines import (_linear_step, _matvec, BASELINES, CTLuGreController, IdealController,
@@ -49,7 +51,10 @@ KNOWN = {
         'z_ba_ratio', 'deadzone_plus', 'deadzone_minus', 'substeps', 's0', 'contact_sigma0',
         'contact_sigma1', 'contact_sigma2', 'contact_Fs', 'contact_Fc', 'contact_vs',
         'contact_a', 'lockstep', 'real_time_factor', 'command_timeout', 'watchdog_timeout',
-        'hold_timeout', 'max_catch_up', 'safe_command', 'effort_limit'},
+        'hold_timeout', 'max_catch_up', 'safe_command', 'effort_limit',
+        # the real-arm conditions (core/conditions.py)
+        'encoder_counts_per_rev', 'velocity_estimate', 'velocity_filter_hz',
+        'position_noise_std', 'noise_seed', 'command_delay_steps', 'actuator_lag_s'},
     'controller_node': {
         'L1', 'L2', 'dt', 'line_height', 'task', 'controller', 'seed', 'Lambda1', 'Lambda2',
         'M_bar', 'r', 'eta', 'wf_limit', 'input_scale', 'output_scale', 'y2_scale', 'Ts_n',
@@ -75,6 +80,7 @@ ERRORS = {
 STATE_LIMIT = 1e4   # controllers.STATE_LIMIT, restated for the compiled loop
 
 _deadzone = njit(cache=True)(dz.deadzone)
+_quantize = njit(cache=True)(conditions.quantize)
 _precompensate = njit(cache=True)(dz.precompensate)
 # the baselines' kernels, compiled from the core's source; the model is a namedtuple
 # with ArmParameters' fields, so dynamics.mass_matrix & co. compile unchanged
@@ -216,11 +222,12 @@ def run_metrics(config: dict, duration: float, case: str = 'I',
     dt = config['plant_node']['dt']
     n = int(round(duration / dt))
     hist = np.empty((4, n + 1))
+    pa, cond = _plant_args(plant), _condition_args(plant, n)
     if type(ctrl) is BacksteppingController:
-        rows, diverged, code = _loop(n, dt, divergence_limit, _plant_args(plant),
-                                     *_controller_args(ctrl), _reference_args(ref), hist)
+        rows, diverged, code = _loop(n, dt, divergence_limit, pa, cond, *_controller_args(ctrl),
+                                     _reference_args(ref), hist)
     else:
-        rows, diverged, code = _baseline_loop(n, dt, divergence_limit, _plant_args(plant),
+        rows, diverged, code = _baseline_loop(n, dt, divergence_limit, pa, cond,
                                               *_baseline_args(ctrl), _reference_args(ref),
                                               hist)
     if code:
@@ -245,6 +252,40 @@ def _plant_args(p: ArmPlant):
             p._loads_arr.copy(), ev,
             np.array([p.d_plus[0], p.d_plus[1], p.d_minus[0], p.d_minus[1]]),
             p.substeps, p.h, p.effort_limit, np.array(p._step_load, dtype=float))
+
+
+def _condition_args(p: ArmPlant, n: int):
+    """
+    Pack the real-arm conditions (core/conditions.py) as the plant holds them after its start.
+
+    (cf, sensor, noise, fifo, head, d, lag, meas): cf = (Δ, noise on, α, dt, velocity
+    estimate 0 true / 1 difference / 2 filtered, measured (0: the controller sees the
+    true state), lag T, e, w of ActuatorLag.advance); sensor = (has a previous sample,
+    its angles, the estimate); noise: the sensor's draws for the measurements after
+    step 0, in its order; fifo, head, d: CommandDelay; lag: ActuatorLag.state; meas:
+    the measured state now.
+    """
+    sen, lag = p.sensor, p.lag
+    rng = random.Random()
+    rng.setstate(sen.rng.getstate())        # the plant has measured step 0 already
+    noise = np.zeros((n + 1, 2))
+    if sen.noise_std:
+        for k in range(1, n + 1):
+            noise[k, 0] = rng.gauss(0.0, sen.noise_std)
+            noise[k, 1] = rng.gauss(0.0, sen.noise_std)
+    e = w = 0.0
+    if lag.T:       # ActuatorLag.advance's constants, computed as it computes them
+        e = math.exp(-p.h / lag.T)
+        w = lag.T / p.h * (1.0 - e)
+    cf = np.array([sen.step_rad, 1.0 if sen.noise_std else 0.0, sen.alpha, sen.dt,
+                   float(conditions.VELOCITY_ESTIMATES.index(sen.estimate)),
+                   0.0 if p._measured is None else 1.0, lag.T, e, w])
+    sensor = np.array([0.0 if sen._prev is None else 1.0, *(sen._prev or (0.0, 0.0)),
+                       *sen._v])
+    fifo = np.array([item[0] for item in p.delay._fifo] or [(0.0, 0.0)],
+                    dtype=float).reshape(-1, 2)
+    return (cf, sensor, noise, fifo, np.zeros(1, dtype=np.int64), p.delay.steps,
+            np.array(lag.state, dtype=float), np.array(p.joint_state(), dtype=float))
 
 
 def _controller_args(c: BacksteppingController):
@@ -375,7 +416,7 @@ def _deadzone_learn(u, y2, dt, applied, use_applied, J, d_max, widths, xi, i):
 
 
 @njit(cache=True)
-def _loop(n, dt, limit, plant, g, flags, buf, offs, n_in, n_out, ost, opr, rp, hist):
+def _loop(n, dt, limit, plant, cond, g, flags, buf, offs, n_in, n_out, ost, opr, rp, hist):
     """simulation.run without the log: returns (rows, diverged, error code)."""
     x0, fp = plant[0], plant[3]
     use_rfnn, use_fo, use_do, oracle, eff_sel = (flags[0] == 1, flags[1] == 1, flags[2] == 1,
@@ -393,7 +434,8 @@ def _loop(n, dt, limit, plant, g, flags, buf, offs, n_in, n_out, ost, opr, rp, h
     diverged = False
     L = STATE_LIMIT
     for k in range(n + 1):
-        q1, q2, v1, v2 = x[0], x[1], x[2], x[3]
+        q1, q2, v1, v2 = _joint_state(x, cond)
+        qt1, qt2 = x[0], x[1]
         code = _reference(rp, k * dt, r)
         if code:
             return k, diverged, code
@@ -434,7 +476,7 @@ def _loop(n, dt, limit, plant, g, flags, buf, offs, n_in, n_out, ost, opr, rp, h
                         w_ko, w_f)
         if use_fo:
             if oracle:
-                tfa, tfb = _friction_torques(fp, x[4], v1, x[5], v2)
+                tfa, tfb = _friction_torques(fp, x[4], x[2], x[5], x[3])   # true state
                 drive[0] = -g[18] * (tfa - ost[0, TF])
                 drive[1] = -g[18] * (tfb - ost[1, TF])
             else:
@@ -445,29 +487,84 @@ def _loop(n, dt, limit, plant, g, flags, buf, offs, n_in, n_out, ost, opr, rp, h
             _deadzone_learn(ub, y2b, dt, app[1], eff_sel, g[21], g[23], widths, xi, 1)
         # -- ArmPlant.step -----------------------------------------------------------
         if k < n:
-            diverged = not _plant_step(k, dt, ta, tb, x, xs, plant, app)
-        hist[0, k], hist[1, k], hist[2, k], hist[3, k] = y1a, y1b, app[0], app[1]
+            diverged = not _plant_step(k, dt, ta, tb, x, xs, plant, cond, app)
+        # the error of the true angles; the run stops on the measured one (simulation.run)
+        hist[0, k], hist[1, k], hist[2, k], hist[3, k] = r[0] - qt1, r[1] - qt2, app[0], app[1]
         if diverged or abs(y1a) > limit or abs(y1b) > limit:
             return k + 1, True, 0
     return n + 1, diverged, 0
 
 
 @njit(cache=True)
-def _plant_step(k, dt, ta, tb, x, xs, plant, applied):
+def _plant_step(k, dt, ta, tb, x, xs, plant, cond, applied):
     """ArmPlant.step of step k in lockstep; False where it raises (the run diverged)."""
     _, arm, c, fp, loads, ev, dzw, n_sub, h, lim, step_load = plant
     if not (-lim <= ta <= lim and -lim <= tb <= lim):       # plant.check_commands
         return False
+    d = cond[5]
+    if d:           # CommandDelay.step: the command pushed d steps ago acts
+        fifo, head = cond[3], cond[4]
+        i = head[0]
+        ta, tb, fifo[i, 0], fifo[i, 1] = fifo[i, 0], fifo[i, 1], ta, tb
+        head[0] = (i + 1) % d
     _apply_events(k, ev, arm, c, step_load)
-    t1, t2 = _deadzone(ta, dzw[0], dzw[2]), _deadzone(tb, dzw[1], dzw[3])
     xs[:] = x
-    rk4_steps(xs, n_sub, 0, t1, t2, t1, t2, k * dt, h, c, fp, loads, step_load[0],
-              step_load[1])
+    cf = cond[0]
+    if cf[6] != 0.0:        # ArmPlant._step_lagged: the lag's mean output over each substep
+        lag, e, w = cond[6], cf[7], cf[8]
+        t1 = t2 = 0.0
+        for j in range(n_sub):
+            s0, s1 = lag[0], lag[1]
+            lag[0], lag[1] = ta + (s0 - ta) * e, tb + (s1 - tb) * e
+            m1, m2 = ta + (s0 - ta) * w, tb + (s1 - tb) * w
+            d1, d2 = _deadzone(m1, dzw[0], dzw[2]), _deadzone(m2, dzw[1], dzw[3])
+            rk4_steps(xs, 1, 0, d1, d2, d1, d2, k * dt + j * h, h, c, fp, loads,
+                      step_load[0], step_load[1])
+            t1, t2 = t1 + d1 / n_sub, t2 + d2 / n_sub
+    else:
+        t1, t2 = _deadzone(ta, dzw[0], dzw[2]), _deadzone(tb, dzw[1], dzw[3])
+        rk4_steps(xs, n_sub, 0, t1, t2, t1, t2, k * dt, h, c, fp, loads, step_load[0],
+                  step_load[1])
     applied[0], applied[1] = t1, t2     # ArmPlant.step sets applied before the finite check
     if not math.isfinite(xs[0] + xs[1] + xs[2] + xs[3] + xs[4] + xs[5]):
         return False
     x[:] = xs
+    if cf[5] == 1.0:
+        _measure(cond, k + 1, x)
     return True
+
+
+@njit(cache=True)
+def _joint_state(x, cond):
+    """ArmPlant.joint_state: the measured state, or the true one without sensor conditions."""
+    if cond[0][5] == 1.0:
+        m = cond[7]
+        return m[0], m[1], m[2], m[3]
+    return x[0], x[1], x[2], x[3]
+
+
+@njit(cache=True)
+def _measure(cond, k, x):
+    """JointSensor.measure of the state at step k into the measured state (cond[7])."""
+    cf, sensor, noise, meas = cond[0], cond[1], cond[2], cond[7]
+    q1, q2 = x[0], x[1]
+    if cf[1] == 1.0:
+        q1 += noise[k, 0]
+        q2 += noise[k, 1]
+    m1, m2 = _quantize(q1, cf[0]), _quantize(q2, cf[0])
+    if cf[4] == 0.0:
+        w1, w2 = x[2], x[3]
+    elif sensor[0] == 0.0:
+        w1, w2 = sensor[3], sensor[4]
+    else:
+        d1, d2 = (m1 - sensor[1]) / cf[3], (m2 - sensor[2]) / cf[3]
+        if cf[4] == 1.0:
+            w1, w2 = d1, d2
+        else:
+            a, p1, p2 = cf[2], sensor[3], sensor[4]
+            w1, w2 = p1 + a * (d1 - p1), p2 + a * (d2 - p2)
+    sensor[0], sensor[1], sensor[2], sensor[3], sensor[4] = 1.0, m1, m2, w1, w2
+    meas[0], meas[1], meas[2], meas[3] = m1, m2, w1, w2
 
 
 @njit(cache=True)
@@ -519,21 +616,20 @@ def _ct_lugre(g, model, q1, q2, v1, v2, va, vb, y2a, y2b, z_hat, out):
 
 
 @njit(cache=True)
-def _ideal(model, fp, x, va, vb, dzw, out):
-    """IdealController.update's command into out: the true model, T_f and widths."""
-    q1, q2, v1, v2 = x[0], x[1], x[2], x[3]
+def _ideal(model, fp, x, q1, q2, v1, v2, va, vb, dzw, out):
+    """IdealController.update's command into out: the true model, T_f (of x) and widths."""
     m = _mass_matrix(model, q2)
     cc = _coriolis(model, q2, v1, v2)
     gr = _gravity(model, q1, q2)
     mv = _matvec_nb(m, (va, vb))
-    tf = _friction_torques(fp, x[4], v1, x[5], v2)
+    tf = _friction_torques(fp, x[4], x[2], x[5], x[3])
     for i in range(2):
         u = mv[i] + cc[i] + gr[i] + tf[i]
         out[i] = _precompensate(u, dzw[i], dzw[2 + i], 0.0)
 
 
 @njit(cache=True)
-def _baseline_loop(n, dt, limit, plant, kind, g, nominal, rp, hist):
+def _baseline_loop(n, dt, limit, plant, cond, kind, g, nominal, rp, hist):
     """simulation.run of a baseline without the log: returns (rows, diverged, error code)."""
     x = plant[0].copy()
     arm, fp, dzw = plant[1], plant[3], plant[6]
@@ -543,7 +639,8 @@ def _baseline_loop(n, dt, limit, plant, kind, g, nominal, rp, hist):
     s, L = g[4], STATE_LIMIT
     diverged = False
     for k in range(n + 1):
-        q1, q2, v1, v2 = x[0], x[1], x[2], x[3]
+        q1, q2, v1, v2 = _joint_state(x, cond)
+        qt1, qt2 = x[0], x[1]
         code = _reference(rp, k * dt, r)
         if code:
             return k, diverged, code
@@ -564,10 +661,10 @@ def _baseline_loop(n, dt, limit, plant, kind, g, nominal, rp, hist):
             _pid_ff(g, model, r, y1a, y1b, y1da, y1db, integral, tau)
         else:       # the plant's arm after the events of the steps before this one
             true = _Arm(arm[0], arm[1], arm[2], arm[3], arm[4])
-            _ideal(true, fp, x, va, vb, dzw, tau)
+            _ideal(true, fp, x, q1, q2, v1, v2, va, vb, dzw, tau)
         if k < n:
-            diverged = not _plant_step(k, dt, tau[0], tau[1], x, xs, plant, app)
-        hist[0, k], hist[1, k], hist[2, k], hist[3, k] = y1a, y1b, app[0], app[1]
+            diverged = not _plant_step(k, dt, tau[0], tau[1], x, xs, plant, cond, app)
+        hist[0, k], hist[1, k], hist[2, k], hist[3, k] = r[0] - qt1, r[1] - qt2, app[0], app[1]
         if diverged or abs(y1a) > limit or abs(y1b) > limit:
             return k + 1, True, 0
     return n + 1, diverged, 0
