@@ -5,7 +5,8 @@ The probe is a small rclpy program run as a process inside a namespace:
 ``python netns_support.py pub SECONDS TOPIC...`` publishes std_msgs/String on
 the topics at 10 Hz; ``watch SECONDS [TOPIC...]`` prints each topic name as it
 appears in the ROS graph (one JSON line each), stops early once every named
-topic was seen, and ends with ``{"topics": [...]}``.
+topic was seen, and ends with ``{"topics": [...]}``. Both print
+``{"ready": true}`` first, once their node exists.
 """
 import json
 import os
@@ -46,7 +47,16 @@ def start_probe(ns, mode, seconds, topics, env):
                             text=True)
 
 
-def probe_topics(proc, timeout=60.0):
+def wait_ready(proc, timeout=180.0):
+    """Wait until a probe has built its node (its first line); fail with its stderr."""
+    import select
+    if not select.select([proc.stdout], [], [], timeout)[0] or \
+            proc.stdout.readline().strip() != '{"ready": true}':
+        proc.kill()
+        raise AssertionError(f'probe not ready within {timeout:g} s: {proc.stderr.read()[-800:]}')
+
+
+def probe_topics(proc, timeout=180.0):
     """Wait for a watch probe; return the set of topic names it saw."""
     out, err = proc.communicate(timeout=timeout)
     for line in reversed(out.splitlines()):
@@ -65,6 +75,7 @@ def _main():
     if mode == 'pub':
         pubs = [node.create_publisher(String, t, 10) for t in topics]
         node.create_timer(0.1, lambda: [p.publish(String(data='x')) for p in pubs])
+    print(json.dumps({'ready': True}), flush=True)
     t_end = time.monotonic() + seconds
     seen = set()
     while time.monotonic() < t_end:

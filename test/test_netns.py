@@ -8,7 +8,7 @@ Skipped with the reason where namespaces do not work (not root, no ip).
 """
 import os
 
-from netns_support import dds_env, probe_topics, skip_unless_netns, start_probe
+from netns_support import dds_env, probe_topics, skip_unless_netns, start_probe, wait_ready
 import pytest
 from rfnn_control import interfaces as ifc
 from rfnn_control.tools import netns
@@ -25,15 +25,17 @@ def graph():
     with netns.Network('rfnt') as net:
         a, b, c = (net.add_host(n) for n in 'abc')
         ab, ac = net.connect(a, b), net.connect(a, c)
-        pubs = [start_probe(a, 'pub', 30, SUITE, dds_env(d, 'LOCALHOST')),
-                start_probe(a, 'pub', 30, SUITE, dds_env(d + 1, 'SUBNET'))]
+        pubs = [start_probe(a, 'pub', 300, SUITE, dds_env(d, 'LOCALHOST')),
+                start_probe(a, 'pub', 300, SUITE, dds_env(d + 1, 'SUBNET'))]
+        for p in pubs:       # the watchers look while the publishers are there
+            wait_ready(p)
         watch = {
-            'a_local': start_probe(a, 'watch', 20, SUITE, dds_env(d, 'LOCALHOST')),
+            'a_local': start_probe(a, 'watch', 90, SUITE, dds_env(d, 'LOCALHOST')),
             'b_local': start_probe(b, 'watch', WATCH_S, [], dds_env(d, 'LOCALHOST')),
             'b_subnet': start_probe(b, 'watch', WATCH_S, [], dds_env(d, 'SUBNET')),
             'c_other_domain': start_probe(c, 'watch', WATCH_S, [], dds_env(d + 2, 'SUBNET')),
-            'c_same_domain': start_probe(c, 'watch', 20, SUITE, dds_env(d + 1, 'SUBNET')),
-            'b_static_peer': start_probe(b, 'watch', 20, SUITE,
+            'c_same_domain': start_probe(c, 'watch', 90, SUITE, dds_env(d + 1, 'SUBNET')),
+            'b_static_peer': start_probe(b, 'watch', 90, SUITE,
                                          dds_env(d + 1, 'LOCALHOST', ab.addr[0])),
         }
         try:
