@@ -30,7 +30,7 @@ demo: $(STAMP)
 	@echo "      paper      $(OUT)/reproduce/table3.md and figures"
 
 test: $(STAMP)
-	$(PY) -m pytest -q --timeout=300 test
+	$(PY) -m pytest -q -rs --timeout=300 test   # -rs: print why a test skipped
 
 reproduce: $(STAMP)
 	$(VENV)/bin/rfnn reproduce --out runs/reproduce
