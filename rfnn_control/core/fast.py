@@ -12,10 +12,13 @@ friction torque) and compiles ``deadzone``/``precompensate`` from their
 source. The rest of ``BacksteppingController.update`` and of the references
 is restated below operation for operation, in the same order, so the run is
 the logged run to the bit (test/test_study.py checks it for every variant and
-case). The nodes and the logged path never use this module.
+case). The baselines (core/baselines.py) and the real-arm conditions
+(core/conditions.py) run the same way, from their compiled source where it
+is a plain function (test/test_fast.py). The nodes and the logged path never
+use this module.
 
-Configurations the loop does not implement (another controller, the
-constrained task, a parameter outside :data:`KNOWN` away from its
+Configurations the loop does not implement (the constrained task, delay
+compensation, a parameter outside :data:`KNOWN` away from its
 config/paper.yaml default) are reported by :func:`unsupported`; callers then
 use the logged path (:func:`metrics_of` on ``simulate``'s result).
 """
