@@ -7,6 +7,7 @@ on 127.0.0.1; one worker is killed mid-study and the study is interrupted
 equal to the LocalCluster's to the bit; rows must equal direct simulate()
 calls; the compiled metrics-only loop must equal the logged path.
 """
+import csv
 import json
 import os
 from pathlib import Path
@@ -204,6 +205,81 @@ def test_scheduler_killed_worker_interrupt_resume(local_study, tmp_path):
             if p.poll() is None:
                 p.kill()
             p.wait(timeout=30)
+
+
+def test_scheduler_lost_mid_study_then_resume_on_local_cluster(tmp_path):
+    # 30 s runs (~0.1 s each, one worker, one run a task): mid-way when the scheduler dies
+    spec = _spec(tmp_path, duration=30.0, n=4)
+    clean = tmp_path / 'clean'
+    assert main(['study', str(spec), '--out', str(clean), '--workers', '2',
+                 '--no-progress']) == 0
+    port = _free_port()
+    address = f'tcp://127.0.0.1:{port}'
+    env = {**os.environ, 'PYTHONPATH': str(ROOT)}
+    procs = []
+
+    def start(*cmd, **kw):
+        kw.setdefault('stdout', subprocess.DEVNULL)
+        kw.setdefault('stderr', subprocess.DEVNULL)
+        procs.append(subprocess.Popen(cmd, cwd=ROOT, env=env, **kw))
+        return procs[-1]
+
+    try:
+        scheduler = start(str(VENV_BIN / 'dask'), 'scheduler', '--host', '127.0.0.1',
+                          '--port', str(port), '--no-dashboard')
+        start(str(VENV_BIN / 'dask'), 'worker', address, '--nthreads', '1', '--no-nanny',
+              '--no-dashboard', '--host', '127.0.0.1')
+        _wait_workers(address, 1)
+        out = tmp_path / 'out'
+        study = start(sys.executable, '-m', 'rfnn_control.tools.cli', 'study', str(spec),
+                      '--out', str(out), '--scheduler', address, '--batch', '1',
+                      '--no-progress', stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                      text=True)
+        journal = out / 'journal.jsonl'
+        _wait_lines(journal, 3, study)
+        scheduler.kill()                          # SIGKILL: no goodbye to the client
+        try:
+            _, err = study.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            raise AssertionError('rfnn study hangs after losing its scheduler')
+        assert study.returncode == 1, err
+        assert f'lost the scheduler {address}' in err and '--resume' in err, err
+        assert 'Traceback' not in err, err
+        before = journal.read_text().splitlines()
+        _consistent(out, 3, 32)
+        assert not json.loads((out / 'study.json').read_text())['complete']
+        # resume on a LocalCluster: only the missing runs, equal to the clean study
+        assert main(['study', str(spec), '--out', str(out), '--resume', '--workers', '2',
+                     '--no-progress']) == 0
+        after = journal.read_text().splitlines()
+        assert after[:len(before)] == before
+        keys = [json.loads(x)['key'] for x in after]
+        assert len(keys) == len(set(keys)) == 32
+        _consistent(out, 32, 33)
+        _, rows = _table(out)
+        _, local = _table(clean)
+        assert [{k: r[k] for k in METRICS + ('key', 'status')} for r in rows] == \
+            [{k: r[k] for k in METRICS + ('key', 'status')} for r in local]
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                p.kill()
+            p.communicate(timeout=30)
+
+
+def _consistent(out, lo, hi):
+    """Check runs.parquet and runs.csv: lo <= rows < hi, unique keys, complete, = journal."""
+    cols, rows = _table(out)
+    done = read_journal(out / 'journal.jsonl')
+    assert cols == COLUMNS and lo <= len(rows) < hi
+    assert len({r['key'] for r in rows}) == len(rows) == len(done)
+    for r in rows:
+        assert all(r[c] is not None for c in COLUMNS) and r['status'] in ('ok', 'diverged'), r
+        assert all(r[c] == done[r['key']][c] for c in COLUMNS), (r, done[r['key']])
+    with open(out / 'runs.csv', newline='', encoding='utf-8') as f:
+        table = list(csv.DictReader(f))
+    assert [r['key'] for r in table] == [r['key'] for r in rows]
+    assert all(float(a['rms_2']) == b['rms_2'] for a, b in zip(table, rows))
 
 
 def _wait_workers(address, n, timeout=60):

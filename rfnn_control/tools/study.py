@@ -14,6 +14,7 @@ complete resolved configuration: rerunning into the same DIR (or
 from __future__ import annotations
 
 import collections
+from concurrent.futures import CancelledError
 import csv
 import json
 import math
@@ -266,7 +267,8 @@ def connect(scheduler: str | None, workers: int):
     """
     import logging
     from distributed import Client, LocalCluster
-    if scheduler:
+    if scheduler:      # as quiet as the LocalCluster: the command reports a lost scheduler
+        logging.getLogger('distributed').setLevel(logging.ERROR)
         return Client(scheduler, timeout='20s'), None
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                            dashboard_address=':0', silence_logs=logging.ERROR)
@@ -318,25 +320,48 @@ def execute(plan, out: Path, client, batch: int | None = None, progress: bool = 
     try:
         with open(jpath, 'a', encoding='utf-8') as journal:
             for fut in as_completed(futures):
-                if fut.status != 'finished':      # killed too often, cancelled: runs stay missing
+                if fut.status == 'error':         # KilledWorker (killed too often): runs missing
                     info['lost'] += sizes[fut.key]
                     continue
-                rows = fut.result()
+                rows = fut.result()               # cancelled by a lost scheduler: raises
                 append_journal(journal, rows)
                 info['ran'] += len(rows)
                 bar.update(len(rows))
                 fut.release()
     except KeyboardInterrupt:
         info['interrupted'] = 'Ctrl-C'
-    except (OSError, TimeoutError) as exc:
-        info['interrupted'] = f'lost the scheduler ({type(exc).__name__}: {exc})'
+    except (CancelledError, OSError, TimeoutError) as exc:
+        info['interrupted'] = lost_scheduler(client, exc)
     finally:
         bar.close()
-        if info['interrupted']:
+        if info['interrupted'] == 'Ctrl-C':      # a lost scheduler has nothing left to cancel
             for fut in futures:
                 fut.cancel()
     info['wall_s'] = time.perf_counter() - t0
     return info
+
+
+def lost_scheduler(client, exc) -> str:
+    """
+    Return the reason of an interruption by a lost scheduler, naming its address.
+
+    Parameters
+    ----------
+    client : distributed.Client
+        The study's client.
+    exc : Exception
+        What the client raised: ``CancelledError`` (Dask cancels every future when the
+        connection drops), ``CommClosedError`` (an ``OSError``) or ``TimeoutError``.
+
+    Returns
+    -------
+    str
+        E.g. ``lost the scheduler tcp://10.0.0.5:8786 (scheduler-connection-lost)``.
+
+    """
+    address = getattr(client.scheduler, 'address', None) or 'the scheduler'
+    why = getattr(exc, 'reason', None) or f'{type(exc).__name__}: {exc}'
+    return f'lost the scheduler {address} ({why})'
 
 
 def finish(plan, out: Path, info: dict, spec_path, engine: str) -> list:
@@ -457,17 +482,25 @@ def _run_locked(plan, out, args, path) -> int:
           f'{info["wall_s"]:.1f} s, {info["already_done"]} were done; {n_bad} diverged or '
           f'failed); report: {out / "report.md"}')
     if info['interrupted'] or len(rows) < len(plan.runs):
-        print(f'rfnn study: incomplete ({info["interrupted"] or "runs lost"}); '
-              f'rerun the same command (or add --resume) to run the rest', file=sys.stderr)
+        print(f'rfnn study: incomplete ({info["interrupted"] or "runs lost"}): {len(rows)} of '
+              f'{len(plan.runs)} runs are in {out}; rerun the same command (or add --resume, '
+              f'on this or any cluster) to run the {len(plan.runs) - len(rows)} missing',
+              file=sys.stderr)
         return 130 if info['interrupted'] == 'Ctrl-C' else 1
     return 0
 
 
 def _close(client, cluster):
+    import logging
+    quiet = logging.getLogger('distributed.client')   # its reconnect loop logs a traceback
+    level = quiet.level
+    quiet.setLevel(logging.CRITICAL)
     try:
         client.close(timeout=10)
     except (OSError, TimeoutError):
         pass
+    finally:
+        quiet.setLevel(level)
     if cluster is not None:
         cluster.close(timeout=20)
 
