@@ -3,9 +3,12 @@
 
 The external cluster is a ``dask scheduler`` and two ``dask worker`` processes
 on 127.0.0.1; one worker is killed mid-study and the study is interrupted
-(SIGINT), then resumed. The tables must be complete, without duplicates and
-equal to the LocalCluster's to the bit; rows must equal direct simulate()
-calls; the compiled metrics-only loop must equal the logged path.
+(SIGINT), then resumed. In another study the scheduler is SIGKILLed mid-study:
+the command must end promptly, naming the scheduler and --resume, with
+consistent tables, and resume on a LocalCluster. The tables must be complete,
+without duplicates and equal to the LocalCluster's to the bit; rows must equal
+direct simulate() calls; the compiled metrics-only loop must equal the logged
+path.
 """
 import csv
 import json
