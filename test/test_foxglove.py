@@ -12,7 +12,6 @@ and /robot_description. The same run's bag carries the plant's latched
 import json
 import os
 from pathlib import Path
-import random
 import signal
 import struct
 import subprocess
@@ -32,6 +31,11 @@ from rfnn_control.ros.foxglove_node import check_host, StartupError
 import websocket
 
 SUBPROTOCOL = 'foxglove.sdk.v1'      # foxglove-sdk 0.30's name of the protocol
+
+
+def domain(offset: int) -> int:
+    """Return conftest's domain of this pytest process plus ``offset`` (one per test)."""
+    return int(os.environ.get('ROS_DOMAIN_ID', '110')) + offset
 
 
 def env_for(domain: int) -> dict:
@@ -78,12 +82,12 @@ class Client:
 def live_run(tmp_path_factory):
     """Run ``rfnn sim --foxglove`` with a client that connects before step 0."""
     out = tmp_path_factory.mktemp('live') / 'bag'
-    domain = random.randint(120, 160)
+    live = domain(5)
     sim = subprocess.Popen([sys.executable, '-m', 'rfnn_control.tools.cli', 'sim', '--duration',
-                            '1.0', '--domain-id', str(domain), '--out', str(out), '--quiet',
+                            '1.0', '--domain-id', str(live), '--out', str(out), '--quiet',
                             '--foxglove', '--foxglove-port', '0', '--foxglove-wait',
                             '--foxglove-max-rate', '0', '--startup-timeout', '120'],
-                           env=env_for(domain), stdout=subprocess.PIPE,
+                           env=env_for(live), stdout=subprocess.PIPE,
                            stderr=subprocess.PIPE, text=True)
     try:
         port_file = out / 'logs' / 'foxglove_port'
@@ -257,7 +261,7 @@ def test_plant_publishes_robot_description_latched():
     from rfnn_control.ros.qos import to_profile
     from std_msgs.msg import String
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=random.randint(120, 160))
+    rclpy.init(context=ctx, domain_id=domain(6))
     try:
         plant = PlantNode(SimpleNamespace(duration=None, wait_for=[], settle=0.1, progress=False),
                           context=ctx)
@@ -285,11 +289,10 @@ def test_sim_names_a_foxglove_port_in_use(tmp_path):
         busy.bind(('127.0.0.1', 0))
         busy.listen()
         port = busy.getsockname()[1]
-        domain = random.randint(120, 160)
         r = subprocess.run([sys.executable, '-m', 'rfnn_control.tools.cli', 'sim', '--foxglove',
                             '--foxglove-port', str(port), '--duration', '0.2', '--quiet',
-                            '--domain-id', str(domain), '--out', str(tmp_path / 'run')],
-                           env=env_for(domain), capture_output=True, text=True, timeout=240)
+                            '--domain-id', str(domain(7)), '--out', str(tmp_path / 'run')],
+                           env=env_for(domain(7)), capture_output=True, text=True, timeout=240)
     assert r.returncode == 1 and 'Traceback' not in r.stderr
     assert 'foxglove_node exited early with code 2' in r.stderr
     assert f'cannot serve on 127.0.0.1:{port}' in r.stderr

@@ -12,6 +12,9 @@ the configuration), ``/tf_static`` and one ``/tf`` per forwarded
 sent again to each new subscriber and once a second. The server's time is
 the sim clock (/clock), so Foxglove's timeline is the run's.
 Binding to anything but a loopback address needs ``--allow-remote``.
+``--wait-for-client`` subscribes to the ROS topics only once a client has
+subscribed, so a plant that waits for this node holds step 0 until then
+(``rfnn sim --foxglove --foxglove-wait``).
 """
 from __future__ import annotations
 
