@@ -156,9 +156,10 @@ def print_suite(res: dict):
         ('realtime tracking RMS joint 1 / 2 (realtime gains)',
          '{:.2e} / {:.2e} rad'.format(*rt['tracking_rms_rad'])
          + ('' if rt.get('stable') else '  — the loop DIVERGED (|q_d - q| > 0.05 rad)')),
-        ('lockstep tracking RMS joint 1 / 2 (same parameters)',
+        ('lockstep tracking RMS joint 1 / 2 ('
+         + ('same parameters)' if rt.get('params_file') else "paper.yaml's gains)"),
          '{:.2e} / {:.2e} rad'.format(*ls['tracking_rms_rad'])),
-        ('realtime / lockstep tracking RMS, joint 1 / 2 (target <= 2)',
+        ('realtime / lockstep tracking RMS, joint 1 / 2 (target <= 2 with --realtime-params)',
          '{:.2f} / {:.2f}'.format(*(a / b if b else float('nan') for a, b in
                                     zip(rt['tracking_rms_rad'], ls['tracking_rms_rad'])))),
         ('parameters on top of paper.yaml', rt.get('params_file') or 'config/realtime.yaml '
