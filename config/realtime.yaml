@@ -19,7 +19,9 @@ plant_node:
 controller_node:
   ros__parameters:
     # MODEL.md section 4: Lambda = 500 diverges with one sample of delay;
-    # 100 is stable with 0-1.9 ms of latency, 250 is not at 1-1.9 ms
+    # 100 is stable with 0-1.9 ms of latency, 250 is not at 1-1.9 ms. The
+    # conservative preset: it rides out stalls of 0.4 s. The paper's 500 with
+    # delay compensation is config/realtime_paper.yaml (stalls up to ~20 ms)
     Lambda1: [100.0, 100.0]
     Lambda2: [100.0, 100.0]
     # the RFNN's velocity inputs saturate (tanh) at 0.01 rad/s in paper.yaml:
