@@ -47,7 +47,7 @@ def test_paper_yaml_defaults_to_hold_and_a_bad_action_names_the_parameter(plant_
     assert plant_params['watchdog_action'] == 'hold'
     with pytest.raises(ParameterError, match="watchdog_action.*'stop'.*torque, hold, brake"):
         load_config(overrides={'plant_node': {'watchdog_action': 'stop'}})
-    with pytest.raises(ValueError, match="watchdog_action must be one of torque, hold, brake"):
+    with pytest.raises(ValueError, match='watchdog_action must be one of torque, hold, brake'):
         StopReaction('stop')
 
 

@@ -204,7 +204,7 @@ def test_out_of_range_value_is_rejected_by_rclpy_with_the_range(ros):
         res = client.set_value('real_time_factor', 1)
         assert res.successful, res.reason
         assert client.target.get_parameter('real_time_factor').value == 1.0
-        assert client.target.rtf == 1.0
+        assert client.target.cfg['real_time_factor'] == 1.0   # what configure will use
     finally:
         client.close()
 

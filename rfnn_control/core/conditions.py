@@ -95,7 +95,7 @@ class JointSensor:
 
     def __init__(self, counts, velocity_estimate, filter_hz, noise_std, seed, dt, qdot0):
         if velocity_estimate not in VELOCITY_ESTIMATES:
-            raise ValueError(f"velocity_estimate {velocity_estimate!r} is not one of "
+            raise ValueError(f'velocity_estimate {velocity_estimate!r} is not one of '
                              f"{', '.join(VELOCITY_ESTIMATES)}")
         self.step_rad = 2.0 * math.pi / counts if counts else 0.0
         self.estimate = velocity_estimate

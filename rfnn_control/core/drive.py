@@ -26,7 +26,6 @@ from .dynamics import coriolis, gravity, mass_matrix
 from .params import WATCHDOG_ACTIONS
 
 
-
 def hold_command(q_hold, q, qd, kp, kd, limit: float):
     """
     Return the drive's position-hold torque τd = Kp (q* − q) − Kd q̇ per joint.

@@ -41,7 +41,7 @@ HEARTBEAT_NS = 20_000_000
 # Fast DDS's reliable writers announce what they sent every 3 s by default; a
 # sample lost on the cable is repaired only then, and a lockstep plant waiting
 # for a lost command waits that long. 20 ms repairs it within a few steps.
-WRITER_PROFILE = f'''<?xml version="1.0" encoding="UTF-8"?>
+WRITER_PROFILE = f"""<?xml version="1.0" encoding="UTF-8"?>
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
     <data_writer profile_name="rfnn_split_hosts_writer" is_default_profile="true">
@@ -51,7 +51,7 @@ WRITER_PROFILE = f'''<?xml version="1.0" encoding="UTF-8"?>
     </data_writer>
   </profiles>
 </dds>
-'''
+"""
 
 
 def add_arguments(parser):

@@ -215,7 +215,8 @@ def resolve(spec: dict, defaults: dict | None = None) -> Plan:
     vpaths = sorted({p for v in variants.values() for p in v})
     plan.path_columns = list(grid) + list(oat) + vpaths + list(mc_ranges)
     plan.ranges = {'cases': cases, 'controllers': controllers, 'seeds': seeds, 'set': fixed,
-                   'grid': grid, 'one_at_a_time': oat, 'variants': variants, 'monte_carlo': mc_ranges,
+                   'grid': grid, 'one_at_a_time': oat, 'variants': variants,
+                   'monte_carlo': mc_ranges,
                    'draws': len(draws) if mc is not None else 0}
     _expand(plan, defaults, cases, controllers, seeds, fixed, _points(grid, oat, defaults),
             variants, draws, mc, case_defs)
