@@ -14,7 +14,11 @@ plant_node:
   ros__parameters:
     lockstep: false
     real_time_factor: 1.0
-    hold_timeout: 0.003     # a stale torque held through a stall drives the arm away
+    # at Lambda = 500 the safe (zero) torque after a late command is what hurts:
+    # replaying a recorded 60 s run, hold 3 ms gives 1.1e-5 / 1.5e-5 rad RMS,
+    # 20-50 ms 1.3e-6 / 5.8e-7 (lockstep's level); stalls up to 50 ms then
+    # recover (docs/performance.md); realtime.yaml keeps 3 ms for Lambda = 100
+    hold_timeout: 0.05
 
 controller_node:
   ros__parameters:

@@ -30,6 +30,12 @@ def _preset(mode='identified', age=2e-3):
     return cfg
 
 
+def _run(cfg, duration, latency, **kw):
+    """run_transport with the config's own hold limit (the plant's hold_timeout)."""
+    kw.setdefault('hold_timeout', cfg['plant_node']['hold_timeout'])
+    return run_transport(cfg, duration, latency, **kw)
+
+
 def _rms(r):
     return [float(np.sqrt(np.mean((r[f'qref_{j}'] - r[f'q_{j}']) ** 2))) for j in (1, 2)]
 
@@ -91,10 +97,10 @@ def _uniform(low, high, n=2001):
 def test_lambda_500_stable_with_latency_only_when_compensated(latency, mode, age):
     n = 2001
     lat = {'host': host_latency(n), '1-2 ms': _uniform(1e-3, 2e-3)}.get(latency, latency)
-    lockstep = _rms(run_transport(_preset('none'), 2.0, 0.0))
-    plain = run_transport(_preset('none'), 2.0, lat)
+    lockstep = _rms(_run(_preset('none'), 2.0, 0.0))
+    plain = _run(_preset('none'), 2.0, lat)
     assert plain.diverged                      # the uncompensated law at Lambda = 500
-    comp = run_transport(_preset(mode, age), 2.0, lat)
+    comp = _run(_preset(mode, age), 2.0, lat)
     assert not comp.diverged and len(comp.t) == n
     rms = _rms(comp)
     # within 2.5x of lockstep with the same parameters on both joints (measured 1.5-2.4x)
@@ -104,8 +110,8 @@ def test_lambda_500_stable_with_latency_only_when_compensated(latency, mode, age
 
 def test_a_fixed_age_one_step_off_diverges_and_identification_finds_it(monkeypatch):
     # a fixed age 1 ms too long (lockstep: no delay) or too short both diverge
-    assert run_transport(_preset('fixed', 1e-3), 0.5, 0.0).diverged
-    assert run_transport(_preset('fixed', 0.5e-3), 1.0, _uniform(1e-3, 2e-3, 1001)).diverged
+    assert _run(_preset('fixed', 1e-3), 0.5, 0.0).diverged
+    assert _run(_preset('fixed', 0.5e-3), 1.0, _uniform(1e-3, 2e-3, 1001)).diverged
     # identified: the chosen candidate is the plant's effective age (arrival rounded
     # up to the next of its two substeps)
     built = []
@@ -117,7 +123,7 @@ def test_a_fixed_age_one_step_off_diverges_and_identification_finds_it(monkeypat
 
     monkeypatch.setattr(transport, 'build', build)
     for lat, want in ((0.0, 0.0), (1e-3, 1e-3), (1.7e-3, 2e-3)):
-        r = transport.run_transport(_preset(), 1.0, lat)
+        r = transport.run_transport(_preset(), 1.0, lat, hold_timeout=0.05)
         assert not r.diverged
         assert built[-1].predictor.age == pytest.approx(want), lat
 
@@ -129,7 +135,19 @@ def test_identified_candidates():
 
 def test_compensated_loop_rides_out_a_short_stall():
     # the first state after a gap resets the commands in flight (LearningGate pauses)
-    r = run_transport(_preset(), 3.0, host_latency(3001), stalls=[(1.5, 0.01)])
+    r = _run(_preset(), 3.0, host_latency(3001), stalls=[(1.5, 0.01)])
     assert not r.diverged
     err = np.abs(r['qref_1'] - r['q_1'])
     assert err[1600:].max() < 0.1 * err[1500:1520].max() + 1e-4   # back to tracking
+
+
+@pytest.mark.parametrize('seed', [1, 2])
+def test_preset_hold_limit_rides_out_a_40_ms_stall_the_3_ms_one_does_not(seed):
+    # at Lambda = 500 the safe torque after 3 ms drops the arm; the preset holds 50 ms
+    cfg = _preset()
+    assert cfg['plant_node']['hold_timeout'] == 0.05
+    lat = host_latency(3001, seed=seed)
+    assert _run(cfg, 3.0, lat, stalls=[(1.5, 0.04)], hold_timeout=0.003).diverged
+    r = _run(cfg, 3.0, lat, stalls=[(1.5, 0.04)])
+    assert not r.diverged
+    assert np.abs(r['qref_1'] - r['q_1'])[2000:].max() < 1e-4
