@@ -25,7 +25,7 @@ from .executor import NodeLoop
 from .graph import publishers_seen
 from .parameters import declare_parameters
 from .qos import reference_qos, STATE_QOS
-from .runtime import ACK_TIMEOUT, run_node, StartupError
+from .runtime import ACK_TIMEOUT, freeze_heap, run_node, StartupError, thaw_heap
 from .serialization import CdrTemplate, darray, finite
 from .throttle import Throttle
 from ..core import params as P
@@ -150,6 +150,7 @@ class ControllerNode(LifecycleNode):
         self._cmd_cdr = CdrTemplate(cmd, ('data',), None)
         self._sig_cdr = CdrTemplate(sig, ('position',))
         self._reset()
+        freeze_heap()              # the controller lives for the run: out of the collector's way
         self.get_logger().info(f"configured: controller {cfg['controller']}, task "
                                f"{cfg['task']}, seed {cfg['seed']}")
         return TransitionCallbackReturn.SUCCESS
@@ -195,6 +196,7 @@ class ControllerNode(LifecycleNode):
     def on_cleanup(self, state) -> TransitionCallbackReturn:
         """Drop the controller and the publishers: back to unconfigured."""
         self._drop()
+        thaw_heap()
         self.get_logger().info('unconfigured')
         return TransitionCallbackReturn.SUCCESS
 

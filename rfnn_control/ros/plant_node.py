@@ -150,6 +150,7 @@ class PlantNode(LifecycleNode):
         except (P.ParameterError, ValueError, OSError, KeyError) as exc:
             self._destroy_entities()
             return self._fail('configure', exc)
+        runtime.freeze_heap()              # the core lives for the run: out of the collector's way
         return super().on_configure(state)
 
     def on_activate(self, state) -> TransitionCallbackReturn:
@@ -180,6 +181,7 @@ class PlantNode(LifecycleNode):
     def on_cleanup(self, state) -> TransitionCallbackReturn:
         """Drop the core plant, the publishers and the collaborators."""
         self._destroy_entities()
+        runtime.thaw_heap()
         return super().on_cleanup(state)
 
     def on_shutdown(self, state) -> TransitionCallbackReturn:

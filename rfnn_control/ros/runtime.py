@@ -38,6 +38,32 @@ def precise_timers():
         pass
 
 
+# run_node spins this process's node: its heap is frozen after start-up and configure
+_HEAP = {'own_process': False}
+
+
+def freeze_heap():
+    """
+    Move everything allocated so far out of the cyclic collector's reach.
+
+    What start-up and configure built (rclpy, numba, numpy, the core) lives
+    for the whole run; frozen, a full collection scans only what the loop
+    allocates. Unfrozen, one full collection of a configured node takes
+    ~20-25 ms: the controller then misses ~20 states, the free-running loop
+    opens and the arm leaves the reference by ~1.5 mrad (docs/performance.md).
+    Only in a node's own process (``run_node``); a test's process is left alone.
+    """
+    if _HEAP['own_process']:
+        gc.collect()
+        gc.freeze()
+
+
+def thaw_heap():
+    """Give frozen objects back to the collector (cleanup dropped the core objects)."""
+    if _HEAP['own_process']:
+        gc.unfreeze()
+
+
 def set_realtime_priority(priority: int, name: str) -> bool:
     """
     Run this thread, and the threads it creates later, under SCHED_FIFO.
@@ -215,14 +241,13 @@ def _run(node_factory, name, argv, parser, add_arguments, managed, signals) -> i
     node = None
     code = 0
     try:
+        _HEAP['own_process'] = True
         node = node_factory(opts)
         if managed and opts.autostart:
             autostart(node, name)
-        # everything built so far (rclpy, numba, numpy, the core) lives for the
-        # whole run: out of the collector's reach, a full collection scans only
-        # what the loop allocates (docs/performance.md: the soak's missed states)
-        gc.collect()
-        gc.freeze()
+        # everything built so far lives for the whole run (a managed node
+        # freezes again at the end of each configure: rfnn sim configures later)
+        freeze_heap()
         signals.add(lambda: _stop(node))
         code = _spin(node)
     except P.ParameterError as exc:
