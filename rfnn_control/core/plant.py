@@ -167,6 +167,7 @@ class ArmPlant:
                                   self.dt, p['qdot0'])
         self.delay = CommandDelay(p.get('command_delay_steps', 0), (safe, None, 0))
         self.lag = ActuatorLag(p.get('actuator_lag_s', 0.0), safe)
+        self._conditioned = bool(self.delay.steps or self.lag.T)   # else step() skips both
         # None: the controller sees the true state (the paper's runs, bit for bit)
         self._measured = None
         self._measured = None if self.sensor.ideal else self.sensor.measure(
@@ -237,15 +238,22 @@ class ArmPlant:
             If the state becomes non-finite.
 
         """
-        check_commands(tau_d, tau_d_prev, self.effort_limit)
-        if self.delay.steps:      # the command from state k acts from step k + d
-            tau_d, tau_d_prev, switch_substep = self.delay.step(
-                (tuple(tau_d), None if tau_d_prev is None else tuple(tau_d_prev),
-                 switch_substep))
-        if self.lag.T:
-            return self._step_lagged(tau_d, tau_d_prev, switch_substep)
+        lim = self.effort_limit
+        # the fast path of check_commands inline (this runs every 1 ms step)
+        if tau_d_prev is not None or len(tau_d) != 2 or not (
+                -lim <= tau_d[0] <= lim and -lim <= tau_d[1] <= lim):
+            check_commands(tau_d, tau_d_prev, lim)
+        if self._conditioned:
+            if self.delay.steps:      # the command from state k acts from step k + d
+                tau_d, tau_d_prev, switch_substep = self.delay.step(
+                    (tuple(tau_d), None if tau_d_prev is None else tuple(tau_d_prev),
+                     switch_substep))
+            if self.lag.T:
+                return self._step_lagged(tau_d, tau_d_prev, switch_substep)
         s = self.state
-        self._events_once(s)
+        if self._events_applied_through < s.k:     # once per step, even if a step is retried
+            self._apply_events(s.k)
+            self._events_applied_through = s.k
         dp, dm, n = self.d_plus, self.d_minus, self.substeps
         t1, t2 = deadzone(tau_d[0], dp[0], dm[0]), deadzone(tau_d[1], dp[1], dm[1])
         n_prev = min(max(int(switch_substep), 0), n) if tau_d_prev is not None else 0
