@@ -256,3 +256,13 @@ def test_rfnn_bench_refuses_an_output_directory_that_holds_recordings(tmp_path, 
     (tmp_path / 'realtime' / 'metadata.yaml').write_text('rosbag2_bagfile_information: {}\n')
     assert main(['bench', 'core', '--out', str(tmp_path)]) == 2
     assert str(tmp_path) in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('prio, expected', [(50, ['--realtime-priority', '49']),
+                                            (1, ['--realtime-priority', '1']), (0, [])])
+def test_recorder_runs_just_below_the_loop_priority(tmp_path, prio, expected):
+    """Under load a normal-priority recorder fell 1000 states behind a lockstep run."""
+    from rfnn_control.tools.suite import Suite
+    suite = Suite(tmp_path / 'run', {}, 1.0, dict(os.environ), realtime_priority=prio)
+    assert suite.rt_recorder == expected
+    assert suite.rt == (['--realtime-priority', str(prio)] if prio else [])

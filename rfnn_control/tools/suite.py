@@ -193,6 +193,10 @@ class Suite:
         # SCHED_FIFO for the plant and the controller (the 1 kHz loop); the
         # recorder and the trajectory node batch their work and stay normal
         self.rt = ['--realtime-priority', str(realtime_priority)] if realtime_priority else []
+        # the recorder just below the loop, above ordinary load: a normal-priority recorder
+        # starved by busy processes fell over 1000 states behind and lost them (lockstep)
+        self.rt_recorder = (['--realtime-priority', str(max(realtime_priority - 1, 1))]
+                            if realtime_priority else [])
         self.metadata = metadata or {}
         self.procs = {}
         self.files = {}
@@ -212,7 +216,8 @@ class Suite:
         meta_file.write_text(yaml.safe_dump(self.metadata, sort_keys=False), encoding='utf-8')
         if self.foxglove is not None:
             self._spawn_foxglove()
-        self._spawn('recorder_node', ['-o', str(self.out), '--metadata-file', str(meta_file)], {})
+        self._spawn('recorder_node', ['-o', str(self.out), '--metadata-file', str(meta_file),
+                                      *self.rt_recorder], {})
         self._spawn('controller_node', self.rt, self.overrides.get('controller_node', {}))
         self._spawn('trajectory_node', [], self.overrides.get('trajectory_node', {}))
         wait = [a for t, n in self.wait_spec().items() for a in ('--wait-for', f'{t}={n}')]
