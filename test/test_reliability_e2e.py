@@ -293,11 +293,16 @@ def test_free_running_loop_rides_out_a_stalled_controller(tmp_path):
     js = _decoded(out, '/joint_states')
     ks = [int(round(bagio.stamp_ns(m.header.stamp) / 1e6)) for m in js]
     assert ks == list(range(int(duration * 1000) + 1))     # the clock never stopped
-    # the plant bridged the stall with the safe command and said so
+    # the plant bridged the stall, with the safe command once the last command was older
+    # than hold_timeout and with the stop reaction once the watchdog tripped, and said so
     diag = _decoded(out, '/plant/diagnostics')
-    safe = max(int(kv.value) for d in diag for s in d.status for kv in s.values
-               if kv.key == 'safe_command_steps')
-    assert safe >= 150, safe          # ~300 steps when the plant kept time, see below
+
+    def most(key):
+        return max(int(kv.value) for d in diag for s in d.status for kv in s.values
+                   if kv.key == key)
+    bridged = most('safe_command_steps') + most('watchdog_steps')
+    assert bridged >= 150, bridged    # ~300 steps when the plant kept time, see below
+    assert most('watchdog_steps') > 0
     assert 'watchdog: no command' in (suite.logs / 'plant_node.log').read_text()
     # and the loop recovered: tracking over the last 0.5 s, 1.2 s after the stall
     after, _ = _tracking_after(rec, 2.5)

@@ -62,6 +62,7 @@ class LoopStats:
         self.last_outage = 'none'  # ... the last one: how long, from which step, how far
         self.republished = 0      # lockstep: states published again to a joining node
         self.safe_steps = 0       # free-running: steps the hold limit gave the safe command
+        self.watchdog_steps = 0   # free-running: steps under the watchdog's stop reaction
         self.pub_time = deque(maxlen=4096)    # (k, wall ns) of published states
         self.latency_hist = [0] * LAT_BINS
         self.jitter_hist = [0] * LAT_BINS
@@ -143,6 +144,7 @@ class LoopStats:
             'overruns': str(self.overruns),
             'republished_states': str(self.republished),
             'safe_command_steps': str(self.safe_steps),
+            'watchdog_steps': str(self.watchdog_steps),
             'stale_steps': str(self.stale),
             'watchdog_trips': str(self.watchdog_trips),
             'last_outage': self.last_outage,

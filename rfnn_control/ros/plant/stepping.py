@@ -452,6 +452,7 @@ class FreeRunningStepper(Stepper):
         if self._steps_without_command >= 2:
             self.stats.stale += 1
         if self._watchdog:     # the stop reaction until a command comes (on_command clears)
+            self.stats.watchdog_steps += 1
             ok = self.integrate(self.reaction.command(self.plant))
         elif t.rtf == 0:
             if self.arrivals:
