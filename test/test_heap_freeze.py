@@ -23,7 +23,8 @@ from rfnn_control.ros.plant_node import PlantNode  # noqa: E402
 @pytest.fixture()
 def node_process():
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '110')) % 100 + 160)
+    # conftest's domain (110..209) + 20: within Fast DDS's port range (domain ids <= 232)
+    rclpy.init(context=ctx, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '110')) + 20)
     runtime._HEAP['own_process'] = True
     gc.unfreeze()
     yield ctx

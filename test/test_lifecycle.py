@@ -41,7 +41,8 @@ ROSOUT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
 
 
 def _domain():
-    return int(os.environ.get('ROS_DOMAIN_ID', '110')) % 100 + 140
+    # conftest's domain (110..209) + 10: Fast DDS maps domain ids above 232 to no port
+    return int(os.environ.get('ROS_DOMAIN_ID', '110')) + 10
 
 
 @pytest.fixture()
