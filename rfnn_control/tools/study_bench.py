@@ -160,7 +160,7 @@ def _warm():
     fast.run_metrics(load_config(), 0.01)
 
 
-def bench_study(duration: float = 5.0, repeat: int = 3, runs: int = 200) -> dict:
+def bench_study(duration: float = 5.0, repeat: int = 3, runs: int = 1000) -> dict:
     """
     Measure the study path: per core, its equality to the logged path, and the engine.
 
