@@ -15,8 +15,8 @@ read as a ratio to its floor (issue 13):
   1 µs timer slack, ``gc.freeze``): period jitter |Δt − T| at publication,
   p50 / p99 / max.
 
-Each side runs in its own process (``python -m rfnn_control.tools.bench_floor
---role ...``) in a private ROS domain; the parent only starts them and reads
+Each side runs in its own process (``python -m rfnn_control.ros.floor_nodes
+--role ...``, the ROS side) in a private ROS domain; the parent only starts them and reads
 the figures they print as one JSON line.
 """
 from __future__ import annotations
@@ -25,15 +25,11 @@ import json
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 
-from .. import interfaces
-
-ROLES = ('ping', 'echo', 'pacer', 'listener')
-START_TIMEOUT = 30.0    # s for discovery and the first answered round trip
-RESEND_AFTER = 0.5      # s: a ping unanswered this long (before discovery) is sent again
+# the child roles are ROS nodes: they live in the ros layer
+from ..ros.floor_nodes import distribution_us, main, ROLES, START_TIMEOUT  # noqa: F401
 
 
 class FloorError(ValueError):
@@ -75,237 +71,10 @@ def check_options(round_trips: int, pace_steps: int, warmup: int, priority: int,
         raise FloorError(f'floor: period must be in (0, 1] s, got {period!r}')
 
 
-def distribution_us(seconds) -> dict:
-    """
-    Return p50 / p99 / max / mean of durations, in µs.
-
-    Parameters
-    ----------
-    seconds : sequence of float
-        Durations in s.
-
-    Returns
-    -------
-    dict
-        ``p50``, ``p99``, ``max``, ``mean`` (µs) and ``n``; empty without data.
-
-    """
-    x = np.asarray(seconds, dtype=float) * 1e6
-    if not x.size:
-        return {}
-    return {'p50': float(np.percentile(x, 50)), 'p99': float(np.percentile(x, 99)),
-            'max': float(x.max()), 'mean': float(x.mean()), 'n': int(x.size)}
-
-
-# -- the child processes ------------------------------------------------------------
-
-def _templates():
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
-
-    from ..ros.serialization import CdrTemplate, darray
-    js = JointState(name=list(interfaces.JOINT_NAMES))
-    js.position, js.velocity, js.effort = darray(2), darray(2), darray(2)
-    cmd = Float64MultiArray()
-    cmd.data = darray(2)
-    return (CdrTemplate(js, ('position', 'velocity', 'effort')),
-            CdrTemplate(cmd, ('data',), None))
-
-
-def _start(role: str, priority: int):
-    """Scheduler, timer slack and rclpy, as ``run_node`` starts a node."""
-    from ..ros.runtime import precise_timers, set_realtime_priority
-    if priority:
-        set_realtime_priority(priority, f'floor {role}')
-    precise_timers()
-    import rclpy
-    rclpy.init(args=[])
-    return rclpy
-
-
-def _node(rclpy, role, sim_time=False, batch=0.0):
-    """Create a node with its NodeLoop; ``sim_time``: a /clock reader like the suite's."""
-    from rclpy.parameter import Parameter
-
-    from ..ros.executor import NodeLoop
-    node = rclpy.create_node(f'floor_{role}', parameter_overrides=[
-        Parameter('use_sim_time', Parameter.Type.BOOL, bool(sim_time))])
-    node.loop = NodeLoop(node, batch=batch)
-    return node
-
-
-def _clock_publisher(node, clock):
-    """Publish /clock before each state as the plant does (None: no clock)."""
-    if not clock:
-        return None
-    from rosgraph_msgs.msg import Clock
-
-    from ..ros.qos import CLOCK_QOS
-    from ..ros.serialization import CdrTemplate
-    pub = node.create_publisher(Clock, interfaces.CLOCK, CLOCK_QOS)
-    template = CdrTemplate(Clock(), (), 'clock')
-    return lambda k: pub.publish(template.set(k // 1000, (k % 1000) * 1000000))
-
-
-def _role_ping(n: int, warmup: int, priority: int, clock: bool = False) -> dict:
-    """Send a state, wait for the command back, n + warmup times; figures of the last n."""
-    import gc
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
-
-    from ..ros.qos import STATE_QOS
-    rclpy = _start('ping', priority)
-    node = _node(rclpy, 'ping', clock)
-    tick = _clock_publisher(node, clock)
-    state, _ = _templates()
-    got = []
-    pub = node.create_publisher(JointState, interfaces.JOINT_STATES, STATE_QOS)
-    sub = node.create_subscription(Float64MultiArray, interfaces.COMMANDS,
-                                   lambda m: got.append(time.perf_counter()), STATE_QOS,
-                                   raw=True)
-    node.loop.add_subscription(sub)
-    gc.freeze()
-    rtt, t_first, deadline = [], None, time.monotonic() + START_TIMEOUT
-    k = 0
-    while k < n + warmup:
-        got.clear()
-        t0 = time.perf_counter()
-        if tick is not None:
-            tick(k)
-        pub.publish(state.set(k // 1000, (k % 1000) * 1000000, (k, 0.0, 0.0, 0.0, 0.0, 0.0)))
-        while not got and time.perf_counter() - t0 < RESEND_AFTER:
-            node.loop.spin_once(RESEND_AFTER)
-        if not got:                              # before discovery: send again
-            if k > 0 or time.monotonic() > deadline:
-                raise RuntimeError(f'floor ping: no answer to round trip {k} within '
-                                   f'{RESEND_AFTER} s')
-            continue
-        if k == warmup:
-            t_first, cpu_first = t0, time.process_time()
-        if k >= warmup:
-            rtt.append(got[0] - t0)
-        k += 1
-    wall = time.perf_counter() - t_first
-    cpu = time.process_time() - cpu_first
-    node.destroy_node()
-    rclpy.shutdown()
-    return {'round_trips': n, 'wall_s': wall, 'round_trips_per_s': n / wall,
-            'round_trip_us': distribution_us(rtt), 'cpu_us_per_round_trip': 1e6 * cpu / n}
-
-
-def _until_sigterm(node):
-    import gc
-    running = [True]
-    signal.signal(signal.SIGTERM, lambda *a: running.__setitem__(0, False))
-    node.loop.spin_once(0.0)                   # builds the node's RealtimeExecutor
-    executor = node.loop.executor
-    gc.freeze()
-    while running[0]:
-        executor.spin_once(0.1)                # hot messages; /clock in its housekeeping
-
-
-def _role_echo(priority: int, warmup: int = 0, clock: bool = False) -> dict:
-    """Answer every state with a command, until SIGTERM."""
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
-
-    from ..ros.qos import STATE_QOS
-    rclpy = _start('echo', priority)
-    node = _node(rclpy, 'echo', clock)
-    _, command = _templates()
-    pub = node.create_publisher(Float64MultiArray, interfaces.COMMANDS, STATE_QOS)
-    answered, cpu = [0], [0.0, 0.0]      # CPU s at the first measured and the last answer
-
-    def answer(raw):
-        pub.publish(command.set(0, 0, (1.0, 2.0)))
-        answered[0] += 1
-        cpu[0 if answered[0] <= warmup + 1 else 1] = time.process_time()
-
-    sub = node.create_subscription(JointState, interfaces.JOINT_STATES, answer, STATE_QOS,
-                                   raw=True)
-    node.loop.add_subscription(sub)
-    _until_sigterm(node)
-    node.destroy_node()
-    rclpy.shutdown()
-    measured = answered[0] - warmup - 1
-    return {'answered': answered[0],
-            'cpu_us_per_round_trip': 1e6 * (cpu[1] - cpu[0]) / measured if measured > 0 else None}
-
-
-def _role_listener(clock: bool = False) -> dict:
-    """Take every per-step message as the recorder does (raw, batched 4 ms), until SIGTERM."""
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
-
-    from ..ros.qos import STATE_QOS
-    rclpy = _start('listener', 0)
-    node = _node(rclpy, 'listener', clock, batch=0.004)
-    taken = [0]
-
-    def take(raw):
-        taken[0] += 1
-
-    topics = [(JointState, interfaces.JOINT_STATES), (Float64MultiArray, interfaces.COMMANDS)]
-    if clock:
-        topics.append((Clock, interfaces.CLOCK))
-    for msg_type, topic in topics:
-        node.loop.add_subscription(node.create_subscription(msg_type, topic, take, STATE_QOS,
-                                                            raw=True))
-    _until_sigterm(node)
-    node.destroy_node()
-    rclpy.shutdown()
-    return {'taken': taken[0]}
-
-
-def _role_pacer(n: int, warmup: int, priority: int, period: float) -> dict:
-    """Publish a state on absolute deadlines as the free-running plant does."""
-    import gc
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64MultiArray
-
-    from ..ros.qos import STATE_QOS
-    rclpy = _start('pacer', priority)
-    node = _node(rclpy, 'pacer')
-    state, _ = _templates()
-    pub = node.create_publisher(JointState, interfaces.JOINT_STATES, STATE_QOS)
-    # the plant waits on its command subscription too: the same wait set
-    sub = node.create_subscription(Float64MultiArray, interfaces.COMMANDS, lambda m: None,
-                                   STATE_QOS, raw=True)
-    loop = node.loop
-    loop.add_subscription(sub)
-    stamps = []
-    t_start = time.monotonic() + 0.05
-
-    def on_wake():
-        now = time.monotonic()
-        if now < loop.deadline:
-            return                               # woken early (housekeeping, a message)
-        k = len(stamps)
-        pub.publish(state.set(k // 1000, (k % 1000) * 1000000, (k, 0.0, 0.0, 0.0, 0.0, 0.0)))
-        stamps.append(time.monotonic())
-        if len(stamps) > n + warmup:
-            loop.stop()
-            return
-        loop.deadline = t_start + len(stamps) * period
-
-    loop.on_wake = on_wake
-    loop.deadline = t_start
-    gc.freeze()
-    loop.spin()
-    node.destroy_node()
-    rclpy.shutdown()
-    periods = np.diff(np.asarray(stamps[warmup:]))
-    return {'steps': int(periods.size), 'period_s': period,
-            'rate_hz': float(periods.size / (stamps[-1] - stamps[warmup])),
-            'period_jitter_us': distribution_us(np.abs(periods - period)),
-            'late_periods': int(np.sum(periods > 2 * period))}
-
-
 # -- the parent ---------------------------------------------------------------------
 
 def _child(role: str, env: dict, *args) -> subprocess.Popen:
-    cmd = [sys.executable, '-m', 'rfnn_control.tools.bench_floor', '--role', role,
+    cmd = [sys.executable, '-m', 'rfnn_control.ros.floor_nodes', '--role', role,
            *map(str, args)]
     return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
@@ -516,28 +285,3 @@ def print_ratios(ratios: dict):
         value = 'n/a' if r['value'] is None else f"{r['value']:.0f}"
         print(f"  {names[key]:<58} {ratio} (target {r['target']}; {value} against "
               f"{r['floor']:.0f})")
-
-
-def main(argv=None) -> int:
-    """Run one child role (``--role ROLE N WARMUP PRIORITY PERIOD CLOCK``)."""
-    args = sys.argv[1:] if argv is None else argv
-    if len(args) != 7 or args[0] != '--role' or args[1] not in ROLES:
-        print('usage: python -m rfnn_control.tools.bench_floor --role '
-              f"{'|'.join(ROLES)} N WARMUP PRIORITY PERIOD CLOCK", file=sys.stderr)
-        return 2
-    role, n, warmup, priority = args[1], int(args[2]), int(args[3]), int(args[4])
-    period, clock = float(args[5]), bool(int(args[6]))
-    if role == 'ping':
-        res = _role_ping(n, warmup, priority, clock)
-    elif role == 'echo':
-        res = _role_echo(priority, warmup, clock)
-    elif role == 'listener':
-        res = _role_listener(clock)
-    else:
-        res = _role_pacer(n, warmup, priority, period)
-    print(json.dumps(res), flush=True)
-    return 0
-
-
-if __name__ == '__main__':
-    sys.exit(main())
