@@ -105,9 +105,12 @@ def print_core(res: dict):
 
 
 def bench_suite_runs(out_dir: Path, realtime_s: float, lockstep_s: float,
-                     realtime_priority: int | None = None, params_file=None) -> dict:
+                     realtime_priority: int | None = None, params_file=None,
+                     hosts=None) -> dict:
     """
     Realtime and lockstep runs of the four processes, figures from bags and /proc.
+
+    ``hosts``: a bench_suite.KeptHosts, both runs over its namespace pair.
 
     ``realtime_priority`` of the plant and controller in both runs (None: rfnn sim's default, 50).
     ``params_file``: both runs with it instead of config/realtime.yaml (bench_suite.run_monitored).
@@ -120,7 +123,7 @@ def bench_suite_runs(out_dir: Path, realtime_s: float, lockstep_s: float,
         print(f'{mode}: running the suite for {dur:g} simulated s ...', flush=True)
         prio = DEFAULT_RT_PRIORITY if realtime_priority is None else realtime_priority
         run = B.run_monitored(out, dur, lockstep, default_domain_id(), realtime_priority=prio,
-                              params_file=params_file)
+                              params_file=params_file, hosts=hosts)
         fig = B.bag_figures(out)
         fig['processes'] = B.process_figures(run['samples'])
         fig['exit_codes'] = run['exit_codes']
@@ -182,6 +185,102 @@ def print_suite(res: dict):
         print(f'  {name:<{width}}  {value}')
 
 
+SPLIT_ROWS = (
+    ('realtime /joint_states rate (Hz)', ('realtime', 'rate_hz'), '.2f'),
+    ('realtime command latency p50 (µs)', ('realtime', 'plant_latency_us', 'p50'), '.0f'),
+    ('realtime command latency p99 (µs)', ('realtime', 'plant_latency_us', 'p99'), '.0f'),
+    ('realtime plant period jitter p99 (µs)', ('realtime', 'plant_period_jitter_us', 'p99'),
+     '.0f'),
+    ('realtime stale-command steps (fraction)', ('realtime', 'stale_fraction'), '.2e'),
+    ('realtime tracking RMS joint 1 (rad)', ('realtime', 'tracking_rms_rad', 0), '.2e'),
+    ('realtime messages lost', ('realtime', 'messages_lost'), 'd'),
+    ('lockstep sim s per wall s', ('lockstep', 'sim_s_per_wall_s'), '.2f'),
+    ('lockstep equals in-process', ('lockstep', 'equals_in_process'), ''),
+    ('lockstep messages lost', ('lockstep', 'messages_lost'), 'd'),
+    ('floor round trip p50 (µs)', ('floor', 'ping_pong', 'round_trip_us', 'p50'), '.0f'),
+    ('floor round trip p99 (µs)', ('floor', 'ping_pong', 'round_trip_us', 'p99'), '.0f'),
+    ('floor round trips per s', ('floor', 'ping_pong', 'round_trips_per_s'), '.0f'),
+    ('floor publisher jitter p99 (µs)', ('floor', 'pacer', 'period_jitter_us', 'p99'), '.0f'),
+    ('latency p99 / floor round-trip p99', ('ratios', 'command_latency_p99', 'ratio'), '.2f'),
+    ('jitter p99 / floor publisher jitter p99', ('ratios', 'period_jitter_p99', 'ratio'), '.2f'),
+    ('lockstep steps per s / floor round trips per s',
+     ('ratios', 'lockstep_steps_per_s', 'ratio'), '.2f'),
+)
+
+
+def _pick(d, path):
+    for key in path:
+        try:
+            d = d[key]
+        except (KeyError, IndexError, TypeError):
+            return None
+    return d
+
+
+def _fmt(v, spec):
+    try:
+        return 'n/a' if v is None else format(v, spec)
+    except (TypeError, ValueError):
+        return str(v)
+
+
+def print_split(single: dict, split: dict):
+    """
+    Print the split-host figures beside the single-host ones, each against its floor.
+
+    Parameters
+    ----------
+    single, split : dict
+        ``{'floor', 'realtime', 'lockstep', 'ratios'}`` of one host and of the pair.
+
+    """
+    width = max(len(r[0]) for r in SPLIT_ROWS)
+    print(f"  {'':<{width}}  {'one host':>12}  {'split hosts':>12}")
+    for name, path, spec in SPLIT_ROWS:
+        print(f'  {name:<{width}}  {_fmt(_pick(single, path), spec):>12}  '
+              f'{_fmt(_pick(split, path), spec):>12}')
+
+
+def bench_split_hosts(args, bags: Path, prio: int) -> dict:
+    """
+    Measure the floor and the suite's runs across a namespace pair (rfnn sim --split-hosts).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``rfnn bench``'s options.
+    bags : Path
+        Where the split runs' bags go.
+    prio : int
+        SCHED_FIFO priority of the floor and the loop.
+
+    Returns
+    -------
+    dict
+        ``hosts`` (a description), ``floor``, ``realtime``, ``lockstep`` and
+        ``ratios_to_floor`` (to the floor across the pair).
+
+    """
+    from . import bench_floor as F, netns, split_hosts
+    from .bench_suite import KeptHosts
+    netns.remove_stale('rfnn')        # what a killed run left
+    hosts = split_hosts.SplitHosts(static_peers=args.static_peers)
+    try:
+        hosts.enter()                 # the lifecycle client runs in host B, as rfnn sim's
+        print(f'split hosts: {hosts.describe()}', flush=True)
+        res = {'hosts': hosts.describe(), 'static_peers': bool(args.static_peers)}
+        res['floor'] = F.measure_floor(args.floor_round_trips, args.floor_steps,
+                                       priority=prio, hosts=hosts)
+        F.print_floor(res['floor'])
+        res.update(bench_suite_runs(bags, args.realtime_duration, args.lockstep_duration,
+                                    args.realtime_priority, args.realtime_params,
+                                    hosts=KeptHosts(hosts)))
+        res['ratios_to_floor'] = F.suite_ratios(res['floor'], res)
+    finally:
+        hosts.close()
+    return res
+
+
 def add_arguments(name, p):
     p.add_argument('what', nargs='?', default='all',
                    choices=['all', 'core', 'batch', 'suite', 'study', 'floor'],
@@ -216,6 +315,12 @@ def add_arguments(name, p):
                    help='suite: both runs with FILE on top of paper.yaml instead of '
                         'config/realtime.yaml, lockstep with delay_compensation off (e.g. '
                         "config/realtime_paper.yaml: the paper's gains free-running)")
+    p.add_argument('--split-hosts', action='store_true',
+                   help='suite: also the floor and both runs over two network namespaces '
+                        '(as rfnn sim --split-hosts; needs root and ip netns), printed beside '
+                        "the single-host figures; in --json under 'split_hosts'")
+    p.add_argument('--static-peers', action='store_true',
+                   help='with --split-hosts: discover by ROS_STATIC_PEERS instead of SUBNET')
     p.add_argument('--json', type=str, default=None, help='also write the figures to this file')
 
 
@@ -234,6 +339,15 @@ def run(name, args) -> int:
         print(f'rfnn bench: --realtime-params {args.realtime_params}: no such file',
               file=sys.stderr)
         return 2
+    if args.static_peers and not args.split_hosts:
+        print('rfnn bench: --static-peers needs --split-hosts', file=sys.stderr)
+        return 2
+    if args.split_hosts:
+        from .netns import unavailable
+        reason = ('it needs `rfnn bench suite`' if args.what != 'suite' else unavailable())
+        if reason:
+            print(f'rfnn bench: --split-hosts cannot run here: {reason}', file=sys.stderr)
+            return 2
     out = {'machine': machine()}
     m = out['machine']
     print(f"machine: {m['cores']} cores, Python {m['python']}, load average "
@@ -267,6 +381,17 @@ def run(name, args) -> int:
         out['suite']['ratios_to_floor'] = F.suite_ratios(out['floor'], out['suite'])
         print('ratios to the floor measured in this run:')
         F.print_ratios(out['suite']['ratios_to_floor'])
+    if args.split_hosts:
+        try:
+            out['split_hosts'] = bench_split_hosts(args, bags / 'split_hosts', prio)
+        except (F.FloorError, RuntimeError, OSError) as exc:
+            print(f'rfnn bench: --split-hosts: {exc}', file=sys.stderr)
+            return 2
+        sp = out['split_hosts']
+        print('split hosts beside one host (each ratio to its own floor):')
+        print_split(dict(out['suite'], floor=out['floor'],
+                         ratios=out['suite']['ratios_to_floor']),
+                    dict(sp, ratios=sp['ratios_to_floor']))
     if args.what in ('all', 'core'):
         out['core'] = bench_core(args.duration, args.repeat)
         print_core(out['core'])

@@ -73,9 +73,11 @@ def check_options(round_trips: int, pace_steps: int, warmup: int, priority: int,
 
 # -- the parent ---------------------------------------------------------------------
 
-def _child(role: str, env: dict, *args) -> subprocess.Popen:
+def _child(role: str, env: dict, *args, hosts=None, host: str = 'a') -> subprocess.Popen:
     cmd = [sys.executable, '-m', 'rfnn_control.ros.floor_nodes', '--role', role,
            *map(str, args)]
+    if hosts is not None:      # split_hosts.SplitHosts: the child runs in host ``host``
+        cmd, env = hosts.net.prefix_command(hosts.ns[host], cmd), hosts.env(host, env)
     return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
 
@@ -96,7 +98,8 @@ def _result(proc: subprocess.Popen, role: str, timeout: float) -> dict:
 
 def measure_floor(round_trips: int = 5000, pace_steps: int = 5000, warmup: int = 200,
                   priority: int = 50, domain_id: int | None = None,
-                  period: float = 1e-3, listeners: int = 0, clock: bool = False) -> dict:
+                  period: float = 1e-3, listeners: int = 0, clock: bool = False,
+                  hosts=None) -> dict:
     """
     Measure the ping-pong and the paced publisher, one after the other.
 
@@ -122,6 +125,9 @@ def measure_floor(round_trips: int = 5000, pace_steps: int = 5000, warmup: int =
     clock : bool
         Profiling: the ping side also publishes /clock per round trip and
         every process reads it as a use_sim_time node (False: the bare floor).
+    hosts : split_hosts.SplitHosts, optional
+        Measure across its namespace pair: ping, listeners and pacer in host
+        A (the plant's), echo in host B (the controller's).
 
     Returns
     -------
@@ -143,11 +149,12 @@ def measure_floor(round_trips: int = 5000, pace_steps: int = 5000, warmup: int =
     from .suite import default_domain_id, environment
     env = environment(default_domain_id() if domain_id is None else domain_id)
     flag = int(bool(clock))
-    echo = _child('echo', env, 0, warmup, priority, period, flag)
+    echo = _child('echo', env, 0, warmup, priority, period, flag, hosts=hosts, host='b')
     helpers = [echo]
-    helpers += [_child('listener', env, 0, 0, 0, period, flag) for _ in range(listeners)]
+    helpers += [_child('listener', env, 0, 0, 0, period, flag, hosts=hosts)
+                for _ in range(listeners)]
     try:
-        ping = _child('ping', env, round_trips, warmup, priority, period, flag)
+        ping = _child('ping', env, round_trips, warmup, priority, period, flag, hosts=hosts)
         pp = _result(ping, 'ping', START_TIMEOUT + 60 + round_trips * 0.01)
     finally:
         for proc in helpers:
@@ -159,7 +166,7 @@ def measure_floor(round_trips: int = 5000, pace_steps: int = 5000, warmup: int =
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.communicate()
-    pacer = _child('pacer', env, pace_steps, warmup, priority, period, 0)
+    pacer = _child('pacer', env, pace_steps, warmup, priority, period, 0, hosts=hosts)
     pace = _result(pacer, 'pacer', START_TIMEOUT + 30 + (pace_steps + warmup) * period * 3)
     return {'priority': priority, 'warmup': warmup, 'listeners': listeners,
             'clock': bool(clock), 'ping_pong': pp, 'pacer': pace}

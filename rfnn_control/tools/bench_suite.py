@@ -41,9 +41,13 @@ def proc_sample(pid: int):
 
 def run_monitored(out, duration: float, lockstep: bool, domain_id: int,
                   sample_every: float = 0.5, timeout: float | None = None,
-                  realtime_priority: int | None = None, params_file=None) -> dict:
+                  realtime_priority: int | None = None, params_file=None,
+                  hosts=None) -> dict:
     """
     Run the four nodes (case I, RFNN_WDFO) and sample every process meanwhile.
+
+    ``hosts``: a :class:`KeptHosts`, the nodes on its two namespaces
+    (``rfnn sim --split-hosts``), left in place after the run.
 
     ``realtime_priority`` None: as ``rfnn sim`` (50). ``params_file``: on top
     of paper.yaml instead of realtime.yaml, in both modes (lockstep with its
@@ -63,6 +67,7 @@ def run_monitored(out, duration: float, lockstep: bool, domain_id: int,
                    'mode': 'lockstep' if lockstep else 'free-running',
                    'realtime_priority': str(realtime_priority)},
                   realtime_priority=realtime_priority)
+    suite.hosts = hosts
     samples = {n: [] for n in NODES}
     timeout = timeout or 120.0 + 5.0 * duration
     suite.start()
@@ -93,6 +98,27 @@ def run_monitored(out, duration: float, lockstep: bool, domain_id: int,
                    + suite.log_tail('plant_node', 2))
     return {'samples': samples, 'exit_codes': codes, 'wall_s': time.monotonic() - t0,
             'failure': failure}
+
+
+class KeptHosts:
+    """
+    A SplitHosts shared by several runs: a run's end leaves the namespaces.
+
+    Parameters
+    ----------
+    hosts : split_hosts.SplitHosts
+        The pair; its owner closes it once every run is done.
+
+    """
+
+    def __init__(self, hosts):
+        self.hosts = hosts
+
+    def __getattr__(self, name):
+        return getattr(self.hosts, name)
+
+    def close(self, suite=None):
+        """Keep the namespaces: the benchmark removes them after its last run."""
 
 
 def process_figures(samples: dict) -> dict:
