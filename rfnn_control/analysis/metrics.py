@@ -12,6 +12,7 @@ docs/analysis.md says what each number means.
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 
@@ -598,7 +599,148 @@ def timing_metrics(rec) -> dict:
                         'last_step': int(k.max()),
                         'missing_steps': int(k.max() - k.min() + 1 - len(np.unique(k)))}
     out['plant_diagnostics'] = diagnostics_summary(rec.diagnostics)
+    out['outages'] = outages(rec)
     return out
+
+
+# the plant's ``last_outage`` text (ros/plant/stepping.py, _outage_end)
+_OUTAGE_TEXT = re.compile(r'([0-9.]+) s without commands \(tripped at k=(-?[0-9]+)\), '
+                          r'the arm moved at most ([0-9.]+) mrad')
+DEFAULT_WATCHDOG_TIMEOUT = 0.05   # s, config/paper.yaml plant_node.watchdog_timeout
+
+
+def diagnostics_outages(diags, dt: float) -> dict:
+    """
+    Return every outage the plant's diagnostics reported, in order.
+
+    Each change of ``watchdog_trips`` brings a new ``last_outage`` text; a
+    jump by more than one means outages ended between two diagnostics
+    messages and only the last of them is described.
+
+    Parameters
+    ----------
+    diags : list
+        ``Recording.diagnostics``: [(log_time_ns, {status: {key: value}})].
+    dt : float
+        The step (s), to turn the tripped-at step into sim time.
+
+    Returns
+    -------
+    dict
+        ``trips`` (the last count reported, None if never), ``missed`` (outages
+        counted but not described) and ``rows``: tripped_at_k, tripped_at_t_s,
+        length_s, max_excursion_mrad, reported_at_s (log time since the first
+        diagnostics message), text.
+
+    """
+    rows, trips, missed, t0 = [], None, 0, diags[0][0] if diags else 0
+    for log_ns, status in diags:
+        for values in status.values():
+            if 'watchdog_trips' not in values:
+                continue
+            try:
+                n = int(values['watchdog_trips'])
+            except ValueError:
+                continue
+            if n > (trips or 0):
+                missed += n - (trips or 0) - 1
+                rows.append(_outage_row(values.get('last_outage', ''), dt, log_ns - t0))
+            trips = n if trips is None else max(trips, n)
+    return {'trips': trips, 'missed': missed, 'rows': rows}
+
+
+def _outage_row(text: str, dt: float, reported_ns: int) -> dict:
+    m = _OUTAGE_TEXT.search(text)
+    if m is None:
+        return {'text': text, 'reported_at_s': _f(reported_ns / 1e9)}
+    k0 = int(m.group(2))
+    return {'tripped_at_k': k0, 'tripped_at_t_s': _f(k0 * dt), 'length_s': float(m.group(1)),
+            'max_excursion_mrad': float(m.group(3)), 'reported_at_s': _f(reported_ns / 1e9),
+            'text': text}
+
+
+def command_gaps(rec, timeout: float) -> list:
+    """
+    Return the silences of ``/effort_controller/commands`` longer than ``timeout``.
+
+    From the recorder's receive times of the commands, with the arm's motion
+    over each silence from ``/joint_states`` (on the step grid).
+
+    Parameters
+    ----------
+    rec : rfnn_control.bag.reader.Recording
+        The bag.
+    timeout : float
+        Wall seconds without a command that count as an outage (the plant's
+        ``watchdog_timeout``).
+
+    Returns
+    -------
+    list of dict
+        last_command_k, resumed_at_k (the steps the commands either side of
+        the silence answer; None if unknown), start_s / resumed_at_s (receive
+        time since the bag's first command), length_s and, where the joint
+        states cover it, max_excursion_mrad = [joint 1, joint 2]: the largest
+        |q_i(k) − q_i(last_command_k)| up to resumed_at_k.
+
+    """
+    cm = rec.timing.get(COMMANDS)
+    if cm is None or len(cm['log_ns']) < 2:
+        return []
+    lg, ks = cm['log_ns'], cm['k']
+    out = []
+    for i in np.flatnonzero(np.diff(lg) > timeout * 1e9):
+        k1, k2 = int(ks[i]), int(ks[i + 1])
+        row = {'last_command_k': k1 if k1 >= 0 else None,
+               'resumed_at_k': k2 if k2 >= 0 else None,
+               'start_s': _f((lg[i] - lg[0]) / 1e9), 'resumed_at_s': _f((lg[i + 1] - lg[0]) / 1e9),
+               'length_s': _f((lg[i + 1] - lg[i]) / 1e9), 'max_excursion_mrad': None}
+        if k1 >= 0 and k2 > k1:
+            row['max_excursion_mrad'] = _excursion(rec, k1, k2)
+        out.append(row)
+    return out
+
+
+def _excursion(rec, k1: int, k2: int):
+    sel = (rec.k >= k1) & (rec.k <= k2)
+    at = np.flatnonzero(rec.k == k1)
+    if not at.size or not rec.has('q_1', 'q_2'):
+        return None
+    res = []
+    for name in ('q_1', 'q_2'):
+        q = rec.data[name]
+        d = np.abs(q[sel] - q[at[0]])
+        res.append(_f(np.nanmax(d) * 1e3) if np.isfinite(d).any() else None)
+    return res
+
+
+def outages(rec) -> dict:
+    """
+    Return every outage of a run: as the plant reported it, and as the bag shows it.
+
+    Parameters
+    ----------
+    rec : rfnn_control.bag.reader.Recording
+        The bag.
+
+    Returns
+    -------
+    dict
+        ``watchdog_timeout_s`` (from the recorded config, else the default),
+        ``diagnostics`` (:func:`diagnostics_outages`), ``command_gaps``
+        (:func:`command_gaps`) and ``count``: the outages found (the larger
+        of the two counts).
+
+    """
+    plant = (rec.metadata.get('config') or {}).get('plant_node') or {}
+    try:
+        timeout = float(plant.get('watchdog_timeout', DEFAULT_WATCHDOG_TIMEOUT))
+    except (TypeError, ValueError):
+        timeout = DEFAULT_WATCHDOG_TIMEOUT
+    diag = diagnostics_outages(rec.diagnostics, rec.dt)
+    gaps = command_gaps(rec, timeout)
+    return {'watchdog_timeout_s': timeout, 'diagnostics': diag, 'command_gaps': gaps,
+            'count': max(len(diag['rows']) + diag['missed'], len(gaps))}
 
 
 def diagnostics_summary(diags) -> dict | None:

@@ -345,9 +345,53 @@ def _report_timing(tm):
                      + ', '.join(f'{k} = {v}' for k, v in values.items()))
     else:
         L.append('- plant-measured command latency: unknown (no /plant/diagnostics)')
+    L += _report_outages(tm.get('outages'))
     L += ['', 'Messages per topic:', '', '| topic | messages |', '|---|---|']
     L += [f'| `{t}` | {c} |' for t, c in tm['messages_per_topic'].items()]
     L.append('')
+    return L
+
+
+def _mrad(x):
+    if x is None:
+        return '—'
+    return ' / '.join(_fmt(v, '.2f') for v in x) if isinstance(x, list) else _fmt(x, '.2f')
+
+
+def _report_outages(og):
+    """List every outage: the plant's reports, then the silences of the commands."""
+    if not og:
+        return []
+    d = og['diagnostics']
+    L = ['', f"### Outages ({og['count']})", '']
+    if not d['rows'] and not og['command_gaps']:
+        trips = d['trips'] if d['trips'] is not None else 'not reported'
+        return L + [f'None: watchdog_trips {trips}, no silence of the commands over '
+                    f"{og['watchdog_timeout_s'] * 1e3:.0f} ms."]
+    if d['rows']:
+        L += ['Reported by the plant (`last_outage` each time `watchdog_trips` rose):', '',
+              '| # | tripped at t (s) / k | length (s) | max excursion (mrad) | reported at (s) |',
+              '|---|---|---|---|---|']
+        for i, r in enumerate(d['rows'], 1):
+            if 'tripped_at_k' not in r:
+                L.append(f"| {i} | unparsed: {r['text']} | | | {_fmt(r['reported_at_s'])} |")
+                continue
+            L.append(f"| {i} | {_fmt(r['tripped_at_t_s'], '.3f')} / {r['tripped_at_k']} | "
+                     f"{_fmt(r['length_s'], '.3f')} | {_mrad(r['max_excursion_mrad'])} | "
+                     f"{_fmt(r['reported_at_s'], '.1f')} |")
+    if d['missed']:
+        L += ['', f"{d['missed']} outage(s) counted by `watchdog_trips` are not described: they "
+              'ended between two diagnostics messages (only the last one of those is).']
+    if og['command_gaps']:
+        L += ['', 'Silences of `/effort_controller/commands` over '
+              f"{og['watchdog_timeout_s'] * 1e3:.0f} ms (recorder receive times; "
+              'excursion from `/joint_states`, joint 1 / joint 2):', '',
+              '| # | last command k | length (s) | max excursion (mrad) | resumed at k (t s) |',
+              '|---|---|---|---|---|']
+        for i, r in enumerate(og['command_gaps'], 1):
+            L.append(f"| {i} | {r['last_command_k']} | {_fmt(r['length_s'], '.3f')} | "
+                     f"{_mrad(r['max_excursion_mrad'])} | {r['resumed_at_k']} "
+                     f"({_fmt(r['resumed_at_s'], '.3f')}) |")
     return L
 
 
