@@ -79,9 +79,13 @@ def test_two_outages_listed_from_diagnostics_and_bag(tmp_path):
         for i, name in enumerate(('q_1', 'q_2')):
             want = np.max(np.abs(q[name][a - 1:b + 1] - q[name][a - 1])) * 1e3
             assert g['max_excursion_mrad'][i] == pytest.approx(want, rel=1e-9)
+    # the plant's rows joined with the bag's view of the same silence
+    assert [r['resumed_at_k'] for r in rows] == [160, 350]
+    assert [r['resumed_at_t_s'] for r in rows] == pytest.approx([0.16, 0.35])
+    assert [r['excursion_per_joint_mrad'] for r in rows] == [g['max_excursion_mrad'] for g in gaps]
     assert '### Outages (2)' in md
-    assert '| 1 | 0.150 / 150 | 0.061 | 1.25 |' in md
-    assert '| 2 | 0.300 / 300 | 0.101 | 3.50 |' in md
+    assert '| 1 | 0.150 / 150 | 0.061 | 1.25 | ' in md
+    assert ' | 0.350 / 350 | 0.350 |' in md and ' | 0.160 / 160 | 0.200 |' in md
     assert '| 2 | 249 | 0.101 |' in md and 'not described' not in md
 
 

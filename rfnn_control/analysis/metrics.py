@@ -688,9 +688,13 @@ def command_gaps(rec, timeout: float) -> list:
     if cm is None or len(cm['log_ns']) < 2:
         return []
     lg, ks = cm['log_ns'], cm['k']
+    js = rec.timing.get(JOINT_STATES)
     out = []
     for i in np.flatnonzero(np.diff(lg) > timeout * 1e9):
         k1, k2 = int(ks[i]), int(ks[i + 1])
+        if js is not None and len(js['k']):    # a command matched to no step: the states around
+            k1 = k1 if k1 >= 0 else _state_k(js, lg[i], 'right', -1)
+            k2 = k2 if k2 >= 0 else _state_k(js, lg[i + 1], 'left', 0)
         row = {'last_command_k': k1 if k1 >= 0 else None,
                'resumed_at_k': k2 if k2 >= 0 else None,
                'start_s': _f((lg[i] - lg[0]) / 1e9), 'resumed_at_s': _f((lg[i + 1] - lg[0]) / 1e9),
@@ -699,6 +703,13 @@ def command_gaps(rec, timeout: float) -> list:
             row['max_excursion_mrad'] = _excursion(rec, k1, k2)
         out.append(row)
     return out
+
+
+def _state_k(js, log_ns, side: str, offset: int) -> int:
+    """Return the step of the state received last before / first after ``log_ns`` (-1: none)."""
+    order = np.argsort(js['log_ns'], kind='stable')
+    i = int(np.searchsorted(js['log_ns'][order], log_ns, side=side)) + offset
+    return int(js['k'][order][i]) if 0 <= i < len(order) else -1
 
 
 def _excursion(rec, k1: int, k2: int):
@@ -727,7 +738,9 @@ def outages(rec) -> dict:
     -------
     dict
         ``watchdog_timeout_s`` (from the recorded config, else the default),
-        ``diagnostics`` (:func:`diagnostics_outages`), ``command_gaps``
+        ``diagnostics`` (:func:`diagnostics_outages`; a row whose tripped-at
+        step lies in a command gap also gets that gap's resumed_at_k,
+        resumed_at_t_s and excursion_per_joint_mrad), ``command_gaps``
         (:func:`command_gaps`) and ``count``: the outages found (the larger
         of the two counts).
 
@@ -739,6 +752,15 @@ def outages(rec) -> dict:
         timeout = DEFAULT_WATCHDOG_TIMEOUT
     diag = diagnostics_outages(rec.diagnostics, rec.dt)
     gaps = command_gaps(rec, timeout)
+    for row in diag['rows']:     # the plant's report + the bag's view of the same silence
+        k0 = row.get('tripped_at_k')
+        for g in gaps:
+            if k0 is not None and None not in (g['last_command_k'], g['resumed_at_k']) \
+                    and g['last_command_k'] <= k0 <= g['resumed_at_k']:
+                row['resumed_at_k'] = g['resumed_at_k']
+                row['resumed_at_t_s'] = _f(g['resumed_at_k'] * rec.dt)
+                row['excursion_per_joint_mrad'] = g['max_excursion_mrad']
+                break
     return {'watchdog_timeout_s': timeout, 'diagnostics': diag, 'command_gaps': gaps,
             'count': max(len(diag['rows']) + diag['missed'], len(gaps))}
 

@@ -370,15 +370,20 @@ def _report_outages(og):
                     f"{og['watchdog_timeout_s'] * 1e3:.0f} ms."]
     if d['rows']:
         L += ['Reported by the plant (`last_outage` each time `watchdog_trips` rose):', '',
-              '| # | tripped at t (s) / k | length (s) | max excursion (mrad) | reported at (s) |',
-              '|---|---|---|---|---|']
+              '| # | tripped at t (s) / k | length (s) | max excursion (mrad) '
+              '| per joint (mrad, bag) | resumed at t (s) / k | reported at (s) |',
+              '|---|---|---|---|---|---|---|']
         for i, r in enumerate(d['rows'], 1):
             if 'tripped_at_k' not in r:
-                L.append(f"| {i} | unparsed: {r['text']} | | | {_fmt(r['reported_at_s'])} |")
+                L.append(f"| {i} | unparsed: {r['text']} | | | | | "
+                         f"{_fmt(r['reported_at_s'], '.3f')} |")
                 continue
+            resumed = (f"{_fmt(r['resumed_at_t_s'], '.3f')} / {r['resumed_at_k']}"
+                       if 'resumed_at_k' in r else '—')
             L.append(f"| {i} | {_fmt(r['tripped_at_t_s'], '.3f')} / {r['tripped_at_k']} | "
                      f"{_fmt(r['length_s'], '.3f')} | {_mrad(r['max_excursion_mrad'])} | "
-                     f"{_fmt(r['reported_at_s'], '.1f')} |")
+                     f"{_mrad(r.get('excursion_per_joint_mrad'))} | {resumed} | "
+                     f"{_fmt(r['reported_at_s'], '.3f')} |")
     if d['missed']:
         L += ['', f"{d['missed']} outage(s) counted by `watchdog_trips` are not described: they "
               'ended between two diagnostics messages (only the last one of those is).']
@@ -800,6 +805,10 @@ def _run_analyze(args, remap) -> int:
         if j in tr:
             print(f"  {j}: RMS error {_fmt(tr[j]['rms'])} rad, "
                   f"max {_fmt(tr[j]['max_abs'])} rad")
+    og = (m.get('timing') or {}).get('outages')
+    if og and og['count']:
+        print(f"  outages: {og['count']} (listed in report.md; "
+              f"{og['diagnostics']['missed']} not described by the plant)")
     cs = m.get('check_sim')
     if cs:
         print('  in-process check: '
