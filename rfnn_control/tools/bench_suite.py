@@ -70,11 +70,11 @@ def run_monitored(out, duration: float, lockstep: bool, domain_id: int,
     suite.hosts = hosts
     samples = {n: [] for n in NODES}
     timeout = timeout or 120.0 + 5.0 * duration
-    suite.start()
     t0 = time.monotonic()
     t_run = None
     failure = None
     try:
+        suite.start()       # inside: a failed bring-up still stops the nodes it started
         while suite.procs['plant_node'].poll() is None:
             if suite.failed():
                 failure = f'{suite.failed()[0]} exited with code {suite.failed()[1]}'
