@@ -30,13 +30,20 @@ def test_static_peers_needs_split_hosts(tmp_path):
 def test_split_hosts_figures_beside_the_single_host_ones(tmp_path):
     skip_unless_netns()
     domain = str(int(os.environ.get('ROS_DOMAIN_ID', '110')) + 3)
-    report = tmp_path / 'bench.json'
-    p = subprocess.run([RFNN, 'bench', 'suite', '--split-hosts', '--out', str(tmp_path / 'b'),
-                        '--realtime-duration', '1', '--lockstep-duration', '0.5',
-                        '--floor-round-trips', '200', '--floor-steps', '200',
-                        '--json', str(report)],
-                       capture_output=True, text=True, timeout=900,
-                       env=dict(os.environ, ROS_DOMAIN_ID=domain))
+    # two attempts in fresh directories: bringing up two hosts' discovery is timing on a
+    # shared 2-core VM (one of five loaded runs failed to start); the figures are not checked
+    for attempt in range(2):
+        report = tmp_path / f'bench{attempt}.json'
+        p = subprocess.run([RFNN, 'bench', 'suite', '--split-hosts',
+                            '--out', str(tmp_path / f'b{attempt}'),
+                            '--realtime-duration', '1', '--lockstep-duration', '0.5',
+                            '--floor-round-trips', '200', '--floor-steps', '200',
+                            '--json', str(report)],
+                           capture_output=True, text=True, timeout=900,
+                           env=dict(os.environ, ROS_DOMAIN_ID=domain))
+        assert no_namespace_left()
+        if p.returncode == 0:
+            break
     assert p.returncode == 0, p.stderr[-2000:]
     assert no_namespace_left()
     res = json.loads(report.read_text())
