@@ -33,9 +33,8 @@ def test_split_hosts_figures_beside_the_single_host_ones(tmp_path):
     # two attempts in fresh directories: bringing up two hosts' discovery is timing on a
     # shared 2-core VM (one of five loaded runs failed to start); the figures are not checked
     for attempt in range(2):
-        report = tmp_path / f'bench{attempt}.json'
-        p = subprocess.run([RFNN, 'bench', 'suite', '--split-hosts',
-                            '--out', str(tmp_path / f'b{attempt}'),
+        report, out = tmp_path / f'bench{attempt}.json', tmp_path / f'b{attempt}'
+        p = subprocess.run([RFNN, 'bench', 'suite', '--split-hosts', '--out', str(out),
                             '--realtime-duration', '1', '--lockstep-duration', '0.5',
                             '--floor-round-trips', '200', '--floor-steps', '200',
                             '--json', str(report)],
@@ -60,4 +59,4 @@ def test_split_hosts_figures_beside_the_single_host_ones(tmp_path):
     for key, r in split['ratios_to_floor'].items():
         assert r['floor'] and r['ratio'] is not None, key
     assert 'split hosts beside one host' in p.stdout
-    assert (tmp_path / 'b' / 'split_hosts' / 'realtime').is_dir()
+    assert (out / 'split_hosts' / 'realtime').is_dir()
