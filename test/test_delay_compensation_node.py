@@ -7,7 +7,6 @@ sends it states gets the commands of the core controller with the same
 """
 from __future__ import annotations
 
-import time
 
 import pytest
 
@@ -24,6 +23,7 @@ from rfnn_control.ros import qos  # noqa: E402
 from rfnn_control.ros.controller_node import ControllerNode  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
+from test_nodes import spin_until  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 STATES = [((-0.1403, 2.3549), (0.0, 0.0)), ((-0.1402, 2.3548), (0.05, -0.04)),
@@ -35,14 +35,6 @@ def ros():
     rclpy.init()
     yield
     rclpy.try_shutdown()
-
-
-def _spin_until(executor, cond, timeout=30.0):
-    end = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > end:
-            raise TimeoutError('condition not reached')
-        executor.spin_once(timeout_sec=0.01)
 
 
 def _state(k, q, qd):
@@ -65,9 +57,9 @@ def test_node_commands_are_the_compensated_core_controllers(ros):
     ex = SingleThreadedExecutor()
     for n in (ctrl, tester):
         ex.add_node(n)
-    _spin_until(ex, lambda: pub_js.get_subscription_count() >= 1
-                and pub_ref.get_subscription_count() >= 1
-                and ctrl.pub_cmd.get_subscription_count() >= 1)
+    spin_until(ex, lambda: pub_js.get_subscription_count() >= 1
+               and pub_ref.get_subscription_count() >= 1
+               and ctrl.pub_cmd.get_subscription_count() >= 1)
     sample = make_reference(P.load_config()['trajectory_node']).sample
     tr = JointTrajectory(joint_names=list(ifc.JOINT_NAMES))
     for i in range(10):
@@ -78,7 +70,7 @@ def test_node_commands_are_the_compensated_core_controllers(ros):
     pub_ref.publish(tr)
     for k, (q, qd) in enumerate(STATES):
         pub_js.publish(_state(k, q, qd))
-        _spin_until(ex, lambda: len(cmds) == k + 1)
+        spin_until(ex, lambda: len(cmds) == k + 1)
     compensated = make_controller(P.load_config(overrides={'controller_node': over})
                                   ['controller_node'])
     paper = make_controller(P.load_config()['controller_node'])
