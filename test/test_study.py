@@ -95,6 +95,14 @@ def local_study(tmp_path_factory):
     return spec, out
 
 
+def _assert_same_metrics(out, other):
+    """Assert two study directories hold the same rows: metrics, key and status to the bit."""
+    _, rows = _table(out)
+    _, theirs = _table(other)
+    assert [{k: r[k] for k in METRICS + ('key', 'status')} for r in rows] == \
+        [{k: r[k] for k in METRICS + ('key', 'status')} for r in theirs]
+
+
 def test_local_cluster_table(local_study):
     spec, out = local_study
     cols, rows = _table(out)
@@ -199,10 +207,7 @@ def test_scheduler_killed_worker_interrupt_resume(local_study, tmp_path):
         assert res.returncode == 0, res.stderr
         keys = [json.loads(x)['key'] for x in journal.read_text().splitlines()]
         assert len(keys) == len(set(keys)) == 32
-        _, rows = _table(out)
-        _, local = _table(local_out)
-        assert [{k: r[k] for k in METRICS + ('key', 'status')} for r in rows] == \
-            [{k: r[k] for k in METRICS + ('key', 'status')} for r in local]
+        _assert_same_metrics(out, local_out)
     finally:
         for p in reversed(procs):
             if p.poll() is None:
@@ -259,10 +264,7 @@ def test_scheduler_lost_mid_study_then_resume_on_local_cluster(tmp_path):
         keys = [json.loads(x)['key'] for x in after]
         assert len(keys) == len(set(keys)) == 32
         _consistent(out, 32, 33)
-        _, rows = _table(out)
-        _, local = _table(clean)
-        assert [{k: r[k] for k in METRICS + ('key', 'status')} for r in rows] == \
-            [{k: r[k] for k in METRICS + ('key', 'status')} for r in local]
+        _assert_same_metrics(out, clean)
     finally:
         for p in reversed(procs):
             if p.poll() is None:
