@@ -362,16 +362,18 @@ class PlantNode(LifecycleNode):
         sec, nsec = divmod(plant.k * self.dt_ns, 1_000_000_000)
         q1, q2, v1, v2 = plant.joint_state()
         e1, e2 = plant.applied
-        true = plant.true_signals()
         pubs, t = self.pubs, self._templates
-        if ifc.FREE_COORDINATE in pubs:     # s, ṡ and the contact friction F_f
-            pubs[ifc.FREE_COORDINATE].publish(
-                t[ifc.FREE_COORDINATE].set(sec, nsec, (true[0], true[1], true[3])))
-        pubs[ifc.CLOCK].publish(t[ifc.CLOCK].set(sec, nsec))
+        # the state first: the controller works on it while the plant publishes
+        # the rest (each publish is ~40 µs of this thread; docs/performance.md)
         now_ns = time.time_ns()
         js = t[ifc.JOINT_STATES].set(sec, nsec, (q1, q2, v1, v2, e1, e2))
         pubs[ifc.JOINT_STATES].publish(js)
+        pubs[ifc.CLOCK].publish(t[ifc.CLOCK].set(sec, nsec))
+        true = plant.true_signals()
         pubs[ifc.TRUE_SIGNALS].publish(t[ifc.TRUE_SIGNALS].set(sec, nsec, true))
+        if ifc.FREE_COORDINATE in pubs:     # s, ṡ and the contact friction F_f
+            pubs[ifc.FREE_COORDINATE].publish(
+                t[ifc.FREE_COORDINATE].set(sec, nsec, (true[0], true[1], true[3])))
         return now_ns
 
     def wake_at(self, when):
