@@ -166,6 +166,11 @@ def step_of(stamp, dt_ns: int) -> int:
     return int(round(stamp_ns(stamp) / dt_ns))
 
 
+def step_of_ns(sec: int, nanosec: int, dt_ns: int) -> int:
+    """Return k of a stamp given as its two fields (``step_of``, for raw readers)."""
+    return int(round((sec * 1_000_000_000 + nanosec) / dt_ns))
+
+
 _STAMP_LE, _STAMP_BE = struct.Struct('<iI'), struct.Struct('>iI')
 
 

@@ -26,14 +26,14 @@ from .graph import publishers_seen
 from .parameters import declare_parameters
 from .qos import reference_qos, STATE_QOS
 from .runtime import ACK_TIMEOUT, freeze_heap, run_node, StartupError, thaw_heap
-from .serialization import CdrTemplate, darray, finite
+from .serialization import CdrTemplate, darray, deserialize, finite
 from .throttle import Throttle
 from ..core import params as P
 from ..core.command_path import LearningGate
 from ..core.simulation import make_task_controller
 from ..core.trajectories import ReferenceSample
 from ..interfaces import (COMMANDS, FREE_COORDINATE, JOINT_NAMES, JOINT_STATES, SIGNALS,
-                          step_ns, step_of, TRAJECTORY)
+                          step_ns, step_of, step_of_ns, TRAJECTORY)
 
 NO_XY = (math.nan, math.nan)   # the controller does not use the Cartesian point
 TASK_GRACE = 1.0     # s (wall) to discover a constrained plant's free coordinate publisher
@@ -104,7 +104,8 @@ class ControllerNode(LifecycleNode):
 
     def _reset(self):
         self.refs = {}        # k -> ReferenceSample
-        self.pending = []     # states waiting for their reference: (k, q, qd, stamp, effort)
+        # states waiting for their reference: (k, q, qd, (sec, nanosec), effort)
+        self.pending = []
         self.last_k = -1      # last state a command was computed for
         self.n_commands = 0
         self.n_bad_states = 0
@@ -149,6 +150,9 @@ class ControllerNode(LifecycleNode):
         # published as patched CDR bytes (serialization.CdrTemplate)
         self._cmd_cdr = CdrTemplate(cmd, ('data',), None)
         self._sig_cdr = CdrTemplate(sig, ('position',))
+        js = JointState(name=list(JOINT_NAMES))
+        js.position, js.velocity, js.effort = darray(2), darray(2), darray(2)
+        self._js_cdr = CdrTemplate(js, ('position', 'velocity', 'effort'))
         self._reset()
         freeze_heap()              # the controller lives for the run: out of the collector's way
         self.get_logger().info(f"configured: controller {cfg['controller']}, task "
@@ -160,8 +164,9 @@ class ControllerNode(LifecycleNode):
         self.pending.clear()
         self._first_state_mono = None
         self.task_mismatch = None
-        self.sub_js = self.create_subscription(JointState, JOINT_STATES, self._on_state,
-                                               STATE_QOS)
+        # taken raw: a state of the plant's own layout is read at fixed offsets
+        self.sub_js = self.create_subscription(JointState, JOINT_STATES, self._on_state_cdr,
+                                               STATE_QOS, raw=True)
         self.sub_ref = self.create_subscription(JointTrajectory, TRAJECTORY, self._on_reference,
                                                 reference_qos(10))
         self.loop.add_subscription(self.sub_js)
@@ -211,6 +216,21 @@ class ControllerNode(LifecycleNode):
         self.n_bad_states += 1
         self.throttle('error', 'state', f'{JOINT_STATES}: ignored a state: {why}')
 
+    def _on_state_cdr(self, cdr):
+        got = self._js_cdr.read(cdr)
+        if got is None:     # another layout (a foreign publisher): the general way
+            try:
+                msg = deserialize(cdr, JointState)
+            except ValueError as exc:
+                return self._bad_state(str(exc))
+            return self._on_state(msg)
+        sec, nsec, (q1, q2, v1, v2, e1, e2) = got
+        if not (finite((q1, q2)) and finite((v1, v2))):
+            return self._bad_state(f'non-finite values q={[q1, q2]}, qdot={[v1, v2]}')
+        effort = (e1, e2) if finite((e1, e2)) else None
+        return self._accept_state(step_of_ns(sec, nsec, self.dt_ns), (q1, q2), (v1, v2),
+                                  (sec, nsec), effort)
+
     def _on_state(self, msg):
         names = msg.name
         pos, vel = msg.position, msg.velocity
@@ -229,7 +249,11 @@ class ControllerNode(LifecycleNode):
         # the measured joint torques, if the state carries them (optional in
         # JointState; used by deadzone_selector "effort" only)
         effort = (eff[i1], eff[i2]) if len(eff) == 2 and finite((eff[0], eff[1])) else None
-        k = step_of(msg.header.stamp, self.dt_ns)
+        stamp = msg.header.stamp
+        return self._accept_state(step_of(stamp, self.dt_ns), q, qd, (stamp.sec, stamp.nanosec),
+                                  effort)
+
+    def _accept_state(self, k, q, qd, stamp, effort):
         last = self.pending[-1][0] if self.pending else self.last_k
         if k == last:
             # the same state again: a lockstep plant republishes the state it
@@ -245,7 +269,7 @@ class ControllerNode(LifecycleNode):
         if self._first_state_mono is None:
             self._first_state_mono = time.monotonic()
             self._check_task()
-        self.pending.append((k, q, qd, msg.header.stamp, effort))
+        self.pending.append((k, q, qd, stamp, effort))
         if not self.loop.taking:
             self._process()
 
@@ -336,7 +360,7 @@ class ControllerNode(LifecycleNode):
                                                  f'command sent: {exc}')
                 continue
             self.pub_cmd.publish(self._cmd_cdr.set(0, 0, tau))
-            self.pub_sig.publish(self._sig_cdr.set(stamp.sec, stamp.nanosec, self.ctrl.signals()))
+            self.pub_sig.publish(self._sig_cdr.set(*stamp, self.ctrl.signals()))
             self.last_k = k
             self.n_commands += 1
             # drop references older than the last state (a restarted stream)

@@ -32,7 +32,7 @@ from .plant.gate import StartGate
 from .plant.stats import LoopStats
 from .plant.stepping import FreeRunningStepper, LockstepStepper, Timing
 from .qos import to_profile
-from .serialization import CdrTemplate, darray
+from .serialization import CdrTemplate, darray, deserialize
 from .throttle import Throttle
 from .. import interfaces as ifc
 from ..core import params as P
@@ -242,8 +242,9 @@ class PlantNode(LifecycleNode):
         self.pub_robot = self.create_publisher(String, ROBOT_DESCRIPTION,
                                                to_profile(VISUALIZATION_QOS[ROBOT_DESCRIPTION]))
         self.pub_robot.publish(String(data=urdf_from_config({'plant_node': cfg})))
-        self.sub_cmd = self.create_subscription(Float64MultiArray, ifc.COMMANDS, self._on_command,
-                                                qos.STATE_QOS)
+        # taken raw: a command of the usual layout is read at fixed offsets (CdrTemplate.read)
+        self.sub_cmd = self.create_subscription(Float64MultiArray, ifc.COMMANDS,
+                                                self._on_command_cdr, qos.STATE_QOS, raw=True)
         # the controller's stamped signals (sent right after each command) pair
         # commands with states; their stamp is read from the raw bytes
         self.sub_sig = self.create_subscription(JointState, ifc.SIGNALS, self._on_signals,
@@ -251,6 +252,7 @@ class PlantNode(LifecycleNode):
         self.loop.add_subscription(self.sub_cmd, with_info=True)
         self.loop.add_subscription(self.sub_sig, with_info=True)
         t = self._templates
+        t[ifc.COMMANDS] = CdrTemplate(Float64MultiArray(data=darray(2)), ('data',), None)
         clock = Clock()
         js = JointState(name=list(ifc.JOINT_NAMES))
         js.position, js.velocity, js.effort = darray(2), darray(2), darray(2)
@@ -322,9 +324,23 @@ class PlantNode(LifecycleNode):
               flush=True)
 
     # -- messages -------------------------------------------------------------------------
+    def _on_command_cdr(self, cdr, info):
+        got = self._templates[ifc.COMMANDS].read(cdr)
+        if got is not None:
+            return self._command(got[2], info)
+        try:        # another layout (a foreign client): the general way
+            msg = deserialize(cdr, Float64MultiArray)
+        except ValueError as exc:
+            self.stats.bad += 1
+            self.throttle('error', 'command', f'{ifc.COMMANDS}: ignored a command: {exc}')
+            return None
+        return self._on_command(msg, info)
+
     def _on_command(self, msg, info):
+        return self._command(msg.data, info)
+
+    def _command(self, data, info):
         arrival_ns = info.get('received_timestamp') or time.time_ns()
-        data = msg.data
         lim = self.effort_limit
         # fast path (NaN fails the comparisons); command_fault names the fault
         if len(data) != 2 or not (-lim <= data[0] <= lim and -lim <= data[1] <= lim):

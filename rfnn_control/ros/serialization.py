@@ -3,7 +3,8 @@ Serialized messages: the CDR templates the nodes publish every step.
 
 A node that publishes a message of fixed layout 1000 times a second keeps it as
 its serialized CDR bytes and patches the stamp and the float64 values in place
-(``CdrTemplate``); ``darray`` makes the float64 arrays filled in place, and
+(``CdrTemplate``), and reads such bytes back without deserialising them
+(``CdrTemplate.read``); ``darray`` makes the float64 arrays filled in place, and
 ``cdr_size`` is the exact length of a message's CDR, computed from its layout.
 """
 from __future__ import annotations
@@ -43,6 +44,35 @@ def finite(values) -> bool:
     return all(math.isfinite(v) for v in values)
 
 
+def deserialize(cdr: bytes, msg_type):
+    """
+    Deserialize bytes taken from a raw subscription; a clear error if they are no such message.
+
+    Parameters
+    ----------
+    cdr : bytes
+        The serialized message.
+    msg_type : type
+        The ROS message class the topic carries.
+
+    Returns
+    -------
+    message
+        The deserialized message.
+
+    Raises
+    ------
+    ValueError
+        The bytes are not a ``msg_type`` (truncated, garbled, not UTF-8 names).
+
+    """
+    try:
+        return deserialize_message(cdr, msg_type)
+    except Exception as exc:   # noqa: BLE001 - rclpy's RMWError, UnicodeDecodeError, ...
+        raise ValueError(f'{len(cdr)} bytes that are not a {msg_type.__name__} '
+                         f'({type(exc).__name__}: {str(exc)[:120]})') from None
+
+
 def darray(n: int):
     """
     Return a float64 array for a message field, filled in place each step.
@@ -61,35 +91,50 @@ def darray(n: int):
     return array.array('d', bytes(8 * n))
 
 
-def _align(offset: int, size: int) -> int:
-    return (offset + size - 1) // size * size
+def _align(offset: int, size: int, pads=None) -> int:
+    aligned = (offset + size - 1) // size * size
+    if pads is not None and aligned > offset:
+        pads.append((offset, aligned))
+    return aligned
 
 
-def _size_of(value, slot, offset: int) -> int:
-    """Return the payload offset after ``value`` of type ``slot`` starting at ``offset``."""
+def _size_of(value, slot, offset: int, pads=None) -> int:
+    """
+    Return the payload offset after ``value`` of type ``slot`` starting at ``offset``.
+
+    ``pads``, if given, collects the (start, end) payload ranges of alignment padding.
+    """
     if isinstance(slot, D.BasicType):
         size = _PRIMITIVE_SIZE[slot.typename]
-        return _align(offset, size) + size
+        return _align(offset, size, pads) + size
     if isinstance(slot, D.AbstractString):
         if isinstance(slot, D.AbstractWString):
             raise NotImplementedError('cdr_size: wide strings are not supported')
         n = len(value.encode('utf-8') if isinstance(value, str) else value)
-        return _align(offset, 4) + 4 + n + 1          # length, characters, NUL
+        return _align(offset, 4, pads) + 4 + n + 1          # length, characters, NUL
     if isinstance(slot, D.NamespacedType):
         for name, sub in zip(value.__slots__, value.SLOT_TYPES):
-            offset = _size_of(getattr(value, name), sub, offset)
+            offset = _size_of(getattr(value, name), sub, offset, pads)
         return offset
     if isinstance(slot, D.AbstractNestedType):
         if isinstance(slot, D.AbstractSequence):
-            offset = _align(offset, 4) + 4             # the element count
+            offset = _align(offset, 4, pads) + 4             # the element count
         inner = slot.value_type
         if isinstance(inner, D.BasicType) and len(value):
             size = _PRIMITIVE_SIZE[inner.typename]
-            return _align(offset, size) + size * len(value)
+            return _align(offset, size, pads) + size * len(value)
         for item in value:
-            offset = _size_of(item, inner, offset)
+            offset = _size_of(item, inner, offset, pads)
         return offset
     raise NotImplementedError(f'cdr_size: field type {type(slot).__name__}')
+
+
+def _padding(msg) -> list:
+    """Return the byte ranges of ``msg``'s CDR that are alignment padding (any value)."""
+    pads, offset = [], 0
+    for name, slot in zip(msg.__slots__, msg.SLOT_TYPES):
+        offset = _size_of(getattr(msg, name), slot, offset, pads)
+    return [(a + _ENCAPSULATION, b + _ENCAPSULATION) for a, b in pads]
 
 
 def cdr_size(msg) -> int:
@@ -127,8 +172,8 @@ class CdrTemplate:
     layout comes from serializing ``msg`` once with sentinel values, so the
     bytes are rclpy's own serialization of the same message. ``stamp`` names
     the builtin_interfaces/Time field ('header.stamp' or 'clock', None for an
-    unstamped message); ``arrays`` the float64 array fields, in the order
-    ``set`` takes their values.
+    unstamped message); ``arrays`` the float64 array fields (or float64 fields,
+    dotted: 'point.x'), in the order ``set`` takes their values.
     """
 
     def __init__(self, msg, arrays=(), stamp='header.stamp'):
@@ -139,7 +184,16 @@ class CdrTemplate:
             t.sec, t.nanosec = 0x5A5A5A5A, 0x3C3C3C3C
         n_values, sentinels = 0, []
         for name in arrays:
-            a = getattr(msg, name)
+            *path, last = name.split('.')
+            parent = msg
+            for part in path:
+                parent = getattr(parent, part)
+            a = getattr(parent, last)
+            if isinstance(a, float):          # a float64 field ('point.x')
+                setattr(parent, last, 1e299 * (1.0 + (n_values + 1) / 4096.0))
+                sentinels.append(getattr(parent, last))
+                n_values += 1
+                continue
             for i in range(len(a)):
                 a[i] = 1e299 * (1.0 + (n_values + 1) / 4096.0)
                 sentinels.append(a[i])
@@ -161,6 +215,19 @@ class CdrTemplate:
             self._runs.append((at[i], i, j + 1, struct.Struct(f'{order}{j + 1 - i}d')))
             i = j + 1
         self.n_values = n_values
+        # what read() compares: every byte but the stamp's and the values'
+        # (alignment padding is whatever the writer left there)
+        variable = sorted([(2, 2)]                      # the encapsulation's options
+                          + ([] if self._stamp_at is None else [(self._stamp_at, 8)])
+                          + [(at, 8 * (j - i)) for at, i, j, _ in self._runs]
+                          + [(a, b - a) for a, b in _padding(msg)])
+        self._fixed, start = [], 0
+        for at, n in variable:
+            if at > start:
+                self._fixed.append((start, at, bytes(cdr[start:at])))
+            start = at + n
+        if start < len(cdr):
+            self._fixed.append((start, len(cdr), bytes(cdr[start:])))
 
     @staticmethod
     def _exact(cdr: bytes, msg) -> bytes:
@@ -209,3 +276,37 @@ class CdrTemplate:
         for at, i, j, packer in self._runs:
             packer.pack_into(buf, at, *values[i:j])
         return bytes(buf)
+
+    def read(self, cdr: bytes):
+        """
+        Return the stamp and values of bytes with this template's exact layout.
+
+        The inverse of ``set`` for a subscriber taking raw bytes: a message
+        whose every byte but the stamp's and the float64 values' equals the
+        template's (same names, array lengths, byte order) is read at the
+        template's offsets; anything else returns None and the caller
+        deserialises it the general way.
+
+        Parameters
+        ----------
+        cdr : bytes
+            A serialized message as taken from a raw subscription.
+
+        Returns
+        -------
+        tuple or None
+            ``(sec, nanosec, values)`` (stamp 0, 0 for an unstamped message),
+            or None if the layout differs.
+
+        """
+        if len(cdr) != len(self.buf):
+            return None
+        for start, end, ref in self._fixed:
+            if cdr[start:end] != ref:
+                return None
+        sec, nsec = (0, 0) if self._stamp_at is None else self._stamp.unpack_from(
+            cdr, self._stamp_at)
+        values = ()
+        for at, _, _, packer in self._runs:
+            values += packer.unpack_from(cdr, at)
+        return sec, nsec, values
