@@ -20,9 +20,11 @@ from .executor import NodeLoop
 from .parameters import declare_parameters
 from .qos import latest_qos, reference_qos
 from .runtime import ACK_TIMEOUT, run_node
+from .serialization import CdrTemplate
 from .throttle import Throttle
 from ..core.trajectories import make_reference
-from ..interfaces import CLOCK, JOINT_NAMES, POINT, set_stamp, step_ns, step_of, TRAJECTORY
+from ..interfaces import (CLOCK, JOINT_NAMES, POINT, set_stamp, stamp_of, step_ns, step_of,
+                          TRAJECTORY)
 
 CHUNKS_AHEAD = 2
 
@@ -53,8 +55,10 @@ class TrajectoryNode(Node):
         self.next_k = 0       # first step not yet published
         self.clock_k = 0
         self.n_chunks = 0
-        self._point = PointStamped()
-        self._point.header.frame_id = 'world'
+        point = PointStamped()
+        point.header.frame_id = 'world'
+        # one per step: published as patched CDR bytes (serialization.CdrTemplate)
+        self._point = CdrTemplate(point, ('point.x', 'point.y'))
         self.loop = NodeLoop(self)
         self.loop.every(0.005, self._poll_clock)
         self._fill()
@@ -104,7 +108,7 @@ class TrajectoryNode(Node):
         set_stamp(msg.header.stamp, k0, dt_ns)
         msg.joint_names = list(JOINT_NAMES)
         points = []
-        pt = self._point
+        point = self._point
         for i in range(H):
             k = k0 + i
             s = self.ref.sample(k * dt)
@@ -115,9 +119,7 @@ class TrajectoryNode(Node):
             sec, nsec = divmod(i * dt_ns, 1_000_000_000)
             p.time_from_start = Duration(sec=sec, nanosec=nsec)
             points.append(p)
-            set_stamp(pt.header.stamp, k, dt_ns)
-            pt.point.x, pt.point.y = s.xy
-            self.pub_point.publish(pt)
+            self.pub_point.publish(point.set(*stamp_of(k, dt_ns), s.xy))
         msg.points = points
         self.pub_traj.publish(msg)
         self.n_chunks += 1
