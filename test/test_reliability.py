@@ -22,12 +22,13 @@ from builtin_interfaces.msg import Time  # noqa: E402,I100
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from rclpy.serialization import deserialize_message  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from rfnn_control import interfaces as ifc  # noqa: E402
 from rfnn_control.bag import reader as bagio  # noqa: E402
 from rfnn_control.core import params as P  # noqa: E402
 from rfnn_control.core.trajectories import make_reference  # noqa: E402
 from rfnn_control.ros.runtime import StartupError  # noqa: E402
+from rfnn_control.ros.serialization import cdr_size  # noqa: E402
 from rfnn_control.ros.throttle import Throttle  # noqa: E402
 from rfnn_control.ros.controller_node import ControllerNode  # noqa: E402,I100
 from rfnn_control.ros.plant_node import PlantNode  # noqa: E402
@@ -303,6 +304,62 @@ def test_fuzz_recorder_takes_garbled_cdr(ros, tmp_path):
     except bagio.BagError:
         return
     assert any('could not be decoded' in n for n in rec_.notes) or not blobs
+
+
+def _valid_state_bytes(k, names=('joint1', 'joint2')):
+    msg = JointState(name=list(names), position=[-0.14, 2.35], velocity=[0.0, 0.0],
+                     effort=[0.0, 0.0])
+    ifc.set_stamp(msg.header.stamp, k, 1_000_000)
+    return serialize_message(msg)[:cdr_size(msg)]
+
+
+@FUZZ
+@given(blob=st.binary(max_size=160), cut=st.integers(1, 115))
+@example(blob=b'', cut=1)
+def test_fuzz_controller_takes_garbled_state_bytes(controller, blob, cut):
+    """The controller takes /joint_states raw: bad bytes are named and ignored, never raised."""
+    ctrl = controller
+    log = capture(ctrl)
+    ctrl.throttle._last.clear()
+    ctrl.throttle._suppressed.clear()
+    k = ctrl.last_k + 1
+    for raw in (blob, _valid_state_bytes(k)[:-cut]):
+        bad, sent = ctrl.n_bad_states, len(ctrl.sent)
+        ctrl._on_state_cdr(raw)
+        assert _controller_finite(ctrl) and len(ctrl.sent) == sent
+        assert ctrl.n_bad_states == bad + 1 or ctrl.pending or ctrl.n_duplicates
+        assert all(e.startswith(ifc.JOINT_STATES + ': ignored') for e in log.errors())
+        ctrl.pending.clear()
+    assert any('bytes that are not a JointState' in e for e in log.errors())
+
+
+@pytest.mark.parametrize('names', [('joint1', 'joint2'), ('joint2', 'joint1')])
+def test_controller_answers_state_bytes_of_the_plant_layout_and_of_another(controller, names):
+    ctrl = controller
+    k = ctrl.last_k + 1
+    ctrl._on_reference(_reference_msg(k, 1))
+    sent = len(ctrl.sent)
+    ctrl._on_state_cdr(_valid_state_bytes(k, names))
+    assert len(ctrl.sent) == sent + 1 and ctrl.last_k == k and _controller_finite(ctrl)
+
+
+@FUZZ
+@given(blob=st.binary(max_size=60))
+@example(blob=serialize_message(Float64MultiArray(data=[1.0])))
+def test_fuzz_plant_takes_garbled_command_bytes(lockstep_plant, blob):
+    """The plant takes commands raw: bytes that are no valid 2-vector never step it."""
+    plant = lockstep_plant
+    log = capture(plant)
+    plant.throttle._last.clear()
+    plant.throttle._suppressed.clear()
+    k, n_bad = plant.k, plant.stats.bad
+    plant._on_command_cdr(blob, {'received_timestamp': time.time_ns()})
+    assert plant_state_finite(plant) and not plant.finished and plant.k == k
+    assert plant.stats.bad == n_bad + 1
+    assert log.errors()[0].startswith(ifc.COMMANDS + ': ignored a command:')
+    good = Float64MultiArray(data=[0.5, -0.5])
+    plant._on_command_cdr(serialize_message(good)[:cdr_size(good)], {})
+    assert plant.k == k + 1 and plant_state_finite(plant)
 
 
 # -- 2. commands stop arriving ------------------------------------------------------
