@@ -23,6 +23,21 @@ def test_a_brief_floor_reports_every_field():
     jit = pa['period_jitter_us']
     assert 0 <= jit['p50'] <= jit['p99'] <= jit['max'] and jit['n'] == 20
     assert res['priority'] == 0
+    # the paced publisher answered by an echo: every answer names the state it answers
+    pc = res['paced']
+    assert pc['steps'] == 20 and pc['answered_states'] >= 15
+    lat = pc['answer_latency_us']
+    assert 0 < lat['p50'] <= lat['p99'] <= lat['max'] < 5e6
+    assert 0 <= pc['stale_periods'] <= 20 and pc['stale_fraction'] == pc['stale_periods'] / 20
+
+
+def test_stale_periods_follow_the_plants_rule():
+    # the plant counts a step stale when it is the second (or later) in a row
+    # without a new command (FreeRunningStepper.step)
+    assert F.stale_periods([]) == 0
+    assert F.stale_periods([True, False, True, False, True]) == 0
+    assert F.stale_periods([True, False, False, True]) == 1
+    assert F.stale_periods([False, False, False, False, True, False, False]) == 4
 
 
 @pytest.mark.parametrize('kw, word', [
@@ -51,15 +66,20 @@ def test_distribution_and_ratios():
     assert d['p50'] == pytest.approx(2000) and d['max'] == pytest.approx(3000)
     assert F.distribution_us([]) == {}
     floor = {'ping_pong': {'round_trips_per_s': 2000.0, 'round_trip_us': {'p99': 800.0}},
-             'pacer': {'period_jitter_us': {'p99': 100.0}}}
+             'pacer': {'period_jitter_us': {'p99': 100.0}},
+             'paced': {'stale_fraction': 0.004}}
     # the plant's diagnostics carry strings
     suite = {'realtime': {'plant_latency_us': {'p99': '1200'},
-                          'plant_period_jitter_us': {'p99': '150.0'}},
+                          'plant_period_jitter_us': {'p99': '150.0'}, 'stale_fraction': 0.006},
              'lockstep': {'sim_s_per_wall_s': 1.6}}
     r = F.suite_ratios(floor, suite)
     assert r['command_latency_p99']['ratio'] == pytest.approx(1.5)
     assert r['period_jitter_p99']['ratio'] == pytest.approx(1.5)
     assert r['lockstep_steps_per_s']['ratio'] == pytest.approx(0.8)
+    assert r['stale_command_fraction']['ratio'] == pytest.approx(1.5)
+    # a floor without stale periods: the suite's figure stands alone
+    floor['paced']['stale_fraction'] = 0.0
+    assert F.suite_ratios(floor, suite)['stale_command_fraction']['ratio'] is None
     # a figure the suite did not produce stays None, never a number
     r = F.suite_ratios(floor, {'realtime': {}, 'lockstep': {}})
     assert all(v['ratio'] is None for v in r.values())

@@ -6,7 +6,8 @@ The floor's child processes: bare rclpy nodes measuring what rclpy and Fast DDS 
 domain and reads the one JSON line it prints: ``ping`` and ``echo`` (a
 state-sized JointState out, a command-sized Float64MultiArray back, one
 outstanding, with the nodes' CDR templates, QoS, executor and SCHED_FIFO),
-``pacer`` (a 1 kHz publisher paced as the plant paces) and ``listener`` (a
+``pacer`` (a 1 kHz publisher paced as the plant paces), ``paced`` (the same
+pacer answered by an echo: the free-running loop's floor) and ``listener`` (a
 recorder-like reader for the profile).
 """
 from __future__ import annotations
@@ -20,7 +21,7 @@ import numpy as np
 
 from .. import interfaces
 
-ROLES = ('ping', 'echo', 'pacer', 'listener')
+ROLES = ('ping', 'echo', 'pacer', 'paced', 'listener')
 START_TIMEOUT = 30.0    # s for discovery and the first answered round trip
 RESEND_AFTER = 0.5      # s: a ping unanswered this long (before discovery) is sent again
 
@@ -162,12 +163,13 @@ def _role_echo(priority: int, warmup: int = 0, clock: bool = False) -> dict:
     from .qos import STATE_QOS
     rclpy = _start('echo', priority)
     node = _node(rclpy, 'echo', clock)
-    _, command = _templates()
+    state, command = _templates()
     pub = node.create_publisher(Float64MultiArray, interfaces.COMMANDS, STATE_QOS)
     answered, cpu = [0], [0.0, 0.0]      # CPU s at the first measured and the last answer
 
     def answer(raw):
-        pub.publish(command.set(0, 0, (1.0, 2.0)))
+        got = state.read(raw)            # the answer names its state (position 1 = k)
+        pub.publish(command.set(0, 0, (got[2][0] if got else -1.0, 2.0)))
         answered[0] += 1
         cpu[0 if answered[0] <= warmup + 1 else 1] = time.process_time()
 
@@ -208,30 +210,71 @@ def _role_listener(clock: bool = False) -> dict:
     return {'taken': taken[0]}
 
 
-def _role_pacer(n: int, warmup: int, priority: int, period: float) -> dict:
-    """Publish a state on absolute deadlines as the free-running plant does."""
+def stale_periods(answered) -> int:
+    """
+    Count periods whose newest answer is more than one period old (the plant's rule).
+
+    Parameters
+    ----------
+    answered : sequence of bool
+        Per period: whether a new answer arrived during it.
+
+    Returns
+    -------
+    int
+        Periods that are the second (or later) in a row without a new answer,
+        as ``FreeRunningStepper`` counts ``stale_steps``.
+
+    """
+    run = stale = 0
+    for got in answered:
+        run = 0 if got else run + 1
+        stale += run >= 2
+    return stale
+
+
+def _role_pacer(n: int, warmup: int, priority: int, period: float,
+                answered_by_echo: bool = False) -> dict:
+    """
+    Publish a state on absolute deadlines as the free-running plant does.
+
+    ``answered_by_echo``: an echo answers each state; also the answers'
+    latency and the periods without a fresh answer (``stale_periods``).
+    """
     import gc
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
     from .qos import STATE_QOS
-    rclpy = _start('pacer', priority)
-    node = _node(rclpy, 'pacer')
-    state, _ = _templates()
+    role = 'paced' if answered_by_echo else 'pacer'
+    rclpy = _start(role, priority)
+    node = _node(rclpy, role)
+    state, command = _templates()
     pub = node.create_publisher(JointState, interfaces.JOINT_STATES, STATE_QOS)
+    answers = []        # (k answered, arrival monotonic s)
+
+    def on_answer(raw):
+        got = command.read(raw)
+        if got is not None:
+            answers.append((int(got[2][0]), time.monotonic()))
+
     # the plant waits on its command subscription too: the same wait set
-    sub = node.create_subscription(Float64MultiArray, interfaces.COMMANDS, lambda m: None,
+    sub = node.create_subscription(Float64MultiArray, interfaces.COMMANDS, on_answer,
                                    STATE_QOS, raw=True)
     loop = node.loop
     loop.add_subscription(sub)
-    stamps = []
+    stamps, fresh = [], []       # publication times; per period: a new answer came
     t_start = time.monotonic() + 0.05
+    if answered_by_echo:         # the clock starts at the first answer, as the plant's does
+        _wait_for_echo(node, pub, state, answers)
+        t_start = time.monotonic()
 
     def on_wake():
         now = time.monotonic()
         if now < loop.deadline:
             return                               # woken early (housekeeping, a message)
         k = len(stamps)
+        fresh.append(bool(answers) and answers[-1][1] > (stamps[-1] if stamps else 0.0))
         pub.publish(state.set(k // 1000, (k % 1000) * 1000000, (k, 0.0, 0.0, 0.0, 0.0, 0.0)))
         stamps.append(time.monotonic())
         if len(stamps) > n + warmup:
@@ -246,10 +289,29 @@ def _role_pacer(n: int, warmup: int, priority: int, period: float) -> dict:
     node.destroy_node()
     rclpy.shutdown()
     periods = np.diff(np.asarray(stamps[warmup:]))
-    return {'steps': int(periods.size), 'period_s': period,
-            'rate_hz': float(periods.size / (stamps[-1] - stamps[warmup])),
-            'period_jitter_us': distribution_us(np.abs(periods - period)),
-            'late_periods': int(np.sum(periods > 2 * period))}
+    res = {'steps': int(periods.size), 'period_s': period,
+           'rate_hz': float(periods.size / (stamps[-1] - stamps[warmup])),
+           'period_jitter_us': distribution_us(np.abs(periods - period)),
+           'late_periods': int(np.sum(periods > 2 * period))}
+    if answered_by_echo:
+        measured = fresh[warmup + 1:]
+        latency = [t - stamps[k] for k, t in answers if warmup <= k < len(stamps)]
+        res.update({'answer_latency_us': distribution_us(latency),
+                    'answered_states': len(latency),
+                    'stale_periods': stale_periods(measured),
+                    'stale_fraction': stale_periods(measured) / max(len(measured), 1)})
+    return res
+
+
+def _wait_for_echo(node, pub, state, answers):
+    """Send state -1 until the echo answers it (discovery), as step 0 waits in the plant."""
+    deadline = time.monotonic() + START_TIMEOUT
+    while not answers:
+        if time.monotonic() > deadline:
+            raise RuntimeError(f'floor paced: no answer from the echo within {START_TIMEOUT} s')
+        pub.publish(state.set(0, 0, (-1.0, 0.0, 0.0, 0.0, 0.0, 0.0)))
+        node.loop.spin_once(RESEND_AFTER)
+    answers.clear()
 
 
 def main(argv=None) -> int:
@@ -268,7 +330,7 @@ def main(argv=None) -> int:
     elif role == 'listener':
         res = _role_listener(clock)
     else:
-        res = _role_pacer(n, warmup, priority, period)
+        res = _role_pacer(n, warmup, priority, period, answered_by_echo=role == 'paced')
     print(json.dumps(res), flush=True)
     return 0
 

@@ -106,7 +106,7 @@ def print_core(res: dict):
 
 def bench_suite_runs(out_dir: Path, realtime_s: float, lockstep_s: float,
                      realtime_priority: int | None = None, params_file=None,
-                     hosts=None) -> dict:
+                     hosts=None, bracket_round_trips: int = 0) -> dict:
     """
     Realtime and lockstep runs of the four processes, figures from bags and /proc.
 
@@ -114,16 +114,24 @@ def bench_suite_runs(out_dir: Path, realtime_s: float, lockstep_s: float,
 
     ``realtime_priority`` of the plant and controller in both runs (None: rfnn sim's default, 50).
     ``params_file``: both runs with it instead of config/realtime.yaml (bench_suite.run_monitored).
+    ``bracket_round_trips``: also a floor ping-pong of this many round trips right
+    before and right after the lockstep run (``lockstep['floor_bracket']``; this
+    host's floor moves within a minute, and the ratio divides by their mean).
     """
     from . import bench_suite as B
     from .suite import DEFAULT_RT_PRIORITY, default_domain_id
     res = {}
+    prio = DEFAULT_RT_PRIORITY if realtime_priority is None else realtime_priority
     for mode, dur, lockstep in (('realtime', realtime_s, False), ('lockstep', lockstep_s, True)):
         out = out_dir / mode
+        bracket = []
+        if lockstep and bracket_round_trips:
+            bracket.append(_floor_round_trips(bracket_round_trips, prio, hosts))
         print(f'{mode}: running the suite for {dur:g} simulated s ...', flush=True)
-        prio = DEFAULT_RT_PRIORITY if realtime_priority is None else realtime_priority
         run = B.run_monitored(out, dur, lockstep, default_domain_id(), realtime_priority=prio,
                               params_file=params_file, hosts=hosts)
+        if bracket:
+            bracket.append(_floor_round_trips(bracket_round_trips, prio, hosts))
         fig = B.bag_figures(out)
         fig['processes'] = B.process_figures(run['samples'])
         fig['exit_codes'] = run['exit_codes']
@@ -132,8 +140,19 @@ def bench_suite_runs(out_dir: Path, realtime_s: float, lockstep_s: float,
         fig['params_file'] = None if params_file is None else str(params_file)
         if lockstep and params_file is None:
             fig['equals_in_process'] = B.lockstep_equals_in_process(out, dur)
+        if bracket:
+            fig['floor_bracket'] = {'before': bracket[0], 'after': bracket[1],
+                                    'round_trips_per_s': sum(bracket) / len(bracket)}
         res[mode] = fig
     return res
+
+
+def _floor_round_trips(n: int, prio: int, hosts) -> float:
+    """Round trips per second of a floor ping-pong of ``n`` round trips, now."""
+    from .bench_floor import measure_floor
+    pp = measure_floor(n, 10, 100, prio, hosts=getattr(hosts, 'hosts', hosts),
+                       paced=False)['ping_pong']
+    return pp['round_trips_per_s']
 
 
 def _pct(d, key):
@@ -169,6 +188,9 @@ def print_suite(res: dict):
          '(realtime; lockstep: paper.yaml)'),
         ('lockstep sim s per wall s (target >= 1, aim 2)', f"{ls['sim_s_per_wall_s']:.2f}"),
         ('lockstep equals in-process, to the bit', str(ls.get('equals_in_process'))),
+        ('lockstep: floor round trips/s right before / after the run',
+         '{:.0f} / {:.0f}'.format(ls['floor_bracket']['before'], ls['floor_bracket']['after'])
+         if ls.get('floor_bracket') else 'not measured'),
         ('recorder: messages lost (realtime / lockstep)',
          f"{rt['messages_lost']} / {ls['messages_lost']}"),
         ('recorder: bytes per simulated s', f"{rt['bytes_per_sim_s'] / 1e6:.2f} MB"),
@@ -274,7 +296,8 @@ def bench_split_hosts(args, bags: Path, prio: int) -> dict:
         F.print_floor(res['floor'])
         res.update(bench_suite_runs(bags, args.realtime_duration, args.lockstep_duration,
                                     args.realtime_priority, args.realtime_params,
-                                    hosts=KeptHosts(hosts)))
+                                    hosts=KeptHosts(hosts),
+                                    bracket_round_trips=args.floor_round_trips))
         res['ratios_to_floor'] = F.suite_ratios(res['floor'], res)
     finally:
         hosts.close()
@@ -376,7 +399,8 @@ def run(name, args) -> int:
     if args.what in ('all', 'suite'):
         bags = args.out or Path(time.strftime('runs/bench-%Y%m%d-%H%M%S'))
         out['suite'] = bench_suite_runs(bags, args.realtime_duration, args.lockstep_duration,
-                                        args.realtime_priority, args.realtime_params)
+                                        args.realtime_priority, args.realtime_params,
+                                        bracket_round_trips=args.floor_round_trips)
         print_suite(out['suite'])
         out['suite']['ratios_to_floor'] = F.suite_ratios(out['floor'], out['suite'])
         print('ratios to the floor measured in this run:')

@@ -1,7 +1,7 @@
 """
 ``rfnn bench floor``: what rclpy and Fast DDS themselves can do on this host, now.
 
-Two measurements with the suite's own means, so that every suite figure can be
+Three measurements with the suite's own means, so that every suite figure can be
 read as a ratio to its floor (issue 13):
 
 - a ping-pong between two processes: a state-sized ``JointState`` on
@@ -13,7 +13,11 @@ read as a ratio to its floor (issue 13):
 - a bare paced 1 kHz publisher with the plant's pacing method (absolute
   deadlines on ``time.monotonic`` through the executor's wait with timeout,
   1 µs timer slack, ``gc.freeze``): period jitter |Δt − T| at publication,
-  p50 / p99 / max.
+  p50 / p99 / max;
+- the same paced publisher answered by an echo (the free-running loop with
+  nothing but transport in it): the answers' latency, and the periods whose
+  newest answer is more than one period old, counted as the plant counts
+  stale commands.
 
 Each side runs in its own process (``python -m rfnn_control.ros.floor_nodes
 --role ...``, the ROS side) in a private ROS domain; the parent only starts them and reads
@@ -29,7 +33,8 @@ import sys
 import numpy as np
 
 # the child roles are ROS nodes: they live in the ros layer
-from ..ros.floor_nodes import distribution_us, main, ROLES, START_TIMEOUT  # noqa: F401
+from ..ros.floor_nodes import (distribution_us, main, ROLES, stale_periods,  # noqa: F401
+                               START_TIMEOUT)
 
 
 class FloorError(ValueError):
@@ -99,7 +104,7 @@ def _result(proc: subprocess.Popen, role: str, timeout: float) -> dict:
 def measure_floor(round_trips: int = 5000, pace_steps: int = 5000, warmup: int = 200,
                   priority: int = 50, domain_id: int | None = None,
                   period: float = 1e-3, listeners: int = 0, clock: bool = False,
-                  hosts=None) -> dict:
+                  hosts=None, paced: bool = True) -> dict:
     """
     Measure the ping-pong and the paced publisher, one after the other.
 
@@ -128,12 +133,18 @@ def measure_floor(round_trips: int = 5000, pace_steps: int = 5000, warmup: int =
     hosts : split_hosts.SplitHosts, optional
         Measure across its namespace pair: ping, listeners and pacer in host
         A (the plant's), echo in host B (the controller's).
+    paced : bool
+        Also the paced publisher answered by an echo (``pace_steps`` periods):
+        the answers' latency and the periods without a fresh answer, counted
+        by the plant's rule for stale commands.
 
     Returns
     -------
     dict
-        ``ping_pong`` (round_trips_per_s, round_trip_us p50/p99/max/mean) and
-        ``pacer`` (period_jitter_us p50/p99/max, rate_hz), with the options.
+        ``ping_pong`` (round_trips_per_s, round_trip_us p50/p99/max/mean),
+        ``pacer`` (period_jitter_us p50/p99/max, rate_hz) and, with ``paced``,
+        ``paced`` (answer_latency_us, stale_periods, stale_fraction), with the
+        options.
 
     Raises
     ------
@@ -168,8 +179,26 @@ def measure_floor(round_trips: int = 5000, pace_steps: int = 5000, warmup: int =
             proc.communicate()
     pacer = _child('pacer', env, pace_steps, warmup, priority, period, 0, hosts=hosts)
     pace = _result(pacer, 'pacer', START_TIMEOUT + 30 + (pace_steps + warmup) * period * 3)
-    return {'priority': priority, 'warmup': warmup, 'listeners': listeners,
-            'clock': bool(clock), 'ping_pong': pp, 'pacer': pace}
+    res = {'priority': priority, 'warmup': warmup, 'listeners': listeners,
+           'clock': bool(clock), 'ping_pong': pp, 'pacer': pace}
+    if paced:
+        res['paced'] = _paced(env, pace_steps, warmup, priority, period, hosts)
+    return res
+
+
+def _paced(env, steps, warmup, priority, period, hosts) -> dict:
+    """Measure the paced publisher answered by an echo: the free-running loop's own floor."""
+    echo = _child('echo', env, 0, 0, priority, period, 0, hosts=hosts, host='b')
+    try:
+        paced = _child('paced', env, steps, warmup, priority, period, 0, hosts=hosts)
+        return _result(paced, 'paced', START_TIMEOUT + 30 + (steps + warmup) * period * 3)
+    finally:
+        echo.send_signal(signal.SIGTERM)
+        try:
+            echo.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            echo.kill()
+            echo.communicate()
 
 
 def print_floor(res: dict):
@@ -185,6 +214,13 @@ def print_floor(res: dict):
     print(f"floor: paced {1 / pa['period_s']:.0f} Hz publisher, {pa['steps']} periods, "
           f"{pa['rate_hz']:.2f} Hz; period jitter p50 / p99 / max "
           f"{jit['p50']:.0f} / {jit['p99']:.0f} / {jit['max']:.0f} µs")
+    pc = res.get('paced')
+    if pc:
+        lat = pc['answer_latency_us']
+        print(f"floor: the paced publisher answered by an echo, {pc['steps']} periods: answer "
+              f"latency p50 / p99 / max {lat['p50']:.0f} / {lat['p99']:.0f} / "
+              f"{lat['max']:.0f} µs; periods without a fresh answer (the plant's stale rule) "
+              f"{pc['stale_periods']} ({100 * pc['stale_fraction']:.2f} %)")
 
 
 PROFILE = (('bare ping-pong', 0, False), ('+ a recorder-like listener', 1, False),
@@ -218,7 +254,7 @@ def profile_floor(round_trips: int = 3000, repeat: int = 3, priority: int = 50) 
     for _ in range(repeat):
         for row in rows:
             pp = measure_floor(round_trips, 10, 100, priority, listeners=row['listeners'],
-                               clock=row['clock'])['ping_pong']
+                               clock=row['clock'], paced=False)['ping_pong']
             row['round_trips_per_s'].append(pp['round_trips_per_s'])
             row['round_trip_p50_us'].append(pp['round_trip_us']['p50'])
     for row in rows:
@@ -273,10 +309,17 @@ def suite_ratios(floor: dict, suite: dict) -> dict:
     lat_p99 = (rt.get('plant_latency_us') or {}).get('p99')
     jit_p99 = (rt.get('plant_period_jitter_us') or {}).get('p99')
     steps_per_s = (ls['sim_s_per_wall_s'] / 1e-3 if ls.get('sim_s_per_wall_s') else None)
+    # lockstep against the ping-pong measured right before and after it, if it was
+    round_trips = (ls.get('floor_bracket') or {}).get('round_trips_per_s',
+                                                      pp['round_trips_per_s'])
+    pc = floor.get('paced') or {}
     rows = {
         'command_latency_p99': (lat_p99, pp['round_trip_us']['p99'], '<= 1.5'),
         'period_jitter_p99': (jit_p99, pa['period_jitter_us']['p99'], '<= 1.2'),
-        'lockstep_steps_per_s': (steps_per_s, pp['round_trips_per_s'], '>= 0.8'),
+        'lockstep_steps_per_s': (steps_per_s, round_trips, '>= 0.8'),
+        # the issue's target is absolute (<= 0.1 %); the ratio says how much is the host's
+        'stale_command_fraction': (rt.get('stale_fraction'), pc.get('stale_fraction'),
+                                   '<= 0.001 absolute'),
     }
     return {k: {'value': _number(v), 'floor': f, 'ratio': _ratio(v, f), 'target': t}
             for k, (v, f, t) in rows.items()}
@@ -286,9 +329,18 @@ def print_ratios(ratios: dict):
     """Print :func:`suite_ratios`' table."""
     names = {'command_latency_p99': 'free-running command latency p99 / floor round-trip p99',
              'period_jitter_p99': 'plant period jitter p99 / floor publisher jitter p99',
-             'lockstep_steps_per_s': 'lockstep steps per s / floor round trips per s'}
+             'lockstep_steps_per_s': 'lockstep steps per s / floor round trips per s',
+             'stale_command_fraction': 'stale-command steps / floor paced stale periods'}
     for key, r in ratios.items():
         ratio = 'n/a' if r['ratio'] is None else f"{r['ratio']:.2f}"
-        value = 'n/a' if r['value'] is None else f"{r['value']:.0f}"
-        print(f"  {names[key]:<58} {ratio} (target {r['target']}; {value} against "
-              f"{r['floor']:.0f})")
+        fmt = _percent if key == 'stale_command_fraction' else _count
+        print(f"  {names[key]:<58} {ratio} (target {r['target']}; {fmt(r['value'])} against "
+              f"{fmt(r['floor'])})")
+
+
+def _count(x) -> str:
+    return 'n/a' if x is None else f'{x:.0f}'
+
+
+def _percent(x) -> str:
+    return 'n/a' if x is None else f'{100 * x:.2f} %'
