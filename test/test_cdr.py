@@ -166,3 +166,62 @@ def test_read_of_an_unstamped_command_and_a_float_field_template():
     got = STORE.deserialize_cdr(p.set(4, 5, (0.5, -0.25)), 'geometry_msgs/msg/PointStamped')
     assert (got.header.stamp.sec, got.header.frame_id) == (4, 'world')
     assert (got.point.x, got.point.y, got.point.z) == (0.5, -0.25, 0.0)
+
+
+def _chunk(k0=2500, n=100, names=('joint1', 'joint2'), spacing_ns=1_000_000, tamper=None):
+    from builtin_interfaces.msg import Duration
+    from rfnn_control.core.trajectories import make_reference
+    from rfnn_control.core import params as P
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    ref = make_reference(P.load_config()['trajectory_node'])
+    tr = JointTrajectory(joint_names=list(names))
+    tr.header.stamp.sec, tr.header.stamp.nanosec = divmod(k0 * 1_000_000, 1_000_000_000)
+    for i in range(n):
+        s = ref.sample((k0 + i) * 1e-3)
+        p = JointTrajectoryPoint(positions=s.q, velocities=s.qd, accelerations=s.qdd)
+        p.time_from_start = Duration(sec=i * spacing_ns // 10**9, nanosec=i * spacing_ns % 10**9)
+        if tamper is not None:
+            tamper(i, p)
+        tr.points.append(p)
+    return tr, serialize_message(tr)[:cdr_size(tr)]
+
+
+@pytest.mark.parametrize('n', [0, 1, 2, 3, 100, 1001])
+def test_trajectory_reader_gives_the_deserialised_points(n):
+    from rfnn_control.ros.serialization import TrajectoryCdr
+    tr, raw = _chunk(n=n)
+    got = TrajectoryCdr(['joint1', 'joint2']).read(raw, 1_000_000)
+    assert got is not None and got[:2] == (2, 500_000_000) and got[2].shape == (n, 3, 2)
+    for i, p in enumerate(tr.points):
+        assert got[2][i].tolist() == [list(p.positions), list(p.velocities),
+                                      list(p.accelerations)]
+    # an independent writer's bytes (its own padding) read the same
+    again = STORE.serialize_cdr(STORE.deserialize_cdr(raw, 'trajectory_msgs/msg/JointTrajectory'),
+                                'trajectory_msgs/msg/JointTrajectory')
+    assert (TrajectoryCdr(['joint1', 'joint2']).read(bytes(again), 1_000_000)[2]
+            == got[2]).all()
+
+
+def _effort(i, p):
+    p.effort = [0.0, 0.0]
+
+
+def _three(i, p):
+    if i == 7:
+        p.positions = [1.0, 2.0, 3.0]
+
+
+@pytest.mark.parametrize('kw', [
+    {'names': ('joint2', 'joint1')}, {'names': ('joint1', 'jointX')},
+    {'spacing_ns': 2_000_000}, {'tamper': _effort}, {'tamper': _three}])
+def test_trajectory_reader_refuses_every_other_layout(kw):
+    from rfnn_control.ros.serialization import TrajectoryCdr
+    reader = TrajectoryCdr(['joint1', 'joint2'])
+    _, raw = _chunk(n=10, **kw)
+    assert reader.read(raw, 1_000_000) is None
+    _, good = _chunk(n=10)
+    assert reader.read(good[:-1], 1_000_000) is None and reader.read(b'', 1_000_000) is None
+    assert reader.read(good + b'\0\0\0\0', 1_000_000) is None
+    huge = bytearray(good)
+    huge[reader._count_at:reader._count_at + 4] = (2**31).to_bytes(4, 'little')
+    assert reader.read(bytes(huge), 1_000_000) is None

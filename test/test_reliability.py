@@ -343,6 +343,39 @@ def test_controller_answers_state_bytes_of_the_plant_layout_and_of_another(contr
     assert len(ctrl.sent) == sent + 1 and ctrl.last_k == k and _controller_finite(ctrl)
 
 
+def test_controller_reference_bytes_give_what_the_message_gives(controller):
+    """A chunk gathered at fixed offsets holds the same samples as the deserialised one."""
+    ctrl = controller
+    k0 = ctrl.last_k + 1000
+    msg = _reference_msg(k0, 100)
+    ctrl.refs.clear()
+    ctrl._on_reference(msg)
+    by_message = dict(ctrl.refs)
+    ctrl.refs.clear()
+    ctrl._on_reference_cdr(serialize_message(msg)[:cdr_size(msg)])
+    assert ctrl.refs == by_message and len(by_message) == 100
+    assert all(type(v) is float for s in ctrl.refs.values() for v in (*s.q, *s.qd, *s.qdd))
+    ctrl.refs.clear()
+    msg.points[5].accelerations[1] = math.nan          # the fast path checks too
+    bad = ctrl.n_bad_refs
+    ctrl._on_reference_cdr(serialize_message(msg)[:cdr_size(msg)])
+    assert ctrl.n_bad_refs == bad + 1 and not ctrl.refs
+
+
+@FUZZ
+@given(blob=st.binary(max_size=300))
+def test_fuzz_controller_takes_garbled_reference_bytes(controller, blob):
+    ctrl = controller
+    log = capture(ctrl)
+    ctrl.throttle._last.clear()
+    ctrl.throttle._suppressed.clear()
+    bad = ctrl.n_bad_refs
+    ctrl._on_reference_cdr(blob)
+    assert ctrl.n_bad_refs in (bad, bad + 1)
+    assert all(e.startswith(ifc.TRAJECTORY + ': ignored') for e in log.errors())
+    ctrl.refs.clear()
+
+
 @FUZZ
 @given(blob=st.binary(max_size=60))
 @example(blob=serialize_message(Float64MultiArray(data=[1.0])))

@@ -15,6 +15,7 @@ import math
 import sys
 import time
 
+import numpy as np
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import TransitionCallbackReturn
 from sensor_msgs.msg import JointState
@@ -26,7 +27,7 @@ from .graph import publishers_seen
 from .parameters import declare_parameters
 from .qos import reference_qos, STATE_QOS
 from .runtime import ACK_TIMEOUT, freeze_heap, run_node, StartupError, thaw_heap
-from .serialization import CdrTemplate, darray, deserialize, finite
+from .serialization import CdrTemplate, darray, deserialize, finite, TrajectoryCdr
 from .throttle import Throttle
 from ..core import params as P
 from ..core.command_path import LearningGate
@@ -153,6 +154,7 @@ class ControllerNode(LifecycleNode):
         js = JointState(name=list(JOINT_NAMES))
         js.position, js.velocity, js.effort = darray(2), darray(2), darray(2)
         self._js_cdr = CdrTemplate(js, ('position', 'velocity', 'effort'))
+        self._traj_cdr = TrajectoryCdr(JOINT_NAMES)
         self._reset()
         freeze_heap()              # the controller lives for the run: out of the collector's way
         self.get_logger().info(f"configured: controller {cfg['controller']}, task "
@@ -167,8 +169,10 @@ class ControllerNode(LifecycleNode):
         # taken raw: a state of the plant's own layout is read at fixed offsets
         self.sub_js = self.create_subscription(JointState, JOINT_STATES, self._on_state_cdr,
                                                STATE_QOS, raw=True)
-        self.sub_ref = self.create_subscription(JointTrajectory, TRAJECTORY, self._on_reference,
-                                                reference_qos(10))
+        # raw too: a chunk of the trajectory node's layout is gathered at computed offsets
+        self.sub_ref = self.create_subscription(JointTrajectory, TRAJECTORY,
+                                                self._on_reference_cdr, reference_qos(10),
+                                                raw=True)
         self.loop.add_subscription(self.sub_js)
         self.loop.add_subscription(self.sub_ref)
         self.active = True
@@ -273,6 +277,25 @@ class ControllerNode(LifecycleNode):
         if not self.loop.taking:
             self._process()
 
+    def _on_reference_cdr(self, cdr):
+        got = self._traj_cdr.read(cdr, self.dt_ns)
+        if got is None:     # another layout: deserialise, check point by point
+            try:
+                msg = deserialize(cdr, JointTrajectory)
+            except ValueError as exc:
+                self.n_bad_refs += 1
+                self.throttle('error', 'ref', f'{TRAJECTORY}: ignored a trajectory: {exc}')
+                return None
+            return self._on_reference(msg)
+        sec, nsec, values = got
+        k0 = step_of_ns(sec, nsec, self.dt_ns)
+        bad = np.flatnonzero(~np.isfinite(values).all(axis=(1, 2)))
+        if bad.size:
+            return self._bad_reference(k0, f'point {bad[0]} is not finite')
+        return self._add_references({k0 + i: ReferenceSample(tuple(q), tuple(qd), tuple(qdd),
+                                                             NO_XY)
+                                     for i, (q, qd, qdd) in enumerate(values.tolist())})
+
     def _on_reference(self, msg):
         names = list(msg.joint_names)
         if names == list(JOINT_NAMES):
@@ -300,10 +323,15 @@ class ControllerNode(LifecycleNode):
                 break
             samples[k0 + i] = s
         else:
-            self.refs.update(samples)
-            if not self.loop.taking:
-                self._process()
-            return
+            return self._add_references(samples)
+        return self._bad_reference(k0, why)
+
+    def _add_references(self, samples):
+        self.refs.update(samples)
+        if not self.loop.taking:
+            self._process()
+
+    def _bad_reference(self, k0, why):
         self.n_bad_refs += 1
         self.throttle('error', 'ref', f'{TRAJECTORY}: ignored a trajectory stamped k={k0}: {why}')
 

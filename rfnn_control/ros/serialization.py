@@ -4,7 +4,8 @@ Serialized messages: the CDR templates the nodes publish every step.
 A node that publishes a message of fixed layout 1000 times a second keeps it as
 its serialized CDR bytes and patches the stamp and the float64 values in place
 (``CdrTemplate``), and reads such bytes back without deserialising them
-(``CdrTemplate.read``); ``darray`` makes the float64 arrays filled in place, and
+(``CdrTemplate.read``; ``TrajectoryCdr`` reads the reference chunks);
+``darray`` makes the float64 arrays filled in place, and
 ``cdr_size`` is the exact length of a message's CDR, computed from its layout.
 """
 from __future__ import annotations
@@ -13,6 +14,7 @@ import array
 import math
 import struct
 
+import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
 from rosidl_parser import definition as D
 
@@ -310,3 +312,112 @@ class CdrTemplate:
         for at, _, _, packer in self._runs:
             values += packer.unpack_from(cdr, at)
         return sec, nsec, values
+
+
+class TrajectoryCdr:
+    """
+    Read the points of a serialized ``JointTrajectory`` at computed offsets.
+
+    For the chunks the trajectory node publishes (these joint names in this
+    order, an empty frame id, each point with one position, velocity and
+    acceleration per joint and no effort, little-endian CDR) the points are
+    gathered with numpy from offsets computed once per point count, instead of
+    rclpy building a Python message per point (~600 µs for 100 points; this
+    takes ~30 µs). ``read`` returns None for anything else and the caller
+    deserialises it the general way.
+
+    Parameters
+    ----------
+    joint_names : sequence of str
+        The joint names, in the order the fast path accepts.
+
+    """
+
+    def __init__(self, joint_names):
+        from trajectory_msgs.msg import JointTrajectory
+        msg = JointTrajectory(joint_names=list(joint_names))
+        msg.header.stamp.sec, msg.header.stamp.nanosec = 0x5A5A5A5A, 0x3C3C3C3C
+        cdr = CdrTemplate._exact(serialize_message(msg), msg)
+        self.n_joints = len(joint_names)
+        self._stamp_at = CdrTemplate._find(cdr, struct.pack('<iI', 0x5A5A5A5A, 0x3C3C3C3C))
+        self._count_at = len(cdr) - 4          # the (empty) points sequence's length
+        dont_care = [(2, 4), (self._stamp_at, self._stamp_at + 8)] + _padding(msg)
+        self._fixed = [(a, b, bytes(cdr[a:b])) for a, b in _complement(dont_care,
+                                                                       self._count_at)]
+        self._layouts = {}
+
+    def _layout(self, n: int):
+        """Return (end, count indices, time indices, value indices) for n points."""
+        if n not in self._layouts:
+            j = self.n_joints
+            off = self._count_at + 4 - _ENCAPSULATION        # payload offset of point 0
+            counts, times, values = [], [], []
+            for _ in range(n):
+                for _ in range(3):                           # positions, velocities, accelerations
+                    off = _align(off, 4)
+                    counts.append(off)
+                    off = _align(off + 4, 8)
+                    values.extend(range(off, off + 8 * j, 8))
+                    off += 8 * j
+                off = _align(off, 4)
+                counts.append(off)                           # effort: empty
+                times += [off + 4, off + 8]                  # time_from_start sec, nanosec
+                off += 12
+            u4 = np.asarray([(o + _ENCAPSULATION) // 4 for o in counts + times], dtype=np.intp)
+            self._layouts[n] = (off + _ENCAPSULATION, u4[:len(counts)], u4[len(counts):],
+                                np.asarray(values, dtype=np.intp) // 8)
+        return self._layouts[n]
+
+    def read(self, cdr: bytes, dt_ns: int):
+        """
+        Return ``(sec, nanosec, values)`` of a chunk of the fast layout, else None.
+
+        Parameters
+        ----------
+        cdr : bytes
+            A serialized ``trajectory_msgs/JointTrajectory``.
+        dt_ns : int
+            The spacing ``time_from_start`` must have (point i at i * dt_ns).
+
+        Returns
+        -------
+        tuple or None
+            The header stamp and a float64 array of shape (n points, 3, joints):
+            positions, velocities, accelerations per point; None if the layout,
+            the counts or the spacing differ (then deserialise and check the
+            general way).
+
+        """
+        if len(cdr) < self._count_at + 4 or cdr[1] != 1:
+            return None
+        for start, end, ref in self._fixed:
+            if cdr[start:end] != ref:
+                return None
+        n = struct.unpack_from('<I', cdr, self._count_at)[0]
+        if n > (len(cdr) - self._count_at) // 40:             # 40 bytes: the smallest point
+            return None
+        end, counts, times, values = self._layout(n)
+        if len(cdr) != end:
+            return None
+        u4 = np.frombuffer(cdr, '<u4', count=len(cdr) // 4)
+        expect = np.tile([self.n_joints] * 3 + [0], n)
+        tfs = np.arange(n, dtype=np.int64) * dt_ns
+        if not (np.array_equal(u4[counts], expect)
+                and np.array_equal(u4[times[0::2]], tfs // 1_000_000_000)
+                and np.array_equal(u4[times[1::2]], tfs % 1_000_000_000)):
+            return None
+        f8 = np.frombuffer(cdr, '<f8', count=(len(cdr) - 4) // 8, offset=4)
+        sec, nsec = struct.unpack_from('<iI', cdr, self._stamp_at)
+        return sec, nsec, f8[values].reshape(n, 3, self.n_joints)
+
+
+def _complement(ranges, end: int) -> list:
+    """Return the (start, end) byte ranges of [0, end) outside ``ranges``."""
+    out, start = [], 0
+    for a, b in sorted(ranges):
+        if a > start:
+            out.append((start, a))
+        start = max(start, b)
+    if start < end:
+        out.append((start, end))
+    return out
