@@ -75,8 +75,12 @@ class Log:
         return [t for lv, t in self.lines if lv == 'error']
 
 
-def capture(node) -> Log:
+def capture(node, fresh=False) -> Log:
+    """Collect what ``node`` logs; ``fresh``: its throttle forgets what it logged before."""
     log = Log()
+    if fresh:
+        node.throttle._last.clear()
+        node.throttle._suppressed.clear()
     if hasattr(node, 'throttle'):
         node.throttle.logger = log
     node.get_logger = lambda: log
@@ -106,9 +110,7 @@ def lockstep_plant(ros):
 @example(data=[10001.0, math.inf])     # over the limit and non-finite: the non-finite is named
 def test_fuzz_plant_command_handler(lockstep_plant, data):
     plant = lockstep_plant
-    log = capture(plant)
-    plant.throttle._last.clear()
-    plant.throttle._suppressed.clear()
+    log = capture(plant, fresh=True)
     k, n_bad = plant.k, plant.stats.bad
     lim = plant.effort_limit
     ok = len(data) == 2 and all(math.isfinite(v) and abs(v) <= lim for v in data)
@@ -182,9 +184,7 @@ def _controller_finite(ctrl):
        dk=st.integers(-3, 3))
 def test_fuzz_controller_state_handler(controller, nm, pos, vel, dk):
     ctrl = controller
-    log = capture(ctrl)
-    ctrl.throttle._last.clear()
-    ctrl.throttle._suppressed.clear()
+    log = capture(ctrl, fresh=True)
     k = max(ctrl.last_k + dk, 0)
     ctrl._on_reference(_reference_msg(k, 1))
     bad, sent = ctrl.n_bad_states, len(ctrl.sent)
@@ -215,9 +215,7 @@ def test_fuzz_controller_state_handler(controller, nm, pos, vel, dk):
 def test_fuzz_controller_reference_handler(controller, nm, pts, sec, nsec):
     """Garbled trajectories, references out of reach (absurd joint values)."""
     ctrl = controller
-    log = capture(ctrl)
-    ctrl.throttle._last.clear()
-    ctrl.throttle._suppressed.clear()
+    log = capture(ctrl, fresh=True)
     n_refs, bad = len(ctrl.refs), ctrl.n_bad_refs
     tr = JointTrajectory(joint_names=nm)
     tr.header.stamp = Time(sec=sec, nanosec=nsec)
@@ -319,9 +317,7 @@ def _valid_state_bytes(k, names=('joint1', 'joint2')):
 def test_fuzz_controller_takes_garbled_state_bytes(controller, blob, cut):
     """The controller takes /joint_states raw: bad bytes are named and ignored, never raised."""
     ctrl = controller
-    log = capture(ctrl)
-    ctrl.throttle._last.clear()
-    ctrl.throttle._suppressed.clear()
+    log = capture(ctrl, fresh=True)
     k = ctrl.last_k + 1
     for raw in (blob, _valid_state_bytes(k)[:-cut]):
         bad, sent = ctrl.n_bad_states, len(ctrl.sent)
@@ -366,9 +362,7 @@ def test_controller_reference_bytes_give_what_the_message_gives(controller):
 @given(blob=st.binary(max_size=300))
 def test_fuzz_controller_takes_garbled_reference_bytes(controller, blob):
     ctrl = controller
-    log = capture(ctrl)
-    ctrl.throttle._last.clear()
-    ctrl.throttle._suppressed.clear()
+    log = capture(ctrl, fresh=True)
     bad = ctrl.n_bad_refs
     ctrl._on_reference_cdr(blob)
     assert ctrl.n_bad_refs in (bad, bad + 1)
@@ -382,9 +376,7 @@ def test_fuzz_controller_takes_garbled_reference_bytes(controller, blob):
 def test_fuzz_plant_takes_garbled_command_bytes(lockstep_plant, blob):
     """The plant takes commands raw: bytes that are no valid 2-vector never step it."""
     plant = lockstep_plant
-    log = capture(plant)
-    plant.throttle._last.clear()
-    plant.throttle._suppressed.clear()
+    log = capture(plant, fresh=True)
     k, n_bad = plant.k, plant.stats.bad
     plant._on_command_cdr(blob, {'received_timestamp': time.time_ns()})
     assert plant_state_finite(plant) and not plant.finished and plant.k == k

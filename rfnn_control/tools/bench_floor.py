@@ -172,11 +172,7 @@ def measure_floor(round_trips: int = 5000, pace_steps: int = 5000, warmup: int =
             proc.send_signal(signal.SIGTERM)
     pp['echo_cpu_us_per_round_trip'] = _result(echo, 'echo', 10).get('cpu_us_per_round_trip')
     for proc in helpers[1:]:
-        try:
-            proc.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.communicate()
+        _stop(proc)
     pacer = _child('pacer', env, pace_steps, warmup, priority, period, 0, hosts=hosts)
     pace = _result(pacer, 'pacer', START_TIMEOUT + 30 + (pace_steps + warmup) * period * 3)
     res = {'priority': priority, 'warmup': warmup, 'listeners': listeners,
@@ -193,12 +189,17 @@ def _paced(env, steps, warmup, priority, period, hosts) -> dict:
         paced = _child('paced', env, steps, warmup, priority, period, 0, hosts=hosts)
         return _result(paced, 'paced', START_TIMEOUT + 30 + (steps + warmup) * period * 3)
     finally:
-        echo.send_signal(signal.SIGTERM)
-        try:
-            echo.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            echo.kill()
-            echo.communicate()
+        _stop(echo)
+
+
+def _stop(proc: subprocess.Popen):
+    """Stop a helper child: SIGTERM, killed if it has not ended 10 s later."""
+    proc.send_signal(signal.SIGTERM)
+    try:
+        proc.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
 
 
 def print_floor(res: dict):
