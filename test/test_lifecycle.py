@@ -15,6 +15,7 @@ import math
 import os
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -23,6 +24,7 @@ rclpy = pytest.importorskip('rclpy')
 
 from rcl_interfaces.msg import Log  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.lifecycle import Node as LifecycleNode  # noqa: E402
 from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -237,3 +239,52 @@ def test_constrained_controller_on_a_free_plant_is_told(ros):
     msg = ctrl.throttle.logger.errors[0]
     assert "task 'constrained'" in msg and 'free task' in msg and 'no publisher' in msg
     ctrl.destroy_node()
+
+
+class _SlowManaged(LifecycleNode):
+    """A managed node whose configure takes longer than the client waits for a reply."""
+
+    def __init__(self, name, ok, **kw):
+        super().__init__(name, **kw)
+        self.ok, self.configured = ok, 0
+
+    def on_configure(self, state):
+        self.configured += 1
+        time.sleep(1.0)
+        return TransitionCallbackReturn.SUCCESS if self.ok else TransitionCallbackReturn.FAILURE
+
+
+@pytest.mark.parametrize('ok', [True, False])
+def test_a_reply_that_does_not_come_is_asked_about_not_waited_for(client_node, ok):
+    """
+    The client asks get_state when change_state's reply is late or lost, never resends.
+
+    A Fast DDS server drops the reply to a client whose reply reader it has not
+    discovered yet (ros2/ros2#1253) though it made the transition; here the reply
+    is merely later than ``answer_wait``, which the client cannot tell apart.
+    """
+    node, _ = client_node
+    server = _SlowManaged(f'slow_managed_{int(ok)}', ok, context=node.context)
+    ex = SingleThreadedExecutor(context=node.context)
+    ex.add_node(server)
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            ex.spin_once(0.05)
+
+    spinner = threading.Thread(target=spin)
+    spinner.start()
+    try:
+        client = LifecycleClient(node, answer_wait=0.3)
+        client.wait_for(server.get_name(), 20)
+        t0 = time.monotonic()
+        assert client.change_state(server.get_name(), 'configure', 20) is ok
+        assert client.lost_replies == 1 and 0.9 < time.monotonic() - t0 < 15
+        assert client.get_state(server.get_name()) == ('inactive' if ok else 'unconfigured')
+        assert server.configured == 1               # asked about, never sent twice
+    finally:
+        stop.set()
+        spinner.join(5)
+        ex.remove_node(server)
+        server.destroy_node()

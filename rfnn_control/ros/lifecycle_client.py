@@ -35,8 +35,21 @@ SHUTDOWN_FROM = {'unconfigured': Transition.TRANSITION_UNCONFIGURED_SHUTDOWN,
                  'active': Transition.TRANSITION_ACTIVE_SHUTDOWN}
 
 
+# the state each transition ends in when it succeeds
+DESTINATION = {'configure': 'inactive', 'cleanup': 'unconfigured', 'activate': 'active',
+               'deactivate': 'inactive', 'shutdown': 'finalized'}
+# s to wait for change_state's reply before asking get_state: a server can drop the reply to
+# a client whose reply reader it has not discovered yet (ros2/ros2#1253, "failed to send
+# response ... (timeout)"), though it made the transition
+ANSWER_WAIT = 3.0
+
+
 class LifecycleError(RuntimeError):
     """A lifecycle service did not answer, or a transition failed; the message says which."""
+
+
+class NoAnswer(LifecycleError):
+    """The service is there but its reply did not come in time."""
 
 
 class LifecycleClient:
@@ -49,11 +62,16 @@ class LifecycleClient:
         The client's own node; spun while waiting for an answer by the
         executor it is in already, else by a private one (a node belongs to
         one executor at a time).
+    answer_wait : float
+        Seconds to wait for a change_state reply before asking the node's
+        state instead (``ANSWER_WAIT``).
 
     """
 
-    def __init__(self, node):
+    def __init__(self, node, answer_wait: float = ANSWER_WAIT):
         self.node = node
+        self.answer_wait = answer_wait
+        self.lost_replies = 0          # change_state replies not received (state asked instead)
         self._clients = {}
         self._own_executor = node.executor is None
         # held here: a node refers to its executor weakly
@@ -77,8 +95,9 @@ class LifecycleClient:
         future = client.call_async(request)
         while not future.done():
             if time.monotonic() > end:
-                raise LifecycleError(f'{what}: no answer from {client.srv_name} within '
-                                     f'{timeout:g} s')
+                client.remove_pending_request(future)
+                raise NoAnswer(f'{what}: no answer from {client.srv_name} within '
+                               f'{timeout:g} s')
             self._executor.spin_once(timeout_sec=0.05)
         return future.result()
 
@@ -120,9 +139,18 @@ class LifecycleClient:
         str
 
         """
-        res = self._call(self._client(target, GetState, 'get_state'), GetState.Request(),
-                         timeout, f'{target} get_state')
-        return res.current_state.label
+        end = time.monotonic() + timeout
+        client = self._client(target, GetState, 'get_state')
+        while True:       # asking again is harmless: a reply lost to discovery is not fatal
+            left = end - time.monotonic()
+            try:
+                res = self._call(client, GetState.Request(), min(self.answer_wait, max(left, 0)),
+                                 f'{target} get_state')
+                return res.current_state.label
+            except NoAnswer:
+                if time.monotonic() + 1e-3 >= end:
+                    raise NoAnswer(f'{target} get_state: no answer from {client.srv_name} '
+                                   f'within {timeout:g} s') from None
 
     def change_state(self, target: str, transition: str, timeout: float = 30.0) -> bool:
         """
@@ -142,6 +170,9 @@ class LifecycleClient:
         bool
             False if the node refused (its log says why) or the transition
             does not start from the node's current state (nothing is sent).
+            A reply that does not come within ``answer_wait`` s is not waited
+            for: the node's state once it answers get_state decides (the
+            request is never sent twice).
 
         """
         if transition not in TRANSITIONS:
@@ -156,9 +187,17 @@ class LifecycleClient:
             return False
         req = ChangeState.Request()
         req.transition.id = tid
-        res = self._call(self._client(target, ChangeState, 'change_state'), req, timeout,
-                         f'{target} {transition}')
-        return bool(res.success)
+        end = time.monotonic() + timeout
+        try:
+            res = self._call(self._client(target, ChangeState, 'change_state'), req,
+                             min(self.answer_wait, timeout), f'{target} {transition}')
+            return bool(res.success)
+        except NoAnswer:
+            # the reply may be lost while the transition was made (or is still running:
+            # get_state is answered once it ends); never send the request twice
+            self.lost_replies += 1
+            return self.get_state(target, max(end - time.monotonic(), self.answer_wait)) \
+                == DESTINATION[transition]
 
     def destroy(self) -> None:
         """Destroy the clients (not the node)."""
