@@ -19,6 +19,7 @@ from rosbags.typesys import get_typestore, Stores  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 
@@ -225,3 +226,16 @@ def test_trajectory_reader_refuses_every_other_layout(kw):
     huge = bytearray(good)
     huge[reader._count_at:reader._count_at + 4] = (2**31).to_bytes(4, 'little')
     assert reader.read(bytes(huge), 1_000_000) is None
+
+
+@pytest.mark.parametrize('n', [0, 1, 100, 1001])
+def test_trajectory_writer_gives_the_message_rclpy_and_rosbags_read(n):
+    from rfnn_control.ros.serialization import TrajectoryCdr
+    tr, _ = _chunk(n=n)
+    values = [(list(p.positions), list(p.velocities), list(p.accelerations)) for p in tr.points]
+    raw = TrajectoryCdr(['joint1', 'joint2']).write(2, 500_000_000, values, 1_000_000)
+    strict = STORE.deserialize_cdr(raw, 'trajectory_msgs/msg/JointTrajectory')   # exact size
+    again = deserialize_message(raw, JointTrajectory)
+    assert again == tr and list(strict.joint_names) == ['joint1', 'joint2']
+    assert [p.time_from_start.sec * 10**9 + p.time_from_start.nanosec for p in strict.points] \
+        == [i * 1_000_000 for i in range(n)]

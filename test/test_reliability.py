@@ -249,7 +249,8 @@ def test_fuzz_trajectory_clock_handler(ros, sec, nsec):
     traj = TrajectoryNode()
     capture(traj)
     published = []
-    traj.pub_traj.publish = lambda m: published.append(ifc.step_of(m.header.stamp, traj.dt_ns))
+    traj.pub_traj.publish = lambda m: published.append(   # CDR bytes (TrajectoryCdr)
+        ifc.step_of(deserialize_message(m, JointTrajectory).header.stamp, traj.dt_ns))
     traj.pub_point.publish = lambda m: None
     traj._on_clock(Clock(clock=Time(sec=sec, nanosec=nsec)))
     k = ifc.step_of(Time(sec=sec, nanosec=nsec), traj.dt_ns)

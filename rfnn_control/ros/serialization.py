@@ -316,7 +316,7 @@ class CdrTemplate:
 
 class TrajectoryCdr:
     """
-    Read the points of a serialized ``JointTrajectory`` at computed offsets.
+    Read (and write) the points of a serialized ``JointTrajectory`` at computed offsets.
 
     For the chunks the trajectory node publishes (these joint names in this
     order, an empty frame id, each point with one position, velocity and
@@ -344,6 +344,10 @@ class TrajectoryCdr:
         dont_care = [(2, 4), (self._stamp_at, self._stamp_at + 8)] + _padding(msg)
         self._fixed = [(a, b, bytes(cdr[a:b])) for a, b in _complement(dont_care,
                                                                        self._count_at)]
+        self._prefix = bytearray(cdr[:self._count_at])
+        for a, b in dont_care:                 # written as zeros, as rosbags writes them
+            if b <= self._count_at and a >= 4:
+                self._prefix[a:b] = bytes(b - a)
         self._layouts = {}
 
     def _layout(self, n: int):
@@ -409,6 +413,40 @@ class TrajectoryCdr:
         f8 = np.frombuffer(cdr, '<f8', count=(len(cdr) - 4) // 8, offset=4)
         sec, nsec = struct.unpack_from('<iI', cdr, self._stamp_at)
         return sec, nsec, f8[values].reshape(n, 3, self.n_joints)
+
+    def write(self, sec: int, nanosec: int, values, dt_ns: int) -> bytes:
+        """
+        Return the CDR of a chunk of the fast layout (what ``read`` reads back).
+
+        Parameters
+        ----------
+        sec, nanosec : int
+            The header stamp (the first point's time).
+        values : array_like
+            Shape (n points, 3, joints): positions, velocities, accelerations.
+        dt_ns : int
+            The points' spacing: ``time_from_start`` of point i is i * dt_ns.
+
+        Returns
+        -------
+        bytes
+            The serialized ``trajectory_msgs/JointTrajectory``.
+
+        """
+        values = np.asarray(values, dtype=np.float64)
+        n = len(values)
+        end, counts, times, index = self._layout(n)
+        buf = bytearray(end)
+        buf[:self._count_at] = self._prefix
+        struct.pack_into('<iI', buf, self._stamp_at, sec, nanosec)
+        struct.pack_into('<I', buf, self._count_at, n)
+        u4 = np.frombuffer(buf, '<u4', count=end // 4)
+        u4[counts] = np.tile([self.n_joints] * 3 + [0], n)
+        tfs = np.arange(n, dtype=np.int64) * dt_ns
+        u4[times[0::2]] = tfs // 1_000_000_000
+        u4[times[1::2]] = tfs % 1_000_000_000
+        np.frombuffer(buf, '<f8', count=(end - 4) // 8, offset=4)[index] = values.reshape(-1)
+        return bytes(buf)
 
 
 def _complement(ranges, end: int) -> list:

@@ -10,21 +10,19 @@ from __future__ import annotations
 
 import sys
 
-from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
 from .executor import NodeLoop
 from .parameters import declare_parameters
 from .qos import latest_qos, reference_qos
 from .runtime import ACK_TIMEOUT, run_node
-from .serialization import CdrTemplate
+from .serialization import CdrTemplate, TrajectoryCdr
 from .throttle import Throttle
 from ..core.trajectories import make_reference
-from ..interfaces import (CLOCK, JOINT_NAMES, POINT, set_stamp, stamp_of, step_ns, step_of,
-                          TRAJECTORY)
+from ..interfaces import CLOCK, JOINT_NAMES, POINT, stamp_of, step_ns, step_of, TRAJECTORY
 
 CHUNKS_AHEAD = 2
 
@@ -59,6 +57,7 @@ class TrajectoryNode(Node):
         point.header.frame_id = 'world'
         # one per step: published as patched CDR bytes (serialization.CdrTemplate)
         self._point = CdrTemplate(point, ('point.x', 'point.y'))
+        self._chunk = TrajectoryCdr(JOINT_NAMES)
         self.loop = NodeLoop(self)
         self.loop.every(0.005, self._poll_clock)
         self._fill()
@@ -103,25 +102,15 @@ class TrajectoryNode(Node):
             self.next_k += self.horizon
 
     def publish_chunk(self, k0: int):
-        dt, dt_ns, H = self.dt, self.dt_ns, self.horizon
-        msg = JointTrajectory()
-        set_stamp(msg.header.stamp, k0, dt_ns)
-        msg.joint_names = list(JOINT_NAMES)
-        points = []
+        dt, dt_ns = self.dt, self.dt_ns
         point = self._point
-        for i in range(H):
-            k = k0 + i
+        values = []
+        for k in range(k0, k0 + self.horizon):
             s = self.ref.sample(k * dt)
-            p = JointTrajectoryPoint()
-            p.positions = s.q
-            p.velocities = s.qd
-            p.accelerations = s.qdd
-            sec, nsec = divmod(i * dt_ns, 1_000_000_000)
-            p.time_from_start = Duration(sec=sec, nanosec=nsec)
-            points.append(p)
+            values.append((s.q, s.qd, s.qdd))
             self.pub_point.publish(point.set(*stamp_of(k, dt_ns), s.xy))
-        msg.points = points
-        self.pub_traj.publish(msg)
+        # as CDR bytes laid out once per chunk size (serialization.TrajectoryCdr)
+        self.pub_traj.publish(self._chunk.write(*stamp_of(k0, dt_ns), values, dt_ns))
         self.n_chunks += 1
 
     def close(self):
