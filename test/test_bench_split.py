@@ -57,6 +57,9 @@ def test_split_hosts_figures_beside_the_single_host_ones(tmp_path):
     # lockstep across the pair is the in-process run to the bit
     assert split['lockstep']['equals_in_process'] is True
     for key, r in split['ratios_to_floor'].items():
+        if key == 'stale_command_fraction' and r['floor'] == 0:
+            assert r['ratio'] is None        # a floor without stale periods: no ratio
+            continue
         assert r['floor'] and r['ratio'] is not None, key
     assert 'split hosts beside one host' in p.stdout
     assert (out / 'split_hosts' / 'realtime').is_dir()

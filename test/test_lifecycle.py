@@ -288,3 +288,31 @@ def test_a_reply_that_does_not_come_is_asked_about_not_waited_for(client_node, o
         spinner.join(5)
         ex.remove_node(server)
         server.destroy_node()
+
+
+def test_a_service_that_appears_late_is_waited_for_the_whole_timeout(client_node):
+    """answer_wait bounds the wait for a reply only: a restarted node's services come later."""
+    node, _ = client_node
+    made, stop = [], threading.Event()
+
+    def start_later():
+        time.sleep(1.0)
+        server = _SlowManaged('late_managed', True, context=node.context)
+        ex = SingleThreadedExecutor(context=node.context)
+        ex.add_node(server)
+        made.append((server, ex))
+        while not stop.is_set():
+            ex.spin_once(0.05)
+
+    thread = threading.Thread(target=start_later)
+    thread.start()
+    try:
+        client = LifecycleClient(node, answer_wait=0.3)
+        assert client.get_state('late_managed', 20) == 'unconfigured'
+        assert client.lost_replies == 0
+    finally:
+        stop.set()
+        thread.join(10)
+        for server, ex in made:
+            ex.remove_node(server)
+            server.destroy_node()

@@ -85,19 +85,22 @@ class LifecycleClient:
             self._clients[key] = self.node.create_client(srv_type, f'/{target}/{name}')
         return self._clients[key]
 
-    def _call(self, client, request, timeout: float, what: str):
+    def _call(self, client, request, timeout: float, what: str, answer_wait=None):
+        """Wait up to ``timeout`` for the service, then up to ``answer_wait`` for its reply."""
         end = time.monotonic() + timeout
         while not client.service_is_ready():
             if time.monotonic() > end:
                 raise LifecycleError(f'{what}: the service {client.srv_name} did not appear '
                                      f'within {timeout:g} s')
             self._executor.spin_once(timeout_sec=0.05)
+        wait = max(end - time.monotonic(), 0.0) if answer_wait is None else answer_wait
+        reply_by = min(end, time.monotonic() + wait)
         future = client.call_async(request)
         while not future.done():
-            if time.monotonic() > end:
+            if time.monotonic() > reply_by:
                 client.remove_pending_request(future)
                 raise NoAnswer(f'{what}: no answer from {client.srv_name} within '
-                               f'{timeout:g} s')
+                               f'{wait:g} s')
             self._executor.spin_once(timeout_sec=0.05)
         return future.result()
 
@@ -142,10 +145,9 @@ class LifecycleClient:
         end = time.monotonic() + timeout
         client = self._client(target, GetState, 'get_state')
         while True:       # asking again is harmless: a reply lost to discovery is not fatal
-            left = end - time.monotonic()
             try:
-                res = self._call(client, GetState.Request(), min(self.answer_wait, max(left, 0)),
-                                 f'{target} get_state')
+                res = self._call(client, GetState.Request(), max(end - time.monotonic(), 0.0),
+                                 f'{target} get_state', self.answer_wait)
                 return res.current_state.label
             except NoAnswer:
                 if time.monotonic() + 1e-3 >= end:
@@ -190,7 +192,8 @@ class LifecycleClient:
         end = time.monotonic() + timeout
         try:
             res = self._call(self._client(target, ChangeState, 'change_state'), req,
-                             min(self.answer_wait, timeout), f'{target} {transition}')
+                             max(end - time.monotonic(), 0.0), f'{target} {transition}',
+                             self.answer_wait)
             return bool(res.success)
         except NoAnswer:
             # the reply may be lost while the transition was made (or is still running:
