@@ -371,6 +371,32 @@ def test_fuzz_controller_takes_garbled_reference_bytes(controller, blob):
     ctrl.refs.clear()
 
 
+def test_controller_answers_a_fresh_state_at_once_and_a_queued_one_after_the_drain(controller):
+    """While a queue is taken, only a state sent < half a step ago is answered before the end."""
+    ctrl = controller
+    ctrl.loop.taking = True            # as inside RealtimeExecutor._take
+    try:
+        k = ctrl.last_k + 1
+        ctrl._on_reference(_reference_msg(k, 3))
+        sent = len(ctrl.sent)
+        ctrl._on_state_cdr(_valid_state_bytes(k), {'source_timestamp': time.time_ns()})
+        assert len(ctrl.sent) == sent + 1 and ctrl.last_k == k       # at once
+        # behind a stalled plant or controller: old states wait for the drain (newest only)
+        old = time.time_ns() - 20_000_000
+        ctrl._on_state_cdr(_valid_state_bytes(k + 1), {'source_timestamp': old})
+        ctrl._on_state_cdr(_valid_state_bytes(k + 2), {'source_timestamp': time.time_ns()})
+        assert len(ctrl.sent) == sent + 1 and len(ctrl.pending) == 2   # fresh, but not alone
+        ctrl._on_state_cdr(_valid_state_bytes(k + 3), {})              # no source time: waits
+    finally:
+        ctrl.loop.taking = False
+    ctrl._process()                                                    # the end of the take
+    # the newest state with its reference is answered; k + 3 waits for its reference
+    assert len(ctrl.sent) == sent + 2 and ctrl.last_k == k + 2
+    assert [p[0] for p in ctrl.pending] == [k + 3]
+    ctrl.pending.clear()
+    ctrl.refs.clear()
+
+
 @FUZZ
 @given(blob=st.binary(max_size=60))
 @example(blob=serialize_message(Float64MultiArray(data=[1.0])))

@@ -38,6 +38,7 @@ from ..interfaces import (COMMANDS, FREE_COORDINATE, JOINT_NAMES, JOINT_STATES, 
 
 NO_XY = (math.nan, math.nan)   # the controller does not use the Cartesian point
 TASK_GRACE = 1.0     # s (wall) to discover a constrained plant's free coordinate publisher
+FRESH_STEPS = 0.5    # a state sent less than this many steps ago is answered at once
 IN_PROCESS_ONLY = {'IDEAL': "controller 'IDEAL' uses the plant's true model, friction state and "
                             'deadzone, which only the in-process simulator has (rfnn reproduce); '
                             'choose another controller'}
@@ -115,6 +116,7 @@ class ControllerNode(LifecycleNode):
         self.n_duplicates = 0
         self.task_mismatch = None
         self._first_state_mono = None
+        self._fresh = False       # the state being taken was sent < FRESH_STEPS steps ago
 
     # -- lifecycle --------------------------------------------------------------------
     def _fail(self, transition: str, why) -> TransitionCallbackReturn:
@@ -173,7 +175,7 @@ class ControllerNode(LifecycleNode):
         self.sub_ref = self.create_subscription(JointTrajectory, TRAJECTORY,
                                                 self._on_reference_cdr, reference_qos(10),
                                                 raw=True)
-        self.loop.add_subscription(self.sub_js)
+        self.loop.add_subscription(self.sub_js, with_info=True)
         self.loop.add_subscription(self.sub_ref)
         self.active = True
         self.get_logger().info('active: answering states')
@@ -220,7 +222,10 @@ class ControllerNode(LifecycleNode):
         self.n_bad_states += 1
         self.throttle('error', 'state', f'{JOINT_STATES}: ignored a state: {why}')
 
-    def _on_state_cdr(self, cdr):
+    def _on_state_cdr(self, cdr, info=None):
+        # sent less than half a step ago: no newer state can be queued behind it
+        sent = (info or {}).get('source_timestamp') or 0
+        self._fresh = 0 <= time.time_ns() - sent < self.dt_ns * FRESH_STEPS
         got = self._js_cdr.read(cdr)
         if got is None:     # another layout (a foreign publisher): the general way
             try:
@@ -274,7 +279,9 @@ class ControllerNode(LifecycleNode):
             self._first_state_mono = time.monotonic()
             self._check_task()
         self.pending.append((k, q, qd, stamp, effort))
-        if not self.loop.taking:
+        # answered at once if it is fresh and alone, else once the queue is drained (the
+        # newest only): the empty take that ends the queue is then off the critical path
+        if not self.loop.taking or (self._fresh and len(self.pending) == 1):
             self._process()
 
     def _on_reference_cdr(self, cdr):
