@@ -11,6 +11,7 @@ the client reads on /rosout. The task check runs in-process.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import subprocess
@@ -254,6 +255,32 @@ class _SlowManaged(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS if self.ok else TransitionCallbackReturn.FAILURE
 
 
+@contextlib.contextmanager
+def _served(context, name, ok=True, after=0.0):
+    """Run a _SlowManaged node in a thread of its own, created ``after`` s from now."""
+    made, stop = [], threading.Event()
+
+    def serve():
+        time.sleep(after)
+        server = _SlowManaged(name, ok, context=context)
+        ex = SingleThreadedExecutor(context=context)
+        ex.add_node(server)
+        made.append((server, ex))
+        while not stop.is_set():
+            ex.spin_once(0.05)
+
+    thread = threading.Thread(target=serve)
+    thread.start()
+    try:
+        yield made
+    finally:
+        stop.set()
+        thread.join(10)
+        for server, ex in made:
+            ex.remove_node(server)
+            server.destroy_node()
+
+
 @pytest.mark.parametrize('ok', [True, False])
 def test_a_reply_that_does_not_come_is_asked_about_not_waited_for(client_node, ok):
     """
@@ -264,55 +291,21 @@ def test_a_reply_that_does_not_come_is_asked_about_not_waited_for(client_node, o
     is merely later than ``answer_wait``, which the client cannot tell apart.
     """
     node, _ = client_node
-    server = _SlowManaged(f'slow_managed_{int(ok)}', ok, context=node.context)
-    ex = SingleThreadedExecutor(context=node.context)
-    ex.add_node(server)
-    stop = threading.Event()
-
-    def spin():
-        while not stop.is_set():
-            ex.spin_once(0.05)
-
-    spinner = threading.Thread(target=spin)
-    spinner.start()
-    try:
+    name = f'slow_managed_{int(ok)}'
+    with _served(node.context, name, ok) as made:
         client = LifecycleClient(node, answer_wait=0.3)
-        client.wait_for(server.get_name(), 20)
+        client.wait_for(name, 20)
         t0 = time.monotonic()
-        assert client.change_state(server.get_name(), 'configure', 20) is ok
+        assert client.change_state(name, 'configure', 20) is ok
         assert client.lost_replies == 1 and 0.9 < time.monotonic() - t0 < 15
-        assert client.get_state(server.get_name()) == ('inactive' if ok else 'unconfigured')
-        assert server.configured == 1               # asked about, never sent twice
-    finally:
-        stop.set()
-        spinner.join(5)
-        ex.remove_node(server)
-        server.destroy_node()
+        assert client.get_state(name) == ('inactive' if ok else 'unconfigured')
+        assert made[0][0].configured == 1            # asked about, never sent twice
 
 
 def test_a_service_that_appears_late_is_waited_for_the_whole_timeout(client_node):
     """answer_wait bounds the wait for a reply only: a restarted node's services come later."""
     node, _ = client_node
-    made, stop = [], threading.Event()
-
-    def start_later():
-        time.sleep(1.0)
-        server = _SlowManaged('late_managed', True, context=node.context)
-        ex = SingleThreadedExecutor(context=node.context)
-        ex.add_node(server)
-        made.append((server, ex))
-        while not stop.is_set():
-            ex.spin_once(0.05)
-
-    thread = threading.Thread(target=start_later)
-    thread.start()
-    try:
+    with _served(node.context, 'late_managed', after=1.0):
         client = LifecycleClient(node, answer_wait=0.3)
         assert client.get_state('late_managed', 20) == 'unconfigured'
         assert client.lost_replies == 0
-    finally:
-        stop.set()
-        thread.join(10)
-        for server, ex in made:
-            ex.remove_node(server)
-            server.destroy_node()
