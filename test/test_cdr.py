@@ -104,63 +104,8 @@ def test_building_a_template_leaves_stderr_alone(monkeypatch):
     assert 2 not in touched
 
 
-def _joint_state_template():
-    m = JointState(name=['joint1', 'joint2'])
-    m.position, m.velocity, m.effort = darray(2), darray(2), darray(2)
-    return CdrTemplate(m, ('position', 'velocity', 'effort'))
-
-
-def _rosbags_joint_state(names, pos, vel, eff, sec=7, nsec=250_000_000):
-    """Serialize the message with an independent writer (its padding bytes are its own)."""
-    import numpy as np
-    T = STORE.types
-    msg = T['sensor_msgs/msg/JointState'](
-        header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](sec=sec,
-                                                                               nanosec=nsec),
-                                        frame_id=''),
-        name=names, position=np.array(pos, dtype=float), velocity=np.array(vel, dtype=float),
-        effort=np.array(eff, dtype=float))
-    return bytes(STORE.serialize_cdr(msg, 'sensor_msgs/msg/JointState'))
-
-
-def test_read_gives_back_what_set_wrote_and_what_another_writer_wrote():
-    t = _joint_state_template()
-    values = (0.1, -2.35, 1e-12, -0.0, 60.5, -3.0)
-    assert t.read(t.set(12, 345_000_000, values)) == (12, 345_000_000, values)
-    foreign = _rosbags_joint_state(['joint1', 'joint2'], values[:2], values[2:4], values[4:])
-    assert t.read(foreign) == (7, 250_000_000, values)
-    # padding and the encapsulation options are whatever the writer left there
-    garbled = bytearray(foreign)
-    garbled[2:4] = b'\x00\x07'
-    garbled[17:20] = b'\xaa\xbb\xcc'      # after frame_id's NUL, before the name count
-    assert t.read(bytes(garbled)) == (7, 250_000_000, values)
-    assert deserialize_message(bytes(garbled), JointState).name == ['joint1', 'joint2']
-
-
-@pytest.mark.parametrize('names,pos,vel,eff', [
-    (['joint2', 'joint1'], [1.0, 2.0], [0.0, 0.0], [0.0, 0.0]),     # another order
-    (['joint1', 'joint3'], [1.0, 2.0], [0.0, 0.0], [0.0, 0.0]),     # another joint
-    (['joint1', 'joint2'], [1.0, 2.0], [0.0, 0.0], []),             # no efforts
-    (['joint1', 'joint2'], [1.0, 2.0, 3.0], [0.0, 0.0], [0.0, 0.0]),
-])
-def test_read_refuses_every_other_layout(names, pos, vel, eff):
-    t = _joint_state_template()
-    raw = _rosbags_joint_state(names, pos, vel, eff)
-    assert t.read(raw) is None
-    assert t.read(raw[:-1]) is None and t.read(b'') is None
-    big_endian = bytearray(t.set(1, 2, (0.0,) * 6))
-    big_endian[1] = 0x00
-    assert t.read(bytes(big_endian)) is None
-
-
-def test_read_of_an_unstamped_command_and_a_float_field_template():
+def test_a_float_field_template():
     from geometry_msgs.msg import PointStamped
-    t = CdrTemplate(Float64MultiArray(data=darray(2)), ('data',), None)
-    raw = serialize_message(Float64MultiArray(data=[3.5, -1.25]))
-    assert t.read(raw[:cdr_size(Float64MultiArray(data=[3.5, -1.25]))]) == (0, 0, (3.5, -1.25))
-    dims = Float64MultiArray(data=[3.5, -1.25])
-    dims.layout.dim = [MultiArrayDimension(label='x', size=2, stride=2)]
-    assert t.read(serialize_message(dims)[:cdr_size(dims)]) is None
     point = PointStamped()
     point.header.frame_id = 'world'
     p = CdrTemplate(point, ('point.x', 'point.y'))

@@ -153,9 +153,6 @@ class ControllerNode(LifecycleNode):
         # published as patched CDR bytes (serialization.CdrTemplate)
         self._cmd_cdr = CdrTemplate(cmd, ('data',), None)
         self._sig_cdr = CdrTemplate(sig, ('position',))
-        js = JointState(name=list(JOINT_NAMES))
-        js.position, js.velocity, js.effort = darray(2), darray(2), darray(2)
-        self._js_cdr = CdrTemplate(js, ('position', 'velocity', 'effort'))
         self._traj_cdr = TrajectoryCdr(JOINT_NAMES)
         self._reset()
         freeze_heap()              # the controller lives for the run: out of the collector's way
@@ -168,7 +165,7 @@ class ControllerNode(LifecycleNode):
         self.pending.clear()
         self._first_state_mono = None
         self.task_mismatch = None
-        # taken raw: a state of the plant's own layout is read at fixed offsets
+        # taken raw and decoded by the bag's fast decoder (serialization.deserialize)
         self.sub_js = self.create_subscription(JointState, JOINT_STATES, self._on_state_cdr,
                                                STATE_QOS, raw=True)
         # raw too: a chunk of the trajectory node's layout is gathered at computed offsets
@@ -226,19 +223,11 @@ class ControllerNode(LifecycleNode):
         # sent less than half a step ago: no newer state can be queued behind it
         sent = (info or {}).get('source_timestamp') or 0
         self._fresh = 0 <= time.time_ns() - sent < self.dt_ns * FRESH_STEPS
-        got = self._js_cdr.read(cdr)
-        if got is None:     # another layout (a foreign publisher): the general way
-            try:
-                msg = deserialize(cdr, JointState)
-            except ValueError as exc:
-                return self._bad_state(str(exc))
-            return self._on_state(msg)
-        sec, nsec, (q1, q2, v1, v2, e1, e2) = got
-        if not (finite((q1, q2)) and finite((v1, v2))):
-            return self._bad_state(f'non-finite values q={[q1, q2]}, qdot={[v1, v2]}')
-        effort = (e1, e2) if finite((e1, e2)) else None
-        return self._accept_state(step_of_ns(sec, nsec, self.dt_ns), (q1, q2), (v1, v2),
-                                  (sec, nsec), effort)
+        try:
+            msg = deserialize(cdr, JointState)
+        except ValueError as exc:
+            return self._bad_state(str(exc))
+        return self._on_state(msg)
 
     def _on_state(self, msg):
         names = msg.name

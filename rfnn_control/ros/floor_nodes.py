@@ -63,6 +63,16 @@ def _templates():
             CdrTemplate(cmd, ('data',), None))
 
 
+def _first_value(raw, msg_type, field):
+    """Return the first float64 of ``field`` in a raw message (None if there is none)."""
+    from .serialization import deserialize
+    try:
+        values = getattr(deserialize(raw, msg_type), field)
+    except ValueError:
+        return None
+    return values[0] if len(values) else None
+
+
 def _start(role: str, priority: int):
     """Scheduler, timer slack and rclpy, as ``run_node`` starts a node."""
     from .runtime import precise_timers, set_realtime_priority
@@ -163,13 +173,13 @@ def _role_echo(priority: int, warmup: int = 0, clock: bool = False) -> dict:
     from .qos import STATE_QOS
     rclpy = _start('echo', priority)
     node = _node(rclpy, 'echo', clock)
-    state, command = _templates()
+    _, command = _templates()
     pub = node.create_publisher(Float64MultiArray, interfaces.COMMANDS, STATE_QOS)
     answered, cpu = [0], [0.0, 0.0]      # CPU s at the first measured and the last answer
 
     def answer(raw):
-        got = state.read(raw)            # the answer names its state (position 1 = k)
-        pub.publish(command.set(0, 0, (got[2][0] if got else -1.0, 2.0)))
+        k = _first_value(raw, JointState, 'position')   # the answer names its state (k)
+        pub.publish(command.set(0, 0, (-1.0 if k is None else k, 2.0)))
         answered[0] += 1
         cpu[0 if answered[0] <= warmup + 1 else 1] = time.process_time()
 
@@ -249,14 +259,14 @@ def _role_pacer(n: int, warmup: int, priority: int, period: float,
     role = 'paced' if answered_by_echo else 'pacer'
     rclpy = _start(role, priority)
     node = _node(rclpy, role)
-    state, command = _templates()
+    state, _ = _templates()
     pub = node.create_publisher(JointState, interfaces.JOINT_STATES, STATE_QOS)
     answers = []        # (k answered, arrival monotonic s)
 
     def on_answer(raw):
-        got = command.read(raw)
-        if got is not None:
-            answers.append((int(got[2][0]), time.monotonic()))
+        k = _first_value(raw, Float64MultiArray, 'data')
+        if k is not None:
+            answers.append((int(k), time.monotonic()))
 
     # the plant waits on its command subscription too: the same wait set
     sub = node.create_subscription(Float64MultiArray, interfaces.COMMANDS, on_answer,

@@ -242,7 +242,7 @@ class PlantNode(LifecycleNode):
         self.pub_robot = self.create_publisher(String, ROBOT_DESCRIPTION,
                                                to_profile(VISUALIZATION_QOS[ROBOT_DESCRIPTION]))
         self.pub_robot.publish(String(data=urdf_from_config({'plant_node': cfg})))
-        # taken raw: a command of the usual layout is read at fixed offsets (CdrTemplate.read)
+        # taken raw and decoded by the bag's fast decoder (serialization.deserialize)
         self.sub_cmd = self.create_subscription(Float64MultiArray, ifc.COMMANDS,
                                                 self._on_command_cdr, qos.STATE_QOS, raw=True)
         # the controller's stamped signals (sent right after each command) pair
@@ -252,7 +252,6 @@ class PlantNode(LifecycleNode):
         self.loop.add_subscription(self.sub_cmd, with_info=True)
         self.loop.add_subscription(self.sub_sig, with_info=True)
         t = self._templates
-        t[ifc.COMMANDS] = CdrTemplate(Float64MultiArray(data=darray(2)), ('data',), None)
         clock = Clock()
         js = JointState(name=list(ifc.JOINT_NAMES))
         js.position, js.velocity, js.effort = darray(2), darray(2), darray(2)
@@ -325,10 +324,7 @@ class PlantNode(LifecycleNode):
 
     # -- messages -------------------------------------------------------------------------
     def _on_command_cdr(self, cdr, info):
-        got = self._templates[ifc.COMMANDS].read(cdr)
-        if got is not None:
-            return self._command(got[2], info)
-        try:        # another layout (a foreign client): the general way
+        try:
             msg = deserialize(cdr, Float64MultiArray)
         except ValueError as exc:
             self.stats.bad += 1

@@ -3,10 +3,10 @@ Serialized messages: the CDR templates the nodes publish every step.
 
 A node that publishes a message of fixed layout 1000 times a second keeps it as
 its serialized CDR bytes and patches the stamp and the float64 values in place
-(``CdrTemplate``), and reads such bytes back without deserialising them
-(``CdrTemplate.read``; ``TrajectoryCdr`` reads the reference chunks);
-``darray`` makes the float64 arrays filled in place, and
-``cdr_size`` is the exact length of a message's CDR, computed from its layout.
+(``CdrTemplate``; ``TrajectoryCdr`` writes and reads the reference chunks);
+``deserialize`` decodes what a raw subscription took; ``darray`` makes the
+float64 arrays filled in place, and ``cdr_size`` is the exact length of a
+message's CDR, computed from its layout.
 """
 from __future__ import annotations
 
@@ -17,6 +17,8 @@ import struct
 import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
 from rosidl_parser import definition as D
+
+from ..bag import cdr as fast_cdr
 
 # bytes of each primitive in CDR (its alignment too)
 _PRIMITIVE_SIZE = {
@@ -48,7 +50,13 @@ def finite(values) -> bool:
 
 def deserialize(cdr: bytes, msg_type):
     """
-    Deserialize bytes taken from a raw subscription; a clear error if they are no such message.
+    Return the message of bytes taken raw; a clear error if they are no such message.
+
+    The types the suite sends every step (JointState, Float64MultiArray, ...) are
+    decoded by the recording's own fast decoders (``bag.cdr``: ~4 µs for a
+    JointState against ~26 µs for rclpy to build the Python message), into
+    objects with the message's field names; anything they cannot parse
+    exactly goes to rclpy's deserialiser, which decides.
 
     Parameters
     ----------
@@ -60,7 +68,7 @@ def deserialize(cdr: bytes, msg_type):
     Returns
     -------
     message
-        The deserialized message.
+        The decoded message (a ``bag.cdr`` object or a ``msg_type``).
 
     Raises
     ------
@@ -68,6 +76,12 @@ def deserialize(cdr: bytes, msg_type):
         The bytes are not a ``msg_type`` (truncated, garbled, not UTF-8 names).
 
     """
+    typename = f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
+    if typename in fast_cdr.DECODERS:
+        try:
+            return fast_cdr.decode(cdr, typename)
+        except ValueError:
+            pass
     try:
         return deserialize_message(cdr, msg_type)
     except Exception as exc:   # noqa: BLE001 - rclpy's RMWError, UnicodeDecodeError, ...
@@ -217,19 +231,6 @@ class CdrTemplate:
             self._runs.append((at[i], i, j + 1, struct.Struct(f'{order}{j + 1 - i}d')))
             i = j + 1
         self.n_values = n_values
-        # what read() compares: every byte but the stamp's and the values'
-        # (alignment padding is whatever the writer left there)
-        variable = sorted([(2, 2)]                      # the encapsulation's options
-                          + ([] if self._stamp_at is None else [(self._stamp_at, 8)])
-                          + [(at, 8 * (j - i)) for at, i, j, _ in self._runs]
-                          + [(a, b - a) for a, b in _padding(msg)])
-        self._fixed, start = [], 0
-        for at, n in variable:
-            if at > start:
-                self._fixed.append((start, at, bytes(cdr[start:at])))
-            start = at + n
-        if start < len(cdr):
-            self._fixed.append((start, len(cdr), bytes(cdr[start:])))
 
     @staticmethod
     def _exact(cdr: bytes, msg) -> bytes:
@@ -278,40 +279,6 @@ class CdrTemplate:
         for at, i, j, packer in self._runs:
             packer.pack_into(buf, at, *values[i:j])
         return bytes(buf)
-
-    def read(self, cdr: bytes):
-        """
-        Return the stamp and values of bytes with this template's exact layout.
-
-        The inverse of ``set`` for a subscriber taking raw bytes: a message
-        whose every byte but the stamp's and the float64 values' equals the
-        template's (same names, array lengths, byte order) is read at the
-        template's offsets; anything else returns None and the caller
-        deserialises it the general way.
-
-        Parameters
-        ----------
-        cdr : bytes
-            A serialized message as taken from a raw subscription.
-
-        Returns
-        -------
-        tuple or None
-            ``(sec, nanosec, values)`` (stamp 0, 0 for an unstamped message),
-            or None if the layout differs.
-
-        """
-        if len(cdr) != len(self.buf):
-            return None
-        for start, end, ref in self._fixed:
-            if cdr[start:end] != ref:
-                return None
-        sec, nsec = (0, 0) if self._stamp_at is None else self._stamp.unpack_from(
-            cdr, self._stamp_at)
-        values = ()
-        for at, _, _, packer in self._runs:
-            values += packer.unpack_from(cdr, at)
-        return sec, nsec, values
 
 
 class TrajectoryCdr:
