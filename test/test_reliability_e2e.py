@@ -216,8 +216,13 @@ def test_recorder_killed_and_restarted_appends_a_segment_and_the_bag_marks_the_g
     stamp_gaps = [g for g in rec.gaps if g[0] == '/joint_states' and g[1] == 'stamps']
     assert len(stamp_gaps) == 1, rec.gaps
     t1, t2 = stamp_gaps[0][2:4]
-    assert 0.2 < t1 < k_kill * 1e-3 + 0.1 and t2 > t1 + 0.1
-    assert 'gap from' in stamp_gaps[0][4]
+    # the gap starts near the kill; how long it lasts depends on the host's pace
+    # (a loaded CI host runs lockstep well below 0.15 of the wall clock), so the
+    # check is that the gap the reader marks is exactly the stamps the bag lacks
+    assert 0.2 < t1 < k_kill * 1e-3 + 0.1, (t1, k_kill)
+    k1, k2 = round(t1 * 1e3), round(t2 * 1e3)
+    assert set(range(1001)) - set(ks) == set(range(k1 + 1, k2)), (t1, t2)
+    assert f'({k2 - k1 - 1} steps missing)' in stamp_gaps[0][4]
 
 
 def _freeze_mid_run(out, node, seconds, domain_offset, duration=3.0):
