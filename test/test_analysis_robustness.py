@@ -206,3 +206,36 @@ def test_metadata_yaml_present_but_the_mcap_truncated(tmp_path):
     assert any('rosbags could not open the bag' in n for n in rec.notes)
     assert rec.metadata['controller'] == 'RFNN_WDFO'      # still from metadata.yaml
     assert_prefix_of_the_full_run(rec)
+
+
+def test_a_damaged_chunk_in_a_complete_bag_is_skipped_and_the_rest_read(tmp_path):
+    """
+    Read a complete bag with one damaged chunk: rosbags opens it, then fails while streaming.
+
+    read_bag then reads the bag as the salvage path does: every other chunk,
+    the damaged one counted and its steps marked as a gap.
+    """
+    from mcap.reader import make_reader
+    d = tmp_path / 'b'
+    d.mkdir()
+    shutil.copy(bag() / 'metadata.yaml', d)
+    src = rewrite_mcap(bag(), d / mcap_of(bag()).name, chunk_size=32 * 1024,
+                       metadata={'case': 'I', 'controller': 'RFNN_WDFO'})
+    with open(src, 'rb') as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    assert len(chunks) >= 4
+    mid = chunks[len(chunks) // 2]
+    data = bytearray(src.read_bytes())
+    records_at = mid.chunk_start_offset + 9 + 8 + 8 + 8 + 4 + 4 + len(mid.compression) + 8
+    data[records_at:records_at + 4] = b'XXXX'           # the zstd frame's magic number
+    src.write_bytes(bytes(data))
+    from rfnn_control.bag.reader import open_raw
+    assert open_raw(d, lazy=True).reader.startswith('rosbags')   # it opens: the summary is intact
+    rec = read_bag(d)
+    assert any('rosbags could not open the bag' in n for n in rec.notes), rec.notes
+    assert any('1 chunk(s) could not be decoded and were skipped' in n for n in rec.notes)
+    res = run()
+    ok = np.isfinite(rec.data['q_1'])
+    assert 0.5 * len(res.t) < ok.sum() < len(res.t)
+    assert np.array_equal(rec.data['q_1'][ok], res['q_1'][rec.k[ok]])
+    assert any(g[0] == '/joint_states' and '13 steps missing' in g[4] for g in rec.gaps), rec.gaps

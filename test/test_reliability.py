@@ -609,14 +609,18 @@ def test_recorder_unwritable_directory_is_a_startup_error(ros, tmp_path):
 
 
 def test_find_gaps_reports_stamp_and_receive_gaps():
-    def js(k, lt):
+    from rfnn_control.bag import grid
+
+    def js(k):
         stamp = SimpleNamespace(sec=0, nanosec=k * 10**6)
-        m = SimpleNamespace(header=SimpleNamespace(stamp=stamp))
-        return (lt, m)
-    ks = [0] + list(range(1, 100)) + list(range(150, 200)) + [202, 203]
-    decoded = {bagio.JOINT_STATES: [js(k, k * 10**6 + (3 * 10**9 if k >= 150 else 0)) for k in ks],
-               bagio.COMMANDS: [(k * 10**6, None) for k in range(10)]}
-    gaps = bagio.find_gaps(decoded, 1e-3)
+        return SimpleNamespace(header=SimpleNamespace(stamp=stamp), name=['joint1', 'joint2'],
+                               position=[0.0, 0.0], velocity=[0.0, 0.0], effort=[0.0, 0.0])
+    cols = grid.Columns()
+    for k in [0] + list(range(1, 100)) + list(range(150, 200)) + [202, 203]:
+        cols.add(bagio.JOINT_STATES, k * 10**6 + (3 * 10**9 if k >= 150 else 0), js(k))
+    for k in range(10):
+        cols.add(bagio.COMMANDS, k * 10**6, SimpleNamespace(data=[0.0, 0.0]))
+    gaps = grid.find_gaps(cols, 1e-3)
     texts = [g[4] for g in gaps]
     assert '/joint_states: gap from t=0.099 s to t=0.150 s (50 steps missing)' in texts
     assert any('1 short gap(s)' in t and '2 steps missing' in t for t in texts)

@@ -30,7 +30,7 @@ import struct
 import numpy as np
 import yaml
 
-from . import cdr
+from . import cdr, grid
 
 # the topic contract lives in rfnn_control.interfaces
 from ..interfaces import (CLOCK, COMMANDS, DEFAULT_DT, DIAGNOSTICS, JOINT_NAMES,  # noqa: E402,F401
@@ -97,7 +97,7 @@ def _mcap_files(path: Path) -> list:
     return sorted(p for p in path.iterdir() if p.suffix == '.mcap')
 
 
-def open_raw(path) -> RawBag:
+def open_raw(path, lazy: bool = False) -> RawBag:
     """
     Read every message of a rosbag2 directory or a bare .mcap.
 
@@ -107,6 +107,10 @@ def open_raw(path) -> RawBag:
     ----------
     path : str or pathlib.Path
         The bag directory or file.
+    lazy : bool
+        If rosbags opens the bag, leave ``messages`` an iterable that reads
+        them from the files (its status is then decided once read through);
+        a bag read sequentially is in memory either way.
 
     Returns
     -------
@@ -128,7 +132,7 @@ def open_raw(path) -> RawBag:
         has_meta = (path / 'metadata.yaml').is_file()
         if has_meta:
             try:
-                return _read_rosbags(path)
+                return _read_rosbags(path, lazy)
             except Exception as exc:   # noqa: BLE001 - any reader failure: try salvaging
                 notes.append(f'rosbags could not open the bag ({exc})')
         else:
@@ -144,7 +148,7 @@ def open_raw(path) -> RawBag:
             # is still complete: try the library first
             try:
                 if len(files) == 1:
-                    raw = _read_rosbags(files[0])
+                    raw = _read_rosbags(files[0], lazy)
                     raw.notes[:0] = notes
                     return raw
             except Exception as exc:   # noqa: BLE001
@@ -164,7 +168,7 @@ def open_raw(path) -> RawBag:
     if path.suffix not in ('.mcap', '.db3'):
         raise BagError(f'{path}: not a rosbag2 directory or an .mcap/.db3 file')
     try:
-        return _read_rosbags(path)
+        return _read_rosbags(path, lazy)
     except Exception as exc:   # noqa: BLE001
         if path.suffix != '.mcap':
             raise BagError(f'{path}: cannot read: {exc}') from exc
@@ -188,11 +192,12 @@ def _merge(parts: list, path: Path, notes: list) -> RawBag:
     return RawBag(path, status, parts[0].reader if parts else 'mcap', msgs, types, custom, notes)
 
 
-def _read_rosbags(path: Path) -> RawBag:
+def _read_rosbags(path: Path, lazy: bool = False) -> RawBag:
     from rosbags.rosbag2 import Reader
     with Reader(path) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
-        msgs = [(c.topic, c.msgtype, t, bytes(d)) for c, t, d in reader.messages()]
+        msgs = (_Streamed(path) if lazy else
+                [(c.topic, c.msgtype, t, bytes(d)) for c, t, d in reader.messages()])
         custom = {}
         meta = getattr(reader.storage, 'metadata', None)
         for k, v in ((getattr(meta, 'custom', None) or {}).items()):
@@ -204,9 +209,29 @@ def _read_rosbags(path: Path) -> RawBag:
             custom = {**_mcap_metadata(f), **custom}
         except Exception:   # noqa: BLE001 - metadata is optional
             pass
-    status = 'complete' if msgs else 'empty'
+    status = 'complete' if lazy or msgs else 'empty'   # lazy: decided once read
     return RawBag(path, status, f"rosbags {_version('rosbags')} rosbag2.Reader", msgs, types,
                   custom)
+
+
+class _StreamFailed(Exception):
+    """rosbags opened a bag but failed while reading its messages."""
+
+
+class _Streamed:
+    """The messages of a bag rosbags opened, read from the files as they are iterated."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def __iter__(self):
+        from rosbags.rosbag2 import Reader
+        try:
+            with Reader(self.path) as reader:
+                for c, t, d in reader.messages():
+                    yield c.topic, c.msgtype, t, bytes(d)
+        except Exception as exc:   # noqa: BLE001 - any reader failure: read it eagerly
+            raise _StreamFailed(str(exc)) from exc
 
 
 def _version(dist):
@@ -414,7 +439,7 @@ class Recording:
     diagnostics: list               # [(log_time_ns, {status name: {key: value}})]
     parameters: dict                # {node: {param: value}} from /parameter_events
     remap: dict = field(default_factory=dict)   # contract topic -> topic read in the bag
-    gaps: list = field(default_factory=list)    # [(topic, kind, t1, t2, text)]: see find_gaps
+    gaps: list = field(default_factory=list)    # [(topic, kind, t1, t2, text)]: see grid.find_gaps
 
     @property
     def t(self):
@@ -478,15 +503,70 @@ def read_bag(path, remap: dict | None = None) -> Recording:
         When nothing is readable; the message names the path and why.
 
     """
-    raw = open_raw(path)
+    raw = open_raw(path, lazy=True)
+    try:
+        return _read(raw, path, remap)
+    except _StreamFailed:
+        # rosbags failed partway: read it as the eager path does (salvaging)
+        return _read(open_raw(path), path, remap)
+
+
+class _Decoding:
+    """One contract topic's messages: decoded by the fast decoder or rosbags, into Columns."""
+
+    CHECKED = 50       # the first messages _fast_agrees looks at
+
+    def __init__(self, key, mtype, ts, cols):
+        self.key, self.mtype, self.ts, self.cols = key, mtype, ts, cols
+        self.pending = []          # the first messages, until the decoder is chosen
+        self.fast = None
+        self.bad = 0
+        self.disagreed = False
+
+    def add(self, logt, data):
+        if self.fast is None:
+            self.pending.append((logt, data))
+            if len(self.pending) >= self.CHECKED:
+                self.finish()
+        else:
+            self._decode(logt, data)
+
+    def finish(self):
+        """Choose the decoder (if not yet chosen) and decode what waited for it."""
+        if self.fast is None:
+            known = self.mtype in cdr.DECODERS
+            self.fast = known and _fast_agrees(self.pending, self.mtype, self.ts)
+            self.disagreed = known and not self.fast
+            for logt, data in self.pending:
+                self._decode(logt, data)
+            self.pending = []
+
+    def _decode(self, logt, data):
+        try:
+            msg = None
+            if self.fast:
+                try:
+                    msg = cdr.decode(data, self.mtype)
+                except ValueError:
+                    pass        # not exactly the layout: rosbags decides
+            if msg is None:
+                msg = self.ts.deserialize_cdr(data, self.mtype)
+        except Exception:   # noqa: BLE001 - a damaged message: count it
+            self.bad += 1
+            return
+        self.cols.add(self.key, logt, msg)
+
+
+def _read(raw: RawBag, path, remap) -> Recording:
+    """Stream ``raw``'s messages into columns, then put them on the grid."""
     ts = typestore()
     names = _remap_topics(remap)
     back = {v: k for k, v in names.items()}
-    notes = list(raw.notes)
-    counts = {}
-    per_topic = {}
-    wrong_type = set()
+    counts, wrong_type, topics = {}, set(), {}
+    cols = grid.Columns()
+    total = 0
     for topic, msgtype, logt, data in raw.messages:
+        total += 1
         counts[topic] = counts.get(topic, 0) + 1
         key = back.get(topic)
         if key is None:
@@ -495,106 +575,32 @@ def read_bag(path, remap: dict | None = None) -> Recording:
         if msgtype != expected:
             wrong_type.add((topic, msgtype, expected))
             continue
-        per_topic.setdefault(key, []).append((logt, data))
+        if key not in topics:
+            topics[key] = _Decoding(key, expected, ts, cols)
+        topics[key].add(logt, data)
+    if isinstance(raw.messages, _Streamed):
+        raw.status = 'complete' if total else 'empty'
+    notes = list(raw.notes)
     for topic, msgtype, expected in sorted(wrong_type):
         notes.append(f'{topic} has type {msgtype}, the contract says {expected}: ignored')
-
-    raw.messages = []          # the bytes live on in per_topic only until decoded
-    decoded = {}
-    for key in list(per_topic):
-        items = per_topic.pop(key)
-        mtype = TOPICS.get(key) or OPTIONAL_TOPICS.get(key)
-        out, bad = [], 0
-        fast = mtype in cdr.DECODERS and _fast_agrees(items, mtype, ts)
-        if mtype in cdr.DECODERS and not fast:
+    for key, dec in topics.items():
+        dec.finish()
+        if dec.disagreed:
             notes.append(f'{names[key]}: the fast decoder disagreed with rosbags on the first '
                          'messages; decoded with rosbags')
-        for logt, data in items:
-            try:
-                if fast:
-                    try:
-                        out.append((logt, cdr.decode(data, mtype)))
-                        continue
-                    except ValueError:
-                        pass        # not exactly the layout: rosbags decides
-                out.append((logt, ts.deserialize_cdr(data, mtype)))
-            except Exception:   # noqa: BLE001 - a damaged message: count it
-                bad += 1
-        if bad:
-            notes.append(f'{names[key]}: {bad} message(s) could not be decoded')
-        decoded[key] = out
+        if dec.bad:
+            notes.append(f'{names[key]}: {dec.bad} message(s) could not be decoded')
 
-    missing = {t: PROVIDES[t] for t in TOPICS if not decoded.get(t)}
+    missing = {t: PROVIDES[t] for t in TOPICS if not cols.has(t)}
     meta = _parse_metadata(raw.custom, notes)
-    parameters = _parse_parameter_events(decoded.get(PARAMETER_EVENTS, []))
+    parameters = _parse_parameter_events(cols.parameter_events)
     dt = _dt_from(meta, parameters)
-    rec = _assemble(decoded, dt, notes)
-    data, k, timing, diags = rec
-    gaps = find_gaps(decoded, dt, names)
+    data, k, timing, diags = grid.assemble(cols, dt, notes)
+    gaps = grid.find_gaps(cols, dt, names)
     notes.extend(g[4] for g in gaps)
     return Recording(str(path), raw.status, raw.reader, notes, dict(raw.topic_types), counts,
                      missing, meta, dt, k, data, timing, diags, parameters,
                      {a: b for a, b in names.items() if a != b}, gaps)
-
-
-# a per-step topic silent this long (receive time) has a gap: a node was
-# stopped, stalled or restarted; in a healthy run messages come every ms
-# (free-running) or as fast as the loop goes (lockstep)
-GAP_WALL_S = 0.5
-GAP_STEPS = 20     # stamp holes longer than this are reported one by one
-GAP_STAMPED = (JOINT_STATES, SIGNALS, TRUE_SIGNALS)
-GAP_WALL = (JOINT_STATES, COMMANDS, SIGNALS)
-
-
-def find_gaps(decoded: dict, dt: float, names: dict | None = None) -> list:
-    """
-    Where a recording has holes, as (topic, kind, t1, t2, text).
-
-    - kind "stamps": a stamped per-step topic skips steps (sim time t1 to t2,
-      the last stamp before and the first after the hole): a free-running
-      plant went on while the controller was away, or the plant was;
-    - kind "receive": a per-step topic received nothing for more than
-      GAP_WALL_S of wall time (t1, t2 in s since the bag's first message):
-      in lockstep a restarted controller shows only this way, the plant
-      waited and no step is missing.
-    """
-    names = names or {}
-    out = []
-    step = dt * 1e9
-    first = min((lt for items in decoded.values() for lt, _ in items), default=0)
-    for key in GAP_STAMPED:
-        items = decoded.get(key) or []
-        ks = sorted({int(round(stamp_ns(m.header.stamp) / step)) for _, m in items})
-        topic = names.get(key, key)
-        short = [0, 0]
-        for a, b in zip(ks, ks[1:]):
-            if b - a > GAP_STEPS:
-                t1, t2 = a * dt, b * dt
-                out.append((topic, 'stamps', t1, t2,
-                            f'{topic}: gap from t={t1:.3f} s to t={t2:.3f} s '
-                            f'({b - a - 1} steps missing)'))
-            elif b - a > 1:          # a lagging controller skipping stale states
-                short[0] += 1
-                short[1] += b - a - 1
-        if short[0]:
-            out.append((topic, 'short', math.nan, math.nan,
-                        f'{topic}: {short[0]} short gap(s) of at most {GAP_STEPS - 1} steps, '
-                        f'{short[1]} steps missing in all'))
-    for key in GAP_WALL:
-        items = decoded.get(key) or []
-        lts = sorted(lt for lt, _ in items)
-        topic = names.get(key, key)
-        # free-running, state 0 is held until its command arrives: the first
-        # interval of /joint_states is the start-up, not a gap
-        for i in range(2 if key == JOINT_STATES else 1, len(lts)):
-            d = (lts[i] - lts[i - 1]) * 1e-9
-            if d > GAP_WALL_S:
-                t1, t2 = (lts[i - 1] - first) * 1e-9, (lts[i] - first) * 1e-9
-                out.append((topic, 'receive', t1, t2,
-                            f'{topic}: gap from {t1:.3f} s to {t2:.3f} s after the first '
-                            f'message (receive time; {d:.2f} s without a message, after '
-                            f'message {i} of {len(lts)})'))
-    return out
 
 
 def _parse_metadata(custom: dict, notes: list) -> dict:
@@ -647,220 +653,6 @@ def _dt_from(meta: dict, parameters: dict) -> float:
         except (KeyError, TypeError, ValueError):
             pass
     return DEFAULT_DT
-
-
-def _named(msg):
-    """{name: position value} of a JointState used as a named-value vector."""
-    pos = np.asarray(msg.position, dtype=float)
-    return dict(zip(list(msg.name), pos))
-
-
-def _put_named(items, data: dict, kmin: int, n: int) -> None:
-    """
-    Put columns from JointStates used as named-value vectors into ``data``.
-
-    ``items`` = [(k, log, msg)] sorted by (k, log): per run of messages with
-    the same names, one array assignment per name; of messages with the same
-    k the last received wins.
-    """
-    i = 0
-    while i < len(items):
-        names = list(items[i][2].name)
-        j = i
-        while j < len(items) and (items[j][2].name is items[i][2].name
-                                  or list(items[j][2].name) == names):
-            j += 1
-        run = items[i:j]
-        ks = np.array([x[0] for x in run], dtype=np.int64)
-        last = np.append(ks[1:] != ks[:-1], True)           # the last of each k
-        rows = [r for r, keep in zip(run, last) if keep]
-        idx = ks[last] - kmin
-        inside = (idx >= 0) & (idx < n)
-        width = len(names)
-        vals = np.full((len(rows), width), np.nan)
-        for r, (_, _, m) in enumerate(rows):
-            pos = m.position
-            w = min(len(pos), width)
-            vals[r, :w] = pos[:w]
-        if inside.any():
-            for c, name in enumerate(names):
-                if name not in data:
-                    data[name] = np.full(n, np.nan)
-                data[name][idx[inside]] = vals[inside, c]
-        i = j
-
-
-def _assemble(decoded: dict, dt: float, notes: list):
-    step_ns = dt * 1e9
-    kof = lambda ns: int(round(ns / step_ns))   # noqa: E731
-
-    def stamped(key):
-        """[(k, log_time, msg)] sorted by k; duplicates: the last received wins."""
-        return sorted(((kof(stamp_ns(m.header.stamp)), lt, m) for lt, m in decoded.get(key, [])),
-                      key=lambda x: (x[0], x[1]))
-
-    js, sig, tru = stamped(JOINT_STATES), stamped(SIGNALS), stamped(TRUE_SIGNALS)
-    pts = stamped(REF_POINT)
-    traj = []
-    for lt, m in decoded.get(REF_TRAJECTORY, []):
-        k0 = kof(stamp_ns(m.header.stamp))
-        jn = list(m.joint_names)
-        order = [jn.index(j) for j in JOINT_NAMES] if all(j in jn for j in JOINT_NAMES) else [0, 1]
-        for p in m.points:
-            offset = p.time_from_start
-            k = k0 + kof(int(offset.sec) * 1_000_000_000 + int(offset.nanosec))
-            traj.append((k, lt, p, order))
-    traj.sort(key=lambda x: (x[0], x[1]))
-    clock = sorted(kof(stamp_ns(m.clock)) for _, m in decoded.get(CLOCK, []))
-
-    # the grid: the plant's states; without them, whatever else is stamped
-    for source in (js, sig, tru):
-        if source:
-            kmin, kmax = source[0][0], source[-1][0]
-            break
-    else:
-        ks = clock or [x[0] for x in pts] or [x[0] for x in traj]
-        kmin, kmax = (min(ks), max(ks)) if ks else (0, -1)
-    k = np.arange(kmin, kmax + 1, dtype=np.int64)
-    n = len(k)
-    data = {'t': k * dt}
-
-    def col():
-        return np.full(n, np.nan)
-
-    def put(name, kk, value):
-        i = kk - kmin
-        if 0 <= i < n:
-            if name not in data:
-                data[name] = col()
-            data[name][i] = value
-
-    if js:
-        first = js[0][2]
-        jn = list(first.name)
-        order = [jn.index(j) for j in JOINT_NAMES] if all(j in jn for j in JOINT_NAMES) else [0, 1]
-        if not all(j in jn for j in JOINT_NAMES):
-            notes.append(f'{JOINT_STATES} joint names are {jn}, not {list(JOINT_NAMES)}: '
-                         'taking them in order')
-        for name in ('q_1', 'q_2', 'qd_1', 'qd_2', 'tau_1', 'tau_2'):
-            data[name] = col()
-        for kk, _, m in js:
-            i = kk - kmin
-            pos, vel, eff = (np.asarray(a, dtype=float)
-                             for a in (m.position, m.velocity, m.effort))
-            for j, o in enumerate(order):
-                if o < len(pos):
-                    data[f'q_{j + 1}'][i] = pos[o]
-                if o < len(vel):
-                    data[f'qd_{j + 1}'][i] = vel[o]
-                # effort at k: torque over [t_{k-1}, t_k]  ->  row k-1 (SimResult convention)
-                if o < len(eff) and i >= 1:
-                    data[f'tau_{j + 1}'][i - 1] = eff[o]
-    for kk, _, p, order in traj:
-        for j, o in enumerate(order):
-            for arr, nm in ((p.positions, 'qref'), (p.velocities, 'qdref'),
-                            (p.accelerations, 'qddref')):
-                if o < len(arr):
-                    put(f'{nm}_{j + 1}', kk, float(arr[o]))
-    for kk, _, m in pts:
-        put('xref', kk, float(m.point.x))
-        put('yref', kk, float(m.point.y))
-    for source in (sig, tru):
-        _put_named(source, data, kmin, n)
-
-    # commands carry no stamp: find the step each one answers
-    cmds = decoded.get(COMMANDS, [])
-    ks_cmd = []
-    if cmds:
-        data['cmd_1'], data['cmd_2'] = col(), col()
-        ks_cmd, how = _match_commands(cmds, js, sig, kmin)
-        data['_cmd_matching'] = how
-        unmatched = sum(kk is None for kk in ks_cmd)
-        if unmatched:
-            notes.append(f'{COMMANDS}: {unmatched} of {len(cmds)} commands could not be '
-                         'assigned to a step')
-        if js and len(cmds) != len(js):
-            notes.append(f'{COMMANDS}: {len(cmds)} commands for {len(js)} states; matched {how}')
-        for kk, (_, m) in zip(ks_cmd, cmds):
-            if kk is None:
-                continue
-            d = np.asarray(m.data, dtype=float)
-            if len(d) >= 2:
-                put('cmd_1', kk, d[0])
-                put('cmd_2', kk, d[1])
-        if 'tau_d_1' in data:
-            both = np.isfinite(data['cmd_1']) & np.isfinite(data['tau_d_1'])
-            differ = (data['cmd_1'] != data['tau_d_1']) | (data['cmd_2'] != data['tau_d_2'])
-            mism = int(np.sum(both & differ))
-            if mism:
-                notes.append(f"{COMMANDS}: {mism} command(s) differ from the controller's own "
-                             'tau_d signal at the matched step')
-
-    timing = {}
-    for key, items in ((JOINT_STATES, js), (SIGNALS, sig), (TRUE_SIGNALS, tru), (REF_POINT, pts)):
-        if items:
-            stamps = [stamp_ns(m.header.stamp) for _, _, m in items]
-            timing[key] = {'stamp_ns': np.array(stamps, dtype=np.int64),
-                           'k': np.array([x[0] for x in items], dtype=np.int64),
-                           'log_ns': np.array([x[1] for x in items], dtype=np.int64)}
-    if cmds:
-        timing[COMMANDS] = {'log_ns': np.array([lt for lt, _ in cmds], dtype=np.int64),
-                            'k': np.array([-1 if kk is None else kk for kk in ks_cmd],
-                                          dtype=np.int64)}
-    if clock:
-        timing[CLOCK] = {'k': np.array(clock, dtype=np.int64)}
-
-    diags = []
-    for lt, m in decoded.get(DIAGNOSTICS, []):
-        d = {}
-        for s in m.status:
-            d[str(s.name)] = {'level': int(s.level), 'message': str(s.message),
-                              **{str(kv.key): str(kv.value) for kv in s.values}}
-        diags.append((lt, d))
-    return data, k, timing, diags
-
-
-def _match_commands(cmds, js, sig, kmin):
-    """
-    Return the step k each command answers, and how that was decided.
-
-    With the controller's signals (stamped, holding the τd it sent) each
-    command is matched to the next signal with the same τd, exactly, in any
-    mode. Without them, the i-th command answers the i-th state (lockstep:
-    exactly one command per state, in order; a truncated bag just lacks the
-    last ones); with more commands than states, by arrival time.
-    """
-    values = [np.asarray(m.data, dtype=float) for _, m in cmds]
-    if sig:
-        sk = [x[0] for x in sig]
-        sv = [_named(x[2]) for x in sig]
-        if all('tau_d_1' in v and 'tau_d_2' in v for v in sv[:1]):
-            out, p = [], 0
-            for d in values:
-                found = None
-                for i in range(p, min(p + 1000, len(sk))):
-                    v = sv[i]
-                    if len(d) >= 2 and v.get('tau_d_1') == d[0] and v.get('tau_d_2') == d[1]:
-                        found = i
-                        break
-                if found is None:
-                    out.append(None)
-                else:
-                    out.append(sk[found])
-                    p = found + 1
-            if sum(x is not None for x in out) >= 0.9 * len(out):
-                return out, "by the τd of the controller's stamped signals"
-    if js and len(cmds) <= len(js):
-        by_arrival = sorted(js, key=lambda x: x[1])
-        return ([by_arrival[i][0] for i in range(len(cmds))],
-                'in order, one per /joint_states message')
-    if js:
-        lts = np.array([x[1] for x in sorted(js, key=lambda x: x[1])])
-        ks = [x[0] for x in sorted(js, key=lambda x: x[1])]
-        idx = np.searchsorted(lts, [lt for lt, _ in cmds], side='right') - 1
-        return ([ks[i] if i >= 0 else None for i in idx],
-                'by arrival time (more commands than states)')
-    return list(range(kmin, kmin + len(cmds))), 'in order from the first step (no /joint_states)'
 
 
 # -- writing (tests, and comparing a run with a recording) -------------------------
