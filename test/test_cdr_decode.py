@@ -57,6 +57,20 @@ def test_joint_state_matches_rosbags(stamp, frame, names, pos, vel, eff, little)
 
 
 @settings(max_examples=100, deadline=None)
+@given(sets=st.lists(st.lists(st.sampled_from(['a', 'b', 'ab', 'joint1', 'tau_d_1', '']),
+                              max_size=4), min_size=1, max_size=12),
+       little=st.booleans())
+def test_interleaved_topics_keep_their_own_names(sets, little):
+    """A streamed bag interleaves topics: each message gets its own names, cached or not."""
+    for names in sets + sets[::-1]:
+        msg = T['sensor_msgs/msg/JointState'](header=_header((1, 2), ''), name=names,
+                                              position=np.zeros(len(names)),
+                                              velocity=np.zeros(0), effort=np.zeros(0))
+        raw = bytes(TS.serialize_cdr(msg, 'sensor_msgs/msg/JointState', little_endian=little))
+        assert cdr.joint_state(raw).name == names
+
+
+@settings(max_examples=100, deadline=None)
 @given(data=st.lists(floats, max_size=5), labels=st.lists(text, max_size=2), stamp=stamps,
        xyz=st.tuples(floats, floats, floats))
 def test_commands_clock_and_point_match_rosbags(data, labels, stamp, xyz):

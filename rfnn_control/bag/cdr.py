@@ -138,9 +138,11 @@ class _Reader:
             raise ValueError('CDR size mismatch')
 
 
-# the names of a topic's JointStates are the same in every message: the last
-# name block (its bytes, from the same alignment) is reused instead of parsed
+# the names of a topic's JointStates are the same in every message: a name block
+# seen before (its bytes, from the same alignment) is reused instead of parsed;
+# a few are kept, since a streamed bag interleaves the topics
 _NAMES = {}
+_NAME_BLOCKS = 8
 
 
 def joint_state(data: bytes) -> JointState:
@@ -148,12 +150,15 @@ def joint_state(data: bytes) -> JointState:
     m = JointState()
     m.header = r.header()
     start, phase = r.p, (r.p - 4) % 4
-    block = _NAMES.get(phase)
-    if block is not None and data.startswith(block[0], start):
-        m.name, r.p = block[1], start + len(block[0])
+    blocks = _NAMES.setdefault(phase, [])
+    for block in blocks:
+        if data.startswith(block[0], start):
+            m.name, r.p = block[1], start + len(block[0])
+            break
     else:
         m.name = r.strings()
-        _NAMES[phase] = (data[start:r.p], m.name)
+        blocks.insert(0, (data[start:r.p], m.name))
+        del blocks[_NAME_BLOCKS:]
     m.position, m.velocity, m.effort = r.f64s(), r.f64s(), r.f64s()
     r.done()
     return m

@@ -207,7 +207,8 @@ def k_of(ns, step_ns):
 
 
 def _np(a, dtype):
-    return np.frombuffer(a, dtype=dtype).copy() if len(a) else np.zeros(0, dtype)
+    # a view: the columns are complete when read, and a copy would double the peak
+    return np.frombuffer(a, dtype=dtype) if len(a) else np.zeros(0, dtype)
 
 
 def assemble(cols: Columns, dt: float, notes: list):

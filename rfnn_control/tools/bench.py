@@ -9,6 +9,7 @@ load on the machine inflates them less than wall time would.
 from __future__ import annotations
 
 import json
+import math
 import os
 from pathlib import Path
 import platform
@@ -306,13 +307,14 @@ def bench_split_hosts(args, bags: Path, prio: int) -> dict:
 
 def add_arguments(name, p):
     p.add_argument('what', nargs='?', default='all',
-                   choices=['all', 'core', 'batch', 'suite', 'study', 'floor'],
+                   choices=['all', 'core', 'batch', 'suite', 'study', 'floor', 'read'],
                    help="all (default): suite, core and batch; core: one in-process run's "
                         'speed and per-step costs; batch: the 16 reproduction runs on 1 and '
                         'on all cores; suite: the four processes, realtime and lockstep; '
                         'study: the metrics-only study path and the Dask engine; floor: '
                         "rclpy's and Fast DDS's own ping-pong and paced 1 kHz publisher "
-                        '(also run first by suite, whose figures it divides)')
+                        '(also run first by suite, whose figures it divides); read: reading a '
+                        "bag as rfnn analyze does, beside rosbags' bare iteration of it")
     p.add_argument('--floor-round-trips', type=int, default=5000,
                    help='measured ping-pong round trips of the floor (default 5000)')
     p.add_argument('--floor-steps', type=int, default=5000,
@@ -329,7 +331,11 @@ def add_arguments(name, p):
                    help="where the benchmark's bags go (default: a fresh runs/bench-*)")
     p.add_argument('--soak', type=float, default=None, metavar='MINUTES',
                    help='instead: the realtime suite for MINUTES, watching rate, memory, crashes')
-    p.add_argument('--duration', type=float, default=5.0, help='simulated seconds (core)')
+    p.add_argument('--duration', type=float, default=None,
+                   help='simulated seconds (core: default 5; read: of the run written as '
+                        'the bag, default 60)')
+    p.add_argument('--bag', type=Path, default=None,
+                   help='read: this rosbag2 directory instead of a written run')
     p.add_argument('--repeat', type=int, default=3, help='best of N (core)')
     p.add_argument('--realtime-priority', type=int, default=None, metavar='N',
                    help="SCHED_FIFO priority of the suite's plant and controller "
@@ -361,6 +367,13 @@ def run(name, args) -> int:
     if args.realtime_params is not None and not Path(args.realtime_params).is_file():
         print(f'rfnn bench: --realtime-params {args.realtime_params}: no such file',
               file=sys.stderr)
+        return 2
+    if args.duration is not None and not (0 < args.duration < math.inf):
+        print(f'rfnn bench: --duration {args.duration}: must be a finite number of seconds > 0',
+              file=sys.stderr)
+        return 2
+    if args.bag is not None and not Path(args.bag).exists():
+        print(f'rfnn bench: --bag {args.bag}: no such file or directory', file=sys.stderr)
         return 2
     if args.static_peers and not args.split_hosts:
         print('rfnn bench: --static-peers needs --split-hosts', file=sys.stderr)
@@ -416,16 +429,22 @@ def run(name, args) -> int:
         print_split(dict(out['suite'], floor=out['floor'],
                          ratios=out['suite']['ratios_to_floor']),
                     dict(sp, ratios=sp['ratios_to_floor']))
+    core_s = 5.0 if args.duration is None else args.duration
     if args.what in ('all', 'core'):
-        out['core'] = bench_core(args.duration, args.repeat)
+        out['core'] = bench_core(core_s, args.repeat)
         print_core(out['core'])
     if args.what in ('all', 'batch'):
-        out['batch'] = bench_batch(args.duration, (1, os.cpu_count() or 1))
+        out['batch'] = bench_batch(core_s, (1, os.cpu_count() or 1))
         print_batch(out['batch'])
     if args.what in ('all', 'study'):
         from .study_bench import bench_study, print_study
-        out['study'] = bench_study(args.duration, args.repeat)
+        out['study'] = bench_study(core_s, args.repeat)
         print_study(out['study'])
+    if args.what == 'read':
+        from .bench_read import bench_read, print_read
+        out['read'] = bench_read(60.0 if args.duration is None else args.duration, args.bag,
+                                 args.repeat)
+        print_read(out['read'])
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as f:
             json.dump(out, f, indent=2, default=str)
