@@ -67,8 +67,27 @@ def test_bad_options(tmp_path, capsys, argv, what):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_mp4_of_a_recording_as_ffmpeg_reads_it_back(tmp_path, capsys):
+    iio = pytest.importorskip('imageio_ffmpeg')
+    out = tmp_path / 'arm.mp4'
+    assert main(['animate', str(bag('I', 'RFNN_WDFO', 0.4)), '--out', str(out),
+                 '--speed', '0.4', '--fps', '10', '--dpi', '30']) == 0
+    assert 'animation:' in capsys.readouterr().out
+    reader = iio.read_frames(str(out))
+    meta = next(reader)
+    frames = [np.frombuffer(f, dtype=np.uint8).astype(np.int16) for f in reader]
+    w, h = round(6.4 * 30), round(7.2 * 30)
+    assert tuple(meta['size']) == (w + w % 2, h + h % 2)         # padded to even for yuv420p
+    assert meta['fps'] == 10 and len(frames) == 11              # 0.4 s at 0.04 s per frame
+    changed = [np.abs(b - a).sum() > 0 for a, b in zip(frames, frames[1:])]
+    assert all(changed), 'every frame must show the run one step further'
+    assert [p.name for p in tmp_path.iterdir()] == ['arm.mp4']
+
+
 def test_mp4_without_ffmpeg_says_so(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(A.shutil, 'which', lambda name: None)
+    monkeypatch.setitem(sys.modules, 'imageio_ffmpeg', None)     # not installed
+    assert A.ffmpeg() is None
     src = bag('I', 'RFNN_WDFO', 0.4)
     assert main(['animate', str(src), '--out', str(tmp_path / 'a.mp4')]) == 2
     assert 'needs ffmpeg' in capsys.readouterr().err

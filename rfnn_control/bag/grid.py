@@ -147,10 +147,8 @@ class Columns:
     """
     What :func:`assemble` needs of a bag, filled one decoded message at a time.
 
-    Parameters
-    ----------
-    None
-
+    Per topic only numbers are kept (typed arrays); diagnostics are kept as
+    dicts and parameter events as messages (a few per run).
     """
 
     def __init__(self):

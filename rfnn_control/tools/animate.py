@@ -6,9 +6,10 @@ the recorded /joint_states), the reference path and the end-effector path so
 far, with an inset zoomed on the tool (the paper's circle has a 1 cm radius
 on a 1.8 m arm: at full scale the tracking is invisible). Bottom: the
 tracking errors |e_i| = |q_i - q_d,i| (rad, log scale) up to the current instant.
-GIF through Pillow (always available with matplotlib); MP4 through ffmpeg,
-only if ``ffmpeg`` is on PATH. The file is written under a temporary name
-and renamed when complete.
+GIF through Pillow (always available with matplotlib); MP4 through ffmpeg:
+the one on PATH, else the static build the ``imageio-ffmpeg`` wheel carries
+(in requirements.txt). The file is written under a temporary name and renamed
+when complete.
 """
 from __future__ import annotations
 
@@ -32,7 +33,8 @@ class AnimateError(Exception):
 
 def add_arguments(name: str, parser) -> None:
     parser.add_argument('bag', help='rosbag2 directory (metadata.yaml + .mcap) or a bare .mcap')
-    parser.add_argument('--out', required=True, help='arm.gif or arm.mp4 (mp4 needs ffmpeg)')
+    parser.add_argument('--out', required=True,
+                        help='arm.gif or arm.mp4 (mp4: ffmpeg on PATH or imageio-ffmpeg)')
     parser.add_argument('--speed', type=float, default=1.0,
                         help='simulated seconds per second of video (default 1: real time)')
     parser.add_argument('--fps', type=int, default=DEFAULT_FPS,
@@ -41,13 +43,26 @@ def add_arguments(name: str, parser) -> None:
                         help=f'resolution; the frame is 6.4 x 7.2 in (default {DEFAULT_DPI})')
 
 
+def ffmpeg() -> str | None:
+    """Return the ffmpeg executable MP4s are written with: PATH's, else imageio-ffmpeg's."""
+    exe = shutil.which('ffmpeg')
+    if exe is None:
+        try:
+            import imageio_ffmpeg
+            exe = imageio_ffmpeg.get_ffmpeg_exe()
+        except (ImportError, RuntimeError):   # not installed, or no binary for this platform
+            return None
+    return exe
+
+
 def _check_options(out: Path, speed: float, fps: int, dpi: int) -> None:
     if out.suffix.lower() not in FORMATS:
         raise AnimateError(f"--out {out}: unknown extension {out.suffix or '(none)'!r}; "
                            f"use {' or '.join(FORMATS)}")
-    if out.suffix.lower() == '.mp4' and shutil.which('ffmpeg') is None:
-        raise AnimateError(f'--out {out}: writing MP4 needs ffmpeg, which is not on PATH '
-                           '(install it, e.g. apt-get install ffmpeg, or write a .gif)')
+    if out.suffix.lower() == '.mp4' and ffmpeg() is None:
+        raise AnimateError(f'--out {out}: writing MP4 needs ffmpeg, which is neither on PATH '
+                           'nor installed as imageio-ffmpeg (pip install imageio-ffmpeg, '
+                           'apt-get install ffmpeg, or write a .gif)')
     if not (math.isfinite(speed) and speed > 0):
         raise AnimateError(f'--speed {speed}: must be a positive number')
     if not 1 <= fps <= 60:
@@ -236,6 +251,7 @@ def animate(bag, out, speed: float = 1.0, fps: int = DEFAULT_FPS, dpi: int = DEF
         For a user error (extension, missing ffmpeg, bad option, bag).
 
     """
+    import matplotlib
     from matplotlib import animation
     out = Path(out)
     _check_options(out, speed, fps, dpi)
@@ -251,7 +267,8 @@ def animate(bag, out, speed: float = 1.0, fps: int = DEFAULT_FPS, dpi: int = DEF
     fd, tmp = tempfile.mkstemp(prefix=f'.{out.stem}.partial-', suffix=out.suffix, dir=out.parent)
     os.close(fd)
     try:
-        with writer.saving(scene.fig, tmp, dpi):
+        with matplotlib.rc_context({'animation.ffmpeg_path': ffmpeg() or 'ffmpeg'}), \
+                writer.saving(scene.fig, tmp, dpi):
             for k in rows:
                 scene.show(int(k))
                 writer.grab_frame()
