@@ -82,3 +82,20 @@ def test_a_command_goes_to_the_signal_with_its_tau_d_even_when_states_were_skipp
     want[answered] = answered
     assert np.array_equal(data['cmd_1'], want, equal_nan=True)
     assert any('6 commands for 10 states' in n for n in notes)
+
+
+def test_commands_are_taken_in_receive_order_whatever_order_the_file_holds():
+    """A salvaged file is read in write order; the commands' order is their receive time."""
+    def columns(order):
+        cols = grid.Columns()
+        for k in range(6):
+            cols.add(JOINT_STATES, k * 10, _state(k, [0.0, 0.0]))
+            cols.add(SIGNALS, k * 10 + 3, _signal(k, [float(k), 0.5]))
+        for k in order:
+            cols.add(COMMANDS, k * 10 + 4, SimpleNamespace(data=[float(k), 0.5]))
+        return grid.assemble(cols, DT, [])
+    data, _, timing, _ = columns([0, 2, 1, 3, 5, 4])
+    ref, _, ref_timing, _ = columns(range(6))
+    assert timing[COMMANDS]['k'].tolist() == list(range(6)) == ref_timing[COMMANDS]['k'].tolist()
+    assert timing[COMMANDS]['log_ns'].tolist() == [k * 10 + 4 for k in range(6)]
+    assert np.array_equal(data['cmd_1'], ref['cmd_1'])

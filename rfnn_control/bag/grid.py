@@ -245,17 +245,25 @@ def assemble(cols: Columns, dt: float, notes: list):
         _put(data, name, pts['k'], pts[col], kmin, n)
     for source in (sig, tru):
         _put_named(source, data, kmin, n)
-    ks_cmd = _put_commands(cols.commands, js, sig, data, kmin, n, notes)
+    cmd = _by_arrival(cols.commands)
+    ks_cmd = _put_commands(cmd, js, sig, data, kmin, n, notes)
 
     timing = {}
     for key, s in ((JOINT_STATES, js), (SIGNALS, sig), (TRUE_SIGNALS, tru), (REF_POINT, pts)):
         if len(s['k']):
             timing[key] = {'stamp_ns': s['stamp'], 'k': s['k'], 'log_ns': s['log']}
     if ks_cmd is not None:
-        timing[COMMANDS] = {'log_ns': _np(cols.commands['log'], np.int64), 'k': ks_cmd}
+        timing[COMMANDS] = {'log_ns': cmd['log'], 'k': ks_cmd}
     if len(clock):
         timing[CLOCK] = {'k': clock}
-    return data, k, timing, list(cols.diagnostics)
+    return data, k, timing, sorted(cols.diagnostics, key=lambda d: d[0])
+
+
+def _by_arrival(commands):
+    """Return the commands' columns in receive order (a salvaged file is in write order)."""
+    order = np.argsort(_np(commands['log'], np.int64), kind='stable')
+    return {name: _np(col, np.int64 if name in ('log', 'n') else float)[order]
+            for name, col in commands.items()}
 
 
 def _sorted_points(point, step_ns):
@@ -384,9 +392,9 @@ def _put_commands(cmd, js, sig, data, kmin, n, notes):
                      'assigned to a step')
     if len(js['k']) and count != len(js['k']):
         notes.append(f"{COMMANDS}: {count} commands for {len(js['k'])} states; matched {how}")
-    use = matched & (_np(cmd['n'], np.int64) >= 2)
+    use = matched & (cmd['n'] >= 2)
     for c in (1, 2):
-        _put(data, f'cmd_{c}', ks[use], _np(cmd[f'c{c}'], float)[use], kmin, n)
+        _put(data, f'cmd_{c}', ks[use], cmd[f'c{c}'][use], kmin, n)
     if 'tau_d_1' in data:
         both = np.isfinite(data['cmd_1']) & np.isfinite(data['tau_d_1'])
         differ = (data['cmd_1'] != data['tau_d_1']) | (data['cmd_2'] != data['tau_d_2'])
@@ -419,7 +427,7 @@ def match_commands(cmd, js, sig, kmin):
     if len(js['k']):
         by_arrival = np.argsort(js['log'], kind='stable')
         lts, ks = js['log'][by_arrival], js['k'][by_arrival]
-        idx = np.searchsorted(lts, _np(cmd['log'], np.int64), side='right') - 1
+        idx = np.searchsorted(lts, cmd['log'], side='right') - 1
         return (ks[np.maximum(idx, 0)], idx >= 0,
                 'by arrival time (more commands than states)')
     return (np.arange(kmin, kmin + count, dtype=np.int64), every,
@@ -438,7 +446,8 @@ def _match_by_tau_d(cmd, sig):
     out = np.zeros(len(cmd['log']), dtype=np.int64)
     matched = np.zeros(len(out), dtype=bool)
     p, m = 0, len(s1)
-    for c, (n, d0, d1) in enumerate(zip(cmd['n'], cmd['c1'], cmd['c2'])):
+    for c, (n, d0, d1) in enumerate(zip(cmd['n'].tolist(), cmd['c1'].tolist(),
+                                        cmd['c2'].tolist())):
         if n < 2:
             continue
         for i in range(p, min(p + MATCH_WINDOW, m)):

@@ -153,16 +153,15 @@ def open_raw(path, lazy: bool = False) -> RawBag:
                     return raw
             except Exception as exc:   # noqa: BLE001
                 notes.append(f'rosbags could not open {files[0].name} ({exc})')
-        raw = _merge([_read_sequential(f) for f in files], path, notes)
+        overlay = {}
         if has_meta:   # metadata.yaml was readable even if its storage was not
             try:
                 info = yaml.safe_load((path / 'metadata.yaml').read_text()) or {}
-                found = _metadata_from_record('rosbag2',
-                                              {'serialized_metadata': yaml.safe_dump(info)})
-                raw.custom = {**found, **raw.custom}
+                overlay = _metadata_from_record('rosbag2',
+                                                {'serialized_metadata': yaml.safe_dump(info)})
             except Exception:   # noqa: BLE001
                 pass
-        return raw
+        return _settled(_merge([_read_sequential(f) for f in files], path, notes, overlay), lazy)
     if path.stat().st_size == 0:
         raise BagError(f'{path}: the file is empty (0 bytes)')
     if path.suffix not in ('.mcap', '.db3'):
@@ -173,31 +172,49 @@ def open_raw(path, lazy: bool = False) -> RawBag:
         if path.suffix != '.mcap':
             raise BagError(f'{path}: cannot read: {exc}') from exc
         notes.append(f'rosbags could not open the file ({exc})')
-    return _merge([_read_sequential(path)], path, notes)
+    return _settled(_merge([_read_sequential(path)], path, notes), lazy)
 
 
-def _merge(parts: list, path: Path, notes: list) -> RawBag:
-    msgs, types, custom = [], {}, {}
-    status = 'complete'
-    for p in parts:
-        msgs.extend(p.messages)
-        types.update(p.topic_types)
-        custom.update(p.custom)
-        notes.extend(p.notes)
-        if p.status == 'truncated':
-            status = 'truncated'
-    msgs.sort(key=lambda m: m[2])
-    if not msgs:
-        status = 'empty' if status == 'complete' else status
-    return RawBag(path, status, parts[0].reader if parts else 'mcap', msgs, types, custom, notes)
+def _settled(raw: RawBag, lazy: bool) -> RawBag:
+    """Return a sequentially read bag as is (lazy), or read into memory in log-time order."""
+    if not lazy:
+        raw.messages = sorted(raw.messages, key=lambda m: m[2])   # settles raw's fields too
+    return raw
+
+
+def _merge(parts: list, path: Path, notes: list, overlay: dict | None = None) -> RawBag:
+    """
+    Return the parts (segments read sequentially) as one bag, read as it is iterated.
+
+    Its status, types, metadata (``overlay`` from metadata.yaml under what the
+    files hold) and notes are settled when the messages have been read through.
+    """
+    raw = RawBag(path, 'complete', parts[0].reader if parts else 'mcap', [], {}, {}, notes)
+
+    def messages():
+        n = 0
+        for p in parts:
+            for m in p.messages:
+                n += 1
+                yield m
+            raw.topic_types.update(p.topic_types)
+            raw.custom.update(p.custom)
+            raw.notes.extend(p.notes)
+            if p.status == 'truncated':
+                raw.status = 'truncated'
+        raw.custom = {**(overlay or {}), **raw.custom}
+        if not n and raw.status == 'complete':
+            raw.status = 'empty'
+    raw.messages = messages()
+    return raw
 
 
 def _read_rosbags(path: Path, lazy: bool = False) -> RawBag:
     from rosbags.rosbag2 import Reader
     with Reader(path) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
-        msgs = (_Streamed(path) if lazy else
-                [(c.topic, c.msgtype, t, bytes(d)) for c, t, d in reader.messages()])
+        msgs = None if lazy else [(c.topic, c.msgtype, t, bytes(d))
+                                  for c, t, d in reader.messages()]
         custom = {}
         meta = getattr(reader.storage, 'metadata', None)
         for k, v in ((getattr(meta, 'custom', None) or {}).items()):
@@ -209,29 +226,29 @@ def _read_rosbags(path: Path, lazy: bool = False) -> RawBag:
             custom = {**_mcap_metadata(f), **custom}
         except Exception:   # noqa: BLE001 - metadata is optional
             pass
-    status = 'complete' if lazy or msgs else 'empty'   # lazy: decided once read
-    return RawBag(path, status, f"rosbags {_version('rosbags')} rosbag2.Reader", msgs, types,
-                  custom)
+    raw = RawBag(path, 'complete' if lazy or msgs else 'empty',
+                 f"rosbags {_version('rosbags')} rosbag2.Reader", msgs, types, custom)
+    if lazy:
+        raw.messages = _rosbags_messages(path, raw)
+    return raw
 
 
 class _StreamFailed(Exception):
     """rosbags opened a bag but failed while reading its messages."""
 
 
-class _Streamed:
-    """The messages of a bag rosbags opened, read from the files as they are iterated."""
-
-    def __init__(self, path: Path):
-        self.path = path
-
-    def __iter__(self):
-        from rosbags.rosbag2 import Reader
-        try:
-            with Reader(self.path) as reader:
-                for c, t, d in reader.messages():
-                    yield c.topic, c.msgtype, t, bytes(d)
-        except Exception as exc:   # noqa: BLE001 - any reader failure: read it eagerly
-            raise _StreamFailed(str(exc)) from exc
+def _rosbags_messages(path: Path, raw: RawBag):
+    """Yield the messages of a bag rosbags opened, from its files; settle ``raw.status``."""
+    from rosbags.rosbag2 import Reader
+    n = 0
+    try:
+        with Reader(path) as reader:
+            for c, t, d in reader.messages():
+                n += 1
+                yield c.topic, c.msgtype, t, bytes(d)
+    except Exception as exc:   # noqa: BLE001 - any reader failure: read it eagerly
+        raise _StreamFailed(str(exc)) from exc
+    raw.status = 'complete' if n else 'empty'
 
 
 def _version(dist):
@@ -288,14 +305,15 @@ _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL = 0x02, 0x03, 0x04
 _OP_MESSAGE, _OP_CHUNK, _OP_METADATA = 0x05, 0x06, 0x0C
 
 
-def _walk(buf, pos: int, take, in_chunk: bool = False):
+def _walk(buf, pos: int, in_chunk: bool = False):
     """
-    Parse MCAP records from ``buf[pos:]`` with the mcap library's record classes.
+    Yield MCAP records from ``buf[pos:]``, parsed with the mcap library's record classes.
 
     Returns (end position, footer seen, incomplete tail bytes, chunks salvaged
     partially, chunks lost). An incomplete record at the end (a file cut while
-    being written) stops the walk; if it is a chunk, its complete inner records
-    are still kept (uncompressed, or as far as the compressed stream decodes).
+    being written) stops the walk; if it is a chunk, the string 'cut' is
+    yielded where it starts and its complete inner records are still yielded
+    (uncompressed, or as far as the compressed stream decodes).
     """
     from mcap.data_stream import ReadDataStream
     from mcap.records import Channel, Chunk, Message, Metadata, Schema
@@ -309,30 +327,30 @@ def _walk(buf, pos: int, take, in_chunk: bool = False):
         body_start, body_end = pos + 9, pos + 9 + length
         if body_end > n:                       # cut off inside this record
             if op == _OP_CHUNK and not in_chunk:
-                take('cut')                    # tells the caller where the cut-off chunk starts
-                got = _salvage_chunk(buf[body_start:n], take)
+                yield 'cut'                    # where the cut-off chunk starts
+                got = yield from _salvage_chunk(buf[body_start:n])
                 partial = 1 if got > 0 else -1   # -1: cut-off chunk with nothing decodable
             return pos, False, n - pos, partial, lost
         body = buf[body_start:body_end]
         if op == _OP_FOOTER and not in_chunk:
             return body_end, True, 0, partial, lost
         if op == _OP_MESSAGE:
-            take(Message.read(ReadDataStream(io.BytesIO(body)), length))
+            yield Message.read(ReadDataStream(io.BytesIO(body)), length)
         elif op in readers:
-            take(readers[op](ReadDataStream(io.BytesIO(body))))
+            yield readers[op](ReadDataStream(io.BytesIO(body)))
         elif op == _OP_CHUNK and not in_chunk:
             try:
                 ch = Chunk.read(ReadDataStream(io.BytesIO(body)))
                 inner = _decompress(ch.data, ch.compression)
-                _walk(inner, 0, take, in_chunk=True)
+                yield from _walk(inner, 0, in_chunk=True)
             except Exception:   # noqa: BLE001 - a damaged chunk: skip it, count it
                 lost += 1
         pos = body_end
     return pos, False, n - pos, partial, lost
 
 
-def _salvage_chunk(body, take) -> int:
-    """Complete records of a chunk whose end is missing; returns how many bytes decoded."""
+def _salvage_chunk(body):
+    """Yield the complete records of a chunk whose end is missing; return the bytes decoded."""
     if len(body) < 28 + 4:
         return 0
     (clen,) = struct.unpack_from('<I', body, 28)
@@ -344,48 +362,70 @@ def _salvage_chunk(body, take) -> int:
         inner = _decompress(body[head:], compression)
     except Exception:   # noqa: BLE001
         return 0
-    _walk(inner, 0, take, in_chunk=True)
+    yield from _walk(inner, 0, in_chunk=True)
     return len(inner)
 
 
 def _read_sequential(path: Path) -> RawBag:
-    """Walk an MCAP front to back (no summary needed); keep every complete record."""
-    from mcap.records import Channel, Message, Metadata, Schema
-
-    schemas, channels, msgs, custom, notes = {}, {}, [], {}, []
+    """Walk an MCAP front to back (no summary needed), as its messages are iterated."""
     size = path.stat().st_size
     if size == 0:
         return RawBag(path, 'empty', 'mcap', [], {}, {}, [f'{path.name} is empty (0 bytes)'])
+    raw = RawBag(path, 'truncated', 'mcap records read sequentially + rosbags typestore',
+                 [], {}, {}, [])
+    raw.messages = _sequential_messages(path, size, raw)
+    return raw
 
-    cut_at = []
 
-    def take(rec):
-        if isinstance(rec, str):
-            cut_at.append(len(msgs))
-        elif isinstance(rec, Schema):
-            schemas[rec.id] = rec
-        elif isinstance(rec, Channel):
-            channels[rec.id] = rec
-        elif isinstance(rec, Message):
-            msgs.append((rec.channel_id, rec.log_time, bytes(rec.data)))
-        elif isinstance(rec, Metadata):
-            custom.update(_metadata_from_record(rec.name, rec.metadata))
+def _sequential_messages(path: Path, size: int, raw: RawBag):
+    """
+    Yield every complete message record of an MCAP, in file order.
 
-    buf = path.read_bytes()
-    if not buf.startswith(_MAGIC):
-        raise BagError(f'{path}: not an MCAP file (no MCAP magic at the start)')
-    try:
-        pos, footer, tail, partial, lost = _walk(buf, len(_MAGIC), take)
-    except Exception as exc:   # noqa: BLE001 - damaged beyond the record framing
-        if not msgs:
-            raise BagError(f'{path}: not a readable MCAP file ({exc})') from exc
-        footer, tail, partial, lost = False, 0, 0, 0
-        notes.append(f'{path.name}: stopped at a damaged record ({exc})')
-    status = 'complete' if footer else 'truncated'
+    When read through, ``raw`` holds the status, the topics' types, the
+    metadata found and the notes on what was cut off or lost.
+    """
+    import mmap
+
+    from mcap.records import Channel, Message, Metadata, Schema
+
+    schemas, channels, notes = {}, {}, []
+    count, kept, cut_at = 0, 0, []          # count: every message record, kept: on a channel
+    with open(path, 'rb') as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+        if buf[:len(_MAGIC)] != _MAGIC:
+            raise BagError(f'{path}: not an MCAP file (no MCAP magic at the start)')
+        walk = _walk(buf, len(_MAGIC))
+        try:
+            while True:
+                try:
+                    rec = next(walk)
+                except StopIteration as stop:
+                    pos, footer, tail, partial, lost = stop.value
+                    break
+                if isinstance(rec, str):
+                    cut_at.append(count)
+                elif isinstance(rec, Schema):
+                    schemas[rec.id] = rec
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = rec
+                elif isinstance(rec, Message):
+                    count += 1
+                    ch = channels.get(rec.channel_id)
+                    if ch is not None:
+                        kept += 1
+                        sch = schemas.get(ch.schema_id)
+                        yield ch.topic, sch.name if sch else '?', rec.log_time, bytes(rec.data)
+                elif isinstance(rec, Metadata):
+                    raw.custom.update(_metadata_from_record(rec.name, rec.metadata))
+        except Exception as exc:   # noqa: BLE001 - damaged beyond the record framing
+            if not count:
+                raise BagError(f'{path}: not a readable MCAP file ({exc})') from exc
+            footer, tail, partial, lost = False, 0, 0, 0
+            notes.append(f'{path.name}: stopped at a damaged record ({exc})')
+    raw.status = 'complete' if footer else 'truncated'
     if not footer:
         if partial > 0:
             what = (f'the chunk being written when the file ended (its last {tail} bytes are '
-                    f'in the file) was cut off: its {len(msgs) - cut_at[0]} complete messages '
+                    f'in the file) was cut off: its {count - cut_at[0]} complete messages '
                     'were kept, the rest of it is lost')
         elif partial < 0:
             what = (f'the chunk being written when the file ended was cut off after {tail} '
@@ -396,27 +436,17 @@ def _read_sequential(path: Path) -> RawBag:
         else:
             what = 'the file ends after a complete record (nothing cut in the middle)'
         notes.append(f'{path.name}: truncated (no summary, no footer; {size} bytes): read '
-                     f'sequentially, {len(msgs)} messages recovered; {what}')
+                     f'sequentially, {count} messages recovered; {what}')
     if lost:
         notes.append(f'{path.name}: {lost} chunk(s) could not be decoded and were skipped')
-    types, out = {}, []
-    for cid, ch in channels.items():
+    for ch in channels.values():
         sch = schemas.get(ch.schema_id)
-        types[ch.topic] = sch.name if sch else '?'
-    orphans = 0
-    for cid, t, data in msgs:
-        ch = channels.get(cid)
-        if ch is None:
-            orphans += 1
-            continue
-        out.append((ch.topic, types[ch.topic], t, data))
-    if orphans:
-        notes.append(f'{path.name}: {orphans} messages on channels never declared: skipped')
-    out.sort(key=lambda m: m[2])
-    if not out and status == 'complete':
-        status = 'empty'
-    return RawBag(path, status, 'mcap records read sequentially + rosbags typestore',
-                  out, types, custom, notes)
+        raw.topic_types[ch.topic] = sch.name if sch else '?'
+    if count > kept:
+        notes.append(f'{path.name}: {count - kept} messages on channels never declared: skipped')
+    if not kept and raw.status == 'complete':
+        raw.status = 'empty'
+    raw.notes = notes
 
 
 # -- decoded recording ---------------------------------------------------------
@@ -564,9 +594,7 @@ def _read(raw: RawBag, path, remap) -> Recording:
     back = {v: k for k, v in names.items()}
     counts, wrong_type, topics = {}, set(), {}
     cols = grid.Columns()
-    total = 0
     for topic, msgtype, logt, data in raw.messages:
-        total += 1
         counts[topic] = counts.get(topic, 0) + 1
         key = back.get(topic)
         if key is None:
@@ -578,8 +606,6 @@ def _read(raw: RawBag, path, remap) -> Recording:
         if key not in topics:
             topics[key] = _Decoding(key, expected, ts, cols)
         topics[key].add(logt, data)
-    if isinstance(raw.messages, _Streamed):
-        raw.status = 'complete' if total else 'empty'
     notes = list(raw.notes)
     for topic, msgtype, expected in sorted(wrong_type):
         notes.append(f'{topic} has type {msgtype}, the contract says {expected}: ignored')
@@ -593,7 +619,7 @@ def _read(raw: RawBag, path, remap) -> Recording:
 
     missing = {t: PROVIDES[t] for t in TOPICS if not cols.has(t)}
     meta = _parse_metadata(raw.custom, notes)
-    parameters = _parse_parameter_events(cols.parameter_events)
+    parameters = _parse_parameter_events(sorted(cols.parameter_events, key=lambda e: e[0]))
     dt = _dt_from(meta, parameters)
     data, k, timing, diags = grid.assemble(cols, dt, notes)
     gaps = grid.find_gaps(cols, dt, names)
