@@ -82,12 +82,17 @@ def stamp_ns(stamp) -> int:
 # -- raw access ---------------------------------------------------------------
 @dataclass
 class RawBag:
-    """Every message of a bag as (topic, msgtype, log time ns, CDR bytes), in log-time order."""
+    """
+    Every message of a bag as (topic, msgtype, log time ns, CDR bytes), in log-time order.
+
+    Opened lazily (``open_raw(path, lazy=True)``), ``messages`` is an iterator
+    in the files' order and the other fields are final once it is read through.
+    """
 
     path: Path
     status: str                      # "complete" | "truncated" | "empty"
     reader: str                      # which library read it
-    messages: list                   # [(topic, msgtype, log_time_ns, bytes)]
+    messages: list                   # [(topic, msgtype, log_time_ns, bytes)]; lazy: an iterator
     topic_types: dict                # topic -> msgtype (every topic the bag declares)
     custom: dict = field(default_factory=dict)     # rfnn_control metadata found
     notes: list = field(default_factory=list)
