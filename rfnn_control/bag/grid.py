@@ -4,8 +4,7 @@ A recording's messages as columns, then as arrays on the step grid.
 :func:`rfnn_control.bag.reader.read_bag` streams a bag's messages through
 :class:`Columns`: each decoded message leaves only its numbers (stamps,
 receive times, the joint and signal values) in typed arrays and is dropped,
-so reading holds the bag's numbers, not one Python object per message (the
-whole-bag version needed 4.5 GB for a 10-minute, 300 MB bag).
+so reading holds the bag's numbers, not one Python object per message.
 :func:`assemble` then puts the columns on the grid k the stamps give, with
 the rules of docs/analysis.md: of messages with the same k the last received
 wins; a command (no stamp) answers the step whose τd it carries.

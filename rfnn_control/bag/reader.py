@@ -113,9 +113,9 @@ def open_raw(path, lazy: bool = False) -> RawBag:
     path : str or pathlib.Path
         The bag directory or file.
     lazy : bool
-        If rosbags opens the bag, leave ``messages`` an iterable that reads
-        them from the files (its status is then decided once read through);
-        a bag read sequentially is in memory either way.
+        Leave ``messages`` an iterator that reads them from the files as it
+        is iterated (in the files' order; the other fields are final once it
+        is read through) instead of a list in log-time order.
 
     Returns
     -------
