@@ -167,3 +167,19 @@ def test_existing_output_and_missing_bag_as_a_user_runs_it(tmp_path):
                            capture_output=True, text=True, timeout=120)
         assert r.returncode == 2 and what in r.stderr and 'Traceback' not in r.stderr, r.stderr
     assert list((tmp_path / 'o').iterdir()) == []
+
+
+def test_a_killed_recorders_bag_exports_every_message_it_holds(tmp_path):
+    """The salvage reader streams the cut file twice (the summary pass, then the copy)."""
+    from analysis_support import mcap_of
+    killed = tmp_path / 'killed'
+    killed.mkdir()
+    data = mcap_of(bag('I', 'RFNN_WDFO', 0.4)).read_bytes()
+    (killed / 'killed_0.mcap').write_bytes(data[: len(data) * 2 // 3])
+    summary = export_bag(killed, tmp_path / 'arm')
+    assert summary['status'] == 'truncated'
+    before, after = open_raw(killed), open_raw(tmp_path / 'arm')
+    kept = [m for m in after.messages if m[0] in TOPICS]
+    assert kept == before.messages and len(kept) > 0
+    states = [m for m in kept if m[0] == JOINT_STATES]
+    assert summary['counts'][TF] == len(states) > 100

@@ -28,7 +28,7 @@ import tempfile
 import numpy as np
 import yaml
 
-from .reader import BagError, METADATA_PREFIX, open_raw, typestore
+from .reader import BagError, METADATA_PREFIX, open_raw, StreamFailed, typestore
 from ..core.params import load_config, ParameterError
 from ..core.trajectories import make_reference
 from ..core.urdf import (compose, joint_transform, moving_joints, parse_chain, urdf_from_config,
@@ -69,17 +69,43 @@ def _recorded_config(raw, notes: list):
         return None
 
 
-def _choose_urdf(raw, urdf_path, config, notes: list) -> tuple:
+def _first_pass(src):
+    """
+    Read the bag through once for what the export needs before writing.
+
+    Returns (raw, first, again): the bag (its status, types, metadata and
+    notes settled), {'t0': earliest log time, 'description': the last
+    (type, bytes) on /robot_description, 'states': /joint_states count}, and
+    a function that gives the messages again. The bag is streamed; if rosbags
+    fails partway, it is read into memory the salvage way instead.
+    """
+    for lazy in (True, False):
+        raw = open_raw(src, lazy=lazy)
+        first = {'t0': None, 'description': None, 'states': 0}
+        try:
+            for topic, mtype, log, data in raw.messages:
+                first['t0'] = log if first['t0'] is None else min(first['t0'], log)
+                if topic == ROBOT_DESCRIPTION:
+                    first['description'] = (mtype, data)
+                elif topic == JOINT_STATES:
+                    first['states'] += 1
+        except StreamFailed:
+            continue
+        if lazy:
+            return raw, first, lambda: open_raw(src, lazy=True).messages
+        return raw, first, lambda: iter(raw.messages)
+
+
+def _choose_urdf(first, urdf_path, config, notes: list) -> tuple:
     """Return (URDF text, where it came from)."""
     if urdf_path is not None:
         try:
             return Path(urdf_path).read_text(encoding='utf-8'), str(urdf_path)
         except (OSError, UnicodeDecodeError) as exc:
             raise ExportError(f'--urdf {urdf_path}: cannot read it ({exc})') from None
-    descriptions = [m for m in raw.messages if m[0] == ROBOT_DESCRIPTION]
-    if descriptions:
-        msg = typestore().deserialize_cdr(descriptions[-1][3], descriptions[-1][1])
-        return msg.data, f"the bag's {ROBOT_DESCRIPTION}"
+    if first['description'] is not None:
+        mtype, data = first['description']
+        return typestore().deserialize_cdr(data, mtype).data, f"the bag's {ROBOT_DESCRIPTION}"
     if config is not None:
         return urdf_from_config(config), 'generated from the recorded config'
     return urdf_from_config(load_config()), 'generated from config/paper.yaml'
@@ -108,12 +134,12 @@ def reference_path(p: dict) -> list:
     return [tuple(ref.sample(span * i / (PATH_POINTS - 1)).xy) for i in range(PATH_POINTS)]
 
 
-def _reference_points(raw, config, notes: list) -> list:
+def _reference_points(messages, config, notes: list) -> list:
     """Return the reference path [(x, y)] in the paper's plane (m)."""
     if config is not None:
         return reference_path(config['trajectory_node'])
     ts = typestore()
-    points = [ts.deserialize_cdr(d, t).point for topic, t, _, d in raw.messages if topic == POINT]
+    points = [ts.deserialize_cdr(d, t).point for topic, t, _, d in messages() if topic == POINT]
     if points:
         notes.append(f'reference path: the recorded {POINT} points')
     return [(float(p.x), float(p.y)) for p in points]
@@ -174,29 +200,28 @@ class Messages:
         return bytes(self.ts.serialize_cdr(marker, 'visualization_msgs/msg/Marker'))
 
 
-def _joint_positions(ts, raw, moving: list, urdf_from: str) -> list:
-    """Return [(stamp ns, {joint: q}) or None] per /joint_states message, checking names."""
-    states = [(t, d, ty) for topic, ty, t, d in raw.messages if topic == JOINT_STATES]
-    if not states:
-        topics = ', '.join(sorted(raw.topic_types)) or 'none'
-        raise ExportError(f'{raw.path}: no {JOINT_STATES} messages, so nothing moves the arm '
-                          f'(the bag has: {topics})')
-    out = []
-    for log, data, mtype in states:
-        m = ts.deserialize_cdr(data, mtype)
+class _JointPositions:
+    """The moving joints' positions of each /joint_states message, its names checked."""
+
+    def __init__(self, ts, moving: list, urdf_from: str, path):
+        self.ts, self.moving, self.urdf_from, self.path = ts, moving, urdf_from, path
+        self.seen = 0
+
+    def of(self, data, mtype):
+        """Return (stamp ns, {joint: q}) of one message, or None if it is malformed."""
+        m = self.ts.deserialize_cdr(data, mtype)
         names = list(m.name)
-        if not out and not set(moving) <= set(names):
+        self.seen += 1
+        if self.seen == 1 and not set(self.moving) <= set(names):
             raise ExportError(
-                f'the URDF ({urdf_from}) has joints {moving} but {JOINT_STATES} in {raw.path} '
-                f'names {names}: not the robot of this recording (pass --urdf with matching '
-                'joint names)')
+                f'the URDF ({self.urdf_from}) has joints {self.moving} but {JOINT_STATES} in '
+                f'{self.path} names {names}: not the robot of this recording (pass --urdf with '
+                'matching joint names)')
         pos = np.asarray(m.position, dtype=float)
-        if len(pos) != len(names) or not set(moving) <= set(names):
-            out.append(None)        # a malformed state: no transform for it
-            continue
+        if len(pos) != len(names) or not set(self.moving) <= set(names):
+            return None             # a malformed state: no transform for it
         stamp = int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
-        out.append((stamp, {n: float(pos[names.index(n)]) for n in moving}))
-    return out
+        return stamp, {n: float(pos[names.index(n)]) for n in self.moving}
 
 
 def export_bag(src, out, urdf=None) -> dict:
@@ -228,24 +253,26 @@ def export_bag(src, out, urdf=None) -> dict:
     if out.exists():
         raise ExportError(f'--out {out}: already exists; give a new directory')
     try:
-        raw = open_raw(src)
+        raw, first, messages = _first_pass(src)
     except BagError as exc:
         raise ExportError(str(exc)) from None
     notes = list(raw.notes)
     config = _recorded_config(raw, notes)
-    text, urdf_from = _choose_urdf(raw, urdf, config, notes)
+    text, urdf_from = _choose_urdf(first, urdf, config, notes)
     try:
         chain = parse_chain(text)
     except UrdfError as exc:
         raise ExportError(f'URDF ({urdf_from}): {exc}') from None
-    moving = moving_joints(chain)
-    ts = typestore()
-    states = _joint_positions(ts, raw, moving, urdf_from)
-    path = _reference_points(raw, config, notes)
+    if not first['states']:
+        topics = ', '.join(sorted(raw.topic_types)) or 'none'
+        raise ExportError(f'{raw.path}: no {JOINT_STATES} messages, so nothing moves the arm '
+                          f'(the bag has: {topics})')
+    states = _JointPositions(typestore(), moving_joints(chain), urdf_from, raw.path)
+    path = _reference_points(messages, config, notes)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f'.{out.name}.', suffix='.partial', dir=out.parent))
     try:
-        counts = _write(tmp / out.name, raw, chain, moving, states, text, path)
+        counts = _write(tmp / out.name, raw, messages, first['t0'], chain, states, text, path)
         os.rename(tmp / out.name, out)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -253,12 +280,12 @@ def export_bag(src, out, urdf=None) -> dict:
             'status': raw.status}
 
 
-def _write(dst: Path, raw, chain, moving, states, urdf: str, path) -> dict:
+def _write(dst: Path, raw, messages, t0: int, chain, states, urdf: str, path) -> dict:
+    """Copy the bag's messages to ``dst`` with the model, /tf per state and the path."""
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     mk = Messages()
     ts = mk.ts
-    t0 = raw.messages[0][2]
     fixed = [(j.parent, j.child, joint_transform(j)) for j in chain if j.kind == 'fixed']
     moving_specs = [j for j in chain if j.kind != 'fixed']
     counts = {TF: 0}
@@ -283,11 +310,10 @@ def _write(dst: Path, raw, chain, moving, states, urdf: str, path) -> dict:
         if path:
             w.write(added[REFERENCE_PATH], t0, mk.path_marker(t0, path))
             counts[REFERENCE_PATH] = 1
-        state_of = iter(states)       # one entry per /joint_states message, in order
-        for topic, _, log, data in raw.messages:
+        for topic, mtype, log, data in messages():
             if topic in conns:
                 w.write(conns[topic], log, data)
-            state = next(state_of) if topic == JOINT_STATES else None
+            state = states.of(data, mtype) if topic == JOINT_STATES else None
             if state is not None:
                 stamp, q = state
                 w.write(added[TF], log, mk.tf(stamp, [

@@ -238,8 +238,8 @@ def _read_rosbags(path: Path, lazy: bool = False) -> RawBag:
     return raw
 
 
-class _StreamFailed(Exception):
-    """rosbags opened a bag but failed while reading its messages."""
+class StreamFailed(Exception):
+    """rosbags opened a bag (``open_raw(lazy=True)``) but failed while reading its messages."""
 
 
 def _rosbags_messages(path: Path, raw: RawBag):
@@ -252,7 +252,7 @@ def _rosbags_messages(path: Path, raw: RawBag):
                 n += 1
                 yield c.topic, c.msgtype, t, bytes(d)
     except Exception as exc:   # noqa: BLE001 - any reader failure: read it eagerly
-        raise _StreamFailed(str(exc)) from exc
+        raise StreamFailed(str(exc)) from exc
     raw.status = 'complete' if n else 'empty'
 
 
@@ -541,7 +541,7 @@ def read_bag(path, remap: dict | None = None) -> Recording:
     raw = open_raw(path, lazy=True)
     try:
         return _read(raw, path, remap)
-    except _StreamFailed:
+    except StreamFailed:
         # rosbags failed partway: read it as the eager path does (salvaging)
         return _read(open_raw(path), path, remap)
 
