@@ -419,6 +419,17 @@ def _deadzone_learn(u, y2, dt, applied, use_applied, J, d_max, widths, xi, i):
 
 
 @njit(cache=True)
+def _out_of_range(q1, q2, v1, v2, r, L):
+    """Return the controllers' refusal code: 1 a state, 2 a reference beyond ±L, else 0."""
+    if not (-L < q1 < L and -L < q2 < L and -L < v1 < L and -L < v2 < L):
+        return 1
+    if not (-L < r[0] < L and -L < r[1] < L and -L < r[2] < L and -L < r[3] < L
+            and -L < r[4] < L and -L < r[5] < L):
+        return 2
+    return 0
+
+
+@njit(cache=True)
 def _loop(n, dt, limit, plant, cond, g, flags, buf, offs, n_in, n_out, ost, opr, rp, hist):
     """simulation.run without the log: returns (rows, diverged, error code)."""
     x0, fp = plant[0], plant[3]
@@ -443,11 +454,9 @@ def _loop(n, dt, limit, plant, cond, g, flags, buf, offs, n_in, n_out, ost, opr,
         if code:
             return k, diverged, code
         # -- BacksteppingController.update ---------------------------------------
-        if not (-L < q1 < L and -L < q2 < L and -L < v1 < L and -L < v2 < L):
-            return k, diverged, 1
-        if not (-L < r[0] < L and -L < r[1] < L and -L < r[2] < L and -L < r[3] < L
-                and -L < r[4] < L and -L < r[5] < L):
-            return k, diverged, 2
+        code = _out_of_range(q1, q2, v1, v2, r, L)
+        if code:
+            return k, diverged, code
         y1a, y1b = r[0] - q1, r[1] - q2                                      # (15)
         y1da, y1db = r[2] - v1, r[3] - v2
         y2a, y2b = v1 - g[0] * y1a - r[2], v2 - g[1] * y1b - r[3]            # (17)
@@ -648,11 +657,9 @@ def _baseline_loop(n, dt, limit, plant, cond, kind, g, nominal, rp, hist):
         if code:
             return k, diverged, code
         # -- baselines._check, _errors (15), (17) and _stabilising (19) ---------------
-        if not (-L < q1 < L and -L < q2 < L and -L < v1 < L and -L < v2 < L):
-            return k, diverged, 1
-        if not (-L < r[0] < L and -L < r[1] < L and -L < r[2] < L and -L < r[3] < L
-                and -L < r[4] < L and -L < r[5] < L):
-            return k, diverged, 2
+        code = _out_of_range(q1, q2, v1, v2, r, L)
+        if code:
+            return k, diverged, code
         y1a, y1b = r[0] - q1, r[1] - q2
         y1da, y1db = r[2] - v1, r[3] - v2
         y2a, y2b = v1 - g[0] * y1a - r[2], v2 - g[1] * y1b - r[3]
