@@ -419,14 +419,32 @@ def _deadzone_learn(u, y2, dt, applied, use_applied, J, d_max, widths, xi, i):
 
 
 @njit(cache=True)
-def _out_of_range(q1, q2, v1, v2, r, L):
-    """Return the controllers' refusal code: 1 a state, 2 a reference beyond ±L, else 0."""
+def _sense(k, dt, x, cond, rp, r, L):
+    """
+    Return the measured (q1, q2, q̇1, q̇2) of step k and a refusal code; ``r`` gets the reference.
+
+    The code is the reference's own, else the controllers' range check:
+    1 a state, 2 a reference beyond ±L; 0 when the step can be computed.
+    """
+    q1, q2, v1, v2 = _joint_state(x, cond)
+    code = _reference(rp, k * dt, r)
+    if code:
+        return q1, q2, v1, v2, code
     if not (-L < q1 < L and -L < q2 < L and -L < v1 < L and -L < v2 < L):
-        return 1
+        return q1, q2, v1, v2, 1
     if not (-L < r[0] < L and -L < r[1] < L and -L < r[2] < L and -L < r[3] < L
             and -L < r[4] < L and -L < r[5] < L):
-        return 2
-    return 0
+        return q1, q2, v1, v2, 2
+    return q1, q2, v1, v2, 0
+
+
+@njit(cache=True)
+def _errors(q1, q2, v1, v2, r, g):
+    """Return y1 (15), ẏ1 and y2 (17) of both joints from the reference ``r``."""
+    y1a, y1b = r[0] - q1, r[1] - q2
+    y1da, y1db = r[2] - v1, r[3] - v2
+    y2a, y2b = v1 - g[0] * y1a - r[2], v2 - g[1] * y1b - r[3]
+    return y1a, y1b, y1da, y1db, y2a, y2b
 
 
 @njit(cache=True)
@@ -448,18 +466,12 @@ def _loop(n, dt, limit, plant, cond, g, flags, buf, offs, n_in, n_out, ost, opr,
     diverged = False
     L = STATE_LIMIT
     for k in range(n + 1):
-        q1, q2, v1, v2 = _joint_state(x, cond)
-        qt1, qt2 = x[0], x[1]
-        code = _reference(rp, k * dt, r)
-        if code:
-            return k, diverged, code
         # -- BacksteppingController.update ---------------------------------------
-        code = _out_of_range(q1, q2, v1, v2, r, L)
+        q1, q2, v1, v2, code = _sense(k, dt, x, cond, rp, r, L)
         if code:
             return k, diverged, code
-        y1a, y1b = r[0] - q1, r[1] - q2                                      # (15)
-        y1da, y1db = r[2] - v1, r[3] - v2
-        y2a, y2b = v1 - g[0] * y1a - r[2], v2 - g[1] * y1b - r[3]            # (17)
+        qt1, qt2 = x[0], x[1]
+        y1a, y1b, y1da, y1db, y2a, y2b = _errors(q1, q2, v1, v2, r, g)
         ffa, ffb = (r[4], r[5]) if use_rfnn else (0.0, 0.0)
         ubsa = g[4] * (ffa + g[0] * y1da - g[2] * y2a + y1a)                  # (19)
         ubsb = g[5] * (ffb + g[1] * y1db - g[3] * y2b + y1b)
@@ -651,18 +663,12 @@ def _baseline_loop(n, dt, limit, plant, cond, kind, g, nominal, rp, hist):
     s, L = g[4], STATE_LIMIT
     diverged = False
     for k in range(n + 1):
-        q1, q2, v1, v2 = _joint_state(x, cond)
-        qt1, qt2 = x[0], x[1]
-        code = _reference(rp, k * dt, r)
-        if code:
-            return k, diverged, code
         # -- baselines._check, _errors (15), (17) and _stabilising (19) ---------------
-        code = _out_of_range(q1, q2, v1, v2, r, L)
+        q1, q2, v1, v2, code = _sense(k, dt, x, cond, rp, r, L)
         if code:
             return k, diverged, code
-        y1a, y1b = r[0] - q1, r[1] - q2
-        y1da, y1db = r[2] - v1, r[3] - v2
-        y2a, y2b = v1 - g[0] * y1a - r[2], v2 - g[1] * y1b - r[3]
+        qt1, qt2 = x[0], x[1]
+        y1a, y1b, y1da, y1db, y2a, y2b = _errors(q1, q2, v1, v2, r, g)
         va = r[4] + s * (g[0] * y1da - g[2] * y2a + y1a)
         vb = r[5] + s * (g[1] * y1db - g[3] * y2b + y1b)
         if kind == 0:
