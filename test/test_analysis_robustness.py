@@ -239,3 +239,52 @@ def test_a_damaged_chunk_in_a_complete_bag_is_skipped_and_the_rest_read(tmp_path
     assert 0.5 * len(res.t) < ok.sum() < len(res.t)
     assert np.array_equal(rec.data['q_1'][ok], res['q_1'][rec.k[ok]])
     assert any(g[0] == '/joint_states' and '13 steps missing' in g[4] for g in rec.gaps), rec.gaps
+
+
+def test_read_bag_reports_its_progress_against_the_bags_own_count(monkeypatch):
+    from rfnn_control.bag import reader
+    monkeypatch.setattr(reader, 'PROGRESS_EVERY', 500)
+    calls = []
+    rec = read_bag(bag(), progress=lambda n, total: calls.append((n, total)))
+    n = sum(rec.counts.values())
+    assert calls[-1] == (n, n) and len(calls) == n // 500 + 1
+    assert [c[0] for c in calls[:-1]] == [500 * (i + 1) for i in range(len(calls) - 1)]
+    assert all(total == n for _, total in calls)     # the summary's count, known up front
+
+
+def _on_a_terminal(argv):
+    """Run argv with a 100-column pseudo-terminal as its stdout and stderr; return the text."""
+    import fcntl
+    import os
+    import pty
+    import struct
+    import termios
+    pid, fd = pty.fork()
+    if pid == 0:   # the child: size the terminal (tqdm draws nothing 0 columns wide), exec
+        fcntl.ioctl(0, termios.TIOCSWINSZ, struct.pack('HHHH', 40, 100, 0, 0))
+        os.execv(argv[0], argv)
+    out = b''
+    while True:
+        try:
+            chunk = os.read(fd, 4096)
+        except OSError:          # the child closed the terminal
+            break
+        if not chunk:
+            break
+        out += chunk
+    _, status = os.waitpid(pid, 0)
+    return os.waitstatus_to_exitcode(status), out.decode(errors='replace')
+
+
+def test_analyze_shows_a_reading_bar_on_a_terminal_and_none_in_a_log(tmp_path, monkeypatch):
+    import subprocess
+    import sys
+    from pathlib import Path
+    src = shutil.copytree(bag('I', 'RFNN_WDFO', 4.0), tmp_path / 'long')   # 24k messages
+    rfnn = str(Path(sys.executable).with_name('rfnn'))
+    code, text = _on_a_terminal([rfnn, 'analyze', str(src), '--out', str(tmp_path / 'a'),
+                                 '--no-figures'])
+    assert code == 0 and 'reading long:' in text and '20.0k/' in text, text[-500:]
+    logged = subprocess.run([rfnn, 'analyze', str(src), '--out', str(tmp_path / 'b'),
+                             '--no-figures'], capture_output=True, text=True, timeout=120)
+    assert logged.returncode == 0 and 'reading long' not in logged.stderr + logged.stdout

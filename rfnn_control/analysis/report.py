@@ -718,11 +718,36 @@ def _say(msg):
 
 
 def _load(path, remap, cmd):
+    bar = _progress_bar(path)
     try:
-        return read_bag(path, remap=remap)
+        return read_bag(path, remap=remap, progress=bar and bar.show)
     except BagError as exc:
         _say(f'rfnn {cmd}: {exc}')
         return None
+    finally:
+        if bar:
+            bar.close()
+
+
+class _ProgressBar:
+    """A tqdm bar on stderr for read_bag's progress calls (a terminal only, never a log)."""
+
+    def __init__(self, path):
+        from tqdm import tqdm
+        self.bar = tqdm(desc=f'reading {Path(path).name}', unit='msg', unit_scale=True,
+                        leave=False, file=sys.stderr)
+
+    def show(self, read, expected):
+        if expected and self.bar.total != expected:
+            self.bar.total = expected
+        self.bar.update(read - self.bar.n)
+
+    def close(self):
+        self.bar.close()
+
+
+def _progress_bar(path):
+    return _ProgressBar(path) if sys.stderr.isatty() else None
 
 
 def _explain(rec, cmd):

@@ -96,6 +96,7 @@ class RawBag:
     topic_types: dict                # topic -> msgtype (every topic the bag declares)
     custom: dict = field(default_factory=dict)     # rfnn_control metadata found
     notes: list = field(default_factory=list)
+    expected: int | None = None      # messages the bag's summary announces, if it has one
 
 
 def _mcap_files(path: Path) -> list:
@@ -218,6 +219,7 @@ def _read_rosbags(path: Path, lazy: bool = False) -> RawBag:
     from rosbags.rosbag2 import Reader
     with Reader(path) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
+        expected = int(reader.message_count)
         msgs = None if lazy else [(c.topic, c.msgtype, t, bytes(d))
                                   for c, t, d in reader.messages()]
         custom = {}
@@ -232,7 +234,8 @@ def _read_rosbags(path: Path, lazy: bool = False) -> RawBag:
         except Exception:   # noqa: BLE001 - metadata is optional
             pass
     raw = RawBag(path, 'complete' if lazy or msgs else 'empty',
-                 f"rosbags {_version('rosbags')} rosbag2.Reader", msgs, types, custom)
+                 f"rosbags {_version('rosbags')} rosbag2.Reader", msgs, types, custom,
+                 expected=expected)
     if lazy:
         raw.messages = _rosbags_messages(path, raw)
     return raw
@@ -515,7 +518,7 @@ def _fast_agrees(items, mtype: str, ts, n: int = 5) -> bool:
     return True
 
 
-def read_bag(path, remap: dict | None = None) -> Recording:
+def read_bag(path, remap: dict | None = None, progress=None) -> Recording:
     """
     Read a recording of the suite into arrays on the step grid.
 
@@ -525,6 +528,9 @@ def read_bag(path, remap: dict | None = None) -> Recording:
         A rosbag2 directory or a bare .mcap (.db3) file.
     remap : dict, optional
         {contract topic: topic in the bag} for topics recorded under other names.
+    progress : callable, optional
+        Called as ``progress(messages read, messages expected or None)`` every
+        PROGRESS_EVERY messages and once at the end.
 
     Returns
     -------
@@ -540,10 +546,13 @@ def read_bag(path, remap: dict | None = None) -> Recording:
     """
     raw = open_raw(path, lazy=True)
     try:
-        return _read(raw, path, remap)
+        return _read(raw, path, remap, progress)
     except StreamFailed:
         # rosbags failed partway: read it as the eager path does (salvaging)
-        return _read(open_raw(path), path, remap)
+        return _read(open_raw(path), path, remap, progress)
+
+
+PROGRESS_EVERY = 20000     # messages between two progress calls of read_bag
 
 
 class _Decoding:
@@ -592,14 +601,18 @@ class _Decoding:
         self.cols.add(self.key, logt, msg)
 
 
-def _read(raw: RawBag, path, remap) -> Recording:
+def _read(raw: RawBag, path, remap, progress=None) -> Recording:
     """Stream ``raw``'s messages into columns, then put them on the grid."""
     ts = typestore()
     names = _remap_topics(remap)
     back = {v: k for k, v in names.items()}
     counts, wrong_type, topics = {}, set(), {}
     cols = grid.Columns()
+    read = 0
     for topic, msgtype, logt, data in raw.messages:
+        read += 1
+        if progress is not None and read % PROGRESS_EVERY == 0:
+            progress(read, raw.expected)
         counts[topic] = counts.get(topic, 0) + 1
         key = back.get(topic)
         if key is None:
@@ -612,6 +625,8 @@ def _read(raw: RawBag, path, remap) -> Recording:
             topics[key] = _Decoding(key, expected, ts, cols)
         topics[key].add(logt, data)
     notes = list(raw.notes)
+    if progress is not None:
+        progress(read, read)
     for topic, msgtype, expected in sorted(wrong_type):
         notes.append(f'{topic} has type {msgtype}, the contract says {expected}: ignored')
     for key, dec in topics.items():
