@@ -280,6 +280,14 @@ def test_analyze_shows_a_reading_bar_on_a_terminal_and_none_in_a_log(tmp_path, m
     import subprocess
     import sys
     from pathlib import Path
+    import os
+    import pty
+    try:
+        master, slave = pty.openpty()
+    except OSError as exc:
+        pytest.skip(f'no pseudo-terminal here ({exc})')
+    os.close(master)
+    os.close(slave)
     src = shutil.copytree(bag('I', 'RFNN_WDFO', 4.0), tmp_path / 'long')   # 24k messages
     rfnn = str(Path(sys.executable).with_name('rfnn'))
     code, text = _on_a_terminal([rfnn, 'analyze', str(src), '--out', str(tmp_path / 'a'),
