@@ -25,3 +25,15 @@ def test_bench_read_reads_every_message_the_library_iterates(tmp_path, capsys):
 def test_bench_read_names_a_bad_argument(argv, what, capsys):
     assert main(['bench', 'read', *argv]) == 2
     assert what in capsys.readouterr().err
+
+
+def test_bench_read_of_a_bag_its_floor_cannot_read_says_why(tmp_path, capsys):
+    from analysis_support import bag, mcap_of
+    killed = tmp_path / 'killed'
+    killed.mkdir()
+    data = mcap_of(bag()).read_bytes()
+    (killed / 'killed_0.mcap').write_bytes(data[: len(data) // 2])
+    assert main(['bench', 'read', '--bag', str(killed), '--repeat', '1']) == 2
+    err = capsys.readouterr().err
+    assert f'--bag {killed}:' in err and 'the floor needs a complete rosbag2 bag' in err
+    assert 'Traceback' not in err

@@ -441,9 +441,13 @@ def run(name, args) -> int:
         out['study'] = bench_study(core_s, args.repeat)
         print_study(out['study'])
     if args.what == 'read':
-        from .bench_read import bench_read, print_read
-        out['read'] = bench_read(60.0 if args.duration is None else args.duration, args.bag,
-                                 args.repeat)
+        from .bench_read import bench_read, BenchReadError, print_read
+        try:
+            out['read'] = bench_read(60.0 if args.duration is None else args.duration,
+                                     args.bag, args.repeat)
+        except BenchReadError as exc:
+            print(f'rfnn bench: --bag {exc}', file=sys.stderr)
+            return 2
         print_read(out['read'])
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as f:

@@ -52,11 +52,19 @@ print(json.dumps({'wall_s': wall, 'messages': n, 'added_rss_mb': (top - before) 
 """
 
 
+class BenchReadError(Exception):
+    """A bag this benchmark cannot read; the message names it and says why."""
+
+
 def _child(path: Path, what: str) -> dict:
     out = subprocess.run([sys.executable, '-c', _CHILD, str(path), what], capture_output=True,
                          text=True, check=False)
     if out.returncode != 0:
-        raise RuntimeError(f'reading {path} ({what}) failed: {out.stderr.strip()[-500:]}')
+        lines = out.stderr.strip().splitlines() or ['(no message)']
+        who = "rosbags' own iteration (the floor)" if what == 'iterate' else 'read_bag'
+        hint = (' (the floor needs a complete rosbag2 bag: metadata.yaml and a summary; '
+                "rfnn analyze reads a killed recorder's bag)" if what == 'iterate' else '')
+        raise BenchReadError(f'{path}: {who} cannot read it: {lines[-1]}{hint}')
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
