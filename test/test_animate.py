@@ -103,3 +103,12 @@ def test_bag_without_joint_states_as_a_user_runs_it(tmp_path):
     assert r.returncode == 2 and 'no /joint_states messages' in r.stderr, r.stderr
     assert 'Traceback' not in r.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_ffmpeg_that_fails_is_named_and_nothing_is_left(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(A, 'ffmpeg', lambda: '/bin/false')
+    assert main(['animate', str(bag('I', 'RFNN_WDFO', 0.4)), '--out', str(tmp_path / 'a.mp4'),
+                 '--fps', '5', '--dpi', '20']) == 2
+    err = capsys.readouterr().err
+    assert 'ffmpeg (/bin/false) could not write it' in err and str(tmp_path / 'a.mp4') in err
+    assert list(tmp_path.iterdir()) == []

@@ -17,6 +17,7 @@ import math
 import os
 from pathlib import Path
 import shutil
+import subprocess
 import sys
 import tempfile
 
@@ -267,12 +268,16 @@ def animate(bag, out, speed: float = 1.0, fps: int = DEFAULT_FPS, dpi: int = DEF
     fd, tmp = tempfile.mkstemp(prefix=f'.{out.stem}.partial-', suffix=out.suffix, dir=out.parent)
     os.close(fd)
     try:
-        with matplotlib.rc_context({'animation.ffmpeg_path': ffmpeg() or 'ffmpeg'}), \
+        exe = ffmpeg() or 'ffmpeg'
+        with matplotlib.rc_context({'animation.ffmpeg_path': exe}), \
                 writer.saving(scene.fig, tmp, dpi):
             for k in rows:
                 scene.show(int(k))
                 writer.grab_frame()
         os.replace(tmp, out)
+    except (OSError, subprocess.CalledProcessError) as exc:
+        via = f'ffmpeg ({exe})' if out.suffix.lower() == '.mp4' else 'Pillow'
+        raise AnimateError(f'--out {out}: {via} could not write it ({exc})') from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
