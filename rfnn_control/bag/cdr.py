@@ -150,7 +150,9 @@ def joint_state(data: bytes) -> JointState:
     m = JointState()
     m.header = r.header()
     start, phase = r.p, (r.p - 4) % 4
-    blocks = _NAMES.setdefault(phase, [])
+    blocks = _NAMES.get(phase)
+    if blocks is None:          # not setdefault: no new list per message on the 1 kHz path
+        blocks = _NAMES[phase] = []
     for block in blocks:
         if data.startswith(block[0], start):
             m.name, r.p = block[1], start + len(block[0])
