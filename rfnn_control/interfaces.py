@@ -171,6 +171,12 @@ def step_of_ns(sec: int, nanosec: int, dt_ns: int) -> int:
     return int(round((sec * 1_000_000_000 + nanosec) / dt_ns))
 
 
+def steps_of_ns(ns, dt_ns: int):
+    """Return k of many stamps in ns at once (``step_of`` on a numpy array, for readers)."""
+    import numpy as np
+    return np.round(np.asarray(ns, dtype=np.int64) / dt_ns).astype(np.int64)
+
+
 _STAMP_LE, _STAMP_BE = struct.Struct('<iI'), struct.Struct('>iI')
 
 

@@ -16,7 +16,8 @@ from array import array
 import numpy as np
 
 from ..interfaces import (CLOCK, COMMANDS, DIAGNOSTICS, JOINT_NAMES, JOINT_STATES,
-                          PARAMETER_EVENTS, SIGNALS, stamp_ns, TRUE_SIGNALS)
+                          PARAMETER_EVENTS, SIGNALS, stamp_ns, step_ns, steps_of_ns,
+                          TRUE_SIGNALS)
 from ..interfaces import POINT as REF_POINT, TRAJECTORY as REF_TRAJECTORY
 
 # a per-step topic silent this long (receive time) has a gap: a node was
@@ -96,10 +97,10 @@ class _StampedStates:
     def __len__(self):
         return len(self.log)
 
-    def by_step(self, step_ns):
+    def by_step(self, dt_ns):
         """Return the messages sorted by (k, receive time), as a dict of arrays."""
         stamp, log = _np(self.stamp, np.int64), _np(self.log, np.int64)
-        k = k_of(stamp, step_ns)
+        k = steps_of_ns(stamp, dt_ns)
         order = np.lexsort((log, k))          # stable: equal (k, log) keep their order
         out = {'k': k[order], 'log': log[order], 'stamp': stamp[order],
                'name_id': _np(self.name_id, np.int64)[order],
@@ -198,11 +199,6 @@ def _diagnostic(msg) -> dict:
             for s in msg.status}
 
 
-def k_of(ns, step_ns):
-    """Step index of stamps in ns (docs/interfaces.md: k = round(t / dt))."""
-    return np.round(np.asarray(ns, dtype=np.int64) / step_ns).astype(np.int64)
-
-
 def _np(a, dtype):
     # a view: the columns are complete when read, and a copy would double the peak
     return np.frombuffer(a, dtype=dtype) if len(a) else np.zeros(0, dtype)
@@ -227,11 +223,11 @@ def assemble(cols: Columns, dt: float, notes: list):
         (data, k, timing, diagnostics) as :class:`~rfnn_control.bag.reader.Recording` holds them.
 
     """
-    step_ns = dt * 1e9
-    js, sig, tru = (cols.states[key].by_step(step_ns) for key in GAP_STAMPED)
-    pts = _sorted_points(cols.point, step_ns)
-    traj = _sorted_trajectory(cols.trajectory, step_ns)
-    clock = np.sort(k_of(_np(cols.clock, np.int64), step_ns), kind='stable')
+    dt_ns = step_ns(dt)
+    js, sig, tru = (cols.states[key].by_step(dt_ns) for key in GAP_STAMPED)
+    pts = _sorted_points(cols.point, dt_ns)
+    traj = _sorted_trajectory(cols.trajectory, dt_ns)
+    clock = np.sort(steps_of_ns(_np(cols.clock, np.int64), dt_ns), kind='stable')
 
     kmin, kmax = _grid(js, sig, tru, clock, pts, traj)
     k = np.arange(kmin, kmax + 1, dtype=np.int64)
@@ -265,16 +261,17 @@ def _by_arrival(commands):
             for name, col in commands.items()}
 
 
-def _sorted_points(point, step_ns):
+def _sorted_points(point, dt_ns):
     stamp, log = _np(point['stamp'], np.int64), _np(point['log'], np.int64)
-    k = k_of(stamp, step_ns)
+    k = steps_of_ns(stamp, dt_ns)
     order = np.lexsort((log, k))
     return {'k': k[order], 'log': log[order], 'stamp': stamp[order],
             'x': _np(point['x'], float)[order], 'y': _np(point['y'], float)[order]}
 
 
-def _sorted_trajectory(traj: _Trajectory, step_ns):
-    k = k_of(_np(traj.stamp, np.int64), step_ns) + k_of(_np(traj.offset, np.int64), step_ns)
+def _sorted_trajectory(traj: _Trajectory, dt_ns):
+    k = (steps_of_ns(_np(traj.stamp, np.int64), dt_ns)
+         + steps_of_ns(_np(traj.offset, np.int64), dt_ns))
     order = np.lexsort((_np(traj.log, np.int64), k))
     out = {'k': k[order]}
     for key in traj.value:
@@ -489,7 +486,7 @@ def find_gaps(cols: Columns, dt: float, names: dict | None = None) -> list:
     first = cols.first_log or 0
     for key in GAP_STAMPED:
         st = cols.states[key]
-        ks = np.unique(k_of(_np(st.stamp, np.int64), dt * 1e9)).tolist()
+        ks = np.unique(steps_of_ns(_np(st.stamp, np.int64), step_ns(dt))).tolist()
         topic = names.get(key, key)
         short = [0, 0]
         for a, b in zip(ks, ks[1:]):
