@@ -17,7 +17,7 @@ import time
 
 import pytest
 
-from rfnn_control.tools import netns
+from rfnn_control.tools.sim import netns
 
 PROBE = str(Path(__file__).resolve())
 

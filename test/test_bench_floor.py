@@ -1,5 +1,5 @@
 """
-The floor of `rfnn bench` (tools/bench_floor.py): it runs, reports, refuses nonsense.
+The floor of `rfnn bench` (tools/bench/bench_floor.py): it runs, reports, refuses nonsense.
 
 No timing is asserted: the figures are printed by the benchmark.
 """
@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from rfnn_control.tools import bench_floor as F
+from rfnn_control.tools.bench import bench_floor as F
 from rfnn_control.tools.cli import main
 
 

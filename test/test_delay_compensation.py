@@ -14,8 +14,8 @@ from rfnn_control.core.delay_compensation import (advance, flight_segments,
 from rfnn_control.core.params import default_config_dir, load_config, ParameterError
 from rfnn_control.core.simulation import simulate
 from rfnn_control.core.trajectories import ReferenceSample
-from rfnn_control.tools import transport
-from rfnn_control.tools.transport import host_latency, run_transport
+from rfnn_control.tools.experiments import transport
+from rfnn_control.tools.experiments.transport import host_latency, run_transport
 
 DT = 1e-3
 

@@ -14,7 +14,7 @@ from rfnn_control.core.drive import brake_command, hold_command, StopReaction
 from rfnn_control.core.dynamics import gravity
 from rfnn_control.core.params import load_config, ParameterError
 from rfnn_control.core.simulation import make_plant
-from rfnn_control.tools.outage import command_loss, free_running_config
+from rfnn_control.tools.experiments.outage import command_loss, free_running_config
 
 
 @pytest.fixture(scope='module')

@@ -170,7 +170,7 @@ def test_tf_and_robot_description_are_served(live_run):
 
 def test_sim_raised_the_start_gate_and_stopped_the_viewer(live_run):
     """The plant waited for foxglove_node's subscriptions too; the node ended with the run."""
-    from rfnn_control.tools.suite import graph_counts
+    from rfnn_control.tools.sim.suite import graph_counts
     assert 'live view at ws://127.0.0.1:' in live_run.stderr
     log = (live_run.bag / 'logs' / 'plant_node.log').read_text(encoding='utf-8')
     assert f'activate waits for {graph_counts(True)}' in log
@@ -198,7 +198,7 @@ def test_bag_carries_the_robot_description_and_export_uses_it(live_run, tmp_path
 
 def test_graph_counts_raised_where_the_viewer_listens():
     from rfnn_control.ros.foxglove_node import SUBSCRIBED
-    from rfnn_control.tools.suite import graph_counts, GRAPH
+    from rfnn_control.tools.sim.suite import graph_counts, GRAPH
     raised = graph_counts(True)
     assert set(GRAPH) <= set(SUBSCRIBED)
     assert raised == {t: n + 1 for t, n in GRAPH.items()} and graph_counts(False) == GRAPH

@@ -11,7 +11,7 @@ import os
 from netns_support import dds_env, probe_topics, skip_unless_netns, start_probe, wait_ready
 import pytest
 from rfnn_control import interfaces as ifc
-from rfnn_control.tools import netns
+from rfnn_control.tools.sim import netns
 
 SUITE = [t.name for t in ifc.SUITE_TOPICS]
 WATCH_S = 6.0       # wall seconds a watcher that must see nothing keeps looking

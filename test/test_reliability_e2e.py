@@ -21,8 +21,8 @@ pytest.importorskip('rclpy')
 pytest.importorskip('rosbags')
 
 from rfnn_control.bag import reader as bagio  # noqa: E402
-from rfnn_control.tools import suite as S  # noqa: E402
 from rfnn_control.tools.cli import main  # noqa: E402
+from rfnn_control.tools.sim import suite as S  # noqa: E402
 
 DURATION = 0.9     # simulated s; lockstep paced at the wall clock
 
@@ -313,7 +313,7 @@ def test_free_running_loop_rides_out_a_stalled_controller(tmp_path):
     after, _ = _tracking_after(rec, 2.5)
     assert max(after) < 5e-3, after
     # the recording's timing replays in-process: the stall shows as skipped states
-    from rfnn_control.tools.transport import recorded_latency
+    from rfnn_control.tools.experiments.transport import recorded_latency
     lat = recorded_latency(out)
     skipped = np.flatnonzero(~np.isfinite(lat))
     runs = np.split(skipped, np.flatnonzero(np.diff(skipped) > 1) + 1) if skipped.size else []

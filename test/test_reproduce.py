@@ -75,7 +75,7 @@ def strict_json(text):
 
 
 def test_a_diverged_run_is_written_as_strict_json_with_null(tmp_path):
-    from rfnn_control.tools import reproduce as R
+    from rfnn_control.tools.experiments import reproduce as R
     diverged = simulate('I', 'RFNN_WDFO', 0.2, divergence_limit=1e-12)   # stops at once
     summary = R.summarize(diverged)
     assert summary['diverged'] is True
@@ -90,7 +90,7 @@ def test_a_diverged_run_is_written_as_strict_json_with_null(tmp_path):
 
 
 def test_targets_and_table3_word_a_diverged_run_instead_of_failing():
-    from rfnn_control.tools import reproduce as R
+    from rfnn_control.tools.experiments import reproduce as R
     ok = {'rms_rad': [1e-4, 1e-6]}
     results = {c: {k: dict(ok) for k in R.RFNN_CONTROLLERS} for c in R.CASES}
     results['I']['RFNN_WDFO'] = {'rms_rad': [None, None]}

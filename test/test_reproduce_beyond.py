@@ -5,7 +5,7 @@ import sys
 
 import pytest
 from rfnn_control.core.simulation import rms, run
-from rfnn_control.tools import reproduce as R
+from rfnn_control.tools.experiments import reproduce as R
 
 DURATION = 0.3
 

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from rfnn_control.bag.reader import read_bag
 from rfnn_control.core.simulation import simulate
-from rfnn_control.tools import netns
+from rfnn_control.tools.sim import netns
 import yaml
 
 pytest.importorskip('rclpy')

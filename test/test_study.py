@@ -28,7 +28,7 @@ from rfnn_control.core import fast
 from rfnn_control.core.params import load_config
 from rfnn_control.core.simulation import simulate
 from rfnn_control.tools.cli import main
-from rfnn_control.tools.study import METRICS, read_journal
+from rfnn_control.tools.study.study import METRICS, read_journal
 
 ROOT = Path(__file__).resolve().parent.parent
 VENV_BIN = Path(sys.executable).parent

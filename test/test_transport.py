@@ -1,5 +1,5 @@
 """
-The free-running plant's command rule (rfnn_control.tools.transport), in-process.
+The free-running plant's command rule (rfnn_control.tools.experiments.transport), in-process.
 
 The rule and the closed loop through it: late commands, stalls and the hold
 limit.
@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 from rfnn_control.core.params import default_config_dir, load_config, task_config_files
 from rfnn_control.core.simulation import simulate
-from rfnn_control.tools.transport import (host_latency, LearningGate, run_transport,
-                                          step_arguments, substep_commands)
+from rfnn_control.tools.experiments.transport import (host_latency, LearningGate,
+                                                      run_transport, step_arguments,
+                                                      substep_commands)
 
 SAFE = (0.0, 0.0)
 A, B = (1.0, 2.0), (3.0, 4.0)

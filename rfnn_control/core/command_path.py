@@ -5,7 +5,7 @@ The command path of a free-running plant: the rules the plant and controller nod
 step (which command is in force on each substep, and the hold limit);
 ``step_arguments`` turns its result into ``ArmPlant.step`` arguments;
 ``LearningGate`` pauses the controller's learning after skipped states.
-``rfnn_control.tools.transport`` closes the loop in-process through the same
+``rfnn_control.tools.experiments.transport`` closes the loop in-process through the same
 rules to study them. docs/performance.md has the measurements behind them.
 """
 from __future__ import annotations

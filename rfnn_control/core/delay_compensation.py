@@ -18,7 +18,7 @@ predictor on and a plant without transport delay (lockstep) the law would
 act early, so it is a free-running setting only (config/realtime_paper.yaml).
 
 docs/performance.md ("Holding the paper's gains free-running") has the
-measurements in ``rfnn_control.tools.transport``'s emulation that chose it.
+measurements in ``rfnn_control.tools.experiments.transport``'s emulation that chose it.
 """
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """
 The floor's child processes: bare rclpy nodes measuring what rclpy and Fast DDS can do.
 
-``rfnn bench floor`` (``rfnn_control.tools.bench_floor``) starts each role as
+``rfnn bench floor`` (``rfnn_control.tools.bench.bench_floor``) starts each role as
 ``python -m rfnn_control.ros.floor_nodes --role ROLE ...`` in a private ROS
 domain and reads the one JSON line it prints: ``ping`` and ``echo`` (a
 state-sized JointState out, a command-sized Float64MultiArray back, one

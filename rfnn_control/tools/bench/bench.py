@@ -16,8 +16,8 @@ import platform
 import sys
 import time
 
-from ..core.params import load_config
-from ..core.simulation import build, simulate
+from ...core.params import load_config
+from ...core.simulation import build, simulate
 
 
 def _best(fn, repeat):
@@ -70,7 +70,7 @@ def bench_core(duration=5.0, repeat=3) -> dict:
 
 def bench_batch(duration=5.0, workers=(1, 2)) -> dict:
     """Time the reproduction's 16 runs (4 controllers x 4 cases) on 1 and all cores (wall)."""
-    from .reproduce import run_matrix
+    from ..experiments.reproduce import run_matrix
     out = {'runs': 16, 'simulated_s_each': duration}
     for w in workers:
         t0 = time.perf_counter()
@@ -120,7 +120,7 @@ def bench_suite_runs(out_dir: Path, realtime_s: float, lockstep_s: float,
     host's floor moves within a minute, and the ratio divides by their mean).
     """
     from . import bench_suite as B
-    from .suite import DEFAULT_RT_PRIORITY, default_domain_id
+    from ..sim.suite import DEFAULT_RT_PRIORITY, default_domain_id
     res = {}
     prio = DEFAULT_RT_PRIORITY if realtime_priority is None else realtime_priority
     for mode, dur, lockstep in (('realtime', realtime_s, False), ('lockstep', lockstep_s, True)):
@@ -284,7 +284,8 @@ def bench_split_hosts(args, bags: Path, prio: int) -> dict:
         ``ratios_to_floor`` (to the floor across the pair).
 
     """
-    from . import bench_floor as F, netns, split_hosts
+    from . import bench_floor as F
+    from ..sim import netns, split_hosts
     from .bench_suite import KeptHosts
     netns.remove_stale('rfnn')        # what a killed run left
     hosts = split_hosts.SplitHosts(static_peers=args.static_peers)
@@ -379,7 +380,7 @@ def run(name, args) -> int:
         print('rfnn bench: --static-peers needs --split-hosts', file=sys.stderr)
         return 2
     if args.split_hosts:
-        from .netns import unavailable
+        from ..sim.netns import unavailable
         reason = ('it needs `rfnn bench suite`' if args.what != 'suite' else unavailable())
         if reason:
             print(f'rfnn bench: --split-hosts cannot run here: {reason}', file=sys.stderr)
@@ -395,7 +396,7 @@ def run(name, args) -> int:
         args.what = 'none'
     if args.what in ('all', 'suite', 'floor'):
         from . import bench_floor as F
-        from .suite import DEFAULT_RT_PRIORITY
+        from ..sim.suite import DEFAULT_RT_PRIORITY
         prio = DEFAULT_RT_PRIORITY if args.realtime_priority is None else args.realtime_priority
         try:
             out['floor'] = F.measure_floor(args.floor_round_trips, args.floor_steps,

@@ -33,8 +33,8 @@ import sys
 import numpy as np
 
 # the child roles are ROS nodes: they live in the ros layer
-from ..ros.floor_nodes import (distribution_us, main, ROLES, stale_periods,  # noqa: F401
-                               START_TIMEOUT)
+from ...ros.floor_nodes import (distribution_us, main, ROLES, stale_periods,  # noqa: F401
+                                START_TIMEOUT)
 
 
 class FloorError(ValueError):
@@ -157,7 +157,7 @@ def measure_floor(round_trips: int = 5000, pace_steps: int = 5000, warmup: int =
     check_options(round_trips, pace_steps, warmup, priority, period)
     if not isinstance(listeners, int) or listeners < 0:
         raise FloorError(f'floor: listeners must be an integer >= 0, got {listeners!r}')
-    from .suite import default_domain_id, environment
+    from ..sim.suite import default_domain_id, environment
     env = environment(default_domain_id() if domain_id is None else domain_id)
     flag = int(bool(clock))
     echo = _child('echo', env, 0, warmup, priority, period, flag, hosts=hosts, host='b')

@@ -16,9 +16,9 @@ import time
 
 import numpy as np
 
-from .suite import DEFAULT_RT_PRIORITY, environment, Suite
-from .. import interfaces
-from ..core import params as P
+from ..sim.suite import DEFAULT_RT_PRIORITY, environment, Suite
+from ... import interfaces
+from ...core import params as P
 
 NODES = ('plant_node', 'controller_node', 'trajectory_node', 'recorder_node')
 # the plant publishes each of these exactly once per step: what the bag lacks of
@@ -155,8 +155,8 @@ def _dist(x) -> dict:
 
 def bag_figures(out) -> dict:
     """Rate, jitter, latency, staleness, loss and size, from the recording alone."""
-    from ..analysis.report import compute_metrics, recording_data
-    from ..bag.reader import read_bag
+    from ...analysis.report import compute_metrics, recording_data
+    from ...bag.reader import read_bag
     rec = read_bag(out)
     js = rec.timing[interfaces.JOINT_STATES]
     log = np.asarray(js['log_ns'], dtype=float)
@@ -194,8 +194,8 @@ def bag_figures(out) -> dict:
 
 def lockstep_equals_in_process(out, duration: float) -> bool:
     """Whether the bag's joint states are the in-process simulator's, to the bit."""
-    from ..bag.reader import read_bag
-    from ..core.simulation import simulate
+    from ...bag.reader import read_bag
+    from ...core.simulation import simulate
     rec = read_bag(out)
     ref = simulate('I', 'RFNN_WDFO', duration)
     n = min(len(ref.t), len(rec.data['q_1']))

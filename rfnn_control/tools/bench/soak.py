@@ -16,9 +16,9 @@ import os
 from pathlib import Path
 import time
 
-from . import suite as S
-from .. import interfaces
-from ..core import params as P
+from ..sim import suite as S
+from ... import interfaces
+from ...core import params as P
 
 
 def _proc_sample(pid: int):
@@ -74,7 +74,7 @@ def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | N
     """
     import numpy as np
 
-    from ..bag.reader import read_bag
+    from ...bag.reader import read_bag
 
     out = Path(out_dir)
     duration = float(minutes) * 60.0
@@ -209,7 +209,7 @@ def format_soak(r: dict) -> str:
     return '\n'.join(lines)
 
 
-if __name__ == '__main__':    # python -m rfnn_control.tools.soak MINUTES OUT_DIR
+if __name__ == '__main__':    # python -m rfnn_control.tools.bench.soak MINUTES OUT_DIR
     import json
     import sys
 

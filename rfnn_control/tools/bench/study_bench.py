@@ -18,10 +18,10 @@ from pathlib import Path
 import tempfile
 import time
 
-from ..core import fast
-from ..core.baselines import BASELINES
-from ..core.params import load_config
-from ..core.simulation import simulate
+from ...core import fast
+from ...core.baselines import BASELINES
+from ...core.params import load_config
+from ...core.simulation import simulate
 
 CASES = ('I', 'II', 'III_i', 'III_ii')
 VARIANTS = ('PD', 'RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO')
@@ -118,8 +118,8 @@ def engine_rate(workers: int, runs: int, duration: float) -> dict:
         wall_s of the runs and sim_s_per_wall_s.
 
     """
-    from .study import connect, execute
-    from .study_spec import resolve
+    from ..study.study import connect, execute
+    from ..study.study_spec import resolve
     plan = resolve(_spec(runs, duration))
     client, cluster = connect(None, workers)
     try:
@@ -148,8 +148,8 @@ def bare_rate(runs: int, duration: float) -> float:
         Simulated seconds per wall second on one core.
 
     """
-    from .study import run_batch
-    from .study_spec import resolve
+    from ..study.study import run_batch
+    from ..study.study_spec import resolve
     plan = resolve(_spec(runs, duration))
     t0 = time.perf_counter()
     run_batch(plan.runs, duration, plan.divergence_limit)

@@ -9,7 +9,7 @@ commands resume; the controller, which saw no state during the cut, pauses
 its learning as after any gap (``LearningGate``). Deterministic: the plant's
 own step function, no wall clock.
 
-``python -m rfnn_control.tools.outage`` prints the table of
+``python -m rfnn_control.tools.experiments.outage`` prints the table of
 docs/reliability.md (3 s loss at t = 1 s, each action, with the gains a
 free-running suite uses: paper.yaml + realtime.yaml).
 """
@@ -20,11 +20,11 @@ import math
 
 import numpy as np
 
-from ..core.command_path import LearningGate
-from ..core.drive import StopReaction, WATCHDOG_ACTIONS
-from ..core.params import default_config_dir, load_config
-from ..core.plant import command_fault
-from ..core.simulation import build
+from ...core.command_path import LearningGate
+from ...core.drive import StopReaction, WATCHDOG_ACTIONS
+from ...core.params import default_config_dir, load_config
+from ...core.plant import command_fault
+from ...core.simulation import build
 
 
 def command_loss(config: dict, action: str, t_loss: float = 1.0, length: float = 3.0,
@@ -180,7 +180,7 @@ def plot(config: dict, path, t_loss: float = 1.0, length: float = 3.0):
 
 def main(argv=None) -> int:
     """
-    Print the excursion table (``python -m rfnn_control.tools.outage``).
+    Print the excursion table (``python -m rfnn_control.tools.experiments.outage``).
 
     Parameters
     ----------

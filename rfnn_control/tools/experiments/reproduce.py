@@ -24,8 +24,8 @@ import sys
 
 import numpy as np
 
-from ..core.params import BASELINES, default_config_dir, load_cases, load_config
-from ..core.simulation import rms, run as run_config, simulate, simulate_constrained
+from ...core.params import BASELINES, default_config_dir, load_cases, load_config
+from ...core.simulation import rms, run as run_config, simulate, simulate_constrained
 
 CASES = ('I', 'II', 'III_i', 'III_ii')
 RFNN_CONTROLLERS = ('RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO')
@@ -491,7 +491,7 @@ def write_figures(out: Path, kept: dict, duration: float) -> list[str]:
         The file names written.
 
     """
-    from ..analysis import paper_figures
+    from ...analysis import paper_figures
     return paper_figures.write_all(out, kept, duration)
 
 

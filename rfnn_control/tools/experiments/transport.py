@@ -23,9 +23,9 @@ import math
 
 import numpy as np
 
-from .. import interfaces
-from ..core.command_path import LearningGate, step_arguments, substep_commands
-from ..core.simulation import build, SimResult
+from ... import interfaces
+from ...core.command_path import LearningGate, step_arguments, substep_commands
+from ...core.simulation import build, SimResult
 
 
 def run_transport(config: dict, duration: float, latency, stalls=(), hold_timeout=0.003,
@@ -126,7 +126,7 @@ def recorded_latency(bag, delivery: float = 0.1e-3, dt: float = 1e-3):
     where the controller skipped the state. ``run_transport(config, T,
     recorded_latency(bag))`` then replays the run's timing with any settings.
     """
-    from ..bag import reader as bagio
+    from ...bag import reader as bagio
     raw = bagio.open_raw(bag)
     ts = bagio.typestore()
     got = {interfaces.JOINT_STATES: {}, interfaces.SIGNALS: {}}

@@ -27,8 +27,8 @@ import time
 import yaml
 
 from . import split_hosts
-from .. import interfaces as ifc
-from ..core import params as P
+from ... import interfaces as ifc
+from ...core import params as P
 
 NODES = ('recorder_node', 'controller_node', 'trajectory_node', 'plant_node')
 # managed (lifecycle) nodes: configured in this order, activated in ACTIVATE order
@@ -67,7 +67,7 @@ def graph_counts(foxglove: bool = False) -> dict:
     """
     if not foxglove:
         return dict(GRAPH)
-    from ..ros.foxglove_node import SUBSCRIBED
+    from ...ros.foxglove_node import SUBSCRIBED
 
     # raised, not merely met: else the plant could start before the recorder joined
     return {t: n + (t in SUBSCRIBED) for t, n in GRAPH.items()}
@@ -114,7 +114,7 @@ def add_arguments(name, parser):
 
 
 def _add_foxglove_arguments(parser):
-    from ..ros import foxglove_node as fg
+    from ...ros import foxglove_node as fg
 
     g = parser.add_argument_group('live view (foxglove_node, docs/visualization.md)')
     g.add_argument('--foxglove', action='store_true',
@@ -260,7 +260,7 @@ class Suite:
 
     def bring_up(self):
         """Configure every managed node, then activate the controller, then the plant."""
-        from ..ros.lifecycle_client import LifecycleDriver, LifecycleError
+        from ...ros.lifecycle_client import LifecycleDriver, LifecycleError
 
         env = self.env if self.hosts is None else self.hosts.env(split_hosts.DRIVER_HOST,
                                                                  self.env)
@@ -286,7 +286,7 @@ class Suite:
         """Deactivate the active managed nodes (plant first) and clean them up."""
         if self.lifecycle is None:
             return
-        from ..ros.lifecycle_client import LifecycleError
+        from ...ros.lifecycle_client import LifecycleError
 
         try:
             for node in reversed(self.active):
@@ -481,7 +481,7 @@ def foxglove_options(args):
     """
     if not args.foxglove:
         return None
-    from ..ros.foxglove_node import check_host, StartupError
+    from ...ros.foxglove_node import check_host, StartupError
 
     if getattr(args, 'split_hosts', False):
         raise ValueError('--foxglove with --split-hosts: the hosts are network namespaces, '
@@ -551,7 +551,7 @@ def summary(out: Path, wall: float, duration: float) -> str:
     """RMS tracking error per joint and messages per topic, from the bag."""
     import numpy as np
 
-    from ..bag.reader import read_bag
+    from ...bag.reader import read_bag
 
     rec = read_bag(out)
     lines = [f'recording: {out} ({rec.status}; read with {rec.reader})']

@@ -55,8 +55,8 @@ def run_one(run: dict, duration: float, divergence_limit: float) -> dict:
         diverged, status ('ok', 'diverged' or 'error'), error, wall_s, key.
 
     """
-    from ..core import fast
-    from ..core.simulation import run as run_logged
+    from ...core import fast
+    from ...core.simulation import run as run_logged
     t0 = time.perf_counter()
     row = {'case': run['case'], 'controller': run['controller'], **run['columns']}
     if run.get('variant') is not None:
@@ -85,7 +85,7 @@ def run_one(run: dict, duration: float, divergence_limit: float) -> dict:
 
 def _defaults():
     if 'config' not in _DEFAULTS:   # config/paper.yaml and cases.yaml once per process
-        from ..core.params import load_cases, load_config
+        from ...core.params import load_cases, load_config
         _DEFAULTS.update(config=load_config(), cases=load_cases())
     return _DEFAULTS['config'], _DEFAULTS['cases']
 
@@ -431,7 +431,7 @@ def spec_file(arg: str) -> Path:
     p = Path(arg)
     if p.is_file() or p.suffix:
         return p
-    from ..core.params import default_config_dir
+    from ...core.params import default_config_dir
     return default_config_dir() / 'studies' / f'{arg}.yaml'
 
 

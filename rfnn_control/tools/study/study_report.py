@@ -110,7 +110,7 @@ def axis_value(plan, row, path, section):
 
 def _paper_defaults(cache={}):   # noqa: B006 (a cache on purpose)
     if not cache:
-        from ..core.params import load_config
+        from ...core.params import load_config
         cache.update(load_config())
     return cache
 

@@ -22,8 +22,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ..core.params import (check, load_cases, load_config, NODES, ParameterError, SCHEMAS,
-                           validate)
+from ...core.params import (check, load_cases, load_config, NODES, ParameterError, SCHEMAS,
+                            validate)
 
 TOP_KEYS = ('name', 'description', 'duration', 'cases', 'controllers', 'grid', 'one_at_a_time',
             'variants',
