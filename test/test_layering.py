@@ -89,6 +89,35 @@ def test_nothing_below_the_tools_imports_them():
     assert violations(lambda n: not in_layer(n, 'tools'), lambda m: in_layer(m, 'tools')) == []
 
 
+TOOL_GROUPS = ('sim', 'bench', 'study', 'experiments')
+
+
+def test_tools_is_grouped_by_job_with_a_short_top_level():
+    top = [p.stem for p in (PACKAGE / 'tools').glob('*.py') if p.stem != '__init__']
+    groups = {p.parent.name for p in (PACKAGE / 'tools').glob('*/__init__.py')}
+    assert groups == set(TOOL_GROUPS) and len(top) <= 8, (sorted(groups), sorted(top))
+
+
+@pytest.mark.parametrize('group', ['sim', 'study', 'experiments'])
+def test_only_the_benchmarks_import_another_group_of_tools(group):
+    others = [g for g in TOOL_GROUPS if g != group]
+    assert violations(lambda n: in_layer(n, f'tools.{group}'),
+                      lambda m: in_layer(m, *(f'tools.{g}' for g in others))) == []
+
+
+def test_the_top_level_tools_import_no_group():
+    top = {f'rfnn_control.tools.{p.stem}' for p in (PACKAGE / 'tools').glob('*.py')}
+    assert violations(lambda n: n in top,
+                      lambda m: in_layer(m, *(f'tools.{g}' for g in TOOL_GROUPS))) == []
+
+
+@pytest.mark.parametrize('group', ['study', 'experiments'])
+def test_the_in_process_tools_never_import_ros(group):
+    # rfnn reproduce and rfnn study run on a laptop without a ROS install
+    assert violations(lambda n: in_layer(n, f'tools.{group}'),
+                      lambda m: is_ros(m) or in_layer(m, 'ros')) == []
+
+
 def test_the_checker_sees_a_forbidden_import(tmp_path):
     bad = tmp_path / 'rfnn_control' / 'core' / 'bad.py'
     bad.parent.mkdir(parents=True)
