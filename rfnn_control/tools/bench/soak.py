@@ -12,28 +12,12 @@ is asserted here (``rfnn bench --soak`` prints it).
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 import time
 
 from ..sim import suite as S
 from ... import interfaces
 from ...core import params as P
-
-
-def _proc_sample(pid: int):
-    """(RSS in kB, user+system CPU seconds) of a live process, or None."""
-    try:
-        rss = None
-        for line in Path(f'/proc/{pid}/status').read_text().splitlines():
-            if line.startswith('VmRSS:'):
-                rss = int(line.split()[1])
-                break
-        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-        cpu = (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-    except (OSError, ValueError, IndexError):
-        return None
-    return rss, cpu
 
 
 def _thirds(values):
@@ -43,6 +27,23 @@ def _thirds(values):
     a = values[: n // 3]
     b = values[n - n // 3:]
     return sum(a) / len(a), sum(b) / len(b)
+
+
+def _node_figures(ss) -> dict:
+    """RSS of the first against the last third and CPU, of one node's [(t, RSS kB, CPU s)]."""
+    rss = [s[1] for s in ss]
+    first, last = _thirds(rss)
+    dt = ss[-1][0] - ss[0][0] if len(ss) > 1 else math.nan
+    return {
+        'samples': len(ss),
+        'rss_kb_first_third': round(first),
+        'rss_kb_last_third': round(last),
+        'rss_growth_kb': round(last - first),
+        'rss_growth_pct': (round(100.0 * (last - first) / first, 2) if first else math.nan),
+        'rss_kb_max': max(rss),
+        'cpu_pct': (round(100.0 * (ss[-1][2] - ss[0][2]) / dt, 1) if dt and dt > 0
+                    else math.nan),
+    }
 
 
 def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | None = None,
@@ -87,57 +88,25 @@ def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | N
                      'real_time_factor': '1', 'duration': f'{duration:g}', 'soak': 'true',
                      'realtime_priority': str(S.DEFAULT_RT_PRIORITY)},
                     realtime_priority=S.DEFAULT_RT_PRIORITY)
-    samples = {}          # node -> [(wall s since start, rss kB, cpu s)]
-    crashes = []
     t0 = time.monotonic()
-    suite.start()
     try:
-        deadline = t0 + duration + 180.0      # start-up, shut-down: bounded
-        next_sample = t0
-        while True:
-            now = time.monotonic()
-            bad = suite.failed()
-            if bad is not None:
-                crashes.append({'node': bad[0], 'returncode': bad[1],
-                                'at_s': round(now - t0, 1), 'log': suite.log_tail(bad[0], 10)})
-                break
-            if suite.procs['plant_node'].poll() is not None:
-                break
-            if now > deadline:
-                crashes.append({'node': 'plant_node', 'returncode': None,
-                                'at_s': round(now - t0, 1), 'log': 'did not finish in time'})
-                break
-            # sampled from the first step on: start-up (imports, compiling) is not growth
-            if now >= next_sample and suite.progress[0] > 0:
-                next_sample = now + sample_period
-                for node, p in suite.procs.items():
-                    s = _proc_sample(p.pid)
-                    if s is not None:
-                        samples.setdefault(node, []).append((now - t0, *s))
-            time.sleep(0.1)
+        suite.start()
+        seen = suite.watch(timeout=duration + 180.0, sample_every=sample_period)
     finally:
         codes = suite.stop_all()
     wall = time.monotonic() - t0
+    crashes = []
+    if seen.failure is not None:
+        crashes.append({'node': seen.node, 'returncode': seen.returncode,
+                        'at_s': round(seen.at_s, 1),
+                        'log': (suite.log_tail(seen.node, 10) if seen.returncode is not None
+                                else seen.failure)})
     for node, rc in codes.items():
         if rc not in (0, None) and not any(c['node'] == node for c in crashes):
             crashes.append({'node': node, 'returncode': rc, 'at_s': 'exit', 'log': ''})
-
-    per_node = {}
-    for node, ss in samples.items():
-        rss = [s[1] for s in ss]
-        first, last = _thirds(rss)
-        dt = ss[-1][0] - ss[0][0] if len(ss) > 1 else math.nan
-        per_node[node] = {
-            'samples': len(ss),
-            'rss_kb_first_third': round(first),
-            'rss_kb_last_third': round(last),
-            'rss_growth_kb': round(last - first),
-            'rss_growth_pct': (round(100.0 * (last - first) / first, 2) if first
-                               else math.nan),
-            'rss_kb_max': max(rss),
-            'cpu_pct': (round(100.0 * (ss[-1][2] - ss[0][2]) / dt, 1) if dt and dt > 0
-                        else math.nan),
-        }
+    # from the first step on: start-up (imports, compiling) is not growth
+    per_node = {node: _node_figures([(t, rss, cpu) for t, k, cpu, rss, _ in rows if k > 0])
+                for node, rows in seen.samples.items() if any(r[1] > 0 for r in rows)}
 
     result = {'minutes': minutes, 'wall_s': round(wall, 1), 'out': str(out), 'crashes': crashes,
               'nodes': per_node}

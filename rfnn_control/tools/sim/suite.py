@@ -15,6 +15,7 @@ subscriptions too.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import math
 import os
 from pathlib import Path
@@ -178,6 +179,57 @@ def _ros_value(v) -> str:
     return str(v)
 
 
+def proc_sample(pid: int):
+    """
+    Return a live process's CPU time and memory, read from /proc (Linux).
+
+    Parameters
+    ----------
+    pid : int
+        The process.
+
+    Returns
+    -------
+    tuple or None
+        (user + system CPU seconds, RSS kB, peak RSS kB); None once the
+        process is gone.
+
+    """
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+        cpu = (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+        status = Path(f'/proc/{pid}/status').read_text()
+    except (OSError, ValueError, IndexError):
+        return None
+    kb = {ln.split(':')[0]: int(ln.split()[1]) for ln in status.splitlines()
+          if ln.startswith(('VmRSS:', 'VmHWM:'))}
+    return cpu, kb.get('VmRSS', 0), kb.get('VmHWM', 0)
+
+
+@dataclass
+class Watched:
+    """
+    What :meth:`Suite.watch` saw: how the run ended, and its processes' samples.
+
+    ``failure`` is None when the plant finished on its own; else it starts
+    with the node at fault (``node``, with its ``returncode`` if it exited).
+    ``at_s``: wall seconds from the start to the end of the watch.
+    ``samples``: node -> [(wall s since the start, plant step, CPU s, RSS kB,
+    peak RSS kB)], from :func:`proc_sample`.
+    """
+
+    failure: str | None = None
+    node: str | None = None
+    returncode: int | None = None
+    at_s: float = 0.0
+    samples: dict = field(default_factory=dict)
+
+    def fail(self, node, message, returncode=None):
+        """Return this watch, ended by ``node`` with ``message``."""
+        self.node, self.failure, self.returncode = node, message, returncode
+        return self
+
+
 class Suite:
     """The four node processes of one run."""
 
@@ -327,6 +379,71 @@ class Suite:
             rc = p.poll()
             if rc is not None and (node != 'plant_node' or rc != 0):
                 return node, rc
+        return None
+
+    def watch(self, timeout=None, startup_timeout=None, sample_every=None, on_tick=None,
+              tick=0.1) -> Watched:
+        """
+        Wait for the plant to finish, sampling every node's process meanwhile.
+
+        The one loop that watches a started suite: ``rfnn sim``, the bench
+        suite and the soak call it.
+
+        Parameters
+        ----------
+        timeout : float, optional
+            Wall seconds from the start that the whole run may take (None: no limit).
+        startup_timeout : float, optional
+            Wall seconds from the start until the plant's first step (None: no limit).
+        sample_every : float, optional
+            Wall seconds between :func:`proc_sample` of every node (None: no samples).
+        on_tick : callable, optional
+            Called with the suite on every look (a progress display).
+        tick : float, optional
+            Wall seconds between looks.
+
+        Returns
+        -------
+        Watched
+            How the run ended and the samples.
+
+        """
+        seen = Watched()
+        next_sample = self.started_at
+        while True:
+            now = time.monotonic()
+            seen.at_s = now - self.started_at
+            ended = self._ended(seen, timeout, startup_timeout)
+            if ended is not None:
+                return ended
+            if sample_every is not None and now >= next_sample:
+                next_sample = now + sample_every
+                for node, proc in self.procs.items():
+                    s = proc_sample(proc.pid)
+                    if s is not None:
+                        seen.samples.setdefault(node, []).append(
+                            (seen.at_s, self.progress[0], *s))
+            if on_tick is not None:
+                on_tick(self)
+            time.sleep(tick)
+
+    def _ended(self, seen, timeout, startup_timeout):
+        """Return ``seen``, ended, once the run is over or must stop; else None."""
+        bad = self.failed()
+        if bad is not None:
+            return seen.fail(bad[0], f'{bad[0]} exited early with code {bad[1]}', bad[1])
+        if self.procs['plant_node'].poll() is not None:
+            return seen
+        if timeout is not None and seen.at_s > timeout:
+            return seen.fail('plant_node', 'plant_node: the run did not finish within '
+                             f'{timeout:.0f} s')
+        if startup_timeout is not None and self.progress[0] == 0 and \
+                seen.at_s > startup_timeout:
+            viewer = (' or no Foxglove client subscribed'
+                      if '--wait-for-client' in (self.foxglove or ()) else '')
+            return seen.fail('plant_node', f'plant_node: the nodes did not find each other'
+                             f'{viewer} within {startup_timeout:g} s (plant_node waits for '
+                             f'{self.wait_spec()}); see the logs')
         return None
 
     def stop(self, node, timeout=10.0):
@@ -502,7 +619,7 @@ def foxglove_options(args):
 
 
 def _monitor(suite: Suite, args):
-    """Wait for the plant to finish; a message if something fails."""
+    """Wait for the plant to finish, showing the progress; a message if something fails."""
     bar = None
     if not args.quiet and sys.stderr.isatty():
         try:
@@ -510,38 +627,27 @@ def _monitor(suite: Suite, args):
             bar = tqdm(total=suite.progress[1], unit='step', file=sys.stderr, leave=False)
         except ImportError:
             bar = None
-    last_print = 0.0
+    last_print = [0.0]
+
+    def show(suite):
+        k, n, rate = suite.progress
+        now = time.monotonic()
+        url = suite.serving()
+        if url is not None:
+            print(f'rfnn sim: live view at {url} (Foxglove: Open connection > Foxglove '
+                  'WebSocket)' + ('; the plant waits for a client' if args.foxglove_wait
+                                  else ''), file=sys.stderr, flush=True)
+        if bar is not None:
+            bar.n = k
+            bar.set_postfix_str(f'{rate:.2f} sim s/wall s')
+            bar.refresh()
+        elif not args.quiet and now - last_print[0] > 2.0 and k > 0:
+            last_print[0] = now
+            print(f'rfnn sim: t = {k * suite.dt:.2f} / {n * suite.dt:.2f} s, '
+                  f'{rate:.2f} sim s per wall s', file=sys.stderr, flush=True)
+
     try:
-        while True:
-            time.sleep(0.1)
-            bad = suite.failed()
-            if bad is not None:
-                node, rc = bad
-                return f'{node} exited early with code {rc}'
-            k, n, rate = suite.progress
-            now = time.monotonic()
-            url = suite.serving()
-            if url is not None:
-                print(f'rfnn sim: live view at {url} (Foxglove: Open connection > Foxglove '
-                      'WebSocket)' + ('; the plant waits for a client' if args.foxglove_wait
-                                      else ''), file=sys.stderr, flush=True)
-            if k == 0 and now - suite.started_at > args.startup_timeout and \
-                    suite.procs['plant_node'].poll() is None:
-                waits = getattr(args, 'foxglove_wait', False)
-                viewer = ' or no Foxglove client subscribed' if waits else ''
-                return (f'plant_node: the nodes did not find each other{viewer} within '
-                        f'{args.startup_timeout:g} s (plant_node waits for '
-                        f'{suite.wait_spec()}); see the logs')
-            if bar is not None:
-                bar.n = k
-                bar.set_postfix_str(f'{rate:.2f} sim s/wall s')
-                bar.refresh()
-            elif not args.quiet and now - last_print > 2.0 and k > 0:
-                last_print = now
-                print(f'rfnn sim: t = {k * suite.dt:.2f} / {n * suite.dt:.2f} s, '
-                      f'{rate:.2f} sim s per wall s', file=sys.stderr, flush=True)
-            if suite.procs['plant_node'].poll() is not None:
-                return None
+        return suite.watch(startup_timeout=args.startup_timeout, on_tick=show).failure
     finally:
         if bar is not None:
             bar.close()
