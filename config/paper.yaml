@@ -53,7 +53,8 @@ plant_node:
     command_timeout: 5.0    # s (wall) a lockstep plant waits before failing
     watchdog_timeout: 0.05  # s (wall) without commands before the safe command (reported)
     hold_timeout: 0.003     # s (wall) free-running: a command applies at most this long
-                            # after it arrived, then the safe command (rfnn_control/transport.py)
+                            # after it arrived, then the safe command
+                            # (tools/experiments/transport.py)
     max_catch_up: 2.0       # free-running, behind the wall clock: steps at most this x real
                             # time until caught up (1 = never faster: the lag is dropped)
     safe_command: [0.0, 0.0]  # Nm applied by the watchdog (watchdog_action torque)

@@ -7,9 +7,10 @@
 # t_k (more under load), so it acts over part of [t_k, t_{k+1}] only and
 # sometimes a step or more later; a loaded host stalls the controller for
 # tens to hundreds of ms. Each setting below was chosen in the in-process
-# emulation of this transport (rfnn_control/transport.py, run_transport with
-# latencies 0-1.9 ms, the measured latency mix and 0.1-0.4 s stalls); the
-# numbers are in docs/performance.md, "Keeping the free-running loop stable".
+# emulation of this transport (rfnn_control/tools/experiments/transport.py,
+# run_transport with latencies 0-1.9 ms, the measured latency mix and 0.1-0.4 s
+# stalls); the numbers are in docs/performance.md, "Keeping the free-running
+# loop stable".
 plant_node:
   ros__parameters:
     lockstep: false

@@ -6,7 +6,7 @@
 # The command for state k acts on the plant 0.3-2 ms after t_k; without
 # compensation Lambda = 500 chatters at half a step of extra delay and diverges
 # at one (MODEL.md section 4). Chosen in the in-process emulation
-# (rfnn_control/tools/transport.py); the numbers and where the line is:
+# (rfnn_control/tools/experiments/transport.py); the numbers and where the line is:
 # docs/performance.md, "Holding the paper's gains free-running".
 # config/realtime.yaml stays the conservative preset (Lambda = 100) for a
 # loaded host whose command latency leaves the range below.
