@@ -111,6 +111,207 @@ def print_core(res: dict):
           f"reference {res['us_per_reference_sample']:.1f} us")
 
 
+def bench_suite_runs(out_dir: Path, realtime_s: float, lockstep_s: float,
+                     realtime_priority: int | None = None, params_file=None,
+                     hosts=None, bracket_round_trips: int = 0) -> dict:
+    """
+    Realtime and lockstep runs of the four processes, figures from bags and /proc.
+
+    ``hosts``: a bench_suite.KeptHosts, both runs over its namespace pair.
+
+    ``realtime_priority`` of the plant and controller in both runs (None: rfnn sim's default, 50).
+    ``params_file``: both runs with it instead of config/realtime.yaml (bench_suite.run_monitored).
+    ``bracket_round_trips``: also a floor ping-pong of this many round trips right
+    before and right after the lockstep run (``lockstep['floor_bracket']``; this
+    host's floor moves within a minute, and the ratio divides by their mean).
+    """
+    from . import bench_suite as B
+    from ..sim.suite import DEFAULT_RT_PRIORITY, default_domain_id
+    res = {}
+    prio = DEFAULT_RT_PRIORITY if realtime_priority is None else realtime_priority
+    for mode, dur, lockstep in (('realtime', realtime_s, False), ('lockstep', lockstep_s, True)):
+        out = out_dir / mode
+        bracket = []
+        if lockstep and bracket_round_trips:
+            bracket.append(_floor_round_trips(bracket_round_trips, prio, hosts))
+        print(f'{mode}: running the suite for {dur:g} simulated s ...', flush=True)
+        run = B.run_monitored(out, dur, lockstep, default_domain_id(), realtime_priority=prio,
+                              params_file=params_file, hosts=hosts)
+        if bracket:
+            bracket.append(_floor_round_trips(bracket_round_trips, prio, hosts))
+        fig = B.bag_figures(out)
+        fig['processes'] = B.process_figures(run['samples'])
+        fig['exit_codes'] = run['exit_codes']
+        fig['failure'] = run['failure']
+        fig['realtime_priority'] = prio
+        fig['params_file'] = None if params_file is None else str(params_file)
+        if lockstep and params_file is None:
+            fig['equals_in_process'] = B.lockstep_equals_in_process(out, dur)
+        if bracket:
+            fig['floor_bracket'] = {'before': bracket[0], 'after': bracket[1],
+                                    'round_trips_per_s': sum(bracket) / len(bracket)}
+        res[mode] = fig
+    return res
+
+
+def _floor_round_trips(n: int, prio: int, hosts) -> float:
+    """Round trips per second of a floor ping-pong of ``n`` round trips, now."""
+    from .bench_floor import measure_floor
+    pp = measure_floor(n, 10, 100, prio, hosts=getattr(hosts, 'hosts', hosts),
+                       paced=False)['ping_pong']
+    return pp['round_trips_per_s']
+
+
+def _pct(d, key):
+    v = d.get(key) or {}
+    return f"{v.get('median', float('nan')):.0f} / {v.get('p99', float('nan')):.0f}"
+
+
+def print_suite(res: dict):
+    rt, ls = res['realtime'], res['lockstep']
+    lat = rt['plant_latency_us']
+    rows = [
+        ('realtime /joint_states rate (target 1000 Hz ± 0.1 %)', f"{rt['rate_hz']:.2f} Hz"),
+        ('realtime period jitter |Δt − 1 ms|, median / p99 (target p99 < 250 µs)',
+         '{} / {} µs (plant, at publication); {} µs at the recorder'.format(
+             (rt.get('plant_period_jitter_us') or {}).get('p50'),
+             (rt.get('plant_period_jitter_us') or {}).get('p99'), _pct(rt, 'period_jitter_us'))),
+        ('SCHED_FIFO priority of plant and controller', str(rt.get('realtime_priority'))),
+        ('realtime command latency p50 / p99 (target p99 < 1 ms)',
+         f"{lat.get('p50')} / {lat.get('p99')} µs "
+         f"(plant-measured; mean {lat.get('mean')}, max {lat.get('max')})"),
+        ('realtime steps applying a command > 1 step old (target < 0.1 %)',
+         f"{100 * rt['stale_fraction']:.3f} %" if rt.get('stale_fraction') is not None else 'n/a'),
+        ('realtime tracking RMS joint 1 / 2 (realtime gains)',
+         '{:.2e} / {:.2e} rad'.format(*rt['tracking_rms_rad'])
+         + ('' if rt.get('stable') else '  — the loop DIVERGED (|q_d - q| > 0.05 rad)')),
+        ('lockstep tracking RMS joint 1 / 2 ('
+         + ('same parameters)' if rt.get('params_file') else "paper.yaml's gains)"),
+         '{:.2e} / {:.2e} rad'.format(*ls['tracking_rms_rad'])),
+        ('realtime / lockstep tracking RMS, joint 1 / 2 (target <= 2 with --realtime-params)',
+         '{:.2f} / {:.2f}'.format(*(a / b if b else float('nan') for a, b in
+                                    zip(rt['tracking_rms_rad'], ls['tracking_rms_rad'])))),
+        ('parameters on top of paper.yaml', rt.get('params_file') or 'config/realtime.yaml '
+         '(realtime; lockstep: paper.yaml)'),
+        ('lockstep sim s per wall s (target >= 1, aim 2)', f"{ls['sim_s_per_wall_s']:.2f}"),
+        ('lockstep equals in-process, to the bit', str(ls.get('equals_in_process'))),
+        ('lockstep: floor round trips/s right before / after the run',
+         '{:.0f} / {:.0f}'.format(ls['floor_bracket']['before'], ls['floor_bracket']['after'])
+         if ls.get('floor_bracket') else 'not measured'),
+        ('recorder: messages lost (realtime / lockstep)',
+         f"{rt['messages_lost']} / {ls['messages_lost']}"),
+        ('recorder: bytes per simulated s', f"{rt['bytes_per_sim_s'] / 1e6:.2f} MB"),
+    ]
+    for mode in ('realtime', 'lockstep'):
+        if res[mode].get('failure'):
+            rows.append((f'{mode} run ended early', res[mode]['failure'].replace('\n', ' ')[:160]))
+    for node, f in rt['processes'].items():
+        rows.append((f'realtime {node}: CPU share, peak RSS, RSS growth',
+                     f"{100 * f['cpu_share']:.0f} %, {f['peak_rss_mb']:.0f} MB, "
+                     f"{f['rss_growth_mb']:+.1f} MB"))
+    width = max(len(r[0]) for r in rows)
+    for name, value in rows:
+        print(f'  {name:<{width}}  {value}')
+
+
+SPLIT_ROWS = (
+    ('realtime /joint_states rate (Hz)', ('realtime', 'rate_hz'), '.2f'),
+    ('realtime command latency p50 (µs)', ('realtime', 'plant_latency_us', 'p50'), '.0f'),
+    ('realtime command latency p99 (µs)', ('realtime', 'plant_latency_us', 'p99'), '.0f'),
+    ('realtime plant period jitter p99 (µs)', ('realtime', 'plant_period_jitter_us', 'p99'),
+     '.0f'),
+    ('realtime stale-command steps (fraction)', ('realtime', 'stale_fraction'), '.2e'),
+    ('realtime tracking RMS joint 1 (rad)', ('realtime', 'tracking_rms_rad', 0), '.2e'),
+    ('realtime messages lost', ('realtime', 'messages_lost'), 'd'),
+    ('lockstep sim s per wall s', ('lockstep', 'sim_s_per_wall_s'), '.2f'),
+    ('lockstep equals in-process', ('lockstep', 'equals_in_process'), ''),
+    ('lockstep messages lost', ('lockstep', 'messages_lost'), 'd'),
+    ('floor round trip p50 (µs)', ('floor', 'ping_pong', 'round_trip_us', 'p50'), '.0f'),
+    ('floor round trip p99 (µs)', ('floor', 'ping_pong', 'round_trip_us', 'p99'), '.0f'),
+    ('floor round trips per s', ('floor', 'ping_pong', 'round_trips_per_s'), '.0f'),
+    ('floor publisher jitter p99 (µs)', ('floor', 'pacer', 'period_jitter_us', 'p99'), '.0f'),
+    ('latency p99 / floor round-trip p99', ('ratios', 'command_latency_p99', 'ratio'), '.2f'),
+    ('jitter p99 / floor publisher jitter p99', ('ratios', 'period_jitter_p99', 'ratio'), '.2f'),
+    ('lockstep steps per s / floor round trips per s',
+     ('ratios', 'lockstep_steps_per_s', 'ratio'), '.2f'),
+)
+
+
+def _pick(d, path):
+    for key in path:
+        try:
+            d = d[key]
+        except (KeyError, IndexError, TypeError):
+            return None
+    return d
+
+
+def _fmt(v, spec):
+    try:
+        return 'n/a' if v is None else format(v, spec)
+    except (TypeError, ValueError):
+        return str(v)
+
+
+def print_split(single: dict, split: dict):
+    """
+    Print the split-host figures beside the single-host ones, each against its floor.
+
+    Parameters
+    ----------
+    single, split : dict
+        ``{'floor', 'realtime', 'lockstep', 'ratios'}`` of one host and of the pair.
+
+    """
+    width = max(len(r[0]) for r in SPLIT_ROWS)
+    print(f"  {'':<{width}}  {'one host':>12}  {'split hosts':>12}")
+    for name, path, spec in SPLIT_ROWS:
+        print(f'  {name:<{width}}  {_fmt(_pick(single, path), spec):>12}  '
+              f'{_fmt(_pick(split, path), spec):>12}')
+
+
+def bench_split_hosts(args, bags: Path, prio: int) -> dict:
+    """
+    Measure the floor and the suite's runs across a namespace pair (rfnn sim --split-hosts).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``rfnn bench``'s options.
+    bags : Path
+        Where the split runs' bags go.
+    prio : int
+        SCHED_FIFO priority of the floor and the loop.
+
+    Returns
+    -------
+    dict
+        ``hosts`` (a description), ``floor``, ``realtime``, ``lockstep`` and
+        ``ratios_to_floor`` (to the floor across the pair).
+
+    """
+    from . import bench_floor as F
+    from ..sim import netns, split_hosts
+    from .bench_suite import KeptHosts
+    netns.remove_stale('rfnn')        # what a killed run left
+    hosts = split_hosts.SplitHosts(static_peers=args.static_peers)
+    try:
+        hosts.enter()                 # the lifecycle client runs in host B, as rfnn sim's
+        print(f'split hosts: {hosts.describe()}', flush=True)
+        res = {'hosts': hosts.describe(), 'static_peers': bool(args.static_peers)}
+        res['floor'] = F.measure_floor(args.floor_round_trips, args.floor_steps,
+                                       priority=prio, hosts=hosts)
+        F.print_floor(res['floor'])
+        res.update(bench_suite_runs(bags, args.realtime_duration, args.lockstep_duration,
+                                    args.realtime_priority, args.realtime_params,
+                                    hosts=KeptHosts(hosts),
+                                    bracket_round_trips=args.floor_round_trips))
+        res['ratios_to_floor'] = F.suite_ratios(res['floor'], res)
+    finally:
+        hosts.close()
+    return res
+
+
 class BenchError(Exception):
     """A benchmark cannot run as asked; the message says why (``rfnn bench`` exits 2)."""
 
@@ -136,25 +337,25 @@ def _floor(args, figures):
 
 
 def _suite(args, figures):
-    from . import bench_floor as F, bench_suite as S
+    from . import bench_floor as F
     bags = args.out or Path(time.strftime('runs/bench-%Y%m%d-%H%M%S'))
-    suite = figures['suite'] = S.bench_suite_runs(
+    suite = figures['suite'] = bench_suite_runs(
         bags, args.realtime_duration, args.lockstep_duration, args.realtime_priority,
         args.realtime_params, bracket_round_trips=args.floor_round_trips)
-    S.print_suite(suite)
+    print_suite(suite)
     suite['ratios_to_floor'] = F.suite_ratios(figures['floor'], suite)
     print('ratios to the floor measured in this run:')
     F.print_ratios(suite['ratios_to_floor'])
     if not args.split_hosts:
         return
     try:
-        sp = figures['split_hosts'] = S.bench_split_hosts(args, bags / 'split_hosts',
-                                                          _priority(args))
+        sp = figures['split_hosts'] = bench_split_hosts(args, bags / 'split_hosts',
+                                                        _priority(args))
     except (F.FloorError, RuntimeError, OSError) as exc:
         raise BenchError(f'--split-hosts: {exc}') from None
     print('split hosts beside one host (each ratio to its own floor):')
-    S.print_split(dict(suite, floor=figures['floor'], ratios=suite['ratios_to_floor']),
-                  dict(sp, ratios=sp['ratios_to_floor']))
+    print_split(dict(suite, floor=figures['floor'], ratios=suite['ratios_to_floor']),
+                dict(sp, ratios=sp['ratios_to_floor']))
 
 
 def _core_s(args) -> float:

@@ -296,7 +296,7 @@ def suite_ratios(floor: dict, suite: dict) -> dict:
     floor : dict
         :func:`measure_floor`'s result.
     suite : dict
-        ``bench_suite.bench_suite_runs``' result (``realtime``, ``lockstep``).
+        ``bench.bench_suite_runs``' result (``realtime``, ``lockstep``).
 
     Returns
     -------
