@@ -1,37 +1,34 @@
 """
-The paper's figures as plain functions of arrays (Figs.
-
-7-10 of Park & Han 2011).
+The paper's figures as plain functions of arrays (Figs. 7-10 of Park & Han 2011).
 
 Every function takes a ``data`` dict of signal name -> 1-D array in the naming
 of :class:`rfnn_control.simulation.SimResult` (``t``, ``q_1``, ``qref_1``,
 ``y1_1``, ``sigma0_hat_1``, ``z_1``, ``z_hat_1``, ``Tf_1``, ``Tf_hat_1``,
-``d_plus_hat_1``, ``u_1``, ``tau_1``, ``xref``, ``yref`` ...), so a bag
-(:func:`rfnn_control.analysis.report.recording_data`) and an in-process run
-(``SimResult.signals`` plus ``t``) draw the same panels. A signal that is
-absent or all-NaN leaves its panel with a "not recorded" note instead of
-failing. Figures are drawn on :class:`matplotlib.figure.Figure` objects (the
-Agg canvas; pyplot is never imported), so this works headless and in threads.
+``d_plus_hat_1``, ``u_1``, ``tau_d_1`` or ``cmd_1``, ``tau_1``, ``xref``,
+``yref`` ...), so a bag (:func:`rfnn_control.analysis.report.recording_data`)
+and an in-process run (``SimResult.signals`` plus ``t``) draw the same panels.
+Every figure follows :mod:`rfnn_control.analysis.style`: errors that span
+decades as log |e|, the torque (commanded and applied) under every error plot,
+and a panel whose signals are absent, zero or constant is not drawn: its
+reason is appended to the ``skipped`` list the caller passes, for the caption.
 """
 from __future__ import annotations
 
-from pathlib import Path
+import math
 
-from matplotlib.figure import Figure
 import numpy as np
 
+from . import style
+from .style import color, finish
+
 PANEL_LETTERS = 'abcdefghijkl'
-COLORS = ('tab:blue', 'tab:red', 'tab:green', 'tab:orange', 'tab:purple', 'tab:brown',
-          'tab:pink', 'tab:gray', 'tab:olive', 'tab:cyan')
+COLORS = style.COLORS
+TORQUE_KEY = 'solid: commanded τd, dashed: applied τ (after the deadzone)'
 
 
 def _get(data: dict, name: str):
     """Return the array for ``name`` if it holds any finite value, else None."""
-    a = data.get(name)
-    if a is None:
-        return None
-    a = np.asarray(a, dtype=float)
-    return a if a.size and np.isfinite(a).any() else None
+    return style.finite(data.get(name))
 
 
 def _time(data: dict):
@@ -55,68 +52,56 @@ def tracking_error(data: dict, joint: int):
     return _get(data, f'y1_{joint}')
 
 
+def commanded(data: dict, joint: int):
+    """Return τd of one joint: the published command, else the controller's signal."""
+    c = _get(data, f'cmd_{joint}')
+    return c if c is not None else _get(data, f'tau_d_{joint}')
+
+
 def forward_kinematics(L1: float, L2: float, q1, q2):
     """End-effector (x, y), vectorised; the convention of rfnn_control.dynamics."""
     q1, q2 = np.asarray(q1, dtype=float), np.asarray(q2, dtype=float)
     return L1 * np.cos(q1) + L2 * np.cos(q1 + q2), L1 * np.sin(q1) + L2 * np.sin(q1 + q2)
 
 
-def _missing(ax, what: str):
-    ax.text(0.5, 0.5, f'not recorded:\n{what}', ha='center', va='center',
-            transform=ax.transAxes, color='0.4', fontsize=9)
-
-
-EVENT_STYLES = (':', '-.', (0, (5, 2, 1, 2)), (0, (1, 3)))
-
-
-def _events(ax, events):
-    """Vertical lines at event instants [(t, label)]."""
-    for i, (t, label) in enumerate(events or ()):
-        ax.axvline(t, color='k', linestyle=EVENT_STYLES[i % len(EVENT_STYLES)], linewidth=1.0,
-                   label=label if label else None)
-
-
-def _finish(ax, title, xlabel='t (s)', ylabel=None, legend=True):
-    ax.set_title(title, fontsize=10)
-    if xlabel:
-        ax.set_xlabel(xlabel)
-    if ylabel:
-        ax.set_ylabel(ylabel)
-    ax.grid(True, alpha=0.3)
-    if legend and ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=7, loc='best')
+def _joints(drawn) -> str:
+    return 'joints 1 and 2' if len(drawn) == 2 else f'joint {drawn[0]}' if drawn else ''
 
 
 # -- panels (each draws on one Axes) ----------------------------------------------
 def panel_tracking(ax, data, joint: int, events=()):
+    """Draw q_j against q_dj."""
     t = _time(data)
     q, qr = _get(data, f'q_{joint}'), _get(data, f'qref_{joint}')
-    if q is None and qr is None:
-        _missing(ax, f'q_{joint}, qref_{joint}')
     if qr is not None:
         ax.plot(t, qr, '--', color='k', linewidth=1.0, label=f'$q_{{d{joint}}}$')
     if q is not None:
-        ax.plot(t, q, color=COLORS[joint - 1], linewidth=1.0, label=f'$q_{joint}$')
-    _events(ax, events)
-    _finish(ax, f'position tracking, joint {joint}', ylabel='rad')
+        ax.plot(t, q, color=color(joint - 1), linewidth=1.0, label=f'$q_{joint}$')
+    style.events(ax, events)
+    finish(ax, f'position tracking, joint {joint}', ylabel='rad')
 
 
 def panel_errors(ax, data, events=()):
+    """Draw y1 of both joints: log |y1| where it spans decades, else signed."""
     t = _time(data)
-    drawn = False
-    for j in (1, 2):
-        e = tracking_error(data, j)
-        if e is not None:
-            ax.plot(t, e, color=COLORS[j - 1], linewidth=1.0,
-                    label=f'$y_{{1,{j}}} = q_{{d{j}}} - q_{j}$')
-            drawn = True
-    if not drawn:
-        _missing(ax, 'q, qref (or y1)')
-    _events(ax, events)
-    _finish(ax, 'position-tracking errors', ylabel='rad')
+    es = {j: tracking_error(data, j) for j in (1, 2)}
+    es = {j: e for j, e in es.items() if e is not None}
+    log = style.spans_decades(*es.values())
+    for j, e in es.items():
+        kw = {'color': color(j - 1), 'label': f'joint {j}'}
+        if log:
+            style.plot_log_abs(ax, t, e, **kw)
+        else:
+            ax.plot(t, e, linewidth=1.0, **kw)
+    if log:
+        style.set_log_limits(ax, *es.values())
+    style.events(ax, events)
+    finish(ax, ('|position-tracking error| $|q_d - q|$' if log
+                else 'position-tracking error $q_d - q$'), ylabel='rad')
 
 
 def panel_cartesian(ax, data, L1: float = 1.0, L2: float = 0.8):
+    """Draw the end effector's path h(q) against the reference (x_d, y_d)."""
     xr, yr = _get(data, 'xref'), _get(data, 'yref')
     if xr is None:
         qr1, qr2 = _get(data, 'qref_1'), _get(data, 'qref_2')
@@ -127,169 +112,368 @@ def panel_cartesian(ax, data, L1: float = 1.0, L2: float = 0.8):
         ax.plot(xr, yr, '--', color='k', linewidth=1.0, label='reference $(x_d, y_d)$')
     if q1 is not None and q2 is not None:
         x, y = forward_kinematics(L1, L2, q1, q2)
-        ax.plot(x, y, color=COLORS[0], linewidth=1.0, label='end effector h(q)')
-        ax.plot(x[np.isfinite(x)][:1], y[np.isfinite(y)][:1], 'o', color=COLORS[0], markersize=4,
+        ax.plot(x, y, color=color(0), linewidth=1.0, label='end effector h(q)')
+        ax.plot(x[np.isfinite(x)][:1], y[np.isfinite(y)][:1], 'o', color=color(0), markersize=4,
                 label='start')
-    if xr is None and q1 is None:
-        _missing(ax, 'xref/yref and q')
     ax.set_aspect('equal', adjustable='datalim')
-    _finish(ax, f'Cartesian path (L1={L1:g} m, L2={L2:g} m)', xlabel='x (m)', ylabel='y (m)')
+    finish(ax, f'Cartesian path (L1={L1:g} m, L2={L2:g} m)', xlabel='x (m)', ylabel='y (m)',
+           legend='best')
 
 
 def panel_estimate(ax, data, base: str, label: str, true=None, events=(), unit=None):
-    """``base``_1 and ``base``_2 over time; ``true`` = (v1, v2) drawn dashed."""
+    """``base``_1 and ``base``_2 over time; ``true`` = (v1, v2) drawn dashed, same colour."""
     t = _time(data)
-    drawn = False
+    drawn = []
     for j in (1, 2):
         v = _get(data, f'{base}_{j}')
-        if v is not None:
-            ax.plot(t, v, color=COLORS[j - 1], linewidth=1.0, label=f'{label}$_{j}$')
-            drawn = True
+        if v is None:
+            continue
+        drawn.append(j)
+        ax.plot(t, v, color=color(j - 1), linewidth=1.0, label=f'joint {j}')
         tv = None if true is None else true[j - 1]
         if tv is not None and np.isfinite(tv):
-            ax.axhline(tv, color=COLORS[j - 1], linestyle='--', linewidth=0.8,
-                       label=f'true {label}$_{j}$ = {tv:.4g}')
-    if not drawn:
-        _missing(ax, f'{base}_1, {base}_2')
-    _events(ax, events)
-    _finish(ax, f'{label}$_1$ and {label}$_2$', ylabel=unit)
+            ax.axhline(tv, color=color(j - 1), linestyle='--', linewidth=0.8,
+                       label=f'true, joint {j}: {tv:.4g}')
+    style.events(ax, events)
+    finish(ax, f'{label}, {_joints(drawn)}', ylabel=unit)
 
 
 def panel_true_vs_hat(ax, data, true_base: str, hat_base: str, label: str, events=(), unit=None):
     """Draw the true ``true_base``_j against the estimate ``hat_base``_j (z vs ẑ, T_f vs T̂_f)."""
     t = _time(data)
-    drawn = False
+    drawn = []
     for j in (1, 2):
         v, h = _get(data, f'{true_base}_{j}'), _get(data, f'{hat_base}_{j}')
         if v is not None:
-            ax.plot(t, v, color=COLORS[j - 1], linewidth=1.2, label=f'{label}$_{j}$')
-            drawn = True
+            ax.plot(t, v, color=color(j - 1), linewidth=1.2, label=f'true, joint {j}')
         if h is not None:
-            ax.plot(t, h, '--', color=COLORS[j + 1], linewidth=1.0,
-                    label=f'estimate {label}$_{j}$')
-            drawn = True
-    if not drawn:
-        _missing(ax, f'{true_base}, {hat_base}')
-    elif _get(data, f'{true_base}_1') is None:
+            ax.plot(t, h, '--', color=color(j + 1), linewidth=1.0, label=f'estimate, joint {j}')
+        if v is not None or h is not None:
+            drawn.append(j)
+    if drawn and _get(data, f'{true_base}_{drawn[0]}') is None:
         ax.text(0.02, 0.02, f'true {true_base} not recorded', transform=ax.transAxes,
                 fontsize=7, color='0.4')
-    _events(ax, events)
-    _finish(ax, f'{label} and its estimate', ylabel=unit)
+    style.events(ax, events)
+    finish(ax, f'{label} and its estimate, {_joints(drawn)}', ylabel=unit)
 
 
 def panel_u_vs_tau(ax, data, joint: int = 1, events=(), label_prefix=''):
-    """u_j (the controller's desired torque) against τ_j (what reached the joint)."""
+    """u_j (the controller's output), τd_j (commanded) and τ_j (what reached the joint)."""
     t = _time(data)
-    u, tau = _get(data, f'u_{joint}'), _get(data, f'tau_{joint}')
+    u, cmd, tau = _get(data, f'u_{joint}'), commanded(data, joint), _get(data, f'tau_{joint}')
     if u is not None:
-        ax.plot(t, u, color=COLORS[0], linewidth=1.0, label=f'{label_prefix}$u_{joint}$')
+        ax.plot(t, u, color=color(0), linewidth=1.0, label=f'{label_prefix}$u_{joint}$')
+    if cmd is not None and (u is None or not np.allclose(cmd, u, equal_nan=True)):
+        ax.plot(t, cmd, color=color(2), linewidth=0.8,
+                label=f'{label_prefix}commanded $\\tau_{{d{joint}}}$')
     if tau is not None:
-        ax.plot(t, tau, '--', color=COLORS[1], linewidth=1.0,
-                label=f'{label_prefix}$\\tau_{joint}$')
-    if u is None and tau is None:
-        _missing(ax, f'u_{joint}, tau_{joint}')
-    _events(ax, events)
-    _finish(ax, f'$u_{joint}$ and $\\tau_{joint}$', ylabel='Nm')
+        ax.plot(t, tau, '--', color=color(1), linewidth=1.0,
+                label=f'{label_prefix}applied $\\tau_{joint}$')
+    style.events(ax, events)
+    finish(ax, f'torque, joint {joint}', ylabel='N·m')
 
 
-# -- figures ---------------------------------------------------------------------
-def _save(fig: Figure, path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    return path
+def _u_tau_missing(data, joint):
+    if all(x is None for x in (_get(data, f'u_{joint}'), commanded(data, joint),
+                               _get(data, f'tau_{joint}'))):
+        return f'u_{joint}, τd_{joint} and τ_{joint} are not recorded'
+    return None
+
+
+# -- Fig. 7 --------------------------------------------------------------------------
+def _fig7_panels(data, tp, L1, L2):
+    """(letter, reason it is skipped or None, draw(ax, events)) for the 12 panels."""
+    def est(base, label, unit):
+        return (lambda ax, ev: panel_estimate(ax, data, base, label, tp.get(base), ev, unit),
+                _skip_estimate(data, base, label))
+
+    def pair(true_base, hat_base, label, unit):
+        why = None
+        if all(_get(data, f'{b}_{j}') is None for b in (true_base, hat_base) for j in (1, 2)):
+            why = f'{label}: neither it nor its estimate is recorded'
+        return (lambda ax, ev: panel_true_vs_hat(ax, data, true_base, hat_base, label, ev, unit),
+                why)
+
+    def track(j):
+        why = (f'q_{j} and q_d{j} are not recorded'
+               if _get(data, f'q_{j}') is None and _get(data, f'qref_{j}') is None else None)
+        return lambda ax, ev: panel_tracking(ax, data, j, ev), why
+
+    no_e = all(tracking_error(data, j) is None for j in (1, 2))
+    no_path = _get(data, 'q_1') is None or _get(data, 'q_2') is None
+    specs = [track(1), track(2),
+             (lambda ax, ev: panel_errors(ax, data, ev),
+              'the tracking error: neither q and q_d nor y1 is recorded' if no_e else None),
+             (lambda ax, ev: panel_cartesian(ax, data, L1, L2),
+              'the Cartesian path: q is not recorded' if no_path else None),
+             est('sigma0_hat', r'$\hat\sigma_0$', 'N·m/rad'),
+             est('sigma3_hat', r'$\hat\sigma_3$', None),
+             est('sigma4_hat', r'$\hat\sigma_4$', 'N·m·s/rad'),
+             est('a_hat', r'$\hat a$', None),
+             pair('z', 'z_hat', '$z$', 'rad'),
+             pair('Tf', 'Tf_hat', '$T_f$', 'N·m'),
+             est('d_plus_hat', r'$\hat d^+$', 'N·m'),
+             (lambda ax, ev: panel_u_vs_tau(ax, data, 1, ev), _u_tau_missing(data, 1))]
+    return [(letter, why, draw) for letter, (draw, why) in zip(PANEL_LETTERS, specs)]
+
+
+def _skip_estimate(data, base, label):
+    """Why the panel of an estimate is not drawn: not recorded, or never moved from zero/start."""
+    plain = label.replace('$', '').replace('\\hat\\', '').replace('\\hat ', '')
+    reasons = [style.degenerate(data.get(f'{base}_{j}'), f'{plain} of joint {j}') for j in (1, 2)]
+    if all(r is not None for r in reasons):
+        return '; '.join(reasons) + ' (this controller does not adapt it)'
+    return None
 
 
 def fig7(data: dict, path, *, L1: float = 1.0, L2: float = 0.8, true_params: dict | None = None,
-         events=(), title: str | None = None) -> Path:
+         events=(), title: str | None = None, skipped: list | None = None):
     """
-    Fig.
+    Fig. 7 (a-l) for one run; panels with nothing to show are left out.
 
-    7 (a-l) for one run: tracking, errors, Cartesian path, σ̂0, σ̂3, σ̂4, â, z vs ẑ, T_f vs T̂_f,
-    d̂1+, u1 vs τ1.
+    Panels: (a, b) tracking, (c) errors (log |e| where they span decades), (d)
+    the Cartesian path, (e-h) σ̂0, σ̂3, σ̂4, â, (i) z vs ẑ, (j) T_f vs T̂_f, (k)
+    d̂+, (l) u1, commanded τd1 and applied τ1. The letters stay the paper's when
+    a panel is left out.
 
-    ``true_params`` = {"sigma0_hat": (v1, v2), "sigma3_hat": ..., "sigma4_hat": ...,
-    "a_hat": ..., "d_plus_hat": ...} draws the true values dashed (None entries
-    are skipped); ``events`` = [(t, label)] marks instants (Case III).
+    Parameters
+    ----------
+    data : dict
+        Signal name -> array (module docstring).
+    path : str or pathlib.Path
+        The PNG to write.
+    L1, L2 : float
+        Link lengths (m), for the Cartesian path.
+    true_params : dict, optional
+        {"sigma0_hat": (v1, v2), ...}: true values drawn dashed (None entries skipped).
+    events : sequence of (float, str)
+        Instants marked by vertical lines (Case III).
+    title : str, optional
+        The figure's title.
+    skipped : list, optional
+        Gets one "(letter) reason" per panel left out.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
     """
-    tp = true_params or {}
-    fig = Figure(figsize=(15, 17))
-    axes = fig.subplots(4, 3).ravel()
-    panel_tracking(axes[0], data, 1, events)
-    panel_tracking(axes[1], data, 2, events)
-    panel_errors(axes[2], data, events)
-    panel_cartesian(axes[3], data, L1, L2)
-    panel_estimate(axes[4], data, 'sigma0_hat', r'$\hat\sigma_0$', tp.get('sigma0_hat'), events,
-                   'Nm/rad')
-    panel_estimate(axes[5], data, 'sigma3_hat', r'$\hat\sigma_3$', tp.get('sigma3_hat'), events)
-    panel_estimate(axes[6], data, 'sigma4_hat', r'$\hat\sigma_4$', tp.get('sigma4_hat'), events,
-                   'Nm s/rad')
-    panel_estimate(axes[7], data, 'a_hat', r'$\hat a$', tp.get('a_hat'), events)
-    panel_true_vs_hat(axes[8], data, 'z', 'z_hat', '$z$', events, 'rad')
-    panel_true_vs_hat(axes[9], data, 'Tf', 'Tf_hat', '$T_f$', events, 'Nm')
-    dp = tp.get('d_plus_hat')
-    panel_estimate(axes[10], data, 'd_plus_hat', r'$\hat d^+$', dp, events, 'Nm')
-    panel_u_vs_tau(axes[11], data, 1, events)
-    for ax, letter in zip(axes, PANEL_LETTERS):
-        ax.set_title(f'({letter}) ' + ax.get_title(), fontsize=10)
-    if title:
-        fig.suptitle(title, fontsize=13)
-    # fixed spacing: tight_layout would double the (text-bound) drawing time
-    fig.subplots_adjust(left=0.06, right=0.985, bottom=0.04, top=0.95 if title else 0.97,
-                        hspace=0.32, wspace=0.28)
-    return _save(fig, path)
+    panels = _fig7_panels(data, true_params or {}, L1, L2)
+    shown = [(letter, draw) for letter, why, draw in panels if why is None]
+    if skipped is not None:
+        skipped += [f'({letter}) {why}' for letter, why, _ in panels if why is not None]
+    rows = max(1, math.ceil(len(shown) / 3))
+    fig, axes = style.new_figure(rows, 3, width=15, row_height=4.1, title=title)
+    for ax, (letter, draw) in zip(axes.ravel(), shown):
+        draw(ax, events)
+        style.letter(ax, letter)
+    style.hide_unused(axes, len(shown))
+    return style.save(fig, path)
 
 
-def fig_cartesian(data: dict, path, *, L1: float = 1.0, L2: float = 0.8, title=None) -> Path:
+def fig_cartesian(data: dict, path, *, L1: float = 1.0, L2: float = 0.8, title=None):
     """Fig. 7d alone: the end effector's path against the reference circle."""
-    fig = Figure(figsize=(6, 6))
-    ax = fig.subplots()
-    panel_cartesian(ax, data, L1, L2)
+    fig, axes = style.new_figure(1, 1, width=6, row_height=5.8)
+    panel_cartesian(axes[0, 0], data, L1, L2)
     if title:
-        ax.set_title(title)
-    fig.tight_layout()
-    return _save(fig, path)
+        axes[0, 0].set_title(title, fontsize=style.TITLE_SIZE)
+    return style.save(fig, path)
 
 
+# -- overlays of several runs -----------------------------------------------------------
 def fig_overlay(runs: dict, path, *, ylabels=('joint 1', 'joint 2'), unit='rad',
-                title=None, events=()) -> Path:
-    """Two stacked panels, one curve per run: ``runs`` = {label: (t, Y)} with Y of shape (N, 2)."""
-    fig = Figure(figsize=(10, 7))
-    axes = fig.subplots(2, 1, sharex=True)
-    for j, ax in enumerate(axes):
-        for i, (label, (t, y)) in enumerate(runs.items()):
-            y = np.asarray(y, dtype=float)
-            if y.ndim == 2 and y.shape[1] > j:
-                ax.plot(t, y[:, j], color=COLORS[i % len(COLORS)], linewidth=1.0, label=label)
-        _events(ax, events)
-        _finish(ax, ylabels[j], xlabel='t (s)' if j == 1 else None, ylabel=unit)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    return _save(fig, path)
+                title=None, events=(), skipped: list | None = None):
+    """
+    Two stacked panels, one curve per run: ``runs`` = {label: (t, Y)}, Y of shape (N, 2).
+
+    A run whose column is absent, zero or constant is left out of that panel (its
+    reason goes to ``skipped``); a figure with nothing to draw is not written.
+
+    Returns
+    -------
+    pathlib.Path or None
+        ``path``, or None when no run had anything to show.
+
+    """
+    keep = {}
+    for label, (t, y) in runs.items():
+        y = np.asarray(y, dtype=float).reshape(len(t), -1)
+        why = [style.degenerate(y[:, j] if y.shape[1] > j else None, f'joint {j + 1}')
+               for j in (0, 1)]
+        if all(why):
+            if skipped is not None:
+                skipped.append(f'{label}: ' + '; '.join(why))
+            continue
+        keep[label] = (t, y, why)
+    if not keep:
+        return None
+    fig, axes = style.new_figure(2, 1, sharex=True, row_height=3.2, title=title)
+    for j, ax in enumerate(axes[:, 0]):
+        for i, (label, (t, y, why)) in enumerate(keep.items()):
+            if why[j] is None:
+                ax.plot(t, y[:, j], color=color(i), linewidth=1.0, label=label)
+        style.events(ax, events)
+        finish(ax, ylabels[j], ylabel=unit)
+    style.label_time(axes)
+    return style.save(fig, path)
 
 
-def fig_errors_overlay(runs: dict, path, *, title='Position-tracking errors', events=()) -> Path:
-    """Fig. 8a-b / 9 / 10a-d style: ``runs`` = {label: (t, err)}, err of shape (N, 2)."""
-    return fig_overlay(runs, path, ylabels=('(a) tracking error of joint 1, $q_{d1} - q_1$',
-                                            '(b) tracking error of joint 2, $q_{d2} - q_2$'),
-                       unit='rad', title=title, events=events)
+def _torque_rows(torques):
+    """{label: (t, cmd (N, 2) or None, applied (N, 2) or None)} -> whether joint j has any."""
+    has = []
+    for j in (0, 1):
+        has.append(any(style.finite(None if a is None else np.asarray(a)[:, j]) is not None
+                       for _, c, ap in torques.values() for a in (c, ap)))
+    return has
 
 
-def fig_u_vs_tau(runs: dict, path, *, joint: int = 1, title=None, events=()) -> Path:
+def fig_errors_overlay(runs: dict, path, *, title='Position-tracking errors', events=(),
+                       torques: dict | None = None, letters: str = 'abcd',
+                       skipped: list | None = None):
+    """
+    Fig. 8a-b / 9 / 10a-d style errors, with the torque of each joint under them.
+
+    Parameters
+    ----------
+    runs : dict
+        {label: (t, err)}, err of shape (N, 2) (rad).
+    path : str or pathlib.Path
+        The PNG.
+    title : str
+        The figure's title.
+    events : sequence of (float, str)
+        Instants marked by vertical lines.
+    torques : dict, optional
+        {label: (t, commanded (N, 2) or None, applied (N, 2) or None)} (N·m): drawn
+        under the errors (commanded solid, applied dashed, the run's colour).
+    letters : str
+        The panel letters.
+    skipped : list, optional
+        Gets the reason a torque panel is left out.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    """
+    errs = [np.asarray(e, dtype=float) for _, e in runs.values()]
+    log = style.spans_decades(*errs)
+    has = _torque_rows(torques) if torques else [False, False]
+    if torques is not None and skipped is not None:
+        skipped += [f'torque of joint {j + 1}: not recorded in any run'
+                    for j in (0, 1) if not has[j]]
+    n = 2 + sum(has)
+    fig, axes = style.new_figure(n, 1, sharex=True, row_height=2.7, title=title)
+    axes = axes[:, 0]
+    one = len(runs) == 1        # one run: its name is in the title, no legend
+    for j in (0, 1):
+        ax = axes[j]
+        for i, (label, (t, e)) in enumerate(runs.items()):
+            e = np.asarray(e, dtype=float)
+            label = None if one else label
+            if log:
+                style.plot_log_abs(ax, t, e[:, j], color=color(i), label=label)
+            else:
+                ax.plot(t, e[:, j], color=color(i), linewidth=1.0, label=label)
+        if log:
+            style.set_log_limits(ax, *(e[:, j] for e in errs))
+        style.events(ax, events)
+        what = f'|q_{{d{j + 1}}} - q_{j + 1}|' if log else f'q_{{d{j + 1}}} - q_{j + 1}'
+        finish(ax, f'({letters[j]}) tracking error of joint {j + 1}, ${what}$', ylabel='rad')
+    row = 2
+    for j in (0, 1):
+        if has[j]:
+            _torque_panel(axes[row], torques, j, events,
+                          f'({letters[row]}) torque of joint {j + 1} ({TORQUE_KEY})')
+            row += 1
+    style.label_time(axes[:, None])
+    return style.save(fig, path)
+
+
+def _torque_panel(ax, torques, j, events, title):
+    one = len(torques) == 1
+    for i, (label, (t, cmd, applied)) in enumerate(torques.items()):
+        label = None if one else label
+        if cmd is not None:
+            ax.plot(t, np.asarray(cmd)[:, j], color=color(i), linewidth=0.9, label=label)
+        if applied is not None:
+            ax.plot(t, np.asarray(applied)[:, j], '--', color=color(i), linewidth=0.9,
+                    label=None if cmd is not None else label)
+    style.events(ax, events)
+    finish(ax, title, ylabel='N·m')
+
+
+def fig_u_vs_tau(runs: dict, path, *, joint: int = 1, title=None, events=()):
     """Fig. 8c-d style: one panel per run with u_j and τ_j; ``runs`` = {label: (t, u, tau)}."""
     n = max(1, len(runs))
-    fig = Figure(figsize=(10, 2.6 * n + 0.6))
-    axes = np.atleast_1d(fig.subplots(n, 1, sharex=True))
-    for ax, (label, (t, u, tau)) in zip(axes, runs.items()):
+    fig, axes = style.new_figure(n, 1, sharex=True, row_height=2.5, title=title)
+    for ax, (label, (t, u, tau)) in zip(axes[:, 0], runs.items()):
         panel_u_vs_tau(ax, {'t': t, f'u_{joint}': u, f'tau_{joint}': tau}, joint, events)
-        ax.set_title(f'{label}: ' + ax.get_title(), fontsize=10)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    return _save(fig, path)
+        ax.set_title(f'{label}: ' + ax.get_title(), fontsize=style.TITLE_SIZE)
+    style.label_time(axes)
+    return style.save(fig, path)
 
 
-__all__ = ['fig7', 'fig_cartesian', 'fig_errors_overlay', 'fig_overlay', 'fig_u_vs_tau',
-           'forward_kinematics', 'tracking_error', 'panel_tracking', 'panel_errors',
-           'panel_cartesian', 'panel_estimate', 'panel_true_vs_hat', 'panel_u_vs_tau']
+def fig_torque_spectrum(runs: dict, path, *, dt: float, transient: float = 0.5,
+                        split_hz: float = 50.0, title=None, skipped: list | None = None):
+    """
+    Chatter: the power spectrum of each run's commanded torque after the transient.
+
+    Parameters
+    ----------
+    runs : dict
+        {label: (t, commanded (N, 2))} (N·m).
+    path : str or pathlib.Path
+        The PNG.
+    dt : float
+        Sample period (s).
+    transient : float
+        Seconds left out at the start.
+    split_hz : float
+        The frequency above which power counts as chatter (a vertical line;
+        each legend entry gives the share of power above it).
+    title : str, optional
+        The figure's title.
+    skipped : list, optional
+        Gets the runs left out and why.
+
+    Returns
+    -------
+    pathlib.Path or None
+        ``path``, or None when no run has a torque record long enough.
+
+    """
+    from .metrics import power_spectrum
+    spectra = {}
+    for label, (t, cmd) in runs.items():
+        keep = np.asarray(t, dtype=float) >= transient
+        c = np.asarray(cmd, dtype=float)[keep]
+        per = [power_spectrum(c[:, j], dt) if len(c) >= 64 else None for j in (0, 1)]
+        if all(p is None for p in per):
+            if skipped is not None:
+                skipped.append(f'{label}: fewer than 64 samples after {transient:g} s')
+            continue
+        spectra[label] = per
+    if not spectra:
+        return None
+    fig, axes = style.new_figure(1, 2, width=12, row_height=3.8, title=title)
+    for j, ax in enumerate(axes[0]):
+        for i, (label, per) in enumerate(spectra.items()):
+            if per[j] is None:
+                continue
+            f, p = per[j]
+            share = float(p[f > split_hz].sum() / p.sum()) if p.sum() > 0 else math.nan
+            ax.loglog(f[1:], np.where(p[1:] > 0, p[1:], np.nan), color=color(i),
+                      linewidth=0.8, label=f'{label} ({100 * share:.2g} % above {split_hz:g} Hz)')
+        ax.axvline(split_hz, color='k', linestyle=':', linewidth=1.0)
+        finish(ax, f'commanded torque τd, joint {j + 1}, t ≥ {transient:g} s',
+               xlabel='frequency (Hz)', ylabel='power (N²·m²/Hz)', ncol=1)
+    return style.save(fig, path)
+
+
+__all__ = ['commanded', 'fig7', 'fig_cartesian', 'fig_errors_overlay', 'fig_overlay',
+           'fig_torque_spectrum', 'fig_u_vs_tau', 'forward_kinematics', 'tracking_error',
+           'panel_tracking', 'panel_errors', 'panel_cartesian', 'panel_estimate',
+           'panel_true_vs_hat', 'panel_u_vs_tau']

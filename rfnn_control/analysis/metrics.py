@@ -335,6 +335,14 @@ def true_state_data(data: dict) -> dict:
     return out
 
 
+def _peak_time(data, e, mask):
+    """Return the time (s) of the largest |e| within ``mask``, None if there is none."""
+    a = np.where(mask & np.isfinite(e), np.abs(e), -1.0)
+    if not a.size or a.max() < 0:
+        return None
+    return _f(np.asarray(data['t'], dtype=float)[int(np.argmax(a))])
+
+
 def _stats(x, mask):
     x = np.asarray(x, dtype=float)
     v = x[mask & np.isfinite(x)]
@@ -403,7 +411,8 @@ def _tracking_metrics(data, masks, L1, L2, computed, not_computed) -> dict:
         n = int(np.isfinite(e).sum())
         tracking[f'joint{j}'] = {'rms': _f(r), 'max_abs': _f(m), 'rms_after_transient': _f(ra),
                                  'max_abs_after_transient': _f(ma), 'samples': n,
-                                 'final': _f(e[np.isfinite(e)][-1]) if n else None}
+                                 'final': _f(e[np.isfinite(e)][-1]) if n else None,
+                                 'peak_after_transient_t_s': _peak_time(data, e, after)}
     if not tracking:
         not_computed['tracking error'] = ('needs q (/joint_states) and q_d '
                                           '(/reference/joint_trajectory), '
@@ -459,12 +468,85 @@ def _effort_metrics(data, masks, computed, not_computed) -> dict:
         if entry:
             entry['source'] = what
             effort[kind] = entry
+            if kind == 'commanded':
+                _chatter(entry, data, after)
     if effort:
         computed.append('control effort')
     else:
         not_computed['control effort'] = ('needs /effort_controller/commands or /joint_states '
                                           'effort')
     return effort
+
+
+CHATTER_HZ = 50.0   # torque power above this frequency is chatter (docs/analysis.md)
+
+
+def power_spectrum(x, dt: float):
+    """
+    Return the one-sided power spectral density of ``x`` with its mean removed.
+
+    A Hann window; NaN samples are left out (the record is taken as contiguous).
+
+    Parameters
+    ----------
+    x : array-like
+        The signal (e.g. N·m).
+    dt : float
+        Sample period (s).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (frequencies in Hz, power in x-units² per Hz).
+
+    """
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    w = np.hanning(len(x))
+    spec = np.fft.rfft((x - x.mean()) * w)
+    p = 2.0 * dt * np.abs(spec) ** 2 / np.sum(w ** 2)
+    return np.fft.rfftfreq(len(x), dt), p
+
+
+def high_frequency_share(x, dt: float, split_hz: float = CHATTER_HZ):
+    """
+    Return the share of ``x``'s power (mean removed) above ``split_hz``.
+
+    Parameters
+    ----------
+    x : array-like
+        The signal.
+    dt : float
+        Sample period (s).
+    split_hz : float
+        The frequency above which power counts.
+
+    Returns
+    -------
+    float or None
+        In [0, 1]; None for fewer than 64 samples or a constant signal.
+
+    """
+    x = np.asarray(x, dtype=float)
+    if np.isfinite(x).sum() < 64:
+        return None
+    f, p = power_spectrum(x, dt)
+    total = p[1:].sum()
+    return _f(p[f > split_hz].sum() / total) if total > 0 else None
+
+
+def _chatter(entry, data, after):
+    """Add the high-frequency share of the commanded torque after the transient."""
+    t = np.asarray(data['t'], dtype=float)
+    if len(t) < 2:
+        return
+    dt = float(np.median(np.diff(t)))
+    for j in (1, 2):
+        name = 'cmd' if figures._get(data, f'cmd_{j}') is not None else 'tau_d'
+        v = figures._get(data, f'{name}_{j}')
+        if f'joint{j}' in entry and v is not None:
+            entry[f'joint{j}']['hf_share_after_transient'] = high_frequency_share(v[after], dt)
+    entry['hf_split_hz'] = CHATTER_HZ
 
 
 def _estimate_metrics(data, masks, tp, controller, computed, not_computed) -> dict:
@@ -481,6 +563,7 @@ def _estimate_metrics(data, masks, tp, controller, computed, not_computed) -> di
                 adapted = variant[2] if base.startswith('d_') else variant[1]
                 if not adapted:
                     e['note'] = f'not adapted by {controller} (held at its initial value)'
+                    e['adapted'] = False
             estimates[f'{base}_{j}'] = e
     for hat, true, _ in ESTIMATED_STATES:
         for j in (1, 2):
@@ -501,10 +584,48 @@ def _parameter_estimate(v, after, tv) -> dict:
     late = after & np.isfinite(v)
     e = {'initial': _f(fin[0]), 'final': _f(fin[-1]), 'mean': _f(np.mean(fin)),
          'mean_after_transient': _f(np.mean(v[late])) if late.any() else None,
+         'max_excursion': _f(np.max(np.abs(fin - fin[0]))),
          'true': _f(tv) if tv is not None else 'unknown'}
     if tv is not None and tv != 0:
         e['final_relative_error'] = _f((fin[-1] - tv) / tv)
+    e['note'] = estimate_note(e)
     return e
+
+
+STILL = 0.02    # an estimate that never leaves ±2 % of its start "stays near its start"
+
+
+def estimate_note(e: dict) -> str:
+    """
+    Say in words what an estimated parameter did: stayed near its start, or moved.
+
+    Parameters
+    ----------
+    e : dict
+        ``initial``, ``final``, ``max_excursion`` and ``true`` (a number or why
+        not), as :func:`compute_metrics` gives them.
+
+    Returns
+    -------
+    str
+        One clause, e.g. "within 0.3 % of its start throughout; 20 % below the true value".
+
+    """
+    x0, x1, moved, tv = e['initial'], e['final'], e['max_excursion'], e['true']
+    if moved == 0:
+        words = f'never left its start ({x0:.4g})'
+    elif x0 and moved <= STILL * abs(x0):
+        words = f'within {100 * moved / abs(x0):.2g} % of its start throughout'
+    else:
+        words = f'moved from {x0:.4g} to {x1:.4g}'
+    if isinstance(tv, (int, float)):
+        if tv:
+            rel = (x1 - tv) / abs(tv)
+            words += (f'; ends {100 * abs(rel):.2g} % {"above" if rel > 0 else "below"} the '
+                      'true value' if abs(rel) >= 0.005 else '; ends at the true value')
+        else:
+            words += f'; true value 0, ends at {x1:.3g}'
+    return words
 
 
 def _state_estimate(h, tv, after) -> dict:
@@ -779,7 +900,10 @@ def diagnostics_summary(diags) -> dict | None:
                         series.setdefault(f'{name}/{key}', []).append(float(value))
                     except ValueError:
                         pass
-    latency = {k: {'last': _f(v[-1]), 'max': _f(max(v)), 'mean': _f(float(np.mean(v)))}
-               for k, v in series.items()}
+    latency = {}
+    for k, v in series.items():
+        ok = [x for x in v if math.isfinite(x)]    # the plant reports NaN before a first value
+        latency[k] = {'last': _f(v[-1]), 'max': _f(max(ok)) if ok else None,
+                      'mean': _f(float(np.mean(ok))) if ok else None, 'reports': len(ok)}
     return {'count': len(diags), 'last_status': last,
             'command_latency': latency or 'not reported (lockstep, or no latency keys)'}
