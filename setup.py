@@ -24,14 +24,13 @@ setup(
         (f'share/{PACKAGE}/urdf', glob('urdf/*.urdf')),
         (f'share/{PACKAGE}/foxglove', glob('foxglove/*.json')),
     ],
-    install_requires=['setuptools', 'numpy', 'numba', 'pyyaml', 'matplotlib', 'tqdm', 'mcap',
-                      'mcap-ros2-support', 'rosbags'],
+    install_requires=['setuptools', 'numpy', 'numba', 'pyyaml', 'matplotlib', 'tqdm', 'markdown',
+                      'mcap', 'mcap-ros2-support', 'rosbags'],
     zip_safe=True,
     maintainer='rfnn_control developers',
     maintainer_email='dev@rfnn.local',
     description='Backstepping + RFNN control of a two-link arm with friction and deadzone',
     license='Apache-2.0',
-    tests_require=['pytest'],
     entry_points={
         'console_scripts': [f'{n} = {PACKAGE}.ros.{n}:main' for n in NODES]
         + ['rfnn = rfnn_control.tools.cli:main',
