@@ -27,6 +27,16 @@ monte_carlo:
 report:
   - {kind: ecdf, metric: rms_after_1, title: 'ECDF of RMS y1, link 1, after 0.5 s'}
   - {kind: ecdf, metric: rms_after_2, title: 'ECDF of RMS y1, link 2, after 0.5 s'}
-  - {kind: win_rate, metric: rms_after_1, title: 'Paired win rate, link 1 (RMS after 0.5 s)'}
-  - {kind: win_rate, metric: rms_after_2, title: 'Paired win rate, link 2 (RMS after 0.5 s)'}
+  # pairs: the comparisons the report words with intervals (the paper's claims: each estimator
+  # helps; and the learning controllers against the model-based baseline)
+  - kind: win_rate
+    metric: rms_after_1
+    title: 'Paired win rate, link 1 (RMS after 0.5 s)'
+    pairs: [[RFNN_WFO, RFNN], [RFNN_WDO, RFNN], [RFNN_WDFO, RFNN_WFO], [RFNN_WDFO, RFNN_WDO],
+            [RFNN_WDFO, CT_LuGre]]
+  - kind: win_rate
+    metric: rms_after_2
+    title: 'Paired win rate, link 2 (RMS after 0.5 s)'
+    pairs: [[RFNN_WFO, RFNN], [RFNN_WDO, RFNN], [RFNN_WDFO, RFNN_WFO], [RFNN_WDFO, RFNN_WDO],
+            [RFNN_WDFO, CT_LuGre]]
   - {kind: divergence}

@@ -120,7 +120,8 @@ def panel_cartesian(ax, data, L1: float = 1.0, L2: float = 0.8):
            legend='best')
 
 
-def panel_estimate(ax, data, base: str, label: str, true=None, events=(), unit=None):
+def panel_estimate(ax, data, base: str, label: str, true=None, events=(), unit=None,
+                   title=None):
     """``base``_1 and ``base``_2 over time; ``true`` = (v1, v2) drawn dashed, same colour."""
     t = _time(data)
     drawn = []
@@ -129,32 +130,35 @@ def panel_estimate(ax, data, base: str, label: str, true=None, events=(), unit=N
         if v is None:
             continue
         drawn.append(j)
-        ax.plot(t, v, color=color(j - 1), linewidth=1.0, label=f'joint {j}')
+        who = f'joint {j}' if title is None else 'estimate'
+        ax.plot(t, v, color=color(j - 1), linewidth=1.0, label=who)
         tv = None if true is None else true[j - 1]
         if tv is not None and np.isfinite(tv):
             ax.axhline(tv, color=color(j - 1), linestyle='--', linewidth=0.8,
-                       label=f'true, joint {j}: {tv:.4g}')
+                       label=f"true{'' if title else f', joint {j}'}: {tv:.4g}")
     style.events(ax, events)
-    finish(ax, f'{label}, {_joints(drawn)}', ylabel=unit)
+    finish(ax, title or f'{label}, {_joints(drawn)}', ylabel=unit)
 
 
-def panel_true_vs_hat(ax, data, true_base: str, hat_base: str, label: str, events=(), unit=None):
+def panel_true_vs_hat(ax, data, true_base: str, hat_base: str, label: str, events=(), unit=None,
+                      title=None):
     """Draw the true ``true_base``_j against the estimate ``hat_base``_j (z vs ẑ, T_f vs T̂_f)."""
     t = _time(data)
     drawn = []
     for j in (1, 2):
         v, h = _get(data, f'{true_base}_{j}'), _get(data, f'{hat_base}_{j}')
+        who = '' if title else f', joint {j}'
         if v is not None:
-            ax.plot(t, v, color=color(j - 1), linewidth=1.2, label=f'true, joint {j}')
+            ax.plot(t, v, color=color(j - 1), linewidth=1.2, label=f'true{who}')
         if h is not None:
-            ax.plot(t, h, '--', color=color(j + 1), linewidth=1.0, label=f'estimate, joint {j}')
+            ax.plot(t, h, '--', color=color(j + 1), linewidth=1.0, label=f'estimate{who}')
         if v is not None or h is not None:
             drawn.append(j)
     if drawn and _get(data, f'{true_base}_{drawn[0]}') is None:
         ax.text(0.02, 0.02, f'true {true_base} not recorded', transform=ax.transAxes,
                 fontsize=7, color='0.4')
     style.events(ax, events)
-    finish(ax, f'{label} and its estimate, {_joints(drawn)}', ylabel=unit)
+    finish(ax, title or f'{label} and its estimate, {_joints(drawn)}', ylabel=unit)
 
 
 def panel_u_vs_tau(ax, data, joint: int = 1, events=(), label_prefix=''):

@@ -46,7 +46,8 @@ code{background:#f5f5f5;padding:0 .2em;font-size:.92em}
 figure{margin:1.2em 0 2em;padding:.6em;border:1px solid #e3e3e3;background:#fcfcfc}
 figure img{max-width:100%;height:auto;display:block;margin:0 auto}
 figcaption{margin-top:.5em;font-size:.92em}
-.paper{margin:.4em 0;font-size:.9em}
+table.paper{margin:0 0 .6em;font-size:.9em;width:100%}
+table.paper th{width:22%;background:#eef3fb}
 .skipped{color:#666;font-size:.88em}
 ul.findings li{margin:.35em 0}
 a.why{font-size:.85em;white-space:nowrap}
@@ -337,12 +338,10 @@ class Page:
         return self._md_figure(b, out_dir)
 
     def _md_figure(self, b: FigureBlock, out_dir):
-        L = []
+        L = [_paper_line(b.paper), ''] if b.paper else []
         if b.path is not None:
             rel = os.path.relpath(b.path, out_dir)
             L += [f'![{_alt(b)}]({rel})', '']
-        if b.paper:
-            L += [_paper_line(b.paper), '']
         if b.caption:
             L += [b.caption, '']
         if b.skipped:
@@ -494,14 +493,24 @@ def _html_table(b: Table) -> str:
             f'</table>{note}')
 
 
+def _html_paper(p: dict) -> str:
+    """Return the paper's figure number, its value and ours as a small two-column table."""
+    rows = [(p.get('figure') or 'paper', p.get('paper'))]
+    if p.get('ours'):
+        rows.append(('ours', p['ours']))
+    return ('<table class="paper">' + ''.join(
+        f'<tr><th>{_inline(a)}</th><td>{_inline(b) if b else ""}</td></tr>' for a, b in rows)
+        + '</table>')
+
+
 def _html_figure(b: FigureBlock) -> str:
     parts = ['<figure>']
+    if b.paper:
+        parts.append(_html_paper(b.paper))
     if b.path is not None:
         data = base64.b64encode(Path(b.path).read_bytes()).decode('ascii')
         parts.append(f'<img alt="{html.escape(_alt(b))}" src="data:image/png;base64,{data}">')
     cap = []
-    if b.paper:
-        cap.append(f'<div class="paper">{_inline(_paper_line(b.paper))}</div>')
     if b.caption:
         cap.append(_inline(b.caption))
     if b.skipped:

@@ -113,3 +113,27 @@ def win_rate_ci(a, b, *, n_boot: int = N_BOOT, level: float = LEVEL, seed=None) 
         return Interval(None, None, None, percent=True)
     boots = w[_indices(w.size, n_boot, seed)].mean(axis=1)
     return Interval(float(w.mean()), *_ci(boots, level), percent=True)
+
+
+def share_ci(flags, *, n_boot: int = N_BOOT, level: float = LEVEL, seed=None) -> Interval:
+    """
+    Return the share of true ``flags`` with its bootstrap interval (e.g. a divergence rate).
+
+    Parameters
+    ----------
+    flags : array-like of bool
+        One per run.
+    n_boot, level, seed
+        As :func:`median_ci`.
+
+    Returns
+    -------
+    page.Interval
+        A share in [0, 1] (``percent`` set).
+
+    """
+    f = np.asarray(flags, dtype=float)
+    if not f.size:
+        return Interval(None, None, None, percent=True)
+    boots = f[_indices(f.size, n_boot, seed)].mean(axis=1)
+    return Interval(float(f.mean()), *_ci(boots, level), percent=True)

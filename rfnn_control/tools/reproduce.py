@@ -20,20 +20,17 @@ import math
 import os
 from pathlib import Path
 import platform
-import sys
 
 import numpy as np
 
+from .progress import Progress
+from ..analysis.metrics import PAPER_TABLE3
 from ..core.params import BASELINES, default_config_dir, load_cases, load_config
 from ..core.simulation import rms, run as run_config, simulate, simulate_constrained
 
 CASES = ('I', 'II', 'III_i', 'III_ii')
 RFNN_CONTROLLERS = ('RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO')
 CONSTRAINED_CONTROLLERS = ('PD', 'RFNN', 'RFNN_WDFO')   # Fig. 13
-PAPER_TABLE3 = {  # Table 3, Case I: RMS joint tracking error (rad)
-    'RFNN': [3.0e-3, 2.62e-4], 'RFNN_WFO': [2.8e-3, 8.97e-6],
-    'RFNN_WDO': [3.72e-4, 2.62e-4], 'RFNN_WDFO': [1.73e-4, 2.93e-6],
-}
 DEFAULT_DURATION = 5.0
 BEYOND_CONTROLLERS = ('PD',) + RFNN_CONTROLLERS + BASELINES
 BEYOND_CONDITIONS = {   # name: parameter files loaded on top of config/paper.yaml
@@ -217,15 +214,13 @@ def run_matrix(cases=CASES, controllers=RFNN_CONTROLLERS, duration=DEFAULT_DURAT
     simulate('I', 'RFNN_WDFO', 0.002)
     if constrained:
         simulate_constrained('RFNN_WDFO', 0.002)
-    bar = _progress(len(jobs), progress)
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with Progress(len(jobs), 'reproduce: paper cases', 'runs', enabled=progress) as bar, \
+            ProcessPoolExecutor(max_workers=workers) as pool:
         for case, ctrl, summary, r in pool.map(_run_one, jobs):
             results[case][ctrl] = summary
             if keep is None or (case, ctrl) in keep:
                 kept[(case, ctrl)] = r
-            bar.update(1)
-            bar.set_postfix_str(f'{case} {ctrl}')
-    bar.close()
+            bar.update(1, note=f'{case} {ctrl}')
     return results, kept
 
 
@@ -285,12 +280,12 @@ def run_beyond(duration=DEFAULT_DURATION, workers=None, progress=True) -> dict:
     """
     jobs = [(c, k, duration) for c in BEYOND_CONDITIONS for k in BEYOND_CONTROLLERS]
     out = {c: {} for c in BEYOND_CONDITIONS}
-    bar = _progress(len(jobs), progress)
-    with ProcessPoolExecutor(max_workers=workers or min(len(jobs), os.cpu_count() or 1)) as pool:
+    workers = workers or min(len(jobs), os.cpu_count() or 1)
+    with Progress(len(jobs), 'reproduce: beyond the paper', 'runs', enabled=progress) as bar, \
+            ProcessPoolExecutor(max_workers=workers) as pool:
         for conditions, ctrl, summary in pool.map(_run_beyond, jobs):
             out[conditions][ctrl] = summary
-            bar.update(1)
-    bar.close()
+            bar.update(1, note=f'{conditions} {ctrl}')
     return out
 
 
@@ -370,36 +365,145 @@ def beyond_winners(beyond: dict) -> list:
     return out
 
 
-def _progress(total, enabled):
-    from tqdm import tqdm
-    return tqdm(total=total, desc='reproduce', unit='run', disable=not enabled,
-                file=sys.stderr, dynamic_ncols=True)
+def _rms_or_none(summary: dict, i: int):
+    v = summary['rms_rad'][i] if summary else None
+    return None if v is None else float(v)
+
+
+def _cell_rms(v) -> str:
+    return 'diverged' if v is None else f'{v:.3g}'
 
 
 def table3_markdown(case_i: dict) -> str:
-    """Table 3 with our numbers beside the paper's."""
+    """
+    Return Table 3 with our numbers beside the paper's.
+
+    The paper's "reduction" column is the RMS as a share of RFNN's (MODEL.md,
+    Table 3: RFNN_WFO's 93 % = 2.8e-3 / 3.0e-3); ours is computed the same way.
+
+    Parameters
+    ----------
+    case_i : dict
+        {controller: summary} of Case I.
+
+    Returns
+    -------
+    str
+        Markdown (a diverged run reads "diverged").
+
+    """
     lines = ['# Table 3: RMS joint-tracking error, unconstrained robot, Case I', '',
-             '| controller | link 1 ours (rad) | link 1 paper | reduction ours | reduction paper '
-             '| link 2 ours (rad) | link 2 paper | reduction ours | reduction paper |',
+             "% of RFNN = 100 · RMS / RMS of RFNN: the paper's \"reduction\" column "
+             "(its RFNN_WFO 93 % is an error 7 % below RFNN's).", '',
+             '| controller | link 1 ours (rad) | link 1 paper (rad) | link 1 % of RFNN, ours '
+             '| link 1 % of RFNN, paper | link 2 ours (rad) | link 2 paper (rad) '
+             '| link 2 % of RFNN, ours | link 2 % of RFNN, paper |',
              '|---|---|---|---|---|---|---|---|---|']
-    base = case_i['RFNN']['rms_rad']
-    pbase = PAPER_TABLE3['RFNN']
-    for name in RFNN_CONTROLLERS:
-        ours, paper = case_i[name]['rms_rad'], PAPER_TABLE3[name]
+    for name, row in table3_rows(case_i):
         cells = [name]
-        for i in range(2):
-            mine = math.nan if ours[i] is None else ours[i]
-            cells += [f'{mine:.3g}', f'{paper[i]:.3g}',
-                      f'{100 * _ratio(ours[i], base[i]):.0f} %',
-                      f'{100 * paper[i] / pbase[i]:.0f} %']
+        for link in row:
+            cells += [_cell_rms(link['ours']), f"{link['paper']:.3g}",
+                      _percent(link['ours_percent']), _percent(link['paper_percent'])]
         lines.append('| ' + ' | '.join(cells) + ' |')
-    lines += ['', 'Reduction = RMS / RMS of RFNN. Settings in results.json.']
+    lines += ['', 'Settings in results.json.']
     return '\n'.join(lines) + '\n'
+
+
+def _percent(p) -> str:
+    return '—' if p is None else f'{p:.0f} %'
+
+
+def table3_rows(case_i: dict) -> list:
+    """
+    Return Table 3's rows: per controller and link, ours and the paper's RMS and % of RFNN.
+
+    Parameters
+    ----------
+    case_i : dict
+        {controller: summary} of Case I.
+
+    Returns
+    -------
+    list of tuple
+        (controller, [link 1, link 2]) with ``ours``, ``paper`` (rad),
+        ``ours_percent``, ``paper_percent`` (None where a run diverged).
+
+    """
+    out = []
+    for name in RFNN_CONTROLLERS:
+        links = []
+        for i in range(2):
+            ours, base = _rms_or_none(case_i.get(name), i), _rms_or_none(case_i.get('RFNN'), i)
+            paper, pbase = PAPER_TABLE3[name][i], PAPER_TABLE3['RFNN'][i]
+            links.append({'ours': ours, 'paper': paper, 'paper_percent': 100 * paper / pbase,
+                          'ours_percent': (100 * ours / base if ours is not None and base
+                                           else None)})
+        out.append((name, links))
+    return out
 
 
 def _ratio(a, b):
     """Return a / b, or NaN when either is missing (a diverged run) or b is 0."""
     return a / b if a is not None and b else math.nan
+
+
+def _word(v, unit='rad') -> str:
+    return 'diverged' if v is None or not math.isfinite(v) else f'{v:.3g} {unit}'
+
+
+DOC_TABLE3 = 'model.md#results-against-the-paper-table-3-case-i'
+DOC_CONSTRAINED = 'model.md#5-constrained-robot-section-4-52-modelmd-7'
+DOC_BEYOND = 'model.md#results-rfnn-reproduce-beyond_papermd-resultsjson-beyond_paper'
+
+
+def targets(results: dict) -> list:
+    """
+    Check the issue's targets and word them (reported, never asserted).
+
+    Parameters
+    ----------
+    results : dict
+        {case: {controller: summary}} of a complete ``run_matrix``.
+
+    Returns
+    -------
+    list of tuple
+        (sentence, docs section that explains it); a diverged run reads "diverged".
+
+    """
+    c1 = results['I']
+    out = []
+    wdfo = [_rms_or_none(c1['RFNN_WDFO'], i) for i in range(2)]
+    for i, paper in enumerate(PAPER_TABLE3['RFNN_WDFO']):
+        ok = wdfo[i] is not None and wdfo[i] <= paper
+        ratio = f'; ratio {wdfo[i] / paper:.2g}' if wdfo[i] is not None else ''
+        out.append((f'RFNN_WDFO Case I link {i + 1}: {_word(wdfo[i])} vs paper {paper:.3g} '
+                    f"({'met' if ok else 'NOT met'}{ratio})", DOC_TABLE3))
+    l1 = [_rms_or_none(c1[n], 0) for n in RFNN_CONTROLLERS]
+    order = None not in l1 and all(a > b for a, b in zip(l1, l1[1:]))
+    out.append(('link 1 ordering RFNN > RFNN_WFO > RFNN_WDO > RFNN_WDFO: '
+                + ('holds' if order else 'does NOT hold')
+                + ' (' + ', '.join(_word(v, '').strip() for v in l1) + ')', DOC_TABLE3))
+    for fo, base in (('RFNN_WFO', 'RFNN'), ('RFNN_WDFO', 'RFNN_WDO')):
+        ratio = _ratio(_rms_or_none(c1[base], 1), _rms_or_none(c1[fo], 1))
+        out.append((f'link 2 friction observer {base} -> {fo}: error reduced {ratio:.3g}x '
+                    f"({'over' if ratio > 10 else 'NOT over'} an order of magnitude)",
+                    DOC_TABLE3))
+    for case in CASES[1:]:
+        r = [_rms_or_none(results[case]['RFNN_WDFO'], i) for i in range(2)]
+        rel = ', '.join(f'{_ratio(a, b):.2g}x' for a, b in zip(r, wdfo))
+        out.append((f'RFNN_WDFO Case {case}: {_word(r[0], "")}, {_word(r[1])} ({rel} Case I)'
+                    .replace(' ,', ','), DOC_TABLE3))
+    c = results.get('constrained')
+    if c and all(k in c for k in CONSTRAINED_CONTROLLERS):
+        e = {k: math.nan if c[k]['rms_m'] is None else c[k]['rms_m']
+             for k in CONSTRAINED_CONTROLLERS}
+        ok = e['RFNN_WDFO'] < e['RFNN'] and e['RFNN_WDFO'] < e['PD']
+        out.append(('constrained: RFNN_WDFO below PD and RFNN (Fig. 13): '
+                    + ('holds' if ok else 'does NOT hold') + ' ('
+                    + ', '.join(f'{k} {_word(v, "m")}' for k, v in e.items()) + ')',
+                    DOC_CONSTRAINED))
+    return out
 
 
 def targets_report(results: dict) -> list[str]:
@@ -414,38 +518,10 @@ def targets_report(results: dict) -> list[str]:
     Returns
     -------
     list of str
-        One line per target; a diverged run's numbers read "nan".
+        One line per target (:func:`targets`'s sentences).
 
     """
-    c1 = results['I']
-    out = []
-    wdfo = [math.nan if v is None else v for v in c1['RFNN_WDFO']['rms_rad']]
-    for i, paper in enumerate(PAPER_TABLE3['RFNN_WDFO']):
-        ok = wdfo[i] <= paper
-        out.append(f'RFNN_WDFO Case I link {i + 1}: {wdfo[i]:.3g} rad vs paper {paper:.3g} '
-                   f"({'met' if ok else 'NOT met'}; ratio {wdfo[i] / paper:.2g})")
-    l1 = [math.nan if v is None else v for v in (c1[n]['rms_rad'][0] for n in RFNN_CONTROLLERS)]
-    order = all(a > b for a, b in zip(l1, l1[1:]))
-    out.append('link 1 ordering RFNN > RFNN_WFO > RFNN_WDO > RFNN_WDFO: '
-               + ('holds' if order else 'does NOT hold')
-               + ' (' + ', '.join(f'{v:.3g}' for v in l1) + ')')
-    for fo, base in (('RFNN_WFO', 'RFNN'), ('RFNN_WDFO', 'RFNN_WDO')):
-        ratio = _ratio(c1[base]['rms_rad'][1], c1[fo]['rms_rad'][1])
-        out.append(f'link 2 friction observer {base} -> {fo}: error reduced {ratio:.3g}x '
-                   f"({'over' if ratio > 10 else 'NOT over'} an order of magnitude)")
-    for case in CASES[1:]:
-        r = [math.nan if v is None else v for v in results[case]['RFNN_WDFO']['rms_rad']]
-        out.append(f'RFNN_WDFO Case {case}: {r[0]:.3g}, {r[1]:.3g} rad '
-                   f'({_ratio(r[0], wdfo[0]):.2g}x, {_ratio(r[1], wdfo[1]):.2g}x Case I)')
-    c = results.get('constrained')
-    if c and all(k in c for k in CONSTRAINED_CONTROLLERS):
-        e = {k: math.nan if c[k]['rms_m'] is None else c[k]['rms_m']
-             for k in CONSTRAINED_CONTROLLERS}
-        ok = e['RFNN_WDFO'] < e['RFNN'] and e['RFNN_WDFO'] < e['PD']
-        out.append('constrained: RFNN_WDFO below PD and RFNN (Fig. 13): '
-                   + ('holds' if ok else 'does NOT hold') + ' ('
-                   + ', '.join(f'{k} {v:.3g} m' for k, v in e.items()) + ')')
-    return out
+    return [text for text, _ in targets(results)]
 
 
 def settings_record(duration, overrides) -> dict:
@@ -472,9 +548,9 @@ def settings_record(duration, overrides) -> dict:
             'python': platform.python_version(), 'numpy': np.__version__}
 
 
-def write_figures(out: Path, kept: dict, duration: float) -> list[str]:
+def write_figures(out: Path, kept: dict, duration: float, progress: bool = True) -> list:
     """
-    Write Fig. 1, 7, 8, 9, 10 as PNG.
+    Write Fig. 1, 7, 8, 9, 10, 12, 13 as PNG.
 
     Parameters
     ----------
@@ -484,15 +560,91 @@ def write_figures(out: Path, kept: dict, duration: float) -> list[str]:
         {(case, controller): SimResult} from ``run_matrix``.
     duration : float
         Simulated seconds per run.
+    progress : bool
+        Show which figures are being drawn.
 
     Returns
     -------
-    list of str
-        The file names written.
+    list of dict
+        Per figure: ``file``, the paper's figure number, caption, the paper's value
+        and ours (:func:`rfnn_control.analysis.paper_figures.write_all`).
 
     """
     from ..analysis import paper_figures
-    return paper_figures.write_all(out, kept, duration)
+    with Progress(1 + len(paper_figures.FIGURE_GROUPS), 'reproduce: figures', 'groups',
+                  enabled=progress) as bar:
+        return paper_figures.write_all(out, kept, duration,
+                                       progress=lambda name: bar.update(1, note=name))
+
+
+def reproduce_page(doc: dict, figs: list, out: Path):
+    """
+    Return the page of a reproduction: findings, Table 3, each figure beside the paper's.
+
+    Parameters
+    ----------
+    doc : dict
+        results.json's content.
+    figs : list of dict
+        :func:`write_figures`' records (empty: no figures).
+    out : pathlib.Path
+        The directory the figures are in.
+
+    Returns
+    -------
+    rfnn_control.analysis.page.Page
+        Written as report.md and report.html.
+
+    """
+    from ..analysis.page import Column, Finding, Page, Table
+    page = Page('Reproduction of Park & Han (2011): Table 3 and Figs. 1, 7–10, 12, 13')
+    st = doc['settings']
+    page.text(f"In-process runs of {st['duration_s']:g} s each, parameters "
+              f"`{st['config_file']}`, controller seed {st['seed']}; Python {st['python']}, "
+              f"numpy {st['numpy']}. Every number below is in results.json.")
+    found = [Finding(t, ref) for t, ref in (targets(doc['cases']) if 'targets' in doc else [])]
+    if 'beyond_paper' in doc:
+        found += [Finding(t, DOC_BEYOND) for t in beyond_winners(doc['beyond_paper'])]
+    page.findings(found)
+    if 'I' in doc['cases'] and set(RFNN_CONTROLLERS) <= set(doc['cases']['I']):
+        page.table(Table("Table 3: RMS joint-tracking error, Case I, ours beside the paper's", [
+            Column('controller'), Column('link 1, ours', 'rad'), Column('link 1, paper', 'rad'),
+            Column("link 1, % of RFNN's: ours / paper"), Column('link 2, ours', 'rad'),
+            Column('link 2, paper', 'rad'), Column("link 2, % of RFNN's: ours / paper")],
+            [[name, *[v for link in row for v in (
+                _cell_rms(link['ours']), link['paper'],
+                f"{_percent(link['ours_percent'])} / {_percent(link['paper_percent'])}")]]
+             for name, row in table3_rows(doc['cases']['I'])],
+            "% of RFNN's = 100 · RMS / RMS of RFNN: the paper's \"reduction\" column (its "
+            "RFNN_WFO 93 % on link 1 is an error 7 % below RFNN's)."))
+    page.table(_cases_table(doc['cases']))
+    if figs:
+        page.heading("Figures, each beside the paper's")
+    for f in figs:
+        page.figure(out / f['file'] if f['file'] else None, f['caption'],
+                    skipped=f.get('skipped', ()),
+                    paper={'figure': f"the paper's {f['paper_figure']}", 'paper': f['paper'],
+                           'ours': f['ours']})
+    if 'beyond_paper' in doc:
+        page.heading('Beyond the paper (not in Park & Han 2011)')
+        page.text(beyond_markdown(doc['beyond_paper'], st['config']['plant_node']['dt'])
+                  .split('\n', 2)[2])
+    return page
+
+
+def _cases_table(cases: dict):
+    from ..analysis.page import Column, Table
+    rows = []
+    for case, runs in cases.items():
+        for ctrl, sm in runs.items():
+            r = sm['rms_rad']
+            rows.append([case, ctrl, _cell_rms(r[0]), _cell_rms(r[1]),
+                         _cell_rms(sm.get('rms_m')) if 'rms_m' in sm else '—',
+                         'yes' if sm['diverged'] else 'no'])
+    return Table('Every run: RMS over the whole run', [
+        Column('case'), Column('controller'), Column('link 1', 'rad'), Column('link 2', 'rad'),
+        Column('along the line (constrained)', 'm'), Column('diverged')], rows,
+        '— : not a constrained run.')
 
 
 def add_arguments(name, p):
@@ -534,13 +686,18 @@ def run(name, args) -> int:
         (out / 'beyond_paper.md').write_text(
             beyond_markdown(doc['beyond_paper'], doc['settings']['config']['plant_node']['dt']))
     write_results(out / 'results.json', doc)
-    figures = [] if args.no_figures else write_figures(out, kept, args.duration)
+    figs = ([] if args.no_figures
+            else write_figures(out, kept, args.duration, not args.no_progress))
+    pages = reproduce_page(doc, figs, out).write(out, 'report')
     print(f"wrote {out / 'results.json'}" + (f", {out / 'table3.md'}" if complete else '')
           + ('' if args.no_beyond else f", {out / 'beyond_paper.md'}"))
-    for f in figures:
-        print(f'wrote {out / f}')
+    for f in figs:
+        if f['file']:
+            print(f"wrote {out / f['file']}")
     for line in doc.get('targets', []):
         print('  ' + line)
     for line in [] if args.no_beyond else beyond_winners(doc['beyond_paper']):
         print('  ' + line)
+    print(f"report: {pages['md']}")
+    print(f"page: {pages['html']}")
     return 0

@@ -24,6 +24,7 @@ import platform
 import sys
 import time
 
+from .progress import Progress
 from .study_spec import load_spec, resolve, resolve_config, run_key, SpecError
 
 METRICS = ('rms_1', 'rms_2', 'max_abs_1', 'max_abs_2', 'rms_after_1', 'rms_after_2',
@@ -299,7 +300,6 @@ def execute(plan, out: Path, client, batch: int | None = None, progress: bool = 
 
     """
     from distributed import as_completed
-    from tqdm import tqdm
     jpath = out / 'journal.jsonl'
     _repair(jpath)
     done = read_journal(jpath)
@@ -315,8 +315,7 @@ def execute(plan, out: Path, client, batch: int | None = None, progress: bool = 
                              key=f'rfnn-study-{plan.name}-{b[0]["key"]}-{len(b)}', pure=False)
                for b in slim]
     sizes = {f.key: len(b) for f, b in zip(futures, slim)}
-    bar = tqdm(total=len(todo), unit='run', disable=not progress or None, smoothing=0.05,
-               dynamic_ncols=True)
+    bar = Progress(len(todo), f'study {plan.name}', 'runs', enabled=progress)
     try:
         with open(jpath, 'a', encoding='utf-8') as journal:
             for fut in as_completed(futures):
@@ -480,7 +479,7 @@ def _run_locked(plan, out, args, path) -> int:
     n_bad = sum(r['status'] != 'ok' for r in rows)
     print(f'{len(rows)} of {len(plan.runs)} runs in {out} ({info["ran"]} ran now in '
           f'{info["wall_s"]:.1f} s, {info["already_done"]} were done; {n_bad} diverged or '
-          f'failed); report: {out / "report.md"}')
+          f'failed); report: {out / "report.md"}, page: {out / "report.html"}')
     if info['interrupted'] or len(rows) < len(plan.runs):
         print(f'rfnn study: incomplete ({info["interrupted"] or "runs lost"}): {len(rows)} of '
               f'{len(plan.runs)} runs are in {out}; rerun the same command (or add --resume, '

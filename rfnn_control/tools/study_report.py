@@ -1,12 +1,18 @@
 """
-report.md of a study: a summary table and the figure sections its spec asks for.
+The report of a study: report.md and report.html with findings, intervals and figures.
 
 A spec's ``report`` list names sections (docs/studies.md): ``ratio_heatmap``
 (metric of one controller over another's across two swept paths, with the
 contour where the ratio passes a threshold), ``ecdf`` (per controller),
 ``win_rate`` (paired: same case, grid point, draw and seed), ``divergence``
-and ``sweep`` (a metric against one swept path, per controller). Figures are
-PNGs beside report.md (matplotlib, Agg).
+and ``sweep`` (a metric against one swept path, per controller). Every
+section adds its figure (drawn in the one style of
+:mod:`rfnn_control.analysis.style`; a figure of nothing is not drawn, a line
+says why), its table (units, and bootstrap 95 % intervals where the numbers
+are samples: :mod:`rfnn_control.analysis.stats`) and the findings its table
+holds, each sentence made from those numbers. The page is
+:class:`rfnn_control.analysis.page.Page`: the same blocks as Markdown and as
+one self-contained HTML file.
 """
 from __future__ import annotations
 
@@ -16,12 +22,25 @@ from pathlib import Path
 
 import numpy as np
 
+from ..analysis import stats, style
+from ..analysis.page import Column, Finding, Page, Table
+
 PAIR_FIELDS = ('case', 'variant', 'draw', 'seed')
+DOC_STUDY = 'studies.md#report-sections'
+DOC_INTERVALS = 'studies.md#intervals'
+DECIDED = 0.9          # a paired win rate at or above this (CI low above 0.85) is a finding
+UNITS = {'rms': 'rad', 'max_abs': 'rad', 'rms_effort': 'N·m'}
+
+
+def unit_of(metric: str) -> str:
+    """Return a row metric's unit ('rms_after_2' -> 'rad', 'rms_effort_1' -> 'N·m')."""
+    base = metric.rstrip('_0123456789').replace('_after', '')
+    return UNITS.get(base, '')
 
 
 def write_report(plan, rows: list, out: Path, meta: dict):
     """
-    Write DIR/report.md and its figures.
+    Write DIR/report.md, DIR/report.html and their figures.
 
     Parameters
     ----------
@@ -34,25 +53,37 @@ def write_report(plan, rows: list, out: Path, meta: dict):
     meta : dict
         study.json's content (counts, versions).
 
+    Returns
+    -------
+    dict
+        {'md': path, 'html': path}.
+
     """
-    import matplotlib
-    matplotlib.use('Agg')
-    lines = [f'# Study {plan.name}', '']
+    page = Page(f'Study {plan.name}')
     if plan.spec.get('description'):
-        lines += [str(plan.spec['description']).strip(), '']
-    lines += [f"{meta['rows']} of {meta['runs']} runs x {plan.duration:g} s "
+        page.text(str(plan.spec['description']).strip())
+    page.text(f"{meta['rows']} of {meta['runs']} runs x {plan.duration:g} s "
               f"({'complete' if meta['complete'] else 'INCOMPLETE: rerun to finish'}); "
-              f"status {meta['status_counts']}; engine {meta['engine']}; "
-              f"rfnn_control {meta['versions'].get('rfnn_control')}.", '']
-    lines += _summary(plan, rows)
+              f"status {_counts(meta['status_counts'])}; engine {meta['engine']}; "
+              f"rfnn_control {meta['versions'].get('rfnn_control')}. Intervals: bootstrap 95 % "
+              f'({stats.N_BOOT} resamples, seed {stats.SEED}); a run that diverged or failed '
+              'counts as +inf (it lost).')
+    body = Page('sections')      # the sections' blocks, placed after the findings
+    findings = _summary(plan, rows, body)
     for i, section in enumerate(plan.spec.get('report') or []):
         kind = section.get('kind')
         fn = SECTIONS.get(kind)
         if fn is None:
-            lines += [f'(unknown report section kind {kind!r}; known: {sorted(SECTIONS)})', '']
+            body.text(f'(unknown report section kind {kind!r}; known: {sorted(SECTIONS)})')
             continue
-        lines += fn(plan, rows, out, section, f'fig{i + 1:02d}')
-    (out / 'report.md').write_text('\n'.join(lines) + '\n', encoding='utf-8')
+        findings += fn(plan, rows, out, section, f'fig{i + 1:02d}', body)
+    page.findings(findings)
+    page.blocks += body.blocks
+    return page.write(out, 'report')
+
+
+def _counts(c: dict) -> str:
+    return ', '.join(f'{v} {k}' for k, v in sorted(c.items())) or 'no runs'
 
 
 def _tick(v):
@@ -75,24 +106,39 @@ def _groups(rows, keys):
     return g
 
 
-def _summary(plan, rows):
+def _label(key) -> str:
+    return ' '.join(str(c) for c in key if c is not None)
+
+
+def _metric(r, metric):
+    """Return a run's metric, +inf when it diverged or failed (it lost)."""
+    return r[metric] if r['status'] == 'ok' and not math.isnan(r[metric]) else math.inf
+
+
+def _summary(plan, rows, body):
     keys = ['case', 'controller'] + (['variant'] if plan.has_variants else [])
-    out = ['## Summary', '', '| ' + ' | '.join(keys) + ' | runs | diverged | failed | '
-           'median RMS y1 link 1 / 2 (rad) | after 0.5 s |', '|' + ' --- |' * (len(keys) + 5)]
+    table = []
     for k, rs in _groups(rows, keys).items():
         div = sum(r['status'] == 'diverged' for r in rs)
         err = sum(r['status'] == 'error' for r in rs)
-        ok = [r for r in rs if r['status'] == 'ok']
-        out.append('| ' + ' | '.join(map(str, k)) + f' | {len(rs)} | {div} | {err} | '
-                   f"{_fmt(_median([r['rms_1'] for r in ok]))} / "
-                   f"{_fmt(_median([r['rms_2'] for r in ok]))} | "
-                   f"{_fmt(_median([r['rms_after_1'] for r in ok]))} / "
-                   f"{_fmt(_median([r['rms_after_2'] for r in ok]))} |")
+        table.append([*map(str, k), len(rs), div, err,
+                      *(stats.median_ci([_metric(r, m) for r in rs])
+                        for m in ('rms_1', 'rms_2', 'rms_after_1', 'rms_after_2'))])
+    body.heading('Summary')
+    body.table(Table(
+        'Median RMS tracking error per group, with bootstrap 95 % intervals',
+        [Column(k) for k in keys] + [Column('runs', fmt='d'), Column('diverged', fmt='d'),
+                                     Column('failed', fmt='d'),
+                                     Column('median RMS y1, link 1', 'rad'),
+                                     Column('link 2', 'rad'),
+                                     Column('after 0.5 s, link 1', 'rad'),
+                                     Column('after 0.5 s, link 2', 'rad')], table,
+        'inf: over half the runs of the group diverged or failed.'))
     errors = collections.Counter(r['error'] for r in rows if r['status'] == 'error')
     if errors:
-        out += ['', 'Failed runs (error: count):', '']
-        out += [f'- `{e[:200]}`: {n}' for e, n in errors.most_common(5)]
-    return out + ['']
+        body.text('Failed runs (error: count):\n\n'
+                  + '\n'.join(f'- `{e[:200]}`: {n}' for e, n in errors.most_common(5)))
+    return []
 
 
 def axis_value(plan, row, path, section):
@@ -115,65 +161,77 @@ def _paper_defaults(cache={}):   # noqa: B006 (a cache on purpose)
     return cache
 
 
-def _metric(r, metric):
-    """Return a run's metric, +inf when it diverged or failed (it lost)."""
-    return r[metric] if r['status'] == 'ok' and not math.isnan(r[metric]) else math.inf
-
-
-def _ratio_heatmap(plan, rows, out, s, tag):
-    import matplotlib.pyplot as plt
+# -- ratio heat map ------------------------------------------------------------------------
+def _ratio_grid(plan, rs, s):
     x, y, num, den = s['x'], s['y'], s['numerator'], s['denominator']
+    metric = s.get('metric', 'rms_after_2')
+    xo, yo = {**s, 'as_factor': s.get('x_factor')}, {**s, 'as_factor': s.get('y_factor')}
+    xs = sorted({axis_value(plan, r, x, xo) for r in rs})
+    ys = sorted({axis_value(plan, r, y, yo) for r in rs})
+    grid = np.full((len(ys), len(xs)), math.nan)
+    cells = collections.defaultdict(lambda: {num: [], den: []})
+    for r in rs:
+        if r['controller'] in (num, den):
+            key = (axis_value(plan, r, x, xo), axis_value(plan, r, y, yo))
+            cells[key][r['controller']].append(_metric(r, metric))
+    diverged = np.zeros_like(grid, dtype=bool)
+    for (cx, cy), c in cells.items():
+        a, b = _median(c[num]), _median(c[den])
+        i, j = ys.index(cy), xs.index(cx)
+        if c[num] and c[den] and 0 < a < math.inf and 0 < b < math.inf:
+            grid[i, j] = a / b
+        diverged[i, j] = not (a < math.inf and b < math.inf)
+    return xs, ys, grid, diverged
+
+
+def _ratio_heatmap(plan, rows, out, s, tag, body):
+    x, y = s['x'], s['y']
     metric, thr = s.get('metric', 'rms_after_2'), float(s.get('threshold', 10.0))
-    title = s.get('title', f'{metric}({num}) / {metric}({den})')
-    lines = [f'## {title}', '']
+    title = s.get('title', f"{metric}({s['numerator']}) / {metric}({s['denominator']})")
+    body.heading(title)
     if s.get('text'):
-        lines += [str(s['text']).strip(), '']
+        body.text(str(s['text']).strip())
+    found = []
     for case, rs in _groups(rows, ['case']).items():
-        xs = sorted({axis_value(plan, r, x, {**s, 'as_factor': s.get('x_factor')}) for r in rs})
-        ys = sorted({axis_value(plan, r, y, {**s, 'as_factor': s.get('y_factor')}) for r in rs})
-        grid = np.full((len(ys), len(xs)), math.nan)
-        cells = collections.defaultdict(lambda: {num: [], den: []})
-        for r in rs:
-            if r['controller'] in (num, den):
-                key = (axis_value(plan, r, x, {**s, 'as_factor': s.get('x_factor')}),
-                       axis_value(plan, r, y, {**s, 'as_factor': s.get('y_factor')}))
-                cells[key][r['controller']].append(_metric(r, metric))
-        diverged = np.zeros_like(grid, dtype=bool)
-        for (cx, cy), c in cells.items():
-            a, b = _median(c[num]), _median(c[den])
-            i, j = ys.index(cy), xs.index(cx)
-            if c[num] and c[den] and 0 < a < math.inf and 0 < b < math.inf:
-                grid[i, j] = a / b
-            diverged[i, j] = not (a < math.inf and b < math.inf)
-        fig, ax = plt.subplots(figsize=(6.4, 4.8))
-        finite = np.where(np.isfinite(grid), grid, np.nan)
-        im = ax.imshow(np.log10(finite), origin='lower', aspect='auto', cmap='viridis')
-        ax.set_xticks(range(len(xs)), [f'{v:.3g}' for v in xs], rotation=45)
-        ax.set_yticks(range(len(ys)), [f'{v:.3g}' for v in ys])
-        for i in range(len(ys)):
-            for j in range(len(xs)):
-                ax.text(j, i, 'div' if diverged[i, j] else _fmt(grid[i, j]), ha='center',
-                        va='center', fontsize=7,
-                        color='w' if not grid[i, j] >= thr else 'k')
-        if np.nanmax(finite, initial=-np.inf) >= thr > np.nanmin(finite, initial=np.inf):
-            ax.contour(np.log10(finite), levels=[math.log10(thr)], colors='r')
-        fig.colorbar(im, ax=ax, label=f'log10 ratio (red: {thr:g})')
-        ax.set_xlabel(s.get('x_label', x))
-        ax.set_ylabel(s.get('y_label', y))
-        ax.set_title(f'case {case[0]}: {title}', fontsize=9)
+        xs, ys, grid, diverged = _ratio_grid(plan, rs, s)
         name = f'{tag}_{case[0]}_ratio.png'
-        fig.tight_layout()
-        fig.savefig(out / name, dpi=110)
-        plt.close(fig)
+        drawn = _draw_heatmap(grid, xs, ys, diverged, thr, s, f'case {case[0]}: {title}',
+                              out / name)
         passed = int(np.sum(np.nan_to_num(grid) >= thr))
         best = np.nanmax(grid) if np.any(np.isfinite(grid)) else math.nan
-        lines += [f'![{title}, case {case[0]}]({name})', '',
-                  f'Case {case[0]}: the ratio passes {thr:g} in {passed} of {grid.size} cells; '
-                  f'largest {_fmt(best)}, at the paper defaults '
-                  f'{_fmt(_at_default(grid, xs, ys, s))}.', '']
-        lines += _grid_table(grid, xs, ys, s.get('x_label', x), s.get('y_label', y), diverged)
-        lines += ['(div: the median run of one of the two controllers diverged.)', '']
-    return lines
+        at = _fmt(_at_default(grid, xs, ys, s))
+        text = (f'Case {case[0]}: the ratio passes {thr:g} in {passed} of {grid.size} cells; '
+                f'largest {_fmt(best)}, at the paper defaults {at}')
+        found.append(Finding(text + '.', DOC_STUDY))
+        body.figure(out / name if drawn else None,
+                    f'**{title}, case {case[0]}**: log10 of the ratio of medians per cell; the '
+                    f'red contour is the ratio {thr:g}.',
+                    skipped=[] if drawn else ['no cell has a finite ratio'])
+        body.table(_grid_table(grid, xs, ys, s.get('x_label', x), s.get('y_label', y),
+                               diverged))
+    return found
+
+
+def _draw_heatmap(grid, xs, ys, diverged, thr, s, title, path) -> bool:
+    finite = np.where(np.isfinite(grid), grid, np.nan)
+    if not np.isfinite(finite).any():
+        return False
+    fig, axes = style.new_figure(1, 1, width=6.4, row_height=4.6)
+    ax = axes[0, 0]
+    im = ax.imshow(np.log10(finite), origin='lower', aspect='auto', cmap='viridis')
+    ax.set_xticks(range(len(xs)), [f'{v:.3g}' for v in xs], rotation=45)
+    ax.set_yticks(range(len(ys)), [f'{v:.3g}' for v in ys])
+    for i in range(len(ys)):
+        for j in range(len(xs)):
+            ax.text(j, i, 'div' if diverged[i, j] else _fmt(grid[i, j]), ha='center',
+                    va='center', fontsize=7, color='w' if not grid[i, j] >= thr else 'k')
+    if np.nanmax(finite) >= thr > np.nanmin(finite):
+        ax.contour(np.log10(finite), levels=[math.log10(thr)], colors='r')
+    fig.colorbar(im, ax=ax, label=f'log10 ratio (red: {thr:g})')
+    style.finish(ax, title, xlabel=s.get('x_label', s['x']), ylabel=s.get('y_label', s['y']),
+                 legend=None)
+    style.save(fig, path)
+    return True
 
 
 def _at_default(grid, xs, ys, s):
@@ -184,133 +242,208 @@ def _at_default(grid, xs, ys, s):
 
 
 def _grid_table(grid, xs, ys, xl, yl, diverged):
-    out = [f'| {yl} \\ {xl} | ' + ' | '.join(f'{v:.3g}' for v in xs) + ' |',
-           '|' + ' --- |' * (len(xs) + 1)]
-    for i, yv in enumerate(ys):
-        out.append(f'| {yv:.3g} | ' + ' | '.join('div' if diverged[i, j] else _fmt(grid[i, j])
-                                                 for j in range(len(xs))) + ' |')
-    return out + ['']
+    rows = [[f'{yv:.3g}', *('div' if diverged[i, j] else grid[i, j] for j in range(len(xs)))]
+            for i, yv in enumerate(ys)]
+    return Table(None, [Column(f'{yl} \\ {xl}')] + [Column(f'{v:.3g}') for v in xs], rows,
+                 'div: the median run of one of the two controllers diverged; — : no runs.')
 
 
-def _ecdf(plan, rows, out, s, tag):
-    import matplotlib.pyplot as plt
+# -- ECDF ---------------------------------------------------------------------------------
+def _ecdf(plan, rows, out, s, tag, body):
     metric = s.get('metric', 'rms_after_2')
-    lines = [f"## {s.get('title', f'ECDF of {metric}')}", '']
+    unit = unit_of(metric)
+    body.heading(s.get('title', f'ECDF of {metric}'))
+    found = []
     for case, rs in _groups(rows, ['case'] + (['variant'] if plan.has_variants else [])).items():
-        fig, ax = plt.subplots(figsize=(6.4, 4.2))
-        for ctrl, cr in _groups(rs, ['controller']).items():
-            v = np.sort([_metric(r, metric) for r in cr])
-            ax.step(v, np.arange(1, len(v) + 1) / len(v), where='post', label=ctrl[0])
-        ax.set_xscale('log')
-        ax.set_xlabel(f'{metric} (rad)' if 'effort' not in metric else f'{metric} (N m)')
-        ax.set_ylabel('fraction of runs ≤ x (diverged = never)')
-        ax.legend(fontsize=7)
-        ax.grid(alpha=0.3)
-        label = ' '.join(str(c) for c in case if c is not None)
-        ax.set_title(f'{label}: ECDF of {metric}', fontsize=9)
+        label = _label(case)
         name = f"{tag}_{'_'.join(str(c) for c in case if c is not None)}_ecdf.png"
-        fig.tight_layout()
-        fig.savefig(out / name, dpi=110)
-        plt.close(fig)
-        lines += [f'![ECDF {label}]({name})', '']
-        qs = ['| controller | runs | p10 | median | p90 | diverged/failed |',
-              '| --- |' + ' --- |' * 5]
-        for ctrl, cr in _groups(rs, ['controller']).items():
-            v = np.array([_metric(r, metric) for r in cr])
-            p = np.percentile(v, [10, 50, 90]) if len(v) else [math.nan] * 3
-            qs.append(f'| {ctrl[0]} | {len(v)} | ' + ' | '.join(_fmt(float(x)) for x in p)
-                      + f' | {int(np.sum(~np.isfinite(v)))} |')
-        lines += [f'{label}, {metric} percentiles (inf: diverged or failed):', ''] + qs + ['']
-    return lines
+        by = _groups(rs, ['controller'])
+        fig, axes = style.new_figure(1, 1, width=7.0, row_height=4.4,
+                                     title=f'{label}: ECDF of {metric}')
+        ax = axes[0, 0]
+        for i, (ctrl, cr) in enumerate(by.items()):
+            v = np.sort([_metric(r, metric) for r in cr])
+            ax.step(v, np.arange(1, len(v) + 1) / len(v), where='post', label=ctrl[0],
+                    color=style.color(i), linewidth=style.LINE_WIDTH)
+        ax.set_xscale('log')
+        style.finish(ax, None, xlabel=f'{metric} ({unit})',
+                     ylabel='fraction of runs ≤ x (diverged: never)', legend='best', ncol=2)
+        style.save(fig, out / name)
+        body.figure(out / name,
+                    f'**{label}: ECDF of {metric}**: the share of runs at or below each value; '
+                    'a curve to the left is better, one that stops below 1 has runs that '
+                    'diverged or failed.')
+        table, best = _percentiles(by, metric, unit)
+        body.table(table)
+        if best:
+            found.append(Finding(f'{label}: lowest median {metric}: {best[0]}, '
+                                 f'{best[1].text()} {unit}, against {best[2]} '
+                                 f'{best[3].text()} {unit} for the next.', DOC_INTERVALS))
+    return found
 
 
-def _win_rate(plan, rows, out, s, tag):
-    metric = s.get('metric', 'rms_after_2')
+def _percentiles(by, metric, unit):
+    rows, meds = [], []
+    for ctrl, cr in by.items():
+        v = np.array([_metric(r, metric) for r in cr])
+        p = np.percentile(v, [10, 90]) if len(v) else [math.nan] * 2
+        med = stats.median_ci(v)
+        meds.append((med.value if med.value is not None else math.inf, ctrl[0], med))
+        rows.append([ctrl[0], len(v), float(p[0]), med, float(p[1]),
+                     int(np.sum(~np.isfinite(v)))])
+    meds.sort(key=lambda m: m[0])
+    best = ((meds[0][1], meds[0][2], meds[1][1], meds[1][2])
+            if len(meds) > 1 and math.isfinite(meds[0][0]) else None)
+    return Table(f'{metric}: percentiles (median with its 95 % interval)', [
+        Column('controller'), Column('runs', fmt='d'), Column('p10', unit),
+        Column('median', unit), Column('p90', unit), Column('diverged or failed', fmt='d')],
+        rows, 'inf: a diverged or failed run.'), best
+
+
+# -- paired win rates and ratios ------------------------------------------------------------
+def _pairs(plan, rows, metric):
     pair = list(PAIR_FIELDS) + plan.path_columns
     pairs = collections.defaultdict(dict)
     for r in rows:
-        key = tuple(str(r.get(k)) for k in pair)
-        pairs[key][r['controller']] = _metric(r, metric)
+        pairs[tuple(str(r.get(k)) for k in pair)][r['controller']] = _metric(r, metric)
+    return pairs
+
+
+def _paired(pairs, a, b):
+    both = [(p[a], p[b]) for p in pairs.values() if a in p and b in p]
+    return np.array([x for x, _ in both]), np.array([y for _, y in both])
+
+
+def _win_rate(plan, rows, out, s, tag, body):
+    metric = s.get('metric', 'rms_after_2')
+    pairs = _pairs(plan, rows, metric)
     ctrls = list(plan.ranges['controllers'])
-    lines = [f"## {s.get('title', f'Paired win rate on {metric}')}", '',
-             f'Row beats column: the fraction of paired runs (same case, draw, seed and '
-             f'swept values) where the row controller has the lower {metric}; ties and '
-             'pairs where both diverged count half.', '',
-             '| row beats column | ' + ' | '.join(ctrls) + ' |', '|' + ' --- |' * (len(ctrls) + 1)]
+    title = s.get('title', f'Paired win rate on {metric}')
+    body.heading(title)
+    body.text(f'Row beats column: the share of paired runs (same case, draw, seed and swept '
+              f'values) where the row controller has the lower {metric}; ties and pairs where '
+              'both diverged count half. Brackets: bootstrap 95 % interval over the pairs.')
+    cell = {}
     for a in ctrls:
-        cells = []
         for b in ctrls:
-            if a == b:
-                cells.append('—')
-                continue
-            both = [(p[a], p[b]) for p in pairs.values() if a in p and b in p]
-            wins = sum(1.0 if x < y else 0.5 if x == y else 0.0 for x, y in both)
-            cells.append(_fmt(wins / len(both)) if both else '—')
-        lines.append(f'| {a} | ' + ' | '.join(cells) + ' |')
-    return lines + ['']
+            if a != b:
+                x, y = _paired(pairs, a, b)
+                cell[a, b] = (stats.win_rate_ci(x, y), stats.paired_ratio_ci(x, y)[0], len(x))
+    cols = [Column('row beats column')] + [Column(c) for c in ctrls]
+    body.table(Table(f'{title}: win rate', cols,
+                     [[a, *(cell[a, b][0] if a != b else '—' for b in ctrls)] for a in ctrls]))
+    body.table(Table(f'{title}: median paired ratio row / column', cols,
+                     [[a, *(cell[a, b][1] if a != b else '—' for b in ctrls)] for a in ctrls],
+                     'Pairs where both diverged are left out; < 1: the row has the lower '
+                     'error.'))
+    return (_ranking_findings(ctrls, cell, metric, title)
+            + [_pair_finding(a, b, *cell[a, b], metric, title)
+               for a, b in (tuple(p) for p in s.get('pairs') or ()) if (a, b) in cell])
 
 
-def _divergence(plan, rows, out, s, tag):
-    import matplotlib.pyplot as plt
-    lines = [f"## {s.get('title', 'Divergence and failure rates')}", '',
-             '| controller | runs | diverged | failed | rate |', '| --- | --- | --- | --- | --- |']
-    names, rates = [], []
+def _ranking_findings(ctrls, cell, metric, title):
+    """Rank by paired wins, and say how firmly each place beats the next."""
+    if len(ctrls) < 2:
+        return []
+    share = {a: float(np.mean([cell[a, b][0].value for b in ctrls
+                               if b != a and cell[a, b][0].value is not None] or [math.nan]))
+             for a in ctrls}
+    order = sorted(ctrls, key=lambda c: -np.nan_to_num(share[c], nan=-1))
+    rank = ', '.join(f'{c} ({100 * share[c]:.3g} %)' for c in order)
+    steps = []
+    for a, b in zip(order, order[1:]):
+        w, r, n = cell[a, b]
+        firm = w.value is not None and w.value >= DECIDED and (w.lo or 0) > DECIDED - 0.05
+        steps.append(f"{a} {'over' if firm else 'against'} {b} {w.text()} (ratio {r.text()})"
+                     + ('' if firm else f': under the {100 * DECIDED:g} % bar'))
+    return [Finding(f'{title}: ranked by the share of paired wins against all the others: '
+                    f'{rank}.', DOC_INTERVALS),
+            Finding(f'{title}: each place against the next, win rate and median paired '
+                    f'{metric} ratio: ' + '; '.join(steps) + '.', DOC_INTERVALS)]
+
+
+def _pair_finding(a, b, w, r, n, metric, title):
+    """Word a comparison the spec names: how often a beats b, and by what paired ratio."""
+    verdict = ('beats' if w.lo is not None and w.lo > 0.5 else
+               'loses to' if w.hi is not None and w.hi < 0.5 else
+               'is not told apart from')
+    return Finding(f'{title}: {a} {verdict} {b} — lower {metric} in {w.text()} of {n} paired '
+                   f'runs, median paired ratio {a}/{b} {r.text()}.', DOC_INTERVALS)
+
+
+# -- divergence ---------------------------------------------------------------------------
+def _divergence(plan, rows, out, s, tag, body):
+    body.heading(s.get('title', 'Divergence and failure rates'))
+    names, rates, table = [], [], []
     for ctrl, cr in _groups(rows, ['controller']).items():
         d = sum(r['status'] == 'diverged' for r in cr)
         e = sum(r['status'] == 'error' for r in cr)
         names.append(ctrl[0])
         rates.append((d + e) / len(cr))
-        lines.append(f'| {ctrl[0]} | {len(cr)} | {d} | {e} | {100 * rates[-1]:.1f} % |')
-    fig, ax = plt.subplots(figsize=(6.4, 3.2))
-    ax.bar(names, [100 * r for r in rates])
-    ax.set_ylabel('diverged or failed (%)')
+        table.append([ctrl[0], len(cr), d, e,
+                      stats.share_ci([r['status'] != 'ok' for r in cr])])
+    body.table(Table('Diverged or failed runs per controller', [
+        Column('controller'), Column('runs', fmt='d'), Column('diverged', fmt='d'),
+        Column('failed', fmt='d'), Column('rate')], table,
+        'Rate with its bootstrap 95 % interval.'))
+    total = len(rows)
+    bad = sum(r['status'] != 'ok' for r in rows)
+    if not bad:
+        body.figure(None, '**Divergence rates**',
+                    skipped=[f'the chart: no run diverged or failed (0 of {total})'])
+        return [Finding(f'No run diverged or failed (0 of {total}).', DOC_STUDY)]
+    fig, axes = style.new_figure(1, 1, width=7.0, row_height=3.4)
+    ax = axes[0, 0]
+    ax.bar(names, [100 * r for r in rates], color=[style.color(i) for i in range(len(names))])
     ax.tick_params(axis='x', labelsize=7, rotation=30)
-    fig.tight_layout()
+    style.finish(ax, None, xlabel=None, ylabel='diverged or failed (%)', legend=None)
     name = f'{tag}_divergence.png'
-    fig.savefig(out / name, dpi=110)
-    plt.close(fig)
-    return lines + ['', f'![divergence rates]({name})', '']
+    style.save(fig, out / name)
+    body.figure(out / name, '**Divergence rates** per controller.')
+    worst = max(zip(rates, names))
+    return [Finding(f'{bad} of {total} runs diverged or failed; the most: {worst[1]} '
+                    f'({100 * worst[0]:.3g} %).', DOC_STUDY)]
 
 
-def _sweep(plan, rows, out, s, tag):
-    import matplotlib.pyplot as plt
+# -- sweep --------------------------------------------------------------------------------
+def _sweep(plan, rows, out, s, tag, body):
     x, metric = s['x'], s.get('metric', 'rms_after_2')
-    lines = [f"## {s.get('title', f'{metric} against {x}')}", '']
+    unit = unit_of(metric)
+    title = s.get('title', f'{metric} against {x}')
+    body.heading(title)
     if s.get('text'):
-        lines += [str(s['text']).strip(), '']
+        body.text(str(s['text']).strip())
     fixed = s.get('where') or {}
     rs = [r for r in rows if all(r.get(k) == v for k, v in fixed.items())]
     by = ['case'] + (['variant'] if plan.has_variants else [])
     for key, gr in _groups(rs, by).items():
-        fig, ax = plt.subplots(figsize=(6.4, 4.0))
+        label = _label(key)
         table = {}
-        for ctrl, cr in _groups(gr, ['controller']).items():
+        fig, axes = style.new_figure(1, 1, width=7.0, row_height=4.2,
+                                     title=f'{label}: {metric} against {s.get("x_label", x)}')
+        ax = axes[0, 0]
+        for i, (ctrl, cr) in enumerate(_groups(gr, ['controller']).items()):
             pts = collections.defaultdict(list)
             for r in cr:
                 pts[axis_value(plan, r, x, s)].append(_metric(r, metric))
             xs = sorted(pts, key=_order)
-            med = [_median([v for v in pts[p] if math.isfinite(v)]) for p in xs]
-            table[ctrl[0]] = dict(zip(xs, med))
-            ax.plot(xs, med, marker='o', label=ctrl[0])
+            table[ctrl[0]] = {p: stats.median_ci([v for v in pts[p] if math.isfinite(v)])
+                              for p in xs}
+            ax.plot(xs, [table[ctrl[0]][p].value for p in xs], marker='o', label=ctrl[0],
+                    color=style.color(i), linewidth=style.LINE_WIDTH)
         ax.set_yscale('log')
-        ax.set_xlabel(s.get('x_label', x))
-        ax.set_ylabel(f'median {metric}')
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-        label = ' '.join(str(c) for c in key if c is not None)
-        ax.set_title(f'{label}: {metric} against {s.get("x_label", x)}', fontsize=9)
+        style.finish(ax, None, xlabel=s.get('x_label', x), ylabel=f'median {metric} ({unit})',
+                     legend='best', ncol=2)
         name = f"{tag}_{'_'.join(str(c) for c in key if c is not None)}_sweep.png"
-        fig.tight_layout()
-        fig.savefig(out / name, dpi=110)
-        plt.close(fig)
+        style.save(fig, out / name)
+        body.figure(out / name, f'**{label}**: median {metric} against '
+                                f'{s.get("x_label", x)} (diverged runs left out).')
         xs_all = sorted({p for t in table.values() for p in t}, key=_order)
-        lines += [f'![{label}]({name})', '', f'{label}: median {metric} (diverged runs left out):',
-                  '', '| controller | ' + ' | '.join(_tick(p) for p in xs_all) + ' |',
-                  '|' + ' --- |' * (len(xs_all) + 1)]
-        for c, t in table.items():
-            lines.append(f'| {c} | ' + ' | '.join(_fmt(t.get(p)) for p in xs_all) + ' |')
-        lines.append('')
-    return lines
+        body.table(Table(f'{label}: median {metric} ({unit}) with 95 % intervals',
+                         [Column('controller')] + [Column(_tick(p)) for p in xs_all],
+                         [[c, *(t.get(p) for p in xs_all)] for c, t in table.items()],
+                         'Diverged runs left out.'))
+    return []
 
 
 def _order(v):

@@ -207,7 +207,7 @@ def resolve(spec: dict, defaults: dict | None = None) -> Plan:
     oat = {p: _grid_values(p, v, defaults, 'one_at_a_time')
            for p, v in _mapping(spec.get('one_at_a_time'), 'one_at_a_time').items()}
     variants = _variants(spec.get('variants'), defaults)
-    _check_report(spec.get('report'))
+    _check_report(spec.get('report'), spec.get('controllers') or ())
     mc = spec.get('monte_carlo')
     draws, mc_ranges = _draws(mc, defaults) if mc is not None else ([{}], {})
     _no_overlap(fixed, {**grid, **oat}, variants, mc_ranges)
@@ -223,7 +223,7 @@ def resolve(spec: dict, defaults: dict | None = None) -> Plan:
     return plan
 
 
-def _check_report(sections):
+def _check_report(sections, controllers):
     if sections is None:
         return
     if not isinstance(sections, list):
@@ -232,6 +232,12 @@ def _check_report(sections):
         if not isinstance(s, dict) or s.get('kind') not in REPORT_KINDS:
             raise SpecError(f"study spec: report section {s!r} needs 'kind', one of "
                             f'{list(REPORT_KINDS)}')
+        for pair in s.get('pairs') or ():
+            if (not isinstance(pair, (list, tuple)) or len(pair) != 2
+                    or not all(c in controllers for c in pair)):
+                raise SpecError(f"study spec: report section {s['kind']!r}: pairs entry "
+                                f"{pair!r} must be two of the spec's controllers "
+                                f'{list(controllers)}')
 
 
 def _positive(v, key):
