@@ -16,8 +16,9 @@ $(STAMP): requirements.txt setup.py
 
 # The main job: the four nodes as processes (lockstep, Case I, RFNN_WDFO, 5 s) recorded
 # to MCAP, the report from that bag alone, then the paper's reproduction in-process.
+# Starts from an empty $(OUT) (nothing stale from an earlier run); ends with the pages to open.
 demo: $(STAMP)
-	rm -rf $(OUT)/sim $(OUT)/report $(OUT)/foxglove
+	rm -rf -- "$(OUT)"
 	$(VENV)/bin/rfnn sim --duration 5 --out $(OUT)/sim
 	$(VENV)/bin/rfnn analyze $(OUT)/sim --out $(OUT)/report
 	$(VENV)/bin/rfnn export $(OUT)/sim --out $(OUT)/foxglove
@@ -27,7 +28,11 @@ demo: $(STAMP)
 	@echo "demo: recording  $(OUT)/sim  (rosbag2 / MCAP)"
 	@echo "      report     $(OUT)/report/report.md"
 	@echo "      arm        $(OUT)/arm.gif; Foxglove/RViz bag $(OUT)/foxglove"
-	@echo "      paper      $(OUT)/reproduce/table3.md and figures"
+	@echo "      paper      $(OUT)/reproduce/report.md, table3.md and figures"
+	@echo
+	@echo "open in a browser (one file each, figures inside):"
+	@echo "      $(abspath $(OUT))/report/report.html"
+	@echo "      $(abspath $(OUT))/reproduce/report.html"
 
 test: $(STAMP)
 	$(PY) -m pytest -q -rs --timeout=300 test   # -rs: print why a test skipped

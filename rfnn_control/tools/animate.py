@@ -23,6 +23,9 @@ import tempfile
 
 import numpy as np
 
+from .progress import Progress
+from ..analysis import style
+
 FORMATS = ('.gif', '.mp4')
 DEFAULT_FPS = 12
 DEFAULT_DPI = 72
@@ -42,6 +45,7 @@ def add_arguments(name: str, parser) -> None:
                         help=f'frames per second (default {DEFAULT_FPS})')
     parser.add_argument('--dpi', type=int, default=DEFAULT_DPI,
                         help=f'resolution; the frame is 6.4 x 7.2 in (default {DEFAULT_DPI})')
+    parser.add_argument('--no-progress', action='store_true', help='no progress bar or lines')
 
 
 def ffmpeg() -> str | None:
@@ -191,16 +195,15 @@ class _Scene:
         mag = np.abs(m['e'])
         mag[mag == 0] = np.nan
         self.mag = mag
-        ae.set(xlim=(m['t'][0], m['t'][-1]), xlabel='t (s)', ylabel='|e| (rad)', yscale='log')
-        finite = mag[np.isfinite(mag)]
-        if finite.size:
-            top = float(finite.max())
-            ae.set_ylim(max(float(np.percentile(finite, 1)), top * 1e-5) / 2, top * 2)
+        ae.set(xlim=(m['t'][0], m['t'][-1]), xlabel=style.T_LABEL, ylabel='|e| (rad)',
+               yscale='log')
+        if np.isfinite(mag).any():
+            style.set_log_limits(ae, mag)
         else:
             ae.text(0.5, 0.5, 'no reference in the bag: error unknown', transform=ae.transAxes,
                     ha='center')
-        self.err = [ae.plot([], [], lw=0.8, label=f'|e{i + 1}| = |q{i + 1} - q{i + 1},d|')[0]
-                    for i in range(2)]
+        self.err = [ae.plot([], [], lw=0.8, color=style.color(i),
+                            label=f'|e{i + 1}| = |q{i + 1} - q{i + 1},d|')[0] for i in range(2)]
         ae.legend(loc='upper right', fontsize='small', ncol=2)
         ae.grid(alpha=0.3)
 
@@ -224,7 +227,8 @@ def _nice_length(half: float) -> float:
     return max(f * p for f in (1, 2, 5) if f * p <= target)
 
 
-def animate(bag, out, speed: float = 1.0, fps: int = DEFAULT_FPS, dpi: int = DEFAULT_DPI) -> dict:
+def animate(bag, out, speed: float = 1.0, fps: int = DEFAULT_FPS, dpi: int = DEFAULT_DPI,
+            progress: bool = True) -> dict:
     """
     Write the animation of a recording.
 
@@ -240,6 +244,8 @@ def animate(bag, out, speed: float = 1.0, fps: int = DEFAULT_FPS, dpi: int = DEF
         Frames per second.
     dpi : int
         Resolution of the 6.4 x 7.2 in frame.
+    progress : bool
+        Show the frames written (a bar on a terminal, a line every few seconds in a log).
 
     Returns
     -------
@@ -270,10 +276,12 @@ def animate(bag, out, speed: float = 1.0, fps: int = DEFAULT_FPS, dpi: int = DEF
     try:
         exe = ffmpeg() or 'ffmpeg'
         with matplotlib.rc_context({'animation.ffmpeg_path': exe}), \
-                writer.saving(scene.fig, tmp, dpi):
+                writer.saving(scene.fig, tmp, dpi), \
+                Progress(len(rows), f'animate {out.name}', 'frames', enabled=progress) as bar:
             for k in rows:
                 scene.show(int(k))
                 writer.grab_frame()
+                bar.update(1)
         os.replace(tmp, out)
     except (OSError, subprocess.CalledProcessError) as exc:
         via = f'ffmpeg ({exe})' if out.suffix.lower() == '.mp4' else 'Pillow'
@@ -287,7 +295,8 @@ def animate(bag, out, speed: float = 1.0, fps: int = DEFAULT_FPS, dpi: int = DEF
 
 def run(name: str, args) -> int:
     try:
-        s = animate(args.bag, args.out, args.speed, args.fps, args.dpi)
+        s = animate(args.bag, args.out, args.speed, args.fps, args.dpi,
+                    progress=not getattr(args, 'no_progress', False))
     except AnimateError as exc:
         print(f'rfnn animate: {exc}', file=sys.stderr)
         return 2

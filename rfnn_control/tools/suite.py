@@ -141,6 +141,26 @@ class SuiteError(RuntimeError):
     """A run cannot go on; the message starts with the node at fault."""
 
 
+def pace(rtf: float) -> str:
+    """
+    Say how the plant is paced: the real-time factor it aims at (simulated s per wall-clock s).
+
+    Parameters
+    ----------
+    rtf : float
+        The plant's ``real_time_factor`` parameter (0: unpaced).
+
+    Returns
+    -------
+    str
+        "unpaced (as fast as the loop answers)" or "paced at real-time factor 1".
+
+    """
+    if rtf == 0:
+        return 'unpaced (as fast as the loop answers)'
+    return f'paced at real-time factor {rtf:g}'
+
+
 def default_domain_id() -> int:
     """1..100, from the pid: concurrent runs rarely share a domain."""
     return 1 + os.getpid() % 100
@@ -403,7 +423,7 @@ def run(name, args) -> int:
                 'duration': f'{args.duration:g}', 'config': yaml.safe_dump(config),
                 'case_definition': yaml.safe_dump(cases[args.case])}
     print(f'rfnn sim: case {args.case}, {args.controller}, {args.reference}, {args.duration:g} s, '
-          f'{mode}, real-time factor {rtf:g}; ROS_DOMAIN_ID={domain}, discovery '
+          f'{mode}, {pace(rtf)}; ROS_DOMAIN_ID={domain}, discovery '
           f"{env['ROS_AUTOMATIC_DISCOVERY_RANGE']}; recording to {out}", file=sys.stderr)
 
     prio = DEFAULT_RT_PRIORITY if args.realtime_priority is None else args.realtime_priority
@@ -534,12 +554,12 @@ def _monitor(suite: Suite, args):
                         f'{suite.wait_spec()}); see the logs')
             if bar is not None:
                 bar.n = k
-                bar.set_postfix_str(f'{rate:.2f} sim s/wall s')
+                bar.set_postfix_str(f'real-time factor {rate:.2f}')
                 bar.refresh()
             elif not args.quiet and now - last_print > 2.0 and k > 0:
                 last_print = now
                 print(f'rfnn sim: t = {k * suite.dt:.2f} / {n * suite.dt:.2f} s, '
-                      f'{rate:.2f} sim s per wall s', file=sys.stderr, flush=True)
+                      f'real-time factor {rate:.2f}', file=sys.stderr, flush=True)
             if suite.procs['plant_node'].poll() is not None:
                 return None
     finally:
@@ -572,7 +592,7 @@ def summary(out: Path, wall: float, duration: float) -> str:
         last = rec.diagnostics[-1][1]
         st = next(iter(last.values()), {})
         if 'latency_run_mean_us' in st:
-            lines.append(f"  plant: {st.get('sim_s_per_wall_s', '?')} sim s per wall s, command "
+            lines.append(f"  plant: real-time factor {st.get('sim_s_per_wall_s', '?')}, command "
                          f"latency mean {st['latency_run_mean_us']} us, max "
                          f"{st.get('latency_run_max_us', '?')} us")
     lines.append('  messages per topic:')
