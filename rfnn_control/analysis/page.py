@@ -41,6 +41,7 @@ h3{font-size:1.05em}
 table{border-collapse:collapse;margin:.6em 0 1.2em;font-size:.88em}
 th,td{border:1px solid #ccc;padding:.25em .55em;text-align:left;vertical-align:top}
 th{background:#f3f3f3}
+div.wide{overflow-x:auto}
 td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
 code{background:#f5f5f5;padding:0 .2em;font-size:.92em}
 figure{margin:1.2em 0 2em;padding:.6em;border:1px solid #e3e3e3;background:#fcfcfc}
@@ -48,6 +49,7 @@ figure img{max-width:100%;height:auto;display:block;margin:0 auto}
 figcaption{margin-top:.5em;font-size:.92em}
 table.paper{margin:0 0 .6em;font-size:.9em;width:100%}
 table.paper th{width:22%;background:#eef3fb}
+p.paperref{margin:0 0 .5em;font-size:.9em}
 .skipped{color:#666;font-size:.88em}
 ul.findings li{margin:.35em 0}
 a.why{font-size:.85em;white-space:nowrap}
@@ -404,9 +406,11 @@ class Page:
             name = ref.partition('#')[0]
             if found is None:
                 self.unresolved.append(ref)
+                why = ('section not found: no heading with that anchor'
+                       if (self.docs / name).is_file()
+                       else 'section not found: the docs are not installed beside the package')
                 parts.append(f'<section class="doc" id="{_doc_id(ref)}"><p>docs/'
-                             f'{html.escape(name)}: section not found beside this '
-                             'installation.</p></section>')
+                             f'{html.escape(ref)}: {why}.</p></section>')
                 continue
             head, text = found
             cut = len(text) > SECTION_CHARS
@@ -489,12 +493,14 @@ def _html_table(b: Table) -> str:
             for x in row) + '</tr>')
     title = f'<p><strong>{_inline(b.title)}</strong></p>' if b.title else ''
     note = f'<p class="caption">{_inline(b.note)}</p>' if b.note else ''
-    return (f'{title}<table><thead><tr>{head}</tr></thead><tbody>{"".join(rows)}</tbody>'
-            f'</table>{note}')
+    return (f'{title}<div class="wide"><table><thead><tr>{head}</tr></thead><tbody>'
+            f'{"".join(rows)}</tbody></table></div>{note}')
 
 
 def _html_paper(p: dict) -> str:
     """Return the paper's figure number, its value and ours as a small two-column table."""
+    if not (p.get('paper') or p.get('ours')):
+        return f'<p class="paperref"><strong>{_inline(p.get("figure") or "")}</strong></p>'
     rows = [(p.get('figure') or 'paper', p.get('paper'))]
     if p.get('ours'):
         rows.append(('ours', p['ours']))

@@ -44,7 +44,12 @@ def _times(a, b):
     r = a / b
     if abs(r - 1) < 0.005:
         return 'equal to'
-    return f'{1 / r:.2g}× below' if r < 1 else f'{r:.2g}× above'
+    return f'{factor(1 / r)}× below' if r < 1 else f'{factor(r)}× above'
+
+
+def factor(x: float) -> str:
+    """Write a ratio for a sentence: 1.6, 46, 205, 1.2e+04 (no 2e+02)."""
+    return f'{x:.2g}' if x < 100 else f'{x:.0f}' if x < 1e4 else f'{x:.2g}'
 
 
 # -- the analyze page -------------------------------------------------------------------
