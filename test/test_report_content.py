@@ -223,3 +223,14 @@ def test_make_demo_starts_from_an_empty_folder_and_ends_with_the_pages():
     cmds = [c for c in proc.stdout.splitlines() if 'rfnn ' in c or c.startswith('rm ')]
     assert cmds[0] == 'rm -rf -- "runs/x"'
     assert proc.stdout.rstrip().endswith('runs/x/reproduce/report.html"')
+
+
+def test_every_figure_is_saved_through_the_one_style_module():
+    offenders = []
+    for path in (ROOT / 'rfnn_control').rglob('*.py'):
+        if path.name == 'style.py':
+            continue
+        text = path.read_text(encoding='utf-8')
+        if re.search(r'\.savefig\(|import matplotlib\.pyplot|from matplotlib import pyplot', text):
+            offenders.append(str(path.relative_to(ROOT)))
+    assert offenders == []

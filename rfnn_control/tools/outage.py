@@ -152,30 +152,25 @@ def plot(config: dict, path, t_loss: float = 1.0, length: float = 3.0):
         Start and length of the loss (s).
 
     """
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
+    from ..analysis import style
     dt = config['plant_node']['dt']
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2), sharex=True)
+    fig, axes = style.new_figure(
+        1, 2, width=9, row_height=3.2,
+        title=f'{length:g} s without commands (shaded), watchdog trips after '
+              f"{config['plant_node']['watchdog_timeout'] * 1e3:g} ms")
+    axes = axes[0]
     k0 = int(round(t_loss / dt))
-    for action in WATCHDOG_ACTIONS:
+    for i, action in enumerate(WATCHDOG_ACTIONS):
         q = command_loss(config, action, t_loss, length, after=0.5)['q']
         t = np.arange(len(q)) * dt - t_loss
         for j, ax in enumerate(axes):
-            ax.plot(t[k0 - 200:], (q[k0 - 200:, j] - q[k0, j]) * 1e3, label=action)
+            ax.plot(t[k0 - 200:], (q[k0 - 200:, j] - q[k0, j]) * 1e3, label=action,
+                    color=style.color(i), linewidth=style.LINE_WIDTH)
     for j, ax in enumerate(axes):
         ax.axvspan(0.0, length, color='0.9', zorder=0)
-        ax.set_title(f'joint {j + 1}')
-        ax.set_xlabel('time since the last command (s)')
-        ax.set_ylabel('q - q(loss) (mrad)')
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(title='watchdog_action')
-    fig.suptitle(f'{length:g} s without commands (shaded), watchdog trips after '
-                 f"{config['plant_node']['watchdog_timeout'] * 1e3:g} ms")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+        style.finish(ax, f'joint {j + 1}', xlabel='time since the last command (s)',
+                     ylabel='q - q(loss) (mrad)', legend='top' if j == 0 else None)
+    style.save(fig, path)
 
 
 def main(argv=None) -> int:
