@@ -201,25 +201,26 @@ def write_all(out: Path, kept: dict, duration: float, progress=None) -> list:
 
     """
     out = Path(out)
-    written = [_fig1(out)]
+    written = []
     for fn in FIGURE_GROUPS:
+        written += fn(out, kept, duration)
         if progress:
             progress(fn.__name__.strip('_'))
-        written += fn(out, kept, duration)
     return written
 
 
-def _fig1(out):
+def _fig1(out, kept, duration):
     runs = drift_runs()
     fig1_drift(out / 'fig1_drift.png', runs=runs)
     drift = {k: 1e3 * abs(v[1][-1] - v[1][0]) for k, v in runs.items()}
-    return {'file': 'fig1_drift.png', 'paper_figure': 'Fig. 1',
-            'caption': '**Drift below breakaway.** A bias of 3 N·m plus a 5 N·m oscillation, '
-                       'under the breakaway torque: (b) the LuGre displacement creeps on '
-                       'while the elasto-plastic one stays bounded; (c, d) the hysteresis loops.',
-            'paper': 'LuGre drifts, elasto-plastic does not (no number printed)',
-            'ours': f"after 10 s: LuGre moved {drift['LuGre']:.3g} mrad, elasto-plastic "
-                    f"{drift['elasto-plastic']:.3g} mrad", 'skipped': []}
+    return [{'file': 'fig1_drift.png', 'paper_figure': 'Fig. 1',
+             'caption': '**Drift below breakaway.** A bias of 3 N·m plus a 5 N·m oscillation, '
+                        'under the breakaway torque: (b) the LuGre displacement creeps on '
+                        'while the elasto-plastic one stays bounded; (c, d) the hysteresis '
+                        'loops.',
+             'paper': 'LuGre drifts, elasto-plastic does not (no number printed)',
+             'ours': f"after 10 s: LuGre moved {drift['LuGre']:.3g} mrad, elasto-plastic "
+                     f"{drift['elasto-plastic']:.3g} mrad", 'skipped': []}]
 
 
 def _fig7s(out, kept, duration):
@@ -368,4 +369,4 @@ def _fig12_13(out, kept, duration):
     return written
 
 
-FIGURE_GROUPS = (_fig7s, _fig8, _fig9, _fig10, _fig12_13)
+FIGURE_GROUPS = (_fig1, _fig7s, _fig8, _fig9, _fig10, _fig12_13)

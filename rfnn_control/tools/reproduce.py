@@ -571,7 +571,7 @@ def write_figures(out: Path, kept: dict, duration: float, progress: bool = True)
 
     """
     from ..analysis import paper_figures
-    with Progress(1 + len(paper_figures.FIGURE_GROUPS), 'reproduce: figures', 'groups',
+    with Progress(len(paper_figures.FIGURE_GROUPS), 'reproduce: figures', 'groups',
                   enabled=progress) as bar:
         return paper_figures.write_all(out, kept, duration,
                                        progress=lambda name: bar.update(1, note=name))
