@@ -508,7 +508,7 @@ def targets(results: dict) -> list:
 
 def targets_report(results: dict) -> list[str]:
     """
-    Check the issue's targets and word them (reported, never asserted).
+    Return the sentences of :func:`targets` (results.json's ``targets``, the console).
 
     Parameters
     ----------
