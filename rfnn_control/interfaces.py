@@ -76,6 +76,31 @@ VISUALIZATION_QOS = {ROBOT_DESCRIPTION: Qos('reliable', 'transient_local', 1),
                      REFERENCE_PATH: Qos('reliable', 'transient_local', 1)}
 # frames of urdf/rfnn_arm.urdf, base to tool (joint1 moves link1, joint2 link2)
 FRAMES = ('base_link', 'link1', 'link2', 'tool0')
+BASE_FRAME = FRAMES[0]
+
+# -- the arm's plane (REP 103: x forward, y left, z up; gravity along -z) --------
+# The paper's vertical plane (x, y), y up, is base_link's x-z plane: the paper's
+# (x, y) is (x, 0, y) in base_link, and the joints turn about -y, the normal of
+# that plane (q > 0 turns x towards z). /reference/point, the URDF, the exported
+# /reference/path marker and /tf all use this; nothing else restates it.
+JOINT_AXIS = (0.0, -1.0, 0.0)
+# /reference/point of recordings made before issue 23: (x_d, y_d, 0) in 'world'
+LEGACY_POINT_FRAME = 'world'
+
+
+def plane_point(x: float, y: float) -> tuple:
+    """Return the paper's plane point (x, y) in base_link: (x, 0, y) in m."""
+    return (float(x), 0.0, float(y))
+
+
+def plane_xy(x: float, y: float, z: float, frame_id: str = BASE_FRAME) -> tuple:
+    """
+    Return the paper's (x, y) of a point in ``frame_id``: base_link's (x, z).
+
+    A point in :data:`LEGACY_POINT_FRAME` (older recordings) is (x, y, 0).
+    """
+    return (float(x), float(y)) if frame_id == LEGACY_POINT_FRAME else (float(x), float(z))
+
 
 SUITE_TOPICS = (
     Topic(CLOCK, 'rosgraph_msgs/msg/Clock', 'plant_node', 'the sim clock t_k'),
@@ -86,7 +111,7 @@ SUITE_TOPICS = (
     Topic(TRAJECTORY, 'trajectory_msgs/msg/JointTrajectory', 'trajectory_node',
           'q_d, q̇_d, q̈_d in chunks of horizon points, 1 ms apart'),
     Topic(POINT, 'geometry_msgs/msg/PointStamped', 'trajectory_node',
-          'the Cartesian reference (x_d, y_d, 0) in m'),
+          'the Cartesian reference (x_d, 0, y_d) in base_link, m (plane_point)'),
     Topic(SIGNALS, 'sensor_msgs/msg/JointState', 'controller_node',
           "the controller's internal signals, stamped with the state's t_k"),
     Topic(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', 'plant_node',
@@ -102,6 +127,11 @@ QOS = {CLOCK: PER_STEP_QOS, JOINT_STATES: PER_STEP_QOS, COMMANDS: PER_STEP_QOS,
        SIGNALS: PER_STEP_QOS, TRUE_SIGNALS: PER_STEP_QOS, FREE_COORDINATE: PER_STEP_QOS,
        DIAGNOSTICS: DIAGNOSTICS_QOS}
 PLANT_TOPICS = (JOINT_STATES, CLOCK, TRUE_SIGNALS)
+# the topics whose header stamp is the sim time t_k (/clock: its clock field); a
+# recording's log time is that stamp, every other message's is the sim clock when
+# it arrived (docs/interfaces.md, "Recordings: the log time")
+SIM_STAMPED = (CLOCK, JOINT_STATES, TRUE_SIGNALS, FREE_COORDINATE, SIGNALS, TRAJECTORY, POINT,
+               DIAGNOSTICS)
 CONTROLLER_TOPICS = (SIGNALS, COMMANDS)
 
 # -- signal tables: name -> unit -----------------------------------------------

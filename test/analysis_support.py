@@ -7,7 +7,8 @@ from pathlib import Path
 import shutil
 import tempfile
 
-from rfnn_control.bag.reader import open_raw, typestore, write_bag
+from rfnn_control.bag.reader import open_raw, typestore
+from rfnn_control.bag.writer import write_bag
 from rfnn_control.core.simulation import simulate
 
 _ROOT = Path(tempfile.mkdtemp(prefix='rfnn_analysis_tests_'))

@@ -145,7 +145,7 @@ def test_case_given_on_the_command_line_when_the_bag_does_not_record_it(tmp_path
 
 
 def test_true_values_from_parameter_events(tmp_path):
-    from rfnn_control.bag.reader import write_bag
+    from rfnn_control.bag.writer import write_bag
     ts = typestore()
     T = ts.types
     config = run().settings['config']['plant_node']
@@ -233,7 +233,7 @@ def test_a_time_axis_comes_from_the_data_s_own_sample_period():
 @pytest.mark.parametrize('model', ['lugre', 'elasto_plastic_constant_alpha'])
 def test_in_process_figures_and_bag_reports_draw_the_same_true_values(tmp_path, model):
     from rfnn_control.analysis import paper_figures
-    from rfnn_control.bag.reader import write_bag
+    from rfnn_control.bag.writer import write_bag
     from rfnn_control.core.simulation import simulate
     res = simulate('II', 'RFNN_WDFO', 0.01, overrides={'plant_node': {'friction_model': model}})
     in_process = paper_figures.run_true_parameters(res)

@@ -13,7 +13,8 @@ from analysis_support import bag
 import numpy as np
 import pytest
 from rfnn_control.analysis import report
-from rfnn_control.bag.reader import read_bag, TOPICS, TRUE_SIGNALS, write_bag
+from rfnn_control.bag.reader import read_bag, TOPICS, TRUE_SIGNALS
+from rfnn_control.bag.writer import write_bag
 from rfnn_control.core.simulation import rms, simulate
 from rfnn_control.tools.cli import main
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from rfnn_control.analysis.report import analyze_recording
-from rfnn_control.bag.reader import _msg_factory, open_raw, read_bag, TOPICS, typestore
-from rfnn_control.bag.reader import write_bag
+from rfnn_control.bag.reader import open_raw, read_bag, TOPICS, typestore
+from rfnn_control.bag.writer import _msg_factory, write_bag
 from rfnn_control.interfaces import COMMANDS, DIAGNOSTICS
 
 DT_NS = 1_000_000          # the cached runs' step (config/paper.yaml dt = 1 ms)

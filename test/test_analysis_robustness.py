@@ -162,7 +162,7 @@ def test_remapped_topics(tmp_path, capsys):
 
 
 def test_a_contract_topic_with_the_wrong_type_is_ignored_with_a_message(tmp_path):
-    from rfnn_control.bag.reader import write_bag
+    from rfnn_control.bag.writer import write_bag
     ts = typestore()
     S = ts.types['std_msgs/msg/String']
     path = write_bag(run(), tmp_path / 'wt',
@@ -238,7 +238,9 @@ def test_a_damaged_chunk_in_a_complete_bag_is_skipped_and_the_rest_read(tmp_path
     ok = np.isfinite(rec.data['q_1'])
     assert 0.5 * len(res.t) < ok.sum() < len(res.t)
     assert np.array_equal(rec.data['q_1'][ok], res['q_1'][rec.k[ok]])
-    assert any(g[0] == '/joint_states' and '13 steps missing' in g[4] for g in rec.gaps), rec.gaps
+    missing = len(res.t) - int(ok.sum())         # the states the damaged chunk held
+    assert any(g[0] == '/joint_states' and f'{missing} steps missing' in g[4]
+               for g in rec.gaps), rec.gaps
 
 
 def test_read_bag_reports_its_progress_against_the_bags_own_count(monkeypatch):

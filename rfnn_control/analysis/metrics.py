@@ -554,7 +554,8 @@ def timing_metrics(rec) -> dict:
     out = {'dt_s': rec.dt, 'messages_per_topic': dict(sorted(rec.counts.items()))}
     js = rec.timing.get(JOINT_STATES)
     if js is not None and len(js['k']):
-        k, st, lg = js['k'], js['stamp_ns'], js['log_ns']
+        # wall clock: the publish times (the plant's send times; log times are sim time)
+        k, st, lg = js['k'], js['stamp_ns'], js.get('wall_ns', js['log_ns'])
         uk = np.unique(k)
         span = int(k.max() - k.min() + 1)
         d_stamp = np.diff(np.sort(st))
@@ -572,23 +573,23 @@ def timing_metrics(rec) -> dict:
         if d_log.size and lg[-1] > lg[0]:
             wall = (lg[-1] - lg[0]) / 1e9
             entry['rate_wall_hz'] = _f((len(lg) - 1) / wall)
-            entry['receive_interval_us'] = _dist(d_log / 1e3)
+            entry['publish_interval_us'] = _dist(d_log / 1e3)
             entry['real_time_factor'] = _f((st.max() - st.min()) / 1e9 / wall)
         out['joint_states'] = entry
     cm = rec.timing.get(COMMANDS)
     if cm is not None:
         entry = {'count': int(len(cm['log_ns']))}
         if js is not None and 'k' in cm:
-            state_log = dict(zip(js['k'].tolist(), js['log_ns'].tolist()))
-            pairs = [(lt, state_log[k]) for lt, k in zip(cm['log_ns'].tolist(), cm['k'].tolist())
-                     if k in state_log]
+            state_wall = dict(zip(js['k'].tolist(), _wall(js).tolist()))
+            pairs = [(lt, state_wall[k]) for lt, k in zip(_wall(cm).tolist(), cm['k'].tolist())
+                     if k in state_wall]
             if pairs:
                 lat = np.array([a - b for a, b in pairs], dtype=float) / 1e3
-                entry['recorder_observed_latency_us'] = _dist(lat)
-                entry['recorder_observed_latency_note'] = (
-                    'arrival at the recorder of the command for step k minus that of state k '
-                    "(both delivered by DDS to the recorder; the plant's own measurement is "
-                    'under plant_diagnostics)')
+                entry['turnaround_us'] = _dist(lat)
+                entry['turnaround_note'] = (
+                    'publish time of the command for step k minus that of state k (the DDS '
+                    'source timestamps: delivery to the controller plus its computation; '
+                    "the plant's own measurement is under plant_diagnostics)")
         out['commands'] = entry
     for topic, key in ((SIGNALS, 'signals'), (TRUE_SIGNALS, 'true_signals'),
                        (REF_POINT, 'reference_point')):
@@ -663,7 +664,7 @@ def command_gaps(rec, timeout: float) -> list:
     """
     Return the silences of ``/effort_controller/commands`` longer than ``timeout``.
 
-    From the recorder's receive times of the commands, with the arm's motion
+    From the commands' wall-clock (publish) times, with the arm's motion
     over each silence from ``/joint_states`` (on the step grid).
 
     Parameters
@@ -678,7 +679,7 @@ def command_gaps(rec, timeout: float) -> list:
     -------
     list of dict
         last_command_k, resumed_at_k (the steps the commands either side of
-        the silence answer; None if unknown), start_s / resumed_at_s (receive
+        the silence answer; None if unknown), start_s / resumed_at_s (wall
         time since the bag's first command), length_s and, where the joint
         states cover it, max_excursion_mrad = [joint 1, joint 2]: the largest
         |q_i(k) − q_i(last_command_k)| up to resumed_at_k.
@@ -687,7 +688,7 @@ def command_gaps(rec, timeout: float) -> list:
     cm = rec.timing.get(COMMANDS)
     if cm is None or len(cm['log_ns']) < 2:
         return []
-    lg, ks = cm['log_ns'], cm['k']
+    lg, ks = _wall(cm), cm['k']
     js = rec.timing.get(JOINT_STATES)
     out = []
     for i in np.flatnonzero(np.diff(lg) > timeout * 1e9):
@@ -705,10 +706,15 @@ def command_gaps(rec, timeout: float) -> list:
     return out
 
 
-def _state_k(js, log_ns, side: str, offset: int) -> int:
-    """Return the step of the state received last before / first after ``log_ns`` (-1: none)."""
-    order = np.argsort(js['log_ns'], kind='stable')
-    i = int(np.searchsorted(js['log_ns'][order], log_ns, side=side)) + offset
+def _wall(tm):
+    """Return a timing entry's wall-clock times (publish times; log times in older readers)."""
+    return tm.get('wall_ns', tm['log_ns'])
+
+
+def _state_k(js, wall_ns, side: str, offset: int) -> int:
+    """Return the step of the state published last before / first after ``wall_ns`` (-1: none)."""
+    order = np.argsort(_wall(js), kind='stable')
+    i = int(np.searchsorted(_wall(js)[order], wall_ns, side=side)) + offset
     return int(js['k'][order][i]) if 0 <= i < len(order) else -1
 
 

@@ -321,18 +321,19 @@ def _report_timing(tm):
                  f"sim rate {_fmt(js['rate_sim_hz'])} Hz, "
                  f'stamp jitter (std of Δstamp − dt) {jitter} ns')
         if 'rate_wall_hz' in js:
-            ri = js['receive_interval_us']
-            L.append(f"- received at {_fmt(js['rate_wall_hz'])} Hz wall (real-time factor "
+            ri = js['publish_interval_us']
+            L.append(f"- published at {_fmt(js['rate_wall_hz'])} Hz wall (real-time factor "
                      f"{_fmt(js['real_time_factor'])}); "
-                     f"receive interval mean {_fmt(ri['mean'])} µs, "
+                     f"publish interval mean {_fmt(ri['mean'])} µs, "
                      f"std {_fmt(ri['std'])} µs, p99 {_fmt(ri['p99'])} µs, "
                      f"max {_fmt(ri['max'])} µs")
     cm = tm.get('commands')
     if cm:
         L.append(f"- `/effort_controller/commands`: {cm['count']} messages")
-        lat = cm.get('recorder_observed_latency_us')
+        lat = cm.get('turnaround_us')
         if lat:
-            L.append(f"  - recorder-observed command latency: mean {_fmt(lat['mean'])} µs, "
+            L.append('  - controller turnaround (command minus state publish time): '
+                     f"mean {_fmt(lat['mean'])} µs, "
                      f"p99 {_fmt(lat['p99'])} µs, max {_fmt(lat['max'])} µs")
     pd_ = tm.get('plant_diagnostics')
     if pd_:
@@ -389,7 +390,7 @@ def _report_outages(og):
               'ended between two diagnostics messages (only the last one of those is).']
     if og['command_gaps']:
         L += ['', 'Silences of `/effort_controller/commands` over '
-              f"{og['watchdog_timeout_s'] * 1e3:.0f} ms (recorder receive times; "
+              f"{og['watchdog_timeout_s'] * 1e3:.0f} ms (their publish times, wall clock; "
               'excursion from `/joint_states`, joint 1 / joint 2):', '',
               '| # | last command k | length (s) | max excursion (mrad) | resumed at k (t s) |',
               '|---|---|---|---|---|']

@@ -11,6 +11,11 @@ byte for byte, plus what a viewer needs (docs/visualization.md):
 - ``/reference/path`` (visualization_msgs/Marker, LINE_STRIP in base_link):
   the circle or line of the recorded trajectory_node parameters.
 
+Every log time is on the simulation clock, as the recorder writes them
+(``bag.writer.SimLogClock``): a recording made before it did (wall-clock
+receive times) comes out on the sim clock too. The three latched topics are
+stamped and logged at the first state.
+
 The URDF is ``--urdf FILE``, else the bag's own ``/robot_description``, else
 the one generated from the bag's recorded config, else from
 config/paper.yaml. The directory is written under a temporary name beside
@@ -22,6 +27,7 @@ import math
 import os
 from pathlib import Path
 import shutil
+import struct
 import sys
 import tempfile
 
@@ -29,12 +35,14 @@ import numpy as np
 import yaml
 
 from .reader import BagError, METADATA_PREFIX, open_raw, StreamFailed, typestore
+from .writer import SimLogClock
 from ..core.params import load_config, ParameterError
 from ..core.trajectories import make_reference
 from ..core.urdf import (compose, joint_transform, moving_joints, parse_chain, urdf_from_config,
                          UrdfError)
-from ..interfaces import (FRAMES, JOINT_STATES, POINT, REFERENCE_PATH, ROBOT_DESCRIPTION, TF,
-                          TF_STATIC, VISUALIZATION_QOS, VISUALIZATION_TOPICS)
+from ..interfaces import (BASE_FRAME, cdr_stamp_ns, CLOCK, FRAMES, JOINT_STATES, plane_point,
+                          plane_xy, POINT, REFERENCE_PATH, ROBOT_DESCRIPTION, TF, TF_STATIC,
+                          VISUALIZATION_QOS, VISUALIZATION_TOPICS)
 
 PATH_POINTS = 200          # points of the reference circle's LINE_STRIP
 
@@ -74,26 +82,38 @@ def _first_pass(src):
     Read the bag through once for what the export needs before writing.
 
     Returns (raw, first, again): the bag (its status, types, metadata and
-    notes settled), {'t0': earliest log time, 'description': the last
-    (type, bytes) on /robot_description, 'states': /joint_states count}, and
-    a function that gives the messages again. The bag is streamed; if rosbags
-    fails partway, it is read into memory the salvage way instead.
+    notes settled), {'t0': the first state's stamp, 'description': the last
+    (type, bytes) on /robot_description, 'states': /joint_states count,
+    'clock': whether it has /clock}, and a function that gives the messages
+    again. The bag is streamed; if rosbags fails partway, it is read into
+    memory the salvage way instead.
     """
     for lazy in (True, False):
         raw = open_raw(src, lazy=lazy)
-        first = {'t0': None, 'description': None, 'states': 0}
+        first = {'t0': None, 'description': None, 'states': 0, 'clock': False}
         try:
             for topic, mtype, log, data in raw.messages:
-                first['t0'] = log if first['t0'] is None else min(first['t0'], log)
                 if topic == ROBOT_DESCRIPTION:
                     first['description'] = (mtype, data)
                 elif topic == JOINT_STATES:
                     first['states'] += 1
+                    t = _stamp_or_none(data)
+                    if t is not None:
+                        first['t0'] = t if first['t0'] is None else min(first['t0'], t)
+                elif topic == CLOCK:
+                    first['clock'] = True
         except StreamFailed:
             continue
         if lazy:
             return raw, first, lambda: open_raw(src, lazy=True).messages
         return raw, first, lambda: iter(raw.messages)
+
+
+def _stamp_or_none(data: bytes):
+    try:
+        return cdr_stamp_ns(data)
+    except (struct.error, IndexError):    # a malformed message has no stamp to offer
+        return None
 
 
 def _choose_urdf(first, urdf_path, config, notes: list) -> tuple:
@@ -139,10 +159,10 @@ def _reference_points(messages, config, notes: list) -> list:
     if config is not None:
         return reference_path(config['trajectory_node'])
     ts = typestore()
-    points = [ts.deserialize_cdr(d, t).point for topic, t, _, d in messages() if topic == POINT]
-    if points:
+    msgs = [ts.deserialize_cdr(d, t) for topic, t, _, d in messages() if topic == POINT]
+    if msgs:
         notes.append(f'reference path: the recorded {POINT} points')
-    return [(float(p.x), float(p.y)) for p in points]
+    return [plane_xy(m.point.x, m.point.y, m.point.z, m.header.frame_id) for m in msgs]
 
 
 class Messages:
@@ -178,18 +198,18 @@ class Messages:
                                            'std_msgs/msg/String'))
 
     def path_marker(self, ns: int, points) -> bytes:
-        """Return the reference path as a LINE_STRIP in base_link (paper y = base_link z)."""
+        """Return the reference path as a LINE_STRIP in base_link (``interfaces.plane_point``)."""
         T = self.T
         M = T['visualization_msgs/msg/Marker']
         pose = T['geometry_msgs/msg/Pose'](
             position=T['geometry_msgs/msg/Point'](x=0.0, y=0.0, z=0.0),
             orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0))
         marker = M(
-            header=self.header(ns, FRAMES[0]), ns='reference', id=0, type=M.LINE_STRIP,
+            header=self.header(ns, BASE_FRAME), ns='reference', id=0, type=M.LINE_STRIP,
             action=M.ADD, pose=pose, scale=T['geometry_msgs/msg/Vector3'](x=0.001, y=0.0, z=0.0),
             color=T['std_msgs/msg/ColorRGBA'](r=0.1, g=0.7, b=0.2, a=1.0),
             lifetime=T['builtin_interfaces/msg/Duration'](sec=0, nanosec=0), frame_locked=False,
-            points=[T['geometry_msgs/msg/Point'](x=float(x), y=0.0, z=float(y))
+            points=[T['geometry_msgs/msg/Point'](**dict(zip('xyz', plane_point(x, y))))
                     for x, y in points],
             colors=[], texture_resource='', texture=T['sensor_msgs/msg/CompressedImage'](
                 header=self.header(0, ''), format='', data=np.zeros(0, dtype=np.uint8)),
@@ -272,7 +292,9 @@ def export_bag(src, out, urdf=None) -> dict:
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f'.{out.name}.', suffix='.partial', dir=out.parent))
     try:
-        counts = _write(tmp / out.name, raw, messages, first['t0'], chain, states, text, path)
+        clock = SimLogClock(CLOCK if first['clock'] else JOINT_STATES, ordered=True)
+        counts = _write(tmp / out.name, raw, messages, (first['t0'] or 0, clock), chain, states,
+                        text, path)
         os.rename(tmp / out.name, out)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -280,8 +302,14 @@ def export_bag(src, out, urdf=None) -> dict:
             'status': raw.status}
 
 
-def _write(dst: Path, raw, messages, t0: int, chain, states, urdf: str, path) -> dict:
-    """Copy the bag's messages to ``dst`` with the model, /tf per state and the path."""
+def _write(dst: Path, raw, messages, start, chain, states, urdf: str, path) -> dict:
+    """
+    Copy the bag's messages to ``dst`` with the model, /tf per state and the path.
+
+    ``start`` is (the first state's stamp, the SimLogClock that gives each
+    copied message its log time).
+    """
+    t0, clock = start
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     mk = Messages()
@@ -312,13 +340,16 @@ def _write(dst: Path, raw, messages, t0: int, chain, states, urdf: str, path) ->
             counts[REFERENCE_PATH] = 1
         for topic, mtype, log, data in messages():
             if topic in conns:
-                w.write(conns[topic], log, data)
+                for (conn, blob), t in clock.place(topic, data, log, (conns[topic], data)):
+                    w.write(conn, t, blob)
             state = states.of(data, mtype) if topic == JOINT_STATES else None
             if state is not None:
                 stamp, q = state
-                w.write(added[TF], log, mk.tf(stamp, [
+                w.write(added[TF], stamp, mk.tf(stamp, [
                     (j.parent, j.child, joint_transform(j, q[j.name])) for j in moving_specs]))
                 counts[TF] += 1
+        for (conn, blob), t in clock.flush():
+            w.write(conn, t, blob)
     return counts
 
 

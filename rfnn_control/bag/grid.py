@@ -16,11 +16,11 @@ from array import array
 import numpy as np
 
 from ..interfaces import (CLOCK, COMMANDS, DIAGNOSTICS, JOINT_NAMES, JOINT_STATES,
-                          PARAMETER_EVENTS, SIGNALS, stamp_ns, step_ns, steps_of_ns,
+                          PARAMETER_EVENTS, plane_xy, SIGNALS, stamp_ns, step_ns, steps_of_ns,
                           TRUE_SIGNALS)
 from ..interfaces import POINT as REF_POINT, TRAJECTORY as REF_TRAJECTORY
 
-# a per-step topic silent this long (receive time) has a gap: a node was
+# a per-step topic silent this long (wall time) has a gap: a node was
 # stopped, stalled or restarted; in a healthy run messages come every ms
 # (free-running) or as fast as the loop goes (lockstep)
 GAP_WALL_S = 0.5
@@ -66,19 +66,20 @@ class _Ragged:
 
 
 class _StampedStates:
-    """A stamped JointState topic: stamps, receive times, names, and its arrays as columns."""
+    """A stamped JointState topic: stamps, log and wall times, names, its arrays as columns."""
 
     def __init__(self, fields=('position',)):
-        self.stamp, self.log = array('q'), array('q')
+        self.stamp, self.log, self.wall = array('q'), array('q'), array('q')
         self.name_id = array('q')
         self.names = []                # distinct name tuples, in order of appearance
         self._ids = {}
         self._last = (None, -1)        # the last name list seen (kept alive) and its id
         self.fields = {f: _Ragged() for f in fields}
 
-    def add(self, log, msg):
+    def add(self, log, msg, wall):
         self.stamp.append(stamp_ns(msg.header.stamp))
         self.log.append(log)
+        self.wall.append(wall)
         self.name_id.append(self._name_id(msg.name))
         for f, r in self.fields.items():
             r.add(getattr(msg, f))
@@ -98,11 +99,12 @@ class _StampedStates:
         return len(self.log)
 
     def by_step(self, dt_ns):
-        """Return the messages sorted by (k, receive time), as a dict of arrays."""
+        """Return the messages sorted by (k, log time), as a dict of arrays."""
         stamp, log = _np(self.stamp, np.int64), _np(self.log, np.int64)
         k = steps_of_ns(stamp, dt_ns)
         order = np.lexsort((log, k))          # stable: equal (k, log) keep their order
         out = {'k': k[order], 'log': log[order], 'stamp': stamp[order],
+               'wall': _np(self.wall, np.int64)[order],
                'name_id': _np(self.name_id, np.int64)[order],
                'names': self.names}
         for f, r in self.fields.items():
@@ -157,21 +159,29 @@ class Columns:
         self.point = {'stamp': array('q'), 'log': array('q'), 'x': array('d'), 'y': array('d')}
         self.trajectory = _Trajectory()
         self.clock = array('q')
-        self.commands = {'log': array('q'), 'c1': array('d'), 'c2': array('d'), 'n': array('q')}
+        self.commands = {'log': array('q'), 'wall': array('q'), 'c1': array('d'),
+                         'c2': array('d'), 'n': array('q')}
         self.diagnostics = []          # [(log time ns, {status name: {key: value}})]
         self.parameter_events = []     # [(log time ns, message)]: a few per run
         self.decoded = {}              # contract topic -> messages decoded
-        self.first_log = None          # the earliest receive time of a decoded message
+        self.first_wall = None         # the earliest wall time of a decoded message
 
-    def add(self, key, log, msg):
-        """Take one decoded message of contract topic ``key`` received at ``log`` (ns)."""
+    def add(self, key, log, msg, wall=None):
+        """
+        Take one decoded message of contract topic ``key`` logged at ``log`` (ns).
+
+        ``wall`` is its wall-clock time (the MCAP publish time; default ``log``).
+        """
+        wall = log if wall is None else wall
         self.decoded[key] = self.decoded.get(key, 0) + 1
-        self.first_log = log if self.first_log is None else min(self.first_log, log)
+        self.first_wall = wall if self.first_wall is None else min(self.first_wall, wall)
         if key in self.states:
-            self.states[key].add(log, msg)
+            self.states[key].add(log, msg, wall)
         elif key == REF_POINT:
-            for name, v in (('stamp', stamp_ns(msg.header.stamp)), ('log', log),
-                            ('x', float(msg.point.x)), ('y', float(msg.point.y))):
+            pt = msg.point
+            x, y = plane_xy(pt.x, pt.y, pt.z, msg.header.frame_id)
+            for name, v in (('stamp', stamp_ns(msg.header.stamp)), ('log', log), ('x', x),
+                            ('y', y)):
                 self.point[name].append(v)
         elif key == REF_TRAJECTORY:
             self.trajectory.add(log, msg)
@@ -180,6 +190,7 @@ class Columns:
         elif key == COMMANDS:
             d = msg.data
             self.commands['log'].append(log)
+            self.commands['wall'].append(wall)
             self.commands['n'].append(len(d))
             self.commands['c1'].append(float(d[0]) if len(d) >= 1 else np.nan)
             self.commands['c2'].append(float(d[1]) if len(d) >= 2 else np.nan)
@@ -247,17 +258,19 @@ def assemble(cols: Columns, dt: float, notes: list):
     for key, s in ((JOINT_STATES, js), (SIGNALS, sig), (TRUE_SIGNALS, tru), (REF_POINT, pts)):
         if len(s['k']):
             timing[key] = {'stamp_ns': s['stamp'], 'k': s['k'], 'log_ns': s['log']}
+            if 'wall' in s:
+                timing[key]['wall_ns'] = s['wall']
     if ks_cmd is not None:
-        timing[COMMANDS] = {'log_ns': cmd['log'], 'k': ks_cmd}
+        timing[COMMANDS] = {'log_ns': cmd['log'], 'wall_ns': cmd['wall'], 'k': ks_cmd}
     if len(clock):
         timing[CLOCK] = {'k': clock}
     return data, k, timing, sorted(cols.diagnostics, key=lambda d: d[0])
 
 
 def _by_arrival(commands):
-    """Return the commands' columns in receive order (a salvaged file is in write order)."""
+    """Return the commands' columns in log-time order (a salvaged file is in write order)."""
     order = np.argsort(_np(commands['log'], np.int64), kind='stable')
-    return {name: _np(col, np.int64 if name in ('log', 'n') else float)[order]
+    return {name: _np(col, np.int64 if name in ('log', 'wall', 'n') else float)[order]
             for name, col in commands.items()}
 
 
@@ -461,10 +474,10 @@ def find_gaps(cols: Columns, dt: float, names: dict | None = None) -> list:
     - kind "stamps": a stamped per-step topic skips steps (sim time t1 to t2,
       the last stamp before and the first after the hole): a free-running
       plant went on while the controller was away, or the plant was;
-    - kind "receive": a per-step topic received nothing for more than
-      GAP_WALL_S of wall time (t1, t2 in s since the bag's first message):
-      in lockstep a restarted controller shows only this way, the plant
-      waited and no step is missing.
+    - kind "receive": a per-step topic has no message for more than
+      GAP_WALL_S of wall time (the messages' publish times; t1, t2 in s since
+      the bag's first message): in lockstep a restarted controller shows only
+      this way, the plant waited and no step is missing.
 
     Parameters
     ----------
@@ -483,7 +496,7 @@ def find_gaps(cols: Columns, dt: float, names: dict | None = None) -> list:
     """
     names = names or {}
     out = []
-    first = cols.first_log or 0
+    first = cols.first_wall or 0
     for key in GAP_STAMPED:
         st = cols.states[key]
         ks = np.unique(steps_of_ns(_np(st.stamp, np.int64), step_ns(dt))).tolist()
@@ -503,8 +516,8 @@ def find_gaps(cols: Columns, dt: float, names: dict | None = None) -> list:
                         f'{topic}: {short[0]} short gap(s) of at most {GAP_STEPS - 1} steps, '
                         f'{short[1]} steps missing in all'))
     for key in GAP_WALL:
-        log = cols.commands['log'] if key == COMMANDS else cols.states[key].log
-        lts = np.sort(_np(log, np.int64)).tolist()
+        wall = cols.commands['wall'] if key == COMMANDS else cols.states[key].wall
+        lts = np.sort(_np(wall, np.int64)).tolist()
         topic = names.get(key, key)
         # free-running, state 0 is held until its command arrives: the first
         # interval of /joint_states is the start-up, not a gap
@@ -514,6 +527,6 @@ def find_gaps(cols: Columns, dt: float, names: dict | None = None) -> list:
                 t1, t2 = (lts[i - 1] - first) * 1e-9, (lts[i] - first) * 1e-9
                 out.append((topic, 'receive', t1, t2,
                             f'{topic}: gap from {t1:.3f} s to {t2:.3f} s after the first '
-                            f'message (receive time; {d:.2f} s without a message, after '
+                            f'message (wall time; {d:.2f} s without a message, after '
                             f'message {i} of {len(lts)})'))
     return out

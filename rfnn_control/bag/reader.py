@@ -1,5 +1,5 @@
 """
-Recordings of the node suite: read a rosbag2/MCAP bag into arrays, write one from a SimResult.
+Recordings of the node suite: read a rosbag2/MCAP bag into arrays.
 
 Reading uses a maintained library: ``rosbags`` (its ``rosbag2.Reader`` and the
 ROS 2 Jazzy typestore) for complete bags. A bag whose recorder was killed
@@ -16,7 +16,8 @@ in docs/interfaces.md says) and are named as in
 One convention to remember: ``tau_i`` at row k is the torque that reached joint
 i over [t_k, t_k+1] (SimResult's convention); the bag's ``/joint_states``
 effort at stamp k is the torque of the step *ending* at t_k, so the reader
-shifts it by one step (and :func:`write_bag` shifts it back).
+shifts it by one step (and ``bag.writer.write_bag`` shifts it back). Writing
+bags is rfnn_control.bag.writer's.
 """
 from __future__ import annotations
 
@@ -87,6 +88,9 @@ class RawBag:
 
     Opened lazily (``open_raw(path, lazy=True)``), ``messages`` is an iterator
     in the files' order and the other fields are final once it is read through.
+    Opened with ``publish=True``, each message has a fifth element: its MCAP
+    publish time (ns; the publisher's DDS source timestamp in a recording, so
+    the wall clock; the log time where the storage has none).
     """
 
     path: Path
@@ -103,7 +107,7 @@ def _mcap_files(path: Path) -> list:
     return sorted(p for p in path.iterdir() if p.suffix == '.mcap')
 
 
-def open_raw(path, lazy: bool = False) -> RawBag:
+def open_raw(path, lazy: bool = False, publish: bool = False) -> RawBag:
     """
     Read every message of a rosbag2 directory or a bare .mcap.
 
@@ -117,6 +121,9 @@ def open_raw(path, lazy: bool = False) -> RawBag:
         Leave ``messages`` an iterator that reads them from the files as it
         is iterated (in the files' order; the other fields are final once it
         is read through) instead of a list in log-time order.
+    publish : bool
+        Give each message's publish time too (a 5-tuple): a complete MCAP is
+        then read with the mcap library (rosbags does not give it).
 
     Returns
     -------
@@ -138,7 +145,7 @@ def open_raw(path, lazy: bool = False) -> RawBag:
         has_meta = (path / 'metadata.yaml').is_file()
         if has_meta:
             try:
-                return _read_rosbags(path, lazy)
+                return _read_rosbags(path, lazy, publish)
             except Exception as exc:   # noqa: BLE001 - any reader failure: try salvaging
                 notes.append(f'rosbags could not open the bag ({exc})')
         else:
@@ -154,7 +161,7 @@ def open_raw(path, lazy: bool = False) -> RawBag:
             # is still complete: try the library first
             try:
                 if len(files) == 1:
-                    raw = _read_rosbags(files[0], lazy)
+                    raw = _read_rosbags(files[0], lazy, publish)
                     raw.notes[:0] = notes
                     return raw
             except Exception as exc:   # noqa: BLE001
@@ -167,18 +174,19 @@ def open_raw(path, lazy: bool = False) -> RawBag:
                                                 {'serialized_metadata': yaml.safe_dump(info)})
             except Exception:   # noqa: BLE001
                 pass
-        return _settled(_merge([_read_sequential(f) for f in files], path, notes, overlay), lazy)
+        parts = [_read_sequential(f, publish) for f in files]
+        return _settled(_merge(parts, path, notes, overlay), lazy)
     if path.stat().st_size == 0:
         raise BagError(f'{path}: the file is empty (0 bytes)')
     if path.suffix not in ('.mcap', '.db3'):
         raise BagError(f'{path}: not a rosbag2 directory or an .mcap/.db3 file')
     try:
-        return _read_rosbags(path, lazy)
+        return _read_rosbags(path, lazy, publish)
     except Exception as exc:   # noqa: BLE001
         if path.suffix != '.mcap':
             raise BagError(f'{path}: cannot read: {exc}') from exc
         notes.append(f'rosbags could not open the file ({exc})')
-    return _settled(_merge([_read_sequential(path)], path, notes), lazy)
+    return _settled(_merge([_read_sequential(path, publish)], path, notes), lazy)
 
 
 def _settled(raw: RawBag, lazy: bool) -> RawBag:
@@ -215,29 +223,36 @@ def _merge(parts: list, path: Path, notes: list, overlay: dict | None = None) ->
     return raw
 
 
-def _read_rosbags(path: Path, lazy: bool = False) -> RawBag:
+def _read_rosbags(path: Path, lazy: bool = False, publish: bool = False) -> RawBag:
     from rosbags.rosbag2 import Reader
+    mcaps = [path] if path.suffix == '.mcap' else (_mcap_files(path) if path.is_dir() else [])
+    mcap = publish and bool(mcaps)
     with Reader(path) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
         expected = int(reader.message_count)
-        msgs = None if lazy else [(c.topic, c.msgtype, t, bytes(d))
-                                  for c, t, d in reader.messages()]
+        if lazy:
+            msgs = None
+        elif mcap:
+            msgs = sorted(_mcap_messages(mcaps), key=lambda m: m[2])
+        else:
+            msgs = [(c.topic, c.msgtype, t, bytes(d)) + ((t,) if publish else ())
+                    for c, t, d in reader.messages()]
         custom = {}
         meta = getattr(reader.storage, 'metadata', None)
         for k, v in ((getattr(meta, 'custom', None) or {}).items()):
             if str(k).startswith(METADATA_PREFIX):
                 custom[k[len(METADATA_PREFIX):]] = v
-    mcaps = [path] if path.suffix == '.mcap' else (_mcap_files(path) if path.is_dir() else [])
     for f in mcaps:   # metadata records inside the MCAP (indexed: cheap)
         try:
             custom = {**_mcap_metadata(f), **custom}
         except Exception:   # noqa: BLE001 - metadata is optional
             pass
-    raw = RawBag(path, 'complete' if lazy or msgs else 'empty',
-                 f"rosbags {_version('rosbags')} rosbag2.Reader", msgs, types, custom,
+    how = (f"mcap {_version('mcap')} reader (rosbags {_version('rosbags')} for the metadata)"
+           if mcap else f"rosbags {_version('rosbags')} rosbag2.Reader")
+    raw = RawBag(path, 'complete' if lazy or msgs else 'empty', how, msgs, types, custom,
                  expected=expected)
     if lazy:
-        raw.messages = _rosbags_messages(path, raw)
+        raw.messages = _rosbags_messages(path, raw, publish, mcap)
     return raw
 
 
@@ -245,18 +260,33 @@ class StreamFailed(Exception):
     """rosbags opened a bag (``open_raw(lazy=True)``) but failed while reading its messages."""
 
 
-def _rosbags_messages(path: Path, raw: RawBag):
+def _rosbags_messages(path: Path, raw: RawBag, publish: bool = False, mcap: bool = False):
     """Yield the messages of a bag rosbags opened, from its files; settle ``raw.status``."""
     from rosbags.rosbag2 import Reader
     n = 0
     try:
-        with Reader(path) as reader:
-            for c, t, d in reader.messages():
+        if mcap:
+            for m in _mcap_messages([path] if path.suffix == '.mcap' else _mcap_files(path)):
                 n += 1
-                yield c.topic, c.msgtype, t, bytes(d)
+                yield m
+        else:
+            with Reader(path) as reader:
+                for c, t, d in reader.messages():
+                    n += 1
+                    yield (c.topic, c.msgtype, t, bytes(d)) + ((t,) if publish else ())
     except Exception as exc:   # noqa: BLE001 - any reader failure: read it eagerly
         raise StreamFailed(str(exc)) from exc
     raw.status = 'complete' if n else 'empty'
+
+
+def _mcap_messages(files):
+    """Yield (topic, msgtype, log, data, publish) of complete MCAP files, in the files' order."""
+    from mcap.reader import make_reader
+    for path in files:
+        with open(path, 'rb') as f:
+            for schema, channel, m in make_reader(f).iter_messages(log_time_order=False):
+                yield (channel.topic, schema.name if schema else '?', m.log_time, bytes(m.data),
+                       m.publish_time)
 
 
 def _version(dist):
@@ -374,18 +404,18 @@ def _salvage_chunk(body):
     return len(inner)
 
 
-def _read_sequential(path: Path) -> RawBag:
+def _read_sequential(path: Path, publish: bool = False) -> RawBag:
     """Walk an MCAP front to back (no summary needed), as its messages are iterated."""
     size = path.stat().st_size
     if size == 0:
         return RawBag(path, 'empty', 'mcap', [], {}, {}, [f'{path.name} is empty (0 bytes)'])
     raw = RawBag(path, 'truncated', 'mcap records read sequentially + rosbags typestore',
                  [], {}, {}, [])
-    raw.messages = _sequential_messages(path, size, raw)
+    raw.messages = _sequential_messages(path, size, raw, publish)
     return raw
 
 
-def _sequential_messages(path: Path, size: int, raw: RawBag):
+def _sequential_messages(path: Path, size: int, raw: RawBag, publish: bool = False):
     """
     Yield every complete message record of an MCAP, in file order.
 
@@ -421,7 +451,8 @@ def _sequential_messages(path: Path, size: int, raw: RawBag):
                     if ch is not None:
                         kept += 1
                         sch = schemas.get(ch.schema_id)
-                        yield ch.topic, sch.name if sch else '?', rec.log_time, bytes(rec.data)
+                        yield ((ch.topic, sch.name if sch else '?', rec.log_time, bytes(rec.data))
+                               + ((rec.publish_time,) if publish else ()))
                 elif isinstance(rec, Metadata):
                     raw.custom.update(_metadata_from_record(rec.name, rec.metadata))
         except Exception as exc:   # noqa: BLE001 - damaged beyond the record framing
@@ -502,7 +533,7 @@ def _fast_agrees(items, mtype: str, ts, n: int = 5) -> bool:
     first ``n`` decodable messages exactly as rosbags does.
     """
     checked = 0
-    for _, data in items[:50]:
+    for _, data, _ in items[:50]:
         try:
             ref = ts.deserialize_cdr(data, mtype)
         except Exception:   # noqa: BLE001 - a damaged message; counted later
@@ -544,12 +575,12 @@ def read_bag(path, remap: dict | None = None, progress=None) -> Recording:
         When nothing is readable; the message names the path and why.
 
     """
-    raw = open_raw(path, lazy=True)
+    raw = open_raw(path, lazy=True, publish=True)
     try:
         return _read(raw, path, remap, progress)
     except StreamFailed:
-        # rosbags failed partway: read it as the eager path does (salvaging)
-        return _read(open_raw(path), path, remap, progress)
+        # the library failed partway: read it as the eager path does (salvaging)
+        return _read(open_raw(path, publish=True), path, remap, progress)
 
 
 PROGRESS_EVERY = 20000     # messages between two progress calls of read_bag
@@ -567,13 +598,13 @@ class _Decoding:
         self.bad = 0
         self.disagreed = False
 
-    def add(self, logt, data):
+    def add(self, logt, data, wall):
         if self.fast is None:
-            self.pending.append((logt, data))
+            self.pending.append((logt, data, wall))
             if len(self.pending) >= self.CHECKED:
                 self.finish()
         else:
-            self._decode(logt, data)
+            self._decode(logt, data, wall)
 
     def finish(self):
         """Choose the decoder (if not yet chosen) and decode what waited for it."""
@@ -581,11 +612,11 @@ class _Decoding:
             known = self.mtype in cdr.DECODERS
             self.fast = known and _fast_agrees(self.pending, self.mtype, self.ts)
             self.disagreed = known and not self.fast
-            for logt, data in self.pending:
-                self._decode(logt, data)
+            for logt, data, wall in self.pending:
+                self._decode(logt, data, wall)
             self.pending = []
 
-    def _decode(self, logt, data):
+    def _decode(self, logt, data, wall):
         try:
             msg = None
             if self.fast:
@@ -598,7 +629,7 @@ class _Decoding:
         except Exception:   # noqa: BLE001 - a damaged message: count it
             self.bad += 1
             return
-        self.cols.add(self.key, logt, msg)
+        self.cols.add(self.key, logt, msg, wall)
 
 
 def _read(raw: RawBag, path, remap, progress=None) -> Recording:
@@ -609,7 +640,7 @@ def _read(raw: RawBag, path, remap, progress=None) -> Recording:
     counts, wrong_type, topics = {}, set(), {}
     cols = grid.Columns()
     read = 0
-    for topic, msgtype, logt, data in raw.messages:
+    for topic, msgtype, logt, data, wall in raw.messages:
         read += 1
         if progress is not None and read % PROGRESS_EVERY == 0:
             progress(read, raw.expected)
@@ -623,7 +654,7 @@ def _read(raw: RawBag, path, remap, progress=None) -> Recording:
             continue
         if key not in topics:
             topics[key] = _Decoding(key, expected, ts, cols)
-        topics[key].add(logt, data)
+        topics[key].add(logt, data, wall)
     notes = list(raw.notes)
     if progress is not None:
         progress(read, read)
@@ -701,144 +732,6 @@ def _dt_from(meta: dict, parameters: dict) -> float:
     return DEFAULT_DT
 
 
-# -- writing (tests, and comparing a run with a recording) -------------------------
-def _msg_factory(ts):
-    T = ts.types
-    Time, Duration = T['builtin_interfaces/msg/Time'], T['builtin_interfaces/msg/Duration']
-    Header = T['std_msgs/msg/Header']
-
-    def time(ns):
-        return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
-
-    def header(ns):
-        return Header(stamp=time(ns), frame_id='')
-
-    def joint_state(ns, names, pos, vel=(), eff=()):
-        return T['sensor_msgs/msg/JointState'](
-            header=header(ns), name=list(names), position=np.asarray(pos, dtype=np.float64),
-            velocity=np.asarray(vel, dtype=np.float64), effort=np.asarray(eff, dtype=np.float64))
-
-    def command(values):
-        return T['std_msgs/msg/Float64MultiArray'](
-            layout=T['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
-            data=np.asarray(values, dtype=np.float64))
-
-    def clock(ns):
-        return T['rosgraph_msgs/msg/Clock'](clock=time(ns))
-
-    def trajectory(ns, points):
-        P = T['trajectory_msgs/msg/JointTrajectoryPoint']
-        return T['trajectory_msgs/msg/JointTrajectory'](
-            header=header(ns), joint_names=list(JOINT_NAMES),
-            points=[P(positions=np.asarray(p, dtype=np.float64),
-                      velocities=np.asarray(v, dtype=np.float64),
-                      accelerations=np.asarray(a, dtype=np.float64), effort=np.zeros(0),
-                      time_from_start=Duration(sec=int(off // 1_000_000_000),
-                                               nanosec=int(off % 1_000_000_000)))
-                    for off, p, v, a in points])
-
-    def point(ns, x, y):
-        return T['geometry_msgs/msg/PointStamped'](
-            header=header(ns), point=T['geometry_msgs/msg/Point'](x=float(x), y=float(y), z=0.0))
-
-    def diagnostics(ns, name, values, level=0, message='OK'):
-        KV, St = T['diagnostic_msgs/msg/KeyValue'], T['diagnostic_msgs/msg/DiagnosticStatus']
-        return T['diagnostic_msgs/msg/DiagnosticArray'](
-            header=header(ns),
-            status=[St(level=level, name=name, message=message, hardware_id='sim',
-                       values=[KV(key=k, value=str(v)) for k, v in values.items()])])
-
-    return {'joint_state': joint_state, 'command': command, 'clock': clock,
-            'trajectory': trajectory, 'point': point, 'diagnostics': diagnostics}
-
-
-def write_bag(result, path, *, topics=None, metadata: bool = True, horizon: int | None = None,
-              extra_topics: dict | None = None) -> Path:
-    """
-    Write an in-process SimResult as the suite would record it (docs/interfaces.md).
-
-    ``path`` is a new rosbag2 directory (metadata.yaml + <name>.mcap, written by
-    rosbags' Writer). ``topics`` limits which contract topics are written (tests
-    of missing topics); ``metadata`` stores the run's case, controller, mode and
-    config as custom_data; ``extra_topics`` = {topic: [(log_ns, msgtype, msg)]}
-    adds foreign topics. Log times are the sim stamps (plus the order of
-    publication within a step, in µs), as a lockstep recording would have them.
-    """
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
-    ts = typestore()
-    mk = _msg_factory(ts)
-    s = result.signals
-    settings = getattr(result, 'settings', {}) or {}
-    config = settings.get('config') or {}
-    dt = float((config.get('plant_node') or {}).get('dt', DEFAULT_DT))
-    horizon = int(horizon or (config.get('trajectory_node') or {}).get('horizon', 100))
-    topics = set(TOPICS if topics is None else topics)
-    n = len(result.t)
-    step = int(round(dt * 1e9))
-    path = Path(path)
-    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
-        if metadata:
-            for key in ('case', 'controller'):
-                if key in settings:
-                    w.set_custom_data(METADATA_PREFIX + key, str(settings[key]))
-            w.set_custom_data(METADATA_PREFIX + 'mode', 'lockstep')
-            if 'duration' in settings:
-                w.set_custom_data(METADATA_PREFIX + 'duration', repr(float(settings['duration'])))
-            if config:
-                w.set_custom_data(METADATA_PREFIX + 'config',
-                                  yaml.safe_dump(config, sort_keys=False))
-            try:
-                from ..core.params import load_cases
-                case_def = load_cases().get(settings.get('case'))
-                if case_def is not None:
-                    w.set_custom_data(METADATA_PREFIX + 'case_definition',
-                                      yaml.safe_dump(case_def))
-            except Exception:   # noqa: BLE001 - optional
-                pass
-        conns = {t: w.add_connection(t, TOPICS[t], typestore=ts) for t in TOPICS if t in topics}
-        extra = {}
-        for topic, items in (extra_topics or {}).items():
-            extra[topic] = w.add_connection(topic, items[0][1], typestore=ts)
-
-        def put(topic, ns, msg):
-            if topic in conns:
-                w.write(conns[topic], ns, ts.serialize_cdr(msg, TOPICS[topic]))
-
-        sig_cols = [s[name] for name in SIGNAL_NAMES]
-        true_cols = [s[name] for name in TRUE_SIGNAL_NAMES]
-        for k in range(n):
-            ns = k * step
-            if k % horizon == 0 and (REF_TRAJECTORY in conns or REF_POINT in conns):
-                # the trajectory node publishes ahead of time: the next horizon now
-                pts = []
-                for i in range(k, min(k + horizon, n)):
-                    pts.append(((i - k) * step, (s['qref_1'][i], s['qref_2'][i]),
-                                (s['qdref_1'][i], s['qdref_2'][i]),
-                                (s['qddref_1'][i], s['qddref_2'][i])))
-                put(REF_TRAJECTORY, ns, mk['trajectory'](ns, pts))
-                for i in range(k, min(k + horizon, n)):
-                    put(REF_POINT, ns + 1, mk['point'](i * step, s['xref'][i], s['yref'][i]))
-            put(CLOCK, ns + 2000, mk['clock'](ns))
-            # effort at k = torque over the step that ended at t_k = row k-1 of SimResult
-            eff = (0.0, 0.0) if k == 0 else (s['tau_1'][k - 1], s['tau_2'][k - 1])
-            put(JOINT_STATES, ns + 3000,
-                mk['joint_state'](ns, JOINT_NAMES, (s['q_1'][k], s['q_2'][k]),
-                                  (s['qd_1'][k], s['qd_2'][k]), eff))
-            put(TRUE_SIGNALS, ns + 4000,
-                mk['joint_state'](ns, TRUE_SIGNAL_NAMES, [c[k] for c in true_cols]))
-            put(COMMANDS, ns + 5000, mk['command']((s['tau_d_1'][k], s['tau_d_2'][k])))
-            put(SIGNALS, ns + 6000, mk['joint_state'](ns, SIGNAL_NAMES, [c[k] for c in sig_cols]))
-            if k % int(round(1.0 / dt)) == 0:
-                put(DIAGNOSTICS, ns + 7000, mk['diagnostics'](ns, 'plant_node', {
-                    'mode': 'lockstep', 'watchdog': 'ok', 'step': k,
-                    'source': 'write_bag (in-process)'}))
-        for topic, items in (extra_topics or {}).items():
-            for ns, mtype, msg in items:
-                w.write(extra[topic], ns, ts.serialize_cdr(msg, mtype))
-    return path
-
-
 def json_default(o):
     """json.dump helper for numpy scalars."""
     if isinstance(o, (np.integer,)):
@@ -850,5 +743,13 @@ def json_default(o):
     raise TypeError(type(o))
 
 
-__all__ = ['BagError', 'Recording', 'RawBag', 'TOPICS', 'open_raw', 'read_bag', 'write_bag',
-           'typestore', 'json_default']
+def __getattr__(name):
+    # write_bag and its message factory moved to bag.writer (issue 20): old imports still work
+    if name in ('write_bag', '_msg_factory'):
+        from . import writer
+        return getattr(writer, name)
+    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
+
+
+__all__ = ['BagError', 'Recording', 'RawBag', 'TOPICS', 'open_raw', 'read_bag', 'typestore',
+           'json_default']

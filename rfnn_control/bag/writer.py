@@ -1,20 +1,31 @@
 """
-The recorder's rosbag2 pieces that need no ROS.
+Writing recordings: the recorder's rosbag2 pieces that need no ROS, and in-process runs as bags.
 
 The ``ros2msg`` schema text exactly as rosbag2 builds it, offered-QoS YAML,
-and metadata.yaml.
+metadata.yaml; :class:`SimLogClock`, the rule that puts every message of a
+recording on the simulation clock (the recorder, ``rfnn export`` and
+:func:`write_bag` follow it); :func:`write_bag`, an in-process SimResult
+written as the suite would record it.
 
 Reading recordings is rfnn_control.bag.reader's (rosbags, and a sequential mcap
 path for a recording cut off by SIGKILL).
 """
 from __future__ import annotations
 
+import bisect
+from collections import deque
 import os
 from pathlib import Path
 import re
+import struct
 import sys
 
+import numpy as np
 import yaml
+
+from ..interfaces import (BASE_FRAME, cdr_stamp_ns, CLOCK, COMMANDS, DEFAULT_DT, DIAGNOSTICS,
+                          JOINT_NAMES, JOINT_STATES, plane_point, POINT, SIGNAL_NAMES, SIGNALS,
+                          SIM_STAMPED, TOPICS, TRAJECTORY, TRUE_SIGNAL_NAMES, TRUE_SIGNALS)
 
 DELIMITER = '=' * 80 + '\n'
 _FIELD_TYPE = re.compile(r'(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+')
@@ -241,3 +252,295 @@ def _write_metadata(directory, info: dict):
     tmp.write_text(yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False),
                    encoding='utf-8')
     os.replace(tmp, path)
+
+
+# -- the log time: the simulation clock -------------------------------------------
+class SimLogClock:
+    """
+    Log times on the simulation clock, as ``ros2 bag record --use-sim-time`` gives them.
+
+    The rule (docs/interfaces.md, "Recordings: the log time"): a message of a
+    topic whose stamp is the sim time (``interfaces.SIM_STAMPED``; /clock: its
+    clock field) is logged at that stamp; any other message at the sim time
+    when it arrived, the value of the last ``clock`` topic message received
+    before it, and before the first one at the first one's time (so latched
+    messages that came first sit at the run's first instant). Such a message
+    waits in ``pending`` until a clock received after it has been seen (the
+    clock's subscription may be taken after the message's), or until
+    :meth:`flush`.
+
+    Parameters
+    ----------
+    clock : str
+        The topic whose stamps are the clock (``/clock``; an export of a bag
+        without it uses ``/joint_states``, published with it).
+    stamped : iterable of str
+        The topics logged at their own stamp.
+    ordered : bool
+        The messages come in the order they arrived, a clock before a message
+        that arrived at the same time (a bag read in log-time order): each is
+        placed at once, none waits for a later clock.
+
+    """
+
+    HISTORY = 4096          # clocks kept for messages that are placed late
+
+    def __init__(self, clock: str = CLOCK, stamped=SIM_STAMPED, ordered: bool = False):
+        self.clock = clock
+        self.ordered = ordered
+        self.stamped = frozenset(stamped) | {clock}
+        self._recv, self._value = [], []    # receive time and value of the clocks kept
+        self.first = None                    # the first clock's value
+        self.first_stamp = None              # the first own stamp of any message
+        self.pending = deque()               # (receive ns, item) not placed yet
+        self._pruned = False
+
+    def place(self, topic: str, data: bytes, recv_ns: int, item=None) -> list:
+        """
+        Return the messages that can be written now: [(item, log time ns)].
+
+        Parameters
+        ----------
+        topic : str
+            The message's topic.
+        data : bytes
+            Its CDR bytes (the stamp is read from them, nothing is deserialised).
+        recv_ns : int
+            When it arrived (any clock, the same for every message).
+        item : object, optional
+            What to hand back with the log time (default: ``data``).
+
+        Returns
+        -------
+        list of tuple
+            This message if it could be placed, and any pending ones it placed,
+            in the order they arrived.
+
+        """
+        item = data if item is None else item
+        if topic in self.stamped:
+            try:
+                t = cdr_stamp_ns(data)
+            except (struct.error, IndexError):    # too short to hold a stamp: the clock rule
+                t = None
+            if t is not None:
+                if self.first_stamp is None:
+                    self.first_stamp = t
+                if topic == self.clock:
+                    return self._tick(recv_ns, t) + [(item, t)]
+                return [(item, t)]
+        if self._recv and (self.ordered or self._recv[-1] > recv_ns):
+            return [(item, self._at(recv_ns))]
+        self.pending.append((recv_ns, item))
+        return []
+
+    def _tick(self, recv_ns: int, value: int) -> list:
+        if self.first is None:
+            self.first = value
+        if self._recv and recv_ns < self._recv[-1]:     # taken out of order: keep them sorted
+            i = bisect.bisect_right(self._recv, recv_ns)
+            self._recv.insert(i, recv_ns)
+            self._value.insert(i, value)
+        else:
+            self._recv.append(recv_ns)
+            self._value.append(value)
+        if len(self._recv) > self.HISTORY:
+            del self._recv[:self.HISTORY // 2], self._value[:self.HISTORY // 2]
+            self._pruned = True
+        out = []
+        while self.pending and self.pending[0][0] < recv_ns:
+            r, item = self.pending.popleft()
+            out.append((item, self._at(r)))
+        return out
+
+    def _at(self, recv_ns: int) -> int:
+        """Return the value of the last clock received at or before ``recv_ns`` (or the first)."""
+        i = bisect.bisect_right(self._recv, recv_ns) - 1
+        return self._value[i] if i >= 0 else (self._value[0] if self._pruned else self.first)
+
+    def flush(self, before_ns: int | None = None) -> list:
+        """
+        Place the pending messages that arrived before ``before_ns`` (all: None).
+
+        With a clock seen, each gets the clock of its arrival; with none (the
+        plant never started), the first own stamp seen, else 0.
+
+        Returns
+        -------
+        list of tuple
+            [(item, log time ns)] in the order they arrived.
+
+        """
+        out = []
+        while self.pending and (before_ns is None or self.pending[0][0] < before_ns):
+            r, item = self.pending.popleft()
+            out.append((item, self._at(r) if self._recv
+                        else (self.first_stamp if self.first_stamp is not None else 0)))
+        return out
+
+
+# -- in-process runs as bags (tests, and comparing a run with a recording) ------------
+def _msg_factory(ts):
+    T = ts.types
+    Time, Duration = T['builtin_interfaces/msg/Time'], T['builtin_interfaces/msg/Duration']
+    Header = T['std_msgs/msg/Header']
+
+    def time(ns):
+        return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+    def header(ns, frame=''):
+        return Header(stamp=time(ns), frame_id=frame)
+
+    def joint_state(ns, names, pos, vel=(), eff=()):
+        return T['sensor_msgs/msg/JointState'](
+            header=header(ns), name=list(names), position=np.asarray(pos, dtype=np.float64),
+            velocity=np.asarray(vel, dtype=np.float64), effort=np.asarray(eff, dtype=np.float64))
+
+    def command(values):
+        return T['std_msgs/msg/Float64MultiArray'](
+            layout=T['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
+            data=np.asarray(values, dtype=np.float64))
+
+    def clock(ns):
+        return T['rosgraph_msgs/msg/Clock'](clock=time(ns))
+
+    def trajectory(ns, points):
+        P = T['trajectory_msgs/msg/JointTrajectoryPoint']
+        return T['trajectory_msgs/msg/JointTrajectory'](
+            header=header(ns), joint_names=list(JOINT_NAMES),
+            points=[P(positions=np.asarray(p, dtype=np.float64),
+                      velocities=np.asarray(v, dtype=np.float64),
+                      accelerations=np.asarray(a, dtype=np.float64), effort=np.zeros(0),
+                      time_from_start=Duration(sec=int(off // 1_000_000_000),
+                                               nanosec=int(off % 1_000_000_000)))
+                    for off, p, v, a in points])
+
+    def point(ns, x, y):
+        px, py, pz = plane_point(x, y)
+        return T['geometry_msgs/msg/PointStamped'](
+            header=header(ns, BASE_FRAME), point=T['geometry_msgs/msg/Point'](x=px, y=py, z=pz))
+
+    def diagnostics(ns, name, values, level=0, message='OK'):
+        KV, St = T['diagnostic_msgs/msg/KeyValue'], T['diagnostic_msgs/msg/DiagnosticStatus']
+        return T['diagnostic_msgs/msg/DiagnosticArray'](
+            header=header(ns),
+            status=[St(level=level, name=name, message=message, hardware_id='sim',
+                       values=[KV(key=k, value=str(v)) for k, v in values.items()])])
+
+    return {'joint_state': joint_state, 'command': command, 'clock': clock,
+            'trajectory': trajectory, 'point': point, 'diagnostics': diagnostics}
+
+
+def _custom_data(settings: dict, config: dict) -> dict:
+    """Return the run's metadata as write_bag stores it (custom_data keys without prefix)."""
+    out = {key: str(settings[key]) for key in ('case', 'controller') if key in settings}
+    out['mode'] = 'lockstep'
+    if 'duration' in settings:
+        out['duration'] = repr(float(settings['duration']))
+    if config:
+        out['config'] = yaml.safe_dump(config, sort_keys=False)
+    try:
+        from ..core.params import load_cases
+        case_def = load_cases().get(settings.get('case'))
+        if case_def is not None:
+            out['case_definition'] = yaml.safe_dump(case_def)
+    except Exception:   # noqa: BLE001 - optional
+        pass
+    return out
+
+
+def write_bag(result, path, *, topics=None, metadata: bool = True, horizon: int | None = None,
+              extra_topics: dict | None = None) -> Path:
+    """
+    Write an in-process SimResult as the suite would record it (docs/interfaces.md).
+
+    ``path`` is a new rosbag2 directory (metadata.yaml + <name>.mcap, written by
+    rosbags' Writer). ``topics`` limits which contract topics are written (tests
+    of missing topics); ``metadata`` stores the run's case, controller, mode and
+    config as custom_data; ``extra_topics`` = {topic: [(log_ns, msgtype, msg)]}
+    adds foreign topics. Log times are on the sim clock as the recorder writes
+    them in lockstep (:class:`SimLogClock`): a stamped message at its stamp
+    (the reference ahead of time at the time it is for), a command at t_k of
+    the state it answers.
+
+    Parameters
+    ----------
+    result : rfnn_control.core.simulation.SimResult
+        The run.
+    path : str or pathlib.Path
+        The new bag directory.
+    topics : iterable of str, optional
+        The contract topics to write (default: all).
+    metadata : bool
+        Store the run's case, controller, mode and config as custom_data.
+    horizon : int, optional
+        Points per reference chunk (default: the config's trajectory_node horizon).
+    extra_topics : dict, optional
+        {topic: [(log ns, msgtype, message)]} written as given.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from .reader import METADATA_PREFIX, typestore
+
+    ts = typestore()
+    mk = _msg_factory(ts)
+    s = result.signals
+    settings = getattr(result, 'settings', {}) or {}
+    config = settings.get('config') or {}
+    dt = float((config.get('plant_node') or {}).get('dt', DEFAULT_DT))
+    horizon = int(horizon or (config.get('trajectory_node') or {}).get('horizon', 100))
+    topics = set(TOPICS if topics is None else topics)
+    n = len(result.t)
+    step = int(round(dt * 1e9))
+    path = Path(path)
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        if metadata:
+            for key, value in _custom_data(settings, config).items():
+                w.set_custom_data(METADATA_PREFIX + key, value)
+        conns = {t: w.add_connection(t, TOPICS[t], typestore=ts) for t in TOPICS if t in topics}
+        extra = {}
+        for topic, items in (extra_topics or {}).items():
+            extra[topic] = w.add_connection(topic, items[0][1], typestore=ts)
+
+        def put(topic, ns, msg):
+            if topic in conns:
+                w.write(conns[topic], ns, ts.serialize_cdr(msg, TOPICS[topic]))
+
+        sig_cols = [s[name] for name in SIGNAL_NAMES]
+        true_cols = [s[name] for name in TRUE_SIGNAL_NAMES]
+        for k in range(n):
+            ns = k * step
+            if k % horizon == 0 and (TRAJECTORY in conns or POINT in conns):
+                # the trajectory node publishes ahead of time: the next horizon now
+                pts = []
+                for i in range(k, min(k + horizon, n)):
+                    pts.append(((i - k) * step, (s['qref_1'][i], s['qref_2'][i]),
+                                (s['qdref_1'][i], s['qdref_2'][i]),
+                                (s['qddref_1'][i], s['qddref_2'][i])))
+                put(TRAJECTORY, ns, mk['trajectory'](ns, pts))
+                for i in range(k, min(k + horizon, n)):
+                    put(POINT, i * step, mk['point'](i * step, s['xref'][i], s['yref'][i]))
+            put(CLOCK, ns, mk['clock'](ns))
+            # effort at k = torque over the step that ended at t_k = row k-1 of SimResult
+            eff = (0.0, 0.0) if k == 0 else (s['tau_1'][k - 1], s['tau_2'][k - 1])
+            put(JOINT_STATES, ns,
+                mk['joint_state'](ns, JOINT_NAMES, (s['q_1'][k], s['q_2'][k]),
+                                  (s['qd_1'][k], s['qd_2'][k]), eff))
+            put(TRUE_SIGNALS, ns,
+                mk['joint_state'](ns, TRUE_SIGNAL_NAMES, [c[k] for c in true_cols]))
+            put(COMMANDS, ns, mk['command']((s['tau_d_1'][k], s['tau_d_2'][k])))
+            put(SIGNALS, ns, mk['joint_state'](ns, SIGNAL_NAMES, [c[k] for c in sig_cols]))
+            if k % int(round(1.0 / dt)) == 0:
+                put(DIAGNOSTICS, ns, mk['diagnostics'](ns, 'plant_node', {
+                    'mode': 'lockstep', 'watchdog': 'ok', 'step': k,
+                    'source': 'write_bag (in-process)'}))
+        for topic, items in (extra_topics or {}).items():
+            for ns, mtype, msg in items:
+                w.write(extra[topic], ns, ts.serialize_cdr(msg, mtype))
+    return path

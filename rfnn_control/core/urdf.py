@@ -5,8 +5,9 @@ urdf/rfnn_arm.urdf is :func:`urdf_from_config` of config/paper.yaml (a test
 checks they are equal), so the file and ``core.dynamics`` cannot disagree.
 Frames ``base_link -> link1 -> link2 -> tool0`` follow REP 103 (z up, gravity
 -z): the paper's vertical plane (x, y) is base_link's (x, z) plane, so the
-joints turn about -y, the axis normal to that plane, and the point masses m1,
-m2 of (93) sit at the link ends, where ``dynamics.py`` puts them.
+joints turn about -y (``interfaces.JOINT_AXIS``, where the plane is stated),
+and the point masses m1, m2 of (93) sit at the link ends, where
+``dynamics.py`` puts them.
 :func:`parse_chain` and :func:`chain_transforms` read any such URDF back
 (for /tf), so an exported recording shows the model it was given.
 """
@@ -17,9 +18,8 @@ import math
 import xml.etree.ElementTree as ET
 
 from .dynamics import ArmParameters
-from ..interfaces import FRAMES, JOINT_NAMES
+from ..interfaces import FRAMES, JOINT_AXIS, JOINT_NAMES
 
-JOINT_AXIS = (0.0, -1.0, 0.0)      # normal to the arm's plane: q turns x towards z (up)
 TOOL_JOINT = 'tool0_joint'
 POSITION_LIMIT = 2 * math.pi       # rad: the range params.py allows for q0; the paper has none
 VELOCITY_LIMIT = 100.0             # rad/s: the range params.py allows for q̇0

@@ -22,7 +22,8 @@ from .runtime import ACK_TIMEOUT, run_node
 from .serialization import CdrTemplate, TrajectoryCdr
 from .throttle import Throttle
 from ..core.trajectories import make_reference
-from ..interfaces import CLOCK, JOINT_NAMES, POINT, stamp_of, step_ns, step_of, TRAJECTORY
+from ..interfaces import (BASE_FRAME, CLOCK, JOINT_NAMES, POINT, stamp_of, step_ns, step_of,
+                          TRAJECTORY)
 
 CHUNKS_AHEAD = 2
 
@@ -54,9 +55,10 @@ class TrajectoryNode(Node):
         self.clock_k = 0
         self.n_chunks = 0
         point = PointStamped()
-        point.header.frame_id = 'world'
+        # the paper's (x_d, y_d) is (x_d, 0, y_d) in base_link (interfaces.plane_point)
+        point.header.frame_id = BASE_FRAME
         # one per step: published as patched CDR bytes (serialization.CdrTemplate)
-        self._point = CdrTemplate(point, ('point.x', 'point.y'))
+        self._point = CdrTemplate(point, ('point.x', 'point.z'))
         self._chunk = TrajectoryCdr(JOINT_NAMES)
         self.loop = NodeLoop(self)
         self.loop.every(0.005, self._poll_clock)

@@ -70,7 +70,7 @@ def _child(path: Path, what: str) -> dict:
 
 def write_run_bag(duration: float, path: Path) -> Path:
     """Write an in-process Case I RFNN_WDFO run of ``duration`` simulated seconds as a bag."""
-    from ..bag.reader import write_bag
+    from ..bag.writer import write_bag
     from ..core.simulation import simulate
     return write_bag(simulate('I', 'RFNN_WDFO', duration=duration), path)
 

@@ -159,8 +159,8 @@ def bag_figures(out) -> dict:
     from ..bag.reader import read_bag
     rec = read_bag(out)
     js = rec.timing[interfaces.JOINT_STATES]
-    log = np.asarray(js['log_ns'], dtype=float)
-    period = np.diff(log) / 1e3                           # µs between receptions
+    log = np.asarray(js['wall_ns'], dtype=float)      # publish times: the wall clock
+    period = np.diff(log) / 1e3                           # µs between publications
     n_states = len(js['k'])
     wall = (log[-1] - log[0]) / 1e9
     diag = rec.diagnostics[-1][1] if rec.diagnostics else {}

@@ -4,7 +4,7 @@ Soak: the realtime suite (free-running, real-time factor 1.0) for minutes.
 Each node process's memory and CPU are sampled from /proc (Linux).
 
 ``soak(minutes, out_dir)`` returns (and, with ``verbose``, prints) crashes,
-the /joint_states rate per minute of the run (from the bag's receive times),
+the /joint_states rate per minute of the run (from the bag's publish times),
 RSS growth per node (mean of the first third of the samples against the last
 third), CPU per node, and the tracking error. A figure, not a test: nothing
 is asserted here (``rfnn bench --soak`` prints it).
@@ -149,8 +149,8 @@ def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | N
     if rec is not None:
         result['bag_status'] = rec.status
         tm = rec.timing.get(interfaces.JOINT_STATES)
-        if tm is not None and len(tm['log_ns']):
-            lt = np.sort(tm['log_ns']) - tm['log_ns'].min()
+        if tm is not None and len(tm['wall_ns']):       # publish times: the wall clock
+            lt = np.sort(tm['wall_ns']) - tm['wall_ns'].min()
             n_min = max(1, int(math.ceil(lt[-1] / 60e9)))
             counts = np.bincount((lt // 60_000_000_000).astype(int), minlength=n_min)
             spans = [min(60.0, lt[-1] * 1e-9 - 60.0 * i) for i in range(len(counts))]
@@ -192,7 +192,7 @@ def format_soak(r: dict) -> str:
                  + _last_error(c.get('log', '')) for c in r['crashes'])]
     if 'joint_states_hz_per_minute' in r:
         lines.append(f"  /joint_states: {r['joint_states']} of {r['joint_states_expected']}; "
-                     f"Hz per minute (receive time): {r['joint_states_hz_per_minute']}")
+                     f"Hz per minute (publish time): {r['joint_states_hz_per_minute']}")
     for node, v in sorted(r['nodes'].items()):
         lines.append(f"  {node:16s} RSS {v['rss_kb_first_third']} -> {v['rss_kb_last_third']} kB "
                      f"(first vs last third, {v['rss_growth_kb']:+d} kB, "

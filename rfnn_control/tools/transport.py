@@ -120,20 +120,21 @@ def recorded_latency(bag, delivery: float = 0.1e-3, dt: float = 1e-3):
     """
     Per-state latency (s) of a free-running recording, to replay it here.
 
-    For state k: the recorder's receive time of the controller's signals
-    stamped k (sent right after the command for state k) minus that of state
-    k, plus ``delivery`` for the command's own path to the plant; ``inf``
+    For state k: the publish time of the controller's signals stamped k
+    (sent right after the command for state k) minus that of state k (the
+    DDS source timestamps), plus ``delivery`` for the command's own path to
+    the plant; ``inf``
     where the controller skipped the state. ``run_transport(config, T,
     recorded_latency(bag))`` then replays the run's timing with any settings.
     """
     from ..bag import reader as bagio
-    raw = bagio.open_raw(bag)
+    raw = bagio.open_raw(bag, publish=True)
     ts = bagio.typestore()
     got = {interfaces.JOINT_STATES: {}, interfaces.SIGNALS: {}}
-    for topic, msgtype, log_time, data in raw.messages:
+    for topic, msgtype, _, data, published in raw.messages:
         if topic in got:
             m = ts.deserialize_cdr(data, msgtype)
-            got[topic][int(round(bagio.stamp_ns(m.header.stamp) * 1e-9 / dt))] = log_time
+            got[topic][int(round(bagio.stamp_ns(m.header.stamp) * 1e-9 / dt))] = published
     states, signals = got[interfaces.JOINT_STATES], got[interfaces.SIGNALS]
     if not states:
         raise ValueError(f'{bag}: no /joint_states recorded')
