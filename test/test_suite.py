@@ -217,7 +217,8 @@ def test_rfnn_sim_free_running_keeps_1khz(tmp_path):
     Check that rfnn sim free running keeps 1khz.
 
     Realtime: 1000 ± 1 /joint_states per simulated second, sim time tracks
-    wall time (the recorder's receive times span the simulated time).
+    wall time (the plant's publish times span the simulated time; the log
+    times are the sim clock).
     """
     out = tmp_path / 'rt'
     # this test is about the clock, not the control: PD at Λ = 50 rides out the
@@ -231,14 +232,14 @@ def test_rfnn_sim_free_running_keeps_1khz(tmp_path):
          str(gains), '--duration', '1.0', '--out', str(out),
          '--quiet', '--domain-id', _domain()], capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    stamps, logt = [], []
-    with Reader(out) as reader:
-        conns = [c for c in reader.connections if c.topic == '/joint_states']
-        store = get_typestore(Stores.ROS2_JAZZY)
-        for c, t, raw in reader.messages(connections=conns):
-            m = store.deserialize_cdr(raw, c.msgtype)
+    from rfnn_control.bag.reader import open_raw
+    stamps, logt = [], []           # logt: the publish times, the wall clock
+    store = get_typestore(Stores.ROS2_JAZZY)
+    for topic, mtype, _, raw, published in open_raw(out, publish=True).messages:
+        if topic == '/joint_states':
+            m = store.deserialize_cdr(raw, mtype)
             stamps.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
-            logt.append(t)
+            logt.append(published)
     assert abs(len(stamps) - 1001) <= 1
     assert stamps == sorted(stamps) and stamps[-1] == 1_000_000_000
     # from state 1 on (state 0 is held until its command arrives): deadlines are

@@ -262,12 +262,15 @@ class SimLogClock:
     The rule (docs/interfaces.md, "Recordings: the log time"): a message of a
     topic whose stamp is the sim time (``interfaces.SIM_STAMPED``; /clock: its
     clock field) is logged at that stamp; any other message at the sim time
-    when it arrived, the value of the last ``clock`` topic message received
-    before it, and before the first one at the first one's time (so latched
-    messages that came first sit at the run's first instant). Such a message
-    waits in ``pending`` until a clock received after it has been seen (the
-    clock's subscription may be taken after the message's), or until
-    :meth:`flush`.
+    when it was sent, the value of the last ``clock`` message sent before it
+    (the recorder orders them by their DDS source timestamps: a command is
+    sent after the /clock of the state it answers and, in lockstep, before
+    the next one), and before the first one at the first one's time (so
+    latched messages sent first sit at the run's first instant). Such a
+    message waits in ``pending`` until a clock sent after it has been seen
+    (the clock's subscription may be taken after the message's), or until
+    :meth:`flush`. "When" below is that time: any clock, the same for every
+    message.
 
     Parameters
     ----------
@@ -306,7 +309,7 @@ class SimLogClock:
         data : bytes
             Its CDR bytes (the stamp is read from them, nothing is deserialised).
         recv_ns : int
-            When it arrived (any clock, the same for every message).
+            When it was sent (or arrived).
         item : object, optional
             What to hand back with the log time (default: ``data``).
 

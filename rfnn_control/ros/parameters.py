@@ -14,12 +14,14 @@ import array
 import math
 import os
 from pathlib import Path
+import time
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
 from rclpy.parameter import Parameter
 
 from ..core import params as P
+from ..interfaces import PARAMETER_EVENTS
 
 _TYPES = {'float': ParameterType.PARAMETER_DOUBLE, 'int': ParameterType.PARAMETER_INTEGER,
           'bool': ParameterType.PARAMETER_BOOL, 'str': ParameterType.PARAMETER_STRING,
@@ -113,6 +115,18 @@ def _ros_value(spec: P.Spec, value):
     return value
 
 
+# seconds a node waits for a /parameter_events subscriber before declaring (run_node's
+# --recorder-wait: the recorder then has every declaration); 0 = no wait
+EVENT_READER_WAIT = [0.0]
+
+
+def _await_event_reader(node):
+    """Wait (bounded by EVENT_READER_WAIT) until /parameter_events has a subscriber."""
+    end = time.monotonic() + EVENT_READER_WAIT[0]
+    while node.count_subscribers(PARAMETER_EVENTS) < 1 and time.monotonic() < end:
+        time.sleep(0.01)
+
+
 def declare_parameters(node, node_name: str, live: tuple | None = None,
                        on_change=None) -> dict:
     """
@@ -147,6 +161,7 @@ def declare_parameters(node, node_name: str, live: tuple | None = None,
         At start-up, naming the bad parameter and value.
 
     """
+    _await_event_reader(node)
     defaults = P.load_config(config_dir() / 'paper.yaml')[node_name]
     schema = P.SCHEMAS[node_name]
     live = P.live_parameters(node_name) if live is None else tuple(live)

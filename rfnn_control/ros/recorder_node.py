@@ -4,15 +4,25 @@ recorder_node: every topic of the graph into a rosbag2-style directory.
 ``DIR/metadata.yaml`` (rosbag2 format 9, storage ``mcap``) and
 ``DIR/<name>_0.mcap`` with ``ros2msg`` schemas and ``cdr`` messages. Messages
 are taken serialized (``raw=True``) and written as they came off the wire,
-never deserialised. Topics are discovered by polling the graph, so topics
-that appear later are recorded from then on. The file is chunked and flushed
-as it grows (a SIGKILL leaves a readable prefix, which rfnn_control.bag.reader
-reads sequentially); SIGINT/SIGTERM finalise it.
+never deserialised. Log times are on the simulation clock, as ``ros2 bag
+record --use-sim-time`` writes them (``bag.writer.SimLogClock``: a stamped
+topic of the contract at its stamp, any other message at the /clock last
+published before it, by the DDS source timestamps); the publish time is the
+publisher's source timestamp (the wall clock). The topics it expects (the
+contract's, ``--expect``) are subscribed before any publisher exists, so
+they are recorded from their first message; others are discovered by
+polling the graph and recorded from then on. A publisher whose first
+message here is not its first (the DDS publication sequence number says so)
+is reported, with how many were missed, at the end and in metadata.yaml
+(``rfnn_control.missed``). The file is chunked and flushed as it grows (a
+SIGKILL leaves a readable prefix, which rfnn_control.bag.reader reads
+sequentially); SIGINT/SIGTERM finalise it.
 """
 from __future__ import annotations
 
 from datetime import datetime
 import importlib
+import os
 from pathlib import Path
 import re
 import sys
@@ -25,9 +35,14 @@ import yaml
 
 from .executor import NodeLoop
 from .runtime import run_node, StartupError
+from .. import interfaces as ifc
 from ..bag import writer as bag
 
 DEPTH = 1000
+# subscribed before their publishers exist: topic -> type (``--expect`` adds more)
+EXPECTED = {**ifc.TOPICS, **ifc.OPTIONAL_TOPICS,
+            ifc.ROBOT_DESCRIPTION: ifc.VISUALIZATION_TOPICS[ifc.ROBOT_DESCRIPTION]}
+LATE_PLACEMENT_S = 0.5    # a message waiting for a later /clock is placed after this (wall)
 
 
 def add_arguments(parser):
@@ -47,6 +62,12 @@ def add_arguments(parser):
                         help='seconds to let messages queue between takes (default 0.004)')
     parser.add_argument('--discovery-period', type=float, default=0.1,
                         help='seconds between graph polls for new topics (default 0.1)')
+    parser.add_argument('--expect', action='append', default=[], metavar='TOPIC=TYPE',
+                        help='a topic to subscribe before it has a publisher, besides the '
+                             "contract's (repeatable; e.g. "
+                             '/plant_node/transition_event=lifecycle_msgs/msg/TransitionEvent)')
+    parser.add_argument('--ready-file', default=None,
+                        help='write this file once the expected topics are subscribed')
 
 
 # the recorder's options (it has no ROS parameters): name -> (lowest, highest, open below)
@@ -76,18 +97,96 @@ def _import_type(type_name: str):
     return getattr(importlib.import_module(f'{pkg}.{ns}'), name)
 
 
+def _expected(opts) -> dict:
+    """Return the topics to subscribe at once: the contract's and ``--expect``'s."""
+    out = dict(EXPECTED)
+    for spec in getattr(opts, 'expect', None) or []:
+        topic, sep, type_name = spec.partition('=')
+        if not sep or not topic.startswith('/') or type_name.count('/') != 2:
+            raise StartupError(f'--expect {spec!r}: give TOPIC=pkg/msg/Type')
+        out[topic] = type_name
+    return out
+
+
+def _contract_qos(topic: str) -> ifc.Qos:
+    """Return the QoS to subscribe an expected topic with before its publisher is seen."""
+    spec = ifc.QOS.get(topic) or ifc.VISUALIZATION_QOS.get(topic)
+    if topic in (ifc.TRAJECTORY, ifc.POINT):
+        spec = ifc.reference_qos(DEPTH)
+    return spec or ifc.Qos('reliable', 'volatile', DEPTH)
+
+
+def _event_node(data: bytes) -> str:
+    """Return the node of a serialized ParameterEvent (stamp, then the node's name)."""
+    try:
+        n = int.from_bytes(data[12:16], 'little' if data[1] & 1 else 'big')
+        return data[16:16 + n].rstrip(b'\0').decode('utf-8', 'replace')
+    except (IndexError, ValueError):
+        return '?'
+
+
 class RecorderNode(Node):
     """Every topic of the graph, raw, into a rosbag2 directory (options: ``add_arguments``)."""
 
     def __init__(self, opts=None, **node_kwargs):
         super().__init__('recorder_node', **node_kwargs)
         _check_options(opts)
+        expected = _expected(opts)
         out = getattr(opts, 'output', None) or datetime.now().strftime(
             'rosbag2_%Y_%m_%d-%H_%M_%S')
         self.dir = Path(out)
-        # restarted into a directory that holds a recording: append a segment
-        # <name>_<n+1>.mcap (listed after the others in metadata.yaml), never
-        # overwrite what is there
+        self._open_segment()
+        self.failed = None    # the OSError of a failing write: recording stopped
+        self.n_lost = 0
+        comp = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
+                'none': CompressionType.NONE}[getattr(opts, 'compression', 'zstd')]
+        self.writer = Writer(self._file, chunk_size=getattr(opts, 'chunk_size', 512 * 1024),
+                             compression=comp)
+        try:
+            self.writer.start(profile='ros2', library='rfnn_control recorder_node')
+        except OSError as exc:
+            raise StartupError(f'cannot write {self.dir / self.file_name}: {exc}') from None
+        self.custom = {'recorder': 'rfnn_control recorder_node'}
+        self._run_metadata(getattr(opts, 'metadata_file', None))
+        excl = getattr(opts, 'exclude', None)
+        self.exclude = re.compile(excl) if excl else None
+        self.topics = {}      # name -> dict(type, qos, type_hash, count, channel)
+        self.schemas = {}     # type -> schema id
+        self.skipped = set()
+        self.t_first = None   # the earliest and latest log time written
+        self.t_last = None
+        self.clock = bag.SimLogClock()
+        self.first_seq = {}   # (topic, node or '') -> the first publication sequence number
+        self.missed = {}      # the same key -> messages published before the first one here
+        self.closed = False
+        # a recorder need not react at once: waking every few ms and taking all
+        # that queued (depth 1000) costs far less CPU than a wake per message
+        self.loop = NodeLoop(self, batch=getattr(opts, 'batch', 0.004))
+        self.loop.every(getattr(opts, 'discovery_period', 0.1), self.discover)
+        self.loop.every(0.5, self._flush)
+        self.loop.every(2.0, self._write_metadata)
+        self._write_metadata()
+        for topic, type_name in expected.items():
+            if self.exclude is None or not self.exclude.search(topic):
+                self._subscribe(topic, type_name, None)
+        self.discover()
+        self._running = True
+        ready = getattr(opts, 'ready_file', None)
+        if ready:    # written whole, then renamed: a reader never sees half of it
+            Path(ready + '.tmp').write_text(' '.join(sorted(self.topics)) + '\n')
+            os.replace(ready + '.tmp', ready)
+        self.get_logger().info(f'recording to {self.dir}'
+                               + (f' (segment {self.segment}: the directory held a recording)'
+                                  if self.segment else ''))
+
+    def _open_segment(self):
+        """
+        Open the MCAP file of this recording; a directory holding one gets a new segment.
+
+        Restarted into a directory that holds a recording: append a segment
+        <name>_<n+1>.mcap (listed after the others in metadata.yaml), never
+        overwrite what is there.
+        """
         self.previous = None
         segment = 0
         existing = sorted(self.dir.glob('*.mcap')) if self.dir.is_dir() else []
@@ -107,46 +206,18 @@ class RecorderNode(Node):
         except OSError as exc:
             raise StartupError(f'cannot record to {self.dir / self.file_name}: '
                                f'{exc.strerror or exc} (errno {exc.errno})') from None
-        self.failed = None    # the OSError of a failing write: recording stopped
-        self.n_lost = 0
-        comp = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
-                'none': CompressionType.NONE}[getattr(opts, 'compression', 'zstd')]
-        self.writer = Writer(self._file, chunk_size=getattr(opts, 'chunk_size', 512 * 1024),
-                             compression=comp)
+
+    def _run_metadata(self, meta_file):
+        """Store ``--metadata-file``'s mapping as custom_data and as an MCAP metadata record."""
+        if not meta_file:
+            return
         try:
-            self.writer.start(profile='ros2', library='rfnn_control recorder_node')
-        except OSError as exc:
-            raise StartupError(f'cannot write {self.dir / self.file_name}: {exc}') from None
-        self.custom = {'recorder': 'rfnn_control recorder_node'}
-        meta_file = getattr(opts, 'metadata_file', None)
-        if meta_file:
-            try:
-                meta = {str(k): str(v) for k, v in (yaml.safe_load(
-                    Path(meta_file).read_text(encoding='utf-8')) or {}).items()}
-            except (OSError, yaml.YAMLError, AttributeError) as exc:
-                raise StartupError(f'--metadata-file {meta_file}: {exc}') from None
-            self.writer.add_metadata('rfnn_control', meta)
-            self.custom.update({f'rfnn_control.{k}': v for k, v in meta.items()})
-        excl = getattr(opts, 'exclude', None)
-        self.exclude = re.compile(excl) if excl else None
-        self.topics = {}      # name -> dict(type, qos, type_hash, count, channel)
-        self.schemas = {}     # type -> schema id
-        self.skipped = set()
-        self.t_first = None
-        self.t_last = None
-        self.closed = False
-        # a recorder need not react at once: waking every few ms and taking all
-        # that queued (depth 1000) costs far less CPU than a wake per message
-        self.loop = NodeLoop(self, batch=getattr(opts, 'batch', 0.004))
-        self.loop.every(getattr(opts, 'discovery_period', 0.1), self.discover)
-        self.loop.every(0.5, self._flush)
-        self.loop.every(2.0, self._write_metadata)
-        self._write_metadata()
-        self.discover()
-        self._running = True
-        self.get_logger().info(f'recording to {self.dir}'
-                               + (f' (segment {self.segment}: the directory held a recording)'
-                                  if self.segment else ''))
+            meta = {str(k): str(v) for k, v in (yaml.safe_load(
+                Path(meta_file).read_text(encoding='utf-8')) or {}).items()}
+        except (OSError, yaml.YAMLError, AttributeError) as exc:
+            raise StartupError(f'--metadata-file {meta_file}: {exc}') from None
+        self.writer.add_metadata('rfnn_control', meta)
+        self.custom.update({f'rfnn_control.{k}': v for k, v in meta.items()})
 
     # -- discovery --------------------------------------------------------------
     def discover(self):
@@ -162,6 +233,7 @@ class RecorderNode(Node):
             self._subscribe(topic, types[0], pubs)
 
     def _subscribe(self, topic, type_name, pubs):
+        """Subscribe ``topic`` with its publishers' QoS (``pubs``), else the contract's."""
         try:
             msg_type = _import_type(type_name)
             if type_name not in self.schemas:
@@ -171,50 +243,94 @@ class RecorderNode(Node):
             self.get_logger().error(f'cannot record {topic} ({type_name}): {exc}')
             self.skipped.add(topic)
             return
-        # as rosbag2 does: match what the publishers offer
-        reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
-        latched = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in pubs)
+        if pubs is None:
+            spec = _contract_qos(topic)
+            reliable, latched = spec.reliability == 'reliable', spec.durability != 'volatile'
+        else:    # as rosbag2 does: match what the publishers offer
+            reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
+            latched = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                          for p in pubs)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
                          reliability=ReliabilityPolicy.RELIABLE if reliable
                          else ReliabilityPolicy.BEST_EFFORT,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
                          else DurabilityPolicy.VOLATILE)
-        offered = [bag.qos_profile_dict(
+        entry = {'name': topic, 'type': type_name, 'qos': [], 'type_hash': '', 'count': 0,
+                 'channel': None, 'publishers': 0}
+        self.topics[topic] = entry
+
+        def on_message(data, info, entry=entry):
+            if self.failed is not None:
+                self.n_lost += 1
+                return
+            # when it was sent: causal across topics (a command is sent after the
+            # /clock of the state it answers, before the next one in lockstep),
+            # where arrival at the recorder is not
+            sent = (info.get('source_timestamp') or info.get('received_timestamp')
+                    or time.time_ns())
+            if entry['channel'] is None and not self._open_channel(entry):
+                return
+            self._check_sequence(entry, data, info.get('publication_sequence_number'))
+            self._write(self.clock.place(entry['name'], data, sent, (entry, data, sent)))
+
+        sub = self.create_subscription(msg_type, topic, on_message, qos, raw=True)
+        self.loop.add_subscription(sub, with_info=True)
+        self.get_logger().info(f'recording {topic} [{type_name}]'
+                               + (' (expected: subscribed before its publishers)'
+                                  if pubs is None else ''))
+
+    def _open_channel(self, entry) -> bool:
+        """Register the topic's MCAP channel at its first message, with its publishers' QoS."""
+        pubs = self.get_publishers_info_by_topic(entry['name'])
+        entry['publishers'] = len(pubs)
+        entry['qos'] = [bag.qos_profile_dict(
             ('reliable' if p.qos_profile.reliability == ReliabilityPolicy.RELIABLE
              else 'best_effort'),
             'transient_local' if p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
             else 'volatile', p.qos_profile.depth) for p in pubs]
-        type_hash = str(getattr(pubs[0], 'topic_type_hash', '') or '')
-        channel = self.writer.register_channel(
-            topic, 'cdr', self.schemas[type_name],
-            {'offered_qos_profiles': bag.qos_yaml(offered), 'topic_type_hash': type_hash})
-        entry = {'name': topic, 'type': type_name, 'qos': offered, 'type_hash': type_hash,
-                 'count': 0, 'channel': channel}
-        self.topics[topic] = entry
-        writer = self.writer
+        entry['type_hash'] = str(getattr(pubs[0], 'topic_type_hash', '') or '') if pubs else ''
+        try:
+            entry['channel'] = self.writer.register_channel(
+                entry['name'], 'cdr', self.schemas[entry['type']],
+                {'offered_qos_profiles': bag.qos_yaml(entry['qos']),
+                 'topic_type_hash': entry['type_hash']})
+        except OSError as exc:
+            self._write_failed(exc, f"the channel of {entry['name']}")
+            return False
+        return True
 
-        def on_message(data, info, entry=entry, add=writer.add_message):
+    def _check_sequence(self, entry, data, seq):
+        """Count what a publisher sent before its first message here (its sequence number - 1)."""
+        if not seq:
+            return
+        topic = entry['name']
+        key = (topic, _event_node(data) if topic == ifc.PARAMETER_EVENTS else '')
+        if key in self.first_seq:
+            return
+        self.first_seq[key] = seq
+        # several publishers of one topic interleave their numbers: only a single one's say
+        if seq > 1 and (key[1] or entry['publishers'] == 1):
+            self.missed[key] = seq - 1
+
+    def _write(self, placed):
+        """Write messages placed on the sim clock: [((entry, data, publish ns), log ns)]."""
+        add = self.writer.add_message
+        for (entry, data, published), t in placed:
             if self.failed is not None:
                 self.n_lost += 1
-                return
-            t = info.get('received_timestamp') or time.time_ns()
+                continue
             try:
-                add(entry['channel'], t, data, info.get('source_timestamp') or t, entry['count'])
+                add(entry['channel'], t, data, published, entry['count'])
             except OSError as exc:
                 self._write_failed(exc, f"a {entry['name']} message")
-                return
+                continue
             entry['count'] += 1
-            if self.t_first is None:
-                self.t_first = t
-            self.t_last = t
-
-        sub = self.create_subscription(msg_type, topic, on_message, qos, raw=True)
-        self.loop.add_subscription(sub, with_info=True)
-        self.get_logger().info(f'recording {topic} [{type_name}]')
+            self.t_first = t if self.t_first is None else min(self.t_first, t)
+            self.t_last = t if self.t_last is None else max(self.t_last, t)
 
     # -- output ------------------------------------------------------------------
     def counts(self) -> dict:
-        return {t: e['count'] for t, e in self.topics.items()}
+        return {t: e['count'] for t, e in self.topics.items() if e['channel'] is not None}
 
     def _write_failed(self, exc, what):
         """
@@ -235,16 +351,19 @@ class RecorderNode(Node):
 
     def _flush(self):
         if not self.closed and self.failed is None:
+            if self.clock.first is not None:    # a stalled clock: place what waits for it
+                self._write(self.clock.flush(time.time_ns() - int(LATE_PLACEMENT_S * 1e9)))
             try:
                 self._file.flush()
             except OSError as exc:
                 self._write_failed(exc, 'buffered data')
 
     def _write_metadata(self):
-        t0 = self.t_first or time.time_ns()
+        t0 = self.t_first or 0
         dur = (self.t_last - self.t_first) if self.t_first is not None else 0
+        topics = [e for e in self.topics.values() if e['channel'] is not None]
         try:
-            bag.write_metadata(self.dir, self.file_name, list(self.topics.values()), t0, dur,
+            bag.write_metadata(self.dir, self.file_name, topics, t0, dur,
                                custom=self.custom, previous=self.previous)
         except OSError as exc:
             if self.failed is not None:
@@ -267,6 +386,8 @@ class RecorderNode(Node):
             self.drain(0.1)
         except Exception:   # noqa: BLE001 - the context may be shut down already
             pass
+        self._write(self.clock.flush())
+        self._report_missed()
         self.closed = True
         try:
             self.writer.finish()
@@ -288,6 +409,17 @@ class RecorderNode(Node):
               file=sys.stderr, flush=True)
         for t, n in sorted(self.counts().items()):
             print(f'recorder_node:   {t}: {n}', file=sys.stderr, flush=True)
+
+    def _report_missed(self):
+        """Say which publishers sent messages before the recorder had them (and store it)."""
+        if not self.missed:
+            return
+        text = {f'{t} from {n}' if n else t: c for (t, n), c in sorted(self.missed.items())}
+        self.custom['rfnn_control.missed'] = yaml.safe_dump(text, sort_keys=False)
+        for what, n in text.items():
+            print(f'recorder_node: missed {n} message(s) of {what}: published before the '
+                  'recorder was subscribed (its first one here had sequence number '
+                  f'{n + 1})', file=sys.stderr, flush=True)
 
 
 def main(argv=None):

@@ -21,6 +21,7 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import TransitionCallbackReturn
 
+from . import parameters
 from ..core import params as P
 
 ACK_TIMEOUT = Duration(seconds=2.0)   # how long close() waits for subscribers to acknowledge
@@ -151,6 +152,10 @@ def _parser(name: str, managed: bool) -> argparse.ArgumentParser:
     parser.add_argument('--realtime-priority', type=int, default=0, metavar='N',
                         help='run every thread of the node (its DDS threads too) under '
                              'SCHED_FIFO priority N (1-99; 0 = the normal scheduler)')
+    parser.add_argument('--recorder-wait', type=float, default=0.0, metavar='S',
+                        help='before declaring its parameters, wait up to S seconds for a '
+                             'subscriber of /parameter_events (the recorder), so the '
+                             'declarations are recorded (rfnn sim passes it; default 0)')
     if managed:
         parser.add_argument('--autostart', action='store_true',
                             help='configure and activate the node at start-up (default: it '
@@ -242,6 +247,7 @@ def _run(node_factory, name, argv, parser, add_arguments, managed, signals) -> i
     code = 0
     try:
         _HEAP['own_process'] = True
+        parameters.EVENT_READER_WAIT[0] = max(0.0, getattr(opts, 'recorder_wait', 0.0))
         node = node_factory(opts)
         if managed and opts.autostart:
             autostart(node, name)

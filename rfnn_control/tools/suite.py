@@ -35,6 +35,7 @@ NODES = ('recorder_node', 'controller_node', 'trajectory_node', 'plant_node')
 MANAGED = ('controller_node', 'plant_node')
 ACTIVATE = ('controller_node', 'plant_node')
 TRANSITION_TIMEOUT = 60.0    # s (wall): configure compiles and warms the core up
+TRANSITION = 'lifecycle_msgs/msg/TransitionEvent'   # a managed node's <node>/transition_event
 
 # what the plant waits for before step 0: subscriptions on each topic besides its own
 GRAPH = {
@@ -216,8 +217,11 @@ class Suite:
         meta_file.write_text(yaml.safe_dump(self.metadata, sort_keys=False), encoding='utf-8')
         if self.foxglove is not None:
             self._spawn_foxglove()
+        ready = self.logs / 'recorder_ready'
+        expect = [a for n in MANAGED for a in ('--expect', f'/{n}/transition_event={TRANSITION}')]
         self._spawn('recorder_node', ['-o', str(self.out), '--metadata-file', str(meta_file),
-                                      *self.rt_recorder], {})
+                                      '--ready-file', str(ready), *expect, *self.rt_recorder], {})
+        self._wait_recorder(ready)
         self._spawn('controller_node', self.rt, self.overrides.get('controller_node', {}))
         self._spawn('trajectory_node', [], self.overrides.get('trajectory_node', {}))
         wait = [a for t, n in self.wait_spec().items() for a in ('--wait-for', f'{t}={n}')]
@@ -229,6 +233,23 @@ class Suite:
         if self.hosts is not None:
             self.hosts.start_faults(self)
         self.bring_up()
+
+    def _wait_recorder(self, ready: Path):
+        """
+        Wait until the recorder has subscribed the topics it expects, before any publisher starts.
+
+        So the messages published at a node's start (parameter declarations,
+        lifecycle transitions) find the recorder there.
+        """
+        end = time.monotonic() + self.startup_timeout
+        while not ready.exists():
+            rc = self.procs['recorder_node'].poll()
+            if rc is not None:
+                raise SuiteError(f'recorder_node exited early with code {rc}')
+            if time.monotonic() > end:
+                raise SuiteError('recorder_node did not subscribe within '
+                                 f'{self.startup_timeout:g} s')
+            time.sleep(0.02)
 
     def wait_spec(self) -> dict:
         """Return the plant's ``--wait-for`` counts (:func:`graph_counts`)."""
@@ -305,6 +326,8 @@ class Suite:
     def _spawn(self, node, extra, ros_params, stdout=None):
         log = open(self.logs / f'{node}.log', 'w', encoding='utf-8')
         self.files[node] = log
+        if node != 'recorder_node':     # its parameter declarations reach the recorder
+            extra = [*extra, '--recorder-wait', repr(float(self.startup_timeout))]
         cmd, env = node_command(node, ros_params, self.params_files, extra), self.env
         if self.hosts is not None:
             cmd, env = self.hosts.command(node, cmd), self.hosts.node_env(node, env)
