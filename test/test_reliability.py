@@ -297,7 +297,8 @@ def test_fuzz_recorder_takes_garbled_cdr(ros, tmp_path):
     rec.destroy_node()
     raw = bagio.open_raw(tmp_path / 'bag')
     assert raw.status in ('complete', 'empty')
-    assert [d for t, _, _, d in raw.messages if t == ifc.JOINT_STATES] == blobs
+    # in log-time order: a blob's bytes where a stamp would be decide its place
+    assert sorted(d for t, _, _, d in raw.messages if t == ifc.JOINT_STATES) == sorted(blobs)
     try:
         rec_ = bagio.read_bag(tmp_path / 'bag')
     except bagio.BagError:

@@ -292,7 +292,8 @@ def export_bag(src, out, urdf=None) -> dict:
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f'.{out.name}.', suffix='.partial', dir=out.parent))
     try:
-        clock = SimLogClock(CLOCK if first['clock'] else JOINT_STATES, ordered=True)
+        clock = SimLogClock(CLOCK if first['clock'] else JOINT_STATES, ordered=True,
+                            start=first['t0'] or 0)
         counts = _write(tmp / out.name, raw, messages, (first['t0'] or 0, clock), chain, states,
                         text, path)
         os.rename(tmp / out.name, out)

@@ -265,12 +265,12 @@ class SimLogClock:
     when it was sent, the value of the last ``clock`` message sent before it
     (the recorder orders them by their DDS source timestamps: a command is
     sent after the /clock of the state it answers and, in lockstep, before
-    the next one), and before the first one at the first one's time (so
-    latched messages sent first sit at the run's first instant). Such a
-    message waits in ``pending`` until a clock sent after it has been seen
-    (the clock's subscription may be taken after the message's), or until
-    :meth:`flush`. "When" below is that time: any clock, the same for every
-    message.
+    the next one); before the first clock, at ``start`` (0: what a sim-time
+    ROS clock reads then, and the first state's stamp t_0). A message sent
+    after the last clock seen waits in ``pending`` until a clock sent after it
+    has been seen (the clock's subscription may be taken after the
+    message's), or until :meth:`flush`. "When" below is that time of sending:
+    any clock, the same for every message.
 
     Parameters
     ----------
@@ -280,22 +280,24 @@ class SimLogClock:
     stamped : iterable of str
         The topics logged at their own stamp.
     ordered : bool
-        The messages come in the order they arrived, a clock before a message
-        that arrived at the same time (a bag read in log-time order): each is
+        The messages come in the order they were sent, a clock before a
+        message sent at the same time (a bag read in log-time order): each is
         placed at once, none waits for a later clock.
+    start : int
+        The log time of what comes before the first clock (ns).
 
     """
 
     HISTORY = 4096          # clocks kept for messages that are placed late
 
-    def __init__(self, clock: str = CLOCK, stamped=SIM_STAMPED, ordered: bool = False):
+    def __init__(self, clock: str = CLOCK, stamped=SIM_STAMPED, ordered: bool = False,
+                 start: int = 0):
         self.clock = clock
         self.ordered = ordered
+        self.start = start
         self.stamped = frozenset(stamped) | {clock}
-        self._recv, self._value = [], []    # receive time and value of the clocks kept
-        self.first = None                    # the first clock's value
-        self.first_stamp = None              # the first own stamp of any message
-        self.pending = deque()               # (receive ns, item) not placed yet
+        self._recv, self._value = [], []    # when the clocks kept were sent, and their values
+        self.pending = deque()               # (when ns, item) not placed yet
         self._pruned = False
 
     def place(self, topic: str, data: bytes, recv_ns: int, item=None) -> list:
@@ -317,7 +319,7 @@ class SimLogClock:
         -------
         list of tuple
             This message if it could be placed, and any pending ones it placed,
-            in the order they arrived.
+            in the order they were sent.
 
         """
         item = data if item is None else item
@@ -326,20 +328,18 @@ class SimLogClock:
                 t = cdr_stamp_ns(data)
             except (struct.error, IndexError):    # too short to hold a stamp: the clock rule
                 t = None
-            if t is not None:
-                if self.first_stamp is None:
-                    self.first_stamp = t
+            if t is not None and t >= 0:          # (< 0: no time of this run, garbled)
                 if topic == self.clock:
                     return self._tick(recv_ns, t) + [(item, t)]
                 return [(item, t)]
-        if self._recv and (self.ordered or self._recv[-1] > recv_ns):
+        if not self._recv:
+            return [(item, self.start)]
+        if self.ordered or self._recv[-1] > recv_ns:
             return [(item, self._at(recv_ns))]
         self.pending.append((recv_ns, item))
         return []
 
     def _tick(self, recv_ns: int, value: int) -> list:
-        if self.first is None:
-            self.first = value
         if self._recv and recv_ns < self._recv[-1]:     # taken out of order: keep them sorted
             i = bisect.bisect_right(self._recv, recv_ns)
             self._recv.insert(i, recv_ns)
@@ -357,28 +357,30 @@ class SimLogClock:
         return out
 
     def _at(self, recv_ns: int) -> int:
-        """Return the value of the last clock received at or before ``recv_ns`` (or the first)."""
+        """Return the value of the last clock sent at or before ``recv_ns``."""
         i = bisect.bisect_right(self._recv, recv_ns) - 1
-        return self._value[i] if i >= 0 else (self._value[0] if self._pruned else self.first)
+        return self._value[i] if i >= 0 else (self._value[0] if self._pruned else self.start)
 
     def flush(self, before_ns: int | None = None) -> list:
         """
-        Place the pending messages that arrived before ``before_ns`` (all: None).
+        Place the pending messages sent before ``before_ns`` (all: None), at their clock.
 
-        With a clock seen, each gets the clock of its arrival; with none (the
-        plant never started), the first own stamp seen, else 0.
+        Parameters
+        ----------
+        before_ns : int, optional
+            Only those sent before this (the recorder: a while ago, so a
+            stalled clock does not hold them).
 
         Returns
         -------
         list of tuple
-            [(item, log time ns)] in the order they arrived.
+            [(item, log time ns)] in the order they were sent.
 
         """
         out = []
         while self.pending and (before_ns is None or self.pending[0][0] < before_ns):
             r, item = self.pending.popleft()
-            out.append((item, self._at(r) if self._recv
-                        else (self.first_stamp if self.first_stamp is not None else 0)))
+            out.append((item, self._at(r)))
         return out
 
 

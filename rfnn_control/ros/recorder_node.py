@@ -351,8 +351,8 @@ class RecorderNode(Node):
 
     def _flush(self):
         if not self.closed and self.failed is None:
-            if self.clock.first is not None:    # a stalled clock: place what waits for it
-                self._write(self.clock.flush(time.time_ns() - int(LATE_PLACEMENT_S * 1e9)))
+            # a stalled clock: place what waits for a later one
+            self._write(self.clock.flush(time.time_ns() - int(LATE_PLACEMENT_S * 1e9)))
             try:
                 self._file.flush()
             except OSError as exc:
