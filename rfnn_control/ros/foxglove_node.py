@@ -10,8 +10,12 @@ adds what robot_state_publisher would: ``/robot_description`` (the URDF of
 the configuration), ``/tf_static`` and one ``/tf`` per forwarded
 ``/joint_states``, and the ``/reference/path`` Marker; the latched ones are
 sent again to each new subscriber and once a second. The server's time is
-the sim clock (/clock), so Foxglove's timeline is the run's.
-Binding to anything but a loopback address needs ``--allow-remote``.
+the sim clock (/clock), so Foxglove's timeline is the run's, and so is every
+log time, the latched messages' too (:meth:`FoxgloveBridge.log_time`).
+Clients that offer ``foxglove.sdk.v1`` or the older name
+``foxglove.websocket.v1`` connect (``ws_relay``: the SDK's server accepts only
+the new name). Binding to anything but a loopback address needs
+``--allow-remote``.
 ``--wait-for-client`` subscribes to the ROS topics only once a client has
 subscribed, so a plant that waits for this node holds step 0 until then
 (``rfnn sim --foxglove --foxglove-wait``).
@@ -22,21 +26,24 @@ import argparse
 import importlib
 import ipaddress
 import os
+import struct
 import sys
 import threading
 import time
 
+from .ws_relay import Relay
 from ..bag.export import Messages, reference_path
 from ..bag.reader import typestore
 from ..core.params import load_config, ParameterError
 from ..core.urdf import joint_transform, parse_chain, urdf_from_config
-from ..interfaces import (cdr_stamp_ns, CLOCK, COMMANDS, JOINT_STATES, REFERENCE_PATH,
-                          ROBOT_DESCRIPTION, TF, TF_STATIC, TOPICS, VISUALIZATION_TOPICS)
+from ..interfaces import (cdr_stamp_ns, CLOCK, JOINT_STATES, POINT, REFERENCE_PATH,
+                          ROBOT_DESCRIPTION, SIM_STAMPED, TF, TF_STATIC, TOPICS, TRAJECTORY,
+                          VISUALIZATION_TOPICS)
 
 DEFAULT_HOST, DEFAULT_PORT = '127.0.0.1', 8765
 DEFAULT_MAX_RATE = 100.0      # Hz per topic: a screen needs no 1 kHz
 LATCHED = (ROBOT_DESCRIPTION, TF_STATIC, REFERENCE_PATH)
-STAMPED = tuple(t for t in TOPICS if t not in (CLOCK, COMMANDS))   # types with a Header first
+AHEAD = (TRAJECTORY, POINT)   # stamped for a later step: sent when it is not yet that time
 # the ROS topics the node subscribes to (rfnn sim raises the plant's start gate by one on each)
 SUBSCRIBED = tuple(TOPICS)
 
@@ -103,6 +110,7 @@ class FoxgloveBridge:
     def __init__(self, config: dict, host: str, port: int, max_rate: float):
         import foxglove
         from foxglove.websocket import Capability
+        self.server = self.relay = None
         self.fg = foxglove
         self.ts = typestore()
         self.mk = Messages()
@@ -121,9 +129,16 @@ class FoxgloveBridge:
                         REFERENCE_PATH: self.mk.path_marker(0, path)}
         self.lock = threading.Lock()
         self.client_subscribed = threading.Event()    # set from the server's thread
-        self.server = foxglove.start_server(name='rfnn_control', host=host, port=port,
+        # the SDK's server on a private loopback port, the relay where the user asked
+        self.server = foxglove.start_server(name='rfnn_control', host='127.0.0.1', port=0,
                                             capabilities=[Capability.Time],
                                             server_listener=_listener(self))
+        try:
+            self.relay = Relay(host, port, ('127.0.0.1', self.server.port))
+        except OSError:
+            self.server.stop()
+            raise
+        self.port = self.relay.port
         self.resend_latched()
 
     def _channel(self, topic: str, type_name: str):
@@ -131,11 +146,28 @@ class FoxgloveBridge:
         schema = self.fg.Schema(name=type_name, encoding='ros2msg', data=text.encode())
         return self.fg.Channel(topic, schema=schema, message_encoding='cdr')
 
-    def resend_latched(self, topic=None, log_time: int | None = None):
-        """Log the latched messages again (for clients that subscribed since)."""
+    def resend_latched(self, topic=None):
+        """Log the latched messages again (for clients that subscribed since), at the sim time."""
         for t, data in self.latched.items():
             if topic in (None, t):
-                self.channels[t].log(data, log_time=log_time)
+                self.channels[t].log(data, log_time=self.sim_ns)
+
+    def log_time(self, topic: str, data: bytes) -> int:
+        """
+        Return a forwarded message's log time: the sim clock, as in a recording.
+
+        A per-step stamped topic's own stamp; the reference, stamped ahead,
+        at its stamp or the server's time if that is earlier (never ahead of
+        the clock); anything else at the server's time (the last /clock). Each
+        channel's log times never go back (their stamps and the clock do not).
+        """
+        if topic in SIM_STAMPED:
+            try:
+                stamp = cdr_stamp_ns(data)
+            except (struct.error, IndexError):   # too short for a stamp: the server's time
+                return self.sim_ns
+            return min(stamp, self.sim_ns) if topic in AHEAD else stamp
+        return self.sim_ns
 
     def forward(self, topic: str, data: bytes, now_ns: int) -> bool:
         """Log one received message if its topic is due; return whether it was sent."""
@@ -144,11 +176,10 @@ class FoxgloveBridge:
         self.last[topic] = now_ns
         if topic == CLOCK:
             msg = self.ts.deserialize_cdr(data, TOPICS[CLOCK])
-            self.sim_ns = int(msg.clock.sec) * 1_000_000_000 + int(msg.clock.nanosec)
+            self.sim_ns = max(self.sim_ns,
+                              int(msg.clock.sec) * 1_000_000_000 + int(msg.clock.nanosec))
             self.server.broadcast_time(self.sim_ns)
-        # log time = sim time (the header stamp, else the last /clock): the server's time
-        stamp = cdr_stamp_ns(data) if topic in STAMPED else self.sim_ns
-        self.channels[topic].log(data, log_time=stamp)
+        self.channels[topic].log(data, log_time=self.log_time(topic, data))
         if topic == JOINT_STATES:
             self._tf(data)
         return True
@@ -163,7 +194,10 @@ class FoxgloveBridge:
         self.channels[TF].log(self.mk.tf(stamp, tfs), log_time=stamp)
 
     def stop(self):
-        self.server.stop()
+        if self.relay is not None:
+            self.relay.stop()
+        if self.server is not None:
+            self.server.stop()
 
 
 def run(argv=None) -> int:
@@ -184,7 +218,7 @@ def run(argv=None) -> int:
     except Exception as exc:   # noqa: BLE001 - a port in use, an address not ours
         print(f'foxglove_node: cannot serve on {args.host}:{args.port}: {exc}', file=sys.stderr)
         return 2
-    port = bridge.server.port
+    port = bridge.port
     if args.port_file:    # written whole, then renamed: a reader never sees half a number
         with open(args.port_file + '.tmp', 'w') as f:
             f.write(str(port))

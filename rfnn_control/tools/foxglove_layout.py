@@ -6,13 +6,19 @@ path Marker) beside two plots: the tracking errors e1, e2 (the controller's
 y1 = q - q_d, rad) and the torques τ1, τ2 (applied, from /joint_states; and
 commanded). Topic names and the signal indices come from the interfaces, so
 the layout follows the contract (a test regenerates the file and compares).
+Every series is plotted at its message's log time (Foxglove's "receive time"):
+the log times of a recording, an export and the live view are the sim clock,
+the playback timeline itself (a stamped topic's log time is its stamp;
+``headerStamp`` would drop the commands, which have none).
 """
 from __future__ import annotations
 
 from pathlib import Path
 
-from ..interfaces import (COMMANDS, FRAMES, JOINT_STATES, REFERENCE_PATH, ROBOT_DESCRIPTION,
+from ..interfaces import (BASE_FRAME, COMMANDS, JOINT_STATES, REFERENCE_PATH, ROBOT_DESCRIPTION,
                           SIGNAL_NAMES, SIGNALS)
+
+TIMESTAMP = 'receiveTime'     # the log time: the sim clock in a recording, export, live view
 
 LAYOUT_FILE = Path(__file__).resolve().parents[2] / 'foxglove' / 'rfnn_arm.json'
 
@@ -23,18 +29,18 @@ def _three_d(fl):
         source_type='topic', topic=ROBOT_DESCRIPTION, display_mode='visual')
     grid = fl.BaseRendererGridLayerSettings(instance_id='rfnn-grid', layer_id='foxglove.Grid',
                                             label='grid (1 m)')
-    # the arm moves in base_link's x-z plane: look at it from -y, centred on its reach
+    # the arm moves in base_link's x-z plane (interfaces.plane_point): look at it from -y
     camera = fl.ThreeDeeCameraState(distance=3.0, perspective=True, phi=80.0, theta_offset=0.0,
                                     target_offset=(0.5, 0.0, 0.3))
     return fl.ThreeDeePanel(title='arm', config=fl.ThreeDeeConfig(
-        follow_tf=FRAMES[0], fixed_frame=FRAMES[0], camera_state=camera,
+        follow_tf=BASE_FRAME, fixed_frame=BASE_FRAME, camera_state=camera,
         layers={'rfnn-arm-urdf': urdf, 'rfnn-grid': grid},
         topics={REFERENCE_PATH: fl.BaseRendererRosMarkerTopicSettings(visible=True)}))
 
 
 def _plot(fl, title: str, series):
     return fl.PlotPanel(title=title, config=fl.PlotConfig(
-        paths=[fl.PlotSeries(value=v, label=label, timestamp_method='headerStamp')
+        paths=[fl.PlotSeries(value=v, label=label, timestamp_method=TIMESTAMP)
                for v, label in series], show_legend=True))
 
 
@@ -57,7 +63,7 @@ def layout():
         fl.SplitItem(content=_plot(fl, 'joint torque', tau)),
     ])
     commanded = fl.PlotSeries(value=f'{COMMANDS}.data[0]', label='τd1 commanded (N m)',
-                              timestamp_method='receiveTime', enabled=False)
+                              timestamp_method=TIMESTAMP, enabled=False)
     plots.items[1].content.config.paths.append(commanded)
     return fl.Layout(content=fl.SplitContainer(direction='row', items=[
         fl.SplitItem(proportion=3, content=_three_d(fl)), fl.SplitItem(proportion=2,
