@@ -582,6 +582,7 @@ def test_recorder_failing_write_is_reported_not_silent(ros, tmp_path):
         cb(b'\x00\x01\x00\x00' + b'y' * 64, {'received_timestamp': i})
         if not rec.loop.running:
             break
+    rec._flush()                   # no /clock: what waited for one is written now
     assert not rec.loop.running and rec.loop.exit_code == 1
     err = log.errors()[0]
     assert 'No space left on device' in err and str(tmp_path / 'bag') in err

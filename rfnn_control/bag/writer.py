@@ -267,10 +267,11 @@ class SimLogClock:
     sent after the /clock of the state it answers and, in lockstep, before
     the next one); before the first clock, at ``start`` (0: what a sim-time
     ROS clock reads then, and the first state's stamp t_0). A message sent
-    after the last clock seen waits in ``pending`` until a clock sent after it
-    has been seen (the clock's subscription may be taken after the
-    message's), or until :meth:`flush`. "When" below is that time of sending:
-    any clock, the same for every message.
+    after the last clock seen (or before any) waits in ``pending`` until a
+    clock sent after it has been seen (the clock's subscription may be taken
+    after the message's), or until :meth:`flush` (the recorder flushes what
+    waited half a second). "When" below is that time of sending: any clock,
+    the same for every message.
 
     Parameters
     ----------
@@ -332,9 +333,7 @@ class SimLogClock:
                 if topic == self.clock:
                     return self._tick(recv_ns, t) + [(item, t)]
                 return [(item, t)]
-        if not self._recv:
-            return [(item, self.start)]
-        if self.ordered or self._recv[-1] > recv_ns:
+        if self.ordered or (self._recv and self._recv[-1] > recv_ns):
             return [(item, self._at(recv_ns))]
         self.pending.append((recv_ns, item))
         return []
@@ -350,10 +349,17 @@ class SimLogClock:
         if len(self._recv) > self.HISTORY:
             del self._recv[:self.HISTORY // 2], self._value[:self.HISTORY // 2]
             self._pruned = True
-        out = []
-        while self.pending and self.pending[0][0] < recv_ns:
-            r, item = self.pending.popleft()
-            out.append((item, self._at(r)))
+        return self._release(recv_ns)
+
+    def _release(self, before_ns) -> list:
+        """Place the pending messages sent before ``before_ns`` (None: all), in arrival order."""
+        out, keep = [], deque()
+        for r, item in self.pending:     # a handful: those of the last batch
+            if before_ns is None or r < before_ns:
+                out.append((item, self._at(r)))
+            else:
+                keep.append((r, item))
+        self.pending = keep
         return out
 
     def _at(self, recv_ns: int) -> int:
@@ -377,11 +383,7 @@ class SimLogClock:
             [(item, log time ns)] in the order they were sent.
 
         """
-        out = []
-        while self.pending and (before_ns is None or self.pending[0][0] < before_ns):
-            r, item = self.pending.popleft()
-            out.append((item, self._at(r)))
-        return out
+        return self._release(before_ns)
 
 
 # -- in-process runs as bags (tests, and comparing a run with a recording) ------------
