@@ -1,8 +1,11 @@
 """
 Recordings of the node suite: read a rosbag2/MCAP bag into arrays.
 
-Reading uses a maintained library: ``rosbags`` (its ``rosbag2.Reader`` and the
-ROS 2 Jazzy typestore) for complete bags. A bag whose recorder was killed
+Reading uses maintained libraries: ``rosbags`` (its ``rosbag2.Reader`` and the
+ROS 2 Jazzy typestore) for complete bags; where the publish times are wanted
+(``read_bag``: the wall clock, log times being the sim clock) a complete MCAP's
+messages are read with the ``mcap`` library's reader, which gives them and
+rosbags does not. A bag whose recorder was killed
 (SIGKILL: no ``metadata.yaml``, an MCAP without summary and footer) cannot be
 opened that way; it is then read sequentially record by record with the
 ``mcap`` library's ``StreamReader`` and the messages are decoded with the same
@@ -281,10 +284,10 @@ def _rosbags_messages(path: Path, raw: RawBag, publish: bool = False, mcap: bool
 
 def _mcap_messages(files):
     """Yield (topic, msgtype, log, data, publish) of complete MCAP files, in the files' order."""
-    from mcap.reader import make_reader
+    from mcap.reader import NonSeekingReader
     for path in files:
-        with open(path, 'rb') as f:
-            for schema, channel, m in make_reader(f).iter_messages(log_time_order=False):
+        with open(path, 'rb') as f:     # streamed front to back: a chunk in memory at a time
+            for schema, channel, m in NonSeekingReader(f).iter_messages(log_time_order=False):
                 yield (channel.topic, schema.name if schema else '?', m.log_time, bytes(m.data),
                        m.publish_time)
 
