@@ -105,12 +105,17 @@ def _domain(offset: int) -> int:
     return int(os.environ.get('ROS_DOMAIN_ID', '110')) + offset
 
 
-def _sim(out: Path, offset: int, *extra) -> subprocess.CompletedProcess:
+def _sim_command(out: Path, offset: int, *extra) -> tuple:
+    """Return (argv, env) of a 1 s ``rfnn sim`` on this process's domain + ``offset``."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(_domain(offset)), PYTHONUNBUFFERED='1')
-    return subprocess.run([sys.executable, '-m', 'rfnn_control.tools.cli', 'sim', '--quiet',
-                           '--duration', '1.0', '--out', str(out), '--domain-id',
-                           str(_domain(offset)), '--startup-timeout', '120', *extra],
-                          env=env, capture_output=True, text=True, timeout=400)
+    return ([sys.executable, '-m', 'rfnn_control.tools.cli', 'sim', '--quiet', '--duration',
+             '1.0', '--out', str(out), '--domain-id', str(_domain(offset)),
+             '--startup-timeout', '120', *extra], env)
+
+
+def _sim(out: Path, offset: int, *extra) -> subprocess.CompletedProcess:
+    argv, env = _sim_command(out, offset, *extra)
+    return subprocess.run(argv, env=env, capture_output=True, text=True, timeout=400)
 
 
 @pytest.fixture(scope='module')
@@ -275,13 +280,19 @@ def test_free_running_recording_is_on_the_sim_clock(free_running):
     check_layout_inside(free_running, msgs, states)
 
 
-def test_export_of_a_recording_is_on_the_sim_clock(lockstep, tmp_path):
-    out = tmp_path / 'export'
-    export_bag(lockstep, out)
+def check_export(src: Path, out: Path) -> tuple:
+    """Export ``src`` to ``out``; check it is on the sim clock; return (messages, stamps)."""
+    export_bag(src, out)
     msgs = read_both(out)
     states = check_per_step_topics(msgs)
     assert np.all(command_offsets(msgs) == 0)
     check_latched_at_first_state(msgs, states, LATCHED)
+    check_layout_inside(out, msgs, states)
+    return msgs, states
+
+
+def test_export_of_a_recording_is_on_the_sim_clock(lockstep, tmp_path):
+    msgs, states = check_export(lockstep, tmp_path / 'export')
     ts = typestore()
     for topic in (ifc.TF_STATIC, ifc.REFERENCE_PATH):
         m = ts.deserialize_cdr(msgs[topic][0][1], ifc.VISUALIZATION_TOPICS[topic])
@@ -289,7 +300,6 @@ def test_export_of_a_recording_is_on_the_sim_clock(lockstep, tmp_path):
         assert ifc.stamp_ns(stamp) == states[0], topic
     stamps = [ifc.cdr_stamp_ns(d) for _, d in msgs[ifc.JOINT_STATES]]
     assert [t for t, _ in msgs[ifc.TF]] == stamps
-    check_layout_inside(out, msgs, states)
 
 
 def _as_recorded_before(src: Path, dst: Path) -> Path:
@@ -340,13 +350,7 @@ def test_a_recording_made_before_reads_the_same_and_exports_on_the_sim_clock(loc
         if isinstance(col, np.ndarray):
             assert np.array_equal(col, old_rec.data[name], equal_nan=True), name
     assert np.isfinite(new_rec.data['xref']).all() and np.isfinite(new_rec.data['yref']).all()
-    out = tmp_path / 'export'
-    export_bag(old, out)
-    msgs = read_both(out)
-    states = check_per_step_topics(msgs)
-    assert np.all(command_offsets(msgs) == 0)
-    check_latched_at_first_state(msgs, states, LATCHED)
-    check_layout_inside(out, msgs, states)
+    check_export(old, tmp_path / 'export')
 
 
 # -- the live view ---------------------------------------------------------------------
@@ -388,17 +392,15 @@ class LegacyClient:
 def test_live_stream_is_on_the_sim_clock_for_an_old_client(tmp_path):
     pytest.importorskip('websocket')
     out = tmp_path / 'live'
-    env = dict(os.environ, ROS_DOMAIN_ID=str(_domain(23)), PYTHONUNBUFFERED='1')
-    sim = subprocess.Popen([sys.executable, '-m', 'rfnn_control.tools.cli', 'sim', '--quiet',
-                            '--duration', '1.0', '--out', str(out), '--domain-id',
-                            str(_domain(23)), '--foxglove', '--foxglove-port', '0',
-                            '--foxglove-wait', '--foxglove-max-rate', '0',
-                            '--startup-timeout', '120'],
-                           env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    argv, env = _sim_command(out, 23, '--foxglove', '--foxglove-port', '0', '--foxglove-wait',
+                             '--foxglove-max-rate', '0')
+    sim = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True)
+    port_file = out / 'logs' / 'foxglove_port'
     try:
-        port_file = out / 'logs' / 'foxglove_port'
-        end = time.monotonic() + 120
-        while not port_file.exists() and sim.poll() is None and time.monotonic() < end:
+        # --foxglove-wait: step 0 waits for this client; the port file says where to connect
+        deadline = time.monotonic() + 120
+        while sim.poll() is None and time.monotonic() < deadline and not port_file.exists():
             time.sleep(0.1)
         assert port_file.exists(), sim.communicate(timeout=60)
         client = LegacyClient(int(port_file.read_text()))
