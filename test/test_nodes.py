@@ -148,7 +148,9 @@ def test_lockstep_closed_loop_matches_simulate(ros):
         assert tuple(p.accelerations) == s.qdd
         assert p.time_from_start.nanosec == i * 1_000_000
     pts = {ifc.step_of(m.header.stamp, 1_000_000): m for m in got[ifc.POINT]}
-    assert (pts[150].point.x, pts[150].point.y) == sample(0.150).xy
+    p150 = pts[150]      # the paper's (x_d, y_d) is (x_d, 0, y_d) in base_link
+    assert p150.header.frame_id == ifc.BASE_FRAME
+    assert ifc.plane_xy(p150.point.x, p150.point.y, p150.point.z) == sample(0.150).xy
     # ahead of the plant, but bounded: at most 3 chunks past the last step
     assert traj.next_k <= STEPS + 3 * 100
 

@@ -353,6 +353,8 @@ class SimLogClock:
 
     def _release(self, before_ns) -> list:
         """Place the pending messages sent before ``before_ns`` (None: all), in arrival order."""
+        if not self.pending:          # the usual case, once per /clock
+            return []
         out, keep = [], deque()
         for r, item in self.pending:     # a handful: those of the last batch
             if before_ns is None or r < before_ns:

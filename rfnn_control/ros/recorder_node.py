@@ -256,7 +256,7 @@ class RecorderNode(Node):
                          durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
                          else DurabilityPolicy.VOLATILE)
         entry = {'name': topic, 'type': type_name, 'qos': [], 'type_hash': '', 'count': 0,
-                 'channel': None, 'publishers': 0}
+                 'channel': None, 'publishers': 0, 'check': True}
         self.topics[topic] = entry
 
         def on_message(data, info, entry=entry):
@@ -270,7 +270,8 @@ class RecorderNode(Node):
                     or time.time_ns())
             if entry['channel'] is None and not self._open_channel(entry):
                 return
-            self._check_sequence(entry, data, info.get('publication_sequence_number'))
+            if entry['check']:
+                self._check_sequence(entry, data, info.get('publication_sequence_number'))
             self._write(self.clock.place(entry['name'], data, sent, (entry, data, sent)))
 
         sub = self.create_subscription(msg_type, topic, on_message, qos, raw=True)
@@ -301,9 +302,11 @@ class RecorderNode(Node):
 
     def _check_sequence(self, entry, data, seq):
         """Count what a publisher sent before its first message here (its sequence number - 1)."""
+        topic = entry['name']
+        # one publisher's numbers say it all at its first message; the events' nodes each
+        entry['check'] = topic == ifc.PARAMETER_EVENTS
         if not seq:
             return
-        topic = entry['name']
         key = (topic, _event_node(data) if topic == ifc.PARAMETER_EVENTS else '')
         if key in self.first_seq:
             return
@@ -325,8 +328,12 @@ class RecorderNode(Node):
                 self._write_failed(exc, f"a {entry['name']} message")
                 continue
             entry['count'] += 1
-            self.t_first = t if self.t_first is None else min(self.t_first, t)
-            self.t_last = t if self.t_last is None else max(self.t_last, t)
+            if self.t_first is None:
+                self.t_first = self.t_last = t
+            elif t > self.t_last:
+                self.t_last = t
+            elif t < self.t_first:
+                self.t_first = t
 
     # -- output ------------------------------------------------------------------
     def counts(self) -> dict:
