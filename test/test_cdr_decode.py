@@ -111,9 +111,10 @@ def test_a_topic_the_fast_decoder_misreads_is_decoded_with_rosbags(monkeypatch, 
     whole topic is decoded by rosbags.
     """
     from rfnn_control.bag import reader as bagio
+    from rfnn_control.bag.writer import write_bag
     from rfnn_control.core.simulation import simulate
     bag = tmp_path / 'bag'
-    bagio.write_bag(simulate('I', 'PD', 0.05), bag)
+    write_bag(simulate('I', 'PD', 0.05), bag)
     honest = bagio.read_bag(bag)
     real = cdr.joint_state
 

@@ -297,7 +297,8 @@ def test_fuzz_recorder_takes_garbled_cdr(ros, tmp_path):
     rec.destroy_node()
     raw = bagio.open_raw(tmp_path / 'bag')
     assert raw.status in ('complete', 'empty')
-    assert [d for t, _, _, d in raw.messages if t == ifc.JOINT_STATES] == blobs
+    # in log-time order: a blob's bytes where a stamp would be decide its place
+    assert sorted(d for t, _, _, d in raw.messages if t == ifc.JOINT_STATES) == sorted(blobs)
     try:
         rec_ = bagio.read_bag(tmp_path / 'bag')
     except bagio.BagError:
@@ -581,6 +582,7 @@ def test_recorder_failing_write_is_reported_not_silent(ros, tmp_path):
         cb(b'\x00\x01\x00\x00' + b'y' * 64, {'received_timestamp': i})
         if not rec.loop.running:
             break
+    rec._flush()                   # no /clock: what waited for one is written now
     assert not rec.loop.running and rec.loop.exit_code == 1
     err = log.errors()[0]
     assert 'No space left on device' in err and str(tmp_path / 'bag') in err
