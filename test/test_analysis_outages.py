@@ -108,16 +108,17 @@ def test_run_without_outage_says_none(tmp_path):
 
 def test_parses_the_plant_own_outage_text(tmp_path):
     # the text as the free-running stepper writes it (ros/plant/stepping.py), not a copy
-    import time
     from types import SimpleNamespace
 
     from rfnn_control.ros.plant.stats import LoopStats
     from rfnn_control.ros.plant.stepping import FreeRunningStepper
-    fake = SimpleNamespace(_outage=[1651, time.monotonic() - 1.5, 5.27e-3], stats=LoopStats())
+    from ros_support import FakeClock
+    clock = FakeClock(100.0)
+    fake = SimpleNamespace(_outage=[1651, 98.5, 5.27e-3], stats=LoopStats(), clock=clock)
     FreeRunningStepper._outage_end(fake)
     text = fake.stats.last_outage
     og, md = _analyze(_outage_bag(tmp_path, {200: (1, text)}, gaps=()), tmp_path)
     (row,) = og['diagnostics']['rows']
     assert row['tripped_at_k'] == 1651 and row['max_excursion_mrad'] == 5.27
-    assert 1.5 <= row['length_s'] < 10.0 and og['command_gaps'] == [] and og['count'] == 1
+    assert row['length_s'] == 1.5 and og['command_gaps'] == [] and og['count'] == 1
     assert 'resumed_at_k' not in row and 'unparsed' not in md

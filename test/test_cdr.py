@@ -15,6 +15,7 @@ rosbags = pytest.importorskip('rosbags')
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from rfnn_control.core.controllers import SIGNAL_NAMES  # noqa: E402
 from rfnn_control.ros.serialization import cdr_size, CdrTemplate, darray  # noqa: E402
+from rosbags.serde import SerdeError  # noqa: E402
 from rosbags.typesys import get_typestore, Stores  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
@@ -80,7 +81,7 @@ def test_cdr_size_is_the_length_a_strict_reader_accepts(typename, msg):
     n = cdr_size(msg)
     assert n <= len(raw)
     STORE.deserialize_cdr(raw[:n], typename)            # rosbags: exactly this long
-    with pytest.raises(Exception):
+    with pytest.raises(SerdeError, match=f"size mismatch for '{typename}'"):
         STORE.deserialize_cdr(raw[:n] + bytes(4), typename)
 
 

@@ -21,20 +21,13 @@ from rfnn_control.core.controllers import make_controller  # noqa: E402
 from rfnn_control.core.trajectories import make_reference  # noqa: E402
 from rfnn_control.ros import qos  # noqa: E402
 from rfnn_control.ros.controller_node import ControllerNode  # noqa: E402
+from ros_support import spin_until  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
-from test_nodes import spin_until  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 STATES = [((-0.1403, 2.3549), (0.0, 0.0)), ((-0.1402, 2.3548), (0.05, -0.04)),
           ((-0.1401, 2.3548), (0.08, -0.02)), ((-0.1400, 2.3547), (0.06, 0.01))]
-
-
-@pytest.fixture(scope='module')
-def ros():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
 
 
 def _state(k, q, qd):

@@ -10,14 +10,8 @@ rclpy = pytest.importorskip('rclpy')
 from rcl_interfaces.srv import GetParameters  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rfnn_control.ros import executor as X  # noqa: E402
+from ros_support import spin_until  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
-
-
-@pytest.fixture(scope='module')
-def ros():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
 
 
 class Echo:
@@ -52,32 +46,25 @@ class Echo:
             self.node.loop.deadline = None
 
 
-def spin_for(ex, cond, timeout=10.0):
-    end = time.monotonic() + timeout
-    while not cond():
-        assert time.monotonic() < end, 'condition not reached'
-        ex.spin_once(0.01)
-
-
 def exercise(ex, echo, name):
     """Messages, periodic job, deadline and a parameter service call, spun by ``ex``."""
     ex.add_node(echo.node)
     client_node = rclpy.create_node(name + '_client')
     ex.add_node(client_node)
-    spin_for(ex, lambda: echo.pub.get_subscription_count() >= 1)
+    spin_until(ex, lambda: echo.pub.get_subscription_count() >= 1)
     for v in (1.0, 2.0, 3.0):
         echo.pub.publish(Float64MultiArray(data=[v]))
-    spin_for(ex, lambda: len(echo.got) == 3)
+    spin_until(ex, lambda: len(echo.got) == 3)
     assert echo.got == [1.0, 2.0, 3.0]
     ticks = echo.ticks
-    spin_for(ex, lambda: echo.ticks >= ticks + 3)
+    spin_until(ex, lambda: echo.ticks >= ticks + 3)
     echo.node.loop.deadline = time.monotonic() + 0.02
-    spin_for(ex, lambda: echo.wakes == 1)
+    spin_until(ex, lambda: echo.wakes == 1)
     # the services of the node (parameters here, lifecycle in the plant) still answer
     cli = client_node.create_client(GetParameters, f'/{echo.node.get_name()}/get_parameters')
-    spin_for(ex, cli.service_is_ready)
+    spin_until(ex, cli.service_is_ready)
     future = cli.call_async(GetParameters.Request(names=['answer']))
-    spin_for(ex, future.done)
+    spin_until(ex, future.done)
     assert future.result().values[0].integer_value == 42
     return client_node
 
@@ -92,7 +79,7 @@ def test_realtime_executor_runs_a_node_loop(ros, lean):
     client = exercise(ex, echo, f'echo_{int(lean)}')
     if lean:
         # all of a wake-up's messages in one batch, with taking set, on_taken once after it
-        assert echo.batches and echo.batches[-1] == 3 and all(echo.taking_seen)
+        assert echo.batches == [3] and all(echo.taking_seen)
     # stop(code) ends spin() with that exit code
     echo.pub.publish(Float64MultiArray(data=[99.0]))
     assert ex.spin() == 3 and not echo.node.loop.running

@@ -16,6 +16,7 @@ FAST = settings(max_examples=150, deadline=None,
 anything = st.one_of(st.none(), st.booleans(), st.integers(), st.floats(allow_nan=True),
                      st.text(max_size=5), st.lists(st.floats(allow_nan=True), max_size=4))
 finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
+DEFAULTS = load_config()
 
 
 @FAST
@@ -29,6 +30,9 @@ def test_parameter_check_accepts_or_names_the_parameter(node, data, value):
     else:
         vals = out if isinstance(out, list) else [out]
         assert all(not isinstance(v, float) or math.isfinite(v) for v in vals)
+    # the shipped value is accepted as it is
+    good = DEFAULTS[node][name]
+    assert check(node, name, good) == good
 
 
 @FAST
@@ -74,6 +78,11 @@ def test_plant_never_integrates_a_bad_command(config, cmd):
             assert plant.state.as_tuple() == before
         else:
             assert all(math.isfinite(v) for v in s.as_tuple())
+    # whatever came before, a good command is still integrated
+    k, before = plant.k, plant.state.as_tuple()
+    s = plant.step([1.0, -1.0])
+    assert plant.k == k + 1 and s.as_tuple() != before
+    assert all(math.isfinite(v) for v in s.as_tuple())
 
 
 @FAST
@@ -92,3 +101,7 @@ def test_controller_rejects_non_finite_states_without_learning_them(config, q):
             ctrl.update(q[:2], q[2:], ref)
         assert (ctrl.rfnn.parameter_vector() == w_before).all()
         assert all(math.isfinite(z) for z in ctrl.observer.z_hat)
+        # and a good state after the bad one is answered, and learnt from
+        tau = ctrl.update((-0.1403, 2.3549), (0.0, 0.0), ref)
+        assert all(math.isfinite(t) for t in tau)
+        assert (ctrl.rfnn.parameter_vector() != w_before).any()

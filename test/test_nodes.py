@@ -7,17 +7,13 @@ bit-exactness against the in-process simulator, bad inputs, parameters.
 from __future__ import annotations
 
 import math
-import time
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
-from geometry_msgs.msg import PointStamped  # noqa: E402,I100
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402,I100
 from rclpy.parameter import Parameter  # noqa: E402
 from rfnn_control import interfaces as ifc  # noqa: E402
 from rfnn_control.core import params as P  # noqa: E402
@@ -28,64 +24,12 @@ from rfnn_control.ros import qos  # noqa: E402
 from rfnn_control.ros.controller_node import ControllerNode  # noqa: E402
 from rfnn_control.ros.plant_node import PlantNode  # noqa: E402
 from rfnn_control.ros.trajectory_node import TrajectoryNode  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
+from ros_support import active, destroy, FakeClock, plant_opts, Probe, spin_until  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 STEPS = 300
-
-
-@pytest.fixture(scope='module')
-def ros():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
-
-
-class Probe:
-    """A test node that records what the suite publishes."""
-
-    def __init__(self, ros_node_name='probe'):
-        self.node = rclpy.create_node(ros_node_name)
-        self.got = {}
-        for topic, mtype, profile in ((ifc.JOINT_STATES, JointState, qos.STATE_QOS),
-                                      (ifc.COMMANDS, Float64MultiArray, qos.STATE_QOS),
-                                      (ifc.SIGNALS, JointState, qos.STATE_QOS),
-                                      (ifc.TRUE_SIGNALS, JointState, qos.STATE_QOS),
-                                      (ifc.CLOCK, Clock, qos.CLOCK_QOS),
-                                      (ifc.TRAJECTORY, JointTrajectory, qos.reference_qos(10)),
-                                      (ifc.POINT, PointStamped, qos.reference_qos(1000))):
-            self.got[topic] = []
-            self.node.create_subscription(mtype, topic, self.got[topic].append, profile)
-
-
-def active(node):
-    """Configure and activate a managed node, as rfnn sim does through its services."""
-    if hasattr(node, 'trigger_configure'):
-        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS, node.transition_error
-        assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
-    return node
-
-
-def spin_until(executor, cond, timeout=30.0, plants=()):
-    end = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > end:
-            raise TimeoutError('condition not reached')
-        executor.spin_once(timeout_sec=0.01)
-        for p in plants:
-            p._check()     # the plant's start gate and timeouts (its loop's periodic job)
-
-
-def plant_opts(duration, wait=None):
-    return SimpleNamespace(duration=duration, wait_for=wait, settle=0.1, progress=False)
-
-
-def destroy(executor, *nodes):
-    for n in nodes:
-        executor.remove_node(n)
-        n.destroy_node()
 
 
 def test_lockstep_closed_loop_matches_simulate(ros):
@@ -255,39 +199,47 @@ def test_free_running_applies_commands_from_their_arrival_substep(ros):
     The command in force on a substep is the freshest that arrived before the
     substep began; the plant's step gets (new, previous, switch).
     """
-    plant = active(PlantNode(plant_opts(None, []), parameter_overrides=[
+    plant = PlantNode(plant_opts(None, []), parameter_overrides=[
         Parameter('lockstep', value=False), Parameter('real_time_factor', value=1.0),
-        Parameter('watchdog_action', value='torque')]))
+        Parameter('watchdog_action', value='torque')])
+    clock = plant.clock = FakeClock()           # each step exactly when due: no host stalls
+    active(plant)
     st = plant.stepper
     calls = []
     real_step = plant.plant.step
     plant.plant.step = lambda *a: (calls.append(a), real_step(*a))[1]
+
+    def step():
+        clock.advance(plant.timing.period)
+        st.step(clock.monotonic())
+
     plant.start()
     assert st.priming                       # state 0 held until its command
     plant._on_command(Float64MultiArray(data=[1.0, 2.0]), {'received_timestamp': 0})
     assert not st.priming and st.tau == (1.0, 2.0)
-    t0 = st.step_wall_ns
     h = plant.timing.period / plant.plant.substeps * 1e9       # 0.5 ms
     # no new command: the one in force applies over the whole step
-    st.step(time.monotonic())
+    step()
     assert calls[-1] == ((1.0, 2.0),)
     # a command 0.3 ms into the step acts from substep 1 on
     t0 = st.step_wall_ns
     st.arrivals = [(t0 + int(0.6 * h), (3.0, 4.0))]
-    st.step(time.monotonic())
+    step()
     assert calls[-1] == ((3.0, 4.0), (1.0, 2.0), 1)
     # one that arrives after the last substep began acts from the next step
     t0 = st.step_wall_ns
     st.arrivals = [(t0 + int(1.5 * h), (5.0, 6.0))]
-    st.step(time.monotonic())
+    step()
     assert calls[-1] == ((3.0, 4.0),)
-    st.step(time.monotonic())
+    step()
     assert calls[-1] == ((5.0, 6.0),)
     # the watchdog: silence longer than watchdog_timeout -> safe_command
-    st.last_cmd_mono = time.monotonic() - 10 * plant.timing.watchdog_timeout
+    plant._check()
+    assert not st.watchdog_tripped
+    clock.advance(1.01 * plant.timing.watchdog_timeout)
     plant._check()
     assert st.watchdog_tripped and st.tau == plant.timing.safe_command
-    st.step(time.monotonic())
+    step()
     assert calls[-1] == (tuple(plant.timing.safe_command),)
     plant._on_command(Float64MultiArray(data=[7.0, 8.0]), {'received_timestamp': 0})
     assert not st.watchdog_tripped

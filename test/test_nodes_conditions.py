@@ -13,20 +13,13 @@ from rfnn_control.core.simulation import simulate  # noqa: E402
 from rfnn_control.ros.controller_node import ControllerNode  # noqa: E402
 from rfnn_control.ros.plant_node import PlantNode  # noqa: E402
 from rfnn_control.ros.trajectory_node import TrajectoryNode  # noqa: E402
-from test_nodes import active, destroy, plant_opts, Probe, spin_until  # noqa: E402
+from ros_support import active, destroy, plant_opts, Probe, spin_until  # noqa: E402
 
 STEPS = 200
 CONDITIONS = {'encoder_counts_per_rev': 2**20, 'velocity_estimate': 'filtered',
               'velocity_filter_hz': 200.0, 'command_delay_steps': 1,
               'position_noise_std': 1e-7, 'actuator_lag_s': 2e-4}
 GAINS = {'controller': 'CT_LuGre', 'Lambda1': [250.0, 250.0], 'Lambda2': [250.0, 250.0]}
-
-
-@pytest.fixture(scope='module')
-def ros():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
 
 
 def test_lockstep_with_conditions_and_ct_lugre_matches_simulate(ros):

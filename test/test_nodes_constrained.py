@@ -13,12 +13,15 @@ rclpy = pytest.importorskip('rclpy')
 
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rfnn_control import interfaces as ifc  # noqa: E402
+from rfnn_control.core import params as P  # noqa: E402
+from rfnn_control.core.simulation import simulate_constrained  # noqa: E402
+from rfnn_control.ros import qos  # noqa: E402
+from rfnn_control.ros.controller_node import ControllerNode  # noqa: E402
+from rfnn_control.ros.plant_node import PlantNode  # noqa: E402
+from rfnn_control.ros.trajectory_node import TrajectoryNode  # noqa: E402
+from ros_support import active, destroy, plant_opts, Probe, spin_until  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-# the node-test harness: rclpy per module, a probe, spinning with the plant's gate
-from test_nodes import (active, ControllerNode, destroy, ifc, P, plant_opts,  # noqa: E402,F401
-                        PlantNode, Probe, qos, ros, spin_until, TrajectoryNode)
-
-from rfnn_control.core.simulation import simulate_constrained  # noqa: E402,I100
 
 STEPS = 300
 
@@ -29,7 +32,7 @@ def overrides(node):
     return [Parameter(k, value=v) for k, v in raw[node]['ros__parameters'].items()]
 
 
-def test_constrained_lockstep_through_the_nodes_equals_the_in_process_run(ros):  # noqa: F811
+def test_constrained_lockstep_through_the_nodes_equals_the_in_process_run(ros):
     probe = Probe('probe_constrained')
     free = []
     probe.node.create_subscription(JointState, ifc.FREE_COORDINATE, free.append, qos.STATE_QOS)
@@ -64,14 +67,13 @@ def test_constrained_lockstep_through_the_nodes_equals_the_in_process_run(ros): 
     assert np.max(np.abs(y1)) < 5e-3          # it tracks the line reference
 
 
-def test_rfnn_sim_task_constrained_records_the_free_coordinate(tmp_path):
+def test_rfnn_sim_task_constrained_records_the_free_coordinate(tmp_path, ros_domain):
     """
     Check that rfnn sim task constrained records the free coordinate.
 
     `rfnn sim --task constrained` through four processes: the bag, read with
     rosbags, holds the free coordinate every step and equals the in-process run.
     """
-    import os
     import subprocess
     import sys
     from pathlib import Path
@@ -80,11 +82,10 @@ def test_rfnn_sim_task_constrained_records_the_free_coordinate(tmp_path):
     from rosbags.typesys import Stores, get_typestore
 
     out = tmp_path / 'constrained'
-    domain = str(int(os.environ.get('ROS_DOMAIN_ID', '110')) + 3)
     proc = subprocess.run(
         [str(Path(sys.executable).parent / 'rfnn'), 'sim', '--task', 'constrained',
          '--controller', 'RFNN_WDFO', '--duration', '0.3', '--out', str(out), '--quiet',
-         '--domain-id', domain], capture_output=True, text=True, timeout=180)
+         '--domain-id', str(ros_domain)], capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stderr[-3000:]
     store = get_typestore(Stores.ROS2_JAZZY)
     free, js = [], []

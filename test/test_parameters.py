@@ -114,13 +114,6 @@ def test_params_command_checks_a_file(tmp_path, capsys):
 
 
 # -- the ROS side: a foreign client asks the running nodes ---------------------------
-@pytest.fixture(scope='module')
-def ros():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
-
-
 def _make(node_name, **kwargs):
     if node_name == 'plant_node':
         opts = SimpleNamespace(duration=None, wait_for=[], settle=0.1, progress=False)

@@ -1,7 +1,6 @@
 """The managed plant from a separate client node (~/change_state, ~/get_state), and live checks."""
 from __future__ import annotations
 
-import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -17,17 +16,12 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rfnn_control import interfaces as ifc  # noqa: E402
 from rfnn_control.core.simulation import simulate  # noqa: E402
 from rfnn_control.ros import qos  # noqa: E402
+from rfnn_control.ros.controller_node import ControllerNode  # noqa: E402
 from rfnn_control.ros.plant_node import PlantNode  # noqa: E402
+from rfnn_control.ros.trajectory_node import TrajectoryNode  # noqa: E402
+from ros_support import active, destroy, Probe, spin_until  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
-from test_nodes import active, ControllerNode, Probe, TrajectoryNode  # noqa: E402
-
-
-@pytest.fixture(scope='module')
-def ros():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
 
 
 def opts():
@@ -51,11 +45,8 @@ class Operator:
         self.commands = self.node.create_publisher(Float64MultiArray, ifc.COMMANDS,
                                                    qos.STATE_QOS)
 
-    def spin_until(self, cond, timeout=20.0):
-        end = time.monotonic() + timeout
-        while not cond():
-            assert time.monotonic() < end, 'condition not reached'
-            self.ex.spin_once(0.01)
+    def spin_until(self, cond, what='condition'):
+        spin_until(self.ex, cond, 20.0, what)
 
     def call(self, client, request):
         self.spin_until(client.service_is_ready)
@@ -95,9 +86,9 @@ def test_lifecycle_through_the_services(ros):
     op.spin_until(lambda: any('safe_command [0.5, -0.5] applied at k=4' in d.status[0].message
                               for d in op.diags))
     op.commands.publish(Float64MultiArray(data=[3.0, 3.0]))   # held while inactive
-    t_end = time.monotonic() + 0.3
-    op.spin_until(lambda: time.monotonic() > t_end)
-    assert len(op.states) == 5 and len(calls) == 4
+    op.spin_until(lambda: plant.stepper.cmd_for_k is not None, 'the command taken')
+    assert plant.stepper.cmd_for_k == (3.0, 3.0) and len(calls) == 4   # taken, not integrated
+    assert len(op.states) == 5
     # activate again: the answer that came meanwhile is integrated
     assert op.transition(Transition.TRANSITION_ACTIVATE)
     op.spin_until(lambda: len(op.states) == 6)
@@ -147,15 +138,10 @@ def test_extra_command_in_lockstep_is_not_taken_as_the_next_states_answer(ros):
     ex = SingleThreadedExecutor()
     for n in (probe.node, plant, ctrl, traj):
         ex.add_node(n)
-    end = time.monotonic() + 60
-    while not (plant.finished and len(probe.got[ifc.JOINT_STATES]) == steps + 1):
-        assert time.monotonic() < end
-        ex.spin_once(0.01)
-        plant._check()
+    spin_until(ex, lambda: plant.finished and len(probe.got[ifc.JOINT_STATES]) == steps + 1,
+               plants=[plant])
     assert injected and plant.stats.unexpected == 1
     ref = simulate('I', 'RFNN_WDFO', steps * 1e-3)
     q = np.array([list(m.position) for m in probe.got[ifc.JOINT_STATES]])
     assert np.array_equal(q[:, 0], ref['q_1']) and np.array_equal(q[:, 1], ref['q_2'])
-    for n in (probe.node, plant, ctrl, traj):
-        ex.remove_node(n)
-        n.destroy_node()
+    destroy(ex, probe.node, plant, ctrl, traj)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import errno
 import math
+import os
 import time
 from types import SimpleNamespace
 
@@ -20,6 +21,7 @@ rclpy = pytest.importorskip('rclpy')
 
 from builtin_interfaces.msg import Time  # noqa: E402,I100
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
@@ -34,10 +36,10 @@ from rfnn_control.ros.controller_node import ControllerNode  # noqa: E402,I100
 from rfnn_control.ros.plant_node import PlantNode  # noqa: E402
 from rfnn_control.ros.recorder_node import RecorderNode  # noqa: E402
 from rfnn_control.ros.trajectory_node import TrajectoryNode  # noqa: E402
+from ros_support import active, destroy, FakeClock, spin_until  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
-from test_nodes import active  # noqa: E402  (configure + activate a managed node)
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 FUZZ = settings(max_examples=120, deadline=None,
@@ -48,13 +50,6 @@ FUZZ = settings(max_examples=120, deadline=None,
 any_float = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
                       st.floats(-1e5, 1e5), st.sampled_from([0.0, -0.0, 1e300, -1e300, 2e4]))
 names = st.lists(st.sampled_from(['joint1', 'joint2', 'joint3', '', 'JOINT1']), max_size=4)
-
-
-@pytest.fixture(scope='module')
-def ros():
-    rclpy.init()
-    yield
-    rclpy.try_shutdown()
 
 
 class Log:
@@ -76,11 +71,17 @@ class Log:
 
 
 def capture(node, fresh=False) -> Log:
-    """Collect what ``node`` logs; ``fresh``: its throttle forgets what it logged before."""
+    """
+    Collect what ``node`` logs.
+
+    ``fresh``: its throttle forgets what it logged before, and its clock
+    stands still (a burst is one burst, however slow the host).
+    """
     log = Log()
     if fresh:
         node.throttle._last.clear()
         node.throttle._suppressed.clear()
+        node.throttle.clock = FakeClock()
     if hasattr(node, 'throttle'):
         node.throttle.logger = log
     node.get_logger = lambda: log
@@ -132,6 +133,9 @@ def test_fuzz_plant_command_handler(lockstep_plant, data):
             assert 'entry' in errs[0] and ('nan' in errs[0] or 'inf' in errs[0])
         else:
             assert 'exceeds the effort limit' in errs[0]   # rejected at the handler
+        # and the plant still takes the next good command
+        plant._on_command(Float64MultiArray(data=[0.5, -0.5]), {})
+        assert plant.k == k + 1 and plant_state_finite(plant)
 
 
 def test_plant_rejects_commands_over_effort_limit_at_the_handler(ros):
@@ -186,12 +190,17 @@ def test_fuzz_controller_state_handler(controller, nm, pos, vel, dk):
     ctrl = controller
     log = capture(ctrl, fresh=True)
     k = max(ctrl.last_k + dk, 0)
+    new_stamp = k > ctrl.last_k
     ctrl._on_reference(_reference_msg(k, 1))
     bad, sent = ctrl.n_bad_states, len(ctrl.sent)
     msg = JointState(name=nm, position=pos, velocity=vel)
     ifc.set_stamp(msg.header.stamp, k, 1_000_000)
     ctrl._on_state(msg)
     assert _controller_finite(ctrl)
+    # well-formed (two distinct joints, two sensible values each, a new stamp): answered
+    well_formed = (sorted(nm) == ['joint1', 'joint2'] and len(pos) == len(vel) == 2
+                   and all(abs(v) <= 10.0 for v in pos + vel) and new_stamp)
+    assert len(ctrl.sent) == sent + 1 or not well_formed
     if len(ctrl.sent) == sent + 1:
         # accepted: exactly two distinct joints, finite, not absurd, a new stamp
         assert sorted(nm) == ['joint1', 'joint2'] and len(pos) == len(vel) == 2
@@ -205,6 +214,16 @@ def test_fuzz_controller_state_handler(controller, nm, pos, vel, dk):
         errs = log.errors()
         assert len(errs) == 1 and errs[0].startswith(ifc.JOINT_STATES + ': ignored')
     ctrl.pending.clear()
+    _answers_the_next_state(ctrl)
+
+
+def _answers_the_next_state(ctrl):
+    """After whatever came before, a good reference and state are answered."""
+    k = ctrl.last_k + 1
+    ctrl._on_reference(_reference_msg(k, 1))
+    sent = len(ctrl.sent)
+    ctrl._on_state_cdr(_valid_state_bytes(k))
+    assert len(ctrl.sent) == sent + 1 and ctrl.last_k == k and _controller_finite(ctrl)
 
 
 @FUZZ
@@ -240,6 +259,8 @@ def test_fuzz_controller_reference_handler(controller, nm, pts, sec, nsec):
     ctrl.refs.clear()
     ctrl.pending.clear()
     ctrl.last_k = -1
+    _answers_the_next_state(ctrl)
+    ctrl.last_k = -1
 
 
 @settings(FUZZ, max_examples=40)      # a node per example: fewer
@@ -257,6 +278,14 @@ def test_fuzz_trajectory_clock_handler(ros, sec, nsec):
     assert len(published) <= 3
     if k >= 0:
         assert traj.next_k > k + traj.horizon   # ahead of the clock
+    # then a good clock past the published reference: chunks from the one holding it
+    published.clear()
+    k_good = max(k, 0) + 10 * traj.horizon
+    sec_good, nsec_good = divmod(k_good * traj.dt_ns, 1_000_000_000)
+    if sec_good < 2**31:
+        traj._on_clock(Clock(clock=Time(sec=sec_good, nanosec=nsec_good)))
+        assert published and published[0] == k_good // traj.horizon * traj.horizon
+        assert traj.next_k > k_good + traj.horizon
     traj.destroy_node()
 
 
@@ -293,16 +322,16 @@ def test_fuzz_recorder_takes_garbled_cdr(ros, tmp_path):
         blobs.append(blob)
 
     feed()
+    good = _valid_state_bytes(7)            # and a good state after the junk
+    cb(good, {'received_timestamp': 10**9})
     rec.close()
     rec.destroy_node()
     raw = bagio.open_raw(tmp_path / 'bag')
-    assert raw.status in ('complete', 'empty')
-    assert [d for t, _, _, d in raw.messages if t == ifc.JOINT_STATES] == blobs
-    try:
-        rec_ = bagio.read_bag(tmp_path / 'bag')
-    except bagio.BagError:
-        return
-    assert any('could not be decoded' in n for n in rec_.notes) or not blobs
+    assert raw.status == 'complete'
+    assert [d for t, _, _, d in raw.messages if t == ifc.JOINT_STATES] == blobs + [good]
+    rec_ = bagio.read_bag(tmp_path / 'bag')
+    assert any('could not be decoded' in n for n in rec_.notes)
+    assert rec_.data['q_1'][list(rec_.k).index(7)] == -0.14     # the good one is read
 
 
 def _valid_state_bytes(k, names=('joint1', 'joint2')):
@@ -328,6 +357,7 @@ def test_fuzz_controller_takes_garbled_state_bytes(controller, blob, cut):
         assert all(e.startswith(ifc.JOINT_STATES + ': ignored') for e in log.errors())
         ctrl.pending.clear()
     assert any('bytes that are not a JointState' in e for e in log.errors())
+    _answers_the_next_state(ctrl)
 
 
 @pytest.mark.parametrize('names', [('joint1', 'joint2'), ('joint2', 'joint1')])
@@ -369,26 +399,35 @@ def test_fuzz_controller_takes_garbled_reference_bytes(controller, blob):
     assert ctrl.n_bad_refs in (bad, bad + 1)
     assert all(e.startswith(ifc.TRAJECTORY + ': ignored') for e in log.errors())
     ctrl.refs.clear()
+    # then a good chunk is taken whole
+    msg = _reference_msg(ctrl.last_k + 1, 100)
+    ctrl._on_reference_cdr(serialize_message(msg)[:cdr_size(msg)])
+    assert ctrl.n_bad_refs in (bad, bad + 1) and len(ctrl.refs) == 100
+    ctrl.refs.clear()
 
 
 def test_controller_answers_a_fresh_state_at_once_and_a_queued_one_after_the_drain(controller):
     """While a queue is taken, only a state sent < half a step ago is answered before the end."""
     ctrl = controller
+    clock = ctrl.clock = FakeClock()   # the handler runs at the clock's now, however slow
     ctrl.loop.taking = True            # as inside RealtimeExecutor._take
     try:
         k = ctrl.last_k + 1
         ctrl._on_reference(_reference_msg(k, 3))
         sent = len(ctrl.sent)
-        ctrl._on_state_cdr(_valid_state_bytes(k), {'source_timestamp': time.time_ns()})
+        sent_ns = clock.time_ns()
+        clock.advance(0.49e-3)             # taken 0.49 ms after it was sent: fresh
+        ctrl._on_state_cdr(_valid_state_bytes(k), {'source_timestamp': sent_ns})
         assert len(ctrl.sent) == sent + 1 and ctrl.last_k == k       # at once
         # behind a stalled plant or controller: old states wait for the drain (newest only)
-        old = time.time_ns() - 20_000_000
-        ctrl._on_state_cdr(_valid_state_bytes(k + 1), {'source_timestamp': old})
-        ctrl._on_state_cdr(_valid_state_bytes(k + 2), {'source_timestamp': time.time_ns()})
+        clock.advance(0.02e-3)             # 0.51 ms after it was sent: not fresh
+        ctrl._on_state_cdr(_valid_state_bytes(k + 1), {'source_timestamp': sent_ns})
+        ctrl._on_state_cdr(_valid_state_bytes(k + 2), {'source_timestamp': clock.time_ns()})
         assert len(ctrl.sent) == sent + 1 and len(ctrl.pending) == 2   # fresh, but not alone
         ctrl._on_state_cdr(_valid_state_bytes(k + 3), {})              # no source time: waits
     finally:
         ctrl.loop.taking = False
+        ctrl.clock = time
     ctrl._process()                                                    # the end of the take
     # the newest state with its reference is answered; k + 3 waits for its reference
     assert len(ctrl.sent) == sent + 2 and ctrl.last_k == k + 2
@@ -416,27 +455,35 @@ def test_fuzz_plant_takes_garbled_command_bytes(lockstep_plant, blob):
 
 # -- 2. commands stop arriving ------------------------------------------------------
 def test_watchdog_trips_reports_and_resumes(ros):
-    plant = active(PlantNode(plant_opts(), parameter_overrides=[
+    plant = PlantNode(plant_opts(), parameter_overrides=[
         Parameter('lockstep', value=False), Parameter('real_time_factor', value=1.0),
         Parameter('watchdog_timeout', value=0.02), Parameter('safe_command', value=[0.5, -0.5]),
-        Parameter('watchdog_action', value='torque')]))
+        Parameter('watchdog_action', value='torque')])
+    clock = plant.clock = FakeClock()      # the silence is the clock's, not the host's
+    active(plant)
     log = capture(plant)
     diags = []
     plant.pub_diag.publish = diags.append
     calls = []
     real_step = plant.plant.step
     plant.plant.step = lambda *a: (calls.append(a[0]), real_step(*a))[1]
+
+    def step():
+        clock.advance(1e-3)
+        plant.stepper.step(clock.monotonic())
+
     plant.start()
-    plant._on_command(Float64MultiArray(data=[1.0, 2.0]), {'received_timestamp': time.time_ns()})
-    plant.stepper.step(time.monotonic())
+    plant._on_command(Float64MultiArray(data=[1.0, 2.0]), {'received_timestamp': clock.time_ns()})
+    step()
+    clock.advance(0.017)                          # 18 ms since the command: not yet
     plant._check()
     assert not plant.stepper.watchdog_tripped
-    time.sleep(0.05)                              # silence > watchdog_timeout
+    clock.advance(0.004)                          # 22 ms > watchdog_timeout
     plant._check()
     assert plant.stepper.watchdog_tripped and plant.stepper.tau == (0.5, -0.5)
-    assert any('watchdog: no command' in t and 'safe_command [0.5, -0.5]' in t
+    assert any('watchdog: no command for 22 ms' in t and 'safe_command [0.5, -0.5]' in t
                for _, t in log.lines)
-    plant.stepper.step(time.monotonic())
+    step()
     assert calls[-1] == (0.5, -0.5)                     # the safe command was applied
     plant._diagnostics()
     st_ = diags[-1].status[0]
@@ -444,11 +491,11 @@ def test_watchdog_trips_reports_and_resumes(ros):
     assert st_.level == DiagnosticStatus.WARN and 'watchdog tripped' in st_.message
     assert vals['watchdog'] == 'tripped'
     # commands return: the plant resumes with them
-    plant._on_command(Float64MultiArray(data=[3.0, 4.0]), {'received_timestamp': time.time_ns()})
+    plant._on_command(Float64MultiArray(data=[3.0, 4.0]), {'received_timestamp': clock.time_ns()})
     assert not plant.stepper.watchdog_tripped
-    assert any('commands resumed' in t for _, t in log.lines)
-    plant.stepper.step(time.monotonic())
-    plant.stepper.step(time.monotonic())
+    assert any('commands resumed' in t and '0.023 s without commands' in t for _, t in log.lines)
+    step()
+    step()
     assert calls[-1] == (3.0, 4.0)
     plant._diagnostics()
     assert {kv.key: kv.value for kv in diags[-1].status[0].values}['watchdog'] == 'ok'
@@ -458,13 +505,15 @@ def test_watchdog_trips_reports_and_resumes(ros):
 
 
 def test_lockstep_timeout_fails_naming_the_topic(ros):
-    plant = active(PlantNode(plant_opts(),
-                             parameter_overrides=[Parameter('command_timeout', value=0.05)]))
+    plant = PlantNode(plant_opts(), parameter_overrides=[Parameter('command_timeout', value=0.05)])
+    clock = plant.clock = FakeClock()
+    active(plant)
     log = capture(plant)
     plant.start()
+    clock.advance(0.049)
     plant._check()
     assert plant.loop.running
-    time.sleep(0.1)
+    clock.advance(0.002)
     plant._check()
     assert not plant.loop.running and plant.loop.exit_code == 1
     err = log.errors()[0]
@@ -589,17 +638,21 @@ def test_recorder_failing_write_is_reported_not_silent(ros, tmp_path):
     rec.destroy_node()
 
 
-def test_recorder_unwritable_directory_is_a_startup_error(ros, tmp_path):
+def test_recorder_output_under_a_file_is_a_startup_error(ros, tmp_path):
     blocker = tmp_path / 'a_file'
     blocker.write_text('not a directory')
     with pytest.raises(StartupError) as exc:
         _recorder(blocker / 'bag')
     assert str(blocker / 'bag') in str(exc.value) and 'errno' in str(exc.value)
+    assert 'Not a directory' in str(exc.value)
+
+
+def test_recorder_read_only_directory_is_a_startup_error(ros, tmp_path):
     ro = tmp_path / 'ro'
     ro.mkdir()
     ro.chmod(0o500)
     try:
-        if (ro / 'probe').exists() or __import__('os').access(ro, __import__('os').W_OK):
+        if os.access(ro, os.W_OK):
             pytest.skip('running as root: permissions are not enforced')
         with pytest.raises(StartupError) as exc:
             _recorder(ro / 'bag')
@@ -648,11 +701,26 @@ def test_throttle_logs_several_severities_with_the_real_logger(ros):
     rclpy refuses two severities from one call site; a node that logged a
     warning through Throttle and then an error used to raise ValueError.
     """
+    from rcl_interfaces.msg import Log as RosLog
     node = rclpy.create_node('throttle_levels')
+    got = []
+    # /rosout keeps its last messages for a late reader (transient local)
+    node.create_subscription(RosLog, '/rosout', got.append, QoSProfile(
+        depth=100, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL))
     th = Throttle(node.get_logger())
-    for level in ('warning', 'error', 'info', 'error', 'warning'):
-        th(level, level + str(time.monotonic()), f'{level} message')
-    node.destroy_node()
+    levels = ('warning', 'error', 'info', 'error', 'warning')
+    for i, level in enumerate(levels):
+        th(level, f'key {i}', f'{level} message {i}')
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+
+    def mine():
+        return [(m.level, m.msg) for m in got if m.name == 'throttle_levels']
+    spin_until(ex, lambda: len(mine()) == len(levels), 30, '/rosout')
+    level_of = {'warning': RosLog.WARN, 'error': RosLog.ERROR, 'info': RosLog.INFO}
+    assert mine() == [(level_of[lv], f'{lv} message {i}') for i, lv in enumerate(levels)]
+    destroy(ex, node)
 
 
 def test_realtime_priority_is_applied_or_refused_with_a_message():

@@ -91,6 +91,7 @@ class ControllerNode(LifecycleNode):
         self.pub_cmd = self.pub_sig = None
         self.sub_js = self.sub_ref = None
         self.active = False
+        self.clock = time          # monotonic() and time_ns(): a test may set a fake
         self.loop = NodeLoop(self)
         # spinning: buffer every message that is ready, then answer once (a
         # direct call answers at once). A controller woken from a stall finds
@@ -222,7 +223,7 @@ class ControllerNode(LifecycleNode):
     def _on_state_cdr(self, cdr, info=None):
         # sent less than half a step ago: no newer state can be queued behind it
         sent = (info or {}).get('source_timestamp') or 0
-        self._fresh = 0 <= time.time_ns() - sent < self.dt_ns * FRESH_STEPS
+        self._fresh = 0 <= self.clock.time_ns() - sent < self.dt_ns * FRESH_STEPS
         try:
             msg = deserialize(cdr, JointState)
         except ValueError as exc:
@@ -265,7 +266,7 @@ class ControllerNode(LifecycleNode):
                                    f'the last state k={last} (restarted plant? restart the '
                                    'controller)')
         if self._first_state_mono is None:
-            self._first_state_mono = time.monotonic()
+            self._first_state_mono = self.clock.monotonic()
             self._check_task()
         self.pending.append((k, q, qd, stamp, effort))
         # answered at once if it is fresh and alone, else once the queue is drained (the
@@ -348,7 +349,7 @@ class ControllerNode(LifecycleNode):
         if task == 'free' and constrained_plant:
             plant = 'constrained'
         elif (task == 'constrained' and not constrained_plant
-              and time.monotonic() - self._first_state_mono >= TASK_GRACE):
+              and self.clock.monotonic() - self._first_state_mono >= TASK_GRACE):
             plant = 'free'
         else:
             return

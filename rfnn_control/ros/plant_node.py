@@ -96,6 +96,8 @@ class PlantNode(LifecycleNode):
         self.cfg = declare_parameters(self, 'plant_node', LIVE, self._on_params)
         self.transition_error = None   # why the last transition failed (run_node's autostart)
         self.active = False
+        # what the plant reads the time from (a test sets a fake before configure)
+        self.clock = time
         self.stepper = self.stats = self.gate = self.timing = None
         self.pubs, self.sub_cmd, self.sub_sig, self.pub_diag = {}, None, None, None
         self._templates = {}
@@ -214,7 +216,7 @@ class PlantNode(LifecycleNode):
         self.timing = Timing.from_params(cfg)
         self.stats = LoopStats()
         kind = LockstepStepper if lockstep else FreeRunningStepper
-        self.stepper = kind(plant, self.dt, n_end, self.timing, self.stats, self)
+        self.stepper = kind(plant, self.dt, n_end, self.timing, self.stats, self, self.clock)
         self.gate = StartGate(wait, getattr(opts, 'settle', 0.2), lockstep, _Graph(self),
                               self.get_logger().warning)
         if self.timing.rtf > 0:
@@ -293,7 +295,7 @@ class PlantNode(LifecycleNode):
         st = self.stepper
         if st is None or not self.active:
             return
-        now = time.monotonic()
+        now = self.clock.monotonic()
         if not st.started:
             if self.gate.passes(now):
                 self.start()
@@ -313,7 +315,7 @@ class PlantNode(LifecycleNode):
         st = self.stepper
         if st is None or not st.started or st.finished or st.paused:
             return
-        st.on_wake(time.monotonic())
+        st.on_wake(self.clock.monotonic())
 
     def _print_progress(self, now):
         st = self.stepper
@@ -336,7 +338,7 @@ class PlantNode(LifecycleNode):
         return self._command(msg.data, info)
 
     def _command(self, data, info):
-        arrival_ns = info.get('received_timestamp') or time.time_ns()
+        arrival_ns = info.get('received_timestamp') or self.clock.time_ns()
         lim = self.effort_limit
         # fast path (NaN fails the comparisons); command_fault names the fault
         if len(data) != 2 or not (-lim <= data[0] <= lim and -lim <= data[1] <= lim):
@@ -365,7 +367,7 @@ class PlantNode(LifecycleNode):
         if st.lockstep:
             st.on_signals(k, info.get('publication_sequence_number'))
         else:       # a lagging controller skips states: its stamps say which it answered
-            self.stats.answered(k, info.get('received_timestamp') or time.time_ns())
+            self.stats.answered(k, info.get('received_timestamp') or self.clock.time_ns())
 
     # -- the stepper's port ---------------------------------------------------------------
     def publish_state(self) -> int:
@@ -377,7 +379,7 @@ class PlantNode(LifecycleNode):
         pubs, t = self.pubs, self._templates
         # the state first: the controller works on it while the plant publishes
         # the rest (each publish is ~40 µs of this thread; docs/performance.md)
-        now_ns = time.time_ns()
+        now_ns = self.clock.time_ns()
         js = t[ifc.JOINT_STATES].set(sec, nsec, (q1, q2, v1, v2, e1, e2))
         pubs[ifc.JOINT_STATES].publish(js)
         pubs[ifc.CLOCK].publish(t[ifc.CLOCK].set(sec, nsec))
@@ -423,9 +425,9 @@ class PlantNode(LifecycleNode):
         """Report the run that reached its duration; exit 0."""
         st = self.stepper
         if self.progress:
-            self._print_progress(time.monotonic())
+            self._print_progress(self.clock.monotonic())
         self._diagnostics()
-        wall = time.monotonic() - st.t_wall0
+        wall = self.clock.monotonic() - st.t_wall0
         a = self.stats.latency_all
         self.get_logger().info(
             f'done: {st.k} steps ({st.k * self.dt:g} s simulated) in {wall:.2f} s wall, '
@@ -465,7 +467,7 @@ class PlantNode(LifecycleNode):
             **self.stats.values(),
         }
         if st.started:
-            wall = time.monotonic() - st.t_wall0
+            wall = self.clock.monotonic() - st.t_wall0
             vals['sim_s_per_wall_s'] = f'{max(st.k, 0) * self.dt / max(wall, 1e-9):.3f}'
         status.values = [KeyValue(key=k, value=v) for k, v in vals.items()]
         msg = DiagnosticArray()

@@ -22,12 +22,13 @@ class Throttle:
 
     def __init__(self, logger, period: float = 1.0):
         self.logger, self.period = logger, period
+        self.clock = time          # monotonic(): the time module, or a test's fake
         self._last = {}
         self._suppressed = {}
 
     def __call__(self, level: str, key: str, message):
         """Log ``message`` at ``level`` unless ``key`` was logged within the period."""
-        now = time.monotonic()
+        now = self.clock.monotonic()
         last = self._last.get(key)
         if last is not None and now - last < self.period:
             self._suppressed[key] = self._suppressed.get(key, 0) + 1

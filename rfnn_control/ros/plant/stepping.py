@@ -10,7 +10,9 @@ A stepper reaches the node only through its ``port``: ``publish_state()``
 publishes the core plant's current state and returns the wall ns of the
 publication, ``wake_at(t)`` sets the loop's deadline, ``finished_run()`` ends
 the run, ``stop(code)`` stops the node on an error, ``logger()`` and
-``throttle(level, key, text)`` log.
+``throttle(level, key, text)`` log. Its ``clock`` (``monotonic()`` s and
+``time_ns()`` wall ns: the ``time`` module, or a test's fake) is the only
+time a stepper reads.
 """
 from __future__ import annotations
 
@@ -76,13 +78,15 @@ class Stepper:
         Counters and histograms.
     port : object
         The node's side (module docstring).
+    clock : object
+        ``monotonic()`` and ``time_ns()``: the ``time`` module, or a fake.
 
     """
 
     lockstep = False
 
-    def __init__(self, plant, dt: float, n_end, timing: Timing, stats, port):
-        self.plant, self.dt, self.n_end = plant, dt, n_end
+    def __init__(self, plant, dt: float, n_end, timing: Timing, stats, port, clock=time):
+        self.plant, self.dt, self.n_end, self.clock = plant, dt, n_end, clock
         self.timing, self.stats, self.port = timing, stats, port
         self.k = -1                  # last published state
         self.started = False
@@ -105,7 +109,7 @@ class Stepper:
         """Take new live parameters; a paced run re-anchors its deadlines at step k."""
         self.timing = timing
         if self.started and timing.rtf > 0:
-            self.t_start = time.monotonic() - self.k * timing.period
+            self.t_start = self.clock.monotonic() - self.k * timing.period
 
     def due(self, k: int) -> float:
         """Return the monotonic time step k is due at (paced runs)."""
@@ -119,7 +123,7 @@ class Stepper:
     def start(self):
         """Publish state 0; from here the plant runs."""
         self.started = True
-        self.t_start = self.t_wall0 = self.last_cmd_mono = time.monotonic()
+        self.t_start = self.t_wall0 = self.last_cmd_mono = self.clock.monotonic()
         self.publish()
 
     def publish(self):
@@ -131,7 +135,7 @@ class Stepper:
         # step k's interval starts, for the command path, when state k went out
         # (a plant behind the wall clock measures command ages in real time)
         self.step_wall_ns = now_ns
-        self.last_pub_mono = time.monotonic()
+        self.last_pub_mono = self.clock.monotonic()
 
     def integrate(self, tau, tau_prev=None, switch=0) -> bool:
         """Step the core plant once; False (and the node stops) if it cannot."""
@@ -205,8 +209,8 @@ class LockstepStepper(Stepper):
 
     lockstep = True
 
-    def __init__(self, *args):
-        super().__init__(*args)
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
         self.cmd_for_k = None          # the command answering state k, not yet integrated
         self.pending_publish = False   # paced: state computed, not yet due
         self.paired = False            # signals seen: pair commands with their stamps
@@ -265,7 +269,7 @@ class LockstepStepper(Stepper):
         self._cmds, self._signal = [], None
         self.stats.commands += 1
         self.stats.answered(self.k, arrival_ns)
-        self.last_cmd_mono = time.monotonic()
+        self.last_cmd_mono = self.clock.monotonic()
         self.cmd_for_k = tau
         if not self.paused:
             self.advance()
@@ -285,7 +289,7 @@ class LockstepStepper(Stepper):
         self.cmd_for_k = None
         t = self.timing
         if t.rtf > 0:
-            now, due = time.monotonic(), self.due(self.k + 1)
+            now, due = self.clock.monotonic(), self.due(self.k + 1)
             if now < due:
                 self.pending_publish = True
                 self.set_deadline(due)
@@ -304,9 +308,9 @@ class LockstepStepper(Stepper):
     def resume(self):
         """Re-activated: the state's answer, if it came meanwhile, else state k again."""
         super().resume()
-        self.last_pub_mono = time.monotonic()
+        self.last_pub_mono = self.clock.monotonic()
         if self.timing.rtf > 0:
-            self.t_start = time.monotonic() - self.k * self.timing.period
+            self.t_start = self.clock.monotonic() - self.k * self.timing.period
         if self.cmd_for_k is not None:
             self.advance()
         else:
@@ -348,7 +352,7 @@ class LockstepStepper(Stepper):
             return
         joined = [i for i, (now_, low) in enumerate(zip(n, self._min_subs)) if now_ > low]
         self._min_subs = tuple(min(a, b) for a, b in zip(n, self._min_subs))
-        now = time.monotonic()
+        now = self.clock.monotonic()
         if joined and waited > REPUBLISH_AFTER:
             self.port.republishing(joined, waited)
             self._min_subs = n
@@ -362,7 +366,7 @@ class LockstepStepper(Stepper):
         if self.timing.rtf > 0:
             # paced: resume at the wall clock from here instead of racing
             # through the steps the pause made late
-            self.t_start = time.monotonic() - self.k * self.timing.period
+            self.t_start = self.clock.monotonic() - self.k * self.timing.period
         self.publish()
 
 
@@ -381,8 +385,8 @@ class FreeRunningStepper(Stepper):
 
     """
 
-    def __init__(self, *args):
-        super().__init__(*args)
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
         self.priming = False           # waiting for the first command
         self.tau = self.timing.safe_command   # the command in force
         self.arrivals = []             # (arrival wall ns, tau) since the last step
@@ -406,7 +410,7 @@ class FreeRunningStepper(Stepper):
     def on_command(self, tau, arrival_ns: int):
         """Take a valid command that arrived at ``arrival_ns`` (wall)."""
         self.stats.commands += 1
-        self.last_cmd_mono = time.monotonic()
+        self.last_cmd_mono = self.clock.monotonic()
         if self.paused:
             self._held = tau               # the answer to the state pause() published
             return
@@ -421,13 +425,13 @@ class FreeRunningStepper(Stepper):
     def _run_from(self, tau):
         """Start the wall clock at the held state under the first command."""
         self.priming = False
-        now = time.monotonic()
+        now = self.clock.monotonic()
         self.t_start = self.last_cmd_mono = now          # t_k on the wall clock: now
         if self.k <= 0:
             self.t_wall0 = now
         else:
             self.t_start = now - self.k * self.timing.period
-        self.step_wall_ns = self.prev_arrival_ns = time.time_ns()
+        self.step_wall_ns = self.prev_arrival_ns = self.clock.time_ns()
         self.tau = tau                     # in force from substep 0 of the held step
         self.set_deadline(self.due(self.k + 1) if self.timing.rtf > 0 else now)
 
@@ -481,9 +485,9 @@ class FreeRunningStepper(Stepper):
             # most max_catch_up x real time; racing through the backlog would
             # hand the controller hundreds of states in a burst and open the loop
             self.set_deadline(max(self.due(self.k + 1),
-                                  time.monotonic() + t.period / t.max_catch_up))
+                                  self.clock.monotonic() + t.period / t.max_catch_up))
         else:
-            self.set_deadline(time.monotonic())
+            self.set_deadline(self.clock.monotonic())
 
     def check(self, now: float, subscriber_counts=None):
         """Every 20 ms: the watchdog."""
@@ -509,7 +513,7 @@ class FreeRunningStepper(Stepper):
     def _outage_end(self) -> str:
         """Count the outage that ends now; return what the log says of it."""
         k0, since, moved = self._outage
-        text = (f'; {time.monotonic() - since:.3f} s without commands (tripped at k={k0}), '
+        text = (f'; {self.clock.monotonic() - since:.3f} s without commands (tripped at k={k0}), '
                 f'the arm moved at most {moved * 1e3:.2f} mrad from there')
         self.stats.watchdog_trips += 1
         self.stats.last_outage = text[2:]
@@ -524,7 +528,7 @@ class FreeRunningStepper(Stepper):
         super().resume()
         self.priming = True
         self._watchdog = False
-        self.last_cmd_mono = time.monotonic()
+        self.last_cmd_mono = self.clock.monotonic()
         held, self._held = self._held, None
         if held is None:
             self.publish()                 # state k again: held until its command arrives
