@@ -33,8 +33,9 @@ from rfnn_control import interfaces as ifc  # noqa: E402
 from rfnn_control.core import params as P  # noqa: E402
 from rfnn_control.core.trajectories import make_reference  # noqa: E402
 from rfnn_control.ros import qos  # noqa: E402
-from rfnn_control.ros.controller_node import ControllerNode  # noqa: E402
+from rfnn_control.ros.controller_node import ControllerNode, TASK_GRACE  # noqa: E402
 from rfnn_control.ros.lifecycle_client import LifecycleClient  # noqa: E402
+from ros_support import FakeClock, spin_until  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
@@ -43,15 +44,11 @@ ROSOUT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def _domain():
-    # conftest's domain (110..209) + 10: Fast DDS maps domain ids above 232 to no port
-    return int(os.environ.get('ROS_DOMAIN_ID', '110')) + 10
-
-
 @pytest.fixture()
-def client_node():
+def client_node(ros_domain):
+    """A client node in a context (and a domain) of this test's own, and its executor."""
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=_domain())
+    rclpy.init(context=ctx, domain_id=ros_domain)
     node = rclpy.create_node('lifecycle_test_client', context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
@@ -60,8 +57,8 @@ def client_node():
     rclpy.try_shutdown(context=ctx)
 
 
-def _start_controller(*ros_args):
-    env = dict(os.environ, ROS_DOMAIN_ID=str(_domain()))
+def _start_controller(domain, *ros_args):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     return subprocess.Popen([sys.executable, '-m', 'rfnn_control.ros.controller_node',
                              '--ros-args', *ros_args], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)
@@ -75,14 +72,6 @@ def _stop(proc):
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait(10)
-
-
-def _spin_until(ex, cond, timeout=60.0, what='condition'):
-    end = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > end:
-            raise TimeoutError(what)
-        ex.spin_once(timeout_sec=0.02)
 
 
 def _reference(n):
@@ -102,7 +91,28 @@ def _state(k):
     return m
 
 
-def test_controller_transitions_from_a_foreign_client(client_node):
+def _graph_entry(node, ex, name, shown):
+    """Wait until ``name``'s graph entry shows a publisher on ``shown``; return its subscriptions."""
+    def entry():
+        try:
+            return {t for t, _ in node.get_publisher_names_and_types_by_node(name, '/')}
+        except rclpy.node.NodeNameNonExistentError:
+            return set()
+    spin_until(ex, lambda: shown in entry(), 60, f'{name} showing {shown}')
+    return {t for t, _ in node.get_subscriber_names_and_types_by_node(name, '/')}
+
+
+def _publish_until(ex, pub, msg, done, what):
+    """Publish ``msg`` until ``done()``: a reliable volatile reader may match a writer late."""
+    def sent():
+        if done():
+            return True
+        pub.publish(msg)
+        return False
+    spin_until(ex, sent, 60, what)
+
+
+def test_controller_transitions_from_a_foreign_client(client_node, ros_domain):
     node, ex = client_node
     lc = LifecycleClient(node)
     cmds = []
@@ -110,30 +120,27 @@ def test_controller_transitions_from_a_foreign_client(client_node):
     pub_js = node.create_publisher(JointState, ifc.JOINT_STATES, qos.STATE_QOS)
     pub_ref = node.create_publisher(JointTrajectory, ifc.TRAJECTORY, qos.reference_qos(10))
     pub_ref.publish(_reference(10))
-    proc = _start_controller()
+    proc = _start_controller(ros_domain)
     try:
         lc.wait_for('controller_node', 60)
         assert lc.get_state('controller_node') == 'unconfigured'   # no --autostart
-        time.sleep(0.5)
-        assert pub_js.get_subscription_count() == 0
         assert lc.change_state('controller_node', 'configure', 60)
         assert lc.get_state('controller_node') == 'inactive'
-        assert pub_js.get_subscription_count() == 0    # inactive: not a consumer of states
+        # not a consumer of states before activate: the node's graph entry that shows
+        # the publisher configure made last holds every entity made before it
+        assert ifc.JOINT_STATES not in _graph_entry(node, ex, 'controller_node', ifc.SIGNALS)
         assert lc.change_state('controller_node', 'activate')
         assert lc.get_state('controller_node') == 'active'
-        _spin_until(ex, lambda: pub_js.get_subscription_count() == 1
-                    and node.count_publishers(ifc.COMMANDS) == 1, what='the graph')
-        time.sleep(0.3)      # matched both ways (a reliable volatile reader joins late otherwise)
-        pub_js.publish(_state(0))
-        _spin_until(ex, lambda: len(cmds) == 1, what='a command for state 0')
+        spin_until(ex, lambda: pub_js.get_subscription_count() == 1
+                   and node.count_publishers(ifc.COMMANDS) == 1, what='the graph')
+        # the same state again until answered: the controller ignores a repeat
+        _publish_until(ex, pub_js, _state(0), lambda: cmds, 'a command for state 0')
         assert len(cmds[0].data) == 2 and all(math.isfinite(v) for v in cmds[0].data)
         assert lc.change_state('controller_node', 'deactivate')
         assert lc.get_state('controller_node') == 'inactive'
-        pub_js.publish(_state(1))                      # nobody answers it
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
-        assert len(cmds) == 1
+        # inactive again: it left /joint_states, so state 1 reaches no one
+        spin_until(ex, lambda: pub_js.get_subscription_count() == 0, 60, 'the unsubscription')
+        pub_js.publish(_state(1))
         assert lc.change_state('controller_node', 'cleanup')
         assert lc.get_state('controller_node') == 'unconfigured'
         # not a transition from unconfigured: refused without a call (rclpy's node would die)
@@ -147,17 +154,17 @@ def test_controller_transitions_from_a_foreign_client(client_node):
     assert 'active: answering states' in out and 'no more commands (1 sent)' in out, out
 
 
-def test_configure_fails_with_the_reason_for_a_parameter_it_cannot_run(client_node):
+def test_configure_fails_with_the_reason_for_a_parameter_it_cannot_run(client_node, ros_domain):
     node, ex = client_node
     lc = LifecycleClient(node)
     logs = []
     node.create_subscription(Log, '/rosout', logs.append, ROSOUT_QOS)
-    proc = _start_controller('-p', 'friction_adaptation:=oracle')
+    proc = _start_controller(ros_domain, '-p', 'friction_adaptation:=oracle')
     try:
         lc.wait_for('controller_node', 60)
         assert not lc.change_state('controller_node', 'configure', 60)
         assert lc.get_state('controller_node') == 'unconfigured'
-        _spin_until(ex, lambda: any('configure failed' in m.msg for m in logs), 20, '/rosout')
+        spin_until(ex, lambda: any('configure failed' in m.msg for m in logs), 20, '/rosout')
         err = next(m for m in logs if 'configure failed' in m.msg)
         assert err.name == 'controller_node' and err.level == Log.ERROR
         assert "friction_adaptation 'oracle'" in err.msg and "use 'y2'" in err.msg
@@ -165,22 +172,14 @@ def test_configure_fails_with_the_reason_for_a_parameter_it_cannot_run(client_no
         _stop(proc)
 
 
-def test_autostart_with_a_parameter_it_cannot_run_exits_2_naming_it():
-    env = dict(os.environ, ROS_DOMAIN_ID=str(_domain() + 1))
+def test_autostart_with_a_parameter_it_cannot_run_exits_2_naming_it(ros_domain):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain))
     proc = subprocess.run([sys.executable, '-m', 'rfnn_control.ros.controller_node',
                            '--autostart', '--ros-args', '-p', 'friction_adaptation:=oracle'],
                           env=env, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert "controller_node: --autostart: configure failed: friction_adaptation 'oracle'" \
         in proc.stderr, proc.stderr[-2000:]
-
-
-@pytest.fixture()
-def ros():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=_domain() + 2)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
 
 
 def _active(ctrl):
@@ -213,10 +212,8 @@ def test_free_controller_on_a_constrained_plant_is_told_and_stops(ros):
     plant.create_publisher(JointState, ifc.FREE_COORDINATE, qos.STATE_QOS)
     ctrl = ControllerNode(context=ros)
     sent = _active(ctrl)
-    end = time.monotonic() + 10
-    while not ctrl.get_publishers_info_by_topic(ifc.FREE_COORDINATE):
-        assert time.monotonic() < end
-        time.sleep(0.01)
+    spin_until(None, lambda: ctrl.get_publishers_info_by_topic(ifc.FREE_COORDINATE), 30,
+               'the free coordinate publisher')
     ctrl._on_reference(_reference(3))
     ctrl._on_state(_state(0))
     assert sent == [] and ctrl.task_mismatch is not None
@@ -232,10 +229,13 @@ def test_constrained_controller_on_a_free_plant_is_told(ros):
             for k, v in raw['controller_node']['ros__parameters'].items()
             if k in P.SCHEMAS['controller_node']]
     ctrl = ControllerNode(context=ros, parameter_overrides=over)
+    clock = ctrl.clock = FakeClock()
     _active(ctrl)
     ctrl._on_state(_state(0))                  # no free coordinate: maybe not discovered yet
+    clock.advance(0.99 * TASK_GRACE)
+    ctrl._check()
     assert ctrl.task_mismatch is None
-    ctrl._first_state_mono -= 2.0              # ... still none after the grace period
+    clock.advance(0.02 * TASK_GRACE)           # ... still none after the grace period
     ctrl._check()
     msg = ctrl.throttle.logger.errors[0]
     assert "task 'constrained'" in msg and 'free task' in msg and 'no publisher' in msg
@@ -243,26 +243,28 @@ def test_constrained_controller_on_a_free_plant_is_told(ros):
 
 
 class _SlowManaged(LifecycleNode):
-    """A managed node whose configure takes longer than the client waits for a reply."""
+    """A managed node whose configure ends only once ``release()`` holds."""
 
-    def __init__(self, name, ok, **kw):
+    def __init__(self, name, ok, release, **kw):
         super().__init__(name, **kw)
-        self.ok, self.configured = ok, 0
+        self.ok, self.release = ok, release
+        self.configured = self.finished = 0
 
     def on_configure(self, state):
         self.configured += 1
-        time.sleep(1.0)
+        spin_until(None, self.release, 60, 'the release of configure')
+        self.finished += 1
         return TransitionCallbackReturn.SUCCESS if self.ok else TransitionCallbackReturn.FAILURE
 
 
 @contextlib.contextmanager
-def _served(context, name, ok=True, after=0.0):
+def _served(context, name, ok=True, after=0.0, release=lambda: True):
     """Run a _SlowManaged node in a thread of its own, created ``after`` s from now."""
     made, stop = [], threading.Event()
 
     def serve():
-        time.sleep(after)
-        server = _SlowManaged(name, ok, context=context)
+        time.sleep(after)             # the stimulus: a node that appears late
+        server = _SlowManaged(name, ok, release, context=context)
         ex = SingleThreadedExecutor(context=context)
         ex.add_node(server)
         made.append((server, ex))
@@ -292,14 +294,19 @@ def test_a_reply_that_does_not_come_is_asked_about_not_waited_for(client_node, o
     """
     node, _ = client_node
     name = f'slow_managed_{int(ok)}'
-    with _served(node.context, name, ok) as made:
+    clients = []
+    # configure ends only once the client gave up waiting for its reply
+    with _served(node.context, name, ok,
+                 release=lambda: clients and clients[0].lost_replies > 0) as made:
         client = LifecycleClient(node, answer_wait=0.3)
+        clients.append(client)
         client.wait_for(name, 20)
-        t0 = time.monotonic()
-        assert client.change_state(name, 'configure', 20) is ok
-        assert client.lost_replies == 1 and 0.9 < time.monotonic() - t0 < 15
+        assert client.change_state(name, 'configure', 60) is ok
+        server = made[0][0]
+        # the answer is the state after the transition, not one asked for meanwhile
+        assert client.lost_replies == 1 and server.finished == 1
         assert client.get_state(name) == ('inactive' if ok else 'unconfigured')
-        assert made[0][0].configured == 1            # asked about, never sent twice
+        assert server.configured == 1            # asked about, never sent twice
 
 
 def test_a_service_that_appears_late_is_waited_for_the_whole_timeout(client_node):
