@@ -11,6 +11,7 @@ topic was seen, and ends with ``{"topics": [...]}``. Both print
 import json
 import os
 from pathlib import Path
+import re
 import subprocess
 import sys
 import time
@@ -27,6 +28,15 @@ def skip_unless_netns(need_iptables=False):
     reason = netns.unavailable(need_iptables)
     if reason:
         pytest.skip(f'needs network namespaces: {reason}')
+
+
+def no_namespace_left():
+    """Whether every rfnn<pid>a/b namespace belongs to a process still running."""
+    for name in os.listdir(netns.NETNS_DIR):
+        m = re.fullmatch(r'rfnn(\d+)[ab]', name)
+        if m and not Path(f'/proc/{m.group(1)}').exists():
+            return False
+    return True
 
 
 def dds_env(domain, discovery='SUBNET', peers=None):

@@ -226,3 +226,26 @@ def retried(times=3):
             raise AssertionError('every attempt failed:\n' + '\n'.join(errors))
         return wrapper
     return deco
+
+
+class OutputLines:
+    """The lines a process writes to its (text) stdout, collected by a thread as they come."""
+
+    def __init__(self, proc):
+        import threading
+        self.lines = []
+        self._thread = threading.Thread(target=self._read, args=(proc.stdout,), daemon=True)
+        self._thread.start()
+
+    def _read(self, stream):
+        for line in stream:
+            self.lines.append(line)
+
+    def seen(self, text) -> bool:
+        """Whether a line holding ``text`` came."""
+        return any(text in line for line in self.lines)
+
+    def text(self, timeout=20.0) -> str:
+        """Return everything, once the process closed its output (or ``timeout`` s)."""
+        self._thread.join(timeout)
+        return ''.join(self.lines)

@@ -13,9 +13,8 @@ from pathlib import Path
 import subprocess
 import sys
 
-from netns_support import skip_unless_netns
+from netns_support import no_namespace_left, skip_unless_netns
 import pytest
-from test_split_hosts import no_namespace_left
 
 pytest.importorskip('rclpy')
 RFNN = str(Path(sys.executable).parent / 'rfnn')
@@ -27,9 +26,8 @@ def test_static_peers_needs_split_hosts(tmp_path):
     assert p.returncode == 2 and '--static-peers needs --split-hosts' in p.stderr, p.stderr
 
 
-def test_split_hosts_figures_beside_the_single_host_ones(tmp_path):
+def test_split_hosts_figures_beside_the_single_host_ones(tmp_path, ros_domain):
     skip_unless_netns()
-    domain = str(int(os.environ.get('ROS_DOMAIN_ID', '110')) + 3)
     # two attempts in fresh directories: bringing up two hosts' discovery is timing on a
     # shared 2-core VM (one of five loaded runs failed to start); the figures are not checked
     for attempt in range(2):
@@ -39,7 +37,7 @@ def test_split_hosts_figures_beside_the_single_host_ones(tmp_path):
                             '--floor-round-trips', '200', '--floor-steps', '200',
                             '--json', str(report)],
                            capture_output=True, text=True, timeout=900,
-                           env=dict(os.environ, ROS_DOMAIN_ID=domain))
+                           env=dict(os.environ, ROS_DOMAIN_ID=str(ros_domain)))
         assert no_namespace_left()
         if p.returncode == 0:
             break

@@ -17,7 +17,6 @@ import struct
 import subprocess
 import sys
 import threading
-import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -28,14 +27,10 @@ from rfnn_control.core.params import load_config
 from rfnn_control.core.urdf import urdf_from_config
 from rfnn_control.interfaces import JOINT_STATES, ROBOT_DESCRIPTION, TF, TF_STATIC
 from rfnn_control.ros.foxglove_node import check_host, StartupError
+from ros_support import spin_until
 import websocket
 
 SUBPROTOCOL = 'foxglove.sdk.v1'      # foxglove-sdk 0.30's name of the protocol
-
-
-def domain(offset: int) -> int:
-    """Return conftest's domain of this pytest process plus ``offset`` (one per test)."""
-    return int(os.environ.get('ROS_DOMAIN_ID', '110')) + offset
 
 
 def env_for(domain: int) -> dict:
@@ -79,10 +74,10 @@ class Client:
 
 
 @pytest.fixture(scope='module')
-def live_run(tmp_path_factory):
+def live_run(tmp_path_factory, domain_pool):
     """Run ``rfnn sim --foxglove`` with a client that connects before step 0."""
     out = tmp_path_factory.mktemp('live') / 'bag'
-    live = domain(5)
+    live = domain_pool.take()
     sim = subprocess.Popen([sys.executable, '-m', 'rfnn_control.tools.cli', 'sim', '--duration',
                             '1.0', '--domain-id', str(live), '--out', str(out), '--quiet',
                             '--foxglove', '--foxglove-port', '0', '--foxglove-wait',
@@ -91,9 +86,7 @@ def live_run(tmp_path_factory):
                            stderr=subprocess.PIPE, text=True)
     try:
         port_file = out / 'logs' / 'foxglove_port'
-        end = time.monotonic() + 120
-        while not port_file.exists() and sim.poll() is None and time.monotonic() < end:
-            time.sleep(0.1)
+        spin_until(None, lambda: port_file.exists() or sim.poll() is not None, 120, port_file)
         assert port_file.exists(), sim.communicate(timeout=60)
         # --foxglove-wait: the plant holds step 0 until this client has subscribed
         client = Client(int(port_file.read_text()))
@@ -116,6 +109,7 @@ def live_run(tmp_path_factory):
             except subprocess.TimeoutExpired:
                 sim.kill()
                 sim.wait()
+        domain_pool.release(live)
 
 
 def test_client_receives_what_the_plant_published(live_run):
@@ -250,7 +244,7 @@ def test_layout_file_is_generated_and_names_real_topics():
     assert f'{SIGNALS}.position[{SIGNAL_NAMES.index("y1_2")}]' in text
 
 
-def test_plant_publishes_robot_description_latched():
+def test_plant_publishes_robot_description_latched(ros_domain):
     """A subscriber that joins after configure still gets the URDF (transient local)."""
     from types import SimpleNamespace
     import rclpy
@@ -261,7 +255,7 @@ def test_plant_publishes_robot_description_latched():
     from rfnn_control.ros.qos import to_profile
     from std_msgs.msg import String
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain(6))
+    rclpy.init(context=ctx, domain_id=ros_domain)
     try:
         plant = PlantNode(SimpleNamespace(duration=None, wait_for=[], settle=0.1, progress=False),
                           context=ctx)
@@ -272,10 +266,8 @@ def test_plant_publishes_robot_description_latched():
                                  to_profile(VISUALIZATION_QOS[ROBOT_DESCRIPTION]))
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(late)
-        end = time.monotonic() + 30
-        while not got and time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
-        assert got and got[0].data == urdf_from_config(load_config())
+        spin_until(ex, lambda: got, 30, ROBOT_DESCRIPTION)
+        assert got[0].data == urdf_from_config(load_config())
         ex.shutdown()
         late.destroy_node()
         plant.destroy_node()
@@ -283,7 +275,7 @@ def test_plant_publishes_robot_description_latched():
         rclpy.try_shutdown(context=ctx)
 
 
-def test_sim_names_a_foxglove_port_in_use(tmp_path):
+def test_sim_names_a_foxglove_port_in_use(tmp_path, ros_domain):
     import socket
     with socket.socket() as busy:
         busy.bind(('127.0.0.1', 0))
@@ -291,8 +283,8 @@ def test_sim_names_a_foxglove_port_in_use(tmp_path):
         port = busy.getsockname()[1]
         r = subprocess.run([sys.executable, '-m', 'rfnn_control.tools.cli', 'sim', '--foxglove',
                             '--foxglove-port', str(port), '--duration', '0.2', '--quiet',
-                            '--domain-id', str(domain(7)), '--out', str(tmp_path / 'run')],
-                           env=env_for(domain(7)), capture_output=True, text=True, timeout=240)
+                            '--domain-id', str(ros_domain), '--out', str(tmp_path / 'run')],
+                           env=env_for(ros_domain), capture_output=True, text=True, timeout=240)
     assert r.returncode == 1 and 'Traceback' not in r.stderr
     assert 'foxglove_node exited early with code 2' in r.stderr
     assert f'cannot serve on 127.0.0.1:{port}' in r.stderr

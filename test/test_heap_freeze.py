@@ -8,7 +8,6 @@ controller (20-25 ms) skips ~20 states of a free-running loop. A test's own
 process is left alone; here the node process is emulated by the flag.
 """
 import gc
-import os
 
 import pytest
 
@@ -21,10 +20,9 @@ from rfnn_control.ros.plant_node import PlantNode  # noqa: E402
 
 
 @pytest.fixture()
-def node_process():
+def node_process(ros_domain):
     ctx = rclpy.Context()
-    # conftest's domain (110..209) + 20: within Fast DDS's port range (domain ids <= 232)
-    rclpy.init(context=ctx, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '110')) + 20)
+    rclpy.init(context=ctx, domain_id=ros_domain)
     runtime._HEAP['own_process'] = True
     gc.unfreeze()
     yield ctx

@@ -46,7 +46,7 @@ ROSOUT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
 
 @pytest.fixture()
 def client_node(ros_domain):
-    """A client node in a context (and a domain) of this test's own, and its executor."""
+    """Yield a client node in a context (and a domain) of the test's own, and its executor."""
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=ros_domain)
     node = rclpy.create_node('lifecycle_test_client', context=ctx)
@@ -92,7 +92,7 @@ def _state(k):
 
 
 def _graph_entry(node, ex, name, shown):
-    """Wait until ``name``'s graph entry shows a publisher on ``shown``; return its subscriptions."""
+    """Wait until ``name``'s graph entry shows a publisher on ``shown``; return its readers."""
     def entry():
         try:
             return {t for t, _ in node.get_publisher_names_and_types_by_node(name, '/')}

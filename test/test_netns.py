@@ -18,25 +18,33 @@ WATCH_S = 6.0       # wall seconds a watcher that must see nothing keeps looking
 
 
 @pytest.fixture(scope='module')
-def graph():
+def graph(domain_pool):
     """Run every publisher and watcher at once; return what each watcher saw."""
     skip_unless_netns()
-    d = 150 + os.getpid() % 50           # domains d..d+2, beside conftest's 110..209 ones
+    local, subnet, other = (domain_pool.take() for _ in range(3))   # ROS domains
+    try:
+        yield from _graph(local, subnet, other)
+    finally:
+        for d in (local, subnet, other):
+            domain_pool.release(d)
+
+
+def _graph(local, subnet, other):
     with netns.Network('rfnt') as net:
         a, b, c = (net.add_host(n) for n in 'abc')
         ab, ac = net.connect(a, b), net.connect(a, c)
-        pubs = [start_probe(a, 'pub', 300, SUITE, dds_env(d, 'LOCALHOST')),
-                start_probe(a, 'pub', 300, SUITE, dds_env(d + 1, 'SUBNET'))]
+        pubs = [start_probe(a, 'pub', 300, SUITE, dds_env(local, 'LOCALHOST')),
+                start_probe(a, 'pub', 300, SUITE, dds_env(subnet, 'SUBNET'))]
         for p in pubs:       # the watchers look while the publishers are there
             wait_ready(p)
         watch = {
-            'a_local': start_probe(a, 'watch', 90, SUITE, dds_env(d, 'LOCALHOST')),
-            'b_local': start_probe(b, 'watch', WATCH_S, [], dds_env(d, 'LOCALHOST')),
-            'b_subnet': start_probe(b, 'watch', WATCH_S, [], dds_env(d, 'SUBNET')),
-            'c_other_domain': start_probe(c, 'watch', WATCH_S, [], dds_env(d + 2, 'SUBNET')),
-            'c_same_domain': start_probe(c, 'watch', 90, SUITE, dds_env(d + 1, 'SUBNET')),
+            'a_local': start_probe(a, 'watch', 90, SUITE, dds_env(local, 'LOCALHOST')),
+            'b_local': start_probe(b, 'watch', WATCH_S, [], dds_env(local, 'LOCALHOST')),
+            'b_subnet': start_probe(b, 'watch', WATCH_S, [], dds_env(local, 'SUBNET')),
+            'c_other_domain': start_probe(c, 'watch', WATCH_S, [], dds_env(other, 'SUBNET')),
+            'c_same_domain': start_probe(c, 'watch', 90, SUITE, dds_env(subnet, 'SUBNET')),
             'b_static_peer': start_probe(b, 'watch', 90, SUITE,
-                                         dds_env(d + 1, 'LOCALHOST', ab.addr[0])),
+                                         dds_env(subnet, 'LOCALHOST', ab.addr[0])),
         }
         try:
             seen = {k: probe_topics(p) for k, p in watch.items()}

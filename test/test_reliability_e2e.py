@@ -7,7 +7,6 @@ SIGKILLed at the end; and the recorder stopped with SIGTERM.
 """
 from __future__ import annotations
 
-import functools
 import os
 import signal
 import subprocess
@@ -23,12 +22,10 @@ pytest.importorskip('rosbags')
 from rfnn_control.bag import reader as bagio  # noqa: E402
 from rfnn_control.tools import suite as S  # noqa: E402
 from rfnn_control.tools.cli import main  # noqa: E402
+from ros_support import OutputLines, retried  # noqa: E402
+from ros_support import spin_until as _spin_until  # noqa: E402
 
 DURATION = 0.9     # simulated s; lockstep paced at the wall clock
-
-
-def _domain(offset):
-    return int(os.environ.get('ROS_DOMAIN_ID', '110')) % 100 + 120 + offset
 
 
 def _kill(p):
@@ -38,44 +35,37 @@ def _kill(p):
 
 
 def _wait(cond, timeout, what):
-    end = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > end:
-            raise TimeoutError(what)
-        time.sleep(0.02)
+    _spin_until(None, cond, timeout, what)
 
 
-def retried(times=3):
-    """
-    Run a process-timing scenario up to ``times`` times in fresh directories.
+def _progress_lines(suite, n):
+    """Wait for ``n`` more progress lines of the plant (every 0.25 s); return the last."""
+    seen = [suite.progress]
 
-    These tests kill and restart processes on a 2-core VM shared with other work;
-    a host stall at the wrong moment can fail one attempt (a progress line late,
-    a restart slower than the wait). The behaviour is shown when an attempt
-    passes; every attempt's failure is reported if none does.
-    """
-    def deco(fn):
-        @functools.wraps(fn)
-        def wrapper(tmp_path, **fixtures):
-            errors = []
-            for i in range(times):
-                base = tmp_path / f'attempt{i}'
-                base.mkdir()
-                try:
-                    return fn(base, **fixtures)
-                except (AssertionError, TimeoutError) as exc:
-                    errors.append(f'attempt {i}: {type(exc).__name__}: {exc}')
-            raise AssertionError('every attempt failed:\n' + '\n'.join(errors))
-        return wrapper
-    return deco
+    def more():
+        if suite.progress is not seen[-1]:      # a line makes a new tuple
+            seen.append(suite.progress)
+        return len(seen) > n
+    _wait(more, 60, f'{n} progress lines of the plant')
+    return seen[-1]
+
+
+def _steps_on_disk(out):
+    """Return the /joint_states steps of the bag's readable prefix, as it is on disk now."""
+    try:
+        return [int(round(bagio.stamp_ns(m.header.stamp) / 1e6))
+                for m in _decoded(out, '/joint_states')]
+    except bagio.BagError:
+        return []
 
 
 @retried()
-def test_controller_killed_and_restarted_mid_run(tmp_path, capsys):
+def test_controller_killed_and_restarted_mid_run(tmp_path, capsys, ros_domain):
     out = tmp_path / 'run'
+    n_end = round(DURATION * 1000)
     ov = {'plant_node': {'case': 'I', 'lockstep': True, 'real_time_factor': 1.0,
                          'command_timeout': 30.0}}
-    suite = S.Suite(out, ov, DURATION, S.environment(_domain(0)), [], {'case': 'I'})
+    suite = S.Suite(out, ov, DURATION, S.environment(ros_domain), [], {'case': 'I'})
     # small chunks: the SIGKILLed recorder at the end loses at most the last 16 KiB
     spawn = suite._spawn
     suite._spawn = lambda node, extra, rp, stdout=None: spawn(
@@ -88,11 +78,9 @@ def test_controller_killed_and_restarted_mid_run(tmp_path, capsys):
         assert suite.failed() is None
         suite.procs['controller_node'].send_signal(signal.SIGKILL)
         suite.procs['controller_node'].wait(10)
-        time.sleep(0.4)                                # progress is printed every 0.25 s
-        k_kill = suite.progress[0]
-        time.sleep(0.6)
-        # lockstep: the plant waits (the progress lines may lag a little)
-        assert suite.progress[0] <= k_kill + 20
+        k_kill = _progress_lines(suite, 2)[0]          # the second line after the kill
+        # lockstep: the plant waits (a command already on its way may still land)
+        assert _progress_lines(suite, 2)[0] <= k_kill + 1
         log = open(suite.logs / 'controller_node.restart.log', 'w', encoding='utf-8')
         new_ctrl = subprocess.Popen(S.node_command('controller_node', {}, (), ['--autostart']),
                                     env=suite.env,
@@ -110,7 +98,9 @@ def test_controller_killed_and_restarted_mid_run(tmp_path, capsys):
             stdin=subprocess.DEVNULL, start_new_session=True)
         _wait(lambda: suite.procs['plant_node'].poll() is not None, 90, 'the plant never finished')
         assert suite.procs['plant_node'].returncode == 0, suite.log_tail('plant_node')
-        time.sleep(1.0)                                # the recorder flushes twice a second
+        # on disk up to the chunk still open (16 KiB: ~13 steps of every topic)
+        _wait(lambda: max(_steps_on_disk(out), default=0) >= n_end - 50, 60,
+              'the recording on disk')
         suite.procs['recorder_node'].send_signal(signal.SIGKILL)
         suite.procs['recorder_node'].wait(10)
     finally:
@@ -126,7 +116,7 @@ def test_controller_killed_and_restarted_mid_run(tmp_path, capsys):
     assert rec.status == 'truncated'                  # the recorder was SIGKILLed
     ks = sorted({int(round(bagio.stamp_ns(m.header.stamp) / 1e6))
                  for m in _decoded(out, '/joint_states')})
-    assert ks == list(range(len(ks))) and ks[-1] > k_kill + 250   # the run went on, no step lost
+    assert ks == list(range(len(ks))) and ks[-1] >= n_end - 50   # the run went on, no step lost
     sig = _decoded(out, '/rfnn_controller/signals')
     sk = sorted({int(round(bagio.stamp_ns(m.header.stamp) / 1e6)) for m in sig})
     assert sk[-1] > k_kill + 250
@@ -145,21 +135,33 @@ def _decoded(out, topic):
     return [ts.deserialize_cdr(d, t) for tp, t, _, d in raw.messages if tp == topic]
 
 
-def test_recorder_sigterm_leaves_a_complete_bag(tmp_path):
+def test_recorder_sigterm_leaves_a_complete_bag(tmp_path, ros_domain):
     from rosbags.rosbag2 import Reader
 
-    env = S.environment(_domain(1))
+    env = S.environment(ros_domain)
     out = tmp_path / 'bag'
     rec = subprocess.Popen([sys.executable, '-m', 'rfnn_control.ros.recorder_node', '-o',
                             str(out)], env=env, stdout=subprocess.PIPE,
                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    log = OutputLines(rec)
+    import rclpy
+    from std_msgs.msg import String
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
     try:
-        _wait(lambda: (out / 'metadata.yaml').exists(), 30, 'the recorder never started')
-        time.sleep(0.5)                                # records its own /rosout
+        _wait(lambda: log.seen('recording /rosout'), 60, 'the recorder never started')
+        # a topic found by the recorder's periodic discovery: it spins (its handlers are set)
+        node = rclpy.create_node('sigterm_probe', context=ctx)
+        pub = node.create_publisher(String, '/sigterm_probe', 10)
+        _wait(lambda: log.seen('recording /sigterm_probe'), 60, 'the recorder never spun')
         rec.send_signal(signal.SIGTERM)
-        text = rec.communicate(timeout=20)[0]
+        rec.wait(20)
+        text = log.text()
+        node.destroy_publisher(pub)
+        node.destroy_node()
     finally:
         _kill(rec)
+        rclpy.try_shutdown(context=ctx)
     assert rec.returncode == 0, text
     assert 'wrote' in text
     with Reader(out) as reader:                        # summary and footer: complete
@@ -167,23 +169,24 @@ def test_recorder_sigterm_leaves_a_complete_bag(tmp_path):
     assert bagio.open_raw(out).status in ('complete', 'empty')
 
 
-def test_recorder_unwritable_output_exits_nonzero_with_path_and_error(tmp_path):
+def test_recorder_unwritable_output_exits_nonzero_with_path_and_error(tmp_path, ros_domain):
     blocker = tmp_path / 'file'
     blocker.write_text('x')
     proc = subprocess.run([sys.executable, '-m', 'rfnn_control.ros.recorder_node', '-o',
-                           str(blocker / 'bag')], env=S.environment(_domain(2)),
+                           str(blocker / 'bag')], env=S.environment(ros_domain),
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert str(blocker / 'bag') in proc.stderr and 'Not a directory' in proc.stderr
 
 
 @retried()
-def test_recorder_killed_and_restarted_appends_a_segment_and_the_bag_marks_the_gap(tmp_path):
+def test_recorder_killed_and_restarted_appends_a_segment_and_the_bag_marks_the_gap(
+        tmp_path, ros_domain):
     out = tmp_path / 'run'
     # paced at 0.15 of the wall clock: 1 s simulated = 6.7 s, so the run
     # outlasts the recorder's restart (~4 s with discovery)
     ov = {'plant_node': {'case': 'I', 'lockstep': True, 'real_time_factor': 0.15}}
-    suite = S.Suite(out, ov, 1.0, S.environment(_domain(3)), [], {'case': 'I'})
+    suite = S.Suite(out, ov, 1.0, S.environment(ros_domain), [], {'case': 'I'})
     spawn = suite._spawn
     suite._spawn = lambda node, extra, rp, stdout=None: spawn(
         node, extra + (['--chunk-size', '16384'] if node == 'recorder_node' else []), rp, stdout)
@@ -192,7 +195,8 @@ def test_recorder_killed_and_restarted_appends_a_segment_and_the_bag_marks_the_g
         _wait(lambda: suite.progress[0] >= 100 or suite.failed(), 90,
               'the run never reached k=100')
         assert suite.failed() is None
-        time.sleep(0.6)                                 # flushed
+        # past t = 0.2 s on disk (a chunk of 16 KiB holds ~13 steps)
+        _wait(lambda: max(_steps_on_disk(out), default=0) > 200, 60, 'the recording on disk')
         suite.procs['recorder_node'].send_signal(signal.SIGKILL)
         suite.procs['recorder_node'].wait(10)
         k_kill = suite.progress[0]
@@ -225,7 +229,7 @@ def test_recorder_killed_and_restarted_appends_a_segment_and_the_bag_marks_the_g
     assert f'({k2 - k1 - 1} steps missing)' in stamp_gaps[0][4]
 
 
-def _freeze_mid_run(out, node, seconds, domain_offset, duration=3.0):
+def _freeze_mid_run(out, node, seconds, domain, duration=3.0):
     """
     Run freeze mid run.
 
@@ -234,7 +238,7 @@ def _freeze_mid_run(out, node, seconds, domain_offset, duration=3.0):
     """
     from rfnn_control.core import params as P
     suite = S.Suite(out, {'plant_node': {'case': 'I'}}, duration,
-                    S.environment(_domain(domain_offset)),
+                    S.environment(domain),
                     [P.default_config_dir() / 'realtime.yaml'], {'case': 'I'})
     try:
         suite.start()
@@ -243,7 +247,7 @@ def _freeze_mid_run(out, node, seconds, domain_offset, duration=3.0):
         assert suite.failed() is None
         proc = suite.procs[node]
         os.killpg(proc.pid, signal.SIGSTOP)
-        time.sleep(seconds)
+        time.sleep(seconds)                      # the stall under test, not a barrier
         os.killpg(proc.pid, signal.SIGCONT)
         _wait(lambda: suite.procs['plant_node'].poll() is not None, 60, 'the plant never finished')
         assert suite.procs['plant_node'].returncode == 0, suite.log_tail('plant_node')
@@ -262,7 +266,7 @@ def _tracking_after(rec, t):
             [tracking[f'joint{j}']['max_abs'] for j in (1, 2)])
 
 
-def test_free_running_plant_stalled_catches_up_without_opening_the_loop(tmp_path):
+def test_free_running_plant_stalled_catches_up_without_opening_the_loop(tmp_path, ros_domain):
     """
     Check that free running plant stalled catches up without opening the loop.
 
@@ -272,7 +276,7 @@ def test_free_running_plant_stalled_catches_up_without_opening_the_loop(tmp_path
     handed the controller a burst of states and diverged in 1 run of 2.)
     """
     out = tmp_path / 'run'
-    _freeze_mid_run(out, 'plant_node', 0.3, 5)
+    _freeze_mid_run(out, 'plant_node', 0.3, ros_domain)
     rec = bagio.read_bag(out)
     ks = [int(round(bagio.stamp_ns(m.header.stamp) / 1e6)) for m in _decoded(out, '/joint_states')]
     assert ks == list(range(3001))
@@ -280,7 +284,7 @@ def test_free_running_plant_stalled_catches_up_without_opening_the_loop(tmp_path
     assert max(peak) < 0.2 and max(after) < 5e-4, (peak, after)
 
 
-def test_free_running_loop_rides_out_a_stalled_controller(tmp_path):
+def test_free_running_loop_rides_out_a_stalled_controller(tmp_path, ros_domain):
     """
     Check that free running loop rides out a stalled controller.
 
@@ -293,7 +297,7 @@ def test_free_running_loop_rides_out_a_stalled_controller(tmp_path):
     """
     out = tmp_path / 'run'
     duration = 3.0
-    suite = _freeze_mid_run(out, 'controller_node', 0.3, 4, duration)
+    suite = _freeze_mid_run(out, 'controller_node', 0.3, ros_domain, duration)
     rec = bagio.read_bag(out)
     js = _decoded(out, '/joint_states')
     ks = [int(round(bagio.stamp_ns(m.header.stamp) / 1e6)) for m in js]

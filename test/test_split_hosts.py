@@ -7,13 +7,12 @@ the bit, also through a link cut (the plant waits for the cable) and under
 packet loss (reliable QoS repairs it). Skipped with the reason where
 namespaces (or, for the loss, iptables) do not work here.
 """
-import os
 from pathlib import Path
 import re
 import subprocess
 import sys
 
-from netns_support import skip_unless_netns
+from netns_support import no_namespace_left, skip_unless_netns
 import numpy as np
 import pytest
 from rfnn_control.bag.reader import read_bag
@@ -25,11 +24,10 @@ pytest.importorskip('rclpy')
 RFNN = str(Path(sys.executable).parent / 'rfnn')
 
 
-def sim(out, *extra, timeout=240):
-    """Run rfnn sim --split-hosts; return the finished process."""
-    domain = str(int(os.environ.get('ROS_DOMAIN_ID', '110')) + 2)
+def sim(out, domain, *extra, timeout=240):
+    """Run rfnn sim --split-hosts on ROS domain ``domain``; return the finished process."""
     return subprocess.run([RFNN, 'sim', '--split-hosts', '--out', str(out), '--quiet',
-                           '--domain-id', domain, '--startup-timeout', '90', *extra],
+                           '--domain-id', str(domain), '--startup-timeout', '90', *extra],
                           capture_output=True, text=True, timeout=timeout)
 
 
@@ -39,15 +37,6 @@ def assert_equals_in_process(out, duration):
     for name in ('q_1', 'q_2', 'qd_1', 'qd_2'):
         assert np.array_equal(rec.data[name], ref[name]), name
     return rec
-
-
-def no_namespace_left():
-    """Whether every rfnn<pid>a/b namespace belongs to a process still running."""
-    for name in os.listdir(netns.NETNS_DIR):
-        m = re.fullmatch(r'rfnn(\d+)[ab]', name)
-        if m and not Path(f'/proc/{m.group(1)}').exists():
-            return False
-    return True
 
 
 def test_options_need_split_hosts_and_a_cut_is_at_colon_length(tmp_path):
@@ -60,18 +49,19 @@ def test_options_need_split_hosts_and_a_cut_is_at_colon_length(tmp_path):
         assert p.returncode == 2 and msg in p.stderr, p.stderr
 
 
-def test_lockstep_across_two_hosts_equals_the_in_process_run(tmp_path):
+def test_lockstep_across_two_hosts_equals_the_in_process_run(tmp_path, ros_domain):
     skip_unless_netns()
-    p = sim(tmp_path / 'run', '--duration', '0.4')
+    p = sim(tmp_path / 'run', ros_domain, '--duration', '0.4')
     assert p.returncode == 0, p.stderr[-3000:]
     assert 'two hosts: host A' in p.stderr and 'SUBNET multicast' in p.stderr
     assert_equals_in_process(tmp_path / 'run', 0.4)
     assert no_namespace_left()
 
 
-def test_lockstep_waits_through_a_link_cut_and_the_bag_equals_the_uninterrupted_run(tmp_path):
+def test_lockstep_waits_through_a_link_cut_and_the_bag_equals_the_uninterrupted_run(
+        tmp_path, ros_domain):
     skip_unless_netns()
-    p = sim(tmp_path / 'run', '--duration', '1.5', '--cut-link', '0.3:0.3')
+    p = sim(tmp_path / 'run', ros_domain, '--duration', '1.5', '--cut-link', '0.3:0.3')
     assert p.returncode == 0, p.stderr[-3000:]
     faults = yaml.safe_load((tmp_path / 'run' / 'logs' / 'link_faults.yaml').read_text())
     cut = faults['link_cuts'][0]
@@ -83,7 +73,8 @@ def test_lockstep_waits_through_a_link_cut_and_the_bag_equals_the_uninterrupted_
     assert no_namespace_left()
 
 
-def test_static_peers_and_packet_loss_into_host_b_still_equal_the_in_process_run(tmp_path):
+def test_static_peers_and_packet_loss_into_host_b_still_equal_the_in_process_run(
+        tmp_path, ros_domain):
     skip_unless_netns()
     reason = netns.unavailable(need_iptables=True)
     if reason:
@@ -92,7 +83,7 @@ def test_static_peers_and_packet_loss_into_host_b_still_equal_the_in_process_run
     # and once in a loaded run they took discovery traffic so the first command never came
     for attempt in range(2):
         run = tmp_path / f'run{attempt}'
-        p = sim(run, '--duration', '0.5', '--static-peers', '--packet-loss', '0.05')
+        p = sim(run, ros_domain, '--duration', '0.5', '--static-peers', '--packet-loss', '0.05')
         if p.returncode == 0:
             break
     assert p.returncode == 0, p.stderr[-3000:]
@@ -103,14 +94,15 @@ def test_static_peers_and_packet_loss_into_host_b_still_equal_the_in_process_run
     assert no_namespace_left()
 
 
-def test_free_running_rides_out_a_link_cut_in_a_position_hold(tmp_path):
+def test_free_running_rides_out_a_link_cut_in_a_position_hold(tmp_path, ros_domain):
     """
     Pull the cable for 1 s: the watchdog's position hold keeps the arm where it tripped.
 
     Controller and plant find each other again and the run ends tracking.
     """
     skip_unless_netns()
-    p = sim(tmp_path / 'run', '--free-running', '--duration', '5', '--cut-link', '1.5:1.0')
+    p = sim(tmp_path / 'run', ros_domain, '--free-running', '--duration', '5',
+            '--cut-link', '1.5:1.0')
     assert p.returncode == 0, p.stderr[-3000:]
     log = (tmp_path / 'run' / 'logs' / 'plant_node.log').read_text()
     trips = [(int(a), int(b)) for a, b in re.findall(

@@ -38,16 +38,16 @@ CONTRACT = {
 }
 
 
-def _domain():
-    return str(int(os.environ.get('ROS_DOMAIN_ID', '110')) + 1)
+def env_of(domain):
+    return dict(os.environ, ROS_DOMAIN_ID=str(domain))
 
 
-def test_rfnn_sim_end_to_end(tmp_path):
+def test_rfnn_sim_end_to_end(tmp_path, ros_domain):
     out = tmp_path / 'run'
     proc = subprocess.run(
         [str(BIN / 'rfnn'), 'sim', '--case', 'I', '--controller', 'RFNN_WDFO', '--reference',
          'circle', '--duration', str(STEPS / 1000), '--out', str(out), '--quiet',
-         '--domain-id', _domain(), '--startup-timeout', '60'],
+         '--domain-id', str(ros_domain), '--startup-timeout', '60'],
         capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert 'RMS tracking error joint 1' in proc.stdout
@@ -91,7 +91,7 @@ def _copy_source(dst: Path):
                         ignore=shutil.ignore_patterns('__pycache__', '*.pyc'))
 
 
-def test_colcon_build_installs_runnable_nodes(tmp_path):
+def test_colcon_build_installs_runnable_nodes(tmp_path, ros_domain):
     colcon = BIN / 'colcon'
     if not colcon.exists():
         pytest.skip('colcon is not installed')
@@ -115,7 +115,7 @@ def test_colcon_build_installs_runnable_nodes(tmp_path):
     site = next(inst.glob('lib/python*/site-packages'))
     env['PYTHONPATH'] = f"{site}{os.pathsep}{env.get('PYTHONPATH', '')}"
     env['AMENT_PREFIX_PATH'] = str(inst)
-    env['ROS_DOMAIN_ID'] = _domain()
+    env['ROS_DOMAIN_ID'] = str(ros_domain)
 
     def run_installed(node, *args):
         script = inst / 'lib' / 'rfnn_control' / node
@@ -144,7 +144,7 @@ def test_colcon_build_installs_runnable_nodes(tmp_path):
     assert Path(config).is_dir()
 
 
-def test_recorder_records_late_topics_and_survives_sigkill(tmp_path):
+def test_recorder_records_late_topics_and_survives_sigkill(tmp_path, ros_domain):
     """
     Check that recorder records late topics and survives sigkill.
 
@@ -152,54 +152,65 @@ def test_recorder_records_late_topics_and_survives_sigkill(tmp_path):
     SIGKILL leaves an MCAP whose complete prefix the project's reader reads.
     """
     import signal
-    import time
 
     import rclpy
+    from ros_support import OutputLines, spin_until
     from std_msgs.msg import String
 
     from rfnn_control.bag import reader as bagio
 
-    env = dict(os.environ, ROS_DOMAIN_ID=str(int(_domain()) + 1))
     out = tmp_path / 'bag'
     rec = subprocess.Popen([sys.executable, '-m', 'rfnn_control.ros.recorder_node', '-o',
-                            str(out), '--chunk-size', '4096'], env=env,
+                            str(out), '--chunk-size', '4096'], env=env_of(ros_domain),
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    log = OutputLines(rec)
+    ts = bagio.typestore()
+
+    def recorded():
+        """Return the /late_topic texts of the bag's readable prefix, as it is on disk now."""
+        try:
+            raw = bagio.open_raw(out)
+        except bagio.BagError:
+            return []
+        return [ts.deserialize_cdr(d, 'std_msgs/msg/String').data
+                for topic, _, _, d in raw.messages if topic == '/late_topic']
+
     ctx = rclpy.Context()
-    os.environ['ROS_DOMAIN_ID'], saved = env['ROS_DOMAIN_ID'], os.environ['ROS_DOMAIN_ID']
+    rclpy.init(context=ctx, domain_id=ros_domain)
     try:
-        rclpy.init(context=ctx)
         node = rclpy.create_node('late_talker', context=ctx)
-        time.sleep(1.0)
-        pub = node.create_publisher(String, '/late_topic', 10)
-        end = time.monotonic() + 20
-        while pub.get_subscription_count() < 1:
-            assert time.monotonic() < end, 'the recorder never subscribed'
-            time.sleep(0.05)
-        time.sleep(0.2)
+        # the recorder runs (it records its own /rosout) before the topic exists
+        spin_until(None, lambda: log.seen('recording /rosout'), 60, 'the recorder')
+        # reliable, deep enough for every message: none is overwritten unsent
+        pub = node.create_publisher(String, '/late_topic', 1000)
+        spin_until(None, lambda: log.seen('recording /late_topic'), 60, 'the late subscription')
+        # warm-up messages until one is on disk: the recorder matched this writer
+        warm = String(data='warm-up ' + 'x' * 50)
+        spin_until(None, lambda: recorded() or pub.publish(warm), 60, 'a warm-up on disk')
         for i in range(400):
             pub.publish(String(data=f'message {i} ' + 'x' * 50))
-            time.sleep(0.001)
-        time.sleep(1.0)                         # flushed at least once
+        # chunks of 4096 bytes hold ~40 messages: all but the open chunk reach the disk
+        spin_until(None, lambda: sum(t.startswith('message') for t in recorded()) >= 300, 60,
+                   'the messages on disk')
         rec.send_signal(signal.SIGKILL)
         rec.wait(10)
         node.destroy_node()
     finally:
-        os.environ['ROS_DOMAIN_ID'] = saved
         rclpy.try_shutdown(context=ctx)
+        if rec.poll() is None:
+            rec.kill()
     raw = bagio.open_raw(out)
-    got = [data for topic, mtype, t, data in raw.messages if topic == '/late_topic']
-    assert raw.status == 'truncated' and len(got) > 100
-    ts = bagio.typestore()
-    texts = [ts.deserialize_cdr(d, 'std_msgs/msg/String').data for d in got]
+    texts = [t for t in recorded() if not t.startswith('warm-up')]
+    assert raw.status == 'truncated' and len(texts) >= 300
     assert texts == [f'message {i} ' + 'x' * 50 for i in range(len(texts))]
 
 
-def test_rfnn_sim_reports_a_failing_node(tmp_path):
+def test_rfnn_sim_reports_a_failing_node(tmp_path, ros_domain):
     bad = tmp_path / 'bad.yaml'
     bad.write_text('controller_node:\n  ros__parameters:\n    friction_adaptation: oracle\n')
     proc = subprocess.run(
         [str(BIN / 'rfnn'), 'sim', '--duration', '0.2', '--out', str(tmp_path / 'run'), '--quiet',
-         '--domain-id', _domain(), '--params-file', str(bad)],
+         '--domain-id', str(ros_domain), '--params-file', str(bad)],
         capture_output=True, text=True, timeout=120)
     # the managed controller refuses to configure; rfnn sim says so with its log
     assert proc.returncode == 1
@@ -212,12 +223,15 @@ def test_rfnn_sim_reports_a_failing_node(tmp_path):
     assert proc.returncode == 2 and 'missing.yaml' in proc.stderr
 
 
-def test_rfnn_sim_free_running_keeps_1khz(tmp_path):
+def test_rfnn_sim_free_running_keeps_1khz(tmp_path, ros_domain):
     """
     Check that rfnn sim free running keeps 1khz.
 
-    Realtime: 1000 ± 1 /joint_states per simulated second, sim time tracks
-    wall time (the recorder's receive times span the simulated time).
+    Realtime: one /joint_states per ms of simulated time, and the plant's
+    own count of simulated per wall second (its last diagnostics) at most 1:
+    paced by the wall clock, never run as fast as it can (unpaced, 1 s takes
+    ~0.3 s here). How closely it keeps time under load is a benchmark figure
+    (docs/performance.md), not a test assertion.
     """
     out = tmp_path / 'rt'
     # this test is about the clock, not the control: PD at Λ = 50 rides out the
@@ -229,25 +243,25 @@ def test_rfnn_sim_free_running_keeps_1khz(tmp_path):
     proc = subprocess.run(
         [str(BIN / 'rfnn'), 'sim', '--free-running', '--controller', 'PD', '--params-file',
          str(gains), '--duration', '1.0', '--out', str(out),
-         '--quiet', '--domain-id', _domain()], capture_output=True, text=True, timeout=180)
+         '--quiet', '--domain-id', str(ros_domain)], capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    stamps, logt = [], []
+    stamps, diags = [], []
     with Reader(out) as reader:
-        conns = [c for c in reader.connections if c.topic == '/joint_states']
+        conns = [c for c in reader.connections
+                 if c.topic in ('/joint_states', '/plant/diagnostics')]
         store = get_typestore(Stores.ROS2_JAZZY)
         for c, t, raw in reader.messages(connections=conns):
             m = store.deserialize_cdr(raw, c.msgtype)
-            stamps.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
-            logt.append(t)
-    assert abs(len(stamps) - 1001) <= 1
-    assert stamps == sorted(stamps) and stamps[-1] == 1_000_000_000
-    # from state 1 on (state 0 is held until its command arrives): deadlines are
-    # absolute, so the run ends on time even after late steps
-    wall = (logt[-1] - logt[1]) * 1e-9
-    # paced by the wall clock, not run as fast as possible (unpaced, 1 s takes
-    # ~0.3 s here); how closely it keeps time is a benchmark figure, not a test
-    # assertion (a shared host's stalls would make a tight bound flaky)
-    assert 0.9 < wall < 5.0, wall
+            if c.topic == '/joint_states':
+                stamps.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
+            else:
+                diags += [{kv.key: kv.value for kv in st.values} for st in m.status]
+    assert stamps == [k * 1_000_000 for k in range(1001)]
+    # the plant's last word: every step, at most one simulated second per wall second
+    # (state k goes out at its deadline t_0 + k ms, or later)
+    last = diags[-1]
+    assert last['step'] == '1000' and last['mode'] == 'free-running', last
+    assert 0.0 < float(last['sim_s_per_wall_s']) <= 1.0, last
 
 
 def test_rfnn_bench_refuses_an_output_directory_that_holds_recordings(tmp_path, capsys):
