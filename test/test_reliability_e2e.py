@@ -199,7 +199,7 @@ def test_recorder_killed_and_restarted_appends_a_segment_and_the_bag_marks_the_g
         _wait(lambda: max(_steps_on_disk(out), default=0) > 200, 60, 'the recording on disk')
         suite.procs['recorder_node'].send_signal(signal.SIGKILL)
         suite.procs['recorder_node'].wait(10)
-        k_kill = suite.progress[0]
+        k_kill = _progress_lines(suite, 2)[0]           # the plant's step after the kill
         log = open(suite.logs / 'recorder_node.restart.log', 'w', encoding='utf-8')
         suite.procs['recorder_node'] = subprocess.Popen(
             S.node_command('recorder_node', {}, (), ['-o', str(out)]), env=suite.env,
@@ -223,7 +223,7 @@ def test_recorder_killed_and_restarted_appends_a_segment_and_the_bag_marks_the_g
     # the gap starts near the kill; how long it lasts depends on the host's pace
     # (a loaded CI host runs lockstep well below 0.15 of the wall clock), so the
     # check is that the gap the reader marks is exactly the stamps the bag lacks
-    assert 0.2 < t1 < k_kill * 1e-3 + 0.1, (t1, k_kill)
+    assert 0.2 < t1 <= k_kill * 1e-3, (t1, k_kill)
     k1, k2 = round(t1 * 1e3), round(t2 * 1e3)
     assert set(range(1001)) - set(ks) == set(range(k1 + 1, k2)), (t1, t2)
     assert f'({k2 - k1 - 1} steps missing)' in stamp_gaps[0][4]
