@@ -67,6 +67,15 @@ def test_stamped_topics_at_their_stamp_others_at_the_clock_sent_before():
     assert [t for _, t in c.flush()] == [4 * DT_NS, 4 * DT_NS]
 
 
+def test_a_command_answering_a_state_before_its_clock_is_at_the_state_stamp():
+    """The plant sends state k, then /clock t_k; the answer may be sent in between."""
+    c = SimLogClock()
+    assert c.place(ifc.CLOCK, _clock(4), 10) == [(_clock(4), 4 * DT_NS)]
+    assert c.place(ifc.JOINT_STATES, _clock(5), 20) == [(_clock(5), 5 * DT_NS)]
+    assert c.place(ifc.COMMANDS, b'cmd5', 21) == []
+    assert c.place(ifc.CLOCK, _clock(5), 22) == [(b'cmd5', 5 * DT_NS), (_clock(5), 5 * DT_NS)]
+
+
 @settings(max_examples=100, deadline=None)
 @given(st.lists(st.tuples(st.integers(0, 3), st.booleans()), min_size=1, max_size=40),
        st.randoms(use_true_random=False))
@@ -101,39 +110,39 @@ def test_the_log_time_depends_on_when_messages_were_sent_not_on_the_take_order(p
 
 
 # -- recordings of rfnn sim ---------------------------------------------------------
-def _domain(offset: int) -> int:
-    return int(os.environ.get('ROS_DOMAIN_ID', '110')) + offset
-
-
-def _sim_command(out: Path, offset: int, *extra) -> tuple:
-    """Return (argv, env) of a 1 s ``rfnn sim`` on this process's domain + ``offset``."""
-    env = dict(os.environ, ROS_DOMAIN_ID=str(_domain(offset)), PYTHONUNBUFFERED='1')
+def _sim_command(out: Path, domain: int, *extra) -> tuple:
+    """Return (argv, env) of a 1 s ``rfnn sim`` on ROS domain ``domain``."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1')
     return ([sys.executable, '-m', 'rfnn_control.tools.cli', 'sim', '--quiet', '--duration',
-             '1.0', '--out', str(out), '--domain-id', str(_domain(offset)),
+             '1.0', '--out', str(out), '--domain-id', str(domain),
              '--startup-timeout', '120', *extra], env)
 
 
-def _sim(out: Path, offset: int, *extra) -> subprocess.CompletedProcess:
-    argv, env = _sim_command(out, offset, *extra)
+def _sim(out: Path, domain: int, *extra) -> subprocess.CompletedProcess:
+    argv, env = _sim_command(out, domain, *extra)
     return subprocess.run(argv, env=env, capture_output=True, text=True, timeout=400)
 
 
 @pytest.fixture(scope='module')
-def lockstep(tmp_path_factory):
+def lockstep(tmp_path_factory, domain_pool):
     out = tmp_path_factory.mktemp('clock') / 'lockstep'
-    proc = _sim(out, 21)
+    domain = domain_pool.take()
+    proc = _sim(out, domain)
+    domain_pool.release(domain)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return out
 
 
 @pytest.fixture(scope='module')
-def free_running(tmp_path_factory):
+def free_running(tmp_path_factory, domain_pool):
     base = tmp_path_factory.mktemp('clock')
     gains = base / 'gains.yaml'     # PD at Λ = 50 rides out a loaded host's stalls
     gains.write_text('controller_node:\n  ros__parameters:\n'
                      '    Lambda1: [50.0, 50.0]\n    Lambda2: [50.0, 50.0]\n')
-    proc = _sim(base / 'free', 22, '--free-running', '--controller', 'PD',
+    domain = domain_pool.take()
+    proc = _sim(base / 'free', domain, '--free-running', '--controller', 'PD',
                 '--params-file', str(gains))
+    domain_pool.release(domain)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return base / 'free'
 
@@ -389,10 +398,11 @@ class LegacyClient:
                 self.times.append(struct.unpack_from('<Q', m, 1)[0])
 
 
-def test_live_stream_is_on_the_sim_clock_for_an_old_client(tmp_path):
+def test_live_stream_is_on_the_sim_clock_for_an_old_client(tmp_path, ros_domain):
     pytest.importorskip('websocket')
     out = tmp_path / 'live'
-    argv, env = _sim_command(out, 23, '--foxglove', '--foxglove-port', '0', '--foxglove-wait',
+    argv, env = _sim_command(out, ros_domain, '--foxglove', '--foxglove-port', '0',
+                             '--foxglove-wait',
                              '--foxglove-max-rate', '0')
     sim = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                            text=True)

@@ -262,10 +262,12 @@ class SimLogClock:
     The rule (docs/interfaces.md, "Recordings: the log time"): a message of a
     topic whose stamp is the sim time (``interfaces.SIM_STAMPED``; /clock: its
     clock field) is logged at that stamp; any other message at the sim time
-    when it was sent, the value of the last ``clock`` message sent before it
-    (the recorder orders them by their DDS source timestamps: a command is
-    sent after the /clock of the state it answers and, in lockstep, before
-    the next one); before the first clock, at ``start`` (0: what a sim-time
+    when it was sent: the stamp of the last message of a ``clock`` topic sent
+    before it (the plant's /clock, and the /joint_states it publishes just
+    before each /clock with the same stamp: a controller may answer state k
+    before /clock t_k is out). The recorder orders them by their DDS source
+    timestamps: a command is sent after the state it answers and, in
+    lockstep, before the next one; before the first clock, at ``start`` (0: what a sim-time
     ROS clock reads then, and the first state's stamp t_0). A message sent
     after the last clock seen (or before any) waits in ``pending`` until a
     clock sent after it has been seen (the clock's subscription may be taken
@@ -275,9 +277,9 @@ class SimLogClock:
 
     Parameters
     ----------
-    clock : str
-        The topic whose stamps are the clock (``/clock``; an export of a bag
-        without it uses ``/joint_states``, published with it).
+    clock : tuple of str
+        The topics whose stamps advance the clock (``/clock`` and the
+        plant's ``/joint_states``; a bag without /clock has the states).
     stamped : iterable of str
         The topics logged at their own stamp.
     ordered : bool
@@ -291,12 +293,12 @@ class SimLogClock:
 
     HISTORY = 4096          # clocks kept for messages that are placed late
 
-    def __init__(self, clock: str = CLOCK, stamped=SIM_STAMPED, ordered: bool = False,
-                 start: int = 0):
-        self.clock = clock
+    def __init__(self, clock: tuple = (CLOCK, JOINT_STATES), stamped=SIM_STAMPED,
+                 ordered: bool = False, start: int = 0):
+        self.clock = frozenset(clock)
         self.ordered = ordered
         self.start = start
-        self.stamped = frozenset(stamped) | {clock}
+        self.stamped = frozenset(stamped) | self.clock
         self._recv, self._value = [], []    # when the clocks kept were sent, and their values
         self.pending = deque()               # (when ns, item) not placed yet
         self._pruned = False
@@ -330,7 +332,7 @@ class SimLogClock:
             except (struct.error, IndexError):    # too short to hold a stamp: the clock rule
                 t = None
             if t is not None and t >= 0:          # (< 0: no time of this run, garbled)
-                if topic == self.clock:
+                if topic in self.clock:
                     return self._tick(recv_ns, t) + [(item, t)]
                 return [(item, t)]
         if self.ordered or (self._recv and self._recv[-1] > recv_ns):

@@ -98,7 +98,8 @@ def add_arguments(name, parser):
                         help='1.0 = wall clock, 0 = as fast as possible '
                              '(default: 0 lockstep, 1.0 free-running)')
     parser.add_argument('--domain-id', type=int, default=None,
-                        help='ROS_DOMAIN_ID for the nodes (default: derived from the pid)')
+                        help='ROS_DOMAIN_ID for the nodes (default: $ROS_DOMAIN_ID where set, '
+                             'else derived from the pid)')
     parser.add_argument('--no-localhost-only', action='store_true',
                         help='discover over the subnet instead of localhost only')
     parser.add_argument('--params-file', default=None,
@@ -164,8 +165,11 @@ def pace(rtf: float) -> str:
 
 
 def default_domain_id() -> int:
-    """1..100, from the pid: concurrent runs rarely share a domain."""
-    return 1 + os.getpid() % 100
+    """$ROS_DOMAIN_ID where the user set one (as every ROS tool does), else 1 + pid % 100."""
+    value = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    if value.isdigit() and int(value) <= 232:
+        return int(value)
+    return 1 + os.getpid() % 100   # concurrent runs rarely share a domain
 
 
 def environment(domain_id: int, localhost_only: bool = True) -> dict:
