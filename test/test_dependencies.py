@@ -35,6 +35,7 @@ DECLARED = {
     'yaml': ('key', 'python3-yaml'),
     'matplotlib': ('key', 'python3-matplotlib'),
     'tqdm': ('key', 'python3-tqdm'),
+    'markdown': ('key', 'python3-markdown'),
     'rosbags': ('key', 'python3-rosbags-pip'),
     'mcap_ros2': ('key', 'mcap-ros2-support'),
     'mcap': ('key', 'mcap-ros2-support'),          # its dependency

@@ -315,10 +315,12 @@ def test_free_running_loop_rides_out_a_stalled_controller(tmp_path, ros_domain):
     def most(key):
         return max(int(kv.value) for d in diag for s in d.status for kv in s.values
                    if kv.key == key)
-    # the states the plant published while the controller was frozen (the recorder's
-    # receive times): ~300 when the host let the plant keep time, fewer on a loaded one
+    # the states the plant published while the controller was frozen (their publish
+    # times, the wall clock; the log times are the sim clock): ~300 when the host let the
+    # plant keep time, fewer on a loaded one
     t_stop, t_cont = suite.frozen
-    n_frozen = sum(t_stop <= t <= t_cont for tp, _, t, _ in bagio.open_raw(out).messages
+    n_frozen = sum(t_stop <= t <= t_cont
+                   for tp, _, _, _, t in bagio.open_raw(out, publish=True).messages
                    if tp == '/joint_states')
     assert n_frozen >= 20, n_frozen              # the plant went on while the controller slept
     bridged = most('safe_command_steps') + most('watchdog_steps')
