@@ -12,6 +12,10 @@
     L2: 0.8                 # m, Table 1
     dt: 0.001               # s, 1 kHz loop
     line_height: 1.0        # m, constrained task: L1 sin q1 + L2 sin(q1+q2) = 1 (106)
+    joints: ["joint1", "joint2"]  # the joints of q1, q2 by name (ros2_controllers style)
+    # stamps: state k is the one stamped k dt (the simulation); clock: the ROS clock, for an
+    # arm on its own clock (config/ros2_control.yaml; docs/nodes.md, "Driving a ros2_control arm")
+    time_base: "stamps"
 
 plant_node:
   ros__parameters:
@@ -157,6 +161,22 @@ controller_node:
     deadzone_minus_n: [55.7, 0.0]
     pid_omega: [500.0, 500.0]      # rad/s: triple pole at -Lambda1, the backstepping bandwidth
     pid_integral_limit: [200.0, 200.0]  # Nm, anti-windup clamp
+    # Driving an arm (docs/nodes.md): all off or not acting here, so lockstep equals
+    # simulate(); config/ros2_control.yaml sets them for an arm on ros2_control's topics
+    command_joints: ["joint1", "joint2"]  # the effort controller's joint order
+    state_qos: "reliable"       # reliable | best_effort
+    effort_limits: [0.0, 0.0]   # Nm, 0 = no output limit
+    effort_rate_limits: [0.0, 0.0]  # Nm/s, 0 = no torque-rate limit
+    approach_time: 0.0          # s, 0 = no smooth approach
+    safe_command: [0.0, 0.0]    # Nm sent on a fault, then inactive
+    state_timeout: 0.1          # s, time_base clock: no state this long is a fault
+    reference_timeout: 1.0      # s a state may wait for its reference
+    stamp_tolerance: 0.5        # s, time_base clock: |stamp - clock| beyond is rejected
+    period_tolerance: 0.5       # the state period must be within dt x (1 +- this)
+    position_min: [-1000.0, -1000.0]  # rad: state out of range below
+    position_max: [1000.0, 1000.0]    # rad: state out of range above
+    velocity_limits: [0.0, 0.0]  # rad/s, 0 = no check
+    max_tracking_error: 0.0      # rad, 0 = no check
 
 trajectory_node:
   ros__parameters:

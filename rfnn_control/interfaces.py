@@ -60,6 +60,12 @@ DIAGNOSTICS = '/plant/diagnostics'
 TRUE_SIGNALS = '/plant/true_signals'
 FREE_COORDINATE = '/plant/free_coordinate'
 PARAMETER_EVENTS = '/parameter_events'
+# time_base clock: the controller's reference time, which the trajectory node keeps ahead of
+REFERENCE_TIME = '/rfnn_controller/reference_time'
+# the standard aggregate topic (diagnostic_aggregator, rqt_robot_monitor): plant and controller
+ROS_DIAGNOSTICS = '/diagnostics'
+# global by ROS convention: a node in a namespace still uses these names as they are
+GLOBAL_TOPICS = ('/clock', ROS_DIAGNOSTICS, PARAMETER_EVENTS, '/tf', '/tf_static')
 # the robot model and its transforms (docs/visualization.md)
 ROBOT_DESCRIPTION = '/robot_description'
 TF = '/tf'
@@ -98,7 +104,8 @@ SUITE_TOPICS = (
 TOPICS = {t.name: t.msg_type for t in SUITE_TOPICS}
 OPTIONAL_TOPICS = {PARAMETER_EVENTS: 'rcl_interfaces/msg/ParameterEvent',
                    FREE_COORDINATE: 'sensor_msgs/msg/JointState'}
-QOS = {CLOCK: PER_STEP_QOS, JOINT_STATES: PER_STEP_QOS, COMMANDS: PER_STEP_QOS,
+QOS = {REFERENCE_TIME: LATCHED_QOS, ROS_DIAGNOSTICS: DIAGNOSTICS_QOS,
+       CLOCK: PER_STEP_QOS, JOINT_STATES: PER_STEP_QOS, COMMANDS: PER_STEP_QOS,
        SIGNALS: PER_STEP_QOS, TRUE_SIGNALS: PER_STEP_QOS, FREE_COORDINATE: PER_STEP_QOS,
        DIAGNOSTICS: DIAGNOSTICS_QOS}
 PLANT_TOPICS = (JOINT_STATES, CLOCK, TRUE_SIGNALS)
@@ -137,6 +144,17 @@ CONSTRAINED_TRUE_SIGNAL_UNITS = {'s_true': 'm', 'sd_true': 'm/s', 'z': 'm', 'Ff'
                                  'constraint_residual': 'm'}
 CONSTRAINED_TRUE_SIGNAL_NAMES = tuple(CONSTRAINED_TRUE_SIGNAL_UNITS)
 FREE_COORDINATE_NAME = 'line_x'
+
+
+def relative(topic: str) -> str:
+    """
+    Return the name a node uses for a contract topic: relative, so ``-r __ns:=/arm`` moves it.
+
+    The contract spells the names as they resolve in the root namespace (as a
+    recording lists them); the global ones (``GLOBAL_TOPICS``) stay absolute.
+    """
+    return topic if topic in GLOBAL_TOPICS else topic.lstrip('/')
+
 
 # -- time: step index <-> stamp ------------------------------------------------
 

@@ -100,3 +100,7 @@ def test_the_checker_sees_a_forbidden_import(tmp_path):
     finally:
         PACKAGE = saved
     assert 'rclpy' in found and 'rfnn_control.ros.common' in found
+
+
+def test_the_controller_node_s_logic_needs_no_rclpy():
+    assert violations(lambda n: in_layer(n, 'ros.controller'), is_ros) == []

@@ -206,7 +206,7 @@ def test_bad_states_are_ignored_and_permutations_reordered(ros):
            _state(0, ['joint1', 'joint2'], [0.1, 2.3], [math.inf, 0.0])]
     for m in bad:
         pub_js.publish(m)
-    spin_until(ex, lambda: ctrl.n_bad_states == 4)
+    spin_until(ex, lambda: ctrl.session.n_bad_states == 4)
     assert ctrl.n_commands == 0
     # names permuted: reordered by name; the command equals the core's
     pub_js.publish(_state(0, ['joint2', 'joint1'], [2.3549, -0.1403], [0.5, 0.25]))
@@ -214,15 +214,20 @@ def test_bad_states_are_ignored_and_permutations_reordered(ros):
     core = make_controller(P.load_config()['controller_node'])
     expected = core.update((-0.1403, 2.3549), (0.25, 0.5), sample(0.0))
     assert tuple(cmds[0].data) == tuple(expected)
-    # an old stamp is refused, not integrated into the controller's learning;
-    # the same stamp again (a waiting lockstep plant republishes) is ignored quietly
+    # an old stamp is not integrated into the controller's learning: it waits as a
+    # possible time jump back (answered only if its reference comes again; a stray never
+    # gets one) and the next state drops it; the same stamp again (a waiting lockstep
+    # plant re-sends it) is ignored quietly
     pub_js.publish(_state(1, ['joint1', 'joint2'], [-0.1403, 2.3549], [0.25, 0.5]))
     spin_until(ex, lambda: len(cmds) == 2)
     pub_js.publish(_state(0, ['joint1', 'joint2'], [0.1, 2.3], [0.0, 0.0]))
-    spin_until(ex, lambda: ctrl.n_bad_states == 5)
+    spin_until(ex, lambda: len(ctrl.session.pending) == 1)
     pub_js.publish(_state(1, ['joint1', 'joint2'], [0.1, 2.3], [0.0, 0.0]))
-    spin_until(ex, lambda: ctrl.n_duplicates == 1)
-    assert ctrl.n_bad_states == 5 and len(cmds) == 2
+    spin_until(ex, lambda: ctrl.session.n_duplicates == 1)
+    pub_js.publish(_state(2, ['joint1', 'joint2'], [-0.1403, 2.3549], [0.25, 0.5]))
+    spin_until(ex, lambda: len(cmds) == 3)
+    assert ctrl.session.n_bad_states == 4 and not ctrl.session.pending
+    assert ctrl.session.n_jumps == 0 and ctrl.session.last_k == 2
     destroy(ex, ctrl, tester)
 
 
@@ -299,7 +304,7 @@ def test_controller_behind_a_free_running_plant_answers_the_newest_state(ros):
     sample = make_reference(P.load_config()['trajectory_node']).sample
     for k in range(3):
         ctrl._on_state(_state(k, ['joint1', 'joint2'], [-0.14, 2.35], [0.0, 0.0]))
-    assert ctrl.n_commands == 0 and len(ctrl.pending) == 3     # no reference yet
+    assert ctrl.n_commands == 0 and len(ctrl.session.pending) == 3     # no reference yet
     tr = JointTrajectory(joint_names=['joint1', 'joint2'])
     for i in range(5):
         s = sample(i * 1e-3)
@@ -307,7 +312,7 @@ def test_controller_behind_a_free_running_plant_answers_the_newest_state(ros):
         p.time_from_start.nanosec = i * 1_000_000
         tr.points.append(p)
     ctrl._on_reference(tr)
-    assert ctrl.n_commands == 1 and ctrl.n_skipped == 2 and ctrl.last_k == 2
+    assert ctrl.n_commands == 1 and ctrl.session.n_skipped == 2 and ctrl.session.last_k == 2
     ctrl._on_state(_state(3, ['joint1', 'joint2'], [-0.14, 2.35], [0.0, 0.0]))
-    assert ctrl.n_commands == 2 and ctrl.n_skipped == 2      # one at a time: none skipped
+    assert ctrl.n_commands == 2 and ctrl.session.n_skipped == 2      # one at a time: none skipped
     ctrl.destroy_node()

@@ -185,9 +185,9 @@ def _controller_finite(ctrl):
 def test_fuzz_controller_state_handler(controller, nm, pos, vel, dk):
     ctrl = controller
     log = capture(ctrl, fresh=True)
-    k = max(ctrl.last_k + dk, 0)
+    k = max(ctrl.session.last_k + dk, 0)
     ctrl._on_reference(_reference_msg(k, 1))
-    bad, sent = ctrl.n_bad_states, len(ctrl.sent)
+    bad, sent = ctrl.session.n_bad_states, len(ctrl.sent)
     msg = JointState(name=nm, position=pos, velocity=vel)
     ifc.set_stamp(msg.header.stamp, k, 1_000_000)
     ctrl._on_state(msg)
@@ -196,15 +196,19 @@ def test_fuzz_controller_state_handler(controller, nm, pos, vel, dk):
         # accepted: exactly two distinct joints, finite, not absurd, a new stamp
         assert sorted(nm) == ['joint1', 'joint2'] and len(pos) == len(vel) == 2
         assert all(math.isfinite(v) and abs(v) < 1e6 for v in pos + vel)
-    elif ctrl.n_bad_states == bad:
+    elif ctrl.session.n_bad_states == bad and k < ctrl.session.last_k:
+        # behind the last answered state: it waits quietly (a time jump back is answered
+        # once its reference comes again; a stray never gets one)
+        assert ctrl.session.pending[-1][0] == k and not log.errors()
+    elif ctrl.session.n_bad_states == bad:
         # the state it already answered, again (a plant republishing): ignored quietly
-        assert k == ctrl.last_k and ctrl.n_duplicates > 0 and not log.errors()
+        assert k == ctrl.session.last_k and ctrl.session.n_duplicates > 0 and not log.errors()
         assert any('received again' in t for _, t in log.lines)
     else:
-        assert ctrl.n_bad_states == bad + 1
+        assert ctrl.session.n_bad_states == bad + 1
         errs = log.errors()
         assert len(errs) == 1 and errs[0].startswith(ifc.JOINT_STATES + ': ignored')
-    ctrl.pending.clear()
+    ctrl.session.pending.clear()
 
 
 @FUZZ
@@ -216,7 +220,7 @@ def test_fuzz_controller_reference_handler(controller, nm, pts, sec, nsec):
     """Garbled trajectories, references out of reach (absurd joint values)."""
     ctrl = controller
     log = capture(ctrl, fresh=True)
-    n_refs, bad = len(ctrl.refs), ctrl.n_bad_refs
+    n_refs, bad = len(ctrl.session.refs.points), ctrl.session.n_bad_refs
     tr = JointTrajectory(joint_names=nm)
     tr.header.stamp = Time(sec=sec, nanosec=nsec)
     for i, (q, qd, qdd) in enumerate(pts):
@@ -224,22 +228,22 @@ def test_fuzz_controller_reference_handler(controller, nm, pts, sec, nsec):
         p.time_from_start.nanosec = i * 1_000_000
         tr.points.append(p)
     ctrl._on_reference(tr)
-    if ctrl.n_bad_refs == bad + 1:
+    if ctrl.session.n_bad_refs == bad + 1:
         errs = log.errors()
         assert len(errs) == 1 and errs[0].startswith(ifc.TRAJECTORY + ': ignored')
-        assert len(ctrl.refs) == n_refs
+        assert len(ctrl.session.refs.points) == n_refs
     # whatever was stored, a state meeting it never lets a NaN in
-    for k in list(ctrl.refs)[-2:]:
-        ctrl.last_k = k - 1
+    for k in list(ctrl.session.refs.points)[-2:]:
+        ctrl.session.last_k = k - 1
         msg = JointState(name=['joint1', 'joint2'], position=[-0.14, 2.35], velocity=[0.0, 0.0])
         ifc.set_stamp(msg.header.stamp, k, 1_000_000)
         ctrl._on_state(msg)
     assert _controller_finite(ctrl)
     for e in log.errors():
         assert e.startswith((ifc.TRAJECTORY, ifc.JOINT_STATES)), e
-    ctrl.refs.clear()
-    ctrl.pending.clear()
-    ctrl.last_k = -1
+    ctrl.session.refs.points.clear()
+    ctrl.session.pending.clear()
+    ctrl.session.last_k = -1
 
 
 @settings(FUZZ, max_examples=40)      # a node per example: fewer
@@ -319,44 +323,46 @@ def test_fuzz_controller_takes_garbled_state_bytes(controller, blob, cut):
     """The controller takes /joint_states raw: bad bytes are named and ignored, never raised."""
     ctrl = controller
     log = capture(ctrl, fresh=True)
-    k = ctrl.last_k + 1
+    k = ctrl.session.last_k + 1
     for raw in (blob, _valid_state_bytes(k)[:-cut]):
-        bad, sent = ctrl.n_bad_states, len(ctrl.sent)
+        bad, sent = ctrl.session.n_bad_states, len(ctrl.sent)
         ctrl._on_state_cdr(raw)
         assert _controller_finite(ctrl) and len(ctrl.sent) == sent
-        assert ctrl.n_bad_states == bad + 1 or ctrl.pending or ctrl.n_duplicates
+        s = ctrl.session
+        assert s.n_bad_states == bad + 1 or s.pending or s.n_duplicates
         assert all(e.startswith(ifc.JOINT_STATES + ': ignored') for e in log.errors())
-        ctrl.pending.clear()
+        ctrl.session.pending.clear()
     assert any('bytes that are not a JointState' in e for e in log.errors())
 
 
 @pytest.mark.parametrize('names', [('joint1', 'joint2'), ('joint2', 'joint1')])
 def test_controller_answers_state_bytes_of_the_plant_layout_and_of_another(controller, names):
     ctrl = controller
-    k = ctrl.last_k + 1
+    k = ctrl.session.last_k + 1
     ctrl._on_reference(_reference_msg(k, 1))
     sent = len(ctrl.sent)
     ctrl._on_state_cdr(_valid_state_bytes(k, names))
-    assert len(ctrl.sent) == sent + 1 and ctrl.last_k == k and _controller_finite(ctrl)
+    assert len(ctrl.sent) == sent + 1 and ctrl.session.last_k == k and _controller_finite(ctrl)
 
 
 def test_controller_reference_bytes_give_what_the_message_gives(controller):
     """A chunk gathered at fixed offsets holds the same samples as the deserialised one."""
     ctrl = controller
-    k0 = ctrl.last_k + 1000
+    k0 = ctrl.session.last_k + 1000
     msg = _reference_msg(k0, 100)
-    ctrl.refs.clear()
+    ctrl.session.refs.points.clear()
     ctrl._on_reference(msg)
-    by_message = dict(ctrl.refs)
-    ctrl.refs.clear()
+    by_message = dict(ctrl.session.refs.points)
+    ctrl.session.refs.points.clear()
     ctrl._on_reference_cdr(serialize_message(msg)[:cdr_size(msg)])
-    assert ctrl.refs == by_message and len(by_message) == 100
-    assert all(type(v) is float for s in ctrl.refs.values() for v in (*s.q, *s.qd, *s.qdd))
-    ctrl.refs.clear()
+    assert ctrl.session.refs.points == by_message and len(by_message) == 100
+    assert all(type(v) is float for s in ctrl.session.refs.points.values()
+               for v in (*s.q, *s.qd, *s.qdd))
+    ctrl.session.refs.points.clear()
     msg.points[5].accelerations[1] = math.nan          # the fast path checks too
-    bad = ctrl.n_bad_refs
+    bad = ctrl.session.n_bad_refs
     ctrl._on_reference_cdr(serialize_message(msg)[:cdr_size(msg)])
-    assert ctrl.n_bad_refs == bad + 1 and not ctrl.refs
+    assert ctrl.session.n_bad_refs == bad + 1 and not ctrl.session.refs.points
 
 
 @FUZZ
@@ -364,11 +370,11 @@ def test_controller_reference_bytes_give_what_the_message_gives(controller):
 def test_fuzz_controller_takes_garbled_reference_bytes(controller, blob):
     ctrl = controller
     log = capture(ctrl, fresh=True)
-    bad = ctrl.n_bad_refs
+    bad = ctrl.session.n_bad_refs
     ctrl._on_reference_cdr(blob)
-    assert ctrl.n_bad_refs in (bad, bad + 1)
+    assert ctrl.session.n_bad_refs in (bad, bad + 1)
     assert all(e.startswith(ifc.TRAJECTORY + ': ignored') for e in log.errors())
-    ctrl.refs.clear()
+    ctrl.session.refs.points.clear()
 
 
 def test_controller_answers_a_fresh_state_at_once_and_a_queued_one_after_the_drain(controller):
@@ -376,25 +382,26 @@ def test_controller_answers_a_fresh_state_at_once_and_a_queued_one_after_the_dra
     ctrl = controller
     ctrl.loop.taking = True            # as inside RealtimeExecutor._take
     try:
-        k = ctrl.last_k + 1
+        k = ctrl.session.last_k + 1
         ctrl._on_reference(_reference_msg(k, 3))
         sent = len(ctrl.sent)
         ctrl._on_state_cdr(_valid_state_bytes(k), {'source_timestamp': time.time_ns()})
-        assert len(ctrl.sent) == sent + 1 and ctrl.last_k == k       # at once
+        assert len(ctrl.sent) == sent + 1 and ctrl.session.last_k == k       # at once
         # behind a stalled plant or controller: old states wait for the drain (newest only)
         old = time.time_ns() - 20_000_000
         ctrl._on_state_cdr(_valid_state_bytes(k + 1), {'source_timestamp': old})
         ctrl._on_state_cdr(_valid_state_bytes(k + 2), {'source_timestamp': time.time_ns()})
-        assert len(ctrl.sent) == sent + 1 and len(ctrl.pending) == 2   # fresh, but not alone
+        # fresh, but not alone
+        assert len(ctrl.sent) == sent + 1 and len(ctrl.session.pending) == 2
         ctrl._on_state_cdr(_valid_state_bytes(k + 3), {})              # no source time: waits
     finally:
         ctrl.loop.taking = False
     ctrl._process()                                                    # the end of the take
     # the newest state with its reference is answered; k + 3 waits for its reference
-    assert len(ctrl.sent) == sent + 2 and ctrl.last_k == k + 2
-    assert [p[0] for p in ctrl.pending] == [k + 3]
-    ctrl.pending.clear()
-    ctrl.refs.clear()
+    assert len(ctrl.sent) == sent + 2 and ctrl.session.last_k == k + 2
+    assert [p[0] for p in ctrl.session.pending] == [k + 3]
+    ctrl.session.pending.clear()
+    ctrl.session.refs.points.clear()
 
 
 @FUZZ

@@ -2,9 +2,13 @@
 urdf/rfnn_arm.urdf against core.dynamics, through an independent robotics library.
 
 Pinocchio (the ``pin`` wheel) builds M(q), C(q, q̇)q̇ and G(q) of (93) from
-the URDF alone; they must equal dynamics.py's to 1e-9 at random states.
+the URDF alone. The URDF's masses are balls of positive inertia I1, I2 where
+(93) has points: Pinocchio's M must be (93)'s plus exactly I1 + I2 in M11 and
+I2 elsewhere (to 1e-9), so within I1 + I2 = 0.1 % of M11 of (93)'s; C and G
+must equal dynamics.py's to 1e-9 at random states.
 """
 from pathlib import Path
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pinocchio as pin
@@ -57,12 +61,19 @@ def test_joints_frames_and_limits():
 def test_pinocchio_dynamics_equal_dynamics_py(config):
     """M(q), C(q, q̇)q̇ and G(q) of (93) from the URDF (rnea, crba) equal dynamics.py's."""
     p = arm(config)
-    model, data = pinocchio_model(urdf_from_config(config), p.g)
+    text = urdf_from_config(config)
+    model, data = pinocchio_model(text, p.g)
+    # the balls' inertia about the joint axis (y), read from the URDF itself
+    i1, i2 = (float(ET.fromstring(text).find(f"link[@name='{n}']/inertial/inertia").get('iyy'))
+              for n in ('link1', 'link2'))
+    assert i1 > 0 and i2 > 0
     for q, qd in states():
         m11, m12, m22 = D.mass_matrix(p, q[1])
+        M93 = np.array([[m11, m12], [m12, m22]])
         M = pin.crba(model, data, q)
         M = np.triu(M) + np.triu(M, 1).T      # crba fills the upper triangle
-        np.testing.assert_allclose(M, [[m11, m12], [m12, m22]], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(M, M93 + [[i1 + i2, i2], [i2, i2]], rtol=0, atol=1e-9)
+        np.testing.assert_array_less(np.abs(M - M93), i1 + i2 + 1e-12)
         G = pin.computeGeneralizedGravity(model, data, q)
         np.testing.assert_allclose(G, D.gravity(p, q[0], q[1]), rtol=0, atol=1e-9)
         Cqd = pin.nonLinearEffects(model, data, q, qd) - G
@@ -70,8 +81,7 @@ def test_pinocchio_dynamics_equal_dynamics_py(config):
         # the whole inverse dynamics: τ = M q̈ + C q̇ + G at a random q̈
         qdd = np.array([qd[1], -qd[0]])
         tau = pin.rnea(model, data, q, qd, qdd)
-        np.testing.assert_allclose(tau, np.array([[m11, m12], [m12, m22]]) @ qdd + Cqd + G,
-                                   rtol=0, atol=1e-9)
+        np.testing.assert_allclose(tau, M @ qdd + Cqd + G, rtol=0, atol=1e-9)
 
 
 def test_tool0_is_forward_kinematics():
@@ -100,6 +110,26 @@ def test_tool0_is_forward_kinematics():
 def test_bad_urdf_is_named(text, what):
     with pytest.raises(UrdfError, match=what):
         parse_chain(text)
+
+
+def test_ros2_control_block_declares_effort_commands_and_the_states():
+    root = ET.fromstring(URDF.read_text())
+    block = root.find('ros2_control')
+    assert block is not None and block.find('hardware/plugin').text
+    joints = block.findall('joint')
+    assert [j.get('name') for j in joints] == list(JOINT_NAMES)
+    for j in joints:
+        assert [c.get('name') for c in j.findall('command_interface')] == ['effort']
+        assert [s.get('name') for s in j.findall('state_interface')] == [
+            'position', 'velocity', 'effort']
+
+
+def test_urdf_names_the_joints_of_the_joints_parameter():
+    text = urdf_from_config(load_config(overrides={'plant_node': {'joints': ['sh', 'el']}}))
+    model, _ = pinocchio_model(text, 9.81)
+    assert list(model.names)[1:] == ['sh', 'el']
+    assert [j.get('name') for j in ET.fromstring(text).findall('ros2_control/joint')] == [
+        'sh', 'el']
 
 
 def test_urdf_text_is_valid_for_other_parameters():

@@ -24,10 +24,11 @@
   </joint>
   <link name="link1">
     <inertial>
-      <!-- point mass at the link end, as in (93): no rotational inertia -->
+      <!-- the point mass of (93) at the link end, as a solid ball of the drawn radius
+           (2/5 m r^2): M(q) exceeds (93)'s by these inertias only -->
       <origin xyz="1.0 0.0 0.0" rpy="0 0 0"/>
       <mass value="3.5"/>
-      <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>
+      <inertia ixx="0.0035000000000000005" ixy="0" ixz="0" iyy="0.0035000000000000005" iyz="0" izz="0.0035000000000000005"/>
     </inertial>
     <visual>
       <origin xyz="0.5 0.0 0.0" rpy="0 1.5707963267948966 0"/>
@@ -50,10 +51,11 @@
   </joint>
   <link name="link2">
     <inertial>
-      <!-- point mass at the link end, as in (93): no rotational inertia -->
+      <!-- the point mass of (93) at the link end, as a solid ball of the drawn radius
+           (2/5 m r^2): M(q) exceeds (93)'s by these inertias only -->
       <origin xyz="0.8 0.0 0.0" rpy="0 0 0"/>
       <mass value="0.75"/>
-      <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/>
+      <inertia ixx="0.00048000000000000007" ixy="0" ixz="0" iyy="0.00048000000000000007" iyz="0" izz="0.00048000000000000007"/>
     </inertial>
     <visual>
       <origin xyz="0.4 0.0 0.0" rpy="0 1.5707963267948966 0"/>
@@ -72,4 +74,31 @@
     <origin xyz="0.8 0.0 0.0" rpy="0 0 0"/>
   </joint>
   <link name="tool0"/>
+  <!-- ros2_control: joint_state_broadcaster reads the states, a
+       JointGroupEffortController writes the efforts (config/ros2_control/controllers.yaml;
+       docs/nodes.md). The mock hardware only checks the wiring: put the arm's plugin (or a
+       simulator's) here -->
+  <ros2_control name="rfnn_arm" type="system">
+    <hardware>
+      <plugin>mock_components/GenericSystem</plugin>
+    </hardware>
+    <joint name="joint1">
+      <command_interface name="effort">
+        <param name="min">-10000.0</param>
+        <param name="max">10000.0</param>
+      </command_interface>
+      <state_interface name="position"/>
+      <state_interface name="velocity"/>
+      <state_interface name="effort"/>
+    </joint>
+    <joint name="joint2">
+      <command_interface name="effort">
+        <param name="min">-10000.0</param>
+        <param name="max">10000.0</param>
+      </command_interface>
+      <state_interface name="position"/>
+      <state_interface name="velocity"/>
+      <state_interface name="effort"/>
+    </joint>
+  </ros2_control>
 </robot>

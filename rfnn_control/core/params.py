@@ -42,6 +42,8 @@ VELOCITY_ESTIMATES = ('true', 'difference', 'filtered')
 FRICTION_MODELS = ('lugre', 'elasto_plastic', 'elasto_plastic_constant_alpha', 'none')
 REFERENCES = ('circle', 'line')
 TASKS = ('free', 'constrained')
+TIME_BASES = ('stamps', 'clock')                 # docs/nodes.md, "Time base"
+STATE_QOS = ('reliable', 'best_effort')
 WATCHDOG_ACTIONS = ('torque', 'hold', 'brake')   # core/drive.py
 
 
@@ -58,8 +60,9 @@ class Spec:
     """
     What one parameter may hold, what it means and when it may change.
 
-    ``kind`` is "float", "int", "bool", "str" or "floats" (a list of
-    ``length`` numbers, each in the range); ``low``/``high`` bound numbers
+    ``kind`` is "float", "int", "bool", "str", "floats" (a list of
+    ``length`` numbers, each in the range) or "strs" (a list of ``length``
+    distinct non-empty names); ``low``/``high`` bound numbers
     (``low_open``: the value must be > low); ``choices`` lists a string's
     allowed values; ``read_only`` is False only for parameters a running node
     applies (``live``).
@@ -108,7 +111,7 @@ class Spec:
         """
         if self.choices:
             return ', '.join(self.choices)
-        if self.kind in ('bool', 'str'):
+        if self.kind in ('bool', 'str', 'strs'):
             return ''
         lo = '(' if self.low_open or self.low == -math.inf else '['
         hi = ')' if self.high == math.inf else ']'
@@ -127,6 +130,8 @@ class Spec:
         """
         if self.kind == 'floats':
             return f'double_array[{self.length}]'
+        if self.kind == 'strs':
+            return f'string_array[{self.length}]'
         return {'float': 'double', 'int': 'integer', 'bool': 'bool', 'str': 'string'}[self.kind]
 
     def describe(self) -> str:
@@ -145,6 +150,8 @@ class Spec:
             return 'true or false'
         if self.kind == 'floats':
             return f'{self.length} numbers, each in {self.range_text()}'
+        if self.kind == 'strs':
+            return f'{self.length} distinct non-empty names'
         article = 'an integer' if self.kind == 'int' else 'a float'
         return f'{article} in {self.range_text()}'
 
@@ -169,6 +176,10 @@ def _choice(*choices: str) -> Spec:
     return Spec('str', choices=choices)
 
 
+def _names(n: int) -> Spec:
+    return Spec('strs', n)
+
+
 BOOL = Spec('bool')
 
 
@@ -186,7 +197,17 @@ _COMMON = {
     'line_height': _pos().doc(
         'm', 'Constrained task: height of the line the end effector slides on, '
              'L1 sin q1 + L2 sin(q1 + q2) = line_height (106).'),
+    'joints': _names(2).doc(
+        '', 'Names of the joints of q1 and q2 (ros2_controllers style): the plant publishes '
+            'them, the controller picks them by name from any /joint_states, the reference '
+            'names them.'),
 }
+
+_TIME_BASE = _choice(*TIME_BASES).doc(
+    '', 'stamps: the state stamped k dt is step k and its reference is the point stamped k dt '
+        '(the simulation; lockstep equals simulate()); clock: the ROS clock (use_sim_time or '
+        'wall), the reference starting at the first state after activation (an arm on its own '
+        'clock, e.g. ros2_control).')
 
 _PLANT = {
     **_COMMON,
@@ -429,6 +450,48 @@ _CONTROLLER = {
                  'inertia J = M_ii(q_d).'),
     'pid_integral_limit': _nonneg(2).doc(
         'Nm', 'PID_FF: anti-windup clamp of the integral torque |K_i int y1| per joint.'),
+    # driving an arm on ros2_control's topics (docs/nodes.md): time base, limits, faults
+    'time_base': _TIME_BASE,
+    'command_joints': _names(2).doc(
+        '', 'Joint order of the command array: the joints parameter of the '
+            'JointGroupEffortController the commands go to, a permutation of joints.'),
+    'state_qos': _choice(*STATE_QOS).doc(
+        '', 'Reliability of the /joint_states subscription: reliable, or best_effort (also '
+            'takes best-effort publishers; lockstep needs reliable).'),
+    'effort_limits': _nonneg(2).doc(
+        'Nm', 'Output limit |tau_d_i| <= effort_limits_i of the command, per joint (0 = '
+              'none); saturated commands are counted in /diagnostics.'),
+    'effort_rate_limits': _nonneg(2).doc(
+        'Nm/s', 'Torque-rate limit of the command: |tau_d - tau_d_prev| <= limit x the time '
+                'between the two states, per joint (0 = none).'),
+    'approach_time': _nonneg().doc(
+        's', 'Smooth approach: for this long after the reference starts, the tracked '
+             "reference blends from the arm's measured state to the trajectory (quintic, "
+             'zero acceleration at the start; 0 = none).'),
+    'safe_command': _in(-1e4, 1e4, 2).doc(
+        'Nm', 'Joint torques (joints order) sent on a fault before the controller goes '
+              'inactive: the effort controller holds the last command it got.'),
+    'state_timeout': _nonneg().doc(
+        's', 'time_base clock: no valid state for this long (ROS time) after activation or '
+             'since the last one is a fault (0 = no check).'),
+    'reference_timeout': _nonneg().doc(
+        's', 'A state waiting this long (ROS time) for its reference: time_base clock faults, '
+             'stamps reports it (0 = no check).'),
+    'stamp_tolerance': _pos().doc(
+        's', 'time_base clock: a state stamped further than this from the controller clock '
+             'is rejected (another clock; use_sim_time?).'),
+    'period_tolerance': _nonneg().doc(
+        '', 'The median period of the received states must lie within dt x (1 +- this), else '
+            'the controller faults (0 = no check).'),
+    'position_min': _in(-1e3, 1e3, 2).doc(
+        'rad', 'A measured q_i below this is a fault (state out of range).'),
+    'position_max': _in(-1e3, 1e3, 2).doc(
+        'rad', 'A measured q_i above this is a fault (state out of range).'),
+    'velocity_limits': _nonneg(2).doc(
+        'rad/s', 'A measured |dq_i/dt| above this is a fault (0 = none).'),
+    'max_tracking_error': _nonneg().doc(
+        'rad', 'A tracking error |y1_i| = |q_d - q| above this on a joint is a fault (0 = '
+               'none).'),
 }
 
 _TRAJECTORY = {
@@ -446,6 +509,7 @@ _TRAJECTORY = {
         'rad', 'Phase: p = start + (end - start)(1 - cos(2 pi t/period + phase))/2.'),
     'horizon': _int(1, 100000).doc(
         'points', 'Points (dt apart) per published trajectory message.'),
+    'time_base': _TIME_BASE,
 }
 
 SCHEMAS = {'plant_node': _PLANT, 'controller_node': _CONTROLLER, 'trajectory_node': _TRAJECTORY}
@@ -489,6 +553,11 @@ def _within_limit(p: dict) -> bool:
     return all(abs(v) <= p['effort_limit'] for v in p['safe_command'])
 
 
+def _within_limits(p: dict) -> bool:
+    pairs = zip(p['safe_command'], p['effort_limits'])
+    return all(lim == 0.0 or abs(v) <= lim for v, lim in pairs)
+
+
 CROSS_CHECKS = (
     CrossCheck('plant_node', ('safe_command', 'effort_limit'),
                'each |safe_command_i| <= effort_limit', _within_limit),
@@ -500,6 +569,14 @@ CROSS_CHECKS = (
     CrossCheck('plant_node', ('velocity_filter_hz', 'dt'),
                'velocity_filter_hz < the Nyquist frequency 1/(2 dt)',
                lambda p: p['velocity_filter_hz'] < 0.5 / p['dt']),
+    CrossCheck('controller_node', ('command_joints', 'joints'),
+               'command_joints holds the names of joints, in any order',
+               lambda p: sorted(p['command_joints']) == sorted(p['joints'])),
+    CrossCheck('controller_node', ('safe_command', 'effort_limits'),
+               'each |safe_command_i| <= effort_limits_i (where a limit is set)', _within_limits),
+    CrossCheck('controller_node', ('position_min', 'position_max'),
+               'position_min_i < position_max_i',
+               lambda p: all(a < b for a, b in zip(p['position_min'], p['position_max']))),
 )
 
 
@@ -562,6 +639,15 @@ def check(node: str, name: str, value):
         if not isinstance(value, bool):
             raise bad('not a boolean')
         return value
+    if spec.kind == 'strs':
+        if isinstance(value, (str, bytes)) or not hasattr(value, '__len__') or not all(
+                isinstance(v, str) and v for v in value):
+            raise bad('not a list of non-empty names')
+        if len(value) != spec.length:
+            raise bad(f'length {len(value)}, expected {spec.length}')
+        if len(set(value)) != len(value):
+            raise bad('a name repeats')
+        return list(value)
     if spec.kind == 'floats':
         if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
             raise bad('not a list of numbers')

@@ -14,6 +14,7 @@ import numpy as np
 from .controllers import make_controller
 from .params import load_cases, load_config
 from .plant import ArmPlant
+from .shaping import Shaping
 from .trajectories import make_reference
 
 STATE_NAMES = ('q_1', 'q_2', 'qd_1', 'qd_2')
@@ -146,8 +147,10 @@ def run(config: dict, duration: float, case: str = 'I', progress=None,
     Step plant and controller in lockstep for ``duration`` s and log every signal.
 
     Row k holds the state at t_k, the plant's true signals at t_k, the reference
-    sample at t_k, the controller's signals of the command it computed from them,
-    and the torque that command produced over [t_k, t_{k+1}] after the deadzone.
+    sample at t_k (through controller_node's approach, ``core.shaping``), the
+    controller's signals of the command it computed from them, and the torque
+    that command (within the output limits) produced over [t_k, t_{k+1}] after
+    the deadzone.
     A run stops early (``diverged``) when |q_d − q| exceeds ``divergence_limit``
     rad or the plant cannot go on (non-finite state, pushed off its workspace).
 
@@ -171,16 +174,18 @@ def run(config: dict, duration: float, case: str = 'I', progress=None,
 
     """
     plant, ctrl, ref = build(config, case)
+    # the approach and output limits of controller_node (off in config/paper.yaml)
+    shaping = Shaping(config['controller_node'])
     dt = config['plant_node']['dt']
     n = int(round(duration / dt))
     rows, diverged = [], False
     for k in range(n + 1):
         q1, q2, v1, v2 = plant.joint_state()
-        r = ref.sample(k * dt)
+        r = shaping.reference(k * dt, ref.sample(k * dt), (q1, q2), (v1, v2))
         true = plant.true_signals()
-        tau_d = ctrl.update((q1, q2), (v1, v2), r,
-                            plant.friction_torque() if ctrl.needs_true_friction else None,
-                            plant.applied)
+        tau_d = shaping.limit(ctrl.update((q1, q2), (v1, v2), r,
+                                          plant.friction_torque() if ctrl.needs_true_friction
+                                          else None, plant.applied), dt)
         if k < n:
             try:
                 plant.step(tau_d)

@@ -1,42 +1,52 @@
 """
 controller_node: PD or backstepping + RFNN (parameter ``controller``), a managed node.
 
-Answers each state of /joint_states with one command on
-/effort_controller/commands and one /rfnn_controller/signals, computed once
-both state k and the reference point of /reference/joint_trajectory for t_k
-are here, so transport timing never changes a run. Lifecycle
-(docs/nodes.md): configure validates the parameters and builds the
+Answers the states of joint_states (any JointState: its joints picked by the
+names of ``joints``) with a command on effort_controller/commands (in
+``command_joints`` order, as a ros2_control JointGroupEffortController takes
+it) and the controller's signals on rfnn_controller/signals. With
+``time_base: stamps`` (the simulation) state k is answered once the
+reference point of reference/joint_trajectory for t_k is here, so transport
+timing never changes a run; with ``time_base: clock`` it runs on its ROS clock
+from the arm's position (docs/nodes.md). A fault sends ``safe_command`` and
+deactivates. Lifecycle: configure validates the parameters and builds the
 controller, activate subscribes and answers, deactivate stops answering,
-cleanup drops the controller.
+cleanup drops the controller, shutdown ends the process.
+
+The logic is rclpy-free in ``rfnn_control.ros.controller`` (the session) and
+``rfnn_control.core`` (joints, shaping, supervision); this module translates.
 """
 from __future__ import annotations
 
-import math
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import TransitionCallbackReturn
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
+from .controller.references import NO_XY
+from .controller.session import ControllerSession
 from .executor import NodeLoop
 from .graph import publishers_seen
 from .parameters import declare_parameters
-from .qos import reference_qos, STATE_QOS
+from .qos import DIAG_QOS, LATCHED_QOS, reference_qos, STATE_QOS, state_qos
 from .runtime import ACK_TIMEOUT, freeze_heap, run_node, StartupError, thaw_heap
 from .serialization import CdrTemplate, darray, deserialize, finite, TrajectoryCdr
 from .throttle import Throttle
 from ..core import params as P
-from ..core.command_path import LearningGate
 from ..core.simulation import make_task_controller
 from ..core.trajectories import ReferenceSample
-from ..interfaces import (COMMANDS, FREE_COORDINATE, JOINT_NAMES, JOINT_STATES, SIGNALS,
-                          step_ns, step_of, step_of_ns, TRAJECTORY)
+from ..interfaces import (COMMANDS, FREE_COORDINATE, JOINT_STATES, REFERENCE_TIME, relative,
+                          ROS_DIAGNOSTICS, SIGNALS, step_ns, step_of, step_of_ns, TRAJECTORY)
 
-NO_XY = (math.nan, math.nan)   # the controller does not use the Cartesian point
+WATCH_PERIOD = 0.01  # s (wall) between two looks at the fault rules that time alone reveals
 TASK_GRACE = 1.0     # s (wall) to discover a constrained plant's free coordinate publisher
 FRESH_STEPS = 0.5    # a state sent less than this many steps ago is answered at once
 IN_PROCESS_ONLY = {'IDEAL': "controller 'IDEAL' uses the plant's true model, friction state and "
@@ -87,36 +97,43 @@ class ControllerNode(LifecycleNode):
         self.cfg = declare_parameters(self, 'controller_node', on_change=self._on_params)
         self.dt_ns = step_ns(self.cfg['dt'])
         self.transition_error = None   # why the last transition failed
-        self.ctrl = None
-        self.pub_cmd = self.pub_sig = None
+        self.session = None
+        self.pub_cmd = self.pub_sig = self.pub_time = self.pub_diag = None
         self.sub_js = self.sub_ref = None
         self.active = False
+        self._deactivate = False       # a fault asks for the inactive state
         self.loop = NodeLoop(self)
         # spinning: buffer every message that is ready, then answer once (a
         # direct call answers at once). A controller woken from a stall finds
         # hundreds of queued states; it answers the newest only (docs/nodes.md)
         self.loop.on_taken = self._process
         self.loop.every(1.0, self._check)
-        self._reset()
+        self.loop.every(WATCH_PERIOD, self._watch)
+        self.task_mismatch = None
+        self._first_state_mono = None
+        self._fresh = False       # the state being taken was sent < FRESH_STEPS steps ago
         self.get_logger().info('unconfigured: configure and activate through ~/change_state '
                                '(rfnn sim does), or start with --autostart')
 
     def _on_params(self, cfg):
         self.cfg = cfg
 
-    def _reset(self):
-        self.refs = {}        # k -> ReferenceSample
-        # states waiting for their reference: (k, q, qd, (sec, nanosec), effort)
-        self.pending = []
-        self.last_k = -1      # last state a command was computed for
-        self.n_commands = 0
-        self.n_bad_states = 0
-        self.n_bad_refs = 0
-        self.n_skipped = 0
-        self.n_duplicates = 0
-        self.task_mismatch = None
-        self._first_state_mono = None
-        self._fresh = False       # the state being taken was sent < FRESH_STEPS steps ago
+    @property
+    def ctrl(self):
+        """Return the core controller answering now (None unless configured)."""
+        return None if self.session is None else self.session.ctrl
+
+    @property
+    def n_commands(self) -> int:
+        """Return how many commands were sent since configure."""
+        return 0 if self.session is None else self.session.n_commands
+
+    def _now(self) -> int:
+        # time_base clock: the ROS clock (use_sim_time or wall); stamps: the plant owns
+        # time (a lockstep plant's /clock stops while it waits), so waits are wall time
+        if self.cfg['time_base'] == 'clock':
+            return self.get_clock().now().nanoseconds
+        return time.monotonic_ns()
 
     # -- lifecycle --------------------------------------------------------------------
     def _fail(self, transition: str, why) -> TransitionCallbackReturn:
@@ -138,45 +155,67 @@ class ControllerNode(LifecycleNode):
             make_task_controller(cfg).update(
                 (-0.14, 2.35), (0.0, 0.0),
                 ReferenceSample((-0.14, 2.35), (0.0, 0.0), (0.0, 0.0), NO_XY))
+            built = [ctrl]
+            session = ControllerSession(
+                cfg, lambda: built.pop() if built else make_task_controller(cfg), self,
+                self.resolve_topic_name(relative(JOINT_STATES)))
         except (P.ParameterError, StartupError, ValueError) as exc:
             return self._fail('configure', exc)
-        self.cfg, self.ctrl = cfg, ctrl
+        self.cfg, self.session = cfg, session
         self.dt_ns = step_ns(cfg['dt'])
-        self.gate = LearningGate(cfg['learning_max_gap'], cfg['learning_pause'])
-        self.pub_cmd = self.create_lifecycle_publisher(Float64MultiArray, COMMANDS, STATE_QOS)
-        self.pub_sig = self.create_lifecycle_publisher(JointState, SIGNALS, STATE_QOS)
+        self.pub_cmd = self.create_lifecycle_publisher(Float64MultiArray, relative(COMMANDS),
+                                                       STATE_QOS)
+        self.pub_sig = self.create_lifecycle_publisher(JointState, relative(SIGNALS), STATE_QOS)
+        self.pub_time = self.create_lifecycle_publisher(Clock, relative(REFERENCE_TIME),
+                                                        LATCHED_QOS)
+        # a plain publisher: an inactive (faulted) controller still says why
+        self.pub_diag = self.create_publisher(DiagnosticArray, ROS_DIAGNOSTICS, DIAG_QOS)
         cmd = Float64MultiArray()
         cmd.data = darray(2)
         sig = JointState()
-        sig.name = list(ctrl.signal_names)
-        sig.position = darray(len(ctrl.signal_names))
+        sig.name = list(session.ctrl.signal_names)
+        sig.position = darray(len(sig.name))
         # published as patched CDR bytes (serialization.CdrTemplate)
         self._cmd_cdr = CdrTemplate(cmd, ('data',), None)
         self._sig_cdr = CdrTemplate(sig, ('position',))
-        self._traj_cdr = TrajectoryCdr(JOINT_NAMES)
-        self._reset()
+        self._traj_cdr = TrajectoryCdr(cfg['joints'])
         freeze_heap()              # the controller lives for the run: out of the collector's way
         self.get_logger().info(f"configured: controller {cfg['controller']}, task "
-                               f"{cfg['task']}, seed {cfg['seed']}")
+                               f"{cfg['task']}, seed {cfg['seed']}, time_base "
+                               f"{cfg['time_base']}, joints {cfg['joints']} (commands in "
+                               f"the order {cfg['command_joints']})")
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state) -> TransitionCallbackReturn:
         """Subscribe to the states and the reference; answer from now on."""
-        self.pending.clear()
+        ret = super().on_activate(state)      # enables the lifecycle publishers
         self._first_state_mono = None
         self.task_mismatch = None
+        self._deactivate = False
+        self.session.activate(self._now())
         # taken raw and decoded by the bag's fast decoder (serialization.deserialize)
-        self.sub_js = self.create_subscription(JointState, JOINT_STATES, self._on_state_cdr,
-                                               STATE_QOS, raw=True)
+        events = SubscriptionEventCallbacks(incompatible_qos=self._incompatible_qos)
+        self.sub_js = self.create_subscription(JointState, relative(JOINT_STATES),
+                                               self._on_state_cdr,
+                                               state_qos(self.cfg['state_qos']), raw=True,
+                                               event_callbacks=events)
         # raw too: a chunk of the trajectory node's layout is gathered at computed offsets
-        self.sub_ref = self.create_subscription(JointTrajectory, TRAJECTORY,
+        self.sub_ref = self.create_subscription(JointTrajectory, relative(TRAJECTORY),
                                                 self._on_reference_cdr, reference_qos(10),
                                                 raw=True)
         self.loop.add_subscription(self.sub_js, with_info=True)
         self.loop.add_subscription(self.sub_ref)
         self.active = True
         self.get_logger().info('active: answering states')
-        return super().on_activate(state)
+        return ret
+
+    def _incompatible_qos(self, info):
+        self.throttle('error', 'qos', f'{self.session.topic}: a publisher offers a QoS '
+                                      f'this subscription cannot match (policy '
+                                      f'{info.last_policy_kind.name}; state_qos is '
+                                      f"{self.cfg['state_qos']}): nothing is received from "
+                                      'it; a best-effort publisher needs state_qos: '
+                                      'best_effort')
 
     def _unsubscribe(self):
         for sub in (self.sub_js, self.sub_ref):
@@ -185,21 +224,26 @@ class ControllerNode(LifecycleNode):
                 self.destroy_subscription(sub)
         self.sub_js = self.sub_ref = None
         self.active = False
-        self.pending.clear()
+        if self.session is not None:
+            self.session.pending = []
 
     def on_deactivate(self, state) -> TransitionCallbackReturn:
         """Stop answering: unsubscribe, publish nothing more."""
         self._unsubscribe()
+        self._deactivate = False
         self.get_logger().info(f'inactive: no more commands ({self.n_commands} sent)')
+        self._diagnostics()
         return super().on_deactivate(state)
 
     def _drop(self):
         self._unsubscribe()
-        for pub in (self.pub_cmd, self.pub_sig):
+        for pub in (self.pub_cmd, self.pub_sig, self.pub_time):
             if pub is not None:
                 self.destroy_lifecycle_publisher(pub)
-        self.pub_cmd = self.pub_sig = None
-        self.ctrl = None
+        if self.pub_diag is not None:
+            self.destroy_publisher(self.pub_diag)
+        self.pub_cmd = self.pub_sig = self.pub_time = self.pub_diag = None
+        self.session = None
 
     def on_cleanup(self, state) -> TransitionCallbackReturn:
         """Drop the controller and the publishers: back to unconfigured."""
@@ -209,16 +253,44 @@ class ControllerNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state) -> TransitionCallbackReturn:
-        """Release everything, from whichever state."""
+        """Release everything, from whichever state; the process ends (finalized)."""
         self.close()
         self._drop()
+        self.loop.stop(0)
         return TransitionCallbackReturn.SUCCESS
 
-    # -- input checks -------------------------------------------------------------------
-    def _bad_state(self, why):
-        self.n_bad_states += 1
-        self.throttle('error', 'state', f'{JOINT_STATES}: ignored a state: {why}')
+    # -- the session's port -------------------------------------------------------------
+    def command(self, tau):
+        """Publish the torques ``tau`` (``command_joints`` order) as one command."""
+        self.pub_cmd.publish(self._cmd_cdr.set(0, 0, tau))
 
+    def signals(self, stamp, values):
+        """Publish the controller's signals stamped like the answered state."""
+        self.pub_sig.publish(self._sig_cdr.set(*stamp, values))
+
+    def progress(self, t_ns: int):
+        """Publish the reference time (time_base clock) the trajectory node keeps ahead of."""
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(t_ns, 1_000_000_000)
+        self.pub_time.publish(msg)
+
+    def fault(self, fault):
+        """Send the safe command, say why once, and go inactive (ros2_control holds it)."""
+        safe = self.session.joints.command(tuple(self.cfg['safe_command']))
+        if self.pub_cmd is not None and self.pub_cmd.is_activated:
+            self.command(safe)
+        self.get_logger().error(
+            f'fault ({fault.kind}): {fault.reason}; sent safe_command {list(safe)} '
+            f'(joints {list(self.session.joints.command_joints)}) and going inactive: '
+            'activate again to restart from the position of the arm')
+        self._deactivate = True
+        self._diagnostics()
+
+    def log(self, level: str, key: str, text):
+        """Log at most once a second per key (``Throttle``)."""
+        self.throttle(level, key, text)
+
+    # -- messages -----------------------------------------------------------------------
     def _on_state_cdr(self, cdr, info=None):
         # sent less than half a step ago: no newer state can be queued behind it
         sent = (info or {}).get('source_timestamp') or 0
@@ -226,52 +298,27 @@ class ControllerNode(LifecycleNode):
         try:
             msg = deserialize(cdr, JointState)
         except ValueError as exc:
-            return self._bad_state(str(exc))
+            self.session.n_bad_states += 1
+            return self.throttle('error', 'state', f'{self.session.topic}: ignored a state: {exc}')
         return self._on_state(msg)
 
     def _on_state(self, msg):
-        names = msg.name
-        pos, vel = msg.position, msg.velocity
-        if len(pos) != 2 or len(vel) != 2:
-            return self._bad_state(f'{len(pos)} positions and {len(vel)} velocities (expected 2)')
-        if len(names) != 2 or names[0] != JOINT_NAMES[0] or names[1] != JOINT_NAMES[1]:
-            if sorted(names) != list(JOINT_NAMES):
-                return self._bad_state(f'joint names {list(names)} (expected {list(JOINT_NAMES)})')
-            i1, i2 = names.index(JOINT_NAMES[0]), names.index(JOINT_NAMES[1])
-        else:
-            i1, i2 = 0, 1
-        q, qd = (pos[i1], pos[i2]), (vel[i1], vel[i2])
-        if not (finite(q) and finite(qd)):
-            return self._bad_state(f'non-finite values q={list(q)}, qdot={list(qd)}')
-        eff = msg.effort
-        # the measured joint torques, if the state carries them (optional in
-        # JointState; used by deadzone_selector "effort" only)
-        effort = (eff[i1], eff[i2]) if len(eff) == 2 and finite((eff[0], eff[1])) else None
+        session = self.session
         stamp = msg.header.stamp
-        return self._accept_state(step_of(stamp, self.dt_ns), q, qd, (stamp.sec, stamp.nanosec),
-                                  effort)
-
-    def _accept_state(self, k, q, qd, stamp, effort):
-        last = self.pending[-1][0] if self.pending else self.last_k
-        if k == last:
-            # the same state again: a lockstep plant republishes the state it
-            # waits for when a node joins (a restarted controller or trajectory node)
-            self.n_duplicates += 1
-            self.throttle('info', 'dup', f'{JOINT_STATES}: state k={k} received again '
-                          f'(republished by a waiting plant?): ignored')
+        now = self._now()
+        if not session.on_state(now, msg.name, msg.position, msg.velocity, msg.effort,
+                                stamp.sec, stamp.nanosec):
             return
-        if k < last:
-            return self._bad_state(f'stamp t={k * self.dt_ns * 1e-9:.3f} s (k={k}) is not after '
-                                   f'the last state k={last} (restarted plant? restart the '
-                                   'controller)')
         if self._first_state_mono is None:
             self._first_state_mono = time.monotonic()
             self._check_task()
-        self.pending.append((k, q, qd, stamp, effort))
+        if self.task_mismatch is not None:
+            session.pending = []
+            return
         # answered at once if it is fresh and alone, else once the queue is drained (the
         # newest only): the empty take that ends the queue is then off the critical path
-        if not self.loop.taking or (self._fresh and len(self.pending) == 1):
-            self._process()
+        if not self.loop.taking or (self._fresh and len(session.pending) == 1):
+            session.process(now)
 
     def _on_reference_cdr(self, cdr):
         got = self._traj_cdr.read(cdr, self.dt_ns)
@@ -279,9 +326,7 @@ class ControllerNode(LifecycleNode):
             try:
                 msg = deserialize(cdr, JointTrajectory)
             except ValueError as exc:
-                self.n_bad_refs += 1
-                self.throttle('error', 'ref', f'{TRAJECTORY}: ignored a trajectory: {exc}')
-                return None
+                return self._bad_reference(None, str(exc))
             return self._on_reference(msg)
         sec, nsec, values = got
         k0 = step_of_ns(sec, nsec, self.dt_ns)
@@ -294,15 +339,10 @@ class ControllerNode(LifecycleNode):
 
     def _on_reference(self, msg):
         names = list(msg.joint_names)
-        if names == list(JOINT_NAMES):
-            a, b = 0, 1
-        elif sorted(names) == list(JOINT_NAMES):
-            a, b = names.index(JOINT_NAMES[0]), names.index(JOINT_NAMES[1])
-        else:
-            self.n_bad_refs += 1
-            self.throttle('error', 'ref', f'{TRAJECTORY}: ignored a trajectory for joints '
-                          f'{names} (expected {list(JOINT_NAMES)})')
-            return
+        joints = list(self.cfg['joints'])
+        if sorted(names) != sorted(joints):
+            return self._bad_reference(None, f'joints {names} (expected {joints})')
+        a, b = names.index(joints[0]), names.index(joints[1])
         k0 = step_of(msg.header.stamp, self.dt_ns)
         samples = {}
         for i, p in enumerate(msg.points):
@@ -323,13 +363,19 @@ class ControllerNode(LifecycleNode):
         return self._bad_reference(k0, why)
 
     def _add_references(self, samples):
-        self.refs.update(samples)
+        self.session.on_references(samples)
         if not self.loop.taking:
             self._process()
 
     def _bad_reference(self, k0, why):
-        self.n_bad_refs += 1
-        self.throttle('error', 'ref', f'{TRAJECTORY}: ignored a trajectory stamped k={k0}: {why}')
+        self.session.n_bad_refs += 1
+        at = '' if k0 is None else f' stamped k={k0}'
+        self.throttle('error', 'ref', f'{self.resolve_topic_name(relative(TRAJECTORY))}: '
+                                      f'ignored a trajectory{at}: {why}')
+
+    def _process(self):
+        if self.session is not None and self.task_mismatch is None:
+            self.session.process(self._now())
 
     # -- the plant's task -----------------------------------------------------------------
     def _check_task(self):
@@ -344,7 +390,8 @@ class ControllerNode(LifecycleNode):
         if self.task_mismatch is not None or self._first_state_mono is None:
             return
         task = self.cfg['task']
-        constrained_plant = publishers_seen(self, FREE_COORDINATE) > 0
+        topic = self.resolve_topic_name(relative(FREE_COORDINATE))
+        constrained_plant = publishers_seen(self, topic) > 0
         if task == 'free' and constrained_plant:
             plant = 'constrained'
         elif (task == 'constrained' and not constrained_plant
@@ -354,78 +401,62 @@ class ControllerNode(LifecycleNode):
             return
         self.task_mismatch = (
             f"task mismatch: controller_node has task '{task}' but the plant runs the "
-            f'{plant} task ({FREE_COORDINATE} has '
+            f'{plant} task ({topic} has '
             f"{'a publisher' if constrained_plant else 'no publisher'}); no commands are sent. "
             f'Start both with the same task (controller_node parameter task:={plant}, or '
             "the plant's), then configure again")
-        self.pending.clear()
+        self.session.pending = []
         self.throttle('error', 'task', self.task_mismatch)
 
-    # -- the step ---------------------------------------------------------------------------
-    def _process(self):
-        if self.task_mismatch is not None:
-            self.pending.clear()
+    # -- time -------------------------------------------------------------------------------
+    def _watch(self):
+        """Every 10 ms: the faults time alone reveals; a fault's deactivation."""
+        if self._deactivate:
+            self._deactivate = False
+            if self.active:
+                self.trigger_deactivate()
             return
-        refs = self.refs
-        while self.pending:
-            if len(self.pending) > 1:
-                self._skip_stale()
-            k, q, qd, stamp, effort = self.pending[0]
-            ref = refs.pop(k, None)
-            if ref is None:
-                return
-            del self.pending[0]
-            try:
-                tau = self.ctrl.update(q, qd, ref, None, effort, self.gate.learn(k))
-            except (ValueError, FloatingPointError) as exc:
-                self.n_bad_states += 1
-                self.last_k = k
-                self.throttle('error', 'update', f'{JOINT_STATES}: ignored state k={k}, no '
-                                                 f'command sent: {exc}')
-                continue
-            self.pub_cmd.publish(self._cmd_cdr.set(0, 0, tau))
-            self.pub_sig.publish(self._sig_cdr.set(*stamp, self.ctrl.signals()))
-            self.last_k = k
-            self.n_commands += 1
-            # drop references older than the last state (a restarted stream)
-            if refs and len(refs) > 4096:
-                for old in [r for r in refs if r <= k]:
-                    del refs[old]
-
-    def _skip_stale(self):
-        """
-        Behind a free-running plant: answer only the newest state whose reference is here.
-
-        Never happens in lockstep, where one state at a time is outstanding.
-        """
-        pending, refs = self.pending, self.refs
-        for i in range(len(pending) - 1, 0, -1):
-            if pending[i][0] in refs:
-                for k, *_ in pending[:i]:
-                    refs.pop(k, None)
-                self.n_skipped += i
-                del pending[:i]
-                self.throttle('warning', 'skip',
-                              f'behind the plant: skipped {i} stale state(s), answering '
-                              f'k={pending[0][0]} ({self.n_skipped} skipped so far)')
-                return
+        if self.active and self.session is not None:
+            self.session.check(self._now())
 
     def _check(self):
-        """Once a second: a reference that can never come, the plant's task."""
-        if not self.active:
+        """Once a second: the plant's task, the diagnostics."""
+        if self.active:
+            if self.task_mismatch is not None:
+                self.throttle('error', 'task', self.task_mismatch)
+            else:
+                self._check_task()
+        self._diagnostics()
+
+    def _diagnostics(self):
+        session = self.session
+        if session is None or self.pub_diag is None:
             return
-        if self.task_mismatch is not None:
-            self.throttle('error', 'task', self.task_mismatch)
+        status = DiagnosticStatus(name=f'{self.get_name()}: control',
+                                  hardware_id=self.get_fully_qualified_name())
+        if session.faulted is not None:
+            status.level = DiagnosticStatus.ERROR
+            status.message = f'fault ({session.faulted.kind}), inactive: ' \
+                             f'{session.faulted.reason}'
+        elif not self.active:
+            status.level, status.message = DiagnosticStatus.OK, 'inactive'
+        elif self.task_mismatch is not None:
+            status.level, status.message = DiagnosticStatus.ERROR, self.task_mismatch
+        elif session.waiting_since is not None:
+            status.level = DiagnosticStatus.WARN
+            status.message = 'waiting for the reference: ' + session.refs.describe()
+        elif session.shaping.limiter.saturated:
+            status.level = DiagnosticStatus.WARN
+            status.message = (f'answering; {session.shaping.limiter.saturated} joint commands '
+                              'limited so far')
         else:
-            self._check_task()
-        if self.pending and self.refs:
-            k = self.pending[0][0]
-            first = min(self.refs)
-            if first > k:
-                self.throttle(
-                    'error', 'stall',
-                    f'no reference for state k={k} (t={k * self.dt_ns * 1e-9:.3f} s): the '
-                    f'buffered references start at k={first}; was {TRAJECTORY} lost?')
+            status.level, status.message = DiagnosticStatus.OK, 'answering'
+        vals = {'lifecycle': 'active' if self.active else 'inactive', **session.values()}
+        status.values = [KeyValue(key=k, value=v) for k, v in vals.items()]
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [status]
+        self.pub_diag.publish(msg)
 
     def close(self):
         """Wait (bounded) until the subscribers acknowledged every command and signal."""

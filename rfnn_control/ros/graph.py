@@ -38,8 +38,8 @@ def parse_wait_spec(items) -> dict:
 
 
 def subscriptions_in_graph(node, topic: str) -> int:
-    """Return every subscription on ``topic`` the graph reports, the node's own included."""
-    return len(node.get_subscriptions_info_by_topic(topic))
+    """Return every subscription on ``topic`` (resolved in the node's namespace) in the graph."""
+    return len(node.get_subscriptions_info_by_topic(node.resolve_topic_name(topic)))
 
 
 def subscriptions_seen(node, topic: str, own_publishers: dict) -> int:
@@ -64,12 +64,12 @@ def subscriptions_seen(node, topic: str, own_publishers: dict) -> int:
     if topic in own_publishers:
         return own_publishers[topic].get_subscription_count()
     me = (node.get_name(), node.get_namespace())
-    return sum(1 for i in node.get_subscriptions_info_by_topic(topic)
+    return sum(1 for i in node.get_subscriptions_info_by_topic(node.resolve_topic_name(topic))
                if (i.node_name, i.node_namespace) != me)
 
 
 def publishers_seen(node, topic: str) -> int:
     """Return the publishers on ``topic`` other than the node's own."""
     me = (node.get_name(), node.get_namespace())
-    return sum(1 for i in node.get_publishers_info_by_topic(topic)
+    return sum(1 for i in node.get_publishers_info_by_topic(node.resolve_topic_name(topic))
                if (i.node_name, i.node_namespace) != me)

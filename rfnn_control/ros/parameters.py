@@ -23,7 +23,8 @@ from ..core import params as P
 
 _TYPES = {'float': ParameterType.PARAMETER_DOUBLE, 'int': ParameterType.PARAMETER_INTEGER,
           'bool': ParameterType.PARAMETER_BOOL, 'str': ParameterType.PARAMETER_STRING,
-          'floats': ParameterType.PARAMETER_DOUBLE_ARRAY}
+          'floats': ParameterType.PARAMETER_DOUBLE_ARRAY,
+          'strs': ParameterType.PARAMETER_STRING_ARRAY}
 
 
 def config_dir() -> Path:

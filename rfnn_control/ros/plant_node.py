@@ -51,8 +51,10 @@ def add_arguments(parser):
                         help='simulated seconds to run, then exit (default: until stopped)')
     parser.add_argument('--wait-for', action='append', default=None, metavar='TOPIC=N',
                         help='before step 0 wait until TOPIC has N subscriptions besides '
-                             "this node's (repeatable); default in lockstep: "
-                             f'{ifc.JOINT_STATES}=1')
+                             "this node's (repeatable; a relative TOPIC is in the node's "
+                             f'namespace); default: {ifc.relative(ifc.JOINT_STATES)}=1 and '
+                             f'{ifc.CLOCK}=1 (a controller and a trajectory node; a '
+                             'free-running plant also re-sends state 0 until it is answered)')
     parser.add_argument('--settle', type=float, default=0.2,
                         help='wall seconds to wait after the graph is complete (default 0.2)')
     parser.add_argument('--progress', action='store_true',
@@ -72,8 +74,10 @@ class _Graph:
         return self.node.sub_cmd.get_publisher_count()
 
     def unmatched(self):
-        return [t for t, pub in self.node.pubs.items()
-                if pub.get_subscription_count() < graph.subscriptions_in_graph(self.node, t)]
+        node = self.node
+        return [t for t, pub in node.pubs.items()
+                if pub.get_subscription_count() < graph.subscriptions_in_graph(
+                    node, pub.topic_name)]
 
 
 class PlantNode(LifecycleNode):
@@ -207,8 +211,9 @@ class PlantNode(LifecycleNode):
         duration = getattr(opts, 'duration', None)
         n_end = None if duration is None else int(round(duration / self.dt))
         wait = graph.parse_wait_spec(getattr(opts, 'wait_for', None))
-        if getattr(opts, 'wait_for', None) is None and lockstep:
-            wait = {ifc.JOINT_STATES: 1}
+        if getattr(opts, 'wait_for', None) is None:
+            # started by hand: a controller and a trajectory node (its /clock), any order
+            wait = {ifc.JOINT_STATES: 1, ifc.CLOCK: 1}
         self.progress = getattr(opts, 'progress', False)
         self._make_entities(cfg, plant)
         self.timing = Timing.from_params(cfg)
@@ -232,28 +237,31 @@ class PlantNode(LifecycleNode):
     def _make_entities(self, cfg, plant):
         # lifecycle publishers cost ~0.3 µs more per publish (docs/nodes.md); diagnostics is
         # a plain publisher so an inactive plant still says why it does not step
-        lc = self.create_lifecycle_publisher
+        lc, rel = self.create_lifecycle_publisher, ifc.relative
         self.pubs = {ifc.CLOCK: lc(Clock, ifc.CLOCK, qos.CLOCK_QOS),
-                     ifc.JOINT_STATES: lc(JointState, ifc.JOINT_STATES, qos.STATE_QOS),
-                     ifc.TRUE_SIGNALS: lc(JointState, ifc.TRUE_SIGNALS, qos.STATE_QOS)}
-        self.pub_diag = self.create_publisher(DiagnosticArray, ifc.DIAGNOSTICS, qos.DIAG_QOS)
+                     ifc.JOINT_STATES: lc(JointState, rel(ifc.JOINT_STATES), qos.STATE_QOS),
+                     ifc.TRUE_SIGNALS: lc(JointState, rel(ifc.TRUE_SIGNALS), qos.STATE_QOS)}
+        self.pub_diag = self.create_publisher(DiagnosticArray, rel(ifc.DIAGNOSTICS), qos.DIAG_QOS)
         self.pubs[ifc.DIAGNOSTICS] = self.pub_diag
+        # the same status on the standard aggregate topic (diagnostic_aggregator reads it)
+        self.pub_ros_diag = self.create_publisher(DiagnosticArray, ifc.ROS_DIAGNOSTICS,
+                                                  qos.DIAG_QOS)
         # the robot model, latched and sent once, as robot_state_publisher does
-        self.pub_robot = self.create_publisher(String, ROBOT_DESCRIPTION,
+        self.pub_robot = self.create_publisher(String, rel(ROBOT_DESCRIPTION),
                                                to_profile(VISUALIZATION_QOS[ROBOT_DESCRIPTION]))
         self.pub_robot.publish(String(data=urdf_from_config({'plant_node': cfg})))
         # taken raw and decoded by the bag's fast decoder (serialization.deserialize)
-        self.sub_cmd = self.create_subscription(Float64MultiArray, ifc.COMMANDS,
+        self.sub_cmd = self.create_subscription(Float64MultiArray, rel(ifc.COMMANDS),
                                                 self._on_command_cdr, qos.STATE_QOS, raw=True)
         # the controller's stamped signals (sent right after each command) pair
         # commands with states; their stamp is read from the raw bytes
-        self.sub_sig = self.create_subscription(JointState, ifc.SIGNALS, self._on_signals,
+        self.sub_sig = self.create_subscription(JointState, rel(ifc.SIGNALS), self._on_signals,
                                                 qos.STATE_QOS, raw=True)
         self.loop.add_subscription(self.sub_cmd, with_info=True)
         self.loop.add_subscription(self.sub_sig, with_info=True)
         t = self._templates
         clock = Clock()
-        js = JointState(name=list(ifc.JOINT_NAMES))
+        js = JointState(name=list(cfg['joints']))
         js.position, js.velocity, js.effort = darray(2), darray(2), darray(2)
         true = JointState(name=list(plant.true_signal_names))
         true.position = darray(len(plant.true_signal_names))
@@ -262,7 +270,8 @@ class PlantNode(LifecycleNode):
         t[ifc.TRUE_SIGNALS] = CdrTemplate(true, ('position',))
         if cfg['task'] == 'constrained':
             # the free coordinate, readable on its own (docs/nodes.md)
-            self.pubs[ifc.FREE_COORDINATE] = lc(JointState, ifc.FREE_COORDINATE, qos.STATE_QOS)
+            self.pubs[ifc.FREE_COORDINATE] = lc(JointState, rel(ifc.FREE_COORDINATE),
+                                                qos.STATE_QOS)
             free = JointState(name=['line_x'])
             free.position, free.velocity, free.effort = darray(1), darray(1), darray(1)
             t[ifc.FREE_COORDINATE] = CdrTemplate(free, ('position', 'velocity', 'effort'))
@@ -277,9 +286,10 @@ class PlantNode(LifecycleNode):
                 self.destroy_publisher(pub)
             else:
                 self.destroy_lifecycle_publisher(pub)
-        if getattr(self, 'pub_robot', None) is not None:
-            self.destroy_publisher(self.pub_robot)
-        self.pub_robot = None
+        for pub in (getattr(self, 'pub_robot', None), getattr(self, 'pub_ros_diag', None)):
+            if pub is not None:
+                self.destroy_publisher(pub)
+        self.pub_robot = self.pub_ros_diag = None
         self.pubs, self.sub_cmd, self.sub_sig, self.pub_diag = {}, None, None, None
         self._templates = {}
         self.stepper = self.stats = self.gate = self.timing = None
@@ -343,7 +353,7 @@ class PlantNode(LifecycleNode):
             self.stats.bad += 1
             self.throttle('error', 'command', lambda: (
                 f'{ifc.COMMANDS}: ignored a command: {command_fault(list(data), 2, lim)} '
-                f"(expected [{', '.join(ifc.JOINT_NAMES)}] in Nm, |tau| <= effort_limit)"))
+                f"(expected [{', '.join(self.cfg['joints'])}] in Nm, |tau| <= effort_limit)"))
             return
         st = self.stepper
         if not st.started or st.finished:
@@ -472,6 +482,7 @@ class PlantNode(LifecycleNode):
         ifc.set_stamp(msg.header.stamp, max(st.k, 0), self.dt_ns)
         msg.status = [status]
         self.pub_diag.publish(msg)
+        self.pub_ros_diag.publish(msg)
 
     def close(self):
         """Wait (bounded) until every subscriber acknowledged what was published."""

@@ -41,6 +41,25 @@ DIAG_QOS = to_profile(interfaces.DIAGNOSTICS_QOS)
 LATCHED_QOS = to_profile(interfaces.LATCHED_QOS)
 
 
+def state_qos(reliability: str) -> QoSProfile:
+    """
+    Return the profile of a /joint_states subscription (parameter ``state_qos``).
+
+    Parameters
+    ----------
+    reliability : str
+        'reliable' (the contract's per-step QoS; lockstep needs it) or
+        'best_effort' (matches best-effort publishers as well as reliable ones).
+
+    Returns
+    -------
+    rclpy.qos.QoSProfile
+
+    """
+    spec = interfaces.PER_STEP_QOS
+    return to_profile(interfaces.Qos(reliability, spec.durability, spec.depth))
+
+
 def latest_qos() -> QoSProfile:
     """Return the profile for a reader that needs only the newest sample (any publisher)."""
     return to_profile(interfaces.LATEST_QOS)

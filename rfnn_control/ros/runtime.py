@@ -146,8 +146,16 @@ class ShutdownSignals:
         return False
 
 
-def _parser(name: str, managed: bool) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=name)
+ROS_ARGS_HELP = (
+    'ROS arguments follow --ros-args: --params-file FILE (config/paper.yaml, then any '
+    'overlay), -p NAME:=VALUE, -r __ns:=/NS (every topic but /clock and /diagnostics is '
+    'relative: the node runs in that namespace), -r __node:=NAME, -p use_sim_time:=true. '
+    'Every parameter, its unit and range: docs/parameters.md or `ros2 param describe`.')
+
+
+def _parser(name: str, managed: bool, description: str = '') -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=name, description=description or None,
+                                     epilog=ROS_ARGS_HELP)
     parser.add_argument('--realtime-priority', type=int, default=0, metavar='N',
                         help='run every thread of the node (its DDS threads too) under '
                              'SCHED_FIFO priority N (1-99; 0 = the normal scheduler)')
@@ -221,7 +229,10 @@ def run_node(node_factory, name: str, argv=None, add_arguments=None, managed=Fal
 
     argv = list(sys.argv if argv is None else argv)
     with ShutdownSignals() as signals:
-        parser = _parser(name, managed)
+        doc = (sys.modules[node_factory.__module__].__doc__ or '').strip()
+        parser = _parser(name, managed, doc.split('\n\n')[0])
+        if add_arguments is not None:      # before any parsing: --help lists them too
+            add_arguments(parser)
         early, _ = parser.parse_known_args(rclpy.utilities.remove_ros_args(argv)[1:])
         # before rclpy.init: the middleware's threads, created there, inherit it
         set_realtime_priority(early.realtime_priority, name)
@@ -229,14 +240,12 @@ def run_node(node_factory, name: str, argv=None, add_arguments=None, managed=Fal
         # is still queued (the recorder's tail); ours stop the spin instead
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
         try:
-            return _run(node_factory, name, argv, parser, add_arguments, managed, signals)
+            return _run(node_factory, name, argv, parser, managed, signals)
         finally:
             rclpy.try_shutdown()
 
 
-def _run(node_factory, name, argv, parser, add_arguments, managed, signals) -> int:
-    if add_arguments is not None:
-        add_arguments(parser)
+def _run(node_factory, name, argv, parser, managed, signals) -> int:
     opts = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
     node = None
     code = 0

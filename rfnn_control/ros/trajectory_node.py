@@ -1,10 +1,14 @@
 """
 trajectory_node: the circle or line reference, published ahead of the plant.
 
-Chunks of ``horizon`` points 1 ms apart (trajectory_msgs/JointTrajectory with
-q_d, q̇_d, q̈_d = reference.sample(k * dt) exactly) plus one
-geometry_msgs/PointStamped per point; it keeps at least two chunks ahead of
-/clock and never more than three.
+Chunks of ``horizon`` points dt apart (trajectory_msgs/JointTrajectory for the
+joints of ``joints``, q_d, q̇_d, q̈_d = reference.sample(k * dt) exactly)
+plus one geometry_msgs/PointStamped per point; it keeps at least two chunks
+ahead of its clock and never more than three: /clock with ``time_base:
+stamps`` (the simulation), the controller's rfnn_controller/reference_time
+with ``time_base: clock`` (an arm on its own clock: the reference time starts
+when the controller does). When that clock goes back (a second run, a reset)
+it publishes again from the chunk holding the new time.
 """
 from __future__ import annotations
 
@@ -22,7 +26,8 @@ from .runtime import ACK_TIMEOUT, run_node
 from .serialization import CdrTemplate, TrajectoryCdr
 from .throttle import Throttle
 from ..core.trajectories import make_reference
-from ..interfaces import CLOCK, JOINT_NAMES, POINT, stamp_of, step_ns, step_of, TRAJECTORY
+from ..interfaces import (CLOCK, POINT, REFERENCE_TIME, relative, stamp_of, step_ns, step_of,
+                          TRAJECTORY)
 
 CHUNKS_AHEAD = 2
 
@@ -42,13 +47,16 @@ class TrajectoryNode(Node):
         # latched: a subscriber that joins before the plant starts gets every
         # chunk published so far (at most CHUNKS_AHEAD + 1 before t = 0)
         n_ahead = CHUNKS_AHEAD + 1
-        self.pub_traj = self.create_publisher(JointTrajectory, TRAJECTORY, reference_qos(10))
-        self.pub_point = self.create_publisher(PointStamped, POINT,
+        self.pub_traj = self.create_publisher(JointTrajectory, relative(TRAJECTORY),
+                                              reference_qos(10))
+        self.pub_point = self.create_publisher(PointStamped, relative(POINT),
                                                reference_qos(max(1000, n_ahead * self.horizon)))
         # /clock comes at 1 kHz but the node needs it only to stay ahead: keep
         # the newest sample (best effort, depth 1) and look at it every 5 ms
         # instead of waking for each one
-        self.sub_clock = self.create_subscription(Clock, CLOCK, self._on_clock,
+        self.clock_topic = (relative(REFERENCE_TIME) if cfg['time_base'] == 'clock'
+                            else CLOCK)
+        self.sub_clock = self.create_subscription(Clock, self.clock_topic, self._on_clock,
                                                   latest_qos())
         self.next_k = 0       # first step not yet published
         self.clock_k = 0
@@ -57,11 +65,12 @@ class TrajectoryNode(Node):
         point.header.frame_id = 'world'
         # one per step: published as patched CDR bytes (serialization.CdrTemplate)
         self._point = CdrTemplate(point, ('point.x', 'point.y'))
-        self._chunk = TrajectoryCdr(JOINT_NAMES)
+        self._chunk = TrajectoryCdr(cfg['joints'])
         self.loop = NodeLoop(self)
         self.loop.every(0.005, self._poll_clock)
         self._fill()
-        self.get_logger().info(f"reference {cfg['reference']}, {self.horizon} points per chunk")
+        self.get_logger().info(f"reference {cfg['reference']}, {self.horizon} points per chunk, "
+                               f'kept ahead of {self.resolve_topic_name(self.clock_topic)}')
 
     def _poll_clock(self):
         latest = None
@@ -77,12 +86,16 @@ class TrajectoryNode(Node):
     def _on_clock(self, msg):
         k = step_of(msg.clock, self.dt_ns)
         if k < 0:
-            self.throttle('error', 'clock', f'{CLOCK}: ignored a negative time '
+            self.throttle('error', 'clock', f'{self.clock_topic}: ignored a negative time '
                           f'{msg.clock.sec} s {msg.clock.nanosec} ns (k={k})')
             return
         if k < self.clock_k:
-            self.throttle('warning', 'back', f'{CLOCK}: time went back from k={self.clock_k} '
-                          f'to k={k}; chunks already published are not repeated')
+            # a second run or a reset: what a subscriber holds from k on is the
+            # old run's future, and the new run needs the chunks from k again
+            back_to = (k // self.horizon) * self.horizon
+            self.throttle('warning', 'back', f'{self.clock_topic}: time went back from '
+                          f'k={self.clock_k} to k={k}; publishing again from chunk k={back_to}')
+            self.next_k = back_to
         self.clock_k = k
         lag = k - self.next_k
         if lag > 0:
@@ -90,7 +103,7 @@ class TrajectoryNode(Node):
             # mid-run (or /clock jumped); publish from the chunk holding k on,
             # not every chunk since t = 0
             skip_to = (k // self.horizon) * self.horizon
-            self.throttle('warning', 'jump', f'{CLOCK}: k={k} is past the published '
+            self.throttle('warning', 'jump', f'{self.clock_topic}: k={k} is past the published '
                           f'reference (next chunk k={self.next_k}); resuming at chunk k={skip_to}')
             self.next_k = skip_to
         if self.next_k <= k + CHUNKS_AHEAD * self.horizon - 1:

@@ -403,6 +403,18 @@ class FreeRunningStepper(Stepper):
         self.priming = True
         super().start()
 
+    def resend(self):
+        """
+        Publish the held state again (priming: no command has answered it yet).
+
+        /joint_states is volatile: a controller started after the plant never
+        saw state 0, so a plant started first re-sends it every
+        REPUBLISH_AFTER until a command comes (any start order works by hand).
+        """
+        self.stats.republished += 1
+        self.step_wall_ns = self.port.publish_state()
+        self.last_pub_mono = time.monotonic()
+
     def on_command(self, tau, arrival_ns: int):
         """Take a valid command that arrived at ``arrival_ns`` (wall)."""
         self.stats.commands += 1
@@ -486,7 +498,10 @@ class FreeRunningStepper(Stepper):
             self.set_deadline(time.monotonic())
 
     def check(self, now: float, subscriber_counts=None):
-        """Every 20 ms: the watchdog."""
+        """Every 20 ms: the held state re-sent while priming, the watchdog."""
+        if self.priming and not self.paused and now - self.last_pub_mono > REPUBLISH_AFTER:
+            self.resend()
+            return
         if self.priming or self.paused or self.last_cmd_mono is None:
             return
         silent = now - self.last_cmd_mono

@@ -1,0 +1,243 @@
+"""
+The controller's fault path: which state of the arm it may not answer, and when to stop.
+
+A ros2_control ``JointGroupEffortController`` holds the last command it got,
+so a controller that falls silent leaves the arm under a stale torque. The
+:class:`Supervisor` watches what the controller receives and decides, with
+the reason in words naming the value and the parameter:
+
+- ``missing_state`` / ``stale_state`` (``time_base: clock`` only; in the
+  simulation the plant owns time and a lockstep plant waits): no valid
+  state within ``state_timeout`` of activation, or since the last one;
+- ``state_out_of_range``: a measured q outside ``position_min`` ..
+  ``position_max`` or |q̇| above ``velocity_limits``;
+- ``tracking_error``: |y1_i| = |q_d − q| above ``max_tracking_error``;
+- ``period_mismatch``: the median period of the received states' stamps
+  outside dt · (1 ± ``period_tolerance``): the law's discrete steps assume dt;
+- ``reference_missing``: a state has waited ``reference_timeout`` for its
+  reference; with ``time_base: clock`` a fault, with stamps a report (the
+  plant owns time: a lockstep plant waits for the reference with it).
+
+A fault is final until the next activation: the node sends
+``safe_command`` and goes inactive. Every time is an integer nanosecond
+count of the controller's clock, injected by the caller, so the rules are
+tested without a ROS graph (test/test_supervision.py).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+PERIOD_WINDOW = 21      # stamp intervals the period check takes the median of
+PERIOD_MIN_SAMPLES = 5  # ... and how many it needs before it judges
+JUMP_SLACK_NS = 1_000_000   # the clock going back by more than 1 ms is a time jump
+
+
+@dataclass(frozen=True)
+class Fault:
+    """Why the controller stops: a kind (module docstring) and the reason in words."""
+
+    kind: str
+    reason: str
+
+
+def _s(ns: int) -> str:
+    return f'{ns * 1e-9:.3f} s'
+
+
+class Supervisor:
+    """
+    The fault rules of one activation, on an injected clock (ns).
+
+    Parameters
+    ----------
+    params : dict
+        Validated ``controller_node`` parameters.
+    dt_ns : int
+        The configured sample period (ns).
+
+    """
+
+    def __init__(self, params: dict, dt_ns: int):
+        p = params
+        self.clock_mode = p['time_base'] == 'clock'
+        self.dt_ns = dt_ns
+        self.state_timeout_ns = int(p['state_timeout'] * 1e9)
+        self.reference_timeout_ns = int(p['reference_timeout'] * 1e9)
+        self.stamp_tolerance_ns = int(p['stamp_tolerance'] * 1e9)
+        self.period_tolerance = p['period_tolerance']
+        self.position_min, self.position_max = tuple(p['position_min']), tuple(p['position_max'])
+        self.velocity_limits = tuple(p['velocity_limits'])
+        self.max_tracking_error = p['max_tracking_error']
+        self.fault = None
+        self.activate(0)
+
+    def activate(self, now_ns: int):
+        """Start watching afresh (activation, or a time jump's reset)."""
+        self.fault = None
+        self.t_active = now_ns
+        self.last_state_ns = None     # arrival (controller clock) of the last valid state
+        self.last_now = now_ns
+        self.reset_period()
+        self.reference_report = None  # stamps: the reference wait last reported
+
+    def reset_period(self):
+        """Forget the measured period (a new run of stamps)."""
+        self._last_stamp = None
+        self._intervals = []
+        self.period_ns = None         # the last median judged (None: not yet)
+
+    def trip(self, kind: str, reason: str) -> Fault:
+        """Record a fault (the first one stays) and return it."""
+        if self.fault is None:
+            self.fault = Fault(kind, reason)
+        return self.fault
+
+    # -- time ------------------------------------------------------------------------
+    def clock_went_back(self, now_ns: int) -> bool:
+        """
+        Return whether the controller's clock went back since the last call.
+
+        Parameters
+        ----------
+        now_ns : int
+            The controller's clock now.
+
+        Returns
+        -------
+        bool
+            True for a jump back of more than ``JUMP_SLACK_NS`` (a second run
+            of a simulation, a reset of its clock).
+
+        """
+        back = now_ns < self.last_now - JUMP_SLACK_NS
+        self.last_now = now_ns
+        return back
+
+    def stamp_rejected(self, now_ns: int, stamp_ns: int) -> str | None:
+        """
+        Return why a state's stamp is not on the controller's clock (None if it is).
+
+        Only for ``time_base: clock``: a stamp further than ``stamp_tolerance``
+        from the clock, ahead or behind, is another clock or a stray message;
+        one such state is dropped and nothing else changes.
+        """
+        if not self.clock_mode or abs(stamp_ns - now_ns) <= self.stamp_tolerance_ns:
+            return None
+        ahead = stamp_ns > now_ns
+        return (f'stamp {_s(stamp_ns)} is {_s(abs(stamp_ns - now_ns))} '
+                f"{'ahead of' if ahead else 'behind'} the controller's clock {_s(now_ns)} "
+                f'(stamp_tolerance {_s(self.stamp_tolerance_ns)}; another clock? set '
+                'use_sim_time to the clock the arm stamps with)')
+
+    def received(self, now_ns: int, stamp_ns: int) -> Fault | None:
+        """
+        Count a valid state that arrived at ``now_ns`` stamped ``stamp_ns``.
+
+        Returns
+        -------
+        Fault or None
+            ``period_mismatch`` once the median period is off.
+
+        """
+        self.last_state_ns = now_ns
+        last, self._last_stamp = self._last_stamp, stamp_ns
+        if last is None or stamp_ns <= last or self.period_tolerance <= 0:
+            return None
+        iv = self._intervals
+        iv.append(stamp_ns - last)
+        if len(iv) > PERIOD_WINDOW:
+            del iv[0]
+        if len(iv) < PERIOD_MIN_SAMPLES:
+            return None
+        med = sorted(iv)[len(iv) // 2]
+        self.period_ns = med
+        tol = self.period_tolerance
+        if not self.dt_ns / (1 + tol) <= med <= self.dt_ns * (1 + tol):
+            return self.trip('period_mismatch', (
+                f'the states come every {med * 1e-6:.3f} ms (median of the last {len(iv)} '
+                f'stamps) but dt = {self.dt_ns * 1e-6:.3f} ms (period_tolerance {tol:g}): '
+                'the law integrates with dt; set dt to the period of the arm'))
+        return None
+
+    # -- the state and the error ---------------------------------------------------------
+    def state_fault(self, q, qd) -> Fault | None:
+        """Return ``state_out_of_range`` if q or q̇ is beyond its limit (None if not)."""
+        for i in range(2):
+            if not self.position_min[i] <= q[i] <= self.position_max[i]:
+                return self.trip('state_out_of_range', (
+                    f'joint {i + 1} at q = {q[i]:.6g} rad, outside position_min '
+                    f'{self.position_min[i]:g} .. position_max {self.position_max[i]:g}'))
+            lim = self.velocity_limits[i]
+            if lim and not abs(qd[i]) <= lim:
+                return self.trip('state_out_of_range', (
+                    f'joint {i + 1} at dq/dt = {qd[i]:.6g} rad/s, beyond velocity_limits '
+                    f'{lim:g}'))
+        return None
+
+    def tracking_fault(self, y1) -> Fault | None:
+        """Return ``tracking_error`` if some |y1_i| exceeds ``max_tracking_error``."""
+        lim = self.max_tracking_error
+        if lim:
+            for i in range(2):
+                if not abs(y1[i]) <= lim:
+                    return self.trip('tracking_error', (
+                        f'joint {i + 1} is {y1[i]:.6g} rad from its reference, beyond '
+                        f'max_tracking_error {lim:g} rad (a frozen or diverging arm?)'))
+        return None
+
+    # -- the periodic check ------------------------------------------------------------------
+    def poll(self, now_ns: int, waiting_since_ns=None, why_waiting: str = '') -> Fault | None:
+        """
+        Return the fault that time alone reveals (None if none).
+
+        Parameters
+        ----------
+        now_ns : int
+            The controller's clock now.
+        waiting_since_ns : int, optional
+            Since when the newest state waits for its reference (None: it does not).
+        why_waiting : str
+            What the reference buffer holds, for the reason.
+
+        Returns
+        -------
+        Fault or None
+            ``missing_state``, ``stale_state`` or (clock) ``reference_missing``.
+
+        """
+        if self.fault is not None:
+            return self.fault
+        if self.clock_mode and self.state_timeout_ns:
+            since = self.last_state_ns if self.last_state_ns is not None else self.t_active
+            if now_ns - since > self.state_timeout_ns:
+                kind = 'stale_state' if self.last_state_ns is not None else 'missing_state'
+                what = ('since the last one' if self.last_state_ns is not None
+                        else 'since activation')
+                return self.trip(kind, f'no valid state on joint_states for '
+                                       f'{_s(now_ns - since)} {what} (state_timeout '
+                                       f'{_s(self.state_timeout_ns)})')
+        if (self.clock_mode and waiting_since_ns is not None and self.reference_timeout_ns
+                and now_ns - waiting_since_ns > self.reference_timeout_ns):
+            return self.trip('reference_missing', (
+                f'no reference for the state for {_s(now_ns - waiting_since_ns)} '
+                f'(reference_timeout {_s(self.reference_timeout_ns)}): {why_waiting}'))
+        return None
+
+    def reference_overdue(self, now_ns: int, waiting_since_ns) -> bool:
+        """
+        Stamps: return True once per wait longer than ``reference_timeout`` (report it).
+
+        Parameters
+        ----------
+        now_ns : int
+            The controller's clock now.
+        waiting_since_ns : int or None
+            Since when the newest state waits for its reference.
+
+        """
+        if (self.clock_mode or waiting_since_ns is None or not self.reference_timeout_ns
+                or now_ns - waiting_since_ns <= self.reference_timeout_ns
+                or self.reference_report == waiting_since_ns):
+            return False
+        self.reference_report = waiting_since_ns
+        return True

@@ -1,0 +1,333 @@
+"""
+What controller_node does between a decoded message and a published command.
+
+Two time bases (parameter ``time_base``, docs/nodes.md):
+
+- **stamps** (the simulation): the state stamped k·dt is step k; it is
+  answered once the reference point stamped k·dt is here, with
+  ``ctrl.update(q, q̇, ref_k, None, effort, learn)``, so a lockstep run
+  equals ``simulate()`` to the bit. A state behind the last answered one is
+  a time jump (a second run of the plant, a reset) once its reference is
+  here too (the trajectory node re-sent it as /clock went back): the session
+  starts a fresh controller there. A stray state, stamped far ahead or
+  behind, never gets a reference and changes nothing: the states are
+  answered newest-arrived first, and everything that arrived before an
+  answered state is dropped.
+- **clock** (an arm on its own clock, e.g. ros2_control): the controller's
+  clock (ROS time: use_sim_time or wall) is the time base. The reference
+  time t starts at 0 with the first state after activation (its stamp) and is
+  that state's stamp minus the start; the reference is sampled at t between
+  its steps; a stamp far from the controller's clock is rejected; the clock
+  going back (a reset of a simulation) restarts the reference from the arm's
+  position with a fresh controller.
+
+Either way the reference goes through the approach and the command through
+the output limits (``core.shaping``), and ``core.supervision`` decides the
+faults. The port (the node) publishes: ``command(tau)`` (command_joints
+order), ``signals(stamp, values)``, ``progress(t_ns)`` (clock: the reference
+time the trajectory node keeps ahead of), ``fault(fault)`` (the node sends
+the safe command and goes inactive), ``log(level, key, text)`` (throttled).
+"""
+from __future__ import annotations
+
+from .references import ReferenceBuffer
+from ...core.command_path import LearningGate
+from ...core.joints import JointError, JointSelector
+from ...core.shaping import Shaping
+from ...core.supervision import Supervisor
+
+PROGRESS_EVERY_NS = 10_000_000   # clock: the reference time goes out every 10 ms of it
+WALL_CLOCK_NS = 10**17           # a stamp after 1973: wall-clock time, not k dt from 0
+PENDING_MAX = 10000              # states kept waiting for their reference, at most
+
+
+class ControllerSession:
+    """
+    The states, the references and the controller of one configuration.
+
+    Parameters
+    ----------
+    cfg : dict
+        Validated ``controller_node`` parameters.
+    make_ctrl : callable
+        ``make_ctrl()`` returns a fresh core controller (configure's, and
+        after a time jump).
+    port : object
+        The node's side (module docstring).
+    state_topic : str
+        The states' topic as the node resolved it, for the messages.
+
+    """
+
+    def __init__(self, cfg: dict, make_ctrl, port, state_topic: str = 'joint_states'):
+        self.cfg, self.make_ctrl, self.port = cfg, make_ctrl, port
+        self.topic = state_topic
+        self.dt = cfg['dt']
+        self.dt_ns = int(round(cfg['dt'] * 1e9))
+        self.clock_mode = cfg['time_base'] == 'clock'
+        self.joints = JointSelector(cfg['joints'], cfg['command_joints'])
+        self.sup = Supervisor(cfg, self.dt_ns)
+        self.refs = ReferenceBuffer(self.dt_ns)
+        self.ctrl = make_ctrl()
+        self.shaping = Shaping(cfg)
+        self.n_commands = self.n_bad_states = self.n_skipped = self.n_duplicates = 0
+        self.n_rejected = self.n_jumps = self.n_ignored = self.n_bad_refs = 0
+        self.faulted = None
+        self._new_run(self.ctrl)
+        self.pending = []
+
+    def _new_run(self, ctrl):
+        """Start the bookkeeping of a run of states with the controller ``ctrl``."""
+        self.ctrl = ctrl
+        self.gate = LearningGate(self.cfg['learning_max_gap'], self.cfg['learning_pause'])
+        self.shaping.restart()
+        self.last_k = -1          # stamps: the last answered step; clock: its t // dt
+        self.last_t = None        # clock: reference time of the last answered state (ns)
+        self.t0 = None            # clock: the stamp the reference time starts at
+        self.last_stamp = None    # clock: the newest accepted stamp (ns)
+        self.waiting_since = None  # the controller clock since a state waits for a reference
+        self._progress = None
+
+    # -- lifecycle ------------------------------------------------------------------
+    def activate(self, now_ns: int):
+        """
+        Answer states from now on.
+
+        With stamps the run goes on where it was (a lockstep plant waits
+        across a deactivation); with the clock the reference starts again at
+        the next state, from the arm's position, with a fresh controller.
+        """
+        self.pending = []
+        self.faulted = None
+        self.sup.activate(now_ns)
+        if self.clock_mode:
+            self._new_run(self.make_ctrl() if self.n_commands else self.ctrl)
+            self.refs.restart(0)
+            self._send_progress(0)
+
+    def _fault(self, fault):
+        if self.faulted is None:
+            self.faulted = fault
+            self.pending = []
+            self.port.fault(fault)
+
+    def _bad_state(self, why):
+        self.n_bad_states += 1
+        self.port.log('error', 'state', f'{self.topic}: ignored a state: {why}')
+
+    # -- states ---------------------------------------------------------------------------
+    def on_state(self, now_ns: int, names, position, velocity, effort, sec: int,
+                 nanosec: int) -> bool:
+        """
+        Take one decoded JointState that arrived at ``now_ns`` (controller clock).
+
+        Returns
+        -------
+        bool
+            True if it now waits to be answered (``process``).
+
+        """
+        if self.faulted is not None:
+            self.n_ignored += 1
+            return False
+        stamp_ns = sec * 1_000_000_000 + nanosec
+        if self.clock_mode and self.sup.clock_went_back(now_ns):
+            self._restart_clock(now_ns)
+        why = self.sup.stamp_rejected(now_ns, stamp_ns)
+        if why is not None:
+            self.n_rejected += 1
+            self.port.log('error', 'stamp', f'{self.topic}: ignored a state: {why}')
+            return False
+        try:
+            q, qd, eff = self.joints.select(names, position, velocity, effort)
+        except JointError as exc:
+            return self._bad_state(str(exc)) or False
+        L = 1e300     # NaN and inf fail the chained comparisons
+        if not (-L < q[0] < L and -L < q[1] < L and -L < qd[0] < L and -L < qd[1] < L):
+            return self._bad_state(f'non-finite values q={list(q)}, qdot={list(qd)}') or False
+        fault = self.sup.state_fault(q, qd)
+        if fault is not None:
+            self._fault(fault)
+            return False
+        if self.clock_mode:
+            if stamp_ns == self.last_stamp:
+                self.n_duplicates += 1      # the same state again: nothing new
+                return False
+            self.last_stamp = stamp_ns
+            if self.t0 is None or (stamp_ns < self.t0 and self.last_t is None):
+                self.t0 = stamp_ns          # the reference starts at the first state
+            key = stamp_ns - self.t0
+            if key < 0:                     # before the reference started: an old state
+                self.n_duplicates += 1
+                return False
+        else:
+            key = int(round(stamp_ns / self.dt_ns))
+            if key == self.last_k:
+                # a lockstep plant re-sends the state it waits for when a node joins
+                self.n_duplicates += 1
+                self.port.log('info', 'dup', f'{self.topic}: state k={key} received again '
+                                             '(re-sent by a waiting plant?): ignored')
+                return False
+        fault = self.sup.received(now_ns, stamp_ns)
+        if fault is not None:
+            self._fault(fault)
+            return False
+        pending = self.pending
+        pending.append((key, q, qd, (sec, nanosec), eff))
+        if len(pending) > PENDING_MAX:
+            del pending[0]
+        return True
+
+    def _restart_clock(self, now_ns: int):
+        """Start the reference again with a fresh controller: the clock went back."""
+        self.n_jumps += 1
+        self.port.log('warning', 'jump', "the controller's clock went back: restarting the "
+                                         "reference from the arm's position with a fresh "
+                                         'controller')
+        self.pending = []
+        self.sup.activate(now_ns)
+        self._new_run(self.make_ctrl())
+        self.refs.restart(0)
+        self._send_progress(0)
+
+    # -- answering -------------------------------------------------------------------------
+    def _reference(self, key):
+        if self.clock_mode:
+            return self.refs.at(key)
+        if key < self.refs.floor:            # a time jump back, once its reference is here
+            return self.refs.behind(key)
+        return self.refs.get(key)
+
+    def process(self, now_ns: int):
+        """
+        Answer the newest-arrived waiting state whose reference is here.
+
+        The states that arrived before it are dropped (counted as skipped):
+        behind a free-running plant only the newest state matters, and in
+        lockstep one state at a time waits.
+        """
+        pending = self.pending
+        if not pending or self.faulted is not None:
+            return
+        for i in range(len(pending) - 1, -1, -1):
+            ref = self._reference(pending[i][0])
+            if ref is not None:
+                break
+        else:
+            if self.waiting_since is None:
+                self.waiting_since = now_ns
+            return
+        if i:
+            self.n_skipped += i
+            self.port.log('warning', 'skip', f'behind the plant: skipped {i} stale state(s), '
+                                             f'answering the newest ({self.n_skipped} skipped '
+                                             'so far)')
+        key, q, qd, stamp, eff = pending[i]
+        del pending[:i + 1]
+        self.waiting_since = None if not pending else now_ns
+        self._answer(key, q, qd, stamp, eff, ref)
+
+    def _answer(self, key, q, qd, stamp, eff, ref):
+        if self.clock_mode:
+            k, t = key // self.dt_ns, key * 1e-9
+            elapsed = self.dt if self.last_t is None else abs(key - self.last_t) * 1e-9
+        else:
+            if key < self.refs.floor:
+                self._jump_back(key)
+            k, t = key, key * self.dt
+            elapsed = self.dt if self.last_k < 0 else abs(key - self.last_k) * self.dt
+        r = self.shaping.reference(t, ref, q, qd)
+        fault = self.sup.tracking_fault((r.q[0] - q[0], r.q[1] - q[1]))
+        if fault is not None:
+            return self._fault(fault)
+        try:
+            tau = self.ctrl.update(q, qd, r, None, eff, self.gate.learn(k))
+        except (ValueError, FloatingPointError) as exc:
+            self.last_k = k
+            return self._bad_state(f'state k={k}, no command sent: {exc}')
+        tau = self.shaping.limit(tau, elapsed)
+        self.port.command(self.joints.command(tau))
+        self.port.signals(stamp, self.ctrl.signals())
+        self.n_commands += 1
+        # the points behind the lower of the last two answered steps go: one stray
+        # state stamped ahead never takes the reference of the states to come
+        floor = min(k, self.last_k) if self.last_k >= 0 else k
+        self.last_k = k
+        if self.clock_mode:
+            self.last_t = key
+            self.refs.prune(floor)          # the next state may fall in the same step
+            if self._progress is None or abs(key - self._progress) >= PROGRESS_EVERY_NS:
+                self._send_progress(key)
+        else:
+            self.refs.prune(floor + 1)
+
+    def _jump_back(self, k: int):
+        """Stamps: a state behind the last answered one has its reference: a new run."""
+        self.n_jumps += 1
+        self.port.log('warning', 'jump', f'{self.topic}: state k={k} is behind the last '
+                                         f'answered k={self.last_k} and its reference is '
+                                         'here: a new run (restarted plant or reset '
+                                         'clock); starting a fresh controller')
+        self.refs.restart(k)
+        self.sup.reset_period()
+        self._new_run(self.make_ctrl())
+
+    def on_references(self, samples: dict):
+        """Take one chunk of reference points, ``{k: ReferenceSample}``."""
+        self.refs.add(samples)
+
+    def _send_progress(self, t_ns: int):
+        self._progress = t_ns
+        self.port.progress(t_ns)
+
+    # -- the periodic check -------------------------------------------------------------
+    def check(self, now_ns: int):
+        """Apply the rules time alone reveals; report a reference that does not come."""
+        if self.faulted is not None:
+            return
+        fault = self.sup.poll(now_ns, self.waiting_since, self.refs.describe())
+        if fault is not None:
+            return self._fault(fault)
+        if self.clock_mode and self.waiting_since is not None and self._progress is not None:
+            self.port.progress(self._progress)    # the trajectory node may have missed it
+        if self.sup.reference_overdue(now_ns, self.waiting_since):
+            self.port.log('error', 'stall', self.reference_report(now_ns))
+
+    def reference_report(self, now_ns: int) -> str:
+        """Return why the newest waiting state has no reference (stamps)."""
+        k = self.pending[-1][0] if self.pending else self.last_k
+        waited = (now_ns - self.waiting_since) * 1e-9 if self.waiting_since is not None else 0
+        text = (f'no reference for state k={k} (t={k * self.dt:.3f} s) for {waited:.1f} s '
+                f'(reference_timeout {self.cfg["reference_timeout"]:g} s); '
+                f'{self.refs.describe()}')
+        if k * self.dt_ns >= WALL_CLOCK_NS:
+            text += ('; its stamp is wall-clock time, not k dt from the start of a '
+                     'simulation: an arm on its own clock (ros2_control) needs time_base: '
+                     'clock (config/ros2_control.yaml, docs/nodes.md)')
+        elif self.refs.points and k > max(self.refs.points):
+            text += '; the state is past every buffered point: is trajectory_node running?'
+        elif self.refs.points and k < min(self.refs.points):
+            text += ('; the buffered reference starts after it: was '
+                     'reference/joint_trajectory lost?')
+        return text
+
+    # -- what the diagnostics show -------------------------------------------------------
+    def values(self) -> dict:
+        """Return the counters for /diagnostics, as strings."""
+        lim = self.shaping.limiter
+        period = self.sup.period_ns
+        return {
+            'time_base': self.cfg['time_base'],
+            'commands': str(self.n_commands),
+            'skipped_states': str(self.n_skipped),
+            'bad_states': str(self.n_bad_states),
+            'rejected_stamps': str(self.n_rejected),
+            'duplicate_states': str(self.n_duplicates),
+            'time_jumps': str(self.n_jumps),
+            'effort_saturated': ' '.join(str(n) for n in lim.n_effort),
+            'rate_limited': ' '.join(str(n) for n in lim.n_rate),
+            'state_period_ms': '' if period is None else f'{period * 1e-6:.3f}',
+            'waiting_for_reference': 'yes' if self.waiting_since is not None else 'no',
+            'fault': '' if self.faulted is None else
+                     f'{self.faulted.kind}: {self.faulted.reason}',
+        }
