@@ -21,6 +21,7 @@ setup(
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', glob('config/*.yaml')),
         (f'share/{PACKAGE}/config/studies', glob('config/studies/*.yaml')),
+        (f'share/{PACKAGE}/config/ros2_control', glob('config/ros2_control/*.yaml')),
         (f'share/{PACKAGE}/urdf', glob('urdf/*.urdf')),
         (f'share/{PACKAGE}/foxglove', glob('foxglove/*.json')),
     ],

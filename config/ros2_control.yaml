@@ -44,7 +44,9 @@ controller_node:
     state_timeout: 0.1
     reference_timeout: 0.1
     stamp_tolerance: 0.5
-    period_tolerance: 0.5
+    # states every 0.33 .. 3 ms on average: an arm on a loaded host publishes unevenly
+    # (a Python arm here: 600-900 states/s); 100 Hz against dt = 1 ms faults
+    period_tolerance: 2.0
     position_min: [-3.1416, -3.1416]
     position_max: [3.1416, 3.1416]
     velocity_limits: [10.0, 10.0]

@@ -12,8 +12,10 @@ the reason in words naming the value and the parameter:
 - ``state_out_of_range``: a measured q outside ``position_min`` ..
   ``position_max`` or |q̇| above ``velocity_limits``;
 - ``tracking_error``: |y1_i| = |q_d − q| above ``max_tracking_error``;
-- ``period_mismatch``: the median period of the received states' stamps
-  outside dt · (1 ± ``period_tolerance``): the law's discrete steps assume dt;
+- ``period_mismatch``: the mean period of the last received states' stamps
+  outside dt / (1 + ``period_tolerance``) .. dt · (1 + ``period_tolerance``):
+  the law's discrete steps assume dt (a mean, not a median: a loaded host
+  publishes in bursts after a stall, and bursts and gaps average out);
 - ``reference_missing``: a state has waited ``reference_timeout`` for its
   reference; with ``time_base: clock`` a fault, with stamps a report (the
   plant owns time: a lockstep plant waits for the reference with it).
@@ -27,8 +29,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-PERIOD_WINDOW = 21      # stamp intervals the period check takes the median of
-PERIOD_MIN_SAMPLES = 5  # ... and how many it needs before it judges
+PERIOD_WINDOW = 51      # stamp intervals the period check takes the mean of
+PERIOD_MIN_SAMPLES = 21  # ... and how many it needs before it judges (a loaded host
+#                          publishes in bursts: a few intervals say little)
 JUMP_SLACK_NS = 1_000_000   # the clock going back by more than 1 ms is a time jump
 
 
@@ -149,13 +152,13 @@ class Supervisor:
             del iv[0]
         if len(iv) < PERIOD_MIN_SAMPLES:
             return None
-        med = sorted(iv)[len(iv) // 2]
-        self.period_ns = med
+        mean = sum(iv) / len(iv)
+        self.period_ns = mean
         tol = self.period_tolerance
-        if not self.dt_ns / (1 + tol) <= med <= self.dt_ns * (1 + tol):
+        if not self.dt_ns / (1 + tol) <= mean <= self.dt_ns * (1 + tol):
             return self.trip('period_mismatch', (
-                f'the states come every {med * 1e-6:.3f} ms (median of the last {len(iv)} '
-                f'stamps) but dt = {self.dt_ns * 1e-6:.3f} ms (period_tolerance {tol:g}): '
+                f'the states come every {mean * 1e-6:.3f} ms (mean of the last {len(iv)} '
+                f'intervals) but dt = {self.dt_ns * 1e-6:.3f} ms (period_tolerance {tol:g}): '
                 'the law integrates with dt; set dt to the period of the arm'))
         return None
 
@@ -186,7 +189,8 @@ class Supervisor:
         return None
 
     # -- the periodic check ------------------------------------------------------------------
-    def poll(self, now_ns: int, waiting_since_ns=None, why_waiting: str = '') -> Fault | None:
+    def poll(self, now_ns: int, waiting_since_ns=None, why_waiting: str = '',
+             publishers: int = 1) -> Fault | None:
         """
         Return the fault that time alone reveals (None if none).
 
@@ -198,6 +202,10 @@ class Supervisor:
             Since when the newest state waits for its reference (None: it does not).
         why_waiting : str
             What the reference buffer holds, for the reason.
+        publishers : int
+            Publishers the state subscription has matched: before the first
+            state, ``missing_state`` counts from the first match (discovery
+            takes its time; with no arm at all nothing is commanded).
 
         Returns
         -------
@@ -207,12 +215,14 @@ class Supervisor:
         """
         if self.fault is not None:
             return self.fault
+        if self.last_state_ns is None and publishers == 0:
+            self.t_active = now_ns
         if self.clock_mode and self.state_timeout_ns:
             since = self.last_state_ns if self.last_state_ns is not None else self.t_active
             if now_ns - since > self.state_timeout_ns:
                 kind = 'stale_state' if self.last_state_ns is not None else 'missing_state'
                 what = ('since the last one' if self.last_state_ns is not None
-                        else 'since activation')
+                        else 'since a publisher matched')
                 return self.trip(kind, f'no valid state on joint_states for '
                                        f'{_s(now_ns - since)} {what} (state_timeout '
                                        f'{_s(self.state_timeout_ns)})')

@@ -417,7 +417,7 @@ class ControllerNode(LifecycleNode):
                 self.trigger_deactivate()
             return
         if self.active and self.session is not None:
-            self.session.check(self._now())
+            self.session.check(self._now(), self.sub_js.get_publisher_count())
 
     def _check(self):
         """Once a second: the plant's task, the diagnostics."""

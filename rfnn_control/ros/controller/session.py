@@ -281,11 +281,21 @@ class ControllerSession:
         self.port.progress(t_ns)
 
     # -- the periodic check -------------------------------------------------------------
-    def check(self, now_ns: int):
-        """Apply the rules time alone reveals; report a reference that does not come."""
+    def check(self, now_ns: int, publishers: int = 1):
+        """
+        Apply the rules time alone reveals; report a reference that does not come.
+
+        Parameters
+        ----------
+        now_ns : int
+            The controller's clock now.
+        publishers : int
+            Publishers of states the node's subscription has matched.
+
+        """
         if self.faulted is not None:
             return
-        fault = self.sup.poll(now_ns, self.waiting_since, self.refs.describe())
+        fault = self.sup.poll(now_ns, self.waiting_since, self.refs.describe(), publishers)
         if fault is not None:
             return self._fault(fault)
         if self.clock_mode and self.waiting_since is not None and self._progress is not None:
