@@ -140,7 +140,11 @@ def test_controller_transitions_from_a_foreign_client(client_node):
         assert not lc.change_state('controller_node', 'deactivate')
         assert proc.poll() is None
         assert lc.change_state('controller_node', 'shutdown')
-        assert lc.get_state('controller_node') == 'finalized'
+        # finalized: the process ends (a lifecycle node has nothing left to do)
+        end = time.monotonic() + 30
+        while proc.poll() is None and time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+        assert proc.returncode == 0
     finally:
         _stop(proc)
     out = proc.stdout.read()

@@ -169,9 +169,9 @@ class DeadzoneEstimator:
         """
         xi = self._xi
         if applied is not None and applied != 0.0:
-            xi = applied > 0.0
+            xi = bool(applied > 0.0)
         if xi is True:
             self.d_plus_hat = min(self.d_max, max(0.0, self.d_plus_hat - dt * self.J * y2))
         elif xi is False:
             self.d_minus_hat = min(self.d_max, max(0.0, self.d_minus_hat + dt * self.J * y2))
-        self._xi = u >= 0.0
+        self._xi = bool(u >= 0.0)     # a numpy scalar's np.True_ is not True

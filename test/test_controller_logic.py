@@ -1,0 +1,410 @@
+"""
+The controller's rclpy-free logic, on injected clocks: joints, shaping, faults, the session.
+
+``core.joints`` (joints by name, the command order), ``core.shaping`` (the
+smooth approach and the output limits: off they return their argument to the
+bit), ``core.supervision`` (each fault rule, its reason naming the value and
+the parameter) and ``ros.controller.session`` (both time bases: stamps
+answered as the in-process loop does, a stray stamp changes nothing, a time
+jump back starts a fresh controller; the clock: the reference from the first
+state, stamps off the clock rejected, the clock going back restarts). No ROS
+graph: the session's port is a recorder, every time an integer passed in.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rfnn_control.core import params as P
+from rfnn_control.core.joints import JointError, JointSelector
+from rfnn_control.core.shaping import _blend, Approach, OutputLimiter, Shaping
+from rfnn_control.core.simulation import make_task_controller, run, simulate
+from rfnn_control.core.supervision import Supervisor
+from rfnn_control.core.trajectories import make_reference, ReferenceSample
+from rfnn_control.ros.controller.references import ReferenceBuffer
+from rfnn_control.ros.controller.session import ControllerSession
+
+MS = 1_000_000
+CONFIG = P.load_config()
+REF = make_reference(CONFIG['trajectory_node'])
+
+
+def cfg(**kw):
+    """Return controller_node's validated parameters with ``kw`` on top."""
+    return P.validate('controller_node', {**CONFIG['controller_node'], **kw})
+
+
+# -- joints ------------------------------------------------------------------------------
+def test_joints_are_picked_by_name_from_any_state():
+    sel = JointSelector(['joint1', 'joint2'])
+    q, qd, eff = sel.select(['gripper_joint', 'joint2', 'joint1'], [0.04, 2.3, -0.1],
+                            [0.0, 0.5, 0.25], [1.0, 2.0, 3.0])
+    assert q == (-0.1, 2.3) and qd == (0.25, 0.5) and eff == (3.0, 2.0)
+    # no effort (optional in JointState), or a NaN one: None
+    assert sel.select(['joint1', 'joint2'], [1, 2], [3, 4])[2] is None
+    assert sel.select(['joint1', 'joint2'], [1, 2], [3, 4], [math.nan, 0])[2] is None
+
+
+def test_a_state_without_the_joints_is_named_with_the_parameter():
+    sel = JointSelector(['joint1', 'joint2'])
+    with pytest.raises(JointError, match=r"\['shoulder', 'elbow'\] lack \['joint1', 'joint2'\]"
+                                         r".*parameter joints"):
+        sel.select(['shoulder', 'elbow'], [0, 0], [0, 0])
+    with pytest.raises(JointError, match='3 names but 2 positions'):
+        sel.select(['a', 'joint1', 'joint2'], [0, 0], [0, 0, 0])
+    named = JointSelector(['shoulder', 'elbow'])
+    assert named.select(['elbow', 'shoulder'], [2.0, 1.0], [0.2, 0.1])[0] == (1.0, 2.0)
+
+
+def test_the_command_goes_in_the_effort_controller_s_order():
+    sel = JointSelector(['joint1', 'joint2'], ['joint2', 'joint1'])
+    assert sel.command((10.0, -2.0)) == (-2.0, 10.0)
+    assert JointSelector(['joint1', 'joint2']).command((10.0, -2.0)) == (10.0, -2.0)
+    with pytest.raises(ValueError, match='command_joints'):
+        JointSelector(['joint1', 'joint2'], ['joint1', 'gripper_joint'])
+    with pytest.raises(P.ParameterError, match="'command_joints'.*'joints'"):
+        cfg(command_joints=['joint1', 'joint3'])
+    with pytest.raises(P.ParameterError, match='a name repeats'):
+        cfg(joints=['joint1', 'joint1'], command_joints=['joint1', 'joint1'])
+
+
+# -- shaping -----------------------------------------------------------------------------
+def test_blend_basis_matches_value_slope_and_curvature_at_both_ends():
+    h = np.array(_blend(0.0))
+    np.testing.assert_allclose(h, np.eye(3), atol=1e-15)
+    np.testing.assert_allclose(np.array(_blend(1.0)), 0.0, atol=1e-12)
+    # the derivatives are those of the values (central differences)
+    for x in (0.2, 0.5, 0.9):
+        for j in range(3):
+            f = [_blend(x + d)[j] for d in (-1e-6, 0.0, 1e-6)]
+            assert f[1][1] == pytest.approx((f[2][0] - f[0][0]) / 2e-6, abs=1e-6)
+            assert f[1][2] == pytest.approx((f[2][1] - f[0][1]) / 2e-6, abs=1e-5)
+
+
+def test_approach_starts_at_the_arm_and_ends_on_the_trajectory():
+    T = 0.5
+    ap = Approach(T)
+    r0 = REF.sample(0.0)
+    q, qd = (r0.q[0] + 0.3, r0.q[1] - 0.2), (0.1, -0.05)
+    ap.start(0.0, q, qd, r0)
+    s = ap.shape(0.0, r0)
+    np.testing.assert_allclose(s.q, q, atol=1e-15)
+    np.testing.assert_allclose(s.qd, qd, atol=1e-15)
+    np.testing.assert_allclose(s.qdd, 0.0, atol=1e-12)      # no acceleration at the start
+    # derivatives consistent along the way; exactly the trajectory (the same object) after T
+    for t in (0.1, 0.25, 0.4):
+        a, b = ap.shape(t - 1e-6, REF.sample(t - 1e-6)), ap.shape(t + 1e-6, REF.sample(t + 1e-6))
+        m = ap.shape(t, REF.sample(t))
+        np.testing.assert_allclose(m.qd, (np.array(b.q) - a.q) / 2e-6, atol=1e-5)
+        np.testing.assert_allclose(m.qdd, (np.array(b.qd) - a.qd) / 2e-6, atol=1e-3)
+    r = REF.sample(T)
+    assert ap.shape(T, r) is r and not ap.active
+    off = Approach(0.0)
+    off.start(0.0, q, qd, r0)
+    assert off.shape(0.0, r0) is r0
+
+
+def test_output_limits_clamp_count_and_leave_the_rest_to_the_bit():
+    lim = OutputLimiter([100.0, 0.0], [0.0, 1000.0])
+    tau = (50.123456789, 3.0)
+    assert lim.apply(tau, 1e-3) == tau                        # within: unchanged
+    assert lim.apply((500.0, 3.5), 1e-3) == (100.0, 3.5)      # joint 1 clamped
+    assert lim.apply((-500.0, 10.0), 1e-3) == (-100.0, 4.5)   # joint 2: 1000 Nm/s x 1 ms
+    assert lim.n_effort == [2, 0] and lim.n_rate == [0, 1] and lim.saturated == 3
+    off = OutputLimiter([0.0, 0.0], [0.0, 0.0])
+    t = (1e9, -1e9)
+    assert off.apply(t, 1e-3) is t
+
+
+def test_shaping_off_leaves_the_in_process_run_bit_equal():
+    """paper.yaml's shaping is off: run() through it equals the law alone, to the bit."""
+    a = simulate('I', 'RFNN_WDFO', 0.3)
+    plant_cfg = P.load_config()
+    from rfnn_control.core.simulation import build
+    plant, ctrl, ref = build(plant_cfg, 'I')
+    for k in range(len(a.t)):
+        q1, q2, v1, v2 = plant.joint_state()
+        tau = ctrl.update((q1, q2), (v1, v2), ref.sample(k * 1e-3), None, plant.applied)
+        assert (tau[0], tau[1]) == (a['tau_d_1'][k], a['tau_d_2'][k])
+        if k < len(a.t) - 1:
+            plant.step(tau)
+
+
+def test_shaping_on_acts_in_process_too():
+    """The approach from a start off the reference, and the limits, in simulation.run."""
+    over = {'controller_node': {'approach_time': 0.5, 'effort_limits': [150.0, 30.0],
+                                'effort_rate_limits': [2e4, 5e3], 'controller': 'PD'},
+            'plant_node': {'q0': [-0.1403 + 0.05, 2.3549]}}
+    res = run(P.load_config(overrides=over), 1.0)
+    assert not res.diverged
+    tau = np.stack([res['tau_d_1'], res['tau_d_2']], axis=1)
+    # the first command is small (no step), the rate limit holds (signals: the law's τd,
+    # the applied torque is what the limits let through, after the deadzone)
+    assert abs(res['u_1'][0]) < 1.0 and abs(res['qref_1'][0] - res['q_1'][0]) < 1e-12
+    assert np.all(np.abs(res['tau_1']) <= 150.0) and np.all(np.abs(res['tau_2']) <= 30.0)
+    plain = run(P.load_config(overrides={'plant_node': over['plant_node'],
+                                         'controller_node': {'controller': 'PD'}}), 0.05)
+    assert abs(plain['tau_d_1'][0]) > 100 * abs(tau[0, 0]) + 100
+
+
+# -- supervision -------------------------------------------------------------------------
+def test_each_fault_names_the_value_and_the_parameter():
+    sup = Supervisor(cfg(time_base='clock', position_min=[-1.0, -1.0],
+                         position_max=[1.0, 3.0], velocity_limits=[2.0, 0.0],
+                         max_tracking_error=0.05), MS)
+    assert sup.state_fault((0.5, 2.9), (1.9, 100.0)) is None
+    f = sup.state_fault((0.5, 3.2), (0.0, 0.0))
+    assert f.kind == 'state_out_of_range' and 'joint 2 at q = 3.2' in f.reason
+    assert 'position_max 3' in f.reason
+    sup.activate(0)
+    f = sup.state_fault((0.5, 0.5), (-2.5, 0.0))
+    assert 'dq/dt = -2.5' in f.reason and 'velocity_limits 2' in f.reason
+    sup.activate(0)
+    f = sup.tracking_fault((0.0, -0.06))
+    assert f.kind == 'tracking_error' and 'max_tracking_error 0.05' in f.reason
+    # the first fault stays
+    assert sup.state_fault((5.0, 0.0), (0.0, 0.0)).kind == 'tracking_error'
+
+
+def test_missing_and_stale_states_count_on_the_injected_clock():
+    sup = Supervisor(cfg(time_base='clock', state_timeout=0.1), MS)
+    sup.activate(1_000 * MS)
+    # no publisher matched yet: nothing is missing (discovery), the wait starts at the match
+    assert sup.poll(1_500 * MS, publishers=0) is None
+    assert sup.poll(1_590 * MS) is None
+    f = sup.poll(1_601 * MS)
+    assert f.kind == 'missing_state' and 'state_timeout 0.100 s' in f.reason
+    sup.activate(0)
+    sup.received(10 * MS, 10 * MS)
+    assert sup.poll(110 * MS) is None
+    assert sup.poll(111 * MS).kind == 'stale_state'
+    stamps = Supervisor(cfg(time_base='stamps', state_timeout=0.1), MS)
+    assert stamps.poll(10**12) is None           # the plant owns time: a lockstep plant waits
+
+
+def test_period_mismatch_from_the_mean_of_the_stamps():
+    sup = Supervisor(cfg(period_tolerance=0.5), MS)
+    t = 0
+    for i in range(60):                 # bursts and gaps of a loaded host average out
+        t += (MS // 4) if i % 4 else 13 * MS // 4
+        assert sup.received(t, t) is None
+    assert sup.period_ns == pytest.approx(MS, rel=0.05)
+    slow = Supervisor(cfg(period_tolerance=0.5), MS)
+    faults = [slow.received(i * 10 * MS, i * 10 * MS) for i in range(30)]
+    first = next(i for i, f in enumerate(faults) if f is not None)
+    assert first == 21 and faults[first].kind == 'period_mismatch'
+    assert 'every 10.000 ms' in faults[first].reason and 'dt = 1.000 ms' in faults[first].reason
+
+
+def test_stamps_off_the_clock_and_the_clock_going_back():
+    sup = Supervisor(cfg(time_base='clock', stamp_tolerance=0.5), MS)
+    assert sup.stamp_rejected(10**18, 10**18 + 400 * MS) is None
+    why = sup.stamp_rejected(37_200 * MS, 1_797_446_450_702 * MS)
+    assert 'ahead of' in why and 'use_sim_time' in why
+    assert not sup.clock_went_back(5_000 * MS) and not sup.clock_went_back(5_000 * MS)
+    assert sup.clock_went_back(1_000 * MS)
+    assert Supervisor(cfg(), MS).stamp_rejected(0, 10**18) is None   # stamps: not checked
+
+
+def test_reference_waits_fault_on_the_clock_and_are_reported_once_with_stamps():
+    clock = Supervisor(cfg(time_base='clock', reference_timeout=0.1, state_timeout=0.0), MS)
+    assert clock.poll(150 * MS, 100 * MS, 'x') is None
+    f = clock.poll(201 * MS, 100 * MS, 'the buffered reference covers k=0..299')
+    assert f.kind == 'reference_missing' and 'k=0..299' in f.reason
+    stamps = Supervisor(cfg(reference_timeout=1.0), MS)
+    assert stamps.poll(5_000 * MS, 0, '') is None
+    assert stamps.reference_overdue(1_001 * MS, 0)
+    assert not stamps.reference_overdue(2_000 * MS, 0)           # once per wait
+
+
+# -- the reference buffer ----------------------------------------------------------------------
+def _samples(k0, n):
+    return {k: ReferenceSample(*REF.sample(k * 1e-3)[:3], (math.nan, math.nan))
+            for k in range(k0, k0 + n)}
+
+
+def test_reference_buffer_interpolates_between_steps_and_keeps_late_points_aside():
+    buf = ReferenceBuffer(MS)
+    buf.add(_samples(0, 100))
+    assert buf.at(5 * MS) is buf.get(5)
+    mid = buf.at(5 * MS + MS // 4)
+    np.testing.assert_allclose(mid.q, 0.75 * np.array(buf.get(5).q) + 0.25 * np.array(
+        buf.get(6).q), rtol=0, atol=1e-15)
+    assert buf.at(99 * MS + 1) is None and buf.at(100 * MS) is None
+    buf.prune(50)
+    assert min(buf.points) == 50 and buf.get(49) is None
+    buf.add(_samples(0, 100))            # a chunk re-sent from the start: kept aside
+    assert min(buf.points) == 50 and buf.behind(10) is not None
+    buf.restart(0)
+    assert buf.get(10) is not None and buf.floor == 0
+    assert 'k=0..99' in buf.describe()
+
+
+# -- the session -------------------------------------------------------------------------------
+class Port:
+    """The node's side, recorded."""
+
+    def __init__(self):
+        self.commands, self.signal_stamps, self.progress_t = [], [], []
+        self.faults, self.lines = [], []
+
+    def command(self, tau):
+        self.commands.append(tau)
+
+    def signals(self, stamp, values):
+        self.signal_stamps.append(stamp)
+
+    def progress(self, t_ns):
+        self.progress_t.append(t_ns)
+
+    def fault(self, fault):
+        self.faults.append(fault)
+
+    def log(self, level, key, text):
+        self.lines.append((level, text() if callable(text) else text))
+
+
+def _session(**kw):
+    c = cfg(**kw)
+    port = Port()
+    return ControllerSession(c, lambda: make_task_controller(c), port, '/joint_states'), port
+
+
+def _state(s, now, k_or_ns, q, qd=(0.0, 0.0), names=('joint1', 'joint2'), clock=False):
+    ns = k_or_ns if clock else k_or_ns * MS
+    return s.on_state(now, list(names), list(q), list(qd), [], *divmod(ns, 1_000_000_000))
+
+
+def test_stamps_session_answers_like_the_in_process_loop():
+    """Lockstep through the session equals simulation.run's law, command for command."""
+    s, port = _session()
+    s.on_references(_samples(0, 300))
+    res = simulate('I', 'RFNN_WDFO', 0.2)
+    for k in range(len(res.t)):
+        q = (res['q_1'][k], res['q_2'][k])
+        qd = (res['qd_1'][k], res['qd_2'][k])
+        assert _state(s, k, k, q, qd)
+        s.process(k)
+        assert port.commands[-1] == (res['tau_d_1'][k], res['tau_d_2'][k])
+    assert s.n_skipped == 0 and port.signal_stamps[-1] == (0, (len(res.t) - 1) * MS)
+
+
+def test_a_stray_stamp_far_ahead_or_behind_changes_nothing():
+    s, port = _session()
+    s.on_references(_samples(0, 300))
+    q0 = REF.sample(0.0).q
+    for k in range(5):
+        _state(s, 0, k, q0)
+        s.process(0)
+    # one state stamped 2^62 ns, one far behind, between well-formed ones: every
+    # well-formed state is answered, the strays never
+    _state(s, 0, 2**62 // MS, q0)
+    s.process(0)
+    _state(s, 0, 5, q0)
+    s.process(0)
+    _state(s, 0, 0, q0)
+    s.process(0)
+    for k in range(6, 10):
+        _state(s, 0, k, q0)
+        s.process(0)
+    assert len(port.commands) == 10 and s.last_k == 9 and s.n_jumps == 0
+    assert [st[1] for st in port.signal_stamps] == [k * MS for k in range(10)]
+
+
+def test_a_time_jump_back_starts_a_fresh_controller_once_its_reference_is_here():
+    s, port = _session()
+    s.on_references(_samples(0, 300))
+    res = simulate('I', 'RFNN_WDFO', 0.05)
+    for k in range(len(res.t)):
+        _state(s, 0, k, (res['q_1'][k], res['q_2'][k]), (res['qd_1'][k], res['qd_2'][k]))
+        s.process(0)
+    n = len(port.commands)
+    _state(s, 0, 0, (res['q_1'][0], res['q_2'][0]))          # a second run: state 0
+    s.process(0)
+    assert len(port.commands) == n                           # its reference is gone
+    s.on_references(_samples(0, 100))                        # the trajectory node re-sends
+    s.process(0)
+    assert len(port.commands) == n + 1 and s.n_jumps == 1
+    assert port.commands[-1] == (res['tau_d_1'][0], res['tau_d_2'][0])   # a fresh controller
+    assert any('a new run' in t for _, t in port.lines)
+
+
+def test_wall_clock_stamps_with_time_base_stamps_are_reported_with_the_remedy():
+    s, port = _session(reference_timeout=1.0)
+    s.on_references(_samples(0, 300))
+    wall = 1_797_446_450_702
+    _state(s, 0, wall, REF.sample(0.0).q)
+    s.process(0)
+    s.check(500 * MS)
+    assert not port.commands and not port.lines
+    s.check(1_001 * MS)
+    (level, text), = port.lines
+    assert level == 'error' and f'k={wall}' in text and 'time_base: clock' in text
+    assert 'k=0..299' in text
+    assert not port.faults                              # stamps: the plant owns time
+
+
+def test_clock_session_starts_the_reference_at_the_first_state_from_the_arm():
+    s, port = _session(time_base='clock', approach_time=1.0, stamp_tolerance=0.5)
+    s.activate(37_200 * MS)
+    assert port.progress_t == [0]
+    s.on_references(_samples(0, 300))
+    q_arm = (REF.sample(0.0).q[0] + 0.05, REF.sample(0.0).q[1] - 0.05)
+    t0 = 37_200 * MS + 123_456            # sim time of a Gazebo-like arm, off the dt grid
+    for i in range(50):
+        assert _state(s, t0 + i * MS, t0 + i * MS, q_arm, clock=True)
+        s.process(t0 + i * MS)
+    assert len(port.commands) == 50
+    # no torque step: the first command is the law at zero error (the RFNN's and the
+    # observer's small terms), against hundreds of Nm from the reference's own start
+    assert max(abs(x) for x in port.commands[0]) < 5.0
+    assert [st for st in port.signal_stamps][:2] == [divmod(t0, 10**9),
+                                                     divmod(t0 + MS, 10**9)]
+    # a stamp off the controller's clock is dropped with the reason, nothing else changes
+    assert not _state(s, t0 + 50 * MS, t0 + 50 * MS + 4 * 10**9, q_arm, clock=True)
+    assert s.n_rejected == 1 and 'stamp_tolerance' in port.lines[-1][1]
+    assert _state(s, t0 + 51 * MS, t0 + 51 * MS, q_arm, clock=True)
+
+
+def test_clock_going_back_restarts_the_reference_with_a_fresh_controller():
+    s, port = _session(time_base='clock')
+    s.activate(0)
+    s.on_references(_samples(0, 300))
+    for i in range(20):
+        _state(s, i * MS, i * MS, REF.sample(i * 1e-3).q, clock=True)
+        s.process(i * MS)
+    first = port.commands[0]
+    s.on_references(_samples(0, 100))     # the trajectory node re-sends from 0 (progress 0)
+    _state(s, 0, 0, REF.sample(0.0).q, clock=True)      # a reset simulation: clock back to 0
+    s.process(0)
+    assert s.n_jumps == 1 and port.progress_t[-1] == 0
+    assert port.commands[-1] == first
+
+
+def test_clock_faults_reach_the_port_once():
+    s, port = _session(time_base='clock', state_timeout=0.05, reference_timeout=0.05)
+    s.activate(0)
+    s.on_references(_samples(0, 300))
+    _state(s, 0, 0, REF.sample(0.0).q, clock=True)
+    s.process(0)
+    s.check(40 * MS)
+    assert not port.faults
+    s.check(51 * MS)
+    s.check(60 * MS)
+    (f,), = [port.faults]
+    assert f.kind == 'stale_state'
+    assert not _state(s, 61 * MS, 61 * MS, REF.sample(0.0).q, clock=True)   # faulted: ignored
+    s.activate(100 * MS)                                 # activate again: it answers
+    assert _state(s, 100 * MS, 100 * MS, REF.sample(0.0).q, clock=True)
+    # past the buffered reference: reference_missing after reference_timeout
+    r, port2 = _session(time_base='clock', state_timeout=0.0, reference_timeout=0.05)
+    r.activate(0)
+    r.on_references(_samples(0, 10))
+    _state(r, 0, 0, REF.sample(0.0).q, clock=True)
+    r.process(0)
+    _state(r, 20 * MS, 20 * MS, REF.sample(0.0).q, clock=True)
+    r.process(20 * MS)
+    r.check(71 * MS)
+    assert port2.faults[0].kind == 'reference_missing' and 'k=0..9' in port2.faults[0].reason
