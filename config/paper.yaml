@@ -172,7 +172,7 @@ controller_node:
     state_timeout: 0.1          # s, time_base clock: no state this long is a fault
     reference_timeout: 1.0      # s a state may wait for its reference
     stamp_tolerance: 0.5        # s, time_base clock: |stamp - clock| beyond is rejected
-    period_tolerance: 0.5       # the mean state period: dt / 1.5 .. dt x 1.5
+    period_tolerance: 0.5       # the state period (median or mean): dt / 1.5 .. dt x 1.5
     position_min: [-1000.0, -1000.0]  # rad: state out of range below
     position_max: [1000.0, 1000.0]    # rad: state out of range above
     velocity_limits: [0.0, 0.0]  # rad/s, 0 = no check

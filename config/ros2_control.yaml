@@ -11,8 +11,14 @@
   ros__parameters:
     # the joints of q1, q2 as the URDF and the hardware name them (urdf/rfnn_arm.urdf)
     joints: ["joint1", "joint2"]
-    # the ROS clock: the reference starts at the first state after activation
+    # the ROS clock: the reference starts at the first state answered after activation
     time_base: "clock"
+
+trajectory_node:
+  ros__parameters:
+    # chunks of 0.5 s: the reference stays 1-1.5 s ahead of the controller, so a
+    # trajectory node the host does not schedule for a while leaves it nothing missing
+    horizon: 500
 
 controller_node:
   ros__parameters:
@@ -41,13 +47,19 @@ controller_node:
     approach_time: 1.0
     # a fault sends this (joints order) and the controller goes inactive
     safe_command: [0.0, 0.0]
-    state_timeout: 0.1
-    reference_timeout: 0.1
+    # no state (or no reference for the state) this long is a fault. On a real-time host
+    # 20-50 ms; a desktop sharing its 2 cores with other work stalls a Python process for
+    # 100-200 ms now and then (the arm of test/test_ros2_control.py too)
+    state_timeout: 0.5
+    reference_timeout: 0.5
     stamp_tolerance: 0.5
-    # states every 0.33 .. 3 ms on average: an arm on a loaded host publishes unevenly
-    # (a Python arm here: 600-900 states/s); 100 Hz against dt = 1 ms faults
-    period_tolerance: 2.0
+    # the state period (its median or its mean) within 0.5 .. 2 ms: an arm on a loaded
+    # host publishes unevenly (a Python arm here: 600-900 states/s, in bursts); 100 Hz
+    # against dt = 1 ms faults
+    period_tolerance: 1.0
     position_min: [-3.1416, -3.1416]
     position_max: [3.1416, 3.1416]
     velocity_limits: [10.0, 10.0]
-    max_tracking_error: 0.1
+    # 10 mrad: about 100x the error free-running here, a third of the circle in joint space
+    # (a frozen sensor trips it in about a second)
+    max_tracking_error: 0.01

@@ -9,11 +9,13 @@ loop does, and behaves on the wire like a ros2_control arm:
 - ``/joint_states`` once per period, stamped with its clock (wall, or its own
   sim time that it also publishes on ``/clock``), every joint of the robot in
   the order of its interfaces (``--names``: a gripper's joint too);
+- at rest, brakes on, until the first command (then the physics runs under it);
 - ``/effort_controller/commands`` (``std_msgs/Float64MultiArray``, one torque per
   ``--command-joints`` joint in that order), the last command held until the
   next one, from the step after its arrival, clipped to the joints' effort
   limit as hardware would;
-- ``--best-effort`` publishes the states best-effort.
+- ``--best-effort`` publishes the states best-effort;
+- its loop runs under SCHED_FIFO 50 as ros2_control_node's does (where allowed).
 
 Faults to inject: ``--freeze-after S`` (the positions stop changing, the
 stamps go on), ``--stop-after S`` (no more states), ``--reset-after S`` (its
@@ -59,12 +61,17 @@ def _parser():
     p.add_argument('--freeze-after', type=float, default=None)
     p.add_argument('--stop-after', type=float, default=None)
     p.add_argument('--reset-after', type=float, default=None)
+    p.add_argument('--realtime-priority', type=int, default=50,
+                   help='SCHED_FIFO priority, as ros2_control_node runs its loop (0: normal)')
     return p
 
 
 def run_arm(argv=None) -> int:
     """Run the foreign arm (module docstring); return the exit code."""
     opts = _parser().parse_args(argv)
+    from rfnn_control.ros.runtime import precise_timers, set_realtime_priority
+    set_realtime_priority(opts.realtime_priority, 'foreign_arm')    # before rclpy.init
+    precise_timers()
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
@@ -81,6 +88,7 @@ def run_arm(argv=None) -> int:
     cmd_joints = opts.command_joints.split(',')
     where = [names.index(j) for j in ('joint1', 'joint2')]
     period, dt = 1.0 / opts.rate, cfg['dt']
+    make_plant(cfg).step((0.0, 0.0))     # compile (numba) now, not at the first command
     rclpy.init(args=[])
     node = rclpy.create_node('foreign_arm')
     rel = ReliabilityPolicy.BEST_EFFORT if opts.best_effort else ReliabilityPolicy.RELIABLE
@@ -137,8 +145,11 @@ def run_arm(argv=None) -> int:
         now = time.monotonic()
         if now < loop.deadline:         # woken by a command or housekeeping: not yet due
             return
-        # the arm moves in real time whatever this loop does: every dt that passed
+        # the arm moves in real time whatever this loop does: every dt that passed;
+        # before the first command its brakes hold it (it would fall under gravity)
         due = int((now - st['t0']) / dt)
+        if st['first_cmd'] is None:
+            st['steps'] = due
         for _ in range(min(due - st['steps'], 200)):
             st['plant'].step(st['held'])
             st['steps'] += 1

@@ -481,8 +481,8 @@ _CONTROLLER = {
         's', 'time_base clock: a state stamped further than this from the controller clock '
              'is rejected (another clock; use_sim_time?).'),
     'period_tolerance': _nonneg().doc(
-        '', 'The mean period of the last received states must lie within dt / (1 + this) .. '
-            'dt x (1 + this), else the controller faults (0 = no check).'),
+        '', 'The median or the mean period of the last received states must lie within '
+            'dt / (1 + this) .. dt x (1 + this), else the controller faults (0 = no check).'),
     'position_min': _in(-1e3, 1e3, 2).doc(
         'rad', 'A measured q_i below this is a fault (state out of range).'),
     'position_max': _in(-1e3, 1e3, 2).doc(

@@ -12,10 +12,11 @@ the reason in words naming the value and the parameter:
 - ``state_out_of_range``: a measured q outside ``position_min`` ..
   ``position_max`` or |q̇| above ``velocity_limits``;
 - ``tracking_error``: |y1_i| = |q_d − q| above ``max_tracking_error``;
-- ``period_mismatch``: the mean period of the last received states' stamps
-  outside dt / (1 + ``period_tolerance``) .. dt · (1 + ``period_tolerance``):
-  the law's discrete steps assume dt (a mean, not a median: a loaded host
-  publishes in bursts after a stall, and bursts and gaps average out);
+- ``period_mismatch``: the median and the mean period of the last received
+  states' stamps both outside dt / (1 + ``period_tolerance``) .. dt · (1 +
+  ``period_tolerance``): the law's discrete steps assume dt (both, as a
+  loaded host publishes in bursts after a stall: bursts pull the median
+  down, a stall pulls the mean up, a wrong rate moves both);
 - ``reference_missing``: a state has waited ``reference_timeout`` for its
   reference; with ``time_base: clock`` a fault, with stamps a report (the
   plant owns time: a lockstep plant waits for the reference with it).
@@ -29,7 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-PERIOD_WINDOW = 51      # stamp intervals the period check takes the mean of
+PERIOD_WINDOW = 51      # stamp intervals the period check takes the median and mean of
 PERIOD_MIN_SAMPLES = 21  # ... and how many it needs before it judges (a loaded host
 #                          publishes in bursts: a few intervals say little)
 JUMP_SLACK_NS = 1_000_000   # the clock going back by more than 1 ms is a time jump
@@ -152,13 +153,15 @@ class Supervisor:
             del iv[0]
         if len(iv) < PERIOD_MIN_SAMPLES:
             return None
-        mean = sum(iv) / len(iv)
-        self.period_ns = mean
+        mean, med = sum(iv) / len(iv), sorted(iv)[len(iv) // 2]
+        self.period_ns = med
         tol = self.period_tolerance
-        if not self.dt_ns / (1 + tol) <= mean <= self.dt_ns * (1 + tol):
+        lo, hi = self.dt_ns / (1 + tol), self.dt_ns * (1 + tol)
+        if not (lo <= mean <= hi or lo <= med <= hi):
             return self.trip('period_mismatch', (
-                f'the states come every {mean * 1e-6:.3f} ms (mean of the last {len(iv)} '
-                f'intervals) but dt = {self.dt_ns * 1e-6:.3f} ms (period_tolerance {tol:g}): '
+                f'the states come every {med * 1e-6:.3f} ms (median; mean '
+                f'{mean * 1e-6:.3f} ms, of the last {len(iv)} intervals) but dt = '
+                f'{self.dt_ns * 1e-6:.3f} ms (period_tolerance {tol:g}): '
                 'the law integrates with dt; set dt to the period of the arm'))
         return None
 

@@ -111,6 +111,7 @@ class ControllerNode(LifecycleNode):
         self.loop.every(WATCH_PERIOD, self._watch)
         self.task_mismatch = None
         self._first_state_mono = None
+        self._clock_started = False
         self._fresh = False       # the state being taken was sent < FRESH_STEPS steps ago
         self.get_logger().info('unconfigured: configure and activate through ~/change_state '
                                '(rfnn sim does), or start with --autostart')
@@ -192,7 +193,7 @@ class ControllerNode(LifecycleNode):
         self._first_state_mono = None
         self.task_mismatch = None
         self._deactivate = False
-        self.session.activate(self._now())
+        self._clock_started = self._start_session()
         # taken raw and decoded by the bag's fast decoder (serialization.deserialize)
         events = SubscriptionEventCallbacks(incompatible_qos=self._incompatible_qos)
         self.sub_js = self.create_subscription(JointState, relative(JOINT_STATES),
@@ -208,6 +209,19 @@ class ControllerNode(LifecycleNode):
         self.active = True
         self.get_logger().info('active: answering states')
         return ret
+
+    def _start_session(self) -> bool:
+        """
+        Activate the session now; False if the ROS clock has not started yet.
+
+        With use_sim_time the clock is 0 until the first /clock message: the
+        session (its timeouts, the stamps check) starts with the clock.
+        """
+        now = self._now()
+        if self.cfg['time_base'] == 'clock' and now == 0:
+            return False
+        self.session.activate(now)
+        return True
 
     def _incompatible_qos(self, info):
         self.throttle('error', 'qos', f'{self.session.topic}: a publisher offers a QoS '
@@ -304,6 +318,11 @@ class ControllerNode(LifecycleNode):
 
     def _on_state(self, msg):
         session = self.session
+        if not self._clock_started and not self._start_session():
+            return self.throttle('warning', 'clock', 'a state, but the ROS clock has not '
+                                                     'started (use_sim_time and no /clock '
+                                                     'yet): ignored')
+        self._clock_started = True
         stamp = msg.header.stamp
         now = self._now()
         if not session.on_state(now, msg.name, msg.position, msg.velocity, msg.effort,
@@ -416,8 +435,9 @@ class ControllerNode(LifecycleNode):
             if self.active:
                 self.trigger_deactivate()
             return
-        if self.active and self.session is not None:
-            self.session.check(self._now(), self.sub_js.get_publisher_count())
+        if self.active and self.session is not None and self._clock_started:
+            self.session.check(self._now(), self.sub_js.get_publisher_count(),
+                               self.sub_ref.get_publisher_count())
 
     def _check(self):
         """Once a second: the plant's task, the diagnostics."""

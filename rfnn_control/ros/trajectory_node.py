@@ -21,7 +21,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from .executor import NodeLoop
 from .parameters import declare_parameters
-from .qos import latest_qos, reference_qos
+from .qos import LATCHED_QOS, latest_qos, reference_qos
 from .runtime import ACK_TIMEOUT, run_node
 from .serialization import CdrTemplate, TrajectoryCdr
 from .throttle import Throttle
@@ -54,10 +54,12 @@ class TrajectoryNode(Node):
         # /clock comes at 1 kHz but the node needs it only to stay ahead: keep
         # the newest sample (best effort, depth 1) and look at it every 5 ms
         # instead of waking for each one
-        self.clock_topic = (relative(REFERENCE_TIME) if cfg['time_base'] == 'clock'
-                            else CLOCK)
+        # with time_base clock the controller's reference time, latched: its last value
+        # arrives when the subscription matches (it is sent every 10 ms of it, not 1 kHz)
+        clock_mode = cfg['time_base'] == 'clock'
+        self.clock_topic = relative(REFERENCE_TIME) if clock_mode else CLOCK
         self.sub_clock = self.create_subscription(Clock, self.clock_topic, self._on_clock,
-                                                  latest_qos())
+                                                  LATCHED_QOS if clock_mode else latest_qos())
         self.next_k = 0       # first step not yet published
         self.clock_k = 0
         self.n_chunks = 0

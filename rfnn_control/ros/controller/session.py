@@ -15,8 +15,8 @@ Two time bases (parameter ``time_base``, docs/nodes.md):
   answered state is dropped.
 - **clock** (an arm on its own clock, e.g. ros2_control): the controller's
   clock (ROS time: use_sim_time or wall) is the time base. The reference
-  time t starts at 0 with the first state after activation (its stamp) and is
-  that state's stamp minus the start; the reference is sampled at t between
+  time t starts at 0 with the first state answered after activation (its
+  stamp; until then every state is t = 0) and is a state's stamp minus that; the reference is sampled at t between
   its steps; a stamp far from the controller's clock is rejected; the clock
   going back (a reset of a simulation) restarts the reference from the arm's
   position with a fresh controller.
@@ -73,6 +73,7 @@ class ControllerSession:
         self.n_commands = self.n_bad_states = self.n_skipped = self.n_duplicates = 0
         self.n_rejected = self.n_jumps = self.n_ignored = self.n_bad_refs = 0
         self.faulted = None
+        self.ref_seen = False
         self._new_run(self.ctrl)
         self.pending = []
 
@@ -99,6 +100,7 @@ class ControllerSession:
         """
         self.pending = []
         self.faulted = None
+        self.ref_seen = False         # no reference chunk yet since this activation
         self.sup.activate(now_ns)
         if self.clock_mode:
             self._new_run(self.make_ctrl() if self.n_commands else self.ctrl)
@@ -154,8 +156,10 @@ class ControllerSession:
                 self.n_duplicates += 1      # the same state again: nothing new
                 return False
             self.last_stamp = stamp_ns
-            if self.t0 is None or (stamp_ns < self.t0 and self.last_t is None):
-                self.t0 = stamp_ns          # the reference starts at the first state
+            if self.last_t is None:
+                # the reference starts at the first state answered: until then each
+                # state is t = 0 (the reference may come later than the states)
+                self.t0 = stamp_ns
             key = stamp_ns - self.t0
             if key < 0:                     # before the reference started: an old state
                 self.n_duplicates += 1
@@ -204,12 +208,15 @@ class ControllerSession:
 
         The states that arrived before it are dropped (counted as skipped):
         behind a free-running plant only the newest state matters, and in
-        lockstep one state at a time waits.
+        lockstep one state at a time waits. With the clock, only the newest
+        state is answered at all: an older one is the arm's past (a
+        controller that waited for its reference answers where the arm is).
         """
         pending = self.pending
         if not pending or self.faulted is not None:
             return
-        for i in range(len(pending) - 1, -1, -1):
+        last = 0 if not self.clock_mode else len(pending) - 1
+        for i in range(len(pending) - 1, last - 1, -1):
             ref = self._reference(pending[i][0])
             if ref is not None:
                 break
@@ -274,6 +281,7 @@ class ControllerSession:
 
     def on_references(self, samples: dict):
         """Take one chunk of reference points, ``{k: ReferenceSample}``."""
+        self.ref_seen = True
         self.refs.add(samples)
 
     def _send_progress(self, t_ns: int):
@@ -281,7 +289,7 @@ class ControllerSession:
         self.port.progress(t_ns)
 
     # -- the periodic check -------------------------------------------------------------
-    def check(self, now_ns: int, publishers: int = 1):
+    def check(self, now_ns: int, publishers: int = 1, ref_publishers: int = 1):
         """
         Apply the rules time alone reveals; report a reference that does not come.
 
@@ -291,10 +299,15 @@ class ControllerSession:
             The controller's clock now.
         publishers : int
             Publishers of states the node's subscription has matched.
+        ref_publishers : int
+            Publishers of the reference it has matched: before the first chunk
+            the wait for the reference counts from a match (discovery).
 
         """
         if self.faulted is not None:
             return
+        if not self.ref_seen and not ref_publishers and self.waiting_since is not None:
+            self.waiting_since = now_ns
         fault = self.sup.poll(now_ns, self.waiting_since, self.refs.describe(), publishers)
         if fault is not None:
             return self._fault(fault)

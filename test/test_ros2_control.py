@@ -1,0 +1,173 @@
+"""
+The controller on a foreign ros2_control arm, every node a process of its own.
+
+The arm is test/ros2_control_support.py's, not the project's plant: it
+behaves like joint_state_broadcaster + a JointGroupEffortController (wall-clock
+stamps, a gripper joint first and the arm's joints in another order,
+best-effort states, commands in the effort controller's joint order, the last
+one held), on the core's physics in real time. The project's controller and
+trajectory nodes run as ``ros2 run`` starts them, with
+config/ros2_control.yaml. The tests read what the arm recorded (every state it
+sent, every command it got) and the nodes' logs; they poll process states and
+files, never a wall-clock window.
+
+Measured here (2-core VM shared with other test runs, load 5-7): the arm sends
+600-900 of its 1000 states a second, the controller skips ~15 % of them and
+the arm tracks the circle to about 1e-4 rad RMS per joint after the 1 s
+approach (docs/nodes.md has the figures); the bound below is 10x that.
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+pytest.importorskip('rclpy')
+
+import ros2_control_support as R  # noqa: E402
+from rfnn_control.core import params as P  # noqa: E402
+from rfnn_control.core.trajectories import make_reference  # noqa: E402
+
+FILES = [R.CONFIG / 'ros2_control.yaml']
+CTRL = P.load_config([R.CONFIG / 'paper.yaml', *FILES])['controller_node']
+LIMITS, RATES = CTRL['effort_limits'], CTRL['effort_rate_limits']
+REF = make_reference(P.load_config()['trajectory_node'])
+TRACKING_BOUND = 1e-3      # rad RMS after the approach; measured ~1e-4 (module docstring)
+APPROACH = 1.0             # s: config/ros2_control.yaml's approach_time
+# SCHED_FIFO of the arm and the controller, as ros2_control_node's loop runs; above the 50
+# of `rfnn sim` runs (other tests, other users of the host): a 1 kHz loop that shares its
+# priority with them stalls for hundreds of ms on this 2-core host
+RT_PRIORITY = 70
+
+
+@pytest.fixture()
+def env():
+    e = dict(os.environ)
+    # conftest's domain (110..209) + 20: apart from the in-process tests' nodes
+    e['ROS_DOMAIN_ID'] = str(int(os.environ.get('ROS_DOMAIN_ID', '110')) + 20)
+    e['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    e.pop('ROS_LOCALHOST_ONLY', None)
+    return e
+
+
+class Run:
+    """The trajectory node, the controller and the foreign arm of one test."""
+
+    def __init__(self, tmp, env, arm, params=None, ros_extra=()):
+        self.tmp, self.procs = tmp, {}
+        self.procs['trajectory_node'] = R.node_process(
+            'trajectory_node', FILES, log=tmp / 'trajectory.log', env=env, ros_extra=ros_extra)
+        self.procs['controller_node'] = R.node_process(
+            'controller_node', FILES, {'command_joints': ['joint2', 'joint1'], **(params or {})},
+            extra=['--autostart', '--realtime-priority', str(RT_PRIORITY)], log=tmp / 'controller.log',
+            env=env, ros_extra=ros_extra)
+        arm = {'command_joints': 'joint2,joint1', 'realtime_priority': RT_PRIORITY, **arm}
+        self.procs['arm'] = R.arm_process(tmp / 'arm.npz', log=tmp / 'arm.log', env=env, **arm)
+
+    def finish(self, timeout=240.0):
+        """Wait for the arm to end; stop the nodes; return the arm's record."""
+        try:
+            R.wait_until(lambda: self.procs['arm'].poll() is not None, timeout, 'the arm to end',
+                         [('controller_node', self.procs['controller_node'])])
+            assert self.procs['arm'].returncode == 0, self.log('arm')
+            self.codes = {n: R.stop(p) for n, p in self.procs.items()}
+        finally:
+            for p in self.procs.values():
+                R.stop(p, 5)
+        d = np.load(self.tmp / 'arm.npz')
+        return d['rows'], d['cmds'], float(d['first_cmd'])
+
+    def log(self, name):
+        return (self.tmp / f'{name}.log').read_text()
+
+
+def _tracking(rows, first_cmd, after):
+    """
+    Return the RMS error per joint from ``after`` s past ``first_cmd``, and t0.
+
+    ``first_cmd`` is in s of the arm's monotonic clock from ``rows``' first state.
+
+    The reference starts at the controller's first state (its stamp t0), which the
+    arm does not know: t0 is the arm's stamp that fits its own track best, searched
+    over the states sent around the first command (independent of the controller).
+    """
+    ns, mono, q = rows[:, 0], rows[:, 1] - rows[0, 1], rows[:, 2:4]
+    sel = mono > first_cmd + after
+    cands = ns[(mono > first_cmd - 0.5) & (mono <= first_cmd + 0.01)]
+
+    def rms(t0, stride=1):
+        t = (ns[sel][::stride] - t0) * 1e-9
+        qd = np.array([REF.sample(x).q for x in t])
+        return np.sqrt(((qd - q[sel][::stride]) ** 2).mean(axis=0))
+
+    t0 = min(cands, key=lambda c: rms(c, 25).sum())
+    return rms(t0), t0
+
+
+def _commands(cmds):
+    """Return the commands the arm received as [joint1, joint2] (it takes joint2 first)."""
+    return cmds[:, [2, 1]]
+
+
+def _soft_start_and_limits(cmds):
+    """The first command is small, no later one steps faster than the rate limit allows."""
+    tau = _commands(cmds)
+    assert np.abs(tau[0]).max() < 5.0, tau[:5]
+    assert np.all(np.abs(tau[:, 0]) <= LIMITS[0]) and np.all(np.abs(tau[:, 1]) <= LIMITS[1])
+    # between two arrivals the controller's states are at most that far apart, plus the
+    # transport's jitter (5 ms); the safe command at the end is no law command
+    dt = np.diff(cmds[:-1, 0]) + 5e-3
+    steps = np.abs(np.diff(tau[:-1], axis=0))
+    assert np.all(steps <= np.asarray(RATES) * dt[:, None]), steps.max(axis=0)
+    return tau
+
+
+def test_tracks_the_circle_on_a_foreign_ros2_control_arm_and_stops_safely(tmp_path, env):
+    """
+    Wall stamps, a gripper joint, another order, best effort, the last command held.
+
+    Then the arm stops sending states (the broadcaster died): the controller sends
+    the safe command and goes inactive (stale state).
+    """
+    run = Run(tmp_path, env, {'rate': 1000, 'names': 'gripper_joint,joint2,joint1',
+                              'best_effort': True, 'stop_after': 7.0, 'duration': 8.0})
+    rows, cmds, first = run.finish()
+    assert len(cmds) > 2000, run.log('controller')
+    # torques inside the limits, the first small and no step (the approach, the rate limit)
+    tau = _soft_start_and_limits(cmds)
+    err, _ = _tracking(rows[rows[:, 1] - rows[0, 1] < first + 7.0], first, APPROACH + 0.5)
+    assert np.all(err < TRACKING_BOUND), err
+    # the arm went silent: the safe command (0, 0), once, is the last the arm got
+    ctrl = run.log('controller')
+    assert 'fault (stale_state)' in ctrl and 'going inactive' in ctrl, ctrl[-3000:]
+    assert tuple(tau[-1]) == (0.0, 0.0)
+    assert ctrl.count('fault (') == 1
+    assert run.codes['controller_node'] == 0 and run.codes['trajectory_node'] == 0
+    print(f'tracking RMS after {APPROACH + 0.5:g} s: {err[0]:.2e}, {err[1]:.2e} rad; '
+          f'{len(rows) / (rows[-1, 1] - rows[0, 1]):.0f} states/s, {len(tau)} commands')
+
+
+def test_sim_time_from_37_s_starts_smoothly_off_the_reference_and_survives_a_reset(
+        tmp_path, env):
+    """
+    A Gazebo-like arm: /clock from 37.2 s, the arm 0.05 rad off the circle's start.
+
+    The reference starts at the controller's first state, from where the arm is
+    (no torque step); the simulation is then reset (its clock and the arm go back
+    to the start): the controller restarts the reference from there and tracks on.
+    """
+    sim = ['-p', 'use_sim_time:=true']
+    run = Run(tmp_path, env, {'sim_start': 37.2, 'q_offset': (0.05, 0.0), 'reset_after': 4.0,
+                              'duration': 8.0}, ros_extra=sim)
+    rows, cmds, first = run.finish()
+    _soft_start_and_limits(cmds)
+    ctrl = run.log('controller')
+    assert "the controller's clock went back" in ctrl, ctrl[-3000:]
+    assert 'fault (' not in ctrl, ctrl[-3000:]
+    # after the reset: tracking again, the reference started anew from the arm
+    ns = rows[:, 0]
+    back = int(np.flatnonzero(np.diff(ns) < 0)[0]) + 1
+    err, _ = _tracking(rows[back:], 0.0, APPROACH + 0.5)
+    assert np.all(err < TRACKING_BOUND), err
+    assert run.codes['controller_node'] == 0
