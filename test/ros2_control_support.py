@@ -92,8 +92,8 @@ def run_arm(argv=None) -> int:
     rclpy.init(args=[])
     node = rclpy.create_node('foreign_arm')
     rel = ReliabilityPolicy.BEST_EFFORT if opts.best_effort else ReliabilityPolicy.RELIABLE
-    pub = node.create_publisher(JointState, '/joint_states', QoSProfile(depth=10,
-                                                                         reliability=rel))
+    pub = node.create_publisher(JointState, '/joint_states',
+                                QoSProfile(depth=10, reliability=rel))
     pub_clock = node.create_publisher(Clock, '/clock', 10) if opts.sim_start is not None else None
     st = {'plant': make_plant(cfg), 'held': (0.0, 0.0), 'first_cmd': None, 'steps': 0,
           'rows': [], 'cmds': [], 'stop': False}

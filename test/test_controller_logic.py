@@ -19,7 +19,7 @@ import pytest
 
 from rfnn_control.core import params as P
 from rfnn_control.core.joints import JointError, JointSelector
-from rfnn_control.core.shaping import _blend, Approach, OutputLimiter, Shaping
+from rfnn_control.core.shaping import _blend, Approach, OutputLimiter
 from rfnn_control.core.simulation import make_task_controller, run, simulate
 from rfnn_control.core.supervision import Supervisor
 from rfnn_control.core.trajectories import make_reference, ReferenceSample
@@ -50,7 +50,7 @@ def test_joints_are_picked_by_name_from_any_state():
 def test_a_state_without_the_joints_is_named_with_the_parameter():
     sel = JointSelector(['joint1', 'joint2'])
     with pytest.raises(JointError, match=r"\['shoulder', 'elbow'\] lack \['joint1', 'joint2'\]"
-                                         r".*parameter joints"):
+                                         r'.*parameter joints'):
         sel.select(['shoulder', 'elbow'], [0, 0], [0, 0])
     with pytest.raises(JointError, match='3 names but 2 positions'):
         sel.select(['a', 'joint1', 'joint2'], [0, 0], [0, 0, 0])
@@ -360,8 +360,7 @@ def test_clock_session_starts_the_reference_at_the_first_state_from_the_arm():
     # no torque step: the first command is the law at zero error (the RFNN's and the
     # observer's small terms), against hundreds of Nm from the reference's own start
     assert max(abs(x) for x in port.commands[0]) < 5.0
-    assert [st for st in port.signal_stamps][:2] == [divmod(t0, 10**9),
-                                                     divmod(t0 + MS, 10**9)]
+    assert port.signal_stamps[:2] == [divmod(t0, 10**9), divmod(t0 + MS, 10**9)]
     # a stamp off the controller's clock is dropped with the reason, nothing else changes
     assert not _state(s, t0 + 50 * MS, t0 + 50 * MS + 4 * 10**9, q_arm, clock=True)
     assert s.n_rejected == 1 and 'stamp_tolerance' in port.lines[-1][1]

@@ -11,10 +11,11 @@ config/ros2_control.yaml. The tests read what the arm recorded (every state it
 sent, every command it got) and the nodes' logs; they poll process states and
 files, never a wall-clock window.
 
-Measured here (2-core VM shared with other test runs, load 5-7): the arm sends
-600-900 of its 1000 states a second, the controller skips ~15 % of them and
-the arm tracks the circle to about 1e-4 rad RMS per joint after the 1 s
-approach (docs/nodes.md has the figures); the bound below is 10x that.
+Measured here (2-core VM shared with other test runs, load 8-12; the arm and
+the controller at SCHED_FIFO 70): the arm sends ~996 of its 1000 states a
+second, the controller answers nearly all of them and the arm tracks the
+circle to 3e-6..2e-5 rad RMS per joint after the 1 s approach (docs/nodes.md
+has the figures); the bound below is 3e-4 rad, 15x the worst of that.
 """
 from __future__ import annotations
 
@@ -25,15 +26,15 @@ import pytest
 
 pytest.importorskip('rclpy')
 
-import ros2_control_support as R  # noqa: E402
 from rfnn_control.core import params as P  # noqa: E402
 from rfnn_control.core.trajectories import make_reference  # noqa: E402
+import ros2_control_support as R  # noqa: E402,I100
 
 FILES = [R.CONFIG / 'ros2_control.yaml']
 CTRL = P.load_config([R.CONFIG / 'paper.yaml', *FILES])['controller_node']
 LIMITS, RATES = CTRL['effort_limits'], CTRL['effort_rate_limits']
 REF = make_reference(P.load_config()['trajectory_node'])
-TRACKING_BOUND = 1e-3      # rad RMS after the approach; measured ~1e-4 (module docstring)
+TRACKING_BOUND = 3e-4      # rad RMS after the approach; measured 3e-6..2e-5 (module docstring)
 APPROACH = 1.0             # s: config/ros2_control.yaml's approach_time
 # SCHED_FIFO of the arm and the controller, as ros2_control_node's loop runs; above the 50
 # of `rfnn sim` runs (other tests, other users of the host): a 1 kHz loop that shares its
@@ -60,8 +61,8 @@ class Run:
             'trajectory_node', FILES, log=tmp / 'trajectory.log', env=env, ros_extra=ros_extra)
         self.procs['controller_node'] = R.node_process(
             'controller_node', FILES, {'command_joints': ['joint2', 'joint1'], **(params or {})},
-            extra=['--autostart', '--realtime-priority', str(RT_PRIORITY)], log=tmp / 'controller.log',
-            env=env, ros_extra=ros_extra)
+            extra=['--autostart', '--realtime-priority', str(RT_PRIORITY)],
+            log=tmp / 'controller.log', env=env, ros_extra=ros_extra)
         arm = {'command_joints': 'joint2,joint1', 'realtime_priority': RT_PRIORITY, **arm}
         self.procs['arm'] = R.arm_process(tmp / 'arm.npz', log=tmp / 'arm.log', env=env, **arm)
 
@@ -111,7 +112,7 @@ def _commands(cmds):
 
 
 def _soft_start_and_limits(cmds):
-    """The first command is small, no later one steps faster than the rate limit allows."""
+    """Check the first command is small and none steps faster than the rate limit allows."""
     tau = _commands(cmds)
     assert np.abs(tau[0]).max() < 5.0, tau[:5]
     assert np.all(np.abs(tau[:, 0]) <= LIMITS[0]) and np.all(np.abs(tau[:, 1]) <= LIMITS[1])
@@ -171,3 +172,36 @@ def test_sim_time_from_37_s_starts_smoothly_off_the_reference_and_survives_a_res
     err, _ = _tracking(rows[back:], 0.0, APPROACH + 0.5)
     assert np.all(err < TRACKING_BOUND), err
     assert run.codes['controller_node'] == 0
+
+
+@pytest.mark.parametrize('order', [('plant_node', 'trajectory_node', 'controller_node'),
+                                   ('controller_node', 'plant_node', 'trajectory_node')])
+def test_hand_started_free_running_nodes_run_in_any_start_order(tmp_path, env, order):
+    """
+    The project's own nodes, free-running (config/realtime.yaml), started by hand.
+
+    Each starts once the one before is up (its log says so): a plant started first
+    waits for a controller and a trajectory node (its /clock), then re-sends state 0
+    until the controller answers it; the run completes.
+    """
+    realtime = [R.CONFIG / 'realtime.yaml']
+    opts = {'plant_node': ['--autostart', '--duration', '1.0'],
+            'controller_node': ['--autostart'], 'trajectory_node': []}
+    ready = {'plant_node': 'configured:', 'controller_node': 'active: answering',
+             'trajectory_node': 'points per chunk'}
+    procs = {}
+    try:
+        for name in order:
+            log = tmp_path / f'{name}.log'
+            procs[name] = R.node_process(name, realtime, extra=opts[name], log=log, env=env)
+            R.wait_until(lambda: ready[name] in log.read_text(), 120, f'{name} to be up',
+                         list(procs.items()))
+        plant = procs['plant_node']
+        R.wait_until(lambda: plant.poll() is not None, 120, 'the plant to finish',
+                     [(n, p) for n, p in procs.items() if n != 'plant_node'])
+        text = (tmp_path / 'plant_node.log').read_text()
+        assert plant.returncode == 0, text[-3000:]
+        assert 'done: 1000 steps' in text, text[-3000:]
+    finally:
+        for p in procs.values():
+            R.stop(p, 10)

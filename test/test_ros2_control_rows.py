@@ -74,7 +74,7 @@ def capture(node) -> Log:
 
 
 def controller(**params):
-    """A configured, active controller with ``params`` (config/paper.yaml's otherwise)."""
+    """Return a configured, active controller with ``params`` (else config/paper.yaml's)."""
     node = ControllerNode(parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
     log = capture(node)
     assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS, node.transition_error
@@ -304,7 +304,7 @@ def test_one_state_stamped_ahead_among_malformed_ones_silences_nothing(ros, ahea
     arm.reference(1600)
     s = ctrl.session
     spin_until(ex, lambda: len(s.refs) >= 1600, what='the reference')
-    bad = [dict(names=['joint1', 'jointX']), dict(q=(math.nan, 1.0)), dict(names=['joint1'])]
+    bad = [{'names': ['joint1', 'jointX']}, {'q': (math.nan, 1.0)}, {'names': ['joint1']}]
     sent = 0
     for i in range(3000):
         arm.state(stamp_ns=i * 1_000_000, **bad[i % 3])

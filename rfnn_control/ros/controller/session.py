@@ -16,8 +16,9 @@ Two time bases (parameter ``time_base``, docs/nodes.md):
 - **clock** (an arm on its own clock, e.g. ros2_control): the controller's
   clock (ROS time: use_sim_time or wall) is the time base. The reference
   time t starts at 0 with the first state answered after activation (its
-  stamp; until then every state is t = 0) and is a state's stamp minus that; the reference is sampled at t between
-  its steps; a stamp far from the controller's clock is rejected; the clock
+  stamp; until then every state is t = 0) and is a state's stamp minus that;
+  the reference is sampled at t between its steps; only the newest state is
+  answered; a stamp far from the controller's clock is rejected; the clock
   going back (a reset of a simulation) restarts the reference from the arm's
   position with a fresh controller.
 

@@ -60,7 +60,8 @@ class LoopStats:
         self.stale = 0            # free-running: steps applying a command > 1 step old
         self.watchdog_trips = 0   # free-running: outages the watchdog bridged (ended)
         self.last_outage = 'none'  # ... the last one: how long, from which step, how far
-        self.republished = 0      # lockstep: states published again to a joining node
+        self.republished = 0      # states published again (lockstep: to a joining node;
+        #                           free-running: the held state 0, until it is answered)
         self.safe_steps = 0       # free-running: steps the hold limit gave the safe command
         self.watchdog_steps = 0   # free-running: steps under the watchdog's stop reaction
         self.pub_time = deque(maxlen=4096)    # (k, wall ns) of published states
