@@ -20,6 +20,7 @@ rclpy = pytest.importorskip('rclpy')
 
 from builtin_interfaces.msg import Time  # noqa: E402,I100
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from node_log_support import capture  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
@@ -55,36 +56,6 @@ def ros():
     rclpy.init()
     yield
     rclpy.try_shutdown()
-
-
-class Log:
-    """Stands in for a node's logger: keeps (level, text)."""
-
-    def __init__(self):
-        self.lines = []
-
-    def _log(self, level):
-        return lambda text, *a, **k: self.lines.append((level, text))
-
-    def __getattr__(self, level):
-        if level in ('debug', 'info', 'warning', 'warn', 'error', 'fatal'):
-            return self._log(level)
-        raise AttributeError(level)
-
-    def errors(self):
-        return [t for lv, t in self.lines if lv == 'error']
-
-
-def capture(node, fresh=False) -> Log:
-    """Collect what ``node`` logs; ``fresh``: its throttle forgets what it logged before."""
-    log = Log()
-    if fresh:
-        node.throttle._last.clear()
-        node.throttle._suppressed.clear()
-    if hasattr(node, 'throttle'):
-        node.throttle.logger = log
-    node.get_logger = lambda: log
-    return log
 
 
 def plant_opts():

@@ -23,6 +23,7 @@ import pytest
 rclpy = pytest.importorskip('rclpy')
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402,I100
+from node_log_support import capture  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
@@ -51,26 +52,6 @@ def ros():
     rclpy.init()
     yield
     rclpy.try_shutdown()
-
-
-class Log:
-    """Stands in for a node's logger: keeps every line."""
-
-    def __init__(self):
-        self.lines = []
-
-    def __getattr__(self, level):
-        return lambda text, **kw: self.lines.append((level, text))
-
-    def text(self, level=None):
-        return '\n'.join(t for lv, t in self.lines if level in (None, lv))
-
-
-def capture(node) -> Log:
-    log = Log()
-    node.throttle.logger = log
-    node.get_logger = lambda: log
-    return log
 
 
 def controller(**params):
@@ -126,6 +107,17 @@ class Arm:
         self.pub_ref.publish(tr)
 
 
+def setup(arm=None, reference=2000, **params):
+    """Return (controller, its log, the arm's side, an executor), wired, the reference sent."""
+    ctrl, log = controller(**params)
+    arm = arm or Arm()
+    ex = executor(ctrl, arm.node)
+    wired(ex, arm, ctrl)
+    if reference:
+        arm.reference(reference)
+    return ctrl, log, arm, ex
+
+
 def spin_until(ex, cond, timeout=30.0, what='condition'):
     end = time.monotonic() + timeout
     while not cond():
@@ -170,11 +162,7 @@ def drive(ex, arm, until, period=2e-3, timeout=30.0, **state):
 # -- the table -----------------------------------------------------------------------
 def test_wall_clock_stamps_with_time_base_stamps_are_named_with_the_remedy(ros):
     # (states every 10 ms: no period check, it would fault first)
-    ctrl, log = controller(reference_timeout=0.1, period_tolerance=0.0)
-    arm = Arm()
-    ex = executor(ctrl, arm.node)
-    wired(ex, arm, ctrl)
-    arm.reference(300)
+    ctrl, log, arm, ex = setup(reference=300, reference_timeout=0.1, period_tolerance=0.0)
     drive(ex, arm, lambda: 'time_base: clock' in log.text('error'), period=0.01)
     err = log.text('error')
     assert 'wall-clock time' in err and 'k=0..299' in err, err
@@ -185,11 +173,7 @@ def test_wall_clock_stamps_with_time_base_stamps_are_named_with_the_remedy(ros):
 @pytest.mark.parametrize('names', [('joint1', 'joint2', 'gripper_joint'),
                                    ('gripper_joint', 'joint2', 'joint1')])
 def test_extra_joints_in_any_order_are_picked_by_name(ros, names):
-    ctrl, log = controller(**CLOCK)
-    arm = Arm(names=names)
-    ex = executor(ctrl, arm.node)
-    wired(ex, arm, ctrl)
-    arm.reference()
+    ctrl, log, arm, ex = setup(Arm(names=names), **CLOCK)
     drive(ex, arm, lambda: len(arm.cmds) >= 20)
     assert all(len(c) == 2 and all(math.isfinite(x) for x in c) for c in arm.cmds)
     assert not log.text('error')
@@ -197,11 +181,7 @@ def test_extra_joints_in_any_order_are_picked_by_name(ros, names):
 
 
 def test_other_joint_names_need_the_joints_parameter_and_then_work(ros):
-    ctrl, log = controller(**CLOCK)
-    arm = Arm(names=('shoulder', 'elbow'))
-    ex = executor(ctrl, arm.node)
-    wired(ex, arm, ctrl)
-    arm.reference()
+    ctrl, log, arm, ex = setup(Arm(names=('shoulder', 'elbow')), **CLOCK)
     drive(ex, arm, lambda: 'parameter joints' in log.text('error'), period=0.01)
     assert "['shoulder', 'elbow'] lack ['joint1', 'joint2']" in log.text('error')
     close(ex, ctrl)
@@ -253,12 +233,8 @@ def _inactive(ctrl):
 
 def test_a_frozen_state_gets_limited_torques_then_the_safe_command(ros):
     """The arm's sensor freezes: the torque grows to its limit (counted), then the fault."""
-    ctrl, log = controller(**CLOCK, effort_limits=[60.0, 20.0], max_tracking_error=0.003,
-                           safe_command=[1.5, -0.5])
-    arm = Arm()
-    ex = executor(ctrl, arm.node)
-    wired(ex, arm, ctrl)
-    arm.reference(3000)
+    ctrl, log, arm, ex = setup(reference=3000, **CLOCK, effort_limits=[60.0, 20.0],
+                               max_tracking_error=0.003, safe_command=[1.5, -0.5])
     drive(ex, arm, lambda: _inactive(ctrl), q=Q0)
     spin_until(ex, lambda: arm.cmds[-1] == (1.5, -0.5), what='the safe command')
     cmds = np.array(arm.cmds)
@@ -281,27 +257,19 @@ def test_a_frozen_state_gets_limited_torques_then_the_safe_command(ros):
 
 
 def test_states_at_100_hz_against_dt_1_ms_fault_with_the_period(ros):
-    ctrl, log = controller(**{**CLOCK, 'period_tolerance': 0.5})
-    arm = Arm()
-    ex = executor(ctrl, arm.node)
-    wired(ex, arm, ctrl)
-    arm.reference(3000)
+    ctrl, log, arm, ex = setup(reference=3000, **{**CLOCK, 'period_tolerance': 0.5})
     drive(ex, arm, lambda: _inactive(ctrl), period=0.01)
-    assert 'fault (period_mismatch)' in log.text('error')
+    assert 'fault (period_mismatch)' in log.text('error'), log.text()
     assert 'dt = 1.000 ms' in log.text('error')
     spin_until(ex, lambda: arm.cmds[-1] == (0.0, 0.0), what='the safe command')
-    assert len(arm.cmds) < 30
+    assert len(arm.cmds) < 30, (len(arm.cmds), log.text())
     close(ex, ctrl, arm.node)
 
 
 @pytest.mark.parametrize('ahead_ns', [4 * 10**9, 2**62])
 def test_one_state_stamped_ahead_among_malformed_ones_silences_nothing(ros, ahead_ns):
     """3000 malformed states and one far ahead, then 1500 well-formed: all answered."""
-    ctrl, log = controller()                       # time_base stamps, the simulation's
-    arm = Arm()
-    ex = executor(ctrl, arm.node)
-    wired(ex, arm, ctrl)
-    arm.reference(1600)
+    ctrl, log, arm, ex = setup(reference=1600)     # time_base stamps, the simulation's
     s = ctrl.session
     spin_until(ex, lambda: len(s.refs) >= 1600, what='the reference')
     bad = [{'names': ['joint1', 'jointX']}, {'q': (math.nan, 1.0)}, {'names': ['joint1']}]
@@ -323,10 +291,8 @@ def test_one_state_stamped_ahead_among_malformed_ones_silences_nothing(ros, ahea
 
 
 def test_missing_state_and_state_out_of_range_send_the_safe_command(ros):
-    ctrl, log = controller(**{**CLOCK, 'state_timeout': 0.1})
-    arm = Arm()
-    ex = executor(ctrl, arm.node)
-    wired(ex, arm, ctrl)                     # a publisher, but no state comes
+    ctrl, log, arm, ex = setup(reference=0, **{**CLOCK, 'state_timeout': 0.1})
+    # a publisher, but no state comes
     spin_until(ex, lambda: _inactive(ctrl), what='the missing-state fault')
     assert 'fault (missing_state)' in log.text('error')
     spin_until(ex, lambda: arm.cmds == [(0.0, 0.0)], what='the safe command')
@@ -343,11 +309,8 @@ def test_missing_state_and_state_out_of_range_send_the_safe_command(ros):
 
 
 def test_reference_exhausted_on_the_clock_sends_the_safe_command(ros):
-    ctrl, log = controller(**{**CLOCK, 'reference_timeout': 0.1})
-    arm = Arm()
-    ex = executor(ctrl, arm.node)
-    wired(ex, arm, ctrl)
-    arm.reference(100)                        # 0.1 s of reference, no trajectory node
+    # 0.1 s of reference, no trajectory node
+    ctrl, log, arm, ex = setup(reference=100, **{**CLOCK, 'reference_timeout': 0.1})
     drive(ex, arm, lambda: _inactive(ctrl))
     err = log.text('error')
     assert 'fault (reference_missing)' in err and 'the buffered reference covers' in err, err
