@@ -346,6 +346,17 @@ def test_wall_clock_stamps_with_time_base_stamps_are_reported_with_the_remedy():
     assert not port.faults                              # stamps: the plant owns time
 
 
+def test_a_state_past_the_buffered_reference_is_reported_with_stamps():
+    """Before, the controller said nothing when the state was ahead of every point."""
+    s, port = _session(reference_timeout=0.5)
+    s.on_references(_samples(0, 100))
+    _state(s, 0, 500, REF.sample(0.0).q)
+    s.process(0)
+    s.check(501 * MS)
+    (level, text), = port.lines
+    assert 'k=500' in text and 'past every buffered point' in text and 'k=0..99' in text
+
+
 def test_clock_session_starts_the_reference_at_the_first_state_from_the_arm():
     s, port = _session(time_base='clock', approach_time=1.0, stamp_tolerance=0.5)
     s.activate(37_200 * MS)
@@ -380,6 +391,25 @@ def test_clock_going_back_restarts_the_reference_with_a_fresh_controller():
     s.process(0)
     assert s.n_jumps == 1 and port.progress_t[-1] == 0
     assert port.commands[-1] == first
+
+
+def test_after_a_restart_the_command_ramps_from_the_one_the_arm_holds():
+    """A reset restarts the approach, not the rate limit: no step from the held torque."""
+    s, port = _session(time_base='clock', effort_rate_limits=[2e4, 5e3],
+                       effort_limits=[200.0, 50.0])
+    s.activate(0)
+    s.on_references(_samples(0, 300))
+    q = REF.sample(0.0).q[0] - 0.02, REF.sample(0.0).q[1]   # off the reference
+    for i in range(40):
+        _state(s, i * MS, i * MS, q, clock=True)
+        s.process(i * MS)
+    held = port.commands[-1]
+    assert abs(held[0]) == 200.0                         # at its limit, held by the arm
+    s.on_references(_samples(0, 100))
+    _state(s, 0, 0, REF.sample(0.0).q, clock=True)       # the clock back: a reset
+    s.process(0)
+    step = np.abs(np.subtract(port.commands[-1], held))
+    assert s.n_jumps == 1 and np.all(step <= np.array([2e4, 5e3]) * 1e-3 + 1e-9), step
 
 
 def test_clock_faults_reach_the_port_once():

@@ -83,11 +83,12 @@ class Run:
         return (self.tmp / f'{name}.log').read_text()
 
 
-def _tracking(rows, first_cmd, after):
+def _tracking(rows, first_cmd, after, search=(-0.5, 0.01)):
     """
     Return the RMS error per joint from ``after`` s past ``first_cmd``, and t0.
 
-    ``first_cmd`` is in s of the arm's monotonic clock from ``rows``' first state.
+    ``first_cmd`` is in s of the arm's monotonic clock from ``rows``' first state;
+    t0 is searched among the stamps ``search`` s around it.
 
     The reference starts at the controller's first state (its stamp t0), which the
     arm does not know: t0 is the arm's stamp that fits its own track best, searched
@@ -95,7 +96,7 @@ def _tracking(rows, first_cmd, after):
     """
     ns, mono, q = rows[:, 0], rows[:, 1] - rows[0, 1], rows[:, 2:4]
     sel = mono > first_cmd + after
-    cands = ns[(mono > first_cmd - 0.5) & (mono <= first_cmd + 0.01)]
+    cands = ns[(mono > first_cmd + search[0]) & (mono <= first_cmd + search[1])]
 
     def rms(t0, stride=1):
         t = (ns[sel][::stride] - t0) * 1e-9
@@ -164,12 +165,16 @@ def test_sim_time_from_37_s_starts_smoothly_off_the_reference_and_survives_a_res
     rows, cmds, first = run.finish()
     _soft_start_and_limits(cmds)
     ctrl = run.log('controller')
-    assert "the controller's clock went back" in ctrl, ctrl[-3000:]
+    assert ctrl.count("the controller's clock went back") == 1, ctrl[-3000:]
     assert 'fault (' not in ctrl, ctrl[-3000:]
     # after the reset: tracking again, the reference started anew from the arm
     ns = rows[:, 0]
     back = int(np.flatnonzero(np.diff(ns) < 0)[0]) + 1
-    err, _ = _tracking(rows[back:], 0.0, APPROACH + 0.5)
+    # the controller sees its clock go back when its sim time does (rclpy takes its
+    # /clock at 20 Hz here): the reference restarts 0.05-0.3 s after the arm's reset
+    err, t0 = _tracking(rows[back:], 0.0, APPROACH + 1.0, search=(0.0, 1.0))
+    print(f'after the reset: restart {(t0 - rows[back, 0]) * 1e-9:.3f} s in, tracking RMS '
+          f'{err[0]:.2e}, {err[1]:.2e} rad')
     assert np.all(err < TRACKING_BOUND), err
     assert run.codes['controller_node'] == 0
 

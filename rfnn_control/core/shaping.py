@@ -206,10 +206,14 @@ class Shaping:
         self._started = False
 
     def restart(self):
-        """Start over: the next reference starts a new approach; no rate limit before it."""
+        """
+        Start over: the next reference starts a new approach.
+
+        The rate limit goes on from the last command sent (an effort controller
+        holds it, so the next command ramps from there, not from zero).
+        """
         self._started = False
         self.approach.t0 = None
-        self.limiter.reset()
 
     def reference(self, t: float, r: ReferenceSample, q, qd) -> ReferenceSample:
         """

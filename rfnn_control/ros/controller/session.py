@@ -112,6 +112,8 @@ class ControllerSession:
         if self.faulted is None:
             self.faulted = fault
             self.pending = []
+            # the effort controller holds the safe command: the next run ramps from it
+            self.shaping.limiter.reset(tuple(self.cfg['safe_command']))
             self.port.fault(fault)
 
     def _bad_state(self, why):
