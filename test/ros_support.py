@@ -108,9 +108,54 @@ class FakeClock:
         """Return the current time, ns."""
         return round(self.t * 1e9)
 
+    def monotonic_ns(self) -> int:
+        """Return the current time, ns."""
+        return round(self.t * 1e9)
+
     def advance(self, dt: float):
         """Move the clock ``dt`` seconds on."""
         self.t += dt
+
+
+class Log:
+    """Stands in for a node's logger: keeps (level, text)."""
+
+    def __init__(self):
+        self.lines = []
+
+    def _log(self, level):
+        return lambda text, *a, **k: self.lines.append((level, text))
+
+    def __getattr__(self, level):
+        if level in ('debug', 'info', 'warning', 'warn', 'error', 'fatal'):
+            return self._log(level)
+        raise AttributeError(level)
+
+    def errors(self):
+        """Return the error lines."""
+        return [t for lv, t in self.lines if lv == 'error']
+
+    def text(self, level=None) -> str:
+        """Return the lines (of ``level``, if given) as one text."""
+        return '\n'.join(t for lv, t in self.lines if level in (None, lv))
+
+
+def capture(node, fresh=False) -> Log:
+    """
+    Collect what ``node`` logs.
+
+    ``fresh``: its throttle forgets what it logged before, and its clock
+    stands still (a burst is one burst, however slow the host).
+    """
+    log = Log()
+    if fresh:
+        node.throttle._last.clear()
+        node.throttle._suppressed.clear()
+        node.throttle.clock = FakeClock()
+    if hasattr(node, 'throttle'):
+        node.throttle.logger = log
+    node.get_logger = lambda: log
+    return log
 
 
 def spin_until(executor, cond, timeout=60.0, what='condition', plants=()):
