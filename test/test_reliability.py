@@ -52,8 +52,6 @@ any_float = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
 names = st.lists(st.sampled_from(['joint1', 'joint2', 'joint3', '', 'JOINT1']), max_size=4)
 
 
-
-
 def plant_opts():
     return SimpleNamespace(duration=None, wait_for=[], settle=0.0, progress=False)
 
@@ -397,7 +395,8 @@ def test_controller_answers_a_fresh_state_at_once_and_a_queued_one_after_the_dra
         clock.advance(0.02e-3)             # 0.51 ms after it was sent: not fresh
         ctrl._on_state_cdr(_valid_state_bytes(k + 1), {'source_timestamp': sent_ns})
         ctrl._on_state_cdr(_valid_state_bytes(k + 2), {'source_timestamp': clock.time_ns()})
-        assert len(ctrl.sent) == sent + 1 and len(ctrl.session.pending) == 2   # fresh, but not alone
+        # fresh, but not alone
+        assert len(ctrl.sent) == sent + 1 and len(ctrl.session.pending) == 2
         ctrl._on_state_cdr(_valid_state_bytes(k + 3), {})              # no source time: waits
     finally:
         ctrl.loop.taking = False
