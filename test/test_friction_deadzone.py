@@ -1,6 +1,7 @@
 """Friction models (MODEL.md §2) and the deadzone with its pre-compensator (§3)."""
 import math
 
+from hypothesis import given, settings, strategies as st
 import pytest
 from rfnn_control.core import friction as fr
 from rfnn_control.core.deadzone import deadzone, precompensate
@@ -102,3 +103,36 @@ def test_smoothed_precompensator_is_continuous_at_zero():
     b = precompensate(1e-9, 60.0, 50.0, smoothing=1.0)
     assert abs(a - b) < 1e-6
     assert precompensate(2.0, 60.0, 50.0, smoothing=1.0) == 62.0
+
+
+widths = st.floats(0.0, 200.0)
+bands = st.floats(0.01, 50.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(dp=widths, dm=widths, eps=bands, a=st.floats(-1.5, 1.5), b=st.floats(-1.5, 1.5))
+def test_smoothed_precompensator_is_continuous_and_increasing_across_the_band(dp, dm, eps, a, b):
+    """
+    (28) blended over |u| < smoothing: τd rises with u and meets u ± d̂ at the band's edges.
+
+    The blend weight of d̂+ grows from 0 at u = −smoothing to 1 at +smoothing; reversed, τd
+    would jump by d̂+ + d̂− at both edges and fall inside the band.
+    """
+    u1, u2 = sorted((a * eps, b * eps))
+    assert precompensate(u1, dp, dm, eps) <= precompensate(u2, dp, dm, eps) + 1e-9
+    tol = 1e-6 * (1.0 + dp + dm + eps)
+    inside = eps * (1.0 - 1e-9)
+    assert precompensate(inside, dp, dm, eps) == pytest.approx(eps + dp, abs=tol)
+    assert precompensate(-inside, dp, dm, eps) == pytest.approx(-eps - dm, abs=tol)
+
+
+@settings(max_examples=200, deadline=None)
+@given(dp=widths, dm=widths, eps=bands, x=st.floats(-1.0, 1.0))
+def test_smoothed_precompensator_never_delivers_torque_against_the_command(dp, dm, eps, x):
+    """Through the true deadzone (exact widths) the band leaves less torque, never the wrong sign."""
+    u = x * eps
+    tau = deadzone(precompensate(u, dp, dm, eps), dp, dm)
+    assert tau * u >= 0.0 and abs(tau) <= abs(u) + 1e-9 * (1.0 + dp + dm)
+    # the blend is linear in u: at the band's middle it offsets by the mean of the widths
+    assert precompensate(0.5 * eps, dp, dm, eps) == pytest.approx(
+        0.5 * eps + 0.75 * dp - 0.25 * dm, abs=1e-9 * (1.0 + dp + dm + eps))

@@ -1,9 +1,11 @@
 """The plant node's collaborators without a ROS graph: gate, statistics, steppers."""
 from __future__ import annotations
 
+import functools
 import math
 import time
 
+from hypothesis import given, settings, strategies as st
 from rfnn_control.core import params as P
 from rfnn_control.core.simulation import make_plant
 from rfnn_control.ros.plant.gate import MATCH_GRACE, StartGate
@@ -56,8 +58,14 @@ class Port:
         self.log.lines.append(('warning', f'republishing {joined}'))
 
 
+@functools.lru_cache(maxsize=1)
+def _files():
+    """config/paper.yaml's plant_node and config/cases.yaml, read once for the module."""
+    return P.load_config()['plant_node'], P.load_cases()
+
+
 def cfg(**over):
-    c = dict(P.load_config()['plant_node'])
+    c = dict(_files()[0])
     c.update(over)
     return P.validate('plant_node', c)
 
@@ -65,7 +73,7 @@ def cfg(**over):
 def stepper(kind, n_end=None, **over):
     c = cfg(**over)
     port = Port()
-    plant = make_plant(c, P.load_cases())
+    plant = make_plant(c, _files()[1])
     st = kind(plant, c['dt'], n_end, Timing.from_params(c), LoopStats(), port)
     port.stepper = st
     return st, port
@@ -73,7 +81,7 @@ def stepper(kind, n_end=None, **over):
 
 def reference_run(taus, **over):
     """Return the core plant's state after ``taus``, stepped directly (the expected)."""
-    plant = make_plant(cfg(**over), P.load_cases())
+    plant = make_plant(cfg(**over), _files()[1])
     for tau in taus:
         plant.step(tau)
     return plant.joint_state()
@@ -171,6 +179,70 @@ def test_lockstep_extra_command_after_the_next_state_is_not_its_answer():
     assert st.k == 4 and st.stats.unexpected == 3
     assert port.published[-1][1] == reference_run(
         [(1.0, 1.0), (2.0, 2.0), (3.0, 3.0), (4.0, 4.0)])
+
+
+def test_lockstep_after_the_signals_a_command_with_another_sequence_number_is_not_the_answer():
+    """Signals first, then an intruder's command, then the controller's: the controller's answers."""
+    st, port = stepper(LockstepStepper)
+    st.start()
+    st.on_signals(0, seq=1)
+    st.on_command((1.0, 1.0), time.time_ns(), seq=1)
+    assert st.k == 1 and st.stats.unexpected == 0
+    st.on_signals(1, seq=2)
+    st.on_command((9.0, -9.0), time.time_ns(), seq=77)      # another writer's count
+    assert st.k == 1 and st.stats.unexpected == 1 and st.cmd_for_k is None
+    st.on_command((2.0, 2.0), time.time_ns(), seq=2)
+    assert st.k == 2 and st.stats.commands == 2 and st.stats.unexpected == 1
+    assert port.published[-1][1] == reference_run([(1.0, 1.0), (2.0, 2.0)])
+
+
+def test_lockstep_pairs_by_sequence_number_not_by_arrival_order():
+    """The controller's command, then a newer intruder's, then the signals: the older one answers."""
+    st, port = stepper(LockstepStepper)
+    st.start()
+    st.on_signals(0, seq=1)
+    st.on_command((1.0, 1.0), time.time_ns(), seq=1)
+    st.on_command((2.0, 2.0), time.time_ns(), seq=2)         # the controller's, for state 1
+    st.on_command((9.0, -9.0), time.time_ns(), seq=40)       # an intruder's, newer
+    st.on_signals(1, seq=2)
+    assert st.k == 2 and st.stats.unexpected == 1
+    assert port.published[-1][1] == reference_run([(1.0, 1.0), (2.0, 2.0)])
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.tuples(st.booleans(), st.lists(st.tuples(st.integers(0, 1),
+                                                            st.integers(0, 999)), max_size=3)),
+                min_size=1, max_size=8))
+def test_lockstep_integrates_only_the_controllers_answers_whatever_intruders_send(states):
+    """
+    Any interleaving of intruders' commands (other sequence numbers) with the pairs.
+
+    Per state: command or signals first, and intruders before the pair or between its
+    two halves. The plant integrates exactly the controller's commands, counts each
+    intruder's once as unexpected, and never takes an intruder's as an answer.
+    """
+    st_, port = stepper(LockstepStepper)
+    st_.start()
+    st_.on_signals(0, seq=1000)
+    st_.on_command((0.5, 0.5), time.time_ns(), seq=1000)     # paired from here
+    taus, n_intruders = [(0.5, 0.5)], 0
+    for k, (command_first, intruders) in enumerate(states, start=1):
+        tau, seq = (0.1 * k, -0.2 * k), 1000 + k
+        halves = [lambda: st_.on_command(tau, time.time_ns(), seq=seq),
+                  lambda: st_.on_signals(k, seq=seq)]
+        if not command_first:
+            halves.reverse()
+        for where in (0, 1):
+            for at, iseq in intruders:
+                if at == where:
+                    st_.on_command((50.0 + iseq, -50.0), time.time_ns(), seq=iseq)
+                    n_intruders += 1
+            assert st_.k == k
+            halves[where]()
+        taus.append(tau)
+        assert st_.k == k + 1
+    assert st_.stats.commands == len(taus) and st_.stats.unexpected == n_intruders
+    assert port.published[-1][1] == reference_run(taus)
 
 
 def test_lockstep_pause_applies_the_safe_command_and_resume_takes_the_answer():
