@@ -270,8 +270,8 @@ def _sorted_points(point, dt_ns):
 
 
 def _sorted_trajectory(traj: _Trajectory, dt_ns):
-    k = (steps_of_ns(_np(traj.stamp, np.int64), dt_ns)
-         + steps_of_ns(_np(traj.offset, np.int64), dt_ns))
+    # a point's time is its message's stamp plus its time_from_start
+    k = steps_of_ns(_np(traj.stamp, np.int64) + _np(traj.offset, np.int64), dt_ns)
     order = np.lexsort((_np(traj.log, np.int64), k))
     out = {'k': k[order]}
     for key in traj.value:

@@ -359,7 +359,7 @@ class PlantNode(LifecycleNode):
         if not st.started:
             return
         try:
-            k = round(ifc.cdr_stamp_ns(data) / self.dt_ns)
+            k = ifc.step_of_ns(0, ifc.cdr_stamp_ns(data), self.dt_ns)
         except (IndexError, ValueError, struct.error):
             return
         if st.lockstep:

@@ -130,10 +130,11 @@ def recorded_latency(bag, delivery: float = 0.1e-3, dt: float = 1e-3):
     raw = bagio.open_raw(bag)
     ts = bagio.typestore()
     got = {interfaces.JOINT_STATES: {}, interfaces.SIGNALS: {}}
+    dt_ns = interfaces.step_ns(dt)
     for topic, msgtype, log_time, data in raw.messages:
         if topic in got:
             m = ts.deserialize_cdr(data, msgtype)
-            got[topic][int(round(bagio.stamp_ns(m.header.stamp) * 1e-9 / dt))] = log_time
+            got[topic][interfaces.step_of(m.header.stamp, dt_ns)] = log_time
     states, signals = got[interfaces.JOINT_STATES], got[interfaces.SIGNALS]
     if not states:
         raise ValueError(f'{bag}: no /joint_states recorded')
