@@ -129,7 +129,7 @@ def test_smoothed_precompensator_is_continuous_and_increasing_across_the_band(dp
 @settings(max_examples=200, deadline=None)
 @given(dp=widths, dm=widths, eps=bands, x=st.floats(-1.0, 1.0))
 def test_smoothed_precompensator_never_delivers_torque_against_the_command(dp, dm, eps, x):
-    """Through the true deadzone (exact widths) the band leaves less torque, never the wrong sign."""
+    """Through the true deadzone (exact widths) the band leaves less torque, never reversed."""
     u = x * eps
     tau = deadzone(precompensate(u, dp, dm, eps), dp, dm)
     assert tau * u >= 0.0 and abs(tau) <= abs(u) + 1e-9 * (1.0 + dp + dm)

@@ -182,7 +182,7 @@ def test_lockstep_extra_command_after_the_next_state_is_not_its_answer():
 
 
 def test_lockstep_after_the_signals_a_command_with_another_sequence_number_is_not_the_answer():
-    """Signals first, then an intruder's command, then the controller's: the controller's answers."""
+    """Signals, an intruder's command, then the controller's: the controller's answers."""
     st, port = stepper(LockstepStepper)
     st.start()
     st.on_signals(0, seq=1)
@@ -197,7 +197,7 @@ def test_lockstep_after_the_signals_a_command_with_another_sequence_number_is_no
 
 
 def test_lockstep_pairs_by_sequence_number_not_by_arrival_order():
-    """The controller's command, then a newer intruder's, then the signals: the older one answers."""
+    """The controller's command, a newer intruder's, then the signals: the older answers."""
     st, port = stepper(LockstepStepper)
     st.start()
     st.on_signals(0, seq=1)
