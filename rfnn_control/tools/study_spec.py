@@ -158,8 +158,13 @@ def _scaled(default, factor, mode):
     op = (lambda d, f: d * f) if mode == 'relative' else (lambda d, f: d + f)
     if isinstance(default, list):
         fs = factor if isinstance(factor, (list, tuple)) else [factor] * len(default)
-        return [op(d, float(f)) for d, f in zip(default, fs)]
-    return op(default, float(factor))
+        return [op(d, _number(f)) for d, f in zip(default, fs)]
+    return op(default, _number(factor))
+
+
+def _number(f):
+    """Return a factor as a float, an integer as itself (an integer parameter stays one)."""
+    return f if isinstance(f, int) and not isinstance(f, bool) else float(f)
 
 
 def resolve(spec: dict, defaults: dict | None = None) -> Plan:
@@ -387,6 +392,10 @@ def _parse_dist(path, dist):
             or not all(isinstance(a, (int, float)) and not isinstance(a, bool) for a in args)):
         raise SpecError(f'{where}: {kind} needs two numbers, got {args!r}')
     lo, hi = float(args[0]), float(args[1])
+    if kind == 'integers':        # an integer parameter refuses 1.0: keep the ends integers
+        if not (lo.is_integer() and hi.is_integer()):
+            raise SpecError(f'{where}: integers needs two integers, got {args!r}')
+        lo, hi = int(lo), int(hi)
     if kind in ('uniform', 'loguniform', 'integers') and lo > hi:
         raise SpecError(f'{where}: {kind} [{lo:g}, {hi:g}] has low > high')
     if kind == 'loguniform' and lo <= 0:
