@@ -1,0 +1,283 @@
+"""
+Study run keys, Monte Carlo pairing and groups, and ``--resume`` after an edit.
+
+A run's key hashes everything its row depends on (the resolved configuration, the case
+and its definition, the duration, the divergence limit): ``rfnn study`` skips a run whose
+key the journal holds, so a key that missed one of them would hand back a stale row
+after an edit. Draws are paired: every controller, grid point, variant, seed and case
+sees draw d's values, in every drawn column; ``group`` members share their raw draws.
+"""
+import copy
+import json
+import logging
+
+from hypothesis import given, settings, strategies as st
+import pytest
+
+from rfnn_control.core.params import load_cases, load_config, ParameterError, SCHEMAS, validate
+from rfnn_control.tools import study, study_spec
+from rfnn_control.tools.cli import main
+from rfnn_control.tools.study_spec import resolve, resolve_config, run_key, SpecError
+
+DEFAULTS = load_config()
+CASES = load_cases()
+SOME = settings(max_examples=40, deadline=None)
+
+
+def _key(config=None, case='I', duration=1.0, limit=1.0, cases=None):
+    config = resolve_config({}, DEFAULTS) if config is None else config
+    return run_key(config, case, duration, limit, CASES if cases is None else cases)
+
+
+def _changed(spec, value):
+    """Return another value the parameter accepts, or None (nothing else is allowed)."""
+    if spec.choices:
+        return next((c for c in spec.choices if c != value), None)
+    if spec.kind == 'bool':
+        return not value
+    if spec.kind == 'str':
+        return value + '_other'
+    if spec.kind == 'floats':
+        return [_changed_number(spec, value[0])] + list(value[1:])
+    return _changed_number(spec, value)
+
+
+def _changed_number(spec, x):
+    step = 1 if spec.kind == 'int' else (abs(x) * 0.25 or 0.5)
+    for cand in (x + step, x - step):
+        low_ok = cand > spec.low if spec.low_open else cand >= spec.low
+        if low_ok and cand <= spec.high:
+            return cand
+    return None
+
+
+def test_every_resolved_parameter_is_in_the_key():
+    """Change any one parameter of any node (to a value it accepts): the run's key changes."""
+    base, missed, tried = _key(), [], 0
+    for node, schema in SCHEMAS.items():
+        for name, spec in schema.items():
+            config = copy.deepcopy(resolve_config({}, DEFAULTS))
+            new = _changed(spec, config[node][name])
+            try:
+                config[node] = validate(node, {**config[node], name: new})
+            except ParameterError:
+                continue                    # a cross-field rule refuses this one change
+            tried += 1
+            if _key(config) == base:
+                missed.append(f'{node}.{name}')
+    assert not missed, f'the key ignores {missed}'
+    assert tried > 0.9 * sum(len(s) for s in SCHEMAS.values())
+
+
+@SOME
+@given(a=st.floats(1e-3, 1e3), b=st.floats(1e-3, 1e3))
+def test_duration_and_divergence_limit_are_in_the_key(a, b):
+    assert (_key(duration=a) == _key(duration=b)) == (a == b)
+    assert (_key(limit=a) == _key(limit=b)) == (a == b)
+
+
+@SOME
+@given(case=st.sampled_from(sorted(CASES)), factor=st.floats(0.5, 2.0).filter(lambda f: f != 1.0))
+def test_a_cases_definition_is_in_its_runs_key_and_only_in_theirs(case, factor):
+    edited = copy.deepcopy(CASES)
+    scale = edited[case].setdefault('scale', {})
+    scale['sigma2'] = scale.get('sigma2', 1.0) * factor
+    for other in CASES:
+        same = _key(case=other, cases=edited) == _key(case=other)
+        assert same == (other != case), other
+
+
+def _spec(**over):
+    spec = {'name': 'keys', 'duration': 0.05, 'controllers': ['PD', 'RFNN'],
+            'grid': {'controller_node.Lambda1': [[300.0, 300.0], [500.0, 500.0]]},
+            'seeds': [1, 2]}
+    spec.update(over)
+    return spec
+
+
+def _keys(spec):
+    return [r['key'] for r in resolve(spec, DEFAULTS).runs]
+
+
+def test_spec_edits_change_exactly_the_keys_of_the_runs_they_change(monkeypatch):
+    base = _keys(_spec())
+    assert len(set(base)) == len(base) == 8 and _keys(_spec()) == base
+    for edit in ({'duration': 0.06}, {'divergence_limit': 0.5},
+                 {'set': {'plant_node.substeps': 8}}, {'cases': ['II']}):
+        assert not set(_keys(_spec(**edit))) & set(base), edit
+    # one more grid value: the old runs keep their keys, only the new ones are new
+    grown = _keys(_spec(grid={'controller_node.Lambda1': [[300.0, 300.0], [500.0, 500.0],
+                                                          [700.0, 700.0]]}))
+    assert set(base) < set(grown) and len(grown) == 12
+    # a controller less: a subset; an edited case definition: every run of that case
+    assert set(_keys(_spec(controllers=['RFNN']))) < set(base)
+    edited = copy.deepcopy(CASES)
+    edited['I']['description'] = 'renamed'
+    edited['I']['scale'] = {'sigma0': 1.1}
+    monkeypatch.setattr(study_spec, 'load_cases', lambda: edited)
+    assert not set(_keys(_spec())) & set(base)
+
+
+# -- Monte Carlo: pairing and groups ------------------------------------------------------
+DRAWABLE = {   # path: distributions it may be drawn with (each within the schema's range)
+    'plant_node.sigma0': [{'uniform': [0.7, 1.3], 'relative': True}],
+    'plant_node.m2': [{'uniform': [0.0, 1.0], 'add': True}, {'loguniform': [0.5, 2.0]}],
+    'plant_node.deadzone_plus': [{'normal': [1.0, 0.2], 'relative': True,
+                                  'truncate': [0.5, 1.5]}],
+    'plant_node.command_delay_steps': [{'integers': [0, 3]}, {'choice': [0, 2]}],
+    'controller_node.eta': [{'loguniform': [0.1, 1.0]}, {'normal': [0.5, 0.1],
+                                                         'truncate': [0.2, 0.8]}],
+    'controller_node.friction_adaptation': [{'choice': ['y2', 'oracle']}],
+    'controller_node.Lambda2': [{'uniform': [-50.0, 50.0], 'add': True}],
+}
+
+
+@st.composite
+def monte_carlo_specs(draw):
+    # sigma0 always: draws of discrete distributions alone may repeat a run (refused)
+    others = sorted(set(DRAWABLE) - {'plant_node.sigma0'})
+    paths = ['plant_node.sigma0'] + draw(st.lists(st.sampled_from(others), max_size=3,
+                                                  unique=True))
+    params = {p: draw(st.sampled_from(DRAWABLE[p])) for p in paths}
+    spec = _spec(controllers=draw(st.lists(st.sampled_from(['PD', 'RFNN', 'RFNN_WDFO',
+                                                            'PID_FF']),
+                                           min_size=1, max_size=3, unique=True)),
+                 seeds=draw(st.lists(st.integers(0, 9), min_size=1, max_size=2, unique=True)),
+                 cases=draw(st.lists(st.sampled_from(['I', 'II']), min_size=1, max_size=2,
+                                     unique=True)),
+                 monte_carlo={'n': draw(st.integers(1, 4)), 'seed': draw(st.integers(0, 99)),
+                              'parameters': params})
+    return spec
+
+
+@settings(max_examples=30, deadline=None)
+@given(spec=monte_carlo_specs())
+def test_every_drawn_column_is_paired_across_all_other_axes(spec):
+    plan = resolve(spec, DEFAULTS)
+    mc = spec['monte_carlo']
+    paths = list(mc['parameters'])
+    by_draw = {}
+    for r in plan.runs:
+        values = json.dumps([r['columns'][p] for p in paths])
+        by_draw.setdefault(r['draw'], set()).add(values)
+        # and the run is configured with its draw: the column reaches the overrides
+        for p in paths:
+            node, name = p.split('.')
+            assert r['overrides'][node][name] == r['columns'][p], p
+    assert sorted(by_draw) == list(range(mc['n']))
+    assert all(len(v) == 1 for v in by_draw.values()), by_draw
+    runs_per_draw = len(plan.runs) // mc['n']
+    assert all(sum(r['draw'] == d for r in plan.runs) == runs_per_draw for d in by_draw)
+    # the same seed draws the same values; resolving is repeatable
+    assert [r['columns'] for r in resolve(spec, DEFAULTS).runs] == \
+        [r['columns'] for r in plan.runs]
+
+
+def test_draws_of_a_continuous_distribution_differ_between_draws_and_seeds():
+    def column(seed):
+        spec = _spec(monte_carlo={'n': 5, 'seed': seed, 'parameters': {
+            'plant_node.sigma0': {'uniform': [0.7, 1.3], 'relative': True}}})
+        runs = resolve(spec, DEFAULTS).runs
+        return [json.dumps(next(r for r in runs if r['draw'] == d)['columns']['plant_node.sigma0'])
+                for d in range(5)]
+    a, b = column(1), column(2)
+    assert len(set(a)) == 5 and not set(a) & set(b) and column(1) == a
+
+
+@SOME
+@given(n=st.integers(1, 6), seed=st.integers(0, 10**6), lo=st.floats(0.7, 0.95),
+       width=st.floats(0.01, 0.3))
+def test_group_members_share_their_draws(n, seed, lo, width):
+    """Ts and Tc in one group: the same factor per draw and element (Tc < Ts is kept)."""
+    dist = {'uniform': [lo, lo + width], 'relative': True, 'group': 'stribeck'}
+    spec = _spec(controllers=['PD'], seeds=[1], grid={}, monte_carlo={
+        'n': n, 'seed': seed, 'parameters': {'plant_node.Ts': dist, 'plant_node.Tc': dist,
+                                             'plant_node.sigma0': dict(dist, group='other')}})
+    plan = resolve(spec, DEFAULTS)
+    d = DEFAULTS['plant_node']
+    factors = []
+    for r in sorted(plan.runs, key=lambda r: r['draw']):
+        c = r['columns']
+        fts = [x / y for x, y in zip(c['plant_node.Ts'], d['Ts'])]
+        ftc = [x / y for x, y in zip(c['plant_node.Tc'], d['Tc'])]
+        assert fts == pytest.approx(ftc, rel=1e-12)
+        assert all(lo - 1e-12 <= f <= lo + width + 1e-12 for f in fts)
+        factors.append((fts, [x / y for x, y in zip(c['plant_node.sigma0'], d['sigma0'])]))
+    # another group draws its own: the same distribution, other values
+    assert all(f != pytest.approx(g, rel=1e-12) for f, g in factors)
+
+
+def test_group_members_need_the_same_distribution():
+    spec = _spec(monte_carlo={'n': 2, 'parameters': {
+        'plant_node.Ts': {'uniform': [0.9, 1.1], 'relative': True, 'group': 'g'},
+        'plant_node.Tc': {'uniform': [0.8, 1.1], 'relative': True, 'group': 'g'}}})
+    with pytest.raises(SpecError, match=r"plant_node.Tc: group 'g' members need the same"):
+        resolve(spec, DEFAULTS)
+
+
+def test_integers_draw_an_integer_parameter():
+    spec = _spec(monte_carlo={'n': 30, 'seed': 3, 'parameters': {
+        'plant_node.command_delay_steps': {'integers': [1, 3]},
+        'plant_node.m2': {'uniform': [0.0, 1.0], 'add': True}}})
+    values = {r['columns']['plant_node.command_delay_steps'] for r in resolve(spec, DEFAULTS).runs}
+    assert values == {1, 2, 3}
+    spec['monte_carlo']['parameters']['plant_node.command_delay_steps'] = {'integers': [0.5, 2]}
+    with pytest.raises(SpecError, match=r'command_delay_steps: integers needs two integers'):
+        resolve(spec, DEFAULTS)
+
+
+# -- --resume after an edit ---------------------------------------------------------------
+def _in_process(scheduler, workers):
+    """A one-thread in-process cluster: what ``rfnn study`` runs on, without the start-up."""
+    from distributed import Client
+    return Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None,
+                  silence_logs=logging.ERROR), None
+
+
+def _write(path, spec):
+    path.write_text(json.dumps(spec), encoding='utf-8')    # JSON is YAML
+    return path
+
+
+def _journal_keys(out):
+    return [json.loads(line)['key'] for line in (out / 'journal.jsonl').read_text().splitlines()]
+
+
+def test_resume_after_an_edit_runs_what_changed_and_a_renamed_study_is_refused(
+        tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(study, 'connect', _in_process)
+    spec, out = tmp_path / 'spec.yaml', tmp_path / 'out'
+    args = ['study', str(spec), '--out', str(out), '--no-progress']
+    first = _spec(controllers=['PD'], seeds=[1])
+    _write(spec, first)
+    assert main(args) == 0
+    done = _journal_keys(out)
+    assert len(done) == 2
+    # one more grid value: only its run runs
+    grown = _spec(controllers=['PD'], seeds=[1], grid={'controller_node.Lambda1': [
+        [300.0, 300.0], [500.0, 500.0], [700.0, 700.0]]})
+    _write(spec, grown)
+    assert main(args + ['--resume']) == 0
+    assert _journal_keys(out)[:2] == done and len(_journal_keys(out)) == 3
+    # a longer duration: every run runs again, and the table holds the new rows only
+    longer = dict(grown, duration=0.08)
+    _write(spec, longer)
+    assert main(args + ['--resume']) == 0
+    keys = _journal_keys(out)
+    assert len(keys) == 6 and not set(keys[3:]) & set(keys[:3])
+    meta = json.loads((out / 'study.json').read_text())
+    assert meta['rows'] == 3 and meta['this_invocation']['ran'] == 3
+    from rfnn_control.core import fast
+    plan = resolve(longer, DEFAULTS)
+    import pyarrow.parquet as pq
+    rows = pq.read_table(out / 'runs.parquet').to_pylist()
+    assert [r['key'] for r in rows] == [r['key'] for r in plan.runs]
+    want = fast.run_metrics(resolve_config(plan.runs[0]['overrides'], DEFAULTS), 0.08, 'I',
+                            1.0, CASES)
+    assert rows[0]['rms_1'] == want['rms_1']
+    # another study's name into the same directory: refused, nothing runs
+    capsys.readouterr()
+    _write(spec, dict(longer, name='other'))
+    assert main(args + ['--resume']) == 2
+    assert "holds study 'keys', not 'other'" in capsys.readouterr().err
+    assert len(_journal_keys(out)) == 6
