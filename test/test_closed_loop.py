@@ -1,4 +1,11 @@
-"""Closed-loop behaviour of the controllers and their estimators (MODEL.md §4-6)."""
+"""
+Closed-loop behaviour of the controllers and their estimators (MODEL.md §4-6).
+
+Bounds sit near the measured behaviour (the figures below, with a stated margin), so a
+controller that stops learning, or tracks like the next-best one, fails them.
+"""
+import functools
+
 import numpy as np
 import pytest
 from rfnn_control.core.controllers import BacksteppingController
@@ -7,21 +14,54 @@ from rfnn_control.core.plant import ArmPlant
 from rfnn_control.core.simulation import rms, simulate
 
 TRUE = {'sigma0': [775.0, 523.0], 'sigma4': [52.8, 17.0]}
+RFNN_VARIANTS = ('RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO')
+# Case I, 1 s, config/paper.yaml, measured 2026-05 (UTC; deterministic, bit-equal run to
+# run): max |y1| over the run, and max |y1| per joint after 0.5 s
+MEASURED = {'PD': (1.149e-4, (1.149e-4, 4.50e-5)),
+            'RFNN': (8.77e-5, (2.93e-7, 7.35e-7)),
+            'RFNN_WFO': (8.73e-5, (5.00e-8, 1.40e-7)),
+            'RFNN_WDO': (7.44e-5, (1.71e-7, 1.06e-7)),
+            'RFNN_WDFO': (7.41e-5, (2.91e-8, 1.81e-8))}
+MARGIN = 3.0       # a bound is the measured value times this
+BEATS_PD = 20.0    # every RFNN variant's tail error is this many times below PD's, per joint
+OBSERVER = {1: 0.0300, 2: 0.0149}   # measured max |ẑ − z| / max |z| per joint (WFO, WDFO)
 
 
-@pytest.mark.parametrize('controller', ['PD', 'RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO'])
-def test_each_controller_keeps_case_I_bounded_and_tracking(controller):
-    r = simulate('I', controller, duration=1.0)
-    e = r.error()
+@functools.lru_cache(maxsize=None)
+def case_one(controller, eta=None):
+    """Return (max |y1|, tail max |y1| per joint, run) of Case I over 1 s, once per module."""
+    ov = {} if eta is None else {'controller_node': {'eta': eta}}
+    r = simulate('I', controller, duration=1.0, overrides=ov)
     assert not r.diverged
-    assert np.max(np.abs(e)) < 2e-4            # never far from the circle
-    assert np.max(np.abs(e[500:])) < 1.5e-4    # and still tracking at the end
+    e = np.abs(r.error())
+    return float(e.max()), tuple(e[500:].max(axis=0)), r
 
 
-def test_learning_controllers_beat_the_pd_baseline():
-    pd = rms(simulate('I', 'PD', 1.0).error()[200:, 0])
-    for c in ('RFNN', 'RFNN_WDFO'):
-        assert rms(simulate('I', c, 1.0).error()[200:, 0]) < pd / 3
+@pytest.mark.parametrize('controller', list(MEASURED))
+def test_each_controller_keeps_case_I_bounded_and_tracking_near_its_measured_error(controller):
+    worst, tail, _ = case_one(controller)
+    m_worst, m_tail = MEASURED[controller]
+    assert worst < 1.2 * m_worst               # the start-up transient (the same for all)
+    for j in (0, 1):
+        assert tail[j] < MARGIN * m_tail[j], (controller, j, tail[j])
+
+
+@pytest.mark.parametrize('controller', RFNN_VARIANTS)
+def test_every_rfnn_variant_beats_pd_by_a_clear_factor(controller):
+    _, pd, _ = case_one('PD')
+    _, tail, r = case_one(controller)
+    _, _, r_pd = case_one('PD')
+    for j in (0, 1):
+        assert tail[j] * BEATS_PD < pd[j], (controller, j, tail[j], pd[j])
+        # the RMS of Table 3 too, after the first 0.2 s
+        assert rms(r.error()[200:, j]) * BEATS_PD < rms(r_pd.error()[200:, j])
+
+
+def test_an_rfnn_that_does_not_learn_fails_the_rfnn_bound():
+    """η = 0: the network's initial output only; it tracks like PD, not like the RFNN."""
+    _, tail, _ = case_one('RFNN', eta=0.0)
+    bound = [MARGIN * t for t in MEASURED['RFNN'][1]]
+    assert tail[0] > 100 * bound[0] and tail[1] > 10 * bound[1], tail
 
 
 def test_runs_are_bit_identical_with_the_same_seed_and_differ_with_another():
@@ -44,11 +84,12 @@ def test_deadzone_estimate_moves_from_zero_toward_the_true_width():
     assert np.max(np.abs(r['d_plus_hat_2'])) < 10.0   # joint 2 has no deadzone
 
 
-def test_friction_observer_state_follows_the_true_bristle_state():
-    r = simulate('I', 'RFNN_WFO', 1.0)
+@pytest.mark.parametrize('controller', ['RFNN_WFO', 'RFNN_WDFO'])
+def test_friction_observer_state_follows_the_true_bristle_state(controller):
+    r = case_one(controller)[2]
     for i in (1, 2):
         z, zh = r[f'z_{i}'], r[f'z_hat_{i}']
-        assert np.max(np.abs(zh - z)) < 0.2 * np.max(np.abs(z))
+        assert np.max(np.abs(zh - z)) < 1.5 * OBSERVER[i] * np.max(np.abs(z)), i
 
 
 @pytest.mark.parametrize('name,index',
@@ -59,7 +100,12 @@ def test_friction_estimates_move_toward_their_true_values_with_the_printed_laws(
                  overrides={'controller_node': {'friction_adaptation': 'oracle'}})
     est = r[f'{name}_hat_{index + 1}']
     truth = TRUE[name][index]
-    assert abs(est[-1] - truth) < 0.8 * abs(est[0] - truth)
+    # measured 2026-05: 37 %, 17 % (σ̂0) and 71 %, 66 % (σ̂4) of the initial error left
+    # after 3 s; the bound adds 10 % of the initial error. σ̂3 and â barely move in this
+    # loop (the circle's slow joints excite them little): test_estimators.py has their law
+    left = {('sigma0', 0): 0.37, ('sigma0', 1): 0.17, ('sigma4', 0): 0.71,
+            ('sigma4', 1): 0.66}[name, index]
+    assert abs(est[-1] - truth) < (left + 0.1) * abs(est[0] - truth)
 
 
 def _run_with(params_update, duration=1.0, case='I', controller='RFNN_WDFO'):
