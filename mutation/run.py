@@ -1,0 +1,262 @@
+"""
+``make mutation``: cosmic-ray over the modules of mutation/plan.py, each against its tests.
+
+Every lane (``--jobs``) works in its own copy of the tree under ``--out`` (the checkout is
+never mutated): per module, a baseline run of its tests (they must pass unmutated; the
+per-mutant timeout is a multiple of it), then ``cosmic-ray init``, the operator filter,
+``cosmic-ray exec``. The report (``--out``/report.md, summary.json) gives the score per
+module and every survivor with its diff, marked equivalent when plan.EQUIVALENT says so.
+Exit 1 if a survivor is not a known equivalent.
+
+Usage: python mutation/run.py [--jobs N] [--only PATH ...] [--out DIR]
+"""
+import argparse
+import json
+import os
+from pathlib import Path
+import queue
+import shutil
+import subprocess
+import sys
+import threading
+import time
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+import plan  # noqa: E402
+
+BIN = Path(sys.executable).parent
+TIMEOUT_FACTOR, TIMEOUT_MIN = 3.0, 30.0
+
+
+def copy_tree(dest: Path):
+    """Copy the checkout's files (tracked and new, not ignored) to ``dest``."""
+    files = subprocess.run(['git', 'ls-files', '-co', '--exclude-standard', '-z'], cwd=ROOT,
+                           capture_output=True, check=True).stdout.decode().split('\0')
+    if dest.exists():
+        shutil.rmtree(dest)
+    for f in filter(None, files):
+        src = ROOT / f
+        if src.is_file():
+            (dest / f).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dest / f)
+
+
+PLUGINS = ['-p', 'hypothesis.extra.pytestplugin', '-p', 'pytest_timeout',
+           '-p', 'hypothesis_mutation']
+
+
+def environment(tree: Path, target) -> list:
+    """Return the ``env`` assignments of a module's test runs in ``tree``."""
+    env = [f'PYTHONPATH={tree}:{HERE}', 'HYPOTHESIS_PROFILE=mutation', 'PYTHONHASHSEED=0',
+           'PYTEST_DISABLE_PLUGIN_AUTOLOAD=1']
+    return env + (['NUMBA_DISABLE_JIT=1'] if target.nojit else [])
+
+
+def coverage_map(tree: Path, module: str, target, out: Path, log):
+    """
+    Run the module's tests once, unmutated, recording which test executes which line.
+
+    Returns
+    -------
+    tuple
+        (path of the map, seconds the run took) or (None, seconds) if a test fails.
+
+    """
+    name = module.replace('/', '.')
+    env = environment(tree, target)
+    base = ['env', *env, sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider',
+            *PLUGINS]
+    listed = subprocess.run(base + ['--co', *target.tests], cwd=tree, capture_output=True,
+                            text=True)
+    order = [x for x in listed.stdout.splitlines() if '::' in x]
+    data = out / f'{name}.coverage'
+    t0 = time.monotonic()
+    run = subprocess.run(['env', f'COVERAGE_FILE={data}', *base[1:], '-p', 'pytest_cov',
+                          f'--cov={tree / "rfnn_control"}', '--cov-context=test',
+                          '--cov-report=', *target.tests], cwd=tree, capture_output=True,
+                         text=True)
+    seconds = time.monotonic() - t0
+    if run.returncode != 0 or not order:
+        log(f'{module}: its tests fail unmutated:\n{run.stdout[-3000:]}{listed.stdout[-500:]}')
+        return None, seconds
+    import coverage
+    cov = coverage.Coverage(data_file=str(data))
+    cov.load()
+    path = str((tree / module).resolve())
+    statements = cov.analysis2(path)[1]
+    tests, imported = {}, []
+    for line, contexts in cov.get_data().contexts_by_lineno(path).items():
+        ids = sorted({c.rsplit('|', 1)[0] for c in contexts if c})
+        if ids:
+            tests[str(line)] = ids
+        if '' in contexts:
+            imported.append(line)
+    cmap = out / f'{name}.lines.json'
+    cmap.write_text(json.dumps({'statements': statements, 'tests': tests, 'imported': imported,
+                                'order': order, 'paths': list(target.tests)}),
+                    encoding='utf-8')
+    return cmap, seconds
+
+
+def test_command(tree: Path, module: str, target, cmap: Path, pristine: Path, timeout) -> list:
+    """Return the per-mutant command (run in ``tree``): the covering tests, -x."""
+    return ['env', *environment(tree, target), sys.executable, str(HERE / 'select_tests.py'),
+            str(cmap), module, str(pristine), '--', '-x', '-q', '-p', 'no:cacheprovider',
+            *PLUGINS, f'--timeout={int(timeout)}']
+
+
+def toml_list(items) -> str:
+    """Return a TOML array of strings (literal strings: regexes keep their backslashes)."""
+    return '[' + ', '.join(f"'{i}'" for i in items) + ']'
+
+
+def run_module(tree: Path, module: str, target, out: Path, log) -> dict:
+    """Map, init, filter and exec one module in ``tree``; return its counts."""
+    name = module.replace('/', '.')
+    t0 = time.monotonic()
+    cmap, baseline = coverage_map(tree, module, target, out, log)
+    if cmap is None:
+        return {'module': module, 'error': 'tests fail unmutated', 'baseline_s': baseline}
+    pristine = out / f'{name}.pristine'
+    shutil.copy2(tree / module, pristine)
+    timeout = max(TIMEOUT_MIN, TIMEOUT_FACTOR * baseline)
+    cmd = ' '.join(test_command(tree, module, target, cmap, pristine, timeout))
+    cfg = tree / f'{name}.toml'
+    cfg.write_text(
+        '[cosmic-ray]\n'
+        f'module-path = "{module}"\n'
+        f'timeout = {timeout + 30.0}\n'
+        'excluded-modules = []\n'
+        f"test-command = '{cmd}'\n"
+        '[cosmic-ray.distributor]\nname = "local"\n'
+        '[cosmic-ray.filters.operators-filter]\n'
+        f'exclude-operators = {toml_list(plan.EXCLUDE_OPERATORS)}\n', encoding='utf-8')
+    db = out / f'{name}.sqlite'
+    if db.exists():
+        db.unlink()
+    for step in (['cosmic-ray', 'init', str(cfg), str(db)],
+                 ['cr-filter-operators', str(db), str(cfg)],
+                 ['cr-filter-pragma', str(db)],
+                 ['cosmic-ray', 'exec', str(cfg), str(db)]):
+        subprocess.run([str(BIN / step[0]), *step[1:]], cwd=tree, check=True,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    dump = subprocess.run([str(BIN / 'cosmic-ray'), 'dump', str(db)], cwd=tree,
+                          capture_output=True, text=True, check=True).stdout
+    res = summarize(module, dump)
+    res.update(baseline_s=round(baseline, 1), wall_s=round(time.monotonic() - t0, 1))
+    log(f'{module}: {res["killed"]}/{res["mutants"]} killed, {len(res["survivors"])} '
+        f'survived, {res["wall_s"]:.0f} s')
+    return res
+
+
+def summarize(module: str, dump: str) -> dict:
+    """Count a session's outcomes; list survivors with line, operator, diff, verdict."""
+    lines = (ROOT / module).read_text(encoding='utf-8').splitlines()
+    counts = {'module': module, 'mutants': 0, 'killed': 0, 'skipped': 0, 'incompetent': 0,
+              'pending': 0, 'survivors': []}
+    for row in filter(None, dump.splitlines()):
+        item, result = json.loads(row)
+        if result is None:
+            counts['pending'] += 1          # exec stopped before it (see the lane's log)
+            continue
+        if result.get('worker_outcome') == 'skipped':
+            counts['skipped'] += 1
+            continue
+        counts['mutants'] += 1
+        outcome = result.get('test_outcome')
+        if outcome == 'killed':
+            counts['killed'] += 1
+        elif outcome == 'incompetent':
+            counts['incompetent'] += 1      # the mutant does not run at all: as good as killed
+            counts['killed'] += 1
+        else:
+            m = item['mutations'][0]
+            line = m['start_pos'][0]
+            text = lines[line - 1].strip()
+            why = next((e[3] for e in plan.EQUIVALENT
+                        if e[0] == module and e[1] == m['operator_name'] and e[2] == text), None)
+            uncovered = 'no test executes the mutated statement' in (result.get('output') or '')
+            counts['survivors'].append({'line': line, 'operator': m['operator_name'],
+                                        'occurrence': m['occurrence'], 'source': text,
+                                        'diff': result.get('diff', ''), 'equivalent': why,
+                                        'uncovered': uncovered})
+    return counts
+
+
+def report(results: list, out: Path, wall: float, jobs: int):
+    """Write report.md and summary.json; return the number of non-equivalent survivors."""
+    live = 0
+    md = [f'# Mutation testing ({time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}, '
+          f'{jobs} lane(s), {wall:.0f} s wall)', '',
+          '| module | mutants | killed | survived | equivalent | score | wall (s) |',
+          '| --- | ---: | ---: | ---: | ---: | ---: | ---: |']
+    for r in results:
+        if 'error' in r:
+            md.append(f'| {r["module"]} | {r["error"]} | | | | | |')
+            live += 1
+            continue
+        eq = sum(s['equivalent'] is not None for s in r['survivors'])
+        score = (r['killed'] + eq) / r['mutants'] if r['mutants'] else 1.0
+        live += len(r['survivors']) - eq
+        md.append(f'| {r["module"]} | {r["mutants"]} | {r["killed"]} | {len(r["survivors"])} '
+                  f'| {eq} | {100 * score:.1f} % | {r["wall_s"]:.0f} |')
+    for r in results:
+        for s in r.get('survivors', []):
+            verdict = (f'equivalent: {s["equivalent"]}' if s['equivalent'] else
+                       'SURVIVED, not covered' if s['uncovered'] else 'SURVIVED')
+            md += ['', f'## {r["module"]}:{s["line"]} {s["operator"]} ({verdict})', '',
+                   '```diff', s['diff'].strip(), '```']
+    (out / 'report.md').write_text('\n'.join(md) + '\n', encoding='utf-8')
+    (out / 'summary.json').write_text(json.dumps(results, indent=1), encoding='utf-8')
+    return live
+
+
+def main(argv=None) -> int:
+    """Run the mutation session; return 1 if a non-equivalent mutant survived."""
+    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    p.add_argument('--jobs', type=int, default=max(1, (os.cpu_count() or 2) // 2))
+    p.add_argument('--only', nargs='*', default=None, help='module paths of plan.MODULES')
+    p.add_argument('--out', type=Path, default=ROOT / 'build' / 'mutation')
+    args = p.parse_args(argv)
+    modules = [m for m in plan.MODULES if args.only is None or m in args.only]
+    unknown = set(args.only or ()) - set(plan.MODULES)
+    if unknown:
+        p.error(f'--only {sorted(unknown)}: not in mutation/plan.py; known: {list(plan.MODULES)}')
+    args.out.mkdir(parents=True, exist_ok=True)
+    work, results, lock = queue.Queue(), [], threading.Lock()
+    for m in modules:
+        work.put(m)
+
+    def log(text):
+        with lock:
+            print(text, flush=True)
+
+    def lane(i):
+        tree = args.out / f'tree{i}'
+        copy_tree(tree)
+        while True:
+            try:
+                m = work.get_nowait()
+            except queue.Empty:
+                return
+            r = run_module(tree, m, plan.MODULES[m], args.out, log)
+            with lock:
+                results.append(r)
+
+    t0 = time.monotonic()
+    threads = [threading.Thread(target=lane, args=(i,)) for i in range(min(args.jobs,
+                                                                           len(modules)))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    results.sort(key=lambda r: modules.index(r['module']))
+    live = report(results, args.out, time.monotonic() - t0, args.jobs)
+    print(f'report: {args.out / "report.md"}; {live} survivor(s) not known equivalent')
+    return 1 if live else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

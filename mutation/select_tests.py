@@ -1,0 +1,58 @@
+"""
+The per-mutant test command: run only the tests that execute the mutated statement.
+
+cosmic-ray runs one fixed command per session; this finds the mutated line by comparing
+the module with its pristine copy, maps it to its statement, and runs the tests that the
+coverage map (``run.py`` records it per test, unmutated) says execute that statement, in
+the module's test order, stopping at the first failure. A statement run only at import
+(a constant, a default argument) runs every test of the module; one that no test runs
+survives without a run (reported as not covered).
+
+Usage: python select_tests.py MAP.json MODULE PRISTINE -- PYTEST_ARGS...
+"""
+import json
+from pathlib import Path
+import subprocess
+import sys
+
+
+def changed_lines(module: Path, pristine: Path) -> list:
+    """Return the 1-based lines where ``module`` differs from ``pristine``."""
+    a = pristine.read_text(encoding='utf-8').splitlines()
+    b = module.read_text(encoding='utf-8').splitlines()
+    return [i + 1 for i, (x, y) in enumerate(zip(a, b)) if x != y] or [min(len(a), len(b))]
+
+
+def tests_for(cover: dict, lines: list):
+    """Return the node ids to run for ``lines`` (None: all of them; []: none)."""
+    statements = cover['statements']
+    chosen = []
+    for line in lines:
+        stmt = max((s for s in statements if s <= line), default=None)
+        if stmt is None:
+            return None
+        ids = cover['tests'].get(str(stmt))
+        if ids is None:
+            if stmt in cover['imported']:
+                return None                 # executed at import only: every test depends
+            continue
+        chosen += [t for t in ids if t not in chosen]
+    return sorted(chosen, key=cover['order'].index)
+
+
+def main(argv) -> int:
+    """Run the covering tests of the mutated line; return pytest's exit status."""
+    split = argv.index('--')
+    cover_path, module, pristine = argv[:split]
+    pytest_args = argv[split + 1:]
+    cover = json.loads(Path(cover_path).read_text(encoding='utf-8'))
+    ids = tests_for(cover, changed_lines(Path(module), Path(pristine)))
+    if ids == []:
+        print('mutation: no test executes the mutated statement')
+        return 0
+    targets = cover['paths'] if ids is None else ids
+    return subprocess.run([sys.executable, '-m', 'pytest', *pytest_args, *targets]).returncode
+
+
+if __name__ == '__main__':
+    sys.exit(main(sys.argv[1:]))
