@@ -16,22 +16,22 @@ class Target:
 
 
 MODULES = {
-    'rfnn_control/core/rfnn.py': Target(('test/test_rfnn.py', 'test/test_closed_loop.py'),
+    'rfnn_control/core/rfnn.py': Target(('test/test_rfnn.py', 'test/test_controllers.py'),
                                         nojit=True),
     'rfnn_control/core/estimators.py': Target(('test/test_estimators.py',
-                                               'test/test_closed_loop.py'), nojit=True),
+                                               'test/test_controllers.py'), nojit=True),
     'rfnn_control/core/deadzone.py': Target(('test/test_friction_deadzone.py',
+                                             'test/test_controllers.py',
                                              'test/test_closed_loop.py')),
     'rfnn_control/core/friction.py': Target(('test/test_friction_deadzone.py',
                                              'test/test_estimators.py',
-                                             'test/test_closed_loop.py'), nojit=True),
+                                             'test/test_controllers.py'), nojit=True),
     'rfnn_control/core/controllers.py': Target(('test/test_controllers.py',
                                                 'test/test_closed_loop.py',
                                                 'test/test_fuzz_core.py')),
     'rfnn_control/core/baselines.py': Target(('test/test_baselines.py',)),
     'rfnn_control/core/conditions.py': Target(('test/test_conditions.py',)),
-    'rfnn_control/interfaces.py': Target(('test/test_stamps.py', 'test/test_interfaces.py',
-                                          'test/test_grid.py')),
+    'rfnn_control/interfaces.py': Target(('test/test_stamps.py', 'test/test_grid.py')),
     'rfnn_control/tools/study_spec.py': Target((
         'test/test_study_keys.py',
         'test/test_study.py::test_bad_specs_refused_before_any_run',

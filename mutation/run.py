@@ -220,6 +220,7 @@ def main(argv=None) -> int:
     p.add_argument('--only', nargs='*', default=None, help='module paths of plan.MODULES')
     p.add_argument('--out', type=Path, default=ROOT / 'build' / 'mutation')
     args = p.parse_args(argv)
+    args.out = args.out.resolve()        # the lanes run in their trees
     modules = [m for m in plan.MODULES if args.only is None or m in args.only]
     unknown = set(args.only or ()) - set(plan.MODULES)
     if unknown:
@@ -241,7 +242,11 @@ def main(argv=None) -> int:
                 m = work.get_nowait()
             except queue.Empty:
                 return
-            r = run_module(tree, m, plan.MODULES[m], args.out, log)
+            try:
+                r = run_module(tree, m, plan.MODULES[m], args.out, log)
+            except (OSError, subprocess.CalledProcessError) as exc:
+                log(f'{m}: {exc}')
+                r = {'module': m, 'error': str(exc)}
             with lock:
                 results.append(r)
 

@@ -92,12 +92,18 @@ def test_friction_observer_state_follows_the_true_bristle_state(controller):
         assert np.max(np.abs(zh - z)) < 1.5 * OBSERVER[i] * np.max(np.abs(z)), i
 
 
+@functools.lru_cache(maxsize=1)
+def oracle_run():
+    """Case I, 3 s, RFNN_WDFO with the printed T̃_f-driven laws."""
+    return simulate('I', 'RFNN_WDFO', 3.0,
+                    overrides={'controller_node': {'friction_adaptation': 'oracle'}})
+
+
 @pytest.mark.parametrize('name,index',
                          [('sigma0', 0), ('sigma0', 1), ('sigma4', 0), ('sigma4', 1)])
 def test_friction_estimates_move_toward_their_true_values_with_the_printed_laws(name, index):
     """The printed T~f-driven laws (oracle, simulation only) identify σ0 and σ4."""
-    r = simulate('I', 'RFNN_WDFO', 3.0,
-                 overrides={'controller_node': {'friction_adaptation': 'oracle'}})
+    r = oracle_run()
     est = r[f'{name}_hat_{index + 1}']
     truth = TRUE[name][index]
     # measured 2026-05: 37 %, 17 % (σ̂0) and 71 %, 66 % (σ̂4) of the initial error left

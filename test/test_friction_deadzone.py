@@ -136,3 +136,10 @@ def test_smoothed_precompensator_never_delivers_torque_against_the_command(dp, d
     # the blend is linear in u: at the band's middle it offsets by the mean of the widths
     assert precompensate(0.5 * eps, dp, dm, eps) == pytest.approx(
         0.5 * eps + 0.75 * dp - 0.25 * dm, abs=1e-9 * (1.0 + dp + dm + eps))
+
+
+def test_a_zero_command_asks_for_no_torque():
+    """u = 0 exactly: the printed switch pushes neither way; the blend pushes by (d̂+ − d̂−)/2."""
+    assert precompensate(0.0, 60.5, 55.7) == 0.0
+    assert precompensate(-0.0, 60.5, 55.7) == 0.0
+    assert precompensate(0.0, 60.0, 50.0, smoothing=1.0) == pytest.approx(5.0)

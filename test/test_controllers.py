@@ -1,0 +1,123 @@
+"""
+What a reader of /rfnn_controller/signals can check: every recorded signal obeys its law.
+
+From a run's recorded state, reference and signals alone (SimResult: what a bag holds),
+each step's y1, y2 (15), (17), u_bs (19), u_r (45), û_f = T̂_f (26), u (32), τd (28) and
+each step-to-step change of the estimates (46)-(50) are recomputed from the paper's
+formulas restated here, for PD and the four RFNN variants, in a case whose load makes
+joint 2's command change sign (both selector branches of (46) run). The signals carry
+the estimates a command used, i.e. before that step's learning.
+"""
+import functools
+import math
+
+import numpy as np
+import pytest
+
+from rfnn_control.core.controllers import VARIANTS
+from rfnn_control.core.deadzone import precompensate
+from rfnn_control.core.params import load_config
+from rfnn_control.core.simulation import simulate
+
+DT = 1e-3
+P = load_config()['controller_node']
+
+
+@functools.lru_cache(maxsize=None)
+def run(controller):
+    """A 0.4 s run of Case III_ii (a sinusoidal load on joint 2), recorded."""
+    return simulate('III_ii', controller, duration=0.4)
+
+
+def sig(r, name, j):
+    return r[f'{name}_{j + 1}']
+
+
+@pytest.mark.parametrize('controller', list(VARIANTS))
+def test_the_recorded_command_is_the_law_of_its_variant(controller):
+    use_rfnn, use_fo, use_do = VARIANTS[controller]
+    r = run(controller)
+    for j in range(2):
+        q, qd = sig(r, 'q', j), sig(r, 'qd', j)
+        qr, qdr, qddr = sig(r, 'qref', j), sig(r, 'qdref', j), sig(r, 'qddref', j)
+        L1, L2, Mb = P['Lambda1'][j], P['Lambda2'][j], P['M_bar'][j]
+        y1 = qr - q                                                        # (15)
+        y2 = qd - L1 * y1 - qdr                                            # (17)
+        assert np.array_equal(sig(r, 'y1', j), y1) and np.allclose(sig(r, 'y2', j), y2,
+                                                                   rtol=0, atol=1e-12)
+        ff = qddr if use_rfnn else 0.0
+        u_bs = Mb * (ff + L1 * (qdr - qd) - L2 * y2 + y1)                  # (19)
+        assert np.allclose(sig(r, 'u_bs', j), u_bs, rtol=1e-12, atol=1e-9)
+        k_r = (P['r'][j] ** 2 + 1.0) / (2.0 * P['r'][j] ** 2)
+        u_r = -k_r * y2 if use_rfnn else 0.0 * y2                          # (45)
+        assert np.allclose(sig(r, 'u_r', j), u_r, rtol=1e-12, atol=1e-12)
+        u_f = sig(r, 'Tf_hat', j) if use_fo else 0.0 * y2                  # (26) in (32)
+        assert np.array_equal(sig(r, 'u_f', j), u_f)
+        u_rfnn = sig(r, 'u_rfnn', j)
+        assert (np.abs(u_rfnn).max() > 1e-3) == use_rfnn
+        u = sig(r, 'u_bs', j) + u_rfnn + sig(r, 'u_f', j) + sig(r, 'u_r', j)  # (32)
+        assert np.allclose(sig(r, 'u', j), u, rtol=1e-12, atol=1e-9)
+        dp, dm = sig(r, 'd_plus_hat', j), sig(r, 'd_minus_hat', j)
+        tau_d = [precompensate(a, b, c, P['precomp_smoothing']) for a, b, c in
+                 zip(sig(r, 'u', j), dp, dm)] if use_do else sig(r, 'u', j)   # (28)
+        assert np.array_equal(sig(r, 'tau_d', j), tau_d)
+        assert not use_do or j == 1 or dp.max() > 10.0      # joint 1's d+ = 60.5 Nm learns
+
+
+def stribeck_n(j, v):
+    r = v / P['qdot_s_n'][j]
+    return P['Tc_n'][j] + (P['Ts_n'][j] - P['Tc_n'][j]) * math.exp(-r * r)
+
+
+@pytest.mark.parametrize('controller', ['RFNN_WFO', 'RFNN_WDFO'])
+def test_the_friction_estimates_evolve_by_24_and_47_to_50(controller):
+    r = run(controller)
+    lo, hi = P['estimate_bounds']
+    checked = 0
+    for j in range(2):
+        z, s0, s3, s4, a = (sig(r, n, j) for n in ('z_hat', 'sigma0_hat', 'sigma3_hat',
+                                                   'sigma4_hat', 'a_hat'))
+        qd, y2, tf = sig(r, 'qd', j), sig(r, 'y2', j), sig(r, 'Tf_hat', j)
+        box = {n: (lo * P[f'{n}_hat0'][j], hi * P[f'{n}_hat0'][j])
+               for n in ('sigma0', 'sigma3', 'sigma4')}
+        for k in range(len(qd) - 1):
+            v, e = qd[k], y2[k]
+            h = abs(v) / stribeck_n(j, v)
+            assert tf[k] == pytest.approx(s0[k] * z[k] - a[k] * s3[k] * h * z[k] + s4[k] * v,
+                                          rel=1e-9, abs=1e-12)                     # (26)
+            want = {'sigma0': s0[k] - DT * P['eta_sigma0'] * e * z[k],              # (47)
+                    'sigma3': s3[k] + DT * P['eta_sigma3'] * e * a[k] * h * z[k],   # (48)
+                    'sigma4': s4[k] - DT * P['eta_sigma4'] * e * v}                 # (49)
+            for n, series in (('sigma0', s0), ('sigma3', s3), ('sigma4', s4)):
+                assert series[k + 1] == pytest.approx(min(box[n][1], max(box[n][0], want[n])),
+                                                      rel=1e-12), (n, k)
+            a_next = a[k] + DT * P['eta_a'] * e * s3[k] * h * z[k]                  # (50)
+            assert a[k + 1] == pytest.approx(min(1.0, max(0.0, a_next)), rel=1e-12, abs=1e-15)
+            rho = a[k] * s0[k] * h                                                  # (24)
+            z_next = (z[k] * math.exp(-rho * DT) + v * (1.0 - math.exp(-rho * DT)) / rho
+                      if rho * DT > 1e-12 else z[k] + DT * v)
+            assert z[k + 1] == pytest.approx(z_next, rel=1e-9, abs=1e-15)
+            checked += 1
+        assert np.ptp(s0) > 0 and np.ptp(s4) > 0 and np.ptp(s3) > 0 and np.ptp(a) > 0
+    assert checked > 700
+
+
+@pytest.mark.parametrize('controller', ['RFNN_WDO', 'RFNN_WDFO'])
+def test_the_deadzone_widths_learn_by_46_from_the_previous_commands_sign(controller):
+    r = run(controller)
+    J = P['J_deadzone']
+    branches = set()
+    for j in range(2):
+        dp, dm, u, y2 = (sig(r, n, j) for n in ('d_plus_hat', 'd_minus_hat', 'u', 'y2'))
+        assert dp[0] == P['d_hat0'][j] and dm[0] == P['d_hat0'][j]
+        for k in range(1, len(u) - 1):
+            plus = u[k - 1] >= 0.0      # the width that shaped the command y2(t_k) answers
+            branches.add(plus)
+            d_max = P['d_max'][j]
+            if plus:
+                want = (min(d_max, max(0.0, dp[k] - DT * J * y2[k])), dm[k])
+            else:
+                want = (dp[k], min(d_max, max(0.0, dm[k] + DT * J * y2[k])))
+            assert (dp[k + 1], dm[k + 1]) == pytest.approx(want, rel=1e-12, abs=1e-12), k
+        assert dp[1] == dp[0] and dm[1] == dm[0]      # step 0 has no previous command
+    assert branches == {True, False}

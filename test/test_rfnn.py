@@ -1,0 +1,121 @@
+"""
+The RFNN (33)-(37) against the formulas restated, and its learning as gradient descent.
+
+The forward pass is checked against (33)-(36) written out independently below; a learning
+step against −η dt Σ_o e_o ∂O_o/∂p, the derivative taken by central differences of that
+restated forward pass with the recurrent terms held (the truncated gradient (70)-(73)).
+"""
+import copy
+import math
+
+import numpy as np
+import pytest
+
+from rfnn_control.core.rfnn import N_MF, RECURRENT_LIMIT, RFNN, S_MIN
+
+BLOCKS = ('w_i', 'm', 's', 'w_ij', 'w_ko', 'w_f')
+
+
+def restated_forward(net, x):
+    """(33)-(36) over the network's parameters and its previous outputs."""
+    o1 = [x[i] * (1.0 + net.w_i[i] * net.o1_prev[i]) for i in range(net.n_in)]          # (33)
+    theta = [1.0] * N_MF
+    for i in range(net.n_in):
+        for j in range(N_MF):
+            arg = (o1[i] + net.w_ij[i, j] * net.o2_prev[i, j] - net.m[i, j]) / net.s[i, j]
+            theta[j] *= math.exp(-arg * arg)                                             # (34)-(35)
+    return [sum(net.w_ko[o, j] * theta[j] for j in range(N_MF))
+            + sum(net.w_f[o, i] * x[i] for i in range(net.n_in)) for o in range(net.n_out)]
+
+
+def excited(seed=3, n_in=4, n_out=2):
+    """A network with parameters and recurrent state away from their start (all nonzero)."""
+    rng = np.random.default_rng(seed)
+    net = RFNN(seed, eta=0.5, wf_limit=0.05, n_in=n_in, n_out=n_out)
+    net.w_i[:] = rng.uniform(-0.5, 0.5, n_in)
+    net.w_ij[:] = rng.uniform(-0.5, 0.5, (n_in, N_MF))
+    net.w_ko[:] = rng.uniform(-1.0, 1.0, (n_out, N_MF))
+    net.w_f[:] = rng.uniform(-0.03, 0.03, (n_out, n_in))
+    net.m[:] += rng.uniform(-0.2, 0.2, (n_in, N_MF))
+    net.s[:] = rng.uniform(0.5, 1.5, (n_in, N_MF))
+    net.o1_prev[:] = rng.uniform(-0.8, 0.8, n_in)
+    net.o2_prev[:] = rng.uniform(0.1, 0.9, (n_in, N_MF))
+    return net, rng.uniform(-0.9, 0.9, n_in)
+
+
+@pytest.mark.parametrize('shape', [(4, 2), (2, 1)])
+def test_forward_pass_is_33_to_36(shape):
+    net, x = excited(n_in=shape[0], n_out=shape[1])
+    assert net.forward(x) == pytest.approx(restated_forward(net, x), rel=1e-12, abs=1e-15)
+
+
+@pytest.mark.parametrize('shape', [(4, 2), (2, 1)])
+def test_a_learning_step_is_the_truncated_gradient_step(shape):
+    net, x = excited(n_in=shape[0], n_out=shape[1])
+    e = np.linspace(0.7, -0.4, net.n_out)
+    eta_dt = net.eta * 1e-3
+    grads = {}
+    for name in BLOCKS:
+        block = getattr(net, name)
+        g = np.zeros(block.shape)
+        for idx in np.ndindex(block.shape):
+            h = 1e-6
+            up, down = copy.deepcopy(net), copy.deepcopy(net)
+            getattr(up, name)[idx] += h
+            getattr(down, name)[idx] -= h
+            du, dd = restated_forward(up, x), restated_forward(down, x)
+            g[idx] = sum(e[o] * (du[o] - dd[o]) / (2 * h) for o in range(net.n_out))
+        grads[name] = g
+    before = {name: getattr(net, name).copy() for name in BLOCKS}
+    o1 = [x[i] * (1.0 + net.w_i[i] * net.o1_prev[i]) for i in range(net.n_in)]
+    net.forward(x)
+    net.learn(e, 1e-3)
+    for name in BLOCKS:
+        step = getattr(net, name) - before[name]
+        want = -eta_dt * grads[name]
+        assert np.abs(want).max() > 1e-8, name          # every block moves
+        assert step == pytest.approx(want, rel=1e-5, abs=1e-12), name
+    # the recurrences advance to this step's layer outputs
+    assert net.o1_prev == pytest.approx(o1, rel=1e-12)
+    assert np.all((net.o2_prev > 0.0) & (net.o2_prev <= 1.0))
+
+
+def test_learning_drives_the_output_to_a_target():
+    """e = O − target (∂V/∂O of V = ½‖O − target‖²): the output settles on the target."""
+    net = RFNN(1)
+    x, target = (0.3, -0.2, 0.5, 0.1), np.array([0.4, -0.25])
+    for _ in range(3000):
+        out = np.array(net.forward(x))
+        net.learn(out - target, 1e-2)
+    assert np.abs(np.array(net.forward(x)) - target).max() < 1e-3
+
+
+def test_learning_keeps_the_projections():
+    """A huge error drives weights to their bounds: |w_i|, |w_ij| < 0.9, |w_f| ≤ limit, s ≥ S_MIN."""
+    net, x = excited()
+    for k in range(50):
+        net.forward(x * (1 if k % 2 else -1))
+        net.learn((1e4, -1e4), 1e-2)
+    assert np.abs(net.w_i).max() <= RECURRENT_LIMIT and np.abs(net.w_ij).max() <= RECURRENT_LIMIT
+    assert np.abs(net.w_f).max() <= net.wf_limit and net.s.min() >= S_MIN
+    assert np.isclose(np.abs(net.w_f).max(), net.wf_limit)
+    assert np.isclose(net.s.min(), S_MIN)
+    assert max(np.abs(net.w_i).max(), np.abs(net.w_ij).max()) == pytest.approx(RECURRENT_LIMIT)
+
+
+def test_initial_network_is_seeded_small_and_spread_over_the_inputs():
+    """Centres span [−1, 1] (±0.1), widths 0.8-1.2, small weights: the output starts ≈ 0."""
+    a, b, c = RFNN(5), RFNN(5), RFNN(6)
+    assert np.array_equal(a.parameter_vector(), b.parameter_vector())
+    assert not np.array_equal(a.parameter_vector(), c.parameter_vector())
+    for net in (a, c):
+        centres = np.linspace(-1.0, 1.0, N_MF)
+        assert np.abs(net.m - centres).max() <= 0.1
+        assert 0.8 <= net.s.min() and net.s.max() <= 1.2
+        assert np.abs(net.w_ij).max() <= 0.1 and np.abs(net.w_i).max() <= 0.1
+        assert np.abs(net.w_ko).max() <= 0.01 and not net.w_f.any()
+        assert not net.o1_prev.any() and not net.o2_prev.any()
+        assert np.abs(net.forward((0.2, -0.4, 0.6, 0.0))).max() < 0.05
+        # the draws use their ranges (not a constant): spread over most of each interval
+        assert np.ptp(net.m - centres) > 0.1 and np.ptp(net.s) > 0.2
+        assert np.ptp(net.w_ij) > 0.1 and np.ptp(net.w_ko) > 0.01
