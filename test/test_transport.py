@@ -141,7 +141,7 @@ def test_deadzone_width_is_selected_by_the_measured_torque_sign():
     from rfnn_control.core.estimators import DeadzoneEstimator
 
     def after(applied):
-        est = DeadzoneEstimator(J=1.0, d_plus_hat=10.0, d_minus_hat=10.0)
+        est = DeadzoneEstimator(J=1.0, d_max=200.0, d_plus_hat=10.0, d_minus_hat=10.0)
         est.update(5.0, 0.0, 1.0)             # previous command: u > 0 (ξ = +)
         est.update(5.0, 1.0, 1.0, applied)    # y2 = +1 after it
         return est.d_plus_hat, est.d_minus_hat

@@ -227,8 +227,8 @@ class ConstrainedController:
                                          [p['c_sigma4_hat0']], [p['c_a_hat0']],
                                          p['c_eta_sigma0'], p['c_eta_sigma3'],
                                          p['c_eta_sigma4'], p['c_eta_a'], p['estimate_bounds'])
-        self.deadzones = [DeadzoneEstimator(p['J_deadzone'], p['d_hat0'][i], p['d_hat0'][i],
-                                            p['d_max'][i]) for i in range(2)]
+        self.deadzones = [DeadzoneEstimator(p['J_deadzone'], p['d_max'][i], p['d_hat0'][i],
+                                            p['d_hat0'][i]) for i in range(2)]
         self.smoothing = p['precomp_smoothing']
         self.effort_selector = p['deadzone_selector'] == 'effort'
         self._signals = (0.0,) * len(SIGNALS)

@@ -55,8 +55,8 @@ class BacksteppingController:
                                          p['sigma3_hat0'], p['sigma4_hat0'], p['a_hat0'],
                                          p['eta_sigma0'], p['eta_sigma3'], p['eta_sigma4'],
                                          p['eta_a'], p['estimate_bounds'])
-        self.deadzones = [DeadzoneEstimator(p['J_deadzone'], p['d_hat0'][i], p['d_hat0'][i],
-                                            p['d_max'][i]) for i in range(2)]
+        self.deadzones = [DeadzoneEstimator(p['J_deadzone'], p['d_max'][i], p['d_hat0'][i],
+                                            p['d_hat0'][i]) for i in range(2)]
         self.smoothing = p['precomp_smoothing']
         # free-running: evaluate the law at the state when the command will act
         self.predictor = make_predictor(p)

@@ -41,7 +41,7 @@ class FrictionObserver:
     """
 
     def __init__(self, Ts_n, Tc_n, qdot_s_n, sigma0_hat, sigma3_hat, sigma4_hat, a_hat,
-                 eta0, eta3, eta4, eta_a, bounds=(0.2, 5.0)):
+                 eta0, eta3, eta4, eta_a, bounds):
         lo, hi = bounds
         n = len(Ts_n)
         self.state = np.array([[0.0, sigma0_hat[i], sigma3_hat[i], sigma4_hat[i], a_hat[i],
@@ -137,7 +137,7 @@ class DeadzoneEstimator:
     d̂̇− = +J y2. Both are projected onto [0, d_max].
     """
 
-    def __init__(self, J, d_plus_hat=0.0, d_minus_hat=0.0, d_max=200.0):
+    def __init__(self, J, d_max, d_plus_hat=0.0, d_minus_hat=0.0):
         self.J, self.d_max = J, d_max
         self.d_plus_hat, self.d_minus_hat = d_plus_hat, d_minus_hat
         self._xi = None   # which width the command of the previous step used
