@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= runs/demo
 
-.PHONY: demo test bench reproduce clean
+.PHONY: demo test bench reproduce mutation clean
 
 $(STAMP): requirements.txt setup.py
 	$(PYTHON) -m venv $(VENV)
@@ -31,6 +31,17 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest -q -rs --timeout=300 test   # -rs: print why a test skipped
+
+# Mutation testing of the pure-Python paths (docs/testing.md); not part of `make test`.
+# MUTATION_ARGS="--only rfnn_control/core/deadzone.py" runs one module.
+MUTATION_STAMP := $(VENV)/.mutation-installed
+MUTATION_JOBS  ?= 2
+$(MUTATION_STAMP): requirements-mutation.txt $(STAMP)
+	$(PY) -m pip install --quiet -r requirements-mutation.txt
+	touch $(MUTATION_STAMP)
+
+mutation: $(MUTATION_STAMP)
+	$(PY) mutation/run.py --jobs $(MUTATION_JOBS) $(MUTATION_ARGS)
 
 reproduce: $(STAMP)
 	$(VENV)/bin/rfnn reproduce --out runs/reproduce

@@ -59,6 +59,46 @@ EXCLUDE_OPERATORS = (
     'core/RemoveDecorator',                     # @njit off is the NUMBA_DISABLE_JIT run itself
 )
 
-# Surviving mutants judged equivalent: (module, operator, source line as written, reason).
-# A survivor matching an entry is reported as equivalent; any other fails `make mutation`.
-EQUIVALENT = ()
+# Surviving mutants judged equivalent: (module or '*', operator, the mutated line as
+# cosmic-ray writes it, reason). A survivor matching an entry is reported as equivalent;
+# any other fails `make mutation`.
+DZ, EST, RF = ('rfnn_control/core/deadzone.py', 'rfnn_control/core/estimators.py',
+               'rfnn_control/core/rfnn.py')
+EQUIVALENT = (
+    ('*', 'core/ReplaceTrueWithFalse', '@njit(cache=False)',
+     "numba's on-disk cache only saves compile time"),
+    (DZ, 'core/ReplaceComparisonOperator_GtE_Gt', 'if tau_d > d_plus:',
+     'at tau_d = d+ both branches give 0'),
+    (DZ, 'core/ReplaceComparisonOperator_LtE_Lt', 'if tau_d < -d_minus:',
+     'at tau_d = -d- both branches give 0'),
+    (DZ, 'core/ReplaceComparisonOperator_Lt_LtE',
+     'if smoothing > 0.0 and -smoothing <= u < smoothing:',
+     'at u = -smoothing the blend (w = 0) equals the switch it meets'),
+    (DZ, 'core/ReplaceComparisonOperator_Lt_LtE',
+     'if smoothing > 0.0 and -smoothing < u <= smoothing:',
+     'at u = smoothing the blend (w = 1) equals the switch it meets'),
+    (DZ, 'core/ReplaceComparisonOperator_Gt_GtE',
+     'if smoothing >= 0.0 and -smoothing < u < smoothing:',
+     'smoothing = 0 leaves the band -0 < u < 0 empty'),
+    (DZ, 'core/NumberReplacer', 'if smoothing > -1.0 and -smoothing < u < smoothing:',
+     'for smoothing <= 0 the band is empty anyway'),
+    (DZ, 'core/NumberReplacer', 'smoothing: float = -1.0) -> float:',
+     'a default smoothing of -1 is an empty band, as 0 is'),
+    (EST, 'core/ReplaceComparisonOperator_Gt_GtE', 'if rho * dt >= 1e-12:',
+     'at rho dt = 1e-12 the exact step and its Euler limit agree to 1e-12'),
+    (EST, 'core/ReplaceBinaryOperator_Mul_Div', 'if rho / dt > 1e-12:',
+     'moves the switch between the exact step and its Euler limit to rho < 1e-9, where '
+     'they agree to 1e-12 relative'),
+    (EST, 'core/ReplaceBinaryOperator_BitOr_BitAnd',
+     'def update(self, u: float, y2: float, dt: float, applied: float & None = None):',
+     'an annotation, never evaluated (from __future__ import annotations)'),
+    (EST, 'core/NumberReplacer', '1.0, 0.0] for i in range(n)])',
+     'the h(qdot) column: estimate() writes it before anything reads it'),
+    (EST, 'core/NumberReplacer', '-1.0, 0.0] for i in range(n)])',
+     'the h(qdot) column: estimate() writes it before anything reads it'),
+    (RF, 'core/NumberReplacer', 'offs = [ 1]',
+     'the whole buffer layout shifts by one element; no block overlaps another'),
+    (RF, 'core/NumberReplacer',
+     'buf[o[8]:o[9]], buf[o[9]:o[ 11]], buf[o[10]:o[11]].reshape(grid),',
+     'the o1 view runs longer than n_in: its extra tail is never indexed'),
+)

@@ -100,9 +100,11 @@ def coverage_map(tree: Path, module: str, target, out: Path, log):
     return cmap, seconds
 
 
-def test_command(tree: Path, module: str, target, cmap: Path, pristine: Path, timeout) -> list:
-    """Return the per-mutant command (run in ``tree``): the covering tests, -x."""
-    return ['env', *environment(tree, target), sys.executable, str(HERE / 'select_tests.py'),
+def test_command(tree: Path, module: str, target, cmap: Path, pristine: Path, timeout,
+                 sock: Path) -> list:
+    """Return the per-mutant command (run in ``tree``): the covering tests, -x, forked."""
+    return ['env', *environment(tree, target), f'MUTATION_FORKSERVER={sock}', sys.executable,
+            str(HERE / 'select_tests.py'),
             str(cmap), module, str(pristine), '--', '-x', '-q', '-p', 'no:cacheprovider',
             *PLUGINS, f'--timeout={int(timeout)}']
 
@@ -122,7 +124,27 @@ def run_module(tree: Path, module: str, target, out: Path, log) -> dict:
     pristine = out / f'{name}.pristine'
     shutil.copy2(tree / module, pristine)
     timeout = max(TIMEOUT_MIN, TIMEOUT_FACTOR * baseline)
-    cmd = ' '.join(test_command(tree, module, target, cmap, pristine, timeout))
+    sock = out / f'{name}.sock'
+    server = subprocess.Popen(['env', *environment(tree, target), sys.executable,
+                               str(HERE / 'forkserver.py'), str(sock)], cwd=tree,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        while not sock.exists() and server.poll() is None:
+            time.sleep(0.1)
+        res = _session(tree, module, target, out, cmap, pristine, timeout, sock)
+    finally:
+        server.kill()
+        server.wait()
+    res.update(baseline_s=round(baseline, 1), wall_s=round(time.monotonic() - t0, 1))
+    log(f'{module}: {res["killed"]}/{res["mutants"]} killed, {len(res["survivors"])} '
+        f'survived, {res["wall_s"]:.0f} s')
+    return res
+
+
+def _session(tree, module, target, out, cmap, pristine, timeout, sock) -> dict:
+    """Init, filter and exec the cosmic-ray session of one module; return its counts."""
+    name = module.replace('/', '.')
+    cmd = ' '.join(test_command(tree, module, target, cmap, pristine, timeout, sock))
     cfg = tree / f'{name}.toml'
     cfg.write_text(
         '[cosmic-ray]\n'
@@ -144,11 +166,7 @@ def run_module(tree: Path, module: str, target, out: Path, log) -> dict:
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     dump = subprocess.run([str(BIN / 'cosmic-ray'), 'dump', str(db)], cwd=tree,
                           capture_output=True, text=True, check=True).stdout
-    res = summarize(module, dump)
-    res.update(baseline_s=round(baseline, 1), wall_s=round(time.monotonic() - t0, 1))
-    log(f'{module}: {res["killed"]}/{res["mutants"]} killed, {len(res["survivors"])} '
-        f'survived, {res["wall_s"]:.0f} s')
-    return res
+    return summarize(module, dump)
 
 
 def summarize(module: str, dump: str) -> dict:
@@ -174,13 +192,17 @@ def summarize(module: str, dump: str) -> dict:
         else:
             m = item['mutations'][0]
             line = m['start_pos'][0]
-            text = lines[line - 1].strip()
+            diff = result.get('diff') or ''
+            text = next((x[1:].strip() for x in diff.splitlines()
+                         if x.startswith('+') and not x.startswith('+++')), '')
             why = next((e[3] for e in plan.EQUIVALENT
-                        if e[0] == module and e[1] == m['operator_name'] and e[2] == text), None)
+                        if e[0] in (module, '*') and e[1] == m['operator_name']
+                        and e[2] == text), None)
             uncovered = 'no test executes the mutated statement' in (result.get('output') or '')
             counts['survivors'].append({'line': line, 'operator': m['operator_name'],
-                                        'occurrence': m['occurrence'], 'source': text,
-                                        'diff': result.get('diff', ''), 'equivalent': why,
+                                        'occurrence': m['occurrence'], 'mutant': text,
+                                        'source': lines[line - 1].strip(), 'diff': diff,
+                                        'equivalent': why,
                                         'uncovered': uncovered})
     return counts
 

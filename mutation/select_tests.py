@@ -11,7 +11,9 @@ survives without a run (reported as not covered).
 Usage: python select_tests.py MAP.json MODULE PRISTINE -- PYTEST_ARGS...
 """
 import json
+import os
 from pathlib import Path
+import socket
 import subprocess
 import sys
 
@@ -51,7 +53,24 @@ def main(argv) -> int:
         print('mutation: no test executes the mutated statement')
         return 0
     targets = cover['paths'] if ids is None else ids
+    server = os.environ.get('MUTATION_FORKSERVER')
+    if server:
+        return run_forked(server, [*pytest_args, *targets])
     return subprocess.run([sys.executable, '-m', 'pytest', *pytest_args, *targets]).returncode
+
+
+def run_forked(path: str, args: list) -> int:
+    """Run pytest in the lane's warm server (forkserver.py) on this process's stdio."""
+    sys.stdout.flush()
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as conn:
+        try:
+            conn.connect(path)
+        except OSError:                 # no server: a cold run (a false kill would be worse)
+            return subprocess.run([sys.executable, '-m', 'pytest', *args]).returncode
+        request = json.dumps({'cwd': os.getcwd(), 'args': args}).encode()
+        socket.send_fds(conn, [request], [0, 1, 2])
+        answer = conn.recv(64)
+    return int(answer) if answer else 1
 
 
 if __name__ == '__main__':

@@ -53,6 +53,12 @@ def test_the_recorded_command_is_the_law_of_its_variant(controller):
         assert np.allclose(sig(r, 'u_r', j), u_r, rtol=1e-12, atol=1e-12)
         u_f = sig(r, 'Tf_hat', j) if use_fo else 0.0 * y2                  # (26) in (32)
         assert np.array_equal(sig(r, 'u_f', j), u_f)
+        if not use_fo:      # no observer: its signals keep their initial values
+            assert not sig(r, 'Tf_hat', j).any() and not sig(r, 'z_hat', j).any()
+            for n in ('sigma0', 'sigma3', 'sigma4', 'a'):
+                assert np.all(sig(r, f'{n}_hat', j) == P[f'{n}_hat0'][j]), n
+        if not use_do:
+            assert not sig(r, 'd_plus_hat', j).any() and not sig(r, 'd_minus_hat', j).any()
         u_rfnn = sig(r, 'u_rfnn', j)
         assert (np.abs(u_rfnn).max() > 1e-3) == use_rfnn
         u = sig(r, 'u_bs', j) + u_rfnn + sig(r, 'u_f', j) + sig(r, 'u_r', j)  # (32)

@@ -96,11 +96,14 @@ def test_learning_keeps_the_projections():
     for k in range(50):
         net.forward(x * (1 if k % 2 else -1))
         net.learn((1e4, -1e4), 1e-2)
-    assert np.abs(net.w_i).max() <= RECURRENT_LIMIT and np.abs(net.w_ij).max() <= RECURRENT_LIMIT
-    assert np.abs(net.w_f).max() <= net.wf_limit and net.s.min() >= S_MIN
+    # the recurrent weights stay below 1 (the recurrences contract), at their limit
+    recurrent = max(np.abs(net.w_i).max(), np.abs(net.w_ij).max())
+    assert recurrent < 1.0 and recurrent == pytest.approx(RECURRENT_LIMIT)
     assert np.isclose(np.abs(net.w_f).max(), net.wf_limit)
-    assert np.isclose(net.s.min(), S_MIN)
-    assert max(np.abs(net.w_i).max(), np.abs(net.w_ij).max()) == pytest.approx(RECURRENT_LIMIT)
+    assert np.abs(net.w_f).max() <= net.wf_limit
+    # the widths stay positive, at their floor: the network still computes
+    assert net.s.min() > 0.0 and np.isclose(net.s.min(), S_MIN)
+    assert np.all(np.isfinite(net.forward(x)))
 
 
 def test_initial_network_is_seeded_small_and_spread_over_the_inputs():
@@ -119,3 +122,16 @@ def test_initial_network_is_seeded_small_and_spread_over_the_inputs():
         # the draws use their ranges (not a constant): spread over most of each interval
         assert np.ptp(net.m - centres) > 0.1 and np.ptp(net.s) > 0.2
         assert np.ptp(net.w_ij) > 0.1 and np.ptp(net.w_ko) > 0.01
+
+
+def test_initial_weights_fill_their_intervals_on_both_sides():
+    """Over ten seeds every drawn block reaches both halves of its interval."""
+    nets = [RFNN(seed) for seed in range(10)]
+    centres = np.linspace(-1.0, 1.0, N_MF)
+    for name, lo, hi in (('w_i', -0.1, 0.1), ('w_ij', -0.1, 0.1), ('w_ko', -0.01, 0.01),
+                         ('s', 0.8, 1.2), ('m', -0.1, 0.1)):
+        vals = np.concatenate([(getattr(n, name) - (centres if name == 'm' else 0.0)).ravel()
+                               for n in nets])
+        mid, quarter = (lo + hi) / 2, (hi - lo) / 4
+        assert vals.min() < mid - quarter and vals.max() > mid + quarter, name
+        assert lo <= vals.min() and vals.max() <= hi, name
