@@ -25,7 +25,7 @@ P = load_config()['controller_node']
 
 @functools.lru_cache(maxsize=None)
 def run(controller):
-    """A 0.4 s run of Case III_ii (a sinusoidal load on joint 2), recorded."""
+    """Return a 0.4 s run of Case III_ii (a sinusoidal load on joint 2), recorded."""
     return simulate('III_ii', controller, duration=0.4)
 
 

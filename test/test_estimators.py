@@ -155,7 +155,7 @@ def test_deadzone_widths_start_at_zero_by_default():
 
 
 def test_a_lagging_joint_under_a_positive_command_widens_d_plus_only():
-    """u ≥ 0 (even a small one, even 0) shaped the command, the joint lags: d̂+ grows by J |y2| dt."""
+    """After a command u ≥ 0 (even small, even 0) the joint lags: d̂+ grows by J |y2| dt."""
     for u in (30.0, 0.5, 0.0):
         out = widths_after([(u, -0.002, None)] * 3)
         assert out[0] == (5.0, 5.0)                     # no command before the first
@@ -170,7 +170,7 @@ def test_a_leading_joint_under_a_negative_command_widens_d_minus_only():
 
 
 def test_the_width_learnt_is_the_previous_commands():
-    """y2(t_k) answers τd(t_{k-1}): after a sign change the old command's width learns once more."""
+    """The y2 of t_k answers τd(t_{k-1}): after a sign change the old width learns once more."""
     out = widths_after([(10.0, 0.0, None), (-10.0, 0.001, None), (-10.0, 0.001, None)])
     assert out[1] == pytest.approx((4.999, 5.0))       # u_0 > 0: d̂+ (narrower: y2 > 0)
     assert out[2] == pytest.approx((4.999, 5.001))     # u_1 < 0: d̂−

@@ -139,7 +139,7 @@ def test_smoothed_precompensator_never_delivers_torque_against_the_command(dp, d
 
 
 def test_a_zero_command_asks_for_no_torque():
-    """u = 0 exactly: the printed switch pushes neither way; the blend pushes by (d̂+ − d̂−)/2."""
+    """At u = 0 exactly the printed switch pushes neither way; the blend by (d̂+ − d̂−)/2."""
     assert precompensate(0.0, 60.5, 55.7) == 0.0
     assert precompensate(-0.0, 60.5, 55.7) == 0.0
     assert precompensate(0.0, 60.0, 50.0, smoothing=1.0) == pytest.approx(5.0)

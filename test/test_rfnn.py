@@ -23,13 +23,13 @@ def restated_forward(net, x):
     for i in range(net.n_in):
         for j in range(N_MF):
             arg = (o1[i] + net.w_ij[i, j] * net.o2_prev[i, j] - net.m[i, j]) / net.s[i, j]
-            theta[j] *= math.exp(-arg * arg)                                             # (34)-(35)
+            theta[j] *= math.exp(-arg * arg)                                        # (34)-(35)
     return [sum(net.w_ko[o, j] * theta[j] for j in range(N_MF))
             + sum(net.w_f[o, i] * x[i] for i in range(net.n_in)) for o in range(net.n_out)]
 
 
 def excited(seed=3, n_in=4, n_out=2):
-    """A network with parameters and recurrent state away from their start (all nonzero)."""
+    """Return a network with parameters and recurrent state away from their start."""
     rng = np.random.default_rng(seed)
     net = RFNN(seed, eta=0.5, wf_limit=0.05, n_in=n_in, n_out=n_out)
     net.w_i[:] = rng.uniform(-0.5, 0.5, n_in)
@@ -81,7 +81,7 @@ def test_a_learning_step_is_the_truncated_gradient_step(shape):
 
 
 def test_learning_drives_the_output_to_a_target():
-    """e = O − target (∂V/∂O of V = ½‖O − target‖²): the output settles on the target."""
+    """With e = O − target (∂V/∂O of V = ½‖O − target‖²) the output settles on the target."""
     net = RFNN(1)
     x, target = (0.3, -0.2, 0.5, 0.1), np.array([0.4, -0.25])
     for _ in range(3000):
@@ -91,7 +91,7 @@ def test_learning_drives_the_output_to_a_target():
 
 
 def test_learning_keeps_the_projections():
-    """A huge error drives weights to their bounds: |w_i|, |w_ij| < 0.9, |w_f| ≤ limit, s ≥ S_MIN."""
+    """A huge error drives the weights to their bounds, and the network still computes."""
     net, x = excited()
     for k in range(50):
         net.forward(x * (1 if k % 2 else -1))

@@ -228,7 +228,7 @@ def test_integers_draw_an_integer_parameter():
 
 # -- --resume after an edit ---------------------------------------------------------------
 def _in_process(scheduler, workers):
-    """A one-thread in-process cluster: what ``rfnn study`` runs on, without the start-up."""
+    """Return a one-thread in-process cluster: a LocalCluster without the start-up."""
     from distributed import Client
     return Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None,
                   silence_logs=logging.ERROR), None
