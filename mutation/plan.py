@@ -15,22 +15,12 @@ class Target:
     nojit: bool = False     # the module is numba-compiled: mutants run with NUMBA_DISABLE_JIT=1
 
 
-MODULES = {
-    'rfnn_control/core/rfnn.py': Target(('test/test_rfnn.py', 'test/test_controllers.py'),
-                                        nojit=True),
+MODULES = {   # in the order they run: the issue's own modules first
     'rfnn_control/core/estimators.py': Target(('test/test_estimators.py',
                                                'test/test_controllers.py'), nojit=True),
     'rfnn_control/core/deadzone.py': Target(('test/test_friction_deadzone.py',
                                              'test/test_controllers.py',
                                              'test/test_closed_loop.py')),
-    'rfnn_control/core/friction.py': Target(('test/test_friction_deadzone.py',
-                                             'test/test_estimators.py',
-                                             'test/test_controllers.py'), nojit=True),
-    'rfnn_control/core/controllers.py': Target(('test/test_controllers.py',
-                                                'test/test_closed_loop.py',
-                                                'test/test_fuzz_core.py')),
-    'rfnn_control/core/baselines.py': Target(('test/test_baselines.py',)),
-    'rfnn_control/core/conditions.py': Target(('test/test_conditions.py',)),
     'rfnn_control/interfaces.py': Target(('test/test_stamps.py', 'test/test_grid.py')),
     'rfnn_control/tools/study_spec.py': Target((
         'test/test_study_keys.py',
@@ -38,8 +28,18 @@ MODULES = {
         'test/test_study.py::test_cross_field_rule_refused')),
     'rfnn_control/ros/plant/stepping.py': Target(('test/test_plant_logic.py',
                                                   'test/test_stop_reaction.py')),
+    'rfnn_control/core/rfnn.py': Target(('test/test_rfnn.py', 'test/test_controllers.py'),
+                                        nojit=True),
+    'rfnn_control/core/controllers.py': Target(('test/test_controllers.py',
+                                                'test/test_closed_loop.py',
+                                                'test/test_fuzz_core.py')),
     'rfnn_control/ros/plant/gate.py': Target(('test/test_plant_logic.py',)),
     'rfnn_control/ros/plant/stats.py': Target(('test/test_plant_logic.py',)),
+    'rfnn_control/core/friction.py': Target(('test/test_friction_deadzone.py',
+                                             'test/test_estimators.py',
+                                             'test/test_controllers.py'), nojit=True),
+    'rfnn_control/core/conditions.py': Target(('test/test_conditions.py',)),
+    'rfnn_control/core/baselines.py': Target(('test/test_baselines.py',)),
 }
 
 # Operators left out, as regular expressions on cosmic-ray's operator names (why: docs/testing.md).

@@ -28,6 +28,7 @@ import plan  # noqa: E402
 
 BIN = Path(sys.executable).parent
 TIMEOUT_FACTOR, TIMEOUT_MIN = 3.0, 30.0
+RESUME = False      # --resume: keep the sessions, re-test their survivors, run what is pending
 
 
 def copy_tree(dest: Path):
@@ -156,17 +157,55 @@ def _session(tree, module, target, out, cmap, pristine, timeout, sock) -> dict:
         '[cosmic-ray.filters.operators-filter]\n'
         f'exclude-operators = {toml_list(plan.EXCLUDE_OPERATORS)}\n', encoding='utf-8')
     db = out / f'{name}.sqlite'
-    if db.exists():
-        db.unlink()
-    for step in (['cosmic-ray', 'init', str(cfg), str(db)],
-                 ['cr-filter-operators', str(db), str(cfg)],
-                 ['cr-filter-pragma', str(db)],
-                 ['cosmic-ray', 'exec', str(cfg), str(db)]):
+    steps = [['cosmic-ray', 'exec', str(cfg), str(db)]]
+    if RESUME and db.exists():
+        retest_survivors(db)
+    else:
+        if db.exists():
+            db.unlink()
+        steps[:0] = [['cosmic-ray', 'init', str(cfg), str(db)],
+                     ['cr-filter-operators', str(db), str(cfg)],
+                     ['cr-filter-pragma', str(db)]]
+    for step in steps:
+        if step[1] == 'exec':
+            one_number_mutant(db)
         subprocess.run([str(BIN / step[0]), *step[1:]], cwd=tree, check=True,
                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     dump = subprocess.run([str(BIN / 'cosmic-ray'), 'dump', str(db)], cwd=tree,
                           capture_output=True, text=True, check=True).stdout
     return summarize(module, dump)
+
+
+def one_number_mutant(db: Path):
+    """
+    Skip the second of NumberReplacer's two mutants of a literal (n - 1 after n + 1).
+
+    Both ask whether the tests pin the number; one answer is enough, and numbers are
+    half of all mutants here.
+    """
+    from cosmic_ray.work_db import use_db, WorkDB
+    from cosmic_ray.work_item import WorkerOutcome, WorkResult
+    with use_db(str(db), WorkDB.Mode.open) as wdb:
+        items = sorted((i for i in wdb.pending_work_items
+                        if i.mutations[0].operator_name == 'core/NumberReplacer'),
+                       key=lambda i: i.mutations[0].occurrence)
+        seen, skip = set(), []
+        for item in items:
+            pos = tuple(item.mutations[0].start_pos)
+            (skip.append(item.job_id) if pos in seen else seen.add(pos))
+        if skip:
+            wdb.set_multiple_results(skip, WorkResult(output='the literal\'s other offset',
+                                                      worker_outcome=WorkerOutcome.SKIPPED))
+
+
+def retest_survivors(db: Path):
+    """Forget the survivors' results (``--resume``): the current tests judge them again."""
+    from cosmic_ray.work_db import use_db, WorkDB, WorkResultStorage
+    from cosmic_ray.work_item import TestOutcome
+    with use_db(str(db), WorkDB.Mode.open) as wdb:
+        with wdb._session_maker.begin() as session:
+            session.query(WorkResultStorage).filter(
+                WorkResultStorage.test_outcome == TestOutcome.SURVIVED).delete()
 
 
 def summarize(module: str, dump: str) -> dict:
@@ -241,7 +280,12 @@ def main(argv=None) -> int:
     p.add_argument('--jobs', type=int, default=max(1, (os.cpu_count() or 2) // 2))
     p.add_argument('--only', nargs='*', default=None, help='module paths of plan.MODULES')
     p.add_argument('--out', type=Path, default=ROOT / 'build' / 'mutation')
+    p.add_argument('--resume', action='store_true',
+                   help='keep the sessions in --out: re-test their survivors with the current '
+                        'tests and run the mutants not yet run')
     args = p.parse_args(argv)
+    global RESUME
+    RESUME = args.resume
     args.out = args.out.resolve()        # the lanes run in their trees
     modules = [m for m in plan.MODULES if args.only is None or m in args.only]
     unknown = set(args.only or ()) - set(plan.MODULES)
