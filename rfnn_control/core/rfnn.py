@@ -36,8 +36,8 @@ class RFNN:
     Inputs are expected normalised to about ±1.
     """
 
-    def __init__(self, seed: int, eta: float = 0.5, wf_limit: float = 0.05,
-                 n_in: int = N_IN, n_out: int = N_OUT):
+    def __init__(self, seed: int, eta: float, wf_limit: float, n_in: int = N_IN,
+                 n_out: int = N_OUT):
         rng = random.Random(seed)
         self.eta = eta
         self.wf_limit = wf_limit
