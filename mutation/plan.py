@@ -21,7 +21,8 @@ MODULES = {   # in the order they run: the issue's own modules first
     'rfnn_control/core/deadzone.py': Target(('test/test_friction_deadzone.py',
                                              'test/test_controllers.py',
                                              'test/test_closed_loop.py')),
-    'rfnn_control/interfaces.py': Target(('test/test_stamps.py', 'test/test_grid.py')),
+    'rfnn_control/interfaces.py': Target(('test/test_interfaces.py', 'test/test_stamps.py',
+                                          'test/test_grid.py')),
     'rfnn_control/tools/study_spec.py': Target((
         'test/test_study_keys.py',
         'test/test_study.py::test_bad_specs_refused_before_any_run',
@@ -59,9 +60,9 @@ EXCLUDE_OPERATORS = (
     'core/RemoveDecorator',                     # @njit off is the NUMBA_DISABLE_JIT run itself
 )
 
-# Surviving mutants judged equivalent: (module or '*', operator, the mutated line as
-# cosmic-ray writes it, reason). A survivor matching an entry is reported as equivalent;
-# any other fails `make mutation`.
+# Surviving mutants judged equivalent: (module or '*', operator, a piece of the mutated
+# line as cosmic-ray writes it, reason). A survivor matching an entry is reported as
+# equivalent; any other fails `make mutation`.
 DZ, EST, RF = ('rfnn_control/core/deadzone.py', 'rfnn_control/core/estimators.py',
                'rfnn_control/core/rfnn.py')
 EQUIVALENT = (
@@ -89,6 +90,8 @@ EQUIVALENT = (
     (EST, 'core/ReplaceBinaryOperator_Mul_Div', 'if rho / dt > 1e-12:',
      'moves the switch between the exact step and its Euler limit to rho < 1e-9, where '
      'they agree to 1e-12 relative'),
+    (EST, 'core/ReplaceComparisonOperator_Gt_GtE', 'xi = applied >= 0.0',
+     'inside `applied != 0.0`: >= 0 and > 0 agree'),
     (EST, 'core/ReplaceBinaryOperator_BitOr_BitAnd',
      'def update(self, u: float, y2: float, dt: float, applied: float & None = None):',
      'an annotation, never evaluated (from __future__ import annotations)'),
@@ -96,6 +99,10 @@ EQUIVALENT = (
      'the h(qdot) column: estimate() writes it before anything reads it'),
     (EST, 'core/NumberReplacer', '-1.0, 0.0] for i in range(n)])',
      'the h(qdot) column: estimate() writes it before anything reads it'),
+    (RF, 'core/ReplaceBinaryOperator_Add_Sub', '[[c - rng.uniform(-0.1, 0.1) for c in',
+     'the centre jitter is symmetric: c - U(-0.1, 0.1) has the law of c + U(-0.1, 0.1)'),
+    (RF, 'core/NumberReplacer', 'buf[o[12]:o[ 14]]',
+     'the rule view runs longer than N_MF: its extra tail is never indexed'),
     (RF, 'core/NumberReplacer', 'offs = [ 1]',
      'the whole buffer layout shifts by one element; no block overlaps another'),
     (RF, 'core/NumberReplacer',

@@ -236,7 +236,7 @@ def summarize(module: str, dump: str) -> dict:
                          if x.startswith('+') and not x.startswith('+++')), '')
             why = next((e[3] for e in plan.EQUIVALENT
                         if e[0] in (module, '*') and e[1] == m['operator_name']
-                        and e[2] == text), None)
+                        and e[2] in text), None)
             uncovered = 'no test executes the mutated statement' in (result.get('output') or '')
             counts['survivors'].append({'line': line, 'operator': m['operator_name'],
                                         'occurrence': m['occurrence'], 'mutant': text,
@@ -280,6 +280,8 @@ def main(argv=None) -> int:
     p.add_argument('--jobs', type=int, default=max(1, (os.cpu_count() or 2) // 2))
     p.add_argument('--only', nargs='*', default=None, help='module paths of plan.MODULES')
     p.add_argument('--out', type=Path, default=ROOT / 'build' / 'mutation')
+    p.add_argument('--report', action='store_true',
+                   help='only write the report of the sessions in --out (nothing runs)')
     p.add_argument('--resume', action='store_true',
                    help='keep the sessions in --out: re-test their survivors with the current '
                         'tests and run the mutants not yet run')
@@ -316,6 +318,17 @@ def main(argv=None) -> int:
             with lock:
                 results.append(r)
 
+    if args.report:
+        results = []
+        for m in modules:
+            db = args.out / f'{m.replace("/", ".")}.sqlite'
+            if db.exists():
+                dump = subprocess.run([str(BIN / 'cosmic-ray'), 'dump', str(db)],
+                                      capture_output=True, text=True, check=True).stdout
+                results.append(dict(summarize(m, dump), wall_s=float('nan')))
+        live = report(results, args.out, float('nan'), args.jobs)
+        print(f'report: {args.out / "report.md"}; {live} survivor(s) not known equivalent')
+        return 1 if live else 0
     t0 = time.monotonic()
     threads = [threading.Thread(target=lane, args=(i,)) for i in range(min(args.jobs,
                                                                            len(modules)))]

@@ -39,7 +39,11 @@ def tests_for(cover: dict, lines: list):
                 return None                 # executed at import only: every test depends
             continue
         chosen += [t for t in ids if t not in chosen]
-    return sorted(chosen, key=cover['order'].index)
+    # then the rest of their files: a test module's cached run (lru_cache) is covered by
+    # the first test that ran it only, and the others check the same run
+    files = {t.split('::')[0] for t in chosen}
+    rest = [t for t in cover['order'] if t.split('::')[0] in files and t not in chosen]
+    return sorted(chosen, key=cover['order'].index) + rest
 
 
 def main(argv) -> int:

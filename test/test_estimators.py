@@ -176,6 +176,15 @@ def test_the_width_learnt_is_the_previous_commands():
     assert out[2] == pytest.approx((4.999, 5.001))     # u_1 < 0: d̂−
 
 
+@pytest.mark.parametrize('torque', [1e-9, 0.5, 1.0, 250.0])
+def test_any_nonzero_measured_torque_selects_by_its_sign(torque):
+    """However small or large: a positive torque over the step means d+, a negative one d−."""
+    after_neg = widths_after([(-10.0, 0.0, None), (-10.0, -0.001, torque)])[1]
+    assert after_neg == pytest.approx((5.001, 5.0))
+    after_pos = widths_after([(10.0, 0.0, None), (10.0, 0.001, -torque)])[1]
+    assert after_pos == pytest.approx((5.0, 5.001))
+
+
 def test_the_measured_torque_sign_selects_the_width_when_not_zero():
     """The effort over the last step has the sign of the command in force; 0 falls back to ξ."""
     prev_neg = [(-10.0, 0.0, None)]

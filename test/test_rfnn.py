@@ -14,6 +14,7 @@ import pytest
 from rfnn_control.core.rfnn import N_MF, RECURRENT_LIMIT, RFNN, S_MIN
 
 BLOCKS = ('w_i', 'm', 's', 'w_ij', 'w_ko', 'w_f')
+ETA, WF_LIMIT = 0.5, 0.05      # config/paper.yaml
 
 
 def restated_forward(net, x):
@@ -31,7 +32,7 @@ def restated_forward(net, x):
 def excited(seed=3, n_in=4, n_out=2):
     """Return a network with parameters and recurrent state away from their start."""
     rng = np.random.default_rng(seed)
-    net = RFNN(seed, eta=0.5, wf_limit=0.05, n_in=n_in, n_out=n_out)
+    net = RFNN(seed, ETA, WF_LIMIT, n_in=n_in, n_out=n_out)
     net.w_i[:] = rng.uniform(-0.5, 0.5, n_in)
     net.w_ij[:] = rng.uniform(-0.5, 0.5, (n_in, N_MF))
     net.w_ko[:] = rng.uniform(-1.0, 1.0, (n_out, N_MF))
@@ -68,6 +69,8 @@ def test_a_learning_step_is_the_truncated_gradient_step(shape):
         grads[name] = g
     before = {name: getattr(net, name).copy() for name in BLOCKS}
     o1 = [x[i] * (1.0 + net.w_i[i] * net.o1_prev[i]) for i in range(net.n_in)]
+    o2 = [[math.exp(-((o1[i] + net.w_ij[i, j] * net.o2_prev[i, j] - net.m[i, j])
+                      / net.s[i, j]) ** 2) for j in range(N_MF)] for i in range(net.n_in)]
     net.forward(x)
     net.learn(e, 1e-3)
     for name in BLOCKS:
@@ -77,12 +80,12 @@ def test_a_learning_step_is_the_truncated_gradient_step(shape):
         assert step == pytest.approx(want, rel=1e-5, abs=1e-12), name
     # the recurrences advance to this step's layer outputs
     assert net.o1_prev == pytest.approx(o1, rel=1e-12)
-    assert np.all((net.o2_prev > 0.0) & (net.o2_prev <= 1.0))
+    assert net.o2_prev == pytest.approx(np.array(o2), rel=1e-12)
 
 
 def test_learning_drives_the_output_to_a_target():
     """With e = O − target (∂V/∂O of V = ½‖O − target‖²) the output settles on the target."""
-    net = RFNN(1)
+    net = RFNN(1, ETA, WF_LIMIT)
     x, target = (0.3, -0.2, 0.5, 0.1), np.array([0.4, -0.25])
     for _ in range(3000):
         out = np.array(net.forward(x))
@@ -108,10 +111,13 @@ def test_learning_keeps_the_projections():
 
 def test_initial_network_is_seeded_small_and_spread_over_the_inputs():
     """Centres span [−1, 1] (±0.1), widths 0.8-1.2, small weights: the output starts ≈ 0."""
-    a, b, c = RFNN(5), RFNN(5), RFNN(6)
+    a, b, c = (RFNN(seed, ETA, WF_LIMIT) for seed in (5, 5, 6))
     assert np.array_equal(a.parameter_vector(), b.parameter_vector())
     assert not np.array_equal(a.parameter_vector(), c.parameter_vector())
     for net in (a, c):
+        # the paper's 4-5-5-2 network: 4 inputs, 5 memberships each, 5 rules, 2 outputs
+        assert net.m.shape == net.s.shape == net.w_ij.shape == (4, 5)
+        assert net.w_ko.shape == (2, 5) and net.w_f.shape == (2, 4) and net.w_i.shape == (4,)
         centres = np.linspace(-1.0, 1.0, N_MF)
         assert np.abs(net.m - centres).max() <= 0.1
         assert 0.8 <= net.s.min() and net.s.max() <= 1.2
@@ -126,7 +132,7 @@ def test_initial_network_is_seeded_small_and_spread_over_the_inputs():
 
 def test_initial_weights_fill_their_intervals_on_both_sides():
     """Over ten seeds every drawn block reaches both halves of its interval."""
-    nets = [RFNN(seed) for seed in range(10)]
+    nets = [RFNN(seed, ETA, WF_LIMIT) for seed in range(10)]
     centres = np.linspace(-1.0, 1.0, N_MF)
     for name, lo, hi in (('w_i', -0.1, 0.1), ('w_ij', -0.1, 0.1), ('w_ko', -0.01, 0.01),
                          ('s', 0.8, 1.2), ('m', -0.1, 0.1)):

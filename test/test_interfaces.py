@@ -1,0 +1,87 @@
+"""
+The contract (interfaces.py) as its readers rely on it: the stamp fields, the names, the QoS.
+
+docs/interfaces.md is the contract's prose version: its QoS table and the rules it states
+(``sec = k // 1000``, ``nanosec = (k % 1000) * 1_000_000``, the signal names' order) are
+checked against the module here.
+"""
+import dataclasses
+from pathlib import Path
+import re
+
+import pytest
+from rosbags.typesys import get_typestore, Stores
+
+from rfnn_control import interfaces as ifc
+from rfnn_control.core.params import load_config
+
+DOC = (Path(__file__).resolve().parent.parent / 'docs' / 'interfaces.md').read_text()
+
+
+@pytest.mark.parametrize('little_endian', [True, False])
+@pytest.mark.parametrize('sec,nanosec', [(0, 0), (1, 500_000_000), (86_400, 999_999_999)])
+def test_the_stamp_of_a_serialized_message_is_read_in_either_byte_order(little_endian, sec,
+                                                                        nanosec):
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    Time, Header = ts.types['builtin_interfaces/msg/Time'], ts.types['std_msgs/msg/Header']
+    JointState = ts.types['sensor_msgs/msg/JointState']
+    import numpy as np
+    msg = JointState(header=Header(stamp=Time(sec=sec, nanosec=nanosec), frame_id='x'),
+                     name=['joint1'], position=np.array([1.0]), velocity=np.array([]),
+                     effort=np.array([]))
+    cdr = bytes(ts.serialize_cdr(msg, 'sensor_msgs/msg/JointState',
+                                 little_endian=little_endian))
+    assert ifc.cdr_stamp_ns(cdr) == sec * 10**9 + nanosec
+
+
+def test_the_step_stamps_are_the_documented_fields():
+    """At 1 ms: sec = k // 1000, nanosec = (k % 1000) * 1_000_000 (docs/interfaces.md)."""
+    assert ifc.step_ns(1e-3) == 1_000_000 and ifc.step_ns(2.5e-4) == 250_000
+    for k in (0, 1, 999, 1000, 1500, 86_400_123):
+        assert ifc.stamp_of(k, 1_000_000) == (k // 1000, (k % 1000) * 1_000_000)
+    stamp = type('Time', (), {})()
+    ifc.set_stamp(stamp, 1500, 1_000_000)
+    assert (stamp.sec, stamp.nanosec) == (1, 500_000_000) and ifc.stamp_ns(stamp) == 1.5e9
+
+
+def test_the_default_period_is_config_papers():
+    assert ifc.DEFAULT_DT == load_config()['plant_node']['dt']
+
+
+def test_signal_names_are_every_signal_per_joint_in_the_documented_order():
+    names = ifc.SIGNAL_NAMES
+    assert names[:3] == ('y1_1', 'y1_2', 'y2_1') and names[-1] == 'd_minus_hat_2'
+    assert len(set(names)) == len(names) == 2 * len(ifc.CONTROLLER_SIGNALS)
+    assert names == tuple(f'{s}_{j}' for s in ifc.CONTROLLER_SIGNAL_UNITS for j in (1, 2))
+
+
+def _documented_qos():
+    """The QoS table of docs/interfaces.md: {(profile, topic or ''): (rel, dur, depth)}."""
+    rows = {}
+    for line in DOC.splitlines():
+        m = re.match(r'\| `(\w+_QOS)`(?: `(/[\w/]+)`)? \|[^|]*\| (\w+) \| (\w+) \| (\d+) \|',
+                     line)
+        if m:
+            rows[(m[1], m[2] or '')] = (m[3], m[4], int(m[5]))
+    return rows
+
+
+def test_the_documented_qos_table_is_the_contracts():
+    contract = {(n, ''): getattr(ifc, n) for n in ('PER_STEP_QOS', 'DIAGNOSTICS_QOS',
+                                                   'LATEST_QOS', 'LATCHED_QOS')}
+    contract.update({('VISUALIZATION_QOS', t): q for t, q in ifc.VISUALIZATION_QOS.items()})
+    documented = _documented_qos()
+    assert set(documented) == set(contract)
+    for key, q in contract.items():
+        assert documented[key] == (q.reliability, q.durability, q.depth), key
+    # and the per-step topics all use the per-step profile
+    assert {ifc.QOS[t] for t in (ifc.CLOCK, ifc.JOINT_STATES, ifc.COMMANDS, ifc.SIGNALS,
+                                 ifc.TRUE_SIGNALS)} == {ifc.PER_STEP_QOS}
+
+
+def test_the_contracts_records_cannot_be_changed_by_a_reader():
+    """A node that assigned to a shared profile would change every other node's."""
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        ifc.PER_STEP_QOS.depth = 1
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        ifc.SUITE_TOPICS[0].name = '/other'
