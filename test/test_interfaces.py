@@ -10,10 +10,9 @@ from pathlib import Path
 import re
 
 import pytest
-from rosbags.typesys import get_typestore, Stores
-
 from rfnn_control import interfaces as ifc
 from rfnn_control.core.params import load_config
+from rosbags.typesys import get_typestore, Stores
 
 DOC = (Path(__file__).resolve().parent.parent / 'docs' / 'interfaces.md').read_text()
 
@@ -56,7 +55,7 @@ def test_signal_names_are_every_signal_per_joint_in_the_documented_order():
 
 
 def _documented_qos():
-    """The QoS table of docs/interfaces.md: {(profile, topic or ''): (rel, dur, depth)}."""
+    """Return the QoS table of docs/interfaces.md: {(profile, topic or ''): (rel, dur, depth)}."""
     rows = {}
     for line in DOC.splitlines():
         m = re.match(r'\| `(\w+_QOS)`(?: `(/[\w/]+)`)? \|[^|]*\| (\w+) \| (\w+) \| (\d+) \|',

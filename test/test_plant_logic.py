@@ -8,6 +8,7 @@ import time
 from hypothesis import given, settings, strategies as st
 from rfnn_control.core import params as P
 from rfnn_control.core.simulation import make_plant
+from rfnn_control.ros.plant import stepping
 from rfnn_control.ros.plant.gate import MATCH_GRACE, StartGate
 from rfnn_control.ros.plant.stats import hist_percentile, LAT_BIN_US, LoopStats
 from rfnn_control.ros.plant.stepping import FreeRunningStepper, LockstepStepper, Timing
@@ -293,3 +294,121 @@ def test_free_running_primes_steps_on_the_hold_rule_and_trips_the_watchdog():
     st.on_command((7.0, 8.0), time.time_ns())      # answered while paused
     st.resume()
     assert not st.priming and st.tau == (7.0, 8.0)
+
+
+# -- paced runs, on a fake monotonic clock --------------------------------------------------
+class Clock:
+    """The stepper's monotonic clock, moved by hand."""
+
+    def __init__(self, t=100.0):
+        self.t = t
+
+    def __call__(self):
+        return self.t
+
+
+def paced(kind, monkeypatch, **over):
+    clock = Clock()
+    monkeypatch.setattr(stepping.time, 'monotonic', clock)
+    st, port = stepper(kind, **over)
+    return st, port, clock
+
+
+def test_paced_lockstep_publishes_a_computed_state_when_due_and_counts_overruns(monkeypatch):
+    st, port, clock = paced(LockstepStepper, monkeypatch, real_time_factor=1.0)
+    st.start()                                       # state 0 at t = 100 s: t_k = 100 + k ms
+    clock.t = 100.0002
+    st.on_command((1.0, 1.0), time.time_ns())        # answered early: state 1 waits
+    assert st.pending_publish and port.deadlines[-1] == st.due(1) == 100.001
+    assert [p[0] for p in port.published] == [0]
+    st.on_command((5.0, 5.0), time.time_ns())        # nothing is awaited now: extra
+    assert st.stats.unexpected == 1
+    st.on_wake(100.0009)
+    assert [p[0] for p in port.published] == [0]
+    st.on_wake(100.001)
+    assert [p[0] for p in port.published] == [0, 1] and not st.pending_publish
+    assert port.deadlines[-1] is None
+    clock.t = 100.0025                               # late, but within a period of due(2)
+    st.on_command((2.0, 2.0), time.time_ns())
+    assert [p[0] for p in port.published] == [0, 1, 2] and st.stats.overruns == 0
+    clock.t = 100.0045                               # more than a period after due(3)
+    st.on_command((3.0, 3.0), time.time_ns())
+    assert [p[0] for p in port.published][-1] == 3 and st.stats.overruns == 1
+    assert port.published[-1][1] == reference_run([(1.0, 1.0), (2.0, 2.0), (3.0, 3.0)])
+
+
+def test_paced_lockstep_pause_sends_the_computed_state_before_the_safe_step(monkeypatch):
+    st, port, clock = paced(LockstepStepper, monkeypatch, real_time_factor=1.0,
+                            safe_command=[0.5, -0.5])
+    st.start()
+    st.on_command((1.0, 1.0), time.time_ns())        # state 1 computed, not yet due
+    assert st.pending_publish
+    assert st.pause()
+    assert [p[0] for p in port.published] == [0, 1, 2] and not st.pending_publish
+    assert port.published[-1][1] == reference_run([(1.0, 1.0), (0.5, -0.5)])
+    clock.t = 250.0                                  # re-activated much later: paced from now
+    st.resume()
+    assert st.due(st.k) == 250.0 and [p[0] for p in port.published][-1] == 2
+
+
+def test_retiming_a_paced_run_keeps_step_k_at_now(monkeypatch):
+    st, port, clock = paced(LockstepStepper, monkeypatch, real_time_factor=1.0)
+    st.start()
+    clock.t = 100.002
+    st.on_command((1.0, 1.0), time.time_ns())        # late: state 1 goes out at once
+    clock.t = 100.005
+    c = cfg(real_time_factor=0.5)
+    st.retime(Timing.from_params(c))                 # half speed: 2 ms per step from here
+    assert st.due(st.k) == 100.005 and st.due(st.k + 1) == 100.007
+
+
+def test_a_joining_node_gets_the_awaited_state_again_a_few_times(monkeypatch):
+    """
+    A subscriber joining after a wait > REPUBLISH_AFTER gets state k again.
+
+    Then every check while the plant waits more than 2 REPUBLISH_AFTER, until the repeats
+    run out.
+    """
+    st, port, clock = paced(LockstepStepper, monkeypatch, command_timeout=60.0)
+    st.start()
+    counts = {'n': (1, 1)}
+    check = lambda: st.check(clock.t, lambda: counts['n'])   # noqa: E731
+    check()                                          # samples the counts for state 0
+    clock.t += 0.5 * stepping.REPUBLISH_AFTER
+    counts['n'] = (2, 1)
+    check()                                          # joined, but not waited long enough
+    assert st.stats.republished == 0
+    counts['n'] = (1, 1)
+    check()                                          # it left again
+    clock.t = 100.0 + 1.5 * stepping.REPUBLISH_AFTER
+    counts['n'] = (2, 1)
+    check()                                          # joined after a long wait: again
+    assert st.stats.republished == 1 and [p[0] for p in port.published] == [0, 0]
+    joined_at = clock.t
+    clock.t = st.last_pub_mono + 1.5 * stepping.REPUBLISH_AFTER
+    check()                                          # waited < 2 REPUBLISH_AFTER since then
+    assert st.stats.republished == 1
+    clock.t = st.last_pub_mono + 2.5 * stepping.REPUBLISH_AFTER
+    check()                                          # the joiner may not have matched yet
+    assert st.stats.republished == 2
+    repeat_end = joined_at + stepping.REPUBLISH_REPEAT * stepping.REPUBLISH_AFTER * 2
+    clock.t = repeat_end + 0.01
+    st.last_pub_mono = clock.t - 2.5 * stepping.REPUBLISH_AFTER
+    check()                                          # the repeats are over
+    assert st.stats.republished == 2
+
+
+def test_free_running_catches_up_at_most_max_catch_up_times_real_time(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            real_time_factor=1.0, max_catch_up=4.0)
+    st.start()
+    st.on_command((1.0, 2.0), time.time_ns())        # the clock starts at t = 100 s
+    assert port.deadlines[-1] == st.due(1) == 100.001
+    clock.t = 100.5                                  # stalled for half a second
+    st.step(clock.t)
+    # far behind: the next step is a quarter period from now, not due(2) (long past)
+    assert port.deadlines[-1] == 100.5 + 0.001 / 4.0 and st.stats.overruns == 1
+    clock.t = 100.0015                               # back on time (a fresh clock reading)
+    st.t_start = 100.0
+    st.step(clock.t)
+    assert port.deadlines[-1] == st.due(3) and st.stats.overruns == 1
