@@ -412,3 +412,156 @@ def test_free_running_catches_up_at_most_max_catch_up_times_real_time(monkeypatc
     st.t_start = 100.0
     st.step(clock.t)
     assert port.deadlines[-1] == st.due(3) and st.stats.overruns == 1
+
+
+def test_a_command_before_the_start_is_not_integrated():
+    st, port = stepper(LockstepStepper)
+    st.on_command((1.0, 1.0), time.time_ns())
+    assert st.plant.k == 0 and st.stats.unexpected == 1 and port.published == []
+    assert not st.pause()                            # nothing to pause before the start
+    assert st.plant.k == 0
+
+
+def test_pause_at_the_runs_last_state_takes_no_safe_step():
+    st, port = stepper(LockstepStepper, n_end=2)
+    st.start()
+    for tau in ((1.0, 1.0), (2.0, 2.0)):
+        st.on_command(tau, time.time_ns())
+    assert st.k == 2 and not st.finished
+    assert not st.pause() and st.plant.k == 2 and st.safe_steps_taken == 0
+
+
+def test_a_plant_that_cannot_step_stops_the_node_and_publishes_nothing_more():
+    st, port = stepper(LockstepStepper)
+    st.start()
+
+    def broken(*args):
+        raise FloatingPointError('overflow in the integrator')
+    st.plant.step = broken
+    st.on_command((1.0, 1.0), time.time_ns())
+    assert port.stops == [1] and st.finished and [p[0] for p in port.published] == [0]
+    assert any('plant stopped at step k=0' in text for _, text in port.log.lines)
+
+
+def test_a_late_signal_takes_one_leftover_command_and_the_other_still_answers():
+    """Signals of an earlier state pair one unstamped leftover; the next signals the other."""
+    st, port = stepper(LockstepStepper)
+    st.start()
+    st.on_signals(0, seq=None)
+    st.on_command((1.0, 1.0), time.time_ns())
+    st.on_command((9.0, 9.0), time.time_ns())        # no sequence numbers known
+    st.on_command((2.0, 2.0), time.time_ns())
+    st.on_signals(0)                                 # state 0's late duplicate: takes one
+    assert st.k == 1 and st.stats.unexpected == 1
+    st.on_signals(1)
+    assert st.k == 2 and port.published[-1][1] == reference_run([(1.0, 1.0), (9.0, 9.0)])
+
+
+def test_a_paced_state_not_yet_due_neither_times_out_nor_republishes(monkeypatch):
+    st, port, clock = paced(LockstepStepper, monkeypatch, real_time_factor=0.001,
+                            command_timeout=0.05)
+    st.start()
+    st.on_command((1.0, 1.0), time.time_ns())        # state 1 is due a second later
+    clock.t += 0.5
+    st.check(clock.t, lambda: (5, 5))
+    st.check(clock.t, lambda: (9, 9))
+    assert port.stops == [] and st.stats.republished == 0 and st.pending_publish
+
+
+def test_a_paced_republish_resumes_the_clock_from_now(monkeypatch):
+    st, port, clock = paced(LockstepStepper, monkeypatch, real_time_factor=1.0,
+                            command_timeout=60.0)
+    st.start()
+    st.check(clock.t, lambda: (1, 1))
+    clock.t += 3 * stepping.REPUBLISH_AFTER
+    st.check(clock.t, lambda: (2, 1))
+    assert st.stats.republished == 1 and st.due(st.k) == clock.t
+
+
+def test_the_republish_schedule_over_a_long_wait(monkeypatch):
+    """At the join, then every 2 REPUBLISH_AFTER for REPUBLISH_REPEAT × 2 REPUBLISH_AFTER."""
+    st, port, clock = paced(LockstepStepper, monkeypatch, command_timeout=60.0)
+    st.start()
+    st.check(clock.t, lambda: (1, 1))
+    clock.t += 1.5 * stepping.REPUBLISH_AFTER
+    times = []
+    for _ in range(500):                             # 10 s of 20 ms checks
+        before = st.stats.republished
+        st.check(clock.t, lambda: (2, 1))
+        if st.stats.republished > before:
+            times.append(clock.t)
+        clock.t += 0.02
+    window = stepping.REPUBLISH_REPEAT * 2 * stepping.REPUBLISH_AFTER
+    assert times[-1] - times[0] < window < times[-1] - times[0] + 2 * stepping.REPUBLISH_AFTER
+    assert len(times) == stepping.REPUBLISH_REPEAT     # checks 20 ms apart: 1 + 4 repeats
+    gaps = [b - a for a, b in zip(times, times[1:])]
+    assert all(2 * stepping.REPUBLISH_AFTER < g <= 2 * stepping.REPUBLISH_AFTER + 0.021
+               for g in gaps), gaps
+
+
+def test_free_running_wakes_to_step_only_when_due(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            real_time_factor=1.0)
+    st.start()
+    st.on_wake(clock.t + 1.0)                        # priming: no step before a command
+    assert st.k == 0
+    st.on_command((1.0, 2.0), time.time_ns())
+    st.on_wake(st.deadline - 1e-4)
+    assert st.k == 0
+    st.on_wake(st.deadline)
+    assert st.k == 1
+    st.set_deadline(None)
+    st.on_wake(clock.t + 1.0)                        # no deadline: nothing to do
+    assert st.k == 1
+
+
+def test_free_running_counts_stale_safe_and_watchdog_steps(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            real_time_factor=0.0, watchdog_timeout=0.02,
+                            safe_command=[0.5, -0.5])
+    st.start()
+    st.on_command((1.0, 2.0), time.time_ns())
+    for _ in range(3):
+        st.step(clock.t)                             # no new command: stale from the 2nd
+    assert st.k == 3 and st.stats.stale == 2 and st.stats.watchdog_steps == 0
+    clock.t += 0.5
+    st.check(clock.t)
+    assert st.watchdog_tripped
+    st.step(clock.t)
+    st.step(clock.t)
+    assert st.stats.watchdog_steps == 2
+    warning = [text for level, text in port.log.lines if level == 'warning'][-1]
+    assert 'no command for 500 ms (> watchdog_timeout 20 ms) at k=3' in warning
+    clock.t += 0.25
+    st.on_command((1.0, 1.0), time.time_ns())        # the outage ends: reported
+    assert st.stats.watchdog_trips == 1
+    assert st.stats.last_outage.startswith('0.750 s without commands (tripped at k=3)')
+    moved = max(abs(a - b) for a, b in zip(st.plant.joint_state()[:2],
+                                           st.reaction.q_hold)) * 1e3
+    assert f'moved at most {moved:.2f} mrad' in st.stats.last_outage
+
+
+def test_paced_free_running_after_a_pause_runs_on_from_the_held_answer(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            real_time_factor=1.0, safe_command=[0.5, -0.5])
+    st.start()
+    st.on_command((1.0, 2.0), time.time_ns())
+    st.step(clock.t + 0.001)
+    assert st.pause() and st.k == 2
+    clock.t = 300.0
+    st.on_command((3.0, 3.0), time.time_ns())        # the answer to the paused state
+    st.resume()
+    assert st.tau == (3.0, 3.0) and st.due(st.k) == 300.0 and not st.priming
+
+
+def test_only_a_paced_free_running_plant_measures_its_period_jitter(monkeypatch):
+    for kind, lockstep, want_jitter in ((FreeRunningStepper, False, True),
+                                        (LockstepStepper, True, False)):
+        st, port, clock = paced(kind, monkeypatch, lockstep=lockstep, real_time_factor=1.0)
+        st.start()
+        for k in range(4):
+            clock.t += 0.002
+            st.on_command((1.0, 1.0), time.time_ns())
+            if kind is FreeRunningStepper:
+                st.step(clock.t)
+        assert (st.stats.values()['period_jitter_p50_us'] != 'nan') == want_jitter, kind

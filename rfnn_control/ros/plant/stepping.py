@@ -21,7 +21,7 @@ from ...core.command_path import step_arguments, substep_commands
 from ...core.drive import StopReaction
 
 REPUBLISH_AFTER = 0.2   # s (wall) of waiting before a new subscriber gets state k again
-REPUBLISH_REPEAT = 5    # ... and again every 2 * REPUBLISH_AFTER, this many times at most
+REPUBLISH_REPEAT = 5    # ... again every 2 * REPUBLISH_AFTER: this many in all, at most
 
 
 @dataclass(frozen=True)
