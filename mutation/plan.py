@@ -65,6 +65,8 @@ EXCLUDE_OPERATORS = (
 # equivalent; any other fails `make mutation`.
 DZ, EST, RF = ('rfnn_control/core/deadzone.py', 'rfnn_control/core/estimators.py',
                'rfnn_control/core/rfnn.py')
+IFC, SPEC, STEP = ('rfnn_control/interfaces.py', 'rfnn_control/tools/study_spec.py',
+                   'rfnn_control/ros/plant/stepping.py')
 EQUIVALENT = (
     ('*', 'core/ReplaceTrueWithFalse', '@njit(cache=False)',
      "numba's on-disk cache only saves compile time"),
@@ -103,6 +105,15 @@ EQUIVALENT = (
      'the centre jitter is symmetric: c - U(-0.1, 0.1) has the law of c + U(-0.1, 0.1)'),
     (RF, 'core/NumberReplacer', 'buf[o[12]:o[ 14]]',
      'the rule view runs longer than N_MF: its extra tail is never indexed'),
+    (IFC, 'core/NumberReplacer', 'return int(round(dt * 1000000001.0))',
+     'adds at most 0.1 ns for the schema\'s dt <= 0.1 s: the same integer after rounding'),
+    (SPEC, 'core/NumberReplacer', 'raw = _sample(rng, kind, args, opts, n, 2 if kind ==',
+     'a choice draws a second, unused column: the same law; only which options a seed '
+     'gives changes'),
+    (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'if joined and waited >= REPUBLISH_AFTER:',
+     'a wait of exactly REPUBLISH_AFTER (a float equality of wall times)'),
+    (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'if t.rtf >= 0:',
+     'the deadline branch: with rtf = 0 both give now (due(k + 1) = t_start <= now, period 0)'),
     (RF, 'core/NumberReplacer', 'offs = [ 1]',
      'the whole buffer layout shifts by one element; no block overlaps another'),
     (RF, 'core/NumberReplacer',

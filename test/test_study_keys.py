@@ -281,3 +281,54 @@ def test_resume_after_an_edit_runs_what_changed_and_a_renamed_study_is_refused(
     assert main(args + ['--resume']) == 2
     assert "holds study 'keys', not 'other'" in capsys.readouterr().err
     assert len(_journal_keys(out)) == 6
+
+
+# -- what resolve refuses and what it keeps -----------------------------------------------
+@pytest.mark.parametrize('edit,words', [
+    ({'name': 'two words'}, "'name' = 'two words'"),
+    ({'name': 'a/b'}, "'name' = 'a/b'"),
+    ({'report': [{'kind': 'pie'}]}, "report section {'kind': 'pie'}"),
+    ({'monte_carlo': {'n': 2, 'parameters': {
+        'plant_node.m2': {'uniform': [0.0, 1.0, 2.0], 'add': True}}}},
+     'uniform needs two numbers'),
+    ({'monte_carlo': {'n': 2, 'parameters': {
+        'plant_node.deadzone_plus': {'normal': [1.0, 0.2], 'relative': True,
+                                     'truncate': [1.5, 0.5]}}}},
+     'truncate applies to normal as [low, high]'),
+    ({'monte_carlo': {'n': 2, 'parameters': {
+        'plant_node.a': {'uniform': [0.5, 3.0], 'relative': True}}}},
+     'can reach plant_node.a = 1.5'),
+    ({'set': {'plant_node.substeps': 8},
+      'variants': {'fine': {'plant_node.substeps': 16}}},
+     'plant_node.substeps is set by both set and variants fine'),
+])
+def test_resolve_refuses_naming_the_key_and_value(edit, words):
+    with pytest.raises(SpecError) as err:
+        resolve(_spec(**edit), DEFAULTS)
+    assert words in str(err.value)
+
+
+def test_variants_are_one_axis_and_may_share_paths():
+    plan = resolve(_spec(controllers=['PD'], seeds=[1], variants={
+        'finer': {'plant_node.substeps': 32}, 'fine': {'plant_node.substeps': 16},
+        'paper': {}}), DEFAULTS)
+    got = {(r['variant'], r['columns']['plant_node.substeps']) for r in plan.runs}
+    default = DEFAULTS['plant_node']['substeps']
+    assert got == {('finer', 32), ('fine', 16), ('paper', default)}
+    assert plan.has_variants and len(plan.runs) == 3 * 2
+
+
+def test_monte_carlo_reach_and_edge_distributions_are_kept():
+    """The reach of a relative draw is default × [lo, hi]; a point draw and vector choices run."""
+    plan = resolve(_spec(controllers=['PD'], seeds=[1], grid={}, monte_carlo={
+        'n': 1, 'parameters': {
+            'plant_node.a': {'uniform': [0.5, 1.5], 'relative': True},
+            'plant_node.m2': {'uniform': [0.25, 0.25], 'add': True},
+            'controller_node.Lambda1': {'choice': [[300.0, 300.0], [500.0, 500.0]]}}}),
+        DEFAULTS)
+    a = DEFAULTS['plant_node']['a']
+    assert plan.ranges['monte_carlo']['plant_node.a']['reach'] == \
+        [[0.5 * a[0], 1.5 * a[0]], [0.5 * a[1], 1.5 * a[1]]]
+    (run,) = plan.runs
+    assert run['columns']['plant_node.m2'] == DEFAULTS['plant_node']['m2'] + 0.25
+    assert run['columns']['controller_node.Lambda1'] in ([300.0, 300.0], [500.0, 500.0])
