@@ -60,8 +60,8 @@ EXCLUDE_OPERATORS = (
     'core/RemoveDecorator',                     # @njit off is the NUMBA_DISABLE_JIT run itself
 )
 
-# Surviving mutants judged equivalent: (module or '*', operator, a piece of the mutated
-# line as cosmic-ray writes it, reason). A survivor matching an entry is reported as
+# Surviving mutants judged equivalent: (module or '*', operator, a piece of
+# 'function: mutated line' as cosmic-ray writes it, reason). A survivor matching an entry is reported as
 # equivalent; any other fails `make mutation`.
 DZ, EST, RF = ('rfnn_control/core/deadzone.py', 'rfnn_control/core/estimators.py',
                'rfnn_control/core/rfnn.py')
@@ -112,7 +112,7 @@ EQUIVALENT = (
      'gives changes'),
     (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'if joined and waited >= REPUBLISH_AFTER:',
      'a wait of exactly REPUBLISH_AFTER (a float equality of wall times)'),
-    (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'if t.rtf >= 0:',
+    (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'step: if t.rtf >= 0:',
      'the deadline branch: with rtf = 0 both give now (due(k + 1) = t_start <= now, period 0)'),
     (RF, 'core/NumberReplacer', 'offs = [ 1]',
      'the whole buffer layout shifts by one element; no block overlaps another'),

@@ -234,9 +234,10 @@ def summarize(module: str, dump: str) -> dict:
             diff = result.get('diff') or ''
             text = next((x[1:].strip() for x in diff.splitlines()
                          if x.startswith('+') and not x.startswith('+++')), '')
+            where = f"{m.get('definition_name')}: {text}"     # 'function: mutated line'
             why = next((e[3] for e in plan.EQUIVALENT
                         if e[0] in (module, '*') and e[1] == m['operator_name']
-                        and e[2] in text), None)
+                        and e[2] in where), None)
             uncovered = 'no test executes the mutated statement' in (result.get('output') or '')
             counts['survivors'].append({'line': line, 'operator': m['operator_name'],
                                         'occurrence': m['occurrence'], 'mutant': text,

@@ -147,6 +147,7 @@ def test_lockstep_integrates_each_states_answer_like_the_core():
     for tau in taus:
         st.on_command(tau, time.time_ns())
     assert [p[0] for p in port.published] == [0, 1, 2, 3]
+    assert st.stats.overruns == 0 and not st.pending_publish   # as fast as possible: unpaced
     assert port.published[-1][1] == reference_run(taus)
     st.on_command((9.0, 9.0), time.time_ns())     # past the end
     assert port.done == 1 and st.finished
