@@ -151,6 +151,7 @@ def test_lockstep_integrates_each_states_answer_like_the_core():
     assert port.published[-1][1] == reference_run(taus)
     st.on_command((9.0, 9.0), time.time_ns())     # past the end
     assert port.done == 1 and st.finished
+    assert [p[0] for p in port.published] == [0, 1, 2, 3] and st.plant.k == 3
 
 
 def test_lockstep_extra_command_after_the_next_state_is_not_its_answer():
@@ -518,25 +519,28 @@ def test_free_running_wakes_to_step_only_when_due(monkeypatch):
 
 def test_free_running_counts_stale_safe_and_watchdog_steps(monkeypatch):
     st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
-                            real_time_factor=0.0, watchdog_timeout=0.02,
+                            real_time_factor=0.0, watchdog_timeout=0.9,
                             safe_command=[0.5, -0.5])
     st.start()
     st.on_command((1.0, 2.0), time.time_ns())
+    st.step(clock.t)
+    st.on_command((3.0, -1.0), time.time_ns())       # as fast as possible: the newest applies
     for _ in range(3):
-        st.step(clock.t)                             # no new command: stale from the 2nd
-    assert st.k == 3 and st.stats.stale == 2 and st.stats.watchdog_steps == 0
-    clock.t += 0.5
+        st.step(clock.t)                             # no new command: stale from the 2nd on
+    assert st.k == 4 and st.stats.stale == 1 and st.stats.watchdog_steps == 0
+    assert port.published[-1][1] == reference_run([(1.0, 2.0)] + [(3.0, -1.0)] * 3)
+    clock.t += 2.0
     st.check(clock.t)
     assert st.watchdog_tripped
     st.step(clock.t)
     st.step(clock.t)
     assert st.stats.watchdog_steps == 2
     warning = [text for level, text in port.log.lines if level == 'warning'][-1]
-    assert 'no command for 500 ms (> watchdog_timeout 20 ms) at k=3' in warning
+    assert 'no command for 2000 ms (> watchdog_timeout 900 ms) at k=4' in warning
     clock.t += 0.25
     st.on_command((1.0, 1.0), time.time_ns())        # the outage ends: reported
     assert st.stats.watchdog_trips == 1
-    assert st.stats.last_outage.startswith('0.750 s without commands (tripped at k=3)')
+    assert st.stats.last_outage.startswith('2.250 s without commands (tripped at k=4)')
     moved = max(abs(a - b) for a, b in zip(st.plant.joint_state()[:2],
                                            st.reaction.q_hold)) * 1e3
     assert f'moved at most {moved:.2f} mrad' in st.stats.last_outage
@@ -566,3 +570,28 @@ def test_only_a_paced_free_running_plant_measures_its_period_jitter(monkeypatch)
             if kind is FreeRunningStepper:
                 st.step(clock.t)
         assert (st.stats.values()['period_jitter_p50_us'] != 'nan') == want_jitter, kind
+
+
+def test_a_pause_whose_safe_step_fails_reports_no_step():
+    st, port = stepper(LockstepStepper)
+    st.start()
+
+    def broken(*args):
+        raise ValueError('pushed off the workspace')
+    st.plant.step = broken
+    assert not st.pause() and st.safe_steps_taken == 0 and port.stops == [1]
+
+
+def test_paced_free_running_counts_the_steps_that_needed_the_safe_command(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            real_time_factor=1.0, hold_timeout=0.003)
+    st.start()
+    st.on_command((1.0, 2.0), time.time_ns())
+    clock.t += 0.001
+    st.on_command((2.0, 2.0), st.step_wall_ns)       # fresh when step 1 began
+    st.step(clock.t)
+    assert st.stats.safe_steps == 0
+    clock.t += 0.001
+    st.on_command((3.0, 3.0), st.step_wall_ns - 10_000_000)   # 10 ms old when it began
+    st.step(clock.t)
+    assert st.stats.safe_steps == 1

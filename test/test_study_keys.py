@@ -332,3 +332,50 @@ def test_monte_carlo_reach_and_edge_distributions_are_kept():
     (run,) = plan.runs
     assert run['columns']['plant_node.m2'] == DEFAULTS['plant_node']['m2'] + 0.25
     assert run['columns']['controller_node.Lambda1'] in ([300.0, 300.0], [500.0, 500.0])
+
+
+@pytest.mark.parametrize('duration', ['long', float('inf'), 0.0, -1.0, True])
+def test_a_duration_that_is_not_a_positive_number_is_refused(duration):
+    with pytest.raises(SpecError, match="'duration' = .* must be a positive number"):
+        resolve(_spec(duration=duration), DEFAULTS)
+
+
+@pytest.mark.parametrize('grid,words', [
+    ({'controller_node.controller': ['PD']}, "swept by the spec's 'controllers' key"),
+    ({'plant_node.task': ['constrained']}, 'a study runs the free task only'),
+    ({'controller_node.Lambda1': {'relative': [1.0, 2.0], 'add': [1.0]}}, 'expected a list'),
+    ({'controller_node.Lambda1': {'times': [2.0]}}, 'expected a list'),
+])
+def test_a_grid_axis_is_a_schema_path_with_a_list_or_one_scaling(grid, words):
+    with pytest.raises(SpecError, match=words):
+        resolve(_spec(grid=grid), DEFAULTS)
+    ok = resolve(_spec(grid={'controller_node.Lambda1': {'relative': [1.0, 2.0]}}), DEFAULTS)
+    assert {json.dumps(r['columns']['controller_node.Lambda1']) for r in ok.runs} == \
+        {json.dumps([v * f for v in DEFAULTS['controller_node']['Lambda1']]) for f in (1, 2)}
+
+
+def test_distribution_arguments_must_be_numbers():
+    spec = _spec(monte_carlo={'n': 2, 'parameters': {
+        'plant_node.m2': {'uniform': ['a', 2.0], 'add': True}}})
+    with pytest.raises(SpecError, match='uniform needs two numbers'):
+        resolve(spec, DEFAULTS)
+
+
+def test_the_plan_counts_its_draws():
+    assert resolve(_spec(), DEFAULTS).ranges['draws'] == 0
+    spec = _spec(monte_carlo={'n': 3, 'parameters': {
+        'plant_node.m2': {'uniform': [0.0, 1.0], 'add': True}}})
+    assert resolve(spec, DEFAULTS).ranges['draws'] == 3
+
+
+def test_a_spec_file_that_is_not_a_yaml_mapping_is_refused(tmp_path):
+    from rfnn_control.tools.study_spec import load_spec
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('name: [unclosed\n', encoding='utf-8')
+    with pytest.raises(SpecError, match='not valid YAML'):
+        load_spec(bad)
+    bad.write_text('- a\n- b\n', encoding='utf-8')
+    with pytest.raises(SpecError, match='expected a mapping of keys, got list'):
+        load_spec(bad)
+    with pytest.raises(SpecError, match='no such file'):
+        load_spec(tmp_path / 'missing.yaml')
