@@ -230,7 +230,7 @@ def test_integers_draw_an_integer_parameter():
 def _in_process(scheduler, workers):
     """Return a one-thread in-process cluster: a LocalCluster without the start-up."""
     from distributed import Client
-    return Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None,
+    return Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=':0',
                   silence_logs=logging.ERROR), None
 
 
@@ -326,9 +326,10 @@ def test_monte_carlo_reach_and_edge_distributions_are_kept():
             'plant_node.m2': {'uniform': [0.25, 0.25], 'add': True},
             'controller_node.Lambda1': {'choice': [[300.0, 300.0], [500.0, 500.0]]}}}),
         DEFAULTS)
-    a = DEFAULTS['plant_node']['a']
+    a, m2 = DEFAULTS['plant_node']['a'], DEFAULTS['plant_node']['m2']
     assert plan.ranges['monte_carlo']['plant_node.a']['reach'] == \
         [[0.5 * a[0], 1.5 * a[0]], [0.5 * a[1], 1.5 * a[1]]]
+    assert plan.ranges['monte_carlo']['plant_node.m2']['reach'] == [m2 + 0.25, m2 + 0.25]
     (run,) = plan.runs
     assert run['columns']['plant_node.m2'] == DEFAULTS['plant_node']['m2'] + 0.25
     assert run['columns']['controller_node.Lambda1'] in ([300.0, 300.0], [500.0, 500.0])
@@ -362,7 +363,8 @@ def test_distribution_arguments_must_be_numbers():
 
 
 def test_the_plan_counts_its_draws():
-    assert resolve(_spec(), DEFAULTS).ranges['draws'] == 0
+    plain = resolve(_spec(), DEFAULTS)
+    assert plain.ranges['draws'] == 0 and {r['draw'] for r in plain.runs} == {-1}
     spec = _spec(monte_carlo={'n': 3, 'parameters': {
         'plant_node.m2': {'uniform': [0.0, 1.0], 'add': True}}})
     assert resolve(spec, DEFAULTS).ranges['draws'] == 3
@@ -379,3 +381,14 @@ def test_a_spec_file_that_is_not_a_yaml_mapping_is_refused(tmp_path):
         load_spec(bad)
     with pytest.raises(SpecError, match='no such file'):
         load_spec(tmp_path / 'missing.yaml')
+
+
+def test_a_truncated_normal_redraws_until_every_draw_is_inside():
+    """A truncation narrower than the spread: many first draws fall outside and are redrawn."""
+    spec = _spec(controllers=['PD'], seeds=[1], grid={}, monte_carlo={'n': 40, 'seed': 5,
+                 'parameters': {'plant_node.m2': {'normal': [0.0, 1.0], 'add': True,
+                                                  'truncate': [-0.1, 0.1]}}})
+    m2 = DEFAULTS['plant_node']['m2']
+    offsets = [r['columns']['plant_node.m2'] - m2 for r in resolve(spec, DEFAULTS).runs]
+    assert len(offsets) == 40 and all(-0.1 <= x <= 0.1 for x in offsets)
+    assert min(offsets) < -0.05 and max(offsets) > 0.05       # not all at one end
