@@ -1,11 +1,13 @@
 """The plant node's collaborators without a ROS graph: gate, statistics, steppers."""
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import time
 
 from hypothesis import given, settings, strategies as st
+import pytest
 from rfnn_control.core import params as P
 from rfnn_control.core.simulation import make_plant
 from rfnn_control.ros.plant import stepping
@@ -474,6 +476,10 @@ def test_a_paced_republish_resumes_the_clock_from_now(monkeypatch):
     st, port, clock = paced(LockstepStepper, monkeypatch, real_time_factor=1.0,
                             command_timeout=60.0)
     st.start()
+    for k in (1, 2, 3):
+        clock.t = 100.0 + k * 0.001
+        st.on_command((1.0, 1.0), time.time_ns())
+    assert st.k == 3
     st.check(clock.t, lambda: (1, 1))
     clock.t += 3 * stepping.REPUBLISH_AFTER
     st.check(clock.t, lambda: (2, 1))
@@ -528,19 +534,26 @@ def test_free_running_counts_stale_safe_and_watchdog_steps(monkeypatch):
     for _ in range(3):
         st.step(clock.t)                             # no new command: stale from the 2nd on
     assert st.k == 4 and st.stats.stale == 1 and st.stats.watchdog_steps == 0
+    assert st.stats.overruns == 0 and st.stats.commands == 2    # unpaced: never late
+    clock.t += 0.1
+    st.check(clock.t)                                # silent for less than the timeout
+    assert not st.watchdog_tripped
     assert port.published[-1][1] == reference_run([(1.0, 2.0)] + [(3.0, -1.0)] * 3)
-    clock.t += 2.0
+    clock.t += 1.9
     st.check(clock.t)
     assert st.watchdog_tripped
     st.step(clock.t)
+    st.check(clock.t + 0.02)                         # still silent: it trips once
     st.step(clock.t)
     assert st.stats.watchdog_steps == 2
-    warning = [text for level, text in port.log.lines if level == 'warning'][-1]
-    assert 'no command for 2000 ms (> watchdog_timeout 900 ms) at k=4' in warning
+    warnings = [text for level, text in port.log.lines if level == 'warning']
+    assert len(warnings) == 1
+    assert 'no command for 2000 ms (> watchdog_timeout 900 ms) at k=4' in warnings[0]
     clock.t += 0.25
     st.on_command((1.0, 1.0), time.time_ns())        # the outage ends: reported
     assert st.stats.watchdog_trips == 1
     assert st.stats.last_outage.startswith('2.250 s without commands (tripped at k=4)')
+    assert st.stats.commands == 3
     moved = max(abs(a - b) for a, b in zip(st.plant.joint_state()[:2],
                                            st.reaction.q_hold)) * 1e3
     assert f'moved at most {moved:.2f} mrad' in st.stats.last_outage
@@ -595,3 +608,85 @@ def test_paced_free_running_counts_the_steps_that_needed_the_safe_command(monkey
     st.on_command((3.0, 3.0), st.step_wall_ns - 10_000_000)   # 10 ms old when it began
     st.step(clock.t)
     assert st.stats.safe_steps == 1
+
+
+def test_the_timing_of_the_parameters_and_its_immutability():
+    """The period is dt / real_time_factor, 0 when as fast as possible (Timing.from_params)."""
+    assert Timing.from_params(cfg(real_time_factor=0.0)).period == 0.0
+    assert Timing.from_params(cfg(real_time_factor=0.5)).period == 2e-3
+    t = Timing.from_params(cfg())
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        t.rtf = 1.0                                  # retime() is the only way to change it
+
+
+def test_a_lockstep_plant_has_no_watchdog():
+    st, _ = stepper(LockstepStepper)
+    st.start()
+    assert st.watchdog_tripped is False
+
+
+def test_a_paced_paired_lockstep_takes_no_command_while_its_state_waits(monkeypatch):
+    st, port, clock = paced(LockstepStepper, monkeypatch, real_time_factor=1.0)
+    st.start()
+    st.on_signals(0, seq=1)
+    st.on_command((1.0, 1.0), time.time_ns(), seq=1)   # state 1 computed, not yet due
+    assert st.pending_publish
+    st.on_command((5.0, 5.0), time.time_ns(), seq=2)
+    assert st.stats.unexpected == 1 and st._cmds == []
+
+
+def test_a_sequence_number_unknown_on_one_side_pairs_with_any():
+    st, port = stepper(LockstepStepper)
+    st.start()
+    st.on_signals(0, seq=None)                        # a middleware without the count
+    st.on_command((1.0, 1.0), time.time_ns(), seq=7)
+    assert st.k == 1
+    st.on_signals(1, seq=9)
+    st.on_command((2.0, 2.0), time.time_ns(), seq=None)
+    assert st.k == 2 and st.stats.unexpected == 0
+
+
+def test_a_paused_free_running_plant_trips_no_watchdog(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            watchdog_timeout=0.05)
+    st.start()
+    st.on_command((1.0, 1.0), time.time_ns())
+    assert st.pause()
+    clock.t += 10.0
+    st.check(clock.t)
+    assert not st.watchdog_tripped
+
+
+def test_free_running_resumed_without_an_answer_primes_again(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            watchdog_timeout=0.05)
+    st.start()
+    st.on_command((1.0, 1.0), time.time_ns())
+    clock.t += 1.0
+    st.check(clock.t)
+    assert st.watchdog_tripped and st.pause()
+    n = len(port.published)
+    st.resume()
+    assert st.priming and not st.watchdog_tripped and len(port.published) == n + 1
+    k = st.k
+    assert port.published[-1][0] == k                    # state k again, held
+    st.on_wake(clock.t + 1.0)                            # no step until its command
+    assert st.k == k and len(port.published) == n + 1
+
+
+def test_free_running_resumed_at_step_one_keeps_the_runs_wall_origin(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            real_time_factor=1.0)
+    st.start()
+    st.on_command((1.0, 1.0), time.time_ns())        # the run's wall origin: t = 100 s
+    assert st.pause() and st.k == 1
+    clock.t = 300.0
+    st.on_command((2.0, 2.0), time.time_ns())
+    st.resume()
+    assert st.t_wall0 == 100.0 and st.due(st.k) == 300.0
+
+
+def test_a_free_running_command_before_the_start_starts_no_clock():
+    st, port = stepper(FreeRunningStepper, lockstep=False, real_time_factor=1.0)
+    st.on_command((1.0, 1.0), time.time_ns())
+    assert port.deadlines == [] and not st.priming and st.plant.k == 0
