@@ -532,6 +532,7 @@ def test_free_running_counts_stale_safe_and_watchdog_steps(monkeypatch):
     st.step(clock.t)
     st.on_command((3.0, -1.0), time.time_ns())       # as fast as possible: the newest applies
     for _ in range(3):
+        clock.t += 0.001
         st.step(clock.t)                             # no new command: stale from the 2nd on
     assert st.k == 4 and st.stats.stale == 1 and st.stats.watchdog_steps == 0
     assert st.stats.overruns == 0 and st.stats.commands == 2    # unpaced: never late
@@ -548,11 +549,11 @@ def test_free_running_counts_stale_safe_and_watchdog_steps(monkeypatch):
     assert st.stats.watchdog_steps == 2
     warnings = [text for level, text in port.log.lines if level == 'warning']
     assert len(warnings) == 1
-    assert 'no command for 2000 ms (> watchdog_timeout 900 ms) at k=4' in warnings[0]
+    assert 'no command for 2003 ms (> watchdog_timeout 900 ms) at k=4' in warnings[0]
     clock.t += 0.25
     st.on_command((1.0, 1.0), time.time_ns())        # the outage ends: reported
     assert st.stats.watchdog_trips == 1
-    assert st.stats.last_outage.startswith('2.250 s without commands (tripped at k=4)')
+    assert st.stats.last_outage.startswith('2.253 s without commands (tripped at k=4)')
     assert st.stats.commands == 3
     moved = max(abs(a - b) for a, b in zip(st.plant.joint_state()[:2],
                                            st.reaction.q_hold)) * 1e3
@@ -690,3 +691,30 @@ def test_a_free_running_command_before_the_start_starts_no_clock():
     st, port = stepper(FreeRunningStepper, lockstep=False, real_time_factor=1.0)
     st.on_command((1.0, 1.0), time.time_ns())
     assert port.deadlines == [] and not st.priming and st.plant.k == 0
+
+
+def test_a_command_arriving_mid_step_applies_from_the_next_substep(monkeypatch):
+    """Two substeps of 0.5 ms: arrived 0.25 ms in, it drives the second; 0.75 ms in, neither."""
+    def state_after(offset_ms):
+        st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                                real_time_factor=1.0, hold_timeout=10.0, substeps=2)
+        st.start()
+        st.on_command((1.0, 2.0), time.time_ns())
+        clock.t += 0.001
+        st.step(clock.t)
+        st.on_command((30.0, 30.0), st.step_wall_ns + int(offset_ms * 1e6))
+        clock.t += 0.001
+        st.step(clock.t)
+        return port.published[-1][1]
+    late, early = state_after(0.75), state_after(0.25)
+    assert late == reference_run([(1.0, 2.0), (1.0, 2.0)], substeps=2)
+    assert early != late and early != reference_run([(1.0, 2.0), (30.0, 30.0)], substeps=2)
+
+
+def test_free_running_starts_its_wall_clock_at_the_first_command(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            real_time_factor=1.0)
+    st.start()
+    clock.t = 105.0                                  # state 0 was held 5 s
+    st.on_command((1.0, 1.0), time.time_ns())
+    assert st.t_wall0 == 105.0 and st.due(1) == 105.001

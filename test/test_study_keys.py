@@ -392,3 +392,21 @@ def test_a_truncated_normal_redraws_until_every_draw_is_inside():
     offsets = [r['columns']['plant_node.m2'] - m2 for r in resolve(spec, DEFAULTS).runs]
     assert len(offsets) == 40 and all(-0.1 <= x <= 0.1 for x in offsets)
     assert min(offsets) < -0.05 and max(offsets) > 0.05       # not all at one end
+
+
+def test_the_key_does_not_depend_on_the_order_a_config_is_written_in():
+    config = resolve_config({}, DEFAULTS)
+    reordered = {node: dict(reversed(list(params.items())))
+                 for node, params in reversed(list(config.items()))}
+    assert list(reordered) != list(config) and _key(reordered) == _key(config)
+
+
+def test_a_relative_draw_of_a_zero_default_stays_zero():
+    """Zero times any factor is zero: even an unbounded normal cannot move a zero default."""
+    defaults = copy.deepcopy(DEFAULTS)
+    defaults['plant_node']['deadzone_minus'] = [0.0, 0.0]
+    spec = _spec(controllers=['PD'], seeds=[1], grid={}, monte_carlo={'n': 1, 'parameters': {
+        'plant_node.deadzone_minus': {'normal': [1.0, 0.2], 'relative': True}}})
+    plan = resolve(spec, defaults)
+    assert plan.ranges['monte_carlo']['plant_node.deadzone_minus']['reach'] == [[0.0, 0.0]] * 2
+    assert plan.runs[0]['columns']['plant_node.deadzone_minus'] == [0.0, 0.0]
