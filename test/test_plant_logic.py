@@ -718,3 +718,43 @@ def test_free_running_starts_its_wall_clock_at_the_first_command(monkeypatch):
     clock.t = 105.0                                  # state 0 was held 5 s
     st.on_command((1.0, 1.0), time.time_ns())
     assert st.t_wall0 == 105.0 and st.due(1) == 105.001
+
+
+def test_an_outage_report_gives_how_far_the_arm_moved_in_mrad(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            watchdog_timeout=0.05, watchdog_action='torque',
+                            safe_command=[80.0, 20.0])
+    st.start()
+    st.on_command((0.0, 0.0), time.time_ns())
+    clock.t += 1.0
+    st.check(clock.t)
+    q0 = st.plant.joint_state()[:2]
+    for _ in range(100):
+        st.step(clock.t)
+    moved = max(abs(a - b) for a, b in zip(st.plant.joint_state()[:2], q0))
+    st.on_command((0.0, 0.0), time.time_ns())
+    assert moved > 0.01                              # rad: tens of mrad
+    assert f'the arm moved at most {moved * 1e3:.2f} mrad' in st.stats.last_outage
+
+
+def test_as_fast_as_possible_the_newest_of_several_commands_applies(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            real_time_factor=0.0)
+    st.start()
+    st.on_command((1.0, 2.0), time.time_ns())
+    for tau in ((5.0, 5.0), (-3.0, 1.0)):
+        st.on_command(tau, time.time_ns())
+    clock.t += 0.001
+    st.step(clock.t)
+    assert st.tau == (-3.0, 1.0) and port.published[-1][1] == reference_run([(-3.0, 1.0)])
+
+
+def test_a_step_one_and_a_half_periods_late_is_an_overrun(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            real_time_factor=1.0)
+    st.start()
+    st.on_command((1.0, 2.0), time.time_ns())        # due(1) = 100.001
+    st.step(100.001 + 0.0005)
+    assert st.stats.overruns == 0
+    st.step(100.002 + 0.0015)
+    assert st.stats.overruns == 1
