@@ -11,6 +11,7 @@ Exit 1 if a survivor is not a known equivalent.
 Usage: python mutation/run.py [--jobs N] [--only PATH ...] [--out DIR]
 """
 import argparse
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -28,7 +29,8 @@ import plan  # noqa: E402
 
 BIN = Path(sys.executable).parent
 TIMEOUT_FACTOR, TIMEOUT_MIN = 3.0, 30.0
-RESUME = False      # --resume: keep the sessions, re-test their survivors, run what is pending
+RESUME = False      # --resume: keep the sessions of unchanged modules, re-test their survivors
+#                     and run what is pending
 
 
 def copy_tree(dest: Path):
@@ -157,12 +159,15 @@ def _session(tree, module, target, out, cmap, pristine, timeout, sock) -> dict:
         '[cosmic-ray.filters.operators-filter]\n'
         f'exclude-operators = {toml_list(plan.EXCLUDE_OPERATORS)}\n', encoding='utf-8')
     db = out / f'{name}.sqlite'
+    stamp = out / f'{name}.sha256'      # the source a session's mutants were numbered in
+    digest = hashlib.sha256((tree / module).read_bytes()).hexdigest()
     steps = [['cosmic-ray', 'exec', str(cfg), str(db)]]
-    if RESUME and db.exists():
+    if RESUME and db.exists() and stamp.exists() and stamp.read_text() == digest:
         retest_survivors(db)
-    else:
-        if db.exists():
+    else:                               # cosmic-ray numbers mutants by occurrence: a changed
+        if db.exists():                 # source needs a new session
             db.unlink()
+        stamp.write_text(digest)
         steps[:0] = [['cosmic-ray', 'init', str(cfg), str(db)],
                      ['cr-filter-operators', str(db), str(cfg)],
                      ['cr-filter-pragma', str(db)]]
