@@ -65,6 +65,7 @@ EXCLUDE_OPERATORS = (
 # equivalent; any other fails `make mutation`.
 DZ, EST, RF = ('rfnn_control/core/deadzone.py', 'rfnn_control/core/estimators.py',
                'rfnn_control/core/rfnn.py')
+CTRL = 'rfnn_control/core/controllers.py'
 IFC, SPEC, STEP = ('rfnn_control/interfaces.py', 'rfnn_control/tools/study_spec.py',
                    'rfnn_control/ros/plant/stepping.py')
 EQUIVALENT = (
@@ -171,6 +172,19 @@ EQUIVALENT = (
      'with rtf = 0 nothing reads t_start'),
     (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'step: if t.rtf >= 0:',
      'the deadline branch: with rtf = 0 both give now (due(k + 1) = t_start <= now, period 0)'),
+    (CTRL, 'core/NumberReplacer', '__init__: self._signals = ( 1.0,)',
+     'the signals are read only after an update(), which overwrites them all'),
+    (SPEC, 'core/ReplaceBinaryOperator_BitOr_BitAnd', 'cases: dict & None = None) -> str:',
+     'an annotation, never evaluated (from __future__ import annotations)'),
+    (SPEC, 'core/ReplaceUnaryOperator_Delete_USub', "opts.get('truncate', (math.inf, math.inf))",
+     'an untruncated normal is refused as unbounded by either end'),
+    (SPEC, 'core/ReplaceComparisonOperator_Gt_LtE', '_sample: out = (x < a) | (x <= b)',
+     'the first pass also redraws inside values; the loop keeps inside values only: the '
+     'same law'),
+    (SPEC, 'core/ReplaceTrueWithFalse', '_points: tag = json.dumps(point, sort_keys=False)',
+     'a point is always built in the same key order (grid, then one-at-a-time paths)'),
+    (SPEC, 'core/NumberReplacer', 'else max(shape, 2))',
+     'a scalar draws a second, unused column: the same law; only the values a seed gives'),
     (RF, 'core/NumberReplacer', 'offs = [ 1]',
      'the whole buffer layout shifts by one element; no block overlaps another'),
     (RF, 'core/NumberReplacer',

@@ -127,3 +127,49 @@ def test_the_deadzone_widths_learn_by_46_from_the_previous_commands_sign(control
             assert (dp[k + 1], dm[k + 1]) == pytest.approx(want, rel=1e-12, abs=1e-12), k
         assert dp[1] == dp[0] and dm[1] == dm[0]      # step 0 has no previous command
     assert branches == {True, False}
+
+
+@pytest.mark.parametrize('where', ['q0', 'q1', 'qd0', 'qd1', 'rq0', 'rq1', 'rqd0', 'rqd1',
+                                   'rqdd0', 'rqdd1'])
+@pytest.mark.parametrize('bad', [float('nan'), 2e4, -2e4])
+def test_a_bad_state_or_reference_value_is_refused_before_anything_learns(where, bad):
+    """Any one of the ten inputs non-finite or beyond ±1e4: ValueError, estimates untouched."""
+    from rfnn_control.core.controllers import BacksteppingController
+    from rfnn_control.core.trajectories import ReferenceSample
+    ctrl = BacksteppingController(dict(P, controller='RFNN_WDFO'))
+    values = {k: 0.1 for k in ('q0', 'q1', 'qd0', 'qd1', 'rq0', 'rq1', 'rqd0', 'rqd1',
+                               'rqdd0', 'rqdd1')}
+    ok = dict(values, **{where: 9e3})               # large but allowed
+    ctrl.update((ok['q0'], ok['q1']), (ok['qd0'], ok['qd1']),
+                ReferenceSample((ok['rq0'], ok['rq1']), (ok['rqd0'], ok['rqd1']),
+                                (ok['rqdd0'], ok['rqdd1']), (0.0, 0.0)), learn=False)
+    before = ctrl.rfnn.parameter_vector().copy(), ctrl.observer.state.copy()
+    values[where] = bad
+    with pytest.raises(ValueError, match='non-finite or absurd'):
+        ctrl.update((values['q0'], values['q1']), (values['qd0'], values['qd1']),
+                    ReferenceSample((values['rq0'], values['rq1']),
+                                    (values['rqd0'], values['rqd1']),
+                                    (values['rqdd0'], values['rqdd1']), (0.0, 0.0)))
+    assert np.array_equal(ctrl.rfnn.parameter_vector(), before[0])
+    assert np.array_equal(ctrl.observer.state, before[1])
+
+
+def test_the_network_sees_the_errors_squashed_by_their_scales(monkeypatch):
+    """Inputs tanh(y1_1/s1), tanh(ẏ1_1/s2), tanh(y1_2/s3), tanh(ẏ1_2/s4) (controllers.py)."""
+    from rfnn_control.core import rfnn as rfnn_module
+    seen = []
+    real = rfnn_module.RFNN.forward
+
+    def spy(self, x):
+        seen.append(tuple(x))
+        return real(self, x)
+    monkeypatch.setattr(rfnn_module.RFNN, 'forward', spy)
+    r = simulate('I', 'RFNN', duration=0.05)
+    s = P['input_scale']
+    for k in (0, 10, 50):
+        y1 = (r['y1_1'][k], r['y1_2'][k])
+        y1d = (r['qdref_1'][k] - r['qd_1'][k], r['qdref_2'][k] - r['qd_2'][k])
+        want = (math.tanh(y1[0] / s[0]), math.tanh(y1d[0] / s[1]),
+                math.tanh(y1[1] / s[2]), math.tanh(y1d[1] / s[3]))
+        assert seen[k] == pytest.approx(want, rel=1e-12, abs=1e-15)
+    assert max(abs(v) for x in seen for v in x) > 0.1     # the scales matter: not all ≈ 0

@@ -410,3 +410,39 @@ def test_a_relative_draw_of_a_zero_default_stays_zero():
     plan = resolve(spec, defaults)
     assert plan.ranges['monte_carlo']['plant_node.deadzone_minus']['reach'] == [[0.0, 0.0]] * 2
     assert plan.runs[0]['columns']['plant_node.deadzone_minus'] == [0.0, 0.0]
+
+
+@pytest.mark.parametrize('edit,words', [
+    ({'monte_carlo': {'n': 2, 'parameters': {
+        'plant_node.m2': {'normal': [0.5, -0.1], 'add': True, 'truncate': [0.0, 1.0]}}}},
+     'negative std'),
+    ({'monte_carlo': {'n': 2, 'parameters': {
+        'plant_node.m2': {'normal': [0.5, 0.1], 'add': True, 'truncate': [0.5, 0.5]}}}},
+     'truncate applies to normal as [low, high]'),
+    ({'monte_carlo': {'n': 2, 'parameters': {
+        'plant_node.m2': {'normal': [0.5, 0.1], 'add': True, 'truncate': [0.5]}}}},
+     'truncate applies to normal as [low, high]'),
+    ({'monte_carlo': {'n': 2, 'seed': -1, 'parameters': {
+        'plant_node.m2': {'uniform': [0.0, 1.0], 'add': True}}}}, "'seed' = -1"),
+    ({'monte_carlo': {'n': 2, 'seed': 'x', 'parameters': {
+        'plant_node.m2': {'uniform': [0.0, 1.0], 'add': True}}}}, "'seed' = 'x'"),
+    ({'monte_carlo': {'n': 1, 'seed': 3, 'parameters': {
+        'controller_node.friction_adaptation': {'choice': ['y2', 'bogus']}}}}, 'bogus'),
+    ({'grid': {'Lambda1': [[1.0, 1.0]]}}, "parameter path 'Lambda1': expected node.param"),
+    ({'grid': {'a.b.c': [1.0]}}, "parameter path 'a.b.c': expected node.param"),
+    ({'name': ''}, "'name' = ''"),
+])
+def test_resolve_refuses_more_naming_the_key_and_value(edit, words):
+    with pytest.raises(SpecError) as err:
+        resolve(_spec(**edit), DEFAULTS)
+    assert words in str(err.value)
+
+
+def test_a_run_key_is_16_hex_digits_and_draws_default_to_seed_0():
+    key = _key()
+    assert len(key) == 16 and int(key, 16) >= 0
+    mc = {'n': 3, 'parameters': {'plant_node.m2': {'uniform': [0.0, 1.0], 'add': True}}}
+    default = [r['columns'] for r in resolve(_spec(monte_carlo=mc), DEFAULTS).runs]
+    seeded = [r['columns'] for r in resolve(_spec(monte_carlo=dict(mc, seed=0)),
+                                            DEFAULTS).runs]
+    assert default == seeded
