@@ -172,6 +172,11 @@ EQUIVALENT = (
      'with rtf = 0 nothing reads t_start'),
     (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'step: if t.rtf >= 0:',
      'the deadline branch: with rtf = 0 both give now (due(k + 1) = t_start <= now, period 0)'),
+    (CTRL, 'core/ReplaceComparisonOperator_Lt_LtE', 'update: if not (-L <',
+     'a state or reference of exactly the absurdity limit 1e4 (no behaviour is defined '
+     'there)'),
+    (CTRL, 'core/ReplaceComparisonOperator_Lt_LtE', 'update: and -L < rq',
+     'a reference of exactly the absurdity limit 1e4'),
     (CTRL, 'core/NumberReplacer', '__init__: self._signals = ( 1.0,)',
      'the signals are read only after an update(), which overwrites them all'),
     (SPEC, 'core/ReplaceBinaryOperator_BitOr_BitAnd', 'cases: dict & None = None) -> str:',

@@ -173,3 +173,22 @@ def test_the_network_sees_the_errors_squashed_by_their_scales(monkeypatch):
                 math.tanh(y1[1] / s[2]), math.tanh(y1d[1] / s[3]))
         assert seen[k] == pytest.approx(want, rel=1e-12, abs=1e-15)
     assert max(abs(v) for x in seen for v in x) > 0.1     # the scales matter: not all ≈ 0
+
+
+def test_learn_false_freezes_the_network_and_the_widths_but_not_the_observer():
+    """update(learn=False) (command_path.LearningGate): no adaptation, the observer runs."""
+    from rfnn_control.core.controllers import BacksteppingController
+    from rfnn_control.core.trajectories import ReferenceSample
+    ctrl = BacksteppingController(dict(P, controller='RFNN_WDFO'))
+    ref = ReferenceSample((0.5, 0.5), (0.1, -0.1), (0.0, 0.0), (0.0, 0.0))
+    for k in range(3):                                   # learn: the widths move
+        ctrl.update((0.49, 0.52), (0.12, -0.12), ref, effort=(5.0, -5.0))
+    frozen = (ctrl.rfnn.parameter_vector().copy(),
+              [(d.d_plus_hat, d.d_minus_hat) for d in ctrl.deadzones])
+    observer = ctrl.observer.state.copy()
+    for k in range(3):
+        ctrl.update((0.49, 0.52), (0.12, -0.12), ref, effort=(5.0, -5.0), learn=False)
+    assert np.array_equal(ctrl.rfnn.parameter_vector(), frozen[0])
+    assert [(d.d_plus_hat, d.d_minus_hat) for d in ctrl.deadzones] == frozen[1]
+    assert not np.array_equal(ctrl.observer.state, observer)
+    assert any(w != (0.0, 0.0) for w in frozen[1])       # they had moved while learning
