@@ -14,7 +14,6 @@ import math
 import numpy as np
 import pytest
 
-from rfnn_control.core.controllers import VARIANTS
 from rfnn_control.core.deadzone import precompensate
 from rfnn_control.core.params import load_config
 from rfnn_control.core.simulation import simulate
@@ -23,10 +22,22 @@ DT = 1e-3
 P = load_config()['controller_node']
 
 
+# each joint its own gains, so a law that took the other joint's would show
+GAINS = {'Lambda1': [450.0, 550.0], 'Lambda2': [480.0, 530.0], 'M_bar': [3.9, 0.5],
+         'r': [0.5, 0.6]}
+P = dict(P, **GAINS)
+# the variants by their names (the paper's): the RFNN, the friction observer (FO) and the
+# deadzone estimator (DO) each on or off
+VARIANTS = {'PD': (False, False, False), 'RFNN': (True, False, False),
+            'RFNN_WFO': (True, True, False), 'RFNN_WDO': (True, False, True),
+            'RFNN_WDFO': (True, True, True)}
+
+
 @functools.lru_cache(maxsize=None)
 def run(controller):
     """Return a 0.4 s run of Case III_ii (a sinusoidal load on joint 2), recorded."""
-    return simulate('III_ii', controller, duration=0.4)
+    return simulate('III_ii', controller, duration=0.4,
+                    overrides={'controller_node': dict(GAINS)})
 
 
 def sig(r, name, j):

@@ -431,6 +431,9 @@ def test_a_relative_draw_of_a_zero_default_stays_zero():
     ({'grid': {'Lambda1': [[1.0, 1.0]]}}, "parameter path 'Lambda1': expected node.param"),
     ({'grid': {'a.b.c': [1.0]}}, "parameter path 'a.b.c': expected node.param"),
     ({'name': ''}, "'name' = ''"),
+    ({'cases': 'I'}, "'cases' = 'I' must be a non-empty list"),
+    ({'monte_carlo': {'n': 2, 'parameters': {
+        'controller_node.eta': {'loguniform': [0.0, 1.0]}}}}, 'needs a positive low end'),
 ])
 def test_resolve_refuses_more_naming_the_key_and_value(edit, words):
     with pytest.raises(SpecError) as err:
@@ -446,3 +449,14 @@ def test_a_run_key_is_16_hex_digits_and_draws_default_to_seed_0():
     seeded = [r['columns'] for r in resolve(_spec(monte_carlo=dict(mc, seed=0)),
                                             DEFAULTS).runs]
     assert default == seeded
+
+
+def test_one_at_a_time_varies_each_path_alone_around_the_defaults():
+    d = DEFAULTS['controller_node']
+    spec = _spec(controllers=['PD'], seeds=[1], grid={}, one_at_a_time={
+        'controller_node.Lambda1': [d['Lambda1'], [300.0, 300.0]],
+        'controller_node.Lambda2': [[200.0, 200.0], d['Lambda2']]})
+    points = [(r['columns']['controller_node.Lambda1'], r['columns']['controller_node.Lambda2'])
+              for r in resolve(spec, DEFAULTS).runs]
+    assert points == [(d['Lambda1'], d['Lambda2']), ([300.0, 300.0], d['Lambda2']),
+                      (d['Lambda1'], [200.0, 200.0])]
