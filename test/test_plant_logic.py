@@ -435,13 +435,19 @@ def test_pause_at_the_runs_last_state_takes_no_safe_step():
     assert not st.pause() and st.plant.k == 2 and st.safe_steps_taken == 0
 
 
-def test_a_plant_that_cannot_step_stops_the_node_and_publishes_nothing_more():
+def broken_stepper(exc):
+    """Return a started lockstep stepper whose plant raises ``exc`` on every step."""
     st, port = stepper(LockstepStepper)
     st.start()
 
     def broken(*args):
-        raise FloatingPointError('overflow in the integrator')
+        raise exc
     st.plant.step = broken
+    return st, port
+
+
+def test_a_plant_that_cannot_step_stops_the_node_and_publishes_nothing_more():
+    st, port = broken_stepper(FloatingPointError('overflow in the integrator'))
     st.on_command((1.0, 1.0), time.time_ns())
     assert port.stops == [1] and st.finished and [p[0] for p in port.published] == [0]
     assert any('plant stopped at step k=0' in text for _, text in port.log.lines)
@@ -587,12 +593,7 @@ def test_only_a_paced_free_running_plant_measures_its_period_jitter(monkeypatch)
 
 
 def test_a_pause_whose_safe_step_fails_reports_no_step():
-    st, port = stepper(LockstepStepper)
-    st.start()
-
-    def broken(*args):
-        raise ValueError('pushed off the workspace')
-    st.plant.step = broken
+    st, port = broken_stepper(ValueError('pushed off the workspace'))
     assert not st.pause() and st.safe_steps_taken == 0 and port.stops == [1]
 
 
