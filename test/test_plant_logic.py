@@ -1,11 +1,16 @@
 """The plant node's collaborators without a ROS graph: gate, statistics, steppers."""
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 import time
 
+from hypothesis import given, settings, strategies as st
+import pytest
 from rfnn_control.core import params as P
 from rfnn_control.core.simulation import make_plant
+from rfnn_control.ros.plant import stepping
 from rfnn_control.ros.plant.gate import MATCH_GRACE, StartGate
 from rfnn_control.ros.plant.stats import hist_percentile, LAT_BIN_US, LoopStats
 from rfnn_control.ros.plant.stepping import FreeRunningStepper, LockstepStepper, Timing
@@ -56,8 +61,14 @@ class Port:
         self.log.lines.append(('warning', f'republishing {joined}'))
 
 
+@functools.lru_cache(maxsize=1)
+def _files():
+    """config/paper.yaml's plant_node and config/cases.yaml, read once for the module."""
+    return P.load_config()['plant_node'], P.load_cases()
+
+
 def cfg(**over):
-    c = dict(P.load_config()['plant_node'])
+    c = dict(_files()[0])
     c.update(over)
     return P.validate('plant_node', c)
 
@@ -65,7 +76,7 @@ def cfg(**over):
 def stepper(kind, n_end=None, **over):
     c = cfg(**over)
     port = Port()
-    plant = make_plant(c, P.load_cases())
+    plant = make_plant(c, _files()[1])
     st = kind(plant, c['dt'], n_end, Timing.from_params(c), LoopStats(), port)
     port.stepper = st
     return st, port
@@ -73,7 +84,7 @@ def stepper(kind, n_end=None, **over):
 
 def reference_run(taus, **over):
     """Return the core plant's state after ``taus``, stepped directly (the expected)."""
-    plant = make_plant(cfg(**over), P.load_cases())
+    plant = make_plant(cfg(**over), _files()[1])
     for tau in taus:
         plant.step(tau)
     return plant.joint_state()
@@ -138,9 +149,11 @@ def test_lockstep_integrates_each_states_answer_like_the_core():
     for tau in taus:
         st.on_command(tau, time.time_ns())
     assert [p[0] for p in port.published] == [0, 1, 2, 3]
+    assert st.stats.overruns == 0 and not st.pending_publish   # as fast as possible: unpaced
     assert port.published[-1][1] == reference_run(taus)
     st.on_command((9.0, 9.0), time.time_ns())     # past the end
     assert port.done == 1 and st.finished
+    assert [p[0] for p in port.published] == [0, 1, 2, 3] and st.plant.k == 3
 
 
 def test_lockstep_extra_command_after_the_next_state_is_not_its_answer():
@@ -171,6 +184,70 @@ def test_lockstep_extra_command_after_the_next_state_is_not_its_answer():
     assert st.k == 4 and st.stats.unexpected == 3
     assert port.published[-1][1] == reference_run(
         [(1.0, 1.0), (2.0, 2.0), (3.0, 3.0), (4.0, 4.0)])
+
+
+def test_lockstep_after_the_signals_a_command_with_another_sequence_number_is_not_the_answer():
+    """Signals, an intruder's command, then the controller's: the controller's answers."""
+    st, port = stepper(LockstepStepper)
+    st.start()
+    st.on_signals(0, seq=1)
+    st.on_command((1.0, 1.0), time.time_ns(), seq=1)
+    assert st.k == 1 and st.stats.unexpected == 0
+    st.on_signals(1, seq=2)
+    st.on_command((9.0, -9.0), time.time_ns(), seq=77)      # another writer's count
+    assert st.k == 1 and st.stats.unexpected == 1 and st.cmd_for_k is None
+    st.on_command((2.0, 2.0), time.time_ns(), seq=2)
+    assert st.k == 2 and st.stats.commands == 2 and st.stats.unexpected == 1
+    assert port.published[-1][1] == reference_run([(1.0, 1.0), (2.0, 2.0)])
+
+
+def test_lockstep_pairs_by_sequence_number_not_by_arrival_order():
+    """The controller's command, a newer intruder's, then the signals: the older answers."""
+    st, port = stepper(LockstepStepper)
+    st.start()
+    st.on_signals(0, seq=1)
+    st.on_command((1.0, 1.0), time.time_ns(), seq=1)
+    st.on_command((2.0, 2.0), time.time_ns(), seq=2)         # the controller's, for state 1
+    st.on_command((9.0, -9.0), time.time_ns(), seq=40)       # an intruder's, newer
+    st.on_signals(1, seq=2)
+    assert st.k == 2 and st.stats.unexpected == 1
+    assert port.published[-1][1] == reference_run([(1.0, 1.0), (2.0, 2.0)])
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.tuples(st.booleans(), st.lists(st.tuples(st.integers(0, 1),
+                                                            st.integers(0, 999)), max_size=3)),
+                min_size=1, max_size=8))
+def test_lockstep_integrates_only_the_controllers_answers_whatever_intruders_send(states):
+    """
+    Any interleaving of intruders' commands (other sequence numbers) with the pairs.
+
+    Per state: command or signals first, and intruders before the pair or between its
+    two halves. The plant integrates exactly the controller's commands, counts each
+    intruder's once as unexpected, and never takes an intruder's as an answer.
+    """
+    st_, port = stepper(LockstepStepper)
+    st_.start()
+    st_.on_signals(0, seq=1000)
+    st_.on_command((0.5, 0.5), time.time_ns(), seq=1000)     # paired from here
+    taus, n_intruders = [(0.5, 0.5)], 0
+    for k, (command_first, intruders) in enumerate(states, start=1):
+        tau, seq = (0.1 * k, -0.2 * k), 1000 + k
+        halves = [lambda: st_.on_command(tau, time.time_ns(), seq=seq),
+                  lambda: st_.on_signals(k, seq=seq)]
+        if not command_first:
+            halves.reverse()
+        for where in (0, 1):
+            for at, iseq in intruders:
+                if at == where:
+                    st_.on_command((50.0 + iseq, -50.0), time.time_ns(), seq=iseq)
+                    n_intruders += 1
+            assert st_.k == k
+            halves[where]()
+        taus.append(tau)
+        assert st_.k == k + 1
+    assert st_.stats.commands == len(taus) and st_.stats.unexpected == n_intruders
+    assert port.published[-1][1] == reference_run(taus)
 
 
 def test_lockstep_pause_applies_the_safe_command_and_resume_takes_the_answer():
@@ -221,3 +298,464 @@ def test_free_running_primes_steps_on_the_hold_rule_and_trips_the_watchdog():
     st.on_command((7.0, 8.0), time.time_ns())      # answered while paused
     st.resume()
     assert not st.priming and st.tau == (7.0, 8.0)
+
+
+# -- paced runs, on a fake monotonic clock --------------------------------------------------
+class Clock:
+    """The stepper's monotonic clock, moved by hand."""
+
+    def __init__(self, t=100.0):
+        self.t = t
+
+    def __call__(self):
+        return self.t
+
+
+def paced(kind, monkeypatch, **over):
+    clock = Clock()
+    monkeypatch.setattr(stepping.time, 'monotonic', clock)
+    st, port = stepper(kind, **over)
+    return st, port, clock
+
+
+def test_paced_lockstep_publishes_a_computed_state_when_due_and_counts_overruns(monkeypatch):
+    st, port, clock = paced(LockstepStepper, monkeypatch, real_time_factor=1.0)
+    st.start()                                       # state 0 at t = 100 s: t_k = 100 + k ms
+    clock.t = 100.0002
+    st.on_command((1.0, 1.0), time.time_ns())        # answered early: state 1 waits
+    assert st.pending_publish and port.deadlines[-1] == st.due(1) == 100.001
+    assert [p[0] for p in port.published] == [0]
+    st.on_command((5.0, 5.0), time.time_ns())        # nothing is awaited now: extra
+    assert st.stats.unexpected == 1
+    st.on_wake(100.0009)
+    assert [p[0] for p in port.published] == [0]
+    st.on_wake(100.001)
+    assert [p[0] for p in port.published] == [0, 1] and not st.pending_publish
+    assert port.deadlines[-1] is None
+    clock.t = 100.0025                               # late, but within a period of due(2)
+    st.on_command((2.0, 2.0), time.time_ns())
+    assert [p[0] for p in port.published] == [0, 1, 2] and st.stats.overruns == 0
+    clock.t = 100.0045                               # more than a period after due(3)
+    st.on_command((3.0, 3.0), time.time_ns())
+    assert [p[0] for p in port.published][-1] == 3 and st.stats.overruns == 1
+    assert port.published[-1][1] == reference_run([(1.0, 1.0), (2.0, 2.0), (3.0, 3.0)])
+
+
+def test_paced_lockstep_pause_sends_the_computed_state_before_the_safe_step(monkeypatch):
+    st, port, clock = paced(LockstepStepper, monkeypatch, real_time_factor=1.0,
+                            safe_command=[0.5, -0.5])
+    st.start()
+    st.on_command((1.0, 1.0), time.time_ns())        # state 1 computed, not yet due
+    assert st.pending_publish
+    assert st.pause()
+    assert [p[0] for p in port.published] == [0, 1, 2] and not st.pending_publish
+    assert port.published[-1][1] == reference_run([(1.0, 1.0), (0.5, -0.5)])
+    clock.t = 250.0                                  # re-activated much later: paced from now
+    st.resume()
+    assert st.due(st.k) == 250.0 and [p[0] for p in port.published][-1] == 2
+
+
+def test_retiming_a_paced_run_keeps_step_k_at_now(monkeypatch):
+    st, port, clock = paced(LockstepStepper, monkeypatch, real_time_factor=1.0)
+    st.start()
+    clock.t = 100.002
+    st.on_command((1.0, 1.0), time.time_ns())        # late: state 1 goes out at once
+    clock.t = 100.005
+    c = cfg(real_time_factor=0.5)
+    st.retime(Timing.from_params(c))                 # half speed: 2 ms per step from here
+    assert st.due(st.k) == 100.005 and st.due(st.k + 1) == 100.007
+
+
+def test_a_joining_node_gets_the_awaited_state_again_a_few_times(monkeypatch):
+    """
+    A subscriber joining after a wait > REPUBLISH_AFTER gets state k again.
+
+    Then every check while the plant waits more than 2 REPUBLISH_AFTER, until the repeats
+    run out.
+    """
+    st, port, clock = paced(LockstepStepper, monkeypatch, command_timeout=60.0)
+    st.start()
+    counts = {'n': (1, 1)}
+    check = lambda: st.check(clock.t, lambda: counts['n'])   # noqa: E731
+    check()                                          # samples the counts for state 0
+    clock.t += 0.5 * stepping.REPUBLISH_AFTER
+    counts['n'] = (2, 1)
+    check()                                          # joined, but not waited long enough
+    assert st.stats.republished == 0
+    counts['n'] = (1, 1)
+    check()                                          # it left again
+    clock.t = 100.0 + 1.5 * stepping.REPUBLISH_AFTER
+    counts['n'] = (2, 1)
+    check()                                          # joined after a long wait: again
+    assert st.stats.republished == 1 and [p[0] for p in port.published] == [0, 0]
+    joined_at = clock.t
+    clock.t = st.last_pub_mono + 1.5 * stepping.REPUBLISH_AFTER
+    check()                                          # waited < 2 REPUBLISH_AFTER since then
+    assert st.stats.republished == 1
+    clock.t = st.last_pub_mono + 2.5 * stepping.REPUBLISH_AFTER
+    check()                                          # the joiner may not have matched yet
+    assert st.stats.republished == 2
+    repeat_end = joined_at + stepping.REPUBLISH_REPEAT * stepping.REPUBLISH_AFTER * 2
+    clock.t = repeat_end + 0.01
+    st.last_pub_mono = clock.t - 2.5 * stepping.REPUBLISH_AFTER
+    check()                                          # the repeats are over
+    assert st.stats.republished == 2
+
+
+def test_free_running_catches_up_at_most_max_catch_up_times_real_time(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            real_time_factor=1.0, max_catch_up=4.0)
+    st.start()
+    st.on_command((1.0, 2.0), time.time_ns())        # the clock starts at t = 100 s
+    assert port.deadlines[-1] == st.due(1) == 100.001
+    clock.t = 100.5                                  # stalled for half a second
+    st.step(clock.t)
+    # far behind: the next step is a quarter period from now, not due(2) (long past)
+    assert port.deadlines[-1] == 100.5 + 0.001 / 4.0 and st.stats.overruns == 1
+    clock.t = 100.0015                               # back on time (a fresh clock reading)
+    st.t_start = 100.0
+    st.step(clock.t)
+    assert port.deadlines[-1] == st.due(3) and st.stats.overruns == 1
+
+
+def test_a_command_before_the_start_is_not_integrated():
+    st, port = stepper(LockstepStepper)
+    st.on_command((1.0, 1.0), time.time_ns())
+    assert st.plant.k == 0 and st.stats.unexpected == 1 and port.published == []
+    assert not st.pause()                            # nothing to pause before the start
+    assert st.plant.k == 0
+
+
+def test_pause_at_the_runs_last_state_takes_no_safe_step():
+    st, port = stepper(LockstepStepper, n_end=2)
+    st.start()
+    for tau in ((1.0, 1.0), (2.0, 2.0)):
+        st.on_command(tau, time.time_ns())
+    assert st.k == 2 and not st.finished
+    assert not st.pause() and st.plant.k == 2 and st.safe_steps_taken == 0
+
+
+def broken_stepper(exc):
+    """Return a started lockstep stepper whose plant raises ``exc`` on every step."""
+    st, port = stepper(LockstepStepper)
+    st.start()
+
+    def broken(*args):
+        raise exc
+    st.plant.step = broken
+    return st, port
+
+
+def test_a_plant_that_cannot_step_stops_the_node_and_publishes_nothing_more():
+    st, port = broken_stepper(FloatingPointError('overflow in the integrator'))
+    st.on_command((1.0, 1.0), time.time_ns())
+    assert port.stops == [1] and st.finished and [p[0] for p in port.published] == [0]
+    assert any('plant stopped at step k=0' in text for _, text in port.log.lines)
+
+
+def test_a_late_signal_takes_one_leftover_command_and_the_other_still_answers():
+    """Signals of an earlier state pair one unstamped leftover; the next signals the other."""
+    st, port = stepper(LockstepStepper)
+    st.start()
+    st.on_signals(0, seq=None)
+    st.on_command((1.0, 1.0), time.time_ns())
+    st.on_command((9.0, 9.0), time.time_ns())        # no sequence numbers known
+    st.on_command((2.0, 2.0), time.time_ns())
+    st.on_signals(0)                                 # state 0's late duplicate: takes one
+    assert st.k == 1 and st.stats.unexpected == 1
+    st.on_signals(1)
+    assert st.k == 2 and port.published[-1][1] == reference_run([(1.0, 1.0), (9.0, 9.0)])
+
+
+def test_a_paced_state_not_yet_due_neither_times_out_nor_republishes(monkeypatch):
+    st, port, clock = paced(LockstepStepper, monkeypatch, real_time_factor=0.001,
+                            command_timeout=0.05)
+    st.start()
+    st.on_command((1.0, 1.0), time.time_ns())        # state 1 is due a second later
+    clock.t += 0.5
+    st.check(clock.t, lambda: (5, 5))
+    st.check(clock.t, lambda: (9, 9))
+    assert port.stops == [] and st.stats.republished == 0 and st.pending_publish
+
+
+def test_a_paced_republish_resumes_the_clock_from_now(monkeypatch):
+    st, port, clock = paced(LockstepStepper, monkeypatch, real_time_factor=1.0,
+                            command_timeout=60.0)
+    st.start()
+    for k in (1, 2, 3):
+        clock.t = 100.0 + k * 0.001
+        st.on_command((1.0, 1.0), time.time_ns())
+    assert st.k == 3
+    st.check(clock.t, lambda: (1, 1))
+    clock.t += 3 * stepping.REPUBLISH_AFTER
+    st.check(clock.t, lambda: (2, 1))
+    assert st.stats.republished == 1 and st.due(st.k) == clock.t
+
+
+def test_the_republish_schedule_over_a_long_wait(monkeypatch):
+    """At the join, then every 2 REPUBLISH_AFTER for REPUBLISH_REPEAT × 2 REPUBLISH_AFTER."""
+    st, port, clock = paced(LockstepStepper, monkeypatch, command_timeout=60.0)
+    st.start()
+    st.check(clock.t, lambda: (1, 1))
+    clock.t += 1.5 * stepping.REPUBLISH_AFTER
+    times = []
+    for _ in range(500):                             # 10 s of 20 ms checks
+        before = st.stats.republished
+        st.check(clock.t, lambda: (2, 1))
+        if st.stats.republished > before:
+            times.append(clock.t)
+        clock.t += 0.02
+    window = stepping.REPUBLISH_REPEAT * 2 * stepping.REPUBLISH_AFTER
+    assert times[-1] - times[0] < window < times[-1] - times[0] + 2 * stepping.REPUBLISH_AFTER
+    assert len(times) == stepping.REPUBLISH_REPEAT     # checks 20 ms apart: 1 + 4 repeats
+    gaps = [b - a for a, b in zip(times, times[1:])]
+    assert all(2 * stepping.REPUBLISH_AFTER < g <= 2 * stepping.REPUBLISH_AFTER + 0.021
+               for g in gaps), gaps
+
+
+def test_free_running_wakes_to_step_only_when_due(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            real_time_factor=1.0)
+    st.start()
+    st.on_wake(clock.t + 1.0)                        # priming: no step before a command
+    assert st.k == 0
+    st.on_command((1.0, 2.0), time.time_ns())
+    st.on_wake(st.deadline - 1e-4)
+    assert st.k == 0
+    st.on_wake(st.deadline)
+    assert st.k == 1
+    st.set_deadline(None)
+    st.on_wake(clock.t + 1.0)                        # no deadline: nothing to do
+    assert st.k == 1
+
+
+def test_free_running_counts_stale_safe_and_watchdog_steps(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            real_time_factor=0.0, watchdog_timeout=0.9,
+                            safe_command=[0.5, -0.5])
+    st.start()
+    st.on_command((1.0, 2.0), time.time_ns())
+    st.step(clock.t)
+    st.on_command((3.0, -1.0), time.time_ns())       # as fast as possible: the newest applies
+    for _ in range(3):
+        clock.t += 0.001
+        st.step(clock.t)                             # no new command: stale from the 2nd on
+    assert st.k == 4 and st.stats.stale == 1 and st.stats.watchdog_steps == 0
+    assert st.stats.overruns == 0 and st.stats.commands == 2    # unpaced: never late
+    clock.t += 0.1
+    st.check(clock.t)                                # silent for less than the timeout
+    assert not st.watchdog_tripped
+    assert port.published[-1][1] == reference_run([(1.0, 2.0)] + [(3.0, -1.0)] * 3)
+    clock.t += 1.9
+    st.check(clock.t)
+    assert st.watchdog_tripped
+    st.step(clock.t)
+    st.check(clock.t + 0.02)                         # still silent: it trips once
+    st.step(clock.t)
+    assert st.stats.watchdog_steps == 2
+    warnings = [text for level, text in port.log.lines if level == 'warning']
+    assert len(warnings) == 1
+    assert 'no command for 2003 ms (> watchdog_timeout 900 ms) at k=4' in warnings[0]
+    clock.t += 0.25
+    st.on_command((1.0, 1.0), time.time_ns())        # the outage ends: reported
+    assert st.stats.watchdog_trips == 1
+    assert st.stats.last_outage.startswith('2.253 s without commands (tripped at k=4)')
+    assert st.stats.commands == 3
+    moved = max(abs(a - b) for a, b in zip(st.plant.joint_state()[:2],
+                                           st.reaction.q_hold)) * 1e3
+    assert f'moved at most {moved:.2f} mrad' in st.stats.last_outage
+
+
+def test_paced_free_running_after_a_pause_runs_on_from_the_held_answer(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            real_time_factor=1.0, safe_command=[0.5, -0.5])
+    st.start()
+    st.on_command((1.0, 2.0), time.time_ns())
+    st.step(clock.t + 0.001)
+    assert st.pause() and st.k == 2
+    clock.t = 300.0
+    st.on_command((3.0, 3.0), time.time_ns())        # the answer to the paused state
+    st.resume()
+    assert st.tau == (3.0, 3.0) and st.due(st.k) == 300.0 and not st.priming
+
+
+def test_only_a_paced_free_running_plant_measures_its_period_jitter(monkeypatch):
+    for kind, lockstep, want_jitter in ((FreeRunningStepper, False, True),
+                                        (LockstepStepper, True, False)):
+        st, port, clock = paced(kind, monkeypatch, lockstep=lockstep, real_time_factor=1.0)
+        st.start()
+        for k in range(4):
+            clock.t += 0.002
+            st.on_command((1.0, 1.0), time.time_ns())
+            if kind is FreeRunningStepper:
+                st.step(clock.t)
+        assert (st.stats.values()['period_jitter_p50_us'] != 'nan') == want_jitter, kind
+
+
+def test_a_pause_whose_safe_step_fails_reports_no_step():
+    st, port = broken_stepper(ValueError('pushed off the workspace'))
+    assert not st.pause() and st.safe_steps_taken == 0 and port.stops == [1]
+
+
+def test_paced_free_running_counts_the_steps_that_needed_the_safe_command(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            real_time_factor=1.0, hold_timeout=0.003)
+    st.start()
+    st.on_command((1.0, 2.0), time.time_ns())
+    clock.t += 0.001
+    st.on_command((2.0, 2.0), st.step_wall_ns)       # fresh when step 1 began
+    st.step(clock.t)
+    assert st.stats.safe_steps == 0
+    clock.t += 0.001
+    st.on_command((3.0, 3.0), st.step_wall_ns - 10_000_000)   # 10 ms old when it began
+    st.step(clock.t)
+    assert st.stats.safe_steps == 1
+
+
+def test_the_timing_of_the_parameters_and_its_immutability():
+    """The period is dt / real_time_factor, 0 when as fast as possible (Timing.from_params)."""
+    assert Timing.from_params(cfg(real_time_factor=0.0)).period == 0.0
+    assert Timing.from_params(cfg(real_time_factor=0.5)).period == 2e-3
+    t = Timing.from_params(cfg())
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        t.rtf = 1.0                                  # retime() is the only way to change it
+
+
+def test_a_lockstep_plant_has_no_watchdog():
+    st, _ = stepper(LockstepStepper)
+    st.start()
+    assert st.watchdog_tripped is False
+
+
+def test_a_paced_paired_lockstep_takes_no_command_while_its_state_waits(monkeypatch):
+    st, port, clock = paced(LockstepStepper, monkeypatch, real_time_factor=1.0)
+    st.start()
+    st.on_signals(0, seq=1)
+    st.on_command((1.0, 1.0), time.time_ns(), seq=1)   # state 1 computed, not yet due
+    assert st.pending_publish
+    st.on_command((5.0, 5.0), time.time_ns(), seq=2)
+    assert st.stats.unexpected == 1 and st._cmds == []
+
+
+def test_a_sequence_number_unknown_on_one_side_pairs_with_any():
+    st, port = stepper(LockstepStepper)
+    st.start()
+    st.on_signals(0, seq=None)                        # a middleware without the count
+    st.on_command((1.0, 1.0), time.time_ns(), seq=7)
+    assert st.k == 1
+    st.on_signals(1, seq=9)
+    st.on_command((2.0, 2.0), time.time_ns(), seq=None)
+    assert st.k == 2 and st.stats.unexpected == 0
+
+
+def test_a_paused_free_running_plant_trips_no_watchdog(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            watchdog_timeout=0.05)
+    st.start()
+    st.on_command((1.0, 1.0), time.time_ns())
+    assert st.pause()
+    clock.t += 10.0
+    st.check(clock.t)
+    assert not st.watchdog_tripped
+
+
+def test_free_running_resumed_without_an_answer_primes_again(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            watchdog_timeout=0.05)
+    st.start()
+    st.on_command((1.0, 1.0), time.time_ns())
+    clock.t += 1.0
+    st.check(clock.t)
+    assert st.watchdog_tripped and st.pause()
+    n = len(port.published)
+    st.resume()
+    assert st.priming and not st.watchdog_tripped and len(port.published) == n + 1
+    k = st.k
+    assert port.published[-1][0] == k                    # state k again, held
+    st.on_wake(clock.t + 1.0)                            # no step until its command
+    assert st.k == k and len(port.published) == n + 1
+
+
+def test_free_running_resumed_at_step_one_keeps_the_runs_wall_origin(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            real_time_factor=1.0)
+    st.start()
+    st.on_command((1.0, 1.0), time.time_ns())        # the run's wall origin: t = 100 s
+    assert st.pause() and st.k == 1
+    clock.t = 300.0
+    st.on_command((2.0, 2.0), time.time_ns())
+    st.resume()
+    assert st.t_wall0 == 100.0 and st.due(st.k) == 300.0
+
+
+def test_a_free_running_command_before_the_start_starts_no_clock():
+    st, port = stepper(FreeRunningStepper, lockstep=False, real_time_factor=1.0)
+    st.on_command((1.0, 1.0), time.time_ns())
+    assert port.deadlines == [] and not st.priming and st.plant.k == 0
+
+
+def test_a_command_arriving_mid_step_applies_from_the_next_substep(monkeypatch):
+    """Two substeps of 0.5 ms: arrived 0.25 ms in, it drives the second; 0.75 ms in, neither."""
+    def state_after(offset_ms):
+        st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                                real_time_factor=1.0, hold_timeout=10.0, substeps=2)
+        st.start()
+        st.on_command((1.0, 2.0), time.time_ns())
+        clock.t += 0.001
+        st.step(clock.t)
+        st.on_command((30.0, 30.0), st.step_wall_ns + int(offset_ms * 1e6))
+        clock.t += 0.001
+        st.step(clock.t)
+        return port.published[-1][1]
+    late, early = state_after(0.75), state_after(0.25)
+    assert late == reference_run([(1.0, 2.0), (1.0, 2.0)], substeps=2)
+    assert early != late and early != reference_run([(1.0, 2.0), (30.0, 30.0)], substeps=2)
+
+
+def test_free_running_starts_its_wall_clock_at_the_first_command(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            real_time_factor=1.0)
+    st.start()
+    clock.t = 105.0                                  # state 0 was held 5 s
+    st.on_command((1.0, 1.0), time.time_ns())
+    assert st.t_wall0 == 105.0 and st.due(1) == 105.001
+
+
+def test_an_outage_report_gives_how_far_the_arm_moved_in_mrad(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            watchdog_timeout=0.05, watchdog_action='torque',
+                            safe_command=[80.0, 20.0])
+    st.start()
+    st.on_command((0.0, 0.0), time.time_ns())
+    clock.t += 1.0
+    st.check(clock.t)
+    q0 = st.plant.joint_state()[:2]
+    for _ in range(100):
+        st.step(clock.t)
+    moved = max(abs(a - b) for a, b in zip(st.plant.joint_state()[:2], q0))
+    st.on_command((0.0, 0.0), time.time_ns())
+    assert moved > 0.01                              # rad: tens of mrad
+    assert f'the arm moved at most {moved * 1e3:.2f} mrad' in st.stats.last_outage
+
+
+def test_as_fast_as_possible_the_newest_of_several_commands_applies(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            real_time_factor=0.0)
+    st.start()
+    st.on_command((1.0, 2.0), time.time_ns())
+    for tau in ((5.0, 5.0), (-3.0, 1.0)):
+        st.on_command(tau, time.time_ns())
+    clock.t += 0.001
+    st.step(clock.t)
+    assert st.tau == (-3.0, 1.0) and port.published[-1][1] == reference_run([(-3.0, 1.0)])
+
+
+def test_a_step_one_and_a_half_periods_late_is_an_overrun(monkeypatch):
+    st, port, clock = paced(FreeRunningStepper, monkeypatch, lockstep=False,
+                            real_time_factor=1.0)
+    st.start()
+    st.on_command((1.0, 2.0), time.time_ns())        # due(1) = 100.001
+    st.step(100.001 + 0.0005)
+    assert st.stats.overruns == 0
+    st.step(100.002 + 0.0015)
+    assert st.stats.overruns == 1

@@ -131,10 +131,11 @@ def recorded_latency(bag, delivery: float = 0.1e-3, dt: float = 1e-3):
     raw = bagio.open_raw(bag, publish=True)
     ts = bagio.typestore()
     got = {interfaces.JOINT_STATES: {}, interfaces.SIGNALS: {}}
+    dt_ns = interfaces.step_ns(dt)
     for topic, msgtype, _, data, published in raw.messages:
         if topic in got:
             m = ts.deserialize_cdr(data, msgtype)
-            got[topic][int(round(bagio.stamp_ns(m.header.stamp) * 1e-9 / dt))] = published
+            got[topic][interfaces.step_of(m.header.stamp, dt_ns)] = published
     states, signals = got[interfaces.JOINT_STATES], got[interfaces.SIGNALS]
     if not states:
         raise ValueError(f'{bag}: no /joint_states recorded')

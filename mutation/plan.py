@@ -1,0 +1,202 @@
+"""
+What ``make mutation`` mutates, the tests that judge each module, and the known equivalents.
+
+The one place the module list lives: a module moved by a refactor is retargeted by
+editing its key here (one line). docs/testing.md reports the scores and every survivor.
+"""
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Target:
+    """One mutated module: its fast, relevant tests (run in this order, -x) and the JIT."""
+
+    tests: tuple
+    nojit: bool = False     # the module is numba-compiled: mutants run with NUMBA_DISABLE_JIT=1
+
+
+MODULES = {   # in the order they run: the issue's own modules first
+    'rfnn_control/core/estimators.py': Target(('test/test_estimators.py',
+                                               'test/test_controllers.py'), nojit=True),
+    'rfnn_control/core/deadzone.py': Target(('test/test_friction_deadzone.py',
+                                             'test/test_controllers.py',
+                                             'test/test_closed_loop.py')),
+    'rfnn_control/interfaces.py': Target(('test/test_interfaces.py', 'test/test_stamps.py',
+                                          'test/test_grid.py')),
+    'rfnn_control/tools/study/study_spec.py': Target((
+        'test/test_study_keys.py',
+        'test/test_study.py::test_bad_specs_refused_before_any_run',
+        'test/test_study.py::test_cross_field_rule_refused')),
+    'rfnn_control/ros/plant/stepping.py': Target(('test/test_plant_logic.py',
+                                                  'test/test_stop_reaction.py')),
+    'rfnn_control/core/rfnn.py': Target(('test/test_rfnn.py', 'test/test_controllers.py'),
+                                        nojit=True),
+    'rfnn_control/core/controllers.py': Target(('test/test_controllers.py',
+                                                'test/test_closed_loop.py',
+                                                'test/test_fuzz_core.py')),
+    'rfnn_control/ros/plant/gate.py': Target(('test/test_plant_logic.py',)),
+    'rfnn_control/ros/plant/stats.py': Target(('test/test_plant_logic.py',)),
+    'rfnn_control/core/friction.py': Target(('test/test_friction_deadzone.py',
+                                             'test/test_estimators.py',
+                                             'test/test_controllers.py'), nojit=True),
+    'rfnn_control/core/conditions.py': Target(('test/test_conditions.py',)),
+    'rfnn_control/core/baselines.py': Target(('test/test_baselines.py',)),
+}
+
+# Operators left out, as regular expressions on cosmic-ray's operator names (why: docs/testing.md).
+# Binary operators: each is replaced by its inverse only (+ -, * /, ** -> *, // and % -> /,
+# | &, ^ -> |, << >>); the other replacements of a float expression raise TypeError
+# (killed by any test reaching the line) or restate the inverse's verdict.
+KEEP_BINARY = ('Add_Sub', 'Sub_Add', 'Mul_Div', 'Div_Mul', 'Pow_Mul', 'FloorDiv_Div', 'Mod_Div',
+               'BitOr_BitAnd', 'BitAnd_BitOr', 'BitXor_BitOr', 'LShift_RShift', 'RShift_LShift')
+# Comparisons: the boundary (< <=, > >=, == !=) and the negation (< >=, > <=) only.
+KEEP_COMPARISON = ('Lt_LtE', 'LtE_Lt', 'Gt_GtE', 'GtE_Gt', 'Lt_GtE', 'GtE_Lt', 'Gt_LtE',
+                   'LtE_Gt', 'Eq_NotEq', 'NotEq_Eq', 'Is_IsNot', 'IsNot_Is', 'In_NotIn',
+                   'NotIn_In')
+EXCLUDE_OPERATORS = (
+    'core/ReplaceBinaryOperator_(?!(' + '|'.join(KEEP_BINARY) + ')$)',
+    'core/ReplaceComparisonOperator_(?!(' + '|'.join(KEEP_COMPARISON) + ')$)',
+    'core/ReplaceUnaryOperator_.*Invert',       # ~ of a float: TypeError
+    'core/RemoveDecorator',                     # @njit off is the NUMBA_DISABLE_JIT run itself
+)
+
+# Surviving mutants judged equivalent: (module or '*', operator, a piece of
+# 'function: mutated line' as cosmic-ray writes it, reason). A survivor matching an entry is reported as
+# equivalent; any other fails `make mutation`.
+DZ, EST, RF = ('rfnn_control/core/deadzone.py', 'rfnn_control/core/estimators.py',
+               'rfnn_control/core/rfnn.py')
+CTRL = 'rfnn_control/core/controllers.py'
+IFC, SPEC, STEP = ('rfnn_control/interfaces.py', 'rfnn_control/tools/study/study_spec.py',
+                   'rfnn_control/ros/plant/stepping.py')
+EQUIVALENT = (
+    ('*', 'core/ReplaceTrueWithFalse', '@njit(cache=False)',
+     "numba's on-disk cache only saves compile time"),
+    (DZ, 'core/ReplaceComparisonOperator_GtE_Gt', 'if tau_d > d_plus:',
+     'at tau_d = d+ both branches give 0'),
+    (DZ, 'core/ReplaceComparisonOperator_LtE_Lt', 'if tau_d < -d_minus:',
+     'at tau_d = -d- both branches give 0'),
+    (DZ, 'core/ReplaceComparisonOperator_Lt_LtE',
+     'if smoothing > 0.0 and -smoothing <= u < smoothing:',
+     'at u = -smoothing the blend (w = 0) equals the switch it meets'),
+    (DZ, 'core/ReplaceComparisonOperator_Lt_LtE',
+     'if smoothing > 0.0 and -smoothing < u <= smoothing:',
+     'at u = smoothing the blend (w = 1) equals the switch it meets'),
+    (DZ, 'core/ReplaceComparisonOperator_Gt_GtE',
+     'if smoothing >= 0.0 and -smoothing < u < smoothing:',
+     'smoothing = 0 leaves the band -0 < u < 0 empty'),
+    (DZ, 'core/NumberReplacer', 'if smoothing > -1.0 and -smoothing < u < smoothing:',
+     'for smoothing <= 0 the band is empty anyway'),
+    (DZ, 'core/NumberReplacer', 'smoothing: float = -1.0) -> float:',
+     'a default smoothing of -1 is an empty band, as 0 is'),
+    (EST, 'core/ReplaceComparisonOperator_Gt_GtE', 'if rho * dt >= 1e-12:',
+     'at rho dt = 1e-12 the exact step and its Euler limit agree to 1e-12'),
+    (EST, 'core/ReplaceBinaryOperator_Mul_Div', 'if rho / dt > 1e-12:',
+     'moves the switch between the exact step and its Euler limit to rho < 1e-9, where '
+     'they agree to 1e-12 relative'),
+    (EST, 'core/ReplaceComparisonOperator_Gt_GtE', 'xi = applied >= 0.0',
+     'inside `applied != 0.0`: >= 0 and > 0 agree'),
+    (EST, 'core/ReplaceBinaryOperator_BitOr_BitAnd',
+     'def update(self, u: float, y2: float, dt: float, applied: float & None = None):',
+     'an annotation, never evaluated (from __future__ import annotations)'),
+    (EST, 'core/NumberReplacer', '1.0, 0.0] for i in range(n)])',
+     'the h(qdot) column: estimate() writes it before anything reads it'),
+    (EST, 'core/NumberReplacer', '-1.0, 0.0] for i in range(n)])',
+     'the h(qdot) column: estimate() writes it before anything reads it'),
+    (RF, 'core/ReplaceBinaryOperator_Add_Sub', '[[c - rng.uniform(-0.1, 0.1) for c in',
+     'the centre jitter is symmetric: c - U(-0.1, 0.1) has the law of c + U(-0.1, 0.1)'),
+    (RF, 'core/NumberReplacer', 'buf[o[12]:o[ 14]]',
+     'the rule view runs longer than N_MF: its extra tail is never indexed'),
+    (IFC, 'core/NumberReplacer', 'return int(round(dt * 1000000001.0))',
+     'adds at most 0.1 ns for the schema\'s dt <= 0.1 s: the same integer after rounding'),
+    (SPEC, 'core/NumberReplacer', 'raw = _sample(rng, kind, args, opts, n, 2 if kind ==',
+     'a choice draws a second, unused column: the same law; only which options a seed '
+     'gives changes'),
+    (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'if joined and waited >= REPUBLISH_AFTER:',
+     'a wait of exactly REPUBLISH_AFTER (a float equality of wall times)'),
+    (STEP, 'core/NumberReplacer', '__init__: self.k = - 2',
+     'before the start k only has to be below every step: any negative does'),
+    (STEP, 'core/ReplaceComparisonOperator_Lt_LtE', 'on_signals: if k <= self.k:',
+     'inside `k != self.k`: <= and < agree'),
+    (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'advance: if now - due >= t.period:',
+     'a state exactly one period late (a float equality of wall times)'),
+    (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'now - self.due(self.k + 1) >= t.period',
+     'a step exactly one period late (a float equality of wall times)'),
+    (STEP, 'core/ReplaceComparisonOperator_Gt_GtE',
+     'check: if silent >= self.timing.watchdog_timeout',
+     'a silence of exactly watchdog_timeout (a float equality of wall times)'),
+    (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', '_run_from: self.set_deadline(self.due(',
+     'with rtf = 0, due(k + 1) is t_start, which is now'),
+    (STEP, 'core/ReplaceComparisonOperator_Gt_GtE',
+     'on_wake: if self.timing.rtf >= 0 and now < self.deadline:',
+     "with rtf = 0 the deadline is the time it was set; the loop's now is never earlier"),
+    (STEP, 'core/NumberReplacer', 't.period / subs * 1000000001.0',
+     'one part in 1e9 of a wall-clock interval'),
+    (STEP, 'core/NumberReplacer', 't.hold_timeout * 1000000001.0',
+     'one part in 1e9 of a wall-clock interval'),
+    (SPEC, 'core/ReplaceComparisonOperator_Gt_GtE', 'out = (x < a) | (x >= b)',
+     'redrawing a draw exactly at the truncation end: probability zero'),
+    (SPEC, 'core/ReplaceComparisonOperator_Lt_LtE', 'out = (x <= a) | (x > b)',
+     'redrawing a draw exactly at the truncation end: probability zero'),
+    (SPEC, 'core/ReplaceUnaryOperator_USub_UAdd', "opts.get('truncate', (+math.inf, math.inf))",
+     'an untruncated normal is refused as unbounded by either end'),
+    (STEP, 'core/ReplaceUnaryOperator_USub_UAdd', '__init__: self.k = +1',
+     'before the start k only differs from the command count (0); +1 does too'),
+    (STEP, 'core/ReplaceUnaryOperator_Delete_USub', '__init__: self.k = 1 ',
+     'before the start k only differs from the command count (0); 1 does too'),
+    (STEP, 'core/NumberReplacer', '_maybe_republish: self._min_subs',
+     'never read: the first check of every state k resets it'),
+    (STEP, 'core/NumberReplacer', '__init__: self._min_subs',
+     'never read: the first check of every state k resets it'),
+    (STEP, 'core/ReplaceComparisonOperator_Lt_LtE', 'advance: if now <= due:',
+     'a state computed exactly at its due time (a float equality of wall times)'),
+    (STEP, 'core/ReplaceComparisonOperator_Lt_LtE', 'now <= self._repeat_until',
+     'a check exactly at the end of the repeats (a float equality of wall times)'),
+    (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'waited >= self.timing.command_timeout',
+     'a wait of exactly command_timeout (a float equality of wall times)'),
+    (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'waited >= REPUBLISH_AFTER * 2',
+     'a wait of exactly 2 REPUBLISH_AFTER (a float equality of wall times)'),
+    (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'retime: if self.started and timing.rtf >= 0',
+     'with rtf = 0 nothing reads t_start (no deadlines, no overruns)'),
+    (STEP, 'core/ReplaceAndWithOr', 'retime: if self.started or timing.rtf > 0',
+     'before the start, start() sets t_start; with rtf = 0 nothing reads it'),
+    (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', '_maybe_republish: if self.timing.rtf >= 0',
+     'with rtf = 0 nothing reads t_start'),
+    (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'publish: jitter = self.timing.period if',
+     'with rtf = 0 the period is 0, which records no jitter'),
+    (STEP, 'core/NumberReplacer', 'integrate: def integrate(self, tau, tau_prev=None, switch= 1)',
+     'the default is used only with tau_prev = None, which does not pass it on'),
+    (STEP, 'core/ReplaceOrWithAnd',
+     'on_signals: if self.cmd_for_k is not None and self.pending_publish:',
+     'signals noted for a state already answered carry its k, which no later state matches'),
+    (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'resume: if self.timing.rtf >= 0',
+     'with rtf = 0 nothing reads t_start'),
+    (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'step: if t.rtf >= 0:',
+     'the deadline branch: with rtf = 0 both give now (due(k + 1) = t_start <= now, period 0)'),
+    (CTRL, 'core/ReplaceComparisonOperator_Lt_LtE', 'update: if not (-L <',
+     'a state or reference of exactly the absurdity limit 1e4 (no behaviour is defined '
+     'there)'),
+    (CTRL, 'core/ReplaceComparisonOperator_Lt_LtE', 'update: and -L < rq',
+     'a reference of exactly the absurdity limit 1e4'),
+    (CTRL, 'core/NumberReplacer', 'STATE_LIMIT = 10001.0',
+     'the absurdity limit of a state: 1e4 and 1e4 + 1 rad are both absurd'),
+    (SPEC, 'core/ReplaceAndWithOr', '_number: return f if isinstance(f, int) or not',
+     'a float or bool factor kept as it is gives the same product as its float'),
+    (CTRL, 'core/NumberReplacer', '__init__: self._signals = ( 1.0,)',
+     'the signals are read only after an update(), which overwrites them all'),
+    (SPEC, 'core/ReplaceBinaryOperator_BitOr_BitAnd', 'cases: dict & None = None) -> str:',
+     'an annotation, never evaluated (from __future__ import annotations)'),
+    (SPEC, 'core/ReplaceUnaryOperator_Delete_USub', "opts.get('truncate', (math.inf, math.inf))",
+     'an untruncated normal is refused as unbounded by either end'),
+    (SPEC, 'core/ReplaceComparisonOperator_Gt_LtE', '_sample: out = (x < a) | (x <= b)',
+     'the first pass also redraws inside values; the loop keeps inside values only: the '
+     'same law'),
+    (SPEC, 'core/ReplaceTrueWithFalse', '_points: tag = json.dumps(point, sort_keys=False)',
+     'a point is always built in the same key order (grid, then one-at-a-time paths)'),
+    (SPEC, 'core/NumberReplacer', 'else max(shape, 2))',
+     'a scalar draws a second, unused column: the same law; only the values a seed gives'),
+    (RF, 'core/NumberReplacer', 'offs = [ 1]',
+     'the whole buffer layout shifts by one element; no block overlaps another'),
+    (RF, 'core/NumberReplacer',
+     'buf[o[8]:o[9]], buf[o[9]:o[ 11]], buf[o[10]:o[11]].reshape(grid),',
+     'the o1 view runs longer than n_in: its extra tail is never indexed'),
+)
