@@ -43,10 +43,9 @@ RT_PRIORITY = 70
 
 
 @pytest.fixture()
-def env():
+def env(ros_domain):
     e = dict(os.environ)
-    # conftest's domain (110..209) + 20: apart from the in-process tests' nodes
-    e['ROS_DOMAIN_ID'] = str(int(os.environ.get('ROS_DOMAIN_ID', '110')) + 20)
+    e['ROS_DOMAIN_ID'] = str(ros_domain)      # the allocator's: apart from every other test
     e['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     e.pop('ROS_LOCALHOST_ONLY', None)
     return e
