@@ -218,8 +218,9 @@ def test_installing_gives_no_unknown_option_warning():
 
 
 def test_make_demo_starts_from_an_empty_folder_and_ends_with_the_pages():
-    proc = subprocess.run(['make', '-n', 'demo', 'OUT=runs/x'], cwd=ROOT, capture_output=True,
-                          text=True, timeout=60)
+    # --no-print-directory: under `make test` (MAKELEVEL 1) make adds 'Entering directory' lines
+    proc = subprocess.run(['make', '--no-print-directory', '-n', 'demo', 'OUT=runs/x'], cwd=ROOT,
+                          capture_output=True, text=True, timeout=60)
     if proc.returncode != 0:
         pytest.skip(f'make -n demo: {proc.stderr.strip()[:200]}')
     cmds = [c for c in proc.stdout.splitlines() if 'rfnn ' in c or c.startswith('rm ')]
