@@ -80,3 +80,55 @@ def test_shutdown_signals_count_per_instance_and_restore_handlers():
         s2.add(lambda: stopped.append(2))
         s2._on_signal(signal.SIGINT, None)          # a fresh count: a first signal again
     assert stopped == [1, 2]
+
+
+SIGTERM_WHILE_BUILDING = r"""
+import os, signal
+from rfnn_control.ros import runtime
+
+ended = []
+
+class Loop:
+    running = True
+
+    def spin(self):
+        ended.append('spun' if self.running else 'not spun')
+        return 0
+
+class SlowNode:
+    def __init__(self, opts):
+        os.kill(os.getpid(), signal.SIGTERM)      # rfnn sim stopping a recorder still starting
+        self.loop = Loop()
+        ended.append('built')
+
+    def close(self):
+        ended.append('closed')
+
+    def destroy_node(self):
+        pass
+
+print(runtime.run_node(SlowNode, 'slow_node', ['slow_node']), ended)
+"""
+
+
+def test_a_signal_while_the_node_is_built_still_closes_it():
+    # a recorder SIGTERMed in its constructor once exited 0 with its file unfinished
+    proc = subprocess.run([sys.executable, '-c', SIGTERM_WHILE_BUILDING], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.split('\n')[-2] == "0 ['built', 'not spun', 'closed']", proc.stdout
+
+
+def test_a_pending_signal_stops_the_node_when_it_registers():
+    import signal
+
+    from rfnn_control.ros.runtime import ShutdownSignals
+
+    stopped = []
+    with ShutdownSignals() as s:
+        s._on_signal(signal.SIGTERM, None)          # before the node exists: kept
+        assert s.pending and stopped == []
+        s.add(lambda: stopped.append(1))
+        assert stopped == [1]
+        with pytest.raises(KeyboardInterrupt):
+            s._on_signal(signal.SIGTERM, None)

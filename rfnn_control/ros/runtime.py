@@ -111,8 +111,11 @@ class ShutdownSignals:
     SIGINT/SIGTERM handling of one ``run_node`` call.
 
     The first signal calls every registered stop function (the spin returns
-    within one wait and the node finalises with the context still up); a
-    second one raises KeyboardInterrupt into whatever runs. Each instance
+    within one wait and the node finalises with the context still up); one
+    that comes before any stop function is registered (the node is still
+    being built) is kept, and the node is stopped as soon as it registers, so
+    it still closes (a recorder finishes its file). A second signal raises
+    KeyboardInterrupt into whatever runs. Each instance
     counts its own signals and restores the previous handlers on exit, so a
     second ``run_node`` in the same process starts from zero.
     """
@@ -121,17 +124,23 @@ class ShutdownSignals:
 
     def __init__(self):
         self.count = 0
+        self.pending = False
         self._stops = []
         self._previous = {}
 
     def add(self, stop):
-        """Call ``stop()`` on the first signal."""
+        """Call ``stop()`` on the first signal (at once if it already came)."""
         self._stops.append(stop)
+        if self.pending:
+            stop()
 
     def _on_signal(self, signum, frame):
         self.count += 1
-        if self.count > 1 or not self._stops:
+        if self.count > 1:
             raise KeyboardInterrupt
+        if not self._stops:
+            self.pending = True
+            return
         for stop in self._stops:
             stop()
 
@@ -272,7 +281,10 @@ def _run(node_factory, name, argv, parser, managed, signals) -> int:
         print(f'{name}: {exc}', file=sys.stderr, flush=True)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        if node is None:
+            print(f'{name}: interrupted while starting; nothing was built to close',
+                  file=sys.stderr, flush=True)
+            code = 130
     finally:
         if node is not None:
             code = _close(node, name, code)
