@@ -5,6 +5,7 @@ rosbags and the mcap library (with mcap_ros2's decoder) each read the export;
 tool0 composed from /tf_static and /tf must be the forward kinematics (102)
 of the /joint_states of the same stamp, to 1e-9 m.
 """
+import os
 from pathlib import Path
 import subprocess
 import sys
@@ -183,3 +184,26 @@ def test_a_killed_recorders_bag_exports_every_message_it_holds(tmp_path):
     assert kept == before.messages and len(kept) > 0
     states = [m for m in kept if m[0] == JOINT_STATES]
     assert summary['counts'][TF] == len(states) > 100
+
+
+def test_export_reports_its_progress_to_the_last_message(tmp_path):
+    src = bag('I', 'RFNN_WDFO', 0.4)
+    calls = []
+    export_bag(src, tmp_path / 'o', progress=lambda n, total: calls.append((n, total)))
+    copied = sum(1 for _ in rosbags_messages(src))
+    assert calls and calls[-1][0] == copied
+    assert [n for n, _ in calls] == sorted(n for n, _ in calls)
+    env = dict(os.environ, RFNN_PROGRESS_EVERY='0')
+    r = subprocess.run([sys.executable, '-m', 'rfnn_control.tools.cli', 'export', str(src),
+                        '--out', str(tmp_path / 'p')], capture_output=True, text=True,
+                       timeout=120, env=env)
+    assert r.returncode == 0, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith(f'exporting {src.name}:')]
+    assert lines and f'{copied}' in lines[-1] and '\r' not in r.stderr, r.stderr
+
+
+def rosbags_messages(src):
+    """Every message of the source bag, read by rosbags (an independent reader)."""
+    from rosbags.highlevel import AnyReader
+    with AnyReader([Path(src)]) as reader:
+        yield from reader.messages()

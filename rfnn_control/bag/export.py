@@ -28,13 +28,13 @@ import os
 from pathlib import Path
 import shutil
 import struct
-import sys
 import tempfile
 
 import numpy as np
 import yaml
 
-from .reader import BagError, METADATA_PREFIX, open_raw, StreamFailed, typestore
+from .reader import (BagError, METADATA_PREFIX, open_raw, PROGRESS_EVERY, StreamFailed,
+                     typestore)
 from .writer import SimLogClock
 from ..core.params import load_config, ParameterError
 from ..core.trajectories import make_reference
@@ -244,7 +244,7 @@ class _JointPositions:
         return stamp, {n: float(pos[names.index(n)]) for n in self.moving}
 
 
-def export_bag(src, out, urdf=None) -> dict:
+def export_bag(src, out, urdf=None, progress=None) -> dict:
     """
     Write a copy of a recording with the robot model, its transforms and the reference path.
 
@@ -256,6 +256,9 @@ def export_bag(src, out, urdf=None) -> dict:
         The new rosbag2 directory (must not exist).
     urdf : str or Path, optional
         A URDF file to use instead of the bag's own or the generated one.
+    progress : callable, optional
+        Called as ``progress(messages copied, messages expected or None)``
+        every ``reader.PROGRESS_EVERY`` messages and once at the end.
 
     Returns
     -------
@@ -293,13 +296,29 @@ def export_bag(src, out, urdf=None) -> dict:
     tmp = Path(tempfile.mkdtemp(prefix=f'.{out.name}.', suffix='.partial', dir=out.parent))
     try:
         clock = SimLogClock(ordered=True, start=first['t0'] or 0)
-        counts = _write(tmp / out.name, raw, messages, (first['t0'] or 0, clock), chain, states,
-                        text, path)
+        counts = _write(tmp / out.name, raw, _counted(messages, raw.expected, progress),
+                        (first['t0'] or 0, clock), chain, states, text, path)
         os.rename(tmp / out.name, out)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return {'out': str(out), 'urdf_from': urdf_from, 'counts': counts, 'notes': notes,
             'status': raw.status}
+
+
+def _counted(messages, expected, progress):
+    """Return ``messages`` (a callable giving the bag's messages) reporting its progress."""
+    if progress is None:
+        return messages
+
+    def counted():
+        n = 0
+        for item in messages():
+            yield item
+            n += 1
+            if n % PROGRESS_EVERY == 0:
+                progress(n, expected)
+        progress(n, expected)
+    return counted
 
 
 def _write(dst: Path, raw, messages, start, chain, states, urdf: str, path) -> dict:
@@ -383,28 +402,6 @@ def tool_position(tf_messages, static, tip: str = FRAMES[-1]):
         tip, tf = edges[tip]
         path.append(tf)
     return compose(path[::-1])[0]
-
-
-def add_arguments(name: str, parser) -> None:
-    parser.add_argument('bag', help='rosbag2 directory (metadata.yaml + .mcap) or a bare .mcap')
-    parser.add_argument('--out', required=True, help='the new rosbag2 directory (must not exist)')
-    parser.add_argument('--urdf', default=None,
-                        help="a URDF to use (default: the bag's /robot_description, else one "
-                             'generated from the recorded config or config/paper.yaml)')
-
-
-def run(name: str, args) -> int:
-    try:
-        summary = export_bag(args.bag, args.out, urdf=args.urdf)
-    except ExportError as exc:
-        print(f'rfnn export: {exc}', file=sys.stderr)
-        return 2
-    for n in summary['notes']:
-        print(f'rfnn export: note: {n}', file=sys.stderr)
-    c = summary['counts']
-    print(f"exported: {summary['out']}  (URDF {summary['urdf_from']}; {c[TF]} /tf messages"
-          + ('' if REFERENCE_PATH in c else '; no reference path') + ')')
-    return 0
 
 
 __all__ = ['ExportError', 'export_bag', 'Messages', 'reference_path', 'tool_position']

@@ -23,7 +23,7 @@ COMMANDS = {
                 'Table 3 and overlaid errors from several recordings'),
     'bench': ('rfnn_control.tools.bench.bench',
               "benchmarks: core speed, the suite's loop, the recorder"),
-    'export': ('rfnn_control.bag.export',
+    'export': ('rfnn_control.tools.report_cli',
                'copy a recording with the robot model and transforms for Foxglove/RViz'),
     'animate': ('rfnn_control.tools.animate',
                 'a GIF or MP4 of the arm moving, from a recording'),

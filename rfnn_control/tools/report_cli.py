@@ -1,9 +1,13 @@
 """
-The command line of ``rfnn analyze`` and ``rfnn compare`` (logic: ``analysis.report``).
+The command lines of ``rfnn analyze``, ``rfnn compare`` and ``rfnn export``.
+
+The logic lives in ``analysis.report`` and ``bag.export``.
 
 ``rfnn analyze BAG --out DIR`` writes DIR/metrics.json, DIR/report.md and
 DIR/report.html with the figures; ``rfnn compare BAG... --out DIR`` writes
-compare.md, compare.html and compare.json. Reading a bag shows its progress:
+compare.md, compare.html and compare.json; ``rfnn export BAG --out DIR`` a
+copy with the robot model and transforms (``bag.export``). Reading or
+exporting a bag shows its progress:
 a bar on a terminal, a line every few seconds in a log (:mod:`.progress`).
 Problems with a bag are said on stderr, naming the bag and what is lost.
 """
@@ -16,7 +20,9 @@ from .progress import Progress
 from ..analysis.metrics import DEFAULT_TRANSIENT
 from ..analysis.report import analyze_recording, compare_recordings
 from ..analysis.report_pages import _fmt, percent_of
+from ..bag.export import export_bag, ExportError
 from ..bag.reader import BagError, JOINT_STATES, read_bag, TOPICS
+from ..interfaces import REFERENCE_PATH, TF
 
 
 def _parse_remap(items):
@@ -31,16 +37,19 @@ def _parse_remap(items):
 
 def add_arguments(name: str, parser) -> None:
     """
-    Declare the options of ``rfnn analyze`` or ``rfnn compare``.
+    Declare the options of ``rfnn analyze``, ``rfnn compare`` or ``rfnn export``.
 
     Parameters
     ----------
     name : str
-        ``analyze`` or ``compare``.
+        ``analyze``, ``compare`` or ``export``.
     parser : argparse.ArgumentParser
         The subcommand's parser.
 
     """
+    if name == 'export':
+        _export_arguments(parser)
+        return
     if name == 'analyze':
         parser.add_argument('bag', help='rosbag2 directory (metadata.yaml + .mcap) or a bare '
                                         '.mcap file')
@@ -65,6 +74,32 @@ def add_arguments(name: str, parser) -> None:
                                  'numbers')
         parser.add_argument('--no-figures', action='store_true',
                             help='metrics and report only (faster)')
+
+
+def _export_arguments(parser) -> None:
+    parser.add_argument('bag', help='rosbag2 directory (metadata.yaml + .mcap) or a bare .mcap')
+    parser.add_argument('--out', required=True, help='the new rosbag2 directory (must not exist)')
+    parser.add_argument('--urdf', default=None,
+                        help="a URDF to use (default: the bag's /robot_description, else one "
+                             'generated from the recorded config or config/paper.yaml)')
+
+
+def _run_export(args) -> int:
+    bar = Progress(None, f'exporting {Path(args.bag).name}', 'msg', scale=True)
+    try:
+        summary = export_bag(args.bag, args.out, urdf=args.urdf,
+                             progress=lambda n, total: bar.set(n, total))
+    except ExportError as exc:
+        _say(f'rfnn export: {exc}')
+        return 2
+    finally:
+        bar.close()
+    for n in summary['notes']:
+        _say(f'rfnn export: note: {n}')
+    c = summary['counts']
+    print(f"exported: {summary['out']}  (URDF {summary['urdf_from']}; {c[TF]} /tf messages"
+          + ('' if REFERENCE_PATH in c else '; no reference path') + ')')
+    return 0
 
 
 def _say(msg):
@@ -111,12 +146,12 @@ def _explain(rec, cmd):
 
 def run(name: str, args) -> int:
     """
-    Run ``rfnn analyze`` or ``rfnn compare``.
+    Run ``rfnn analyze``, ``rfnn compare`` or ``rfnn export``.
 
     Parameters
     ----------
     name : str
-        ``analyze`` or ``compare``.
+        ``analyze``, ``compare`` or ``export``.
     args : argparse.Namespace
         The options of :func:`add_arguments`.
 
@@ -127,6 +162,8 @@ def run(name: str, args) -> int:
         bad options.
 
     """
+    if name == 'export':
+        return _run_export(args)
     try:
         remap = _parse_remap(args.remap)
     except ValueError as exc:
