@@ -437,3 +437,113 @@ def test_clock_faults_reach_the_port_once():
     r.process(20 * MS)
     r.check(71 * MS)
     assert port2.faults[0].kind == 'reference_missing' and 'k=0..9' in port2.faults[0].reason
+
+
+# -- forward jumps of the clock (core.supervision, module docstring) ----------------------------
+def test_a_forward_jump_is_told_from_time_passing_by_the_steady_clock():
+    sup = Supervisor(cfg(time_base='clock', state_timeout=0.5), MS)
+    sup.activate(0)
+    assert sup.observe(0, 0) is None
+    sup.received(0, 0)
+    # the clock ran on with the steady clock: time passed, the arm is stale
+    assert sup.observe(600 * MS, 600 * MS) is None
+    assert sup.poll(600 * MS).kind == 'stale_state'
+    sup.activate(0)
+    sup.observe(0, 0)
+    sup.received(0, 0)
+    # 10 s on the ROS clock in 1 ms of the steady clock: a jump, not a stale arm
+    assert sup.observe(10_000 * MS, 1 * MS) == 'forward' and sup.jump_ns == 9_999 * MS
+    assert sup.poll(10_000 * MS) is None
+    assert sup.followed(10_000 * MS) and sup.jump_ns is None
+    # a coarse sim clock (50 ms steps, state_timeout 20 ms): the arm's stamps went on
+    coarse = Supervisor(cfg(time_base='clock', state_timeout=0.02), MS)
+    coarse.activate(0)
+    coarse.observe(0, 0)
+    coarse.received(0, 49 * MS)
+    assert coarse.observe(50 * MS, 50_000) == 'forward'
+    assert not coarse.followed(50 * MS)
+    assert coarse.poll(50 * MS) is None
+    # without a steady clock a forward jump is not told from time passing (as before)
+    plain = Supervisor(cfg(time_base='clock', state_timeout=0.5), MS)
+    plain.activate(0)
+    plain.received(0, 0)
+    assert plain.observe(10_000 * MS) is None and plain.poll(10_000 * MS).kind == 'stale_state'
+
+
+def _clock_session(**kw):
+    steady = [0]
+    c = cfg(time_base='clock', state_timeout=0.5, stamp_tolerance=0.5, **kw)
+    port = Port()
+    s = ControllerSession(c, lambda: make_task_controller(c), port, '/joint_states',
+                          steady=lambda: steady[0])
+    s.activate(0)
+    s.on_references(_samples(0, 3000))
+    return s, port, steady
+
+
+def _run_states(s, steady, ros0, stamp0, n, q=None, steady0=None):
+    """Send n states 1 ms apart from ROS time ros0 (stamps from stamp0), answer each."""
+    for i in range(n):
+        steady[0] = (steady0 if steady0 is not None else ros0) + i * MS
+        now = ros0 + i * MS
+        _state(s, now, stamp0 + i * MS, q or REF.sample(0.0).q, clock=True)
+        s.process(now)
+        s.check(now)
+
+
+def test_a_forward_jump_the_arm_makes_too_restarts_the_reference_like_a_jump_back():
+    """A simulator reset to a later time, a bag played from later on: no fault, a new run."""
+    s, port, steady = _clock_session()
+    _run_states(s, steady, 0, 0, 20)
+    first = port.commands[0]
+    # the clock jumps 10 s ahead in 1 ms of real time; the poll sees it before any state
+    steady[0] += MS
+    s.check(10_000 * MS)
+    assert not port.faults and any('jumped forward by 9.980 s' in t for _, t in port.lines)
+    assert s.values()['last_time_jump'].endswith('(pending)')
+    # the arm's states come stamped after the jump: the reference restarts from the arm
+    _state(s, 10_000 * MS, 10_000 * MS, REF.sample(0.0).q, clock=True)
+    assert s.n_jumps == 1 and port.progress_t[-1] == 0
+    s.on_references(_samples(0, 100))     # the trajectory node re-sends from 0 (progress 0)
+    s.process(10_000 * MS)
+    _run_states(s, steady, 10_001 * MS, 10_001 * MS, 4, steady0=steady[0])
+    assert s.n_jumps == 1 and not port.faults
+    assert port.commands[-5] == first                    # a fresh controller at t = 0
+    assert "and the arm's stamps with it" in s.values()['last_time_jump']
+    assert port.signal_stamps[-5] == divmod(10_000 * MS, 10**9)
+
+
+def test_a_forward_jump_the_arm_does_not_make_is_a_stale_state_naming_the_jump():
+    s, port, steady = _clock_session()
+    _run_states(s, steady, 0, 0, 20)
+    steady[0] += MS
+    s.check(10_000 * MS)
+    # states of the old clock still come: off the clock, rejected; none follows the jump
+    for i in range(1, 700):
+        steady[0] += MS
+        now = 10_000 * MS + i * MS
+        _state(s, now, 20 * MS + i * MS, REF.sample(0.0).q, clock=True)
+        s.check(now)
+    (f,) = port.faults
+    assert f.kind == 'stale_state' and 'jumped forward by 9.980 s' in f.reason
+    assert 'did not jump with it' in f.reason and s.n_jumps == 0
+    # stale counted without the jump: 0.5 s after it, not at once
+    assert s.n_rejected > 400
+
+
+def test_a_paused_simulation_neither_faults_nor_restarts_and_a_stalled_arm_faults():
+    """Paused: the sim clock stops with the states. Stalled: the clock runs on without them."""
+    s, port, steady = _clock_session()
+    _run_states(s, steady, 0, 0, 20)
+    n = len(port.commands)
+    for i in range(1, 50):                  # paused 5 s: the steady clock runs, the ROS not
+        steady[0] += 100 * MS
+        s.check(19 * MS)
+    _run_states(s, steady, 20 * MS, 20 * MS, 10, steady0=steady[0])   # resumed
+    assert not port.faults and s.n_jumps == 0 and len(port.commands) == n + 10
+    assert s.last_t == 29 * MS                          # the reference time went on
+    for i in range(1, 7):                   # stalled: both clocks run on, no state
+        steady[0] += 100 * MS
+        s.check(29 * MS + i * 100 * MS)
+    (f,) = port.faults
+    assert f.kind == 'stale_state' and 'jumped' not in f.reason

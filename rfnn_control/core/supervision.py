@@ -21,6 +21,25 @@ the reason in words naming the value and the parameter:
   reference; with ``time_base: clock`` a fault, with stamps a report (the
   plant owns time: a lockstep plant waits for the reference with it).
 
+Time jumps of the controller's clock (``time_base: clock``; :meth:`Supervisor.observe`
+tells them from time passing by a steady clock beside it):
+
+- back by more than ``JUMP_SLACK_NS`` (a reset simulation, a bag played
+  again): a jump; the session restarts the reference from the arm;
+- forward by more than ``state_timeout`` within one observation while the
+  steady clock advanced less than a ``JUMP_RATIO``-th of that (a simulator
+  reset to a later time, a bag played from a later offset, a step of the
+  host's clock): the state timeout is measured with the jump taken out, and
+  the next valid state decides: stamped more than ``state_timeout`` after
+  the last one, the arm jumped with the clock (:meth:`Supervisor.followed`:
+  the session restarts as for a jump back); stamped on, it never left (a
+  coarse sim clock). No valid state within ``state_timeout`` after the jump
+  is ``stale_state``, its reason naming the jump;
+- a clock that runs on while no state comes (a stalled arm, a dead
+  broadcaster, the controller itself descheduled) is ``stale_state``; a
+  paused simulation stops its clock with its states: neither a fault nor a
+  jump, the run goes on at resume.
+
 A fault is final until the next activation: the node sends
 ``safe_command`` and goes inactive. Every time is an integer nanosecond
 count of the controller's clock, injected by the caller, so the rules are
@@ -34,6 +53,9 @@ PERIOD_WINDOW = 51      # stamp intervals the period check takes the median and 
 PERIOD_MIN_SAMPLES = 21  # ... and how many it needs before it judges (a loaded host
 #                          publishes in bursts: a few intervals say little)
 JUMP_SLACK_NS = 1_000_000   # the clock going back by more than 1 ms is a time jump
+# forward: the ROS clock advanced more than this many times the steady clock in one
+# observation (a simulator runs at most a few times real time under a 1 kHz Python loop)
+JUMP_RATIO = 10
 
 
 @dataclass(frozen=True)
@@ -73,6 +95,7 @@ class Supervisor:
         self.velocity_limits = tuple(p['velocity_limits'])
         self.max_tracking_error = p['max_tracking_error']
         self.fault = None
+        self.last_steady = None       # the steady clock at the last observation (ns)
         self.activate(0)
 
     def activate(self, now_ns: int):
@@ -81,6 +104,8 @@ class Supervisor:
         self.t_active = now_ns
         self.last_state_ns = None     # arrival (controller clock) of the last valid state
         self.last_now = now_ns
+        self.jump_ns = None           # a forward jump the arm has not yet shown it followed
+        self._stamp_before_jump = None
         self.reset_period()
         self.reference_report = None  # stamps: the reference wait last reported
 
@@ -113,9 +138,68 @@ class Supervisor:
             of a simulation, a reset of its clock).
 
         """
-        back = now_ns < self.last_now - JUMP_SLACK_NS
-        self.last_now = now_ns
-        return back
+        return self.observe(now_ns) == 'back'
+
+    def observe(self, now_ns: int, steady_ns: int | None = None) -> str | None:
+        """
+        Return how the controller's clock moved since the last observation.
+
+        Parameters
+        ----------
+        now_ns : int
+            The controller's clock now.
+        steady_ns : int, optional
+            A steady (monotonic) clock now; without it a forward jump is not
+            told from time passing.
+
+        Returns
+        -------
+        str or None
+            ``'back'`` (module docstring), ``'forward'`` (a jump: the state
+            timeout then counts without it, :attr:`jump_ns` holds it until
+            :meth:`followed` decides) or None.
+
+        """
+        last_now, last_steady = self.last_now, self.last_steady
+        self.last_now, self.last_steady = now_ns, steady_ns
+        if now_ns < last_now - JUMP_SLACK_NS:
+            return 'back'
+        if steady_ns is None or last_steady is None or not self.state_timeout_ns:
+            return None
+        d_ros, d_steady = now_ns - last_now, max(steady_ns - last_steady, 0)
+        if d_ros <= self.state_timeout_ns or d_ros <= JUMP_RATIO * d_steady:
+            return None
+        excess = d_ros - d_steady
+        if self.jump_ns is None:
+            self.jump_ns, self._stamp_before_jump = 0, self._last_stamp
+        self.jump_ns += excess
+        self.t_active += excess
+        if self.last_state_ns is not None:
+            self.last_state_ns += excess
+        return 'forward'
+
+    def followed(self, stamp_ns: int) -> bool:
+        """
+        Return whether a valid state shows the arm jumped forward with the clock.
+
+        Parameters
+        ----------
+        stamp_ns : int
+            The stamp of a state on the controller's clock (not rejected).
+
+        Returns
+        -------
+        bool
+            True when a forward jump is pending and the state is stamped more
+            than ``state_timeout`` after the last state before it (the session
+            restarts the reference); False otherwise (a pending jump the
+            arm's stamps did not make is dropped: a coarse clock).
+
+        """
+        if self.jump_ns is None:
+            return False
+        before, self.jump_ns = self._stamp_before_jump, None
+        return before is None or stamp_ns - before > self.state_timeout_ns
 
     def stamp_rejected(self, now_ns: int, stamp_ns: int) -> str | None:
         """
@@ -226,9 +310,12 @@ class Supervisor:
                 kind = 'stale_state' if self.last_state_ns is not None else 'missing_state'
                 what = ('since the last one' if self.last_state_ns is not None
                         else 'since a publisher matched')
+                jump = ('' if self.jump_ns is None else
+                        f"; the controller's clock jumped forward by {_s(self.jump_ns)} and no "
+                        'state stamped after the jump came (the arm did not jump with it)')
                 return self.trip(kind, f'no valid state on joint_states for '
                                        f'{_s(now_ns - since)} {what} (state_timeout '
-                                       f'{_s(self.state_timeout_ns)})')
+                                       f'{_s(self.state_timeout_ns)}){jump}')
         if (self.clock_mode and waiting_since_ns is not None and self.reference_timeout_ns
                 and now_ns - waiting_since_ns > self.reference_timeout_ns):
             return self.trip('reference_missing', (

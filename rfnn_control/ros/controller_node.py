@@ -160,7 +160,7 @@ class ControllerNode(LifecycleNode):
             built = [ctrl]
             session = ControllerSession(
                 cfg, lambda: built.pop() if built else make_task_controller(cfg), self,
-                self.resolve_topic_name(relative(JOINT_STATES)))
+                self.resolve_topic_name(relative(JOINT_STATES)), steady=self.clock.monotonic_ns)
         except (P.ParameterError, StartupError, ValueError) as exc:
             return self._fail('configure', exc)
         self.cfg, self.session = cfg, session

@@ -20,7 +20,10 @@ Two time bases (parameter ``time_base``, docs/nodes.md):
   the reference is sampled at t between its steps; only the newest state is
   answered; a stamp far from the controller's clock is rejected; the clock
   going back (a reset of a simulation) restarts the reference from the arm's
-  position with a fresh controller.
+  position with a fresh controller, and so does a jump forward that the
+  arm's stamps make too (``core.supervision``: a steady clock beside the ROS
+  clock tells a jump from time passing; a jump the arm does not follow ends
+  in ``stale_state``).
 
 Either way the reference goes through the approach and the command through
 the output limits (``core.shaping``), and ``core.supervision`` decides the
@@ -57,11 +60,17 @@ class ControllerSession:
         The node's side (module docstring).
     state_topic : str
         The states' topic as the node resolved it, for the messages.
+    steady : callable, optional
+        ``steady()`` returns a steady clock in ns (the node's
+        ``time.monotonic_ns``): with it a forward jump of the clock is told
+        from time passing; without it (None) only jumps back are.
 
     """
 
-    def __init__(self, cfg: dict, make_ctrl, port, state_topic: str = 'joint_states'):
+    def __init__(self, cfg: dict, make_ctrl, port, state_topic: str = 'joint_states',
+                 steady=None):
         self.cfg, self.make_ctrl, self.port = cfg, make_ctrl, port
+        self.steady = steady or (lambda: None)
         self.topic = state_topic
         self.dt = cfg['dt']
         self.dt_ns = int(round(cfg['dt'] * 1e9))
@@ -73,6 +82,7 @@ class ControllerSession:
         self.shaping = Shaping(cfg)
         self.n_commands = self.n_bad_states = self.n_skipped = self.n_duplicates = 0
         self.n_rejected = self.n_jumps = self.n_ignored = self.n_bad_refs = 0
+        self.last_jump = ''          # the last time jump, in words (diagnostics)
         self.faulted = None
         self.ref_seen = False
         self._new_run(self.ctrl)
@@ -136,8 +146,8 @@ class ControllerSession:
             self.n_ignored += 1
             return False
         stamp_ns = sec * 1_000_000_000 + nanosec
-        if self.clock_mode and self.sup.clock_went_back(now_ns):
-            self._restart_clock(now_ns)
+        if self.clock_mode:
+            self._observe_clock(now_ns)
         why = self.sup.stamp_rejected(now_ns, stamp_ns)
         if why is not None:
             self.n_rejected += 1
@@ -155,6 +165,8 @@ class ControllerSession:
             self._fault(fault)
             return False
         if self.clock_mode:
+            if self.sup.jump_ns is not None:
+                self._after_forward_jump(now_ns, stamp_ns)
             if stamp_ns == self.last_stamp:
                 self.n_duplicates += 1      # the same state again: nothing new
                 return False
@@ -185,10 +197,34 @@ class ControllerSession:
             del pending[0]
         return True
 
-    def _restart_clock(self, now_ns: int):
-        """Start the reference again with a fresh controller: the clock went back."""
+    def _observe_clock(self, now_ns: int):
+        """Act on a jump of the controller's clock (``Supervisor.observe``)."""
+        move = self.sup.observe(now_ns, self.steady())
+        if move == 'back':
+            self._restart_clock(now_ns, 'went back')
+        elif move == 'forward':
+            self.last_jump = f'forward {self.sup.jump_ns * 1e-9:.3f} s (pending)'
+            self.port.log('warning', 'jump_fwd', (
+                f"the controller's clock jumped forward by {self.sup.jump_ns * 1e-9:.3f} s "
+                'in no time on the steady clock: a state stamped after the jump restarts '
+                f"the reference; none within state_timeout {self.cfg['state_timeout']:g} s "
+                'is stale_state'))
+
+    def _after_forward_jump(self, now_ns: int, stamp_ns: int):
+        """Take the first valid state after a forward jump: restart if the arm jumped too."""
+        jump = self.sup.jump_ns * 1e-9
+        if self.sup.followed(stamp_ns):
+            # this state starts a new run (its stamp becomes t0)
+            self._restart_clock(now_ns, f"jumped forward by {jump:.3f} s and the arm's "
+                                        'stamps with it')
+        else:
+            self.last_jump = f"forward {jump:.3f} s of the clock alone (the arm's stamps went on)"
+
+    def _restart_clock(self, now_ns: int, how: str = 'went back'):
+        """Start the reference again with a fresh controller: the clock jumped (``how``)."""
         self.n_jumps += 1
-        self.port.log('warning', 'jump', "the controller's clock went back: restarting the "
+        self.last_jump = how
+        self.port.log('warning', 'jump', f"the controller's clock {how}: restarting the "
                                          "reference from the arm's position with a fresh "
                                          'controller')
         self.pending = []
@@ -309,6 +345,8 @@ class ControllerSession:
         """
         if self.faulted is not None:
             return
+        if self.clock_mode:
+            self._observe_clock(now_ns)
         if not self.ref_seen and not ref_publishers and self.waiting_since is not None:
             self.waiting_since = now_ns
         fault = self.sup.poll(now_ns, self.waiting_since, self.refs.describe(), publishers)
@@ -350,6 +388,7 @@ class ControllerSession:
             'rejected_stamps': str(self.n_rejected),
             'duplicate_states': str(self.n_duplicates),
             'time_jumps': str(self.n_jumps),
+            'last_time_jump': self.last_jump,
             'effort_saturated': ' '.join(str(n) for n in lim.n_effort),
             'rate_limited': ' '.join(str(n) for n in lim.n_rate),
             'state_period_ms': '' if period is None else f'{period * 1e-6:.3f}',
