@@ -547,3 +547,17 @@ def test_a_paused_simulation_neither_faults_nor_restarts_and_a_stalled_arm_fault
         s.check(29 * MS + i * 100 * MS)
     (f,) = port.faults
     assert f.kind == 'stale_state' and 'jumped' not in f.reason
+
+
+def test_a_sim_clock_at_0_starts_with_a_state_stamped_near_0_not_with_another_clock():
+    """The project's plant starts at t = 0 and waits for its first command: clock 0 is time."""
+    s, _ = _session(time_base='clock', stamp_tolerance=0.5)
+
+    class T:
+
+        def __init__(self, ns):
+            self.sec, self.nanosec = divmod(ns, 10**9)
+
+    assert s.clock_started(0, T(0)) and s.clock_started(0, T(400 * MS))
+    assert not s.clock_started(0, T(37_200 * MS))       # a Gazebo-like arm: wait for /clock
+    assert not s.clock_started(0, None) and s.clock_started(1, None)

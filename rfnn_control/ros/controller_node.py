@@ -211,15 +211,17 @@ class ControllerNode(LifecycleNode):
         self.get_logger().info('active: answering states')
         return ret
 
-    def _start_session(self) -> bool:
+    def _start_session(self, stamp=None) -> bool:
         """
         Activate the session now; False if the ROS clock has not started yet.
 
         With use_sim_time the clock is 0 until the first /clock message: the
-        session (its timeouts, the stamps check) starts with the clock.
+        session (its timeouts, the stamps check) starts with the clock, or
+        with a state ``stamp`` that says the simulation starts at 0
+        (``ControllerSession.clock_started``).
         """
         now = self._now()
-        if self.cfg['time_base'] == 'clock' and now == 0:
+        if self.cfg['time_base'] == 'clock' and not self.session.clock_started(now, stamp):
             return False
         self.session.activate(now)
         return True
@@ -319,12 +321,12 @@ class ControllerNode(LifecycleNode):
 
     def _on_state(self, msg):
         session = self.session
-        if not self._clock_started and not self._start_session():
+        stamp = msg.header.stamp
+        if not self._clock_started and not self._start_session(stamp):
             return self.throttle('warning', 'clock', 'a state, but the ROS clock has not '
                                                      'started (use_sim_time and no /clock '
                                                      'yet): ignored')
         self._clock_started = True
-        stamp = msg.header.stamp
         now = self._now()
         if not session.on_state(now, msg.name, msg.position, msg.velocity, msg.effort,
                                 stamp.sec, stamp.nanosec):

@@ -118,6 +118,23 @@ class ControllerSession:
             self.refs.restart(0)
             self._send_progress(0)
 
+    def clock_started(self, now_ns: int, stamp=None) -> bool:
+        """
+        Return whether the controller's clock (``time_base: clock``) has started.
+
+        With use_sim_time the ROS clock reads 0 until the first /clock message,
+        and a simulation that starts at 0 and waits for its first command (the
+        project's plant in lockstep, a paused simulator) reads 0 too: a clock at
+        0 has started once a state stamped within ``stamp_tolerance`` of 0 comes
+        (``stamp``: builtin_interfaces/Time or None); a state of an arm on
+        another clock (37.2 s, wall time) waits for the first /clock.
+        """
+        if now_ns != 0:
+            return True
+        if stamp is None:
+            return False
+        return abs(stamp.sec * 1_000_000_000 + stamp.nanosec) <= self.sup.stamp_tolerance_ns
+
     def _fault(self, fault):
         if self.faulted is None:
             self.faulted = fault
