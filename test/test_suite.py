@@ -280,3 +280,73 @@ def test_recorder_runs_just_below_the_loop_priority(tmp_path, prio, expected):
     suite = Suite(tmp_path / 'run', {}, 1.0, dict(os.environ), realtime_priority=prio)
     assert suite.rt_recorder == expected
     assert suite.rt == (['--realtime-priority', str(prio)] if prio else [])
+
+
+def test_recorder_takes_a_best_effort_publisher_of_a_contract_topic_and_lists_matches(
+        tmp_path, ros_domain):
+    """
+    /joint_states from a best-effort arm (a ros2_control driver may offer it).
+
+    The recorder subscribes the contract's topics reliable before any
+    publisher exists; a best-effort publisher cannot match that, so before
+    it recorded nothing of such an arm. It now subscribes again with what
+    the publishers offer; its --matched-file lists the publishers matched.
+    """
+    import signal
+
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from ros_support import OutputLines, spin_until
+    from sensor_msgs.msg import JointState
+
+    from rfnn_control.bag import reader as bagio
+    from rfnn_control.tools.sim.suite import unmatched_topics
+
+    out, matched = tmp_path / 'bag', tmp_path / 'matched'
+    rec = subprocess.Popen([sys.executable, '-m', 'rfnn_control.ros.recorder_node', '-o',
+                            str(out), '--chunk-size', '4096', '--matched-file', str(matched)],
+                           env=env_of(ros_domain), stdout=subprocess.PIPE,
+                           stderr=subprocess.STDOUT, text=True)
+    log = OutputLines(rec)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    try:
+        node = rclpy.create_node('best_effort_arm', context=ctx)
+        spin_until(None, lambda: log.seen('recording /joint_states'), 60, 'the recorder')
+        assert unmatched_topics(matched, ['/joint_states']) == ['/joint_states']
+        pub = node.create_publisher(JointState, '/joint_states',
+                                    QoSProfile(depth=10,
+                                               reliability=ReliabilityPolicy.BEST_EFFORT))
+        spin_until(None, lambda: not unmatched_topics(matched, ['/joint_states']), 60,
+                   'the recorder to match the best-effort publisher')
+        assert log.seen('subscribed again with what the publishers offer')
+        for i in range(50):
+            msg = JointState(name=['joint1', 'joint2'], position=[float(i), 0.0])
+            msg.header.stamp.sec = i
+            pub.publish(msg)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+        rec.send_signal(signal.SIGINT)
+        rec.wait(30)
+    ts = bagio.typestore()
+    got = [ts.deserialize_cdr(d, 'sensor_msgs/msg/JointState').position[0]
+           for topic, _, _, d in bagio.open_raw(out).messages if topic == '/joint_states']
+    # best effort on one host: all arrive; at least they are recorded, in order
+    assert len(got) >= 40 and got == sorted(got)
+
+
+def test_rfnn_sim_waits_for_the_recorder_to_match_the_controller_s_publishers(tmp_path):
+    """Step 0's command and signals were once missing from a bag (the gate saw subscriptions)."""
+    from rfnn_control.tools.sim.suite import Suite, SuiteError, unmatched_topics
+
+    suite = Suite(tmp_path / 'run', {}, 1.0, dict(os.environ), startup_timeout=0.2)
+    suite.logs.mkdir(parents=True)
+    topics = ['/effort_controller/commands', '/rfnn_controller/signals']
+    assert unmatched_topics(suite.matched_file, topics) == topics      # no file yet
+    suite.matched_file.write_text('/effort_controller/commands 1\n/rfnn_controller/signals 0\n'
+                                  '/joint_states 2\n')
+    with pytest.raises(SuiteError, match='rfnn_controller/signals have matched no publisher'):
+        suite.wait_recorder_matched()
+    suite.matched_file.write_text('/effort_controller/commands 1\n/rfnn_controller/signals 1\n')
+    suite.wait_recorder_matched()            # returns at once

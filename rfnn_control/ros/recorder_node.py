@@ -29,6 +29,7 @@ import sys
 import time
 
 from mcap.writer import CompressionType, Writer
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 import yaml
@@ -68,6 +69,10 @@ def add_arguments(parser):
                              '/plant_node/transition_event=lifecycle_msgs/msg/TransitionEvent)')
     parser.add_argument('--ready-file', default=None,
                         help='write this file once the expected topics are subscribed')
+    parser.add_argument('--matched-file', default=None,
+                        help='keep this file listing, per subscribed topic, the publishers '
+                             "its subscription has matched ('TOPIC N' lines; rewritten when "
+                             'they change): a start that needs them recorded waits on it')
 
 
 # the recorder's options (it has no ROS parameters): name -> (lowest, highest, open below)
@@ -159,6 +164,8 @@ class RecorderNode(Node):
         self.first_seq = {}   # (topic, node or '') -> the first publication sequence number
         self.missed = {}      # the same key -> messages published before the first one here
         self.closed = False
+        self.matched_file = getattr(opts, 'matched_file', None)
+        self._matched = None       # the counts last written to matched_file
         # a recorder need not react at once: waking every few ms and taking all
         # that queued (depth 1000) costs far less CPU than a wake per message
         self.loop = NodeLoop(self, batch=getattr(opts, 'batch', 0.004))
@@ -221,6 +228,11 @@ class RecorderNode(Node):
 
     # -- discovery --------------------------------------------------------------
     def discover(self):
+        for entry in list(self.topics.values()):
+            if entry.get('resubscribe'):
+                self._resubscribe(entry)
+        if self.matched_file:
+            self._write_matched()
         for topic, types in self.get_topic_names_and_types():
             if topic in self.topics or topic in self.skipped:
                 continue
@@ -231,6 +243,17 @@ class RecorderNode(Node):
             if not pubs:
                 continue    # only subscribers so far: nothing to record yet
             self._subscribe(topic, types[0], pubs)
+
+    def _write_matched(self):
+        """Write ``--matched-file``: the publishers each subscription has matched, if changed."""
+        counts = {t: e['sub'].get_publisher_count() for t, e in self.topics.items()
+                  if 'sub' in e}
+        if counts == self._matched:
+            return
+        self._matched = counts
+        tmp = self.matched_file + '.tmp'     # written whole, then renamed
+        Path(tmp).write_text(''.join(f'{t} {n}\n' for t, n in sorted(counts.items())))
+        os.replace(tmp, self.matched_file)
 
     def _subscribe(self, topic, type_name, pubs):
         """Subscribe ``topic`` with its publishers' QoS (``pubs``), else the contract's."""
@@ -243,20 +266,8 @@ class RecorderNode(Node):
             self.get_logger().error(f'cannot record {topic} ({type_name}): {exc}')
             self.skipped.add(topic)
             return
-        if pubs is None:
-            spec = _contract_qos(topic)
-            reliable, latched = spec.reliability == 'reliable', spec.durability != 'volatile'
-        else:    # as rosbag2 does: match what the publishers offer
-            reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
-            latched = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
-                          for p in pubs)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
-                         reliability=ReliabilityPolicy.RELIABLE if reliable
-                         else ReliabilityPolicy.BEST_EFFORT,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
-                         else DurabilityPolicy.VOLATILE)
         entry = {'name': topic, 'type': type_name, 'qos': [], 'type_hash': '', 'count': 0,
-                 'channel': None, 'publishers': 0, 'check': True}
+                 'channel': None, 'publishers': 0, 'check': True, 'msg_type': msg_type}
         self.topics[topic] = entry
 
         def on_message(data, info, entry=entry):
@@ -274,11 +285,49 @@ class RecorderNode(Node):
                 self._check_sequence(entry, data, info.get('publication_sequence_number'))
             self._write(self.clock.place(entry['name'], data, sent, (entry, data, sent)))
 
-        sub = self.create_subscription(msg_type, topic, on_message, qos, raw=True)
-        self.loop.add_subscription(sub, with_info=True)
+        entry['on_message'] = on_message
+        self._create(entry, pubs)
         self.get_logger().info(f'recording {topic} [{type_name}]'
                                + (' (expected: subscribed before its publishers)'
                                   if pubs is None else ''))
+
+    def _create(self, entry, pubs):
+        """Subscribe ``entry`` with its publishers' QoS (``pubs``), else the contract's."""
+        if pubs is None:
+            spec = _contract_qos(entry['name'])
+            reliable, latched = spec.reliability == 'reliable', spec.durability != 'volatile'
+        else:    # as rosbag2 does: match what the publishers offer
+            reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
+            latched = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                          for p in pubs)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
+                         reliability=ReliabilityPolicy.RELIABLE if reliable
+                         else ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                         else DurabilityPolicy.VOLATILE)
+        # subscribed before its publishers with the contract's QoS, a topic may meet one
+        # that offers less (a best-effort joint_state publisher): taken again at the next
+        # discovery with what the publishers offer, as rosbag2 subscribes
+        events = SubscriptionEventCallbacks(
+            incompatible_qos=lambda info, entry=entry: entry.update(resubscribe=True))
+        entry['sub'] = self.create_subscription(entry['msg_type'], entry['name'],
+                                                entry['on_message'], qos, raw=True,
+                                                event_callbacks=events)
+        self.loop.add_subscription(entry['sub'], with_info=True)
+
+    def _resubscribe(self, entry):
+        """Subscribe ``entry`` again with its publishers' QoS (one of them was incompatible)."""
+        entry['resubscribe'] = False
+        pubs = self.get_publishers_info_by_topic(entry['name'])
+        if not pubs:
+            return
+        old = entry['sub']
+        self.loop.remove_subscription(old)
+        self.destroy_subscription(old)
+        self._create(entry, pubs)
+        self.get_logger().warning(
+            f"{entry['name']}: a publisher offers a QoS the contract's subscription cannot "
+            'match; subscribed again with what the publishers offer (as rosbag2 does)')
 
     def _open_channel(self, entry) -> bool:
         """Register the topic's MCAP channel at its first message, with its publishers' QoS."""

@@ -50,6 +50,38 @@ GRAPH = {
     ifc.POINT: 1,              # recorder
 }
 FOXGLOVE = 'foxglove_node'     # the live view, with --foxglove
+# the controller's per-step topics (volatile): the recorder must have matched their
+# publisher before step 0, or the bag lacks step 0's command and signals
+RECORDED_FROM_STEP_0 = (ifc.COMMANDS, ifc.SIGNALS)
+
+
+def unmatched_topics(matched_file: Path, topics) -> list:
+    """
+    Return which of ``topics`` the recorder's ``--matched-file`` shows no publisher on.
+
+    Parameters
+    ----------
+    matched_file : pathlib.Path
+        ``recorder_node --matched-file`` ('TOPIC N' lines); absent = nothing matched.
+    topics : iterable of str
+        The topics that need a matched publisher.
+
+    Returns
+    -------
+    list of str
+        The topics without one, in the order given.
+
+    """
+    try:
+        lines = Path(matched_file).read_text(encoding='utf-8').splitlines()
+    except OSError:
+        lines = []
+    counts = {}
+    for line in lines:
+        topic, _, n = line.rpartition(' ')
+        if n.isdigit():
+            counts[topic] = int(n)
+    return [t for t in topics if counts.get(t, 0) < 1]
 
 
 def graph_counts(foxglove: bool = False) -> dict:
@@ -263,6 +295,7 @@ class Suite:
                  dt: float = ifc.DEFAULT_DT, startup_timeout: float = TRANSITION_TIMEOUT):
         self.out = Path(out)
         self.logs = self.out / 'logs'
+        self.matched_file = self.logs / 'recorder_matched'   # recorder_node --matched-file
         self.overrides = overrides
         self.duration = duration
         self.env = env
@@ -298,7 +331,8 @@ class Suite:
         ready = self.logs / 'recorder_ready'
         expect = [a for n in MANAGED for a in ('--expect', f'/{n}/transition_event={TRANSITION}')]
         self._spawn('recorder_node', ['-o', str(self.out), '--metadata-file', str(meta_file),
-                                      '--ready-file', str(ready), *expect, *self.rt_recorder], {})
+                                      '--ready-file', str(ready), '--matched-file',
+                                      str(self.matched_file), *expect, *self.rt_recorder], {})
         self._wait_recorder(ready)
         self._spawn('controller_node', self.rt, self.overrides.get('controller_node', {}))
         self._spawn('trajectory_node', list(self.rt_recorder),
@@ -329,6 +363,36 @@ class Suite:
                 raise SuiteError('recorder_node did not subscribe within '
                                  f'{self.startup_timeout:g} s')
             time.sleep(0.02)
+
+    def wait_recorder_matched(self, topics=RECORDED_FROM_STEP_0, poll: float = 0.02):
+        """
+        Wait until the recorder's subscriptions have matched the controller's publishers.
+
+        The plant's start gate sees the recorder's subscriptions in the graph,
+        not whether the controller's publishers have matched them (a bag once
+        lacked the signals of step 0): before the plant is activated, the
+        recorder's ``--matched-file`` must list a publisher on each of
+        ``topics`` (volatile, per step, published by the controller only).
+
+        Raises
+        ------
+        SuiteError
+            After ``startup_timeout``, naming the topics still unmatched.
+
+        """
+        end = time.monotonic() + self.startup_timeout
+        while True:
+            missing = unmatched_topics(self.matched_file, topics)
+            if not missing:
+                return
+            rc = self.procs['recorder_node'].poll() if 'recorder_node' in self.procs else None
+            if rc is not None:
+                raise SuiteError(f'recorder_node exited early with code {rc}')
+            if time.monotonic() > end:
+                raise SuiteError(f"recorder_node's subscriptions on {', '.join(missing)} have "
+                                 f'matched no publisher within {self.startup_timeout:g} s '
+                                 '(is controller_node configured?)')
+            time.sleep(poll)
 
     def wait_spec(self) -> dict:
         """Return the plant's ``--wait-for`` counts (:func:`graph_counts`)."""
@@ -369,6 +433,8 @@ class Suite:
             for node in MANAGED:
                 self._transition(node, 'configure')
             for node in (n for n in ACTIVATE if n in MANAGED):
+                if node == 'plant_node':
+                    self.wait_recorder_matched()
                 self._transition(node, 'activate')
                 self.active.append(node)
         except LifecycleError as exc:
