@@ -143,3 +143,19 @@ def test_a_zero_command_asks_for_no_torque():
     assert precompensate(0.0, 60.5, 55.7) == 0.0
     assert precompensate(-0.0, 60.5, 55.7) == 0.0
     assert precompensate(0.0, 60.0, 50.0, smoothing=1.0) == pytest.approx(5.0)
+
+
+def test_a_case_scales_per_joint_from_a_list_a_tuple_or_an_array_and_one_number_for_all():
+    """Before, only a list was per joint: a tuple or a numpy array (a study's) was not."""
+    import numpy as np
+
+    from rfnn_control.core import params as P
+    from rfnn_control.core.plant import apply_case
+
+    plant = P.load_config()['plant_node']
+    for factor in ([1.5, 1.0], (1.5, 1.0), np.array([1.5, 1.0])):
+        out = apply_case(plant, {'scale': {'deadzone_plus': factor}})
+        assert out['deadzone_plus'] == [1.5 * plant['deadzone_plus'][0],
+                                        plant['deadzone_plus'][1]]
+    assert apply_case(plant, {'scale': {'sigma0': np.float64(2.0)}})['sigma0'] == [
+        2.0 * s for s in plant['sigma0']]

@@ -59,6 +59,24 @@ def test_open_and_closed_ranges_are_written_as_they_are_checked():
     assert P.SCHEMAS['plant_node']['substeps'].range_text() == '[1, 1000]'
 
 
+def test_numpy_scalars_validate_as_the_python_values_they_hold():
+    """A study's draws and SimResult's arrays give numpy scalars: np.True_ is no bool."""
+    np = pytest.importorskip('numpy')
+    base = P.load_config()
+    plant = P.validate('plant_node', {**base['plant_node'], 'lockstep': np.True_,
+                                      'command_delay_steps': np.int64(2),
+                                      'dt': np.float32(0.001)})
+    assert plant['lockstep'] is True and plant['command_delay_steps'] == 2
+    assert type(plant['command_delay_steps']) is int and type(plant['dt']) is float
+    ctrl = P.validate('controller_node', {**base['controller_node'], 'seed': np.uint16(7),
+                                          'Lambda1': np.array([400.0, 300.0])})
+    assert ctrl['seed'] == 7 and ctrl['Lambda1'] == [400.0, 300.0]
+    for bad in ({'dt': np.True_}, {'command_delay_steps': np.float64(2.0)},
+                {'lockstep': np.int64(1)}):
+        with pytest.raises(P.ParameterError, match=next(iter(bad))):
+            P.validate('plant_node', {**base['plant_node'], **bad})
+
+
 # -- rules between parameters --------------------------------------------------------
 @pytest.mark.parametrize('safe', ([0.0, 60.0], [-60.0, 0.0]))
 def test_safe_command_beyond_effort_limit_names_both_parameters(safe):

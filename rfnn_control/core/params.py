@@ -28,11 +28,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 import math
+import numbers
 import os
 from pathlib import Path
 import sys
 from typing import Callable
 
+import numpy as np
 import yaml
 
 NODES = ('plant_node', 'controller_node', 'trajectory_node')
@@ -636,9 +638,9 @@ def check(node: str, name: str, value):
             raise bad('not an allowed choice')
         return value
     if spec.kind == 'bool':
-        if not isinstance(value, bool):
+        if not _is_bool(value):
             raise bad('not a boolean')
-        return value
+        return bool(value)
     if spec.kind == 'strs':
         if isinstance(value, (str, bytes)) or not hasattr(value, '__len__') or not all(
                 isinstance(v, str) and v for v in value):
@@ -655,15 +657,21 @@ def check(node: str, name: str, value):
             raise bad(f'length {len(value)}, expected {spec.length}')
         return [_check_number(v, spec, bad) for v in value]
     if spec.kind == 'int':
-        if isinstance(value, bool) or not isinstance(value, int):
+        if _is_bool(value) or not isinstance(value, numbers.Integral):
             raise bad('not an integer')
         _check_number(value, spec, bad)
         return int(value)
     return _check_number(value, spec, bad)
 
 
+def _is_bool(v) -> bool:
+    # numpy's np.True_ is no bool (nor an int); a study's or a test's arrays give them
+    return isinstance(v, (bool, np.bool_))
+
+
 def _check_number(v, spec, bad):
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
+    # numbers.Real: numpy's float32, int64 ... too (a draw of a study), never a boolean
+    if _is_bool(v) or not isinstance(v, numbers.Real):
         raise bad('not a number')
     v = float(v)
     if not math.isfinite(v):

@@ -122,7 +122,8 @@ def apply_case(params: dict, case: dict) -> dict:
     for name, factor in (case.get('scale') or {}).items():
         if name not in out:
             raise ValueError(f"case scale names unknown plant parameter '{name}'")
-        factors = factor if isinstance(factor, list) else [factor] * len(out[name])
+        # per joint as a list, a tuple or an array; one number scales every joint
+        factors = list(factor) if np.ndim(factor) else [factor] * len(out[name])
         out[name] = [v * f for v, f in zip(out[name], factors)]
     out['a'] = [min(a, 1.0) for a in out['a']]   # α is a fraction by definition
     return out
