@@ -128,7 +128,9 @@ SUITE_TOPICS = (
 # every topic a recording of the free task carries: name -> type
 TOPICS = {t.name: t.msg_type for t in SUITE_TOPICS}
 OPTIONAL_TOPICS = {PARAMETER_EVENTS: 'rcl_interfaces/msg/ParameterEvent',
-                   FREE_COORDINATE: 'sensor_msgs/msg/JointState'}
+                   FREE_COORDINATE: 'sensor_msgs/msg/JointState',
+                   # the controller's faults and counters (and the plant's status)
+                   ROS_DIAGNOSTICS: 'diagnostic_msgs/msg/DiagnosticArray'}
 QOS = {REFERENCE_TIME: LATCHED_QOS, ROS_DIAGNOSTICS: DIAGNOSTICS_QOS,
        CLOCK: PER_STEP_QOS, JOINT_STATES: PER_STEP_QOS, COMMANDS: PER_STEP_QOS,
        SIGNALS: PER_STEP_QOS, TRUE_SIGNALS: PER_STEP_QOS, FREE_COORDINATE: PER_STEP_QOS,
@@ -151,6 +153,9 @@ CONTROLLER_SIGNAL_UNITS = {
 CONTROLLER_SIGNALS = tuple(CONTROLLER_SIGNAL_UNITS)
 # /rfnn_controller/signals of the free task: every signal per joint
 SIGNAL_NAMES = tuple(f'{s}_{i}' for s in CONTROLLER_SIGNALS for i in (1, 2))
+# ... and with time_base clock one more, last: the answered state's reference time (s),
+# its stamp minus the stamp the reference started at (a recording's time base: docs/analysis.md)
+REFERENCE_TIME_SIGNAL = 't_ref'
 
 TRUE_SIGNAL_UNITS = {'z_1': 'rad', 'z_2': 'rad', 'Tf_1': 'N m', 'Tf_2': 'N m',
                      'TL_1': 'N m', 'TL_2': 'N m',

@@ -230,6 +230,15 @@ def node_process(node: str, params_files=(), params=None, extra=(), ros_extra=()
                             stdin=subprocess.DEVNULL, start_new_session=True)
 
 
+def recorder_process(out, ready, priority: int = 0, log=None, env=None):
+    """Start the project's recorder into ``out``; it writes ``ready`` once subscribed."""
+    cmd = [sys.executable, '-m', 'rfnn_control.ros.recorder_node', '-o', str(out),
+           '--ready-file', str(ready), '--realtime-priority', str(priority)]
+    fh = open(log, 'w', encoding='utf-8') if log else subprocess.DEVNULL
+    return subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env or os.environ,
+                            stdin=subprocess.DEVNULL, start_new_session=True)
+
+
 def arm_process(out, log=None, env=None, **options):
     """Start the foreign arm (``run_arm``) with ``--option value`` for each keyword."""
     cmd = [sys.executable, str(Path(__file__).resolve()), '--out', str(out)]

@@ -248,13 +248,14 @@ class Port:
 
     def __init__(self):
         self.commands, self.signal_stamps, self.progress_t = [], [], []
-        self.faults, self.lines = [], []
+        self.faults, self.lines, self.signal_values = [], [], []
 
     def command(self, tau):
         self.commands.append(tau)
 
     def signals(self, stamp, values):
         self.signal_stamps.append(stamp)
+        self.signal_values.append(values)
 
     def progress(self, t_ns):
         self.progress_t.append(t_ns)
@@ -372,6 +373,11 @@ def test_clock_session_starts_the_reference_at_the_first_state_from_the_arm():
     # observer's small terms), against hundreds of Nm from the reference's own start
     assert max(abs(x) for x in port.commands[0]) < 5.0
     assert port.signal_stamps[:2] == [divmod(t0, 10**9), divmod(t0 + MS, 10**9)]
+    # the signals carry each state's reference time last (a recording's time base)
+    assert s.signal_names[-1] == 't_ref' and len(s.signal_names) == len(port.signal_values[0])
+    assert [v[-1] for v in port.signal_values[:3]] == [0.0, 0.001, 0.002]
+    plain, _ = _session()
+    assert plain.signal_names == tuple(plain.ctrl.signal_names)      # stamps: unchanged
     # a stamp off the controller's clock is dropped with the reason, nothing else changes
     assert not _state(s, t0 + 50 * MS, t0 + 50 * MS + 4 * 10**9, q_arm, clock=True)
     assert s.n_rejected == 1 and 'stamp_tolerance' in port.lines[-1][1]

@@ -67,6 +67,29 @@ def test_stamped_topics_at_their_stamp_others_at_the_clock_sent_before():
     assert [t for _, t in c.flush()] == [4 * DT_NS, 4 * DT_NS]
 
 
+def _stamp(ns):
+    return b'\x00\x01\x00\x00' + (ns // 10**9).to_bytes(4, 'little') + \
+        (ns % 10**9).to_bytes(4, 'little')
+
+
+def test_the_reference_is_at_its_stamp_on_the_sim_clock_and_at_the_clock_on_an_arm_s():
+    """time_base clock: the reference time starts at 0, an arm's stamps are wall time."""
+    sim = SimLogClock()
+    assert sim.place(ifc.TRAJECTORY, _clock(500), 1) == []        # waits for the first clock
+    assert sim.flush(before_ns=10) == []                         # ... not for a while only
+    assert sim.place(ifc.CLOCK, _clock(0), 5) == [(_clock(500), 500 * DT_NS), (_clock(0), 0)]
+    assert sim.place(ifc.POINT, _clock(1500), 6) == [(_clock(1500), 1500 * DT_NS)]
+    wall = 1_797_446_450_702_000_000                # joint_state_broadcaster's stamps
+    arm = SimLogClock()
+    assert arm.place(ifc.TRAJECTORY, _clock(0), 1) == []
+    assert arm.place(ifc.JOINT_STATES, _stamp(wall), 5) == [(_clock(0), wall),
+                                                            (_stamp(wall), wall)]
+    assert arm.place(ifc.POINT, _clock(700), 6) == [(_clock(700), wall)]
+    # an export reads in log-time order: before any clock, against its start
+    ordered = SimLogClock(ordered=True, start=wall)
+    assert ordered.place(ifc.TRAJECTORY, _clock(0), 1) == [(_clock(0), wall)]
+
+
 def test_a_command_answering_a_state_before_its_clock_is_at_the_state_stamp():
     """The plant sends state k, then /clock t_k; the answer may be sent in between."""
     c = SimLogClock()

@@ -43,25 +43,36 @@ RT_PRIORITY = 70
 
 
 @pytest.fixture()
-def env():
+def env(ros_domain):
     e = dict(os.environ)
-    # conftest's domain (110..209) + 20: apart from the in-process tests' nodes
-    e['ROS_DOMAIN_ID'] = str(int(os.environ.get('ROS_DOMAIN_ID', '110')) + 20)
+    # a domain of the test's own from the machine-wide pool (before: the process's + 20,
+    # beyond Fast DDS's 232 when the pool gave the process 213 or more)
+    e['ROS_DOMAIN_ID'] = str(ros_domain)
     e['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     e.pop('ROS_LOCALHOST_ONLY', None)
     return e
 
 
 class Run:
-    """The trajectory node, the controller and the foreign arm of one test."""
+    """The trajectory node, the controller and the foreign arm of one test (and a recorder)."""
 
-    def __init__(self, tmp, env, arm, params=None, ros_extra=()):
+    def __init__(self, tmp, env, arm, params=None, ros_extra=(), record=False):
         self.tmp, self.procs = tmp, {}
+        wait = []
+        if record:
+            # the recorder first, its subscriptions up before any node declares a parameter
+            self.bag = tmp / 'bag'
+            self.procs['recorder_node'] = R.recorder_process(
+                self.bag, tmp / 'recorder_ready', RT_PRIORITY - 1, tmp / 'recorder.log', env)
+            R.wait_until(lambda: (tmp / 'recorder_ready').exists(), 120,
+                         'the recorder to subscribe', list(self.procs.items()))
+            wait = ['--recorder-wait', '60']
         self.procs['trajectory_node'] = R.node_process(
-            'trajectory_node', FILES, log=tmp / 'trajectory.log', env=env, ros_extra=ros_extra)
+            'trajectory_node', FILES, extra=wait, log=tmp / 'trajectory.log', env=env,
+            ros_extra=ros_extra)
         self.procs['controller_node'] = R.node_process(
             'controller_node', FILES, {'command_joints': ['joint2', 'joint1'], **(params or {})},
-            extra=['--autostart', '--realtime-priority', str(RT_PRIORITY)],
+            extra=['--autostart', '--realtime-priority', str(RT_PRIORITY), *wait],
             log=tmp / 'controller.log', env=env, ros_extra=ros_extra)
         arm = {'command_joints': 'joint2,joint1', 'realtime_priority': RT_PRIORITY, **arm}
         self.procs['arm'] = R.arm_process(tmp / 'arm.npz', log=tmp / 'arm.log', env=env, **arm)
@@ -72,7 +83,10 @@ class Run:
             R.wait_until(lambda: self.procs['arm'].poll() is not None, timeout, 'the arm to end',
                          [('controller_node', self.procs['controller_node'])])
             assert self.procs['arm'].returncode == 0, self.log('arm')
-            self.codes = {n: R.stop(p) for n, p in self.procs.items()}
+            # the recorder last: it gets every message the nodes send as they stop
+            self.codes = {n: R.stop(p) for n, p in self.procs.items() if n != 'recorder_node'}
+            if 'recorder_node' in self.procs:
+                self.codes['recorder_node'] = R.stop(self.procs['recorder_node'], 60)
         finally:
             for p in self.procs.values():
                 R.stop(p, 5)
@@ -130,10 +144,13 @@ def test_tracks_the_circle_on_a_foreign_ros2_control_arm_and_stops_safely(tmp_pa
     Wall stamps, a gripper joint, another order, best effort, the last command held.
 
     Then the arm stops sending states (the broadcaster died): the controller sends
-    the safe command and goes inactive (stale state).
+    the safe command and goes inactive (stale state). The run is recorded, and
+    ``rfnn analyze`` finds in the bag what the arm itself recorded
+    (:func:`_analysis_agrees_with_the_arm`).
     """
     run = Run(tmp_path, env, {'rate': 1000, 'names': 'gripper_joint,joint2,joint1',
-                              'best_effort': True, 'stop_after': 7.0, 'duration': 8.0})
+                              'best_effort': True, 'stop_after': 7.0, 'duration': 8.0},
+              record=True)
     rows, cmds, first = run.finish()
     assert len(cmds) > 2000, run.log('controller')
     # torques inside the limits, the first small and no step (the approach, the rate limit)
@@ -148,6 +165,52 @@ def test_tracks_the_circle_on_a_foreign_ros2_control_arm_and_stops_safely(tmp_pa
     assert run.codes['controller_node'] == 0 and run.codes['trajectory_node'] == 0
     print(f'tracking RMS after {APPROACH + 0.5:g} s: {err[0]:.2e}, {err[1]:.2e} rad; '
           f'{len(rows) / (rows[-1, 1] - rows[0, 1]):.0f} states/s, {len(tau)} commands')
+    assert run.codes['recorder_node'] == 0, run.log('recorder')
+    _analysis_agrees_with_the_arm(run, rows, cmds, err, tmp_path / 'analysis')
+
+
+def _analysis_agrees_with_the_arm(run, rows, cmds, err, out):
+    """
+    Check what ``rfnn analyze`` finds in the bag of a clock-mode run against the arm's record.
+
+    The bag has wall-clock stamps, the joints among a gripper's in another
+    order, the commands in the effort controller's order (joint2, joint1) and
+    a period that is the arm's, not dt: the time base is the controller's
+    reference time (docs/analysis.md, "Recordings of an arm on its own clock").
+    """
+    from rfnn_control.analysis.report import analyze_recording
+    from rfnn_control.bag.reader import read_bag
+
+    rec = read_bag(run.bag)
+    m = analyze_recording(rec, out, transient=APPROACH + 0.5)
+    clock = m['timing']['clock']
+    assert clock['reference_time_from'] == 't_ref' and clock['restarts'] == 0, clock
+    # the tracking error the arm's own record gives (its true q, the reference fitted
+    # to its stamps), within 10 %: the bag's states over the same span
+    got = [m['tracking'][f'joint{j}']['rms_after_transient'] for j in (1, 2)]
+    assert np.allclose(got, err, rtol=0.1), (got, err)
+    # ... and on every answered state after the approach, exactly the controller's own y1
+    d, t = rec.data, rec.data['t']
+    after = (t >= APPROACH) & np.isfinite(d['y1_1']) & np.isfinite(d['q_1'])
+    same = d['qref_1'][after] - d['q_1'][after] == d['y1_1'][after]
+    assert after.sum() > 4000 and same.mean() > 0.99, (after.sum(), same.mean())
+    # the commands in joint order, inside the limits; the bag has (nearly) all the arm got
+    peak = [m['effort']['commanded'][f'joint{j}']['peak'] for j in (1, 2)]
+    assert peak[0] <= LIMITS[0] and peak[1] <= LIMITS[1] and peak[0] > 50.0, peak
+    n_cmd = m['timing']['commands']['count']
+    assert 0.95 * len(cmds) <= n_cmd <= len(cmds), (n_cmd, len(cmds))
+    # the arm's timing: ~1 ms, the controller answering nearly every state
+    period = clock['state_period']
+    assert 0.9 < period['median_ms'] < 1.1 and clock['answered']['share'] > 0.9, clock
+    assert clock['turnaround_us']['median'] > 0
+    # the fault, as the controller's /diagnostics said it
+    faults = m['timing']['controller']['faults']
+    assert [f['kind'] for f in faults] == ['stale_state'], faults
+    assert 6.0 < faults[0]['t_s'] < 9.0, faults
+    print(f"analysis: RMS {got[0]:.2e}, {got[1]:.2e} rad; period {period['median_ms']:.4f} ms "
+          f"(jitter {period['jitter_std_us']:.0f} us std), answered "
+          f"{clock['answered']['share']:.3f}, turnaround "
+          f"{clock['turnaround_us']['median']:.0f} us")
 
 
 def test_sim_time_from_37_s_starts_smoothly_off_the_reference_and_survives_a_reset(
@@ -161,7 +224,7 @@ def test_sim_time_from_37_s_starts_smoothly_off_the_reference_and_survives_a_res
     """
     sim = ['-p', 'use_sim_time:=true']
     run = Run(tmp_path, env, {'sim_start': 37.2, 'q_offset': (0.05, 0.0), 'reset_after': 4.0,
-                              'duration': 8.0}, ros_extra=sim)
+                              'duration': 8.0}, ros_extra=sim, record=True)
     rows, cmds, first = run.finish()
     _soft_start_and_limits(cmds)
     ctrl = run.log('controller')
@@ -177,6 +240,15 @@ def test_sim_time_from_37_s_starts_smoothly_off_the_reference_and_survives_a_res
           f'{err[0]:.2e}, {err[1]:.2e} rad')
     assert np.all(err < TRACKING_BOUND), err
     assert run.codes['controller_node'] == 0
+    # the recording: two runs of the reference, each state at its own run's time
+    from rfnn_control.bag.reader import read_bag
+    rec = read_bag(run.bag)
+    assert rec.clock['restarts'] == 1 and rec.clock['resets_of_the_stamps'] == 1, rec.clock
+    d = rec.data
+    steady = (d['t_ref'] >= APPROACH) & np.isfinite(d['q_1'])
+    same = d['qref_1'][steady] - d['q_1'][steady] == d['y1_1'][steady]
+    assert steady.sum() > 4000 and same.mean() > 0.99, (steady.sum(), same.mean())
+    assert np.all(np.diff(d['t']) > 0)             # one axis through the reset
 
 
 @pytest.mark.parametrize('order', [('plant_node', 'trajectory_node', 'controller_node'),

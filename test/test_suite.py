@@ -82,6 +82,41 @@ def test_rfnn_sim_end_to_end(tmp_path, ros_domain):
     assert np.array_equal(qd[:, 0], ref['qd_1']) and np.array_equal(qd[:, 1], ref['qd_2'])
 
 
+def test_rfnn_sim_runs_the_ros2_control_config_on_the_project_plant(tmp_path, ros_domain):
+    """
+    config/ros2_control.yaml (time_base clock, limits, the approach) on the project's plant.
+
+    Before, the controller took the plant's sim time 0 for a clock not yet started,
+    ignored state 0, and the lockstep plant waited for its command until it gave up.
+    Now a state stamped near 0 starts the clock; the run is the in-process
+    simulation of the same config (to rounding: the clock base computes t from
+    integer nanoseconds), and its bag is read on the controller's reference time.
+    """
+    from rfnn_control.bag.reader import read_bag
+    from rfnn_control.core import params as P
+
+    out, files = tmp_path / 'run', [ROOT / 'config' / 'paper.yaml',
+                                    ROOT / 'config' / 'ros2_control.yaml']
+    proc = subprocess.run(
+        [str(BIN / 'rfnn'), 'sim', '--params-file', str(files[1]), '--duration', '1.5',
+         '--out', str(out), '--quiet', '--domain-id', str(ros_domain)],
+        capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rec = read_bag(out)
+    assert rec.clock['reference_time_from'] == 't_ref' and rec.clock['runs'][0]['t0_ns'] == 0
+    ref = simulate('I', 'RFNN_WDFO', 1.5, config=P.load_config(files))
+    d = rec.data
+    assert len(rec.k) == len(ref.t) == 1501
+    for name in ('q_1', 'q_2', 'qd_1', 'qd_2'):
+        assert np.max(np.abs(d[name] - ref[name])) < 1e-9, name
+    assert np.max(np.abs(d['tau_d_1'] - ref['tau_d_1'])) < 1e-6
+    # every command found its step, the limited ones too; after the approach the error
+    # the bag gives is the controller's own y1
+    assert np.isfinite(d['cmd_1']).all() and rec.clock['commands_limited'] > 0
+    after = d['t'] >= 1.0
+    assert np.array_equal(d['qref_1'][after] - d['q_1'][after], d['y1_1'][after])
+
+
 def _copy_source(dst: Path):
     dst.mkdir(parents=True)
     for name in ('setup.py', 'setup.cfg', 'package.xml'):
@@ -280,6 +315,10 @@ def test_recorder_runs_just_below_the_loop_priority(tmp_path, prio, expected):
     suite = Suite(tmp_path / 'run', {}, 1.0, dict(os.environ), realtime_priority=prio)
     assert suite.rt_recorder == expected
     assert suite.rt == (['--realtime-priority', str(prio)] if prio else [])
+    # the trajectory node below the recorder: at its priority its 500-point bursts made it
+    # lose steps; on the normal scheduler the node starved (docs/reliability.md)
+    assert suite.rt_trajectory == (['--realtime-priority', str(max(prio - 2, 1))]
+                                   if prio else [])
 
 
 def test_recorder_takes_a_best_effort_publisher_of_a_contract_topic_and_lists_matches(

@@ -17,6 +17,7 @@ import re
 import numpy as np
 
 from . import figures
+from .arm_timing import controller_diagnostics
 from ..bag.reader import COMMANDS, JOINT_STATES, REF_POINT, SIGNALS, TRUE_SIGNALS
 
 DEFAULT_TRANSIENT = 0.5    # s
@@ -721,7 +722,12 @@ def timing_metrics(rec) -> dict:
                         'last_step': int(k.max()),
                         'missing_steps': int(k.max() - k.min() + 1 - len(np.unique(k)))}
     out['plant_diagnostics'] = diagnostics_summary(rec.diagnostics)
+    out['controller'] = controller_diagnostics(rec)
     out['outages'] = outages(rec)
+    if rec.clock is not None:
+        out['clock'] = rec.clock
+        if 'joint_states' in out:     # the arm's stamps are on no grid
+            out['joint_states']['stamps_off_grid'] = 'not applicable (time_base clock)'
     return out
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from .arm_timing import clock_findings
 from .metrics import CHATTER_HZ, PAPER_TABLE3, STILL
 from .page import Column, Finding, Page, Table
 
@@ -26,6 +27,7 @@ DOC_RTF = 'analysis.md#real-time-factor'
 DOC_CONDITIONS = 'model.md#conditions-rfnn_controlcoreconditionspy-plant-side-parameters'
 DOC_OUTAGES = 'reliability.md'
 DOC_TABLE3 = 'analysis.md#reproducing-table-3-and-figs-810-from-bags'
+DOC_CLOCK = 'analysis.md#recordings-of-an-arm-on-its-own-clock'
 BURST = 4.0       # a peak after the transient this many times its RMS is a burst worth a line
 
 
@@ -138,9 +140,16 @@ def analyze_findings(m: dict) -> list:
     """
     out = []
     for fn in (_find_tracking, _find_paper, _find_bursts, _find_estimates, _find_torque,
-               _find_conditions, _find_timing, _find_check):
+               _find_conditions, _find_timing, _find_clock, _find_check):
         out += fn(m)
     return out
+
+
+def _find_clock(m):
+    """Say a clock-mode recording's time base, the arm's timing, the controller's faults."""
+    tm = m['timing']
+    texts = clock_findings(tm.get('clock'), tm.get('controller'))
+    return [Finding(text, DOC_CLOCK) for text in texts]
 
 
 def _find_tracking(m):

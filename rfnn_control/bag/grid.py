@@ -16,8 +16,8 @@ from array import array
 import numpy as np
 
 from ..interfaces import (CLOCK, COMMANDS, DIAGNOSTICS, JOINT_NAMES, JOINT_STATES,
-                          PARAMETER_EVENTS, plane_xy, SIGNALS, stamp_ns, step_ns, steps_of_ns,
-                          TRUE_SIGNALS)
+                          PARAMETER_EVENTS, plane_xy, ROS_DIAGNOSTICS, SIGNALS, stamp_ns, step_ns,
+                          steps_of_ns, TRUE_SIGNALS)
 from ..interfaces import POINT as REF_POINT, TRAJECTORY as REF_TRAJECTORY
 
 # a per-step topic silent this long (wall time) has a gap: a node was
@@ -162,6 +162,7 @@ class Columns:
         self.commands = {'log': array('q'), 'wall': array('q'), 'c1': array('d'),
                          'c2': array('d'), 'n': array('q')}
         self.diagnostics = []          # [(log time ns, {status name: {key: value}})]
+        self.ros_diagnostics = []      # /diagnostics: [(log, wall ns, {status: {key: value}})]
         self.parameter_events = []     # [(log time ns, message)]: a few per run
         self.decoded = {}              # contract topic -> messages decoded
         self.first_wall = None         # the earliest wall time of a decoded message
@@ -196,6 +197,8 @@ class Columns:
             self.commands['c2'].append(float(d[1]) if len(d) >= 2 else np.nan)
         elif key == DIAGNOSTICS:
             self.diagnostics.append((log, _diagnostic(msg)))
+        elif key == ROS_DIAGNOSTICS:
+            self.ros_diagnostics.append((log, wall, _diagnostic(msg)))
         elif key == PARAMETER_EVENTS:
             self.parameter_events.append((log, msg))
 
@@ -215,7 +218,7 @@ def _np(a, dtype):
     return np.frombuffer(a, dtype=dtype) if len(a) else np.zeros(0, dtype)
 
 
-def assemble(cols: Columns, dt: float, notes: list):
+def assemble(cols: Columns, dt: float, notes: list, joints=JOINT_NAMES, by_order=False):
     """
     Put a bag's columns on the step grid.
 
@@ -227,6 +230,12 @@ def assemble(cols: Columns, dt: float, notes: list):
         The step (s) the stamps are on.
     notes : list
         What is odd about the bag is appended here.
+    joints : sequence of str, optional
+        The names of q1, q2 in /joint_states (the recorded ``joints``).
+    by_order : bool, optional
+        Match the commands to the signals by publish order
+        (:func:`match_by_publish_order`: a clock-mode recording, whose output
+        limits change commands), not by τd.
 
     Returns
     -------
@@ -245,14 +254,14 @@ def assemble(cols: Columns, dt: float, notes: list):
     n = len(k)
     data = {'t': k * dt}
     if len(js['k']):
-        _put_states(js, data, kmin, n, notes)
+        _put_states(js, data, kmin, n, notes, tuple(joints))
     _put_trajectory(traj, data, kmin, n)
     for name, col in (('xref', 'x'), ('yref', 'y')):
         _put(data, name, pts['k'], pts[col], kmin, n)
     for source in (sig, tru):
         _put_named(source, data, kmin, n)
     cmd = _by_arrival(cols.commands)
-    ks_cmd = _put_commands(cmd, js, sig, data, kmin, n, notes)
+    ks_cmd = _put_commands(cmd, js, sig, data, kmin, n, notes, by_order)
 
     timing = {}
     for key, s in ((JOINT_STATES, js), (SIGNALS, sig), (TRUE_SIGNALS, tru), (REF_POINT, pts)):
@@ -314,13 +323,13 @@ def _put(data, name, ks, vals, kmin, n):
         assign(data[name], i[inside], np.asarray(vals)[inside])
 
 
-def _put_states(js, data, kmin, n, notes):
+def _put_states(js, data, kmin, n, notes, joints=JOINT_NAMES):
     jn = list(js['names'][js['name_id'][0]])
-    if all(j in jn for j in JOINT_NAMES):
-        order = [jn.index(j) for j in JOINT_NAMES]
+    if all(j in jn for j in joints):
+        order = [jn.index(j) for j in joints]
     else:
         order = [0, 1]
-        notes.append(f'{JOINT_STATES} joint names are {jn}, not {list(JOINT_NAMES)}: '
+        notes.append(f'{JOINT_STATES} joint names are {jn}, not {list(joints)}: '
                      'taking them in order')
     for name in ('q_1', 'q_2', 'qd_1', 'qd_2', 'tau_1', 'tau_2'):
         data[name] = np.full(n, np.nan)
@@ -387,13 +396,13 @@ def _named_value(s, name):
     return out
 
 
-def _put_commands(cmd, js, sig, data, kmin, n, notes):
+def _put_commands(cmd, js, sig, data, kmin, n, notes, by_order=False):
     """Put the commands at the steps they answer; return those steps (-1: none), or None."""
     count = len(cmd['log'])
     if not count:
         return None
     data['cmd_1'], data['cmd_2'] = np.full(n, np.nan), np.full(n, np.nan)
-    ks, matched, how = match_commands(cmd, js, sig, kmin)
+    ks, matched, how = match_commands(cmd, js, sig, kmin, by_order)
     data['_cmd_matching'] = how
     unmatched = int(np.sum(~matched))
     if unmatched:
@@ -408,23 +417,34 @@ def _put_commands(cmd, js, sig, data, kmin, n, notes):
         both = np.isfinite(data['cmd_1']) & np.isfinite(data['tau_d_1'])
         differ = (data['cmd_1'] != data['tau_d_1']) | (data['cmd_2'] != data['tau_d_2'])
         mism = int(np.sum(both & differ))
-        if mism:
+        data['_cmd_limited'] = mism
+        if mism and by_order:
+            notes.append(f"{COMMANDS}: {mism} command(s) differ from the law's tau_d at their "
+                         'step: the output limits (effort_limits, effort_rate_limits) '
+                         'changed them')
+        elif mism:
             notes.append(f"{COMMANDS}: {mism} command(s) differ from the controller's own "
                          'tau_d signal at the matched step')
     return np.where(matched, ks, -1)
 
 
-def match_commands(cmd, js, sig, kmin):
+def match_commands(cmd, js, sig, kmin, by_order=False):
     """
     Return the step k each command answers, whether it answers one, and how that was decided.
 
     With the controller's signals (stamped, holding the τd it sent) each
     command is matched to the next signal with the same τd, exactly, in any
-    mode. Without them, the i-th command answers the i-th state (lockstep:
-    exactly one command per state, in order; a truncated bag just lacks the
-    last ones); with more commands than states, by arrival time.
+    mode; ``by_order``, to the signal published next
+    (:func:`match_by_publish_order`). Without them, the i-th command answers
+    the i-th state (lockstep: exactly one command per state, in order; a
+    truncated bag just lacks the last ones); with more commands than states,
+    by arrival time.
     """
     count = len(cmd['log'])
+    if by_order and len(sig['k']):
+        order = np.argsort(sig['wall'], kind='stable')
+        return (*match_by_publish_order(cmd, sig['wall'][order], sig['k'][order]),
+                'by publish order: each answers the signals published next')
     if len(sig['k']):
         found = _match_by_tau_d(cmd, sig)
         if found is not None and np.sum(found[1]) >= 0.9 * count:
@@ -441,6 +461,42 @@ def match_commands(cmd, js, sig, kmin):
                 'by arrival time (more commands than states)')
     return (np.arange(kmin, kmin + count, dtype=np.int64), every,
             'in order from the first step (no /joint_states)')
+
+
+def match_by_publish_order(cmd, sig_wall, sig_k):
+    """
+    Return (steps, matched) of the commands: each answers the signal published next.
+
+    Parameters
+    ----------
+    cmd : dict
+        The commands' columns (``wall`` = publish times, in arrival order).
+    sig_wall, sig_k : numpy.ndarray
+        The signals' publish times and steps, in publish order.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        The step of each command and whether it answers one: the controller
+        publishes a command, then the signals of the same state, so a
+        command answers the first signal published after it, unless another
+        command comes first (a command without signals: the safe command).
+
+    """
+    order = np.argsort(cmd['wall'], kind='stable')   # log times may go back (a reset)
+    wall = cmd['wall'][order]
+    out = np.zeros(len(wall), dtype=np.int64)
+    matched = np.zeros(len(wall), dtype=bool)
+    if not len(sig_wall):
+        return out, matched
+    nxt = np.searchsorted(sig_wall, wall, side='left')
+    after = np.append(wall[1:], np.iinfo(np.int64).max)
+    ok = nxt < len(sig_wall)
+    ok[ok] &= sig_wall[nxt[ok]] <= after[ok]
+    ks, got = np.zeros_like(out), np.zeros_like(matched)
+    ks[ok], got[ok] = sig_k[nxt[ok]], True
+    out[order], matched[order] = ks, got
+    return out, matched
 
 
 def _match_by_tau_d(cmd, sig):

@@ -34,7 +34,7 @@ import struct
 import numpy as np
 import yaml
 
-from . import cdr, grid
+from . import cdr, clock_time, grid
 
 # the topic contract lives in rfnn_control.interfaces
 from ..interfaces import (CLOCK, COMMANDS, DEFAULT_DT, DIAGNOSTICS, JOINT_NAMES,  # noqa: E402,F401
@@ -512,6 +512,10 @@ class Recording:
     parameters: dict                # {node: {param: value}} from /parameter_events
     remap: dict = field(default_factory=dict)   # contract topic -> topic read in the bag
     gaps: list = field(default_factory=list)    # [(topic, kind, t1, t2, text)]: see grid.find_gaps
+    # /diagnostics: [(log_time_ns, wall_ns, {status name: {key: value}})] (the controller's)
+    ros_diagnostics: list = field(default_factory=list)
+    # time_base clock: how the time axis was made (clock_time.ClockTime.summary), else None
+    clock: dict | None = None
 
     @property
     def t(self):
@@ -675,12 +679,30 @@ def _read(raw: RawBag, path, remap, progress=None) -> Recording:
     meta = _parse_metadata(raw.custom, notes)
     parameters = _parse_parameter_events(sorted(cols.parameter_events, key=lambda e: e[0]))
     dt = _dt_from(meta, parameters)
-    data, k, timing, diags = grid.assemble(cols, dt, notes)
-    gaps = grid.find_gaps(cols, dt, names)
+    joints = clock_time.recorded(meta, parameters, 'controller_node', 'joints') or JOINT_NAMES
+    _order_commands(cols, meta, parameters, notes)
+    clock = clock_time.build(cols, meta, parameters, dt, notes)
+    step = dt if clock is None else clock.step_ns * 1e-9
+    data, k, timing, diags = grid.assemble(cols, step, notes, joints, by_order=clock is not None)
+    if clock is not None:
+        clock.fill_reference(data, k, cols.trajectory, cols.point, notes)
+    gaps = grid.find_gaps(cols, step, names)
     notes.extend(g[4] for g in gaps)
     return Recording(str(path), raw.status, raw.reader, notes, dict(raw.topic_types), counts,
-                     missing, meta, dt, k, data, timing, diags, parameters,
-                     {a: b for a, b in names.items() if a != b}, gaps)
+                     missing, meta, step, k, data, timing, diags, parameters,
+                     {a: b for a, b in names.items() if a != b}, gaps,
+                     sorted(cols.ros_diagnostics, key=lambda d: d[1]),
+                     None if clock is None else clock.describe(data, timing))
+
+
+def _order_commands(cols, meta, parameters, notes) -> None:
+    """Put the commands' two values in ``joints`` order (they come in ``command_joints``')."""
+    order = clock_time.command_order(meta, parameters, notes)
+    if order is not None:
+        joints, cmd = order
+        c = cols.commands
+        if cmd.index(joints[0]) == 1:
+            c['c1'], c['c2'] = c['c2'], c['c1']
 
 
 def _parse_metadata(custom: dict, notes: list) -> dict:

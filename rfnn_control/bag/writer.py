@@ -255,6 +255,10 @@ def _write_metadata(directory, info: dict):
 
 
 # -- the log time: the simulation clock -------------------------------------------
+REFERENCE_STAMPED = (TRAJECTORY, POINT)   # stamped in the controller's reference time
+_REF = object()          # marks a pending reference message (SimLogClock._place_reference)
+
+
 class SimLogClock:
     """
     Log times on the simulation clock, as ``ros2 bag record --use-sim-time`` gives them.
@@ -275,6 +279,15 @@ class SimLogClock:
     waited half a second). "When" below is that time of sending: any clock,
     the same for every message.
 
+    The reference (``REFERENCE_STAMPED``: the trajectory chunks and points)
+    is stamped in the controller's reference time, which is the sim time
+    with ``time_base: stamps`` but starts at 0 at the controller's first
+    state with ``time_base: clock`` (an arm stamping with wall-clock time:
+    logged at its stamps, a recording spanned 57 years). A reference message
+    is logged at its stamp when that is within ``REFERENCE_LEAD_NS`` of the
+    clock when it was sent (of ``start`` before any clock when ``ordered``;
+    else it waits for the first clock), otherwise at that clock.
+
     Parameters
     ----------
     clock : tuple of str
@@ -292,6 +305,8 @@ class SimLogClock:
     """
 
     HISTORY = 4096          # clocks kept for messages that are placed late
+    # the trajectory node is a few chunks ahead of its clock (a 500-point chunk: 0.5 s)
+    REFERENCE_LEAD_NS = 60 * 1_000_000_000
 
     def __init__(self, clock: tuple = (CLOCK, JOINT_STATES), stamped=SIM_STAMPED,
                  ordered: bool = False, start: int = 0):
@@ -326,6 +341,8 @@ class SimLogClock:
 
         """
         item = data if item is None else item
+        if topic in REFERENCE_STAMPED:
+            return self._place_reference(data, recv_ns, item)
         if topic in self.stamped:
             try:
                 t = cdr_stamp_ns(data)
@@ -339,6 +356,20 @@ class SimLogClock:
             return [(item, self._at(recv_ns))]
         self.pending.append((recv_ns, item))
         return []
+
+    def _place_reference(self, data: bytes, recv_ns: int, item) -> list:
+        """Place a reference message: at its stamp when near the clock, else at the clock."""
+        try:
+            t = cdr_stamp_ns(data)
+        except (struct.error, IndexError):
+            t = -1
+        if not self._recv and not self.ordered:
+            self.pending.append((recv_ns, (_REF, (item, t))))   # judged at the first clock
+            return []
+        return [(item, self._reference_time(t, self._at(recv_ns)))]
+
+    def _reference_time(self, t: int, clock: int) -> int:
+        return t if t >= 0 and abs(t - clock) <= self.REFERENCE_LEAD_NS else clock
 
     def _tick(self, recv_ns: int, value: int) -> list:
         if self._recv and recv_ns < self._recv[-1]:     # taken out of order: keep them sorted
@@ -359,8 +390,17 @@ class SimLogClock:
             return []
         out, keep = [], deque()
         for r, item in self.pending:     # a handful: those of the last batch
-            if before_ns is None or r < before_ns:
-                out.append((item, self._at(r)))
+            ref = isinstance(item, tuple) and len(item) == 2 and item[0] is _REF
+            if ref and before_ns is not None and not self._recv:
+                keep.append((r, item))       # a reference waits for the first clock
+            elif before_ns is None or r < before_ns:
+                if ref:
+                    # sent before the first clock: judged against the first clock
+                    first = self._recv and r < self._recv[0] and not self._pruned
+                    clock = self._value[0] if first else self._at(r)
+                    out.append((item[1][0], self._reference_time(item[1][1], clock)))
+                else:
+                    out.append((item, self._at(r)))
             else:
                 keep.append((r, item))
         self.pending = keep

@@ -175,7 +175,7 @@ class ControllerNode(LifecycleNode):
         cmd = Float64MultiArray()
         cmd.data = darray(2)
         sig = JointState()
-        sig.name = list(session.ctrl.signal_names)
+        sig.name = list(session.signal_names)
         sig.position = darray(len(sig.name))
         # published as patched CDR bytes (serialization.CdrTemplate)
         self._cmd_cdr = CdrTemplate(cmd, ('data',), None)

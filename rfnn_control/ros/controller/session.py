@@ -39,6 +39,7 @@ from ...core.command_path import LearningGate
 from ...core.joints import JointError, JointSelector
 from ...core.shaping import Shaping
 from ...core.supervision import Supervisor
+from ...interfaces import REFERENCE_TIME_SIGNAL
 
 PROGRESS_EVERY_NS = 10_000_000   # clock: the reference time goes out every 10 ms of it
 WALL_CLOCK_NS = 10**17           # a stamp after 1973: wall-clock time, not k dt from 0
@@ -99,6 +100,12 @@ class ControllerSession:
         self.last_stamp = None    # clock: the newest accepted stamp (ns)
         self.waiting_since = None  # the controller clock since a state waits for a reference
         self._progress = None
+
+    @property
+    def signal_names(self) -> tuple:
+        """Return the names of the signals published per answer (``signals``' values)."""
+        extra = (REFERENCE_TIME_SIGNAL,) if self.clock_mode else ()
+        return (*self.ctrl.signal_names, *extra)
 
     # -- lifecycle ------------------------------------------------------------------
     def activate(self, now_ns: int):
@@ -310,7 +317,10 @@ class ControllerSession:
             return self._bad_state(f'state k={k}, no command sent: {exc}')
         tau = self.shaping.limit(tau, elapsed)
         self.port.command(self.joints.command(tau))
-        self.port.signals(stamp, self.ctrl.signals())
+        signals = self.ctrl.signals()
+        if self.clock_mode:      # the reference time of this state: a recording's time base
+            signals = (*signals, key / 1e9)
+        self.port.signals(stamp, signals)
         self.n_commands += 1
         # the points behind the lower of the last two answered steps go: one stray
         # state stamped ahead never takes the reference of the states to come

@@ -302,13 +302,17 @@ class Suite:
         self.params_files = list(params_files)
         # SCHED_FIFO for the plant and the controller (the 1 kHz loop)
         self.rt = ['--realtime-priority', str(realtime_priority)] if realtime_priority else []
-        # the recorder and the trajectory node just below the loop, above ordinary load: a
-        # normal-priority recorder starved by busy processes fell over 1000 states behind
-        # and lost them (lockstep); a normal-priority trajectory node, left the 5 % of the
-        # CPU that Linux keeps from SCHED_FIFO, took 0.3-0.8 s per 500-point chunk and let
-        # a free-running run of config/ros2_control.yaml wait for its reference (a fault)
+        # the recorder just below the loop, above ordinary load: a normal-priority recorder
+        # starved by busy processes fell over 1000 states behind and lost them (lockstep).
+        # The trajectory node one below the recorder: on the normal scheduler, left the 5 %
+        # of the CPU that Linux keeps from SCHED_FIFO, it took 0.3-0.8 s per 500-point
+        # chunk and a free-running run of config/ros2_control.yaml waited for its reference
+        # (a fault); at the recorder's own priority its bursts made the recorder lose 400
+        # steps of /clock and commands (docs/reliability.md)
         self.rt_recorder = (['--realtime-priority', str(max(realtime_priority - 1, 1))]
                             if realtime_priority else [])
+        self.rt_trajectory = (['--realtime-priority', str(max(realtime_priority - 2, 1))]
+                              if realtime_priority else [])
         self.metadata = metadata or {}
         self.procs = {}
         self.files = {}
@@ -335,7 +339,7 @@ class Suite:
                                       str(self.matched_file), *expect, *self.rt_recorder], {})
         self._wait_recorder(ready)
         self._spawn('controller_node', self.rt, self.overrides.get('controller_node', {}))
-        self._spawn('trajectory_node', list(self.rt_recorder),
+        self._spawn('trajectory_node', list(self.rt_trajectory),
                     self.overrides.get('trajectory_node', {}))
         wait = [a for t, n in self.wait_spec().items() for a in ('--wait-for', f'{t}={n}')]
         self._spawn('plant_node',
