@@ -15,6 +15,8 @@ test/test_ros2_control.py.
 """
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from rfnn_control import interfaces as ifc
@@ -25,6 +27,7 @@ from rfnn_control.core import params as P
 from rfnn_control.core.trajectories import make_reference
 from rfnn_control.ros.controller.references import ReferenceBuffer
 from rfnn_control.tools.animate import load_motion
+from rfnn_control.tools.cli import main
 import yaml
 
 CONFIG = P.load_config([P.default_config_dir() / 'paper.yaml',
@@ -306,3 +309,26 @@ def test_animate_and_export_take_the_time_base_too(bag, arm, tmp_path):
         logs.setdefault(topic, []).append(log)
     lo, hi = min(logs[ifc.JOINT_STATES]), max(logs[ifc.JOINT_STATES])
     assert lo <= min(logs[ifc.TRAJECTORY]) and max(logs[ifc.TRAJECTORY]) <= hi
+
+
+def test_rfnn_analyze_and_export_of_a_clock_bag_from_the_command_line(bag, arm, tmp_path, capsys):
+    """``rfnn analyze`` (defaults, figures) and ``rfnn export`` of the clock-mode bag."""
+    out = tmp_path / 'out'
+    assert main(['analyze', str(bag), '--out', str(out)]) == 0
+    assert str(out / 'report.md') in capsys.readouterr().out
+    m = json.loads((out / 'metrics.json').read_text(), parse_constant=lambda c: pytest.fail(c))
+    assert m['timing']['clock']['restarts'] == 2 and m['run']['dt_s'] == pytest.approx(1.25e-3)
+    assert m['tracking']['joint1']['rms_after_transient'] > 0
+    # the recorded approach_time (1 s) is longer than the default transient (0.5 s): said
+    assert any('approach_time 1 s' in n and '--transient 1' in n for n in m['notes'])
+    assert m['figures'] and all((out / f).stat().st_size > 10_000 for f in m['figures'].values())
+    quiet = tmp_path / 'quiet'
+    assert main(['analyze', str(bag), '--out', str(quiet), '--transient', '1.0',
+                 '--no-figures']) == 0
+    m = json.loads((quiet / 'metrics.json').read_text())
+    assert not any('approach_time' in n for n in m['notes'])
+    assert main(['export', str(bag), '--out', str(tmp_path / 'export')]) == 0
+    # the copy logs on the arm's clock: the order across the reset is lost, and said so
+    assert 'the arm\'s clock was reset' in capsys.readouterr().err
+    copy = read_bag(tmp_path / 'export').clock
+    assert [r['t0_ns'] for r in copy['runs'][:2]] == [int(arm.stamp[a]) for a, _ in RUNS[:2]]

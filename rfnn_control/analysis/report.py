@@ -111,6 +111,12 @@ def analyze_recording(rec, out_dir, *, transient=DEFAULT_TRANSIENT, case=None, c
         'timing': timing,
         'computed': m['computed'], 'not_computed': m['not_computed'],
     }
+    approach = (config.get('controller_node') or {}).get('approach_time')
+    if isinstance(approach, (int, float)) and approach > transient:
+        metrics['notes'].append(
+            f'the controller approached the reference over approach_time {approach:g} s '
+            f'(recorded), longer than the transient {transient:g} s: the after-transient '
+            f'numbers include the approach (--transient {approach:g} or more leaves it out)')
     if n and transient >= rec.k[-1] * rec.dt:
         metrics['notes'].append(f'the run ({rec.k[-1] * rec.dt:g} s) is not longer than the '
                                 f'transient ({transient:g} s): no after-transient numbers')

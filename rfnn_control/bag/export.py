@@ -84,15 +84,17 @@ def _first_pass(src):
     Returns (raw, first, again): the bag (its status, types, metadata and
     notes settled), {'t0': the first state's stamp, 'description': the last
     (type, bytes) on /robot_description, 'states': /joint_states count,
-    'clock': whether it has /clock}, and a function that gives the messages
+    'clock': whether it has /clock, 'back': the stamp of the first state stamped
+    before the one sent before it (ns, or None)}, and a function that gives the messages
     again. The bag is streamed; if rosbags fails partway, it is read into
     memory the salvage way instead.
     """
     for lazy in (True, False):
-        raw = open_raw(src, lazy=lazy)
-        first = {'t0': None, 'description': None, 'states': 0, 'clock': False}
+        raw = open_raw(src, lazy=lazy, publish=lazy)
+        first = {'t0': None, 'description': None, 'states': 0, 'clock': False, 'back': None}
+        sent = []                   # (publish ns, stamp ns) of each state
         try:
-            for topic, mtype, log, data in raw.messages:
+            for topic, mtype, log, data, *publish in raw.messages:
                 if topic == ROBOT_DESCRIPTION:
                     first['description'] = (mtype, data)
                 elif topic == JOINT_STATES:
@@ -100,10 +102,14 @@ def _first_pass(src):
                     t = _stamp_or_none(data)
                     if t is not None:
                         first['t0'] = t if first['t0'] is None else min(first['t0'], t)
+                        sent.append((publish[0] if publish else log, t))
                 elif topic == CLOCK:
                     first['clock'] = True
         except StreamFailed:
             continue
+        stamps = np.array([t for _, t in sorted(sent)], dtype=np.int64)
+        back = np.flatnonzero(np.diff(stamps) < 0)
+        first['back'] = int(stamps[back[0] + 1]) if len(back) else None
         if lazy:
             return raw, first, lambda: open_raw(src, lazy=True).messages
         return raw, first, lambda: iter(raw.messages)
@@ -278,6 +284,12 @@ def export_bag(src, out, urdf=None) -> dict:
         raise ExportError(str(exc)) from None
     notes = list(raw.notes)
     config = _recorded_config(raw, notes)
+    if first['back'] is not None:
+        # the copy has no publish times of its own (each is its log time, on the arm's clock)
+        notes.append(f"the stamps of {JOINT_STATES} go back (to {first['back']} ns: the arm's "
+                     'clock was reset): the copy is logged on that clock, so a reader of the '
+                     'copy cannot order the messages across the step back as they were sent; '
+                     'analyse the original recording')
     text, urdf_from = _choose_urdf(first, urdf, config, notes)
     try:
         chain = parse_chain(text)
