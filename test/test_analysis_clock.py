@@ -329,6 +329,6 @@ def test_rfnn_analyze_and_export_of_a_clock_bag_from_the_command_line(bag, arm, 
     assert not any('approach_time' in n for n in m['notes'])
     assert main(['export', str(bag), '--out', str(tmp_path / 'export')]) == 0
     # the copy logs on the arm's clock: the order across the reset is lost, and said so
-    assert 'the arm\'s clock was reset' in capsys.readouterr().err
+    assert "the arm's clock was reset" in capsys.readouterr().err
     copy = read_bag(tmp_path / 'export').clock
     assert [r['t0_ns'] for r in copy['runs'][:2]] == [int(arm.stamp[a]) for a, _ in RUNS[:2]]
