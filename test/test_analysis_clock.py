@@ -328,7 +328,8 @@ def test_rfnn_analyze_and_export_of_a_clock_bag_from_the_command_line(bag, arm, 
     m = json.loads((quiet / 'metrics.json').read_text())
     assert not any('approach_time' in n for n in m['notes'])
     assert main(['export', str(bag), '--out', str(tmp_path / 'export')]) == 0
-    # the copy logs on the arm's clock: the order across the reset is lost, and said so
-    assert "the arm's clock was reset" in capsys.readouterr().err
-    copy = read_bag(tmp_path / 'export').clock
-    assert [r['t0_ns'] for r in copy['runs'][:2]] == [int(arm.stamp[a]) for a, _ in RUNS[:2]]
+    # the copy keeps each message's publish time: read across the reset as the original
+    copy, orig = read_bag(tmp_path / 'export'), read_bag(bag)
+    assert copy.clock['runs'] == orig.clock['runs'] and copy.clock['restarts'] == 2
+    for name in ('q_1', 'qref_1', 'y1_2', 'cmd_1', 'cmd_2', 't_ref'):
+        assert np.array_equal(copy.data[name], orig.data[name], equal_nan=True), name

@@ -35,7 +35,7 @@ import numpy as np
 import yaml
 
 from .reader import BagError, METADATA_PREFIX, open_raw, StreamFailed, typestore
-from .writer import SimLogClock
+from .writer import McapBag, SimLogClock
 from ..core.params import load_config, ParameterError
 from ..core.trajectories import make_reference
 from ..core.urdf import (compose, joint_transform, moving_joints, parse_chain, urdf_from_config,
@@ -49,16 +49,6 @@ PATH_POINTS = 200          # points of the reference circle's LINE_STRIP
 
 class ExportError(Exception):
     """A user error: the message names the file, topic or value at fault."""
-
-
-def _rosbags_qos(spec):
-    """Return an interfaces.Qos as the offered QoS rosbags writes to metadata.yaml."""
-    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
-                                    QosReliability, QosTime)
-    inf = QosTime(sec=9223372036, nsec=854775807)
-    return Qos(QosHistory.KEEP_LAST, spec.depth, QosReliability[spec.reliability.upper()],
-               QosDurability[spec.durability.upper()], inf, inf, QosLiveliness.AUTOMATIC, inf,
-               False)
 
 
 def _recorded_config(raw, notes: list):
@@ -84,17 +74,15 @@ def _first_pass(src):
     Returns (raw, first, again): the bag (its status, types, metadata and
     notes settled), {'t0': the first state's stamp, 'description': the last
     (type, bytes) on /robot_description, 'states': /joint_states count,
-    'clock': whether it has /clock, 'back': the stamp of the first state stamped
-    before the one sent before it (ns, or None)}, and a function that gives the messages
-    again. The bag is streamed; if rosbags fails partway, it is read into
-    memory the salvage way instead.
+    'clock': whether it has /clock}, and a function that gives the messages
+    again as (topic, type, log, data, publish time). The bag is streamed; if
+    rosbags fails partway, it is read into memory the salvage way instead.
     """
     for lazy in (True, False):
-        raw = open_raw(src, lazy=lazy, publish=lazy)
-        first = {'t0': None, 'description': None, 'states': 0, 'clock': False, 'back': None}
-        sent = []                   # (publish ns, stamp ns) of each state
+        raw = open_raw(src, lazy=lazy, publish=True)
+        first = {'t0': None, 'description': None, 'states': 0, 'clock': False}
         try:
-            for topic, mtype, log, data, *publish in raw.messages:
+            for topic, mtype, _, data, _ in raw.messages:
                 if topic == ROBOT_DESCRIPTION:
                     first['description'] = (mtype, data)
                 elif topic == JOINT_STATES:
@@ -102,16 +90,12 @@ def _first_pass(src):
                     t = _stamp_or_none(data)
                     if t is not None:
                         first['t0'] = t if first['t0'] is None else min(first['t0'], t)
-                        sent.append((publish[0] if publish else log, t))
                 elif topic == CLOCK:
                     first['clock'] = True
         except StreamFailed:
             continue
-        stamps = np.array([t for _, t in sorted(sent)], dtype=np.int64)
-        back = np.flatnonzero(np.diff(stamps) < 0)
-        first['back'] = int(stamps[back[0] + 1]) if len(back) else None
         if lazy:
-            return raw, first, lambda: open_raw(src, lazy=True).messages
+            return raw, first, lambda: open_raw(src, lazy=True, publish=True).messages
         return raw, first, lambda: iter(raw.messages)
 
 
@@ -165,7 +149,7 @@ def _reference_points(messages, config, notes: list) -> list:
     if config is not None:
         return reference_path(config['trajectory_node'])
     ts = typestore()
-    msgs = [ts.deserialize_cdr(d, t) for topic, t, _, d in messages() if topic == POINT]
+    msgs = [ts.deserialize_cdr(d, t) for topic, t, _, d, _ in messages() if topic == POINT]
     if msgs:
         notes.append(f'reference path: the recorded {POINT} points')
     return [plane_xy(m.point.x, m.point.y, m.point.z, m.header.frame_id) for m in msgs]
@@ -284,12 +268,6 @@ def export_bag(src, out, urdf=None) -> dict:
         raise ExportError(str(exc)) from None
     notes = list(raw.notes)
     config = _recorded_config(raw, notes)
-    if first['back'] is not None:
-        # the copy has no publish times of its own (each is its log time, on the arm's clock)
-        notes.append(f"the stamps of {JOINT_STATES} go back (to {first['back']} ns: the arm's "
-                     'clock was reset): the copy is logged on that clock, so a reader of the '
-                     'copy cannot order the messages across the step back as they were sent; '
-                     'analyse the original recording')
     text, urdf_from = _choose_urdf(first, urdf, config, notes)
     try:
         chain = parse_chain(text)
@@ -322,14 +300,13 @@ def _write(dst: Path, raw, messages, start, chain, states, urdf: str, path) -> d
     copied message its log time).
     """
     t0, clock = start
-    from rosbags.rosbag2 import StoragePlugin, Writer
 
     mk = Messages()
     ts = mk.ts
     fixed = [(j.parent, j.child, joint_transform(j)) for j in chain if j.kind == 'fixed']
     moving_specs = [j for j in chain if j.kind != 'fixed']
     counts = {TF: 0}
-    with Writer(dst, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+    with McapBag(dst, 'rfnn_control export') as w:
         for key, value in raw.custom.items():
             w.set_custom_data(METADATA_PREFIX + key, str(value))
         w.set_custom_data(METADATA_PREFIX + 'exported_from', str(raw.path))
@@ -342,7 +319,7 @@ def _write(dst: Path, raw, messages, start, chain, states, urdf: str, path) -> d
                                   'ROS 2 Jazzy type store: cannot copy it')
             conns[topic] = w.add_connection(topic, mtype, typestore=ts)
         added = {t: w.add_connection(t, ty, typestore=ts,
-                                     offered_qos_profiles=[_rosbags_qos(VISUALIZATION_QOS[t])])
+                                     qos=VISUALIZATION_QOS[t])
                  for t, ty in VISUALIZATION_TOPICS.items()}
         w.write(added[ROBOT_DESCRIPTION], t0, mk.string(urdf))
         w.write(added[TF_STATIC], t0, mk.tf(t0, fixed))
@@ -350,18 +327,20 @@ def _write(dst: Path, raw, messages, start, chain, states, urdf: str, path) -> d
         if path:
             w.write(added[REFERENCE_PATH], t0, mk.path_marker(t0, path))
             counts[REFERENCE_PATH] = 1
-        for topic, mtype, log, data in messages():
+        for topic, mtype, log, data, publish in messages():
             if topic in conns:
-                for (conn, blob), t in clock.place(topic, data, log, (conns[topic], data)):
-                    w.write(conn, t, blob)
+                # each keeps its publish time: the order it was sent in, whatever the clock did
+                for (conn, blob, pub), t in clock.place(topic, data, log,
+                                                        (conns[topic], data, publish)):
+                    w.write(conn, t, blob, pub)
             state = states.of(data, mtype) if topic == JOINT_STATES else None
             if state is not None:
                 stamp, q = state
                 w.write(added[TF], stamp, mk.tf(stamp, [
                     (j.parent, j.child, joint_transform(j, q[j.name])) for j in moving_specs]))
                 counts[TF] += 1
-        for (conn, blob), t in clock.flush():
-            w.write(conn, t, blob)
+        for (conn, blob, pub), t in clock.flush():
+            w.write(conn, t, blob, pub)
     return counts
 
 

@@ -254,6 +254,78 @@ def _write_metadata(directory, info: dict):
     os.replace(tmp, path)
 
 
+class McapBag:
+    """
+    A rosbag2 directory (one MCAP file, metadata.yaml) whose messages keep a publish time.
+
+    rosbags' Writer gives a message one time (log = publish); a copy of a
+    recording that must keep the order its messages were sent in (``rfnn
+    export`` of an arm whose clock went back) writes each with its own.
+    Use as a context manager; metadata.yaml is written on exit.
+
+    Parameters
+    ----------
+    directory : str or Path
+        The new bag directory (created; must not exist).
+    library : str
+        The MCAP header's library field.
+
+    """
+
+    def __init__(self, directory, library: str):
+        from mcap.writer import CompressionType, Writer
+        self.dir = Path(directory)
+        self.dir.mkdir(parents=True)
+        self.file_name = f'{self.dir.name}_0.mcap'
+        self._file = open(self.dir / self.file_name, 'wb')
+        self.writer = Writer(self._file, compression=CompressionType.ZSTD)
+        self.writer.start(profile='ros2', library=library)
+        self.custom, self.topics, self._schemas = {}, {}, {}
+        self.first = self.last = None
+
+    def set_custom_data(self, key: str, value: str) -> None:
+        """Store ``key: value`` in metadata.yaml's custom_data."""
+        self.custom[key] = str(value)
+
+    def add_connection(self, topic: str, mtype: str, typestore, qos=None) -> str:
+        """
+        Register ``topic`` of type ``mtype``; return the handle :meth:`write` takes.
+
+        ``qos``: an interfaces.Qos offered in metadata.yaml (none given: none offered).
+        """
+        if mtype not in self._schemas:
+            msgdef = typestore.generate_msgdef(mtype, ros_version=2)[0]
+            self._schemas[mtype] = self.writer.register_schema(mtype, 'ros2msg', msgdef.encode())
+        profiles = [] if qos is None else [qos_profile_dict(qos.reliability, qos.durability,
+                                                            qos.depth)]
+        channel = self.writer.register_channel(
+            topic, 'cdr', self._schemas[mtype],
+            {'offered_qos_profiles': qos_yaml(profiles), 'topic_type_hash': ''})
+        self.topics[topic] = {'name': topic, 'type': mtype, 'qos': profiles, 'type_hash': '',
+                              'count': 0, 'channel': channel}
+        return topic
+
+    def write(self, topic: str, log_ns: int, data: bytes, publish_ns: int | None = None):
+        """Write one message at ``log_ns``, published at ``publish_ns`` (default: the log time)."""
+        entry = self.topics[topic]
+        self.writer.add_message(entry['channel'], log_time=int(log_ns), data=bytes(data),
+                                publish_time=int(log_ns if publish_ns is None else publish_ns))
+        entry['count'] += 1
+        self.first = log_ns if self.first is None else min(self.first, log_ns)
+        self.last = log_ns if self.last is None else max(self.last, log_ns)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.writer.finish()
+        self._file.close()
+        t0 = self.first or 0
+        write_metadata(self.dir, self.file_name, list(self.topics.values()), t0,
+                       (self.last or 0) - t0, custom=self.custom)
+        return False
+
+
 # -- the log time: the simulation clock -------------------------------------------
 REFERENCE_STAMPED = (TRAJECTORY, POINT)   # stamped in the controller's reference time
 _REF = object()          # marks a pending reference message (SimLogClock._place_reference)
