@@ -79,7 +79,7 @@ def run_arm(argv=None) -> int:
     from std_msgs.msg import Float64MultiArray
 
     from rfnn_control.core import params as P
-    from rfnn_control.core.simulation import make_plant
+    from rfnn_control.core.system import make_plant
     from rfnn_control.ros.executor import NodeLoop
 
     cfg = P.load_config()['plant_node']

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from rfnn_control.analysis import figures, report as analysis
 from rfnn_control.bag.reader import open_raw, read_bag, TOPICS, typestore
-from rfnn_control.core.controllers import SIGNAL_NAMES
+from rfnn_control.core.control.backstepping import SIGNAL_NAMES
 from rfnn_control.core.simulation import rms
 from rfnn_control.tools.cli import main
 

@@ -1,10 +1,11 @@
-"""Baselines beyond the paper (core/baselines.py): CT_LuGre, PID_FF, IDEAL in closed loop."""
+"""Baselines beyond the paper (core/control/baselines.py): CT_LuGre, PID_FF, IDEAL, closed loop."""
 import numpy as np
 import pytest
-from rfnn_control.core import baselines
-from rfnn_control.core.controllers import make_controller
+from rfnn_control.core.control import baselines
+from rfnn_control.core.control.base import PLANT_MODEL, TRUE_FRICTION
+from rfnn_control.core.control.factory import make as make_controller
 from rfnn_control.core.params import load_config, ParameterError
-from rfnn_control.core.simulation import make_task_controller, rms, simulate
+from rfnn_control.core.simulation import rms, simulate
 from rfnn_control.core.trajectories import make_reference
 
 BASELINES = ('CT_LuGre', 'PID_FF', 'IDEAL')
@@ -69,20 +70,20 @@ def test_pid_integral_term_is_clamped_by_its_limit():
 def test_ideal_needs_the_plant_and_is_marked_for_refusal_outside_the_simulator():
     cfg = load_config(overrides={'controller_node': {'controller': 'IDEAL'}})
     ctrl = make_controller(cfg['controller_node'])
-    assert ctrl.needs_true_friction           # the controller node refuses such controllers
+    assert ctrl.needs == {PLANT_MODEL, TRUE_FRICTION}   # the controller node refuses such
     ref = make_reference(cfg['trajectory_node']).sample(0.0)
     with pytest.raises(ValueError, match='IDEAL'):
         ctrl.update((-0.1403, 2.3549), (0.0, 0.0), ref, None)
     for name in ('CT_LuGre', 'PID_FF'):
         cfg = load_config(overrides={'controller_node': {'controller': name}})
-        assert not make_controller(cfg['controller_node']).needs_true_friction
+        assert not make_controller(cfg['controller_node']).needs
 
 
 def test_baselines_are_refused_on_the_constrained_task_by_name():
     cfg = load_config(overrides={'controller_node': {'task': 'constrained',
                                                      'controller': 'PID_FF'}})
     with pytest.raises(ValueError, match="'controller' = 'PID_FF'"):
-        make_task_controller(cfg['controller_node'])
+        make_controller(cfg['controller_node'])
 
 
 def test_an_unknown_controller_is_an_error_naming_it():

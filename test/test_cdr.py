@@ -13,7 +13,7 @@ pytest.importorskip('rclpy')
 rosbags = pytest.importorskip('rosbags')
 
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
-from rfnn_control.core.controllers import SIGNAL_NAMES  # noqa: E402
+from rfnn_control.core.control.backstepping import SIGNAL_NAMES  # noqa: E402
 from rfnn_control.ros.serialization import cdr_size, CdrTemplate, darray  # noqa: E402
 from rosbags.serde import SerdeError  # noqa: E402
 from rosbags.typesys import get_typestore, Stores  # noqa: E402

@@ -8,7 +8,7 @@ import functools
 
 import numpy as np
 import pytest
-from rfnn_control.core.controllers import BacksteppingController
+from rfnn_control.core.control.backstepping import BacksteppingController
 from rfnn_control.core.params import load_cases, load_config, ParameterError
 from rfnn_control.core.plant import ArmPlant
 from rfnn_control.core.simulation import rms, simulate

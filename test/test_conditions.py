@@ -7,7 +7,8 @@ from rfnn_control.core.conditions import (ActuatorLag, CommandDelay, JointSensor
                                           quantize)
 from rfnn_control.core.params import load_config, ParameterError
 from rfnn_control.core.plant import ArmPlant
-from rfnn_control.core.simulation import make_plant, simulate
+from rfnn_control.core.simulation import simulate
+from rfnn_control.core.system import make_plant
 
 DT = 1e-3
 

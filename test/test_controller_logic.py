@@ -18,9 +18,10 @@ import numpy as np
 import pytest
 
 from rfnn_control.core import params as P
+from rfnn_control.core.control.factory import make as make_task_controller
 from rfnn_control.core.joints import JointError, JointSelector
 from rfnn_control.core.shaping import _blend, Approach, OutputLimiter
-from rfnn_control.core.simulation import make_task_controller, run, simulate
+from rfnn_control.core.simulation import run, simulate
 from rfnn_control.core.supervision import Supervisor
 from rfnn_control.core.trajectories import make_reference, ReferenceSample
 from rfnn_control.ros.controller.references import ReferenceBuffer
@@ -122,7 +123,7 @@ def test_shaping_off_leaves_the_in_process_run_bit_equal():
     """paper.yaml's shaping is off: run() through it equals the law alone, to the bit."""
     a = simulate('I', 'RFNN_WDFO', 0.3)
     plant_cfg = P.load_config()
-    from rfnn_control.core.simulation import build
+    from rfnn_control.core.system import build
     plant, ctrl, ref = build(plant_cfg, 'I')
     for k in range(len(a.t)):
         q1, q2, v1, v2 = plant.joint_state()

@@ -145,7 +145,7 @@ def test_the_deadzone_widths_learn_by_46_from_the_previous_commands_sign(control
 @pytest.mark.parametrize('bad', [float('nan'), 2e4, -2e4])
 def test_a_bad_state_or_reference_value_is_refused_before_anything_learns(where, bad):
     """Any one of the ten inputs non-finite or beyond ±1e4: ValueError, estimates untouched."""
-    from rfnn_control.core.controllers import BacksteppingController
+    from rfnn_control.core.control.backstepping import BacksteppingController
     from rfnn_control.core.trajectories import ReferenceSample
     ctrl = BacksteppingController(dict(P, controller='RFNN_WDFO'))
     values = {k: 0.1 for k in ('q0', 'q1', 'qd0', 'qd1', 'rq0', 'rq1', 'rqd0', 'rqd1',
@@ -188,7 +188,7 @@ def test_the_network_sees_the_errors_squashed_by_their_scales(monkeypatch):
 
 def test_learn_false_freezes_the_network_and_the_widths_but_not_the_observer():
     """update(learn=False) (command_path.LearningGate): no adaptation, the observer runs."""
-    from rfnn_control.core.controllers import BacksteppingController
+    from rfnn_control.core.control.backstepping import BacksteppingController
     from rfnn_control.core.trajectories import ReferenceSample
     ctrl = BacksteppingController(dict(P, controller='RFNN_WDFO'))
     ref = ReferenceSample((0.5, 0.5), (0.1, -0.1), (0.0, 0.0), (0.0, 0.0))

@@ -17,7 +17,7 @@ from rclpy.lifecycle import TransitionCallbackReturn  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rfnn_control import interfaces as ifc  # noqa: E402
 from rfnn_control.core import params as P  # noqa: E402
-from rfnn_control.core.controllers import make_controller  # noqa: E402
+from rfnn_control.core.control.factory import make as make_controller  # noqa: E402
 from rfnn_control.core.trajectories import make_reference  # noqa: E402
 from rfnn_control.ros import qos  # noqa: E402
 from rfnn_control.ros.controller_node import ControllerNode  # noqa: E402

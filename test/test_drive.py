@@ -13,7 +13,7 @@ import pytest
 from rfnn_control.core.drive import brake_command, hold_command, StopReaction
 from rfnn_control.core.dynamics import gravity
 from rfnn_control.core.params import load_config, ParameterError
-from rfnn_control.core.simulation import make_plant
+from rfnn_control.core.system import make_plant
 from rfnn_control.tools.experiments.outage import command_loss, free_running_config
 
 

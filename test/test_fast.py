@@ -11,7 +11,7 @@ lag, all at once) likewise. The paper variants' equality is in test_study.py.
 import pytest
 
 from rfnn_control.core import fast
-from rfnn_control.core.baselines import BASELINES
+from rfnn_control.core.control.registry import BASELINES
 from rfnn_control.core.params import load_config
 from rfnn_control.core.simulation import simulate
 

@@ -4,7 +4,7 @@ import math
 from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
 import pytest
-from rfnn_control.core.controllers import BacksteppingController
+from rfnn_control.core.control.backstepping import BacksteppingController
 from rfnn_control.core.deadzone import deadzone, precompensate
 from rfnn_control.core.dynamics import forward_kinematics, inverse_kinematics, UnreachableError
 from rfnn_control.core.params import check, load_cases, load_config, ParameterError, SCHEMAS

@@ -9,7 +9,7 @@ import time
 from hypothesis import given, settings, strategies as st
 import pytest
 from rfnn_control.core import params as P
-from rfnn_control.core.simulation import make_plant
+from rfnn_control.core.system import make_plant
 from rfnn_control.ros.plant import stepping
 from rfnn_control.ros.plant.gate import MATCH_GRACE, StartGate
 from rfnn_control.ros.plant.stats import hist_percentile, LAT_BIN_US, LoopStats

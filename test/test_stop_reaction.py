@@ -7,7 +7,7 @@ test_plant_logic.py) on a fake clock; the plant's step function is watched.
 import numpy as np
 import pytest
 from rfnn_control.core import params as P
-from rfnn_control.core.simulation import make_plant
+from rfnn_control.core.system import make_plant
 from rfnn_control.ros.plant.stats import LoopStats
 from rfnn_control.ros.plant.stepping import FreeRunningStepper, Timing
 from ros_support import FakeClock

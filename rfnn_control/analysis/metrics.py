@@ -18,11 +18,14 @@ import numpy as np
 
 from . import figures
 from ..bag.reader import COMMANDS, JOINT_STATES, REF_POINT, SIGNALS, TRUE_SIGNALS
+from ..core.control.base import rms
+from ..core.control.registry import (DEADZONE_ESTIMATOR, FRICTION_OBSERVER, REGISTRY, RFNN,
+                                     RFNN_WDFO, RFNN_WDO, RFNN_WFO)
 
 DEFAULT_TRANSIENT = 0.5    # s
 PAPER_TABLE3 = {           # MODEL.md, Table 3: RMS tracking error (rad), Case I
-    'RFNN': (3.0e-3, 2.62e-4), 'RFNN_WFO': (2.8e-3, 8.97e-6),
-    'RFNN_WDO': (3.72e-4, 2.62e-4), 'RFNN_WDFO': (1.73e-4, 2.93e-6),
+    RFNN: (3.0e-3, 2.62e-4), RFNN_WFO: (2.8e-3, 8.97e-6),
+    RFNN_WDO: (3.72e-4, 2.62e-4), RFNN_WDFO: (1.73e-4, 2.93e-6),
 }
 # (signal base, label, how the true value follows from the plant's parameters)
 ESTIMATED_PARAMETERS = (
@@ -34,11 +37,6 @@ ESTIMATED_PARAMETERS = (
     ('d_minus_hat', 'd̂−', 'deadzone_minus'),
 )
 ESTIMATED_STATES = (('z_hat', 'z', 'ẑ'), ('Tf_hat', 'Tf', 'T̂f'))
-
-
-def rms(x) -> float:
-    """Root mean square, computed as rfnn_control.simulation.rms does."""
-    return float(math.sqrt(np.mean(np.square(x))))
 
 
 def _f(x):
@@ -550,8 +548,9 @@ def _chatter(entry, data, after):
 
 
 def _estimate_metrics(data, masks, tp, controller, computed, not_computed) -> dict:
-    from ..core.controllers import VARIANTS
-    variant = VARIANTS.get(controller) if controller else None
+    known = REGISTRY.get(controller) if controller else None
+    # which estimates the controller adapts (None: not one of the backstepping law's)
+    variant = None if known is None or not known.paper else known.features
     estimates = {}
     for base, _, _ in ESTIMATED_PARAMETERS:
         for j in (1, 2):
@@ -560,7 +559,8 @@ def _estimate_metrics(data, masks, tp, controller, computed, not_computed) -> di
                 continue
             e = _parameter_estimate(v, masks[1], (tp.get(base) or (None, None))[j - 1])
             if variant is not None:
-                adapted = variant[2] if base.startswith('d_') else variant[1]
+                adapted = (DEADZONE_ESTIMATOR if base.startswith('d_')
+                           else FRICTION_OBSERVER) in variant
                 if not adapted:
                     e['note'] = f'not adapted by {controller} (held at its initial value)'
                     e['adapted'] = False

@@ -20,6 +20,7 @@ from . import figures
 from . import metrics
 from . import style
 from ..core import friction as fr
+from ..core.control.registry import PD, RFNN, RFNN_WDFO
 from ..core.params import load_cases, load_config
 from ..core.simulation import rms, simulate
 
@@ -224,14 +225,14 @@ def _fig1(out, kept, duration):
 
 
 def _fig7s(out, kept, duration):
-    if ('I', 'RFNN_WDFO') not in kept:
+    if ('I', RFNN_WDFO) not in kept:
         return []
     l1, l2 = load_config()['plant_node']['L1'], load_config()['plant_node']['L2']
-    r = kept[('I', 'RFNN_WDFO')]
+    r = kept[('I', RFNN_WDFO)]
     sk = []
     figures.fig7(run_data(r), out / 'fig7.png', L1=l1, L2=l2, true_params=run_true_parameters(r),
                  title='Fig. 7: RFNN_WDFO, Case I (measurable y2-driven laws)', skipped=sk)
-    oracle = simulate('I', 'RFNN_WDFO', duration,
+    oracle = simulate('I', RFNN_WDFO, duration,
                       overrides={'controller_node': {'friction_adaptation': 'oracle'}})
     sk_o = []
     tp = run_true_parameters(oracle)
@@ -245,7 +246,7 @@ def _fig7s(out, kept, duration):
                         'changes sign; (e–h) the friction estimates stay near their start '
                         '(dashed: the true values); (k) d̂1+ rises to the deadzone width; '
                         '(l) u1, the commanded τd1 and the applied τ1.',
-             'paper': f"Table 3 RMS {_pair(TABLE3['RFNN_WDFO'])}",
+             'paper': f'Table 3 RMS {_pair(TABLE3[RFNN_WDFO])}',
              'ours': f'RMS {_pair(_rms2(r))}', 'skipped': sk},
             {'file': 'fig7_oracle.png', 'paper_figure': 'Fig. 7 (e)–(j), the printed laws',
              'caption': "**The paper's T̃f-driven friction laws** (simulation only: they need "
@@ -287,17 +288,17 @@ def _fig8(out, kept, duration):
 
 
 def _fig9(out, kept, duration):
-    if ('II', 'RFNN_WDFO') not in kept:
+    if ('II', RFNN_WDFO) not in kept:
         return []
     l1, l2 = load_config()['plant_node']['L1'], load_config()['plant_node']['L2']
-    r = kept[('II', 'RFNN_WDFO')]
+    r = kept[('II', RFNN_WDFO)]
     sk = []
     figures.fig7(run_data(r), out / 'fig9.png', L1=l1, L2=l2, true_params=run_true_parameters(r),
                  title='Fig. 9: RFNN_WDFO, Case II (friction and d1+ at 1.5 x nominal)',
                  skipped=sk)
     ours = f'RMS {_pair(_rms2(r))}'
-    if ('I', 'RFNN_WDFO') in kept:
-        one = _rms2(kept[('I', 'RFNN_WDFO')])
+    if ('I', RFNN_WDFO) in kept:
+        one = _rms2(kept[('I', RFNN_WDFO)])
         ours += ' (' + ' / '.join(f'{a / b:.2g}×' for a, b in zip(_rms2(r), one)) + ' Case I)'
     return [{'file': 'fig9.png', 'paper_figure': 'Fig. 9',
              'caption': '**Case II**: friction and d1+ at 1.5× nominal, the controller not told. '
@@ -309,7 +310,7 @@ def _fig9(out, kept, duration):
 def _fig10(out, kept, duration):
     written = []
     for case, name in (('III_i', 'fig10_iii_i'), ('III_ii', 'fig10_iii_ii')):
-        runs = {c: kept[(case, c)] for c in ('RFNN', 'RFNN_WDFO') if (case, c) in kept}
+        runs = {c: kept[(case, c)] for c in (RFNN, RFNN_WDFO) if (case, c) in kept}
         if not runs:
             continue
         events = case_events(case)
@@ -346,8 +347,8 @@ def _fig10(out, kept, duration):
 
 def _fig12_13(out, kept, duration):
     written = []
-    if ('constrained', 'RFNN_WDFO') in kept:
-        r = kept[('constrained', 'RFNN_WDFO')]
+    if ('constrained', RFNN_WDFO) in kept:
+        r = kept[('constrained', RFNN_WDFO)]
         fig12(r, out / 'fig12.png')
         written.append({'file': 'fig12.png', 'paper_figure': 'Fig. 12 (a)–(i)',
                         'caption': '**Constrained RFNN_WDFO**: the end effector slides on '
@@ -356,7 +357,7 @@ def _fig12_13(out, kept, duration):
                         'paper': 'tracking along the line with the estimates bounded '
                                  '(no number printed)',
                         'ours': f"RMS s_d − s {rms(r['y1']):.3g} m", 'skipped': []})
-    runs = {c: kept[('constrained', c)] for c in ('PD', 'RFNN', 'RFNN_WDFO')
+    runs = {c: kept[('constrained', c)] for c in (PD, RFNN, RFNN_WDFO)
             if ('constrained', c) in kept}
     if runs:
         fig13(runs, out / 'fig13.png')

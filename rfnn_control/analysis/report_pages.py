@@ -16,6 +16,7 @@ from pathlib import Path
 
 from .metrics import CHATTER_HZ, PAPER_TABLE3, STILL
 from .page import Column, Finding, Page, Table
+from ..core.control.registry import RFNN
 
 
 DOC_METRICS = 'analysis.md#the-metrics-metricsjson'
@@ -604,7 +605,7 @@ def compare_page(res: dict, out_dir) -> Page:
     if problems:
         page.text('Problems:\n\n' + '\n'.join(f'- {label}: {n}' for label, n in problems))
     if 'paper_table3' in res:
-        b1, b2 = PAPER_TABLE3['RFNN']
+        b1, b2 = PAPER_TABLE3[RFNN]
         page.table(Table("The paper's Table 3 (Case I), for reference", [
             Column('controller'), Column('link 1', 'rad'), Column("link 1, % of RFNN's"),
             Column('link 2', 'rad'), Column("link 2, % of RFNN's")],

@@ -148,6 +148,31 @@ class JointSensor:
         self._prev, self._v = m, v
         return m[0], m[1], v[0], v[1]
 
+    def pack(self, n: int) -> tuple:
+        """
+        Return this sensor's numbers for the compiled loop (core/fast.py).
+
+        Parameters
+        ----------
+        n : int
+            How many measurements the loop takes.
+
+        Returns
+        -------
+        tuple
+            ((Δ, noise on, α, dt, the estimate's index in VELOCITY_ESTIMATES),
+            the last measured angles or None, the last estimate, the noise
+            draws of the next ``n`` measurements in order (pairs; empty without
+            noise)). This sensor's generator does not advance.
+
+        """
+        rng = random.Random()
+        rng.setstate(self.rng.getstate())
+        std = self.noise_std
+        draws = [(rng.gauss(0.0, std), rng.gauss(0.0, std)) for _ in range(n)] if std else []
+        return ((self.step_rad, bool(std), self.alpha, self.dt,
+                 VELOCITY_ESTIMATES.index(self.estimate)), self._prev, self._v, draws)
+
 
 class CommandDelay:
     """
@@ -188,6 +213,18 @@ class CommandDelay:
             return item
         self._fifo.append(item)
         return self._fifo.popleft()
+
+    def pack(self) -> tuple:
+        """
+        Return the queued items for the compiled loop (core/fast.py), oldest first.
+
+        Returns
+        -------
+        tuple
+            The ``steps`` items in the FIFO (the next one to come out first).
+
+        """
+        return tuple(self._fifo)
 
 
 class ActuatorLag:
@@ -232,3 +269,24 @@ class ActuatorLag:
         s0, s1 = self.state
         self.state = (cmd[0] + (s0 - cmd[0]) * e, cmd[1] + (s1 - cmd[1]) * e)
         return (cmd[0] + (s0 - cmd[0]) * w, cmd[1] + (s1 - cmd[1]) * w)
+
+    def pack(self, h: float) -> tuple:
+        """
+        Return the lag's numbers for the compiled loop (core/fast.py).
+
+        Parameters
+        ----------
+        h : float
+            The interval each ``advance`` holds a command over (s).
+
+        Returns
+        -------
+        tuple
+            (T, e, w, state): ``advance``'s constants over ``h``, computed as
+            it computes them (both 0 without lag), and the produced torques now.
+
+        """
+        if self.T == 0.0:
+            return self.T, 0.0, 0.0, self.state
+        e = math.exp(-h / self.T)
+        return self.T, e, self.T / h * (1.0 - e), self.state

@@ -21,6 +21,8 @@ from __future__ import annotations
 import math
 
 from . import friction as fr
+from .control.base import check
+from .control.registry import DEADZONE_ESTIMATOR, entry, FRICTION_OBSERVER, NETWORK
 from .deadzone import deadzone, precompensate
 from .dynamics import (ArmParameters, coriolis, forward_kinematics, gravity, inverse_kinematics,
                        jacobian, mass_matrix)
@@ -204,7 +206,7 @@ class ConstrainedPlant:
 
 class ConstrainedController:
     """
-    PD, RFNN, RFNN_WFO, RFNN_WDO or RFNN_WDFO on the free coordinate s, (91)-(100).
+    PD or an RFNN variant (``registry``) on the free coordinate s, (91)-(100).
 
     u = u_bs + u_rfnn + F̂_f + u_r in newtons along the line, then the minimum-norm
     joint torques τ = J1 u / |J1|² (so J1ᵀ τ = u) and the per-joint deadzone
@@ -212,11 +214,14 @@ class ConstrainedController:
     joint's share J1_i of the free coordinate: d̂̇+_i = −J J1_i y2 (V̇ ∋ y2 J1ᵀ Δτ).
     """
 
-    def __init__(self, params: dict, line: LineConstraint, variants):
+    def __init__(self, params: dict):
         p = params
         self.name = p['controller']
-        self.use_rfnn, self.use_fo, self.use_do = variants[self.name]
-        self.line, self.dt = line, p['dt']
+        features = entry(self.name).features
+        self.use_rfnn, self.use_fo, self.use_do = (NETWORK in features,
+                                                   FRICTION_OBSERVER in features,
+                                                   DEADZONE_ESTIMATOR in features)
+        self.line, self.dt = LineConstraint(p['L1'], p['L2'], p['line_height']), p['dt']
         self.Lambda1, self.Lambda2 = p['c_Lambda1'], p['c_Lambda2']
         self.M_bar, self.k_r = p['c_M_bar'], (p['c_r'] ** 2 + 1.0) / (2.0 * p['c_r'] ** 2)
         self.input_scale, self.output_scale = p['c_input_scale'], p['c_output_scale']
@@ -234,7 +239,7 @@ class ConstrainedController:
         self._signals = (0.0,) * len(SIGNALS)
 
     signal_names = SIGNALS
-    needs_true_friction = False
+    needs = frozenset()
 
     def update(self, q, qd, ref, Tf_true=None, effort=None, learn=True):
         """
@@ -260,9 +265,7 @@ class ConstrainedController:
             Commanded joint torques τd (Nm).
 
         """
-        if not all(-1e4 < v < 1e4 for v in (*q, *qd, *ref.q, *ref.qd, *ref.qdd)):
-            raise ValueError(f'controller: non-finite or absurd state {tuple(q)}, {tuple(qd)} '
-                             f'or reference')
+        check(q, qd, ref)
         line = self.line
         j1, j2 = line.J1(q[0], q[1])
         s = forward_kinematics(line.L1, line.L2, q[0], q[1])[0]

@@ -175,3 +175,16 @@ class DeadzoneEstimator:
         elif xi is False:
             self.d_minus_hat = min(self.d_max, max(0.0, self.d_minus_hat + dt * self.J * y2))
         self._xi = bool(u >= 0.0)     # a numpy scalar's np.True_ is not True
+
+    def pack(self) -> tuple:
+        """
+        Return this estimator's numbers for the compiled loop (core/fast.py).
+
+        Returns
+        -------
+        tuple
+            (J, d_max, d̂+, d̂−, ξ): ξ the selector of the last command
+            (True: u ≥ 0, False: u < 0, None: no command yet).
+
+        """
+        return self.J, self.d_max, self.d_plus_hat, self.d_minus_hat, self._xi

@@ -1,32 +1,31 @@
 """
 Metrics-only simulation: the lockstep loop of ``simulation.run`` compiled whole.
 
-The logged path (``simulation.run``) steps the Python objects (``ArmPlant``,
-``BacksteppingController``, the references) and keeps every signal of every
-step; a study needs only the tracking error and the joint torque. Here the
-same objects are built by ``simulation.build`` and their numbers (packed
-plant constants, the RFNN's parameter buffer, the observer's state) are then
-stepped by one numba loop that calls the core's own kernels (``rk4_steps``,
-``rfnn._forward_pass``/``_learn_step``, the observer's ``_estimate``/``_update``, the
-friction torque) and compiles ``deadzone``/``precompensate`` from their
-source. The rest of ``BacksteppingController.update`` and of the references
-is restated below operation for operation, in the same order, so the run is
-the logged run to the bit (test/test_study.py checks it for every variant and
-case). The baselines (core/baselines.py) and the real-arm conditions
-(core/conditions.py) run the same way, from their compiled source where it
-is a plain function (test/test_fast.py). The nodes and the logged path never
-use this module.
+The logged path (``simulation.run``) steps the Python objects and keeps every
+signal of every step; a study needs only the tracking error and the joint
+torque. Here the same objects are built by ``system.build``, each packs its
+own numbers (``ArmPlant.pack`` and ``pack_conditions``, the controller's
+``pack`` (``control.base.Packed``), the reference's and ``Shaping``'s), and
+one numba loop steps them: sense, shape the reference, the law of the
+controller's compiled kind (the registry's), limit, plant step, divergence.
+The loop calls the core's own kernels (``rk4_steps``, the RFNN's
+``_forward_pass``/``_learn_step``, the observer's ``_estimate``/``_update``,
+the friction torque, the LuGre observer) and compiles ``deadzone``,
+``precompensate``, the encoder, the dynamics and the approach blend from their
+source; the rest of each law is restated below operation for operation, in the
+same order, so a run is the logged run to the bit (test/test_study.py,
+test/test_fast.py and test/test_compiled.py check it for every controller,
+case, condition and parameter). No fastmath. The nodes never use this module.
 
-Configurations the loop does not implement (the constrained task, delay
-compensation, a parameter outside :data:`KNOWN` away from its
-config/paper.yaml default) are reported by :func:`unsupported`; callers then
-use the logged path (:func:`metrics_of` on ``simulate``'s result).
+What the loop does not implement is reported by :func:`unsupported`: the
+constrained task, a controller without a compiled kind, a parameter the
+schema marks ``compiled=False`` (core/params.py) away from its
+config/paper.yaml value. ``simulation.run_metrics`` then takes the logged path.
 """
 from __future__ import annotations
 
 from collections import namedtuple
 import math
-import random
 
 from numba import njit
 import numpy as np
@@ -34,44 +33,18 @@ import numpy as np
 from . import conditions
 from . import deadzone as dz
 from . import dynamics
-from .baselines import (_linear_step, _matvec, BASELINES, CTLuGreController, IdealController,
-                        lugre_observer, PIDFFController)
-from .controllers import BacksteppingController, VARIANTS
+from . import shaping
+from .control.base import rms, STATE_LIMIT
+from .control.baselines import _linear_step, _matvec, lugre_observer
+from .control.registry import entry
 from .estimators import _estimate as _estimate_fo, _update as _update_fo, TF
+from .params import SCHEMAS
 from .plant import _friction_torques, ArmPlant, rk4_steps
 from .rfnn import _forward_pass, _learn_step, _views
-from .simulation import build
-from .trajectories import CircleReference, LineReference
+from .system import build
+from .trajectories import CIRCLE
 
 TRANSIENT_S = 0.5   # s: the "after" metrics leave out the first half second
-
-# Parameters whose effect the compiled loop implements, or which do not act
-# on an in-process lockstep run (timeouts, realtime settings, other tasks).
-KNOWN = {
-    'plant_node': {
-        'L1', 'L2', 'dt', 'line_height', 'task', 'case', 'm1', 'm2', 'g', 'q0', 'qdot0',
-        'friction_model', 'sigma0', 'sigma1', 'sigma2', 'Ts', 'Tc', 'qdot_s', 'a',
-        'z_ba_ratio', 'deadzone_plus', 'deadzone_minus', 'substeps', 's0', 'contact_sigma0',
-        'contact_sigma1', 'contact_sigma2', 'contact_Fs', 'contact_Fc', 'contact_vs',
-        'contact_a', 'lockstep', 'real_time_factor', 'command_timeout', 'watchdog_timeout',
-        'hold_timeout', 'max_catch_up', 'safe_command', 'effort_limit',
-        # the real-arm conditions (core/conditions.py)
-        'encoder_counts_per_rev', 'velocity_estimate', 'velocity_filter_hz',
-        'position_noise_std', 'noise_seed', 'command_delay_steps', 'actuator_lag_s'},
-    'controller_node': {
-        'L1', 'L2', 'dt', 'line_height', 'task', 'controller', 'seed', 'Lambda1', 'Lambda2',
-        'M_bar', 'r', 'eta', 'wf_limit', 'input_scale', 'output_scale', 'y2_scale', 'Ts_n',
-        'Tc_n', 'qdot_s_n', 'sigma0_hat0', 'sigma3_hat0', 'sigma4_hat0', 'a_hat0',
-        'eta_sigma0', 'eta_sigma3', 'eta_sigma4', 'eta_a', 'estimate_bounds',
-        'friction_adaptation', 'oracle_gain', 'J_deadzone', 'd_hat0', 'd_max',
-        'deadzone_selector', 'learning_max_gap', 'learning_pause', 'precomp_smoothing',
-        # the baselines' (core/baselines.py)
-        'm1_n', 'm2_n', 'g_n', 'sigma0_n', 'sigma1_n', 'sigma2_n', 'a_n', 'lugre_k',
-        'deadzone_plus_n', 'deadzone_minus_n', 'pid_omega', 'pid_integral_limit'},
-    'trajectory_node': {
-        'L1', 'L2', 'dt', 'line_height', 'reference', 'circle_center', 'circle_radius',
-        'circle_omega', 'line_start', 'line_end', 'line_period', 'line_phase', 'horizon'},
-}
 
 # why the loop stopped (0: it did not); the logged path raises instead
 ERRORS = {
@@ -80,11 +53,13 @@ ERRORS = {
     3: 'reference: point out of reach of the arm',
     4: 'reference: point at a kinematic singularity',
 }
-STATE_LIMIT = 1e4   # controllers.STATE_LIMIT, restated for the compiled loop
+# the registry's compiled kinds, as the loop branches on them
+KINDS = {'backstepping': 0, 'ct_lugre': 1, 'pid_ff': 2, 'ideal': 3}
 
 _deadzone = njit(cache=True)(dz.deadzone)
 _quantize = njit(cache=True)(conditions.quantize)
 _precompensate = njit(cache=True)(dz.precompensate)
+_blend = njit(cache=True)(shaping._blend)
 # the baselines' kernels, compiled from the core's source; the model is a namedtuple
 # with ArmParameters' fields, so dynamics.mass_matrix & co. compile unchanged
 _Arm = namedtuple('_Arm', ('m1', 'm2', 'L1', 'L2', 'g'))
@@ -94,7 +69,6 @@ _gravity = njit(cache=True)(dynamics.gravity)
 _matvec_nb = njit(cache=True)(_matvec)
 _lugre_observer = njit(cache=True)(lugre_observer)
 _linear_step_nb = njit(cache=True)(_linear_step)
-BASELINE_KINDS = {CTLuGreController: 0, PIDFFController: 1, IdealController: 2}
 
 
 def unsupported(config: dict, defaults: dict) -> str | None:
@@ -116,12 +90,15 @@ def unsupported(config: dict, defaults: dict) -> str | None:
     """
     if config['plant_node']['task'] != 'free':
         return 'the constrained task'
-    if config['controller_node']['controller'] not in (*VARIANTS, *BASELINES):
-        return f"controller {config['controller_node']['controller']!r}"
+    name = config['controller_node']['controller']
+    if entry(name).compiled is None:
+        return f'controller {name!r} (no compiled kind in the registry)'
     for node, params in config.items():
-        for name, value in params.items():
-            if name not in KNOWN.get(node, ()) and value != defaults[node].get(name):
-                return f'{node}.{name} = {value!r} (not in the compiled loop)'
+        schema = SCHEMAS.get(node, {})
+        for key, value in params.items():
+            spec = schema.get(key)
+            if (spec is None or not spec.compiled) and value != defaults[node].get(key):
+                return f'{node}.{key} = {value!r} (not in the compiled loop)'
     return None
 
 
@@ -151,18 +128,14 @@ def metrics(e1, e2, tau1, tau2, dt: float, transient: float = TRANSIENT_S) -> di
     k0 = int(round(transient / dt))
     out = {}
     for i, e in ((1, e1), (2, e2)):
-        out[f'rms_{i}'] = _rms(e)
+        out[f'rms_{i}'] = rms(e)
         out[f'max_abs_{i}'] = float(np.max(np.abs(e)))
     for i, e in ((1, e1), (2, e2)):
         late = e[k0:]
-        out[f'rms_after_{i}'] = _rms(late) if len(late) else math.nan
+        out[f'rms_after_{i}'] = rms(late) if len(late) else math.nan
         out[f'max_abs_after_{i}'] = float(np.max(np.abs(late))) if len(late) else math.nan
-    out['rms_effort_1'], out['rms_effort_2'] = _rms(tau1), _rms(tau2)
+    out['rms_effort_1'], out['rms_effort_2'] = rms(tau1), rms(tau2)
     return out
-
-
-def _rms(x) -> float:
-    return float(math.sqrt(np.mean(np.square(x))))
 
 
 def metrics_of(result) -> dict:
@@ -190,12 +163,13 @@ def metrics_of(result) -> dict:
 def run_metrics(config: dict, duration: float, case: str = 'I',
                 divergence_limit: float = 1.0, cases: dict | None = None) -> dict:
     """
-    Run ``config`` as ``simulation.run`` does and return only its metrics.
+    Run ``config`` as ``simulation.run`` does, in the compiled loop, and return its metrics.
 
     Parameters
     ----------
     config : dict
-        A validated configuration the loop supports (:func:`unsupported` None).
+        A validated configuration the loop supports (:func:`unsupported` None);
+        ``simulation.run_metrics`` picks this path or the logged one.
     duration : float
         Simulated seconds.
     case : str, optional
@@ -214,25 +188,22 @@ def run_metrics(config: dict, duration: float, case: str = 'I',
     ------
     ValueError
         Where the logged path raises: an absurd state reaching the controller,
-        an unreachable reference point.
+        an unreachable reference point; and for a system the loop does not run.
 
     """
     plant, ctrl, ref = build(config, case, cases)
-    if type(plant) is not ArmPlant or not (type(ctrl) is BacksteppingController
-                                           or type(ctrl) in BASELINE_KINDS):
-        raise ValueError('run_metrics: the compiled loop runs only the free arm '
-                         'with the backstepping controllers and the baselines')
+    kind = entry(ctrl.name).compiled
+    if type(plant) is not ArmPlant or kind is None:
+        raise ValueError('run_metrics: the compiled loop runs only the free arm with a '
+                         'controller of a compiled kind (control.registry)')
     dt = config['plant_node']['dt']
     n = int(round(duration / dt))
     hist = np.empty((4, n + 1))
-    pa, cond = _plant_args(plant), _condition_args(plant, n)
-    if type(ctrl) is BacksteppingController:
-        rows, diverged, code = _loop(n, dt, divergence_limit, pa, cond, *_controller_args(ctrl),
-                                     _reference_args(ref), hist)
-    else:
-        rows, diverged, code = _baseline_loop(n, dt, divergence_limit, pa, cond,
-                                              *_baseline_args(ctrl), _reference_args(ref),
-                                              hist)
+    law = ctrl.pack()
+    rows, diverged, code = (_loop_0, _loop_1, _loop_2, _loop_3)[KINDS[kind]](
+        n, dt, divergence_limit, plant.pack(), plant.pack_conditions(n), law[1:],
+        np.array(ref.pack(), dtype=float),
+        np.array(shaping.Shaping(config['controller_node']).pack(), dtype=float), hist)
     if code:
         raise ValueError(ERRORS[code])
     h = hist[:, :rows]
@@ -242,107 +213,110 @@ def run_metrics(config: dict, duration: float, case: str = 'I',
     return out
 
 
-def _plant_args(p: ArmPlant):
-    """Pack the plant's numbers: state, arm, packed friction, deadzone, loads and events."""
-    s, a = p.state, p.arm
-    events = sorted((k, i, act) for k, acts in p._events.items() for i, act in enumerate(acts))
-    ev = np.zeros((len(events), 4))
-    for r, (k, _, (kind, x, y)) in enumerate(events):
-        # load: (k, 0, joint, torque); mass: (k, 1 for m1 / 2 for m2, factor, 0)
-        ev[r] = (k, 0, x, y) if kind == 'load' else (k, 1 if x == 'm1' else 2, y, 0.0)
-    return (np.array([s.q1, s.q2, s.v1, s.v2, s.z1, s.z2]),
-            np.array([a.m1, a.m2, a.L1, a.L2, a.g]), p._c.copy(), p._fp.copy(),
-            p._loads_arr.copy(), ev,
-            np.array([p.d_plus[0], p.d_plus[1], p.d_minus[0], p.d_minus[1]]),
-            p.substeps, p.h, p.effort_limit, np.array(p._step_load, dtype=float))
+# -- the loop ------------------------------------------------------------------------------
+@njit(cache=True)
+def _loop_0(n, dt, limit, plant, cond, law, rp, shape, hist):
+    return _loop(n, dt, limit, plant, cond, 0, law, rp, shape, hist)
 
 
-def _condition_args(p: ArmPlant, n: int):
+@njit(cache=True)
+def _loop_1(n, dt, limit, plant, cond, law, rp, shape, hist):
+    return _loop(n, dt, limit, plant, cond, 1, law, rp, shape, hist)
+
+
+@njit(cache=True)
+def _loop_2(n, dt, limit, plant, cond, law, rp, shape, hist):
+    return _loop(n, dt, limit, plant, cond, 2, law, rp, shape, hist)
+
+
+@njit(cache=True)
+def _loop_3(n, dt, limit, plant, cond, law, rp, shape, hist):
+    return _loop(n, dt, limit, plant, cond, 3, law, rp, shape, hist)
+
+
+@njit(cache=True, inline='always')
+def _loop(n, dt, limit, plant, cond, kind, law, rp, shape, hist):
     """
-    Pack the real-arm conditions (core/conditions.py) as the plant holds them after its start.
+    ``simulation.run`` without the log: returns (rows, diverged, error code).
 
-    (cf, sensor, noise, fifo, head, d, lag, meas): cf = (Δ, noise on, α, dt, velocity
-    estimate 0 true / 1 difference / 2 filtered, measured (0: the controller sees the
-    true state), lag T, e, w of ActuatorLag.advance); sensor = (has a previous sample,
-    its angles, the estimate); noise: the sensor's draws for the measurements after
-    step 0, in its order; fifo, head, d: CommandDelay; lag: ActuatorLag.state; meas:
-    the measured state now.
+    ``law`` is ``base.Packed`` without its kind (gains, flags, state, net,
+    offsets, n_in, n_out, observer, observer_params, model), ``kind`` the
+    registry's compiled kind as :data:`KINDS` numbers it; ``shape`` is
+    ``Shaping.pack``.
     """
-    sen, lag = p.sensor, p.lag
-    rng = random.Random()
-    rng.setstate(sen.rng.getstate())        # the plant has measured step 0 already
-    noise = np.zeros((n + 1, 2))
-    if sen.noise_std:
-        for k in range(1, n + 1):
-            noise[k, 0] = rng.gauss(0.0, sen.noise_std)
-            noise[k, 1] = rng.gauss(0.0, sen.noise_std)
-    e = w = 0.0
-    if lag.T:       # ActuatorLag.advance's constants, computed as it computes them
-        e = math.exp(-p.h / lag.T)
-        w = lag.T / p.h * (1.0 - e)
-    cf = np.array([sen.step_rad, 1.0 if sen.noise_std else 0.0, sen.alpha, sen.dt,
-                   float(conditions.VELOCITY_ESTIMATES.index(sen.estimate)),
-                   0.0 if p._measured is None else 1.0, lag.T, e, w])
-    sensor = np.array([0.0 if sen._prev is None else 1.0, *(sen._prev or (0.0, 0.0)),
-                       *sen._v])
-    fifo = np.array([item[0] for item in p.delay._fifo] or [(0.0, 0.0)],
-                    dtype=float).reshape(-1, 2)
-    return (cf, sensor, noise, fifo, np.zeros(1, dtype=np.int64), p.delay.steps,
-            np.array(lag.state, dtype=float), np.array(p.joint_state(), dtype=float))
+    x = plant[0].copy()
+    xs, r, tau, app = np.empty(6), np.empty(6), np.empty(2), np.zeros(2)
+    # unpacked once: a tuple's item taken in the loop costs a reference count per step
+    g, fl, st, net, offs, n_in, n_out, ost, opr, nominal = law
+    st, ost, shape = st.copy(), ost.copy(), shape.copy()
+    views = _views(net.copy(), offs, n_in, n_out)     # the RFNN's blocks
+    qd, drive = np.empty(2), np.empty(2)      # the friction observer's q̇ and drive
+    on = ((fl[0] == 1, fl[1] == 1, fl[2] == 1, fl[3] == 1, fl[4] == 1) if kind == 0
+          else (False, False, False, False, False))
+    model = _Arm(nominal[0], nominal[1], nominal[2], nominal[3], nominal[4])
+    arm, fp, dzw = plant[1], plant[3], plant[6]
+    diverged = False
+    for k in range(n + 1):
+        m, code = _sense(k, dt, x, cond, rp, shape, r)      # the measured q, q̇; r
+        if code:
+            return k, diverged, code
+        qt1, qt2 = x[0], x[1]
+        y = _errors(m, r, g)                                                  # (15), (17)
+        if kind == 0:
+            _backstepping(g, on, st, views, ost, opr, qd, drive, fp, x, m, r, y, app, dt, tau)
+        elif kind == 1:
+            _ct_lugre(g, model, st, m, r, y, tau)
+        elif kind == 2:
+            _pid_ff(g, model, st, r, y, tau)
+        else:       # the plant's arm after the events of the steps before this one
+            _ideal(g, _Arm(arm[0], arm[1], arm[2], arm[3], arm[4]), fp, dzw, x, m, r, y, tau)
+        _limit(shape, tau, dt)
+        if k < n:
+            diverged = not _plant_step(k, dt, tau[0], tau[1], x, xs, plant, cond, app)
+        # the error of the true angles; the run stops on the measured one (simulation.run)
+        hist[0, k], hist[1, k], hist[2, k], hist[3, k] = r[0] - qt1, r[1] - qt2, app[0], app[1]
+        if diverged or abs(y[0]) > limit or abs(y[1]) > limit:
+            return k + 1, True, 0
+    return n + 1, diverged, 0
 
 
-def _controller_args(c: BacksteppingController):
-    """Pack the controller's gains (one array), RFNN buffer, observer and deadzone state."""
-    d1, d2 = c.deadzones
-    g = np.array([*c.Lambda1, *c.Lambda2, *c.M_bar, *c.k_r, *c.input_scale, *c.output_scale,
-                  *c.y2_scale, c.rfnn.eta * c.dt, c.rfnn.wf_limit, c.oracle_gain, c.smoothing,
-                  d1.J, d2.J, d1.d_max, d2.d_max, d1.d_plus_hat, d2.d_plus_hat,
-                  d1.d_minus_hat, d2.d_minus_hat])
-    flags = np.array([c.use_rfnn, c.use_fo, c.use_do, c.oracle, c.effort_selector],
-                     dtype=np.int64)
-    r = c.rfnn
-    return (g, flags, r._buf.copy(), np.array(r._offs, dtype=np.int64), r.n_in, r.n_out,
-            c.observer.state.copy(), c.observer.params.copy())
-
-
-def _baseline_args(c):
+@njit(cache=True, inline='always')
+def _sense(k, dt, x, cond, rp, shape, r):
     """
-    Pack a baseline: (kind, gains, nominal model (m1, m2, L1, L2, g)).
+    Return the measured (q1, q2, q̇1, q̇2) of step k and a refusal code; ``r`` gets the reference.
 
-    gains: Λ1 (0, 1), Λ2 (2, 3), feedback sign (4), the controller's dt (5), nominal
-    widths d+ (6, 7), d− (8, 9); CT_LuGre then per joint i (10 + 9 i ...): a, σ0, σ1,
-    σ2, Ts, Tc, q̇s, k, 0; PID_FF: ω (10, 11), ω**3 (12, 13, as Python rounds it),
-    integral limit (14, 15).
+    The reference is shaped (``Shaping.reference``); the code is the
+    reference's own, else the controllers' range check (``base.check``): 1 a
+    state, 2 a reference beyond ±STATE_LIMIT; 0 when the step can be computed.
     """
-    kind = BASELINE_KINDS[type(c)]
-    g = [*c.Lambda1, *c.Lambda2, c.feedback_sign, c.dt]
-    g += [*c.d_plus, *c.d_minus] if kind != 2 else [0.0] * 4
-    model = (0.0,) * 5
-    if kind != 2:
-        m = c.model
-        model = (m.m1, m.m2, m.L1, m.L2, m.g)
-    if kind == 0:
-        for i in range(2):
-            g += [c.a[i], c.sigma0[i], c.sigma1[i], c.sigma2[i], *c.stribeck[i], c.k[i], 0.0]
-    elif kind == 1:
-        g += [*c.omega, c.omega[0] ** 3, c.omega[1] ** 3, *c.i_limit]
-    return kind, np.array(g, dtype=float), np.array(model, dtype=float)
+    m = _joint_state(x, cond)
+    code = _reference(rp, k * dt, r)
+    if code:
+        return m, code
+    _shape(shape, k * dt, m, r)
+    L = STATE_LIMIT
+    if not (-L < m[0] < L and -L < m[1] < L and -L < m[2] < L and -L < m[3] < L):
+        return m, 1
+    if not (-L < r[0] < L and -L < r[1] < L and -L < r[2] < L and -L < r[3] < L
+            and -L < r[4] < L and -L < r[5] < L):
+        return m, 2
+    return m, 0
 
 
-def _reference_args(ref):
-    """(kind, numbers): 0 = circle (L1, L2, xc, yc, R, ω), 1 = line (L1, L2, p0, p1, T, φ)."""
-    if type(ref) is CircleReference:
-        return np.array([0.0, ref.L1, ref.L2, *ref.center, ref.radius, ref.omega, 0.0, 0.0])
-    if type(ref) is LineReference:
-        return np.array([1.0, ref.L1, ref.L2, *ref.start, *ref.end, ref.period, ref.phase])
-    raise ValueError(f'run_metrics: reference {type(ref).__name__} is not in the compiled loop')
+@njit(cache=True, inline='always')
+def _errors(m, r, g):
+    """``base.errors``: (y1 (15), ẏ1, y2 (17)) per joint, flat; g[0:2] = Λ1."""
+    y1a, y1b = r[0] - m[0], r[1] - m[1]
+    return (y1a, y1b, r[2] - m[2], r[3] - m[3], m[2] - g[0] * y1a - r[2],
+            m[3] - g[1] * y1b - r[3])
 
 
+# -- the reference and its shaping (core/trajectories.py, core/shaping.py) -------------------
 @njit(cache=True)
 def _reference(rp, t, out):
     """trajectories.*Reference.sample at t into out = (q, q̇, q̈) per joint; error code."""
     L1, L2 = rp[1], rp[2]
-    if rp[0] == 0.0:
+    if rp[0] == CIRCLE:
         R, w = rp[5], rp[6]
         c, s = math.cos(w * t), math.sin(w * t)
         px, py = rp[3] + R * c, rp[4] + R * s
@@ -382,143 +356,183 @@ def _reference(rp, t, out):
     return 0
 
 
-@njit(cache=True)
-def _pack_arm(arm, c):
-    """ArmPlant._bind: the right-hand side's constants from (m1, m2, L1, L2, g)."""
-    m1, m2, L1, L2, g = arm[0], arm[1], arm[2], arm[3], arm[4]
-    c[0] = (m1 + m2) * L1 * L1 + m2 * L2 * L2
-    c[1] = m2 * L1 * L2
-    c[2] = m2 * L2 * L2
-    c[3] = (m1 + m2) * g * L1
-    c[4] = m2 * g * L2
+@njit(cache=True, inline='always')
+def _shape(sh, t, m, r):
+    """Shaping.reference at t: start the approach at the first call, blend r (Approach.shape)."""
+    T = sh[1]
+    if sh[0] == 0.0:
+        sh[0] = 1.0
+        if T > 0:           # Approach.start from the measured state
+            sh[2] = t
+            for i in range(2):
+                sh[3 + 3 * i] = m[i] - r[i]
+                sh[4 + 3 * i] = T * (m[2 + i] - r[2 + i])
+                sh[5 + 3 * i] = -T * T * r[4 + i]
+    if not (T > 0 and not math.isnan(sh[2])):
+        return
+    x = (t - sh[2]) / T
+    if x >= 1.0:
+        sh[2] = math.nan     # over: from now on the trajectory itself
+        return
+    h0, h1, h2 = _blend(_pymax(x, 0.0))
+    for i in range(2):
+        a0, a1, a2 = sh[3 + 3 * i], sh[4 + 3 * i], sh[5 + 3 * i]
+        r[i] += a0 * h0[0] + a1 * h1[0] + a2 * h2[0]
+        r[2 + i] += (a0 * h0[1] + a1 * h1[1] + a2 * h2[1]) / T
+        r[4 + i] += (a0 * h0[2] + a1 * h1[2] + a2 * h2[2]) / (T * T)
 
 
-@njit(cache=True)
-def _apply_events(k, ev, arm, c, step_load):
-    """ArmPlant._apply_events for step k: load steps and mass factors."""
-    for r in range(ev.shape[0]):
-        if ev[r, 0] == k:
-            if ev[r, 1] == 0.0:
-                step_load[int(ev[r, 2])] += ev[r, 3]
-            else:
-                arm[int(ev[r, 1]) - 1] = arm[int(ev[r, 1]) - 1] * ev[r, 2]
-                _pack_arm(arm, c)
+@njit(cache=True, inline='always')
+def _limit(sh, tau, elapsed):
+    """OutputLimiter.apply on tau in place: the rate limit, then the effort limit."""
+    if sh[13] == 1.0:
+        return
+    for i in range(2):
+        x = tau[i]
+        rate = sh[11 + i]
+        if rate != 0.0 and sh[14] == 1.0:
+            step = rate * _pymax(elapsed, 0.0)
+            if x > sh[15 + i] + step:
+                x = sh[15 + i] + step
+            elif x < sh[15 + i] - step:
+                x = sh[15 + i] - step
+        lim = sh[9 + i]
+        if lim != 0.0 and not -lim <= x <= lim:
+            x = lim if x > 0 else -lim
+        tau[i] = x
+    sh[14], sh[15], sh[16] = 1.0, tau[0], tau[1]
 
 
-@njit(cache=True)
-def _deadzone_learn(u, y2, dt, applied, use_applied, J, d_max, widths, xi, i):
-    """DeadzoneEstimator.update of joint i; widths = (d̂+1, d̂+2, d̂−1, d̂−2), xi −1 = None."""
-    sel = xi[i]
-    if use_applied and applied != 0.0:
-        sel = 1 if applied > 0.0 else 0
-    if sel == 1:
-        widths[i] = min(d_max, max(0.0, widths[i] - dt * J * y2))
-    elif sel == 0:
-        widths[2 + i] = min(d_max, max(0.0, widths[2 + i] + dt * J * y2))
-    xi[i] = 1 if u >= 0.0 else 0
-
-
-@njit(cache=True)
-def _sense(k, dt, x, cond, rp, r, L):
-    """
-    Return the measured (q1, q2, q̇1, q̇2) of step k and a refusal code; ``r`` gets the reference.
-
-    The code is the reference's own, else the controllers' range check:
-    1 a state, 2 a reference beyond ±L; 0 when the step can be computed.
-    """
-    q1, q2, v1, v2 = _joint_state(x, cond)
-    code = _reference(rp, k * dt, r)
-    if code:
-        return q1, q2, v1, v2, code
-    if not (-L < q1 < L and -L < q2 < L and -L < v1 < L and -L < v2 < L):
-        return q1, q2, v1, v2, 1
-    if not (-L < r[0] < L and -L < r[1] < L and -L < r[2] < L and -L < r[3] < L
-            and -L < r[4] < L and -L < r[5] < L):
-        return q1, q2, v1, v2, 2
-    return q1, q2, v1, v2, 0
-
-
-@njit(cache=True)
-def _errors(q1, q2, v1, v2, r, g):
-    """Return y1 (15), ẏ1 and y2 (17) of both joints from the reference ``r``."""
-    y1a, y1b = r[0] - q1, r[1] - q2
-    y1da, y1db = r[2] - v1, r[3] - v2
-    y2a, y2b = v1 - g[0] * y1a - r[2], v2 - g[1] * y1b - r[3]
-    return y1a, y1b, y1da, y1db, y2a, y2b
-
-
-@njit(cache=True)
-def _loop(n, dt, limit, plant, cond, g, flags, buf, offs, n_in, n_out, ost, opr, rp, hist):
-    """simulation.run without the log: returns (rows, diverged, error code)."""
-    x0, fp = plant[0], plant[3]
-    use_rfnn, use_fo, use_do, oracle, eff_sel = (flags[0] == 1, flags[1] == 1, flags[2] == 1,
-                                                 flags[3] == 1, flags[4] == 1)
-    x = x0.copy()
-    xs = np.empty(6)
-    r = np.empty(6)
-    qd = np.empty(2)
-    drive = np.empty(2)
-    widths = g[24:28].copy()
-    xi = np.array([-1, -1])
-    (w_i, m, s_mf, w_ij, w_ko, w_f, o1p, o2p, xin, o1, net, o2, theta, out,
-     e) = _views(buf, offs, n_in, n_out)
-    app = np.zeros(2)
-    diverged = False
-    L = STATE_LIMIT
-    for k in range(n + 1):
-        # -- BacksteppingController.update ---------------------------------------
-        q1, q2, v1, v2, code = _sense(k, dt, x, cond, rp, r, L)
-        if code:
-            return k, diverged, code
-        qt1, qt2 = x[0], x[1]
-        y1a, y1b, y1da, y1db, y2a, y2b = _errors(q1, q2, v1, v2, r, g)
-        ffa, ffb = (r[4], r[5]) if use_rfnn else (0.0, 0.0)
-        ubsa = g[4] * (ffa + g[0] * y1da - g[2] * y2a + y1a)                  # (19)
-        ubsb = g[5] * (ffb + g[1] * y1db - g[3] * y2b + y1b)
-        una = unb = ufa = ufb = ura = urb = 0.0
-        if use_rfnn:
-            xin[0], xin[1] = math.tanh(y1a / g[8]), math.tanh(y1da / g[9])
-            xin[2], xin[3] = math.tanh(y1b / g[10]), math.tanh(y1db / g[11])
-            _forward_pass(xin, w_i, o1p, w_ij, o2p, m, s_mf, w_ko, w_f, o1, net, o2, theta, out)
-            una, unb = g[12] * out[0], g[13] * out[1]
-            ura, urb = -g[6] * y2a, -g[7] * y2b                               # (45)
-        qd[0], qd[1] = v1, v2
-        if use_fo:
-            _estimate_fo(ost, opr, qd)                                        # (26)
-            ufa, ufb = ost[0, TF], ost[1, TF]
-        ua = ubsa + una + ufa + ura
-        ub = ubsb + unb + ufb + urb
-        if use_do:                                                            # (28)
-            ta = _precompensate(ua, widths[0], widths[2], g[19])
-            tb = _precompensate(ub, widths[1], widths[3], g[19])
+# -- the laws, one per compiled kind (control/backstepping.py, control/baselines.py) --------
+@njit(cache=True, inline='always')
+def _backstepping(g, on, st, views, ost, opr, qd, drive, fp, x, m, r, y, app, dt, tau):
+    """BacksteppingController.update and _learn (``pack``'s layout); τd into tau."""
+    use_rfnn, use_fo, use_do, oracle, eff = on
+    y1a, y1b, y1da, y1db, y2a, y2b = y[0], y[1], y[2], y[3], y[4], y[5]
+    ffa, ffb = (r[4], r[5]) if use_rfnn else (0.0, 0.0)
+    ubsa = g[4] * (ffa + g[0] * y1da - g[2] * y2a + y1a)                  # (19)
+    ubsb = g[5] * (ffb + g[1] * y1db - g[3] * y2b + y1b)
+    una = unb = ufa = ufb = ura = urb = 0.0
+    if use_rfnn:
+        una, unb = _network_output(g, views, y)
+        ura, urb = -g[6] * y2a, -g[7] * y2b                               # (45)
+    qd[0], qd[1] = m[2], m[3]
+    if use_fo:
+        _estimate_fo(ost, opr, qd)                                        # (26)
+        ufa, ufb = ost[0, TF], ost[1, TF]
+    ua = ubsa + una + ufa + ura
+    ub = ubsb + unb + ufb + urb
+    if use_do:                                                            # (28)
+        tau[0] = _precompensate(ua, st[0], st[2], g[19])
+        tau[1] = _precompensate(ub, st[1], st[3], g[19])
+    else:
+        tau[0], tau[1] = ua, ub
+    # -- BacksteppingController._learn ----------------------------------------------
+    if use_rfnn:
+        _network_learn(g, views, y2a, y2b)
+    if use_fo:
+        if oracle:              # the true T_f of the true state
+            tfa, tfb = _friction_torques(fp, x[4], x[2], x[5], x[3])
+            drive[0] = -g[18] * (tfa - ost[0, TF])
+            drive[1] = -g[18] * (tfb - ost[1, TF])
         else:
-            ta, tb = ua, ub
-        # -- BacksteppingController._learn ------------------------------------------
-        if use_rfnn:
-            e[0], e[1] = y2a / g[14], y2b / g[15]
-            _learn_step(e, g[16], g[17], xin, o1, net, o2, theta, w_i, o1p, w_ij, o2p, m, s_mf,
-                        w_ko, w_f)
-        if use_fo:
-            if oracle:
-                tfa, tfb = _friction_torques(fp, x[4], x[2], x[5], x[3])   # true state
-                drive[0] = -g[18] * (tfa - ost[0, TF])
-                drive[1] = -g[18] * (tfb - ost[1, TF])
-            else:
-                drive[0], drive[1] = y2a, y2b
-            _update_fo(ost, opr, qd, drive, dt)
-        if use_do:
-            _deadzone_learn(ua, y2a, dt, app[0], eff_sel, g[20], g[22], widths, xi, 0)
-            _deadzone_learn(ub, y2b, dt, app[1], eff_sel, g[21], g[23], widths, xi, 1)
-        # -- ArmPlant.step -----------------------------------------------------------
-        if k < n:
-            diverged = not _plant_step(k, dt, ta, tb, x, xs, plant, cond, app)
-        # the error of the true angles; the run stops on the measured one (simulation.run)
-        hist[0, k], hist[1, k], hist[2, k], hist[3, k] = r[0] - qt1, r[1] - qt2, app[0], app[1]
-        if diverged or abs(y1a) > limit or abs(y1b) > limit:
-            return k + 1, True, 0
-    return n + 1, diverged, 0
+            drive[0], drive[1] = y2a, y2b
+        _update_fo(ost, opr, qd, drive, dt)
+    if use_do:
+        _deadzone_learn(ua, y2a, dt, app[0], eff, g[20], g[22], st, 0)
+        _deadzone_learn(ub, y2b, dt, app[1], eff, g[21], g[23], st, 1)
 
 
+@njit(cache=True, inline='always')
+def _network_output(g, views, y):
+    """Return the RFNN's torque (36) of the squashed inputs (33): u_rfnn per joint."""
+    w_i, mf, s_mf, w_ij, w_ko, w_f, o1p, o2p, xin, o1, netv, o2, theta, out, _ = views
+    xin[0], xin[1] = math.tanh(y[0] / g[8]), math.tanh(y[2] / g[9])
+    xin[2], xin[3] = math.tanh(y[1] / g[10]), math.tanh(y[3] / g[11])
+    _forward_pass(xin, w_i, o1p, w_ij, o2p, mf, s_mf, w_ko, w_f, o1, netv, o2, theta, out)
+    return g[12] * out[0], g[13] * out[1]
+
+
+@njit(cache=True, inline='always')
+def _network_learn(g, views, y2a, y2b):
+    """RFNN.learn on the normalised y2 (60), about the last output."""
+    w_i, mf, s_mf, w_ij, w_ko, w_f, o1p, o2p, xin, o1, netv, o2, theta, _, e = views
+    e[0], e[1] = y2a / g[14], y2b / g[15]
+    _learn_step(e, g[16], g[17], xin, o1, netv, o2, theta, w_i, o1p, w_ij, o2p, mf, s_mf,
+                w_ko, w_f)
+
+
+@njit(cache=True)
+def _deadzone_learn(u, y2, dt, applied, use_applied, J, d_max, st, i):
+    """DeadzoneEstimator.update of joint i; st = (d̂+1, d̂+2, d̂−1, d̂−2, ξ1, ξ2), ξ NaN = None."""
+    sel = st[4 + i]
+    if use_applied and applied != 0.0:
+        sel = 1.0 if applied > 0.0 else 0.0
+    if sel == 1.0:
+        st[i] = min(d_max, max(0.0, st[i] - dt * J * y2))
+    elif sel == 0.0:
+        st[2 + i] = min(d_max, max(0.0, st[2 + i] + dt * J * y2))
+    st[4 + i] = 1.0 if u >= 0.0 else 0.0
+
+
+@njit(cache=True)
+def _stabilising(g, r, y):
+    """_Baseline._stabilising: v = q̈_d + s (Λ1 ẏ1 − Λ2 y2 + y1) per joint (19)."""
+    s = g[4]
+    return (r[4] + s * (g[0] * y[2] - g[2] * y[4] + y[0]),
+            r[5] + s * (g[1] * y[3] - g[3] * y[5] + y[1]))
+
+
+@njit(cache=True)
+def _model_torque(model, q1, q2, v1, v2, v):
+    """M(q) v + C(q, q̇) + G(q) per joint of the arm ``model`` (m1, m2, L1, L2, g)."""
+    mm = _mass_matrix(model, q2)
+    cc = _coriolis(model, q2, v1, v2)
+    gr = _gravity(model, q1, q2)
+    mv = _matvec_nb(mm, v)
+    return mv[0] + cc[0] + gr[0], mv[1] + cc[1] + gr[1]
+
+
+@njit(cache=True, inline='always')
+def _ct_lugre(g, model, z_hat, m, r, y, tau):
+    """CTLuGreController.update (``pack``'s layout); τd into tau, ẑ advanced."""
+    u_model = _model_torque(model, m[0], m[1], m[2], m[3], _stabilising(g, r, y))
+    for i in range(2):
+        o = 10 + 9 * i
+        beta, zdot, f = _lugre_observer(m[2 + i], z_hat[i], y[4 + i], g[o], g[o + 1], g[o + 2],
+                                        g[o + 3], g[o + 4], g[o + 5], g[o + 6], g[o + 7], g[4])
+        tau[i] = _precompensate(u_model[i] + f, g[6 + i], g[8 + i], 0.0)
+        z_hat[i] = _linear_step_nb(z_hat[i], beta, zdot + beta * z_hat[i], g[5])
+
+
+@njit(cache=True, inline='always')
+def _pid_ff(g, model, integral, r, y, tau):
+    """PIDFFController.update (``pack``'s layout); τd into tau, the integral advanced."""
+    s, dt = g[4], g[5]
+    mm = _mass_matrix(model, r[1])
+    gr = _gravity(model, r[0], r[1])
+    ff = _matvec_nb(mm, (r[4], r[5]))
+    for i in range(2):
+        J, w, lim = (mm[0], mm[2])[i], g[10 + i], g[14 + i]
+        ki = J * g[12 + i]
+        fb = s * (3.0 * J * w * w * y[i] + 3.0 * J * w * y[2 + i])
+        u_int = s * _pymin(_pymax(ki * integral[i], -lim), lim)
+        u = ff[i] + gr[i] + fb + u_int
+        bound = lim / ki
+        integral[i] = _pymin(_pymax(integral[i] + y[i] * dt, -bound), bound)
+        tau[i] = _precompensate(u, g[6 + i], g[8 + i], 0.0)
+
+
+@njit(cache=True, inline='always')
+def _ideal(g, arm, fp, dzw, x, m, r, y, tau):
+    """IdealController.update: the plant's true ``arm``, T_f of the true state x, widths."""
+    u_model = _model_torque(arm, m[0], m[1], m[2], m[3], _stabilising(g, r, y))
+    tf = _friction_torques(fp, x[4], x[2], x[5], x[3])
+    for i in range(2):
+        tau[i] = _precompensate(u_model[i] + tf[i], dzw[i], dzw[2 + i], 0.0)
+
+
+# -- the plant and the conditions (core/plant.py, core/conditions.py) -----------------------
 @njit(cache=True)
 def _plant_step(k, dt, ta, tb, x, xs, plant, cond, applied):
     """ArmPlant.step of step k in lockstep; False where it raises (the run diverged)."""
@@ -554,8 +568,31 @@ def _plant_step(k, dt, ta, tb, x, xs, plant, cond, applied):
         return False
     x[:] = xs
     if cf[5] == 1.0:
-        _measure(cond, k + 1, x)
+        _measure(cond, k, x)
     return True
+
+
+@njit(cache=True)
+def _pack_arm(arm, c):
+    """ArmPlant._bind: the right-hand side's constants from (m1, m2, L1, L2, g)."""
+    m1, m2, L1, L2, g = arm[0], arm[1], arm[2], arm[3], arm[4]
+    c[0] = (m1 + m2) * L1 * L1 + m2 * L2 * L2
+    c[1] = m2 * L1 * L2
+    c[2] = m2 * L2 * L2
+    c[3] = (m1 + m2) * g * L1
+    c[4] = m2 * g * L2
+
+
+@njit(cache=True)
+def _apply_events(k, ev, arm, c, step_load):
+    """ArmPlant._apply_events for step k: load steps and mass factors."""
+    for r in range(ev.shape[0]):
+        if ev[r, 0] == k:
+            if ev[r, 1] == 0.0:
+                step_load[int(ev[r, 2])] += ev[r, 3]
+            else:
+                arm[int(ev[r, 1]) - 1] = arm[int(ev[r, 1]) - 1] * ev[r, 2]
+                _pack_arm(arm, c)
 
 
 @njit(cache=True)
@@ -569,7 +606,7 @@ def _joint_state(x, cond):
 
 @njit(cache=True)
 def _measure(cond, k, x):
-    """JointSensor.measure of the state at step k into the measured state (cond[7])."""
+    """JointSensor.measure of the state after step k into the measured state (cond[7])."""
     cf, sensor, noise, meas = cond[0], cond[1], cond[2], cond[7]
     q1, q2 = x[0], x[1]
     if cf[1] == 1.0:
@@ -601,86 +638,3 @@ def _pymin(a, b):
 def _pymax(a, b):
     """Python's max(a, b), NaN and signed zeros included."""
     return b if b > a else a
-
-
-@njit(cache=True)
-def _pid_ff(g, model, r, y1a, y1b, y1da, y1db, integral, out):
-    """PIDFFController.update's command into out (τd per joint); integral advanced."""
-    s, dt = g[4], g[5]
-    m = _mass_matrix(model, r[1])
-    gr = _gravity(model, r[0], r[1])
-    ff = _matvec_nb(m, (r[4], r[5]))
-    for i in range(2):
-        J, w, lim = (m[0], m[2])[i], g[10 + i], g[14 + i]
-        y1, y1d = (y1a, y1b)[i], (y1da, y1db)[i]
-        ki = J * g[12 + i]
-        fb = s * (3.0 * J * w * w * y1 + 3.0 * J * w * y1d)
-        u_int = s * _pymin(_pymax(ki * integral[i], -lim), lim)
-        u = ff[i] + gr[i] + fb + u_int
-        bound = lim / ki
-        integral[i] = _pymin(_pymax(integral[i] + y1 * dt, -bound), bound)
-        out[i] = _precompensate(u, g[6 + i], g[8 + i], 0.0)
-
-
-@njit(cache=True)
-def _ct_lugre(g, model, q1, q2, v1, v2, va, vb, y2a, y2b, z_hat, out):
-    """CTLuGreController.update's command into out; the observer state z_hat advanced."""
-    m = _mass_matrix(model, q2)
-    cc = _coriolis(model, q2, v1, v2)
-    gr = _gravity(model, q1, q2)
-    mv = _matvec_nb(m, (va, vb))
-    for i in range(2):
-        o = 10 + 9 * i
-        v, y2 = (v1, v2)[i], (y2a, y2b)[i]
-        beta, zdot, f = _lugre_observer(v, z_hat[i], y2, g[o], g[o + 1], g[o + 2], g[o + 3],
-                                        g[o + 4], g[o + 5], g[o + 6], g[o + 7], g[4])
-        u = mv[i] + cc[i] + gr[i] + f
-        out[i] = _precompensate(u, g[6 + i], g[8 + i], 0.0)
-        z_hat[i] = _linear_step_nb(z_hat[i], beta, zdot + beta * z_hat[i], g[5])
-
-
-@njit(cache=True)
-def _ideal(model, fp, x, q1, q2, v1, v2, va, vb, dzw, out):
-    """IdealController.update's command into out: the true model, T_f (of x) and widths."""
-    m = _mass_matrix(model, q2)
-    cc = _coriolis(model, q2, v1, v2)
-    gr = _gravity(model, q1, q2)
-    mv = _matvec_nb(m, (va, vb))
-    tf = _friction_torques(fp, x[4], x[2], x[5], x[3])
-    for i in range(2):
-        u = mv[i] + cc[i] + gr[i] + tf[i]
-        out[i] = _precompensate(u, dzw[i], dzw[2 + i], 0.0)
-
-
-@njit(cache=True)
-def _baseline_loop(n, dt, limit, plant, cond, kind, g, nominal, rp, hist):
-    """simulation.run of a baseline without the log: returns (rows, diverged, error code)."""
-    x = plant[0].copy()
-    arm, fp, dzw = plant[1], plant[3], plant[6]
-    xs, r, tau, app = np.empty(6), np.empty(6), np.empty(2), np.zeros(2)
-    z_hat, integral = np.zeros(2), np.zeros(2)
-    model = _Arm(nominal[0], nominal[1], nominal[2], nominal[3], nominal[4])
-    s, L = g[4], STATE_LIMIT
-    diverged = False
-    for k in range(n + 1):
-        # -- baselines._check, _errors (15), (17) and _stabilising (19) ---------------
-        q1, q2, v1, v2, code = _sense(k, dt, x, cond, rp, r, L)
-        if code:
-            return k, diverged, code
-        qt1, qt2 = x[0], x[1]
-        y1a, y1b, y1da, y1db, y2a, y2b = _errors(q1, q2, v1, v2, r, g)
-        va = r[4] + s * (g[0] * y1da - g[2] * y2a + y1a)
-        vb = r[5] + s * (g[1] * y1db - g[3] * y2b + y1b)
-        if kind == 0:
-            _ct_lugre(g, model, q1, q2, v1, v2, va, vb, y2a, y2b, z_hat, tau)
-        elif kind == 1:
-            _pid_ff(g, model, r, y1a, y1b, y1da, y1db, integral, tau)
-        else:       # the plant's arm after the events of the steps before this one
-            true = _Arm(arm[0], arm[1], arm[2], arm[3], arm[4])
-            _ideal(true, fp, x, q1, q2, v1, v2, va, vb, dzw, tau)
-        if k < n:
-            diverged = not _plant_step(k, dt, tau[0], tau[1], x, xs, plant, cond, app)
-        hist[0, k], hist[1, k], hist[2, k], hist[3, k] = r[0] - qt1, r[1] - qt2, app[0], app[1]
-        if diverged or abs(y1a) > limit or abs(y1b) > limit:
-            return k + 1, True, 0
-    return n + 1, diverged, 0

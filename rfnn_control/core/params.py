@@ -20,7 +20,12 @@ build its range with a helper and attach the rest with :meth:`Spec.doc`::
 then give it a value in config/paper.yaml and regenerate docs/parameters.md
 (``rfnn params --out docs/parameters.md``). ``live=True`` makes it changeable
 while the node runs (``read_only`` false); everything else is read once, at
-start-up, and declared read-only. A rule between parameters of one node is a
+start-up, and declared read-only. ``compiled=False`` says that the compiled
+study loop (core/fast.py) does not implement it: a run that sets it away from
+config/paper.yaml's value takes the logged path (``simulation.run_metrics``);
+every other parameter either acts in that loop as in ``simulation.run`` or does
+not act on an in-process lockstep run at all (test/test_compiled.py checks
+both for each). A rule between parameters of one node is a
 :class:`CrossCheck` in :data:`CROSS_CHECKS`; :func:`validate` applies it and
 its text appears in the docs and in the ROS descriptor.
 """
@@ -35,9 +40,9 @@ from typing import Callable
 
 import yaml
 
+from .control import registry
+
 NODES = ('plant_node', 'controller_node', 'trajectory_node')
-CONTROLLERS = ('PD', 'RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO')
-BASELINES = ('CT_LuGre', 'PID_FF', 'IDEAL')   # beyond the paper (core/baselines.py)
 VELOCITY_ESTIMATES = ('true', 'difference', 'filtered')
 FRICTION_MODELS = ('lugre', 'elasto_plastic', 'elasto_plastic_constant_alpha', 'none')
 REFERENCES = ('circle', 'line')
@@ -65,7 +70,8 @@ class Spec:
     distinct non-empty names); ``low``/``high`` bound numbers
     (``low_open``: the value must be > low); ``choices`` lists a string's
     allowed values; ``read_only`` is False only for parameters a running node
-    applies (``live``).
+    applies (``live``); ``compiled`` is False for those the compiled study loop
+    (core/fast.py) does not implement.
     """
 
     kind: str
@@ -77,8 +83,10 @@ class Spec:
     unit: str = ''
     description: str = ''
     read_only: bool = True
+    compiled: bool = True
 
-    def doc(self, unit: str, description: str, live: bool = False) -> Spec:
+    def doc(self, unit: str, description: str, live: bool = False,
+            compiled: bool = True) -> Spec:
         """
         Return this spec with its unit, description and liveness.
 
@@ -90,6 +98,8 @@ class Spec:
             What the parameter is, in the paper's terms.
         live : bool
             True if a running node applies a change (not read-only).
+        compiled : bool
+            False if the compiled study loop (core/fast.py) does not implement it.
 
         Returns
         -------
@@ -97,7 +107,8 @@ class Spec:
             A copy carrying the documentation.
 
         """
-        return replace(self, unit=unit, description=description, read_only=not live)
+        return replace(self, unit=unit, description=description, read_only=not live,
+                       compiled=compiled)
 
     def range_text(self) -> str:
         """
@@ -181,6 +192,13 @@ def _names(n: int) -> Spec:
 
 
 BOOL = Spec('bool')
+
+
+def _controllers(names) -> str:
+    """Return the registry's one-line summaries of ``names``, for the schema's text."""
+    return '; '.join(f'{n}, {registry.REGISTRY[n].summary}'
+                     + ('' if registry.REGISTRY[n].in_nodes else ' (in-process only)')
+                     for n in names)
 
 
 _TASK = _choice(*TASKS).doc(
@@ -319,10 +337,10 @@ _PLANT = {
 _CONTROLLER = {
     **_COMMON,
     'task': _TASK,
-    'controller': _choice(*CONTROLLERS, *BASELINES).doc(
-        '', 'Controller of Section 5.1: PD (explicit feedback only), RFNN, with friction '
-            'observer (WFO), deadzone estimator (WDO) or both (WDFO); beyond the paper: '
-            'CT_LuGre, PID_FF, IDEAL (in-process only), docs/model.md.'),
+    'controller': _choice(*registry.NAMES).doc(
+        '', 'Controller (core/control/registry.py). Section 5.1: '
+            f'{_controllers(registry.PAPER)}; beyond the paper (docs/model.md): '
+            f'{_controllers(registry.BASELINES)}.'),
     'seed': _int(0, 2**31 - 1).doc(
         '', 'Seed of the RFNN random initialisation (Python random.Random).'),
     'Lambda1': _pos(2).doc(
@@ -388,10 +406,10 @@ _CONTROLLER = {
     'delay_compensation': _choice('none', 'fixed', 'identified').doc(
         '', 'Free-running only: evaluate the law at the state predicted over the command '
             'age (core/delay_compensation.py): fixed = command_age, identified = chosen '
-            'online among 0, T/2, .. command_age; none = the paper.'),
+            'online among 0, T/2, .. command_age; none = the paper.', compiled=False),
     'command_age': _in(0.0, 0.01).doc(
         's', 'The command age of fixed delay compensation, the largest candidate of '
-             'identified.'),
+             'identified.', compiled=False),
     'precomp_smoothing': _nonneg().doc(
         'Nm', 'Blend the pre-compensator (28) offset linearly over |u| < this; 0 = the '
               "paper's switch at u = 0."),
@@ -531,6 +549,25 @@ def live_parameters(node: str) -> tuple:
 
     """
     return tuple(name for name, spec in SCHEMAS[node].items() if not spec.read_only)
+
+
+def logged_only_parameters(node: str) -> tuple:
+    """
+    Return the names the compiled study loop (core/fast.py) does not implement.
+
+    Parameters
+    ----------
+    node : str
+        One of :data:`NODES`.
+
+    Returns
+    -------
+    tuple of str
+        In schema order: a run setting one away from config/paper.yaml's
+        value takes the logged path.
+
+    """
+    return tuple(name for name, spec in SCHEMAS[node].items() if not spec.compiled)
 
 
 @dataclass(frozen=True)

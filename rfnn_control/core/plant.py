@@ -302,6 +302,68 @@ class ArmPlant:
         self._advance(s, x)
         return self.state
 
+    # -- the compiled loop (core/fast.py) ------------------------------------------------
+    def pack(self) -> tuple:
+        """
+        Return the plant's numbers for the compiled loop, as of now.
+
+        Returns
+        -------
+        tuple
+            (x = (q1, q2, q̇1, q̇2, z1, z2), arm (m1, m2, L1, L2, g), the
+            right-hand side's constants, the packed friction, the sinusoidal
+            loads, the events (one row each, in step order: a load step as
+            (k, 0, joint, torque), a mass factor as (k, 1 for m1 / 2 for m2,
+            factor, 0)), the widths (d+1, d+2, d−1, d−2), substeps, h,
+            effort_limit, the step loads now). Copies throughout.
+
+        """
+        s, a = self.state, self.arm
+        events = sorted((k, i, act) for k, acts in self._events.items()
+                        for i, act in enumerate(acts) if k > self._events_applied_through)
+        ev = np.zeros((len(events), 4))
+        for r, (k, _, (kind, x, y)) in enumerate(events):
+            ev[r] = (k, 0, x, y) if kind == 'load' else (k, 1 if x == 'm1' else 2, y, 0.0)
+        return (np.array([s.q1, s.q2, s.v1, s.v2, s.z1, s.z2]),
+                np.array([a.m1, a.m2, a.L1, a.L2, a.g]), self._c.copy(), self._fp.copy(),
+                self._loads_arr.copy(), ev,
+                np.array([self.d_plus[0], self.d_plus[1], self.d_minus[0], self.d_minus[1]]),
+                self.substeps, self.h, self.effort_limit, np.array(self._step_load, dtype=float))
+
+    def pack_conditions(self, n: int) -> tuple:
+        """
+        Return the real-arm conditions (core/conditions.py) for the compiled loop.
+
+        Parameters
+        ----------
+        n : int
+            The steps the loop runs (one measurement after each).
+
+        Returns
+        -------
+        tuple
+            (cf, sensor, noise, fifo, head, d, lag, meas): cf = (Δ, noise on,
+            α, dt, velocity estimate 0 true / 1 difference / 2 filtered,
+            measured (0: the controller sees the true state), lag T, e, w of
+            ActuatorLag.advance); sensor = (has a previous sample, its angles,
+            the estimate); noise: the sensor's draws for the next n
+            measurements, in order; fifo, head, d: the commands the delay
+            holds, where the next comes out, d; lag: its state; meas: the
+            measured state now.
+
+        """
+        (step, noisy, alpha, dt, est), prev, v, draws = self.sensor.pack(n)
+        T, e, w, lag = self.lag.pack(self.h)
+        cf = np.array([step, float(noisy), alpha, dt, float(est),
+                       0.0 if self._measured is None else 1.0, T, e, w])
+        sensor = np.array([0.0 if prev is None else 1.0, *(prev or (0.0, 0.0)), *v])
+        noise = np.array(draws, dtype=float).reshape(-1, 2) if draws else np.zeros((n, 2))
+        # lockstep: every command acts over the whole step (the queued (τd, None, 0))
+        fifo = np.array([item[0] for item in self.delay.pack()] or [(0.0, 0.0)],
+                        dtype=float).reshape(-1, 2)
+        return (cf, sensor, noise, fifo, np.zeros(1, dtype=np.int64), self.delay.steps,
+                np.array(lag, dtype=float), np.array(self.joint_state(), dtype=float))
+
     # -- outputs (the interface both plants share) --------------------------------
     true_signal_names = TRUE_SIGNAL_NAMES
 

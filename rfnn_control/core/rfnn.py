@@ -99,10 +99,40 @@ class RFNN:
         self._e[:] = e
         _learn(self._buf, self._offs, self.n_in, self.n_out, self.eta * dt, self.wf_limit)
 
+    def pack(self) -> tuple:
+        """
+        Return the network's numbers for the compiled loop (core/fast.py).
+
+        Returns
+        -------
+        tuple
+            (a copy of the buffer, its block offsets as an int64 array, n_in,
+            n_out): the arguments of ``_views``.
+
+        """
+        return self._buf.copy(), np.array(self._offs, dtype=np.int64), self.n_in, self.n_out
+
     def parameter_vector(self):
         """Return all learnt parameters, flat (for tests and checksums)."""
         return np.concatenate([a.ravel() for a in
                                (self.w_i, self.m, self.s, self.w_ij, self.w_ko, self.w_f)])
+
+
+def empty_pack() -> tuple:
+    """
+    Return a network with no inputs or outputs in :meth:`RFNN.pack`'s form.
+
+    What a controller without a network hands the compiled loop
+    (core/fast.py): its views are valid and empty.
+
+    Returns
+    -------
+    tuple
+        (buffer, offsets, n_in, n_out).
+
+    """
+    offs = _offsets(0, 0)
+    return np.zeros(offs[-1]), np.array(offs, dtype=np.int64), 0, 0
 
 
 def _offsets(n_in, n_out):

@@ -16,6 +16,8 @@ and controller_node call the same two methods.
 """
 from __future__ import annotations
 
+import math
+
 from .trajectories import ReferenceSample
 
 
@@ -117,6 +119,11 @@ class Approach:
             qdd[i] += (a0 * h0[2] + a1 * h1[2] + a2 * h2[2]) / (T * T)
         return ReferenceSample(tuple(q), tuple(qd), tuple(qdd), r.xy)
 
+    def pack(self) -> tuple:
+        """Return (T, t0 (NaN: not started or over), the coefficients per joint (6))."""
+        coef = self._coef if self.t0 is not None else ((0.0,) * 3,) * 2
+        return (self.duration, math.nan if self.t0 is None else self.t0, *coef[0], *coef[1])
+
 
 class OutputLimiter:
     """
@@ -187,6 +194,12 @@ class OutputLimiter:
         self.prev = (out[0], out[1])
         return self.prev
 
+    def pack(self) -> tuple:
+        """Return (effort limits (2), rate limits (2), off, a previous command, its torques)."""
+        prev = self.prev
+        return (*self.effort_limits, *self.rate_limits, float(self.off), float(prev is not None),
+                *(prev or (0.0, 0.0)))
+
 
 class Shaping:
     """
@@ -242,3 +255,17 @@ class Shaping:
     def limit(self, tau, elapsed: float):
         """Return the command within the output limits (``OutputLimiter.apply``)."""
         return self.limiter.apply(tau, elapsed)
+
+    def pack(self) -> tuple:
+        """
+        Return the approach and the limits for the compiled loop (core/fast.py), as of now.
+
+        Returns
+        -------
+        tuple of float
+            (started, T, t0 (NaN: none), the approach's coefficients per joint
+            (6), effort limits (2), rate limits (2), limits off, a previous
+            command, its two torques).
+
+        """
+        return (float(self._started), *self.approach.pack(), *self.limiter.pack())

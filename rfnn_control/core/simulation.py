@@ -7,22 +7,20 @@ exactly as the ROS suite's lockstep mode does across processes.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import math
 
 import numpy as np
 
-from .controllers import make_controller
-from .params import load_cases, load_config
-from .plant import ArmPlant
+from . import fast
+from .control.base import rms, TRUE_FRICTION
+from .control.registry import DEFAULT
+from .params import load_config, task_config_files
 from .shaping import Shaping
-from .trajectories import make_reference
+from .system import build
+
+__all__ = ['rms', 'run', 'run_metrics', 'SimResult', 'simulate', 'simulate_constrained']
 
 STATE_NAMES = ('q_1', 'q_2', 'qd_1', 'qd_2')
 APPLIED_NAMES = ('tau_1', 'tau_2')
-# the real-arm conditions at their off values (core/conditions.py)
-FREE_ARM_CONDITIONS = {'encoder_counts_per_rev': 0, 'velocity_estimate': 'true',
-                       'position_noise_std': 0.0, 'command_delay_steps': 0,
-                       'actuator_lag_s': 0.0}
 REF_NAMES = ('qref_1', 'qref_2', 'qdref_1', 'qdref_2', 'qddref_1', 'qddref_2', 'xref', 'yref')
 
 
@@ -44,101 +42,6 @@ class SimResult:
         q = 'q_true_{}' if 'q_true_1' in self.signals else 'q_{}'
         return np.stack([self['qref_1'] - self[q.format(1)], self['qref_2'] - self[q.format(2)]],
                         axis=1)
-
-
-def make_plant(plant_params: dict, cases: dict | None = None):
-    """
-    Build the plant a ``plant_node`` parameter set describes.
-
-    Parameters
-    ----------
-    plant_params : dict
-        Validated ``plant_node`` parameters.
-    cases : dict, optional
-        The cases (config/cases.yaml, loaded when None).
-
-    Returns
-    -------
-    plant.ArmPlant or constrained.ConstrainedPlant
-        The free arm in its ``case``, or the constrained arm when ``task`` is
-        "constrained".
-
-    Raises
-    ------
-    ValueError
-        If ``case`` is not one of ``cases``.
-
-    """
-    if plant_params['task'] == 'constrained':
-        from .constrained import ConstrainedPlant
-        for name, off in FREE_ARM_CONDITIONS.items():
-            if plant_params.get(name, off) != off:
-                raise ValueError(f"plant_node: parameter '{name}' = {plant_params[name]!r}: "
-                                 'the real-arm conditions apply to the free arm only '
-                                 f'(task constrained needs {off!r})')
-        return ConstrainedPlant(plant_params)
-    cases = cases if cases is not None else load_cases()
-    case = plant_params['case']
-    if case not in cases:
-        raise ValueError(f'unknown case {case!r}; known: {sorted(cases)}')
-    return ArmPlant(plant_params, cases[case])
-
-
-def make_task_controller(controller_params: dict):
-    """
-    Build the controller a ``controller_node`` parameter set describes, for its task.
-
-    Parameters
-    ----------
-    controller_params : dict
-        Validated ``controller_node`` parameters.
-
-    Returns
-    -------
-    controllers.BacksteppingController or constrained.ConstrainedController
-        The controller for the free arm or for the constrained task.
-
-    """
-    if controller_params['task'] == 'constrained':
-        from .baselines import BASELINES
-        if controller_params['controller'] in BASELINES:
-            raise ValueError(f"controller_node: parameter 'controller' = "
-                             f"{controller_params['controller']!r}: the baselines run on the "
-                             'free arm only (task constrained: PD or an RFNN variant)')
-        from .constrained import ConstrainedController, LineConstraint
-        from .controllers import VARIANTS
-        p = controller_params
-        line = LineConstraint(p['L1'], p['L2'], p['line_height'])
-        return ConstrainedController(p, line, VARIANTS)
-    return make_controller(controller_params)
-
-
-def build(config: dict, case_name: str | None = None, cases: dict | None = None):
-    """
-    Build the plant, controller and reference of a validated config.
-
-    Parameters
-    ----------
-    config : dict
-        {node: {param: value}} as ``params.load_config`` returns it.
-    case_name : str, optional
-        Overrides ``plant_node.case``.
-    cases : dict, optional
-        The cases (config/cases.yaml, loaded when None).
-
-    Returns
-    -------
-    tuple
-        (plant, controller, reference).
-
-    """
-    plant_params = dict(config['plant_node'])
-    if case_name is not None:
-        plant_params['case'] = case_name
-    plant, ctrl = make_plant(plant_params, cases), make_task_controller(config['controller_node'])
-    if hasattr(ctrl, 'bind_plant'):       # IDEAL: the plant's true model, in-process only
-        ctrl.bind_plant(plant)
-    return plant, ctrl, make_reference(config['trajectory_node'])
 
 
 def run(config: dict, duration: float, case: str = 'I', progress=None,
@@ -179,13 +82,14 @@ def run(config: dict, duration: float, case: str = 'I', progress=None,
     dt = config['plant_node']['dt']
     n = int(round(duration / dt))
     rows, diverged = [], False
+    true_friction = TRUE_FRICTION in ctrl.needs       # the oracle laws, IDEAL
     for k in range(n + 1):
         q1, q2, v1, v2 = plant.joint_state()
         r = shaping.reference(k * dt, ref.sample(k * dt), (q1, q2), (v1, v2))
         true = plant.true_signals()
         tau_d = shaping.limit(ctrl.update((q1, q2), (v1, v2), r,
-                                          plant.friction_torque() if ctrl.needs_true_friction
-                                          else None, plant.applied), dt)
+                                          plant.friction_torque() if true_friction else None,
+                                          plant.applied), dt)
         if k < n:
             try:
                 plant.step(tau_d)
@@ -207,7 +111,7 @@ def run(config: dict, duration: float, case: str = 'I', progress=None,
                      settings, diverged or not np.all(np.isfinite(data)))
 
 
-def simulate(case: str = 'I', controller: str = 'RFNN_WDFO', duration: float = 5.0,
+def simulate(case: str = 'I', controller: str = DEFAULT, duration: float = 5.0,
              config: dict | None = None, overrides: dict | None = None,
              progress=None, divergence_limit: float = 1.0) -> SimResult:
     """
@@ -218,7 +122,7 @@ def simulate(case: str = 'I', controller: str = 'RFNN_WDFO', duration: float = 5
     case : str, optional
         Case name (I, II, III_i, ... of config/cases.yaml).
     controller : str, optional
-        PD, RFNN, RFNN_WFO, RFNN_WDO or RFNN_WDFO.
+        A controller of ``control.registry`` (the paper's full one by default).
     duration : float, optional
         Simulated time (s).
     config : dict, optional
@@ -243,7 +147,7 @@ def simulate(case: str = 'I', controller: str = 'RFNN_WDFO', duration: float = 5
     return run(config, duration, case, progress, divergence_limit)
 
 
-def simulate_constrained(controller: str = 'RFNN_WDFO', duration: float = 5.0,
+def simulate_constrained(controller: str = DEFAULT, duration: float = 5.0,
                          overrides: dict | None = None, progress=None) -> SimResult:
     """
     Run the constrained task (Section 5.2): config/paper.yaml + config/constrained.yaml.
@@ -251,7 +155,7 @@ def simulate_constrained(controller: str = 'RFNN_WDFO', duration: float = 5.0,
     Parameters
     ----------
     controller : str, optional
-        PD, RFNN, RFNN_WFO, RFNN_WDO or RFNN_WDFO.
+        PD or an RFNN variant (``control.registry.names('constrained')``).
     duration : float, optional
         Simulated time (s).
     overrides : dict, optional
@@ -265,26 +169,49 @@ def simulate_constrained(controller: str = 'RFNN_WDFO', duration: float = 5.0,
         Every signal of the run.
 
     """
-    from .params import task_config_files
     ov = {k: dict(v) for k, v in (overrides or {}).items()}
     ov.setdefault('controller_node', {})['controller'] = controller
     return run(load_config(task_config_files('constrained'), overrides=ov), duration,
                progress=progress)
 
 
-def rms(x) -> float:
+def run_metrics(config: dict, duration: float, case: str = 'I', divergence_limit: float = 1.0,
+                cases: dict | None = None, defaults: dict | None = None) -> dict:
     """
-    Return the root mean square of ``x`` (Table 3's measure).
+    Run ``config`` as :func:`run` does and return only its study metrics.
+
+    The compiled loop (core/fast.py) runs it where it can (``fast.unsupported``
+    says where not: a parameter marked ``compiled=False`` in the schema away
+    from its default, the constrained task, a controller without a compiled
+    kind); the logged path otherwise. Both give the same numbers to the bit.
 
     Parameters
     ----------
-    x : array_like
-        Samples, e.g. one joint's tracking error y1.
+    config : dict
+        A validated configuration.
+    duration : float
+        Simulated seconds.
+    case : str, optional
+        The case of config/cases.yaml.
+    divergence_limit : float, optional
+        |q_d − q| (rad) beyond which the run stops as diverged.
+    cases : dict, optional
+        config/cases.yaml's cases, if already loaded.
+    defaults : dict, optional
+        config/paper.yaml's configuration (``load_config()``), if already loaded.
 
     Returns
     -------
-    float
-        sqrt(mean(x²)).
+    dict
+        ``fast.metrics_of``'s metrics, ``diverged`` and ``steps``.
+
+    Raises
+    ------
+    ValueError
+        Where the run raises: an absurd state reaching the controller, an
+        unreachable reference point.
 
     """
-    return float(math.sqrt(np.mean(np.square(x))))
+    if fast.unsupported(config, load_config() if defaults is None else defaults) is None:
+        return fast.run_metrics(config, duration, case, divergence_limit, cases)
+    return fast.metrics_of(run(config, duration, case, divergence_limit=divergence_limit))

@@ -13,6 +13,8 @@ from typing import NamedTuple
 
 from .dynamics import inverse_kinematics, jacobian, UnreachableError
 
+CIRCLE, LINE = 0.0, 1.0      # the kinds of pack()
+
 
 class ReferenceSample(NamedTuple):
     """q_d, q̇_d, q̈_d per joint and the Cartesian point (x, y)."""
@@ -75,6 +77,18 @@ class CircleReference:
         pdd = (-R * w * w * c, -R * w * w * s)
         return _joint_space(self.L1, self.L2, p, pd, pdd)
 
+    def pack(self) -> tuple:
+        """
+        Return the circle's numbers for the compiled loop (core/fast.py).
+
+        Returns
+        -------
+        tuple of float
+            (0 = a circle, L1, L2, x_c, y_c, R, ω, 0, 0).
+
+        """
+        return (CIRCLE, self.L1, self.L2, *self.center, self.radius, self.omega, 0.0, 0.0)
+
 
 class LineReference:
     """Back and forth along the segment p0–p1, one round trip per ``period``."""
@@ -106,6 +120,18 @@ class LineReference:
         dx, dy = self.end[0] - self.start[0], self.end[1] - self.start[1]
         p = (self.start[0] + dx * s, self.start[1] + dy * s)
         return _joint_space(self.L1, self.L2, p, (dx * sd, dy * sd), (dx * sdd, dy * sdd))
+
+    def pack(self) -> tuple:
+        """
+        Return the line's numbers for the compiled loop (core/fast.py).
+
+        Returns
+        -------
+        tuple of float
+            (1 = a line, L1, L2, p0 (x, y), p1 (x, y), T, φ).
+
+        """
+        return (LINE, self.L1, self.L2, *self.start, *self.end, self.period, self.phase)
 
 
 def make_reference(params: dict):

@@ -41,7 +41,9 @@ from .runtime import ACK_TIMEOUT, freeze_heap, run_node, StartupError, thaw_heap
 from .serialization import CdrTemplate, darray, deserialize, finite, TrajectoryCdr
 from .throttle import Throttle
 from ..core import params as P
-from ..core.simulation import make_task_controller
+from ..core.control.base import TRUE_FRICTION
+from ..core.control.factory import make as make_controller
+from ..core.control.registry import entry
 from ..core.trajectories import ReferenceSample
 from ..interfaces import (COMMANDS, FREE_COORDINATE, JOINT_STATES, REFERENCE_TIME, relative,
                           ROS_DIAGNOSTICS, SIGNALS, step_ns, step_of, step_of_ns, TRAJECTORY)
@@ -49,9 +51,6 @@ from ..interfaces import (COMMANDS, FREE_COORDINATE, JOINT_STATES, REFERENCE_TIM
 WATCH_PERIOD = 0.01  # s (wall) between two looks at the fault rules that time alone reveals
 TASK_GRACE = 1.0     # s (wall) to discover a constrained plant's free coordinate publisher
 FRESH_STEPS = 0.5    # a state sent less than this many steps ago is answered at once
-IN_PROCESS_ONLY = {'IDEAL': "controller 'IDEAL' uses the plant's true model, friction state and "
-                            'deadzone, which only the in-process simulator has (rfnn reproduce); '
-                            'choose another controller'}
 
 
 def refusal(cfg: dict, ctrl) -> str | None:
@@ -71,9 +70,12 @@ def refusal(cfg: dict, ctrl) -> str | None:
         The message naming the parameter and value.
 
     """
-    if cfg.get('controller') in IN_PROCESS_ONLY:
-        return IN_PROCESS_ONLY[cfg['controller']]
-    if ctrl is not None and ctrl.needs_true_friction:
+    name = cfg.get('controller')
+    if not entry(name).in_nodes:
+        return (f"controller {name!r} uses the plant's true model, friction state and deadzone, "
+                'which only the in-process simulator has (rfnn reproduce); choose another '
+                'controller')
+    if ctrl is not None and TRUE_FRICTION in ctrl.needs:
         return ("friction_adaptation 'oracle' needs the plant's true friction, which only the "
                 "in-process simulator has; use 'y2'")
     return None
@@ -149,17 +151,17 @@ class ControllerNode(LifecycleNode):
         try:
             cfg = P.validate('controller_node', dict(self.cfg))
             why = refusal(cfg, None)
-            ctrl = None if why else make_task_controller(cfg)   # free or constrained arm (task)
+            ctrl = None if why else make_controller(cfg)   # free or constrained arm (task)
             why = why or refusal(cfg, ctrl)
             if why:
                 raise StartupError(why)
             # compile (numba) and load the core now, not at the first state
-            make_task_controller(cfg).update(
+            make_controller(cfg).update(
                 (-0.14, 2.35), (0.0, 0.0),
                 ReferenceSample((-0.14, 2.35), (0.0, 0.0), (0.0, 0.0), NO_XY))
             built = [ctrl]
             session = ControllerSession(
-                cfg, lambda: built.pop() if built else make_task_controller(cfg), self,
+                cfg, lambda: built.pop() if built else make_controller(cfg), self,
                 self.resolve_topic_name(relative(JOINT_STATES)))
         except (P.ParameterError, StartupError, ValueError) as exc:
             return self._fail('configure', exc)

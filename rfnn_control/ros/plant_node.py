@@ -37,7 +37,7 @@ from .throttle import Throttle
 from .. import interfaces as ifc
 from ..core import params as P
 from ..core.plant import command_fault
-from ..core.simulation import make_plant
+from ..core.system import make_plant
 from ..core.urdf import urdf_from_config
 from ..interfaces import ROBOT_DESCRIPTION, VISUALIZATION_QOS
 

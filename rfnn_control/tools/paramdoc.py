@@ -127,8 +127,10 @@ def markdown(config: Path | None = None) -> str:
     parts = [_INTRO]
     for node in P.NODES:
         live = ', '.join(f'`{n}`' for n in P.live_parameters(node)) or 'none'
-        parts.append(f'## {node}\n\nLive: {live}.\n\n{node_table(node, defaults[node])}'
-                     f'{_rules(node)}')
+        logged = ', '.join(f'`{n}`' for n in P.logged_only_parameters(node)) or 'none'
+        parts.append(f'## {node}\n\nLive: {live}.\n\nNot in the compiled study loop (a '
+                     f'study run that changes one takes the logged path): {logged}.\n\n'
+                     f'{node_table(node, defaults[node])}{_rules(node)}')
     parts.append(_overrides(config))
     return '\n'.join(parts)
 

@@ -10,30 +10,22 @@ a constant diagonal inertia M̄ in place of M(q) (no model: docs/model.md says
 why it stays explicit); the RFNN learns the rest of u_w (20) online;
 û_f = T̂_f (26); u_r = −(r²+1)/(2r²) y2 (45, sign for our y2).
 
-``PD`` is the backstepping feedback alone; the four RFNN variants differ by
-which estimators run (the paper's RFNN, RFNN_WFO, RFNN_WDO, RFNN_WDFO).
+PD is the backstepping feedback alone; the four RFNN variants differ by
+which estimators run (``registry.Entry.features``).
 """
 from __future__ import annotations
 
 import math
 
-from .deadzone import precompensate
-from .delay_compensation import make_predictor
-from .estimators import DeadzoneEstimator, FrictionObserver, TF
-from .rfnn import RFNN
-from ..interfaces import CONTROLLER_SIGNALS, SIGNAL_NAMES
-
-STATE_LIMIT = 1e4   # rad, rad/s, rad/s²: beyond this a state or reference is a fault
+from .base import check, errors, packed, TRUE_FRICTION
+from .registry import DEADZONE_ESTIMATOR, entry, FRICTION_OBSERVER, NETWORK
+from ..deadzone import precompensate
+from ..delay_compensation import make_predictor
+from ..estimators import DeadzoneEstimator, FrictionObserver, TF
+from ..rfnn import RFNN
+from ...interfaces import CONTROLLER_SIGNALS, SIGNAL_NAMES
 
 SIGNALS = CONTROLLER_SIGNALS   # the signal table (names, units) is the contract's
-
-VARIANTS = {  # name: (rfnn, friction observer, deadzone estimator)
-    'PD': (False, False, False),
-    'RFNN': (True, False, False),
-    'RFNN_WFO': (True, True, False),
-    'RFNN_WDO': (True, False, True),
-    'RFNN_WDFO': (True, True, True),
-}
 
 
 class BacksteppingController:
@@ -44,7 +36,10 @@ class BacksteppingController:
     def __init__(self, params: dict):
         p = params
         self.name = p['controller']
-        self.use_rfnn, self.use_fo, self.use_do = VARIANTS[self.name]
+        features = entry(self.name).features
+        self.use_rfnn, self.use_fo, self.use_do = (NETWORK in features,
+                                                   FRICTION_OBSERVER in features,
+                                                   DEADZONE_ESTIMATOR in features)
         self.dt = p['dt']
         self.Lambda1, self.Lambda2, self.M_bar = p['Lambda1'], p['Lambda2'], p['M_bar']
         self.k_r = [(r * r + 1.0) / (2.0 * r * r) for r in p['r']]
@@ -63,7 +58,8 @@ class BacksteppingController:
         self._learning = True
         self.effort_selector = p['deadzone_selector'] == 'effort'
         self.oracle = p['friction_adaptation'] == 'oracle'
-        self.needs_true_friction = self.oracle and self.use_fo   # simulation only
+        # the printed laws driven by the true friction: in-process only
+        self.needs = frozenset((TRUE_FRICTION,) if self.oracle and self.use_fo else ())
         self.oracle_gain = p['oracle_gain']
         self._signals = (0.0,) * len(SIGNAL_NAMES)
 
@@ -99,27 +95,14 @@ class BacksteppingController:
 
         """
         L1, L2, Mb = self.Lambda1, self.Lambda2, self.M_bar
-        rq, rqd, rqdd = ref.q, ref.qd, ref.qdd
-        # reject before anything learns: a NaN must never enter the estimators
-        # (chained comparisons: NaN fails them, and they cost far less than all())
-        L = STATE_LIMIT
-        if not (-L < q[0] < L and -L < q[1] < L and -L < qd[0] < L and -L < qd[1] < L):
-            raise ValueError(f'controller: non-finite or absurd state q={tuple(q)}, '
-                             f'qdot={tuple(qd)} (|value| must stay below {L:g})')
-        if not (-L < rq[0] < L and -L < rq[1] < L and -L < rqd[0] < L and -L < rqd[1] < L
-                and -L < rqdd[0] < L and -L < rqdd[1] < L):
-            raise ValueError(f'controller: non-finite or absurd reference {tuple(rq)}, '
-                             f'{tuple(rqd)}, {tuple(rqdd)}')
+        check(q, qd, ref)      # before anything learns: a NaN must never enter the estimators
         if self.predictor is not None:
             if not learn and self._learning:     # the first state after a transport gap
                 self.predictor.reset()
             self._learning = learn
             q, qd, ref = self.predictor.predict(q, qd, ref)
-            rq, rqd, rqdd = ref.q, ref.qd, ref.qdd
-        y1 = (rq[0] - q[0], rq[1] - q[1])                                     # (15)
-        y1d = (rqd[0] - qd[0], rqd[1] - qd[1])
-        y2 = (qd[0] - L1[0] * y1[0] - rqd[0], qd[1] - L1[1] * y1[1] - rqd[1])  # (17)
-        ff = (rqdd[0], rqdd[1]) if self.use_rfnn else (0.0, 0.0)
+        y1, y1d, y2 = errors(q, qd, ref, L1)                                 # (15), (17)
+        ff = (ref.qdd[0], ref.qdd[1]) if self.use_rfnn else (0.0, 0.0)
         u_bs = (Mb[0] * (ff[0] + L1[0] * y1d[0] - L2[0] * y2[0] + y1[0]),      # (19)
                 Mb[1] * (ff[1] + L1[1] * y1d[1] - L2[1] * y2[1] + y1[1]))
         u_rfnn = u_f = u_r = (0.0, 0.0)
@@ -183,24 +166,37 @@ class BacksteppingController:
         """
         return self._signals
 
+    def pack(self):
+        """
+        Return the numbers core/fast.py's loop steps, as of now (``base.Packed``).
 
-def make_controller(params: dict) -> BacksteppingController:
-    """
-    Build the free arm's controller a ``controller_node`` parameter set describes.
+        gains: Λ1 (0, 1), Λ2 (2, 3), M̄ (4, 5), k_r of (45) (6, 7), the input
+        scales (8-11), the output scales (12, 13), y2_scale (14, 15), η dt (16),
+        wf_limit (17), oracle_gain (18), precomp_smoothing (19), and per joint
+        the deadzone estimator's J (20, 21) and d_max (22, 23); flags: RFNN,
+        friction observer, deadzone estimator, oracle, effort selector; state:
+        d̂+ (0, 1), d̂− (2, 3) and the selector ξ of the last command per joint
+        (4, 5: 1 u ≥ 0, 0 u < 0, NaN none yet); the network: ``RFNN.pack``;
+        observer, observer_params: the friction observer's state and constants.
 
-    Parameters
-    ----------
-    params : dict
-        Validated ``controller_node`` parameters (config/paper.yaml).
+        Returns
+        -------
+        base.Packed
+            Copies: stepping them leaves this controller as it is.
 
-    Returns
-    -------
-    BacksteppingController or baselines controller
-        PD or one of the four RFNN variants (``VARIANTS``), or a baseline
-        beyond the paper (``baselines.BASELINES``: CT_LuGre, PID_FF, IDEAL).
+        """
+        s1, s2 = self.deadzones[0].pack(), self.deadzones[1].pack()
+        return packed('backstepping',
+                      (*self.Lambda1, *self.Lambda2, *self.M_bar, *self.k_r, *self.input_scale,
+                       *self.output_scale, *self.y2_scale, self.rfnn.eta * self.dt,
+                       self.rfnn.wf_limit, self.oracle_gain, self.smoothing, s1[0], s2[0],
+                       s1[1], s2[1]), self.rfnn.pack(),
+                      (self.use_rfnn, self.use_fo, self.use_do, self.oracle,
+                       self.effort_selector),
+                      (s1[2], s2[2], s1[3], s2[3], _selector(s1[4]), _selector(s2[4])),
+                      self.observer.state, self.observer.params)
 
-    """
-    from .baselines import BASELINES, make_baseline   # baselines import this module
-    if params['controller'] in BASELINES:
-        return make_baseline(params)
-    return BacksteppingController(params)
+
+def _selector(xi) -> float:
+    """Return ξ as the compiled loop holds it: 1.0 / 0.0, NaN for none yet."""
+    return math.nan if xi is None else float(xi)

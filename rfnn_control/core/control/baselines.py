@@ -1,8 +1,8 @@
 """
 Classical baselines, not in the paper: what the RFNN competes with (docs/model.md).
 
-Same interface as controllers.BacksteppingController (``update`` → τd,
-``signals`` in SIGNAL_NAMES order), same sign convention: y1 = q_d − q,
+Same interface as backstepping.BacksteppingController (``base.Controller``:
+``update`` → τd, ``signals`` in SIGNAL_NAMES order), same sign convention: y1 = q_d − q,
 y2 = q̇ − Λ1 y1 − q̇_d, and the stabilising v = q̈_d + Λ1 ẏ1 − Λ2 y2 + y1 of (19),
 i.e. q̈_d + K_d ẏ1 + K_p y1 with K_d = Λ1 + Λ2, K_p = Λ1Λ2 + 1.
 
@@ -16,31 +16,18 @@ i.e. q̈_d + K_d ẏ1 + K_p y1 with K_d = Λ1 + Λ2, K_p = Λ1Λ2 + 1.
   the same deadzone inverse; gains by pole placement (s + ω)³ on the nominal
   joint inertia M̂_ii.
 - ``IDEAL``: the law (19) with the plant's true M, C, G, friction torque and
-  deadzone widths, in-process only (``needs_true_friction``): the lower bound.
+  deadzone widths, in-process only (``needs``): the lower bound.
 """
 from __future__ import annotations
 
 import math
 
-from .controllers import STATE_LIMIT
-from .deadzone import precompensate
-from .dynamics import ArmParameters, coriolis, gravity, mass_matrix
-from .friction import stribeck
-from ..interfaces import SIGNAL_NAMES
-
-BASELINES = ('CT_LuGre', 'PID_FF', 'IDEAL')
-
-
-def _check(q, qd, ref):
-    """Reject a non-finite or absurd state or reference before it enters any state."""
-    L = STATE_LIMIT
-    vals = (*q, *qd)
-    if not all(-L < v < L for v in vals):
-        raise ValueError(f'controller: non-finite or absurd state q={tuple(q)}, '
-                         f'qdot={tuple(qd)} (|value| must stay below {L:g})')
-    if not all(-L < v < L for v in (*ref.q, *ref.qd, *ref.qdd)):
-        raise ValueError(f'controller: non-finite or absurd reference {tuple(ref.q)}, '
-                         f'{tuple(ref.qd)}, {tuple(ref.qdd)}')
+from .base import check, errors, packed, PLANT_MODEL, TRUE_FRICTION
+from ..deadzone import precompensate
+from ..dynamics import ArmParameters, coriolis, gravity, mass_matrix
+from ..friction import stribeck
+from ..rfnn import empty_pack
+from ...interfaces import SIGNAL_NAMES
 
 
 def _matvec(m, v):
@@ -52,7 +39,7 @@ class _Baseline:
     """Shared bookkeeping: errors y1, y2 of (15), (17), and the signal record."""
 
     signal_names = SIGNAL_NAMES
-    needs_true_friction = False
+    needs = frozenset()
     feedback_sign = 1.0     # −1 flips the feedback: the tests prove a wrong sign fails
 
     def __init__(self, params: dict):
@@ -63,11 +50,8 @@ class _Baseline:
         self._signals = (0.0,) * len(SIGNAL_NAMES)
 
     def _errors(self, q, qd, ref):
-        L1 = self.Lambda1
-        y1 = (ref.q[0] - q[0], ref.q[1] - q[1])
-        y1d = (ref.qd[0] - qd[0], ref.qd[1] - qd[1])
-        y2 = (qd[0] - L1[0] * y1[0] - ref.qd[0], qd[1] - L1[1] * y1[1] - ref.qd[1])
-        return y1, y1d, y2
+        check(q, qd, ref)
+        return errors(q, qd, ref, self.Lambda1)
 
     def _stabilising(self, y1, y1d, y2, qdd_d):
         """Return v = q̈_d + s (Λ1 ẏ1 − Λ2 y2 + y1), s the feedback sign (19)."""
@@ -90,6 +74,22 @@ class _Baseline:
         estimate columns hold the nominal values the command used.
         """
         return self._signals
+
+    def _pack(self, kind, nominal=True, extra=(), state=()):
+        """
+        Return ``base.Packed`` for the compiled loop (core/fast.py) in the baselines' layout.
+
+        gains: Λ1 (0, 1), Λ2 (2, 3), the feedback sign (4), dt (5), the nominal
+        deadzone widths d+ (6, 7), d− (8, 9), then ``extra`` from 10 on; model:
+        the nominal (m1, m2, L1, L2, g); both 0 without a ``nominal`` model
+        (IDEAL); state: what the law advances.
+        """
+        zero = (0.0, 0.0)
+        dp, dm = (self.d_plus, self.d_minus) if nominal else (zero, zero)
+        m = self.model if nominal else None
+        return packed(kind, (*self.Lambda1, *self.Lambda2, self.feedback_sign, self.dt, *dp,
+                             *dm, *extra), empty_pack(), state=state,
+                      model=(m.m1, m.m2, m.L1, m.L2, m.g) if nominal else (0.0,) * 5)
 
 
 class CTLuGreController(_Baseline):
@@ -142,7 +142,6 @@ class CTLuGreController(_Baseline):
             Commanded torques τd (Nm) over [t_k, t_k+1].
 
         """
-        _check(q, qd, ref)
         y1, y1d, y2 = self._errors(q, qd, ref)
         v = self._stabilising(y1, y1d, y2, ref.qdd)
         m = mass_matrix(self.model, q[1])
@@ -164,6 +163,23 @@ class CTLuGreController(_Baseline):
             self.z_hat[i] = _linear_step(self.z_hat[i], beta, zdot + beta * self.z_hat[i],
                                          self.dt)
         return tau_d
+
+    def pack(self):
+        """
+        Return the numbers of the compiled loop (core/fast.py), as of now.
+
+        Gains from 10 on, per joint i at 10 + 9 i: a, σ0, σ1, σ2, Ts, Tc, q̇s, k
+        and a spare 0; state: ẑ per joint.
+
+        Returns
+        -------
+        base.Packed
+            Copies: stepping them leaves this controller as it is.
+
+        """
+        joints = [(self.a[i], self.sigma0[i], self.sigma1[i], self.sigma2[i],
+                   *self.stribeck[i], self.k[i], 0.0) for i in range(2)]
+        return self._pack('ct_lugre', True, (*joints[0], *joints[1]), self.z_hat)
 
 
 def lugre_observer(v, z_hat, y2, a, sigma0, sigma1, sigma2, Ts, Tc, qdot_s, k, sign):
@@ -247,7 +263,6 @@ class PIDFFController(_Baseline):
             Commanded torques τd (Nm) over [t_k, t_k+1].
 
         """
-        _check(q, qd, ref)
         y1, y1d, y2 = self._errors(q, qd, ref)
         m = mass_matrix(self.model, ref.q[1])
         g = gravity(self.model, ref.q[0], ref.q[1])
@@ -272,14 +287,31 @@ class PIDFFController(_Baseline):
                      (zero, zero, zero, zero, zero, zero, self.d_plus, self.d_minus))
         return tau_d
 
+    def pack(self):
+        """
+        Return the numbers of the compiled loop (core/fast.py), as of now.
+
+        Gains from 10 on: ω (10, 11), ω³ as Python rounds it (12, 13), the
+        integral limit (14, 15); state: ∫y1 per joint.
+
+        Returns
+        -------
+        base.Packed
+            Copies: stepping them leaves this controller as it is.
+
+        """
+        w = self.omega
+        return self._pack('pid_ff', True, (*w, w[0] ** 3, w[1] ** 3, *self.i_limit),
+                          self.integral)
+
 
 class IdealController(_Baseline):
     """
     The law (19) with the plant's true model, friction torque and deadzone.
 
-    In-process only: ``bind_plant`` hands it the plant (the simulator does),
-    and ``needs_true_friction`` makes the simulator pass the true T_f each step
-    and the controller node refuse it. T_L, a disturbance, stays unknown.
+    In-process only: ``needs`` makes the simulator hand it the plant
+    (``bind_plant``) and pass the true T_f each step, and the controller node
+    refuse it. T_L, a disturbance, stays unknown.
 
     Parameters
     ----------
@@ -288,7 +320,7 @@ class IdealController(_Baseline):
 
     """
 
-    needs_true_friction = True
+    needs = frozenset((PLANT_MODEL, TRUE_FRICTION))
 
     def __init__(self, params: dict):
         super().__init__(params)
@@ -333,9 +365,8 @@ class IdealController(_Baseline):
 
         """
         if self.plant is None or Tf_true is None:
-            raise ValueError("controller 'IDEAL' needs the plant's true model and friction "
-                             '(in-process simulation only)')
-        _check(q, qd, ref)
+            raise ValueError(f"controller {self.name!r} needs the plant's true model and "
+                             'friction (in-process simulation only)')
         y1, y1d, y2 = self._errors(q, qd, ref)
         v = self._stabilising(y1, y1d, y2, ref.qdd)
         arm = self.plant.arm
@@ -353,23 +384,16 @@ class IdealController(_Baseline):
                      (zero, zero, zero, zero, (z.z1, z.z2), u_f, dp, dm))
         return tau_d
 
+    def pack(self):
+        """
+        Return the numbers of the compiled loop (core/fast.py): the gains only.
 
-CLASSES = {'CT_LuGre': CTLuGreController, 'PID_FF': PIDFFController, 'IDEAL': IdealController}
+        The loop reads the true model, friction and widths from the plant's own
+        numbers (``ArmPlant.pack``), as ``update`` reads them from the plant.
 
+        Returns
+        -------
+        base.Packed
 
-def make_baseline(params: dict):
-    """
-    Return the baseline controller a ``controller_node`` parameter set names.
-
-    Parameters
-    ----------
-    params : dict
-        Validated ``controller_node`` parameters; ``controller`` in BASELINES.
-
-    Returns
-    -------
-    _Baseline
-        CTLuGreController, PIDFFController or IdealController.
-
-    """
-    return CLASSES[params['controller']](params)
+        """
+        return self._pack('ideal', nominal=False)

@@ -22,8 +22,10 @@ import sys
 import time
 from typing import Callable
 
+from ...core.control.registry import RFNN_WDFO
 from ...core.params import load_config
-from ...core.simulation import build, simulate
+from ...core.simulation import simulate
+from ...core.system import build
 
 
 def _best(fn, repeat):
@@ -37,10 +39,10 @@ def _best(fn, repeat):
 
 def bench_core(duration=5.0, repeat=3) -> dict:
     """Speed of the in-process core on a Case I RFNN_WDFO run."""
-    cfg = load_config(overrides={'controller_node': {'controller': 'RFNN_WDFO'}})
+    cfg = load_config(overrides={'controller_node': {'controller': RFNN_WDFO}})
     dt = cfg['plant_node']['dt']
     result = {}
-    whole = _best(lambda: result.setdefault('r', simulate('I', 'RFNN_WDFO', duration)), repeat)
+    whole = _best(lambda: result.setdefault('r', simulate('I', RFNN_WDFO, duration)), repeat)
     r = result['r']
     n = len(r.t)
     taus = list(zip(r['tau_d_1'], r['tau_d_2']))
@@ -66,7 +68,7 @@ def bench_core(duration=5.0, repeat=3) -> dict:
     t_ctrl = _best(controller_only, repeat) / n
     t_ref = _best(reference_only, repeat) / n
     return {
-        'case': 'I', 'controller': 'RFNN_WDFO', 'simulated_s': duration,
+        'case': 'I', 'controller': RFNN_WDFO, 'simulated_s': duration,
         'cpu_s': whole, 'times_real_time': duration / whole,
         'us_per_step': 1e6 * whole / n, 'us_per_plant_step': 1e6 * t_plant,
         'us_per_controller_step': 1e6 * t_ctrl, 'us_per_reference_sample': 1e6 * t_ref,

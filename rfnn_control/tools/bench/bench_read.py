@@ -17,6 +17,8 @@ import subprocess
 import sys
 import tempfile
 
+from ...core.control.registry import RFNN_WDFO
+
 _CHILD = r"""
 import json, os, sys, threading, time
 from pathlib import Path
@@ -72,7 +74,7 @@ def write_run_bag(duration: float, path: Path) -> Path:
     """Write an in-process Case I RFNN_WDFO run of ``duration`` simulated seconds as a bag."""
     from ...bag.writer import write_bag
     from ...core.simulation import simulate
-    return write_bag(simulate('I', 'RFNN_WDFO', duration=duration), path)
+    return write_bag(simulate('I', RFNN_WDFO, duration=duration), path)
 
 
 def bench_read(duration: float = 60.0, bag: Path | None = None, repeat: int = 2) -> dict:

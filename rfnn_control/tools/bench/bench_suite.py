@@ -18,6 +18,7 @@ import numpy as np
 from ..sim.suite import DEFAULT_RT_PRIORITY, environment, Suite
 from ... import interfaces
 from ...core import params as P
+from ...core.control.registry import RFNN_WDFO
 
 # the plant publishes each of these exactly once per step: what the bag lacks of
 # steps + 1 the recorder lost (the controller's topics can legitimately skip states)
@@ -48,7 +49,7 @@ def run_monitored(out, duration: float, lockstep: bool, domain_id: int,
         if lockstep:
             ov['controller_node'] = {'delay_compensation': 'none'}
     suite = Suite(Path(out), ov, duration, environment(domain_id), files,
-                  {'case': 'I', 'controller': 'RFNN_WDFO',
+                  {'case': 'I', 'controller': RFNN_WDFO,
                    'mode': 'lockstep' if lockstep else 'free-running',
                    'realtime_priority': str(realtime_priority)},
                   realtime_priority=realtime_priority)
@@ -164,7 +165,7 @@ def lockstep_equals_in_process(out, duration: float) -> bool:
     from ...bag.reader import read_bag
     from ...core.simulation import simulate
     rec = read_bag(out)
-    ref = simulate('I', 'RFNN_WDFO', duration)
+    ref = simulate('I', RFNN_WDFO, duration)
     n = min(len(ref.t), len(rec.data['q_1']))
     return bool(n == len(ref.t) and all(np.array_equal(rec.data[k][:n], ref[k][:n])
                                         for k in ('q_1', 'q_2', 'qd_1', 'qd_2')))

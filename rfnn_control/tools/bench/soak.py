@@ -18,6 +18,7 @@ import time
 from ..sim import suite as S
 from ... import interfaces
 from ...core import params as P
+from ...core.control.registry import RFNN_WDFO
 
 
 def _thirds(values):
@@ -47,7 +48,7 @@ def _node_figures(ss) -> dict:
 
 
 def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | None = None,
-         case: str = 'I', controller: str = 'RFNN_WDFO', verbose: bool = True) -> dict:
+         case: str = 'I', controller: str = RFNN_WDFO, verbose: bool = True) -> dict:
     """
     Run the free-running suite at real-time factor 1.0 and sample its processes.
 

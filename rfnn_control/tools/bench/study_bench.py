@@ -19,13 +19,12 @@ import tempfile
 import time
 
 from ...core import fast
-from ...core.baselines import BASELINES
+from ...core.control.registry import names, RFNN_WDFO
 from ...core.params import load_config
 from ...core.simulation import simulate
 
 CASES = ('I', 'II', 'III_i', 'III_ii')
-VARIANTS = ('PD', 'RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO')
-CONTROLLERS = VARIANTS + BASELINES
+CONTROLLERS = names(task='free')        # every controller the compiled loop runs
 
 
 def _best(fn, repeat):
@@ -96,7 +95,7 @@ def controller_rates(duration: float, repeat: int) -> dict:
 
 def _spec(runs, duration):
     return {'name': 'bench-study', 'duration': duration, 'cases': ['I'],
-            'controllers': ['RFNN_WDFO'],
+            'controllers': [RFNN_WDFO],
             'monte_carlo': {'n': runs, 'seed': 1, 'parameters': {
                 'plant_node.sigma0': {'uniform': [0.9, 1.1], 'relative': True}}}}
 
@@ -179,9 +178,9 @@ def bench_study(duration: float = 5.0, repeat: int = 3, runs: int = 1000) -> dic
         The figures ``print_study`` prints.
 
     """
-    cfg = load_config(overrides={'controller_node': {'controller': 'RFNN_WDFO'}})
+    cfg = load_config(overrides={'controller_node': {'controller': RFNN_WDFO}})
     fast.run_metrics(cfg, 0.01)
-    logged = _best(lambda: simulate('I', 'RFNN_WDFO', duration), repeat)
+    logged = _best(lambda: simulate('I', RFNN_WDFO, duration), repeat)
     compiled = _best(lambda: fast.run_metrics(cfg, duration), repeat)
     out = {'duration_s': duration, 'logged_times_real_time': duration / logged,
            'metrics_only_times_real_time': duration / compiled,

@@ -24,7 +24,7 @@ from ...core.command_path import LearningGate
 from ...core.drive import StopReaction, WATCHDOG_ACTIONS
 from ...core.params import default_config_dir, load_config
 from ...core.plant import command_fault
-from ...core.simulation import build
+from ...core.system import build
 
 
 def command_loss(config: dict, action: str, t_loss: float = 1.0, length: float = 3.0,

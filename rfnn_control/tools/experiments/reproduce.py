@@ -25,14 +25,16 @@ import numpy as np
 
 from ..progress import Progress
 from ...analysis.metrics import PAPER_TABLE3
-from ...core.params import BASELINES, default_config_dir, load_cases, load_config
+from ...core.control.registry import (IDEAL, NAMES, PD, RFNN, RFNN_VARIANTS, RFNN_WDFO,
+                                      RFNN_WDO, RFNN_WFO)
+from ...core.params import default_config_dir, load_cases, load_config
 from ...core.simulation import rms, run as run_config, simulate, simulate_constrained
 
 CASES = ('I', 'II', 'III_i', 'III_ii')
-RFNN_CONTROLLERS = ('RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO')
-CONSTRAINED_CONTROLLERS = ('PD', 'RFNN', 'RFNN_WDFO')   # Fig. 13
+RFNN_CONTROLLERS = RFNN_VARIANTS
+CONSTRAINED_CONTROLLERS = (PD, RFNN, RFNN_WDFO)   # Fig. 13
 DEFAULT_DURATION = 5.0
-BEYOND_CONTROLLERS = ('PD',) + RFNN_CONTROLLERS + BASELINES
+BEYOND_CONTROLLERS = NAMES          # the paper's and the baselines
 BEYOND_CONDITIONS = {   # name: parameter files loaded on top of config/paper.yaml
     'paper': (),
     'realistic': ('realistic.yaml',),
@@ -211,9 +213,9 @@ def run_matrix(cases=CASES, controllers=RFNN_CONTROLLERS, duration=DEFAULT_DURAT
     results, kept = {c: {} for c in cases}, {}
     # load the compiled kernels once here: forked workers inherit them instead of
     # each loading numba's cache (about a second apiece)
-    simulate('I', 'RFNN_WDFO', 0.002)
+    simulate('I', RFNN_WDFO, 0.002)
     if constrained:
-        simulate_constrained('RFNN_WDFO', 0.002)
+        simulate_constrained(RFNN_WDFO, 0.002)
     with Progress(len(jobs), 'reproduce: paper cases', 'runs', enabled=progress) as bar, \
             ProcessPoolExecutor(max_workers=workers) as pool:
         for case, ctrl, summary, r in pool.map(_run_one, jobs):
@@ -350,7 +352,7 @@ def beyond_winners(beyond: dict) -> list:
         words = []
         for i in range(2):
             ok = {k: v['rms_rad'][i] for k, v in rows.items()
-                  if k != 'IDEAL' and not v['diverged'] and v['rms_rad'][i] is not None}
+                  if k != IDEAL and not v['diverged'] and v['rms_rad'][i] is not None}
             if not ok:
                 words.append(f'link {i + 1}: every controller diverged')
                 continue
@@ -433,8 +435,8 @@ def table3_rows(case_i: dict) -> list:
     for name in RFNN_CONTROLLERS:
         links = []
         for i in range(2):
-            ours, base = _rms_or_none(case_i.get(name), i), _rms_or_none(case_i.get('RFNN'), i)
-            paper, pbase = PAPER_TABLE3[name][i], PAPER_TABLE3['RFNN'][i]
+            ours, base = _rms_or_none(case_i.get(name), i), _rms_or_none(case_i.get(RFNN), i)
+            paper, pbase = PAPER_TABLE3[name][i], PAPER_TABLE3[RFNN][i]
             links.append({'ours': ours, 'paper': paper, 'paper_percent': 100 * paper / pbase,
                           'ours_percent': (100 * ours / base if ours is not None and base
                                            else None)})
@@ -473,8 +475,8 @@ def targets(results: dict) -> list:
     """
     c1 = results['I']
     out = []
-    wdfo = [_rms_or_none(c1['RFNN_WDFO'], i) for i in range(2)]
-    for i, paper in enumerate(PAPER_TABLE3['RFNN_WDFO']):
+    wdfo = [_rms_or_none(c1[RFNN_WDFO], i) for i in range(2)]
+    for i, paper in enumerate(PAPER_TABLE3[RFNN_WDFO]):
         ok = wdfo[i] is not None and wdfo[i] <= paper
         ratio = f'; ratio {wdfo[i] / paper:.2g}' if wdfo[i] is not None else ''
         out.append((f'RFNN_WDFO Case I link {i + 1}: {_word(wdfo[i])} vs paper {paper:.3g} '
@@ -484,13 +486,13 @@ def targets(results: dict) -> list:
     out.append(('link 1 ordering RFNN > RFNN_WFO > RFNN_WDO > RFNN_WDFO: '
                 + ('holds' if order else 'does NOT hold')
                 + ' (' + ', '.join(_word(v, '').strip() for v in l1) + ')', DOC_TABLE3))
-    for fo, base in (('RFNN_WFO', 'RFNN'), ('RFNN_WDFO', 'RFNN_WDO')):
+    for fo, base in ((RFNN_WFO, RFNN), (RFNN_WDFO, RFNN_WDO)):
         ratio = _ratio(_rms_or_none(c1[base], 1), _rms_or_none(c1[fo], 1))
         out.append((f'link 2 friction observer {base} -> {fo}: error reduced {ratio:.3g}x '
                     f"({'over' if ratio > 10 else 'NOT over'} an order of magnitude)",
                     DOC_TABLE3))
     for case in CASES[1:]:
-        r = [_rms_or_none(results[case]['RFNN_WDFO'], i) for i in range(2)]
+        r = [_rms_or_none(results[case][RFNN_WDFO], i) for i in range(2)]
         rel = ', '.join(f'{_ratio(a, b):.2g}x' for a, b in zip(r, wdfo))
         out.append((f'RFNN_WDFO Case {case}: {_word(r[0], "")}, {_word(r[1])} ({rel} Case I)'
                     .replace(' ,', ','), DOC_TABLE3))
@@ -498,7 +500,7 @@ def targets(results: dict) -> list:
     if c and all(k in c for k in CONSTRAINED_CONTROLLERS):
         e = {k: math.nan if c[k]['rms_m'] is None else c[k]['rms_m']
              for k in CONSTRAINED_CONTROLLERS}
-        ok = e['RFNN_WDFO'] < e['RFNN'] and e['RFNN_WDFO'] < e['PD']
+        ok = e[RFNN_WDFO] < e[RFNN] and e[RFNN_WDFO] < e[PD]
         out.append(('constrained: RFNN_WDFO below PD and RFNN (Fig. 13): '
                     + ('holds' if ok else 'does NOT hold') + ' ('
                     + ', '.join(f'{k} {_word(v, "m")}' for k, v in e.items()) + ')',

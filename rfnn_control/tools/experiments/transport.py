@@ -25,7 +25,8 @@ import numpy as np
 
 from ... import interfaces
 from ...core.command_path import LearningGate, step_arguments, substep_commands
-from ...core.simulation import build, SimResult
+from ...core.simulation import SimResult
+from ...core.system import build
 
 
 def run_transport(config: dict, duration: float, latency, stalls=(), hold_timeout=0.003,

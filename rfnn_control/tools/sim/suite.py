@@ -30,6 +30,7 @@ import yaml
 from . import split_hosts
 from ... import interfaces as ifc
 from ...core import params as P
+from ...core.control.registry import DEFAULT, names
 
 NODES = ('recorder_node', 'controller_node', 'trajectory_node', 'plant_node')
 # managed (lifecycle) nodes: configured in this order, activated in ACTIVATE order
@@ -80,10 +81,10 @@ def add_arguments(name, parser):
                         help='free arm (default) or the constrained arm of Section 5.2 '
                              '(adds config/constrained.yaml: end effector on a line)')
     parser.add_argument('--case', default='I', choices=('I', 'II', 'III_i', 'III_ii'))
-    parser.add_argument('--controller', default='RFNN_WDFO',
-                        choices=P.CONTROLLERS + tuple(b for b in P.BASELINES if b != 'IDEAL'),
-                        help="the paper's controllers or the baselines CT_LuGre, PID_FF "
-                             '(IDEAL needs the true plant: in-process only, rfnn reproduce)')
+    in_process = ', '.join(names(in_nodes=False))
+    parser.add_argument('--controller', default=DEFAULT, choices=names(in_nodes=True),
+                        help=f"the paper's controllers or the baselines ({in_process} needs the "
+                             'true plant: in-process only, rfnn reproduce)')
     parser.add_argument('--reference', default='circle', choices=P.REFERENCES)
     parser.add_argument('--duration', type=float, default=5.0,
                         help='simulated seconds (default 5)')

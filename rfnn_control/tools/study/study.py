@@ -56,8 +56,7 @@ def run_one(run: dict, duration: float, divergence_limit: float) -> dict:
         diverged, status ('ok', 'diverged' or 'error'), error, wall_s, key.
 
     """
-    from ...core import fast
-    from ...core.simulation import run as run_logged
+    from ...core.simulation import run_metrics
     t0 = time.perf_counter()
     row = {'case': run['case'], 'controller': run['controller'], **run['columns']}
     if run.get('variant') is not None:
@@ -70,11 +69,7 @@ def run_one(run: dict, duration: float, divergence_limit: float) -> dict:
         if run_key(config, run['case'], duration, divergence_limit, cases) != run['key']:
             raise ValueError('this worker resolves the run to another configuration '
                              '(a different rfnn_control or config/paper.yaml?)')
-        if fast.unsupported(config, defaults) is None:
-            m = fast.run_metrics(config, duration, run['case'], divergence_limit, cases)
-        else:
-            m = fast.metrics_of(run_logged(config, duration, run['case'],
-                                           divergence_limit=divergence_limit))
+        m = run_metrics(config, duration, run['case'], divergence_limit, cases, defaults)
         status = 'diverged' if m['diverged'] else 'ok'
     except (ArithmeticError, LookupError, RuntimeError, TypeError, ValueError) as exc:
         error = f'{type(exc).__name__}: {exc}'
