@@ -31,16 +31,16 @@ MODULES = {   # in the order they run: the issue's own modules first
                                                   'test/test_stop_reaction.py')),
     'rfnn_control/core/rfnn.py': Target(('test/test_rfnn.py', 'test/test_controllers.py'),
                                         nojit=True),
-    'rfnn_control/core/controllers.py': Target(('test/test_controllers.py',
-                                                'test/test_closed_loop.py',
-                                                'test/test_fuzz_core.py')),
+    'rfnn_control/core/control/backstepping.py': Target(('test/test_controllers.py',
+                                                          'test/test_closed_loop.py',
+                                                          'test/test_fuzz_core.py')),
     'rfnn_control/ros/plant/gate.py': Target(('test/test_plant_logic.py',)),
     'rfnn_control/ros/plant/stats.py': Target(('test/test_plant_logic.py',)),
     'rfnn_control/core/friction.py': Target(('test/test_friction_deadzone.py',
                                              'test/test_estimators.py',
                                              'test/test_controllers.py'), nojit=True),
     'rfnn_control/core/conditions.py': Target(('test/test_conditions.py',)),
-    'rfnn_control/core/baselines.py': Target(('test/test_baselines.py',)),
+    'rfnn_control/core/control/baselines.py': Target(('test/test_baselines.py',)),
 }
 
 # Operators left out, as regular expressions on cosmic-ray's operator names (why: docs/testing.md).
@@ -65,7 +65,7 @@ EXCLUDE_OPERATORS = (
 # equivalent; any other fails `make mutation`.
 DZ, EST, RF = ('rfnn_control/core/deadzone.py', 'rfnn_control/core/estimators.py',
                'rfnn_control/core/rfnn.py')
-CTRL = 'rfnn_control/core/controllers.py'
+CTRL = 'rfnn_control/core/control/backstepping.py'
 IFC, SPEC, STEP = ('rfnn_control/interfaces.py', 'rfnn_control/tools/study/study_spec.py',
                    'rfnn_control/ros/plant/stepping.py')
 EQUIVALENT = (
