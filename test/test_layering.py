@@ -133,3 +133,97 @@ def test_the_checker_sees_a_forbidden_import(tmp_path):
 
 def test_the_controller_node_s_logic_needs_no_rclpy():
     assert violations(lambda n: in_layer(n, 'ros.controller'), is_ros) == []
+
+
+def import_graph(package=None) -> dict:
+    """Return each module of the package -> the package's modules it imports (anywhere in it)."""
+    paths = sorted((package or PACKAGE).rglob('*.py'))
+    mods = {module_name(p): p for p in paths}
+    return {n: {m for m in imports(p) if m in mods and m != n} for n, p in mods.items()}
+
+
+def cycles(graph: dict) -> list:
+    """Return the strongly connected components of more than one module (Tarjan)."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while not comp or comp[-1] != v:
+                comp.append(stack.pop())
+                on.discard(comp[-1])
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_no_two_modules_import_each_other_even_through_others():
+    # a function-level import counts: it is a circle all the same (baselines <-> controllers was)
+    assert cycles(import_graph()) == []
+
+
+def test_the_cycle_finder_sees_a_circle_through_a_third_module(tmp_path):
+    pkg = tmp_path / 'rfnn_control'
+    (pkg / 'core').mkdir(parents=True)
+    for name, body in (('__init__', ''), ('core/__init__', ''), ('core/a', 'from . import b\n'),
+                       ('core/b', 'from .c import f\n'), ('core/d', 'from .a import g\n'),
+                       ('core/c', 'def f():\n    from .a import g\n')):
+        (pkg / f'{name}.py').write_text(body)
+    global PACKAGE
+    saved, PACKAGE = PACKAGE, pkg
+    try:
+        found = cycles(import_graph(pkg))
+    finally:
+        PACKAGE = saved
+    assert found == [['rfnn_control.core.a', 'rfnn_control.core.b', 'rfnn_control.core.c']]
+
+
+def test_the_controller_family_sits_below_the_loops_that_run_it():
+    # core/control knows no simulator, compiled loop or system builder; the registry and
+    # the protocol import nothing heavy, so core.params reads the names at no cost
+    loops = ('core.simulation', 'core.fast', 'core.system')
+    assert violations(lambda n: in_layer(n, 'core.control'), lambda m: in_layer(m, *loops)) == []
+    light = ('rfnn_control.core.control.registry', 'rfnn_control.core.control.base',
+             'rfnn_control.core.control')
+    assert violations(lambda n: n in light,
+                      lambda m: m.startswith('rfnn_control') or m == 'numba') == []
+
+
+def controller_name_literals(paths, names) -> list:
+    """Return every string constant spelling a controller name exactly, as 'path:line name'."""
+    out = []
+    for path in paths:
+        for node in ast.walk(ast.parse(path.read_text(encoding='utf-8'), str(path))):
+            if isinstance(node, ast.Constant) and node.value in names:
+                out.append(f'{path.relative_to(path.parents[1])}:{node.lineno} {node.value}')
+    return out
+
+
+def test_controller_names_are_spelled_in_the_registry_only():
+    from rfnn_control.core.control.registry import NAMES
+    registry = PACKAGE / 'core' / 'control' / 'registry.py'
+    found = controller_name_literals([p for p in MODULES if p != registry], set(NAMES))
+    assert found == []
+    # the registry itself spells each once
+    assert len(controller_name_literals([registry], set(NAMES))) == len(NAMES)
+
+
+def test_the_name_check_sees_a_spelled_name(tmp_path):
+    bad = tmp_path / 'pkg' / 'mod.py'
+    bad.parent.mkdir()
+    bad.write_text("X = {'IDEAL': 1}\n\n\ndef f(c='PD'):\n    return c == 'RFNN_WDFO' or 'PD_x'\n")
+    assert controller_name_literals([bad], {'IDEAL', 'PD', 'RFNN_WDFO'}) == [
+        'pkg/mod.py:1 IDEAL', 'pkg/mod.py:4 PD', 'pkg/mod.py:5 RFNN_WDFO']

@@ -420,6 +420,33 @@ def fig_u_vs_tau(runs: dict, path, *, joint: int = 1, title=None, events=()):
     return style.save(fig, path)
 
 
+def power_spectrum(x, dt: float):
+    """
+    Return the one-sided power spectral density of ``x`` with its mean removed.
+
+    A Hann window; NaN samples are left out (the record is taken as contiguous).
+
+    Parameters
+    ----------
+    x : array-like
+        The signal (e.g. N·m).
+    dt : float
+        Sample period (s).
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (frequencies in Hz, power in x-units² per Hz).
+
+    """
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    w = np.hanning(len(x))
+    spec = np.fft.rfft((x - x.mean()) * w)
+    p = 2.0 * dt * np.abs(spec) ** 2 / np.sum(w ** 2)
+    return np.fft.rfftfreq(len(x), dt), p
+
+
 def fig_torque_spectrum(runs: dict, path, *, dt: float, transient: float = 0.5,
                         split_hz: float = 50.0, title=None, skipped: list | None = None):
     """
@@ -449,7 +476,6 @@ def fig_torque_spectrum(runs: dict, path, *, dt: float, transient: float = 0.5,
         ``path``, or None when no run has a torque record long enough.
 
     """
-    from .metrics import power_spectrum
     spectra = {}
     for label, (t, cmd) in runs.items():
         keep = np.asarray(t, dtype=float) >= transient

@@ -479,33 +479,6 @@ def _effort_metrics(data, masks, computed, not_computed) -> dict:
 CHATTER_HZ = 50.0   # torque power above this frequency is chatter (docs/analysis.md)
 
 
-def power_spectrum(x, dt: float):
-    """
-    Return the one-sided power spectral density of ``x`` with its mean removed.
-
-    A Hann window; NaN samples are left out (the record is taken as contiguous).
-
-    Parameters
-    ----------
-    x : array-like
-        The signal (e.g. N·m).
-    dt : float
-        Sample period (s).
-
-    Returns
-    -------
-    tuple of numpy.ndarray
-        (frequencies in Hz, power in x-units² per Hz).
-
-    """
-    x = np.asarray(x, dtype=float)
-    x = x[np.isfinite(x)]
-    w = np.hanning(len(x))
-    spec = np.fft.rfft((x - x.mean()) * w)
-    p = 2.0 * dt * np.abs(spec) ** 2 / np.sum(w ** 2)
-    return np.fft.rfftfreq(len(x), dt), p
-
-
 def high_frequency_share(x, dt: float, split_hz: float = CHATTER_HZ):
     """
     Return the share of ``x``'s power (mean removed) above ``split_hz``.
@@ -528,7 +501,7 @@ def high_frequency_share(x, dt: float, split_hz: float = CHATTER_HZ):
     x = np.asarray(x, dtype=float)
     if np.isfinite(x).sum() < 64:
         return None
-    f, p = power_spectrum(x, dt)
+    f, p = figures.power_spectrum(x, dt)
     total = p[1:].sum()
     return _f(p[f > split_hz].sum() / total) if total > 0 else None
 
