@@ -126,3 +126,48 @@ def test_error_metrics_are_of_the_true_angles():
     res = simulate('I', 'PID_FF', 1.0, overrides=ov)
     measured = (res['qref_1'] - res['q_1']) ** 2
     assert a['rms_1'] == fast.metrics_of(res)['rms_1'] != measured.mean() ** 0.5
+
+
+def test_every_pack_puts_each_named_number_where_the_loop_reads_it():
+    # the loop reads the packs by these names only: a layout drifting from them would
+    # step a wrong gain, and the bit-equality tests see that only for values that differ
+    from rfnn_control.core.control import backstepping as bs, baselines as bl
+    from rfnn_control.core.control.base import LAMBDA1
+    from rfnn_control.core.system import build
+    cfg = load_config()
+    c = cfg['controller_node']
+    c.update(Lambda1=[11.0, 12.0], Lambda2=[21.0, 22.0], M_bar=[0.3, 0.4], r=[1.5, 1.6],
+             y2_scale=[0.01, 0.02], pid_omega=[31.0, 32.0], pid_integral_limit=[41.0, 42.0],
+             lugre_k=[5.0, 6.0], effort_limits=[7.0, 8.0], effort_rate_limits=[900.0, 950.0],
+             approach_time=0.25)
+    for name in ('RFNN_WDFO', 'CT_LuGre', 'PID_FF', 'IDEAL'):
+        c['controller'] = name
+        plant, ctrl, _ = build(cfg)
+        g = ctrl.pack().gains
+        assert tuple(g[LAMBDA1:LAMBDA1 + 2]) == (11.0, 12.0), name
+        if name == 'RFNN_WDFO':
+            assert tuple(g[bs.LAMBDA2:bs.LAMBDA2 + 2]) == (21.0, 22.0)
+            assert tuple(g[bs.M_BAR:bs.M_BAR + 2]) == (0.3, 0.4)
+            k_r = tuple((r * r + 1) / (2 * r * r) for r in (1.5, 1.6))      # (45)
+            assert tuple(g[bs.K_R:bs.K_R + 2]) == k_r
+            assert tuple(g[bs.Y2_SCALE:bs.Y2_SCALE + 2]) == (0.01, 0.02)
+            assert g[bs.ETA_DT] == c['eta'] * cfg['plant_node']['dt']
+            assert tuple(g[bs.DZ_J:bs.DZ_J + 2]) == (c['J_deadzone'],) * 2
+            assert tuple(ctrl.pack().flags[[bs.USE_RFNN, bs.USE_FO, bs.USE_DO]]) == (1, 1, 1)
+        else:
+            assert tuple(g[bl.LAMBDA2:bl.LAMBDA2 + 2]) == (21.0, 22.0)
+            assert g[bl.DT] == cfg['plant_node']['dt'] and g[bl.SIGN] == 1.0
+        if name == 'PID_FF':
+            assert tuple(g[bl.OMEGA:bl.OMEGA + 2]) == (31.0, 32.0)
+            assert tuple(g[bl.OMEGA3:bl.OMEGA3 + 2]) == (31.0 ** 3, 32.0 ** 3)
+            assert tuple(g[bl.I_LIMIT:bl.I_LIMIT + 2]) == (41.0, 42.0)
+        if name == 'CT_LuGre':
+            k = bl.EXTRA + bl.LUGRE_STRIDE * 1 + 7          # joint 2's observer gain
+            assert g[k] == 6.0
+    from rfnn_control.core import shaping as sh
+    from rfnn_control.core.shaping import Shaping
+    s = Shaping(c).pack()
+    assert s[sh.APPROACH_T] == 0.25 and s[sh.STARTED] == 0.0 and s[sh.LIMITS_OFF] == 0.0
+    assert tuple(s[sh.EFFORT_LIMIT:sh.EFFORT_LIMIT + 2]) == (7.0, 8.0)
+    assert tuple(s[sh.RATE_LIMIT:sh.RATE_LIMIT + 2]) == (900.0, 950.0)
+    assert len(s) == sh.PREVIOUS + 2

@@ -34,13 +34,18 @@ from . import conditions
 from . import deadzone as dz
 from . import dynamics
 from . import shaping
-from .control.base import rms, STATE_LIMIT
+from .control import backstepping as bs
+from .control import baselines as bl
+from .control.base import LAMBDA1, rms, STATE_LIMIT
 from .control.baselines import _linear_step, _matvec, lugre_observer
 from .control.registry import entry
 from .estimators import _estimate as _estimate_fo, _update as _update_fo, TF
 from .params import SCHEMAS
-from .plant import _friction_torques, ArmPlant, rk4_steps
+from .plant import (_friction_torques, ArmPlant, CF_ALPHA, CF_DT, CF_ESTIMATE, CF_LAG_E,
+                    CF_LAG_T, CF_LAG_W, CF_MEASURED, CF_NOISY, CF_STEP, rk4_steps)
 from .rfnn import _forward_pass, _learn_step, _views
+from .shaping import (APPROACH_COEF, APPROACH_T, APPROACH_T0, EFFORT_LIMIT, HAS_PREVIOUS,
+                      LIMITS_OFF, PREVIOUS, RATE_LIMIT, STARTED)
 from .system import build
 from .trajectories import CIRCLE
 
@@ -251,8 +256,8 @@ def _loop(n, dt, limit, plant, cond, kind, law, rp, shape, hist):
     st, ost, shape = st.copy(), ost.copy(), shape.copy()
     views = _views(net.copy(), offs, n_in, n_out)     # the RFNN's blocks
     qd, drive = np.empty(2), np.empty(2)      # the friction observer's q̇ and drive
-    on = ((fl[0] == 1, fl[1] == 1, fl[2] == 1, fl[3] == 1, fl[4] == 1) if kind == 0
-          else (False, False, False, False, False))
+    on = ((fl[bs.USE_RFNN] == 1, fl[bs.USE_FO] == 1, fl[bs.USE_DO] == 1, fl[bs.ORACLE] == 1,
+           fl[bs.EFFORT_SELECTOR] == 1) if kind == 0 else (False, False, False, False, False))
     model = _Arm(nominal[0], nominal[1], nominal[2], nominal[3], nominal[4])
     arm, fp, dzw = plant[1], plant[3], plant[6]
     diverged = False
@@ -305,10 +310,10 @@ def _sense(k, dt, x, cond, rp, shape, r):
 
 @njit(cache=True, inline='always')
 def _errors(m, r, g):
-    """``base.errors``: (y1 (15), ẏ1, y2 (17)) per joint, flat; g[0:2] = Λ1."""
+    """``base.errors``: (y1 (15), ẏ1, y2 (17)) per joint, flat; Λ1 from g (every kind's)."""
     y1a, y1b = r[0] - m[0], r[1] - m[1]
-    return (y1a, y1b, r[2] - m[2], r[3] - m[3], m[2] - g[0] * y1a - r[2],
-            m[3] - g[1] * y1b - r[3])
+    return (y1a, y1b, r[2] - m[2], r[3] - m[3], m[2] - g[LAMBDA1] * y1a - r[2],
+            m[3] - g[LAMBDA1 + 1] * y1b - r[3])
 
 
 # -- the reference and its shaping (core/trajectories.py, core/shaping.py) -------------------
@@ -359,24 +364,26 @@ def _reference(rp, t, out):
 @njit(cache=True, inline='always')
 def _shape(sh, t, m, r):
     """Shaping.reference at t: start the approach at the first call, blend r (Approach.shape)."""
-    T = sh[1]
-    if sh[0] == 0.0:
-        sh[0] = 1.0
+    T = sh[APPROACH_T]
+    if sh[STARTED] == 0.0:
+        sh[STARTED] = 1.0
         if T > 0:           # Approach.start from the measured state
-            sh[2] = t
+            sh[APPROACH_T0] = t
             for i in range(2):
-                sh[3 + 3 * i] = m[i] - r[i]
-                sh[4 + 3 * i] = T * (m[2 + i] - r[2 + i])
-                sh[5 + 3 * i] = -T * T * r[4 + i]
-    if not (T > 0 and not math.isnan(sh[2])):
+                c = APPROACH_COEF + 3 * i
+                sh[c] = m[i] - r[i]
+                sh[c + 1] = T * (m[2 + i] - r[2 + i])
+                sh[c + 2] = -T * T * r[4 + i]
+    if not (T > 0 and not math.isnan(sh[APPROACH_T0])):
         return
-    x = (t - sh[2]) / T
+    x = (t - sh[APPROACH_T0]) / T
     if x >= 1.0:
-        sh[2] = math.nan     # over: from now on the trajectory itself
+        sh[APPROACH_T0] = math.nan     # over: from now on the trajectory itself
         return
     h0, h1, h2 = _blend(_pymax(x, 0.0))
     for i in range(2):
-        a0, a1, a2 = sh[3 + 3 * i], sh[4 + 3 * i], sh[5 + 3 * i]
+        c = APPROACH_COEF + 3 * i
+        a0, a1, a2 = sh[c], sh[c + 1], sh[c + 2]
         r[i] += a0 * h0[0] + a1 * h1[0] + a2 * h2[0]
         r[2 + i] += (a0 * h0[1] + a1 * h1[1] + a2 * h2[1]) / T
         r[4 + i] += (a0 * h0[2] + a1 * h1[2] + a2 * h2[2]) / (T * T)
@@ -385,22 +392,22 @@ def _shape(sh, t, m, r):
 @njit(cache=True, inline='always')
 def _limit(sh, tau, elapsed):
     """OutputLimiter.apply on tau in place: the rate limit, then the effort limit."""
-    if sh[13] == 1.0:
+    if sh[LIMITS_OFF] == 1.0:
         return
     for i in range(2):
         x = tau[i]
-        rate = sh[11 + i]
-        if rate != 0.0 and sh[14] == 1.0:
+        rate, prev = sh[RATE_LIMIT + i], sh[PREVIOUS + i]
+        if rate != 0.0 and sh[HAS_PREVIOUS] == 1.0:
             step = rate * _pymax(elapsed, 0.0)
-            if x > sh[15 + i] + step:
-                x = sh[15 + i] + step
-            elif x < sh[15 + i] - step:
-                x = sh[15 + i] - step
-        lim = sh[9 + i]
+            if x > prev + step:
+                x = prev + step
+            elif x < prev - step:
+                x = prev - step
+        lim = sh[EFFORT_LIMIT + i]
         if lim != 0.0 and not -lim <= x <= lim:
             x = lim if x > 0 else -lim
         tau[i] = x
-    sh[14], sh[15], sh[16] = 1.0, tau[0], tau[1]
+    sh[HAS_PREVIOUS], sh[PREVIOUS], sh[PREVIOUS + 1] = 1.0, tau[0], tau[1]
 
 
 # -- the laws, one per compiled kind (control/backstepping.py, control/baselines.py) --------
@@ -410,12 +417,13 @@ def _backstepping(g, on, st, views, ost, opr, qd, drive, fp, x, m, r, y, app, dt
     use_rfnn, use_fo, use_do, oracle, eff = on
     y1a, y1b, y1da, y1db, y2a, y2b = y[0], y[1], y[2], y[3], y[4], y[5]
     ffa, ffb = (r[4], r[5]) if use_rfnn else (0.0, 0.0)
-    ubsa = g[4] * (ffa + g[0] * y1da - g[2] * y2a + y1a)                  # (19)
-    ubsb = g[5] * (ffb + g[1] * y1db - g[3] * y2b + y1b)
+    Mb, L1, L2 = bs.M_BAR, LAMBDA1, bs.LAMBDA2
+    ubsa = g[Mb] * (ffa + g[L1] * y1da - g[L2] * y2a + y1a)                 # (19)
+    ubsb = g[Mb + 1] * (ffb + g[L1 + 1] * y1db - g[L2 + 1] * y2b + y1b)
     una = unb = ufa = ufb = ura = urb = 0.0
     if use_rfnn:
         una, unb = _network_output(g, views, y)
-        ura, urb = -g[6] * y2a, -g[7] * y2b                               # (45)
+        ura, urb = -g[bs.K_R] * y2a, -g[bs.K_R + 1] * y2b                 # (45)
     qd[0], qd[1] = m[2], m[3]
     if use_fo:
         _estimate_fo(ost, opr, qd)                                        # (26)
@@ -423,8 +431,9 @@ def _backstepping(g, on, st, views, ost, opr, qd, drive, fp, x, m, r, y, app, dt
     ua = ubsa + una + ufa + ura
     ub = ubsb + unb + ufb + urb
     if use_do:                                                            # (28)
-        tau[0] = _precompensate(ua, st[0], st[2], g[19])
-        tau[1] = _precompensate(ub, st[1], st[3], g[19])
+        dp, dm, sm = bs.D_PLUS, bs.D_MINUS, g[bs.SMOOTHING]
+        tau[0] = _precompensate(ua, st[dp], st[dm], sm)
+        tau[1] = _precompensate(ub, st[dp + 1], st[dm + 1], sm)
     else:
         tau[0], tau[1] = ua, ub
     # -- BacksteppingController._learn ----------------------------------------------
@@ -433,54 +442,56 @@ def _backstepping(g, on, st, views, ost, opr, qd, drive, fp, x, m, r, y, app, dt
     if use_fo:
         if oracle:              # the true T_f of the true state
             tfa, tfb = _friction_torques(fp, x[4], x[2], x[5], x[3])
-            drive[0] = -g[18] * (tfa - ost[0, TF])
-            drive[1] = -g[18] * (tfb - ost[1, TF])
+            drive[0] = -g[bs.ORACLE_GAIN] * (tfa - ost[0, TF])
+            drive[1] = -g[bs.ORACLE_GAIN] * (tfb - ost[1, TF])
         else:
             drive[0], drive[1] = y2a, y2b
         _update_fo(ost, opr, qd, drive, dt)
     if use_do:
-        _deadzone_learn(ua, y2a, dt, app[0], eff, g[20], g[22], st, 0)
-        _deadzone_learn(ub, y2b, dt, app[1], eff, g[21], g[23], st, 1)
+        _deadzone_learn(ua, y2a, dt, app[0], eff, g[bs.DZ_J], g[bs.DZ_MAX], st, 0)
+        _deadzone_learn(ub, y2b, dt, app[1], eff, g[bs.DZ_J + 1], g[bs.DZ_MAX + 1], st, 1)
 
 
 @njit(cache=True, inline='always')
 def _network_output(g, views, y):
     """Return the RFNN's torque (36) of the squashed inputs (33): u_rfnn per joint."""
     w_i, mf, s_mf, w_ij, w_ko, w_f, o1p, o2p, xin, o1, netv, o2, theta, out, _ = views
-    xin[0], xin[1] = math.tanh(y[0] / g[8]), math.tanh(y[2] / g[9])
-    xin[2], xin[3] = math.tanh(y[1] / g[10]), math.tanh(y[3] / g[11])
+    s, o = bs.INPUT_SCALE, bs.OUTPUT_SCALE     # the scales of (y1, ẏ1) of joint 1, then 2
+    xin[0], xin[1] = math.tanh(y[0] / g[s]), math.tanh(y[2] / g[s + 1])
+    xin[2], xin[3] = math.tanh(y[1] / g[s + 2]), math.tanh(y[3] / g[s + 3])
     _forward_pass(xin, w_i, o1p, w_ij, o2p, mf, s_mf, w_ko, w_f, o1, netv, o2, theta, out)
-    return g[12] * out[0], g[13] * out[1]
+    return g[o] * out[0], g[o + 1] * out[1]
 
 
 @njit(cache=True, inline='always')
 def _network_learn(g, views, y2a, y2b):
     """RFNN.learn on the normalised y2 (60), about the last output."""
     w_i, mf, s_mf, w_ij, w_ko, w_f, o1p, o2p, xin, o1, netv, o2, theta, _, e = views
-    e[0], e[1] = y2a / g[14], y2b / g[15]
-    _learn_step(e, g[16], g[17], xin, o1, netv, o2, theta, w_i, o1p, w_ij, o2p, mf, s_mf,
-                w_ko, w_f)
+    e[0], e[1] = y2a / g[bs.Y2_SCALE], y2b / g[bs.Y2_SCALE + 1]
+    _learn_step(e, g[bs.ETA_DT], g[bs.WF_LIMIT], xin, o1, netv, o2, theta, w_i, o1p, w_ij,
+                o2p, mf, s_mf, w_ko, w_f)
 
 
 @njit(cache=True)
 def _deadzone_learn(u, y2, dt, applied, use_applied, J, d_max, st, i):
-    """DeadzoneEstimator.update of joint i; st = (d̂+1, d̂+2, d̂−1, d̂−2, ξ1, ξ2), ξ NaN = None."""
-    sel = st[4 + i]
+    """DeadzoneEstimator.update of joint i; st: d̂+, d̂−, ξ per joint (ξ NaN = None)."""
+    p, n, xi = bs.D_PLUS + i, bs.D_MINUS + i, bs.XI + i
+    sel = st[xi]
     if use_applied and applied != 0.0:
         sel = 1.0 if applied > 0.0 else 0.0
     if sel == 1.0:
-        st[i] = min(d_max, max(0.0, st[i] - dt * J * y2))
+        st[p] = min(d_max, max(0.0, st[p] - dt * J * y2))
     elif sel == 0.0:
-        st[2 + i] = min(d_max, max(0.0, st[2 + i] + dt * J * y2))
-    st[4 + i] = 1.0 if u >= 0.0 else 0.0
+        st[n] = min(d_max, max(0.0, st[n] + dt * J * y2))
+    st[xi] = 1.0 if u >= 0.0 else 0.0
 
 
 @njit(cache=True)
 def _stabilising(g, r, y):
     """_Baseline._stabilising: v = q̈_d + s (Λ1 ẏ1 − Λ2 y2 + y1) per joint (19)."""
-    s = g[4]
-    return (r[4] + s * (g[0] * y[2] - g[2] * y[4] + y[0]),
-            r[5] + s * (g[1] * y[3] - g[3] * y[5] + y[1]))
+    s, L1, L2 = g[bl.SIGN], LAMBDA1, bl.LAMBDA2
+    return (r[4] + s * (g[L1] * y[2] - g[L2] * y[4] + y[0]),
+            r[5] + s * (g[L1 + 1] * y[3] - g[L2 + 1] * y[5] + y[1]))
 
 
 @njit(cache=True)
@@ -498,29 +509,30 @@ def _ct_lugre(g, model, z_hat, m, r, y, tau):
     """CTLuGreController.update (``pack``'s layout); τd into tau, ẑ advanced."""
     u_model = _model_torque(model, m[0], m[1], m[2], m[3], _stabilising(g, r, y))
     for i in range(2):
-        o = 10 + 9 * i
+        o = bl.EXTRA + bl.LUGRE_STRIDE * i          # a, σ0, σ1, σ2, Ts, Tc, q̇s, k
         beta, zdot, f = _lugre_observer(m[2 + i], z_hat[i], y[4 + i], g[o], g[o + 1], g[o + 2],
-                                        g[o + 3], g[o + 4], g[o + 5], g[o + 6], g[o + 7], g[4])
-        tau[i] = _precompensate(u_model[i] + f, g[6 + i], g[8 + i], 0.0)
-        z_hat[i] = _linear_step_nb(z_hat[i], beta, zdot + beta * z_hat[i], g[5])
+                                        g[o + 3], g[o + 4], g[o + 5], g[o + 6], g[o + 7],
+                                        g[bl.SIGN])
+        tau[i] = _precompensate(u_model[i] + f, g[bl.D_PLUS + i], g[bl.D_MINUS + i], 0.0)
+        z_hat[i] = _linear_step_nb(z_hat[i], beta, zdot + beta * z_hat[i], g[bl.DT])
 
 
 @njit(cache=True, inline='always')
 def _pid_ff(g, model, integral, r, y, tau):
     """PIDFFController.update (``pack``'s layout); τd into tau, the integral advanced."""
-    s, dt = g[4], g[5]
+    s, dt = g[bl.SIGN], g[bl.DT]
     mm = _mass_matrix(model, r[1])
     gr = _gravity(model, r[0], r[1])
     ff = _matvec_nb(mm, (r[4], r[5]))
     for i in range(2):
-        J, w, lim = (mm[0], mm[2])[i], g[10 + i], g[14 + i]
-        ki = J * g[12 + i]
+        J, w, lim = (mm[0], mm[2])[i], g[bl.OMEGA + i], g[bl.I_LIMIT + i]
+        ki = J * g[bl.OMEGA3 + i]
         fb = s * (3.0 * J * w * w * y[i] + 3.0 * J * w * y[2 + i])
         u_int = s * _pymin(_pymax(ki * integral[i], -lim), lim)
         u = ff[i] + gr[i] + fb + u_int
         bound = lim / ki
         integral[i] = _pymin(_pymax(integral[i] + y[i] * dt, -bound), bound)
-        tau[i] = _precompensate(u, g[6 + i], g[8 + i], 0.0)
+        tau[i] = _precompensate(u, g[bl.D_PLUS + i], g[bl.D_MINUS + i], 0.0)
 
 
 @njit(cache=True, inline='always')
@@ -539,17 +551,15 @@ def _plant_step(k, dt, ta, tb, x, xs, plant, cond, applied):
     _, arm, c, fp, loads, ev, dzw, n_sub, h, lim, step_load = plant
     if not (-lim <= ta <= lim and -lim <= tb <= lim):       # plant.check_commands
         return False
-    d = cond[5]
+    cf, _, _, fifo, head, d, lag, _ = cond
     if d:           # CommandDelay.step: the command pushed d steps ago acts
-        fifo, head = cond[3], cond[4]
         i = head[0]
         ta, tb, fifo[i, 0], fifo[i, 1] = fifo[i, 0], fifo[i, 1], ta, tb
         head[0] = (i + 1) % d
     _apply_events(k, ev, arm, c, step_load)
     xs[:] = x
-    cf = cond[0]
-    if cf[6] != 0.0:        # ArmPlant._step_lagged: the lag's mean output over each substep
-        lag, e, w = cond[6], cf[7], cf[8]
+    if cf[CF_LAG_T] != 0.0:     # ArmPlant._step_lagged: the lag's mean output over each substep
+        e, w = cf[CF_LAG_E], cf[CF_LAG_W]
         t1 = t2 = 0.0
         for j in range(n_sub):
             s0, s1 = lag[0], lag[1]
@@ -567,7 +577,7 @@ def _plant_step(k, dt, ta, tb, x, xs, plant, cond, applied):
     if not math.isfinite(xs[0] + xs[1] + xs[2] + xs[3] + xs[4] + xs[5]):
         return False
     x[:] = xs
-    if cf[5] == 1.0:
+    if cf[CF_MEASURED] == 1.0:
         _measure(cond, k, x)
     return True
 
@@ -598,8 +608,9 @@ def _apply_events(k, ev, arm, c, step_load):
 @njit(cache=True)
 def _joint_state(x, cond):
     """ArmPlant.joint_state: the measured state, or the true one without sensor conditions."""
-    if cond[0][5] == 1.0:
-        m = cond[7]
+    cf, meas = cond[0], cond[7]
+    if cf[CF_MEASURED] == 1.0:
+        m = meas
         return m[0], m[1], m[2], m[3]
     return x[0], x[1], x[2], x[3]
 
@@ -607,22 +618,22 @@ def _joint_state(x, cond):
 @njit(cache=True)
 def _measure(cond, k, x):
     """JointSensor.measure of the state after step k into the measured state (cond[7])."""
-    cf, sensor, noise, meas = cond[0], cond[1], cond[2], cond[7]
+    cf, sensor, noise, _, _, _, _, meas = cond
     q1, q2 = x[0], x[1]
-    if cf[1] == 1.0:
+    if cf[CF_NOISY] == 1.0:
         q1 += noise[k, 0]
         q2 += noise[k, 1]
-    m1, m2 = _quantize(q1, cf[0]), _quantize(q2, cf[0])
-    if cf[4] == 0.0:
+    m1, m2 = _quantize(q1, cf[CF_STEP]), _quantize(q2, cf[CF_STEP])
+    if cf[CF_ESTIMATE] == 0.0:
         w1, w2 = x[2], x[3]
     elif sensor[0] == 0.0:
         w1, w2 = sensor[3], sensor[4]
     else:
-        d1, d2 = (m1 - sensor[1]) / cf[3], (m2 - sensor[2]) / cf[3]
-        if cf[4] == 1.0:
+        d1, d2 = (m1 - sensor[1]) / cf[CF_DT], (m2 - sensor[2]) / cf[CF_DT]
+        if cf[CF_ESTIMATE] == 1.0:
             w1, w2 = d1, d2
         else:
-            a, p1, p2 = cf[2], sensor[3], sensor[4]
+            a, p1, p2 = cf[CF_ALPHA], sensor[3], sensor[4]
             w1, w2 = p1 + a * (d1 - p1), p2 + a * (d2 - p2)
     sensor[0], sensor[1], sensor[2], sensor[3], sensor[4] = 1.0, m1, m2, w1, w2
     meas[0], meas[1], meas[2], meas[3] = m1, m2, w1, w2

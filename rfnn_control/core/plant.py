@@ -19,6 +19,10 @@ from .deadzone import deadzone
 from .dynamics import ArmParameters
 from ..interfaces import TRUE_SIGNAL_NAMES
 
+# pack_conditions' cf, by name (core/fast.py reads it so)
+CF_STEP, CF_NOISY, CF_ALPHA, CF_DT, CF_ESTIMATE, CF_MEASURED = 0, 1, 2, 3, 4, 5
+CF_LAG_T, CF_LAG_E, CF_LAG_W = 6, 7, 8
+
 
 class PlantState:
     """(q, q̇, z) per joint plus the step index k (t = k · dt)."""

@@ -20,6 +20,10 @@ import math
 
 from .trajectories import ReferenceSample
 
+# Shaping.pack's layout, by name (core/fast.py reads it so); a pair per joint from its index
+STARTED, APPROACH_T, APPROACH_T0, APPROACH_COEF = 0, 1, 2, 3     # coefficients: 3 per joint
+EFFORT_LIMIT, RATE_LIMIT, LIMITS_OFF, HAS_PREVIOUS, PREVIOUS = 9, 11, 13, 14, 15
+
 
 def _blend(x: float) -> tuple:
     """

@@ -26,6 +26,11 @@ from ..rfnn import RFNN
 from ...interfaces import CONTROLLER_SIGNALS, SIGNAL_NAMES
 
 SIGNALS = CONTROLLER_SIGNALS   # the signal table (names, units) is the contract's
+# pack()'s layout, by name (core/fast.py reads it so): where a pair per joint starts
+LAMBDA2, M_BAR, K_R, INPUT_SCALE, OUTPUT_SCALE, Y2_SCALE = 2, 4, 6, 8, 12, 14   # gains
+ETA_DT, WF_LIMIT, ORACLE_GAIN, SMOOTHING, DZ_J, DZ_MAX = 16, 17, 18, 19, 20, 22
+USE_RFNN, USE_FO, USE_DO, ORACLE, EFFORT_SELECTOR = 0, 1, 2, 3, 4                # flags
+D_PLUS, D_MINUS, XI = 0, 2, 4                                                    # state
 
 
 class BacksteppingController:

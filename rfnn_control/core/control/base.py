@@ -15,6 +15,7 @@ from typing import NamedTuple, Protocol
 import numpy as np
 
 STATE_LIMIT = 1e4   # rad, rad/s, rad/s²: beyond this a state or reference is a fault
+LAMBDA1 = 0         # Packed.gains: every kind packs Λ1 (a pair) first, for the errors (15), (17)
 
 # what a controller may need from the plant (Controller.needs); only the in-process
 # simulator has either, so controller_node refuses a controller that needs one

@@ -29,6 +29,11 @@ from ..friction import stribeck
 from ..rfnn import empty_pack
 from ...interfaces import SIGNAL_NAMES
 
+# _Baseline._pack's gains, by name (core/fast.py reads them so): a pair starts at its index
+LAMBDA2, SIGN, DT, D_PLUS, D_MINUS, EXTRA = 2, 4, 5, 6, 8, 10
+LUGRE_STRIDE = 9                 # CT_LuGre: joint i's observer constants at EXTRA + 9 i
+OMEGA, OMEGA3, I_LIMIT = 10, 12, 14      # PID_FF's extra gains
+
 
 def _matvec(m, v):
     """Return M v for the symmetric (M11, M12, M22)."""
