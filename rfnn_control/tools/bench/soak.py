@@ -77,6 +77,7 @@ def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | N
     import numpy as np
 
     from ...bag.reader import read_bag
+    from ...core.control.base import rms
 
     out = Path(out_dir)
     duration = float(minutes) * 60.0
@@ -135,7 +136,7 @@ def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | N
                 e = d[f'qref_{j}'] - d[f'q_{j}']
                 e = e[np.isfinite(e)]
                 if len(e):
-                    track[f'joint{j}'] = {'rms': float(np.sqrt(np.mean(e * e))),
+                    track[f'joint{j}'] = {'rms': rms(e),
                                           'max_abs': float(np.max(np.abs(e)))}
         result['tracking'] = track
         if rec.diagnostics:
