@@ -18,9 +18,10 @@ test/test_fast.py and test/test_compiled.py check it for every controller,
 case, condition and parameter). No fastmath. The nodes never use this module.
 
 What the loop does not implement is reported by :func:`unsupported`: the
-constrained task, a controller without a compiled kind, a parameter the
-schema marks ``compiled=False`` (core/params.py) away from its
-config/paper.yaml value. ``simulation.run_metrics`` then takes the logged path.
+constrained task, a controller without a compiled kind, a controller dt
+other than the plant's, a parameter the schema marks ``compiled=False``
+(core/params.py) away from its config/paper.yaml value. ``simulation.run_metrics``
+then takes the logged path.
 """
 from __future__ import annotations
 
@@ -98,6 +99,9 @@ def unsupported(config: dict, defaults: dict) -> str | None:
     name = config['controller_node']['controller']
     if entry(name).compiled is None:
         return f'controller {name!r} (no compiled kind in the registry)'
+    dt = config['plant_node']['dt']
+    if config['controller_node']['dt'] != dt:   # the loop steps the law at the plant's dt
+        return f"controller_node.dt = {config['controller_node']['dt']!r} (not plant_node.dt)"
     for node, params in config.items():
         schema = SCHEMAS.get(node, {})
         for key, value in params.items():
