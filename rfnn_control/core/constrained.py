@@ -22,7 +22,7 @@ import math
 
 from . import friction as fr
 from .control.base import check
-from .control.registry import DEADZONE_ESTIMATOR, entry, FRICTION_OBSERVER, NETWORK
+from .control.registry import entry
 from .deadzone import deadzone, precompensate
 from .dynamics import (ArmParameters, coriolis, forward_kinematics, gravity, inverse_kinematics,
                        jacobian, mass_matrix)
@@ -217,10 +217,7 @@ class ConstrainedController:
     def __init__(self, params: dict):
         p = params
         self.name = p['controller']
-        features = entry(self.name).features
-        self.use_rfnn, self.use_fo, self.use_do = (NETWORK in features,
-                                                   FRICTION_OBSERVER in features,
-                                                   DEADZONE_ESTIMATOR in features)
+        self.use_rfnn, self.use_fo, self.use_do = entry(self.name).switches
         self.line, self.dt = LineConstraint(p['L1'], p['L2'], p['line_height']), p['dt']
         self.Lambda1, self.Lambda2 = p['c_Lambda1'], p['c_Lambda2']
         self.M_bar, self.k_r = p['c_M_bar'], (p['c_r'] ** 2 + 1.0) / (2.0 * p['c_r'] ** 2)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 
 from .base import check, errors, packed, TRUE_FRICTION
-from .registry import DEADZONE_ESTIMATOR, entry, FRICTION_OBSERVER, NETWORK
+from .registry import entry
 from ..deadzone import precompensate
 from ..delay_compensation import make_predictor
 from ..estimators import DeadzoneEstimator, FrictionObserver, TF
@@ -41,10 +41,7 @@ class BacksteppingController:
     def __init__(self, params: dict):
         p = params
         self.name = p['controller']
-        features = entry(self.name).features
-        self.use_rfnn, self.use_fo, self.use_do = (NETWORK in features,
-                                                   FRICTION_OBSERVER in features,
-                                                   DEADZONE_ESTIMATOR in features)
+        self.use_rfnn, self.use_fo, self.use_do = entry(self.name).switches
         self.dt = p['dt']
         self.Lambda1, self.Lambda2, self.M_bar = p['Lambda1'], p['Lambda2'], p['M_bar']
         self.k_r = [(r * r + 1.0) / (2.0 * r * r) for r in p['r']]

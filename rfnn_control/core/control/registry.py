@@ -81,6 +81,12 @@ class Entry:
         """Return the tasks this controller runs on."""
         return tuple(self.classes)
 
+    @property
+    def switches(self) -> tuple:
+        """Return (RFNN, friction observer, deadzone estimator) on or off, as the law reads it."""
+        f = self.features
+        return NETWORK in f, FRICTION_OBSERVER in f, DEADZONE_ESTIMATOR in f
+
 
 def _t(name, low, high, log=True) -> Tunable:
     """Return an array parameter searched per joint (per element)."""
