@@ -166,7 +166,7 @@ def test_a_bad_state_or_reference_value_is_refused_before_anything_learns(where,
 
 
 def test_the_network_sees_the_errors_squashed_by_their_scales(monkeypatch):
-    """Inputs tanh(y1_1/s1), tanh(ẏ1_1/s2), tanh(y1_2/s3), tanh(ẏ1_2/s4) (control/backstepping.py)."""
+    """Inputs tanh(y1_1/s1), tanh(ẏ1_1/s2), tanh(y1_2/s3), tanh(ẏ1_2/s4)."""
     from rfnn_control.core import rfnn as rfnn_module
     seen = []
     real = rfnn_module.RFNN.forward
