@@ -19,11 +19,14 @@ import numpy as np
 from . import figures
 from .arm_timing import controller_diagnostics
 from ..bag.reader import COMMANDS, JOINT_STATES, REF_POINT, SIGNALS, TRUE_SIGNALS
+from ..core.control.base import rms
+from ..core.control.registry import (DEADZONE_ESTIMATOR, FRICTION_OBSERVER, REGISTRY, RFNN,
+                                     RFNN_WDFO, RFNN_WDO, RFNN_WFO)
 
 DEFAULT_TRANSIENT = 0.5    # s
 PAPER_TABLE3 = {           # MODEL.md, Table 3: RMS tracking error (rad), Case I
-    'RFNN': (3.0e-3, 2.62e-4), 'RFNN_WFO': (2.8e-3, 8.97e-6),
-    'RFNN_WDO': (3.72e-4, 2.62e-4), 'RFNN_WDFO': (1.73e-4, 2.93e-6),
+    RFNN: (3.0e-3, 2.62e-4), RFNN_WFO: (2.8e-3, 8.97e-6),
+    RFNN_WDO: (3.72e-4, 2.62e-4), RFNN_WDFO: (1.73e-4, 2.93e-6),
 }
 # (signal base, label, how the true value follows from the plant's parameters)
 ESTIMATED_PARAMETERS = (
@@ -35,11 +38,6 @@ ESTIMATED_PARAMETERS = (
     ('d_minus_hat', 'd̂−', 'deadzone_minus'),
 )
 ESTIMATED_STATES = (('z_hat', 'z', 'ẑ'), ('Tf_hat', 'Tf', 'T̂f'))
-
-
-def rms(x) -> float:
-    """Root mean square, computed as rfnn_control.simulation.rms does."""
-    return float(math.sqrt(np.mean(np.square(x))))
 
 
 def _f(x):
@@ -482,33 +480,6 @@ def _effort_metrics(data, masks, computed, not_computed) -> dict:
 CHATTER_HZ = 50.0   # torque power above this frequency is chatter (docs/analysis.md)
 
 
-def power_spectrum(x, dt: float):
-    """
-    Return the one-sided power spectral density of ``x`` with its mean removed.
-
-    A Hann window; NaN samples are left out (the record is taken as contiguous).
-
-    Parameters
-    ----------
-    x : array-like
-        The signal (e.g. N·m).
-    dt : float
-        Sample period (s).
-
-    Returns
-    -------
-    tuple of numpy.ndarray
-        (frequencies in Hz, power in x-units² per Hz).
-
-    """
-    x = np.asarray(x, dtype=float)
-    x = x[np.isfinite(x)]
-    w = np.hanning(len(x))
-    spec = np.fft.rfft((x - x.mean()) * w)
-    p = 2.0 * dt * np.abs(spec) ** 2 / np.sum(w ** 2)
-    return np.fft.rfftfreq(len(x), dt), p
-
-
 def high_frequency_share(x, dt: float, split_hz: float = CHATTER_HZ):
     """
     Return the share of ``x``'s power (mean removed) above ``split_hz``.
@@ -531,7 +502,7 @@ def high_frequency_share(x, dt: float, split_hz: float = CHATTER_HZ):
     x = np.asarray(x, dtype=float)
     if np.isfinite(x).sum() < 64:
         return None
-    f, p = power_spectrum(x, dt)
+    f, p = figures.power_spectrum(x, dt)
     total = p[1:].sum()
     return _f(p[f > split_hz].sum() / total) if total > 0 else None
 
@@ -551,8 +522,9 @@ def _chatter(entry, data, after):
 
 
 def _estimate_metrics(data, masks, tp, controller, computed, not_computed) -> dict:
-    from ..core.controllers import VARIANTS
-    variant = VARIANTS.get(controller) if controller else None
+    known = REGISTRY.get(controller) if controller else None
+    # which estimates the controller adapts (None: not one of the backstepping law's)
+    variant = None if known is None or not known.paper else known.features
     estimates = {}
     for base, _, _ in ESTIMATED_PARAMETERS:
         for j in (1, 2):
@@ -561,7 +533,8 @@ def _estimate_metrics(data, masks, tp, controller, computed, not_computed) -> di
                 continue
             e = _parameter_estimate(v, masks[1], (tp.get(base) or (None, None))[j - 1])
             if variant is not None:
-                adapted = variant[2] if base.startswith('d_') else variant[1]
+                adapted = (DEADZONE_ESTIMATOR if base.startswith('d_')
+                           else FRICTION_OBSERVER) in variant
                 if not adapted:
                     e['note'] = f'not adapted by {controller} (held at its initial value)'
                     e['adapted'] = False

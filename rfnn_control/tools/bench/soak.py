@@ -18,6 +18,7 @@ import time
 from ..sim import suite as S
 from ... import interfaces
 from ...core import params as P
+from ...core.control.registry import RFNN_WDFO
 
 
 def _thirds(values):
@@ -47,7 +48,7 @@ def _node_figures(ss) -> dict:
 
 
 def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | None = None,
-         case: str = 'I', controller: str = 'RFNN_WDFO', verbose: bool = True) -> dict:
+         case: str = 'I', controller: str = RFNN_WDFO, verbose: bool = True) -> dict:
     """
     Run the free-running suite at real-time factor 1.0 and sample its processes.
 
@@ -76,6 +77,7 @@ def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | N
     import numpy as np
 
     from ...bag.reader import read_bag
+    from ...core.control.base import rms
 
     out = Path(out_dir)
     duration = float(minutes) * 60.0
@@ -134,7 +136,7 @@ def soak(minutes: float, out_dir, sample_period: float = 3.0, domain_id: int | N
                 e = d[f'qref_{j}'] - d[f'q_{j}']
                 e = e[np.isfinite(e)]
                 if len(e):
-                    track[f'joint{j}'] = {'rms': float(np.sqrt(np.mean(e * e))),
+                    track[f'joint{j}'] = {'rms': rms(e),
                                           'max_abs': float(np.max(np.abs(e)))}
         result['tracking'] = track
         if rec.diagnostics:
