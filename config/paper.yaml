@@ -67,6 +67,7 @@ plant_node:
     hold_kd: [400.0, 60.0]      # Nm s/rad
     brake_torque: [100.0, 40.0] # Nm, holding torque of the joint brakes
     effort_limit: 10000.0   # Nm: commands beyond it are rejected as absurd
+    drive_torque_limit: [0.0, 0.0]  # Nm, the drives' peak torque (clips; 0 = none)
     # Beyond the paper: conditions of a real arm (docs/model.md), all off here;
     # config/realistic.yaml switches a preset on
     encoder_counts_per_rev: 0     # 0 = ideal position; else quantized to 2 pi/counts

@@ -18,7 +18,9 @@ import numpy as np
 
 from . import figures
 from ..bag.reader import COMMANDS, JOINT_STATES, REF_POINT, SIGNALS, TRUE_SIGNALS
+from ..core import effort
 from ..core.control.base import rms
+from ..core.effort import CHATTER_HZ, power_spectrum  # noqa: F401 (figures, report pages)
 from ..core.control.registry import (DEADZONE_ESTIMATOR, FRICTION_OBSERVER, REGISTRY, RFNN,
                                      RFNN_WDFO, RFNN_WDO, RFNN_WFO)
 
@@ -54,7 +56,7 @@ def sim_data(result) -> dict:
 
     The only difference from ``result.signals``: ``tau_i`` of the last row is
     set to NaN, because no step was applied after the last state (the bag
-    cannot know it either), and ``cmd_i`` (the published command) is τd.
+    cannot know it either).
 
     Parameters
     ----------
@@ -74,7 +76,8 @@ def sim_data(result) -> dict:
         if tau.size:
             tau[-1] = np.nan
         data[f'tau_{j}'] = tau
-        data[f'cmd_{j}'] = data[f'tau_d_{j}']
+        if f'cmd_{j}' not in data:       # a run from before cmd_i was logged
+            data[f'cmd_{j}'] = data[f'tau_d_{j}']
     return data
 
 
@@ -468,6 +471,7 @@ def _effort_metrics(data, masks, computed, not_computed) -> dict:
             effort[kind] = entry
             if kind == 'commanded':
                 _chatter(entry, data, after)
+                entry['columns'] = study_columns(data, after)
     if effort:
         computed.append('control effort')
     else:
@@ -476,39 +480,51 @@ def _effort_metrics(data, masks, computed, not_computed) -> dict:
     return effort
 
 
-CHATTER_HZ = 50.0   # torque power above this frequency is chatter (docs/analysis.md)
-
-
-def power_spectrum(x, dt: float):
+def study_columns(data: dict, after) -> dict:
     """
-    Return the one-sided power spectral density of ``x`` with its mean removed.
+    Return the effort columns of a study row (``effort.EFFORT_COLUMNS``) from a ``data`` dict.
 
-    A Hann window; NaN samples are left out (the record is taken as contiguous).
+    The command is ``cmd_i`` (``tau_d_i`` without it), the applied torque
+    ``tau_i``, the angles the true ones where recorded; ``sat_i`` (the
+    drive's clipping, an in-process run) is not in a bag: its fractions are
+    None there.
 
     Parameters
     ----------
-    x : array-like
-        The signal (e.g. N·m).
-    dt : float
-        Sample period (s).
+    data : dict
+        Signal name -> array (:func:`recording_data` or :func:`sim_data`).
+    after : numpy.ndarray
+        The mask of the steps after the transient.
 
     Returns
     -------
-    tuple of numpy.ndarray
-        (frequencies in Hz, power in x-units² per Hz).
+    dict
+        Column -> value (None where not computable), as a study row has them.
 
     """
-    x = np.asarray(x, dtype=float)
-    x = x[np.isfinite(x)]
-    w = np.hanning(len(x))
-    spec = np.fft.rfft((x - x.mean()) * w)
-    p = 2.0 * dt * np.abs(spec) ** 2 / np.sum(w ** 2)
-    return np.fft.rfftfreq(len(x), dt), p
+    t = np.asarray(data['t'], dtype=float)
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else math.nan
+    td = true_state_data(data)
+    cmd = [figures._get(data, f'cmd_{j}') for j in (1, 2)]
+    cmd = [c if c is not None else figures._get(data, f'tau_d_{j}') for j, c in zip((1, 2), cmd)]
+    app = [figures._get(data, f'tau_{j}') for j in (1, 2)]
+    q = [figures._get(td, f'q_{j}') for j in (1, 2)]
+    if any(x is None for x in (*cmd, *app, *q)) or not len(t) > 1:
+        return {}
+    sat = [figures._get(data, f'sat_{j}') for j in (1, 2)]
+    recorded = all(x is not None for x in sat)
+    k0 = int(np.argmax(after)) if np.any(after) else len(t)
+    cols = effort.effort_metrics(cmd, app, q, sat if recorded else (np.zeros(len(t)),) * 2,
+                                 dt, k0)
+    if not recorded:
+        for k in ('saturated_fraction', 'saturated_fraction_1', 'saturated_fraction_2'):
+            cols[k] = None
+    return {k: (v if isinstance(v, bool) else _f(v)) for k, v in cols.items()}
 
 
 def high_frequency_share(x, dt: float, split_hz: float = CHATTER_HZ):
     """
-    Return the share of ``x``'s power (mean removed) above ``split_hz``.
+    Return ``effort.high_frequency_share`` as a JSON-able float.
 
     Parameters
     ----------
@@ -522,15 +538,10 @@ def high_frequency_share(x, dt: float, split_hz: float = CHATTER_HZ):
     Returns
     -------
     float or None
-        In [0, 1]; None for fewer than 64 samples or a constant signal.
+        In [0, 1]; None for too few samples or a constant signal.
 
     """
-    x = np.asarray(x, dtype=float)
-    if np.isfinite(x).sum() < 64:
-        return None
-    f, p = power_spectrum(x, dt)
-    total = p[1:].sum()
-    return _f(p[f > split_hz].sum() / total) if total > 0 else None
+    return _f(effort.high_frequency_share(x, dt, split_hz))
 
 
 def _chatter(entry, data, after):

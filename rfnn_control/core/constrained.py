@@ -27,7 +27,7 @@ from .deadzone import deadzone, precompensate
 from .dynamics import (ArmParameters, coriolis, forward_kinematics, gravity, inverse_kinematics,
                        jacobian, mass_matrix)
 from .estimators import DeadzoneEstimator, FrictionObserver
-from .plant import check_commands
+from .plant import check_commands, drive_limits, saturate_commands
 from .rfnn import RFNN
 from ..interfaces import CONSTRAINED_SIGNAL_NAMES, CONSTRAINED_TRUE_SIGNAL_NAMES
 
@@ -120,6 +120,8 @@ class ConstrainedPlant:
         self.line.joints(self.s)   # raises if the start is off the workspace
         self.applied = (0.0, 0.0)
         self.effort_limit = p['effort_limit']
+        self.drive_limit = drive_limits(p.get('drive_torque_limit', (0.0, 0.0)))
+        self.saturated = (False, False)
 
     def _rhs(self, s, v, z, tau1, tau2):
         arm, line = self.arm, self.line
@@ -159,6 +161,8 @@ class ConstrainedPlant:
 
         """
         check_commands(tau_d, tau_d_prev, self.effort_limit)
+        tau_d, tau_d_prev, self.saturated = saturate_commands(tau_d, tau_d_prev, switch_substep,
+                                                              self.drive_limit)
         h, hh = self.h, 0.5 * self.h
         dp, dm = self.d_plus, self.d_minus
         new = (deadzone(tau_d[0], dp[0], dm[0]), deadzone(tau_d[1], dp[1], dm[1]))

@@ -34,6 +34,7 @@ from . import conditions
 from . import deadzone as dz
 from . import dynamics
 from . import shaping
+from .effort import effort_metrics
 from .control.base import rms, STATE_LIMIT
 from .control.baselines import _linear_step, _matvec, lugre_observer
 from .control.registry import entry
@@ -102,7 +103,8 @@ def unsupported(config: dict, defaults: dict) -> str | None:
     return None
 
 
-def metrics(e1, e2, tau1, tau2, dt: float, transient: float = TRANSIENT_S) -> dict:
+def metrics(e1, e2, tau1, tau2, dt: float, transient: float = TRANSIENT_S,
+            effort: tuple | None = None) -> dict:
     """
     Return the study metrics of one run from its error and torque histories.
 
@@ -116,13 +118,18 @@ def metrics(e1, e2, tau1, tau2, dt: float, transient: float = TRANSIENT_S) -> di
         Sample period (s).
     transient : float, optional
         Seconds left out of the ``*_after_*`` metrics.
+    effort : tuple, optional
+        (cmd1, cmd2, q1, q2, sat1, sat2): the command sent, the true angles
+        at the start of the step and the drive's saturation flags per step; adds
+        ``effort.effort_metrics``'s columns.
 
     Returns
     -------
     dict
         rms_1, rms_2, max_abs_1, max_abs_2 (rad, whole run), rms_after_1,
         rms_after_2, max_abs_after_1, max_abs_after_2 (rad, t ≥ transient; NaN
-        if the run ended before), rms_effort_1, rms_effort_2 (N m).
+        if the run ended before), rms_effort_1, rms_effort_2 (N m, the applied
+        torque), and with ``effort`` the columns of ``effort.EFFORT_COLUMNS``.
 
     """
     k0 = int(round(transient / dt))
@@ -135,6 +142,9 @@ def metrics(e1, e2, tau1, tau2, dt: float, transient: float = TRANSIENT_S) -> di
         out[f'rms_after_{i}'] = rms(late) if len(late) else math.nan
         out[f'max_abs_after_{i}'] = float(np.max(np.abs(late))) if len(late) else math.nan
     out['rms_effort_1'], out['rms_effort_2'] = rms(tau1), rms(tau2)
+    if effort is not None:
+        c1, c2, q1, q2, s1, s2 = effort
+        out.update(effort_metrics((c1, c2), (tau1, tau2), (q1, q2), (s1, s2), dt, k0))
     return out
 
 
@@ -155,7 +165,9 @@ def metrics_of(result) -> dict:
     """
     dt = result.settings['config']['plant_node']['dt']
     e = result.error()          # of the true q: the sensor conditions make the measured differ
-    out = metrics(e[:, 0], e[:, 1], result['tau_1'], result['tau_2'], dt)
+    out = metrics(e[:, 0], e[:, 1], result['tau_1'], result['tau_2'], dt,
+                  effort=tuple(result[n] for n in ('cmd_1', 'cmd_2', 'q_true_1', 'q_true_2',
+                                                   'sat_1', 'sat_2')))
     out['diverged'], out['steps'] = bool(result.diverged), int(len(result.t))
     return out
 
@@ -198,7 +210,7 @@ def run_metrics(config: dict, duration: float, case: str = 'I',
                          'controller of a compiled kind (control.registry)')
     dt = config['plant_node']['dt']
     n = int(round(duration / dt))
-    hist = np.empty((4, n + 1))
+    hist = np.empty((10, n + 1))
     law = ctrl.pack()
     rows, diverged, code = (_loop_0, _loop_1, _loop_2, _loop_3)[KINDS[kind]](
         n, dt, divergence_limit, plant.pack(), plant.pack_conditions(n), law[1:],
@@ -207,7 +219,7 @@ def run_metrics(config: dict, duration: float, case: str = 'I',
     if code:
         raise ValueError(ERRORS[code])
     h = hist[:, :rows]
-    out = metrics(h[0], h[1], h[2], h[3], dt)
+    out = metrics(h[0], h[1], h[2], h[3], dt, effort=tuple(h[4:10]))
     out['diverged'] = bool(diverged or not np.all(np.isfinite(h)))
     out['steps'] = int(rows)
     return out
@@ -245,7 +257,8 @@ def _loop(n, dt, limit, plant, cond, kind, law, rp, shape, hist):
     ``Shaping.pack``.
     """
     x = plant[0].copy()
-    xs, r, tau, app = np.empty(6), np.empty(6), np.empty(2), np.zeros(2)
+    # app: the applied torque, then the drive's saturation flags of the step (plant.saturated)
+    xs, r, tau, app = np.empty(6), np.empty(6), np.empty(2), np.zeros(4)
     # unpacked once: a tuple's item taken in the loop costs a reference count per step
     g, fl, st, net, offs, n_in, n_out, ost, opr, nominal = law
     st, ost, shape = st.copy(), ost.copy(), shape.copy()
@@ -275,6 +288,8 @@ def _loop(n, dt, limit, plant, cond, kind, law, rp, shape, hist):
             diverged = not _plant_step(k, dt, tau[0], tau[1], x, xs, plant, cond, app)
         # the error of the true angles; the run stops on the measured one (simulation.run)
         hist[0, k], hist[1, k], hist[2, k], hist[3, k] = r[0] - qt1, r[1] - qt2, app[0], app[1]
+        hist[4, k], hist[5, k], hist[6, k], hist[7, k] = tau[0], tau[1], qt1, qt2
+        hist[8, k], hist[9, k] = app[2], app[3]
         if diverged or abs(y[0]) > limit or abs(y[1]) > limit:
             return k + 1, True, 0
     return n + 1, diverged, 0
@@ -536,7 +551,7 @@ def _ideal(g, arm, fp, dzw, x, m, r, y, tau):
 @njit(cache=True)
 def _plant_step(k, dt, ta, tb, x, xs, plant, cond, applied):
     """ArmPlant.step of step k in lockstep; False where it raises (the run diverged)."""
-    _, arm, c, fp, loads, ev, dzw, n_sub, h, lim, step_load = plant
+    _, arm, c, fp, loads, ev, dzw, n_sub, h, lim, step_load, sat = plant
     if not (-lim <= ta <= lim and -lim <= tb <= lim):       # plant.check_commands
         return False
     d = cond[5]
@@ -545,6 +560,10 @@ def _plant_step(k, dt, ta, tb, x, xs, plant, cond, applied):
         i = head[0]
         ta, tb, fifo[i, 0], fifo[i, 1] = fifo[i, 0], fifo[i, 1], ta, tb
         head[0] = (i + 1) % d
+    if sat[0] != math.inf or sat[1] != math.inf:    # plant.saturate: the drive's limit
+        ca, cb = _pymax(-sat[0], _pymin(sat[0], ta)), _pymax(-sat[1], _pymin(sat[1], tb))
+        applied[2], applied[3] = 1.0 if ca != ta else 0.0, 1.0 if cb != tb else 0.0
+        ta, tb = ca, cb
     _apply_events(k, ev, arm, c, step_load)
     xs[:] = x
     cf = cond[0]

@@ -313,6 +313,10 @@ _PLANT = {
     'effort_limit': Spec('float', 0, 0.0, 1e6, True).doc(
         'Nm', 'Commands with some |tau_i| beyond it are rejected as absurd (logged, counted, '
               'never integrated).'),
+    'drive_torque_limit': _nonneg(2).doc(
+        'Nm', "Each joint drive's peak torque: the command in force is clipped to "
+              '|tau_i| <= drive_torque_limit_i before the deadzone (a current-limited '
+              'amplifier; 0 = none). Clipped steps are counted (saturated_fraction).'),
     # beyond the paper: the conditions of a real arm (core/conditions.py), off by default
     'encoder_counts_per_rev': _int(0, 2**40).doc(
         'counts', 'Encoder resolution: measured angles are quantized to 2 pi/counts '

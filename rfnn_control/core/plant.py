@@ -96,6 +96,74 @@ def check_commands(tau_d, tau_d_prev, limit: float):
                 f'plant: torque command rejected ({command_fault(cmd, 2, limit)})')
 
 
+def drive_limits(values) -> tuple:
+    """
+    Return the drive torque limits per joint, ``inf`` where a value is 0 (none).
+
+    Parameters
+    ----------
+    values : sequence of float
+        ``drive_torque_limit`` (Nm, 0 = no limit).
+
+    Returns
+    -------
+    tuple of float
+        The limit of each joint (Nm).
+
+    """
+    return tuple(float(v) if v > 0.0 else math.inf for v in values)
+
+
+def saturate(tau, limits):
+    """
+    Clip a command to the drive's torque limits: what a current-limited amplifier delivers.
+
+    Parameters
+    ----------
+    tau : sequence of float
+        The command in force (Nm), one per joint.
+    limits : sequence of float
+        |τ| the drive delivers at most per joint (Nm; inf = none).
+
+    Returns
+    -------
+    tuple
+        (the clipped command, per joint True where it was clipped).
+
+    """
+    out = tuple(max(-lim, min(lim, t)) for t, lim in zip(tau, limits))
+    return out, tuple(o != t for o, t in zip(out, tau))
+
+
+def saturate_commands(tau_d, tau_d_prev, switch_substep: int, limits):
+    """
+    Clip the commands of one step (``ArmPlant.step``'s arguments) to the drive's limits.
+
+    Parameters
+    ----------
+    tau_d, tau_d_prev : sequence of float or None
+        The command, and the previous one (None in lockstep) in force over the
+        first ``switch_substep`` substeps (Nm).
+    switch_substep : int
+        Substep from which ``tau_d`` is in force.
+    limits : sequence of float
+        The drive limit per joint (Nm; inf = none).
+
+    Returns
+    -------
+    tuple
+        (τd clipped, the previous one clipped or None, per joint True where
+        a command in force over the step was clipped).
+
+    """
+    tau_d, sat = saturate(tau_d, limits)
+    if tau_d_prev is not None:
+        tau_d_prev, old = saturate(tau_d_prev, limits)
+        if switch_substep > 0:
+            sat = (sat[0] or old[0], sat[1] or old[1])
+    return tau_d, tau_d_prev, sat
+
+
 def apply_case(params: dict, case: dict) -> dict:
     """
     Return plant parameters with the case's ``scale`` entries applied (Case II).
@@ -153,6 +221,8 @@ class ArmPlant:
         self.state = PlantState(0, q0[0], q0[1], v0[0], v0[1], 0.0, 0.0)
         self.applied = (0.0, 0.0)     # torque after the deadzone, mean over the last step
         self.effort_limit = p['effort_limit']
+        self.drive_limit = drive_limits(p.get('drive_torque_limit', (0.0, 0.0)))
+        self.saturated = (False, False)   # the drive clipped the last step's command, per joint
         self._events_applied_through = -1
         self._bind()
         self._init_conditions(p)
@@ -167,7 +237,9 @@ class ArmPlant:
                                   self.dt, p['qdot0'])
         self.delay = CommandDelay(p.get('command_delay_steps', 0), (safe, None, 0))
         self.lag = ActuatorLag(p.get('actuator_lag_s', 0.0), safe)
-        self._conditioned = bool(self.delay.steps or self.lag.T)   # else step() skips both
+        self._clipping = self.drive_limit != (math.inf, math.inf)
+        # else step() skips all three
+        self._conditioned = bool(self.delay.steps or self.lag.T or self._clipping)
         # None: the controller sees the true state (the paper's runs, bit for bit)
         self._measured = None
         self._measured = None if self.sensor.ideal else self.sensor.measure(
@@ -248,6 +320,9 @@ class ArmPlant:
                 tau_d, tau_d_prev, switch_substep = self.delay.step(
                     (tuple(tau_d), None if tau_d_prev is None else tuple(tau_d_prev),
                      switch_substep))
+            if self._clipping:        # the drive's current limit, after the transport delay
+                tau_d, tau_d_prev, self.saturated = saturate_commands(
+                    tau_d, tau_d_prev, switch_substep, self.drive_limit)
             if self.lag.T:
                 return self._step_lagged(tau_d, tau_d_prev, switch_substep)
         s = self.state
@@ -315,7 +390,8 @@ class ArmPlant:
             loads, the events (one row each, in step order: a load step as
             (k, 0, joint, torque), a mass factor as (k, 1 for m1 / 2 for m2,
             factor, 0)), the widths (d+1, d+2, d−1, d−2), substeps, h,
-            effort_limit, the step loads now). Copies throughout.
+            effort_limit, the step loads now, the drive limits (inf = none)).
+            Copies throughout.
 
         """
         s, a = self.state, self.arm
@@ -328,7 +404,8 @@ class ArmPlant:
                 np.array([a.m1, a.m2, a.L1, a.L2, a.g]), self._c.copy(), self._fp.copy(),
                 self._loads_arr.copy(), ev,
                 np.array([self.d_plus[0], self.d_plus[1], self.d_minus[0], self.d_minus[1]]),
-                self.substeps, self.h, self.effort_limit, np.array(self._step_load, dtype=float))
+                self.substeps, self.h, self.effort_limit, np.array(self._step_load, dtype=float),
+                np.array(self.drive_limit, dtype=float))
 
     def pack_conditions(self, n: int) -> tuple:
         """

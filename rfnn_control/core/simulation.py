@@ -21,6 +21,8 @@ __all__ = ['rms', 'run', 'run_metrics', 'SimResult', 'simulate', 'simulate_const
 
 STATE_NAMES = ('q_1', 'q_2', 'qd_1', 'qd_2')
 APPLIED_NAMES = ('tau_1', 'tau_2')
+# the command sent (within the output limits) and the drive's clipping of it (1 = clipped)
+COMMAND_NAMES = ('cmd_1', 'cmd_2', 'sat_1', 'sat_2')
 REF_NAMES = ('qref_1', 'qref_2', 'qdref_1', 'qdref_2', 'qddref_1', 'qddref_2', 'xref', 'yref')
 
 
@@ -53,7 +55,8 @@ def run(config: dict, duration: float, case: str = 'I', progress=None,
     sample at t_k (through controller_node's approach, ``core.shaping``), the
     controller's signals of the command it computed from them, and the torque
     that command (within the output limits) produced over [t_k, t_{k+1}] after
-    the deadzone.
+    the deadzone (``cmd_i``: the command sent; ``sat_i``: 1 where the drive's
+    torque limit clipped it, ``drive_torque_limit``).
     A run stops early (``diverged``) when |q_d − q| exceeds ``divergence_limit``
     rad or the plant cannot go on (non-finite state, pushed off its workspace).
 
@@ -95,15 +98,16 @@ def run(config: dict, duration: float, case: str = 'I', progress=None,
                 plant.step(tau_d)
             except (FloatingPointError, ValueError):
                 diverged = True
-        rows.append((q1, q2, v1, v2, *plant.applied, *true, *r.q, *r.qd, *r.qdd, *r.xy,
-                     *ctrl.signals()))
+        rows.append((q1, q2, v1, v2, *plant.applied, *tau_d, *plant.saturated, *true, *r.q,
+                     *r.qd, *r.qdd, *r.xy, *ctrl.signals()))
         if diverged or abs(r.q[0] - q1) > divergence_limit or abs(r.q[1] - q2) > divergence_limit:
             diverged = True
             break
         if progress is not None and k % 100 == 0:
             progress(k, n)
     data = np.asarray(rows, dtype=float)
-    names = STATE_NAMES + APPLIED_NAMES + plant.true_signal_names + REF_NAMES + ctrl.signal_names
+    names = (STATE_NAMES + APPLIED_NAMES + COMMAND_NAMES + plant.true_signal_names + REF_NAMES
+             + ctrl.signal_names)
     settings = {'task': config['plant_node']['task'], 'case': case,
                 'controller': config['controller_node']['controller'], 'duration': duration,
                 'config': config}

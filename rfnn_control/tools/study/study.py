@@ -24,12 +24,16 @@ import platform
 import sys
 import time
 
+from ...core.effort import EFFORT_COLUMNS
 from .study_spec import load_spec, resolve, resolve_config, run_key, SpecError
 from ..progress import Progress
 
+# the numbers of a row; rms_effort_i is the applied torque, tau_*_i the commanded one
+# (core/effort.py: torque, rate, high-frequency share, energy, saturation)
 METRICS = ('rms_1', 'rms_2', 'max_abs_1', 'max_abs_2', 'rms_after_1', 'rms_after_2',
-           'max_abs_after_1', 'max_abs_after_2', 'rms_effort_1', 'rms_effort_2')
-TAIL = ('diverged', 'status', 'error', 'wall_s', 'key')
+           'max_abs_after_1', 'max_abs_after_2', 'rms_effort_1', 'rms_effort_2'
+           ) + tuple(c for c in EFFORT_COLUMNS if c != 'chatter')
+TAIL = ('chatter', 'diverged', 'status', 'error', 'wall_s', 'key')
 DEPENDENCIES = ('numpy', 'numba', 'yaml', 'dask', 'distributed', 'pyarrow', 'matplotlib', 'tqdm')
 _DEFAULTS = {}
 
@@ -53,7 +57,7 @@ def run_one(run: dict, duration: float, divergence_limit: float) -> dict:
     -------
     dict
         The row: case, controller, path columns, draw, seed, the metrics,
-        diverged, status ('ok', 'diverged' or 'error'), error, wall_s, key.
+        chatter, diverged, status ('ok', 'diverged' or 'error'), error, wall_s, key.
 
     """
     from ...core.simulation import run_metrics
@@ -74,7 +78,8 @@ def run_one(run: dict, duration: float, divergence_limit: float) -> dict:
     except (ArithmeticError, LookupError, RuntimeError, TypeError, ValueError) as exc:
         error = f'{type(exc).__name__}: {exc}'
     row.update({k: float(m[k]) for k in METRICS})
-    row.update(diverged=bool(m.get('diverged', False)), status=status, error=error,
+    row.update(chatter=bool(m.get('chatter', False)),
+               diverged=bool(m.get('diverged', False)), status=status, error=error,
                wall_s=time.perf_counter() - t0, key=run['key'])
     return row
 
@@ -215,7 +220,7 @@ def _arrow_type(col, values, plan):
         return pa.float64()
     if col in ('draw', 'seed'):
         return pa.int64()
-    if col == 'diverged':
+    if col in ('diverged', 'chatter'):
         return pa.bool_()
     if col in plan.path_columns:
         sample = next((v for v in values if v is not None), None)

@@ -29,7 +29,9 @@ PAIR_FIELDS = ('case', 'variant', 'draw', 'seed')
 DOC_STUDY = 'studies.md#report-sections'
 DOC_INTERVALS = 'studies.md#intervals'
 DECIDED = 0.9          # a paired win rate at or above this (CI low above 0.85) is a finding
-UNITS = {'rms': 'rad', 'max_abs': 'rad', 'rms_effort': 'N·m'}
+UNITS = {'rms': 'rad', 'max_abs': 'rad', 'rms_effort': 'N·m', 'tau_rms': 'N·m',
+         'tau_peak': 'N·m', 'tau_rate_rms': 'N·m/s', 'hf_share': '1', 'energy_mech': 'J',
+         'energy_sq': 'N²·m²·s', 'saturated_fraction': '1'}
 
 
 def unit_of(metric: str) -> str:
@@ -115,25 +117,38 @@ def _metric(r, metric):
     return r[metric] if r['status'] == 'ok' and not math.isnan(r[metric]) else math.inf
 
 
+def _ranked(r, metric):
+    """Return :func:`_metric` for ranking: +inf for a chattering run too (never a win)."""
+    return math.inf if r.get('chatter') else _metric(r, metric)
+
+
 def _summary(plan, rows, body):
     keys = ['case', 'controller'] + (['variant'] if plan.has_variants else [])
     table = []
     for k, rs in _groups(rows, keys).items():
         div = sum(r['status'] == 'diverged' for r in rs)
         err = sum(r['status'] == 'error' for r in rs)
-        table.append([*map(str, k), len(rs), div, err,
+        table.append([*map(str, k), len(rs), div, err, sum(bool(r.get('chatter')) for r in rs),
                       *(stats.median_ci([_metric(r, m) for r in rs])
-                        for m in ('rms_1', 'rms_2', 'rms_after_1', 'rms_after_2'))])
+                        for m in ('rms_1', 'rms_2', 'rms_after_1', 'rms_after_2')),
+                      *(stats.median_ci([_metric(r, m) if m in r else math.nan for r in rs])
+                        for m in ('tau_rms_1', 'tau_rms_2', 'saturated_fraction'))])
     body.heading('Summary')
     body.table(Table(
         'Median RMS tracking error per group, with bootstrap 95 % intervals',
         [Column(k) for k in keys] + [Column('runs', fmt='d'), Column('diverged', fmt='d'),
                                      Column('failed', fmt='d'),
+                                     Column('chattering', fmt='d'),
                                      Column('median RMS y1, link 1', 'rad'),
                                      Column('link 2', 'rad'),
                                      Column('after 0.5 s, link 1', 'rad'),
-                                     Column('after 0.5 s, link 2', 'rad')], table,
-        'inf: over half the runs of the group diverged or failed.'))
+                                     Column('after 0.5 s, link 2', 'rad'),
+                                     Column('RMS τd, link 1', 'N·m'),
+                                     Column('RMS τd, link 2', 'N·m'),
+                                     Column('saturated steps', '1')], table,
+        'inf: over half the runs of the group diverged or failed. Chattering: runs whose '
+        'commanded torque chatters (docs/analysis.md, "Chatter"); they never count as a win '
+        'in the rankings, win rates, ratios and lowest medians below.'))
     errors = collections.Counter(r['error'] for r in rows if r['status'] == 'error')
     if errors:
         body.text('Failed runs (error: count):\n\n'
@@ -173,7 +188,7 @@ def _ratio_grid(plan, rs, s):
     for r in rs:
         if r['controller'] in (num, den):
             key = (axis_value(plan, r, x, xo), axis_value(plan, r, y, yo))
-            cells[key][r['controller']].append(_metric(r, metric))
+            cells[key][r['controller']].append(_ranked(r, metric))
     diverged = np.zeros_like(grid, dtype=bool)
     for (cx, cy), c in cells.items():
         a, b = _median(c[num]), _median(c[den])
@@ -285,7 +300,7 @@ def _ecdf(plan, rows, out, s, tag, body):
 def _percentiles(by, metric, unit):
     rows, meds = [], []
     for ctrl, cr in by.items():
-        v = np.array([_metric(r, metric) for r in cr])
+        v = np.array([_ranked(r, metric) for r in cr])
         p = np.percentile(v, [10, 90]) if len(v) else [math.nan] * 2
         med = stats.median_ci(v)
         meds.append((med.value if med.value is not None else math.inf, ctrl[0], med))
@@ -296,8 +311,9 @@ def _percentiles(by, metric, unit):
             if len(meds) > 1 and math.isfinite(meds[0][0]) else None)
     return Table(f'{metric}: percentiles (median with its 95 % interval)', [
         Column('controller'), Column('runs', fmt='d'), Column('p10', unit),
-        Column('median', unit), Column('p90', unit), Column('diverged or failed', fmt='d')],
-        rows, 'inf: a diverged or failed run.'), best
+        Column('median', unit), Column('p90', unit),
+        Column('diverged, failed or chattering', fmt='d')],
+        rows, 'inf: a diverged, failed or chattering run.'), best
 
 
 # -- paired win rates and ratios ------------------------------------------------------------
@@ -305,7 +321,7 @@ def _pairs(plan, rows, metric):
     pair = list(PAIR_FIELDS) + plan.path_columns
     pairs = collections.defaultdict(dict)
     for r in rows:
-        pairs[tuple(str(r.get(k)) for k in pair)][r['controller']] = _metric(r, metric)
+        pairs[tuple(str(r.get(k)) for k in pair)][r['controller']] = _ranked(r, metric)
     return pairs
 
 
