@@ -9,3 +9,7 @@ plant_node:
     velocity_estimate: "filtered"     # backward difference of the measured angles ...
     velocity_filter_hz: 200.0         # ... through a 200 Hz first-order low-pass
     command_delay_steps: 1            # the command from state k acts from step k + 1
+    drive_torque_limit: [200.0, 40.0] # N m peak per drive, clipped (docs/model.md,
+                                      # "Drive torque limits"): 1.2x the circle's peak
+                                      # command on joint 1 (gravity + the 60 N m deadzone),
+                                      # 3x on joint 2

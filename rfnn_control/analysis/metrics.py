@@ -20,9 +20,9 @@ from . import figures
 from ..bag.reader import COMMANDS, JOINT_STATES, REF_POINT, SIGNALS, TRUE_SIGNALS
 from ..core import effort
 from ..core.control.base import rms
-from ..core.effort import CHATTER_HZ, power_spectrum  # noqa: F401 (figures, report pages)
 from ..core.control.registry import (DEADZONE_ESTIMATOR, FRICTION_OBSERVER, REGISTRY, RFNN,
                                      RFNN_WDFO, RFNN_WDO, RFNN_WFO)
+from ..core.effort import CHATTER_HZ, power_spectrum  # noqa: F401 (figures, report pages)
 
 DEFAULT_TRANSIENT = 0.5    # s
 PAPER_TABLE3 = {           # MODEL.md, Table 3: RMS tracking error (rad), Case I

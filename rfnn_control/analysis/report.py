@@ -322,6 +322,9 @@ def _compare_row(rec, label, case_name, conditions, m) -> dict:
         v = cmd.get(f'joint{j}') or {}
         row[f'torque_rms_after_transient_link{j}'] = v.get('rms_after_transient')
         row[f'torque_hf_share_link{j}'] = v.get('hf_share_after_transient')
+    cols = cmd.get('columns') or {}
+    row['chatter'] = cols.get('chatter')
+    row['saturated_fraction'] = cols.get('saturated_fraction')
     row['notes'] = list(rec.notes) + [f'missing {t}' for t in rec.missing]
     return row
 

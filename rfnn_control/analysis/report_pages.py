@@ -17,12 +17,14 @@ from pathlib import Path
 from .metrics import CHATTER_HZ, PAPER_TABLE3, STILL
 from .page import Column, Finding, Page, Table
 from ..core.control.registry import RFNN
+from ..core.effort import CHATTER_RULE
 
 
 DOC_METRICS = 'analysis.md#the-metrics-metricsjson'
 DOC_PAPER = 'model.md#results-against-the-paper-table-3-case-i'
 DOC_ESTIMATORS = 'model.md#3-estimators-signs-from-the-lyapunov-function-choose'
 DOC_TORQUE = 'analysis.md#torque-and-chatter'
+DOC_SATURATION = 'model.md#drive-torque-limits'
 DOC_RTF = 'analysis.md#real-time-factor'
 DOC_CONDITIONS = 'model.md#conditions-rfnn_controlcoreconditionspy-plant-side-parameters'
 DOC_OUTAGES = 'reliability.md'
@@ -81,7 +83,8 @@ def analyze_page(m: dict, out_dir) -> Page:
         page.text('\n'.join(f'- {p}' for p in problems))
     page.text(f"Computed: {', '.join(m['computed']) or 'nothing'}.")
     _analyze_figure_blocks(page, m, out_dir)
-    for table in (_tracking_table(m), _effort_table(m['effort']), *_estimate_tables(m)):
+    for table in (_tracking_table(m), _effort_table(m['effort']), _columns_table(m['effort']),
+                  *_estimate_tables(m)):
         if table is not None:
             page.table(table)
     page.heading('Timing')
@@ -268,7 +271,18 @@ def _find_torque(m):
         text += ('; applied τ (after the deadzone): RMS '
                  + ' / '.join(_fmt(a[f'joint{j}']['rms_after_transient'], '.3g') for j in js)
                  + ' N·m')
-    return [Finding(text + '.', DOC_TORQUE)]
+    out = [Finding(text + '.', DOC_TORQUE)]
+    cols = c.get('columns') or {}
+    if cols.get('chatter'):
+        out.append(Finding(f'The command chatters ({CHATTER_RULE}): its angle error is bought '
+                           'with a torque a real drive would not deliver.',
+                           DOC_TORQUE))
+    if cols.get('saturated_fraction'):
+        out.append(Finding(f"The drive's torque limit clipped the command in "
+                           f"{100 * cols['saturated_fraction']:.3g} % of the steps (joint 1 "
+                           f"{100 * cols['saturated_fraction_1']:.3g} %, joint 2 "
+                           f"{100 * cols['saturated_fraction_2']:.3g} %).", DOC_SATURATION))
+    return out
 
 
 def _find_conditions(m):
@@ -394,6 +408,28 @@ def _effort_table(effort):
                              v['peak_after_transient'], None if hf is None else 100 * hf])
     return Table('Control effort', cols, rows,
                  '— in the last column: computed for the commanded torque only.')
+
+
+COLUMN_LABELS = (   # the study row's effort columns (core/effort.py) as the page shows them
+    ('tau_rms_{}', 'RMS τd', 'N·m'), ('tau_peak_{}', 'peak |τd|', 'N·m'),
+    ('tau_rate_rms_{}', 'RMS dτd/dt', 'N·m/s'), ('hf_share_{}', 'power above 50 Hz', '1'),
+    ('saturated_fraction_{}', 'saturated steps', '1'))
+
+
+def _columns_table(effort):
+    cols = ((effort or {}).get('commanded') or {}).get('columns')
+    if not cols:
+        return None
+    rows = [[label, unit, cols.get(key.format(1)), cols.get(key.format(2))]
+            for key, label, unit in COLUMN_LABELS]
+    rows += [['∫Σ τ q̇ dt (mechanical work)', 'J', cols.get('energy_mech'), None],
+             ['∫Σ τd² dt', 'N²·m²·s', cols.get('energy_sq'), None],
+             ['steps with some joint clipped', '1', cols.get('saturated_fraction'), None],
+             ['chatter', '', _yes_no(cols.get('chatter')), None]]
+    return Table('Effort as a study row has it (the same columns, core/effort.py)', [
+        Column('column'), Column('unit'), Column('joint 1 / run'), Column('joint 2')], rows,
+        'Whole run except the share above 50 Hz (after the transient); — : not recorded '
+        '(a bag has no drive clipping flags).')
 
 
 def _estimate_tables(m):
@@ -619,14 +655,24 @@ def _compare_torque_table(res):
     rows = []
     for r in res['table3']:
         hf = [r.get(f'torque_hf_share_link{j}') for j in (1, 2)]
+        sat = r.get('saturated_fraction')
         rows.append([r['label'], r.get('torque_rms_after_transient_link1'),
                      r.get('torque_rms_after_transient_link2'),
-                     *(None if h is None else 100 * h for h in hf)])
+                     *(None if h is None else 100 * h for h in hf), _yes_no(r.get('chatter')),
+                     None if sat is None else 100 * sat])
     return Table(f"Commanded torque τd after the transient (t ≥ {res['transient_s']:g} s)", [
         Column('run'), Column('link 1 RMS', 'N·m'), Column('link 2 RMS', 'N·m'),
         Column(f'link 1 power above {CHATTER_HZ:g} Hz', '%'),
-        Column(f'link 2 power above {CHATTER_HZ:g} Hz', '%')], rows,
-        '— : the bag has no commanded torque, or too few samples after the transient.')
+        Column(f'link 2 power above {CHATTER_HZ:g} Hz', '%'), Column('chatter'),
+        Column('saturated steps', '%')], rows,
+        '— : the bag has no commanded torque, or too few samples after the transient; '
+        'saturated steps: only an in-process run logs the drive clipping (sat_i). Chatter: '
+        f'{CHATTER_RULE} (docs/analysis.md, "Chatter"); a '
+        'chattering run is never named the lowest error.')
+
+
+def _yes_no(flag):
+    return None if flag is None else ('yes' if flag else 'no')
 
 
 def compare_findings(res: dict) -> list:
@@ -650,7 +696,8 @@ def compare_findings(res: dict) -> list:
     for key, when in (('rms', 'over the whole run'),
                       ('rms_after_transient', f"after t = {res['transient_s']:g} s")):
         for j in (1, 2):
-            ok = [(r[f'{key}_link{j}'], r['label']) for r in t if r[f'{key}_link{j}'] is not None]
+            ok = [(r[f'{key}_link{j}'], r['label']) for r in t
+                  if r[f'{key}_link{j}'] is not None and not r.get('chatter')]
             if len(ok) < 2:
                 continue
             ok.sort()
@@ -662,6 +709,10 @@ def compare_findings(res: dict) -> list:
                 text += f' and {_times(best, worst)} {who_w} (the largest, {worst:.3g} rad)'
             out.append(Finding(text + '.', DOC_TABLE3))
     out += _compare_paper_findings(res)
+    chat = [r['label'] for r in t if r.get('chatter')]
+    if chat:
+        out.append(Finding(f"Chattering (left out of the lowest-error findings): {', '.join(chat)}"
+                           f' — {CHATTER_RULE}.', DOC_TORQUE))
     hf = [(r.get(f'torque_hf_share_link{j}'), r['label'], j) for r in t for j in (1, 2)
           if r.get(f'torque_hf_share_link{j}') is not None]
     if hf:

@@ -34,10 +34,10 @@ from . import conditions
 from . import deadzone as dz
 from . import dynamics
 from . import shaping
-from .effort import effort_metrics
 from .control.base import rms, STATE_LIMIT
 from .control.baselines import _linear_step, _matvec, lugre_observer
 from .control.registry import entry
+from .effort import effort_metrics
 from .estimators import _estimate as _estimate_fo, _update as _update_fo, TF
 from .params import SCHEMAS
 from .plant import _friction_torques, ArmPlant, rk4_steps

@@ -27,6 +27,8 @@ from ..progress import Progress
 from ...analysis.metrics import PAPER_TABLE3
 from ...core.control.registry import (IDEAL, NAMES, PD, RFNN, RFNN_VARIANTS, RFNN_WDFO,
                                       RFNN_WDO, RFNN_WFO)
+from ...core.effort import EFFORT_COLUMNS
+from ...core.fast import metrics_of
 from ...core.params import default_config_dir, load_cases, load_config
 from ...core.simulation import rms, run as run_config, simulate, simulate_constrained
 
@@ -56,17 +58,25 @@ def summarize(result) -> dict:
     Returns
     -------
     dict
-        ``rms_rad``, ``max_abs_rad`` (None where not finite), ``diverged``, ``steps``.
+        ``rms_rad``, ``max_abs_rad`` (None where not finite), ``diverged``,
+        ``steps``, and for the free arm ``effort``: the study row's effort
+        columns (``core.effort.EFFORT_COLUMNS``: commanded torque, rate,
+        high-frequency share, energy, saturation, ``chatter``).
 
     """
     e = result.error()
     finite = bool(np.all(np.isfinite(e)))
-    return {
+    out = {
         'rms_rad': [rms(e[:, i]) if finite else None for i in range(2)],
         'max_abs_rad': [float(np.max(np.abs(e[:, i]))) if finite else None for i in range(2)],
         'diverged': bool(result.diverged),
         'steps': int(len(result.t)),
     }
+    if 'q_true_1' in result.signals and len(result.t) > 1:     # the free arm
+        m = metrics_of(result)
+        out['effort'] = {k: bool(m[k]) if k == 'chatter' else finite_or_none(m[k])
+                         for k in EFFORT_COLUMNS}
+    return out
 
 
 def summarize_constrained(result) -> dict:
@@ -295,7 +305,13 @@ def _cell(summary: dict, i: int, dt: float) -> str:
     if summary['diverged']:
         steps = summary['steps']
         return f'diverged at {steps * dt:.3f} s' if steps else 'diverged (run raised)'
-    return f"{summary['rms_rad'][i]:.3g}"
+    eff = summary.get('effort') or {}
+    tau = eff.get(f'tau_rms_{i + 1}')
+    torque = '' if tau is None else f' ({tau:.3g} N·m)'
+    sat = eff.get('saturated_fraction')
+    flags = (' **chatter**' if eff.get('chatter') else '') + (
+        f' sat {100 * sat:.2g} %' if sat else '')
+    return f"{summary['rms_rad'][i]:.3g}{torque}{flags}"
 
 
 def beyond_markdown(beyond: dict, dt: float = 1e-3) -> str:
@@ -317,7 +333,8 @@ def beyond_markdown(beyond: dict, dt: float = 1e-3) -> str:
     """
     sets = list(beyond)
     head = ' | '.join(f'{BEYOND_TITLES.get(c, c)} link {i}' for c in sets for i in (1, 2))
-    lines = ['# Beyond the paper (not in Park & Han 2011): Case I RMS tracking error (rad)', '',
+    lines = ['# Beyond the paper (not in Park & Han 2011): Case I RMS tracking error (rad) '
+             'and RMS commanded torque (N·m)', '',
              'Baselines CT_LuGre, PID_FF, IDEAL and the real-arm presets are ours '
              '(docs/model.md, "Beyond the paper"). realistic = config/realistic.yaml: '
              '2^20-count encoder, differenced velocity through a 200 Hz low-pass, one step '
@@ -328,7 +345,10 @@ def beyond_markdown(beyond: dict, dt: float = 1e-3) -> str:
                  if ctrl in beyond[c]]
         lines.append(f'| {ctrl} | ' + ' | '.join(cells) + ' |')
     lines += ['', 'Each row: the same controller and parameters as `rfnn sim` would run; '
-              'RMS of q_d minus the true q over the whole run.']
+              'RMS of q_d minus the true q over the whole run, in brackets the RMS commanded '
+              'torque τd of that link. **chatter**: the command chatters (docs/analysis.md, '
+              '"Chatter"); sat: the share of steps the drive clipped (drive_torque_limit). '
+              'A chattering run is never the best of its preset.']
     return '\n'.join(lines) + '\n'
 
 
@@ -344,7 +364,8 @@ def beyond_winners(beyond: dict) -> list:
     Returns
     -------
     list of str
-        One line per preset (IDEAL, the lower bound, left out of the ranking).
+        One line per preset (IDEAL, the lower bound, and chattering runs left
+        out of the ranking).
 
     """
     out = []
@@ -352,9 +373,10 @@ def beyond_winners(beyond: dict) -> list:
         words = []
         for i in range(2):
             ok = {k: v['rms_rad'][i] for k, v in rows.items()
-                  if k != IDEAL and not v['diverged'] and v['rms_rad'][i] is not None}
+                  if k != IDEAL and not v['diverged'] and v['rms_rad'][i] is not None
+                  and not (v.get('effort') or {}).get('chatter')}
             if not ok:
-                words.append(f'link {i + 1}: every controller diverged')
+                words.append(f'link {i + 1}: every controller diverged or chattered')
                 continue
             ranked = sorted(ok, key=ok.get)
             best = ranked[0]
@@ -362,8 +384,10 @@ def beyond_winners(beyond: dict) -> list:
                    if len(ranked) > 1 else '')
             words.append(f'link {i + 1}: {best} {ok[best]:.3g} rad{nxt}')
         n_div = sum(v['diverged'] for v in rows.values())
+        chat = [k for k, v in rows.items() if (v.get('effort') or {}).get('chatter')]
         out.append(f'beyond the paper, {BEYOND_TITLES.get(conditions, conditions)}: '
-                   + '; '.join(words) + f' ({n_div} of {len(rows)} diverged)')
+                   + '; '.join(words) + f' ({n_div} of {len(rows)} diverged'
+                   + (f"; chattering, not ranked: {', '.join(chat)}" if chat else '') + ')')
     return out
 
 

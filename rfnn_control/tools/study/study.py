@@ -24,9 +24,9 @@ import platform
 import sys
 import time
 
-from ...core.effort import EFFORT_COLUMNS
 from .study_spec import load_spec, resolve, resolve_config, run_key, SpecError
 from ..progress import Progress
+from ...core.effort import EFFORT_COLUMNS
 
 # the numbers of a row; rms_effort_i is the applied torque, tau_*_i the commanded one
 # (core/effort.py: torque, rate, high-frequency share, energy, saturation)
