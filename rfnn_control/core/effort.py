@@ -13,16 +13,15 @@ import math
 import numpy as np
 
 CHATTER_HZ = 50.0       # Hz: commanded-torque power above it is chatter's (docs/analysis.md)
-# a run chatters where some joint's command has more than CHATTER_SHARE of its power
-# above CHATTER_HZ after the transient, or an RMS rate above CHATTER_RATE (a limit cycle
-# the drive limit slows below 50 Hz): smooth runs measured at most 0.27 and 6.1e3 N m/s,
-# the limit-cycling RFNN presets of issue 21 at least 0.55 or 4.3e4 N m/s
-# (docs/analysis.md, "Chatter")
-CHATTER_SHARE = 0.4
+# a run chatters where some joint's commanded torque changes faster than this, RMS over
+# the run: smooth runs measured at most 6.1e3 N m/s (encoder noise through the velocity
+# filter), the limit-cycling RFNN presets of issue 21 at least 4.3e4 (docs/analysis.md,
+# "Chatter"). The share above CHATTER_HZ is reported, not judged: with the torque's
+# large mean removed it swings with the record's length (0.26 over 4.5 s, 0.91 over 1.5 s
+# for the same smooth run)
 CHATTER_RATE = 3.0e4    # N m/s
-CHATTER_RULE = (f'more than {100 * CHATTER_SHARE:g} % of the commanded-torque power above '
-                f'{CHATTER_HZ:g} Hz after the transient, or an RMS torque rate above '
-                f'{CHATTER_RATE:.3g} N·m/s, on some joint')
+CHATTER_RULE = (f'an RMS commanded-torque rate above {CHATTER_RATE:.3g} N·m/s on some '
+                'joint')
 MIN_SAMPLES = 64        # fewer samples give no spectrum worth a share
 
 # the effort columns of a study row, in order (docs/studies.md)
@@ -87,26 +86,22 @@ def high_frequency_share(x, dt: float, split_hz: float = CHATTER_HZ) -> float:
     return float(p[f > split_hz].sum() / total) if total > 0 else math.nan
 
 
-def chatters(hf_shares, rates) -> bool:
+def chatters(rates) -> bool:
     """
     Apply the chatter rule to one run (docs/analysis.md, "Chatter").
 
     Parameters
     ----------
-    hf_shares : sequence of float
-        ``hf_share_i`` per joint (NaN: not known).
     rates : sequence of float
         ``tau_rate_rms_i`` per joint (N·m/s; NaN: not known).
 
     Returns
     -------
     bool
-        True if some joint's share exceeds ``CHATTER_SHARE`` or its RMS
-        torque rate ``CHATTER_RATE``.
+        True if some joint's RMS torque rate exceeds ``CHATTER_RATE``.
 
     """
-    return (any(s > CHATTER_SHARE for s in hf_shares if s == s)
-            or any(r > CHATTER_RATE for r in rates if r == r))
+    return any(r > CHATTER_RATE for r in rates if r == r)
 
 
 def _rms(x) -> float:
@@ -164,6 +159,5 @@ def effort_metrics(cmd, applied, q, saturated, dt: float, k0: int) -> dict:
     out['saturated_fraction'] = float(np.count_nonzero(s1 | s2) / n) if n else math.nan
     out['saturated_fraction_1'] = float(np.count_nonzero(s1) / n) if n else math.nan
     out['saturated_fraction_2'] = float(np.count_nonzero(s2) / n) if n else math.nan
-    out['chatter'] = chatters((out['hf_share_1'], out['hf_share_2']),
-                              (out['tau_rate_rms_1'], out['tau_rate_rms_2']))
+    out['chatter'] = chatters((out['tau_rate_rms_1'], out['tau_rate_rms_2']))
     return out

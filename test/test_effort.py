@@ -1,0 +1,117 @@
+"""
+Actuator saturation and the effort columns (core/effort.py): physics, counts, the chatter rule.
+
+The drive limit clips the command in force (never beyond it on the joint),
+the saturated fraction is the hand count of clipped steps, the compiled loop
+gives the logged path's new columns to the bit, bad limits are refused by
+name, and the chatter rule flags a chattering command and not a smooth one
+(synthetic, and the shipped RFNN preset that limit-cycles against CT_LuGre).
+"""
+import math
+
+import numpy as np
+import pytest
+
+from rfnn_control.core import effort, fast
+from rfnn_control.core import params as P
+from rfnn_control.core.params import default_config_dir, load_config
+from rfnn_control.core.plant import ArmPlant
+from rfnn_control.core.simulation import run_metrics, simulate
+
+DT = 1e-3
+LIMITS = [70.0, 6.0]    # N m: below the circle's peak command on both joints (~125 / 7.4)
+
+
+def _limited(controller='PD', **plant):
+    return load_config(overrides={'controller_node': {'controller': controller},
+                                  'plant_node': {'drive_torque_limit': LIMITS, **plant}})
+
+
+def _equal(a, b):
+    return all(a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]) for k in a)
+
+
+def test_the_drive_limit_clips_the_applied_torque_and_the_flags_are_the_hand_count():
+    r = simulate('I', 'PD', 1.0, config=_limited())
+    dzp = load_config()['plant_node']['deadzone_plus']
+    for j, lim in zip((1, 2), LIMITS):
+        cmd, tau, sat = r[f'cmd_{j}'][:-1], r[f'tau_{j}'][:-1], r[f'sat_{j}'][:-1]
+        assert np.all(np.abs(tau) <= lim)           # the joint never gets more than the drive
+        clipped = np.abs(cmd) > lim                 # no delay: the command of step k acts at k
+        assert clipped.any() and not clipped.all()
+        assert np.array_equal(sat != 0.0, clipped)
+        # a clipped step delivers the limit through the deadzone (12)-(14)
+        up = clipped & (cmd > 0)
+        assert np.allclose(tau[up], lim - dzp[j - 1]) if lim > dzp[j - 1] else True
+    m = fast.metrics_of(r)
+    hand = np.count_nonzero((np.abs(r['cmd_1'][:-1]) > LIMITS[0])
+                            | (np.abs(r['cmd_2'][:-1]) > LIMITS[1]))
+    assert m['saturated_fraction'] == hand / (len(r.t) - 1)
+    assert m['saturated_fraction_1'] == np.count_nonzero(
+        np.abs(r['cmd_1'][:-1]) > LIMITS[0]) / (len(r.t) - 1)
+
+
+def test_a_plant_step_clips_a_late_command_and_the_previous_one():
+    p = load_config(overrides={'plant_node': {'drive_torque_limit': [50.0, 0.0]}})['plant_node']
+    plant = ArmPlant(p)
+    plant.step((30.0, 500.0), (80.0, 0.0), switch_substep=3)
+    assert plant.saturated == (True, False)          # joint 2: 0 = no limit
+    plant.step((30.0, 500.0))
+    assert plant.saturated == (False, False)
+    assert plant.applied[0] == 0.0                   # 30 N m is inside the 60.5 N m deadzone
+
+
+@pytest.mark.parametrize('controller', ['PD', 'RFNN_WDFO', 'CT_LuGre'])
+def test_compiled_and_logged_paths_give_the_same_effort_columns_to_the_bit(controller):
+    config = _limited(controller, command_delay_steps=1, encoder_counts_per_rev=2 ** 16,
+                      velocity_estimate='filtered')
+    a = run_metrics(config, 1.0)
+    b = fast.metrics_of(simulate('I', controller, 1.0, config=config))
+    assert set(effort.EFFORT_COLUMNS) <= set(a)
+    assert _equal(a, b), {k: (a[k], b[k]) for k in a if not _equal({k: a[k]}, {k: b[k]})}
+    assert a['saturated_fraction'] > 0.0
+
+
+@pytest.mark.parametrize('bad, shown', [([-1.0, 5.0], r'\[-1\.0, 5\.0\]'),
+                                        ([10.0], r'\[10\.0\]'),
+                                        ([math.nan, 5.0], r'\[nan, 5\.0\].*not finite')])
+def test_bad_drive_limits_are_refused_naming_the_parameter(bad, shown):
+    with pytest.raises(P.ParameterError, match=f"'drive_torque_limit' = {shown}"):
+        load_config(overrides={'plant_node': {'drive_torque_limit': bad}})
+
+
+def test_a_chattering_command_is_flagged_and_a_smooth_one_is_not():
+    t = np.arange(0.0, 3.0, DT)
+    smooth = 100.0 + 40.0 * np.sin(2 * np.pi * 0.5 * t)          # the circle's torque
+    chatter = smooth + 50.0 * np.sign(np.sin(2 * np.pi * 125.0 * t))   # a 125 Hz limit cycle
+    q = np.zeros_like(t)
+    zero = np.zeros_like(t)
+    k0 = 500
+    s = effort.effort_metrics((smooth, smooth / 10), (smooth, zero), (q, q), (zero, zero), DT,
+                              k0)
+    c = effort.effort_metrics((chatter, smooth / 10), (chatter, zero), (q, q), (zero, zero),
+                              DT, k0)
+    assert s['hf_share_1'] < 1e-3 and not s['chatter']
+    assert c['hf_share_1'] > 0.4 and c['chatter']
+    assert c['tau_rate_rms_1'] > effort.CHATTER_RATE > s['tau_rate_rms_1']
+    assert c['tau_rms_1'] == pytest.approx(np.sqrt(np.mean(chatter ** 2)))
+    assert c['energy_sq'] == pytest.approx(np.sum(chatter ** 2 + (smooth / 10) ** 2) * DT)
+    assert c['saturated_fraction'] == 0.0
+
+
+def test_mechanical_work_is_the_torque_times_the_angle_it_moved():
+    q = np.array([0.0, 0.1, 0.3, 0.3])
+    tau = np.array([10.0, -5.0, 2.0, 2.0])
+    zero = np.zeros(4)
+    m = effort.effort_metrics((tau, zero), (tau, zero), (q, zero), (zero, zero), DT, 0)
+    assert m['energy_mech'] == pytest.approx(10.0 * 0.1 - 5.0 * 0.2 + 0.0)
+
+
+def test_the_limit_cycling_rfnn_preset_chatters_and_ct_lugre_does_not():
+    files = [default_config_dir() / f for f in ('paper.yaml', 'realistic.yaml',
+                                                'realistic_retuned.yaml')]
+    rows = {c: run_metrics(load_config(files, overrides={'controller_node': {'controller': c}}),
+                           2.0) for c in ('RFNN_WDFO', 'CT_LuGre')}
+    assert rows['RFNN_WDFO']['chatter'] and not rows['CT_LuGre']['chatter']
+    assert rows['CT_LuGre']['saturated_fraction'] == 0.0
+    assert rows['RFNN_WDFO']['saturated_fraction'] > 0.5
