@@ -107,11 +107,36 @@ def test_mechanical_work_is_the_torque_times_the_angle_it_moved():
     assert m['energy_mech'] == pytest.approx(10.0 * 0.1 - 5.0 * 0.2 + 0.0)
 
 
-def test_the_limit_cycling_rfnn_preset_chatters_and_ct_lugre_does_not():
-    files = [default_config_dir() / f for f in ('paper.yaml', 'realistic.yaml',
+# the RFNN settings realistic_retuned.yaml shipped before issue 21 (the paper's)
+PAPER_RFNN = {'y2_scale': [1e-3, 1e-3], 'eta': 0.5, 'deadzone_selector': 'command',
+              'J_deadzone': 1e5}
+REALISTIC = [default_config_dir() / f for f in ('paper.yaml', 'realistic.yaml',
                                                 'realistic_retuned.yaml')]
-    rows = {c: run_metrics(load_config(files, overrides={'controller_node': {'controller': c}}),
-                           2.0) for c in ('RFNN_WDFO', 'CT_LuGre')}
+
+
+def _row(controller, **ctrl):
+    ov = {'controller_node': {'controller': controller, **ctrl}}
+    return run_metrics(load_config(REALISTIC, overrides=ov), 2.0)
+
+
+def test_the_limit_cycling_rfnn_preset_chatters_and_ct_lugre_does_not():
+    rows = {'RFNN_WDFO': _row('RFNN_WDFO', **PAPER_RFNN), 'CT_LuGre': _row('CT_LuGre')}
     assert rows['RFNN_WDFO']['chatter'] and not rows['CT_LuGre']['chatter']
     assert rows['CT_LuGre']['saturated_fraction'] == 0.0
     assert rows['RFNN_WDFO']['saturated_fraction'] > 0.5
+
+
+def test_the_realistic_rfnn_settings_neither_chatter_nor_pump_the_widths():
+    for name in ('RFNN', 'RFNN_WDFO'):
+        row = _row(name)
+        assert not row['chatter'] and row['saturated_fraction'] == 0.0, (name, row)
+    r = simulate('I', 'RFNN_WDFO', 1.0, config=load_config(
+        REALISTIC, overrides={'controller_node': {'controller': 'RFNN_WDFO'}}))
+    d_max = r.settings['config']['controller_node']['d_max']
+    for j in (1, 2):
+        for side in ('plus', 'minus'):
+            assert np.max(r[f'd_{side}_hat_{j}']) < 0.5 * d_max[j - 1]
+    # the paper's gain pumps joint 2's widths (true width 0) to the bound
+    p = simulate('I', 'RFNN_WDFO', 0.3, config=load_config(
+        REALISTIC, overrides={'controller_node': {'controller': 'RFNN_WDFO', **PAPER_RFNN}}))
+    assert np.max(p['d_plus_hat_2']) == d_max[1]

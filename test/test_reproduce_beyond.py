@@ -50,16 +50,20 @@ def test_realistic_rows_equal_an_in_process_run_of_the_preset(reproduced):
         rms(e[:, 0]), rms(e[:, 1])]
 
 
-def test_diverged_runs_are_rows_that_say_so(reproduced):
+def test_limit_cycles_at_the_drive_limits_are_rows_that_say_so(reproduced):
     out, stdout = reproduced
     doc = json.loads((out / 'results.json').read_text())
-    # one step of delay at the paper's Lambda = 500 (MODEL.md 4): IDEAL cannot hold it
-    assert doc['beyond_paper']['realistic']['IDEAL']['diverged'] is True
+    # one step of delay at the paper's Lambda = 500 (MODEL.md 4): IDEAL cannot hold it; the
+    # drive limits of realistic.yaml keep it from diverging, it rattles between them
+    ideal = doc['beyond_paper']['realistic']['IDEAL']
+    assert ideal['effort']['chatter'] is True and ideal['effort']['saturated_fraction'] > 0.5
+    assert doc['beyond_paper']['paper']['IDEAL']['effort']['chatter'] is False
     table = (out / 'beyond_paper.md').read_text()
     assert 'not in Park & Han 2011' in table
-    ideal = next(line for line in table.splitlines() if line.startswith('| IDEAL '))
-    assert 'diverged at' in ideal
-    assert 'beyond the paper, config/realistic.yaml' in stdout
+    row = next(line for line in table.splitlines() if line.startswith('| IDEAL '))
+    assert '**chatter**' in row and 'sat ' in row
+    line = next(x for x in stdout.splitlines() if 'beyond the paper, config/realistic.yaml' in x)
+    assert 'chattering, not ranked' in line and 'IDEAL' in line
 
 
 def test_a_run_that_raises_is_a_diverged_row(monkeypatch):
