@@ -91,8 +91,11 @@ def test_ideal_conditions_and_unknown_conditions(tmp_path):
     ({'velocity_estimate': 'difference'}, 'velocity: backward difference of the measured',
      False, False),
     ({'encoder_counts_per_rev': 0, 'velocity_estimate': 'true'},
-     'ideal sensor, no delay (position_noise_std, command_delay_steps, actuator_lag_s not '
-     'recorded: taken as off, the default)', True, True),
+     'ideal sensor, no delay (position_noise_std, command_delay_steps, actuator_lag_s, '
+     'drive_torque_limit not recorded: taken as off, the default)', True, True),
+    ({'drive_torque_limit': [200.0, 0.0]}, 'drive torque limits 200 / none N·m (clipped)',
+     False, True),
+    ({'drive_torque_limit': [0.0, 0.0]}, 'ideal sensor, no delay', True, True),
 ])
 def test_run_conditions_in_words(plant, words, ideal, ideal_sensor):
     c = report.run_conditions({'plant_node': plant}, 'recorded config (bag metadata)')

@@ -477,7 +477,61 @@ def fig_torque_spectrum(runs: dict, path, *, dt: float, transient: float = 0.5,
     return style.save(fig, path)
 
 
+def fig_saturation(t, cmd, limits, path, *, saturated=None, title=None,
+                   skipped: list | None = None):
+    """
+    Saturation: each joint's commanded torque against its drive limit, the clipped steps marked.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Time (s).
+    cmd : numpy.ndarray
+        Commanded torque τd (N, 2) (N·m).
+    limits : sequence of float
+        ``drive_torque_limit`` per joint (N·m; 0 = none).
+    path : str or pathlib.Path
+        The PNG.
+    saturated : numpy.ndarray, optional
+        The plant's clipping flags (N, 2), 1 = clipped (an in-process run);
+        without them a step is marked where |τd| exceeds the limit.
+    title : str, optional
+        The figure's title.
+    skipped : list, optional
+        Gets why the figure was not drawn.
+
+    Returns
+    -------
+    pathlib.Path or None
+        ``path``, or None without a limit in force.
+
+    """
+    lim = [float(x) if x else math.inf for x in limits]
+    if all(x == math.inf for x in lim):
+        if skipped is not None:
+            skipped.append('no drive torque limit in force (drive_torque_limit 0)')
+        return None
+    t, cmd = np.asarray(t, dtype=float), np.asarray(cmd, dtype=float)
+    fig, axes = style.new_figure(2, 1, sharex=True, row_height=2.6, title=title)
+    for j, ax in enumerate(axes[:, 0]):
+        c = cmd[:, j]
+        clipped = (np.asarray(saturated, dtype=float)[:, j] != 0.0 if saturated is not None
+                   else np.abs(c) > lim[j])
+        ax.plot(t, c, color=color(0), linewidth=0.7, label='commanded τd')
+        if lim[j] < math.inf:
+            for sign in (1, -1):
+                ax.axhline(sign * lim[j], color='k', linestyle='--', linewidth=0.9,
+                           label='drive limit' if sign > 0 else None)
+        if clipped.any():
+            ax.plot(t[clipped], np.clip(c[clipped], -lim[j], lim[j]), '|', color=color(3),
+                    markersize=4, label=f'clipped ({100 * clipped.mean():.3g} % of the steps)')
+        finish(ax, f'joint {j + 1}' + ('' if lim[j] < math.inf else ': no limit'),
+               ylabel='N·m')
+    style.label_time(axes)
+    return style.save(fig, path)
+
+
 __all__ = ['commanded', 'fig7', 'fig_cartesian', 'fig_errors_overlay', 'fig_overlay',
-           'fig_torque_spectrum', 'fig_u_vs_tau', 'forward_kinematics', 'tracking_error',
+           'fig_saturation', 'fig_torque_spectrum', 'fig_u_vs_tau', 'forward_kinematics', 'tracking_error',
            'panel_tracking', 'panel_errors', 'panel_cartesian', 'panel_estimate',
            'panel_true_vs_hat', 'panel_u_vs_tau']

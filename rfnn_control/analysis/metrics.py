@@ -197,7 +197,8 @@ def true_parameters(config: dict, case_definition) -> tuple:
 
 # the plant's real-arm conditions (core/conditions.py, docs/model.md) and their "off" value
 CONDITIONS_OFF = {'encoder_counts_per_rev': 0, 'velocity_estimate': 'true',
-                  'position_noise_std': 0.0, 'command_delay_steps': 0, 'actuator_lag_s': 0.0}
+                  'position_noise_std': 0.0, 'command_delay_steps': 0, 'actuator_lag_s': 0.0,
+                  'drive_torque_limit': [0.0, 0.0]}
 IDEAL_CONDITIONS = 'ideal sensor, no delay'
 SENSOR_CONDITIONS = ('encoder_counts_per_rev', 'velocity_estimate', 'position_noise_std')
 
@@ -205,6 +206,8 @@ SENSOR_CONDITIONS = ('encoder_counts_per_rev', 'velocity_estimate', 'position_no
 def _is_off(name, value) -> bool:
     if name == 'velocity_estimate':
         return value is True or str(value).lower() == 'true'
+    if isinstance(value, (list, tuple)):        # per joint, 0 = none
+        return all(_is_off(name, v) for v in value)
     try:
         return float(value) == 0.0
     except (TypeError, ValueError):
@@ -229,6 +232,9 @@ def _describe_condition(name, p, dt) -> str:
             return f'command delay {int(v)} step(s) ({int(v) * dt * 1e3:g} ms)'
         if name == 'actuator_lag_s':
             return f'actuator lag T = {float(v) * 1e3:g} ms'
+        if name == 'drive_torque_limit':
+            return ('drive torque limits ' + ' / '.join(f'{float(x):g}' if x else 'none'
+                                                         for x in v) + ' N·m (clipped)')
     except (TypeError, ValueError, ZeroDivisionError):
         pass
     return f'{name} = {v!r}'

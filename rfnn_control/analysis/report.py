@@ -190,6 +190,16 @@ def _analyze_figures(data, out_dir, metrics, tp, events):
                                         skipped=sk, title=f'Torque spectrum — {title}')
         if p is not None:
             figs['torque_spectrum'] = p.name
+    sk = skipped.setdefault('saturation', [])
+    limits = run['conditions'].get('in_force', {}).get('drive_torque_limit') or (0.0, 0.0)
+    sat = [figures._get(data, f'sat_{j}') for j in (1, 2)]
+    if cmd is not None:
+        p = figures.fig_saturation(data['t'], cmd, limits, out_dir / 'saturation.png',
+                                   saturated=None if any(x is None for x in sat)
+                                   else np.stack(sat, axis=1),
+                                   skipped=sk, title=f'Drive saturation — {title}')
+        if p is not None:
+            figs['saturation'] = p.name
     return figs, {k: v for k, v in skipped.items() if v}
 
 
@@ -432,6 +442,16 @@ def _compare_figures(curves, out_dir, events, transient, dt):
                                         title='Commanded torque spectrum per run')
         if p is not None:
             figs['torque_spectrum'] = p.name
+    sk = skipped.setdefault('saturation', [])
+    limits = run['conditions'].get('in_force', {}).get('drive_torque_limit') or (0.0, 0.0)
+    sat = [figures._get(data, f'sat_{j}') for j in (1, 2)]
+    if cmd is not None:
+        p = figures.fig_saturation(data['t'], cmd, limits, out_dir / 'saturation.png',
+                                   saturated=None if any(x is None for x in sat)
+                                   else np.stack(sat, axis=1),
+                                   skipped=sk, title=f'Drive saturation — {title}')
+        if p is not None:
+            figs['saturation'] = p.name
     return figs, {k: v for k, v in skipped.items() if v}
 
 

@@ -365,6 +365,12 @@ def _analyze_figure_blocks(page, m, out_dir):
                     skipped=skipped.get('torque_spectrum', ()))
     elif skipped.get('torque_spectrum'):
         page.figure(None, '**Torque spectrum**', skipped=skipped['torque_spectrum'])
+    if 'saturation' in figs:
+        page.figure(out_dir / figs['saturation'],
+                    "**Drive saturation**: each joint's commanded torque τd against its drive "
+                    'limit (dashed, `drive_torque_limit`); the marks are the steps the drive '
+                    'clipped. A command pinned at the limits is a limit cycle the drive cuts '
+                    'short, not tracking.', skipped=skipped.get('saturation', ()))
     if 'cartesian' in figs:
         page.figure(out_dir / figs['cartesian'],
                     '**Cartesian path** of the end effector h(q) against the reference circle '
