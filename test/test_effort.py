@@ -140,3 +140,18 @@ def test_the_realistic_rfnn_settings_neither_chatter_nor_pump_the_widths():
     p = simulate('I', 'RFNN_WDFO', 0.3, config=load_config(
         REALISTIC, overrides={'controller_node': {'controller': 'RFNN_WDFO', **PAPER_RFNN}}))
     assert np.max(p['d_plus_hat_2']) == d_max[1]
+
+
+def test_estimates_pumped_to_their_bound_are_marked_and_followed_ones_are_not():
+    from rfnn_control.analysis.metrics import compute_metrics, estimate_bounds, sim_data
+    for ctrl, pumped in (({**PAPER_RFNN}, True), ({}, False)):
+        config = load_config(REALISTIC, overrides={'controller_node': {
+            'controller': 'RFNN_WDO', **ctrl}})
+        r = simulate('I', 'RFNN_WDO', 0.3, config=config)
+        est = compute_metrics(sim_data(r), controller='RFNN_WDO',
+                              bounds=estimate_bounds(config))['estimates']
+        mark = est['d_plus_hat_2'].get('at_bound')
+        assert (mark is not None) is pumped
+        if pumped:
+            assert mark['bound'] == 200.0 and mark['t_s'] < 0.3
+            assert 'pumped to its bound 200' in est['d_plus_hat_2']['note']

@@ -360,7 +360,7 @@ def _stats(x, mask):
 
 def compute_metrics(data: dict, *, transient: float = DEFAULT_TRANSIENT,
                     true_params: dict | None = None, L1: float = 1.0, L2: float = 0.8,
-                    controller: str | None = None) -> dict:
+                    controller: str | None = None, bounds: dict | None = None) -> dict:
     """
     Return the tracking, effort and estimate metrics of one run from a ``data`` dict.
 
@@ -379,6 +379,9 @@ def compute_metrics(data: dict, *, transient: float = DEFAULT_TRANSIENT,
         Link lengths (m) of the Cartesian error.
     controller : str, optional
         The controller that ran (marks the estimates it does not adapt).
+    bounds : dict, optional
+        The estimates' projection bounds (:func:`estimate_bounds`): an
+        estimate that reaches one is marked as pumped to it.
 
     Returns
     -------
@@ -395,6 +398,7 @@ def compute_metrics(data: dict, *, transient: float = DEFAULT_TRANSIENT,
     out['effort'] = _effort_metrics(data, masks, computed, not_computed)
     out['estimates'] = _estimate_metrics(data, masks, true_params or {}, controller,
                                          computed, not_computed)
+    _mark_bounds(data, out['estimates'], bounds or {})
     out['computed'], out['not_computed'] = computed, not_computed
     return out
 
@@ -593,6 +597,57 @@ def _estimate_metrics(data, masks, tp, controller, computed, not_computed) -> di
     else:
         not_computed['estimates'] = 'needs /rfnn_controller/signals'
     return estimates
+
+
+def estimate_bounds(config: dict) -> dict:
+    """
+    Return the projection bounds of the estimates from a run's controller config.
+
+    Parameters
+    ----------
+    config : dict
+        ``{node: {param: value}}`` (a recorded or validated config).
+
+    Returns
+    -------
+    dict
+        ``{'d_plus_hat_1': (0, d_max_1), ...}``: the deadzone widths' [0, d_max]
+        of (46), and σ̂0, σ̂3, σ̂4 onto ``estimate_bounds`` × their initial value;
+        empty where the config does not say.
+
+    """
+    c = (config or {}).get('controller_node') or {}
+    out = {}
+    for j in (1, 2):
+        if c.get('d_max') is not None:
+            for side in ('plus', 'minus'):
+                out[f'd_{side}_hat_{j}'] = (0.0, float(c['d_max'][j - 1]))
+        lo_hi = c.get('estimate_bounds')
+        for base in ('sigma0_hat', 'sigma3_hat', 'sigma4_hat'):
+            x0 = c.get(f'{base}0')
+            if lo_hi is not None and x0 is not None:
+                out[f'{base}_{j}'] = (lo_hi[0] * x0[j - 1], lo_hi[1] * x0[j - 1])
+    return out
+
+
+PUMPED = 1e-3   # an estimate within this share of a bound's size is at the bound
+
+
+def _mark_bounds(data, estimates, bounds):
+    """Mark each adapted estimate that reached a projection bound (its law pumped it there)."""
+    t = np.asarray(data['t'], dtype=float)
+    for name, (lo, hi) in bounds.items():
+        e, v = estimates.get(name), figures._get(data, name)
+        if e is None or v is None or not e.get('adapted', True) or e['max_excursion'] == 0:
+            continue
+        tol = PUMPED * max(abs(hi), abs(lo), 1e-12)
+        at = np.isfinite(v) & ((v >= hi - tol) | ((v <= lo + tol) & (e['initial'] > lo + tol)))
+        if at.any():
+            k = int(np.argmax(at))
+            e['at_bound'] = {'bound': _f(hi if v[k] >= hi - tol else lo), 't_s': _f(t[k]),
+                             'share_of_run': _f(at.mean())}
+            e['note'] += (f"; pumped to its bound {e['at_bound']['bound']:.4g} at "
+                          f"t = {t[k]:.3g} s ({100 * at.mean():.2g} % of the run there)")
 
 
 def _parameter_estimate(v, after, tv) -> dict:

@@ -25,6 +25,7 @@ import numpy as np
 
 from . import figures
 from .metrics import (_f, _geometry, case_events, compute_metrics, DEFAULT_TRANSIENT,
+                      estimate_bounds,
                       PAPER_TABLE3, recording_data, run_case, run_conditions, run_config,
                       sim_data, timing_metrics, tracking_error, true_parameters,
                       true_state_data)
@@ -76,7 +77,7 @@ def analyze_recording(rec, out_dir, *, transient=DEFAULT_TRANSIENT, case=None, c
                   or (config.get('controller_node') or {}).get('controller'))
     tp, unknown = true_parameters(config, case_def)
     m = compute_metrics(data, transient=transient, true_params=tp, L1=L1, L2=L2,
-                        controller=controller)
+                        controller=controller, bounds=estimate_bounds(config))
     for key, why in unknown.items():
         for j in (1, 2):
             if f'{key}_{j}' in m['estimates']:

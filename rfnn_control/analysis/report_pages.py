@@ -25,6 +25,7 @@ DOC_PAPER = 'model.md#results-against-the-paper-table-3-case-i'
 DOC_ESTIMATORS = 'model.md#3-estimators-signs-from-the-lyapunov-function-choose'
 DOC_TORQUE = 'analysis.md#torque-and-chatter'
 DOC_SATURATION = 'model.md#drive-torque-limits'
+DOC_REALISTIC = 'model.md#settings-for-realistic-sensing'
 DOC_RTF = 'analysis.md#real-time-factor'
 DOC_CONDITIONS = 'model.md#conditions-rfnn_controlcoreconditionspy-plant-side-parameters'
 DOC_OUTAGES = 'reliability.md'
@@ -232,6 +233,13 @@ def _find_estimates(m):
         names = ', '.join(_est_name(k) for k in never)
         out.append(Finding(f'Never moved from their start: {names} (their law never ran: e.g. '
                            'd̂− needs a negative u).', DOC_ESTIMATORS))
+    pumped = [k for k, e in params.items() if e.get('at_bound')]
+    if pumped:
+        out.append(Finding('Estimates pumped to a projection bound (their law integrates noise '
+                           'or a limit cycle, not the parameter): ' + '; '.join(
+                               f"{_est_name(k)} at {params[k]['at_bound']['bound']:.4g} from "
+                               f"t = {params[k]['at_bound']['t_s']:.3g} s" for k in pumped)
+                           + '.', DOC_REALISTIC))
     moved = [k for k in params if k not in still and k not in never]
     if moved:
         parts = []
