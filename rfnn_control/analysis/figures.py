@@ -532,6 +532,7 @@ def fig_saturation(t, cmd, limits, path, *, saturated=None, title=None,
 
 
 __all__ = ['commanded', 'fig7', 'fig_cartesian', 'fig_errors_overlay', 'fig_overlay',
-           'fig_saturation', 'fig_torque_spectrum', 'fig_u_vs_tau', 'forward_kinematics', 'tracking_error',
+           'fig_saturation', 'fig_torque_spectrum', 'fig_u_vs_tau', 'forward_kinematics',
+           'tracking_error',
            'panel_tracking', 'panel_errors', 'panel_cartesian', 'panel_estimate',
            'panel_true_vs_hat', 'panel_u_vs_tau']

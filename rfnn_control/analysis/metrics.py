@@ -233,8 +233,8 @@ def _describe_condition(name, p, dt) -> str:
         if name == 'actuator_lag_s':
             return f'actuator lag T = {float(v) * 1e3:g} ms'
         if name == 'drive_torque_limit':
-            return ('drive torque limits ' + ' / '.join(f'{float(x):g}' if x else 'none'
-                                                         for x in v) + ' N·m (clipped)')
+            limits = ' / '.join(f'{float(x):g}' if x else 'none' for x in v)
+            return f'drive torque limits {limits} N·m (clipped)'
     except (TypeError, ValueError, ZeroDivisionError):
         pass
     return f'{name} = {v!r}'
@@ -647,7 +647,7 @@ def _mark_bounds(data, estimates, bounds):
             e['at_bound'] = {'bound': _f(hi if v[k] >= hi - tol else lo), 't_s': _f(t[k]),
                              'share_of_run': _f(at.mean())}
             e['note'] += (f"; pumped to its bound {e['at_bound']['bound']:.4g} at "
-                          f"t = {t[k]:.3g} s ({100 * at.mean():.2g} % of the run there)")
+                          f't = {t[k]:.3g} s ({100 * at.mean():.2g} % of the run there)')
 
 
 def _parameter_estimate(v, after, tv) -> dict:
@@ -985,3 +985,32 @@ def diagnostics_summary(diags) -> dict | None:
                       'mean': _f(float(np.mean(ok))) if ok else None, 'reports': len(ok)}
     return {'count': len(diags), 'last_status': last,
             'command_latency': latency or 'not reported (lockstep, or no latency keys)'}
+
+
+def saturation_from_diagnostics(columns: dict, diags) -> None:
+    """
+    Fill a bag's saturated fractions from the plant's last /diagnostics counters, in place.
+
+    A bag has no per-step clipping flags; the plant node reports the steps
+    its drive limit clipped (``saturated_steps``, ``_1``, ``_2``) and its
+    ``step`` at 1 Hz wall, so the fractions are as of the last report.
+
+    Parameters
+    ----------
+    columns : dict
+        ``effort.commanded.columns`` of :func:`compute_metrics`.
+    diags : list
+        The recording's diagnostics, (stamp, {name: {key: value}}) in order.
+
+    """
+    if not columns or columns.get('saturated_fraction') is not None:
+        return
+    for _, d in reversed(diags or []):
+        for values in d.values():
+            if 'saturated_steps' in values and float(values.get('step', 0)) > 0:
+                n = float(values['step'])
+                for suffix in ('', '_1', '_2'):
+                    columns[f'saturated_fraction{suffix}'] = _f(
+                        float(values[f'saturated_steps{suffix}']) / n)
+                columns['saturated_source'] = f"/diagnostics at step {values['step']}"
+                return

@@ -25,10 +25,9 @@ import numpy as np
 
 from . import figures
 from .metrics import (_f, _geometry, case_events, compute_metrics, DEFAULT_TRANSIENT,
-                      estimate_bounds,
-                      PAPER_TABLE3, recording_data, run_case, run_conditions, run_config,
-                      sim_data, timing_metrics, tracking_error, true_parameters,
-                      true_state_data)
+                      estimate_bounds, PAPER_TABLE3, recording_data, run_case, run_conditions,
+                      run_config, saturation_from_diagnostics, sim_data, timing_metrics,
+                      tracking_error, true_parameters, true_state_data)
 from .report_pages import (analyze_findings, analyze_page, compare_findings, compare_page,
                            percent_of)
 from ..bag.reader import json_default
@@ -78,6 +77,8 @@ def analyze_recording(rec, out_dir, *, transient=DEFAULT_TRANSIENT, case=None, c
     tp, unknown = true_parameters(config, case_def)
     m = compute_metrics(data, transient=transient, true_params=tp, L1=L1, L2=L2,
                         controller=controller, bounds=estimate_bounds(config))
+    saturation_from_diagnostics((m['effort'].get('commanded') or {}).get('columns'),
+                                rec.diagnostics)
     for key, why in unknown.items():
         for j in (1, 2):
             if f'{key}_{j}' in m['estimates']:
@@ -443,16 +444,6 @@ def _compare_figures(curves, out_dir, events, transient, dt):
                                         title='Commanded torque spectrum per run')
         if p is not None:
             figs['torque_spectrum'] = p.name
-    sk = skipped.setdefault('saturation', [])
-    limits = run['conditions'].get('in_force', {}).get('drive_torque_limit') or (0.0, 0.0)
-    sat = [figures._get(data, f'sat_{j}') for j in (1, 2)]
-    if cmd is not None:
-        p = figures.fig_saturation(data['t'], cmd, limits, out_dir / 'saturation.png',
-                                   saturated=None if any(x is None for x in sat)
-                                   else np.stack(sat, axis=1),
-                                   skipped=sk, title=f'Drive saturation — {title}')
-        if p is not None:
-            figs['saturation'] = p.name
     return figs, {k: v for k, v in skipped.items() if v}
 
 

@@ -223,6 +223,7 @@ class ArmPlant:
         self.effort_limit = p['effort_limit']
         self.drive_limit = drive_limits(p.get('drive_torque_limit', (0.0, 0.0)))
         self.saturated = (False, False)   # the drive clipped the last step's command, per joint
+        self.saturated_steps = [0, 0, 0]  # steps clipped: on some joint, on joint 1, on joint 2
         self._events_applied_through = -1
         self._bind()
         self._init_conditions(p)
@@ -323,6 +324,8 @@ class ArmPlant:
             if self._clipping:        # the drive's current limit, after the transport delay
                 tau_d, tau_d_prev, self.saturated = saturate_commands(
                     tau_d, tau_d_prev, switch_substep, self.drive_limit)
+                if self.saturated[0] or self.saturated[1]:
+                    self._count_saturated()
             if self.lag.T:
                 return self._step_lagged(tau_d, tau_d_prev, switch_substep)
         s = self.state
@@ -343,6 +346,10 @@ class ArmPlant:
                         else (w * p1 + (1.0 - w) * t1, w * p2 + (1.0 - w) * t2))
         self._advance(s, x)
         return self.state
+
+    def _count_saturated(self):
+        n, (s1, s2) = self.saturated_steps, self.saturated
+        n[0], n[1], n[2] = n[0] + 1, n[1] + s1, n[2] + s2
 
     def _events_once(self, s):
         if self._events_applied_through < s.k:     # once per step, even if a step is retried

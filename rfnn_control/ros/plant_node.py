@@ -476,6 +476,10 @@ class PlantNode(LifecycleNode):
             'watchdog': 'tripped' if st.watchdog_tripped else 'ok',
             **self.stats.values(),
         }
+        n = getattr(self.plant, 'saturated_steps', None)
+        if n is not None:       # the drive limit's clipped steps (drive_torque_limit)
+            vals.update(saturated_steps=str(n[0]), saturated_steps_1=str(n[1]),
+                        saturated_steps_2=str(n[2]))
         if st.started:
             wall = self.clock.monotonic() - st.t_wall0
             vals['sim_s_per_wall_s'] = f'{max(st.k, 0) * self.dt / max(wall, 1e-9):.3f}'
