@@ -54,9 +54,10 @@ def sim_data(result) -> dict:
     """
     Return an in-process SimResult as the ``data`` dict a bag gives.
 
-    The only difference from ``result.signals``: ``tau_i`` of the last row is
+    The only differences from ``result.signals``: ``tau_i`` of the last row is
     set to NaN, because no step was applied after the last state (the bag
-    cannot know it either).
+    cannot know it either), and the drive's per-step clipping flags ``sat_i``
+    are left out (a bag has only the plant's /diagnostics counts).
 
     Parameters
     ----------
@@ -78,6 +79,7 @@ def sim_data(result) -> dict:
         data[f'tau_{j}'] = tau
         if f'cmd_{j}' not in data:       # a run from before cmd_i was logged
             data[f'cmd_{j}'] = data[f'tau_d_{j}']
+        data.pop(f'sat_{j}', None)      # the drive's flags: a bag has only /diagnostics' counts
     return data
 
 
@@ -534,22 +536,9 @@ def study_columns(data: dict, after) -> dict:
 
 def high_frequency_share(x, dt: float, split_hz: float = CHATTER_HZ):
     """
-    Return ``effort.high_frequency_share`` as a JSON-able float.
+    Return ``effort.high_frequency_share(x, dt, split_hz)`` as a JSON-able float.
 
-    Parameters
-    ----------
-    x : array-like
-        The signal.
-    dt : float
-        Sample period (s).
-    split_hz : float
-        The frequency above which power counts.
-
-    Returns
-    -------
-    float or None
-        In [0, 1]; None for too few samples or a constant signal.
-
+    None (not NaN) for too few samples or a constant signal.
     """
     return _f(effort.high_frequency_share(x, dt, split_hz))
 
