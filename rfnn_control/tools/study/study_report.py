@@ -277,17 +277,17 @@ def _ecdf(plan, rows, out, s, tag, body):
                                      title=f'{label}: ECDF of {metric}')
         ax = axes[0, 0]
         for i, (ctrl, cr) in enumerate(by.items()):
-            v = np.sort([_metric(r, metric) for r in cr])
+            v = np.sort([_ranked(r, metric) for r in cr])
             ax.step(v, np.arange(1, len(v) + 1) / len(v), where='post', label=ctrl[0],
                     color=style.color(i), linewidth=style.LINE_WIDTH)
         ax.set_xscale('log')
         style.finish(ax, None, xlabel=f'{metric} ({unit})',
-                     ylabel='fraction of runs ≤ x (diverged: never)', legend='best', ncol=2)
+                     ylabel='fraction of runs ≤ x (diverged, chattering: never)', legend='best', ncol=2)
         style.save(fig, out / name)
         body.figure(out / name,
                     f'**{label}: ECDF of {metric}**: the share of runs at or below each value; '
                     'a curve to the left is better, one that stops below 1 has runs that '
-                    'diverged or failed.')
+                    'diverged, failed or chattered.')
         table, best = _percentiles(by, metric, unit)
         body.table(table)
         if best:
@@ -441,7 +441,7 @@ def _sweep(plan, rows, out, s, tag, body):
         for i, (ctrl, cr) in enumerate(_groups(gr, ['controller']).items()):
             pts = collections.defaultdict(list)
             for r in cr:
-                pts[axis_value(plan, r, x, s)].append(_metric(r, metric))
+                pts[axis_value(plan, r, x, s)].append(_ranked(r, metric))
             xs = sorted(pts, key=_order)
             table[ctrl[0]] = {p: stats.median_ci([v for v in pts[p] if math.isfinite(v)])
                               for p in xs}
