@@ -19,9 +19,11 @@ import numpy as np
 from . import figures
 from .arm_timing import controller_diagnostics
 from ..bag.reader import COMMANDS, JOINT_STATES, REF_POINT, SIGNALS, TRUE_SIGNALS
+from ..core import effort
 from ..core.control.base import rms
 from ..core.control.registry import (DEADZONE_ESTIMATOR, FRICTION_OBSERVER, REGISTRY, RFNN,
                                      RFNN_WDFO, RFNN_WDO, RFNN_WFO)
+from ..core.effort import CHATTER_HZ
 
 DEFAULT_TRANSIENT = 0.5    # s
 PAPER_TABLE3 = {           # MODEL.md, Table 3: RMS tracking error (rad), Case I
@@ -53,9 +55,10 @@ def sim_data(result) -> dict:
     """
     Return an in-process SimResult as the ``data`` dict a bag gives.
 
-    The only difference from ``result.signals``: ``tau_i`` of the last row is
+    The only differences from ``result.signals``: ``tau_i`` of the last row is
     set to NaN, because no step was applied after the last state (the bag
-    cannot know it either), and ``cmd_i`` (the published command) is τd.
+    cannot know it either), and the drive's per-step clipping flags ``sat_i``
+    are left out (a bag has only the plant's /diagnostics counts).
 
     Parameters
     ----------
@@ -75,7 +78,9 @@ def sim_data(result) -> dict:
         if tau.size:
             tau[-1] = np.nan
         data[f'tau_{j}'] = tau
-        data[f'cmd_{j}'] = data[f'tau_d_{j}']
+        if f'cmd_{j}' not in data:       # a run from before cmd_i was logged
+            data[f'cmd_{j}'] = data[f'tau_d_{j}']
+        data.pop(f'sat_{j}', None)      # the drive's flags: a bag has only /diagnostics' counts
     return data
 
 
@@ -195,7 +200,8 @@ def true_parameters(config: dict, case_definition) -> tuple:
 
 # the plant's real-arm conditions (core/conditions.py, docs/model.md) and their "off" value
 CONDITIONS_OFF = {'encoder_counts_per_rev': 0, 'velocity_estimate': 'true',
-                  'position_noise_std': 0.0, 'command_delay_steps': 0, 'actuator_lag_s': 0.0}
+                  'position_noise_std': 0.0, 'command_delay_steps': 0, 'actuator_lag_s': 0.0,
+                  'drive_torque_limit': [0.0, 0.0]}
 IDEAL_CONDITIONS = 'ideal sensor, no delay'
 SENSOR_CONDITIONS = ('encoder_counts_per_rev', 'velocity_estimate', 'position_noise_std')
 
@@ -203,6 +209,8 @@ SENSOR_CONDITIONS = ('encoder_counts_per_rev', 'velocity_estimate', 'position_no
 def _is_off(name, value) -> bool:
     if name == 'velocity_estimate':
         return value is True or str(value).lower() == 'true'
+    if isinstance(value, (list, tuple)):        # per joint, 0 = none
+        return all(_is_off(name, v) for v in value)
     try:
         return float(value) == 0.0
     except (TypeError, ValueError):
@@ -227,6 +235,9 @@ def _describe_condition(name, p, dt) -> str:
             return f'command delay {int(v)} step(s) ({int(v) * dt * 1e3:g} ms)'
         if name == 'actuator_lag_s':
             return f'actuator lag T = {float(v) * 1e3:g} ms'
+        if name == 'drive_torque_limit':
+            limits = ' / '.join(f'{float(x):g}' if x else 'none' for x in v)
+            return f'drive torque limits {limits} N·m (clipped)'
     except (TypeError, ValueError, ZeroDivisionError):
         pass
     return f'{name} = {v!r}'
@@ -352,7 +363,7 @@ def _stats(x, mask):
 
 def compute_metrics(data: dict, *, transient: float = DEFAULT_TRANSIENT,
                     true_params: dict | None = None, L1: float = 1.0, L2: float = 0.8,
-                    controller: str | None = None) -> dict:
+                    controller: str | None = None, bounds: dict | None = None) -> dict:
     """
     Return the tracking, effort and estimate metrics of one run from a ``data`` dict.
 
@@ -371,6 +382,9 @@ def compute_metrics(data: dict, *, transient: float = DEFAULT_TRANSIENT,
         Link lengths (m) of the Cartesian error.
     controller : str, optional
         The controller that ran (marks the estimates it does not adapt).
+    bounds : dict, optional
+        The estimates' projection bounds (:func:`estimate_bounds`): an
+        estimate that reaches one is marked as pumped to it.
 
     Returns
     -------
@@ -387,6 +401,7 @@ def compute_metrics(data: dict, *, transient: float = DEFAULT_TRANSIENT,
     out['effort'] = _effort_metrics(data, masks, computed, not_computed)
     out['estimates'] = _estimate_metrics(data, masks, true_params or {}, controller,
                                          computed, not_computed)
+    _mark_bounds(data, out['estimates'], bounds or {})
     out['computed'], out['not_computed'] = computed, not_computed
     return out
 
@@ -469,6 +484,7 @@ def _effort_metrics(data, masks, computed, not_computed) -> dict:
             effort[kind] = entry
             if kind == 'commanded':
                 _chatter(entry, data, after)
+                entry['columns'] = study_columns(data, after)
     if effort:
         computed.append('control effort')
     else:
@@ -477,34 +493,55 @@ def _effort_metrics(data, masks, computed, not_computed) -> dict:
     return effort
 
 
-CHATTER_HZ = 50.0   # torque power above this frequency is chatter (docs/analysis.md)
+def study_columns(data: dict, after) -> dict:
+    """
+    Return the effort columns of a study row (``effort.EFFORT_COLUMNS``) from a ``data`` dict.
+
+    The command is ``cmd_i`` (``tau_d_i`` without it), the applied torque
+    ``tau_i``, the angles the true ones where recorded; ``sat_i`` (the
+    drive's clipping, an in-process run) is not in a bag: its fractions are
+    None there.
+
+    Parameters
+    ----------
+    data : dict
+        Signal name -> array (:func:`recording_data` or :func:`sim_data`).
+    after : numpy.ndarray
+        The mask of the steps after the transient.
+
+    Returns
+    -------
+    dict
+        Column -> value (None where not computable), as a study row has them.
+
+    """
+    t = np.asarray(data['t'], dtype=float)
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else math.nan
+    td = true_state_data(data)
+    cmd = [figures._get(data, f'cmd_{j}') for j in (1, 2)]
+    cmd = [c if c is not None else figures._get(data, f'tau_d_{j}') for j, c in zip((1, 2), cmd)]
+    app = [figures._get(data, f'tau_{j}') for j in (1, 2)]
+    q = [figures._get(td, f'q_{j}') for j in (1, 2)]
+    if any(x is None for x in (*cmd, *app, *q)) or not len(t) > 1:
+        return {}
+    sat = [figures._get(data, f'sat_{j}') for j in (1, 2)]
+    recorded = all(x is not None for x in sat)
+    k0 = int(np.argmax(after)) if np.any(after) else len(t)
+    cols = effort.effort_metrics(cmd, app, q, sat if recorded else (np.zeros(len(t)),) * 2,
+                                 dt, k0)
+    if not recorded:
+        for k in ('saturated_fraction', 'saturated_fraction_1', 'saturated_fraction_2'):
+            cols[k] = None
+    return {k: (v if isinstance(v, bool) else _f(v)) for k, v in cols.items()}
 
 
 def high_frequency_share(x, dt: float, split_hz: float = CHATTER_HZ):
     """
-    Return the share of ``x``'s power (mean removed) above ``split_hz``.
+    Return the share of ``x``'s power above ``split_hz`` (core.effort) as a JSON-able float.
 
-    Parameters
-    ----------
-    x : array-like
-        The signal.
-    dt : float
-        Sample period (s).
-    split_hz : float
-        The frequency above which power counts.
-
-    Returns
-    -------
-    float or None
-        In [0, 1]; None for fewer than 64 samples or a constant signal.
-
+    None (not NaN) for too few samples or a constant signal.
     """
-    x = np.asarray(x, dtype=float)
-    if np.isfinite(x).sum() < 64:
-        return None
-    f, p = figures.power_spectrum(x, dt)
-    total = p[1:].sum()
-    return _f(p[f > split_hz].sum() / total) if total > 0 else None
+    return _f(effort.high_frequency_share(x, dt, split_hz))
 
 
 def _chatter(entry, data, after):
@@ -550,6 +587,57 @@ def _estimate_metrics(data, masks, tp, controller, computed, not_computed) -> di
     else:
         not_computed['estimates'] = 'needs /rfnn_controller/signals'
     return estimates
+
+
+def estimate_bounds(config: dict) -> dict:
+    """
+    Return the projection bounds of the estimates from a run's controller config.
+
+    Parameters
+    ----------
+    config : dict
+        ``{node: {param: value}}`` (a recorded or validated config).
+
+    Returns
+    -------
+    dict
+        ``{'d_plus_hat_1': (0, d_max_1), ...}``: the deadzone widths' [0, d_max]
+        of (46), and σ̂0, σ̂3, σ̂4 onto ``estimate_bounds`` × their initial value;
+        empty where the config does not say.
+
+    """
+    c = (config or {}).get('controller_node') or {}
+    out = {}
+    for j in (1, 2):
+        if c.get('d_max') is not None:
+            for side in ('plus', 'minus'):
+                out[f'd_{side}_hat_{j}'] = (0.0, float(c['d_max'][j - 1]))
+        lo_hi = c.get('estimate_bounds')
+        for base in ('sigma0_hat', 'sigma3_hat', 'sigma4_hat'):
+            x0 = c.get(f'{base}0')
+            if lo_hi is not None and x0 is not None:
+                out[f'{base}_{j}'] = (lo_hi[0] * x0[j - 1], lo_hi[1] * x0[j - 1])
+    return out
+
+
+PUMPED = 1e-3   # an estimate within this share of a bound's size is at the bound
+
+
+def _mark_bounds(data, estimates, bounds):
+    """Mark each adapted estimate that reached a projection bound (its law pumped it there)."""
+    t = np.asarray(data['t'], dtype=float)
+    for name, (lo, hi) in bounds.items():
+        e, v = estimates.get(name), figures._get(data, name)
+        if e is None or v is None or not e.get('adapted', True) or e['max_excursion'] == 0:
+            continue
+        tol = PUMPED * max(abs(hi), abs(lo), 1e-12)
+        at = np.isfinite(v) & ((v >= hi - tol) | ((v <= lo + tol) & (e['initial'] > lo + tol)))
+        if at.any():
+            k = int(np.argmax(at))
+            e['at_bound'] = {'bound': _f(hi if v[k] >= hi - tol else lo), 't_s': _f(t[k]),
+                             'share_of_run': _f(at.mean())}
+            e['note'] += (f"; pumped to its bound {e['at_bound']['bound']:.4g} at "
+                          f't = {t[k]:.3g} s ({100 * at.mean():.2g} % of the run there)')
 
 
 def _parameter_estimate(v, after, tv) -> dict:
@@ -892,3 +980,32 @@ def diagnostics_summary(diags) -> dict | None:
                       'mean': _f(float(np.mean(ok))) if ok else None, 'reports': len(ok)}
     return {'count': len(diags), 'last_status': last,
             'command_latency': latency or 'not reported (lockstep, or no latency keys)'}
+
+
+def saturation_from_diagnostics(columns: dict, diags) -> None:
+    """
+    Fill a bag's saturated fractions from the plant's last /diagnostics counters, in place.
+
+    A bag has no per-step clipping flags; the plant node reports the steps
+    its drive limit clipped (``saturated_steps``, ``_1``, ``_2``) and its
+    ``step`` at 1 Hz wall, so the fractions are as of the last report.
+
+    Parameters
+    ----------
+    columns : dict
+        ``effort.commanded.columns`` of :func:`compute_metrics`.
+    diags : list
+        The recording's diagnostics, (stamp, {name: {key: value}}) in order.
+
+    """
+    if not columns or columns.get('saturated_fraction') is not None:
+        return
+    for _, d in reversed(diags or []):
+        for values in d.values():
+            if 'saturated_steps' in values and float(values.get('step', 0)) > 0:
+                n = float(values['step'])
+                for suffix in ('', '_1', '_2'):
+                    columns[f'saturated_fraction{suffix}'] = _f(
+                        float(values[f'saturated_steps{suffix}']) / n)
+                columns['saturated_source'] = f"/diagnostics at step {values['step']}"
+                return

@@ -25,9 +25,9 @@ import numpy as np
 
 from . import figures
 from .metrics import (_f, _geometry, case_events, compute_metrics, DEFAULT_TRANSIENT,
-                      PAPER_TABLE3, recording_data, run_case, run_conditions, run_config,
-                      sim_data, timing_metrics, tracking_error, true_parameters,
-                      true_state_data)
+                      estimate_bounds, PAPER_TABLE3, recording_data, run_case, run_conditions,
+                      run_config, saturation_from_diagnostics, sim_data, timing_metrics,
+                      tracking_error, true_parameters, true_state_data)
 from .report_pages import (analyze_findings, analyze_page, compare_findings, compare_page,
                            percent_of)
 from ..bag.reader import json_default
@@ -76,7 +76,9 @@ def analyze_recording(rec, out_dir, *, transient=DEFAULT_TRANSIENT, case=None, c
                   or (config.get('controller_node') or {}).get('controller'))
     tp, unknown = true_parameters(config, case_def)
     m = compute_metrics(data, transient=transient, true_params=tp, L1=L1, L2=L2,
-                        controller=controller)
+                        controller=controller, bounds=estimate_bounds(config))
+    saturation_from_diagnostics((m['effort'].get('commanded') or {}).get('columns'),
+                                rec.diagnostics)
     for key, why in unknown.items():
         for j in (1, 2):
             if f'{key}_{j}' in m['estimates']:
@@ -196,6 +198,16 @@ def _analyze_figures(data, out_dir, metrics, tp, events):
                                         skipped=sk, title=f'Torque spectrum — {title}')
         if p is not None:
             figs['torque_spectrum'] = p.name
+    sk = skipped.setdefault('saturation', [])
+    limits = run['conditions'].get('in_force', {}).get('drive_torque_limit') or (0.0, 0.0)
+    sat = [figures._get(data, f'sat_{j}') for j in (1, 2)]
+    if cmd is not None:
+        p = figures.fig_saturation(data['t'], cmd, limits, out_dir / 'saturation.png',
+                                   saturated=None if any(x is None for x in sat)
+                                   else np.stack(sat, axis=1),
+                                   skipped=sk, title=f'Drive saturation — {title}')
+        if p is not None:
+            figs['saturation'] = p.name
     return figs, {k: v for k, v in skipped.items() if v}
 
 
@@ -328,6 +340,9 @@ def _compare_row(rec, label, case_name, conditions, m) -> dict:
         v = cmd.get(f'joint{j}') or {}
         row[f'torque_rms_after_transient_link{j}'] = v.get('rms_after_transient')
         row[f'torque_hf_share_link{j}'] = v.get('hf_share_after_transient')
+    cols = cmd.get('columns') or {}
+    row['chatter'] = cols.get('chatter')
+    row['saturated_fraction'] = cols.get('saturated_fraction')
     row['notes'] = list(rec.notes) + [f'missing {t}' for t in rec.missing]
     return row
 
