@@ -55,7 +55,7 @@ report:
 """
 COLUMNS = ['case', 'controller', 'controller_node.Lambda1', 'plant_node.sigma0',
            'plant_node.deadzone_plus', 'plant_node.m2', 'draw', 'seed', *METRICS,
-           'diverged', 'status', 'error', 'wall_s', 'key']
+           'chatter', 'diverged', 'status', 'error', 'wall_s', 'key']
 
 
 def _spec(tmp_path, duration=0.2, n=3):

@@ -536,7 +536,7 @@ def study_columns(data: dict, after) -> dict:
 
 def high_frequency_share(x, dt: float, split_hz: float = CHATTER_HZ):
     """
-    Return ``effort.high_frequency_share(x, dt, split_hz)`` as a JSON-able float.
+    Return the share of power above ``split_hz`` (``effort``'s) as a JSON-able float.
 
     None (not NaN) for too few samples or a constant signal.
     """

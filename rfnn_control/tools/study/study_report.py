@@ -282,7 +282,8 @@ def _ecdf(plan, rows, out, s, tag, body):
                     color=style.color(i), linewidth=style.LINE_WIDTH)
         ax.set_xscale('log')
         style.finish(ax, None, xlabel=f'{metric} ({unit})',
-                     ylabel='fraction of runs ≤ x (diverged, chattering: never)', legend='best', ncol=2)
+                     ylabel='fraction of runs ≤ x (diverged, chattering: never)',
+                     legend='best', ncol=2)
         style.save(fig, out / name)
         body.figure(out / name,
                     f'**{label}: ECDF of {metric}**: the share of runs at or below each value; '
