@@ -21,6 +21,8 @@ import argparse
 import json
 import math
 import random
+import textwrap
+from pathlib import Path
 
 from ...analysis.metrics import PAPER_TABLE3
 from ...core.fast import run_metrics
@@ -29,6 +31,17 @@ from ...core.params import default_config_dir, load_config
 CONTROLLERS = tuple(PAPER_TABLE3)
 MISS = 9.0            # log10 distance charged for a diverged run
 DURATION = 5.0        # s, config/paper.yaml's reading (docs/model.md, Duration)
+CALIBRATED_DURATION = DURATION   # s, the preset's Table 3 (rfnn reproduce's duration)
+PRESET = 'paper_closest.yaml'   # in config/
+PRESET_HEADER = '''\
+The closest configuration to Table 3 that the calibration found (docs/model.md,
+"Calibration against Table 3"): one set-up for the four RFNN controllers, loaded on
+top of config/paper.yaml. Written by
+  python -m rfnn_control.tools.experiments.calibrate preset --start '<point>'
+Distance to the paper's eight entries at {duration} s, Case I: worst |log10| {worst:.2f}
+({worst_x:.1f}x), mean {mean:.2f}. Table 3 here (link 1 / link 2):
+'''
+
 
 
 def _both(name: str, base: tuple) -> callable:
@@ -328,7 +341,7 @@ def perturb(rng: random.Random, point: dict, step: float = 0.25,
     """
     out = dict(point)
     for name, (kind, low, high, _, _) in space.items():
-        if rng.random() > 1 / 3:
+        if name not in out or rng.random() > 1 / 3:   # absent: held at its default
             continue
         if kind == 'log':
             v = math.log10(out[name]) + rng.gauss(0.0, step)
@@ -340,7 +353,7 @@ def perturb(rng: random.Random, point: dict, step: float = 0.25,
     return out
 
 
-def refine(start: dict, n: int, seed: int = 1) -> list:
+def refine(start: dict, n: int, seed: int = 1, log=None) -> list:
     """
     Improve ``start`` by a (1+1) random local search on (worst, mean) distance.
 
@@ -352,11 +365,14 @@ def refine(start: dict, n: int, seed: int = 1) -> list:
         Neighbours to run.
     seed : int, optional
         Seed of Python's Mersenne Twister.
+    log : callable, optional
+        Called with each accepted result.
 
     Returns
     -------
     list of dict
         The :func:`evaluate` results of every accepted point, the best last.
+        Items absent from ``start`` stay at their defaults (``duration``: 5 s).
 
     """
     rng = random.Random(seed)
@@ -367,7 +383,79 @@ def refine(start: dict, n: int, seed: int = 1) -> list:
         if (row['worst'], row['mean']) < (best['worst'], best['mean']):
             best = row
             accepted.append(row)
+            if log is not None:
+                log(row)
     return accepted
+
+
+def preset_text(point: dict, title: str) -> str:
+    """
+    Return a ros__parameters file of ``point``, each choice commented with its reason.
+
+    Parameters
+    ----------
+    point : dict
+        ``{name: value}`` of :data:`SPACE` (``duration`` goes into the header).
+    title : str
+        The header's first comment lines (what the preset is, its Table 3).
+
+    Returns
+    -------
+    str
+        YAML to load on top of config/paper.yaml.
+
+    """
+    chosen = {n: v for n, v in point.items() if SPACE[n][3] is not None}
+    why = {}                        # (node, param): the items that set it, with reasons
+    for name, value in chosen.items():
+        item = f'{name} = {value:.4g}' if isinstance(value, float) else f'{name} = {value}'
+        for node, params in SPACE[name][3](value).items():
+            for param in params:
+                why.setdefault((node, param), []).append(f'{item}: {SPACE[name][4]}')
+    lines, said = [f'# {t}' if t else '#' for t in title.splitlines()], set()
+    for node, params in overrides_of(chosen).items():
+        lines += ['', f'{node}:', '  ros__parameters:']
+        for param, v in params.items():
+            # 12 digits: in the soft regimes the 6th digit can move an entry 2x
+            v = [float(f'{x:.12g}') for x in v] if isinstance(v, list) else (
+                float(f'{v:.12g}') if isinstance(v, float) else v)
+            for reason in why[(node, param)]:
+                item = reason.split(':')[0]
+                text = reason if item not in said else f'{item} (above)'
+                said.add(item)
+                lines += textwrap.wrap(text, 96, initial_indent='    # ',
+                                       subsequent_indent='    #   ')
+            lines.append(f'    {param}: {json.dumps(v)}')
+    return '\n'.join(lines) + '\n'
+
+
+def write_preset(point: dict, path) -> dict:
+    """
+    Write ``point`` as a preset, run its Table 3 from the file and state it in the header.
+
+    Parameters
+    ----------
+    point : dict
+        ``{name: value}`` of :data:`SPACE` without ``duration``.
+    path : str or pathlib.Path
+        The file to write.
+
+    Returns
+    -------
+    dict
+        The preset's :func:`table3` at :data:`CALIBRATED_DURATION` and its distance.
+
+    """
+    path = Path(path)
+    path.write_text(preset_text(point, ''))
+    table = table3([default_config_dir() / 'paper.yaml', path], duration=CALIBRATED_DURATION)
+    row = {'table': table, **distance(table)}
+    head = PRESET_HEADER.format(duration=CALIBRATED_DURATION, worst=row['worst'],
+                                mean=row['mean'], worst_x=10 ** row['worst'])
+    head += '\n'.join(f'{n}: {a:.3g} / {b:.3g} rad (paper {p[0]:.3g} / {p[1]:.3g})'
+                      for (n, (a, b)), p in zip(table.items(), PAPER_TABLE3.values()))
+    path.write_text(preset_text(point, head))
+    return row
 
 
 def _line(row: dict) -> str:
@@ -391,18 +479,24 @@ def main(argv=None) -> int:
 
     """
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
-    parser.add_argument('what', choices=('oat', 'search', 'refine', 'check'))
+    parser.add_argument('what', choices=('oat', 'search', 'refine', 'check', 'preset'))
     parser.add_argument('--start', help='refine: a JSON point of the space')
     parser.add_argument('--n', type=int, default=300)
     parser.add_argument('--seed', type=int, default=1)
+    parser.add_argument('--out', help='preset: the file to write (config/paper_closest.yaml)')
     parser.add_argument('--jsonl', help='also write every row to this file')
     args = parser.parse_args(argv)
+    if args.what == 'preset':
+        point = {k: v for k, v in json.loads(args.start).items() if k != 'duration'}
+        write_preset(point, args.out or default_config_dir() / PRESET)
+        return 0
     if args.what == 'check':
         rows = [{'point': {}, **distance(t), 'table': t} for t in [table3(
-            [default_config_dir() / 'paper.yaml', default_config_dir() / 'paper_calibrated.yaml'],
+            [default_config_dir() / 'paper.yaml', default_config_dir() / PRESET],
             duration=CALIBRATED_DURATION)]]
     elif args.what == 'refine':
-        rows = refine(json.loads(args.start), args.n, args.seed)
+        rows = refine(json.loads(args.start), args.n, args.seed,
+                      log=lambda row: print(_line(row), json.dumps(row['point']), flush=True))
     else:
         rows = one_at_a_time() if args.what == 'oat' else search(args.n, args.seed)
     for row in rows if args.what != 'search' else rows[:20]:
@@ -414,8 +508,6 @@ def main(argv=None) -> int:
                 f.write(json.dumps(row, default=str) + '\n')
     return 0
 
-
-CALIBRATED_DURATION = DURATION
 
 if __name__ == '__main__':
     raise SystemExit(main())

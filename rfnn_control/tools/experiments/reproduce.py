@@ -11,6 +11,11 @@ for PD, the four RFNN variants and the baselines CT_LuGre, PID_FF, IDEAL under
 the paper's ideal conditions, under config/realistic.yaml (2^20-count encoder,
 filtered differenced velocity, one step of command delay) and under that preset
 with the gains lowered (config/realistic_retuned.yaml).
+
+``--closest`` adds the four cases under config/paper_closest.yaml, the closest
+configuration to Table 3's magnitudes the calibration found (docs/model.md,
+"Calibration against Table 3"): OUT/paper_closest/table3.md and figures 7-10
+beside the default ones, ``paper_closest`` in results.json.
 """
 from __future__ import annotations
 
@@ -25,7 +30,8 @@ import numpy as np
 
 from ..progress import Progress
 from ...analysis.metrics import PAPER_TABLE3
-from ...core.params import BASELINES, default_config_dir, load_cases, load_config
+from ...core.params import (BASELINES, default_config_dir, load_cases, load_config,
+                            load_yaml)
 from ...core.simulation import rms, run as run_config, simulate, simulate_constrained
 
 CASES = ('I', 'II', 'III_i', 'III_ii')
@@ -647,6 +653,47 @@ def _cases_table(cases: dict):
         '— : not a constrained run.')
 
 
+def closest_overrides() -> dict:
+    """
+    Return config/paper_closest.yaml as ``{node: {param: value}}`` overrides.
+
+    Returns
+    -------
+    dict
+        The preset's entries (loaded on top of config/paper.yaml).
+
+    """
+    raw = load_yaml(default_config_dir() / 'paper_closest.yaml')
+    return {node: dict(v.get('ros__parameters', {})) for node, v in raw.items()}
+
+
+def run_closest(out: Path, args) -> dict:
+    """
+    Run the four cases under config/paper_closest.yaml; write its Table 3 and figures 7-10.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        Directory of the preset's table3.md and figures.
+    args : argparse.Namespace
+        ``rfnn reproduce``'s arguments (duration, workers, figures, progress).
+
+    Returns
+    -------
+    dict
+        ``config_file`` and ``cases`` ({case: {controller: summary}}) for results.json.
+
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    results, kept = run_matrix(CASES, RFNN_CONTROLLERS, args.duration,
+                               overrides=closest_overrides(), workers=args.workers,
+                               progress=not args.no_progress)
+    (out / 'table3.md').write_text(table3_markdown(results['I']))
+    if not args.no_figures:
+        write_figures(out, kept, args.duration, not args.no_progress)
+    return {'config_file': str(default_config_dir() / 'paper_closest.yaml'), 'cases': results}
+
+
 def add_arguments(name, p):
     """Add ``rfnn reproduce``'s arguments to parser ``p``."""
     p.add_argument('--out', required=True, type=Path, help='output directory')
@@ -662,6 +709,9 @@ def add_arguments(name, p):
     p.add_argument('--workers', type=int, default=None, help='processes (default: all cores)')
     p.add_argument('--no-figures', action='store_true', help='skip the PNG figures')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    p.add_argument('--closest', action='store_true',
+                   help='also run the four cases under config/paper_closest.yaml (the closest '
+                        'configuration to Table 3, docs/model.md) into OUT/paper_closest/')
 
 
 def run(name, args) -> int:
@@ -685,6 +735,8 @@ def run(name, args) -> int:
             for c, files in BEYOND_CONDITIONS.items()}}
         (out / 'beyond_paper.md').write_text(
             beyond_markdown(doc['beyond_paper'], doc['settings']['config']['plant_node']['dt']))
+    if args.closest:
+        doc['paper_closest'] = run_closest(out / 'paper_closest', args)
     write_results(out / 'results.json', doc)
     figs = ([] if args.no_figures
             else write_figures(out, kept, args.duration, not args.no_progress))

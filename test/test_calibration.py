@@ -1,0 +1,102 @@
+"""
+The calibration against Table 3 (tools/experiments/calibrate.py, config/paper_closest.yaml).
+
+The preset states its Table 3 in its header; simulate() must give those
+values, and a lockstep run of the node suite under it must be simulate() to
+the bit. Every end of every range of the calibration's search space must be
+a configuration the parameter schema accepts, and a range pushed past the
+schema's bounds must be refused.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from rfnn_control.core.params import default_config_dir, load_config, ParameterError
+from rfnn_control.core.simulation import rms, run
+from rfnn_control.tools.experiments import calibrate
+
+PRESET = default_config_dir() / calibrate.PRESET
+FILES = [default_config_dir() / 'paper.yaml', PRESET]
+
+
+def stated_table() -> dict:
+    """Return the preset header's Table 3: {controller: (link 1, link 2)} in rad."""
+    rows = re.findall(r'^# (RFNN\w*): (\S+) / (\S+) rad', PRESET.read_text(), re.M)
+    return {name: (float(a), float(b)) for name, a, b in rows}
+
+
+def test_the_preset_states_all_four_controllers_and_its_distance():
+    assert set(stated_table()) == set(calibrate.CONTROLLERS)
+    assert re.search(r'worst \|log10\| [0-9.]+', PRESET.read_text())
+
+
+@pytest.mark.parametrize('controller', calibrate.CONTROLLERS)
+def test_simulate_reproduces_the_presets_stated_table3(controller):
+    config = load_config(FILES, overrides={'controller_node': {'controller': controller}})
+    e = run(config, calibrate.CALIBRATED_DURATION).error()
+    got = (rms(e[:, 0]), rms(e[:, 1]))
+    # the header prints 3 significant digits
+    assert got == pytest.approx(stated_table()[controller], rel=6e-3), (controller, got)
+
+
+def test_the_preset_is_far_from_the_paper_defaults_in_the_stated_direction():
+    """The preset moves link 1 of RFNN to the paper's order; paper.yaml stays 500x below."""
+    table = stated_table()
+    paper = calibrate.PAPER_TABLE3['RFNN'][0]
+    assert paper / 3 < table['RFNN'][0] < paper * 3
+    default = calibrate.table3(duration=1.0)['RFNN'][0]
+    assert default < paper / 100
+
+
+@pytest.mark.parametrize('name', sorted(calibrate.SPACE))
+def test_every_end_of_every_range_is_inside_the_schema(name):
+    kind, low, high, _, _ = calibrate.SPACE[name]
+    for value in (low if kind == 'choice' else (low, high)):
+        load_config(overrides=calibrate.overrides_of({name: value}))
+
+
+def test_a_range_past_the_schemas_bound_is_refused():
+    """observer_start 2.5 puts a_hat0 = 1.25 past its bound [0, 1]: refused, naming it."""
+    with pytest.raises(ParameterError, match='a_hat0'):
+        load_config(overrides=calibrate.overrides_of({'observer_start': 2.5}))
+
+
+def test_distance_is_zero_on_the_papers_table_and_counts_a_divergence():
+    exact = {n: list(v) for n, v in calibrate.PAPER_TABLE3.items()}
+    assert calibrate.distance(exact)['worst'] == 0.0
+    exact['RFNN'][1] = float('inf')
+    d = calibrate.distance(exact)
+    assert d['worst'] == calibrate.MISS and d['mean'] == pytest.approx(calibrate.MISS / 8)
+    tenfold = {n: [10 * a, b / 10] for n, (a, b) in calibrate.PAPER_TABLE3.items()}
+    d = calibrate.distance(tenfold)
+    assert d['worst'] == pytest.approx(1.0) and d['entries']['RFNN'] == pytest.approx([1, -1])
+
+
+def test_a_lockstep_suite_run_under_the_preset_is_simulate_to_the_bit(tmp_path, ros_domain):
+    pytest.importorskip('rclpy')
+    reader = pytest.importorskip('rosbags.rosbag2')
+    from rosbags.typesys import get_typestore, Stores
+    steps, out = 300, tmp_path / 'run'
+    proc = subprocess.run(
+        [str(Path(sys.executable).parent / 'rfnn'), 'sim', '--case', 'I', '--controller',
+         'RFNN', '--duration', str(steps / 1000), '--out', str(out), '--quiet',
+         '--params-file', str(PRESET), '--domain-id', str(ros_domain),
+         '--startup-timeout', '60'],
+        capture_output=True, text=True, timeout=180,
+        env=dict(os.environ, ROS_DOMAIN_ID=str(ros_domain)))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with reader.Reader(out) as r:
+        conns = [c for c in r.connections if c.topic == '/joint_states']
+        q = np.array([store.deserialize_cdr(raw, c.msgtype).position
+                      for c, _, raw in r.messages(connections=conns)])
+    ref = run(load_config(FILES, overrides={'controller_node': {'controller': 'RFNN'}}),
+              steps / 1000)
+    assert np.array_equal(q[:, 0], ref['q_1']) and np.array_equal(q[:, 1], ref['q_2'])
