@@ -33,12 +33,14 @@ def stated_table() -> dict:
 
 
 def test_the_preset_states_all_four_controllers_and_its_distance():
+    """The header names the four controllers' entries and the distance to the paper."""
     assert set(stated_table()) == set(calibrate.CONTROLLERS)
     assert re.search(r'worst \|log10\| [0-9.]+', PRESET.read_text())
 
 
 @pytest.mark.parametrize('controller', calibrate.CONTROLLERS)
 def test_simulate_reproduces_the_presets_stated_table3(controller):
+    """Under the preset simulate() gives the header's RMS per link (3 digits)."""
     config = load_config(FILES, overrides={'controller_node': {'controller': controller}})
     e = run(config, calibrate.CALIBRATED_DURATION).error()
     got = (rms(e[:, 0]), rms(e[:, 1]))
@@ -57,6 +59,7 @@ def test_the_preset_is_far_from_the_paper_defaults_in_the_stated_direction():
 
 @pytest.mark.parametrize('name', sorted(calibrate.SPACE))
 def test_every_end_of_every_range_is_inside_the_schema(name):
+    """load_config (the schema) accepts both ends, or every choice, of each item."""
     kind, low, high, _, _ = calibrate.SPACE[name]
     for value in (low if kind == 'choice' else (low, high)):
         load_config(overrides=calibrate.overrides_of({name: value}))
@@ -69,6 +72,7 @@ def test_a_range_past_the_schemas_bound_is_refused():
 
 
 def test_distance_is_zero_on_the_papers_table_and_counts_a_divergence():
+    """The objective: 0 on the paper's table, MISS for a divergence, decades otherwise."""
     exact = {n: list(v) for n, v in calibrate.PAPER_TABLE3.items()}
     assert calibrate.distance(exact)['worst'] == 0.0
     exact['RFNN'][1] = float('inf')
@@ -80,6 +84,7 @@ def test_distance_is_zero_on_the_papers_table_and_counts_a_divergence():
 
 
 def test_a_lockstep_suite_run_under_the_preset_is_simulate_to_the_bit(tmp_path, ros_domain):
+    """A lockstep `rfnn sim --params-file config/paper_closest.yaml` equals simulate()."""
     pytest.importorskip('rclpy')
     reader = pytest.importorskip('rosbags.rosbag2')
     from rosbags.typesys import get_typestore, Stores

@@ -1,5 +1,5 @@
 """
-Calibration against Table 3: can the paper's unstated choices give its magnitudes?
+Calibration against Table 3: which of the paper's unstated choices give its magnitudes.
 
 Table 3 (Case I) gives eight RMS errors; ours are 3-500x below them at the
 defaults of config/paper.yaml. This module measures the distance of one
@@ -11,8 +11,11 @@ over all of them jointly. Runs go through the compiled loop
 (``core.fast.run_metrics``), which is the logged ``simulate()`` to the bit.
 
 ``python -m rfnn_control.tools.experiments.calibrate oat`` prints the
-one-at-a-time table, ``... search --n 300`` the joint search's best
-configurations, ``... check`` the Table 3 of config/paper_calibrated.yaml
+one-at-a-time table, ``... search --n 300 --seed 1`` the joint search's best
+configurations, ``... refine --start '<json point>'`` a local search from a
+point, ``... preset --start '<json point>'`` writes config/paper_closest.yaml
+with its measured Table 3, ``... check`` prints that preset's Table 3 and
+``... bound`` the link-2 observer ratio with and without gravity
 (docs/model.md, "Calibration against Table 3").
 """
 from __future__ import annotations
@@ -20,9 +23,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from pathlib import Path
 import random
 import textwrap
-from pathlib import Path
 
 from ...analysis.metrics import PAPER_TABLE3
 from ...core.fast import run_metrics
@@ -33,15 +36,14 @@ MISS = 9.0            # log10 distance charged for a diverged run
 DURATION = 5.0        # s, config/paper.yaml's reading (docs/model.md, Duration)
 CALIBRATED_DURATION = DURATION   # s, the preset's Table 3 (rfnn reproduce's duration)
 PRESET = 'paper_closest.yaml'   # in config/
-PRESET_HEADER = '''\
+PRESET_HEADER = """\
 The closest configuration to Table 3 that the calibration found (docs/model.md,
 "Calibration against Table 3"): one set-up for the four RFNN controllers, loaded on
 top of config/paper.yaml. Written by
   python -m rfnn_control.tools.experiments.calibrate preset --start '<point>'
 Distance to the paper's eight entries at {duration} s, Case I: worst |log10| {worst:.2f}
 ({worst_x:.1f}x), mean {mean:.2f}. Table 3 here (link 1 / link 2):
-'''
-
+"""
 
 
 def _both(name: str, base: tuple) -> callable:
@@ -458,6 +460,44 @@ def write_preset(point: dict, path) -> dict:
     return row
 
 
+def gravity_bound(y2_scales=(1e-3, 1e-2, 3e-2, 1e-1, 1.0), durations=(5.0, 10.0)) -> list:
+    """
+    Link 2's friction-observer ratio with and without gravity in the plant.
+
+    The friction observer starts at Table 2 and barely adapts (gains 1e-6x),
+    joint 2 has no deadzone estimator, the rest is config/paper.yaml; joint
+    2's learning speed (``y2_scale``) is swept. With gravity the RFNN must
+    learn G2 from zero, which bounds RMS(RFNN)/RMS(RFNN_WFO) near 4-6;
+    without it the ratio reaches the paper's 29x (docs/model.md).
+
+    Parameters
+    ----------
+    y2_scales : sequence of float, optional
+        Joint 2's ``y2_scale`` values (rad/s).
+    durations : sequence of float, optional
+        Run lengths (s).
+
+    Returns
+    -------
+    list of dict
+        ``g``, ``y2_scale_2``, ``duration``, ``table`` and the two link-2 ratios
+        ``wfo`` (RFNN/RFNN_WFO) and ``wdfo`` (RFNN_WDO/RFNN_WDFO).
+
+    """
+    rows = []
+    for g in (9.806, 0.0):
+        for y2 in y2_scales:
+            for duration in durations:
+                ov = merge(overrides_of({'y2_scale_2': y2, 'observer_start': 1.0,
+                                         'observer_gain': 1e-6, 'd_max_2': 0.0}),
+                           {'plant_node': {'g': g}})
+                t = table3(overrides=ov, duration=duration)
+                rows.append({'g': g, 'y2_scale_2': y2, 'duration': duration, 'table': t,
+                             'wfo': t['RFNN'][1] / t['RFNN_WFO'][1],
+                             'wdfo': t['RFNN_WDO'][1] / t['RFNN_WDFO'][1]})
+    return rows
+
+
 def _line(row: dict) -> str:
     cells = ' '.join(f'{a:.2e}/{b:.2e}' for a, b in row['table'].values())
     return f"worst {row['worst']:.2f} mean {row['mean']:.2f}  {cells}"
@@ -465,12 +505,13 @@ def _line(row: dict) -> str:
 
 def main(argv=None) -> int:
     """
-    Print the one-at-a-time sweep, the joint search or the calibrated preset's Table 3.
+    Run one of the calibration's experiments and print it (see the module's docstring).
 
     Parameters
     ----------
     argv : list of str, optional
-        Command-line arguments (``oat``, ``search --n N --seed S``, ``check``).
+        Command-line arguments (``oat``, ``search``, ``refine``, ``preset``, ``check``,
+        ``bound``).
 
     Returns
     -------
@@ -479,7 +520,7 @@ def main(argv=None) -> int:
 
     """
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[1])
-    parser.add_argument('what', choices=('oat', 'search', 'refine', 'check', 'preset'))
+    parser.add_argument('what', choices=('oat', 'search', 'refine', 'check', 'preset', 'bound'))
     parser.add_argument('--start', help='refine: a JSON point of the space')
     parser.add_argument('--n', type=int, default=300)
     parser.add_argument('--seed', type=int, default=1)
@@ -489,6 +530,12 @@ def main(argv=None) -> int:
     if args.what == 'preset':
         point = {k: v for k, v in json.loads(args.start).items() if k != 'duration'}
         write_preset(point, args.out or default_config_dir() / PRESET)
+        return 0
+    if args.what == 'bound':
+        for row in gravity_bound():
+            print(f"g {row['g']:5.3f} y2_scale_2 {row['y2_scale_2']:6.0e} {row['duration']:4.1f} s"
+                  f"  link 2 RFNN/RFNN_WFO {row['wfo']:5.1f}  RFNN_WDO/RFNN_WDFO "
+                  f"{row['wdfo']:5.1f}", flush=True)
         return 0
     if args.what == 'check':
         rows = [{'point': {}, **distance(t), 'table': t} for t in [table3(
