@@ -105,3 +105,10 @@ def test_a_lockstep_suite_run_under_the_preset_is_simulate_to_the_bit(tmp_path, 
     ref = run(load_config(FILES, overrides={'controller_node': {'controller': 'RFNN'}}),
               steps / 1000)
     assert np.array_equal(q[:, 0], ref['q_1']) and np.array_equal(q[:, 1], ref['q_2'])
+
+
+def test_rfnn_reproduce_closest_runs_exactly_the_presets_configuration():
+    """`rfnn reproduce --closest` passes the preset as overrides: the same config as the file."""
+    from rfnn_control.tools.experiments.reproduce import closest_overrides
+    assert load_config(overrides=closest_overrides()) == load_config(FILES)
+    assert load_config(FILES) != load_config()
