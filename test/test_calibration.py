@@ -66,9 +66,14 @@ def test_every_end_of_every_range_is_inside_the_schema(name):
 
 
 def test_a_range_past_the_schemas_bound_is_refused():
-    """observer_start 2.5 puts a_hat0 = 1.25 past its bound [0, 1]: refused, naming it."""
-    with pytest.raises(ParameterError, match='a_hat0'):
-        load_config(overrides=calibrate.overrides_of({'observer_start': 2.5}))
+    """observer_start up to 2.5 puts a_hat0 = 1.25 past its bound [0, 1]: refused, naming it."""
+    calibrate.check_space()
+    space = dict(calibrate.SPACE)
+    space['observer_start'] = ('lin', 0.5, 2.5) + calibrate.SPACE['observer_start'][3:]
+    with pytest.raises(ParameterError, match='observer_start = 2.5 .*a_hat0'):
+        calibrate.check_space(space)
+    with pytest.raises(ParameterError, match='observer_start'):
+        calibrate.search(1, space=space)
 
 
 def test_distance_is_zero_on_the_papers_table_and_counts_a_divergence():

@@ -29,7 +29,7 @@ import textwrap
 
 from ...analysis.metrics import PAPER_TABLE3
 from ...core.fast import run_metrics
-from ...core.params import default_config_dir, load_config
+from ...core.params import default_config_dir, load_config, ParameterError
 
 CONTROLLERS = tuple(PAPER_TABLE3)
 MISS = 9.0            # log10 distance charged for a diverged run
@@ -111,6 +111,32 @@ SPACE = {
     'duration': ('lin', 4.0, 10.0, None,
                  "s: not given; Case III's events at 1 s and 3 s need at least 4 s"),
 }
+
+
+def check_space(space: dict = SPACE) -> None:
+    """
+    Refuse a search space whose range leaves the parameter schema's bounds.
+
+    Parameters
+    ----------
+    space : dict, optional
+        As :data:`SPACE`.
+
+    Raises
+    ------
+    ParameterError
+        Naming the item, the end of its range and the schema's complaint.
+
+    """
+    for name, (kind, low, high, to_overrides, _) in space.items():
+        if to_overrides is None:
+            continue
+        for value in (low if kind == 'choice' else (low, high)):
+            try:
+                load_config(overrides=overrides_of({name: value}, space))
+            except ParameterError as e:
+                raise ParameterError(f'calibration item {name} = {value!r} leaves the '
+                                     f'schema: {e}') from None
 
 
 def merge(*overrides: dict, base: dict | None = None) -> dict:
@@ -250,14 +276,16 @@ def overrides_of(point: dict, space: dict = SPACE) -> dict:
     return merge(*(space[n][3](v) for n, v in point.items() if space[n][3] is not None))
 
 
-def evaluate(point: dict) -> dict:
+def evaluate(point: dict, space: dict = SPACE) -> dict:
     """
     Run one point: its Table 3 and its distance to the paper's.
 
     Parameters
     ----------
     point : dict
-        ``{name: value}`` of :data:`SPACE`.
+        ``{name: value}`` of ``space``.
+    space : dict, optional
+        As :data:`SPACE`.
 
     Returns
     -------
@@ -265,7 +293,8 @@ def evaluate(point: dict) -> dict:
         ``point``, ``table`` (:func:`table3`) and the :func:`distance` fields.
 
     """
-    table = table3(overrides=overrides_of(point), duration=point.get('duration', DURATION))
+    table = table3(overrides=overrides_of(point, space),
+                   duration=point.get('duration', DURATION))
     return {'point': point, 'table': table, **distance(table)}
 
 
@@ -296,9 +325,9 @@ def one_at_a_time(n: int = 7) -> list:
     return rows
 
 
-def search(n: int, seed: int = 1) -> list:
+def search(n: int, seed: int = 1, space: dict = SPACE) -> list:
     """
-    Seeded random search over all of :data:`SPACE`, sorted by worst then mean distance.
+    Seeded random search over all of ``space``, sorted by worst then mean distance.
 
     Parameters
     ----------
@@ -306,6 +335,8 @@ def search(n: int, seed: int = 1) -> list:
         Points to run (each runs four controllers).
     seed : int, optional
         Seed of Python's Mersenne Twister.
+    space : dict, optional
+        As :data:`SPACE` (checked against the schema first, :func:`check_space`).
 
     Returns
     -------
@@ -313,8 +344,9 @@ def search(n: int, seed: int = 1) -> list:
         :func:`evaluate` results, best first.
 
     """
+    check_space(space)
     rng = random.Random(seed)
-    rows = [evaluate(sample(rng)) for _ in range(n)]
+    rows = [evaluate(sample(rng, space), space) for _ in range(n)]
     return sorted(rows, key=lambda r: (r['worst'], r['mean']))
 
 
@@ -377,6 +409,7 @@ def refine(start: dict, n: int, seed: int = 1, log=None) -> list:
         Items absent from ``start`` stay at their defaults (``duration``: 5 s).
 
     """
+    check_space()
     rng = random.Random(seed)
     best = evaluate(start)
     accepted = [best]
