@@ -103,7 +103,7 @@ class ControllerNode(LifecycleNode):
         self.active = False
         self.clock = time          # monotonic() and time_ns(): a test may set a fake
         self._deactivate = False       # a fault asks for the inactive state
-        self.loop = NodeLoop(self)
+        self.loop = NodeLoop(self, defer_jobs=True)   # jobs after an answer (executor.py)
         # spinning: buffer every message that is ready, then answer once (a
         # direct call answers at once). A controller woken from a stall finds
         # hundreds of queued states; it answers the newest only (docs/nodes.md)

@@ -29,6 +29,11 @@ from rclpy.executors import (ConditionReachedException, ExternalShutdownExceptio
 CHECKED_RCLPY = ('7.1',)
 HOUSEKEEPING_MAX = 20      # standard-path callbacks run per housekeeping, at most
 STANDARD_WAIT = 0.05       # s: the standard path's longest wait (notices stop() and signals)
+# defer_jobs loops: housekeeping (~0.2 ms: rclpy rebuilds its wait set) and the periodic
+# jobs wait for the slack right after the node's hot work (docs/performance.md)
+DEADLINE_GUARD = 0.0004    # s: no job starts this close before a loop's deadline
+JOB_SLACK = 0.005          # s: an idle node (no hot work) runs its due jobs this late
+JOB_MAX_LATE = 0.02        # s: ... and a node never idle (deadlines ever near) this late
 
 
 def rclpy_version() -> str:
@@ -90,13 +95,21 @@ class NodeLoop:
         Seconds between two passes of the standard path (services, parameters).
     batch : float
         > 0: sleep this long before each wait and take messages in batches.
+    defer_jobs : bool
+        Run the due periodic jobs and housekeeping only right after hot work
+        (a taken message, a deadline's ``on_wake``), never within
+        ``DEADLINE_GUARD`` before the deadline (``on_wake`` first when both
+        are due), at most ``JOB_SLACK`` late when idle: a 1 kHz loop's
+        publication and answers keep the timer's timing.
 
     """
 
-    def __init__(self, node, housekeeping_period: float = 0.05, batch: float = 0.0):
+    def __init__(self, node, housekeeping_period: float = 0.05, batch: float = 0.0,
+                 defer_jobs: bool = False):
         self.node = node
         self.housekeeping_period = housekeeping_period
         self.batch = batch
+        self.defer_jobs = defer_jobs
         self._subs = []            # [handle, msg_type, raw, callback, with_info, subscription]
         self.periodic = []         # [period, next_due, fn, timer]
         self.version = 0           # bumped when the hot subscriptions change
@@ -318,16 +331,40 @@ class RealtimeExecutor(SingleThreadedExecutor):
             super().spin_once(min(bound, STANDARD_WAIT))
             return
         now = time.monotonic()
-        due = self._next_due()
+        defer = all(loop.defer_jobs for loop in self.loops)
+        due = self._next_due(JOB_SLACK if defer else 0.0)
         if timeout_sec is not None and timeout_sec >= 0:
             due = min(due, now + timeout_sec)
         batch = max((loop.batch for loop in self.loops), default=0.0)
         if batch > 0:
             time.sleep(batch)
-        self.take_ready(due - now)
+        taken = self.take_ready(due - now)
         if not all(loop.running for loop in self.loops):
             return
         now = time.monotonic()
+        if not defer:
+            self._run_jobs(now)
+            self._wake_loops()
+            return
+        woke = any(loop.deadline is not None and now >= loop.deadline for loop in self.loops)
+        self._wake_loops()
+        now = time.monotonic()
+        late = now - self._next_due(0.0, deadlines=False)
+        if late < 0 or not (taken or woke or late >= JOB_SLACK):
+            return
+        if late < JOB_MAX_LATE and any(loop.deadline is not None
+                                       and now < loop.deadline < now + DEADLINE_GUARD
+                                       for loop in self.loops):
+            return          # after the deadline's on_wake instead
+        self._run_jobs(now)
+
+    def _wake_loops(self):
+        for loop in self.loops:
+            if loop.on_wake is not None:
+                loop.on_wake()
+
+    def _run_jobs(self, now: float):
+        """Run housekeeping and the periodic jobs that are due at ``now``."""
         if now >= self._next_housekeeping:
             self._next_housekeeping = now + min(
                 (loop.housekeeping_period for loop in self.loops), default=STANDARD_WAIT)
@@ -337,17 +374,18 @@ class RealtimeExecutor(SingleThreadedExecutor):
                 if now >= p[1]:
                     p[1] = max(p[1] + p[0], now)
                     p[2]()
-        for loop in self.loops:
-            if loop.on_wake is not None:
-                loop.on_wake()
 
-    def _next_due(self) -> float:
+    def _next_due(self, job_slack: float, deadlines: bool = True) -> float:
+        """Return when the next job (plus ``job_slack``) or deadline is due."""
         due = self._next_housekeeping
         for loop in self.loops:
             for p in loop.periodic:
                 due = min(due, p[1])
-            if loop.deadline is not None:
-                due = min(due, loop.deadline)
+        due += job_slack
+        if deadlines:
+            for loop in self.loops:
+                if loop.deadline is not None:
+                    due = min(due, loop.deadline)
         return due
 
     def take_ready(self, timeout: float) -> int:

@@ -106,7 +106,7 @@ class PlantNode(LifecycleNode):
         self.pubs, self.sub_cmd, self.sub_sig, self.pub_diag = {}, None, None, None
         self._templates = {}
         self._last_progress = 0.0
-        self.loop = NodeLoop(self)
+        self.loop = NodeLoop(self, defer_jobs=True)   # jobs after the step (executor.py)
         self.loop.every(0.02, self._check)
         self.loop.every(1.0, self._diagnostics)
         self.loop.on_wake = self._on_wake
