@@ -145,3 +145,39 @@ def test_extra_command_in_lockstep_is_not_taken_as_the_next_states_answer(ros):
     q = np.array([list(m.position) for m in probe.got[ifc.JOINT_STATES]])
     assert np.array_equal(q[:, 0], ref['q_1']) and np.array_equal(q[:, 1], ref['q_2'])
     destroy(ex, probe.node, plant, ctrl, traj)
+
+
+class _CountingPublisher:
+    """Stands in for a plant publisher: a given subscriber count, the bytes it was given."""
+
+    def __init__(self, subscribers):
+        self.subscribers, self.sent = subscribers, []
+
+    def get_subscription_count(self):
+        return self.subscribers
+
+    def publish(self, data):
+        self.sent.append(data)
+
+
+@pytest.mark.parametrize('task', ['free', 'constrained'])
+def test_truth_goes_out_only_to_a_reader(ros, task):
+    """/plant/true_signals (and the free coordinate) only with a subscriber; the state always."""
+    from rfnn_control.ros.serialization import deserialize
+    plant = active(PlantNode(opts(), parameter_overrides=[Parameter('task', value=task)]))
+    topics = [ifc.TRUE_SIGNALS] + ([ifc.FREE_COORDINATE] if task == 'constrained' else [])
+    real = {t: plant.pubs[t] for t in topics}
+    try:
+        for readers in (0, 1):
+            fakes = {t: _CountingPublisher(readers) for t in topics}
+            plant.pubs.update(fakes)
+            plant.publish_state()
+            for t, fake in fakes.items():
+                assert len(fake.sent) == readers, t
+            if readers:
+                got = deserialize(fakes[ifc.TRUE_SIGNALS].sent[0], JointState)
+                assert list(got.name) == list(plant.plant.true_signal_names)
+                assert np.array_equal(got.position, plant.plant.true_signals())
+    finally:
+        plant.pubs.update(real)
+        plant.destroy_node()

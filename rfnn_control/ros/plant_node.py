@@ -393,11 +393,17 @@ class PlantNode(LifecycleNode):
         js = t[ifc.JOINT_STATES].set(sec, nsec, (q1, q2, v1, v2, e1, e2))
         pubs[ifc.JOINT_STATES].publish(js)
         pubs[ifc.CLOCK].publish(t[ifc.CLOCK].set(sec, nsec))
-        true = plant.true_signals()
-        pubs[ifc.TRUE_SIGNALS].publish(t[ifc.TRUE_SIGNALS].set(sec, nsec, true))
-        if ifc.FREE_COORDINATE in pubs:     # s, ṡ and the contact friction F_f
-            pubs[ifc.FREE_COORDINATE].publish(
-                t[ifc.FREE_COORDINATE].set(sec, nsec, (true[0], true[1], true[3])))
+        # the plant's truth only to a reader (a recorder, a viewer): a count is ~4 µs, a
+        # publish ~40 µs (docs/interfaces.md)
+        true_pub, free_pub = pubs[ifc.TRUE_SIGNALS], pubs.get(ifc.FREE_COORDINATE)
+        to_true = true_pub.get_subscription_count() > 0
+        to_free = free_pub is not None and free_pub.get_subscription_count() > 0
+        if to_true or to_free:
+            true = plant.true_signals()
+            if to_true:
+                true_pub.publish(t[ifc.TRUE_SIGNALS].set(sec, nsec, true))
+            if to_free:                     # s, ṡ and the contact friction F_f
+                free_pub.publish(t[ifc.FREE_COORDINATE].set(sec, nsec, (true[0], true[1], true[3])))
         return now_ns
 
     def wake_at(self, when):
