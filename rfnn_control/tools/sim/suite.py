@@ -184,10 +184,12 @@ def environment(domain_id: int, localhost_only: bool = True) -> dict:
 
 def node_command(node: str, ros_params: dict, params_files=(), extra=()) -> list:
     """Return one node's command line: config/paper.yaml's defaults, ``params_files`` on top."""
-    # every node on sim time: their ROS clocks (log stamps, any ROS timer) follow the
-    # plant's /clock; the loops themselves run on message stamps and wall deadlines
+    # every node but the plant on sim time: their ROS clocks (log stamps, any ROS timer)
+    # follow the plant's /clock; the plant, which owns it, reads no ROS time (one /clock
+    # reader less: docs/interfaces.md); the loops run on message stamps and wall deadlines
+    sim_time = 'false' if node == 'plant_node' else 'true'
     cmd = [sys.executable, '-m', f'rfnn_control.ros.{node}', *extra, '--ros-args',
-           '-p', 'use_sim_time:=true']
+           '-p', f'use_sim_time:={sim_time}']
     for f in params_files:
         cmd += ['--params-file', str(f)]
     for k, v in ros_params.items():
