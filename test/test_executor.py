@@ -104,3 +104,61 @@ def test_lean_path_only_for_checked_rclpy_versions(monkeypatch):
     assert X._private_wait_set() is None
     monkeypatch.setattr(X, 'rclpy_version', lambda: '7.1.5')
     assert X._private_wait_set() is not None
+
+
+def _lean_executor():
+    if not X.LEAN_AVAILABLE:
+        pytest.skip(f'rclpy {X.rclpy_version()} is not one the lean path was checked with')
+    return X.RealtimeExecutor(lean=True)
+
+
+def test_deferred_jobs_wait_for_the_deadlines_work(ros, monkeypatch):
+    """A job due just before a defer_jobs loop's deadline runs after that deadline's on_wake."""
+    monkeypatch.setattr(X, 'JOB_MAX_LATE', 10.0)       # only the order is under test
+    ex = _lean_executor()
+    node = rclpy.create_node('deferred_jobs')
+    loop = node.loop = X.NodeLoop(node, defer_jobs=True)
+    calls = []
+    loop.every(0.05, lambda: calls.append('job'))
+
+    def wake():
+        if loop.deadline is not None and time.monotonic() >= loop.deadline:
+            calls.append('wake')
+            loop.deadline = time.monotonic() + 1.0     # the next period's deadline
+    loop.on_wake = wake
+    ex.add_node(node)
+    for _ in range(3):
+        calls.clear()
+        job = loop.periodic[0]
+        ex._next_housekeeping = job[1] + 1.0           # only the job and the deadline
+        loop.deadline = job[1] + X.DEADLINE_GUARD / 2  # due inside the job's guard window
+        spin_until(ex, lambda: 'job' in calls)
+        assert calls == ['wake', 'job']
+    ex.shutdown()
+    node.destroy_node()
+
+
+def test_a_wake_up_also_takes_what_came_on_another_subscription(ros):
+    """Messages on a subscription the wait did not report are taken with the reported ones."""
+    ex = _lean_executor()
+    node = rclpy.create_node('drain_all')
+    got = {'a': [], 'b': []}
+    subs = {t: node.create_subscription(Float64MultiArray, f'/drain_{t}',
+                                        lambda m, t=t: got[t].append(m.data[0]), 10)
+            for t in got}
+    node.loop = X.NodeLoop(node)
+    for sub in subs.values():
+        node.loop.add_subscription(sub)
+    pubs = {t: node.create_publisher(Float64MultiArray, f'/drain_{t}', 10) for t in got}
+    ex.add_node(node)
+    spin_until(ex, lambda: all(p.get_subscription_count() for p in pubs.values()))
+    ex.take_ready(0.0)                                 # builds the wait set
+    pubs['b'].publish(Float64MultiArray(data=[2.0]))
+    only_a = [subs['a'].handle.pointer]
+    t_end = time.monotonic() + 20.0
+    while not got['b'] and time.monotonic() < t_end:   # until b's message is there
+        pubs['a'].publish(Float64MultiArray(data=[1.0]))
+        ex._take(only_a)
+    assert got['b'] == [2.0] and got['a']
+    ex.shutdown()
+    node.destroy_node()
