@@ -137,28 +137,3 @@ def test_deferred_jobs_wait_for_the_deadlines_work(ros, monkeypatch):
     ex.shutdown()
     node.destroy_node()
 
-
-def test_a_wake_up_also_takes_what_came_on_another_subscription(ros):
-    """Messages on a subscription the wait did not report are taken with the reported ones."""
-    ex = _lean_executor()
-    node = rclpy.create_node('drain_all')
-    got = {'a': [], 'b': []}
-    subs = {t: node.create_subscription(Float64MultiArray, f'/drain_{t}',
-                                        lambda m, t=t: got[t].append(m.data[0]), 10)
-            for t in got}
-    node.loop = X.NodeLoop(node)
-    for sub in subs.values():
-        node.loop.add_subscription(sub)
-    pubs = {t: node.create_publisher(Float64MultiArray, f'/drain_{t}', 10) for t in got}
-    ex.add_node(node)
-    spin_until(ex, lambda: all(p.get_subscription_count() for p in pubs.values()))
-    ex.take_ready(0.0)                                 # builds the wait set
-    pubs['b'].publish(Float64MultiArray(data=[2.0]))
-    only_a = [subs['a'].handle.pointer]
-    t_end = time.monotonic() + 20.0
-    while not got['b'] and time.monotonic() < t_end:   # until b's message is there
-        pubs['a'].publish(Float64MultiArray(data=[1.0]))
-        ex._take(only_a)
-    assert got['b'] == [2.0] and got['a']
-    ex.shutdown()
-    node.destroy_node()

@@ -429,13 +429,17 @@ class RealtimeExecutor(SingleThreadedExecutor):
             loop.taking = True
         try:
             for ptr in ready:
-                n += self._drain(self._ready[ptr], taken)
-            if n:
-                # what came while those callbacks ran (a controller's signals right after
-                # its command): taken now, not after one more wait (~4 µs an empty take)
-                for ptr, entry in self._ready.items():
-                    if ptr not in ready:
-                        n += self._drain(entry, taken)
+                handle, msg_type, raw, cb, with_info, loop = self._ready[ptr]
+                while True:
+                    msg = handle.take_message(msg_type, raw)
+                    if msg is None:
+                        break
+                    taken[id(loop)] = loop
+                    n += 1
+                    if with_info:
+                        cb(msg[0], msg[1])
+                    else:
+                        cb(msg[0])
         finally:
             for loop in self.loops:
                 loop.taking = False
@@ -443,22 +447,6 @@ class RealtimeExecutor(SingleThreadedExecutor):
             if loop.on_taken is not None:
                 loop.on_taken()
         return n
-
-    @staticmethod
-    def _drain(entry, taken: dict) -> int:
-        """Take and handle every message queued on one hot subscription; return how many."""
-        handle, msg_type, raw, cb, with_info, loop = entry
-        n = 0
-        while True:
-            msg = handle.take_message(msg_type, raw)
-            if msg is None:
-                return n
-            taken[id(loop)] = loop
-            n += 1
-            if with_info:
-                cb(msg[0], msg[1])
-            else:
-                cb(msg[0])
 
     def _build(self, versions):
         entries = [(s, loop) for loop in self.loops for s in loop._subs]
