@@ -269,13 +269,15 @@ class Suite:
         self.duration = duration
         self.env = env
         self.params_files = list(params_files)
-        # SCHED_FIFO for the plant and the controller (the 1 kHz loop); the
-        # recorder and the trajectory node batch their work and stay normal
+        # SCHED_FIFO for the plant and the controller (the 1 kHz loop)
         self.rt = ['--realtime-priority', str(realtime_priority)] if realtime_priority else []
-        # the recorder just below the loop, above ordinary load: a normal-priority recorder
-        # starved by busy processes fell over 1000 states behind and lost them (lockstep)
+        # the recorder and the trajectory node just below the loop, above ordinary load
+        # (both batch their work): a normal-priority recorder starved by busy processes
+        # fell over 1000 states behind and lost them (lockstep); a starved trajectory node
+        # let the reference run out and the free-running loop diverged (docs/performance.md)
         self.rt_recorder = (['--realtime-priority', str(max(realtime_priority - 1, 1))]
                             if realtime_priority else [])
+        self.rt_trajectory = self.rt_recorder
         self.metadata = metadata or {}
         self.procs = {}
         self.files = {}
@@ -301,7 +303,7 @@ class Suite:
                                       '--ready-file', str(ready), *expect, *self.rt_recorder], {})
         self._wait_recorder(ready)
         self._spawn('controller_node', self.rt, self.overrides.get('controller_node', {}))
-        self._spawn('trajectory_node', [], self.overrides.get('trajectory_node', {}))
+        self._spawn('trajectory_node', self.rt_trajectory, self.overrides.get('trajectory_node', {}))
         wait = [a for t, n in self.wait_spec().items() for a in ('--wait-for', f'{t}={n}')]
         self._spawn('plant_node',
                     ['--duration', repr(self.duration), '--progress', *wait, *self.rt],
