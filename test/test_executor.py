@@ -136,4 +136,3 @@ def test_deferred_jobs_wait_for_the_deadlines_work(ros, monkeypatch):
         assert calls == ['wake', 'job']
     ex.shutdown()
     node.destroy_node()
-

@@ -275,7 +275,7 @@ def test_rfnn_bench_refuses_an_output_directory_that_holds_recordings(tmp_path, 
 @pytest.mark.parametrize('prio, expected', [(50, ['--realtime-priority', '49']),
                                             (1, ['--realtime-priority', '1']), (0, [])])
 def test_recorder_runs_just_below_the_loop_priority(tmp_path, prio, expected):
-    """Under load a normal-priority recorder fell behind, a trajectory node let the reference run out."""
+    """Under load a normal-priority recorder fell behind; a trajectory node, out of reference."""
     from rfnn_control.tools.sim.suite import Suite
     suite = Suite(tmp_path / 'run', {}, 1.0, dict(os.environ), realtime_priority=prio)
     assert suite.rt_recorder == expected and suite.rt_trajectory == expected

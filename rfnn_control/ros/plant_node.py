@@ -403,7 +403,8 @@ class PlantNode(LifecycleNode):
             if to_true:
                 true_pub.publish(t[ifc.TRUE_SIGNALS].set(sec, nsec, true))
             if to_free:                     # s, ṡ and the contact friction F_f
-                free_pub.publish(t[ifc.FREE_COORDINATE].set(sec, nsec, (true[0], true[1], true[3])))
+                free = (true[0], true[1], true[3])
+                free_pub.publish(t[ifc.FREE_COORDINATE].set(sec, nsec, free))
         return now_ns
 
     def wake_at(self, when):

@@ -303,7 +303,8 @@ class Suite:
                                       '--ready-file', str(ready), *expect, *self.rt_recorder], {})
         self._wait_recorder(ready)
         self._spawn('controller_node', self.rt, self.overrides.get('controller_node', {}))
-        self._spawn('trajectory_node', self.rt_trajectory, self.overrides.get('trajectory_node', {}))
+        self._spawn('trajectory_node', self.rt_trajectory,
+                    self.overrides.get('trajectory_node', {}))
         wait = [a for t, n in self.wait_spec().items() for a in ('--wait-for', f'{t}={n}')]
         self._spawn('plant_node',
                     ['--duration', repr(self.duration), '--progress', *wait, *self.rt],
