@@ -278,5 +278,8 @@ def test_recorder_runs_just_below_the_loop_priority(tmp_path, prio, expected):
     """Under load a normal-priority recorder fell behind; a trajectory node, out of reference."""
     from rfnn_control.tools.sim.suite import Suite
     suite = Suite(tmp_path / 'run', {}, 1.0, dict(os.environ), realtime_priority=prio)
-    assert suite.rt_recorder == expected and suite.rt_trajectory == expected
+    assert suite.rt_recorder == expected and suite.rt_trajectory == []     # lockstep
+    free = Suite(tmp_path / 'free', {'plant_node': {'lockstep': False}}, 1.0, dict(os.environ),
+                 realtime_priority=prio)
+    assert free.rt_trajectory == expected
     assert suite.rt == (['--realtime-priority', str(prio)] if prio else [])

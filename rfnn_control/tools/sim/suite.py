@@ -277,7 +277,10 @@ class Suite:
         # let the reference run out and the free-running loop diverged (docs/performance.md)
         self.rt_recorder = (['--realtime-priority', str(max(realtime_priority - 1, 1))]
                             if realtime_priority else [])
-        self.rt_trajectory = self.rt_recorder
+        # free-running only: a lockstep loop is never idle, and four real-time processes
+        # on two cores then starved rfnn sim itself (its progress, its link cuts)
+        free = not self.overrides.get('plant_node', {}).get('lockstep', True)
+        self.rt_trajectory = self.rt_recorder if free else []
         self.metadata = metadata or {}
         self.procs = {}
         self.files = {}
