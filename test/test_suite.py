@@ -310,15 +310,18 @@ def test_rfnn_bench_refuses_an_output_directory_that_holds_recordings(tmp_path, 
 @pytest.mark.parametrize('prio, expected', [(50, ['--realtime-priority', '49']),
                                             (1, ['--realtime-priority', '1']), (0, [])])
 def test_recorder_runs_just_below_the_loop_priority(tmp_path, prio, expected):
-    """Under load a normal-priority recorder fell 1000 states behind a lockstep run."""
+    """Under load a normal-priority recorder fell behind; a trajectory node, out of reference."""
     from rfnn_control.tools.sim.suite import Suite
     suite = Suite(tmp_path / 'run', {}, 1.0, dict(os.environ), realtime_priority=prio)
-    assert suite.rt_recorder == expected
+    assert suite.rt_recorder == expected and suite.rt_trajectory == []     # lockstep
+    free = Suite(tmp_path / 'free', {'plant_node': {'lockstep': False}}, 1.0, dict(os.environ),
+                 realtime_priority=prio)
     assert suite.rt == (['--realtime-priority', str(prio)] if prio else [])
-    # the trajectory node below the recorder: at its priority its 500-point bursts made it
-    # lose steps; on the normal scheduler the node starved (docs/reliability.md)
-    assert suite.rt_trajectory == (['--realtime-priority', str(max(prio - 2, 1))]
-                                   if prio else [])
+    # free-running: the trajectory node below the recorder (at its priority its 500-point
+    # bursts made it lose steps; on the normal scheduler the node starved), real-time
+    # only there (in lockstep four real-time processes starved rfnn sim: docs/reliability.md)
+    assert free.rt_trajectory == (['--realtime-priority', str(max(prio - 2, 1))]
+                                  if prio else [])
 
 
 def test_recorder_takes_a_best_effort_publisher_of_a_contract_topic_and_lists_matches(

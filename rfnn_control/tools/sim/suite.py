@@ -217,10 +217,12 @@ def environment(domain_id: int, localhost_only: bool = True) -> dict:
 
 def node_command(node: str, ros_params: dict, params_files=(), extra=()) -> list:
     """Return one node's command line: config/paper.yaml's defaults, ``params_files`` on top."""
-    # every node on sim time: their ROS clocks (log stamps, any ROS timer) follow the
-    # plant's /clock; the loops themselves run on message stamps and wall deadlines
+    # every node but the plant on sim time: their ROS clocks (log stamps, any ROS timer)
+    # follow the plant's /clock; the plant, which owns it, reads no ROS time (one /clock
+    # reader less: docs/interfaces.md); the loops run on message stamps and wall deadlines
+    sim_time = 'false' if node == 'plant_node' else 'true'
     cmd = [sys.executable, '-m', f'rfnn_control.ros.{node}', *extra, '--ros-args',
-           '-p', 'use_sim_time:=true']
+           '-p', f'use_sim_time:={sim_time}']
     for f in params_files:
         cmd += ['--params-file', str(f)]
     for k, v in ros_params.items():
@@ -305,15 +307,16 @@ class Suite:
         self.rt = ['--realtime-priority', str(realtime_priority)] if realtime_priority else []
         # the recorder just below the loop, above ordinary load: a normal-priority recorder
         # starved by busy processes fell over 1000 states behind and lost them (lockstep).
-        # The trajectory node one below the recorder: on the normal scheduler, left the 5 %
-        # of the CPU that Linux keeps from SCHED_FIFO, it took 0.3-0.8 s per 500-point
-        # chunk and a free-running run of config/ros2_control.yaml waited for its reference
-        # (a fault); at the recorder's own priority its bursts made the recorder lose 400
-        # steps of /clock and commands (docs/reliability.md)
         self.rt_recorder = (['--realtime-priority', str(max(realtime_priority - 1, 1))]
                             if realtime_priority else [])
+        # The trajectory node one below the recorder, in free-running runs: on the normal
+        # scheduler a starved trajectory node let the reference run out (a fault, or a
+        # diverged loop); at the recorder's own priority its 500-point bursts made the
+        # recorder lose steps. Not in lockstep: the loop is never idle there, and four
+        # real-time processes on two cores starved rfnn sim itself (docs/reliability.md)
+        free = not self.overrides.get('plant_node', {}).get('lockstep', True)
         self.rt_trajectory = (['--realtime-priority', str(max(realtime_priority - 2, 1))]
-                              if realtime_priority else [])
+                              if realtime_priority and free else [])
         self.metadata = metadata or {}
         self.procs = {}
         self.files = {}
