@@ -35,7 +35,7 @@
   <exec_depend>ffmpeg</exec_depend>
   <!-- No rosdep rule exists for these (Jazzy, rosdistro 8468e88): the optional features that
        need them are installed with pip (docs/nodes.md, "Dependencies"):
-       dask[distributed], pyarrow (rfnn study),
+       dask[distributed], pyarrow (rfnn study), optuna, cmaes (rfnn tune),
        foxglove-sdk (foxglove_node, rfnn sim foxglove), imageio-ffmpeg (MP4 fallback). -->
 
   <test_depend>ament_flake8</test_depend>

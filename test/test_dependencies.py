@@ -45,6 +45,7 @@ DECLARED = {
     'dask': ('pip', 'dask'),
     'distributed': ('pip', 'dask'),
     'pyarrow': ('pip', 'pyarrow'),
+    'optuna': ('pip', 'optuna'),
     'foxglove': ('pip', 'foxglove-sdk'),
     'imageio_ffmpeg': ('pip', 'imageio-ffmpeg'),
 }

@@ -89,7 +89,7 @@ def test_nothing_below_the_tools_imports_them():
     assert violations(lambda n: not in_layer(n, 'tools'), lambda m: in_layer(m, 'tools')) == []
 
 
-TOOL_GROUPS = ('sim', 'bench', 'study', 'experiments')
+TOOL_GROUPS = ('sim', 'bench', 'study', 'experiments', 'tune')
 
 
 def test_tools_is_grouped_by_job_with_a_short_top_level():
@@ -111,7 +111,14 @@ def test_the_top_level_tools_import_no_group():
                       lambda m: in_layer(m, *(f'tools.{g}' for g in TOOL_GROUPS))) == []
 
 
-@pytest.mark.parametrize('group', ['study', 'experiments'])
+def test_the_tuner_builds_on_the_study_engine_only():
+    # rfnn tune's trials are study runs; nothing else of the tools
+    others = [g for g in TOOL_GROUPS if g not in ('tune', 'study')]
+    assert violations(lambda n: in_layer(n, 'tools.tune'),
+                      lambda m: in_layer(m, *(f'tools.{g}' for g in others))) == []
+
+
+@pytest.mark.parametrize('group', ['study', 'experiments', 'tune'])
 def test_the_in_process_tools_never_import_ros(group):
     # rfnn reproduce and rfnn study run on a laptop without a ROS install
     assert violations(lambda n: in_layer(n, f'tools.{group}'),

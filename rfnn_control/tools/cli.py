@@ -29,6 +29,8 @@ COMMANDS = {
                 'a GIF or MP4 of the arm moving, from a recording'),
     'study': ('rfnn_control.tools.study.study',
               'thousands of in-process runs on Dask: runs.parquet, study.json, report.md'),
+    'tune': ('rfnn_control.tools.tune.tuner',
+             'Optuna on Dask: every controller tuned on the same budget, judged held out'),
     'params': ('rfnn_control.tools.paramdoc',
                'the parameter tables of docs/parameters.md, generated from the schema'),
 }

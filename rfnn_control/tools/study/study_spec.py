@@ -26,7 +26,7 @@ from ...core.params import (check, load_cases, load_config, NODES, ParameterErro
                             validate)
 
 TOP_KEYS = ('name', 'description', 'duration', 'cases', 'controllers', 'grid', 'one_at_a_time',
-            'variants',
+            'variants', 'params_files',
             'monte_carlo', 'seeds', 'set', 'divergence_limit', 'report')
 DISTRIBUTIONS = ('uniform', 'normal', 'loguniform', 'integers', 'choice')
 REPORT_KINDS = ('ratio_heatmap', 'ecdf', 'win_rate', 'divergence', 'sweep')
@@ -207,7 +207,10 @@ def resolve(spec: dict, defaults: dict | None = None) -> Plan:
              _list(spec.get('seeds', [defaults['controller_node']['seed']]), 'seeds')]
     if len(set(seeds)) != len(seeds):
         raise SpecError(f"study spec: 'seeds' = {seeds!r} repeats an entry")
-    fixed = {p: check_value(p, v, 'set') for p, v in _mapping(spec.get('set'), 'set').items()}
+    fixed = {p: check_value(p, v, 'params_files') for p, v in
+             file_paths(spec.get('params_files') or [], 'params_files').items()}
+    fixed.update({p: check_value(p, v, 'set')
+                  for p, v in _mapping(spec.get('set'), 'set').items()})
     grid = {p: _grid_values(p, v, defaults) for p, v in _mapping(spec.get('grid'), 'grid').items()}
     oat = {p: _grid_values(p, v, defaults, 'one_at_a_time')
            for p, v in _mapping(spec.get('one_at_a_time'), 'one_at_a_time').items()}
@@ -226,6 +229,71 @@ def resolve(spec: dict, defaults: dict | None = None) -> Plan:
     _expand(plan, defaults, cases, controllers, seeds, fixed, _points(grid, oat, defaults),
             variants, draws, mc, case_defs)
     return plan
+
+
+def params_file(name) -> Path:
+    """
+    Return the path of a ros__parameters file a spec names.
+
+    Parameters
+    ----------
+    name : str
+        A file (absolute, or relative to the working directory), or the bare
+        name of one in config/ (``realistic.yaml``).
+
+    Returns
+    -------
+    pathlib.Path
+
+    """
+    from ...core.params import default_config_dir
+    p = Path(str(name))
+    return p if p.is_absolute() or p.is_file() else default_config_dir() / p
+
+
+def file_paths(files, where: str) -> dict:
+    """
+    Return the parameters of ros__parameters files as dotted paths, later files winning.
+
+    Parameters
+    ----------
+    files : list of str
+        Files as :func:`params_file` finds them (e.g. ``[realistic.yaml]``).
+    where : str
+        The spec key they came from (for the message).
+
+    Returns
+    -------
+    dict
+        ``{'node.param': value}`` for every node parameter the files set, in
+        the order a ``--params-file`` list applies them; the controller, case,
+        seed and task a file names are left out (a study sweeps them).
+
+    Raises
+    ------
+    SpecError
+        For a missing file, a node or parameter the schema lacks.
+
+    """
+    from ...core.params import load_yaml
+    if not isinstance(files, list):
+        raise SpecError(f"study spec: '{where}' = {files!r} must be a list of files")
+    out = {}
+    for f in files:
+        p = params_file(f)
+        if not p.is_file():
+            raise SpecError(f'{where}: {f!r}: no such file ({p})')
+        for node, body in (load_yaml(p) or {}).items():
+            for name, value in ((body or {}).get('ros__parameters') or {}).items():
+                path = f'{node}.{name}'
+                if path in SWEPT_ELSEWHERE:     # the spec sweeps these itself
+                    continue
+                try:
+                    split_path(path)
+                except SpecError as exc:
+                    raise SpecError(f'{where}: {f}: {exc}') from None
+                out[path] = value
+    return out
 
 
 def _check_report(sections, controllers):

@@ -1,0 +1,424 @@
+"""
+``rfnn tune SPEC.yaml --out DIR``: every controller tuned by Optuna on the same budget.
+
+Optuna's ask-and-tell interface drives the search from this process, which
+alone writes DIR/optuna.db (SQLite RDB storage, one study per condition and
+controller); a trial's runs are study runs (tools/study): resolved and keyed by
+the study engine, sent to the Dask cluster as its tasks, journalled to
+DIR/journal.jsonl. The tuner proceeds in rounds: each round asks every study
+for ``parallel`` trials, runs all their training runs at once on the cluster
+and tells each trial its objective, so every controller gets the same number
+of trials. An interrupted tune (Ctrl-C, a lost scheduler) leaves its asked
+trials RUNNING in optuna.db and its finished runs in the journal; rerunning
+(or ``--resume``) evaluates those trials first (only their missing runs run)
+and then asks for the rest, so the count ends at the budget and no trial is
+told twice. The best numbers of each study then run on held-out draws and
+seeds as one study (DIR/heldout/). docs/tuning.md.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+import sys
+import time
+import zlib
+
+import numpy as np
+
+from . import tune_spec
+from .tune_spec import SpecError
+from ..study import study as engine
+from ..study.study_spec import Plan
+
+RETRIES = 2            # rounds a trial with lost runs is retried before it is told FAIL
+
+
+def make_sampler(kind: str, seed: int):
+    """
+    Return the Optuna sampler of a tune, seeded.
+
+    Parameters
+    ----------
+    kind : str
+        'tpe' (TPESampler) or 'cmaes' (CmaEsSampler).
+    seed : int
+        Its seed.
+
+    Returns
+    -------
+    optuna.samplers.BaseSampler
+
+    """
+    import optuna
+    if kind == 'cmaes':
+        return optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False)
+    return optuna.samplers.TPESampler(seed=seed)
+
+
+def trial_seed(seed: int, name: str, number: int) -> int:
+    """Return the sampler seed of a study's trial ``number``: a resumed tune asks the same."""
+    return (seed * 1_000_003 + zlib.crc32(name.encode()) + number) % 2 ** 32
+
+
+def storage_url(out: Path) -> str:
+    """Return the SQLite URL of DIR/optuna.db (``optuna.load_study(storage=...)``)."""
+    return f'sqlite:///{Path(out).resolve() / "optuna.db"}'
+
+
+def distributions(space) -> dict:
+    """Return Optuna's distributions of a search space (name -> FloatDistribution)."""
+    from optuna.distributions import FloatDistribution
+    return {p.name: FloatDistribution(p.low, p.high, log=p.log) for p in space}
+
+
+def run_value(row: dict, objective: dict) -> float:
+    """
+    Return one training run's contribution to the objective.
+
+    Parameters
+    ----------
+    row : dict
+        A study row.
+    objective : dict
+        ``TunePlan.objective``.
+
+    Returns
+    -------
+    float
+        The sum of the objective's metrics, times ``chatter_penalty`` if the
+        row's ``chatter`` is true; ``diverged_value`` for a run that diverged,
+        failed or has a non-finite metric.
+
+    """
+    if row.get('status') != 'ok':
+        return objective['diverged_value']
+    v = math.fsum(float(row[m]) for m in objective['metric'])
+    if not math.isfinite(v):
+        return objective['diverged_value']
+    if row.get(tune_spec.CHATTER):
+        v *= objective['chatter_penalty']
+    return v
+
+
+def aggregate(values, objective: dict) -> float:
+    """
+    Return a trial's objective from its runs' values.
+
+    Parameters
+    ----------
+    values : sequence of float
+        :func:`run_value` of each training run, in plan order.
+    objective : dict
+        ``aggregate``: mean, worst (the largest) or quantile (``q``).
+
+    Returns
+    -------
+    float
+
+    """
+    x = np.asarray(values, dtype=float)
+    if objective['aggregate'] == 'worst':
+        return float(x.max())
+    if objective['aggregate'] == 'quantile':
+        return float(np.quantile(x, objective['q']))
+    return float(x.mean())
+
+
+def objective_of(rows, objective: dict) -> float:
+    """Return the objective of a trial's rows (:func:`run_value`, :func:`aggregate`)."""
+    return aggregate([run_value(r, objective) for r in rows], objective)
+
+
+# -- the search ---------------------------------------------------------------------------
+
+class Tuner:
+    """
+    The Optuna studies of one tune and the rounds that fill them.
+
+    Parameters
+    ----------
+    plan : TunePlan
+        The resolved tune.
+    out : pathlib.Path
+        DIR.
+    client : distributed.Client
+        The cluster the runs go to.
+    progress : bool
+        Show the study engine's progress bar per round.
+
+    """
+
+    def __init__(self, plan, out: Path, client, progress: bool = False):
+        import optuna
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        self.plan, self.out, self.client, self.progress = plan, Path(out), client, progress
+        self.storage = optuna.storages.RDBStorage(storage_url(out))
+        self.studies = {}
+        for cond, ctrl, name in plan.study_names():
+            st = optuna.create_study(study_name=name, storage=self.storage,
+                                     direction='minimize', load_if_exists=True,
+                                     sampler=make_sampler(plan.sampler, plan.seed))
+            st.set_user_attr('tune', plan.name)
+            st.set_user_attr('condition', cond)
+            st.set_user_attr('controller', ctrl)
+            self.studies[name] = (cond, ctrl, st)
+        self.retries = {}
+        self.info = {'rounds': 0, 'told': 0, 'resumed_trials': 0, 'runs_ran': 0,
+                     'interrupted': None, 'lost_runs': 0}
+
+    def counts(self) -> dict:
+        """Return per study the finished (COMPLETE or FAIL) and RUNNING trial numbers."""
+        from optuna.trial import TrialState
+        out = {}
+        for name, (_, _, st) in self.studies.items():
+            ts = st.get_trials(deepcopy=False)
+            out[name] = {'finished': [t.number for t in ts if t.state in
+                                      (TrialState.COMPLETE, TrialState.FAIL)],
+                         'running': [t for t in ts if t.state == TrialState.RUNNING]}
+        return out
+
+    def _asks(self, first: bool) -> list:
+        """Return this round's (study name, FrozenTrial or Trial) pairs."""
+        pending = []
+        for name, c in self.counts().items():
+            cond, ctrl, st = self.studies[name]
+            running = list(c['running'])
+            if first:
+                self.info['resumed_trials'] += len(running)
+            left = self.plan.trials - len(c['finished']) - len(running)
+            for _ in range(max(0, min(self.plan.parallel - len(running), left))):
+                n = len(st.get_trials(deepcopy=False))
+                st.sampler = make_sampler(self.plan.sampler,
+                                          trial_seed(self.plan.seed, name, n))
+                running.append(st.ask(distributions(self.plan.space[ctrl])))
+            pending += [(name, t) for t in running]
+        return pending
+
+    def run(self) -> dict:
+        """
+        Fill every study to the budget, round by round; return counts.
+
+        Returns
+        -------
+        dict
+            rounds, told, resumed_trials, runs_ran, lost_runs, interrupted.
+
+        """
+        first = True
+        while True:
+            pending = self._asks(first)
+            first = False
+            if not pending:
+                return self.info
+            plans = [(name, t, tune_spec.trial_plan(self.plan, *self.studies[name][:2],
+                                                    t.params)) for name, t in pending]
+            runs, seen = [], set()
+            for _, _, p in plans:
+                runs += [r for r in p.runs if not (r['key'] in seen or seen.add(r['key']))]
+            batch = Plan(f'{self.plan.name}-round', plans[0][2].duration,
+                                plans[0][2].divergence_limit, {}, runs)
+            info = engine.execute(batch, self.out, self.client, progress=self.progress)
+            self.info['rounds'] += 1
+            self.info['runs_ran'] += info['ran']
+            self.info['lost_runs'] += info['lost']
+            if info['interrupted']:
+                self.info['interrupted'] = info['interrupted']
+                return self.info
+            journal = engine.read_journal(self.out / 'journal.jsonl')
+            for name, t, p in plans:
+                self._tell(name, t, p, journal)
+
+    def _tell(self, name, trial, p, journal):
+        from optuna.trial import TrialState
+        st = self.studies[name][2]
+        rows = [journal.get(r['key']) for r in p.runs]
+        if any(r is None for r in rows):       # lost runs: retry, then give up on the trial
+            k = (name, trial.number)
+            self.retries[k] = self.retries.get(k, 0) + 1
+            if self.retries[k] > RETRIES:
+                st.tell(trial.number, state=TrialState.FAIL)
+                self.info['told'] += 1
+            return
+        value = objective_of(rows, self.plan.objective)
+        tid = trial._trial_id
+        self.storage.set_trial_user_attr(tid, 'run_keys', [r['key'] for r in p.runs])
+        self.storage.set_trial_user_attr(tid, 'runs_bad',
+                                         sum(r['status'] != 'ok' for r in rows))
+        st.tell(trial.number, value)
+        self.info['told'] += 1
+
+    def best(self) -> dict:
+        """Return (condition, controller) -> the best trial (None if no trial completed)."""
+        from optuna.trial import TrialState
+        out = {}
+        for name, (cond, ctrl, st) in self.studies.items():
+            done = st.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+            out[cond, ctrl] = min(done, key=lambda t: (t.value, t.number)) if done else None
+        return out
+
+
+# -- the command --------------------------------------------------------------------------
+
+def add_arguments(name, p):
+    """Add ``rfnn tune``'s arguments to its parser."""
+    p.add_argument('spec', help='the tune spec (YAML); a bare name picks a built-in tune '
+                                '(config/tunes/: fair-comparison)')
+    p.add_argument('--out', type=Path, required=True,
+                   help='tune directory: optuna.db, trials.parquet, best/, heldout/, report.md')
+    p.add_argument('--trials', type=int, default=None, metavar='N',
+                   help='trials per controller (default: the spec\'s tune.trials)')
+    p.add_argument('--scheduler', default=None, metavar='ADDRESS',
+                   help='tcp://HOST:PORT of a running Dask scheduler (default: a LocalCluster)')
+    p.add_argument('--workers', type=int, default=os.cpu_count() or 1, metavar='N',
+                   help='LocalCluster worker processes, one thread each (default: the cores)')
+    p.add_argument('--resume', action='store_true',
+                   help='continue the tune in --out (rerunning into it does the same; '
+                        '--resume also insists that there is one)')
+    p.add_argument('--no-progress', action='store_true', help='no progress bars')
+
+
+def _check_out(out: Path, plan, resume: bool):
+    if out.exists() and not out.is_dir():
+        return f'--out {out}: not a directory'
+    meta = out / 'tune.json'
+    if resume and not (out / 'optuna.db').exists():
+        return f'--resume: {out} holds no tune to resume'
+    if meta.exists():
+        try:
+            other = json.loads(meta.read_text(encoding='utf-8'))
+        except json.JSONDecodeError:
+            other = {}
+        if other.get('name') not in (None, plan.name):
+            return f"--out {out} holds tune {other['name']!r}, not {plan.name!r}"
+        if other.get('fingerprint') not in (None, plan.fingerprint):
+            return (f'--out {out}: the spec changed since that tune began (its search space, '
+                    'objective, runs or sampler); its Optuna studies cannot continue with '
+                    'it; choose another --out')
+    elif out.is_dir() and any(out.iterdir()) and not (out / 'optuna.db').exists():
+        return f'--out {out} is not empty and holds no tune; choose another --out'
+    return None
+
+
+def write_meta(plan, out: Path, extra: dict):
+    """Write DIR/tune.json: the spec, the fingerprint, the budget and this invocation."""
+    meta = {'name': plan.name, 'fingerprint': plan.fingerprint, 'spec': plan.spec,
+            'trials_per_controller': plan.trials, 'equal_budget': True,
+            'sampler': plan.sampler, 'seed': plan.seed, 'conditions': plan.conditions,
+            'controllers': plan.controllers, 'objective': plan.objective,
+            'runs_per_trial': plan.runs_per_trial, 'storage': storage_url(out),
+            'versions': engine.versions(), **extra}
+    tmp = out / 'tune.json.tmp'
+    tmp.write_text(json.dumps(meta, indent=2, default=str), encoding='utf-8')
+    os.replace(tmp, out / 'tune.json')
+
+
+def run(name, args) -> int:
+    """Run ``rfnn tune``; exit 2 for a bad spec or directory, 1 or 130 if unfinished."""
+    def fail(msg):
+        print(f'rfnn tune: {msg}', file=sys.stderr)
+        return 2
+
+    if args.workers < 1:
+        return fail(f'--workers {args.workers}: must be at least 1')
+    path = tune_spec.spec_file(args.spec)
+    try:
+        plan = tune_spec.load(path, args.trials)
+    except SpecError as exc:
+        return fail(f'{path}: {exc}')
+    out = Path(args.out)
+    problem = _check_out(out, plan, args.resume)
+    if problem:
+        return fail(problem)
+    out.mkdir(parents=True, exist_ok=True)
+    lock = engine._lock(out)
+    if lock is None:
+        return fail(f'{out} is in use by another rfnn tune (remove {out}/.lock if it is not)')
+    try:
+        return _run_locked(plan, out, args, path)
+    finally:
+        os.unlink(lock)
+
+
+def _run_locked(plan, out, args, path) -> int:
+    n_studies = len(plan.conditions) * len(plan.controllers)
+    print(f'tune {plan.name}: {n_studies} Optuna studies ({len(plan.conditions)} condition(s) '
+          f'x {len(plan.controllers)} controllers), {plan.trials} trials each (equal budget), '
+          f'{plan.runs_per_trial} training runs per trial x {plan.study["duration"]:g} s, '
+          f'sampler {plan.sampler} seed {plan.seed}', flush=True)
+    for note in plan.notes:
+        print(f'rfnn tune: note: {note}', file=sys.stderr)
+    write_meta(plan, out, {'spec_file': str(path)})
+    try:
+        client, cluster = engine.connect(args.scheduler, args.workers)
+    except (OSError, TimeoutError) as exc:
+        return fail_scheduler(args.scheduler, exc)
+    engine_name = args.scheduler or f'LocalCluster({args.workers} workers x 1 thread)'
+    t0 = time.perf_counter()
+    try:
+        tuner = Tuner(plan, out, client, not args.no_progress)
+        info = tuner.run()
+        best = tuner.best()
+        held = None
+        if not info['interrupted'] and all(best.values()):
+            held = run_heldout(plan, out, client, best, engine_name, path,
+                               not args.no_progress)
+    finally:
+        engine._close(client, cluster)
+    from .tune_report import write_outputs
+    counts = tuner.counts()
+    wall = time.perf_counter() - t0
+    write_meta(plan, out, {'spec_file': str(path), 'engine': engine_name,
+                           'this_invocation': {**info, 'wall_s': wall,
+                                               'heldout': held and held['info']},
+                           'trial_counts': {k: len(v['finished']) for k, v in counts.items()}})
+    pages = write_outputs(plan, out, tuner, held)
+    print(f'tune {plan.name}: {info["told"]} trials told now ({info["resumed_trials"]} resumed), '
+          f'{info["runs_ran"]} runs in {wall:.1f} s; trials per study: '
+          f'{sorted({len(v["finished"]) for v in counts.values()})}; report: {pages["md"]}')
+    if info['interrupted'] or held is None or not held['complete']:
+        why = info['interrupted'] or ('held-out runs missing' if held else 'trials missing')
+        print(f'rfnn tune: incomplete ({why}); rerun the same command (or add --resume) to '
+              'continue the same Optuna studies', file=sys.stderr)
+        return 130 if info['interrupted'] == 'Ctrl-C' else 1
+    return 0
+
+
+def fail_scheduler(address, exc) -> int:
+    """Report a scheduler that cannot be reached; return exit code 2."""
+    print(f'rfnn tune: cannot reach the scheduler {address}: {exc}', file=sys.stderr)
+    return 2
+
+
+def run_heldout(plan, out, client, best, engine_name, path, progress=False) -> dict:
+    """
+    Run every study's best numbers on the held-out runs as a study in DIR/heldout.
+
+    Parameters
+    ----------
+    plan : TunePlan
+        The tune.
+    out : pathlib.Path
+        DIR.
+    client : distributed.Client
+        The cluster.
+    best : dict
+        ``Tuner.best()``.
+    engine_name, path : str
+        For the held-out study's study.json.
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    dict
+        info (the engine's counts), rows, complete, plan.
+
+    """
+    held = tune_spec.heldout_plan(plan, {k: t.params for k, t in best.items()})
+    hdir = out / 'heldout'
+    hdir.mkdir(exist_ok=True)
+    info = engine.execute(held, hdir, client, progress=progress)
+    rows = engine.finish(held, hdir, info, path, engine_name)
+    return {'info': info, 'rows': rows, 'complete': len(rows) == len(held.runs), 'plan': held}
