@@ -240,7 +240,7 @@ def write_report(plan, out: Path, rows: list, held: dict | None, best: dict) -> 
     done = {}
     for r in rows:
         done.setdefault(r['study'], 0)
-        done[r['study']] += r['state'] in ('COMPLETE', 'FAIL')
+        done[r['study']] += r['state'] == 'COMPLETE'
     o = plan.objective
     agg = o['aggregate'] + (f" (q = {o['q']:g})" if o['aggregate'] == 'quantile' else '')
     page.text(

@@ -169,22 +169,37 @@ class Tuner:
                      'interrupted': None, 'lost_runs': 0}
 
     def counts(self) -> dict:
-        """Return per study the finished (COMPLETE or FAIL) and RUNNING trial numbers."""
+        """
+        Return per study its trials by state: finished (COMPLETE), failed, running.
+
+        The budget counts COMPLETE trials only: a trial whose runs were lost
+        :data:`RETRIES` times, or one a crash left without all its numbers, is
+        told FAIL and another is asked in its place.
+        """
         from optuna.trial import TrialState
         out = {}
         for name, (_, _, st) in self.studies.items():
             ts = st.get_trials(deepcopy=False)
-            out[name] = {'finished': [t.number for t in ts if t.state in
-                                      (TrialState.COMPLETE, TrialState.FAIL)],
+            out[name] = {'finished': [t.number for t in ts if t.state == TrialState.COMPLETE],
+                         'failed': [t.number for t in ts if t.state == TrialState.FAIL],
                          'running': [t for t in ts if t.state == TrialState.RUNNING]}
         return out
 
     def _asks(self, first: bool) -> list:
         """Return this round's (study name, FrozenTrial or Trial) pairs."""
+        from optuna.trial import TrialState
         pending = []
         for name, c in self.counts().items():
             cond, ctrl, st = self.studies[name]
-            running = list(c['running'])
+            if len(c['failed']) > self.plan.trials:
+                raise RuntimeError(f'study {name}: {len(c["failed"])} trials failed (their '
+                                   'runs were lost again and again); is the cluster healthy?')
+            running = []
+            for t in c['running']:            # left by an interrupted tune
+                if set(t.params) != {p.name for p in self.plan.space[ctrl]}:
+                    st.tell(t.number, state=TrialState.FAIL)   # asked, never given numbers
+                    continue
+                running.append(t)
             if first:
                 self.info['resumed_trials'] += len(running)
             left = self.plan.trials - len(c['finished']) - len(running)
@@ -206,6 +221,13 @@ class Tuner:
             rounds, told, resumed_trials, runs_ran, lost_runs, interrupted.
 
         """
+        try:
+            return self._rounds()
+        except KeyboardInterrupt:        # between two rounds' runs: the trials stay RUNNING
+            self.info['interrupted'] = 'Ctrl-C'
+            return self.info
+
+    def _rounds(self) -> dict:
         first = True
         while True:
             pending = self._asks(first)
@@ -377,6 +399,7 @@ def _run_locked(plan, out, args, path) -> int:
     print(f'tune {plan.name}: {info["told"]} trials told now ({info["resumed_trials"]} resumed), '
           f'{info["runs_ran"]} runs in {wall:.1f} s; trials per study: '
           f'{sorted({len(v["finished"]) for v in counts.values()})}; report: {pages["md"]}')
+    info['interrupted'] = info['interrupted'] or (held and held['info']['interrupted'])
     if info['interrupted'] or held is None or not held['complete']:
         why = info['interrupted'] or ('held-out runs missing' if held else 'trials missing')
         print(f'rfnn tune: incomplete ({why}); rerun the same command (or add --resume) to '
