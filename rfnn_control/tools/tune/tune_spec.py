@@ -31,11 +31,11 @@ import json
 import math
 from pathlib import Path
 
-from ...core.control.registry import entry, FREE
-from ...core.params import check, load_config, ParameterError, SCHEMAS
 from ..study.study import METRICS
 from ..study.study_spec import (file_paths, load_spec, Plan, resolve, SpecError, split_path,
                                 TOP_KEYS as STUDY_KEYS)
+from ...core.control.registry import entry, FREE
+from ...core.params import check, load_config, ParameterError, SCHEMAS
 
 STUDY_PART = ('name', 'description', 'duration', 'cases', 'controllers', 'set', 'params_files',
               'divergence_limit')

@@ -240,7 +240,7 @@ class Tuner:
             for _, _, p in plans:
                 runs += [r for r in p.runs if not (r['key'] in seen or seen.add(r['key']))]
             batch = Plan(f'{self.plan.name}-round', plans[0][2].duration,
-                                plans[0][2].divergence_limit, {}, runs)
+                         plans[0][2].divergence_limit, {}, runs)
             info = engine.execute(batch, self.out, self.client, progress=self.progress)
             self.info['rounds'] += 1
             self.info['runs_ran'] += info['ran']
@@ -290,7 +290,7 @@ def add_arguments(name, p):
     p.add_argument('--out', type=Path, required=True,
                    help='tune directory: optuna.db, trials.parquet, best/, heldout/, report.md')
     p.add_argument('--trials', type=int, default=None, metavar='N',
-                   help='trials per controller (default: the spec\'s tune.trials)')
+                   help="trials per controller (default: the spec's tune.trials)")
     p.add_argument('--scheduler', default=None, metavar='ADDRESS',
                    help='tcp://HOST:PORT of a running Dask scheduler (default: a LocalCluster)')
     p.add_argument('--workers', type=int, default=os.cpu_count() or 1, metavar='N',
@@ -298,6 +298,9 @@ def add_arguments(name, p):
     p.add_argument('--resume', action='store_true',
                    help='continue the tune in --out (rerunning into it does the same; '
                         '--resume also insists that there is one)')
+    p.add_argument('--presets', type=Path, default=None, metavar='DIR',
+                   help='after a complete tune, write every best params file into DIR as a '
+                        'config preset (DIR/<condition>/<controller>.yaml), e.g. config/tuned')
     p.add_argument('--no-progress', action='store_true', help='no progress bars')
 
 
@@ -405,6 +408,10 @@ def _run_locked(plan, out, args, path) -> int:
         print(f'rfnn tune: incomplete ({why}); rerun the same command (or add --resume) to '
               'continue the same Optuna studies', file=sys.stderr)
         return 130 if info['interrupted'] == 'Ctrl-C' else 1
+    if args.presets is not None:
+        from .tune_report import write_presets
+        files = write_presets(plan, out, args.presets, f'rfnn tune {args.spec} --out {out}')
+        print(f'presets: {len(files)} files in {args.presets}')
     return 0
 
 
