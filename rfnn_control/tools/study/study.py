@@ -408,16 +408,31 @@ def add_arguments(name, p):
                                 'a bare name picks a built-in study')
     p.add_argument('--out', type=Path, required=True,
                    help='study directory: runs.parquet, runs.csv, study.json, report.md')
+    add_cluster_arguments(p, 'study')
+    p.add_argument('--batch', type=int, default=None, metavar='RUNS',
+                   help='runs per Dask task (default: automatic)')
+    p.add_argument('--no-progress', action='store_true', help='no progress bar')
+
+
+def add_cluster_arguments(p, what: str):
+    """
+    Add --scheduler, --workers and --resume (of ``rfnn study`` and ``rfnn tune``).
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The subcommand's parser.
+    what : str
+        What --resume continues ('study', 'tune').
+
+    """
     p.add_argument('--scheduler', default=None, metavar='ADDRESS',
                    help='tcp://HOST:PORT of a running Dask scheduler (default: a LocalCluster)')
     p.add_argument('--workers', type=int, default=os.cpu_count() or 1, metavar='N',
                    help='LocalCluster worker processes, one thread each (default: the cores)')
     p.add_argument('--resume', action='store_true',
-                   help='continue the study in --out (rerunning into it does the same; '
+                   help=f'continue the {what} in --out (rerunning into it does the same; '
                         '--resume also insists that there is one)')
-    p.add_argument('--batch', type=int, default=None, metavar='RUNS',
-                   help='runs per Dask task (default: automatic)')
-    p.add_argument('--no-progress', action='store_true', help='no progress bar')
 
 
 def spec_file(arg: str) -> Path:

@@ -291,13 +291,7 @@ def add_arguments(name, p):
                    help='tune directory: optuna.db, trials.parquet, best/, heldout/, report.md')
     p.add_argument('--trials', type=int, default=None, metavar='N',
                    help="trials per controller (default: the spec's tune.trials)")
-    p.add_argument('--scheduler', default=None, metavar='ADDRESS',
-                   help='tcp://HOST:PORT of a running Dask scheduler (default: a LocalCluster)')
-    p.add_argument('--workers', type=int, default=os.cpu_count() or 1, metavar='N',
-                   help='LocalCluster worker processes, one thread each (default: the cores)')
-    p.add_argument('--resume', action='store_true',
-                   help='continue the tune in --out (rerunning into it does the same; '
-                        '--resume also insists that there is one)')
+    engine.add_cluster_arguments(p, 'tune')
     p.add_argument('--presets', type=Path, default=None, metavar='DIR',
                    help='after a complete tune, write every best params file into DIR as a '
                         'config preset (DIR/<condition>/<controller>.yaml), e.g. config/tuned')
