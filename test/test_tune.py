@@ -28,7 +28,7 @@ from rfnn_control.core.params import default_config_dir, load_config
 from rfnn_control.core.simulation import simulate
 from rfnn_control.tools.cli import main
 from rfnn_control.tools.study.study import read_journal
-from rfnn_control.tools.study.study_spec import resolve_config, SpecError
+from rfnn_control.tools.study.study_spec import resolve, resolve_config, SpecError
 from rfnn_control.tools.tune import tune_spec
 from rfnn_control.tools.tune.tuner import objective_of, storage_url
 import yaml
@@ -117,6 +117,13 @@ def test_best_params_file_loads_and_is_the_best_trial(local_tune):
         config = load_config([default_config_dir() / 'paper.yaml', path])
         c = config['controller_node']
         assert c['controller'] == ctrl
+        # and in a study spec: params_files (the file's controller left to the spec's list)
+        study = resolve({'name': 'use', 'duration': 0.1, 'controllers': [ctrl],
+                         'params_files': [str(path)]})
+        assert {k: v for k, v in study.runs[0]['overrides']['controller_node'].items()
+                if k not in ('controller', 'seed')} == \
+            {k: c[k] for k in yaml.safe_load(text)['controller_node']['ros__parameters']
+             if k != 'controller'}
         for name, v in st.best_trial.params.items():
             param, _, idx = name.partition('[')
             got = c[param][int(idx[:-1])] if idx else c[param]
@@ -273,6 +280,18 @@ def test_scheduler_interrupt_resume_continues_the_same_studies(local_tune, tmp_p
             if p.poll() is None:
                 p.kill()
             p.wait(timeout=30)
+
+
+def test_study_spec_params_files_are_paths_that_set_overrides():
+    plan = resolve({'name': 'pf', 'duration': 0.1, 'controllers': ['PD'],
+                    'params_files': ['realistic.yaml'],
+                    'set': {'plant_node.velocity_filter_hz': 300.0}})
+    plant = plan.runs[0]['overrides']['plant_node']
+    assert plant['command_delay_steps'] == 1 and plant['velocity_estimate'] == 'filtered'
+    assert plant['velocity_filter_hz'] == 300.0          # set wins over the file
+    with pytest.raises(SpecError, match="params_files: 'nope.yaml': no such file"):
+        resolve({'name': 'pf', 'duration': 0.1, 'controllers': ['PD'],
+                 'params_files': ['nope.yaml']})
 
 
 def test_the_built_in_fair_comparison_resolves():
