@@ -29,6 +29,7 @@ from rfnn_control.core.params import load_config
 from rfnn_control.core.simulation import simulate
 from rfnn_control.tools.cli import main
 from rfnn_control.tools.study.study import METRICS, read_journal
+import study_gate
 
 ROOT = Path(__file__).resolve().parent.parent
 VENV_BIN = Path(sys.executable).parent
@@ -164,6 +165,24 @@ def test_resume_runs_nothing_twice(local_study, tmp_path):
         [{k: r[k] for k in METRICS + ('key',)} for r in b]
 
 
+def _gated_workers(start, address, gate, n):
+    """Start ``n`` one-thread workers whose tasks pass study_gate's gate in ``gate``."""
+    gate.mkdir()
+    env = {**os.environ, 'PYTHONPATH': str(ROOT), 'STUDY_GATE': str(gate)}
+    return [start(str(VENV_BIN / 'dask'), 'worker', address, '--nthreads', '1', '--no-nanny',
+                  '--no-dashboard', '--host', '127.0.0.1', '--preload',
+                  str(ROOT / 'test' / 'study_gate.py'), env=env) for _ in range(n)]
+
+
+def _wait_waiting(gate, at_least, pids, proc, timeout=90):
+    """Wait until every worker of ``pids`` waits at the gate with a ticket >= ``at_least``."""
+    end = time.monotonic() + timeout
+    while not set(pids) <= study_gate.waiting(gate, at_least):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < end, f'workers {pids} never reached ticket {at_least}'
+        time.sleep(0.005)
+
+
 def test_scheduler_killed_worker_interrupt_resume(local_study, tmp_path):
     spec, local_out = local_study
     port = _free_port()
@@ -171,7 +190,7 @@ def test_scheduler_killed_worker_interrupt_resume(local_study, tmp_path):
     env = {**os.environ, 'PYTHONPATH': str(ROOT)}
     procs = []
 
-    def start(*cmd):
+    def start(*cmd, env=env):
         procs.append(subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
                                       stderr=subprocess.DEVNULL))
         return procs[-1]
@@ -179,9 +198,9 @@ def test_scheduler_killed_worker_interrupt_resume(local_study, tmp_path):
     try:
         start(str(VENV_BIN / 'dask'), 'scheduler', '--host', '127.0.0.1', '--port', str(port),
               '--no-dashboard')
-        workers = [start(str(VENV_BIN / 'dask'), 'worker', address, '--nthreads', '1',
-                         '--no-nanny', '--no-dashboard', '--host', '127.0.0.1')
-                   for _ in range(2)]
+        gate = tmp_path / 'gate'
+        workers = _gated_workers(start, address, gate, 2)
+        study_gate.set_limit(gate, 10)                # 10 runs (one a task), then both wait
         out = tmp_path / 'out'
         cmd = [sys.executable, '-m', 'rfnn_control.tools.cli', 'study', str(spec), '--out',
                str(out), '--scheduler', address, '--batch', '1', '--no-progress']
@@ -190,23 +209,30 @@ def test_scheduler_killed_worker_interrupt_resume(local_study, tmp_path):
                                  stderr=subprocess.PIPE, text=True)
         procs.append(study)
         journal = out / 'journal.jsonl'
-        _wait_lines(journal, 2, study)
-        workers[0].kill()                         # a worker dies mid-study
+        _wait_waiting(gate, 10, [w.pid for w in workers], study)
         _wait_lines(journal, 10, study)
-        study.send_signal(signal.SIGINT)          # then Ctrl-C
+        workers[0].kill()                         # a worker dies mid-study, mid-task
+        workers[0].wait()
+        study_gate.set_limit(gate, 20)            # the survivor goes on: 9 runs, then waits
+        _wait_waiting(gate, 20, [workers[1].pid], study)
+        _wait_lines(journal, 19, study)
+        study.send_signal(signal.SIGINT)          # then Ctrl-C, 13 runs short
         _, err = study.communicate(timeout=60)
         assert study.returncode == 130, err
         assert 'incomplete' in err
         cols, rows = _table(out)
         done = read_journal(journal)
-        assert cols == COLUMNS and 10 <= len(rows) < 32
+        assert cols == COLUMNS and len(rows) == 19
         assert {r['key'] for r in rows} == set(done) and len(done) == len(rows)
+        before = journal.read_text().splitlines()
         # resume on the surviving worker: runs only what is missing
+        study_gate.set_limit(gate, 10**6)
         cmd.append('--resume')
         res = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
         assert res.returncode == 0, res.stderr
-        keys = [json.loads(x)['key'] for x in journal.read_text().splitlines()]
-        assert len(keys) == len(set(keys)) == 32
+        after = journal.read_text().splitlines()
+        keys = [json.loads(x)['key'] for x in after]
+        assert after[:19] == before and len(keys) == len(set(keys)) == 32
         _assert_same_metrics(out, local_out)
     finally:
         for p in reversed(procs):
@@ -215,18 +241,14 @@ def test_scheduler_killed_worker_interrupt_resume(local_study, tmp_path):
             p.wait(timeout=30)
 
 
-def test_scheduler_lost_mid_study_then_resume_on_local_cluster(tmp_path):
-    # 30 s runs (~0.1 s each, one worker, one run a task): mid-way when the scheduler dies
-    spec = _spec(tmp_path, duration=30.0, n=4)
-    clean = tmp_path / 'clean'
-    assert main(['study', str(spec), '--out', str(clean), '--workers', '2',
-                 '--no-progress']) == 0
+def test_scheduler_lost_mid_study_then_resume_on_local_cluster(local_study, tmp_path):
+    spec, clean = local_study
     port = _free_port()
     address = f'tcp://127.0.0.1:{port}'
     env = {**os.environ, 'PYTHONPATH': str(ROOT)}
     procs = []
 
-    def start(*cmd, **kw):
+    def start(*cmd, env=env, **kw):
         kw.setdefault('stdout', subprocess.DEVNULL)
         kw.setdefault('stderr', subprocess.DEVNULL)
         procs.append(subprocess.Popen(cmd, cwd=ROOT, env=env, **kw))
@@ -235,8 +257,9 @@ def test_scheduler_lost_mid_study_then_resume_on_local_cluster(tmp_path):
     try:
         scheduler = start(str(VENV_BIN / 'dask'), 'scheduler', '--host', '127.0.0.1',
                           '--port', str(port), '--no-dashboard')
-        start(str(VENV_BIN / 'dask'), 'worker', address, '--nthreads', '1', '--no-nanny',
-              '--no-dashboard', '--host', '127.0.0.1')
+        gate = tmp_path / 'gate'
+        worker, = _gated_workers(start, address, gate, 1)
+        study_gate.set_limit(gate, 3)                 # 3 runs, then the 4th waits in its task
         _wait_workers(address, 1)
         out = tmp_path / 'out'
         study = start(sys.executable, '-m', 'rfnn_control.tools.cli', 'study', str(spec),
@@ -244,6 +267,7 @@ def test_scheduler_lost_mid_study_then_resume_on_local_cluster(tmp_path):
                       '--no-progress', stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                       text=True)
         journal = out / 'journal.jsonl'
+        _wait_waiting(gate, 3, [worker.pid], study)
         _wait_lines(journal, 3, study)
         scheduler.kill()                          # SIGKILL: no goodbye to the client
         try:
@@ -254,7 +278,7 @@ def test_scheduler_lost_mid_study_then_resume_on_local_cluster(tmp_path):
         assert f'lost the scheduler {address}' in err and '--resume' in err, err
         assert 'Traceback' not in err, err
         before = journal.read_text().splitlines()
-        _consistent(out, 3, 32)
+        _consistent(out, 3, 4)
         assert not json.loads((out / 'study.json').read_text())['complete']
         # resume on a LocalCluster: only the missing runs, equal to the clean study
         assert main(['study', str(spec), '--out', str(out), '--resume', '--workers', '2',
