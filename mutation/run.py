@@ -5,8 +5,10 @@ Every lane (``--jobs``) works in its own copy of the tree under ``--out`` (the c
 never mutated): per module, a baseline run of its tests (they must pass unmutated; the
 per-mutant timeout is a multiple of it), then ``cosmic-ray init``, the operator filter,
 ``cosmic-ray exec``. The report (``--out``/report.md, summary.json) gives the score per
-module and every survivor with its diff, marked equivalent when plan.EQUIVALENT says so.
-Exit 1 if a survivor is not a known equivalent.
+module and every survivor with its diff, marked equivalent when plan.EQUIVALENT says so;
+the end of the output is a per-module summary (score, mutants, killed, equivalents, live
+survivors, mutants not run) and each live survivor. Exit 1 if a survivor is not a known
+equivalent, a module's tests fail unmutated, or mutants were left not run.
 
 Usage: python mutation/run.py [--jobs N] [--only PATH ...] [--out DIR]
 """
@@ -252,23 +254,31 @@ def summarize(module: str, dump: str) -> dict:
     return counts
 
 
+def score_of(r: dict) -> dict:
+    """Return a module's figures: mutants, killed, equivalents, live survivors, pending, score."""
+    if 'error' in r:
+        return {'module': r['module'], 'error': r['error']}
+    eq = sum(s['equivalent'] is not None for s in r['survivors'])
+    live = len(r['survivors']) - eq
+    return {'module': r['module'], 'mutants': r['mutants'], 'killed': r['killed'],
+            'equivalent': eq, 'live': live, 'pending': r.get('pending', 0),
+            'score': (r['killed'] + eq) / r['mutants'] if r['mutants'] else 1.0}
+
+
 def report(results: list, out: Path, wall: float, jobs: int):
-    """Write report.md and summary.json; return the number of non-equivalent survivors."""
-    live = 0
+    """Write report.md and summary.json; return the modules' figures (``score_of``)."""
+    scores = [score_of(r) for r in results]
     md = [f'# Mutation testing ({time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}, '
           f'{jobs} lane(s), {wall:.0f} s wall)', '',
-          '| module | mutants | killed | survived | equivalent | score | wall (s) |',
-          '| --- | ---: | ---: | ---: | ---: | ---: | ---: |']
-    for r in results:
-        if 'error' in r:
-            md.append(f'| {r["module"]} | {r["error"]} | | | | | |')
-            live += 1
+          '| module | mutants | killed | survived | equivalent | not run | score | wall (s) |',
+          '| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |']
+    for r, sc in zip(results, scores):
+        if 'error' in sc:
+            md.append(f'| {r["module"]} | {r["error"]} | | | | | | |')
             continue
-        eq = sum(s['equivalent'] is not None for s in r['survivors'])
-        score = (r['killed'] + eq) / r['mutants'] if r['mutants'] else 1.0
-        live += len(r['survivors']) - eq
         md.append(f'| {r["module"]} | {r["mutants"]} | {r["killed"]} | {len(r["survivors"])} '
-                  f'| {eq} | {100 * score:.1f} % | {r["wall_s"]:.0f} |')
+                  f'| {sc["equivalent"]} | {sc["pending"]} | {100 * sc["score"]:.1f} % '
+                  f'| {r["wall_s"]:.0f} |')
     for r in results:
         for s in r.get('survivors', []):
             verdict = (f'equivalent: {s["equivalent"]}' if s['equivalent'] else
@@ -277,7 +287,43 @@ def report(results: list, out: Path, wall: float, jobs: int):
                    '```diff', s['diff'].strip(), '```']
     (out / 'report.md').write_text('\n'.join(md) + '\n', encoding='utf-8')
     (out / 'summary.json').write_text(json.dumps(results, indent=1), encoding='utf-8')
-    return live
+    return scores
+
+
+def print_summary(results: list, scores: list, out: Path) -> int:
+    """
+    Print the per-module summary and every live survivor; return the exit status.
+
+    Returns
+    -------
+    int
+        1 if a survivor is not a known equivalent, a module's tests failed unmutated, or
+        mutants were left not run (the verdict is then unknown); else 0.
+
+    """
+    if not scores:
+        print(f'no mutation sessions in {out}')
+        return 1
+    width = max(len(sc['module']) for sc in scores)
+    print(f'\n{"module":<{width}}  score    mutants  killed  equiv  live  not run')
+    for sc in scores:
+        if 'error' in sc:
+            print(f'{sc["module"]:<{width}}  ERROR: {sc["error"]}')
+            continue
+        print(f'{sc["module"]:<{width}}  {100 * sc["score"]:5.1f} %  {sc["mutants"]:7d}  '
+              f'{sc["killed"]:6d}  {sc["equivalent"]:5d}  {sc["live"]:4d}  {sc["pending"]:7d}')
+    for r in results:
+        for s in r.get('survivors', []):
+            if s['equivalent'] is None:
+                print(f'  SURVIVED{" (not covered)" if s["uncovered"] else ""} '
+                      f'{r["module"]}:{s["line"]} {s["operator"]}: {s["mutant"]}')
+    live = sum(sc.get('live', 0) for sc in scores)
+    errors = sum('error' in sc for sc in scores)
+    pending = sum(sc.get('pending', 0) for sc in scores)
+    print(f'report: {out / "report.md"}; {live} survivor(s) not known equivalent'
+          + (f', {errors} module(s) with errors' if errors else '')
+          + (f', {pending} mutant(s) not run' if pending else ''))
+    return 1 if live or errors or pending else 0
 
 
 def main(argv=None) -> int:
@@ -332,9 +378,8 @@ def main(argv=None) -> int:
                 dump = subprocess.run([str(BIN / 'cosmic-ray'), 'dump', str(db)],
                                       capture_output=True, text=True, check=True).stdout
                 results.append(dict(summarize(m, dump), wall_s=float('nan')))
-        live = report(results, args.out, float('nan'), args.jobs)
-        print(f'report: {args.out / "report.md"}; {live} survivor(s) not known equivalent')
-        return 1 if live else 0
+        return print_summary(results, report(results, args.out, float('nan'), args.jobs),
+                             args.out)
     t0 = time.monotonic()
     threads = [threading.Thread(target=lane, args=(i,)) for i in range(min(args.jobs,
                                                                            len(modules)))]
@@ -343,9 +388,8 @@ def main(argv=None) -> int:
     for t in threads:
         t.join()
     results.sort(key=lambda r: modules.index(r['module']))
-    live = report(results, args.out, time.monotonic() - t0, args.jobs)
-    print(f'report: {args.out / "report.md"}; {live} survivor(s) not known equivalent')
-    return 1 if live else 0
+    return print_summary(results, report(results, args.out, time.monotonic() - t0, args.jobs),
+                         args.out)
 
 
 if __name__ == '__main__':

@@ -493,7 +493,7 @@ def test_a_paced_republish_resumes_the_clock_from_now(monkeypatch):
 
 
 def test_the_republish_schedule_over_a_long_wait(monkeypatch):
-    """At the join, then every 2 REPUBLISH_AFTER for REPUBLISH_REPEAT × 2 REPUBLISH_AFTER."""
+    """At the join, then every 0.4 s for 2 s, as docs/reliability.md promises."""
     st, port, clock = paced(LockstepStepper, monkeypatch, command_timeout=60.0)
     st.start()
     st.check(clock.t, lambda: (1, 1))
@@ -505,12 +505,11 @@ def test_the_republish_schedule_over_a_long_wait(monkeypatch):
         if st.stats.republished > before:
             times.append(clock.t)
         clock.t += 0.02
-    window = stepping.REPUBLISH_REPEAT * 2 * stepping.REPUBLISH_AFTER
-    assert times[-1] - times[0] < window < times[-1] - times[0] + 2 * stepping.REPUBLISH_AFTER
-    assert len(times) == stepping.REPUBLISH_REPEAT     # checks 20 ms apart: 1 + 4 repeats
+    # docs/reliability.md: "and again every 0.4 s for 2 s while the command is still missing"
+    assert times[-1] - times[0] < 2.0 < times[-1] - times[0] + 0.4
+    assert len(times) == 5                           # checks 20 ms apart: 1 + 4 repeats
     gaps = [b - a for a, b in zip(times, times[1:])]
-    assert all(2 * stepping.REPUBLISH_AFTER < g <= 2 * stepping.REPUBLISH_AFTER + 0.021
-               for g in gaps), gaps
+    assert all(0.4 < g <= 0.4 + 0.021 for g in gaps), gaps
 
 
 def test_free_running_wakes_to_step_only_when_due(monkeypatch):
