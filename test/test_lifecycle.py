@@ -262,12 +262,12 @@ class _SlowManaged(LifecycleNode):
 
 
 @contextlib.contextmanager
-def _served(context, name, ok=True, after=0.0, release=lambda: True):
-    """Run a _SlowManaged node in a thread of its own, created ``after`` s from now."""
+def _served(context, name, ok=True, appear=lambda: True, release=lambda: True):
+    """Run a _SlowManaged node in a thread of its own, created once ``appear()``."""
     made, stop = [], threading.Event()
 
     def serve():
-        time.sleep(after)             # the stimulus: a node that appears late
+        spin_until(None, lambda: appear() or stop.is_set(), 60, f'the cue to create {name}')
         server = _SlowManaged(name, ok, release, context=context)
         ex = SingleThreadedExecutor(context=context)
         ex.add_node(server)
@@ -316,7 +316,10 @@ def test_a_reply_that_does_not_come_is_asked_about_not_waited_for(client_node, o
 def test_a_service_that_appears_late_is_waited_for_the_whole_timeout(client_node):
     """answer_wait bounds the wait for a reply only: a restarted node's services come later."""
     node, _ = client_node
-    with _served(node.context, 'late_managed', after=1.0):
+    asked = []          # the node appears 3 answer_waits after the client began to ask
+    with _served(node.context, 'late_managed',
+                 appear=lambda: asked and time.monotonic() > asked[0] + 0.9):
         client = LifecycleClient(node, answer_wait=0.3)
+        asked.append(time.monotonic())
         assert client.get_state('late_managed', 20) == 'unconfigured'
         assert client.lost_replies == 0
