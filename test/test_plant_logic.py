@@ -2,8 +2,10 @@
 from __future__ import annotations
 
 import dataclasses
+from fractions import Fraction
 import functools
 import math
+import statistics
 import time
 
 from hypothesis import given, settings, strategies as st
@@ -139,6 +141,97 @@ def test_loop_stats_latency_jitter_and_values():
     assert v['period_jitter_p50_us'] == f'{100 + LAT_BIN_US:.0f}'
     assert s.values()['latency_mean_us'] == 'nan'         # the window restarts
     assert math.isnan(hist_percentile([0] * 10, 0.5))
+
+
+def _bin_edge_us(values_us, q):
+    """The upper edge (µs) of the 10 µs bin holding the q-quantile (rank ceil(q n)), or nan."""
+    if not values_us:
+        return math.nan
+    x = sorted(values_us)[math.ceil(Fraction(q) * len(values_us)) - 1]
+    return min(math.floor(x / 10) + 1, 5000) * 10       # 10 µs bins up to 50 ms, last = more
+
+
+@settings(max_examples=60, deadline=None)
+@given(paced=st.booleans(), steps=st.lists(st.tuples(
+    st.integers(-999, 60_000),                          # interval - period, µs (+ 0.5)
+    st.booleans(),                                      # republished once more
+    st.one_of(st.none(), st.integers(-50, 100), st.integers(0, 60_000),
+              st.integers(0, 12_000_000)),              # latency of its answer, µs (+ 0.5)
+    st.booleans(),                                      # an answer to a state not yet out
+    st.booleans()), min_size=1, max_size=40))           # diagnostics after this step
+def test_loop_stats_report_the_latencies_and_jitter_they_were_given(paced, steps):
+    """
+    Latency = answer - latest publication of its state, kept if within [0, 10 s).
+
+    Jitter = |interval between publications - period| (paced, from state 1 on);
+    quantiles are the upper edges of 10 µs bins; the window restarts at each report.
+    """
+    s, period = LoopStats(), (1e-3 if paced else 0.0)
+    t, last_pub = 10**18, None                         # wall ns of the magnitude of time_ns()
+    jitter, run, window, reports = [], [], [], []
+
+    def publish(k):
+        nonlocal last_pub
+        if paced and last_pub is not None and k > 0:
+            jitter.append(abs(t - last_pub - 1_000_000) / 1000)
+        last_pub = t
+        s.published(k, t, period)
+
+    def report():
+        v = s.values()
+        reports.append((v, list(window), list(run), list(jitter)))
+        window.clear()
+
+    for k, (dev_us, again, lat_us, early, diag) in enumerate(steps):
+        t += 1_000_000 + dev_us * 1000 + 500
+        publish(k)
+        if again:
+            t += 300_500
+            publish(k)
+        if early:
+            s.answered(k + 1, t + 1000)                 # state k+1 is not out: no latency
+        if lat_us is not None:
+            s.answered(k, t + lat_us * 1000 + 500)
+            if 0 <= lat_us < 10_000_000:
+                window.append(lat_us + 0.5)
+                run.append(lat_us + 0.5)
+        if diag:
+            report()
+    report()
+    for v, win, lats, jit in reports:
+        for key, q, values in (('latency_run_p50_us', 0.5, lats),
+                               ('latency_run_p99_us', 0.99, lats),
+                               ('period_jitter_p50_us', 0.5, jit),
+                               ('period_jitter_p99_us', 0.99, jit)):
+            assert v[key] == f'{_bin_edge_us(values, q):.0f}', (key, values)
+        for key, fn, values in (('latency_mean_us', statistics.fmean, win),
+                                ('latency_max_us', max, win), ('latency_min_us', min, win),
+                                ('latency_run_mean_us', statistics.fmean, lats)):
+            if values:
+                assert float(v[key]) == pytest.approx(fn(values), abs=0.05 + 1e-6), key
+            else:
+                assert v[key] == 'nan', key
+        assert float(v['latency_run_max_us']) == pytest.approx(max(lats, default=0.0),
+                                                               abs=0.05 + 1e-6)
+    assert s.mean_latency() == pytest.approx(statistics.fmean(run) * 1e-6 if run else 0.0,
+                                             rel=1e-12)
+
+
+def test_loop_stats_report_each_counter_under_its_own_key():
+    fresh = LoopStats().values()
+    counters = {'commands': 'commands', 'bad': 'bad_commands', 'unexpected': 'unexpected_commands',
+                'overruns': 'overruns', 'republished': 'republished_states',
+                'safe_steps': 'safe_command_steps', 'watchdog_steps': 'watchdog_steps',
+                'stale': 'stale_steps', 'watchdog_trips': 'watchdog_trips'}
+    assert {fresh[k] for k in counters.values()} == {'0'} and fresh['last_outage'] == 'none'
+    s = LoopStats()
+    for i, attr in enumerate(counters, 1):
+        setattr(s, attr, i)
+    s.last_outage = '0.5 s from step 7'
+    v = s.values()
+    assert {key: v[key] for key in counters.values()} == {
+        key: str(i) for i, key in enumerate(counters.values(), 1)}
+    assert v['last_outage'] == '0.5 s from step 7'
 
 
 # -- lockstep -------------------------------------------------------------------------------
