@@ -462,3 +462,106 @@ def test_one_at_a_time_varies_each_path_alone_around_the_defaults():
               for r in resolve(spec, DEFAULTS).runs]
     assert points == [(d['Lambda1'], d['Lambda2']), ([300.0, 300.0], d['Lambda2']),
                       (d['Lambda1'], [200.0, 200.0])]
+
+
+def _mc(n=2, **params):
+    return {'monte_carlo': {'n': n, 'parameters': params}}
+
+
+M2_UNIFORM = {'plant_node.m2': {'uniform': [0.0, 1.0], 'add': True}}
+
+
+@pytest.mark.parametrize('edit,words', [
+    (_mc(n=True, **M2_UNIFORM), "'n' = True must be a positive integer"),
+    (_mc(n=2.5, **M2_UNIFORM), "'n' = 2.5 must be a positive integer"),
+    (_mc(n=0, **M2_UNIFORM), "'n' = 0 must be a positive integer"),
+    (_mc(n='3', **M2_UNIFORM), "'n' = '3' must be a positive integer"),
+    (_mc(**{'plant_node.m2': {'uniform': [0.0, 1.0], 'normal': [0.5, 0.1], 'add': True}}),
+     'must name exactly one of'),
+    (_mc(**{'plant_node.m2': {'uniform': [0.0, 1.0], 'ad': True}}), 'must name exactly one of'),
+    (_mc(**{'controller_node.friction_adaptation': {'choice': []}}),
+     'choice needs a non-empty list, got []'),
+    (_mc(**{'controller_node.friction_adaptation': {'choice': 'y2'}}),
+     "choice needs a non-empty list, got 'y2'"),
+    (_mc(**{'plant_node.m2': {'uniform': [0.0, 1.0], 'add': True, 'truncate': [0.0, 0.5]}}),
+     'truncate applies to normal as [low, high]'),
+    ({'seeds': [1, -1]}, 'seeds: -1 is refused'),
+    ({'seeds': [1, 'x']}, "seeds: 'x' is refused"),
+])
+def test_resolve_refuses_bad_draws_and_seeds_naming_them(edit, words):
+    with pytest.raises(SpecError) as err:
+        resolve(_spec(**edit), DEFAULTS)
+    assert words in str(err.value)
+
+
+@pytest.mark.parametrize('pair', [['PD', 'NOPE'], ['PD'], ['PD', 'RFNN', 'PD'], 'PD',
+                                  ['RFNN_WDFO', 'PD']])
+def test_a_report_pair_must_be_two_of_the_specs_controllers(pair):
+    report = [{'kind': 'win_rate', 'metric': 'rms_1', 'pairs': [['PD', 'RFNN'], pair]}]
+    with pytest.raises(SpecError) as err:
+        resolve(_spec(report=report), DEFAULTS)
+    assert f"pairs entry {pair!r} must be two of the spec's controllers ['PD', 'RFNN']" in \
+        str(err.value)
+    ok = resolve(_spec(report=[dict(report[0], pairs=[['PD', 'RFNN'], ['RFNN', 'PD']])]),
+                 DEFAULTS)
+    assert ok.spec['report'][0]['pairs'] == [['PD', 'RFNN'], ['RFNN', 'PD']]
+
+
+def test_a_choice_option_the_schema_refuses_is_refused_whichever_option_is_drawn():
+    """Refused before any run, like an unbounded reach: not only when a draw picks it."""
+    for seed in range(10):      # n = 1: with most seeds the one draw is not the bad option
+        spec = _spec(monte_carlo={'n': 1, 'seed': seed, 'parameters': {
+            'controller_node.friction_adaptation': {'choice': ['y2', 'bogus']}}})
+        with pytest.raises(SpecError, match='monte_carlo controller_node.friction_adaptation'):
+            resolve(spec, DEFAULTS)
+
+
+def test_every_choice_option_is_drawn():
+    options = [[300.0, 300.0], [400.0, 400.0], [500.0, 500.0]]
+    spec = _spec(controllers=['PD'], seeds=[1], grid={}, monte_carlo={'n': 30, 'parameters': {
+        'controller_node.Lambda1': {'choice': options}, **M2_UNIFORM}})
+    drawn = [r['columns']['controller_node.Lambda1'] for r in resolve(spec, DEFAULTS).runs]
+    assert len(drawn) == 30 and {tuple(x) for x in drawn} == {tuple(x) for x in options}
+
+
+@pytest.mark.parametrize('low,high', [(1.3, 1.4), (0.6, 0.7)])
+def test_a_truncation_in_a_tail_of_the_normal_holds_every_draw(low, high):
+    """3 to 4 std from the mean: nearly every first draw is outside, on one side."""
+    spec = _spec(controllers=['PD'], seeds=[1], grid={}, monte_carlo={'n': 20, 'parameters': {
+        'plant_node.sigma0': {'normal': [1.0, 0.1], 'relative': True,
+                              'truncate': [low, high]}}})
+    s0 = DEFAULTS['plant_node']['sigma0']
+    for r in resolve(spec, DEFAULTS).runs:
+        for x, d in zip(r['columns']['plant_node.sigma0'], s0):
+            assert low * d <= x <= high * d, (x, d)
+
+
+def test_the_resolved_ranges_name_each_draws_mode_and_a_zero_std_is_a_point_draw():
+    """study.json's resolved ranges: relative, add or absolute, as the spec wrote it."""
+    plan = resolve(_spec(controllers=['PD'], seeds=[1], grid={}, monte_carlo={
+        'n': 3, 'parameters': {
+            'plant_node.a': {'uniform': [0.5, 1.5], 'relative': True},
+            'plant_node.m2': {'normal': [0.25, 0.0], 'add': True, 'truncate': [0.0, 0.5]},
+            'controller_node.eta': {'loguniform': [0.01, 0.1]}}}), DEFAULTS)
+    mc = plan.ranges['monte_carlo']
+    assert [mc[p]['mode'] for p in ('plant_node.a', 'plant_node.m2', 'controller_node.eta')] \
+        == ['relative', 'add', 'absolute']
+    m2 = DEFAULTS['plant_node']['m2'] + 0.25
+    assert [r['columns']['plant_node.m2'] for r in plan.runs] == [m2] * 3
+
+
+def test_an_integer_parameter_offset_by_integers_stays_an_integer():
+    n = DEFAULTS['plant_node']['substeps']
+    plan = resolve(_spec(controllers=['PD'], seeds=[1], grid={
+        'plant_node.substeps': {'add': [0, 2]}}), DEFAULTS)
+    got = [r['columns']['plant_node.substeps'] for r in plan.runs]
+    assert got == [n, n + 2] and all(type(x) is int for x in got)
+    doubled = resolve(_spec(controllers=['PD'], seeds=[1], grid={
+        'plant_node.substeps': {'relative': [1, 2]}}), DEFAULTS)
+    assert [r['columns']['plant_node.substeps'] for r in doubled.runs] == [n, 2 * n]
+
+
+def test_the_divergence_limit_defaults_to_one_radian():
+    """docs/studies.md: divergence_limit: 1.0  # rad (default 1.0)."""
+    assert resolve(_spec(), DEFAULTS).divergence_limit == 1.0
+    assert resolve(_spec(divergence_limit=0.5), DEFAULTS).divergence_limit == 0.5
