@@ -127,6 +127,28 @@ def test_start_gate_waits_for_spec_command_publisher_match_and_settle():
     assert not gate.passes(10.1) and gate.passes(10.3)
 
 
+def test_an_unmatched_reader_holds_step_0_for_3_s_from_when_the_graph_is_complete():
+    """docs/nodes.md: at most 3 s, then a warning names the topic; times of a real clock."""
+    g, warnings = Graph(), []
+    g.subs['/joint_states'], g.cmd_pubs, g.unmatched_topics = 1, 1, ['/clock']
+    gate = StartGate({'/joint_states': 1}, 0.0, True, g, warnings.append)
+    t0 = 7200.0                                  # monotonic seconds: two hours after boot
+    assert not gate.passes(t0) and not gate.passes(t0 + 2.9) and warnings == []
+    assert gate.passes(t0 + 3.01)                # settle 0: at the first check it is ready
+    assert warnings == ['starting with unmatched subscriptions on /clock after 3 s '
+                        '(incompatible QoS?)']
+
+
+def test_a_lockstep_gate_waits_for_a_command_publisher_and_a_free_running_one_does_not():
+    for lockstep in (True, False):
+        g = Graph()
+        g.subs['/joint_states'] = 1
+        gate = StartGate({'/joint_states': 1}, 0.0, lockstep, g, print)
+        assert gate.passes(100.0) is not lockstep and gate.passes(200.0) is not lockstep
+        g.cmd_pubs = 1
+        assert gate.passes(300.0)
+
+
 # -- statistics ---------------------------------------------------------------------------
 def test_loop_stats_latency_jitter_and_values():
     s = LoopStats()
