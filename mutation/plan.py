@@ -66,6 +66,7 @@ EXCLUDE_OPERATORS = (
 DZ, EST, RF = ('rfnn_control/core/deadzone.py', 'rfnn_control/core/estimators.py',
                'rfnn_control/core/rfnn.py')
 CTRL = 'rfnn_control/core/controllers.py'
+STATS = 'rfnn_control/ros/plant/stats.py'
 IFC, SPEC, STEP = ('rfnn_control/interfaces.py', 'rfnn_control/tools/study/study_spec.py',
                    'rfnn_control/ros/plant/stepping.py')
 EQUIVALENT = (
@@ -199,4 +200,12 @@ EQUIVALENT = (
     (RF, 'core/NumberReplacer',
      'buf[o[8]:o[9]], buf[o[9]:o[ 11]], buf[o[10]:o[11]].reshape(grid),',
      'the o1 view runs longer than n_in: its extra tail is never indexed'),
+    (STATS, 'core/ReplaceBinaryOperator_Mul_Div', 'return LAT_BINS / LAT_BIN_US',
+     'unreachable for q <= 1: the cumulative count reaches the total at the last bin'),
+    (STATS, 'core/ReplaceComparisonOperator_Lt_LtE', 'answered: if k <= j:',
+     'after `if k == j`: <= and < agree'),
+    (STATS, 'core/NumberReplacer', 'self.jitter_hist[_bin(dev_us)] += 2',
+     'every count doubled: the quantiles of a histogram do not change'),
+    (STATS, 'core/NumberReplacer', 'self.latency_hist[_bin(lat * 1e6)] += 2',
+     'every count doubled: the quantiles of a histogram do not change'),
 )

@@ -239,6 +239,29 @@ def test_loop_stats_report_the_latencies_and_jitter_they_were_given(paced, steps
                                              rel=1e-12)
 
 
+def test_loop_stats_time_a_zero_latency_and_not_one_over_10_s():
+    s, t = LoopStats(), 10**18
+    s.published(0, t, 0.0)
+    s.answered(0, t)                                 # in the same nanosecond: latency 0
+    v = s.values()
+    assert (v['latency_mean_us'], v['latency_run_mean_us'], v['latency_run_p50_us']) == \
+        ('0.0', '0.0', '10')
+    s.published(1, t + 10**9, 0.0)
+    s.answered(1, t + 10**9 + 10_500_000_000)        # 10.5 s: a clock jump, not a latency
+    s.published(2, t + 2 * 10**9, 0.0)
+    s.answered(2, t + 2 * 10**9 + 10**10)            # exactly 10 s: not timed either
+    v = s.values()
+    assert v['latency_mean_us'] == 'nan' and v['latency_run_max_us'] == '0.0'
+
+
+def test_loop_stats_bin_a_latency_just_short_of_an_edge_below_it():
+    s, t = LoopStats(), 10**18
+    s.published(0, t, 0.0)
+    s.answered(0, t + 9_999_999)                     # 1 ns short of 10 ms
+    v = s.values()
+    assert (v['latency_max_us'], v['latency_run_p50_us']) == ('10000.0', '10000')
+
+
 def test_loop_stats_report_each_counter_under_its_own_key():
     fresh = LoopStats().values()
     counters = {'commands': 'commands', 'bad': 'bad_commands', 'unexpected': 'unexpected_commands',

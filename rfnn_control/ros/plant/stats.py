@@ -46,9 +46,10 @@ class LoopStats:
     """
     What the plant counts and measures while it runs.
 
-    Latency = arrival of the answer to state k − publication of state k
-    (wall); jitter = |interval between two state publications − period|
-    (paced free-running runs only).
+    Latency = arrival of the answer to state k − its latest publication
+    (wall; an answer before it or 10 s or more after it is not timed);
+    jitter = |interval between two state publications − period| (paced
+    free-running runs only).
 
     """
 
@@ -71,7 +72,7 @@ class LoopStats:
         self.latency_all = [0, 0.0, 0.0]      # count, sum, max
         self._last_pub_ns = None
 
-    def published(self, k: int, now_ns: int, period: float = 0.0):
+    def published(self, k: int, now_ns: int, period: float):
         """
         Record that state k went out at ``now_ns`` (wall ns).
 
