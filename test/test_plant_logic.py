@@ -166,7 +166,7 @@ def test_loop_stats_latency_jitter_and_values():
 
 
 def _bin_edge_us(values_us, q):
-    """The upper edge (µs) of the 10 µs bin holding the q-quantile (rank ceil(q n)), or nan."""
+    """Return the upper edge (µs) of the 10 µs bin of the q-quantile (rank ceil(q n)), or nan."""
     if not values_us:
         return math.nan
     x = sorted(values_us)[math.ceil(Fraction(q) * len(values_us)) - 1]
