@@ -73,6 +73,36 @@ def drift_after(model, seconds=10.0):
     return per_cycle
 
 
+def test_a_block_below_breakaway_moves_as_the_linear_spring_damper_of_presliding():
+    """
+    Elastic regime (|z| <= z_ba: alpha = 0, z = x): I x'' + (s1 + s2) x' + s0 x = T0 + r t.
+
+    simulate_block's RK4 against the closed-form solution from rest, and its T_f against
+    s0 x + (s1 + s2) x'.
+    """
+    f = joint(fr.ELASTO_PLASTIC)
+    k, c, T0, r = f.sigma0, f.sigma1 + f.sigma2, 1.0, 8.0      # I = 1 kg m^2
+    A, B = (T0 - c * r / k) / k, r / k                           # particular: A + B t
+    a, wd = c / 2, math.sqrt(k - c * c / 4)                      # underdamped
+    C1 = -A
+    C2 = (a * C1 - B) / wd
+
+    def exact(t):
+        e, cs, sn = math.exp(-a * t), math.cos(wd * t), math.sin(wd * t)
+        x = A + B * t + e * (C1 * cs + C2 * sn)
+        v = B + e * ((wd * C2 - a * C1) * cs - (wd * C1 + a * C2) * sn)
+        return x, v
+
+    ts, xs, us, fs = fr.simulate_block(f, 1.0, lambda t: T0 + r * t, 0.5)
+    assert max(xs) < f.z_ba                                      # stayed elastic
+    assert len(ts) == 501 and ts[-1] == pytest.approx(0.5)       # every 10 steps of 1e-4 s
+    for t, x, u, tf in zip(ts, xs, us, fs):
+        xe, ve = exact(t)
+        assert u == T0 + r * t
+        assert x == pytest.approx(xe, rel=1e-8, abs=1e-12), t
+        assert tf == pytest.approx(k * xe + c * ve, rel=1e-7, abs=1e-9), t
+
+
 def test_lugre_drifts_under_a_small_oscillating_load_and_elasto_plastic_does_not():
     lugre = drift_after(fr.LUGRE)
     ep = drift_after(fr.ELASTO_PLASTIC)
