@@ -112,6 +112,22 @@ def test_actuator_lag_is_a_first_order_response():
     assert ActuatorLag(0.0).advance((3.0, 4.0), h) == (3.0, 4.0)
 
 
+def test_actuator_lag_returns_the_mean_of_its_response_over_the_held_interval():
+    T, h, t0, cmd = 0.004, 1e-3, (3.0, -1.0), (-5.0, 7.0)
+    lag = ActuatorLag(T, initial=t0)
+    mean = lag.advance(cmd, h)
+    for j in range(2):
+        def torque(s):                    # T t' + t = cmd from t0: the first-order response
+            return cmd[j] + (t0[j] - cmd[j]) * math.exp(-s / T)
+
+        n = 2000                          # Simpson's rule over [0, h]
+        xs = [i * h / n for i in range(n + 1)]
+        simpson = (h / (3 * n)) * sum((1 if i in (0, n) else 4 if i % 2 else 2) * torque(x)
+                                      for i, x in enumerate(xs))
+        assert mean[j] == pytest.approx(simpson / h, rel=1e-12)
+        assert lag.state[j] == pytest.approx(torque(h), rel=1e-12)
+
+
 def test_the_plant_applies_the_lag_before_the_deadzone():
     plant = _plant(actuator_lag_s=0.005, deadzone_plus=[10.0, 0.0], friction_model='none')
     for _ in range(50):
