@@ -6,9 +6,10 @@ never mutated): per module, a baseline run of its tests (they must pass unmutate
 per-mutant timeout is a multiple of it), then ``cosmic-ray init``, the operator filter,
 ``cosmic-ray exec``. The report (``--out``/report.md, summary.json) gives the score per
 module and every survivor with its diff, marked equivalent when plan.EQUIVALENT says so;
-the end of the output is a per-module summary (score, mutants, killed, equivalents, live
-survivors, mutants not run) and each live survivor. Exit 1 if a survivor is not a known
-equivalent, a module's tests fail unmutated, or mutants were left not run.
+the end of the output is a per-module table (killed, survived, equivalent, not run, score =
+killed / (run - equivalent), verdict) and each live survivor. Exit 1 if a module is below
+``TARGET`` (a survivor not a known equivalent), has mutants not run, or its tests fail
+unmutated.
 
 Usage: python mutation/run.py [--jobs N] [--only PATH ...] [--out DIR]
 """
@@ -31,6 +32,7 @@ import plan  # noqa: E402
 
 BIN = Path(sys.executable).parent
 TIMEOUT_FACTOR, TIMEOUT_MIN = 3.0, 30.0
+TARGET = 1.0        # share of the non-equivalent mutants a module's tests must kill (issue 19)
 RESUME = False      # --resume: keep the sessions of unchanged modules, re-test their survivors
 #                     and run what is pending
 
@@ -255,14 +257,20 @@ def summarize(module: str, dump: str) -> dict:
 
 
 def score_of(r: dict) -> dict:
-    """Return a module's figures: mutants, killed, equivalents, live survivors, pending, score."""
+    """
+    Return a module's figures: mutants, killed, survived, equivalents, live, pending, score.
+
+    The score is the share of the non-equivalent mutants run that the tests killed.
+    """
     if 'error' in r:
         return {'module': r['module'], 'error': r['error']}
     eq = sum(s['equivalent'] is not None for s in r['survivors'])
     live = len(r['survivors']) - eq
+    judged = r['mutants'] - eq
     return {'module': r['module'], 'mutants': r['mutants'], 'killed': r['killed'],
-            'equivalent': eq, 'live': live, 'pending': r.get('pending', 0),
-            'score': (r['killed'] + eq) / r['mutants'] if r['mutants'] else 1.0}
+            'survived': len(r['survivors']), 'equivalent': eq, 'live': live,
+            'pending': r.get('pending', 0),
+            'score': r['killed'] / judged if judged else 1.0}
 
 
 def report(results: list, out: Path, wall: float, jobs: int):
@@ -270,6 +278,8 @@ def report(results: list, out: Path, wall: float, jobs: int):
     scores = [score_of(r) for r in results]
     md = [f'# Mutation testing ({time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}, '
           f'{jobs} lane(s), {wall:.0f} s wall)', '',
+          f'Score: killed / (run - equivalent); target {100 * TARGET:.0f} % with nothing '
+          'left not run.', '',
           '| module | mutants | killed | survived | equivalent | not run | score | wall (s) |',
           '| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |']
     for r, sc in zip(results, scores):
@@ -292,38 +302,42 @@ def report(results: list, out: Path, wall: float, jobs: int):
 
 def print_summary(results: list, scores: list, out: Path) -> int:
     """
-    Print the per-module summary and every live survivor; return the exit status.
+    Print the per-module summary table and every live survivor; return the exit status.
 
     Returns
     -------
     int
-        1 if a survivor is not a known equivalent, a module's tests failed unmutated, or
-        mutants were left not run (the verdict is then unknown); else 0.
+        1 if a module is below ``TARGET``, has mutants not run (its score is then
+        unknown) or its tests failed unmutated; else 0.
 
     """
     if not scores:
         print(f'no mutation sessions in {out}')
         return 1
     width = max(len(sc['module']) for sc in scores)
-    print(f'\n{"module":<{width}}  score    mutants  killed  equiv  live  not run')
+    print(f'\n{"module":<{width}}  killed  survived  equivalent  not run    score  verdict')
+    below = 0
     for sc in scores:
         if 'error' in sc:
+            below += 1
             print(f'{sc["module"]:<{width}}  ERROR: {sc["error"]}')
             continue
-        print(f'{sc["module"]:<{width}}  {100 * sc["score"]:5.1f} %  {sc["mutants"]:7d}  '
-              f'{sc["killed"]:6d}  {sc["equivalent"]:5d}  {sc["live"]:4d}  {sc["pending"]:7d}')
+        short = sc['score'] < TARGET or sc['pending']
+        below += bool(short)
+        verdict = ('below target' if sc['score'] < TARGET else
+                   'incomplete' if sc['pending'] else 'ok')
+        print(f'{sc["module"]:<{width}}  {sc["killed"]:6d}  {sc["survived"]:8d}  '
+              f'{sc["equivalent"]:10d}  {sc["pending"]:7d}  {100 * sc["score"]:5.1f} %  {verdict}')
     for r in results:
         for s in r.get('survivors', []):
             if s['equivalent'] is None:
                 print(f'  SURVIVED{" (not covered)" if s["uncovered"] else ""} '
                       f'{r["module"]}:{s["line"]} {s["operator"]}: {s["mutant"]}')
     live = sum(sc.get('live', 0) for sc in scores)
-    errors = sum('error' in sc for sc in scores)
-    pending = sum(sc.get('pending', 0) for sc in scores)
-    print(f'report: {out / "report.md"}; {live} survivor(s) not known equivalent'
-          + (f', {errors} module(s) with errors' if errors else '')
-          + (f', {pending} mutant(s) not run' if pending else ''))
-    return 1 if live or errors or pending else 0
+    print(f'target {100 * TARGET:.0f} % of the non-equivalent mutants killed; {below} of '
+          f'{len(scores)} module(s) short of it; {live} survivor(s) not known equivalent; '
+          f'report: {out / "report.md"}')
+    return 1 if below else 0
 
 
 def main(argv=None) -> int:
