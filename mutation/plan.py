@@ -173,13 +173,6 @@ EQUIVALENT = (
      'with rtf = 0 nothing reads t_start'),
     (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'step: if t.rtf >= 0:',
      'the deadline branch: with rtf = 0 both give now (due(k + 1) = t_start <= now, period 0)'),
-    (CTRL, 'core/ReplaceComparisonOperator_Lt_LtE', 'update: if not (-L <',
-     'a state or reference of exactly the absurdity limit 1e4 (no behaviour is defined '
-     'there)'),
-    (CTRL, 'core/ReplaceComparisonOperator_Lt_LtE', 'update: and -L < rq',
-     'a reference of exactly the absurdity limit 1e4'),
-    (CTRL, 'core/NumberReplacer', 'STATE_LIMIT = 10001.0',
-     'the absurdity limit of a state: 1e4 and 1e4 + 1 rad are both absurd'),
     (SPEC, 'core/ReplaceAndWithOr', '_number: return f if isinstance(f, int) or not',
      'a float or bool factor kept as it is gives the same product as its float'),
     (CTRL, 'core/NumberReplacer', '__init__: self._signals = ( 1.0,)',

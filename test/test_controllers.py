@@ -142,9 +142,9 @@ def test_the_deadzone_widths_learn_by_46_from_the_previous_commands_sign(control
 
 @pytest.mark.parametrize('where', ['q0', 'q1', 'qd0', 'qd1', 'rq0', 'rq1', 'rqd0', 'rqd1',
                                    'rqdd0', 'rqdd1'])
-@pytest.mark.parametrize('bad', [float('nan'), 2e4, -2e4])
+@pytest.mark.parametrize('bad', [float('nan'), 2e4, -2e4, 1e4, -1e4])
 def test_a_bad_state_or_reference_value_is_refused_before_anything_learns(where, bad):
-    """Any one of the ten inputs non-finite or beyond ±1e4: ValueError, estimates untouched."""
+    """Any one of the ten inputs non-finite or not below 1e4 in size: ValueError, no learning."""
     from rfnn_control.core.controllers import BacksteppingController
     from rfnn_control.core.trajectories import ReferenceSample
     ctrl = BacksteppingController(dict(P, controller='RFNN_WDFO'))
