@@ -203,3 +203,19 @@ def test_learn_false_freezes_the_network_and_the_widths_but_not_the_observer():
     assert [(d.d_plus_hat, d.d_minus_hat) for d in ctrl.deadzones] == frozen[1]
     assert not np.array_equal(ctrl.observer.state, observer)
     assert any(w != (0.0, 0.0) for w in frozen[1])       # they had moved while learning
+
+
+@pytest.mark.parametrize('mode', ['fixed', 'identified'])
+def test_the_predictor_forgets_the_commands_in_flight_once_at_a_gaps_first_state(mode,
+                                                                                  monkeypatch):
+    """learn=False after learning (a transport gap): one reset; learning states: none."""
+    from rfnn_control.core.controllers import BacksteppingController
+    from rfnn_control.core.trajectories import ReferenceSample
+    ctrl = BacksteppingController(dict(P, controller='RFNN', delay_compensation=mode,
+                                       command_age=2e-3))
+    resets = []
+    monkeypatch.setattr(type(ctrl.predictor), 'reset', lambda self: resets.append(k))
+    ref = ReferenceSample((0.5, 0.5), (0.1, -0.1), (0.0, 0.0), (0.0, 0.0))
+    for k, learn in enumerate([True, True, True, False, False, True, True, False, True]):
+        ctrl.update((0.49, 0.52), (0.12, -0.12), ref, learn=learn)
+    assert resets == [3, 7]
