@@ -219,3 +219,15 @@ def test_the_predictor_forgets_the_commands_in_flight_once_at_a_gaps_first_state
     for k, learn in enumerate([True, True, True, False, False, True, True, False, True]):
         ctrl.update((0.49, 0.52), (0.12, -0.12), ref, learn=learn)
     assert resets == [3, 7]
+
+
+@pytest.mark.parametrize('controller', list(VARIANTS))
+def test_only_the_oracle_friction_laws_need_the_plants_true_friction(controller):
+    """A controller node refuses what needs T_f (the oracle laws with an observer), no other."""
+    from rfnn_control.core.controllers import BacksteppingController
+    from rfnn_control.ros.controller_node import refusal
+    for adaptation, observer in (('y2', False), ('oracle', VARIANTS[controller][1])):
+        cfg = dict(P, controller=controller, friction_adaptation=adaptation)
+        ctrl = BacksteppingController(cfg)
+        assert ctrl.needs_true_friction is observer
+        assert (refusal(cfg, ctrl) is not None) is observer
