@@ -231,3 +231,23 @@ def test_only_the_oracle_friction_laws_need_the_plants_true_friction(controller)
         ctrl = BacksteppingController(cfg)
         assert ctrl.needs_true_friction is observer
         assert (refusal(cfg, ctrl) is not None) is observer
+
+
+def test_the_network_learns_from_y2_over_its_scale_per_joint(monkeypatch):
+    """The RFNN's error signal is y2_i / y2_scale_i (each joint its own scale)."""
+    from rfnn_control.core import rfnn as rfnn_module
+    seen = []
+    real = rfnn_module.RFNN.learn
+
+    def spy(self, e, dt):
+        seen.append((tuple(e), dt))
+        return real(self, e, dt)
+    monkeypatch.setattr(rfnn_module.RFNN, 'learn', spy)
+    scale = (1e-3, 4e-3)
+    r = simulate('I', 'RFNN', duration=0.05,
+                 overrides={'controller_node': dict(GAINS, y2_scale=list(scale))})
+    assert len(seen) == len(r['y2_1'])
+    for k in (1, 10, 49):
+        want = (r['y2_1'][k] / scale[0], r['y2_2'][k] / scale[1])
+        assert seen[k] == (pytest.approx(want, rel=1e-12, abs=1e-15), DT)
+    assert max(abs(v) for (e, _) in seen for v in e) > 0.1
