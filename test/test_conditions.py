@@ -54,15 +54,16 @@ def test_differenced_velocity_is_the_backward_difference_of_the_measured_positio
 
 
 def test_filtered_velocity_is_the_first_order_low_pass_of_the_difference():
-    f = 50.0
-    s = JointSensor(0, 'filtered', f, 0.0, 1, DT, (0.0, 0.0))
-    s.measure(0.0, 0.0, 0.0, 0.0)
-    # a ramp of slope 1 rad/s: the difference is 1 from the first step, the filter
-    # approaches it as 1 − (1 − α)^k, α = 1 − exp(−2π f dt)
+    f, v0, slope = 50.0, (0.3, -0.7), (1.0, -2.0)
+    s = JointSensor(0, 'filtered', f, 0.0, 1, DT, v0)
+    assert s.measure(0.0, 0.0, 5.0, 5.0)[2:] == v0          # step 0: the known initial speed
+    # ramps of slope 1 and -2 rad/s: the difference is the slope from the first step, the
+    # filter approaches it from v0 as slope + (v0 - slope) (1 − α)^k, α = 1 − exp(−2π f dt)
     a = lowpass_gain(f, DT)
     for k in range(1, 60):
-        v = s.measure(k * DT, 0.0, 0.0, 0.0)[2]
-        assert v == pytest.approx(1.0 - (1.0 - a) ** k, rel=1e-9)
+        v = s.measure(k * DT * slope[0], k * DT * slope[1], 5.0, 5.0)[2:]
+        assert v == pytest.approx([m + (v0[j] - m) * (1.0 - a) ** k
+                                   for j, m in enumerate(slope)], rel=1e-9)
     assert a == pytest.approx(1.0 - math.exp(-2 * math.pi * f * DT))
 
 
@@ -74,8 +75,11 @@ def test_noise_is_seeded_same_seed_same_run_other_seed_other_run():
                                                             'noise_seed': 4}})
     assert np.array_equal(a['q_1'], b['q_1']) and np.array_equal(a['tau_d_1'], b['tau_d_1'])
     assert not np.array_equal(a['q_1'], c['q_1'])
-    noise = a['q_1'] - a['q_true_1']
-    assert 0.5e-6 < np.std(noise) < 2e-6      # the configured 1e-6 rad
+    for j in (1, 2):                          # white, zero-mean, the configured 1e-6 rad
+        noise = a[f'q_{j}'] - a[f'q_true_{j}']
+        assert 0.5e-6 < np.std(noise) < 2e-6
+        assert abs(np.mean(noise)) < 5 * 1e-6 / math.sqrt(len(noise))
+    assert not np.array_equal(a['q_1'] - a['q_true_1'], a['q_2'] - a['q_true_2'])
 
 
 def test_command_delay_fifo_gives_out_what_went_in_d_steps_before():
