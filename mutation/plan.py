@@ -67,6 +67,7 @@ DZ, EST, RF = ('rfnn_control/core/deadzone.py', 'rfnn_control/core/estimators.py
                'rfnn_control/core/rfnn.py')
 CTRL = 'rfnn_control/core/controllers.py'
 STATS = 'rfnn_control/ros/plant/stats.py'
+FRIC = 'rfnn_control/core/friction.py'
 IFC, SPEC, STEP = ('rfnn_control/interfaces.py', 'rfnn_control/tools/study/study_spec.py',
                    'rfnn_control/ros/plant/stepping.py')
 EQUIVALENT = (
@@ -201,4 +202,9 @@ EQUIVALENT = (
      'every count doubled: the quantiles of a histogram do not change'),
     (STATS, 'core/NumberReplacer', 'self.latency_hist[_bin(lat * 1e6)] += 2',
      'every count doubled: the quantiles of a histogram do not change'),
+    (FRIC, 'core/ReplaceComparisonOperator_Gt_GtE', '(z > 0.0) != (v >= 0.0):',
+     'after `v == 0.0` returned: v >= 0 and v > 0 agree'),
+    (FRIC, 'core/NumberReplacer', 'z_ba_ratio: float = 1.5',
+     'a field default no caller uses: plant.py, paper_figures.py and the tests pass '
+     'z_ba_ratio (the value lives in config/paper.yaml)'),
 )

@@ -81,7 +81,9 @@ def test_a_block_below_breakaway_moves_as_the_linear_spring_damper_of_presliding
     s0 x + (s1 + s2) x'.
     """
     f = joint(fr.ELASTO_PLASTIC)
-    k, c, T0, r = f.sigma0, f.sigma1 + f.sigma2, 1.0, 8.0      # I = 1 kg m^2
+    inertia = 2.0                                                # kg m^2
+    k, c = f.sigma0 / inertia, (f.sigma1 + f.sigma2) / inertia   # per unit inertia
+    T0, r = 1.0 / inertia, 8.0 / inertia                         # torque / I: 1 Nm + 8 Nm/s
     A, B = (T0 - c * r / k) / k, r / k                           # particular: A + B t
     a, wd = c / 2, math.sqrt(k - c * c / 4)                      # underdamped
     C1 = -A
@@ -93,14 +95,20 @@ def test_a_block_below_breakaway_moves_as_the_linear_spring_damper_of_presliding
         v = B + e * ((wd * C2 - a * C1) * cs - (wd * C1 + a * C2) * sn)
         return x, v
 
-    ts, xs, us, fs = fr.simulate_block(f, 1.0, lambda t: T0 + r * t, 0.5)
+    ts, xs, us, fs = fr.simulate_block(f, inertia, lambda t: 1.0 + 8.0 * t, 0.5)
     assert max(xs) < f.z_ba                                      # stayed elastic
     assert len(ts) == 501 and ts[-1] == pytest.approx(0.5)       # every 10 steps of 1e-4 s
     for t, x, u, tf in zip(ts, xs, us, fs):
         xe, ve = exact(t)
-        assert u == T0 + r * t
+        assert u == 1.0 + 8.0 * t
         assert x == pytest.approx(xe, rel=1e-8, abs=1e-12), t
-        assert tf == pytest.approx(k * xe + c * ve, rel=1e-7, abs=1e-9), t
+        assert tf == pytest.approx(inertia * (k * xe + c * ve), rel=1e-7, abs=1e-9), t
+
+
+@pytest.mark.parametrize('z, v', [(0.0, 0.2), (0.01, 0.5), (-0.02, -3.0), (0.005, -1.0)])
+def test_a_frictionless_joint_has_neither_bristle_motion_nor_torque(z, v):
+    assert fr.zdot_and_torque(joint(fr.NONE), z, v) == (0.0, 0.0)
+    assert fr.zdot_and_torque(joint(fr.LUGRE), z, v) != (0.0, 0.0)
 
 
 def test_lugre_drifts_under_a_small_oscillating_load_and_elasto_plastic_does_not():
