@@ -61,6 +61,22 @@ def test_adhesion_map_is_continuous_and_piecewise():
     assert fr.adhesion_map(-0.02, -1.0, zss, zba) == pytest.approx(0.5)
 
 
+@pytest.mark.parametrize('zss, zba', [(0.03, 0.005), (0.02, 0.0125), (1.0, 0.1)])
+def test_adhesion_map_rises_from_0_to_1_as_a_half_sine_between_breakaway_and_steady(zss, zba):
+    """(7): alpha = 1/2 [1 + sin(pi (|z| - mid) / (z_ss - z_ba))]: increasing, odd about mid."""
+    mid, w = (zss + zba) / 2, zss - zba
+    xs = [zba + w * i / 64 for i in range(65)]
+    al = [fr.adhesion_map(x, 2.0, zss, zba) for x in xs]
+    assert al[0] == 0.0 and al[-1] == 1.0
+    assert all(b > a for a, b in zip(al, al[1:]))
+    for d in (0.1 * w, 0.25 * w, 0.4 * w):
+        assert (fr.adhesion_map(mid + d, 2.0, zss, zba) + fr.adhesion_map(mid - d, 2.0, zss, zba)
+                == pytest.approx(1.0, abs=1e-12))
+    assert fr.adhesion_map(zba + w / 4, 2.0, zss, zba) == pytest.approx(
+        0.5 * (1 - math.sqrt(0.5)), abs=1e-12)
+    assert fr.adhesion_map(-mid, -2.0, zss, zba) == pytest.approx(0.5, abs=1e-12)
+
+
 def drift_after(model, seconds=10.0):
     """Fig. 1: a small bias plus oscillation, below breakaway; net displacement."""
     f = joint(model)
