@@ -205,6 +205,6 @@ EQUIVALENT = (
     (FRIC, 'core/ReplaceComparisonOperator_Gt_GtE', '(z > 0.0) != (v >= 0.0):',
      'after `v == 0.0` returned: v >= 0 and v > 0 agree'),
     (FRIC, 'core/NumberReplacer', 'z_ba_ratio: float = 1.5',
-     'a field default no caller uses: plant.py, paper_figures.py and the tests pass '
-     'z_ba_ratio (the value lives in config/paper.yaml)'),
+     'a field default only constant-alpha callers leave (test_estimators), and that model '
+     'never reads z_ba; every adhesion-map caller passes z_ba_ratio (config/paper.yaml)'),
 )
