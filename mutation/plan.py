@@ -207,4 +207,8 @@ EQUIVALENT = (
     (FRIC, 'core/NumberReplacer', 'z_ba_ratio: float = 1.5',
      'a field default only constant-alpha callers leave (test_estimators), and that model '
      'never reads z_ba; every adhesion-map caller passes z_ba_ratio (config/paper.yaml)'),
+    (FRIC, 'core/ReplaceComparisonOperator_LtE_Lt', 'adhesion_map: if x < z_ba:',
+     'at |z| = z_ba the half sine of (7) is 0 too'),
+    (FRIC, 'core/ReplaceComparisonOperator_GtE_Gt', 'adhesion_map: if x > z_ss_abs:',
+     'at |z| = |z_ss| the half sine of (7) is 1 too'),
 )
