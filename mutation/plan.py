@@ -211,4 +211,7 @@ EQUIVALENT = (
      'at |z| = z_ba the half sine of (7) is 0 too'),
     (FRIC, 'core/ReplaceComparisonOperator_GtE_Gt', 'adhesion_map: if x > z_ss_abs:',
      'at |z| = |z_ss| the half sine of (7) is 1 too'),
+    (FRIC, 'core/NumberReplacer', 'CONSTANT_ALPHA: 2, ELASTO_PLASTIC: 4}',
+     'the adhesion map is the last branch of zdot_torque_packed: any code but 0, 1, 2 '
+     'selects it'),
 )
