@@ -214,7 +214,7 @@ EQUIVALENT = (
     (FRIC, 'core/NumberReplacer', 'CONSTANT_ALPHA: 2, ELASTO_PLASTIC: 4}',
      'the adhesion map is the last branch of zdot_torque_packed: any code but 0, 1, 2 '
      'selects it'),
-    (FRIC, 'core/NumberReplacer', '    a: float = 2.0',
+    (FRIC, 'core/NumberReplacer', ': a: float = 2.0',
      'a field default no caller uses: plant.py, constrained.py, paper_figures.py and the '
      "tests pass a (config/paper.yaml's value)"),
     (FRIC, 'core/NumberReplacer', 'N_PARAMS = 10',
