@@ -219,4 +219,6 @@ EQUIVALENT = (
      "tests pass a (config/paper.yaml's value)"),
     (FRIC, 'core/NumberReplacer', 'N_PARAMS = 10',
      'never read anywhere (a dead constant; packed() fixes the layout)'),
+    (FRIC, 'core/ReplaceComparisonOperator_Gt_GtE', '(z >= 0.0) != (v > 0.0):',
+     'at z = 0 the elastic branch that follows gives 0 too'),
 )
