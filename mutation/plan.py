@@ -221,4 +221,6 @@ EQUIVALENT = (
      'never read anywhere (a dead constant; packed() fixes the layout)'),
     (FRIC, 'core/ReplaceComparisonOperator_Gt_GtE', '(z >= 0.0) != (v > 0.0):',
      'at z = 0 the elastic branch that follows gives 0 too'),
+    (FRIC, 'core/NumberReplacer', 'for k in range(int(round(duration / dt)) + 2):',
+     'one step after the last sample, which is never recorded (samples every 10 steps)'),
 )
