@@ -68,6 +68,7 @@ DZ, EST, RF = ('rfnn_control/core/deadzone.py', 'rfnn_control/core/estimators.py
 CTRL = 'rfnn_control/core/controllers.py'
 STATS = 'rfnn_control/ros/plant/stats.py'
 FRIC = 'rfnn_control/core/friction.py'
+COND = 'rfnn_control/core/conditions.py'
 IFC, SPEC, STEP = ('rfnn_control/interfaces.py', 'rfnn_control/tools/study/study_spec.py',
                    'rfnn_control/ros/plant/stepping.py')
 EQUIVALENT = (
@@ -223,4 +224,6 @@ EQUIVALENT = (
      'at z = 0 the elastic branch that follows gives 0 too'),
     (FRIC, 'core/NumberReplacer', 'for k in range(int(round(duration / dt)) + 2):',
      'one step after the last sample, which is never recorded (samples every 10 steps)'),
+    (COND, 'core/NumberReplacer', "if velocity_estimate == 'filtered' else 2.0",
+     'the gain is read only by the filtered estimate'),
 )

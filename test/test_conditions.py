@@ -89,6 +89,12 @@ def test_command_delay_fifo_gives_out_what_went_in_d_steps_before():
     assert CommandDelay(0, None).step(7) == 7
 
 
+@pytest.mark.parametrize('steps', [-1, -3, 1.5, True, '2'])
+def test_command_delay_refuses_what_is_not_an_integer_of_at_least_zero(steps):
+    with pytest.raises(ValueError, match=f'command_delay_steps {steps!r} is not an integer'):
+        CommandDelay(steps, None)
+
+
 def test_a_delayed_command_acts_from_step_k_plus_d():
     """A torque pulse commanded at step 5 moves a delayed plant exactly d steps later."""
     for d in (0, 1, 3):
