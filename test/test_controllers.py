@@ -206,8 +206,7 @@ def test_learn_false_freezes_the_network_and_the_widths_but_not_the_observer():
 
 
 @pytest.mark.parametrize('mode', ['fixed', 'identified'])
-def test_the_predictor_forgets_the_commands_in_flight_once_at_a_gaps_first_state(mode,
-                                                                                  monkeypatch):
+def test_the_predictor_forgets_the_commands_in_flight_once_at_a_gap(mode, monkeypatch):
     """learn=False after learning (a transport gap): one reset; learning states: none."""
     from rfnn_control.core.controllers import BacksteppingController
     from rfnn_control.core.trajectories import ReferenceSample
