@@ -66,6 +66,9 @@ EXCLUDE_OPERATORS = (
 DZ, EST, RF = ('rfnn_control/core/deadzone.py', 'rfnn_control/core/estimators.py',
                'rfnn_control/core/rfnn.py')
 CTRL = 'rfnn_control/core/control/backstepping.py'
+STATS = 'rfnn_control/ros/plant/stats.py'
+FRIC = 'rfnn_control/core/friction.py'
+COND = 'rfnn_control/core/conditions.py'
 IFC, SPEC, STEP = ('rfnn_control/interfaces.py', 'rfnn_control/tools/study/study_spec.py',
                    'rfnn_control/ros/plant/stepping.py')
 EQUIVALENT = (
@@ -95,9 +98,9 @@ EQUIVALENT = (
      'they agree to 1e-12 relative'),
     (EST, 'core/ReplaceComparisonOperator_Gt_GtE', 'xi = applied >= 0.0',
      'inside `applied != 0.0`: >= 0 and > 0 agree'),
-    (EST, 'core/ReplaceBinaryOperator_BitOr_BitAnd',
-     'def update(self, u: float, y2: float, dt: float, applied: float & None = None):',
-     'an annotation, never evaluated (from __future__ import annotations)'),
+    ('*', 'core/ReplaceBinaryOperator_BitOr_BitAnd', ' & None',
+     'an annotation, never evaluated (from __future__ import annotations); `X & None` '
+     'evaluated would raise TypeError, so only an annotation survives it'),
     (EST, 'core/NumberReplacer', '1.0, 0.0] for i in range(n)])',
      'the h(qdot) column: estimate() writes it before anything reads it'),
     (EST, 'core/NumberReplacer', '-1.0, 0.0] for i in range(n)])',
@@ -172,24 +175,17 @@ EQUIVALENT = (
      'with rtf = 0 nothing reads t_start'),
     (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'step: if t.rtf >= 0:',
      'the deadline branch: with rtf = 0 both give now (due(k + 1) = t_start <= now, period 0)'),
-    (CTRL, 'core/ReplaceComparisonOperator_Lt_LtE', 'update: if not (-L <',
-     'a state or reference of exactly the absurdity limit 1e4 (no behaviour is defined '
-     'there)'),
-    (CTRL, 'core/ReplaceComparisonOperator_Lt_LtE', 'update: and -L < rq',
-     'a reference of exactly the absurdity limit 1e4'),
-    (CTRL, 'core/NumberReplacer', 'STATE_LIMIT = 10001.0',
-     'the absurdity limit of a state: 1e4 and 1e4 + 1 rad are both absurd'),
     (SPEC, 'core/ReplaceAndWithOr', '_number: return f if isinstance(f, int) or not',
      'a float or bool factor kept as it is gives the same product as its float'),
     (CTRL, 'core/NumberReplacer', '__init__: self._signals = ( 1.0,)',
      'the signals are read only after an update(), which overwrites them all'),
-    (SPEC, 'core/ReplaceBinaryOperator_BitOr_BitAnd', 'cases: dict & None = None) -> str:',
-     'an annotation, never evaluated (from __future__ import annotations)'),
     (SPEC, 'core/ReplaceUnaryOperator_Delete_USub', "opts.get('truncate', (math.inf, math.inf))",
      'an untruncated normal is refused as unbounded by either end'),
-    (SPEC, 'core/ReplaceComparisonOperator_Gt_LtE', '_sample: out = (x < a) | (x <= b)',
-     'the first pass also redraws inside values; the loop keeps inside values only: the '
-     'same law'),
+    (SPEC, 'core/ReplaceUnaryOperator_USub_Not',
+     "opts.get('truncate', (not math.inf, math.inf))",
+     'an untruncated normal is refused as unbounded by either end (the high end is inf)'),
+    (SPEC, 'core/ReplaceFalseWithTrue', 'has_variants: bool = True',
+     "a field default never used: resolve(), the one maker of a Plan, passes has_variants"),
     (SPEC, 'core/ReplaceTrueWithFalse', '_points: tag = json.dumps(point, sort_keys=False)',
      'a point is always built in the same key order (grid, then one-at-a-time paths)'),
     (SPEC, 'core/NumberReplacer', 'else max(shape, 2))',
@@ -199,4 +195,35 @@ EQUIVALENT = (
     (RF, 'core/NumberReplacer',
      'buf[o[8]:o[9]], buf[o[9]:o[ 11]], buf[o[10]:o[11]].reshape(grid),',
      'the o1 view runs longer than n_in: its extra tail is never indexed'),
+    (STATS, 'core/ReplaceBinaryOperator_Mul_Div', 'return LAT_BINS / LAT_BIN_US',
+     'unreachable for q <= 1: the cumulative count reaches the total at the last bin'),
+    (STATS, 'core/ReplaceComparisonOperator_Lt_LtE', 'answered: if k <= j:',
+     'after `if k == j`: <= and < agree'),
+    (STATS, 'core/NumberReplacer', 'self.jitter_hist[_bin(dev_us)] += 2',
+     'every count doubled: the quantiles of a histogram do not change'),
+    (STATS, 'core/NumberReplacer', 'self.latency_hist[_bin(lat * 1e6)] += 2',
+     'every count doubled: the quantiles of a histogram do not change'),
+    (FRIC, 'core/ReplaceComparisonOperator_Gt_GtE', '(z > 0.0) != (v >= 0.0):',
+     'after `v == 0.0` returned: v >= 0 and v > 0 agree'),
+    (FRIC, 'core/NumberReplacer', 'z_ba_ratio: float = 1.5',
+     'a field default only constant-alpha callers leave (test_estimators), and that model '
+     'never reads z_ba; every adhesion-map caller passes z_ba_ratio (config/paper.yaml)'),
+    (FRIC, 'core/ReplaceComparisonOperator_LtE_Lt', 'adhesion_map: if x < z_ba:',
+     'at |z| = z_ba the half sine of (7) is 0 too'),
+    (FRIC, 'core/ReplaceComparisonOperator_GtE_Gt', 'adhesion_map: if x > z_ss_abs:',
+     'at |z| = |z_ss| the half sine of (7) is 1 too'),
+    (FRIC, 'core/NumberReplacer', 'CONSTANT_ALPHA: 2, ELASTO_PLASTIC: 4}',
+     'the adhesion map is the last branch of zdot_torque_packed: any code but 0, 1, 2 '
+     'selects it'),
+    (FRIC, 'core/NumberReplacer', ': a: float = 2.0',
+     'a field default no caller uses: plant.py, constrained.py, paper_figures.py and the '
+     "tests pass a (config/paper.yaml's value)"),
+    (FRIC, 'core/NumberReplacer', 'N_PARAMS = 10',
+     'never read anywhere (a dead constant; packed() fixes the layout)'),
+    (FRIC, 'core/ReplaceComparisonOperator_Gt_GtE', '(z >= 0.0) != (v > 0.0):',
+     'at z = 0 the elastic branch that follows gives 0 too'),
+    (FRIC, 'core/NumberReplacer', 'for k in range(int(round(duration / dt)) + 2):',
+     'one step after the last sample, which is never recorded (samples every 10 steps)'),
+    (COND, 'core/NumberReplacer', "if velocity_estimate == 'filtered' else 2.0",
+     'the gain is read only by the filtered estimate'),
 )

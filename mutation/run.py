@@ -5,8 +5,11 @@ Every lane (``--jobs``) works in its own copy of the tree under ``--out`` (the c
 never mutated): per module, a baseline run of its tests (they must pass unmutated; the
 per-mutant timeout is a multiple of it), then ``cosmic-ray init``, the operator filter,
 ``cosmic-ray exec``. The report (``--out``/report.md, summary.json) gives the score per
-module and every survivor with its diff, marked equivalent when plan.EQUIVALENT says so.
-Exit 1 if a survivor is not a known equivalent.
+module and every survivor with its diff, marked equivalent when plan.EQUIVALENT says so;
+the end of the output is a per-module table (killed, survived, equivalent, not run, score =
+killed / (run - equivalent), verdict) and each live survivor. Exit 1 if a module is below
+``TARGET`` (a survivor not a known equivalent), has mutants not run, or its tests fail
+unmutated.
 
 Usage: python mutation/run.py [--jobs N] [--only PATH ...] [--out DIR]
 """
@@ -29,6 +32,7 @@ import plan  # noqa: E402
 
 BIN = Path(sys.executable).parent
 TIMEOUT_FACTOR, TIMEOUT_MIN = 3.0, 30.0
+TARGET = 1.0        # share of the non-equivalent mutants a module's tests must kill (issue 19)
 RESUME = False      # --resume: keep the sessions of unchanged modules, re-test their survivors
 #                     and run what is pending
 
@@ -252,23 +256,39 @@ def summarize(module: str, dump: str) -> dict:
     return counts
 
 
+def score_of(r: dict) -> dict:
+    """
+    Return a module's figures: mutants, killed, survived, equivalents, live, pending, score.
+
+    The score is the share of the non-equivalent mutants run that the tests killed.
+    """
+    if 'error' in r:
+        return {'module': r['module'], 'error': r['error']}
+    eq = sum(s['equivalent'] is not None for s in r['survivors'])
+    live = len(r['survivors']) - eq
+    judged = r['mutants'] - eq
+    return {'module': r['module'], 'mutants': r['mutants'], 'killed': r['killed'],
+            'survived': len(r['survivors']), 'equivalent': eq, 'live': live,
+            'pending': r.get('pending', 0),
+            'score': r['killed'] / judged if judged else 1.0}
+
+
 def report(results: list, out: Path, wall: float, jobs: int):
-    """Write report.md and summary.json; return the number of non-equivalent survivors."""
-    live = 0
+    """Write report.md and summary.json; return the modules' figures (``score_of``)."""
+    scores = [score_of(r) for r in results]
     md = [f'# Mutation testing ({time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}, '
           f'{jobs} lane(s), {wall:.0f} s wall)', '',
-          '| module | mutants | killed | survived | equivalent | score | wall (s) |',
-          '| --- | ---: | ---: | ---: | ---: | ---: | ---: |']
-    for r in results:
-        if 'error' in r:
-            md.append(f'| {r["module"]} | {r["error"]} | | | | | |')
-            live += 1
+          f'Score: killed / (run - equivalent); target {100 * TARGET:.0f} % with nothing '
+          'left not run.', '',
+          '| module | mutants | killed | survived | equivalent | not run | score | wall (s) |',
+          '| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |']
+    for r, sc in zip(results, scores):
+        if 'error' in sc:
+            md.append(f'| {r["module"]} | {r["error"]} | | | | | | |')
             continue
-        eq = sum(s['equivalent'] is not None for s in r['survivors'])
-        score = (r['killed'] + eq) / r['mutants'] if r['mutants'] else 1.0
-        live += len(r['survivors']) - eq
         md.append(f'| {r["module"]} | {r["mutants"]} | {r["killed"]} | {len(r["survivors"])} '
-                  f'| {eq} | {100 * score:.1f} % | {r["wall_s"]:.0f} |')
+                  f'| {sc["equivalent"]} | {sc["pending"]} | {100 * sc["score"]:.1f} % '
+                  f'| {r["wall_s"]:.0f} |')
     for r in results:
         for s in r.get('survivors', []):
             verdict = (f'equivalent: {s["equivalent"]}' if s['equivalent'] else
@@ -277,7 +297,47 @@ def report(results: list, out: Path, wall: float, jobs: int):
                    '```diff', s['diff'].strip(), '```']
     (out / 'report.md').write_text('\n'.join(md) + '\n', encoding='utf-8')
     (out / 'summary.json').write_text(json.dumps(results, indent=1), encoding='utf-8')
-    return live
+    return scores
+
+
+def print_summary(results: list, scores: list, out: Path) -> int:
+    """
+    Print the per-module summary table and every live survivor; return the exit status.
+
+    Returns
+    -------
+    int
+        1 if a module is below ``TARGET``, has mutants not run (its score is then
+        unknown) or its tests failed unmutated; else 0.
+
+    """
+    if not scores:
+        print(f'no mutation sessions in {out}')
+        return 1
+    width = max(len(sc['module']) for sc in scores)
+    print(f'\n{"module":<{width}}  killed  survived  equivalent  not run    score  verdict')
+    below = 0
+    for sc in scores:
+        if 'error' in sc:
+            below += 1
+            print(f'{sc["module"]:<{width}}  ERROR: {sc["error"]}')
+            continue
+        short = sc['score'] < TARGET or sc['pending']
+        below += bool(short)
+        verdict = ('below target' if sc['score'] < TARGET else
+                   'incomplete' if sc['pending'] else 'ok')
+        print(f'{sc["module"]:<{width}}  {sc["killed"]:6d}  {sc["survived"]:8d}  '
+              f'{sc["equivalent"]:10d}  {sc["pending"]:7d}  {100 * sc["score"]:5.1f} %  {verdict}')
+    for r in results:
+        for s in r.get('survivors', []):
+            if s['equivalent'] is None:
+                print(f'  SURVIVED{" (not covered)" if s["uncovered"] else ""} '
+                      f'{r["module"]}:{s["line"]} {s["operator"]}: {s["mutant"]}')
+    live = sum(sc.get('live', 0) for sc in scores)
+    print(f'target {100 * TARGET:.0f} % of the non-equivalent mutants killed; {below} of '
+          f'{len(scores)} module(s) short of it; {live} survivor(s) not known equivalent; '
+          f'report: {out / "report.md"}')
+    return 1 if below else 0
 
 
 def main(argv=None) -> int:
@@ -332,9 +392,8 @@ def main(argv=None) -> int:
                 dump = subprocess.run([str(BIN / 'cosmic-ray'), 'dump', str(db)],
                                       capture_output=True, text=True, check=True).stdout
                 results.append(dict(summarize(m, dump), wall_s=float('nan')))
-        live = report(results, args.out, float('nan'), args.jobs)
-        print(f'report: {args.out / "report.md"}; {live} survivor(s) not known equivalent')
-        return 1 if live else 0
+        return print_summary(results, report(results, args.out, float('nan'), args.jobs),
+                             args.out)
     t0 = time.monotonic()
     threads = [threading.Thread(target=lane, args=(i,)) for i in range(min(args.jobs,
                                                                            len(modules)))]
@@ -343,9 +402,8 @@ def main(argv=None) -> int:
     for t in threads:
         t.join()
     results.sort(key=lambda r: modules.index(r['module']))
-    live = report(results, args.out, time.monotonic() - t0, args.jobs)
-    print(f'report: {args.out / "report.md"}; {live} survivor(s) not known equivalent')
-    return 1 if live else 0
+    return print_summary(results, report(results, args.out, time.monotonic() - t0, args.jobs),
+                         args.out)
 
 
 if __name__ == '__main__':

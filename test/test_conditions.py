@@ -55,15 +55,16 @@ def test_differenced_velocity_is_the_backward_difference_of_the_measured_positio
 
 
 def test_filtered_velocity_is_the_first_order_low_pass_of_the_difference():
-    f = 50.0
-    s = JointSensor(0, 'filtered', f, 0.0, 1, DT, (0.0, 0.0))
-    s.measure(0.0, 0.0, 0.0, 0.0)
-    # a ramp of slope 1 rad/s: the difference is 1 from the first step, the filter
-    # approaches it as 1 − (1 − α)^k, α = 1 − exp(−2π f dt)
+    f, v0, slope = 50.0, (0.3, -0.7), (1.0, -2.0)
+    s = JointSensor(0, 'filtered', f, 0.0, 1, DT, v0)
+    assert s.measure(0.0, 0.0, 5.0, 5.0)[2:] == v0          # step 0: the known initial speed
+    # ramps of slope 1 and -2 rad/s: the difference is the slope from the first step, the
+    # filter approaches it from v0 as slope + (v0 - slope) (1 − α)^k, α = 1 − exp(−2π f dt)
     a = lowpass_gain(f, DT)
     for k in range(1, 60):
-        v = s.measure(k * DT, 0.0, 0.0, 0.0)[2]
-        assert v == pytest.approx(1.0 - (1.0 - a) ** k, rel=1e-9)
+        v = s.measure(k * DT * slope[0], k * DT * slope[1], 5.0, 5.0)[2:]
+        assert v == pytest.approx([m + (v0[j] - m) * (1.0 - a) ** k
+                                   for j, m in enumerate(slope)], rel=1e-9)
     assert a == pytest.approx(1.0 - math.exp(-2 * math.pi * f * DT))
 
 
@@ -75,8 +76,11 @@ def test_noise_is_seeded_same_seed_same_run_other_seed_other_run():
                                                             'noise_seed': 4}})
     assert np.array_equal(a['q_1'], b['q_1']) and np.array_equal(a['tau_d_1'], b['tau_d_1'])
     assert not np.array_equal(a['q_1'], c['q_1'])
-    noise = a['q_1'] - a['q_true_1']
-    assert 0.5e-6 < np.std(noise) < 2e-6      # the configured 1e-6 rad
+    for j in (1, 2):                          # white, zero-mean, the configured 1e-6 rad
+        noise = a[f'q_{j}'] - a[f'q_true_{j}']
+        assert 0.5e-6 < np.std(noise) < 2e-6
+        assert abs(np.mean(noise)) < 5 * 1e-6 / math.sqrt(len(noise))
+    assert not np.array_equal(a['q_1'] - a['q_true_1'], a['q_2'] - a['q_true_2'])
 
 
 def test_command_delay_fifo_gives_out_what_went_in_d_steps_before():
@@ -84,6 +88,12 @@ def test_command_delay_fifo_gives_out_what_went_in_d_steps_before():
     out = [d.step(k) for k in range(8)]
     assert out == ['fill'] * 3 + [0, 1, 2, 3, 4]
     assert CommandDelay(0, None).step(7) == 7
+
+
+@pytest.mark.parametrize('steps', [-1, -3, 1.5, True, '2'])
+def test_command_delay_refuses_what_is_not_an_integer_of_at_least_zero(steps):
+    with pytest.raises(ValueError, match=f'command_delay_steps {steps!r} is not an integer'):
+        CommandDelay(steps, None)
 
 
 def test_a_delayed_command_acts_from_step_k_plus_d():
@@ -111,6 +121,22 @@ def test_actuator_lag_is_a_first_order_response():
     lo, hi = 1.0 - math.exp(-k * h / T), 1.0 - math.exp(-(k + 1) * h / T)
     assert lo < means[k][0] < hi
     assert ActuatorLag(0.0).advance((3.0, 4.0), h) == (3.0, 4.0)
+
+
+def test_actuator_lag_returns_the_mean_of_its_response_over_the_held_interval():
+    T, h, t0, cmd = 0.004, 1e-3, (3.0, -1.0), (-5.0, 7.0)
+    lag = ActuatorLag(T, initial=t0)
+    mean = lag.advance(cmd, h)
+    for j in range(2):
+        def torque(s):                    # T t' + t = cmd from t0: the first-order response
+            return cmd[j] + (t0[j] - cmd[j]) * math.exp(-s / T)
+
+        n = 2000                          # Simpson's rule over [0, h]
+        xs = [i * h / n for i in range(n + 1)]
+        simpson = (h / (3 * n)) * sum((1 if i in (0, n) else 4 if i % 2 else 2) * torque(x)
+                                      for i, x in enumerate(xs))
+        assert mean[j] == pytest.approx(simpson / h, rel=1e-12)
+        assert lag.state[j] == pytest.approx(torque(h), rel=1e-12)
 
 
 def test_the_plant_applies_the_lag_before_the_deadzone():

@@ -142,9 +142,9 @@ def test_the_deadzone_widths_learn_by_46_from_the_previous_commands_sign(control
 
 @pytest.mark.parametrize('where', ['q0', 'q1', 'qd0', 'qd1', 'rq0', 'rq1', 'rqd0', 'rqd1',
                                    'rqdd0', 'rqdd1'])
-@pytest.mark.parametrize('bad', [float('nan'), 2e4, -2e4])
+@pytest.mark.parametrize('bad', [float('nan'), 2e4, -2e4, 1e4, -1e4])
 def test_a_bad_state_or_reference_value_is_refused_before_anything_learns(where, bad):
-    """Any one of the ten inputs non-finite or beyond ±1e4: ValueError, estimates untouched."""
+    """Any one of the ten inputs non-finite or not below 1e4 in size: ValueError, no learning."""
     from rfnn_control.core.control.backstepping import BacksteppingController
     from rfnn_control.core.trajectories import ReferenceSample
     ctrl = BacksteppingController(dict(P, controller='RFNN_WDFO'))
@@ -203,3 +203,51 @@ def test_learn_false_freezes_the_network_and_the_widths_but_not_the_observer():
     assert [(d.d_plus_hat, d.d_minus_hat) for d in ctrl.deadzones] == frozen[1]
     assert not np.array_equal(ctrl.observer.state, observer)
     assert any(w != (0.0, 0.0) for w in frozen[1])       # they had moved while learning
+
+
+@pytest.mark.parametrize('mode', ['fixed', 'identified'])
+def test_the_predictor_forgets_the_commands_in_flight_once_at_a_gap(mode, monkeypatch):
+    """learn=False after learning (a transport gap): one reset; learning states: none."""
+    from rfnn_control.core.control.backstepping import BacksteppingController
+    from rfnn_control.core.trajectories import ReferenceSample
+    ctrl = BacksteppingController(dict(P, controller='RFNN', delay_compensation=mode,
+                                       command_age=2e-3))
+    resets = []
+    monkeypatch.setattr(type(ctrl.predictor), 'reset', lambda self: resets.append(k))
+    ref = ReferenceSample((0.5, 0.5), (0.1, -0.1), (0.0, 0.0), (0.0, 0.0))
+    for k, learn in enumerate([True, True, True, False, False, True, True, False, True]):
+        ctrl.update((0.49, 0.52), (0.12, -0.12), ref, learn=learn)
+    assert resets == [3, 7]
+
+
+@pytest.mark.parametrize('controller', list(VARIANTS))
+def test_only_the_oracle_friction_laws_need_the_plants_true_friction(controller):
+    """A controller node refuses what needs T_f (the oracle laws with an observer), no other."""
+    from rfnn_control.core.control.backstepping import BacksteppingController
+    from rfnn_control.core.control.base import TRUE_FRICTION
+    from rfnn_control.ros.controller_node import refusal
+    for adaptation, observer in (('y2', False), ('oracle', VARIANTS[controller][1])):
+        cfg = dict(P, controller=controller, friction_adaptation=adaptation)
+        ctrl = BacksteppingController(cfg)
+        assert (TRUE_FRICTION in ctrl.needs) is observer
+        assert (refusal(cfg, ctrl) is not None) is observer
+
+
+def test_the_network_learns_from_y2_over_its_scale_per_joint(monkeypatch):
+    """The RFNN's error signal is y2_i / y2_scale_i (each joint its own scale)."""
+    from rfnn_control.core import rfnn as rfnn_module
+    seen = []
+    real = rfnn_module.RFNN.learn
+
+    def spy(self, e, dt):
+        seen.append((tuple(e), dt))
+        return real(self, e, dt)
+    monkeypatch.setattr(rfnn_module.RFNN, 'learn', spy)
+    scale = (1e-3, 4e-3)
+    r = simulate('I', 'RFNN', duration=0.05,
+                 overrides={'controller_node': dict(GAINS, y2_scale=list(scale))})
+    assert len(seen) == len(r['y2_1'])
+    for k in (1, 10, 49):
+        want = (r['y2_1'][k] / scale[0], r['y2_2'][k] / scale[1])
+        assert seen[k] == (pytest.approx(want, rel=1e-12, abs=1e-15), DT)
+    assert max(abs(v) for (e, _) in seen for v in e) > 0.1

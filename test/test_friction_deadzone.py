@@ -61,6 +61,22 @@ def test_adhesion_map_is_continuous_and_piecewise():
     assert fr.adhesion_map(-0.02, -1.0, zss, zba) == pytest.approx(0.5)
 
 
+@pytest.mark.parametrize('zss, zba', [(0.03, 0.005), (0.02, 0.0125), (1.0, 0.1)])
+def test_adhesion_map_rises_from_0_to_1_as_a_half_sine_between_breakaway_and_steady(zss, zba):
+    """(7): alpha = 1/2 [1 + sin(pi (|z| - mid) / (z_ss - z_ba))]: increasing, odd about mid."""
+    mid, w = (zss + zba) / 2, zss - zba
+    xs = [zba + w * i / 64 for i in range(65)]
+    al = [fr.adhesion_map(x, 2.0, zss, zba) for x in xs]
+    assert al[0] == 0.0 and al[-1] == 1.0
+    assert all(b > a for a, b in zip(al, al[1:]))
+    for d in (0.1 * w, 0.25 * w, 0.4 * w):
+        assert (fr.adhesion_map(mid + d, 2.0, zss, zba) + fr.adhesion_map(mid - d, 2.0, zss, zba)
+                == pytest.approx(1.0, abs=1e-12))
+    assert fr.adhesion_map(zba + w / 4, 2.0, zss, zba) == pytest.approx(
+        0.5 * (1 - math.sqrt(0.5)), abs=1e-12)
+    assert fr.adhesion_map(-mid, -2.0, zss, zba) == pytest.approx(0.5, abs=1e-12)
+
+
 def drift_after(model, seconds=10.0):
     """Fig. 1: a small bias plus oscillation, below breakaway; net displacement."""
     f = joint(model)
@@ -71,6 +87,44 @@ def drift_after(model, seconds=10.0):
     ts, xs, _, _ = fr.simulate_block(f, 1.0, torque, seconds)
     per_cycle = [xs[i] for i, t in enumerate(ts) if abs(t - round(t)) < 1e-9]
     return per_cycle
+
+
+def test_a_block_below_breakaway_moves_as_the_linear_spring_damper_of_presliding():
+    """
+    Elastic regime (|z| <= z_ba: alpha = 0, z = x): I x'' + (s1 + s2) x' + s0 x = T0 + r t.
+
+    simulate_block's RK4 against the closed-form solution from rest, and its T_f against
+    s0 x + (s1 + s2) x'.
+    """
+    f = joint(fr.ELASTO_PLASTIC)
+    inertia = 2.0                                                # kg m^2
+    k, c = f.sigma0 / inertia, (f.sigma1 + f.sigma2) / inertia   # per unit inertia
+    T0, r = 1.0 / inertia, 8.0 / inertia                         # torque / I: 1 Nm + 8 Nm/s
+    A, B = (T0 - c * r / k) / k, r / k                           # particular: A + B t
+    a, wd = c / 2, math.sqrt(k - c * c / 4)                      # underdamped
+    C1 = -A
+    C2 = (a * C1 - B) / wd
+
+    def exact(t):
+        e, cs, sn = math.exp(-a * t), math.cos(wd * t), math.sin(wd * t)
+        x = A + B * t + e * (C1 * cs + C2 * sn)
+        v = B + e * ((wd * C2 - a * C1) * cs - (wd * C1 + a * C2) * sn)
+        return x, v
+
+    ts, xs, us, fs = fr.simulate_block(f, inertia, lambda t: 1.0 + 8.0 * t, 0.5)
+    assert max(xs) < f.z_ba                                      # stayed elastic
+    assert len(ts) == 501 and ts[-1] == pytest.approx(0.5)       # every 10 steps of 1e-4 s
+    for t, x, u, tf in zip(ts, xs, us, fs):
+        xe, ve = exact(t)
+        assert u == 1.0 + 8.0 * t
+        assert x == pytest.approx(xe, rel=1e-8, abs=1e-12), t
+        assert tf == pytest.approx(inertia * (k * xe + c * ve), rel=1e-7, abs=1e-9), t
+
+
+@pytest.mark.parametrize('z, v', [(0.0, 0.2), (0.01, 0.5), (-0.02, -3.0), (0.005, -1.0)])
+def test_a_frictionless_joint_has_neither_bristle_motion_nor_torque(z, v):
+    assert fr.zdot_and_torque(joint(fr.NONE), z, v) == (0.0, 0.0)
+    assert fr.zdot_and_torque(joint(fr.LUGRE), z, v) != (0.0, 0.0)
 
 
 def test_lugre_drifts_under_a_small_oscillating_load_and_elasto_plastic_does_not():

@@ -2,8 +2,10 @@
 from __future__ import annotations
 
 import dataclasses
+from fractions import Fraction
 import functools
 import math
+import statistics
 import time
 
 from hypothesis import given, settings, strategies as st
@@ -125,6 +127,28 @@ def test_start_gate_waits_for_spec_command_publisher_match_and_settle():
     assert not gate.passes(10.1) and gate.passes(10.3)
 
 
+def test_an_unmatched_reader_holds_step_0_for_3_s_from_when_the_graph_is_complete():
+    """docs/nodes.md: at most 3 s, then a warning names the topic; times of a real clock."""
+    g, warnings = Graph(), []
+    g.subs['/joint_states'], g.cmd_pubs, g.unmatched_topics = 1, 1, ['/clock']
+    gate = StartGate({'/joint_states': 1}, 0.0, True, g, warnings.append)
+    t0 = 7200.0                                  # monotonic seconds: two hours after boot
+    assert not gate.passes(t0) and not gate.passes(t0 + 2.9) and warnings == []
+    assert gate.passes(t0 + 3.01)                # settle 0: at the first check it is ready
+    assert warnings == ['starting with unmatched subscriptions on /clock after 3 s '
+                        '(incompatible QoS?)']
+
+
+def test_a_lockstep_gate_waits_for_a_command_publisher_and_a_free_running_one_does_not():
+    for lockstep in (True, False):
+        g = Graph()
+        g.subs['/joint_states'] = 1
+        gate = StartGate({'/joint_states': 1}, 0.0, lockstep, g, print)
+        assert gate.passes(100.0) is not lockstep and gate.passes(200.0) is not lockstep
+        g.cmd_pubs = 1
+        assert gate.passes(300.0)
+
+
 # -- statistics ---------------------------------------------------------------------------
 def test_loop_stats_latency_jitter_and_values():
     s = LoopStats()
@@ -139,6 +163,120 @@ def test_loop_stats_latency_jitter_and_values():
     assert v['period_jitter_p50_us'] == f'{100 + LAT_BIN_US:.0f}'
     assert s.values()['latency_mean_us'] == 'nan'         # the window restarts
     assert math.isnan(hist_percentile([0] * 10, 0.5))
+
+
+def _bin_edge_us(values_us, q):
+    """Return the upper edge (µs) of the 10 µs bin of the q-quantile (rank ceil(q n)), or nan."""
+    if not values_us:
+        return math.nan
+    x = sorted(values_us)[math.ceil(Fraction(q) * len(values_us)) - 1]
+    return min(math.floor(x / 10) + 1, 5000) * 10       # 10 µs bins up to 50 ms, last = more
+
+
+@settings(max_examples=60, deadline=None)
+@given(paced=st.booleans(), steps=st.lists(st.tuples(
+    st.integers(-999, 60_000),                          # interval - period, µs (+ 0.5)
+    st.booleans(),                                      # republished once more
+    st.one_of(st.none(), st.integers(-50, 100), st.integers(0, 60_000),
+              st.integers(0, 12_000_000)),              # latency of its answer, µs (+ 0.5)
+    st.booleans(),                                      # an answer to a state not yet out
+    st.booleans()), min_size=1, max_size=40))           # diagnostics after this step
+def test_loop_stats_report_the_latencies_and_jitter_they_were_given(paced, steps):
+    """
+    Latency = answer - latest publication of its state, kept if within [0, 10 s).
+
+    Jitter = |interval between publications - period| (paced, from state 1 on);
+    quantiles are the upper edges of 10 µs bins; the window restarts at each report.
+    """
+    s, period = LoopStats(), (1e-3 if paced else 0.0)
+    t, last_pub = 10**18, None                         # wall ns of the magnitude of time_ns()
+    jitter, run, window, reports = [], [], [], []
+
+    def publish(k):
+        nonlocal last_pub
+        if paced and last_pub is not None and k > 0:
+            jitter.append(abs(t - last_pub - 1_000_000) / 1000)
+        last_pub = t
+        s.published(k, t, period)
+
+    def report():
+        v = s.values()
+        reports.append((v, list(window), list(run), list(jitter)))
+        window.clear()
+
+    for k, (dev_us, again, lat_us, early, diag) in enumerate(steps):
+        t += 1_000_000 + dev_us * 1000 + 500
+        publish(k)
+        if again:
+            t += 300_500
+            publish(k)
+        if early:
+            s.answered(k + 1, t + 1000)                 # state k+1 is not out: no latency
+        if lat_us is not None:
+            s.answered(k, t + lat_us * 1000 + 500)
+            if 0 <= lat_us < 10_000_000:
+                window.append(lat_us + 0.5)
+                run.append(lat_us + 0.5)
+        if diag:
+            report()
+    report()
+    for v, win, lats, jit in reports:
+        for key, q, values in (('latency_run_p50_us', 0.5, lats),
+                               ('latency_run_p99_us', 0.99, lats),
+                               ('period_jitter_p50_us', 0.5, jit),
+                               ('period_jitter_p99_us', 0.99, jit)):
+            assert v[key] == f'{_bin_edge_us(values, q):.0f}', (key, values)
+        for key, fn, values in (('latency_mean_us', statistics.fmean, win),
+                                ('latency_max_us', max, win), ('latency_min_us', min, win),
+                                ('latency_run_mean_us', statistics.fmean, lats)):
+            if values:
+                assert float(v[key]) == pytest.approx(fn(values), abs=0.05 + 1e-6), key
+            else:
+                assert v[key] == 'nan', key
+        assert float(v['latency_run_max_us']) == pytest.approx(max(lats, default=0.0),
+                                                               abs=0.05 + 1e-6)
+    assert s.mean_latency() == pytest.approx(statistics.fmean(run) * 1e-6 if run else 0.0,
+                                             rel=1e-12)
+
+
+def test_loop_stats_time_a_zero_latency_and_not_one_over_10_s():
+    s, t = LoopStats(), 10**18
+    s.published(0, t, 0.0)
+    s.answered(0, t)                                 # in the same nanosecond: latency 0
+    v = s.values()
+    assert (v['latency_mean_us'], v['latency_run_mean_us'], v['latency_run_p50_us']) == \
+        ('0.0', '0.0', '10')
+    s.published(1, t + 10**9, 0.0)
+    s.answered(1, t + 10**9 + 10_500_000_000)        # 10.5 s: a clock jump, not a latency
+    s.published(2, t + 2 * 10**9, 0.0)
+    s.answered(2, t + 2 * 10**9 + 10**10)            # exactly 10 s: not timed either
+    v = s.values()
+    assert v['latency_mean_us'] == 'nan' and v['latency_run_max_us'] == '0.0'
+
+
+def test_loop_stats_bin_a_latency_just_short_of_an_edge_below_it():
+    s, t = LoopStats(), 10**18
+    s.published(0, t, 0.0)
+    s.answered(0, t + 9_999_999)                     # 1 ns short of 10 ms
+    v = s.values()
+    assert (v['latency_max_us'], v['latency_run_p50_us']) == ('10000.0', '10000')
+
+
+def test_loop_stats_report_each_counter_under_its_own_key():
+    fresh = LoopStats().values()
+    counters = {'commands': 'commands', 'bad': 'bad_commands', 'unexpected': 'unexpected_commands',
+                'overruns': 'overruns', 'republished': 'republished_states',
+                'safe_steps': 'safe_command_steps', 'watchdog_steps': 'watchdog_steps',
+                'stale': 'stale_steps', 'watchdog_trips': 'watchdog_trips'}
+    assert {fresh[k] for k in counters.values()} == {'0'} and fresh['last_outage'] == 'none'
+    s = LoopStats()
+    for i, attr in enumerate(counters, 1):
+        setattr(s, attr, i)
+    s.last_outage = '0.5 s from step 7'
+    v = s.values()
+    assert {key: v[key] for key in counters.values()} == {
+        key: str(i) for i, key in enumerate(counters.values(), 1)}
+    assert v['last_outage'] == '0.5 s from step 7'
 
 
 # -- lockstep -------------------------------------------------------------------------------
@@ -493,7 +631,7 @@ def test_a_paced_republish_resumes_the_clock_from_now(monkeypatch):
 
 
 def test_the_republish_schedule_over_a_long_wait(monkeypatch):
-    """At the join, then every 2 REPUBLISH_AFTER for REPUBLISH_REPEAT × 2 REPUBLISH_AFTER."""
+    """At the join, then every 0.4 s for 2 s, as docs/reliability.md promises."""
     st, port, clock = paced(LockstepStepper, monkeypatch, command_timeout=60.0)
     st.start()
     st.check(clock.t, lambda: (1, 1))
@@ -505,12 +643,11 @@ def test_the_republish_schedule_over_a_long_wait(monkeypatch):
         if st.stats.republished > before:
             times.append(clock.t)
         clock.t += 0.02
-    window = stepping.REPUBLISH_REPEAT * 2 * stepping.REPUBLISH_AFTER
-    assert times[-1] - times[0] < window < times[-1] - times[0] + 2 * stepping.REPUBLISH_AFTER
-    assert len(times) == stepping.REPUBLISH_REPEAT     # checks 20 ms apart: 1 + 4 repeats
+    # docs/reliability.md: "and again every 0.4 s for 2 s while the command is still missing"
+    assert times[-1] - times[0] < 2.0 < times[-1] - times[0] + 0.4
+    assert len(times) == 5                           # checks 20 ms apart: 1 + 4 repeats
     gaps = [b - a for a, b in zip(times, times[1:])]
-    assert all(2 * stepping.REPUBLISH_AFTER < g <= 2 * stepping.REPUBLISH_AFTER + 0.021
-               for g in gaps), gaps
+    assert all(0.4 < g <= 0.4 + 0.021 for g in gaps), gaps
 
 
 def test_free_running_wakes_to_step_only_when_due(monkeypatch):

@@ -93,7 +93,7 @@ class BacksteppingController:
         Raises
         ------
         ValueError
-            If the state or reference is non-finite or beyond ``STATE_LIMIT``.
+            If the state or reference is non-finite or not below ``STATE_LIMIT`` in size.
 
         """
         L1, L2, Mb = self.Lambda1, self.Lambda2, self.M_bar
