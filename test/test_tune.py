@@ -12,6 +12,7 @@ run run twice, and the same trials as the uninterrupted tune. Bad specs are
 refused before any run, naming the spec path.
 """
 import json
+import math
 import os
 from pathlib import Path
 import signal
@@ -302,3 +303,13 @@ def test_the_built_in_fair_comparison_resolves():
     from rfnn_control.core.control.registry import NAMES
     assert plan.controllers == list(NAMES)
     assert plan.conditions['realistic']['plant_node.command_delay_steps'] == 1
+
+
+def test_a_chattering_run_pays_the_penalty_and_a_diverged_one_the_fixed_value():
+    from rfnn_control.tools.tune.tuner import run_value
+    objective = {'metric': ['rms_1', 'rms_2'], 'chatter_penalty': 10.0, 'diverged_value': 1e6}
+    smooth = {'status': 'ok', 'rms_1': 1e-4, 'rms_2': 2e-4, 'chatter': False}
+    assert run_value(smooth, objective) == math.fsum([1e-4, 2e-4])
+    assert run_value(dict(smooth, chatter=True), objective) == 10.0 * math.fsum([1e-4, 2e-4])
+    assert run_value(dict(smooth, status='diverged'), objective) == 1e6
+    assert run_value(dict(smooth, rms_1=float('nan')), objective) == 1e6

@@ -248,8 +248,7 @@ def write_report(plan, out: Path, rows: list, held: dict | None, best: dict) -> 
         f"{plan.seed}. Objective (minimized): {agg} over a trial's {plan.runs_per_trial} "
         f"training runs of {' + '.join(o['metric'])}; a diverged run counts "
         f"{o['diverged_value']:g}; chatter penalty ×{o['chatter_penalty']:g} "
-        + ('(applied to rows whose `chatter` is true).' if 'chatter' in engine.METRICS else
-           '(no effect yet: the study rows have no `chatter` column).')
+        + '(applied to rows whose `chatter` is true; the rule: docs/analysis.md "Chatter").'
         + f" Training: extra delay steps {plan.train.get('extra_delay_steps', [0])}, seeds "
         f"{plan.train['seeds']}; held out: seeds {plan.heldout['seeds']}, draws of seed "
         f"{plan.heldout['monte_carlo'].get('seed', 0)} (disjoint from training: checked).")

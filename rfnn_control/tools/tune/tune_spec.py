@@ -183,9 +183,6 @@ def resolve_tune(spec: dict, trials: int | None = None) -> TunePlan:
                 p = trial_plan(plan, cond, ctrl, _ends(plan.space[ctrl], end))
             plan.runs_per_trial = len(p.runs)
         heldout_plan(plan, {(cond, c): {} for c in plan.controllers})
-    if objective['chatter_penalty'] != 1.0 and CHATTER not in METRICS:
-        plan.notes.append(f"objective.chatter_penalty {objective['chatter_penalty']:g} has no "
-                          f"effect yet: the study rows have no '{CHATTER}' column")
     plan.fingerprint = _fingerprint(plan)
     return plan
 
