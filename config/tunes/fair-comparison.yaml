@@ -19,7 +19,9 @@ tune:
   parallel: 2
   conditions:
     paper: {}
-    realistic: {params_files: [realistic.yaml]}
+    # the deadzone estimator's selector is a structural choice, not a gain: under one step of
+    # delay the 'command' selector reads the wrong command (docs/model.md, realistic sensing)
+    realistic: {params_files: [realistic.yaml], set: {controller_node.deadzone_selector: effort}}
   objective:
     metric: [rms_1, rms_2]
     aggregate: worst
