@@ -1,8 +1,8 @@
 # Beyond the paper: the conditions of a real arm, loaded on top of config/paper.yaml
 # (rfnn sim --params-file / rfnn reproduce's beyond-the-paper table; docs/model.md).
 # The controllers keep the paper's gains: at Lambda = 500 one step of command delay
-# is beyond their stability margin (MODEL.md 4); config/realistic_retuned.yaml
-# lowers them.
+# is beyond their stability margin (MODEL.md 4); config/tuned/realistic/<controller>.yaml
+# (rfnn tune fair-comparison) holds each controller's own gains for these conditions.
 plant_node:
   ros__parameters:
     encoder_counts_per_rev: 1048576   # 2^20 counts: 6.0e-6 rad resolution

@@ -107,16 +107,24 @@ def test_mechanical_work_is_the_torque_times_the_angle_it_moved():
     assert m['energy_mech'] == pytest.approx(10.0 * 0.1 - 5.0 * 0.2 + 0.0)
 
 
-# the RFNN settings realistic_retuned.yaml shipped before issue 21 (the paper's)
+# the RFNN settings the realistic preset shipped before issue 21 (the paper's)
 PAPER_RFNN = {'y2_scale': [1e-3, 1e-3], 'eta': 0.5, 'deadzone_selector': 'command',
               'J_deadzone': 1e5}
-REALISTIC = [default_config_dir() / f for f in ('paper.yaml', 'realistic.yaml',
-                                                'realistic_retuned.yaml')]
+# the settings for realistic sensing (docs/model.md) on the lowered gains of that preset
+SENSING = {'Lambda1': [250.0, 250.0], 'Lambda2': [250.0, 250.0], 'pid_omega': [150.0, 150.0],
+           'y2_scale': [1e-2, 1e-2], 'eta': 0.01, 'deadzone_selector': 'effort',
+           'J_deadzone': 100.0}
+FILES = [default_config_dir() / f for f in ('paper.yaml', 'realistic.yaml')]
+
+
+def realistic(controller, **ctrl):
+    """Return config/realistic.yaml's configuration with SENSING, then ``ctrl``."""
+    return load_config(FILES, overrides={'controller_node': {
+        **SENSING, 'controller': controller, **ctrl}})
 
 
 def _row(controller, **ctrl):
-    ov = {'controller_node': {'controller': controller, **ctrl}}
-    return run_metrics(load_config(REALISTIC, overrides=ov), 2.0)
+    return run_metrics(realistic(controller, **ctrl), 2.0)
 
 
 def test_the_limit_cycling_rfnn_preset_chatters_and_ct_lugre_does_not():
@@ -130,23 +138,20 @@ def test_the_realistic_rfnn_settings_neither_chatter_nor_pump_the_widths():
     for name in ('RFNN', 'RFNN_WDFO'):
         row = _row(name)
         assert not row['chatter'] and row['saturated_fraction'] == 0.0, (name, row)
-    r = simulate('I', 'RFNN_WDFO', 1.0, config=load_config(
-        REALISTIC, overrides={'controller_node': {'controller': 'RFNN_WDFO'}}))
+    r = simulate('I', 'RFNN_WDFO', 1.0, config=realistic('RFNN_WDFO'))
     d_max = r.settings['config']['controller_node']['d_max']
     for j in (1, 2):
         for side in ('plus', 'minus'):
             assert np.max(r[f'd_{side}_hat_{j}']) < 0.5 * d_max[j - 1]
     # the paper's gain pumps joint 2's widths (true width 0) to the bound
-    p = simulate('I', 'RFNN_WDFO', 0.3, config=load_config(
-        REALISTIC, overrides={'controller_node': {'controller': 'RFNN_WDFO', **PAPER_RFNN}}))
+    p = simulate('I', 'RFNN_WDFO', 0.3, config=realistic('RFNN_WDFO', **PAPER_RFNN))
     assert np.max(p['d_plus_hat_2']) == d_max[1]
 
 
 def test_estimates_pumped_to_their_bound_are_marked_and_followed_ones_are_not():
     from rfnn_control.analysis.metrics import compute_metrics, estimate_bounds, sim_data
     for ctrl, pumped in (({**PAPER_RFNN}, True), ({}, False)):
-        config = load_config(REALISTIC, overrides={'controller_node': {
-            'controller': 'RFNN_WDO', **ctrl}})
+        config = realistic('RFNN_WDO', **ctrl)
         r = simulate('I', 'RFNN_WDO', 0.3, config=config)
         est = compute_metrics(sim_data(r), controller='RFNN_WDO',
                               bounds=estimate_bounds(config))['estimates']

@@ -26,7 +26,7 @@ def test_results_json_has_every_controller_under_every_preset(reproduced):
     out, _ = reproduced
     doc = json.loads((out / 'results.json').read_text())
     beyond = doc['beyond_paper']
-    assert set(beyond) == {'paper', 'realistic', 'realistic_retuned'}
+    assert set(beyond) == {'paper', 'paper_tuned', 'realistic', 'realistic_tuned'}
     fields = set(doc['cases']['I']['RFNN_WDFO']) | {'in_paper'}
     for rows in beyond.values():
         assert set(rows) == set(R.BEYOND_CONTROLLERS)
@@ -41,13 +41,27 @@ def test_results_json_has_every_controller_under_every_preset(reproduced):
 def test_realistic_rows_equal_an_in_process_run_of_the_preset(reproduced):
     out, _ = reproduced
     doc = json.loads((out / 'results.json').read_text())
-    cfg = R.beyond_config('realistic_retuned', 'CT_LuGre')
+    cfg = R.beyond_config('realistic_tuned', 'CT_LuGre')
     assert cfg['plant_node']['encoder_counts_per_rev'] == 2**20
     assert cfg['plant_node']['command_delay_steps'] == 1
     assert cfg['plant_node']['velocity_estimate'] == 'filtered'
     e = run(cfg, DURATION, 'I').error()
-    assert doc['beyond_paper']['realistic_retuned']['CT_LuGre']['rms_rad'] == [
+    assert doc['beyond_paper']['realistic_tuned']['CT_LuGre']['rms_rad'] == [
         rms(e[:, 0]), rms(e[:, 1])]
+
+
+def test_each_controller_runs_its_own_tuned_preset():
+    import yaml
+    from rfnn_control.core.params import default_config_dir
+    for cond in ('paper_tuned', 'realistic_tuned'):
+        for ctrl in R.BEYOND_CONTROLLERS:
+            path = default_config_dir() / 'tuned' / cond.split('_')[0] / f'{ctrl}.yaml'
+            tuned = yaml.safe_load(path.read_text())['controller_node']['ros__parameters']
+            cfg = R.beyond_config(cond, ctrl)['controller_node']
+            assert tuned['controller'] == ctrl == cfg['controller']
+            for name, value in tuned.items():
+                assert cfg[name] == (list(value) if isinstance(value, list) else value), (
+                    path, name)
 
 
 def test_limit_cycles_at_the_drive_limits_are_rows_that_say_so(reproduced):

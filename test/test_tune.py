@@ -313,3 +313,12 @@ def test_a_chattering_run_pays_the_penalty_and_a_diverged_one_the_fixed_value():
     assert run_value(dict(smooth, chatter=True), objective) == 10.0 * math.fsum([1e-4, 2e-4])
     assert run_value(dict(smooth, status='diverged'), objective) == 1e6
     assert run_value(dict(smooth, rms_1=float('nan')), objective) == 1e6
+
+
+def test_a_chattering_held_out_run_never_ranks_or_wins():
+    from rfnn_control.tools.tune.tune_report import _score
+    row = {'variant': 'paper', 'status': 'ok', 'rms_1': 1e-6, 'rms_2': 1e-6}
+    rows = [dict(row, controller='A', chatter=True), dict(row, controller='A', chatter=False),
+            dict(row, controller='B', rms_1=1e-3, chatter=False)]
+    assert _score(rows, 'paper', 'A', ['rms_1', 'rms_2']) == [math.inf, 2e-6]
+    assert _score(rows, 'paper', 'B', ['rms_1', 'rms_2']) == [math.fsum([1e-3, 1e-6])]

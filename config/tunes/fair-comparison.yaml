@@ -6,14 +6,14 @@
 # Run: rfnn tune fair-comparison --out runs/fair   (docs/tuning.md; < 10 min on 2 cores)
 name: fair-comparison
 description: >
-  Every controller tuned on the same budget (24 TPE trials each, per condition) under the
+  Every controller tuned on the same budget (96 TPE trials each, per condition) under the
   paper's conditions and under config/realistic.yaml; robust objective (worst over the
   training draws and one extra step of command delay); ranked on 12 held-out plants.
 duration: 3.0
 cases: [I, II]
 controllers: [PD, RFNN, RFNN_WFO, RFNN_WDO, RFNN_WDFO, CT_LuGre, PID_FF, IDEAL]
 tune:
-  trials: 24
+  trials: 96
   sampler: tpe
   seed: 2011
   parallel: 2

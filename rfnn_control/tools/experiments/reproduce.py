@@ -8,9 +8,11 @@ analysis writes it.
 
 Beyond the paper (``beyond_paper`` in results.json, beyond_paper.md): Case I
 for PD, the four RFNN variants and the baselines CT_LuGre, PID_FF, IDEAL under
-the paper's ideal conditions, under config/realistic.yaml (2^20-count encoder,
-filtered differenced velocity, one step of command delay) and under that preset
-with the gains lowered (config/realistic_retuned.yaml).
+the paper's ideal conditions and under config/realistic.yaml (2^20-count encoder,
+filtered differenced velocity, one step of command delay, drive torque limits),
+each with the shipped gains and with each controller's own tuned preset
+(config/tuned/<conditions>/<controller>.yaml, made by ``rfnn tune
+fair-comparison``: docs/tuning.md).
 
 ``--closest`` adds the four cases under config/paper_closest.yaml, the closest
 configuration to Table 3's magnitudes the calibration found (docs/model.md,
@@ -42,13 +44,14 @@ RFNN_CONTROLLERS = RFNN_VARIANTS
 CONSTRAINED_CONTROLLERS = (PD, RFNN, RFNN_WDFO)   # Fig. 13
 DEFAULT_DURATION = 5.0
 BEYOND_CONTROLLERS = NAMES          # the paper's and the baselines
-BEYOND_CONDITIONS = {   # name: parameter files loaded on top of config/paper.yaml
+BEYOND_CONDITIONS = {   # name: parameter files on top of config/paper.yaml ({controller}: its own)
     'paper': (),
+    'paper_tuned': ('tuned/paper/{controller}.yaml',),
     'realistic': ('realistic.yaml',),
-    'realistic_retuned': ('realistic.yaml', 'realistic_retuned.yaml'),
+    'realistic_tuned': ('realistic.yaml', 'tuned/realistic/{controller}.yaml'),
 }
-BEYOND_TITLES = {'paper': "paper's conditions", 'realistic': 'config/realistic.yaml',
-                 'realistic_retuned': 'realistic, gains lowered'}
+BEYOND_TITLES = {'paper': "paper's conditions", 'paper_tuned': 'paper, tuned',
+                 'realistic': 'config/realistic.yaml', 'realistic_tuned': 'realistic, tuned'}
 
 
 def summarize(result) -> dict:
@@ -259,7 +262,8 @@ def beyond_config(conditions: str, controller: str) -> dict:
 
     """
     base = default_config_dir()
-    files = [base / 'paper.yaml'] + [base / f for f in BEYOND_CONDITIONS[conditions]]
+    files = [base / 'paper.yaml'] + [base / f.format(controller=controller)
+                                     for f in BEYOND_CONDITIONS[conditions]]
     return load_config(files, overrides={'controller_node': {'controller': controller},
                                          'plant_node': {'case': 'I'}})
 
@@ -343,7 +347,8 @@ def beyond_markdown(beyond: dict, dt: float = 1e-3) -> str:
              'Baselines CT_LuGre, PID_FF, IDEAL and the real-arm presets are ours '
              '(docs/model.md, "Beyond the paper"). realistic = config/realistic.yaml: '
              '2^20-count encoder, differenced velocity through a 200 Hz low-pass, one step '
-             'of command delay; gains lowered = config/realistic_retuned.yaml on top.', '',
+             "of command delay, drive torque limits; tuned = each controller's own preset "
+             'of `rfnn tune fair-comparison` on top (config/tuned/, docs/tuning.md).', '',
              f'| controller | {head} |', '|---' * (1 + 2 * len(sets)) + '|']
     for ctrl in BEYOND_CONTROLLERS:
         cells = [_cell(beyond[c][ctrl], i, dt) for c in sets for i in range(2)
