@@ -236,7 +236,7 @@ def test_a_frozen_state_gets_limited_torques_then_the_safe_command(ros):
     ctrl, log, arm, ex = setup(reference=3000, **CLOCK, effort_limits=[60.0, 20.0],
                                max_tracking_error=0.003, safe_command=[1.5, -0.5])
     drive(ex, arm, lambda: _inactive(ctrl), q=Q0)
-    spin_until(ex, lambda: arm.cmds[-1] == (1.5, -0.5), what='the safe command')
+    spin_until(ex, lambda: arm.cmds[-1:] == [(1.5, -0.5)], what='the safe command')
     cmds = np.array(arm.cmds)
     assert np.all(np.abs(cmds[:-1, 0]) <= 60.0) and np.all(np.abs(cmds[:-1, 1]) <= 20.0)
     assert np.any(np.abs(cmds[:-1, 0]) == 60.0)             # saturated

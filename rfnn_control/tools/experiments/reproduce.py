@@ -489,7 +489,8 @@ def _word(v, unit='rad') -> str:
 
 DOC_TABLE3 = 'model.md#results-against-the-paper-table-3-case-i'
 DOC_CONSTRAINED = 'model.md#5-constrained-robot-section-4-52-modelmd-7'
-DOC_BEYOND = 'model.md#results-rfnn-reproduce-beyond_papermd-resultsjson-beyond_paper'
+DOC_BEYOND = ('model.md#results-every-controller-tuned-on-the-same-budget-'
+              'rfnn-tune-fair-comparison')
 
 
 def targets(results: dict) -> list:
