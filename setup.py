@@ -16,6 +16,9 @@ setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
+    # the flat layout said as such: `pip install -e .` then extends sys.path with this folder
+    # (a .pth file) instead of a meta path finder that warns at every install
+    package_dir={'': '.'},
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
