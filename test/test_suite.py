@@ -291,7 +291,11 @@ def test_rfnn_sim_free_running_keeps_1khz(tmp_path, ros_domain):
                 stamps.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
             else:
                 diags += [{kv.key: kv.value for kv in st.values} for st in m.status]
-    assert stamps == [k * 1_000_000 for k in range(1001)]
+    # a free-running plant re-sends its held state 0 every 0.2 s until a command answers it
+    # (docs/nodes.md): copies of state 0 may lead; after them, one state per ms
+    first = next(i for i, s in enumerate(stamps) if s != 0) - 1 if any(stamps) else 0
+    assert set(stamps[:first]) <= {0}
+    assert stamps[first:] == [k * 1_000_000 for k in range(1001)]
     # the plant's last word: every step, at most one simulated second per wall second
     # (state k goes out at its deadline t_0 + k ms, or later)
     last = diags[-1]
