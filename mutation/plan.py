@@ -39,7 +39,10 @@ MODULES = {   # in the order they run: the issue's own modules first
     'rfnn_control/core/friction.py': Target(('test/test_friction_deadzone.py',
                                              'test/test_estimators.py',
                                              'test/test_controllers.py'), nojit=True),
-    'rfnn_control/core/conditions.py': Target(('test/test_conditions.py',)),
+    # the pack methods feed the compiled loop: its equality with the logged path tests them
+    'rfnn_control/core/conditions.py': Target((
+        'test/test_conditions.py',
+        'test/test_fast.py::test_compiled_conditions_equal_logged_path')),
     'rfnn_control/core/control/baselines.py': Target(('test/test_baselines.py',)),
 }
 
@@ -226,4 +229,8 @@ EQUIVALENT = (
      'one step after the last sample, which is never recorded (samples every 10 steps)'),
     (COND, 'core/NumberReplacer', "if velocity_estimate == 'filtered' else 2.0",
      'the gain is read only by the filtered estimate'),
+    (COND, 'core/NumberReplacer', 'return self.T, 1.0, 0.0, self.state',
+     "without lag (T = 0) the compiled loop never reads e, w (fast.py: cf[CF_LAG_T] != 0.0)"),
+    (COND, 'core/NumberReplacer', 'return self.T, 0.0, 1.0, self.state',
+     "without lag (T = 0) the compiled loop never reads e, w (fast.py: cf[CF_LAG_T] != 0.0)"),
 )
