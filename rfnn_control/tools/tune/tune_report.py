@@ -102,11 +102,11 @@ def write_best(plan, out: Path, cond: str, ctrl: str, trial) -> Path:
         ``ros__parameters`` form (load it after config/paper.yaml).
 
     """
-    from .tune_spec import _shared, controller_values
+    from .tune_spec import controller_values, fixed_paths
     nodes = {}
     # the condition's files and set, then the tuned numbers: the file is the trial's whole
     # configuration on top of config/paper.yaml
-    for path, value in {**_shared(plan.study), **plan.conditions[cond]}.items():
+    for path, value in fixed_paths(plan, cond).items():
         node, name = path.split('.', 1)
         nodes.setdefault(node, {})[name] = value
     nodes.setdefault('controller_node', {}).update(

@@ -392,11 +392,31 @@ def _shared(study) -> dict:
             **_map(study.get('set'), 'set')}
 
 
+def fixed_paths(plan, cond: str) -> dict:
+    """
+    Return what every run of a condition holds fixed: the spec's files and set, the condition's.
+
+    Parameters
+    ----------
+    plan : TunePlan
+        The tune.
+    cond : str
+        A condition of ``tune.conditions``.
+
+    Returns
+    -------
+    dict
+        'node.param' -> value (the condition's win over the spec's).
+
+    """
+    return {**_shared(plan.study), **plan.conditions[cond]}
+
+
 def _study_spec(plan, cond, ctrl, params, part, name):
     """Return the study spec of one controller's runs: condition, numbers, part's runs."""
     s = {k: v for k, v in plan.study.items() if k not in ('description', 'params_files')}
     s.update(name=name, controllers=[ctrl])
-    fixed = {**_shared(plan.study), **plan.conditions[cond]}
+    fixed = fixed_paths(plan, cond)
     fixed.update({f'controller_node.{k}': v
                   for k, v in controller_values(plan.space[ctrl], params).items()})
     delays = part.get('extra_delay_steps', [0])
