@@ -160,3 +160,49 @@ def test_estimates_pumped_to_their_bound_are_marked_and_followed_ones_are_not():
         if pumped:
             assert mark['bound'] == 200.0 and mark['t_s'] < 0.3
             assert 'pumped to its bound 200' in est['d_plus_hat_2']['note']
+
+
+def _sine(f_hz, n=1000, amp=2.0):
+    return amp * np.sin(2 * np.pi * f_hz * DT * np.arange(n))
+
+
+def test_the_spectrum_holds_the_signals_power():
+    # Parseval: a sine of amplitude A carries A^2 / 2, whatever the window's scaling
+    f, p = effort.power_spectrum(_sine(37.0), DT)
+    assert float(np.sum(p) * (f[1] - f[0])) == pytest.approx(2.0, rel=0.02)
+
+
+def test_the_share_above_50_hz_is_of_power_strictly_above_it():
+    # 1000 samples at 1 kHz: 1 Hz bins, so each sine sits on a bin (docs/analysis.md)
+    share = lambda x: effort.high_frequency_share(x, DT)  # noqa: E731
+    assert share(_sine(10.0)) < 0.01 and share(_sine(200.0)) > 0.99
+    assert share(_sine(10.0) + _sine(200.0)) == pytest.approx(0.5, abs=0.01)
+    # a sine on a bin spreads over it and its neighbours as 1/4 : 1 : 1/4 (the Hann window):
+    # at 50 Hz only the upper neighbour is above 50 Hz, at 51 Hz the bin and its upper one
+    assert share(_sine(50.0)) == pytest.approx(1 / 6, abs=0.01)
+    assert share(_sine(51.0)) == pytest.approx(5 / 6, abs=0.01)
+    assert math.isnan(share(np.full(1000, 3.0)))
+    # 64 samples are enough for a share, 63 are not
+    assert not math.isnan(share(_sine(200.0, n=64))) and math.isnan(share(_sine(200.0, n=63)))
+
+
+def test_the_chatter_rule_is_a_torque_rate_above_3e4():
+    assert not effort.chatters((3e4, 0.0)) and effort.chatters((0.0, 30000.5))
+    assert not effort.chatters((float('nan'), 1e3))
+
+
+def test_each_joint_counts_its_own_peak_work_and_clipping():
+    zero = np.zeros(5)
+    cmd = (np.array([1.0, -4.0, 2.0, 0.0, 0.0]), np.array([0.5, 0.5, -3.0, 1.0, 0.0]))
+    applied = (np.array([1.0, 2.0, 0.0, 0.0, 0.0]), np.array([3.0, -1.0, 2.0, 0.0, 0.0]))
+    q = (np.array([0.0, 0.1, 0.2, 0.2, 0.2]), np.array([0.0, 0.5, 0.3, 0.3, 0.3]))
+    sat = (np.array([0, 1, 0, 0, 1]), np.array([1, 1, 1, 0, 1]))
+    m = effort.effort_metrics(cmd, applied, q, sat, DT, 0)
+    assert (m['tau_peak_1'], m['tau_peak_2']) == (4.0, 3.0)
+    assert m['energy_mech'] == pytest.approx(1.0 * 0.1 + 2.0 * 0.1 + 3.0 * 0.5 - 1.0 * -0.2)
+    # the last row took no step: 4 steps, joint 1 clipped in 1, joint 2 in 3, some joint in 3
+    assert (m['saturated_fraction_1'], m['saturated_fraction_2'],
+            m['saturated_fraction']) == (0.25, 0.75, 0.75)
+    assert m['energy_sq'] == pytest.approx(float(np.sum(cmd[0] ** 2 + cmd[1] ** 2)) * DT)
+    assert np.isnan(effort.effort_metrics((zero[:0], zero[:0]), (zero[:0],) * 2, (zero[:0],) * 2,
+                                          (zero[:0],) * 2, DT, 0)['tau_peak_1'])
