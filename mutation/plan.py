@@ -44,6 +44,8 @@ MODULES = {   # in the order they run: the issue's own modules first
         'test/test_conditions.py',
         'test/test_fast.py::test_compiled_conditions_equal_logged_path')),
     'rfnn_control/core/control/baselines.py': Target(('test/test_baselines.py',)),
+    # issue 21's torque, energy, saturation and chatter columns
+    'rfnn_control/core/effort.py': Target(('test/test_effort.py',)),
 }
 
 # Operators left out, as regular expressions on cosmic-ray's operator names (why: docs/testing.md).
@@ -229,6 +231,9 @@ EQUIVALENT = (
      'one step after the last sample, which is never recorded (samples every 10 steps)'),
     (COND, 'core/NumberReplacer', "if velocity_estimate == 'filtered' else 2.0",
      'the gain is read only by the filtered estimate'),
+    ('rfnn_control/core/effort.py', 'core/ReplaceComparisonOperator_Gt_GtE',
+     'if total >= 0 else math.nan',
+     'total 0 is a constant signal: 0 / 0 in numpy is NaN too, the value returned either way'),
     (COND, 'core/NumberReplacer', 'return self.T, 1.0, 0.0, self.state',
      "without lag (T = 0) the compiled loop never reads e, w (fast.py: cf[CF_LAG_T] != 0.0)"),
     (COND, 'core/NumberReplacer', 'return self.T, 0.0, 1.0, self.state',

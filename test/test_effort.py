@@ -177,6 +177,8 @@ def test_the_share_above_50_hz_is_of_power_strictly_above_it():
     share = lambda x: effort.high_frequency_share(x, DT)  # noqa: E731
     assert share(_sine(10.0)) < 0.01 and share(_sine(200.0)) > 0.99
     assert share(_sine(10.0) + _sine(200.0)) == pytest.approx(0.5, abs=0.01)
+    # the total is every bin but the mean's: a 2 Hz sine's lower neighbour (1 Hz) counts
+    assert share(_sine(2.0) + _sine(200.0)) == pytest.approx(0.5, abs=0.01)
     # a sine on a bin spreads over it and its neighbours as 1/4 : 1 : 1/4 (the Hann window):
     # at 50 Hz only the upper neighbour is above 50 Hz, at 51 Hz the bin and its upper one
     assert share(_sine(50.0)) == pytest.approx(1 / 6, abs=0.01)
