@@ -3,9 +3,9 @@ The calibration against Table 3 (tools/experiments/calibrate.py, config/paper_cl
 
 The preset states its Table 3 in its header; simulate() must give those
 values, and a lockstep run of the node suite under it must be simulate() to
-the bit. Every end of every range of the calibration's search space must be
-a configuration the parameter schema accepts, and a range pushed past the
-schema's bounds must be refused.
+the bit. The search space is the tune spec config/tunes/paper-calibration.yaml:
+test_tune.py checks that its every range end resolves and that a range past
+the schema's bounds is refused.
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ import sys
 import numpy as np
 import pytest
 
-from rfnn_control.core.params import default_config_dir, load_config, ParameterError
+from rfnn_control.core.params import default_config_dir, load_config
 from rfnn_control.core.simulation import rms, run
 from rfnn_control.tools.experiments import calibrate
 
@@ -55,25 +55,6 @@ def test_the_preset_is_far_from_the_paper_defaults_in_the_stated_direction():
     assert paper / 3 < table['RFNN'][0] < paper * 3
     default = calibrate.table3(duration=1.0)['RFNN'][0]
     assert default < paper / 100
-
-
-@pytest.mark.parametrize('name', sorted(calibrate.SPACE))
-def test_every_end_of_every_range_is_inside_the_schema(name):
-    """load_config (the schema) accepts both ends, or every choice, of each item."""
-    kind, low, high, _, _ = calibrate.SPACE[name]
-    for value in (low if kind == 'choice' else (low, high)):
-        load_config(overrides=calibrate.overrides_of({name: value}))
-
-
-def test_a_range_past_the_schemas_bound_is_refused():
-    """observer_start up to 2.5 puts a_hat0 = 1.25 past its bound [0, 1]: refused, naming it."""
-    calibrate.check_space()
-    space = dict(calibrate.SPACE)
-    space['observer_start'] = ('lin', 0.5, 2.5) + calibrate.SPACE['observer_start'][3:]
-    with pytest.raises(ParameterError, match='observer_start = 2.5 .*a_hat0'):
-        calibrate.check_space(space)
-    with pytest.raises(ParameterError, match='observer_start'):
-        calibrate.search(1, space=space)
 
 
 def test_distance_is_zero_on_the_papers_table_and_counts_a_divergence():

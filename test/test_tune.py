@@ -322,3 +322,163 @@ def test_a_chattering_held_out_run_never_ranks_or_wins():
             dict(row, controller='B', rms_1=1e-3, chatter=False)]
     assert _score(rows, 'paper', 'A', ['rms_1', 'rms_2']) == [math.inf, 2e-6]
     assert _score(rows, 'paper', 'B', ['rms_1', 'rms_2']) == [math.fsum([1e-3, 1e-6])]
+
+
+# -- a shared tune scored against Table 3 (issue 25: the calibration) ---------------------
+
+TABLE3_SPEC = """
+name: tiny-calibration
+duration: 0.3
+cases: [I]
+controllers: [RFNN, RFNN_WFO, RFNN_WDO, RFNN_WDFO]
+tune:
+  trials: 2
+  seed: 3
+  parallel: 2
+  objective: {target: table3, aggregate: worst}
+  train: {seeds: [1]}
+  heldout: {seeds: [2]}
+  shared:
+    controller_node.Lambda2: {low: 50.0, high: 500.0, per_joint: false, why: not given}
+    controller_node.y2_scale[0]: {low: 1.0e-3, high: 1.0}
+    observer_start:
+      factor: {controller_node.sigma0_hat0: [775.0, 523.0], controller_node.a_hat0: [0.3, 0.5]}
+      low: 0.5
+      high: 1.0
+      log: false
+    controller_node.d_max[1]: {choices: [0.0, 200.0]}
+"""
+TABLE3_CTRLS = ['RFNN', 'RFNN_WFO', 'RFNN_WDO', 'RFNN_WDFO']
+
+
+def _table3_distance(rms):
+    """|log10(ours / paper)| over the eight entries, worst: the objective computed by hand."""
+    from rfnn_control.analysis.metrics import PAPER_TABLE3
+    return max(abs(math.log10(x / p)) for c in TABLE3_CTRLS
+               for x, p in zip(rms[c], PAPER_TABLE3[c]))
+
+
+@pytest.fixture(scope='module')
+def table3_tune(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp('table3')
+    spec = tmp / 'cal.yaml'
+    spec.write_text(TABLE3_SPEC)
+    out = tmp / 'out'
+    assert main(['tune', str(spec), '--out', str(out), '--workers', '1', '--no-progress',
+                 '--presets', str(tmp / 'presets')]) == 0
+    return spec, out
+
+
+def test_table3_objective_is_the_distance_simulate_gives_to_the_bit(table3_tune):
+    spec, out = table3_tune
+    best = optuna.load_study(study_name='nominal/shared', storage=storage_url(out)).best_trial
+    # the best file holds the one configuration: each controller runs it through simulate()
+    files = [default_config_dir() / 'paper.yaml', out / 'best' / 'shared.yaml']
+    rms = {}
+    for ctrl in TABLE3_CTRLS:
+        config = load_config(files, overrides={'controller_node': {'controller': ctrl}})
+        m = metrics_of(simulate('I', ctrl, 0.3, config=config))
+        assert not m['diverged']
+        rms[ctrl] = (m['rms_1'], m['rms_2'])
+    assert _table3_distance(rms) == best.value
+    assert best.user_attrs['table3']['table'] == {c: list(v) for c, v in rms.items()}
+    # the header states that Table 3 exactly (repr), as config/paper_closest.yaml's does
+    text = (out / 'best' / 'shared.yaml').read_text()
+    for ctrl in TABLE3_CTRLS:
+        assert f'# {ctrl}: {rms[ctrl][0]!r} / {rms[ctrl][1]!r} rad' in text
+    assert 'controller:' not in text       # one file for the four controllers
+    assert (out.parent / 'presets' / 'nominal' / 'shared.yaml').is_file()
+    report = (out / 'report.md').read_text()
+    assert 'Table 3 of the best trial' in report and 'held-out controller seeds' in report
+
+
+def test_every_trial_runs_one_configuration_for_the_four_controllers(table3_tune):
+    spec, out = table3_tune
+    plan = tune_spec.load(spec)
+    trials = _trials(out)
+    assert [(r['controller'], r['state']) for r in trials] == [('shared', 'COMPLETE')] * 2
+    st = optuna.load_study(study_name='nominal/shared', storage=storage_url(out))
+    journal = read_journal(out / 'journal.jsonl')
+    for row in trials:
+        params = json.loads(row['params'])
+        trial = tune_spec.trial_plan(plan, 'nominal', 'shared', params)
+        assert [r['key'] for r in trial.runs] == st.trials[row['trial']].user_attrs['run_keys']
+        assert [journal[r['key']]['controller'] for r in trial.runs] == TABLE3_CTRLS
+        configs = []
+        for r in trial.runs:        # the runs' configurations differ by the controller only
+            c = resolve_config(r['overrides'], load_config())
+            configs.append({n: {k: v for k, v in p.items() if k != 'controller'}
+                            for n, p in c.items()})
+        assert all(c == configs[0] for c in configs)
+        c = configs[0]['controller_node']
+        assert c['Lambda2'] == [params['controller_node.Lambda2']] * 2
+        assert c['d_max'] == [200.0, params['controller_node.d_max[1]']]
+        assert c['a_hat0'] == [0.3 * params['observer_start'], 0.5 * params['observer_start']]
+        assert json.loads(row['table3'])['worst'] == row['value']
+    held = pq.read_table(out / 'heldout' / 'runs.parquet').to_pylist()
+    assert sorted(r['controller'] for r in held) == sorted(TABLE3_CTRLS)
+    assert {r['seed'] for r in held} == {2}
+
+
+def test_a_resumed_table3_tune_runs_no_trial_twice(table3_tune, tmp_path):
+    spec, done = table3_tune
+    out = tmp_path / 'out'
+    import shutil
+    shutil.copytree(done, out)
+    plan = tune_spec.load(spec)
+    before = _trials(out)
+    runs_before = len(read_journal(out / 'journal.jsonl'))
+    # an interrupted tune leaves an asked trial RUNNING with its numbers: resumed, not re-asked
+    st = optuna.load_study(study_name='nominal/shared', storage=storage_url(out))
+    from rfnn_control.tools.tune.tuner import distributions
+    asked = st.ask(distributions(plan.space['shared']))
+    assert main(['tune', str(spec), '--out', str(out), '--workers', '1', '--no-progress',
+                 '--trials', '3', '--resume']) == 0
+    after = _trials(out)
+    assert [r['state'] for r in after] == ['COMPLETE'] * 3
+    assert json.loads(after[2]['params']) == asked.params
+    for a, b in zip(before, after):         # the finished trials are untouched
+        assert (a['params'], a['value'], a['complete']) == (b['params'], b['value'], b['complete'])
+    keys = [json.loads(x)['key'] for x in (out / 'journal.jsonl').read_text().splitlines()]
+    assert len(keys) == len(set(keys)) == runs_before + 4
+    assert json.loads((out / 'tune.json').read_text())['this_invocation']['resumed_trials'] == 1
+
+
+@pytest.mark.parametrize('edit, words', [
+    (lambda s: s.replace('low: 50.0', 'low: -1.0'),
+     ['tune.shared.controller_node.Lambda2.low', '-1.0', "outside the schema's bounds"]),
+    (lambda s: s.replace('high: 1.0\n      log', 'high: 2.5\n      log'),
+     ['tune.shared.observer_start.high', 'a_hat0 = [0.75, 1.25]']),
+    (lambda s: s.replace('choices: [0.0, 200.0]', 'choices: [0.0, -5.0]'),
+     ['tune.shared.controller_node.d_max[1].choices', '-5.0']),
+    (lambda s: s.replace('controllers: [RFNN, RFNN_WFO', 'controllers: [PD, RFNN_WFO'),
+     ['controllers', "'PD' has no Table 3 entry"]),
+    (lambda s: s.replace('cases: [I]', 'cases: [I, II]'), ['cases', 'Case I alone']),
+    (lambda s: s.replace('y2_scale[0]', 'y2_scale[2]'),
+     ['tune.shared.controller_node.y2_scale[2]', 'no element 2']),
+    (lambda s: s.replace('controller_node.d_max[1]: {choices: [0.0, 200.0]}',
+                         'plant_node.friction_model: {low: 1.0, high: 2.0}'),
+     ['tune.shared.plant_node.friction_model', 'give it choices']),
+    (lambda s: s.replace('d_max[1]: {choices: [0.0, 200.0]}', 'd_max: {choices: [0.0, -5.0]}'),
+     ['tune.shared.controller_node.d_max.choices', '[-5.0, -5.0]']),
+    (lambda s: s.replace('  shared:', '  space: {}\n  shared:'), ['tune.space', 'shared']),
+    (lambda s: s.replace('duration: 0.3', 'duration: 0.3\nset: {controller_node.Lambda2: '
+                         '[9.0, 9.0]}'), ['tune.shared.controller_node.Lambda2', 'also fixed']),
+])
+def test_bad_table3_specs_are_refused_naming_the_path(tmp_path, capsys, edit, words):
+    spec = tmp_path / 'bad.yaml'
+    spec.write_text(edit(TABLE3_SPEC))
+    assert spec.read_text() != TABLE3_SPEC
+    with pytest.raises(SpecError) as exc:
+        tune_spec.load(spec)
+    for w in words:
+        assert w in str(exc.value), str(exc.value)
+    assert main(['tune', str(spec), '--out', str(tmp_path / 'o'), '--workers', '1']) == 2
+    assert words[0] in capsys.readouterr().err
+
+
+def test_the_built_in_calibration_spec_resolves_every_range_end():
+    plan = tune_spec.load(tune_spec.spec_file('paper-calibration'))
+    assert plan.shared and plan.groups == ['shared'] and plan.runs_per_trial == 4
+    assert plan.objective['target'] == 'table3' and plan.objective['aggregate'] == 'worst'
+    assert all(item.why for item in plan.space['shared'])   # every range states its reason

@@ -30,6 +30,36 @@ PAPER_TABLE3 = {           # MODEL.md, Table 3: RMS tracking error (rad), Case I
     RFNN: (3.0e-3, 2.62e-4), RFNN_WFO: (2.8e-3, 8.97e-6),
     RFNN_WDO: (3.72e-4, 2.62e-4), RFNN_WDFO: (1.73e-4, 2.93e-6),
 }
+TABLE3_MISS = 9.0          # decades charged for a diverged or missing Table 3 entry
+
+
+def table3_distance(table: dict, miss: float = TABLE3_MISS) -> dict:
+    """
+    Return the distance of a Table 3 to the paper's: |log10(ours / paper)| per entry.
+
+    Parameters
+    ----------
+    table : dict
+        ``{controller: (rms link 1, rms link 2)}`` in rad for the controllers of
+        :data:`PAPER_TABLE3` (inf or NaN: diverged).
+    miss : float, optional
+        The distance charged for a non-finite or non-positive entry.
+
+    Returns
+    -------
+    dict
+        ``worst`` (the largest) and ``mean`` over the entries, and ``entries``
+        ``{controller: [link 1, link 2]}`` signed (positive: ours above the paper).
+
+    """
+    entries = {}
+    for name, ours in table.items():
+        entries[name] = [math.log10(x / p) if math.isfinite(x) and x > 0 else miss
+                         for x, p in zip(ours, PAPER_TABLE3[name])]
+    flat = [abs(v) for pair in entries.values() for v in pair]
+    return {'worst': max(flat), 'mean': math.fsum(flat) / len(flat), 'entries': entries}
+
+
 # (signal base, label, how the true value follows from the plant's parameters)
 ESTIMATED_PARAMETERS = (
     ('sigma0_hat', 'σ̂0', 'sigma0'),

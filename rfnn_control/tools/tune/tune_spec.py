@@ -19,7 +19,13 @@ the controllers are tuned and judged:
   tuner never sees (refused if they overlap the training ones);
 - ``space``: per controller, ``{param: {low, high, log, per_joint}}`` to
   replace a registry range (core/control/registry.py) or ``false`` to hold
-  the parameter; refused outside the schema's bounds, naming the spec path.
+  the parameter; refused outside the schema's bounds, naming the spec path;
+- ``shared`` (instead of ``space``): one search space for all the spec's
+  controllers, one Optuna study per condition (``<condition>/shared``) whose
+  trial runs every controller with the same numbers; items are a parameter
+  (``node.param``, ``node.param[i]``) with a range or ``choices``, or a named
+  ``factor`` on several parameters' base values. ``objective.target: table3``
+  scores such a trial by its distance to the paper's Table 3.
 
 docs/tuning.md is the reference.
 """
@@ -34,17 +40,22 @@ from pathlib import Path
 from ..study.study import METRICS
 from ..study.study_spec import (file_paths, load_spec, Plan, resolve, SpecError, split_path,
                                 TOP_KEYS as STUDY_KEYS)
+from ...analysis.metrics import PAPER_TABLE3, TABLE3_MISS
 from ...core.control.registry import entry, FREE
 from ...core.params import check, load_config, ParameterError, SCHEMAS
 
 STUDY_PART = ('name', 'description', 'duration', 'cases', 'controllers', 'set', 'params_files',
               'divergence_limit')
 TUNE_KEYS = ('trials', 'sampler', 'seed', 'parallel', 'conditions', 'objective', 'train',
-             'heldout', 'space')
+             'heldout', 'space', 'shared')
 SAMPLERS = ('tpe', 'cmaes')
 AGGREGATES = ('mean', 'worst', 'quantile')
 DELAY = 'plant_node.command_delay_steps'
 CHATTER = 'chatter'           # the row column chatter_penalty reads (issue 21 item 2)
+SHARED = 'shared'             # the study (and best file) of a shared tune's configuration
+TABLE3 = 'table3'             # objective.target: the distance to the paper's Table 3
+TABLE3_CASE = 'I'             # Table 3 is Case I, nominal plant
+ITEM_KEYS = ('low', 'high', 'log', 'per_joint', 'choices', 'factor', 'why')
 
 
 @dataclass(frozen=True)
@@ -57,6 +68,25 @@ class Param:
     low: float
     high: float
     log: bool
+
+
+@dataclass(frozen=True)
+class Item:
+    """
+    One searched number or choice of a shared space and the parameters it sets.
+
+    ``targets`` holds (path, element or None, base or None): the value goes to
+    the element (None: the scalar, or every element of an array), times the
+    base when the item is a factor (the base then has the parameter's shape).
+    """
+
+    name: str          # the Optuna name: 'controller_node.M_bar[0]', 'observer_gain'
+    targets: tuple
+    low: float | None = None
+    high: float | None = None
+    log: bool = True
+    choices: tuple | None = None
+    why: str = ''
 
 
 @dataclass
@@ -78,15 +108,25 @@ class TunePlan:
     runs_per_trial: int = 0
     fingerprint: str = ''
     notes: list = field(default_factory=list)
+    shared: bool = False         # one configuration for every controller (tune.shared)
 
     @property
     def controllers(self) -> list:
         """Return the controllers in spec order."""
         return list(self.study['controllers'])
 
+    @property
+    def groups(self) -> list:
+        """Return what has its own study per condition: each controller, or SHARED."""
+        return [SHARED] if self.shared else self.controllers
+
+    def members(self, group: str) -> list:
+        """Return the controllers one trial of ``group`` runs."""
+        return self.controllers if group == SHARED else [group]
+
     def study_names(self) -> list:
-        """Return (condition, controller, Optuna study name) for every study, in order."""
-        return [(c, k, study_name(c, k)) for c in self.conditions for k in self.controllers]
+        """Return (condition, group, Optuna study name) for every study, in order."""
+        return [(c, k, study_name(c, k)) for c in self.conditions for k in self.groups]
 
 
 def study_name(condition: str, controller: str) -> str:
@@ -166,23 +206,31 @@ def resolve_tune(spec: dict, trials: int | None = None) -> TunePlan:
     objective = _objective(_map(tune.get('objective'), 'tune.objective'))
     train = _part(tune.get('train'), 'tune.train', ('monte_carlo', 'seeds', 'extra_delay_steps'))
     heldout = _part(tune.get('heldout'), 'tune.heldout', ('monte_carlo', 'seeds'))
-    _disjoint(train, heldout)
-    plan = TunePlan(spec.get('name'), spec, study, n, sampler, seed, parallel, conditions,
-                    objective, train, heldout, {})
     if not isinstance(study.get('controllers'), list) or not study['controllers']:
         _fail('tune spec', "'controllers' must be a non-empty list")
+    if objective['target'] == TABLE3:
+        _table3_rules(tune, study, train, heldout)
+    _disjoint(train, heldout, needs_draws=objective['target'] != TABLE3)
+    plan = TunePlan(spec.get('name'), spec, study, n, sampler, seed, parallel, conditions,
+                    objective, train, heldout, {}, shared='shared' in tune)
     fixed = set(_shared(study)) | {p for c in conditions.values() for p in c}
-    plan.space = {c: _space(c, _map(tune.get('space'), 'tune.space'), fixed)
-                  for c in plan.controllers}
+    if plan.shared:
+        if 'space' in tune:
+            _fail('tune.space', 'a shared tune has one search space (tune.shared), not one '
+                                'per controller')
+        plan.space = {SHARED: shared_space(_map(tune['shared'], 'tune.shared'), fixed)}
+    else:
+        plan.space = {c: _space(c, _map(tune.get('space'), 'tune.space'), fixed)
+                      for c in plan.controllers}
     extra = sorted(set(_map(tune.get('space'), 'tune.space')) - set(plan.controllers))
     if extra:
         _fail(f'tune.space.{extra[0]}', f"not one of the spec's controllers {plan.controllers}")
     for cond in conditions:       # every trial's and the held-out runs resolve (checked)
-        for ctrl in plan.controllers:
+        for group in plan.groups:
             for end in ('low', 'high'):
-                p = trial_plan(plan, cond, ctrl, _ends(plan.space[ctrl], end))
+                p = trial_plan(plan, cond, group, _ends(plan.space[group], end))
             plan.runs_per_trial = len(p.runs)
-        heldout_plan(plan, {(cond, c): {} for c in plan.controllers})
+        heldout_plan(plan, {(cond, g): {} for g in plan.groups})
     plan.fingerprint = _fingerprint(plan)
     return plan
 
@@ -218,8 +266,10 @@ def _conditions(v):
 
 
 def _objective(o):
-    _keys(o, ('metric', 'aggregate', 'q', 'chatter_penalty', 'diverged_value'),
+    _keys(o, ('target', 'metric', 'aggregate', 'q', 'chatter_penalty', 'diverged_value'),
           'tune.objective')
+    if o.get('target') is not None:
+        return _table3_objective(o)
     metric = o.get('metric', ['rms_1', 'rms_2'])
     metrics = [metric] if isinstance(metric, str) else metric
     if not isinstance(metrics, list) or not metrics:
@@ -241,8 +291,43 @@ def _objective(o):
     dv = o.get('diverged_value', 1.0e6)
     if isinstance(dv, bool) or not isinstance(dv, (int, float)) or not math.isfinite(dv):
         _fail('tune.objective.diverged_value', f'{dv!r} must be a finite number')
-    return {'metric': list(metrics), 'aggregate': agg, 'q': float(q),
+    return {'target': None, 'metric': list(metrics), 'aggregate': agg, 'q': float(q),
             'chatter_penalty': float(pen), 'diverged_value': float(dv)}
+
+
+def _table3_objective(o):
+    """Return the objective ``target: table3``: worst or mean |log10(ours/paper)|."""
+    if o['target'] != TABLE3:
+        _fail('tune.objective.target', f"{o['target']!r}; known: [{TABLE3!r}] (or leave it out "
+                                       'for a metric objective)')
+    for k in ('metric', 'q', 'chatter_penalty'):
+        if k in o:
+            _fail(f'tune.objective.{k}', 'not used by target table3 (its entries are rms_1 '
+                                         "and rms_2 against the paper's)")
+    agg = o.get('aggregate', 'worst')
+    if agg not in ('worst', 'mean'):
+        _fail('tune.objective.aggregate', f"{agg!r}; target table3 knows ['worst', 'mean']")
+    dv = o.get('diverged_value', TABLE3_MISS)
+    if isinstance(dv, bool) or not isinstance(dv, (int, float)) or not math.isfinite(dv):
+        _fail('tune.objective.diverged_value', f'{dv!r} must be a finite number')
+    return {'target': TABLE3, 'metric': ['rms_1', 'rms_2'], 'aggregate': agg, 'q': 0.9,
+            'chatter_penalty': 1.0, 'diverged_value': float(dv)}
+
+
+def _table3_rules(tune, study, train, heldout):
+    """Refuse a table3 tune that is not Table 3's set-up: its controllers, Case I, one plant."""
+    if 'shared' not in tune:
+        _fail('tune.objective.target', 'table3 scores one configuration of all the '
+                                       'controllers: it needs tune.shared (docs/tuning.md)')
+    for c in study['controllers']:
+        if c not in PAPER_TABLE3:
+            _fail('controllers', f'{c!r} has no Table 3 entry; target table3 knows '
+                                 f'{list(PAPER_TABLE3)}')
+    if study.get('cases', [TABLE3_CASE]) != [TABLE3_CASE]:
+        _fail('cases', f"{study.get('cases')!r}: Table 3 is Case {TABLE3_CASE} alone")
+    for where, part in (('tune.train', train), ('tune.heldout', heldout)):
+        if part.get('monte_carlo'):
+            _fail(f'{where}.monte_carlo', "Table 3 is the paper's nominal plant: no draws")
 
 
 def _part(v, where, known):
@@ -261,13 +346,15 @@ def _part(v, where, known):
     return out
 
 
-def _disjoint(train, heldout):
+def _disjoint(train, heldout, needs_draws=True):
     """Refuse held-out draws or seeds the tuner also trains on."""
     both = sorted(set(map(str, train['seeds'])) & set(map(str, heldout['seeds'])))
     if both:
         _fail('tune.heldout.seeds', f'{both} are training seeds too (tune.train.seeds); the '
                                     'held-out runs need controller seeds the tuner never saw')
     mc = heldout.get('monte_carlo')
+    if not mc and not needs_draws:       # table3: held out are other seeds, same plant
+        return
     if not mc:
         _fail('tune.heldout.monte_carlo', 'needed: held-out plants are draws the tuner never '
                                           'saw')
@@ -351,7 +438,196 @@ def _params(name, t, where) -> list:
 
 
 def _ends(space, end) -> dict:
-    return {p.name: getattr(p, end) for p in space}
+    """Return every number at one end of its range (a choice: its first or last)."""
+    return {p.name: (p.choices[0 if end == 'low' else -1] if getattr(p, 'choices', None)
+                     else getattr(p, end)) for p in space}
+
+
+# -- a shared space: one configuration for every controller ---------------------------------
+
+def _element(key, where):
+    """Split ``node.param`` or ``node.param[i]`` into (path, index or None)."""
+    path, index = key, None
+    if key.endswith(']') and '[' in key:
+        path, _, i = key[:-1].partition('[')
+        if not i.isdigit():
+            _fail(where, f'{key!r}: an element is node.param[i] with an integer i')
+        index = int(i)
+    try:
+        node, name = split_path(path)
+    except SpecError as exc:
+        _fail(where, str(exc))
+    spec = SCHEMAS[node][name]
+    if index is not None and (spec.kind != 'floats' or index >= spec.length):
+        _fail(where, f'{path} has no element {index} (a {spec.kind}'
+                     + (f' of {spec.length}' if spec.kind == 'floats' else '') + ')')
+    return path, index
+
+
+def _with(path, index, x):
+    """Return the value ``path`` takes when ``x`` goes to element ``index`` (None: all)."""
+    node, name = path.split('.')
+    spec, default = SCHEMAS[node][name], _defaults()[node][name]
+    if spec.kind != 'floats':
+        return x
+    if index is None:
+        return [x] * spec.length
+    return [x if i == index else d for i, d in enumerate(default)]
+
+
+def _scaled_by(base, f):
+    return [b * f for b in base] if isinstance(base, list) else base * f
+
+
+def _checked(path, value, where):
+    node, name = path.split('.')
+    try:
+        check(node, name, value)
+    except ParameterError as exc:
+        _fail(where, f"{path} = {value!r} is outside the schema's bounds: {exc}")
+
+
+def shared_space(items: dict, fixed) -> list:
+    """
+    Return the items of a shared search space (``tune.shared``), each checked.
+
+    Parameters
+    ----------
+    items : dict
+        Item key -> ``{low, high, log, per_joint, choices, factor, why}``. A key
+        ``node.param`` or ``node.param[i]`` is that parameter (a range, or
+        ``choices``; an array without an index is one number per element
+        unless ``per_joint: false``); any other key needs ``factor:
+        {node.param: base}``, one number times each base.
+    fixed : set of str
+        The paths the spec or a condition fixes (refused here).
+
+    Returns
+    -------
+    list of Item
+
+    Raises
+    ------
+    SpecError
+        Naming ``tune.shared.<item>[.low|.high|.choices]`` and the value: an end
+        or a choice outside the schema's bounds, a path set twice or also fixed.
+
+    """
+    out, seen = [], {}
+    for key, o in items.items():
+        where = f'tune.shared.{key}'
+        o = _map(o, where)
+        _keys(o, ITEM_KEYS, where)
+        why = str(o.get('why', ''))
+        if 'factor' in o:
+            targets = [(*_element(p, f'{where}.factor'), b)
+                       for p, b in _map(o['factor'], f'{where}.factor').items()]
+            if not targets or any(i is not None for _, i, _ in targets):
+                _fail(f'{where}.factor', 'a factor needs {node.param: base} entries, whole '
+                                         'parameters')
+            new = [_range_item(key, tuple(targets), o, where, why)]
+        elif '.' in key:
+            path, index = _element(key, where)
+            new = _parameter_items(key, path, index, o, where, why)
+        else:
+            _fail(where, 'an item is node.param, node.param[i], or a name with a factor')
+        for item in new:
+            for path, index, _ in item.targets:
+                if path in fixed:
+                    _fail(where, f'{path} is also fixed by the spec (set / params_files / a '
+                                 'condition)')
+                for i in ([index] if index is not None else [None]):
+                    clash = [k for (p, j), k in seen.items()
+                             if p == path and (i is None or j is None or i == j)]
+                    if clash:
+                        _fail(where, f'{path} is searched by {clash[0]} too')
+                    seen[path, i] = key
+        out += new
+    if not out:
+        _fail('tune.shared', 'no item to search')
+    return out
+
+
+def _parameter_items(key, path, index, o, where, why):
+    node, name = path.split('.')
+    spec = SCHEMAS[node][name]
+    if 'choices' in o:
+        choices = o['choices']
+        if not isinstance(choices, list) or len(choices) < 2 or len(set(map(repr, choices))) \
+                != len(choices):
+            _fail(f'{where}.choices', f'{choices!r} must be a list of two or more distinct '
+                                      'values')
+        for c in choices:
+            if not isinstance(c, (str, int, float)):
+                _fail(f'{where}.choices', f'{c!r}: a choice is a number or a word')
+            _checked(path, _with(path, index, c), f'{where}.choices')
+        return [Item(key, ((path, index, None),), choices=tuple(choices), why=why)]
+    if spec.kind not in ('float', 'floats'):
+        _fail(where, f'{path} is a {spec.kind}: give it choices, not a range')
+    if spec.kind == 'floats' and index is None and o.get('per_joint', True):
+        return [_range_item(f'{key}[{i}]', ((path, i, None),), o, where, why)
+                for i in range(spec.length)]
+    return [_range_item(key, ((path, index, None),), o, where, why)]
+
+
+def _range_item(name, targets, o, where, why):
+    lo, hi, log = o.get('low'), o.get('high'), o.get('log', True)
+    for end, x in (('low', lo), ('high', hi)):
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+            _fail(f'{where}.{end}', f'{x!r} must be a finite number')
+        for path, index, base in targets:
+            value = _with(path, index, float(x)) if base is None else _scaled_by(base, x)
+            _checked(path, value, f'{where}.{end}')
+    if not lo < hi:
+        _fail(where, f'low {lo!r} must be below high {hi!r}')
+    if not isinstance(log, bool):
+        _fail(f'{where}.log', 'log must be true or false')
+    if log and lo <= 0:
+        _fail(f'{where}.low', f'{lo!r}: a log scale needs a positive low end')
+    return Item(name, targets, float(lo), float(hi), log, why=why)
+
+
+def shared_values(space, values: dict) -> dict:
+    """
+    Return the parameters a shared trial's numbers make, as dotted paths.
+
+    Parameters
+    ----------
+    space : list of Item
+        The shared space.
+    values : dict
+        Optuna name -> value; an item left out keeps the default.
+
+    Returns
+    -------
+    dict
+        ``{'node.param': value}`` (arrays whole, the defaults filling the
+        elements no item sets).
+
+    """
+    out = {}
+    for item in space:
+        if item.name not in values:
+            continue
+        v = values[item.name]
+        v = float(v) if isinstance(v, float) else v
+        for path, index, base in item.targets:
+            node, name = path.split('.')
+            if base is not None:
+                out[path] = _scaled_by(base, v)
+            elif index is None:
+                out[path] = _with(path, None, v)
+            else:
+                out.setdefault(path, list(_defaults()[node][name]))[index] = v
+    return out
+
+
+def trial_paths(plan, group: str, params: dict) -> dict:
+    """Return the paths a trial's numbers set: its controller's, or the shared ones."""
+    if group == SHARED:
+        return shared_values(plan.space[SHARED], params)
+    return {f'controller_node.{k}': v
+            for k, v in controller_values(plan.space[group], params).items()}
 
 
 def controller_values(space, values: dict) -> dict:
@@ -412,13 +688,12 @@ def fixed_paths(plan, cond: str) -> dict:
     return {**_shared(plan.study), **plan.conditions[cond]}
 
 
-def _study_spec(plan, cond, ctrl, params, part, name):
-    """Return the study spec of one controller's runs: condition, numbers, part's runs."""
+def _study_spec(plan, cond, group, params, part, name):
+    """Return the study spec of one group's runs: condition, numbers, part's runs."""
     s = {k: v for k, v in plan.study.items() if k not in ('description', 'params_files')}
-    s.update(name=name, controllers=[ctrl])
+    s.update(name=name, controllers=plan.members(group))
     fixed = fixed_paths(plan, cond)
-    fixed.update({f'controller_node.{k}': v
-                  for k, v in controller_values(plan.space[ctrl], params).items()})
+    fixed.update(trial_paths(plan, group, params))
     delays = part.get('extra_delay_steps', [0])
     if delays != [0]:
         base = fixed.pop(DELAY, _defaults()['plant_node']['command_delay_steps'])
@@ -430,14 +705,15 @@ def _study_spec(plan, cond, ctrl, params, part, name):
 
 def trial_plan(plan: TunePlan, cond: str, ctrl: str, params: dict) -> Plan:
     """
-    Return the study of one trial: its controller with ``params`` on the training runs.
+    Return the study of one trial: its controller(s) with ``params`` on the training runs.
 
     Parameters
     ----------
     plan : TunePlan
         The tune.
     cond, ctrl : str
-        The condition and the controller.
+        The condition and the controller (``SHARED``: every controller of a
+        shared tune, the same numbers for all).
     params : dict
         The trial's searched numbers (Optuna name -> value).
 
@@ -460,7 +736,7 @@ def heldout_plan(plan: TunePlan, best: dict) -> Plan:
     plan : TunePlan
         The tune.
     best : dict
-        (condition, controller) -> the best trial's params.
+        (condition, controller or SHARED) -> the best trial's params.
 
     Returns
     -------

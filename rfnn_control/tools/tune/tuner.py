@@ -21,6 +21,7 @@ import json
 import math
 import os
 from pathlib import Path
+import statistics
 import sys
 import time
 import zlib
@@ -68,9 +69,10 @@ def storage_url(out: Path) -> str:
 
 
 def distributions(space) -> dict:
-    """Return Optuna's distributions of a search space (name -> FloatDistribution)."""
-    from optuna.distributions import FloatDistribution
-    return {p.name: FloatDistribution(p.low, p.high, log=p.log) for p in space}
+    """Return Optuna's distributions of a search space (name -> Float/CategoricalDistribution)."""
+    from optuna.distributions import CategoricalDistribution, FloatDistribution
+    return {p.name: (CategoricalDistribution(p.choices) if getattr(p, 'choices', None)
+                     else FloatDistribution(p.low, p.high, log=p.log)) for p in space}
 
 
 def run_value(row: dict, objective: dict) -> float:
@@ -127,8 +129,42 @@ def aggregate(values, objective: dict) -> float:
 
 
 def objective_of(rows, objective: dict) -> float:
-    """Return the objective of a trial's rows (:func:`run_value`, :func:`aggregate`)."""
+    """Return the objective of a trial's rows (:func:`run_value`, :func:`aggregate`; table3)."""
+    if objective['target'] == tune_spec.TABLE3:
+        return table3_of(rows, objective)[objective['aggregate']]
     return aggregate([run_value(r, objective) for r in rows], objective)
+
+
+def table3_of(rows, objective: dict) -> dict:
+    """
+    Return the Table 3 of a shared trial's rows and its distance to the paper's.
+
+    Parameters
+    ----------
+    rows : list of dict
+        Every training run of the trial (all the controllers, Case I).
+    objective : dict
+        ``TunePlan.objective`` with target table3.
+
+    Returns
+    -------
+    dict
+        ``table`` {controller: [rms_1, rms_2]} (the median over the
+        controller's runs, inf for a run that diverged or failed), and
+        :func:`~rfnn_control.analysis.metrics.table3_distance`'s ``worst``,
+        ``mean`` and signed ``entries`` (a diverged entry counts ``diverged_value``).
+
+    """
+    from ...analysis.metrics import table3_distance
+    runs = {}
+    for r in rows:
+        ok = r.get('status') == 'ok'
+        runs.setdefault(r['controller'], []).append(
+            [float(r[m]) if ok else math.inf for m in ('rms_1', 'rms_2')])
+    # statistics.median: one run is its own value exactly, and inf stays inf (no inf - inf)
+    table = {c: [float(statistics.median([x[i] for x in v])) for i in range(2)]
+             for c, v in runs.items()}
+    return {'table': table, **table3_distance(table, objective['diverged_value'])}
 
 
 # -- the search ---------------------------------------------------------------------------
@@ -265,6 +301,8 @@ class Tuner:
             return
         value = objective_of(rows, self.plan.objective)
         tid = trial._trial_id
+        if self.plan.objective['target'] == tune_spec.TABLE3:
+            self.storage.set_trial_user_attr(tid, 'table3', table3_of(rows, self.plan.objective))
         self.storage.set_trial_user_attr(tid, 'run_keys', [r['key'] for r in p.runs])
         self.storage.set_trial_user_attr(tid, 'runs_bad',
                                          sum(r['status'] != 'ok' for r in rows))
@@ -361,9 +399,11 @@ def run(name, args) -> int:
 
 
 def _run_locked(plan, out, args, path) -> int:
-    n_studies = len(plan.conditions) * len(plan.controllers)
+    n_studies = len(plan.conditions) * len(plan.groups)
+    what = (f'one configuration shared by {len(plan.controllers)} controllers' if plan.shared
+            else f'{len(plan.controllers)} controllers')
     print(f'tune {plan.name}: {n_studies} Optuna studies ({len(plan.conditions)} condition(s) '
-          f'x {len(plan.controllers)} controllers), {plan.trials} trials each (equal budget), '
+          f'x {what}), {plan.trials} trials each (equal budget), '
           f'{plan.runs_per_trial} training runs per trial x {plan.study["duration"]:g} s, '
           f'sampler {plan.sampler} seed {plan.seed}', flush=True)
     for note in plan.notes:
