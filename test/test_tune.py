@@ -73,10 +73,14 @@ def _trials(out):
 @pytest.fixture(scope='module')
 def local_tune(tmp_path_factory):
     tmp = tmp_path_factory.mktemp('tune')
-    spec = _spec(tmp)
+    return _tuned(tmp, _spec(tmp), 2)
+
+
+def _tuned(tmp, spec, workers):
+    """Run a spec's whole tune into tmp/out on a LocalCluster (presets in tmp/presets)."""
     out = tmp / 'out'
-    assert main(['tune', str(spec), '--out', str(out), '--workers', '2', '--no-progress',
-                 '--presets', str(tmp / 'presets')]) == 0
+    assert main(['tune', str(spec), '--out', str(out), '--workers', str(workers),
+                 '--no-progress', '--presets', str(tmp / 'presets')]) == 0
     return spec, out
 
 
@@ -363,10 +367,7 @@ def table3_tune(tmp_path_factory):
     tmp = tmp_path_factory.mktemp('table3')
     spec = tmp / 'cal.yaml'
     spec.write_text(TABLE3_SPEC)
-    out = tmp / 'out'
-    assert main(['tune', str(spec), '--out', str(out), '--workers', '1', '--no-progress',
-                 '--presets', str(tmp / 'presets')]) == 0
-    return spec, out
+    return _tuned(tmp, spec, 1)
 
 
 def test_table3_objective_is_the_distance_simulate_gives_to_the_bit(table3_tune):
