@@ -40,21 +40,35 @@ def test_the_preset_states_all_four_controllers_and_its_distance():
 
 @pytest.mark.parametrize('controller', calibrate.CONTROLLERS)
 def test_simulate_reproduces_the_presets_stated_table3(controller):
-    """Under the preset simulate() gives the header's RMS per link (3 digits)."""
+    """Under the preset simulate() gives the header's RMS per link to the bit (repr digits)."""
     config = load_config(FILES, overrides={'controller_node': {'controller': controller}})
     e = run(config, calibrate.CALIBRATED_DURATION).error()
     got = (rms(e[:, 0]), rms(e[:, 1]))
-    # the header prints 3 significant digits
-    assert got == pytest.approx(stated_table()[controller], rel=6e-3), (controller, got)
+    assert got == stated_table()[controller], (controller, got)
+
+
+def test_the_presets_stated_distance_is_its_table3s():
+    """The header's worst |log10| is the distance of its own Table 3 (the tune's objective)."""
+    # the tune's own header line, in full precision (the preamble rounds it)
+    stated = float(re.findall(r'worst \|log10\| ([0-9.]+)', PRESET.read_text())[-1])
+    assert calibrate.distance(stated_table())['worst'] == stated
 
 
 def test_the_preset_is_far_from_the_paper_defaults_in_the_stated_direction():
-    """The preset moves link 1 of RFNN to the paper's order; paper.yaml stays 500x below."""
+    """The preset moves every entry to within 7x of the paper; paper.yaml's RFNN is 100x below."""
     table = stated_table()
-    paper = calibrate.PAPER_TABLE3['RFNN'][0]
-    assert paper / 3 < table['RFNN'][0] < paper * 3
+    for name, paper in calibrate.PAPER_TABLE3.items():
+        for ours, p in zip(table[name], paper):
+            assert p / 7 < ours < p * 7, (name, ours, p)
     default = calibrate.table3(duration=1.0)['RFNN'][0]
-    assert default < paper / 100
+    assert default < calibrate.PAPER_TABLE3['RFNN'][0] / 100
+
+
+def test_the_papers_link1_ordering_holds_under_the_preset():
+    """Link 1: each estimator lowers the error, the deadzone one by about the paper's 8x."""
+    t = stated_table()
+    assert t['RFNN_WFO'][0] < t['RFNN'][0] and t['RFNN_WDFO'][0] < t['RFNN_WDO'][0]
+    assert 4 < t['RFNN'][0] / t['RFNN_WDO'][0] < 16       # paper: 3.0e-3 / 3.72e-4 = 8.1
 
 
 def test_distance_is_zero_on_the_papers_table_and_counts_a_divergence():
