@@ -772,8 +772,10 @@ def _heldout_report(plan):
 
 def _fingerprint(plan) -> str:
     """Hash what a trial's value depends on (not the budget: --trials may grow it)."""
+    # a metric objective hashes as before shared tunes existed (their tunes still resume)
+    objective = {k: v for k, v in plan.objective.items() if k != 'target' or v is not None}
     blob = json.dumps({'study': plan.study, 'conditions': plan.conditions,
-                       'objective': plan.objective, 'train': plan.train,
+                       'objective': objective, 'train': plan.train,
                        'space': {c: [vars(p) for p in s] for c, s in plan.space.items()},
                        'sampler': plan.sampler, 'seed': plan.seed, 'parallel': plan.parallel},
                       sort_keys=True, default=str)
