@@ -18,7 +18,10 @@ cases: [I]
 controllers: [RFNN, RFNN_WFO, RFNN_WDO, RFNN_WDFO]
 tune:
   trials: 400
-  sampler: tpe
+  # CMA-ES: 400 trials reach worst 4.5x where TPE's 1200 stop at 6.2x (docs/model.md): the
+  # objective is a smooth-ish valley over 10 continuous numbers, TPE's independent
+  # per-parameter densities do not follow it (the 3 choices are sampled independently)
+  sampler: cmaes
   seed: 2011
   parallel: 8            # trials per round: a round's 32 runs keep both workers busy
   objective:
