@@ -55,11 +55,11 @@ def test_the_presets_stated_distance_is_its_table3s():
 
 
 def test_the_preset_is_far_from_the_paper_defaults_in_the_stated_direction():
-    """The preset moves every entry to within 7x of the paper; paper.yaml's RFNN is 100x below."""
+    """The preset moves every entry to within 5x of the paper; paper.yaml's RFNN is 100x below."""
     table = stated_table()
     for name, paper in calibrate.PAPER_TABLE3.items():
         for ours, p in zip(table[name], paper):
-            assert p / 7 < ours < p * 7, (name, ours, p)
+            assert p / 5 < ours < p * 5, (name, ours, p)
     default = calibrate.table3(duration=1.0)['RFNN'][0]
     assert default < calibrate.PAPER_TABLE3['RFNN'][0] / 100
 
