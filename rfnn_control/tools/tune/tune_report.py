@@ -248,9 +248,8 @@ def _ranking(page, plan, rows, cond, best):
                     + ', '.join(f'{c} {med[c].text()}' for c in order) + '.', DOC)] + findings
 
 
-def _table3_section(page, plan, hrows, cond, best):
+def _table3_section(page, plan, per_seed, cond, best):
     """Write the best shared configuration's Table 3 and its held-out seeds' distances."""
-    from .tuner import table3_of
     from ...analysis.metrics import PAPER_TABLE3
     trial = best.get((cond, 'shared'))
     if trial is None or 'table3' not in trial.user_attrs:
@@ -267,11 +266,8 @@ def _table3_section(page, plan, hrows, cond, best):
                       Column('ratio')], rows,
                      'Ratio: ours / paper. Within 2x on every entry is a worst |log10| <= '
                      f'{math.log10(2):.3f}.'))
-    mine = [r for r in hrows if r['variant'] == cond]
-    held = []
-    for seed in sorted({r['seed'] for r in mine}):
-        d = table3_of([r for r in mine if r['seed'] == seed], plan.objective)
-        held.append([seed, d['worst'], 10 ** d['worst'], d['mean']])
+    held = [[seed, d['worst'], 10 ** d['worst'], d['mean']]
+            for (c, seed), d in sorted(per_seed.items()) if c == cond]
     page.table(Table(f'Condition {cond}: the best configuration on held-out controller seeds',
                      [Column('seed'), Column('worst |log10|'), Column('worst ratio'),
                       Column('mean |log10|')], held,
@@ -342,7 +338,7 @@ def write_report(plan, out: Path, rows: list, held: dict | None, best: dict) -> 
     for cond in plan.conditions:
         body.heading(f'Condition {cond}')
         if hrows and o['target'] is not None:
-            findings += _table3_section(body, plan, hrows, cond, best)
+            findings += _table3_section(body, plan, held['table3'], cond, best)
         elif hrows:
             findings += _ranking(body, plan, hrows, cond, best)
         else:

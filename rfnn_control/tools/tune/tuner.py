@@ -477,7 +477,8 @@ def run_heldout(plan, out, client, best, engine_name, path, progress=False) -> d
     Returns
     -------
     dict
-        info (the engine's counts), rows, complete, plan.
+        info (the engine's counts), rows, complete, plan, and ``table3``:
+        (condition, seed) -> :func:`table3_of` of that seed's runs (table3 tunes).
 
     """
     held = tune_spec.heldout_plan(plan, {k: t.params for k, t in best.items()})
@@ -485,4 +486,10 @@ def run_heldout(plan, out, client, best, engine_name, path, progress=False) -> d
     hdir.mkdir(exist_ok=True)
     info = engine.execute(held, hdir, client, progress=progress)
     rows = engine.finish(held, hdir, info, path, engine_name)
-    return {'info': info, 'rows': rows, 'complete': len(rows) == len(held.runs), 'plan': held}
+    per_seed = {}         # table3 tunes: (condition, seed) -> that seed's Table 3 distance
+    if plan.objective['target'] == tune_spec.TABLE3:
+        for key in sorted({(r['variant'], r['seed']) for r in rows}):
+            per_seed[key] = table3_of([r for r in rows if (r['variant'], r['seed']) == key],
+                                      plan.objective)
+    return {'info': info, 'rows': rows, 'complete': len(rows) == len(held.runs), 'plan': held,
+            'table3': per_seed}
