@@ -3,9 +3,9 @@ The calibration against Table 3 (tools/experiments/calibrate.py, config/paper_cl
 
 The preset states its Table 3 in its header; simulate() must give those
 values, and a lockstep run of the node suite under it must be simulate() to
-the bit. Every end of every range of the calibration's search space must be
-a configuration the parameter schema accepts, and a range pushed past the
-schema's bounds must be refused.
+the bit. The search space is the tune spec config/tunes/paper-calibration.yaml:
+test_tune.py checks that its every range end resolves and that a range past
+the schema's bounds is refused.
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ import sys
 import numpy as np
 import pytest
 
-from rfnn_control.core.params import default_config_dir, load_config, ParameterError
+from rfnn_control.core.params import default_config_dir, load_config
 from rfnn_control.core.simulation import rms, run
 from rfnn_control.tools.experiments import calibrate
 
@@ -40,40 +40,35 @@ def test_the_preset_states_all_four_controllers_and_its_distance():
 
 @pytest.mark.parametrize('controller', calibrate.CONTROLLERS)
 def test_simulate_reproduces_the_presets_stated_table3(controller):
-    """Under the preset simulate() gives the header's RMS per link (3 digits)."""
+    """Under the preset simulate() gives the header's RMS per link to the bit (repr digits)."""
     config = load_config(FILES, overrides={'controller_node': {'controller': controller}})
     e = run(config, calibrate.CALIBRATED_DURATION).error()
     got = (rms(e[:, 0]), rms(e[:, 1]))
-    # the header prints 3 significant digits
-    assert got == pytest.approx(stated_table()[controller], rel=6e-3), (controller, got)
+    assert got == stated_table()[controller], (controller, got)
+
+
+def test_the_presets_stated_distance_is_its_table3s():
+    """The header's worst |log10| is the distance of its own Table 3 (the tune's objective)."""
+    # the tune's own header line, in full precision (the preamble rounds it)
+    stated = float(re.findall(r'worst \|log10\| ([0-9.]+)', PRESET.read_text())[-1])
+    assert calibrate.distance(stated_table())['worst'] == stated
 
 
 def test_the_preset_is_far_from_the_paper_defaults_in_the_stated_direction():
-    """The preset moves link 1 of RFNN to the paper's order; paper.yaml stays 500x below."""
+    """The preset moves every entry to within 5x of the paper; paper.yaml's RFNN is 100x below."""
     table = stated_table()
-    paper = calibrate.PAPER_TABLE3['RFNN'][0]
-    assert paper / 3 < table['RFNN'][0] < paper * 3
+    for name, paper in calibrate.PAPER_TABLE3.items():
+        for ours, p in zip(table[name], paper):
+            assert p / 5 < ours < p * 5, (name, ours, p)
     default = calibrate.table3(duration=1.0)['RFNN'][0]
-    assert default < paper / 100
+    assert default < calibrate.PAPER_TABLE3['RFNN'][0] / 100
 
 
-@pytest.mark.parametrize('name', sorted(calibrate.SPACE))
-def test_every_end_of_every_range_is_inside_the_schema(name):
-    """load_config (the schema) accepts both ends, or every choice, of each item."""
-    kind, low, high, _, _ = calibrate.SPACE[name]
-    for value in (low if kind == 'choice' else (low, high)):
-        load_config(overrides=calibrate.overrides_of({name: value}))
-
-
-def test_a_range_past_the_schemas_bound_is_refused():
-    """observer_start up to 2.5 puts a_hat0 = 1.25 past its bound [0, 1]: refused, naming it."""
-    calibrate.check_space()
-    space = dict(calibrate.SPACE)
-    space['observer_start'] = ('lin', 0.5, 2.5) + calibrate.SPACE['observer_start'][3:]
-    with pytest.raises(ParameterError, match='observer_start = 2.5 .*a_hat0'):
-        calibrate.check_space(space)
-    with pytest.raises(ParameterError, match='observer_start'):
-        calibrate.search(1, space=space)
+def test_the_papers_link1_ordering_holds_under_the_preset():
+    """Link 1: each estimator lowers the error, the deadzone one by about the paper's 8x."""
+    t = stated_table()
+    assert t['RFNN_WFO'][0] < t['RFNN'][0] and t['RFNN_WDFO'][0] < t['RFNN_WDO'][0]
+    assert 4 < t['RFNN'][0] / t['RFNN_WDO'][0] < 16       # paper: 3.0e-3 / 3.72e-4 = 8.1
 
 
 def test_distance_is_zero_on_the_papers_table_and_counts_a_divergence():
