@@ -12,7 +12,7 @@ import math
 from analysis_support import bag
 import numpy as np
 import pytest
-from rfnn_control.analysis import report
+from rfnn_control.analysis import metrics, report
 from rfnn_control.bag.reader import read_bag, TOPICS, TRUE_SIGNALS
 from rfnn_control.bag.writer import write_bag
 from rfnn_control.core.simulation import rms, simulate
@@ -98,7 +98,7 @@ def test_ideal_conditions_and_unknown_conditions(tmp_path):
     ({'drive_torque_limit': [0.0, 0.0]}, 'ideal sensor, no delay', True, True),
 ])
 def test_run_conditions_in_words(plant, words, ideal, ideal_sensor):
-    c = report.run_conditions({'plant_node': plant}, 'recorded config (bag metadata)')
+    c = metrics.run_conditions({'plant_node': plant}, 'recorded config (bag metadata)')
     assert words in c['summary']
     assert (c['ideal'], c['ideal_sensor']) == (ideal, ideal_sensor)
 

@@ -9,7 +9,7 @@ import shutil
 from analysis_support import bag, mcap_of, rewrite_mcap, run
 import numpy as np
 import pytest
-from rfnn_control.analysis import report as analysis
+from rfnn_control.analysis import metrics
 from rfnn_control.bag.reader import BagError, read_bag, typestore
 from rfnn_control.core.simulation import rms
 from rfnn_control.tools.cli import main
@@ -143,7 +143,7 @@ def test_missing_topics_are_named_and_the_rest_is_computed(tmp_path, capsys):
 
 def test_without_joint_states_the_error_comes_from_the_controller_signals(tmp_path):
     rec = read_bag(bag(topics=('/rfnn_controller/signals',)))
-    m = analysis.compute_metrics(analysis.recording_data(rec))
+    m = metrics.compute_metrics(metrics.recording_data(rec))
     assert "controller's signals" in m['tracking']['source']
     assert m['tracking']['joint2']['rms'] == rms(run().error()[:, 1])
     assert '/joint_states' in rec.missing

@@ -264,7 +264,7 @@ def _freeze_mid_run(out, node, seconds, domain, duration=3.0):
 
 
 def _tracking_after(rec, t):
-    from rfnn_control.analysis.report import compute_metrics, recording_data
+    from rfnn_control.analysis.metrics import compute_metrics, recording_data
     tracking = compute_metrics(recording_data(rec), transient=t)['tracking']
     return ([tracking[f'joint{j}']['rms_after_transient'] for j in (1, 2)],
             [tracking[f'joint{j}']['max_abs'] for j in (1, 2)])

@@ -12,6 +12,7 @@ docs/analysis.md says what each number means.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 import re
 
 import numpy as np
@@ -42,12 +43,60 @@ ESTIMATED_PARAMETERS = (
 ESTIMATED_STATES = (('z_hat', 'z', 'ẑ'), ('Tf_hat', 'Tf', 'T̂f'))
 
 
-def _f(x):
-    """Return ``x`` as a JSON-able float (None for NaN/inf)."""
+def finite_or_none(x):
+    """
+    Return ``x`` as a float, or None when it is not a finite number (JSON's null).
+
+    Parameters
+    ----------
+    x : float or numpy.floating or None
+        A number.
+
+    Returns
+    -------
+    float or None
+        ``float(x)`` if finite, else None.
+
+    """
     if x is None:
         return None
     x = float(x)
     return x if math.isfinite(x) else None
+
+
+_f = finite_or_none     # the short name of this module's tables
+
+
+def json_safe(obj):
+    """
+    Return ``obj`` with every non-finite float replaced by None, numpy scalars unwrapped.
+
+    Parameters
+    ----------
+    obj : object
+        Nested dicts, lists, tuples, numbers, numpy scalars and arrays, paths.
+
+    Returns
+    -------
+    object
+        The same structure, serializable by ``json.dumps(..., allow_nan=False)``.
+
+    """
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (float, np.floating)):
+        return finite_or_none(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
 
 
 # -- data from either source -------------------------------------------------------

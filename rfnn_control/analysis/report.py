@@ -25,18 +25,10 @@ import numpy as np
 
 from . import figures
 from .metrics import (_f, _geometry, case_events, compute_metrics, DEFAULT_TRANSIENT,
-                      estimate_bounds, PAPER_TABLE3, recording_data, run_case, run_conditions,
-                      run_config, saturation_from_diagnostics, sim_data, timing_metrics,
-                      tracking_error, true_parameters, true_state_data)
-from .report_pages import (analyze_findings, analyze_page, compare_findings, compare_page,
-                           percent_of)
-from ..bag.reader import json_default
-
-# re-exported: callers of the former single module use report.<name>
-__all__ = ['analyze_findings', 'analyze_page', 'analyze_recording', 'case_events',
-           'compare_findings', 'compare_page', 'compare_recordings', 'compute_metrics',
-           'percent_of', 'recording_data', 'render_compare', 'render_report',
-           'run_conditions', 'sim_data', 'table3', 'timing_metrics', 'true_parameters']
+                      estimate_bounds, json_safe, PAPER_TABLE3, recording_data, run_case,
+                      run_conditions, run_config, saturation_from_diagnostics, sim_data,
+                      timing_metrics, tracking_error, true_parameters, true_state_data)
+from .report_pages import analyze_page, compare_page
 
 
 # -- analyze ------------------------------------------------------------------------
@@ -129,7 +121,7 @@ def analyze_recording(rec, out_dir, *, transient=DEFAULT_TRANSIENT, case=None, c
         figs, skipped = _analyze_figures(true_state_data(data), out_dir, metrics, tp, events)
     metrics['figures'], metrics['figures_skipped'] = figs, skipped
     with open(out_dir / 'metrics.json', 'w', encoding='utf-8') as f:
-        json.dump(metrics, f, indent=2, default=json_default, allow_nan=False)
+        json.dump(json_safe(metrics), f, indent=2, allow_nan=False)
     analyze_page(metrics, out_dir).write(out_dir, 'report')
     return metrics
 
@@ -246,24 +238,6 @@ def check_against_sim(rec, metrics, transient, tp, L1, L2, controller) -> dict:
     worst = max((d['abs_diff'] for d in diffs.values()), default=None)
     return {'done': True, 'steps_in_process': len(res.t), 'steps_in_bag': len(rec.k),
             'tracking': diffs, 'max_abs_diff': worst, 'identical': worst == 0.0}
-
-
-def render_report(m: dict) -> str:
-    """
-    Return report.md of :func:`analyze_recording`'s metrics.
-
-    Parameters
-    ----------
-    m : dict
-        The metrics (metrics.json).
-
-    Returns
-    -------
-    str
-        Markdown: the run, the findings, the problems found, the figures and the tables.
-
-    """
-    return analyze_page(m, Path('.')).to_markdown(Path('.'))
 
 
 # -- compare -----------------------------------------------------------------------
@@ -420,7 +394,7 @@ def compare_recordings(recs: list, out_dir, *, labels=None, transient=DEFAULT_TR
         result['paper_table3'] = {c: {'rms_link1': v[0], 'rms_link2': v[1]}
                                   for c, v in PAPER_TABLE3.items()}
     with open(out_dir / 'compare.json', 'w', encoding='utf-8') as f:
-        json.dump(result, f, indent=2, default=json_default, allow_nan=False)
+        json.dump(json_safe(result), f, indent=2, allow_nan=False)
     compare_page(result, out_dir).write(out_dir, 'compare')
     return result
 
@@ -451,22 +425,3 @@ def _compare_figures(curves, out_dir, events, transient, dt):
         if p is not None:
             figs['torque_spectrum'] = p.name
     return figs, {k: v for k, v in skipped.items() if v}
-
-
-def render_compare(res: dict) -> str:
-    """
-    Return compare.md of :func:`compare_recordings`' result.
-
-    Parameters
-    ----------
-    res : dict
-        The result (compare.json).
-
-    Returns
-    -------
-    str
-        Markdown: findings, Table 3's form, the maxima and after-transient numbers,
-        the conditions per run, the problems, the paper's Table 3 and the figures.
-
-    """
-    return compare_page(res, Path('.')).to_markdown(Path('.'))

@@ -172,7 +172,7 @@ class ClockTime:
                                 if len(t0) else 0, np.iinfo(np.int64).min)
         self.arm_axis = arm_axis - zero
         self.arm_seg, self.arm_run, self.offset = seg, arm_run, offset
-        self.sig_axis, self.sig_run, self.sig_tref = sig_axis - zero, run, t_ref
+        self.sig_axis, self.sig_run = sig_axis - zero, run
         self.t0 = t0
         self.step_ns = self._step(period, notes)
         arm.put_axis(self.arm_axis)
@@ -367,7 +367,6 @@ class ClockTime:
         """
         n = len(k)
         tau = self._row_tau(k)
-        self.row_tau = tau
         times = _np(traj.stamp, np.int64) + _np(traj.offset, np.int64)
         for _, nm in traj.ARRAYS:
             for j in (1, 2):

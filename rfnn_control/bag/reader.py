@@ -27,7 +27,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import functools
 import io
-import math
 from pathlib import Path
 import struct
 
@@ -757,16 +756,4 @@ def _dt_from(meta: dict, parameters: dict) -> float:
     return DEFAULT_DT
 
 
-def json_default(o):
-    """json.dump helper for numpy scalars."""
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, (np.floating,)):
-        return None if not math.isfinite(o) else float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(type(o))
-
-
-__all__ = ['BagError', 'Recording', 'RawBag', 'TOPICS', 'open_raw', 'read_bag', 'typestore',
-           'json_default']
+__all__ = ['BagError', 'Recording', 'RawBag', 'TOPICS', 'open_raw', 'read_bag', 'typestore']

@@ -68,13 +68,6 @@ class LineConstraint:
         jx, jy = self.jdot_qdot(q1, q2, v1, v2)
         return -(d * jx - bb * jy) / det, -(-c * jx + a * jy) / det
 
-    def reduced_inertia(self, arm: ArmParameters, s: float) -> float:
-        """Return M̄(s) = J1ᵀ M J1 of (89) (kg)."""
-        q1, q2 = self.joints(s)
-        j1, j2 = self.J1(q1, q2)
-        m11, m12, m22 = mass_matrix(arm, q2)
-        return m11 * j1 * j1 + 2.0 * m12 * j1 * j2 + m22 * j2 * j2
-
     def reference(self, ref):
         """Return (s_d, ṡ_d, s̈_d) from a joint-space reference sample on the line."""
         q1, q2 = ref.q

@@ -31,7 +31,7 @@ import platform
 import numpy as np
 
 from ..progress import Progress
-from ...analysis.metrics import PAPER_TABLE3
+from ...analysis.metrics import finite_or_none, json_safe, PAPER_TABLE3
 from ...core.control.registry import (IDEAL, NAMES, PD, RFNN, RFNN_VARIANTS, RFNN_WDFO,
                                       RFNN_WDO, RFNN_WFO)
 from ...core.effort import EFFORT_COLUMNS
@@ -111,59 +111,6 @@ def summarize_constrained(result) -> dict:
     out['max_constraint_residual_m'] = finite_or_none(
         np.max(np.abs(result['constraint_residual'])))
     return out
-
-
-def finite_or_none(x):
-    """
-    Return ``x`` as a float, or None when it is not a finite number (JSON's null).
-
-    Parameters
-    ----------
-    x : float or numpy.floating or None
-        A number.
-
-    Returns
-    -------
-    float or None
-        ``float(x)`` if finite, else None.
-
-    """
-    if x is None:
-        return None
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
-def json_safe(obj):
-    """
-    Return ``obj`` with every non-finite float replaced by None, numpy scalars unwrapped.
-
-    Parameters
-    ----------
-    obj : object
-        Nested dicts, lists, tuples, numbers, numpy scalars and arrays, paths.
-
-    Returns
-    -------
-    object
-        The same structure, serializable by ``json.dumps(..., allow_nan=False)``.
-
-    """
-    if isinstance(obj, dict):
-        return {k: json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return json_safe(obj.tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (float, np.floating)):
-        return finite_or_none(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
 
 
 def write_results(path: Path, doc: dict) -> Path:
