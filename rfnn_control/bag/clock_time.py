@@ -2,41 +2,16 @@
 The time base of a recording made with ``time_base: clock`` (an arm on its own clock).
 
 A simulation's stamps are k·dt from 0 (the contract), so its bag is read on
-the step grid k = round(stamp / dt). An arm on its own clock (a ros2_control
-arm: joint_state_broadcaster's wall-clock stamps, a simulator's sim time from
-37.2 s, a period of 1.003 ms with jitter, stalls, a reset clock) has none of
-that, and the controller's reference time starts at its first answered state.
-The rules (docs/analysis.md, "Recordings of an arm on its own clock"):
-
-- **The reference time** of an answered state is in the controller's signals:
-  ``t_ref`` (``interfaces.REFERENCE_TIME_SIGNAL``, s), its stamp minus the
-  stamp the reference started at (t0). Each signal gives the t0 of its run
-  exactly; a new t0 is a new run (a restart: the clock went back or jumped
-  forward, a re-activation after a fault). A bag of a controller without
-  ``t_ref`` whose config says ``time_base: clock`` has t0 inferred: the first
-  signal's stamp, and again after every step back of the stamps (said so).
-- **The time axis** is the arm's own stamps, made continuous: where they go
-  back (a reset simulation) the later ones are shifted to follow on one
-  period after the last before; t = 0 at the first run's t0. Each state's
-  reference time is its stamp minus the t0 of its run: the run of the last
-  answered state before it on the axis, unless the stamps went back between
-  the two (then the run that starts after the step back).
-- **The grid** is that axis in steps of the configured dt, or of the arm's
-  measured period (the median stamp interval) when that differs from dt by
-  more than 2 %: one row per state. A state sits at row round(t / step);
-  the reference at each row is sampled at the state's exact reference time,
-  linearly between its dt-spaced points as the controller samples it
-  (``ReferenceBuffer.at``): after the approach the error on an answered
-  state is the controller's own y1, to the bit.
-- **Commands** answer the signal published right after them (the controller
-  publishes the command, then the signals of the same state):
-  ``grid.match_by_publish_order``, so a command the output limits changed
-  still finds its step (by τd it would not); a command with no signal after
-  it before the next command (the safe command of a fault) answers none.
-
-:func:`detect` says whether a bag is such a recording, :func:`build` maps
-its columns onto the axis before ``grid.assemble`` and
-:meth:`ClockTime.fill_reference` samples the reference after it.
+the step grid k = round(stamp / dt); an arm on its own clock has none of that.
+docs/analysis.md, "Recordings of an arm on its own clock", gives the rules
+this module implements: the reference time (the signals' ``t_ref``, else
+inferred), the continuous time axis, the grid in steps of dt or of the arm's
+measured period, commands matched by publish order
+(``grid.match_by_publish_order``). :func:`detect` says whether a bag is such a
+recording, :func:`build` maps its columns onto the axis before
+``grid.assemble`` and :meth:`ClockTime.fill_reference` samples the reference
+after it (linearly, as ``ReferenceBuffer.at``: the error on an answered state
+is the controller's own y1, to the bit).
 """
 from __future__ import annotations
 

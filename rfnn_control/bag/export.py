@@ -2,24 +2,12 @@
 ``rfnn export BAG --out DIR``: a recording that Foxglove and RViz show as a moving arm.
 
 The output is a new rosbag2/MCAP directory with every message of BAG copied
-byte for byte, plus what a viewer needs (docs/visualization.md):
-
-- ``/robot_description`` (std_msgs/String, latched): the URDF;
-- ``/tf_static``: the URDF's fixed joints (link2 -> tool0);
-- ``/tf`` (tf2_msgs/TFMessage): one message per ``/joint_states`` message,
-  stamped as it is, with the moving joints' transforms computed from the URDF;
-- ``/reference/path`` (visualization_msgs/Marker, LINE_STRIP in base_link):
-  the circle or line of the recorded trajectory_node parameters.
-
-Every log time is on the simulation clock, as the recorder writes them
-(``bag.writer.SimLogClock``): a recording made before it did (wall-clock
-receive times) comes out on the sim clock too. The three latched topics are
-stamped and logged at the first state.
-
-The URDF is ``--urdf FILE``, else the bag's own ``/robot_description``, else
-the one generated from the bag's recorded config, else from
-config/paper.yaml. The directory is written under a temporary name beside
-DIR and renamed when complete: a failed export leaves nothing behind.
+byte for byte, plus what a viewer needs: ``/robot_description``,
+``/tf_static``, ``/tf`` (one per ``/joint_states``), ``/reference/path``, all
+on the simulation clock (``bag.writer.SimLogClock``); docs/visualization.md
+says what each holds and where the URDF comes from. The directory is written
+under a temporary name beside DIR and renamed when complete: a failed export
+leaves nothing behind.
 """
 from __future__ import annotations
 

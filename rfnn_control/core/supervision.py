@@ -1,49 +1,18 @@
 """
 The controller's fault path: which state of the arm it may not answer, and when to stop.
 
-A ros2_control ``JointGroupEffortController`` holds the last command it got,
-so a controller that falls silent leaves the arm under a stale torque. The
-:class:`Supervisor` watches what the controller receives and decides, with
-the reason in words naming the value and the parameter:
-
-- ``missing_state`` / ``stale_state`` (``time_base: clock`` only; in the
-  simulation the plant owns time and a lockstep plant waits): no valid
-  state within ``state_timeout`` of activation, or since the last one;
-- ``state_out_of_range``: a measured q outside ``position_min`` ..
-  ``position_max`` or |q̇| above ``velocity_limits``;
-- ``tracking_error``: |y1_i| = |q_d − q| above ``max_tracking_error``;
-- ``period_mismatch``: the median and the mean period of the last received
-  states' stamps both outside dt / (1 + ``period_tolerance``) .. dt · (1 +
-  ``period_tolerance``): the law's discrete steps assume dt (both, as a
-  loaded host publishes in bursts after a stall: bursts pull the median
-  down, a stall pulls the mean up, a wrong rate moves both);
-- ``reference_missing``: a state has waited ``reference_timeout`` for its
-  reference; with ``time_base: clock`` a fault, with stamps a report (the
-  plant owns time: a lockstep plant waits for the reference with it).
-
-Time jumps of the controller's clock (``time_base: clock``; :meth:`Supervisor.observe`
-tells them from time passing by a steady clock beside it):
-
-- back by more than ``JUMP_SLACK_NS`` (a reset simulation, a bag played
-  again): a jump; the session restarts the reference from the arm;
-- forward by more than ``state_timeout`` within one observation while the
-  steady clock advanced less than a ``JUMP_RATIO``-th of that (a simulator
-  reset to a later time, a bag played from a later offset, a step of the
-  host's clock): the state timeout is measured with the jump taken out, and
-  the next valid state decides: stamped more than ``state_timeout`` after
-  the last one, the arm jumped with the clock (:meth:`Supervisor.followed`:
-  the session restarts as for a jump back); stamped on, it never left (a
-  coarse sim clock). No valid state within ``state_timeout`` after the jump
-  is ``stale_state``, its reason naming the jump;
-- a clock that runs on while no state comes (a stalled arm, a dead
-  broadcaster, the controller itself descheduled) is ``stale_state``; a
-  paused simulation stops its clock with its states: neither a fault nor a
-  jump, the run goes on at resume.
-
-A fault is final until the next activation: the node sends
-``safe_command`` and goes inactive. Every time is an integer nanosecond
-count of the controller's clock, injected by the caller, so the rules are
-tested without a ROS graph (test/test_supervision.py).
+:class:`Supervisor` applies the rules of docs/nodes.md: the faults of its table
+"Faults" (``missing_state`` / ``stale_state``, ``state_out_of_range``,
+``tracking_error``, ``period_mismatch``, ``reference_missing``), each with the
+reason naming the value and the parameter, and the time jumps of "Time base"
+(:meth:`Supervisor.observe` tells a jump of the controller's clock from time
+passing by a steady clock beside it; :meth:`Supervisor.followed`, whether the
+arm jumped with it). ``period_mismatch`` needs the median and the mean period
+both off: a loaded host publishes in bursts after a stall, bursts pull the
+median down, a stall pulls the mean up, a wrong rate moves both. A fault is
+final until the next activation. Every time is an integer nanosecond count of
+the controller's clock, injected by the caller, so the rules are tested
+without a ROS graph (test/test_controller_logic.py).
 """
 from __future__ import annotations
 

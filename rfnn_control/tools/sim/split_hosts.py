@@ -2,24 +2,15 @@
 ``rfnn sim --split-hosts``: the suite over two hosts joined by one cable.
 
 Host A (a network namespace) runs the plant and the recorder, host B the
-controller and the trajectory node; a veth pair with addresses from
-192.0.2.0/30 joins them (tools/netns.py). Both are created for the run and
-removed after it, also when it fails. Discovery goes through the pair: SUBNET
-(multicast) by default, or with ``--static-peers`` LOCALHOST plus
-``ROS_STATIC_PEERS`` naming the other host's address (unicast only). Fast
-DDS keeps its shared-memory transport within a host (plant to recorder);
-across the namespaces it is not used (their host ids differ), so every
-sample between A and B crosses the cable: taking the link down stops them
-(the lockstep plant waits, test_split_hosts). Reliable writers send a
-heartbeat every 20 ms instead of 3 s (a Fast DDS XML profile), so a sample
-lost on the cable is repaired within steps. ``rfnn sim`` itself (its lifecycle client drives the
-controller) runs in host B while the run lasts. The bag goes where it always
-does: the namespaces share the file system.
-
-Faults on the cable: ``--cut-link AT:LENGTH`` takes the link down when the
-plant passes simulated time AT (s) and brings it back LENGTH wall seconds
-later (repeatable); ``--packet-loss P`` drops a fraction P of the packets
-into host B (iptables ``statistic`` match on B's veth end). What happened is
+controller, the trajectory node and ``rfnn sim`` itself; a veth pair with
+addresses from 192.0.2.0/30 joins them (tools/sim/netns.py), both created for
+the run and removed after it, also when it fails. docs/reliability.md
+(section 8.1) says why every sample crosses the cable and why reliable writers
+get a 20 ms heartbeat (a Fast DDS XML profile). Discovery: SUBNET (multicast)
+by default, or with ``--static-peers`` LOCALHOST plus ``ROS_STATIC_PEERS``
+naming the other host's address. Faults on the cable: ``--cut-link
+AT:LENGTH`` (down at simulated time AT s for LENGTH wall seconds, repeatable)
+and ``--packet-loss P`` (iptables ``statistic`` match on B's veth end),
 written to ``<out>/logs/link_faults.yaml``.
 """
 from __future__ import annotations

@@ -28,6 +28,7 @@ import time
 import yaml
 
 from . import split_hosts
+from ..progress import Progress
 from ... import interfaces as ifc
 from ...core import params as P
 from ...core.control.registry import DEFAULT, names
@@ -744,37 +745,17 @@ def foxglove_options(args):
 
 def _monitor(suite: Suite, args):
     """Wait for the plant to finish, showing the progress; a message if something fails."""
-    bar = None
-    if not args.quiet and sys.stderr.isatty():
-        try:
-            from tqdm import tqdm
-            bar = tqdm(total=suite.progress[1], unit='step', file=sys.stderr, leave=False)
-        except ImportError:
-            bar = None
-    last_print = [0.0]
+    with Progress(suite.progress[1], 'rfnn sim', 'step', enabled=not args.quiet) as bar:
+        def show(suite):
+            k, n, rate = suite.progress
+            url = suite.serving()
+            if url is not None:
+                print(f'rfnn sim: live view at {url} (Foxglove: Open connection > Foxglove '
+                      'WebSocket)' + ('; the plant waits for a client' if args.foxglove_wait
+                                      else ''), file=sys.stderr, flush=True)
+            bar.set(k, total=n, note=f'real-time factor {rate:.2f}')
 
-    def show(suite):
-        k, n, rate = suite.progress
-        now = time.monotonic()
-        url = suite.serving()
-        if url is not None:
-            print(f'rfnn sim: live view at {url} (Foxglove: Open connection > Foxglove '
-                  'WebSocket)' + ('; the plant waits for a client' if args.foxglove_wait
-                                  else ''), file=sys.stderr, flush=True)
-        if bar is not None:
-            bar.n = k
-            bar.set_postfix_str(f'real-time factor {rate:.2f}')
-            bar.refresh()
-        elif not args.quiet and now - last_print[0] > 2.0 and k > 0:
-            last_print[0] = now
-            print(f'rfnn sim: t = {k * suite.dt:.2f} / {n * suite.dt:.2f} s, '
-                  f'real-time factor {rate:.2f}', file=sys.stderr, flush=True)
-
-    try:
         return suite.watch(startup_timeout=args.startup_timeout, on_tick=show).failure
-    finally:
-        if bar is not None:
-            bar.close()
 
 
 def summary(out: Path, wall: float, duration: float) -> str:
