@@ -94,6 +94,6 @@ def test_targets_and_table3_word_a_diverged_run_instead_of_failing():
     ok = {'rms_rad': [1e-4, 1e-6]}
     results = {c: {k: dict(ok) for k in R.RFNN_CONTROLLERS} for c in R.CASES}
     results['I']['RFNN_WDFO'] = {'rms_rad': [None, None]}
-    lines = R.targets_report(results)
+    lines = [text for text, _ in R.targets(results)]
     assert any('RFNN_WDFO Case I link 1: diverged vs paper' in line for line in lines)
     assert '| RFNN_WDFO | diverged |' in R.table3_markdown(results['I'])

@@ -490,24 +490,6 @@ def targets(results: dict) -> list:
     return out
 
 
-def targets_report(results: dict) -> list[str]:
-    """
-    Return the sentences of :func:`targets` (results.json's ``targets``, the console).
-
-    Parameters
-    ----------
-    results : dict
-        {case: {controller: summary}} of a complete ``run_matrix``.
-
-    Returns
-    -------
-    list of str
-        One line per target (:func:`targets`'s sentences).
-
-    """
-    return [text for text, _ in targets(results)]
-
-
 def settings_record(duration, overrides) -> dict:
     """
     Return what a run of the matrix used: the config, the cases, seed and versions.
@@ -704,7 +686,7 @@ def run(name, args) -> int:
     complete = set(args.cases) == set(CASES) and set(args.controllers) == set(RFNN_CONTROLLERS)
     complete = complete and not args.no_constrained
     if complete:
-        doc['targets'] = targets_report(results)
+        doc['targets'] = [text for text, _ in targets(results)]
         (out / 'table3.md').write_text(table3_markdown(results['I']))
     if not args.no_beyond:
         doc['beyond_paper'] = run_beyond(args.duration, args.workers, not args.no_progress)
