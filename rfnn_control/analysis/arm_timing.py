@@ -23,6 +23,11 @@ def _is_controller(values: dict) -> bool:
     return 'fault' in values and 'time_base' in values
 
 
+def wall_times(tm):
+    """Return a timing entry's wall-clock times: its publish times, else its log times."""
+    return tm.get('wall_ns', tm['log_ns'])
+
+
 def wall_to_time(rec, wall_ns) -> float | None:
     """
     Return the recording's time (s) of a wall-clock instant (a publish time, ns).
@@ -33,7 +38,7 @@ def wall_to_time(rec, wall_ns) -> float | None:
     tm = rec.timing.get(JOINT_STATES)
     if tm is None or not len(tm['stamp_ns']):
         return None
-    wall = tm.get('wall_ns', tm['log_ns'])
+    wall = wall_times(tm)
     order = np.argsort(wall, kind='stable')
     w, st = wall[order], tm['stamp_ns'][order]
     i = max(int(np.searchsorted(w, wall_ns, side='right')) - 1, 0)

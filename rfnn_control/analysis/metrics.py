@@ -18,7 +18,7 @@ import re
 import numpy as np
 
 from . import figures
-from .arm_timing import controller_diagnostics
+from .arm_timing import controller_diagnostics, wall_times
 from ..bag.reader import COMMANDS, JOINT_STATES, REF_POINT, SIGNALS, TRUE_SIGNALS
 from ..core import effort
 from ..core.control.base import rms
@@ -127,8 +127,6 @@ def sim_data(result) -> dict:
         if tau.size:
             tau[-1] = np.nan
         data[f'tau_{j}'] = tau
-        if f'cmd_{j}' not in data:       # a run from before cmd_i was logged
-            data[f'cmd_{j}'] = data[f'tau_d_{j}']
         data.pop(f'sat_{j}', None)      # the drive's flags: a bag has only /diagnostics' counts
     return data
 
@@ -787,7 +785,7 @@ def timing_metrics(rec) -> dict:
     js = rec.timing.get(JOINT_STATES)
     if js is not None and len(js['k']):
         # wall clock: the publish times (the plant's send times; log times are sim time)
-        k, st, lg = js['k'], js['stamp_ns'], js.get('wall_ns', js['log_ns'])
+        k, st, lg = js['k'], js['stamp_ns'], wall_times(js)
         uk = np.unique(k)
         span = int(k.max() - k.min() + 1)
         d_stamp = np.diff(np.sort(st))
@@ -812,9 +810,9 @@ def timing_metrics(rec) -> dict:
     if cm is not None:
         entry = {'count': int(len(cm['log_ns']))}
         if js is not None and 'k' in cm:
-            state_wall = dict(zip(js['k'].tolist(), _wall(js).tolist()))
-            pairs = [(lt, state_wall[k]) for lt, k in zip(_wall(cm).tolist(), cm['k'].tolist())
-                     if k in state_wall]
+            state_wall = dict(zip(js['k'].tolist(), wall_times(js).tolist()))
+            pairs = [(lt, state_wall[k]) for lt, k in zip(wall_times(cm).tolist(),
+                                                          cm['k'].tolist()) if k in state_wall]
             if pairs:
                 lat = np.array([a - b for a, b in pairs], dtype=float) / 1e3
                 entry['turnaround_us'] = _dist(lat)
@@ -925,7 +923,7 @@ def command_gaps(rec, timeout: float) -> list:
     cm = rec.timing.get(COMMANDS)
     if cm is None or len(cm['log_ns']) < 2:
         return []
-    lg, ks = _wall(cm), cm['k']
+    lg, ks = wall_times(cm), cm['k']
     js = rec.timing.get(JOINT_STATES)
     out = []
     for i in np.flatnonzero(np.diff(lg) > timeout * 1e9):
@@ -943,15 +941,10 @@ def command_gaps(rec, timeout: float) -> list:
     return out
 
 
-def _wall(tm):
-    """Return a timing entry's wall-clock times (publish times; log times in older readers)."""
-    return tm.get('wall_ns', tm['log_ns'])
-
-
 def _state_k(js, wall_ns, side: str, offset: int) -> int:
     """Return the step of the state published last before / first after ``wall_ns`` (-1: none)."""
-    order = np.argsort(_wall(js), kind='stable')
-    i = int(np.searchsorted(_wall(js)[order], wall_ns, side=side)) + offset
+    order = np.argsort(wall_times(js), kind='stable')
+    i = int(np.searchsorted(wall_times(js)[order], wall_ns, side=side)) + offset
     return int(js['k'][order][i]) if 0 <= i < len(order) else -1
 
 

@@ -109,10 +109,7 @@ def win_rate_ci(a, b, *, n_boot: int = N_BOOT, level: float = LEVEL, seed=None) 
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     ok = ~(np.isnan(a) | np.isnan(b))
     w = np.where(a[ok] < b[ok], 1.0, np.where(a[ok] == b[ok], 0.5, 0.0))
-    if not w.size:
-        return Interval(None, None, None, percent=True)
-    boots = w[_indices(w.size, n_boot, seed)].mean(axis=1)
-    return Interval(float(w.mean()), *_ci(boots, level), percent=True)
+    return share_ci(w, n_boot=n_boot, level=level, seed=seed)
 
 
 def share_ci(flags, *, n_boot: int = N_BOOT, level: float = LEVEL, seed=None) -> Interval:
