@@ -1,26 +1,15 @@
 """
 Recordings of the node suite: read a rosbag2/MCAP bag into arrays.
 
-Reading uses maintained libraries: ``rosbags`` (its ``rosbag2.Reader`` and the
-ROS 2 Jazzy typestore) for complete bags; where the publish times are wanted
-(``read_bag``: the wall clock, log times being the sim clock) a complete MCAP's
-messages are read with the ``mcap`` library's reader, which gives them and
-rosbags does not. A bag whose recorder was killed
-(SIGKILL: no ``metadata.yaml``, an MCAP without summary and footer) cannot be
-opened that way; it is then read sequentially record by record with the
-``mcap`` library's ``StreamReader`` and the messages are decoded with the same
-rosbags typestore, so both paths give the same values. Whatever was cut off
-(the chunk being written when the recorder died) is reported, not guessed.
-
-Signals come out on the step grid k (recovered from the stamps as the contract
-in docs/interfaces.md says) and are named as in
-:class:`rfnn_control.simulation.SimResult` (``q_1``, ``qref_1``, ``y1_1``,
-``z_1`` ...), so a bag and an in-process run feed the same metrics and figures.
-One convention to remember: ``tau_i`` at row k is the torque that reached joint
-i over [t_k, t_k+1] (SimResult's convention); the bag's ``/joint_states``
-effort at stamp k is the torque of the step *ending* at t_k, so the reader
-shifts it by one step (and ``bag.writer.write_bag`` shifts it back). Writing
-bags is rfnn_control.bag.writer's.
+docs/analysis.md, "How a bag becomes arrays", says how: ``rosbags`` for a complete
+bag (the ``mcap`` reader where publish times are wanted), a sequential record-by-record
+salvage for a bag whose recorder was killed, what is cut off reported, not guessed.
+Signals come out on the step grid k, named as in ``core.simulation.SimResult``
+(``q_1``, ``qref_1``, ``y1_1`` ...), so a bag and an in-process run feed the same
+metrics and figures. One convention to remember: ``tau_i`` at row k is the torque
+that reached joint i over [t_k, t_k+1] (SimResult's convention); the bag's
+``/joint_states`` effort at stamp k is the torque of the step *ending* at t_k, so the
+reader shifts it by one step (and ``bag.writer.write_bag`` shifts it back).
 """
 from __future__ import annotations
 

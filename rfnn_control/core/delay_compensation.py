@@ -1,24 +1,15 @@
 """
 Command-delay compensation: predict the state over the command's age.
 
-Free-running, the command computed from the state at t_k reaches the plant
-δ = 0.3-2 ms later and acts over [t_k + δ, t_k+1 + δ] instead of
-[t_k, t_k+1]; at the paper's gains (Λ1 = Λ2 = 500) half a step of extra delay
-already makes the loop chatter and one step diverges (MODEL.md section 4).
-:class:`StatePredictor` removes the delay from the loop as a Smith predictor
-does: the backstepping law is evaluated at the state the arm will have when
-the command starts to act, predicted from the measured state at t_k through
-the commands still in flight. The model of the prediction is the controller's
-own: the backstepping feedback u_bs (19) asks for the acceleration
-u_bs / M̄ (the RFNN, û_f and u_r cancel the rest of the dynamics), so over
-the segment of [t_k, t_k + δ] in which the command from state k - m acts the
-arm is predicted to accelerate at u_bs,k-m / M̄. The reference is advanced
-over δ with its own derivatives. ``age`` 0 turns the predictor off; with the
-predictor on and a plant without transport delay (lockstep) the law would
-act early, so it is a free-running setting only (config/realtime_paper.yaml).
-
-docs/performance.md ("Holding the paper's gains free-running") has the
-measurements in ``rfnn_control.tools.experiments.transport``'s emulation that chose it.
+Free-running, the command computed from the state at t_k acts over
+[t_k + δ, t_k+1 + δ]; at the paper's gains half a step of extra delay already
+makes the loop chatter (MODEL.md section 4). :class:`StatePredictor` evaluates
+the law at the state the arm will have when the command starts to act, as a
+Smith predictor with the controller's own model (u_bs (19) asks for the
+acceleration u_bs / M̄); :class:`IdentifiedPredictor` chooses the age online.
+``age`` 0 turns it off; it is a free-running setting only
+(config/realtime_paper.yaml). docs/performance.md ("Holding the paper's gains
+free-running") gives the model, the choice of the age and the measurements.
 """
 from __future__ import annotations
 

@@ -1,23 +1,13 @@
 """
 What the drives do when commands stop: the watchdog's stop reaction.
 
-A free-running plant whose watchdog tripped (no command for
-``watchdog_timeout``) stops following the controller and applies one of
-three reactions, chosen by ``watchdog_action``:
-
-- ``torque``: ``safe_command`` (zero by default). A vertical arm under zero
-  torque falls: joint 1 carries ~38 Nm of gravity against 25 Nm of stiction.
-- ``hold`` (default): a drive-level position hold, as servo drives do on a
-  lost fieldbus: a stiff local PD law (:func:`hold_command`) on the measured
-  state, around the position where the watchdog tripped. It acts through the
-  deadzone like any command, so it droops by (G + d+)/Kp.
-- ``brake``: the holding brakes lock the joints (:func:`brake_command`): the
-  joint torque that brings the arm to rest within one step and keeps it
-  there, up to each brake's holding torque ``brake_torque``.
-
-Each reaction returns a torque command τd for :meth:`ArmPlant.step`, so a run
-under a reaction is as deterministic as any other. Lockstep runs never trip
-the watchdog: their results do not depend on ``watchdog_action``.
+A free-running plant whose watchdog tripped applies ``watchdog_action``:
+``torque`` (``safe_command``), ``hold`` (:func:`hold_command`, a stiff drive-level
+PD hold at the tripped position) or ``brake`` (:func:`brake_command`, the joints
+locked up to ``brake_torque``); docs/reliability.md, section 8.2, gives each with
+its numbers. Each reaction returns a torque command τd for :meth:`ArmPlant.step`,
+so a run under a reaction is as deterministic as any other; lockstep runs never
+trip the watchdog.
 """
 from __future__ import annotations
 
