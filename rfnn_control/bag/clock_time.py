@@ -106,7 +106,7 @@ class _Topic:
 
 class ClockTime:
     """
-    The mapping of one clock-mode recording (module docstring).
+    The mapping of one clock-mode recording (docs/analysis.md has the rules).
 
     Attributes
     ----------
@@ -447,7 +447,7 @@ def command_order(meta: dict, parameters: dict, notes: list) -> tuple | None:
 
 def build(cols, meta: dict, parameters: dict, dt: float, notes: list) -> ClockTime | None:
     """
-    Map a clock-mode recording's columns onto its time axis (module docstring).
+    Map a clock-mode recording's columns onto its time axis (docs/analysis.md's rules).
 
     Parameters
     ----------

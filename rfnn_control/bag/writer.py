@@ -335,21 +335,14 @@ class SimLogClock:
     """
     Log times on the simulation clock, as ``ros2 bag record --use-sim-time`` gives them.
 
-    The rule (docs/interfaces.md, "Recordings: the log time"): a message of a
-    topic whose stamp is the sim time (``interfaces.SIM_STAMPED``; /clock: its
-    clock field) is logged at that stamp; any other message at the sim time
-    when it was sent: the stamp of the last message of a ``clock`` topic sent
-    before it (the plant's /clock, and the /joint_states it publishes just
-    before each /clock with the same stamp: a controller may answer state k
-    before /clock t_k is out). The recorder orders them by their DDS source
-    timestamps: a command is sent after the state it answers and, in
-    lockstep, before the next one; before the first clock, at ``start`` (0: what a sim-time
-    ROS clock reads then, and the first state's stamp t_0). A message sent
-    after the last clock seen (or before any) waits in ``pending`` until a
-    clock sent after it has been seen (the clock's subscription may be taken
-    after the message's), or until :meth:`flush` (the recorder flushes what
-    waited half a second). "When" below is that time of sending: any clock,
-    the same for every message.
+    The rule is docs/interfaces.md's "Recordings: the log time": a topic stamped
+    in sim time (``interfaces.SIM_STAMPED``) at its stamp, any other message at
+    the stamp of the last ``clock`` message sent before it (by the DDS source
+    timestamps), at ``start`` before the first. A message sent after the last
+    clock seen (or before any) waits in ``pending`` until a clock sent after it
+    has been seen (the clock's subscription may be taken after the message's),
+    or until :meth:`flush` (the recorder flushes what waited half a second).
+    "When" below is that time of sending: any clock, the same for every message.
 
     The reference (``REFERENCE_STAMPED``: the trajectory chunks and points)
     is stamped in the controller's reference time, which is the sim time

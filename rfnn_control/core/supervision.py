@@ -124,7 +124,7 @@ class Supervisor:
         Returns
         -------
         str or None
-            ``'back'`` (module docstring), ``'forward'`` (a jump: the state
+            ``'back'`` (back by more than ``JUMP_SLACK_NS``), ``'forward'`` (a jump: the state
             timeout then counts without it, :attr:`jump_ns` holds it until
             :meth:`followed` decides) or None.
 
