@@ -48,6 +48,7 @@ NODES = ('plant_node', 'controller_node', 'trajectory_node')
 VELOCITY_ESTIMATES = ('true', 'difference', 'filtered')
 FRICTION_MODELS = ('lugre', 'elasto_plastic', 'elasto_plastic_constant_alpha', 'none')
 REFERENCES = ('circle', 'line')
+CASES = ('I', 'II', 'III_i', 'III_ii')           # config/cases.yaml, Section 5.1
 TASKS = ('free', 'constrained')
 TIME_BASES = ('stamps', 'clock')                 # docs/nodes.md, "Time base"
 STATE_QOS = ('reliable', 'best_effort')
@@ -232,7 +233,7 @@ _TIME_BASE = _choice(*TIME_BASES).doc(
 _PLANT = {
     **_COMMON,
     'task': _TASK,
-    'case': _choice('I', 'II', 'III_i', 'III_ii').doc(
+    'case': _choice(*CASES).doc(
         '', 'Simulation case of Section 5.1 (config/cases.yaml): I nominal; II friction and '
             'd1+ 1.5x nominal; III_i impulse and 20x mass on link 2; III_ii T_L2 = 10 sin 2.5t.'),
     'm1': _pos().doc('kg', 'Mass of link 1, a point mass at its end (93); Table 1.'),

@@ -22,6 +22,7 @@ from ..analysis.report import analyze_recording, compare_recordings
 from ..analysis.report_pages import _fmt, percent_of
 from ..bag.export import export_bag, ExportError
 from ..bag.reader import BagError, JOINT_STATES, read_bag, TOPICS
+from ..core.params import CASES
 from ..interfaces import REFERENCE_PATH, TF
 
 
@@ -62,7 +63,7 @@ def add_arguments(name: str, parser) -> None:
     parser.add_argument('--transient', type=float, default=DEFAULT_TRANSIENT,
                         help='seconds excluded from the after-transient numbers '
                              f'(default {DEFAULT_TRANSIENT})')
-    parser.add_argument('--case', choices=('I', 'II', 'III_i', 'III_ii'),
+    parser.add_argument('--case', choices=CASES,
                         help="the case, when the bag does not record it (marks Case III's "
                              'instants)')
     parser.add_argument('--remap', nargs='+', metavar='TOPIC:=BAG_TOPIC',

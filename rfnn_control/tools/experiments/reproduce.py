@@ -36,10 +36,9 @@ from ...core.control.registry import (IDEAL, NAMES, PD, RFNN, RFNN_VARIANTS, RFN
                                       RFNN_WDO, RFNN_WFO)
 from ...core.effort import EFFORT_COLUMNS
 from ...core.fast import metrics_of
-from ...core.params import default_config_dir, load_cases, load_config, load_yaml
+from ...core.params import CASES, default_config_dir, load_cases, load_config, load_yaml
 from ...core.simulation import rms, run as run_config, simulate, simulate_constrained
 
-CASES = ('I', 'II', 'III_i', 'III_ii')
 RFNN_CONTROLLERS = RFNN_VARIANTS
 CONSTRAINED_CONTROLLERS = (PD, RFNN, RFNN_WDFO)   # Fig. 13
 DEFAULT_DURATION = 5.0

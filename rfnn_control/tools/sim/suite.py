@@ -113,7 +113,7 @@ def add_arguments(name, parser):
     parser.add_argument('--task', default='free', choices=('free', 'constrained'),
                         help='free arm (default) or the constrained arm of Section 5.2 '
                              '(adds config/constrained.yaml: end effector on a line)')
-    parser.add_argument('--case', default='I', choices=('I', 'II', 'III_i', 'III_ii'))
+    parser.add_argument('--case', default='I', choices=P.CASES)
     in_process = ', '.join(names(in_nodes=False))
     parser.add_argument('--controller', default=DEFAULT, choices=names(in_nodes=True),
                         help=f"the paper's controllers or the baselines ({in_process} needs the "
