@@ -110,7 +110,7 @@ def graph_counts(foxglove: bool = False) -> dict:
 
 
 def add_arguments(name, parser):
-    parser.add_argument('--task', default='free', choices=('free', 'constrained'),
+    parser.add_argument('--task', default='free', choices=P.TASKS,
                         help='free arm (default) or the constrained arm of Section 5.2 '
                              '(adds config/constrained.yaml: end effector on a line)')
     parser.add_argument('--case', default='I', choices=P.CASES)
