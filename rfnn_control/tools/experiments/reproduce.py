@@ -31,15 +31,14 @@ import platform
 import numpy as np
 
 from ..progress import Progress
-from ...analysis.metrics import PAPER_TABLE3
+from ...analysis.metrics import finite_or_none, json_safe, PAPER_TABLE3
 from ...core.control.registry import (IDEAL, NAMES, PD, RFNN, RFNN_VARIANTS, RFNN_WDFO,
                                       RFNN_WDO, RFNN_WFO)
 from ...core.effort import EFFORT_COLUMNS
 from ...core.fast import metrics_of
-from ...core.params import default_config_dir, load_cases, load_config, load_yaml
+from ...core.params import CASES, default_config_dir, load_cases, load_config, load_yaml
 from ...core.simulation import rms, run as run_config, simulate, simulate_constrained
 
-CASES = ('I', 'II', 'III_i', 'III_ii')
 RFNN_CONTROLLERS = RFNN_VARIANTS
 CONSTRAINED_CONTROLLERS = (PD, RFNN, RFNN_WDFO)   # Fig. 13
 DEFAULT_DURATION = 5.0
@@ -111,59 +110,6 @@ def summarize_constrained(result) -> dict:
     out['max_constraint_residual_m'] = finite_or_none(
         np.max(np.abs(result['constraint_residual'])))
     return out
-
-
-def finite_or_none(x):
-    """
-    Return ``x`` as a float, or None when it is not a finite number (JSON's null).
-
-    Parameters
-    ----------
-    x : float or numpy.floating or None
-        A number.
-
-    Returns
-    -------
-    float or None
-        ``float(x)`` if finite, else None.
-
-    """
-    if x is None:
-        return None
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
-def json_safe(obj):
-    """
-    Return ``obj`` with every non-finite float replaced by None, numpy scalars unwrapped.
-
-    Parameters
-    ----------
-    obj : object
-        Nested dicts, lists, tuples, numbers, numpy scalars and arrays, paths.
-
-    Returns
-    -------
-    object
-        The same structure, serializable by ``json.dumps(..., allow_nan=False)``.
-
-    """
-    if isinstance(obj, dict):
-        return {k: json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return json_safe(obj.tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (float, np.floating)):
-        return finite_or_none(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, Path):
-        return str(obj)
-    return obj
 
 
 def write_results(path: Path, doc: dict) -> Path:
@@ -543,24 +489,6 @@ def targets(results: dict) -> list:
     return out
 
 
-def targets_report(results: dict) -> list[str]:
-    """
-    Return the sentences of :func:`targets` (results.json's ``targets``, the console).
-
-    Parameters
-    ----------
-    results : dict
-        {case: {controller: summary}} of a complete ``run_matrix``.
-
-    Returns
-    -------
-    list of str
-        One line per target (:func:`targets`'s sentences).
-
-    """
-    return [text for text, _ in targets(results)]
-
-
 def settings_record(duration, overrides) -> dict:
     """
     Return what a run of the matrix used: the config, the cases, seed and versions.
@@ -757,7 +685,7 @@ def run(name, args) -> int:
     complete = set(args.cases) == set(CASES) and set(args.controllers) == set(RFNN_CONTROLLERS)
     complete = complete and not args.no_constrained
     if complete:
-        doc['targets'] = targets_report(results)
+        doc['targets'] = [text for text, _ in targets(results)]
         (out / 'table3.md').write_text(table3_markdown(results['I']))
     if not args.no_beyond:
         doc['beyond_paper'] = run_beyond(args.duration, args.workers, not args.no_progress)
