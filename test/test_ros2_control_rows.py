@@ -43,7 +43,9 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E
 REF = make_reference(P.load_config()['trajectory_node'])
 Q0 = REF.sample(0.0).q
 # one thread runs the controller and the test's side: states every 2 ms, wide tolerances
-CLOCK = {'time_base': 'clock', 'state_timeout': 0.5, 'reference_timeout': 0.5,
+# (timeouts of 5 s: a 2-core host under load starved this thread for > 0.5 s, and the tests
+# that are about a timeout set their own 0.1 s)
+CLOCK = {'time_base': 'clock', 'state_timeout': 5.0, 'reference_timeout': 5.0,
          'period_tolerance': 0.0, 'state_qos': 'best_effort', 'stamp_tolerance': 2.0}
 
 
