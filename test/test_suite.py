@@ -64,12 +64,18 @@ def test_rfnn_sim_end_to_end(tmp_path, ros_domain):
                                                         c.msgtype)
         for c, t, raw in reader.messages():
             msgs.setdefault(c.topic, []).append(store.deserialize_cdr(raw, c.msgtype))
-    # one message per step on every per-step topic, with consecutive stamps
+    # one message per step on every per-step topic, with consecutive stamps; a lockstep
+    # plant sends its waiting state again to a node that joins after 0.2 s (docs/nodes.md;
+    # seen once under load: a late use_sim_time /clock reader at state 0), and says so
+    again = max(int(kv.value) for m in msgs['/plant/diagnostics'] for st in m.status
+                for kv in st.values if kv.key == 'republished_states')
     for topic in ('/joint_states', '/plant/true_signals', '/rfnn_controller/signals'):
         ks = [round((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) / 1e6)
               for m in msgs[topic]]
-        assert ks == list(range(STEPS + 1)), topic
-    assert len(msgs['/clock']) == STEPS + 1
+        lead = again if topic.startswith('/plant') or topic == '/joint_states' else 0
+        assert ks[lead:] == list(range(STEPS + 1)) and set(ks[:lead]) <= {0}, topic
+    msgs['/joint_states'] = msgs['/joint_states'][again:]
+    assert len(msgs['/clock']) == STEPS + 1 + again
     assert len(msgs['/effort_controller/commands']) == STEPS + 1
     n_points = len(msgs['/reference/point'])
     assert n_points == 100 * len(msgs['/reference/joint_trajectory']) >= STEPS + 1
