@@ -345,39 +345,11 @@ def test_lockstep_pairs_by_sequence_number_not_by_arrival_order():
     st.start()
     st.on_signals(0, seq=1)
     st.on_command((1.0, 1.0), time.time_ns(), seq=1)
-    # a restarted controller counts anew (5 is not state 1 + offset 1): it waits for signals
-    st.on_command((2.0, 2.0), time.time_ns(), seq=5)         # the controller's, for state 1
+    st.on_command((2.0, 2.0), time.time_ns(), seq=2)         # the controller's, for state 1
     st.on_command((9.0, -9.0), time.time_ns(), seq=40)       # an intruder's, newer
-    assert st.k == 1
-    st.on_signals(1, seq=5)
+    st.on_signals(1, seq=2)
     assert st.k == 2 and st.stats.unexpected == 1
     assert port.published[-1][1] == reference_run([(1.0, 1.0), (2.0, 2.0)])
-
-
-def test_lockstep_a_command_numbered_as_the_last_pair_predicts_answers_without_its_signals():
-    """After a pair, sequence number = state + the pair's offset answers at once."""
-    st, port = stepper(LockstepStepper, safe_command=[0.5, -0.5])
-    st.start()
-    st.on_signals(0, seq=11)
-    st.on_command((1.0, 1.0), time.time_ns(), seq=11)        # offset 11
-    st.on_command((2.0, 2.0), time.time_ns(), seq=12)        # state 1's: no signals waited for
-    assert st.k == 2 and st.stats.commands == 2
-    st.on_signals(1, seq=12)                                 # its signals, late: nothing
-    st.on_command((9.0, 9.0), time.time_ns(), seq=12)        # not state 2's number: waits
-    assert st.k == 2 and st.stats.unexpected == 0
-    st.on_command((3.0, 3.0), time.time_ns(), seq=13)        # state 2's: the intruder left over
-    assert st.k == 3 and st.stats.unexpected == 1 and st.stats.commands == 3
-    # a safe step has no command: the numbers shift, the signals pair again
-    assert st.pause() and st.k == 4
-    st.resume()
-    st.on_command((4.0, 4.0), time.time_ns(), seq=14)        # state 4 + offset 11 = 15: waits
-    assert st.k == 4
-    st.on_signals(4, seq=14)
-    assert st.k == 5
-    st.on_command((5.0, 5.0), time.time_ns(), seq=15)        # offset 10 now: answers at once
-    assert st.k == 6 and st.stats.commands == 5 and st.stats.unexpected == 1
-    assert port.published[-1][1] == reference_run(
-        [(1.0, 1.0), (2.0, 2.0), (3.0, 3.0), (0.5, -0.5), (4.0, 4.0), (5.0, 5.0)])
 
 
 @settings(max_examples=80, deadline=None)
@@ -390,9 +362,7 @@ def test_lockstep_integrates_only_the_controllers_answers_whatever_intruders_sen
 
     Per state: command or signals first, and intruders before the pair or between its
     two halves. The plant integrates exactly the controller's commands, counts each
-    intruder's once as unexpected, and never takes an intruder's as an answer. The
-    controller's numbers follow the first pair's offset, so its command answers on
-    arrival: intruders after it wait for the next state's answer.
+    intruder's once as unexpected, and never takes an intruder's as an answer.
     """
     st_, port = stepper(LockstepStepper)
     st_.start()
@@ -410,13 +380,10 @@ def test_lockstep_integrates_only_the_controllers_answers_whatever_intruders_sen
                 if at == where:
                     st_.on_command((50.0 + iseq, -50.0), time.time_ns(), seq=iseq)
                     n_intruders += 1
-            assert st_.k == (k + 1 if command_first and where else k)
+            assert st_.k == k
             halves[where]()
         taus.append(tau)
         assert st_.k == k + 1
-    k = len(states) + 1
-    st_.on_command((0.0, 0.0), time.time_ns(), seq=1000 + k)     # the intruders left over
-    taus.append((0.0, 0.0))
     assert st_.stats.commands == len(taus) and st_.stats.unexpected == n_intruders
     assert port.published[-1][1] == reference_run(taus)
 

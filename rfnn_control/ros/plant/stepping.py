@@ -199,11 +199,7 @@ class LockstepStepper(Stepper):
     controller publishes them right after the command; whichever of the two
     arrives second completes the pair). The pair is the command with the
     signals' publication sequence number (the controller's two writers count
-    together; an intruder's count differs), else the newest. Once a pair
-    completed, its sequence number minus its state is the controller's
-    offset: a command whose number is state k plus that offset answers
-    state k at once (its signals would pair it with the same number; they
-    are then not waited for). A command whose
+    together; an intruder's count differs), else the newest. A command whose
     signals carry another stamp, one left over when a pair completes, or one
     that arrives while the state is already answered, is ignored and counted
     as unexpected. Before any signals
@@ -220,7 +216,6 @@ class LockstepStepper(Stepper):
         self.paired = False            # signals seen: pair commands with their stamps
         self._cmds = []                # [(tau, arrival ns, sequence number)] not yet paired
         self._signal = None            # (k, sequence number): signals before their command
-        self._offset = None            # the last pair's sequence number - its state
         self._subs_k = None            # state the subscriber count was sampled for
         self._min_subs = (0, 0)
         self._repeat_until = None
@@ -239,13 +234,8 @@ class LockstepStepper(Stepper):
             if _same(seq, self._signal[1]):
                 for _ in self._cmds:
                     self._extra()          # left over: not this state's answer
-                return self._accept(tau, arrival_ns, seq)
+                return self._accept(tau, arrival_ns)
             return self._extra()
-        if seq is not None and self._offset is not None and seq - self.k == self._offset:
-            # the number its signals will carry: paired without waiting for them
-            for _ in self._cmds:
-                self._extra()
-            return self._accept(tau, arrival_ns, seq)
         self._cmds.append((tau, arrival_ns, seq))
 
     def on_signals(self, k: int, seq=None):
@@ -264,10 +254,10 @@ class LockstepStepper(Stepper):
         if not match:
             self._signal = (k, seq)
             return
-        tau, arrival_ns, seq = match[-1]
+        tau, arrival_ns, _ = match[-1]
         for _ in range(len(self._cmds) - 1):
             self._extra()                  # left over: not this state's answer
-        self._accept(tau, arrival_ns, seq)
+        self._accept(tau, arrival_ns)
 
     def _extra(self):
         self.stats.unexpected += 1
@@ -275,10 +265,8 @@ class LockstepStepper(Stepper):
                            f"unexpected extra command while waiting for state k={self.k}'s; "
                            'ignored (is a second controller running?)')
 
-    def _accept(self, tau, arrival_ns, seq=None):
+    def _accept(self, tau, arrival_ns):
         self._cmds, self._signal = [], None
-        if self.paired:
-            self._offset = None if seq is None else seq - self.k
         self.stats.commands += 1
         self.stats.answered(self.k, arrival_ns)
         self.last_cmd_mono = self.clock.monotonic()
