@@ -323,13 +323,14 @@ def test_recorder_runs_just_below_the_loop_priority(tmp_path, prio, expected):
     """Under load a normal-priority recorder fell behind; a trajectory node, out of reference."""
     from rfnn_control.tools.sim.suite import Suite
     suite = Suite(tmp_path / 'run', {}, 1.0, dict(os.environ), realtime_priority=prio)
-    assert suite.rt_recorder == expected and suite.rt_trajectory == []     # lockstep
+    assert suite.rt_recorder == expected
+    # lockstep: the trajectory node at the lowest priority (it runs while the loop waits)
+    assert suite.rt_trajectory == (['--realtime-priority', '1'] if prio else [])
     free = Suite(tmp_path / 'free', {'plant_node': {'lockstep': False}}, 1.0, dict(os.environ),
                  realtime_priority=prio)
     assert suite.rt == (['--realtime-priority', str(prio)] if prio else [])
     # free-running: the trajectory node below the recorder (at its priority its 500-point
-    # bursts made it lose steps; on the normal scheduler the node starved), real-time
-    # only there (in lockstep four real-time processes starved rfnn sim: docs/reliability.md)
+    # bursts made it lose steps; on the normal scheduler the node starved)
     assert free.rt_trajectory == (['--realtime-priority', str(max(prio - 2, 1))]
                                   if prio else [])
 

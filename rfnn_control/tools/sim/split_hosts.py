@@ -210,6 +210,7 @@ class SplitHosts:
             self._thread.start()
 
     def _faults(self, suite):
+        suite.watcher_priority()
         plant = suite.procs['plant_node']
         for at, length in self.cuts:
             while suite.progress[0] * suite.dt < at:

@@ -312,11 +312,13 @@ class Suite:
         # The trajectory node one below the recorder, in free-running runs: on the normal
         # scheduler a starved trajectory node let the reference run out (a fault, or a
         # diverged loop); at the recorder's own priority its 500-point bursts made the
-        # recorder lose steps. Not in lockstep: the loop is never idle there, and four
-        # real-time processes on two cores starved rfnn sim itself (docs/reliability.md)
+        # recorder lose steps. In lockstep at the lowest priority, 1: it runs when the loop
+        # waits for a chunk, before ordinary load (on the normal scheduler those waits were
+        # 30 % of a run's wall time), and never preempts the loop (docs/reliability.md)
         free = not self.overrides.get('plant_node', {}).get('lockstep', True)
-        self.rt_trajectory = (['--realtime-priority', str(max(realtime_priority - 2, 1))]
-                              if realtime_priority and free else [])
+        self.rt_trajectory = (['--realtime-priority', str(max(realtime_priority - 2, 1)
+                                                          if free else 1)]
+                              if realtime_priority else [])
         self.metadata = metadata or {}
         self.procs = {}
         self.files = {}
@@ -488,7 +490,22 @@ class Suite:
             cmd, env=env, stdout=stdout if stdout is not None else log, stderr=log,
             stdin=subprocess.DEVNULL, text=True, start_new_session=True)
 
+    def watcher_priority(self):
+        """
+        Run the calling thread (Linux: it alone) at SCHED_FIFO 1 when the loop is real-time.
+
+        A lockstep loop is never idle: on the normal scheduler this process's watchers
+        (the progress reader, the link cuts) saw the plant's progress after the run.
+        At 1 they run when the loop waits, before ordinary load (docs/reliability.md).
+        """
+        if self.rt:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+            except (AttributeError, OSError):
+                pass          # not permitted: the normal scheduler, as before
+
     def _read_progress(self):
+        self.watcher_priority()
         proc = self.procs['plant_node']
         for line in proc.stdout:
             if line.startswith('PROGRESS '):
