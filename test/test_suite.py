@@ -64,12 +64,18 @@ def test_rfnn_sim_end_to_end(tmp_path, ros_domain):
                                                         c.msgtype)
         for c, t, raw in reader.messages():
             msgs.setdefault(c.topic, []).append(store.deserialize_cdr(raw, c.msgtype))
-    # one message per step on every per-step topic, with consecutive stamps
+    # one message per step on every per-step topic, with consecutive stamps; a lockstep
+    # plant sends its waiting state again to a node that joins after 0.2 s (docs/nodes.md;
+    # seen once under load: a late use_sim_time /clock reader at state 0), and says so
+    again = max(int(kv.value) for m in msgs['/plant/diagnostics'] for st in m.status
+                for kv in st.values if kv.key == 'republished_states')
     for topic in ('/joint_states', '/plant/true_signals', '/rfnn_controller/signals'):
         ks = [round((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) / 1e6)
               for m in msgs[topic]]
-        assert ks == list(range(STEPS + 1)), topic
-    assert len(msgs['/clock']) == STEPS + 1
+        lead = again if topic.startswith('/plant') or topic == '/joint_states' else 0
+        assert ks[lead:] == list(range(STEPS + 1)) and set(ks[:lead]) <= {0}, topic
+    msgs['/joint_states'] = msgs['/joint_states'][again:]
+    assert len(msgs['/clock']) == STEPS + 1 + again
     assert len(msgs['/effort_controller/commands']) == STEPS + 1
     n_points = len(msgs['/reference/point'])
     assert n_points == 100 * len(msgs['/reference/joint_trajectory']) >= STEPS + 1
@@ -317,13 +323,14 @@ def test_recorder_runs_just_below_the_loop_priority(tmp_path, prio, expected):
     """Under load a normal-priority recorder fell behind; a trajectory node, out of reference."""
     from rfnn_control.tools.sim.suite import Suite
     suite = Suite(tmp_path / 'run', {}, 1.0, dict(os.environ), realtime_priority=prio)
-    assert suite.rt_recorder == expected and suite.rt_trajectory == []     # lockstep
+    assert suite.rt_recorder == expected
+    # lockstep: the trajectory node at the lowest priority (it runs while the loop waits)
+    assert suite.rt_trajectory == (['--realtime-priority', '1'] if prio else [])
     free = Suite(tmp_path / 'free', {'plant_node': {'lockstep': False}}, 1.0, dict(os.environ),
                  realtime_priority=prio)
     assert suite.rt == (['--realtime-priority', str(prio)] if prio else [])
     # free-running: the trajectory node below the recorder (at its priority its 500-point
-    # bursts made it lose steps; on the normal scheduler the node starved), real-time
-    # only there (in lockstep four real-time processes starved rfnn sim: docs/reliability.md)
+    # bursts made it lose steps; on the normal scheduler the node starved)
     assert free.rt_trajectory == (['--realtime-priority', str(max(prio - 2, 1))]
                                   if prio else [])
 
