@@ -114,6 +114,9 @@ def test_rfnn_sim_runs_the_ros2_control_config_on_the_project_plant(tmp_path, ro
     d = rec.data
     assert len(rec.k) == len(ref.t) == 1501
     for name in ('q_1', 'q_2', 'qd_1', 'qd_2'):
+        # a step with no state in the bag shows as NaN: name the steps (it happened once)
+        gap = rec.k[~np.isfinite(d[name])]
+        assert gap.size == 0, f'{name}: no state recorded at steps {gap[:20]} ({gap.size})'
         assert np.max(np.abs(d[name] - ref[name])) < 1e-9, name
     assert np.max(np.abs(d['tau_d_1'] - ref['tau_d_1'])) < 1e-6
     # every command found its step, the limited ones too; after the approach the error
