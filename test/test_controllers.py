@@ -251,3 +251,91 @@ def test_the_network_learns_from_y2_over_its_scale_per_joint(monkeypatch):
         want = (r['y2_1'][k] / scale[0], r['y2_2'][k] / scale[1])
         assert seen[k] == (pytest.approx(want, rel=1e-12, abs=1e-15), DT)
     assert max(abs(v) for (e, _) in seen for v in e) > 0.1
+
+
+def _stepped(controller, **params):
+    """A controller after 3 updates whose commands have opposite signs on the two joints."""
+    from rfnn_control.core.control.backstepping import BacksteppingController
+    from rfnn_control.core.trajectories import ReferenceSample
+    ctrl = BacksteppingController(dict(P, controller=controller, **params))
+    ref = ReferenceSample((0.5, 0.5), (0.1, -0.1), (0.0, 0.0), (0.0, 0.0))
+    for _ in range(3):      # joint 1 behind (u > 0), joint 2 ahead (u < 0)
+        ctrl.update((0.49, 0.51), (0.12, -0.12), ref, Tf_true=(1.0, -1.0))
+    return ctrl
+
+
+# every number of the pack its own value, so a name pointing at a neighbour shows
+DISTINCT = dict(input_scale=[1e-3, 2e-3, 3e-3, 4e-3], output_scale=[90.0, 21.0],
+                y2_scale=[1e-3, 2e-3], eta=0.4, wf_limit=0.06, oracle_gain=2e-3,
+                precomp_smoothing=0.3, J_deadzone=1e5, d_max=[150.0, 160.0],
+                d_hat0=[1.0, 2.0])
+
+
+@pytest.mark.parametrize('adaptation', ['y2', 'oracle'])
+@pytest.mark.parametrize('selector', ['command', 'effort'])
+@pytest.mark.parametrize('controller', list(VARIANTS))
+def test_the_pack_holds_each_number_at_the_index_its_name_gives(controller, selector,
+                                                                 adaptation):
+    """core/fast.py reads the pack only by these names: each must give the number it names."""
+    from rfnn_control.core.control import backstepping as bs
+    ctrl = _stepped(controller, deadzone_selector=selector, friction_adaptation=adaptation,
+                    **DISTINCT)
+    pk = ctrl.pack()
+    g, fl, st = pk.gains, pk.flags, pk.state
+    pairs = {bs.LAMBDA2: GAINS['Lambda2'], bs.M_BAR: GAINS['M_bar'],
+             bs.K_R: [(r * r + 1.0) / (2.0 * r * r) for r in GAINS['r']],        # (45)
+             bs.INPUT_SCALE: DISTINCT['input_scale'][:2],
+             bs.INPUT_SCALE + 2: DISTINCT['input_scale'][2:],
+             bs.OUTPUT_SCALE: DISTINCT['output_scale'], bs.Y2_SCALE: DISTINCT['y2_scale'],
+             bs.DZ_J: [DISTINCT['J_deadzone']] * 2, bs.DZ_MAX: DISTINCT['d_max']}
+    for i, want in pairs.items():
+        assert list(g[i:i + 2]) == pytest.approx(want, rel=1e-15), i
+    assert (g[bs.ETA_DT], g[bs.WF_LIMIT], g[bs.ORACLE_GAIN], g[bs.SMOOTHING]) == (
+        0.4 * DT, 0.06, 2e-3, 0.3)
+    use_rfnn, use_fo, use_do = VARIANTS[controller]
+    assert (fl[bs.USE_RFNN], fl[bs.USE_FO], fl[bs.USE_DO], fl[bs.ORACLE],
+            fl[bs.EFFORT_SELECTOR]) == (use_rfnn, use_fo, use_do, adaptation == 'oracle',
+                                        selector == 'effort')
+    d1, d2 = ctrl.deadzones
+    assert (tuple(st[bs.D_PLUS:bs.D_PLUS + 2]), tuple(st[bs.D_MINUS:bs.D_MINUS + 2])) == (
+        (d1.d_plus_hat, d2.d_plus_hat), (d1.d_minus_hat, d2.d_minus_hat))
+    if not use_do:      # no estimator: no selector, NaN as in a fresh pack
+        assert np.isnan(st[bs.XI:bs.XI + 2]).all()
+        return
+    # ξ of the last command per joint: joint 1's u > 0, joint 2's u < 0
+    assert tuple(st[bs.XI:bs.XI + 2]) == (1.0, 0.0)
+    if selector == 'command':   # the widths moved off their starts: d+ on joint 1, d- on 2
+        assert d1.d_plus_hat != 1.0 and d2.d_minus_hat != 2.0
+        assert (d1.d_minus_hat, d2.d_plus_hat) == (1.0, 2.0)
+
+
+def test_a_fresh_pack_has_no_selector_yet():
+    """Before any command ξ is NaN in the pack (the compiled loop's "none yet")."""
+    from rfnn_control.core.control import backstepping as bs
+    ctrl = bs.BacksteppingController(dict(P, controller='RFNN_WDO', **DISTINCT))
+    st = ctrl.pack().state
+    assert np.isnan(st[bs.XI:bs.XI + 2]).all()
+    assert tuple(st[bs.D_PLUS:bs.D_PLUS + 2]) == tuple(st[bs.D_MINUS:bs.D_MINUS + 2]) == (
+        1.0, 2.0)
+
+
+def test_the_measured_effort_selects_the_width_only_with_the_effort_selector():
+    """(46)'s selector: the previous command's sign by default, the torque's with 'effort'."""
+    from rfnn_control.core.control.backstepping import BacksteppingController
+    from rfnn_control.core.trajectories import ReferenceSample
+    ref = ReferenceSample((0.5, 0.5), (0.1, -0.1), (0.0, 0.0), (0.0, 0.0))
+
+    def widths(selector, effort):
+        ctrl = BacksteppingController(dict(P, controller='RFNN_WDO', d_hat0=[1.0, 1.0],
+                                           deadzone_selector=selector))
+        for _ in range(3):       # joint 1's command > 0, joint 2's < 0; the torque against
+            ctrl.update((0.49, 0.51), (0.12, -0.12), ref, effort=effort)
+        return [(d.d_plus_hat, d.d_minus_hat) for d in ctrl.deadzones]
+    by_command = widths('command', None)
+    assert widths('command', (-5.0, 5.0)) == by_command
+    by_effort = widths('effort', (-5.0, 5.0))
+    assert by_effort != by_command
+    # the torque's sign chose the other width on each joint: d- on joint 1, d+ on joint 2
+    assert by_command[0][1] == 1.0 != by_command[0][0]
+    assert by_effort[0][0] == 1.0 != by_effort[0][1]
+    assert by_effort[1][1] == 1.0 != by_effort[1][0]
