@@ -182,6 +182,8 @@ EQUIVALENT = (
      'the deadline branch: with rtf = 0 both give now (due(k + 1) = t_start <= now, period 0)'),
     (SPEC, 'core/ReplaceAndWithOr', '_number: return f if isinstance(f, int) or not',
      'a float or bool factor kept as it is gives the same product as its float'),
+    (CTRL, 'core/ReplaceTrueWithFalse', 'u, Tf_true, effort=None, learn=False)',
+     "a default never used: update(), _learn's one caller, passes learn"),
     (CTRL, 'core/NumberReplacer', '__init__: self._signals = ( 1.0,)',
      'the signals are read only after an update(), which overwrites them all'),
     (SPEC, 'core/ReplaceUnaryOperator_Delete_USub', "opts.get('truncate', (math.inf, math.inf))",

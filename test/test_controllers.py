@@ -192,17 +192,20 @@ def test_learn_false_freezes_the_network_and_the_widths_but_not_the_observer():
     from rfnn_control.core.trajectories import ReferenceSample
     ctrl = BacksteppingController(dict(P, controller='RFNN_WDFO'))
     ref = ReferenceSample((0.5, 0.5), (0.1, -0.1), (0.0, 0.0), (0.0, 0.0))
+    # errors small enough that (46) moves the widths well inside [0, d_max]
+    q, qd = (0.5 - 1e-5, 0.5 + 1e-5), (0.1, -0.1)
     for k in range(3):                                   # learn: the widths move
-        ctrl.update((0.49, 0.52), (0.12, -0.12), ref, effort=(5.0, -5.0))
+        ctrl.update(q, qd, ref, effort=(5.0, -5.0))
     frozen = (ctrl.rfnn.parameter_vector().copy(),
               [(d.d_plus_hat, d.d_minus_hat) for d in ctrl.deadzones])
     observer = ctrl.observer.state.copy()
     for k in range(3):
-        ctrl.update((0.49, 0.52), (0.12, -0.12), ref, effort=(5.0, -5.0), learn=False)
+        ctrl.update(q, qd, ref, effort=(5.0, -5.0), learn=False)
     assert np.array_equal(ctrl.rfnn.parameter_vector(), frozen[0])
     assert [(d.d_plus_hat, d.d_minus_hat) for d in ctrl.deadzones] == frozen[1]
     assert not np.array_equal(ctrl.observer.state, observer)
     assert any(w != (0.0, 0.0) for w in frozen[1])       # they had moved while learning
+    assert all(0.0 <= w < 0.5 * P['d_max'][0] for ws in frozen[1] for w in ws)
 
 
 @pytest.mark.parametrize('mode', ['fixed', 'identified'])
@@ -254,7 +257,7 @@ def test_the_network_learns_from_y2_over_its_scale_per_joint(monkeypatch):
 
 
 def _stepped(controller, **params):
-    """A controller after 3 updates whose commands have opposite signs on the two joints."""
+    """Return a controller after 3 updates whose commands have opposite signs on the two joints."""
     from rfnn_control.core.control.backstepping import BacksteppingController
     from rfnn_control.core.trajectories import ReferenceSample
     ctrl = BacksteppingController(dict(P, controller=controller, **params))
@@ -265,17 +268,17 @@ def _stepped(controller, **params):
 
 
 # every number of the pack its own value, so a name pointing at a neighbour shows
-DISTINCT = dict(input_scale=[1e-3, 2e-3, 3e-3, 4e-3], output_scale=[90.0, 21.0],
-                y2_scale=[1e-3, 2e-3], eta=0.4, wf_limit=0.06, oracle_gain=2e-3,
-                precomp_smoothing=0.3, J_deadzone=1e5, d_max=[150.0, 160.0],
-                d_hat0=[1.0, 2.0])
+DISTINCT = {'input_scale': [1e-3, 2e-3, 3e-3, 4e-3], 'output_scale': [90.0, 21.0],
+            'y2_scale': [1e-3, 2e-3], 'eta': 0.4, 'wf_limit': 0.06, 'oracle_gain': 2e-3,
+            'precomp_smoothing': 0.3, 'J_deadzone': 1e5, 'd_max': [150.0, 160.0],
+            'd_hat0': [1.0, 2.0]}
 
 
 @pytest.mark.parametrize('adaptation', ['y2', 'oracle'])
 @pytest.mark.parametrize('selector', ['command', 'effort'])
 @pytest.mark.parametrize('controller', list(VARIANTS))
-def test_the_pack_holds_each_number_at_the_index_its_name_gives(controller, selector,
-                                                                 adaptation):
+def test_the_pack_holds_each_number_at_the_index_its_name_gives(
+        controller, selector, adaptation):
     """core/fast.py reads the pack only by these names: each must give the number it names."""
     from rfnn_control.core.control import backstepping as bs
     ctrl = _stepped(controller, deadzone_selector=selector, friction_adaptation=adaptation,
