@@ -184,6 +184,9 @@ EQUIVALENT = (
      'a float or bool factor kept as it is gives the same product as its float'),
     (CTRL, 'core/ReplaceTrueWithFalse', 'u, Tf_true, effort=None, learn=False)',
      "a default never used: update(), _learn's one caller, passes learn"),
+    (CTRL, 'core/ReplaceTrueWithFalse', '__init__: self._learning = False',
+     'it matters only at the first update, when the predictor is still as built, and '
+     'reset() leaves a predictor as built'),
     (CTRL, 'core/NumberReplacer', '__init__: self._signals = ( 1.0,)',
      'the signals are read only after an update(), which overwrites them all'),
     (SPEC, 'core/ReplaceUnaryOperator_Delete_USub', "opts.get('truncate', (math.inf, math.inf))",

@@ -257,7 +257,7 @@ def test_the_network_learns_from_y2_over_its_scale_per_joint(monkeypatch):
 
 
 def _stepped(controller, **params):
-    """Return a controller after 3 updates whose commands have opposite signs on the two joints."""
+    """Return a controller after 3 updates, its commands of opposite signs on the joints."""
     from rfnn_control.core.control.backstepping import BacksteppingController
     from rfnn_control.core.trajectories import ReferenceSample
     ctrl = BacksteppingController(dict(P, controller=controller, **params))
