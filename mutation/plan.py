@@ -44,6 +44,15 @@ MODULES = {   # in the order they run: the issue's own modules first
         'test/test_conditions.py',
         'test/test_fast.py::test_compiled_conditions_equal_logged_path')),
     'rfnn_control/core/control/baselines.py': Target(('test/test_baselines.py',)),
+    # the plant's (1), its RK4, the drive limit's clip, the case's loads and events
+    'rfnn_control/core/plant.py': Target((
+        'test/test_plant.py', 'test/test_dynamics.py',
+        'test/test_effort.py::test_the_drive_limit_clips_the_applied_torque_and_the_flags_are'
+        '_the_hand_count',
+        'test/test_effort.py::test_a_plant_step_clips_a_late_command_and_the_previous_one',
+        'test/test_fuzz_core.py::test_plant_never_integrates_a_bad_command',
+        'test/test_conditions.py',
+        'test/test_closed_loop.py::test_case_data_are_applied_to_the_plant'), nojit=True),
     # issue 21's torque, energy, saturation and chatter columns
     'rfnn_control/core/effort.py': Target(('test/test_effort.py',)),
 }

@@ -1,0 +1,249 @@
+"""
+The plant (core/plant.py) against the model it integrates: (1) with friction, deadzone, loads.
+
+Its acceleration is M(q)⁻¹(τ − C(q, q̇) − G(q) − T_f − T_L) built from core/dynamics'
+M, C, G (the arm's equations, independently coded) with τ the deadzone (12)-(14) of the
+command; its integrator is classical RK4 (the error of a run falls 2⁴ = 16-fold when the
+substep halves); the drive clips at its torque limits and counts the steps it clipped;
+the case's scales, impulses, mass changes and sinusoidal loads act as config/cases.yaml
+says; a bad command is refused naming its fault before the state changes.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from rfnn_control.core.dynamics import coriolis, gravity, mass_matrix
+from rfnn_control.core.friction import zdot_and_torque
+from rfnn_control.core.params import load_config
+from rfnn_control.core.plant import (apply_case, ArmPlant, check_commands, command_fault,
+                                     drive_limits, PlantState, saturate, saturate_commands)
+
+BASE = load_config()['plant_node']
+
+
+def plant_of(case=None, **params):
+    """Return an ArmPlant of config/paper.yaml's plant with ``params`` replaced."""
+    return ArmPlant(dict(BASE, **params), case)
+
+
+def dead(tau, dp, dm):
+    """Return the torque through the deadzone of (12)-(14) (restated)."""
+    return tau - dp if tau > dp else tau + dm if tau < -dm else 0.0
+
+
+# -- (1): the acceleration of one very short step --------------------------------------
+STATES = [(-0.1403, 2.3549, 0.3, -0.2, 1e-4, -2e-4),
+          (0.7, -1.1, -1.5, 2.0, -3e-3, 1e-3),
+          (2.0, 0.4, 0.05, 0.9, 0.0, 5e-4)]
+
+
+@pytest.mark.parametrize('x', STATES)
+def test_a_short_step_accelerates_the_arm_by_equation_1(x):
+    # joint i its own widths, masses, lengths; a load step on joint 1 from this step on
+    # (an impulse event) and a sinusoid on joint 2 (Case III_ii's kind)
+    h, k = 1e-7, 40000
+    case = {'loads': [{'joint': 2, 'amplitude': 7.0, 'omega': 300.0}],
+            'events': [{'type': 'impulse', 't': k * h, 'joint': 1, 'torque': 4.0,
+                        'duration': 10 * h}]}
+    plant = plant_of(case, dt=h, substeps=1, m1=3.1, m2=0.9, L1=0.9, L2=0.7, g=9.7,
+                     deadzone_plus=[6.0, 1.5], deadzone_minus=[5.0, 2.5])
+    plant.state = PlantState(k, *x)
+    cmd = (40.0, -30.0)
+    tf = plant.friction_torque()
+    plant.step(cmd)
+    arm = plant.arm
+    tau = (dead(cmd[0], 6.0, 5.0), dead(cmd[1], 1.5, 2.5))
+    assert plant.applied == tau
+    m11, m12, m22 = mass_matrix(arm, x[1])
+    c, g = coriolis(arm, x[1], x[2], x[3]), gravity(arm, x[0], x[1])
+    tl = (4.0, 7.0 * math.sin(300.0 * k * h))
+    b = [tau[i] - c[i] - g[i] - tf[i] - tl[i] for i in range(2)]
+    det = m11 * m22 - m12 * m12
+    acc = ((m22 * b[0] - m12 * b[1]) / det, (m11 * b[1] - m12 * b[0]) / det)
+    s = plant.state
+    assert s.k == k + 1
+    # q(t + h) = q + q̇ h + q̈ h² / 2 to O(h³)
+    assert ((s.q1 - x[0]) / h, (s.q2 - x[1]) / h) == pytest.approx(
+        (x[2] + 0.5 * h * acc[0], x[3] + 0.5 * h * acc[1]), rel=1e-7)
+    assert ((s.v1 - x[2]) / h, (s.v2 - x[3]) / h) == pytest.approx(acc, rel=1e-4)
+    zdot = [zdot_and_torque(plant.friction[i], x[4 + i], x[2 + i])[0] for i in range(2)]
+    assert ((s.z1 - x[4]) / h, (s.z2 - x[5]) / h) == pytest.approx(zdot, rel=1e-3)
+    assert plant.load_torque()[0] == 4.0       # the impulse holds for 10 steps
+
+
+def _final_state(substeps, T=0.2, dt=0.01):
+    """Integrate a frictionless swinging arm for T s under a constant torque; return x(T)."""
+    plant = plant_of(friction_model='none', dt=dt, substeps=substeps, qdot0=[3.0, -4.0],
+                     deadzone_plus=[0.0, 0.0], deadzone_minus=[0.0, 0.0])
+    for _ in range(int(round(T / dt))):
+        plant.step((5.0, -2.0))
+    s = plant.state
+    return np.array([s.q1, s.q2, s.v1, s.v2])
+
+
+def test_the_integrator_is_fourth_order():
+    """Halving the substep divides the error by 2⁴ (classical RK4), to within 20 %."""
+    exact = _final_state(64)
+    errors = [np.abs(_final_state(n) - exact).max() for n in (1, 2, 4)]
+    ratios = [errors[0] / errors[1], errors[1] / errors[2]]
+    assert errors[2] > 1e-12                    # still above round-off
+    assert all(16.0 / 1.2 < r < 16.0 * 1.2 for r in ratios), (errors, ratios)
+
+
+def test_the_late_command_acts_over_its_substeps_and_the_applied_torque_is_their_mean():
+    """Switch at substep 3 of 4: the old command over 3/4 of the step, the new one after."""
+    p = dict(deadzone_plus=[0.0, 0.0], deadzone_minus=[0.0, 0.0], substeps=4)
+    late = plant_of(**p)
+    late.step((10.0, -20.0), (30.0, 8.0), switch_substep=3)
+    assert late.applied == pytest.approx((0.75 * 30.0 + 0.25 * 10.0, 0.75 * 8.0 - 0.25 * 20.0))
+    # the same as stepping the old command over 3 substeps and the new over 1, by hand
+    hand = plant_of(**dict(p, dt=0.25e-3, substeps=1))
+    for cmd in ((30.0, 8.0),) * 3 + ((10.0, -20.0),):
+        hand.step(cmd)
+    a, b = late.state.as_tuple()[1:], hand.state.as_tuple()[1:]
+    assert a == pytest.approx(b, rel=1e-12, abs=1e-15)
+    # a switch past the last substep keeps the old command all step; none before 0
+    for switch, want in ((9, (30.0, 8.0)), (-2, (10.0, -20.0)), (0, (10.0, -20.0))):
+        plant = plant_of(**p)
+        plant.step((10.0, -20.0), (30.0, 8.0), switch_substep=switch)
+        assert plant.applied == want, switch
+
+
+def test_a_state_that_becomes_non_finite_is_refused_naming_the_step():
+    plant = plant_of()
+    plant.state = PlantState(7, 0.1, 0.2, 0.3, 0.4, math.nan, 0.0)   # a NaN bristle
+    with pytest.raises(FloatingPointError, match='non-finite at step 7'):
+        plant.step((1.0, 1.0))
+    assert plant.state.k == 7
+
+
+# -- the drive's torque limit ---------------------------------------------------------------
+def test_saturate_clips_to_each_joints_limit_and_flags_only_what_it_clipped():
+    out, flags = saturate((120.0, -90.0), (100.0, 50.0))
+    assert out == (100.0, -50.0) and flags == (True, True)
+    out, flags = saturate((-120.0, 49.0), (100.0, 50.0))
+    assert out == (-100.0, 49.0) and flags == (True, False)
+    out, flags = saturate((100.0, -50.0), (100.0, 50.0))     # at the limit: delivered
+    assert out == (100.0, -50.0) and flags == (False, False)
+    assert saturate((1e9, -1e9), (math.inf, math.inf)) == ((1e9, -1e9), (False, False))
+
+
+def test_drive_limits_read_zero_as_none():
+    assert drive_limits([0.0, 40.0]) == (math.inf, 40.0)
+    assert drive_limits([25.0, 0.0]) == (25.0, math.inf)
+
+
+def test_a_previous_command_counts_as_clipped_only_if_it_was_in_force():
+    lim = (50.0, 50.0)
+    assert saturate_commands((10.0, 10.0), (80.0, -10.0), 2, lim) == (
+        (10.0, 10.0), (50.0, -10.0), (True, False))
+    assert saturate_commands((10.0, 70.0), (80.0, -10.0), 2, lim)[2] == (True, True)
+    # switch at substep 0: the previous command never acts, its clipping does not count
+    assert saturate_commands((10.0, 10.0), (80.0, -10.0), 0, lim)[2] == (False, False)
+    assert saturate_commands((-60.0, 10.0), None, 0, lim) == ((-50.0, 10.0), None,
+                                                              (True, False))
+
+
+def test_the_plant_delivers_the_clipped_torque_and_counts_the_clipped_steps():
+    plant = plant_of(drive_torque_limit=[70.0, 5.0], deadzone_plus=[0.0, 0.0],
+                     deadzone_minus=[0.0, 0.0])
+    for cmd in ((100.0, 1.0), (-80.0, 8.0), (10.0, 1.0), (20.0, -9.0), (71.0, 4.0)):
+        plant.step(cmd)
+        want = tuple(max(-lim, min(lim, c)) for c, lim in zip(cmd, (70.0, 5.0)))
+        assert plant.applied == want
+        assert plant.saturated == tuple(a != c for a, c in zip(want, cmd))
+    assert plant.saturated_steps == [4, 3, 2]     # any joint, joint 1, joint 2
+    free = plant_of()                             # no limit: nothing clipped, nothing counted
+    free.step((5000.0, -5000.0))
+    assert free.saturated == (False, False) and free.saturated_steps == [0, 0, 0]
+
+
+# -- commands the plant refuses ---------------------------------------------------------
+def test_command_fault_names_the_first_fault():
+    assert command_fault((1.0, 2.0), 2, 10.0) is None
+    assert command_fault((10.0, -10.0), 2, 10.0) is None          # at the limit: applicable
+    assert 'not a list of numbers' in command_fault(('a', 1.0))
+    assert command_fault(None).startswith('not a list of numbers')
+    assert command_fault((1.0,)) == '1 values, expected 2'
+    assert command_fault((1.0, 2.0, 3.0), 3) is None
+    # a non-finite entry is named before a magnitude over the limit beside it
+    assert command_fault((50.0, math.nan), 2, 10.0) == 'entry 1 is nan'
+    assert command_fault((math.inf, 1.0)) == 'entry 0 is inf'
+    assert command_fault((1.0, -10.5), 2, 10.0) == 'entry 1 = -10.5 exceeds the effort limit 10'
+
+
+@pytest.mark.parametrize('tau, prev', [((1e4 + 1, 0.0), None), ((0.0, -1e4 - 1), None),
+                                       ((0.0, 0.0), (0.0, math.nan)), ((0.0,), None),
+                                       ((0.0, 0.0), (2e4, 0.0)), ((0.0, 0.0), (1.0,))])
+def test_a_bad_command_is_refused_before_the_state_changes(tau, prev):
+    plant = plant_of()
+    before = plant.state.as_tuple()
+    with pytest.raises(ValueError, match='torque command rejected') as err:
+        plant.step(tau, prev, 1 if prev else 0)
+    assert command_fault(prev if command_fault(tau, 2, 1e4) is None else tau, 2, 1e4) in str(
+        err.value)
+    assert plant.state.as_tuple() == before
+
+
+def test_a_command_at_the_effort_limit_is_applied():
+    plant = plant_of()
+    plant.step((1e4, -1e4), (-1e4, 1e4), 1)
+    assert plant.state.k == 1
+    check_commands((1e4, -1e4), None, 1e4)     # no error
+
+
+# -- the case: scales, events, loads --------------------------------------------------------
+def test_a_case_scales_per_joint_or_all_joints_and_keeps_alpha_a_fraction():
+    p = dict(BASE)
+    out = apply_case(p, {'scale': {'sigma0': [2.0, 3.0], 'Tc': 0.5, 'a': 4.0}})
+    assert out['sigma0'] == [2.0 * p['sigma0'][0], 3.0 * p['sigma0'][1]]
+    assert out['Tc'] == [0.5 * p['Tc'][0], 0.5 * p['Tc'][1]]
+    assert out['a'] == [1.0, 1.0]                         # 4 α clipped to 1
+    assert apply_case(p, {'scale': {'a': 1.5}})['a'] == [min(1.0, 1.5 * a) for a in p['a']]
+    assert p == BASE                                      # the input is not modified
+    with pytest.raises(ValueError, match="unknown plant parameter 'mass'"):
+        apply_case(p, {'scale': {'mass': 2.0}})
+
+
+def test_an_impulse_loads_its_joint_for_its_duration_and_a_mass_change_acts_once():
+    dt = BASE['dt']
+    case = {'events': [{'type': 'impulse', 't': 2 * dt, 'joint': 2, 'torque': -3.0,
+                        'duration': 3 * dt},
+                       {'type': 'impulse', 't': 4 * dt, 'joint': 1, 'torque': 2.0},
+                       {'type': 'mass_scale', 't': 3 * dt, 'mass': 'm2', 'factor': 4.0}]}
+    plant = plant_of(case)
+    seen = []
+    for k in range(8):
+        plant.step((0.0, 0.0))
+        seen.append((plant.load_torque(), plant.arm.m2))
+    m2 = BASE['m2']
+    assert seen == [((0.0, 0.0), m2), ((0.0, 0.0), m2), ((0.0, -3.0), m2),
+                    ((0.0, -3.0), 4 * m2), ((2.0, -3.0), 4 * m2), ((0.0, 0.0), 4 * m2),
+                    ((0.0, 0.0), 4 * m2), ((0.0, 0.0), 4 * m2)]
+    with pytest.raises(ValueError, match="unknown case event type 'kick'"):
+        plant_of({'events': [{'type': 'kick', 't': 0.0}]})
+
+
+def test_a_step_retried_after_a_refusal_applies_its_events_once():
+    plant = plant_of({'events': [{'type': 'mass_scale', 't': 0.0, 'mass': 'm1',
+                                  'factor': 2.0}]})
+    plant.state = PlantState(0, 0.1, 0.2, 0.3, 0.4, math.nan, 0.0)
+    with pytest.raises(FloatingPointError):
+        plant.step((1.0, 1.0))          # the events of step 0 act, then the step fails
+    plant.state = PlantState(0, *BASE['q0'], 0.0, 0.0, 0.0, 0.0)
+    plant.step((1.0, 1.0))                  # step 0 again (a retry): m1 doubled once
+    assert plant.arm.m1 == 2.0 * BASE['m1']
+
+
+def test_the_sinusoidal_loads_add_on_their_joints():
+    case = {'loads': [{'joint': 2, 'amplitude': 10.0, 'omega': 2.5},
+                      {'joint': 2, 'amplitude': 1.0, 'omega': 7.0},
+                      {'joint': 1, 'amplitude': 3.0, 'omega': 1.0}]}
+    plant = plant_of(case)
+    for _ in range(300):
+        plant.step((0.0, 0.0))
+    t = 300 * BASE['dt']
+    assert plant.load_torque() == pytest.approx(
+        (3.0 * math.sin(t), 10.0 * math.sin(2.5 * t) + math.sin(7.0 * t)), rel=1e-12)
+    assert plant_of().load_torque() == (0.0, 0.0)
