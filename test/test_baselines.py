@@ -106,3 +106,58 @@ def test_baseline_rejects_a_non_finite_state_before_it_enters_the_observer():
     with pytest.raises(ValueError, match='non-finite'):
         ctrl.update((float('nan'), 2.35), (0.0, 0.0), ref)
     assert ctrl.z_hat == [0.0, 0.0]
+
+
+# every nominal number its own value per joint, so a law or an index that took another shows
+NOMINAL = {'m1_n': 3.0, 'm2_n': 0.9, 'g_n': 9.7, 'sigma0_n': [700.0, 400.0],
+           'sigma1_n': [18.0, 11.0], 'sigma2_n': [30.0, 6.0], 'a_n': [0.35, 0.55],
+           'Ts_n': [26.0, 23.0], 'Tc_n': [21.0, 17.0], 'qdot_s_n': [0.12, 0.09],
+           'lugre_k': [2.0, 3.0], 'deadzone_plus_n': [7.0, 2.0],
+           'deadzone_minus_n': [5.0, 1.0], 'pid_omega': [300.0, 200.0],
+           'pid_integral_limit': [40.0, 30.0], 'Lambda1': [450.0, 550.0],
+           'Lambda2': [480.0, 530.0]}
+
+
+def _stepped(name, steps=3):
+    """Return a baseline (NOMINAL) after ``steps`` updates at a state off its reference."""
+    from rfnn_control.core.trajectories import ReferenceSample
+    cfg = load_config(overrides={'controller_node': dict(NOMINAL, controller=name)})
+    ctrl = make_controller(cfg['controller_node'])
+    if PLANT_MODEL in ctrl.needs:
+        from rfnn_control.core.plant import ArmPlant
+        ctrl.bind_plant(ArmPlant(cfg['plant_node']))
+    ref = ReferenceSample((0.5, 0.5), (0.1, -0.1), (0.3, -0.2), (0.0, 0.0))
+    for _ in range(steps):
+        ctrl.update((0.5 - 1e-4, 0.5 + 2e-4), (0.12, -0.13), ref, Tf_true=(1.0, -1.0))
+    return ctrl
+
+
+@pytest.mark.parametrize('name', BASELINES)
+def test_the_pack_holds_each_number_at_the_index_its_name_gives(name):
+    """core/fast.py reads a baseline's pack only by these names: each gives what it names."""
+    bl = baselines
+    ctrl = _stepped(name)
+    pk = ctrl.pack()
+    g, n = pk.gains, NOMINAL
+    assert tuple(g[0:2]) == (450.0, 550.0) and tuple(g[bl.LAMBDA2:bl.LAMBDA2 + 2]) == (
+        480.0, 530.0)
+    assert (g[bl.SIGN], g[bl.DT]) == (1.0, 1e-3)
+    nominal = name != 'IDEAL'        # IDEAL's widths and model are the plant's, not packed
+    widths = ((7.0, 2.0), (5.0, 1.0)) if nominal else ((0.0, 0.0), (0.0, 0.0))
+    assert (tuple(g[bl.D_PLUS:bl.D_PLUS + 2]), tuple(g[bl.D_MINUS:bl.D_MINUS + 2])) == widths
+    assert tuple(pk.model) == ((3.0, 0.9, 1.0, 0.8, 9.7) if nominal else (0.0,) * 5)
+    if name == 'CT_LuGre':
+        for i in range(2):
+            o = bl.EXTRA + bl.LUGRE_STRIDE * i
+            assert tuple(g[o:o + 8]) == (n['a_n'][i], n['sigma0_n'][i], n['sigma1_n'][i],
+                                         n['sigma2_n'][i], n['Ts_n'][i], n['Tc_n'][i],
+                                         n['qdot_s_n'][i], n['lugre_k'][i])
+        assert len(g) == bl.EXTRA + 2 * bl.LUGRE_STRIDE
+        assert tuple(pk.state) == tuple(ctrl.z_hat) and ctrl.z_hat[0] != ctrl.z_hat[1]
+    if name == 'PID_FF':
+        assert tuple(g[bl.OMEGA:bl.OMEGA + 2]) == (300.0, 200.0)
+        assert tuple(g[bl.OMEGA3:bl.OMEGA3 + 2]) == (300.0 ** 3, 200.0 ** 3)
+        assert tuple(g[bl.I_LIMIT:bl.I_LIMIT + 2]) == (40.0, 30.0)
+        assert tuple(pk.state) == tuple(ctrl.integral) and ctrl.integral[0] != 0.0
+    if name == 'IDEAL':
+        assert len(g) == bl.EXTRA and len(pk.state) == 0
