@@ -1,4 +1,6 @@
 """Baselines beyond the paper (core/control/baselines.py): CT_LuGre, PID_FF, IDEAL, closed loop."""
+import math
+
 import numpy as np
 import pytest
 from rfnn_control.core.control import baselines
@@ -125,7 +127,10 @@ def _stepped(name, steps=3):
     ctrl = make_controller(cfg['controller_node'])
     if PLANT_MODEL in ctrl.needs:
         from rfnn_control.core.plant import ArmPlant
-        ctrl.bind_plant(ArmPlant(cfg['plant_node']))
+        plant = ArmPlant(cfg['plant_node'])
+        for _ in range(3):          # the bristles deflect: z ≠ 0
+            plant.step((100.0, 30.0))
+        ctrl.bind_plant(plant)
     ref = ReferenceSample((0.5, 0.5), (0.1, -0.1), (0.3, -0.2), (0.0, 0.0))
     for _ in range(steps):
         ctrl.update((0.5 - 1e-4, 0.5 + 2e-4), (0.12, -0.13), ref, Tf_true=(1.0, -1.0))
@@ -161,3 +166,141 @@ def test_the_pack_holds_each_number_at_the_index_its_name_gives(name):
         assert tuple(pk.state) == tuple(ctrl.integral) and ctrl.integral[0] != 0.0
     if name == 'IDEAL':
         assert len(g) == bl.EXTRA and len(pk.state) == 0
+
+
+# states off the reference: a joint at rest (β = 0: ẑ's Euler step), commands of both signs
+REF_Q, REF_QD, REF_QDD = (0.5, 0.5), (0.1, -0.1), (0.3, -0.2)
+STATES = [((0.5 - 1e-4, 0.5 + 2e-4), (0.12, -0.13)), ((0.5 + 3e-4, 0.5 - 1e-4), (0.0, 0.2)),
+          ((0.5 - 2e-4, 0.5 + 1e-4), (-0.3, 0.0))] + [((0.5 - 1e-4, 0.5 + 2e-4),
+                                                       (0.1, -0.1))] * 5
+
+
+def _v(q, qd, L1, L2):
+    """Return y1, ẏ1, y2 of (15), (17) and v = q̈_d + Λ1 ẏ1 − Λ2 y2 + y1 (19), per joint."""
+    y1 = [REF_Q[i] - q[i] for i in range(2)]
+    y1d = [REF_QD[i] - qd[i] for i in range(2)]
+    y2 = [qd[i] - L1[i] * y1[i] - REF_QD[i] for i in range(2)]
+    return y1, y1d, y2, [REF_QDD[i] + L1[i] * y1d[i] - L2[i] * y2[i] + y1[i] for i in range(2)]
+
+
+def _model(arm, q, qd, v):
+    """Return M(q) v + C(q, q̇) q̇ + G(q) (core/dynamics)."""
+    from rfnn_control.core.dynamics import coriolis, gravity, mass_matrix
+    m11, m12, m22 = mass_matrix(arm, q[1])
+    c, g = coriolis(arm, q[1], qd[0], qd[1]), gravity(arm, q[0], q[1])
+    return [m11 * v[0] + m12 * v[1] + c[0] + g[0], m12 * v[0] + m22 * v[1] + c[1] + g[1]]
+
+
+def _run(name):
+    """Yield (controller, state, its signals by name, the estimates before) over STATES."""
+    from rfnn_control.core.trajectories import ReferenceSample
+    ctrl = _stepped(name, steps=0)
+    ref = ReferenceSample(REF_Q, REF_QD, REF_QDD, (0.0, 0.0))
+    for q, qd in STATES:
+        before = (list(getattr(ctrl, 'z_hat', ())), list(getattr(ctrl, 'integral', ())))
+        tf = (1.5 * qd[0] + 0.5, -2.0 * qd[1] - 0.25)
+        tau = ctrl.update(q, qd, ref, Tf_true=tf)
+        sig = dict(zip(ctrl.signal_names, ctrl.signals()))
+        assert (sig['tau_d_1'], sig['tau_d_2']) == tau
+        yield ctrl, q, qd, tf, sig, before
+
+
+def _pair(sig, name):
+    return [sig[f'{name}_1'], sig[f'{name}_2']]
+
+
+def test_ct_lugre_commands_the_computed_torque_with_the_lugre_observers_friction():
+    """τd = D̂⁻¹(M̂ v + Ĉ q̇ + Ĝ + F̂), F̂ = σ0 ẑ + σ1 dẑ/dt + σ2 q̇ (Canudas de Wit 1995)."""
+    from rfnn_control.core.deadzone import precompensate
+    from rfnn_control.core.dynamics import ArmParameters
+    n, dt = NOMINAL, 1e-3
+    arm = ArmParameters(n['m1_n'], n['m2_n'], 1.0, 0.8, n['g_n'])
+    branches = set()
+    for ctrl, q, qd, _, sig, (z, _) in _run('CT_LuGre'):
+        y1, _, y2, v = _v(q, qd, n['Lambda1'], n['Lambda2'])
+        u_model = _model(arm, q, qd, v)
+        f, z_next = [], []
+        for i in range(2):
+            s0, s1, s2, a, k = (n[p][i] for p in ('sigma0_n', 'sigma1_n', 'sigma2_n', 'a_n',
+                                                   'lugre_k'))
+            g = n['Tc_n'][i] + (n['Ts_n'][i] - n['Tc_n'][i]) * math.exp(
+                -(qd[i] / n['qdot_s_n'][i]) ** 2)                     # Stribeck g(q̇)
+            beta = a * s0 * abs(qd[i]) / g
+            zdot = qd[i] - beta * z[i] - k * y2[i]
+            f.append(s0 * z[i] + s1 * zdot + s2 * qd[i])
+            drive = qd[i] - k * y2[i]       # dẑ/dt = drive − β ẑ, solved over dt
+            branches.add(beta == 0.0)
+            z_next.append(z[i] + drive * dt if beta == 0.0 else
+                          z[i] * math.exp(-beta * dt)
+                          + drive * (1.0 - math.exp(-beta * dt)) / beta)
+        u = [u_model[i] + f[i] for i in range(2)]
+        tau = [precompensate(u[i], n['deadzone_plus_n'][i], n['deadzone_minus_n'][i])
+               for i in range(2)]
+        want = {'u_bs': u_model, 'u_rfnn': [0.0, 0.0], 'u_f': f, 'u_r': [0.0, 0.0], 'u': u,
+                'tau_d': tau, 'y1': y1, 'y2': y2, 'sigma0_hat': n['sigma0_n'],
+                'sigma3_hat': [n['sigma0_n'][i] * n['sigma1_n'][i] for i in range(2)],
+                'sigma4_hat': [n['sigma1_n'][i] + n['sigma2_n'][i] for i in range(2)],
+                'a_hat': n['a_n'], 'z_hat': z, 'Tf_hat': f,
+                'd_plus_hat': n['deadzone_plus_n'], 'd_minus_hat': n['deadzone_minus_n']}
+        for name, w in want.items():
+            assert _pair(sig, name) == pytest.approx(w, rel=1e-12, abs=1e-12), name
+        assert ctrl.z_hat == pytest.approx(z_next, rel=1e-12, abs=1e-15)
+    assert branches == {True, False}
+
+
+def test_pid_ff_commands_its_pole_placed_pid_with_the_nominal_feedforward():
+    """τd = D̂⁻¹(M̂(q_d) q̈_d + Ĝ(q_d) + K_p y1 + K_d ẏ1 + K_i ∫y1), (s + ω)³ on M̂_ii(q_d)."""
+    from rfnn_control.core.deadzone import precompensate
+    from rfnn_control.core.dynamics import ArmParameters, gravity, mass_matrix
+    n, dt = NOMINAL, 1e-3
+    arm = ArmParameters(n['m1_n'], n['m2_n'], 1.0, 0.8, n['g_n'])
+    m11, m12, m22 = mass_matrix(arm, REF_Q[1])
+    grav = gravity(arm, *REF_Q)
+    ff = (m11 * REF_QDD[0] + m12 * REF_QDD[1] + grav[0],
+          m12 * REF_QDD[0] + m22 * REF_QDD[1] + grav[1])
+    clamped = set()
+    for ctrl, q, qd, _, sig, (_, integral) in _run('PID_FF'):
+        y1, y1d, y2, _ = _v(q, qd, n['Lambda1'], n['Lambda2'])
+        u_model, u_int, nxt = [], [], []
+        for i, J in enumerate((m11, m22)):
+            w, lim = n['pid_omega'][i], n['pid_integral_limit'][i]
+            kp, kd, ki = 3.0 * J * w * w, 3.0 * J * w, J * w ** 3
+            u_model.append(ff[i] + kp * y1[i] + kd * y1d[i])
+            u_int.append(min(max(ki * integral[i], -lim), lim))
+            clamped.add((i, abs(ki * integral[i]) > lim))
+            nxt.append(min(max(integral[i] + y1[i] * dt, -lim / ki), lim / ki))
+        u = [u_model[i] + u_int[i] for i in range(2)]
+        tau = [precompensate(u[i], n['deadzone_plus_n'][i], n['deadzone_minus_n'][i])
+               for i in range(2)]
+        zero = [0.0, 0.0]
+        want = {'u_bs': u_model, 'u_rfnn': zero, 'u_f': zero, 'u_r': u_int, 'u': u,
+                'tau_d': tau, 'y1': y1, 'y2': y2, 'sigma0_hat': zero, 'sigma3_hat': zero,
+                'sigma4_hat': zero, 'a_hat': zero, 'z_hat': zero, 'Tf_hat': zero,
+                'd_plus_hat': n['deadzone_plus_n'], 'd_minus_hat': n['deadzone_minus_n']}
+        for name, w in want.items():
+            assert _pair(sig, name) == pytest.approx(w, rel=1e-12, abs=1e-12), name
+        assert ctrl.integral == pytest.approx(nxt, rel=1e-12, abs=1e-18)
+    assert (0, True) in clamped and (1, False) in clamped      # joint 1 winds up to its clamp
+
+
+def test_ideal_commands_the_law_19_with_the_plants_true_model_friction_and_deadzone():
+    """τd = D⁻¹(M v + C q̇ + G + T_f) with the bound plant's arm, widths and T_f."""
+    from rfnn_control.core.deadzone import precompensate
+    n = NOMINAL
+    for ctrl, q, qd, tf, sig, _ in _run('IDEAL'):
+        plant = ctrl.plant
+        y1, _, y2, v = _v(q, qd, n['Lambda1'], n['Lambda2'])
+        u_model = _model(plant.arm, q, qd, v)
+        u = [u_model[i] + tf[i] for i in range(2)]
+        dp, dm = plant.d_plus, plant.d_minus
+        assert dp[0] != dm[0] and dp != list(n['deadzone_plus_n'])
+        assert 0.0 not in (plant.state.z1, plant.state.z2)
+        tau = [precompensate(u[i], dp[i], dm[i]) for i in range(2)]
+        zero = [0.0, 0.0]
+        want = {'u_bs': u_model, 'u_rfnn': zero, 'u_f': list(tf), 'u_r': zero, 'u': u,
+                'tau_d': tau, 'y1': y1, 'y2': y2, 'sigma0_hat': zero, 'sigma3_hat': zero,
+                'sigma4_hat': zero, 'a_hat': zero, 'Tf_hat': list(tf),
+                'z_hat': [plant.state.z1, plant.state.z2], 'd_plus_hat': dp,
+                'd_minus_hat': dm}
+        for name, w in want.items():
+            assert _pair(sig, name) == pytest.approx(w, rel=1e-12, abs=1e-12), name
