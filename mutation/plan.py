@@ -53,7 +53,9 @@ MODULES = {   # in the order they run: the issue's own modules first
         'test/test_effort.py::test_a_plant_step_clips_a_late_command_and_the_previous_one',
         'test/test_fuzz_core.py::test_plant_never_integrates_a_bad_command',
         'test/test_conditions.py',
-        'test/test_closed_loop.py::test_case_data_are_applied_to_the_plant'), nojit=True),
+        'test/test_closed_loop.py::test_case_data_are_applied_to_the_plant',
+        # pack_conditions feeds the loop: with the JIT off the loop reads its CF_ indices live
+        'test/test_fast.py::test_compiled_conditions_equal_logged_path[PD-all]'), nojit=True),
     # issue 21's torque, energy, saturation and chatter columns
     'rfnn_control/core/effort.py': Target(('test/test_effort.py',)),
 }

@@ -247,3 +247,40 @@ def test_the_sinusoidal_loads_add_on_their_joints():
     assert plant.load_torque() == pytest.approx(
         (3.0 * math.sin(t), 10.0 * math.sin(2.5 * t) + math.sin(7.0 * t)), rel=1e-12)
     assert plant_of().load_torque() == (0.0, 0.0)
+
+
+# -- what the compiled loop (core/fast.py) starts from -----------------------------------
+def test_the_pack_is_the_plant_as_of_now_with_the_events_still_to_come():
+    """ArmPlant.pack's fields, in its docstring's order, after two steps of a case."""
+    dt = BASE['dt']
+    case = {'loads': [{'joint': 2, 'amplitude': 7.0, 'omega': 3.0}],
+            'events': [{'type': 'impulse', 't': 0.0, 'joint': 2, 'torque': 1.5,
+                        'duration': 5 * dt},
+                       {'type': 'mass_scale', 't': 4 * dt, 'mass': 'm1', 'factor': 1.5},
+                       {'type': 'mass_scale', 't': 9 * dt, 'mass': 'm2', 'factor': 0.5},
+                       {'type': 'impulse', 't': 7 * dt, 'joint': 1, 'torque': -2.0}]}
+    plant = plant_of(case, deadzone_plus=[6.0, 1.5], deadzone_minus=[5.0, 2.5], substeps=3,
+                     drive_torque_limit=[80.0, 0.0])
+    for _ in range(2):
+        plant.step((90.0, -20.0))
+    (x, arm, c, fp, loads, ev, widths, substeps, h, effort_limit, step_load,
+     drive) = plant.pack()
+    s = plant.state
+    assert list(x) == [s.q1, s.q2, s.v1, s.v2, s.z1, s.z2] and s.z1 != 0.0
+    assert list(arm) == [BASE['m1'], BASE['m2'], BASE['L1'], BASE['L2'], BASE['g']]
+    m11, m12, m22 = (c[0] + 2.0 * c[1] * math.cos(0.3), c[2] + c[1] * math.cos(0.3), c[2])
+    assert (m11, m12, m22) == pytest.approx(mass_matrix(plant.arm, 0.3), rel=1e-14)
+    g = gravity(plant.arm, 0.2, 0.3)        # G = (c3 cos q1 + c4 cos(q1 + q2), c4 cos(q1 + q2))
+    assert (c[3] * math.cos(0.2) + c[4] * math.cos(0.5), c[4] * math.cos(0.5)) == \
+        pytest.approx(g, rel=1e-14)
+    assert [list(r) for r in fp] == [list(f.packed()) for f in plant.friction]
+    assert [list(r) for r in loads] == [[1.0, 7.0, 3.0]]
+    # step 0's load went on already; to come: m1 at 4, that load's end at 5, joint 1's
+    # one-step impulse at 7 (off at 8), m2 at 9
+    assert [list(r) for r in ev] == [[4, 1, 1.5, 0.0], [5, 0, 1, -1.5], [7, 0, 0, -2.0],
+                                     [8, 0, 0, 2.0], [9, 2, 0.5, 0.0]]
+    assert list(widths) == [6.0, 1.5, 5.0, 2.5]
+    assert (substeps, h, effort_limit) == (3, dt / 3, BASE['effort_limit'])
+    assert list(step_load) == [0.0, 1.5] and list(drive) == [80.0, math.inf]
+    x[0] = c[0] = 99.0                       # copies: the plant does not change
+    assert plant.state.q1 != 99.0 and plant.pack()[2][0] != 99.0
