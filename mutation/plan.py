@@ -83,6 +83,7 @@ EXCLUDE_OPERATORS = (
 DZ, EST, RF = ('rfnn_control/core/deadzone.py', 'rfnn_control/core/estimators.py',
                'rfnn_control/core/rfnn.py')
 CTRL = 'rfnn_control/core/control/backstepping.py'
+BASE = 'rfnn_control/core/control/baselines.py'
 STATS = 'rfnn_control/ros/plant/stats.py'
 FRIC = 'rfnn_control/core/friction.py'
 COND = 'rfnn_control/core/conditions.py'
@@ -246,6 +247,19 @@ EQUIVALENT = (
      'at z = 0 the elastic branch that follows gives 0 too'),
     (FRIC, 'core/NumberReplacer', 'for k in range(int(round(duration / dt)) + 2):',
      'one step after the last sample, which is never recorded (samples every 10 steps)'),
+    (BASE, 'core/NumberReplacer', '__init__: self._signals = ( 1.0,)',
+     'the signals are read only after an update(), which overwrites them all'),
+    (BASE, 'core/ReplaceTrueWithFalse', 'Tf_true=None, effort=None, learn=False)',
+     'the baselines never read learn (the interface of BacksteppingController)'),
+    (BASE, 'core/ReplaceTrueWithFalse', '_pack: def _pack(self, kind, nominal=False',
+     "a default never used: each of _pack's three callers passes nominal"),
+    (BASE, 'core/NumberReplacer', 'self.k[i], 1.0) for i in range(2)]',
+     "the spare ninth slot of a joint's stride: core/fast.py reads o .. o + 7 only"),
+    (BASE, 'core/ReplaceBinaryOperator_Mul_Div', '_linear_step: if beta / dt < 1e-12:',
+     'moves the switch between the exact step and its Euler limit to beta < 1e-9, where '
+     'they agree to 1e-12 relative'),
+    (BASE, 'core/ReplaceComparisonOperator_Lt_LtE', '_linear_step: if beta * dt <= 1e-12:',
+     'at beta dt = 1e-12 the exact step and its Euler limit agree to 1e-12'),
     (COND, 'core/NumberReplacer', "if velocity_estimate == 'filtered' else 2.0",
      'the gain is read only by the filtered estimate'),
     ('rfnn_control/core/effort.py', 'core/ReplaceComparisonOperator_Gt_GtE',

@@ -172,7 +172,8 @@ def test_the_pack_holds_each_number_at_the_index_its_name_gives(name):
 REF_Q, REF_QD, REF_QDD = (0.5, 0.5), (0.1, -0.1), (0.3, -0.2)
 STATES = [((0.5 - 1e-4, 0.5 + 2e-4), (0.12, -0.13)), ((0.5 + 3e-4, 0.5 - 1e-4), (0.0, 0.2)),
           ((0.5 - 2e-4, 0.5 + 1e-4), (-0.3, 0.0))] + [((0.5 - 1e-4, 0.5 + 2e-4),
-                                                       (0.1, -0.1))] * 5
+                                                       (0.1, -0.1))] * 5 + [
+          ((0.5 + 1e-3, 0.5 - 1e-3), (0.1, -0.1))]
 
 
 def _v(q, qd, L1, L2):
@@ -215,8 +216,9 @@ def test_ct_lugre_commands_the_computed_torque_with_the_lugre_observers_friction
     from rfnn_control.core.dynamics import ArmParameters
     n, dt = NOMINAL, 1e-3
     arm = ArmParameters(n['m1_n'], n['m2_n'], 1.0, 0.8, n['g_n'])
-    branches = set()
+    branches, signs, starts = set(), set(), []
     for ctrl, q, qd, _, sig, (z, _) in _run('CT_LuGre'):
+        starts.append(z)
         y1, _, y2, v = _v(q, qd, n['Lambda1'], n['Lambda2'])
         u_model = _model(arm, q, qd, v)
         f, z_next = [], []
@@ -236,6 +238,7 @@ def test_ct_lugre_commands_the_computed_torque_with_the_lugre_observers_friction
         u = [u_model[i] + f[i] for i in range(2)]
         tau = [precompensate(u[i], n['deadzone_plus_n'][i], n['deadzone_minus_n'][i])
                for i in range(2)]
+        signs |= {(i, u[i] > 0.0) for i in range(2)}
         want = {'u_bs': u_model, 'u_rfnn': [0.0, 0.0], 'u_f': f, 'u_r': [0.0, 0.0], 'u': u,
                 'tau_d': tau, 'y1': y1, 'y2': y2, 'sigma0_hat': n['sigma0_n'],
                 'sigma3_hat': [n['sigma0_n'][i] * n['sigma1_n'][i] for i in range(2)],
@@ -245,7 +248,8 @@ def test_ct_lugre_commands_the_computed_torque_with_the_lugre_observers_friction
         for name, w in want.items():
             assert _pair(sig, name) == pytest.approx(w, rel=1e-12, abs=1e-12), name
         assert ctrl.z_hat == pytest.approx(z_next, rel=1e-12, abs=1e-15)
-    assert branches == {True, False}
+    assert branches == {True, False} and len(signs) == 4     # both widths on both joints
+    assert starts[0] == [0.0, 0.0]                           # the observer starts at rest
 
 
 def test_pid_ff_commands_its_pole_placed_pid_with_the_nominal_feedforward():
@@ -258,8 +262,9 @@ def test_pid_ff_commands_its_pole_placed_pid_with_the_nominal_feedforward():
     grav = gravity(arm, *REF_Q)
     ff = (m11 * REF_QDD[0] + m12 * REF_QDD[1] + grav[0],
           m12 * REF_QDD[0] + m22 * REF_QDD[1] + grav[1])
-    clamped = set()
+    clamped, signs, starts = set(), set(), []
     for ctrl, q, qd, _, sig, (_, integral) in _run('PID_FF'):
+        starts.append(integral)
         y1, y1d, y2, _ = _v(q, qd, n['Lambda1'], n['Lambda2'])
         u_model, u_int, nxt = [], [], []
         for i, J in enumerate((m11, m22)):
@@ -272,6 +277,7 @@ def test_pid_ff_commands_its_pole_placed_pid_with_the_nominal_feedforward():
         u = [u_model[i] + u_int[i] for i in range(2)]
         tau = [precompensate(u[i], n['deadzone_plus_n'][i], n['deadzone_minus_n'][i])
                for i in range(2)]
+        signs |= {(i, u[i] > 0.0) for i in range(2)}
         zero = [0.0, 0.0]
         want = {'u_bs': u_model, 'u_rfnn': zero, 'u_f': zero, 'u_r': u_int, 'u': u,
                 'tau_d': tau, 'y1': y1, 'y2': y2, 'sigma0_hat': zero, 'sigma3_hat': zero,
@@ -281,12 +287,13 @@ def test_pid_ff_commands_its_pole_placed_pid_with_the_nominal_feedforward():
             assert _pair(sig, name) == pytest.approx(w, rel=1e-12, abs=1e-12), name
         assert ctrl.integral == pytest.approx(nxt, rel=1e-12, abs=1e-18)
     assert (0, True) in clamped and (1, False) in clamped      # joint 1 winds up to its clamp
+    assert len(signs) == 4 and starts[0] == [0.0, 0.0]         # ∫y1 starts at 0
 
 
 def test_ideal_commands_the_law_19_with_the_plants_true_model_friction_and_deadzone():
     """τd = D⁻¹(M v + C q̇ + G + T_f) with the bound plant's arm, widths and T_f."""
     from rfnn_control.core.deadzone import precompensate
-    n = NOMINAL
+    n, signs = NOMINAL, set()
     for ctrl, q, qd, tf, sig, _ in _run('IDEAL'):
         plant = ctrl.plant
         y1, _, y2, v = _v(q, qd, n['Lambda1'], n['Lambda2'])
@@ -296,6 +303,7 @@ def test_ideal_commands_the_law_19_with_the_plants_true_model_friction_and_deadz
         assert dp[0] != dm[0] and dp != list(n['deadzone_plus_n'])
         assert 0.0 not in (plant.state.z1, plant.state.z2)
         tau = [precompensate(u[i], dp[i], dm[i]) for i in range(2)]
+        signs |= {(i, u[i] > 0.0) for i in range(2)}
         zero = [0.0, 0.0]
         want = {'u_bs': u_model, 'u_rfnn': zero, 'u_f': list(tf), 'u_r': zero, 'u': u,
                 'tau_d': tau, 'y1': y1, 'y2': y2, 'sigma0_hat': zero, 'sigma3_hat': zero,
@@ -304,3 +312,16 @@ def test_ideal_commands_the_law_19_with_the_plants_true_model_friction_and_deadz
                 'd_minus_hat': dm}
         for name, w in want.items():
             assert _pair(sig, name) == pytest.approx(w, rel=1e-12, abs=1e-12), name
+    assert len(signs) == 4
+
+
+def test_ideal_refuses_to_run_without_either_the_plant_or_its_true_friction():
+    from rfnn_control.core.trajectories import ReferenceSample
+    ref = ReferenceSample(REF_Q, REF_QD, REF_QDD, (0.0, 0.0))
+    bound = _stepped('IDEAL', steps=0)
+    unbound = make_controller(load_config(overrides={'controller_node': {
+        'controller': 'IDEAL'}})['controller_node'])
+    for ctrl, tf in ((bound, None), (unbound, (1.0, 1.0)), (unbound, None)):
+        with pytest.raises(ValueError, match="'IDEAL' needs the plant's true model"):
+            ctrl.update(REF_Q, REF_QD, ref, Tf_true=tf)
+    bound.update(REF_Q, REF_QD, ref, Tf_true=(1.0, 1.0))     # both: it runs
