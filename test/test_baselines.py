@@ -169,11 +169,11 @@ def test_the_pack_holds_each_number_at_the_index_its_name_gives(name):
 
 
 # states off the reference: a joint at rest (β = 0: ẑ's Euler step), commands of both signs
-REF_Q, REF_QD, REF_QDD = (0.5, 0.5), (0.1, -0.1), (0.3, -0.2)
-STATES = [((0.5 - 1e-4, 0.5 + 2e-4), (0.12, -0.13)), ((0.5 + 3e-4, 0.5 - 1e-4), (0.0, 0.2)),
-          ((0.5 - 2e-4, 0.5 + 1e-4), (-0.3, 0.0))] + [((0.5 - 1e-4, 0.5 + 2e-4),
-                                                       (0.1, -0.1))] * 5 + [
-          ((0.5 + 1e-3, 0.5 - 1e-3), (0.1, -0.1))]
+REF_Q, REF_QD, REF_QDD = (0.5, 0.7), (0.1, -0.1), (0.3, -0.2)
+OFFSETS = [((-1e-4, 2e-4), (0.12, -0.13)), ((3e-4, -1e-4), (0.0, 0.2)),
+           ((-2e-4, 1e-4), (-0.3, 0.0))] + [((-1e-4, 2e-4), (0.1, -0.1))] * 5 + [
+           ((1e-3, -1e-3), (0.1, -0.1))]
+STATES = [((REF_Q[0] + d[0], REF_Q[1] + d[1]), qd) for d, qd in OFFSETS]
 
 
 def _v(q, qd, L1, L2):
@@ -272,8 +272,8 @@ def test_pid_ff_commands_its_pole_placed_pid_with_the_nominal_feedforward():
             kp, kd, ki = 3.0 * J * w * w, 3.0 * J * w, J * w ** 3
             u_model.append(ff[i] + kp * y1[i] + kd * y1d[i])
             u_int.append(min(max(ki * integral[i], -lim), lim))
-            clamped.add((i, abs(ki * integral[i]) > lim))
             nxt.append(min(max(integral[i] + y1[i] * dt, -lim / ki), lim / ki))
+            clamped.add((i, abs(nxt[i]) == lim / ki))        # ∫y1 at its bound
         u = [u_model[i] + u_int[i] for i in range(2)]
         tau = [precompensate(u[i], n['deadzone_plus_n'][i], n['deadzone_minus_n'][i])
                for i in range(2)]
