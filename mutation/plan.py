@@ -84,6 +84,7 @@ DZ, EST, RF = ('rfnn_control/core/deadzone.py', 'rfnn_control/core/estimators.py
                'rfnn_control/core/rfnn.py')
 CTRL = 'rfnn_control/core/control/backstepping.py'
 BASE = 'rfnn_control/core/control/baselines.py'
+PLANT = 'rfnn_control/core/plant.py'
 STATS = 'rfnn_control/ros/plant/stats.py'
 FRIC = 'rfnn_control/core/friction.py'
 COND = 'rfnn_control/core/conditions.py'
@@ -260,6 +261,9 @@ EQUIVALENT = (
      'they agree to 1e-12 relative'),
     (BASE, 'core/ReplaceComparisonOperator_Lt_LtE', '_linear_step: if beta * dt <= 1e-12:',
      'at beta dt = 1e-12 the exact step and its Euler limit agree to 1e-12'),
+    (PLANT, 'core/ReplaceBinaryOperator_Add_Sub', 'math.isfinite(q1 + q2 - v1 + v2 + z1',
+     'a NaN or inf entry makes either sum non-finite; they differ only when finite entries '
+     'sum past 1.8e308 (q̇ ~ 1e308 rad/s), an absurd state either way'),
     (COND, 'core/NumberReplacer', "if velocity_estimate == 'filtered' else 2.0",
      'the gain is read only by the filtered estimate'),
     ('rfnn_control/core/effort.py', 'core/ReplaceComparisonOperator_Gt_GtE',
