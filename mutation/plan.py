@@ -261,9 +261,11 @@ EQUIVALENT = (
      'they agree to 1e-12 relative'),
     (BASE, 'core/ReplaceComparisonOperator_Lt_LtE', '_linear_step: if beta * dt <= 1e-12:',
      'at beta dt = 1e-12 the exact step and its Euler limit agree to 1e-12'),
-    (PLANT, 'core/ReplaceBinaryOperator_Add_Sub', 'math.isfinite(q1 + q2 - v1 + v2 + z1',
+    (PLANT, 'core/ReplaceBinaryOperator_Add_Sub', '_advance: if not math.isfinite(q1 + q2',
      'a NaN or inf entry makes either sum non-finite; they differ only when finite entries '
      'sum past 1.8e308 (q̇ ~ 1e308 rad/s), an absurd state either way'),
+    (PLANT, 'core/NumberReplacer', 'dtype=float).reshape(- 2, 2)',
+     'numpy reads any negative dimension as the unknown one: reshape(-2, 2) is (-1, 2)'),
     (COND, 'core/NumberReplacer', "if velocity_estimate == 'filtered' else 2.0",
      'the gain is read only by the filtered estimate'),
     ('rfnn_control/core/effort.py', 'core/ReplaceComparisonOperator_Gt_GtE',

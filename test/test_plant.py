@@ -284,3 +284,45 @@ def test_the_pack_is_the_plant_as_of_now_with_the_events_still_to_come():
     assert list(step_load) == [0.0, 1.5] and list(drive) == [80.0, math.inf]
     x[0] = c[0] = 99.0                       # copies: the plant does not change
     assert plant.state.q1 != 99.0 and plant.pack()[2][0] != 99.0
+
+
+def test_the_substeps_see_the_load_at_their_own_times():
+    """One step of 4 substeps under a fast sinusoid = 4 steps of dt/4 (the load at t0 + j h)."""
+    case = {'loads': [{'joint': 1, 'amplitude': 50.0, 'omega': 2000.0},
+                      {'joint': 2, 'amplitude': 20.0, 'omega': 3000.0}]}
+    coarse = plant_of(case, substeps=4)
+    fine = plant_of(case, dt=BASE['dt'] / 4, substeps=1)
+    for _ in range(3):
+        coarse.step((70.0, 5.0))
+        for _ in range(4):
+            fine.step((70.0, 5.0))
+    assert coarse.state.as_tuple()[1:] == pytest.approx(fine.state.as_tuple()[1:], rel=1e-12,
+                                                        abs=1e-15)
+
+
+CONDITION_KEYS = ('drive_torque_limit', 'safe_command', 'actuator_lag_s', 'velocity_filter_hz',
+                  'position_noise_std', 'noise_seed', 'encoder_counts_per_rev',
+                  'velocity_estimate', 'command_delay_steps')
+
+
+def test_a_plant_without_the_condition_parameters_is_the_ideal_plant():
+    """Parameter sets from before the real-arm conditions: no clip, delay, lag or sensor."""
+    old = ArmPlant({k: v for k, v in BASE.items() if k not in CONDITION_KEYS})
+    new = plant_of()
+    for cmd in ((900.0, -700.0), (-800.0, 650.0), (100.0, 3.0)):
+        old.step(cmd)
+        new.step(cmd)
+        assert old.applied == new.applied and old.saturated == (False, False)
+        assert old.state.as_tuple() == new.state.as_tuple()
+        assert old.joint_state() == new.joint_state()
+
+
+def test_a_delay_without_a_safe_command_starts_with_zero_torque():
+    p = {k: v for k, v in BASE.items() if k != 'safe_command'}
+    plant = ArmPlant(dict(p, command_delay_steps=2, deadzone_plus=[0.0, 0.0],
+                          deadzone_minus=[0.0, 0.0]))
+    seen = []
+    for cmd in ((5.0, -4.0), (6.0, -3.0), (7.0, -2.0)):
+        plant.step(cmd)
+        seen.append(plant.applied)
+    assert seen == [(0.0, 0.0), (0.0, 0.0), (5.0, -4.0)]
