@@ -264,6 +264,11 @@ EQUIVALENT = (
     (PLANT, 'core/ReplaceBinaryOperator_Add_Sub', '_advance: if not math.isfinite(q1 + q2',
      'a NaN or inf entry makes either sum non-finite; they differ only when finite entries '
      'sum past 1.8e308 (q̇ ~ 1e308 rad/s), an absurd state either way'),
+    (PLANT, 'core/ReplaceUnaryOperator_USub_UAdd', '+lim <= tau_d[0] <= lim',
+     'the inline fast path only decides whether check_commands runs, and that refuses the '
+     'same commands (a negative torque now takes the full check and passes it)'),
+    (PLANT, 'core/NumberReplacer', '0.0 if prev is None else 2.0',
+     'core/fast.py tests that flag against 0 only (sensor[0] == 0.0)'),
     (PLANT, 'core/NumberReplacer', 'dtype=float).reshape(- 2, 2)',
      'numpy reads any negative dimension as the unknown one: reshape(-2, 2) is (-1, 2)'),
     (COND, 'core/NumberReplacer', "if velocity_estimate == 'filtered' else 2.0",
