@@ -223,8 +223,8 @@ def test_ct_lugre_commands_the_computed_torque_with_the_lugre_observers_friction
         u_model = _model(arm, q, qd, v)
         f, z_next = [], []
         for i in range(2):
-            s0, s1, s2, a, k = (n[p][i] for p in ('sigma0_n', 'sigma1_n', 'sigma2_n', 'a_n',
-                                                   'lugre_k'))
+            names = ('sigma0_n', 'sigma1_n', 'sigma2_n', 'a_n', 'lugre_k')
+            s0, s1, s2, a, k = (n[p][i] for p in names)
             g = n['Tc_n'][i] + (n['Ts_n'][i] - n['Tc_n'][i]) * math.exp(
                 -(qd[i] / n['qdot_s_n'][i]) ** 2)                     # Stribeck g(q̇)
             beta = a * s0 * abs(qd[i]) / g

@@ -93,7 +93,7 @@ def test_the_integrator_is_fourth_order():
 
 def test_the_late_command_acts_over_its_substeps_and_the_applied_torque_is_their_mean():
     """Switch at substep 3 of 4: the old command over 3/4 of the step, the new one after."""
-    p = dict(deadzone_plus=[0.0, 0.0], deadzone_minus=[0.0, 0.0], substeps=4)
+    p = {'deadzone_plus': [0.0, 0.0], 'deadzone_minus': [0.0, 0.0], 'substeps': 4}
     late = plant_of(**p)
     late.step((10.0, -20.0), (30.0, 8.0), switch_substep=3)
     assert late.applied == pytest.approx((0.75 * 30.0 + 0.25 * 10.0, 0.75 * 8.0 - 0.25 * 20.0))
