@@ -91,22 +91,28 @@ def test_the_integrator_is_fourth_order():
     assert all(16.0 / 1.2 < r < 16.0 * 1.2 for r in ratios), (errors, ratios)
 
 
-def test_the_late_command_acts_over_its_substeps_and_the_applied_torque_is_their_mean():
+@pytest.mark.parametrize('sign', [1.0, -1.0])
+def test_the_late_command_acts_over_its_substeps_and_the_applied_torque_is_their_mean(sign):
     """Switch at substep 3 of 4: the old command over 3/4 of the step, the new one after."""
-    p = {'deadzone_plus': [0.0, 0.0], 'deadzone_minus': [0.0, 0.0], 'substeps': 4}
+    dp, dm = [6.0, 1.5], [5.0, 2.5]
+    p = {'deadzone_plus': dp, 'deadzone_minus': dm, 'substeps': 4}
+    cmd, prev = (-10.0 * sign, 20.0 * sign), (30.0 * sign, -8.0 * sign)
     late = plant_of(**p)
-    late.step((10.0, -20.0), (30.0, 8.0), switch_substep=3)
-    assert late.applied == pytest.approx((0.75 * 30.0 + 0.25 * 10.0, 0.75 * 8.0 - 0.25 * 20.0))
+    late.step(cmd, prev, switch_substep=3)
+    old = (dead(prev[0], dp[0], dm[0]), dead(prev[1], dp[1], dm[1]))
+    new = (dead(cmd[0], dp[0], dm[0]), dead(cmd[1], dp[1], dm[1]))
+    assert late.applied == pytest.approx((0.75 * old[0] + 0.25 * new[0],
+                                          0.75 * old[1] + 0.25 * new[1]), rel=1e-15)
     # the same as stepping the old command over 3 substeps and the new over 1, by hand
     hand = plant_of(**dict(p, dt=0.25e-3, substeps=1))
-    for cmd in ((30.0, 8.0),) * 3 + ((10.0, -20.0),):
-        hand.step(cmd)
+    for c in (prev,) * 3 + (cmd,):
+        hand.step(c)
     a, b = late.state.as_tuple()[1:], hand.state.as_tuple()[1:]
     assert a == pytest.approx(b, rel=1e-12, abs=1e-15)
     # a switch past the last substep keeps the old command all step; none before 0
-    for switch, want in ((9, (30.0, 8.0)), (-2, (10.0, -20.0)), (0, (10.0, -20.0))):
+    for switch, want in ((9, old), (-2, new), (0, new)):
         plant = plant_of(**p)
-        plant.step((10.0, -20.0), (30.0, 8.0), switch_substep=switch)
+        plant.step(cmd, prev, switch_substep=switch)
         assert plant.applied == want, switch
 
 
@@ -148,12 +154,15 @@ def test_a_previous_command_counts_as_clipped_only_if_it_was_in_force():
 def test_the_plant_delivers_the_clipped_torque_and_counts_the_clipped_steps():
     plant = plant_of(drive_torque_limit=[70.0, 5.0], deadzone_plus=[0.0, 0.0],
                      deadzone_minus=[0.0, 0.0])
+    counts = []
     for cmd in ((100.0, 1.0), (-80.0, 8.0), (10.0, 1.0), (20.0, -9.0), (71.0, 4.0)):
         plant.step(cmd)
         want = tuple(max(-lim, min(lim, c)) for c, lim in zip(cmd, (70.0, 5.0)))
         assert plant.applied == want
         assert plant.saturated == tuple(a != c for a, c in zip(want, cmd))
-    assert plant.saturated_steps == [4, 3, 2]     # any joint, joint 1, joint 2
+        counts.append(list(plant.saturated_steps))
+    # steps clipped on any joint, on joint 1, on joint 2, after each step
+    assert counts == [[1, 1, 0], [2, 2, 1], [2, 2, 1], [3, 2, 2], [4, 3, 2]]
     free = plant_of()                             # no limit: nothing clipped, nothing counted
     free.step((5000.0, -5000.0))
     assert free.saturated == (False, False) and free.saturated_steps == [0, 0, 0]
