@@ -55,7 +55,9 @@ MODULES = {   # in the order they run: the issue's own modules first
         'test/test_conditions.py',
         'test/test_closed_loop.py::test_case_data_are_applied_to_the_plant',
         # pack_conditions feeds the loop: with the JIT off the loop reads its CF_ indices live
-        'test/test_fast.py::test_compiled_conditions_equal_logged_path[PD-all]'), nojit=True),
+        'test/test_fast.py::test_compiled_conditions_equal_logged_path[PD-all]',
+        'test/test_fast.py::test_compiled_conditions_equal_logged_path[PD-difference]'),
+        nojit=True),
     # issue 21's torque, energy, saturation and chatter columns
     'rfnn_control/core/effort.py': Target(('test/test_effort.py',)),
 }
