@@ -56,7 +56,8 @@ MODULES = {   # in the order they run: the issue's own modules first
         'test/test_closed_loop.py::test_case_data_are_applied_to_the_plant',
         # pack_conditions feeds the loop: with the JIT off the loop reads its CF_ indices live
         'test/test_fast.py::test_compiled_conditions_equal_logged_path[PD-all]',
-        'test/test_fast.py::test_compiled_conditions_equal_logged_path[PD-difference]'),
+        'test/test_fast.py::test_compiled_conditions_equal_logged_path[PD-difference]',
+        'test/test_fast.py::test_compiled_conditions_equal_logged_path[PD-delay]'),
         nojit=True),
     # issue 21's torque, energy, saturation and chatter columns
     'rfnn_control/core/effort.py': Target(('test/test_effort.py',)),
@@ -87,6 +88,8 @@ DZ, EST, RF = ('rfnn_control/core/deadzone.py', 'rfnn_control/core/estimators.py
 CTRL = 'rfnn_control/core/control/backstepping.py'
 BASE = 'rfnn_control/core/control/baselines.py'
 PLANT = 'rfnn_control/core/plant.py'
+FAST = ('the inline fast path of check_commands: the mutant only sends some valid commands '
+        'to the full check, which passes them')
 STATS = 'rfnn_control/ros/plant/stats.py'
 FRIC = 'rfnn_control/core/friction.py'
 COND = 'rfnn_control/core/conditions.py'
@@ -266,9 +269,14 @@ EQUIVALENT = (
     (PLANT, 'core/ReplaceBinaryOperator_Add_Sub', '_advance: if not math.isfinite(q1 + q2',
      'a NaN or inf entry makes either sum non-finite; they differ only when finite entries '
      'sum past 1.8e308 (q̇ ~ 1e308 rad/s), an absurd state either way'),
-    (PLANT, 'core/ReplaceUnaryOperator_USub_UAdd', '+lim <= tau_d[0] <= lim',
-     'the inline fast path only decides whether check_commands runs, and that refuses the '
-     'same commands (a negative torque now takes the full check and passes it)'),
+    (PLANT, 'core/ReplaceUnaryOperator_USub_UAdd', '+lim <= tau_d[0]', FAST),
+    (PLANT, 'core/ReplaceUnaryOperator_USub_UAdd', '+lim <= tau_d[1]', FAST),
+    (PLANT, 'core/ReplaceUnaryOperator_Delete_USub', 'step: lim <= tau_d[0]', FAST),
+    (PLANT, 'core/ReplaceUnaryOperator_Delete_USub', 'and lim <= tau_d[1]', FAST),
+    (PLANT, 'core/ReplaceComparisonOperator_LtE_Lt', '-lim < tau_d[0]', FAST),
+    (PLANT, 'core/ReplaceComparisonOperator_LtE_Lt', 'tau_d[0] < lim', FAST),
+    (PLANT, 'core/ReplaceComparisonOperator_LtE_Lt', '-lim < tau_d[1]', FAST),
+    (PLANT, 'core/ReplaceComparisonOperator_LtE_Lt', 'tau_d[1] < lim', FAST),
     (PLANT, 'core/NumberReplacer', '0.0 if prev is None else 2.0',
      'core/fast.py tests that flag against 0 only (sensor[0] == 0.0)'),
     (PLANT, 'core/NumberReplacer', '.reshape(- 2, ',
@@ -277,8 +285,18 @@ EQUIVALENT = (
      'the old and the new torques passed are the same (t1, t2)'),
     (PLANT, 'core/NumberReplacer', 'if draws else np.zeros((n, 3))',
      'no draws: the noise is off, and the loop reads the noise only when it is on'),
-    (PLANT, 'core/NumberReplacer', 'rk4_steps: k1 = np.empty( 7)',
+    (PLANT, 'core/NumberReplacer', 'np.empty( 7)',
      'a stage buffer one longer: _rhs writes and RK4 reads its first six entries only'),
+    (PLANT, 'core/NumberReplacer', '1.0 if self._measured is None else 1.0',
+     'the ideal sensor: the loop then measures the true state (no step, no noise, the '
+     'true speed), the same numbers as not measuring'),
+    (PLANT, 'core/NumberReplacer', '1.0 if prev is None else 1.0',
+     'no previous sample only for the ideal sensor (measure() at construction sets it '
+     'otherwise), whose true-speed estimate never reads the flag'),
+    (PLANT, 'core/NumberReplacer', 'self.delay.pack()] or [(0.0, 1.0)]',
+     'the placeholder of an empty delay (d = 0): the loop reads the fifo only if d'),
+    (PLANT, 'core/NumberReplacer', 'self.delay.pack()] or [( 1.0, 0.0)]',
+     'the placeholder of an empty delay (d = 0): the loop reads the fifo only if d'),
     (COND, 'core/NumberReplacer', "if velocity_estimate == 'filtered' else 2.0",
      'the gain is read only by the filtered estimate'),
     ('rfnn_control/core/effort.py', 'core/ReplaceComparisonOperator_Gt_GtE',

@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+from rfnn_control.core.conditions import ActuatorLag
 from rfnn_control.core.dynamics import coriolis, gravity, mass_matrix
 from rfnn_control.core.friction import zdot_and_torque
 from rfnn_control.core.params import load_config
@@ -73,8 +74,10 @@ def test_a_short_step_accelerates_the_arm_by_equation_1(x):
 
 
 def _final_state(substeps, T=0.2, dt=0.01):
-    """Integrate a frictionless swinging arm for T s under a constant torque; return x(T)."""
-    plant = plant_of(friction_model='none', dt=dt, substeps=substeps, qdot0=[3.0, -4.0],
+    """Integrate a frictionless swinging arm for T s under sinusoidal loads; return x(T)."""
+    case = {'loads': [{'joint': 1, 'amplitude': 40.0, 'omega': 30.0},
+                      {'joint': 2, 'amplitude': 15.0, 'omega': 50.0}]}
+    plant = plant_of(case, friction_model='none', dt=dt, substeps=substeps, qdot0=[3.0, -4.0],
                      deadzone_plus=[0.0, 0.0], deadzone_minus=[0.0, 0.0])
     for _ in range(int(round(T / dt))):
         plant.step((5.0, -2.0))
@@ -83,7 +86,7 @@ def _final_state(substeps, T=0.2, dt=0.01):
 
 
 def test_the_integrator_is_fourth_order():
-    """Halving the substep divides the error by 2⁴ (classical RK4), to within 20 %."""
+    """Halving the substep divides the error by 2⁴ (classical RK4, loads varying in time)."""
     exact = _final_state(64)
     errors = [np.abs(_final_state(n) - exact).max() for n in (1, 2, 4)]
     ratios = [errors[0] / errors[1], errors[1] / errors[2]]
@@ -114,6 +117,46 @@ def test_the_late_command_acts_over_its_substeps_and_the_applied_torque_is_their
         plant = plant_of(**p)
         plant.step(cmd, prev, switch_substep=switch)
         assert plant.applied == want, switch
+
+
+@pytest.mark.parametrize('switch', [0, 2])
+def test_with_actuator_lag_the_late_command_feeds_the_lag_over_its_substeps(switch):
+    """The lag's input: the old command over the first ``switch`` substeps, then the new."""
+    dp, dm = [6.0, 1.5], [5.0, 2.5]
+    p = {'deadzone_plus': dp, 'deadzone_minus': dm, 'actuator_lag_s': 1e-4}
+    cmd, prev = (40.0, -20.0), (-30.0, 25.0)
+    late = plant_of(substeps=4, **p)
+    late.step(cmd, prev, switch_substep=switch)
+    hand = plant_of(dt=0.25e-3, substeps=1, **p)
+    lag = ActuatorLag(1e-4, (0.0, 0.0))      # the lag alone, then (12)-(14) restated
+    applied = []
+    for c in (prev,) * switch + (cmd,) * (4 - switch):
+        hand.step(c)
+        applied.append(hand.applied)
+        m = lag.advance(c, 0.25e-3)
+        assert hand.applied == pytest.approx((dead(m[0], dp[0], dm[0]),
+                                              dead(m[1], dp[1], dm[1])), rel=1e-15)
+    assert late.state.as_tuple()[1:] == pytest.approx(hand.state.as_tuple()[1:], rel=1e-12,
+                                                      abs=1e-15)
+    assert late.applied == pytest.approx(np.mean(applied, axis=0), rel=1e-12)
+    if switch:      # the lag's output crossed both widths of both joints
+        assert (np.min(applied, axis=0) < 0.0).all() and (np.max(applied, axis=0) > 0.0).all()
+
+
+def test_a_lagged_step_retried_after_a_refusal_applies_its_events_once():
+    plant = plant_of({'events': [{'type': 'mass_scale', 't': 0.0, 'mass': 'm2',
+                                  'factor': 3.0}]}, actuator_lag_s=1e-3)
+    plant.state = PlantState(0, 0.1, 0.2, 0.3, 0.4, math.nan, 0.0)
+    with pytest.raises(FloatingPointError):
+        plant.step((1.0, 1.0))
+    plant.state = PlantState(0, *BASE['q0'], 0.0, 0.0, 0.0, 0.0)
+    plant.step((1.0, 1.0))
+    assert plant.arm.m2 == 3.0 * BASE['m2']
+
+
+def test_a_fresh_plant_has_applied_no_torque():
+    plant = plant_of()
+    assert plant.applied == (0.0, 0.0) and plant.saturated == (False, False)
 
 
 def test_a_state_that_becomes_non_finite_is_refused_naming_the_step():
@@ -183,6 +226,7 @@ def test_command_fault_names_the_first_fault():
 
 
 @pytest.mark.parametrize('tau, prev', [((1e4 + 1, 0.0), None), ((0.0, -1e4 - 1), None),
+                                       ((-1e4 - 1, 0.0), None), ((0.0, 1e4 + 1), None),
                                        ((0.0, 0.0), (0.0, math.nan)), ((0.0,), None),
                                        ((0.0, 0.0), (2e4, 0.0)), ((0.0, 0.0), (1.0,))])
 def test_a_bad_command_is_refused_before_the_state_changes(tau, prev):
