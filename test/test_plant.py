@@ -188,6 +188,7 @@ def test_a_previous_command_counts_as_clipped_only_if_it_was_in_force():
     assert saturate_commands((10.0, 10.0), (80.0, -10.0), 2, lim) == (
         (10.0, 10.0), (50.0, -10.0), (True, False))
     assert saturate_commands((10.0, 70.0), (80.0, -10.0), 2, lim)[2] == (True, True)
+    assert saturate_commands((10.0, 10.0), (-80.0, 10.0), 1, lim)[2] == (True, False)
     # switch at substep 0: the previous command never acts, its clipping does not count
     assert saturate_commands((10.0, 10.0), (80.0, -10.0), 0, lim)[2] == (False, False)
     assert saturate_commands((-60.0, 10.0), None, 0, lim) == ((-50.0, 10.0), None,
