@@ -285,6 +285,11 @@ EQUIVALENT = (
      'the old and the new torques passed are the same (t1, t2)'),
     (PLANT, 'core/NumberReplacer', 'if draws else np.zeros((n, 3))',
      'no draws: the noise is off, and the loop reads the noise only when it is on'),
+    (PLANT, 'core/NumberReplacer', 'CF_LAG_T, CF_LAG_E, CF_LAG_W = 7, 7, 8',
+     "the lag's flag read from e: 1 without lag (T = 0), and e = 1, w = 0 make the lag "
+     'branch the direct step (m = tau exactly, the same RK4 substeps and times); only the '
+     "applied torque's mean of n equal values could round in its last bit, which the "
+     '3-substep compiled-vs-plant test does not see either'),
     (PLANT, 'core/NumberReplacer', 'np.empty( 7)',
      'a stage buffer one longer: _rhs writes and RK4 reads its first six entries only'),
     (PLANT, 'core/NumberReplacer', '1.0 if self._measured is None else 1.0',

@@ -380,3 +380,17 @@ def test_a_delay_without_a_safe_command_starts_with_zero_torque():
         plant.step(cmd)
         seen.append(plant.applied)
     assert seen == [(0.0, 0.0), (0.0, 0.0), (5.0, -4.0)]
+
+
+def test_the_compiled_loop_steps_a_three_substep_plant_as_the_plant_does():
+    """core/fast.py from ArmPlant.pack / pack_conditions: the same metrics, to the bit."""
+    from rfnn_control.core import fast
+    from rfnn_control.core.simulation import simulate
+    ov = {'plant_node': {'substeps': 3, 'case': 'III_ii'},
+          'controller_node': {'controller': 'RFNN_WDO', 'deadzone_selector': 'effort'}}
+    cfg = load_config(overrides=ov)
+    assert fast.unsupported(cfg, load_config()) is None
+    a = fast.run_metrics(cfg, 0.3, 'III_ii')
+    b = fast.metrics_of(simulate('III_ii', 'RFNN_WDO', 0.3, overrides=ov))
+    assert a['steps'] == b['steps'] == 301       # the states, the start's included
+    assert all(a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]) for k in a), (a, b)
