@@ -42,9 +42,10 @@ STATES = [(-0.1403, 2.3549, 0.3, -0.2, 1e-4, -2e-4),
 @pytest.mark.parametrize('x', STATES)
 def test_a_short_step_accelerates_the_arm_by_equation_1(x):
     # joint i its own widths, masses, lengths; a load step on joint 1 from this step on
-    # (an impulse event) and a sinusoid on joint 2 (Case III_ii's kind)
+    # (an impulse event) and a sinusoid on each joint (Case III_ii's kind)
     h, k = 1e-7, 40000
-    case = {'loads': [{'joint': 2, 'amplitude': 7.0, 'omega': 300.0}],
+    case = {'loads': [{'joint': 2, 'amplitude': 7.0, 'omega': 300.0},
+                      {'joint': 1, 'amplitude': 5.0, 'omega': 200.0}],
             'events': [{'type': 'impulse', 't': k * h, 'joint': 1, 'torque': 4.0,
                         'duration': 10 * h}]}
     plant = plant_of(case, dt=h, substeps=1, m1=3.1, m2=0.9, L1=0.9, L2=0.7, g=9.7,
@@ -58,7 +59,7 @@ def test_a_short_step_accelerates_the_arm_by_equation_1(x):
     assert plant.applied == tau
     m11, m12, m22 = mass_matrix(arm, x[1])
     c, g = coriolis(arm, x[1], x[2], x[3]), gravity(arm, x[0], x[1])
-    tl = (4.0, 7.0 * math.sin(300.0 * k * h))
+    tl = (4.0 + 5.0 * math.sin(200.0 * k * h), 7.0 * math.sin(300.0 * k * h))
     b = [tau[i] - c[i] - g[i] - tf[i] - tl[i] for i in range(2)]
     det = m11 * m22 - m12 * m12
     acc = ((m22 * b[0] - m12 * b[1]) / det, (m11 * b[1] - m12 * b[0]) / det)
@@ -70,7 +71,7 @@ def test_a_short_step_accelerates_the_arm_by_equation_1(x):
     assert ((s.v1 - x[2]) / h, (s.v2 - x[3]) / h) == pytest.approx(acc, rel=1e-4)
     zdot = [zdot_and_torque(plant.friction[i], x[4 + i], x[2 + i])[0] for i in range(2)]
     assert ((s.z1 - x[4]) / h, (s.z2 - x[5]) / h) == pytest.approx(zdot, rel=1e-3)
-    assert plant.load_torque()[0] == 4.0       # the impulse holds for 10 steps
+    assert plant.load_torque()[0] == pytest.approx(4.0 + 5.0 * math.sin(200.0 * (k + 1) * h))
 
 
 def _final_state(substeps, T=0.2, dt=0.01):
