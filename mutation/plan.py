@@ -266,7 +266,7 @@ EQUIVALENT = (
      'they agree to 1e-12 relative'),
     (BASE, 'core/ReplaceComparisonOperator_Lt_LtE', '_linear_step: if beta * dt <= 1e-12:',
      'at beta dt = 1e-12 the exact step and its Euler limit agree to 1e-12'),
-    (PLANT, 'core/ReplaceBinaryOperator_Add_Sub', '_advance: if not math.isfinite(q1 + q2',
+    (PLANT, 'core/ReplaceBinaryOperator_Add_Sub', '_advance: if not math.isfinite(q1 ',
      'a NaN or inf entry makes either sum non-finite; they differ only when finite entries '
      'sum past 1.8e308 (q̇ ~ 1e308 rad/s), an absurd state either way'),
     (PLANT, 'core/ReplaceUnaryOperator_USub_UAdd', '+lim <= tau_d[0]', FAST),
@@ -298,6 +298,15 @@ EQUIVALENT = (
     (PLANT, 'core/NumberReplacer', '1.0 if prev is None else 1.0',
      'no previous sample only for the ideal sensor (measure() at construction sets it '
      'otherwise), whose true-speed estimate never reads the flag'),
+    (PLANT, 'core/NumberReplacer', '*(prev or ( 1.0, 0.0))',
+     'no previous sample only for the ideal sensor, whose true-speed estimate never reads '
+     'the previous angles'),
+    (PLANT, 'core/NumberReplacer', '*(prev or (0.0, 1.0))',
+     'no previous sample only for the ideal sensor, whose true-speed estimate never reads '
+     'the previous angles'),
+    (PLANT, 'core/NumberReplacer', '(safe, None, 1))',
+     'the switch substep of a command without a previous one is never read '
+     '(n_prev = 0 and no old clipping when tau_d_prev is None)'),
     (PLANT, 'core/NumberReplacer', 'self.delay.pack()] or [(0.0, 1.0)]',
      'the placeholder of an empty delay (d = 0): the loop reads the fifo only if d'),
     (PLANT, 'core/NumberReplacer', 'self.delay.pack()] or [( 1.0, 0.0)]',

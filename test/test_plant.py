@@ -125,10 +125,11 @@ def test_with_actuator_lag_the_late_command_feeds_the_lag_over_its_substeps(swit
     """The lag's input: the old command over the first ``switch`` substeps, then the new."""
     dp, dm = [6.0, 1.5], [5.0, 2.5]
     p = {'deadzone_plus': dp, 'deadzone_minus': dm, 'actuator_lag_s': 1e-4}
+    case = {'loads': [{'joint': 1, 'amplitude': 50.0, 'omega': 2000.0}]}   # at the substeps' t
     cmd, prev = (40.0, -20.0), (-30.0, 25.0)
-    late = plant_of(substeps=4, **p)
+    late = plant_of(case, substeps=4, **p)
     late.step(cmd, prev, switch_substep=switch)
-    hand = plant_of(dt=0.25e-3, substeps=1, **p)
+    hand = plant_of(case, dt=0.25e-3, substeps=1, **p)
     lag = ActuatorLag(1e-4, (0.0, 0.0))      # the lag alone, then (12)-(14) restated
     applied = []
     for c in (prev,) * switch + (cmd,) * (4 - switch):
@@ -182,6 +183,7 @@ def test_saturate_clips_to_each_joints_limit_and_flags_only_what_it_clipped():
 def test_drive_limits_read_zero_as_none():
     assert drive_limits([0.0, 40.0]) == (math.inf, 40.0)
     assert drive_limits([25.0, 0.0]) == (25.0, math.inf)
+    assert drive_limits([0.5, 1.0]) == (0.5, 1.0)          # a small limit is a limit
 
 
 def test_a_previous_command_counts_as_clipped_only_if_it_was_in_force():
@@ -190,6 +192,7 @@ def test_a_previous_command_counts_as_clipped_only_if_it_was_in_force():
         (10.0, 10.0), (50.0, -10.0), (True, False))
     assert saturate_commands((10.0, 70.0), (80.0, -10.0), 2, lim)[2] == (True, True)
     assert saturate_commands((10.0, 10.0), (-80.0, 10.0), 1, lim)[2] == (True, False)
+    assert saturate_commands((10.0, 70.0), (10.0, -10.0), 2, lim)[2] == (False, True)
     # switch at substep 0: the previous command never acts, its clipping does not count
     assert saturate_commands((10.0, 10.0), (80.0, -10.0), 0, lim)[2] == (False, False)
     assert saturate_commands((-60.0, 10.0), None, 0, lim) == ((-50.0, 10.0), None,
