@@ -307,6 +307,16 @@ EQUIVALENT = (
     (PLANT, 'core/NumberReplacer', '(safe, None, 1))',
      'the switch substep of a command without a previous one is never read '
      '(n_prev = 0 and no old clipping when tau_d_prev is None)'),
+    (PLANT, 'core/NumberReplacer', '__init__: self._events_applied_through = - 2',
+     'before the first step any negative value lets step 0 act: events are at steps >= 0'),
+    (PLANT, 'core/NumberReplacer', "p.get('velocity_filter_hz', 2.0)",
+     'load_config gives every parameter set this key; the pre-conditions sets lack it and '
+     "velocity_estimate too, so the 'true' estimate never reads it"),
+    (PLANT, 'core/NumberReplacer', "p.get('noise_seed', 2)",
+     'load_config gives every parameter set this key; the pre-conditions sets lack it and '
+     'position_noise_std too, so no noise is drawn'),
+    (PLANT, 'core/NumberReplacer', 'np.zeros( 2, dtype=np.int64)',
+     "the delay's head: the loop reads and writes head[0] only"),
     (PLANT, 'core/NumberReplacer', 'self.delay.pack()] or [(0.0, 1.0)]',
      'the placeholder of an empty delay (d = 0): the loop reads the fifo only if d'),
     (PLANT, 'core/NumberReplacer', 'self.delay.pack()] or [( 1.0, 0.0)]',

@@ -398,3 +398,17 @@ def test_the_compiled_loop_steps_a_three_substep_plant_as_the_plant_does():
     b = fast.metrics_of(simulate('III_ii', 'RFNN_WDO', 0.3, overrides=ov))
     assert a['steps'] == b['steps'] == 301       # the states, the start's included
     assert all(a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]) for k in a), (a, b)
+
+
+def test_the_plant_starts_at_q0_and_qdot0_of_each_joint():
+    plant = plant_of(q0=[0.3, -0.4], qdot0=[1.5, -2.5])
+    assert plant.state.as_tuple() == (0, 0.3, -0.4, 1.5, -2.5, 0.0, 0.0)
+    assert plant.joint_state() == (0.3, -0.4, 1.5, -2.5)
+
+
+def test_a_previous_command_without_a_switch_substep_never_acts():
+    """switch_substep defaults to 0: the new command is in force over the whole step."""
+    a, b = plant_of(), plant_of()
+    a.step((90.0, -20.0), (-90.0, 20.0))
+    b.step((90.0, -20.0))
+    assert a.state.as_tuple() == b.state.as_tuple() and a.applied == b.applied
