@@ -316,7 +316,9 @@ def test_the_pack_is_the_plant_as_of_now_with_the_events_still_to_come():
                         'duration': 5 * dt},
                        {'type': 'mass_scale', 't': 4 * dt, 'mass': 'm1', 'factor': 1.5},
                        {'type': 'mass_scale', 't': 9 * dt, 'mass': 'm2', 'factor': 0.5},
-                       {'type': 'impulse', 't': 7 * dt, 'joint': 1, 'torque': -2.0}]}
+                       {'type': 'impulse', 't': 7 * dt, 'joint': 1, 'torque': -2.0},
+                       {'type': 'impulse', 't': dt, 'joint': 1, 'torque': 0.5,
+                        'duration': 2 * dt}]}
     plant = plant_of(case, deadzone_plus=[6.0, 1.5], deadzone_minus=[5.0, 2.5], substeps=3,
                      drive_torque_limit=[80.0, 0.0])
     for _ in range(2):
@@ -333,13 +335,13 @@ def test_the_pack_is_the_plant_as_of_now_with_the_events_still_to_come():
         pytest.approx(g, rel=1e-14)
     assert [list(r) for r in fp] == [list(f.packed()) for f in plant.friction]
     assert [list(r) for r in loads] == [[1.0, 7.0, 3.0]]
-    # step 0's load went on already; to come: m1 at 4, that load's end at 5, joint 1's
-    # one-step impulse at 7 (off at 8), m2 at 9
-    assert [list(r) for r in ev] == [[4, 1, 1.5, 0.0], [5, 0, 1, -1.5], [7, 0, 0, -2.0],
-                                     [8, 0, 0, 2.0], [9, 2, 0.5, 0.0]]
+    # the loads of steps 0 and 1 went on already; to come: step 1's load off at 3, m1 at 4,
+    # step 0's load off at 5, joint 1's one-step impulse at 7 (off at 8), m2 at 9
+    assert [list(r) for r in ev] == [[3, 0, 0, -0.5], [4, 1, 1.5, 0.0], [5, 0, 1, -1.5],
+                                     [7, 0, 0, -2.0], [8, 0, 0, 2.0], [9, 2, 0.5, 0.0]]
     assert list(widths) == [6.0, 1.5, 5.0, 2.5]
     assert (substeps, h, effort_limit) == (3, dt / 3, BASE['effort_limit'])
-    assert list(step_load) == [0.0, 1.5] and list(drive) == [80.0, math.inf]
+    assert list(step_load) == [0.5, 1.5] and list(drive) == [80.0, math.inf]
     x[0] = c[0] = 99.0                       # copies: the plant does not change
     assert plant.state.q1 != 99.0 and plant.pack()[2][0] != 99.0
 
