@@ -28,14 +28,16 @@ MODULES = {   # in the order they run: the issue's own modules first
         'test/test_study.py::test_bad_specs_refused_before_any_run',
         'test/test_study.py::test_cross_field_rule_refused')),
     'rfnn_control/ros/plant/stepping.py': Target(('test/test_plant_logic.py',
-                                                  'test/test_stop_reaction.py')),
+                                                  'test/test_stop_reaction.py',
+                                                  'test/test_plant_priming.py')),
     'rfnn_control/core/rfnn.py': Target(('test/test_rfnn.py', 'test/test_controllers.py'),
                                         nojit=True),
     'rfnn_control/core/control/backstepping.py': Target(('test/test_controllers.py',
                                                          'test/test_closed_loop.py',
                                                          'test/test_fuzz_core.py')),
     'rfnn_control/ros/plant/gate.py': Target(('test/test_plant_logic.py',)),
-    'rfnn_control/ros/plant/stats.py': Target(('test/test_plant_logic.py',)),
+    'rfnn_control/ros/plant/stats.py': Target(('test/test_plant_logic.py',
+                                               'test/test_plant_stats.py')),
     'rfnn_control/core/friction.py': Target(('test/test_friction_deadzone.py',
                                              'test/test_estimators.py',
                                              'test/test_controllers.py'), nojit=True),
@@ -44,6 +46,20 @@ MODULES = {   # in the order they run: the issue's own modules first
         'test/test_conditions.py',
         'test/test_fast.py::test_compiled_conditions_equal_logged_path')),
     'rfnn_control/core/control/baselines.py': Target(('test/test_baselines.py',)),
+    # the plant's (1), its RK4, the drive limit's clip, the case's loads and events
+    'rfnn_control/core/plant.py': Target((
+        'test/test_plant.py', 'test/test_dynamics.py',
+        'test/test_effort.py::test_the_drive_limit_clips_the_applied_torque_and_the_flags_are'
+        '_the_hand_count',
+        'test/test_effort.py::test_a_plant_step_clips_a_late_command_and_the_previous_one',
+        'test/test_fuzz_core.py::test_plant_never_integrates_a_bad_command',
+        'test/test_conditions.py',
+        'test/test_closed_loop.py::test_case_data_are_applied_to_the_plant',
+        # pack_conditions feeds the loop: with the JIT off the loop reads its CF_ indices live
+        'test/test_fast.py::test_compiled_conditions_equal_logged_path[PD-all]',
+        'test/test_fast.py::test_compiled_conditions_equal_logged_path[PD-difference]',
+        'test/test_fast.py::test_compiled_conditions_equal_logged_path[PD-delay]'),
+        nojit=True),
     # issue 21's torque, energy, saturation and chatter columns
     'rfnn_control/core/effort.py': Target(('test/test_effort.py',)),
 }
@@ -71,6 +87,10 @@ EXCLUDE_OPERATORS = (
 DZ, EST, RF = ('rfnn_control/core/deadzone.py', 'rfnn_control/core/estimators.py',
                'rfnn_control/core/rfnn.py')
 CTRL = 'rfnn_control/core/control/backstepping.py'
+BASE = 'rfnn_control/core/control/baselines.py'
+PLANT = 'rfnn_control/core/plant.py'
+FAST = ('the inline fast path of check_commands: the mutant only sends some valid commands '
+        'to the full check, which passes them')
 STATS = 'rfnn_control/ros/plant/stats.py'
 FRIC = 'rfnn_control/core/friction.py'
 COND = 'rfnn_control/core/conditions.py'
@@ -121,6 +141,8 @@ EQUIVALENT = (
      'gives changes'),
     (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'if joined and waited >= REPUBLISH_AFTER:',
      'a wait of exactly REPUBLISH_AFTER (a float equality of wall times)'),
+    (STEP, 'core/ReplaceComparisonOperator_Gt_GtE', 'now - self.last_pub_mono >= REPUBLISH_AFTER',
+     'a silence of exactly REPUBLISH_AFTER (a float equality of wall times)'),
     (STEP, 'core/NumberReplacer', '__init__: self.k = - 2',
      'before the start k only has to be below every step: any negative does'),
     (STEP, 'core/ReplaceComparisonOperator_Lt_LtE', 'on_signals: if k <= self.k:',
@@ -182,6 +204,11 @@ EQUIVALENT = (
      'the deadline branch: with rtf = 0 both give now (due(k + 1) = t_start <= now, period 0)'),
     (SPEC, 'core/ReplaceAndWithOr', '_number: return f if isinstance(f, int) or not',
      'a float or bool factor kept as it is gives the same product as its float'),
+    (CTRL, 'core/ReplaceTrueWithFalse', 'u, Tf_true, effort=None, learn=False)',
+     "a default never used: update(), _learn's one caller, passes learn"),
+    (CTRL, 'core/ReplaceTrueWithFalse', '__init__: self._learning = False',
+     'it matters only at the first update, when the predictor is still as built, and '
+     'reset() leaves a predictor as built'),
     (CTRL, 'core/NumberReplacer', '__init__: self._signals = ( 1.0,)',
      'the signals are read only after an update(), which overwrites them all'),
     (SPEC, 'core/ReplaceUnaryOperator_Delete_USub', "opts.get('truncate', (math.inf, math.inf))",
@@ -229,6 +256,74 @@ EQUIVALENT = (
      'at z = 0 the elastic branch that follows gives 0 too'),
     (FRIC, 'core/NumberReplacer', 'for k in range(int(round(duration / dt)) + 2):',
      'one step after the last sample, which is never recorded (samples every 10 steps)'),
+    (BASE, 'core/NumberReplacer', '__init__: self._signals = ( 1.0,)',
+     'the signals are read only after an update(), which overwrites them all'),
+    (BASE, 'core/ReplaceTrueWithFalse', 'Tf_true=None, effort=None, learn=False)',
+     'the baselines never read learn (the interface of BacksteppingController)'),
+    (BASE, 'core/ReplaceTrueWithFalse', '_pack: def _pack(self, kind, nominal=False',
+     "a default never used: each of _pack's three callers passes nominal"),
+    (BASE, 'core/NumberReplacer', 'self.k[i], 1.0) for i in range(2)]',
+     "the spare ninth slot of a joint's stride: core/fast.py reads o .. o + 7 only"),
+    (BASE, 'core/ReplaceBinaryOperator_Mul_Div', '_linear_step: if beta / dt < 1e-12:',
+     'moves the switch between the exact step and its Euler limit to beta < 1e-9, where '
+     'they agree to 1e-12 relative'),
+    (BASE, 'core/ReplaceComparisonOperator_Lt_LtE', '_linear_step: if beta * dt <= 1e-12:',
+     'at beta dt = 1e-12 the exact step and its Euler limit agree to 1e-12'),
+    (PLANT, 'core/ReplaceBinaryOperator_Add_Sub', '_advance: if not math.isfinite(q1 ',
+     'a NaN or inf entry makes either sum non-finite; they differ only when finite entries '
+     'sum past 1.8e308 (q̇ ~ 1e308 rad/s), an absurd state either way'),
+    (PLANT, 'core/ReplaceUnaryOperator_USub_UAdd', '+lim <= tau_d[0]', FAST),
+    (PLANT, 'core/ReplaceUnaryOperator_USub_UAdd', '+lim <= tau_d[1]', FAST),
+    (PLANT, 'core/ReplaceUnaryOperator_Delete_USub', 'step: lim <= tau_d[0]', FAST),
+    (PLANT, 'core/ReplaceUnaryOperator_Delete_USub', 'and lim <= tau_d[1]', FAST),
+    (PLANT, 'core/ReplaceComparisonOperator_LtE_Lt', '-lim < tau_d[0]', FAST),
+    (PLANT, 'core/ReplaceComparisonOperator_LtE_Lt', 'tau_d[0] < lim', FAST),
+    (PLANT, 'core/ReplaceComparisonOperator_LtE_Lt', '-lim < tau_d[1]', FAST),
+    (PLANT, 'core/ReplaceComparisonOperator_LtE_Lt', 'tau_d[1] < lim', FAST),
+    (PLANT, 'core/NumberReplacer', '0.0 if prev is None else 2.0',
+     'core/fast.py tests that flag against 0 only (sensor[0] == 0.0)'),
+    (PLANT, 'core/NumberReplacer', '.reshape(- 2, ',
+     'numpy reads any negative dimension as the unknown one: reshape(-2, n) is (-1, n)'),
+    (PLANT, 'core/NumberReplacer', '_step_lagged: rk4_steps(x, 1, 1, t1, t2, t1, t2,',
+     'the old and the new torques passed are the same (t1, t2)'),
+    (PLANT, 'core/NumberReplacer', 'if draws else np.zeros((n, 3))',
+     'no draws: the noise is off, and the loop reads the noise only when it is on'),
+    (PLANT, 'core/NumberReplacer', 'CF_LAG_T, CF_LAG_E, CF_LAG_W = 7, 7, 8',
+     "the lag's flag read from e: 1 without lag (T = 0), and e = 1, w = 0 make the lag "
+     'branch the direct step (m = tau exactly, the same RK4 substeps and times); only the '
+     "applied torque's mean of n equal values could round in its last bit, which the "
+     '3-substep compiled-vs-plant test does not see either'),
+    (PLANT, 'core/NumberReplacer', 'np.empty( 7)',
+     'a stage buffer one longer: _rhs writes and RK4 reads its first six entries only'),
+    (PLANT, 'core/NumberReplacer', '1.0 if self._measured is None else 1.0',
+     'the ideal sensor: the loop then measures the true state (no step, no noise, the '
+     'true speed), the same numbers as not measuring'),
+    (PLANT, 'core/NumberReplacer', '1.0 if prev is None else 1.0',
+     'no previous sample only for the ideal sensor (measure() at construction sets it '
+     'otherwise), whose true-speed estimate never reads the flag'),
+    (PLANT, 'core/NumberReplacer', '*(prev or ( 1.0, 0.0))',
+     'no previous sample only for the ideal sensor, whose true-speed estimate never reads '
+     'the previous angles'),
+    (PLANT, 'core/NumberReplacer', '*(prev or (0.0, 1.0))',
+     'no previous sample only for the ideal sensor, whose true-speed estimate never reads '
+     'the previous angles'),
+    (PLANT, 'core/NumberReplacer', '(safe, None, 1))',
+     'the switch substep of a command without a previous one is never read '
+     '(n_prev = 0 and no old clipping when tau_d_prev is None)'),
+    (PLANT, 'core/NumberReplacer', '__init__: self._events_applied_through = - 2',
+     'before the first step any negative value lets step 0 act: events are at steps >= 0'),
+    (PLANT, 'core/NumberReplacer', "p.get('velocity_filter_hz', 2.0)",
+     'load_config gives every parameter set this key; the pre-conditions sets lack it and '
+     "velocity_estimate too, so the 'true' estimate never reads it"),
+    (PLANT, 'core/NumberReplacer', "p.get('noise_seed', 2)",
+     'load_config gives every parameter set this key; the pre-conditions sets lack it and '
+     'position_noise_std too, so no noise is drawn'),
+    (PLANT, 'core/NumberReplacer', 'np.zeros( 2, dtype=np.int64)',
+     "the delay's head: the loop reads and writes head[0] only"),
+    (PLANT, 'core/NumberReplacer', 'self.delay.pack()] or [(0.0, 1.0)]',
+     'the placeholder of an empty delay (d = 0): the loop reads the fifo only if d'),
+    (PLANT, 'core/NumberReplacer', 'self.delay.pack()] or [( 1.0, 0.0)]',
+     'the placeholder of an empty delay (d = 0): the loop reads the fifo only if d'),
     (COND, 'core/NumberReplacer', "if velocity_estimate == 'filtered' else 2.0",
      'the gain is read only by the filtered estimate'),
     ('rfnn_control/core/effort.py', 'core/ReplaceComparisonOperator_Gt_GtE',
