@@ -18,6 +18,7 @@ import pytest
 
 pytest.importorskip('rclpy')
 RFNN = str(Path(sys.executable).parent / 'rfnn')
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_static_peers_needs_split_hosts(tmp_path):
@@ -61,3 +62,22 @@ def test_split_hosts_figures_beside_the_single_host_ones(tmp_path, ros_domain):
         assert r['floor'] and r['ratio'] is not None, key
     assert 'split hosts beside one host' in p.stdout
     assert (out / 'split_hosts' / 'realtime').is_dir()
+
+
+def test_lockstep_under_realtime_params_is_checked_against_the_in_process_run(tmp_path,
+                                                                                 ros_domain):
+    # issue 26's command: the lockstep run has the file on top of paper.yaml (delay
+    # compensation off), and its bag must equal simulate() of that same configuration
+    report = tmp_path / 'bench.json'
+    p = subprocess.run([RFNN, 'bench', 'suite', '--out', str(tmp_path / 'b'),
+                        '--realtime-params', 'config/realtime_paper.yaml',
+                        '--realtime-duration', '0.5', '--lockstep-duration', '0.5',
+                        '--floor-round-trips', '200', '--floor-steps', '200',
+                        '--json', str(report)],
+                       capture_output=True, text=True, timeout=600, cwd=ROOT,
+                       env=dict(os.environ, ROS_DOMAIN_ID=str(ros_domain)))
+    assert p.returncode == 0, p.stderr[-2000:]
+    res = json.loads(report.read_text())
+    assert res['suite']['lockstep']['failure'] is None
+    assert res['suite']['lockstep']['equals_in_process'] is True
+    assert res['suite']['ratios_to_floor']['period_jitter_p99']['target'] == '<= 1.5'

@@ -147,8 +147,8 @@ def bench_suite_runs(out_dir: Path, realtime_s: float, lockstep_s: float,
         fig['failure'] = run['failure']
         fig['realtime_priority'] = prio
         fig['params_file'] = None if params_file is None else str(params_file)
-        if lockstep and params_file is None:
-            fig['equals_in_process'] = B.lockstep_equals_in_process(out, dur)
+        if lockstep:
+            fig['equals_in_process'] = B.lockstep_equals_in_process(out, dur, params_file)
         if bracket:
             fig['floor_bracket'] = {'before': bracket[0], 'after': bracket[1],
                                     'round_trips_per_s': sum(bracket) / len(bracket)}

@@ -301,7 +301,7 @@ def suite_ratios(floor: dict, suite: dict) -> dict:
     Returns
     -------
     dict
-        Per figure: value, floor, ratio, target (issue 13's table); None
+        Per figure: value, floor, ratio, target (issue 26's); None
         where a figure is missing.
 
     """
@@ -316,7 +316,7 @@ def suite_ratios(floor: dict, suite: dict) -> dict:
     pc = floor.get('paced') or {}
     rows = {
         'command_latency_p99': (lat_p99, pp['round_trip_us']['p99'], '<= 1.5'),
-        'period_jitter_p99': (jit_p99, pa['period_jitter_us']['p99'], '<= 1.2'),
+        'period_jitter_p99': (jit_p99, pa['period_jitter_us']['p99'], '<= 1.5'),  # issue 26
         'lockstep_steps_per_s': (steps_per_s, round_trips, '>= 0.8'),
         # the issue's target is absolute (<= 0.1 %); the ratio says how much is the host's
         'stale_command_fraction': (rt.get('stale_fraction'), pc.get('stale_fraction'),

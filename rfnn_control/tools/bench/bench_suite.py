@@ -160,12 +160,23 @@ def bag_figures(out) -> dict:
     }
 
 
-def lockstep_equals_in_process(out, duration: float) -> bool:
-    """Whether the bag's joint states are the in-process simulator's, to the bit."""
+def lockstep_equals_in_process(out, duration: float, params_file=None) -> bool:
+    """
+    Whether the bag's joint states are the in-process simulator's, to the bit.
+
+    ``params_file``: the file :func:`run_monitored` ran on top of paper.yaml
+    (lockstep, so with its delay compensation off).
+    """
     from ...bag.reader import read_bag
     from ...core.simulation import simulate
     rec = read_bag(out)
-    ref = simulate('I', RFNN_WDFO, duration)
+    config = None
+    if params_file is not None:
+        config = P.load_config([P.default_config_dir() / 'paper.yaml', Path(params_file)],
+                               overrides={'controller_node': {'controller': RFNN_WDFO,
+                                                              'delay_compensation': 'none'},
+                                          'plant_node': {'case': 'I'}})
+    ref = simulate('I', RFNN_WDFO, duration, config=config)
     n = min(len(ref.t), len(rec.data['q_1']))
     return bool(n == len(ref.t) and all(np.array_equal(rec.data[k][:n], ref[k][:n])
                                         for k in ('q_1', 'q_2', 'qd_1', 'qd_2')))
