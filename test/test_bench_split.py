@@ -64,8 +64,7 @@ def test_split_hosts_figures_beside_the_single_host_ones(tmp_path, ros_domain):
     assert (out / 'split_hosts' / 'realtime').is_dir()
 
 
-def test_lockstep_under_realtime_params_is_checked_against_the_in_process_run(tmp_path,
-                                                                                 ros_domain):
+def test_lockstep_under_realtime_params_equals_the_in_process_run(tmp_path, ros_domain):
     # issue 26's command: the lockstep run has the file on top of paper.yaml (delay
     # compensation off), and its bag must equal simulate() of that same configuration
     report = tmp_path / 'bench.json'
