@@ -6,10 +6,13 @@ plant publishes it again every REPUBLISH_AFTER of silence (docs/reliability.md),
 paused, and never once a command has come. Fake monotonic clock (test_plant_logic.paced).
 """
 import time
+from types import SimpleNamespace
 
+from rfnn_control.core.system import make_plant
 from rfnn_control.ros.plant import stepping
-from rfnn_control.ros.plant.stepping import FreeRunningStepper
-from test_plant_logic import paced
+from rfnn_control.ros.plant.stats import LoopStats
+from rfnn_control.ros.plant.stepping import FreeRunningStepper, Timing
+from test_plant_logic import _files, cfg, paced, Port
 
 AFTER = stepping.REPUBLISH_AFTER
 
@@ -38,4 +41,26 @@ def test_free_running_re_sends_state_0_after_each_silence_until_it_is_answered(m
     st.on_command((1.0, 2.0), time.time_ns())        # answered: no more re-sends
     clock.t += 3.0 * AFTER
     st.check(clock.t)
+    assert st.stats.republished == 2
+
+
+def test_the_re_sends_are_spaced_on_the_injected_clock():
+    # the stepper's clock is a parameter: an object of another kind than the time module
+    # must space the re-sends (resend() read time.monotonic() directly)
+    now = SimpleNamespace(t=5.0)
+    clock = SimpleNamespace(monotonic=lambda: now.t)
+    c = cfg(lockstep=False, real_time_factor=1.0)
+    port = Port()
+    st = FreeRunningStepper(make_plant(c, _files()[1]), c['dt'], None, Timing.from_params(c),
+                            LoopStats(), port, clock=clock)
+    port.stepper = st
+    st.start()
+    now.t = 5.0 + 1.5 * AFTER
+    st.check(now.t)
+    assert st.stats.republished == 1
+    now.t += 0.5 * AFTER                          # half a silence after the re-send: not again
+    st.check(now.t)
+    assert st.stats.republished == 1
+    now.t += AFTER
+    st.check(now.t)
     assert st.stats.republished == 2

@@ -417,7 +417,7 @@ class FreeRunningStepper(Stepper):
         """
         self.stats.republished += 1
         self.step_wall_ns = self.port.publish_state()
-        self.last_pub_mono = time.monotonic()
+        self.last_pub_mono = self.clock.monotonic()
 
     def on_command(self, tau, arrival_ns: int):
         """Take a valid command that arrived at ``arrival_ns`` (wall)."""
