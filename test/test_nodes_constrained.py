@@ -88,14 +88,24 @@ def test_rfnn_sim_task_constrained_records_the_free_coordinate(tmp_path, ros_dom
          '--domain-id', str(ros_domain)], capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0, proc.stderr[-3000:]
     store = get_typestore(Stores.ROS2_JAZZY)
-    free, js = [], []
+    free, js, diags = [], [], []
     with Reader(out) as reader:
         for c, _, raw in reader.messages():
             if c.topic == ifc.FREE_COORDINATE:
                 free.append(store.deserialize_cdr(raw, c.msgtype))
             elif c.topic == ifc.JOINT_STATES:
                 js.append(store.deserialize_cdr(raw, c.msgtype))
-    assert len(free) == len(js) == 301
+            elif c.topic == ifc.DIAGNOSTICS:
+                diags.append(store.deserialize_cdr(raw, c.msgtype))
+    # a lockstep plant sends its waiting state again to a node that joins late (docs/nodes.md;
+    # seen under load at state 0), and counts it: those copies may lead, then one per step
+    again = max(int(kv.value) for m in diags for st in m.status for kv in st.values
+                if kv.key == 'republished_states')
+    for msgs in (free, js):
+        ks = [round((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec) / 1e6) for m in msgs]
+        lead = len(ks) - 301
+        assert 0 <= lead <= again and set(ks[:lead]) <= {0} and ks[lead:] == list(range(301))
+    free, js = free[len(free) - 301:], js[len(js) - 301:]
     ref = simulate_constrained('RFNN_WDFO', 0.3)
     assert np.array_equal(np.array([m.position[0] for m in free]), ref['s_true'])
     assert np.array_equal(np.array([m.position[0] for m in js]), ref['q_1'])
