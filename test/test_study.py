@@ -15,11 +15,11 @@ import json
 import os
 from pathlib import Path
 import signal
-import socket
 import subprocess
 import sys
 import time
 
+from cluster_support import free_port, wait_lines
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
@@ -68,12 +68,6 @@ def _spec(tmp_path, duration=0.2, n=3):
 def _table(out):
     t = pq.read_table(out / 'runs.parquet')
     return t.column_names, t.to_pylist()
-
-
-def _free_port():
-    with socket.socket() as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
 
 
 def _overrides(row):
@@ -185,7 +179,7 @@ def _wait_waiting(gate, at_least, pids, proc, timeout=90):
 
 def test_scheduler_killed_worker_interrupt_resume(local_study, tmp_path):
     spec, local_out = local_study
-    port = _free_port()
+    port = free_port()
     address = f'tcp://127.0.0.1:{port}'
     env = {**os.environ, 'PYTHONPATH': str(ROOT)}
     procs = []
@@ -210,12 +204,12 @@ def test_scheduler_killed_worker_interrupt_resume(local_study, tmp_path):
         procs.append(study)
         journal = out / 'journal.jsonl'
         _wait_waiting(gate, 10, [w.pid for w in workers], study)
-        _wait_lines(journal, 10, study)
+        wait_lines(journal, 10, study)
         workers[0].kill()                         # a worker dies mid-study, mid-task
         workers[0].wait()
         study_gate.set_limit(gate, 20)            # the survivor goes on: 9 runs, then waits
         _wait_waiting(gate, 20, [workers[1].pid], study)
-        _wait_lines(journal, 19, study)
+        wait_lines(journal, 19, study)
         study.send_signal(signal.SIGINT)          # then Ctrl-C, 13 runs short
         _, err = study.communicate(timeout=60)
         assert study.returncode == 130, err
@@ -243,7 +237,7 @@ def test_scheduler_killed_worker_interrupt_resume(local_study, tmp_path):
 
 def test_scheduler_lost_mid_study_then_resume_on_local_cluster(local_study, tmp_path):
     spec, clean = local_study
-    port = _free_port()
+    port = free_port()
     address = f'tcp://127.0.0.1:{port}'
     env = {**os.environ, 'PYTHONPATH': str(ROOT)}
     procs = []
@@ -268,7 +262,7 @@ def test_scheduler_lost_mid_study_then_resume_on_local_cluster(local_study, tmp_
                       text=True)
         journal = out / 'journal.jsonl'
         _wait_waiting(gate, 3, [worker.pid], study)
-        _wait_lines(journal, 3, study)
+        wait_lines(journal, 3, study)
         scheduler.kill()                          # SIGKILL: no goodbye to the client
         try:
             _, err = study.communicate(timeout=60)
@@ -315,16 +309,6 @@ def _wait_workers(address, n, timeout=60):
     from distributed import Client
     with Client(address, timeout='30s') as c:
         c.wait_for_workers(n, timeout=timeout)
-
-
-def _wait_lines(path, n, proc, timeout=90):
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if path.exists() and path.read_text().count('\n') >= n:
-            return
-        assert proc.poll() is None, proc.communicate()
-        time.sleep(0.005)
-    raise AssertionError(f'{path}: fewer than {n} runs after {timeout} s')
 
 
 @pytest.mark.parametrize('mutate, words', [

@@ -16,11 +16,10 @@ import math
 import os
 from pathlib import Path
 import signal
-import socket
 import subprocess
 import sys
-import time
 
+from cluster_support import free_port, wait_lines
 import optuna
 import pyarrow.parquet as pq
 import pytest
@@ -213,25 +212,9 @@ def test_heldout_draws_repeating_a_training_plant_are_refused(tmp_path):
         tune_spec.load(_spec(tmp_path, text=held))
 
 
-def _free_port():
-    with socket.socket() as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
-
-
-def _wait_lines(path, n, proc, timeout=120):
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if path.exists() and path.read_text().count('\n') >= n:
-            return
-        assert proc.poll() is None, proc.communicate()
-        time.sleep(0.005)
-    raise AssertionError(f'{path}: fewer than {n} runs after {timeout} s')
-
-
 def test_scheduler_interrupt_resume_continues_the_same_studies(local_tune, tmp_path):
     spec, local_out = local_tune
-    port = _free_port()
+    port = free_port()
     address = f'tcp://127.0.0.1:{port}'
     env = {**os.environ, 'PYTHONPATH': str(ROOT)}
     procs = []
@@ -256,7 +239,7 @@ def test_scheduler_interrupt_resume_continues_the_same_studies(local_tune, tmp_p
                                 stderr=subprocess.PIPE, text=True)
         procs.append(tune)
         plan = tune_spec.load(spec)
-        _wait_lines(out / 'journal.jsonl', plan.runs_per_trial + 1, tune)   # mid-round 1 or 2
+        wait_lines(out / 'journal.jsonl', plan.runs_per_trial + 1, tune)   # mid-round 1 or 2
         tune.send_signal(signal.SIGINT)
         _, err = tune.communicate(timeout=120)
         assert tune.returncode == 130, err
