@@ -299,10 +299,14 @@ class Tuner:
                 st.tell(trial.number, state=TrialState.FAIL)
                 self.info['told'] += 1
             return
-        value = objective_of(rows, self.plan.objective)
         tid = trial._trial_id
-        if self.plan.objective['target'] == tune_spec.TABLE3:
-            self.storage.set_trial_user_attr(tid, 'table3', table3_of(rows, self.plan.objective))
+        objective = self.plan.objective
+        if objective['target'] == tune_spec.TABLE3:
+            table3 = table3_of(rows, objective)      # the value and its entries, once
+            value = table3[objective['aggregate']]
+            self.storage.set_trial_user_attr(tid, 'table3', table3)
+        else:
+            value = objective_of(rows, objective)
         self.storage.set_trial_user_attr(tid, 'run_keys', [r['key'] for r in p.runs])
         self.storage.set_trial_user_attr(tid, 'runs_bad',
                                          sum(r['status'] != 'ok' for r in rows))
