@@ -204,8 +204,8 @@ def test_stamps_off_the_clock_and_the_clock_going_back():
     assert sup.stamp_rejected(10**18, 10**18 + 400 * MS) is None
     why = sup.stamp_rejected(37_200 * MS, 1_797_446_450_702 * MS)
     assert 'ahead of' in why and 'use_sim_time' in why
-    assert not sup.clock_went_back(5_000 * MS) and not sup.clock_went_back(5_000 * MS)
-    assert sup.clock_went_back(1_000 * MS)
+    assert sup.observe(5_000 * MS) is None and sup.observe(5_000 * MS) is None
+    assert sup.observe(1_000 * MS) == 'back'
     assert Supervisor(cfg(), MS).stamp_rejected(0, 10**18) is None   # stamps: not checked
 
 

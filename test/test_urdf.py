@@ -16,7 +16,7 @@ import pytest
 
 from rfnn_control.core import dynamics as D
 from rfnn_control.core.params import load_config
-from rfnn_control.core.urdf import (chain_transforms, compose, moving_joints, parse_chain,
+from rfnn_control.core.urdf import (compose, joint_transform, moving_joints, parse_chain,
                                     urdf_from_config, urdf_text, UrdfError)
 from rfnn_control.interfaces import FRAMES, JOINT_NAMES
 
@@ -84,6 +84,16 @@ def test_pinocchio_dynamics_equal_dynamics_py(config):
         np.testing.assert_allclose(tau, M @ qdd + Cqd + G, rtol=0, atol=1e-9)
 
 
+def chain_to(chain, q, tip):
+    """The joints' transforms from the root link to ``tip``, root first, at angles ``q``."""
+    by_child, path = {j.child: j for j in chain}, []
+    while tip in by_child:
+        j = by_child[tip]
+        path.append(joint_transform(j, q.get(j.name, 0.0)))
+        tip = j.parent
+    return path[::-1]
+
+
 def test_tool0_is_forward_kinematics():
     """Pinocchio's tool0 and this package's URDF reader both put the tool at (102)."""
     p = arm()
@@ -95,7 +105,7 @@ def test_tool0_is_forward_kinematics():
         x, y = D.forward_kinematics(p.L1, p.L2, q[0], q[1])
         pin.framesForwardKinematics(model, data, q)
         np.testing.assert_allclose(data.oMf[tool].translation, [x, 0.0, y], rtol=0, atol=1e-12)
-        pos, _ = compose(chain_transforms(chain, dict(zip(JOINT_NAMES, q)), 'tool0'))
+        pos, _ = compose(chain_to(chain, dict(zip(JOINT_NAMES, q)), 'tool0'))
         np.testing.assert_allclose(pos, [x, 0.0, y], rtol=0, atol=1e-12)
 
 

@@ -91,24 +91,6 @@ class Supervisor:
         return self.fault
 
     # -- time ------------------------------------------------------------------------
-    def clock_went_back(self, now_ns: int) -> bool:
-        """
-        Return whether the controller's clock went back since the last call.
-
-        Parameters
-        ----------
-        now_ns : int
-            The controller's clock now.
-
-        Returns
-        -------
-        bool
-            True for a jump back of more than ``JUMP_SLACK_NS`` (a second run
-            of a simulation, a reset of its clock).
-
-        """
-        return self.observe(now_ns) == 'back'
-
     def observe(self, now_ns: int, steady_ns: int | None = None) -> str | None:
         """
         Return how the controller's clock moved since the last observation.

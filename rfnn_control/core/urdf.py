@@ -8,7 +8,7 @@ Frames ``base_link -> link1 -> link2 -> tool0`` follow REP 103 (z up, gravity
 joints turn about -y (``interfaces.JOINT_AXIS``, where the plane is stated),
 and the point masses m1, m2 of (93) sit at the link ends, where
 ``dynamics.py`` puts them.
-:func:`parse_chain` and :func:`chain_transforms` read any such URDF back
+:func:`parse_chain` and :func:`joint_transform` read any such URDF back
 (for /tf), so an exported recording shows the model it was given.
 """
 from __future__ import annotations
@@ -345,30 +345,3 @@ def compose(transforms) -> tuple:
         r = _quat_mul(r, qt)
     return p, r
 
-
-def chain_transforms(chain: list, q: dict, tip: str) -> list:
-    """
-    Return the transforms from the root link to ``tip``, root first.
-
-    Parameters
-    ----------
-    chain : list of JointSpec
-        From :func:`parse_chain`.
-    q : dict
-        Joint name -> position (rad) of every moving joint on the way.
-    tip : str
-        The link to reach.
-
-    Returns
-    -------
-    list of tuple
-        (translation, quaternion) of each joint between the root and ``tip``.
-
-    """
-    by_child = {j.child: j for j in chain}
-    path = []
-    while tip in by_child:
-        j = by_child[tip]
-        path.append(joint_transform(j, q.get(j.name, 0.0)))
-        tip = j.parent
-    return path[::-1]
