@@ -85,7 +85,7 @@ def test_pinocchio_dynamics_equal_dynamics_py(config):
 
 
 def chain_to(chain, q, tip):
-    """The joints' transforms from the root link to ``tip``, root first, at angles ``q``."""
+    """Return the transforms from the root link to ``tip``, root first, at angles ``q``."""
     by_child, path = {j.child: j for j in chain}, []
     while tip in by_child:
         j = by_child[tip]

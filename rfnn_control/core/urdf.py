@@ -344,4 +344,3 @@ def compose(transforms) -> tuple:
         p = (p[0] + d[0], p[1] + d[1], p[2] + d[2])
         r = _quat_mul(r, qt)
     return p, r
-
