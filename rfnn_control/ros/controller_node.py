@@ -1,20 +1,11 @@
 """
 controller_node: PD or backstepping + RFNN (parameter ``controller``), a managed node.
 
-Answers the states of joint_states (any JointState: its joints picked by the
-names of ``joints``) with a command on effort_controller/commands (in
-``command_joints`` order, as a ros2_control JointGroupEffortController takes
-it) and the controller's signals on rfnn_controller/signals. With
-``time_base: stamps`` (the simulation) state k is answered once the
-reference point of reference/joint_trajectory for t_k is here, so transport
-timing never changes a run; with ``time_base: clock`` it runs on its ROS clock
-from the arm's position (docs/nodes.md). A fault sends ``safe_command`` and
-deactivates. Lifecycle: configure validates the parameters and builds the
-controller, activate subscribes and answers, deactivate stops answering,
-cleanup drops the controller, shutdown ends the process.
-
-The logic is rclpy-free in ``rfnn_control.ros.controller`` (the session) and
-``rfnn_control.core`` (joints, shaping, supervision); this module translates.
+Answers the states of joint_states with a command on effort_controller/commands
+and the controller's signals on rfnn_controller/signals; the topics, time bases,
+lifecycle and faults are in docs/nodes.md, "controller_node". The logic is
+rclpy-free in ``rfnn_control.ros.controller`` (the session) and ``rfnn_control.core``
+(joints, shaping, supervision); this module translates.
 """
 from __future__ import annotations
 

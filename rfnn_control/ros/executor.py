@@ -1,20 +1,11 @@
 """
 The nodes' executor: a real-time loop written as an rclpy ``Executor``.
 
-Modelled on ros2/demos' pendulum_control ``RttExecutor``: the loop is an
-``rclpy.executors.Executor`` subclass (:class:`RealtimeExecutor`), not a
-private loop beside rclpy, so a node also runs under rclpy's standard
-executors. A node says what it needs through its :class:`NodeLoop`: the hot
-subscriptions, periodic jobs, a wake-up deadline and hooks. Under
-:class:`RealtimeExecutor` one reusable wait set waits on the hot
-subscriptions only, every ready message is taken and its callback called
-directly, and the rest (services, parameters, lifecycle, graph) is handled
-through the standard executor path a few times a second. Under any other
-executor the periodic jobs and the deadline are steady-clock rclpy timers.
-
-This is the only module that uses a private rclpy API (the C ``WaitSet``);
-it is used only for an rclpy version it was checked against, else the
-executor takes the standard ``spin_once`` path.
+A node says what it needs (hot subscriptions, periodic jobs, a wake-up deadline,
+hooks) through its :class:`NodeLoop`; :class:`RealtimeExecutor` serves it with one
+reusable wait set, any other executor with steady-clock rclpy timers (why:
+docs/nodes.md, "Performance"). This is the only module that uses a private rclpy
+API (the C ``WaitSet``), and only for an rclpy version it was checked against.
 """
 from __future__ import annotations
 

@@ -1,24 +1,9 @@
 """
 foxglove_node: the suite's topics served live over the Foxglove WebSocket protocol.
 
-Foxglove (app or browser) connects to ws://127.0.0.1:8765 and shows a run
-while it happens, with no ROS install on its side. The node subscribes to
-every topic of the contract (best effort: a viewer never slows the loop) and
-forwards each message's CDR bytes unchanged on a ``cdr`` channel with its
-``ros2msg`` schema, at most ``--max-rate`` messages per second per topic. It
-adds what robot_state_publisher would: ``/robot_description`` (the URDF of
-the configuration), ``/tf_static`` and one ``/tf`` per forwarded
-``/joint_states``, and the ``/reference/path`` Marker; the latched ones are
-sent again to each new subscriber and once a second. The server's time is
-the sim clock (/clock), so Foxglove's timeline is the run's, and so is every
-log time, the latched messages' too (:meth:`FoxgloveBridge.log_time`).
-Clients that offer ``foxglove.sdk.v1`` or the older name
-``foxglove.websocket.v1`` connect (``ws_relay``: the SDK's server accepts only
-the new name). Binding to anything but a loopback address needs
-``--allow-remote``.
-``--wait-for-client`` subscribes to the ROS topics only once a client has
-subscribed, so a plant that waits for this node holds step 0 until then
-(``rfnn sim --foxglove --foxglove-wait``).
+Each message's CDR bytes go out unchanged on a ``cdr`` channel, at the sim clock's
+log time, with what robot_state_publisher would add (docs/visualization.md,
+"foxglove_node on its own"; which viewers connect: ``ws_relay``).
 """
 from __future__ import annotations
 

@@ -1,12 +1,8 @@
 """
 Parameters of the nodes: declared from the schema, self-describing, validated on change.
 
-``declare_parameters`` declares exactly ``core.params.SCHEMAS[node]`` with
-config/paper.yaml's values as defaults, each with a ``ParameterDescriptor``
-built by ``descriptor`` (description with unit, type, range, the allowed
-values in words, read_only), so ``ros2 param describe`` explains it and rclpy
-itself refuses a read-only or out-of-range value. ``config_dir`` finds
-config/ in a source tree, a pip install or a colcon install.
+The rules a user sees: docs/nodes.md, "Lifecycle (managed nodes)" (the parameter
+paragraphs). ``config_dir`` finds config/ in a source tree, a pip install or colcon's.
 """
 from __future__ import annotations
 

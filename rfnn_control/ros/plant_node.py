@@ -6,11 +6,7 @@ integrates the arm under the commands of /effort_controller/commands (docs/nodes
 The node wires topics and timers to the collaborators in ``rfnn_control.ros.plant``:
 the start gate, the lockstep or free-running stepper, the loop statistics.
 
-Lifecycle: the constructor declares the parameters; configure validates them
-and builds the core plant; activate opens the start gate (then step 0, or
-resumes); deactivate applies the safe command over one step, says so and
-stops stepping; cleanup drops the core objects. ``--autostart`` configures
-and activates at start-up (``rfnn sim`` drives the transitions itself).
+Its lifecycle: docs/nodes.md, "Lifecycle (managed nodes)".
 """
 from __future__ import annotations
 

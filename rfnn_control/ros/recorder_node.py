@@ -1,22 +1,9 @@
 """
 recorder_node: every topic of the graph into a rosbag2-style directory.
 
-``DIR/metadata.yaml`` (rosbag2 format 9, storage ``mcap``) and
-``DIR/<name>_0.mcap`` with ``ros2msg`` schemas and ``cdr`` messages. Messages
-are taken serialized (``raw=True``) and written as they came off the wire,
-never deserialised. Log times are on the simulation clock, as ``ros2 bag
-record --use-sim-time`` writes them (``bag.writer.SimLogClock``: a stamped
-topic of the contract at its stamp, any other message at the /clock last
-published before it, by the DDS source timestamps); the publish time is the
-publisher's source timestamp (the wall clock). The topics it expects (the
-contract's, ``--expect``) are subscribed before any publisher exists, so
-they are recorded from their first message; others are discovered by
-polling the graph and recorded from then on. A publisher whose first
-message here is not its first (the DDS publication sequence number says so)
-is reported, with how many were missed, at the end and in metadata.yaml
-(``rfnn_control.missed``). The file is chunked and flushed as it grows (a
-SIGKILL leaves a readable prefix, which rfnn_control.bag.reader reads
-sequentially); SIGINT/SIGTERM finalise it.
+Messages are taken serialized and written as they came off the wire, with log
+times on the sim clock (``bag.writer.SimLogClock``); what it subscribes, writes
+and reports: docs/nodes.md, "recorder_node".
 """
 from __future__ import annotations
 

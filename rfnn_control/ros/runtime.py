@@ -49,10 +49,8 @@ def freeze_heap():
 
     What start-up and configure built (rclpy, numba, numpy, the core) lives
     for the whole run; frozen, a full collection scans only what the loop
-    allocates. Unfrozen, one full collection of a configured node takes
-    ~20-25 ms: the controller then misses ~20 states, the free-running loop
-    opens and the arm leaves the reference by ~1.5 mrad (docs/performance.md).
-    Only in a node's own process (``run_node``); a test's process is left alone.
+    allocates (why it matters: docs/performance.md). Only in a node's own
+    process (``run_node``); a test's process is left alone.
     """
     if _HEAP['own_process']:
         gc.collect()

@@ -1,12 +1,8 @@
 """
-Serialized messages: the CDR templates the nodes publish every step.
+Serialized messages: the CDR templates the nodes publish every step, and ``deserialize``.
 
-A node that publishes a message of fixed layout 1000 times a second keeps it as
-its serialized CDR bytes and patches the stamp and the float64 values in place
-(``CdrTemplate``; ``TrajectoryCdr`` writes and reads the reference chunks);
-``deserialize`` decodes what a raw subscription took; ``darray`` makes the
-float64 arrays filled in place, and ``cdr_size`` is the exact length of a
-message's CDR, computed from its layout.
+The stamp and float64 values of a message of fixed layout are patched in its CDR
+bytes in place; why and how fast: docs/nodes.md, "Performance" and "controller_node".
 """
 from __future__ import annotations
 
@@ -52,11 +48,9 @@ def deserialize(cdr: bytes, msg_type):
     """
     Return the message of bytes taken raw; a clear error if they are no such message.
 
-    The types the suite sends every step (JointState, Float64MultiArray, ...) are
-    decoded by the recording's own fast decoders (``bag.cdr``: ~4 µs for a
-    JointState against ~26 µs for rclpy to build the Python message), into
-    objects with the message's field names; anything they cannot parse
-    exactly goes to rclpy's deserialiser, which decides.
+    The types the suite sends every step are decoded by the recording's own
+    fast decoders (``bag.cdr``) into objects with the message's field names;
+    anything they cannot parse exactly goes to rclpy's deserialiser, which decides.
 
     Parameters
     ----------
@@ -288,10 +282,9 @@ class TrajectoryCdr:
     For the chunks the trajectory node publishes (these joint names in this
     order, an empty frame id, each point with one position, velocity and
     acceleration per joint and no effort, little-endian CDR) the points are
-    gathered with numpy from offsets computed once per point count, instead of
-    rclpy building a Python message per point (~600 µs for 100 points; this
-    takes ~30 µs). ``read`` returns None for anything else and the caller
-    deserialises it the general way.
+    gathered with numpy from offsets computed once per point count
+    (docs/nodes.md, "controller_node"). ``read`` returns None for anything
+    else and the caller deserialises it the general way.
 
     Parameters
     ----------

@@ -1,14 +1,8 @@
 """
 trajectory_node: the circle or line reference, published ahead of the plant.
 
-Chunks of ``horizon`` points dt apart (trajectory_msgs/JointTrajectory for the
-joints of ``joints``, q_d, q̇_d, q̈_d = reference.sample(k * dt) exactly)
-plus one geometry_msgs/PointStamped per point; it keeps at least two chunks
-ahead of its clock and never more than three: /clock with ``time_base:
-stamps`` (the simulation), the controller's rfnn_controller/reference_time
-with ``time_base: clock`` (an arm on its own clock: the reference time starts
-when the controller does). When that clock goes back (a second run, a reset)
-it publishes again from the chunk holding the new time.
+Chunks of ``horizon`` points (JointTrajectory) plus one PointStamped per point, kept
+two to three chunks ahead of its clock (docs/nodes.md, "trajectory_node").
 """
 from __future__ import annotations
 

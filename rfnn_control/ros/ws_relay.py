@@ -1,15 +1,10 @@
 """
 The live view's front door: ``foxglove.websocket.v1`` clients reach foxglove-sdk's server too.
 
-foxglove-sdk's WebSocket server (0.30) negotiates only ``foxglove.sdk.v1``
-and ``foxglove.sdk.v1.1`` (its handshake is fixed in the Rust core; the
-Python ``start_server`` has no option for it) and answers a client that offers
-only ``foxglove.websocket.v1`` (Foxglove Studio before the SDK, Lichtblick up
-to 1.21) with HTTP 400. ``foxglove.sdk.v1`` is that protocol under a new name
-(Foxglove says so; Lichtblick added the name alone to support it), so this
-relay listens where the user asked, renames ``foxglove.websocket.v1`` to
+The relay listens where the user asked, renames ``foxglove.websocket.v1`` to
 ``foxglove.sdk.v1`` in the client's upgrade request and back in the server's
-answer, and then copies the bytes both ways unchanged. No ROS in here.
+answer, then copies the bytes both ways unchanged; why: docs/visualization.md,
+"Which viewers connect". No ROS in here.
 """
 from __future__ import annotations
 

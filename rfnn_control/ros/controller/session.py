@@ -1,36 +1,14 @@
 """
 What controller_node does between a decoded message and a published command.
 
-Two time bases (parameter ``time_base``, docs/nodes.md):
-
-- **stamps** (the simulation): the state stamped k·dt is step k; it is
-  answered once the reference point stamped k·dt is here, with
-  ``ctrl.update(q, q̇, ref_k, None, effort, learn)``, so a lockstep run
-  equals ``simulate()`` to the bit. A state behind the last answered one is
-  a time jump (a second run of the plant, a reset) once its reference is
-  here too (the trajectory node re-sent it as /clock went back): the session
-  starts a fresh controller there. A stray state, stamped far ahead or
-  behind, never gets a reference and changes nothing: the states are
-  answered newest-arrived first, and everything that arrived before an
-  answered state is dropped.
-- **clock** (an arm on its own clock, e.g. ros2_control): the controller's
-  clock (ROS time: use_sim_time or wall) is the time base. The reference
-  time t starts at 0 with the first state answered after activation (its
-  stamp; until then every state is t = 0) and is a state's stamp minus that;
-  the reference is sampled at t between its steps; only the newest state is
-  answered; a stamp far from the controller's clock is rejected; the clock
-  going back (a reset of a simulation) restarts the reference from the arm's
-  position with a fresh controller, and so does a jump forward that the
-  arm's stamps make too (``core.supervision``: a steady clock beside the ROS
-  clock tells a jump from time passing; a jump the arm does not follow ends
-  in ``stale_state``).
-
-Either way the reference goes through the approach and the command through
-the output limits (``core.shaping``), and ``core.supervision`` decides the
-faults. The port (the node) publishes: ``command(tau)`` (command_joints
-order), ``signals(stamp, values)``, ``progress(t_ns)`` (clock: the reference
-time the trajectory node keeps ahead of), ``fault(fault)`` (the node sends
-the safe command and goes inactive), ``log(level, key, text)`` (throttled).
+The two time bases (parameter ``time_base``: stamps, the simulation, where a
+lockstep run equals ``simulate()`` to the bit; clock, an arm on its own clock)
+are described in docs/nodes.md, "Time base"; ``core.supervision`` decides the
+faults, ``core.shaping`` shapes the reference and limits the command. The port
+(the node) publishes: ``command(tau)`` (command_joints order),
+``signals(stamp, values)``, ``progress(t_ns)`` (clock: the reference time the
+trajectory node keeps ahead of), ``fault(fault)`` (the node sends the safe
+command and goes inactive), ``log(level, key, text)`` (throttled).
 """
 from __future__ import annotations
 
