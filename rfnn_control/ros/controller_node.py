@@ -10,12 +10,10 @@ rclpy-free in ``rfnn_control.ros.controller`` (the session) and ``rfnn_control.c
 from __future__ import annotations
 
 import sys
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import TransitionCallbackReturn
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -24,13 +22,10 @@ from trajectory_msgs.msg import JointTrajectory
 
 from .controller.references import NO_XY
 from .controller.session import ControllerSession
-from .executor import NodeLoop
 from .graph import publishers_seen
-from .parameters import declare_parameters
 from .qos import DIAG_QOS, LATCHED_QOS, reference_qos, STATE_QOS, state_qos
-from .runtime import ACK_TIMEOUT, freeze_heap, run_node, StartupError, thaw_heap
+from .runtime import ACK_TIMEOUT, freeze_heap, ManagedNode, run_node, StartupError, thaw_heap
 from .serialization import CdrTemplate, darray, deserialize, finite, TrajectoryCdr
-from .throttle import Throttle
 from ..core import params as P
 from ..core.control.base import TRUE_FRICTION
 from ..core.control.factory import make as make_controller
@@ -72,7 +67,7 @@ def refusal(cfg: dict, ctrl) -> str | None:
     return None
 
 
-class ControllerNode(LifecycleNode):
+class ControllerNode(ManagedNode):
     """
     The controller as a managed node.
 
@@ -86,17 +81,11 @@ class ControllerNode(LifecycleNode):
 
     def __init__(self, opts=None, **node_kwargs):
         super().__init__('controller_node', **node_kwargs)
-        self.throttle = Throttle(self.get_logger())
-        self.cfg = declare_parameters(self, 'controller_node', on_change=self._on_params)
         self.dt_ns = step_ns(self.cfg['dt'])
-        self.transition_error = None   # why the last transition failed
         self.session = None
         self.pub_cmd = self.pub_sig = self.pub_time = self.pub_diag = None
         self.sub_js = self.sub_ref = None
-        self.active = False
-        self.clock = time          # monotonic() and time_ns(): a test may set a fake
         self._deactivate = False       # a fault asks for the inactive state
-        self.loop = NodeLoop(self, defer_jobs=True)   # jobs after an answer (executor.py)
         # spinning: buffer every message that is ready, then answer once (a
         # direct call answers at once). A controller woken from a stall finds
         # hundreds of queued states; it answers the newest only (docs/nodes.md)
@@ -107,11 +96,6 @@ class ControllerNode(LifecycleNode):
         self._first_state_mono = None
         self._clock_started = False
         self._fresh = False       # the state being taken was sent < FRESH_STEPS steps ago
-        self.get_logger().info('unconfigured: configure and activate through ~/change_state '
-                               '(rfnn sim does), or start with --autostart')
-
-    def _on_params(self, cfg):
-        self.cfg = cfg
 
     @property
     def ctrl(self):
@@ -131,11 +115,6 @@ class ControllerNode(LifecycleNode):
         return self.clock.monotonic_ns()
 
     # -- lifecycle --------------------------------------------------------------------
-    def _fail(self, transition: str, why) -> TransitionCallbackReturn:
-        self.transition_error = str(why)
-        self.get_logger().error(f'{transition} failed: {why}')
-        return TransitionCallbackReturn.FAILURE
-
     def on_configure(self, state) -> TransitionCallbackReturn:
         """Validate the parameters, build the controller and the publishers."""
         self.transition_error = None
@@ -165,13 +144,10 @@ class ControllerNode(LifecycleNode):
                                                         LATCHED_QOS)
         # a plain publisher: an inactive (faulted) controller still says why
         self.pub_diag = self.create_publisher(DiagnosticArray, ROS_DIAGNOSTICS, DIAG_QOS)
-        cmd = Float64MultiArray()
-        cmd.data = darray(2)
-        sig = JointState()
-        sig.name = list(session.signal_names)
-        sig.position = darray(len(sig.name))
+        names = session.signal_names
+        sig = JointState(name=list(names), position=darray(len(names)))
         # published as patched CDR bytes (serialization.CdrTemplate)
-        self._cmd_cdr = CdrTemplate(cmd, ('data',), None)
+        self._cmd_cdr = CdrTemplate(Float64MultiArray(data=darray(2)), ('data',), None)
         self._sig_cdr = CdrTemplate(sig, ('position',))
         self._traj_cdr = TrajectoryCdr(cfg['joints'])
         freeze_heap()              # the controller lives for the run: out of the collector's way

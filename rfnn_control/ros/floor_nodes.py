@@ -55,12 +55,10 @@ def _templates():
     from std_msgs.msg import Float64MultiArray
 
     from .serialization import CdrTemplate, darray
-    js = JointState(name=list(interfaces.JOINT_NAMES))
-    js.position, js.velocity, js.effort = darray(2), darray(2), darray(2)
-    cmd = Float64MultiArray()
-    cmd.data = darray(2)
+    js = JointState(name=list(interfaces.JOINT_NAMES), position=darray(2), velocity=darray(2),
+                    effort=darray(2))
     return (CdrTemplate(js, ('position', 'velocity', 'effort')),
-            CdrTemplate(cmd, ('data',), None))
+            CdrTemplate(Float64MultiArray(data=darray(2)), ('data',), None))
 
 
 def _first_value(raw, msg_type, field):

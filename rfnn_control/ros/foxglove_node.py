@@ -21,7 +21,7 @@ from ..bag.export import Messages, reference_path
 from ..bag.reader import typestore
 from ..core.params import load_config, ParameterError
 from ..core.urdf import joint_transform, parse_chain, urdf_from_config
-from ..interfaces import (cdr_stamp_ns, CLOCK, JOINT_STATES, POINT, REFERENCE_PATH,
+from ..interfaces import (cdr_stamp_ns, CLOCK, JOINT_STATES, POINT, Qos, REFERENCE_PATH,
                           ROBOT_DESCRIPTION, SIM_STAMPED, TF, TF_STATIC, TOPICS, TRAJECTORY,
                           VISUALIZATION_TOPICS)
 
@@ -227,13 +227,12 @@ def _spin(bridge, wait_for_client: bool = False) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    from .qos import to_profile
     rclpy.init(args=[])
     node = Node('foxglove_node')
     # best effort: a viewer must never hold the reliable writers of the loop back
-    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                     reliability=ReliabilityPolicy.BEST_EFFORT,
-                     durability=DurabilityPolicy.VOLATILE)
+    qos = to_profile(Qos('best_effort', 'volatile', 100))
 
     def subscribe():
         for topic in SUBSCRIBED:

@@ -12,24 +12,20 @@ from __future__ import annotations
 
 import struct
 import sys
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import TransitionCallbackReturn
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from . import graph, qos, runtime
-from .executor import NodeLoop
-from .parameters import config_dir, declare_parameters
+from .parameters import config_dir
 from .plant.gate import StartGate
 from .plant.stats import LoopStats
 from .plant.stepping import FreeRunningStepper, LockstepStepper, Timing
 from .qos import to_profile
 from .serialization import CdrTemplate, darray, deserialize
-from .throttle import Throttle
 from .. import interfaces as ifc
 from ..core import params as P
 from ..core.plant import command_fault
@@ -76,7 +72,7 @@ class _Graph:
                     node, pub.topic_name)]
 
 
-class PlantNode(LifecycleNode):
+class PlantNode(runtime.ManagedNode):
     """
     The plant as a managed node; the logic lives in ``rfnn_control.ros.plant``.
 
@@ -90,24 +86,15 @@ class PlantNode(LifecycleNode):
     """
 
     def __init__(self, opts=None, **node_kwargs):
-        super().__init__('plant_node', **node_kwargs)
+        super().__init__('plant_node', LIVE, **node_kwargs)
         self.opts = opts
-        self.throttle = Throttle(self.get_logger())
-        self.cfg = declare_parameters(self, 'plant_node', LIVE, self._on_params)
-        self.transition_error = None   # why the last transition failed (run_node's autostart)
-        self.active = False
-        # what the plant reads the time from (a test sets a fake before configure)
-        self.clock = time
         self.stepper = self.stats = self.gate = self.timing = None
         self.pubs, self.sub_cmd, self.sub_sig, self.pub_diag = {}, None, None, None
         self._templates = {}
         self._last_progress = 0.0
-        self.loop = NodeLoop(self, defer_jobs=True)   # jobs after the step (executor.py)
         self.loop.every(0.02, self._check)
         self.loop.every(1.0, self._diagnostics)
         self.loop.on_wake = self._on_wake
-        self.get_logger().info('unconfigured: configure and activate through ~/change_state '
-                               '(rfnn sim does), or start with --autostart')
 
     # -- what tests and tools read ------------------------------------------------
     @property
@@ -138,11 +125,6 @@ class PlantNode(LifecycleNode):
             self.stepper.retime(self.timing)
 
     # -- lifecycle --------------------------------------------------------------------
-    def _fail(self, transition: str, why) -> TransitionCallbackReturn:
-        self.transition_error = str(why)
-        self.get_logger().error(f'{transition} failed: {why}')
-        return TransitionCallbackReturn.FAILURE
-
     def on_configure(self, state) -> TransitionCallbackReturn:
         """Validate the parameters, build the core plant, publishers and collaborators."""
         self.transition_error = None
@@ -258,20 +240,19 @@ class PlantNode(LifecycleNode):
         self.loop.add_subscription(self.sub_cmd, with_info=True)
         self.loop.add_subscription(self.sub_sig, with_info=True)
         t = self._templates
-        clock = Clock()
-        js = JointState(name=list(cfg['joints']))
-        js.position, js.velocity, js.effort = darray(2), darray(2), darray(2)
-        true = JointState(name=list(plant.true_signal_names))
-        true.position = darray(len(plant.true_signal_names))
-        t[ifc.CLOCK] = CdrTemplate(clock, (), 'clock')
+        js = JointState(name=list(cfg['joints']), position=darray(2), velocity=darray(2),
+                        effort=darray(2))
+        names = plant.true_signal_names
+        true = JointState(name=list(names), position=darray(len(names)))
+        t[ifc.CLOCK] = CdrTemplate(Clock(), (), 'clock')
         t[ifc.JOINT_STATES] = CdrTemplate(js, ('position', 'velocity', 'effort'))
         t[ifc.TRUE_SIGNALS] = CdrTemplate(true, ('position',))
         if cfg['task'] == 'constrained':
             # the free coordinate, readable on its own (docs/nodes.md)
             self.pubs[ifc.FREE_COORDINATE] = lc(JointState, rel(ifc.FREE_COORDINATE),
                                                 qos.STATE_QOS)
-            free = JointState(name=['line_x'])
-            free.position, free.velocity, free.effort = darray(1), darray(1), darray(1)
+            free = JointState(name=['line_x'], position=darray(1), velocity=darray(1),
+                              effort=darray(1))
             t[ifc.FREE_COORDINATE] = CdrTemplate(free, ('position', 'velocity', 'effort'))
 
     def _destroy_entities(self):
@@ -341,9 +322,7 @@ class PlantNode(LifecycleNode):
         return self._on_command(msg, info)
 
     def _on_command(self, msg, info):
-        return self._command(msg.data, info)
-
-    def _command(self, data, info):
+        data = msg.data
         arrival_ns = info.get('received_timestamp') or self.clock.time_ns()
         lim = self.effort_limit
         # fast path (NaN fails the comparisons); command_fault names the fault

@@ -18,10 +18,11 @@ import time
 from mcap.writer import CompressionType, Writer
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 import yaml
 
 from .executor import NodeLoop
+from .qos import to_profile
 from .runtime import run_node, StartupError
 from .. import interfaces as ifc
 from ..bag import writer as bag
@@ -287,11 +288,8 @@ class RecorderNode(Node):
             reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
             latched = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
                           for p in pubs)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
-                         reliability=ReliabilityPolicy.RELIABLE if reliable
-                         else ReliabilityPolicy.BEST_EFFORT,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
-                         else DurabilityPolicy.VOLATILE)
+        qos = to_profile(ifc.Qos('reliable' if reliable else 'best_effort',
+                                 'transient_local' if latched else 'volatile', DEPTH))
         # subscribed before its publishers with the contract's QoS, a topic may meet one
         # that offers less (a best-effort joint_state publisher): taken again at the next
         # discovery with what the publishers offer, as rosbag2 subscribes
@@ -364,12 +362,8 @@ class RecorderNode(Node):
                 self._write_failed(exc, f"a {entry['name']} message")
                 continue
             entry['count'] += 1
-            if self.t_first is None:
-                self.t_first = self.t_last = t
-            elif t > self.t_last:
-                self.t_last = t
-            elif t < self.t_first:
-                self.t_first = t
+            self.t_first = t if self.t_first is None else min(self.t_first, t)
+            self.t_last = t if self.t_last is None else max(self.t_last, t)
 
     # -- output ------------------------------------------------------------------
     def counts(self) -> dict:

@@ -15,13 +15,16 @@ import gc
 import os
 import signal
 import sys
+import time
 
 import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
-from rclpy.lifecycle import TransitionCallbackReturn
+from rclpy.lifecycle import Node as LifecycleNode, TransitionCallbackReturn
 
 from . import parameters
+from .executor import NodeLoop
+from .throttle import Throttle
 from ..core import params as P
 
 ACK_TIMEOUT = Duration(seconds=2.0)   # how long close() waits for subscribers to acknowledge
@@ -61,6 +64,41 @@ def thaw_heap():
     """Give frozen objects back to the collector (cleanup dropped the core objects)."""
     if _HEAP['own_process']:
         gc.unfreeze()
+
+
+class ManagedNode(LifecycleNode):
+    """
+    What the managed nodes share: their parameters, their loop, why a transition failed.
+
+    Parameters
+    ----------
+    name : str
+        The node's name, and its schema in ``core.params.SCHEMAS``.
+    live : tuple of str, optional
+        The parameters it applies while running (``declare_parameters``).
+    **node_kwargs
+        Passed to ``rclpy.lifecycle.Node`` (e.g. ``parameter_overrides``).
+
+    """
+
+    def __init__(self, name: str, live=None, **node_kwargs):
+        super().__init__(name, **node_kwargs)
+        self.throttle = Throttle(self.get_logger())
+        self.cfg = parameters.declare_parameters(self, name, live, self._on_params)
+        self.transition_error = None   # why the last transition failed (autostart says it)
+        self.active = False
+        self.clock = time              # monotonic(), time_ns(): a test may set a fake
+        self.loop = NodeLoop(self, defer_jobs=True)   # jobs after the hot work (executor.py)
+        self.get_logger().info('unconfigured: configure and activate through ~/change_state '
+                               '(rfnn sim does), or start with --autostart')
+
+    def _on_params(self, cfg):
+        self.cfg = cfg
+
+    def _fail(self, transition: str, why) -> TransitionCallbackReturn:
+        self.transition_error = str(why)
+        self.get_logger().error(f'{transition} failed: {why}')
+        return TransitionCallbackReturn.FAILURE
 
 
 def set_realtime_priority(priority: int, name: str) -> bool:
@@ -204,10 +242,6 @@ def autostart(node, name: str) -> None:
             raise StartupError(f'--autostart: {transition} failed: {why}')
 
 
-def _spin(node) -> int:
-    return node.loop.spin()
-
-
 def _stop(node) -> None:
     node.loop.running = False
 
@@ -271,7 +305,7 @@ def _run(node_factory, name, argv, parser, managed, signals) -> int:
         # freezes again at the end of each configure: rfnn sim configures later)
         freeze_heap()
         signals.add(lambda: _stop(node))
-        code = _spin(node)
+        code = node.loop.spin()
     except P.ParameterError as exc:
         print(f'{name}: invalid parameter: {exc}', file=sys.stderr, flush=True)
         code = 2

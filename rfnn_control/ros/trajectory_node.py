@@ -56,7 +56,6 @@ class TrajectoryNode(Node):
                                                   LATCHED_QOS if clock_mode else latest_qos())
         self.next_k = 0       # first step not yet published
         self.clock_k = 0
-        self.n_chunks = 0
         point = PointStamped()
         # the paper's (x_d, y_d) is (x_d, 0, y_d) in base_link (interfaces.plane_point)
         point.header.frame_id = BASE_FRAME
@@ -121,7 +120,6 @@ class TrajectoryNode(Node):
             self.pub_point.publish(point.set(*stamp_of(k, dt_ns), s.xy))
         # as CDR bytes laid out once per chunk size (serialization.TrajectoryCdr)
         self.pub_traj.publish(self._chunk.write(*stamp_of(k0, dt_ns), values, dt_ns))
-        self.n_chunks += 1
 
     def close(self):
         self.pub_traj.wait_for_all_acked(ACK_TIMEOUT)

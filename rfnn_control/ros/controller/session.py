@@ -60,7 +60,7 @@ class ControllerSession:
         self.ctrl = make_ctrl()
         self.shaping = Shaping(cfg)
         self.n_commands = self.n_bad_states = self.n_skipped = self.n_duplicates = 0
-        self.n_rejected = self.n_jumps = self.n_ignored = self.n_bad_refs = 0
+        self.n_rejected = self.n_jumps = self.n_bad_refs = 0
         self.last_jump = ''          # the last time jump, in words (diagnostics)
         self.faulted = None
         self.ref_seen = False
@@ -145,7 +145,6 @@ class ControllerSession:
 
         """
         if self.faulted is not None:
-            self.n_ignored += 1
             return False
         stamp_ns = sec * 1_000_000_000 + nanosec
         if self.clock_mode:
