@@ -68,16 +68,7 @@ def refusal(cfg: dict, ctrl) -> str | None:
 
 
 class ControllerNode(ManagedNode):
-    """
-    The controller as a managed node.
-
-    Parameters are declared in the constructor (read at configure); the
-    controller, its publishers and message templates are built in
-    ``on_configure``; the subscriptions exist only while active, so an
-    inactive controller is not in the graph as a consumer of states and a
-    lockstep plant's start gate waits for it.
-
-    """
+    """The controller as a managed node; its transitions: docs/nodes.md, "Lifecycle"."""
 
     def __init__(self, opts=None, **node_kwargs):
         super().__init__('controller_node', **node_kwargs)
@@ -86,9 +77,7 @@ class ControllerNode(ManagedNode):
         self.pub_cmd = self.pub_sig = self.pub_time = self.pub_diag = None
         self.sub_js = self.sub_ref = None
         self._deactivate = False       # a fault asks for the inactive state
-        # spinning: buffer every message that is ready, then answer once (a
-        # direct call answers at once). A controller woken from a stall finds
-        # hundreds of queued states; it answers the newest only (docs/nodes.md)
+        # spinning: take every ready message, then answer the newest state (docs/nodes.md)
         self.loop.on_taken = self._process
         self.loop.every(1.0, self._check)
         self.loop.every(WATCH_PERIOD, self._watch)
@@ -181,14 +170,7 @@ class ControllerNode(ManagedNode):
         return ret
 
     def _start_session(self, stamp=None) -> bool:
-        """
-        Activate the session now; False if the ROS clock has not started yet.
-
-        With use_sim_time the clock is 0 until the first /clock message: the
-        session (its timeouts, the stamps check) starts with the clock, or
-        with a state ``stamp`` that says the simulation starts at 0
-        (``ControllerSession.clock_started``).
-        """
+        """Activate the session now; False if the ROS clock has not started (``clock_started``)."""
         now = self._now()
         if self.cfg['time_base'] == 'clock' and not self.session.clock_started(now, stamp):
             return False
@@ -370,14 +352,7 @@ class ControllerNode(ManagedNode):
 
     # -- the plant's task -----------------------------------------------------------------
     def _check_task(self):
-        """
-        Compare this controller's ``task`` with the plant's.
-
-        Only a constrained plant publishes /plant/free_coordinate: a free
-        controller that sees a publisher there, or a constrained one that sees
-        none TASK_GRACE s after its first state (discovery), is on the wrong
-        plant. It then stops answering and says so.
-        """
+        """Compare this controller's ``task`` with the plant's (docs/nodes.md, "Task check")."""
         if self.task_mismatch is not None or self._first_state_mono is None:
             return
         task = self.cfg['task']

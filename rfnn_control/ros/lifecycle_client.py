@@ -171,10 +171,8 @@ class LifecycleClient:
         -------
         bool
             False if the node refused (its log says why) or the transition
-            does not start from the node's current state (nothing is sent).
-            A reply that does not come within ``answer_wait`` s is not waited
-            for: the node's state once it answers get_state decides (the
-            request is never sent twice).
+            does not start from the node's current state (nothing is sent); a
+            reply lost past ``answer_wait``: docs/nodes.md, "Lifecycle".
 
         """
         if transition not in TRANSITIONS:

@@ -7,6 +7,7 @@ paragraphs). ``config_dir`` finds config/ in a source tree, a pip install or col
 from __future__ import annotations
 
 import array
+from contextlib import suppress
 import math
 import os
 from pathlib import Path
@@ -37,14 +38,10 @@ def config_dir() -> Path:
         The folder holding paper.yaml.
 
     """
-    try:
+    with suppress(FileNotFoundError):
         return P.default_config_dir()
-    except FileNotFoundError:
-        pass
-    candidates = []
-    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
-        if prefix:
-            candidates.append(Path(prefix) / 'share' / 'rfnn_control' / 'config')
+    prefixes = os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+    candidates = [Path(p) / 'share' / 'rfnn_control' / 'config' for p in prefixes if p]
     here = Path(__file__).resolve()
     # <prefix>/lib/pythonX.Y/site-packages/rfnn_control/ros/parameters.py
     if len(here.parents) > 5:

@@ -39,6 +39,7 @@ STATE_QOS = to_profile(interfaces.PER_STEP_QOS)
 CLOCK_QOS = to_profile(interfaces.QOS[interfaces.CLOCK])
 DIAG_QOS = to_profile(interfaces.DIAGNOSTICS_QOS)
 LATCHED_QOS = to_profile(interfaces.LATCHED_QOS)
+LATEST_QOS = to_profile(interfaces.LATEST_QOS)    # a reader of the newest sample only
 
 
 def state_qos(reliability: str) -> QoSProfile:
@@ -58,11 +59,6 @@ def state_qos(reliability: str) -> QoSProfile:
     """
     spec = interfaces.PER_STEP_QOS
     return to_profile(interfaces.Qos(reliability, spec.durability, spec.depth))
-
-
-def latest_qos() -> QoSProfile:
-    """Return the profile for a reader that needs only the newest sample (any publisher)."""
-    return to_profile(interfaces.LATEST_QOS)
 
 
 def reference_qos(depth: int) -> QoSProfile:

@@ -7,6 +7,7 @@ and reports: docs/nodes.md, "recorder_node".
 """
 from __future__ import annotations
 
+from contextlib import suppress
 from datetime import datetime
 import importlib
 import os
@@ -419,10 +420,8 @@ class RecorderNode(Node):
     def close(self):
         if self.closed:
             return
-        try:
+        with suppress(Exception):   # the context may be shut down already
             self.drain(0.1)
-        except Exception:   # noqa: BLE001 - the context may be shut down already
-            pass
         self._write(self.clock.flush())
         self._report_missed()
         self.closed = True
@@ -432,10 +431,8 @@ class RecorderNode(Node):
         except OSError as exc:
             if self.failed is None:
                 self._write_failed(exc, 'the end of the file (summary, footer)')
-            try:
+            with suppress(OSError):
                 self._file.close()
-            except OSError:
-                pass
         self._write_metadata()
         if self.failed is not None:
             print(f'recorder_node: the recording in {self.dir} is incomplete: {self.failed}; '

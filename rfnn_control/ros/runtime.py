@@ -10,6 +10,7 @@ option ends the start-up with its message and exit code 2.
 from __future__ import annotations
 
 import argparse
+from contextlib import suppress
 import ctypes
 import gc
 import os
@@ -36,10 +37,8 @@ class StartupError(RuntimeError):
 
 def precise_timers():
     """Ask Linux for 1 µs timer slack (default 50 µs) so 1 kHz deadlines hold."""
-    try:
+    with suppress(OSError, AttributeError):
         ctypes.CDLL(None, use_errno=True).prctl(29, 1000, 0, 0, 0)   # PR_SET_TIMERSLACK
-    except (OSError, AttributeError):
-        pass
 
 
 # run_node spins this process's node: its heap is frozen after start-up and configure
@@ -144,16 +143,13 @@ def set_realtime_priority(priority: int, name: str) -> bool:
 
 class ShutdownSignals:
     """
-    SIGINT/SIGTERM handling of one ``run_node`` call.
+    SIGINT/SIGTERM handling of one ``run_node`` call (what a user sees: docs/nodes.md).
 
-    The first signal calls every registered stop function (the spin returns
-    within one wait and the node finalises with the context still up); one
-    that comes before any stop function is registered (the node is still
-    being built) is kept, and the node is stopped as soon as it registers, so
-    it still closes (a recorder finishes its file). A second signal raises
-    KeyboardInterrupt into whatever runs. Each instance
-    counts its own signals and restores the previous handlers on exit, so a
-    second ``run_node`` in the same process starts from zero.
+    The first signal calls every registered stop function, or the first one
+    registered if it came while the node was being built; a second raises
+    KeyboardInterrupt into whatever runs. Each instance counts its own signals
+    and restores the previous handlers on exit, so a second ``run_node`` in the
+    same process starts from zero.
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)

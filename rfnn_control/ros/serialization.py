@@ -7,7 +7,9 @@ bytes in place; why and how fast: docs/nodes.md, "Performance" and "controller_n
 from __future__ import annotations
 
 import array
+from itertools import groupby
 import math
+from operator import attrgetter
 import struct
 
 import numpy as np
@@ -188,26 +190,20 @@ class CdrTemplate:
 
     def __init__(self, msg, arrays=(), stamp='header.stamp'):
         if stamp is not None:
-            t = msg
-            for part in stamp.split('.'):
-                t = getattr(t, part)
+            t = attrgetter(stamp)(msg)
             t.sec, t.nanosec = 0x5A5A5A5A, 0x3C3C3C3C
-        n_values, sentinels = 0, []
+        sentinels = []
         for name in arrays:
-            *path, last = name.split('.')
-            parent = msg
-            for part in path:
-                parent = getattr(parent, part)
+            path, _, last = name.rpartition('.')
+            parent = attrgetter(path)(msg) if path else msg
             a = getattr(parent, last)
             if isinstance(a, float):          # a float64 field ('point.x')
-                setattr(parent, last, 1e299 * (1.0 + (n_values + 1) / 4096.0))
+                setattr(parent, last, 1e299 * (1.0 + (len(sentinels) + 1) / 4096.0))
                 sentinels.append(getattr(parent, last))
-                n_values += 1
                 continue
             for i in range(len(a)):
-                a[i] = 1e299 * (1.0 + (n_values + 1) / 4096.0)
+                a[i] = 1e299 * (1.0 + (len(sentinels) + 1) / 4096.0)
                 sentinels.append(a[i])
-                n_values += 1
         cdr = self._exact(serialize_message(msg), msg)
         order = '<' if cdr[1] & 1 else '>'
         self.buf = bytearray(cdr)
@@ -217,14 +213,11 @@ class CdrTemplate:
         at = [self._find(cdr, struct.pack(order + 'd', v)) for v in sentinels]
         # the values of one array are contiguous: pack runs of consecutive offsets at once
         self._runs = []
-        i = 0
-        while i < len(at):
-            j = i
-            while j + 1 < len(at) and at[j + 1] == at[j] + 8:
-                j += 1
-            self._runs.append((at[i], i, j + 1, struct.Struct(f'{order}{j + 1 - i}d')))
-            i = j + 1
-        self.n_values = n_values
+        for _, run in groupby(range(len(at)), lambda i: at[i] - 8 * i):
+            run = list(run)
+            i, j = run[0], run[-1] + 1
+            self._runs.append((at[i], i, j, struct.Struct(f'{order}{j - i}d')))
+        self.n_values = len(sentinels)
 
     @staticmethod
     def _exact(cdr: bytes, msg) -> bytes:

@@ -15,7 +15,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from .executor import NodeLoop
 from .parameters import declare_parameters
-from .qos import LATCHED_QOS, latest_qos, reference_qos
+from .qos import LATCHED_QOS, LATEST_QOS, reference_qos
 from .runtime import ACK_TIMEOUT, run_node
 from .serialization import CdrTemplate, TrajectoryCdr
 from .throttle import Throttle
@@ -45,15 +45,12 @@ class TrajectoryNode(Node):
                                               reference_qos(10))
         self.pub_point = self.create_publisher(PointStamped, relative(POINT),
                                                reference_qos(max(1000, n_ahead * self.horizon)))
-        # /clock comes at 1 kHz but the node needs it only to stay ahead: keep
-        # the newest sample (best effort, depth 1) and look at it every 5 ms
-        # instead of waking for each one
-        # with time_base clock the controller's reference time, latched: its last value
-        # arrives when the subscription matches (it is sent every 10 ms of it, not 1 kHz)
+        # its clock, needed only to stay ahead: the newest sample, read every 5 ms; the
+        # reference time is latched: its last value arrives when the subscription matches
         clock_mode = cfg['time_base'] == 'clock'
         self.clock_topic = relative(REFERENCE_TIME) if clock_mode else CLOCK
         self.sub_clock = self.create_subscription(Clock, self.clock_topic, self._on_clock,
-                                                  LATCHED_QOS if clock_mode else latest_qos())
+                                                  LATCHED_QOS if clock_mode else LATEST_QOS)
         self.next_k = 0       # first step not yet published
         self.clock_k = 0
         point = PointStamped()
@@ -71,10 +68,7 @@ class TrajectoryNode(Node):
     def _poll_clock(self):
         latest = None
         handle = self.sub_clock.handle
-        while True:
-            taken = handle.take_message(Clock, False)
-            if taken is None:
-                break
+        for taken in iter(lambda: handle.take_message(Clock, False), None):
             latest = taken[0]
         if latest is not None:
             self._on_clock(latest)

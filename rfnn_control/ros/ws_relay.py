@@ -8,6 +8,7 @@ answer, then copies the bytes both ways unchanged; why: docs/visualization.md,
 """
 from __future__ import annotations
 
+from contextlib import suppress
 import re
 import socket
 import threading
@@ -116,10 +117,8 @@ class Relay:
         self.sock.close()
         with self._lock:
             for s in list(self._open):
-                try:
+                with suppress(OSError):
                     s.shutdown(socket.SHUT_RDWR)
-                except OSError:
-                    pass
 
 
 def _read_head(sock) -> tuple:
@@ -137,15 +136,12 @@ def _read_head(sock) -> tuple:
 def _pump(src, dst):
     """Copy ``src`` to ``dst`` until either side closes; then close ``dst`` for writing."""
     try:
-        while True:
-            data = src.recv(BUFFER)
-            if not data:
-                break
-            dst.sendall(data)
-    except OSError:
-        pass
+        with suppress(OSError):
+            while True:
+                data = src.recv(BUFFER)
+                if not data:
+                    break
+                dst.sendall(data)
     finally:
-        try:
+        with suppress(OSError):
             dst.shutdown(socket.SHUT_WR)
-        except OSError:
-            pass
