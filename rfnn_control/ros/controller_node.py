@@ -25,7 +25,7 @@ from .controller.session import ControllerSession
 from .graph import publishers_seen
 from .qos import DIAG_QOS, LATCHED_QOS, reference_qos, STATE_QOS, state_qos
 from .runtime import ACK_TIMEOUT, freeze_heap, ManagedNode, run_node, StartupError, thaw_heap
-from .serialization import CdrTemplate, darray, deserialize, finite, TrajectoryCdr
+from .serialization import CdrTemplate, darray, deserialize, TrajectoryCdr
 from ..core import params as P
 from ..core.control.base import TRUE_FRICTION
 from ..core.control.factory import make as make_controller
@@ -327,7 +327,7 @@ class ControllerNode(ManagedNode):
                        f'(expected {i * self.dt_ns})')
                 break
             s = ReferenceSample((q[a], q[b]), (qd[a], qd[b]), (qdd[a], qdd[b]), NO_XY)
-            if not (finite(s.q) and finite(s.qd) and finite(s.qdd)):
+            if not np.isfinite((s.q, s.qd, s.qdd)).all():
                 why = f'point {i} is not finite'
                 break
             samples[k0 + i] = s

@@ -70,13 +70,9 @@ class NodeLoop:
     """
     What a node asks of the executor that spins it.
 
-    ``add_subscription`` marks a hot subscription (taken directly by
-    :class:`RealtimeExecutor`), ``every`` adds a periodic job, ``deadline``
-    (monotonic seconds or None) is when the node wants ``on_wake`` called,
-    ``on_taken`` runs once after a wake-up that took messages (``taking`` is
-    True while that wake-up's callbacks run; under a standard executor it
-    stays False and ``on_taken`` is not needed), ``stop(code)`` ends
-    :meth:`RealtimeExecutor.spin` with that exit code.
+    Besides its methods: ``on_wake`` is called at ``deadline``; ``on_taken`` runs
+    once after a wake-up that took messages (``taking`` is True while that
+    wake-up's callbacks run; under a standard executor it stays False).
 
     Parameters
     ----------

@@ -12,6 +12,8 @@ recorder-like reader for the profile).
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
+import gc
 import json
 import signal
 import sys
@@ -71,26 +73,24 @@ def _first_value(raw, msg_type, field):
     return values[0] if len(values) else None
 
 
-def _start(role: str, priority: int):
-    """Scheduler, timer slack and rclpy, as ``run_node`` starts a node."""
+@contextmanager
+def _floor_node(role: str, priority: int = 0, sim_time=False, batch=0.0):
+    """Yield a node and its NodeLoop, started as ``run_node`` does (priority, slack); then end."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from .executor import NodeLoop
     from .runtime import precise_timers, set_realtime_priority
     if priority:
         set_realtime_priority(priority, f'floor {role}')
     precise_timers()
-    import rclpy
     rclpy.init(args=[])
-    return rclpy
-
-
-def _node(rclpy, role, sim_time=False, batch=0.0):
-    """Create a node with its NodeLoop; ``sim_time``: a /clock reader like the suite's."""
-    from rclpy.parameter import Parameter
-
-    from .executor import NodeLoop
     node = rclpy.create_node(f'floor_{role}', parameter_overrides=[
         Parameter('use_sim_time', Parameter.Type.BOOL, bool(sim_time))])
     node.loop = NodeLoop(node, batch=batch)
-    return node
+    yield node
+    node.destroy_node()
+    rclpy.shutdown()
 
 
 def _clock_publisher(node, clock):
@@ -108,52 +108,47 @@ def _clock_publisher(node, clock):
 
 def _role_ping(n: int, warmup: int, priority: int, clock: bool = False) -> dict:
     """Send a state, wait for the command back, n + warmup times; figures of the last n."""
-    import gc
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
     from .qos import STATE_QOS
-    rclpy = _start('ping', priority)
-    node = _node(rclpy, 'ping', clock)
-    tick = _clock_publisher(node, clock)
-    state, _ = _templates()
-    got = []
-    pub = node.create_publisher(JointState, interfaces.JOINT_STATES, STATE_QOS)
-    sub = node.create_subscription(Float64MultiArray, interfaces.COMMANDS,
-                                   lambda m: got.append(time.perf_counter()), STATE_QOS,
-                                   raw=True)
-    node.loop.add_subscription(sub)
-    gc.freeze()
-    rtt, t_first, deadline = [], None, time.monotonic() + START_TIMEOUT
-    k = 0
-    while k < n + warmup:
-        got.clear()
-        t0 = time.perf_counter()
-        if tick is not None:
-            tick(k)
-        pub.publish(state.set(k // 1000, (k % 1000) * 1000000, (k, 0.0, 0.0, 0.0, 0.0, 0.0)))
-        while not got and time.perf_counter() - t0 < RESEND_AFTER:
-            node.loop.spin_once(RESEND_AFTER)
-        if not got:                              # before discovery: send again
-            if k > 0 or time.monotonic() > deadline:
-                raise RuntimeError(f'floor ping: no answer to round trip {k} within '
-                                   f'{RESEND_AFTER} s')
-            continue
-        if k == warmup:
-            t_first, cpu_first = t0, time.process_time()
-        if k >= warmup:
-            rtt.append(got[0] - t0)
-        k += 1
-    wall = time.perf_counter() - t_first
-    cpu = time.process_time() - cpu_first
-    node.destroy_node()
-    rclpy.shutdown()
+    with _floor_node('ping', priority, clock) as node:
+        tick = _clock_publisher(node, clock)
+        state, _ = _templates()
+        got = []
+        pub = node.create_publisher(JointState, interfaces.JOINT_STATES, STATE_QOS)
+        sub = node.create_subscription(Float64MultiArray, interfaces.COMMANDS,
+                                       lambda m: got.append(time.perf_counter()), STATE_QOS,
+                                       raw=True)
+        node.loop.add_subscription(sub)
+        gc.freeze()
+        rtt, t_first, deadline = [], None, time.monotonic() + START_TIMEOUT
+        k = 0
+        while k < n + warmup:
+            got.clear()
+            t0 = time.perf_counter()
+            if tick is not None:
+                tick(k)
+            pub.publish(state.set(k // 1000, (k % 1000) * 1000000, (k, 0.0, 0.0, 0.0, 0.0, 0.0)))
+            while not got and time.perf_counter() - t0 < RESEND_AFTER:
+                node.loop.spin_once(RESEND_AFTER)
+            if not got:                              # before discovery: send again
+                if k > 0 or time.monotonic() > deadline:
+                    raise RuntimeError(f'floor ping: no answer to round trip {k} within '
+                                       f'{RESEND_AFTER} s')
+                continue
+            if k == warmup:
+                t_first, cpu_first = t0, time.process_time()
+            if k >= warmup:
+                rtt.append(got[0] - t0)
+            k += 1
+        wall = time.perf_counter() - t_first
+        cpu = time.process_time() - cpu_first
     return {'round_trips': n, 'wall_s': wall, 'round_trips_per_s': n / wall,
             'round_trip_us': distribution_us(rtt), 'cpu_us_per_round_trip': 1e6 * cpu / n}
 
 
 def _until_sigterm(node):
-    import gc
     running = [True]
     signal.signal(signal.SIGTERM, lambda *a: running.__setitem__(0, False))
     node.loop.spin_once(0.0)                   # builds the node's RealtimeExecutor
@@ -169,24 +164,21 @@ def _role_echo(priority: int, warmup: int = 0, clock: bool = False) -> dict:
     from std_msgs.msg import Float64MultiArray
 
     from .qos import STATE_QOS
-    rclpy = _start('echo', priority)
-    node = _node(rclpy, 'echo', clock)
-    _, command = _templates()
-    pub = node.create_publisher(Float64MultiArray, interfaces.COMMANDS, STATE_QOS)
-    answered, cpu = [0], [0.0, 0.0]      # CPU s at the first measured and the last answer
+    with _floor_node('echo', priority, clock) as node:
+        _, command = _templates()
+        pub = node.create_publisher(Float64MultiArray, interfaces.COMMANDS, STATE_QOS)
+        answered, cpu = [0], [0.0, 0.0]      # CPU s at the first measured and the last answer
 
-    def answer(raw):
-        k = _first_value(raw, JointState, 'position')   # the answer names its state (k)
-        pub.publish(command.set(0, 0, (-1.0 if k is None else k, 2.0)))
-        answered[0] += 1
-        cpu[0 if answered[0] <= warmup + 1 else 1] = time.process_time()
+        def answer(raw):
+            k = _first_value(raw, JointState, 'position')   # the answer names its state (k)
+            pub.publish(command.set(0, 0, (-1.0 if k is None else k, 2.0)))
+            answered[0] += 1
+            cpu[0 if answered[0] <= warmup + 1 else 1] = time.process_time()
 
-    sub = node.create_subscription(JointState, interfaces.JOINT_STATES, answer, STATE_QOS,
-                                   raw=True)
-    node.loop.add_subscription(sub)
-    _until_sigterm(node)
-    node.destroy_node()
-    rclpy.shutdown()
+        sub = node.create_subscription(JointState, interfaces.JOINT_STATES, answer, STATE_QOS,
+                                       raw=True)
+        node.loop.add_subscription(sub)
+        _until_sigterm(node)
     measured = answered[0] - warmup - 1
     return {'answered': answered[0],
             'cpu_us_per_round_trip': 1e6 * (cpu[1] - cpu[0]) / measured if measured > 0 else None}
@@ -199,22 +191,19 @@ def _role_listener(clock: bool = False) -> dict:
     from std_msgs.msg import Float64MultiArray
 
     from .qos import STATE_QOS
-    rclpy = _start('listener', 0)
-    node = _node(rclpy, 'listener', clock, batch=0.004)
-    taken = [0]
+    with _floor_node('listener', sim_time=clock, batch=0.004) as node:
+        taken = [0]
 
-    def take(raw):
-        taken[0] += 1
+        def take(raw):
+            taken[0] += 1
 
-    topics = [(JointState, interfaces.JOINT_STATES), (Float64MultiArray, interfaces.COMMANDS)]
-    if clock:
-        topics.append((Clock, interfaces.CLOCK))
-    for msg_type, topic in topics:
-        node.loop.add_subscription(node.create_subscription(msg_type, topic, take, STATE_QOS,
-                                                            raw=True))
-    _until_sigterm(node)
-    node.destroy_node()
-    rclpy.shutdown()
+        topics = [(JointState, interfaces.JOINT_STATES), (Float64MultiArray, interfaces.COMMANDS)]
+        if clock:
+            topics.append((Clock, interfaces.CLOCK))
+        for msg_type, topic in topics:
+            node.loop.add_subscription(node.create_subscription(msg_type, topic, take, STATE_QOS,
+                                                                raw=True))
+        _until_sigterm(node)
     return {'taken': taken[0]}
 
 
@@ -249,53 +238,49 @@ def _role_pacer(n: int, warmup: int, priority: int, period: float,
     ``answered_by_echo``: an echo answers each state; also the answers'
     latency and the periods without a fresh answer (``stale_periods``).
     """
-    import gc
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
     from .qos import STATE_QOS
     role = 'paced' if answered_by_echo else 'pacer'
-    rclpy = _start(role, priority)
-    node = _node(rclpy, role)
-    state, _ = _templates()
-    pub = node.create_publisher(JointState, interfaces.JOINT_STATES, STATE_QOS)
-    answers = []        # (k answered, arrival monotonic s)
+    with _floor_node(role, priority) as node:
+        state, _ = _templates()
+        pub = node.create_publisher(JointState, interfaces.JOINT_STATES, STATE_QOS)
+        answers = []        # (k answered, arrival monotonic s)
 
-    def on_answer(raw):
-        k = _first_value(raw, Float64MultiArray, 'data')
-        if k is not None:
-            answers.append((int(k), time.monotonic()))
+        def on_answer(raw):
+            k = _first_value(raw, Float64MultiArray, 'data')
+            if k is not None:
+                answers.append((int(k), time.monotonic()))
 
-    # the plant waits on its command subscription too: the same wait set
-    sub = node.create_subscription(Float64MultiArray, interfaces.COMMANDS, on_answer,
-                                   STATE_QOS, raw=True)
-    loop = node.loop
-    loop.add_subscription(sub)
-    stamps, fresh = [], []       # publication times; per period: a new answer came
-    t_start = time.monotonic() + 0.05
-    if answered_by_echo:         # the clock starts at the first answer, as the plant's does
-        _wait_for_echo(node, pub, state, answers)
-        t_start = time.monotonic()
+        # the plant waits on its command subscription too: the same wait set
+        sub = node.create_subscription(Float64MultiArray, interfaces.COMMANDS, on_answer,
+                                       STATE_QOS, raw=True)
+        loop = node.loop
+        loop.add_subscription(sub)
+        stamps, fresh = [], []       # publication times; per period: a new answer came
+        t_start = time.monotonic() + 0.05
+        if answered_by_echo:         # the clock starts at the first answer, as the plant's does
+            _wait_for_echo(node, pub, state, answers)
+            t_start = time.monotonic()
 
-    def on_wake():
-        now = time.monotonic()
-        if now < loop.deadline:
-            return                               # woken early (housekeeping, a message)
-        k = len(stamps)
-        fresh.append(bool(answers) and answers[-1][1] > (stamps[-1] if stamps else 0.0))
-        pub.publish(state.set(k // 1000, (k % 1000) * 1000000, (k, 0.0, 0.0, 0.0, 0.0, 0.0)))
-        stamps.append(time.monotonic())
-        if len(stamps) > n + warmup:
-            loop.stop()
-            return
-        loop.deadline = t_start + len(stamps) * period
+        def on_wake():
+            now = time.monotonic()
+            if now < loop.deadline:
+                return                               # woken early (housekeeping, a message)
+            k = len(stamps)
+            fresh.append(bool(answers) and answers[-1][1] > (stamps[-1] if stamps else 0.0))
+            pub.publish(state.set(k // 1000, (k % 1000) * 1000000, (k, 0.0, 0.0, 0.0, 0.0, 0.0)))
+            stamps.append(time.monotonic())
+            if len(stamps) > n + warmup:
+                loop.stop()
+                return
+            loop.deadline = t_start + len(stamps) * period
 
-    loop.on_wake = on_wake
-    loop.deadline = t_start
-    gc.freeze()
-    loop.spin()
-    node.destroy_node()
-    rclpy.shutdown()
+        loop.on_wake = on_wake
+        loop.deadline = t_start
+        gc.freeze()
+        loop.spin()
     periods = np.diff(np.asarray(stamps[warmup:]))
     res = {'steps': int(periods.size), 'period_s': period,
            'rate_hz': float(periods.size / (stamps[-1] - stamps[warmup])),

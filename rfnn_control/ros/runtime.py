@@ -302,11 +302,9 @@ def _run(node_factory, name, argv, parser, managed, signals) -> int:
         freeze_heap()
         signals.add(lambda: _stop(node))
         code = node.loop.spin()
-    except P.ParameterError as exc:
-        print(f'{name}: invalid parameter: {exc}', file=sys.stderr, flush=True)
-        code = 2
-    except StartupError as exc:
-        print(f'{name}: {exc}', file=sys.stderr, flush=True)
+    except (P.ParameterError, StartupError) as exc:
+        what = 'invalid parameter: ' if isinstance(exc, P.ParameterError) else ''
+        print(f'{name}: {what}{exc}', file=sys.stderr, flush=True)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         if node is None:

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import array
 from itertools import groupby
-import math
 from operator import attrgetter
 import struct
 
@@ -26,24 +25,6 @@ _PRIMITIVE_SIZE = {
     'int64': 8, 'uint64': 8, 'double': 8,
 }
 _ENCAPSULATION = 4     # CDR header: representation id and options
-
-
-def finite(values) -> bool:
-    """
-    Tell whether every value of a message field is finite.
-
-    Parameters
-    ----------
-    values : iterable of float
-        The field's values.
-
-    Returns
-    -------
-    bool
-        False if any value is NaN or infinite.
-
-    """
-    return all(math.isfinite(v) for v in values)
 
 
 def deserialize(cdr: bytes, msg_type):
