@@ -138,14 +138,7 @@ class FoxgloveBridge:
                 self.channels[t].log(data, log_time=self.sim_ns)
 
     def log_time(self, topic: str, data: bytes) -> int:
-        """
-        Return a forwarded message's log time: the sim clock, as in a recording.
-
-        A per-step stamped topic's own stamp; the reference, stamped ahead,
-        at its stamp or the server's time if that is earlier (never ahead of
-        the clock); anything else at the server's time (the last /clock). Each
-        channel's log times never go back (their stamps and the clock do not).
-        """
+        """Return a forwarded message's log time on the sim clock (docs/visualization.md)."""
         if topic in SIM_STAMPED:
             try:
                 stamp = cdr_stamp_ns(data)

@@ -70,11 +70,7 @@ OPTION_RANGES = {'chunk_size': (1024, 1 << 30, False), 'batch': (0.0, 1.0, False
 
 
 def _check_options(opts):
-    """
-    Check the options' ranges, as the other nodes' parameters are checked.
-
-    A bad value stops the start-up with the option, the value and the range.
-    """
+    """Refuse an option outside its range (as the other nodes' parameters), naming both."""
     for name, (lo, hi, open_lo) in OPTION_RANGES.items():
         v = getattr(opts, name, None)
         if v is None:
@@ -176,13 +172,7 @@ class RecorderNode(Node):
                                   if self.segment else ''))
 
     def _open_segment(self):
-        """
-        Open the MCAP file of this recording; a directory holding one gets a new segment.
-
-        Restarted into a directory that holds a recording: append a segment
-        <name>_<n+1>.mcap (listed after the others in metadata.yaml), never
-        overwrite what is there.
-        """
+        """Open the MCAP file: a new segment <name>_<n+1> in a directory holding a recording."""
         self.previous = None
         segment = 0
         existing = sorted(self.dir.glob('*.mcap')) if self.dir.is_dir() else []
@@ -371,12 +361,7 @@ class RecorderNode(Node):
         return {t: e['count'] for t, e in self.topics.items() if e['channel'] is not None}
 
     def _write_failed(self, exc, what):
-        """
-        Report a failed write (disk full, I/O error) at once, loudly, and stop.
-
-        The messages from here on are not recorded, and the chunk being
-        written when it failed is lost.
-        """
+        """Report a failed write (disk full, I/O error) at once, loudly, and stop recording."""
         if self.failed is not None:
             return
         self.failed = exc
