@@ -1,30 +1,19 @@
 """
 controller_node: PD or backstepping + RFNN (parameter ``controller``), a managed node.
 
-Answers the states of joint_states (any JointState: its joints picked by the
-names of ``joints``) with a command on effort_controller/commands (in
-``command_joints`` order, as a ros2_control JointGroupEffortController takes
-it) and the controller's signals on rfnn_controller/signals. With
-``time_base: stamps`` (the simulation) state k is answered once the
-reference point of reference/joint_trajectory for t_k is here, so transport
-timing never changes a run; with ``time_base: clock`` it runs on its ROS clock
-from the arm's position (docs/nodes.md). A fault sends ``safe_command`` and
-deactivates. Lifecycle: configure validates the parameters and builds the
-controller, activate subscribes and answers, deactivate stops answering,
-cleanup drops the controller, shutdown ends the process.
-
-The logic is rclpy-free in ``rfnn_control.ros.controller`` (the session) and
-``rfnn_control.core`` (joints, shaping, supervision); this module translates.
+Answers the states of joint_states with a command on effort_controller/commands
+and the controller's signals on rfnn_controller/signals; the topics, time bases,
+lifecycle and faults are in docs/nodes.md, "controller_node". The logic is
+rclpy-free in ``rfnn_control.ros.controller`` (the session) and ``rfnn_control.core``
+(joints, shaping, supervision); this module translates.
 """
 from __future__ import annotations
 
 import sys
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.lifecycle import Node as LifecycleNode
 from rclpy.lifecycle import TransitionCallbackReturn
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -33,13 +22,10 @@ from trajectory_msgs.msg import JointTrajectory
 
 from .controller.references import NO_XY
 from .controller.session import ControllerSession
-from .executor import NodeLoop
 from .graph import publishers_seen
-from .parameters import declare_parameters
 from .qos import DIAG_QOS, LATCHED_QOS, reference_qos, STATE_QOS, state_qos
-from .runtime import ACK_TIMEOUT, freeze_heap, run_node, StartupError, thaw_heap
-from .serialization import CdrTemplate, darray, deserialize, finite, TrajectoryCdr
-from .throttle import Throttle
+from .runtime import ACK_TIMEOUT, freeze_heap, ManagedNode, run_node, StartupError, thaw_heap
+from .serialization import CdrTemplate, darray, deserialize, TrajectoryCdr
 from ..core import params as P
 from ..core.control.base import TRUE_FRICTION
 from ..core.control.factory import make as make_controller
@@ -81,34 +67,17 @@ def refusal(cfg: dict, ctrl) -> str | None:
     return None
 
 
-class ControllerNode(LifecycleNode):
-    """
-    The controller as a managed node.
-
-    Parameters are declared in the constructor (read at configure); the
-    controller, its publishers and message templates are built in
-    ``on_configure``; the subscriptions exist only while active, so an
-    inactive controller is not in the graph as a consumer of states and a
-    lockstep plant's start gate waits for it.
-
-    """
+class ControllerNode(ManagedNode):
+    """The controller as a managed node; its transitions: docs/nodes.md, "Lifecycle"."""
 
     def __init__(self, opts=None, **node_kwargs):
         super().__init__('controller_node', **node_kwargs)
-        self.throttle = Throttle(self.get_logger())
-        self.cfg = declare_parameters(self, 'controller_node', on_change=self._on_params)
         self.dt_ns = step_ns(self.cfg['dt'])
-        self.transition_error = None   # why the last transition failed
         self.session = None
         self.pub_cmd = self.pub_sig = self.pub_time = self.pub_diag = None
         self.sub_js = self.sub_ref = None
-        self.active = False
-        self.clock = time          # monotonic() and time_ns(): a test may set a fake
         self._deactivate = False       # a fault asks for the inactive state
-        self.loop = NodeLoop(self, defer_jobs=True)   # jobs after an answer (executor.py)
-        # spinning: buffer every message that is ready, then answer once (a
-        # direct call answers at once). A controller woken from a stall finds
-        # hundreds of queued states; it answers the newest only (docs/nodes.md)
+        # spinning: take every ready message, then answer the newest state (docs/nodes.md)
         self.loop.on_taken = self._process
         self.loop.every(1.0, self._check)
         self.loop.every(WATCH_PERIOD, self._watch)
@@ -116,11 +85,6 @@ class ControllerNode(LifecycleNode):
         self._first_state_mono = None
         self._clock_started = False
         self._fresh = False       # the state being taken was sent < FRESH_STEPS steps ago
-        self.get_logger().info('unconfigured: configure and activate through ~/change_state '
-                               '(rfnn sim does), or start with --autostart')
-
-    def _on_params(self, cfg):
-        self.cfg = cfg
 
     @property
     def ctrl(self):
@@ -140,11 +104,6 @@ class ControllerNode(LifecycleNode):
         return self.clock.monotonic_ns()
 
     # -- lifecycle --------------------------------------------------------------------
-    def _fail(self, transition: str, why) -> TransitionCallbackReturn:
-        self.transition_error = str(why)
-        self.get_logger().error(f'{transition} failed: {why}')
-        return TransitionCallbackReturn.FAILURE
-
     def on_configure(self, state) -> TransitionCallbackReturn:
         """Validate the parameters, build the controller and the publishers."""
         self.transition_error = None
@@ -174,13 +133,10 @@ class ControllerNode(LifecycleNode):
                                                         LATCHED_QOS)
         # a plain publisher: an inactive (faulted) controller still says why
         self.pub_diag = self.create_publisher(DiagnosticArray, ROS_DIAGNOSTICS, DIAG_QOS)
-        cmd = Float64MultiArray()
-        cmd.data = darray(2)
-        sig = JointState()
-        sig.name = list(session.signal_names)
-        sig.position = darray(len(sig.name))
+        names = session.signal_names
+        sig = JointState(name=list(names), position=darray(len(names)))
         # published as patched CDR bytes (serialization.CdrTemplate)
-        self._cmd_cdr = CdrTemplate(cmd, ('data',), None)
+        self._cmd_cdr = CdrTemplate(Float64MultiArray(data=darray(2)), ('data',), None)
         self._sig_cdr = CdrTemplate(sig, ('position',))
         self._traj_cdr = TrajectoryCdr(cfg['joints'])
         freeze_heap()              # the controller lives for the run: out of the collector's way
@@ -214,14 +170,7 @@ class ControllerNode(LifecycleNode):
         return ret
 
     def _start_session(self, stamp=None) -> bool:
-        """
-        Activate the session now; False if the ROS clock has not started yet.
-
-        With use_sim_time the clock is 0 until the first /clock message: the
-        session (its timeouts, the stamps check) starts with the clock, or
-        with a state ``stamp`` that says the simulation starts at 0
-        (``ControllerSession.clock_started``).
-        """
+        """Activate the session now; False if the ROS clock has not started (``clock_started``)."""
         now = self._now()
         if self.cfg['time_base'] == 'clock' and not self.session.clock_started(now, stamp):
             return False
@@ -378,7 +327,7 @@ class ControllerNode(LifecycleNode):
                        f'(expected {i * self.dt_ns})')
                 break
             s = ReferenceSample((q[a], q[b]), (qd[a], qd[b]), (qdd[a], qdd[b]), NO_XY)
-            if not (finite(s.q) and finite(s.qd) and finite(s.qdd)):
+            if not np.isfinite((s.q, s.qd, s.qdd)).all():
                 why = f'point {i} is not finite'
                 break
             samples[k0 + i] = s
@@ -403,14 +352,7 @@ class ControllerNode(LifecycleNode):
 
     # -- the plant's task -----------------------------------------------------------------
     def _check_task(self):
-        """
-        Compare this controller's ``task`` with the plant's.
-
-        Only a constrained plant publishes /plant/free_coordinate: a free
-        controller that sees a publisher there, or a constrained one that sees
-        none TASK_GRACE s after its first state (discovery), is on the wrong
-        plant. It then stops answering and says so.
-        """
+        """Compare this controller's ``task`` with the plant's (docs/nodes.md, "Task check")."""
         if self.task_mismatch is not None or self._first_state_mono is None:
             return
         task = self.cfg['task']

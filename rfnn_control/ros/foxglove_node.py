@@ -1,24 +1,9 @@
 """
 foxglove_node: the suite's topics served live over the Foxglove WebSocket protocol.
 
-Foxglove (app or browser) connects to ws://127.0.0.1:8765 and shows a run
-while it happens, with no ROS install on its side. The node subscribes to
-every topic of the contract (best effort: a viewer never slows the loop) and
-forwards each message's CDR bytes unchanged on a ``cdr`` channel with its
-``ros2msg`` schema, at most ``--max-rate`` messages per second per topic. It
-adds what robot_state_publisher would: ``/robot_description`` (the URDF of
-the configuration), ``/tf_static`` and one ``/tf`` per forwarded
-``/joint_states``, and the ``/reference/path`` Marker; the latched ones are
-sent again to each new subscriber and once a second. The server's time is
-the sim clock (/clock), so Foxglove's timeline is the run's, and so is every
-log time, the latched messages' too (:meth:`FoxgloveBridge.log_time`).
-Clients that offer ``foxglove.sdk.v1`` or the older name
-``foxglove.websocket.v1`` connect (``ws_relay``: the SDK's server accepts only
-the new name). Binding to anything but a loopback address needs
-``--allow-remote``.
-``--wait-for-client`` subscribes to the ROS topics only once a client has
-subscribed, so a plant that waits for this node holds step 0 until then
-(``rfnn sim --foxglove --foxglove-wait``).
+Each message's CDR bytes go out unchanged on a ``cdr`` channel, at the sim clock's
+log time, with what robot_state_publisher would add (docs/visualization.md,
+"foxglove_node on its own"; which viewers connect: ``ws_relay``).
 """
 from __future__ import annotations
 
@@ -36,7 +21,7 @@ from ..bag.export import Messages, reference_path
 from ..bag.reader import typestore
 from ..core.params import load_config, ParameterError
 from ..core.urdf import joint_transform, parse_chain, urdf_from_config
-from ..interfaces import (cdr_stamp_ns, CLOCK, JOINT_STATES, POINT, REFERENCE_PATH,
+from ..interfaces import (cdr_stamp_ns, CLOCK, JOINT_STATES, POINT, Qos, REFERENCE_PATH,
                           ROBOT_DESCRIPTION, SIM_STAMPED, TF, TF_STATIC, TOPICS, TRAJECTORY,
                           VISUALIZATION_TOPICS)
 
@@ -153,14 +138,7 @@ class FoxgloveBridge:
                 self.channels[t].log(data, log_time=self.sim_ns)
 
     def log_time(self, topic: str, data: bytes) -> int:
-        """
-        Return a forwarded message's log time: the sim clock, as in a recording.
-
-        A per-step stamped topic's own stamp; the reference, stamped ahead,
-        at its stamp or the server's time if that is earlier (never ahead of
-        the clock); anything else at the server's time (the last /clock). Each
-        channel's log times never go back (their stamps and the clock do not).
-        """
+        """Return a forwarded message's log time on the sim clock (docs/visualization.md)."""
         if topic in SIM_STAMPED:
             try:
                 stamp = cdr_stamp_ns(data)
@@ -242,13 +220,12 @@ def _spin(bridge, wait_for_client: bool = False) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    from .qos import to_profile
     rclpy.init(args=[])
     node = Node('foxglove_node')
     # best effort: a viewer must never hold the reliable writers of the loop back
-    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                     reliability=ReliabilityPolicy.BEST_EFFORT,
-                     durability=DurabilityPolicy.VOLATILE)
+    qos = to_profile(Qos('best_effort', 'volatile', 100))
 
     def subscribe():
         for topic in SUBSCRIBED:

@@ -1,16 +1,13 @@
 """
 Parameters of the nodes: declared from the schema, self-describing, validated on change.
 
-``declare_parameters`` declares exactly ``core.params.SCHEMAS[node]`` with
-config/paper.yaml's values as defaults, each with a ``ParameterDescriptor``
-built by ``descriptor`` (description with unit, type, range, the allowed
-values in words, read_only), so ``ros2 param describe`` explains it and rclpy
-itself refuses a read-only or out-of-range value. ``config_dir`` finds
-config/ in a source tree, a pip install or a colcon install.
+The rules a user sees: docs/nodes.md, "Lifecycle (managed nodes)" (the parameter
+paragraphs). ``config_dir`` finds config/ in a source tree, a pip install or colcon's.
 """
 from __future__ import annotations
 
 import array
+from contextlib import suppress
 import math
 import os
 from pathlib import Path
@@ -41,14 +38,10 @@ def config_dir() -> Path:
         The folder holding paper.yaml.
 
     """
-    try:
+    with suppress(FileNotFoundError):
         return P.default_config_dir()
-    except FileNotFoundError:
-        pass
-    candidates = []
-    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
-        if prefix:
-            candidates.append(Path(prefix) / 'share' / 'rfnn_control' / 'config')
+    prefixes = os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+    candidates = [Path(p) / 'share' / 'rfnn_control' / 'config' for p in prefixes if p]
     here = Path(__file__).resolve()
     # <prefix>/lib/pythonX.Y/site-packages/rfnn_control/ros/parameters.py
     if len(here.parents) > 5:

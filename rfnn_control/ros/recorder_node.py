@@ -1,25 +1,13 @@
 """
 recorder_node: every topic of the graph into a rosbag2-style directory.
 
-``DIR/metadata.yaml`` (rosbag2 format 9, storage ``mcap``) and
-``DIR/<name>_0.mcap`` with ``ros2msg`` schemas and ``cdr`` messages. Messages
-are taken serialized (``raw=True``) and written as they came off the wire,
-never deserialised. Log times are on the simulation clock, as ``ros2 bag
-record --use-sim-time`` writes them (``bag.writer.SimLogClock``: a stamped
-topic of the contract at its stamp, any other message at the /clock last
-published before it, by the DDS source timestamps); the publish time is the
-publisher's source timestamp (the wall clock). The topics it expects (the
-contract's, ``--expect``) are subscribed before any publisher exists, so
-they are recorded from their first message; others are discovered by
-polling the graph and recorded from then on. A publisher whose first
-message here is not its first (the DDS publication sequence number says so)
-is reported, with how many were missed, at the end and in metadata.yaml
-(``rfnn_control.missed``). The file is chunked and flushed as it grows (a
-SIGKILL leaves a readable prefix, which rfnn_control.bag.reader reads
-sequentially); SIGINT/SIGTERM finalise it.
+Messages are taken serialized and written as they came off the wire, with log
+times on the sim clock (``bag.writer.SimLogClock``); what it subscribes, writes
+and reports: docs/nodes.md, "recorder_node".
 """
 from __future__ import annotations
 
+from contextlib import suppress
 from datetime import datetime
 import importlib
 import os
@@ -31,10 +19,11 @@ import time
 from mcap.writer import CompressionType, Writer
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 import yaml
 
 from .executor import NodeLoop
+from .qos import to_profile
 from .runtime import run_node, StartupError
 from .. import interfaces as ifc
 from ..bag import writer as bag
@@ -81,11 +70,7 @@ OPTION_RANGES = {'chunk_size': (1024, 1 << 30, False), 'batch': (0.0, 1.0, False
 
 
 def _check_options(opts):
-    """
-    Check the options' ranges, as the other nodes' parameters are checked.
-
-    A bad value stops the start-up with the option, the value and the range.
-    """
+    """Refuse an option outside its range (as the other nodes' parameters), naming both."""
     for name, (lo, hi, open_lo) in OPTION_RANGES.items():
         v = getattr(opts, name, None)
         if v is None:
@@ -187,13 +172,7 @@ class RecorderNode(Node):
                                   if self.segment else ''))
 
     def _open_segment(self):
-        """
-        Open the MCAP file of this recording; a directory holding one gets a new segment.
-
-        Restarted into a directory that holds a recording: append a segment
-        <name>_<n+1>.mcap (listed after the others in metadata.yaml), never
-        overwrite what is there.
-        """
+        """Open the MCAP file: a new segment <name>_<n+1> in a directory holding a recording."""
         self.previous = None
         segment = 0
         existing = sorted(self.dir.glob('*.mcap')) if self.dir.is_dir() else []
@@ -300,11 +279,8 @@ class RecorderNode(Node):
             reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
             latched = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
                           for p in pubs)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
-                         reliability=ReliabilityPolicy.RELIABLE if reliable
-                         else ReliabilityPolicy.BEST_EFFORT,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
-                         else DurabilityPolicy.VOLATILE)
+        qos = to_profile(ifc.Qos('reliable' if reliable else 'best_effort',
+                                 'transient_local' if latched else 'volatile', DEPTH))
         # subscribed before its publishers with the contract's QoS, a topic may meet one
         # that offers less (a best-effort joint_state publisher): taken again at the next
         # discovery with what the publishers offer, as rosbag2 subscribes
@@ -377,24 +353,15 @@ class RecorderNode(Node):
                 self._write_failed(exc, f"a {entry['name']} message")
                 continue
             entry['count'] += 1
-            if self.t_first is None:
-                self.t_first = self.t_last = t
-            elif t > self.t_last:
-                self.t_last = t
-            elif t < self.t_first:
-                self.t_first = t
+            self.t_first = t if self.t_first is None else min(self.t_first, t)
+            self.t_last = t if self.t_last is None else max(self.t_last, t)
 
     # -- output ------------------------------------------------------------------
     def counts(self) -> dict:
         return {t: e['count'] for t, e in self.topics.items() if e['channel'] is not None}
 
     def _write_failed(self, exc, what):
-        """
-        Report a failed write (disk full, I/O error) at once, loudly, and stop.
-
-        The messages from here on are not recorded, and the chunk being
-        written when it failed is lost.
-        """
+        """Report a failed write (disk full, I/O error) at once, loudly, and stop recording."""
         if self.failed is not None:
             return
         self.failed = exc
@@ -438,10 +405,8 @@ class RecorderNode(Node):
     def close(self):
         if self.closed:
             return
-        try:
+        with suppress(Exception):   # the context may be shut down already
             self.drain(0.1)
-        except Exception:   # noqa: BLE001 - the context may be shut down already
-            pass
         self._write(self.clock.flush())
         self._report_missed()
         self.closed = True
@@ -451,10 +416,8 @@ class RecorderNode(Node):
         except OSError as exc:
             if self.failed is None:
                 self._write_failed(exc, 'the end of the file (summary, footer)')
-            try:
+            with suppress(OSError):
                 self._file.close()
-            except OSError:
-                pass
         self._write_metadata()
         if self.failed is not None:
             print(f'recorder_node: the recording in {self.dir} is incomplete: {self.failed}; '

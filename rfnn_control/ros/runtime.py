@@ -10,18 +10,22 @@ option ends the start-up with its message and exit code 2.
 from __future__ import annotations
 
 import argparse
+from contextlib import suppress
 import ctypes
 import gc
 import os
 import signal
 import sys
+import time
 
 import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
-from rclpy.lifecycle import TransitionCallbackReturn
+from rclpy.lifecycle import Node as LifecycleNode, TransitionCallbackReturn
 
 from . import parameters
+from .executor import NodeLoop
+from .throttle import Throttle
 from ..core import params as P
 
 ACK_TIMEOUT = Duration(seconds=2.0)   # how long close() waits for subscribers to acknowledge
@@ -33,10 +37,8 @@ class StartupError(RuntimeError):
 
 def precise_timers():
     """Ask Linux for 1 µs timer slack (default 50 µs) so 1 kHz deadlines hold."""
-    try:
+    with suppress(OSError, AttributeError):
         ctypes.CDLL(None, use_errno=True).prctl(29, 1000, 0, 0, 0)   # PR_SET_TIMERSLACK
-    except (OSError, AttributeError):
-        pass
 
 
 # run_node spins this process's node: its heap is frozen after start-up and configure
@@ -49,10 +51,8 @@ def freeze_heap():
 
     What start-up and configure built (rclpy, numba, numpy, the core) lives
     for the whole run; frozen, a full collection scans only what the loop
-    allocates. Unfrozen, one full collection of a configured node takes
-    ~20-25 ms: the controller then misses ~20 states, the free-running loop
-    opens and the arm leaves the reference by ~1.5 mrad (docs/performance.md).
-    Only in a node's own process (``run_node``); a test's process is left alone.
+    allocates (why it matters: docs/performance.md). Only in a node's own
+    process (``run_node``); a test's process is left alone.
     """
     if _HEAP['own_process']:
         gc.collect()
@@ -63,6 +63,41 @@ def thaw_heap():
     """Give frozen objects back to the collector (cleanup dropped the core objects)."""
     if _HEAP['own_process']:
         gc.unfreeze()
+
+
+class ManagedNode(LifecycleNode):
+    """
+    What the managed nodes share: their parameters, their loop, why a transition failed.
+
+    Parameters
+    ----------
+    name : str
+        The node's name, and its schema in ``core.params.SCHEMAS``.
+    live : tuple of str, optional
+        The parameters it applies while running (``declare_parameters``).
+    **node_kwargs
+        Passed to ``rclpy.lifecycle.Node`` (e.g. ``parameter_overrides``).
+
+    """
+
+    def __init__(self, name: str, live=None, **node_kwargs):
+        super().__init__(name, **node_kwargs)
+        self.throttle = Throttle(self.get_logger())
+        self.cfg = parameters.declare_parameters(self, name, live, self._on_params)
+        self.transition_error = None   # why the last transition failed (autostart says it)
+        self.active = False
+        self.clock = time              # monotonic(), time_ns(): a test may set a fake
+        self.loop = NodeLoop(self, defer_jobs=True)   # jobs after the hot work (executor.py)
+        self.get_logger().info('unconfigured: configure and activate through ~/change_state '
+                               '(rfnn sim does), or start with --autostart')
+
+    def _on_params(self, cfg):
+        self.cfg = cfg
+
+    def _fail(self, transition: str, why) -> TransitionCallbackReturn:
+        self.transition_error = str(why)
+        self.get_logger().error(f'{transition} failed: {why}')
+        return TransitionCallbackReturn.FAILURE
 
 
 def set_realtime_priority(priority: int, name: str) -> bool:
@@ -108,16 +143,13 @@ def set_realtime_priority(priority: int, name: str) -> bool:
 
 class ShutdownSignals:
     """
-    SIGINT/SIGTERM handling of one ``run_node`` call.
+    SIGINT/SIGTERM handling of one ``run_node`` call (what a user sees: docs/nodes.md).
 
-    The first signal calls every registered stop function (the spin returns
-    within one wait and the node finalises with the context still up); one
-    that comes before any stop function is registered (the node is still
-    being built) is kept, and the node is stopped as soon as it registers, so
-    it still closes (a recorder finishes its file). A second signal raises
-    KeyboardInterrupt into whatever runs. Each instance
-    counts its own signals and restores the previous handlers on exit, so a
-    second ``run_node`` in the same process starts from zero.
+    The first signal calls every registered stop function, or the first one
+    registered if it came while the node was being built; a second raises
+    KeyboardInterrupt into whatever runs. Each instance counts its own signals
+    and restores the previous handlers on exit, so a second ``run_node`` in the
+    same process starts from zero.
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -206,10 +238,6 @@ def autostart(node, name: str) -> None:
             raise StartupError(f'--autostart: {transition} failed: {why}')
 
 
-def _spin(node) -> int:
-    return node.loop.spin()
-
-
 def _stop(node) -> None:
     node.loop.running = False
 
@@ -273,12 +301,10 @@ def _run(node_factory, name, argv, parser, managed, signals) -> int:
         # freezes again at the end of each configure: rfnn sim configures later)
         freeze_heap()
         signals.add(lambda: _stop(node))
-        code = _spin(node)
-    except P.ParameterError as exc:
-        print(f'{name}: invalid parameter: {exc}', file=sys.stderr, flush=True)
-        code = 2
-    except StartupError as exc:
-        print(f'{name}: {exc}', file=sys.stderr, flush=True)
+        code = node.loop.spin()
+    except (P.ParameterError, StartupError) as exc:
+        what = 'invalid parameter: ' if isinstance(exc, P.ParameterError) else ''
+        print(f'{name}: {what}{exc}', file=sys.stderr, flush=True)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         if node is None:

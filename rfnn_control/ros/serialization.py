@@ -1,17 +1,14 @@
 """
-Serialized messages: the CDR templates the nodes publish every step.
+Serialized messages: the CDR templates the nodes publish every step, and ``deserialize``.
 
-A node that publishes a message of fixed layout 1000 times a second keeps it as
-its serialized CDR bytes and patches the stamp and the float64 values in place
-(``CdrTemplate``; ``TrajectoryCdr`` writes and reads the reference chunks);
-``deserialize`` decodes what a raw subscription took; ``darray`` makes the
-float64 arrays filled in place, and ``cdr_size`` is the exact length of a
-message's CDR, computed from its layout.
+The stamp and float64 values of a message of fixed layout are patched in its CDR
+bytes in place; why and how fast: docs/nodes.md, "Performance" and "controller_node".
 """
 from __future__ import annotations
 
 import array
-import math
+from itertools import groupby
+from operator import attrgetter
 import struct
 
 import numpy as np
@@ -30,33 +27,13 @@ _PRIMITIVE_SIZE = {
 _ENCAPSULATION = 4     # CDR header: representation id and options
 
 
-def finite(values) -> bool:
-    """
-    Tell whether every value of a message field is finite.
-
-    Parameters
-    ----------
-    values : iterable of float
-        The field's values.
-
-    Returns
-    -------
-    bool
-        False if any value is NaN or infinite.
-
-    """
-    return all(math.isfinite(v) for v in values)
-
-
 def deserialize(cdr: bytes, msg_type):
     """
     Return the message of bytes taken raw; a clear error if they are no such message.
 
-    The types the suite sends every step (JointState, Float64MultiArray, ...) are
-    decoded by the recording's own fast decoders (``bag.cdr``: ~4 µs for a
-    JointState against ~26 µs for rclpy to build the Python message), into
-    objects with the message's field names; anything they cannot parse
-    exactly goes to rclpy's deserialiser, which decides.
+    The types the suite sends every step are decoded by the recording's own
+    fast decoders (``bag.cdr``) into objects with the message's field names;
+    anything they cannot parse exactly goes to rclpy's deserialiser, which decides.
 
     Parameters
     ----------
@@ -194,26 +171,20 @@ class CdrTemplate:
 
     def __init__(self, msg, arrays=(), stamp='header.stamp'):
         if stamp is not None:
-            t = msg
-            for part in stamp.split('.'):
-                t = getattr(t, part)
+            t = attrgetter(stamp)(msg)
             t.sec, t.nanosec = 0x5A5A5A5A, 0x3C3C3C3C
-        n_values, sentinels = 0, []
+        sentinels = []
         for name in arrays:
-            *path, last = name.split('.')
-            parent = msg
-            for part in path:
-                parent = getattr(parent, part)
+            path, _, last = name.rpartition('.')
+            parent = attrgetter(path)(msg) if path else msg
             a = getattr(parent, last)
             if isinstance(a, float):          # a float64 field ('point.x')
-                setattr(parent, last, 1e299 * (1.0 + (n_values + 1) / 4096.0))
+                setattr(parent, last, 1e299 * (1.0 + (len(sentinels) + 1) / 4096.0))
                 sentinels.append(getattr(parent, last))
-                n_values += 1
                 continue
             for i in range(len(a)):
-                a[i] = 1e299 * (1.0 + (n_values + 1) / 4096.0)
+                a[i] = 1e299 * (1.0 + (len(sentinels) + 1) / 4096.0)
                 sentinels.append(a[i])
-                n_values += 1
         cdr = self._exact(serialize_message(msg), msg)
         order = '<' if cdr[1] & 1 else '>'
         self.buf = bytearray(cdr)
@@ -223,14 +194,11 @@ class CdrTemplate:
         at = [self._find(cdr, struct.pack(order + 'd', v)) for v in sentinels]
         # the values of one array are contiguous: pack runs of consecutive offsets at once
         self._runs = []
-        i = 0
-        while i < len(at):
-            j = i
-            while j + 1 < len(at) and at[j + 1] == at[j] + 8:
-                j += 1
-            self._runs.append((at[i], i, j + 1, struct.Struct(f'{order}{j + 1 - i}d')))
-            i = j + 1
-        self.n_values = n_values
+        for _, run in groupby(range(len(at)), lambda i: at[i] - 8 * i):
+            run = list(run)
+            i, j = run[0], run[-1] + 1
+            self._runs.append((at[i], i, j, struct.Struct(f'{order}{j - i}d')))
+        self.n_values = len(sentinels)
 
     @staticmethod
     def _exact(cdr: bytes, msg) -> bytes:
@@ -288,10 +256,9 @@ class TrajectoryCdr:
     For the chunks the trajectory node publishes (these joint names in this
     order, an empty frame id, each point with one position, velocity and
     acceleration per joint and no effort, little-endian CDR) the points are
-    gathered with numpy from offsets computed once per point count, instead of
-    rclpy building a Python message per point (~600 µs for 100 points; this
-    takes ~30 µs). ``read`` returns None for anything else and the caller
-    deserialises it the general way.
+    gathered with numpy from offsets computed once per point count
+    (docs/nodes.md, "controller_node"). ``read`` returns None for anything
+    else and the caller deserialises it the general way.
 
     Parameters
     ----------

@@ -1,18 +1,14 @@
 """
 The live view's front door: ``foxglove.websocket.v1`` clients reach foxglove-sdk's server too.
 
-foxglove-sdk's WebSocket server (0.30) negotiates only ``foxglove.sdk.v1``
-and ``foxglove.sdk.v1.1`` (its handshake is fixed in the Rust core; the
-Python ``start_server`` has no option for it) and answers a client that offers
-only ``foxglove.websocket.v1`` (Foxglove Studio before the SDK, Lichtblick up
-to 1.21) with HTTP 400. ``foxglove.sdk.v1`` is that protocol under a new name
-(Foxglove says so; Lichtblick added the name alone to support it), so this
-relay listens where the user asked, renames ``foxglove.websocket.v1`` to
+The relay listens where the user asked, renames ``foxglove.websocket.v1`` to
 ``foxglove.sdk.v1`` in the client's upgrade request and back in the server's
-answer, and then copies the bytes both ways unchanged. No ROS in here.
+answer, then copies the bytes both ways unchanged; why: docs/visualization.md,
+"Which viewers connect". No ROS in here.
 """
 from __future__ import annotations
 
+from contextlib import suppress
 import re
 import socket
 import threading
@@ -121,10 +117,8 @@ class Relay:
         self.sock.close()
         with self._lock:
             for s in list(self._open):
-                try:
+                with suppress(OSError):
                     s.shutdown(socket.SHUT_RDWR)
-                except OSError:
-                    pass
 
 
 def _read_head(sock) -> tuple:
@@ -142,15 +136,12 @@ def _read_head(sock) -> tuple:
 def _pump(src, dst):
     """Copy ``src`` to ``dst`` until either side closes; then close ``dst`` for writing."""
     try:
-        while True:
-            data = src.recv(BUFFER)
-            if not data:
-                break
-            dst.sendall(data)
-    except OSError:
-        pass
+        with suppress(OSError):
+            while True:
+                data = src.recv(BUFFER)
+                if not data:
+                    break
+                dst.sendall(data)
     finally:
-        try:
+        with suppress(OSError):
             dst.shutdown(socket.SHUT_WR)
-        except OSError:
-            pass
