@@ -451,29 +451,38 @@ def spec_file(arg: str) -> Path:
 
 def run(name, args) -> int:
     """Run ``rfnn study``; exit 2 for a bad spec or directory, 1 if runs are missing."""
+    return _run_command('study', args, _load, _check_out, _run_locked)
+
+
+def _load(args):
+    if args.batch is not None and args.batch < 1:
+        raise SpecError(f'--batch {args.batch}: must be at least 1')
+    path = spec_file(args.spec)
+    return path, resolve(load_spec(path))
+
+
+def _run_command(tool: str, args, load, check_out, body) -> int:
+    """Check --workers, ``load(args)`` the (path, plan), check and lock --out, run ``body``."""
     def fail(msg):
-        print(f'rfnn study: {msg}', file=sys.stderr)
+        print(f'rfnn {tool}: {msg}', file=sys.stderr)
         return 2
 
     if args.workers < 1:
         return fail(f'--workers {args.workers}: must be at least 1')
-    if args.batch is not None and args.batch < 1:
-        return fail(f'--batch {args.batch}: must be at least 1')
-    path = spec_file(args.spec)
     try:
-        plan = resolve(load_spec(path))
+        path, plan = load(args)
     except SpecError as exc:
         return fail(str(exc))
     out = Path(args.out)
-    problem = _check_out(out, plan, args.resume)
+    problem = check_out(out, plan, args.resume)
     if problem:
         return fail(problem)
     out.mkdir(parents=True, exist_ok=True)
     lock = _lock(out)
     if lock is None:
-        return fail(f'{out} is in use by another rfnn study (remove {out}/.lock if it is not)')
+        return fail(f'{out} is in use by another rfnn {tool} (remove {out}/.lock if it is not)')
     try:
-        return _run_locked(plan, out, args, path)
+        return body(plan, out, args, path)
     finally:
         os.unlink(lock)
 

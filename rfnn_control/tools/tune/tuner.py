@@ -377,29 +377,15 @@ def write_meta(plan, out: Path, extra: dict):
 
 def run(name, args) -> int:
     """Run ``rfnn tune``; exit 2 for a bad spec or directory, 1 or 130 if unfinished."""
-    def fail(msg):
-        print(f'rfnn tune: {msg}', file=sys.stderr)
-        return 2
+    return engine._run_command('tune', args, _load, _check_out, _run_locked)
 
-    if args.workers < 1:
-        return fail(f'--workers {args.workers}: must be at least 1')
+
+def _load(args):
     path = tune_spec.spec_file(args.spec)
     try:
-        plan = tune_spec.load(path, args.trials)
+        return path, tune_spec.load(path, args.trials)
     except SpecError as exc:
-        return fail(f'{path}: {exc}')
-    out = Path(args.out)
-    problem = _check_out(out, plan, args.resume)
-    if problem:
-        return fail(problem)
-    out.mkdir(parents=True, exist_ok=True)
-    lock = engine._lock(out)
-    if lock is None:
-        return fail(f'{out} is in use by another rfnn tune (remove {out}/.lock if it is not)')
-    try:
-        return _run_locked(plan, out, args, path)
-    finally:
-        os.unlink(lock)
+        raise SpecError(f'{path}: {exc}') from None
 
 
 def _run_locked(plan, out, args, path) -> int:
@@ -416,7 +402,8 @@ def _run_locked(plan, out, args, path) -> int:
     try:
         client, cluster = engine.connect(args.scheduler, args.workers)
     except (OSError, TimeoutError) as exc:
-        return fail_scheduler(args.scheduler, exc)
+        print(f'rfnn tune: cannot reach the scheduler {args.scheduler}: {exc}', file=sys.stderr)
+        return 2
     engine_name = args.scheduler or f'LocalCluster({args.workers} workers x 1 thread)'
     t0 = time.perf_counter()
     try:
@@ -451,12 +438,6 @@ def _run_locked(plan, out, args, path) -> int:
         files = write_presets(plan, out, args.presets, f'rfnn tune {args.spec} --out {out}')
         print(f'presets: {len(files)} files in {args.presets}')
     return 0
-
-
-def fail_scheduler(address, exc) -> int:
-    """Report a scheduler that cannot be reached; return exit code 2."""
-    print(f'rfnn tune: cannot reach the scheduler {address}: {exc}', file=sys.stderr)
-    return 2
 
 
 def run_heldout(plan, out, client, best, engine_name, path, progress=False) -> dict:
