@@ -1,15 +1,9 @@
 """
 ``rfnn animate BAG --out arm.gif|arm.mp4``: the recorded arm moving, for a person to look at.
 
-Top: the arm in its vertical plane (links from forward kinematics (102) of
-the recorded /joint_states), the reference path and the end-effector path so
-far, with an inset zoomed on the tool (the paper's circle has a 1 cm radius
-on a 1.8 m arm: at full scale the tracking is invisible). Bottom: the
-tracking errors |e_i| = |q_i - q_d,i| (rad, log scale) up to the current instant.
-GIF through Pillow (always available with matplotlib); MP4 through ffmpeg:
-the one on PATH, else the static build the ``imageio-ffmpeg`` wheel carries
-(in requirements.txt). The file is written under a temporary name and renamed
-when complete.
+The arm, the reference and end-effector paths with an inset on the tool, and the
+tracking errors below; GIF through Pillow, MP4 through ffmpeg (on PATH, else the
+``imageio-ffmpeg`` wheel's). docs/visualization.md (``rfnn animate``).
 """
 from __future__ import annotations
 

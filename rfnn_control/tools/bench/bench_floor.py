@@ -1,27 +1,12 @@
 """
 ``rfnn bench floor``: what rclpy and Fast DDS themselves can do on this host, now.
 
-Three measurements with the suite's own means, so that every suite figure can be
-read as a ratio to its floor (issue 13):
-
-- a ping-pong between two processes: a state-sized ``JointState`` on
-  ``/joint_states`` out, a command-sized ``Float64MultiArray`` on the command
-  topic back, one outstanding, both as patched CDR bytes (``CdrTemplate``),
-  the contract's per-step QoS, the nodes' executor (``NodeLoop`` on a
-  ``RealtimeExecutor``) and SCHED_FIFO priority: round trips per second and
-  the round trip's p50 / p99 / max;
-- a bare paced 1 kHz publisher with the plant's pacing method (absolute
-  deadlines on ``time.monotonic`` through the executor's wait with timeout,
-  1 µs timer slack, ``gc.freeze``): period jitter |Δt − T| at publication,
-  p50 / p99 / max;
-- the same paced publisher answered by an echo (the free-running loop with
-  nothing but transport in it): the answers' latency, and the periods whose
-  newest answer is more than one period old, counted as the plant counts
-  stale commands.
-
-Each side runs in its own process (``python -m rfnn_control.ros.floor_nodes
---role ...``, the ROS side) in a private ROS domain; the parent only starts them and reads
-the figures they print as one JSON line.
+A ping-pong, a bare paced 1 kHz publisher and the paced publisher answered by an echo,
+with the suite's own means, so that every suite figure can be read as a ratio to its
+floor (issue 13; what each measures: docs/performance.md, "The floor, measured in the
+same run"). Each side runs in its own process (``python -m rfnn_control.ros.floor_nodes
+--role ...``) in a private ROS domain; the parent only starts them and reads the figures
+they print as one JSON line.
 """
 from __future__ import annotations
 

@@ -1,18 +1,11 @@
 """
 Two hosts on one machine: Linux network namespaces joined by veth pairs.
 
-A namespace stands in for a host: its own interfaces, addresses, routes and
-firewall; a veth pair is the cable between two of them. Everything created
-here is named ``<prefix><pid>...`` (unique per process) and removed by
-:meth:`Network.close`, which an ``atexit`` hook also calls, so a failing test
-or a Ctrl-C leaves nothing behind; :func:`remove_stale` removes what a killed
-process left. Addresses are from 192.0.2.0/24 (TEST-NET-1, RFC 5737, never
-routed), one /30 per link, assigned only inside these namespaces: nothing
-here sends a packet outside them.
-
-Needs root, ``ip`` (iproute2) and, for packet loss, ``iptables`` (its
-``statistic`` match drops a random fraction of the packets into a host).
-:func:`unavailable` says why not, for a test's skip reason.
+Everything created here is named ``<prefix><pid>...`` and removed by
+:meth:`Network.close`, which an ``atexit`` hook also calls; :func:`remove_stale` removes
+what a killed process left; :func:`unavailable` says why it cannot run here (it needs
+root, ``ip`` and, for packet loss, ``iptables``). The addresses and what they isolate:
+docs/reliability.md, section 8.
 """
 from __future__ import annotations
 

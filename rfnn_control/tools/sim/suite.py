@@ -1,17 +1,10 @@
 """
 ``rfnn sim``: the four nodes as separate OS processes, recorded to a bag.
 
-Starts recorder_node, controller_node, trajectory_node and plant_node with
-their own ROS_DOMAIN_ID and localhost-only discovery (both overridable); takes
-the managed nodes through their lifecycle services (configure them all, then
-activate the controller, then the plant); the plant holds step 0 until every
-topic has its subscribers (controller, trajectory node, recorder); runs the
-simulated duration; deactivates and cleans up the managed nodes, then stops
-every node with SIGINT (the recorder last, so it gets every message); prints a
-summary computed from the bag. Exits non-zero with the failing node's log tail
-if a node fails or refuses a transition. ``--foxglove`` adds foxglove_node
-(the live view, docs/visualization.md), and the plant waits for its
-subscriptions too.
+Starts the nodes in their own ROS domain, takes the managed nodes through their
+lifecycle, runs the simulated duration, stops them (the recorder last) and prints a
+summary computed from the bag; a node that fails or refuses a transition ends the run
+with its log tail. The sequence and its reasons: docs/nodes.md (``rfnn sim``).
 """
 from __future__ import annotations
 

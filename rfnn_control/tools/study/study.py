@@ -1,15 +1,9 @@
 """
 ``rfnn study SPEC.yaml --out DIR``: thousands of runs on Dask, one row each.
 
-Without ``--scheduler`` the command starts a ``LocalCluster`` of ``--workers``
-processes (one thread each) and stops it at the end; with ``--scheduler
-tcp://HOST:PORT`` it uses that cluster, whose workers need only this package
-installed. Runs go out in batches; each finished batch is appended to
-DIR/journal.jsonl (flushed and synced) by this process, so an interrupted
-study (Ctrl-C, a lost scheduler) leaves every finished run on disk, and the
-tables are rewritten from the journal on the way out. A run's key hashes its
-complete resolved configuration: rerunning into the same DIR (or
-``--resume``) runs only the keys the journal lacks. docs/studies.md.
+Runs go out in batches to a LocalCluster or ``--scheduler``; this process appends each
+finished batch to DIR/journal.jsonl and writes the tables from it, and a run's key hashes
+its resolved configuration, so a rerun runs only what the journal lacks. docs/studies.md.
 """
 from __future__ import annotations
 

@@ -1,18 +1,10 @@
 """
 The report of a study: report.md and report.html with findings, intervals and figures.
 
-A spec's ``report`` list names sections (docs/studies.md): ``ratio_heatmap``
-(metric of one controller over another's across two swept paths, with the
-contour where the ratio passes a threshold), ``ecdf`` (per controller),
-``win_rate`` (paired: same case, grid point, draw and seed), ``divergence``
-and ``sweep`` (a metric against one swept path, per controller). Every
-section adds its figure (drawn in the one style of
-:mod:`rfnn_control.analysis.style`; a figure of nothing is not drawn, a line
-says why), its table (units, and bootstrap 95 % intervals where the numbers
-are samples: :mod:`rfnn_control.analysis.stats`) and the findings its table
-holds, each sentence made from those numbers. The page is
-:class:`rfnn_control.analysis.page.Page`: the same blocks as Markdown and as
-one self-contained HTML file.
+The spec's ``report`` list names the sections (``SECTIONS``; docs/studies.md, "Report
+sections"); each adds its figure, its table (bootstrap intervals:
+:mod:`rfnn_control.analysis.stats`) and findings made from that table's numbers, on a
+:class:`rfnn_control.analysis.page.Page` (Markdown and one self-contained HTML file).
 """
 from __future__ import annotations
 

@@ -1,33 +1,10 @@
 """
 Tune specs: a study spec with a ``tune:`` section, checked whole before any run.
 
-The study keys (name, description, duration, cases, controllers, set,
-params_files, divergence_limit) say what every trial runs; ``tune`` says how
-the controllers are tuned and judged:
-
-- ``trials`` (the same for every controller: the equal budget), ``sampler``
-  (tpe, cmaes), ``seed``, ``parallel`` (trials asked per controller per round);
-- ``conditions``: named plant conditions, each its own set of Optuna studies
-  (``params_files`` / ``set`` on top of the spec's);
-- ``objective``: ``metric`` (a study-row column or a list of them, summed per
-  run), ``aggregate`` over a trial's training runs (mean, worst, quantile with
-  ``q``), ``chatter_penalty`` (a factor on a run whose row has ``chatter``
-  true), ``diverged_value`` (a run that diverged or failed);
-- ``train``: ``monte_carlo`` draws, ``seeds`` and ``extra_delay_steps`` (each
-  adds that many steps of command delay to the condition: a training
-  condition) every trial runs; ``heldout``: ``monte_carlo`` and ``seeds`` the
-  tuner never sees (refused if they overlap the training ones);
-- ``space``: per controller, ``{param: {low, high, log, per_joint}}`` to
-  replace a registry range (core/control/registry.py) or ``false`` to hold
-  the parameter; refused outside the schema's bounds, naming the spec path;
-- ``shared`` (instead of ``space``): one search space for all the spec's
-  controllers, one Optuna study per condition (``<condition>/shared``) whose
-  trial runs every controller with the same numbers; items are a parameter
-  (``node.param``, ``node.param[i]``) with a range or ``choices``, or a named
-  ``factor`` on several parameters' base values. ``objective.target: table3``
-  scores such a trial by its distance to the paper's Table 3.
-
-docs/tuning.md is the reference.
+The study keys say what every trial runs; ``tune`` (trials, sampler, seed, parallel,
+conditions, objective, train, heldout, and ``space`` or ``shared``) says how the
+controllers are tuned and judged. docs/tuning.md ("The spec", "Shared tunes") is the
+reference.
 """
 from __future__ import annotations
 

@@ -1,19 +1,10 @@
 """
 ``rfnn tune SPEC.yaml --out DIR``: every controller tuned by Optuna on the same budget.
 
-Optuna's ask-and-tell interface drives the search from this process, which
-alone writes DIR/optuna.db (SQLite RDB storage, one study per condition and
-controller); a trial's runs are study runs (tools/study): resolved and keyed by
-the study engine, sent to the Dask cluster as its tasks, journalled to
-DIR/journal.jsonl. The tuner proceeds in rounds: each round asks every study
-for ``parallel`` trials, runs all their training runs at once on the cluster
-and tells each trial its objective, so every controller gets the same number
-of trials. An interrupted tune (Ctrl-C, a lost scheduler) leaves its asked
-trials RUNNING in optuna.db and its finished runs in the journal; rerunning
-(or ``--resume``) evaluates those trials first (only their missing runs run)
-and then asks for the rest, so the count ends at the budget and no trial is
-told twice. The best numbers of each study then run on held-out draws and
-seeds as one study (DIR/heldout/). docs/tuning.md.
+Optuna's ask-and-tell interface drives the search from this process, which alone writes
+DIR/optuna.db; a trial's runs are study runs (tools/study) on the Dask cluster, asked and
+told in rounds so that every controller gets the same number of trials. The rounds, the
+resume and the held-out study (DIR/heldout/): docs/tuning.md ("How it runs").
 """
 from __future__ import annotations
 
