@@ -1,15 +1,10 @@
 """
 The command lines of ``rfnn analyze``, ``rfnn compare`` and ``rfnn export``.
 
-The logic lives in ``analysis.report`` and ``bag.export``.
-
-``rfnn analyze BAG --out DIR`` writes DIR/metrics.json, DIR/report.md and
-DIR/report.html with the figures; ``rfnn compare BAG... --out DIR`` writes
-compare.md, compare.html and compare.json; ``rfnn export BAG --out DIR`` a
-copy with the robot model and transforms (``bag.export``). Reading or
-exporting a bag shows its progress:
-a bar on a terminal, a line every few seconds in a log (:mod:`.progress`).
-Problems with a bag are said on stderr, naming the bag and what is lost.
+The logic lives in ``analysis.report`` and ``bag.export``; what each writes:
+docs/analysis.md and docs/visualization.md. Reading or exporting a bag shows its
+progress (:mod:`.progress`); problems with a bag are said on stderr, naming the bag and
+what is lost.
 """
 from __future__ import annotations
 
@@ -86,15 +81,12 @@ def _export_arguments(parser) -> None:
 
 
 def _run_export(args) -> int:
-    bar = Progress(None, f'exporting {Path(args.bag).name}', 'msg', scale=True)
-    try:
-        summary = export_bag(args.bag, args.out, urdf=args.urdf,
-                             progress=lambda n, total: bar.set(n, total))
-    except ExportError as exc:
-        _say(f'rfnn export: {exc}')
-        return 2
-    finally:
-        bar.close()
+    with Progress(None, f'exporting {Path(args.bag).name}', 'msg', scale=True) as bar:
+        try:
+            summary = export_bag(args.bag, args.out, urdf=args.urdf, progress=bar.set)
+        except ExportError as exc:
+            _say(f'rfnn export: {exc}')
+            return 2
     for n in summary['notes']:
         _say(f'rfnn export: note: {n}')
     c = summary['counts']
@@ -108,14 +100,12 @@ def _say(msg):
 
 
 def _load(path, remap, cmd):
-    bar = Progress(None, f'reading {Path(path).name}', 'msg', scale=True)
-    try:
-        return read_bag(path, remap=remap, progress=lambda n, total: bar.set(n, total))
-    except BagError as exc:
-        _say(f'rfnn {cmd}: {exc}')
-        return None
-    finally:
-        bar.close()
+    with Progress(None, f'reading {Path(path).name}', 'msg', scale=True) as bar:
+        try:
+            return read_bag(path, remap=remap, progress=bar.set)
+        except BagError as exc:
+            _say(f'rfnn {cmd}: {exc}')
+            return None
 
 
 def _explain(rec, cmd):

@@ -1,13 +1,9 @@
 """
 ``rfnn bench read``: how fast and in how much memory a bag is read, against its floor.
 
-The floor of reading is what the maintained library does alone on the same
-file in the same run: rosbags iterating every message's bytes without
-decoding them. The figures: read_bag's wall time as a ratio to that
-iteration, and the memory the read adds (the process's RSS sampled every 5 ms
-during the read, its peak over the RSS before) as a ratio to the arrays the
-recording holds in the end.
-Each read runs in a child process, so one read's memory cannot hide another's.
+The floor is rosbags iterating the same file's bytes without decoding them, in the same
+run (docs/performance.md, "Reading a recording"). Each read runs in a child process, so
+one read's memory cannot hide another's.
 """
 from __future__ import annotations
 

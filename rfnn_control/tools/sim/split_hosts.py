@@ -1,17 +1,11 @@
 """
 ``rfnn sim --split-hosts``: the suite over two hosts joined by one cable.
 
-Host A (a network namespace) runs the plant and the recorder, host B the
-controller, the trajectory node and ``rfnn sim`` itself; a veth pair with
-addresses from 192.0.2.0/30 joins them (tools/sim/netns.py), both created for
-the run and removed after it, also when it fails. docs/reliability.md
-(section 8.1) says why every sample crosses the cable and why reliable writers
-get a 20 ms heartbeat (a Fast DDS XML profile). Discovery: SUBNET (multicast)
-by default, or with ``--static-peers`` LOCALHOST plus ``ROS_STATIC_PEERS``
-naming the other host's address. Faults on the cable: ``--cut-link
-AT:LENGTH`` (down at simulated time AT s for LENGTH wall seconds, repeatable)
-and ``--packet-loss P`` (iptables ``statistic`` match on B's veth end),
-written to ``<out>/logs/link_faults.yaml``.
+Host A (a network namespace, tools/sim/netns.py) runs the plant and the recorder, host B
+the controller, the trajectory node and ``rfnn sim`` itself; both are created for the run
+and removed after it, also when it fails. Discovery, the heartbeat profile and the faults
+on the cable (``--static-peers``, ``--cut-link``, ``--packet-loss``, written to
+``<out>/logs/link_faults.yaml``): docs/reliability.md, section 8.
 """
 from __future__ import annotations
 
