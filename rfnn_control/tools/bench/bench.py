@@ -28,17 +28,9 @@ from ...core.simulation import simulate
 from ...core.system import build
 
 
-def _best(fn, repeat):
-    best = float('inf')
-    for _ in range(repeat):
-        t0 = time.process_time()
-        fn()
-        best = min(best, time.process_time() - t0)
-    return best
-
-
 def bench_core(duration=5.0, repeat=3) -> dict:
     """Speed of the in-process core on a Case I RFNN_WDFO run."""
+    from .study_bench import _best
     cfg = load_config(overrides={'controller_node': {'controller': RFNN_WDFO}})
     dt = cfg['plant_node']['dt']
     result = {}

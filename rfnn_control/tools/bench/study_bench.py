@@ -20,10 +20,9 @@ import time
 
 from ...core import fast
 from ...core.control.registry import names, RFNN_WDFO
-from ...core.params import load_config
+from ...core.params import CASES, load_config
 from ...core.simulation import simulate
 
-CASES = ('I', 'II', 'III_i', 'III_ii')
 CONTROLLERS = names(task='free')        # every controller the compiled loop runs
 
 

@@ -434,13 +434,13 @@ def add_cluster_arguments(p, what: str):
                         '--resume also insists that there is one)')
 
 
-def spec_file(arg: str) -> Path:
-    """Return the spec's path: a file, or the name of a built-in study in config/studies/."""
+def spec_file(arg: str, folder: str = 'studies') -> Path:
+    """Return the spec's path: a file, or the name of a built-in one in config/``folder``/."""
     p = Path(arg)
     if p.is_file() or p.suffix:
         return p
     from ...core.params import default_config_dir
-    return default_config_dir() / 'studies' / f'{arg}.yaml'
+    return default_config_dir() / folder / f'{arg}.yaml'
 
 
 def run(name, args) -> int:

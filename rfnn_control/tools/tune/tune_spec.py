@@ -14,7 +14,7 @@ import json
 import math
 from pathlib import Path
 
-from ..study.study import METRICS
+from ..study.study import METRICS, spec_file as study_spec_file
 from ..study.study_spec import (file_paths, load_spec, Plan, resolve, SpecError, split_path,
                                 TOP_KEYS as STUDY_KEYS)
 from ...analysis.metrics import PAPER_TABLE3, TABLE3_MISS
@@ -113,11 +113,7 @@ def study_name(condition: str, controller: str) -> str:
 
 def spec_file(arg: str) -> Path:
     """Return a tune spec's path: a file, or a built-in tune's name (config/tunes/)."""
-    p = Path(arg)
-    if p.is_file() or p.suffix:
-        return p
-    from ...core.params import default_config_dir
-    return default_config_dir() / 'tunes' / f'{arg}.yaml'
+    return study_spec_file(arg, 'tunes')
 
 
 def _fail(where, msg):
