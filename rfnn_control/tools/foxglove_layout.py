@@ -1,15 +1,9 @@
 """
 The Foxglove layout of foxglove/rfnn_arm.json, built with foxglove-sdk's layout types.
 
-A 3D panel (the URDF from /robot_description moved by /tf, the reference
-path Marker) beside two plots: the tracking errors e1, e2 (the controller's
-y1 = q - q_d, rad) and the torques τ1, τ2 (applied, from /joint_states; and
-commanded). Topic names and the signal indices come from the interfaces, so
-the layout follows the contract (a test regenerates the file and compares).
-Every series is plotted at its message's log time (Foxglove's "receive time"):
-the log times of a recording, an export and the live view are the sim clock,
-the playback timeline itself (a stamped topic's log time is its stamp;
-``headerStamp`` would drop the commands, which have none).
+Topic names and the signal indices come from the interfaces, so the layout follows the
+contract (a test regenerates the file and compares). The panels, and why every series is
+plotted at its log time: docs/visualization.md, "Foxglove layout".
 """
 from __future__ import annotations
 

@@ -1,21 +1,14 @@
 """
 Calibration against Table 3: the distance of a configuration to the paper's, and the link-2 bound.
 
-Table 3 (Case I) gives eight RMS errors; ours are 3-500x below them at the
-defaults of config/paper.yaml. This module measures one configuration (one
-set-up for all four RFNN controllers) against the eight entries as
-|log10(ours / paper)| per entry (worst and mean) and runs the gravity
-diagnostic that bounds link 2. The search over the [choose] items of MODEL.md
-is the tune ``rfnn tune paper-calibration`` (config/tunes/paper-calibration.yaml:
-the ranges with their reasons; docs/tuning.md, "Shared tunes"): its best file
-is config/paper_closest.yaml. Runs go through the compiled loop
-(``core.fast.run_metrics``), which is the logged ``simulate()`` to the bit.
-
-``python -m rfnn_control.tools.experiments.calibrate check`` prints the preset's
-Table 3 and distance, ``... bound`` the link-2 observer ratio with and without
-gravity (docs/model.md, "Calibration against Table 3"). The one-at-a-time
-sweep, the random search and the refinement this module ran before the tune
-existed are in its history (commit d13122f).
+One configuration (one set-up for all four RFNN controllers) against Table 3's eight
+entries as |log10(ours / paper)| per entry (worst and mean), and the gravity diagnostic
+that bounds link 2; the search itself is ``rfnn tune paper-calibration``.
+``python -m rfnn_control.tools.experiments.calibrate check`` prints the preset's Table 3
+and distance, ``... bound`` the link-2 observer ratio with and without gravity
+(docs/model.md, "Calibration against Table 3"). The one-at-a-time sweep, the random
+search and the refinement this module ran before the tune existed are in its history
+(commit d13122f).
 """
 from __future__ import annotations
 
