@@ -155,25 +155,6 @@ class SplitHosts:
             env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
         return env
 
-    def node_env(self, node: str, env: dict) -> dict:
-        """
-        Return :meth:`env` for the host ``node`` runs in.
-
-        Parameters
-        ----------
-        node : str
-            One of :data:`HOSTS`.
-        env : dict
-            The run's environment.
-
-        Returns
-        -------
-        dict
-            The node's environment.
-
-        """
-        return self.env(HOSTS[node], env)
-
     def enter(self):
         """Move this thread into host B (the lifecycle client's host) until :meth:`close`."""
         ctx = netns.entered(self.ns[DRIVER_HOST])

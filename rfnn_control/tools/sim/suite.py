@@ -303,12 +303,9 @@ class Suite:
         # starved by busy processes fell over 1000 states behind and lost them (lockstep).
         self.rt_recorder = (['--realtime-priority', str(max(realtime_priority - 1, 1))]
                             if realtime_priority else [])
-        # The trajectory node one below the recorder, in free-running runs: on the normal
-        # scheduler a starved trajectory node let the reference run out (a fault, or a
-        # diverged loop); at the recorder's own priority its 500-point bursts made the
-        # recorder lose steps. In lockstep at the lowest priority, 1: it runs when the loop
-        # waits for a chunk, before ordinary load (on the normal scheduler those waits were
-        # 30 % of a run's wall time), and never preempts the loop (docs/reliability.md)
+        # the trajectory node one below the recorder free-running, in lockstep at the lowest
+        # priority (1): never starved by ordinary load nor preempting the loop; the evidence
+        # for both is in docs/reliability.md
         free = not self.overrides.get('plant_node', {}).get('lockstep', True)
         self.rt_trajectory = (['--realtime-priority', str(max(realtime_priority - 2, 1)
                                                           if free else 1)]
@@ -479,7 +476,8 @@ class Suite:
             extra = [*extra, '--recorder-wait', repr(float(self.startup_timeout))]
         cmd, env = node_command(node, ros_params, self.params_files, extra), self.env
         if self.hosts is not None:
-            cmd, env = self.hosts.command(node, cmd), self.hosts.node_env(node, env)
+            cmd = self.hosts.command(node, cmd)
+            env = self.hosts.env(split_hosts.HOSTS[node], env)
         self.procs[node] = subprocess.Popen(
             cmd, env=env, stdout=stdout if stdout is not None else log, stderr=log,
             stdin=subprocess.DEVNULL, text=True, start_new_session=True)

@@ -191,11 +191,7 @@ def write_tables(plan, rows: list, out: Path):
     import pyarrow.parquet as pq
     cols = columns_of(plan)
     data = {c: [r[c] for r in rows] for c in cols}
-    fields = []
-    for c in cols:
-        kind = _arrow_type(c, data[c], plan)
-        fields.append(pa.field(c, kind))
-    table = pa.table({c: pa.array(data[c], type=f.type) for c, f in zip(cols, fields)})
+    table = pa.table({c: pa.array(data[c], type=_arrow_type(c, data[c], plan)) for c in cols})
     tmp = out / 'runs.parquet.tmp'
     pq.write_table(table, tmp)
     os.replace(tmp, out / 'runs.parquet')
