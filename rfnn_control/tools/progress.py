@@ -1,11 +1,9 @@
 """
 Progress of a long command: a bar on a terminal, one plain line every few seconds in a log.
 
-On a terminal (the stream is a tty) :class:`Progress` draws a tqdm bar. Into a
-file or a pipe it writes a whole line — ``reproduce: 12/24 runs (50 %), 6 s
-elapsed, about 6 s left`` — at most every ``RFNN_PROGRESS_EVERY`` seconds
-(default 10), never a carriage return, and a last line when it is done if it
-wrote any. A command shorter than the interval writes nothing to a log.
+Into a file or a pipe :class:`Progress` writes a whole line at most every
+``RFNN_PROGRESS_EVERY`` seconds (default 10), never a carriage return, and a last line
+when it is done if it wrote any.
 """
 from __future__ import annotations
 

@@ -4,20 +4,11 @@
 Cases I, II, III(i), III(ii) for the four RFNN controllers, and the constrained
 task (Section 5.2) for PD, RFNN and RFNN_WDFO. results.json is strict JSON: a
 value that is not a finite number (a diverged run) is written as null, as the
-analysis writes it.
-
-Beyond the paper (``beyond_paper`` in results.json, beyond_paper.md): Case I
-for PD, the four RFNN variants and the baselines CT_LuGre, PID_FF, IDEAL under
-the paper's ideal conditions and under config/realistic.yaml (2^20-count encoder,
-filtered differenced velocity, one step of command delay, drive torque limits),
-each with the shipped gains and with each controller's own tuned preset
-(config/tuned/<conditions>/<controller>.yaml, made by ``rfnn tune
-fair-comparison``: docs/tuning.md).
-
-``--closest`` adds the four cases under config/paper_closest.yaml, the closest
-configuration to Table 3's magnitudes the calibration found (docs/model.md,
-"Calibration against Table 3"): OUT/paper_closest/table3.md and figures 7-10
-beside the default ones, ``paper_closest`` in results.json.
+analysis writes it. Beyond the paper (``beyond_paper`` in results.json,
+beyond_paper.md): Case I for every controller under :data:`BEYOND_CONDITIONS`
+(docs/model.md, "Results: the paper's gains"). ``--closest`` adds the four cases
+under config/paper_closest.yaml into OUT/paper_closest/ (docs/model.md, "Calibration
+against Table 3").
 """
 from __future__ import annotations
 

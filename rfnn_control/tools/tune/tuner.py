@@ -196,13 +196,7 @@ class Tuner:
                      'interrupted': None, 'lost_runs': 0}
 
     def counts(self) -> dict:
-        """
-        Return per study its trials by state: finished (COMPLETE), failed, running.
-
-        The budget counts COMPLETE trials only: a trial whose runs were lost
-        :data:`RETRIES` times, or one a crash left without all its numbers, is
-        told FAIL and another is asked in its place.
-        """
+        """Return per study its trials: finished (COMPLETE, the budget), failed, running."""
         from optuna.trial import TrialState
         out = {}
         for name, (_, _, st) in self.studies.items():
