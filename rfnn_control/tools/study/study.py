@@ -441,7 +441,7 @@ def spec_file(arg: str, folder: str = 'studies') -> Path:
 
 def run(name, args) -> int:
     """Run ``rfnn study``; exit 2 for a bad spec or directory, 1 if runs are missing."""
-    return _run_command('study', args, _load, _check_out, _run_locked)
+    return _run_command('study', args, _load, 'journal.jsonl', _foreign, _run_locked)
 
 
 def _load(args):
@@ -451,7 +451,7 @@ def _load(args):
     return path, resolve(load_spec(path))
 
 
-def _run_command(tool: str, args, load, check_out, body) -> int:
+def _run_command(tool: str, args, load, marker: str, foreign, body) -> int:
     """Check --workers, ``load(args)`` the (path, plan), check and lock --out, run ``body``."""
     def fail(msg):
         print(f'rfnn {tool}: {msg}', file=sys.stderr)
@@ -464,7 +464,7 @@ def _run_command(tool: str, args, load, check_out, body) -> int:
     except SpecError as exc:
         return fail(str(exc))
     out = Path(args.out)
-    problem = check_out(out, plan, args.resume)
+    problem = _check_out(out, plan, args.resume, tool, marker, foreign)
     if problem:
         return fail(problem)
     out.mkdir(parents=True, exist_ok=True)
@@ -518,21 +518,27 @@ def _close(client, cluster):
         cluster.close(timeout=20)
 
 
-def _check_out(out: Path, plan, resume: bool):
+def _check_out(out: Path, plan, resume: bool, tool: str, marker: str, foreign):
+    """Return why --out cannot hold ``plan`` (``foreign(out, plan, DIR/<tool>.json)``), or None."""
     if out.exists() and not out.is_dir():
         return f'--out {out}: not a directory'
-    meta = out / 'study.json'
-    if resume and not (out / 'journal.jsonl').exists():
-        return f'--resume: {out} holds no study to resume'
+    meta = out / f'{tool}.json'
+    if resume and not (out / marker).exists():
+        return f'--resume: {out} holds no {tool} to resume'
     if meta.exists():
         try:
-            other = json.loads(meta.read_text(encoding='utf-8')).get('name')
+            return foreign(out, plan, json.loads(meta.read_text(encoding='utf-8')))
         except json.JSONDecodeError:
-            other = None
-        if other and other != plan.name:
-            return f'--out {out} holds study {other!r}, not {plan.name!r}; choose another --out'
-    elif out.is_dir() and any(out.iterdir()) and not (out / 'journal.jsonl').exists():
-        return f'--out {out} is not empty and holds no study; choose another --out'
+            return None
+    if out.is_dir() and any(out.iterdir()) and not (out / marker).exists():
+        return f'--out {out} is not empty and holds no {tool}; choose another --out'
+    return None
+
+
+def _foreign(out: Path, plan, meta: dict):
+    other = meta.get('name')
+    if other and other != plan.name:
+        return f'--out {out} holds study {other!r}, not {plan.name!r}; choose another --out'
     return None
 
 

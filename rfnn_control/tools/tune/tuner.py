@@ -325,25 +325,13 @@ def add_arguments(name, p):
     p.add_argument('--no-progress', action='store_true', help='no progress bars')
 
 
-def _check_out(out: Path, plan, resume: bool):
-    if out.exists() and not out.is_dir():
-        return f'--out {out}: not a directory'
-    meta = out / 'tune.json'
-    if resume and not (out / 'optuna.db').exists():
-        return f'--resume: {out} holds no tune to resume'
-    if meta.exists():
-        try:
-            other = json.loads(meta.read_text(encoding='utf-8'))
-        except json.JSONDecodeError:
-            other = {}
-        if other.get('name') not in (None, plan.name):
-            return f"--out {out} holds tune {other['name']!r}, not {plan.name!r}"
-        if other.get('fingerprint') not in (None, plan.fingerprint):
-            return (f'--out {out}: the spec changed since that tune began (its search space, '
-                    'objective, runs or sampler); its Optuna studies cannot continue with '
-                    'it; choose another --out')
-    elif out.is_dir() and any(out.iterdir()) and not (out / 'optuna.db').exists():
-        return f'--out {out} is not empty and holds no tune; choose another --out'
+def _foreign(out: Path, plan, meta: dict):
+    if meta.get('name') not in (None, plan.name):
+        return f"--out {out} holds tune {meta['name']!r}, not {plan.name!r}"
+    if meta.get('fingerprint') not in (None, plan.fingerprint):
+        return (f'--out {out}: the spec changed since that tune began (its search space, '
+                'objective, runs or sampler); its Optuna studies cannot continue with '
+                'it; choose another --out')
     return None
 
 
@@ -362,7 +350,7 @@ def write_meta(plan, out: Path, extra: dict):
 
 def run(name, args) -> int:
     """Run ``rfnn tune``; exit 2 for a bad spec or directory, 1 or 130 if unfinished."""
-    return engine._run_command('tune', args, _load, _check_out, _run_locked)
+    return engine._run_command('tune', args, _load, 'optuna.db', _foreign, _run_locked)
 
 
 def _load(args):
