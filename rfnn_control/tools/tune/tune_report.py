@@ -175,27 +175,24 @@ def _convergence(plan, rows, out, cond):
     return style.save(fig, Path(out) / f'convergence-{cond}.png')
 
 
+def _runs(rows, cond, ctrl):
+    return [r for r in rows if r['variant'] == cond and r['controller'] == ctrl]
+
+
 def _by(rows, cond, ctrl, metric):
     from ..study.study_report import _metric
-    return [_metric(r, metric) for r in rows if r['variant'] == cond and r['controller'] == ctrl]
+    return [_metric(r, metric) for r in _runs(rows, cond, ctrl)]
 
 
-def _paired(rows, cond, a, b, metric):
-    from ..study.study_report import _metric
-    key = ('case', 'draw', 'seed')
-    pa = {tuple(r[k] for k in key): _metric(r, metric) for r in rows
-          if r['variant'] == cond and r['controller'] == a}
-    pb = {tuple(r[k] for k in key): _metric(r, metric) for r in rows
-          if r['variant'] == cond and r['controller'] == b}
-    both = sorted(set(pa) & set(pb))
-    return [pa[k] for k in both], [pb[k] for k in both]
+def _pair_keys(rows, cond, ctrl):
+    """Return the (case, draw, seed) of a controller's runs: what pairs two controllers' runs."""
+    return {(r['case'], r['draw'], r['seed']) for r in _runs(rows, cond, ctrl)}
 
 
 def _score(rows, cond, ctrl, metrics):
     """Return each held-out run's objective metrics summed (+inf: diverged or chattering)."""
     from ..study.study_report import _ranked
-    runs = [r for r in rows if r['variant'] == cond and r['controller'] == ctrl]
-    return [math.fsum(_ranked(r, m) for m in metrics) for r in runs]
+    return [math.fsum(_ranked(r, m) for m in metrics) for r in _runs(rows, cond, ctrl)]
 
 
 def _ranking(page, plan, rows, cond, best):
@@ -216,23 +213,20 @@ def _ranking(page, plan, rows, cond, best):
                Column('diverged')] + [Column(m) for m in present])
     table, findings = [], []
     for i, c in enumerate(order):
-        a, b = _paired(rows, cond, c, first, 'rms_1')
         sa = _score(rows, cond, c, metrics)
         sb = _score(rows, cond, first, metrics)
         ratio = stats.paired_ratio_ci(sa, sb)[0] if c != first else '—'
         win = stats.win_rate_ci(sa, sb) if c != first else '—'
-        bad = stats.share_ci([r['status'] != 'ok' for r in rows
-                              if r['variant'] == cond and r['controller'] == c])
+        bad = stats.share_ci([r['status'] != 'ok' for r in _runs(rows, cond, c)])
         extra = []
         for m in present:
-            vals = [r.get(m) for r in rows if r['variant'] == cond and r['controller'] == c
-                    and r.get(m) is not None]
+            vals = [r.get(m) for r in _runs(rows, cond, c) if r.get(m) is not None]
             extra.append(stats.share_ci([bool(v) for v in vals]) if m == 'chatter'
                          else stats.median_ci([float(v) for v in vals]))
         table.append([i + 1, c, best[cond, c].value, med[c]]
                      + [stats.median_ci(_by(rows, cond, c, m)) for m in RANK_METRICS]
                      + [ratio, win, bad] + extra)
-        if c != first and a:
+        if c != first and _pair_keys(rows, cond, c) & _pair_keys(rows, cond, first):
             findings.append(Finding(
                 f'Condition {cond}: {first} against {c} on held-out plants: lower {label} in '
                 f'{stats.win_rate_ci(sb, sa).text()} of {len(sa)} paired runs, median paired '
@@ -255,10 +249,8 @@ def _table3_section(page, plan, per_seed, cond, best):
     if trial is None or 'table3' not in trial.user_attrs:
         return []
     t3 = trial.user_attrs['table3']
-    rows = []
-    for c, (a, b) in t3['table'].items():
-        rows.append([c, a, PAPER_TABLE3[c][0], a / PAPER_TABLE3[c][0],
-                     b, PAPER_TABLE3[c][1], b / PAPER_TABLE3[c][1]])
+    rows = [[c, a, PAPER_TABLE3[c][0], a / PAPER_TABLE3[c][0], b, PAPER_TABLE3[c][1],
+             b / PAPER_TABLE3[c][1]] for c, (a, b) in t3['table'].items()]
     page.table(Table(f'Condition {cond}: Table 3 of the best trial ({trial.number}, training '
                      f"seeds {plan.train['seeds']})",
                      [Column('controller'), Column('link 1', 'rad'), Column('paper', 'rad'),
@@ -309,8 +301,7 @@ def write_report(plan, out: Path, rows: list, held: dict | None, best: dict) -> 
         page.text(str(plan.spec['description']).strip())
     done = {}
     for r in rows:
-        done.setdefault(r['study'], 0)
-        done[r['study']] += r['state'] == 'COMPLETE'
+        done[r['study']] = done.get(r['study'], 0) + (r['state'] == 'COMPLETE')
     o = plan.objective
     agg = o['aggregate'] + (f" (q = {o['q']:g})" if o['aggregate'] == 'quantile' else '')
     who = (f'the configuration shared by {", ".join(plan.controllers)}' if plan.shared
