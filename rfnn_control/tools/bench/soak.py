@@ -1,13 +1,8 @@
 """
 Soak: the realtime suite (free-running, real-time factor 1.0) for minutes.
 
-Each node process's memory and CPU are sampled from /proc (Linux).
-
-``soak(minutes, out_dir)`` returns (and, with ``verbose``, prints) crashes,
-the /joint_states rate per minute of the run (from the bag's publish times),
-RSS growth per node (mean of the first third of the samples against the last
-third), CPU per node, and the tracking error. A figure, not a test: nothing
-is asserted here (``rfnn bench --soak`` prints it).
+A figure, not a test: nothing is asserted here (``rfnn bench --soak`` prints it; what it
+samples and prints: docs/reliability.md, section 6).
 """
 from __future__ import annotations
 

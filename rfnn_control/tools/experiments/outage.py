@@ -1,13 +1,11 @@
 """
 A loss of commands in-process: how far the arm moves under each stop reaction.
 
-The closed loop runs as in lockstep until ``t_loss``; then no command reaches
-the plant for ``length`` seconds, as in a link cut: the last command holds
-for ``hold_timeout``, then ``safe_command`` until the watchdog trips after
-``watchdog_timeout``, then the stop reaction (core/drive.py). Afterwards the
-commands resume; the controller, which saw no state during the cut, pauses
-its learning as after any gap (``LearningGate``). Deterministic: the plant's
-own step function, no wall clock.
+The closed loop runs as in lockstep until ``t_loss``; then no command reaches the plant
+for ``length`` seconds, as in a link cut, and the plant's hold, safe command, watchdog
+and stop reaction (core/drive.py) act as docs/reliability.md says; then the commands
+resume and the controller pauses its learning as after any gap (``LearningGate``).
+Deterministic: the plant's own step function, no wall clock.
 
 ``python -m rfnn_control.tools.experiments.outage`` prints the table of
 docs/reliability.md (3 s loss at t = 1 s, each action, with the gains a
