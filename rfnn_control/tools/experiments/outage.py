@@ -3,7 +3,7 @@ A loss of commands in-process: how far the arm moves under each stop reaction.
 
 The closed loop runs as in lockstep until ``t_loss``; then no command reaches the plant
 for ``length`` seconds, as in a link cut, and the plant's hold, safe command, watchdog
-and stop reaction (core/drive.py) act as docs/reliability.md says; then the commands
+and stop reaction (core/drive.py) act as docs/reliability.md (8.2) says; then the commands
 resume and the controller pauses its learning as after any gap (``LearningGate``).
 Deterministic: the plant's own step function, no wall clock.
 
