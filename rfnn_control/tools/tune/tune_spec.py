@@ -467,11 +467,8 @@ def shared_space(items: dict, fixed) -> list:
     Parameters
     ----------
     items : dict
-        Item key -> ``{low, high, log, per_joint, choices, factor, why}``. A key
-        ``node.param`` or ``node.param[i]`` is that parameter (a range, or
-        ``choices``; an array without an index is one number per element
-        unless ``per_joint: false``); any other key needs ``factor:
-        {node.param: base}``, one number times each base.
+        Item key -> ``{low, high, log, per_joint, choices, factor, why}``: a
+        parameter, an element of one, or a named factor (docs/tuning.md, "Shared tunes").
     fixed : set of str
         The paths the spec or a condition fixes (refused here).
 
