@@ -187,9 +187,8 @@ class Tuner:
             st = optuna.create_study(study_name=name, storage=self.storage,
                                      direction='minimize', load_if_exists=True,
                                      sampler=make_sampler(plan.sampler, plan.seed))
-            st.set_user_attr('tune', plan.name)
-            st.set_user_attr('condition', cond)
-            st.set_user_attr('controller', ctrl)
+            for key, value in (('tune', plan.name), ('condition', cond), ('controller', ctrl)):
+                st.set_user_attr(key, value)
             self.studies[name] = (cond, ctrl, st)
         self.retries = {}
         self.info = {'rounds': 0, 'told': 0, 'resumed_trials': 0, 'runs_ran': 0,
