@@ -214,14 +214,10 @@ def _arrow_type(col, values, plan):
         return pa.bool_()
     if col in plan.path_columns:
         sample = next((v for v in values if v is not None), None)
-        if isinstance(sample, list):
-            return pa.list_(pa.float64())
-        if isinstance(sample, bool):
-            return pa.bool_()
-        if isinstance(sample, int):
-            return pa.int64()
-        if isinstance(sample, float):
-            return pa.float64()
+        for kind, arrow in ((list, pa.list_(pa.float64())), (bool, pa.bool_()),  # bool: an int
+                            (int, pa.int64()), (float, pa.float64())):
+            if isinstance(sample, kind):
+                return arrow
     return pa.string()
 
 
