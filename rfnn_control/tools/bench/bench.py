@@ -1,8 +1,7 @@
 """
 ``rfnn bench``: benchmarks that print figures (never timed assertions).
 
-``BENCHES`` is the table of ``rfnn bench WHAT``: each benchmark's function,
-what it measures, whether ``all`` runs it and what it needs first; the
+``BENCHES`` is the table of ``rfnn bench WHAT`` (a :class:`Bench` each); the
 benchmarks live in this package's other modules.
 
 ``rfnn bench core``: how many times faster than real time one Case I RFNN_WDFO

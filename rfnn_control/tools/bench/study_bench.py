@@ -1,15 +1,10 @@
 """
 ``rfnn bench study``: speed of the study path, and what Dask costs on top.
 
-Per core: one Case I RFNN_WDFO run through the logged path (``simulate``)
-and through the compiled metrics-only loop (core/fast.py), in times real
-time (CPU time, best of ``repeat``), the compiled loop's rate for every
-controller (the paper variants and the baselines), and the largest
-difference between the two paths' metrics over every controller and case. Engine: the
-same study (``runs`` Monte Carlo draws of RFNN_WDFO) on a LocalCluster of
-1 and of 2 workers, simulated seconds per wall second of ``execute`` alone
-(cluster start-up excluded), against 2x the bare single-core rate: the same
-runs called serially in this process, wall time.
+Per core, the logged path (``simulate``) against the compiled metrics-only loop
+(core/fast.py) and their largest metric difference; the engine on a LocalCluster of 1
+and 2 workers against 2x the bare single-core rate (the figures and their targets:
+docs/studies.md, "Speed").
 """
 from __future__ import annotations
 
