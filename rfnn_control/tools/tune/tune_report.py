@@ -106,8 +106,6 @@ def write_best(plan, out: Path, cond: str, ctrl: str, trial) -> Path:
     """
     from .tune_spec import SHARED, trial_paths, fixed_paths
     nodes = {}
-    # the condition's files and set, then the tuned numbers: the file is the trial's whole
-    # configuration on top of config/paper.yaml
     paths = {**fixed_paths(plan, cond), **trial_paths(plan, ctrl, trial.params)}
     for path, value in paths.items():
         node, name = path.split('.', 1)
