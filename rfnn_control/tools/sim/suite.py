@@ -1,17 +1,10 @@
 """
 ``rfnn sim``: the four nodes as separate OS processes, recorded to a bag.
 
-Starts recorder_node, controller_node, trajectory_node and plant_node with
-their own ROS_DOMAIN_ID and localhost-only discovery (both overridable); takes
-the managed nodes through their lifecycle services (configure them all, then
-activate the controller, then the plant); the plant holds step 0 until every
-topic has its subscribers (controller, trajectory node, recorder); runs the
-simulated duration; deactivates and cleans up the managed nodes, then stops
-every node with SIGINT (the recorder last, so it gets every message); prints a
-summary computed from the bag. Exits non-zero with the failing node's log tail
-if a node fails or refuses a transition. ``--foxglove`` adds foxglove_node
-(the live view, docs/visualization.md), and the plant waits for its
-subscriptions too.
+Starts the nodes in their own ROS domain, takes the managed nodes through their
+lifecycle, runs the simulated duration, stops them (the recorder last) and prints a
+summary computed from the bag; a node that fails or refuses a transition ends the run
+with its log tail. The sequence and its reasons: docs/nodes.md (``rfnn sim``).
 """
 from __future__ import annotations
 
@@ -310,12 +303,9 @@ class Suite:
         # starved by busy processes fell over 1000 states behind and lost them (lockstep).
         self.rt_recorder = (['--realtime-priority', str(max(realtime_priority - 1, 1))]
                             if realtime_priority else [])
-        # The trajectory node one below the recorder, in free-running runs: on the normal
-        # scheduler a starved trajectory node let the reference run out (a fault, or a
-        # diverged loop); at the recorder's own priority its 500-point bursts made the
-        # recorder lose steps. In lockstep at the lowest priority, 1: it runs when the loop
-        # waits for a chunk, before ordinary load (on the normal scheduler those waits were
-        # 30 % of a run's wall time), and never preempts the loop (docs/reliability.md)
+        # the trajectory node one below the recorder free-running, in lockstep at the lowest
+        # priority (1): never starved by ordinary load nor preempting the loop; the evidence
+        # for both is in docs/reliability.md
         free = not self.overrides.get('plant_node', {}).get('lockstep', True)
         self.rt_trajectory = (['--realtime-priority', str(max(realtime_priority - 2, 1)
                                                           if free else 1)]
@@ -486,7 +476,8 @@ class Suite:
             extra = [*extra, '--recorder-wait', repr(float(self.startup_timeout))]
         cmd, env = node_command(node, ros_params, self.params_files, extra), self.env
         if self.hosts is not None:
-            cmd, env = self.hosts.command(node, cmd), self.hosts.node_env(node, env)
+            cmd = self.hosts.command(node, cmd)
+            env = self.hosts.env(split_hosts.HOSTS[node], env)
         self.procs[node] = subprocess.Popen(
             cmd, env=env, stdout=stdout if stdout is not None else log, stderr=log,
             stdin=subprocess.DEVNULL, text=True, start_new_session=True)

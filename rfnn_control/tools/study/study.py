@@ -1,15 +1,9 @@
 """
 ``rfnn study SPEC.yaml --out DIR``: thousands of runs on Dask, one row each.
 
-Without ``--scheduler`` the command starts a ``LocalCluster`` of ``--workers``
-processes (one thread each) and stops it at the end; with ``--scheduler
-tcp://HOST:PORT`` it uses that cluster, whose workers need only this package
-installed. Runs go out in batches; each finished batch is appended to
-DIR/journal.jsonl (flushed and synced) by this process, so an interrupted
-study (Ctrl-C, a lost scheduler) leaves every finished run on disk, and the
-tables are rewritten from the journal on the way out. A run's key hashes its
-complete resolved configuration: rerunning into the same DIR (or
-``--resume``) runs only the keys the journal lacks. docs/studies.md.
+Runs go out in batches to a LocalCluster or ``--scheduler``; this process appends each
+finished batch to DIR/journal.jsonl and writes the tables from it, and a run's key hashes
+its resolved configuration, so a rerun runs only what the journal lacks. docs/studies.md.
 """
 from __future__ import annotations
 
@@ -197,11 +191,7 @@ def write_tables(plan, rows: list, out: Path):
     import pyarrow.parquet as pq
     cols = columns_of(plan)
     data = {c: [r[c] for r in rows] for c in cols}
-    fields = []
-    for c in cols:
-        kind = _arrow_type(c, data[c], plan)
-        fields.append(pa.field(c, kind))
-    table = pa.table({c: pa.array(data[c], type=f.type) for c, f in zip(cols, fields)})
+    table = pa.table({c: pa.array(data[c], type=_arrow_type(c, data[c], plan)) for c in cols})
     tmp = out / 'runs.parquet.tmp'
     pq.write_table(table, tmp)
     os.replace(tmp, out / 'runs.parquet')
@@ -224,14 +214,10 @@ def _arrow_type(col, values, plan):
         return pa.bool_()
     if col in plan.path_columns:
         sample = next((v for v in values if v is not None), None)
-        if isinstance(sample, list):
-            return pa.list_(pa.float64())
-        if isinstance(sample, bool):
-            return pa.bool_()
-        if isinstance(sample, int):
-            return pa.int64()
-        if isinstance(sample, float):
-            return pa.float64()
+        for kind, arrow in ((list, pa.list_(pa.float64())), (bool, pa.bool_()),  # bool: an int
+                            (int, pa.int64()), (float, pa.float64())):
+            if isinstance(sample, kind):
+                return arrow
     return pa.string()
 
 
@@ -440,40 +426,49 @@ def add_cluster_arguments(p, what: str):
                         '--resume also insists that there is one)')
 
 
-def spec_file(arg: str) -> Path:
-    """Return the spec's path: a file, or the name of a built-in study in config/studies/."""
+def spec_file(arg: str, folder: str = 'studies') -> Path:
+    """Return the spec's path: a file, or the name of a built-in one in config/``folder``/."""
     p = Path(arg)
     if p.is_file() or p.suffix:
         return p
     from ...core.params import default_config_dir
-    return default_config_dir() / 'studies' / f'{arg}.yaml'
+    return default_config_dir() / folder / f'{arg}.yaml'
 
 
 def run(name, args) -> int:
     """Run ``rfnn study``; exit 2 for a bad spec or directory, 1 if runs are missing."""
+    return _run_command('study', args, _load, 'journal.jsonl', _foreign, _run_locked)
+
+
+def _load(args):
+    if args.batch is not None and args.batch < 1:
+        raise SpecError(f'--batch {args.batch}: must be at least 1')
+    path = spec_file(args.spec)
+    return path, resolve(load_spec(path))
+
+
+def _run_command(tool: str, args, load, marker: str, foreign, body) -> int:
+    """Check --workers, ``load(args)`` the (path, plan), check and lock --out, run ``body``."""
     def fail(msg):
-        print(f'rfnn study: {msg}', file=sys.stderr)
+        print(f'rfnn {tool}: {msg}', file=sys.stderr)
         return 2
 
     if args.workers < 1:
         return fail(f'--workers {args.workers}: must be at least 1')
-    if args.batch is not None and args.batch < 1:
-        return fail(f'--batch {args.batch}: must be at least 1')
-    path = spec_file(args.spec)
     try:
-        plan = resolve(load_spec(path))
+        path, plan = load(args)
     except SpecError as exc:
         return fail(str(exc))
     out = Path(args.out)
-    problem = _check_out(out, plan, args.resume)
+    problem = _check_out(out, plan, args.resume, tool, marker, foreign)
     if problem:
         return fail(problem)
     out.mkdir(parents=True, exist_ok=True)
     lock = _lock(out)
     if lock is None:
-        return fail(f'{out} is in use by another rfnn study (remove {out}/.lock if it is not)')
+        return fail(f'{out} is in use by another rfnn {tool} (remove {out}/.lock if it is not)')
     try:
-        return _run_locked(plan, out, args, path)
+        return body(plan, out, args, path)
     finally:
         os.unlink(lock)
 
@@ -519,21 +514,27 @@ def _close(client, cluster):
         cluster.close(timeout=20)
 
 
-def _check_out(out: Path, plan, resume: bool):
+def _check_out(out: Path, plan, resume: bool, tool: str, marker: str, foreign):
+    """Return why --out cannot hold ``plan`` (``foreign(out, plan, DIR/<tool>.json)``), or None."""
     if out.exists() and not out.is_dir():
         return f'--out {out}: not a directory'
-    meta = out / 'study.json'
-    if resume and not (out / 'journal.jsonl').exists():
-        return f'--resume: {out} holds no study to resume'
+    meta = out / f'{tool}.json'
+    if resume and not (out / marker).exists():
+        return f'--resume: {out} holds no {tool} to resume'
     if meta.exists():
         try:
-            other = json.loads(meta.read_text(encoding='utf-8')).get('name')
+            return foreign(out, plan, json.loads(meta.read_text(encoding='utf-8')))
         except json.JSONDecodeError:
-            other = None
-        if other and other != plan.name:
-            return f'--out {out} holds study {other!r}, not {plan.name!r}; choose another --out'
-    elif out.is_dir() and any(out.iterdir()) and not (out / 'journal.jsonl').exists():
-        return f'--out {out} is not empty and holds no study; choose another --out'
+            return None
+    if out.is_dir() and any(out.iterdir()) and not (out / marker).exists():
+        return f'--out {out} is not empty and holds no {tool}; choose another --out'
+    return None
+
+
+def _foreign(out: Path, plan, meta: dict):
+    other = meta.get('name')
+    if other and other != plan.name:
+        return f'--out {out} holds study {other!r}, not {plan.name!r}; choose another --out'
     return None
 
 

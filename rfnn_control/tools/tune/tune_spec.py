@@ -1,33 +1,10 @@
 """
 Tune specs: a study spec with a ``tune:`` section, checked whole before any run.
 
-The study keys (name, description, duration, cases, controllers, set,
-params_files, divergence_limit) say what every trial runs; ``tune`` says how
-the controllers are tuned and judged:
-
-- ``trials`` (the same for every controller: the equal budget), ``sampler``
-  (tpe, cmaes), ``seed``, ``parallel`` (trials asked per controller per round);
-- ``conditions``: named plant conditions, each its own set of Optuna studies
-  (``params_files`` / ``set`` on top of the spec's);
-- ``objective``: ``metric`` (a study-row column or a list of them, summed per
-  run), ``aggregate`` over a trial's training runs (mean, worst, quantile with
-  ``q``), ``chatter_penalty`` (a factor on a run whose row has ``chatter``
-  true), ``diverged_value`` (a run that diverged or failed);
-- ``train``: ``monte_carlo`` draws, ``seeds`` and ``extra_delay_steps`` (each
-  adds that many steps of command delay to the condition: a training
-  condition) every trial runs; ``heldout``: ``monte_carlo`` and ``seeds`` the
-  tuner never sees (refused if they overlap the training ones);
-- ``space``: per controller, ``{param: {low, high, log, per_joint}}`` to
-  replace a registry range (core/control/registry.py) or ``false`` to hold
-  the parameter; refused outside the schema's bounds, naming the spec path;
-- ``shared`` (instead of ``space``): one search space for all the spec's
-  controllers, one Optuna study per condition (``<condition>/shared``) whose
-  trial runs every controller with the same numbers; items are a parameter
-  (``node.param``, ``node.param[i]``) with a range or ``choices``, or a named
-  ``factor`` on several parameters' base values. ``objective.target: table3``
-  scores such a trial by its distance to the paper's Table 3.
-
-docs/tuning.md is the reference.
+The study keys say what every trial runs; ``tune`` (trials, sampler, seed, parallel,
+conditions, objective, train, heldout, and ``space`` or ``shared``) says how the
+controllers are tuned and judged. docs/tuning.md ("The spec", "Shared tunes") is the
+reference.
 """
 from __future__ import annotations
 
@@ -37,7 +14,7 @@ import json
 import math
 from pathlib import Path
 
-from ..study.study import METRICS
+from ..study.study import METRICS, spec_file as study_spec_file
 from ..study.study_spec import (file_paths, load_spec, Plan, resolve, SpecError, split_path,
                                 TOP_KEYS as STUDY_KEYS)
 from ...analysis.metrics import PAPER_TABLE3, TABLE3_MISS
@@ -136,11 +113,7 @@ def study_name(condition: str, controller: str) -> str:
 
 def spec_file(arg: str) -> Path:
     """Return a tune spec's path: a file, or a built-in tune's name (config/tunes/)."""
-    p = Path(arg)
-    if p.is_file() or p.suffix:
-        return p
-    from ...core.params import default_config_dir
-    return default_config_dir() / 'tunes' / f'{arg}.yaml'
+    return study_spec_file(arg, 'tunes')
 
 
 def _fail(where, msg):
@@ -494,11 +467,8 @@ def shared_space(items: dict, fixed) -> list:
     Parameters
     ----------
     items : dict
-        Item key -> ``{low, high, log, per_joint, choices, factor, why}``. A key
-        ``node.param`` or ``node.param[i]`` is that parameter (a range, or
-        ``choices``; an array without an index is one number per element
-        unless ``per_joint: false``); any other key needs ``factor:
-        {node.param: base}``, one number times each base.
+        Item key -> ``{low, high, log, per_joint, choices, factor, why}``: a
+        parameter, an element of one, or a named factor (docs/tuning.md, "Shared tunes").
     fixed : set of str
         The paths the spec or a condition fixes (refused here).
 

@@ -1,19 +1,10 @@
 """
 ``rfnn tune SPEC.yaml --out DIR``: every controller tuned by Optuna on the same budget.
 
-Optuna's ask-and-tell interface drives the search from this process, which
-alone writes DIR/optuna.db (SQLite RDB storage, one study per condition and
-controller); a trial's runs are study runs (tools/study): resolved and keyed by
-the study engine, sent to the Dask cluster as its tasks, journalled to
-DIR/journal.jsonl. The tuner proceeds in rounds: each round asks every study
-for ``parallel`` trials, runs all their training runs at once on the cluster
-and tells each trial its objective, so every controller gets the same number
-of trials. An interrupted tune (Ctrl-C, a lost scheduler) leaves its asked
-trials RUNNING in optuna.db and its finished runs in the journal; rerunning
-(or ``--resume``) evaluates those trials first (only their missing runs run)
-and then asks for the rest, so the count ends at the budget and no trial is
-told twice. The best numbers of each study then run on held-out draws and
-seeds as one study (DIR/heldout/). docs/tuning.md.
+Optuna's ask-and-tell interface drives the search from this process, which alone writes
+DIR/optuna.db; a trial's runs are study runs (tools/study) on the Dask cluster, asked and
+told in rounds so that every controller gets the same number of trials. The rounds, the
+resume and the held-out study (DIR/heldout/): docs/tuning.md ("How it runs").
 """
 from __future__ import annotations
 
@@ -196,22 +187,15 @@ class Tuner:
             st = optuna.create_study(study_name=name, storage=self.storage,
                                      direction='minimize', load_if_exists=True,
                                      sampler=make_sampler(plan.sampler, plan.seed))
-            st.set_user_attr('tune', plan.name)
-            st.set_user_attr('condition', cond)
-            st.set_user_attr('controller', ctrl)
+            for key, value in (('tune', plan.name), ('condition', cond), ('controller', ctrl)):
+                st.set_user_attr(key, value)
             self.studies[name] = (cond, ctrl, st)
         self.retries = {}
         self.info = {'rounds': 0, 'told': 0, 'resumed_trials': 0, 'runs_ran': 0,
                      'interrupted': None, 'lost_runs': 0}
 
     def counts(self) -> dict:
-        """
-        Return per study its trials by state: finished (COMPLETE), failed, running.
-
-        The budget counts COMPLETE trials only: a trial whose runs were lost
-        :data:`RETRIES` times, or one a crash left without all its numbers, is
-        told FAIL and another is asked in its place.
-        """
+        """Return per study its trials: finished (COMPLETE, the budget), failed, running."""
         from optuna.trial import TrialState
         out = {}
         for name, (_, _, st) in self.studies.items():
@@ -340,25 +324,13 @@ def add_arguments(name, p):
     p.add_argument('--no-progress', action='store_true', help='no progress bars')
 
 
-def _check_out(out: Path, plan, resume: bool):
-    if out.exists() and not out.is_dir():
-        return f'--out {out}: not a directory'
-    meta = out / 'tune.json'
-    if resume and not (out / 'optuna.db').exists():
-        return f'--resume: {out} holds no tune to resume'
-    if meta.exists():
-        try:
-            other = json.loads(meta.read_text(encoding='utf-8'))
-        except json.JSONDecodeError:
-            other = {}
-        if other.get('name') not in (None, plan.name):
-            return f"--out {out} holds tune {other['name']!r}, not {plan.name!r}"
-        if other.get('fingerprint') not in (None, plan.fingerprint):
-            return (f'--out {out}: the spec changed since that tune began (its search space, '
-                    'objective, runs or sampler); its Optuna studies cannot continue with '
-                    'it; choose another --out')
-    elif out.is_dir() and any(out.iterdir()) and not (out / 'optuna.db').exists():
-        return f'--out {out} is not empty and holds no tune; choose another --out'
+def _foreign(out: Path, plan, meta: dict):
+    if meta.get('name') not in (None, plan.name):
+        return f"--out {out} holds tune {meta['name']!r}, not {plan.name!r}"
+    if meta.get('fingerprint') not in (None, plan.fingerprint):
+        return (f'--out {out}: the spec changed since that tune began (its search space, '
+                'objective, runs or sampler); its Optuna studies cannot continue with '
+                'it; choose another --out')
     return None
 
 
@@ -377,29 +349,15 @@ def write_meta(plan, out: Path, extra: dict):
 
 def run(name, args) -> int:
     """Run ``rfnn tune``; exit 2 for a bad spec or directory, 1 or 130 if unfinished."""
-    def fail(msg):
-        print(f'rfnn tune: {msg}', file=sys.stderr)
-        return 2
+    return engine._run_command('tune', args, _load, 'optuna.db', _foreign, _run_locked)
 
-    if args.workers < 1:
-        return fail(f'--workers {args.workers}: must be at least 1')
+
+def _load(args):
     path = tune_spec.spec_file(args.spec)
     try:
-        plan = tune_spec.load(path, args.trials)
+        return path, tune_spec.load(path, args.trials)
     except SpecError as exc:
-        return fail(f'{path}: {exc}')
-    out = Path(args.out)
-    problem = _check_out(out, plan, args.resume)
-    if problem:
-        return fail(problem)
-    out.mkdir(parents=True, exist_ok=True)
-    lock = engine._lock(out)
-    if lock is None:
-        return fail(f'{out} is in use by another rfnn tune (remove {out}/.lock if it is not)')
-    try:
-        return _run_locked(plan, out, args, path)
-    finally:
-        os.unlink(lock)
+        raise SpecError(f'{path}: {exc}') from None
 
 
 def _run_locked(plan, out, args, path) -> int:
@@ -416,7 +374,8 @@ def _run_locked(plan, out, args, path) -> int:
     try:
         client, cluster = engine.connect(args.scheduler, args.workers)
     except (OSError, TimeoutError) as exc:
-        return fail_scheduler(args.scheduler, exc)
+        print(f'rfnn tune: cannot reach the scheduler {args.scheduler}: {exc}', file=sys.stderr)
+        return 2
     engine_name = args.scheduler or f'LocalCluster({args.workers} workers x 1 thread)'
     t0 = time.perf_counter()
     try:
@@ -451,12 +410,6 @@ def _run_locked(plan, out, args, path) -> int:
         files = write_presets(plan, out, args.presets, f'rfnn tune {args.spec} --out {out}')
         print(f'presets: {len(files)} files in {args.presets}')
     return 0
-
-
-def fail_scheduler(address, exc) -> int:
-    """Report a scheduler that cannot be reached; return exit code 2."""
-    print(f'rfnn tune: cannot reach the scheduler {address}: {exc}', file=sys.stderr)
-    return 2
 
 
 def run_heldout(plan, out, client, best, engine_name, path, progress=False) -> dict:
