@@ -1,14 +1,10 @@
 """
 Fast CDR decoding of the suite's high-rate message types (no ROS imports).
 
-The analysis reads every message of a recording; rosbags' generic
-deserialiser costs ~30 µs per JointState here, which made a 10-minute bag
-take minutes and gigabytes. These decoders parse the few fixed types the
-suite records at 1 kHz (JointState, Float64MultiArray, Clock, PointStamped)
-with ``struct`` into slotted objects with the same attribute names (float64
-sequences as ``array('d')`` instead of numpy arrays). A message they cannot
-parse exactly (another encoding, a size that does not match, a damaged
-string) raises ValueError; ``bagio`` then hands it to rosbags, which decides.
+JointState, Float64MultiArray, Clock and PointStamped, parsed with ``struct`` into
+slotted objects with the attribute names the analysis reads (float64 sequences as
+``array('d')``); docs/analysis.md ("Decoding speed") says why and how rosbags stays the
+authority. Bytes that are not exactly the layout raise ValueError (rosbags decides).
 """
 from __future__ import annotations
 
@@ -75,26 +71,16 @@ class _Reader:
         if r:
             self.p += n - r
 
-    def u32(self):
-        self._align(4)
-        v = self.s['I'].unpack_from(self.b, self.p)[0]
-        self.p += 4
-        return v
-
-    def i32(self):
-        self._align(4)
-        v = self.s['i'].unpack_from(self.b, self.p)[0]
-        self.p += 4
-        return v
-
-    def f64(self):
-        self._align(8)
-        v = self.s['d'].unpack_from(self.b, self.p)[0]
-        self.p += 8
+    def num(self, code):
+        """Read one aligned int32 (``'i'``), uint32 (``'I'``) or float64 (``'d'``)."""
+        s = self.s[code]
+        self._align(s.size)
+        v = s.unpack_from(self.b, self.p)[0]
+        self.p += s.size
         return v
 
     def string(self):
-        n = self.u32()
+        n = self.num('I')
         if n < 1 or self.p + n > self.end or self.b[self.p + n - 1] != 0:
             raise ValueError('bad string')
         v = self.b[self.p:self.p + n - 1].decode('utf-8')
@@ -102,7 +88,7 @@ class _Reader:
         return v
 
     def strings(self):
-        n = self.u32()
+        n = self.num('I')
         if n > self.end:
             raise ValueError('bad sequence length')
         return [self.string() for _ in range(n)]
@@ -114,7 +100,7 @@ class _Reader:
         8 bytes a value (a tuple of floats takes 32): what keeps a long
         recording in memory.
         """
-        n = self.u32()
+        n = self.num('I')
         if not n:
             return array('d')
         self._align(8)
@@ -127,7 +113,7 @@ class _Reader:
         return v
 
     def time(self):
-        return Time(self.i32(), self.u32())
+        return Time(self.num('i'), self.num('I'))
 
     def header(self):
         return Header(self.time(), self.string())
@@ -170,11 +156,11 @@ def float64_multi_array(data: bytes) -> Float64MultiArray:
     r = _Reader(data)
     m = Float64MultiArray()
     dims = []
-    for _ in range(r.u32()):
-        dims.append((r.string(), r.u32(), r.u32()))
+    for _ in range(r.num('I')):
+        dims.append((r.string(), r.num('I'), r.num('I')))
         if len(dims) > r.end:
             raise ValueError('bad sequence length')
-    m.layout_dim, m.data_offset, m.data = dims, r.u32(), r.f64s()
+    m.layout_dim, m.data_offset, m.data = dims, r.num('I'), r.f64s()
     r.done()
     return m
 
@@ -192,7 +178,7 @@ def point_stamped(data: bytes) -> PointStamped:
     m = PointStamped()
     m.header = r.header()
     p = Point()
-    p.x, p.y, p.z = r.f64(), r.f64(), r.f64()
+    p.x, p.y, p.z = r.num('d'), r.num('d'), r.num('d')
     m.point = p
     r.done()
     return m

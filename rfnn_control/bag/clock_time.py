@@ -1,17 +1,10 @@
 """
 The time base of a recording made with ``time_base: clock`` (an arm on its own clock).
 
-A simulation's stamps are k·dt from 0 (the contract), so its bag is read on
-the step grid k = round(stamp / dt); an arm on its own clock has none of that.
-docs/analysis.md, "Recordings of an arm on its own clock", gives the rules
-this module implements: the reference time (the signals' ``t_ref``, else
-inferred), the continuous time axis, the grid in steps of dt or of the arm's
-measured period, commands matched by publish order
-(``grid.match_by_publish_order``). :func:`detect` says whether a bag is such a
-recording, :func:`build` maps its columns onto the axis before
-``grid.assemble`` and :meth:`ClockTime.fill_reference` samples the reference
-after it (linearly, as ``ReferenceBuffer.at``: the error on an answered state
-is the controller's own y1, to the bit).
+docs/analysis.md, "Recordings of an arm on its own clock", gives the rules this module
+implements. :func:`detect` says whether a bag is such a recording, :func:`build` maps its
+columns onto the axis before ``grid.assemble`` and :meth:`ClockTime.fill_reference`
+samples the reference after it.
 """
 from __future__ import annotations
 
@@ -23,6 +16,7 @@ from ..interfaces import (JOINT_NAMES, JOINT_STATES, REFERENCE_TIME_SIGNAL, SIGN
 
 PERIOD_MATCH = 0.02     # a measured period within 2 % of dt: the grid is dt
 WALL_CLOCK_NS = 10**17  # a stamp after 1973: wall-clock time, not k·dt from 0
+NO_TIME = np.iinfo(np.int64).min   # a row or signal without a reference time
 
 
 def recorded(meta: dict, parameters: dict, node: str, key: str):
@@ -144,7 +138,7 @@ class ClockTime:
         arm_axis = arm.stamp + offset[seg]
         arm_run = self._state_runs(arm_axis, seg, sig_axis, sig_seg, run)
         self.arm_tau = np.where(arm_run >= 0, arm.stamp - t0[np.maximum(arm_run, 0)]
-                                if len(t0) else 0, np.iinfo(np.int64).min)
+                                if len(t0) else 0, NO_TIME)
         self.arm_axis = arm_axis - zero
         self.arm_seg, self.arm_run, self.offset = seg, arm_run, offset
         self.sig_axis, self.sig_run = sig_axis - zero, run
@@ -182,16 +176,15 @@ class ClockTime:
 
     def _reference_times(self, sig):
         """Return each signal's t_ref in ns (publish order; min int64 where it has none)."""
-        none = np.iinfo(np.int64).min
         if self.source != 't_ref' or not len(sig.stamp):
-            return np.full(len(sig.stamp), none, dtype=np.int64)
+            return np.full(len(sig.stamp), NO_TIME, dtype=np.int64)
         s = sig.src
         frozen = {'k': np.zeros(len(s.stamp), dtype=np.int64), 'names': s.names,
                   'name_id': _np(s.name_id, np.int64)[sig.order],
                   'position': s.fields['position'].freeze(sig.order)}
         v = _named_value(frozen, REFERENCE_TIME_SIGNAL)
         ok = np.isfinite(v)
-        out = np.full(len(v), none, dtype=np.int64)
+        out = np.full(len(v), NO_TIME, dtype=np.int64)
         out[ok] = np.round(v[ok] * 1e9).astype(np.int64)
         return out
 
@@ -199,15 +192,14 @@ class ClockTime:
         """Return (t0 per run, run of each signal): runs change where t0 does."""
         if not len(sig.stamp):
             return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        none = np.iinfo(np.int64).min
         if self.source == 't_ref':
-            t0 = np.where(t_ref != none, sig.stamp - t_ref, none)
+            t0 = np.where(t_ref != NO_TIME, sig.stamp - t_ref, NO_TIME)
             # a signal without t_ref (another layout) keeps the run before it
             for i in range(1, len(t0)):
-                if t0[i] == none:
+                if t0[i] == NO_TIME:
                     t0[i] = t0[i - 1]
-            if t0[0] == none:
-                t0[:] = np.where(t0 == none, sig.stamp[0], t0)
+            if t0[0] == NO_TIME:
+                t0[:] = np.where(t0 == NO_TIME, sig.stamp[0], t0)
         else:
             new = np.ones(len(sig.stamp), dtype=bool)
             new[1:] = (np.diff(sig.stamp) < 0) | (np.diff(sig_seg) != 0)
@@ -352,7 +344,7 @@ class ClockTime:
         for name, col in (('xref', 'x'), ('yref', 'y')):
             data[name] = self._sample(pts, _np(point[col], float), tau, n)
         if 't_ref' in data:
-            have = np.isfinite(data['t_ref']) & (tau != np.iinfo(np.int64).min)
+            have = np.isfinite(data['t_ref']) & (tau != NO_TIME)
             off = np.abs(np.round(data['t_ref'][have] * 1e9) - tau[have]) > 0
             if off.any():
                 notes.append(f'time_base clock: {int(off.sum())} of {int(have.sum())} answered '
@@ -361,13 +353,12 @@ class ClockTime:
 
     def _row_tau(self, k):
         """Return each row's reference time in ns (min int64 where it has none)."""
-        none = np.iinfo(np.int64).min
-        tau = np.full(len(k), none, dtype=np.int64)
+        tau = np.full(len(k), NO_TIME, dtype=np.int64)
         if not len(k) or not len(self.arm_axis):
             return tau
         kmin = int(k[0])
         rows = np.round(self.arm_axis / self.step_ns).astype(np.int64) - kmin
-        inside = (rows >= 0) & (rows < len(k)) & (self.arm_tau != none)
+        inside = (rows >= 0) & (rows < len(k)) & (self.arm_tau != NO_TIME)
         assign(tau, rows[inside], self.arm_tau[inside])
         return tau
 
@@ -378,15 +369,10 @@ class ClockTime:
             return out
         dt = self.dt_ns
         ks = np.round(times / dt).astype(np.int64)
-        order = np.lexsort((np.arange(len(ks)), ks))
-        table = {}
-        for kk, vv in zip(ks[order].tolist(), values[order].tolist()):
-            table[kk] = vv                             # of repeated points the last wins
-        lo, hi = min(table), max(table)
+        lo, hi = int(ks.min()), int(ks.max())
         dense = np.full(hi - lo + 2, np.nan)
-        for kk, vv in table.items():
-            dense[kk - lo] = vv
-        ok = tau != np.iinfo(np.int64).min
+        assign(dense, ks - lo, values)                 # of repeated points the last wins
+        ok = tau != NO_TIME
         kq, rem = np.divmod(tau[ok], dt)
         idx = kq - lo
         inside = (idx >= 0) & (idx <= hi - lo)
@@ -395,10 +381,8 @@ class ClockTime:
         a[inside] = dense[idx[inside]]
         b[inside] = dense[idx[inside] + 1]
         f = rem / dt
-        g = 1.0 - f
-        # as ReferenceBuffer.at: the point itself on the grid, else g a + f b
-        v = np.where(rem == 0, a, g * a + f * b)
-        out[np.flatnonzero(ok)] = v
+        # as ReferenceBuffer.at: the point itself on the grid, else (1 - f) a + f b
+        out[ok] = np.where(rem == 0, a, (1.0 - f) * a + f * b)
         return out
 
 

@@ -2,12 +2,9 @@
 A recording's messages as columns, then as arrays on the step grid.
 
 :func:`rfnn_control.bag.reader.read_bag` streams a bag's messages through
-:class:`Columns`: each decoded message leaves only its numbers (stamps,
-receive times, the joint and signal values) in typed arrays and is dropped,
-so reading holds the bag's numbers, not one Python object per message.
-:func:`assemble` then puts the columns on the grid k the stamps give, with
-the rules of docs/analysis.md: of messages with the same k the last received
-wins; a command (no stamp) answers the step whose τd it carries.
+:class:`Columns` (typed arrays of their numbers); :func:`assemble` puts the columns on
+the grid k the stamps give, by the rules of docs/analysis.md ("How a bag becomes
+arrays"): of messages with the same k the last received wins.
 """
 from __future__ import annotations
 
@@ -450,12 +447,11 @@ def match_commands(cmd, js, sig, kmin, by_order=False):
         if found is not None and np.sum(found[1]) >= 0.9 * count:
             return (*found, "by the τd of the controller's stamped signals")
     every = np.ones(count, dtype=bool)
-    if len(js['k']) and count <= len(js['k']):
-        by_arrival = np.argsort(js['log'], kind='stable')
-        return js['k'][by_arrival][:count], every, 'in order, one per /joint_states message'
     if len(js['k']):
         by_arrival = np.argsort(js['log'], kind='stable')
         lts, ks = js['log'][by_arrival], js['k'][by_arrival]
+        if count <= len(ks):
+            return ks[:count], every, 'in order, one per /joint_states message'
         idx = np.searchsorted(lts, cmd['log'], side='right') - 1
         return (ks[np.maximum(idx, 0)], idx >= 0,
                 'by arrival time (more commands than states)')

@@ -175,43 +175,12 @@ def write_metadata(directory, file_name: str, topics: list, starting_ns: int, du
     the segments recorded before into the same directory (a restarted
     recorder), whose files and counts are kept ahead of this one's.
     """
-    total = sum(t['count'] for t in topics)
-    if previous:
-        return _write_appended(directory, file_name, topics, starting_ns, duration_ns,
-                               ros_distro, custom, previous, total)
-    info = {
-        'version': 9,
-        'storage_identifier': 'mcap',
-        'duration': {'nanoseconds': int(duration_ns)},
-        'starting_time': {'nanoseconds_since_epoch': int(starting_ns)},
-        'message_count': total,
-        'topics_with_message_count': [
-            {'topic_metadata': {'name': t['name'], 'type': t['type'],
-                                'serialization_format': 'cdr',
-                                'offered_qos_profiles': t['qos'],
-                                'type_description_hash': t.get('type_hash', '')},
-             'message_count': t['count']}
-            for t in topics],
-        'compression_format': '',
-        'compression_mode': '',
-        'relative_file_paths': [file_name],
-        'files': [{'path': file_name,
-                   'starting_time': {'nanoseconds_since_epoch': int(starting_ns)},
-                   'duration': {'nanoseconds': int(duration_ns)},
-                   'message_count': total}],
-        'custom_data': dict(custom or {}),
-        'ros_distro': ros_distro,
-    }
-    _write_metadata(directory, info)
-
-
-def _write_appended(directory, file_name, topics, starting_ns, duration_ns, ros_distro, custom,
-                    previous, total):
+    previous = previous or {}
     files = [f for f in previous.get('files') or [] if f.get('path') != file_name]
     files.append({'path': file_name,
                   'starting_time': {'nanoseconds_since_epoch': int(starting_ns)},
                   'duration': {'nanoseconds': int(duration_ns)},
-                  'message_count': total})
+                  'message_count': sum(t['count'] for t in topics)})
     counts, meta = {}, {}
     for e in previous.get('topics_with_message_count') or []:
         tm = e.get('topic_metadata') or {}
@@ -447,10 +416,24 @@ class SimLogClock:
         if len(self._recv) > self.HISTORY:
             del self._recv[:self.HISTORY // 2], self._value[:self.HISTORY // 2]
             self._pruned = True
-        return self._release(recv_ns)
+        return self.flush(recv_ns)
 
-    def _release(self, before_ns) -> list:
-        """Place the pending messages sent before ``before_ns`` (None: all), in arrival order."""
+    def flush(self, before_ns: int | None = None) -> list:
+        """
+        Place the pending messages sent before ``before_ns`` (all: None), at their clock.
+
+        Parameters
+        ----------
+        before_ns : int, optional
+            Only those sent before this (the recorder: a while ago, so a
+            stalled clock does not hold them).
+
+        Returns
+        -------
+        list of tuple
+            [(item, log time ns)] in the order they were sent.
+
+        """
         if not self.pending:          # the usual case, once per /clock
             return []
         out, keep = [], deque()
@@ -475,24 +458,6 @@ class SimLogClock:
         """Return the value of the last clock sent at or before ``recv_ns``."""
         i = bisect.bisect_right(self._recv, recv_ns) - 1
         return self._value[i] if i >= 0 else (self._value[0] if self._pruned else self.start)
-
-    def flush(self, before_ns: int | None = None) -> list:
-        """
-        Place the pending messages sent before ``before_ns`` (all: None), at their clock.
-
-        Parameters
-        ----------
-        before_ns : int, optional
-            Only those sent before this (the recorder: a while ago, so a
-            stalled clock does not hold them).
-
-        Returns
-        -------
-        list of tuple
-            [(item, log time ns)] in the order they were sent.
-
-        """
-        return self._release(before_ns)
 
 
 # -- in-process runs as bags (tests, and comparing a run with a recording) ------------
