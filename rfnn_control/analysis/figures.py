@@ -1,16 +1,11 @@
 """
 The paper's figures as plain functions of arrays (Figs. 7-10 of Park & Han 2011).
 
-Every function takes a ``data`` dict of signal name -> 1-D array in the naming
-of :class:`rfnn_control.simulation.SimResult` (``t``, ``q_1``, ``qref_1``,
-``y1_1``, ``sigma0_hat_1``, ``z_1``, ``z_hat_1``, ``Tf_1``, ``Tf_hat_1``,
-``d_plus_hat_1``, ``u_1``, ``tau_d_1`` or ``cmd_1``, ``tau_1``, ``xref``,
-``yref`` ...), so a bag (:func:`rfnn_control.analysis.report.recording_data`)
-and an in-process run (``SimResult.signals`` plus ``t``) draw the same panels.
-Every figure follows :mod:`rfnn_control.analysis.style`: errors that span
-decades as log |e|, the torque (commanded and applied) under every error plot,
-and a panel whose signals are absent, zero or constant is not drawn: its
-reason is appended to the ``skipped`` list the caller passes, for the caption.
+Every function takes a ``data`` dict of signal name -> 1-D array named as in
+:class:`rfnn_control.core.simulation.SimResult` (``t``, ``q_1``, ``qref_1``, ``y1_1``,
+``sigma0_hat_1``, ``cmd_1`` ...), so a bag (:func:`.metrics.recording_data`) and an
+in-process run draw the same panels, by the rules of :mod:`.style`: a panel with nothing
+to show is not drawn, its reason appended to the ``skipped`` list the caller passes.
 """
 from __future__ import annotations
 
@@ -89,11 +84,7 @@ def panel_errors(ax, data, events=()):
     es = {j: e for j, e in es.items() if e is not None}
     log = style.spans_decades(*es.values())
     for j, e in es.items():
-        kw = {'color': color(j - 1), 'label': f'joint {j}'}
-        if log:
-            style.plot_log_abs(ax, t, e, **kw)
-        else:
-            ax.plot(t, e, linewidth=1.0, **kw)
+        style.plot_error(ax, t, e, log, color=color(j - 1), label=f'joint {j}')
     if log:
         style.set_log_limits(ax, *es.values())
     style.events(ax, events)
@@ -326,11 +317,8 @@ def fig_overlay(runs: dict, path, *, ylabels=('joint 1', 'joint 2'), unit='rad',
 
 def _torque_rows(torques):
     """{label: (t, cmd (N, 2) or None, applied (N, 2) or None)} -> whether joint j has any."""
-    has = []
-    for j in (0, 1):
-        has.append(any(style.finite(None if a is None else np.asarray(a)[:, j]) is not None
-                       for _, c, ap in torques.values() for a in (c, ap)))
-    return has
+    return [any(style.finite(None if a is None else np.asarray(a)[:, j]) is not None
+                for _, c, ap in torques.values() for a in (c, ap)) for j in (0, 1)]
 
 
 def fig_errors_overlay(runs: dict, path, *, title='Position-tracking errors', events=(),
@@ -377,11 +365,7 @@ def fig_errors_overlay(runs: dict, path, *, title='Position-tracking errors', ev
         ax = axes[j]
         for i, (label, (t, e)) in enumerate(runs.items()):
             e = np.asarray(e, dtype=float)
-            label = None if one else label
-            if log:
-                style.plot_log_abs(ax, t, e[:, j], color=color(i), label=label)
-            else:
-                ax.plot(t, e[:, j], color=color(i), linewidth=1.0, label=label)
+            style.plot_error(ax, t, e[:, j], log, color=color(i), label=None if one else label)
         if log:
             style.set_log_limits(ax, *(e[:, j] for e in errs))
         style.events(ax, events)

@@ -595,8 +595,7 @@ def study_columns(data: dict, after) -> dict:
     t = np.asarray(data['t'], dtype=float)
     dt = float(np.median(np.diff(t))) if len(t) > 1 else math.nan
     td = true_state_data(data)
-    cmd = [figures._get(data, f'cmd_{j}') for j in (1, 2)]
-    cmd = [c if c is not None else figures._get(data, f'tau_d_{j}') for j, c in zip((1, 2), cmd)]
+    cmd = [figures.commanded(data, j) for j in (1, 2)]
     app = [figures._get(data, f'tau_{j}') for j in (1, 2)]
     q = [figures._get(td, f'q_{j}') for j in (1, 2)]
     if any(x is None for x in (*cmd, *app, *q)) or not len(t) > 1:
@@ -628,8 +627,7 @@ def _chatter(entry, data, after):
         return
     dt = float(np.median(np.diff(t)))
     for j in (1, 2):
-        name = 'cmd' if figures._get(data, f'cmd_{j}') is not None else 'tau_d'
-        v = figures._get(data, f'{name}_{j}')
+        v = figures.commanded(data, j)
         if f'joint{j}' in entry and v is not None:
             entry[f'joint{j}']['hf_share_after_transient'] = high_frequency_share(v[after], dt)
     entry['hf_split_hz'] = CHATTER_HZ

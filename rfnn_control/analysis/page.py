@@ -1,24 +1,9 @@
 """
 Reports a person reads: one page, written as Markdown and as self-contained HTML.
 
-A :class:`Page` is a list of blocks — findings (sentences made from the numbers
-they state, each linked to the docs section that explains it), figures with
-captions (and, for the paper's figures, the paper's figure number and value
-beside ours), tables with units and intervals, and free Markdown. ``write``
-renders the same blocks twice: ``NAME.md`` (figures as links to the PNGs
-beside it) and ``NAME.html`` (one file: the PNGs embedded as data URIs, inline
-CSS, no script, no network; the docs sections the findings cite are quoted in
-an appendix, so the links work offline). A report of any command is a few
-lines::
-
-    page = Page('Tune: fair comparison')
-    page.findings([Finding(f'RFNN ranks first on link 1 ({ci})', 'studies.md#output-dir')])
-    page.table(Table('Held-out ranking', [Column('controller'),
-                                          Column('median RMS, link 1', 'rad')], rows))
-    page.figure(out / 'convergence.png', 'Best objective against trial: ...')
-    page.write(out, 'report')
-
-docs/analysis.md ("Reports") describes the pages each command writes.
+A :class:`Page` is a list of blocks (findings, figures with captions, tables, Markdown)
+that :meth:`Page.write` renders twice, ``NAME.md`` and ``NAME.html``; docs/analysis.md
+("Reports") says what a page holds, and how a command makes one.
 """
 from __future__ import annotations
 

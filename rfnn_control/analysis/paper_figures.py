@@ -146,10 +146,7 @@ def fig13(runs: dict, path) -> Path:
     log = style.spans_decades(*errs)
     for i, (name, r) in enumerate(runs.items()):
         c = style.color(i)
-        if log:
-            style.plot_log_abs(ax[0], r.t, r['y1'], color=c, label=name)
-        else:
-            ax[0].plot(r.t, r['y1'], color=c, linewidth=style.LINE_WIDTH, label=name)
+        style.plot_error(ax[0], r.t, r['y1'], log, color=c, label=name)
         for j in (1, 2):
             ax[j].plot(r.t, r[f'tau_d_{j}'], color=c, linewidth=0.9, label=name)
             ax[j].plot(r.t, r[f'tau_{j}'], '--', color=c, linewidth=0.9)
@@ -224,21 +221,23 @@ def _fig1(out, kept, duration):
                      f"{drift['elasto-plastic']:.3g} mrad", 'skipped': []}]
 
 
+def _fig7_of(r, path, title) -> list:
+    """Draw Fig. 7's panels of run ``r`` (the configured link lengths); return those skipped."""
+    p, skipped = load_config()['plant_node'], []
+    figures.fig7(run_data(r), path, L1=p['L1'], L2=p['L2'], true_params=run_true_parameters(r),
+                 title=title, skipped=skipped)
+    return skipped
+
+
 def _fig7s(out, kept, duration):
     if ('I', RFNN_WDFO) not in kept:
         return []
-    l1, l2 = load_config()['plant_node']['L1'], load_config()['plant_node']['L2']
     r = kept[('I', RFNN_WDFO)]
-    sk = []
-    figures.fig7(run_data(r), out / 'fig7.png', L1=l1, L2=l2, true_params=run_true_parameters(r),
-                 title='Fig. 7: RFNN_WDFO, Case I (measurable y2-driven laws)', skipped=sk)
+    sk = _fig7_of(r, out / 'fig7.png', 'Fig. 7: RFNN_WDFO, Case I (measurable y2-driven laws)')
     oracle = simulate('I', RFNN_WDFO, duration,
                       overrides={'controller_node': {'friction_adaptation': 'oracle'}})
-    sk_o = []
-    tp = run_true_parameters(oracle)
-    figures.fig7(run_data(oracle), out / 'fig7_oracle.png', L1=l1, L2=l2, true_params=tp,
-                 title='Fig. 7 with the printed T~f-driven friction laws (simulation-only oracle)',
-                 skipped=sk_o)
+    sk_o = _fig7_of(oracle, out / 'fig7_oracle.png',
+                    'Fig. 7 with the printed T~f-driven friction laws (simulation-only oracle)')
     s0 = [oracle[f'sigma0_hat_{j}'][-1] for j in (1, 2)]
     return [{'file': 'fig7.png', 'paper_figure': 'Fig. 7 (a)–(l)',
              'caption': '**RFNN_WDFO, Case I.** (a, b) the joints on their references, (c) '
@@ -290,12 +289,9 @@ def _fig8(out, kept, duration):
 def _fig9(out, kept, duration):
     if ('II', RFNN_WDFO) not in kept:
         return []
-    l1, l2 = load_config()['plant_node']['L1'], load_config()['plant_node']['L2']
     r = kept[('II', RFNN_WDFO)]
-    sk = []
-    figures.fig7(run_data(r), out / 'fig9.png', L1=l1, L2=l2, true_params=run_true_parameters(r),
-                 title='Fig. 9: RFNN_WDFO, Case II (friction and d1+ at 1.5 x nominal)',
-                 skipped=sk)
+    sk = _fig7_of(r, out / 'fig9.png',
+                  'Fig. 9: RFNN_WDFO, Case II (friction and d1+ at 1.5 x nominal)')
     ours = f'RMS {_pair(_rms2(r))}'
     if ('I', RFNN_WDFO) in kept:
         one = _rms2(kept[('I', RFNN_WDFO)])

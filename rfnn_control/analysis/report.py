@@ -1,20 +1,9 @@
 """
 ``rfnn analyze`` and ``rfnn compare``: metrics, the paper's figures and a report from bags alone.
 
-:func:`analyze_recording` writes DIR/metrics.json, DIR/report.md and
-DIR/report.html (one self-contained page: findings made from the numbers,
-each linked to the docs section that explains it, the figures with captions,
-the tables with units) and the PNG figures: Fig. 7 a-l, the errors with the
-torque under them, the Cartesian path, the torque spectrum.
-:func:`compare_recordings` writes Table 3's form (RMS per link, each as a
-share of the first run's: the paper's "reduction") as compare.md /
-compare.html / compare.json and the overlaid figures of Figs. 8-10. The
-metric functions take the same ``data`` dicts as
-:mod:`rfnn_control.analysis.figures`, so :func:`compute_metrics` on
-:func:`sim_data` of an in-process run gives the numbers ``rfnn analyze`` gives
-for its bag. The pages (findings, tables, captions) are made by
-:mod:`.report_pages`, the command line is :mod:`rfnn_control.tools.report_cli`;
-docs/analysis.md says what each number means.
+:func:`analyze_recording` and :func:`compare_recordings` write the files docs/analysis.md
+("What is written") lists; the numbers come from :mod:`.metrics`, the pages from
+:mod:`.report_pages`, and the command line is :mod:`rfnn_control.tools.report_cli`.
 """
 from __future__ import annotations
 

@@ -1,13 +1,10 @@
 """
 The pages of ``rfnn analyze`` and ``rfnn compare``: findings, captioned figures, tables.
 
-Each finding is one sentence made from the numbers it states (a function per
-kind: tracking, the paper's Table 3, bursts, estimates, torque, conditions,
-timing, the in-process check), linked to the docs section that explains it;
-each figure has a caption saying what to look at and the panels left out with
-their reason; each table has its units. :func:`analyze_page` and
-:func:`compare_page` return a :class:`~rfnn_control.analysis.page.Page`, which
-writes the Markdown and the self-contained HTML.
+A function per kind of finding (tracking, the paper's Table 3, bursts, estimates, torque,
+conditions, timing, the in-process check), each linked to the docs section that explains
+it; :func:`analyze_page` and :func:`compare_page` return the
+:class:`~rfnn_control.analysis.page.Page` (docs/analysis.md, "Reports").
 """
 from __future__ import annotations
 

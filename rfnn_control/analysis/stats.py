@@ -1,14 +1,9 @@
 """
 Intervals for numbers that are samples: bootstrap CIs of medians, paired ratios, win rates.
 
-Percentile bootstrap (numpy, seeded, so a report is the same each time it is
-written): resample the runs (or the pairs, for paired statistics) with
-replacement ``n_boot`` times and take the ``(1 - level) / 2`` and ``(1 + level)
-/ 2`` quantiles of the statistic. A run that diverged or failed counts as +inf
-(it lost): medians keep it (a median is +inf when over half diverged), ratios
-leave out the pairs where both are infinite and say how many, win rates count
-it as a loss (both infinite: a tie, half). docs/studies.md ("Intervals") says
-how to read them.
+Percentile bootstrap (numpy, seeded: a report is the same each time it is written); a run
+that diverged or failed counts as +inf (it lost). docs/studies.md ("Intervals") says how
+each interval treats it and how to read them.
 """
 from __future__ import annotations
 

@@ -1,19 +1,12 @@
 """
 The one figure style of the package: every figure is made and finished here.
 
-Rules (docs/analysis.md, "Figure rules"):
-
-- **log |e|** where a quantity spans decades (:func:`spans_decades`): a start-up
-  transient 10^3 x the steady error makes a linear axis show the rest as zero.
-  :func:`plot_log_abs` draws |y| on a log axis whose floor ignores exact zeros.
-- **Skip, say why**: a panel whose data are absent, all zero or constant is not
-  drawn; :func:`degenerate` names the reason and the caller lists it in the
-  caption (a figure of nothing is not drawn at all).
-- **Time axes**: "t (s)" only under the axes that show tick labels
-  (:func:`label_time`), one colour per run in the order given (:func:`color`),
-  legends in a head-room band above the curves (:func:`finish`), never over them.
-- Figures are :class:`matplotlib.figure.Figure` objects on the Agg canvas (pyplot
-  is never imported: headless and thread-safe), saved by :func:`save` at one dpi.
+The rules are docs/analysis.md's "Figure rules": log |e| where a quantity spans decades
+(:func:`spans_decades`, :func:`plot_error`), a panel of nothing not drawn and its reason named
+(:func:`degenerate`), "t (s)" only under the axes with time ticks (:func:`label_time`),
+legends above the curves (:func:`finish`). Figures are
+:class:`matplotlib.figure.Figure` objects on the Agg canvas (pyplot is never imported:
+headless and thread-safe), saved by :func:`save` at one dpi.
 """
 from __future__ import annotations
 
@@ -162,9 +155,9 @@ def log_limits(*ys) -> tuple | None:
     return max(float(np.percentile(m, 1)), top * 1e-7) / 2, top * 3
 
 
-def plot_log_abs(ax, t, y, **kw):
+def plot_error(ax, t, y, log: bool, **kw):
     """
-    Plot |y| against ``t`` on a log axis (exact zeros left out).
+    Plot an error against ``t``: |y| on a log axis (exact zeros left out), or y itself.
 
     Parameters
     ----------
@@ -172,6 +165,8 @@ def plot_log_abs(ax, t, y, **kw):
         Where.
     t, y : array-like
         The data.
+    log : bool
+        |y| on a log axis (:func:`spans_decades`), else y on a linear one.
     **kw
         Passed to ``ax.plot``.
 
@@ -181,10 +176,12 @@ def plot_log_abs(ax, t, y, **kw):
         The lines drawn.
 
     """
+    kw.setdefault('linewidth', LINE_WIDTH)
+    if not log:
+        return ax.plot(t, y, **kw)
     mag = np.abs(np.asarray(y, dtype=float))
     mag = np.where(mag > 0, mag, np.nan)
     ax.set_yscale('log')
-    kw.setdefault('linewidth', LINE_WIDTH)
     return ax.plot(t, mag, **kw)
 
 

@@ -535,23 +535,19 @@ def write_bag(result, path, *, topics=None, metadata: bool = True, horizon: int 
     """
     Write an in-process SimResult as the suite would record it (docs/interfaces.md).
 
-    ``path`` is a new rosbag2 directory (metadata.yaml + <name>.mcap, written by
-    rosbags' Writer). ``topics`` limits which contract topics are written (tests
-    of missing topics); ``metadata`` stores the run's case, controller, mode and
-    config as custom_data; ``extra_topics`` = {topic: [(log_ns, msgtype, msg)]}
-    adds foreign topics. Log times are on the sim clock as the recorder writes
-    them in lockstep (:class:`SimLogClock`): a stamped message at its stamp
-    (the reference ahead of time at the time it is for), a command at t_k of
-    the state it answers.
+    Written by rosbags' Writer, with log times on the sim clock as the recorder
+    writes them in lockstep (:class:`SimLogClock`): a stamped message at its
+    stamp (the reference ahead of time at the time it is for), a command at t_k
+    of the state it answers.
 
     Parameters
     ----------
     result : rfnn_control.core.simulation.SimResult
         The run.
     path : str or pathlib.Path
-        The new bag directory.
+        The new bag directory (metadata.yaml + <name>.mcap).
     topics : iterable of str, optional
-        The contract topics to write (default: all).
+        The contract topics to write (default: all; fewer: tests of missing topics).
     metadata : bool
         Store the run's case, controller, mode and config as custom_data.
     horizon : int, optional
