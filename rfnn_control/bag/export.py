@@ -23,14 +23,14 @@ import yaml
 
 from .reader import (BagError, METADATA_PREFIX, open_raw, PROGRESS_EVERY, StreamFailed,
                      typestore)
-from .writer import McapBag, SimLogClock
+from .writer import McapBag, Messages, SimLogClock
 from ..core.params import load_config, ParameterError
 from ..core.trajectories import make_reference
 from ..core.urdf import (compose, joint_transform, moving_joints, parse_chain, urdf_from_config,
                          UrdfError)
-from ..interfaces import (BASE_FRAME, cdr_stamp_ns, CLOCK, FRAMES, JOINT_STATES, plane_point,
-                          plane_xy, POINT, REFERENCE_PATH, ROBOT_DESCRIPTION, TF, TF_STATIC,
-                          VISUALIZATION_QOS, VISUALIZATION_TOPICS)
+from ..interfaces import (cdr_stamp_ns, CLOCK, FRAMES, JOINT_STATES, plane_xy, POINT,
+                          REFERENCE_PATH, ROBOT_DESCRIPTION, TF, TF_STATIC, VISUALIZATION_QOS,
+                          VISUALIZATION_TOPICS)
 
 PATH_POINTS = 200          # points of the reference circle's LINE_STRIP
 
@@ -141,61 +141,6 @@ def _reference_points(messages, config, notes: list) -> list:
     if msgs:
         notes.append(f'reference path: the recorded {POINT} points')
     return [plane_xy(m.point.x, m.point.y, m.point.z, m.header.frame_id) for m in msgs]
-
-
-class Messages:
-    """The message constructors of the Jazzy typestore this export writes."""
-
-    def __init__(self):
-        self.ts = typestore()
-        T = self.ts.types
-        self.T = T
-
-    def time(self, ns: int):
-        sec, nsec = divmod(ns, 1_000_000_000)
-        return self.T['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec)
-
-    def header(self, ns: int, frame: str):
-        return self.T['std_msgs/msg/Header'](stamp=self.time(ns), frame_id=frame)
-
-    def tf(self, ns: int, items) -> bytes:
-        """Return a serialized TFMessage of [(parent, child, (translation, quaternion))]."""
-        T = self.T
-        msgs = []
-        for parent, child, (t, r) in items:
-            msgs.append(T['geometry_msgs/msg/TransformStamped'](
-                header=self.header(ns, parent), child_frame_id=child,
-                transform=T['geometry_msgs/msg/Transform'](
-                    translation=T['geometry_msgs/msg/Vector3'](x=t[0], y=t[1], z=t[2]),
-                    rotation=T['geometry_msgs/msg/Quaternion'](x=r[0], y=r[1], z=r[2], w=r[3]))))
-        return bytes(self.ts.serialize_cdr(T['tf2_msgs/msg/TFMessage'](transforms=msgs),
-                                           'tf2_msgs/msg/TFMessage'))
-
-    def string(self, text: str) -> bytes:
-        return bytes(self.ts.serialize_cdr(self.T['std_msgs/msg/String'](data=text),
-                                           'std_msgs/msg/String'))
-
-    def path_marker(self, ns: int, points) -> bytes:
-        """Return the reference path as a LINE_STRIP in base_link (``interfaces.plane_point``)."""
-        T = self.T
-        M = T['visualization_msgs/msg/Marker']
-        pose = T['geometry_msgs/msg/Pose'](
-            position=T['geometry_msgs/msg/Point'](x=0.0, y=0.0, z=0.0),
-            orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0))
-        marker = M(
-            header=self.header(ns, BASE_FRAME), ns='reference', id=0, type=M.LINE_STRIP,
-            action=M.ADD, pose=pose, scale=T['geometry_msgs/msg/Vector3'](x=0.001, y=0.0, z=0.0),
-            color=T['std_msgs/msg/ColorRGBA'](r=0.1, g=0.7, b=0.2, a=1.0),
-            lifetime=T['builtin_interfaces/msg/Duration'](sec=0, nanosec=0), frame_locked=False,
-            points=[T['geometry_msgs/msg/Point'](**dict(zip('xyz', plane_point(x, y))))
-                    for x, y in points],
-            colors=[], texture_resource='', texture=T['sensor_msgs/msg/CompressedImage'](
-                header=self.header(0, ''), format='', data=np.zeros(0, dtype=np.uint8)),
-            uv_coordinates=[], text='', mesh_resource='',
-            mesh_file=T['visualization_msgs/msg/MeshFile'](
-                filename='', data=np.zeros(0, dtype=np.uint8)),
-            mesh_use_embedded_materials=False)
-        return bytes(self.ts.serialize_cdr(marker, 'visualization_msgs/msg/Marker'))
 
 
 class _JointPositions:

@@ -460,35 +460,42 @@ class SimLogClock:
         return self._value[i] if i >= 0 else (self._value[0] if self._pruned else self.start)
 
 
-# -- in-process runs as bags (tests, and comparing a run with a recording) ------------
-def _msg_factory(ts):
-    T = ts.types
-    Time, Duration = T['builtin_interfaces/msg/Time'], T['builtin_interfaces/msg/Duration']
-    Header = T['std_msgs/msg/Header']
+# -- the messages the package writes ------------------------------------------------
+class Messages:
+    """The message constructors of the Jazzy typestore that bags, exports and Foxglove use."""
 
-    def time(ns):
-        return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+    def __init__(self):
+        from .reader import typestore
+        self.ts = typestore()
+        self.T = self.ts.types
 
-    def header(ns, frame=''):
-        return Header(stamp=time(ns), frame_id=frame)
+    def time(self, ns: int):
+        sec, nsec = divmod(int(ns), 1_000_000_000)
+        return self.T['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec)
 
-    def joint_state(ns, names, pos, vel=(), eff=()):
-        return T['sensor_msgs/msg/JointState'](
-            header=header(ns), name=list(names), position=np.asarray(pos, dtype=np.float64),
+    def header(self, ns: int, frame: str = ''):
+        return self.T['std_msgs/msg/Header'](stamp=self.time(ns), frame_id=frame)
+
+    def joint_state(self, ns, names, pos, vel=(), eff=()):
+        return self.T['sensor_msgs/msg/JointState'](
+            header=self.header(ns), name=list(names), position=np.asarray(pos, dtype=np.float64),
             velocity=np.asarray(vel, dtype=np.float64), effort=np.asarray(eff, dtype=np.float64))
 
-    def command(values):
+    def command(self, values):
+        T = self.T
         return T['std_msgs/msg/Float64MultiArray'](
             layout=T['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
             data=np.asarray(values, dtype=np.float64))
 
-    def clock(ns):
-        return T['rosgraph_msgs/msg/Clock'](clock=time(ns))
+    def clock(self, ns):
+        return self.T['rosgraph_msgs/msg/Clock'](clock=self.time(ns))
 
-    def trajectory(ns, points):
+    def trajectory(self, ns, points):
+        T = self.T
         P = T['trajectory_msgs/msg/JointTrajectoryPoint']
+        Duration = T['builtin_interfaces/msg/Duration']
         return T['trajectory_msgs/msg/JointTrajectory'](
-            header=header(ns), joint_names=list(JOINT_NAMES),
+            header=self.header(ns), joint_names=list(JOINT_NAMES),
             points=[P(positions=np.asarray(p, dtype=np.float64),
                       velocities=np.asarray(v, dtype=np.float64),
                       accelerations=np.asarray(a, dtype=np.float64), effort=np.zeros(0),
@@ -496,22 +503,61 @@ def _msg_factory(ts):
                                                nanosec=int(off % 1_000_000_000)))
                     for off, p, v, a in points])
 
-    def point(ns, x, y):
+    def point(self, ns, x, y):
         px, py, pz = plane_point(x, y)
-        return T['geometry_msgs/msg/PointStamped'](
-            header=header(ns, BASE_FRAME), point=T['geometry_msgs/msg/Point'](x=px, y=py, z=pz))
+        return self.T['geometry_msgs/msg/PointStamped'](
+            header=self.header(ns, BASE_FRAME),
+            point=self.T['geometry_msgs/msg/Point'](x=px, y=py, z=pz))
 
-    def diagnostics(ns, name, values, level=0, message='OK'):
+    def diagnostics(self, ns, name, values, level=0, message='OK'):
+        T = self.T
         KV, St = T['diagnostic_msgs/msg/KeyValue'], T['diagnostic_msgs/msg/DiagnosticStatus']
         return T['diagnostic_msgs/msg/DiagnosticArray'](
-            header=header(ns),
+            header=self.header(ns),
             status=[St(level=level, name=name, message=message, hardware_id='sim',
                        values=[KV(key=k, value=str(v)) for k, v in values.items()])])
 
-    return {'joint_state': joint_state, 'command': command, 'clock': clock,
-            'trajectory': trajectory, 'point': point, 'diagnostics': diagnostics}
+    def tf(self, ns: int, items) -> bytes:
+        """Return a serialized TFMessage of [(parent, child, (translation, quaternion))]."""
+        T = self.T
+        msgs = []
+        for parent, child, (t, r) in items:
+            msgs.append(T['geometry_msgs/msg/TransformStamped'](
+                header=self.header(ns, parent), child_frame_id=child,
+                transform=T['geometry_msgs/msg/Transform'](
+                    translation=T['geometry_msgs/msg/Vector3'](x=t[0], y=t[1], z=t[2]),
+                    rotation=T['geometry_msgs/msg/Quaternion'](x=r[0], y=r[1], z=r[2], w=r[3]))))
+        return bytes(self.ts.serialize_cdr(T['tf2_msgs/msg/TFMessage'](transforms=msgs),
+                                           'tf2_msgs/msg/TFMessage'))
+
+    def string(self, text: str) -> bytes:
+        return bytes(self.ts.serialize_cdr(self.T['std_msgs/msg/String'](data=text),
+                                           'std_msgs/msg/String'))
+
+    def path_marker(self, ns: int, points) -> bytes:
+        """Return the reference path as a LINE_STRIP in base_link (``interfaces.plane_point``)."""
+        T = self.T
+        M = T['visualization_msgs/msg/Marker']
+        pose = T['geometry_msgs/msg/Pose'](
+            position=T['geometry_msgs/msg/Point'](x=0.0, y=0.0, z=0.0),
+            orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0))
+        marker = M(
+            header=self.header(ns, BASE_FRAME), ns='reference', id=0, type=M.LINE_STRIP,
+            action=M.ADD, pose=pose, scale=T['geometry_msgs/msg/Vector3'](x=0.001, y=0.0, z=0.0),
+            color=T['std_msgs/msg/ColorRGBA'](r=0.1, g=0.7, b=0.2, a=1.0),
+            lifetime=T['builtin_interfaces/msg/Duration'](sec=0, nanosec=0), frame_locked=False,
+            points=[T['geometry_msgs/msg/Point'](**dict(zip('xyz', plane_point(x, y))))
+                    for x, y in points],
+            colors=[], texture_resource='', texture=T['sensor_msgs/msg/CompressedImage'](
+                header=self.header(0, ''), format='', data=np.zeros(0, dtype=np.uint8)),
+            uv_coordinates=[], text='', mesh_resource='',
+            mesh_file=T['visualization_msgs/msg/MeshFile'](
+                filename='', data=np.zeros(0, dtype=np.uint8)),
+            mesh_use_embedded_materials=False)
+        return bytes(self.ts.serialize_cdr(marker, 'visualization_msgs/msg/Marker'))
 
 
+# -- in-process runs as bags (tests, and comparing a run with a recording) ------------
 def _custom_data(settings: dict, config: dict) -> dict:
     """Return the run's metadata as write_bag stores it (custom_data keys without prefix)."""
     out = {key: str(settings[key]) for key in ('case', 'controller') if key in settings}
@@ -563,10 +609,10 @@ def write_bag(result, path, *, topics=None, metadata: bool = True, horizon: int 
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from .reader import METADATA_PREFIX, typestore
+    from .reader import METADATA_PREFIX
 
-    ts = typestore()
-    mk = _msg_factory(ts)
+    mk = Messages()
+    ts = mk.ts
     s = result.signals
     settings = getattr(result, 'settings', {}) or {}
     config = settings.get('config') or {}
@@ -600,21 +646,21 @@ def write_bag(result, path, *, topics=None, metadata: bool = True, horizon: int 
                     pts.append(((i - k) * step, (s['qref_1'][i], s['qref_2'][i]),
                                 (s['qdref_1'][i], s['qdref_2'][i]),
                                 (s['qddref_1'][i], s['qddref_2'][i])))
-                put(TRAJECTORY, ns, mk['trajectory'](ns, pts))
+                put(TRAJECTORY, ns, mk.trajectory(ns, pts))
                 for i in range(k, min(k + horizon, n)):
-                    put(POINT, i * step, mk['point'](i * step, s['xref'][i], s['yref'][i]))
-            put(CLOCK, ns, mk['clock'](ns))
+                    put(POINT, i * step, mk.point(i * step, s['xref'][i], s['yref'][i]))
+            put(CLOCK, ns, mk.clock(ns))
             # effort at k = torque over the step that ended at t_k = row k-1 of SimResult
             eff = (0.0, 0.0) if k == 0 else (s['tau_1'][k - 1], s['tau_2'][k - 1])
             put(JOINT_STATES, ns,
-                mk['joint_state'](ns, JOINT_NAMES, (s['q_1'][k], s['q_2'][k]),
-                                  (s['qd_1'][k], s['qd_2'][k]), eff))
+                mk.joint_state(ns, JOINT_NAMES, (s['q_1'][k], s['q_2'][k]),
+                               (s['qd_1'][k], s['qd_2'][k]), eff))
             put(TRUE_SIGNALS, ns,
-                mk['joint_state'](ns, TRUE_SIGNAL_NAMES, [c[k] for c in true_cols]))
-            put(COMMANDS, ns, mk['command']((s['tau_d_1'][k], s['tau_d_2'][k])))
-            put(SIGNALS, ns, mk['joint_state'](ns, SIGNAL_NAMES, [c[k] for c in sig_cols]))
+                mk.joint_state(ns, TRUE_SIGNAL_NAMES, [c[k] for c in true_cols]))
+            put(COMMANDS, ns, mk.command((s['tau_d_1'][k], s['tau_d_2'][k])))
+            put(SIGNALS, ns, mk.joint_state(ns, SIGNAL_NAMES, [c[k] for c in sig_cols]))
             if k % int(round(1.0 / dt)) == 0:
-                put(DIAGNOSTICS, ns, mk['diagnostics'](ns, 'plant_node', {
+                put(DIAGNOSTICS, ns, mk.diagnostics(ns, 'plant_node', {
                     'mode': 'lockstep', 'watchdog': 'ok', 'step': k,
                     'source': 'write_bag (in-process)'}))
         for topic, items in (extra_topics or {}).items():
