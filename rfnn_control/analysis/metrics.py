@@ -611,15 +611,6 @@ def study_columns(data: dict, after) -> dict:
     return {k: (v if isinstance(v, bool) else _f(v)) for k, v in cols.items()}
 
 
-def high_frequency_share(x, dt: float, split_hz: float = CHATTER_HZ):
-    """
-    Return the share of power above ``split_hz`` (``effort``'s) as a JSON-able float.
-
-    None (not NaN) for too few samples or a constant signal.
-    """
-    return _f(effort.high_frequency_share(x, dt, split_hz))
-
-
 def _chatter(entry, data, after):
     """Add the high-frequency share of the commanded torque after the transient."""
     t = np.asarray(data['t'], dtype=float)
@@ -629,7 +620,8 @@ def _chatter(entry, data, after):
     for j in (1, 2):
         v = figures.commanded(data, j)
         if f'joint{j}' in entry and v is not None:
-            entry[f'joint{j}']['hf_share_after_transient'] = high_frequency_share(v[after], dt)
+            entry[f'joint{j}']['hf_share_after_transient'] = _f(
+                effort.high_frequency_share(v[after], dt))
     entry['hf_split_hz'] = CHATTER_HZ
 
 

@@ -27,11 +27,6 @@ from ..core.simulation import rms, simulate
 TABLE3 = metrics.PAPER_TABLE3
 
 
-def run_data(result) -> dict:
-    """Return a SimResult as the name -> array dict the figure functions take."""
-    return {**result.signals, 't': result.t}
-
-
 def run_true_parameters(result) -> dict:
     """
     Return the true values of the estimated parameters of an in-process run.
@@ -224,8 +219,8 @@ def _fig1(out, kept, duration):
 def _fig7_of(r, path, title) -> list:
     """Draw Fig. 7's panels of run ``r`` (the configured link lengths); return those skipped."""
     p, skipped = load_config()['plant_node'], []
-    figures.fig7(run_data(r), path, L1=p['L1'], L2=p['L2'], true_params=run_true_parameters(r),
-                 title=title, skipped=skipped)
+    figures.fig7({**r.signals, 't': r.t}, path, L1=p['L1'], L2=p['L2'],
+                 true_params=run_true_parameters(r), title=title, skipped=skipped)
     return skipped
 
 

@@ -44,14 +44,9 @@ PROVIDES = {
 }
 
 
-# Run metadata the recorder may store (see docs/analysis.md): as rosbag2
-# ``custom_data`` entries "rfnn_control.<key>" (metadata.yaml, and inside the
-# MCAP's "rosbag2" metadata record), or as an MCAP metadata record named
-# "rfnn_control" with these keys. Values are strings; config and
-# case_definition are YAML.
+# where a recording keeps the run's metadata: docs/analysis.md, "Run metadata the analysis uses"
 METADATA_RECORD = 'rfnn_control'
 METADATA_PREFIX = 'rfnn_control.'
-METADATA_KEYS = ('case', 'controller', 'mode', 'duration', 'config', 'case_definition')
 
 
 class BagError(Exception):
@@ -77,11 +72,8 @@ class RawBag:
     """
     Every message of a bag as (topic, msgtype, log time ns, CDR bytes), in log-time order.
 
-    Opened lazily (``open_raw(path, lazy=True)``), ``messages`` is an iterator
-    in the files' order and the other fields are final once it is read through.
-    Opened with ``publish=True``, each message has a fifth element: its MCAP
-    publish time (ns; the publisher's DDS source timestamp in a recording, so
-    the wall clock; the log time where the storage has none).
+    :func:`open_raw` says what ``lazy`` and ``publish`` change; a publish time is the
+    publisher's DDS source timestamp (wall clock), the log time where the storage has none.
     """
 
     path: Path

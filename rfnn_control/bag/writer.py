@@ -33,24 +33,8 @@ _PRIMITIVES = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'i
                'int32', 'uint32', 'int64', 'uint64', 'string'}
 
 
-def share_dirs(package: str):
-    """
-    Return where a ROS package's share/ folder may be.
-
-    The ament index first, then the Python prefix (the ros-jazzy-* wheels
-    install share/ there).
-
-    Parameters
-    ----------
-    package : str
-        The ROS package name.
-
-    Returns
-    -------
-    list of pathlib.Path
-        Candidate share/<package> directories, in search order.
-
-    """
+def _share_dirs(package: str):
+    """Return where share/``package`` may be: the ament index, then the Python prefix (wheels)."""
     out = []
     for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
         if prefix:
@@ -67,7 +51,7 @@ def _msg_file(type_name: str) -> Path:
         pkg, ns, name = parts
     else:
         raise ValueError(f'message type {type_name!r} not understood')
-    for d in share_dirs(pkg):
+    for d in _share_dirs(pkg):
         f = d / ns / f'{name}.msg'
         if f.is_file():
             return f
@@ -104,17 +88,11 @@ def message_definition(type_name: str) -> str:
 
     """
     seen = set()
-    cache = {}
-
-    def text_of(t):
-        if t not in cache:
-            cache[t] = _msg_file(t).read_text(encoding='utf-8')
-        return cache[t]
 
     def walk(t, depth=50):
         if depth <= 0:
             raise RecursionError(f'message definition of {type_name} nests too deeply')
-        text = text_of(t)
+        text = _msg_file(t).read_text(encoding='utf-8')
         out = text
         for dep in _dependencies(text, t.split('/')[0]):
             if dep not in seen:
