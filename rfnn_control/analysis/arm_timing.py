@@ -1,13 +1,10 @@
 """
 What a recording says about the controller's own view: its faults and counters, its clock.
 
-The controller reports on ``/diagnostics`` (one status ``controller_node:
-control``, once a second and at a fault: docs/nodes.md): the fault that made
-it go inactive, with its reason, and its counters (time jumps, limited
-commands, skipped states). :func:`controller_diagnostics` gives them with the
-time on the recording's axis. :func:`clock_findings` says in sentences what
-a clock-mode recording's time base is (``Recording.clock``,
-rfnn_control.bag.clock_time).
+:func:`controller_diagnostics` gives the faults and counters of the controller's
+``/diagnostics`` status (``controller_node: control``, docs/nodes.md) with the time on the
+recording's axis; :func:`clock_findings` says in sentences what a clock-mode recording's
+time base is (``Recording.clock``, rfnn_control.bag.clock_time).
 """
 from __future__ import annotations
 

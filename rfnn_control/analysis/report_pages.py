@@ -12,7 +12,7 @@ import math
 from pathlib import Path
 
 from .arm_timing import clock_findings
-from .metrics import CHATTER_HZ, PAPER_TABLE3, STILL
+from .metrics import CHATTER_HZ, ESTIMATED_PARAMETERS, ESTIMATED_STATES, PAPER_TABLE3, STILL
 from .page import Column, Finding, Page, Table
 from ..core.control.registry import RFNN
 from ..core.effort import CHATTER_RULE
@@ -259,8 +259,8 @@ def _find_estimates(m):
     return out
 
 
-EST_NAMES = {'sigma0_hat': 'σ̂0', 'sigma3_hat': 'σ̂3', 'sigma4_hat': 'σ̂4', 'a_hat': 'â',
-             'd_plus_hat': 'd̂+', 'd_minus_hat': 'd̂−', 'z_hat': 'ẑ', 'Tf_hat': 'T̂f'}
+EST_NAMES = {**{base: label for base, label, _ in ESTIMATED_PARAMETERS},
+             **{hat: label for hat, _, label in ESTIMATED_STATES}}
 
 
 def _est_name(key):

@@ -16,10 +16,6 @@ LEVEL = 0.95
 SEED = 2011
 
 
-def _rng(seed):
-    return np.random.default_rng(SEED if seed is None else seed)
-
-
 def _ci(samples: np.ndarray, level: float):
     s = samples[~np.isnan(samples)]
     if not s.size:
@@ -29,7 +25,7 @@ def _ci(samples: np.ndarray, level: float):
 
 
 def _indices(n: int, n_boot: int, seed) -> np.ndarray:
-    return _rng(seed).integers(0, n, size=(n_boot, n))
+    return np.random.default_rng(SEED if seed is None else seed).integers(0, n, size=(n_boot, n))
 
 
 def median_ci(x, *, n_boot: int = N_BOOT, level: float = LEVEL, seed=None) -> Interval:

@@ -494,7 +494,7 @@ class Recording:
     gaps: list = field(default_factory=list)    # [(topic, kind, t1, t2, text)]: see grid.find_gaps
     # /diagnostics: [(log_time_ns, wall_ns, {status name: {key: value}})] (the controller's)
     ros_diagnostics: list = field(default_factory=list)
-    # time_base clock: how the time axis was made (clock_time.ClockTime.summary), else None
+    # time_base clock: how the time axis was made (clock_time.ClockTime.describe), else None
     clock: dict | None = None
 
     @property

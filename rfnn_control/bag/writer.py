@@ -2,13 +2,10 @@
 Writing recordings: the recorder's rosbag2 pieces that need no ROS, and in-process runs as bags.
 
 The ``ros2msg`` schema text exactly as rosbag2 builds it, offered-QoS YAML,
-metadata.yaml; :class:`SimLogClock`, the rule that puts every message of a
-recording on the simulation clock (the recorder, ``rfnn export`` and
-:func:`write_bag` follow it); :func:`write_bag`, an in-process SimResult
-written as the suite would record it.
-
-Reading recordings is rfnn_control.bag.reader's (rosbags, and a sequential mcap
-path for a recording cut off by SIGKILL).
+metadata.yaml; :class:`SimLogClock`, the log-time rule of docs/interfaces.md (the
+recorder, ``rfnn export`` and :func:`write_bag` follow it); :class:`Messages`, the
+messages the package writes; :func:`write_bag`, an in-process SimResult written as the
+suite would record it. Reading recordings is rfnn_control.bag.reader's.
 """
 from __future__ import annotations
 
