@@ -1,13 +1,11 @@
 """
 Metrics of one run from its ``data`` dict: tracking, estimates, timing, diagnostics.
 
-The functions take the same ``data`` dicts as :mod:`rfnn_control.analysis.figures`
-(signal name -> 1-D array), from a bag (:func:`recording_data`) or an
-in-process run (:func:`sim_data`), so the numbers of ``rfnn analyze`` for a bag
-equal those of :func:`compute_metrics` on the run that wrote it. The true
-values of the estimated parameters come from one function,
-:func:`true_parameters`, for bag reports and in-process figures alike.
-docs/analysis.md says what each number means.
+A ``data`` dict (signal name -> 1-D array, as :mod:`.figures` takes) comes from a bag
+(:func:`recording_data`) or an in-process run (:func:`sim_data`), so ``rfnn analyze``'s
+numbers for a bag equal :func:`compute_metrics`' on the run that wrote it; the true
+estimated parameters come from :func:`true_parameters` alone. docs/analysis.md says what
+each number means.
 """
 from __future__ import annotations
 

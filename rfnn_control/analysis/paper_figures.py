@@ -1,13 +1,9 @@
 """
 The paper's figures from in-process runs: Figs. 1 (drift), 7, 8, 9, 10, 12, 13.
 
-Panels are drawn by :mod:`rfnn_control.analysis.figures`, the same functions
-that draw a recording's report, in the one style of
-:mod:`rfnn_control.analysis.style`, and the true values and case events come
-from :mod:`rfnn_control.analysis.metrics` as a bag report's do, so a bag and an
-in-process run look alike. :func:`write_all` returns, for each figure written,
-the paper's figure number, a caption saying what to look at, the paper's value
-(or claim, where it prints no number) and ours, for reproduce's page.
+Drawn by the functions of :mod:`.figures` that draw a recording's report, with the true
+values and case events of :mod:`.metrics` as a bag report's, so a bag and an in-process
+run look alike; :func:`write_all` writes them and their captions for reproduce's page.
 """
 from __future__ import annotations
 
