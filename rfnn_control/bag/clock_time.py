@@ -220,9 +220,7 @@ class ClockTime:
         same = (i >= 0) & (sig_seg[np.maximum(i, 0)] == seg)
         out[same] = run[i[same]]
         # before the first answer of its segment: the run that starts in it
-        first_of_seg = {}
-        for j in range(len(sig_seg) - 1, -1, -1):
-            first_of_seg[int(sig_seg[j])] = int(run[j])
+        first_of_seg = dict(zip(sig_seg[::-1].tolist(), run[::-1].tolist()))
         for j in np.flatnonzero(~same):
             out[j] = first_of_seg.get(int(seg[j]), -1)
         return out

@@ -56,13 +56,8 @@ def _msg_file(type_name: str) -> Path:
 
 
 def _dependencies(text: str, package: str):
-    deps = set()
-    for m in _FIELD_TYPE.finditer(text):
-        t = m.group(1)
-        if t in _PRIMITIVES:
-            continue
-        deps.add(t if '/' in t else f'{package}/{t}')
-    return sorted(deps)
+    types = set(_FIELD_TYPE.findall(text)) - _PRIMITIVES
+    return sorted({t if '/' in t else f'{package}/{t}' for t in types})
 
 
 def message_definition(type_name: str) -> str:
