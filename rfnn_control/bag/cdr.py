@@ -71,16 +71,20 @@ class _Reader:
         if r:
             self.p += n - r
 
-    def num(self, code):
-        """Read one aligned int32 (``'i'``), uint32 (``'I'``) or float64 (``'d'``)."""
-        s = self.s[code]
-        self._align(s.size)
-        v = s.unpack_from(self.b, self.p)[0]
-        self.p += s.size
-        return v
+    def _scalar(code, size):
+        """Return the method that reads one aligned scalar (struct ``code``, ``size`` bytes)."""
+        def read(self):
+            self._align(size)
+            v = self.s[code].unpack_from(self.b, self.p)[0]
+            self.p += size
+            return v
+        return read
+
+    u32, i32, f64 = _scalar('I', 4), _scalar('i', 4), _scalar('d', 8)
+    del _scalar
 
     def string(self):
-        n = self.num('I')
+        n = self.u32()
         if n < 1 or self.p + n > self.end or self.b[self.p + n - 1] != 0:
             raise ValueError('bad string')
         v = self.b[self.p:self.p + n - 1].decode('utf-8')
@@ -88,7 +92,7 @@ class _Reader:
         return v
 
     def strings(self):
-        n = self.num('I')
+        n = self.u32()
         if n > self.end:
             raise ValueError('bad sequence length')
         return [self.string() for _ in range(n)]
@@ -100,7 +104,7 @@ class _Reader:
         8 bytes a value (a tuple of floats takes 32): what keeps a long
         recording in memory.
         """
-        n = self.num('I')
+        n = self.u32()
         if not n:
             return array('d')
         self._align(8)
@@ -113,7 +117,7 @@ class _Reader:
         return v
 
     def time(self):
-        return Time(self.num('i'), self.num('I'))
+        return Time(self.i32(), self.u32())
 
     def header(self):
         return Header(self.time(), self.string())
@@ -156,11 +160,11 @@ def float64_multi_array(data: bytes) -> Float64MultiArray:
     r = _Reader(data)
     m = Float64MultiArray()
     dims = []
-    for _ in range(r.num('I')):
-        dims.append((r.string(), r.num('I'), r.num('I')))
+    for _ in range(r.u32()):
+        dims.append((r.string(), r.u32(), r.u32()))
         if len(dims) > r.end:
             raise ValueError('bad sequence length')
-    m.layout_dim, m.data_offset, m.data = dims, r.num('I'), r.f64s()
+    m.layout_dim, m.data_offset, m.data = dims, r.u32(), r.f64s()
     r.done()
     return m
 
@@ -178,7 +182,7 @@ def point_stamped(data: bytes) -> PointStamped:
     m = PointStamped()
     m.header = r.header()
     p = Point()
-    p.x, p.y, p.z = r.num('d'), r.num('d'), r.num('d')
+    p.x, p.y, p.z = r.f64(), r.f64(), r.f64()
     m.point = p
     r.done()
     return m

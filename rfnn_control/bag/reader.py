@@ -1,15 +1,10 @@
 """
 Recordings of the node suite: read a rosbag2/MCAP bag into arrays.
 
-docs/analysis.md, "How a bag becomes arrays", says how: ``rosbags`` for a complete
-bag (the ``mcap`` reader where publish times are wanted), a sequential record-by-record
-salvage for a bag whose recorder was killed, what is cut off reported, not guessed.
-Signals come out on the step grid k, named as in ``core.simulation.SimResult``
-(``q_1``, ``qref_1``, ``y1_1`` ...), so a bag and an in-process run feed the same
-metrics and figures. One convention to remember: ``tau_i`` at row k is the torque
-that reached joint i over [t_k, t_k+1] (SimResult's convention); the bag's
-``/joint_states`` effort at stamp k is the torque of the step *ending* at t_k, so the
-reader shifts it by one step (and ``bag.writer.write_bag`` shifts it back).
+docs/analysis.md, "How a bag becomes arrays", says how: the readers (``rosbags``, the
+``mcap`` reader for publish times, a sequential salvage for a killed recorder), the step
+grid k, the names of ``core.simulation.SimResult`` (a bag and an in-process run feed the
+same metrics) and ``tau_i``'s one-step shift (``bag.writer.write_bag`` shifts it back).
 """
 from __future__ import annotations
 
