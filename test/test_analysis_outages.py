@@ -8,7 +8,7 @@ import pytest
 
 from rfnn_control.analysis.report import analyze_recording
 from rfnn_control.bag.reader import open_raw, read_bag, TOPICS, typestore
-from rfnn_control.bag.writer import _msg_factory, write_bag
+from rfnn_control.bag.writer import Messages, write_bag
 from rfnn_control.interfaces import COMMANDS, DIAGNOSTICS
 
 DT_NS = 1_000_000          # the cached runs' step (config/paper.yaml dt = 1 ms)
@@ -21,11 +21,11 @@ OUTAGE_2 = ('0.101 s without commands (tripped at k=300), '
 
 def _diagnostics(trips_at):
     """Return /plant/diagnostics messages every 50 steps: {k: (watchdog_trips, last_outage)}."""
-    mk = _msg_factory(typestore())
+    mk = Messages()
     trips, last, out = 0, 'none', []
     for k in range(0, 400, 50):
         trips, last = trips_at.get(k, (trips, last))
-        msg = mk['diagnostics'](k * DT_NS, 'plant_node', {
+        msg = mk.diagnostics(k * DT_NS, 'plant_node', {
             'mode': 'free-running', 'watchdog_trips': trips, 'last_outage': last})
         out.append((k * DT_NS + 7000, 'diagnostic_msgs/msg/DiagnosticArray', msg))
     return out
