@@ -1,13 +1,11 @@
 """
 Metrics of one run from its ``data`` dict: tracking, estimates, timing, diagnostics.
 
-The functions take the same ``data`` dicts as :mod:`rfnn_control.analysis.figures`
-(signal name -> 1-D array), from a bag (:func:`recording_data`) or an
-in-process run (:func:`sim_data`), so the numbers of ``rfnn analyze`` for a bag
-equal those of :func:`compute_metrics` on the run that wrote it. The true
-values of the estimated parameters come from one function,
-:func:`true_parameters`, for bag reports and in-process figures alike.
-docs/analysis.md says what each number means.
+A ``data`` dict (signal name -> 1-D array, as :mod:`.figures` takes) comes from a bag
+(:func:`recording_data`) or an in-process run (:func:`sim_data`), so ``rfnn analyze``'s
+numbers for a bag equal :func:`compute_metrics`' on the run that wrote it; the true
+estimated parameters come from :func:`true_parameters` alone. docs/analysis.md says what
+each number means.
 """
 from __future__ import annotations
 
@@ -595,8 +593,7 @@ def study_columns(data: dict, after) -> dict:
     t = np.asarray(data['t'], dtype=float)
     dt = float(np.median(np.diff(t))) if len(t) > 1 else math.nan
     td = true_state_data(data)
-    cmd = [figures._get(data, f'cmd_{j}') for j in (1, 2)]
-    cmd = [c if c is not None else figures._get(data, f'tau_d_{j}') for j, c in zip((1, 2), cmd)]
+    cmd = [figures.commanded(data, j) for j in (1, 2)]
     app = [figures._get(data, f'tau_{j}') for j in (1, 2)]
     q = [figures._get(td, f'q_{j}') for j in (1, 2)]
     if any(x is None for x in (*cmd, *app, *q)) or not len(t) > 1:
@@ -612,15 +609,6 @@ def study_columns(data: dict, after) -> dict:
     return {k: (v if isinstance(v, bool) else _f(v)) for k, v in cols.items()}
 
 
-def high_frequency_share(x, dt: float, split_hz: float = CHATTER_HZ):
-    """
-    Return the share of power above ``split_hz`` (``effort``'s) as a JSON-able float.
-
-    None (not NaN) for too few samples or a constant signal.
-    """
-    return _f(effort.high_frequency_share(x, dt, split_hz))
-
-
 def _chatter(entry, data, after):
     """Add the high-frequency share of the commanded torque after the transient."""
     t = np.asarray(data['t'], dtype=float)
@@ -628,10 +616,10 @@ def _chatter(entry, data, after):
         return
     dt = float(np.median(np.diff(t)))
     for j in (1, 2):
-        name = 'cmd' if figures._get(data, f'cmd_{j}') is not None else 'tau_d'
-        v = figures._get(data, f'{name}_{j}')
+        v = figures.commanded(data, j)
         if f'joint{j}' in entry and v is not None:
-            entry[f'joint{j}']['hf_share_after_transient'] = high_frequency_share(v[after], dt)
+            entry[f'joint{j}']['hf_share_after_transient'] = _f(
+                effort.high_frequency_share(v[after], dt))
     entry['hf_split_hz'] = CHATTER_HZ
 
 

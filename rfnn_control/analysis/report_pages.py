@@ -1,13 +1,10 @@
 """
 The pages of ``rfnn analyze`` and ``rfnn compare``: findings, captioned figures, tables.
 
-Each finding is one sentence made from the numbers it states (a function per
-kind: tracking, the paper's Table 3, bursts, estimates, torque, conditions,
-timing, the in-process check), linked to the docs section that explains it;
-each figure has a caption saying what to look at and the panels left out with
-their reason; each table has its units. :func:`analyze_page` and
-:func:`compare_page` return a :class:`~rfnn_control.analysis.page.Page`, which
-writes the Markdown and the self-contained HTML.
+A function per kind of finding (tracking, the paper's Table 3, bursts, estimates, torque,
+conditions, timing, the in-process check), each linked to the docs section that explains
+it; :func:`analyze_page` and :func:`compare_page` return the
+:class:`~rfnn_control.analysis.page.Page` (docs/analysis.md, "Reports").
 """
 from __future__ import annotations
 
@@ -15,7 +12,7 @@ import math
 from pathlib import Path
 
 from .arm_timing import clock_findings
-from .metrics import CHATTER_HZ, PAPER_TABLE3, STILL
+from .metrics import CHATTER_HZ, ESTIMATED_PARAMETERS, ESTIMATED_STATES, PAPER_TABLE3, STILL
 from .page import Column, Finding, Page, Table
 from ..core.control.registry import RFNN
 from ..core.effort import CHATTER_RULE
@@ -262,8 +259,8 @@ def _find_estimates(m):
     return out
 
 
-EST_NAMES = {'sigma0_hat': 'σ̂0', 'sigma3_hat': 'σ̂3', 'sigma4_hat': 'σ̂4', 'a_hat': 'â',
-             'd_plus_hat': 'd̂+', 'd_minus_hat': 'd̂−', 'z_hat': 'ẑ', 'Tf_hat': 'T̂f'}
+EST_NAMES = {**{base: label for base, label, _ in ESTIMATED_PARAMETERS},
+             **{hat: label for hat, _, label in ESTIMATED_STATES}}
 
 
 def _est_name(key):

@@ -1,14 +1,10 @@
 """
 Fast CDR decoding of the suite's high-rate message types (no ROS imports).
 
-The analysis reads every message of a recording; rosbags' generic
-deserialiser costs ~30 µs per JointState here, which made a 10-minute bag
-take minutes and gigabytes. These decoders parse the few fixed types the
-suite records at 1 kHz (JointState, Float64MultiArray, Clock, PointStamped)
-with ``struct`` into slotted objects with the same attribute names (float64
-sequences as ``array('d')`` instead of numpy arrays). A message they cannot
-parse exactly (another encoding, a size that does not match, a damaged
-string) raises ValueError; ``bagio`` then hands it to rosbags, which decides.
+JointState, Float64MultiArray, Clock and PointStamped, parsed with ``struct`` into
+slotted objects with the attribute names the analysis reads (float64 sequences as
+``array('d')``); docs/analysis.md ("Decoding speed") says why and how rosbags stays the
+authority. Bytes that are not exactly the layout raise ValueError (rosbags decides).
 """
 from __future__ import annotations
 
@@ -75,23 +71,17 @@ class _Reader:
         if r:
             self.p += n - r
 
-    def u32(self):
-        self._align(4)
-        v = self.s['I'].unpack_from(self.b, self.p)[0]
-        self.p += 4
-        return v
+    def _scalar(code, size):
+        """Return the method that reads one aligned scalar (struct ``code``, ``size`` bytes)."""
+        def read(self):
+            self._align(size)
+            v = self.s[code].unpack_from(self.b, self.p)[0]
+            self.p += size
+            return v
+        return read
 
-    def i32(self):
-        self._align(4)
-        v = self.s['i'].unpack_from(self.b, self.p)[0]
-        self.p += 4
-        return v
-
-    def f64(self):
-        self._align(8)
-        v = self.s['d'].unpack_from(self.b, self.p)[0]
-        self.p += 8
-        return v
+    u32, i32, f64 = _scalar('I', 4), _scalar('i', 4), _scalar('d', 8)
+    del _scalar
 
     def string(self):
         n = self.u32()

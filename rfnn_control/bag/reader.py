@@ -1,15 +1,10 @@
 """
 Recordings of the node suite: read a rosbag2/MCAP bag into arrays.
 
-docs/analysis.md, "How a bag becomes arrays", says how: ``rosbags`` for a complete
-bag (the ``mcap`` reader where publish times are wanted), a sequential record-by-record
-salvage for a bag whose recorder was killed, what is cut off reported, not guessed.
-Signals come out on the step grid k, named as in ``core.simulation.SimResult``
-(``q_1``, ``qref_1``, ``y1_1`` ...), so a bag and an in-process run feed the same
-metrics and figures. One convention to remember: ``tau_i`` at row k is the torque
-that reached joint i over [t_k, t_k+1] (SimResult's convention); the bag's
-``/joint_states`` effort at stamp k is the torque of the step *ending* at t_k, so the
-reader shifts it by one step (and ``bag.writer.write_bag`` shifts it back).
+docs/analysis.md, "How a bag becomes arrays", says how: the readers (``rosbags``, the
+``mcap`` reader for publish times, a sequential salvage for a killed recorder), the step
+grid k, the names of ``core.simulation.SimResult`` (a bag and an in-process run feed the
+same metrics) and ``tau_i``'s one-step shift (``bag.writer.write_bag`` shifts it back).
 """
 from __future__ import annotations
 
@@ -44,14 +39,9 @@ PROVIDES = {
 }
 
 
-# Run metadata the recorder may store (see docs/analysis.md): as rosbag2
-# ``custom_data`` entries "rfnn_control.<key>" (metadata.yaml, and inside the
-# MCAP's "rosbag2" metadata record), or as an MCAP metadata record named
-# "rfnn_control" with these keys. Values are strings; config and
-# case_definition are YAML.
+# where a recording keeps the run's metadata: docs/analysis.md, "Run metadata the analysis uses"
 METADATA_RECORD = 'rfnn_control'
 METADATA_PREFIX = 'rfnn_control.'
-METADATA_KEYS = ('case', 'controller', 'mode', 'duration', 'config', 'case_definition')
 
 
 class BagError(Exception):
@@ -77,11 +67,8 @@ class RawBag:
     """
     Every message of a bag as (topic, msgtype, log time ns, CDR bytes), in log-time order.
 
-    Opened lazily (``open_raw(path, lazy=True)``), ``messages`` is an iterator
-    in the files' order and the other fields are final once it is read through.
-    Opened with ``publish=True``, each message has a fifth element: its MCAP
-    publish time (ns; the publisher's DDS source timestamp in a recording, so
-    the wall clock; the log time where the storage has none).
+    :func:`open_raw` says what ``lazy`` and ``publish`` change; a publish time is the
+    publisher's DDS source timestamp (wall clock), the log time where the storage has none.
     """
 
     path: Path
@@ -502,7 +489,7 @@ class Recording:
     gaps: list = field(default_factory=list)    # [(topic, kind, t1, t2, text)]: see grid.find_gaps
     # /diagnostics: [(log_time_ns, wall_ns, {status name: {key: value}})] (the controller's)
     ros_diagnostics: list = field(default_factory=list)
-    # time_base clock: how the time axis was made (clock_time.ClockTime.summary), else None
+    # time_base clock: how the time axis was made (clock_time.ClockTime.describe), else None
     clock: dict | None = None
 
     @property

@@ -2,13 +2,10 @@
 Writing recordings: the recorder's rosbag2 pieces that need no ROS, and in-process runs as bags.
 
 The ``ros2msg`` schema text exactly as rosbag2 builds it, offered-QoS YAML,
-metadata.yaml; :class:`SimLogClock`, the rule that puts every message of a
-recording on the simulation clock (the recorder, ``rfnn export`` and
-:func:`write_bag` follow it); :func:`write_bag`, an in-process SimResult
-written as the suite would record it.
-
-Reading recordings is rfnn_control.bag.reader's (rosbags, and a sequential mcap
-path for a recording cut off by SIGKILL).
+metadata.yaml; :class:`SimLogClock`, the log-time rule of docs/interfaces.md (the
+recorder, ``rfnn export`` and :func:`write_bag` follow it); :class:`Messages`, the
+messages the package writes; :func:`write_bag`, an in-process SimResult written as the
+suite would record it. Reading recordings is rfnn_control.bag.reader's.
 """
 from __future__ import annotations
 
@@ -33,24 +30,8 @@ _PRIMITIVES = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'i
                'int32', 'uint32', 'int64', 'uint64', 'string'}
 
 
-def share_dirs(package: str):
-    """
-    Return where a ROS package's share/ folder may be.
-
-    The ament index first, then the Python prefix (the ros-jazzy-* wheels
-    install share/ there).
-
-    Parameters
-    ----------
-    package : str
-        The ROS package name.
-
-    Returns
-    -------
-    list of pathlib.Path
-        Candidate share/<package> directories, in search order.
-
-    """
+def _share_dirs(package: str):
+    """Return where share/``package`` may be: the ament index, then the Python prefix (wheels)."""
     out = []
     for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
         if prefix:
@@ -67,7 +48,7 @@ def _msg_file(type_name: str) -> Path:
         pkg, ns, name = parts
     else:
         raise ValueError(f'message type {type_name!r} not understood')
-    for d in share_dirs(pkg):
+    for d in _share_dirs(pkg):
         f = d / ns / f'{name}.msg'
         if f.is_file():
             return f
@@ -75,13 +56,8 @@ def _msg_file(type_name: str) -> Path:
 
 
 def _dependencies(text: str, package: str):
-    deps = set()
-    for m in _FIELD_TYPE.finditer(text):
-        t = m.group(1)
-        if t in _PRIMITIVES:
-            continue
-        deps.add(t if '/' in t else f'{package}/{t}')
-    return sorted(deps)
+    types = set(_FIELD_TYPE.findall(text)) - _PRIMITIVES
+    return sorted({t if '/' in t else f'{package}/{t}' for t in types})
 
 
 def message_definition(type_name: str) -> str:
@@ -104,17 +80,11 @@ def message_definition(type_name: str) -> str:
 
     """
     seen = set()
-    cache = {}
-
-    def text_of(t):
-        if t not in cache:
-            cache[t] = _msg_file(t).read_text(encoding='utf-8')
-        return cache[t]
 
     def walk(t, depth=50):
         if depth <= 0:
             raise RecursionError(f'message definition of {type_name} nests too deeply')
-        text = text_of(t)
+        text = _msg_file(t).read_text(encoding='utf-8')
         out = text
         for dep in _dependencies(text, t.split('/')[0]):
             if dep not in seen:
@@ -175,43 +145,12 @@ def write_metadata(directory, file_name: str, topics: list, starting_ns: int, du
     the segments recorded before into the same directory (a restarted
     recorder), whose files and counts are kept ahead of this one's.
     """
-    total = sum(t['count'] for t in topics)
-    if previous:
-        return _write_appended(directory, file_name, topics, starting_ns, duration_ns,
-                               ros_distro, custom, previous, total)
-    info = {
-        'version': 9,
-        'storage_identifier': 'mcap',
-        'duration': {'nanoseconds': int(duration_ns)},
-        'starting_time': {'nanoseconds_since_epoch': int(starting_ns)},
-        'message_count': total,
-        'topics_with_message_count': [
-            {'topic_metadata': {'name': t['name'], 'type': t['type'],
-                                'serialization_format': 'cdr',
-                                'offered_qos_profiles': t['qos'],
-                                'type_description_hash': t.get('type_hash', '')},
-             'message_count': t['count']}
-            for t in topics],
-        'compression_format': '',
-        'compression_mode': '',
-        'relative_file_paths': [file_name],
-        'files': [{'path': file_name,
-                   'starting_time': {'nanoseconds_since_epoch': int(starting_ns)},
-                   'duration': {'nanoseconds': int(duration_ns)},
-                   'message_count': total}],
-        'custom_data': dict(custom or {}),
-        'ros_distro': ros_distro,
-    }
-    _write_metadata(directory, info)
-
-
-def _write_appended(directory, file_name, topics, starting_ns, duration_ns, ros_distro, custom,
-                    previous, total):
+    previous = previous or {}
     files = [f for f in previous.get('files') or [] if f.get('path') != file_name]
     files.append({'path': file_name,
                   'starting_time': {'nanoseconds_since_epoch': int(starting_ns)},
                   'duration': {'nanoseconds': int(duration_ns)},
-                  'message_count': total})
+                  'message_count': sum(t['count'] for t in topics)})
     counts, meta = {}, {}
     for e in previous.get('topics_with_message_count') or []:
         tm = e.get('topic_metadata') or {}
@@ -447,10 +386,24 @@ class SimLogClock:
         if len(self._recv) > self.HISTORY:
             del self._recv[:self.HISTORY // 2], self._value[:self.HISTORY // 2]
             self._pruned = True
-        return self._release(recv_ns)
+        return self.flush(recv_ns)
 
-    def _release(self, before_ns) -> list:
-        """Place the pending messages sent before ``before_ns`` (None: all), in arrival order."""
+    def flush(self, before_ns: int | None = None) -> list:
+        """
+        Place the pending messages sent before ``before_ns`` (all: None), at their clock.
+
+        Parameters
+        ----------
+        before_ns : int, optional
+            Only those sent before this (the recorder: a while ago, so a
+            stalled clock does not hold them).
+
+        Returns
+        -------
+        list of tuple
+            [(item, log time ns)] in the order they were sent.
+
+        """
         if not self.pending:          # the usual case, once per /clock
             return []
         out, keep = [], deque()
@@ -476,54 +429,43 @@ class SimLogClock:
         i = bisect.bisect_right(self._recv, recv_ns) - 1
         return self._value[i] if i >= 0 else (self._value[0] if self._pruned else self.start)
 
-    def flush(self, before_ns: int | None = None) -> list:
-        """
-        Place the pending messages sent before ``before_ns`` (all: None), at their clock.
 
-        Parameters
-        ----------
-        before_ns : int, optional
-            Only those sent before this (the recorder: a while ago, so a
-            stalled clock does not hold them).
+# -- the messages the package writes ------------------------------------------------
+class Messages:
+    """The message constructors of the Jazzy typestore that bags, exports and Foxglove use."""
 
-        Returns
-        -------
-        list of tuple
-            [(item, log time ns)] in the order they were sent.
+    def __init__(self):
+        from .reader import typestore
+        self.ts = typestore()
+        self.T = self.ts.types
 
-        """
-        return self._release(before_ns)
+    def time(self, ns: int):
+        sec, nsec = divmod(int(ns), 1_000_000_000)
+        return self.T['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec)
 
+    def header(self, ns: int, frame: str = ''):
+        return self.T['std_msgs/msg/Header'](stamp=self.time(ns), frame_id=frame)
 
-# -- in-process runs as bags (tests, and comparing a run with a recording) ------------
-def _msg_factory(ts):
-    T = ts.types
-    Time, Duration = T['builtin_interfaces/msg/Time'], T['builtin_interfaces/msg/Duration']
-    Header = T['std_msgs/msg/Header']
-
-    def time(ns):
-        return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
-
-    def header(ns, frame=''):
-        return Header(stamp=time(ns), frame_id=frame)
-
-    def joint_state(ns, names, pos, vel=(), eff=()):
-        return T['sensor_msgs/msg/JointState'](
-            header=header(ns), name=list(names), position=np.asarray(pos, dtype=np.float64),
+    def joint_state(self, ns, names, pos, vel=(), eff=()):
+        return self.T['sensor_msgs/msg/JointState'](
+            header=self.header(ns), name=list(names), position=np.asarray(pos, dtype=np.float64),
             velocity=np.asarray(vel, dtype=np.float64), effort=np.asarray(eff, dtype=np.float64))
 
-    def command(values):
+    def command(self, values):
+        T = self.T
         return T['std_msgs/msg/Float64MultiArray'](
             layout=T['std_msgs/msg/MultiArrayLayout'](dim=[], data_offset=0),
             data=np.asarray(values, dtype=np.float64))
 
-    def clock(ns):
-        return T['rosgraph_msgs/msg/Clock'](clock=time(ns))
+    def clock(self, ns):
+        return self.T['rosgraph_msgs/msg/Clock'](clock=self.time(ns))
 
-    def trajectory(ns, points):
+    def trajectory(self, ns, points):
+        T = self.T
         P = T['trajectory_msgs/msg/JointTrajectoryPoint']
+        Duration = T['builtin_interfaces/msg/Duration']
         return T['trajectory_msgs/msg/JointTrajectory'](
-            header=header(ns), joint_names=list(JOINT_NAMES),
+            header=self.header(ns), joint_names=list(JOINT_NAMES),
             points=[P(positions=np.asarray(p, dtype=np.float64),
                       velocities=np.asarray(v, dtype=np.float64),
                       accelerations=np.asarray(a, dtype=np.float64), effort=np.zeros(0),
@@ -531,22 +473,61 @@ def _msg_factory(ts):
                                                nanosec=int(off % 1_000_000_000)))
                     for off, p, v, a in points])
 
-    def point(ns, x, y):
+    def point(self, ns, x, y):
         px, py, pz = plane_point(x, y)
-        return T['geometry_msgs/msg/PointStamped'](
-            header=header(ns, BASE_FRAME), point=T['geometry_msgs/msg/Point'](x=px, y=py, z=pz))
+        return self.T['geometry_msgs/msg/PointStamped'](
+            header=self.header(ns, BASE_FRAME),
+            point=self.T['geometry_msgs/msg/Point'](x=px, y=py, z=pz))
 
-    def diagnostics(ns, name, values, level=0, message='OK'):
+    def diagnostics(self, ns, name, values, level=0, message='OK'):
+        T = self.T
         KV, St = T['diagnostic_msgs/msg/KeyValue'], T['diagnostic_msgs/msg/DiagnosticStatus']
         return T['diagnostic_msgs/msg/DiagnosticArray'](
-            header=header(ns),
+            header=self.header(ns),
             status=[St(level=level, name=name, message=message, hardware_id='sim',
                        values=[KV(key=k, value=str(v)) for k, v in values.items()])])
 
-    return {'joint_state': joint_state, 'command': command, 'clock': clock,
-            'trajectory': trajectory, 'point': point, 'diagnostics': diagnostics}
+    def tf(self, ns: int, items) -> bytes:
+        """Return a serialized TFMessage of [(parent, child, (translation, quaternion))]."""
+        T = self.T
+        msgs = []
+        for parent, child, (t, r) in items:
+            msgs.append(T['geometry_msgs/msg/TransformStamped'](
+                header=self.header(ns, parent), child_frame_id=child,
+                transform=T['geometry_msgs/msg/Transform'](
+                    translation=T['geometry_msgs/msg/Vector3'](x=t[0], y=t[1], z=t[2]),
+                    rotation=T['geometry_msgs/msg/Quaternion'](x=r[0], y=r[1], z=r[2], w=r[3]))))
+        return bytes(self.ts.serialize_cdr(T['tf2_msgs/msg/TFMessage'](transforms=msgs),
+                                           'tf2_msgs/msg/TFMessage'))
+
+    def string(self, text: str) -> bytes:
+        return bytes(self.ts.serialize_cdr(self.T['std_msgs/msg/String'](data=text),
+                                           'std_msgs/msg/String'))
+
+    def path_marker(self, ns: int, points) -> bytes:
+        """Return the reference path as a LINE_STRIP in base_link (``interfaces.plane_point``)."""
+        T = self.T
+        M = T['visualization_msgs/msg/Marker']
+        pose = T['geometry_msgs/msg/Pose'](
+            position=T['geometry_msgs/msg/Point'](x=0.0, y=0.0, z=0.0),
+            orientation=T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0))
+        marker = M(
+            header=self.header(ns, BASE_FRAME), ns='reference', id=0, type=M.LINE_STRIP,
+            action=M.ADD, pose=pose, scale=T['geometry_msgs/msg/Vector3'](x=0.001, y=0.0, z=0.0),
+            color=T['std_msgs/msg/ColorRGBA'](r=0.1, g=0.7, b=0.2, a=1.0),
+            lifetime=T['builtin_interfaces/msg/Duration'](sec=0, nanosec=0), frame_locked=False,
+            points=[T['geometry_msgs/msg/Point'](**dict(zip('xyz', plane_point(x, y))))
+                    for x, y in points],
+            colors=[], texture_resource='', texture=T['sensor_msgs/msg/CompressedImage'](
+                header=self.header(0, ''), format='', data=np.zeros(0, dtype=np.uint8)),
+            uv_coordinates=[], text='', mesh_resource='',
+            mesh_file=T['visualization_msgs/msg/MeshFile'](
+                filename='', data=np.zeros(0, dtype=np.uint8)),
+            mesh_use_embedded_materials=False)
+        return bytes(self.ts.serialize_cdr(marker, 'visualization_msgs/msg/Marker'))
 
 
+# -- in-process runs as bags (tests, and comparing a run with a recording) ------------
 def _custom_data(settings: dict, config: dict) -> dict:
     """Return the run's metadata as write_bag stores it (custom_data keys without prefix)."""
     out = {key: str(settings[key]) for key in ('case', 'controller') if key in settings}
@@ -570,23 +551,19 @@ def write_bag(result, path, *, topics=None, metadata: bool = True, horizon: int 
     """
     Write an in-process SimResult as the suite would record it (docs/interfaces.md).
 
-    ``path`` is a new rosbag2 directory (metadata.yaml + <name>.mcap, written by
-    rosbags' Writer). ``topics`` limits which contract topics are written (tests
-    of missing topics); ``metadata`` stores the run's case, controller, mode and
-    config as custom_data; ``extra_topics`` = {topic: [(log_ns, msgtype, msg)]}
-    adds foreign topics. Log times are on the sim clock as the recorder writes
-    them in lockstep (:class:`SimLogClock`): a stamped message at its stamp
-    (the reference ahead of time at the time it is for), a command at t_k of
-    the state it answers.
+    Written by rosbags' Writer, with log times on the sim clock as the recorder
+    writes them in lockstep (:class:`SimLogClock`): a stamped message at its
+    stamp (the reference ahead of time at the time it is for), a command at t_k
+    of the state it answers.
 
     Parameters
     ----------
     result : rfnn_control.core.simulation.SimResult
         The run.
     path : str or pathlib.Path
-        The new bag directory.
+        The new bag directory (metadata.yaml + <name>.mcap).
     topics : iterable of str, optional
-        The contract topics to write (default: all).
+        The contract topics to write (default: all; fewer: tests of missing topics).
     metadata : bool
         Store the run's case, controller, mode and config as custom_data.
     horizon : int, optional
@@ -602,10 +579,10 @@ def write_bag(result, path, *, topics=None, metadata: bool = True, horizon: int 
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
 
-    from .reader import METADATA_PREFIX, typestore
+    from .reader import METADATA_PREFIX
 
-    ts = typestore()
-    mk = _msg_factory(ts)
+    mk = Messages()
+    ts = mk.ts
     s = result.signals
     settings = getattr(result, 'settings', {}) or {}
     config = settings.get('config') or {}
@@ -639,21 +616,21 @@ def write_bag(result, path, *, topics=None, metadata: bool = True, horizon: int 
                     pts.append(((i - k) * step, (s['qref_1'][i], s['qref_2'][i]),
                                 (s['qdref_1'][i], s['qdref_2'][i]),
                                 (s['qddref_1'][i], s['qddref_2'][i])))
-                put(TRAJECTORY, ns, mk['trajectory'](ns, pts))
+                put(TRAJECTORY, ns, mk.trajectory(ns, pts))
                 for i in range(k, min(k + horizon, n)):
-                    put(POINT, i * step, mk['point'](i * step, s['xref'][i], s['yref'][i]))
-            put(CLOCK, ns, mk['clock'](ns))
+                    put(POINT, i * step, mk.point(i * step, s['xref'][i], s['yref'][i]))
+            put(CLOCK, ns, mk.clock(ns))
             # effort at k = torque over the step that ended at t_k = row k-1 of SimResult
             eff = (0.0, 0.0) if k == 0 else (s['tau_1'][k - 1], s['tau_2'][k - 1])
             put(JOINT_STATES, ns,
-                mk['joint_state'](ns, JOINT_NAMES, (s['q_1'][k], s['q_2'][k]),
-                                  (s['qd_1'][k], s['qd_2'][k]), eff))
+                mk.joint_state(ns, JOINT_NAMES, (s['q_1'][k], s['q_2'][k]),
+                               (s['qd_1'][k], s['qd_2'][k]), eff))
             put(TRUE_SIGNALS, ns,
-                mk['joint_state'](ns, TRUE_SIGNAL_NAMES, [c[k] for c in true_cols]))
-            put(COMMANDS, ns, mk['command']((s['tau_d_1'][k], s['tau_d_2'][k])))
-            put(SIGNALS, ns, mk['joint_state'](ns, SIGNAL_NAMES, [c[k] for c in sig_cols]))
+                mk.joint_state(ns, TRUE_SIGNAL_NAMES, [c[k] for c in true_cols]))
+            put(COMMANDS, ns, mk.command((s['tau_d_1'][k], s['tau_d_2'][k])))
+            put(SIGNALS, ns, mk.joint_state(ns, SIGNAL_NAMES, [c[k] for c in sig_cols]))
             if k % int(round(1.0 / dt)) == 0:
-                put(DIAGNOSTICS, ns, mk['diagnostics'](ns, 'plant_node', {
+                put(DIAGNOSTICS, ns, mk.diagnostics(ns, 'plant_node', {
                     'mode': 'lockstep', 'watchdog': 'ok', 'step': k,
                     'source': 'write_bag (in-process)'}))
         for topic, items in (extra_topics or {}).items():
