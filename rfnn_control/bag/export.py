@@ -328,4 +328,4 @@ def tool_position(tf_messages, static, tip: str = FRAMES[-1]):
     return compose(path[::-1])[0]
 
 
-__all__ = ['ExportError', 'export_bag', 'Messages', 'reference_path', 'tool_position']
+__all__ = ['ExportError', 'export_bag', 'reference_path', 'tool_position']

@@ -17,8 +17,9 @@ import threading
 import time
 
 from .ws_relay import Relay
-from ..bag.export import Messages, reference_path
+from ..bag.export import reference_path
 from ..bag.reader import typestore
+from ..bag.writer import Messages
 from ..core.params import load_config, ParameterError
 from ..core.urdf import joint_transform, parse_chain, urdf_from_config
 from ..interfaces import (cdr_stamp_ns, CLOCK, JOINT_STATES, POINT, Qos, REFERENCE_PATH,
