@@ -1,20 +1,9 @@
 """
 Constrained arm (Section 4, 5.2; MODEL.md §7): the end effector slides along a line.
 
-The line is y = line_height, with elasto-plastic contact friction, deadzone on
-the joints, no joint friction.
-
-Free coordinate [choose]: s, the end effector's x position along the line (m), so the
-printed reference "q1d = 0.2 sin 2.5t (m)" and "q1(0) = 0.45 m" are both in metres:
-s_d = 0.45 + 0.2 sin 2.5t (docs/model.md). The joints follow from s through the
-inverse kinematics on the line, q = q(s), and q̇ = J1(q) ṡ with J1 = J⁻¹ e_x (the
-paper's (82)-(86) with s in place of q1). Reduced dynamics (89):
-
-    M̄(s) s̈ + J1ᵀ (M J̇1 ṡ + C q̇ + G) + F_f = J1ᵀ τ,      M̄ = J1ᵀ M J1
-
-where J1ᵀ Jᵀ F_t = F_f because J J1 = e_x, and the normal force drops out (J1ᵀ Jᵀ Kᵀ = 0).
-Integrating s keeps the constraint exact to rounding; the contact friction F_f is the
-1-D elasto-plastic model of Table 4 with a constant normal force folded into Fs, Fc.
+The line is y = line_height, with elasto-plastic contact friction, deadzone on the
+joints, no joint friction. The free coordinate s (m), the reduced dynamics (89) and
+the contact friction are docs/model.md's section 5, "Free coordinate" and "Model".
 """
 from __future__ import annotations
 
@@ -205,10 +194,8 @@ class ConstrainedController:
     """
     PD or an RFNN variant (``registry``) on the free coordinate s, (91)-(100).
 
-    u = u_bs + u_rfnn + F̂_f + u_r in newtons along the line, then the minimum-norm
-    joint torques τ = J1 u / |J1|² (so J1ᵀ τ = u) and the per-joint deadzone
-    pre-compensator. Each joint's width law is the unconstrained one weighted by that
-    joint's share J1_i of the free coordinate: d̂̇+_i = −J J1_i y2 (V̇ ∋ y2 J1ᵀ Δτ).
+    The law on s, its minimum-norm joint torques τ = J1 u / |J1|² and the per-joint
+    width laws d̂̇+_i = −J J1_i y2: docs/model.md section 5, "Controller".
     """
 
     def __init__(self, params: dict):

@@ -1,13 +1,8 @@
 """
 Command-delay compensation: predict the state over the command's age.
 
-Free-running, the command computed from the state at t_k acts over
-[t_k + δ, t_k+1 + δ]; at the paper's gains half a step of extra delay already
-makes the loop chatter (MODEL.md section 4). :class:`StatePredictor` evaluates
-the law at the state the arm will have when the command starts to act, as a
-Smith predictor with the controller's own model (u_bs (19) asks for the
-acceleration u_bs / M̄); :class:`IdentifiedPredictor` chooses the age online.
-``age`` 0 turns it off; it is a free-running setting only
+:class:`StatePredictor` is a Smith predictor with the controller's own model,
+:class:`IdentifiedPredictor` chooses the age online; a free-running setting only
 (config/realtime_paper.yaml). docs/performance.md ("Holding the paper's gains
 free-running") gives the model, the choice of the age and the measurements.
 """
@@ -55,10 +50,8 @@ class StatePredictor:
     """
     Predict the joint state over the command age from the commands in flight.
 
-    The commanded acceleration u_bs / M̄ of each command in flight is
-    corrected by the disturbance seen over the last step: the measured mean
-    acceleration (q̇_k - q̇_k-1) / T minus the commanded one over the same
-    step (what the RFNN, û_f and u_r left uncancelled, the model error of M̄).
+    Each command's acceleration u_bs / M̄ (19), plus the disturbance of the last
+    step (:meth:`disturbance`, low-passed by ``beta``).
 
     Parameters
     ----------
@@ -207,14 +200,9 @@ class IdentifiedPredictor:
     """
     A StatePredictor whose command age is identified online among candidates.
 
-    The command in force changes where the plant received it, so each
-    candidate age δ_c explains the measured velocity change of the last step
-    with different commands. For every candidate the disturbance (measured
-    minus commanded acceleration, :meth:`StatePredictor.disturbance`) is
-    formed each step; the slow part of it (gravity, friction) is common to
-    all candidates, so the right one has the smallest step-to-step change.
-    Its torque-weighted square, averaged over ~``window`` steps, is each
-    candidate's score; the prediction uses the candidate of lowest score.
+    A candidate's score is the torque-weighted square of the step-to-step change
+    of its disturbance (:meth:`StatePredictor.disturbance`), averaged over
+    ~``window`` steps; the prediction uses the lowest (docs/performance.md).
 
     Parameters
     ----------

@@ -1,27 +1,11 @@
 """
 Metrics-only simulation: the lockstep loop of ``simulation.run`` compiled whole.
 
-The logged path (``simulation.run``) steps the Python objects and keeps every
-signal of every step; a study needs only the tracking error and the joint
-torque. Here the same objects are built by ``system.build``, each packs its
-own numbers (``ArmPlant.pack`` and ``pack_conditions``, the controller's
-``pack`` (``control.base.Packed``), the reference's and ``Shaping``'s), and
-one numba loop steps them: sense, shape the reference, the law of the
-controller's compiled kind (the registry's), limit, plant step, divergence.
-The loop calls the core's own kernels (``rk4_steps``, the RFNN's
-``_forward_pass``/``_learn_step``, the observer's ``_estimate``/``_update``,
-the friction torque, the LuGre observer) and compiles ``deadzone``,
-``precompensate``, the encoder, the dynamics and the approach blend from their
-source; the rest of each law is restated below operation for operation, in the
-same order, so a run is the logged run to the bit (test/test_study.py,
-test/test_fast.py and test/test_compiled.py check it for every controller,
-case, condition and parameter). No fastmath. The nodes never use this module.
-
-What the loop does not implement is reported by :func:`unsupported`: the
-constrained task, a controller without a compiled kind, a controller dt
-other than the plant's, a parameter the schema marks ``compiled=False``
-(core/params.py) away from its config/paper.yaml value. ``simulation.run_metrics``
-then takes the logged path.
+docs/architecture.md ("The compiled study loop") and docs/studies.md ("Speed") say what
+the loop steps, which kernels it calls or restates, and how its bit-equality with the
+logged path is tested; no fastmath. :func:`unsupported` says what it does not run (a
+controller dt other than the plant's too); ``simulation.run_metrics`` then takes the
+logged path.
 """
 from __future__ import annotations
 

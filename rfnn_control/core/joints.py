@@ -1,14 +1,9 @@
 """
 The controller's joints by name, as ros2_controllers pick them.
 
-A ``sensor_msgs/JointState`` from ``joint_state_broadcaster`` carries every
-joint of the robot in the order of its hardware interfaces (a gripper's
-joint too); a ``JointGroupEffortController`` takes one command per joint of
-its own ``joints`` parameter, in that order. :class:`JointSelector` takes
-q1, q2 (and their velocities and efforts) out of any such state by the
-names of the ``joints`` parameter, and orders the command as
-``command_joints`` lists them. No rclpy: the node hands it the message's
-fields.
+:class:`JointSelector` applies docs/nodes.md's "Joints by name": q1, q2 (and their
+velocities and efforts) out of any ``JointState`` by the ``joints`` parameter, the
+command in ``command_joints`` order. No rclpy: the node hands it the message's fields.
 """
 from __future__ import annotations
 

@@ -1,18 +1,10 @@
 """
 What goes around the control law on a real arm: a smooth approach and output limits.
 
-``Approach`` (soft start): the trajectory seldom starts where the arm is; for
-``approach_time`` after the reference starts, the reference the law tracks is
-the trajectory plus a deviation that starts at the arm's measured state and
-vanishes smoothly (a quintic Hermite blend: deviation, its rate and the
-reference's acceleration matched at the start, all three zero at the end), so
-y1 = ẏ1 = y2 = 0 and q̈_d = 0 at the first state and the law starts from
-(nearly) no torque instead of a step. ``OutputLimiter``: per-joint effort limits
-and a torque-rate limit on the command, saturations counted. ``Shaping`` holds
-both as the parameters configure them; config/paper.yaml switches both off,
-and then ``reference`` and ``limit`` return their argument itself, so the
-lockstep run stays equal to the paper's loop to the bit. ``simulation.run``
-and controller_node call the same two methods.
+``Shaping`` holds the ``Approach`` (a quintic Hermite blend from the arm's measured
+state) and the ``OutputLimiter`` as the parameters configure them; ``simulation.run``
+and controller_node call the same two methods. docs/nodes.md ("Soft start and
+limits") gives the rules; off (config/paper.yaml) both return their argument itself.
 """
 from __future__ import annotations
 

@@ -1,18 +1,12 @@
 """
 The controller's fault path: which state of the arm it may not answer, and when to stop.
 
-:class:`Supervisor` applies the rules of docs/nodes.md: the faults of its table
-"Faults" (``missing_state`` / ``stale_state``, ``state_out_of_range``,
-``tracking_error``, ``period_mismatch``, ``reference_missing``), each with the
-reason naming the value and the parameter, and the time jumps of "Time base"
-(:meth:`Supervisor.observe` tells a jump of the controller's clock from time
-passing by a steady clock beside it; :meth:`Supervisor.followed`, whether the
-arm jumped with it). ``period_mismatch`` needs the median and the mean period
-both off: a loaded host publishes in bursts after a stall, bursts pull the
-median down, a stall pulls the mean up, a wrong rate moves both. A fault is
-final until the next activation. Every time is an integer nanosecond count of
-the controller's clock, injected by the caller, so the rules are tested
-without a ROS graph (test/test_controller_logic.py).
+:class:`Supervisor` applies docs/nodes.md's table "Faults" and the time jumps of
+"Time base". ``period_mismatch`` needs the median and the mean period both off: a
+loaded host publishes in bursts after a stall, bursts pull the median down, a stall
+pulls the mean up, a wrong rate moves both. A fault is final until the next
+activation. Times are integer ns of the controller's clock, injected by the caller
+(test/test_controller_logic.py).
 """
 from __future__ import annotations
 
@@ -29,7 +23,7 @@ JUMP_RATIO = 10
 
 @dataclass(frozen=True)
 class Fault:
-    """Why the controller stops: a kind (module docstring) and the reason in words."""
+    """Why the controller stops: a kind (docs/nodes.md, "Faults") and the reason in words."""
 
     kind: str
     reason: str
