@@ -1,13 +1,9 @@
 """
 What the drives do when commands stop: the watchdog's stop reaction.
 
-A free-running plant whose watchdog tripped applies ``watchdog_action``:
-``torque`` (``safe_command``), ``hold`` (:func:`hold_command`, a stiff drive-level
-PD hold at the tripped position) or ``brake`` (:func:`brake_command`, the joints
-locked up to ``brake_torque``); docs/reliability.md, section 8.2, gives each with
-its numbers. Each reaction returns a torque command τd for :meth:`ArmPlant.step`,
-so a run under a reaction is as deterministic as any other; lockstep runs never
-trip the watchdog.
+``watchdog_action`` ``torque``, ``hold`` (:func:`hold_command`) or ``brake``
+(:func:`brake_command`): docs/reliability.md, section 8.2. Each reaction returns a
+torque command τd for :meth:`ArmPlant.step`, so a run under it is deterministic.
 """
 from __future__ import annotations
 

@@ -3,31 +3,8 @@ Parameters: one YAML file in ROS 2 ``ros__parameters`` form, validated once.
 
 The nodes declare exactly the parameters listed in :data:`SCHEMAS` (with the
 file's values as defaults) and the in-process simulator reads the same file
-through :func:`load_config`, so both run on the same numbers.
-
-The schema format (modelled on ros2_controllers' ``*_parameters.yaml``:
-type, default, description, validation, read_only). ``SCHEMAS[node][name]``
-is a :class:`Spec`: its kind (``float``, ``int``, ``bool``, ``str`` or
-``floats`` of a fixed ``length``), its range or choices, its ``unit``, a
-one-sentence ``description`` in the paper's terms (equation numbers as printed
-in the paper) and ``read_only``. The default value is not in the schema: it is
-config/paper.yaml's (the single source of the numbers). To add a parameter,
-build its range with a helper and attach the rest with :meth:`Spec.doc`::
-
-    'my_gain': _pos(2).doc('1/s', 'Gain k of (12), per joint.'),
-    'my_limit': _in(0.0, 5.0).doc('s', 'What it bounds.', live=True),
-
-then give it a value in config/paper.yaml and regenerate docs/parameters.md
-(``rfnn params --out docs/parameters.md``). ``live=True`` makes it changeable
-while the node runs (``read_only`` false); everything else is read once, at
-start-up, and declared read-only. ``compiled=False`` says that the compiled
-study loop (core/fast.py) does not implement it: a run that sets it away from
-config/paper.yaml's value takes the logged path (``simulation.run_metrics``);
-every other parameter either acts in that loop as in ``simulation.run`` or does
-not act on an in-process lockstep run at all (test/test_compiled.py checks
-both for each). A rule between parameters of one node is a
-:class:`CrossCheck` in :data:`CROSS_CHECKS`; :func:`validate` applies it and
-its text appears in the docs and in the ROS descriptor.
+through :func:`load_config`, so both run on the same numbers. The schema's format
+and how to add a parameter: docs/architecture.md, "The parameter schema".
 """
 from __future__ import annotations
 

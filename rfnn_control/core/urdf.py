@@ -1,15 +1,10 @@
 """
 The arm as a URDF, generated from the model's own parameters, and its transforms.
 
-urdf/rfnn_arm.urdf is :func:`urdf_from_config` of config/paper.yaml (a test
-checks they are equal), so the file and ``core.dynamics`` cannot disagree.
-Frames ``base_link -> link1 -> link2 -> tool0`` follow REP 103 (z up, gravity
--z): the paper's vertical plane (x, y) is base_link's (x, z) plane, so the
-joints turn about -y (``interfaces.JOINT_AXIS``, where the plane is stated),
-and the point masses m1, m2 of (93) sit at the link ends, where
-``dynamics.py`` puts them.
-:func:`parse_chain` and :func:`joint_transform` read any such URDF back
-(for /tf), so an exported recording shows the model it was given.
+urdf/rfnn_arm.urdf is :func:`urdf_from_config` of config/paper.yaml (a test checks
+they are equal); docs/visualization.md ("The robot model") gives its frames (REP 103,
+``interfaces.JOINT_AXIS``) and masses. :func:`parse_chain` and :func:`joint_transform`
+read any such URDF back (for /tf), so an exported recording shows the model it was given.
 """
 from __future__ import annotations
 
@@ -24,19 +19,6 @@ TOOL_JOINT = 'tool0_joint'
 POSITION_LIMIT = 2 * math.pi       # rad: the range params.py allows for q0; the paper has none
 VELOCITY_LIMIT = 100.0             # rad/s: the range params.py allows for q̇0
 HARDWARE_PLUGIN = 'mock_components/GenericSystem'   # ros2_control's mock: replace by the arm's
-
-
-def sphere_inertia(mass: float, radius: float) -> float:
-    """
-    Return the moment of inertia of a solid ball about a diameter, 2/5 m r² (kg m²).
-
-    The paper's links are point masses (93): no rotational inertia, which a
-    physics engine or a dynamics library may refuse. The URDF gives each mass
-    the inertia of a ball of its drawn radius instead; M(q) then exceeds (93)'s
-    by I1 + I2 in M11 and by I2 in M12 and M22 (0.1 % of M11 for Table 1), and
-    G(q) and C(q, q̇) are unchanged (test/test_urdf.py).
-    """
-    return 0.4 * mass * radius * radius
 
 
 class UrdfError(ValueError):
@@ -55,7 +37,7 @@ def _vec(v) -> str:
 def _link(name: str, length: float, mass: float, radius: float, color: str) -> str:
     """Return one moving link: a point mass at its far end, a rod and a ball to see it."""
     half_pi = _f(math.pi / 2)
-    i = _f(sphere_inertia(mass, 2 * radius))
+    i = _f(0.4 * mass * (2 * radius) * (2 * radius))   # a solid ball: docs/visualization.md
     return f"""  <link name="{name}">
     <inertial>
       <!-- the point mass of (93) at the link end, as a solid ball of the drawn radius
