@@ -205,7 +205,7 @@ def run_metrics(config: dict, duration: float, case: str = 'I',
     n = int(round(duration / dt))
     hist = np.empty((10, n + 1))
     law = ctrl.pack()
-    rows, diverged, code = (_loop_0, _loop_1, _loop_2, _loop_3)[KINDS[kind]](
+    rows, diverged, code = _LOOPS[KINDS[kind]](
         n, dt, divergence_limit, plant.pack(), plant.pack_conditions(n), law[1:],
         np.array(ref.pack(), dtype=float),
         np.array(shaping.Shaping(config['controller_node']).pack(), dtype=float), hist)
@@ -219,24 +219,16 @@ def run_metrics(config: dict, duration: float, case: str = 'I',
 
 
 # -- the loop ------------------------------------------------------------------------------
-@njit(cache=True)
-def _loop_0(n, dt, limit, plant, cond, law, rp, shape, hist):
-    return _loop(n, dt, limit, plant, cond, 0, law, rp, shape, hist)
+def _loop_of(kind: int):
+    """Return :func:`_loop` compiled for one kind, a constant to numba (one law per loop)."""
+
+    @njit(cache=True)
+    def loop(n, dt, limit, plant, cond, law, rp, shape, hist):
+        return _loop(n, dt, limit, plant, cond, kind, law, rp, shape, hist)
+    return loop
 
 
-@njit(cache=True)
-def _loop_1(n, dt, limit, plant, cond, law, rp, shape, hist):
-    return _loop(n, dt, limit, plant, cond, 1, law, rp, shape, hist)
-
-
-@njit(cache=True)
-def _loop_2(n, dt, limit, plant, cond, law, rp, shape, hist):
-    return _loop(n, dt, limit, plant, cond, 2, law, rp, shape, hist)
-
-
-@njit(cache=True)
-def _loop_3(n, dt, limit, plant, cond, law, rp, shape, hist):
-    return _loop(n, dt, limit, plant, cond, 3, law, rp, shape, hist)
+_LOOPS = tuple(_loop_of(kind) for kind in range(len(KINDS)))
 
 
 @njit(cache=True, inline='always')

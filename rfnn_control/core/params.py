@@ -570,18 +570,10 @@ class CrossCheck:
     holds: Callable[[dict], bool]
 
 
-def _within_limit(p: dict) -> bool:
-    return all(abs(v) <= p['effort_limit'] for v in p['safe_command'])
-
-
-def _within_limits(p: dict) -> bool:
-    pairs = zip(p['safe_command'], p['effort_limits'])
-    return all(lim == 0.0 or abs(v) <= lim for v, lim in pairs)
-
-
 CROSS_CHECKS = (
     CrossCheck('plant_node', ('safe_command', 'effort_limit'),
-               'each |safe_command_i| <= effort_limit', _within_limit),
+               'each |safe_command_i| <= effort_limit',
+               lambda p: all(abs(v) <= p['effort_limit'] for v in p['safe_command'])),
     CrossCheck('plant_node', ('Tc', 'Ts'), 'Coulomb level Tc_i <= stiction Ts_i',
                lambda p: all(c <= s for c, s in zip(p['Tc'], p['Ts']))),
     CrossCheck('plant_node', ('contact_Fc', 'contact_Fs'),
@@ -594,7 +586,9 @@ CROSS_CHECKS = (
                'command_joints holds the names of joints, in any order',
                lambda p: sorted(p['command_joints']) == sorted(p['joints'])),
     CrossCheck('controller_node', ('safe_command', 'effort_limits'),
-               'each |safe_command_i| <= effort_limits_i (where a limit is set)', _within_limits),
+               'each |safe_command_i| <= effort_limits_i (where a limit is set)',
+               lambda p: all(lim == 0.0 or abs(v) <= lim
+                             for v, lim in zip(p['safe_command'], p['effort_limits']))),
     CrossCheck('controller_node', ('position_min', 'position_max'),
                'position_min_i < position_max_i',
                lambda p: all(a < b for a, b in zip(p['position_min'], p['position_max']))),
