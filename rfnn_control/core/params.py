@@ -119,11 +119,9 @@ class Spec:
             'double', 'integer', 'bool', 'string' or 'double_array[n]'.
 
         """
-        if self.kind == 'floats':
-            return f'double_array[{self.length}]'
-        if self.kind == 'strs':
-            return f'string_array[{self.length}]'
-        return {'float': 'double', 'int': 'integer', 'bool': 'bool', 'str': 'string'}[self.kind]
+        n = self.length
+        return {'float': 'double', 'int': 'integer', 'bool': 'bool', 'str': 'string',
+                'floats': f'double_array[{n}]', 'strs': f'string_array[{n}]'}[self.kind]
 
     def describe(self) -> str:
         """

@@ -184,10 +184,8 @@ def run_metrics(config: dict, duration: float, case: str = 'I', divergence_limit
     """
     Run ``config`` as :func:`run` does and return only its study metrics.
 
-    The compiled loop (core/fast.py) runs it where it can (``fast.unsupported``
-    says where not: a parameter marked ``compiled=False`` in the schema away
-    from its default, the constrained task, a controller without a compiled
-    kind); the logged path otherwise. Both give the same numbers to the bit.
+    The compiled loop (core/fast.py) runs it where ``fast.unsupported`` lets it,
+    the logged path otherwise; both give the same numbers to the bit.
 
     Parameters
     ----------
