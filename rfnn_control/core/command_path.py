@@ -91,12 +91,9 @@ class LearningGate:
     """
     Pauses the learning laws after the controller skipped states.
 
-    A controller that skipped states (it was stalled) sees a tracking error
-    the transport made, not the model: the arm coasted under the safe
-    command. Learning from it pumps the adaptive terms (most visibly the
-    deadzone widths). After a gap of more than ``max_gap`` steps between two
-    answered states the RFNN and the deadzone widths do not adapt for
-    ``pause_steps`` answered states; in lockstep there are no gaps.
+    After a gap of more than ``max_gap`` steps between two answered states the RFNN
+    and the deadzone widths do not adapt for ``pause_steps`` answered states
+    (docs/model.md section 4, "Learning pause after skipped states").
     """
 
     def __init__(self, max_gap: int, pause_steps: int):

@@ -43,12 +43,9 @@ def brake_command(plant, brake_torque, stop_time: float | None = None):
     """
     Return the command whose joint torque locks the arm: a holding brake of (1).
 
-    The brake torque is the constraint torque of (1) that makes q̈ = −q̇ / T
-    (at rest within T, one step by default) from the true state:
-    τ_b = M(q)(−q̇ / T) + C(q, q̇) q̇ + G(q) + T_f + T_L, each entry clipped to
-    ±``brake_torque`` (a brake slips beyond its rating). A brake acts on the
-    joint, not through the amplifier, so the command pre-compensates the
-    plant's deadzone exactly, (28) with the true widths.
+    τ_b = M(q)(−q̇ / T) + C(q, q̇) q̇ + G(q) + T_f + T_L from the true state, each
+    clipped to ±``brake_torque``, then pre-compensated (28) with the true widths
+    (docs/reliability.md, section 8.2).
 
     Parameters
     ----------
