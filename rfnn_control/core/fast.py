@@ -609,8 +609,7 @@ def _joint_state(x, cond):
     """ArmPlant.joint_state: the measured state, or the true one without sensor conditions."""
     cf, meas = cond[0], cond[7]
     if cf[CF_MEASURED] == 1.0:
-        m = meas
-        return m[0], m[1], m[2], m[3]
+        return meas[0], meas[1], meas[2], meas[3]
     return x[0], x[1], x[2], x[3]
 
 

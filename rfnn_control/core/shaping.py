@@ -19,16 +19,10 @@ EFFORT_LIMIT, RATE_LIMIT, LIMITS_OFF, HAS_PREVIOUS, PREVIOUS = 9, 11, 13, 14, 15
 
 def _blend(x: float) -> tuple:
     """
-    Return the quintic Hermite basis at x in [0, 1] and its two derivatives.
+    Return the quintic Hermite basis at x in [0, 1]: ((H0, H0', H0''), (H1, ..), (H2, ..)).
 
     H0 takes a unit value, H1 a unit slope, H2 a unit curvature at x = 0 to
     zero value, slope and curvature at x = 1.
-
-    Returns
-    -------
-    tuple
-        ((H0, H0', H0''), (H1, H1', H1''), (H2, H2', H2'')).
-
     """
     x2, x3 = x * x, x * x * x
     x4, x5 = x3 * x, x3 * x2
