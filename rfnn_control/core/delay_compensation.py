@@ -297,12 +297,9 @@ def make_predictor(params: dict):
         None when ``delay_compensation`` is 'none' (the paper's law, unchanged).
 
     """
-    mode = params['delay_compensation']
-    if mode == 'none':
-        return None
-    if mode == 'fixed':
-        return StatePredictor(params['dt'], params['command_age'], params['M_bar'])
-    return IdentifiedPredictor(params['dt'], params['command_age'], params['M_bar'])
+    kind = {'fixed': StatePredictor, 'identified': IdentifiedPredictor}.get(
+        params['delay_compensation'])
+    return None if kind is None else kind(params['dt'], params['command_age'], params['M_bar'])
 
 
 def advance(ref: ReferenceSample, h: float) -> ReferenceSample:
