@@ -219,16 +219,29 @@ def run_metrics(config: dict, duration: float, case: str = 'I',
 
 
 # -- the loop ------------------------------------------------------------------------------
-def _loop_of(kind: int):
-    """Return :func:`_loop` compiled for one kind, a constant to numba (one law per loop)."""
-
-    @njit(cache=True)
-    def loop(n, dt, limit, plant, cond, law, rp, shape, hist):
-        return _loop(n, dt, limit, plant, cond, kind, law, rp, shape, hist)
-    return loop
+# a function per kind, each its own numba cache index: a factory's closures share one, which two
+# processes compiling two kinds on a cold cache can leave naming the other kind's data file
+@njit(cache=True)
+def _loop_0(n, dt, limit, plant, cond, law, rp, shape, hist):
+    return _loop(n, dt, limit, plant, cond, 0, law, rp, shape, hist)
 
 
-_LOOPS = tuple(_loop_of(kind) for kind in range(len(KINDS)))
+@njit(cache=True)
+def _loop_1(n, dt, limit, plant, cond, law, rp, shape, hist):
+    return _loop(n, dt, limit, plant, cond, 1, law, rp, shape, hist)
+
+
+@njit(cache=True)
+def _loop_2(n, dt, limit, plant, cond, law, rp, shape, hist):
+    return _loop(n, dt, limit, plant, cond, 2, law, rp, shape, hist)
+
+
+@njit(cache=True)
+def _loop_3(n, dt, limit, plant, cond, law, rp, shape, hist):
+    return _loop(n, dt, limit, plant, cond, 3, law, rp, shape, hist)
+
+
+_LOOPS = (_loop_0, _loop_1, _loop_2, _loop_3)
 
 
 @njit(cache=True, inline='always')
