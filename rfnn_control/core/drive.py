@@ -1,13 +1,9 @@
 """
 What the drives do when commands stop: the watchdog's stop reaction.
 
-A free-running plant whose watchdog tripped applies ``watchdog_action``:
-``torque`` (``safe_command``), ``hold`` (:func:`hold_command`, a stiff drive-level
-PD hold at the tripped position) or ``brake`` (:func:`brake_command`, the joints
-locked up to ``brake_torque``); docs/reliability.md, section 8.2, gives each with
-its numbers. Each reaction returns a torque command τd for :meth:`ArmPlant.step`,
-so a run under a reaction is as deterministic as any other; lockstep runs never
-trip the watchdog.
+``watchdog_action`` ``torque``, ``hold`` (:func:`hold_command`) or ``brake``
+(:func:`brake_command`): docs/reliability.md, section 8.2. Each reaction returns a
+torque command τd for :meth:`ArmPlant.step`, so a run under it is deterministic.
 """
 from __future__ import annotations
 
@@ -47,12 +43,9 @@ def brake_command(plant, brake_torque, stop_time: float | None = None):
     """
     Return the command whose joint torque locks the arm: a holding brake of (1).
 
-    The brake torque is the constraint torque of (1) that makes q̈ = −q̇ / T
-    (at rest within T, one step by default) from the true state:
-    τ_b = M(q)(−q̇ / T) + C(q, q̇) q̇ + G(q) + T_f + T_L, each entry clipped to
-    ±``brake_torque`` (a brake slips beyond its rating). A brake acts on the
-    joint, not through the amplifier, so the command pre-compensates the
-    plant's deadzone exactly, (28) with the true widths.
+    τ_b = M(q)(−q̇ / T) + C(q, q̇) q̇ + G(q) + T_f + T_L from the true state, each
+    clipped to ±``brake_torque``, then pre-compensated (28) with the true widths
+    (docs/reliability.md, section 8.2).
 
     Parameters
     ----------

@@ -1,27 +1,11 @@
 """
 Metrics-only simulation: the lockstep loop of ``simulation.run`` compiled whole.
 
-The logged path (``simulation.run``) steps the Python objects and keeps every
-signal of every step; a study needs only the tracking error and the joint
-torque. Here the same objects are built by ``system.build``, each packs its
-own numbers (``ArmPlant.pack`` and ``pack_conditions``, the controller's
-``pack`` (``control.base.Packed``), the reference's and ``Shaping``'s), and
-one numba loop steps them: sense, shape the reference, the law of the
-controller's compiled kind (the registry's), limit, plant step, divergence.
-The loop calls the core's own kernels (``rk4_steps``, the RFNN's
-``_forward_pass``/``_learn_step``, the observer's ``_estimate``/``_update``,
-the friction torque, the LuGre observer) and compiles ``deadzone``,
-``precompensate``, the encoder, the dynamics and the approach blend from their
-source; the rest of each law is restated below operation for operation, in the
-same order, so a run is the logged run to the bit (test/test_study.py,
-test/test_fast.py and test/test_compiled.py check it for every controller,
-case, condition and parameter). No fastmath. The nodes never use this module.
-
-What the loop does not implement is reported by :func:`unsupported`: the
-constrained task, a controller without a compiled kind, a controller dt
-other than the plant's, a parameter the schema marks ``compiled=False``
-(core/params.py) away from its config/paper.yaml value. ``simulation.run_metrics``
-then takes the logged path.
+docs/architecture.md ("The compiled study loop") and docs/studies.md ("Speed") say what
+the loop steps, which kernels it calls or restates, and how its bit-equality with the
+logged path is tested; no fastmath. :func:`unsupported` says what it does not run (a
+controller dt other than the plant's too); ``simulation.run_metrics`` then takes the
+logged path.
 """
 from __future__ import annotations
 
@@ -221,7 +205,7 @@ def run_metrics(config: dict, duration: float, case: str = 'I',
     n = int(round(duration / dt))
     hist = np.empty((10, n + 1))
     law = ctrl.pack()
-    rows, diverged, code = (_loop_0, _loop_1, _loop_2, _loop_3)[KINDS[kind]](
+    rows, diverged, code = _LOOPS[KINDS[kind]](
         n, dt, divergence_limit, plant.pack(), plant.pack_conditions(n), law[1:],
         np.array(ref.pack(), dtype=float),
         np.array(shaping.Shaping(config['controller_node']).pack(), dtype=float), hist)
@@ -235,6 +219,8 @@ def run_metrics(config: dict, duration: float, case: str = 'I',
 
 
 # -- the loop ------------------------------------------------------------------------------
+# a function per kind, each its own numba cache index: a factory's closures share one, which two
+# processes compiling two kinds on a cold cache can leave naming the other kind's data file
 @njit(cache=True)
 def _loop_0(n, dt, limit, plant, cond, law, rp, shape, hist):
     return _loop(n, dt, limit, plant, cond, 0, law, rp, shape, hist)
@@ -253,6 +239,9 @@ def _loop_2(n, dt, limit, plant, cond, law, rp, shape, hist):
 @njit(cache=True)
 def _loop_3(n, dt, limit, plant, cond, law, rp, shape, hist):
     return _loop(n, dt, limit, plant, cond, 3, law, rp, shape, hist)
+
+
+_LOOPS = (_loop_0, _loop_1, _loop_2, _loop_3)
 
 
 @njit(cache=True, inline='always')
@@ -633,8 +622,7 @@ def _joint_state(x, cond):
     """ArmPlant.joint_state: the measured state, or the true one without sensor conditions."""
     cf, meas = cond[0], cond[7]
     if cf[CF_MEASURED] == 1.0:
-        m = meas
-        return m[0], m[1], m[2], m[3]
+        return meas[0], meas[1], meas[2], meas[3]
     return x[0], x[1], x[2], x[3]
 
 

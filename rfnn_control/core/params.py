@@ -3,31 +3,8 @@ Parameters: one YAML file in ROS 2 ``ros__parameters`` form, validated once.
 
 The nodes declare exactly the parameters listed in :data:`SCHEMAS` (with the
 file's values as defaults) and the in-process simulator reads the same file
-through :func:`load_config`, so both run on the same numbers.
-
-The schema format (modelled on ros2_controllers' ``*_parameters.yaml``:
-type, default, description, validation, read_only). ``SCHEMAS[node][name]``
-is a :class:`Spec`: its kind (``float``, ``int``, ``bool``, ``str`` or
-``floats`` of a fixed ``length``), its range or choices, its ``unit``, a
-one-sentence ``description`` in the paper's terms (equation numbers as printed
-in the paper) and ``read_only``. The default value is not in the schema: it is
-config/paper.yaml's (the single source of the numbers). To add a parameter,
-build its range with a helper and attach the rest with :meth:`Spec.doc`::
-
-    'my_gain': _pos(2).doc('1/s', 'Gain k of (12), per joint.'),
-    'my_limit': _in(0.0, 5.0).doc('s', 'What it bounds.', live=True),
-
-then give it a value in config/paper.yaml and regenerate docs/parameters.md
-(``rfnn params --out docs/parameters.md``). ``live=True`` makes it changeable
-while the node runs (``read_only`` false); everything else is read once, at
-start-up, and declared read-only. ``compiled=False`` says that the compiled
-study loop (core/fast.py) does not implement it: a run that sets it away from
-config/paper.yaml's value takes the logged path (``simulation.run_metrics``);
-every other parameter either acts in that loop as in ``simulation.run`` or does
-not act on an in-process lockstep run at all (test/test_compiled.py checks
-both for each). A rule between parameters of one node is a
-:class:`CrossCheck` in :data:`CROSS_CHECKS`; :func:`validate` applies it and
-its text appears in the docs and in the ROS descriptor.
+through :func:`load_config`, so both run on the same numbers. The schema's format
+and how to add a parameter: docs/architecture.md, "The parameter schema".
 """
 from __future__ import annotations
 
@@ -142,11 +119,9 @@ class Spec:
             'double', 'integer', 'bool', 'string' or 'double_array[n]'.
 
         """
-        if self.kind == 'floats':
-            return f'double_array[{self.length}]'
-        if self.kind == 'strs':
-            return f'string_array[{self.length}]'
-        return {'float': 'double', 'int': 'integer', 'bool': 'bool', 'str': 'string'}[self.kind]
+        n = self.length
+        return {'float': 'double', 'int': 'integer', 'bool': 'bool', 'str': 'string',
+                'floats': f'double_array[{n}]', 'strs': f'string_array[{n}]'}[self.kind]
 
     def describe(self) -> str:
         """
@@ -593,18 +568,10 @@ class CrossCheck:
     holds: Callable[[dict], bool]
 
 
-def _within_limit(p: dict) -> bool:
-    return all(abs(v) <= p['effort_limit'] for v in p['safe_command'])
-
-
-def _within_limits(p: dict) -> bool:
-    pairs = zip(p['safe_command'], p['effort_limits'])
-    return all(lim == 0.0 or abs(v) <= lim for v, lim in pairs)
-
-
 CROSS_CHECKS = (
     CrossCheck('plant_node', ('safe_command', 'effort_limit'),
-               'each |safe_command_i| <= effort_limit', _within_limit),
+               'each |safe_command_i| <= effort_limit',
+               lambda p: all(abs(v) <= p['effort_limit'] for v in p['safe_command'])),
     CrossCheck('plant_node', ('Tc', 'Ts'), 'Coulomb level Tc_i <= stiction Ts_i',
                lambda p: all(c <= s for c, s in zip(p['Tc'], p['Ts']))),
     CrossCheck('plant_node', ('contact_Fc', 'contact_Fs'),
@@ -617,7 +584,9 @@ CROSS_CHECKS = (
                'command_joints holds the names of joints, in any order',
                lambda p: sorted(p['command_joints']) == sorted(p['joints'])),
     CrossCheck('controller_node', ('safe_command', 'effort_limits'),
-               'each |safe_command_i| <= effort_limits_i (where a limit is set)', _within_limits),
+               'each |safe_command_i| <= effort_limits_i (where a limit is set)',
+               lambda p: all(lim == 0.0 or abs(v) <= lim
+                             for v, lim in zip(p['safe_command'], p['effort_limits']))),
     CrossCheck('controller_node', ('position_min', 'position_max'),
                'position_min_i < position_max_i',
                lambda p: all(a < b for a, b in zip(p['position_min'], p['position_max']))),
