@@ -1,6 +1,18 @@
 """Helpers of the tests that start a Dask scheduler and workers by hand (study, tune)."""
+import signal
 import socket
 import time
+
+
+def ctrl_c_default():
+    """
+    Give a child SIGINT's default action (``preexec_fn``), so Ctrl-C reaches it.
+
+    A child inherits an ignored SIGINT, and a Python child then never raises
+    KeyboardInterrupt: the suite run as a background job of a non-interactive
+    shell ignores SIGINT, and the Ctrl-C tests would test nothing.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def free_port() -> int:

@@ -19,7 +19,7 @@ import subprocess
 import sys
 import time
 
-from cluster_support import free_port, wait_lines
+from cluster_support import ctrl_c_default, free_port, wait_lines
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
@@ -200,7 +200,7 @@ def test_scheduler_killed_worker_interrupt_resume(local_study, tmp_path):
                str(out), '--scheduler', address, '--batch', '1', '--no-progress']
         _wait_workers(address, 2)
         study = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE,
-                                 stderr=subprocess.PIPE, text=True)
+                                 stderr=subprocess.PIPE, text=True, preexec_fn=ctrl_c_default)
         procs.append(study)
         journal = out / 'journal.jsonl'
         _wait_waiting(gate, 10, [w.pid for w in workers], study)

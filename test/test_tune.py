@@ -19,7 +19,7 @@ import signal
 import subprocess
 import sys
 
-from cluster_support import free_port, wait_lines
+from cluster_support import ctrl_c_default, free_port, wait_lines
 import optuna
 import pyarrow.parquet as pq
 import pytest
@@ -236,7 +236,7 @@ def test_scheduler_interrupt_resume_continues_the_same_studies(local_tune, tmp_p
         cmd = [sys.executable, '-m', 'rfnn_control.tools.cli', 'tune', str(spec), '--out',
                str(out), '--scheduler', address, '--no-progress']
         tune = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
+                                stderr=subprocess.PIPE, text=True, preexec_fn=ctrl_c_default)
         procs.append(tune)
         plan = tune_spec.load(spec)
         wait_lines(out / 'journal.jsonl', plan.runs_per_trial + 1, tune)   # mid-round 1 or 2
