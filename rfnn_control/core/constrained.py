@@ -268,8 +268,12 @@ class ConstrainedController:
         u = u_bs + u_rfnn + u_f + u_r
         n2 = j1 * j1 + j2 * j2
         tau = (j1 * u / n2, j2 * u / n2)
-        tau_d = tuple(precompensate(t, d.d_plus_hat, d.d_minus_hat, self.smoothing)
-                      for t, d in zip(tau, self.deadzones)) if self.use_do else tau
+        if self.use_do:
+            d = self.deadzones
+            tau_d = (precompensate(tau[0], d[0].d_plus_hat, d[0].d_minus_hat, self.smoothing),
+                     precompensate(tau[1], d[1].d_plus_hat, d[1].d_minus_hat, self.smoothing))
+        else:
+            tau_d = tau
         ob, dz = self.observer, self.deadzones
         z, s0, s3, s4, a_hat, _, ff_hat = ob.state[0].tolist()
         self._signals = (s, sd, s_ref, sd_ref, y1, y2, u_bs, u_rfnn, u_f, u_r, u, *tau, *tau_d,

@@ -81,9 +81,11 @@ class ReferenceBuffer:
             return None
         f = rem / self.dt_ns
         g = 1.0 - f
-        q, qd, qdd = (tuple(g * u + f * v for u, v in zip(x, y))
-                      for x, y in ((a.q, b.q), (a.qd, b.qd), (a.qdd, b.qdd)))
-        return ReferenceSample(q, qd, qdd, NO_XY)
+        # written out: it runs for every state of an arm on its own clock (generators: 3x slower)
+        return ReferenceSample(
+            (g * a.q[0] + f * b.q[0], g * a.q[1] + f * b.q[1]),
+            (g * a.qd[0] + f * b.qd[0], g * a.qd[1] + f * b.qd[1]),
+            (g * a.qdd[0] + f * b.qdd[0], g * a.qdd[1] + f * b.qdd[1]), NO_XY)
 
     def prune(self, floor: int):
         """Drop the points before step ``floor`` (they serve no state to come)."""
