@@ -9,6 +9,7 @@ rclpy-free in ``rfnn_control.ros.controller`` (the session) and ``rfnn_control.c
 """
 from __future__ import annotations
 
+import math
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -327,7 +328,7 @@ class ControllerNode(ManagedNode):
                        f'(expected {i * self.dt_ns})')
                 break
             s = ReferenceSample((q[a], q[b]), (qd[a], qd[b]), (qdd[a], qdd[b]), NO_XY)
-            if not np.isfinite((s.q, s.qd, s.qdd)).all():
+            if not all(map(math.isfinite, (*s.q, *s.qd, *s.qdd))):   # numpy's: 3x slower
                 why = f'point {i} is not finite'
                 break
             samples[k0 + i] = s

@@ -353,8 +353,12 @@ class RecorderNode(Node):
                 self._write_failed(exc, f"a {entry['name']} message")
                 continue
             entry['count'] += 1
-            self.t_first = t if self.t_first is None else min(self.t_first, t)
-            self.t_last = t if self.t_last is None else max(self.t_last, t)
+            if self.t_first is None:        # per message: two compares, not min() and max()
+                self.t_first = self.t_last = t
+            elif t > self.t_last:
+                self.t_last = t
+            elif t < self.t_first:
+                self.t_first = t
 
     # -- output ------------------------------------------------------------------
     def counts(self) -> dict:
