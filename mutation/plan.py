@@ -62,6 +62,9 @@ MODULES = {   # in the order they run: the issue's own modules first
         nojit=True),
     # issue 21's torque, energy, saturation and chatter columns
     'rfnn_control/core/effort.py': Target(('test/test_effort.py',)),
+    # the free-running Smith predictor and its age identification (issue 20's review touched it)
+    'rfnn_control/core/delay_compensation.py': Target(('test/test_delay_compensation.py',
+                                                       'test/test_controllers.py')),
 }
 
 # Operators left out, as regular expressions on cosmic-ray's operator names (why: docs/testing.md).
@@ -333,4 +336,11 @@ EQUIVALENT = (
      "without lag (T = 0) the compiled loop never reads e, w (fast.py: cf[CF_LAG_T] != 0.0)"),
     (COND, 'core/NumberReplacer', 'return self.T, 0.0, 1.0, self.state',
      "without lag (T = 0) the compiled loop never reads e, w (fast.py: cf[CF_LAG_T] != 0.0)"),
+    # flight_segments: a first m one too large only adds a segment of length <= 0, skipped
+    ('rfnn_control/core/delay_compensation.py', 'core/ReplaceBinaryOperator_Sub_Add',
+     '/ dt + 1e-9)) + 1', 'at most one more m, whose overlap is <= 0 and skipped'),
+    ('rfnn_control/core/delay_compensation.py', 'core/NumberReplacer',
+     '/ dt - 1e-9)) + 2', 'one more m, whose overlap is <= 0 and skipped'),
+    ('rfnn_control/core/delay_compensation.py', 'core/ReplaceComparisonOperator_Gt_GtE',
+     'if length >= 1e-12:', 'differs only for an overlap of exactly 1e-12 s'),
 )

@@ -151,3 +151,76 @@ def test_preset_hold_limit_rides_out_a_40_ms_stall_the_3_ms_one_does_not(seed):
     r = _run(cfg, 3.0, lat, stalls=[(1.5, 0.04)])
     assert not r.diverged
     assert np.abs(r['qref_1'] - r['q_1'])[2000:].max() < 1e-4
+
+
+def test_predictor_refuses_a_bad_period_or_age():
+    with pytest.raises(ValueError, match='dt > 0'):
+        StatePredictor(0.0, 1e-3, (2.0, 0.5))
+    with pytest.raises(ValueError, match='age >= 0'):
+        StatePredictor(DT, -1e-3, (2.0, 0.5))
+
+
+def test_no_commands_yet_is_constant_velocity_and_a_zero_inertia_joint_ignores_its_command():
+    ref = ReferenceSample((0.1, 0.2), (0.0, 0.0), (0.0, 0.0), (0.5, 0.5))
+    h = 1.5e-3
+    # nothing recorded, first state (no disturbance yet): q + q̇ h
+    q, qd, _ = StatePredictor(DT, h, (2.0, 0.5), beta=0.5).predict((1.0, 2.0), (0.5, -0.5), ref)
+    assert q == (1.0 + 0.5 * h, 2.0 - 0.5 * h) and qd == (0.5, -0.5)
+    # M̄ = 0 on joint 1: its u_bs / M̄ is taken as no acceleration
+    p = StatePredictor(DT, h, (0.0, 0.5), beta=0.0)
+    p.record((6.0, 0.5 * -4.0))
+    p.record((6.0, 0.5 * -4.0))
+    q, qd, _ = p.predict((1.0, 2.0), (0.5, -0.5), ref)
+    assert q[0] == 1.0 + 0.5 * h and qd[0] == 0.5
+    assert qd[1] == pytest.approx(-0.5 - 4.0 * h)
+
+
+def _history(p, ref):
+    """Commands in flight and three states: the predictor has a disturbance to forget."""
+    for k, qd in enumerate(((0.5, -0.5), (0.7, -0.2), (0.4, 0.1))):
+        p.record((6.0 + k, -2.0 * k))
+        p.predict((1.0, 2.0), qd, ref)
+
+
+@pytest.mark.parametrize('kind', [StatePredictor, IdentifiedPredictor])
+def test_reset_forgets_the_commands_in_flight_and_the_last_step(kind):
+    ref = ReferenceSample((0.1, 0.2), (0.0, 0.0), (0.0, 0.0), (0.5, 0.5))
+    used, fresh = kind(DT, 1.5e-3, (2.0, 0.5)), kind(DT, 1.5e-3, (2.0, 0.5))
+    if kind is StatePredictor:
+        used.beta = fresh.beta = 0.5
+    _history(used, ref)
+    used.reset()
+    got, want = used.predict((1.0, 2.0), (0.5, -0.5), ref), fresh.predict((1.0, 2.0), (0.5, -0.5),
+                                                                          ref)
+    if kind is StatePredictor:
+        assert got == want
+    else:       # every candidate, whichever the kept scores choose
+        assert ([c.extrapolate((1.0, 2.0), (0.5, -0.5), ref) for c in used.predictors]
+                == [c.extrapolate((1.0, 2.0), (0.5, -0.5), ref) for c in fresh.predictors])
+
+
+def test_identified_scores_are_the_torque_weighted_step_changes_averaged_over_the_window():
+    M_bar, window = (3.9, 0.48), 50.0
+    p = IdentifiedPredictor(DT, 2e-3, M_bar)
+    ref = ReferenceSample((0.1, 0.2), (0.0, 0.0), (0.0, 0.0), (0.5, 0.5))
+    assert p.age == 1e-3                       # the middle candidate until a step is scored
+    rng = np.random.default_rng(5)
+    alone = [StatePredictor(DT, a, M_bar) for a in p.ages]
+    score, prev = [0.0] * len(alone), [None] * len(alone)
+    keep = 1.0 - 1.0 / window
+    for k in range(40):
+        u, qd = tuple(rng.normal(0, 5, 2)), tuple(rng.normal(0, 1, 2))
+        p.predict((1.0, 2.0), qd, ref)
+        if k == 0:
+            assert p.age == 1e-3               # the first state scores nothing
+        for i, s in enumerate(alone):
+            d = s.observe(qd)
+            if prev[i] is not None:
+                e = (d[0] - prev[i][0], d[1] - prev[i][1])
+                score[i] = keep * score[i] + (1.0 - keep) * (
+                    M_bar[0] ** 2 * e[0] ** 2 + M_bar[1] ** 2 * e[1] ** 2)
+            prev[i] = d
+            s.record(u)
+        p.record(u)
+    assert p.scores == pytest.approx(score, rel=1e-12)
+    assert p.age == p.ages[int(np.argmin(score))]

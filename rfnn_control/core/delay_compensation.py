@@ -256,7 +256,7 @@ class IdentifiedPredictor:
                 self.scores[i] = keep * self.scores[i] + (1.0 - keep) * (
                     w1 * e1 * e1 + w2 * e2 * e2)
             self.prev[i] = d
-        if self.prev[0] is not None and any(self.scores):
+        if any(self.scores):          # all zero: no step scored yet, the middle one stays
             self.choice = min(range(len(self.scores)), key=self.scores.__getitem__)
             self.age = self.ages[self.choice]
         return self.predictors[self.choice].extrapolate(q, qd, ref)
