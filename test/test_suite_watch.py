@@ -101,3 +101,16 @@ def test_a_process_that_is_gone_gives_no_sample():
     p = subprocess.Popen([sys.executable, '-c', 'pass'])
     p.wait()
     assert proc_sample(p.pid) is None
+
+
+def test_a_process_that_exited_but_is_not_reaped_gives_no_sample():
+    p = subprocess.Popen([sys.executable, '-c', 'pass'])
+    stat = f'/proc/{p.pid}/stat'
+    deadline = time.monotonic() + 10
+    while open(stat).read().rsplit(')', 1)[1].split()[0] != 'Z':   # a zombie until wait()
+        assert time.monotonic() < deadline, 'the child never exited'
+        time.sleep(0.01)
+    try:
+        assert proc_sample(p.pid) is None
+    finally:
+        p.wait()

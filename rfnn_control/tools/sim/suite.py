@@ -246,7 +246,7 @@ def proc_sample(pid: int):
     -------
     tuple or None
         (user + system CPU seconds, RSS kB, peak RSS kB); None once the
-        process is gone.
+        process has exited, reaped or not.
 
     """
     try:
@@ -257,7 +257,9 @@ def proc_sample(pid: int):
         return None
     kb = {ln.split(':')[0]: int(ln.split()[1]) for ln in status.splitlines()
           if ln.startswith(('VmRSS:', 'VmHWM:'))}
-    return cpu, kb.get('VmRSS', 0), kb.get('VmHWM', 0)
+    if 'VmRSS' not in kb:               # a zombie: exited, not yet reaped, no memory left
+        return None
+    return cpu, kb['VmRSS'], kb.get('VmHWM', kb['VmRSS'])
 
 
 @dataclass
