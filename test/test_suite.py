@@ -11,6 +11,7 @@ from pathlib import Path
 import shutil
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -376,10 +377,14 @@ def test_recorder_takes_a_best_effort_publisher_of_a_contract_topic_and_lists_ma
         spin_until(None, lambda: not unmatched_topics(matched, ['/joint_states']), 60,
                    'the recorder to match the best-effort publisher')
         assert log.seen('subscribed again with what the publishers offer')
+        # paced as a driver publishes: a burst of 50 overflows a loaded recorder's
+        # keep-last queue, which best effort is allowed to do
         for i in range(50):
             msg = JointState(name=['joint1', 'joint2'], position=[float(i), 0.0])
             msg.header.stamp.sec = i
             pub.publish(msg)
+            time.sleep(0.005)
+        time.sleep(0.2)                    # the last ones in flight
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
