@@ -328,7 +328,7 @@ class ControllerNode(ManagedNode):
                        f'(expected {i * self.dt_ns})')
                 break
             s = ReferenceSample((q[a], q[b]), (qd[a], qd[b]), (qdd[a], qdd[b]), NO_XY)
-            if not all(map(math.isfinite, (*s.q, *s.qd, *s.qdd))):   # numpy's: 3x slower
+            if not all(map(math.isfinite, (*s.q, *s.qd, *s.qdd))):   # per point: not numpy's
                 why = f'point {i} is not finite'
                 break
             samples[k0 + i] = s

@@ -353,7 +353,7 @@ class RecorderNode(Node):
                 self._write_failed(exc, f"a {entry['name']} message")
                 continue
             entry['count'] += 1
-            if self.t_first is None:        # per message: two compares, not min() and max()
+            if self.t_first is None:        # per message: two compares (docs/performance.md)
                 self.t_first = self.t_last = t
             elif t > self.t_last:
                 self.t_last = t

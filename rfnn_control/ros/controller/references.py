@@ -81,7 +81,7 @@ class ReferenceBuffer:
             return None
         f = rem / self.dt_ns
         g = 1.0 - f
-        # written out: it runs for every state of an arm on its own clock (generators: 3x slower)
+        # written out, not generators: this runs for every state (docs/performance.md)
         return ReferenceSample(
             (g * a.q[0] + f * b.q[0], g * a.q[1] + f * b.q[1]),
             (g * a.qd[0] + f * b.qd[0], g * a.qd[1] + f * b.qd[1]),
