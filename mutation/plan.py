@@ -124,7 +124,7 @@ EQUIVALENT = (
     (EST, 'core/ReplaceBinaryOperator_Mul_Div', 'if rho / dt > 1e-12:',
      'moves the switch between the exact step and its Euler limit to rho < 1e-9, where '
      'they agree to 1e-12 relative'),
-    (EST, 'core/ReplaceComparisonOperator_Gt_GtE', 'xi = applied >= 0.0',
+    (EST, 'core/ReplaceComparisonOperator_Gt_GtE', 'xi = bool(applied >= 0.0)',
      'inside `applied != 0.0`: >= 0 and > 0 agree'),
     ('*', 'core/ReplaceBinaryOperator_BitOr_BitAnd', ' & None',
      'an annotation, never evaluated (from __future__ import annotations); `X & None` '
@@ -135,6 +135,9 @@ EQUIVALENT = (
      'the h(qdot) column: estimate() writes it before anything reads it'),
     (RF, 'core/ReplaceBinaryOperator_Add_Sub', '[[c - rng.uniform(-0.1, 0.1) for c in',
      'the centre jitter is symmetric: c - U(-0.1, 0.1) has the law of c + U(-0.1, 0.1)'),
+    (RF, 'core/NumberReplacer', 'return np.zeros(offs[- 2])',
+     'with no inputs or outputs the last two offsets are equal (the blocks out and e are '
+     'empty): the same buffer'),
     (RF, 'core/NumberReplacer', 'buf[o[12]:o[ 14]]',
      'the rule view runs longer than N_MF: its extra tail is never indexed'),
     (IFC, 'core/NumberReplacer', 'return int(round(dt * 1000000001.0))',

@@ -84,3 +84,51 @@ def test_the_contracts_records_cannot_be_changed_by_a_reader():
         ifc.PER_STEP_QOS.depth = 1
     with pytest.raises(dataclasses.FrozenInstanceError):
         ifc.SUITE_TOPICS[0].name = '/other'
+
+
+# -- the arm's plane and frames, as a viewer and a foreign node read them -----------------
+def _rotate(v, axis, angle):
+    """Rodrigues: v turned by ``angle`` about the unit ``axis`` (right hand)."""
+    import numpy as np
+    v, a = np.asarray(v, dtype=float), np.asarray(axis, dtype=float)
+    return (v * np.cos(angle) + np.cross(a, v) * np.sin(angle)
+            + a * np.dot(a, v) * (1.0 - np.cos(angle)))
+
+
+@pytest.mark.parametrize('q', [0.3, 1.0, -2.0, 3.0])
+def test_a_joint_turn_about_joint_axis_is_the_papers_planar_turn_in_base_link(q):
+    """q > 0 turns the paper's x towards its y (up): base_link's x towards z."""
+    import numpy as np
+    assert np.linalg.norm(ifc.JOINT_AXIS) == 1.0
+    for x, y in ((1.0, 0.0), (0.0, 1.0), (0.6, -0.8)):
+        turned = _rotate(ifc.plane_point(x, y), ifc.JOINT_AXIS, q)
+        planar = (x * np.cos(q) - y * np.sin(q), x * np.sin(q) + y * np.cos(q))
+        np.testing.assert_allclose(turned, ifc.plane_point(*planar), atol=1e-12)
+
+
+def test_a_plane_point_is_x_0_y_in_base_link_and_reads_back():
+    assert ifc.plane_point(0.45, -0.2) == (0.45, 0.0, -0.2)
+    assert ifc.plane_xy(*ifc.plane_point(0.45, -0.2)) == (0.45, -0.2)
+    assert ifc.plane_xy(0.45, 7.0, -0.2, ifc.BASE_FRAME) == (0.45, -0.2)
+    # a recording from before issue 23: (x, y, 0) in 'world'
+    assert ifc.plane_xy(0.45, -0.2, 7.0, ifc.LEGACY_POINT_FRAME) == (0.45, -0.2)
+
+
+def test_the_base_frame_is_the_root_of_the_urdf_and_the_frames_run_base_to_tool():
+    import xml.etree.ElementTree as ET
+    root = ET.parse(Path(__file__).resolve().parent.parent / 'urdf' / 'rfnn_arm.urdf').getroot()
+    parent = {j.find('child').get('link'): j.find('parent').get('link')
+              for j in root.findall('joint')}          # the ros2_control block's are not
+    links = {link.get('name') for link in root.findall('link')}
+    assert links - set(parent) == {ifc.BASE_FRAME}
+    chain = [ifc.FRAMES[-1]]
+    while chain[-1] in parent:
+        chain.append(parent[chain[-1]])
+    assert tuple(reversed(chain)) == ifc.FRAMES
+
+
+def test_contract_topics_are_relative_to_the_namespace_and_the_global_ones_stay_absolute():
+    assert ifc.relative(ifc.JOINT_STATES) == ifc.JOINT_STATES.lstrip('/')
+    assert not ifc.relative(ifc.COMMANDS).startswith('/')
+    for topic in ifc.GLOBAL_TOPICS:
+        assert ifc.relative(topic) == topic and topic.startswith('/')

@@ -141,3 +141,19 @@ def test_initial_weights_fill_their_intervals_on_both_sides():
         mid, quarter = (lo + hi) / 2, (hi - lo) / 4
         assert vals.min() < mid - quarter and vals.max() > mid + quarter, name
         assert lo <= vals.min() and vals.max() <= hi, name
+
+
+def test_the_empty_pack_of_a_controller_without_a_network_has_valid_empty_views():
+    """What PD and the baselines hand the compiled loop: every block empty but the rules'."""
+    from rfnn_control.core.rfnn import _views, empty_pack
+    buf, offs, n_in, n_out = empty_pack()
+    assert (n_in, n_out) == (0, 0) and offs.dtype == np.int64
+    views = _views(buf, offs, n_in, n_out)
+    names = ('w_i', 'm', 's', 'w_ij', 'w_ko', 'w_f', 'o1_prev', 'o2_prev', 'x', 'o1', 'net',
+             'o2', 'theta', 'out', 'e')
+    shapes = {name: v.shape for name, v in zip(names, views)}
+    grid = (0, N_MF)
+    assert shapes == {'w_i': (0,), 'm': grid, 's': grid, 'w_ij': grid, 'w_ko': (0, N_MF),
+                      'w_f': (0, 0), 'o1_prev': (0,), 'o2_prev': grid, 'x': (0,), 'o1': (0,),
+                      'net': grid, 'o2': grid, 'theta': (N_MF,), 'out': (0,), 'e': (0,)}
+    assert buf.shape == (N_MF,) and not buf.any()       # the rule block alone, zeroed
