@@ -97,7 +97,7 @@ def _rotate(v, axis, angle):
 
 @pytest.mark.parametrize('q', [0.3, 1.0, -2.0, 3.0])
 def test_a_joint_turn_about_joint_axis_is_the_papers_planar_turn_in_base_link(q):
-    """q > 0 turns the paper's x towards its y (up): base_link's x towards z."""
+    """A positive q turns the paper's x towards its y (up): base_link's x towards z."""
     import numpy as np
     assert np.linalg.norm(ifc.JOINT_AXIS) == 1.0
     for x, y in ((1.0, 0.0), (0.0, 1.0), (0.6, -0.8)):
