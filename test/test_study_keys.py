@@ -565,3 +565,45 @@ def test_the_divergence_limit_defaults_to_one_radian():
     """docs/studies.md: divergence_limit: 1.0  # rad (default 1.0)."""
     assert resolve(_spec(), DEFAULTS).divergence_limit == 1.0
     assert resolve(_spec(divergence_limit=0.5), DEFAULTS).divergence_limit == 0.5
+
+
+# -- params_files: ros__parameters files under the spec -----------------------------------
+def _params_yaml(path, nodes):
+    import yaml
+    path.write_text(yaml.safe_dump({n: {'ros__parameters': p} for n, p in nodes.items()},
+                                   sort_keys=False))
+    return path
+
+
+def test_params_files_are_found_as_given_or_in_config_and_later_files_win(
+        tmp_path, monkeypatch):
+    # the controller comes first in the file: what the spec sweeps is skipped, not the rest
+    first = _params_yaml(tmp_path / 'first.yaml', {
+        'controller_node': {'controller': 'PD', 'Lambda1': [7.0, 8.0]},
+        'plant_node': {'case': 'II', 'command_delay_steps': 2}})
+    (tmp_path / 'cwd').mkdir()
+    _params_yaml(tmp_path / 'cwd' / 'second.yaml', {'plant_node': {'command_delay_steps': 3},
+                                                    'trajectory_node': None})
+    monkeypatch.chdir(tmp_path / 'cwd')
+    got = study_spec.file_paths([str(first), 'second.yaml', 'realistic.yaml'], 'params_files')
+    assert got['controller_node.Lambda1'] == [7.0, 8.0]         # an absolute path
+    assert got['plant_node.command_delay_steps'] == 1           # config/realistic.yaml, last
+    assert got['plant_node.velocity_estimate'] == 'filtered'    # a bare name in config/
+    assert 'controller_node.controller' not in got and 'plant_node.case' not in got
+    assert study_spec.file_paths(['second.yaml'], 'p') == {'plant_node.command_delay_steps': 3}
+    from pathlib import Path
+
+    from rfnn_control.core.params import default_config_dir
+    assert study_spec.params_file('second.yaml') == Path('second.yaml')   # the working dir's
+    assert study_spec.params_file('realistic.yaml') == default_config_dir() / 'realistic.yaml'
+    assert study_spec.file_paths([], 'params_files') == {}
+
+
+def test_params_files_refuse_a_missing_file_a_foreign_parameter_and_a_non_list(tmp_path):
+    with pytest.raises(SpecError, match=r"params_files: 'nope\.yaml': no such file \(.*config"):
+        study_spec.file_paths(['nope.yaml'], 'params_files')
+    bad = _params_yaml(tmp_path / 'bad.yaml', {'plant_node': {'no_such_parameter': 1.0}})
+    with pytest.raises(SpecError, match=rf'params_files: {bad}: .*no_such_parameter'):
+        study_spec.file_paths([str(bad)], 'params_files')
+    with pytest.raises(SpecError, match="'params_files' = 'x.yaml' must be a list"):
+        study_spec.file_paths('x.yaml', 'params_files')
