@@ -579,6 +579,45 @@ def test_recorder_restarted_into_the_same_directory_writes_a_new_segment(ros, tm
     assert counts['/x'] == 6
 
 
+def test_recorder_behind_by_thousands_of_messages_still_records_every_one(ros, tmp_path):
+    """
+    A recorder whose Python loop falls behind keeps what its DDS reader took meanwhile.
+
+    A lockstep plant runs as fast as the controller answers and never waits for
+    the recorder, whose KEEP_LAST readers drop their oldest unread message past
+    their depth (docs/reliability.md, "The recorder's transport and depth"). Here
+    3000 messages are published while the recorder is not spun at all: at depth
+    1000 it kept the last 1000.
+    """
+    from rfnn_control.ros.qos import STATE_QOS
+    rec = _recorder(tmp_path / 'bag')
+    rec._subscribe('/behind', 'std_msgs/msg/Float64MultiArray', _fake_pubs())
+    node = rclpy.create_node('publisher_ahead')
+    pub = node.create_publisher(Float64MultiArray, '/behind', STATE_QOS)
+    sub = rec.topics['/behind']['sub']
+    spin_until(None, lambda: pub.get_subscription_count() == 1 and sub.get_publisher_count() == 1,
+               30, 'the recorder and the publisher to match')
+    n = 3000
+    for i in range(n):
+        pub.publish(Float64MultiArray(data=[float(i)]))
+        time.sleep(1e-4)          # the reader's DDS thread takes them; its Python does not
+    assert pub.wait_for_all_acked(rclpy.duration.Duration(seconds=30))
+    entry = rec.topics['/behind']
+
+    def taken():      # written, or waiting for a /clock to be placed by (this run has none)
+        return entry['count'] + sum(1 for _, item in rec.clock.pending if item[0] is entry)
+
+    deadline = time.monotonic() + 60
+    while taken() < n and time.monotonic() < deadline:
+        rec.loop.spin_once(0.02)
+    rec.close()
+    rec.destroy_node()
+    node.destroy_node()
+    got = [bagio.typestore().deserialize_cdr(d, 'std_msgs/msg/Float64MultiArray').data[0]
+           for t, _, _, d in bagio.open_raw(tmp_path / 'bag').messages if t == '/behind']
+    assert got == [float(i) for i in range(n)], (len(got), got[:3])
+
+
 class FailingFile:
     """A file whose writes fail as a full disk does."""
 
@@ -724,3 +763,19 @@ def test_realtime_priority_is_applied_or_refused_with_a_message():
     bad = subprocess.run([sys.executable, '-c', code.replace('(10,', '(120,')],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and 'must be 1..99' in bad.stderr
+
+
+@pytest.mark.parametrize('preset, expect', [(None, 'UDPv4'), ('SHM', 'SHM')])
+def test_recorder_main_puts_its_participant_on_udp_unless_the_user_chose(monkeypatch, preset,
+                                                                         expect):
+    """The recorder's transport (docs/reliability.md, "The recorder's transport and depth")."""
+    from rfnn_control.ros import recorder_node
+    seen = {}
+    monkeypatch.delenv('FASTDDS_BUILTIN_TRANSPORTS', raising=False)
+    if preset is not None:
+        monkeypatch.setenv('FASTDDS_BUILTIN_TRANSPORTS', preset)
+    monkeypatch.setattr(recorder_node, 'run_node', lambda *a: seen.setdefault(
+        'transports', os.environ.get('FASTDDS_BUILTIN_TRANSPORTS')) and 0)
+    with pytest.raises(SystemExit):
+        recorder_node.main([])
+    assert seen['transports'] == expect

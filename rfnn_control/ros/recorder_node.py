@@ -28,7 +28,14 @@ from .runtime import run_node, StartupError
 from .. import interfaces as ifc
 from ..bag import writer as bag
 
-DEPTH = 1000
+# each subscription's slack: a lockstep plant never waits for the recorder, and a KEEP_LAST
+# reader drops its oldest unread message past its depth (the reader's DDS thread takes and
+# acknowledges them while Python is behind). 100 s of a 1 kHz topic; only a backlog takes memory
+DEPTH = 100_000
+# the transport of the recorder's own participant, unless the user chose one: on Fast DDS's
+# shared memory a loaded recorder lost blocks of up to 500 reliable messages that were never
+# repaired (docs/reliability.md, "The recorder's transport"); over UDP none
+TRANSPORT = ('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
 # subscribed before their publishers exist: topic -> type (``--expect`` adds more)
 EXPECTED = {**ifc.TOPICS, **ifc.OPTIONAL_TOPICS,
             ifc.ROBOT_DESCRIPTION: ifc.VISUALIZATION_TOPICS[ifc.ROBOT_DESCRIPTION]}
@@ -446,6 +453,8 @@ class RecorderNode(Node):
 
 
 def main(argv=None):
+    """Run the recorder (``FASTDDS_BUILTIN_TRANSPORTS`` UDPv4 unless set: ``TRANSPORT``)."""
+    os.environ.setdefault(*TRANSPORT)        # read when rclpy creates the participant
     sys.exit(run_node(RecorderNode, 'recorder_node', argv, add_arguments))
 
 
