@@ -153,7 +153,7 @@ def test_tracks_the_circle_on_a_foreign_ros2_control_arm_and_stops_safely(tmp_pa
     assert len(cmds) > 2000, run.log('controller')
     # torques inside the limits, the first small and no step (the approach, the rate limit)
     tau = _soft_start_and_limits(cmds)
-    err, _ = _tracking(rows[rows[:, 1] - rows[0, 1] < first + 7.0], first, APPROACH + 0.5)
+    err, t0 = _tracking(rows[rows[:, 1] - rows[0, 1] < first + 7.0], first, APPROACH + 0.5)
     assert np.all(err < TRACKING_BOUND), err
     # the arm went silent: the safe command (0, 0), once, is the last the arm got
     ctrl = run.log('controller')
@@ -164,10 +164,19 @@ def test_tracks_the_circle_on_a_foreign_ros2_control_arm_and_stops_safely(tmp_pa
     print(f'tracking RMS after {APPROACH + 0.5:g} s: {err[0]:.2e}, {err[1]:.2e} rad; '
           f'{len(rows) / (rows[-1, 1] - rows[0, 1]):.0f} states/s, {len(tau)} commands')
     assert run.codes['recorder_node'] == 0, run.log('recorder')
-    _analysis_agrees_with_the_arm(run, rows, cmds, err, tmp_path / 'analysis')
+    _analysis_agrees_with_the_arm(run, rows, cmds, t0, tmp_path / 'analysis')
 
 
-def _analysis_agrees_with_the_arm(run, rows, cmds, err, out):
+def _arm_error_at(rows, t0, q1, q2):
+    """Return the arm's own error (its reference at its stamp - t0) at the states with q1, q2."""
+    stamp_of = {(a, b): ns for ns, a, b in zip(rows[:, 0], rows[:, 2], rows[:, 3])}
+    ns = [stamp_of.get((a, b)) for a, b in zip(q1.tolist(), q2.tolist())]
+    assert None not in ns, f'{ns.count(None)} state(s) in the bag the arm never sent'
+    qd = np.array([REF.sample((x - t0) * 1e-9).q for x in ns])
+    return np.sqrt(((qd - np.column_stack([q1, q2])) ** 2).mean(axis=0))
+
+
+def _analysis_agrees_with_the_arm(run, rows, cmds, t0, out):
     """
     Check what ``rfnn analyze`` finds in the bag of a clock-mode run against the arm's record.
 
@@ -183,13 +192,16 @@ def _analysis_agrees_with_the_arm(run, rows, cmds, err, out):
     m = analyze_recording(rec, out, transient=APPROACH + 0.5)
     clock = m['timing']['clock']
     assert clock['reference_time_from'] == 't_ref' and clock['restarts'] == 0, clock
-    # the tracking error the arm's own record gives (its true q, the reference fitted
-    # to its stamps), within 20 %: the bag's states over the same span (one suite run on
-    # a quiet host gave 7.5e-6 against 6.6e-6 on link 2; the exact check is below)
-    got = [m['tracking'][f'joint{j}']['rms_after_transient'] for j in (1, 2)]
-    assert np.allclose(got, err, rtol=0.2), (got, err)
-    # ... and on every answered state after the approach, exactly the controller's own y1
+    # the tracking error the arm's own record gives at the very states of the bag's rows
+    # (found by their q; its reference fitted to its stamps), within 5 %: a row that paired
+    # one state's q with another's reference time would be off by q̇·Δt. The same states,
+    # not all the arm sent: which best-effort states the recorder got is not the analysis's
     d, t = rec.data, rec.data['t']
+    rows_after = (t >= APPROACH + 0.5 - 1e-9) & np.isfinite(d['q_1']) & np.isfinite(d['qref_1'])
+    mine = _arm_error_at(rows, t0, d['q_1'][rows_after], d['q_2'][rows_after])
+    got = [m['tracking'][f'joint{j}']['rms_after_transient'] for j in (1, 2)]
+    assert np.allclose(got, mine, rtol=0.05), (got, mine)
+    # ... and on every answered state after the approach, exactly the controller's own y1
     after = (t >= APPROACH) & np.isfinite(d['y1_1']) & np.isfinite(d['q_1'])
     same = d['qref_1'][after] - d['q_1'][after] == d['y1_1'][after]
     assert after.sum() > 4000 and same.mean() > 0.99, (after.sum(), same.mean())
