@@ -100,6 +100,26 @@ def test_coulomb_above_stiction_is_refused_with_both_values():
 
 
 # -- generated docs ------------------------------------------------------------------
+def test_a_parameter_file_parsed_once_is_still_read_afresh_and_handed_out_as_a_copy(tmp_path):
+    """``load_yaml`` keeps each file's parse: an edit is seen, a caller's change is not."""
+    f = tmp_path / 'p.yaml'
+    f.write_text('plant_node: {ros__parameters: {dt: 0.001}}\n')
+    first = P.load_yaml(f)
+    first['plant_node']['ros__parameters']['dt'] = 5.0      # the caller's own copy
+    assert P.load_yaml(f) == {'plant_node': {'ros__parameters': {'dt': 0.001}}}
+    f.write_text('plant_node: {ros__parameters: {dt: 0.002}}\n')   # same size, new text
+    assert P.load_yaml(f)['plant_node']['ros__parameters']['dt'] == 0.002
+    f.write_text('')
+    assert P.load_yaml(f) == {}
+    f.write_text('plant_node: [unclosed\n')
+    with pytest.raises(Exception, match='p.yaml'):                  # the error names the file
+        P.load_yaml(f)
+    for i in range(70):                                             # the cache stays bounded
+        f.write_text(f'x: {i}\n')
+        assert P.load_yaml(f) == {'x': i}
+    assert len(P._PARSED) <= 64
+
+
 def test_checked_in_parameter_docs_equal_the_generated_text():
     have = paramdoc.DOC.read_text(encoding='utf-8')
     assert have == paramdoc.markdown(), (

@@ -8,6 +8,7 @@ and how to add a parameter: docs/architecture.md, "The parameter schema".
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, replace
 import math
 import numbers
@@ -752,6 +753,11 @@ def default_config_dir() -> Path:
     raise FileNotFoundError(f"no config/paper.yaml in {', '.join(map(str, candidates))}")
 
 
+# each file's text parsed once: a study builds a plant per run and PyYAML's pure-Python
+# parser took 40 ms a file (docs/performance.md, "The parameter files parsed once")
+_PARSED = {}
+
+
 def load_yaml(path) -> dict:
     """
     Return the mapping of one YAML file ({} for an empty file).
@@ -767,7 +773,14 @@ def load_yaml(path) -> dict:
 
     """
     with open(path, encoding='utf-8') as f:
-        return yaml.safe_load(f) or {}
+        key = (str(path), f.read())
+        if key not in _PARSED:
+            if len(_PARSED) >= 64:
+                _PARSED.clear()
+            f.seek(0)
+            _PARSED[key] = yaml.safe_load(f) or {}      # from the file: errors name it
+    return copy.deepcopy(_PARSED[key])
+
 
 
 def load_config(path=None, overrides: dict | None = None) -> dict:
