@@ -782,7 +782,6 @@ def load_yaml(path) -> dict:
     return copy.deepcopy(_PARSED[key])
 
 
-
 def load_config(path=None, overrides: dict | None = None) -> dict:
     """
     Return ``{node: {param: value}}`` from ros__parameters files, validated.
