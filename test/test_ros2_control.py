@@ -153,7 +153,7 @@ def test_tracks_the_circle_on_a_foreign_ros2_control_arm_and_stops_safely(tmp_pa
     assert len(cmds) > 2000, run.log('controller')
     # torques inside the limits, the first small and no step (the approach, the rate limit)
     tau = _soft_start_and_limits(cmds)
-    err, t0 = _tracking(rows[rows[:, 1] - rows[0, 1] < first + 7.0], first, APPROACH + 0.5)
+    err, _ = _tracking(rows[rows[:, 1] - rows[0, 1] < first + 7.0], first, APPROACH + 0.5)
     assert np.all(err < TRACKING_BOUND), err
     # the arm went silent: the safe command (0, 0), once, is the last the arm got
     ctrl = run.log('controller')
@@ -164,19 +164,19 @@ def test_tracks_the_circle_on_a_foreign_ros2_control_arm_and_stops_safely(tmp_pa
     print(f'tracking RMS after {APPROACH + 0.5:g} s: {err[0]:.2e}, {err[1]:.2e} rad; '
           f'{len(rows) / (rows[-1, 1] - rows[0, 1]):.0f} states/s, {len(tau)} commands')
     assert run.codes['recorder_node'] == 0, run.log('recorder')
-    _analysis_agrees_with_the_arm(run, rows, cmds, t0, tmp_path / 'analysis')
+    _analysis_agrees_with_the_arm(run, rows, cmds, tmp_path / 'analysis')
 
 
 def _arm_error_at(rows, t0, q1, q2):
-    """Return the arm's own error (its reference at its stamp - t0) at the states with q1, q2."""
+    """Return the arm's own error (the reference at its stamp - t0) at the states with q1, q2."""
     stamp_of = {(a, b): ns for ns, a, b in zip(rows[:, 0], rows[:, 2], rows[:, 3])}
     ns = [stamp_of.get((a, b)) for a, b in zip(q1.tolist(), q2.tolist())]
     assert None not in ns, f'{ns.count(None)} state(s) in the bag the arm never sent'
     qd = np.array([REF.sample((x - t0) * 1e-9).q for x in ns])
-    return np.sqrt(((qd - np.column_stack([q1, q2])) ** 2).mean(axis=0))
+    return qd - np.column_stack([q1, q2])
 
 
-def _analysis_agrees_with_the_arm(run, rows, cmds, t0, out):
+def _analysis_agrees_with_the_arm(run, rows, cmds, out):
     """
     Check what ``rfnn analyze`` finds in the bag of a clock-mode run against the arm's record.
 
@@ -192,15 +192,20 @@ def _analysis_agrees_with_the_arm(run, rows, cmds, t0, out):
     m = analyze_recording(rec, out, transient=APPROACH + 0.5)
     clock = m['timing']['clock']
     assert clock['reference_time_from'] == 't_ref' and clock['restarts'] == 0, clock
-    # the tracking error the arm's own record gives at the very states of the bag's rows
-    # (found by their q; its reference fitted to its stamps), within 5 %: a row that paired
-    # one state's q with another's reference time would be off by q̇·Δt. The same states,
-    # not all the arm sent: which best-effort states the recorder got is not the analysis's
+    # state for state, the error the arm's own record gives (each row's state found by its
+    # q; the reference at its stamp minus the controller's t0): a row that paired one
+    # state's q with another's reference time would be off by q̇·Δt; the rest is the
+    # reference's interpolation between its 1 ms points
     d, t = rec.data, rec.data['t']
     rows_after = (t >= APPROACH + 0.5 - 1e-9) & np.isfinite(d['q_1']) & np.isfinite(d['qref_1'])
-    mine = _arm_error_at(rows, t0, d['q_1'][rows_after], d['q_2'][rows_after])
+    q1, q2 = d['q_1'][rows_after], d['q_2'][rows_after]
+    mine = _arm_error_at(rows, clock['runs'][0]['t0_ns'], q1, q2)
+    theirs = np.column_stack([d['qref_1'][rows_after] - q1, d['qref_2'][rows_after] - q2])
+    assert rows_after.sum() > 4000 and np.abs(theirs - mine).max() < 1e-7, \
+        np.abs(theirs - mine).max(axis=0)
     got = [m['tracking'][f'joint{j}']['rms_after_transient'] for j in (1, 2)]
-    assert np.allclose(got, mine, rtol=0.05), (got, mine)
+    mine = np.sqrt((mine ** 2).mean(axis=0))
+    assert np.allclose(got, mine, rtol=0.01), (got, mine)
     # ... and on every answered state after the approach, exactly the controller's own y1
     after = (t >= APPROACH) & np.isfinite(d['y1_1']) & np.isfinite(d['q_1'])
     same = d['qref_1'][after] - d['q_1'][after] == d['y1_1'][after]
@@ -218,7 +223,8 @@ def _analysis_agrees_with_the_arm(run, rows, cmds, t0, out):
     faults = m['timing']['controller']['faults']
     assert [f['kind'] for f in faults] == ['stale_state'], faults
     assert 6.0 < faults[0]['t_s'] < 9.0, faults
-    print(f"analysis: RMS {got[0]:.2e}, {got[1]:.2e} rad; period {period['median_ms']:.4f} ms "
+    print(f"analysis: RMS {got[0]:.2e}, {got[1]:.2e} rad (the arm at the same states "
+          f"{mine[0]:.2e}, {mine[1]:.2e}); period {period['median_ms']:.4f} ms "
           f"(jitter {period['jitter_std_us']:.0f} us std), answered "
           f"{clock['answered']['share']:.3f}, turnaround "
           f"{clock['turnaround_us']['median']:.0f} us")
