@@ -223,7 +223,7 @@ def _analysis_agrees_with_the_arm(run, rows, cmds, out):
     faults = m['timing']['controller']['faults']
     assert [f['kind'] for f in faults] == ['stale_state'], faults
     assert 6.0 < faults[0]['t_s'] < 9.0, faults
-    print(f"analysis: RMS {got[0]:.2e}, {got[1]:.2e} rad (the arm at the same states "
+    print(f'analysis: RMS {got[0]:.2e}, {got[1]:.2e} rad (the arm at the same states '
           f"{mine[0]:.2e}, {mine[1]:.2e}); period {period['median_ms']:.4f} ms "
           f"(jitter {period['jitter_std_us']:.0f} us std), answered "
           f"{clock['answered']['share']:.3f}, turnaround "
