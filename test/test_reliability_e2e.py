@@ -19,6 +19,7 @@ import pytest
 pytest.importorskip('rclpy')
 pytest.importorskip('rosbags')
 
+from rfnn_control import interfaces as ifc  # noqa: E402
 from rfnn_control.bag import reader as bagio  # noqa: E402
 from rfnn_control.tools.cli import main  # noqa: E402
 from rfnn_control.tools.sim import suite as S  # noqa: E402
@@ -319,9 +320,10 @@ def test_free_running_loop_rides_out_a_stalled_controller(tmp_path, ros_domain):
     # times, the wall clock; the log times are the sim clock): ~300 when the host let the
     # plant keep time, fewer on a loaded one
     t_stop, t_cont = suite.frozen
-    n_frozen = sum(t_stop <= t <= t_cont
-                   for tp, _, _, _, t in bagio.open_raw(out, publish=True).messages
-                   if tp == '/joint_states')
+    frozen_ks = [round(ifc.cdr_stamp_ns(d) / 1e6)
+                 for tp, _, _, d, t in bagio.open_raw(out, publish=True).messages
+                 if tp == '/joint_states' and t_stop <= t <= t_cont]
+    n_frozen = len(frozen_ks)
     assert n_frozen >= 20, n_frozen              # the plant went on while the controller slept
     bridged = most('safe_command_steps') + most('watchdog_steps')
     assert bridged >= 0.8 * n_frozen, (bridged, n_frozen)
@@ -333,13 +335,11 @@ def test_free_running_loop_rides_out_a_stalled_controller(tmp_path, ros_domain):
     # the recording's timing replays in-process: the stall shows as skipped states
     from rfnn_control.tools.experiments.transport import recorded_latency
     lat = recorded_latency(out)
-    skipped = np.flatnonzero(~np.isfinite(lat))
-    runs = np.split(skipped, np.flatnonzero(np.diff(skipped) > 1) + 1) if skipped.size else []
-    # the freeze: the states published meanwhile went unanswered (the controller answers
-    # the newest when it wakes); the recorder's receive times blur the window's edges
-    # by its own lag, so at least half of them in one run
-    longest = max(len(r) for r in runs)
+    # the freeze: the states published meanwhile went unanswered, at least half of them
+    # (waking, the controller answers the newest of what it has taken, a few times over
+    # while its backlog arrives: two such answers split the 306 of one run in three)
+    unanswered = int(np.sum(~np.isfinite(lat[frozen_ks])))
     print(f'frozen for {(t_cont - t_stop) * 1e-9:.3f} s: {n_frozen} states published, '
-          f'{longest} unanswered in a row, {bridged} bridged')
-    assert len(lat) == len(ks) and longest >= 0.5 * n_frozen, (longest, n_frozen)
+          f'{unanswered} of them unanswered, {bridged} bridged')
+    assert len(lat) == len(ks) and unanswered >= 0.5 * n_frozen, (unanswered, n_frozen)
     assert np.median(lat[np.isfinite(lat)]) < 0.01
