@@ -753,8 +753,8 @@ def default_config_dir() -> Path:
     raise FileNotFoundError(f"no config/paper.yaml in {', '.join(map(str, candidates))}")
 
 
-# each file's text parsed once: a study builds a plant per run and PyYAML's pure-Python
-# parser took 40 ms a file (docs/performance.md, "The parameter files parsed once")
+# each file's text parsed once: a study builds a plant per run, and PyYAML's pure-Python
+# parser is slow (docs/performance.md, "The parameter files parsed once")
 _PARSED = {}
 
 

@@ -33,8 +33,8 @@ from ..bag import writer as bag
 # acknowledges them while Python is behind). 100 s of a 1 kHz topic; only a backlog takes memory
 DEPTH = 100_000
 # the transport of the recorder's own participant, unless the user chose one: on Fast DDS's
-# shared memory a loaded recorder lost blocks of up to 500 reliable messages that were never
-# repaired (docs/reliability.md, "The recorder's transport"); over UDP none
+# shared memory a loaded recorder lost blocks of reliable messages that were never repaired
+# (docs/reliability.md, "The recorder's transport and depth")
 TRANSPORT = ('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
 # subscribed before their publishers exist: topic -> type (``--expect`` adds more)
 EXPECTED = {**ifc.TOPICS, **ifc.OPTIONAL_TOPICS,
